@@ -1,0 +1,273 @@
+"""Units, constants and the conversions every part of snapcheck shares.
+
+The public API takes and returns :mod:`unyt` quantities. Inside, arrays are plain float64 numpy
+in one fixed system, :data:`INTERNAL` (pc, Msun, Myr, K, cm^-3 for number densities), converted
+once at the edges with :func:`to_internal` and :func:`from_internal`.
+
+Gas constants (Ploeckinger et al. 2023, sec. 2 and Appendix A): hydrogen mass fraction
+``X_H = 0.74``, adiabatic index ``GAMMA = 5/3`` and mean molecular weight ``MU = 1.28`` (neutral
+atomic gas). Every function that uses them takes them as keyword arguments, so a user with another
+composition overrides them per call.
+
+Examples
+--------
+>>> import unyt
+>>> from snapcheck.units import nH_to_density, density_to_nH, sound_speed
+>>> rho = nH_to_density(100 * unyt.cm**-3)
+>>> print(f"{float(rho.to('g/cm**3')):.3e}")
+2.262e-22
+>>> print(f"{float(density_to_nH(rho).to('cm**-3')):.1f}")
+100.0
+>>> print(f"{float(sound_speed(10 * unyt.K).to('km/s')):.3f}")
+0.329
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+import unyt
+from unyt import unyt_array, unyt_quantity
+
+from .errors import UnitError
+
+__all__ = [
+    "X_H",
+    "GAMMA",
+    "MU",
+    "CONSTANT_SOURCES",
+    "G",
+    "m_H",
+    "k_B",
+    "INTERNAL",
+    "to_internal",
+    "from_internal",
+    "parse_quantity",
+    "nH_to_density",
+    "density_to_nH",
+    "sound_speed",
+    "temperature_from_sound_speed",
+]
+
+# --- gas constants, each with where it comes from ----------------------------------------------
+X_H = 0.74
+"""Hydrogen mass fraction (Ploeckinger et al. 2023, sec. 2.1: rho = n_H m_H / X_H)."""
+GAMMA = 5.0 / 3.0
+"""Adiabatic index of a monatomic ideal gas (Ploeckinger et al. 2023, Appendix A)."""
+MU = 1.28
+"""Mean molecular weight of neutral atomic gas (Ploeckinger et al. 2023, Appendix A, eq. A12)."""
+
+CONSTANT_SOURCES = {
+    "X_H": "Ploeckinger et al. (2023), sec. 2.1",
+    "GAMMA": "Ploeckinger et al. (2023), Appendix A (monatomic ideal gas)",
+    "MU": "Ploeckinger et al. (2023), Appendix A (neutral atomic gas)",
+    "G, m_H, k_B": "unyt.physical_constants (CODATA)",
+}
+
+G = unyt.physical_constants.G
+"""Newton's constant, from unyt (CODATA)."""
+m_H = unyt.physical_constants.mass_hydrogen
+"""Mass of a hydrogen atom, from unyt."""
+k_B = unyt.physical_constants.boltzmann_constant
+"""Boltzmann's constant, from unyt."""
+
+
+@dataclass(frozen=True)
+class _UnitSystem:
+    """The fixed internal unit of each physical dimension used by snapcheck's numeric cores."""
+
+    length: str = "pc"
+    mass: str = "Msun"
+    time: str = "Myr"
+    temperature: str = "K"
+    velocity: str = "pc/Myr"
+    density: str = "Msun/pc**3"
+    number_density: str = "cm**-3"
+    specific_energy: str = "pc**2/Myr**2"
+
+    def unit(self, kind: str) -> str:
+        try:
+            return getattr(self, kind)
+        except AttributeError:
+            raise KeyError(f"no internal unit for {kind!r}") from None
+
+
+INTERNAL = _UnitSystem()
+"""The internal unit system: pc, Msun, Myr, K; n_H in cm^-3."""
+
+# G in the internal system, a plain float for numeric cores: pc^3 / (Msun Myr^2)
+G_INTERNAL = float(G.to("pc**3/(Msun*Myr**2)"))
+M_H_MSUN = float(m_H.to("Msun"))
+PC_CM = float(unyt.unyt_quantity(1.0, "pc").to("cm"))
+MYR_S = float(unyt.unyt_quantity(1.0, "Myr").to("s"))
+
+_DIMENSION_OF_KIND = {
+    "length": unyt.dimensions.length,
+    "mass": unyt.dimensions.mass,
+    "time": unyt.dimensions.time,
+    "temperature": unyt.dimensions.temperature,
+    "velocity": unyt.dimensions.velocity,
+    "density": unyt.dimensions.density,
+    "number_density": unyt.dimensions.number_density,
+    "specific_energy": unyt.dimensions.velocity**2,
+}
+
+
+def to_internal(value, kind: str, name: str = "value") -> np.ndarray | float:
+    """Convert a unyt quantity to a float64 value in the internal unit of ``kind``.
+
+    Parameters
+    ----------
+    value : unyt_quantity or unyt_array
+        The quantity; a bare number is refused (its unit would be a guess). A dimensionless
+        zero is accepted for any kind, since zero is zero in every unit (``h_min=0``).
+    kind : str
+        ``"length"``, ``"mass"``, ``"time"``, ``"temperature"``, ``"velocity"``, ``"density"``,
+        ``"number_density"`` or ``"specific_energy"``.
+    name : str
+        The argument's name, for the error message.
+
+    Returns
+    -------
+    float or numpy.ndarray of float64
+        The value in :data:`INTERNAL` units (a Python float for a scalar).
+
+    Raises
+    ------
+    UnitError
+        If ``value`` has no unit or the wrong dimension.
+    """
+    unit = INTERNAL.unit(kind)
+    if not isinstance(value, unyt_array):
+        arr = np.asarray(value, dtype=float)
+        if arr.size and np.all(arr == 0):
+            return float(arr) if arr.ndim == 0 else arr.astype(np.float64)
+        raise UnitError(name, value, f"needs a unit of {kind} (for example {unit})")
+    if value.units.dimensions != _DIMENSION_OF_KIND[kind]:
+        if value.units.is_dimensionless and np.all(value.d == 0):
+            return float(value.d) if value.ndim == 0 else value.d.astype(np.float64)
+        raise UnitError(name, value, f"is not a {kind.replace('_', ' ')} (unit {value.units})")
+    out = value.to_value(unit).astype(np.float64, copy=False) if value.ndim else float(value.to_value(unit))
+    return out
+
+
+def from_internal(value, kind: str) -> unyt_array | unyt_quantity:
+    """Attach the internal unit of ``kind`` to a float or array (the inverse of :func:`to_internal`)."""
+    unit = INTERNAL.unit(kind)
+    if np.ndim(value) == 0:
+        return unyt_quantity(float(value), unit)
+    return unyt_array(np.asarray(value, dtype=np.float64), unit)
+
+
+_QUANTITY_RE = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*\*?\s*([A-Za-z_][\w*/^() .-]*)?\s*$")
+
+
+def parse_quantity(text: str, kind: str, name: str = "value") -> unyt_quantity:
+    """Read a number with a unit, as typed on the command line (``"250pc"``, ``"1e5 Msun"``).
+
+    Parameters
+    ----------
+    text : str
+        A number followed by a unit, with or without a space or ``*`` between them.
+    kind : str
+        The dimension it must have (see :func:`to_internal`).
+    name : str
+        The option's name, for the error message.
+
+    Returns
+    -------
+    unyt_quantity
+
+    Raises
+    ------
+    UnitError
+        If the text is not a number with a unit, the unit is unknown, or has the wrong dimension.
+
+    Examples
+    --------
+    >>> parse_quantity("250pc", "length")
+    unyt_quantity(250., 'pc')
+    >>> parse_quantity("1e5 Msun", "mass")
+    unyt_quantity(100000., 'Msun')
+    """
+    match = _QUANTITY_RE.match(str(text))
+    if not match or not match.group(2):
+        raise UnitError(name, text, f"expected a number with a unit of {kind}, e.g. "
+                        f"{'250pc' if kind == 'length' else '1e5Msun' if kind == 'mass' else '10' + INTERNAL.unit(kind)}")
+    number, unit = float(match.group(1)), match.group(2).strip().replace("^", "**")
+    try:
+        quantity = unyt_quantity(number, unit)
+    except Exception:  # unyt raises several types for unknown symbols
+        raise UnitError(name, text, f"unknown unit {unit!r}") from None
+    if quantity.units.dimensions != _DIMENSION_OF_KIND[kind]:
+        raise UnitError(name, text, f"{unit!r} is not a unit of {kind.replace('_', ' ')}")
+    return quantity
+
+
+def nH_to_density(nH, X_H: float = X_H) -> unyt_array:
+    """Mass density of gas with hydrogen number density ``nH``: rho = n_H m_H / X_H.
+
+    Parameters
+    ----------
+    nH : unyt_array, number density
+    X_H : float
+        Hydrogen mass fraction.
+
+    Returns
+    -------
+    unyt_array, mass density in g/cm^3
+    """
+    n = to_internal(nH, "number_density", "nH")
+    return unyt_array(np.asarray(n) * float(m_H.to("g")) / X_H, "g/cm**3") if np.ndim(n) else \
+        unyt_quantity(n * float(m_H.to("g")) / X_H, "g/cm**3")
+
+
+def density_to_nH(density, X_H: float = X_H) -> unyt_array:
+    """Hydrogen number density of gas of mass density ``density``: n_H = X_H rho / m_H.
+
+    Parameters
+    ----------
+    density : unyt_array, mass density
+    X_H : float
+        Hydrogen mass fraction.
+
+    Returns
+    -------
+    unyt_array, number density in cm^-3
+    """
+    rho = np.asarray(to_internal(density, "density", "density"))
+    n = rho * X_H / M_H_MSUN / PC_CM**3
+    return from_internal(n, "number_density")
+
+
+def sound_speed(T, mu: float = MU, gamma: float = GAMMA) -> unyt_array:
+    """Adiabatic sound speed c_s = sqrt(gamma k_B T / (mu m_H)) (Ploeckinger et al. 2023, eq. A12).
+
+    Parameters
+    ----------
+    T : unyt_array, temperature
+    mu, gamma : float
+        Mean molecular weight and adiabatic index.
+
+    Returns
+    -------
+    unyt_array, velocity in km/s
+    """
+    temp = np.asarray(to_internal(T, "temperature", "T"))
+    cs2 = gamma * float(k_B.to("erg/K")) * temp / (mu * float(m_H.to("g")))  # cm^2/s^2
+    out = np.sqrt(cs2) / 1e5
+    return unyt_quantity(float(out), "km/s") if out.ndim == 0 else unyt_array(out, "km/s")
+
+
+def temperature_from_sound_speed(c_s, mu: float = MU, gamma: float = GAMMA) -> unyt_array:
+    """Temperature whose adiabatic sound speed is ``c_s`` (inverse of :func:`sound_speed`).
+
+    Returns
+    -------
+    unyt_array, temperature in K
+    """
+    v = np.asarray(to_internal(c_s, "velocity", "c_s")) * (PC_CM / 1e5) * 1e5 / MYR_S
+    temp = mu * float(m_H.to("g")) * v**2 / (gamma * float(k_B.to("erg/K")))
+    return unyt_quantity(float(temp), "K") if temp.ndim == 0 else unyt_array(temp, "K")

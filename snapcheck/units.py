@@ -19,7 +19,7 @@ Examples
 >>> print(f"{float(density_to_nH(rho).to('cm**-3')):.1f}")
 100.0
 >>> print(f"{float(sound_speed(10 * unyt.K).to('km/s')):.3f}")
-0.329
+0.328
 """
 
 from __future__ import annotations

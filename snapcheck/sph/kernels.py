@@ -154,7 +154,7 @@ KERNELS: dict[str, Kernel] = {
                "Wendland (1995); Dehnen & Aly (2012); SWIFT and EAGLE default"),
         Kernel("cubic_spline", 1, 1.825742, 8.0 / np.pi, _cubic, _cubic_dq,
                "Monaghan & Lattanzio (1985); Gadget-2/3/4 default"),
-        Kernel("quintic_spline", 2, 2.018932, 2187.0 / (40.0 * np.pi), _quintic, _quintic_dq,
+        Kernel("quintic_spline", 2, 2.195775, 2187.0 / (40.0 * np.pi), _quintic, _quintic_dq,
                "Morris (1996) M6; Dehnen & Aly (2012)"),
         Kernel("wendland_c4", 3, 2.207940, 495.0 / (32.0 * np.pi), _wc4, _wc4_dq,
                "Wendland (1995); Dehnen & Aly (2012)"),

@@ -145,8 +145,10 @@ class SnapshotAudit:
     def summary(self) -> dict:
         """This snapshot's entry of summary.json (keys as in DESIGN.md "summary.json")."""
         res = dict(self.resolution)
-        res.setdefault("source", _overall_source(self.resolution_sources))
-        res["sources"] = {str(k): str(v) for k, v in self.resolution_sources.items()}
+        given = res.pop("source", None)
+        sources = dict(self.resolution_sources or (given if isinstance(given, dict) else {}))
+        res["source"] = given if isinstance(given, str) else _overall_source(sources)
+        res["sources"] = {str(k): str(v) for k, v in sources.items()}
         return {
             "snapshot": self.filename,
             "name": self.name,

@@ -193,7 +193,7 @@ def plot_phase_diagram(ax, nH_cm3, T_K, masses_Msun, *, log_nH_range, log_T_rang
                 bbox=dict(facecolor="white", alpha=0.8, lw=0))
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
-    ax.set_xlabel(f"log {density_label} [cm$^{{-3}}$]".replace("n_H", "n$_H$"))
+    ax.set_xlabel("log n$_H$" + (" (recomputed)" if "recomputed" in density_label else "") + " [cm$^{-3}$]")
     ax.set_ylabel("log T [K]")
     ax.set_title(title, fontsize=10)
     ax.legend(loc="lower right", fontsize=7, framealpha=0.8)
@@ -247,6 +247,7 @@ def plot_star_map(ax, x_pc, y_pc, masses_Msun, *, radius_pc, norm, clump_x_pc=()
     """
     kpc = 1e-3
     r = radius_pc * kpc
+    ax.set_facecolor("black")
     if len(x_pc) and norm is not None:
         H, xe, ye = _map_hist(np.asarray(x_pc), np.asarray(y_pc), np.asarray(masses_Msun), radius_pc)
         img = np.where(H > 0, H, np.nan)
@@ -254,7 +255,7 @@ def plot_star_map(ax, x_pc, y_pc, masses_Msun, *, radius_pc, norm, clump_x_pc=()
                        interpolation="nearest")
     else:
         im = None
-        ax.text(0.5, 0.5, "no star particles", transform=ax.transAxes, ha="center", va="center")
+        ax.text(0.5, 0.5, "no star particles", transform=ax.transAxes, ha="center", va="center", color="white")
     cx, cy = np.asarray(clump_x_pc, float) * kpc, np.asarray(clump_y_pc, float) * kpc
     massive = np.asarray(clump_massive, bool) if len(clump_massive) else np.zeros(cx.size, bool)
     if cx.size:

@@ -1,0 +1,149 @@
+"""``snapcheck audit``: audit snapshots for artificial clumping and write the report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..errors import InvalidParameterError
+from ._common import positive_quantity_type, stderr_is_terminal, write_json
+
+__all__ = ["register", "run"]
+
+_EPILOG = """\
+examples:
+  snapcheck audit snap_0100.hdf5 -o audit/
+      write audit/index.html (open it in a browser), summary.json, clumps.csv, zones.csv, figures/
+  snapcheck audit run/snap_00*.hdf5 -o audit/ --json - -q
+      one report for several snapshots (comparison table; a time series if they are one run),
+      and the summary on stdout for a script
+  snapcheck audit snap_0100.hdf5 --h-min-ratio 0.25 --softening 200pc --fail-if-zone-mass 1e8Msun
+      override what the file records; exit 3 when more than 1e8 Msun of gas is in the zone
+
+exit status: 0 audited, 2 bad usage or unreadable input (nothing written), 3 the
+--fail-if-zone-mass threshold was crossed (the report is still written).
+The criteria are those of Ploeckinger et al. (2023, MNRAS 528, 2930); see docs/guide.md.
+"""
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``audit`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
+        "audit",
+        help="audit snapshots for artificial clumping and write a report",
+        description="Recompute the gas densities as if h_min were 0, measure the gas mass in the runaway "
+        "collapse zone (stored vs recomputed densities), find stellar clumps with friends-of-friends and "
+        "write a report (index.html, summary.json, clumps.csv, zones.csv, figures/*.png) with a verdict "
+        "and recommended resolution parameters.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("snapshots", nargs="+", metavar="SNAP", help="snapshot file(s): SWIFT, Gadget-2/3/4, EAGLE, "
+                   "GIZMO, Arepo HDF5; several make one report")
+    p.add_argument("-o", "--output", metavar="DIR", default=None,
+                   help="report directory (default: audit/ in the current directory, unless --json is given)")
+    p.add_argument("--json", metavar="FILE", default=None, help="also write summary.json to FILE ('-' for stdout); "
+                   "with --json and no -o, no report directory is written")
+    g = p.add_argument_group("resolution overrides (replace what the file records; the report says so)")
+    g.add_argument("--particle-mass", metavar="M", type=positive_quantity_type("mass", "--particle-mass"),
+                   help="baryon particle mass m_B, e.g. 1e5Msun")
+    g.add_argument("--softening", metavar="L", type=positive_quantity_type("length", "--softening"),
+                   help="Plummer-equivalent gravitational softening epsilon, e.g. 250pc")
+    g.add_argument("--h-min", metavar="L", type=positive_quantity_type("length", "--h-min", allow_zero=True),
+                   help="minimum smoothing length in SWIFT's h convention, e.g. 77.5pc")
+    g.add_argument("--h-min-ratio", metavar="R", type=float,
+                   help="SWIFT's SPH:h_min_ratio; h_min = R x 3 epsilon / gamma_k (give this or --h-min)")
+    g.add_argument("--eta", metavar="ETA", type=float, help="eta_res, smoothing length over mean separation "
+                   "(SWIFT default 1.2348)")
+    g.add_argument("--kernel", metavar="NAME", help="SPH kernel: wendland_c2, cubic_spline, quintic_spline, ...")
+    a = p.add_argument_group("analysis")
+    a.add_argument("--linking-length", metavar="L", type=positive_quantity_type("length", "--linking-length"),
+                   default=None, help="FoF linking length on stars (default 25pc, as in the paper)")
+    a.add_argument("--min-members", metavar="N", type=int, default=None,
+                   help="minimum stars per clump (default 50 (m_B/1e5 Msun)^-1/2: 50 for 1e5 Msun, 18 for 8e5 Msun)")
+    a.add_argument("--condition-ii", choices=("fit", "root", "paper_eq10"), default="fit",
+                   help="how lambda_J,s < h_min is evaluated: fit (eq. A36, default), root (eq. A35) or the "
+                   "paper's eq. 10 approximation")
+    a.add_argument("--workers", metavar="N", type=int, default=None, help="threads for the density recomputation "
+                   "(default: all cores)")
+    a.add_argument("--quick", action="store_true", help="recompute only the particles whose h equals h_min "
+                   "(the others are unchanged in a gather SPH density)")
+    a.add_argument("--fail-if-zone-mass", metavar="M", type=positive_quantity_type("mass", "--fail-if-zone-mass",
+                   allow_zero=True), default=None,
+                   help="exit 3 if any snapshot has more recomputed gas mass than M in the runaway zone, e.g. 1e8Msun")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors; only the exit status")
+    p.set_defaults(func=run)
+    return p
+
+
+def _overrides(args) -> dict:
+    if args.h_min is not None and args.h_min_ratio is not None:
+        raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "give --h-min or --h-min-ratio, not both")
+    if args.h_min_ratio is not None and not args.h_min_ratio >= 0:
+        raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "must be >= 0")
+    if args.eta is not None and not args.eta > 0:
+        raise InvalidParameterError("--eta", args.eta, "must be positive")
+    if args.min_members is not None and args.min_members < 2:
+        raise InvalidParameterError("--min-members", args.min_members, "must be at least 2")
+    if args.workers is not None and args.workers == 0:
+        raise InvalidParameterError("--workers", args.workers, "must be positive (or -1 for all cores)")
+    out = {"particle_mass": args.particle_mass, "softening": args.softening, "h_min": args.h_min,
+           "h_min_ratio": args.h_min_ratio, "eta": args.eta, "kernel": args.kernel}
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def _check_output(directory: str) -> None:
+    import os
+    from pathlib import Path
+
+    out = Path(directory)
+    if out.exists() and not out.is_dir():
+        raise InvalidParameterError("-o", directory, "exists and is not a directory")
+    parent = out.resolve().parent
+    if not parent.is_dir():
+        raise InvalidParameterError("-o", directory, f"parent directory {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise InvalidParameterError("-o", directory, f"cannot write in {parent}")
+
+
+def run(args) -> int:
+    """Run ``snapcheck audit``; return the exit status (0, or 3 for a crossed threshold)."""
+    from pathlib import Path
+
+    import unyt
+
+    from ..audit import audit, open_all
+
+    overrides = _overrides(args)
+    output = args.output if args.output is not None else (None if args.json else "audit")
+    if output is not None:
+        _check_output(output)
+    if args.json not in (None, "-"):
+        parent = Path(args.json).resolve().parent
+        if not parent.is_dir():
+            raise InvalidParameterError("--json", args.json, f"parent directory {parent} does not exist")
+    # every input is opened and its resolution checked before any work starts
+    snaps = open_all(args.snapshots, overrides)
+    result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
+                   min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
+                   progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,
+                   condition_ii=args.condition_ii)
+    summary = result.summary
+    if output is not None:
+        index = result.write_report(output)
+        if not args.quiet:
+            print(f"{summary['verdict']}", file=sys.stdout if args.json != "-" else sys.stderr)
+            print(f"report: {index}", file=sys.stdout if args.json != "-" else sys.stderr)
+    elif not args.quiet and args.json != "-":
+        print(summary["verdict"])
+    if args.json is not None:
+        write_json(summary, args.json)
+    if args.fail_if_zone_mass is not None:
+        limit = float(args.fail_if_zone_mass.to_value("Msun"))
+        over = [s for s in result.snapshots if s.zone_mass_recomputed_Msun > limit]
+        if over:
+            if not args.quiet:
+                names = ", ".join(f"{s.name} ({s.zone_mass_recomputed_Msun:.3g} Msun)" for s in over)
+                print(f"snapcheck: runaway-zone gas mass above {limit:.3g} Msun in {names}", file=sys.stderr)
+            return 3
+    return 0

@@ -41,6 +41,8 @@ _SCRIPT = """
   var errors=[];
   window.addEventListener('error',function(e){errors.push(String(e.message||'resource error'));
     document.body.setAttribute('data-errors',errors.join(' | '));},true);
+  document.addEventListener('securitypolicyviolation',function(e){errors.push('blocked '+e.blockedURI);
+    document.body.setAttribute('data-errors',errors.join(' | '));});
   window.addEventListener('load',function(){
     var imgs=document.images,ok=0;
     for(var i=0;i<imgs.length;i++){if(imgs[i].complete&&imgs[i].naturalWidth>0){ok++;}}

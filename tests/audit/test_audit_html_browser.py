@@ -1,0 +1,48 @@
+"""index.html renders in headless Chromium, offline, with every figure decoded and no script error.
+
+Skipped only where no Chromium/Chrome binary is installed (CI installs Debian's ``chromium``).
+"""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+
+import pytest
+
+from audit_fakes import fake_result
+
+BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable", "chrome")
+
+
+def _browser():
+    for name in BROWSERS:
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def _render(browser: str, page, profile) -> str:
+    cmd = [browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+           "--disable-component-update", "--disable-sync", "--no-first-run", f"--user-data-dir={profile}",
+           "--virtual-time-budget=10000", "--dump-dom", page.as_uri()]
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr[-2000:]
+    return done.stdout
+
+
+@pytest.mark.skipif(_browser() is None, reason="no Chromium/Chrome installed")
+def test_report_renders_in_headless_chromium_with_all_figures(tmp_path):
+    result = fake_result(2)
+    page = result.write_report(tmp_path / "rep")
+    dom = _render(_browser(), page, tmp_path / "profile")
+    body = re.search(r"<body([^>]*)>", dom)
+    assert body, dom[:500]
+    attrs = dict(re.findall(r'([\w-]+)="([^"]*)"', body.group(1)))
+    # 5 figures per snapshot + the comparison figure, all decoded by the browser
+    assert attrs.get("data-images-total") == "11"
+    assert attrs.get("data-images-loaded") == "11"
+    assert attrs.get("data-errors") == ""
+    assert "Verdict:" in dom and "run_0001.hdf5" in dom

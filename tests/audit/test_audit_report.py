@@ -1,0 +1,146 @@
+"""The report writers draw and write what an AuditResult holds (hand-made numbers, no snapshot)."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import re
+
+import jsonschema
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from audit_fakes import fake_result, fake_snapshot_audit
+from snapcheck.audit import AuditResult, default_min_members
+from snapcheck.report import REPORT_FILES, write_report
+from snapcheck.report.json_summary import load_schema, validate_summary
+
+DESIGN_KEYS = {
+    "resolution": {"particle_mass_Msun", "softening_pc", "h_min_pc", "eta", "kernel", "softening_mode", "source"},
+    "gas": {"count", "mass_Msun", "n_H_hmin_cm3", "fraction_at_h_min"},
+    "runaway_zone": {"mass_stored_Msun", "mass_recomputed_Msun", "log_mass_stored", "log_mass_recomputed",
+                     "condition_ii"},
+    "density_ratio": {"median", "p90", "p99", "max"},
+    "clumps": {"count", "count_outside_centre", "count_massive", "linking_length_pc", "min_members"},
+    "recommendations": {"h_min_max_pc", "softening_min_subk_pc", "messages"},
+}
+
+
+def test_default_min_members_reproduces_the_papers_50_and_18():
+    # Ploeckinger et al. (2023) sec. 4.2: 50 members for m_B = 1e5 Msun, 18 for 8e5 Msun
+    assert default_min_members(1e5) == 50
+    assert default_min_members(8e5) == 18
+    # the minimum clump mass then grows by the paper's "factor of ~2.9"
+    assert 18 * 8e5 / (50 * 1e5) == pytest.approx(2.9, abs=0.05)
+
+
+def test_summary_has_every_design_key_and_validates_against_the_schema():
+    summary = fake_result(2).summary
+    validate_summary(summary)
+    assert summary["snapcheck_version"] and summary["verdict"]
+    for entry in summary["snapshots"]:
+        for key in ("snapshot", "code", "time_Myr", "redshift", "verdict"):
+            assert key in entry
+        for group, keys in DESIGN_KEYS.items():
+            assert keys <= set(entry[group]), group
+    entry = summary["snapshots"][0]
+    assert entry["runaway_zone"]["log_mass_recomputed"] == pytest.approx(math.log10(2.1e9), abs=1e-4)
+    assert entry["density_ratio"]["p99"] == 28.9
+    assert entry["resolution"]["sources"]["h_min"] == "command line"
+
+
+def test_schema_rejects_a_summary_missing_the_zone_mass():
+    summary = fake_result(1).summary
+    del summary["snapshots"][0]["runaway_zone"]["mass_recomputed_Msun"]
+    with pytest.raises(jsonschema.ValidationError):
+        validate_summary(summary)
+    assert load_schema()["$schema"].endswith("2020-12/schema")
+
+
+@settings(max_examples=30, deadline=None)
+@given(m_stored=st.one_of(st.just(0.0), st.floats(1e-3, 1e13)), m_rec=st.one_of(st.just(0.0), st.floats(1e-3, 1e13)))
+def test_log_zone_mass_is_null_exactly_when_the_mass_is_zero(m_stored, m_rec):
+    s = fake_snapshot_audit(n_gas=50, n_stars=0, n_clumps=0)
+    s.zone_mass_stored_Msun, s.zone_mass_recomputed_Msun = m_stored, m_rec
+    entry = AuditResult([s]).summary["snapshots"][0]["runaway_zone"]
+    validate_summary(AuditResult([s]).summary)
+    for mass, log in ((m_stored, entry["log_mass_stored"]), (m_rec, entry["log_mass_recomputed"])):
+        if mass == 0:
+            assert log is None
+        else:
+            assert log == pytest.approx(math.log10(mass), abs=1e-4)
+
+
+def test_report_directory_holds_every_file_and_csv_matches_the_tables(tmp_path):
+    result = fake_result(2)
+    index = write_report(result, tmp_path / "rep")
+    assert index == tmp_path / "rep" / "index.html"
+    for name in REPORT_FILES:
+        assert (tmp_path / "rep" / name).is_file(), name
+    pngs = sorted((tmp_path / "rep" / "figures").glob("*.png"))
+    # 5 figures per snapshot + the side-by-side comparison
+    assert len(pngs) == 11
+    assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
+    rows = list(csv.DictReader(io.StringIO((tmp_path / "rep" / "clumps.csv").read_text())))
+    assert len(rows) == 6 and {r["snapshot"] for r in rows} == {"run_0000.hdf5", "run_0001.hdf5"}
+    assert float(rows[0]["mass_Msun"]) == 2e8
+    zones = list(csv.DictReader(io.StringIO((tmp_path / "rep" / "zones.csv").read_text())))
+    runaway = [z for z in zones if z["zone"].startswith("runaway") and z["snapshot"] == "run_0000.hdf5"]
+    assert float(runaway[0]["mass_recomputed_Msun"]) == pytest.approx(2.1e9)
+    summary = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    validate_summary(summary)
+    assert len(summary["snapshots"]) == 2
+
+
+def test_html_is_self_contained_with_the_verdict_first(tmp_path):
+    result = fake_result(1)
+    text = write_report(result, tmp_path / "rep").read_text()
+    body = text[text.index("<body>"):]
+    assert body.index('id="verdict"') < body.index("<h2")
+    assert "2.1e+09 Msun" in body or "2.1e9" in body
+    # every figure is embedded; nothing is fetched from anywhere
+    assert len(re.findall(r'<img src="data:image/png;base64,', text)) == 5
+    assert not re.search(r'(src|href)="(?!data:)', text)
+    assert "default-src 'none'" in text
+    # text from the audit is escaped
+    assert "a note &lt;with&gt; markup &amp; ampersand" in text
+
+
+def test_several_snapshots_of_one_run_get_a_comparison_and_a_time_series(tmp_path):
+    result = fake_result(3, same_run=True)
+    assert result.same_run
+    write_report(result, tmp_path / "rep")
+    names = {p.name for p in (tmp_path / "rep" / "figures").glob("*.png")}
+    assert {"comparison.png", "time_series.png"} <= names
+    text = (tmp_path / "rep" / "index.html").read_text()
+    assert "<h2>Comparison</h2>" in text and text.count("run_000") >= 6
+    # snapshots with different h_min are not one run: no time series
+    assert not fake_result(2, same_run=False).same_run
+
+
+def test_a_failure_while_writing_leaves_nothing_behind(tmp_path, monkeypatch):
+    import snapcheck.report.html as html_mod
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(html_mod, "render_html", broken)
+    with pytest.raises(RuntimeError):
+        write_report(fake_result(1), tmp_path / "rep")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_colour_scales_are_shared_by_all_snapshots():
+    from snapcheck.report.figures import colour_scales
+
+    result = fake_result(2)
+    scales = colour_scales(result.snapshots)
+    for s in result.snapshots:
+        for nH in (s.nH_stored, s.nH_recomputed):
+            assert scales.log_nH_range[0] <= math.log10(nH.min()) and math.log10(nH.max()) <= scales.log_nH_range[1]
+    # the phase colour scale spans the heaviest pixel of any panel: at least one particle mass
+    assert scales.phase_norm.vmax >= math.log10(1e5)
+    assert scales.map_norm.vmax > scales.map_norm.vmin > 0

@@ -1,0 +1,45 @@
+"""Reading and writing simulation snapshots.
+
+:func:`open` detects the format from the file's contents (SWIFT, Gadget-2/3, Gadget-4, EAGLE,
+GIZMO, Arepo/IllustrisTNG; single files, multi-file sets, SWIFT virtual files) and returns a
+:class:`Snapshot` whose particle sets read their columns lazily, in physical units.
+Writers for test and synthetic files are in :mod:`snapcheck.io.write`.
+"""
+
+from __future__ import annotations
+
+import os
+
+from .detect import read_metadata, resolve_files
+from .snapshot import ParticleSet, Snapshot
+
+__all__ = ["open", "Snapshot", "ParticleSet", "resolve_files"]
+
+
+def open(path, *, resolution_overrides: dict | None = None, units: dict | None = None) -> Snapshot:  # noqa: A001
+    """Open a snapshot of any supported format, read-only.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A snapshot file, any member of a multi-file set (``snap_010.0.hdf5``), the set's stem
+        (``snap_010``), or a SWIFT virtual file.
+    resolution_overrides : dict, optional
+        Resolution values that replace or fill in the file's: ``particle_mass``, ``softening``,
+        ``h_min`` (unyt quantities), ``h_min_ratio``, ``eta``, ``kernel``, ``softening_mode``.
+    units : dict, optional
+        Code units for files that do not record them (plain Gadget-2/3, GIZMO): ``{"length":
+        3.085678e21, "mass": 1.989e43, "velocity": 1e5}`` in CGS, or unyt quantities.
+
+    Returns
+    -------
+    Snapshot
+        Metadata is read now; particle data only when a column is first used.
+
+    Raises
+    ------
+    MissingFileError, UnsupportedFormatError, CorruptDataError, FieldNotFoundError
+        All subclasses of :class:`snapcheck.errors.SnapshotError`; the message names the file.
+    """
+    metadata = read_metadata(os.fspath(path), units=units)
+    return Snapshot(metadata, resolution_overrides)

@@ -1,0 +1,168 @@
+"""Small HDF5 helpers shared by the readers: open read-only, decode attributes, read columns.
+
+Every column read of every reader goes through :func:`read_column`, which reads a whole dataset
+(or one contiguous slice of it) in one h5py call straight into a float64 (or the stored integer)
+array; the caller scales it in place.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from contextlib import contextmanager
+
+import h5py
+import numpy as np
+
+from ..errors import CorruptDataError, MissingFileError, UnsupportedFormatError
+
+__all__ = ["open_file", "decode", "read_attrs", "get_attr", "parse_parameter", "read_column",
+           "HDF5_SIGNATURE"]
+
+HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+"""The 8 bytes an HDF5 superblock starts with (at offset 0, 512, 1024, ... of the file)."""
+
+
+def _looks_like_hdf5(path: str) -> bool:
+    """Whether the file has an HDF5 signature at one of the offsets HDF5 allows (0, 512, 1024...)."""
+    size = os.path.getsize(path)
+    with open(path, "rb") as fh:
+        offset = 0
+        while offset + 8 <= size:
+            fh.seek(offset)
+            if fh.read(8) == HDF5_SIGNATURE:
+                return True
+            offset = 512 if offset == 0 else offset * 2
+    return False
+
+
+@contextmanager
+def open_file(path):
+    """Open ``path`` read-only with h5py, turning low-level failures into snapcheck errors.
+
+    Raises
+    ------
+    MissingFileError
+        The file does not exist.
+    UnsupportedFormatError
+        The file is not HDF5.
+    CorruptDataError
+        HDF5 refuses it (truncated or damaged).
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise MissingFileError(path, "no such file")
+    if os.path.isdir(path):
+        raise UnsupportedFormatError(path, "is a directory, not a snapshot file")
+    try:
+        handle = h5py.File(path, "r")
+    except OSError as exc:
+        if not _looks_like_hdf5(path):
+            raise UnsupportedFormatError(path, "not an HDF5 file (no HDF5 signature); snapcheck reads "
+                                         "HDF5 snapshots of SWIFT, Gadget-2/3/4, EAGLE, GIZMO and Arepo") from None
+        raise CorruptDataError(path, f"truncated or damaged HDF5 file ({_short(exc)})") from None
+    try:
+        yield handle
+    finally:
+        handle.close()
+
+
+def _short(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text if len(text) < 160 else text[:157] + "..."
+
+
+def decode(value):
+    """Turn an HDF5 attribute value into plain Python: str for bytes, scalars for 1-element arrays."""
+    if isinstance(value, bytes):
+        return value.decode("utf-8", "replace")
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind in "SO":
+            items = [decode(v) for v in value.ravel().tolist()]
+            return items[0] if len(items) == 1 else items
+        if value.size == 1:
+            return value.reshape(()).item()
+        return value
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _norm_key(key: str) -> str:
+    return " ".join(str(key).split()).lower()
+
+
+def read_attrs(obj) -> dict:
+    """All attributes of an HDF5 group or dataset, decoded (see :func:`decode`)."""
+    if obj is None:
+        return {}
+    return {str(k): decode(v) for k, v in obj.attrs.items()}
+
+
+def get_attr(attrs: dict, *names, default=None):
+    """The first of ``names`` present in ``attrs``, compared with case and runs of spaces forgiven."""
+    lookup = {_norm_key(k): v for k, v in attrs.items()}
+    for name in names:
+        key = _norm_key(name)
+        if key in lookup:
+            return lookup[key]
+    return default
+
+
+_INT_RE = re.compile(r"^[-+]?\d+$")
+
+
+def parse_parameter(value):
+    """Decode a run-time parameter to int, float or str (SWIFT stores every parameter as text).
+
+    Examples
+    --------
+    >>> parse_parameter(b"0.25"), parse_parameter(b"64"), parse_parameter(b" [0, 0, 0]")
+    (0.25, 64, '[0, 0, 0]')
+    """
+    value = decode(value)
+    if isinstance(value, str):
+        text = value.strip()
+        if _INT_RE.match(text):
+            return int(text)
+        try:
+            return float(text)
+        except ValueError:
+            return text
+    return value
+
+
+def read_column(dataset: h5py.Dataset, start: int | None = None, stop: int | None = None,
+                filename: str = "") -> np.ndarray:
+    """Read a dataset, or rows ``start:stop`` of it, in one call: float64 for floats, else as stored.
+
+    Parameters
+    ----------
+    dataset : h5py.Dataset
+    start, stop : int, optional
+        A contiguous row range; the whole dataset when both are None.
+    filename : str
+        For the error message.
+
+    Raises
+    ------
+    CorruptDataError
+        HDF5 cannot read the data (a truncated file).
+    """
+    n = dataset.shape[0] if dataset.ndim else 1
+    lo = 0 if start is None else int(start)
+    hi = n if stop is None else int(stop)
+    shape = (max(hi - lo, 0),) + dataset.shape[1:]
+    dtype = np.float64 if dataset.dtype.kind == "f" else dataset.dtype
+    out = np.empty(shape, dtype=dtype)
+    if out.size == 0:
+        return out
+    try:
+        if start is None and stop is None:
+            dataset.read_direct(out)
+        else:
+            dataset.read_direct(out, source_sel=np.s_[lo:hi])
+    except (OSError, RuntimeError) as exc:
+        raise CorruptDataError(filename or dataset.file.filename,
+                               f"cannot read {dataset.name} ({_short(exc)}); the file may be truncated") from None
+    return out

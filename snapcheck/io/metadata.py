@@ -1,0 +1,175 @@
+"""The frozen description of a snapshot that every reader returns, and the unit arithmetic.
+
+A reader touches only attributes, unit groups and dataset names, and returns a
+:class:`SnapshotMetadata`. Each column is described by a :class:`FieldSpec` that says where it
+is (the dataset inside ``PartTypeN``) and how to turn the stored numbers into physical units: one
+float ``factor`` (the file's own CGS factor, times a^a_exp h^h_exp, divided by the CGS value of
+the display unit) and the unyt unit it lands in.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from functools import lru_cache
+from types import MappingProxyType
+from typing import Any, Mapping
+
+import unyt
+
+__all__ = ["FieldSpec", "ParticleTypeInfo", "SnapshotMetadata", "unit_and_factor", "freeze"]
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """How to read one column.
+
+    Attributes
+    ----------
+    name : str
+        snapcheck's attribute name (``"coordinates"``).
+    dataset : str
+        The dataset path inside the particle group (``"Coordinates"``, ``"ElementAbundance/Hydrogen"``).
+    unit : str
+        The unyt unit of the returned (physical) column.
+    factor : float
+        ``stored * factor`` is the physical value in ``unit``.
+    is_float : bool
+        Floats come back as float64; integers (IDs) as stored.
+    shape : tuple of int
+        Trailing shape (``(3,)`` for vectors, ``()`` for scalars).
+    conversion : str
+        How ``factor`` was made, for ``snapcheck info`` and the docs.
+    description : str
+        The file's description of the field, when it has one.
+    column : int or None
+        Take this column of a 2-D dataset (a named column, e.g. hydrogen in ``GFM_Metals``).
+    """
+
+    name: str
+    dataset: str
+    unit: str
+    factor: float
+    is_float: bool = True
+    shape: tuple = ()
+    conversion: str = ""
+    description: str = ""
+    column: int | None = None
+
+
+@dataclass(frozen=True)
+class ParticleTypeInfo:
+    """One particle type of a snapshot: its group, counts per file and fields."""
+
+    name: str
+    group: str
+    counts: tuple
+    fields: Mapping[str, FieldSpec]
+    mass_table: float | None = None  # Msun, Gadget MassTable entry when > 0
+
+    @property
+    def count(self) -> int:
+        """Total number of particles over all files."""
+        return int(sum(self.counts))
+
+
+@dataclass(frozen=True)
+class SnapshotMetadata:
+    """Everything a reader learns about a snapshot without reading particle data.
+
+    Lengths, masses and times are unyt quantities in physical units; mappings are read-only.
+    ``resolution_inputs`` maps each resolution field to ``(value, source)``, where ``value`` is
+    None when the file does not say (never a guess); ``particle_mass`` may instead be the string
+    ``"median"``, meaning "the median of the gas ``masses`` column".
+    """
+
+    filename: str
+    files: tuple
+    code: str
+    time: Any
+    redshift: float | None
+    scale_factor: float
+    little_h: float | None
+    boxsize: Any
+    periodic: bool
+    cosmology: Any
+    units: Mapping[str, Any]
+    kernel: str | None
+    eta: float | None
+    hydrogen_mass_fraction: float | None
+    parameters: Mapping[str, Any]
+    hydro_scheme: Mapping[str, Any]
+    particle_types: Mapping[str, ParticleTypeInfo]
+    stored_h_convention: str
+    resolution_inputs: Mapping[str, tuple]
+    derivations: Mapping[str, Any] = field(default_factory=dict)
+    sources: Mapping[str, str] = field(default_factory=dict)
+    virtual: bool = False
+
+
+def freeze(mapping: Mapping | None) -> Mapping:
+    """A read-only view of a copy of ``mapping``."""
+    return MappingProxyType(dict(mapping or {}))
+
+
+@lru_cache(maxsize=512)
+def _cgs_value(unit: str) -> float:
+    return float(unyt.unyt_quantity(1.0, unit).in_cgs().v)
+
+
+def _power(symbol: str, exponent: float) -> str:
+    if exponent == 0:
+        return ""
+    if exponent == 1:
+        return symbol
+    text = f"{exponent:g}"
+    return f"{symbol}**({text})" if "." in text or exponent < 0 else f"{symbol}**{text}"
+
+
+def display_unit(length: float, mass: float, time: float, temperature: float = 0.0,
+                 current: float = 0.0) -> str:
+    """The unyt unit snapcheck shows a quantity of dimension L^l M^m t^s T^k in.
+
+    Lengths in kpc, masses in Msun, velocities in km/s, temperatures in K, pure times in Myr;
+    other combinations are built from kpc, Msun, km/s and K (t = L / V).
+
+    Examples
+    --------
+    >>> display_unit(1, 0, -1), display_unit(-3, 1, 0), display_unit(2, 0, -2), display_unit(0, 0, 1)
+    ('km/s', 'Msun*kpc**(-3)', '(km/s)**2', 'Myr')
+    """
+    if (length, mass, time, temperature, current) == (0, 0, 1, 0, 0):
+        return "Myr"
+    if (length, mass, time, temperature, current) == (0, 1, -1, 0, 0):
+        return "Msun/yr"
+    parts = [_power("Msun", mass), _power("kpc", length + time),
+             _power("(km/s)", -time) if -time not in (0, 1) else ("km/s" if -time == 1 else ""),
+             _power("K", temperature), _power("A", current)]
+    parts = [p for p in parts if p]
+    return "*".join(parts) if parts else "dimensionless"
+
+
+def unit_and_factor(cgs_factor: float, length: float, mass: float, time: float,
+                    temperature: float = 0.0, current: float = 0.0) -> tuple[str, float]:
+    """The display unit of a field and the factor from its physical CGS value to that unit.
+
+    Parameters
+    ----------
+    cgs_factor : float
+        Stored value times ``cgs_factor`` is the physical value in CGS.
+    length, mass, time, temperature, current : float
+        Dimension exponents.
+
+    Returns
+    -------
+    unit : str
+    factor : float
+        ``stored * factor`` is the value in ``unit``.
+    """
+    unit = display_unit(length, mass, time, temperature, current)
+    if unit == "dimensionless":
+        return unit, float(cgs_factor)
+    factor = float(cgs_factor) / _cgs_value(unit)
+    if not math.isfinite(factor):
+        factor = float("nan")
+    return unit, factor

@@ -418,13 +418,18 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
     return AuditResult(audits, settings=settings)
 
 
-def open_all(snap_or_snaps, resolution_overrides: dict | None = None) -> list:
+def open_all(snap_or_snaps, resolution_overrides: dict | None = None, *,
+             source: str = "resolution_overrides argument") -> list:
     """Open every snapshot and apply the resolution overrides, before any work starts.
 
     Parameters
     ----------
     snap_or_snaps : Snapshot, path, or a sequence of them
     resolution_overrides : dict, optional
+        ``particle_mass``, ``softening``, ``h_min``, ``h_min_ratio``, ``eta``, ``kernel``,
+        ``softening_mode``.
+    source : str
+        The source recorded for overridden values (the CLI passes ``"command line"``).
 
     Returns
     -------
@@ -445,7 +450,7 @@ def open_all(snap_or_snaps, resolution_overrides: dict | None = None) -> list:
     for item in items:
         snap = _io.open(item) if isinstance(item, (str, os.PathLike)) else item
         if overrides:
-            snap = snap.with_resolution(**overrides)
+            snap = snap.with_resolution(source=source, **overrides)
         _check_resolution(snap)
         snaps.append(snap)
     return snaps
@@ -494,7 +499,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
 
     # --- density ------------------------------------------------------------------------
     t0 = _time.perf_counter()
-    kwargs = {"h_min": unyt.unyt_quantity(h_rec_pc, "pc"), "workers": workers}
+    kwargs = {"h_min": unyt.unyt_quantity(h_rec_pc, "pc"), "workers": workers, "progress": False}
     if quick:
         kwargs["particles"] = "at_h_min"
     dres = recompute_density(snap, **kwargs)
@@ -540,7 +545,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
 
     # --- clumps -------------------------------------------------------------------------
     t0 = _time.perf_counter()
-    stars = getattr(snap, "stars", None)
+    stars = _stars_or_none(snap)
     n_stars = len(stars) if stars is not None else 0
     n_min = int(min_members) if min_members is not None else default_min_members(m_B)
     if centre_pc is None:
@@ -779,6 +784,15 @@ def _birth_time_policy(stars) -> tuple:
             continue
     return True, ("the stars have no birth times: all star particles are used for the clumps and the map "
                   "(the paper excludes stars present in the initial conditions)")
+
+
+def _stars_or_none(snap):
+    """The star particles, or None when the snapshot has none."""
+    try:
+        stars = snap.stars
+    except (FieldNotFoundError, AttributeError, KeyError):
+        return None
+    return stars if stars is not None and len(stars) else None
 
 
 def _empty_clumps() -> pd.DataFrame:

@@ -123,7 +123,7 @@ def run(args) -> int:
         if not parent.is_dir():
             raise InvalidParameterError("--json", args.json, f"parent directory {parent} does not exist")
     # every input is opened and its resolution checked before any work starts
-    snaps = open_all(args.snapshots, overrides)
+    snaps = open_all(args.snapshots, overrides, source="command line")
     result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
                    min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
                    progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,

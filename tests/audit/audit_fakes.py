@@ -67,3 +67,140 @@ def fake_result(n=1, same_run=False) -> AuditResult:
         snaps.append(fake_snapshot_audit(name=f"run_{i:04d}.hdf5", time_Myr=100.0 * (i + 1), seed=i,
                                          zone_mass=2.1e9 / (i + 1), h_min_pc=77.5 if same_run else 77.5 / 10 ** i))
     return AuditResult(snaps)
+
+
+# ------------------------------------------------------------------------------------------
+# an in-memory snapshot (duck-typed like snapcheck.io.Snapshot) of a clumpy rotating disc
+# ------------------------------------------------------------------------------------------
+class MemoryParticles:
+    """Columns as unyt arrays; ``len()``; missing columns raise FieldNotFoundError like the reader's."""
+
+    def __init__(self, filename, group, **columns):
+        self._filename, self._group = filename, group
+        self._columns = columns
+        for k, v in columns.items():
+            setattr(self, k, v)
+
+    def __len__(self):
+        return len(next(iter(self._columns.values())))
+
+    @property
+    def field_names(self):
+        return tuple(self._columns)
+
+    def __getattr__(self, item):
+        from snapcheck.errors import FieldNotFoundError
+
+        if item.startswith("_"):
+            raise AttributeError(item)
+        raise FieldNotFoundError(self._filename, self._group, item)
+
+
+class MemorySnapshot:
+    """Enough of snapcheck.io.Snapshot for recompute_density and audit."""
+
+    def __init__(self, filename, gas, stars, resolution, boxsize=None, time_Myr=1000.0):
+        import unyt
+
+        self.filename = filename
+        self.code = "SWIFT"
+        self.time = unyt.unyt_quantity(time_Myr, "Myr")
+        self.redshift = None
+        self.boxsize = boxsize
+        self.periodic = boxsize is not None
+        self.resolution = resolution
+        self.gas = gas
+        self._stars = stars
+        self.kernel = resolution.kernel
+        self.eta = resolution.eta
+        self.hydrogen_mass_fraction = 0.74
+        self.parameters = {}
+        self.particle_counts = {"gas": len(gas), "stars": len(stars) if stars is not None else 0}
+
+    @property
+    def stars(self):
+        from snapcheck.errors import FieldNotFoundError
+
+        if self._stars is None:
+            raise FieldNotFoundError(self.filename, "/", "PartType4")
+        return self._stars
+
+    def with_resolution(self, source="user override", **kw):
+        import copy
+
+        clone = copy.copy(self)
+        clone.resolution = self.resolution.replace(source=source, **kw)
+        return clone
+
+
+def clumpy_disc_snapshot(n_gas=20000, n_stars=4000, *, n_gas_clumps=40, n_star_clumps=8, stars_per_clump=120,
+                         h_min_pc=77.5, softening_pc=250.0, particle_mass=1e5, seed=1, tilt_axis="x",
+                         stored_h_min=True, workers=None, filename="memory_disc.hdf5"):
+    """A rotating exponential disc of gas and stars with dense gas and star clumps.
+
+    Stored densities are computed with the snapshot's h_min (like the simulation did), so a
+    recomputation with h_min -> 0 finds the dense clumps. The disc's angular momentum points
+    along ``tilt_axis`` so that a face-on projection has to rotate it.
+    """
+    import unyt
+
+    from snapcheck.criteria.resolution import Resolution
+    from snapcheck.sph import density
+
+    rng = np.random.default_rng(seed)
+
+    def disc(n, scale_pc=3000.0, height_pc=150.0, rmax_pc=20000.0):
+        r = np.minimum(rng.gamma(2.0, scale_pc, n), rmax_pc)
+        phi = rng.uniform(0, 2 * np.pi, n)
+        z = rng.laplace(0, height_pc, n)
+        pos = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+        v = 200.0 * 1.0227  # 200 km/s in pc/Myr
+        vel = np.column_stack([-v * np.sin(phi), v * np.cos(phi), np.zeros(n)])
+        return pos, vel
+
+    def clumps(n_clumps, members, radius_pc, rmin_pc=4000.0):
+        r = rng.uniform(rmin_pc, 12000.0, n_clumps)
+        phi = rng.uniform(0, 2 * np.pi, n_clumps)
+        centres = np.column_stack([r * np.cos(phi), r * np.sin(phi), np.zeros(n_clumps)])
+        pos = (centres[:, None, :] + rng.normal(0, radius_pc, (n_clumps, members, 3))).reshape(-1, 3)
+        vel = np.zeros_like(pos)
+        return pos, vel, centres
+
+    n_clumped = n_gas_clumps * 100
+    gpos, gvel = disc(n_gas - n_clumped)
+    cpos, cvel, _ = clumps(n_gas_clumps, 100, 8.0)
+    gpos, gvel = np.vstack([gpos, cpos]), np.vstack([gvel, cvel])
+    n_cl_stars = n_star_clumps * stars_per_clump
+    spos, svel = disc(n_stars - n_cl_stars)
+    scpos, scvel, star_centres = clumps(n_star_clumps, stars_per_clump, 5.0)
+    spos, svel = np.vstack([spos, scpos]), np.vstack([svel, scvel])
+    if tilt_axis == "x":  # rotate the disc so that its spin is along x
+        rot = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+        gpos, gvel, spos, svel = gpos @ rot.T, gvel @ rot.T, spos @ rot.T, svel @ rot.T
+        star_centres = star_centres @ rot.T
+    offset = np.array([50000.0, 50000.0, 50000.0])
+    gpos, spos, star_centres = gpos + offset, spos + offset, star_centres + offset
+    gm = np.full(len(gpos), particle_mass)
+    res = Resolution(particle_mass * unyt.Msun, softening_pc * unyt.pc, h_min=h_min_pc * unyt.pc,
+                     sources={"particle_mass": "test", "softening": "test", "h_min": "test"})
+    stored = density(unyt.unyt_array(gpos, "pc"), unyt.unyt_array(gm, "Msun"), kernel="wendland_c2",
+                     eta=1.2348, h_min=(h_min_pc if stored_h_min else 0.0) * unyt.pc, workers=workers)
+    rho = stored.densities.to_value("Msun/pc**3")
+    from snapcheck.units import density_to_nH
+
+    nH = density_to_nH(unyt.unyt_array(rho, "Msun/pc**3")).to_value("cm**-3")
+    T = np.clip(8000.0 * (nH / 0.1) ** -0.8, 20.0, 1e4)
+    gas = MemoryParticles(filename, "/PartType0",
+                          coordinates=unyt.unyt_array(gpos, "pc"), velocities=unyt.unyt_array(gvel, "pc/Myr"),
+                          masses=unyt.unyt_array(gm, "Msun"), densities=unyt.unyt_array(rho, "Msun/pc**3"),
+                          nH=unyt.unyt_array(nH, "cm**-3"),
+                          smoothing_lengths=stored.smoothing_lengths.to("pc"), temperatures=unyt.unyt_array(T, "K"))
+    born = np.concatenate([rng.uniform(0, 1000.0, n_stars - n_cl_stars), rng.uniform(800.0, 1000.0, n_cl_stars)])
+    stars = MemoryParticles(filename, "/PartType4",
+                            coordinates=unyt.unyt_array(spos, "pc"), velocities=unyt.unyt_array(svel, "pc/Myr"),
+                            masses=unyt.unyt_array(np.full(len(spos), particle_mass), "Msun"),
+                            birth_times=unyt.unyt_array(born, "Myr"),
+                            particle_ids=np.arange(len(spos)))
+    snap = MemorySnapshot(filename, gas, stars, res)
+    snap.star_clump_centres_pc = star_centres
+    return snap

@@ -1,0 +1,69 @@
+"""Benchmark: a whole audit of a 1e6-gas-particle snapshot with 1e5 stars, time per stage.
+
+The target (issue 7) is under 2 minutes on 2 cores for the audit itself (reading, density
+recomputation with h_min -> 0, criteria, FoF on stars, star map) and the report.
+
+The snapshot is built in memory (a rotating exponential disc of gas and stars with dense gas
+clumps below h_min and star clumps; the builder is ``clumpy_disc_snapshot`` in
+tests/audit/audit_fakes.py). Its "stored" densities are computed with h_min = 77.5 pc, as the
+simulation would have; that set-up is timed separately and is not part of the audit.
+
+Run::
+
+    python benchmarks/bench_audit.py                 # 1e6 gas, 1e5 stars, all cores
+    python benchmarks/bench_audit.py --gas 2e5 --stars 2e4 --workers 2 --report /tmp/bench_report
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests" / "audit"))
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--gas", type=float, default=1e6, help="gas particles (default 1e6)")
+    parser.add_argument("--stars", type=float, default=1e5, help="star particles (default 1e5)")
+    parser.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
+    parser.add_argument("--quick", action="store_true", help="recompute only the particles at h_min")
+    parser.add_argument("--report", default=None, help="also write the report to this directory and time it")
+    args = parser.parse_args(argv)
+
+    import snapcheck
+    from audit_fakes import clumpy_disc_snapshot
+
+    n_gas, n_stars = int(args.gas), int(args.stars)
+    print(f"snapcheck {snapcheck.__version__}; {os.cpu_count()} cores visible; workers = {args.workers}")
+    t0 = time.perf_counter()
+    snap = clumpy_disc_snapshot(n_gas=n_gas, n_stars=n_stars, n_gas_clumps=max(1, n_gas // 2000),
+                                n_star_clumps=max(1, n_stars // 2000), workers=args.workers)
+    print(f"set-up (stored densities with h_min = 77.5 pc, not part of the audit): {time.perf_counter() - t0:.1f} s")
+
+    t0 = time.perf_counter()
+    result = snapcheck.audit(snap, workers=args.workers, quick=args.quick)
+    total = time.perf_counter() - t0
+    s = result.snapshots[0]
+    print(f"audit of {n_gas:.3g} gas + {n_stars:.3g} stars: {total:.1f} s")
+    for stage, seconds in s.timings.items():
+        print(f"  {stage:10s} {seconds:8.2f} s")
+    extra = 0.0
+    if args.report:
+        t1 = time.perf_counter()
+        result.write_report(args.report)
+        extra = time.perf_counter() - t1
+        print(f"  {'report':10s} {extra:8.2f} s  ({args.report})")
+    print(f"total {total + extra:.1f} s (target < 120 s on 2 cores)")
+    print(f"zone mass stored {s.zone_mass_stored_Msun:.3g} Msun, recomputed {s.zone_mass_recomputed_Msun:.3g} Msun; "
+          f"clumps {s.clump_counts}")
+    print(f"verdict: {s.verdict}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

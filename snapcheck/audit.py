@@ -43,13 +43,18 @@ REFERENCE_MIN_MEMBERS = 50
 """FoF minimum membership of the paper for m_B = 1e5 Msun (sec. 4.2)."""
 ZONE_FLAG_PARTICLES = 10
 """The verdict flags a run when the recomputed runaway-zone mass is at least this many particle masses."""
+AT_H_MIN_RTOL = 1e-4
+"""Relative tolerance for "stored h equals h_min": 22,871 of the 32,768 particles of the SWIFT fixture
+coldbox_hmin_large_0004 (its README), of which 22,815 hold h_min exactly and the rest were drifted up to 1e-4."""
 STAR_MAP_RADIUS_PC = 25e3
 """Radius of the stellar surface density map (Fig. 9 of the paper: r = 25 kpc)."""
 JEANS_LINE_PARTICLES = (1, 10, 100)
 """The softened Jeans mass is drawn where it equals N m_B for these N (Fig. 8 of the paper)."""
 
+CONDITION_II = ("fit", "root", "exact", "paper_eq10")
+"""Ways to evaluate condition (ii) of the runaway zone (see :func:`snapcheck.criteria.zones.runaway_zone`)."""
+
 _NH_GRID_CM3 = np.logspace(-6.0, 10.0, 161)
-_T_GRID_K = np.logspace(0.0, 8.0, 321)
 
 
 def default_min_members(particle_mass_Msun: float) -> int:
@@ -371,8 +376,10 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
         Recompute only the particles whose stored h equals h_min. Exact for the others in a
         gather SPH density (rho_i depends on h_i and the positions only), up to SWIFT's drifted
         densities of inactive particles.
-    condition_ii : {"fit", "root", "paper_eq10"}
-        How condition (ii) of the runaway zone, lambda_J,s < h_min, is evaluated.
+    condition_ii : {"fit", "root", "exact", "paper_eq10"}
+        How condition (ii) of the runaway zone, lambda_J,s < h_min, is evaluated: the fit (A36)
+        or root (A35) of the Wendland C2 softened Jeans length, the exact free fall, or the
+        paper's eq. (10) approximation (whose 27 K is ~35 K with the paper's own constants).
 
     Returns
     -------
@@ -390,8 +397,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
     n_H; both use the stored temperatures. The h_min recommendation is eq. (11)/(15) at the maximum
     recomputed n_H; the minimum softening is eq. (13) at the same density.
     """
-    if condition_ii not in ("fit", "root", "paper_eq10"):
-        raise InvalidParameterError("condition_ii", condition_ii, "must be 'fit', 'root' or 'paper_eq10'")
+    if condition_ii not in CONDITION_II:
+        raise InvalidParameterError("condition_ii", condition_ii, f"must be one of {', '.join(CONDITION_II)}")
     link_pc = to_internal(linking_length, "length", "linking_length")
     if not link_pc > 0:
         raise InvalidParameterError("linking_length", linking_length, "must be positive")
@@ -468,7 +475,7 @@ def _check_resolution(snap) -> None:
 
 def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii,
                report_stage) -> SnapshotAudit:
-    from . import criteria as crit
+    from .criteria import zones as crit
     from .sph import recompute_density
 
     timings = {}
@@ -492,8 +499,9 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
     if T.ndim == 0 or T.shape != masses.shape:
         T = np.broadcast_to(T, masses.shape).astype(np.float64)
     h_stored = np.asarray(to_internal(gas.smoothing_lengths, "length", "smoothing lengths"), dtype=np.float64)
-    # a particle is at h_min when its stored h equals h_min (float32 storage: relative 1e-5)
-    at_h_min = h_stored <= h_min_pc * (1.0 + 1e-5) if h_min_pc > 0 else np.zeros(n_gas, bool)
+    # a particle is at h_min when its stored h equals h_min to AT_H_MIN_RTOL (float32 storage, and
+    # SWIFT drifts the h of inactive particles slightly between their time steps)
+    at_h_min = h_stored <= h_min_pc * (1.0 + AT_H_MIN_RTOL) if h_min_pc > 0 else np.zeros(n_gas, bool)
     timings["read"] = _time.perf_counter() - t0
     report_stage("read")
 
@@ -528,7 +536,8 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
     nH_hmin = _as_float(crit.nH_at_h_min(res), "cm**-3")
     zone_nH_min = _as_float(getattr(zone, "nH_min", nH_hmin), "cm**-3")
 
-    zones_df = _zone_table(crit, res, nH_stored, nH_rec, T, masses, in_zone_stored, in_zone_rec)
+    method = condition_ii if condition_ii in ("fit", "root", "exact") else "fit"
+    zones_df = _zone_table(res, nH_stored, nH_rec, T, masses, in_zone_stored, in_zone_rec, method)
 
     ratio = nH_rec / np.where(nH_stored > 0, nH_stored, np.nan)
     density_ratio = _distribution(ratio)
@@ -538,7 +547,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
     recommendations = _recommendations(crit, res, nH_max_rec, h_min_pc, rdict, zone_mass_rec, m_B)
 
     zone_grid_T = _zone_boundary(zone, _NH_GRID_CM3)
-    jeans = _jeans_lines(crit, res, m_B)
+    jeans = _jeans_lines(res, method)
     cumulative = {"stored": _cumulative(nH_stored, masses), "recomputed": _cumulative(nH_rec, masses)}
     timings["criteria"] = _time.perf_counter() - t0
     report_stage("criteria")
@@ -630,25 +639,22 @@ def _progress_reporter(progress, total: int) -> Callable:
     return report
 
 
-def _zone_table(crit, res, nH_stored, nH_rec, T, masses, in_zone_stored, in_zone_rec) -> pd.DataFrame:
+def _zone_table(res, nH_stored, nH_rec, T, masses, in_zone_stored, in_zone_rec, method) -> pd.DataFrame:
     """Gas mass and particle count in each zone of sec. 3.2 plus the runaway zone, stored vs recomputed."""
+    from .criteria import zones as crit_zones
+
+    T_q = unyt.unyt_array(T, "K")
+    codes_s = np.asarray(crit_zones.classify(unyt.unyt_array(nH_stored, "cm**-3"), T_q, res, method=method,
+                                             runaway=False)) & 3
+    codes_r = np.asarray(crit_zones.classify(unyt.unyt_array(nH_rec, "cm**-3"), T_q, res, method=method,
+                                             runaway=False)) & 3
     rows = []
-    classify = getattr(crit, "classify", None)
-    if classify is not None:
-        lab_s = np.asarray(classify(unyt.unyt_array(nH_stored, "cm**-3"), unyt.unyt_array(T, "K"), res))
-        lab_r = np.asarray(classify(unyt.unyt_array(nH_rec, "cm**-3"), unyt.unyt_array(T, "K"), res))
-        names = getattr(crit, "ZONE_NAMES", None)
-        labels = list(dict.fromkeys([*np.unique(lab_s).tolist(), *np.unique(lab_r).tolist()]))
-        order = list(names) if names is not None and not isinstance(names, dict) else None
-        if order:
-            labels = [x for x in order if x in labels] + [x for x in labels if x not in order]
-        for lab in labels:
-            label = names[lab] if isinstance(names, dict) and lab in names else str(lab)
-            s, r = lab_s == lab, lab_r == lab
-            rows.append({"zone": label, "mass_stored_Msun": float(masses[s].sum()),
-                         "mass_recomputed_Msun": float(masses[r].sum()),
-                         "count_stored": int(np.count_nonzero(s)), "count_recomputed": int(np.count_nonzero(r))})
-    rows.append({"zone": "runaway collapse (sec. 3.1)", "mass_stored_Msun": float(masses[in_zone_stored].sum()),
+    for code, label in crit_zones.ZONE_NAMES.items():
+        s_, r_ = codes_s == code, codes_r == code
+        rows.append({"zone": label, "mass_stored_Msun": float(masses[s_].sum()),
+                     "mass_recomputed_Msun": float(masses[r_].sum()),
+                     "count_stored": int(np.count_nonzero(s_)), "count_recomputed": int(np.count_nonzero(r_))})
+    rows.append({"zone": "runaway_collapse", "mass_stored_Msun": float(masses[in_zone_stored].sum()),
                  "mass_recomputed_Msun": float(masses[in_zone_rec].sum()),
                  "count_stored": int(np.count_nonzero(in_zone_stored)),
                  "count_recomputed": int(np.count_nonzero(in_zone_rec))})
@@ -718,33 +724,14 @@ def _zone_boundary(zone, nH_grid: np.ndarray) -> np.ndarray:
     return np.asarray(out.to_value("K") if hasattr(out, "to_value") else out, dtype=float)
 
 
-def _jeans_lines(crit, res, m_B: float) -> dict:
+def _jeans_lines(res, method: str) -> dict:
     """T(n_H) where the softened Jeans mass equals N m_B, N in JEANS_LINE_PARTICLES (Fig. 8)."""
-    nH, T = np.meshgrid(_NH_GRID_CM3, _T_GRID_K, indexing="ij")
-    kernel = getattr(res, "kernel", "wendland_c2")
-    kernel = getattr(kernel, "name", kernel)
-    try:
-        with np.errstate(all="ignore"):
-            mj = crit.softened_jeans_mass(unyt.unyt_array(nH.ravel(), "cm**-3"), unyt.unyt_array(T.ravel(), "K"),
-                                          res.softening, kernel=kernel, method="fit")
-    except TypeError:
-        with np.errstate(all="ignore"):
-            mj = crit.softened_jeans_mass(unyt.unyt_array(nH.ravel(), "cm**-3"), unyt.unyt_array(T.ravel(), "K"),
-                                          res.softening, kernel)
-    logm = np.log10(np.asarray(mj.to_value("Msun"), float)).reshape(nH.shape)
-    logT = np.log10(_T_GRID_K)
-    lines = {}
-    for n in JEANS_LINE_PARTICLES:
-        target = math.log10(n * m_B)
-        Ts = np.full(_NH_GRID_CM3.shape, np.nan)
-        for i in range(_NH_GRID_CM3.size):
-            row = logm[i]
-            ok = np.isfinite(row)
-            if ok.sum() < 2 or not (row[ok][0] <= target <= row[ok][-1]):
-                continue
-            Ts[i] = 10 ** np.interp(target, row[ok], logT[ok])  # M_J,s grows with T
-        lines[n] = (_NH_GRID_CM3.copy(), Ts)
-    return lines
+    from .criteria import zones as crit_zones
+
+    with np.errstate(all="ignore"):
+        lines = crit_zones.jeans_resolved_lines(unyt.unyt_array(_NH_GRID_CM3, "cm**-3"), res,
+                                                JEANS_LINE_PARTICLES, method=method)
+    return {int(n): (_NH_GRID_CM3.copy(), np.asarray(T.to_value("K"), float)) for n, T in lines.items()}
 
 
 def _cumulative(nH: np.ndarray, masses: np.ndarray, points: int = 400) -> tuple:

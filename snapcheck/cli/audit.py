@@ -61,8 +61,8 @@ def register(subparsers) -> argparse.ArgumentParser:
                    default=None, help="FoF linking length on stars (default 25pc, as in the paper)")
     a.add_argument("--min-members", metavar="N", type=int, default=None,
                    help="minimum stars per clump (default 50 (m_B/1e5 Msun)^-1/2: 50 for 1e5 Msun, 18 for 8e5 Msun)")
-    a.add_argument("--condition-ii", choices=("fit", "root", "paper_eq10"), default="fit",
-                   help="how lambda_J,s < h_min is evaluated: fit (eq. A36, default), root (eq. A35) or the "
+    a.add_argument("--condition-ii", choices=("fit", "root", "exact", "paper_eq10"), default="fit",
+                   help="how lambda_J,s < h_min is evaluated: fit (eq. A36, default), root (eq. A35), exact free fall, or the "
                    "paper's eq. 10 approximation")
     a.add_argument("--workers", metavar="N", type=int, default=None, help="threads for the density recomputation "
                    "(default: all cores)")

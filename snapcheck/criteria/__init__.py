@@ -8,6 +8,14 @@ Resolution parameters
 Newtonian and softened Jeans scales (Appendix A; :mod:`snapcheck.criteria.jeans`)
     free_fall_time, free_fall_ratio, jeans_length, jeans_mass,
     softened_jeans_length, softened_jeans_mass, softened_jeans_ratio
+Smoothing lengths and zones (sec. 3; :mod:`snapcheck.criteria.zones`)
+    smoothing_length, nH_at_h_min, runaway_zone, RunawayZone, classify, zone_name, ZONE_NAMES,
+    RUNAWAY_FLAG, jeans_resolved_temperature, jeans_resolved_lines,
+    temperature_at_jeans_length, temperature_at_softened_jeans_length
+Recommendations (eqs. 11, 13, 15)
+    max_h_min, min_softening_subk, min_l_soft_subk
+The density-temperature plane as arrays (:mod:`snapcheck.criteria.plane`)
+    criteria_plane, PlaneCurves
 """
 
 from __future__ import annotations
@@ -21,7 +29,25 @@ from .jeans import (
     softened_jeans_mass,
     softened_jeans_ratio,
 )
+from .plane import PlaneCurves, criteria_plane
 from .resolution import Resolution
+from .zones import (
+    RUNAWAY_FLAG,
+    ZONE_NAMES,
+    RunawayZone,
+    classify,
+    jeans_resolved_lines,
+    jeans_resolved_temperature,
+    max_h_min,
+    min_l_soft_subk,
+    min_softening_subk,
+    nH_at_h_min,
+    runaway_zone,
+    smoothing_length,
+    temperature_at_jeans_length,
+    temperature_at_softened_jeans_length,
+    zone_name,
+)
 
 __all__ = [
     # resolution parameters
@@ -34,4 +60,24 @@ __all__ = [
     "softened_jeans_length",
     "softened_jeans_mass",
     "softened_jeans_ratio",
+    # zones
+    "smoothing_length",
+    "nH_at_h_min",
+    "runaway_zone",
+    "RunawayZone",
+    "classify",
+    "zone_name",
+    "ZONE_NAMES",
+    "RUNAWAY_FLAG",
+    "jeans_resolved_temperature",
+    "jeans_resolved_lines",
+    "temperature_at_jeans_length",
+    "temperature_at_softened_jeans_length",
+    # recommendations
+    "max_h_min",
+    "min_softening_subk",
+    "min_l_soft_subk",
+    # plane
+    "criteria_plane",
+    "PlaneCurves",
 ]

@@ -28,7 +28,7 @@ from ..errors import InvalidParameterError, UnitError
 from ..units import to_internal
 from . import _fof_core as _core
 
-__all__ = ["fof", "relabel_groups", "attach_to_nearest", "NO_GROUP"]
+__all__ = ["fof", "relabel_groups", "attach_to_nearest", "gadget4_search_radius", "NO_GROUP"]
 
 NO_GROUP = -1
 """Label of a particle in no group (or in a group below ``min_members``)."""

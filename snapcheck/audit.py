@@ -557,23 +557,29 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
     stars = _stars_or_none(snap)
     n_stars = len(stars) if stars is not None else 0
     n_min = int(min_members) if min_members is not None else default_min_members(m_B)
+    from .clumps import find_clumps, select_formed_stars, shrinking_sphere_centre
+
+    boxsize = snap.boxsize if getattr(snap, "periodic", False) else None
+    formed = None
+    if n_stars:
+        include_initial, note = _birth_time_policy(stars)
+        formed, rule = select_formed_stars(stars, include_initial=include_initial)
+        notes.append(note or f"stars used for the clumps and the map: {rule} ({int(formed.sum())} of {n_stars})")
     if centre_pc is None:
-        centre_used = _default_centre(snap, stars if n_stars else gas)
-        notes.append("galaxy centre: shrinking-sphere centre of the " + ("stars" if n_stars else "gas")
+        use_stars = n_stars and formed is not None and formed.sum() >= 10
+        ps = stars if use_stars else gas
+        sel = formed if use_stars else slice(None)
+        c = shrinking_sphere_centre(ps.coordinates[sel], ps.masses[sel], boxsize)
+        centre_used = np.asarray(to_internal(c, "length", "centre"), float).reshape(3)
+        notes.append("galaxy centre: shrinking-sphere centre of the " + ("stars" if use_stars else "gas")
                      + f" at ({centre_used[0]:.4g}, {centre_used[1]:.4g}, {centre_used[2]:.4g}) pc")
     else:
         centre_used = centre_pc
     clumps = _empty_clumps()
     if n_stars:
-        include_initial, note = _birth_time_policy(stars)
-        if note:
-            notes.append(note)
-        from .clumps import find_clumps
-
-        boxsize = snap.boxsize if getattr(snap, "periodic", False) else None
         clumps = find_clumps(stars, linking_length=unyt.unyt_quantity(link_pc, "pc"), min_members=n_min,
                              centre=unyt.unyt_array(centre_used, "pc"), boxsize=boxsize,
-                             include_initial=include_initial)
+                             include_initial=include_initial, gas_context=res, workers=workers)
         clumps = pd.DataFrame(clumps).reset_index(drop=True)
     else:
         notes.append("no star particles: no clumps can be found")
@@ -587,7 +593,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
 
     # --- star map -----------------------------------------------------------------------
     t0 = _time.perf_counter()
-    star_map = _star_map(snap, stars if n_stars else None, centre_used, clumps, notes)
+    star_map = _star_map(snap, stars if n_stars else None, formed, centre_used, clumps, notes)
     timings["star map"] = _time.perf_counter() - t0
     report_stage("star map")
 
@@ -747,20 +753,6 @@ def _cumulative(nH: np.ndarray, masses: np.ndarray, points: int = 400) -> tuple:
     return x, above
 
 
-def _default_centre(snap, particles) -> np.ndarray:
-    """Shrinking-sphere centre (mass weighted) of ``particles`` in pc."""
-    x = np.asarray(to_internal(particles.coordinates, "length", "coordinates"), np.float64)
-    m = np.asarray(to_internal(particles.masses, "mass", "masses"), np.float64)
-    c = np.average(x, axis=0, weights=m)
-    r = float(np.sqrt(((x - c) ** 2).sum(axis=1)).max()) if len(x) else 0.0
-    sel = np.ones(len(x), bool)
-    while sel.sum() > max(100, 0.01 * len(x)) and r > 0:
-        c = np.average(x[sel], axis=0, weights=m[sel])
-        r *= 0.8
-        sel = ((x - c) ** 2).sum(axis=1) < r * r
-    return c
-
-
 def _birth_time_policy(stars) -> tuple:
     """Whether to include stars present in the ICs, and a note for the report."""
     for name in ("birth_times", "birth_scale_factors"):
@@ -790,23 +782,26 @@ def _empty_clumps() -> pd.DataFrame:
                          "massive": pd.Series(dtype=bool)})
 
 
-def _star_map(snap, stars, centre_pc, clumps, notes) -> dict:
+def _star_map(snap, stars, formed, centre_pc, clumps, notes) -> dict:
     """Stellar positions within 25 kpc, face-on by their angular momentum (Fig. 9), in pc."""
     empty = {"x_pc": np.zeros(0), "y_pc": np.zeros(0), "masses_Msun": np.zeros(0), "radius_pc": STAR_MAP_RADIUS_PC,
              "clump_x_pc": np.zeros(0), "clump_y_pc": np.zeros(0), "clump_massive": np.zeros(0, bool),
              "clump_mass_Msun": np.zeros(0), "projection": "none"}
     if stars is None:
         return empty
-    x = np.asarray(to_internal(stars.coordinates, "length", "star coordinates"), np.float64) - centre_pc
+    x = np.asarray(to_internal(stars.coordinates, "length", "star coordinates"), np.float64)[formed] - centre_pc
     box = snap.boxsize if getattr(snap, "periodic", False) else None
     if box is not None:
         L = np.asarray(to_internal(box, "length", "boxsize"), float) * np.ones(3)
         x -= L * np.round(x / L)
-    m = np.asarray(to_internal(stars.masses, "mass", "star masses"), np.float64)
-    inside = (x**2).sum(axis=1) < STAR_MAP_RADIUS_PC**2
+    m = np.asarray(to_internal(stars.masses, "mass", "star masses"), np.float64)[formed]
+    radius = STAR_MAP_RADIUS_PC
+    if box is not None:  # a periodic box smaller than the paper's 50 kpc map: map the whole box
+        radius = min(radius, 0.5 * float(L.min()))
+    inside = (x**2).sum(axis=1) < radius**2
     rot, projection = np.eye(3), "x-y plane of the snapshot (no stellar velocities)"
     try:
-        v = np.asarray(to_internal(stars.velocities, "velocity", "star velocities"), np.float64)
+        v = np.asarray(to_internal(stars.velocities, "velocity", "star velocities"), np.float64)[formed]
         vv = v[inside] - np.average(v[inside], axis=0, weights=m[inside]) if inside.any() else v[inside]
         L_vec = (m[inside, None] * np.cross(x[inside], vv)).sum(axis=0)
         if np.linalg.norm(L_vec) > 0:
@@ -815,7 +810,7 @@ def _star_map(snap, stars, centre_pc, clumps, notes) -> dict:
     except (FieldNotFoundError, AttributeError, KeyError):
         notes.append("stellar map: no star velocities, projected on the snapshot's x-y plane")
     xr = x[inside] @ rot.T
-    out = dict(empty, x_pc=xr[:, 0], y_pc=xr[:, 1], masses_Msun=m[inside], projection=projection)
+    out = dict(empty, x_pc=xr[:, 0], y_pc=xr[:, 1], masses_Msun=m[inside], projection=projection, radius_pc=radius)
     if len(clumps) and {"x_pc", "y_pc", "z_pc"} <= set(clumps.columns):
         c = clumps[["x_pc", "y_pc", "z_pc"]].to_numpy(float) - centre_pc
         if box is not None:

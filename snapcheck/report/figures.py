@@ -105,7 +105,7 @@ def colour_scales(snapshots) -> ColourScales:
             x1 = max(x1, math.ceil(math.log10(s.nH_hmin_cm3) + 0.5))
     y0 = math.floor(min(tlo, default=1.0) - 1.0)
     y1 = math.ceil(max(thi, default=4.0) + 1.0)
-    if y1 - y0 < 3:
+    while y1 - y0 < 4:  # an isothermal run still gets a readable temperature axis
         y0, y1 = y0 - 1, y1 + 1
     y0 = max(y0, 0)
     pmax, pmin = [], []
@@ -196,7 +196,8 @@ def plot_phase_diagram(ax, nH_cm3, T_K, masses_Msun, *, log_nH_range, log_T_rang
     ax.set_xlabel("log n$_H$" + (" (recomputed)" if "recomputed" in density_label else "") + " [cm$^{-3}$]")
     ax.set_ylabel("log T [K]")
     ax.set_title(title, fontsize=10)
-    ax.legend(loc="lower right", fontsize=7, framealpha=0.8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower right", fontsize=7, framealpha=0.8)
     return im
 
 
@@ -225,7 +226,8 @@ def plot_cumulative(ax, curves: dict, *, nH_hmin_cm3=math.inf, log_nH_range=None
     ax.set_xlabel("n$_H$ [cm$^{-3}$]")
     ax.set_ylabel("gas mass fraction above n$_H$")
     ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=7)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
 
 
 def plot_star_map(ax, x_pc, y_pc, masses_Msun, *, radius_pc, norm, clump_x_pc=(), clump_y_pc=(),
@@ -373,7 +375,8 @@ def make_figures(result) -> dict:
         sm = s.star_map
         im = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=sm["radius_pc"],
                            norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
-                           clump_massive=sm["clump_massive"], title=f"{label}: stars within 25 kpc",
+                           clump_massive=sm["clump_massive"],
+                           title=f"{label}: stars within {sm['radius_pc'] / 1e3:.3g} kpc",
                            projection=sm.get("projection", ""))
         if im is not None:
             fig.colorbar(im, ax=ax, label="stellar surface density [M$_\\odot$ pc$^{-2}$]")

@@ -172,7 +172,7 @@ def _cosmology(header: dict, params: dict, h: float):
 
     om = pick("Omega0")
     ode = pick("OmegaLambda")
-    ob = pick("OmegaBaryon") or None
+    ob = pick("OmegaBaryon") or 0.0
     return LambdaCDM(H0=100.0 * h, Om0=om, Ode0=ode, Ob0=ob, name="Gadget Header/Parameters")
 
 

@@ -18,6 +18,7 @@ Schaller M. et al. (2024), MNRAS 530, 2378: SWIFT.
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import unyt
@@ -85,7 +86,7 @@ def _cosmology(attrs: dict):
     if om == 0.0:
         om = float(get_attr(attrs, "Omega_cdm", default=0.0)) + float(get_attr(attrs, "Omega_b", default=0.0))
     ode = float(get_attr(attrs, "Omega_lambda", default=0.0))
-    ob = float(get_attr(attrs, "Omega_b", default=0.0) or 0.0) or None
+    ob = float(get_attr(attrs, "Omega_b", default=0.0) or 0.0)
     tcmb = float(get_attr(attrs, "T_CMB_0 [K]", default=0.0) or 0.0)
     w0 = float(get_attr(attrs, "w_0", default=-1.0))
     wa = float(get_attr(attrs, "w_a", default=0.0))
@@ -217,7 +218,7 @@ def read_metadata(files, handle, filename: str | None = None) -> SnapshotMetadat
 
     # ---- kernel, eta, composition, equation of state
     kernel_text = get_attr(hydro, "Kernel function")
-    kernel = get_kernel(kernel_text).name if kernel_text else None
+    kernel = get_kernel(re.sub(r"\s*\(.*?\)", "", str(kernel_text))).name if kernel_text else None
     sources["kernel"] = "HydroScheme 'Kernel function'" if kernel else "not in the file"
     if "SPH:resolution_eta" in params:
         eta, sources["eta"] = float(params["SPH:resolution_eta"]), "Parameters SPH:resolution_eta"

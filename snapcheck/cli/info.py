@@ -1,0 +1,200 @@
+"""``snapcheck info SNAP``: what a snapshot holds and the resolution parameters found in it."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import numpy as np
+
+from ..errors import MissingResolutionError
+from ._common import positive_quantity_type, write_json
+
+__all__ = ["register", "run", "describe"]
+
+_EPILOG = """\
+example:
+  snapcheck info snap_0004.hdf5
+  snapcheck info snapshot_009.hdf5 --json -          # machine-readable, to stdout
+  snapcheck info snap_010.0.hdf5 --softening 250pc    # any member of a multi-file set
+
+The file is opened read-only; only the gas coordinates are read (to check them and report the
+extent), everything else comes from metadata. Missing resolution parameters are listed as missing.
+"""
+
+
+def register(subparsers) -> None:
+    """Add the ``info`` subcommand."""
+    parser = subparsers.add_parser(
+        "info", help="show a snapshot's metadata, particle counts, fields and resolution parameters",
+        description="Show a snapshot's code, time/redshift, box, particle counts per type, fields with "
+        "units, the file's unit system, and the resolution parameters (particle mass, softening, h_min, "
+        "eta, kernel) with where each came from.",
+        epilog=_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("snapshot", metavar="SNAP", help="snapshot file, multi-file member or stem, "
+                        "or SWIFT virtual file")
+    parser.add_argument("--json", metavar="FILE", default=None,
+                        help="also write the description as JSON to FILE ('-' for stdout, which then "
+                        "replaces the text); default: no JSON")
+    parser.add_argument("--particle-mass", type=positive_quantity_type("mass", "--particle-mass"), default=None,
+                        help="override the gas particle mass, e.g. 1e5Msun (default: from the file)")
+    parser.add_argument("--softening", type=positive_quantity_type("length", "--softening"), default=None,
+                        help="override the Plummer-equivalent softening, e.g. 250pc (default: from the file)")
+    parser.add_argument("--h-min", type=positive_quantity_type("length", "--h-min", allow_zero=True), default=None,
+                        help="override the minimum smoothing length (SWIFT's h), e.g. 77.5pc (default: from the file)")
+    parser.add_argument("--no-check", action="store_true",
+                        help="do not read the gas coordinates (faster on huge files; default: read and check them)")
+    parser.set_defaults(func=run)
+
+
+def _float(x):
+    return None if x is None else float(x)
+
+
+def describe(snap, check: bool = True) -> dict:
+    """A JSON-ready description of ``snap`` (what ``snapcheck info --json`` writes)."""
+    out = {
+        "snapshot": snap.filename,
+        "files": snap.files,
+        "code": snap.code,
+        "time_Myr": float(snap.time.to_value("Myr")),
+        "redshift": snap.redshift,
+        "scale_factor": snap.scale_factor,
+        "little_h": snap.little_h,
+        "boxsize_kpc": None if snap.boxsize is None else [float(v) for v in snap.boxsize.to_value("kpc")],
+        "periodic": snap.periodic,
+        "particle_counts": snap.particle_counts,
+        "units": {k: (v if isinstance(v, (str, bool)) else float(v)) for k, v in snap.units.items()},
+        "kernel": snap.kernel,
+        "eta": snap.eta,
+        "hydrogen_mass_fraction": snap.hydrogen_mass_fraction,
+        "cosmology": None if snap.cosmology is None else repr(snap.cosmology),
+        "fields": {}, "derived": {},
+    }
+    for name in snap.particle_types:
+        if snap.particle_counts[name] == 0:
+            continue
+        ps = snap[name]
+        out["fields"][name] = {f: ps.units_of(f) for f in ps.field_names if f not in ps.derived}
+        out["derived"][name] = dict(ps.derived)
+    if check and snap.particle_counts.get("gas"):
+        coords = snap.gas.coordinates.to_value("kpc")
+        out["gas_extent_kpc"] = [[float(v) for v in coords.min(axis=0)], [float(v) for v in coords.max(axis=0)]]
+    params = snap.resolution_parameters
+    try:
+        res = snap.resolution.to_dict()
+        res["missing"] = [k for k in ("h_min",) if res.get("h_min_pc") is None]
+    except MissingResolutionError as exc:
+        res = {"missing": [k for k in ("particle_mass", "softening") if params.get(k, (None,))[0] is None],
+               "error": str(exc),
+               "parameters": {k: {"value": _jsonable(v), "source": s} for k, (v, s) in params.items()}}
+    out["resolution"] = res
+    return out
+
+
+def _jsonable(value):
+    if value is None or isinstance(value, (str, bool, int)):
+        return value
+    if hasattr(value, "units"):
+        return f"{float(value.v):.6g} {value.units}"
+    return float(value)
+
+
+def _fmt(x: float, digits: int = 4) -> str:
+    if x == 0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e6:
+        return f"{x:.{digits}g}"
+    return f"{x:.{digits - 1}e}"
+
+
+def _text(d: dict) -> str:
+    lines = [f"snapshot    {d['snapshot']}" + (f"  ({len(d['files'])} files)" if len(d["files"]) > 1 else "")]
+    lines.append(f"code        {d['code']}")
+    when = f"{_fmt(d['time_Myr'])} Myr"
+    if d["redshift"] is not None:
+        when += f"   redshift {d['redshift']:.4f}, scale factor {d['scale_factor']:.5f}, h {d['little_h']}"
+    else:
+        when += "   (not cosmological)"
+    lines.append(f"time        {when}")
+    if d["boxsize_kpc"]:
+        box = " x ".join(_fmt(v, 6) for v in d["boxsize_kpc"])
+        lines.append(f"box         {box} kpc (physical), {'periodic' if d['periodic'] else 'not periodic'}")
+    else:
+        lines.append("box         none")
+    counts = ", ".join(f"{k} {v:,}" for k, v in d["particle_counts"].items())
+    lines.append(f"particles   {counts}")
+    u = d["units"]
+    unit_text = ", ".join(f"{k.split('_')[0]} {_fmt(v)} {k.split('_', 1)[1].replace('_per_', '/')}"
+                          for k, v in u.items() if k.endswith(("_cm", "_g", "_s", "_cm_per_s")) and
+                          not k.startswith("internal"))
+    lines.append(f"units       {unit_text}   [{u.get('system', '')}]")
+    kern = d["kernel"] or "unknown"
+    lines.append(f"kernel      {kern}, eta {d['eta'] if d['eta'] is not None else 'unknown'}, "
+                 f"X_H {d['hydrogen_mass_fraction'] if d['hydrogen_mass_fraction'] is not None else 'not in file'}")
+    lines.append("fields")
+    for name, fields in d["fields"].items():
+        text = ", ".join(f"{f} [{unit}]" for f, unit in fields.items())
+        lines.append(f"  {name}: {text}")
+        for f, how in d["derived"].get(name, {}).items():
+            lines.append(f"    derived {f}: {how}")
+    if "gas_extent_kpc" in d:
+        lo, hi = d["gas_extent_kpc"]
+        lines.append("gas extent  " + ", ".join(f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(lo, hi)) + " kpc")
+    lines.append("resolution")
+    res = d["resolution"]
+    if "error" in res:
+        for key, info in res["parameters"].items():
+            value = info["value"]
+            lines.append(f"  {key:15s} {'MISSING' if value is None else value}   ({info['source']})")
+        lines.append(f"  -> {res['error']}")
+    else:
+        src = res["source"]
+        rows = [("particle_mass", f"{_fmt(res['particle_mass_Msun'])} Msun"),
+                ("softening", f"{_fmt(res['softening_pc'])} pc (Plummer-equivalent, physical)"),
+                ("h_min", "MISSING" if res["h_min_pc"] is None else
+                 f"{_fmt(res['h_min_pc'])} pc (SWIFT h convention)" +
+                 ("" if res["h_min_ratio"] is None else f", h_min_ratio {_fmt(res['h_min_ratio'])}")),
+                ("eta", f"{_fmt(res['eta'], 6)}"), ("kernel", res["kernel"]),
+                ("softening_mode", res["softening_mode"])]
+        for key, value in rows:
+            lines.append(f"  {key:15s} {value:45s} {src.get(key, '')}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    """Print the description of one snapshot; 0 on success."""
+    from .. import io
+
+    overrides = {}
+    if args.particle_mass is not None:
+        overrides["particle_mass"] = args.particle_mass
+    if args.softening is not None:
+        overrides["softening"] = args.softening
+    if args.h_min is not None:
+        overrides["h_min"] = args.h_min
+    snap = io.open(args.snapshot)
+    if overrides:
+        snap = snap.with_resolution(source="command line", **overrides)
+    d = describe(snap, check=not args.no_check)
+    if args.json == "-":
+        write_json(_clean(d), "-")
+        return 0
+    print(_text(d))
+    if args.json:
+        write_json(_clean(d), args.json)
+    return 0
+
+
+def _clean(obj):
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating,)):
+        return float(obj)
+    return obj

@@ -1,0 +1,369 @@
+"""``snapcheck criteria``: the paper's resolution criteria for a set of resolution parameters.
+
+Prints the inputs, the derived scales (n_H,hmin, the runaway collapse zone, l_soft, l_smooth) and
+the recommendations of Ploeckinger et al. (2023) (eqs. 11/15 and 13), each with its unit and where
+it comes from; optionally writes them as JSON and draws the density-temperature plane.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+
+import numpy as np
+import unyt
+
+from ..errors import InvalidParameterError, MissingResolutionError
+from ..units import parse_quantity
+from ._common import write_json
+
+__all__ = ["register", "run", "criteria_summary"]
+
+_EPILOG = """\
+examples:
+  snapcheck criteria --preset EAGLE
+      the criteria for the EAGLE (100 Mpc)^3 parameters (Table 2 of the paper)
+  snapcheck criteria --particle-mass 1e5Msun --softening 250pc --h-min-ratio 0.2 --plot plane.png
+      your own run (SWIFT's SPH:h_min_ratio), and its density-temperature plane (Figs. 3-8)
+  snapcheck criteria --preset ISOLATED-FIDUCIAL --h-min 7.75pc --json -
+      a preset with h_min changed on the command line, as JSON on stdout
+  snapcheck criteria --list-presets
+      the literature parameter sets snapcheck knows
+
+Lengths and masses take units: 250pc, 0.25kpc, 1e5Msun. h_min is SWIFT's smoothing length h
+(the kernel support is gamma_k h; Gadget, EAGLE and GIZMO store the support: divide by gamma_k).
+exit status: 0 success, 2 bad input (one line on stderr). See docs/cli.md and docs/science.md.
+"""
+
+_CONDITIONS = ("fit", "root", "exact", "paper_eq10")
+_NEGATIVE_VALUE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[A-Za-z_*/^()]*$")
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``criteria`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
+        "criteria",
+        help="resolution criteria (runaway collapse zone, recommended h_min and softening) for a set of parameters",
+        description="Compute the resolution criteria of Ploeckinger et al. (2023) for a particle mass, a "
+        "gravitational softening and a minimum smoothing length: the density n_H,hmin above which h is held "
+        "at h_min (eq. 8), the runaway collapse zone (sec. 3.1), the softening and smoothing scales of sec. "
+        "3.2, and the recommended h_min (eqs. 11/15) and minimum constant softening (eq. 13).",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    src = p.add_argument_group("resolution parameters (a preset, or your own; options given with a preset "
+                               "replace the preset's values)")
+    src.add_argument("--preset", metavar="NAME", help="a literature parameter set, case-insensitive "
+                     "(EAGLE, EAGLE-HIGH-RES, APOSTLE-L1, ALTERNATIVE, ISOLATED-FIDUCIAL, FIREBOX, TNG50, ...; "
+                     "see --list-presets)")
+    src.add_argument("--particle-mass", metavar="M", help="baryon particle mass m_B with a unit, e.g. 1e5Msun")
+    src.add_argument("--softening", metavar="L", help="Plummer-equivalent gravitational softening epsilon, e.g. "
+                     "250pc (the floor epsilon_min for adaptive softening)")
+    src.add_argument("--h-min", metavar="L", help="minimum smoothing length in SWIFT's h convention, e.g. 77.5pc "
+                     "(0 for none)")
+    src.add_argument("--h-min-ratio", metavar="R", help="SWIFT's SPH:h_min_ratio instead of --h-min: "
+                     "h_min = R x 3 epsilon / gamma_k")
+    src.add_argument("--eta", metavar="ETA", help="eta_res, smoothing length over mean particle separation "
+                     "(default 1.2348, about 58 neighbours with Wendland C2)")
+    src.add_argument("--kernel", metavar="NAME", help="SPH kernel (default wendland_c2; also cubic_spline, "
+                     "quintic_spline, wendland_c4, wendland_c6)")
+    src.add_argument("--adaptive-softening", action="store_true", help="the softening is adaptive "
+                     "(l_soft = l_smooth) down to --softening")
+    crit = p.add_argument_group("criteria")
+    crit.add_argument("--condition-ii", metavar="HOW", default="fit", help="how condition (ii) of the runaway "
+                      "zone, lambda_J,s < h_min, is evaluated: fit (eq. A36, default), root (eq. A35), exact "
+                      "(exact free fall), or paper_eq10 (the paper's eq. 10 with its 27 K)")
+    crit.add_argument("--n-max", metavar="N", default="1e4", help="highest gas density expected in the run, "
+                      "n_sim,max in cm^-3, for the h_min recommendation of eqs. 11/15 (default 1e4)")
+    crit.add_argument("--n-max-subk", metavar="N", default="10", help="density in cm^-3 below which sub-kernel "
+                      "collapse (zone D) is tolerated, for the softening recommendation of eq. 13 (default 10)")
+    out = p.add_argument_group("output")
+    out.add_argument("--json", metavar="FILE", help="write the numbers as JSON to FILE ('-' for stdout, which "
+                     "then replaces the table)")
+    out.add_argument("--plot", metavar="FILE", help="draw the density-temperature plane (runaway zone, softened "
+                     "Jeans mass contours, lambda = l_smooth lines, ...) to FILE (.png, .pdf, .svg)")
+    out.add_argument("--list-presets", action="store_true", help="list the presets and exit")
+    out.add_argument("-q", "--quiet", action="store_true", help="do not print the table")
+    p.set_defaults(func=run)
+    # let values such as "-250pc" reach the checks in run() (which then say "must be positive")
+    # instead of argparse taking them for an option
+    if hasattr(p, "_negative_number_matcher"):
+        p._negative_number_matcher = _NEGATIVE_VALUE
+    return p
+
+
+# ----------------------------------------------------------------------------------------------
+def _positive_float(text: str, option: str, allow_zero: bool = False) -> float:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise InvalidParameterError(option, text, "must be a number") from None
+    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        raise InvalidParameterError(option, text, "must be >= 0" if allow_zero else "must be positive")
+    return value
+
+
+def _quantity(text: str, kind: str, option: str, allow_zero: bool = False):
+    text = str(text).strip()
+    if allow_zero:
+        try:
+            if float(text) == 0.0:
+                return unyt.unyt_quantity(0.0, "pc" if kind == "length" else "Msun")
+        except ValueError:
+            pass
+    q = parse_quantity(text, kind, option)
+    if not math.isfinite(float(q.v)) or q.v < 0 or (q.v == 0 and not allow_zero):
+        raise InvalidParameterError(option, text, "must be >= 0" if allow_zero else "must be positive")
+    return q
+
+
+def _resolution(args):
+    """Build the Resolution from a preset and/or the command-line values (every input checked first)."""
+    from ..criteria.resolution import Resolution
+
+    if args.h_min is not None and args.h_min_ratio is not None:
+        raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "give --h-min or --h-min-ratio, not both")
+    changes = {}
+    if args.particle_mass is not None:
+        changes["particle_mass"] = _quantity(args.particle_mass, "mass", "--particle-mass")
+    if args.softening is not None:
+        changes["softening"] = _quantity(args.softening, "length", "--softening")
+    if args.h_min is not None:
+        changes["h_min"] = _quantity(args.h_min, "length", "--h-min", allow_zero=True)
+    if args.h_min_ratio is not None:
+        changes["h_min_ratio"] = _positive_float(args.h_min_ratio, "--h-min-ratio", allow_zero=True)
+    if args.eta is not None:
+        changes["eta"] = _positive_float(args.eta, "--eta")
+    if args.kernel is not None:
+        from ..sph.kernels import get_kernel
+
+        changes["kernel"] = get_kernel(args.kernel).name
+    if args.adaptive_softening:
+        changes["softening_mode"] = "adaptive"
+
+    if args.preset is not None:
+        return Resolution.preset(args.preset).replace(source="command line", **changes)
+    missing = [opt for opt, key in (("--particle-mass", "particle_mass"), ("--softening", "softening"))
+               if key not in changes]
+    if "h_min" not in changes and "h_min_ratio" not in changes:
+        missing.append("--h-min (or --h-min-ratio)")
+    if missing:
+        raise MissingResolutionError(", ".join(missing), "give it on the command line (e.g. --particle-mass 1e5Msun "
+                                     "--softening 250pc --h-min 7.75pc), or --preset NAME (e.g. --preset EAGLE)")
+    ratio = changes.pop("h_min_ratio", None)
+    sources = {k: "command line" for k in changes}
+    if ratio is not None:
+        sources["h_min"] = f"command line (--h-min-ratio {ratio:g})"
+        kw = {k: v for k, v in changes.items() if k not in ("particle_mass", "softening")}
+        return Resolution.from_h_min_ratio(changes["particle_mass"], changes["softening"], ratio,
+                                           sources=sources, **kw)
+    return Resolution(**changes, sources=sources)
+
+
+def _finite(x):
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def criteria_summary(res, condition_ii: str = "fit", n_max_cm3: float = 1e4, n_max_subk_cm3: float = 10.0) -> dict:
+    """The numbers ``snapcheck criteria`` prints, as a JSON-ready dict.
+
+    Parameters
+    ----------
+    res : Resolution
+    condition_ii : str
+        Condition (ii) of the runaway zone.
+    n_max_cm3, n_max_subk_cm3 : float
+        n_sim,max for eqs. (11)/(15) and n_max,subk for eq. (13), in cm^-3.
+
+    Returns
+    -------
+    dict
+        The resolution (``Resolution.to_dict()`` keys), ``n_H_hmin_cm3``, ``runaway_zone``,
+        ``scales``, ``recommendations``.
+    """
+    from ..criteria import zones
+
+    n100 = unyt.unyt_quantity(100.0, "cm**-3")
+    zone = zones.runaway_zone(res, condition_ii=condition_ii)
+    zone_eq10 = zones.runaway_zone(res, condition_ii="paper_eq10")
+    n_hmin = float(zone.nH_min.v)
+    h_max = float(zones.max_h_min(res, unyt.unyt_quantity(n_max_cm3, "cm**-3")).v)
+    eps_min = float(zones.min_softening_subk(res, unyt.unyt_quantity(n_max_subk_cm3, "cm**-3")).v)
+    l_soft_min = float(zones.min_l_soft_subk(res, unyt.unyt_quantity(n_max_subk_cm3, "cm**-3")).v)
+    h_min = float(res.h_min.v)
+    eps = float(res.softening.v)
+    h_ok = h_min <= h_max
+    eps_ok = eps >= eps_min if res.softening_mode == "constant" else True
+    messages = []
+    if h_ok:
+        messages.append(f"h_min = {h_min:.3g} pc is below h(n_max = {n_max_cm3:g} cm^-3) = {h_max:.3g} pc: "
+                        "the smoothing length is not held at h_min up to n_max (eqs. 11/15).")
+    else:
+        messages.append(f"h_min = {h_min:.3g} pc is too large for densities up to {n_max_cm3:g} cm^-3: set "
+                        f"h_min below {h_max:.3g} pc (eqs. 11/15), e.g. h_min_ratio "
+                        f"{h_max * res.gamma_k / (3 * eps):.3g} in SWIFT.")
+    if res.softening_mode == "adaptive":
+        messages.append("adaptive softening: sub-kernel collapse is suppressed by design (sec. 3.2.2.2); "
+                        "eq. 13 applies to constant softening only.")
+    elif eps_ok:
+        messages.append(f"epsilon = {eps:.3g} pc keeps l_soft = 1.5 epsilon above l_smooth for n_H > "
+                        f"{n_max_subk_cm3:g} cm^-3 (eq. 13 needs epsilon >= {eps_min:.3g} pc).")
+    else:
+        messages.append(f"epsilon = {eps:.3g} pc allows sub-kernel collapse (zone D) above {n_max_subk_cm3:g} cm^-3: "
+                        f"eq. 13 needs epsilon >= {eps_min:.3g} pc (l_soft = 1.5 epsilon >= {l_soft_min:.3g} pc).")
+    n_cross = (float(zones.nH_at_l_soft_equals_l_smooth(res).v) if res.softening_mode == "constant" else math.nan)
+    out = res.to_dict()
+    out.update({
+        "n_H_hmin_cm3": _finite(n_hmin),
+        "runaway_zone": {
+            "condition_ii": zone.condition_ii,
+            "kernel": zone.kernel,
+            "softening_pc": float(zone.softening.v),
+            "T_boundary_at_nH100_K": float(zone.T_boundary(n100).v),
+            "T_boundary_at_nH100_paper_eq10_K": float(zone_eq10.T_boundary(n100).v),
+            "contains_nH100_T10": bool(zone.contains(n100, unyt.unyt_quantity(10.0, "K"))),
+        },
+        "scales": {
+            "gamma_k": res.gamma_k,
+            "l_soft_pc": float(res.l_soft.v),
+            "l_smooth_min_pc": float(res.l_smooth_min.v),
+            "H_grav_pc": float(res.H_grav.v),
+            "h_at_nH100_pc": float(zones.smoothing_length(n100, res.particle_mass, res.eta).v),
+            "nH_l_soft_eq_l_smooth_cm3": _finite(n_cross),
+        },
+        "recommendations": {
+            "n_max_cm3": float(n_max_cm3),
+            "h_min_max_pc": h_max,
+            "h_min_ok": bool(h_ok),
+            "n_max_subk_cm3": float(n_max_subk_cm3),
+            "softening_min_subk_pc": eps_min,
+            "l_soft_min_subk_pc": l_soft_min,
+            "softening_ok": bool(eps_ok),
+            "messages": messages,
+        },
+    })
+    return out
+
+
+def _fmt(x, unit: str = "") -> str:
+    if x is None:
+        return "none" if unit else "-"
+    if isinstance(x, str):
+        return x
+    if x == math.inf:
+        text = "inf"
+    elif x != 0 and (abs(x) >= 1e5 or abs(x) < 1e-2):
+        text = f"{x:.3g}"
+    else:
+        text = f"{x:.4g}"
+    return f"{text} {unit}".rstrip()
+
+
+def _table(summary: dict, res) -> str:
+    src = summary["source"]
+    z = summary["runaway_zone"]
+    s = summary["scales"]
+    r = summary["recommendations"]
+    cond = {"fit": "fit, eq. A36", "root": "root of eq. A35", "exact": "exact free fall",
+            "paper_eq10": "paper's eq. 10"}[z["condition_ii"]]
+    rows = [
+        ("inputs" + (f" ({summary['name']})" if summary.get("name") else ""), None, None),
+        ("particle mass m_B", _fmt(summary["particle_mass_Msun"], "Msun"), src["particle_mass"]),
+        ("softening epsilon (Plummer-equivalent)", _fmt(summary["softening_pc"], "pc"), src["softening"]),
+        ("softening mode", summary["softening_mode"], src["softening_mode"]),
+        ("h_min (SWIFT's h)", _fmt(summary["h_min_pc"], "pc"), src["h_min"]),
+        ("h_min_ratio = gamma_k h_min / (3 epsilon)", _fmt(summary["h_min_ratio"]), "derived (SWIFT's definition)"),
+        ("eta_res", f"{summary['eta']:g}", src["eta"]),
+        ("SPH kernel", summary["kernel"], src["kernel"]),
+        ("derived", None, None),
+        ("gamma_k (support / h)", f"{s['gamma_k']:.6g}", "Dehnen & Aly (2012)"),
+        ("l_soft = 1.5 epsilon", _fmt(s["l_soft_pc"], "pc"), "sec. 3.2"),
+        ("l_smooth,min = gamma_k h_min", _fmt(s["l_smooth_min_pc"], "pc"), "sec. 3.2"),
+        ("gravity support H = 3 epsilon", _fmt(s["H_grav_pc"], "pc"), "Appendix A3"),
+        ("h at n_H = 100 cm^-3", _fmt(s["h_at_nH100_pc"], "pc"), "eq. 7"),
+        ("n_H,hmin (h = h_min above)", _fmt(summary["n_H_hmin_cm3"] if summary["n_H_hmin_cm3"] is not None
+                                             else math.inf, "cm^-3"), "eq. 8, zone condition (i)"),
+        ("zone: T below which lambda_J,s < h_min, n_H = 100", _fmt(z["T_boundary_at_nH100_K"], "K"),
+         f"condition (ii), {cond}, T ~ n_H"),
+        ("  same with the paper's eq. 10 (27 K form)", _fmt(z["T_boundary_at_nH100_paper_eq10_K"], "K"),
+         "eq. 10, for comparison"),
+        ("n_H where l_soft = l_smooth", _fmt(s["nH_l_soft_eq_l_smooth_cm3"], "cm^-3")
+         if res.softening_mode == "constant" else "n/a (adaptive)", "Fig. 7; zone D below it"),
+        ("recommendations", None, None),
+        (f"h_min below h(n_max = {r['n_max_cm3']:g} cm^-3)", _fmt(r["h_min_max_pc"], "pc"),
+         "eqs. 11/15: " + ("ok" if r["h_min_ok"] else "h_min TOO LARGE")),
+        (f"epsilon at least (zone D only below {r['n_max_subk_cm3']:g} cm^-3)", _fmt(r["softening_min_subk_pc"], "pc"),
+         f"eq. 13 (l_soft >= {r['l_soft_min_subk_pc']:.3g} pc): "
+         + ("n/a (adaptive)" if res.softening_mode == "adaptive" else ("ok" if r["softening_ok"] else "epsilon too small"))),
+    ]
+    width = max(len(r[0]) for r in rows if r[1] is not None) + 2
+    vwidth = max(len(r[1]) for r in rows if r[1] is not None) + 2
+    lines = []
+    for label, value, source in rows:
+        if value is None:
+            lines.append(("" if not lines else "\n") + label)
+            continue
+        lines.append(f"  {label:<{width}}{value:<{vwidth}}{source}")
+    lines.append("")
+    lines.extend(f"* {m}" for m in r["messages"])
+    return "\n".join(lines)
+
+
+def _list_presets() -> str:
+    from ..criteria.resolution import Resolution, load_presets
+
+    rows = [("name", "m_B [Msun]", "eps [pc]", "h_min [pc]", "mode", "reference")]
+    for name, row in load_presets().items():
+        r = Resolution.preset(name)
+        rows.append((name, f"{float(r.particle_mass.v):.3g}", f"{float(r.softening.v):g}", f"{float(r.h_min.v):.4g}",
+                     r.softening_mode, row["reference"]))
+    widths = [max(len(r[i]) for r in rows) + 2 for i in range(len(rows[0]) - 1)]
+    return "\n".join("".join(f"{c:<{w}}" for c, w in zip(r[:-1], widths)) + r[-1] for r in rows)
+
+
+def run(args) -> int:
+    """Run ``snapcheck criteria``; returns the exit status."""
+    if args.list_presets:
+        print(_list_presets())
+        return 0
+    cond = str(args.condition_ii).strip().lower()
+    if cond not in _CONDITIONS:
+        raise InvalidParameterError("--condition-ii", args.condition_ii, f"must be one of {', '.join(_CONDITIONS)}")
+    n_max = _positive_float(str(args.n_max).replace("cm**-3", "").replace("cm^-3", "").strip(), "--n-max")
+    n_subk = _positive_float(str(args.n_max_subk).replace("cm**-3", "").replace("cm^-3", "").strip(), "--n-max-subk")
+    res = _resolution(args)
+    summary = criteria_summary(res, cond, n_max, n_subk)
+
+    if args.plot:
+        from ..report.criteria_plane import criteria_plane_figure
+
+        fig, _ = criteria_plane_figure(res, condition_ii=cond)
+        try:
+            fig.savefig(args.plot)
+        except OSError as exc:
+            raise InvalidParameterError("--plot", args.plot, f"cannot write the figure: {exc.strerror or exc}") from None
+        except ValueError as exc:  # matplotlib: unknown file format
+            raise InvalidParameterError("--plot", args.plot, f"cannot write the figure: {exc}") from None
+    if args.json:
+        try:
+            write_json(summary, args.json)
+        except OSError as exc:
+            raise InvalidParameterError("--json", args.json, f"cannot write: {exc.strerror or exc}") from None
+    if not args.quiet and args.json != "-":
+        print(_table(summary, res))
+        if args.plot:
+            print(f"\nplot written to {args.plot}")
+    return 0
+
+
+def _main_for_tests(argv) -> int:  # pragma: no cover - convenience
+    from . import main
+
+    return main(["criteria", *argv])
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(_main_for_tests(sys.argv[1:]))

@@ -1,5 +1,18 @@
-"""SPH kernels and the kd-tree density recomputation (h_min -> 0)."""
+"""SPH kernels and the kd-tree density recomputation (h_min -> 0).
 
+Kernels
+    :class:`Kernel`, :data:`KERNELS`, :func:`get_kernel`, :func:`support_from_stored`
+Density
+    :func:`density` (arrays), :func:`recompute_density` (a snapshot), :class:`DensityResult`,
+    :func:`definition_for_code`
+"""
+
+from .density import DensityResult, definition_for_code, density, recompute_density
 from .kernels import KERNELS, Kernel, get_kernel, support_from_stored
 
-__all__ = ["KERNELS", "Kernel", "get_kernel", "support_from_stored"]
+__all__ = [
+    # kernels
+    "KERNELS", "Kernel", "get_kernel", "support_from_stored",
+    # density
+    "density", "recompute_density", "DensityResult", "definition_for_code",
+]

@@ -1,0 +1,77 @@
+"""Jitted kernel shapes keyed by ``Kernel.kernel_id``, for the numba density cores.
+
+The shapes are the same functions as in :mod:`snapcheck.sph.kernels` (``f(q)`` on the support,
+``q = r / H``, zero for ``q >= 1``), written as scalar numba functions so that the cores can switch
+on a small integer instead of taking a Python callable (one compiled signature for all kernels).
+
+Kernel ids (see :data:`snapcheck.sph.kernels.KERNELS`): 0 Wendland C2, 1 cubic spline,
+2 quintic spline, 3 Wendland C4, 4 Wendland C6.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+__all__ = ["shape", "shape_and_dq"]
+
+
+@njit(cache=True)
+def shape(kernel_id: int, q: float) -> float:
+    """Kernel shape f(q) for ``0 <= q``; zero for ``q >= 1``."""
+    if q >= 1.0:
+        return 0.0
+    u = 1.0 - q
+    if kernel_id == 0:
+        u2 = u * u
+        return u2 * u2 * (1.0 + 4.0 * q)
+    if kernel_id == 1:
+        if q < 0.5:
+            return 1.0 - 6.0 * q * q + 6.0 * q * q * q
+        return 2.0 * u * u * u
+    if kernel_id == 2:
+        f = u ** 5
+        a = 2.0 / 3.0 - q
+        if a > 0.0:
+            f -= 6.0 * a ** 5
+        b = 1.0 / 3.0 - q
+        if b > 0.0:
+            f += 15.0 * b ** 5
+        return f
+    if kernel_id == 3:
+        u3 = u * u * u
+        return u3 * u3 * (1.0 + 6.0 * q + 35.0 / 3.0 * q * q)
+    u4 = u * u * u * u
+    return u4 * u4 * (1.0 + 8.0 * q + 25.0 * q * q + 32.0 * q * q * q)
+
+
+@njit(cache=True)
+def shape_and_dq(kernel_id: int, q: float):
+    """Kernel shape f(q) and its derivative df/dq; both zero for ``q >= 1``."""
+    if q >= 1.0:
+        return 0.0, 0.0
+    u = 1.0 - q
+    if kernel_id == 0:
+        u3 = u * u * u
+        return u3 * u * (1.0 + 4.0 * q), -20.0 * q * u3
+    if kernel_id == 1:
+        if q < 0.5:
+            return 1.0 - 6.0 * q * q + 6.0 * q * q * q, -12.0 * q + 18.0 * q * q
+        return 2.0 * u * u * u, -6.0 * u * u
+    if kernel_id == 2:
+        f = u ** 5
+        d = -5.0 * u ** 4
+        a = 2.0 / 3.0 - q
+        if a > 0.0:
+            f -= 6.0 * a ** 5
+            d += 30.0 * a ** 4
+        b = 1.0 / 3.0 - q
+        if b > 0.0:
+            f += 15.0 * b ** 5
+            d -= 75.0 * b ** 4
+        return f, d
+    if kernel_id == 3:
+        u5 = u ** 5
+        return u5 * u * (1.0 + 6.0 * q + 35.0 / 3.0 * q * q), -56.0 / 3.0 * q * (1.0 + 5.0 * q) * u5
+    u7 = u ** 7
+    return (u7 * u * (1.0 + 8.0 * q + 25.0 * q * q + 32.0 * q * q * q),
+            -22.0 * q * (1.0 + 7.0 * q + 16.0 * q * q) * u7)

@@ -1,0 +1,557 @@
+"""SPH density recomputation as each code defines it, with any minimum smoothing length.
+
+:func:`density` works on arrays (unyt positions and masses); :func:`recompute_density` on a
+snapshot, taking the kernel, the neighbour definition and the box from it. Both check their inputs,
+convert them once to float64 pc and Msun, and hand them to a backend of :data:`BACKENDS`: the
+numba kd-tree core (``"numba"``, :mod:`snapcheck.sph._solve`) or the brute-force ground truth
+(``"reference"``, small N only).
+
+Neighbour definitions (``definition=``), for particle i with kernel support H_i:
+
+``"swift"``
+    SWIFT's unweighted neighbour number: h_i^3 sum_j W(r_ij, h_i) = eta^3 with h = H / gamma_k,
+    i.e. (4 pi / 3) H_i^3 sum_j W(r_ij, H_i) = N_ngb = (4 pi / 3) (gamma_k eta)^3
+    (57.27 neighbours for Wendland C2 and eta = 1.2348). For equal masses this is
+    h = eta (m / rho)^(1/3), eq. (7) of Ploeckinger et al. (2023).
+``"gadget"``
+    Gadget-2/3/4's mass-weighted number with the particle's own mass:
+    (4 pi / 3) H_i^3 rho_i / m_i = N_ngb (``DesNumNgb``, 64 for Gadget-4's cubic spline).
+
+In both, rho_i = sum_j m_j W(r_ij, H_i) over every particle within H_i, itself included, and
+the solved support is clamped to [gamma_k h_min, gamma_k h_max].
+
+Examples
+--------
+>>> import numpy as np, unyt
+>>> g = (np.arange(12) + 0.5) * 10.0
+>>> pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) * unyt.pc
+>>> d = density(pos, np.full(len(pos), 1e4) * unyt.Msun, boxsize=120 * unyt.pc)
+>>> print(f"{float(np.median(d.densities.to('Msun/pc**3'))):.4f}")   # lattice: m / (10 pc)^3
+10.0000
+>>> print(f"{float(np.median(d.smoothing_lengths)):.3f} pc")  # eta (m / rho)^(1/3)
+12.348 pc
+
+References
+----------
+Ploeckinger S., Nobels F. S. J., Schaller M., Schaye J., 2023, MNRAS, 528, 2930.
+Springel V., 2005, MNRAS, 364, 1105 (Gadget-2's neighbour definition).
+Schaller M. et al., 2024, MNRAS, 530, 2378 (SWIFT; Dehnen & Aly 2012 smoothing lengths).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+import unyt
+
+from .. import units
+from ..errors import CorruptDataError, InvalidParameterError, MissingResolutionError, UnitError
+from ._reference import density_reference
+from .kernels import Kernel, get_kernel
+
+__all__ = ["DensityResult", "density", "recompute_density", "BACKENDS", "definition_for_code"]
+
+_BLOCK_SIZE = 64
+_CHUNK_BLOCKS = 256  # blocks per numba call when a progress bar is shown
+_LEAFSIZE = 16
+
+
+@dataclass(frozen=True)
+class DensityResult:
+    """Recomputed SPH densities and smoothing lengths, in the input (or ``snap.gas``) order.
+
+    Attributes
+    ----------
+    densities : unyt_array, shape (N,), Msun/pc^3
+    smoothing_lengths : unyt_array, shape (N,), pc
+        SWIFT's h convention for every code: ``kernel_support / gamma_k``.
+    kernel_support : unyt_array, shape (N,), pc
+        H, the radius where the kernel falls to zero (what Gadget calls SmoothingLength).
+    iterations : numpy.ndarray of int, shape (N,)
+        Newton/bisection steps of the h-rho solve (0 for clamped or not recomputed particles).
+    neighbour_counts : numpy.ndarray of float, shape (N,)
+        The weighted neighbour number of the definition used at the final H:
+        (4 pi / 3) H^3 sum_j W_ij (``"swift"``) or (4 pi / 3) H^3 rho_i / m_i (``"gadget"``).
+    converged : numpy.ndarray of bool, shape (N,)
+        False where no H satisfies the definition (more exact duplicates than N_ngb, a box too
+        small for N_ngb neighbours) or the iteration did not converge.
+    at_h_min, at_h_max : numpy.ndarray of bool, shape (N,)
+        The solved h fell below h_min (or rose above h_max) and was clamped there.
+    recomputed : numpy.ndarray of bool, shape (N,)
+        Which particles were solved; the others (``particles=`` subsets) carry the stored values
+        (:func:`recompute_density`) or NaN (:func:`density`).
+    h_min : unyt_quantity, pc
+        The minimum smoothing length used (SWIFT convention; 0 = none).
+    kernel : str
+    definition : str
+        ``"swift"`` or ``"gadget"``.
+    n_ngb : float
+        Target neighbour number N_ngb of the definition.
+    hydrogen_mass_fraction : float
+        X_H used by :attr:`nH`.
+    """
+
+    densities: unyt.unyt_array
+    smoothing_lengths: unyt.unyt_array
+    kernel_support: unyt.unyt_array
+    iterations: np.ndarray
+    neighbour_counts: np.ndarray
+    converged: np.ndarray
+    at_h_min: np.ndarray
+    at_h_max: np.ndarray
+    recomputed: np.ndarray
+    h_min: unyt.unyt_quantity
+    kernel: str
+    definition: str
+    n_ngb: float
+    hydrogen_mass_fraction: float = field(default=units.X_H)
+
+    @property
+    def nH(self) -> unyt.unyt_array:
+        """Hydrogen number density X_H rho / m_H in cm^-3 (Ploeckinger et al. 2023, sec. 2.1)."""
+        return units.density_to_nH(self.densities, X_H=self.hydrogen_mass_fraction)
+
+    def __len__(self) -> int:
+        return int(self.densities.shape[0])
+
+
+# ----------------------------------------------------------------------------------------------
+# backends: same signature, float64 pc / Msun in, dict of arrays for the targets out
+
+
+def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H_guess, tol,
+                   workers, targets, progress):
+    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_blocks` over blocks of targets."""
+    import numba
+
+    from ._solve import solve_blocks
+    from ._tree import build_tree, leaf_of_slots
+
+    n = pos.shape[0]
+    perm, start, end, left, lo, hi = build_tree(pos, _LEAFSIZE)
+    tpos = np.ascontiguousarray(pos[perm])
+    tmass = np.ascontiguousarray(mass[perm])
+    rank = np.empty(n, np.int64)
+    rank[perm] = np.arange(n)
+    leaf_of = leaf_of_slots(start, end, left, n)
+    ttree = rank[targets]
+    order = np.argsort(ttree, kind="stable")
+    ttree = np.ascontiguousarray(ttree[order])
+    K = ttree.shape[0]
+    guess = np.zeros(K) if H_guess is None else np.ascontiguousarray(H_guess[order], dtype=np.float64)
+    periodic = box is not None
+    box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
+    res = {
+        "H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),
+        "iterations": np.zeros(K, np.int64), "converged": np.zeros(K, bool),
+        "at_h_min": np.zeros(K, bool), "at_h_max": np.zeros(K, bool),
+    }
+    chunk = _BLOCK_SIZE * _CHUNK_BLOCKS if progress else K
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=K, unit="particle", desc="SPH density", file=sys.stderr)
+    previous_threads = numba.get_num_threads()
+    previous_chunk = numba.get_parallel_chunksize()
+    try:
+        numba.set_num_threads(workers)
+        numba.set_parallel_chunksize(1)  # blocks handed out one at a time: clumps balance
+        for a in range(0, max(K, 1), max(chunk, 1)):
+            b = min(K, a + chunk)
+            if b <= a:
+                break
+            sl = slice(a, b)
+            solve_blocks(ttree[sl], tpos, tmass, start, end, left, lo, hi, leaf_of, periodic, box_arr,
+                         kernel.kernel_id, kernel.norm, float(n_ngb), bool(mass_weighted),
+                         float(H_min), float(H_max), guess[sl], float(tol), _BLOCK_SIZE,
+                         res["H"][sl], res["rho"][sl], res["ngb"][sl], res["iterations"][sl],
+                         res["converged"][sl], res["at_h_min"][sl], res["at_h_max"][sl])
+            if bar is not None:
+                bar.update(b - a)
+    finally:
+        numba.set_parallel_chunksize(previous_chunk)
+        numba.set_num_threads(previous_threads)
+        if bar is not None:
+            bar.close()
+    out = {}
+    inverse = np.empty(K, np.int64)
+    inverse[order] = np.arange(K)
+    for key, value in res.items():
+        out[key] = value[inverse]
+    return out
+
+
+BACKENDS = {"numba": _density_numba, "reference": density_reference}
+"""Density backends by name, all with the same signature (float64 pc and Msun in)."""
+
+
+# ----------------------------------------------------------------------------------------------
+# input checks
+
+
+def _short(value) -> str:
+    if isinstance(value, np.ndarray) and value.size > 6:
+        return f"<array of shape {value.shape}>"
+    return repr(value)
+
+
+def _positions(positions, box, name="positions"):
+    pos = units.to_internal(positions, "length", name) if isinstance(positions, unyt.unyt_array) \
+        else None
+    if pos is None:
+        raise UnitError(name, _short(np.asarray(positions)), "needs a unit of length (for example pc)")
+    pos = np.array(pos, dtype=np.float64, ndmin=2, copy=True)
+    if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] == 0:
+        raise InvalidParameterError(name, f"<shape {np.shape(positions)}>", "must have shape (N, 3) with N >= 1")
+    bad = ~np.isfinite(pos).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InvalidParameterError(name, f"<shape {pos.shape}>",
+                                    f"{int(bad.sum())} rows are NaN or infinite (first at index {i})")
+    if box is not None:
+        pos = np.mod(pos, box)
+        pos[pos >= box] = 0.0  # x % L is exactly L for tiny negative x: fold to 0
+    return np.ascontiguousarray(pos)
+
+
+def _masses(masses, n):
+    m = units.to_internal(masses, "mass", "masses") if isinstance(masses, unyt.unyt_array) else None
+    if m is None:
+        raise UnitError("masses", _short(np.asarray(masses)), "needs a unit of mass (for example Msun)")
+    m = np.asarray(m, dtype=np.float64)
+    if m.ndim == 0:
+        m = np.full(n, float(m))
+    if m.shape != (n,):
+        raise InvalidParameterError("masses", f"<shape {m.shape}>", f"must be a scalar or have shape ({n},)")
+    bad = ~(np.isfinite(m) & (m > 0.0))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InvalidParameterError("masses", f"<array of {n}>",
+                                    f"must be positive and finite ({int(bad.sum())} are not, first at index {i})")
+    return np.ascontiguousarray(m)
+
+
+def _boxsize(boxsize):
+    if boxsize is None:
+        return None
+    b = units.to_internal(boxsize, "length", "boxsize") if isinstance(boxsize, unyt.unyt_array) else None
+    if b is None:
+        raise UnitError("boxsize", boxsize, "needs a unit of length (for example pc), or None for open boundaries")
+    b = np.broadcast_to(np.asarray(b, dtype=np.float64), (3,)).copy()
+    if not (np.isfinite(b).all() and (b > 0).all()):
+        raise InvalidParameterError("boxsize", boxsize, "must be positive and finite")
+    return b
+
+
+def _length_scalar(value, name, allow_none=False):
+    if value is None:
+        if allow_none:
+            return None
+        raise InvalidParameterError(name, value, "must be a length")
+    v = units.to_internal(value, "length", name)
+    v = float(np.asarray(v))
+    if not (v >= 0.0) or math.isnan(v):
+        raise InvalidParameterError(name, value, "must be a non-negative length")
+    return v
+
+
+def _workers(workers):
+    import numba
+
+    n_all = numba.config.NUMBA_NUM_THREADS
+    if workers is None or workers == -1:
+        return n_all
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise InvalidParameterError("workers", workers, "must be a positive integer, -1 or None (all cores)")
+    return int(min(workers, n_all))
+
+
+def _targets(particles, n):
+    if particles is None:
+        return np.arange(n, dtype=np.int64)
+    p = np.asarray(particles)
+    if p.dtype == bool:
+        if p.shape != (n,):
+            raise InvalidParameterError("particles", f"<bool mask of shape {p.shape}>", f"a mask needs shape ({n},)")
+        return np.flatnonzero(p).astype(np.int64)
+    if not np.issubdtype(p.dtype, np.integer) or p.ndim != 1:
+        raise InvalidParameterError("particles", _short(p), "must be a boolean mask or a 1D array of indices")
+    if p.size and (p.min() < -n or p.max() >= n):
+        raise InvalidParameterError("particles", _short(p), f"indices must lie in [0, {n})")
+    p = np.unique(np.where(p < 0, p + n, p)).astype(np.int64)
+    return p
+
+
+# ----------------------------------------------------------------------------------------------
+# public functions
+
+
+def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_max=None, boxsize=None,
+            h_guess=None, tolerance=1e-4, workers=None, definition="swift", n_ngb=None, progress=False,
+            backend="numba", particles=None, hydrogen_mass_fraction=None) -> DensityResult:
+    """Solve each particle's smoothing length and SPH density from positions and masses.
+
+    Parameters
+    ----------
+    positions : unyt_array, shape (N, 3), length
+        Particle positions. In a periodic box they are wrapped into [0, L).
+    masses : unyt_array, shape (N,) or scalar, mass
+        Particle masses (unequal masses enter the sums mass-weighted).
+    kernel : str or Kernel
+        Kernel name (:data:`snapcheck.sph.KERNELS`), default Wendland C2.
+    eta : float
+        SWIFT's resolution eta; sets N_ngb = (4 pi / 3) (gamma_k eta)^3 unless ``n_ngb`` is given.
+    h_min, h_max : unyt_quantity, length, optional
+        Clamps on the smoothing length in SWIFT's h convention (support = gamma_k h); ``0`` and
+        ``None`` mean none.
+    boxsize : unyt_quantity or unyt_array of shape (3,), length, optional
+        Periodic box side(s); None for open boundaries.
+    h_guess : unyt_array, shape (N,), length, optional
+        Starting smoothing lengths (SWIFT convention), e.g. the stored ones; only speed depends on it.
+    tolerance : float
+        Relative tolerance on h (SWIFT's default 1e-4).
+    workers : int, optional
+        Threads; None or -1 use all. Results are identical for every value.
+    definition : {"swift", "gadget"}
+        Neighbour-number definition, see the module notes.
+    n_ngb : float, optional
+        Target neighbour number N_ngb (Gadget's ``DesNumNgb``); overrides ``eta``.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    backend : {"numba", "reference"}
+        ``"reference"`` is the O(N^2) brute force for tests.
+    particles : array of int or bool mask, optional
+        Solve only these particles (every particle still enters their sums); the others get NaN
+        and ``recomputed = False``.
+    hydrogen_mass_fraction : float, optional
+        X_H for :attr:`DensityResult.nH` (default :data:`snapcheck.units.X_H`).
+
+    Returns
+    -------
+    DensityResult
+
+    Raises
+    ------
+    InvalidParameterError, UnitError
+        For arrays of the wrong shape, NaN or infinite coordinates, non-positive masses, missing
+        units, or parameters out of range.
+
+    Notes
+    -----
+    With h_min = 0 and equal masses, h = eta (m / rho)^(1/3), eq. (7) of Ploeckinger et al.
+    (2023); a positive h_min reproduces what the simulation computed with its minimum smoothing
+    length (sec. 3.1), where dense gas clumped below h_min gets an underestimated density (Fig. 2).
+    A particle whose kernel needs more than half a periodic box, or that shares its position with
+    more than N_ngb others, has no solution: it gets ``converged = False`` (and the support is
+    half the box, or the distance to its nearest distinct neighbour).
+    """
+    k = get_kernel(kernel)
+    if definition not in ("swift", "gadget"):
+        raise InvalidParameterError("definition", definition, 'must be "swift" or "gadget"')
+    if backend not in BACKENDS:
+        raise InvalidParameterError("backend", backend, f"unknown backend; known: {', '.join(BACKENDS)}")
+    if n_ngb is None:
+        if not (isinstance(eta, (int, float, np.floating)) and eta > 0 and math.isfinite(eta)):
+            raise InvalidParameterError("eta", eta, "must be a positive number")
+        n_ngb = 4.0 * math.pi / 3.0 * (k.gamma_k * float(eta)) ** 3
+    else:
+        if not (isinstance(n_ngb, (int, float, np.integer, np.floating)) and n_ngb > 1 and math.isfinite(n_ngb)):
+            raise InvalidParameterError("n_ngb", n_ngb, "must be a number above 1")
+        n_ngb = float(n_ngb)
+    if not (isinstance(tolerance, (int, float, np.floating)) and 0 < tolerance <= 0.1):
+        raise InvalidParameterError("tolerance", tolerance, "must lie in (0, 0.1]")
+    x_h = units.X_H if hydrogen_mass_fraction is None else float(hydrogen_mass_fraction)
+    if not 0.0 < x_h <= 1.0:
+        raise InvalidParameterError("hydrogen_mass_fraction", hydrogen_mass_fraction, "must lie in (0, 1]")
+    box = _boxsize(boxsize)
+    pos = _positions(positions, box)
+    n = pos.shape[0]
+    mass = _masses(masses, n)
+    hmin = _length_scalar(h_min, "h_min")
+    hmax = _length_scalar(h_max, "h_max", allow_none=True)
+    if hmax is not None and hmax <= hmin:
+        raise InvalidParameterError("h_max", h_max, f"must be larger than h_min = {hmin} pc")
+    H_min = k.gamma_k * hmin
+    H_max = math.inf if hmax is None else k.gamma_k * hmax
+    targets = _targets(particles, n)
+    guess = None
+    if h_guess is not None:
+        g = units.to_internal(h_guess, "length", "h_guess") if isinstance(h_guess, unyt.unyt_array) else None
+        if g is None:
+            raise UnitError("h_guess", _short(np.asarray(h_guess)), "needs a unit of length")
+        g = np.broadcast_to(np.asarray(g, dtype=np.float64), (n,))
+        guess = np.where(np.isfinite(g) & (g > 0), g, 0.0)[targets] * k.gamma_k
+    threads = _workers(workers)
+    raw = BACKENDS[backend](pos, mass, k, n_ngb, definition == "gadget", H_min, H_max, box, guess,
+                            float(tolerance), threads, targets, bool(progress))
+    return _assemble(raw, targets, n, k, definition, n_ngb, hmin, x_h)
+
+
+def _assemble(raw, targets, n, k: Kernel, definition, n_ngb, hmin, x_h) -> DensityResult:
+    full = targets.shape[0] == n
+    if full:
+        H, rho = raw["H"], raw["rho"]
+        ngb, it = raw["ngb"], raw["iterations"]
+        conv, amin, amax = raw["converged"], raw["at_h_min"], raw["at_h_max"]
+        recomputed = np.ones(n, bool)
+    else:
+        H = np.full(n, np.nan)
+        rho = np.full(n, np.nan)
+        ngb = np.full(n, np.nan)
+        it = np.zeros(n, np.int64)
+        conv = np.ones(n, bool)
+        amin = np.zeros(n, bool)
+        amax = np.zeros(n, bool)
+        recomputed = np.zeros(n, bool)
+        H[targets], rho[targets], ngb[targets] = raw["H"], raw["rho"], raw["ngb"]
+        it[targets], conv[targets] = raw["iterations"], raw["converged"]
+        amin[targets], amax[targets] = raw["at_h_min"], raw["at_h_max"]
+        recomputed[targets] = True
+    return DensityResult(
+        densities=unyt.unyt_array(rho, "Msun/pc**3"),
+        smoothing_lengths=unyt.unyt_array(H / k.gamma_k, "pc"),
+        kernel_support=unyt.unyt_array(H, "pc"),
+        iterations=it, neighbour_counts=ngb, converged=conv, at_h_min=amin, at_h_max=amax,
+        recomputed=recomputed, h_min=unyt.unyt_quantity(hmin, "pc"), kernel=k.name,
+        definition=definition, n_ngb=float(n_ngb), hydrogen_mass_fraction=x_h,
+    )
+
+
+_DEFINITION_OF_CODE = {
+    "SWIFT": ("swift", None),
+    "Gadget-2": ("gadget", 64), "Gadget-3": ("gadget", 64), "Gadget-4": ("gadget", 64),
+    "EAGLE": ("gadget", 58), "GIZMO": ("gadget", 32), "Arepo": ("gadget", 64),
+}
+
+
+def definition_for_code(code: str) -> tuple[str, float | None]:
+    """Neighbour definition and default N_ngb of a simulation code.
+
+    SWIFT uses its unweighted number (``"swift"``; N_ngb from eta). Gadget-2/3/4 and the codes built
+    on them use the mass-weighted number with the particle's own mass (``"gadget"``): EAGLE (a
+    Gadget-3 derivative with Wendland C2, 58 neighbours by default, Schaye et al. 2015), GIZMO
+    (32 by default) and Arepo (whose SPH-like estimates use DesNumNgb, 64 by default). For equal
+    masses the two definitions coincide. ``snap.parameters["DesNumNgb"]`` overrides the default.
+
+    Examples
+    --------
+    >>> definition_for_code("Gadget-4")
+    ('gadget', 64)
+    >>> definition_for_code("SWIFT")
+    ('swift', None)
+    """
+    try:
+        return _DEFINITION_OF_CODE[code]
+    except KeyError:
+        for key, value in _DEFINITION_OF_CODE.items():
+            if str(code).lower().startswith(key.lower().split("-")[0]):
+                return value
+        raise InvalidParameterError("code", code, f"no neighbour definition known; known codes: "
+                                    f"{', '.join(_DEFINITION_OF_CODE)}") from None
+
+
+def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=None) -> DensityResult:
+    """Recompute a snapshot's gas densities as its own code would, with any minimum smoothing length.
+
+    Parameters
+    ----------
+    snap : snapcheck.io Snapshot
+        From :func:`snapcheck.open`; its code, kernel, eta (or ``DesNumNgb``), box and hydrogen
+        fraction are used.
+    h_min : 0, "snapshot" or unyt_quantity (length)
+        0 removes the clamp (the audit's "h_min -> 0"); ``"snapshot"`` uses the run's own
+        ``snap.resolution.h_min``, which reproduces the stored densities; a length sets any value
+        (SWIFT's h convention, support = gamma_k h).
+    workers : int, optional
+        Threads (None: all).
+    particles : {"all", "at_h_min"}
+        ``"at_h_min"`` solves only the particles whose stored h is at the snapshot's h_min (a quick
+        audit: the others' densities cannot change when h_min is lowered); the others keep their
+        stored density and h, with ``recomputed = False``.
+    progress : bool, optional
+        Progress bar; None shows it when stderr is a terminal.
+
+    Returns
+    -------
+    DensityResult
+        Arrays in ``snap.gas`` order.
+
+    Raises
+    ------
+    MissingResolutionError
+        ``h_min="snapshot"`` or ``particles="at_h_min"`` on a snapshot whose h_min is unknown.
+    CorruptDataError
+        NaN or infinite gas coordinates, or non-positive masses, in the file.
+    """
+    gas = snap.gas
+    code = str(snap.code)
+    definition, default_ngb = definition_for_code(code)
+    params = getattr(snap, "parameters", None) or {}
+    kernel = get_kernel(getattr(snap, "kernel", None) or ("wendland_c2" if definition == "swift" else "cubic_spline"))
+    eta = getattr(snap, "eta", None) or 1.2348
+    n_ngb = None
+    if definition == "gadget":
+        n_ngb = float(params.get("DesNumNgb", default_ngb))
+    resolution = getattr(snap, "resolution", None)
+    snap_hmin = getattr(resolution, "h_min", None) if resolution is not None else None
+    filename = str(getattr(snap, "filename", None) or getattr(snap, "path", None) or "snapshot")
+
+    if isinstance(h_min, str):
+        if h_min != "snapshot":
+            raise InvalidParameterError("h_min", h_min, 'must be 0, "snapshot" or a length')
+        if snap_hmin is None:
+            raise MissingResolutionError("h_min", "the snapshot does not record it; pass h_min as a length, "
+                                         "e.g. h_min=77.5*unyt.pc")
+        h_min_value = snap_hmin
+    else:
+        h_min_value = h_min
+    if particles not in ("all", "at_h_min"):
+        raise InvalidParameterError("particles", particles, 'must be "all" or "at_h_min"')
+
+    coordinates = gas.coordinates
+    masses = gas.masses
+    stored_h = gas.smoothing_lengths
+    box = snap.boxsize if getattr(snap, "periodic", False) else None
+    c = np.asarray(coordinates.d if hasattr(coordinates, "d") else coordinates)
+    if c.ndim != 2 or not np.isfinite(c).all():
+        raise CorruptDataError(filename, "gas Coordinates hold NaN or infinite values (or have the wrong shape)")
+    mvals = np.asarray(masses.d if hasattr(masses, "d") else masses)
+    if not (np.isfinite(mvals).all() and (mvals > 0).all()):
+        raise CorruptDataError(filename, "gas Masses hold non-positive, NaN or infinite values")
+    n = c.shape[0]
+    subset = None
+    fill = None
+    if particles == "at_h_min":
+        if snap_hmin is None:
+            raise MissingResolutionError("h_min", 'particles="at_h_min" needs the snapshot\'s h_min; '
+                                         'use particles="all"')
+        h_snap = float(units.to_internal(snap_hmin, "length", "snap.resolution.h_min"))
+        h_stored = np.asarray(units.to_internal(stored_h, "length", "smoothing_lengths"))
+        subset = np.flatnonzero(h_stored <= h_snap * (1.0 + 1e-5))
+        fill = {"H": h_stored * kernel.gamma_k,
+                "rho": np.asarray(units.to_internal(gas.densities, "density", "densities")),
+                "at_h_min": np.zeros(n, bool)}
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    x_h = getattr(snap, "hydrogen_mass_fraction", None) or units.X_H
+    result = density(coordinates, masses, kernel=kernel, eta=eta, h_min=h_min_value, boxsize=box,
+                     h_guess=stored_h, workers=workers, definition=definition, n_ngb=n_ngb,
+                     progress=progress, particles=subset, hydrogen_mass_fraction=x_h)
+    if fill is None:
+        return result
+    sel = ~result.recomputed
+    rho = result.densities.d.copy()
+    H = result.kernel_support.d.copy()
+    rho[sel] = fill["rho"][sel]
+    H[sel] = fill["H"][sel]
+    return DensityResult(
+        densities=unyt.unyt_array(rho, "Msun/pc**3"), smoothing_lengths=unyt.unyt_array(H / kernel.gamma_k, "pc"),
+        kernel_support=unyt.unyt_array(H, "pc"), iterations=result.iterations,
+        neighbour_counts=result.neighbour_counts, converged=result.converged, at_h_min=result.at_h_min,
+        at_h_max=result.at_h_max, recomputed=result.recomputed, h_min=result.h_min, kernel=result.kernel,
+        definition=result.definition, n_ngb=result.n_ngb, hydrogen_mass_fraction=result.hydrogen_mass_fraction,
+    )

@@ -242,20 +242,20 @@ def _fof_compact(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: in
     periodic = box is not None
     side = l / math.sqrt(3.0) * (1.0 - _core.CELL_MARGIN)
     if periodic:
-        dims = np.array([max(1, math.ceil(b / side)) for b in box], dtype=np.int64)
-        cell = box / dims
+        counts = [max(1, math.ceil(b / side)) for b in box]
         origin = np.zeros(3)
         box_arr = box.astype(np.float64)
     else:
         origin = pos.min(axis=0)
         span = pos.max(axis=0) - origin
-        dims = np.array([int(s // side) + 1 for s in span], dtype=np.int64)
-        cell = np.full(3, side)
+        counts = [int(s // side) + 1 for s in span]
         box_arr = np.zeros(3)
-    if int(dims[0]) * int(dims[1]) * int(dims[2]) > _MAX_KEY:
+    if counts[0] * counts[1] * counts[2] > _MAX_KEY:
         raise InvalidParameterError(
-            "linking_length", l, f"is too small for the particles' extent ({dims.tolist()} grid "
-            "cells would be needed); select a region first")
+            "linking_length", l, f"is too small for the particles' extent ({counts[0]:.3g} x {counts[1]:.3g} x "
+            f"{counts[2]:.3g} grid cells would be needed); select a region first")
+    dims = np.array(counts, dtype=np.int64)
+    cell = box / dims if periodic else np.full(3, side)
     k = int(max(math.ceil(l / c) for c in cell))
     keys = _core.cell_keys(pos, origin, cell, dims, periodic)
     order = np.argsort(keys, kind="stable")

@@ -1,0 +1,185 @@
+"""Properties of snapcheck.clumps.fof: brute-force agreement, invariances, edge cases, errors.
+
+Positions live on a grid of 1/8 in a box of 16 (both powers of two), so translations with
+periodic wrapping are exact in floating point, and the linking lengths are chosen so that no
+pair distance can equal them: every comparison r < l is unambiguous.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+import unyt
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from snapcheck.clumps import fof, relabel_groups
+from snapcheck.clumps import _fof_core as core
+from snapcheck.errors import InvalidParameterError, UnitError
+
+F = sys.modules["snapcheck.clumps.fof"]
+BOX = 16.0
+# squared lengths halfway between multiples of 1/64: never equal to a squared grid distance
+LINKS = [float(np.sqrt((m + 0.5) / 64.0)) for m in (3, 20, 60, 150, 400)]
+
+grid_points = st.integers(1, 120).flatmap(
+    lambda n: arrays(np.int64, (n, 3), elements=st.integers(0, 127)).map(lambda a: a / 8.0))
+
+
+def brute_force(x, l, box=None):
+    periodic = box is not None
+    roots = core.brute_force_labels(np.ascontiguousarray(x, dtype=np.float64),
+                                    np.full(3, box if periodic else 0.0), periodic, l * l)
+    return relabel_groups(roots)
+
+
+def partition(labels):
+    return {frozenset(np.flatnonzero(labels == g).tolist()) for g in np.unique(labels[labels >= 0])}
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=grid_points, l=st.sampled_from(LINKS), periodic=st.booleans(), workers=st.sampled_from([1, 2]))
+def test_fof_equals_brute_force_reference(x, l, periodic, workers):
+    box = BOX if periodic else None
+    assert np.array_equal(fof(x, l, boxsize=box, workers=workers), brute_force(x, l, box))
+
+
+@settings(max_examples=40, deadline=None)
+@given(x=grid_points, l=st.sampled_from(LINKS), shift=arrays(np.int64, 3, elements=st.integers(-300, 300)))
+def test_fof_is_invariant_under_periodic_translation(x, l, shift):
+    moved = np.mod(x + shift / 8.0, BOX)
+    assert partition(fof(moved, l, boxsize=BOX)) == partition(fof(x, l, boxsize=BOX))
+
+
+@settings(max_examples=40, deadline=None)
+@given(x=grid_points, l=st.sampled_from(LINKS), seed=st.integers(0, 2**32 - 1), periodic=st.booleans())
+def test_fof_is_invariant_under_permutation(x, l, seed, periodic):
+    box = BOX if periodic else None
+    perm = np.random.default_rng(seed).permutation(len(x))
+    labels = fof(x, l, boxsize=box)
+    permuted = fof(x[perm], l, boxsize=box)
+    back = np.empty_like(permuted)
+    back[perm] = permuted
+    assert partition(back) == partition(labels)
+    # group sizes come out in the same order; only ties may be renumbered
+    assert np.array_equal(np.bincount(back), np.bincount(labels))
+
+
+@settings(max_examples=30, deadline=None)
+@given(y=st.floats(0, BOX, exclude_max=True), z=st.floats(0, BOX, exclude_max=True),
+       gap=st.floats(0.01, 0.99))
+def test_periodic_images_across_the_box_edge_are_joined(y, z, gap):
+    l = 1.0
+    x = np.array([[0.5 * gap, y, z], [BOX - 0.5 * gap, y, z]])     # gap apart through the edge
+    assert fof(x, l, boxsize=BOX).tolist() == [0, 0]
+    assert sorted(fof(x, l).tolist()) == [0, 1]                       # open box: far apart
+
+
+def _two_clusters(rng, l, gap, n=40):
+    """Two clusters of diameter < l; all of A at x <= 0, all of B at x >= gap; closest pair = gap."""
+    def half_ball(sign):
+        pts = rng.normal(size=(n, 3))
+        pts *= (l / 3) * rng.random((n, 1)) ** (1 / 3) / np.linalg.norm(pts, axis=1, keepdims=True)
+        pts[:, 0] = -np.abs(pts[:, 0]) * sign
+        pts[0] = 0.0
+        return pts
+    a = half_ball(+1) + 5.0
+    b = half_ball(-1) + 5.0
+    b[:, 0] += gap
+    return np.vstack([a, b])
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), l=st.floats(0.1, 3.0), periodic=st.booleans())
+def test_two_clusters_just_within_the_linking_length_join_and_just_beyond_split(seed, l, periodic):
+    rng = np.random.default_rng(seed)
+    box = 32.0 if periodic else None
+    joined = _two_clusters(rng, l, l * (1 - 1e-9))
+    assert np.unique(fof(joined, l, boxsize=box)).tolist() == [0]
+    split = _two_clusters(rng, l, l * (1 + 1e-9))
+    labels = fof(split, l, boxsize=box)
+    assert labels[:40].tolist() == [labels[0]] * 40 and labels[40:].tolist() == [labels[40]] * 40
+    assert labels[0] != labels[40]
+    # friends only if r < l strictly (SWIFT's rule): at exactly l they stay apart (a dyadic l,
+    # so that 5 + l - 5 == l in floating point)
+    l_exact = max(0.125, round(l * 8) / 8)
+    exact = _two_clusters(rng, l_exact, l_exact)
+    assert exact[40, 0] - exact[0, 0] == l_exact
+    assert len(np.unique(fof(exact, l_exact, boxsize=box))) == 2
+
+
+def test_thread_slabs_do_not_change_the_groups():
+    """Many slabs (the parallel path, whatever the machine's thread count) give the same groups."""
+    rng = np.random.default_rng(3)
+    centres = rng.uniform(0, 100, (60, 3))
+    x = np.vstack([rng.uniform(0, 100, (8000, 3))] +
+                  [c + rng.normal(0, 0.6, (200, 3)) for c in centres]) % 100.0
+    for box in (100.0, None):
+        l = 1.05
+        serial, n1 = F._fof_compact(np.ascontiguousarray(x), l, None if box is None else np.full(3, box), 1)
+        reference = partition(serial)
+        for threads in (2, 3, 8):
+            labels, n = F._fof_compact(np.ascontiguousarray(x), l, None if box is None else np.full(3, box), threads)
+            assert n == n1 and partition(labels) == reference
+        assert np.array_equal(fof(x, l, boxsize=box, workers=1), fof(x, l, boxsize=box, workers=2))
+        assert np.array_equal(fof(x, l, boxsize=box, workers=-1), brute_force(x, l, box))
+
+
+def test_groups_are_numbered_by_mass_when_masses_are_given():
+    x = np.array([[0, 0, 0], [0.5, 0, 0], [0.9, 0, 0], [10, 0, 0], [10.5, 0, 0]], float)
+    assert fof(x, 0.6).tolist() == [0, 0, 0, 1, 1]
+    m = np.array([1, 1, 1, 5, 5.0])
+    assert fof(x, 0.6, masses=m).tolist() == [1, 1, 1, 0, 0]
+    assert fof(x, 0.6, masses=m, min_members=3).tolist() == [0, 0, 0, -1, -1]
+
+
+def test_ties_are_numbered_by_lowest_particle_index():
+    x = np.array([[10, 0, 0], [0, 0, 0], [10.5, 0, 0], [0.5, 0, 0]], float)
+    assert fof(x, 0.6).tolist() == [0, 1, 0, 1]
+
+
+def test_unyt_positions_and_linking_length_in_different_units():
+    x = unyt.unyt_array([[0, 0, 0], [0.02, 0, 0], [0.1, 0, 0]], "kpc")
+    assert fof(x, 25 * unyt.pc).tolist() == [0, 0, 1]
+    assert fof(x, 25 * unyt.pc, boxsize=0.11 * unyt.kpc).tolist() == [0, 0, 0]
+
+
+def test_mean_separation_fraction_uses_box_volume_over_count():
+    x = np.array([[0, 0, 0], [0.19, 0, 0], [5, 5, 5], [5.21, 5, 5]], float)
+    # (V / N)^(1/3) = (1000 / 4)^(1/3) = 6.2996: l = 0.19025 (links 0.19, not 0.21), then l = 0.2142
+    assert fof(x, boxsize=10.0, mean_separation_fraction=0.0302).tolist() == [0, 0, 1, 2]
+    assert fof(x, boxsize=10.0, mean_separation_fraction=0.034).tolist() == [0, 0, 1, 1]
+
+
+def test_positions_outside_the_box_are_wrapped():
+    x = np.array([[-0.1, 1, 1], [10.05, 1, 1], [5, 5, 5]])
+    assert fof(x, 0.2, boxsize=10.0).tolist() == [0, 0, 1]
+
+
+def test_empty_and_single_particle_sets():
+    assert fof(np.zeros((0, 3)), 1.0).tolist() == []
+    assert fof(np.zeros((1, 3)), 1.0).tolist() == [0]
+    assert fof(np.zeros((1, 3)), 1.0, min_members=2).tolist() == [-1]
+
+
+@pytest.mark.parametrize("call, error, match", [
+    (lambda: fof(np.zeros((3, 2)), 1.0), InvalidParameterError, r"shape \(N, 3\)"),
+    (lambda: fof(np.array([[0, 0, np.nan]]), 1.0), InvalidParameterError, "NaN"),
+    (lambda: fof(np.zeros((2, 3)), -1.0), InvalidParameterError, "positive"),
+    (lambda: fof(np.zeros((2, 3)), 1.0, min_members=0), InvalidParameterError, "min_members"),
+    (lambda: fof(unyt.unyt_array(np.zeros((2, 3)), "pc"), 1.0), UnitError, "unit of length"),
+    (lambda: fof(np.zeros((2, 3)), 1 * unyt.pc), UnitError, "plain floats"),
+    (lambda: fof(unyt.unyt_array(np.zeros((2, 3)), "pc"), 1 * unyt.Msun), UnitError, "not a length"),
+    (lambda: fof(np.zeros((2, 3)), mean_separation_fraction=0.2), InvalidParameterError, "needs boxsize"),
+    (lambda: fof(np.zeros((2, 3)), 1.0, mean_separation_fraction=0.2), InvalidParameterError, "exactly one"),
+    (lambda: fof(np.zeros((2, 3)), 1.0, boxsize=[1.0, 2.0]), InvalidParameterError, "one per axis"),
+    (lambda: fof(np.zeros((2, 3)), 1.0, masses=[1.0]), InvalidParameterError, "one per position"),
+    (lambda: fof(np.zeros((2, 3)), 1.0, workers=0), InvalidParameterError, "workers"),
+    (lambda: fof(np.array([[0, 0, 0], [1e30, 0, 0]]), 1e-12), InvalidParameterError, "too small"),
+])
+def test_bad_input_gives_one_clear_error(call, error, match):
+    with pytest.raises(error, match=match):
+        call()

@@ -21,8 +21,9 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time as _time
-import warnings
+import types
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -132,6 +133,7 @@ class SnapshotAudit:
     masses: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
     at_h_min: np.ndarray = field(default_factory=lambda: np.zeros(0, bool), repr=False)
     zone_nH_min_cm3: float = math.inf
+    centre_pc: tuple | None = None
     zone_boundary: tuple = field(default_factory=lambda: (np.zeros(0), np.zeros(0)), repr=False)
     jeans_lines: dict = field(default_factory=dict, repr=False)
     cumulative: dict = field(default_factory=dict, repr=False)
@@ -196,6 +198,7 @@ class SnapshotAudit:
             },
             "verdict": self.verdict,
             "flagged": bool(self.flagged),
+            "centre_pc": None if self.centre_pc is None else [float(c) for c in self.centre_pc],
             "notes": [str(n) for n in self.notes],
             "timings_s": {k: round(float(v), 4) for k, v in self.timings.items()},
         }
@@ -620,6 +623,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
         timings=timings, nH_stored=nH_stored, nH_recomputed=nH_rec, temperatures=T, masses=masses,
         at_h_min=at_h_min, zone_nH_min_cm3=zone_nH_min, zone_boundary=(_NH_GRID_CM3, zone_grid_T),
         jeans_lines=jeans, cumulative=cumulative, star_map=star_map,
+        centre_pc=tuple(float(c) for c in centre_used),
     )
 
 
@@ -891,3 +895,17 @@ def _fmt(x: float) -> str:
     if 1e-2 <= a < 1e4:
         return f"{x:.3g}"
     return f"{x:.2e}".replace("e+0", "e").replace("e-0", "e-").replace("e+", "e")
+
+
+# ------------------------------------------------------------------------------------------
+# ``snapcheck.audit`` is both this module and its main function. Importing the module (as
+# ``from snapcheck.audit import AuditResult`` does) makes Python bind the *module* to the name
+# ``audit`` in the package, replacing the lazily exported function; so the module itself is
+# made callable, and ``snapcheck.audit(snap)`` runs :func:`audit` whichever import came first.
+# ------------------------------------------------------------------------------------------
+class _CallableModule(types.ModuleType):
+    def __call__(self, *args, **kwargs) -> AuditResult:
+        return audit(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

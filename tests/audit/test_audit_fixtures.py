@@ -1,0 +1,127 @@
+"""End-to-end audits of the real SWIFT and Gadget-4 outputs in ../shared/fixtures.
+
+Reference numbers come from the fixtures' READMEs (measured on the files with SWIFT's own
+restart at h_min -> 0) and from the paper's criteria; each test says which.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import unyt
+
+import snapcheck
+
+FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures"
+SWIFT = FIXTURES / "swift"
+GADGET = FIXTURES / "gadget4"
+
+pytestmark = pytest.mark.skipif(not SWIFT.is_dir(), reason="shared fixtures not available")
+
+
+@pytest.fixture(scope="module")
+def large():
+    return snapcheck.audit(SWIFT / "coldbox_hmin_large_0004.hdf5").snapshots[0]
+
+
+@pytest.fixture(scope="module")
+def small():
+    return snapcheck.audit(SWIFT / "coldbox_hmin_small_0004.hdf5").snapshots[0]
+
+
+def test_large_h_min_run_has_more_gas_in_the_zone_with_recomputed_densities(large):
+    # stored: 2.100e9 Msun (20,999 particles); recomputed: 2.171e9 Msun (21,710 particles)
+    assert large.zone_mass_recomputed_Msun > large.zone_mass_stored_Msun > 0
+    assert large.log_zone_mass_stored == pytest.approx(9.322, abs=0.01)
+    assert large.log_zone_mass_recomputed == pytest.approx(9.337, abs=0.01)
+    assert large.flagged and large.verdict.startswith("h_min is too large for this run")
+    # n_H,hmin of eq. (8) for m_B = 1e5 Msun, h_min = 77.46 pc: 5.6 (100/77.46)^3 = 12.1 cm^-3
+    assert large.nH_hmin_cm3 == pytest.approx(5.6 * (100 / 77.46) ** 3, rel=0.02)
+
+
+def test_large_h_min_density_ratio_matches_the_fixture_readme(large):
+    # README: recomputed/stored median 1.416, p90 6.84, p99 28.9, max 173.7; at h_min median 2.10
+    r = large.density_ratio
+    assert r["median"] == pytest.approx(1.416, rel=0.005)
+    assert r["p90"] == pytest.approx(6.84, rel=0.01)
+    assert r["p99"] == pytest.approx(28.9, rel=0.01)
+    assert r["max"] == pytest.approx(173.7, rel=0.005)
+    assert large.density_ratio_at_h_min["median"] == pytest.approx(2.10, rel=0.01)
+    # README: 22,871 of 32,768 particles at h_min
+    assert round(large.fraction_at_h_min_number * large.gas_count) == 22871
+    # README: recomputed n_H max 241,500 cm^-3
+    assert large.recommendations["n_H_max_recomputed_cm3"] == pytest.approx(241500, rel=0.005)
+
+
+def test_recommended_h_min_is_eq_11_at_the_highest_recomputed_density(large):
+    # eq. (11): 8.3 pc (m_B/1e5 Msun)^1/3 (n_max/1e4)^-1/3, with SWIFT's X_H-free m_B = 1e5 Msun
+    expected = 8.3 * (large.recommendations["n_H_max_recomputed_cm3"] / 1e4) ** (-1 / 3)
+    assert large.recommendations["h_min_max_pc"] == pytest.approx(expected, rel=0.02)
+    assert large.recommendations["h_min_max_pc"] < large.resolution["h_min_pc"]
+    assert f"{large.recommendations['h_min_max_pc']:.3g}" in large.verdict
+
+
+def test_tiny_h_min_run_has_equal_stored_and_recomputed_zone_masses(small):
+    # h_min = 0.031 pc: n_H,hmin ~ 2e11 cm^-3, no gas can be in the zone with either density
+    assert small.zone_mass_stored_Msun == small.zone_mass_recomputed_Msun == 0.0
+    assert small.fraction_at_h_min_mass == 0.0
+    assert not small.flagged and "small enough" in small.verdict
+    # no particle is held at h_min, so recomputing changes little: median ratio 1 within 0.2 %
+    assert small.density_ratio["median"] == pytest.approx(1.0, abs=2e-3)
+    assert small.recommendations["h_min_max_pc"] > small.resolution["h_min_pc"]
+
+
+def test_sec_3_2_zones_partition_the_gas_mass(large):
+    z = large.zones.set_index("zone")
+    sec32 = z.drop(index="runaway_collapse")
+    for column in ("mass_stored_Msun", "mass_recomputed_Msun"):
+        assert sec32[column].sum() == pytest.approx(large.gas_mass_Msun, rel=1e-12)
+    assert z.loc["runaway_collapse", "mass_recomputed_Msun"] == large.zone_mass_recomputed_Msun
+
+
+def test_quick_audit_agrees_with_the_full_one(large):
+    quick = snapcheck.audit(SWIFT / "coldbox_hmin_large_0004.hdf5", quick=True).snapshots[0]
+    # quick mode keeps the stored densities of the particles not at h_min; in this mid-run snapshot
+    # those are SWIFT's drifted predictions (README: 0.87-1.23 of a fresh kernel sum), so the zone
+    # mass differs slightly: 2.158e9 vs 2.171e9 Msun (0.6 %)
+    assert quick.zone_mass_recomputed_Msun == pytest.approx(large.zone_mass_recomputed_Msun, rel=0.01)
+    assert quick.zone_mass_recomputed_Msun > quick.zone_mass_stored_Msun
+    assert quick.density_ratio["p99"] == pytest.approx(large.density_ratio["p99"], rel=0.02)
+
+
+def test_star_clumps_of_the_swift_fixture_match_swifts_own_fof():
+    # README: SWIFT's in-run FoF on the stars (0.05 kpc, >= 10 members) found 7 groups of
+    # 392, 192, 99, 49, 28, 20, 10 particles; the stars have no birth times.
+    result = snapcheck.audit(SWIFT / "clumps_stars_gas_0002.hdf5", linking_length=50 * unyt.pc, min_members=10)
+    s = result.snapshots[0]
+    assert sorted(s.clumps["members"], reverse=True) == [392, 192, 99, 49, 28, 20, 10]
+    assert s.clump_counts["count"] == 7
+    assert any("no birth times" in n for n in s.notes)
+    # the map covers the sphere of half the 4 kpc periodic box around the centre, face-on
+    assert s.star_map["radius_pc"] == pytest.approx(2000.0, rel=1e-6)
+    snap = snapcheck.open(SWIFT / "clumps_stars_gas_0002.hdf5")
+    x = snap.stars.coordinates.to_value("pc")
+    centre = np.array(s.centre_pc)
+    d = x - centre
+    d -= 4000.0 * np.round(d / 4000.0)
+    assert len(s.star_map["x_pc"]) == int(((d**2).sum(axis=1) < 2000.0**2).sum())
+    summary = result.summary["snapshots"][0]["clumps"]
+    assert summary["linking_length_pc"] == 50.0 and summary["min_members"] == 10
+
+
+@pytest.mark.skipif(not GADGET.is_dir(), reason="Gadget-4 fixtures not available")
+def test_gadget4_run_without_h_min_has_no_runaway_zone():
+    # Gadget-4 applies no minimum smoothing length: n_H,hmin is infinite, the zone is empty, and a
+    # recomputation reproduces the stored densities to the +-0.1 neighbour spread (README: ~4e-3)
+    s = snapcheck.audit(GADGET / "runC_isothermal_gasfof" / "snapshot_008.hdf5").snapshots[0]
+    assert s.code == "Gadget-4" and s.resolution["h_min_pc"] == 0.0
+    assert math.isinf(s.nH_hmin_cm3)
+    assert s.zone_mass_stored_Msun == s.zone_mass_recomputed_Msun == 0.0
+    assert s.density_ratio["median"] == pytest.approx(1.0, abs=1e-3)
+    assert max(abs(s.density_ratio["max"] - 1), abs(s.density_ratio["min"] - 1)) < 1e-2
+    entry = snapcheck.AuditResult([s]).summary["snapshots"][0]
+    assert entry["gas"]["n_H_hmin_cm3"] is None
+    assert np.isfinite(s.recommendations["h_min_max_pc"])

@@ -1,0 +1,152 @@
+"""``snapcheck demo``: two synthetic runs (large and tiny h_min) of one cloud, audited side by side."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+
+from ..errors import InvalidParameterError
+from ._common import positive_quantity_type, stderr_is_terminal
+
+__all__ = ["register", "run", "density_comparison"]
+
+_EPILOG = """\
+example:
+  snapcheck demo -o demo/
+      writes demo/snapshots/cloud_hmin_large.hdf5 and cloud_hmin_small.hdf5, the audit report
+      demo/index.html (+ summary.json, figures/) and prints the density comparison
+
+What it shows (Ploeckinger et al. 2023, sec. 3.1): the same cold clumpy cloud (3000 gas
+particles of 1e5 Msun, T = 100 K, eps = 200 pc) is evolved for 32 Myr once with h_min_ratio
+0.25 (h_min = 77.5 pc) and once with 1e-4. With the large h_min the collapsed clumps sit below
+h_min and their stored SPH density is underestimated: recomputing it with h_min = 0 raises it
+several-fold. With the tiny h_min the ratio is 1. Takes 1-2 minutes on 2 cores.
+"""
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``demo`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
+        "demo",
+        help="synthesise two small runs (large and tiny h_min) and audit both",
+        description="Synthesise two runs of the same cold clumpy cloud with snapcheck's built-in integrator, "
+        "one with a large minimum smoothing length (h_min_ratio 0.25) and one with a tiny one (1e-4), "
+        "audit both and write one report.",
+        epilog=_EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("-o", "--output", metavar="DIR", default="snapcheck-demo",
+                   help="directory for the snapshots and the report (default: snapcheck-demo)")
+    p.add_argument("-n", "--n-particles", type=int, default=3000, metavar="N",
+                   help="gas particles per run (default: 3000)")
+    p.add_argument("--t-end", type=positive_quantity_type("time", "--t-end"), default="32Myr", metavar="T",
+                   help="end time of both runs (default: 32Myr, about 1.6 clump free-fall times)")
+    p.add_argument("--seed", type=int, default=1, help="seed of the shared initial conditions (default: 1)")
+    p.add_argument("--large-ratio", type=float, default=0.25, metavar="R",
+                   help="h_min_ratio of the large-h_min run (default: 0.25)")
+    p.add_argument("--small-ratio", type=float, default=1e-4, metavar="R",
+                   help="h_min_ratio of the tiny-h_min run (default: 1e-4)")
+    p.add_argument("--no-audit", action="store_true", help="only print the density comparison, write no report")
+    p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    p.set_defaults(func=run)
+    return p
+
+
+def density_comparison(snap) -> dict:
+    """Recomputed (h_min = 0) over stored gas density of a snapshot.
+
+    Returns
+    -------
+    dict
+        ``median``, ``p99`` and ``max`` over all gas, ``densest_1pc_median`` (median over the
+        1 % of the gas that is densest after the recomputation), ``fraction_at_h_min`` and the
+        largest stored and recomputed ``nH_max_stored_cm3``, ``nH_max_recomputed_cm3``.
+    """
+    from .. import recompute_density
+    from ..units import density_to_nH
+
+    stored = snap.gas.densities
+    d = recompute_density(snap, h_min=0)
+    rec = d.densities
+    ratio = np.asarray((rec / stored).to_value(""), dtype=float)
+    rec_v = np.asarray(rec.to_value("Msun/pc**3"))
+    top = np.argsort(rec_v)[-max(1, len(rec_v) // 100):]
+    h = np.asarray(snap.gas.smoothing_lengths.to_value("pc"))
+    h_min = float(snap.resolution.h_min.to_value("pc")) if snap.resolution.h_min is not None else 0.0
+    return {
+        "median": float(np.median(ratio)),
+        "p99": float(np.percentile(ratio, 99)),
+        "max": float(np.max(ratio)),
+        "densest_1pc_median": float(np.median(ratio[top])),
+        "fraction_at_h_min": float(np.mean(h <= h_min * (1 + 1e-6))) if h_min > 0 else 0.0,
+        "nH_max_stored_cm3": float(np.max(density_to_nH(stored).to_value("cm**-3"))),
+        "nH_max_recomputed_cm3": float(np.max(density_to_nH(rec).to_value("cm**-3"))),
+    }
+
+
+def _audit_available() -> bool:
+    try:
+        from .. import audit as _audit  # noqa: F401
+    except (ImportError, AttributeError):
+        return False
+    return True
+
+
+def run(args) -> int:
+    """Run the demo; return the exit status."""
+    import snapcheck
+
+    from ..synth import setups
+    from ..synth.run import synthesise, write_snapshot
+
+    if args.n_particles < 400:
+        raise InvalidParameterError("--n-particles", args.n_particles, "must be at least 400 (two clumps of 200)")
+    for name, value in (("--large-ratio", args.large_ratio), ("--small-ratio", args.small_ratio)):
+        if not value >= 0:
+            raise InvalidParameterError(name, value, "must be >= 0")
+    out = os.path.abspath(args.output)
+    if os.path.exists(out) and not os.path.isdir(out):
+        raise InvalidParameterError("--output", args.output, "exists and is not a directory")
+    os.makedirs(os.path.join(out, "snapshots"), exist_ok=True)
+    say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
+    progress = stderr_is_terminal() and not args.quiet
+
+    from ..units import to_internal
+
+    ics = setups.clumpy_cloud(args.n_particles, seed=args.seed)
+    paths = {}
+    t0 = time.perf_counter()
+    for label, ratio in (("large", args.large_ratio), ("small", args.small_ratio)):
+        say(f"snapcheck demo: run with h_min_ratio {ratio:g} ({len(ics)} gas particles, "
+            f"{to_internal(args.t_end, 'time'):.0f} Myr)")
+        result = synthesise("clumpy_cloud", h_min_ratio=ratio, t_end=args.t_end, seed=args.seed,
+                            n_particles=args.n_particles, initial=ics, progress=progress)
+        paths[label] = os.path.join(out, "snapshots", f"cloud_hmin_{label}.hdf5")
+        write_snapshot(paths[label], result, format="swift")
+        say(f"  {result.steps} steps, {time.perf_counter() - t0:.0f} s; wrote {paths[label]}")
+
+    snaps = {label: snapcheck.open(path) for label, path in paths.items()}
+    comparison = {label: density_comparison(s) for label, s in snaps.items()}
+    report = None
+    if not args.no_audit and _audit_available():
+        say("snapcheck demo: auditing both runs")
+        result = snapcheck.audit([snaps["large"], snaps["small"]], progress=progress)
+        report = result.write_report(out)
+    if not args.quiet:
+        print("recomputed (h_min = 0) / stored gas density:")
+        print(f"  {'run':<28}{'at h_min':>9}{'median':>9}{'p99':>9}{'max':>9}{'densest 1%':>12}")
+        for label, ratio in (("large", args.large_ratio), ("small", args.small_ratio)):
+            c = comparison[label]
+            print(f"  {f'h_min_ratio {ratio:g}':<28}{100 * c['fraction_at_h_min']:>8.1f}%{c['median']:>9.3g}"
+                  f"{c['p99']:>9.3g}{c['max']:>9.3g}{c['densest_1pc_median']:>12.3g}")
+        big, small = comparison["large"]["densest_1pc_median"], comparison["small"]["densest_1pc_median"]
+        print(f"With the large h_min the densest 1 % of the gas is {big:.1f}x denser than stored; with the tiny "
+              f"h_min {small:.3f}x.")
+        if report is not None:
+            print(f"report: {os.path.join(str(report), 'index.html') if os.path.isdir(str(report)) else report}")
+        print(f"total {time.perf_counter() - t0:.0f} s")
+    return 0

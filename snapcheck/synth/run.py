@@ -1,0 +1,250 @@
+"""Synthesise a run of one of the setups and write it as a SWIFT-like or Gadget-4-like snapshot.
+
+:func:`synthesise` builds the initial conditions of a named setup, evolves them with the built-in
+integrator (for the dynamical setups) and returns a :class:`SynthRun`; :func:`write_snapshot`
+writes it through :mod:`snapcheck.io.write` with the metadata the readers use (softening,
+h_min / h_min_ratio, eta, kernel, units, equation of state), so that :func:`snapcheck.open` and
+the audit read it like a real run.
+
+The public functions take unyt quantities; :class:`SynthRun` holds the internal float64 state
+(pc, Msun, Myr).
+
+Setups (``setup=``)
+    ``clumpy_cloud``  isolated cold clumpy cloud that collapses (setup (c)); default 32 Myr.
+    ``cold_sphere``   pressure-less uniform gas sphere collapsing in softened gravity (free fall).
+    ``fig2_clumped``  Fig. 2, top row: one clump of 100 particles, no dynamics.
+    ``fig2_smooth``   Fig. 2, bottom row: gas uniform below h_min, no dynamics.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import unyt
+
+from ..errors import InvalidParameterError
+from ..sph.kernels import get_kernel
+from ..units import GAMMA, MU, X_H, to_internal
+from . import setups
+from .integrator import Integrator, Particles, RunParameters, isothermal_cs2
+
+__all__ = ["SETUP_NAMES", "SynthRun", "synthesise", "write_snapshot", "h_min_from_ratio"]
+
+SETUP_NAMES = ("clumpy_cloud", "cold_sphere", "fig2_clumped", "fig2_smooth")
+"""Setups that :func:`synthesise` and ``snapcheck synth --setup`` know."""
+
+_DEFAULT_T_END = {"clumpy_cloud": 32.0, "cold_sphere": 40.0, "fig2_clumped": 0.0, "fig2_smooth": 0.0}
+
+
+def h_min_from_ratio(h_min_ratio, softening_pc, kernel="wendland_c2"):
+    """SWIFT's minimum smoothing length, h_min = h_min_ratio * 3 eps / gamma_k, in pc.
+
+    Examples
+    --------
+    >>> round(h_min_from_ratio(0.25, 200.0), 2)       # the SWIFT fixture's 77.46 pc
+    77.46
+    """
+    return float(h_min_ratio) * 3.0 * float(softening_pc) / get_kernel(kernel).gamma_k
+
+
+@dataclass
+class SynthRun:
+    """A synthesised run: particles at the end time and the parameters that made them.
+
+    Attributes
+    ----------
+    setup : str
+    particles : Particles
+        Internal units (pc, pc/Myr, Msun, Myr).
+    params : RunParameters
+    h_min_ratio : float
+    steps : int
+        Integrator steps taken.
+    info : dict
+        Setup parameters, recorded in the snapshot's ``/Parameters`` as ``Synth:*``.
+    """
+
+    setup: str
+    particles: Particles
+    params: RunParameters
+    h_min_ratio: float
+    steps: int = 0
+    info: dict = field(default_factory=dict)
+
+
+def synthesise(setup="clumpy_cloud", *, n_particles=3000, softening=200 * unyt.pc, h_min_ratio=0.25,
+               t_end=None, temperature=100 * unyt.K, particle_mass=1e5 * unyt.Msun, seed=1,
+               gravity_kernel="wendland_c2", kernel="wendland_c2", eta=1.2348, star_formation=False,
+               nH=None, progress=False, initial=None) -> SynthRun:
+    """Build and evolve one of :data:`SETUP_NAMES`.
+
+    Parameters
+    ----------
+    setup : str
+        A name of :data:`SETUP_NAMES`.
+    n_particles : int
+        Gas particles (ignored by ``fig2_*``, which use the paper's 100-particle clump).
+    softening : unyt_quantity, length
+        Plummer-equivalent softening epsilon.
+    h_min_ratio : float
+        SWIFT's ``SPH:h_min_ratio``: h_min = h_min_ratio * 3 eps / gamma_k (0.25 gives 77.5 pc
+        at eps = 200 pc).
+    t_end : unyt_quantity, time, optional
+        End time (default 32 Myr for ``clumpy_cloud``, 40 Myr for ``cold_sphere``, 0 for Fig. 2).
+    temperature : unyt_quantity, temperature
+        Isothermal gas temperature.
+    particle_mass : unyt_quantity, mass
+    seed : int
+        Seed of the initial conditions (and of star formation).
+    gravity_kernel : {"wendland_c2", "plummer"}
+    kernel : str
+        SPH kernel.
+    eta : float
+        Resolution eta.
+    star_formation : bool
+        Stochastic star formation (eq. 14).
+    nH : unyt_quantity, number density, optional
+        Set density of ``fig2_*`` (default 1e6 cm^-3) and ``cold_sphere`` (default 2 cm^-3).
+    progress : bool
+        Show a tqdm bar.
+    initial : Particles, optional
+        Start from these particles instead of building the setup's ICs (a copy is evolved).
+
+    Returns
+    -------
+    SynthRun
+    """
+    if setup not in SETUP_NAMES:
+        raise InvalidParameterError("setup", setup, f"unknown; known: {', '.join(SETUP_NAMES)}")
+    if not (np.isfinite(h_min_ratio) and h_min_ratio >= 0):
+        raise InvalidParameterError("h_min_ratio", h_min_ratio, "must be >= 0")
+    n_particles = int(n_particles)
+    if n_particles < 10 and setup in ("clumpy_cloud", "cold_sphere"):
+        raise InvalidParameterError("n_particles", n_particles, "must be at least 10")
+    eps = to_internal(softening, "length", "softening")
+    if eps <= 0:
+        raise InvalidParameterError("softening", softening, "must be positive")
+    T = to_internal(temperature, "temperature", "temperature")
+    m = to_internal(particle_mass, "mass", "particle_mass")
+    if m <= 0:
+        raise InvalidParameterError("particle_mass", particle_mass, "must be positive")
+    t1 = _DEFAULT_T_END[setup] if t_end is None else to_internal(t_end, "time", "t_end")
+    if t1 < 0:
+        raise InvalidParameterError("t_end", t_end, "must be >= 0")
+    h_min = h_min_from_ratio(h_min_ratio, eps, kernel)
+    params = RunParameters(softening=eps, gravity_kernel=gravity_kernel, h_min=h_min, eta=eta, kernel=kernel,
+                           temperature=T, star_formation=star_formation, seed=seed,
+                           hydro=setup != "cold_sphere")
+    info = {"setup": setup, "seed": seed, "n_particles": n_particles, "t_end_Myr": t1}
+    if initial is not None:
+        p = initial.copy()
+    elif setup == "clumpy_cloud":
+        p = setups.clumpy_cloud(n_particles, particle_mass=m, seed=seed)
+        info.update(nH_clump_cm3=5.0, nH_cloud_cm3=0.3, particles_per_clump=200)
+    elif setup == "cold_sphere":
+        n = 2.0 if nH is None else to_internal(nH, "number_density", "nH")
+        rho = float(setups.nH_to_rho(n))
+        radius = (3.0 * n_particles * m / (4.0 * np.pi * rho)) ** (1.0 / 3.0)
+        pos = setups.uniform_sphere(n_particles, radius, np.random.default_rng(seed))
+        p = Particles(pos, np.zeros_like(pos), m, True)
+        info.update(nH_cm3=n, radius_pc=radius)
+    else:
+        n = 1e6 if nH is None else to_internal(nH, "number_density", "nH")
+        p = setups.fig2_particles(n, clumped=setup == "fig2_clumped", particle_mass=m, h_min=h_min,
+                                  eta=eta, kernel=kernel, seed=seed)
+        info.update(nH_cm3=n)
+    run = Integrator(p, params)
+    if t1 > 0:
+        run.run(t1, progress=progress)
+    return SynthRun(setup, p, params, float(h_min_ratio), run.steps, info)
+
+
+def _box_and_shift(pos, margin):
+    lo = pos.min(axis=0) - margin
+    hi = pos.max(axis=0) + margin
+    side = float(np.max(hi - lo))
+    centre = 0.5 * (lo + hi)
+    return side, 0.5 * side - centre
+
+
+def write_snapshot(path, run: SynthRun, *, format="swift") -> None:
+    """Write a :class:`SynthRun` as a SWIFT-like (``"swift"``) or Gadget-4-like (``"gadget"``) file.
+
+    The particles are shifted into a cubic box with a margin of several kernel supports and the
+    softening on each side (the run itself is isolated; the SWIFT file says so with
+    ``InitialConditions:periodic = 0``). Gas gets coordinates, velocities, masses, IDs, SPH
+    densities and smoothing lengths (SWIFT's h; the Gadget writer stores the support), internal
+    energies and temperatures of the isothermal equation of state; stars formed in the run get
+    birth times.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    run : SynthRun
+    format : {"swift", "gadget"}
+
+    Raises
+    ------
+    InvalidParameterError
+        For an unknown format.
+    """
+    from ..io.write import write_gadget4, write_swift
+
+    fmt = str(format).lower()
+    if fmt in ("gadget4", "gadget-4"):
+        fmt = "gadget"
+    if fmt not in ("swift", "gadget"):
+        raise InvalidParameterError("format", format, "must be 'swift' or 'gadget'")
+    p, prm = run.particles, run.params
+    k = get_kernel(prm.kernel)
+    gas = p.is_gas
+    h = p.smoothing_lengths[gas]
+    margin = 4.0 * max(k.gamma_k * float(np.nanmax(h)) if h.size else 0.0, 3.0 * prm.softening)
+    side, shift = _box_and_shift(p.positions, margin)
+    cs2 = isothermal_cs2(prm.temperature)
+    u_int = cs2 / (GAMMA - 1.0)  # internal energy per unit mass of the isothermal gas, (pc/Myr)^2
+
+    def columns(sel):
+        return {
+            "coordinates": unyt.unyt_array(p.positions[sel] + shift, "pc"),
+            "velocities": unyt.unyt_array(p.velocities[sel], "pc/Myr"),
+            "masses": unyt.unyt_array(p.masses[sel], "Msun"),
+            "particle_ids": p.particle_ids[sel].astype(np.int64),
+        }
+
+    gas_cols = columns(gas)
+    gas_cols.update(
+        densities=unyt.unyt_array(p.densities[gas], "Msun/pc**3"),
+        smoothing_lengths=unyt.unyt_array(h, "pc"),
+        internal_energies=unyt.unyt_array(np.full(int(gas.sum()), u_int), "pc**2/Myr**2"),
+        temperatures=unyt.unyt_array(np.full(int(gas.sum()), prm.temperature), "K"),
+    )
+    stars = None
+    if (~gas).any():
+        stars = columns(~gas)
+        birth = p.birth_times[~gas]
+        if np.all(np.isfinite(birth)):
+            stars["birth_times"] = unyt.unyt_array(birth, "Myr")
+    extra = {f"Synth:{key}": value for key, value in run.info.items()}
+    extra.update({"Synth:gravity_kernel": prm.gravity_kernel, "Synth:steps": run.steps,
+                  "Synth:temperature_K": prm.temperature, "Synth:mu": MU})
+    common = dict(boxsize=side * unyt.pc, time=p.time * unyt.Myr, gas=gas_cols, stars=stars,
+                  softening=prm.softening * unyt.pc, kernel=prm.kernel, parameters=extra)
+    os.makedirs(os.path.dirname(os.path.abspath(os.fspath(path))), exist_ok=True)
+    if fmt == "swift":
+        write_swift(path, h_min_ratio=run.h_min_ratio, eta=prm.eta, hydrogen_mass_fraction=X_H,
+                    equation_of_state="Isothermal gas", isothermal_internal_energy=u_int * unyt.pc**2 / unyt.Myr**2,
+                    periodic=False, **common)
+    else:
+        n_ngb = 4.0 * np.pi / 3.0 * (k.gamma_k * prm.eta) ** 3
+        frac = k.gamma_k * prm.h_min / (2.8 * prm.softening)
+        write_gadget4(path, des_num_ngb=int(round(n_ngb)), min_gas_hsml_fractional=frac, isothermal=True, **common)
+
+
+def eta_for_gadget(kernel="wendland_c2", eta=1.2348):
+    """The eta whose neighbour number (4 pi / 3)(gamma_k eta)^3 is the integer Gadget's DesNumNgb stores."""
+    k = get_kernel(kernel)
+    n = round(4.0 * np.pi / 3.0 * (k.gamma_k * eta) ** 3)
+    return (3.0 * n / (4.0 * np.pi)) ** (1.0 / 3.0) / k.gamma_k

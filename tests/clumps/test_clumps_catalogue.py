@@ -66,12 +66,14 @@ def test_half_mass_radius_and_extent_of_a_plummer_clump():
     stars = {"coordinates": unyt.unyt_array(x, "pc"), "masses": unyt.unyt_array(np.full(len(x), 10.0), "Msun")}
     cat = find_clumps(stars, include_initial=True, centre=[0, 0, 0] * unyt.pc)
     row = cat.iloc[0]
-    r = np.sqrt((x**2).sum(1))
+    com = x.mean(axis=0)                     # equal masses
+    np.testing.assert_allclose(row[["x_pc", "y_pc", "z_pc"]].to_numpy(float), com, atol=1e-9)
+    r = np.sqrt(((x - com) ** 2).sum(1))
     # clipping the mass fraction u at 0.95 moves the outer 5 % inwards but keeps the median
     expected = a / np.sqrt(0.5 ** (-2 / 3) - 1)
     assert row["half_mass_radius_pc"] == pytest.approx(expected, rel=0.03)
     assert row["members"] == len(x)          # a Plummer core this dense links completely at 25 pc
-    assert row["max_extent_pc"] == pytest.approx(r.max(), rel=1e-3)
+    assert row["max_extent_pc"] == pytest.approx(r.max(), rel=1e-9)
     M = 10.0 * len(x)
     assert row["mean_density_Msun_pc3"] == pytest.approx(0.5 * M / (4 / 3 * np.pi * expected**3), rel=0.1)
     # the densest member sits at the centre of the profile

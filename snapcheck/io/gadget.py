@@ -368,8 +368,9 @@ def read_metadata(files, handle, filename: str | None = None, units: dict | None
         eta = (3.0 * n_ngb / (4.0 * math.pi)) ** (1.0 / 3.0) / gamma_k
         sources["eta"] = f"{params_src} DesNumNgb = {n_ngb:g}: eta = (3 N / 4 pi)^(1/3) / gamma_k"
     x_h = None
+    chemistry = read_attrs(handle.get("Parameters/ChemicalElements")) if flavour == "EAGLE" else {}
     for key in ("InitAbundance_Hydrogen", "HYDROGEN_MASSFRAC"):
-        for where, table in ((params_src, params), ("Config", config)):
+        for where, table in ((params_src, params), ("Config", config), ("Parameters/ChemicalElements", chemistry)):
             if key in table and x_h is None:
                 try:
                     x_h = float(table[key])

@@ -178,6 +178,11 @@ class ParticleSet:
         return self._count
 
     @property
+    def filename(self) -> str:
+        """The snapshot file these particles come from."""
+        return self._snapshot.filename
+
+    @property
     def provenance(self) -> dict:
         """Column name -> where its values come from."""
         out = {}
@@ -381,6 +386,9 @@ class Snapshot:
                 return f"from column {candidate}", candidate
         if "element_mass_fractions" in specs and specs["element_mass_fractions"].shape:
             return "from column element_mass_fractions[:, 0] (hydrogen)", "element_mass_fractions"
+        if self.metadata.code == "GIZMO" and "metallicities" in specs and specs["metallicities"].shape \
+                and specs["metallicities"].shape[0] >= 2:
+            return "X_H = 1 - Z - Y from column metallicities[:, 0] (Z) and [:, 1] (He), GIZMO layout", "metallicities"
         if self.metadata.hydrogen_mass_fraction is not None:
             return (f"X_H = {self.metadata.hydrogen_mass_fraction:g} from the file "
                     f"({self.metadata.sources.get('hydrogen_mass_fraction', 'metadata')})"), None
@@ -473,6 +481,9 @@ class Snapshot:
         _, column = self._x_h_description(ps._specs)
         if column == "element_mass_fractions":
             return ps._get(column).d[:, 0]
+        if column == "metallicities":
+            z = ps._get(column).d
+            return 1.0 - z[:, 0] - z[:, 1]
         if column is not None:
             return ps._get(column).d
         if self.metadata.hydrogen_mass_fraction is not None:

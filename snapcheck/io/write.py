@@ -133,10 +133,12 @@ def _member_paths(path: str, nfiles: int) -> list[str]:
 
 def _set_attrs(obj, attrs: dict) -> None:
     for key, value in attrs.items():
-        if isinstance(value, str):
-            obj.attrs[key] = np.bytes_(value)
-        else:
+        if isinstance(value, bool):
+            obj.attrs[key] = np.int32(value)
+        elif isinstance(value, (int, float, np.number, np.ndarray)):
             obj.attrs[key] = value
+        else:  # str, None and anything else: stored as text, as SWIFT stores every parameter
+            obj.attrs[key] = np.bytes_(str(value))
 
 
 # ---------------------------------------------------------------------------------------------

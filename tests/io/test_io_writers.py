@@ -279,3 +279,34 @@ def test_written_file_reads_back_identically(tmp_path, n, seed, writer, a):
         else:
             np.testing.assert_array_equal(got.d, value, err_msg=key)
     assert float(snap.resolution.softening) == pytest.approx(100.0, rel=1e-13)
+
+
+def test_gizmo_hydrogen_fraction_from_metallicity_columns(tmp_path):
+    gas = make_gas(40)
+    z = np.zeros((40, 11))
+    z[:, 0], z[:, 1] = 0.02, 0.25  # GIZMO layout: [:, 0] total metals, [:, 1] helium
+    gas["metallicities"] = z
+    path = tmp_path / "gizmo_z.hdf5"
+    write_gizmo(path, boxsize=2 * unyt.kpc, gas=gas)
+    snap = snapcheck.open(path)
+    np.testing.assert_allclose(snap.gas.nH.to_value("cm**-3"), 0.73 * gas["densities"].to_value("g/cm**3") / M_H_G,
+                               rtol=1e-12)
+    assert "1 - Z - Y" in snap.gas.derived["nH"]
+
+
+def test_mass_table_gives_masses_and_particle_mass(tmp_path):
+    gas = make_gas(30)
+    dm = {"coordinates": unyt.unyt_array(np.random.default_rng(1).random((20, 3)), "kpc")}
+    path = tmp_path / "g2_table.hdf5"
+    write_gadget2(path, boxsize=2 * unyt.kpc, gas=gas, dark_matter=dm,
+                  mass_table={"gas": 2e5 * unyt.Msun, "dark_matter": 1e6 * unyt.Msun}, scale_factor=0.5, little_h=0.7)
+    with h5py.File(path, "r") as fh:
+        assert "Masses" not in fh["PartType1"]
+        table = fh["Header"].attrs["MassTable"]
+    snap = snapcheck.open(path)
+    # MassTable is in UnitMass / h
+    assert table[1] * UM / 0.7 / float(unyt.unyt_quantity(1, "Msun").to("g")) == pytest.approx(1e6, rel=1e-9)
+    np.testing.assert_allclose(snap.dark_matter.masses.to_value("Msun"), 1e6, rtol=1e-9)
+    assert "MassTable" in snap.dark_matter.derived["masses"]
+    assert snap.resolution_parameters["particle_mass"][1] == "Header/MassTable[0]"
+    assert float(snap.resolution_parameters["particle_mass"][0].to("Msun")) == pytest.approx(2e5, rel=1e-9)

@@ -568,7 +568,10 @@ def classify(nH, T, resolution: Resolution, kernel: str = "wendland_c2", method:
     eps = _eps_eff_pc(n, res, X_H)
     lam_N = _jeans_length_pc(n, temp, mu, gamma, X_H)
     lam_s = _softened_jeans_length_pc(n, temp, eps, kernel, method, mu, gamma, X_H)
-    l_soft = _L_SOFT_PER_EPS * eps
+    if res.softening_mode == "adaptive":  # l_soft = max(l_soft,min, l_smooth), exactly
+        l_soft = np.maximum(_L_SOFT_PER_EPS * float(res.softening.v), l_smooth)
+    else:
+        l_soft = _L_SOFT_PER_EPS * eps
     codes = np.zeros(n.shape, dtype=np.int8)
     unresolved = lam_N <= l_smooth
     sub = lam_s < l_smooth

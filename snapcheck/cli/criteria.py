@@ -324,6 +324,23 @@ def _list_presets() -> str:
     return "\n".join("".join(f"{c:<{w}}" for c, w in zip(r[:-1], widths)) + r[-1] for r in rows)
 
 
+def _check_writable(option: str, target: str, plot: bool) -> None:
+    """Refuse an output path whose directory does not exist (or, for a plot, an unknown format)."""
+    import os
+
+    parent = os.path.dirname(os.path.abspath(target))
+    if not os.path.isdir(parent):
+        raise InvalidParameterError(option, target, f"directory {parent} does not exist")
+    if plot:
+        from matplotlib.backend_bases import FigureCanvasBase
+
+        suffix = os.path.splitext(target)[1].lstrip(".").lower()
+        formats = FigureCanvasBase.get_supported_filetypes()
+        if suffix not in formats:
+            raise InvalidParameterError(option, target, f"unknown figure format {suffix!r}; use one of "
+                                        f"{', '.join(sorted(formats))}")
+
+
 def run(args) -> int:
     """Run ``snapcheck criteria``; returns the exit status."""
     if args.list_presets:
@@ -335,6 +352,9 @@ def run(args) -> int:
     n_max = _positive_float(str(args.n_max).replace("cm**-3", "").replace("cm^-3", "").strip(), "--n-max")
     n_subk = _positive_float(str(args.n_max_subk).replace("cm**-3", "").replace("cm^-3", "").strip(), "--n-max-subk")
     res = _resolution(args)
+    for option, target in (("--plot", args.plot), ("--json", args.json)):
+        if target and target != "-":
+            _check_writable(option, target, plot=option == "--plot")
     summary = criteria_summary(res, cond, n_max, n_subk)
 
     if args.plot:

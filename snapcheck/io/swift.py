@@ -251,8 +251,10 @@ def read_metadata(files, handle, filename: str | None = None) -> SnapshotMetadat
     res = {}
     init_mass = header.get("InitialMassTable")
     if init_mass is not None and np.atleast_1d(init_mass)[0] > 0:
-        m = float(np.atleast_1d(init_mass)[0]) * base["mass"]
-        res["particle_mass"] = (unyt.unyt_quantity(m, "g").to("Msun"), "Header/InitialMassTable[0] (initial gas mass)")
+        # SWIFT writes InitialMassTable in internal units (BoxSize and Time in snapshot units)
+        m = float(np.atleast_1d(init_mass)[0]) * internal["mass"]
+        res["particle_mass"] = (unyt.unyt_quantity(m, "g").to("Msun"),
+                                "Header/InitialMassTable[0] (mean initial gas mass, internal units)")
     elif "gas" in types and "masses" in types["gas"].fields:
         res["particle_mass"] = ("median", "median of PartType0/Masses")
     else:

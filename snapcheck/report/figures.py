@@ -329,7 +329,9 @@ def _criteria_plane_drawer():
 
 
 def _new_figure(w=6.0, h=4.5) -> Figure:
-    fig = Figure(figsize=(w, h), dpi=100, layout="constrained")
+    # fixed margins: matplotlib's constrained layout costs about a second per figure
+    fig = Figure(figsize=(w, h), dpi=100)
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.12, top=0.9)
     return fig
 
 
@@ -422,8 +424,9 @@ def _resolution_for(s):
 def _comparison_figure(snaps, scales) -> Figure:
     """Side by side: recomputed phase diagram and stellar map of each snapshot (the paper's Figs. 9/10)."""
     n = min(len(snaps), 6)
-    fig = Figure(figsize=(3.4 * n, 6.4), dpi=90, layout="constrained")
+    fig = Figure(figsize=(3.4 * n + 1.2, 6.8), dpi=90)
     axes = fig.subplots(2, n, squeeze=False)
+    fig.subplots_adjust(left=0.08, right=0.9, bottom=0.08, top=0.95, wspace=0.35, hspace=0.35)
     im_p = im_m = None
     for j, s in enumerate(snaps[:n]):
         im_p = plot_phase_diagram(axes[0, j], s.nH_recomputed, s.temperatures, s.masses,

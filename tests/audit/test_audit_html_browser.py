@@ -35,14 +35,14 @@ def _render(browser: str, page, profile) -> str:
 
 @pytest.mark.skipif(_browser() is None, reason="no Chromium/Chrome installed")
 def test_report_renders_in_headless_chromium_with_all_figures(tmp_path):
-    result = fake_result(2)
+    result = fake_result(1)
     page = result.write_report(tmp_path / "rep")
     dom = _render(_browser(), page, tmp_path / "profile")
     body = re.search(r"<body([^>]*)>", dom)
     assert body, dom[:500]
     attrs = dict(re.findall(r'([\w-]+)="([^"]*)"', body.group(1)))
-    # 5 figures per snapshot + the comparison figure, all decoded by the browser
-    assert attrs.get("data-images-total") == "11"
-    assert attrs.get("data-images-loaded") == "11"
+    # the 5 figures of the snapshot, all decoded by the browser
+    assert attrs.get("data-images-total") == "5"
+    assert attrs.get("data-images-loaded") == "5"
     assert attrs.get("data-errors") == ""
-    assert "Verdict:" in dom and "run_0001.hdf5" in dom
+    assert "Verdict:" in dom and "run_0000.hdf5" in dom

@@ -74,61 +74,70 @@ def test_log_zone_mass_is_null_exactly_when_the_mass_is_zero(m_stored, m_rec):
             assert log == pytest.approx(math.log10(mass), abs=1e-4)
 
 
-def test_report_directory_holds_every_file_and_csv_matches_the_tables(tmp_path):
-    result = fake_result(2)
-    index = write_report(result, tmp_path / "rep")
-    assert index == tmp_path / "rep" / "index.html"
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    """One report of three snapshots of one run (drawn once: figures are the slow part)."""
+    result = fake_result(3, same_run=True)
+    out = tmp_path_factory.mktemp("report") / "rep"
+    index = write_report(result, out)
+    return result, out, index
+
+
+def test_report_directory_holds_every_file_and_csv_matches_the_tables(report):
+    result, out, index = report
+    assert index == out / "index.html"
     for name in REPORT_FILES:
-        assert (tmp_path / "rep" / name).is_file(), name
-    pngs = sorted((tmp_path / "rep" / "figures").glob("*.png"))
-    # 5 figures per snapshot + the side-by-side comparison
-    assert len(pngs) == 11
+        assert (out / name).is_file(), name
+    pngs = sorted((out / "figures").glob("*.png"))
+    # 5 figures per snapshot + the side-by-side comparison + the time series
+    assert len(pngs) == 17
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
-    rows = list(csv.DictReader(io.StringIO((tmp_path / "rep" / "clumps.csv").read_text())))
-    assert len(rows) == 6 and {r["snapshot"] for r in rows} == {"run_0000.hdf5", "run_0001.hdf5"}
+    rows = list(csv.DictReader(io.StringIO((out / "clumps.csv").read_text())))
+    assert len(rows) == 9 and {r["snapshot"] for r in rows} == {"run_0000.hdf5", "run_0001.hdf5", "run_0002.hdf5"}
     assert float(rows[0]["mass_Msun"]) == 2e8
-    zones = list(csv.DictReader(io.StringIO((tmp_path / "rep" / "zones.csv").read_text())))
+    zones = list(csv.DictReader(io.StringIO((out / "zones.csv").read_text())))
     runaway = [z for z in zones if z["zone"].startswith("runaway") and z["snapshot"] == "run_0000.hdf5"]
     assert float(runaway[0]["mass_recomputed_Msun"]) == pytest.approx(2.1e9)
-    summary = json.loads((tmp_path / "rep" / "summary.json").read_text())
+    summary = json.loads((out / "summary.json").read_text())
     validate_summary(summary)
-    assert len(summary["snapshots"]) == 2
+    assert len(summary["snapshots"]) == 3
 
 
-def test_html_is_self_contained_with_the_verdict_first(tmp_path):
-    result = fake_result(1)
-    text = write_report(result, tmp_path / "rep").read_text()
+def test_html_is_self_contained_with_the_verdict_first(report):
+    result, out, index = report
+    text = index.read_text()
     body = text[text.index("<body>"):]
     assert body.index('id="verdict"') < body.index("<h2")
     assert "2.1e+09 Msun" in body or "2.1e9" in body
     # every figure is embedded; nothing is fetched from anywhere
-    assert len(re.findall(r'<img src="data:image/png;base64,', text)) == 5
+    assert len(re.findall(r'<img src="data:image/png;base64,', text)) == 17
     assert not re.search(r'(src|href)="(?!data:)', text)
     assert "default-src 'none'" in text
     # text from the audit is escaped
     assert "a note &lt;with&gt; markup &amp; ampersand" in text
 
 
-def test_several_snapshots_of_one_run_get_a_comparison_and_a_time_series(tmp_path):
-    result = fake_result(3, same_run=True)
+def test_several_snapshots_of_one_run_get_a_comparison_and_a_time_series(report):
+    result, out, index = report
     assert result.same_run
-    write_report(result, tmp_path / "rep")
-    names = {p.name for p in (tmp_path / "rep" / "figures").glob("*.png")}
+    names = {p.name for p in (out / "figures").glob("*.png")}
     assert {"comparison.png", "time_series.png"} <= names
-    text = (tmp_path / "rep" / "index.html").read_text()
+    text = index.read_text()
     assert "<h2>Comparison</h2>" in text and text.count("run_000") >= 6
     # snapshots with different h_min are not one run: no time series
     assert not fake_result(2, same_run=False).same_run
 
 
 def test_a_failure_while_writing_leaves_nothing_behind(tmp_path, monkeypatch):
-    import snapcheck.report.html as html_mod
+    import snapcheck.report as report_mod
+    import snapcheck.report.csv as csv_mod
 
-    def broken(*args, **kwargs):
-        raise RuntimeError("boom")
+    def broken(result):
+        raise OSError("disk full")
 
-    monkeypatch.setattr(html_mod, "render_html", broken)
-    with pytest.raises(RuntimeError):
+    monkeypatch.setattr(report_mod, "render_pngs", lambda result: {"0_stars": b"\x89PNG"})
+    monkeypatch.setattr(csv_mod, "zones_csv", broken)
+    with pytest.raises(OSError):
         write_report(fake_result(1), tmp_path / "rep")
     assert list(tmp_path.iterdir()) == []
 

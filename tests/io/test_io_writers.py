@@ -310,3 +310,28 @@ def test_mass_table_gives_masses_and_particle_mass(tmp_path):
     assert "MassTable" in snap.dark_matter.derived["masses"]
     assert snap.resolution_parameters["particle_mass"][1] == "Header/MassTable[0]"
     assert float(snap.resolution_parameters["particle_mass"][0].to("Msun")) == pytest.approx(2e5, rel=1e-9)
+
+
+def test_swift_snapshot_units_differ_from_internal_units(tmp_path):
+    # SWIFT converts particle arrays, BoxSize and Time to the snapshot units (/Units) but writes
+    # /GravityScheme, /Parameters and Header/InitialMassTable in internal units (/InternalCodeUnits)
+    gas = make_gas(50)
+    path = tmp_path / "units.hdf5"
+    write_swift(path, boxsize=2 * unyt.kpc, time=30 * unyt.Myr, gas=gas, softening=200 * unyt.pc, h_min_ratio=0.1)
+    with h5py.File(path, "r+") as fh:
+        fh["Units"].attrs["Unit length in cgs (U_L)"] = np.array([1000 * SWIFT_UNITS["length"]])  # Mpc
+        fh["Units"].attrs["Unit time in cgs (U_t)"] = np.array([1000 * SWIFT_UNITS["length"] / 1e5])
+        fh["Header"].attrs["BoxSize"] = fh["Header"].attrs["BoxSize"] / 1000
+        fh["Header"].attrs["Time"] = fh["Header"].attrs["Time"] / 1000
+        for name in ("Coordinates", "SmoothingLengths"):
+            fh[f"PartType0/{name}"][...] = fh[f"PartType0/{name}"][...] / 1000
+        rho = fh["PartType0/Densities"]
+        rho[...] = rho[...] * 1000**3
+    snap = snapcheck.open(path)
+    np.testing.assert_allclose(snap.gas.coordinates.to_value("kpc"), gas["coordinates"].d, rtol=1e-12)
+    np.testing.assert_allclose(snap.gas.densities.to_value("g/cm**3"), gas["densities"].d, rtol=1e-12)
+    np.testing.assert_allclose(snap.boxsize.to_value("kpc"), 2.0, rtol=1e-12)
+    assert float(snap.time.to("Myr")) == pytest.approx(30.0, rel=1e-12)
+    res = snap.resolution
+    assert float(res.softening.to("pc")) == pytest.approx(200.0, rel=1e-12)
+    assert float(res.particle_mass.to("Msun")) == pytest.approx(float(np.median(gas["masses"].d)), rel=1e-12)

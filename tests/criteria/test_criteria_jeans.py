@@ -234,7 +234,7 @@ def test_fig1_orders_of_magnitude(kernel):
     for eps, order in ((100, 5), (1000, 7)):
         for method in ("fit", "exact"):
             m = softened_jeans_mass(N100, T, eps * unyt.pc, kernel, method).to_value("Msun")
-            # "~1e5" / "~1e7": within 0.65 dex (Wendland C2 sits ~0.5 dex above Plummer, as in Fig. 1)
+            # "~1e5" / "~1e7": within 0.65 dex (Wendland C2 sits ~0.2 dex above Plummer, as in Fig. 1)
             assert np.all(np.abs(np.log10(m) - order) < 0.65), (eps, method, m)
             if kernel == "plummer":
                 assert np.all(np.round(np.log10(m)) == order)

@@ -1,8 +1,7 @@
-"""Small HDF5 helpers shared by the readers: open read-only, decode attributes, read columns.
+"""Small HDF5 helpers shared by the readers: open read-only, decode attributes and parameters.
 
-Every column read of every reader goes through :func:`read_column`, which reads a whole dataset
-(or one contiguous slice of it) in one h5py call straight into a float64 (or the stored integer)
-array; the caller scales it in place.
+Particle columns are read by :class:`snapcheck.io.snapshot._Loader`, one ``read_direct`` call per
+file (or contiguous cell range) straight into a float64 array that is then scaled in place.
 """
 
 from __future__ import annotations
@@ -16,8 +15,7 @@ import numpy as np
 
 from ..errors import CorruptDataError, MissingFileError, UnsupportedFormatError
 
-__all__ = ["open_file", "decode", "read_attrs", "get_attr", "parse_parameter", "read_column",
-           "HDF5_SIGNATURE"]
+__all__ = ["open_file", "decode", "read_attrs", "get_attr", "parse_parameter", "HDF5_SIGNATURE"]
 
 HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
 """The 8 bytes an HDF5 superblock starts with (at offset 0, 512, 1024, ... of the file)."""
@@ -130,39 +128,3 @@ def parse_parameter(value):
         except ValueError:
             return text
     return value
-
-
-def read_column(dataset: h5py.Dataset, start: int | None = None, stop: int | None = None,
-                filename: str = "") -> np.ndarray:
-    """Read a dataset, or rows ``start:stop`` of it, in one call: float64 for floats, else as stored.
-
-    Parameters
-    ----------
-    dataset : h5py.Dataset
-    start, stop : int, optional
-        A contiguous row range; the whole dataset when both are None.
-    filename : str
-        For the error message.
-
-    Raises
-    ------
-    CorruptDataError
-        HDF5 cannot read the data (a truncated file).
-    """
-    n = dataset.shape[0] if dataset.ndim else 1
-    lo = 0 if start is None else int(start)
-    hi = n if stop is None else int(stop)
-    shape = (max(hi - lo, 0),) + dataset.shape[1:]
-    dtype = np.float64 if dataset.dtype.kind == "f" else dataset.dtype
-    out = np.empty(shape, dtype=dtype)
-    if out.size == 0:
-        return out
-    try:
-        if start is None and stop is None:
-            dataset.read_direct(out)
-        else:
-            dataset.read_direct(out, source_sel=np.s_[lo:hi])
-    except (OSError, RuntimeError) as exc:
-        raise CorruptDataError(filename or dataset.file.filename,
-                               f"cannot read {dataset.name} ({_short(exc)}); the file may be truncated") from None
-    return out

@@ -29,7 +29,7 @@ import unyt
 from ..errors import InvalidParameterError, UnsupportedFormatError
 from ..sph.kernels import get_kernel
 from ._fields import DIMENSIONLESS_FIELDS, GADGET_CONVENTIONS, PART_TYPE_NAMES, attribute_name
-from ._hdf5 import decode, get_attr, open_file, parse_parameter, read_attrs
+from ._hdf5 import open_file, parse_parameter, read_attrs
 from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata, freeze, unit_and_factor
 
 __all__ = ["is_gadget", "detect_flavour", "read_metadata", "DEFAULT_UNITS"]

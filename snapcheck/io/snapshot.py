@@ -14,13 +14,12 @@ import os
 from functools import cached_property
 
 import numpy as np
-import unyt
 from unyt import unyt_array, unyt_quantity
 
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError
 from ..sph.kernels import get_kernel
 from ..units import MU, X_H, k_B, m_H
-from ._hdf5 import get_attr, open_file, read_attrs
+from ._hdf5 import open_file
 from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata
 
 __all__ = ["Snapshot", "ParticleSet"]

@@ -153,7 +153,7 @@ def _is_cosmological(flavour: str, header: dict, params: dict) -> tuple[bool, st
         return True, "EAGLE Header ExpansionFactor"
     time = float(header.get("Time", 0.0) or 0.0)
     z = float(header.get("Redshift", 0.0) or 0.0)
-    omega = float(header.get("Omega0", 0.0) or 0.0)
+    omega = float(header.get("Omega0", header.get("Omega_Matter", 0.0)) or 0.0)
     if omega > 0 and 0 < time <= 1.0 and abs(1.0 / time - 1.0 - z) <= 1e-3 * (1.0 + z) and z > 0:
         return True, "Header Time = 1/(1+Redshift) with Omega0 > 0"
     return False, "Header Redshift and Time not those of a comoving run"
@@ -170,9 +170,9 @@ def _cosmology(header: dict, params: dict, h: float):
                 return float(params[key])
         return default
 
-    om = pick("Omega0")
-    ode = pick("OmegaLambda")
-    ob = pick("OmegaBaryon") or 0.0
+    om = pick("Omega0", "Omega_Matter")  # GIZMO writes Omega_Matter, Omega_Lambda, Omega_Baryon
+    ode = pick("OmegaLambda", "Omega_Lambda")
+    ob = pick("OmegaBaryon", "Omega_Baryon") or 0.0
     return LambdaCDM(H0=100.0 * h, Om0=om, Ode0=ode, Ob0=ob, name="Gadget Header/Parameters")
 
 

@@ -22,7 +22,7 @@ from ..units import MU, X_H, k_B, m_H
 from ._hdf5 import open_file
 from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata
 
-__all__ = ["Snapshot", "ParticleSet"]
+__all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
 
 _M_H_G = float(m_H.to("g"))
 _K_B_CGS = float(k_B.to("erg/K"))
@@ -82,6 +82,15 @@ class _Loader:
         if spec.is_float and spec.factor != 1.0:
             out *= spec.factor
         return out
+
+
+class ColumnNotFoundError(FieldNotFoundError, AttributeError):
+    """A column or particle type that the snapshot does not have.
+
+    A :class:`~snapcheck.errors.FieldNotFoundError` (so a ``KeyError`` and a ``SnapshotError``)
+    that is also an ``AttributeError``, so ``hasattr(snap.gas, "birth_times")`` and
+    ``getattr(snap.stars, "birth_times", None)`` work as usual.
+    """
 
 
 def _make_property(name: str, doc: str):
@@ -168,8 +177,8 @@ class ParticleSet:
         snap = self.__dict__.get("_snapshot")
         filename = snap.filename if snap is not None else "?"
         group = f"/PartType{snap._group_index(self.name)}" if snap is not None else "/"
-        raise FieldNotFoundError(filename, group, item,
-                                 hint=f"available fields of {self.name}: {', '.join(self.field_names)}")
+        raise ColumnNotFoundError(filename, group, item,
+                                  hint=f"available fields of {self.name}: {', '.join(self.field_names)}")
 
     @property
     def count(self) -> int:
@@ -347,9 +356,9 @@ class Snapshot:
         info = self.metadata.particle_types.get(name)
         if info is None:
             index = self._group_index(name)
-            raise FieldNotFoundError(self.filename, "/", f"PartType{index}",
-                                     hint=f"this snapshot has no {name} particles "
-                                     f"(types present: {', '.join(self.particle_types) or 'none'})")
+            raise ColumnNotFoundError(self.filename, "/", f"PartType{index}",
+                                      hint=f"this snapshot has no {name} particles "
+                                      f"(types present: {', '.join(self.particle_types) or 'none'})")
         return info
 
     @staticmethod

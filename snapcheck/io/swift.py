@@ -264,10 +264,18 @@ def read_metadata(files, handle, filename: str | None = None) -> SnapshotMetadat
     max_phys = get_attr(gravity, "Maximal physical baryon softening length (Plummer equivalent) [internal units]")
     c_src, m_src = "GravityScheme 'Comoving baryon softening length (Plummer equivalent)'", \
         "GravityScheme 'Maximal physical baryon softening length (Plummer equivalent)'"
-    if comoving is None and "Gravity:comoving_baryon_softening" in params:
-        comoving, c_src = params["Gravity:comoving_baryon_softening"], "Parameters Gravity:comoving_baryon_softening"
-    if max_phys is None and "Gravity:max_physical_baryon_softening" in params:
-        max_phys, m_src = params["Gravity:max_physical_baryon_softening"], "Parameters Gravity:max_physical_baryon_softening"
+    if comoving is None:  # SWIFT versions before the baryon/DM split
+        comoving = get_attr(gravity, "Comoving softening length (Plummer equivalent) [internal units]")
+        c_src = "GravityScheme 'Comoving softening length (Plummer equivalent)'"
+    if max_phys is None:
+        max_phys = get_attr(gravity, "Maximal physical softening length (Plummer equivalent) [internal units]")
+        m_src = "GravityScheme 'Maximal physical softening length (Plummer equivalent)'"
+    for key in ("Gravity:comoving_baryon_softening", "Gravity:comoving_softening"):
+        if comoving is None and key in params:
+            comoving, c_src = params[key], f"Parameters {key}"
+    for key in ("Gravity:max_physical_baryon_softening", "Gravity:max_physical_softening"):
+        if max_phys is None and key in params:
+            max_phys, m_src = params[key], f"Parameters {key}"
     eps = None
     if cosmological and comoving is not None and max_phys is not None:
         phys_c, phys_m = a * float(comoving), float(max_phys)

@@ -147,3 +147,12 @@ def test_region_without_cells_falls_back_to_masking(tmp_path):
     inside = np.all((x >= 0.2) & (x <= np.array([0.5, 0.6, 0.7])), axis=1)
     np.testing.assert_array_equal(np.sort(box.gas.particle_ids.d), np.sort(snap.gas.particle_ids.d[inside]))
     np.testing.assert_allclose(np.sort(box.gas.masses.d), np.sort(snap.gas.masses.d[inside]))
+
+
+def test_missing_columns_and_types_work_with_hasattr_and_getattr(tmp_path):
+    snap = snapcheck.open(several_columns(tmp_path))
+    assert hasattr(snap.gas, "densities") and not hasattr(snap.gas, "birth_times")
+    assert getattr(snap.stars, "birth_times", None) is None
+    assert not hasattr(snap, "black_holes")
+    with pytest.raises(KeyError, match="available fields of gas"):
+        snap.gas.birth_times  # noqa: B018

@@ -134,6 +134,7 @@ class SnapshotAudit:
     at_h_min: np.ndarray = field(default_factory=lambda: np.zeros(0, bool), repr=False)
     zone_nH_min_cm3: float = math.inf
     centre_pc: tuple | None = None
+    resolution_obj: Any = field(default=None, repr=False)
     zone_boundary: tuple = field(default_factory=lambda: (np.zeros(0), np.zeros(0)), repr=False)
     jeans_lines: dict = field(default_factory=dict, repr=False)
     cumulative: dict = field(default_factory=dict, repr=False)
@@ -623,7 +624,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
         timings=timings, nH_stored=nH_stored, nH_recomputed=nH_rec, temperatures=T, masses=masses,
         at_h_min=at_h_min, zone_nH_min_cm3=zone_nH_min, zone_boundary=(_NH_GRID_CM3, zone_grid_T),
         jeans_lines=jeans, cumulative=cumulative, star_map=star_map,
-        centre_pc=tuple(float(c) for c in centre_used),
+        centre_pc=tuple(float(c) for c in centre_used), resolution_obj=res,
     )
 
 

@@ -316,16 +316,12 @@ def plot_time_series(ax, times_Myr, zone_stored_Msun, zone_recomputed_Msun, clum
 
 # ------------------------------------------------------------------------------------------
 def _criteria_plane_drawer():
-    """The criteria helper's drawing function, if it exists (snapcheck.report.criteria_plane)."""
+    """:func:`snapcheck.report.criteria_plane.draw_criteria_plane`, or None where it is not installed."""
     try:
-        from . import criteria_plane as cp
+        from .criteria_plane import draw_criteria_plane
     except ImportError:
         return None
-    for name in ("draw_criteria_plane", "plot_criteria_plane", "criteria_plane"):
-        fn = getattr(cp, name, None)
-        if callable(fn):
-            return fn
-    return None
+    return draw_criteria_plane
 
 
 def _new_figure(w=6.0, h=4.5) -> Figure:
@@ -385,20 +381,18 @@ def make_figures(result) -> dict:
         figs[f"{i}_stars"] = fig
         fig = _new_figure()
         ax = fig.add_subplot()
-        drawn = False
+        title = (f"{label}: m$_B$ = {s.resolution.get('particle_mass_Msun'):.3g} M$_\\odot$, "
+                 f"$\\epsilon$ = {s.resolution.get('softening_pc'):.3g} pc, "
+                 f"h$_{{min}}$ = {s.resolution.get('h_min_pc'):.3g} pc")
         if drawer is not None:
-            try:
-                drawer(ax, _resolution_for(s))
-                drawn = True
-            except Exception:  # noqa: BLE001 - fall back to snapcheck's own drawing of the same lines
-                ax.clear()
-        if not drawn:
+            fig.set_size_inches(7.0, 5.5)
+            method = s.condition_ii if s.condition_ii in ("fit", "root", "exact") else "fit"
+            drawer(ax, s.resolution_obj if s.resolution_obj is not None else _resolution_for(s),
+                   condition_ii=s.condition_ii, method=method, title=title)
+        else:
             plot_criteria_plane(ax, log_nH_range=scales.log_nH_range, log_T_range=scales.log_T_range,
                                 zone_nH_min_cm3=s.zone_nH_min_cm3, zone_boundary=s.zone_boundary,
-                                jeans_lines=s.jeans_lines, nH_hmin_cm3=s.nH_hmin_cm3,
-                                title=f"{label}: criteria for m$_B$ = {s.resolution.get('particle_mass_Msun'):.3g} "
-                                      f"M$_\\odot$, $\\epsilon$ = {s.resolution.get('softening_pc'):.3g} pc, "
-                                      f"h$_{{min}}$ = {s.resolution.get('h_min_pc'):.3g} pc")
+                                jeans_lines=s.jeans_lines, nH_hmin_cm3=s.nH_hmin_cm3, title=title)
         figs[f"{i}_criteria_plane"] = fig
     if len(snaps) > 1:
         figs["comparison"] = _comparison_figure(snaps, scales)
@@ -412,11 +406,12 @@ def make_figures(result) -> dict:
 
 
 def _resolution_for(s):
-    from ..criteria.resolution import Resolution  # only used with the criteria helper's drawer
-
-    r = s.resolution
+    """Rebuild the Resolution of a SnapshotAudit made without one (hand-made, in tests)."""
     import unyt
 
+    from ..criteria.resolution import Resolution
+
+    r = s.resolution
     return Resolution(particle_mass=r["particle_mass_Msun"] * unyt.Msun, softening=r["softening_pc"] * unyt.pc,
                       h_min=r["h_min_pc"] * unyt.pc, kernel=r.get("kernel", "wendland_c2"))
 

@@ -257,7 +257,8 @@ def clumpy_cloud(n_particles=4000, *, particles_per_clump=200, particle_mass=1e5
     factor ~2 so they do not all collapse at once), each a uniform ball at ``nH_clump``. The
     clump centres are random in a sphere whose mean density (all mass over its volume) is
     ``nH_cloud``, and clumps do not overlap. With the default values (n_H = 5 cm^-3 < n_H,hmin
-    = 12 cm^-3 for h_min = 77.5 pc) no particle starts at h_min: the clumps must collapse first.
+    = 12 cm^-3 for h_min = 77.5 pc) only a few per cent of the particles (Poisson fluctuations)
+    start at h_min: the clumps must collapse first.
 
     Parameters
     ----------

@@ -54,8 +54,8 @@ from .kernels import Kernel, get_kernel
 
 __all__ = ["DensityResult", "density", "recompute_density", "BACKENDS", "definition_for_code"]
 
-_BLOCK_SIZE = 64
-_CHUNK_BLOCKS = 256  # blocks per numba call when a progress bar is shown
+_CHUNK_GROUPS = 2048  # leaf groups per numba call when a progress bar is shown
+_PARALLEL_CHUNK = 4
 _LEAFSIZE = 16
 
 
@@ -124,10 +124,10 @@ class DensityResult:
 
 def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H_guess, tol,
                    workers, targets, progress):
-    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_blocks` over blocks of targets."""
+    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over leaf groups of targets."""
     import numba
 
-    from ._solve import solve_blocks
+    from ._solve import group_guesses, solve_groups
     from ._tree import build_tree, leaf_of_slots
 
     n = pos.shape[0]
@@ -142,6 +142,11 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
     ttree = np.ascontiguousarray(ttree[order])
     K = ttree.shape[0]
     guess = np.zeros(K) if H_guess is None else np.ascontiguousarray(H_guess[order], dtype=np.float64)
+    # groups: runs of targets in the same leaf
+    leaves = leaf_of[ttree]
+    cuts = np.flatnonzero(np.diff(leaves)) + 1
+    group_start = np.concatenate(([0], cuts, [K])).astype(np.int64)
+    group_guess = np.ascontiguousarray(group_guesses(start, end, left, lo, hi, float(n_ngb))[leaves[group_start[:-1]]])
     periodic = box is not None
     box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
     res = {
@@ -149,7 +154,8 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
         "iterations": np.zeros(K, np.int64), "converged": np.zeros(K, bool),
         "at_h_min": np.zeros(K, bool), "at_h_max": np.zeros(K, bool),
     }
-    chunk = _BLOCK_SIZE * _CHUNK_BLOCKS if progress else K
+    G = group_start.shape[0] - 1
+    chunk = _CHUNK_GROUPS if progress else G
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -159,30 +165,28 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
     previous_chunk = numba.get_parallel_chunksize()
     try:
         numba.set_num_threads(workers)
-        numba.set_parallel_chunksize(1)  # blocks handed out one at a time: clumps balance
-        for a in range(0, max(K, 1), max(chunk, 1)):
-            b = min(K, a + chunk)
-            if b <= a:
+        numba.set_parallel_chunksize(_PARALLEL_CHUNK)  # groups handed out in small chunks: clumps balance
+        for ga in range(0, max(G, 1), max(chunk, 1)):
+            gb = min(G, ga + chunk)
+            if gb <= ga:
                 break
+            a, b = group_start[ga], group_start[gb]
             sl = slice(a, b)
-            solve_blocks(ttree[sl], tpos, tmass, start, end, left, lo, hi, leaf_of, periodic, box_arr,
-                         kernel.kernel_id, kernel.norm, float(n_ngb), bool(mass_weighted),
-                         float(H_min), float(H_max), guess[sl], float(tol), _BLOCK_SIZE,
+            solve_groups(ttree[sl], group_start[ga:gb + 1] - a, group_guess[ga:gb], tpos, tmass, start, end,
+                         left, lo, hi, periodic, box_arr, kernel.kernel_id, kernel.norm, float(n_ngb),
+                         bool(mass_weighted), float(H_min), float(H_max), guess[sl], float(tol),
                          res["H"][sl], res["rho"][sl], res["ngb"][sl], res["iterations"][sl],
                          res["converged"][sl], res["at_h_min"][sl], res["at_h_max"][sl])
             if bar is not None:
-                bar.update(b - a)
+                bar.update(int(b - a))
     finally:
         numba.set_parallel_chunksize(previous_chunk)
         numba.set_num_threads(previous_threads)
         if bar is not None:
             bar.close()
-    out = {}
     inverse = np.empty(K, np.int64)
     inverse[order] = np.arange(K)
-    for key, value in res.items():
-        out[key] = value[inverse]
-    return out
+    return {key: value[inverse] for key, value in res.items()}
 
 
 BACKENDS = {"numba": _density_numba, "reference": density_reference}

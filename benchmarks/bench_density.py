@@ -1,0 +1,236 @@
+"""Benchmark snapcheck's SPH density solve against a plain cKDTree solve and pynbody's C++ SPH.
+
+For N clumpy gas particles (a uniform medium plus truncated Plummer clumps: kernel densities
+over ~6 orders of magnitude) it runs, in one process and interleaved, with medians over repeats:
+
+* ``snapcheck``: :func:`snapcheck.sph.density` (numba kd-tree, SWIFT's h-rho relation, Wendland C2,
+  eta = 1.2348, i.e. 57.27 neighbours);
+* ``ckdtree``: scipy's cKDTree, a k = 64 neighbour query in blocks of 65,536 particles and a
+  vectorised SWIFT-style bisection of the same relation on those 64 distances (what one writes
+  first; particles whose root lies beyond the 64th neighbour are left as they are);
+* ``pynbody``: pynbody's C++ tree, ``f["rho"]`` with the Wendland C2 kernel and 58 neighbours
+  (its k-nearest-neighbour h, not SWIFT's relation: the numbers differ, the work is comparable).
+
+Peak memory is measured separately, each method in a fresh subprocess (the RSS increase during
+the call, and the process's peak RSS ``ru_maxrss`` including Python, numba and the positions),
+since freed memory stays in a process and would be re-used by the next method. In-process RSS increases (sampled every 5 ms)
+are printed as well. Needs the ``bench`` extra (``pip install -e .[bench]``); pynbody is skipped
+if it is missing.
+
+Usage::
+
+    python benchmarks/bench_density.py                  # 1e5 and 1e6 particles, 3 repeats, 2 threads
+    python benchmarks/bench_density.py -n 1e5 -r 5 --workers 2 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import threading
+import time
+
+import numpy as np
+
+BOX_PC = 10_000.0
+PARTICLE_MASS_MSUN = 1e4
+
+
+def clumpy_particles(n: int, seed: int = 42) -> np.ndarray:
+    """Positions (pc, shape (n, 3)) of a clumpy gas in a periodic box of 10 kpc.
+
+    Half of the particles are uniform; the rest sit in clumps of ~1,000 particles with Plummer
+    profiles of scale radius 10-100 pc (log-uniform), truncated at 10 scale radii.
+    """
+    rng = np.random.default_rng(seed)
+    n_bg = n // 2
+    parts = [rng.uniform(0.0, BOX_PC, (n_bg, 3))]
+    n_clumps = max(1, (n - n_bg) // 1000)
+    sizes = rng.multinomial(n - n_bg, np.full(n_clumps, 1.0 / n_clumps))
+    for size in sizes:
+        centre = rng.uniform(0.0, BOX_PC, 3)
+        a = 10.0 ** rng.uniform(1.0, 2.0)
+        u = rng.uniform(0.0, 1.0, size) * (1.0 - 1e-9)
+        r = np.minimum(a / np.sqrt(u ** (-2.0 / 3.0) - 1.0), 10.0 * a)
+        v = rng.normal(size=(size, 3))
+        v /= np.linalg.norm(v, axis=1)[:, None]
+        parts.append(centre + v * r[:, None])
+    pos = np.concatenate(parts) % BOX_PC
+    pos[pos >= BOX_PC] = 0.0
+    return pos
+
+
+class PeakRSS:
+    """Context manager sampling the resident set size; ``.peak_mb`` is the increase over the start."""
+
+    def __init__(self, interval: float = 0.005):
+        import psutil
+
+        self._proc = psutil.Process()
+        self._interval = interval
+        self.peak_mb = float("nan")
+
+    def __enter__(self):
+        self._start = self._proc.memory_info().rss
+        self._peak = self._start
+        self._stop = False
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+        self._thread.start()
+        return self
+
+    def _sample(self):
+        while not self._stop:
+            self._peak = max(self._peak, self._proc.memory_info().rss)
+            time.sleep(self._interval)
+
+    def __exit__(self, *exc):
+        self._stop = True
+        self._thread.join()
+        self._peak = max(self._peak, self._proc.memory_info().rss)
+        self.peak_mb = (self._peak - self._start) / 2**20
+        return False
+
+
+def run_snapcheck(pos, workers):
+    import unyt
+
+    from snapcheck.sph import density
+
+    d = density(pos * unyt.pc, PARTICLE_MASS_MSUN * unyt.Msun, boxsize=BOX_PC * unyt.pc, workers=workers)
+    return d.densities.d
+
+
+def run_ckdtree(pos, workers, k=64, block=65_536):
+    """Plain cKDTree: k-NN query in blocks, then a vectorised bisection of SWIFT's relation."""
+    from scipy.spatial import cKDTree
+
+    from snapcheck.sph import get_kernel
+
+    kern = get_kernel("wendland_c2")
+    target = (kern.gamma_k * 1.2348) ** 3 / kern.norm  # sum_j f(r_j / H) at the root
+    tree = cKDTree(pos, boxsize=BOX_PC)
+    rho = np.empty(len(pos))
+    for a in range(0, len(pos), block):
+        r, _ = tree.query(pos[a:a + block], k=k, workers=workers)
+        lo = np.zeros(len(r))
+        hi = r[:, -1].copy()
+        for _ in range(25):  # bisection to 3e-8 of the bracket
+            H = 0.5 * (lo + hi)
+            g = kern.shape(np.minimum(r / H[:, None], 1.0)).sum(axis=1)
+            low = g < target
+            lo = np.where(low, H, lo)
+            hi = np.where(low, hi, H)
+        H = 0.5 * (lo + hi)
+        rho[a:a + block] = kern.norm * PARTICLE_MASS_MSUN * kern.shape(np.minimum(r / H[:, None], 1.0)).sum(axis=1) / H**3
+    return rho
+
+
+def run_pynbody(pos, workers):
+    import pynbody
+
+    pynbody.config["sph"]["smooth-particles"] = 58
+    pynbody.config["sph"]["kernel"] = "WendlandC2"
+    pynbody.config["number_of_threads"] = workers
+    f = pynbody.new(gas=len(pos))
+    f["pos"] = pynbody.array.SimArray(pos, "pc")
+    f["mass"] = pynbody.array.SimArray(np.full(len(pos), PARTICLE_MASS_MSUN), "Msol")
+    f.properties["boxsize"] = pynbody.units.Unit(f"{BOX_PC} pc")
+    return np.asarray(f["rho"].in_units("Msol pc^-3"))
+
+
+METHODS = {"snapcheck": run_snapcheck, "ckdtree": run_ckdtree, "pynbody": run_pynbody}
+
+
+def memory_probe(method: str, n: int, workers: int) -> tuple[float, float]:
+    """Peak RSS increase during one call of ``method`` and the process's peak RSS, in MB, in a fresh process."""
+    import subprocess
+
+    code = (
+        "import resource, sys; sys.path.insert(0, %r); import bench_density as b; import numpy, unyt, scipy.spatial; "
+        "import snapcheck.sph; pos = b.clumpy_particles(%d); "
+        "%s"
+        "b.run_snapcheck(b.clumpy_particles(2000, seed=1), %d); "
+        "m = b.PeakRSS(); m.__enter__(); b.METHODS[%r](pos, %d); m.__exit__(None, None, None); "
+        "print(m.peak_mb, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"
+    ) % (str(__import__("pathlib").Path(__file__).parent), n,
+         "import pynbody; " if method == "pynbody" else "", workers, method, workers)
+    out = subprocess.run([sys.executable, "-W", "ignore", "-c", code], capture_output=True, text=True, check=True)
+    increase, peak = out.stdout.strip().splitlines()[-1].split()
+    return float(increase), float(peak)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("-n", "--particles", type=float, nargs="+", default=[1e5, 1e6],
+                        help="particle numbers (default: 1e5 1e6)")
+    parser.add_argument("-r", "--repeats", type=int, default=3, help="repeats per method (default: 3)")
+    parser.add_argument("--workers", type=int, default=2, help="threads for every method (default: 2)")
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS),
+                        help="methods to run (default: all)")
+    parser.add_argument("--json", help="also write the results to this file")
+    args = parser.parse_args(argv)
+
+    methods = list(args.methods)
+    if "pynbody" in methods:
+        try:
+            import pynbody  # noqa: F401
+        except ImportError:
+            print("pynbody is not installed (pip install -e .[bench]): skipped", file=sys.stderr)
+            methods.remove("pynbody")
+    # compile (or load from cache) the numba cores outside the timings
+    run_snapcheck(clumpy_particles(2000, seed=1), args.workers)
+
+    results = []
+    for n_float in args.particles:
+        n = int(n_float)
+        pos = clumpy_particles(n)
+        times = {m: [] for m in methods}
+        mems = {m: [] for m in methods}
+        outputs = {}
+        for rep in range(args.repeats):
+            for m in methods:  # interleaved
+                with PeakRSS() as mem:
+                    t0 = time.perf_counter()
+                    outputs[m] = METHODS[m](pos, args.workers)
+                    dt = time.perf_counter() - t0
+                times[m].append(dt)
+                mems[m].append(mem.peak_mb)
+                print(f"N={n:>8d} rep {rep} {m:>9s}: {dt:7.2f} s, +{mem.peak_mb:7.1f} MB", file=sys.stderr)
+        rho = outputs[methods[0]]
+        row = {"N": n, "workers": args.workers, "repeats": args.repeats,
+               "log10_density_range": float(np.log10(rho.max() / rho.min()))}
+        for m in methods:
+            row[m] = {"median_s": statistics.median(times[m]), "times_s": times[m],
+                      "rss_increase_in_session_mb": max(mems[m]),
+                      }
+            row[m]["peak_increase_mb"], row[m]["process_peak_rss_mb"] = memory_probe(m, n, args.workers)
+            print(f"N={n:>8d} {m:>9s}: memory +{row[m]['peak_increase_mb']:.1f} MB during the call, process peak "
+                  f"{row[m]['process_peak_rss_mb']:.0f} MB (fresh process)", file=sys.stderr)
+        if "snapcheck" in methods and "pynbody" in methods:
+            row["ratio_snapcheck_over_pynbody"] = row["snapcheck"]["median_s"] / row["pynbody"]["median_s"]
+            ratio = outputs["pynbody"] / outputs["snapcheck"]
+            row["pynbody_over_snapcheck_density"] = {"median": float(np.median(ratio)),
+                                                    "min": float(ratio.min()), "max": float(ratio.max())}
+        if "snapcheck" in methods and "ckdtree" in methods:
+            row["ratio_snapcheck_over_ckdtree"] = row["snapcheck"]["median_s"] / row["ckdtree"]["median_s"]
+        results.append(row)
+
+    print(f"{'N':>9s} {'method':>10s} {'median s':>9s} {'+MB call':>9s} {'peak RSS MB':>12s}")
+    for row in results:
+        for m in methods:
+            print(f"{row['N']:>9d} {m:>10s} {row[m]['median_s']:9.2f} {row[m]['peak_increase_mb']:9.1f} "
+                  f"{row[m]['process_peak_rss_mb']:12.0f}")
+        if "ratio_snapcheck_over_pynbody" in row:
+            print(f"{'':>9s} snapcheck/pynbody = {row['ratio_snapcheck_over_pynbody']:.2f}; "
+                  f"density range 10^{row['log10_density_range']:.1f}")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(results, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

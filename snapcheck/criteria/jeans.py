@@ -277,14 +277,24 @@ def _ratio_quadrature(f, kernel: str) -> np.ndarray:
 
 @lru_cache(maxsize=None)
 def _tables(kernel: str):
-    """Splines of log r(log f) and log y(log s) for one kernel, built once on first use."""
+    """Splines for one kernel, built once on first use from the exact free-fall ratio r(f).
+
+    Returns ``(ratio, jeans, jeans_range, inverse, inverse_range)``: log r(log f);
+    log y(log s) with s = f r(f), y = r(f); and the inverse of lambda_J,s(lambda_J,N) at fixed
+    epsilon, log(lambda_J,N / eps) as a function of log(lambda_J,s / eps).
+    """
     f = 10.0**_TABLE_LOG_F
     r = _ratio_quadrature(f, kernel)
     log_r = np.log10(r)
     ratio_spline = CubicSpline(_TABLE_LOG_F, log_r)
     log_s = _TABLE_LOG_F + log_r  # s = f r(f) (strictly increasing), y = r(f)
     jeans_spline = CubicSpline(log_s, log_r)
-    return ratio_spline, jeans_spline, (log_s[0], log_s[-1])
+    # lambda_J,N / eps = k / s and lambda_J,s / eps = k y / s with k = 1 (Plummer) or 3 (H = 3 eps)
+    log_k = 0.0 if kernel == "plummer" else np.log10(WENDLAND_SUPPORT_PER_EPS)
+    log_L = (log_k - log_s)[::-1]
+    log_phi = (log_k + log_r - log_s)[::-1]  # strictly increasing in log_L
+    inverse_spline = CubicSpline(log_phi, log_L)
+    return ratio_spline, jeans_spline, (log_s[0], log_s[-1]), inverse_spline, (log_phi[0], log_phi[-1])
 
 
 def _ratio_exact(f, kernel: str) -> np.ndarray:
@@ -359,30 +369,40 @@ def free_fall_ratio(f, kernel: str = "wendland_c2", method: str = "exact"):
 # softened Jeans length ratio y(s)
 # ----------------------------------------------------------------------------------------------
 def _jeans_ratio_root(s, kernel: str) -> np.ndarray:
-    """Root y >= 1 of (A20) or (A35) by Newton's method from an upper bound (F convex, increasing)."""
+    """Root y >= 1 of (A20) or (A35) by Newton's method.
+
+    F(y) is convex and increasing for y >= 1 and F(1) <= 0, so Newton started to the right of the
+    root converges monotonically. The start is min(upper bound, 1.25 x the fit A21/A36), which is
+    to the right of the root (the fits are within 10 per cent of it) and needs ~5 steps.
+    """
     s = np.asarray(s, dtype=np.float64)
     if kernel == "plummer":
         c = 2.0 ** (2.0 / 3.0) * s**2
-        y = (1.0 + c) ** 0.75  # F(y0) >= 0 for y0 = (1 + c)^(3/4)
+        upper = (1.0 + c) ** 0.75  # F(upper) >= 0
 
-        def step(y):
+        def step(y, c):
             F = y ** (10.0 / 3.0) - y**2 - c
             dF = 10.0 / 3.0 * y ** (7.0 / 3.0) - 2.0 * y
             return F / dF
     else:
         c = s**3 / 7.0  # s = H / lambda_J,N
-        y = np.sqrt(1.0 + c)  # F(y0) >= 0 for y0 = (1 + c)^(1/2)
+        upper = np.sqrt(1.0 + c)  # F(upper) >= 0
 
-        def step(y):
+        def step(y, c):
             F = y**5 - y**3 - c
             dF = 5.0 * y**4 - 3.0 * y**2
             return F / dF
-    for _ in range(200):
-        dy = step(y)
-        y = np.maximum(y - dy, 1.0)
-        if np.all(np.abs(dy) <= 1e-14 * y):
+    y = np.minimum(upper, 1.25 * _jeans_ratio_fit(s, kernel))
+    y, c = np.array(y, dtype=np.float64, ndmin=1), np.array(np.broadcast_to(c, np.shape(y)), ndmin=1)
+    active = np.ones(y.shape, dtype=bool)
+    for _ in range(100):
+        dy = step(y[active], c[active])
+        y[active] = np.maximum(y[active] - dy, 1.0)
+        done = np.abs(dy) <= 1e-14 * y[active]
+        active[np.flatnonzero(active)[done]] = False
+        if not active.any():
             break
-    return y
+    return y.reshape(np.shape(s)) if np.ndim(s) else y[0]
 
 
 def _jeans_ratio_fit(s, kernel: str) -> np.ndarray:
@@ -395,7 +415,7 @@ def _jeans_ratio_fit(s, kernel: str) -> np.ndarray:
 def _jeans_ratio_exact(s, kernel: str) -> np.ndarray:
     s = np.asarray(s, dtype=np.float64)
     out = np.ones(s.shape)
-    _, spline, (lo, hi) = _tables(kernel)
+    _, spline, (lo, hi), _, _ = _tables(kernel)
     with np.errstate(divide="ignore"):
         log_s = np.log10(s)
     inside = (log_s >= lo) & (log_s <= hi)

@@ -80,6 +80,7 @@ from .jeans import (
     _method,
     _rho,
     _softened_jeans_length_pc,
+    _tables,
 )
 from .resolution import Resolution
 
@@ -194,11 +195,50 @@ def _phi(log_L, kernel: str, method: str):
     return L * _y(s, kernel, method)
 
 
+def _newton_from_above(g, dg, x0, iterations: int = 100) -> np.ndarray:
+    """Root of a convex increasing g, from a start x0 >= root (converges monotonically)."""
+    x = np.array(x0, dtype=np.float64, ndmin=1)
+    active = np.ones(x.shape, dtype=bool)
+    for _ in range(iterations):
+        xa = x[active]
+        dx = g(xa, active) / dg(xa, active)
+        x[active] = xa - dx
+        done = np.abs(dx) <= 1e-14 * np.abs(x[active])
+        active[np.flatnonzero(active)[done]] = False
+        if not active.any():
+            break
+    return x
+
+
+def _log_L_closed_form(tau: np.ndarray, kernel: str, method: str) -> np.ndarray:
+    """log10(lambda_J,N / eps) at which lambda_J,s / eps = tau, for the "root" and "fit" methods.
+
+    With y = tau / L and s = 1/L (Plummer) or 3/L (Wendland C2):
+    (A20) gives L^(4/3) = tau^(10/3) / (tau^2 + 2^(2/3)); (A35) gives L^2 = tau^5 / (tau^3 + 27/7);
+    (A21) L^2.5 + 1.42 L = tau^2.5 and (A36) L^(10/3) + 2.43 L^(4/3) = tau^(10/3) are solved by Newton.
+    """
+    if method == "root":
+        if kernel == "plummer":
+            return 0.75 * (10.0 / 3.0 * np.log10(tau) - np.log10(tau**2 + 2.0 ** (2.0 / 3.0)))
+        return 0.5 * (5.0 * np.log10(tau) - np.log10(tau**3 + 27.0 / 7.0))
+    if kernel == "plummer":
+        rhs = tau**2.5
+        x0 = np.minimum(tau, rhs / 1.42)
+        L = _newton_from_above(lambda L, a: L**2.5 + 1.42 * L - rhs[a], lambda L, a: 2.5 * L**1.5 + 1.42, x0)
+    else:
+        rhs = tau ** (10.0 / 3.0)
+        x0 = np.minimum(tau, (rhs / 2.43) ** 0.75)
+        L = _newton_from_above(lambda L, a: L ** (10.0 / 3.0) + 2.43 * L ** (4.0 / 3.0) - rhs[a],
+                               lambda L, a: 10.0 / 3.0 * L ** (7.0 / 3.0) + 3.24 * L ** (1.0 / 3.0), x0)
+    return np.log10(L)
+
+
 def _lambda_N_at_lambda_s(lam_s_pc, eps_pc, kernel: str, method: str) -> np.ndarray:
     """The Newtonian Jeans length (pc) whose softened Jeans length is ``lam_s_pc`` (vectorised).
 
-    Inverts lambda_J,s = lambda_J,N y(epsilon / lambda_J,N) by bisection in log(lambda_J,N /
-    epsilon), bracketed around the solution of the closed-form fit.
+    Inverts lambda_J,s = lambda_J,N y(epsilon / lambda_J,N): in closed form for "root", by Newton's
+    method for "fit", and through the tabulated exact free fall for "exact" (bisection in
+    log(lambda_J,N / epsilon) outside the table).
     """
     lam_s, eps = np.broadcast_arrays(np.asarray(lam_s_pc, dtype=np.float64), np.asarray(eps_pc, dtype=np.float64))
     out = np.where(eps > 0, 0.0, lam_s).astype(np.float64)  # epsilon = 0: Newtonian
@@ -207,32 +247,33 @@ def _lambda_N_at_lambda_s(lam_s_pc, eps_pc, kernel: str, method: str) -> np.ndar
     if not np.any(todo):
         return out
     tau = lam_s[todo] / eps[todo]
+    if method in ("root", "fit"):
+        out[todo] = 10.0 ** _log_L_closed_form(tau, kernel, method) * eps[todo]
+        return out
     log_tau = np.log10(tau)
-
-    def bisect(lo, hi, method_, iterations):
-        for _ in range(iterations):
-            mid = 0.5 * (lo + hi)
-            below = _phi(mid, kernel, method_) < tau
-            lo = np.where(below, mid, lo)
-            hi = np.where(below, hi, mid)
-        return 0.5 * (lo + hi)
-
-    # phi(L) >= L, so L <= tau; phi ~ L^(2/5) for small L, so L >= tau^(5/2) / (some constant)
-    lo = np.minimum(2.5 * log_tau, log_tau) - 3.0
-    hi = log_tau.copy()
-    guess = bisect(lo.copy(), hi.copy(), "fit", 80)
-    if method != "fit":
-        lo = guess - 0.5
-        hi = np.minimum(guess + 0.5, log_tau + 1e-12)
-        for _ in range(20):  # widen until the bracket holds (fit and exact differ by < 10 per cent)
-            bad_lo = _phi(lo, kernel, method) > tau
-            bad_hi = _phi(hi, kernel, method) < tau
+    _, _, _, inverse, (lo_phi, hi_phi) = _tables(kernel)
+    result = np.full(tau.shape, np.nan)
+    tabulated = (log_tau >= lo_phi) & (log_tau <= hi_phi)
+    result[tabulated] = inverse(log_tau[tabulated])
+    rest = ~tabulated
+    if np.any(rest):  # bisection on phi(L) = L y(1/L), bracketed around the fit's solution
+        t = tau[rest]
+        guess = _log_L_closed_form(t, kernel, "fit")
+        lo, hi = guess - 0.5, np.minimum(guess + 0.5, np.log10(t) + 1e-12)
+        for _ in range(20):
+            bad_lo = _phi(lo, kernel, method) > t
+            bad_hi = _phi(hi, kernel, method) < t
             if not (np.any(bad_lo) or np.any(bad_hi)):
                 break
             lo = np.where(bad_lo, lo - 1.0, lo)
             hi = np.where(bad_hi, hi + 1.0, hi)
-        guess = bisect(lo, hi, method, 60)
-    out[todo] = 10.0**guess * eps[todo]
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            below = _phi(mid, kernel, method) < t
+            lo = np.where(below, mid, lo)
+            hi = np.where(below, hi, mid)
+        result[rest] = 0.5 * (lo + hi)
+    out[todo] = 10.0**result * eps[todo]
     return out
 
 

@@ -184,8 +184,7 @@ class SnapshotAudit:
             "zones": [
                 {k: _jsonable(v) for k, v in row.items()} for row in self.zones.to_dict(orient="records")
             ],
-            "density_ratio": {**{k: _finite_or_none(v) for k, v in self.density_ratio.items()},
-                              "at_h_min": {k: _finite_or_none(v) for k, v in self.density_ratio_at_h_min.items()}},
+            "density_ratio": {**_ratio_entry(self.density_ratio), "at_h_min": _ratio_entry(self.density_ratio_at_h_min)},
             "clumps": {
                 **{k: int(v) for k, v in self.clump_counts.items()},
                 "linking_length_pc": float(self.linking_length_pc),
@@ -861,6 +860,10 @@ def _finite_or_none(x):
     except (TypeError, ValueError):
         return None
     return x if math.isfinite(x) else None
+
+
+def _ratio_entry(d: dict) -> dict:
+    return {k: (int(v) if k == "count" else _finite_or_none(v)) for k, v in d.items()}
 
 
 def _jsonable(v: Any):

@@ -10,9 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import re
-import sys
 
-import numpy as np
 import unyt
 
 from ..errors import InvalidParameterError, MissingResolutionError
@@ -377,13 +375,3 @@ def run(args) -> int:
         if args.plot:
             print(f"\nplot written to {args.plot}")
     return 0
-
-
-def _main_for_tests(argv) -> int:  # pragma: no cover - convenience
-    from . import main
-
-    return main(["criteria", *argv])
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(_main_for_tests(sys.argv[1:]))

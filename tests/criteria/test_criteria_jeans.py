@@ -309,3 +309,13 @@ def test_bad_inputs_raise_named_errors():
         free_fall_ratio(-1.0)
     with pytest.raises(InvalidParameterError, match="radius"):
         free_fall_time(N100)
+
+
+def test_wendland_free_fall_fit_in_terms_of_epsilon_is_eq_2():
+    # eq. (2): t_ff,s = t_ff,N (1 + 27/7 (eps/R)^3)^1/2, i.e. A34 with f_W = H/R = 3 eps/R
+    R = [10, 100, 1000] * unyt.pc
+    eps = 150 * unyt.pc
+    t = free_fall_time(N100, R, eps, "wendland_c2", "fit") / free_fall_time(N100, method="newtonian")
+    np.testing.assert_allclose(t.to_value(""), np.sqrt(1 + 27 / 7 * (150 / R.v) ** 3), rtol=1e-12)
+    zero = free_fall_time(N100, R, 0 * unyt.pc, "wendland_c2", "exact") / free_fall_time(N100, method="newtonian")
+    np.testing.assert_allclose(zero.to_value(""), 1.0, rtol=1e-12)

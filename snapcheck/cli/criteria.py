@@ -184,6 +184,8 @@ def criteria_summary(res, condition_ii: str = "fit", n_max_cm3: float = 1e4, n_m
     """
     from ..criteria import zones
 
+    if res.h_min is None:
+        raise MissingResolutionError("h_min", "pass --h-min or --h-min-ratio")
     n100 = unyt.unyt_quantity(100.0, "cm**-3")
     zone = zones.runaway_zone(res, condition_ii=condition_ii)
     zone_eq10 = zones.runaway_zone(res, condition_ii="paper_eq10")

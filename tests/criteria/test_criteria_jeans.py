@@ -319,3 +319,35 @@ def test_wendland_free_fall_fit_in_terms_of_epsilon_is_eq_2():
     np.testing.assert_allclose(t.to_value(""), np.sqrt(1 + 27 / 7 * (150 / R.v) ** 3), rtol=1e-12)
     zero = free_fall_time(N100, R, 0 * unyt.pc, "wendland_c2", "exact") / free_fall_time(N100, method="newtonian")
     np.testing.assert_allclose(zero.to_value(""), 1.0, rtol=1e-12)
+
+
+@pytest.mark.parametrize("kernel, f", [("plummer", 0.5), ("plummer", 3.0), ("wendland_c2", 0.5),
+                                       ("wendland_c2", 1.0), ("wendland_c2", 4.0)])
+def test_exact_free_fall_agrees_with_integrating_the_orbit(kernel, f):
+    # independent check of A18/A29/A33: integrate r'' = -|a(r)| from rest at R = 1 (G M = 1) to r = 0
+    from scipy.integrate import solve_ivp
+
+    if kernel == "plummer":
+        eps = f
+
+        def acc(r):
+            return r / (r * r + eps * eps) ** 1.5
+    else:
+        H = f  # f_W = H / R
+
+        def acc(r):
+            if r >= H:
+                return 1.0 / (r * r)
+            u = r / H
+            return r * (21 * u**5 - 90 * u**4 + 140 * u**3 - 84 * u**2 + 14) / H**3
+
+    def rhs(t, y):
+        return [y[1], -acc(max(y[0], 0.0))]
+
+    def hit_centre(t, y):
+        return y[0]
+
+    hit_centre.terminal = True
+    sol = solve_ivp(rhs, (0, 1e3), [1.0, 0.0], events=hit_centre, rtol=1e-11, atol=1e-13, method="DOP853")
+    t_newton = np.pi / (2 * np.sqrt(2))  # (pi^2 R^3 / (8 G M))^1/2
+    assert sol.t_events[0][0] / t_newton == pytest.approx(free_fall_ratio(f, kernel), rel=1e-6)

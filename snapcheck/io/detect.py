@@ -116,6 +116,10 @@ def read_metadata(path, units: dict | None = None) -> SnapshotMetadata:
     files = resolve_files(path)
     filename = os.fspath(path)
     with open_file(files[0]) as handle:
+        output_type = decode(handle["Header"].attrs.get("OutputType", b"")) if "Header" in handle else ""
+        if output_type == "FOF" or ("Group" in handle and "PartType0" not in handle and "PartType1" not in handle):
+            raise UnsupportedFormatError(filename, "a group catalogue (FOF/SUBFIND), not a particle snapshot; "
+                                         "open the snapshot it belongs to")
         code = detect_code(handle)
         if code is None:
             groups = ", ".join(sorted(handle.keys())[:8]) or "none"

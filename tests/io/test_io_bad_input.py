@@ -149,3 +149,10 @@ def test_real_fixture_is_unchanged_after_a_full_read(tmp_path):
     snap.region(unyt.unyt_array([2, 2, 2], "kpc"), 0.5 * unyt.kpc).gas.densities  # noqa: B018
     assert digest(copy) == before
     assert sorted(os.listdir(tmp_path)) == [source.name]
+
+
+@pytest.mark.skipif(not (FIXTURES / "swift").is_dir(), reason="shared fixtures not available")
+@pytest.mark.parametrize("catalogue", ["swift/fof_clumps_stars_gas_0002.hdf5", "gadget4/runA_adiabatic_dmfof/fof_tab_009.hdf5"])
+def test_group_catalogues_are_refused_with_a_hint(catalogue):
+    with pytest.raises(UnsupportedFormatError, match="group catalogue"):
+        snapcheck.open(FIXTURES / catalogue)

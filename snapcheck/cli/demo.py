@@ -20,11 +20,12 @@ example:
       writes demo/snapshots/cloud_hmin_large.hdf5 and cloud_hmin_small.hdf5, the audit report
       demo/index.html (+ summary.json, figures/) and prints the density comparison
 
-What it shows (Ploeckinger et al. 2023, sec. 3.1): the same cold clumpy cloud (3000 gas
+What it shows (Ploeckinger et al. 2023, sec. 3.1): the same cold clumpy cloud (2500 gas
 particles of 1e5 Msun, T = 100 K, eps = 200 pc) is evolved for 32 Myr once with h_min_ratio
 0.25 (h_min = 77.5 pc) and once with 1e-4. With the large h_min the collapsed clumps sit below
 h_min and their stored SPH density is underestimated: recomputing it with h_min = 0 raises it
-several-fold. With the tiny h_min the ratio is 1. Takes 1-2 minutes on 2 cores.
+several-fold (3.6x for the densest 1 %). With the tiny h_min the ratio is 1.
+Takes about 1 minute on 2 cores, plus numba compilation on the first run.
 """
 
 
@@ -41,8 +42,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("-o", "--output", metavar="DIR", default="snapcheck-demo",
                    help="directory for the snapshots and the report (default: snapcheck-demo)")
-    p.add_argument("-n", "--n-particles", type=int, default=3000, metavar="N",
-                   help="gas particles per run (default: 3000)")
+    p.add_argument("-n", "--n-particles", type=int, default=2500, metavar="N",
+                   help="gas particles per run (default: 2500; the cost grows as N^2)")
     p.add_argument("--t-end", type=positive_quantity_type("time", "--t-end"), default="32Myr", metavar="T",
                    help="end time of both runs (default: 32Myr, about 1.6 clump free-fall times)")
     p.add_argument("--seed", type=int, default=1, help="seed of the shared initial conditions (default: 1)")

@@ -12,9 +12,8 @@ sec. 2 and Appendix A):
 
 Internal units: pc, Msun, Myr; ``G`` is :data:`snapcheck.units.G_INTERNAL` (pc^3 Msun^-1 Myr^-2).
 
-The pair force is evaluated from ``dx = x_j - x_i`` on both sides, so the two contributions of a
-pair are exact negatives in floating point and the total momentum changes only by the round-off
-of the sums (tested in tests/synth).
+Each pair is evaluated once and added with opposite signs to its two particles, so the total
+momentum changes only by the round-off of the sums (tested in tests/synth).
 
 References
 ----------
@@ -35,7 +34,7 @@ __all__ = ["SOFTENING_KERNELS", "accelerations", "potential_energy", "point_mass
 SOFTENING_KERNELS = {"plummer": 0, "wendland_c2": 1}
 """Gravity softening laws by name -> the integer the numba core switches on."""
 
-_BLOCK = 256  # source particles per block: keeps the j-tile in L1/L2 cache
+_BLOCK = 256  # source particles per block
 
 
 def softening_id(kernel: str) -> int:
@@ -82,37 +81,49 @@ def _potential_factor(r2, eps, kid):
 
 
 @numba.njit(cache=True, parallel=True)
-def _accel_direct(pos, mass, eps, kid, G, out):
-    """Direct-sum accelerations (pc/Myr^2) of every particle, blocked over source particles.
+def _accel_direct(pos, mass, eps, kid, G, nchunks, out):
+    """Direct-sum accelerations (pc/Myr^2), each pair evaluated once.
 
     pos : float64 (N, 3) pc; mass : float64 (N,) Msun; eps : Plummer-equivalent softening, pc.
+    Rows are dealt out to ``nchunks`` workers round-robin (balancing the triangle j > i); each
+    worker adds +f to i and -f to j in its own accumulator, and the accumulators are summed.
     """
     n = pos.shape[0]
-    nblocks = (n + _BLOCK - 1) // _BLOCK
+    partial = np.zeros((nchunks, n, 3))
+    for c in numba.prange(nchunks):
+        acc = partial[c]
+        for i in range(c, n, nchunks):
+            xi = pos[i, 0]
+            yi = pos[i, 1]
+            zi = pos[i, 2]
+            mi = mass[i]
+            ax = 0.0
+            ay = 0.0
+            az = 0.0
+            for j0 in range(i + 1, n, _BLOCK):
+                j1 = min(n, j0 + _BLOCK)
+                for j in range(j0, j1):
+                    dx = pos[j, 0] - xi
+                    dy = pos[j, 1] - yi
+                    dz = pos[j, 2] - zi
+                    f = _force_factor(dx * dx + dy * dy + dz * dz, eps, kid)
+                    fj = f * mass[j]
+                    ax += fj * dx
+                    ay += fj * dy
+                    az += fj * dz
+                    fi = f * mi
+                    acc[j, 0] -= fi * dx
+                    acc[j, 1] -= fi * dy
+                    acc[j, 2] -= fi * dz
+            acc[i, 0] += ax
+            acc[i, 1] += ay
+            acc[i, 2] += az
     for i in numba.prange(n):
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        zi = pos[i, 2]
-        ax = 0.0
-        ay = 0.0
-        az = 0.0
-        for b in range(nblocks):
-            j0 = b * _BLOCK
-            j1 = min(n, j0 + _BLOCK)
-            for j in range(j0, j1):
-                if j == i:
-                    continue
-                dx = pos[j, 0] - xi
-                dy = pos[j, 1] - yi
-                dz = pos[j, 2] - zi
-                r2 = dx * dx + dy * dy + dz * dz
-                f = mass[j] * _force_factor(r2, eps, kid)
-                ax += f * dx
-                ay += f * dy
-                az += f * dz
-        out[i, 0] = G * ax
-        out[i, 1] = G * ay
-        out[i, 2] = G * az
+        for d in range(3):
+            s = 0.0
+            for c in range(nchunks):
+                s += partial[c, i, d]
+            out[i, d] = G * s
 
 
 @numba.njit(cache=True, parallel=True)
@@ -175,7 +186,8 @@ def accelerations(pos, mass, eps, kernel="wendland_c2", G=G_INTERNAL, out=None):
     pos, mass, eps = _check(pos, mass, eps)
     if out is None:
         out = np.empty_like(pos)
-    _accel_direct(pos, mass, eps, softening_id(kernel), float(G), out)
+    nchunks = max(1, min(4 * numba.get_num_threads(), len(pos) // 64 + 1))
+    _accel_direct(pos, mass, eps, softening_id(kernel), float(G), nchunks, out)
     return out
 
 

@@ -71,7 +71,8 @@ def test_demo_large_h_min_underestimates_the_densest_gas_tiny_h_min_does_not(tmp
     """Setup (c), seed 1, 1200 particles, 32 Myr: the Must-show comparison of the issue.
 
     Measured (2 cores): large h_min (ratio 0.25, 77.5 pc) densest 1 % recomputed/stored 3.5, all
-    gas at h_min; tiny h_min (1e-4) 1.000. The 3000-particle default demo gives 4.2 and 1.000.
+    gas at h_min; tiny h_min (1e-4) 1.000. The 2500-particle default demo gives 3.6 and 1.000
+    (3000 particles: 4.2 and 1.000).
     """
     assert main(["demo", "-o", str(tmp_path), "-n", "1200", "--seed", "1"]) == 0
     out = capsys.readouterr().out

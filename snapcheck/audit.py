@@ -513,8 +513,12 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
     kwargs = {"h_min": unyt.unyt_quantity(h_rec_pc, "pc"), "workers": workers, "progress": False}
     if quick:
         kwargs["particles"] = "at_h_min"
-    dres = recompute_density(snap, **kwargs)
-    nH_rec = np.asarray(dres.nH.to_value("cm**-3"), dtype=np.float64)
+    if quick and not at_h_min.any():
+        dres = None  # nothing is held at h_min: nothing can change
+        nH_rec = nH_stored.copy()
+    else:
+        dres = recompute_density(snap, **kwargs)
+        nH_rec = np.asarray(dres.nH.to_value("cm**-3"), dtype=np.float64)
     if quick:
         nH_rec = np.where(np.isfinite(nH_rec) & at_h_min, nH_rec, nH_stored)
         notes.append("quick mode: densities recomputed only for the particles at h_min (exact for a gather "

@@ -125,3 +125,20 @@ def test_gadget4_run_without_h_min_has_no_runaway_zone():
     entry = snapcheck.AuditResult([s]).summary["snapshots"][0]
     assert entry["gas"]["n_H_hmin_cm3"] is None
     assert np.isfinite(s.recommendations["h_min_max_pc"])
+
+
+def test_cooling_run_with_stored_temperatures_matches_its_readme():
+    # run 5 (ideal gas, cooling, 100 K floor; README): recomputed/stored median 1.420, p99 29.1, max 170.9
+    s = snapcheck.audit(SWIFT / "coldbox_cool_hmin_large_0004.hdf5").snapshots[0]
+    assert s.density_ratio["median"] == pytest.approx(1.420, rel=0.005)
+    assert s.density_ratio["p99"] == pytest.approx(29.1, rel=0.01)
+    assert s.density_ratio["max"] == pytest.approx(170.9, rel=0.005)
+    # temperatures come from the file (>= the 100 K floor), not from an isothermal constant
+    assert s.temperatures.min() >= 99.0 and np.ptp(s.temperatures) > 1.0
+    assert s.zone_mass_recomputed_Msun > s.zone_mass_stored_Msun > 0
+
+
+def test_progress_callable_sees_every_stage_of_every_snapshot():
+    stages = []
+    snapcheck.audit([SWIFT / "coldbox_hmin_small_0004.hdf5"] * 2, progress=stages.append, quick=True)
+    assert stages == ["read", "density", "criteria", "clumps", "star map"] * 2

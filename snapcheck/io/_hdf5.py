@@ -13,7 +13,7 @@ from contextlib import contextmanager
 import h5py
 import numpy as np
 
-from ..errors import CorruptDataError, MissingFileError, UnsupportedFormatError
+from ..errors import CorruptDataError, MissingFileError, SnapshotError, UnsupportedFormatError
 
 __all__ = ["open_file", "decode", "read_attrs", "get_attr", "parse_parameter", "HDF5_SIGNATURE"]
 
@@ -52,6 +52,8 @@ def open_file(path):
         raise MissingFileError(path, "no such file")
     if os.path.isdir(path):
         raise UnsupportedFormatError(path, "is a directory, not a snapshot file")
+    if not os.access(path, os.R_OK):
+        raise SnapshotError(path, "cannot be read (permission denied)")
     try:
         handle = h5py.File(path, "r")
     except OSError as exc:

@@ -57,6 +57,13 @@ def resolve_files(path) -> list[str]:
         Nothing matches ``path``, or a member of the set is missing.
     """
     path = os.fspath(path)
+    if os.path.isdir(path):  # a Gadget "snapdir_NNN/" directory: its one multi-file set
+        stems = sorted({m.group("stem") for m in (_MEMBER_RE.match(os.path.join(path, f)) for f in os.listdir(path))
+                        if m and m.group("index") == "0"})
+        if len(stems) == 1:
+            return resolve_files(stems[0] + ".0.hdf5")
+        raise UnsupportedFormatError(path, "is a directory; give one snapshot file or stem "
+                                     f"({len(stems)} multi-file sets found inside)")
     if os.path.isfile(path):
         match = _MEMBER_RE.match(path)
         n, virtual = _num_files(path)

@@ -335,3 +335,13 @@ def test_swift_snapshot_units_differ_from_internal_units(tmp_path):
     res = snap.resolution
     assert float(res.softening.to("pc")) == pytest.approx(200.0, rel=1e-12)
     assert float(res.particle_mass.to("Msun")) == pytest.approx(float(np.median(gas["masses"].d)), rel=1e-12)
+
+
+def test_multifile_set_opens_from_its_snapdir(tmp_path):
+    snapdir = tmp_path / "snapdir_007"
+    snapdir.mkdir()
+    gas = make_gas(90)
+    write_gadget4(snapdir / "snapshot_007.hdf5", boxsize=2 * unyt.kpc, gas=gas, softening=100 * unyt.pc, nfiles=2)
+    snap = snapcheck.open(snapdir)
+    assert len(snap.files) == 2 and len(snap.gas) == 90
+    np.testing.assert_array_equal(snap.gas.particle_ids.d, gas["particle_ids"])

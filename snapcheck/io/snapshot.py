@@ -454,7 +454,9 @@ class Snapshot:
                 return unyt_array(h.d * gamma, h.units)
             m = ps._get("masses").to_value("Msun")
             rho = ps._get("densities").to_value("Msun/kpc**3")
-            return unyt_array(np.cbrt(3.0 * m / (4.0 * math.pi * rho)), "kpc")
+            with np.errstate(divide="ignore", invalid="ignore"):  # empty cells (rho = 0) get inf, not a warning
+                radius = np.cbrt(3.0 * m / (4.0 * math.pi * rho))
+            return unyt_array(radius, "kpc")
         if name == "smoothing_lengths":
             H = ps._get("kernel_support")
             return unyt_array(H.d / gamma, H.units)

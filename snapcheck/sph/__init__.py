@@ -3,16 +3,17 @@
 Kernels
     :class:`Kernel`, :data:`KERNELS`, :func:`get_kernel`, :func:`support_from_stored`
 Density
-    :func:`density` (arrays), :func:`recompute_density` (a snapshot), :class:`DensityResult`,
+    :func:`density` (arrays), :func:`recompute_density` (a snapshot), :func:`kernel_density`
+    (a kernel sum at given h), :class:`DensityResult`,
     :func:`definition_for_code`
 """
 
-from .density import DensityResult, definition_for_code, density, recompute_density
+from .density import DensityResult, definition_for_code, density, kernel_density, recompute_density
 from .kernels import KERNELS, Kernel, get_kernel, support_from_stored
 
 __all__ = [
     # kernels
     "KERNELS", "Kernel", "get_kernel", "support_from_stored",
     # density
-    "density", "recompute_density", "DensityResult", "definition_for_code",
+    "density", "kernel_density", "recompute_density", "DensityResult", "definition_for_code",
 ]

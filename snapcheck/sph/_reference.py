@@ -54,7 +54,7 @@ def density_reference(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box
         elif H_min > 0.0 and g(H_min) >= 0.0:
             H = H_min
             out["at_h_min"][t] = True
-        elif float(np.sum(w[r == 0.0])) >= T:
+        elif float(np.sum(w[r == 0.0])) * float(kernel.shape(0.0)) >= T:
             positive = r[r > 0.0]
             H = float(positive.min()) if positive.size else cap
             out["converged"][t] = False

@@ -97,9 +97,10 @@ def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, t
     # weight at zero distance: the particle itself and exact duplicates
     g0 = 0.0
     rpos = np.inf
+    f0 = shape(kernel_id, 0.0)
     for j in range(count):
         if r[j] == 0.0:
-            g0 += m[j] / m_i if mass_weighted else 1.0
+            g0 += f0 * (m[j] / m_i if mass_weighted else 1.0)
         elif r[j] < rpos:
             rpos = r[j]
     if g0 >= T:  # no root: more duplicates than neighbours wanted
@@ -180,6 +181,7 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
             g_inf = 0.0
             for j in range(count):
                 g_inf += buf_m[j] / m_i if mass_weighted else 1.0
+            g_inf *= shape(kernel_id, 0.0)
             if g_inf <= T:
                 break
         grow = (T / gR) ** (1.0 / 3.0) * 1.1 if gR > 0.0 else 2.0

@@ -52,7 +52,7 @@ from ..errors import CorruptDataError, InvalidParameterError, MissingResolutionE
 from ._reference import density_reference
 from .kernels import Kernel, get_kernel
 
-__all__ = ["DensityResult", "density", "recompute_density", "BACKENDS", "definition_for_code"]
+__all__ = ["DensityResult", "density", "kernel_density", "recompute_density", "BACKENDS", "definition_for_code"]
 
 _CHUNK_GROUPS = 2048  # leaf groups per numba call when a progress bar is shown
 _PARALLEL_CHUNK = 4
@@ -393,6 +393,81 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
     raw = BACKENDS[backend](pos, mass, k, n_ngb, definition == "gadget", H_min, H_max, box, guess,
                             float(tolerance), threads, targets, bool(progress))
     return _assemble(raw, targets, n, k, definition, n_ngb, hmin, x_h)
+
+
+def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2", boxsize=None, workers=None,
+                   particles=None) -> unyt.unyt_array:
+    """SPH density at given smoothing lengths: rho_i = sum_j m_j W(r_ij, H_i), no h-rho solve.
+
+    This is what a code stores as Density when its h is fresh, so it checks a snapshot's stored
+    densities (SWIFT's mid-run snapshots hold drifted predictions instead; see the fixture notes).
+
+    Parameters
+    ----------
+    positions : unyt_array, shape (N, 3), length
+    masses : unyt_array, shape (N,) or scalar, mass
+    smoothing_lengths : unyt_array, shape (N,), length
+        SWIFT's h convention (support H = gamma_k h); for Gadget-style supports pass
+        ``H / kernel.gamma_k``.
+    kernel : str or Kernel
+    boxsize : unyt_quantity or unyt_array of shape (3,), length, optional
+        Periodic box; None for open boundaries.
+    workers : int, optional
+        Threads (None: all).
+    particles : array of int or bool mask, optional
+        Only these particles (the others get NaN).
+
+    Returns
+    -------
+    unyt_array, shape (N,), Msun/pc^3
+
+    Examples
+    --------
+    >>> import numpy as np, unyt
+    >>> g = (np.arange(10) + 0.5) * 10.0
+    >>> pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) * unyt.pc
+    >>> rho = kernel_density(pos, 1e3 * unyt.Msun, np.full(1000, 20.0) * unyt.pc, boxsize=100 * unyt.pc)
+    >>> print(f"{float(rho[0]):.3f}")   # m / (10 pc)^3 = 1, to the kernel's lattice accuracy
+    1.000
+    """
+    from ._kernel_sum import kernel_sums
+    from ._tree import build_tree
+
+    k = get_kernel(kernel)
+    box = _boxsize(boxsize)
+    pos = _positions(positions, box)
+    n = pos.shape[0]
+    mass = _masses(masses, n)
+    h = units.to_internal(smoothing_lengths, "length", "smoothing_lengths") \
+        if isinstance(smoothing_lengths, unyt.unyt_array) else None
+    if h is None:
+        raise UnitError("smoothing_lengths", _short(np.asarray(smoothing_lengths)), "needs a unit of length")
+    h = np.broadcast_to(np.asarray(h, dtype=np.float64), (n,))
+    if not (np.isfinite(h).all() and (h > 0).all()):
+        raise InvalidParameterError("smoothing_lengths", _short(h), "must be positive and finite")
+    H = h * k.gamma_k
+    if box is not None and H.max() >= 0.5 * box.min():
+        raise InvalidParameterError("smoothing_lengths", _short(h), "kernel supports must stay below half the box")
+    targets = _targets(particles, n)
+    perm, start, end, left, lo, hi = build_tree(pos, _LEAFSIZE)
+    rank = np.empty(n, np.int64)
+    rank[perm] = np.arange(n)
+    ttree = rank[targets]
+    order = np.argsort(ttree, kind="stable")
+    out = np.empty(targets.shape[0])
+    import numba
+
+    previous = numba.get_num_threads()
+    try:
+        numba.set_num_threads(_workers(workers))
+        kernel_sums(np.ascontiguousarray(ttree[order]), np.ascontiguousarray(H[targets][order]),
+                    np.ascontiguousarray(pos[perm]), np.ascontiguousarray(mass[perm]), start, end, left, lo, hi,
+                    box is not None, np.ones(3) if box is None else box, k.kernel_id, k.norm, out)
+    finally:
+        numba.set_num_threads(previous)
+    rho = np.full(n, np.nan)
+    rho[targets[order]] = out
+    return unyt.unyt_array(rho, "Msun/pc**3")
 
 
 def _assemble(raw, targets, n, k: Kernel, definition, n_ngb, hmin, x_h) -> DensityResult:

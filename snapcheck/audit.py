@@ -26,7 +26,7 @@ import time as _time
 import types
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 import pandas as pd
@@ -478,6 +478,7 @@ def _check_resolution(snap) -> None:
 
 def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii,
                report_stage) -> SnapshotAudit:
+    """Audit one opened snapshot (the stages of :func:`audit`, timed one by one)."""
     from .criteria import zones as crit
     from .sph import recompute_density
 
@@ -605,8 +606,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
     report_stage("star map")
 
     flagged = zone_mass_rec >= ZONE_FLAG_PARTICLES * m_B
-    verdict = _verdict(flagged, zone_mass_stored, zone_mass_rec, h_min_pc, nH_hmin, recommendations,
-                       counts, density_ratio_hmin)
+    verdict = _verdict(flagged, zone_mass_stored, zone_mass_rec, h_min_pc, nH_hmin, recommendations, counts)
     time_Myr = None if getattr(snap, "time", None) is None else _as_float(snap.time, "Myr")
     redshift = getattr(snap, "redshift", None)
 
@@ -713,7 +713,8 @@ def _recommendations(crit, res, nH_max, h_min_pc, rdict, zone_mass_rec, m_B) -> 
             "messages": messages}
 
 
-def _verdict(flagged, m_stored, m_rec, h_min_pc, nH_hmin, rec, counts, ratio_hmin) -> str:
+def _verdict(flagged, m_stored, m_rec, h_min_pc, nH_hmin, rec, counts) -> str:
+    """The one-sentence verdict of a snapshot (the issue's wording)."""
     h_max = rec.get("h_min_max_pc", math.nan)
     if flagged:
         tail = f"; recommended h_min < {_fmt(h_max)} pc" if math.isfinite(h_max) else ""

@@ -393,7 +393,6 @@ def read_metadata(files, handle, filename: str | None = None, units: dict | None
     length_to_pc = code_units["length"] / (hh if cosmological else 1.0) / float(unyt.unyt_quantity(1, "pc").in_cgs().v)
     res["softening"] = ((unyt.unyt_quantity(eps * length_to_pc, "pc"), eps_src) if eps else (None, eps_src))
     res["softening_mode"] = (mode, mode_src)
-    res["h_min_ratio"] = (None, "not a SWIFT file")
     if "MinGasHsmlFractional" in params and eps:
         frac = float(params["MinGasHsmlFractional"])
         support = frac * _GADGET_FORCE_SOFTENING_PER_EPS * eps * length_to_pc

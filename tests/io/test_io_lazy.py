@@ -156,3 +156,17 @@ def test_missing_columns_and_types_work_with_hasattr_and_getattr(tmp_path):
     assert not hasattr(snap, "black_holes")
     with pytest.raises(KeyError, match="available fields of gas"):
         snap.gas.birth_times  # noqa: B018
+
+
+def test_with_resolution_shares_loaded_columns_and_records_the_source(tmp_path, reads):
+    path = several_columns(tmp_path)
+    snap = snapcheck.open(path, resolution_overrides={"h_min_ratio": 0.01})
+    assert snap.resolution.h_min_ratio == pytest.approx(0.01) and snap.resolution.sources["h_min"].startswith("user override")
+    snap.gas.densities  # noqa: B018
+    other = snap.with_resolution(source="command line", softening=100 * unyt.pc)
+    other.gas.densities  # noqa: B018
+    assert [r for r in reads if r[0] == "/PartType0/Densities"] == [("/PartType0/Densities", 2000)]
+    # the ratio stays, h_min follows the new softening (SWIFT's rule h_min = ratio x 3 eps / gamma_k)
+    assert float(other.resolution.h_min) == pytest.approx(0.01 * 3 * 100 / 1.936492, rel=1e-12)
+    assert other.resolution.sources["softening"] == "command line"
+    assert float(snap.resolution.softening) == pytest.approx(200.0)

@@ -7,7 +7,7 @@ Detection is from file contents only (:func:`detect_flavour`):
 - Arepo: a ``Config`` option starting with ``VORONOI`` or a gas group with ``Density`` and
   ``Masses`` but no ``SmoothingLength``.
 - Gadget-4: unit parameters in ``/Parameters`` and per-field ``to_cgs`` / ``a_scaling`` / ``h_scaling``.
-- GIZMO: a ``GIZMO_version`` header attribute.
+- GIZMO: a ``GIZMO_version`` header attribute, or FIRE's 11- (or 17-) column ``Metallicity``.
 - Gadget-2/3: anything else with a Gadget ``Header`` (``NumPart_ThisFile``); units default to
   kpc/h, 1e10 Msun/h, km/s unless the user overrides them.
 
@@ -86,9 +86,12 @@ def detect_flavour(handle) -> str | None:
     config = read_attrs(handle.get("Config"))
     if "RuntimePars" in handle or "CGSConversionFactor" in attrs:
         return "EAGLE"
+    gas = handle.get("PartType0")
     if "GIZMO_version" in header:
         return "GIZMO"
-    gas = handle.get("PartType0")
+    metals = gas.get("Metallicity") if gas is not None else None
+    if metals is not None and metals.ndim == 2 and metals.shape[1] in (11, 17) and "to_cgs" not in attrs:
+        return "GIZMO"  # FIRE's layout: total Z, He, C, N, O, Ne, Mg, Si, S, Ca, Fe (+ r-process)
     no_hsml = gas is not None and "Density" in gas and "SmoothingLength" not in gas and "Masses" in gas
     if any(str(k).startswith("VORONOI") for k in config) or (no_hsml and ("to_cgs" in attrs or config)):
         return "Arepo"

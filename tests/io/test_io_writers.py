@@ -288,7 +288,10 @@ def test_gizmo_hydrogen_fraction_from_metallicity_columns(tmp_path):
     gas["metallicities"] = z
     path = tmp_path / "gizmo_z.hdf5"
     write_gizmo(path, boxsize=2 * unyt.kpc, gas=gas)
+    with h5py.File(path, "r+") as fh:  # FIRE-2 headers carry no GIZMO_version: the layout still tells
+        del fh["Header"].attrs["GIZMO_version"]
     snap = snapcheck.open(path)
+    assert snap.code == "GIZMO"
     np.testing.assert_allclose(snap.gas.nH.to_value("cm**-3"), 0.73 * gas["densities"].to_value("g/cm**3") / M_H_G,
                                rtol=1e-12)
     assert "1 - Z - Y" in snap.gas.derived["nH"]

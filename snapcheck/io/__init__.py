@@ -11,9 +11,9 @@ from __future__ import annotations
 import os
 
 from .detect import read_metadata, resolve_files
-from .snapshot import ParticleSet, Snapshot
+from .snapshot import ColumnNotFoundError, ParticleSet, Snapshot
 
-__all__ = ["open", "Snapshot", "ParticleSet", "resolve_files"]
+__all__ = ["open", "Snapshot", "ParticleSet", "ColumnNotFoundError", "resolve_files"]
 
 
 def open(path, *, resolution_overrides: dict | None = None, units: dict | None = None) -> Snapshot:  # noqa: A001

@@ -256,12 +256,17 @@ def _fof_compact(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: in
             f"{counts[2]:.3g} grid cells would be needed); select a region first")
     dims = np.array(counts, dtype=np.int64)
     cell = box / dims if periodic else np.full(3, side)
-    k = int(max(math.ceil(l / c) for c in cell))
+    # neighbour range in cells, with a margin for the rounding of the cell index
+    k = int(max(math.ceil(l / c * (1.0 + _core.CELL_MARGIN)) for c in cell))
     keys = _core.cell_keys(pos, origin, cell, dims, periodic)
-    order = np.argsort(keys, kind="stable")
+    nyz = int(dims[1]) * int(dims[2])
+    if dims[0] <= 4 * n + 1024:                     # any order within a cell will do
+        order = _core.argsort_keys(keys, nyz, int(dims[0]))
+    else:
+        order = np.argsort(keys, kind="quicksort")
     sorted_keys = keys[order]
     del keys
-    spos = np.ascontiguousarray(pos[order])
+    spos = _core.gather_rows(pos, order)
     cell_keys, start = _core.cell_table(sorted_keys)
     del sorted_keys
     centre, half = _core.cell_boxes(spos, start)
@@ -270,9 +275,7 @@ def _fof_compact(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: in
                              l * l, (l * l) * (1.0 + _core.PRUNE_MARGIN), slab_start, ix_first, ix_last)
     del spos, centre, half
     cell_group, ngroups = _core.compact_roots(roots)
-    compact = np.empty(n, dtype=np.int64)
-    compact[order] = np.repeat(cell_group, np.diff(start))
-    return compact, ngroups
+    return _core.scatter_cell_groups(cell_group, start, order, n), ngroups
 
 
 def _slabs(cell_keys, start, dims, k, nthreads):
@@ -297,6 +300,8 @@ def _slabs(cell_keys, start, dims, k, nthreads):
 
 def _canonical(compact: np.ndarray, ngroups: int, weights, min_members: int) -> np.ndarray:
     """Number groups by decreasing weight (mass or size), ties by lowest particle index."""
+    if weights is None:
+        return _core.canonical_by_size(compact, ngroups, min_members)
     valid = compact >= 0
     sizes = np.bincount(compact[valid], minlength=ngroups)
     if weights is None:

@@ -419,9 +419,12 @@ def _resolution_for(s):
 def _comparison_figure(snaps, scales) -> Figure:
     """Side by side: recomputed phase diagram and stellar map of each snapshot (the paper's Figs. 9/10)."""
     n = min(len(snaps), 6)
-    fig = Figure(figsize=(3.4 * n + 1.2, 6.8), dpi=90)
-    axes = fig.subplots(2, n, squeeze=False)
-    fig.subplots_adjust(left=0.08, right=0.9, bottom=0.08, top=0.95, wspace=0.35, hspace=0.35)
+    with_stars = any(len(s.star_map.get("x_pc", [])) for s in snaps)
+    rows = 2 if with_stars else 1
+    fig = Figure(figsize=(3.4 * n + 1.2, 3.4 * rows), dpi=90)
+    axes = fig.subplots(rows, n, squeeze=False)
+    fig.subplots_adjust(left=0.08, right=0.9, bottom=0.1 if rows == 2 else 0.16, top=0.94 if rows == 2 else 0.9,
+                        wspace=0.35, hspace=0.35)
     im_p = im_m = None
     for j, s in enumerate(snaps[:n]):
         im_p = plot_phase_diagram(axes[0, j], s.nH_recomputed, s.temperatures, s.masses,
@@ -430,12 +433,14 @@ def _comparison_figure(snaps, scales) -> Figure:
                                   zone_boundary=s.zone_boundary, zone_mass_Msun=s.zone_mass_recomputed_Msun,
                                   jeans_lines=None, nH_hmin_cm3=s.nH_hmin_cm3, title=s.name,
                                   density_label="n_H,recomputed")
+        if not with_stars:
+            continue
         sm = s.star_map
         im = plot_star_map(axes[1, j], sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=sm["radius_pc"],
                            norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
                            clump_massive=sm["clump_massive"], title=s.name)
         im_m = im if im is not None else im_m
     fig.colorbar(im_p, ax=list(axes[0]), label="log gas mass per pixel [M$_\\odot$]")
-    if im_m is not None:
+    if with_stars and im_m is not None:
         fig.colorbar(im_m, ax=list(axes[1]), label="M$_\\odot$ pc$^{-2}$")
     return fig

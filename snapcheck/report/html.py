@@ -30,6 +30,9 @@ th,td{border:1px solid #ccc;padding:.25em .6em;text-align:right}
 th{background:#f3f3f3} td.l,th.l{text-align:left}
 .figs{display:flex;flex-wrap:wrap;gap:1em}
 .figs figure{margin:0;flex:1 1 420px;max-width:640px}
+.figs figure.wide{max-width:100%;flex-basis:100%}
+.figs figure.wide img{width:auto;max-width:100%}
+.scroll{overflow-x:auto}
 .figs img{width:100%;height:auto;border:1px solid #ddd}
 figcaption{font-size:.85em;color:#555}
 .notes li,.msgs li{margin:.2em 0}
@@ -77,20 +80,22 @@ def _num(x, digits: int = 3) -> str:
     return f"{x:.{digits - 1}e}"
 
 
-def _table(rows: list, header: list, left: int = 1) -> str:
-    out = ["<table><thead><tr>"]
-    out += [f'<th class="{"l" if i < left else ""}">{_e(h)}</th>' for i, h in enumerate(header)]
+def _table(rows: list, header: list, left=(0,)) -> str:
+    """An HTML table; cells are already escaped; columns in ``left`` are left-aligned (text)."""
+    cls = lambda i: "l" if i in left else ""  # noqa: E731
+    out = ['<div class="scroll"><table><thead><tr>']
+    out += [f'<th class="{cls(i)}">{_e(h)}</th>' for i, h in enumerate(header)]
     out.append("</tr></thead><tbody>")
     for row in rows:
-        out.append("<tr>" + "".join(f'<td class="{"l" if i < left else ""}">{c}</td>' for i, c in enumerate(row))
-                   + "</tr>")
-    out.append("</tbody></table>")
+        out.append("<tr>" + "".join(f'<td class="{cls(i)}">{c}</td>' for i, c in enumerate(row)) + "</tr>")
+    out.append("</tbody></table></div>")
     return "".join(out)
 
 
-def _img(png: bytes, alt: str, caption: str) -> str:
+def _img(png: bytes, alt: str, caption: str, wide: bool = False) -> str:
     data = base64.b64encode(png).decode("ascii")
-    return (f'<figure><img src="data:image/png;base64,{data}" alt="{_e(alt)}">'
+    cls = ' class="wide"' if wide else ""
+    return (f'<figure{cls}><img src="data:image/png;base64,{data}" alt="{_e(alt)}">'
             f"<figcaption>{_e(caption)}</figcaption></figure>")
 
 
@@ -115,7 +120,7 @@ def _resolution_rows(s: dict) -> list:
                              ("kernel", "kernel", ""), ("softening_mode", "softening mode", "")):
         if key not in r:
             continue
-        field = key.rsplit("_", 1)[0] if unit else key
+        field = key.rsplit("_", 1)[0] if unit else ("h_min" if key == "h_min_ratio" else key)
         source = src.get(field, src.get(key, r.get("source", "")))
         value = _num(r[key], 4) if isinstance(r[key], (int, float)) or r[key] is None else _e(r[key])
         rows.append([_e(label), value, _e(unit), _e(source)])
@@ -171,7 +176,7 @@ def render_html(result, pngs: dict) -> str:
         if "comparison" in pngs:
             parts.append('<div class="figs">' + _img(pngs["comparison"], "comparison",
                          "Recomputed phase diagrams (top) and stellar maps (bottom), same colour scales "
-                         "(the paper's Figs. 9/10).") + "</div>")
+                         "(the paper's Figs. 9/10).", wide=True) + "</div>")
         if "time_series" in pngs:
             parts.append('<div class="figs">' + _img(pngs["time_series"], "time series",
                          "Gas mass in the runaway zone [Msun] and number of stellar clumps against time [Myr].")
@@ -184,7 +189,7 @@ def render_html(result, pngs: dict) -> str:
         if len(snaps) > 1:
             parts.append(f'<div class="verdict {"bad" if s["flagged"] else "good"}">{_e(s["verdict"])}</div>')
         parts.append("<h3>Resolution parameters</h3>")
-        parts.append(_table(_resolution_rows(s), ["parameter", "value", "unit", "source"], left=1))
+        parts.append(_table(_resolution_rows(s), ["parameter", "value", "unit", "source"], left=(0, 3)))
         parts.append("<h3>Gas and the runaway collapse zone</h3>")
         rows = [
             ["gas particles", _num(g["count"], 7), ""], ["gas mass", _num(g["mass_Msun"]), "Msun"],
@@ -217,7 +222,7 @@ def render_html(result, pngs: dict) -> str:
                                 "massive") if c in table.columns]
             rows = [[_e(v) if not isinstance(v, float) else _num(v, 4) for v in rec_] for rec_ in
                     table[cols].head(30).itertuples(index=False)]
-            parts.append(_table(rows, cols))
+            parts.append(_table(rows, cols, left=()))
             if len(table) > 30:
                 parts.append(f"<p class='meta'>first 30 of {len(table)} clumps; all are in clumps.csv</p>")
         parts.append("<h3>Recommendations</h3><ul class='msgs'>")

@@ -33,6 +33,9 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=None, help="threads (default: all cores)")
     parser.add_argument("--quick", action="store_true", help="recompute only the particles at h_min")
     parser.add_argument("--report", default=None, help="also write the report to this directory and time it")
+    parser.add_argument("--via-file", default=None, metavar="FILE",
+                        help="write the snapshot with snapcheck.io.write.write_swift to FILE and audit the file "
+                        "(times reading from disk too)")
     args = parser.parse_args(argv)
 
     import snapcheck
@@ -45,6 +48,8 @@ def main(argv=None) -> int:
                                 n_star_clumps=max(1, n_stars // 2000), workers=args.workers)
     print(f"set-up (stored densities with h_min = 77.5 pc, not part of the audit): {time.perf_counter() - t0:.1f} s")
 
+    if args.via_file:
+        snap = _write(snap, args.via_file)
     t0 = time.perf_counter()
     result = snapcheck.audit(snap, workers=args.workers, quick=args.quick)
     total = time.perf_counter() - t0
@@ -63,6 +68,26 @@ def main(argv=None) -> int:
           f"clumps {s.clump_counts}")
     print(f"verdict: {s.verdict}")
     return 0
+
+
+def _write(snap, path):
+    """Write the in-memory snapshot as a SWIFT-like file (h_min via SPH:h_min_ratio) and open it."""
+    import unyt
+
+    import snapcheck
+    from snapcheck.io.write import write_swift
+
+    t0 = time.perf_counter()
+    res = snap.resolution
+    ratio = float(res.h_min.to_value("pc")) * res.gamma_k / (3.0 * float(res.softening.to_value("pc")))
+    g, s = snap.gas, snap.stars
+    gas = {k: getattr(g, k) for k in ("coordinates", "velocities", "masses", "densities", "smoothing_lengths",
+                                      "temperatures")}
+    stars = {k: getattr(s, k) for k in ("coordinates", "velocities", "masses", "birth_times")}
+    write_swift(path, boxsize=100 * unyt.kpc, time=snap.time, gas=gas, stars=stars, softening=res.softening,
+                h_min_ratio=ratio, hydrogen_mass_fraction=0.74)
+    print(f"wrote {path} in {time.perf_counter() - t0:.1f} s (not part of the audit)")
+    return snapcheck.open(path)
 
 
 if __name__ == "__main__":

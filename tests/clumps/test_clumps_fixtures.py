@@ -158,3 +158,34 @@ def test_fof_with_attachment_reproduces_gadget4_dm_fof_run_a():
     theirs = sorted((tuple(int(v) for v in row[[0, 1, 4]]) for row in length_type), reverse=True)
     assert mine == theirs
     assert ngroups == 30 and sum(mine[0]) == 3979
+
+
+def _open(path):
+    snapcheck = pytest.importorskip("snapcheck")
+    try:
+        return snapcheck.open(path)
+    except (ImportError, AttributeError):  # pragma: no cover - io not available
+        pytest.skip("snapcheck.open not available")
+
+
+def test_snapshot_level_fof_reproduces_gadget4_catalogues():
+    """Through snapcheck.open (physical units): l = 0.2 x mean separation, as Gadget-4 sets it."""
+    _, _, _, reference_c = _gadget4("runC_isothermal_gasfof", "snapshot_008.hdf5", "fof_tab_008.hdf5")
+    snap = _open(GADGET4 / "runC_isothermal_gasfof" / "snapshot_008.hdf5")
+    labels = fof(snap.gas.coordinates, boxsize=snap.boxsize, min_members=32, mean_separation_fraction=0.2,
+                 masses=snap.gas.masses)
+    assert _partition(np.asarray(snap.gas.particle_ids), labels) == reference_c[0]
+
+    _, _, length_type, reference_a = _gadget4("runA_adiabatic_dmfof", "snapshot_009.hdf5", "fof_tab_009.hdf5")
+    snap = _open(GADGET4 / "runA_adiabatic_dmfof" / "snapshot_009.hdf5")
+    dm = snap.dark_matter
+    link = 0.2 * (float(np.prod(snap.boxsize.to_value("pc"))) / len(dm)) ** (1 / 3) * unyt.pc
+    dm_labels = fof(dm.coordinates, link, boxsize=snap.boxsize)
+    gas_r = gadget4_search_radius(snap.gas.kernel_support, link)
+    star_r = gadget4_search_radius(np.full(len(snap.stars), 0.1) * link, link)
+    gas = attach_to_nearest(dm.coordinates, dm_labels, snap.gas.coordinates, gas_r, boxsize=snap.boxsize)
+    stars = attach_to_nearest(dm.coordinates, dm_labels, snap.stars.coordinates, star_r, boxsize=snap.boxsize)
+    final = relabel_groups(np.concatenate([gas, dm_labels, stars]), min_members=32)
+    n0, n1 = len(snap.gas), len(dm)
+    for part, lab, t in ((snap.gas, final[:n0], 0), (dm, final[n0:n0 + n1], 1), (snap.stars, final[n0 + n1:], 4)):
+        assert _partition(np.asarray(part.particle_ids), lab) == reference_a[t], f"type {t}"

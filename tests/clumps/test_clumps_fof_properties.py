@@ -183,3 +183,28 @@ def test_empty_and_single_particle_sets():
 def test_bad_input_gives_one_clear_error(call, error, match):
     with pytest.raises(error, match=match):
         call()
+
+
+def test_gadget4_search_radius_doubles_until_four_linking_lengths():
+    from snapcheck.clumps import gadget4_search_radius
+
+    # 0.1 l -> 0.2 -> ... -> 3.2 l (< 4 l, so once more) -> 6.4 l
+    assert gadget4_search_radius(0.1, 1.0) == pytest.approx(6.4)
+    radii = gadget4_search_radius(np.array([0.5, 3.9, 4.0, 9.0]), 1.0)
+    np.testing.assert_allclose(radii, [4.0, 7.8, 4.0, 9.0])
+    q = gadget4_search_radius(unyt.unyt_array([10.0], "pc"), 25 * unyt.pc)
+    assert q.units == unyt.pc and float(q[0]) == pytest.approx(160.0)
+
+
+def test_attach_to_nearest_takes_the_nearest_primary_within_the_radius():
+    from snapcheck.clumps import attach_to_nearest
+
+    primary = np.array([[0.0, 0, 0], [1.0, 0, 0], [9.8, 0, 0]])
+    labels = np.array([4, 7, 9])
+    secondary = np.array([[0.4, 0, 0], [0.6, 0, 0], [5.0, 0, 0], [0.1, 0, 0]])
+    assert attach_to_nearest(primary, labels, secondary, 0.5).tolist() == [4, 7, -1, 4]
+    # periodic: 0.1 is 0.3 from 9.8 through the edge, but 0.1 from 0.0
+    assert attach_to_nearest(primary[[1, 2]], labels[[1, 2]], secondary[[3]], 0.5, boxsize=10.0).tolist() == [9]
+    # strictly closer than the radius
+    assert attach_to_nearest(primary, labels, np.array([[0.0, 3.0, 4.0]]), 5.0).tolist() == [-1]
+    assert attach_to_nearest(primary, labels, np.array([[0.0, 3.0, 4.0]]), 5.0 + 1e-9).tolist() == [4]

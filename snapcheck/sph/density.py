@@ -57,6 +57,7 @@ __all__ = ["DensityResult", "density", "kernel_density", "recompute_density", "B
 _CHUNK_GROUPS = 2048  # leaf groups per numba call when a progress bar is shown
 _PARALLEL_CHUNK = 4
 _LEAFSIZE = 16
+_AT_H_MIN_RTOL = 1e-4  # stored h within SWIFT's default h tolerance of h_min counts as "at h_min"
 
 
 @dataclass(frozen=True)
@@ -390,8 +391,13 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
         g = np.broadcast_to(np.asarray(g, dtype=np.float64), (n,))
         guess = np.where(np.isfinite(g) & (g > 0), g, 0.0)[targets] * k.gamma_k
     threads = _workers(workers)
-    raw = BACKENDS[backend](pos, mass, k, n_ngb, definition == "gadget", H_min, H_max, box, guess,
-                            float(tolerance), threads, targets, bool(progress))
+    if targets.size == 0:  # nothing to solve (e.g. no particle at h_min)
+        raw = {key: np.empty(0, dtype) for key, dtype in (
+            ("H", float), ("rho", float), ("ngb", float), ("iterations", np.int64), ("converged", bool),
+            ("at_h_min", bool), ("at_h_max", bool))}
+    else:
+        raw = BACKENDS[backend](pos, mass, k, n_ngb, definition == "gadget", H_min, H_max, box, guess,
+                                float(tolerance), threads, targets, bool(progress))
     return _assemble(raw, targets, n, k, definition, n_ngb, hmin, x_h)
 
 
@@ -548,9 +554,10 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
     workers : int, optional
         Threads (None: all).
     particles : {"all", "at_h_min"}
-        ``"at_h_min"`` solves only the particles whose stored h is at the snapshot's h_min (a quick
-        audit: the others' densities cannot change when h_min is lowered); the others keep their
-        stored density and h, with ``recomputed = False``.
+        ``"at_h_min"`` solves only the particles whose stored h is at the snapshot's h_min, within
+        1e-4 (SWIFT's default h tolerance): a quick audit, since the others' densities do not change
+        when h_min is lowered. Every particle still enters their sums. The others keep their stored
+        density and h, with ``recomputed = False``.
     progress : bool, optional
         Progress bar; None shows it when stderr is a terminal.
 
@@ -610,7 +617,7 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
                                          'use particles="all"')
         h_snap = float(units.to_internal(snap_hmin, "length", "snap.resolution.h_min"))
         h_stored = np.asarray(units.to_internal(stored_h, "length", "smoothing_lengths"))
-        subset = np.flatnonzero(h_stored <= h_snap * (1.0 + 1e-5))
+        subset = np.flatnonzero(h_stored <= h_snap * (1.0 + _AT_H_MIN_RTOL))
         fill = {"H": h_stored * kernel.gamma_k,
                 "rho": np.asarray(units.to_internal(gas.densities, "density", "densities")),
                 "at_h_min": np.zeros(n, bool)}

@@ -33,8 +33,8 @@ import pandas as pd
 import unyt
 
 from . import __version__
-from .errors import FieldNotFoundError, InvalidParameterError, SnapcheckError
-from .units import to_internal
+from .errors import FieldNotFoundError, InvalidParameterError, SnapshotError
+from .units import X_H, to_internal
 
 __all__ = ["audit", "AuditResult", "SnapshotAudit", "default_min_members", "ZONE_FLAG_PARTICLES"]
 
@@ -449,10 +449,10 @@ def open_all(snap_or_snaps, resolution_overrides: dict | None = None, *,
     """
     from . import io as _io
 
-    if isinstance(snap_or_snaps, (str, os.PathLike)) or hasattr(snap_or_snaps, "gas"):
-        items = [snap_or_snaps]
-    else:
+    if isinstance(snap_or_snaps, (list, tuple)) or isinstance(snap_or_snaps, types.GeneratorType):
         items = list(snap_or_snaps)
+    else:  # one path or one snapshot
+        items = [snap_or_snaps]
     if not items:
         raise InvalidParameterError("snap_or_snaps", snap_or_snaps, "no snapshot given")
     overrides = {k: v for k, v in (resolution_overrides or {}).items() if v is not None}
@@ -496,7 +496,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
     gas = snap.gas
     n_gas = len(gas) if gas is not None else 0
     if n_gas == 0:
-        raise SnapcheckError(f"{snap.filename}: no gas particles; the audit needs gas")
+        raise SnapshotError(snap.filename, "no gas particles; the audit needs gas")
     masses = np.asarray(to_internal(gas.masses, "mass", "gas masses"), dtype=np.float64)
     nH_stored = np.asarray(gas.nH.to_value("cm**-3"), dtype=np.float64)
     T = np.asarray(to_internal(gas.temperatures, "temperature", "gas temperatures"), dtype=np.float64)
@@ -535,27 +535,30 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
     t0 = _time.perf_counter()
     nH_q = lambda a: unyt.unyt_array(a, "cm**-3")  # noqa: E731
     T_q = unyt.unyt_array(T, "K")
-    m_q = unyt.unyt_array(masses, "Msun")
-    zone = crit.runaway_zone(res, condition_ii=condition_ii)
+    # the file's hydrogen fraction, as in its n_H column (SWIFT fixtures: 0.752; else the paper's 0.74)
+    x_h = float(getattr(snap, "hydrogen_mass_fraction", None) or X_H)
+    notes.append(f"hydrogen mass fraction X_H = {x_h:g} " + ("(from the file)" if getattr(snap, "hydrogen_mass_fraction", None)
+                 else "(the paper's value; the file has none)") + " for n_H and every criterion")
+    zone = crit.runaway_zone(res, condition_ii=condition_ii, X_H=x_h)
     in_zone_stored = np.asarray(zone.contains(nH_q(nH_stored), T_q), bool)
     in_zone_rec = np.asarray(zone.contains(nH_q(nH_rec), T_q), bool)
     zone_mass_stored = float(masses[in_zone_stored].sum())
     zone_mass_rec = float(masses[in_zone_rec].sum())
-    nH_hmin = _as_float(crit.nH_at_h_min(res), "cm**-3")
+    nH_hmin = _as_float(crit.nH_at_h_min(res, X_H=x_h), "cm**-3")
     zone_nH_min = _as_float(getattr(zone, "nH_min", nH_hmin), "cm**-3")
 
     method = condition_ii if condition_ii in ("fit", "root", "exact") else "fit"
-    zones_df = _zone_table(res, nH_stored, nH_rec, T, masses, in_zone_stored, in_zone_rec, method)
+    zones_df = _zone_table(res, nH_stored, nH_rec, T, masses, in_zone_stored, in_zone_rec, method, x_h)
 
     ratio = nH_rec / np.where(nH_stored > 0, nH_stored, np.nan)
     density_ratio = _distribution(ratio)
     density_ratio_hmin = _distribution(ratio[at_h_min])
 
     nH_max_rec = float(np.nanmax(nH_rec)) if n_gas else math.nan
-    recommendations = _recommendations(crit, res, nH_max_rec, h_min_pc, rdict, zone_mass_rec, m_B)
+    recommendations = _recommendations(crit, res, nH_max_rec, h_min_pc, rdict, zone_mass_rec, m_B, x_h)
 
     zone_grid_T = _zone_boundary(zone, _NH_GRID_CM3)
-    jeans = _jeans_lines(res, method)
+    jeans = _jeans_lines(res, method, x_h)
     cumulative = {"stored": _cumulative(nH_stored, masses), "recomputed": _cumulative(nH_rec, masses)}
     timings["criteria"] = _time.perf_counter() - t0
     report_stage("criteria")
@@ -653,15 +656,15 @@ def _progress_reporter(progress, total: int) -> Callable:
     return report
 
 
-def _zone_table(res, nH_stored, nH_rec, T, masses, in_zone_stored, in_zone_rec, method) -> pd.DataFrame:
+def _zone_table(res, nH_stored, nH_rec, T, masses, in_zone_stored, in_zone_rec, method, x_h) -> pd.DataFrame:
     """Gas mass and particle count in each zone of sec. 3.2 plus the runaway zone, stored vs recomputed."""
     from .criteria import zones as crit_zones
 
     T_q = unyt.unyt_array(T, "K")
     codes_s = np.asarray(crit_zones.classify(unyt.unyt_array(nH_stored, "cm**-3"), T_q, res, method=method,
-                                             runaway=False)) & 3
+                                             runaway=False, X_H=x_h)) & 3
     codes_r = np.asarray(crit_zones.classify(unyt.unyt_array(nH_rec, "cm**-3"), T_q, res, method=method,
-                                             runaway=False)) & 3
+                                             runaway=False, X_H=x_h)) & 3
     rows = []
     for code, label in crit_zones.ZONE_NAMES.items():
         s_, r_ = codes_s == code, codes_r == code
@@ -685,12 +688,12 @@ def _distribution(x: np.ndarray) -> dict:
             "max": float(x.max()), "min": float(x.min())}
 
 
-def _recommendations(crit, res, nH_max, h_min_pc, rdict, zone_mass_rec, m_B) -> dict:
+def _recommendations(crit, res, nH_max, h_min_pc, rdict, zone_mass_rec, m_B, x_h) -> dict:
     messages = []
     h_max = sub = math.nan
     if math.isfinite(nH_max) and nH_max > 0:
-        h_max = _as_float(crit.max_h_min(res, unyt.unyt_quantity(nH_max, "cm**-3")), "pc")
-        sub = _as_float(crit.min_softening_subk(res, unyt.unyt_quantity(nH_max, "cm**-3")), "pc")
+        h_max = _as_float(crit.max_h_min(res, unyt.unyt_quantity(nH_max, "cm**-3"), X_H=x_h), "pc")
+        sub = _as_float(crit.min_softening_subk(res, unyt.unyt_quantity(nH_max, "cm**-3"), X_H=x_h), "pc")
         if h_min_pc > h_max:
             messages.append(f"h_min = {_fmt(h_min_pc)} pc is larger than the smoothing length at the highest "
                             f"recomputed density (n_H = {_fmt(nH_max)} cm^-3): use h_min < {_fmt(h_max)} pc "
@@ -739,13 +742,13 @@ def _zone_boundary(zone, nH_grid: np.ndarray) -> np.ndarray:
     return np.asarray(out.to_value("K") if hasattr(out, "to_value") else out, dtype=float)
 
 
-def _jeans_lines(res, method: str) -> dict:
+def _jeans_lines(res, method: str, x_h: float) -> dict:
     """T(n_H) where the softened Jeans mass equals N m_B, N in JEANS_LINE_PARTICLES (Fig. 8)."""
     from .criteria import zones as crit_zones
 
     with np.errstate(all="ignore"):
         lines = crit_zones.jeans_resolved_lines(unyt.unyt_array(_NH_GRID_CM3, "cm**-3"), res,
-                                                JEANS_LINE_PARTICLES, method=method)
+                                                JEANS_LINE_PARTICLES, method=method, X_H=x_h)
     return {int(n): (_NH_GRID_CM3.copy(), np.asarray(T.to_value("K"), float)) for n, T in lines.items()}
 
 

@@ -38,8 +38,9 @@ def test_large_h_min_run_has_more_gas_in_the_zone_with_recomputed_densities(larg
     assert large.log_zone_mass_stored == pytest.approx(9.322, abs=0.01)
     assert large.log_zone_mass_recomputed == pytest.approx(9.337, abs=0.01)
     assert large.flagged and large.verdict.startswith("h_min is too large for this run")
-    # n_H,hmin of eq. (8) for m_B = 1e5 Msun, h_min = 77.46 pc: 5.6 (100/77.46)^3 = 12.1 cm^-3
-    assert large.nH_hmin_cm3 == pytest.approx(5.6 * (100 / 77.46) ** 3, rel=0.02)
+    # n_H,hmin of eq. (8) for m_B = 1e5 Msun, h_min = 77.46 pc: 5.6 (100/77.46)^3 = 12.1 cm^-3 with
+    # the paper's X_H = 0.74; the file's X_H = 0.752 (README) raises it in proportion
+    assert large.nH_hmin_cm3 == pytest.approx(5.6 * (0.752 / 0.74) * (100 / 77.46) ** 3, rel=0.01)
 
 
 def test_large_h_min_density_ratio_matches_the_fixture_readme(large):

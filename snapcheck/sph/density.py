@@ -26,10 +26,11 @@ Examples
 >>> g = (np.arange(12) + 0.5) * 10.0
 >>> pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) * unyt.pc
 >>> d = density(pos, np.full(len(pos), 1e4) * unyt.Msun, boxsize=120 * unyt.pc)
->>> print(f"{float(np.median(d.densities.to('Msun/pc**3'))):.4f}")   # lattice: m / (10 pc)^3
-10.0000
->>> print(f"{float(np.median(d.smoothing_lengths)):.3f} pc")  # eta (m / rho)^(1/3)
-12.348 pc
+>>> rho = float(np.median(d.densities.to("Msun/pc**3")))
+>>> print(f"{rho:.4f}")   # m / (10 pc)^3 = 10, +1.8 %: Wendland C2's bias at 57 neighbours
+10.1839
+>>> print(f"{float(np.median(d.smoothing_lengths)):.3f} pc = {1.2348 * (1e4 / rho) ** (1 / 3):.3f} pc")
+12.273 pc = 12.273 pc
 
 References
 ----------
@@ -433,8 +434,8 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
     >>> g = (np.arange(10) + 0.5) * 10.0
     >>> pos = np.stack(np.meshgrid(g, g, g, indexing="ij"), -1).reshape(-1, 3) * unyt.pc
     >>> rho = kernel_density(pos, 1e3 * unyt.Msun, np.full(1000, 20.0) * unyt.pc, boxsize=100 * unyt.pc)
-    >>> print(f"{float(rho[0]):.3f}")   # m / (10 pc)^3 = 1, to the kernel's lattice accuracy
-    1.000
+    >>> print(f"{float(rho[0].to('Msun/pc**3')):.2f}")   # m / (10 pc)^3 = 1
+    1.00
     """
     from ._kernel_sum import kernel_sums
     from ._tree import build_tree

@@ -33,10 +33,10 @@ def small():
 
 
 def test_large_h_min_run_has_more_gas_in_the_zone_with_recomputed_densities(large):
-    # stored: 2.100e9 Msun (20,999 particles); recomputed: 2.171e9 Msun (21,710 particles)
+    # stored: 2.094e9 Msun (20,937 particles); recomputed: 2.166e9 Msun (21,659 particles)
     assert large.zone_mass_recomputed_Msun > large.zone_mass_stored_Msun > 0
-    assert large.log_zone_mass_stored == pytest.approx(9.322, abs=0.01)
-    assert large.log_zone_mass_recomputed == pytest.approx(9.337, abs=0.01)
+    assert large.log_zone_mass_stored == pytest.approx(9.321, abs=0.01)
+    assert large.log_zone_mass_recomputed == pytest.approx(9.336, abs=0.01)
     assert large.flagged and large.verdict.startswith("h_min is too large for this run")
     # n_H,hmin of eq. (8) for m_B = 1e5 Msun, h_min = 77.46 pc: 5.6 (100/77.46)^3 = 12.1 cm^-3 with
     # the paper's X_H = 0.74; the file's X_H = 0.752 (README) raises it in proportion
@@ -58,8 +58,8 @@ def test_large_h_min_density_ratio_matches_the_fixture_readme(large):
 
 
 def test_recommended_h_min_is_eq_11_at_the_highest_recomputed_density(large):
-    # eq. (11): 8.3 pc (m_B/1e5 Msun)^1/3 (n_max/1e4)^-1/3, with SWIFT's X_H-free m_B = 1e5 Msun
-    expected = 8.3 * (large.recommendations["n_H_max_recomputed_cm3"] / 1e4) ** (-1 / 3)
+    # eq. (11): 8.3 pc (m_B/1e5 Msun)^1/3 (n_max/1e4)^-1/3 for X_H = 0.74; h ~ X_H^1/3 at fixed n_H
+    expected = 8.3 * (0.752 / 0.74) ** (1 / 3) * (large.recommendations["n_H_max_recomputed_cm3"] / 1e4) ** (-1 / 3)
     assert large.recommendations["h_min_max_pc"] == pytest.approx(expected, rel=0.02)
     assert large.recommendations["h_min_max_pc"] < large.resolution["h_min_pc"]
     assert f"{large.recommendations['h_min_max_pc']:.3g}" in large.verdict
@@ -87,7 +87,7 @@ def test_quick_audit_agrees_with_the_full_one(large):
     quick = snapcheck.audit(SWIFT / "coldbox_hmin_large_0004.hdf5", quick=True).snapshots[0]
     # quick mode keeps the stored densities of the particles not at h_min; in this mid-run snapshot
     # those are SWIFT's drifted predictions (README: 0.87-1.23 of a fresh kernel sum), so the zone
-    # mass differs slightly: 2.158e9 vs 2.171e9 Msun (0.6 %)
+    # mass differs slightly: 2.153e9 vs 2.166e9 Msun (0.6 %)
     assert quick.zone_mass_recomputed_Msun == pytest.approx(large.zone_mass_recomputed_Msun, rel=0.01)
     assert quick.zone_mass_recomputed_Msun > quick.zone_mass_stored_Msun
     assert quick.density_ratio["p99"] == pytest.approx(large.density_ratio["p99"], rel=0.02)

@@ -14,7 +14,7 @@ __all__ = ["register", "run"]
 _SETUP_HELP = {
     "clumpy_cloud": "isolated cold clumpy cloud that collapses in softened gravity (default t-end 32 Myr)",
     "cold_sphere": "pressure-less uniform gas sphere, free fall in softened gravity (default t-end 40 Myr)",
-    "fig2_clumped": "Fig. 2 top row: one 100-particle clump at --nH (default 1e6 cm^-3), no dynamics",
+    "fig2_clumped": "Fig. 2 top row: one 100-particle clump at --nH (default 1e5 cm^-3), no dynamics",
     "fig2_smooth": "Fig. 2 bottom row: gas uniform below h_min at --nH, no dynamics",
 }
 
@@ -63,7 +63,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--t-end", type=positive_quantity_type("time", "--t-end", allow_zero=True), default=None,
                    metavar="T", help="end time, e.g. 32Myr (default: per setup, see below)")
     p.add_argument("--nH", type=positive_quantity_type("number_density", "--nH"), default=None, metavar="N",
-                   help="set density of fig2_* (default 1e6cm**-3) and cold_sphere (default 2cm**-3)")
+                   help="set density of fig2_* (default 1e5cm**-3) and cold_sphere (default 2cm**-3)")
     p.add_argument("--star-formation", action="store_true",
                    help="stochastic star formation (n_H > 0.1 cm^-3, T < 1000 K, eq. 14 with e_sf = 0.32%%)")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")

@@ -34,7 +34,7 @@ from ..errors import InvalidParameterError
 from ..units import G_INTERNAL, M_H_MSUN, MU, PC_CM, X_H, k_B
 from . import gravity, hydro
 
-__all__ = ["Particles", "RunParameters", "Integrator", "evolve", "isothermal_cs2"]
+__all__ = ["Particles", "RunParameters", "Integrator", "evolve", "update_gas_density", "isothermal_cs2"]
 
 _K_B_MSUN_PC2_MYR2 = float(k_B.to("Msun*pc**2/(Myr**2*K)"))
 
@@ -228,13 +228,7 @@ class Integrator:
         vsig = np.zeros(len(p))
         gas = np.flatnonzero(p.is_gas)
         if gas.size:
-            guess = p.smoothing_lengths[gas]
-            guess = guess if np.all(np.isfinite(guess)) else None
-            state = hydro.solve_density(p.positions[gas], p.masses[gas], h_min=prm.h_min, eta=prm.eta,
-                                        kernel=prm.kernel, h_guess=guess)
-            p.smoothing_lengths[gas] = state.smoothing_lengths
-            p.densities[gas] = state.densities
-            p.at_h_min[gas] = state.at_h_min
+            state = update_gas_density(p, prm)
             if prm.hydro:
                 ah, vs = hydro.hydro_accelerations(p.positions[gas], vel[gas], p.masses[gas], state, prm.eos,
                                                    kernel=prm.kernel, alpha=prm.alpha_visc)
@@ -325,6 +319,26 @@ class Integrator:
         pot = gravity.potential_energy(p.positions, p.masses, prm.softening, prm.gravity_kernel)
         th = hydro.thermal_energy(p.masses[p.is_gas], p.densities[p.is_gas], prm.eos) if prm.hydro else 0.0
         return EnergyReport(kin, pot, th)
+
+
+def update_gas_density(particles: Particles, params: RunParameters) -> hydro.DensityState:
+    """Solve the SPH densities of the gas of ``particles`` (h clamped at h_min) and store them in place.
+
+    Returns
+    -------
+    hydro.DensityState
+        Of the gas particles, in the order of ``np.flatnonzero(particles.is_gas)``.
+    """
+    p = particles
+    gas = np.flatnonzero(p.is_gas)
+    guess = p.smoothing_lengths[gas]
+    guess = guess if guess.size and np.all(np.isfinite(guess)) else None
+    state = hydro.solve_density(p.positions[gas], p.masses[gas], h_min=params.h_min, eta=params.eta,
+                                kernel=params.kernel, h_guess=guess)
+    p.smoothing_lengths[gas] = state.smoothing_lengths
+    p.densities[gas] = state.densities
+    p.at_h_min[gas] = state.at_h_min
+    return state
 
 
 def evolve(particles: Particles, params: RunParameters, t_end: float, *, progress: bool = False) -> Integrator:

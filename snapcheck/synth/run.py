@@ -28,7 +28,7 @@ from ..errors import InvalidParameterError
 from ..sph.kernels import get_kernel
 from ..units import GAMMA, MU, X_H, to_internal
 from . import setups
-from .integrator import Integrator, Particles, RunParameters, isothermal_cs2
+from .integrator import Integrator, Particles, RunParameters, isothermal_cs2, update_gas_density
 
 __all__ = ["SETUP_NAMES", "SynthRun", "synthesise", "write_snapshot", "h_min_from_ratio"]
 
@@ -106,7 +106,7 @@ def synthesise(setup="clumpy_cloud", *, n_particles=3000, softening=200 * unyt.p
     star_formation : bool
         Stochastic star formation (eq. 14).
     nH : unyt_quantity, number density, optional
-        Set density of ``fig2_*`` (default 1e6 cm^-3) and ``cold_sphere`` (default 2 cm^-3).
+        Set density of ``fig2_*`` (default 1e5 cm^-3) and ``cold_sphere`` (default 2 cm^-3).
     progress : bool
         Show a tqdm bar.
     initial : Particles, optional
@@ -151,13 +151,15 @@ def synthesise(setup="clumpy_cloud", *, n_particles=3000, softening=200 * unyt.p
         p = Particles(pos, np.zeros_like(pos), m, True)
         info.update(nH_cm3=n, radius_pc=radius)
     else:
-        n = 1e6 if nH is None else to_internal(nH, "number_density", "nH")
+        n = 1e5 if nH is None else to_internal(nH, "number_density", "nH")
         p = setups.fig2_particles(n, clumped=setup == "fig2_clumped", particle_mass=m, h_min=h_min,
                                   eta=eta, kernel=kernel, seed=seed)
         info.update(nH_cm3=n)
+    if t1 == 0:  # no dynamics (the Fig. 2 setups): densities only, no O(N^2) gravity
+        update_gas_density(p, params)
+        return SynthRun(setup, p, params, float(h_min_ratio), 0, info)
     run = Integrator(p, params)
-    if t1 > 0:
-        run.run(t1, progress=progress)
+    run.run(t1, progress=progress)
     return SynthRun(setup, p, params, float(h_min_ratio), run.steps, info)
 
 

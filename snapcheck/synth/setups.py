@@ -83,6 +83,8 @@ def _fibonacci_sphere(n):
 # ---------------------------------------------------------------------------------------------
 # (a) Fig. 2
 
+_FIG2_MAX_PARTICLES = 50_000  # each particle at h_min then has up to ~N neighbours
+
 
 def fig2_particles(nH_cm3, *, clumped=True, n_clump=100, particle_mass=1e5, h_min=15.5, eta=1.2348,
                    kernel="wendland_c2", seed=0) -> Particles:
@@ -122,6 +124,11 @@ def fig2_particles(nH_cm3, *, clumped=True, n_clump=100, particle_mass=1e5, h_mi
         h_correct = eta * (particle_mass / rho) ** (1.0 / 3.0)
         radius = 1.2 * k.gamma_k * max(h_correct, h_min)
         n = max(n_clump, int(round(4.0 / 3.0 * np.pi * radius**3 * rho / particle_mass)))
+        if n > _FIG2_MAX_PARTICLES:
+            raise InvalidParameterError(
+                "nH", nH_cm3, f"a medium uniform out to 1.2 h_min supports ({radius:.0f} pc) needs {n:,} particles "
+                f"(limit {_FIG2_MAX_PARTICLES:,}); lower nH or h_min (the paper: h_min = 15.5 pc, "
+                "e.g. --softening 100pc --h-min-ratio 0.1)")
         radius = (3.0 * n * particle_mass / (4.0 * np.pi * rho)) ** (1.0 / 3.0)
     pos = uniform_sphere(n, radius, rng)
     return Particles(pos, np.zeros_like(pos), particle_mass, True)

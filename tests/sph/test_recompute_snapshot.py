@@ -144,3 +144,21 @@ def test_explicit_h_min_length_and_open_box():
 ])
 def test_each_code_gets_its_neighbour_definition(code, expected):
     assert definition_for_code(code) == expected
+
+
+@needs_fixtures
+def test_run5_cooling_box_reproduces_readme_ratios_and_swift_restart():
+    """README, run 5: recomputed/stored median 1.420, p99 29.1, max 170.9 (stored sums are fresh)."""
+    snap = _open("swift/coldbox_cool_hmin_large_0004.hdf5")
+    ref = _open("swift/recompute_cool_hmin_small_0000.hdf5")
+    d = recompute_density(snap, h_min=0, progress=False)
+    ratio = np.asarray(d.densities / snap.gas.densities)
+    assert np.median(ratio) == pytest.approx(1.420, abs=0.002)
+    assert np.percentile(ratio, 99) == pytest.approx(29.1, abs=0.1)
+    assert ratio.max() == pytest.approx(170.9, abs=0.5)
+    rel = np.abs(_by_id(snap, d.densities.to_value("Msun/pc**3"), ref) / ref.gas.densities.to_value("Msun/pc**3") - 1)
+    assert np.median(rel) < 1e-3 and np.percentile(rel, 99) < 1e-2
+    # with the snapshot's own h_min the stored (fresh) densities come back
+    same = recompute_density(snap, h_min="snapshot", progress=False)
+    rel_same = np.abs(np.asarray(same.densities / snap.gas.densities) - 1)
+    assert np.median(rel_same) < 1e-3 and np.percentile(rel_same, 99) < 1e-2

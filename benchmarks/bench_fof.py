@@ -9,9 +9,9 @@ Methods (each optional except snapcheck; missing ones are reported and skipped):
 
 Every measurement runs in a fresh subprocess, so that methods don't share memory or caches: the
 subprocess loads the positions, imports its library, warms up on 1,000 particles (numba's cache
-load for snapcheck), then times one call. Peak memory is the process's peak RSS
-(``getrusage``) minus its RSS just before the call, i.e. what the FoF itself needed on top of
-the input. Methods are interleaved (snapcheck, scipy, pyfof, kdcount, snapcheck, ...) and the
+load for snapcheck), then times one call. Peak memory is the process's peak RSS during the call
+(Linux's VmHWM, reset just before it) minus its RSS just before the call, i.e. what the FoF
+itself needed on top of the input. Methods are interleaved (snapcheck, scipy, pyfof, kdcount, snapcheck, ...) and the
 table shows medians over the repetitions and each method's time as a multiple of snapcheck's.
 
 The particles (:func:`clumped_stars`): half in an exponential disc (scale length 3 kpc, scale
@@ -123,18 +123,41 @@ def _run_kdcount(x):
     return run, lambda labels: labels
 
 
-def _worker(method: str, path: str) -> dict:
+def _reset_peak_rss() -> bool:
+    """Reset the kernel's peak-RSS mark (Linux >= 4.0), so warm-up and imports don't count."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def _peak_rss() -> int:
+    """Peak RSS in bytes since the last reset (VmHWM), else since the process started."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
     import resource
 
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+def _worker(method: str, path: str) -> dict:
     import psutil
 
     x = np.ascontiguousarray(np.load(path))
     run, labels_of = globals()[f"_run_{method}"](x)
     rss_before = psutil.Process().memory_info().rss
+    _reset_peak_rss()
     t0 = time.perf_counter()
     result = run()
     elapsed = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    peak = _peak_rss()
     labels = labels_of(result)
     sizes = np.bincount(labels[labels >= 0])
     return {"method": method, "n": len(x), "seconds": elapsed,

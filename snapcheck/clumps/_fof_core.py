@@ -9,10 +9,13 @@ units or of the public API. The algorithm:
 2. Particles are sorted by cell key ``(ix * ny + iy) * nz + iz``; the occupied cells form a
    sorted key array, and the cells of one ``(ix, iy)`` row with ``iz`` in a range are
    contiguous in it. A cell's neighbours (up to ``k = ceil(l / s)`` cells away per axis) are
-   found by one binary search per row.
-3. For each pair of neighbouring cells that are not yet in one set, particles are compared
-   until one pair closer than ``l`` is found (then the two sets are merged) or none is. The
-   particle bounding box of each cell prunes hopeless cell pairs and particles.
+   found with one search per row; since the cells are visited in key order, each row's search
+   starts where the previous cell's ended (a short gallop), so finding neighbours costs
+   O(1) per row on average.
+3. For each pair of neighbouring cells whose particle bounding boxes are within ``l`` and that
+   are not yet in one set, particles are compared until one pair closer than ``l`` is found
+   (then the two sets are merged) or none is; the bounding box also prunes single particles.
+   A dense clump therefore costs about one successful comparison per cell pair.
 
 Memory is O(N) and does not grow with the number of close pairs: no pair list is ever built.
 Parallelism: the cells are cut into slabs of whole ``ix`` columns; each thread links the cell

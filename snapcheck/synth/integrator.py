@@ -16,6 +16,12 @@ Star formation (optional; Ploeckinger et al. 2023, eq. 14): after each step, a g
 ``1 - exp(-e_sf dt / t_ff,N)``, ``t_ff,N = sqrt(3 pi / (32 G rho))`` (eq. A10). Stars feel and
 exert gravity only.
 
+Conservation (tests/synth/test_synth_integrator.py): momentum to round-off (1e-12 of the sum of
+|m v|) with gravity, pressure and viscosity; energy (kinetic + softened potential + the
+barotropic sum_i m_i u(rho_i)) to 0.2 % over ~1.3 free-fall times for gravity only (measured
+3e-4) and to 0.5 % for inviscid SPH with the h_min clamp active (measured 1e-5). Viscosity
+dissipates energy by design (isothermal gas radiates it away).
+
 Internal units: pc, Msun, Myr, K. :class:`Particles` holds plain float64 arrays in those units.
 
 References

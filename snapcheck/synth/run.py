@@ -30,7 +30,7 @@ from ..units import GAMMA, MU, X_H, to_internal
 from . import setups
 from .integrator import Integrator, Particles, RunParameters, isothermal_cs2, update_gas_density
 
-__all__ = ["SETUP_NAMES", "SynthRun", "synthesise", "write_snapshot", "h_min_from_ratio"]
+__all__ = ["SETUP_NAMES", "SynthRun", "synthesise", "write_snapshot", "h_min_from_ratio", "eta_for_gadget"]
 
 SETUP_NAMES = ("clumpy_cloud", "cold_sphere", "fig2_clumped", "fig2_smooth")
 """Setups that :func:`synthesise` and ``snapcheck synth --setup`` know."""

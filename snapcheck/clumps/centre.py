@@ -67,7 +67,12 @@ def shrinking_sphere_centre(positions, masses=None, boxsize=None, *, shrink: flo
 
 
 def _centre_pc(x, m, box, shrink, min_particles):
-    """The shrinking-sphere loop on float64 pc arrays; returns the centre (3,)."""
+    """The shrinking-sphere loop on float64 pc arrays; returns the centre (3,).
+
+    Above 200,000 particles the sphere first shrinks on a fixed random subsample of 100,000 until
+    1,000 of them are left, then goes on with all the particles inside it: the same centre (the
+    early steps only need a rough centre of mass) at a fraction of the cost.
+    """
     if box is not None:
         theta = 2 * np.pi * x / box
         ang = np.arctan2((m[:, None] * np.sin(theta)).sum(0), (m[:, None] * np.cos(theta)).sum(0))
@@ -75,20 +80,36 @@ def _centre_pc(x, m, box, shrink, min_particles):
     else:
         c = np.average(x, axis=0, weights=m)
     stop = max(int(min_particles), int(0.01 * x.shape[0]), 1)
-    sel_x, sel_m = x, m
-    d = _offsets(sel_x, c, box)
-    r = float(np.sqrt((d * d).sum(1).max()))
+    r = None
+    if x.shape[0] > 200_000:
+        sub = np.random.default_rng(0).choice(x.shape[0], 100_000, replace=False)
+        c, r = _shrink(x[sub], m[sub], c, None, box, shrink, max(1000, stop // 10))
+        r /= shrink                      # the last sphere that still held enough particles
+    c, _ = _shrink(x, m, c, r, box, shrink, stop)
+    return c
+
+
+def _shrink(x, m, c, r, box, shrink, stop):
+    """Shrink a sphere from radius ``r`` (None: enclosing all) until fewer than ``stop`` are left."""
+    d = _offsets(x, c, box)
+    r2 = (d * d).sum(1)
+    if r is not None:
+        keep = r2 < r * r
+        x, m, d, r2 = x[keep], m[keep], d[keep], r2[keep]
+    else:
+        r = float(np.sqrt(r2.max())) if r2.size else 0.0
     while r > 0:
         r *= shrink
-        inside = (d * d).sum(1) < r * r
-        if inside.sum() < stop or sel_m[inside].sum() <= 0:
+        inside = r2 < r * r
+        if np.count_nonzero(inside) < stop or m[inside].sum() <= 0:
             break
-        sel_x, sel_m, d = sel_x[inside], sel_m[inside], d[inside]
-        c = c + np.average(d, axis=0, weights=sel_m)
+        x, m, d = x[inside], m[inside], d[inside]
+        c = c + (m[:, None] * d).sum(0) / m.sum()
         if box is not None:
             c = np.mod(c, box)
-        d = _offsets(sel_x, c, box)
-    return c
+        d = _offsets(x, c, box)
+        r2 = (d * d).sum(1)
+    return c, r
 
 
 def _offsets(x, c, box):

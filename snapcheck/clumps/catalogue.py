@@ -49,7 +49,7 @@ CATALOGUE_COLUMNS = {
 }
 """Catalogue column -> meaning and unit, in the order of the DataFrame's columns."""
 
-_DENSITY_NEIGHBOURS = 16
+_DENSITY_NEIGHBOURS = 32
 _MISSING = (FieldNotFoundError, AttributeError, KeyError)
 
 
@@ -121,8 +121,8 @@ def find_clumps(stars, linking_length=25 * unyt.pc, min_members: int = 50, *, fo
 
     Notes
     -----
-    Stellar density of a member: the mass of its 16 nearest fellow members (itself included)
-    over the sphere reaching the 16th; the densest member maximises it. The birth conditions of
+    Stellar density of a member: the mass of its 32 nearest fellow members (itself included)
+    over the sphere reaching the 32nd; the densest member maximises it. The birth conditions of
     a clump are the medians over its members; n_H = X_H rho / m_H with X_H = 0.74
     (:data:`snapcheck.units.X_H`). The Jeans mass is
     :func:`snapcheck.criteria.softened_jeans_mass` (Ploeckinger et al. 2023, eq. 6 with A22/A37).

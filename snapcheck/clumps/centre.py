@@ -9,7 +9,6 @@ Quinn T., 2003, MNRAS, 338, 14 (sec. 2.2.2: the shrinking-sphere centre).
 from __future__ import annotations
 
 import numpy as np
-from unyt import unyt_array
 
 from ..errors import InvalidParameterError
 from ..units import from_internal, to_internal

@@ -121,3 +121,33 @@ def test_star_formation_converts_dense_cold_gas_at_the_eq14_rate():
     assert np.all(p.birth_times[~p.is_gas] == pytest.approx(0.5))
     assert np.all(np.isnan(p.birth_times[p.is_gas]))
     assert p.masses.sum() == pytest.approx(2000 * 1e5)
+
+
+def test_uniform_n_body_sphere_follows_the_exact_free_fall_when_softening_dominates():
+    """A genuine uniform sphere of 500 particles, f = eps / R = 10 (Wendland C2, harmonic core).
+
+    With eps >> R every pair force is ~14 G m r / H^3, the same as the paper's model of the mass
+    at the centre (eq. A5), so the outer shell collapses at the exact time of (A29). At f ~ 1 the
+    pairwise-softened sphere is slower than the model (measured +12 % at f = 1, +15 % at f = 0.3:
+    the softened pull of the spread-out interior is weaker than that of a central point mass),
+    which is why measure_free_fall uses the model itself.
+    """
+    criteria = pytest.importorskip("snapcheck.criteria")
+    rng = np.random.default_rng(0)
+    n, R, nH, f = 500, 300.0, 2.0, 10.0
+    mass = 4 / 3 * np.pi * R**3 * float(nH_to_rho(nH))
+    pos = uniform_sphere(n, R, rng)
+    p = Particles(pos, np.zeros_like(pos), mass / n, False)
+    exact = float(criteria.free_fall_time(nH * unyt.cm**-3, R * unyt.pc, f * R * unyt.pc,
+                                          kernel="wendland_c2").to_value("Myr"))
+    dt = exact / 400
+    run = Integrator(p, RunParameters(softening=f * R, hydro=False, dt_max=dt, dt_min=dt))
+    outer = np.linalg.norm(pos, axis=1) > 0.9 * R
+    times, radii = [], []
+    while p.time < 1.3 * exact:
+        run.step(dt)
+        times.append(p.time)
+        radii.append(np.mean(np.linalg.norm(p.positions[outer] - p.positions.mean(axis=0), axis=1)))
+    k = int(np.argmin(radii))
+    assert times[k] == pytest.approx(exact, rel=0.02)
+    assert radii[k] < 0.01 * R

@@ -329,139 +329,150 @@ def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, lef
         cap_r = half_box * (1.0 - 1e-12)
     cap_r = min(cap_r, H_max)
     for g in prange(G):
-        a = group_start[g]
-        b = group_start[g + 1]
-        buf_r = np.empty(256)
-        buf_m = np.empty(256)
-        # group box and first radius
-        blo0 = np.inf
-        blo1 = np.inf
-        blo2 = np.inf
-        bhi0 = -np.inf
-        bhi1 = -np.inf
-        bhi2 = -np.inf
-        Rg = 0.0
-        for t in range(a, b):
-            i = targets[t]
-            blo0 = min(blo0, tpos[i, 0])
-            blo1 = min(blo1, tpos[i, 1])
-            blo2 = min(blo2, tpos[i, 2])
-            bhi0 = max(bhi0, tpos[i, 0])
-            bhi1 = max(bhi1, tpos[i, 1])
-            bhi2 = max(bhi2, tpos[i, 2])
-            hg = H_guess[t] if H_guess[t] > 0.0 else group_guess[g]
-            Rg = max(Rg, GROUP_MARGIN * hg)
-        Rg = min(max(Rg, H_min), cap_r)
-        cx = 0.5 * (blo0 + bhi0)
-        cy = 0.5 * (blo1 + bhi1)
-        cz = 0.5 * (blo2 + bhi2)
-        wx = 0.5 * (bhi0 - blo0)
-        wy = 0.5 * (bhi1 - blo1)
-        wz = 0.5 * (bhi2 - blo2)
-        half_diag = math.sqrt(wx * wx + wy * wy + wz * wz)
-        todo = np.arange(a, b)
-        ntodo = b - a
-        r_need = np.zeros(b - a)
-        capg = 1024
-        gx = np.empty(capg)
-        gy = np.empty(capg)
-        gz = np.empty(capg)
-        gm = np.empty(capg)
-        for attempt in range(GROUP_ATTEMPTS):
-            if periodic and half_diag + Rg >= 0.9 * half_box:
-                break  # too close to half the box for a shared minimum image: solve alone
-            while True:
-                nc = _gather_group(cx, cy, cz, wx, wy, wz, Rg, tpos, tmass, start, end, left, lo, hi,
-                                   periodic, box, gx, gy, gz, gm)
-                if nc >= 0:
-                    break
-                capg *= 4
-                gx = np.empty(capg)
-                gy = np.empty(capg)
-                gz = np.empty(capg)
-                gm = np.empty(capg)
-            if buf_r.shape[0] < nc:
-                buf_r = np.empty(nc)
-                buf_m = np.empty(nc)
-            npend = 0
-            H_prev = -1.0
-            for idx in range(ntodo):
-                t = todo[idx]
-                i = targets[t]
-                m_i = tmass[i]
-                if attempt > 0:
-                    Hg = r_need[t - a] / 1.1
-                elif H_guess[t] > 0.0:
-                    Hg = H_guess[t]
-                elif H_prev > 0.0:
-                    Hg = H_prev
-                else:
-                    Hg = group_guess[g]
-                R = min(max(1.1 * Hg, H_min), Rg)
-                px = tpos[i, 0] - cx
-                py = tpos[i, 1] - cy
-                pz = tpos[i, 2] - cz
-                done = False
-                gR = 0.0
-                for _ in range(MAX_GATHERS):
-                    R2 = R * R
-                    count = 0
-                    for j in range(nc):
-                        dx = gx[j] - px
-                        dy = gy[j] - py
-                        dz = gz[j] - pz
-                        r2 = dx * dx + dy * dy + dz * dz
-                        if r2 < R2:
-                            buf_r[count] = math.sqrt(r2)
-                            buf_m[count] = gm[j]
-                            count += 1
-                    gR = _g(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted, m_i)
-                    if gR >= T:
-                        H, iters, conv, at_min = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id,
-                                                               T, mass_weighted, H_min, tol)
-                        rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)
-                        out_H[t] = H
-                        out_rho[t] = rho
-                        out_ngb[t] = ngb
-                        out_iter[t] = iters
-                        out_conv[t] = conv
-                        out_hmin[t] = at_min
-                        out_hmax[t] = False
-                        H_prev = H
-                        done = True
-                        break
-                    if R >= Rg:
-                        break
-                    grow = (T / gR) ** (1.0 / 3.0) * 1.1 if gR > 0.0 else 2.0
-                    R = min(R * min(max(grow, 1.25), 4.0), Rg)
-                if not done:
-                    grow = (T / gR) ** (1.0 / 3.0) * 1.1 if gR > 0.0 else 2.0
-                    r_need[t - a] = min(R * min(max(grow, 1.25), 4.0), cap_r)
-                    todo[npend] = t
-                    npend += 1
-            ntodo = npend
-            if ntodo == 0 or Rg >= cap_r:
+        _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
+                     kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, cap_r, half_box,
+                     out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax)
+
+
+@njit(cache=True)
+def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
+                 kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, cap_r, half_box,
+                 out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax):
+    # One group of solve_groups (kept out of the parallel loop: parfor lowering of a large body
+    # is slow to compile).
+    a = group_start[g]
+    b = group_start[g + 1]
+    buf_r = np.empty(256)
+    buf_m = np.empty(256)
+    # group box and first radius
+    blo0 = np.inf
+    blo1 = np.inf
+    blo2 = np.inf
+    bhi0 = -np.inf
+    bhi1 = -np.inf
+    bhi2 = -np.inf
+    Rg = 0.0
+    for t in range(a, b):
+        i = targets[t]
+        blo0 = min(blo0, tpos[i, 0])
+        blo1 = min(blo1, tpos[i, 1])
+        blo2 = min(blo2, tpos[i, 2])
+        bhi0 = max(bhi0, tpos[i, 0])
+        bhi1 = max(bhi1, tpos[i, 1])
+        bhi2 = max(bhi2, tpos[i, 2])
+        hg = H_guess[t] if H_guess[t] > 0.0 else group_guess[g]
+        Rg = max(Rg, GROUP_MARGIN * hg)
+    Rg = min(max(Rg, H_min), cap_r)
+    cx = 0.5 * (blo0 + bhi0)
+    cy = 0.5 * (blo1 + bhi1)
+    cz = 0.5 * (blo2 + bhi2)
+    wx = 0.5 * (bhi0 - blo0)
+    wy = 0.5 * (bhi1 - blo1)
+    wz = 0.5 * (bhi2 - blo2)
+    half_diag = math.sqrt(wx * wx + wy * wy + wz * wz)
+    todo = np.arange(a, b)
+    ntodo = b - a
+    r_need = np.zeros(b - a)
+    capg = 1024
+    gx = np.empty(capg)
+    gy = np.empty(capg)
+    gz = np.empty(capg)
+    gm = np.empty(capg)
+    for attempt in range(GROUP_ATTEMPTS):
+        if periodic and half_diag + Rg >= 0.9 * half_box:
+            break  # too close to half the box for a shared minimum image: solve alone
+        while True:
+            nc = _gather_group(cx, cy, cz, wx, wy, wz, Rg, tpos, tmass, start, end, left, lo, hi,
+                               periodic, box, gx, gy, gz, gm)
+            if nc >= 0:
                 break
-            Rg = 0.0
-            for idx in range(ntodo):
-                Rg = max(Rg, r_need[todo[idx] - a])
-        # whatever is left: each particle with its own gathers
+            capg *= 4
+            gx = np.empty(capg)
+            gy = np.empty(capg)
+            gz = np.empty(capg)
+            gm = np.empty(capg)
+        if buf_r.shape[0] < nc:
+            buf_r = np.empty(nc)
+            buf_m = np.empty(nc)
+        npend = 0
+        H_prev = -1.0
         for idx in range(ntodo):
             t = todo[idx]
             i = targets[t]
-            Hg = r_need[t - a] / 1.1 if r_need[t - a] > 0.0 else \
-                (H_guess[t] if H_guess[t] > 0.0 else group_guess[g])
-            R = min(max(1.1 * Hg, H_min), cap_r)
-            H, rho, ngb, iters, conv, at_min, at_max, buf_r, buf_m = _solve_alone(
-                i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
-                mass_weighted, H_min, H_max, cap_r, tol, buf_r, buf_m)
-            out_H[t] = H
-            out_rho[t] = rho
-            out_ngb[t] = ngb
-            out_iter[t] = iters
-            out_conv[t] = conv
-            out_hmin[t] = at_min
-            out_hmax[t] = at_max
+            m_i = tmass[i]
+            if attempt > 0:
+                Hg = r_need[t - a] / 1.1
+            elif H_guess[t] > 0.0:
+                Hg = H_guess[t]
+            elif H_prev > 0.0:
+                Hg = H_prev
+            else:
+                Hg = group_guess[g]
+            R = min(max(1.1 * Hg, H_min), Rg)
+            px = tpos[i, 0] - cx
+            py = tpos[i, 1] - cy
+            pz = tpos[i, 2] - cz
+            done = False
+            gR = 0.0
+            for _ in range(MAX_GATHERS):
+                R2 = R * R
+                count = 0
+                for j in range(nc):
+                    dx = gx[j] - px
+                    dy = gy[j] - py
+                    dz = gz[j] - pz
+                    r2 = dx * dx + dy * dy + dz * dz
+                    if r2 < R2:
+                        buf_r[count] = math.sqrt(r2)
+                        buf_m[count] = gm[j]
+                        count += 1
+                gR = _g(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted, m_i)
+                if gR >= T:
+                    H, iters, conv, at_min = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id,
+                                                           T, mass_weighted, H_min, tol)
+                    rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)
+                    out_H[t] = H
+                    out_rho[t] = rho
+                    out_ngb[t] = ngb
+                    out_iter[t] = iters
+                    out_conv[t] = conv
+                    out_hmin[t] = at_min
+                    out_hmax[t] = False
+                    H_prev = H
+                    done = True
+                    break
+                if R >= Rg:
+                    break
+                grow = (T / gR) ** (1.0 / 3.0) * 1.1 if gR > 0.0 else 2.0
+                R = min(R * min(max(grow, 1.25), 4.0), Rg)
+            if not done:
+                grow = (T / gR) ** (1.0 / 3.0) * 1.1 if gR > 0.0 else 2.0
+                r_need[t - a] = min(R * min(max(grow, 1.25), 4.0), cap_r)
+                todo[npend] = t
+                npend += 1
+        ntodo = npend
+        if ntodo == 0 or Rg >= cap_r:
+            break
+        Rg = 0.0
+        for idx in range(ntodo):
+            Rg = max(Rg, r_need[todo[idx] - a])
+    # whatever is left: each particle with its own gathers
+    for idx in range(ntodo):
+        t = todo[idx]
+        i = targets[t]
+        Hg = r_need[t - a] / 1.1 if r_need[t - a] > 0.0 else \
+            (H_guess[t] if H_guess[t] > 0.0 else group_guess[g])
+        R = min(max(1.1 * Hg, H_min), cap_r)
+        H, rho, ngb, iters, conv, at_min, at_max, buf_r, buf_m = _solve_alone(
+            i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
+            mass_weighted, H_min, H_max, cap_r, tol, buf_r, buf_m)
+        out_H[t] = H
+        out_rho[t] = rho
+        out_ngb[t] = ngb
+        out_iter[t] = iters
+        out_conv[t] = conv
+        out_hmin[t] = at_min
+        out_hmax[t] = at_max
 
 
 @njit(cache=True)

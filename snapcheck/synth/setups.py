@@ -24,8 +24,6 @@ Ploeckinger S., Nobels F. S. J., Schaller M., Schaye J., 2023, MNRAS, 528, 2930.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..errors import InvalidParameterError
@@ -44,7 +42,6 @@ __all__ = [
     "measure_free_fall",
     "newtonian_free_fall_time",
     "clumpy_cloud",
-    "CloudSetup",
 ]
 
 
@@ -240,20 +237,6 @@ def measure_free_fall(nH_cm3, radius, softening, kernel="wendland_c2", *, steps=
 
 # ---------------------------------------------------------------------------------------------
 # (c) clumpy cloud
-
-
-@dataclass(frozen=True)
-class CloudSetup:
-    """Parameters of :func:`clumpy_cloud` (internal units), kept with the run for its metadata."""
-
-    n_particles: int = 4000
-    particles_per_clump: int = 200
-    particle_mass: float = 1e5
-    nH_clump: float = 5.0
-    nH_cloud: float = 0.3
-    temperature: float = 100.0
-    softening: float = 200.0
-    seed: int = 1
 
 
 def clumpy_cloud(n_particles=4000, *, particles_per_clump=200, particle_mass=1e5, nH_clump=5.0,

@@ -65,8 +65,8 @@ _LAZY = {
     # synthetic snapshots
     "synth": "snapcheck.synth:",
     # audit
-    "audit": "snapcheck.audit:audit",
-    "AuditResult": "snapcheck.audit:AuditResult",
+    "audit": "snapcheck.auditing:audit",
+    "AuditResult": "snapcheck.auditing:AuditResult",
     # units and errors
     "units": "snapcheck.units:",
     "errors": "snapcheck.errors:",

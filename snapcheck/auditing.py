@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 import time as _time
 import types
 from dataclasses import dataclass, field
@@ -907,17 +906,3 @@ def _fmt(x: float) -> str:
     if 1e-2 <= a < 1e4:
         return f"{x:.3g}"
     return f"{x:.2e}".replace("e+0", "e").replace("e-0", "e-").replace("e+", "e")
-
-
-# ------------------------------------------------------------------------------------------
-# ``snapcheck.audit`` is both this module and its main function. Importing the module (as
-# ``from snapcheck.audit import AuditResult`` does) makes Python bind the *module* to the name
-# ``audit`` in the package, replacing the lazily exported function; so the module itself is
-# made callable, and ``snapcheck.audit(snap)`` runs :func:`audit` whichever import came first.
-# ------------------------------------------------------------------------------------------
-class _CallableModule(types.ModuleType):
-    def __call__(self, *args, **kwargs) -> AuditResult:
-        return audit(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

@@ -112,7 +112,7 @@ def run(args) -> int:
 
     import unyt
 
-    from ..audit import audit, open_all
+    from ..auditing import audit, open_all
 
     overrides = _overrides(args)
     output = args.output if args.output is not None else (None if args.json else "audit")

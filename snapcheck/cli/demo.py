@@ -89,14 +89,6 @@ def density_comparison(snap) -> dict:
     }
 
 
-def _audit_available() -> bool:
-    try:
-        from .. import audit as _audit  # noqa: F401
-    except (ImportError, AttributeError):
-        return False
-    return True
-
-
 def run(args) -> int:
     """Run the demo; return the exit status."""
     import snapcheck
@@ -133,7 +125,7 @@ def run(args) -> int:
     snaps = {label: snapcheck.open(path) for label, path in paths.items()}
     comparison = {label: density_comparison(s) for label, s in snaps.items()}
     report = None
-    if not args.no_audit and _audit_available():
+    if not args.no_audit:
         say("snapcheck demo: auditing both runs")
         result = snapcheck.audit([snaps["large"], snaps["small"]], progress=progress)
         report = result.write_report(out)

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from snapcheck.audit import AuditResult, SnapshotAudit, _cumulative
+from snapcheck.auditing import AuditResult, SnapshotAudit, _cumulative
 
 
 def fake_snapshot_audit(name="fake_0001.hdf5", *, time_Myr=100.0, zone_mass=2.1e9, seed=0, n_gas=5000,

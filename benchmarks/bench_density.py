@@ -12,8 +12,9 @@ over ~6 orders of magnitude) it runs, in one process and interleaved, with media
   (its k-nearest-neighbour h, not SWIFT's relation: the numbers differ, the work is comparable).
 
 Peak memory is measured separately, each method in a fresh subprocess (the RSS increase during
-the call, and the process's peak RSS ``ru_maxrss`` including Python, numba and the positions),
-since freed memory stays in a process and would be re-used by the next method. In-process RSS increases (sampled every 5 ms)
+the call, and the process's peak RSS, VmHWM, including Python, numba and the positions; not
+``ru_maxrss``, which Linux carries over from the parent across exec), since freed memory stays in
+a process and would be re-used by the next method. In-process RSS increases (sampled every 5 ms)
 are printed as well. Needs the ``bench`` extra (``pip install -e .[bench]``); pynbody is skipped
 if it is missing.
 
@@ -153,7 +154,9 @@ def memory_probe(method: str, n: int, workers: int) -> tuple[float, float]:
         "%s"
         "b.run_snapcheck(b.clumpy_particles(2000, seed=1), %d); "
         "m = b.PeakRSS(); m.__enter__(); b.METHODS[%r](pos, %d); m.__exit__(None, None, None); "
-        "print(m.peak_mb, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"
+        "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')]; "
+        "print(m.peak_mb, float(hwm[0].split()[1]) / 1024.0 if hwm else "
+        "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"
     ) % (str(__import__("pathlib").Path(__file__).parent), n,
          "import pynbody; " if method == "pynbody" else "", workers, method, workers)
     out = subprocess.run([sys.executable, "-W", "ignore", "-c", code], capture_output=True, text=True, check=True)

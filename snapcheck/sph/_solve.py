@@ -41,7 +41,7 @@ MAX_GATHERS = 60
 """Ball gathers per particle before it is flagged as not converged."""
 
 FOUR_PI_3 = 4.0 * math.pi / 3.0
-GROUP_MARGIN = 1.25  # group gather radius over the largest starting support in the group
+GROUP_MARGIN = 1.15  # group gather radius over the largest starting support in the group
 GROUP_ATTEMPTS = 3  # group gathers before the remaining particles gather alone
 GUESS_MIN_COUNT = 16  # particles of the node whose density sets the starting support
 
@@ -141,12 +141,19 @@ def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, t
 def _finish(count, r, m, m_i, H, kernel_id, norm, mass_weighted):
     """Density (Msun/pc^3) and weighted neighbour number at support H."""
     inv_h = 1.0 / H
-    rho_sum = _sum(count, r, m, inv_h, kernel_id)
+    rho_sum = 0.0
+    count_sum = 0.0
+    for j in range(count):
+        q = r[j] * inv_h
+        if q < 1.0:
+            f = shape(kernel_id, q)
+            rho_sum += m[j] * f
+            count_sum += f
     rho = norm * rho_sum * inv_h * inv_h * inv_h
     if mass_weighted:
         ngb = FOUR_PI_3 * norm * rho_sum / m_i
     else:
-        ngb = FOUR_PI_3 * norm * _count_sum(count, r, inv_h, kernel_id)
+        ngb = FOUR_PI_3 * norm * count_sum
     return rho, ngb
 
 
@@ -426,8 +433,16 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
                         buf_r[count] = math.sqrt(r2)
                         buf_m[count] = gm[j]
                         count += 1
-                gR = _g(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted, m_i)
+                if mass_weighted:
+                    gR, dgR = _sums(count, buf_r, buf_m, 1.0 / R, kernel_id)
+                    gR /= m_i
+                    dgR /= m_i
+                else:
+                    gR, dgR = _sums_unweighted(count, buf_r, 1.0 / R, kernel_id)
                 if gR >= T:
+                    # without a given guess, a Newton step in ln H from R itself gives the start
+                    if not (attempt == 0 and H_guess[t] > 0.0) and dgR > 0.0 and gR > T:
+                        Hg = R * math.exp(-(math.log(gR) - math.log(T)) * gR / dgR)
                     H, iters, conv, at_min = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id,
                                                            T, mass_weighted, H_min, tol)
                     rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)

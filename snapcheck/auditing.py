@@ -38,9 +38,9 @@ from .units import X_H, to_internal
 __all__ = ["audit", "AuditResult", "SnapshotAudit", "default_min_members", "ZONE_FLAG_PARTICLES"]
 
 REFERENCE_PARTICLE_MASS_MSUN = 1e5
-"""Particle mass at which the paper uses 50 FoF members (sec. 4.2)."""
+"""Particle mass at which the paper uses 50 FoF members (sec. 4)."""
 REFERENCE_MIN_MEMBERS = 50
-"""FoF minimum membership of the paper for m_B = 1e5 Msun (sec. 4.2)."""
+"""FoF minimum membership of the paper for m_B = 1e5 Msun (sec. 4)."""
 ZONE_FLAG_PARTICLES = 10
 """The verdict flags a run when the recomputed runaway-zone mass is at least this many particle masses."""
 AT_H_MIN_RTOL = 1e-4
@@ -60,7 +60,7 @@ _NH_GRID_CM3 = np.logspace(-6.0, 10.0, 161)
 def default_min_members(particle_mass_Msun: float) -> int:
     """FoF minimum clump membership for a particle mass, scaled as in the paper.
 
-    The paper uses 50 members for m_B = 1e5 Msun and 18 for m_B = 8e5 Msun (sec. 4.2, "a
+    The paper uses 50 members for m_B = 1e5 Msun and 18 for m_B = 8e5 Msun (sec. 4, "a
     compromise between choosing the same number of particles and the same mass"): the minimum
     clump mass grows by 18 x 8 / 50 = 2.9, i.e. N_min = 50 (m_B / 1e5 Msun)^(-1/2), rounded.
 
@@ -219,7 +219,7 @@ class AuditResult:
         The report's figures, drawn on first access by :mod:`snapcheck.report.figures`.
     same_run : bool
         Whether the snapshots look like outputs of one run (same code, same resolution
-        parameters, same gas-particle count, distinct times): the report then adds a time series.
+        parameters, distinct times; the gas count may fall as stars form): the report then adds a time series.
     """
 
     def __init__(self, snapshots: Sequence[SnapshotAudit], *, settings: dict | None = None):
@@ -319,7 +319,7 @@ class AuditResult:
         return self._figures
 
     def write_report(self, directory, *, json_target: str | None = None) -> Path:
-        """Write index.html, summary.json, clumps.csv, zones.csv and figures/*.png to ``directory``.
+        """Write index.html, summary.json, clumps.csv, zones.csv, snapshots.csv and figures/*.png to ``directory``.
 
         Parameters
         ----------
@@ -358,12 +358,12 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
         resolution parameters checked) before any work starts.
     resolution_overrides : dict, optional
         Resolution parameters that replace the file's (``particle_mass``, ``softening``,
-        ``h_min``, ``h_min_ratio``, ``eta``, ``kernel``...), recorded with source "command line".
+        ``h_min``, ``h_min_ratio``, ``eta``, ``kernel``...), recorded with source "resolution_overrides argument" (``snapcheck audit`` records "command line").
     h_min_recompute : unyt_quantity, length
         Minimum smoothing length (SWIFT h convention) of the recomputation; the paper's test is
         h_min -> 0 (default 0).
     linking_length : unyt_quantity, length
-        FoF linking length on the stars (default 25 pc, paper sec. 4.2).
+        FoF linking length on the stars (default 25 pc, paper sec. 4).
     min_members : int, optional
         Minimum clump membership; default ``default_min_members(m_B)``: 50 for 1e5 Msun and 18
         for 8e5 Msun, as in the paper.

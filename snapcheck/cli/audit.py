@@ -85,7 +85,7 @@ def _overrides(args) -> dict:
         raise InvalidParameterError("--eta", args.eta, "must be positive")
     if args.min_members is not None and args.min_members < 2:
         raise InvalidParameterError("--min-members", args.min_members, "must be at least 2")
-    if args.workers is not None and args.workers == 0:
+    if args.workers is not None and args.workers < 1 and args.workers != -1:
         raise InvalidParameterError("--workers", args.workers, "must be positive (or -1 for all cores)")
     out = {"particle_mass": args.particle_mass, "softening": args.softening, "h_min": args.h_min,
            "h_min_ratio": args.h_min_ratio, "eta": args.eta, "kernel": args.kernel}

@@ -85,6 +85,10 @@ def describe(snap, check: bool = True) -> dict:
         res = snap.resolution.to_dict()
         res["missing"] = [k for k in ("h_min",) if res.get("h_min_pc") is None]
     except MissingResolutionError as exc:
+        if params.get("particle_mass", (None,))[0] == "median" and snap.particle_counts.get("gas"):
+            # the reader defers the median to first use; show the number, not the placeholder
+            median = float(np.median(snap.gas.masses.to_value("Msun")))
+            params = {**params, "particle_mass": (f"{median:.4g} Msun", params["particle_mass"][1])}
         res = {"missing": [k for k in ("particle_mass", "softening") if params.get(k, (None,))[0] is None],
                "error": str(exc),
                "parameters": {k: {"value": _jsonable(v), "source": s} for k, (v, s) in params.items()}}

@@ -1,4 +1,4 @@
-"""Star clumps: friends-of-friends groups and the clump catalogue (Ploeckinger et al. 2023, sec. 4.3).
+"""Star clumps: friends-of-friends groups and the clump catalogue (Ploeckinger et al. 2023, sec. 4).
 
 Array level
     fof, relabel_groups, attach_to_nearest, gadget4_search_radius, NO_GROUP

@@ -1,6 +1,6 @@
 """The star-clump catalogue: which stars, their FoF groups, and one row per clump.
 
-Ploeckinger et al. (2023, sec. 4.3, Figs. 9 and 10) find artificial stellar clumps by running
+Ploeckinger et al. (2023, sec. 4, Figs. 9 and 10) find artificial stellar clumps by running
 FoF on the star particles formed during the run (linking length 25 pc, at least 50 members; 18
 for particles 8x heavier), mark the clumps outside the inner 3 kpc and highlight those above
 1e8 Msun. :func:`find_clumps` does the same on any star :class:`~snapcheck.io.ParticleSet`.

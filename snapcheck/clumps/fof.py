@@ -6,7 +6,7 @@ particles connected by friendships. :func:`fof` finds the groups with a union-fi
 cells (see :mod:`snapcheck.clumps._fof_core`): memory is O(N) whatever the number of close pairs,
 so dense stellar clumps cost no more memory than a smooth disc.
 
-The paper (Ploeckinger et al. 2023, sec. 4.3 and Fig. 9) runs SWIFT's FoF on the star particles
+The paper (Ploeckinger et al. 2023, sec. 4 and Fig. 9) runs SWIFT's FoF on the star particles
 formed during the run with ``l = 25 pc`` and at least 50 members (18 for 8x heavier particles).
 
 References

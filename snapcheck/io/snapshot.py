@@ -357,7 +357,7 @@ class Snapshot:
         if info is None:
             index = self._group_index(name)
             raise ColumnNotFoundError(self.filename, "/", f"PartType{index}",
-                                      hint=f"this snapshot has no {name} particles "
+                                      hint=f"this snapshot has no particles of type {name!r} "
                                       f"(types present: {', '.join(self.particle_types) or 'none'})")
         return info
 

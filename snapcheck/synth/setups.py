@@ -296,4 +296,4 @@ SETUPS = {
     "free_fall": free_fall_sphere,
     "fig2": fig2_particles,
 }
-"""Setups by the name ``snapcheck synth --setup`` takes."""
+"""Setup builders by name (the ``snapcheck synth --setup`` names are ``SETUP_NAMES`` in :mod:`snapcheck.synth.run`)."""

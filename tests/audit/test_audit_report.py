@@ -30,7 +30,7 @@ DESIGN_KEYS = {
 
 
 def test_default_min_members_reproduces_the_papers_50_and_18():
-    # Ploeckinger et al. (2023) sec. 4.2: 50 members for m_B = 1e5 Msun, 18 for 8e5 Msun
+    # Ploeckinger et al. (2023) sec. 4: 50 members for m_B = 1e5 Msun, 18 for 8e5 Msun
     assert default_min_members(1e5) == 50
     assert default_min_members(8e5) == 18
     # the minimum clump mass then grows by the paper's "factor of ~2.9"

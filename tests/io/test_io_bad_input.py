@@ -133,7 +133,7 @@ def test_gas_free_snapshot_opens_but_has_no_gas(tmp_path):
     write_gadget4(path, boxsize=1 * unyt.kpc, gas=None, dark_matter=small_gas(), softening=100 * unyt.pc)
     snap = snapcheck.open(path)
     assert snap.particle_counts == {"dark_matter": 50}
-    with pytest.raises(FieldNotFoundError, match="no gas particles"):
+    with pytest.raises(FieldNotFoundError, match="no particles of type .gas."):
         snap.gas  # noqa: B018
 
 

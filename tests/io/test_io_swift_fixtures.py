@@ -126,7 +126,7 @@ def test_initial_conditions_are_read_with_singular_names():
 
 def test_missing_particle_type_and_field_are_clear_errors():
     snap = snapcheck.open(FIXTURES / "coldbox_hmin_large_0004.hdf5")
-    with pytest.raises(FieldNotFoundError, match="no stars particles"):
+    with pytest.raises(FieldNotFoundError, match="no particles of type .stars."):
         snap.stars  # noqa: B018
     with pytest.raises(FieldNotFoundError, match="birth_times"):
         snap.gas.birth_times  # noqa: B018

@@ -8,7 +8,7 @@ Density
     :func:`definition_for_code`
 """
 
-from .density import DensityResult, definition_for_code, density, kernel_density, recompute_density
+from ._density import DensityResult, definition_for_code, density, kernel_density, recompute_density
 from .kernels import KERNELS, Kernel, get_kernel, support_from_stored
 
 __all__ = [

@@ -7,7 +7,7 @@ gather touches only a few leaves whatever the local density. Identical positions
 split end in one leaf, however many there are.
 
 Everything here works on float64 positions in one length unit and plain scalars; the Python
-layer (:mod:`snapcheck.sph.density`) checks inputs and handles units.
+layer (:mod:`snapcheck.sph._density`, public through :mod:`snapcheck.sph`) checks inputs and handles units.
 
 References
 ----------

@@ -80,8 +80,7 @@ def _potential_factor(r2, eps, kid):
     return W / H
 
 
-@numba.njit(cache=True, parallel=True)
-def _accel_direct(pos, mass, eps, kid, G, nchunks, out):
+def _accel_direct_py(pos, mass, eps, kid, G, nchunks, out):
     """Direct-sum accelerations (pc/Myr^2), each pair evaluated once.
 
     pos : float64 (N, 3) pc; mass : float64 (N,) Msun; eps : Plummer-equivalent softening, pc.
@@ -126,8 +125,7 @@ def _accel_direct(pos, mass, eps, kid, G, nchunks, out):
             out[i, d] = G * s
 
 
-@numba.njit(cache=True, parallel=True)
-def _potential_direct(pos, mass, eps, kid, G):
+def _potential_direct_py(pos, mass, eps, kid, G):
     """Total potential energy sum_{i<j} m_i m_j phi(r_ij), Msun pc^2 / Myr^2."""
     n = pos.shape[0]
     partial = np.zeros(n)
@@ -140,6 +138,15 @@ def _potential_direct(pos, mass, eps, kid, G):
             s += mass[j] * _potential_factor(dx * dx + dy * dy + dz * dz, eps, kid)
         partial[i] = mass[i] * s
     return -G * partial.sum()
+
+
+# One source, two compilations: thread launches cost more than the whole sum for small N (and
+# under oversubscription each launch can wait a scheduler time slice), so small N runs serially.
+_SERIAL_BELOW = 1024
+_accel_direct = numba.njit(cache=True, parallel=True)(_accel_direct_py)
+_accel_direct_serial = numba.njit(cache=True)(_accel_direct_py)
+_potential_direct = numba.njit(cache=True, parallel=True)(_potential_direct_py)
+_potential_direct_serial = numba.njit(cache=True)(_potential_direct_py)
 
 
 def _check(pos, mass, eps):
@@ -186,6 +193,9 @@ def accelerations(pos, mass, eps, kernel="wendland_c2", G=G_INTERNAL, out=None):
     pos, mass, eps = _check(pos, mass, eps)
     if out is None:
         out = np.empty_like(pos)
+    if len(pos) < _SERIAL_BELOW:
+        _accel_direct_serial(pos, mass, eps, softening_id(kernel), float(G), 1, out)
+        return out
     nchunks = max(1, min(4 * numba.get_num_threads(), len(pos) // 64 + 1))
     _accel_direct(pos, mass, eps, softening_id(kernel), float(G), nchunks, out)
     return out
@@ -198,7 +208,8 @@ def potential_energy(pos, mass, eps, kernel="wendland_c2", G=G_INTERNAL):
     (Wendland C2) of Ploeckinger et al. (2023).
     """
     pos, mass, eps = _check(pos, mass, eps)
-    return float(_potential_direct(pos, mass, eps, softening_id(kernel), float(G)))
+    core = _potential_direct_serial if len(pos) < _SERIAL_BELOW else _potential_direct
+    return float(core(pos, mass, eps, softening_id(kernel), float(G)))
 
 
 def point_mass_acceleration(r, mass, eps, kernel="wendland_c2", G=G_INTERNAL):

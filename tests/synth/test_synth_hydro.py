@@ -46,7 +46,7 @@ def test_h_min_clamp_fixes_h_and_sums_with_h_min():
 @pytest.mark.parametrize("h_min", [0.0, 20.0])
 def test_density_agrees_with_snapcheck_sph_density(h_min):
     """The integrator solves the same h-rho condition with the same clamp as snapcheck.sph."""
-    sph = pytest.importorskip("snapcheck.sph.density")
+    from snapcheck import sph
     pos, m = _cloud()
     ours = hydro.solve_density(pos, m, h_min=h_min)
     theirs = sph.density(pos * unyt.pc, m * unyt.Msun, h_min=h_min * unyt.pc, tolerance=1e-6)

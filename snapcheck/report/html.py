@@ -174,9 +174,12 @@ def render_html(result, pngs: dict) -> str:
                                    "log M_zone recomputed [Msun]", "rho_rec/rho median", "rho_rec/rho p99",
                                    "clumps all / outside 3 kpc / > 1e8 Msun", "recommended h_min < [pc]"]))
         if "comparison" in pngs:
-            parts.append('<div class="figs">' + _img(pngs["comparison"], "comparison",
-                         "Recomputed phase diagrams (top) and stellar maps (bottom), same colour scales "
-                         "(the paper's Figs. 9/10).", wide=True) + "</div>")
+            with_stars = any(len(a.star_map.get("x_pc", [])) for a in result.snapshots)
+            caption = ("Recomputed phase diagrams (top) and stellar maps (bottom), same colour scales "
+                       "(the paper's Figs. 9/10)." if with_stars else
+                       "Recomputed phase diagrams, same colour scale (no star particles to map).")
+            parts.append('<div class="figs">' + _img(pngs["comparison"], "comparison", caption, wide=True)
+                         + "</div>")
         if "time_series" in pngs:
             parts.append('<div class="figs">' + _img(pngs["time_series"], "time series",
                          "Gas mass in the runaway zone [Msun] and number of stellar clumps against time [Myr].")

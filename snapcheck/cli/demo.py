@@ -70,22 +70,33 @@ def density_comparison(snap) -> dict:
     from .. import recompute_density
     from ..units import density_to_nH
 
-    stored = snap.gas.densities
-    d = recompute_density(snap, h_min=0)
-    rec = d.densities
-    ratio = np.asarray((rec / stored).to_value(""), dtype=float)
-    rec_v = np.asarray(rec.to_value("Msun/pc**3"))
-    top = np.argsort(rec_v)[-max(1, len(rec_v) // 100):]
+    stored = density_to_nH(snap.gas.densities).to_value("cm**-3")
+    recomputed = recompute_density(snap, h_min=0).nH.to_value("cm**-3")
     h = np.asarray(snap.gas.smoothing_lengths.to_value("pc"))
     h_min = float(snap.resolution.h_min.to_value("pc")) if snap.resolution.h_min is not None else 0.0
+    fraction = float(np.mean(h <= h_min * (1 + 1e-6))) if h_min > 0 else 0.0
+    return _ratio_statistics(stored, recomputed, fraction)
+
+
+def _comparison_from_audit(snapshot_audit) -> dict:
+    """The same numbers as :func:`density_comparison`, from arrays the audit already computed."""
+    return _ratio_statistics(snapshot_audit.nH_stored, snapshot_audit.nH_recomputed,
+                             snapshot_audit.fraction_at_h_min_number)
+
+
+def _ratio_statistics(nH_stored, nH_recomputed, fraction_at_h_min: float) -> dict:
+    stored = np.asarray(nH_stored, dtype=float)
+    recomputed = np.asarray(nH_recomputed, dtype=float)
+    ratio = recomputed / stored
+    top = np.argsort(recomputed)[-max(1, len(recomputed) // 100):]
     return {
         "median": float(np.median(ratio)),
         "p99": float(np.percentile(ratio, 99)),
         "max": float(np.max(ratio)),
         "densest_1pc_median": float(np.median(ratio[top])),
-        "fraction_at_h_min": float(np.mean(h <= h_min * (1 + 1e-6))) if h_min > 0 else 0.0,
-        "nH_max_stored_cm3": float(np.max(density_to_nH(stored).to_value("cm**-3"))),
-        "nH_max_recomputed_cm3": float(np.max(density_to_nH(rec).to_value("cm**-3"))),
+        "fraction_at_h_min": float(fraction_at_h_min),
+        "nH_max_stored_cm3": float(np.max(stored)),
+        "nH_max_recomputed_cm3": float(np.max(recomputed)),
     }
 
 
@@ -123,12 +134,15 @@ def run(args) -> int:
         say(f"  {result.steps} steps, {time.perf_counter() - t0:.0f} s; wrote {paths[label]}")
 
     snaps = {label: snapcheck.open(path) for label, path in paths.items()}
-    comparison = {label: density_comparison(s) for label, s in snaps.items()}
     report = None
-    if not args.no_audit:
+    if args.no_audit:
+        comparison = {label: density_comparison(s) for label, s in snaps.items()}
+    else:
         say("snapcheck demo: auditing both runs")
         result = snapcheck.audit([snaps["large"], snaps["small"]], progress=progress)
         report = result.write_report(out)
+        # the audit has recomputed every density already: reuse its arrays
+        comparison = dict(zip(("large", "small"), map(_comparison_from_audit, result.snapshots)))
     if not args.quiet:
         print("recomputed (h_min = 0) / stored gas density:")
         print(f"  {'run':<28}{'at h_min':>9}{'median':>9}{'p99':>9}{'max':>9}{'densest 1%':>12}")

@@ -37,6 +37,9 @@ __all__ = [
     "X_H",
     "GAMMA",
     "MU",
+    "DEFAULT_ETA",
+    "AT_H_MIN_RTOL",
+    "L_SOFT_PER_EPS",
     "CONSTANT_SOURCES",
     "G",
     "m_H",
@@ -59,11 +62,27 @@ GAMMA = 5.0 / 3.0
 MU = 1.28
 """Mean molecular weight of neutral atomic gas (Ploeckinger et al. 2023, Appendix A, eq. A12)."""
 
+# --- numerical conventions shared by every layer (one home each) -------------------------------
+DEFAULT_ETA = 1.2348
+"""eta_res, smoothing length over mean interparticle separation: SWIFT's default
+(``SPH:resolution_eta``), about 58 neighbours with Wendland C2 (Ploeckinger et al. 2023, sec. 2.2)."""
+AT_H_MIN_RTOL = 1e-4
+"""Relative tolerance for "stored h equals h_min" (SWIFT's default h tolerance ``SPH:h_tolerance``): float32
+storage and SWIFT's drift of inactive particles' h. On the SWIFT fixture coldbox_hmin_large_0004 it counts
+22,871 of 32,768 particles, of which 22,815 hold h_min exactly (fixtures/swift/README.md). The audit's at-h_min
+mask and quick mode (``particles="at_h_min"``) must both use it."""
+L_SOFT_PER_EPS = 1.5
+"""Gravitational resolution scale over the Plummer-equivalent softening, l_soft = 1.5 epsilon
+(Ploeckinger et al. 2023, sec. 3.2)."""
+
 CONSTANT_SOURCES = {
     "X_H": "Ploeckinger et al. (2023), sec. 2.1",
     "GAMMA": "Ploeckinger et al. (2023), Appendix A (monatomic ideal gas)",
     "MU": "Ploeckinger et al. (2023), Appendix A (neutral atomic gas)",
     "G, m_H, k_B": "unyt.physical_constants (CODATA)",
+    "DEFAULT_ETA": "SWIFT default SPH:resolution_eta",
+    "AT_H_MIN_RTOL": "SWIFT default SPH:h_tolerance",
+    "L_SOFT_PER_EPS": "Ploeckinger et al. (2023), sec. 3.2",
 }
 
 G = unyt.physical_constants.G

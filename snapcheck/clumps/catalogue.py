@@ -22,7 +22,7 @@ from unyt import unyt_array
 
 from ..errors import FieldNotFoundError, InvalidParameterError, SnapcheckError, UnitError
 from ..units import X_H, density_to_nH, to_internal
-from .centre import _centre_pc
+from .centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
 from .fof import NO_GROUP, _check_min_members, _coerce_box, fof
 
 __all__ = ["find_clumps", "select_formed_stars", "write_catalogue_csv", "CATALOGUE_COLUMNS"]
@@ -50,7 +50,6 @@ CATALOGUE_COLUMNS = {
 """Catalogue column -> meaning and unit, in the order of the DataFrame's columns."""
 
 _DENSITY_NEIGHBOURS = 32
-_MISSING = (FieldNotFoundError, AttributeError, KeyError)
 
 
 def find_clumps(stars, linking_length=25 * unyt.pc, min_members: int = 50, *, formed_after=None,
@@ -158,7 +157,7 @@ def find_clumps(stars, linking_length=25 * unyt.pc, min_members: int = 50, *, fo
     selected, rule = select_formed_stars(stars, formed_after=formed_after, include_initial=include_initial)
 
     if centre is None:
-        centre_pc = _centre_pc(pos, mass, box, 0.9, 100) if n else np.full(3, np.nan)
+        centre_pc = shrinking_sphere_centre_pc(pos, mass, box, SHRINK_FACTOR, MIN_PARTICLES) if n else np.full(3, np.nan)
     else:
         centre_pc = np.broadcast_to(np.asarray(to_internal(centre, "length", "centre"), np.float64), (3,)).copy()
 
@@ -404,10 +403,13 @@ def _as_namespace(stars):
 
 def _filename(stars) -> str:
     """The snapshot file the stars come from, for messages ("stars" when unknown)."""
-    for getter in (lambda: stars.filename, lambda: stars._snapshot.filename):
+    if isinstance(stars, SimpleNamespace):
+        return str(getattr(stars, "filename", None) or "stars")
+    # a reader's ParticleSet raises FieldNotFoundError for a name that is not one of its columns
+    for owner in (stars, getattr(stars, "__dict__", {}).get("_snapshot")):
         try:
-            name = getter()
-        except _MISSING:
+            name = getattr(owner, "filename", None)
+        except FieldNotFoundError:
             continue
         if name:
             return str(name)
@@ -415,12 +417,14 @@ def _filename(stars) -> str:
 
 
 def _optional(stars, name):
+    if isinstance(stars, SimpleNamespace):  # a dict of columns
+        return getattr(stars, name, None)
     names = getattr(stars, "field_names", None)
-    if names is not None and not isinstance(stars, SimpleNamespace) and name not in names:
-        return None
-    try:
+    if names is not None:  # a ParticleSet: ask for the column only if it has it
+        return getattr(stars, name) if name in names else None
+    try:  # any other object: a missing column is FieldNotFoundError (reader-like) or AttributeError
         return getattr(stars, name)
-    except _MISSING:
+    except (FieldNotFoundError, AttributeError):
         return None
 
 

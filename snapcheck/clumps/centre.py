@@ -13,11 +13,17 @@ import numpy as np
 from ..errors import InvalidParameterError
 from ..units import from_internal, to_internal
 
-__all__ = ["shrinking_sphere_centre"]
+__all__ = ["shrinking_sphere_centre", "SHRINK_FACTOR", "MIN_PARTICLES"]
+
+SHRINK_FACTOR = 0.9
+"""Radius factor per step of the shrinking sphere (Power et al. 2003 shrink by 2.5 % per step; snapcheck
+takes 10 % steps, fewer iterations for the galaxy-scale centre the clump distances need)."""
+MIN_PARTICLES = 100
+"""The sphere stops shrinking before fewer than this many particles (or 1 % of N) are inside."""
 
 
-def shrinking_sphere_centre(positions, masses=None, boxsize=None, *, shrink: float = 0.9,
-                            min_particles: int = 100):
+def shrinking_sphere_centre(positions, masses=None, boxsize=None, *, shrink: float = SHRINK_FACTOR,
+                            min_particles: int = MIN_PARTICLES):
     """Centre of the densest concentration of particles, by iterating a shrinking sphere.
 
     Start from the centre of mass of all particles and a sphere holding all of them; then
@@ -62,11 +68,13 @@ def shrinking_sphere_centre(positions, masses=None, boxsize=None, *, shrink: flo
     box = None
     if boxsize is not None:
         box = np.broadcast_to(np.asarray(to_internal(boxsize, "length", "boxsize"), np.float64), (3,))
-    return from_internal(_centre_pc(x, m, box, shrink, min_particles), "length")
+    return from_internal(shrinking_sphere_centre_pc(x, m, box, shrink, min_particles), "length")
 
 
-def _centre_pc(x, m, box, shrink, min_particles):
+def shrinking_sphere_centre_pc(x, m, box, shrink, min_particles):
     """The shrinking-sphere loop on float64 pc arrays; returns the centre (3,).
+
+    For use inside :mod:`snapcheck.clumps` on already converted arrays (not exported).
 
     Above 200,000 particles the sphere first shrinks on a fixed random subsample of 100,000 until
     1,000 of them are left, then goes on with all the particles inside it: the same centre (the

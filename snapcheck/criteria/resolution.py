@@ -47,18 +47,15 @@ from unyt import unyt_array, unyt_quantity
 
 from ..errors import InvalidParameterError, UnitError
 from ..sph.kernels import get_kernel
-from ..units import to_internal
+from ..units import DEFAULT_ETA, L_SOFT_PER_EPS, to_internal
+from .jeans import WENDLAND_SUPPORT_PER_EPS
 
 __all__ = ["Resolution", "SOFTENING_MODES", "DEFAULT_ETA", "load_presets"]
-
-DEFAULT_ETA = 1.2348
-"""SWIFT's default eta_res (about 58 neighbours with Wendland C2; Ploeckinger et al. 2023, sec. 3.1)."""
+# DEFAULT_ETA (SWIFT's default eta_res) is defined in snapcheck.units and re-exported here.
 
 SOFTENING_MODES = ("constant", "adaptive")
 """``constant``: epsilon fixed; ``adaptive``: l_soft follows l_smooth down to the floor epsilon."""
 
-_GRAVITY_SUPPORT_PER_EPS = 3.0  # Wendland C2 gravity kernel: support H = 3 epsilon (Plummer-equivalent)
-_L_SOFT_PER_EPS = 1.5  # Ploeckinger et al. (2023), sec. 3.2: l_soft = 1.5 epsilon
 
 _FIELD_DEFAULTS = {"h_min": None, "eta": DEFAULT_ETA, "kernel": "wendland_c2", "softening_mode": "constant"}
 
@@ -214,7 +211,7 @@ class Resolution:
         if not eps.v > 0:
             raise InvalidParameterError("softening", softening, "must be positive")
         gamma_k = get_kernel(kw.get("kernel", "wendland_c2")).gamma_k
-        h_min = unyt_quantity(ratio * _GRAVITY_SUPPORT_PER_EPS * float(eps.v) / gamma_k, "pc")
+        h_min = unyt_quantity(ratio * WENDLAND_SUPPORT_PER_EPS * float(eps.v) / gamma_k, "pc")
         sources = dict(kw.pop("sources", {}) or {})
         sources.setdefault("h_min", f"h_min_ratio = {ratio:g}")
         return cls(particle_mass, eps, h_min=h_min, sources=sources, **kw)
@@ -257,7 +254,7 @@ class Resolution:
             h_min = unyt_quantity(float(h_min_text), "pc")
         else:
             gamma_k = get_kernel(row["kernel"]).gamma_k
-            h_min = unyt_quantity(float(row["h_min_ratio"]) * _GRAVITY_SUPPORT_PER_EPS
+            h_min = unyt_quantity(float(row["h_min_ratio"]) * WENDLAND_SUPPORT_PER_EPS
                                   * float(row["softening_pc"]) / gamma_k, "pc")
         fields = ("particle_mass", "softening", "h_min", "eta", "kernel", "softening_mode")
         return cls(
@@ -293,7 +290,7 @@ class Resolution:
         """SWIFT's ``h_min_ratio = gamma_k h_min / (3 epsilon)``; None when h_min is unknown."""
         if self.h_min is None:
             return None
-        return float(self.h_min.v) * self.gamma_k / (_GRAVITY_SUPPORT_PER_EPS * float(self.softening.v))
+        return float(self.h_min.v) * self.gamma_k / (WENDLAND_SUPPORT_PER_EPS * float(self.softening.v))
 
     @property
     def l_soft(self) -> unyt_quantity:
@@ -301,7 +298,7 @@ class Resolution:
 
         For adaptive softening this is the floor l_soft,min.
         """
-        return unyt_quantity(_L_SOFT_PER_EPS * float(self.softening.v), "pc")
+        return unyt_quantity(L_SOFT_PER_EPS * float(self.softening.v), "pc")
 
     @property
     def l_smooth_min(self) -> unyt_quantity | None:
@@ -313,7 +310,7 @@ class Resolution:
     @property
     def H_grav(self) -> unyt_quantity:
         """Support of the Wendland C2 gravity kernel, H = 3 epsilon, in pc (Appendix A.2)."""
-        return unyt_quantity(_GRAVITY_SUPPORT_PER_EPS * float(self.softening.v), "pc")
+        return unyt_quantity(WENDLAND_SUPPORT_PER_EPS * float(self.softening.v), "pc")
 
     # -- copies and serialisation -------------------------------------------------------------
     def replace(self, source: str = "command line", **changes) -> "Resolution":
@@ -357,7 +354,7 @@ class Resolution:
                     raise InvalidParameterError("h_min_ratio", ratio, "must be >= 0")
                 eps = _quantity(changes.get("softening", self.softening), "length", "softening", "pc")
                 gamma_k = get_kernel(changes.get("kernel", self.kernel)).gamma_k
-                changes["h_min"] = unyt_quantity(ratio * _GRAVITY_SUPPORT_PER_EPS * float(eps.v) / gamma_k, "pc")
+                changes["h_min"] = unyt_quantity(ratio * WENDLAND_SUPPORT_PER_EPS * float(eps.v) / gamma_k, "pc")
         sources = dict(self.sources)
         for key in changes:
             if key not in ("sources", "name"):

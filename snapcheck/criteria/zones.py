@@ -68,7 +68,8 @@ import numpy as np
 from unyt import unyt_array, unyt_quantity
 
 from ..errors import InvalidParameterError, MissingResolutionError
-from ..units import GAMMA, M_H_MSUN, MU, PC_CM, X_H, to_internal
+from ..sph.kernels import get_kernel
+from ..units import DEFAULT_ETA, GAMMA, L_SOFT_PER_EPS, M_H_MSUN, MU, PC_CM, X_H, to_internal
 from .jeans import (
     METHODS,
     WENDLAND_SUPPORT_PER_EPS,
@@ -132,7 +133,6 @@ ZONE_NAMES = {
 RUNAWAY_FLAG = 4
 """Bit set in :func:`classify` codes for points inside the runaway collapse zone (sec. 3.1)."""
 
-_L_SOFT_PER_EPS = 1.5  # sec. 3.2: l_soft = 1.5 epsilon
 _T_REF_K = 10.0  # reference temperature for lambda_J,N scalings (lambda_J,N ~ T^1/2)
 _EQ10_T_K, _EQ10_HMIN_PC, _EQ10_EPS_PC, _EQ10_NH = 27.0, 100.0, 700.0, 100.0  # eq. (10)
 
@@ -295,13 +295,13 @@ def _eps_eff_pc(nH_cm3, resolution: Resolution, X_H: float = X_H):
     eps = float(resolution.softening.v)
     if resolution.softening_mode == "constant":
         return np.full(np.shape(nH_cm3), eps)
-    return np.maximum(eps, _l_smooth_pc(nH_cm3, resolution, X_H) / _L_SOFT_PER_EPS)
+    return np.maximum(eps, _l_smooth_pc(nH_cm3, resolution, X_H) / L_SOFT_PER_EPS)
 
 
 # ----------------------------------------------------------------------------------------------
 # eq. (7), (8)
 # ----------------------------------------------------------------------------------------------
-def smoothing_length(nH, particle_mass, eta: float = 1.2348, X_H: float = X_H):
+def smoothing_length(nH, particle_mass, eta: float = DEFAULT_ETA, X_H: float = X_H):
     """SWIFT's smoothing length of gas at density ``nH`` (eq. 7).
 
     Parameters
@@ -407,7 +407,7 @@ class RunawayZone:
         res = self.resolution
         eps = float(res.softening.v)
         if res.softening_mode == "adaptive":
-            eps = max(eps, res.gamma_k * float(self.h_min.v) / _L_SOFT_PER_EPS)
+            eps = max(eps, res.gamma_k * float(self.h_min.v) / L_SOFT_PER_EPS)
         return unyt_quantity(eps, "pc")
 
     def _lambda_N_crit_pc(self) -> float:
@@ -610,9 +610,9 @@ def classify(nH, T, resolution: Resolution, kernel: str = "wendland_c2", method:
     lam_N = _jeans_length_pc(n, temp, mu, gamma, X_H)
     lam_s = _softened_jeans_length_pc(n, temp, eps, kernel, method, mu, gamma, X_H)
     if res.softening_mode == "adaptive":  # l_soft = max(l_soft,min, l_smooth), exactly
-        l_soft = np.maximum(_L_SOFT_PER_EPS * float(res.softening.v), l_smooth)
+        l_soft = np.maximum(L_SOFT_PER_EPS * float(res.softening.v), l_smooth)
     else:
-        l_soft = _L_SOFT_PER_EPS * eps
+        l_soft = L_SOFT_PER_EPS * eps
     codes = np.zeros(n.shape, dtype=np.int8)
     unresolved = lam_N <= l_smooth
     sub = lam_s < l_smooth
@@ -730,7 +730,7 @@ def nH_at_l_soft_equals_l_smooth(resolution: Resolution, X_H: float = X_H):
         ``inf`` when gamma_k h_min > l_soft (l_smooth never drops below l_soft).
     """
     res = _require(resolution)
-    h_cross = _L_SOFT_PER_EPS * float(res.softening.v) / res.gamma_k
+    h_cross = L_SOFT_PER_EPS * float(res.softening.v) / res.gamma_k
     h_min = 0.0 if res.h_min is None else float(res.h_min.v)
     if h_cross < h_min:
         return unyt_quantity(np.inf, "cm**-3")
@@ -746,10 +746,10 @@ def _mass_and_eta(resolution_or_mass, eta):
     m = float(to_internal(resolution_or_mass, "mass", "particle_mass"))
     if not m > 0:
         raise InvalidParameterError("particle_mass", resolution_or_mass, "must be positive")
-    return m, float(eta), 1.936492
+    return m, float(eta), get_kernel("wendland_c2").gamma_k  # a bare mass: SWIFT's default SPH kernel
 
 
-def max_h_min(resolution, nH_max=None, eta: float = 1.2348, X_H: float = X_H):
+def max_h_min(resolution, nH_max=None, eta: float = DEFAULT_ETA, X_H: float = X_H):
     """Largest safe minimum smoothing length, h(n_sim,max) >= h_min (eqs. 11 and 15).
 
     Parameters
@@ -777,7 +777,7 @@ def max_h_min(resolution, nH_max=None, eta: float = 1.2348, X_H: float = X_H):
     return _wrap(_h_pc(n, m, eta_, X_H), "pc")
 
 
-def min_l_soft_subk(resolution, nH_max_subk=None, eta: float = 1.2348, X_H: float = X_H):
+def min_l_soft_subk(resolution, nH_max_subk=None, eta: float = DEFAULT_ETA, X_H: float = X_H):
     """Smallest constant l_soft = 1.5 epsilon that keeps zone D below ``nH_max_subk`` (eq. 13).
 
     Returns
@@ -796,7 +796,7 @@ def min_l_soft_subk(resolution, nH_max_subk=None, eta: float = 1.2348, X_H: floa
     return _wrap(gamma_k * _h_pc(n, m, eta_, X_H), "pc")
 
 
-def min_softening_subk(resolution, nH_max_subk=None, eta: float = 1.2348, X_H: float = X_H):
+def min_softening_subk(resolution, nH_max_subk=None, eta: float = DEFAULT_ETA, X_H: float = X_H):
     """Smallest constant Plummer-equivalent softening that keeps zone D below ``nH_max_subk`` (eq. 13).
 
     Parameters
@@ -821,4 +821,4 @@ def min_softening_subk(resolution, nH_max_subk=None, eta: float = 1.2348, X_H: f
     >>> print(f"{float(min_softening_subk(1e5 * unyt.Msun, 10 * unyt.cm**-3)):.1f} pc")
     106.6 pc
     """
-    return min_l_soft_subk(resolution, nH_max_subk, eta, X_H) / _L_SOFT_PER_EPS
+    return min_l_soft_subk(resolution, nH_max_subk, eta, X_H) / L_SOFT_PER_EPS

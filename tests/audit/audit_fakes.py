@@ -9,11 +9,43 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from snapcheck.auditing import AuditResult, SnapshotAudit, _cumulative
+from snapcheck.auditing import AuditResult
+from snapcheck.stages import (
+    ClumpResult,
+    FigureData,
+    GasArrays,
+    Recommendation,
+    Recommendations,
+    SnapshotAudit,
+    SnapshotInfo,
+    Verdict,
+    ZoneTally,
+    gas_partials,
+)
+
+
+def _fake_gas(nH, nH_rec, T, m, res, zone_mass, zone_mass_stored):
+    """Gas partials of the arrays, with the hand-made zone tally (row 0 "resolved", row 4 the runaway zone)."""
+    import dataclasses
+
+    from snapcheck.criteria.zones import runaway_zone
+
+    partials = gas_partials(m, nH, nH_rec, T, nH > 12, np.ones(m.size, bool), zone=runaway_zone(res),
+                            resolution=res, zone_method="fit", X_H=0.74)
+    mass = np.zeros((5, 2))
+    count = np.zeros((5, 2), dtype=np.int64)
+    mass[0], count[0] = (1e8, 1e8), (1000, 1000)
+    mass[4], count[4] = (zone_mass_stored, zone_mass), (int(zone_mass_stored / 1e5), int(zone_mass / 1e5))
+    return dataclasses.replace(partials, zones=ZoneTally(mass, count))
 
 
 def fake_snapshot_audit(name="fake_0001.hdf5", *, time_Myr=100.0, zone_mass=2.1e9, seed=0, n_gas=5000,
-                        n_stars=3000, h_min_pc=77.5, n_clumps=3) -> SnapshotAudit:
+                        n_stars=3000, h_min_pc=77.5, n_clumps=3, zone_mass_stored=None) -> SnapshotAudit:
+    import unyt
+
+    from snapcheck.criteria.resolution import Resolution
+
+    zone_mass_stored = zone_mass / 3 if zone_mass_stored is None else zone_mass_stored
     rng = np.random.default_rng(seed)
     nH = 10 ** rng.normal(0.5, 1.2, n_gas)
     nH_rec = nH * np.where(nH > 10, 10 ** rng.uniform(0, 1.5, n_gas), 1.0)
@@ -29,35 +61,27 @@ def fake_snapshot_audit(name="fake_0001.hdf5", *, time_Myr=100.0, zone_mass=2.1e
                            "z_pc": np.zeros(n_clumps), "distance_pc": np.full(n_clumps, 5000.0),
                            "outside_centre": np.ones(n_clumps, bool),
                            "massive": np.array([True] + [False] * (n_clumps - 1))[:n_clumps]})
-    zones = pd.DataFrame({"zone": ["resolved", "runaway collapse (sec. 3.1)"],
-                          "mass_stored_Msun": [1e8, zone_mass / 3], "mass_recomputed_Msun": [1e8, zone_mass],
-                          "count_stored": [1000, int(zone_mass / 3e5)], "count_recomputed": [1000, int(zone_mass / 1e5)]})
+    res = Resolution(1e5 * unyt.Msun, 250.0 * unyt.pc, h_min=h_min_pc * unyt.pc,
+                     sources={"particle_mass": "file metadata", "softening": "file metadata", "h_min": "command line"})
+    info = SnapshotInfo(filename=f"/data/{name}", name=name, code="SWIFT", time_Myr=time_Myr, redshift=None,
+                        resolution=res)
+    star_map = {"x_pc": xs[:, 0], "y_pc": xs[:, 1], "masses_Msun": np.full(n_stars, 1e5), "radius_pc": 25e3,
+                "clump_x_pc": clumps["x_pc"].to_numpy(), "clump_y_pc": clumps["y_pc"].to_numpy(),
+                "clump_massive": clumps["massive"].to_numpy(), "clump_mass_Msun": clumps["mass_Msun"].to_numpy(),
+                "projection": "face-on"}
+    advice = Recommendations(Recommendation(1e4, 8.3, 10.7, "the default, the reference density of eq. 11"),
+                             Recommendation(2.4e5, 4.2, 5.5, "highest recomputed density of the snapshot"),
+                             ("use h_min < 4.2 pc (eq. 11/15)",))
+    flagged = zone_mass > 1e6
+    sentence = (f"h_min is too large for this run: {zone_mass:.2g} Msun of gas is in the runaway collapse zone; "
+                "recommended h_min < 4.2 pc.") if flagged else "No significant gas mass is in the runaway collapse zone."
     return SnapshotAudit(
-        filename=f"/data/{name}", name=name, code="SWIFT", time_Myr=time_Myr, redshift=None,
-        resolution={"particle_mass_Msun": 1e5, "softening_pc": 250.0, "h_min_pc": h_min_pc, "h_min_ratio": 0.2,
-                    "eta": 1.2348, "kernel": "wendland_c2", "softening_mode": "constant", "source": "file metadata",
-                    "name": None},
-        resolution_sources={"particle_mass": "file metadata", "softening": "file metadata", "h_min": "command line"},
-        gas_count=n_gas, gas_mass_Msun=float(m.sum()), nH_hmin_cm3=12.0, fraction_at_h_min_mass=0.25,
-        fraction_at_h_min_number=0.25, condition_ii="fit", zone_mass_stored_Msun=zone_mass / 3,
-        zone_mass_recomputed_Msun=zone_mass, zone_count_stored=int(zone_mass / 3e5),
-        zone_count_recomputed=int(zone_mass / 1e5), zones=zones,
-        density_ratio={"count": n_gas, "median": 1.416, "p90": 6.84, "p99": 28.9, "max": 173.7, "min": 0.22},
-        density_ratio_at_h_min={"count": 100, "median": 2.10, "p90": 9.0, "p99": 40.0, "max": 173.7, "min": 0.5},
-        clumps=clumps, clump_counts={"count": n_clumps, "count_outside_centre": n_clumps, "count_massive": 1},
-        linking_length_pc=25.0, min_members=50,
-        recommendations={"h_min_max_pc": 4.2, "softening_min_subk_pc": 5.5, "n_H_max_recomputed_cm3": 2.4e5,
-                         "messages": ["use h_min < 4.2 pc (eq. 11/15)"]},
-        verdict=f"h_min is too large for this run: {zone_mass:.2g} Msun of gas is in the runaway collapse zone; "
-                "recommended h_min < 4.2 pc.",
-        flagged=zone_mass > 1e6, notes=["a note <with> markup & ampersand"], timings={"read": 0.1},
-        nH_stored=nH, nH_recomputed=nH_rec, temperatures=T, masses=m, at_h_min=nH > 12,
-        zone_nH_min_cm3=12.0, zone_boundary=(nb, Tb), jeans_lines=jeans,
-        cumulative={"stored": _cumulative(nH, m), "recomputed": _cumulative(nH_rec, m)},
-        star_map={"x_pc": xs[:, 0], "y_pc": xs[:, 1], "masses_Msun": np.full(n_stars, 1e5), "radius_pc": 25e3,
-                  "clump_x_pc": clumps["x_pc"].to_numpy(), "clump_y_pc": clumps["y_pc"].to_numpy(),
-                  "clump_massive": clumps["massive"].to_numpy(), "clump_mass_Msun": clumps["mass_Msun"].to_numpy(),
-                  "projection": "face-on"},
+        info=info, gas=_fake_gas(nH, nH_rec, T, m, res, zone_mass, zone_mass_stored),
+        clumping=ClumpResult(clumps, (0.0, 0.0, 0.0), 25.0, 50, n_stars),
+        advice=advice, drawing=FigureData((nb, Tb), 12.0, jeans, star_map),
+        judgement=Verdict("flagged" if flagged else "ok", sentence), condition_ii="fit",
+        arrays=GasArrays(m, nH, nH_rec, T, nH > 12), notes=("a note <with> markup & ampersand",),
+        timings={"read": 0.1},
     )
 
 

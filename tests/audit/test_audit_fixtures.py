@@ -142,4 +142,4 @@ def test_cooling_run_with_stored_temperatures_matches_its_readme():
 def test_progress_callable_sees_every_stage_of_every_snapshot():
     stages = []
     snapcheck.audit([SWIFT / "coldbox_hmin_small_0004.hdf5"] * 2, progress=stages.append, quick=True)
-    assert stages == ["read", "density", "criteria", "clumps", "star map"] * 2
+    assert stages == ["read", "density", "zones", "clumps", "recommendations", "figures"] * 2

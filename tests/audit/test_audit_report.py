@@ -9,6 +9,7 @@ import math
 import re
 
 import jsonschema
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -48,7 +49,9 @@ def test_summary_has_every_design_key_and_validates_against_the_schema():
             assert keys <= set(entry[group]), group
     entry = summary["snapshots"][0]
     assert entry["runaway_zone"]["log_mass_recomputed"] == pytest.approx(math.log10(2.1e9), abs=1e-4)
-    assert entry["density_ratio"]["p99"] == 28.9
+    ratio = fake_snapshot_audit(name="run_0000.hdf5", time_Myr=100.0, seed=0).arrays
+    ratio = ratio.nH_recomputed / ratio.nH_stored
+    assert entry["density_ratio"]["p99"] == pytest.approx(np.quantile(ratio, 0.99), rel=1.2e-4)
     assert entry["resolution"]["sources"]["h_min"] == "command line"
 
 
@@ -63,8 +66,7 @@ def test_schema_rejects_a_summary_missing_the_zone_mass():
 @settings(max_examples=30, deadline=None)
 @given(m_stored=st.one_of(st.just(0.0), st.floats(1e-3, 1e13)), m_rec=st.one_of(st.just(0.0), st.floats(1e-3, 1e13)))
 def test_log_zone_mass_is_null_exactly_when_the_mass_is_zero(m_stored, m_rec):
-    s = fake_snapshot_audit(n_gas=50, n_stars=0, n_clumps=0)
-    s.zone_mass_stored_Msun, s.zone_mass_recomputed_Msun = m_stored, m_rec
+    s = fake_snapshot_audit(n_gas=50, n_stars=0, n_clumps=0, zone_mass_stored=m_stored, zone_mass=m_rec)
     entry = AuditResult([s]).summary["snapshots"][0]["runaway_zone"]
     validate_summary(AuditResult([s]).summary)
     for mass, log in ((m_stored, entry["log_mass_stored"]), (m_rec, entry["log_mass_recomputed"])):

@@ -1,0 +1,174 @@
+"""Stage "clumps": the galaxy centre and the stellar clumps (FoF on the formed stars, sec. 4)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+import unyt
+
+from ..errors import FieldNotFoundError
+from ..units import to_internal
+
+__all__ = ["ClumpResult", "find_star_clumps", "default_min_members", "stars_or_none",
+           "REFERENCE_PARTICLE_MASS_MSUN", "REFERENCE_MIN_MEMBERS", "MIN_STARS_FOR_CENTRE"]
+
+REFERENCE_PARTICLE_MASS_MSUN = 1e5
+"""Particle mass at which the paper uses 50 FoF members (sec. 4)."""
+REFERENCE_MIN_MEMBERS = 50
+"""FoF minimum membership of the paper for m_B = 1e5 Msun (sec. 4)."""
+MIN_STARS_FOR_CENTRE = 10
+"""The galaxy centre is found on the formed stars when there are at least this many, else on the gas."""
+
+
+def default_min_members(particle_mass_Msun: float) -> int:
+    """FoF minimum clump membership for a particle mass, scaled as in the paper.
+
+    The paper uses 50 members for m_B = 1e5 Msun and 18 for m_B = 8e5 Msun (sec. 4, "a
+    compromise between choosing the same number of particles and the same mass"): the minimum
+    clump mass grows by 18 x 8 / 50 = 2.9, i.e. N_min = 50 (m_B / 1e5 Msun)^(-1/2), rounded.
+
+    Parameters
+    ----------
+    particle_mass_Msun : float
+        Baryonic particle mass in Msun.
+
+    Returns
+    -------
+    int
+        At least 2.
+
+    Examples
+    --------
+    >>> default_min_members(1e5), default_min_members(8e5), default_min_members(1e4)
+    (50, 18, 158)
+    """
+    if not (particle_mass_Msun > 0 and math.isfinite(particle_mass_Msun)):
+        return REFERENCE_MIN_MEMBERS
+    n = REFERENCE_MIN_MEMBERS * (particle_mass_Msun / REFERENCE_PARTICLE_MASS_MSUN) ** -0.5
+    return max(2, int(round(n)))
+
+
+@dataclass(frozen=True)
+class ClumpResult:
+    """The clump catalogue of one snapshot and how it was made.
+
+    Attributes
+    ----------
+    table : pandas.DataFrame
+        One row per clump (:data:`snapcheck.clumps.CATALOGUE_COLUMNS`); empty without stars.
+    centre_pc : tuple of 3 float
+        Galaxy centre [pc] (given, or the shrinking-sphere centre).
+    linking_length_pc : float
+    min_members : int
+    n_stars : int
+        Star particles in the snapshot.
+    formed : numpy.ndarray of bool or None
+        Which stars were used (formed during the run), None without stars.
+    notes : tuple of str
+    """
+
+    table: pd.DataFrame = field(repr=False)
+    centre_pc: tuple
+    linking_length_pc: float
+    min_members: int
+    n_stars: int = 0
+    formed: np.ndarray | None = field(default=None, repr=False)
+    notes: tuple = ()
+
+    @property
+    def counts(self) -> dict:
+        """``{"count", "count_outside_centre", "count_massive"}``."""
+        t = self.table
+        return {"count": int(len(t)),
+                "count_outside_centre": int(t["outside_centre"].sum()) if "outside_centre" in t else 0,
+                "count_massive": int(t["massive"].sum()) if "massive" in t else 0}
+
+
+def empty_clump_table() -> pd.DataFrame:
+    return pd.DataFrame({"id": pd.Series(dtype=int), "members": pd.Series(dtype=int),
+                         "mass_Msun": pd.Series(dtype=float), "x_pc": pd.Series(dtype=float),
+                         "y_pc": pd.Series(dtype=float), "z_pc": pd.Series(dtype=float),
+                         "distance_pc": pd.Series(dtype=float), "outside_centre": pd.Series(dtype=bool),
+                         "massive": pd.Series(dtype=bool)})
+
+
+def stars_or_none(snap):
+    """The star particles, or None when the snapshot has none (no star group in the file)."""
+    try:
+        stars = snap.stars
+    except FieldNotFoundError:  # the reader's answer for a file without a star group
+        return None
+    return stars if stars is not None and len(stars) else None
+
+
+def _has_birth_times(stars) -> bool:
+    names = getattr(stars, "field_names", None)
+    if names is not None:
+        return "birth_times" in names or "birth_scale_factors" in names
+    return any(getattr(stars, n, None) is not None for n in ("birth_times", "birth_scale_factors"))
+
+
+NO_BIRTH_TIMES_NOTE = ("the stars have no birth times: all star particles are used for the clumps and the map "
+                       "(the paper excludes stars present in the initial conditions)")
+
+
+def _centre(snap, stars, formed, centre_pc, boxsize):
+    """(centre [pc], note or None): the given one, or the shrinking-sphere centre of the stars or gas."""
+    from ..clumps import shrinking_sphere_centre
+
+    if centre_pc is not None:
+        return np.asarray(centre_pc, float).reshape(3), None
+    use_stars = formed is not None and int(formed.sum()) >= MIN_STARS_FOR_CENTRE
+    ps = stars if use_stars else snap.gas
+    sel = formed if use_stars else slice(None)
+    c = np.asarray(to_internal(shrinking_sphere_centre(ps.coordinates[sel], ps.masses[sel], boxsize),
+                               "length", "centre"), float).reshape(3)
+    note = ("galaxy centre: shrinking-sphere centre of the " + ("stars" if use_stars else "gas")
+            + f" at ({c[0]:.4g}, {c[1]:.4g}, {c[2]:.4g}) pc")
+    return c, note
+
+
+def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre_pc=None, gas_context=None,
+                     workers=None) -> ClumpResult:
+    """Stage "clumps": FoF on the stars formed during the run (25 pc, 50 members for 1e5 Msun; sec. 4).
+
+    Parameters
+    ----------
+    snap : Snapshot
+    linking_length_pc : float
+        FoF linking length [pc].
+    min_members : int
+    centre_pc : array of 3 float, optional
+        Galaxy centre [pc]; default: shrinking-sphere centre of the formed stars (of the gas with
+        fewer than :data:`MIN_STARS_FOR_CENTRE` of them).
+    gas_context : Resolution, optional
+        For the Jeans mass at the clumps' birth densities.
+    workers : int, optional
+    """
+    from ..clumps import find_clumps, select_formed_stars
+
+    stars = stars_or_none(snap)
+    n_stars = len(stars) if stars is not None else 0
+    boxsize = snap.boxsize if getattr(snap, "periodic", False) else None
+    notes, formed, include_initial = [], None, False
+    if n_stars:
+        include_initial = not _has_birth_times(stars)
+        formed, rule = select_formed_stars(stars, include_initial=include_initial)
+        notes.append(NO_BIRTH_TIMES_NOTE if include_initial
+                     else f"stars used for the clumps and the map: {rule} ({int(formed.sum())} of {n_stars})")
+    centre, note = _centre(snap, stars, formed, centre_pc, boxsize)
+    if note:
+        notes.append(note)
+    table = empty_clump_table()
+    if n_stars:
+        table = find_clumps(stars, linking_length=unyt.unyt_quantity(linking_length_pc, "pc"),
+                            min_members=min_members, centre=unyt.unyt_array(centre, "pc"), boxsize=boxsize,
+                            include_initial=include_initial, gas_context=gas_context, workers=workers)
+        table = pd.DataFrame(table).reset_index(drop=True)
+    else:
+        notes.append("no star particles: no clumps can be found")
+    return ClumpResult(table, tuple(float(c) for c in centre), float(linking_length_pc), int(min_members),
+                       n_stars, formed, tuple(notes))

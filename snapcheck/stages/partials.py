@@ -1,0 +1,273 @@
+"""Additive summaries of gas particles on fixed grids, with an exact ``combine``.
+
+Every type here is a *partial result*: computed from any subset of a snapshot's gas particles
+(one spatial chunk, one file, or all of them) and combined by addition. Because the grids are
+fixed (they do not depend on the data) and every particle is binned by its own value only, the
+combination of the partials of disjoint subsets is the partial of their union:
+
+- integer counts combine exactly;
+- masses combine by floating-point addition, i.e. to ~1e-15 relative per addition (exactly when
+  the particle masses are equal, as in most runs: sums of equal float64 masses are exact below
+  2^53 particles per bin);
+- maxima and minima combine exactly.
+
+The in-memory audit computes these partials once, over all particles (one chunk), so a chunked
+or distributed audit that combines per-chunk partials gives the same numbers by construction.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Iterable
+
+import numpy as np
+
+__all__ = [
+    "LOG_NH_EDGES", "LOG_T_EDGES", "LOG_RATIO_LO", "LOG_RATIO_HI", "LOG_RATIO_STEP",
+    "PhaseHistogram", "MassHistogram", "RatioHistogram", "ZoneTally", "combine_all",
+]
+
+LOG_NH_STEP = 0.05
+LOG_NH_EDGES = np.linspace(-8.0, 14.0, 441)
+"""log10 n_H [cm^-3] bin edges of the phase histograms and cumulative mass (-8 to 14, 0.05 dex; CONTRACT.md item 3)."""
+LOG_T_STEP = 0.05
+LOG_T_EDGES = np.linspace(0.0, 10.0, 201)
+"""log10 T [K] bin edges of the phase histograms (0 to 10, 0.05 dex; CONTRACT.md item 3)."""
+LOG_RATIO_LO, LOG_RATIO_HI, LOG_RATIO_STEP = -6.0, 10.0, 1e-4
+"""log10 grid of the density-ratio histogram: 1e-6 to 1e10 in 1e-4 dex (160,000 bins)."""
+
+
+def _bin_index(log_x: np.ndarray, lo: float, step: float, n_bins: int) -> np.ndarray:
+    """Bin of each value on a uniform grid: floor((x - lo) / step); -1 below, n_bins above, NaN -> -2.
+
+    A particle's bin depends on its own value only, so binning is the same in every chunk.
+    """
+    with np.errstate(invalid="ignore"):
+        idx = np.floor((log_x - lo) / step)
+    out = np.full(log_x.shape, -2, dtype=np.int64)
+    ok = np.isfinite(idx)
+    out[ok] = np.clip(idx[ok], -1, n_bins).astype(np.int64)
+    out[np.isneginf(log_x)] = -1
+    out[np.isposinf(log_x)] = n_bins
+    return out
+
+
+def _log10(x: np.ndarray) -> np.ndarray:
+    """log10 with -inf for 0 and NaN for negative or NaN values (no warnings)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.log10(np.asarray(x, dtype=np.float64))
+
+
+@dataclass(frozen=True)
+class PhaseHistogram:
+    """Mass-weighted density-temperature histogram on the fixed grid (CONTRACT.md item 3).
+
+    Attributes
+    ----------
+    mass_Msun : numpy.ndarray, shape (440, 200)
+        Gas mass [Msun] per (log n_H, log T) bin; bin (i, j) holds
+        ``LOG_NH_EDGES[i] <= log10(n_H / cm^-3) < LOG_NH_EDGES[i + 1]`` and likewise for T.
+    log_nH_edges : numpy.ndarray, shape (441,)
+        :data:`LOG_NH_EDGES` (cm^-3).
+    log_T_edges : numpy.ndarray, shape (201,)
+        :data:`LOG_T_EDGES` (K).
+    mass_outside_Msun : float
+        Mass of the particles outside the grid (n_H or T out of range, zero, or not finite), so
+        that ``mass_Msun.sum() + mass_outside_Msun`` is the total gas mass.
+    """
+
+    mass_Msun: np.ndarray = field(repr=False)
+    log_nH_edges: np.ndarray = field(default_factory=lambda: LOG_NH_EDGES, repr=False)
+    log_T_edges: np.ndarray = field(default_factory=lambda: LOG_T_EDGES, repr=False)
+    mass_outside_Msun: float = 0.0
+
+    @classmethod
+    def empty(cls) -> "PhaseHistogram":
+        return cls(np.zeros((LOG_NH_EDGES.size - 1, LOG_T_EDGES.size - 1)))
+
+    @classmethod
+    def from_particles(cls, nH_cm3, T_K, masses_Msun) -> "PhaseHistogram":
+        """Histogram of particles with n_H [cm^-3], T [K] and masses [Msun] (arrays of one shape)."""
+        n_i, n_j = LOG_NH_EDGES.size - 1, LOG_T_EDGES.size - 1
+        i = _bin_index(_log10(nH_cm3), LOG_NH_EDGES[0], LOG_NH_STEP, n_i)
+        j = _bin_index(_log10(T_K), LOG_T_EDGES[0], LOG_T_STEP, n_j)
+        m = np.asarray(masses_Msun, dtype=np.float64)
+        inside = (i >= 0) & (i < n_i) & (j >= 0) & (j < n_j)
+        flat = np.bincount(i[inside] * n_j + j[inside], weights=m[inside], minlength=n_i * n_j)
+        return cls(flat.reshape(n_i, n_j), mass_outside_Msun=float(m[~inside].sum()))
+
+    def __add__(self, other: "PhaseHistogram") -> "PhaseHistogram":
+        return PhaseHistogram(self.mass_Msun + other.mass_Msun,
+                              mass_outside_Msun=self.mass_outside_Msun + other.mass_outside_Msun)
+
+    @property
+    def total_Msun(self) -> float:
+        """Total mass, inside and outside the grid [Msun]."""
+        return float(self.mass_Msun.sum()) + self.mass_outside_Msun
+
+
+@dataclass(frozen=True)
+class MassHistogram:
+    """Gas mass per log n_H bin of :data:`LOG_NH_EDGES`, with an underflow and an overflow bin.
+
+    ``mass_Msun[0]`` holds n_H below 1e-8 cm^-3 (and n_H = 0), ``mass_Msun[1:-1]`` the 440 bins,
+    ``mass_Msun[-1]`` n_H of 1e14 cm^-3 and above; ``mass_invalid_Msun`` NaN or negative n_H.
+    The cumulative mass curve of the report is read from it (:meth:`fraction_above`).
+    """
+
+    mass_Msun: np.ndarray = field(repr=False)
+    mass_invalid_Msun: float = 0.0
+
+    @classmethod
+    def empty(cls) -> "MassHistogram":
+        return cls(np.zeros(LOG_NH_EDGES.size + 1))
+
+    @classmethod
+    def from_particles(cls, nH_cm3, masses_Msun) -> "MassHistogram":
+        n = LOG_NH_EDGES.size - 1
+        i = _bin_index(_log10(nH_cm3), LOG_NH_EDGES[0], LOG_NH_STEP, n)
+        m = np.asarray(masses_Msun, dtype=np.float64)
+        ok = i >= -1
+        return cls(np.bincount(i[ok] + 1, weights=m[ok], minlength=n + 2), float(m[~ok].sum()))
+
+    def __add__(self, other: "MassHistogram") -> "MassHistogram":
+        return MassHistogram(self.mass_Msun + other.mass_Msun, self.mass_invalid_Msun + other.mass_invalid_Msun)
+
+    def fraction_above(self) -> tuple[np.ndarray, np.ndarray]:
+        """(n_H [cm^-3] at each edge of :data:`LOG_NH_EDGES`, mass fraction of gas with n_H >= it).
+
+        Exact at the edges (no interpolation); the curve is cropped to the edges where the
+        fraction is strictly between 0 and 1, plus one edge on each side.
+        """
+        total = float(self.mass_Msun.sum())
+        above = np.cumsum(self.mass_Msun[::-1])[::-1][1:-1] / total if total > 0 else np.zeros(LOG_NH_EDGES.size)
+        x = 10.0 ** LOG_NH_EDGES
+        inner = np.flatnonzero((above > 0) & (above < 1))
+        if inner.size == 0:
+            return x[:0], above[:0]
+        lo, hi = max(inner[0] - 1, 0), min(inner[-1] + 2, x.size)
+        return x[lo:hi], above[lo:hi]
+
+
+@dataclass(frozen=True)
+class RatioHistogram:
+    """Counts of log10 of a positive ratio on a fine fixed grid, with exact count, min and max.
+
+    Quantiles are read from it (:meth:`quantile`) with np.quantile's definition (linear
+    interpolation between order statistics). Accuracy: each order statistic is located exactly
+    (by its bin) and estimated by its bin's centre, clamped to the exact [min, max]; the
+    estimate is therefore within a factor 10**(LOG_RATIO_STEP / 2) = 1 +- 1.15e-4 of np.quantile
+    for any quantile between 1e-6 and 1e10 (outside, the under/overflow bin gives the exact min
+    or max). Counts combine exactly, so quantiles of combined chunks are those of the whole.
+
+    Attributes
+    ----------
+    counts : numpy.ndarray of int64, shape (160002,)
+        [0]: ratio < 1e-6; [1:-1]: the grid bins; [-1]: ratio >= 1e10.
+    count : int
+        Number of finite positive ratios (the others are not counted).
+    min, max : float
+        Exact extremes (NaN when ``count`` is 0).
+    """
+
+    counts: np.ndarray = field(repr=False)
+    count: int = 0
+    min: float = math.nan
+    max: float = math.nan
+
+    @staticmethod
+    def n_bins() -> int:
+        return int(round((LOG_RATIO_HI - LOG_RATIO_LO) / LOG_RATIO_STEP))
+
+    @classmethod
+    def empty(cls) -> "RatioHistogram":
+        return cls(np.zeros(cls.n_bins() + 2, dtype=np.int64))
+
+    @classmethod
+    def from_values(cls, ratio) -> "RatioHistogram":
+        r = np.asarray(ratio, dtype=np.float64)
+        r = r[np.isfinite(r) & (r > 0)]
+        n = cls.n_bins()
+        if r.size == 0:
+            return cls.empty()
+        i = _bin_index(np.log10(r), LOG_RATIO_LO, LOG_RATIO_STEP, n)
+        return cls(np.bincount(i + 1, minlength=n + 2).astype(np.int64), int(r.size), float(r.min()), float(r.max()))
+
+    def __add__(self, other: "RatioHistogram") -> "RatioHistogram":
+        return RatioHistogram(self.counts + other.counts, self.count + other.count,
+                              float(np.fmin(self.min, other.min)), float(np.fmax(self.max, other.max)))
+
+    def _order_statistic(self, k: int, cum: np.ndarray) -> float:
+        b = int(np.searchsorted(cum, k, side="right"))  # bin holding the k-th smallest (0-based)
+        if b == 0:
+            return self.min
+        if b == cum.size - 1:
+            return self.max
+        centre = LOG_RATIO_LO + (b - 1 + 0.5) * LOG_RATIO_STEP
+        return float(min(max(10.0**centre, self.min), self.max))
+
+    def quantile(self, q: float) -> float:
+        """The q-quantile (0 <= q <= 1) as np.quantile would give it, to the accuracy above."""
+        if self.count == 0:
+            return math.nan
+        cum = np.cumsum(self.counts)
+        rank = q * (self.count - 1)
+        k0 = int(math.floor(rank))
+        k1 = min(k0 + 1, self.count - 1)
+        v0, v1 = self._order_statistic(k0, cum), self._order_statistic(k1, cum)
+        return v0 + (rank - k0) * (v1 - v0)
+
+    def summary(self) -> dict:
+        """``{"count", "median", "p90", "p99", "max", "min"}`` (None for an empty histogram)."""
+        if self.count == 0:
+            return {"count": 0, "median": None, "p90": None, "p99": None, "max": None, "min": None}
+        return {"count": int(self.count), "median": self.quantile(0.5), "p90": self.quantile(0.9),
+                "p99": self.quantile(0.99), "max": float(self.max), "min": float(self.min)}
+
+
+@dataclass(frozen=True)
+class ZoneTally:
+    """Gas mass and particle count per zone (rows) and density source (columns).
+
+    Rows: the four zones of sec. 3.2 (:data:`snapcheck.criteria.zones.ZONE_NAMES`, codes 0-3) and
+    the runaway collapse zone (row 4; it overlaps the others). Columns: :attr:`SOURCES`.
+    """
+
+    mass_Msun: np.ndarray = field(repr=False)
+    count: np.ndarray = field(repr=False)
+
+    SOURCES = ("stored", "recomputed")
+    RUNAWAY_ROW = 4
+
+    @classmethod
+    def empty(cls) -> "ZoneTally":
+        return cls(np.zeros((5, 2)), np.zeros((5, 2), dtype=np.int64))
+
+    @classmethod
+    def from_codes(cls, codes_by_source: dict, masses_Msun) -> "ZoneTally":
+        """From ``{"stored": (zone codes 0-3 or -1, runaway bool), "recomputed": (...)}`` per particle."""
+        m = np.asarray(masses_Msun, dtype=np.float64)
+        mass, count = np.zeros((5, 2)), np.zeros((5, 2), dtype=np.int64)
+        for col, source in enumerate(cls.SOURCES):
+            codes, runaway = codes_by_source[source]
+            ok = codes >= 0
+            mass[:4, col] = np.bincount(codes[ok], weights=m[ok], minlength=4)[:4]
+            count[:4, col] = np.bincount(codes[ok], minlength=4)[:4]
+            mass[4, col] = float(m[runaway].sum())
+            count[4, col] = int(np.count_nonzero(runaway))
+        return cls(mass, count)
+
+    def __add__(self, other: "ZoneTally") -> "ZoneTally":
+        return ZoneTally(self.mass_Msun + other.mass_Msun, self.count + other.count)
+
+
+def combine_all(parts: Iterable):
+    """Sum an iterable of partials of one type (``functools.reduce`` with ``+``); at least one."""
+    parts = list(parts)
+    if not parts:
+        raise ValueError("combine_all needs at least one partial")
+    total = parts[0]
+    for p in parts[1:]:
+        total = total + p
+    return total

@@ -1,0 +1,108 @@
+"""Stage "read": the snapshot's metadata and the gas columns the audit uses, in pc, Msun, K, cm^-3."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..criteria.resolution import Resolution
+from ..errors import SnapshotError
+from ..units import AT_H_MIN_RTOL, X_H, to_internal
+
+__all__ = ["SnapshotInfo", "GasColumns", "read_info", "read_gas", "at_h_min_mask"]
+
+
+@dataclass(frozen=True)
+class SnapshotInfo:
+    """What the audit knows about a snapshot before it looks at a particle.
+
+    Attributes
+    ----------
+    filename, name, code : str
+        Path as given, its base name, and the simulation code ("SWIFT", "Gadget-4", ...).
+    time_Myr, redshift : float or None
+    resolution : Resolution
+        The run's resolution parameters with their sources (after any overrides).
+    X_H : float
+        Hydrogen mass fraction used for n_H and every criterion.
+    X_H_from_file : bool
+        Whether the file records it (otherwise the paper's 0.74).
+    """
+
+    filename: str
+    name: str
+    code: str
+    time_Myr: float | None
+    redshift: float | None
+    resolution: Resolution = field(repr=False)
+    X_H: float = X_H
+    X_H_from_file: bool = False
+
+    @property
+    def h_min_pc(self) -> float:
+        return float(self.resolution.h_min.v) if self.resolution.h_min is not None else 0.0
+
+    @property
+    def particle_mass_Msun(self) -> float:
+        return float(self.resolution.particle_mass.v)
+
+    def x_h_note(self) -> str:
+        where = "(from the file)" if self.X_H_from_file else "(the paper's value; the file has none)"
+        return f"hydrogen mass fraction X_H = {self.X_H:g} {where} for n_H and every criterion"
+
+
+@dataclass(frozen=True)
+class GasColumns:
+    """Per-particle gas columns (float64): masses [Msun], stored n_H [cm^-3], T [K], stored h [pc]."""
+
+    masses: np.ndarray = field(repr=False)
+    nH_stored: np.ndarray = field(repr=False)
+    temperatures: np.ndarray = field(repr=False)
+    h_stored: np.ndarray = field(repr=False)
+    at_h_min: np.ndarray = field(repr=False)
+
+    def __len__(self) -> int:
+        return int(self.masses.size)
+
+
+def read_info(snap) -> SnapshotInfo:
+    """Metadata of an opened snapshot (a :class:`snapcheck.io.Snapshot` or a duck-typed one)."""
+    time = getattr(snap, "time", None)
+    redshift = getattr(snap, "redshift", None)
+    x_file = getattr(snap, "hydrogen_mass_fraction", None)
+    return SnapshotInfo(
+        filename=str(snap.filename), name=Path(str(snap.filename)).name, code=str(snap.code),
+        time_Myr=None if time is None else float(to_internal(time, "time", "snapshot time")),
+        redshift=None if redshift is None else float(redshift), resolution=snap.resolution,
+        X_H=float(x_file or X_H), X_H_from_file=bool(x_file),
+    )
+
+
+def at_h_min_mask(h_stored_pc: np.ndarray, h_min_pc: float) -> np.ndarray:
+    """Stored h equal to h_min within :data:`snapcheck.units.AT_H_MIN_RTOL` (float32 storage, SWIFT drifts)."""
+    if not (h_min_pc > 0 and math.isfinite(h_min_pc)):
+        return np.zeros(np.shape(h_stored_pc), bool)
+    return np.asarray(h_stored_pc) <= h_min_pc * (1.0 + AT_H_MIN_RTOL)
+
+
+def read_gas(gas, h_min_pc: float, *, filename: str = "snapshot") -> GasColumns:
+    """The gas columns of a particle set (``snap.gas``, or one chunk of it).
+
+    Raises
+    ------
+    SnapshotError
+        When there are no gas particles: the audit needs gas.
+    """
+    n_gas = len(gas) if gas is not None else 0
+    if n_gas == 0:
+        raise SnapshotError(filename, "no gas particles; the audit needs gas")
+    masses = np.asarray(to_internal(gas.masses, "mass", "gas masses"), dtype=np.float64)
+    nH = np.asarray(gas.nH.to_value("cm**-3"), dtype=np.float64)
+    T = np.asarray(to_internal(gas.temperatures, "temperature", "gas temperatures"), dtype=np.float64)
+    if T.shape != masses.shape:  # a single temperature for all (e.g. an isothermal run)
+        T = np.broadcast_to(T, masses.shape).astype(np.float64)
+    h = np.asarray(to_internal(gas.smoothing_lengths, "length", "smoothing lengths"), dtype=np.float64)
+    return GasColumns(masses, nH, T, h, at_h_min_mask(h, h_min_pc))

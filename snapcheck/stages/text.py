@@ -1,0 +1,67 @@
+"""Number formatting for the stages' sentences and JSON conversion for summary.json."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["fmt", "finite_or_none", "log_or_none", "jsonable", "overall_source"]
+
+
+def fmt(x) -> str:
+    """Three significant figures, as a person would write them (2.1e9, 77.5, 0.031); "n/a" for None/NaN.
+
+    Examples
+    --------
+    >>> fmt(2.1e9), fmt(77.5), fmt(0.031), fmt(None)
+    ('2.10e9', '77.5', '0.031', 'n/a')
+    """
+    if x is None or not math.isfinite(x):
+        return "n/a"
+    if x == 0:
+        return "0"
+    if 1e-2 <= abs(x) < 1e4:
+        return f"{x:.3g}"
+    return f"{x:.2e}".replace("e+0", "e").replace("e-0", "e-").replace("e+", "e")
+
+
+def finite_or_none(x):
+    """float(x), or None for None, NaN, infinity or a non-number (summary.json writes null)."""
+    if x is None:
+        return None
+    try:
+        x = float(x)
+    except (TypeError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def log_or_none(x) -> float | None:
+    """log10(x) to 4 decimals, None when x is not positive and finite (as the paper prints zone masses)."""
+    return round(math.log10(x), 4) if x and x > 0 and math.isfinite(x) else None
+
+
+def jsonable(v):
+    """A JSON-ready copy of ``v`` (numpy scalars to Python, NaN to None, unyt to numbers, others to str)."""
+    if isinstance(v, (np.bool_, bool)):
+        return bool(v)
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return finite_or_none(v)
+    if isinstance(v, dict):
+        return {str(k): jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [jsonable(x) for x in v]
+    if v is None or isinstance(v, (int, str)):
+        return v
+    if hasattr(v, "to_value"):
+        return finite_or_none(v.v) if np.ndim(v) == 0 else [finite_or_none(x) for x in np.ravel(v.v)]
+    return getattr(v, "name", None) or str(v)
+
+
+def overall_source(sources: dict) -> str:
+    """One string for the sources of the resolution parameters ("file metadata", or a list)."""
+    values = list(dict.fromkeys(str(v) for v in sources.values()))
+    return values[0] if len(values) == 1 else ", ".join(values) if values else "unknown"

@@ -21,7 +21,9 @@ examples:
       override what the file records; exit 3 when more than 1e8 Msun of gas is in the zone
 
 exit status: 0 audited, 2 bad usage or unreadable input (nothing written), 3 the
---fail-if-zone-mass threshold was crossed (the report is still written).
+--fail-if-zone-mass threshold was crossed (the report is still written), 4 the audit
+could not judge a snapshot (status "undetermined": too few gas particles, or densities
+that did not converge; the report says why).
 The criteria are those of Ploeckinger et al. (2023, MNRAS 528, 2930); see docs/guide.md.
 """
 
@@ -64,6 +66,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     a.add_argument("--condition-ii", choices=("fit", "root", "exact", "paper_eq10"), default="fit",
                    help="how lambda_J,s < h_min is evaluated: fit (eq. A36, default), root (eq. A35), exact free fall, or the "
                    "paper's eq. 10 approximation")
+    a.add_argument("--n-sim-max", metavar="N", type=positive_quantity_type("number_density", "--n-sim-max"),
+                   default=None, help="highest density the run should resolve, n_sim,max of eq. 11, e.g. 1e4cm**-3: "
+                   "h_min is recommended at it (default 1e4cm**-3) and, separately, at the highest recomputed density")
     a.add_argument("--workers", metavar="N", type=int, default=None, help="threads for the density recomputation "
                    "(default: all cores)")
     a.add_argument("--quick", action="store_true", help="recompute only the particles whose h equals h_min "
@@ -107,7 +112,7 @@ def _check_output(directory: str) -> None:
 
 
 def run(args) -> int:
-    """Run ``snapcheck audit``; return the exit status (0, or 3 for a crossed threshold)."""
+    """Run ``snapcheck audit``; return the exit status (0, 3 for a crossed threshold, 4 undetermined)."""
     from pathlib import Path
 
     import unyt
@@ -127,7 +132,7 @@ def run(args) -> int:
     result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
                    min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
                    progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,
-                   condition_ii=args.condition_ii)
+                   condition_ii=args.condition_ii, n_sim_max=args.n_sim_max)
     summary = result.summary
     if output is not None:
         index = result.write_report(output)
@@ -146,4 +151,4 @@ def run(args) -> int:
                 names = ", ".join(f"{s.name} ({s.zone_mass_recomputed_Msun:.3g} Msun)" for s in over)
                 print(f"snapcheck: runaway-zone gas mass above {limit:.3g} Msun in {names}", file=sys.stderr)
             return 3
-    return 0
+    return 4 if result.undetermined else 0

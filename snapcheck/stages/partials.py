@@ -5,10 +5,10 @@ Every type here is a *partial result*: computed from any subset of a snapshot's 
 fixed (they do not depend on the data) and every particle is binned by its own value only, the
 combination of the partials of disjoint subsets is the partial of their union:
 
-- integer counts combine exactly;
-- masses combine by floating-point addition, i.e. to ~1e-15 relative per addition (exactly when
-  the particle masses are equal, as in most runs: sums of equal float64 masses are exact below
-  2^53 particles per bin);
+- integer counts (particles per bin, per zone) combine exactly, whatever the split;
+- masses combine by floating-point addition: the sums of the parts differ from the sum of the
+  whole only by rounding, ~1e-14 relative in practice (measured on the SWIFT fixtures: 2e-14),
+  because float addition is not associative; exact equality would need fixed-point masses;
 - maxima and minima combine exactly.
 
 The in-memory audit computes these partials once, over all particles (one chunk), so a chunked
@@ -75,12 +75,21 @@ class PhaseHistogram:
     mass_outside_Msun : float
         Mass of the particles outside the grid (n_H or T out of range, zero, or not finite), so
         that ``mass_Msun.sum() + mass_outside_Msun`` is the total gas mass.
+    count : numpy.ndarray of int64, shape (440, 200)
+        Particles per bin (combines exactly).
+    count_outside : int
     """
 
     mass_Msun: np.ndarray = field(repr=False)
     log_nH_edges: np.ndarray = field(default_factory=lambda: LOG_NH_EDGES, repr=False)
     log_T_edges: np.ndarray = field(default_factory=lambda: LOG_T_EDGES, repr=False)
     mass_outside_Msun: float = 0.0
+    count: np.ndarray | None = field(default=None, repr=False)
+    count_outside: int = 0
+
+    def __post_init__(self):
+        if self.count is None:
+            object.__setattr__(self, "count", np.zeros(self.mass_Msun.shape, dtype=np.int64))
 
     @classmethod
     def empty(cls) -> "PhaseHistogram":
@@ -94,12 +103,16 @@ class PhaseHistogram:
         j = _bin_index(_log10(T_K), LOG_T_EDGES[0], LOG_T_STEP, n_j)
         m = np.asarray(masses_Msun, dtype=np.float64)
         inside = (i >= 0) & (i < n_i) & (j >= 0) & (j < n_j)
-        flat = np.bincount(i[inside] * n_j + j[inside], weights=m[inside], minlength=n_i * n_j)
-        return cls(flat.reshape(n_i, n_j), mass_outside_Msun=float(m[~inside].sum()))
+        flat_index = i[inside] * n_j + j[inside]
+        flat = np.bincount(flat_index, weights=m[inside], minlength=n_i * n_j)
+        count = np.bincount(flat_index, minlength=n_i * n_j).astype(np.int64)
+        return cls(flat.reshape(n_i, n_j), mass_outside_Msun=float(m[~inside].sum()),
+                   count=count.reshape(n_i, n_j), count_outside=int(np.count_nonzero(~inside)))
 
     def __add__(self, other: "PhaseHistogram") -> "PhaseHistogram":
         return PhaseHistogram(self.mass_Msun + other.mass_Msun,
-                              mass_outside_Msun=self.mass_outside_Msun + other.mass_outside_Msun)
+                              mass_outside_Msun=self.mass_outside_Msun + other.mass_outside_Msun,
+                              count=self.count + other.count, count_outside=self.count_outside + other.count_outside)
 
     @property
     def total_Msun(self) -> float:

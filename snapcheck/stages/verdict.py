@@ -74,7 +74,8 @@ def _reasons(gas, m_B: float, min_gas: int) -> list:
     if gas.nonconverged_count and converged_zone < threshold <= converged_zone + gas.nonconverged_mass_Msun:
         out.append(f"the density solve did not converge for {gas.nonconverged_count} of {gas.count} particles "
                    f"({fmt(gas.nonconverged_mass_Msun)} Msun, {fmt(100 * gas.nonconverged_mass_Msun / gas.mass_Msun)} "
-                   f"% of the gas mass), enough to decide whether {fmt(threshold)} Msun is in the runaway zone")
+                   f"% of the gas mass), enough to change whether the runaway zone holds the {fmt(threshold)} Msun "
+                   "that flags a run")
     return out
 
 

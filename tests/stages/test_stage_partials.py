@@ -1,0 +1,139 @@
+"""Gas partials add up: chunks of a snapshot combine to exactly the numbers of the whole (issue 13).
+
+The split is random (not spatial): combine must not care how particles are grouped.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import unyt
+
+import snapcheck
+from snapcheck.criteria import Resolution
+from snapcheck.criteria.zones import runaway_zone
+from snapcheck.stages import GasPartials, PhaseHistogram, RatioHistogram, gas_partials, read_gas, recompute
+from snapcheck.stages.partials import LOG_NH_EDGES, LOG_RATIO_STEP, LOG_T_EDGES
+
+
+def _partials(cols, nH_rec, converged, idx, zone, res, x_h):
+    return gas_partials(cols.masses[idx], cols.nH_stored[idx], nH_rec[idx], cols.temperatures[idx],
+                        cols.at_h_min[idx], converged[idx], zone=zone, resolution=res, zone_method="fit", X_H=x_h)
+
+
+def _assert_same(whole: GasPartials, comb: GasPartials):
+    assert comb.count == whole.count and comb.at_h_min_count == whole.at_h_min_count
+    assert comb.nonconverged_count == whole.nonconverged_count
+    np.testing.assert_array_equal(comb.zones.count, whole.zones.count)
+    np.testing.assert_allclose(comb.zones.mass_Msun, whole.zones.mass_Msun, rtol=1e-12, atol=0)
+    assert comb.nH_max_recomputed_cm3 == whole.nH_max_recomputed_cm3
+    for key in ("stored", "recomputed"):
+        a, b = comb.phase[key].mass_Msun, whole.phase[key].mass_Msun
+        np.testing.assert_array_equal(comb.phase[key].count, whole.phase[key].count)  # counts: exactly
+        assert comb.phase[key].count_outside == whole.phase[key].count_outside
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=0)  # masses: up to float rounding
+        np.testing.assert_array_equal(a > 0, b > 0)
+        np.testing.assert_allclose(comb.cumulative[key].mass_Msun, whole.cumulative[key].mass_Msun, rtol=1e-12,
+                                   atol=0)
+    for r_c, r_w in ((comb.ratio, whole.ratio), (comb.ratio_at_h_min, whole.ratio_at_h_min)):
+        np.testing.assert_array_equal(r_c.counts, r_w.counts)
+        assert (r_c.count, r_c.min, r_c.max) == (r_w.count, r_w.min, r_w.max)
+        assert r_c.summary() == r_w.summary()
+
+
+@pytest.fixture(scope="module")
+def large(fixture_file):
+    snap = snapcheck.open(fixture_file("swift/coldbox_hmin_large_0004.hdf5"))
+    res = snap.resolution
+    cols = read_gas(snap.gas, float(res.h_min.v))
+    dens = recompute(snap, cols, h_min_recompute_pc=0.0)
+    x_h = snap.hydrogen_mass_fraction
+    return snap, res, cols, dens, runaway_zone(res, X_H=x_h), x_h
+
+
+@pytest.mark.parametrize("n_parts", [2, 7, 64])
+def test_random_chunks_of_a_real_snapshot_combine_to_the_whole(large, n_parts):
+    snap, res, cols, dens, zone, x_h = large
+    n = len(cols)
+    whole = _partials(cols, dens.nH_recomputed, dens.converged, slice(None), zone, res, x_h)
+    rng = np.random.default_rng(n_parts)
+    part = rng.integers(0, n_parts, n)
+    parts = [_partials(cols, dens.nH_recomputed, dens.converged, np.flatnonzero(part == k), zone, res, x_h)
+             for k in range(n_parts)]
+    comb = GasPartials.combine(rng.permutation(np.array(parts, dtype=object)).tolist())
+    _assert_same(whole, comb)
+    # and the whole is what the in-memory audit reports (it uses exactly these partials)
+    s = snapcheck.audit(snap, quick=False).snapshots[0] if n_parts == 2 else None
+    if s is not None:
+        assert s.zone_mass_recomputed_Msun == whole.zone_mass_Msun("recomputed")
+        assert s.density_ratio == whole.ratio.summary()
+        np.testing.assert_array_equal(s.phase_histograms["recomputed"].mass_Msun, whole.phase["recomputed"].mass_Msun)
+
+
+def test_unequal_masses_combine_to_1e12_and_counts_exactly():
+    rng = np.random.default_rng(3)
+    n = 20000
+    m = 10 ** rng.uniform(4, 6, n)
+    nH = 10 ** rng.normal(0, 2, n)
+    nH_rec = nH * 10 ** rng.uniform(0, 2, n)
+    T = 10 ** rng.uniform(1, 5, n)
+    at = nH > 5
+    conv = rng.random(n) > 0.01
+    res = Resolution(1e5 * unyt.Msun, 200 * unyt.pc, h_min=50 * unyt.pc)
+    zone = runaway_zone(res)
+
+    def p(idx):
+        return gas_partials(m[idx], nH[idx], nH_rec[idx], T[idx], at[idx], conv[idx], zone=zone, resolution=res,
+                            zone_method="fit", X_H=0.74)
+
+    whole = p(slice(None))
+    part = rng.integers(0, 9, n)
+    comb = GasPartials.combine([p(np.flatnonzero(part == k)) for k in range(9)])
+    _assert_same(whole, comb)
+    # totals are conserved: histogram inside + outside = all gas
+    assert whole.phase["stored"].total_Msun == pytest.approx(m.sum(), rel=1e-12)
+    assert whole.nonconverged_mass_Msun == pytest.approx(m[~conv].sum(), rel=1e-12)
+    # zone masses equal the direct sums over the zone members
+    inside = zone.contains(unyt.unyt_array(nH_rec, "cm**-3"), unyt.unyt_array(T, "K"))
+    assert whole.zone_mass_Msun("recomputed") == pytest.approx(m[inside].sum(), rel=1e-12)
+
+
+def test_ratio_quantiles_are_within_the_stated_accuracy_of_numpy():
+    rng = np.random.default_rng(0)
+    tol = 10 ** (LOG_RATIO_STEP / 2) - 1  # 1.15e-4, the docstring's bound
+    for x in (10 ** rng.normal(0.3, 0.8, 100_001), np.ones(1000), 10 ** rng.uniform(-5, 9, 17), np.array([2.5])):
+        h = RatioHistogram.from_values(x)
+        for q in (0.0, 0.01, 0.5, 0.9, 0.99, 1.0):
+            want = np.quantile(x, q)
+            assert abs(h.quantile(q) / want - 1) <= tol * (1 + 1e-9), (x.size, q)
+        assert h.min == x.min() and h.max == x.max()
+    # the bound is tight enough to matter: 1e-3 would not have passed a ratio of exactly 1 to 1e-3 abs
+    assert tol < 1.2e-4
+
+
+def test_phase_histogram_has_the_contract_grid_and_bins_by_floor():
+    assert LOG_NH_EDGES[0] == -8 and LOG_NH_EDGES[-1] == 14 and np.allclose(np.diff(LOG_NH_EDGES), 0.05)
+    assert LOG_T_EDGES[0] == 0 and LOG_T_EDGES[-1] == 10 and np.allclose(np.diff(LOG_T_EDGES), 0.05)
+    h = PhaseHistogram.from_particles(np.array([1.0, 1.0, 1e20, 0.0]), np.array([100.0, 100.0, 10.0, 10.0]),
+                                      np.array([1.0, 2.0, 4.0, 8.0]))
+    assert h.mass_Msun.shape == (440, 200)
+    i, j = int(round((0 + 8) / 0.05)), int(round(2 / 0.05))
+    assert h.mass_Msun[i, j] == 3.0 and h.mass_Msun.sum() == 3.0
+    assert h.mass_outside_Msun == 12.0
+
+
+def test_cumulative_mass_fraction_is_exact_at_the_grid_edges():
+    rng = np.random.default_rng(1)
+    nH = 10 ** rng.uniform(-3, 5, 5000)
+    m = rng.uniform(1, 2, 5000)
+    res = Resolution(1e5 * unyt.Msun, 200 * unyt.pc, h_min=50 * unyt.pc)
+    g = gas_partials(m, nH, nH, np.full(5000, 100.0), nH > 1, np.ones(5000, bool), zone=runaway_zone(res),
+                     resolution=res, zone_method="fit", X_H=0.74)
+    x, above = g.cumulative_curves()["recomputed"]
+    for k in (3, len(x) // 2, len(x) - 4):
+        # an edge of the grid: the fraction of mass at or above it; particles exactly on an edge are
+        # measure-zero here, so compare with a direct sum
+        assert above[k] == pytest.approx(m[nH >= x[k]].sum() / m.sum(), abs=1e-12)
+    assert math.isclose(above[0], 1.0) and above[-1] == pytest.approx(0.0, abs=1e-12)

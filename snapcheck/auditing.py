@@ -47,7 +47,6 @@ from .stages import (
     DensitySolve,
     GasArrays,
     GasColumns,
-    GasPartials,
     SnapshotAudit,
     SnapshotInfo,
     default_min_members,

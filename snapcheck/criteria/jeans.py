@@ -82,7 +82,18 @@ from scipy.interpolate import CubicSpline
 from unyt import unyt_array, unyt_quantity
 
 from ..errors import InvalidParameterError
-from ..units import G_INTERNAL, GAMMA, M_H_MSUN, MU, MYR_S, PC_CM, X_H, k_B, m_H, to_internal
+from ..units import (
+    G_INTERNAL,
+    GAMMA,
+    M_H_MSUN,
+    MU,
+    MYR_S,
+    PC_CM,
+    X_H,
+    k_B,
+    m_H,
+    to_internal,
+)
 
 __all__ = [
     "GRAVITY_KERNELS",
@@ -126,7 +137,10 @@ _TABLE_LOG_F = np.linspace(-6.0, 6.0, 4001)  # 0.003 dex, has a node at f = 1 ex
 # ----------------------------------------------------------------------------------------------
 # argument handling
 # ----------------------------------------------------------------------------------------------
-def _gravity_kernel(kernel: str) -> str:
+# The plain-array helpers below (gravity_kernel_name, check_method, rho_from_nH, jeans_length_pc,
+# jeans_ratio_*, ratio_tables, softened_jeans_length_pc) have public names because zones.py and plane.py
+# of this subpackage use them; they are not in __all__ and not part of the documented API.
+def gravity_kernel_name(kernel: str) -> str:
     key = str(kernel).strip().lower()
     try:
         return _GRAVITY_ALIASES[key]
@@ -135,7 +149,7 @@ def _gravity_kernel(kernel: str) -> str:
                                     f"{', '.join(GRAVITY_KERNELS)}") from None
 
 
-def _method(method: str, allowed: tuple[str, ...]) -> str:
+def check_method(method: str, allowed: tuple[str, ...]) -> str:
     key = str(method).strip().lower()
     if key not in allowed:
         raise InvalidParameterError("method", method, f"unknown method; known: {', '.join(allowed)}")
@@ -164,14 +178,14 @@ def _wrap(values: np.ndarray, unit: str):
 # ----------------------------------------------------------------------------------------------
 # Newtonian scales in the internal system (pc, Msun, Myr, K, cm^-3)
 # ----------------------------------------------------------------------------------------------
-def _rho(nH_cm3, X_H: float = X_H):
+def rho_from_nH(nH_cm3, X_H: float = X_H):
     """Mass density in Msun/pc^3 of gas with n_H in cm^-3: rho = n_H m_H / X_H."""
     return np.asarray(nH_cm3, dtype=np.float64) * M_H_MSUN / X_H * PC_CM**3
 
 
 def _t_ff_newton_Myr(nH_cm3, X_H: float = X_H):
     """Newtonian free-fall time (A9) in Myr."""
-    return np.sqrt(3.0 * np.pi / (32.0 * G_INTERNAL * _rho(nH_cm3, X_H)))
+    return np.sqrt(3.0 * np.pi / (32.0 * G_INTERNAL * rho_from_nH(nH_cm3, X_H)))
 
 
 _KB_OVER_MH = float(k_B.to("erg/K")) / float(m_H.to("g"))  # cm^2 s^-2 K^-1
@@ -182,14 +196,14 @@ def _c_s_pc_Myr(T_K, mu: float = MU, gamma: float = GAMMA):
     return np.sqrt(gamma * _KB_OVER_MH * np.asarray(T_K, dtype=np.float64) / mu) * MYR_S / PC_CM
 
 
-def _jeans_length_pc(nH_cm3, T_K, mu: float = MU, gamma: float = GAMMA, X_H: float = X_H):
+def jeans_length_pc(nH_cm3, T_K, mu: float = MU, gamma: float = GAMMA, X_H: float = X_H):
     """Newtonian Jeans length (A11-A12) in pc."""
     return _t_ff_newton_Myr(nH_cm3, X_H) * _c_s_pc_Myr(T_K, mu, gamma)
 
 
 def _jeans_mass_Msun(nH_cm3, T_K, mu: float = MU, gamma: float = GAMMA, X_H: float = X_H):
     """Newtonian Jeans mass (A14) in Msun."""
-    return 4.0 * np.pi / 3.0 * _rho(nH_cm3, X_H) * _jeans_length_pc(nH_cm3, T_K, mu, gamma, X_H) ** 3
+    return 4.0 * np.pi / 3.0 * rho_from_nH(nH_cm3, X_H) * jeans_length_pc(nH_cm3, T_K, mu, gamma, X_H) ** 3
 
 
 # ----------------------------------------------------------------------------------------------
@@ -276,7 +290,7 @@ def _ratio_quadrature(f, kernel: str) -> np.ndarray:
 
 
 @lru_cache(maxsize=None)
-def _tables(kernel: str):
+def ratio_tables(kernel: str):
     """Splines for one kernel, built once on first use from the exact free-fall ratio r(f).
 
     Returns ``(ratio, jeans, jeans_range, inverse, inverse_range)``: log r(log f);
@@ -303,7 +317,7 @@ def _ratio_exact(f, kernel: str) -> np.ndarray:
     with np.errstate(divide="ignore"):
         log_f = np.log10(f)
     inside = (log_f >= _TABLE_LOG_F[0]) & (log_f <= _TABLE_LOG_F[-1])
-    spline = _tables(kernel)[0]
+    spline = ratio_tables(kernel)[0]
     out[inside] = 10.0 ** spline(log_f[inside])
     outside = ~inside & (f > 0)
     if np.any(outside):
@@ -351,8 +365,8 @@ def free_fall_ratio(f, kernel: str = "wendland_c2", method: str = "exact"):
     >>> round(float(r[1] / r[0]), 2)                        # sec. 2: "a factor of 2.8"
     2.83
     """
-    kernel = _gravity_kernel(kernel)
-    method = _method(method, ("exact", "fit", "quadrature"))
+    kernel = gravity_kernel_name(kernel)
+    method = check_method(method, ("exact", "fit", "quadrature"))
     f_arr = np.asarray(f, dtype=np.float64)
     if np.any(~np.isfinite(f_arr)) or np.any(f_arr < 0):
         raise InvalidParameterError("f", f, "must be finite and >= 0")
@@ -368,7 +382,7 @@ def free_fall_ratio(f, kernel: str = "wendland_c2", method: str = "exact"):
 # ----------------------------------------------------------------------------------------------
 # softened Jeans length ratio y(s)
 # ----------------------------------------------------------------------------------------------
-def _jeans_ratio_root(s, kernel: str) -> np.ndarray:
+def jeans_ratio_root(s, kernel: str) -> np.ndarray:
     """Root y >= 1 of (A20) or (A35) by Newton's method.
 
     F(y) is convex and increasing for y >= 1 and F(1) <= 0, so Newton started to the right of the
@@ -392,7 +406,7 @@ def _jeans_ratio_root(s, kernel: str) -> np.ndarray:
             F = y**5 - y**3 - c
             dF = 5.0 * y**4 - 3.0 * y**2
             return F / dF
-    y = np.minimum(upper, 1.25 * _jeans_ratio_fit(s, kernel))
+    y = np.minimum(upper, 1.25 * jeans_ratio_fit(s, kernel))
     y, c = np.array(y, dtype=np.float64, ndmin=1), np.array(np.broadcast_to(c, np.shape(y)), ndmin=1)
     active = np.ones(y.shape, dtype=bool)
     for _ in range(100):
@@ -405,17 +419,17 @@ def _jeans_ratio_root(s, kernel: str) -> np.ndarray:
     return y.reshape(np.shape(s)) if np.ndim(s) else y[0]
 
 
-def _jeans_ratio_fit(s, kernel: str) -> np.ndarray:
+def jeans_ratio_fit(s, kernel: str) -> np.ndarray:
     s = np.asarray(s, dtype=np.float64)
     if kernel == "plummer":
         return (1.0 + 1.42 * s**1.5) ** 0.4  # (A21)
     return (1.0 + 0.27 * s**2) ** 0.3  # (A36), s = H / lambda_J,N; exponent 3/10 (Table 1 typo: 9/10)
 
 
-def _jeans_ratio_exact(s, kernel: str) -> np.ndarray:
+def jeans_ratio_exact(s, kernel: str) -> np.ndarray:
     s = np.asarray(s, dtype=np.float64)
     out = np.ones(s.shape)
-    _, spline, (lo, hi), _, _ = _tables(kernel)
+    _, spline, (lo, hi), _, _ = ratio_tables(kernel)
     with np.errstate(divide="ignore"):
         log_s = np.log10(s)
     inside = (log_s >= lo) & (log_s <= hi)
@@ -425,7 +439,7 @@ def _jeans_ratio_exact(s, kernel: str) -> np.ndarray:
         # bisection in log y on y = r(s / y); y in [1, y_root_upper]
         so = s[outside]
         lo_y = np.zeros(so.size)
-        hi_y = np.log10(np.maximum(_jeans_ratio_root(so, kernel), 1.0)) + 1.0
+        hi_y = np.log10(np.maximum(jeans_ratio_root(so, kernel), 1.0)) + 1.0
         for _ in range(60):
             mid = 0.5 * (lo_y + hi_y)
             y = 10.0**mid
@@ -458,28 +472,28 @@ def softened_jeans_ratio(eps_over_lambda, kernel: str = "wendland_c2", method: s
     >>> round(float(softened_jeans_ratio(1.0, "wendland_c2", "fit")), 4)   # (1 + 2.43)^0.3
     1.4474
     """
-    kernel = _gravity_kernel(kernel)
-    method = _method(method, METHODS)
+    kernel = gravity_kernel_name(kernel)
+    method = check_method(method, METHODS)
     x = np.asarray(eps_over_lambda, dtype=np.float64)
     if np.any(~np.isfinite(x)) or np.any(x < 0):
         raise InvalidParameterError("eps_over_lambda", eps_over_lambda, "must be finite and >= 0")
     s = x if kernel == "plummer" else WENDLAND_SUPPORT_PER_EPS * x
-    out = {"exact": _jeans_ratio_exact, "root": _jeans_ratio_root, "fit": _jeans_ratio_fit}[method](s, kernel)
+    out = {"exact": jeans_ratio_exact, "root": jeans_ratio_root, "fit": jeans_ratio_fit}[method](s, kernel)
     out = np.asarray(out)
     return float(out) if out.ndim == 0 else out
 
 
-def _softened_jeans_length_pc(nH_cm3, T_K, eps_pc, kernel: str, method: str,
+def softened_jeans_length_pc(nH_cm3, T_K, eps_pc, kernel: str, method: str,
                               mu: float = MU, gamma: float = GAMMA, X_H: float = X_H):
     """Softened Jeans length in pc (internal core; kernel and method already checked)."""
-    lam = _jeans_length_pc(nH_cm3, T_K, mu, gamma, X_H)
+    lam = jeans_length_pc(nH_cm3, T_K, mu, gamma, X_H)
     with np.errstate(divide="ignore", invalid="ignore"):
         x = np.where(lam > 0, np.asarray(eps_pc, dtype=np.float64) / lam, np.inf)
     x = np.broadcast_to(x, np.broadcast(lam, x).shape)
     finite = np.isfinite(x)
     y = np.full(x.shape, np.inf)
     s = x[finite] if kernel == "plummer" else WENDLAND_SUPPORT_PER_EPS * x[finite]
-    y[finite] = {"exact": _jeans_ratio_exact, "root": _jeans_ratio_root, "fit": _jeans_ratio_fit}[method](s, kernel)
+    y[finite] = {"exact": jeans_ratio_exact, "root": jeans_ratio_root, "fit": jeans_ratio_fit}[method](s, kernel)
     with np.errstate(invalid="ignore"):
         out = lam * y
     # lambda_J,N = 0 (T = 0): y grows like s^(3/5) (both kernels), so lambda_J,s ~ lambda_J,N^(2/5) -> 0
@@ -521,12 +535,12 @@ def free_fall_time(nH, radius=None, softening=None, kernel: str = "wendland_c2",
     >>> print(f"{float(t / free_fall_time(n, method='newtonian')):.1f}")        # sec. A2: ~45
     45.0
     """
-    method = _method(method, ("exact", "fit", "newtonian"))
+    method = check_method(method, ("exact", "fit", "newtonian"))
     n = _as_array(nH, "number_density", "nH", positive=True)
     t_n = _t_ff_newton_Myr(n, X_H)
     if method == "newtonian":
         return _wrap(t_n, "Myr")
-    kernel = _gravity_kernel(kernel)
+    kernel = gravity_kernel_name(kernel)
     if radius is None or softening is None:
         raise InvalidParameterError("radius/softening", None, f"needed for method={method!r}")
     R = _as_array(radius, "length", "radius", positive=True)
@@ -559,7 +573,7 @@ def jeans_length(nH, T, mu: float = MU, gamma: float = GAMMA, X_H: float = X_H):
     """
     n = _as_array(nH, "number_density", "nH", positive=True)
     temp = _as_array(T, "temperature", "T")
-    return _wrap(_jeans_length_pc(n, temp, mu, gamma, X_H), "pc")
+    return _wrap(jeans_length_pc(n, temp, mu, gamma, X_H), "pc")
 
 
 def jeans_mass(nH, T, mu: float = MU, gamma: float = GAMMA, X_H: float = X_H):
@@ -616,12 +630,12 @@ def softened_jeans_length(nH, T, softening, kernel: str = "wendland_c2", method:
     >>> print(f"{float(softened_jeans_length(n, T, 100 * unyt.pc)):.1f} pc")   # Wendland C2, exact
     30.5 pc
     """
-    kernel = _gravity_kernel(kernel)
-    method = _method(method, METHODS)
+    kernel = gravity_kernel_name(kernel)
+    method = check_method(method, METHODS)
     n = _as_array(nH, "number_density", "nH", positive=True)
     temp = _as_array(T, "temperature", "T")
     eps = _as_array(softening, "length", "softening")
-    return _wrap(_softened_jeans_length_pc(n, temp, eps, kernel, method, mu, gamma, X_H), "pc")
+    return _wrap(softened_jeans_length_pc(n, temp, eps, kernel, method, mu, gamma, X_H), "pc")
 
 
 def softened_jeans_mass(nH, T, softening, kernel: str = "wendland_c2", method: str = "exact",
@@ -655,10 +669,10 @@ def softened_jeans_mass(nH, T, softening, kernel: str = "wendland_c2", method: s
     >>> print(" ".join(f"{v:.1e}" for v in m.to_value("Msun")))     # Fig. 1: ~1e5, ~1e7
     2.6e+05 1.7e+07
     """
-    kernel = _gravity_kernel(kernel)
-    method = _method(method, METHODS)
+    kernel = gravity_kernel_name(kernel)
+    method = check_method(method, METHODS)
     n = _as_array(nH, "number_density", "nH", positive=True)
     temp = _as_array(T, "temperature", "T")
     eps = _as_array(softening, "length", "softening")
-    lam = _softened_jeans_length_pc(n, temp, eps, kernel, method, mu, gamma, X_H)
-    return _wrap(4.0 * np.pi / 3.0 * _rho(n, X_H) * lam**3, "Msun")
+    lam = softened_jeans_length_pc(n, temp, eps, kernel, method, mu, gamma, X_H)
+    return _wrap(4.0 * np.pi / 3.0 * rho_from_nH(n, X_H) * lam**3, "Msun")

@@ -27,7 +27,12 @@ import unyt
 
 from ..units import GAMMA, MU, X_H
 from . import zones as _zones
-from .jeans import _gravity_kernel, _method, _rho, _softened_jeans_length_pc
+from .jeans import (
+    check_method,
+    gravity_kernel_name,
+    rho_from_nH,
+    softened_jeans_length_pc,
+)
 from .resolution import Resolution
 
 __all__ = ["PlaneCurves", "criteria_plane", "ISM_PHASES", "eagle_eos_temperature"]
@@ -129,18 +134,18 @@ def criteria_plane(resolution: Resolution, log_nH_range=(-4.0, 8.0), log_T_range
     PlaneCurves
     """
     res = resolution
-    kernel = _gravity_kernel(kernel)
-    method = _method(method, ("exact", "root", "fit"))
+    kernel = gravity_kernel_name(kernel)
+    method = check_method(method, ("exact", "root", "fit"))
     log_nH = np.linspace(float(log_nH_range[0]), float(log_nH_range[1]), int(n_nH))
     log_T = np.linspace(float(log_T_range[0]), float(log_T_range[1]), int(n_T))
     nH = 10.0**log_nH
     n_q = unyt.unyt_array(nH, "cm**-3")
 
     # softened Jeans mass on the grid (the softening may depend on n_H when adaptive)
-    eps = _zones._eps_eff_pc(nH, res, X_H)
+    eps = _zones.eps_eff_pc(nH, res, X_H)
     NN, TT = np.meshgrid(nH, 10.0**log_T)
-    lam_s = _softened_jeans_length_pc(NN, TT, np.broadcast_to(eps, NN.shape), kernel, method, mu, gamma, X_H)
-    log_M = np.log10(4.0 * np.pi / 3.0 * _rho(NN, X_H) * lam_s**3)
+    lam_s = softened_jeans_length_pc(NN, TT, np.broadcast_to(eps, NN.shape), kernel, method, mu, gamma, X_H)
+    log_M = np.log10(4.0 * np.pi / 3.0 * rho_from_nH(NN, X_H) * lam_s**3)
 
     # runaway collapse zone
     nan = np.full(nH.shape, np.nan)
@@ -152,10 +157,10 @@ def criteria_plane(resolution: Resolution, log_nH_range=(-4.0, 8.0), log_T_range
         zone_T = np.where(nH > n_hmin, zone.T_boundary(n_q).to_value("K"), np.nan)
 
     # lambda = l_smooth lines
-    l_smooth = _zones._l_smooth_pc(nH, res, X_H)
-    T_lamN = _zones._T_at_lambda_N(nH, l_smooth, mu, gamma, X_H)
-    lam_N_at = _zones._lambda_N_at_lambda_s(l_smooth, eps, kernel, method)
-    T_lams = _zones._T_at_lambda_N(nH, lam_N_at, mu, gamma, X_H)
+    l_smooth = _zones.l_smooth_pc(nH, res, X_H)
+    T_lamN = _zones.T_at_lambda_N(nH, l_smooth, mu, gamma, X_H)
+    lam_N_at = _zones.lambda_N_at_lambda_s(l_smooth, eps, kernel, method)
+    T_lams = _zones.T_at_lambda_N(nH, lam_N_at, mu, gamma, X_H)
 
     if res.softening_mode == "constant":
         n_cross = float(_zones.nH_at_l_soft_equals_l_smooth(res, X_H).v)

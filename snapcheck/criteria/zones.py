@@ -69,19 +69,28 @@ from unyt import unyt_array, unyt_quantity
 
 from ..errors import InvalidParameterError, MissingResolutionError
 from ..sph.kernels import get_kernel
-from ..units import DEFAULT_ETA, GAMMA, L_SOFT_PER_EPS, M_H_MSUN, MU, PC_CM, X_H, to_internal
+from ..units import (
+    DEFAULT_ETA,
+    GAMMA,
+    L_SOFT_PER_EPS,
+    M_H_MSUN,
+    MU,
+    PC_CM,
+    X_H,
+    to_internal,
+)
 from .jeans import (
     METHODS,
     WENDLAND_SUPPORT_PER_EPS,
-    _gravity_kernel,
-    _jeans_length_pc,
-    _jeans_ratio_exact,
-    _jeans_ratio_fit,
-    _jeans_ratio_root,
-    _method,
-    _rho,
-    _softened_jeans_length_pc,
-    _tables,
+    check_method,
+    gravity_kernel_name,
+    jeans_length_pc,
+    jeans_ratio_exact,
+    jeans_ratio_fit,
+    jeans_ratio_root,
+    ratio_tables,
+    rho_from_nH,
+    softened_jeans_length_pc,
 )
 from .resolution import Resolution
 
@@ -140,6 +149,8 @@ _EQ10_T_K, _EQ10_HMIN_PC, _EQ10_EPS_PC, _EQ10_NH = 27.0, 100.0, 700.0, 100.0  # 
 # ----------------------------------------------------------------------------------------------
 # helpers
 # ----------------------------------------------------------------------------------------------
+# l_smooth_pc, eps_eff_pc, T_at_lambda_N and lambda_N_at_lambda_s are also used by plane.py (same
+# subpackage, hence public names); they are not in __all__.
 def _nH(nH, name: str = "nH") -> np.ndarray:
     arr = np.asarray(to_internal(nH, "number_density", name), dtype=np.float64)
     if np.any(~np.isfinite(arr)) or np.any(arr <= 0):
@@ -185,7 +196,7 @@ def _nH_at_h_pc(h_pc, m_B_Msun: float, eta: float, X_H: float = X_H):
 
 
 def _y(s, kernel: str, method: str):
-    return {"exact": _jeans_ratio_exact, "root": _jeans_ratio_root, "fit": _jeans_ratio_fit}[method](s, kernel)
+    return {"exact": jeans_ratio_exact, "root": jeans_ratio_root, "fit": jeans_ratio_fit}[method](s, kernel)
 
 
 def _phi(log_L, kernel: str, method: str):
@@ -233,7 +244,7 @@ def _log_L_closed_form(tau: np.ndarray, kernel: str, method: str) -> np.ndarray:
     return np.log10(L)
 
 
-def _lambda_N_at_lambda_s(lam_s_pc, eps_pc, kernel: str, method: str) -> np.ndarray:
+def lambda_N_at_lambda_s(lam_s_pc, eps_pc, kernel: str, method: str) -> np.ndarray:
     """The Newtonian Jeans length (pc) whose softened Jeans length is ``lam_s_pc`` (vectorised).
 
     Inverts lambda_J,s = lambda_J,N y(epsilon / lambda_J,N): in closed form for "root", by Newton's
@@ -251,7 +262,7 @@ def _lambda_N_at_lambda_s(lam_s_pc, eps_pc, kernel: str, method: str) -> np.ndar
         out[todo] = 10.0 ** _log_L_closed_form(tau, kernel, method) * eps[todo]
         return out
     log_tau = np.log10(tau)
-    _, _, _, inverse, (lo_phi, hi_phi) = _tables(kernel)
+    _, _, _, inverse, (lo_phi, hi_phi) = ratio_tables(kernel)
     result = np.full(tau.shape, np.nan)
     tabulated = (log_tau >= lo_phi) & (log_tau <= hi_phi)
     result[tabulated] = inverse(log_tau[tabulated])
@@ -277,25 +288,25 @@ def _lambda_N_at_lambda_s(lam_s_pc, eps_pc, kernel: str, method: str) -> np.ndar
     return out
 
 
-def _T_at_lambda_N(nH_cm3, lam_N_pc, mu: float, gamma: float, X_H: float):
+def T_at_lambda_N(nH_cm3, lam_N_pc, mu: float, gamma: float, X_H: float):
     """Temperature (K) at which the Newtonian Jeans length at n_H equals ``lam_N_pc`` (lambda ~ T^1/2)."""
-    ref = _jeans_length_pc(nH_cm3, _T_REF_K, mu, gamma, X_H)
+    ref = jeans_length_pc(nH_cm3, _T_REF_K, mu, gamma, X_H)
     return _T_REF_K * (np.asarray(lam_N_pc, dtype=np.float64) / ref) ** 2
 
 
-def _l_smooth_pc(nH_cm3, resolution: Resolution, X_H: float = X_H):
+def l_smooth_pc(nH_cm3, resolution: Resolution, X_H: float = X_H):
     """Hydro resolution scale max(l_smooth, l_smooth,min) = gamma_k max(h, h_min) in pc (sec. 3.2)."""
     h = _h_pc(nH_cm3, float(resolution.particle_mass.v), resolution.eta, X_H)
     h_min = 0.0 if resolution.h_min is None else float(resolution.h_min.v)
     return resolution.gamma_k * np.maximum(h, h_min)
 
 
-def _eps_eff_pc(nH_cm3, resolution: Resolution, X_H: float = X_H):
+def eps_eff_pc(nH_cm3, resolution: Resolution, X_H: float = X_H):
     """Effective Plummer-equivalent softening at n_H: epsilon (constant) or max(eps_min, l_smooth/1.5)."""
     eps = float(resolution.softening.v)
     if resolution.softening_mode == "constant":
         return np.full(np.shape(nH_cm3), eps)
-    return np.maximum(eps, _l_smooth_pc(nH_cm3, resolution, X_H) / L_SOFT_PER_EPS)
+    return np.maximum(eps, l_smooth_pc(nH_cm3, resolution, X_H) / L_SOFT_PER_EPS)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -415,7 +426,7 @@ class RunawayZone:
         h_min = float(self.h_min.v)
         if h_min == 0.0:
             return 0.0
-        return float(_lambda_N_at_lambda_s(h_min, float(self.softening.v), self.kernel, self.condition_ii))
+        return float(lambda_N_at_lambda_s(h_min, float(self.softening.v), self.kernel, self.condition_ii))
 
     def _T_boundary_K(self, n: np.ndarray) -> np.ndarray:
         h_min = float(self.h_min.v)
@@ -423,7 +434,7 @@ class RunawayZone:
             eps = float(self.softening.v)
             return (_EQ10_T_K * (h_min / _EQ10_HMIN_PC) ** 5 * (eps / _EQ10_EPS_PC) ** -3
                     * (n / _EQ10_NH))
-        return _T_at_lambda_N(n, self._lambda_N_crit_pc(), self.mu, self.gamma, self.X_H)
+        return T_at_lambda_N(n, self._lambda_N_crit_pc(), self.mu, self.gamma, self.X_H)
 
     def T_boundary(self, nH):
         """Temperature below which condition (ii) holds at ``nH`` (the zone's sloped edge).
@@ -538,7 +549,7 @@ def runaway_zone(resolution: Resolution, condition_ii: str = "fit", kernel: str 
     cond = str(condition_ii).strip().lower()
     if cond not in CONDITION_II:
         raise InvalidParameterError("condition_ii", condition_ii, f"unknown; known: {', '.join(CONDITION_II)}")
-    return RunawayZone(res, cond, _gravity_kernel(kernel), float(mu), float(gamma), float(X_H))
+    return RunawayZone(res, cond, gravity_kernel_name(kernel), float(mu), float(gamma), float(X_H))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -551,7 +562,7 @@ def smoothing_scale(nH, resolution: Resolution, X_H: float = X_H):
     -------
     unyt_array, length in pc (h_min unknown is treated as 0)
     """
-    return _wrap(_l_smooth_pc(_nH(nH), _require(resolution), X_H), "pc")
+    return _wrap(l_smooth_pc(_nH(nH), _require(resolution), X_H), "pc")
 
 
 def effective_softening(nH, resolution: Resolution, X_H: float = X_H):
@@ -561,7 +572,7 @@ def effective_softening(nH, resolution: Resolution, X_H: float = X_H):
     -------
     unyt_array, length in pc
     """
-    return _wrap(_eps_eff_pc(_nH(nH), _require(resolution), X_H), "pc")
+    return _wrap(eps_eff_pc(_nH(nH), _require(resolution), X_H), "pc")
 
 
 def classify(nH, T, resolution: Resolution, kernel: str = "wendland_c2", method: str = "fit",
@@ -602,13 +613,13 @@ def classify(nH, T, resolution: Resolution, kernel: str = "wendland_c2", method:
     ['resolved', 'subkernel_induced', 'unresolved_stable', 'subkernel_suppressed+runaway']
     """
     res = _require(resolution)
-    kernel = _gravity_kernel(kernel)
-    method = _method(method, METHODS)
+    kernel = gravity_kernel_name(kernel)
+    method = check_method(method, METHODS)
     n, temp = np.broadcast_arrays(_nH(nH), _T(T))
-    l_smooth = _l_smooth_pc(n, res, X_H)
-    eps = _eps_eff_pc(n, res, X_H)
-    lam_N = _jeans_length_pc(n, temp, mu, gamma, X_H)
-    lam_s = _softened_jeans_length_pc(n, temp, eps, kernel, method, mu, gamma, X_H)
+    l_smooth = l_smooth_pc(n, res, X_H)
+    eps = eps_eff_pc(n, res, X_H)
+    lam_N = jeans_length_pc(n, temp, mu, gamma, X_H)
+    lam_s = softened_jeans_length_pc(n, temp, eps, kernel, method, mu, gamma, X_H)
     if res.softening_mode == "adaptive":  # l_soft = max(l_soft,min, l_smooth), exactly
         l_soft = np.maximum(L_SOFT_PER_EPS * float(res.softening.v), l_smooth)
     else:
@@ -644,7 +655,7 @@ def temperature_at_jeans_length(nH, length, mu: float = MU, gamma: float = GAMMA
     """
     n = _nH(nH)
     lam = np.asarray(to_internal(length, "length", "length"), dtype=np.float64)
-    return _wrap(_T_at_lambda_N(n, lam, mu, gamma, X_H), "K")
+    return _wrap(T_at_lambda_N(n, lam, mu, gamma, X_H), "K")
 
 
 def temperature_at_softened_jeans_length(nH, length, softening, kernel: str = "wendland_c2",
@@ -666,14 +677,14 @@ def temperature_at_softened_jeans_length(nH, length, softening, kernel: str = "w
     -------
     unyt_array, temperature in K
     """
-    kernel = _gravity_kernel(kernel)
-    method = _method(method, METHODS)
+    kernel = gravity_kernel_name(kernel)
+    method = check_method(method, METHODS)
     n = _nH(nH)
     lam_s = np.asarray(to_internal(length, "length", "length"), dtype=np.float64)
     eps = np.asarray(to_internal(softening, "length", "softening"), dtype=np.float64)
     n, lam_s, eps = np.broadcast_arrays(n, lam_s, eps)
-    lam_N = _lambda_N_at_lambda_s(lam_s, eps, kernel, method)
-    return _wrap(_T_at_lambda_N(n, lam_N, mu, gamma, X_H), "K")
+    lam_N = lambda_N_at_lambda_s(lam_s, eps, kernel, method)
+    return _wrap(T_at_lambda_N(n, lam_N, mu, gamma, X_H), "K")
 
 
 def jeans_resolved_temperature(nH, resolution: Resolution, n_particles: float = 1.0,
@@ -699,16 +710,16 @@ def jeans_resolved_temperature(nH, resolution: Resolution, n_particles: float = 
     1.000e+07
     """
     res = _require(resolution)
-    kernel = _gravity_kernel(kernel)
-    method = _method(method, METHODS)
+    kernel = gravity_kernel_name(kernel)
+    method = check_method(method, METHODS)
     if not (np.isfinite(n_particles) and n_particles > 0):
         raise InvalidParameterError("n_particles", n_particles, "must be positive")
     n = _nH(nH)
     mass = float(n_particles) * float(res.particle_mass.v)
-    lam_s = np.cbrt(3.0 * mass / (4.0 * np.pi * _rho(n, X_H)))
-    eps = _eps_eff_pc(n, res, X_H)
-    lam_N = _lambda_N_at_lambda_s(lam_s, eps, kernel, method)
-    return _wrap(_T_at_lambda_N(n, lam_N, mu, gamma, X_H), "K")
+    lam_s = np.cbrt(3.0 * mass / (4.0 * np.pi * rho_from_nH(n, X_H)))
+    eps = eps_eff_pc(n, res, X_H)
+    lam_N = lambda_N_at_lambda_s(lam_s, eps, kernel, method)
+    return _wrap(T_at_lambda_N(n, lam_N, mu, gamma, X_H), "K")
 
 
 def jeans_resolved_lines(nH, resolution: Resolution, n_particles=(1, 10, 100), **kw) -> dict:

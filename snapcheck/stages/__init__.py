@@ -24,7 +24,14 @@ from .clumps import ClumpResult, default_min_members, find_star_clumps
 from .density import DensitySolve, recompute
 from .figure_data import FigureData, figure_data
 from .gas import GasPartials, gas_partials
-from .partials import LOG_NH_EDGES, LOG_T_EDGES, MassHistogram, PhaseHistogram, RatioHistogram, ZoneTally
+from .partials import (
+    LOG_NH_EDGES,
+    LOG_T_EDGES,
+    MassHistogram,
+    PhaseHistogram,
+    RatioHistogram,
+    ZoneTally,
+)
 from .read import GasColumns, SnapshotInfo, read_gas, read_info
 from .recommend import Recommendation, Recommendations, recommend
 from .result import GasArrays, SnapshotAudit

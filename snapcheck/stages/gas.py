@@ -17,7 +17,13 @@ import pandas as pd
 import unyt
 
 from ..criteria import zones as crit_zones
-from .partials import MassHistogram, PhaseHistogram, RatioHistogram, ZoneTally, combine_all
+from .partials import (
+    MassHistogram,
+    PhaseHistogram,
+    RatioHistogram,
+    ZoneTally,
+    combine_all,
+)
 
 __all__ = ["GasPartials", "gas_partials", "ZONE_TABLE_COLUMNS"]
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+
 import numpy as np
 import pytest
 import unyt

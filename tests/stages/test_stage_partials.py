@@ -14,7 +14,14 @@ import unyt
 import snapcheck
 from snapcheck.criteria import Resolution
 from snapcheck.criteria.zones import runaway_zone
-from snapcheck.stages import GasPartials, PhaseHistogram, RatioHistogram, gas_partials, read_gas, recompute
+from snapcheck.stages import (
+    GasPartials,
+    PhaseHistogram,
+    RatioHistogram,
+    gas_partials,
+    read_gas,
+    recompute,
+)
 from snapcheck.stages.partials import LOG_NH_EDGES, LOG_RATIO_STEP, LOG_T_EDGES
 
 

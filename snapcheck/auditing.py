@@ -44,15 +44,13 @@ from .criteria import zones as crit_zones
 from .criteria.zones import CONDITION_II
 from .errors import InvalidParameterError, MissingResolutionError
 from .stages import (
-    DensitySolve,
     GasArrays,
-    GasColumns,
+    GasPartials,
     SnapshotAudit,
     SnapshotInfo,
     default_min_members,
     figure_data,
     find_star_clumps,
-    gas_partials,
     judge,
     read_gas,
     read_info,
@@ -61,14 +59,15 @@ from .stages import (
 )
 from .stages.clumps import REFERENCE_MIN_MEMBERS, REFERENCE_PARTICLE_MASS_MSUN
 from .stages.figure_data import JEANS_LINE_PARTICLES, STAR_MAP_RADIUS_PC
+from .stages.gas import chunk_partials, zone_method
 from .stages.recommend import DEFAULT_N_SIM_MAX_CM3
 from .stages.result import same_resolution
 from .stages.text import jsonable
 from .stages.verdict import ZONE_FLAG_PARTICLES
 from .units import AT_H_MIN_RTOL, to_internal
 
-__all__ = ["audit", "open_all", "AuditResult", "SnapshotAudit", "default_min_members", "ZONE_FLAG_PARTICLES",
-           "CONDITION_II", "DEFAULT_N_SIM_MAX_CM3"]
+__all__ = ["audit", "open_all", "finish_audit", "AuditResult", "SnapshotAudit", "default_min_members",
+           "ZONE_FLAG_PARTICLES", "CONDITION_II", "DEFAULT_N_SIM_MAX_CM3"]
 
 # re-exported for code written against snapcheck 0.1 (each has one home, named in its import above)
 _REEXPORTED = (REFERENCE_MIN_MEMBERS, REFERENCE_PARTICLE_MASS_MSUN, JEANS_LINE_PARTICLES, STAR_MAP_RADIUS_PC,
@@ -387,11 +386,6 @@ def _check_resolution(snap, *, cli: bool) -> None:
             raise MissingResolutionError(name, f"{snap.filename} does not record it; {how}")
 
 
-def _zone_method(condition_ii: str) -> str:
-    """lambda_J,s method of the sec. 3.2 zone table: condition_ii's, or the fit (A36) for "paper_eq10"."""
-    return condition_ii if condition_ii in ("fit", "root", "exact") else "fit"
-
-
 class _Clock:
     """Times the stages of one snapshot and reports each to the progress callback."""
 
@@ -405,26 +399,47 @@ class _Clock:
         self._report(stage)
 
 
-def _gas_stage(snap, info: SnapshotInfo, gas: GasColumns, dens: DensitySolve, condition_ii: str):
-    """(runaway zone, GasPartials) of all the snapshot's particles: one chunk."""
-    zone = crit_zones.runaway_zone(info.resolution, condition_ii=condition_ii, X_H=info.X_H)
-    partials = gas_partials(gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min,
-                            dens.converged, zone=zone, resolution=info.resolution,
-                            zone_method=_zone_method(condition_ii), X_H=info.X_H)
-    return zone, partials
-
-
 def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii, n_sim_max_cm3,
                report_stage) -> SnapshotAudit:
-    """Audit one opened snapshot: the stages of :func:`audit`, timed one by one."""
+    """Audit one opened snapshot in memory: the gas stages on all particles (one chunk), then the rest."""
     clock = _Clock(report_stage)
     info = read_info(snap)
     gas = read_gas(snap.gas, info.h_min_pc, filename=info.filename)
     clock.done("read")
     dens = recompute(snap, gas, h_min_recompute_pc=h_rec_pc, workers=workers, quick=quick)
     clock.done("density")
-    zone, partials = _gas_stage(snap, info, gas, dens, condition_ii)
+    partials = chunk_partials(info, gas, dens, condition_ii)
     clock.done("zones")
+    arrays = GasArrays(gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min)
+    return finish_audit(snap, info, partials, condition_ii=condition_ii, link_pc=link_pc, min_members=min_members,
+                        centre_pc=centre_pc, n_sim_max_cm3=n_sim_max_cm3, workers=workers, notes=dens.notes,
+                        arrays=arrays, clock=clock)
+
+
+def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_ii: str = "fit", link_pc: float = 25.0,
+                 min_members: int | None = None, centre_pc=None, n_sim_max_cm3: float | None = None, workers=None,
+                 notes: tuple = (), arrays: GasArrays | None = None, clock=None) -> SnapshotAudit:
+    """The stages after the gas partials: clumps, recommendations, figures, verdict -> SnapshotAudit.
+
+    The in-memory audit calls it with the partials of all particles; a chunked audit calls it
+    once with the sum of its chunks' partials (``GasPartials.combine``) and ``arrays=None``.
+
+    Parameters
+    ----------
+    snap : Snapshot
+        For the stars (clumps, map) and the box.
+    info : SnapshotInfo
+    partials : GasPartials
+        Combined over every gas particle of the snapshot.
+    condition_ii, link_pc, min_members, centre_pc, n_sim_max_cm3, workers
+        As for :func:`audit`, in internal units (pc, cm^-3).
+    notes : tuple of str
+        Notes of the earlier stages (e.g. the density solve's).
+    arrays : GasArrays, optional
+    clock : optional
+        Stage timer (the audit's; None: not timed).
+    """
+    clock = clock or _Clock(lambda stage: None)
     n_min = int(min_members) if min_members is not None else default_min_members(info.particle_mass_Msun)
     clumps = find_star_clumps(snap, linking_length_pc=link_pc, min_members=n_min, centre_pc=centre_pc,
                               gas_context=info.resolution, workers=workers)
@@ -433,13 +448,13 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
                        n_sim_max_cm3=n_sim_max_cm3, zone_mass_recomputed_Msun=partials.zone_mass_Msun("recomputed"),
                        X_H=info.X_H)
     clock.done("recommendations")
-    drawing, map_notes = figure_data(snap, info, zone, _zone_method(condition_ii), clumps)
+    zone = crit_zones.runaway_zone(info.resolution, condition_ii=condition_ii, X_H=info.X_H)
+    drawing, map_notes = figure_data(snap, info, zone, zone_method(condition_ii), clumps)
     clock.done("figures")
     judgement = judge(info, partials, clumps, advice)
-    notes = (*dens.notes, info.x_h_note(), *_zone_notes(condition_ii), *clumps.notes, *map_notes)
-    arrays = GasArrays(gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min)
+    notes = (*notes, info.x_h_note(), *_zone_notes(condition_ii), *clumps.notes, *map_notes)
     return SnapshotAudit(info=info, gas=partials, clumping=clumps, advice=advice, drawing=drawing,
-                         judgement=judgement, condition_ii=condition_ii, zone_method=_zone_method(condition_ii),
+                         judgement=judgement, condition_ii=condition_ii, zone_method=zone_method(condition_ii),
                          arrays=arrays, notes=notes, timings=clock.timings)
 
 

@@ -25,7 +25,7 @@ from .partials import (
     combine_all,
 )
 
-__all__ = ["GasPartials", "gas_partials", "ZONE_TABLE_COLUMNS"]
+__all__ = ["GasPartials", "gas_partials", "chunk_partials", "zone_method", "ZONE_TABLE_COLUMNS"]
 
 ZONE_TABLE_COLUMNS = ("zone", "mass_stored_Msun", "mass_recomputed_Msun", "count_stored", "count_recomputed")
 RUNAWAY_ROW_NAME = "runaway_collapse"
@@ -200,3 +200,32 @@ def gas_partials(masses, nH_stored, nH_recomputed, temperatures, at_h_min, conve
         cumulative={"stored": MassHistogram.from_particles(n_s, m), "recomputed": MassHistogram.from_particles(n_r, m)},
         ratio=RatioHistogram.from_values(ratio), ratio_at_h_min=RatioHistogram.from_values(ratio[at_h_min]),
     )
+
+
+def zone_method(condition_ii: str) -> str:
+    """lambda_J,s method of the sec. 3.2 zone table: condition_ii's, or the fit (A36) for "paper_eq10".
+
+    Eq. (10) approximates condition (ii) of the runaway zone only; it does not give lambda_J,s
+    for the sec. 3.2 zones, so those use the full fit (A36) and the audit says so.
+    """
+    return condition_ii if condition_ii in ("fit", "root", "exact") else "fit"
+
+
+def chunk_partials(info, gas, dens, condition_ii: str) -> GasPartials:
+    """Stage "zones" for one set of owned particles (a chunk, or all of them).
+
+    Parameters
+    ----------
+    info : SnapshotInfo
+        Resolution and X_H of the snapshot.
+    gas : GasColumns
+        Stage "read" of these particles.
+    dens : DensitySolve
+        Stage "density" of the same particles, in the same order.
+    condition_ii : str
+        Condition (ii) of the runaway zone (:data:`snapcheck.criteria.zones.CONDITION_II`).
+    """
+    zone = crit_zones.runaway_zone(info.resolution, condition_ii=condition_ii, X_H=info.X_H)
+    return gas_partials(gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min,
+                        dens.converged, zone=zone, resolution=info.resolution, zone_method=zone_method(condition_ii),
+                        X_H=info.X_H)

@@ -144,3 +144,33 @@ def test_cumulative_mass_fraction_is_exact_at_the_grid_edges():
         # measure-zero here, so compare with a direct sum
         assert above[k] == pytest.approx(m[nH >= x[k]].sum() / m.sum(), abs=1e-12)
     assert math.isclose(above[0], 1.0) and above[-1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_audit_from_combined_chunk_partials_equals_the_in_memory_audit(large):
+    """What snapcheck.scale does: per-chunk partials -> combine -> finish_audit; same summary.json numbers."""
+    import dataclasses
+
+    from snapcheck.auditing import finish_audit
+    from snapcheck.stages import DensitySolve, GasColumns, read_info
+    from snapcheck.stages.gas import chunk_partials
+
+    snap, res, cols, dens, zone, x_h = large
+    in_memory = snapcheck.audit(snap).snapshots[0].summary()
+    info = read_info(snap)
+    part = np.random.default_rng(11).integers(0, 5, len(cols))
+    parts = []
+    for k in range(5):
+        idx = np.flatnonzero(part == k)
+        sub = GasColumns(*(getattr(cols, f.name)[idx] for f in dataclasses.fields(GasColumns)))
+        parts.append(chunk_partials(info, sub, DensitySolve(dens.nH_recomputed[idx], dens.converged[idx]), "fit"))
+    chunked = finish_audit(snap, info, GasPartials.combine(parts), link_pc=25.0).summary()
+    for entry in (in_memory, chunked):
+        entry.pop("timings_s")
+    assert chunked["runaway_zone"]["mass_recomputed_Msun"] == pytest.approx(
+        in_memory["runaway_zone"]["mass_recomputed_Msun"], rel=1e-12)
+    assert chunked["density_ratio"] == in_memory["density_ratio"]
+    assert chunked["verdict"] == in_memory["verdict"] and chunked["status"] == in_memory["status"]
+    assert chunked["recommendations"] == in_memory["recommendations"]
+    for a, b in zip(chunked["zones"], in_memory["zones"]):
+        assert a["count_stored"] == b["count_stored"] and a["count_recomputed"] == b["count_recomputed"]
+        assert a["mass_recomputed_Msun"] == pytest.approx(b["mass_recomputed_Msun"], rel=1e-12)

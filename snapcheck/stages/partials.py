@@ -44,13 +44,12 @@ def _bin_index(log_x: np.ndarray, lo: float, step: float, n_bins: int) -> np.nda
     A particle's bin depends on its own value only, so binning is the same in every chunk.
     """
     with np.errstate(invalid="ignore"):
-        idx = np.floor((log_x - lo) / step)
-    out = np.full(log_x.shape, -2, dtype=np.int64)
-    ok = np.isfinite(idx)
-    out[ok] = np.clip(idx[ok], -1, n_bins).astype(np.int64)
-    out[np.isneginf(log_x)] = -1
-    out[np.isposinf(log_x)] = n_bins
-    return out
+        f = (np.asarray(log_x, dtype=np.float64) - lo) / step
+    nan = np.isnan(f)
+    np.floor(f, out=f)
+    np.clip(f, -1.0, float(n_bins), out=f)  # also maps -inf to -1 and +inf to n_bins
+    f[nan] = -2.0
+    return f.astype(np.int64)
 
 
 def _log10(x: np.ndarray) -> np.ndarray:

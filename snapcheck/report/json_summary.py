@@ -4,6 +4,12 @@ The keys are those of DESIGN.md ("summary.json") and are stable; the schema that
 ``summary_schema.json`` next to this module (JSON Schema draft 2020-12). Plain floats carry their
 unit in their key (``_Msun``, ``_pc``, ``_cm3``, ``_Myr``); a quantity that does not exist (no
 h_min, so n_H,hmin is infinite; no gas in the zone, so no log mass) is ``null``.
+
+Keys added after 0.1 (additively; older keys keep their meaning): the top-level and per-snapshot
+``status`` ("ok", "flagged", "undetermined") with ``undetermined_reasons``; ``gas.nonconverged_count``
+and ``nonconverged_mass_Msun``; ``runaway_zone.zone_table_method``; ``recommendations.at_n_sim_max``
+and ``recommendations.at_highest_recomputed`` (the 0.1 keys ``h_min_max_pc`` and
+``softening_min_subk_pc`` are the latter).
 """
 
 from __future__ import annotations

@@ -147,18 +147,22 @@ class MassHistogram:
         return MassHistogram(self.mass_Msun + other.mass_Msun, self.mass_invalid_Msun + other.mass_invalid_Msun)
 
     def fraction_above(self) -> tuple[np.ndarray, np.ndarray]:
-        """(n_H [cm^-3] at each edge of :data:`LOG_NH_EDGES`, mass fraction of gas with n_H >= it).
+        """(n_H [cm^-3] at edges of :data:`LOG_NH_EDGES`, mass fraction of gas with n_H >= it).
 
-        Exact at the edges (no interpolation); the curve is cropped to the edges where the
-        fraction is strictly between 0 and 1, plus one edge on each side.
+        Exact at the edges (no interpolation). Cropped to the edges from the last one with all
+        the mass above it to the first one with none (a single bin of gas gives two points).
         """
         total = float(self.mass_Msun.sum())
-        above = np.cumsum(self.mass_Msun[::-1])[::-1][1:-1] / total if total > 0 else np.zeros(LOG_NH_EDGES.size)
         x = 10.0 ** LOG_NH_EDGES
-        inner = np.flatnonzero((above > 0) & (above < 1))
-        if inner.size == 0:
-            return x[:0], above[:0]
-        lo, hi = max(inner[0] - 1, 0), min(inner[-1] + 2, x.size)
+        if not total > 0:
+            return x[:0], x[:0]
+        # mass at or above edge k: bins k.. and the overflow, i.e. entries k + 1.. of mass_Msun
+        above = np.cumsum(self.mass_Msun[::-1])[::-1][1:] / total
+        some, full = np.flatnonzero(above > 0), np.flatnonzero(above >= 1.0 - 1e-12)
+        if some.size == 0:
+            return x[:0], x[:0]
+        lo = full[-1] if full.size else 0
+        hi = min(some[-1] + 2, x.size)
         return x[lo:hi], above[lo:hi]
 
 

@@ -124,3 +124,12 @@ def test_n_sim_max_recommendation_is_eq_11_and_is_kept_apart_from_the_highest_de
         default.advice.at_n_sim_max.h_min_max_pc / 100 ** (1 / 3), rel=1e-9)
     with pytest.raises(snapcheck.errors.InvalidParameterError):
         snapcheck.audit(large, quick=True, n_sim_max=-1 * unyt.cm**-3)
+
+
+def test_the_report_of_an_undetermined_audit_says_it_cannot_judge(tmp_path):
+    path = _write(tmp_path / "one.hdf5", np.random.default_rng(5).uniform(0, 10, (1, 3)))
+    result = snapcheck.audit(path)
+    index = result.write_report(tmp_path / "report")
+    assert "The audit cannot judge this snapshot" in index.read_text()
+    summary = json.loads((tmp_path / "report" / "summary.json").read_text())
+    assert summary["status"] == "undetermined" and summary["snapshots"][0]["undetermined_reasons"]

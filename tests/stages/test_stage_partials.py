@@ -171,6 +171,7 @@ def test_audit_from_combined_chunk_partials_equals_the_in_memory_audit(large):
     assert chunked["density_ratio"] == in_memory["density_ratio"]
     assert chunked["verdict"] == in_memory["verdict"] and chunked["status"] == in_memory["status"]
     assert chunked["recommendations"] == in_memory["recommendations"]
-    for a, b in zip(chunked["zones"], in_memory["zones"]):
+    assert len(chunked["zones"]) == len(in_memory["zones"]) == 5
+    for a, b in zip(chunked["zones"], in_memory["zones"], strict=True):
         assert a["count_stored"] == b["count_stored"] and a["count_recomputed"] == b["count_recomputed"]
         assert a["mass_recomputed_Msun"] == pytest.approx(b["mass_recomputed_Msun"], rel=1e-12)

@@ -36,6 +36,7 @@ import types
 from pathlib import Path
 from typing import Callable, Sequence
 
+import numpy as np
 import pandas as pd
 import unyt
 
@@ -325,8 +326,6 @@ def _check_options(*, linking_length, h_min_recompute, min_members, centre, cond
         n_sim = float(to_internal(n_sim_max, "number_density", "n_sim_max"))
         if not (n_sim > 0 and n_sim < float("inf")):
             raise InvalidParameterError("n_sim_max", n_sim_max, "must be a positive, finite number density")
-    import numpy as np
-
     centre_pc = None if centre is None else np.asarray(to_internal(centre, "length", "centre"), float).reshape(3)
     return {"link_pc": link_pc, "h_rec_pc": h_rec_pc, "min_members": min_members, "centre_pc": centre_pc,
             "condition_ii": condition_ii, "n_sim_max_cm3": n_sim}

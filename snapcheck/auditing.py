@@ -45,6 +45,7 @@ from .criteria import zones as crit_zones
 from .criteria.zones import CONDITION_II
 from .errors import InvalidParameterError, MissingResolutionError
 from .stages import (
+    ClumpResult,
     GasArrays,
     GasPartials,
     SnapshotAudit,
@@ -417,7 +418,8 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
 
 def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_ii: str = "fit", link_pc: float = 25.0,
                  min_members: int | None = None, centre_pc=None, n_sim_max_cm3: float | None = None, workers=None,
-                 notes: tuple = (), arrays: GasArrays | None = None, clock=None) -> SnapshotAudit:
+                 notes: tuple = (), arrays: GasArrays | None = None, clock=None,
+                 clumps: ClumpResult | None = None) -> SnapshotAudit:
     """The stages after the gas partials: clumps, recommendations, figures, verdict -> SnapshotAudit.
 
     The in-memory audit calls it with the partials of all particles; a chunked audit calls it
@@ -437,11 +439,15 @@ def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_i
     arrays : GasArrays, optional
     clock : optional
         Stage timer (the audit's; None: not timed).
+    clumps : ClumpResult, optional
+        A clump stage computed elsewhere (e.g. FoF merged across chunks); default: run
+        :func:`~snapcheck.stages.clumps.find_star_clumps` on ``snap``.
     """
     clock = clock or _Clock(lambda stage: None)
-    n_min = int(min_members) if min_members is not None else default_min_members(info.particle_mass_Msun)
-    clumps = find_star_clumps(snap, linking_length_pc=link_pc, min_members=n_min, centre_pc=centre_pc,
-                              gas_context=info.resolution, workers=workers)
+    if clumps is None:
+        n_min = int(min_members) if min_members is not None else default_min_members(info.particle_mass_Msun)
+        clumps = find_star_clumps(snap, linking_length_pc=link_pc, min_members=n_min, centre_pc=centre_pc,
+                                  gas_context=info.resolution, workers=workers)
     clock.done("clumps")
     advice = recommend(info.resolution, nH_max_recomputed_cm3=partials.nH_max_recomputed,
                        n_sim_max_cm3=n_sim_max_cm3, zone_mass_recomputed_Msun=partials.zone_mass_Msun("recomputed"),

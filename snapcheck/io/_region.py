@@ -14,7 +14,7 @@ import unyt
 from ..errors import InvalidParameterError
 from ..units import to_internal
 from ._hdf5 import open_file, read_attrs
-from .snapshot import ParticleSet, Snapshot
+from .snapshot import Snapshot
 
 __all__ = ["make_region", "cell_ranges"]
 
@@ -126,28 +126,18 @@ def make_region(snap: Snapshot, centre=None, radius=None, box=None) -> Snapshot:
                 d -= boxsize * np.round(d / boxsize)
             return np.einsum("ij,ij->i", d, d) <= r * r
 
-    view = Snapshot(snap.metadata, snap._overrides, snap._override_source, _sets={})
-    if "resolution" in snap.__dict__:
-        view.__dict__["resolution"] = snap.__dict__["resolution"]
-    else:  # the resolution of a region is the full snapshot's (median mass over all gas)
-        view.__dict__["_parent_snapshot"] = snap
-    view.__dict__["_region"] = {"centre": centre, "radius": radius, "box": box, "rows_read": {}}
+    region_info = {"centre": centre, "radius": radius, "box": box, "rows_read": {}}
+    sets = {}
     for name, info in snap.metadata.particle_types.items():
         if info.count == 0 or "coordinates" not in info.fields:
             continue
-        full = snap._particle_set(name)
+        full = snap[name]
         ranges = cell_ranges(snap, info.group, overlaps)
-        spec = info.fields["coordinates"]
-        coords = full._loader.read(spec, ranges) if ranges is None or ranges else np.empty((0, 3))
-        full._check_finite(coords, spec)
-        mask = inside(coords)
-        n_rows = len(coords)
-        view.__dict__["_region"]["rows_read"][name] = n_rows
-        ps = ParticleSet(name=name, count=int(mask.sum()), snapshot=view, specs=full._specs, derived=full.derived,
-                         field_names_=full.field_names, loader=full._loader,
-                         ranges=ranges if ranges is not None else None, mask=mask)
-        ps._cache["coordinates"] = unyt.unyt_array(coords[mask], spec.unit)
         if ranges is not None and not ranges:
-            ps._ranges = [(0, 0, 0)]
-        view._sets[name] = ps
-    return view
+            coords = np.empty((0, 3))
+        else:
+            coords = full.read_rows("coordinates", ranges)
+        mask = inside(coords)
+        region_info["rows_read"][name] = len(coords)
+        sets[name] = full.select_rows(ranges, mask, unyt.unyt_array(coords[mask], full.units_of("coordinates")))
+    return snap.view(particle_sets=sets, region_info=region_info)

@@ -26,11 +26,13 @@ import math
 import numpy as np
 import unyt
 
-from ..errors import InvalidParameterError, UnsupportedFormatError
+from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, UnsupportedFormatError
 from ..sph.kernels import get_kernel
+from . import checks
 from ._fields import DIMENSIONLESS_FIELDS, GADGET_CONVENTIONS, PART_TYPE_NAMES, attribute_name
 from ._hdf5 import open_file, parse_parameter, read_attrs
 from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata, freeze, unit_and_factor
+from .mu import gadget_mu_recipe, mu_description
 
 __all__ = ["is_gadget", "detect_flavour", "read_metadata", "DEFAULT_UNITS"]
 
@@ -113,26 +115,27 @@ def _as_cgs(value, kind: str) -> float:
     return number
 
 
-def _code_units(flavour: str, handle, header: dict, params: dict, override: dict | None):
-    """Code units (cm, g, cm/s) and where they came from."""
+_UNIT_KEYS = (
+    ("Parameters", ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")),
+    ("Header", ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")),
+    ("Header", ("UnitLength_In_CGS", "UnitMass_In_CGS", "UnitVelocity_In_CGS")),
+    ("Units", ("UnitLength_in_cm", "UnitMass_in_g", "UnitVelocity_in_cm_per_s")),
+)
+"""Where Gadget-family files record their code units, in the order they are looked for."""
+
+
+def _code_units(filename, flavour: str, handle, header: dict, params: dict, override: dict | None):
+    """Code units (cm, g, cm/s), each validated as > 0, and where they came from."""
     units, src = None, ""
-    if flavour in ("Gadget-4", "Arepo") and "UnitLength_in_cm" in params:
-        units = {k: float(params[p]) for k, p in (("length", "UnitLength_in_cm"), ("mass", "UnitMass_in_g"),
-                                                     ("velocity", "UnitVelocity_in_cm_per_s"))}
-        src = "/Parameters UnitLength_in_cm, UnitMass_in_g, UnitVelocity_in_cm_per_s"
-    elif "UnitLength_in_cm" in header:
-        units = {k: float(header[p]) for k, p in (("length", "UnitLength_in_cm"), ("mass", "UnitMass_in_g"),
-                                                     ("velocity", "UnitVelocity_in_cm_per_s"))}
-        src = "Header UnitLength_in_cm, UnitMass_in_g, UnitVelocity_in_cm_per_s"
-    elif "UnitLength_In_CGS" in header:
-        units = {k: float(header[p]) for k, p in (("length", "UnitLength_In_CGS"), ("mass", "UnitMass_In_CGS"),
-                                                     ("velocity", "UnitVelocity_In_CGS"))}
-        src = "Header UnitLength_In_CGS, UnitMass_In_CGS, UnitVelocity_In_CGS"
-    elif "Units" in handle and "UnitLength_in_cm" in handle["Units"].attrs:
-        u = read_attrs(handle["Units"])
-        units = {k: float(u[p]) for k, p in (("length", "UnitLength_in_cm"), ("mass", "UnitMass_in_g"),
-                                                ("velocity", "UnitVelocity_in_cm_per_s"))}
-        src = "/Units UnitLength_in_cm, UnitMass_in_g, UnitVelocity_in_cm_per_s"
+    tables = {"Parameters": params if flavour in ("Gadget-4", "Arepo") else {}, "Header": header,
+              "Units": read_attrs(handle.get("Units"))}
+    for group, keys in _UNIT_KEYS:
+        table = tables[group]
+        if keys[0] in table:
+            units = {kind: checks.positive_number(filename, f"/{group} {key}", table.get(key))
+                     for kind, key in zip(("length", "mass", "velocity"), keys)}
+            src = f"/{group} {', '.join(keys)}" if group != "Header" else f"Header {', '.join(keys)}"
+            break
     if override:
         units = dict(units or DEFAULT_UNITS)
         for kind, value in override.items():
@@ -146,17 +149,16 @@ def _code_units(flavour: str, handle, header: dict, params: dict, override: dict
     return units, src
 
 
-def _is_cosmological(flavour: str, header: dict, params: dict) -> tuple[bool, str]:
-    for key in ("ComovingIntegrationOn",):
-        if key in params:
-            return bool(int(params[key])), f"Parameters {key}"
-        if key in header:
-            return bool(int(header[key])), f"Header {key}"
+def _is_cosmological(filename, flavour: str, header: dict, params: dict) -> tuple[bool, str]:
+    for where, table in (("Parameters", params), ("Header", header)):
+        if "ComovingIntegrationOn" in table:
+            value = checks.number(filename, f"/{where} ComovingIntegrationOn", table["ComovingIntegrationOn"])
+            return bool(value), f"{where} ComovingIntegrationOn"
     if flavour == "EAGLE" and "ExpansionFactor" in header:
         return True, "EAGLE Header ExpansionFactor"
-    time = float(header.get("Time", 0.0) or 0.0)
-    z = float(header.get("Redshift", 0.0) or 0.0)
-    omega = float(header.get("Omega0", header.get("Omega_Matter", 0.0)) or 0.0)
+    time = checks.number(filename, "/Header/Time", header.get("Time", 0.0) or 0.0)
+    z = checks.number(filename, "/Header/Redshift", header.get("Redshift", 0.0) or 0.0)
+    omega = checks.number(filename, "/Header/Omega0", header.get("Omega0", header.get("Omega_Matter", 0.0)) or 0.0)
     if omega > 0 and 0 < time <= 1.0 and abs(1.0 / time - 1.0 - z) <= 1e-3 * (1.0 + z) and z > 0:
         return True, "Header Time = 1/(1+Redshift) with Omega0 > 0"
     return False, "Header Redshift and Time not those of a comoving run"
@@ -220,7 +222,7 @@ def _field_spec(flavour, path, dataset, units, a, h, cosmological, name) -> Fiel
         cgs = float(attrs["to_cgs"]) * a ** a_exp * h ** h_exp
         unit, factor = unit_and_factor(cgs, l_exp + v_exp, m_exp, -v_exp)
         return FieldSpec(name, path, unit, factor, True, shape,
-                         f"to_cgs x a^{a_exp:g} x h^{h_exp:g} -> {unit}", desc)
+                         f"to_cgs x a^{a_exp:g} x h^{h_exp:g} -> {unit}", desc, a_exponent=a_exp, h_exponent=h_exp)
     if flavour == "EAGLE" and "CGSConversionFactor" in attrs:
         a_exp = float(attrs.get("aexp-scale-exponent", 0.0))
         h_exp = float(attrs.get("h-scale-exponent", 0.0))
@@ -230,7 +232,8 @@ def _field_spec(flavour, path, dataset, units, a, h, cosmological, name) -> Fiel
                              "CGSConversionFactor x a^aexp x h^hexp: physical CGS value (dimension not recorded)", desc)
         unit, factor = unit_and_factor(cgs, conv[0] + conv[2], conv[1], -conv[2])
         return FieldSpec(name, path, unit, factor, True, shape,
-                         f"CGSConversionFactor x a^{a_exp:g} x h^{h_exp:g} -> {unit}", desc)
+                         f"CGSConversionFactor x a^{a_exp:g} x h^{h_exp:g} -> {unit}", desc,
+                         a_exponent=a_exp, h_exponent=h_exp)
     if conv is None:
         return FieldSpec(name, path, "dimensionless", 1.0, True, shape,
                          "no unit metadata for this field: returned as stored", desc)
@@ -240,7 +243,8 @@ def _field_spec(flavour, path, dataset, units, a, h, cosmological, name) -> Fiel
     cgs = units["length"] ** l_exp * units["mass"] ** m_exp * units["velocity"] ** v_exp * a ** a_exp * h ** h_exp
     unit, factor = unit_and_factor(cgs, l_exp + v_exp, m_exp, -v_exp)
     return FieldSpec(name, path, unit, factor, True, shape,
-                     f"code units (Gadget-2 convention) x a^{a_exp:g} x h^{h_exp:g} -> {unit}", desc)
+                     f"code units (Gadget-2 convention) x a^{a_exp:g} x h^{h_exp:g} -> {unit}", desc,
+                     a_exponent=a_exp, h_exponent=h_exp)
 
 
 def _kernel(flavour: str, config: dict, params: dict) -> tuple[str, str]:
@@ -262,14 +266,162 @@ def _kernel(flavour: str, config: dict, params: dict) -> tuple[str, str]:
     return defaults[flavour]
 
 
-def _counts(files) -> list[np.ndarray]:
+def _counts(filename, files, header: dict) -> list[np.ndarray]:
+    """Particle counts per file (``NumPart_ThisFile``), validated."""
+    if len(files) == 1:
+        key = "NumPart_ThisFile" if "NumPart_ThisFile" in header else "NumPart_Total"
+        return [checks.counts(filename, f"/Header/{key}", header[key])]
     out = []
     for path in files:
         with open_file(path) as fh:
-            header = _header(fh)
-            out.append(np.atleast_1d(np.asarray(header.get("NumPart_ThisFile", header.get("NumPart_Total")),
-                                                dtype=np.int64)))
+            attrs = _header(fh)
+            key = "NumPart_ThisFile" if "NumPart_ThisFile" in attrs else "NumPart_Total"
+            if key not in attrs:
+                raise FieldNotFoundError(path, "/Header", "NumPart_ThisFile")
+            out.append(checks.counts(path, f"/Header/{key}", attrs[key]))
     return out
+
+
+def _parameters(flavour: str, handle) -> tuple[dict, str]:
+    """Run-time parameters (EAGLE ``/RuntimePars``, else ``/Parameters``) and the group's name."""
+    group = "RuntimePars" if flavour == "EAGLE" else "Parameters"
+    return {k: parse_parameter(v) for k, v in read_attrs(handle.get(group)).items()}, group
+
+
+def _header_number(filename, header: dict, key: str, default=None):
+    value = header.get(key)
+    return default if value is None else checks.number(filename, f"/Header/{key}", value)
+
+
+def _time_and_cosmology(filename, flavour, header, params, code_units, cosmological):
+    """(a, z, cosmology, h used for units, time, time source) of a snapshot."""
+    h = _header_number(filename, header, "HubbleParam")
+    if h is None and "HubbleParam" in params:
+        h = checks.number(filename, "/Parameters HubbleParam", params["HubbleParam"])
+    h = h or 1.0
+    if cosmological:
+        if not h > 0:
+            raise CorruptDataError(filename, f"HubbleParam: {h!r}, must be positive")
+        key = "ExpansionFactor" if "ExpansionFactor" in header else "Time"
+        a = _header_number(filename, header, key, 1.0)
+        if not a > 0:
+            raise CorruptDataError(filename, f"/Header/{key}: {a!r}, must be a positive scale factor")
+        z = _header_number(filename, header, "Redshift", 1.0 / a - 1.0)
+        cosmology = _cosmology(header, params, h)
+        time = unyt.unyt_quantity(float(cosmology.age(z).to("Myr").value), "Myr")
+        return a, z, cosmology, h, h, time, "age of the universe at Header/Redshift from the file's cosmology"
+    t_unit = code_units["length"] / code_units["velocity"]
+    time = unyt.unyt_quantity(_header_number(filename, header, "Time", 0.0) * t_unit, "s").to("Myr")
+    return 1.0, None, None, h, 1.0, time, "Header/Time x UnitLength/UnitVelocity"
+
+
+def _box_and_periodic(filename, flavour, header, params, config, code_units, a, hh, cosmological, sources):
+    """Physical box (kpc, or None) and periodicity; a NaN, negative or (periodic) zero box is refused."""
+    box = header.get("BoxSize", params.get("BoxSize"))
+    periodic_flag = ("PERIODIC" in config or flavour == "EAGLE") if config else None
+    boxsize = None
+    if box is not None:
+        values = np.asarray(box)
+        zero = values.dtype.kind in "biuf" and values.size and np.all(values == 0)
+        if not (zero and not periodic_flag):  # Gadget-2 writes BoxSize 0 for open boundaries
+            arr = checks.check_boxsize(filename, "/Header/BoxSize", box) * code_units["length"]
+            boxsize = unyt.unyt_array(arr * (a / hh if cosmological else 1.0), "cm").to("kpc")
+            sources["boxsize"] = "Header/BoxSize x UnitLength" + (" x a / h" if cosmological else "")
+    if periodic_flag is not None:
+        sources["periodic"] = "Config PERIODIC" if "PERIODIC" in config else "no PERIODIC in Config"
+        return boxsize, periodic_flag and boxsize is not None
+    sources["periodic"] = "assumed from Header/BoxSize > 0 (no Config group)"
+    return boxsize, boxsize is not None
+
+
+def _particle_types(filename, flavour, files, header, code_units, a, hh, cosmological) -> dict:
+    """Particle type name -> ParticleTypeInfo (fields from the first file holding each group)."""
+    names = PART_TYPE_NAMES["Gadget"]
+    per_file = _counts(filename, files, header)
+    ntypes = len(per_file[0])
+    mass_table = np.atleast_1d(np.asarray(header.get("MassTable", np.zeros(6))))
+    if mass_table.dtype.kind not in "biuf":
+        raise CorruptDataError(filename, f"/Header/MassTable: {header.get('MassTable')!r} is not numeric")
+    mass_table = mass_table.astype(np.float64)
+    groups = {}
+    for path, counts in zip(files, per_file):  # the first file that has each group describes its fields
+        if len(groups) == ntypes:
+            break
+        with open_file(path) as fh:
+            for i in range(ntypes):
+                key = f"PartType{i}"
+                if key not in groups and key in fh and len(fh[key]):
+                    if "Coordinates" in fh[key] and counts[i] > 0:
+                        checks.check_vector_dataset(path, fh[key]["Coordinates"], int(counts[i]))
+                    groups[key] = _describe(flavour, fh[key], code_units, a, hh, cosmological)
+    types = {}
+    for index in range(ntypes):
+        counts = tuple(int(c[index]) if index < len(c) else 0 for c in per_file)
+        key = f"PartType{index}"
+        if sum(counts) == 0 and key not in groups:
+            continue
+        mt = None
+        if index < len(mass_table) and mass_table[index] > 0:
+            mt_cgs = mass_table[index] * code_units["mass"] / (hh if cosmological else 1.0)
+            mt = float(unyt.unyt_quantity(mt_cgs, "g").to("Msun").v)
+        name = names.get(index, key.lower())
+        types[name] = ParticleTypeInfo(name, key, counts, freeze(dict(groups.get(key, {}))), mt)
+    return types
+
+
+def _hydro(filename, flavour, handle, params, params_src, config, sources) -> tuple:
+    """Kernel, eta (from DesNumNgb), X_H and the temperature recipe (mu, gamma, isothermal)."""
+    kernel, sources["kernel"] = _kernel(flavour, config, params)
+    gamma_k = get_kernel(kernel).gamma_k
+    eta = None
+    if "DesNumNgb" in params:
+        n_ngb = checks.positive_number(filename, f"/{params_src} DesNumNgb", params["DesNumNgb"])
+        eta = (3.0 * n_ngb / (4.0 * math.pi)) ** (1.0 / 3.0) / gamma_k
+        sources["eta"] = f"{params_src} DesNumNgb = {n_ngb:g}: eta = (3 N / 4 pi)^(1/3) / gamma_k"
+    x_h = None
+    chemistry = read_attrs(handle.get("Parameters/ChemicalElements")) if flavour == "EAGLE" else {}
+    for key in ("InitAbundance_Hydrogen", "HYDROGEN_MASSFRAC"):
+        for where, table in ((params_src, params), ("Config", config), ("Parameters/ChemicalElements", chemistry)):
+            if key in table and x_h is None:
+                x_h = checks.number(filename, f"/{where} {key}", table[key])
+                sources["hydrogen_mass_fraction"] = f"{where} {key}"
+    recipe = gadget_mu_recipe(flavour, x_h, sources.get("hydrogen_mass_fraction"))
+    sources["mu"] = mu_description(recipe, False)
+    gamma = params.get("GAMMA", config.get("GAMMA", 5.0 / 3.0))
+    derivations = {"isothermal_eqs": "ISOTHERM_EQS" in config, "mu": freeze(recipe),
+                   "adiabatic_index": checks.number(filename, "GAMMA", gamma) if gamma else 5.0 / 3.0}
+    return kernel, gamma_k, eta, x_h, derivations
+
+
+def _resolution_inputs(filename, flavour, params, params_src, config, types, code_units, a, hh, cosmological,
+                       kernel, gamma_k, eta, sources) -> dict:
+    res = {}
+    gas = types.get("gas")
+    if gas is not None and gas.mass_table:
+        res["particle_mass"] = (unyt.unyt_quantity(gas.mass_table, "Msun"), "Header/MassTable[0]")
+    elif gas is not None and "masses" in gas.fields:
+        res["particle_mass"] = ("median", f"median of PartType0/{gas.fields['masses'].dataset}")
+    else:
+        res["particle_mass"] = (None, "not in the file (no gas masses)")
+    eps, eps_src, mode, mode_src = _softening(filename, flavour, params, params_src, config, a, cosmological)
+    length_to_pc = code_units["length"] / hh / float(unyt.unyt_quantity(1, "pc").in_cgs().v)
+    res["softening"] = ((unyt.unyt_quantity(eps * length_to_pc, "pc"), eps_src) if eps else (None, eps_src))
+    res["softening_mode"] = (mode, mode_src)
+    if "MinGasHsmlFractional" in params and eps:
+        frac = checks.number(filename, f"/{params_src} MinGasHsmlFractional", params["MinGasHsmlFractional"])
+        support = frac * _GADGET_FORCE_SOFTENING_PER_EPS * eps * length_to_pc
+        res["h_min"] = (unyt.unyt_quantity(support / gamma_k, "pc"),
+                        f"{params_src} MinGasHsmlFractional = {frac:g}: support = frac x 2.8 eps, h_min = support / gamma_k")
+    elif flavour == "Gadget-4":
+        res["h_min"] = (unyt.unyt_quantity(0.0, "pc"),
+                        "no MinGasHsmlFractional in /Parameters: Gadget-4 applies no minimum smoothing length")
+    elif flavour == "Arepo":
+        res["h_min"] = (unyt.unyt_quantity(0.0, "pc"), "Arepo moving mesh: no minimum cell (smoothing) size")
+    else:
+        res["h_min"] = (None, f"not in the file (no {params_src} MinGasHsmlFractional)")
+    res["eta"] = (eta, sources.get("eta", f"not in the file (no {params_src} DesNumNgb)"))
+    res["kernel"] = (kernel, sources["kernel"])
+    return res
 
 
 def read_metadata(files, handle, filename: str | None = None, units: dict | None = None) -> SnapshotMetadata:
@@ -290,132 +442,36 @@ def read_metadata(files, handle, filename: str | None = None, units: dict | None
     Returns
     -------
     SnapshotMetadata
+
+    Raises
+    ------
+    CorruptDataError
+        A non-numeric or non-positive unit, header value or parameter; Coordinates not (N, 3)
+        floats; a NaN, negative or (periodic) zero box.
     """
-    filename = filename or files[0]
+    filename = str(filename or files[0])
     flavour = detect_flavour(handle)
     if flavour is None:
         raise UnsupportedFormatError(filename, "no Gadget Header with NumPart_ThisFile: not a snapshot")
     header = _header(handle)
     config = read_attrs(handle.get("Config"))
-    if flavour == "EAGLE":
-        params = {k: parse_parameter(v) for k, v in read_attrs(handle.get("RuntimePars")).items()}
-        params_src = "RuntimePars"
-    else:
-        params = {k: parse_parameter(v) for k, v in read_attrs(handle.get("Parameters")).items()}
-        params_src = "Parameters"
-    code_units, units_src = _code_units(flavour, handle, header, params, units)
-    cosmological, cosmo_src = _is_cosmological(flavour, header, params)
-    h = float(header.get("HubbleParam", params.get("HubbleParam", 1.0)) or 1.0)
-    if cosmological:
-        a = float(header.get("ExpansionFactor", header.get("Time", 1.0)))
-        z = float(header.get("Redshift", 1.0 / a - 1.0))
-        cosmology = _cosmology(header, params, h)
-        time = unyt.unyt_quantity(float(cosmology.age(z).to("Myr").value), "Myr")
-        time_src = "age of the universe at Header/Redshift from the file's cosmology"
-        hh = h
-    else:
-        a, z, cosmology, hh = 1.0, None, None, 1.0
-        t_unit = code_units["length"] / code_units["velocity"]
-        time = unyt.unyt_quantity(float(header.get("Time", 0.0)) * t_unit, "s").to("Myr")
-        time_src = "Header/Time x UnitLength/UnitVelocity"
+    params, params_src = _parameters(flavour, handle)
+    code_units, units_src = _code_units(filename, flavour, handle, header, params, units)
+    cosmological, cosmo_src = _is_cosmological(filename, flavour, header, params)
+    a, z, cosmology, h, hh, time, time_src = _time_and_cosmology(filename, flavour, header, params, code_units,
+                                                                 cosmological)
     sources = {"time": time_src, "units": units_src, "cosmological": cosmo_src}
-
-    box = header.get("BoxSize", params.get("BoxSize"))
-    boxsize = None
-    if box is not None and np.all(np.asarray(box, dtype=float) > 0):
-        arr = np.broadcast_to(np.asarray(box, dtype=np.float64), (3,)) * code_units["length"]
-        if cosmological:
-            arr = arr * a / hh
-        boxsize = unyt.unyt_array(arr, "cm").to("kpc")
-        sources["boxsize"] = "Header/BoxSize x UnitLength" + (" x a / h" if cosmological else "")
-    if config:
-        periodic = "PERIODIC" in config or flavour == "EAGLE"
-        sources["periodic"] = "Config PERIODIC" if "PERIODIC" in config else "no PERIODIC in Config"
-    else:
-        periodic = boxsize is not None
-        sources["periodic"] = "assumed from Header/BoxSize > 0 (no Config group)"
-
-    names = PART_TYPE_NAMES["Gadget"]
-    per_file = _counts(files) if len(files) > 1 else [np.atleast_1d(np.asarray(
-        header.get("NumPart_ThisFile", header.get("NumPart_Total")), dtype=np.int64))]
-    mass_table = np.atleast_1d(np.asarray(header.get("MassTable", np.zeros(6)), dtype=np.float64))
-    groups = {}
-    for path in files:  # the first file that has each group describes its fields
-        if all(f"PartType{i}" in groups for i in range(len(per_file[0]))):
-            break
-        with open_file(path) as fh:
-            for i in range(len(per_file[0])):
-                key = f"PartType{i}"
-                if key not in groups and key in fh and len(fh[key]):
-                    groups[key] = _describe(flavour, fh[key], code_units, a, hh, cosmological)
-    types = {}
-    for index in range(len(per_file[0])):
-        counts = tuple(int(c[index]) if index < len(c) else 0 for c in per_file)
-        key = f"PartType{index}"
-        if sum(counts) == 0 and key not in groups:
-            continue
-        fields = dict(groups.get(key, {}))
-        mt = None
-        if index < len(mass_table) and mass_table[index] > 0:
-            mt_cgs = mass_table[index] * code_units["mass"] / (hh if cosmological else 1.0)
-            mt = float(unyt.unyt_quantity(mt_cgs, "g").to("Msun").v)
-        name = names.get(index, key.lower())
-        types[name] = ParticleTypeInfo(name, key, counts, freeze(fields), mt)
-
-    kernel, kernel_src = _kernel(flavour, config, params)
-    sources["kernel"] = kernel_src
-    gamma_k = get_kernel(kernel).gamma_k
-    eta = None
-    if "DesNumNgb" in params:
-        n_ngb = float(params["DesNumNgb"])
-        eta = (3.0 * n_ngb / (4.0 * math.pi)) ** (1.0 / 3.0) / gamma_k
-        sources["eta"] = f"{params_src} DesNumNgb = {n_ngb:g}: eta = (3 N / 4 pi)^(1/3) / gamma_k"
-    x_h = None
-    chemistry = read_attrs(handle.get("Parameters/ChemicalElements")) if flavour == "EAGLE" else {}
-    for key in ("InitAbundance_Hydrogen", "HYDROGEN_MASSFRAC"):
-        for where, table in ((params_src, params), ("Config", config), ("Parameters/ChemicalElements", chemistry)):
-            if key in table and x_h is None:
-                try:
-                    x_h = float(table[key])
-                    sources["hydrogen_mass_fraction"] = f"{where} {key}"
-                except (TypeError, ValueError):
-                    pass
-    derivations = {"isothermal_eqs": "ISOTHERM_EQS" in config,
-                   "adiabatic_index": float(params.get("GAMMA", config.get("GAMMA", 5.0 / 3.0)) or 5.0 / 3.0)}
-
-    # ---- resolution inputs
-    res = {}
-    gas = types.get("gas")
-    if gas is not None and gas.mass_table:
-        res["particle_mass"] = (unyt.unyt_quantity(gas.mass_table, "Msun"), "Header/MassTable[0]")
-    elif gas is not None and "masses" in gas.fields:
-        res["particle_mass"] = ("median", f"median of PartType0/{gas.fields['masses'].dataset}")
-    else:
-        res["particle_mass"] = (None, "not in the file (no gas masses)")
-    eps, eps_src, mode, mode_src = _softening(flavour, params, params_src, config, a, cosmological)
-    length_to_pc = code_units["length"] / (hh if cosmological else 1.0) / float(unyt.unyt_quantity(1, "pc").in_cgs().v)
-    res["softening"] = ((unyt.unyt_quantity(eps * length_to_pc, "pc"), eps_src) if eps else (None, eps_src))
-    res["softening_mode"] = (mode, mode_src)
-    if "MinGasHsmlFractional" in params and eps:
-        frac = float(params["MinGasHsmlFractional"])
-        support = frac * _GADGET_FORCE_SOFTENING_PER_EPS * eps * length_to_pc
-        res["h_min"] = (unyt.unyt_quantity(support / gamma_k, "pc"),
-                        f"{params_src} MinGasHsmlFractional = {frac:g}: support = frac x 2.8 eps, h_min = support / gamma_k")
-    elif flavour == "Gadget-4":
-        res["h_min"] = (unyt.unyt_quantity(0.0, "pc"),
-                        "no MinGasHsmlFractional in /Parameters: Gadget-4 applies no minimum smoothing length")
-    elif flavour == "Arepo":
-        res["h_min"] = (unyt.unyt_quantity(0.0, "pc"), "Arepo moving mesh: no minimum cell (smoothing) size")
-    else:
-        res["h_min"] = (None, f"not in the file (no {params_src} MinGasHsmlFractional)")
-    res["eta"] = (eta, sources.get("eta", f"not in the file (no {params_src} DesNumNgb)"))
-    res["kernel"] = (kernel, kernel_src)
-
+    boxsize, periodic = _box_and_periodic(filename, flavour, header, params, config, code_units, a, hh,
+                                          cosmological, sources)
+    types = _particle_types(filename, flavour, files, header, code_units, a, hh, cosmological)
+    kernel, gamma_k, eta, x_h, derivations = _hydro(filename, flavour, handle, params, params_src, config, sources)
+    res = _resolution_inputs(filename, flavour, params, params_src, config, types, code_units, a, hh, cosmological,
+                             kernel, gamma_k, eta, sources)
     unit_info = {"system": units_src, "length_cm": code_units["length"], "mass_g": code_units["mass"],
                  "velocity_cm_per_s": code_units["velocity"],
                  "time_s": code_units["length"] / code_units["velocity"], "little_h_applied": cosmological}
     return SnapshotMetadata(
-        filename=str(filename), files=tuple(str(f) for f in files), code=flavour, time=time,
+        filename=filename, files=tuple(str(f) for f in files), code=flavour, time=time,
         redshift=z, scale_factor=a, little_h=h if (cosmological or "HubbleParam" in header) else None,
         boxsize=boxsize, periodic=periodic, cosmology=cosmology, units=freeze(unit_info), kernel=kernel,
         eta=eta, hydrogen_mass_fraction=x_h, parameters=freeze(params), hydro_scheme=freeze({}),
@@ -437,7 +493,7 @@ def _describe(flavour, group, code_units, a, h, cosmological) -> dict:
     return fields
 
 
-def _softening(flavour, params, src, config, a, cosmological):
+def _softening(filename, flavour, params, src, config, a, cosmological):
     """Plummer-equivalent gas softening in code length units (comoving units / h removed later)."""
     mode, mode_src = "constant", f"{flavour}: constant softening (no adaptive option in the file)"
     if flavour == "Arepo" and "ADAPTIVE_HYDRO_SOFTENING" in config:
@@ -457,9 +513,13 @@ def _softening(flavour, params, src, config, a, cosmological):
     pairs += [("SofteningGas", "SofteningGasMaxPhys"), ("Softening_Type0", "Softening_Type0_MaxPhysLimit")]
     for comoving_key, max_key in pairs:
         if comoving_key in params:
-            comoving = float(params[comoving_key])
+            comoving = checks.number(filename, f"/{src} {comoving_key}", params[comoving_key])
+            if comoving < 0:
+                return None, f"{src} {comoving_key} = {comoving:g} in the file is negative", mode, mode_src
             if cosmological and max_key in params:
-                max_phys = float(params[max_key])
+                max_phys = checks.number(filename, f"/{src} {max_key}", params[max_key])
+                if max_phys < 0:
+                    return None, f"{src} {max_key} = {max_phys:g} in the file is negative", mode, mode_src
                 if a * comoving < max_phys:
                     return a * comoving, f"a x {src} {comoving_key}", mode, mode_src
                 return max_phys, f"{src} {max_key}", mode, mode_src

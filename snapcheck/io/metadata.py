@@ -44,6 +44,10 @@ class FieldSpec:
         The file's description of the field, when it has one.
     column : int or None
         Take this column of a 2-D dataset (a named column, e.g. hydrogen in ``GFM_Metals``).
+    a_exponent, h_exponent : float or None
+        The file's own cosmological scaling: physical = comoving x a^a_exponent x h^h_exponent
+        (SWIFT ``a-scale exponent``/``h-scale exponent``, Gadget-4 ``a_scaling``/``h_scaling``,
+        EAGLE ``aexp-scale-exponent``/``h-scale-exponent``); None when the file does not say.
     """
 
     name: str
@@ -55,6 +59,8 @@ class FieldSpec:
     conversion: str = ""
     description: str = ""
     column: int | None = None
+    a_exponent: float | None = None
+    h_exponent: float | None = None
 
 
 @dataclass(frozen=True)

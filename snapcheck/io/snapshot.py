@@ -18,16 +18,19 @@ from unyt import unyt_array, unyt_quantity
 
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError
 from ..sph.kernels import get_kernel
-from ..units import MU, X_H, k_B, m_H
+from ..units import X_H, m_H
+from . import checks
+from ._fields import PART_TYPE_NAMES
 from ._hdf5 import open_file
 from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata
+from .mu import mu_description, temperature_from_internal_energy
+from .swift import H_MIN_CLAMP_RTOL
 
 __all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
 
 _M_H_G = float(m_H.to("g"))
-_K_B_CGS = float(k_B.to("erg/K"))
-_CM_PER_KPC = float(unyt_quantity(1.0, "kpc").to("cm"))
-_G_PER_MSUN = float(unyt_quantity(1.0, "Msun").to("g"))
+_RESOLUTION_KEYS = frozenset({"particle_mass", "softening", "h_min", "h_min_ratio", "eta", "kernel",
+                              "softening_mode"})
 
 
 class _Loader:
@@ -176,8 +179,8 @@ class ParticleSet:
             raise AttributeError(item)
         snap = self.__dict__.get("_snapshot")
         filename = snap.filename if snap is not None else "?"
-        group = f"/PartType{snap._group_index(self.name)}" if snap is not None else "/"
-        raise ColumnNotFoundError(filename, group, item,
+        group = snap.group_of(self.name) if snap is not None else None
+        raise ColumnNotFoundError(filename, f"/{group}" if group else f"/({self.name})", item,
                                   hint=f"available fields of {self.name}: {', '.join(self.field_names)}")
 
     @property
@@ -220,25 +223,85 @@ class ParticleSet:
         if self._parent is not None:
             value = self._parent._get(name)[self._index]
         elif name in self._specs:
-            spec = self._specs[name]
-            data = self._loader.read(spec, self._ranges)
+            data = self.read_rows(name, self._ranges)
             if self._mask is not None:
                 data = data[self._mask]
-            if name == "coordinates":
-                self._check_finite(data, spec)
-            value = unyt_array(data, spec.unit)
+            value = unyt_array(data, self._specs[name].unit)
         else:
             value = self._snapshot._derive(self, name)
         self._cache[name] = value
         return value
 
-    def _check_finite(self, data: np.ndarray, spec: FieldSpec) -> None:
-        bad = ~np.isfinite(data)
-        if bad.any():
-            n_bad = int(bad.any(axis=-1).sum()) if data.ndim > 1 else int(bad.sum())
-            raise CorruptDataError(self._snapshot.filename,
-                                   f"/{self._snapshot._type_info(self.name).group}/{spec.dataset} holds NaN or "
-                                   f"infinite values for {n_bad} of {len(data)} particles")
+    def read_rows(self, name: str, ranges=None) -> np.ndarray:
+        """Read stored column ``name`` over file rows, checked, without caching it.
+
+        Parameters
+        ----------
+        name : str
+            A stored column (not a derived one).
+        ranges : list of (file_index, start, stop), optional
+            Rows of the snapshot's files (None: every row). Used by :meth:`Snapshot.region`.
+
+        Returns
+        -------
+        numpy.ndarray
+            Physical values in ``units_of(name)`` (float64 for floats).
+
+        Raises
+        ------
+        CorruptDataError
+            NaN coordinates; zero, negative or non-finite densities, smoothing lengths or masses.
+        """
+        spec = self._specs[name]
+        if self._loader is None:
+            raise InvalidParameterError("name", name, "read_rows needs a set read from the files, not a subset")
+        data = self._loader.read(spec, ranges)
+        checks.check_column(self._snapshot.filename, f"/{self._loader.ptype.group}/{spec.dataset}", name, data)
+        return data
+
+    def comoving(self, name: str) -> unyt_array:
+        """Column ``name`` as the file stores it, comoving (and h-scaled), in the same unit as the physical one.
+
+        Columns are physical by default; this undoes the file's own cosmological scaling:
+        ``physical = comoving x a^n x h^m`` with n, m the dataset's exponents (SWIFT ``a-scale
+        exponent``, ``h-scale exponent``; Gadget-4 ``a_scaling``, ``h_scaling``; EAGLE
+        ``aexp-scale-exponent``, ``h-scale-exponent``; the Gadget-2 conventions otherwise).
+
+        Parameters
+        ----------
+        name : str
+            A stored column, e.g. ``"coordinates"``, ``"densities"``.
+
+        Returns
+        -------
+        unyt_array
+            ``physical / (a^n h^m)``. Positions come out in comoving kpc (times h^-m for h-scaled
+            files: Gadget's ckpc/h positions are returned as ckpc/h numbers labelled kpc).
+
+        Raises
+        ------
+        ColumnNotFoundError
+            ``name`` is not a stored column, or the file does not record its exponents.
+
+        Examples
+        --------
+        >>> snap.gas.comoving("coordinates")                     # doctest: +SKIP
+        unyt_array([...], 'kpc')
+        """
+        spec = self._specs.get(name)
+        if spec is None or spec.a_exponent is None:
+            raise ColumnNotFoundError(self.filename, f"/{self._snapshot.group_of(self.name) or self.name}",
+                                      f"{name} (comoving)", hint="only stored columns with a recorded a-scale "
+                                      "exponent have a comoving value")
+        md = self._snapshot.metadata
+        scale = md.scale_factor ** spec.a_exponent * (md.little_h or 1.0) ** (spec.h_exponent or 0.0)
+        physical = self._get(name)
+        return unyt_array(physical.d / scale, physical.units)
+
+    def comoving_exponents(self, name: str) -> tuple[float, float]:
+        """(n, m) of ``physical = comoving x a^n h^m`` for stored column ``name``, from the file."""
+        spec = self._specs[name]
+        return spec.a_exponent, spec.h_exponent or 0.0
 
     def load(self, *names: str) -> "ParticleSet":
         """Read the named columns now (all stored ones when none are named); returns self."""
@@ -272,6 +335,29 @@ class ParticleSet:
         child = ParticleSet(name=self.name, count=len(index), snapshot=self._snapshot, specs=self._specs,
                             derived=self.derived, field_names_=self.field_names, parent=self, index=index)
         return child
+
+    def select_rows(self, ranges, mask, coordinates=None) -> "ParticleSet":
+        """A lazy set of the particles at file rows ``ranges`` that ``mask`` keeps, for a snapshot view.
+
+        Pass it to :meth:`Snapshot.view` (``particle_sets={name: set}``), which attaches it to the
+        new view; until then it belongs to this set's snapshot.
+
+        Parameters
+        ----------
+        ranges : list of (file_index, start, stop) or None
+            Rows of the snapshot's files (None: every row).
+        mask : numpy.ndarray of bool
+            Over the rows of ``ranges``, in order.
+        coordinates : unyt_array, optional
+            The already-read coordinates of the kept particles (cached in the new set).
+        """
+        ranges = None if ranges is None else (list(ranges) or [(0, 0, 0)])
+        ps = ParticleSet(name=self.name, count=int(np.count_nonzero(mask)), snapshot=self._snapshot, specs=self._specs,
+                         derived=self.derived, field_names_=self.field_names, loader=self._loader,
+                         ranges=ranges, mask=mask)
+        if coordinates is not None:
+            ps._cache["coordinates"] = coordinates
+        return ps
 
 
 def _interp_birth_times(cosmology, a: np.ndarray) -> np.ndarray:
@@ -307,15 +393,52 @@ class Snapshot:
     """
 
     def __init__(self, metadata: SnapshotMetadata, resolution_overrides: dict | None = None,
-                 override_source: str = "user override", _sets: dict | None = None):
+                 override_source: str = "user override"):
         self.metadata = metadata
         self._overrides = dict(resolution_overrides or {})
         self._override_source = override_source
-        unknown = set(self._overrides) - {"particle_mass", "softening", "h_min", "h_min_ratio", "eta", "kernel",
-                                          "softening_mode"}
+        unknown = set(self._overrides) - _RESOLUTION_KEYS
         if unknown:
             raise InvalidParameterError("resolution_overrides", sorted(unknown), "unknown resolution field(s)")
-        self._sets: dict[str, ParticleSet] = _sets if _sets is not None else {}
+        self._sets: dict[str, ParticleSet] = {}
+        self._root: Snapshot = self
+        self.region_info: dict | None = None
+        """For a region view: ``centre``, ``radius``, ``box`` and ``rows_read`` per type; else None."""
+
+    def view(self, *, resolution_overrides: dict | None = None, source: str | None = None,
+             particle_sets: dict | None = None, region_info: dict | None = None) -> "Snapshot":
+        """A new Snapshot of the same file that shares this one's metadata (the one way to derive one).
+
+        The view's resolution is computed from the whole snapshot (a region's median gas mass is
+        the full snapshot's), with the view's overrides.
+
+        Parameters
+        ----------
+        resolution_overrides : dict, optional
+            Replace the overrides (default: keep this snapshot's).
+        source : str, optional
+            Source recorded for the overrides (default: this snapshot's).
+        particle_sets : dict, optional
+            Name -> ParticleSet built for the view (:meth:`ParticleSet.select_rows`), attached to
+            the view; None shares this snapshot's sets (loaded columns are not read again).
+        region_info : dict, optional
+            What selected the particles (kept as :attr:`region_info`); default: this snapshot's.
+
+        Returns
+        -------
+        Snapshot
+        """
+        overrides = self._overrides if resolution_overrides is None else resolution_overrides
+        out = Snapshot(self.metadata, overrides, source or self._override_source)
+        out._root = self._root
+        if particle_sets is None:
+            out._sets = self._sets
+        else:
+            out._sets = dict(particle_sets)
+            for ps in out._sets.values():
+                ps._snapshot = out
+        out.region_info = self.region_info if region_info is None else region_info
+        return out
 
     # -- metadata --------------------------------------------------------------------------------
     filename = property(lambda self: self.metadata.filename, doc="The path that was opened (str).")
@@ -355,15 +478,19 @@ class Snapshot:
     def _type_info(self, name: str) -> ParticleTypeInfo:
         info = self.metadata.particle_types.get(name)
         if info is None:
-            index = self._group_index(name)
-            raise ColumnNotFoundError(self.filename, "/", f"PartType{index}",
+            group = self.group_of(name)
+            raise ColumnNotFoundError(self.filename, "/", group or f"({name})",
                                       hint=f"this snapshot has no particles of type {name!r} "
                                       f"(types present: {', '.join(self.particle_types) or 'none'})")
         return info
 
-    @staticmethod
-    def _group_index(name: str) -> int:
-        return {"gas": 0, "dark_matter": 1, "stars": 4, "black_holes": 5}.get(name, 0)
+    def group_of(self, name: str) -> str | None:
+        """The HDF5 group (``"PartType3"``) of particle type ``name`` in this code's layout, or None."""
+        info = self.metadata.particle_types.get(name)
+        if info is not None:
+            return info.group
+        table = PART_TYPE_NAMES["SWIFT" if self.metadata.code == "SWIFT" else "Gadget"]
+        return next((f"PartType{i}" for i, n in table.items() if n == name), None)
 
     # -- particle sets ---------------------------------------------------------------------------
     def _particle_set(self, name: str) -> ParticleSet:
@@ -421,19 +548,19 @@ class Snapshot:
                                              "volume, (3 m / (4 pi rho))^(1/3)")
                     out["smoothing_lengths"] = f"kernel_support / gamma_k (gamma_k = {gamma:.6f}, {kernel})"
             if "temperatures" not in specs:
+                mu_text = self.mu_description("electron_abundances" in specs)
                 iso = md.derivations.get("isothermal_specific_energy")
                 if iso is not None:
                     out["temperatures"] = (f"isothermal equation of state: constant T from {iso[1]} "
-                                           f"= {float(iso[0]):.6g} (km/s)^2 with mu = {MU:g}; "
+                                           f"= {float(iso[0]):.6g} (km/s)^2, gamma = 5/3; {mu_text}; "
                                            "InternalEnergies is not used")
                 elif "internal_energies" in specs:
-                    mu_text = ("mu from electron_abundances (mu = 4 / (1 + 3 X_H + 4 X_H x_e))"
-                               if "electron_abundances" in specs else f"neutral mu = {MU:g}")
                     if md.derivations.get("isothermal_eqs"):
-                        out["temperatures"] = f"isothermal (Config ISOTHERM_EQS): T = mu m_H u / k_B, {mu_text}"
+                        out["temperatures"] = f"isothermal (Config ISOTHERM_EQS): T = mu m_p u / k_B; {mu_text}"
                     else:
                         g = md.derivations.get("adiabatic_index") or 5.0 / 3.0
-                        out["temperatures"] = f"from internal_energies: T = (gamma - 1) mu m_H u / k_B, gamma = {g:.4g}, {mu_text}"
+                        out["temperatures"] = (f"from internal_energies: T = (gamma - 1) mu m_p u / k_B, "
+                                               f"gamma = {g:.4g}; {mu_text}")
             if "densities" in specs and "nH" not in specs:
                 out["nH"] = "X_H rho / m_H, " + self._x_h_description(specs)[0]
         if "birth_scale_factors" in specs and "birth_times" not in specs and md.cosmology is not None:
@@ -461,24 +588,7 @@ class Snapshot:
             H = ps._get("kernel_support")
             return unyt_array(H.d / gamma, H.units)
         if name == "temperatures":
-            iso = md.derivations.get("isothermal_specific_energy")
-            if iso is not None:
-                u_cgs = float(iso[0].to_value("cm**2/s**2"))
-                gamma_a = 5.0 / 3.0
-                temp = (gamma_a - 1.0) * MU * _M_H_G * u_cgs / _K_B_CGS
-                return unyt_array(np.full(len(ps), temp), "K")
-            u = ps._get("internal_energies").to_value("cm**2/s**2")
-            if "electron_abundances" in ps._specs:
-                x = self._hydrogen_fraction(ps)
-                mu = 4.0 / (1.0 + 3.0 * x + 4.0 * x * ps._get("electron_abundances").d)
-            else:
-                mu = MU
-            if md.derivations.get("isothermal_eqs"):
-                temp = mu * _M_H_G * u / _K_B_CGS
-            else:
-                g = md.derivations.get("adiabatic_index") or 5.0 / 3.0
-                temp = (g - 1.0) * mu * _M_H_G * u / _K_B_CGS
-            return unyt_array(np.asarray(temp, dtype=np.float64), "K")
+            return unyt_array(self._temperatures(ps), "K")
         if name == "nH":
             rho = ps._get("densities").to_value("g/cm**3")
             x = self._hydrogen_fraction(ps)
@@ -486,6 +596,36 @@ class Snapshot:
         if name == "birth_times":
             return unyt_array(_interp_birth_times(md.cosmology, ps._get("birth_scale_factors").d), "Myr")
         raise FieldNotFoundError(self.filename, "/", name)  # pragma: no cover
+
+    def mu_description(self, electron_abundances: bool = False) -> str:
+        """Which mean molecular weight a temperature from internal energy uses, and its source.
+
+        SWIFT: its neutral / ionised mu and temperature regimes (``src/hydro_properties.c``,
+        ``cooling_get_temperature``); Gadget family: from ``ElectronAbundance`` when present,
+        else neutral (GADGET-4 ``src/cooling_sfr/cooling.cc``). See :mod:`snapcheck.io.mu`.
+        """
+        recipe = self.metadata.derivations.get("mu")
+        if recipe is None:
+            return "no mean molecular weight recipe for this file"
+        return mu_description(recipe, electron_abundances)
+
+    def _temperatures(self, ps: ParticleSet) -> np.ndarray:
+        md = self.metadata
+        recipe = md.derivations["mu"]
+        iso = md.derivations.get("isothermal_specific_energy")
+        if iso is not None:
+            u_cgs = np.full(len(ps), float(iso[0].to_value("cm**2/s**2")))
+            return temperature_from_internal_energy(u_cgs, recipe)
+        u = ps._get("internal_energies").to_value("cm**2/s**2")
+        n_e, x_h = None, None
+        if recipe.get("code") != "SWIFT":
+            if "electron_abundances" in ps._specs:
+                n_e = ps._get("electron_abundances").d
+            if self._x_h_description(ps._specs)[1] is not None or md.hydrogen_mass_fraction is not None:
+                x_h = self._hydrogen_fraction(ps)
+        gamma = md.derivations.get("adiabatic_index") or 5.0 / 3.0
+        return temperature_from_internal_energy(u, recipe, gamma=gamma, isothermal=bool(md.derivations.get(
+            "isothermal_eqs")), electron_abundances=n_e, x_h=x_h)
 
     def _hydrogen_fraction(self, ps: ParticleSet):
         _, column = self._x_h_description(ps._specs)
@@ -518,8 +658,10 @@ class Snapshot:
         """The run's resolution parameters as a :class:`snapcheck.criteria.Resolution`.
 
         Particle mass: the file's initial/MassTable gas mass, else the median of the gas masses;
-        softening: Plummer-equivalent, physical at this snapshot; h_min in SWIFT's h convention.
-        Every value records its source.
+        softening: Plummer-equivalent, physical, the value in effect at this output where the file
+        records it (SWIFT ``Softenings``; else the run's own h_min clamp), else the rule with the
+        header's scale factor; h_min in SWIFT's h convention. Every value records its source.
+        A view (region, overridden resolution) uses the whole snapshot's data.
 
         Raises
         ------
@@ -530,11 +672,9 @@ class Snapshot:
 
         params = self.resolution_parameters
         sources = {}
-        mass, src = params.get("particle_mass", (None, ""))
+        mass, sources["particle_mass"] = params.get("particle_mass", (None, ""))
         if isinstance(mass, str) and mass == "median":
-            full = self.__dict__.get("_parent_snapshot") or self  # a region uses the whole snapshot's gas
-            mass = unyt_quantity(float(np.median(full.gas.masses.to_value("Msun"))), "Msun")
-        sources["particle_mass"] = src
+            mass = unyt_quantity(float(np.median(self._root.gas.masses.to_value("Msun"))), "Msun")
         eps, sources["softening"] = params.get("softening", (None, ""))
         for key, value, flag in (("particle_mass", mass, "--particle-mass 1e5Msun"),
                                  ("softening", eps, "--softening 250pc")):
@@ -544,21 +684,37 @@ class Snapshot:
         kw = {}
         for key in ("eta", "kernel", "softening_mode"):
             value, src = params.get(key, (None, ""))
-            if value is not None:
-                kw[key] = value
-                sources[key] = src
-            else:
-                sources[key] = f"default ({src})" if src else "default"
+            kw[key] = value
+            sources[key] = src if value is not None else (f"default ({src})" if src else "default")
+        kw = {k: v for k, v in kw.items() if v is not None}
         h_min, h_src = params.get("h_min", (None, ""))
         ratio, r_src = params.get("h_min_ratio", (None, ""))
         if h_min is None and ratio is not None:
-            sources["h_min"] = f"{r_src} = {float(ratio):g}: h_min = ratio x 3 eps / gamma_k"
-            return Resolution.from_h_min_ratio(mass, eps, float(ratio), sources=sources, **kw)
+            sources["h_min"] = f"{r_src} = {float(ratio):g}: h_min = ratio x 3 eps / gamma_k, eps as above"
+            res = Resolution.from_h_min_ratio(mass, eps, float(ratio), sources=sources, **kw)
+            if self.metadata.derivations.get("h_min_from_clamp") and not {"softening", "h_min_ratio"} & set(self._overrides):
+                res = self._h_min_from_clamp(res, float(ratio))
+            return res
         sources["h_min"] = h_src if h_min is not None else f"unknown: {r_src or h_src}"
         return Resolution(mass, eps, h_min=h_min, sources=sources, **kw)
 
+    def _h_min_from_clamp(self, rule, ratio: float):
+        """SWIFT without ``Softenings``: h_min (and eps) from the run's own clamp when particles sit at it."""
+        gas = self._root.gas
+        if "smoothing_lengths" not in gas._specs or len(gas) == 0 or not rule.h_min.v > 0:
+            return rule
+        h_min = float(np.min(gas.smoothing_lengths.to_value("pc")))
+        rule_pc = float(rule.h_min.to_value("pc"))
+        if abs(h_min / rule_pc - 1.0) > H_MIN_CLAMP_RTOL:
+            return rule
+        eps = unyt_quantity(h_min * rule.gamma_k / (3.0 * ratio), "pc")
+        text = (f"in effect at this output, from the run's own clamp: minimum PartType0/SmoothingLengths = "
+                f"{h_min:.6g} pc (particles sit at it); header-a rule gives {rule_pc:.6g} pc")
+        return rule.replace(h_min=unyt_quantity(h_min, "pc"), softening=eps,
+                            sources={"h_min": text, "softening": f"h_min x gamma_k / (3 h_min_ratio), {text}"})
+
     def with_resolution(self, source: str = "user override", **overrides) -> "Snapshot":
-        """A Snapshot of the same file with some resolution values replaced.
+        """A Snapshot of the same file with some resolution values replaced (see :meth:`view`).
 
         Loaded columns are shared with this snapshot (nothing is read again).
 
@@ -570,16 +726,7 @@ class Snapshot:
             ``particle_mass``, ``softening``, ``h_min`` (unyt quantities), ``h_min_ratio``,
             ``eta``, ``kernel``, ``softening_mode``.
         """
-        merged = dict(self._overrides)
-        merged.update(overrides)
-        clone = type(self).__new__(type(self))
-        clone.__dict__.update({k: v for k, v in self.__dict__.items() if k != "resolution"})
-        clone._overrides = {}
-        Snapshot.__init__(clone, self.metadata, merged, source, _sets=self._sets)
-        for key in ("_parent_snapshot", "_region"):
-            if key in self.__dict__:
-                clone.__dict__[key] = self.__dict__[key]
-        return clone
+        return self.view(resolution_overrides={**self._overrides, **overrides}, source=source)
 
     # -- spatial selection --------------------------------------------------------------------------
     def region(self, centre=None, radius=None, *, box=None) -> "Snapshot":

@@ -76,14 +76,16 @@ def test_time_box_and_units_come_from_header_and_parameters():
 
 
 def test_isothermal_run_temperature_from_sound_speed_squared():
-    # runC: ISOTHERM_EQS, P = rho u with u = c^2 = 1 (km/s)^2; T = mu m_H c^2 / k_B with mu = 1.28
+    # runC: ISOTHERM_EQS, P = rho u with u = c^2 = 1 (km/s)^2; T = mu m_p c^2 / k_B with GADGET's neutral
+    # mu = 4 / (1 + 3 X_H), X_H = HYDROGEN_MASSFRAC 0.76, PROTONMASS and BOLTZMANN of src/data/constants.h
+    mu, m_p, k_b = 4 / (1 + 3 * 0.76), 1.67262178e-24, 1.38065e-16
     snap = snapcheck.open(RUN_C)
     T = snap.gas.temperatures.to_value("K")
-    expected = 1.28 * M_H_G * 1e10 / K_B_CGS
-    np.testing.assert_allclose(T, expected, rtol=1e-5)
+    expected = mu * m_p * 1e10 / k_b
+    np.testing.assert_allclose(T, expected, rtol=1e-12)
     assert "ISOTHERM_EQS" in snap.gas.derived["temperatures"]
-    # runA (adiabatic): T = (gamma - 1) mu m_H u / k_B
+    assert "neutral mu" in snap.gas.derived["temperatures"]
+    # runA (adiabatic): T = (gamma - 1) mu m_p u / k_B
     snap_a = snapcheck.open(RUN_A)
     u = cgs(RUN_A, "PartType0/InternalEnergy")
-    np.testing.assert_allclose(snap_a.gas.temperatures.to_value("K"), (2 / 3) * 1.28 * M_H_G * u / K_B_CGS,
-                               rtol=1e-5)
+    np.testing.assert_allclose(snap_a.gas.temperatures.to_value("K"), (2 / 3) * mu * m_p * u / k_b, rtol=1e-12)

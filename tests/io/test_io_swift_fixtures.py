@@ -80,12 +80,18 @@ def test_stored_nH_median_matches_readme():
 
 
 def test_isothermal_temperature_comes_from_hydroscheme_not_internal_energies():
-    # README: isothermal EOS, u = 1.014318 (km/s)^2 is T = 100 K for mu = 1.22; snapcheck uses mu = 1.28
+    # README: isothermal EOS, u = 1.014318 (km/s)^2 is T = 100 K for mu = 1.22; snapcheck uses SWIFT's
+    # neutral mu = 4 / (1 + 3 X_H) and m_p from /PhysicalConstants/CGS (src/hydro_properties.c)
     snap = snapcheck.open(FIXTURES / "coldbox_hmin_large_0004.hdf5")
     assert snap.hydro_scheme["Equation of state"] == "Isothermal gas"
     T = snap.gas.temperatures.to_value("K")
     assert np.all(T == T[0])
-    assert T[0] == pytest.approx(100.0 * 1.28 / 1.22, rel=2e-3)
+    with h5py.File(FIXTURES / "coldbox_hmin_large_0004.hdf5", "r") as fh:
+        x_h = float(fh["HydroScheme"].attrs["Hydrogen mass fraction"][0])
+        m_p = float(fh["PhysicalConstants/CGS"].attrs["proton_mass"][0])
+        k_b = float(fh["PhysicalConstants/CGS"].attrs["boltzmann_k"][0])
+    mu = 4 / (1 + 3 * x_h)
+    assert T[0] == pytest.approx((2 / 3) * mu * m_p * 1.014318e10 / k_b, rel=1e-5)
     assert "isothermal" in snap.gas.derived["temperatures"] and "not used" in snap.gas.derived["temperatures"]
     u = snap.gas.internal_energies.to_value("km**2/s**2")
     assert u.max() > 1.5 * u.min()  # the InternalEnergies column varies (viscous heating), T does not

@@ -1,0 +1,134 @@
+"""Metadata validation shared by every reader: one rule set, one-line errors naming file and field.
+
+Every reader calls these while it builds a :class:`~snapcheck.io.metadata.SnapshotMetadata`, so
+``snapcheck info``, ``snapcheck audit`` and the Python API refuse the same inputs with the same
+message. Each failure raises a :class:`~snapcheck.errors.SnapshotError` subclass whose ``str()`` is
+one line: ``<file>: <dataset or attribute>: <what is wrong>``, e.g.
+``snap.hdf5: /PartType0/Coordinates: shape (100, 2), expected (N, 3)``.
+
+Particle data are never read here; shapes and dtypes come from the datasets' metadata. Values that
+are only known once a column is read (densities, smoothing lengths, masses) are checked by
+:func:`check_column` when the column is read.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import CorruptDataError
+
+__all__ = ["number", "positive_number", "check_vector_dataset", "check_boxsize", "check_column",
+           "POSITIVE_COLUMNS"]
+
+POSITIVE_COLUMNS = ("densities", "smoothing_lengths", "kernel_support", "masses")
+"""Columns that must be positive and finite wherever snapcheck uses them (checked on read)."""
+
+
+def _short(value) -> str:
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def number(filename, where: str, value, *, integer: bool = False, finite: bool = True):
+    """``value`` as a float (or int), or a one-line CorruptDataError naming ``where``.
+
+    Parameters
+    ----------
+    filename : str
+        The file the value comes from.
+    where : str
+        The attribute, e.g. ``"/Header/Time"`` or ``"/Parameters SPH:h_min_ratio"``.
+    value : object
+        A decoded HDF5 attribute (number, 1-element array, str...).
+    integer : bool
+        Require an integer (particle counts).
+    finite : bool
+        Reject NaN and infinity.
+    """
+    try:
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "biuf" or arr.size != 1:
+            raise TypeError
+        out = arr.reshape(()).item()
+    except (TypeError, ValueError):
+        raise CorruptDataError(filename, f"{where}: {_short(value)} is not a number") from None
+    if integer:
+        if isinstance(out, float) and not out.is_integer():
+            raise CorruptDataError(filename, f"{where}: {_short(value)} is not an integer")
+        return int(out)
+    out = float(out)
+    if finite and not math.isfinite(out):
+        raise CorruptDataError(filename, f"{where}: {out!r} is not finite")
+    return out
+
+
+def positive_number(filename, where: str, value) -> float:
+    """A finite float > 0, else a one-line CorruptDataError (unit factors, box sizes)."""
+    out = number(filename, where, value)
+    if not out > 0:
+        raise CorruptDataError(filename, f"{where}: {out!r}, must be positive")
+    return out
+
+
+def counts(filename, where: str, value) -> np.ndarray:
+    """A 1-D int64 array of particle counts (``NumPart_ThisFile``), all >= 0."""
+    arr = np.atleast_1d(np.asarray(value))
+    if arr.ndim != 1 or arr.dtype.kind not in "biuf":
+        raise CorruptDataError(filename, f"{where}: {_short(value)} is not a list of particle counts")
+    if arr.dtype.kind == "f" and not np.all(np.isfinite(arr) & (arr == np.round(arr))):
+        raise CorruptDataError(filename, f"{where}: {_short(value)} is not a list of integers")
+    out = arr.astype(np.int64)
+    if np.any(out < 0):
+        raise CorruptDataError(filename, f"{where}: negative particle count {_short(value)}")
+    return out
+
+
+def check_vector_dataset(filename, dataset, count: int | None = None) -> None:
+    """A coordinate-like dataset has shape (N, 3) and a float dtype (from its metadata only)."""
+    name = dataset.name
+    if dataset.ndim != 2 or dataset.shape[1] != 3:
+        raise CorruptDataError(filename, f"{name}: shape {tuple(dataset.shape)}, expected (N, 3)")
+    if dataset.dtype.kind != "f":
+        raise CorruptDataError(filename, f"{name}: dtype {dataset.dtype}, expected a float type")
+    if count is not None and dataset.shape[0] != count:
+        raise CorruptDataError(filename, f"{name}: {dataset.shape[0]} rows but the header counts {count} particles")
+
+
+def check_boxsize(filename, where: str, value) -> np.ndarray:
+    """A box side (scalar or 3 values), each finite and > 0, as a float64 array of shape (3,)."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "biuf" or arr.size not in (1, 3):
+        raise CorruptDataError(filename, f"{where}: {_short(value)}, expected one or three numbers")
+    arr = np.broadcast_to(arr.astype(np.float64).ravel(), (3,)).copy()
+    if not np.all(np.isfinite(arr) & (arr > 0)):
+        raise CorruptDataError(filename, f"{where}: {_short(value)}, must be positive and finite")
+    return arr
+
+
+def check_column(filename, where: str, name: str, data: np.ndarray) -> None:
+    """Coordinates finite; densities, smoothing lengths and masses positive and finite.
+
+    Parameters
+    ----------
+    filename : str
+        The snapshot, for the message.
+    where : str
+        The dataset path (``"/PartType0/Densities"``).
+    name : str
+        snapcheck's column name.
+    data : numpy.ndarray
+        The values as read.
+    """
+    if name == "coordinates":
+        bad = ~np.isfinite(data)
+        what = "NaN or infinite values"
+    elif name in POSITIVE_COLUMNS:
+        bad = ~(np.isfinite(data) & (data > 0))
+        what = "zero, negative, NaN or infinite values"
+    else:
+        return
+    if bad.any():
+        n_bad = int(bad.any(axis=-1).sum()) if data.ndim > 1 else int(bad.sum())
+        raise CorruptDataError(filename, f"{where} holds {what} for {n_bad} of {len(data)} particles")

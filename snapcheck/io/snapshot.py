@@ -690,7 +690,8 @@ class Snapshot:
         h_min, h_src = params.get("h_min", (None, ""))
         ratio, r_src = params.get("h_min_ratio", (None, ""))
         if h_min is None and ratio is not None:
-            sources["h_min"] = f"{r_src} = {float(ratio):g}: h_min = ratio x 3 eps / gamma_k, eps as above"
+            note = self.metadata.derivations.get("h_min_note") if "softening" not in self._overrides else None
+            sources["h_min"] = f"{r_src} = {float(ratio):g}: h_min = ratio x 3 eps / gamma_k" + (f", {note}" if note else "")
             res = Resolution.from_h_min_ratio(mass, eps, float(ratio), sources=sources, **kw)
             if self.metadata.derivations.get("h_min_from_clamp") and not {"softening", "h_min_ratio"} & set(self._overrides):
                 res = self._h_min_from_clamp(res, float(ratio))

@@ -288,7 +288,7 @@ def swift_mu(x_h: float) -> tuple[float, float]:
     Examples
     --------
     >>> [round(m, 4) for m in swift_mu(0.752)]
-    [1.2285, 0.5919]
+    [1.2285, 0.5917]
     """
     return 4.0 / (1.0 + 3.0 * x_h), 4.0 / (8.0 - 5.0 * (1.0 - x_h))
 
@@ -456,6 +456,10 @@ def _resolution_inputs(filename, files, handle, header, params, gravity, types, 
     eps, eps_src, clamp = _softening_in_effect(filename, files, types, rule_cm, rule_src, regime, cosmological, adaptive)
     res["softening"] = (eps, eps_src)
     derivations["h_min_from_clamp"] = clamp
+    if eps_src.startswith("in effect"):
+        derivations["h_min_note"] = "in effect at this output (eps from PartType0/Softenings)"
+    elif cosmological and eps is not None:
+        derivations["h_min_note"] = "eps from the header-a rule"
     derivations["softening_regime"] = regime
     if "SPH:h_min_ratio" in params:
         ratio = checks.number(filename, "/Parameters SPH:h_min_ratio", params["SPH:h_min_ratio"])

@@ -53,7 +53,9 @@ _LAZY = {
     "ParticleSet": "snapcheck.io:ParticleSet",
     # resolution parameters
     "Resolution": "snapcheck.criteria.resolution:Resolution",
+    "io": "snapcheck.io:",
     # density recomputation
+    "sph": "snapcheck.sph:",
     "recompute_density": "snapcheck.sph:recompute_density",
     "DensityResult": "snapcheck.sph:DensityResult",
     # criteria

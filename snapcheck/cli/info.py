@@ -68,6 +68,7 @@ def describe(snap, check: bool = True) -> dict:
         "kernel": snap.kernel,
         "eta": snap.eta,
         "hydrogen_mass_fraction": snap.hydrogen_mass_fraction,
+        "mean_molecular_weight": snap.mu_description(),
         "cosmology": None if snap.cosmology is None else repr(snap.cosmology),
         "fields": {}, "derived": {},
     }
@@ -136,6 +137,8 @@ def _text(d: dict) -> str:
     kern = d["kernel"] or "unknown"
     lines.append(f"kernel      {kern}, eta {d['eta'] if d['eta'] is not None else 'unknown'}, "
                  f"X_H {d['hydrogen_mass_fraction'] if d['hydrogen_mass_fraction'] is not None else 'not in file'}")
+    if d.get("mean_molecular_weight"):
+        lines.append(f"mu          {d['mean_molecular_weight']}")
     lines.append("fields")
     for name, fields in d["fields"].items():
         text = ", ".join(f"{f} [{unit}]" for f, unit in fields.items())

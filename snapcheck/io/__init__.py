@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 
+from ..errors import InvalidParameterError
 from .detect import read_metadata, resolve_files
 from .snapshot import ColumnNotFoundError, ParticleSet, Snapshot
 
@@ -39,7 +40,12 @@ def open(path, *, resolution_overrides: dict | None = None, units: dict | None =
     Raises
     ------
     MissingFileError, UnsupportedFormatError, CorruptDataError, FieldNotFoundError
-        All subclasses of :class:`snapcheck.errors.SnapshotError`; the message names the file.
+        All subclasses of :class:`snapcheck.errors.SnapshotError`; the message is one line naming
+        the file, the dataset or attribute and what is wrong (the rules: :mod:`snapcheck.io.checks`).
+    InvalidParameterError
+        ``path`` is not a path (None, a number...).
     """
+    if not isinstance(path, (str, os.PathLike)) or isinstance(path, bool):
+        raise InvalidParameterError("path", path, "must be a snapshot file path (str or os.PathLike)")
     metadata = read_metadata(os.fspath(path), units=units)
     return Snapshot(metadata, resolution_overrides)

@@ -298,7 +298,7 @@ def _time_and_cosmology(filename, flavour, header, params, code_units, cosmologi
     h = _header_number(filename, header, "HubbleParam")
     if h is None and "HubbleParam" in params:
         h = checks.number(filename, "/Parameters HubbleParam", params["HubbleParam"])
-    h = h or 1.0
+    h = 1.0 if h is None else h
     if cosmological:
         if not h > 0:
             raise CorruptDataError(filename, f"HubbleParam: {h!r}, must be positive")
@@ -345,14 +345,12 @@ def _particle_types(filename, flavour, files, header, code_units, a, hh, cosmolo
     mass_table = mass_table.astype(np.float64)
     groups = {}
     for path, counts in zip(files, per_file):  # the first file that has each group describes its fields
-        if len(groups) == ntypes:
-            break
         with open_file(path) as fh:
             for i in range(ntypes):
                 key = f"PartType{i}"
+                if key in fh and "Coordinates" in fh[key] and i < len(counts) and counts[i] > 0:
+                    checks.check_vector_dataset(path, fh[key]["Coordinates"], int(counts[i]))
                 if key not in groups and key in fh and len(fh[key]):
-                    if "Coordinates" in fh[key] and counts[i] > 0:
-                        checks.check_vector_dataset(path, fh[key]["Coordinates"], int(counts[i]))
                     groups[key] = _describe(flavour, fh[key], code_units, a, hh, cosmological)
     types = {}
     for index in range(ntypes):

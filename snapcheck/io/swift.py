@@ -234,6 +234,19 @@ def _counts(filename, files, header: dict) -> list[np.ndarray]:
     return out
 
 
+def _check_member_coordinates(files, group_name: str, counts) -> None:
+    """Every member of a distributed snapshot: Coordinates (N, 3) floats with the header's N rows."""
+    if len(files) < 2:
+        return
+    for path, n in zip(files, counts):
+        if n > 0:
+            with open_file(path) as fh:
+                ds = fh.get(f"{group_name}/Coordinates")
+                if ds is None:
+                    raise FieldNotFoundError(path, f"/{group_name}", "Coordinates")
+                checks.check_vector_dataset(path, ds, n)
+
+
 def _particle_types(filename, files, handle, header: dict, base: dict, a: float, h: float) -> dict:
     """Particle type name -> ParticleTypeInfo, with each group's fields described."""
     names = PART_TYPE_NAMES["SWIFT"]
@@ -251,6 +264,7 @@ def _particle_types(filename, files, handle, header: dict, base: dict, a: float,
             if "Coordinates" in group and sum(counts):
                 checks.check_vector_dataset(filename, group["Coordinates"],
                                             sum(counts) if len(files) == 1 else None)
+            _check_member_coordinates(files, group_name, counts)
             for key, obj in group.items():
                 if not hasattr(obj, "dtype"):
                     continue

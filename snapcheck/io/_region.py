@@ -79,7 +79,7 @@ def cell_ranges(snap: Snapshot, group: str, overlaps) -> list | None:
         files = np.zeros_like(files)
     order = np.lexsort((offsets[keep], files[keep]))
     ranges = []
-    for f, o, n in zip(files[keep][order], offsets[keep][order], counts[keep][order]):
+    for f, o, n in zip(files[keep][order], offsets[keep][order], counts[keep][order], strict=True):
         if ranges and ranges[-1][0] == f and ranges[-1][2] == o:
             ranges[-1] = (int(f), ranges[-1][1], int(o + n))
         else:

@@ -94,7 +94,7 @@ def _check_virtual_sources(path: str, handle) -> None:
     for key in handle:
         if not key.startswith("PartType"):
             continue
-        for name, ds in handle[key].items():
+        for ds in handle[key].values():
             if not getattr(ds, "is_virtual", False):
                 continue
             for source in ds.virtual_sources():

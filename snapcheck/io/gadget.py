@@ -133,7 +133,7 @@ def _code_units(filename, flavour: str, handle, header: dict, params: dict, over
         table = tables[group]
         if keys[0] in table:
             units = {kind: checks.positive_number(filename, f"/{group} {key}", table.get(key))
-                     for kind, key in zip(("length", "mass", "velocity"), keys)}
+                     for kind, key in zip(("length", "mass", "velocity"), keys, strict=True)}
             src = f"/{group} {', '.join(keys)}" if group != "Header" else f"Header {', '.join(keys)}"
             break
     if override:
@@ -344,7 +344,7 @@ def _particle_types(filename, flavour, files, header, code_units, a, hh, cosmolo
         raise CorruptDataError(filename, f"/Header/MassTable: {header.get('MassTable')!r} is not numeric")
     mass_table = mass_table.astype(np.float64)
     groups = {}
-    for path, counts in zip(files, per_file):  # the first file that has each group describes its fields
+    for path, counts in zip(files, per_file, strict=True):  # the first file that has each group describes its fields
         with open_file(path) as fh:
             for i in range(ntypes):
                 key = f"PartType{i}"

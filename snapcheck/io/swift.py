@@ -238,7 +238,7 @@ def _check_member_coordinates(files, group_name: str, counts) -> None:
     """Every member of a distributed snapshot: Coordinates (N, 3) floats with the header's N rows."""
     if len(files) < 2:
         return
-    for path, n in zip(files, counts):
+    for path, n in zip(files, counts, strict=True):
         if n > 0:
             with open_file(path) as fh:
                 ds = fh.get(f"{group_name}/Coordinates")
@@ -414,7 +414,7 @@ def _softening_from_dataset(filename, files, types: dict) -> float | None:
     if gas is None or "softenings" not in gas.fields:
         return None
     spec = gas.fields["softenings"]
-    for path, n in zip(files, gas.counts):
+    for path, n in zip(files, gas.counts, strict=True):
         if n <= 0:
             continue
         with open_file(path) as fh:

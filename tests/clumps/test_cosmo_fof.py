@@ -56,7 +56,7 @@ def test_swift_fof_reproduces_the_in_run_catalogue_at_z_2_5(fixture_file):
     assert sizes.tolist() == SWIFT_SIZES
     n_groups = dm_labels.max() + 1
     mine = sorted(((dm_labels == g).sum() + (gas_labels == g).sum(), (dm_labels == g).sum()) for g in range(n_groups))
-    assert mine == sorted(zip(SWIFT_SIZES, SWIFT_DM))
+    assert mine == sorted(zip(SWIFT_SIZES, SWIFT_DM, strict=True))
     # the largest group: 710 DM + 777 gas, Masses = 104.42927 x 1e10 Msun
     big = 0
     mass = snap.dark_matter.masses[dm_labels == big].sum() + snap.gas.masses[gas_labels == big].sum()

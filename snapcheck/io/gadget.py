@@ -298,7 +298,7 @@ def _time_and_cosmology(filename, flavour, header, params, code_units, cosmologi
     h = _header_number(filename, header, "HubbleParam")
     if h is None and "HubbleParam" in params:
         h = checks.number(filename, "/Parameters HubbleParam", params["HubbleParam"])
-    h = 1.0 if h is None else h
+    h = 1.0 if h is None or (h == 0 and not cosmological) else h  # unset (0) outside comoving runs
     if cosmological:
         if not h > 0:
             raise CorruptDataError(filename, f"HubbleParam: {h!r}, must be positive")

@@ -224,3 +224,19 @@ def test_a_bad_swift_member_is_refused_by_its_name_and_by_the_others(fixture_fil
     _replace(bad, "PartType1/Coordinates", np.zeros((11592, 3), dtype=np.int64))
     for path in (out / "snap_0000.0.hdf5", bad):  # the stem names the virtual file, which converts on read
         _one_line(_open_error(path, CorruptDataError), bad, "/PartType1/Coordinates", "expected a float type")
+
+
+def test_a_missing_particle_type_is_reported_with_its_own_group(swift_copy, gadget_copy):
+    snap = snapcheck.open(swift_copy)
+    with pytest.raises(FieldNotFoundError) as info:
+        snap["sinks"]
+    _one_line(info.value, swift_copy, "/PartType3", "'sinks'")
+    with pytest.raises(FieldNotFoundError) as info:
+        snap["nonsense"]
+    assert "PartType0" not in str(info.value) and "(nonsense)" in str(info.value)
+    with pytest.raises(FieldNotFoundError) as info:
+        snapcheck.open(gadget_copy).stars  # noqa: B018
+    _one_line(info.value, gadget_copy, "/PartType4")
+    with pytest.raises(AttributeError) as info:
+        snap.dark_matter.densities  # noqa: B018
+    assert "/PartType1/densities" in str(info.value)

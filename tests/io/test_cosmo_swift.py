@@ -305,3 +305,16 @@ def test_comoving_values_are_physical_over_a_power_of_a(fixture_file, name):
     assert (snap.gas.comoving_exponents("coordinates"), snap.gas.comoving_exponents("densities")) == ((1.0, 0.0), (-3.0, 0.0))
     with pytest.raises(snapcheck.errors.FieldNotFoundError, match="comoving"):
         snap.gas.comoving("nH")  # derived: no file exponent
+
+
+def test_info_shows_the_values_in_effect_the_rule_and_mu(fixture_file, capsys):
+    from snapcheck.cli import main
+
+    assert main(["info", str(fixture_file("swift_cosmo/snap_0003/snap_0003.1.hdf5"))]) == 0
+    out = capsys.readouterr().out
+    softening = next(line for line in out.splitlines() if line.strip().startswith("softening "))
+    h_min = next(line for line in out.splitlines() if line.strip().startswith("h_min "))
+    assert "3000 pc" in softening and "in effect at this output: PartType0/Softenings" in softening
+    assert "header-a rule" in softening and "gives 3000 pc" in softening
+    assert "464.8 pc" in h_min and "in effect at this output" in h_min
+    assert "neutral 4/(1+3 X_H) = 1.2285" in out and "src/hydro_properties.c" in out

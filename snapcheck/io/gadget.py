@@ -195,6 +195,13 @@ def _field_spec(flavour, path, dataset, units, a, h, cosmological, name) -> Fiel
     shape = tuple(dataset.shape[1:])
     desc = str(attrs.get("VarDescription", attrs.get("Description", "")))
     leaf = path.split("/", 1)[0]
+    filename = dataset.file.filename
+
+    def num(key, default=0.0):  # a unit attribute, validated (one-line error naming dataset and attribute)
+        return checks.number(filename, f"{dataset.name} '{key}'", attrs.get(key, default))
+
+    def factor_attr(key):
+        return checks.positive_number(filename, f"{dataset.name} '{key}'", attrs.get(key))
     if dataset.dtype.kind != "f":
         return FieldSpec(name, path, "dimensionless", 1.0, False, shape, "integer, no unit", desc)
     if name in ("birth_times", "birth_scale_factors"):
@@ -204,29 +211,31 @@ def _field_spec(flavour, path, dataset, units, a, h, cosmological, name) -> Fiel
         unit, factor = unit_and_factor(cgs, 0, 0, 1)
         return FieldSpec(name, path, unit, factor, True, shape, "time at birth in code units UL/UV", desc)
     if leaf in ("Temperature", "Temperatures"):
-        cgs = float(attrs.get("CGSConversionFactor", attrs.get("to_cgs", 1.0)) or 1.0)
+        key = "CGSConversionFactor" if "CGSConversionFactor" in attrs else "to_cgs"
+        cgs = factor_attr(key) if key in attrs else 1.0
         return FieldSpec(name, path, "K", cgs, True, shape, "temperature in K", desc)
     if leaf in ("StarFormationRate", "StarFormationRates"):
         if "CGSConversionFactor" in attrs or "to_cgs" in attrs:
-            cgs = float(attrs.get("CGSConversionFactor", attrs.get("to_cgs")))
-            unit, factor = unit_and_factor(cgs * a ** float(attrs.get("aexp-scale-exponent", attrs.get("a_scaling", 0)))
-                                           * h ** float(attrs.get("h-scale-exponent", attrs.get("h_scaling", 0))), 0, 1, -1)
+            eagle = "CGSConversionFactor" in attrs
+            cgs = factor_attr("CGSConversionFactor" if eagle else "to_cgs")
+            a_exp = num("aexp-scale-exponent" if eagle else "a_scaling")
+            h_exp = num("h-scale-exponent" if eagle else "h_scaling")
+            unit, factor = unit_and_factor(cgs * a ** a_exp * h ** h_exp, 0, 1, -1)
             return FieldSpec(name, path, unit, factor, True, shape, "file CGS factor -> Msun/yr", desc)
         return FieldSpec(name, path, "Msun/yr", 1.0, True, shape, "Gadget/GIZMO convention: Msun/yr", desc)
     if any(path == d or path.startswith(d + "/") for d in DIMENSIONLESS_FIELDS):
         return FieldSpec(name, path, "dimensionless", 1.0, True, shape, "dimensionless", desc)
     conv = GADGET_CONVENTIONS.get(leaf)
     if flavour in ("Gadget-4", "Arepo") and "to_cgs" in attrs:
-        l_exp, m_exp, v_exp = (float(attrs.get(k, 0.0)) for k in ("length_scaling", "mass_scaling", "velocity_scaling"))
-        a_exp, h_exp = float(attrs.get("a_scaling", 0.0)), float(attrs.get("h_scaling", 0.0))
-        cgs = float(attrs["to_cgs"]) * a ** a_exp * h ** h_exp
+        l_exp, m_exp, v_exp = (num(k) for k in ("length_scaling", "mass_scaling", "velocity_scaling"))
+        a_exp, h_exp = num("a_scaling"), num("h_scaling")
+        cgs = factor_attr("to_cgs") * a ** a_exp * h ** h_exp
         unit, factor = unit_and_factor(cgs, l_exp + v_exp, m_exp, -v_exp)
         return FieldSpec(name, path, unit, factor, True, shape,
                          f"to_cgs x a^{a_exp:g} x h^{h_exp:g} -> {unit}", desc, a_exponent=a_exp, h_exponent=h_exp)
     if flavour == "EAGLE" and "CGSConversionFactor" in attrs:
-        a_exp = float(attrs.get("aexp-scale-exponent", 0.0))
-        h_exp = float(attrs.get("h-scale-exponent", 0.0))
-        cgs = float(attrs["CGSConversionFactor"]) * a ** a_exp * h ** h_exp
+        a_exp, h_exp = num("aexp-scale-exponent"), num("h-scale-exponent")
+        cgs = factor_attr("CGSConversionFactor") * a ** a_exp * h ** h_exp
         if conv is None:
             return FieldSpec(name, path, "dimensionless", cgs, True, shape,
                              "CGSConversionFactor x a^aexp x h^hexp: physical CGS value (dimension not recorded)", desc)

@@ -198,7 +198,8 @@ def _field_spec(name: str, dataset, base: dict, a: float, h: float) -> FieldSpec
         cgs = math.prod(base[k] ** e for k, e in exps.items())
         a_exp = checks.number(filename, f"{dataset.name} 'a-scale exponent'", get_attr(attrs, "a-scale exponent", default=0.0))
         h_exp = checks.number(filename, f"{dataset.name} 'h-scale exponent'", get_attr(attrs, "h-scale exponent", default=0.0))
-        physical = int(get_attr(attrs, "Value stored as physical", default=0) or 0)
+        physical = checks.number(filename, f"{dataset.name} 'Value stored as physical'",
+                                 get_attr(attrs, "Value stored as physical", default=0), integer=True)
         cosmo = (1.0 if physical else a ** a_exp) * h ** h_exp
         unit, factor = unit_and_factor(cgs * cosmo, exps["length"], exps["mass"], exps["time"],
                                        exps["temperature"], exps["current"])
@@ -365,7 +366,9 @@ def _hydro(filename, handle, hydro: dict, params: dict, internal: dict):
     eos = str(get_attr(hydro, "Equation of state", default="") or "")
     derivations["equation_of_state"] = eos or None
     gamma = get_attr(hydro, "Adiabatic index")
-    derivations["adiabatic_index"] = float(params.get("EoS:isothermal_gamma", gamma)) if gamma is not None else None
+    gamma = params.get("EoS:isothermal_gamma", gamma)
+    derivations["adiabatic_index"] = checks.positive_number(filename, "/HydroScheme 'Adiabatic index'", gamma) \
+        if gamma is not None else None
     if "isothermal" in eos.lower():
         u_internal = params.get("EoS:isothermal_internal_energy")
         src = "Parameters EoS:isothermal_internal_energy"

@@ -240,3 +240,16 @@ def test_a_missing_particle_type_is_reported_with_its_own_group(swift_copy, gadg
     with pytest.raises(AttributeError) as info:
         snap.dark_matter.densities  # noqa: B018
     assert "/PartType1/densities" in str(info.value)
+
+
+@pytest.mark.parametrize("reader, dataset, key, value, problem", [
+    ("gadget", "PartType0/Density", "to_cgs", "big", "not a number"),
+    ("gadget", "PartType0/Density", "to_cgs", 0.0, "must be positive"),
+    ("gadget", "PartType0/Coordinates", "a_scaling", "one", "not a number"),
+    ("swift", "PartType0/Densities", "U_L exponent", "minus three", "not a number"),
+    ("swift", "PartType0/Densities", "a-scale exponent", np.nan, "not finite"),
+])
+def test_dataset_unit_attributes_must_be_numbers(swift_copy, gadget_copy, reader, dataset, key, value, problem):
+    path = swift_copy if reader == "swift" else gadget_copy
+    _set_attr(path, dataset, key, value)
+    _one_line(_open_error(path, CorruptDataError), path, f"/{dataset} '{key}'", problem)

@@ -37,10 +37,15 @@ def require_or_skip(config, reason: str):
     pytest.skip(reason)
 
 
+def fixtures_path() -> Path:
+    """``$SNAPCHECK_FIXTURES`` if set, else the repository's ``fixtures/`` (not checked to exist)."""
+    return Path(os.environ.get(FIXTURES_ENV) or REPOSITORY / "fixtures")
+
+
 @pytest.fixture(scope="session")
 def fixtures_dir(request) -> Path:
     """The directory of real SWIFT / Gadget-4 outputs (``fixtures/``, or ``$SNAPCHECK_FIXTURES``)."""
-    path = Path(os.environ.get(FIXTURES_ENV) or REPOSITORY / "fixtures")
+    path = fixtures_path()
     if not path.is_dir():
         require_or_skip(request.config, f"fixture directory {path} not found (set {FIXTURES_ENV})")
     return path
@@ -57,3 +62,15 @@ def fixture_file(request, fixtures_dir):
         return path
 
     return find
+
+
+DOC_BLOCKS_NOT_RUN = pytest.StashKey[list]()
+"""tests/test_docs.py stores here the documentation blocks marked ``skip-test``, with their reasons."""
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    listed = config.stash.get(DOC_BLOCKS_NOT_RUN, None)
+    if listed:
+        terminalreporter.section("documentation blocks not run (marked skip-test)")
+        for line in listed:
+            terminalreporter.line(line)

@@ -1,4 +1,11 @@
-"""Run the docstring examples of every snapcheck module (they carry the paper's numbers)."""
+"""Run the docstring examples of every snapcheck module (they carry the paper's numbers).
+
+Every module must run at least one example, except the modules listed in ``WITHOUT_EXAMPLES``
+(package ``__init__`` files that only re-export, numba kernels, the command-line modules, which
+tests/*/test_*_cli.py run through ``snapcheck.cli.main``, and the report writers, which
+tests/audit/test_audit_report.py checks on drawn reports). The list is checked both ways: a listed
+module that gains examples, or no longer exists, fails too, so the list cannot go stale.
+"""
 
 import doctest
 import importlib
@@ -8,18 +15,40 @@ import pytest
 
 import snapcheck
 
+WITHOUT_EXAMPLES = {
+    "snapcheck", "snapcheck.clumps", "snapcheck.criteria", "snapcheck.io", "snapcheck.report",
+    "snapcheck.sph", "snapcheck.synth",
+    "snapcheck.cli", "snapcheck.cli._common", "snapcheck.cli.audit", "snapcheck.cli.criteria",
+    "snapcheck.cli.demo", "snapcheck.cli.info", "snapcheck.cli.synth",
+    "snapcheck.clumps._fof_core", "snapcheck.sph._kernel_core", "snapcheck.sph._kernel_sum",
+    "snapcheck.sph._reference", "snapcheck.sph._solve", "snapcheck.sph._tree",
+    "snapcheck.io._region", "snapcheck.io.detect", "snapcheck.io.gadget", "snapcheck.io.snapshot",
+    "snapcheck.io.swift",
+    "snapcheck.report.csv", "snapcheck.report.figures", "snapcheck.report.html",
+    "snapcheck.report.json_summary",
+    "snapcheck.synth.hydro", "snapcheck.synth.setups",
+}
+
 
 def _modules():
     names = ["snapcheck"]
-    for info in pkgutil.walk_packages(snapcheck.__path__, prefix="snapcheck."):
-        if ".cli" in info.name and not info.name.endswith("_common"):
-            continue
-        names.append(info.name)
+    names += [info.name for info in pkgutil.walk_packages(snapcheck.__path__, prefix="snapcheck.")]
     return names
 
 
-@pytest.mark.parametrize("name", _modules())
+MODULES = _modules()
+
+
+@pytest.mark.parametrize("name", MODULES)
 def test_docstring_examples_run(name):
     module = importlib.import_module(name)
     result = doctest.testmod(module, optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
     assert result.failed == 0, f"{result.failed} docstring example(s) failed in {name}"
+    if name in WITHOUT_EXAMPLES:
+        assert result.attempted == 0, f"{name} now has examples: remove it from WITHOUT_EXAMPLES"
+    else:
+        assert result.attempted > 0, f"{name} has no docstring example (add one, or list it in WITHOUT_EXAMPLES)"
+
+
+def test_every_module_listed_without_examples_exists():
+    assert WITHOUT_EXAMPLES <= set(MODULES), sorted(WITHOUT_EXAMPLES - set(MODULES))

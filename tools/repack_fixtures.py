@@ -1,11 +1,13 @@
 """Copy the real SWIFT / Gadget-4 outputs into ``fixtures/``, rewriting HDF5 files losslessly.
 
 Every dataset of an HDF5 file is rewritten chunked with the shuffle filter and gzip level 9;
-groups, dataset dtypes and shapes, and every attribute (name, dtype, shape, value) are kept.
+groups, dataset dtypes and shapes, every attribute (name, dtype, shape, value), and soft and
+external links (as links) are kept.
 A file is kept byte for byte when the rewrite is not smaller. Files holding virtual datasets (SWIFT's virtual snapshot files, which point at their member files
 by name) and non-HDF5 files (READMEs, parameter files) are copied byte for byte.
 ``fixtures/MANIFEST.json`` records, for every source file, a digest of its HDF5 content (groups,
-datasets, attributes: names, dtypes, shapes, values; not storage) or of its bytes;
+datasets, attributes, links: names, dtypes, shapes, values, link targets; not storage) or of its
+bytes;
 ``tests/test_fixture_files.py`` recomputes it on the files in ``fixtures/``, which proves the
 rewrite changed nothing.
 
@@ -62,8 +64,10 @@ def _attribute_records(obj):
 
 
 def content_digest(path: Path) -> str:
-    """sha256 over every group, dataset (dtype, shape, values) and attribute of an HDF5 file.
+    """sha256 over every group, dataset (dtype, shape, values), attribute and link of an HDF5 file.
 
+    Soft and external links (SWIFT's ``GasParticles`` -> ``/PartType0`` aliases) enter as their
+    targets, so a copy that turned a link into a second copy of the group has another digest.
     Storage details (chunking, filters, layout on disk) do not enter, so a lossless rewrite has
     the digest of its original.
     """
@@ -71,17 +75,35 @@ def content_digest(path: Path) -> str:
     with h5py.File(path, "r") as f:
         for head, body in _attribute_records(f):
             digest.update(head + body)
-        names = []
-        f.visit(names.append)
-        for name in sorted(names):
-            obj = f[name]
-            if isinstance(obj, h5py.Dataset):
-                digest.update(f"D{name}|{obj.dtype.str}|{obj.shape}".encode())
+        records = []
+
+        def walk(group, prefix):
+            for name in sorted(group):
+                full = f"{prefix}{name}"
+                link = group.get(name, getlink=True)
+                if isinstance(link, h5py.SoftLink):
+                    records.append((full, f"S{full}->{link.path}".encode(), None))
+                elif isinstance(link, h5py.ExternalLink):
+                    records.append((full, f"E{full}->{link.filename}:{link.path}".encode(), None))
+                else:
+                    obj = group[name]
+                    records.append((full, None, obj))
+                    if isinstance(obj, h5py.Group):
+                        walk(obj, f"{full}/")
+
+        walk(f, "")
+        for full, text, obj in sorted(records, key=lambda r: r[0]):
+            if text is not None:
+                digest.update(text)
+            elif isinstance(obj, h5py.Dataset):
+                digest.update(f"D{full}|{obj.dtype.str}|{obj.shape}".encode())
                 digest.update(_value_bytes(obj[()]))
+                for head, body in _attribute_records(obj):
+                    digest.update(head + body)
             else:
-                digest.update(f"G{name}".encode())
-            for head, body in _attribute_records(obj):
-                digest.update(head + body)
+                digest.update(f"G{full}".encode())
+                for head, body in _attribute_records(obj):
+                    digest.update(head + body)
     return digest.hexdigest()
 
 
@@ -94,7 +116,12 @@ def copy_attributes(src, dst) -> None:
 
 def copy_group(src: h5py.Group, dst: h5py.Group) -> None:
     copy_attributes(src, dst)
-    for name, obj in src.items():
+    for name in src:
+        link = src.get(name, getlink=True)
+        if isinstance(link, (h5py.SoftLink, h5py.ExternalLink)):
+            dst[name] = link  # keep the link itself, not a second copy of its target
+            continue
+        obj = src[name]
         if isinstance(obj, h5py.Group):
             copy_group(obj, dst.create_group(name))
         elif isinstance(obj, h5py.Dataset):

@@ -3,19 +3,22 @@
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import pytest
 
 from snapcheck.cli import main
 from snapcheck.report.json_summary import validate_summary
 
-FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures"
-SWIFT = FIXTURES / "swift"
-LARGE = SWIFT / "coldbox_hmin_large_0004.hdf5"
-SMALL = SWIFT / "coldbox_hmin_small_0004.hdf5"
 
-needs_fixtures = pytest.mark.skipif(not SWIFT.is_dir(), reason="shared fixtures not available")
+
+@pytest.fixture
+def large(fixture_file):
+    return fixture_file("swift/coldbox_hmin_large_0004.hdf5")
+
+
+@pytest.fixture
+def small(fixture_file):
+    return fixture_file("swift/coldbox_hmin_small_0004.hdf5")
 
 
 def test_audit_help_has_a_worked_example(capsys):
@@ -36,11 +39,10 @@ def test_missing_file_is_one_line_on_stderr_and_exit_2_with_nothing_written(tmp_
     assert not out.exists()
 
 
-@needs_fixtures
-def test_every_input_is_checked_before_any_work(tmp_path, capsys):
+def test_every_input_is_checked_before_any_work(tmp_path, capsys, small):
     # the good file comes first; the bad second one must stop the run before anything is written
     out = tmp_path / "rep"
-    status = main(["audit", str(SMALL), str(tmp_path / "missing_0001.hdf5"), "-o", str(out), "-q"])
+    status = main(["audit", str(small), str(tmp_path / "missing_0001.hdf5"), "-o", str(out), "-q"])
     assert status == 2
     assert "missing_0001.hdf5" in capsys.readouterr().err
     assert not out.exists()
@@ -53,16 +55,14 @@ def test_bad_quantity_is_a_usage_error(capsys):
     assert "--h-min" in capsys.readouterr().err
 
 
-@needs_fixtures
-def test_h_min_and_h_min_ratio_together_are_refused(capsys):
-    status = main(["audit", str(SMALL), "--h-min", "1pc", "--h-min-ratio", "0.1", "--json", "-"])
+def test_h_min_and_h_min_ratio_together_are_refused(capsys, small):
+    status = main(["audit", str(small), "--h-min", "1pc", "--h-min-ratio", "0.1", "--json", "-"])
     assert status == 2
     assert "--h-min-ratio" in capsys.readouterr().err
 
 
-@needs_fixtures
-def test_json_to_stdout_validates_and_fail_if_zone_mass_exits_3(capsys):
-    status = main(["audit", str(LARGE), "--json", "-", "--quick", "--fail-if-zone-mass", "1e8Msun"])
+def test_json_to_stdout_validates_and_fail_if_zone_mass_exits_3(capsys, large):
+    status = main(["audit", str(large), "--json", "-", "--quick", "--fail-if-zone-mass", "1e8Msun"])
     captured = capsys.readouterr()
     assert status == 3
     summary = json.loads(captured.out)
@@ -72,11 +72,10 @@ def test_json_to_stdout_validates_and_fail_if_zone_mass_exits_3(capsys):
     assert "runaway-zone gas mass above 1e+08 Msun" in captured.err
 
 
-@needs_fixtures
-def test_override_of_h_min_is_used_and_recorded_as_command_line(capsys):
+def test_override_of_h_min_is_used_and_recorded_as_command_line(capsys, small):
     # the tiny-h_min run audited as if h_min were 77.5 pc: the zone fills with gas, and the
     # report says where h_min came from
-    status = main(["audit", str(SMALL), "--h-min", "77.5pc", "--json", "-", "-q", "--fail-if-zone-mass", "0Msun"])
+    status = main(["audit", str(small), "--h-min", "77.5pc", "--json", "-", "-q", "--fail-if-zone-mass", "0Msun"])
     summary = json.loads(capsys.readouterr().out)
     entry = summary["snapshots"][0]
     assert entry["resolution"]["h_min_pc"] == pytest.approx(77.5)
@@ -85,10 +84,9 @@ def test_override_of_h_min_is_used_and_recorded_as_command_line(capsys):
     assert status == 3
 
 
-@needs_fixtures
-def test_report_directory_is_written_and_quiet_prints_nothing(tmp_path, capsys):
+def test_report_directory_is_written_and_quiet_prints_nothing(tmp_path, capsys, small):
     out = tmp_path / "rep"
-    status = main(["audit", str(SMALL), "-o", str(out), "-q", "--fail-if-zone-mass", "1e8Msun"])
+    status = main(["audit", str(small), "-o", str(out), "-q", "--fail-if-zone-mass", "1e8Msun"])
     captured = capsys.readouterr()
     assert status == 0
     assert captured.out == "" and captured.err == ""

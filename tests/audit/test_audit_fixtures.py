@@ -1,4 +1,4 @@
-"""End-to-end audits of the real SWIFT and Gadget-4 outputs in ../shared/fixtures.
+"""End-to-end audits of the real SWIFT and Gadget-4 outputs in fixtures/ (conftest ``fixture_file``).
 
 Reference numbers come from the fixtures' READMEs (measured on the files with SWIFT's own
 restart at h_min -> 0) and from the paper's criteria; each test says which.
@@ -7,7 +7,6 @@ restart at h_min -> 0) and from the paper's criteria; each test says which.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,21 +14,15 @@ import unyt
 
 import snapcheck
 
-FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures"
-SWIFT = FIXTURES / "swift"
-GADGET = FIXTURES / "gadget4"
 
-pytestmark = pytest.mark.skipif(not SWIFT.is_dir(), reason="shared fixtures not available")
+@pytest.fixture(scope="module")
+def large(fixture_file):
+    return snapcheck.audit(fixture_file("swift/coldbox_hmin_large_0004.hdf5")).snapshots[0]
 
 
 @pytest.fixture(scope="module")
-def large():
-    return snapcheck.audit(SWIFT / "coldbox_hmin_large_0004.hdf5").snapshots[0]
-
-
-@pytest.fixture(scope="module")
-def small():
-    return snapcheck.audit(SWIFT / "coldbox_hmin_small_0004.hdf5").snapshots[0]
+def small(fixture_file):
+    return snapcheck.audit(fixture_file("swift/coldbox_hmin_small_0004.hdf5")).snapshots[0]
 
 
 def test_large_h_min_run_has_more_gas_in_the_zone_with_recomputed_densities(large):
@@ -83,8 +76,8 @@ def test_sec_3_2_zones_partition_the_gas_mass(large):
     assert z.loc["runaway_collapse", "mass_recomputed_Msun"] == large.zone_mass_recomputed_Msun
 
 
-def test_quick_audit_agrees_with_the_full_one(large):
-    quick = snapcheck.audit(SWIFT / "coldbox_hmin_large_0004.hdf5", quick=True).snapshots[0]
+def test_quick_audit_agrees_with_the_full_one(large, fixture_file):
+    quick = snapcheck.audit(fixture_file("swift/coldbox_hmin_large_0004.hdf5"), quick=True).snapshots[0]
     # quick mode keeps the stored densities of the particles not at h_min; in this mid-run snapshot
     # those are SWIFT's drifted predictions (README: 0.87-1.23 of a fresh kernel sum), so the zone
     # mass differs slightly: 2.153e9 vs 2.166e9 Msun (0.6 %)
@@ -93,17 +86,18 @@ def test_quick_audit_agrees_with_the_full_one(large):
     assert quick.density_ratio["p99"] == pytest.approx(large.density_ratio["p99"], rel=0.02)
 
 
-def test_star_clumps_of_the_swift_fixture_match_swifts_own_fof():
+def test_star_clumps_of_the_swift_fixture_match_swifts_own_fof(fixture_file):
     # README: SWIFT's in-run FoF on the stars (0.05 kpc, >= 10 members) found 7 groups of
     # 392, 192, 99, 49, 28, 20, 10 particles; the stars have no birth times.
-    result = snapcheck.audit(SWIFT / "clumps_stars_gas_0002.hdf5", linking_length=50 * unyt.pc, min_members=10)
+    path = fixture_file("swift/clumps_stars_gas_0002.hdf5")
+    result = snapcheck.audit(path, linking_length=50 * unyt.pc, min_members=10)
     s = result.snapshots[0]
     assert sorted(s.clumps["members"], reverse=True) == [392, 192, 99, 49, 28, 20, 10]
     assert s.clump_counts["count"] == 7
     assert any("no birth times" in n for n in s.notes)
     # the map covers the sphere of half the 4 kpc periodic box around the centre, face-on
     assert s.star_map["radius_pc"] == pytest.approx(2000.0, rel=1e-6)
-    snap = snapcheck.open(SWIFT / "clumps_stars_gas_0002.hdf5")
+    snap = snapcheck.open(path)
     x = snap.stars.coordinates.to_value("pc")
     centre = np.array(s.centre_pc)
     d = x - centre
@@ -113,11 +107,10 @@ def test_star_clumps_of_the_swift_fixture_match_swifts_own_fof():
     assert summary["linking_length_pc"] == 50.0 and summary["min_members"] == 10
 
 
-@pytest.mark.skipif(not GADGET.is_dir(), reason="Gadget-4 fixtures not available")
-def test_gadget4_run_without_h_min_has_no_runaway_zone():
+def test_gadget4_run_without_h_min_has_no_runaway_zone(fixture_file):
     # Gadget-4 applies no minimum smoothing length: n_H,hmin is infinite, the zone is empty, and a
     # recomputation reproduces the stored densities to the +-0.1 neighbour spread (README: ~4e-3)
-    s = snapcheck.audit(GADGET / "runC_isothermal_gasfof" / "snapshot_008.hdf5").snapshots[0]
+    s = snapcheck.audit(fixture_file("gadget4/runC_isothermal_gasfof/snapshot_008.hdf5")).snapshots[0]
     assert s.code == "Gadget-4" and s.resolution["h_min_pc"] == 0.0
     assert math.isinf(s.nH_hmin_cm3)
     assert s.zone_mass_stored_Msun == s.zone_mass_recomputed_Msun == 0.0
@@ -128,9 +121,9 @@ def test_gadget4_run_without_h_min_has_no_runaway_zone():
     assert np.isfinite(s.recommendations["h_min_max_pc"])
 
 
-def test_cooling_run_with_stored_temperatures_matches_its_readme():
+def test_cooling_run_with_stored_temperatures_matches_its_readme(fixture_file):
     # run 5 (ideal gas, cooling, 100 K floor; README): recomputed/stored median 1.420, p99 29.1, max 170.9
-    s = snapcheck.audit(SWIFT / "coldbox_cool_hmin_large_0004.hdf5").snapshots[0]
+    s = snapcheck.audit(fixture_file("swift/coldbox_cool_hmin_large_0004.hdf5")).snapshots[0]
     assert s.density_ratio["median"] == pytest.approx(1.420, rel=0.005)
     assert s.density_ratio["p99"] == pytest.approx(29.1, rel=0.01)
     assert s.density_ratio["max"] == pytest.approx(170.9, rel=0.005)
@@ -139,7 +132,7 @@ def test_cooling_run_with_stored_temperatures_matches_its_readme():
     assert s.zone_mass_recomputed_Msun > s.zone_mass_stored_Msun > 0
 
 
-def test_progress_callable_sees_every_stage_of_every_snapshot():
+def test_progress_callable_sees_every_stage_of_every_snapshot(fixture_file):
     stages = []
-    snapcheck.audit([SWIFT / "coldbox_hmin_small_0004.hdf5"] * 2, progress=stages.append, quick=True)
+    snapcheck.audit([fixture_file("swift/coldbox_hmin_small_0004.hdf5")] * 2, progress=stages.append, quick=True)
     assert stages == ["read", "density", "criteria", "clumps", "star map"] * 2

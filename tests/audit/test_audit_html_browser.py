@@ -1,6 +1,7 @@
 """index.html renders in headless Chromium, offline, with every figure decoded and no script error.
 
-Skipped only where no Chromium/Chrome binary is installed (CI installs Debian's ``chromium``).
+Skipped only where no Chromium/Chrome binary is installed, and an error then under
+``--require-fixtures`` (CI installs Debian's ``chromium``, see README "Test").
 """
 
 from __future__ import annotations
@@ -9,9 +10,9 @@ import re
 import shutil
 import subprocess
 
-import pytest
 
 from audit_fakes import fake_result
+from conftest import require_or_skip
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable", "chrome")
 
@@ -33,11 +34,13 @@ def _render(browser: str, page, profile) -> str:
     return done.stdout
 
 
-@pytest.mark.skipif(_browser() is None, reason="no Chromium/Chrome installed")
-def test_report_renders_in_headless_chromium_with_all_figures(tmp_path):
+def test_report_renders_in_headless_chromium_with_all_figures(tmp_path, request):
+    browser = _browser()
+    if browser is None:
+        require_or_skip(request.config, f"no Chromium/Chrome installed (looked for {', '.join(BROWSERS)})")
     result = fake_result(1)
     page = result.write_report(tmp_path / "rep")
-    dom = _render(_browser(), page, tmp_path / "profile")
+    dom = _render(browser, page, tmp_path / "profile")
     body = re.search(r"<body([^>]*)>", dom)
     assert body, dom[:500]
     attrs = dict(re.findall(r'([\w-]+)="([^"]*)"', body.group(1)))

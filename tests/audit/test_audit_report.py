@@ -34,7 +34,7 @@ def test_default_min_members_reproduces_the_papers_50_and_18():
     assert default_min_members(1e5) == 50
     assert default_min_members(8e5) == 18
     # the minimum clump mass then grows by the paper's "factor of ~2.9"
-    assert 18 * 8e5 / (50 * 1e5) == pytest.approx(2.9, abs=0.05)
+    assert default_min_members(8e5) * 8e5 / (default_min_members(1e5) * 1e5) == pytest.approx(2.9, abs=0.05)
 
 
 def test_summary_has_every_design_key_and_validates_against_the_schema():

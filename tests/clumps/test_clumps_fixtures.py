@@ -1,4 +1,4 @@
-"""FoF groups against the real SWIFT and Gadget-4 FoF outputs in ../shared/fixtures.
+"""FoF groups against the real SWIFT and Gadget-4 FoF outputs in fixtures/ (conftest ``fixture_file``).
 
 Source of truth: the fixture READMEs (SWIFT: friends if r < l, minimum image, groups of at least
 the minimum size numbered from 1, the rest 2147483647; Gadget-4: l = 0.0625 kpc = 0.2 x the mean
@@ -8,30 +8,24 @@ partitions of ParticleIDs, which is exact: no tolerance.
 
 from __future__ import annotations
 
-from pathlib import Path
-
+import h5py
 import numpy as np
 import pytest
 import unyt
 
-h5py = pytest.importorskip("h5py")
-
+import snapcheck
 from snapcheck.clumps import attach_to_nearest, find_clumps, fof, gadget4_search_radius, relabel_groups
+from snapcheck.errors import FieldNotFoundError
 
-FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures"
-SWIFT = FIXTURES / "swift"
-GADGET4 = FIXTURES / "gadget4"
 SWIFT_NO_GROUP = 2147483647
-
-pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason="shared fixtures not present")
 
 
 def _partition(ids, labels):
     return {frozenset(ids[labels == g].tolist()) for g in np.unique(labels[labels >= 0])}
 
 
-def _swift_particles(name, ptype):
-    with h5py.File(SWIFT / name, "r") as h:
+def _swift_particles(path, ptype):
+    with h5py.File(path, "r") as h:
         kpc = float(h["Units"].attrs["Unit length in cgs (U_L)"][0]) / float(unyt.unyt_quantity(1.0, "kpc").to("cm"))
         x = h[f"{ptype}/Coordinates"][:] * kpc
         ids = h[f"{ptype}/ParticleIDs"][:]
@@ -46,8 +40,8 @@ def _swift_particles(name, ptype):
     # README: 7 groups of 392, 192, 99, 49, 28, 20, 10
     ("clumps_stars_gas_0002.hdf5", "PartType4", 0.05, 10, [392, 192, 99, 49, 28, 20, 10]),
 ])
-def test_fof_reproduces_swift_fof_group_ids_exactly(name, ptype, link_kpc, n_min, sizes):
-    x, ids, swift_groups, box = _swift_particles(name, ptype)
+def test_fof_reproduces_swift_fof_group_ids_exactly(name, ptype, link_kpc, n_min, sizes, fixture_file):
+    x, ids, swift_groups, box = _swift_particles(fixture_file(f"swift/{name}"), ptype)
     labels = fof(x, link_kpc * unyt.kpc, boxsize=box, min_members=n_min)
     reference = np.where(swift_groups == SWIFT_NO_GROUP, -1, swift_groups)
     assert _partition(ids, labels) == _partition(ids, reference)
@@ -60,8 +54,8 @@ def test_fof_reproduces_swift_fof_group_ids_exactly(name, ptype, link_kpc, n_min
     assert np.all(np.diff(found) <= 0)
 
 
-def test_gas_fof_group_crosses_the_periodic_boundary():
-    x, ids, _, box = _swift_particles("recompute_hmin_small_0000.hdf5", "PartType0")
+def test_gas_fof_group_crosses_the_periodic_boundary(fixture_file):
+    x, ids, _, box = _swift_particles(fixture_file("swift/recompute_hmin_small_0000.hdf5"), "PartType0")
     labels = fof(x, 10 * unyt.pc, boxsize=box, min_members=32)
     xk = x.to_value("kpc")
     crossing = [g for g in range(labels.max() + 1) if np.ptp(xk[labels == g], axis=0).max() > 0.5 * box[0].v]
@@ -70,16 +64,17 @@ def test_gas_fof_group_crosses_the_periodic_boundary():
     assert _partition(ids, open_labels) != _partition(ids, labels)
 
 
-def test_find_clumps_matches_swift_fof_catalogue():
+def test_find_clumps_matches_swift_fof_catalogue(fixture_file):
     """Sizes, masses, centres of mass and radii of fof_clumps_stars_gas_0002.hdf5."""
-    with h5py.File(SWIFT / "fof_clumps_stars_gas_0002.hdf5", "r") as h:
+    with h5py.File(fixture_file("swift/fof_clumps_stars_gas_0002.hdf5"), "r") as h:
         sizes = h["Groups/Sizes"][:]
         u_m = float(h["Units"].attrs["Unit mass in cgs (U_M)"][0])
         masses = unyt.unyt_array(h["Groups/Masses"][:] * u_m, "g").to_value("Msun")
         centres = h["Groups/Centres"][:] * 1e3           # kpc -> pc
         radii = h["Groups/Radii"][:] * 1e3               # largest member distance from the centre
-    x, ids, _, box = _swift_particles("clumps_stars_gas_0002.hdf5", "PartType4")
-    with h5py.File(SWIFT / "clumps_stars_gas_0002.hdf5", "r") as h:
+    snapshot = fixture_file("swift/clumps_stars_gas_0002.hdf5")
+    x, ids, _, box = _swift_particles(snapshot, "PartType4")
+    with h5py.File(snapshot, "r") as h:
         m = unyt.unyt_array(h["PartType4/Masses"][:].astype(np.float64) * u_m, "g").to("Msun")
     stars = {"coordinates": x, "masses": m, "particle_ids": ids}
     cat = find_clumps(stars, 50 * unyt.pc, 10, boxsize=box, include_initial=True)
@@ -90,13 +85,9 @@ def test_find_clumps_matches_swift_fof_catalogue():
     np.testing.assert_allclose(cat["max_extent_pc"], radii[order], rtol=1e-6)    # float32 in the file
 
 
-def test_find_clumps_on_snapshot_refuses_stars_without_birth_times():
-    snapcheck = pytest.importorskip("snapcheck")
-    try:
-        snap = snapcheck.open(SWIFT / "clumps_stars_gas_0002.hdf5")
-    except (ImportError, AttributeError):  # pragma: no cover - io not available
-        pytest.skip("snapcheck.open not available")
-    with pytest.raises(snapcheck.errors.FieldNotFoundError, match="include_initial=True"):
+def test_find_clumps_on_snapshot_refuses_stars_without_birth_times(fixture_file):
+    snap = snapcheck.open(fixture_file("swift/clumps_stars_gas_0002.hdf5"))
+    with pytest.raises(FieldNotFoundError, match="include_initial=True"):
         find_clumps(snap.stars, 50 * unyt.pc, 10, boxsize=snap.boxsize)
     cat, labels = find_clumps(snap.stars, 50 * unyt.pc, 10, boxsize=snap.boxsize, include_initial=True,
                               return_labels=True)
@@ -110,12 +101,12 @@ def test_find_clumps_on_snapshot_refuses_stars_without_birth_times():
 # Gadget-4
 # --------------------------------------------------------------------------------------------
 
-def _gadget4(run, snapshot, catalogue):
-    with h5py.File(GADGET4 / run / catalogue, "r") as h:
+def _gadget4(run_dir, snapshot, catalogue):
+    with h5py.File(run_dir / catalogue, "r") as h:
         length_type = h["Group/GroupLenType"][:]
         offset_type = h["Group/GroupOffsetType"][:]
     parts = {}
-    with h5py.File(GADGET4 / run / snapshot, "r") as h:
+    with h5py.File(run_dir / snapshot, "r") as h:
         box = float(h["Header"].attrs["BoxSize"])
         for t in (0, 1, 4):
             g = h[f"PartType{t}"]
@@ -126,8 +117,8 @@ def _gadget4(run, snapshot, catalogue):
     return parts, box, length_type, reference
 
 
-def test_fof_reproduces_gadget4_gas_fof_run_c():
-    parts, box, length_type, reference = _gadget4("runC_isothermal_gasfof", "snapshot_008.hdf5", "fof_tab_008.hdf5")
+def test_fof_reproduces_gadget4_gas_fof_run_c(fixture_file):
+    parts, box, length_type, reference = _gadget4(fixture_file("gadget4/runC_isothermal_gasfof"), "snapshot_008.hdf5", "fof_tab_008.hdf5")
     x = unyt.unyt_array(parts[0]["x"], "kpc")
     labels = fof(x, boxsize=box * unyt.kpc, min_members=32, mean_separation_fraction=0.2)
     assert _partition(parts[0]["ids"], labels) == reference[0]
@@ -137,9 +128,9 @@ def test_fof_reproduces_gadget4_gas_fof_run_c():
     assert np.array_equal(labels, fof(x, 62.5 * unyt.pc, boxsize=box * unyt.kpc, min_members=32))
 
 
-def test_fof_with_attachment_reproduces_gadget4_dm_fof_run_a():
+def test_fof_with_attachment_reproduces_gadget4_dm_fof_run_a(fixture_file):
     """DM FoF, then gas and stars join the nearest DM particle's group (Gadget-4 fof_nearest.cc)."""
-    parts, box, length_type, reference = _gadget4("runA_adiabatic_dmfof", "snapshot_009.hdf5", "fof_tab_009.hdf5")
+    parts, box, length_type, reference = _gadget4(fixture_file("gadget4/runA_adiabatic_dmfof"), "snapshot_009.hdf5", "fof_tab_009.hdf5")
     link = 0.0625
     dm_labels = fof(parts[1]["x"], link, boxsize=box, min_members=1)
     labels = {1: dm_labels}
@@ -160,24 +151,18 @@ def test_fof_with_attachment_reproduces_gadget4_dm_fof_run_a():
     assert ngroups == 30 and sum(mine[0]) == 3979
 
 
-def _open(path):
-    snapcheck = pytest.importorskip("snapcheck")
-    try:
-        return snapcheck.open(path)
-    except (ImportError, AttributeError):  # pragma: no cover - io not available
-        pytest.skip("snapcheck.open not available")
-
-
-def test_snapshot_level_fof_reproduces_gadget4_catalogues():
+def test_snapshot_level_fof_reproduces_gadget4_catalogues(fixture_file):
     """Through snapcheck.open (physical units): l = 0.2 x mean separation, as Gadget-4 sets it."""
-    _, _, _, reference_c = _gadget4("runC_isothermal_gasfof", "snapshot_008.hdf5", "fof_tab_008.hdf5")
-    snap = _open(GADGET4 / "runC_isothermal_gasfof" / "snapshot_008.hdf5")
+    run_c = fixture_file("gadget4/runC_isothermal_gasfof")
+    _, _, _, reference_c = _gadget4(run_c, "snapshot_008.hdf5", "fof_tab_008.hdf5")
+    snap = snapcheck.open(fixture_file("gadget4/runC_isothermal_gasfof/snapshot_008.hdf5"))
     labels = fof(snap.gas.coordinates, boxsize=snap.boxsize, min_members=32, mean_separation_fraction=0.2,
                  masses=snap.gas.masses)
     assert _partition(np.asarray(snap.gas.particle_ids), labels) == reference_c[0]
 
-    _, _, length_type, reference_a = _gadget4("runA_adiabatic_dmfof", "snapshot_009.hdf5", "fof_tab_009.hdf5")
-    snap = _open(GADGET4 / "runA_adiabatic_dmfof" / "snapshot_009.hdf5")
+    run_a = fixture_file("gadget4/runA_adiabatic_dmfof")
+    _, _, length_type, reference_a = _gadget4(run_a, "snapshot_009.hdf5", "fof_tab_009.hdf5")
+    snap = snapcheck.open(fixture_file("gadget4/runA_adiabatic_dmfof/snapshot_009.hdf5"))
     dm = snap.dark_matter
     link = 0.2 * (float(np.prod(snap.boxsize.to_value("pc"))) / len(dm)) ** (1 / 3) * unyt.pc
     dm_labels = fof(dm.coordinates, link, boxsize=snap.boxsize)

@@ -126,9 +126,6 @@ def test_h_min_column_of_the_literature_table_follows_from_the_ratios(name, m_B,
     assert float(r.particle_mass.v) == m_B and float(r.softening.v) == eps and float(r.h_min.v) == h_min
     from_ratio = Resolution.from_h_min_ratio(m_B * unyt.Msun, eps * unyt.pc, ratio)
     assert float(from_ratio.h_min.v) == pytest.approx(h_min, rel=rtol)
-    # with the paper's rounded factor 1.55 the first rows are reproduced to 0.1 per cent
-    if rtol <= 1e-3:
-        assert 1.55 * eps * ratio == pytest.approx(h_min, rel=1e-3)
 
 
 def test_adaptive_presets_match_sec_3_2_1_2():

@@ -16,8 +16,6 @@ from snapcheck.errors import (CorruptDataError, FieldNotFoundError, MissingFileE
                               UnsupportedFormatError)
 from snapcheck.io.write import write_gadget4, write_swift
 
-FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures"
-
 
 def small_gas(n=50):
     rng = np.random.default_rng(2)
@@ -137,9 +135,8 @@ def test_gas_free_snapshot_opens_but_has_no_gas(tmp_path):
         snap.gas  # noqa: B018
 
 
-@pytest.mark.skipif(not (FIXTURES / "swift").is_dir(), reason="shared fixtures not available")
-def test_real_fixture_is_unchanged_after_a_full_read(tmp_path):
-    source = FIXTURES / "swift" / "clumps_stars_gas_0002.hdf5"
+def test_real_fixture_is_unchanged_after_a_full_read(tmp_path, fixture_file):
+    source = fixture_file("swift/clumps_stars_gas_0002.hdf5")
     copy = tmp_path / source.name
     shutil.copy2(source, copy)
     before = digest(copy)
@@ -151,8 +148,8 @@ def test_real_fixture_is_unchanged_after_a_full_read(tmp_path):
     assert sorted(os.listdir(tmp_path)) == [source.name]
 
 
-@pytest.mark.skipif(not (FIXTURES / "swift").is_dir(), reason="shared fixtures not available")
 @pytest.mark.parametrize("catalogue", ["swift/fof_clumps_stars_gas_0002.hdf5", "gadget4/runA_adiabatic_dmfof/fof_tab_009.hdf5"])
-def test_group_catalogues_are_refused_with_a_hint(catalogue):
+def test_group_catalogues_are_refused_with_a_hint(catalogue, fixture_file):
+    path = fixture_file(catalogue)
     with pytest.raises(UnsupportedFormatError, match="group catalogue"):
-        snapcheck.open(FIXTURES / catalogue)
+        snapcheck.open(path)

@@ -1,7 +1,6 @@
 """`snapcheck info`: text and JSON descriptions of real and writer-made snapshots."""
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,13 +9,9 @@ import unyt
 from snapcheck.cli import main
 from snapcheck.io.write import write_gizmo
 
-FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures"
-needs_fixtures = pytest.mark.skipif(not FIXTURES.is_dir(), reason="shared fixtures not available")
 
-
-@needs_fixtures
-def test_info_prints_code_time_box_counts_fields_units_and_resolution_sources(capsys):
-    status = main(["info", str(FIXTURES / "swift" / "clumps_stars_gas_0002.hdf5")])
+def test_info_prints_code_time_box_counts_fields_units_and_resolution_sources(capsys, fixture_file):
+    status = main(["info", str(fixture_file("swift/clumps_stars_gas_0002.hdf5"))])
     out = capsys.readouterr().out
     assert status == 0
     for text in ("SWIFT", "9.778 Myr", "4 x 4 x 4 kpc", "gas 16,384", "stars 2,815", "coordinates [kpc]",
@@ -25,9 +20,8 @@ def test_info_prints_code_time_box_counts_fields_units_and_resolution_sources(ca
         assert text in out, text
 
 
-@needs_fixtures
-def test_info_json_to_stdout_has_the_resolution_with_sources(capsys):
-    status = main(["info", str(FIXTURES / "gadget4" / "runA_adiabatic_dmfof" / "snapshot_009.hdf5"), "--json", "-"])
+def test_info_json_to_stdout_has_the_resolution_with_sources(capsys, fixture_file):
+    status = main(["info", str(fixture_file("gadget4/runA_adiabatic_dmfof/snapshot_009.hdf5")), "--json", "-"])
     data = json.loads(capsys.readouterr().out)
     assert status == 0
     assert data["code"] == "Gadget-4"
@@ -40,10 +34,9 @@ def test_info_json_to_stdout_has_the_resolution_with_sources(capsys):
     assert data["time_Myr"] == pytest.approx(0.45 * 3.085678e16 / 3.15576e13, rel=1e-4)
 
 
-@needs_fixtures
-def test_info_overrides_are_reported_as_command_line(capsys, tmp_path):
+def test_info_overrides_are_reported_as_command_line(capsys, tmp_path, fixture_file):
     target = tmp_path / "info.json"
-    status = main(["info", str(FIXTURES / "swift" / "coldbox_hmin_small_0004.hdf5"), "--h-min", "5pc",
+    status = main(["info", str(fixture_file("swift/coldbox_hmin_small_0004.hdf5")), "--h-min", "5pc",
                    "--json", str(target), "--no-check"])
     assert status == 0
     data = json.loads(target.read_text())

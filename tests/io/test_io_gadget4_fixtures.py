@@ -1,6 +1,4 @@
-"""The Gadget-4 reader against real GADGET-4 outputs (../shared/fixtures/gadget4, see its README)."""
-
-from pathlib import Path
+"""The Gadget-4 reader against real GADGET-4 outputs (fixtures/gadget4, see its README)."""
 
 import h5py
 import numpy as np
@@ -9,10 +7,8 @@ import pytest
 import snapcheck
 from snapcheck.units import k_B, m_H
 
-FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures" / "gadget4"
-pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason="shared Gadget-4 fixtures not available")
-RUN_A = FIXTURES / "runA_adiabatic_dmfof" / "snapshot_009.hdf5"
-RUN_C = FIXTURES / "runC_isothermal_gasfof" / "snapshot_008.hdf5"
+RUN_A = "gadget4/runA_adiabatic_dmfof/snapshot_009.hdf5"
+RUN_C = "gadget4/runC_isothermal_gasfof/snapshot_008.hdf5"
 MSUN_FILE_G = 1.989e33
 M_H_G = float(m_H.to("g"))  # the hydrogen mass snapcheck.units uses (unyt)
 K_B_CGS = float(k_B.to("erg/K"))  # UnitMass_in_g = 1.989e43 for 1e10 Msun
@@ -26,8 +22,9 @@ def cgs(path, dataset):
         return ds[...].astype(np.float64) * float(ds.attrs["to_cgs"])
 
 
-@pytest.mark.parametrize("path", [RUN_A, RUN_C], ids=["runA", "runC"])
-def test_counts_positions_masses_equal_direct_h5py_read_in_cgs(path):
+@pytest.mark.parametrize("relative", [RUN_A, RUN_C], ids=["runA", "runC"])
+def test_counts_positions_masses_equal_direct_h5py_read_in_cgs(relative, fixture_file):
+    path = fixture_file(relative)
     snap = snapcheck.open(path)
     assert snap.code == "Gadget-4"
     assert snap.particle_counts == {"gas": 32768, "dark_matter": 32768, "stars": 2048}
@@ -39,21 +36,22 @@ def test_counts_positions_masses_equal_direct_h5py_read_in_cgs(path):
     np.testing.assert_allclose(snap.gas.velocities.to_value("cm/s"), cgs(path, "PartType0/Velocities"), rtol=1e-12)
 
 
-def test_smoothing_length_is_the_support_and_h_is_support_over_gamma_k():
+def test_smoothing_length_is_the_support_and_h_is_support_over_gamma_k(fixture_file):
     # README: SmoothingLength is the kernel support radius (W = 0 for r >= h), cubic spline kernel
-    snap = snapcheck.open(RUN_A)
-    support = cgs(RUN_A, "PartType0/SmoothingLength")
+    path = fixture_file(RUN_A)
+    snap = snapcheck.open(path)
+    support = cgs(path, "PartType0/SmoothingLength")
     np.testing.assert_allclose(snap.gas.kernel_support.to_value("cm"), support, rtol=1e-12)
     np.testing.assert_allclose(snap.gas.smoothing_lengths.to_value("cm"), support / 1.825742, rtol=1e-12)
     assert snap.kernel == "cubic_spline"
     assert "support" in snap.gas.derived["smoothing_lengths"]
 
 
-@pytest.mark.parametrize("path", [RUN_A, RUN_C], ids=["runA", "runC"])
-def test_resolution_equals_fixture_readme(path):
+@pytest.mark.parametrize("relative", [RUN_A, RUN_C], ids=["runA", "runC"])
+def test_resolution_equals_fixture_readme(relative, fixture_file):
     # README: eps = 0.03 kpc (SofteningComovingClass0 = SofteningMaxPhysClass0), no minimum smoothing
     # length, gas masses scattered around 4.5776e-7 x 1e10 Msun (median ~4,578 Msun), DesNumNgb 64
-    snap = snapcheck.open(path)
+    snap = snapcheck.open(fixture_file(relative))
     res = snap.resolution
     assert float(res.softening.to("pc")) == pytest.approx(30.0, rel=1e-6)
     assert float(res.h_min.to("pc")) == 0.0
@@ -66,8 +64,8 @@ def test_resolution_equals_fixture_readme(path):
     assert "MinGasHsmlFractional" in res.sources["h_min"]
 
 
-def test_time_box_and_units_come_from_header_and_parameters():
-    snap = snapcheck.open(RUN_A)
+def test_time_box_and_units_come_from_header_and_parameters(fixture_file):
+    snap = snapcheck.open(fixture_file(RUN_A))
     t_unit_s = 3.085678e21 / 1e5
     assert float(snap.time.to("s")) == pytest.approx(0.44999999999999996 * t_unit_s, rel=1e-12)
     np.testing.assert_allclose(snap.boxsize.to_value("cm"), 10 * 3.085678e21, rtol=1e-12)
@@ -75,15 +73,16 @@ def test_time_box_and_units_come_from_header_and_parameters():
     assert snap.hydro_scheme == {}
 
 
-def test_isothermal_run_temperature_from_sound_speed_squared():
+def test_isothermal_run_temperature_from_sound_speed_squared(fixture_file):
     # runC: ISOTHERM_EQS, P = rho u with u = c^2 = 1 (km/s)^2; T = mu m_H c^2 / k_B with mu = 1.28
-    snap = snapcheck.open(RUN_C)
+    snap = snapcheck.open(fixture_file(RUN_C))
     T = snap.gas.temperatures.to_value("K")
     expected = 1.28 * M_H_G * 1e10 / K_B_CGS
     np.testing.assert_allclose(T, expected, rtol=1e-5)
     assert "ISOTHERM_EQS" in snap.gas.derived["temperatures"]
     # runA (adiabatic): T = (gamma - 1) mu m_H u / k_B
-    snap_a = snapcheck.open(RUN_A)
-    u = cgs(RUN_A, "PartType0/InternalEnergy")
+    run_a = fixture_file(RUN_A)
+    snap_a = snapcheck.open(run_a)
+    u = cgs(run_a, "PartType0/InternalEnergy")
     np.testing.assert_allclose(snap_a.gas.temperatures.to_value("K"), (2 / 3) * 1.28 * M_H_G * u / K_B_CGS,
                                rtol=1e-5)

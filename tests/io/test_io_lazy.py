@@ -1,7 +1,5 @@
 """Lazy reading: only requested columns and types are read; regions read only overlapping cells."""
 
-from pathlib import Path
-
 import h5py
 import numpy as np
 import pytest
@@ -9,8 +7,6 @@ import unyt
 
 import snapcheck
 from snapcheck.io.write import write_swift
-
-FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures" / "swift"
 
 
 @pytest.fixture
@@ -98,9 +94,8 @@ def test_subset_is_indexed_from_the_parent_columns(tmp_path):
     assert sub.field_names == snap.gas.field_names
 
 
-@pytest.mark.skipif(not FIXTURES.is_dir(), reason="shared SWIFT fixtures not available")
-def test_region_reads_only_the_cells_that_overlap(reads):
-    path = FIXTURES / "clumps_stars_gas_0002.hdf5"
+def test_region_reads_only_the_cells_that_overlap(reads, fixture_file):
+    path = fixture_file("swift/clumps_stars_gas_0002.hdf5")
     snap = snapcheck.open(path)
     centre = unyt.unyt_array([0.1, 3.9, 2.0], "kpc")  # next to a periodic face
     radius = 0.6 * unyt.kpc

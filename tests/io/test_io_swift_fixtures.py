@@ -1,6 +1,4 @@
-"""The SWIFT reader against real SWIFT outputs (../shared/fixtures/swift, see its README)."""
-
-from pathlib import Path
+"""The SWIFT reader against real SWIFT outputs (fixtures/swift, see its README)."""
 
 import h5py
 import numpy as np
@@ -9,9 +7,6 @@ import unyt
 
 import snapcheck
 from snapcheck.errors import FieldNotFoundError, MissingResolutionError
-
-FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures" / "swift"
-pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason="shared SWIFT fixtures not available")
 
 MSUN_FILE_G = 1.98841e33  # the README's Msun: /Units U_M = 1.98841e43 g for 1e10 Msun
 
@@ -25,8 +20,8 @@ def physical_cgs(path, dataset):
 
 @pytest.mark.parametrize("name, n_gas, n_stars", [("coldbox_hmin_large_0004.hdf5", 32768, 0),
                                                   ("clumps_stars_gas_0002.hdf5", 16384, 2815)])
-def test_counts_positions_masses_equal_direct_h5py_read_in_cgs(name, n_gas, n_stars):
-    path = FIXTURES / name
+def test_counts_positions_masses_equal_direct_h5py_read_in_cgs(name, n_gas, n_stars, fixture_file):
+    path = fixture_file(f"swift/{name}")
     snap = snapcheck.open(path)
     assert snap.code == "SWIFT"
     assert snap.particle_counts.get("gas") == n_gas and len(snap.gas) == n_gas
@@ -45,9 +40,9 @@ def test_counts_positions_masses_equal_direct_h5py_read_in_cgs(name, n_gas, n_st
 
 @pytest.mark.parametrize("name, ratio, h_min_pc", [("coldbox_hmin_large_0004.hdf5", 0.25, 77.46),
                                                    ("coldbox_hmin_small_0004.hdf5", 1e-4, 0.031)])
-def test_resolution_equals_fixture_readme(name, ratio, h_min_pc):
+def test_resolution_equals_fixture_readme(name, ratio, h_min_pc, fixture_file):
     # README: m_B = 1e5 Msun, eps = 200 pc, h_min = ratio x 3 eps / gamma_k (77.46 pc or 0.031 pc), eta 1.2348
-    res = snapcheck.open(FIXTURES / name).resolution
+    res = snapcheck.open(fixture_file(f"swift/{name}")).resolution
     assert res.particle_mass.to_value("g") / MSUN_FILE_G == pytest.approx(1e5, rel=1e-6)
     assert float(res.softening.to("pc")) == pytest.approx(200.0, rel=1e-6)
     assert float(res.h_min.to("pc")) == pytest.approx(h_min_pc, rel=2e-3)
@@ -58,9 +53,9 @@ def test_resolution_equals_fixture_readme(name, ratio, h_min_pc):
     assert "softening" in res.sources["softening"].lower()
 
 
-def test_particles_at_h_min_have_smoothing_length_equal_to_h_min():
+def test_particles_at_h_min_have_smoothing_length_equal_to_h_min(fixture_file):
     # README: "The particles at h_min have SmoothingLengths equal to h_min"; most of run 1a sits there
-    snap = snapcheck.open(FIXTURES / "coldbox_hmin_large_0004.hdf5")
+    snap = snapcheck.open(fixture_file("swift/coldbox_hmin_large_0004.hdf5"))
     h = snap.gas.smoothing_lengths.to_value("pc")
     h_min = float(snap.resolution.h_min.to("pc"))
     assert h.min() == pytest.approx(h_min, rel=1e-6)
@@ -69,9 +64,9 @@ def test_particles_at_h_min_have_smoothing_length_equal_to_h_min():
     np.testing.assert_allclose(snap.gas.kernel_support.to_value("pc"), 1.936492 * h, rtol=1e-12)
 
 
-def test_stored_nH_median_matches_readme():
+def test_stored_nH_median_matches_readme(fixture_file):
     # README: run 1a stored n_H median 72.8, max 1,481 cm^-3 (X_H = 0.752 from the file)
-    snap = snapcheck.open(FIXTURES / "coldbox_hmin_large_0004.hdf5")
+    snap = snapcheck.open(fixture_file("swift/coldbox_hmin_large_0004.hdf5"))
     nH = snap.gas.nH.to_value("cm**-3")
     assert np.median(nH) == pytest.approx(72.8, rel=2e-3)
     assert nH.max() == pytest.approx(1481, rel=2e-3)
@@ -79,9 +74,9 @@ def test_stored_nH_median_matches_readme():
     assert "0.752" in snap.gas.derived["nH"]
 
 
-def test_isothermal_temperature_comes_from_hydroscheme_not_internal_energies():
+def test_isothermal_temperature_comes_from_hydroscheme_not_internal_energies(fixture_file):
     # README: isothermal EOS, u = 1.014318 (km/s)^2 is T = 100 K for mu = 1.22; snapcheck uses mu = 1.28
-    snap = snapcheck.open(FIXTURES / "coldbox_hmin_large_0004.hdf5")
+    snap = snapcheck.open(fixture_file("swift/coldbox_hmin_large_0004.hdf5"))
     assert snap.hydro_scheme["Equation of state"] == "Isothermal gas"
     T = snap.gas.temperatures.to_value("K")
     assert np.all(T == T[0])
@@ -91,16 +86,16 @@ def test_isothermal_temperature_comes_from_hydroscheme_not_internal_energies():
     assert u.max() > 1.5 * u.min()  # the InternalEnergies column varies (viscous heating), T does not
 
 
-def test_ideal_gas_run_uses_stored_temperatures():
-    path = FIXTURES / "coldbox_cool_hmin_large_0004.hdf5"
+def test_ideal_gas_run_uses_stored_temperatures(fixture_file):
+    path = fixture_file("swift/coldbox_cool_hmin_large_0004.hdf5")
     snap = snapcheck.open(path)
     assert "temperatures" not in snap.gas.derived
     np.testing.assert_allclose(snap.gas.temperatures.to_value("K"), physical_cgs(path, "PartType0/Temperatures"))
     assert snap.gas.temperatures.to_value("K").min() >= 99.0  # the 100 K floor
 
 
-def test_metadata_time_box_parameters():
-    snap = snapcheck.open(FIXTURES / "coldbox_hmin_large_0004.hdf5")
+def test_metadata_time_box_parameters(fixture_file):
+    snap = snapcheck.open(fixture_file("swift/coldbox_hmin_large_0004.hdf5"))
     assert float(snap.time.to("Myr")) == pytest.approx(78.2, rel=1e-3)  # README: t = 0.08 (78.2 Myr)
     np.testing.assert_allclose(snap.boxsize.to_value("kpc"), 3.679740, rtol=1e-6)
     assert snap.periodic and snap.redshift is None and snap.scale_factor == 1.0 and snap.cosmology is None
@@ -111,11 +106,12 @@ def test_metadata_time_box_parameters():
     assert snap.units["length_cm"] == pytest.approx(3.08567758e21, rel=1e-8)
 
 
-def test_initial_conditions_are_read_with_singular_names():
-    snap = snapcheck.open(FIXTURES / "coldbox_ics.hdf5")
+def test_initial_conditions_are_read_with_singular_names(fixture_file):
+    path = fixture_file("swift/coldbox_ics.hdf5")
+    snap = snapcheck.open(path)
     assert snap.code == "SWIFT" and len(snap.gas) == 32768
     assert {"coordinates", "masses", "smoothing_lengths", "internal_energies"} <= set(snap.gas.field_names)
-    with h5py.File(FIXTURES / "coldbox_ics.hdf5", "r") as fh:
+    with h5py.File(path, "r") as fh:
         raw = fh["PartType0/Masses"][...].astype(float) * fh["Units"].attrs["Unit mass in cgs (U_M)"]
     np.testing.assert_allclose(snap.gas.masses.to_value("g"), raw, rtol=1e-12)
     with pytest.raises(MissingResolutionError, match="softening"):
@@ -124,8 +120,8 @@ def test_initial_conditions_are_read_with_singular_names():
     assert float(res.softening) == 200.0 and res.sources["softening"] == "user override"
 
 
-def test_missing_particle_type_and_field_are_clear_errors():
-    snap = snapcheck.open(FIXTURES / "coldbox_hmin_large_0004.hdf5")
+def test_missing_particle_type_and_field_are_clear_errors(fixture_file):
+    snap = snapcheck.open(fixture_file("swift/coldbox_hmin_large_0004.hdf5"))
     with pytest.raises(FieldNotFoundError, match="no particles of type .stars."):
         snap.stars  # noqa: B018
     with pytest.raises(FieldNotFoundError, match="birth_times"):

@@ -1,30 +1,22 @@
-"""The density solve against real SWIFT and Gadget-4 output (../shared/fixtures, read with h5py).
+"""The density solve against real SWIFT and Gadget-4 output (fixtures/, read with h5py).
 
-Reference values: ../shared/fixtures/swift/README.md and ../shared/fixtures/gadget4/README.md.
+Reference values: fixtures/swift/README.md and fixtures/gadget4/README.md.
 Particles are matched by ParticleIDs (SWIFT reorders them in every snapshot).
 """
 
-from pathlib import Path
-
+import h5py
 import numpy as np
 import pytest
 import unyt
 
 from snapcheck.sph import density, get_kernel, kernel_density
 
-h5py = pytest.importorskip("h5py")
-
-FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures"
-SWIFT = FIXTURES / "swift"
-GADGET = FIXTURES / "gadget4"
-pytestmark = pytest.mark.skipif(not FIXTURES.is_dir(), reason="shared fixtures not available")
-
 SWIFT_CGS = "Conversion factor to CGS (not including cosmological corrections)"
 H_MIN_LARGE = 0.0774597 * unyt.kpc  # h_min_ratio 0.25 x 3 x 0.2 kpc / 1.936492 (README)
 
 
-def _swift(name):
-    with h5py.File(SWIFT / name, "r") as f:
+def _swift(path):
+    with h5py.File(path, "r") as f:
         g = f["PartType0"]
 
         def read(key, unit):
@@ -40,8 +32,11 @@ def _swift(name):
         }
 
 
-def _gadget(run):
-    path = next((GADGET / run).glob("snapshot_*.hdf5"))
+GADGET_SNAPSHOTS = {"runA_adiabatic_dmfof": "gadget4/runA_adiabatic_dmfof/snapshot_009.hdf5",
+                    "runC_isothermal_gasfof": "gadget4/runC_isothermal_gasfof/snapshot_008.hdf5"}
+
+
+def _gadget(path):
     with h5py.File(path, "r") as f:
         g = f["PartType0"]
 
@@ -72,8 +67,8 @@ def _rel(a, b):
 
 
 @pytest.fixture(scope="module")
-def swift_large():
-    return _swift("coldbox_hmin_large_0004.hdf5")
+def swift_large(fixture_file):
+    return _swift(fixture_file("swift/coldbox_hmin_large_0004.hdf5"))
 
 
 @pytest.fixture(scope="module")
@@ -82,8 +77,8 @@ def recomputed_without_hmin(swift_large):
     return density(s["pos"], s["m"], boxsize=s["box"], h_guess=s["h"], h_min=0)
 
 
-def test_swift_hmin_zero_matches_swift_own_restart_with_tiny_hmin(swift_large, recomputed_without_hmin):
-    ref = _swift("recompute_hmin_small_0000.hdf5")
+def test_swift_hmin_zero_matches_swift_own_restart_with_tiny_hmin(swift_large, recomputed_without_hmin, fixture_file):
+    ref = _swift(fixture_file("swift/recompute_hmin_small_0000.hdf5"))
     idx = _order(swift_large["ids"], ref["ids"])
     d = recomputed_without_hmin
     assert d.converged.all() and not d.at_h_min.any()
@@ -109,9 +104,9 @@ def test_swift_recomputed_over_stored_density_reproduces_readme_numbers(swift_la
     assert np.max(nH) * 0.752 / 0.74 == pytest.approx(241_500, rel=2e-3)  # README uses X_H = 0.752
 
 
-def test_swift_snapshot_hmin_matches_swift_own_restart_with_same_hmin(swift_large):
+def test_swift_snapshot_hmin_matches_swift_own_restart_with_same_hmin(swift_large, fixture_file):
     s = swift_large
-    ref = _swift("recompute_hmin_large_0000.hdf5")
+    ref = _swift(fixture_file("swift/recompute_hmin_large_0000.hdf5"))
     idx = _order(s["ids"], ref["ids"])
     d = density(s["pos"], s["m"], boxsize=s["box"], h_guess=s["h"], h_min=H_MIN_LARGE)
     rel = _rel(d.densities.to("Msun/pc**3"), ref["rho"][idx])
@@ -121,20 +116,20 @@ def test_swift_snapshot_hmin_matches_swift_own_restart_with_same_hmin(swift_larg
     np.testing.assert_allclose(d.smoothing_lengths[d.at_h_min].to_value("pc"), H_MIN_LARGE.to_value("pc"), rtol=1e-12)
 
 
-def test_kernel_sum_at_stored_h_reproduces_swift_fresh_densities():
-    ref = _swift("recompute_hmin_small_0000.hdf5")
+def test_kernel_sum_at_stored_h_reproduces_swift_fresh_densities(fixture_file):
+    ref = _swift(fixture_file("swift/recompute_hmin_small_0000.hdf5"))
     rho = kernel_density(ref["pos"], ref["m"], ref["h"], boxsize=ref["box"])
     rel = _rel(rho, ref["rho"])
     assert np.median(rel) < 1e-6 and rel.max() < 1e-5   # README: better than 1e-5 (float32 storage)
 
 
-def test_kernel_sum_at_stored_h_shows_swift_drifted_densities(swift_large):
+def test_kernel_sum_at_stored_h_shows_swift_drifted_densities(swift_large, fixture_file):
     """Mid-run snapshot: stored densities are drifted predictions; a fresh sum differs by per cents.
 
     README: SWIFT's own fresh recomputation over the stored density is 0.87-1.23.
     """
     s = swift_large
-    ref = _swift("recompute_hmin_large_0000.hdf5")
+    ref = _swift(fixture_file("swift/recompute_hmin_large_0000.hdf5"))
     idx = _order(s["ids"], ref["ids"])
     fresh_over_stored = np.asarray(ref["rho"][idx] / s["rho"])
     assert fresh_over_stored.min() == pytest.approx(0.87, abs=0.01)
@@ -144,8 +139,8 @@ def test_kernel_sum_at_stored_h_shows_swift_drifted_densities(swift_large):
 
 
 @pytest.mark.parametrize("run", ["runA_adiabatic_dmfof", "runC_isothermal_gasfof"])
-def test_gadget4_definition_reproduces_stored_density_and_support(run):
-    g = _gadget(run)
+def test_gadget4_definition_reproduces_stored_density_and_support(run, fixture_file):
+    g = _gadget(fixture_file(GADGET_SNAPSHOTS[run]))
     cubic = get_kernel("cubic_spline")
     d = density(g["pos"], g["m"], boxsize=g["box"], kernel="cubic_spline", definition="gadget", n_ngb=g["ngb"])
     assert d.converged.all()
@@ -158,16 +153,16 @@ def test_gadget4_definition_reproduces_stored_density_and_support(run):
 
 
 @pytest.mark.parametrize("run", ["runA_adiabatic_dmfof", "runC_isothermal_gasfof"])
-def test_kernel_sum_at_stored_support_reproduces_gadget4_density_to_round_off(run):
-    g = _gadget(run)
+def test_kernel_sum_at_stored_support_reproduces_gadget4_density_to_round_off(run, fixture_file):
+    g = _gadget(fixture_file(GADGET_SNAPSHOTS[run]))
     cubic = get_kernel("cubic_spline")
     rho = kernel_density(g["pos"], g["m"], g["H"] / cubic.gamma_k, kernel="cubic_spline", boxsize=g["box"])
     assert _rel(rho, g["rho"]).max() < 1e-12   # README: ~1e-14
 
 
-def test_gadget4_unweighted_definition_differs_for_unequal_masses():
+def test_gadget4_unweighted_definition_differs_for_unequal_masses(fixture_file):
     """runA's masses scatter +-20 %: the SWIFT (unweighted) number gives other supports."""
-    g = _gadget("runA_adiabatic_dmfof")
+    g = _gadget(fixture_file(GADGET_SNAPSHOTS["runA_adiabatic_dmfof"]))
     swift = density(g["pos"], g["m"], boxsize=g["box"], kernel="cubic_spline", definition="swift", n_ngb=64)
     rel = _rel(swift.kernel_support, g["H"])
     assert np.percentile(rel, 99) > 2e-2

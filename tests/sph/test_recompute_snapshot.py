@@ -1,6 +1,5 @@
 """recompute_density on snapshots opened with snapcheck.open (real SWIFT and Gadget-4 fixtures)."""
 
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -11,15 +10,11 @@ import snapcheck
 from snapcheck.errors import CorruptDataError, InvalidParameterError, MissingResolutionError
 from snapcheck.sph import definition_for_code, recompute_density
 
-FIXTURES = Path(__file__).resolve().parents[2] / ".." / "shared" / "fixtures"
-needs_fixtures = pytest.mark.skipif(not FIXTURES.is_dir(), reason="shared fixtures not available")
 
-
-def _open(relative):
-    io = pytest.importorskip("snapcheck.io")
-    if not hasattr(io, "open"):
-        pytest.skip("snapcheck.io.open not available yet")
-    return snapcheck.open(FIXTURES / relative)
+@pytest.fixture(scope="module")
+def open_fixture(fixture_file):
+    """``open_fixture("swift/x.hdf5")``: a real fixture opened with snapcheck.open."""
+    return lambda relative: snapcheck.open(fixture_file(relative))
 
 
 def _by_id(snap, values, reference):
@@ -33,13 +28,12 @@ def _by_id(snap, values, reference):
 
 
 @pytest.fixture(scope="module")
-def swift_large():
-    return _open("swift/coldbox_hmin_large_0004.hdf5")
+def swift_large(open_fixture):
+    return open_fixture("swift/coldbox_hmin_large_0004.hdf5")
 
 
-@needs_fixtures
-def test_recompute_with_hmin_zero_reproduces_swift_restart(swift_large):
-    ref = _open("swift/recompute_hmin_small_0000.hdf5")
+def test_recompute_with_hmin_zero_reproduces_swift_restart(swift_large, open_fixture):
+    ref = open_fixture("swift/recompute_hmin_small_0000.hdf5")
     d = snapcheck.recompute_density(swift_large, h_min=0, progress=False)
     assert d.definition == "swift" and d.kernel == "wendland_c2" and d.hydrogen_mass_fraction == 0.752
     rho = _by_id(swift_large, d.densities.to_value("Msun/pc**3"), ref)
@@ -49,9 +43,8 @@ def test_recompute_with_hmin_zero_reproduces_swift_restart(swift_large):
     assert float(np.median(ratio)) == pytest.approx(1.416, abs=0.002)   # fixture README
 
 
-@needs_fixtures
-def test_recompute_with_snapshot_hmin_reproduces_swift_restart(swift_large):
-    ref = _open("swift/recompute_hmin_large_0000.hdf5")
+def test_recompute_with_snapshot_hmin_reproduces_swift_restart(swift_large, open_fixture):
+    ref = open_fixture("swift/recompute_hmin_large_0000.hdf5")
     d = recompute_density(swift_large, h_min="snapshot", progress=False)
     assert d.h_min.to_value("pc") == pytest.approx(77.4597, rel=1e-5)
     rho = _by_id(swift_large, d.densities.to_value("Msun/pc**3"), ref)
@@ -59,7 +52,6 @@ def test_recompute_with_snapshot_hmin_reproduces_swift_restart(swift_large):
     assert np.median(rel) < 1e-3 and np.percentile(rel, 99) < 1e-2
 
 
-@needs_fixtures
 def test_quick_mode_solves_only_particles_at_h_min(swift_large):
     full = recompute_density(swift_large, h_min=0, progress=False)
     quick = recompute_density(swift_large, h_min=0, particles="at_h_min", progress=False)
@@ -72,9 +64,8 @@ def test_quick_mode_solves_only_particles_at_h_min(swift_large):
     assert np.median(np.abs(full.densities[~sel] / quick.densities[~sel] - 1)) < 1e-2
 
 
-@needs_fixtures
-def test_recompute_gadget4_uses_its_definition_and_desnumngb():
-    snap = _open("gadget4/runC_isothermal_gasfof/snapshot_008.hdf5")
+def test_recompute_gadget4_uses_its_definition_and_desnumngb(open_fixture):
+    snap = open_fixture("gadget4/runC_isothermal_gasfof/snapshot_008.hdf5")
     d = recompute_density(snap, progress=False)
     assert d.definition == "gadget" and d.kernel == "cubic_spline" and d.n_ngb == 64
     rel = np.abs(d.densities / snap.gas.densities - 1)
@@ -146,11 +137,10 @@ def test_each_code_gets_its_neighbour_definition(code, expected):
     assert definition_for_code(code) == expected
 
 
-@needs_fixtures
-def test_run5_cooling_box_reproduces_readme_ratios_and_swift_restart():
+def test_run5_cooling_box_reproduces_readme_ratios_and_swift_restart(open_fixture):
     """README, run 5: recomputed/stored median 1.420, p99 29.1, max 170.9 (stored sums are fresh)."""
-    snap = _open("swift/coldbox_cool_hmin_large_0004.hdf5")
-    ref = _open("swift/recompute_cool_hmin_small_0000.hdf5")
+    snap = open_fixture("swift/coldbox_cool_hmin_large_0004.hdf5")
+    ref = open_fixture("swift/recompute_cool_hmin_small_0000.hdf5")
     d = recompute_density(snap, h_min=0, progress=False)
     ratio = np.asarray(d.densities / snap.gas.densities)
     assert np.median(ratio) == pytest.approx(1.420, abs=0.002)

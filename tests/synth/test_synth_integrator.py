@@ -5,6 +5,7 @@ import pytest
 import unyt
 from scipy.integrate import quad
 
+from snapcheck import criteria
 from snapcheck.synth.integrator import Integrator, Particles, RunParameters
 from snapcheck.synth.setups import measure_free_fall, newtonian_free_fall_time, nH_to_rho, uniform_sphere
 
@@ -41,7 +42,6 @@ def _free_fall_ratio_by_quadrature(f, kernel):
 @pytest.mark.parametrize("f", F_VALUES)
 def test_free_fall_time_matches_exact_softened_free_fall_of_criteria_within_2_percent(kernel, f):
     """Ploeckinger et al. (2023), App. A: (A18) Plummer, (A29)/(A33) Wendland C2, f = eps / R."""
-    criteria = pytest.importorskip("snapcheck.criteria")
     nH, R = 2.0, 300.0
     measured, spread = measure_free_fall(nH, R, f * R, kernel, steps=1000)
     exact = criteria.free_fall_time(nH * unyt.cm**-3, R * unyt.pc, f * R * unyt.pc, kernel=kernel, method="exact")
@@ -132,7 +132,6 @@ def test_uniform_n_body_sphere_follows_the_exact_free_fall_when_softening_domina
     the softened pull of the spread-out interior is weaker than that of a central point mass),
     which is why measure_free_fall uses the model itself.
     """
-    criteria = pytest.importorskip("snapcheck.criteria")
     rng = np.random.default_rng(0)
     n, R, nH, f = 500, 300.0, 2.0, 10.0
     mass = 4 / 3 * np.pi * R**3 * float(nH_to_rho(nH))

@@ -14,10 +14,12 @@ block is tested without touching this file. What runs, and how its output is che
   output must exit with status 0.
 * every other block (usage synopses, JSON excerpts, commands on files the reader has to bring)
   must carry a marker on the line before it, ``<!-- skip-test: why -->``; the run lists these.
-  ``<!-- slow-test: why -->`` runs the block only without ``-m "not slow"``.
+  ``<!-- slow-test: why -->`` says that a block takes long (every block runs under the ``slow``
+  mark, as each starts a fresh interpreter).
 
-Expected output is compared doctest-style: whitespace runs are equal, ``...`` matches anything
-(also several lines), and numbers are compared as numbers: integers exactly, other numbers to
+Expected output is compared doctest-style: whitespace runs are equal (and may be added around
+``{ } [ ] , :``, so that JSON condensed in the docs matches JSON printed one key a line), ``...``
+matches anything (also several lines), and numbers are compared as numbers: integers exactly, other numbers to
 1e-3 relative or to half a unit of their last printed digit, whichever is looser.
 
 The blocks of one page run in order in one working directory, in which ``fixtures`` is the
@@ -152,6 +154,8 @@ def output_mismatch(expected: str, actual: str) -> str | None:
             numbers.append(token.group())
         elif kind == "space":
             pattern.append(r"\s+")
+        elif token.group() in "{}[],:":
+            pattern.append(rf"\s*{re.escape(token.group())}\s*")   # JSON condensed or one key a line
         else:
             pattern.append(re.escape(token.group()))
     match = re.fullmatch("".join(pattern), actual.strip(), re.S)
@@ -286,8 +290,9 @@ def run_shell(block: Block, cwd: Path, env: dict) -> None:
 
 
 def _param(block: Block):
-    marks = [pytest.mark.slow] if block.marker and block.marker[0] == "slow-test" else []
-    return pytest.param(block, id=f"{block.where}-{block.kind}", marks=marks)
+    # every block starts a fresh interpreter (imports, numba start-up) and most run an audit: all
+    # are slow; the harness's own tests below stay in the fast loop
+    return pytest.param(block, id=f"{block.where}-{block.kind}", marks=[pytest.mark.slow])
 
 
 RUNNABLE = [block for block in BLOCKS if block.kind in ("python", "shell")]
@@ -332,6 +337,7 @@ def test_every_marker_belongs_to_a_block():
     ("gas 32,768", "gas 32,768"),
     ("a ... z", "a b\nc z"),
     ("x  =   1.0", "x = 1.0004"),
+    ('{"a": {"b": 1, ...}, "c": [...]}', '{\n  "a": {\n    "b": 1,\n    "d": {}\n  },\n  "c": [\n    2\n  ]\n}'),
 ])
 def test_comparison_accepts(expected, actual):
     assert output_mismatch(expected, actual) is None

@@ -61,6 +61,7 @@ def test_h_min_and_h_min_ratio_together_are_refused(capsys, small):
     assert "--h-min-ratio" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_json_to_stdout_validates_and_fail_if_zone_mass_exits_3(capsys, large):
     status = main(["audit", str(large), "--json", "-", "--quick", "--fail-if-zone-mass", "1e8Msun"])
     captured = capsys.readouterr()
@@ -84,6 +85,7 @@ def test_override_of_h_min_is_used_and_recorded_as_command_line(capsys, small):
     assert status == 3
 
 
+@pytest.mark.slow
 def test_report_directory_is_written_and_quiet_prints_nothing(tmp_path, capsys, small):
     out = tmp_path / "rep"
     status = main(["audit", str(small), "-o", str(out), "-q", "--fail-if-zone-mass", "1e8Msun"])

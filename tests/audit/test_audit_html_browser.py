@@ -10,6 +10,7 @@ import re
 import shutil
 import subprocess
 
+import pytest
 
 from audit_fakes import fake_result
 from conftest import require_or_skip
@@ -34,6 +35,7 @@ def _render(browser: str, page, profile) -> str:
     return done.stdout
 
 
+@pytest.mark.slow
 def test_report_renders_in_headless_chromium_with_all_figures(tmp_path, request):
     browser = _browser()
     if browser is None:

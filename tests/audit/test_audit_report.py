@@ -83,6 +83,7 @@ def report(tmp_path_factory):
     return result, out, index
 
 
+@pytest.mark.slow
 def test_report_directory_holds_every_file_and_csv_matches_the_tables(report):
     result, out, index = report
     assert index == out / "index.html"
@@ -103,6 +104,7 @@ def test_report_directory_holds_every_file_and_csv_matches_the_tables(report):
     assert len(summary["snapshots"]) == 3
 
 
+@pytest.mark.slow
 def test_html_is_self_contained_with_the_verdict_first(report):
     result, out, index = report
     text = index.read_text()
@@ -117,6 +119,7 @@ def test_html_is_self_contained_with_the_verdict_first(report):
     assert "a note &lt;with&gt; markup &amp; ampersand" in text
 
 
+@pytest.mark.slow
 def test_several_snapshots_of_one_run_get_a_comparison_and_a_time_series(report):
     result, out, index = report
     assert result.same_run

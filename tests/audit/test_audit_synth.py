@@ -12,6 +12,7 @@ from snapcheck.cli import main
 from snapcheck.report.json_summary import validate_summary
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("fmt", ["swift", "gadget"])
 def test_audit_of_a_synthetic_run_recovers_its_fresh_densities(tmp_path, capsys, fmt):
     path = tmp_path / f"cloud_{fmt}.hdf5"

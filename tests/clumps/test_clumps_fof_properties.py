@@ -40,6 +40,7 @@ def partition(labels):
     return {frozenset(np.flatnonzero(labels == g).tolist()) for g in np.unique(labels[labels >= 0])}
 
 
+@pytest.mark.slow
 @settings(max_examples=60, deadline=None)
 @given(x=grid_points, l=st.sampled_from(LINKS), periodic=st.booleans(), workers=st.sampled_from([1, 2]))
 def test_fof_equals_brute_force_reference(x, l, periodic, workers):
@@ -47,6 +48,7 @@ def test_fof_equals_brute_force_reference(x, l, periodic, workers):
     assert np.array_equal(fof(x, l, boxsize=box, workers=workers), brute_force(x, l, box))
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(x=grid_points, l=st.sampled_from(LINKS), shift=arrays(np.int64, 3, elements=st.integers(-300, 300)))
 def test_fof_is_invariant_under_periodic_translation(x, l, shift):
@@ -54,6 +56,7 @@ def test_fof_is_invariant_under_periodic_translation(x, l, shift):
     assert partition(fof(moved, l, boxsize=BOX)) == partition(fof(x, l, boxsize=BOX))
 
 
+@pytest.mark.slow
 @settings(max_examples=40, deadline=None)
 @given(x=grid_points, l=st.sampled_from(LINKS), seed=st.integers(0, 2**32 - 1), periodic=st.booleans())
 def test_fof_is_invariant_under_permutation(x, l, seed, periodic):
@@ -71,6 +74,7 @@ def test_fof_is_invariant_under_permutation(x, l, seed, periodic):
 @settings(max_examples=30, deadline=None)
 @given(y=st.floats(0, BOX, exclude_max=True), z=st.floats(0, BOX, exclude_max=True),
        gap=st.floats(0.01, 0.99))
+@pytest.mark.slow
 def test_periodic_images_across_the_box_edge_are_joined(y, z, gap):
     l = 1.0
     x = np.array([[0.5 * gap, y, z], [BOX - 0.5 * gap, y, z]])     # gap apart through the edge
@@ -92,6 +96,7 @@ def _two_clusters(rng, l, gap, n=40):
     return np.vstack([a, b])
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), l=st.floats(0.1, 3.0), periodic=st.booleans())
 def test_two_clusters_just_within_the_linking_length_join_and_just_beyond_split(seed, l, periodic):
@@ -111,6 +116,7 @@ def test_two_clusters_just_within_the_linking_length_join_and_just_beyond_split(
     assert len(np.unique(fof(exact, l_exact, boxsize=box))) == 2
 
 
+@pytest.mark.slow
 def test_thread_slabs_do_not_change_the_groups():
     """Many slabs (the parallel path, whatever the machine's thread count) give the same groups."""
     rng = np.random.default_rng(3)

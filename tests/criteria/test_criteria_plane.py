@@ -58,6 +58,7 @@ def test_draw_criteria_plane_draws_every_element_with_labels():
     assert len(ax.patches) >= 3
 
 
+@pytest.mark.slow
 def test_criteria_plane_figure_renders_adaptive_presets(tmp_path):
     for name in ("FIREBOX", "TNG50"):
         fig, curves = criteria_plane_figure(Resolution.preset(name), n_nH=41, n_T=21)

@@ -39,6 +39,7 @@ def raw(path, dataset):
 
 
 # -- cosmological SWIFT (a != 1) ----------------------------------------------------------------
+@pytest.mark.slow
 def test_cosmological_swift_scales_with_a_by_hand(tmp_path):
     a, h = 0.25, 0.6777
     gas = make_gas()
@@ -69,6 +70,7 @@ def test_cosmological_swift_scales_with_a_by_hand(tmp_path):
     assert float(res.h_min) == pytest.approx(0.1 * 3 * 300.0 / 1.936492, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_cosmological_swift_uses_comoving_softening_below_the_cap(tmp_path):
     path = tmp_path / "swift_early.hdf5"
     write_swift(path, boxsize=2 * unyt.kpc, gas=make_gas(), softening=300 * unyt.pc, comoving_softening=800 * unyt.pc,
@@ -264,6 +266,7 @@ def test_multifile_swift_with_virtual_file_and_cells(tmp_path):
 @settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(n=st.integers(1, 60), seed=st.integers(0, 2**31 - 1), writer=st.sampled_from(["swift", "gadget4", "eagle"]),
        a=st.sampled_from([1.0, 0.5, 0.1]))
+@pytest.mark.slow
 def test_written_file_reads_back_identically(tmp_path, n, seed, writer, a):
     gas = make_gas(n, seed)
     path = tmp_path / f"rt_{writer}_{n}_{seed}_{a}.hdf5"

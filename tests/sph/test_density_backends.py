@@ -32,6 +32,7 @@ def _compare(a, b, rtol):
     definition=st.sampled_from(["swift", "gadget"]),
     h_min_pc=st.sampled_from([0.0, 3.0, 8.0]),
 )
+@pytest.mark.slow
 def test_numba_backend_matches_brute_force_reference(seed, n, periodic, clumped, unequal, kernel, definition,
                                                      h_min_pc):
     rng = np.random.default_rng(seed)

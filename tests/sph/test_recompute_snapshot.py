@@ -52,6 +52,7 @@ def test_recompute_with_snapshot_hmin_reproduces_swift_restart(swift_large, open
     assert np.median(rel) < 1e-3 and np.percentile(rel, 99) < 1e-2
 
 
+@pytest.mark.slow
 def test_quick_mode_solves_only_particles_at_h_min(swift_large):
     full = recompute_density(swift_large, h_min=0, progress=False)
     quick = recompute_density(swift_large, h_min=0, particles="at_h_min", progress=False)
@@ -137,6 +138,7 @@ def test_each_code_gets_its_neighbour_definition(code, expected):
     assert definition_for_code(code) == expected
 
 
+@pytest.mark.slow
 def test_run5_cooling_box_reproduces_readme_ratios_and_swift_restart(open_fixture):
     """README, run 5: recomputed/stored median 1.420, p99 29.1, max 170.9 (stored sums are fresh)."""
     snap = open_fixture("swift/coldbox_cool_hmin_large_0004.hdf5")

@@ -67,6 +67,7 @@ def test_synth_refuses_missing_output_directory(tmp_path, capsys):
     assert "does not exist" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_demo_large_h_min_underestimates_the_densest_gas_tiny_h_min_does_not(tmp_path, capsys):
     """Setup (c), seed 1, 1200 particles, 32 Myr: the Must-show comparison of the issue.
 

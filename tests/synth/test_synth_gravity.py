@@ -45,6 +45,7 @@ def test_wendland_force_is_newtonian_beyond_three_eps_and_continuous_at_H():
         14 * G_INTERNAL * M * 1e-3 * H / H**3, rel=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kernel", ["plummer", "wendland_c2"])
 def test_force_is_minus_gradient_of_potential_energy(kernel):
     rng = np.random.default_rng(5)

@@ -82,6 +82,7 @@ def test_gravity_only_run_conserves_energy_and_momentum(kernel):
     assert np.all(np.abs(p1 - p0) < 1e-12 * scale)
 
 
+@pytest.mark.slow
 def test_inviscid_sph_run_conserves_energy_with_h_min_clamp():
     """E = kinetic + softened potential + sum m c_s^2 ln(rho) (isothermal), viscosity off."""
     p = _cold_sphere(n=300, radius=300.0)
@@ -94,6 +95,7 @@ def test_inviscid_sph_run_conserves_energy_with_h_min_clamp():
     assert abs(e1.total - e0.total) < 5e-3 * (abs(e0.potential) + abs(e0.kinetic))
 
 
+@pytest.mark.slow
 def test_viscous_sph_run_conserves_momentum_to_round_off():
     p = _cold_sphere(n=300, radius=300.0)
     run = Integrator(p, RunParameters(softening=50.0, h_min=20.0, temperature=100.0))
@@ -123,6 +125,7 @@ def test_star_formation_converts_dense_cold_gas_at_the_eq14_rate():
     assert p.masses.sum() == pytest.approx(2000 * 1e5)
 
 
+@pytest.mark.slow
 def test_uniform_n_body_sphere_follows_the_exact_free_fall_when_softening_dominates():
     """A genuine uniform sphere of 500 particles, f = eps / R = 10 (Wendland C2, harmonic core).
 

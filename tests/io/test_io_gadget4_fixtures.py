@@ -5,13 +5,10 @@ import numpy as np
 import pytest
 
 import snapcheck
-from snapcheck.units import k_B, m_H
 
 RUN_A = "gadget4/runA_adiabatic_dmfof/snapshot_009.hdf5"
 RUN_C = "gadget4/runC_isothermal_gasfof/snapshot_008.hdf5"
 MSUN_FILE_G = 1.989e33
-M_H_G = float(m_H.to("g"))  # the hydrogen mass snapcheck.units uses (unyt)
-K_B_CGS = float(k_B.to("erg/K"))  # UnitMass_in_g = 1.989e43 for 1e10 Msun
 
 
 def cgs(path, dataset):

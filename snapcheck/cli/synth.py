@@ -66,14 +66,46 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="set density of fig2_* (default 1e5cm**-3) and cold_sphere (default 2cm**-3)")
     p.add_argument("--star-formation", action="store_true",
                    help="stochastic star formation (n_H > 0.1 cm^-3, T < 1000 K, eq. 14 with e_sf = 0.32%%)")
+    p.add_argument("--sf-efficiency", type=float, default=0.0032, metavar="E",
+                   help="star formation efficiency e_sf of eq. 14 (default: 0.0032, the paper's 0.32%%)")
+    p.add_argument("--sf-nH-threshold", type=positive_quantity_type("number_density", "--sf-nH-threshold"),
+                   default="0.1cm**-3", metavar="N", help="star formation needs n_H above this (default: 0.1cm**-3)")
+    p.add_argument("--sf-T-max", type=positive_quantity_type("temperature", "--sf-T-max"), default="1000K",
+                   metavar="T", help="star formation needs T below this (default: 1000K)")
+    p.add_argument("--outputs", type=int, default=1, metavar="N",
+                   help="snapshots per run: 1 (default: the end state, written to OUT.hdf5) or N > 1 evenly "
+                   "spaced from t = 0 to --t-end, written SWIFT-style as OUT_0000.hdf5 ... (Gadget-4: OUT_000.hdf5)")
+    p.add_argument("--scan", metavar="h_min_ratio=R1,R2,...", default=None,
+                   help="run the same initial conditions once per h_min_ratio value, writing OUT_hmin<R>.hdf5 "
+                   "(with --outputs: OUT_hmin<R>_0000.hdf5 ...); audit them together for the h_min scan figure")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
     return p
 
 
+def parse_scan(text: str) -> list:
+    """The h_min_ratio values of ``--scan h_min_ratio=R1,R2,...`` (at least two, each >= 0)."""
+    key, sep, values = str(text).partition("=")
+    if not sep or key.strip().replace("-", "_") != "h_min_ratio":
+        raise InvalidParameterError("--scan", text, "must look like h_min_ratio=0.5,0.25,0.05,0.01")
+    try:
+        ratios = [float(v) for v in values.split(",") if v.strip()]
+    except ValueError:
+        raise InvalidParameterError("--scan", text, "values must be numbers, e.g. h_min_ratio=0.5,0.25,0.05") from None
+    if len(ratios) < 2 or any(not (r >= 0) for r in ratios):
+        raise InvalidParameterError("--scan", text, "needs at least two h_min_ratio values, each >= 0")
+    return ratios
+
+
+def scan_path(path: str, ratio: float) -> str:
+    """``OUT.hdf5`` -> ``OUT_hmin<ratio>.hdf5`` for one run of an h_min scan."""
+    stem = path.removesuffix(".hdf5")
+    return f"{stem}_hmin{ratio:g}.hdf5"
+
+
 def run(args) -> int:
     """Synthesise and write the snapshot; return the exit status."""
-    from ..synth.run import eta_for_gadget, synthesise, write_snapshot
+    from ..synth.run import eta_for_gadget, synthesise, write_outputs
 
     if args.h_min_ratio < 0:
         raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "must be >= 0")
@@ -82,16 +114,25 @@ def run(args) -> int:
     out_dir = os.path.dirname(os.path.abspath(args.output))
     if not os.path.isdir(out_dir):
         raise InvalidParameterError("OUT.hdf5", args.output, f"directory {out_dir} does not exist")
+    if args.outputs < 1:
+        raise InvalidParameterError("--outputs", args.outputs, "must be at least 1")
+    if not 0 <= args.sf_efficiency <= 1:
+        raise InvalidParameterError("--sf-efficiency", args.sf_efficiency, "must be between 0 and 1")
+    ratios = parse_scan(args.scan) if args.scan is not None else [args.h_min_ratio]
     eta = eta_for_gadget() if args.format == "gadget" else 1.2348
-    result = synthesise(args.setup, n_particles=args.n_particles, softening=args.softening,
-                        h_min_ratio=args.h_min_ratio, t_end=args.t_end, temperature=args.temperature,
-                        particle_mass=args.particle_mass, seed=args.seed, gravity_kernel=args.gravity_kernel,
-                        eta=eta, star_formation=args.star_formation, nH=args.nH,
-                        progress=stderr_is_terminal() and not args.quiet)
-    write_snapshot(args.output, result, format=args.format)
-    if not args.quiet:
-        p = result.particles
-        print(f"{args.output}: {args.setup}, {int(p.is_gas.sum())} gas + {int((~p.is_gas).sum())} star particles, "
-              f"t = {p.time:.2f} Myr in {result.steps} steps, h_min = {result.params.h_min:.3g} pc, "
-              f"{100 * p.at_h_min[p.is_gas].mean():.1f}% of the gas at h_min", file=sys.stdout)
+    for ratio in ratios:  # the same seed gives the scan's runs the same initial conditions
+        result = synthesise(args.setup, n_particles=args.n_particles, softening=args.softening,
+                            h_min_ratio=ratio, t_end=args.t_end, temperature=args.temperature,
+                            particle_mass=args.particle_mass, seed=args.seed, gravity_kernel=args.gravity_kernel,
+                            eta=eta, star_formation=args.star_formation, sf_efficiency=args.sf_efficiency,
+                            sf_nH_threshold=args.sf_nH_threshold, sf_T_max=args.sf_T_max, outputs=args.outputs,
+                            nH=args.nH, progress=stderr_is_terminal() and not args.quiet)
+        target = scan_path(args.output, ratio) if args.scan is not None else args.output
+        paths = write_outputs(target, result, format=args.format)
+        if not args.quiet:
+            p = result.particles
+            where = paths[0] if len(paths) == 1 else f"{paths[0]} ... {os.path.basename(paths[-1])}"
+            print(f"{where}: {args.setup}, {int(p.is_gas.sum())} gas + {int((~p.is_gas).sum())} star particles, "
+                  f"t = {p.time:.2f} Myr in {result.steps} steps, h_min = {result.params.h_min:.3g} pc, "
+                  f"{100 * p.at_h_min[p.is_gas].mean():.1f}% of the gas at h_min", file=sys.stdout)
     return 0

@@ -22,7 +22,7 @@ REPORT_FILES = ("index.html", "summary.json", "clumps.csv", "zones.csv", "snapsh
 """The files a report directory holds, besides ``figures/``."""
 
 
-def render_pngs(result, dpi: int = 100) -> dict:
+def render_pngs(result, dpi: int = 150) -> dict:
     """Draw every figure of ``result`` and return ``{key: PNG bytes}``."""
     pngs = {}
     for key, fig in result.figures.items():

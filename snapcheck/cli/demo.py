@@ -8,24 +8,44 @@ import sys
 import time
 
 import numpy as np
+import unyt
 
 from ..errors import InvalidParameterError
 from ._common import positive_quantity_type, stderr_is_terminal
 
-__all__ = ["register", "run", "density_comparison"]
+__all__ = ["register", "run", "density_comparison", "clump_numbers", "DEMO_CLOUD", "SCAN_RATIOS"]
+
+DEMO_OUTPUTS = 4
+"""Snapshots per demo run (t = 0, 24, 48, 72 Myr)."""
+DEMO_SF_EFFICIENCY = 0.2
+"""e_sf of the demo runs (eq. 14): 20 %, so that a 72 Myr run turns a good part of the dense gas into stars."""
+DEMO_TEMPERATURE = 100 * unyt.K
+"""Gas temperature of the demo cloud below the stiffening density."""
+DEMO_STIFFENING_NH = 1.0 * unyt.cm**-3
+"""Above this n_H the demo gas stiffens, P = c_s^2 rho (1 + rho / rho_c): an effective equation of state."""
+DEMO_STIFFENING_GAMMA = 2.0
+DEMO_CLOUD = {"nH_clump": 5.0, "nH_cloud": 0.1, "particles_per_clump": 200}
+"""The clumpy cloud of the demo (n_H in cm^-3)."""
+SCAN_RATIOS = (1.0, 0.5, 0.25, 0.1, 1e-4)
+"""h_min_ratio values of ``snapcheck demo --scan``."""
 
 _EPILOG = """\
 example:
   snapcheck demo -o demo/
-      writes demo/snapshots/cloud_hmin_large.hdf5 and cloud_hmin_small.hdf5, the audit report
-      demo/index.html (+ summary.json, figures/) and prints the density comparison
+      writes demo/snapshots/cloud_hmin_large_0000.hdf5 ... _0003.hdf5 and cloud_hmin_small_*.hdf5,
+      the audit report demo/index.html (+ summary.json, figures/) and prints the numbers
+  snapcheck demo --scan -o scan/
+      the same cloud at h_min_ratio 1, 0.5, 0.25, 0.1 and 1e-4, one report with the h_min scan figure
 
-What it shows (Ploeckinger et al. 2023, sec. 3.1): the same cold clumpy cloud (2500 gas
-particles of 1e5 Msun, T = 100 K, eps = 200 pc) is evolved for 32 Myr once with h_min_ratio
-0.25 (h_min = 77.5 pc) and once with 1e-4. With the large h_min the collapsed clumps sit below
-h_min and their stored SPH density is underestimated: recomputing it with h_min = 0 raises it
-several-fold (3.6x for the densest 1 %). With the tiny h_min the ratio is 1.
-Takes about 1 minute on 2 cores, plus numba compilation on the first run.
+What it shows (Ploeckinger et al. 2023, sec. 3.1 and 4): the same cold clumpy cloud (2000 gas
+particles of 1e5 Msun, 100 K with a barotropic stiffening above n_H = 1 cm^-3, eps = 200 pc,
+star formation of eq. 14 with e_sf = 0.2) is evolved for 72 Myr once with h_min_ratio 0.5
+(h_min = 155 pc) and once with 1e-4, four outputs each. With the large h_min the clumps collapse
+below h_min, where their stored SPH density (and so their pressure) is underestimated:
+recomputing it with h_min = 0 raises it by a factor of several hundred, and the report shows the
+gas in the runaway zone, the stellar clumps and their time series. The densities of the tiny-h_min
+run are right (ratio 1). See docs/synth.md for the measured numbers.
+Takes about 2-4 minutes on 2 cores, plus numba compilation on the first run.
 """
 
 
@@ -42,15 +62,26 @@ def register(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("-o", "--output", metavar="DIR", default="snapcheck-demo",
                    help="directory for the snapshots and the report (default: snapcheck-demo)")
-    p.add_argument("-n", "--n-particles", type=int, default=2500, metavar="N",
-                   help="gas particles per run (default: 2500; the cost grows as N^2)")
-    p.add_argument("--t-end", type=positive_quantity_type("time", "--t-end"), default="32Myr", metavar="T",
-                   help="end time of both runs (default: 32Myr, about 1.6 clump free-fall times)")
+    p.add_argument("-n", "--n-particles", type=int, default=2000, metavar="N",
+                   help="gas particles per run (default: 2000; the cost grows as N^2)")
+    p.add_argument("--t-end", type=positive_quantity_type("time", "--t-end"), default="72Myr", metavar="T",
+                   help="end time of both runs (default: 72Myr, about 4 free-fall times of the initial clumps)")
     p.add_argument("--seed", type=int, default=1, help="seed of the shared initial conditions (default: 1)")
-    p.add_argument("--large-ratio", type=float, default=0.25, metavar="R",
-                   help="h_min_ratio of the large-h_min run (default: 0.25)")
+    p.add_argument("--large-ratio", type=float, default=0.5, metavar="R",
+                   help="h_min_ratio of the large-h_min run (default: 0.5, h_min = 155 pc)")
     p.add_argument("--small-ratio", type=float, default=1e-4, metavar="R",
                    help="h_min_ratio of the tiny-h_min run (default: 1e-4)")
+    p.add_argument("--outputs", type=int, default=DEMO_OUTPUTS, metavar="N",
+                   help=f"snapshots per run, evenly spaced from t = 0 (default: {DEMO_OUTPUTS}; the report draws "
+                   "their time series)")
+    p.add_argument("--sf-efficiency", type=float, default=DEMO_SF_EFFICIENCY, metavar="E",
+                   help=f"star formation efficiency e_sf of eq. 14 (default: {DEMO_SF_EFFICIENCY:g}, chosen so "
+                   "the demo forms stars in its short run; the paper's runs use 0.0032)")
+    p.add_argument("--scan", action="store_true",
+                   help="instead of the two runs, run the same cloud once per --scan-ratios value and draw "
+                   "M_zone and the fraction of new stars in clumps against h_min (about 5-8 minutes)")
+    p.add_argument("--scan-ratios", default=",".join(f"{r:g}" for r in SCAN_RATIOS), metavar="R1,R2,...",
+                   help=f"h_min_ratio values of --scan (default: {','.join(f'{r:g}' for r in SCAN_RATIOS)})")
     p.add_argument("--no-audit", action="store_true", help="only print the density comparison, write no report")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
     p.set_defaults(func=run)
@@ -100,18 +131,34 @@ def _ratio_statistics(nH_stored, nH_recomputed, fraction_at_h_min: float) -> dic
     }
 
 
+def _run_pairs(args):
+    """(label, h_min_ratio) of the runs to make."""
+    if args.scan:
+        from .synth import parse_scan
+
+        return [(f"{r:g}", r) for r in parse_scan(f"h_min_ratio={args.scan_ratios}")]
+    return [("large", args.large_ratio), ("small", args.small_ratio)]
+
+
 def run(args) -> int:
-    """Run the demo; return the exit status."""
+    """Run the demo (or, with ``--scan``, the h_min scan); return the exit status."""
     import snapcheck
 
     from ..synth import setups
-    from ..synth.run import synthesise, write_snapshot
+    from ..synth.run import synthesise, write_outputs
+    from ..units import to_internal
 
     if args.n_particles < 400:
         raise InvalidParameterError("--n-particles", args.n_particles, "must be at least 400 (two clumps of 200)")
     for name, value in (("--large-ratio", args.large_ratio), ("--small-ratio", args.small_ratio)):
         if not value >= 0:
             raise InvalidParameterError(name, value, "must be >= 0")
+    if args.outputs < 1:
+        raise InvalidParameterError("--outputs", args.outputs, "must be at least 1")
+    if not 0 <= args.sf_efficiency <= 1:
+        raise InvalidParameterError("--sf-efficiency", args.sf_efficiency, "must be between 0 and 1")
+    pairs = _run_pairs(args)
+    outputs = 1 if args.scan else args.outputs
     out = os.path.abspath(args.output)
     if os.path.exists(out) and not os.path.isdir(out):
         raise InvalidParameterError("--output", args.output, "exists and is not a directory")
@@ -119,41 +166,77 @@ def run(args) -> int:
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
     progress = stderr_is_terminal() and not args.quiet
 
-    from ..units import to_internal
-
-    ics = setups.clumpy_cloud(args.n_particles, seed=args.seed)
+    ics = setups.clumpy_cloud(args.n_particles, seed=args.seed, **DEMO_CLOUD)
+    t_end = to_internal(args.t_end, "time")
     paths = {}
     t0 = time.perf_counter()
-    for label, ratio in (("large", args.large_ratio), ("small", args.small_ratio)):
-        say(f"snapcheck demo: run with h_min_ratio {ratio:g} ({len(ics)} gas particles, "
-            f"{to_internal(args.t_end, 'time'):.0f} Myr)")
+    for label, ratio in pairs:
+        say(f"snapcheck demo: run with h_min_ratio {ratio:g} ({len(ics)} gas particles, {t_end:.0f} Myr, "
+            f"e_sf = {args.sf_efficiency:g}, {outputs} output{'s' if outputs > 1 else ''})")
         result = synthesise("clumpy_cloud", h_min_ratio=ratio, t_end=args.t_end, seed=args.seed,
-                            n_particles=args.n_particles, initial=ics, progress=progress)
-        paths[label] = os.path.join(out, "snapshots", f"cloud_hmin_{label}.hdf5")
-        write_snapshot(paths[label], result, format="swift")
-        say(f"  {result.steps} steps, {time.perf_counter() - t0:.0f} s; wrote {paths[label]}")
+                            n_particles=args.n_particles, initial=ics, progress=progress, cloud=DEMO_CLOUD,
+                            temperature=DEMO_TEMPERATURE, stiffening_nH=DEMO_STIFFENING_NH,
+                            stiffening_gamma=DEMO_STIFFENING_GAMMA, star_formation=True,
+                            sf_efficiency=args.sf_efficiency, outputs=outputs)
+        stem = f"cloud_hmin{label}" if args.scan else f"cloud_hmin_{label}"
+        paths[label] = write_outputs(os.path.join(out, "snapshots", f"{stem}.hdf5"), result, format="swift")
+        say(f"  {result.steps} steps, {int((~result.particles.is_gas).sum())} stars formed, "
+            f"{time.perf_counter() - t0:.0f} s; wrote {_describe(paths[label])}")
 
-    snaps = {label: snapcheck.open(path) for label, path in paths.items()}
+    labels = [label for label, _ in pairs]
     report = None
+    finals = {}
     if args.no_audit:
-        comparison = {label: density_comparison(s) for label, s in snaps.items()}
+        comparison = {label: density_comparison(snapcheck.open(paths[label][-1])) for label in labels}
     else:
-        say("snapcheck demo: auditing both runs")
-        result = snapcheck.audit([snaps["large"], snaps["small"]], progress=progress)
+        say(f"snapcheck demo: auditing {sum(len(v) for v in paths.values())} snapshots")
+        snaps = [snapcheck.open(path) for label in labels for path in paths[label]]
+        result = snapcheck.audit(snaps, progress=progress)
         report = result.write_report(out)
+        by_file = {os.path.abspath(a.filename): a for a in result.snapshots}
+        finals = {label: by_file[os.path.abspath(paths[label][-1])] for label in labels}
         # the audit has recomputed every density already: reuse its arrays
-        comparison = dict(zip(("large", "small"), map(_comparison_from_audit, result.snapshots)))
+        comparison = {label: _comparison_from_audit(a) for label, a in finals.items()}
     if not args.quiet:
-        print("recomputed (h_min = 0) / stored gas density:")
-        print(f"  {'run':<28}{'at h_min':>9}{'median':>9}{'p99':>9}{'max':>9}{'densest 1%':>12}")
-        for label, ratio in (("large", args.large_ratio), ("small", args.small_ratio)):
-            c = comparison[label]
-            print(f"  {f'h_min_ratio {ratio:g}':<28}{100 * c['fraction_at_h_min']:>8.1f}%{c['median']:>9.3g}"
-                  f"{c['p99']:>9.3g}{c['max']:>9.3g}{c['densest_1pc_median']:>12.3g}")
+        _print_summary(pairs, comparison, finals, args, report, time.perf_counter() - t0)
+    return 0
+
+
+def _describe(paths) -> str:
+    return paths[0] if len(paths) == 1 else f"{paths[0]} ... {os.path.basename(paths[-1])}"
+
+
+def clump_numbers(snapshot_audit) -> dict:
+    """Stars formed, clumps and the mass in them for one audited snapshot (Msun)."""
+    c = snapshot_audit.clumps
+    formed = float(np.sum(snapshot_audit.star_map.get("masses_Msun", np.zeros(0))))
+    in_clumps = float(c["mass_Msun"].sum()) if len(c) else 0.0
+    return {"clumps": int(snapshot_audit.clump_counts.get("count", 0)), "clump_mass_Msun": in_clumps,
+            "formed_mass_Msun": formed, "fraction_in_clumps": in_clumps / formed if formed > 0 else 0.0,
+            "zone_recomputed_Msun": float(snapshot_audit.zone_mass_recomputed_Msun),
+            "zone_stored_Msun": float(snapshot_audit.zone_mass_stored_Msun)}
+
+
+def _print_summary(pairs, comparison, finals, args, report, elapsed):
+    print("recomputed (h_min = 0) / stored gas density at the end of each run:")
+    print(f"  {'run':<28}{'at h_min':>9}{'median':>9}{'p99':>9}{'max':>9}{'densest 1%':>12}")
+    for label, ratio in pairs:
+        c = comparison[label]
+        print(f"  {f'h_min_ratio {ratio:g}':<28}{100 * c['fraction_at_h_min']:>8.1f}%{c['median']:>9.3g}"
+              f"{c['p99']:>9.3g}{c['max']:>9.3g}{c['densest_1pc_median']:>12.3g}")
+    if finals:
+        print(f"stars and clumps at the end of each run (e_sf = {args.sf_efficiency:g}; FoF 25 pc, >= 50 members):")
+        print(f"  {'run':<28}{'new stars':>12}{'clumps':>8}{'in clumps':>12}{'fraction':>10}{'M_zone rec':>12}"
+              f"{'M_zone st':>11}")
+        for label, ratio in pairs:
+            n = clump_numbers(finals[label])
+            print(f"  {f'h_min_ratio {ratio:g}':<28}{n['formed_mass_Msun']:>12.3g}{n['clumps']:>8d}"
+                  f"{n['clump_mass_Msun']:>12.3g}{n['fraction_in_clumps']:>10.2f}{n['zone_recomputed_Msun']:>12.3g}"
+                  f"{n['zone_stored_Msun']:>11.3g}  Msun")
+    if not args.scan and len(pairs) == 2:
         big, small = comparison["large"]["densest_1pc_median"], comparison["small"]["densest_1pc_median"]
         print(f"With the large h_min the densest 1 % of the gas is {big:.1f}x denser than stored; with the tiny "
               f"h_min {small:.3f}x.")
-        if report is not None:
-            print(f"report: {os.path.join(str(report), 'index.html') if os.path.isdir(str(report)) else report}")
-        print(f"total {time.perf_counter() - t0:.0f} s")
-    return 0
+    if report is not None:
+        print(f"report: {os.path.join(str(report), 'index.html') if os.path.isdir(str(report)) else report}")
+    print(f"total {elapsed:.0f} s")

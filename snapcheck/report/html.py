@@ -105,9 +105,66 @@ _FIG_CAPTIONS = {
                     "black lines: softened Jeans mass = 1, 10, 100 particle masses.",
     "phase_recomputed": "The same with the densities recomputed as if h_min were 0 (the paper's Fig. 8, bottom row).",
     "cumulative": "Gas mass fraction above n_H [cm^-3] for the stored (solid) and recomputed (dashed) densities.",
-    "stars": "Stellar surface density [Msun pc^-2] within 25 kpc; circles: FoF clumps, diamonds: clumps > 1e8 Msun.",
+    "stars": "Surface density [Msun pc^-2] of the stars formed in the run (Gaussian-smoothed over one pixel, "
+             "3 dex below the brightest pixel of the report), zoomed to the stars' extent; circles: FoF clumps, "
+             "diamonds: clumps > 1e8 Msun.",
     "criteria_plane": "The criteria of the run's resolution parameters in the density-temperature plane.",
 }
+
+
+_TIME_SERIES_CAPTION = (
+    "Over each run with several outputs (colours: runs): top, gas mass in the runaway collapse zone [Msun] with "
+    "recomputed (solid) and stored (dashed) densities; middle, the number of stellar clumps (FoF on the stars "
+    "formed in the run); bottom, the stellar mass in clumps (diamonds) and of all stars formed (dotted) [Msun], "
+    "against time [Myr].")
+_SCAN_CAPTION = (
+    "The same initial conditions run at several h_min (last output of each run): top, gas mass in the runaway "
+    "collapse zone [Msun] (filled: recomputed densities, open: stored; triangles on the bottom edge: zero); "
+    "bottom, the fraction of the stellar mass formed in the run that sits in FoF clumps (numbers: clumps found). "
+    "Top axis: n_H,hmin of each h_min (eq. 8); dash-dotted: the recommended h_min of eq. 11, at the highest "
+    "recomputed density of the run with the smallest h_min.")
+
+
+def _no_map_reason(sa) -> str:
+    notes = " ".join(str(n) for n in sa.notes)
+    if "no star particles" in notes:
+        return "the snapshot has no star particles"
+    return "no stars formed during the run (none has a birth time after the start)"
+
+
+def _comparison_caption(result) -> str:
+    from .figures import _has_stars, comparison_snapshots
+
+    picks = [result.snapshots[j] for j in comparison_snapshots(result.snapshots)]
+    names = ", ".join(s.name for s in picks)
+    text = (f"Side by side ({names}): recomputed phase diagrams (top) and the surface density of the stars formed "
+            "in the run (bottom), same colour scales (the paper's Figs. 9/10).")
+    empty = [s.name for s in picks if not _has_stars(s)]
+    if len(empty) == len(picks):
+        return (f"Recomputed phase diagrams of {names}, same colour scale; no stellar maps: no stars formed in any "
+                "of them.")
+    if empty:
+        text += f" No stars formed in {', '.join(empty)}: its panel says so instead of showing an empty map."
+    return text
+
+
+def _scan_table(result) -> str:
+    from .figures import group_runs, h_min_scan
+
+    scan = h_min_scan(result.snapshots, group_runs(result.snapshots))
+    if scan is None:
+        return ""
+    rows = []
+    for k in range(len(scan["names"])):
+        rows.append([_e(scan["names"][k]), _num(scan["h_min_ratio"][k]), _num(scan["h_min_pc"][k]),
+                     _num(scan["nH_hmin_cm3"][k]), _num(scan["zone_recomputed_Msun"][k]),
+                     _num(scan["zone_stored_Msun"][k]), str(int(scan["clump_counts"][k])),
+                     _num(scan["clump_mass_Msun"][k]), _num(scan["formed_mass_Msun"][k]),
+                     _num(scan["clump_fraction"][k])])
+    header = ["snapshot", "h_min_ratio", "h_min [pc]", "n_H,hmin [cm^-3]", "M_zone recomputed [Msun]",
+              "M_zone stored [Msun]", "clumps", "stellar mass in clumps [Msun]", "stellar mass formed [Msun]",
+              "fraction in clumps"]
+    return _table(rows, header)
 
 
 def _resolution_rows(s: dict) -> list:
@@ -174,16 +231,15 @@ def render_html(result, pngs: dict) -> str:
                                    "log M_zone recomputed [Msun]", "rho_rec/rho median", "rho_rec/rho p99",
                                    "clumps all / outside 3 kpc / > 1e8 Msun", "recommended h_min < [pc]"]))
         if "comparison" in pngs:
-            with_stars = any(len(a.star_map.get("x_pc", [])) for a in result.snapshots)
-            caption = ("Recomputed phase diagrams (top) and stellar maps (bottom), same colour scales "
-                       "(the paper's Figs. 9/10)." if with_stars else
-                       "Recomputed phase diagrams, same colour scale (no star particles to map).")
-            parts.append('<div class="figs">' + _img(pngs["comparison"], "comparison", caption, wide=True)
-                         + "</div>")
+            parts.append('<div class="figs">' + _img(pngs["comparison"], "comparison", _comparison_caption(result),
+                                                     wide=True) + "</div>")
         if "time_series" in pngs:
-            parts.append('<div class="figs">' + _img(pngs["time_series"], "time series",
-                         "Gas mass in the runaway zone [Msun] and number of stellar clumps against time [Myr].")
+            parts.append('<div class="figs">' + _img(pngs["time_series"], "time series", _TIME_SERIES_CAPTION)
                          + "</div>")
+        if "h_min_scan" in pngs:
+            parts.append("<h2>h_min scan</h2>")
+            parts.append('<div class="figs">' + _img(pngs["h_min_scan"], "h_min scan", _SCAN_CAPTION) + "</div>")
+            parts.append(_scan_table(result))
     for i, (s, sa) in enumerate(zip(snaps, result.snapshots)):
         rz, cl, rec, g, dr = s["runaway_zone"], s["clumps"], s["recommendations"], s["gas"], s["density_ratio"]
         parts.append(f'<h2 id="snap{i}">{_e(s["name"])}</h2>')
@@ -242,6 +298,8 @@ def render_html(result, pngs: dict) -> str:
             if key in pngs:
                 parts.append(_img(pngs[key], f"{s['name']} {kind}", caption))
         parts.append("</div>")
+        if f"{i}_stars" not in pngs:
+            parts.append(f"<p class='meta'>No stellar map: {_e(_no_map_reason(sa))}.</p>")
     parts.append("<h2>Files</h2><p>summary.json (numbers, schema in snapcheck/report/summary_schema.json), clumps.csv, "
                  "zones.csv, snapshots.csv and figures/*.png are next to this page.</p>")
     parts.append("</body></html>")

@@ -351,9 +351,13 @@ def write_snapshot(path, run: SynthRun, *, format="swift") -> None:
         stars = columns(~gas)
         birth = p.birth_times[~gas]
         if np.isfinite(birth).any():
-            # stars of the initial conditions: SWIFT writes a birth time of -1, Gadget-4 a formation time of 0
-            stars["birth_times"] = unyt.unyt_array(np.where(np.isfinite(birth), birth, -1.0 if fmt == "swift" else 0.0),
-                                                   "Myr")
+            # stars of the initial conditions: SWIFT writes a birth time of -1 (internal units), Gadget-4 a
+            # formation time of 0
+            from ..io.write import SWIFT_UNITS
+
+            ic = -float(unyt.unyt_quantity(SWIFT_UNITS["length"] / SWIFT_UNITS["velocity"], "s").to("Myr")) \
+                if fmt == "swift" else 0.0
+            stars["birth_times"] = unyt.unyt_array(np.where(np.isfinite(birth), birth, ic), "Myr")
     extra = {f"Synth:{key}": value for key, value in run.info.items()}
     extra.update({"Synth:gravity_kernel": prm.gravity_kernel, "Synth:steps": run.steps,
                   "Synth:temperature_K": prm.temperature, "Synth:mu": MU})

@@ -74,7 +74,7 @@ def test_demo_large_h_min_underestimates_the_densest_gas_tiny_h_min_does_not(tmp
     gas at h_min; tiny h_min (1e-4) 1.000. The 2500-particle default demo gives 3.6 and 1.000
     (3000 particles: 4.2 and 1.000).
     """
-    assert main(["demo", "-o", str(tmp_path), "-n", "1200", "--seed", "1"]) == 0
+    assert main(["demo", "-o", str(tmp_path), "-n", "1200", "--seed", "1", "--outputs", "1", "--t-end", "32Myr"]) == 0
     out = capsys.readouterr().out
     assert "densest 1 %" in out
     large = density_comparison(snapcheck.open(tmp_path / "snapshots" / "cloud_hmin_large.hdf5"))

@@ -1,0 +1,52 @@
+"""`snapcheck demo`: the two star-forming runs, audited as two runs of four outputs (slow, about 3-5 min).
+
+Pins the numbers measured for the default demo (seed 1, 2000 particles, 72 Myr, e_sf = 0.2,
+h_min_ratio 0.5 and 1e-4; docs/synth.md "snapcheck demo").
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from snapcheck.cli import main
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    assert main(["demo", "-o", str(out), "-q"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    by_name = {s["name"]: s for s in summary["snapshots"]}
+    return out, summary, by_name
+
+
+def test_demo_writes_four_numbered_outputs_per_run_and_one_report(demo):
+    out, summary, by_name = demo
+    names = sorted(p.name for p in (out / "snapshots").iterdir())
+    assert names == [f"cloud_hmin_{run}_{k:04d}.hdf5" for run in ("large", "small") for k in range(4)]
+    assert [round(by_name[f"cloud_hmin_large_{k:04d}.hdf5"]["time_Myr"], 6) for k in range(4)] == [0, 24, 48, 72]
+    figures = {p.name for p in (out / "figures").iterdir()}
+    assert {"comparison.png", "time_series.png"} <= figures
+    text = (out / "index.html").read_text()
+    assert "No stellar map" in text          # the t = 0 outputs have no stars: said in words, no empty map
+
+
+def test_large_h_min_has_gas_in_the_runaway_zone_and_star_clumps_tiny_h_min_has_right_densities(demo):
+    out, summary, by_name = demo
+    large, small = by_name["cloud_hmin_large_0003.hdf5"], by_name["cloud_hmin_small_0003.hdf5"]
+    # the stored densities of the large-h_min run are far too low; the tiny-h_min run's are right
+    assert large["gas"]["fraction_at_h_min"] > 0.99
+    assert large["density_ratio"]["p99"] > 50
+    assert small["density_ratio"]["p99"] == pytest.approx(1.0, abs=1e-3)
+    assert large["runaway_zone"]["mass_recomputed_Msun"] > 1e7
+    assert small["runaway_zone"]["mass_recomputed_Msun"] == 0
+    # both runs form stars; the audit finds stellar clumps (FoF 25 pc, >= 50 members) in the large one
+    assert large["clumps"]["count"] >= 3
+    assert large["clumps"]["min_members"] == 50
+    # the time series: no clumps at t = 0, clumps by the end
+    counts = [by_name[f"cloud_hmin_large_{k:04d}.hdf5"]["clumps"]["count"] for k in range(4)]
+    assert counts[0] == 0 and counts[-1] == max(counts)

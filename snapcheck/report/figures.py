@@ -517,49 +517,58 @@ def plot_run_series(axes, series):
     ----------
     axes : sequence of 3 matplotlib.axes.Axes
         Top: gas mass in the runaway zone [Msun] (recomputed densities solid, stored dashed);
-        middle: number of stellar clumps; bottom: stellar mass in clumps [Msun] (solid) and all
-        stars formed in the run (dotted).
+        middle: number of stellar clumps (the legend names the runs by colour); bottom: stellar
+        mass in clumps [Msun] (solid, diamonds) and of all stars formed in the run (dotted).
     series : list of dict
         One per run: ``label`` and arrays ``times_Myr``, ``zone_stored_Msun``,
         ``zone_recomputed_Msun``, ``clump_counts``, ``clump_mass_Msun``, ``formed_mass_Msun``.
     """
+    from matplotlib.lines import Line2D
+
     a_zone, a_count, a_mass = axes
-    any_zone = any_mass = False
+    zone_max = mass_max = 0.0
+    zero_runs = []
     for k, run in enumerate(series):
         c = RUN_COLOURS[k % len(RUN_COLOURS)]
         t = np.asarray(run["times_Myr"], float)
         o = np.argsort(t)
         t = t[o]
-
         zr, zs = _col("zone_recomputed_Msun", run, o), _col("zone_stored_Msun", run, o)
-        any_zone |= bool((zr > 0).any() or (zs > 0).any())
-        a_zone.plot(t, np.where(zr > 0, zr, np.nan), color=c, marker="o", ms=4, label=f"{run['label']}: recomputed")
-        a_zone.plot(t, np.where(zs > 0, zs, np.nan), color=c, marker="o", ms=3, ls="--", mfc="none",
-                    label=f"{run['label']}: stored")
+        zone_max = max(zone_max, float(np.max(zr, initial=0)), float(np.max(zs, initial=0)))
+        if not ((zr > 0).any() or (zs > 0).any()):
+            zero_runs.append((c, run["label"]))
+        a_zone.plot(t, np.where(zr > 0, zr, np.nan), color=c, marker="o", ms=4)
+        a_zone.plot(t, np.where(zs > 0, zs, np.nan), color=c, marker="o", ms=3, ls="--", mfc="none")
         a_count.plot(t, _col("clump_counts", run, o), color=c, marker="s", ms=4, label=run["label"])
         cm, fm = _col("clump_mass_Msun", run, o), _col("formed_mass_Msun", run, o)
-        any_mass |= bool((cm > 0).any() or (fm > 0).any())
-        a_mass.plot(t, np.where(cm > 0, cm, np.nan), color=c, marker="D", ms=4, label=f"{run['label']}: in clumps")
-        a_mass.plot(t, np.where(fm > 0, fm, np.nan), color=c, ls=":", label=f"{run['label']}: all new stars")
-    if any_zone:
+        mass_max = max(mass_max, float(np.max(cm, initial=0)), float(np.max(fm, initial=0)))
+        a_mass.plot(t, np.where(cm > 0, cm, np.nan), color=c, marker="D", ms=4)
+        a_mass.plot(t, np.where(fm > 0, fm, np.nan), color=c, ls=":")
+    style = [Line2D([], [], color="0.3", marker="o", ms=4, label="recomputed n$_H$"),
+             Line2D([], [], color="0.3", marker="o", ms=3, ls="--", mfc="none", label="stored n$_H$")]
+    style += [Line2D([], [], color=c, marker="v", ls="none", label=f"{label}: zero at all times")
+              for c, label in zero_runs]
+    if zone_max > 0:
         a_zone.set_yscale("log")
-    else:
-        a_zone.text(0.5, 0.5, "no gas in the runaway zone at any time", transform=a_zone.transAxes, ha="center",
-                    va="center", fontsize=8, color="0.3")
-    if any_mass:
+        a_zone.set_ylim(top=zone_max * 8)           # room for the legend above the data
+    a_zone.legend(handles=style, fontsize=6, loc="upper left", framealpha=0.8, ncol=2)
+    if mass_max > 0:
         a_mass.set_yscale("log")
+        a_mass.set_ylim(top=mass_max * 8)
     else:
         a_mass.text(0.5, 0.5, "no stars formed", transform=a_mass.transAxes, ha="center", va="center", fontsize=8,
                     color="0.3")
+    a_mass.legend(handles=[Line2D([], [], color="0.3", marker="D", ms=4, label="in clumps"),
+                           Line2D([], [], color="0.3", ls=":", label="all stars formed in the run")],
+                  fontsize=6, loc="upper left", framealpha=0.8, ncol=2)
     a_zone.set_ylabel("M$_{zone}$ [M$_\\odot$]")
     a_count.set_ylabel("stellar clumps")
-    a_count.set_ylim(bottom=0)
+    top = max([float(np.max(r["clump_counts"], initial=0)) for r in series] + [1.0])
+    a_count.set_ylim(0, top * 1.5 + 0.5)
     a_count.yaxis.get_major_locator().set_params(integer=True)
+    a_count.legend(fontsize=6, loc="upper left", framealpha=0.8, ncol=2 if len(series) > 1 else 1)
     a_mass.set_ylabel("stellar mass [M$_\\odot$]")
     a_mass.set_xlabel("time [Myr]")
-    for ax in axes:
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=6, loc="upper left", framealpha=0.8, ncol=2 if len(series) > 1 else 1)
 
 
 def _col(key, run, order):

@@ -47,6 +47,14 @@ def test_large_h_min_has_gas_in_the_runaway_zone_and_star_clumps_tiny_h_min_has_
     # both runs form stars; the audit finds stellar clumps (FoF 25 pc, >= 50 members) in the large one
     assert large["clumps"]["count"] >= 3
     assert large["clumps"]["min_members"] == 50
+    # more stellar mass in clumps with the large h_min (measured 5.5e7 vs 4.2e7 Msun, 6 vs 4 clumps; the
+    # runs are not bit-reproducible across thread counts, a rerun gave 6.1e7 vs 3.4e7, 7 vs 4)
+    import csv
+
+    rows = list(csv.DictReader((out / "clumps.csv").open()))
+    mass = {name: sum(float(r["mass_Msun"]) for r in rows if r["snapshot"] == name)
+            for name in ("cloud_hmin_large_0003.hdf5", "cloud_hmin_small_0003.hdf5")}
+    assert mass["cloud_hmin_large_0003.hdf5"] > 1.1 * mass["cloud_hmin_small_0003.hdf5"]
     # the time series: no clumps at t = 0, clumps by the end
     counts = [by_name[f"cloud_hmin_large_{k:04d}.hdf5"]["clumps"]["count"] for k in range(4)]
     assert counts[0] == 0 and counts[-1] == max(counts)

@@ -230,69 +230,20 @@ def write_swift(path, *, boxsize, time=None, gas: dict, stars: dict | None = Non
                                           ("black_holes", black_holes)) if data is not None}
     counts = {name: _check_columns(name, data) for name, data in sets.items()}
 
-    # order particles (by cell when a cell table is requested) and split into member files
-    order, cell_of = {}, {}
-    for name, data in sets.items():
-        coords_code = _cgs(data["coordinates"]) / u["length"] / (a if cosmological else 1.0)
-        if cells > 0:
-            cell_of[name], order[name] = _cell_order(coords_code, box_code, cells)
-        else:
-            order[name] = np.arange(counts[name])
-    ncells = cells ** 3 if cells > 0 else 0
-    if cells > 0:
-        cell_chunks = _split(ncells, nfiles)
-        file_of_cell = np.zeros(ncells, dtype=np.int32)
-        for i, (lo, hi) in enumerate(cell_chunks):
-            file_of_cell[lo:hi] = i
-        ranges = {}
-        for name in sets:
-            sorted_cells = cell_of[name][order[name]]
-            bounds = np.searchsorted(sorted_cells, [lo for lo, _ in cell_chunks] + [ncells])
-            ranges[name] = [(int(bounds[i]), int(bounds[i + 1])) for i in range(nfiles)]
-    else:
-        ranges = {name: _split(counts[name], nfiles) for name in sets}
-
-    gas_masses = _cgs(gas["masses"]) / u["mass"] if "masses" in gas else None
-    initial_mass = np.zeros(7)
-    for name, data in sets.items():
-        key = "initial_masses" if "initial_masses" in data and name != "gas" else "masses"
-        if key in data and counts[name]:
-            initial_mass[_SWIFT_TYPES[name]] = float(np.median(_cgs(data[key]) / u["mass"]))
-    if gas_masses is not None and len(gas_masses):
-        initial_mass[0] = float(np.median(gas_masses))
-
-    eps_phys = None if softening is None else _scalar(softening, "cm", "softening") / u["length"]
-    eps_com = None
-    if comoving_softening is not None:
-        eps_com = _scalar(comoving_softening, "cm", "comoving_softening") / u["length"]
-    elif eps_phys is not None:
-        eps_com = eps_phys / a
-    params = {"InitialConditions:periodic": int(bool(periodic)), "SPH:resolution_eta": eta,
-              "SPH:H_mass_fraction": hydrogen_mass_fraction,
-              "Snapshots:UnitLength_in_cgs": u["length"], "Snapshots:UnitMass_in_cgs": u["mass"],
-              "Snapshots:UnitVelocity_in_cgs": u["velocity"]}
-    if h_min_ratio is not None:
-        params["SPH:h_min_ratio"] = float(h_min_ratio)
-    if eps_phys is not None:
-        params["Gravity:max_physical_baryon_softening"] = eps_phys
-        params["Gravity:comoving_baryon_softening"] = eps_com
+    order, cell_of, ranges, file_of_cell = _swift_order_and_ranges(sets, counts, u, a if cosmological else 1.0,
+                                                                   box_code, cells, nfiles)
+    initial_mass = _swift_initial_masses(sets, counts, u)
+    eps_phys, eps_com = _swift_softenings(softening, comoving_softening, u, a)
     u_iso_code = None
     if isothermal_internal_energy is not None:
         u_iso_code = _scalar(isothermal_internal_energy, "cm**2/s**2", "isothermal_internal_energy") / u["velocity"] ** 2
-        params["EoS:isothermal_internal_energy"] = u_iso_code
-    if cosmological:
-        params["Cosmology:h"] = h
-        params["Cosmology:a_begin"] = a
-    params.update(parameters or {})
+    params = _swift_parameters(periodic=periodic, eta=eta, x_h=hydrogen_mass_fraction, u=u, h_min_ratio=h_min_ratio,
+                               eps_phys=eps_phys, eps_com=eps_com, u_iso_code=u_iso_code, cosmological=cosmological,
+                               h=h, a=a, parameters=parameters)
 
     member_paths = _member_paths(path, nfiles)
     for i, member in enumerate(member_paths):
-        this = {name: ranges[name][i][1] - ranges[name][i][0] for name in sets}
-        num_this = np.zeros(7, dtype=np.int64)
-        num_total = np.zeros(7, dtype=np.int64)
-        for name in sets:
-            num_this[_SWIFT_TYPES[name]] = this[name]
-            num_total[_SWIFT_TYPES[name]] = counts[name]
+        num_this, num_total = _swift_member_counts(sets, counts, ranges, i)
         with h5py.File(member, "w") as fh:
             _write_swift_metadata(fh, box_code, time_s / u_t, a, z, cosmological, cosmology, h, num_this, num_total,
                                   initial_mass, nfiles, i, False, u, k, eta, hydrogen_mass_fraction, equation_of_state,
@@ -311,6 +262,90 @@ def write_swift(path, *, boxsize, time=None, gas: dict, stars: dict | None = Non
         _write_swift_virtual(path, member_paths, sets, counts, ranges, box_code, time_s / u_t, a, z, cosmological,
                              cosmology, h, initial_mass, u, k, eta, hydrogen_mass_fraction, equation_of_state,
                              u_iso_code, adiabatic_index, eps_phys, eps_com, params, adaptive_softening)
+
+
+def _swift_order_and_ranges(sets, counts, u, a_code, box_code, cells, nfiles):
+    """Order of each type's particles (by top-level cell when ``cells > 0``, as SWIFT stores them) and
+    the index range of each member file.
+
+    Returns
+    -------
+    order, cell_of : dict of numpy.ndarray
+        Sort order and (with cells) cell index of each particle, by type.
+    ranges : dict of list of (int, int)
+        ``[lo, hi)`` into the ordered particles of each member file, by type.
+    file_of_cell : numpy.ndarray or None
+        Member file of each top-level cell (with cells).
+    """
+    order, cell_of = {}, {}
+    for name, data in sets.items():
+        if cells > 0:
+            coords_code = _cgs(data["coordinates"]) / u["length"] / a_code
+            cell_of[name], order[name] = _cell_order(coords_code, box_code, cells)
+        else:
+            order[name] = np.arange(counts[name])
+    if cells <= 0:
+        return order, cell_of, {name: _split(counts[name], nfiles) for name in sets}, None
+    ncells = cells ** 3
+    cell_chunks = _split(ncells, nfiles)
+    file_of_cell = np.zeros(ncells, dtype=np.int32)
+    for i, (lo, hi) in enumerate(cell_chunks):
+        file_of_cell[lo:hi] = i
+    ranges = {}
+    for name in sets:
+        sorted_cells = cell_of[name][order[name]]
+        bounds = np.searchsorted(sorted_cells, [lo for lo, _ in cell_chunks] + [ncells])
+        ranges[name] = [(int(bounds[i]), int(bounds[i + 1])) for i in range(nfiles)]
+    return order, cell_of, ranges, file_of_cell
+
+
+def _swift_initial_masses(sets, counts, u) -> np.ndarray:
+    """Header ``InitialMassTable`` (code units): the median (initial) mass of each particle type."""
+    initial_mass = np.zeros(7)
+    for name, data in sets.items():
+        key = "initial_masses" if "initial_masses" in data and name != "gas" else "masses"
+        if key in data and counts[name]:
+            initial_mass[_SWIFT_TYPES[name]] = float(np.median(_cgs(data[key]) / u["mass"]))
+    return initial_mass
+
+
+def _swift_softenings(softening, comoving_softening, u, a):
+    """(maximal physical, comoving) baryon softening in code units; the comoving one defaults to physical / a."""
+    eps_phys = None if softening is None else _scalar(softening, "cm", "softening") / u["length"]
+    if comoving_softening is not None:
+        return eps_phys, _scalar(comoving_softening, "cm", "comoving_softening") / u["length"]
+    return eps_phys, (None if eps_phys is None else eps_phys / a)
+
+
+def _swift_parameters(*, periodic, eta, x_h, u, h_min_ratio, eps_phys, eps_com, u_iso_code, cosmological, h, a,
+                      parameters) -> dict:
+    """The ``/Parameters`` entries ("Section:name" -> value) SWIFT would record for these settings."""
+    params = {"InitialConditions:periodic": int(bool(periodic)), "SPH:resolution_eta": eta,
+              "SPH:H_mass_fraction": x_h,
+              "Snapshots:UnitLength_in_cgs": u["length"], "Snapshots:UnitMass_in_cgs": u["mass"],
+              "Snapshots:UnitVelocity_in_cgs": u["velocity"]}
+    if h_min_ratio is not None:
+        params["SPH:h_min_ratio"] = float(h_min_ratio)
+    if eps_phys is not None:
+        params["Gravity:max_physical_baryon_softening"] = eps_phys
+        params["Gravity:comoving_baryon_softening"] = eps_com
+    if u_iso_code is not None:
+        params["EoS:isothermal_internal_energy"] = u_iso_code
+    if cosmological:
+        params["Cosmology:h"] = h
+        params["Cosmology:a_begin"] = a
+    params.update(parameters or {})
+    return params
+
+
+def _swift_member_counts(sets, counts, ranges, i):
+    """``NumPart_ThisFile`` and ``NumPart_Total`` of member file ``i``."""
+    num_this = np.zeros(7, dtype=np.int64)
+    num_total = np.zeros(7, dtype=np.int64)
+    for name in sets:
+        num_this[_SWIFT_TYPES[name]] = ranges[name][i][1] - ranges[name][i][0]
+        num_total[_SWIFT_TYPES[name]] = counts[name]
+    return num_this, num_total
 
 
 def _swift_unit_attrs(obj, u: dict) -> None:

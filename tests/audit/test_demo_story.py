@@ -25,7 +25,7 @@ def demo(tmp_path_factory):
 
 
 def test_demo_writes_four_numbered_outputs_per_run_and_one_report(demo):
-    out, summary, by_name = demo
+    out, _summary, by_name = demo
     names = sorted(p.name for p in (out / "snapshots").iterdir())
     assert names == [f"cloud_hmin_{run}_{k:04d}.hdf5" for run in ("large", "small") for k in range(4)]
     assert [round(by_name[f"cloud_hmin_large_{k:04d}.hdf5"]["time_Myr"], 6) for k in range(4)] == [0, 24, 48, 72]
@@ -36,7 +36,7 @@ def test_demo_writes_four_numbered_outputs_per_run_and_one_report(demo):
 
 
 def test_large_h_min_has_gas_in_the_runaway_zone_and_star_clumps_tiny_h_min_has_right_densities(demo):
-    out, summary, by_name = demo
+    out, _summary, by_name = demo
     large, small = by_name["cloud_hmin_large_0003.hdf5"], by_name["cloud_hmin_small_0003.hdf5"]
     # the stored densities of the large-h_min run are far too low; the tiny-h_min run's are right
     assert large["gas"]["fraction_at_h_min"] > 0.99

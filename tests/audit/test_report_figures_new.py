@@ -7,9 +7,9 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from audit_fakes import fake_snapshot_audit
 from matplotlib.figure import Figure
 
-from audit_fakes import fake_snapshot_audit
 from snapcheck.auditing import AuditResult
 from snapcheck.report import render_pngs
 from snapcheck.report.figures import (
@@ -39,7 +39,7 @@ def test_crop_and_rebin_conserve_the_mass_inside_the_range():
     nH, T, m = 10 ** rng.uniform(-2, 4, 5000), 10 ** rng.uniform(1, 5, 5000), rng.uniform(1, 2, 5000)
     H, xe, ye = phase_histogram(nH, T, m)
     assert H.sum() == pytest.approx(m.sum())
-    Hc, xc, yc = crop_phase_histogram(H, xe, ye, (-1.0, 3.0), (2.0, 4.0), rebin=4)
+    Hc, xc, _yc = crop_phase_histogram(H, xe, ye, (-1.0, 3.0), (2.0, 4.0), rebin=4)
     inside = (np.log10(nH) >= -1) & (np.log10(nH) < 3) & (np.log10(T) >= 2) & (np.log10(T) < 4)
     assert Hc.sum() == pytest.approx(m[inside].sum(), rel=1e-12)
     assert Hc.shape == (20, 10) and xc[0] == pytest.approx(-1) and xc[-1] == pytest.approx(3)
@@ -49,7 +49,7 @@ def test_crop_and_rebin_conserve_the_mass_inside_the_range():
 def test_a_precomputed_histogram_draws_the_same_image_as_the_particles():
     rng = np.random.default_rng(1)
     nH, T, m = 10 ** rng.normal(1, 1, 3000), 10 ** rng.normal(3, 0.5, 3000), np.full(3000, 1e5)
-    kw = dict(log_nH_range=(-3, 5), log_T_range=(1, 6), norm=None)
+    kw = {"log_nH_range": (-3, 5), "log_T_range": (1, 6), "norm": None}
     a = plot_phase_diagram(Figure().add_subplot(), nH, T, m, **kw)
     hist = SimpleNamespace(mass_Msun=phase_histogram(nH, T, m)[0], log_nH_edges=PHASE_LOG_NH_EDGES,
                            log_T_edges=PHASE_LOG_T_EDGES)

@@ -125,7 +125,7 @@ def test_birth_scale_factors_of_a_cosmological_run_select_the_new_stars(tmp_path
         np.testing.assert_allclose(fh[f"PartType4/{dataset}"][:], a_birth)
     snap = snapcheck.open(path)
     np.testing.assert_allclose(snap.stars.birth_scale_factors, a_birth)
-    formed, rule = select_formed_stars(snap.stars)
+    formed, _rule = select_formed_stars(snap.stars)
     assert formed.tolist() == [False] + [True] * 9
     # the reader turns the scale factors into cosmic times with the file's cosmology: monotonic in a
     t = snap.stars.birth_times.to_value("Myr")
@@ -138,6 +138,7 @@ def test_birth_scale_factors_of_a_cosmological_run_select_the_new_stars(tmp_path
     assert late_a.tolist() == late.tolist() and "scale" in rule_a
 
 
+@pytest.mark.slow
 def test_several_outputs_are_numbered_like_swift_and_audit_as_one_run(tmp_path, small_run):
     assert output_times(6.0, 3) == [0.0, 3.0, 6.0]
     assert output_times(6.0, 1) == [6.0]

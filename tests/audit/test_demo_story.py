@@ -50,8 +50,9 @@ def test_large_h_min_has_gas_in_the_runaway_zone_and_star_clumps_tiny_h_min_has_
     # more stellar mass in clumps with the large h_min (measured 5.5e7 vs 4.2e7 Msun, 6 vs 4 clumps; the
     # runs are not bit-reproducible across thread counts, a rerun gave 6.1e7 vs 3.4e7, 7 vs 4)
     import csv
+    import io
 
-    rows = list(csv.DictReader((out / "clumps.csv").open()))
+    rows = list(csv.DictReader(io.StringIO((out / "clumps.csv").read_text())))
     mass = {name: sum(float(r["mass_Msun"]) for r in rows if r["snapshot"] == name)
             for name in ("cloud_hmin_large_0003.hdf5", "cloud_hmin_small_0003.hdf5")}
     assert mass["cloud_hmin_large_0003.hdf5"] > 1.1 * mass["cloud_hmin_small_0003.hdf5"]

@@ -48,7 +48,7 @@ def test_large_h_min_has_gas_in_the_runaway_zone_and_star_clumps_tiny_h_min_has_
     assert large["clumps"]["count"] >= 3
     assert large["clumps"]["min_members"] == 50
     # more stellar mass in clumps with the large h_min (measured 5.5e7 vs 4.2e7 Msun, 6 vs 4 clumps; the
-    # runs are not bit-reproducible across thread counts, a rerun gave 6.1e7 vs 3.4e7, 7 vs 4)
+    # same runs with one output, as in the scan, 6.1e7 vs 3.4e7, 7 vs 4)
     import csv
     import io
 

@@ -1,0 +1,135 @@
+"""Chunked SPH density: each chunk solves its own gas particles over its own + ghost particles.
+
+The solve is :func:`snapcheck.sph.density` with ``particles=`` the owned rows, the snapshot's
+kernel, neighbour definition (SWIFT's eta or Gadget's DesNumNgb), box, and the stored h as the
+starting guess, exactly as :func:`snapcheck.sph.recompute_density` does for the whole snapshot.
+An owned particle's sums need every particle within its support H; the ghost layer holds every
+particle within w of an owned one (:mod:`snapcheck.scale.ghosts`), with w = ``ghost_margin`` x the
+largest stored support of the chunk. After the solve, owned particles with H >= w are solved again
+with a layer 1.25 x their largest H wide, until none is left (or the layer covers the box).
+
+Density in Msun/pc^3, supports and h (SWIFT convention, H = gamma_k h) in pc.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import unyt
+
+from .ghosts import read_chunk
+from .plan import Chunk, ChunkPlan
+
+__all__ = ["ChunkDensity", "solve_chunk", "KEYS"]
+
+KEYS = ("coordinates", "masses", "smoothing_lengths", "particle_ids")
+
+
+@dataclass
+class ChunkDensity:
+    """The recomputed density of one chunk's owned gas particles (in the order they were read).
+
+    Attributes
+    ----------
+    particle_ids : numpy.ndarray
+    densities : numpy.ndarray, Msun/pc^3
+    kernel_support : numpy.ndarray, pc
+    smoothing_lengths : numpy.ndarray, pc (SWIFT's h)
+    converged, at_h_min : numpy.ndarray of bool
+    stored_h : numpy.ndarray, pc
+    masses : numpy.ndarray, Msun
+    n_read : int
+        Owned + ghost particles in the final layer.
+    redone : int
+        Owned particles solved again with a wider layer.
+    width_kpc : float
+        Final ghost width.
+    """
+
+    particle_ids: np.ndarray
+    densities: np.ndarray
+    kernel_support: np.ndarray
+    smoothing_lengths: np.ndarray
+    converged: np.ndarray
+    at_h_min: np.ndarray
+    stored_h: np.ndarray
+    masses: np.ndarray
+    n_read: int
+    redone: int
+    width_kpc: float
+
+
+def _solve(plan, data, targets, h_min_pc, workers):
+    from ..sph import density
+
+    src = plan.source
+    c = data.columns
+    box = None if src.box is None else unyt.unyt_array(src.box, "kpc")
+    kw = {"eta": src.eta} if src.definition == "swift" else {"n_ngb": src.n_ngb}
+    return density(unyt.unyt_array(c["coordinates"], "kpc"), unyt.unyt_array(c["masses"], "Msun"),
+                   kernel=src.kernel, h_min=unyt.unyt_quantity(h_min_pc, "pc"), boxsize=box,
+                   h_guess=unyt.unyt_array(c["smoothing_lengths"], "kpc"), workers=workers,
+                   definition=src.definition, particles=targets, progress=False,
+                   hydrogen_mass_fraction=src.hydrogen_mass_fraction, **kw)
+
+
+def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None = None,
+                max_rounds: int = 8) -> ChunkDensity:
+    """Solve the density of the chunk's own gas particles.
+
+    Parameters
+    ----------
+    plan, chunk
+        From :func:`snapcheck.scale.plan_chunks`.
+    h_min : float (pc) or unyt_quantity
+        Minimum smoothing length of the recomputation (0: none, the audit's h_min -> 0).
+    workers : int, optional
+        Numba threads (None: all; 1 inside a Dask worker with one thread).
+
+    Returns
+    -------
+    ChunkDensity
+        Equal to the in-memory solve of the whole snapshot for these particles (same neighbours,
+        same starting guess; only the order of the floating-point sums can differ).
+    """
+    ptype = plan.density_type
+    h_min_pc = float(h_min.to_value("pc")) if hasattr(h_min, "to_value") else float(h_min)
+    width = max(plan.table.types[ptype].hmax[chunk.cells].max(initial=0.0) * plan.ghost_margin, 1e-12)
+    data = read_chunk(plan, chunk, ptype, list(KEYS), width)
+    n_own = data.n_owned
+    empty = np.zeros(0)
+    if n_own == 0:
+        return ChunkDensity(np.zeros(0, np.int64), empty, empty, empty, np.zeros(0, bool), np.zeros(0, bool), empty,
+                            empty, data.n_read, 0, width)
+    res = _solve(plan, data, np.arange(n_own), h_min_pc, workers)
+    H = res.kernel_support.to_value("pc")[:n_own].copy()
+    rho = res.densities.to_value("Msun/pc**3")[:n_own].copy()
+    conv = res.converged[:n_own].copy()
+    at_min = res.at_h_min[:n_own].copy()
+    redone = 0
+    box = plan.source.box
+    full = None if box is None else 0.5 * float(np.min(box))
+    for _ in range(max_rounds):
+        bad = np.flatnonzero(H >= width * 1000.0)
+        if bad.size == 0 or (full is not None and width >= full):
+            break
+        width = float(1.25 * H[bad].max() / 1000.0)
+        if full is not None:
+            width = min(width, full)
+        own = {k: v[:n_own] for k, v in data.columns.items()}
+        data = read_chunk(plan, chunk, ptype, list(KEYS), width, owned=own)
+        res = _solve(plan, data, bad, h_min_pc, workers)
+        H[bad] = res.kernel_support.to_value("pc")[bad]
+        rho[bad] = res.densities.to_value("Msun/pc**3")[bad]
+        conv[bad] = res.converged[bad]
+        at_min[bad] = res.at_h_min[bad]
+        redone += int(bad.size)
+    from ..sph import get_kernel
+
+    gamma = get_kernel(plan.source.kernel).gamma_k
+    c = data.columns
+    return ChunkDensity(particle_ids=c["particle_ids"][:n_own].copy(), densities=rho, kernel_support=H,
+                        smoothing_lengths=H / gamma, converged=conv, at_h_min=at_min,
+                        stored_h=c["smoothing_lengths"][:n_own] * 1000.0, masses=c["masses"][:n_own].copy(),
+                        n_read=data.n_read, redone=redone, width_kpc=width)

@@ -1,0 +1,133 @@
+"""One code path, two engines: ``map_chunks(fn, chunks, engine)``.
+
+* ``engine=None`` or ``"serial"``: an in-process loop, one chunk at a time (memory bounded by the
+  largest chunk), with a tqdm bar over chunks when stderr is a terminal.
+* a :class:`distributed.Client` (or ``"local:N"`` / ``"tcp://host:8786"``, see :func:`make_client`):
+  one Dask task per chunk. A worker that dies mid-task has its tasks rerun elsewhere by the
+  scheduler (up to ``distributed.scheduler.allowed-failures`` times); chunk tasks are pure
+  functions of the chunk, so a rerun gives the same result.
+
+``fn(chunk)`` must return a small partial (sums, histograms, boundary reports), never per-particle
+arrays of the whole snapshot. Dask is imported only when used (``pip install "snapcheck[dask]"``).
+"""
+
+from __future__ import annotations
+
+import sys
+import uuid
+
+from ..errors import InvalidParameterError
+
+__all__ = ["map_chunks", "make_client", "engine_name"]
+
+
+def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet: bool = False):
+    """A :class:`distributed.Client` from ``"local:N"`` (a LocalCluster of N worker processes) or an address.
+
+    Parameters
+    ----------
+    spec : str
+        ``"local:4"``: LocalCluster with 4 worker processes, ``memory_limit`` each;
+        ``"tcp://host:8786"``: connect to a running scheduler (e.g. one started by dask-jobqueue).
+    memory_limit : str or int
+        Per worker, for LocalCluster (Dask pauses a worker at 80 % and restarts it at 95 %).
+    threads_per_worker : int
+    quiet : bool
+        Do not print the dashboard link.
+    """
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:  # pragma: no cover - the extra is installed in CI
+        raise InvalidParameterError("dask", spec, 'needs the optional extra: pip install "snapcheck[dask]"') from None
+    text = str(spec)
+    if text.startswith("local"):
+        n = text.partition(":")[2] or "2"
+        try:
+            n_workers = int(n)
+        except ValueError:
+            raise InvalidParameterError("dask", spec, 'must be "local:N" or a scheduler address') from None
+        if n_workers < 1:
+            raise InvalidParameterError("dask", spec, "needs at least one worker")
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker, processes=True,
+                               memory_limit=memory_limit, dashboard_address=":0")
+        client = Client(cluster)
+    elif "://" in text or ":" in text:
+        client = Client(text)
+    else:
+        raise InvalidParameterError("dask", spec, 'must be "local:N" or a scheduler address like tcp://host:8786')
+    if not quiet:
+        print(f"snapcheck: Dask dashboard at {client.dashboard_link}", file=sys.stderr)
+    return client
+
+
+def engine_name(engine) -> str:
+    """``"serial"`` or ``"dask (N workers)"`` for reports."""
+    if engine is None or engine == "serial":
+        return "serial"
+    try:
+        n = len(engine.scheduler_info().get("workers", {}))
+    except Exception:  # noqa: BLE001 - a report string only
+        n = "?"
+    return f"dask ({n} workers)"
+
+
+def _progress(total, desc, progress):
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="chunk", desc=desc, file=sys.stderr)
+
+
+def map_chunks(fn, chunks, engine=None, *, progress=None, desc: str = "chunks", retries: int = 0) -> list:
+    """``[fn(c) for c in chunks]`` on the serial loop or on Dask; results in the order of ``chunks``.
+
+    Parameters
+    ----------
+    fn : callable
+        A picklable function of one chunk returning a small partial.
+    chunks : sequence
+    engine : None, "serial", distributed.Client, or str
+        A string is passed to :func:`make_client` (the client is closed at the end).
+    progress : bool, optional
+        tqdm bar over chunks (None: when stderr is a terminal).
+    retries : int
+        Dask only: extra attempts for a task that raised (a killed worker is always rerun).
+    """
+    chunks = list(chunks)
+    bar = _progress(len(chunks), desc, progress)
+    try:
+        if engine is None or engine == "serial":
+            out = []
+            for c in chunks:
+                out.append(fn(c))
+                if bar is not None:
+                    bar.update(1)
+            return out
+        own = isinstance(engine, str)
+        client = make_client(engine) if own else engine
+        try:
+            from distributed import as_completed
+
+            token = uuid.uuid4().hex[:12]
+            keys = [f"snapcheck-chunk-{token}-{i}" for i in range(len(chunks))]
+            futures = client.map(fn, chunks, key=keys, pure=False, retries=retries)
+            index = {f.key: i for i, f in enumerate(futures)}
+            out = [None] * len(chunks)
+            for fut in as_completed(futures):
+                out[index[fut.key]] = fut.result()
+                fut.release()
+                if bar is not None:
+                    bar.update(1)
+            return out
+        finally:
+            if own:
+                cluster = getattr(client, "cluster", None)
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+    finally:
+        if bar is not None:
+            bar.close()

@@ -1,0 +1,281 @@
+"""Friends-of-friends across chunks: local FoF with a ghost layer, then a union-find by particle ID.
+
+Each chunk runs :func:`snapcheck.clumps.fof` (``min_members=1``) on its own particles plus every
+particle within one linking length l of them (:mod:`snapcheck.scale.ghosts`). Every friendship
+with an owned end is then inside the chunk, so the chunk's local groups are unions of pieces of
+true groups and never join particles that are not connected. A ghost of chunk A is owned by a chunk
+B; A reports (ID, its local group) for its ghosts, B reports (ID, its local group) for its owned
+particles in the cells other chunks read as ghosts. Labels that share an ID, across chunk faces and
+across the periodic boundary alike, are merged with a union-find over (chunk, local group) labels,
+as distributed halo finders do. Each chunk's per-group partial sums (members, mass, mass-weighted
+offset from an anchor particle) over its owned members then add up to the merged groups'.
+
+The merged partition equals the in-memory FoF partition of all the particles (tests check it).
+Lengths in kpc, masses in Msun.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .ghosts import ghost_cells, read_chunk
+from .plan import Chunk, ChunkPlan
+
+__all__ = ["ChunkFoF", "fof_chunk", "boundary_cells", "merge_fof", "FoFGroups"]
+
+
+@dataclass
+class ChunkFoF:
+    """One chunk's local FoF: boundary reports and per-local-group partials over owned members.
+
+    Attributes
+    ----------
+    chunk : int
+    n_groups : int
+        Local groups with at least one owned member (labels 0..n_groups-1).
+    link_ids, link_labels : numpy.ndarray
+        (ID, local label) of the ghosts and of the owned particles in boundary cells.
+    count, mass : numpy.ndarray, shape (n_groups,)
+    anchor : numpy.ndarray, shape (n_groups, 3)
+        Position of one owned member (kpc).
+    moment : numpy.ndarray, shape (n_groups, 3)
+        Sum of m (x - anchor) over owned members, minimum image (Msun kpc).
+    min_id : numpy.ndarray, shape (n_groups,)
+        Smallest owned member ID.
+    owned_ids, owned_labels : numpy.ndarray or None
+        Every owned particle's ID and local label (only with ``members=True``).
+    n_read : int
+    """
+
+    chunk: int
+    n_groups: int
+    link_ids: np.ndarray
+    link_labels: np.ndarray
+    count: np.ndarray
+    mass: np.ndarray
+    anchor: np.ndarray
+    moment: np.ndarray
+    min_id: np.ndarray
+    owned_ids: np.ndarray | None
+    owned_labels: np.ndarray | None
+    n_read: int
+
+
+def boundary_cells(plan: ChunkPlan, ptype: str | None = None) -> list:
+    """For each chunk, its owned cells that some other chunk reads as FoF ghosts."""
+    ptype = ptype or plan.fof_type
+    ncells = plan.table.ncells
+    read_by = np.zeros(ncells, np.int64)
+    owner = np.full(ncells, -1, np.int64)
+    for ch in plan.chunks:
+        owner[ch.cells] = ch.index
+    is_ghost = np.zeros(ncells, bool)
+    for ch in plan.chunks:
+        g = ghost_cells(plan.table, ch.cells, ptype, plan.linking_length, plan.source.box)
+        is_ghost[g] = True
+        read_by[g] += 1
+    return [np.asarray(ch.cells)[is_ghost[ch.cells]] for ch in plan.chunks]
+
+
+def _min_image(d, box):
+    if box is None:
+        return d
+    return d - box * np.round(d / box)
+
+
+def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str | None = None,
+              members: bool = False, workers: int | None = None) -> ChunkFoF:
+    """Local FoF of one chunk with a ghost layer of one linking length.
+
+    Parameters
+    ----------
+    boundary : numpy.ndarray of int
+        The chunk's entry of :func:`boundary_cells`.
+    members : bool
+        Also return every owned particle's (ID, local label) (tests, small snapshots).
+    """
+    from ..clumps import fof
+
+    ptype = ptype or plan.fof_type
+    l = plan.linking_length
+    box = plan.source.box
+    keys = ["coordinates", "masses", "particle_ids"]
+    data = read_chunk(plan, chunk, ptype, keys, l)
+    n_own = data.n_owned
+    c = data.columns
+    x, m, ids = c["coordinates"], c["masses"], c["particle_ids"]
+    if data.n_read == 0 or n_own == 0:
+        z = np.zeros(0, np.int64)
+        return ChunkFoF(chunk.index, 0, z, z, z, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), z,
+                        z if members else None, z if members else None, data.n_read)
+    labels = fof(x, float(l), boxsize=None if box is None else box, min_members=1, workers=workers)
+    # renumber so that groups with owned members come first, by their first owned member
+    own_labels = labels[:n_own]
+    uniq, first = np.unique(own_labels, return_index=True)
+    order = np.argsort(first, kind="stable")
+    new = np.full(int(labels.max()) + 1, -1, np.int64)
+    new[uniq[order]] = np.arange(uniq.size)
+    n_groups = int(uniq.size)
+    # ghost-only groups get labels after those: they still link their particles
+    rest = np.flatnonzero(new < 0)
+    new[rest] = n_groups + np.arange(rest.size)
+    labels = new[labels]
+    own_labels = labels[:n_own]
+    count = np.bincount(own_labels, minlength=n_groups)
+    mass = np.bincount(own_labels, weights=m[:n_own], minlength=n_groups)
+    firsts = np.sort(first)
+    anchor = x[firsts].copy()
+    d = _min_image(x[:n_own] - anchor[own_labels], box)
+    moment = np.stack([np.bincount(own_labels, weights=m[:n_own] * d[:, k], minlength=n_groups) for k in range(3)],
+                      axis=1)
+    min_id = np.full(n_groups, np.iinfo(np.int64).max, np.int64)
+    np.minimum.at(min_id, own_labels, ids[:n_own].astype(np.int64))
+    # boundary reports: ghosts, and owned particles in cells other chunks read
+    in_boundary = np.zeros(plan.table.ncells, bool)
+    in_boundary[boundary] = True
+    own_cell = _owned_cells_of_rows(plan, chunk, ptype, n_own)
+    link_own = np.flatnonzero(in_boundary[own_cell])
+    link = np.concatenate([link_own, np.arange(n_own, data.n_read)])
+    return ChunkFoF(chunk=chunk.index, n_groups=n_groups, link_ids=ids[link].astype(np.int64), link_labels=labels[link],
+                    count=count, mass=mass, anchor=anchor, moment=moment, min_id=min_id,
+                    owned_ids=ids[:n_own].astype(np.int64) if members else None,
+                    owned_labels=own_labels.copy() if members else None, n_read=data.n_read)
+
+
+def _owned_cells_of_rows(plan, chunk, ptype, n_own):
+    """Cell of each owned row, in the order :func:`read_chunk` reads them."""
+    tc = plan.table.types[ptype]
+    cells = np.asarray(chunk.cells, dtype=np.int64)
+    if tc.files is not None:
+        cells = cells[tc.counts[cells] > 0]
+        order = np.lexsort((tc.offsets[cells], tc.files[cells]))
+        return np.repeat(cells[order], tc.counts[cells[order]])
+    wanted = np.zeros(plan.table.ncells, bool)
+    wanted[cells] = True
+    parts = []
+    for f, path in enumerate(tc.cell_files):
+        if not tc.present[f, cells].any():
+            continue
+        cid = np.load(path, mmap_mode="r")
+        sel = np.asarray(cid[wanted[cid]], dtype=np.int64)
+        parts.append(sel)
+    out = np.concatenate(parts) if parts else np.zeros(0, np.int64)
+    assert out.size == n_own
+    return out
+
+
+def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Root label of each of ``n`` labels after merging the pairs (a[k], b[k]) (union-find result).
+
+    The connected components of the label graph (scipy.sparse.csgraph), the same partition a
+    union-find over the pairs gives, in O(n + pairs).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if n == 0:
+        return np.zeros(0, np.int64)
+    g = coo_matrix((np.ones(a.size, np.int8), (a, b)), shape=(n, n))
+    _, comp = connected_components(g, directed=False)
+    return comp.astype(np.int64)
+
+
+@dataclass
+class FoFGroups:
+    """Merged FoF groups over all chunks.
+
+    Attributes
+    ----------
+    count, mass : numpy.ndarray, per group, by decreasing mass (ties: smaller min_id first)
+    centre : numpy.ndarray, shape (G, 3), kpc (mass-weighted, minimum image, wrapped into the box)
+    min_id : numpy.ndarray
+    label_of : list of numpy.ndarray
+        For each chunk, the final group of each local label (-1: below ``min_members``).
+    """
+
+    count: np.ndarray
+    mass: np.ndarray
+    centre: np.ndarray
+    min_id: np.ndarray
+    label_of: list
+
+    def __len__(self):
+        return int(self.count.size)
+
+    def membership(self, results) -> tuple:
+        """(particle IDs, group label) of every owned particle (needs ``members=True`` results)."""
+        ids = np.concatenate([r.owned_ids for r in results])
+        lab = np.concatenate([self.label_of[r.chunk][r.owned_labels] if r.owned_labels.size else
+                              np.zeros(0, np.int64) for r in results])
+        return ids, lab
+
+
+def merge_fof(results, *, min_members: int = 1, boxsize=None) -> FoFGroups:
+    """Merge the chunks' local groups (a list of :class:`ChunkFoF`, any order) into global groups.
+
+    Only the boundary reports and the per-group partials are used, never per-particle arrays of
+    the whole snapshot.
+    """
+    results = sorted(results, key=lambda r: r.chunk)
+    nchunks = (max((r.chunk for r in results), default=-1) + 1)
+    n_local = np.zeros(nchunks, np.int64)
+    for r in results:
+        n_local[r.chunk] = max(r.n_groups, int(r.link_labels.max(initial=-1)) + 1)
+    offset = np.concatenate([[0], np.cumsum(n_local)])
+    ids = np.concatenate([r.link_ids for r in results]) if results else np.zeros(0, np.int64)
+    glab = np.concatenate([r.link_labels + offset[r.chunk] for r in results]) if results else np.zeros(0, np.int64)
+    order = np.argsort(ids, kind="stable")
+    ids, glab = ids[order], glab[order]
+    same = np.flatnonzero(ids[1:] == ids[:-1])
+    root = _components(int(offset[-1]), glab[same], glab[same + 1])
+    # partials of every local group with owned members, by root
+    box = None if boxsize is None else np.asarray(boxsize, dtype=np.float64)
+    roots, count, mass, anchor, moment, min_id = [], [], [], [], [], []
+    for r in results:
+        if r.n_groups == 0:
+            continue
+        roots.append(root[offset[r.chunk] + np.arange(r.n_groups)])
+        count.append(r.count)
+        mass.append(r.mass)
+        anchor.append(r.anchor)
+        moment.append(r.moment)
+        min_id.append(r.min_id)
+    if not roots:
+        return FoFGroups(np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64),
+                         [np.full(n, -1, np.int64) for n in n_local])
+    roots = np.concatenate(roots)
+    count = np.concatenate(count)
+    mass = np.concatenate(mass)
+    anchor = np.concatenate(anchor)
+    moment = np.concatenate(moment)
+    min_id = np.concatenate(min_id)
+    u, inv = np.unique(roots, return_inverse=True)
+    G = u.size
+    g_count = np.bincount(inv, weights=count, minlength=G).astype(np.int64)
+    g_mass = np.bincount(inv, weights=mass, minlength=G)
+    g_min = np.full(G, np.iinfo(np.int64).max, np.int64)
+    np.minimum.at(g_min, inv, min_id)
+    # reference anchor per merged group: the anchor of its piece with the smallest min_id
+    ref_piece = np.full(G, -1, np.int64)
+    piece_order = np.lexsort((min_id, inv))
+    firsts = piece_order[np.concatenate([[True], inv[piece_order][1:] != inv[piece_order][:-1]])]
+    ref_piece[inv[firsts]] = firsts
+    ref = anchor[ref_piece]
+    shift = _min_image(anchor - ref[inv], box)
+    mom = moment + mass[:, None] * shift
+    g_mom = np.stack([np.bincount(inv, weights=mom[:, k], minlength=G) for k in range(3)], axis=1)
+    centre = ref + g_mom / np.where(g_mass > 0, g_mass, 1.0)[:, None]
+    if box is not None:
+        centre = np.mod(centre, box)
+    keep = g_count >= min_members
+    rank = np.lexsort((g_min, -g_mass))
+    rank = rank[keep[rank]]
+    final = np.full(G, -1, np.int64)
+    final[rank] = np.arange(rank.size)
+    group_of_root = np.full(int(offset[-1]) if offset[-1] else 1, -1, np.int64)
+    group_of_root[u] = final
+    label_of = [group_of_root[root[offset[c]:offset[c + 1]]] for c in range(nchunks)]
+    return FoFGroups(count=g_count[rank], mass=g_mass[rank], centre=centre[rank], min_id=g_min[rank],
+                     label_of=label_of)

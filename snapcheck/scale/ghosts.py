@@ -1,0 +1,114 @@
+"""Ghost layers: the particles outside a chunk that its owned particles can reach.
+
+A cell c of type T is a ghost cell of a chunk for a width w when the bounding box of c's T
+particles comes within w of the bounding box of the chunk's owned T particles (minimum image in a
+periodic box). Every particle closer than w to an owned particle then lies in the chunk or in a
+ghost cell, whatever the cells' particles drifted since the cell table was made (the boxes are
+those of the particles, not of the nominal cells).
+
+* density: w = the largest kernel support an owned particle can have. It is set from the stored
+  supports (x a margin) and checked after the solve (:mod:`snapcheck.scale.density`): an owned
+  particle whose solved support reaches w is solved again with a wider layer.
+* FoF: w = the linking length.
+
+Lengths are physical kpc.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .plan import Chunk, ChunkPlan, CellTable, box_distance
+from .read import read_ranges, read_rows_masked
+
+__all__ = ["ghost_cells", "ChunkData", "read_chunk", "owned_box"]
+
+
+def owned_box(table: CellTable, cells: np.ndarray, ptype: str):
+    """(lo, hi) bounding box (kpc) of the owned particles of ``ptype``, or None when there are none."""
+    tc = table.types[ptype]
+    cells = cells[tc.counts[cells] > 0]
+    if cells.size == 0:
+        return None
+    return tc.lo[cells].min(axis=0), tc.hi[cells].max(axis=0)
+
+
+def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width: float, box=None) -> np.ndarray:
+    """Cells (not in ``cells``) holding ``ptype`` particles that may lie within ``width`` of an owned one."""
+    tc = table.types[ptype]
+    ob = owned_box(table, np.asarray(cells, dtype=np.int64), ptype)
+    if ob is None or width <= 0:
+        return np.zeros(0, np.int64)
+    cand = np.flatnonzero(tc.counts > 0)
+    d = box_distance(tc.lo[cand], tc.hi[cand], ob[0], ob[1], box)
+    near = cand[d < width]
+    return np.setdiff1d(near, cells, assume_unique=False)
+
+
+@dataclass
+class ChunkData:
+    """The particles one chunk reads: its own first (``n_owned`` rows), then the ghosts.
+
+    ``columns`` maps a column name to an array over owned + ghost rows (kpc, Msun, SWIFT's h).
+    ``width`` is the ghost width the layer was selected for; ``ghost_cells`` the cells read for it.
+    """
+
+    ptype: str
+    n_owned: int
+    columns: dict
+    width: float
+    ghost_cells: np.ndarray
+
+    @property
+    def n_read(self) -> int:
+        return int(next(iter(self.columns.values())).shape[0]) if self.columns else 0
+
+    @property
+    def owned(self) -> np.ndarray:
+        """Boolean mask of the owned rows."""
+        m = np.zeros(self.n_read, bool)
+        m[: self.n_owned] = True
+        return m
+
+
+def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray) -> dict:
+    tc = plan.table.types[ptype]
+    if tc.files is not None:
+        return read_ranges(plan.source, ptype, keys, tc.ranges(cells))
+    # binned: the scratch row-to-cell file of every member that holds one of the cells
+    wanted = np.zeros(plan.table.ncells, bool)
+    wanted[cells] = True
+    parts = {k: [] for k in keys}
+    for f, path in enumerate(tc.cell_files):
+        if not tc.present[f, cells].any():
+            continue
+        cid = np.load(path, mmap_mode="r")
+        rows = np.flatnonzero(wanted[cid])
+        if rows.size == 0:
+            continue
+        got = read_rows_masked(plan.source, ptype, keys, f, rows)
+        for k in keys:
+            parts[k].append(got[k])
+    out = {}
+    for k in keys:
+        if parts[k]:
+            out[k] = np.concatenate(parts[k])
+        else:
+            out[k] = read_ranges(plan.source, ptype, [k], [])[k]
+    return out
+
+
+def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width: float, *, owned: dict | None = None) -> ChunkData:
+    """Read ``keys`` of ``ptype`` for the chunk's own cells and its ghost layer of ``width`` kpc.
+
+    ``owned``: the owned rows already read (a re-read with a wider layer reads only ghosts again).
+    """
+    cells = np.asarray(chunk.cells, dtype=np.int64)
+    own = owned if owned is not None else _read_cells(plan, ptype, keys, cells)
+    ghosts = ghost_cells(plan.table, cells, ptype, width, plan.source.box)
+    gh = _read_cells(plan, ptype, keys, ghosts) if ghosts.size else None
+    n_owned = int(own[keys[0]].shape[0])
+    cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None else own[k]) for k in keys}
+    return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(width), ghost_cells=ghosts)

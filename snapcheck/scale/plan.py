@@ -1,0 +1,592 @@
+"""Chunk plan: the volume split into chunks of whole top-level cells, sized by a memory budget.
+
+The cells are SWIFT's own (``/Cells``: centres, counts, files and offsets per particle type, and
+the bounding box of each cell's particles) when the snapshot has them; otherwise a first pass over
+the files bins the particles on a regular grid (:func:`bin_particles`), reading Coordinates in
+slices of :data:`snapcheck.scale.read.SLICE_ROWS` rows, and records the cell of every row in a
+scratch file per member (uint32, 4 bytes per particle on disk).
+
+A chunk is a box of cell indices. The plan bisects the grid (largest chunk first, along its longest
+side, at the particle-count median) until every chunk's estimated memory, (owned + ghost particles)
+x bytes per particle, fits the budget, and there are at least ``min_chunks`` chunks. Bytes per
+particle are measured (:func:`measure_bytes_per_particle`), not guessed.
+
+Lengths are physical kpc throughout.
+"""
+
+from __future__ import annotations
+
+import heapq
+import os
+import tempfile
+import tracemalloc
+from dataclasses import dataclass, field
+
+import h5py
+import numpy as np
+
+from ..errors import InvalidParameterError
+from .read import SnapshotSource, check_members, iter_slices, read_ranges
+
+__all__ = ["CellTable", "TypeCells", "Chunk", "ChunkPlan", "plan_chunks", "cell_table", "bin_particles",
+           "measure_bytes_per_particle", "parse_memory", "box_distance"]
+
+
+def parse_memory(value) -> int:
+    """Bytes from ``2e9``, ``"2GB"``, ``"512MiB"``."""
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        out = int(value)
+    else:
+        text = str(value).strip().replace(" ", "")
+        units = {"KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40, "KB": 1e3, "MB": 1e6, "GB": 1e9, "TB": 1e12,
+                 "K": 1e3, "M": 1e6, "G": 1e9, "B": 1}
+        for suffix, factor in units.items():
+            if text.upper().endswith(suffix):
+                try:
+                    out = int(float(text[: -len(suffix)]) * factor)
+                except ValueError:
+                    raise InvalidParameterError("memory_limit", value, 'must look like "2GB" or "512MiB"') from None
+                break
+        else:
+            try:
+                out = int(float(text))
+            except ValueError:
+                raise InvalidParameterError("memory_limit", value, 'must look like "2GB" or "512MiB"') from None
+    if out <= 0:
+        raise InvalidParameterError("memory_limit", value, "must be positive")
+    return out
+
+
+def box_distance(lo, hi, blo, bhi, box=None):
+    """Distance (kpc) between axis-aligned boxes [lo, hi] (shape (M, 3)) and [blo, bhi] (shape (3,)).
+
+    Minimum image along each axis when ``box`` (shape (3,)) is given.
+    """
+    gap = np.maximum(0.0, np.maximum(blo - hi, lo - bhi))
+    if box is not None:
+        for shift in (-box, box):
+            gap = np.minimum(gap, np.maximum(0.0, np.maximum(blo + shift - hi, lo - bhi - shift)))
+    return np.sqrt(np.einsum("ij,ij->i", gap, gap))
+
+
+@dataclass
+class TypeCells:
+    """One particle type's cell table.
+
+    ``files``/``offsets`` (SWIFT: each cell's rows are ``offsets[c]:offsets[c] + counts[c]`` of file
+    ``files[c]``) or ``cell_files`` (binned: per member, the scratch .npy with each row's cell and the
+    bitmap of cells present in it). ``lo``/``hi`` bound the particles of each cell; ``hmax`` is the
+    largest stored kernel support H = gamma_k h in each cell (gas only, else None).
+    """
+
+    counts: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    files: np.ndarray | None = None
+    offsets: np.ndarray | None = None
+    cell_files: tuple | None = None
+    present: np.ndarray | None = None  # bool (nfiles, ncells) for binned tables
+    hmax: np.ndarray | None = None
+
+    def ranges(self, cells) -> list:
+        """Row ranges [(file, start, stop)] of ``cells`` (SWIFT tables), merged and sorted."""
+        cells = np.asarray(cells, dtype=np.int64)
+        cells = cells[self.counts[cells] > 0]
+        if cells.size == 0:
+            return []
+        f, o, n = self.files[cells], self.offsets[cells], self.counts[cells]
+        order = np.lexsort((o, f))
+        out = []
+        for fi, oi, ni in zip(f[order], o[order], n[order]):
+            if out and out[-1][0] == fi and out[-1][2] == oi:
+                out[-1] = (int(fi), out[-1][1], int(oi + ni))
+            else:
+                out.append((int(fi), int(oi), int(oi + ni)))
+        return out
+
+
+@dataclass
+class CellTable:
+    """A regular grid of top-level cells (``dims`` per axis, side ``size`` kpc from ``origin``)."""
+
+    dims: np.ndarray
+    origin: np.ndarray
+    size: np.ndarray
+    ijk: np.ndarray  # (ncells, 3) grid index of each cell id
+    types: dict
+    source: str  # "cells" (the snapshot's own) or "binned"
+
+    @property
+    def ncells(self) -> int:
+        return int(self.ijk.shape[0])
+
+
+@dataclass(frozen=True)
+class Chunk:
+    """One chunk: a box of cell indices ``[lo, hi)`` and the cells inside it."""
+
+    index: int
+    lo: tuple
+    hi: tuple
+    cells: np.ndarray
+    counts: dict = field(default_factory=dict)  # particle type -> owned particles
+    estimate: dict = field(default_factory=dict)  # particle type -> owned + ghost particles (planned)
+
+
+@dataclass
+class ChunkPlan:
+    """How a snapshot is cut into chunks, and what each chunk reads.
+
+    Attributes
+    ----------
+    source : SnapshotSource
+    table : CellTable
+    chunks : list of Chunk
+    bytes_per_particle : float
+        Measured peak memory of the per-chunk work per particle read (owned + ghost).
+    memory_limit : int
+        Bytes per process; chunk_budget is what a chunk may use on top of the process baseline.
+    ghost_margin : float
+        Density ghost width = ghost_margin x the largest stored support of the chunk's gas.
+    linking_length : float or None
+        FoF ghost width (kpc) for ``fof_type``.
+    """
+
+    source: SnapshotSource
+    table: CellTable
+    chunks: list
+    bytes_per_particle: float
+    memory_limit: int
+    chunk_budget: int
+    ghost_margin: float
+    linking_length: float | None
+    density_type: str | None
+    fof_type: str | None
+
+    def __len__(self) -> int:
+        return len(self.chunks)
+
+    def summary(self) -> dict:
+        """Numbers for a report: chunks, cells, budget, bytes per particle, largest chunk."""
+        est = [sum(c.estimate.values()) for c in self.chunks]
+        return {"n_chunks": len(self.chunks), "cells": self.table.ncells, "cell_source": self.table.source,
+                "memory_limit_bytes": self.memory_limit, "chunk_budget_bytes": self.chunk_budget,
+                "bytes_per_particle": self.bytes_per_particle,
+                "largest_chunk_particles": int(max(est, default=0)),
+                "largest_chunk_bytes": int(max(est, default=0) * self.bytes_per_particle)}
+
+
+# ----------------------------------------------------------------------------------------------
+# cell tables
+
+
+def _swift_cells(source: SnapshotSource) -> CellTable | None:
+    if source.code != "SWIFT":
+        return None
+    with h5py.File(source.files[0], "r") as fh:
+        cells = fh.get("Cells")
+        if cells is None or "Counts" not in cells or "Meta-data" not in cells:
+            return None
+        meta = dict(cells["Meta-data"].attrs)
+        dims = np.asarray(meta["dimension"], dtype=np.int64).reshape(3)
+        centres = cells["Centres"][:].astype(np.float64)
+        size_code = np.broadcast_to(np.asarray(meta["size"], dtype=np.float64), (3,))
+        types = {}
+        factor = None
+        for name, t in source.types.items():
+            if t.group not in cells["Counts"]:
+                return None
+            factor = t.columns["coordinates"].factor
+            counts = cells["Counts"][t.group][:].astype(np.int64)
+            files = cells["Files"][t.group][:].astype(np.int64) if "Files" in cells else np.zeros_like(counts)
+            offsets = cells["OffsetsInFile"][t.group][:].astype(np.int64)
+            if "MinPositions" in cells and t.group in cells["MinPositions"]:
+                lo = cells["MinPositions"][t.group][:].astype(np.float64) * factor
+                hi = cells["MaxPositions"][t.group][:].astype(np.float64) * factor
+            else:
+                lo = (centres - size_code / 2) * factor
+                hi = (centres + size_code / 2) * factor
+            if len(source.files) == 1 and files.max(initial=0) > 0:  # virtual file: offsets into it
+                per_member = np.bincount(files, weights=counts, minlength=files.max() + 1).astype(np.int64)
+                start_of = np.concatenate([[0], np.cumsum(per_member)[:-1]])
+                offsets = offsets + start_of[files]
+                files = np.zeros_like(files)
+            if counts.sum() != t.count:
+                return None  # a cell table that does not cover the particles: bin instead
+            types[name] = TypeCells(counts=counts, lo=lo, hi=hi, files=files, offsets=offsets)
+    if factor is None:
+        return None
+    size = size_code * factor
+    ijk = np.clip(np.floor(centres * factor / size).astype(np.int64), 0, dims - 1)
+    table = CellTable(dims=dims, origin=np.zeros(3), size=size, ijk=ijk, types=types, source="cells")
+    _cell_hmax(source, table)
+    return table
+
+
+def _cell_hmax(source: SnapshotSource, table: CellTable) -> None:
+    """Largest stored support per cell for gas, reading SmoothingLengths in slices (SWIFT tables)."""
+    from ..sph import get_kernel
+
+    if "gas" not in table.types or "gas" not in source.types:
+        return
+    gamma = get_kernel(source.kernel).gamma_k
+    tc = table.types["gas"]
+    hmax = np.zeros(table.ncells)
+    for f in range(len(source.files)):
+        in_f = np.flatnonzero((tc.files == f) & (tc.counts > 0))
+        if in_f.size == 0:
+            continue
+        in_f = in_f[np.argsort(tc.offsets[in_f])]
+        starts = tc.offsets[in_f]
+        stops = starts + tc.counts[in_f]
+        n = int(stops.max())
+        for a, b in iter_slices(n):
+            h = read_ranges(source, "gas", ["smoothing_lengths"], [(f, a, b)])["smoothing_lengths"]
+            rows = np.arange(a, b)
+            k = np.searchsorted(starts, rows, side="right") - 1
+            ok = (k >= 0) & (rows < stops[np.maximum(k, 0)])
+            if not ok.any():
+                continue
+            cell = in_f[k[ok]]
+            hv = h[ok]
+            cuts = np.concatenate([[0], np.flatnonzero(np.diff(cell)) + 1])
+            seg = np.maximum.reduceat(hv, cuts)
+            np.maximum.at(hmax, cell[cuts], seg)
+    tc.hmax = hmax * gamma
+
+
+def bin_particles(source: SnapshotSource, cells_per_side: int | None = None, scratch: str | None = None) -> CellTable:
+    """A cell table from a pass over the files: particles binned on a regular grid by position.
+
+    Coordinates (and gas smoothing lengths) are read in slices of SLICE_ROWS rows. The cell of
+    every row is written to ``scratch/<type>.<file>.npy`` (uint32), which the chunk reads use.
+
+    Parameters
+    ----------
+    cells_per_side : int, optional
+        Grid dims; default about 2000 particles per cell, between 4 and 128 per side.
+    scratch : str, optional
+        Directory for the row-to-cell files (default: a new temporary directory). Workers of a
+        distributed run must see it (a shared file system on a cluster).
+    """
+    from ..sph import get_kernel
+
+    total = sum(t.count for t in source.types.values())
+    if cells_per_side is None:
+        cells_per_side = int(np.clip(round((total / 2000) ** (1 / 3)), 4, 128))
+    dims = np.full(3, int(cells_per_side), dtype=np.int64)
+    box = source.boxsize if source.boxsize is not None else None
+    if box is not None and source.periodic:
+        origin = np.zeros(3)
+        extent = box.copy()
+    else:  # open boundaries: a first pass for the bounds
+        lo = np.full(3, np.inf)
+        hi = np.full(3, -np.inf)
+        for name, t in source.types.items():
+            for f, n in enumerate(t.counts):
+                for a, b in iter_slices(n):
+                    x = read_ranges(source, name, ["coordinates"], [(f, a, b)])["coordinates"]
+                    lo = np.minimum(lo, x.min(axis=0))
+                    hi = np.maximum(hi, x.max(axis=0))
+        origin = lo
+        extent = np.maximum(hi - lo, 1e-30) * (1 + 1e-9)
+    size = extent / dims
+    ncells = int(np.prod(dims))
+    scratch = scratch or tempfile.mkdtemp(prefix="snapcheck-cells-")
+    os.makedirs(scratch, exist_ok=True)
+    gamma = get_kernel(source.kernel).gamma_k
+    types = {}
+    for name, t in source.types.items():
+        counts = np.zeros(ncells, np.int64)
+        lo = np.full((ncells, 3), np.inf)
+        hi = np.full((ncells, 3), -np.inf)
+        hmax = np.zeros(ncells) if name == "gas" and "smoothing_lengths" in _readable(t) else None
+        present = np.zeros((len(source.files), ncells), bool)
+        paths = []
+        for f, n in enumerate(t.counts):
+            path = os.path.join(scratch, f"{name}.{f}.npy")
+            paths.append(path)
+            out = np.lib.format.open_memmap(path, mode="w+", dtype=np.uint32, shape=(n,))
+            for a, b in iter_slices(n):
+                keys = ["coordinates"] + (["smoothing_lengths"] if hmax is not None else [])
+                d = read_ranges(source, name, keys, [(f, a, b)])
+                x = d["coordinates"]
+                if box is not None and source.periodic:
+                    x = np.mod(x, box)
+                idx = np.clip(np.floor((x - origin) / size).astype(np.int64), 0, dims - 1)
+                cid = (idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2]
+                out[a:b] = cid
+                counts += np.bincount(cid, minlength=ncells)
+                order = np.argsort(cid, kind="stable")
+                cs = cid[order]
+                cuts = np.concatenate([[0], np.flatnonzero(np.diff(cs)) + 1])
+                u = cs[cuts]
+                present[f, u] = True
+                xs = x[order]
+                lo[u] = np.minimum(lo[u], np.minimum.reduceat(xs, cuts, axis=0))
+                hi[u] = np.maximum(hi[u], np.maximum.reduceat(xs, cuts, axis=0))
+                if hmax is not None:
+                    hmax[u] = np.maximum(hmax[u], np.maximum.reduceat(d["smoothing_lengths"][order], cuts) * gamma)
+            out.flush()
+            del out
+        types[name] = TypeCells(counts=counts, lo=lo, hi=hi, cell_files=tuple(paths), present=present, hmax=hmax)
+    ijk = np.indices(tuple(dims)).reshape(3, -1).T.astype(np.int64)
+    return CellTable(dims=dims, origin=origin, size=size, ijk=ijk, types=types, source="binned")
+
+
+def _readable(t) -> set:
+    keys = set(t.columns)
+    if t.h_from_support is not None:
+        keys.add("smoothing_lengths")
+    return keys
+
+
+def cell_table(source: SnapshotSource, *, cells_per_side=None, scratch=None) -> CellTable:
+    """The snapshot's own cell table (SWIFT ``/Cells``), else :func:`bin_particles`."""
+    table = _swift_cells(source)
+    if table is None:
+        table = bin_particles(source, cells_per_side, scratch)
+    return table
+
+
+# ----------------------------------------------------------------------------------------------
+# memory measurement
+
+
+def _rss_status():
+    try:
+        with open("/proc/self/status") as fh:
+            vals = dict(line.split(":", 1) for line in fh)
+        return int(vals["VmRSS"].split()[0]) * 1024, int(vals["VmHWM"].split()[0]) * 1024
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def _reset_hwm() -> bool:
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def measure_peak(work, *args, **kwargs):
+    """Run ``work(*args, **kwargs)`` and return (result, peak bytes above the starting memory).
+
+    The larger of the RSS high-water mark increase (Linux: VmHWM after resetting it through
+    /proc/self/clear_refs; includes numba's allocations) and tracemalloc's peak (numpy arrays).
+    """
+    before = _rss_status()
+    reset = before is not None and _reset_hwm()
+    tracemalloc.start()
+    try:
+        result = work(*args, **kwargs)
+        _, traced = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    rss_peak = 0
+    if reset:
+        after = _rss_status()
+        if after is not None:
+            rss_peak = max(0, after[1] - before[0])
+    return result, max(int(traced), int(rss_peak))
+
+
+def measure_bytes_per_particle(plan: "ChunkPlan", work, sample: int = 40_000) -> float:
+    """Peak memory of ``work(plan, chunk)`` per particle read, on a sample chunk of ~``sample`` particles.
+
+    The sample chunk is grown cell by cell around the densest cell of ``plan.density_type``.
+    """
+    t = plan.density_type or next(iter(plan.table.types))
+    tc = plan.table.types[t]
+    c0 = int(np.argmax(tc.counts))
+    ijk = plan.table.ijk
+    d = np.abs(ijk - ijk[c0])
+    if plan.source.periodic:
+        d = np.minimum(d, plan.table.dims - d)
+    order = np.lexsort((np.arange(len(ijk)), d.max(axis=1)))
+    total = np.cumsum(tc.counts[order])
+    k = int(np.searchsorted(total, min(sample, total[-1]))) + 1
+    cells = np.sort(order[:k])
+    chunk = Chunk(index=-1, lo=tuple(ijk[cells].min(axis=0)), hi=tuple(ijk[cells].max(axis=0) + 1), cells=cells,
+                  counts={name: int(tcs.counts[cells].sum()) for name, tcs in plan.table.types.items()})
+    work(plan, chunk)  # warm-up: numba compiles (or loads its cache) outside the measurement
+    result, peak = measure_peak(work, plan, chunk)
+    n_read = max(1, int(getattr(result, "n_read", 0)) or sum(chunk.counts.values()))
+    return peak / n_read
+
+
+# ----------------------------------------------------------------------------------------------
+# planning
+
+
+def _ghost_estimate(table: CellTable, cells: np.ndarray, ptype: str, width: float, box) -> int:
+    from .ghosts import ghost_cells
+
+    g = ghost_cells(table, cells, ptype, width, box)
+    return int(table.types[ptype].counts[g].sum())
+
+
+def _density_width(table: CellTable, cells, ptype, margin) -> float:
+    tc = table.types.get(ptype)
+    if tc is None or tc.hmax is None or cells.size == 0:
+        return 0.0
+    return float(margin * tc.hmax[cells].max(initial=0.0))
+
+
+def chunk_estimate(plan_like, cells) -> dict:
+    """Owned + ghost particles per type for a set of owned cells (what :func:`plan_chunks` sizes by)."""
+    table, box = plan_like.table, plan_like.source.box
+    out = {}
+    for name, tc in table.types.items():
+        n = int(tc.counts[cells].sum())
+        if name == plan_like.density_type:
+            n += _ghost_estimate(table, cells, name, _density_width(table, cells, name, plan_like.ghost_margin), box)
+        elif name == plan_like.fof_type and plan_like.linking_length:
+            n += _ghost_estimate(table, cells, name, plan_like.linking_length, box)
+        else:
+            continue
+        out[name] = n
+    return out
+
+
+def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_particle: float | None = None,
+                work=None, linking_length=None, ghost_margin: float = 1.1, density_type: str | None = "gas",
+                fof_type: str | None = "stars", cells_per_side: int | None = None, scratch: str | None = None,
+                baseline: int | None = None, check: bool = True) -> ChunkPlan:
+    """Split a snapshot into chunks of whole cells whose work fits ``memory_limit``.
+
+    Parameters
+    ----------
+    snap : str, os.PathLike or snapcheck.io.Snapshot
+    memory_limit : int or str
+        Bytes per process (``"2GB"``); a chunk may use this minus the process baseline.
+    min_chunks : int
+        Split further until there are at least this many chunks.
+    bytes_per_particle : float, optional
+        Peak bytes per particle read; default: measured by running ``work`` on a sample chunk.
+    work : callable(plan, chunk), optional
+        The per-chunk work to measure; default the chunked density (:func:`snapcheck.scale.density.solve_chunk`).
+    linking_length : unyt_quantity or float (kpc), optional
+        FoF linking length: the ghost width of ``fof_type``.
+    ghost_margin : float
+        Density ghost width over the chunk's largest stored support.
+    density_type, fof_type : str or None
+        Particle types of the two steps ("gas", "stars").
+    cells_per_side : int, optional
+        Grid of the binning pass (files without a cell table).
+    scratch : str, optional
+        Directory of the binning pass's row-to-cell files.
+    baseline : int, optional
+        Bytes the process uses before any chunk (default: this process's resident memory now).
+    check : bool
+        Check every member file first (:func:`snapcheck.scale.read.check_members`).
+
+    Returns
+    -------
+    ChunkPlan
+
+    Raises
+    ------
+    MissingFileError, CorruptDataError
+        A member file is missing or unreadable (one line naming it), before any work.
+    """
+    from ..io import open as open_snapshot
+    from ..units import to_internal
+
+    if not isinstance(snap, SnapshotSource):
+        snap = open_snapshot(snap) if isinstance(snap, (str, os.PathLike)) else snap
+        source = SnapshotSource.from_snapshot(snap)
+    else:
+        source = snap
+    if check:
+        check_members(source)
+    limit = parse_memory(memory_limit)
+    if baseline is None:
+        st = _rss_status()
+        baseline = st[0] if st else 0
+    budget = limit - baseline
+    if budget < 0.1 * limit:
+        raise InvalidParameterError("memory_limit", memory_limit,
+                                    f"leaves {budget / 1e6:.0f} MB for a chunk after the process's own "
+                                    f"{baseline / 1e6:.0f} MB; raise it")
+    if linking_length is not None and not isinstance(linking_length, (int, float)):
+        linking_length = float(to_internal(linking_length, "length", "linking_length")) / 1000.0
+    if density_type not in source.types:
+        density_type = None
+    if fof_type not in source.types:
+        fof_type = None
+    table = cell_table(source, cells_per_side=cells_per_side, scratch=scratch)
+    plan = ChunkPlan(source=source, table=table, chunks=[], bytes_per_particle=0.0, memory_limit=limit,
+                     chunk_budget=int(budget), ghost_margin=float(ghost_margin),
+                     linking_length=None if linking_length is None else float(linking_length),
+                     density_type=density_type, fof_type=fof_type)
+    if bytes_per_particle is None:
+        if work is None:
+            from .density import solve_chunk
+
+            def work(p, c):
+                return solve_chunk(p, c, h_min=0.0)
+        bytes_per_particle = measure_bytes_per_particle(plan, work) if density_type else 200.0
+    plan.bytes_per_particle = float(bytes_per_particle)
+    plan.chunks = _bisect(plan, budget, int(min_chunks))
+    return plan
+
+
+def _bisect(plan: ChunkPlan, budget: float, min_chunks: int) -> list:
+    table = plan.table
+    ijk = table.ijk
+    total_counts = sum(tc.counts for tc in table.types.values())
+
+    def make(lo, hi):
+        lo, hi = np.asarray(lo), np.asarray(hi)
+        inside = np.all((ijk >= lo) & (ijk < hi), axis=1)
+        cells = np.flatnonzero(inside)
+        est = chunk_estimate(plan, cells)
+        cost = (sum(est.values()) + sum(int(tc.counts[cells].sum()) for n, tc in table.types.items()
+                                        if n not in est)) * plan.bytes_per_particle
+        return cells, est, cost
+
+    heap = []
+    counter = 0
+    lo0, hi0 = np.zeros(3, np.int64), table.dims.copy()
+    cells, est, cost = make(lo0, hi0)
+    heapq.heappush(heap, (-cost, counter, tuple(lo0), tuple(hi0), cells, est))
+    done = []
+    while heap:
+        neg, _, lo, hi, cells, est = heapq.heappop(heap)
+        lo_a, hi_a = np.asarray(lo), np.asarray(hi)
+        extent = hi_a - lo_a
+        need = -neg > budget or (len(heap) + len(done) + 1) < min_chunks
+        if not need or extent.max() <= 1:
+            done.append((lo, hi, cells, est))
+            if not need:
+                # everything left is cheaper: keep splitting only for min_chunks
+                continue
+            continue
+        axis = int(np.argmax(extent))
+        w = total_counts[cells]
+        along = ijk[cells, axis]
+        hist = np.bincount(along - lo_a[axis], weights=w, minlength=extent[axis])
+        csum = np.cumsum(hist)
+        cut = int(np.searchsorted(csum, csum[-1] / 2.0)) + 1 if csum[-1] > 0 else extent[axis] // 2
+        cut = int(np.clip(cut, 1, extent[axis] - 1))
+        mid = lo_a[axis] + cut
+        for a, b in ((lo_a.copy(), hi_a.copy()), (lo_a.copy(), hi_a.copy())):
+            pass
+        left_hi = hi_a.copy()
+        left_hi[axis] = mid
+        right_lo = lo_a.copy()
+        right_lo[axis] = mid
+        for a, b in ((lo_a, left_hi), (right_lo, hi_a)):
+            c, e, k = make(a, b)
+            counter += 1
+            heapq.heappush(heap, (-k, counter, tuple(int(v) for v in a), tuple(int(v) for v in b), c, e))
+    done.sort(key=lambda item: (item[0], item[1]))
+    chunks = []
+    for i, (lo, hi, cells, est) in enumerate(done):
+        counts = {name: int(tc.counts[cells].sum()) for name, tc in table.types.items()}
+        chunks.append(Chunk(index=i, lo=tuple(int(v) for v in lo), hi=tuple(int(v) for v in hi), cells=cells,
+                            counts=counts, estimate=est))
+    return chunks

@@ -36,11 +36,11 @@ __all__ = [
 ]
 
 
-def _density_task(plan, h_min, workers, chunk):
-    return solve_chunk(plan, chunk, h_min=h_min, workers=workers)
+def _density_task(plan, h_min, workers, tolerance, chunk):
+    return solve_chunk(plan, chunk, h_min=h_min, workers=workers, tolerance=tolerance)
 
 
-def chunked_density(plan: ChunkPlan, engine=None, *, h_min=0.0, workers=None, progress=None) -> list:
+def chunked_density(plan: ChunkPlan, engine=None, *, h_min=0.0, workers=None, tolerance=1e-4, progress=None) -> list:
     """:func:`solve_chunk` on every chunk; a list of :class:`ChunkDensity` in chunk order.
 
     Each holds the chunk's owned particles only; reduce them to partials inside your own chunk
@@ -48,7 +48,7 @@ def chunked_density(plan: ChunkPlan, engine=None, *, h_min=0.0, workers=None, pr
     """
     if engine is not None and engine != "serial" and workers is None:
         workers = 1
-    return map_chunks(partial(_density_task, plan, h_min, workers), plan.chunks, engine, progress=progress,
+    return map_chunks(partial(_density_task, plan, h_min, workers, tolerance), plan.chunks, engine, progress=progress,
                       desc="density")
 
 

@@ -60,7 +60,7 @@ class ChunkDensity:
     width_kpc: float
 
 
-def _solve(plan, data, targets, h_min_pc, workers):
+def _solve(plan, data, targets, h_min_pc, workers, tolerance):
     from ..sph import density
 
     src = plan.source
@@ -70,11 +70,11 @@ def _solve(plan, data, targets, h_min_pc, workers):
     return density(unyt.unyt_array(c["coordinates"], "kpc"), unyt.unyt_array(c["masses"], "Msun"),
                    kernel=src.kernel, h_min=unyt.unyt_quantity(h_min_pc, "pc"), boxsize=box,
                    h_guess=unyt.unyt_array(c["smoothing_lengths"], "kpc"), workers=workers,
-                   definition=src.definition, particles=targets, progress=False,
+                   definition=src.definition, particles=targets, progress=False, tolerance=tolerance,
                    hydrogen_mass_fraction=src.hydrogen_mass_fraction, **kw)
 
 
-def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None = None,
+def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None = None, tolerance: float = 1e-4,
                 max_rounds: int = 8) -> ChunkDensity:
     """Solve the density of the chunk's own gas particles.
 
@@ -86,6 +86,11 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
         Minimum smoothing length of the recomputation (0: none, the audit's h_min -> 0).
     workers : int, optional
         Numba threads (None: all; 1 inside a Dask worker with one thread).
+    tolerance : float
+        Relative tolerance of the h solve (:func:`snapcheck.sph.density`; SWIFT's default 1e-4).
+        The solver's path (not its root) depends on which particles share a tree leaf, so at 1e-4
+        a few particles in a thousand differ from the in-memory solve by up to the tolerance; at
+        1e-8 chunked and in-memory solves agree to rounding (docs/scale.md).
 
     Returns
     -------
@@ -102,7 +107,7 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     if n_own == 0:
         return ChunkDensity(np.zeros(0, np.int64), empty, empty, empty, np.zeros(0, bool), np.zeros(0, bool), empty,
                             empty, data.n_read, 0, width)
-    res = _solve(plan, data, np.arange(n_own), h_min_pc, workers)
+    res = _solve(plan, data, np.arange(n_own), h_min_pc, workers, tolerance)
     H = res.kernel_support.to_value("pc")[:n_own].copy()
     rho = res.densities.to_value("Msun/pc**3")[:n_own].copy()
     conv = res.converged[:n_own].copy()
@@ -119,7 +124,7 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
             width = min(width, full)
         own = {k: v[:n_own] for k, v in data.columns.items()}
         data = read_chunk(plan, chunk, ptype, list(KEYS), width, owned=own)
-        res = _solve(plan, data, bad, h_min_pc, workers)
+        res = _solve(plan, data, bad, h_min_pc, workers, tolerance)
         H[bad] = res.kernel_support.to_value("pc")[bad]
         rho[bad] = res.densities.to_value("Msun/pc**3")[bad]
         conv[bad] = res.converged[bad]

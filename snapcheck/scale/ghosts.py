@@ -23,7 +23,7 @@ import numpy as np
 from .plan import Chunk, ChunkPlan, CellTable, box_distance
 from .read import read_ranges, read_rows_masked
 
-__all__ = ["ghost_cells", "ChunkData", "read_chunk", "owned_box"]
+__all__ = ["ghost_cells", "point_box_distance", "ChunkData", "read_chunk", "owned_box"]
 
 
 def owned_box(table: CellTable, cells: np.ndarray, ptype: str):
@@ -33,6 +33,15 @@ def owned_box(table: CellTable, cells: np.ndarray, ptype: str):
     if cells.size == 0:
         return None
     return tc.lo[cells].min(axis=0), tc.hi[cells].max(axis=0)
+
+
+def point_box_distance(x, lo, hi, box=None):
+    """Distance (kpc) from points ``x`` (N, 3) to the box [lo, hi], minimum image when ``box`` is given."""
+    gap = np.maximum(0.0, np.maximum(lo - x, x - hi))
+    if box is not None:
+        for shift in (-box, box):
+            gap = np.minimum(gap, np.maximum(0.0, np.maximum(lo - x - shift, x + shift - hi)))
+    return np.sqrt(np.einsum("ij,ij->i", gap, gap))
 
 
 def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width: float, box=None) -> np.ndarray:
@@ -109,6 +118,12 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width: float, *,
     own = owned if owned is not None else _read_cells(plan, ptype, keys, cells)
     ghosts = ghost_cells(plan.table, cells, ptype, width, plan.source.box)
     gh = _read_cells(plan, ptype, keys, ghosts) if ghosts.size else None
+    if gh is not None and "coordinates" in gh:
+        # keep only the ghosts within the width of the owned particles' bounding box
+        lo, hi = owned_box(plan.table, cells, ptype)
+        x = gh["coordinates"]
+        keep = point_box_distance(x, lo, hi, plan.source.box) < width
+        gh = {k: v[keep] for k, v in gh.items()}
     n_owned = int(own[keys[0]].shape[0])
     cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None else own[k]) for k in keys}
     return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(width), ghost_cells=ghosts)

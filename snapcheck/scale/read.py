@@ -128,13 +128,38 @@ class SnapshotSource:
         box = None if md.boxsize is None else np.asarray(md.boxsize.to_value("kpc"), dtype=np.float64)
         files = tuple(os.fspath(f) for f in md.files)
         members = list(files)
-        if md.virtual:
-            members += _virtual_sources(files[0])
+        virtual = bool(md.virtual)
+        if virtual:
+            sources = _virtual_sources(files[0])
+            members += sources
+            direct = _members_of_virtual(files[0], sources)
+            if direct is not None:  # read the member files themselves (virtual-dataset reads are slower)
+                files, types = direct
+                virtual = False
         n_ngb = float((md.parameters or {}).get("DesNumNgb", default_ngb)) if definition == "gadget" else None
-        return cls(path=os.fspath(md.filename), files=files, members=tuple(dict.fromkeys(members)), code=md.code,
-                   boxsize=box, periodic=bool(md.periodic), kernel=kernel, types=types, virtual=bool(md.virtual),
+        return cls(path=os.fspath(md.filename), files=files,
+                   members=tuple(dict.fromkeys(os.path.abspath(m) for m in members)), code=md.code,
+                   boxsize=box, periodic=bool(md.periodic), kernel=kernel, types=types, virtual=virtual,
                    eta=float(md.eta or 1.2348), definition=definition, n_ngb=n_ngb,
                    hydrogen_mass_fraction=md.hydrogen_mass_fraction)
+
+
+def _members_of_virtual(path: str, sources: list):
+    """(member files in order, TypeSource per type) of a SWIFT virtual file, or None."""
+    from ..io import open as open_snapshot
+
+    stem = path[:-5] if path.endswith(".hdf5") else path
+    first = f"{stem}.0.hdf5"
+    if not sources or not os.path.exists(first):
+        return None
+    try:
+        snap = open_snapshot(first)
+    except SnapcheckError:
+        return None
+    if snap.metadata.virtual or len(snap.metadata.files) < 2:
+        return None
+    inner = SnapshotSource.from_snapshot(snap)
+    return inner.files, inner.types
 
 
 def _virtual_sources(path: str) -> list:
@@ -231,34 +256,33 @@ def _dataset_key(t: TypeSource, key: str) -> str | None:
 def read_ranges(source: SnapshotSource, ptype: str, keys, ranges) -> dict:
     """Read columns ``keys`` of ``ptype`` over row ranges ``[(file_index, start, stop), ...]``.
 
-    Returns
-    -------
-    dict of str to numpy.ndarray
-        float64 kpc (coordinates, smoothing_lengths, SWIFT's h) and Msun (masses); particle_ids
-        as stored. Rows in the order of ``ranges``.
+    Each file is opened once. Returns a dict of float64 arrays in kpc (coordinates,
+    smoothing_lengths, SWIFT's h) and Msun (masses); particle_ids as stored. Rows in the order of
+    ``ranges``.
     """
     t = source.types[ptype]
     n = int(sum(b - a for _, a, b in ranges))
-    out = {}
-    by_file: dict[int, list] = {}
-    for f, a, b in ranges:
-        if b > a:
-            by_file.setdefault(int(f), []).append((int(a), int(b)))
-    for key in keys:
-        dkey = _dataset_key(t, key)
-        parts = []
-        if dkey is not None:
-            col = t.columns[dkey]
-            for f, a, b in ranges:
-                if b <= a:
+    parts = {k: [] for k in keys}
+    i = 0
+    ranges = [(int(f), int(a), int(b)) for f, a, b in ranges if b > a]
+    while i < len(ranges):
+        f = ranges[i][0]
+        j = i
+        while j < len(ranges) and ranges[j][0] == f:
+            j += 1
+        path = source.files[f]
+        with h5py.File(path, "r") as fh:
+            for key in keys:
+                dkey = _dataset_key(t, key)
+                if dkey is None:
                     continue
-                path = source.files[f]
-                with h5py.File(path, "r") as fh:
-                    ds = fh[f"{t.group}/{col.dataset}"]
+                col = t.columns[dkey]
+                ds = fh[f"{t.group}/{col.dataset}"]
+                for _, a, b in ranges[i:j]:
                     data = _read_slice(ds, col, a, b, path, t.group)
-                parts.append(data if key == "particle_ids" else data.astype(np.float64) * col.factor)
-        out[key] = _finish(t, key, parts, n)
-    return out
+                    parts[key].append(data if key == "particle_ids" else data.astype(np.float64) * col.factor)
+        i = j
+    return {key: _finish(t, key, parts[key], n) for key in keys}
 
 
 def read_rows_masked(source: SnapshotSource, ptype: str, keys, file_index: int, rows: np.ndarray) -> dict:

@@ -454,7 +454,7 @@ def chunk_estimate(plan_like, cells) -> dict:
 def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_particle: float | None = None,
                 work=None, linking_length=None, ghost_margin: float = 1.1, density_type: str | None = "gas",
                 fof_type: str | None = "stars", cells_per_side: int | None = None, scratch: str | None = None,
-                baseline: int | None = None, check: bool = True) -> ChunkPlan:
+                baseline: int | None = None, check: bool = True, grid=None) -> ChunkPlan:
     """Split a snapshot into chunks of whole cells whose work fits ``memory_limit``.
 
     Parameters
@@ -482,6 +482,9 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         Bytes the process uses before any chunk (default: this process's resident memory now).
     check : bool
         Check every member file first (:func:`snapcheck.scale.read.check_members`).
+    grid : int or tuple of 3 int, optional
+        Cut the cell grid into this many equal blocks per axis instead of bisecting by the budget
+        (uniform boxes; the memory check is then not applied).
 
     Returns
     -------
@@ -530,8 +533,28 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
                 return solve_chunk(p, c, h_min=0.0)
         bytes_per_particle = measure_bytes_per_particle(plan, work) if density_type else 200.0
     plan.bytes_per_particle = float(bytes_per_particle)
-    plan.chunks = _bisect(plan, budget, int(min_chunks))
+    plan.chunks = _bisect(plan, budget, int(min_chunks)) if grid is None else _blocks(plan, grid)
     return plan
+
+
+def _blocks(plan: ChunkPlan, grid) -> list:
+    table = plan.table
+    g = np.broadcast_to(np.asarray(grid, dtype=np.int64), (3,))
+    if np.any(g < 1) or np.any(g > table.dims):
+        raise InvalidParameterError("grid", grid, f"needs 1 to {table.dims.tolist()} blocks per axis")
+    edges = [np.linspace(0, table.dims[a], g[a] + 1).round().astype(np.int64) for a in range(3)]
+    block = np.stack([np.searchsorted(edges[a], table.ijk[:, a], side="right") - 1 for a in range(3)], axis=1)
+    chunks = []
+    for i in range(g[0]):
+        for j in range(g[1]):
+            for k in range(g[2]):
+                cells = np.flatnonzero(np.all(block == (i, j, k), axis=1))
+                lo = (edges[0][i], edges[1][j], edges[2][k])
+                hi = (edges[0][i + 1], edges[1][j + 1], edges[2][k + 1])
+                counts = {n: int(tc.counts[cells].sum()) for n, tc in table.types.items()}
+                chunks.append(Chunk(index=len(chunks), lo=tuple(int(v) for v in lo), hi=tuple(int(v) for v in hi),
+                                    cells=cells, counts=counts, estimate=chunk_estimate(plan, cells)))
+    return chunks
 
 
 def _bisect(plan: ChunkPlan, budget: float, min_chunks: int) -> list:

@@ -3,8 +3,8 @@
 ``swift_multi``: SWIFT, 8 member files + virtual file, 8^3 top-level cells, 2e5 gas and 2e4 stars
 in a periodic 10 kpc box. Gas: a smooth background, Plummer clumps (one centred on the box corner,
 so cut by the periodic boundary; one at the centre, where the first bisection cuts), a sparse
-corner region (large supports spanning several chunks) and an empty corner octant (a chunk
-without gas). Stored h: the SPH solve with h_min = 20 pc (dense gas clamped, as in the paper's
+region (large supports spanning several chunks) and an empty block of cells (a chunk without
+gas or stars on a 4^3 grid of chunks). Stored h: the SPH solve with h_min = 20 pc (dense gas clamped, as in the paper's
 runs), except in the sparse region where it is stale (x 0.95), so that a first ghost layer of
 ghost_margin = 1 is too thin there and the redo path runs. Stars: field stars and Plummer clusters, again one on the
 corner and one at the centre.
@@ -23,6 +23,18 @@ N_STARS = 20_000
 STALE = 0.95  # stored h of the sparse region, over its solved value
 
 
+SPARSE_LO = np.array([5.0, 3.5, 5.5])  # kpc; the sparse region is this + [0, 3.5) per axis
+
+
+def in_empty(x):
+    """The region without gas or stars: x, y >= 7.3 kpc, 2.3 <= z < 5.2 kpc (holds cells 6-7, 6-7, 2-3 of 8)."""
+    return (x[:, 0] >= 7.3) & (x[:, 1] >= 7.3) & (x[:, 2] >= 2.3) & (x[:, 2] < 5.2)
+
+
+def in_sparse(x):
+    return np.all((x >= SPARSE_LO) & (x < SPARSE_LO + 3.5), axis=1)
+
+
 def plummer(rng, n, centre, a):
     u = rng.uniform(1e-6, 0.97, n)
     r = a / np.sqrt(u ** (-2.0 / 3.0) - 1.0)
@@ -36,14 +48,14 @@ def make_gas(rng, n):
     n_sparse = 2000
     n_bg = n - n_clump - n_sparse
     bg = rng.uniform(0, BOX, (3 * n_bg, 3))
-    keep = ~np.all(bg > 0.7 * BOX, axis=1) & ~np.all((bg > 0.35 * BOX) & (bg < 0.7 * BOX) & (bg[:, :1] > 0.5 * BOX),
-                                                         axis=1)
+    keep = ~in_empty(bg) & ~in_sparse(bg)
     bg = bg[keep][:n_bg]
+    assert len(bg) == n_bg
     centres = [(0.0, 0.0, 0.0), (5.0, 5.0, 5.0)] + [tuple(c) for c in rng.uniform(0.5, 6.5, (8, 3))]
     per = np.full(len(centres), n_clump // len(centres))
     per[0] += n_clump - per.sum()
     clumps = np.concatenate([plummer(rng, k, c, 0.08) for k, c in zip(per, centres)])
-    sparse = rng.uniform(0, 0.35 * BOX, (n_sparse, 3)) + np.array([0.5, 0.35, 0.35]) * BOX
+    sparse = rng.uniform(0, 0.35 * BOX, (n_sparse, 3)) + SPARSE_LO
     pos = np.mod(np.concatenate([bg, clumps, sparse]), BOX)
     is_sparse = np.zeros(len(pos), bool)
     is_sparse[-n_sparse:] = True
@@ -53,7 +65,7 @@ def make_gas(rng, n):
 def make_stars(rng, n):
     n_field = int(0.4 * n)
     field = rng.uniform(0, BOX, (n_field, 3))
-    field = field[~np.all(field > 0.7 * BOX, axis=1)]
+    field = field[~in_empty(field)]
     centres = [(0.0, 0.0, 0.0), (5.0, 5.0, 5.0), (2.5, 0.02, 7.0)] + [tuple(c) for c in rng.uniform(0.5, 6.5, (37, 3))]
     n_cl = n - len(field)
     per = np.full(len(centres), n_cl // len(centres))
@@ -114,3 +126,44 @@ def gadget_multi(tmp_path_factory):
     write_gadget4(out, boxsize=BOX * unyt.kpc, time=500 * unyt.Myr, gas=gas, stars=stars, softening=50 * unyt.pc,
                   nfiles=4)
     return out
+
+
+TIGHT = 1e-13  # h-solve tolerance at which chunked and in-memory solves agree to rounding
+LINK_KPC = 0.025  # 25 pc, the paper's FoF linking length
+
+
+def by_id(ids, *arrays):
+    """Arrays reordered by ascending particle ID."""
+    o = np.argsort(ids, kind="stable")
+    return (np.asarray(ids)[o],) + tuple(np.asarray(a)[o] for a in arrays)
+
+
+def canonical_partition(ids, labels):
+    """(sorted IDs, smallest ID of each particle's group): equal for equal partitions."""
+    ids, labels = by_id(np.asarray(ids, np.int64), np.asarray(labels, np.int64))
+    smallest = np.full(int(labels.max(initial=-1)) + 1, np.iinfo(np.int64).max, np.int64)
+    np.minimum.at(smallest, labels, ids)
+    return ids, smallest[labels]
+
+
+@pytest.fixture(scope="session")
+def swift_plan(swift_multi):
+    from snapcheck.scale import plan_chunks
+
+    return plan_chunks(swift_multi, "1GB", grid=4, linking_length=LINK_KPC, ghost_margin=1.0)
+
+
+@pytest.fixture(scope="session")
+def swift_reference(swift_multi):
+    """In-memory density (tolerance TIGHT and the default 1e-4) and FoF of the whole snapshot."""
+    import snapcheck
+    from snapcheck.clumps import fof
+    from snapcheck.sph import density
+
+    snap = snapcheck.open(swift_multi)
+    g = snap.gas
+    kw = dict(kernel=snap.kernel, eta=snap.eta, boxsize=snap.boxsize, h_guess=g.smoothing_lengths, h_min=0 * unyt.pc)
+    tight = density(g.coordinates, g.masses, tolerance=TIGHT, **kw)
+    labels = fof(snap.stars.coordinates, LINK_KPC * unyt.kpc, boxsize=snap.boxsize, min_members=1)
+    return {"ids": g.particle_ids.d.astype(np.int64), "tight": tight, "star_ids": snap.stars.particle_ids.d,
+            "star_labels": labels, "star_pos": snap.stars.coordinates.to_value("kpc"), "snap": snap}

@@ -1,0 +1,80 @@
+"""FoF across chunks: merged partition == the in-memory FoF partition, by particle ID."""
+
+import numpy as np
+import pytest
+import unyt
+
+from conftest import LINK_KPC, canonical_partition
+from snapcheck.scale import chunked_fof, plan_chunks
+
+
+@pytest.fixture(scope="module")
+def merged(swift_plan):
+    return chunked_fof(swift_plan, min_members=1, members=True)
+
+
+def test_partition_equals_in_memory(merged, swift_reference):
+    groups, results = merged
+    ids, labels = groups.membership(results)
+    a = canonical_partition(swift_reference["star_ids"], swift_reference["star_labels"])
+    b = canonical_partition(ids, labels)
+    assert np.array_equal(a[0], b[0])
+    assert np.array_equal(a[1], b[1])
+    assert len(groups) == swift_reference["star_labels"].max() + 1
+    # group sizes and masses from the partials: same multiset as in memory
+    sizes = np.sort(np.bincount(swift_reference["star_labels"]))
+    assert np.array_equal(np.sort(groups.count), sizes)
+    assert np.isclose(groups.mass.sum(), 1e4 * 20_000, rtol=1e-12)
+
+
+def test_clumps_cut_by_chunk_and_periodic_boundaries(merged, swift_plan, swift_reference):
+    groups, results = merged
+    ids, labels = groups.membership(results)
+    owner = np.concatenate([np.full(r.owned_ids.size, r.chunk) for r in results])
+    # the cluster on the box corner: its members are owned by 8 chunks, across the periodic boundary
+    pos = swift_reference["star_pos"]
+    sid = swift_reference["star_ids"]
+    corner = sid[np.linalg.norm(np.minimum(pos, 10.0 - pos), axis=1) < 0.01]
+    g = np.unique(labels[np.isin(ids, corner)])
+    assert g.size == 1
+    members = labels == g[0]
+    assert np.unique(owner[members]).size == 8
+    # its centre from the partials is on the corner (minimum image)
+    c = groups.centre[g[0]]
+    assert np.all(np.minimum(c, 10.0 - c) < 0.01)
+    # the central cluster at (5, 5, 5) sits on chunk faces: one group owned by several chunks
+    centre = sid[np.linalg.norm(pos - 5.0, axis=1) < 0.01]
+    g = np.unique(labels[np.isin(ids, centre)])
+    assert g.size == 1 and np.unique(owner[labels == g[0]]).size >= 2
+    # and a chunk with no stars at all returns no groups
+    assert any(r.owned_ids.size == 0 and r.n_groups == 0 for r in results)
+
+
+def test_min_members_and_ordering(swift_plan, swift_reference):
+    from snapcheck.clumps import fof
+
+    groups, results = chunked_fof(swift_plan, min_members=50, members=True)
+    snap = swift_reference["snap"]
+    ref = fof(snap.stars.coordinates, LINK_KPC * unyt.kpc, boxsize=snap.boxsize, min_members=50,
+              masses=snap.stars.masses)
+    ids, labels = groups.membership(results)
+    assert len(groups) == ref.max() + 1
+    assert np.all(np.diff(groups.mass) <= 0)
+    keep = labels >= 0
+    a = canonical_partition(snap.stars.particle_ids.d[ref >= 0], ref[ref >= 0])
+    b = canonical_partition(ids[keep], labels[keep])
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+def test_gadget_binned_fof(gadget_multi, tmp_path):
+    import snapcheck
+    from snapcheck.clumps import fof
+
+    plan = plan_chunks(gadget_multi, "1GB", grid=3, linking_length=LINK_KPC, bytes_per_particle=300,
+                       scratch=str(tmp_path), cells_per_side=6)
+    groups, results = chunked_fof(plan, members=True)
+    snap = snapcheck.open(gadget_multi)
+    ref = fof(snap.stars.coordinates, LINK_KPC * unyt.kpc, boxsize=snap.boxsize)
+    a = canonical_partition(snap.stars.particle_ids.d, ref)
+    b = canonical_partition(*groups.membership(results))
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])

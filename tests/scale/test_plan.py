@@ -1,0 +1,133 @@
+"""Chunk plans: whole cells, every particle owned once, memory sizing, the binning pass, file checks."""
+
+import os
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+
+from snapcheck.errors import CorruptDataError, InvalidParameterError, MissingFileError
+from snapcheck.scale import check_members, parse_memory, plan_chunks
+from snapcheck.scale.ghosts import ghost_cells, read_chunk
+
+
+def test_parse_memory():
+    assert parse_memory("2GB") == 2_000_000_000
+    assert parse_memory("512MiB") == 512 * 2**20
+    assert parse_memory(1e9) == 1_000_000_000
+    with pytest.raises(InvalidParameterError):
+        parse_memory("lots")
+
+
+def test_swift_plan_cells_partition(swift_plan, swift_multi):
+    plan = swift_plan
+    assert plan.table.source == "cells" and plan.table.ncells == 512
+    assert len(plan) >= 27
+    owner = np.concatenate([c.cells for c in plan.chunks])
+    assert np.array_equal(np.sort(owner), np.arange(512))  # every cell in exactly one chunk
+    assert sum(c.counts["gas"] for c in plan.chunks) == 200_000
+    assert sum(c.counts["stars"] for c in plan.chunks) == 20_000
+    # the empty corner octant: at least one chunk owns no gas and no stars
+    assert any(c.counts["gas"] == 0 and c.counts["stars"] == 0 for c in plan.chunks)
+    # bytes per particle were measured (a solve's peak: tree, sums, result arrays: > 100 B)
+    assert 100 < plan.bytes_per_particle < 5000
+    # the member files are read, not the virtual file
+    assert len(plan.source.files) == 8 and all(".hdf5" in f for f in plan.source.files)
+
+
+def test_budget_drives_chunk_count(swift_multi, swift_plan):
+    bpp = swift_plan.bytes_per_particle
+    big = plan_chunks(swift_multi, "4GB", bytes_per_particle=bpp, baseline=0, linking_length=0.025)
+    assert len(big) == 1
+    bisected = plan_chunks(swift_multi, "4GB", bytes_per_particle=bpp, baseline=0, linking_length=0.025,
+                           min_chunks=27)
+    assert len(bisected) >= 27
+    assert np.array_equal(np.sort(np.concatenate([c.cells for c in bisected.chunks])), np.arange(512))
+    budget = int(60_000 * bpp)  # room for ~60000 particles with ghosts
+    small = plan_chunks(swift_multi, budget, bytes_per_particle=bpp, baseline=0, linking_length=0.025)
+    assert len(small) > 4
+    assert max(sum(c.estimate.values()) for c in small.chunks) * bpp <= budget or \
+        any(np.prod(np.subtract(c.hi, c.lo)) == 1 for c in small.chunks)
+
+
+def test_ghost_layer_holds_every_near_particle(swift_plan, swift_reference):
+    """Read ghosts == brute force: every gas particle within w of an owned one, no more needed."""
+    plan = swift_plan
+    snap = swift_reference["snap"]
+    pos = snap.gas.coordinates.to_value("kpc")
+    ids = swift_reference["ids"]
+    box = plan.source.box
+    for chunk in plan.chunks[::9]:
+        w = 0.3
+        data = read_chunk(plan, chunk, "gas", ["coordinates", "particle_ids"], w)
+        own = data.columns["coordinates"][: data.n_owned]
+        if own.shape[0] == 0:
+            continue
+        got = set(data.columns["particle_ids"].tolist())
+        # brute force on a sample of the owned particles
+        for x in own[:: max(1, len(own) // 20)]:
+            d = pos - x
+            d -= box * np.round(d / box)
+            near = ids[np.einsum("ij,ij->i", d, d) < w * w]
+            assert set(near.tolist()) <= got
+
+
+def test_gadget_binning_pass(gadget_multi, tmp_path):
+    plan = plan_chunks(gadget_multi, "1GB", min_chunks=8, linking_length=0.025, bytes_per_particle=300,
+                       scratch=str(tmp_path / "cells"), cells_per_side=6)
+    assert plan.table.source == "binned"
+    assert len(plan.source.files) == 4 and len(plan) >= 8
+    t = plan.table.types["gas"]
+    assert t.counts.sum() == 30_000 and t.hmax is not None
+    # the row-to-cell files agree with the positions
+    from snapcheck.scale.read import read_ranges
+
+    for f, path in enumerate(t.cell_files):
+        cid = np.load(path)
+        x = read_ranges(plan.source, "gas", ["coordinates"], [(f, 0, len(cid))])["coordinates"]
+        ijk = plan.table.ijk[cid]
+        lo = ijk * plan.table.size
+        assert np.all((x >= lo - 1e-9) & (x < lo + plan.table.size + 1e-9))
+    assert sum(len(read_chunk(plan, c, "gas", ["particle_ids"], 0.0).columns["particle_ids"])
+               for c in plan.chunks) == 30_000
+
+
+def test_missing_member_is_one_line_error_before_work(swift_multi, tmp_path):
+    d = tmp_path / "copy"
+    shutil.copytree(os.path.dirname(swift_multi), d)
+    os.remove(d / "snap_0000.3.hdf5")
+    with pytest.raises(MissingFileError) as info:
+        plan_chunks(d / "snap_0000.hdf5", "1GB", bytes_per_particle=300)
+    text = str(info.value)
+    assert "\n" not in text and "snap_0000.3.hdf5" in text
+
+
+def test_unreadable_member_is_one_line_error(swift_multi, tmp_path):
+    from snapcheck.scale import SnapshotSource
+    import snapcheck
+
+    d = tmp_path / "copy"
+    shutil.copytree(os.path.dirname(swift_multi), d)
+    source = SnapshotSource.from_snapshot(snapcheck.open(d / "snap_0000.hdf5"))
+    with open(d / "snap_0000.5.hdf5", "r+b") as fh:
+        fh.truncate(1000)
+    with pytest.raises(CorruptDataError) as info:
+        check_members(source)
+    assert "\n" not in str(info.value) and str(info.value).startswith(str(d / "snap_0000.5.hdf5"))
+    # a dataset with the wrong number of rows
+    shutil.copy(os.path.dirname(swift_multi) + "/snap_0000.5.hdf5", d / "snap_0000.5.hdf5")
+    with h5py.File(d / "snap_0000.6.hdf5", "r+") as fh:
+        data = fh["PartType0/Masses"][:-1]
+        del fh["PartType0/Masses"]
+        fh["PartType0/Masses"] = data
+    with pytest.raises(CorruptDataError, match=r"snap_0000.6.hdf5: /PartType0/Masses: .* rows"):
+        check_members(source)
+
+
+def test_ghost_cells_wrap_periodic_boundary(swift_plan):
+    plan = swift_plan
+    corner = int(np.flatnonzero(np.all(plan.table.ijk == 0, axis=1))[0])
+    g = ghost_cells(plan.table, np.array([corner]), "stars", 0.025, plan.source.box)
+    far = plan.table.ijk[g]
+    assert (far == 7).any()  # cells across the periodic boundary are ghosts of the corner cell

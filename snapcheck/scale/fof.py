@@ -110,7 +110,16 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
         z = np.zeros(0, np.int64)
         return ChunkFoF(chunk.index, 0, z, z, z, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), z,
                         z if members else None, z if members else None, data.n_read)
-    labels = fof(x, float(l), boxsize=None if box is None else box, min_members=1, workers=workers)
+    xf, fbox = x, box
+    if box is not None:
+        # unwrap around the chunk: FoF's grid then spans the chunk and its layer, not the whole box
+        ref = x[0]
+        xu = ref + _min_image(x - ref, box)
+        if np.all(np.ptp(xu, axis=0) < box - 2.0 * l):
+            xf, fbox = xu, None
+    if workers is None and data.n_read < 100_000:
+        workers = 1  # thread launches cost more than they save on small sets
+    labels = fof(xf, float(l), boxsize=fbox, min_members=1, workers=workers)
     # renumber so that groups with owned members come first, by their first owned member
     own_labels = labels[:n_own]
     uniq, first = np.unique(own_labels, return_index=True)

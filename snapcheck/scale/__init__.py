@@ -11,7 +11,7 @@ Engines
 Drivers
     :func:`chunked_density`, :func:`chunked_fof`
 Region
-    :func:`region_chunks`
+    :func:`make_region`, :func:`region_chunks` (the chunks' cells overlapping a sphere or box)
 
 See docs/scale.md.
 """
@@ -26,6 +26,7 @@ from .fof import ChunkFoF, FoFGroups, boundary_cells, fof_chunk, merge_fof
 from .ghosts import ChunkData, ghost_cells, read_chunk
 from .plan import Chunk, ChunkPlan, parse_memory, plan_chunks
 from .read import SnapshotSource, check_members
+from .region import Region, make_region, region_chunks
 
 __all__ = [
     "plan_chunks", "ChunkPlan", "Chunk", "parse_memory", "SnapshotSource", "check_members",
@@ -33,6 +34,7 @@ __all__ = [
     "read_chunk", "ghost_cells", "ChunkData",
     "map_chunks", "make_client", "engine_name",
     "chunked_density", "chunked_fof",
+    "Region", "make_region", "region_chunks",
 ]
 
 

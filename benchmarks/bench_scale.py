@@ -1,0 +1,224 @@
+"""Benchmark the chunked engine: in-memory vs chunked serial (1 GB budget) vs a 2-worker LocalCluster.
+
+The snapshots are clumpy SWIFT snapshots with 16 member files and a cell table (6.25 kpc cells),
+written with :func:`snapcheck.io.write.write_swift`: one galaxy of ``--base`` gas particles (+10 %
+stars) tiled k times on a lattice of 100 kpc, so that the density distribution is the same at every
+size. The galaxy is /work/shared/bench/gen_data.py's ``make_gas``/``make_stars`` when that file is
+there (``--gen-data``), else an exponential disc with Plummer clumps made here. Stored h: the SPH
+solve with h_min = 50 pc (dense gas clamped there, as in the paper's runs), solved once for the
+base galaxy and tiled with it.
+
+The work measured is the audit's heavy part: the SPH density of every gas particle with
+h_min -> 0, reduced per chunk to a mass-weighted histogram of log10 rho (0.01 dex bins), and FoF
+of the stars (l = 25 pc, >= 50 members). Each mode runs in a fresh subprocess; peak memory is
+Linux's VmHWM of each process (the driver, and each Dask worker via ``client.run``), wall time
+includes opening the snapshot, the plan (its bytes-per-particle measurement) and, for Dask,
+starting the cluster.
+
+Run::
+
+    python benchmarks/bench_scale.py --sizes 1e6 3e6            # writes to ./bench_scale_data
+    python benchmarks/bench_scale.py --sizes 1e6 --modes serial dask
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+TILE = 100.0  # kpc between galaxy centres
+CELL = 6.25  # kpc, cell side
+H_MIN_PC = 50.0
+EDGES = np.arange(-8.0, 6.0 + 1e-9, 0.01)  # log10 rho (Msun/pc^3)
+
+
+def vm_rss() -> int:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) * 1024
+    return 0
+
+
+def vm_hwm() -> int:
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) * 1024
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------
+# snapshots
+
+
+def _galaxy(n, gen_data):
+    if gen_data and os.path.exists(gen_data):
+        sys.path.insert(0, os.path.dirname(gen_data))
+        import gen_data as g  # noqa: E402
+
+        gas, _ = g.make_gas(n, 2930 + n)
+        stars, _ = g.make_stars(n // 10, 2930 + 7 * n)
+        return gas[:, :3], stars[:, :3]
+    rng = np.random.default_rng(n)
+    r = rng.gamma(2.0, 3.0, n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    gas = np.column_stack([r * np.cos(phi), r * np.sin(phi), rng.laplace(0, 0.2, n)])
+    k = int(0.35 * n)
+    centres = gas[rng.integers(0, n, k // 1000 + 1)]
+    u = rng.uniform(1e-6, 0.97, k)
+    rr = 0.1 / np.sqrt(u ** (-2 / 3) - 1)
+    v = rng.normal(size=(k, 3))
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    gas[:k] = centres[np.arange(k) % len(centres)] + v * np.minimum(rr, 1.0)[:, None]
+    ns = n // 10
+    stars = gas[rng.integers(0, n, ns)] + rng.normal(0, 0.02, (ns, 3))
+    return gas, stars
+
+
+def write_snapshot(outdir, n_total, base, gen_data):
+    import unyt
+
+    from snapcheck.io.write import write_swift
+    from snapcheck.sph import density
+
+    k = int(round(n_total / base))
+    path = os.path.join(outdir, f"snap_{k}x{base}", "snap_0000.hdf5")
+    if os.path.exists(path):
+        return path
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    cache = os.path.join(outdir, f"galaxy_{base}.npz")
+    if os.path.exists(cache):
+        z = np.load(cache)
+        gas, stars, h = z["gas"], z["stars"], z["h"]
+    else:
+        gas, stars = _galaxy(base, gen_data)
+        keep = np.all(np.abs(gas) < 0.45 * TILE, axis=1)
+        gas = gas[keep]
+        stars = stars[np.all(np.abs(stars) < 0.45 * TILE, axis=1)]
+        t = time.time()
+        res = density(unyt.unyt_array(gas, "kpc"), 1e5 * unyt.Msun, h_min=H_MIN_PC * unyt.pc)
+        h = res.smoothing_lengths.to_value("kpc")
+        print(f"stored h of the base galaxy: {time.time() - t:.1f} s", file=sys.stderr)
+        np.savez(cache, gas=gas, stars=stars, h=h)
+    m = int(np.ceil(k ** (1 / 3) - 1e-9))
+    lattice = np.array([(i, j, l) for i in range(m) for j in range(m) for l in range(m)][:k], dtype=float)
+    offsets = (lattice + 0.5) * TILE
+    g = np.concatenate([gas + o for o in offsets])
+    s = np.concatenate([stars + o for o in offsets])
+    hh = np.tile(h, k)
+    box = m * TILE
+    ng, ns = len(g), len(s)
+    write_swift(path, boxsize=box * unyt.kpc, time=1000 * unyt.Myr,
+                gas={"coordinates": unyt.unyt_array(g, "kpc"), "masses": unyt.unyt_array(np.full(ng, 1e5), "Msun"),
+                     "smoothing_lengths": unyt.unyt_array(hh, "kpc"),
+                     "particle_ids": np.arange(ng, dtype=np.int64) + 1},
+                stars={"coordinates": unyt.unyt_array(s, "kpc"), "masses": unyt.unyt_array(np.full(ns, 1e5), "Msun"),
+                       "particle_ids": np.arange(ns, dtype=np.int64) + ng + 1},
+                softening=0.2 * unyt.kpc, h_min_ratio=H_MIN_PC / 1000 * 1.936492 / (3 * 0.2) * 1.0,
+                cells=int(round(box / CELL)), nfiles=16)
+    return path
+
+
+# ------------------------------------------------------------------------------------------------
+# one measurement per subprocess
+
+
+def _hist_task(plan, workers, chunk):
+    """Density of one chunk reduced to a mass histogram of log10 rho (a small partial)."""
+    from snapcheck.scale import solve_chunk
+
+    r = solve_chunk(plan, chunk, h_min=0.0, workers=workers)
+    return np.histogram(np.log10(r.densities), bins=EDGES, weights=r.masses)[0] if r.densities.size else \
+        np.zeros(EDGES.size - 1)
+
+
+def run_mode(mode, path):
+    import unyt
+
+    import snapcheck
+
+    t0 = time.time()
+    out = {"mode": mode}
+    if mode == "inmem":
+        from snapcheck.clumps import fof
+        from snapcheck.sph import recompute_density
+
+        snap = snapcheck.open(path)
+        d = recompute_density(snap, h_min=0 * unyt.pc, progress=False)
+        hist = np.histogram(np.log10(d.densities.to_value("Msun/pc**3")), bins=EDGES,
+                            weights=snap.gas.masses.to_value("Msun"))[0]
+        labels = fof(snap.stars.coordinates, 25 * unyt.pc, boxsize=snap.boxsize, min_members=50)
+        out.update(n_groups=int(labels.max() + 1), chunks=1)
+        out["peak_bytes"] = {"driver": vm_hwm()}
+    else:
+        from functools import partial
+
+        from snapcheck.scale import chunked_fof, make_client, map_chunks, plan_chunks
+
+        client = None
+        if mode == "dask":
+            import cloudpickle
+
+            cloudpickle.register_pickle_by_value(sys.modules[__name__])
+            client = make_client("local:2", memory_limit="1GB", quiet=True)
+        # a chunk may use the budget minus what the process holds before its first chunk
+        baseline = None if client is None else max(client.run(vm_rss).values())
+        plan = plan_chunks(path, "1GB", linking_length=25 * unyt.pc, baseline=baseline)
+        parts = map_chunks(partial(_hist_task, plan, None if client is None else 1), plan.chunks, client,
+                           progress=False)
+        hist = np.sum(parts, axis=0)
+        groups, _ = chunked_fof(plan, client, min_members=50)
+        out.update(n_groups=len(groups), chunks=len(plan), plan=plan.summary())
+        out["peak_bytes"] = {"driver": vm_hwm()}
+        if client is not None:
+            out["peak_bytes"].update({f"worker{i}": v for i, v in enumerate(client.run(vm_hwm).values())})
+            cluster = client.cluster
+            client.close()
+            cluster.close()
+    out["wall_s"] = time.time() - t0
+    out["hist_mass"] = float(hist.sum())
+    out["hist_sha"] = __import__("hashlib").sha1(np.round(hist, 3).tobytes()).hexdigest()[:10]
+    print(json.dumps(out))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", type=float, nargs="+", default=[1e6, 3e6])
+    ap.add_argument("--base", type=float, default=1e6, help="gas particles of the tiled galaxy")
+    ap.add_argument("--modes", nargs="+", default=["inmem", "serial", "dask"])
+    ap.add_argument("--outdir", default="bench_scale_data")
+    ap.add_argument("--gen-data", default="/work/shared/bench/gen_data.py")
+    ap.add_argument("--run", nargs=2, metavar=("MODE", "PATH"), help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.run:
+        run_mode(*a.run)
+        return
+    os.makedirs(a.outdir, exist_ok=True)
+    rows = []
+    for n in a.sizes:
+        path = write_snapshot(a.outdir, int(n), int(a.base), a.gen_data)
+        for mode in a.modes:
+            proc = subprocess.run([sys.executable, __file__, "--run", mode, path], capture_output=True, text=True,
+                                  env=dict(os.environ, PYTHONPATH=os.getcwd()))
+            if proc.returncode != 0:
+                print(proc.stderr[-2000:], file=sys.stderr)
+                continue
+            r = json.loads(proc.stdout.strip().splitlines()[-1])
+            r["n"] = n
+            rows.append(r)
+            peaks = r["peak_bytes"]
+            print(f"{n:9.2g} {mode:7s} {r['wall_s']:7.1f} s  chunks {r['chunks']:4d}  "
+                  f"peak/process {max(peaks.values()) / 1e9:5.2f} GB ({', '.join(f'{k} {v / 1e9:.2f}' for k, v in peaks.items())})"
+                  f"  groups {r['n_groups']}  hist {r['hist_sha']}", flush=True)
+    print(json.dumps(rows), file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

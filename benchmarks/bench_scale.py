@@ -170,7 +170,9 @@ def run_mode(mode, path):
             client = make_client("local:2", memory_limit="1GB", quiet=True)
         # a chunk may use the budget minus what the process holds before its first chunk
         baseline = None if client is None else max(client.run(vm_rss).values())
-        plan = plan_chunks(path, "1GB", linking_length=25 * unyt.pc, baseline=baseline)
+        # on Dask, at least 4 chunks per worker so that both workers have work
+        plan = plan_chunks(path, "1GB", linking_length=25 * unyt.pc, baseline=baseline,
+                           min_chunks=1 if client is None else 8)
         parts = map_chunks(partial(_hist_task, plan, None if client is None else 1), plan.chunks, client,
                            progress=False)
         hist = np.sum(parts, axis=0)

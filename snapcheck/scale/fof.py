@@ -86,7 +86,7 @@ def _min_image(d, box):
 
 
 def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str | None = None,
-              members: bool = False, workers: int | None = None) -> ChunkFoF:
+              members: bool = False, workers: int | None = None, select=None, select_keys=()) -> ChunkFoF:
     """Local FoF of one chunk with a ghost layer of one linking length.
 
     Parameters
@@ -95,16 +95,28 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
         The chunk's entry of :func:`boundary_cells`.
     members : bool
         Also return every owned particle's (ID, local label) (tests, small snapshots).
+    select : callable, optional
+        ``select(columns) -> bool mask`` over the rows read (owned and ghosts alike), e.g. the stars
+        formed during the run from ``select_keys=("birth_scale_factors",)``; unselected rows take
+        no part (the same selection applied to the whole snapshot gives the same groups).
     """
     from ..clumps import fof
 
     ptype = ptype or plan.fof_type
     l = plan.linking_length
     box = plan.source.box
-    keys = ["coordinates", "masses", "particle_ids"]
+    keys = ["coordinates", "masses", "particle_ids"] + [k for k in select_keys if k not in
+                                                         ("coordinates", "masses", "particle_ids")]
     data = read_chunk(plan, chunk, ptype, keys, l)
     n_own = data.n_owned
     c = data.columns
+    own_cell = _owned_cells_of_rows(plan, chunk, ptype, n_own)
+    if select is not None:
+        mask = np.asarray(select(c), dtype=bool)
+        c = {k: v[mask] for k, v in c.items()}
+        own_cell = own_cell[mask[:n_own]]
+        n_own = int(mask[:n_own].sum())
+        data.columns, data.n_owned = c, n_own
     x, m, ids = c["coordinates"], c["masses"], c["particle_ids"]
     if data.n_read == 0 or n_own == 0:
         z = np.zeros(0, np.int64)
@@ -144,7 +156,6 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     # boundary reports: ghosts, and owned particles in cells other chunks read
     in_boundary = np.zeros(plan.table.ncells, bool)
     in_boundary[boundary] = True
-    own_cell = _owned_cells_of_rows(plan, chunk, ptype, n_own)
     link_own = np.flatnonzero(in_boundary[own_cell])
     link = np.concatenate([link_own, np.arange(n_own, data.n_read)])
     return ChunkFoF(chunk=chunk.index, n_groups=n_groups, link_ids=ids[link].astype(np.int64), link_labels=labels[link],

@@ -23,7 +23,7 @@ import numpy as np
 from .plan import Chunk, ChunkPlan, CellTable, box_distance
 from .read import read_ranges, read_rows_masked
 
-__all__ = ["ghost_cells", "point_box_distance", "ChunkData", "read_chunk", "owned_box"]
+__all__ = ["read_owned", "ghost_cells", "point_box_distance", "ChunkData", "read_chunk", "owned_box"]
 
 
 def owned_box(table: CellTable, cells: np.ndarray, ptype: str):
@@ -127,3 +127,23 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width: float, *,
     n_owned = int(own[keys[0]].shape[0])
     cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None else own[k]) for k in keys}
     return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(width), ghost_cells=ghosts)
+
+
+def read_owned(plan: ChunkPlan, chunk: Chunk, ptype: str, keys) -> dict:
+    """Stored columns of the chunk's own particles, as unyt arrays, in the row order of
+    :func:`read_chunk` (and so of :func:`snapcheck.scale.density.solve_chunk`'s results).
+
+    ``keys`` are snapcheck.io column names (``"densities"``, ``"internal_energies"``,
+    ``"birth_scale_factors"``...); derived columns (``temperatures``, ``nH``) are not available
+    here: derive them from the stored ones.
+    """
+    import unyt
+
+    from .read import column_unit
+
+    got = _read_cells(plan, ptype, list(keys), np.asarray(chunk.cells, dtype=np.int64))
+    out = {}
+    for k, v in got.items():
+        unit = column_unit(plan.source, ptype, k)
+        out[k] = unyt.unyt_array(v, unit) if unit else v
+    return out

@@ -21,7 +21,7 @@ import numpy as np
 from ..errors import CorruptDataError, FieldNotFoundError, MissingFileError, SnapcheckError
 
 __all__ = ["SnapshotSource", "TypeSource", "read_ranges", "read_rows_masked", "check_members", "iter_slices",
-           "SLICE_ROWS"]
+           "SLICE_ROWS", "column_unit"]
 
 SLICE_ROWS = 1 << 20
 """Rows per h5py read when a whole file is scanned (the binning pass, per-cell maxima)."""
@@ -32,11 +32,17 @@ _MASS_UNITS = {"Msun": 1.0}
 
 @dataclass(frozen=True)
 class ColumnSource:
-    """Where one column is: dataset inside the group, column of a 2-D dataset, factor to kpc/Msun."""
+    """Where one column is: dataset inside the group, column of a 2-D dataset, factor, unit.
+
+    The factor turns stored values into ``unit``: kpc for coordinates, smoothing lengths and
+    supports, Msun for masses, the column's snapcheck.io unit for every other column.
+    """
 
     dataset: str
     factor: float
     column: int | None = None
+    unit: str = ""
+    is_float: bool = True
 
 
 @dataclass(frozen=True)
@@ -117,9 +123,14 @@ class SnapshotSource:
                     scale = _LENGTH_UNITS.get(spec.unit) if key != "masses" else _MASS_UNITS.get(spec.unit)
                     if scale is None:
                         raise SnapcheckError(f"{md.filename}: {info.group}/{spec.dataset}: unexpected unit {spec.unit}")
-                    cols[key] = ColumnSource(spec.dataset, float(spec.factor) * scale, spec.column)
+                    cols[key] = ColumnSource(spec.dataset, float(spec.factor) * scale, spec.column,
+                                             "Msun" if key == "masses" else "kpc")
                 else:
-                    cols[key] = ColumnSource(spec.dataset, 1.0, spec.column)
+                    cols[key] = ColumnSource(spec.dataset, 1.0, spec.column, "", False)
+            for key, spec in info.fields.items():  # every other stored column, in its snapcheck.io unit
+                if key not in cols:
+                    cols[key] = ColumnSource(spec.dataset, float(spec.factor) if spec.is_float else 1.0, spec.column,
+                                             spec.unit if spec.is_float else "", bool(spec.is_float))
             h_from_support = None
             if "smoothing_lengths" not in cols and "kernel_support" in cols:
                 h_from_support = gamma
@@ -212,6 +223,15 @@ def check_members(source: SnapshotSource) -> None:
                                                f"counts {n}")
 
 
+def column_unit(source: SnapshotSource, ptype: str, key: str) -> str:
+    """The unit :func:`read_ranges` returns column ``key`` in ("" for integers)."""
+    if key in ("coordinates", "smoothing_lengths", "kernel_support"):
+        return "kpc"
+    if key == "masses":
+        return "Msun"
+    return source.types[ptype].columns[key].unit
+
+
 def iter_slices(n: int, step: int = SLICE_ROWS):
     """(start, stop) pairs covering range(n) in steps of ``step`` rows."""
     for a in range(0, n, step):
@@ -239,8 +259,7 @@ def _finish(t: TypeSource, key: str, parts: list, n: int):
     if not parts:
         shape = (0, 3) if key == "coordinates" else (0,)
         return np.empty(shape, dtype=np.int64 if key == "particle_ids" else np.float64)
-    out = np.concatenate(parts)
-    return out if key == "particle_ids" else np.asarray(out, dtype=np.float64)
+    return np.concatenate(parts)
 
 
 def _dataset_key(t: TypeSource, key: str) -> str | None:
@@ -280,7 +299,7 @@ def read_ranges(source: SnapshotSource, ptype: str, keys, ranges) -> dict:
                 ds = fh[f"{t.group}/{col.dataset}"]
                 for _, a, b in ranges[i:j]:
                     data = _read_slice(ds, col, a, b, path, t.group)
-                    parts[key].append(data if key == "particle_ids" else data.astype(np.float64) * col.factor)
+                    parts[key].append(data.astype(np.float64) * col.factor if col.is_float else data)
         i = j
     return {key: _finish(t, key, parts[key], n) for key in keys}
 
@@ -307,6 +326,6 @@ def read_rows_masked(source: SnapshotSource, ptype: str, keys, file_index: int, 
                         continue
                     sel = rows[i0:i1]
                     data = _read_slice(ds, col, int(sel[0]), int(sel[-1]) + 1, path, t.group)[sel - sel[0]]
-                    parts.append(data if key == "particle_ids" else data.astype(np.float64) * col.factor)
+                    parts.append(data.astype(np.float64) * col.factor if col.is_float else data)
             out[key] = _finish(t, key, parts, int(rows.size))
     return out

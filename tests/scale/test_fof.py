@@ -78,3 +78,37 @@ def test_gadget_binned_fof(gadget_multi, tmp_path):
     a = canonical_partition(snap.stars.particle_ids.d, ref)
     b = canonical_partition(*groups.membership(results))
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+def _even_ids(columns):
+    return columns["particle_ids"] % 2 == 0
+
+
+def test_selection_applies_to_owned_and_ghosts(swift_plan, swift_reference):
+    """FoF of a subset (here even IDs, like "stars formed during the run") == in-memory FoF of it."""
+    from functools import partial
+
+    from snapcheck.clumps import fof
+    from snapcheck.scale import boundary_cells, fof_chunk, map_chunks, merge_fof
+
+    boundary = boundary_cells(swift_plan)
+    results = map_chunks(lambda c: fof_chunk(swift_plan, c, boundary[c.index], members=True, select=_even_ids),
+                         swift_plan.chunks)
+    groups = merge_fof(results, boxsize=swift_plan.source.box)
+    sid = swift_reference["star_ids"]
+    keep = sid % 2 == 0
+    ref = fof(swift_reference["star_pos"][keep] * unyt.kpc, LINK_KPC * unyt.kpc, boxsize=10 * unyt.kpc)
+    a = canonical_partition(sid[keep], ref)
+    b = canonical_partition(*groups.membership(results))
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
+def test_read_owned_matches_solve_order(swift_plan):
+    from snapcheck.scale import solve_chunk
+    from snapcheck.scale.ghosts import read_owned
+
+    chunk = max(swift_plan.chunks, key=lambda c: c.counts["gas"])
+    cols = read_owned(swift_plan, chunk, "gas", ["particle_ids", "internal_energies", "masses"])
+    r = solve_chunk(swift_plan, chunk)
+    assert np.array_equal(cols["particle_ids"], r.particle_ids)
+    assert str(cols["masses"].units) == "Msun" and np.allclose(cols["internal_energies"].to_value("km**2/s**2"), 100.0)

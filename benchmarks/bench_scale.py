@@ -61,7 +61,7 @@ def vm_hwm() -> int:
 def _galaxy(n, gen_data):
     if gen_data and os.path.exists(gen_data):
         sys.path.insert(0, os.path.dirname(gen_data))
-        import gen_data as g  # noqa: E402
+        import gen_data as g
 
         gas, _ = g.make_gas(n, 2930 + n)
         stars, _ = g.make_stars(n // 10, 2930 + 7 * n)
@@ -88,7 +88,7 @@ def write_snapshot(outdir, n_total, base, gen_data):
     from snapcheck.io.write import write_swift
     from snapcheck.sph import density
 
-    k = int(round(n_total / base))
+    k = round(n_total / base)
     path = os.path.join(outdir, f"snap_{k}x{base}", "snap_0000.hdf5")
     if os.path.exists(path):
         return path
@@ -122,7 +122,7 @@ def write_snapshot(outdir, n_total, base, gen_data):
                 stars={"coordinates": unyt.unyt_array(s, "kpc"), "masses": unyt.unyt_array(np.full(ns, 1e5), "Msun"),
                        "particle_ids": np.arange(ns, dtype=np.int64) + ng + 1},
                 softening=0.2 * unyt.kpc, h_min_ratio=H_MIN_PC / 1000 * 1.936492 / (3 * 0.2) * 1.0,
-                cells=int(round(box / CELL)), nfiles=16)
+                cells=round(box / CELL), nfiles=16)
     return path
 
 
@@ -207,7 +207,7 @@ def main():
     for n in a.sizes:
         path = write_snapshot(a.outdir, int(n), int(a.base), a.gen_data)
         for mode in a.modes:
-            proc = subprocess.run([sys.executable, __file__, "--run", mode, path], capture_output=True, text=True,
+            proc = subprocess.run([sys.executable, __file__, "--run", mode, path], capture_output=True, text=True, check=False,
                                   env=dict(os.environ, PYTHONPATH=os.getcwd()))
             if proc.returncode != 0:
                 print(proc.stderr[-2000:], file=sys.stderr)

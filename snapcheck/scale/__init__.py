@@ -29,12 +29,30 @@ from .read import SnapshotSource, check_members
 from .region import Region, make_region, region_chunks
 
 __all__ = [
-    "plan_chunks", "ChunkPlan", "Chunk", "parse_memory", "SnapshotSource", "check_members",
-    "solve_chunk", "ChunkDensity", "fof_chunk", "merge_fof", "boundary_cells", "ChunkFoF", "FoFGroups",
-    "read_chunk", "ghost_cells", "ChunkData",
-    "map_chunks", "make_client", "engine_name",
-    "chunked_density", "chunked_fof",
-    "Region", "make_region", "region_chunks",
+    "Chunk",
+    "ChunkData",
+    "ChunkDensity",
+    "ChunkFoF",
+    "ChunkPlan",
+    "FoFGroups",
+    "Region",
+    "SnapshotSource",
+    "boundary_cells",
+    "check_members",
+    "chunked_density",
+    "chunked_fof",
+    "engine_name",
+    "fof_chunk",
+    "ghost_cells",
+    "make_client",
+    "make_region",
+    "map_chunks",
+    "merge_fof",
+    "parse_memory",
+    "plan_chunks",
+    "read_chunk",
+    "region_chunks",
+    "solve_chunk",
 ]
 
 

@@ -5,8 +5,9 @@ kernel, neighbour definition (SWIFT's eta or Gadget's DesNumNgb), box, and the s
 starting guess, exactly as :func:`snapcheck.sph.recompute_density` does for the whole snapshot.
 An owned particle's sums need every particle within its support H; the ghost layer holds every
 particle within w of an owned one (:mod:`snapcheck.scale.ghosts`), with w = ``ghost_margin`` x the
-largest stored support of the chunk. After the solve, owned particles with H >= w are solved again
-with a layer 1.25 x their largest H wide, until none is left (or the layer covers the box).
+largest stored support of each owned cell (its own layer). After the solve, owned particles with
+H >= their cell's w are solved again with a layer 1.25 x their largest H wide, until none is left
+(or the layer covers half the box).
 
 Density in Msun/pc^3, supports and h (SWIFT convention, H = gamma_k h) in pc.
 """
@@ -21,7 +22,7 @@ import unyt
 from .ghosts import read_chunk
 from .plan import Chunk, ChunkPlan
 
-__all__ = ["ChunkDensity", "solve_chunk", "KEYS"]
+__all__ = ["KEYS", "ChunkDensity", "solve_chunk"]
 
 KEYS = ("coordinates", "masses", "smoothing_lengths", "particle_ids")
 
@@ -100,13 +101,24 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     """
     ptype = plan.density_type
     h_min_pc = float(h_min.to_value("pc")) if hasattr(h_min, "to_value") else float(h_min)
-    width = max(plan.table.types[ptype].hmax[chunk.cells].max(initial=0.0) * plan.ghost_margin, 1e-12)
-    data = read_chunk(plan, chunk, ptype, list(KEYS), width)
+    hmax = plan.table.types[ptype].hmax
+    if hmax is None:
+        from ..errors import FieldNotFoundError
+
+        raise FieldNotFoundError(plan.source.path, f"/{plan.source.types[ptype].group}", "SmoothingLengths",
+                                 hint="the chunked density takes its ghost width from the stored smoothing lengths")
+    cells = np.asarray(chunk.cells, dtype=np.int64)
+    widths = np.maximum(hmax[cells] * plan.ghost_margin, 1e-12)  # each owned cell's own layer
+    data = read_chunk(plan, chunk, ptype, list(KEYS), widths)
     n_own = data.n_owned
+    width = float(widths.max(initial=0.0))
     empty = np.zeros(0)
     if n_own == 0:
         return ChunkDensity(np.zeros(0, np.int64), empty, empty, empty, np.zeros(0, bool), np.zeros(0, bool), empty,
                             empty, data.n_read, 0, width)
+    from .fof import _owned_cells_of_rows
+
+    row_width = widths[np.searchsorted(cells, _owned_cells_of_rows(plan, chunk, ptype, n_own))]
     res = _solve(plan, data, np.arange(n_own), h_min_pc, workers, tolerance)
     H = res.kernel_support.to_value("pc")[:n_own].copy()
     rho = res.densities.to_value("Msun/pc**3")[:n_own].copy()
@@ -116,14 +128,15 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     box = plan.source.box
     full = None if box is None else 0.5 * float(np.min(box))
     for _ in range(max_rounds):
-        bad = np.flatnonzero(H >= width * 1000.0)
+        bad = np.flatnonzero(H >= row_width * 1000.0)
         if bad.size == 0 or (full is not None and width >= full):
             break
         width = float(1.25 * H[bad].max() / 1000.0)
         if full is not None:
             width = min(width, full)
+        row_width = np.maximum(row_width, width)
         own = {k: v[:n_own] for k, v in data.columns.items()}
-        data = read_chunk(plan, chunk, ptype, list(KEYS), width, owned=own)
+        data = read_chunk(plan, chunk, ptype, list(KEYS), np.maximum(widths, width), owned=own)
         res = _solve(plan, data, bad, h_min_pc, workers, tolerance)
         H[bad] = res.kernel_support.to_value("pc")[bad]
         rho[bad] = res.densities.to_value("Msun/pc**3")[bad]

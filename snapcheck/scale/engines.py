@@ -18,7 +18,7 @@ import uuid
 
 from ..errors import InvalidParameterError
 
-__all__ = ["map_chunks", "make_client", "engine_name"]
+__all__ = ["engine_name", "make_client", "map_chunks"]
 
 
 def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet: bool = False):

@@ -23,7 +23,7 @@ import numpy as np
 from .ghosts import ghost_cells, read_chunk
 from .plan import Chunk, ChunkPlan
 
-__all__ = ["ChunkFoF", "fof_chunk", "boundary_cells", "merge_fof", "FoFGroups"]
+__all__ = ["ChunkFoF", "FoFGroups", "boundary_cells", "fof_chunk", "merge_fof"]
 
 
 @dataclass

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .plan import Chunk, ChunkPlan, CellTable, box_distance
+from .plan import CellTable, Chunk, ChunkPlan, box_distance
 from .read import read_ranges, read_rows_masked
 
-__all__ = ["read_owned", "ghost_cells", "point_box_distance", "ChunkData", "read_chunk", "owned_box"]
+__all__ = ["ChunkData", "ghost_cells", "owned_box", "point_box_distance", "read_chunk", "read_owned"]
 
 
 def owned_box(table: CellTable, cells: np.ndarray, ptype: str):
@@ -44,16 +44,36 @@ def point_box_distance(x, lo, hi, box=None):
     return np.sqrt(np.einsum("ij,ij->i", gap, gap))
 
 
-def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width: float, box=None) -> np.ndarray:
-    """Cells (not in ``cells``) holding ``ptype`` particles that may lie within ``width`` of an owned one."""
+def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width, box=None) -> np.ndarray:
+    """Cells (not in ``cells``) holding ``ptype`` particles that may lie within ``width`` of an owned one.
+
+    ``width`` is one length (kpc) for every owned cell, or one per entry of ``cells`` (the density
+    layer: each owned cell's own largest support, so that one large support in the chunk's
+    outskirts does not widen the layer everywhere).
+    """
     tc = table.types[ptype]
-    ob = owned_box(table, np.asarray(cells, dtype=np.int64), ptype)
-    if ob is None or width <= 0:
+    cells = np.asarray(cells, dtype=np.int64)
+    w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
+    has = tc.counts[cells] > 0
+    own, w = cells[has], w[has]
+    if own.size == 0 or not (w.max(initial=0.0) > 0):
         return np.zeros(0, np.int64)
+    lo_o, hi_o = tc.lo[own].min(axis=0), tc.hi[own].max(axis=0)
     cand = np.flatnonzero(tc.counts > 0)
-    d = box_distance(tc.lo[cand], tc.hi[cand], ob[0], ob[1], box)
-    near = cand[d < width]
-    return np.setdiff1d(near, cells, assume_unique=False)
+    cand = cand[box_distance(tc.lo[cand], tc.hi[cand], lo_o, hi_o, box) < w.max()]
+    if np.all(w == w[0]) or cand.size == 0:
+        return np.setdiff1d(cand, cells)
+    need = np.zeros(cand.size, bool)
+    clo, chi = tc.lo[cand][:, None, :], tc.hi[cand][:, None, :]
+    step = max(1, 4_000_000 // max(1, cand.size))
+    for a in range(0, own.size, step):
+        olo, ohi, ow = tc.lo[own[a:a + step]][None], tc.hi[own[a:a + step]][None], w[a:a + step]
+        gap = np.maximum(0.0, np.maximum(olo - chi, clo - ohi))
+        if box is not None:
+            for shift in (-box, box):
+                gap = np.minimum(gap, np.maximum(0.0, np.maximum(olo + shift - chi, clo - ohi - shift)))
+        need |= np.any(np.einsum("ijk,ijk->ij", gap, gap) < ow[None, :] ** 2, axis=1)
+    return np.setdiff1d(cand[need], cells)
 
 
 @dataclass
@@ -109,8 +129,10 @@ def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray) -> dict:
     return out
 
 
-def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width: float, *, owned: dict | None = None) -> ChunkData:
+def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned: dict | None = None) -> ChunkData:
     """Read ``keys`` of ``ptype`` for the chunk's own cells and its ghost layer of ``width`` kpc.
+
+    ``width``: one length, or one per cell of ``chunk.cells`` (see :func:`ghost_cells`).
 
     ``owned``: the owned rows already read (a re-read with a wider layer reads only ghosts again).
     """
@@ -122,11 +144,12 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width: float, *,
         # keep only the ghosts within the width of the owned particles' bounding box
         lo, hi = owned_box(plan.table, cells, ptype)
         x = gh["coordinates"]
-        keep = point_box_distance(x, lo, hi, plan.source.box) < width
+        keep = point_box_distance(x, lo, hi, plan.source.box) < float(np.max(width))
         gh = {k: v[keep] for k, v in gh.items()}
     n_owned = int(own[keys[0]].shape[0])
     cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None else own[k]) for k in keys}
-    return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(width), ghost_cells=ghosts)
+    return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(np.max(width, initial=0.0)),
+                     ghost_cells=ghosts)
 
 
 def read_owned(plan: ChunkPlan, chunk: Chunk, ptype: str, keys) -> dict:

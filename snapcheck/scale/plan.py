@@ -28,8 +28,18 @@ import numpy as np
 from ..errors import InvalidParameterError
 from .read import SnapshotSource, check_members, iter_slices, read_ranges
 
-__all__ = ["CellTable", "TypeCells", "Chunk", "ChunkPlan", "plan_chunks", "cell_table", "bin_particles",
-           "measure_bytes_per_particle", "parse_memory", "box_distance"]
+__all__ = [
+    "CellTable",
+    "Chunk",
+    "ChunkPlan",
+    "TypeCells",
+    "bin_particles",
+    "box_distance",
+    "cell_table",
+    "measure_bytes_per_particle",
+    "parse_memory",
+    "plan_chunks",
+]
 
 
 def parse_memory(value) -> int:
@@ -393,7 +403,20 @@ def measure_peak(work, *args, **kwargs):
     return result, max(int(traced), int(rss_peak))
 
 
-def measure_bytes_per_particle(plan: "ChunkPlan", work, sample: int = 40_000) -> float:
+def _warm_up() -> None:
+    """Load the numba kernels of the density solve and of FoF on a few hundred random points."""
+    import unyt
+
+    from ..clumps import fof
+    from ..sph import density
+
+    x = np.random.default_rng(0).random((300, 3))
+    density(unyt.unyt_array(x, "kpc"), unyt.unyt_array(np.ones(300), "Msun"), boxsize=1.0 * unyt.kpc, workers=1)
+    density(unyt.unyt_array(x, "kpc"), unyt.unyt_array(np.ones(300), "Msun"), boxsize=1.0 * unyt.kpc)
+    fof(x, 0.05, boxsize=1.0, workers=1)
+
+
+def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000) -> float:
     """Peak memory of ``work(plan, chunk)`` per particle read, on a sample chunk of ~``sample`` particles.
 
     The sample chunk is grown cell by cell around the densest cell of ``plan.density_type``.
@@ -411,7 +434,7 @@ def measure_bytes_per_particle(plan: "ChunkPlan", work, sample: int = 40_000) ->
     cells = np.sort(order[:k])
     chunk = Chunk(index=-1, lo=tuple(ijk[cells].min(axis=0)), hi=tuple(ijk[cells].max(axis=0) + 1), cells=cells,
                   counts={name: int(tcs.counts[cells].sum()) for name, tcs in plan.table.types.items()})
-    work(plan, chunk)  # warm-up: numba compiles (or loads its cache) outside the measurement
+    _warm_up()  # numba compiles (or loads its cache) outside the measurement
     result, peak = measure_peak(work, plan, chunk)
     n_read = max(1, int(getattr(result, "n_read", 0)) or sum(chunk.counts.values()))
     return peak / n_read
@@ -428,11 +451,12 @@ def _ghost_estimate(table: CellTable, cells: np.ndarray, ptype: str, width: floa
     return int(table.types[ptype].counts[g].sum())
 
 
-def _density_width(table: CellTable, cells, ptype, margin) -> float:
+def _density_width(table: CellTable, cells, ptype, margin):
+    """Per owned cell: ghost_margin x the cell's largest stored support (kpc)."""
     tc = table.types.get(ptype)
     if tc is None or tc.hmax is None or cells.size == 0:
         return 0.0
-    return float(margin * tc.hmax[cells].max(initial=0.0))
+    return margin * tc.hmax[cells]
 
 
 def chunk_estimate(plan_like, cells) -> dict:

@@ -18,10 +18,23 @@ from dataclasses import dataclass, field
 import h5py
 import numpy as np
 
-from ..errors import CorruptDataError, FieldNotFoundError, MissingFileError, SnapcheckError
+from ..errors import (
+    CorruptDataError,
+    FieldNotFoundError,
+    MissingFileError,
+    SnapcheckError,
+)
 
-__all__ = ["SnapshotSource", "TypeSource", "read_ranges", "read_rows_masked", "check_members", "iter_slices",
-           "SLICE_ROWS", "column_unit"]
+__all__ = [
+    "SLICE_ROWS",
+    "SnapshotSource",
+    "TypeSource",
+    "check_members",
+    "column_unit",
+    "iter_slices",
+    "read_ranges",
+    "read_rows_masked",
+]
 
 SLICE_ROWS = 1 << 20
 """Rows per h5py read when a whole file is scanned (the binning pass, per-cell maxima)."""
@@ -100,11 +113,9 @@ class SnapshotSource:
         return self.boxsize if self.periodic and self.boxsize is not None else None
 
     @classmethod
-    def from_snapshot(cls, snap) -> "SnapshotSource":
+    def from_snapshot(cls, snap) -> SnapshotSource:
         """Describe an opened :class:`snapcheck.io.Snapshot` (its metadata; no particle data is read)."""
-        from ..sph import get_kernel
-
-        from ..sph import definition_for_code
+        from ..sph import definition_for_code, get_kernel
 
         md = snap.metadata
         definition, default_ngb = definition_for_code(str(md.code))
@@ -159,7 +170,7 @@ def _members_of_virtual(path: str, sources: list):
     """(member files in order, TypeSource per type) of a SWIFT virtual file, or None."""
     from ..io import open as open_snapshot
 
-    stem = path[:-5] if path.endswith(".hdf5") else path
+    stem = path.removesuffix(".hdf5")
     first = f"{stem}.0.hdf5"
     if not sources or not os.path.exists(first):
         return None
@@ -262,13 +273,13 @@ def _finish(t: TypeSource, key: str, parts: list, n: int):
     return np.concatenate(parts)
 
 
-def _dataset_key(t: TypeSource, key: str) -> str | None:
+def _dataset_key(t: TypeSource, key: str, path: str = "snapshot") -> str | None:
     if key == "masses" and "masses" not in t.columns:
         return None
     if key == "smoothing_lengths" and t.h_from_support is not None:
         return "kernel_support"
     if key not in t.columns:
-        raise FieldNotFoundError(t.group, f"/{t.group}", key)
+        raise FieldNotFoundError(path, f"/{t.group}", key)
     return key
 
 
@@ -292,7 +303,7 @@ def read_ranges(source: SnapshotSource, ptype: str, keys, ranges) -> dict:
         path = source.files[f]
         with h5py.File(path, "r") as fh:
             for key in keys:
-                dkey = _dataset_key(t, key)
+                dkey = _dataset_key(t, key, source.path)
                 if dkey is None:
                     continue
                 col = t.columns[dkey]
@@ -312,7 +323,7 @@ def read_rows_masked(source: SnapshotSource, ptype: str, keys, file_index: int, 
     rows = np.asarray(rows, dtype=np.int64)
     with h5py.File(path, "r") as fh:
         for key in keys:
-            dkey = _dataset_key(t, key)
+            dkey = _dataset_key(t, key, source.path)
             parts = []
             if dkey is not None and rows.size:
                 col = t.columns[dkey]

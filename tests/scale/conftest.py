@@ -162,7 +162,8 @@ def swift_reference(swift_multi):
 
     snap = snapcheck.open(swift_multi)
     g = snap.gas
-    kw = dict(kernel=snap.kernel, eta=snap.eta, boxsize=snap.boxsize, h_guess=g.smoothing_lengths, h_min=0 * unyt.pc)
+    kw = {"kernel": snap.kernel, "eta": snap.eta, "boxsize": snap.boxsize, "h_guess": g.smoothing_lengths,
+          "h_min": 0 * unyt.pc}
     tight = density(g.coordinates, g.masses, tolerance=TIGHT, **kw)
     labels = fof(snap.stars.coordinates, LINK_KPC * unyt.kpc, boxsize=snap.boxsize, min_members=1)
     return {"ids": g.particle_ids.d.astype(np.int64), "tight": tight, "star_ids": snap.stars.particle_ids.d,

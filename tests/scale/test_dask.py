@@ -6,7 +6,6 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import TIGHT, by_id, canonical_partition
 
 distributed = pytest.importorskip("distributed")
@@ -86,8 +85,9 @@ def _fof_or_die(plan, boundary, marker, victim, chunk):
 
 
 def test_killed_worker_chunk_is_rerun(client, swift_plan, tmp_path):
-    import cloudpickle
     from functools import partial
+
+    import cloudpickle
 
     from snapcheck.scale import boundary_cells, map_chunks, merge_fof
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import unyt
-
 from conftest import TIGHT, by_id
+
 from snapcheck.scale import chunked_density, plan_chunks, solve_chunk
 
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import unyt
-
 from conftest import LINK_KPC, canonical_partition
+
 from snapcheck.scale import chunked_fof, plan_chunks
 
 
@@ -86,7 +86,6 @@ def _even_ids(columns):
 
 def test_selection_applies_to_owned_and_ghosts(swift_plan, swift_reference):
     """FoF of a subset (here even IDs, like "stars formed during the run") == in-memory FoF of it."""
-    from functools import partial
 
     from snapcheck.clumps import fof
     from snapcheck.scale import boundary_cells, fof_chunk, map_chunks, merge_fof

@@ -104,8 +104,8 @@ def test_missing_member_is_one_line_error_before_work(swift_multi, tmp_path):
 
 
 def test_unreadable_member_is_one_line_error(swift_multi, tmp_path):
-    from snapcheck.scale import SnapshotSource
     import snapcheck
+    from snapcheck.scale import SnapshotSource
 
     d = tmp_path / "copy"
     shutil.copytree(os.path.dirname(swift_multi), d)

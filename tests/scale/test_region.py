@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import unyt
-
 from conftest import TIGHT, by_id
+
 from snapcheck.errors import InvalidParameterError
 from snapcheck.scale import chunked_density, make_region, region_chunks
 

@@ -63,17 +63,28 @@ def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width, box=None
     cand = cand[box_distance(tc.lo[cand], tc.hi[cand], lo_o, hi_o, box) < w.max()]
     if np.all(w == w[0]) or cand.size == 0:
         return np.setdiff1d(cand, cells)
-    need = np.zeros(cand.size, bool)
-    clo, chi = tc.lo[cand][:, None, :], tc.hi[cand][:, None, :]
-    step = max(1, 4_000_000 // max(1, cand.size))
-    for a in range(0, own.size, step):
-        olo, ohi, ow = tc.lo[own[a:a + step]][None], tc.hi[own[a:a + step]][None], w[a:a + step]
-        gap = np.maximum(0.0, np.maximum(olo - chi, clo - ohi))
-        if box is not None:
-            for shift in (-box, box):
-                gap = np.minimum(gap, np.maximum(0.0, np.maximum(olo + shift - chi, clo - ohi - shift)))
-        need |= np.any(np.einsum("ijk,ijk->ij", gap, gap) < ow[None, :] ** 2, axis=1)
-    return np.setdiff1d(cand[need], cells)
+    # per-cell widths: dilate each owned cell on the cell grid by its width in cells (plus how far
+    # any cell's particles reach beyond its nominal box), grouped by radius; a superset of the
+    # cells within each owned cell's width, found in O(cells) per distinct radius
+    from scipy.ndimage import maximum_filter
+
+    nominal_lo = table.origin + table.ijk * table.size
+    filled = tc.counts > 0
+    over = np.maximum(np.max(np.maximum(nominal_lo[filled] - tc.lo[filled], 0.0), axis=0, initial=0.0),
+                      np.max(np.maximum(tc.hi[filled] - nominal_lo[filled] - table.size, 0.0), axis=0, initial=0.0))
+    radius = np.ceil((w[:, None] + 2.0 * over[None, :]) / table.size).astype(np.int64)
+    radius = np.minimum(radius, table.dims // 2 + 1)
+    dims = tuple(int(v) for v in table.dims)
+    flat = (table.ijk[:, 0] * dims[1] + table.ijk[:, 1]) * dims[2] + table.ijk[:, 2]
+    reach = np.zeros(dims, bool)
+    for r in np.unique(radius, axis=0):
+        sel = own[np.all(radius == r, axis=1)]
+        grid = np.zeros(dims, bool)
+        grid.flat[flat[sel]] = True
+        grid = maximum_filter(grid, size=tuple(int(2 * v + 1) for v in r), mode="wrap" if box is not None else "constant")
+        reach |= grid
+    keep = reach.flat[flat[cand]]
+    return np.setdiff1d(cand[keep], cells)
 
 
 @dataclass

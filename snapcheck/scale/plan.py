@@ -608,9 +608,6 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int) -> list:
         need = -neg > budget or (len(heap) + len(done) + 1) < min_chunks
         if not need or extent.max() <= 1:
             done.append((lo, hi, cells, est))
-            if not need:
-                # everything left is cheaper: keep splitting only for min_chunks
-                continue
             continue
         axis = int(np.argmax(extent))
         w = total_counts[cells]
@@ -620,8 +617,6 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int) -> list:
         cut = int(np.searchsorted(csum, csum[-1] / 2.0)) + 1 if csum[-1] > 0 else extent[axis] // 2
         cut = int(np.clip(cut, 1, extent[axis] - 1))
         mid = lo_a[axis] + cut
-        for a, b in ((lo_a.copy(), hi_a.copy()), (lo_a.copy(), hi_a.copy())):
-            pass
         left_hi = hi_a.copy()
         left_hi[axis] = mid
         right_lo = lo_a.copy()

@@ -6,14 +6,18 @@ Each subcommand lives in its own module of this package (``info``, ``audit``, ``
 every :class:`snapcheck.errors.SnapcheckError` into one line on stderr with exit status 2
 (no traceback unless ``--debug``).
 
-Exit codes: 0 success; 2 bad usage or unreadable input; 3 a ``--fail-if`` threshold was crossed;
-1 is left to real bugs.
+Exit codes (docs/cli.md): 0 success; 2 bad usage, unreadable input or an output that may not be
+written; 3 a ``--fail-if`` threshold was crossed; 4 the audit could not judge; 1 an internal error
+(a bug: one line ``snapcheck: internal error: ...``, the traceback with ``--debug``); 130
+interrupted. A closed stdout (``snapcheck criteria --preset EAGLE | head -1``) ends quietly with 0.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import re
 import sys
 
 from .. import __version__
@@ -26,7 +30,36 @@ COMMANDS = ("info", "audit", "criteria", "synth", "demo")
 
 
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors say ``snapcheck: error: ...`` and exit 2 (as argparse does)."""
+    """An ArgumentParser whose usage errors are one line, ``snapcheck audit: error: ...``, and exit 2."""
+
+    def error(self, message):  # argparse's public hook for usage errors
+        text = " ".join(str(message).split())
+        self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
+
+
+# a negative value with a unit or an exponent ("-250pc", "-1e5Msun"), which argparse would take for
+# an option: main() passes it as "--option=VALUE" so that the command's check says what is wrong
+_NEGATIVE_VALUE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[A-Za-z_*/^()]*$")
+_PLAIN_NEGATIVE = re.compile(r"^-\d+$|^-\d*\.\d+$")  # argparse already reads these as values
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--":
+            out.extend(argv[i:])
+            break
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if (tok.startswith("--") and len(tok) > 2 and "=" not in tok and nxt is not None
+                and _NEGATIVE_VALUE.match(nxt) and not _PLAIN_NEGATIVE.match(nxt)):
+            out.append(f"{tok}={nxt}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,23 +84,65 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _quiet_stdout() -> None:
+    """After a broken pipe: point stdout at /dev/null so that the exit-time flush is silent too."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):
+        pass
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run the ``snapcheck`` command line and return its exit status."""
+    """Run the ``snapcheck`` command line and return its exit status (see the module docstring)."""
     parser = build_parser()
+    argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2
     try:
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        sys.stdout.flush()
+        return status
+    except BrokenPipeError:
+        if args.debug:
+            raise
+        _quiet_stdout()
+        return 0
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print("snapcheck: interrupted", file=sys.stderr)
+        return 130
     except SnapcheckError as exc:
         if args.debug:
             raise
-        print(f"snapcheck: error: {exc}", file=sys.stderr)
+        print(f"snapcheck: error: {_one_line(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("snapcheck: interrupted", file=sys.stderr)
-        return 130
+    except OSError as exc:  # a write that failed after the checks (disk full, permissions changed...)
+        if args.debug:
+            raise
+        from ..outputs import describe_os_error
+
+        print(f"snapcheck: error: {_one_line(describe_os_error(exc))}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        if args.debug:
+            raise
+        print("snapcheck: error: out of memory", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug: still one line, the traceback with --debug
+        if args.debug:
+            raise
+        print(f"snapcheck: internal error: {type(exc).__name__}: {_one_line(exc)[:500]} "
+              "(run with --debug for the traceback and please report it)", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

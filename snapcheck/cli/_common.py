@@ -4,12 +4,34 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from pathlib import Path
 
-from ..errors import UnitError
+from ..errors import InvalidParameterError, UnitError
 from ..units import parse_quantity
 
-__all__ = ["quantity_type", "positive_quantity_type", "write_json", "stderr_is_terminal"]
+__all__ = ["quantity_type", "positive_quantity_type", "int_type", "write_json", "stderr_is_terminal",
+           "add_force", "check_range", "RANGES"]
+
+RANGES = {"length": (1e-10, 1e10, "pc"), "mass": (1e-10, 1e20, "Msun"), "time": (1e-10, 1e10, "Myr"),
+          "temperature": (1e-10, 1e12, "K"), "number_density": (1e-20, 1e30, "cm**-3")}
+"""Magnitudes a quantity option accepts, per kind: (smallest positive, largest, unit). Far outside any
+simulation, and inside what the criteria formulas can evaluate in double precision (a softening of
+1e-300 pc overflows them)."""
+
+
+def check_range(q, kind: str, option: str, text=None) -> None:
+    """Refuse a non-finite quantity, or one outside :data:`RANGES` (zero passes: checked by the caller)."""
+    value = float(q.v)
+    if not math.isfinite(value):
+        raise InvalidParameterError(option, text if text is not None else str(q), "must be finite")
+    if kind in RANGES and value != 0:
+        lo, hi, unit = RANGES[kind]
+        v = abs(float(q.to_value(unit)))
+        if not lo <= v <= hi:
+            raise InvalidParameterError(option, text if text is not None else str(q),
+                                        f"out of range: give between {lo:g} and {hi:g} {unit}")
 
 
 def quantity_type(kind: str, option: str):
@@ -31,6 +53,10 @@ def positive_quantity_type(kind: str, option: str, allow_zero: bool = False):
 
     def parse(text: str):
         q = base(text)
+        try:
+            check_range(q, kind, option, text)
+        except InvalidParameterError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
         if q.v < 0 or (q.v == 0 and not allow_zero):
             raise argparse.ArgumentTypeError(f"{option} = {text!r}: must be {'>= 0' if allow_zero else 'positive'}")
         return q
@@ -39,14 +65,45 @@ def positive_quantity_type(kind: str, option: str, allow_zero: bool = False):
     return parse
 
 
+def int_type(option: str, minimum: int | None = None, maximum: int | None = None, allow: tuple = ()):
+    """An argparse ``type=`` for an integer in [minimum, maximum] (or one of ``allow``)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(str(text).strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{option} = {text!r}: must be an integer") from None
+        if value in allow:
+            return value
+        if minimum is not None and value < minimum:
+            raise argparse.ArgumentTypeError(f"{option} = {text!r}: must be at least {minimum}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"{option} = {text!r}: must be at most {maximum}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def add_force(parser) -> None:
+    """Add ``--force`` (the ownership rule of :mod:`snapcheck.outputs`) to a subcommand's parser."""
+    parser.add_argument("--force", action="store_true",
+                        help="replace output files (or write into a directory) that snapcheck did not write; "
+                        "never an input, never a directory, never anything else in the directory")
+
+
 def write_json(data, target: str) -> None:
-    """Write ``data`` as indented JSON to the file ``target``, or to stdout for ``-``."""
+    """Write ``data`` as indented JSON to the file ``target`` (atomically), or to stdout for ``-``.
+
+    Check ``target`` with :func:`snapcheck.outputs.check_file` before the work starts.
+    """
+    from ..outputs import atomic_write
+
     text = json.dumps(data, indent=2, sort_keys=False, allow_nan=False)
     if target == "-":
         sys.stdout.write(text + "\n")
     else:
-        with open(target, "w", encoding="utf-8") as fh:
-            fh.write(text + "\n")
+        atomic_write(target, lambda p: Path(p).write_text(text + "\n", encoding="utf-8"), option="--json")
 
 
 def stderr_is_terminal() -> bool:

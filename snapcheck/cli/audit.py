@@ -6,7 +6,13 @@ import argparse
 import sys
 
 from ..errors import InvalidParameterError
-from ._common import positive_quantity_type, stderr_is_terminal, write_json
+from ._common import (
+    add_force,
+    int_type,
+    positive_quantity_type,
+    stderr_is_terminal,
+    write_json,
+)
 
 __all__ = ["register", "run"]
 
@@ -20,8 +26,10 @@ examples:
   snapcheck audit snap_0100.hdf5 --h-min-ratio 0.25 --softening 200pc --fail-if-zone-mass 1e8Msun
       override what the file records; exit 3 when more than 1e8 Msun of gas is in the zone
 
-exit status: 0 audited, 2 bad usage or unreadable input (nothing written), 3 the
---fail-if-zone-mass threshold was crossed (the report is still written).
+exit status: 0 audited, 2 bad usage, unreadable input or an output that may not be written
+(nothing written), 3 the --fail-if-zone-mass threshold was crossed (the report is still written).
+The report directory must be new, empty or an earlier snapcheck report (only the files snapcheck
+wrote there are replaced); --force writes into any directory, still deleting nothing of yours.
 The criteria are those of Ploeckinger et al. (2023, MNRAS 528, 2930); see docs/guide.md.
 """
 
@@ -59,12 +67,13 @@ def register(subparsers) -> argparse.ArgumentParser:
     a = p.add_argument_group("analysis")
     a.add_argument("--linking-length", metavar="L", type=positive_quantity_type("length", "--linking-length"),
                    default=None, help="FoF linking length on stars (default 25pc, as in the paper)")
-    a.add_argument("--min-members", metavar="N", type=int, default=None,
+    a.add_argument("--min-members", metavar="N", type=int_type("--min-members", minimum=2), default=None,
                    help="minimum stars per clump (default 50 (m_B/1e5 Msun)^-1/2: 50 for 1e5 Msun, 18 for 8e5 Msun)")
     a.add_argument("--condition-ii", choices=("fit", "root", "exact", "paper_eq10"), default="fit",
                    help="how lambda_J,s < h_min is evaluated: fit (eq. A36, default), root (eq. A35), exact free fall, or the "
                    "paper's eq. 10 approximation")
-    a.add_argument("--workers", metavar="N", type=int, default=None, help="threads for the density recomputation "
+    a.add_argument("--workers", metavar="N", type=int_type("--workers", minimum=1, maximum=4096, allow=(-1,)),
+                   default=None, help="threads for the density recomputation "
                    "(default: all cores)")
     a.add_argument("--quick", action="store_true", help="recompute only the particles whose h equals h_min "
                    "(the others are unchanged in a gather SPH density)")
@@ -72,6 +81,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                    allow_zero=True), default=None,
                    help="exit 3 if any snapshot has more recomputed gas mass than M in the runaway zone, e.g. 1e8Msun")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors; only the exit status")
+    add_force(p)
     p.set_defaults(func=run)
     return p
 
@@ -79,10 +89,10 @@ def register(subparsers) -> argparse.ArgumentParser:
 def _overrides(args) -> dict:
     if args.h_min is not None and args.h_min_ratio is not None:
         raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "give --h-min or --h-min-ratio, not both")
-    if args.h_min_ratio is not None and not args.h_min_ratio >= 0:
-        raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "must be >= 0")
-    if args.eta is not None and not args.eta > 0:
-        raise InvalidParameterError("--eta", args.eta, "must be positive")
+    if args.h_min_ratio is not None and not 0 <= args.h_min_ratio < 1e6:
+        raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "must be >= 0 (and finite)")
+    if args.eta is not None and not 0 < args.eta < 1e3:
+        raise InvalidParameterError("--eta", args.eta, "must be positive (and finite)")
     if args.min_members is not None and args.min_members < 2:
         raise InvalidParameterError("--min-members", args.min_members, "must be at least 2")
     if args.workers is not None and args.workers < 1 and args.workers != -1:
@@ -92,45 +102,35 @@ def _overrides(args) -> dict:
     return {k: v for k, v in out.items() if v is not None}
 
 
-def _check_output(directory: str) -> None:
-    import os
-    from pathlib import Path
-
-    out = Path(directory)
-    if out.exists() and not out.is_dir():
-        raise InvalidParameterError("-o", directory, "exists and is not a directory")
-    parent = out.resolve().parent
-    if not parent.is_dir():
-        raise InvalidParameterError("-o", directory, f"parent directory {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise InvalidParameterError("-o", directory, f"cannot write in {parent}")
-
-
 def run(args) -> int:
     """Run ``snapcheck audit``; return the exit status (0, or 3 for a crossed threshold)."""
-    from pathlib import Path
-
     import unyt
 
+    from .. import outputs
     from ..auditing import audit, open_all
+    from ..report import write_report
 
     overrides = _overrides(args)
     output = args.output if args.output is not None else (None if args.json else "audit")
-    if output is not None:
-        _check_output(output)
-    if args.json not in (None, "-"):
-        parent = Path(args.json).resolve().parent
-        if not parent.is_dir():
-            raise InvalidParameterError("--json", args.json, f"parent directory {parent} does not exist")
-    # every input is opened and its resolution checked before any work starts
+
+    def check_outputs(inputs):
+        if output is not None:
+            outputs.check_report_dir(output, option="-o", force=args.force, inputs=inputs)
+        outputs.check_file(args.json, option="--json", kind="audit", force=args.force, inputs=inputs)
+
+    # every output location is checked before any input is read, and again against every member
+    # file once the inputs are open; every input is opened and its resolution checked before any work
+    check_outputs(args.snapshots)
     snaps = open_all(args.snapshots, overrides, source="command line")
+    inputs = [*args.snapshots, *outputs.input_files(snaps)]
+    check_outputs(inputs)
     result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
                    min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
                    progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,
                    condition_ii=args.condition_ii)
     summary = result.summary
     if output is not None:
-        index = result.write_report(output)
+        index = write_report(result, output, force=args.force, inputs=inputs)
         if not args.quiet:
             print(f"{summary['verdict']}", file=sys.stdout if args.json != "-" else sys.stderr)
             print(f"report: {index}", file=sys.stdout if args.json != "-" else sys.stderr)

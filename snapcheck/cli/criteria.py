@@ -9,13 +9,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import re
 
 import unyt
 
 from ..errors import InvalidParameterError, MissingResolutionError
 from ..units import parse_quantity
-from ._common import write_json
+from ._common import add_force, check_range, write_json
 
 __all__ = ["register", "run", "criteria_summary"]
 
@@ -36,7 +35,6 @@ exit status: 0 success, 2 bad input (one line on stderr). See docs/cli.md and do
 """
 
 _CONDITIONS = ("fit", "root", "exact", "paper_eq10")
-_NEGATIVE_VALUE = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*[A-Za-z_*/^()]*$")
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -84,11 +82,10 @@ def register(subparsers) -> argparse.ArgumentParser:
                      "Jeans mass contours, lambda = l_smooth lines, ...) to FILE (.png, .pdf, .svg)")
     out.add_argument("--list-presets", action="store_true", help="list the presets and exit")
     out.add_argument("-q", "--quiet", action="store_true", help="do not print the table")
+    add_force(out)
+    # values such as "-250pc" reach the checks in run() (which then say "must be positive"):
+    # snapcheck.cli.main passes them as "--softening=-250pc"
     p.set_defaults(func=run)
-    # let values such as "-250pc" reach the checks in run() (which then say "must be positive")
-    # instead of argparse taking them for an option
-    if hasattr(p, "_negative_number_matcher"):
-        p._negative_number_matcher = _NEGATIVE_VALUE
     return p
 
 
@@ -98,8 +95,12 @@ def _positive_float(text: str, option: str, allow_zero: bool = False) -> float:
         value = float(text)
     except (TypeError, ValueError):
         raise InvalidParameterError(option, text, "must be a number") from None
-    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+    if not math.isfinite(value):
+        raise InvalidParameterError(option, text, "must be finite")
+    if value < 0 or (value == 0 and not allow_zero):
         raise InvalidParameterError(option, text, "must be >= 0" if allow_zero else "must be positive")
+    if value != 0 and not 1e-20 <= value <= 1e30:
+        raise InvalidParameterError(option, text, "out of range: give between 1e-20 and 1e30")
     return value
 
 
@@ -112,8 +113,11 @@ def _quantity(text: str, kind: str, option: str, allow_zero: bool = False):
         except ValueError:
             pass
     q = parse_quantity(text, kind, option)
-    if not math.isfinite(float(q.v)) or q.v < 0 or (q.v == 0 and not allow_zero):
+    if not math.isfinite(float(q.v)):
+        raise InvalidParameterError(option, text, "must be finite")
+    if q.v < 0 or (q.v == 0 and not allow_zero):
         raise InvalidParameterError(option, text, "must be >= 0" if allow_zero else "must be positive")
+    check_range(q, kind, option, text)
     return q
 
 
@@ -158,6 +162,12 @@ def _resolution(args):
         return Resolution.from_h_min_ratio(changes["particle_mass"], changes["softening"], ratio,
                                            sources=sources, **kw)
     return Resolution(**changes, sources=sources)
+
+
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
 
 
 def _finite(x):
@@ -324,21 +334,17 @@ def _list_presets() -> str:
     return "\n".join("".join(f"{c:<{w}}" for c, w in zip(r[:-1], widths)) + r[-1] for r in rows)
 
 
-def _check_writable(option: str, target: str, plot: bool) -> None:
-    """Refuse an output path whose directory does not exist (or, for a plot, an unknown format)."""
+def _check_plot_format(target: str) -> None:
+    """Refuse a figure file name whose suffix matplotlib cannot write."""
     import os
 
-    parent = os.path.dirname(os.path.abspath(target))
-    if not os.path.isdir(parent):
-        raise InvalidParameterError(option, target, f"directory {parent} does not exist")
-    if plot:
-        from matplotlib.backend_bases import FigureCanvasBase
+    from matplotlib.backend_bases import FigureCanvasBase
 
-        suffix = os.path.splitext(target)[1].lstrip(".").lower()
-        formats = FigureCanvasBase.get_supported_filetypes()
-        if suffix not in formats:
-            raise InvalidParameterError(option, target, f"unknown figure format {suffix!r}; use one of "
-                                        f"{', '.join(sorted(formats))}")
+    suffix = os.path.splitext(target)[1].lstrip(".").lower()
+    formats = FigureCanvasBase.get_supported_filetypes()
+    if suffix not in formats:
+        raise InvalidParameterError("--plot", target, f"unknown figure format {suffix!r}; use one of "
+                                    f"{', '.join(sorted(formats))}")
 
 
 def run(args) -> int:
@@ -352,17 +358,33 @@ def run(args) -> int:
     n_max = _positive_float(str(args.n_max).replace("cm**-3", "").replace("cm^-3", "").strip(), "--n-max")
     n_subk = _positive_float(str(args.n_max_subk).replace("cm**-3", "").replace("cm^-3", "").strip(), "--n-max-subk")
     res = _resolution(args)
-    for option, target in (("--plot", args.plot), ("--json", args.json)):
-        if target and target != "-":
-            _check_writable(option, target, plot=option == "--plot")
-    summary = criteria_summary(res, cond, n_max, n_subk)
+    from .. import outputs
+
+    if args.plot is not None:
+        if args.plot == "-":
+            raise InvalidParameterError("--plot", args.plot, "give a file name (.png, .pdf, .svg)")
+        outputs.check_file(args.plot, option="--plot", kind="figure", force=args.force)
+        _check_plot_format(args.plot)
+    if args.json is not None:
+        outputs.check_file(args.json, option="--json", kind="criteria", force=args.force)
+    if args.plot and args.json and args.json != "-" and outputs.same_file(args.plot, args.json):
+        raise InvalidParameterError("--json", args.json, "is also the --plot file; give two different files")
+    try:
+        summary = criteria_summary(res, cond, n_max, n_subk)
+    except (OverflowError, ZeroDivisionError, FloatingPointError) as exc:
+        raise InvalidParameterError("resolution parameters", res.name or "command line",
+                                    f"the criteria cannot be evaluated ({exc}); check the values") from None
+    summary = {"snapcheck_output": "criteria", "snapcheck_version": _version(), **summary}
 
     if args.plot:
+        import os
+
         from ..report.criteria_plane import criteria_plane_figure
 
         fig, _ = criteria_plane_figure(res, condition_ii=cond)
+        fmt = os.path.splitext(args.plot)[1].lstrip(".").lower()
         try:
-            fig.savefig(args.plot)
+            outputs.atomic_write(args.plot, lambda p: fig.savefig(p, format=fmt), option="--plot")
         except OSError as exc:
             raise InvalidParameterError("--plot", args.plot, f"cannot write the figure: {exc.strerror or exc}") from None
         except ValueError as exc:  # matplotlib: unknown file format

@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from ..errors import InvalidParameterError
-from ._common import positive_quantity_type, stderr_is_terminal
+from ._common import add_force, int_type, positive_quantity_type, stderr_is_terminal
 
 __all__ = ["register", "run", "density_comparison"]
 
@@ -46,13 +46,15 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="gas particles per run (default: 2500; the cost grows as N^2)")
     p.add_argument("--t-end", type=positive_quantity_type("time", "--t-end"), default="32Myr", metavar="T",
                    help="end time of both runs (default: 32Myr, about 1.6 clump free-fall times)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the shared initial conditions (default: 1)")
+    p.add_argument("--seed", type=int_type("--seed", minimum=0, maximum=2**63 - 1), default=1,
+                   help="seed of the shared initial conditions, an integer >= 0 (default: 1)")
     p.add_argument("--large-ratio", type=float, default=0.25, metavar="R",
                    help="h_min_ratio of the large-h_min run (default: 0.25)")
     p.add_argument("--small-ratio", type=float, default=1e-4, metavar="R",
                    help="h_min_ratio of the tiny-h_min run (default: 1e-4)")
     p.add_argument("--no-audit", action="store_true", help="only print the density comparison, write no report")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    add_force(p)
     p.set_defaults(func=run)
     return p
 
@@ -100,6 +102,24 @@ def _ratio_statistics(nH_stored, nH_recomputed, fraction_at_h_min: float) -> dic
     }
 
 
+def _stage_report(writer, result):
+    """Stage the report files of ``result`` in ``writer`` (moved in when the transaction ends)."""
+    from ..report import _figure_filename, render_pngs
+    from ..report import csv as _csv
+    from ..report.html import render_html
+    from ..report.json_summary import summary_text
+
+    pngs = render_pngs(result)
+    for key, png in pngs.items():
+        writer.path(f"figures/{_figure_filename(result, key)}").write_bytes(png)
+    writer.path("summary.json").write_text(summary_text(result.summary), encoding="utf-8")
+    writer.path("clumps.csv").write_text(_csv.clumps_csv(result), encoding="utf-8")
+    writer.path("zones.csv").write_text(_csv.zones_csv(result), encoding="utf-8")
+    writer.path("snapshots.csv").write_text(_csv.snapshots_csv(result), encoding="utf-8")
+    writer.path("index.html").write_text(render_html(result, pngs), encoding="utf-8")
+    return writer.directory / "index.html"
+
+
 def run(args) -> int:
     """Run the demo; return the exit status."""
     import snapcheck
@@ -110,39 +130,49 @@ def run(args) -> int:
     if args.n_particles < 400:
         raise InvalidParameterError("--n-particles", args.n_particles, "must be at least 400 (two clumps of 200)")
     for name, value in (("--large-ratio", args.large_ratio), ("--small-ratio", args.small_ratio)):
-        if not value >= 0:
-            raise InvalidParameterError(name, value, "must be >= 0")
+        if not 0 <= value < 1e6:
+            raise InvalidParameterError(name, value, "must be >= 0 (and finite)")
+    from .. import outputs
+
     out = os.path.abspath(args.output)
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise InvalidParameterError("--output", args.output, "exists and is not a directory")
-    os.makedirs(os.path.join(out, "snapshots"), exist_ok=True)
+    snapshot_files = tuple(f"snapshots/cloud_hmin_{label}.hdf5" for label in ("large", "small"))
+    # the directory is checked before any work: new, empty, or written by snapcheck (or --force)
+    outputs.check_report_dir(args.output, option="-o", force=args.force,
+                             files=(*snapshot_files, "index.html", "summary.json", "clumps.csv", "zones.csv",
+                                    "snapshots.csv"), subdirs=("figures", "snapshots"))
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
     progress = stderr_is_terminal() and not args.quiet
 
     from ..units import to_internal
 
     ics = setups.clumpy_cloud(args.n_particles, seed=args.seed)
-    paths = {}
+    runs = {}
     t0 = time.perf_counter()
     for label, ratio in (("large", args.large_ratio), ("small", args.small_ratio)):
         say(f"snapcheck demo: run with h_min_ratio {ratio:g} ({len(ics)} gas particles, "
             f"{to_internal(args.t_end, 'time'):.0f} Myr)")
-        result = synthesise("clumpy_cloud", h_min_ratio=ratio, t_end=args.t_end, seed=args.seed,
-                            n_particles=args.n_particles, initial=ics, progress=progress)
-        paths[label] = os.path.join(out, "snapshots", f"cloud_hmin_{label}.hdf5")
-        write_snapshot(paths[label], result, format="swift")
-        say(f"  {result.steps} steps, {time.perf_counter() - t0:.0f} s; wrote {paths[label]}")
+        runs[label] = synthesise("clumpy_cloud", h_min_ratio=ratio, t_end=args.t_end, seed=args.seed,
+                                 n_particles=args.n_particles, initial=ics, progress=progress)
+        say(f"  {runs[label].steps} steps, {time.perf_counter() - t0:.0f} s")
 
-    snaps = {label: snapcheck.open(path) for label, path in paths.items()}
+    # one transaction: the snapshots are moved in, audited where they stay, then the report is
+    # written; any failure (or Ctrl-C) restores the directory as it was
     report = None
-    if args.no_audit:
-        comparison = {label: density_comparison(s) for label, s in snaps.items()}
-    else:
-        say("snapcheck demo: auditing both runs")
-        result = snapcheck.audit([snaps["large"], snaps["small"]], progress=progress)
-        report = result.write_report(out)
-        # the audit has recomputed every density already: reuse its arrays
-        comparison = dict(zip(("large", "small"), map(_comparison_from_audit, result.snapshots)))
+    with outputs.ReportWriter(out, kind="demo", force=args.force, option="-o") as writer:
+        for label, rel in zip(("large", "small"), snapshot_files):
+            write_snapshot(writer.path(rel), runs[label], format="swift")
+        writer.commit()
+        paths = {label: os.path.join(out, rel) for label, rel in zip(("large", "small"), snapshot_files)}
+        say(f"snapcheck demo: wrote {paths['large']} and {paths['small']}")
+        snaps = {label: snapcheck.open(path) for label, path in paths.items()}
+        if args.no_audit:
+            comparison = {label: density_comparison(s) for label, s in snaps.items()}
+        else:
+            say("snapcheck demo: auditing both runs")
+            result = snapcheck.audit([snaps["large"], snaps["small"]], progress=progress)
+            report = _stage_report(writer, result)
+            # the audit has recomputed every density already: reuse its arrays
+            comparison = dict(zip(("large", "small"), map(_comparison_from_audit, result.snapshots)))
     if not args.quiet:
         print("recomputed (h_min = 0) / stored gas density:")
         print(f"  {'run':<28}{'at h_min':>9}{'median':>9}{'p99':>9}{'max':>9}{'densest 1%':>12}")

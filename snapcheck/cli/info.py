@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from ..errors import MissingResolutionError
-from ._common import positive_quantity_type, write_json
+from ._common import add_force, positive_quantity_type, write_json
 
 __all__ = ["register", "run", "describe"]
 
@@ -44,6 +44,7 @@ def register(subparsers) -> None:
                         help="override the minimum smoothing length (SWIFT's h), e.g. 77.5pc (default: from the file)")
     parser.add_argument("--no-check", action="store_true",
                         help="do not read the gas coordinates (faster on huge files; default: read and check them)")
+    add_force(parser)
     parser.set_defaults(func=run)
 
 
@@ -53,7 +54,11 @@ def _float(x):
 
 def describe(snap, check: bool = True) -> dict:
     """A JSON-ready description of ``snap`` (what ``snapcheck info --json`` writes)."""
+    from .. import __version__
+
     out = {
+        "snapcheck_output": "info",
+        "snapcheck_version": __version__,
         "snapshot": snap.filename,
         "files": snap.files,
         "code": snap.code,
@@ -168,8 +173,10 @@ def _text(d: dict) -> str:
 
 def run(args) -> int:
     """Print the description of one snapshot; 0 on success."""
-    from .. import io
+    from .. import io, outputs
 
+    # the output is checked before the file is read (and again against every member once opened)
+    outputs.check_file(args.json, option="--json", kind="info", force=args.force, inputs=[args.snapshot])
     overrides = {}
     if args.particle_mass is not None:
         overrides["particle_mass"] = args.particle_mass
@@ -178,6 +185,8 @@ def run(args) -> int:
     if args.h_min is not None:
         overrides["h_min"] = args.h_min
     snap = io.open(args.snapshot)
+    outputs.check_file(args.json, option="--json", kind="info", force=args.force,
+                       inputs=[args.snapshot, *outputs.input_files([snap])])
     if overrides:
         snap = snap.with_resolution(source="command line", **overrides)
     d = describe(snap, check=not args.no_check)

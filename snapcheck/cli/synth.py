@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 
 from ..errors import InvalidParameterError
-from ._common import positive_quantity_type, stderr_is_terminal
+from ._common import add_force, int_type, positive_quantity_type, stderr_is_terminal
 
 __all__ = ["register", "run"]
 
@@ -42,12 +41,14 @@ def register(subparsers) -> argparse.ArgumentParser:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("output", metavar="OUT.hdf5", help="snapshot file to write (overwritten if it exists)")
+    p.add_argument("output", metavar="OUT.hdf5", help="snapshot file to write (an existing file is replaced only "
+                   "if snapcheck wrote it, or with --force)")
     p.add_argument("--setup", choices=tuple(_SETUP_HELP), default="clumpy_cloud",
                    help="initial conditions (default: clumpy_cloud; see below)")
     p.add_argument("--format", choices=("swift", "gadget"), default="swift",
                    help="file layout: SWIFT-like or Gadget-4-like (default: swift)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the initial conditions (default: 1)")
+    p.add_argument("--seed", type=int_type("--seed", minimum=0, maximum=2**63 - 1), default=1,
+                   help="seed of the initial conditions, an integer >= 0 (default: 1)")
     p.add_argument("-n", "--n-particles", type=int, default=3000, metavar="N",
                    help="gas particles (default: 3000; direct-sum gravity costs N^2 per step)")
     p.add_argument("--h-min-ratio", type=float, default=0.25, metavar="R",
@@ -67,28 +68,31 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--star-formation", action="store_true",
                    help="stochastic star formation (n_H > 0.1 cm^-3, T < 1000 K, eq. 14 with e_sf = 0.32%%)")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    add_force(p)
     p.set_defaults(func=run)
     return p
 
 
 def run(args) -> int:
     """Synthesise and write the snapshot; return the exit status."""
+    from .. import outputs
     from ..synth.run import eta_for_gadget, synthesise, write_snapshot
 
-    if args.h_min_ratio < 0:
-        raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "must be >= 0")
+    if not 0 <= args.h_min_ratio < 1e6:
+        raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "must be >= 0 (and finite)")
     if args.n_particles < 10:
         raise InvalidParameterError("--n-particles", args.n_particles, "must be at least 10")
-    out_dir = os.path.dirname(os.path.abspath(args.output))
-    if not os.path.isdir(out_dir):
-        raise InvalidParameterError("OUT.hdf5", args.output, f"directory {out_dir} does not exist")
+    if args.n_particles > 10**7:
+        raise InvalidParameterError("--n-particles", args.n_particles, "must be at most 1e7 (direct-sum gravity)")
+    # the output is checked before any work: a snapshot snapcheck wrote is replaced, anything else needs --force
+    outputs.check_file(args.output, option="OUT.hdf5", kind="snapshot", force=args.force)
     eta = eta_for_gadget() if args.format == "gadget" else 1.2348
     result = synthesise(args.setup, n_particles=args.n_particles, softening=args.softening,
                         h_min_ratio=args.h_min_ratio, t_end=args.t_end, temperature=args.temperature,
                         particle_mass=args.particle_mass, seed=args.seed, gravity_kernel=args.gravity_kernel,
                         eta=eta, star_formation=args.star_formation, nH=args.nH,
                         progress=stderr_is_terminal() and not args.quiet)
-    write_snapshot(args.output, result, format=args.format)
+    outputs.atomic_write(args.output, lambda tmp: write_snapshot(tmp, result, format=args.format), option="OUT.hdf5")
     if not args.quiet:
         p = result.particles
         print(f"{args.output}: {args.setup}, {int(p.is_gas.sum())} gas + {int((~p.is_gas).sum())} star particles, "

@@ -573,7 +573,8 @@ def _write_gadget_family(path, flavour, *, boxsize, time, gas, dark_matter, star
             header = fh.create_group("Header")
             hattrs = {"BoxSize": box_code, "MassTable": table, "NumPart_ThisFile": num_this,
                       "NumPart_Total": num_total, "NumFilesPerSnapshot": np.int32(nfiles), "Time": float(time_code),
-                      "Redshift": float(z)}
+                      "Redshift": float(z),
+                      "SnapcheckWriter": f"snapcheck.io.write ({flavour})"}  # snapcheck.outputs recognises its files
             if flavour != "Gadget-4":
                 hattrs.update({"NumPart_ThisFile": num_this.astype(np.uint32),
                                "NumPart_Total": (num_total % 2**32).astype(np.uint32),

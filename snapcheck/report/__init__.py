@@ -9,12 +9,7 @@ Modules: :mod:`.figures` (matplotlib panels and figures), :mod:`.html` (the self
 from __future__ import annotations
 
 import io
-import os
-import shutil
-import tempfile
 from pathlib import Path
-
-from ..errors import InvalidParameterError
 
 __all__ = ["write_report", "render_pngs", "REPORT_FILES"]
 
@@ -37,23 +32,32 @@ def _figure_filename(result, key: str) -> str:
     if not index.isdigit():
         return f"{key}.png"
     stem = Path(result.snapshots[int(index)].name).stem
-    stem = "".join(c if c.isalnum() or c in "-_." else "_" for c in stem)
+    stem = "".join(c if c.isalnum() or c in "-_." else "_" for c in stem)[:100]  # a file name is at most 255 bytes
     return f"{int(index):02d}_{stem}_{kind}.png"
 
 
-def write_report(result, directory, *, json_target: str | None = None) -> Path:
-    """Write the report of ``result`` into ``directory``.
+def write_report(result, directory, *, json_target: str | None = None, force: bool = False,
+                 inputs=None) -> Path:
+    """Write the report of ``result`` into ``directory``, following the ownership rule of :mod:`snapcheck.outputs`.
 
-    Everything is first written to a temporary directory next to ``directory`` and moved in at
-    the end: an error while drawing or writing leaves nothing behind.
+    The directory must be new, empty, or a previous snapcheck report (it holds
+    ``.snapcheck-report.json``, the list of files snapcheck wrote there); only those files are
+    replaced or removed, anything else in it is left alone. Every file is written to a staging
+    directory first and moved in at the end, the replaced files kept aside until the new report is
+    complete: an error while drawing or writing (or Ctrl-C) leaves the previous state.
 
     Parameters
     ----------
     result : AuditResult
     directory : str or os.PathLike
-        Created if it does not exist; existing report files in it are replaced.
+        Created if it does not exist.
     json_target : str, optional
         Also write summary.json to this path, or to stdout for ``"-"``.
+    force : bool
+        Also write into a directory that is not a snapcheck report, replacing regular files with
+        the names snapcheck writes (never deleting anything else, never an input).
+    inputs : iterable of str, optional
+        Files that must never be replaced (default: the audited snapshots).
 
     Returns
     -------
@@ -63,47 +67,37 @@ def write_report(result, directory, *, json_target: str | None = None) -> Path:
     Raises
     ------
     InvalidParameterError
-        If ``directory`` exists and is not a directory, or its parent cannot be written.
+        If the directory (or ``json_target``) may not be written; checked before anything is drawn.
     """
+    from .. import outputs
     from . import csv as _csv
     from .html import render_html
     from .json_summary import summary_text
 
-    out = Path(directory)
-    if out.exists() and not out.is_dir():
-        raise InvalidParameterError("output directory", str(out), "exists and is not a directory")
-    parent = out.resolve().parent
-    if not parent.exists():
-        raise InvalidParameterError("output directory", str(out), f"its parent {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise InvalidParameterError("output directory", str(out), f"cannot write in {parent}")
+    if inputs is None:
+        inputs = [s.filename for s in getattr(result, "snapshots", ()) if getattr(s, "filename", None)]
+    out = outputs.check_report_dir(directory, option="output directory", force=force, inputs=inputs)
+    if json_target is not None:
+        outputs.check_file(json_target, option="json_target", kind="audit", force=force, inputs=inputs)
 
     summary = result.summary
     text = summary_text(summary)
     pngs = render_pngs(result)
     page = render_html(result, pngs)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
-    try:
-        (tmp / "figures").mkdir()
+    with outputs.ReportWriter(out, kind="audit-report", force=force, inputs=inputs,
+                              option="output directory") as writer:
         for key, png in pngs.items():
-            (tmp / "figures" / _figure_filename(result, key)).write_bytes(png)
-        (tmp / "summary.json").write_text(text, encoding="utf-8")
-        (tmp / "clumps.csv").write_text(_csv.clumps_csv(result), encoding="utf-8")
-        (tmp / "zones.csv").write_text(_csv.zones_csv(result), encoding="utf-8")
-        (tmp / "snapshots.csv").write_text(_csv.snapshots_csv(result), encoding="utf-8")
-        (tmp / "index.html").write_text(page, encoding="utf-8")
-        out.mkdir(exist_ok=True)
-        if (out / "figures").is_dir():
-            shutil.rmtree(out / "figures")
-        for item in tmp.iterdir():
-            os.replace(item, out / item.name)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+            writer.path(f"figures/{_figure_filename(result, key)}").write_bytes(png)
+        writer.path("summary.json").write_text(text, encoding="utf-8")
+        writer.path("clumps.csv").write_text(_csv.clumps_csv(result), encoding="utf-8")
+        writer.path("zones.csv").write_text(_csv.zones_csv(result), encoding="utf-8")
+        writer.path("snapshots.csv").write_text(_csv.snapshots_csv(result), encoding="utf-8")
+        writer.path("index.html").write_text(page, encoding="utf-8")
     if json_target is not None:
         if json_target == "-":
             import sys
 
             sys.stdout.write(text)
         else:
-            Path(json_target).write_text(text, encoding="utf-8")
+            outputs.atomic_write(json_target, lambda p: Path(p).write_text(text, encoding="utf-8"))
     return out / "index.html"

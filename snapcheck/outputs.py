@@ -1,0 +1,564 @@
+"""Where snapcheck may write, and writing there without ever leaving a half-written state.
+
+One rule for every command that writes (``audit -o/--json``, ``info --json``, ``criteria
+--json/--plot``, ``synth OUT``, ``demo -o``): **outputs are owned**.
+
+* A report directory is written only if it is new, empty, or a previous snapcheck report,
+  recognised by the manifest :data:`MANIFEST` that snapcheck writes there (the files it wrote and
+  the snapcheck version). Only the files snapcheck wrote are replaced or removed; anything else in
+  the directory (``figures/my_plot.png``) is left alone.
+* A single output file (``--json FILE``, ``--plot FILE``, ``synth OUT``) replaces an existing file
+  only if that file is a snapcheck output of the same kind (a summary JSON recognised by its keys,
+  a snapshot written by :mod:`snapcheck.io.write`, recognised by an attribute in its header).
+* ``force=True`` (the commands' ``--force``) lifts these two rules, and nothing else: an input of
+  the same command (compared by resolved path and :func:`os.path.samefile`, every member of a
+  multi-file set included) is never overwritten, a directory is never replaced by a file (nor a
+  file by a directory), and devices are never replaced.
+* Every location is checked (parent exists and is writable, name length, not a directory where a
+  file is expected, symlinked ``figures/``...) by :func:`check_file` / :func:`check_report_dir`
+  **before** any work starts; the problem is raised as one
+  :class:`~snapcheck.errors.InvalidParameterError` line naming the option and the path.
+* Writes are atomic: a file is written to a temporary sibling and moved in with
+  :func:`os.replace`; a report is written to a temporary directory and moved in file by file, the
+  replaced files kept aside until the end, so that a failure (or Ctrl-C) rolls back to the
+  previous state.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import shutil
+import stat
+import tempfile
+from pathlib import Path
+
+from .errors import InvalidParameterError
+
+__all__ = ["MANIFEST", "check_file", "check_report_dir", "atomic_write", "ReportWriter", "read_manifest",
+           "input_files", "same_file", "json_kind", "is_snapcheck_snapshot"]
+
+MANIFEST = ".snapcheck-report.json"
+"""Name of the manifest snapcheck writes into every report directory it writes."""
+
+_MANIFEST_FORMAT = 1
+_TMP_PREFIX = ".snapcheck-tmp-"
+_SYSTEM_ROOTS = ("/proc", "/sys", "/dev")
+_MAX_JSON_BYTES = 256 * 2**20
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _refuse(option: str, path, problem: str):
+    return InvalidParameterError(option, str(path), problem)
+
+
+# ----------------------------------------------------------------------------------------------
+# inputs and recognition of snapcheck's own outputs
+# ----------------------------------------------------------------------------------------------
+def input_files(items) -> list[str]:
+    """Every file behind ``items`` (paths or opened snapshots, all members of a multi-file set)."""
+    files = []
+    for item in items or ():
+        if isinstance(item, (str, os.PathLike)):
+            files.append(os.fspath(item))
+            continue
+        for name in getattr(item, "files", None) or [getattr(item, "filename", None)]:
+            if name:
+                files.append(os.fspath(name))
+    return files
+
+
+def same_file(a: str, b: str) -> bool:
+    try:
+        if os.path.realpath(a) == os.path.realpath(b):
+            return True
+        return os.path.exists(a) and os.path.exists(b) and os.path.samefile(a, b)
+    except (OSError, ValueError):
+        return False
+
+
+def _is_input(path, inputs) -> str | None:
+    for name in inputs or ():
+        if same_file(os.fspath(path), name):
+            return name
+    return None
+
+
+def json_kind(path) -> str | None:
+    """The kind of snapcheck JSON output at ``path`` (``"audit"``, ``"info"``, ``"criteria"``), or None.
+
+    Recognised by its keys: an audit summary holds ``snapcheck_version``, ``verdict`` and
+    ``snapshots``; ``info --json`` and ``criteria --json`` write ``snapcheck_output`` (files from
+    snapcheck 0.1.0, before that key, are recognised by their other keys).
+    """
+    try:
+        if os.path.getsize(path) > _MAX_JSON_BYTES:
+            return None
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
+        return None
+    if not isinstance(data, dict):
+        return None
+    kind = data.get("snapcheck_output")
+    if kind in ("audit", "info", "criteria"):
+        return kind
+    if {"snapcheck_version", "verdict", "snapshots"} <= data.keys():
+        return "audit"
+    if {"snapshot", "files", "code", "particle_counts", "resolution"} <= data.keys():
+        return "info"
+    if {"particle_mass_Msun", "runaway_zone", "scales", "recommendations"} <= data.keys():
+        return "criteria"
+    return None
+
+
+def is_snapcheck_snapshot(path) -> bool:
+    """Whether ``path`` is an HDF5 snapshot written by :mod:`snapcheck.io.write` (``synth``, ``demo``).
+
+    Recognised by the header: SWIFT-like files carry ``Header/RunName =
+    "snapcheck.io.write.write_swift"``, Gadget-like files ``Header/SnapcheckWriter``.
+    """
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as fh:
+            header = fh.get("Header")
+            if header is None:
+                return False
+            attrs = header.attrs
+            if "SnapcheckWriter" in attrs:
+                return True
+            run = attrs.get("RunName")
+            if isinstance(run, bytes):
+                run = run.decode("utf-8", "replace")
+            return isinstance(run, str) and run.startswith("snapcheck.io.write")
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError):  # not HDF5, unreadable: not ours
+        return False
+
+
+def _recognised(kind: str, path) -> bool:
+    if kind == "snapshot":
+        return is_snapcheck_snapshot(path)
+    if kind == "figure":
+        return False
+    return json_kind(path) == kind
+
+
+# ----------------------------------------------------------------------------------------------
+# location checks
+# ----------------------------------------------------------------------------------------------
+def _name_max(directory: str) -> int:
+    try:
+        return int(os.pathconf(directory, "PC_NAME_MAX"))
+    except (OSError, ValueError, AttributeError):
+        return 255
+
+
+def _check_names(option: str, path: str, parent: str) -> None:
+    limit = _name_max(parent)
+    for part in Path(path).parts:
+        if len(os.fsencode(part)) > limit:
+            raise _refuse(option, path, f"name too long ({len(os.fsencode(part))} bytes, the limit is {limit})")
+    if len(os.fsencode(os.path.abspath(path))) > 4000:
+        raise _refuse(option, path, "path too long")
+
+
+def _system_path(path: str) -> bool:
+    """Whether ``path`` (as given, or resolved) lies under /proc, /sys or /dev."""
+    for p in (os.path.abspath(path), os.path.realpath(path)):
+        if any(p == root or p.startswith(root + os.sep) for root in _SYSTEM_ROOTS):
+            return True
+    return False
+
+
+def _probe_directory(option: str, target, directory: str) -> None:
+    """Create and remove a temporary file in ``directory``: the real test that it can be written."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=_TMP_PREFIX, dir=directory)
+    except OSError as exc:
+        raise _refuse(option, target, f"cannot write in {directory} ({exc.strerror or exc})") from None
+    os.close(fd)
+    try:
+        os.unlink(name)
+    except OSError:
+        pass
+
+
+def _existing_parent(option: str, path: str) -> str:
+    parent = os.path.dirname(os.path.abspath(path)) or os.sep
+    if not os.path.exists(parent):
+        raise _refuse(option, path, f"directory {parent} does not exist")
+    if not os.path.isdir(parent):
+        raise _refuse(option, path, f"{parent} is not a directory")
+    return parent
+
+
+def check_file(path, *, option: str, kind: str, force: bool = False, inputs=()) -> Path | None:
+    """Check that the output file ``path`` may be written, before any work; return it.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The output file; ``"-"`` (stdout) needs no check and gives None.
+    option : str
+        The option or argument that named it (``"--json"``), for the message.
+    kind : {"audit", "info", "criteria", "snapshot", "figure"}
+        What snapcheck writes there; an existing file is replaced only if it is a snapcheck
+        output of this kind (figures are never recognised: an existing figure needs ``force``).
+    force : bool
+        Replace an existing regular file that is not a snapcheck output of this kind.
+    inputs : iterable of str
+        The input files of the command (every member): never overwritten, even with ``force``.
+
+    Raises
+    ------
+    InvalidParameterError
+        One line: the option, the path and what is wrong.
+    """
+    if path is None or os.fspath(path) == "-":
+        return None
+    text = os.fspath(path)
+    if not text.strip():
+        raise _refuse(option, text, "empty file name")
+    if text.endswith(os.sep) or os.path.basename(text) in ("", ".", ".."):
+        raise _refuse(option, text, "is a directory name, a file name is needed")
+    parent = _existing_parent(option, text)
+    _check_names(option, text, parent)
+    clash = _is_input(text, inputs)
+    if clash is not None:
+        raise _refuse(option, text, f"is an input of this command ({clash}); choose another file")
+    if _system_path(text) and not (os.path.exists(text) and _writable_in_place(text)):
+        raise _refuse(option, text, "is under /proc, /sys or /dev; choose a file elsewhere")
+    if os.path.lexists(text):
+        try:
+            st = os.stat(text)
+        except OSError as exc:  # a dangling symlink
+            raise _refuse(option, text, f"cannot be read ({exc.strerror or exc})") from None
+        if stat.S_ISDIR(st.st_mode):
+            raise _refuse(option, text, "is a directory")
+        if _writable_in_place(text):  # /dev/null, a named pipe: written as it is, never replaced
+            return Path(text)
+        if not stat.S_ISREG(st.st_mode):
+            raise _refuse(option, text, "exists and is not a regular file")
+        if not force and not _recognised(kind, text):
+            what = {"audit": "an audit summary", "info": "an info JSON", "criteria": "a criteria JSON",
+                    "snapshot": "a snapshot written by snapcheck", "figure": "a figure"}[kind]
+            mine = "exists" if kind == "figure" else f"exists and is not {what} written by snapcheck"
+            raise _refuse(option, text, f"{mine}; choose another file or pass --force to replace it")
+    _probe_directory(option, text, parent)
+    return Path(text)
+
+
+def _writable_in_place(path: str) -> bool:
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return stat.S_ISCHR(mode) or stat.S_ISFIFO(mode)
+
+
+def read_manifest(directory) -> dict | None:
+    """The manifest of the report directory ``directory``, or None if it is not a snapcheck report."""
+    path = os.path.join(os.fspath(directory), MANIFEST)
+    try:
+        if not os.path.isfile(path) or os.path.getsize(path) > _MAX_JSON_BYTES:
+            return None
+        with open(path, encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError, UnicodeDecodeError, RecursionError):
+        return None
+    if not isinstance(data, dict) or "snapcheck_version" not in data or not isinstance(data.get("files"), list):
+        return None
+    files = [f for f in data["files"] if isinstance(f, str) and _safe_relative(f)]
+    return {**data, "files": files}
+
+
+def _safe_relative(name: str) -> bool:
+    p = Path(name)
+    return not p.is_absolute() and ".." not in p.parts and name not in ("", ".") and p.name != MANIFEST
+
+
+def check_report_dir(directory, *, option: str = "-o", force: bool = False, inputs=(),
+                     files=("index.html", "summary.json", "clumps.csv", "zones.csv", "snapshots.csv"),
+                     subdirs=("figures",)) -> Path:
+    """Check that the report directory ``directory`` may be written, before any work; return it.
+
+    The directory must be new, empty, or a snapcheck report (it holds :data:`MANIFEST`); in a
+    report, a fixed file name snapcheck writes (``files``) that exists but is not in the manifest
+    is someone else's and is refused. ``force`` lifts both rules, but never lets snapcheck replace
+    an input, a directory by a file, or write through a symlinked subdirectory (``subdirs``).
+
+    Raises
+    ------
+    InvalidParameterError
+        One line naming the option, the path and what is wrong.
+    """
+    text = os.fspath(directory)
+    if not text.strip():
+        raise _refuse(option, text, "empty directory name")
+    parent = _existing_parent(option, text.rstrip(os.sep) or os.sep)
+    _check_names(option, text, parent)
+    if _system_path(text):
+        raise _refuse(option, text, "is under /proc, /sys or /dev; choose a directory elsewhere")
+    if not os.path.lexists(text):
+        _probe_directory(option, text, parent)
+        return Path(text)
+    if not os.path.isdir(text):
+        raise _refuse(option, text, "exists and is not a directory")
+    manifest = read_manifest(text)
+    entries = [e for e in os.listdir(text) if not e.startswith(_TMP_PREFIX)]
+    if entries and manifest is None and not force:
+        raise _refuse(option, text, f"exists, is not empty and is not a snapcheck report (no {MANIFEST}); "
+                      "choose a new directory or pass --force to write into it (nothing of yours is deleted)")
+    owned = set(manifest["files"]) if manifest else set()
+    for name in subdirs:
+        sub = os.path.join(text, name)
+        if os.path.islink(sub):
+            raise _refuse(option, text, f"{name}/ is a symbolic link; snapcheck writes {name}/ itself, "
+                          "remove the link or choose a new directory")
+        if os.path.lexists(sub) and not os.path.isdir(sub):
+            raise _refuse(option, text, f"{name} exists and is not a directory")
+    for name in files:
+        target = os.path.join(text, name)
+        clash = _is_input(target, inputs)
+        if clash is not None:
+            raise _refuse(option, text, f"{name} would replace an input of this command ({clash})")
+        if not os.path.lexists(target):
+            continue
+        if os.path.islink(target) or not os.path.isfile(target):
+            raise _refuse(option, text, f"{name} exists and is not a regular file; snapcheck will not replace it")
+        if name not in owned and not force:
+            raise _refuse(option, text, f"{name} exists and was not written by snapcheck; "
+                          "choose a new directory or pass --force to replace it")
+    for name in owned:  # files snapcheck wrote before and will replace or remove
+        clash = _is_input(os.path.join(text, name), inputs)
+        if clash is not None:
+            raise _refuse(option, text, f"{name} would be replaced, and is an input of this command ({clash})")
+    _probe_directory(option, text, text)
+    return Path(text)
+
+
+# ----------------------------------------------------------------------------------------------
+# writing
+# ----------------------------------------------------------------------------------------------
+def atomic_write(path, write, *, option: str = "output") -> Path:
+    """Write one file atomically: ``write(tmp_path)`` fills a temporary sibling, then it is moved in.
+
+    A character device or named pipe (``/dev/null``) is written in place. On any failure the
+    temporary file is removed and the previous file is left as it was.
+    """
+    text = os.fspath(path)
+    if _writable_in_place(text):
+        write(text)
+        return Path(text)
+    parent = os.path.dirname(os.path.abspath(text))
+    fd, tmp = tempfile.mkstemp(prefix=_TMP_PREFIX, suffix=os.path.splitext(text)[1], dir=parent)
+    os.close(fd)
+    try:
+        write(tmp)
+        try:
+            mode = stat.S_IMODE(os.stat(text).st_mode) if os.path.isfile(text) else 0o666 & ~_umask()
+            os.chmod(tmp, mode)
+        except OSError:
+            pass
+        os.replace(tmp, text)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+    return Path(text)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+class ReportWriter:
+    """Write files into an owned directory as one transaction (a report, the demo's snapshots).
+
+    Use as a context manager. Files are created under :meth:`path` (a staging directory), and
+    :meth:`commit` moves everything staged so far into place, keeping each file it replaces
+    aside. Leaving the ``with`` block normally removes the files of the previous report that were
+    not written again and writes the manifest; leaving it with an exception (or Ctrl-C) restores
+    the previous state. Call :func:`check_report_dir` first.
+
+    Parameters
+    ----------
+    directory : str or os.PathLike
+    kind : str
+        What the directory is (``"audit-report"``, ``"demo"``), recorded in the manifest.
+    force : bool
+        Replace regular files that snapcheck did not write (never directories, never inputs).
+    inputs : iterable of str
+        The command's input files: never replaced.
+    """
+
+    def __init__(self, directory, *, kind: str = "audit-report", force: bool = False, inputs=(),
+                 option: str = "-o"):
+        self.directory = Path(directory)
+        self.kind = kind
+        self.force = force
+        self.inputs = list(inputs)
+        self.option = option
+        self._created = False
+        self._stage = None
+        self._aside = None
+        self._moved: list[tuple[Path, Path | None]] = []  # (target, where the old file is kept)
+        self._made_dirs: list[Path] = []
+        self._written: list[str] = []
+        self._old = None
+
+    # -- context manager --------------------------------------------------------------------
+    def __enter__(self):
+        out = self.directory
+        if not out.exists():
+            out.mkdir()
+            self._created = True
+        self._old = read_manifest(out)
+        self._stage = Path(tempfile.mkdtemp(prefix=_TMP_PREFIX, dir=out))
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        try:
+            if exc_type is None:
+                try:
+                    self._finish()
+                except BaseException:
+                    self._rollback()
+                    raise
+            else:
+                self._rollback()
+        finally:
+            shutil.rmtree(self._stage, ignore_errors=True)
+            if self._created and exc_type is not None:
+                try:
+                    self.directory.rmdir()
+                except OSError:
+                    pass
+        return False
+
+    # -- staging and committing ---------------------------------------------------------------
+    def path(self, relative: str) -> Path:
+        """Where to create the file ``relative`` (e.g. ``"figures/00_x_stars.png"``) before commit."""
+        if not _safe_relative(relative) or relative.startswith(_TMP_PREFIX):
+            raise ValueError(f"not a report file name: {relative!r}")
+        p = self._stage / "new" / relative
+        p.parent.mkdir(parents=True, exist_ok=True)
+        return p
+
+    def commit(self) -> list[str]:
+        """Move every staged file into the directory; return their relative names."""
+        new = self._stage / "new"
+        if not new.exists():
+            return []
+        staged = sorted(str(p.relative_to(new)) for p in new.rglob("*") if p.is_file())
+        owned = set(self._old["files"]) if self._old else set()
+        for rel in staged:  # check everything before moving anything
+            target = self.directory / rel
+            if _is_input(target, self.inputs):
+                raise _refuse(self.option, self.directory, f"{rel} would replace an input of this command")
+            if os.path.lexists(target):
+                if os.path.islink(target) or not target.is_file():
+                    raise _refuse(self.option, self.directory, f"{rel} exists and is not a regular file; "
+                                  "snapcheck will not replace it")
+                if rel not in owned and rel not in self._written and not self.force:
+                    raise _refuse(self.option, self.directory, f"{rel} exists and was not written by snapcheck; "
+                                  "pass --force to replace it")
+            for sub in Path(rel).parents:
+                if str(sub) != "." and os.path.islink(self.directory / sub):
+                    raise _refuse(self.option, self.directory, f"{sub}/ is a symbolic link")
+        for rel in staged:
+            target = self.directory / rel
+            self._make_parents(target.parent)
+            kept = None
+            if os.path.lexists(target):
+                kept = self._keep_aside(rel)
+            self._moved.append((target, kept))
+            os.replace(new / rel, target)
+            self._written.append(rel)
+        shutil.rmtree(new, ignore_errors=True)
+        return staged
+
+    def _make_parents(self, directory: Path) -> None:
+        missing = []
+        d = directory
+        while d != self.directory and not d.exists():
+            missing.append(d)
+            d = d.parent
+        for d in reversed(missing):
+            d.mkdir()
+            self._made_dirs.append(d)
+
+    def _keep_aside(self, rel: str) -> Path:
+        if self._aside is None:
+            self._aside = self._stage / "old"
+        kept = self._aside / rel
+        kept.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(self.directory / rel, kept)
+        return kept
+
+    def _finish(self) -> None:
+        self.commit()
+        # files of the previous report that this one did not write again are removed (they were ours)
+        if self._old:
+            for rel in self._old["files"]:
+                target = self.directory / rel
+                if rel in self._written or not os.path.lexists(target) or not target.is_file() \
+                        or os.path.islink(target):
+                    continue
+                if _is_input(target, self.inputs):
+                    continue
+                self._moved.append((target, self._keep_aside(rel)))
+        manifest = {"snapcheck_version": _version(), "manifest_format": _MANIFEST_FORMAT, "kind": self.kind,
+                    "files": sorted(self._written)}
+        atomic_write(self.directory / MANIFEST,
+                     lambda p: Path(p).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8"))
+        for d in self._stale_dirs():
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+
+    def _stale_dirs(self):
+        """Directories left empty by removing old figures (deepest first); only ones snapcheck made."""
+        if not self._old:
+            return []
+        dirs = {(self.directory / rel).parent for rel in self._old["files"]}
+        dirs.discard(self.directory)
+        return sorted((d for d in dirs if d.is_dir() and not any(d.iterdir())), key=lambda d: -len(d.parts))
+
+    def _rollback(self) -> None:
+        for target, kept in reversed(self._moved):
+            try:
+                if os.path.lexists(target):
+                    os.unlink(target)
+                if kept is not None:
+                    os.replace(kept, target)
+            except OSError:
+                pass
+        for d in reversed(self._made_dirs):
+            try:
+                d.rmdir()
+            except OSError:
+                pass
+        self._moved.clear()
+
+
+def describe_os_error(exc: OSError) -> str:
+    """One line for an OSError: ``path: reason``."""
+    reason = exc.strerror or errno.errorcode.get(exc.errno or 0, "") or str(exc)
+    name = exc.filename
+    if name is not None:
+        extra = f" -> {exc.filename2}" if getattr(exc, "filename2", None) else ""
+        return f"{os.fsdecode(name)}{extra}: {reason}"
+    return " ".join(str(exc).split())

@@ -62,16 +62,40 @@ def _refuse(option: str, path, problem: str):
 # inputs and recognition of snapcheck's own outputs
 # ----------------------------------------------------------------------------------------------
 def input_files(items) -> list[str]:
-    """Every file behind ``items`` (paths or opened snapshots, all members of a multi-file set)."""
+    """Every file behind ``items`` (paths or opened snapshots): all members of a multi-file set, and
+    the files a SWIFT virtual file's datasets point to."""
     files = []
     for item in items or ():
         if isinstance(item, (str, os.PathLike)):
-            files.append(os.fspath(item))
-            continue
-        for name in getattr(item, "files", None) or [getattr(item, "filename", None)]:
-            if name:
-                files.append(os.fspath(name))
-    return files
+            names = [os.fspath(item)]
+        else:
+            names = [os.fspath(n) for n in (getattr(item, "files", None) or [getattr(item, "filename", None)]) if n]
+        for name in names:
+            files.append(name)
+            files.extend(_virtual_sources(name))
+    return list(dict.fromkeys(files))
+
+
+def _virtual_sources(path: str) -> list[str]:
+    """The source files of the virtual datasets in the HDF5 file ``path`` (none if it is not HDF5)."""
+    try:
+        import h5py
+
+        if not h5py.is_hdf5(path):
+            return []
+        found = []
+        base = os.path.dirname(os.path.abspath(path))
+        with h5py.File(path, "r") as fh:
+            def visit(name, obj):
+                if isinstance(obj, h5py.Dataset) and obj.is_virtual:
+                    for source in obj.virtual_sources():
+                        name = source.file_name
+                        if name and name != ".":
+                            found.append(name if os.path.isabs(name) else os.path.join(base, name))
+            fh.visititems(visit)
+        return list(dict.fromkeys(found))
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError):
+        return []
 
 
 def same_file(a: str, b: str) -> bool:
@@ -248,7 +272,7 @@ def check_file(path, *, option: str, kind: str, force: bool = False, inputs=()) 
             raise _refuse(option, text, "exists and is not a regular file")
         if not force and not _recognised(kind, text):
             what = {"audit": "an audit summary", "info": "an info JSON", "criteria": "a criteria JSON",
-                    "snapshot": "a snapshot written by snapcheck", "figure": "a figure"}[kind]
+                    "snapshot": "a snapshot", "figure": "a figure"}[kind]
             mine = "exists" if kind == "figure" else f"exists and is not {what} written by snapcheck"
             raise _refuse(option, text, f"{mine}; choose another file or pass --force to replace it")
     _probe_directory(option, text, parent)

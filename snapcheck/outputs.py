@@ -37,7 +37,8 @@ from pathlib import Path
 from .errors import InvalidParameterError
 
 __all__ = ["MANIFEST", "check_file", "check_report_dir", "atomic_write", "ReportWriter", "read_manifest",
-           "input_files", "same_file", "json_kind", "is_snapcheck_snapshot"]
+           "input_files", "same_file", "json_kind", "is_snapcheck_snapshot", "is_snapcheck_figure",
+           "figure_metadata"]
 
 MANIFEST = ".snapcheck-report.json"
 """Name of the manifest snapcheck writes into every report directory it writes."""
@@ -166,11 +167,32 @@ def is_snapcheck_snapshot(path) -> bool:
         return False
 
 
+FIGURE_MARK = "snapcheck criteria --plot"
+"""Text that ``criteria --plot`` puts in a figure's metadata (PNG Software, PDF/SVG Creator)."""
+
+
+def figure_metadata(fmt: str) -> dict:
+    """The ``savefig(metadata=...)`` that marks a figure as written by snapcheck (empty if unsupported)."""
+    key = {"png": "Software", "pdf": "Creator", "svg": "Creator", "ps": "Creator", "eps": "Creator"}.get(fmt.lower())
+    return {key: f"{FIGURE_MARK} {_version()}"} if key else {}
+
+
+def is_snapcheck_figure(path) -> bool:
+    """Whether the figure at ``path`` carries the snapcheck mark of :func:`figure_metadata`."""
+    try:
+        if os.path.getsize(path) > 64 * 2**20:
+            return False
+        with open(path, "rb") as fh:
+            return FIGURE_MARK.encode() in fh.read()
+    except OSError:
+        return False
+
+
 def _recognised(kind: str, path) -> bool:
     if kind == "snapshot":
         return is_snapcheck_snapshot(path)
     if kind == "figure":
-        return False
+        return is_snapcheck_figure(path)
     return json_kind(path) == kind
 
 
@@ -234,7 +256,7 @@ def check_file(path, *, option: str, kind: str, force: bool = False, inputs=()) 
         The option or argument that named it (``"--json"``), for the message.
     kind : {"audit", "info", "criteria", "snapshot", "figure"}
         What snapcheck writes there; an existing file is replaced only if it is a snapcheck
-        output of this kind (figures are never recognised: an existing figure needs ``force``).
+        output of this kind (a figure by the mark of :func:`figure_metadata`).
     force : bool
         Replace an existing regular file that is not a snapcheck output of this kind.
     inputs : iterable of str
@@ -273,7 +295,7 @@ def check_file(path, *, option: str, kind: str, force: bool = False, inputs=()) 
         if not force and not _recognised(kind, text):
             what = {"audit": "an audit summary", "info": "an info JSON", "criteria": "a criteria JSON",
                     "snapshot": "a snapshot", "figure": "a figure"}[kind]
-            mine = "exists" if kind == "figure" else f"exists and is not {what} written by snapcheck"
+            mine = f"exists and is not {what} written by snapcheck"
             raise _refuse(option, text, f"{mine}; choose another file or pass --force to replace it")
     _probe_directory(option, text, parent)
     return Path(text)

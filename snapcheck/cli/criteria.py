@@ -384,7 +384,8 @@ def run(args) -> int:
         fig, _ = criteria_plane_figure(res, condition_ii=cond)
         fmt = os.path.splitext(args.plot)[1].lstrip(".").lower()
         try:
-            outputs.atomic_write(args.plot, lambda p: fig.savefig(p, format=fmt), option="--plot")
+            outputs.atomic_write(args.plot, lambda p: fig.savefig(p, format=fmt, metadata=outputs.figure_metadata(fmt)),
+                                 option="--plot")
         except OSError as exc:
             raise InvalidParameterError("--plot", args.plot, f"cannot write the figure: {exc.strerror or exc}") from None
         except ValueError as exc:  # matplotlib: unknown file format

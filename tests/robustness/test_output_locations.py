@@ -89,6 +89,21 @@ def test_criteria_json_replaces_its_own_output_and_force_replaces_any_file(tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.json", "other.txt"]  # no temporary left
 
 
+@pytest.mark.parametrize("suffix", ["png", "pdf", "svg"])
+def test_criteria_plot_replaces_its_own_figure_but_not_another(tmp_path, capsys, suffix):
+    plot = tmp_path / f"plane.{suffix}"
+    assert run_cli(capsys, ["criteria", "--preset", "EAGLE", "--plot", plot, "-q"])[0] == 0
+    first = plot.read_bytes()
+    assert run_cli(capsys, ["criteria", "--preset", "TNG50", "--plot", plot, "-q"])[0] == 0
+    assert plot.read_bytes() != first
+    mine = tmp_path / f"mine.{suffix}"
+    mine.write_bytes(b"my own figure")
+    refused(capsys, tmp_path, ["criteria", "--preset", "EAGLE", "--plot", mine, "-q"], needle="--force")
+    assert run_cli(capsys, ["criteria", "--preset", "EAGLE", "--plot", mine, "-q", "--force"])[0] == 0
+    assert mine.read_bytes() != b"my own figure"
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([plot.name, mine.name])
+
+
 def test_info_json_is_written_then_replaced_but_not_an_audit_summary(tmp_path, capsys, snap):
     target = tmp_path / "i.json"
     assert run_cli(capsys, ["info", snap, "--json", target])[0] == 0

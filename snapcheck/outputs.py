@@ -434,8 +434,8 @@ class ReportWriter:
 
     Use as a context manager. Files are created under :meth:`path` (a staging directory), and
     :meth:`commit` moves everything staged so far into place, keeping each file it replaces
-    aside. Leaving the ``with`` block normally removes the files of the previous report that were
-    not written again and writes the manifest; leaving it with an exception (or Ctrl-C) restores
+    aside. Leaving the ``with`` block normally removes the previous report's figures that were not
+    drawn again and writes the manifest; leaving it with an exception (or Ctrl-C) restores
     the previous state. Call :func:`check_report_dir` first.
 
     Parameters
@@ -447,11 +447,15 @@ class ReportWriter:
         Replace regular files that snapcheck did not write (never directories, never inputs).
     inputs : iterable of str
         The command's input files: never replaced.
+    prune : tuple of str
+        Prefixes of the previous report's files that are removed when this one does not write them
+        again (stale figures); the previous report's other files are kept and stay in the manifest.
     """
 
     def __init__(self, directory, *, kind: str = "audit-report", force: bool = False, inputs=(),
-                 option: str = "-o"):
+                 option: str = "-o", prune=("figures/",)):
         self.directory = Path(directory)
+        self.prune = tuple(prune)
         self.kind = kind
         self.force = force
         self.inputs = list(inputs)
@@ -555,18 +559,21 @@ class ReportWriter:
 
     def _finish(self) -> None:
         self.commit()
-        # files of the previous report that this one did not write again are removed (they were ours)
+        # files of the previous report under ``prune`` (figures/) that this one did not draw again are
+        # removed (they were ours); its other files (the demo's snapshots...) stay, and stay listed
+        carried = []
         if self._old:
             for rel in self._old["files"]:
                 target = self.directory / rel
                 if rel in self._written or not os.path.lexists(target) or not target.is_file() \
                         or os.path.islink(target):
                     continue
-                if _is_input(target, self.inputs):
+                if not rel.startswith(self.prune) or _is_input(target, self.inputs):
+                    carried.append(rel)
                     continue
                 self._moved.append((target, self._keep_aside(rel)))
         manifest = {"snapcheck_version": _version(), "manifest_format": _MANIFEST_FORMAT, "kind": self.kind,
-                    "files": sorted(self._written)}
+                    "files": sorted({*self._written, *carried})}
         atomic_write(self.directory / MANIFEST,
                      lambda p: Path(p).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8"))
         for d in self._stale_dirs():

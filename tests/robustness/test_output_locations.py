@@ -381,3 +381,37 @@ def test_the_cli_writes_a_report_then_replaces_it(tmp_path, capsys):
     assert status == 0 and err == ""
     assert (out / "figures" / "my_plot.png").read_text() == "mine\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep", "s.json", "tiny.hdf5"]
+
+
+def test_an_audit_into_a_demo_directory_keeps_the_demo_snapshots(tmp_path):
+    out = tmp_path / "d"
+    with ReportWriter(out, kind="demo") as w:
+        w.path("snapshots/cloud_hmin_large.hdf5").write_text("run\n")
+        w.path("figures/00_old_stars.png").write_text("old figure\n")
+        w.path("index.html").write_text("old page\n")
+    with ReportWriter(out, kind="audit-report") as w:
+        w.path("index.html").write_text("new page\n")
+        w.path("figures/00_new_stars.png").write_text("new figure\n")
+    files = json.loads((out / MANIFEST).read_text())["files"]
+    assert files == ["figures/00_new_stars.png", "index.html", "snapshots/cloud_hmin_large.hdf5"]
+    assert (out / "snapshots" / "cloud_hmin_large.hdf5").read_text() == "run\n"
+    assert not (out / "figures" / "00_old_stars.png").exists()
+    assert (out / "index.html").read_text() == "new page\n"
+
+
+def test_demo_rewrites_its_own_directory_and_keeps_the_users_files(tmp_path, capsys):
+    out = tmp_path / "demo"
+    argv = ["demo", "-o", out, "-n", "400", "--t-end", "1Myr", "-q"]
+    assert run_cli(capsys, [*argv, "--no-audit"])[:1] == (0,)
+    first = tree_state(out)
+    assert set(json.loads((out / MANIFEST).read_text())["files"]) == {"snapshots/cloud_hmin_large.hdf5",
+                                                                      "snapshots/cloud_hmin_small.hdf5"}
+    (out / "mine.txt").write_text("mine\n")
+    status, stdout, err = run_cli(capsys, [*argv, "--seed", "2"])
+    assert status == 0 and err == ""
+    assert (out / "mine.txt").read_text() == "mine\n"
+    after = tree_state(out)
+    assert after["snapshots/cloud_hmin_large.hdf5"] != first["snapshots/cloud_hmin_large.hdf5"]
+    files = set(json.loads((out / MANIFEST).read_text())["files"])
+    assert {"index.html", "summary.json", "snapshots/cloud_hmin_small.hdf5"} <= files and "mine.txt" not in files
+    assert not [name for name in os.listdir(out) if name.startswith(".snapcheck-tmp")]

@@ -10,7 +10,13 @@ import shutil
 import subprocess
 
 import pytest
-from robust_helpers import SNAPCHECK, assert_one_error_line, run_cli, subprocess_env, tree_state
+from robust_helpers import (
+    SNAPCHECK,
+    assert_one_error_line,
+    run_cli,
+    subprocess_env,
+    tree_state,
+)
 
 SWIFT = "swift/coldbox_hmin_large_0004.hdf5"
 
@@ -57,7 +63,7 @@ def test_bad_values_are_one_line_and_exit_2_before_any_work(tmp_path, capsys, mo
     shutil.copyfile(fixture_file(SWIFT), snap)
     argv = [a.format(tmp=tmp_path, snap=snap) for a in argv]
     before = tree_state(tmp_path)
-    status, out, err = run_cli(capsys, argv, probe=monkeypatch)
+    status, _out, err = run_cli(capsys, argv, probe=monkeypatch)
     assert status == 2, (status, err)
     line = assert_one_error_line(err)
     assert needle in line, line
@@ -66,7 +72,7 @@ def test_bad_values_are_one_line_and_exit_2_before_any_work(tmp_path, capsys, mo
 
 def test_usage_errors_are_one_line(capsys):
     for argv in (["audit"], ["criteria", "--nonsense"], ["synth"], ["info", "a", "b"], ["frobnicate"]):
-        status, out, err = run_cli(capsys, argv)
+        status, _out, err = run_cli(capsys, argv)
         assert status == 2, argv
         line = assert_one_error_line(err)
         assert "error:" in line and "--help" in line
@@ -79,7 +85,7 @@ def test_an_unexpected_exception_is_one_line_exit_1_and_debug_shows_it(capsys, m
         raise RuntimeError("a bug\nover two lines")
 
     monkeypatch.setattr(crit, "criteria_summary", boom)
-    status, out, err = run_cli(capsys, ["criteria", "--preset", "EAGLE"])
+    status, _out, err = run_cli(capsys, ["criteria", "--preset", "EAGLE"])
     assert status == 1
     line = assert_one_error_line(err, code_line="snapcheck: internal error")
     assert "RuntimeError: a bug over two lines" in line and "--debug" in line
@@ -88,13 +94,13 @@ def test_an_unexpected_exception_is_one_line_exit_1_and_debug_shows_it(capsys, m
 
 
 def test_an_os_error_while_writing_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
-    import snapcheck.outputs as outputs
+    from snapcheck import outputs
 
     def full(path, write, option="output"):
         raise OSError(28, "No space left on device", str(path))
 
     monkeypatch.setattr(outputs, "atomic_write", full)
-    status, out, err = run_cli(capsys, ["criteria", "--preset", "EAGLE", "--json", tmp_path / "c.json", "-q"])
+    status, _out, err = run_cli(capsys, ["criteria", "--preset", "EAGLE", "--json", tmp_path / "c.json", "-q"])
     assert status == 2
     line = assert_one_error_line(err)
     assert "c.json" in line and "No space left" in line
@@ -108,14 +114,14 @@ def test_interrupt_is_one_line_exit_130(capsys, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(crit, "criteria_summary", interrupted)
-    status, out, err = run_cli(capsys, ["criteria", "--preset", "EAGLE"])
+    status, _out, err = run_cli(capsys, ["criteria", "--preset", "EAGLE"])
     assert status == 130 and err.strip() == "snapcheck: interrupted"
 
 
 # -- real processes ------------------------------------------------------------------------------
 def run_process(args, **kw):
     return subprocess.run([*SNAPCHECK, *map(str, args)], capture_output=True, text=True, env=subprocess_env(),
-                          timeout=300, **kw)
+                          timeout=300, check=False, **kw)
 
 
 def test_broken_pipe_ends_quietly():
@@ -131,7 +137,7 @@ def test_broken_pipe_ends_quietly():
 
 def test_head_minus_1_through_a_shell_pipe():
     proc = subprocess.run(" ".join([*SNAPCHECK, "criteria", "--preset", "EAGLE", "--list-presets"]) + " | head -1",
-                          shell=True, capture_output=True, text=True, env=subprocess_env(), timeout=300)
+                          shell=True, capture_output=True, text=True, env=subprocess_env(), timeout=300, check=False)
     assert proc.stdout.startswith("name") and proc.stderr == ""
 
 

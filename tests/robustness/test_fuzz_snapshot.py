@@ -17,7 +17,13 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from robust_helpers import assert_one_error_line, pending, run_cli, tree_state, write_tiny
+from robust_helpers import (
+    assert_one_error_line,
+    pending,
+    run_cli,
+    tree_state,
+    write_tiny,
+)
 
 
 @pytest.fixture(scope="module")
@@ -111,7 +117,7 @@ def test_random_corruption_never_crashes_the_cli(pristine, capsys, monkeypatch, 
         before = tree_state(tmp)
         for argv, output in ((["info", path, "--json", tmp / "i.json"], tmp / "i.json"),
                              (["audit", path, "-o", tmp / "rep", "-q"], None)):
-            status, out, err = run_cli(capsys, argv, probe=monkeypatch)
+            status, _out, err = run_cli(capsys, argv, probe=monkeypatch)
             assert status in (0, 2, "work"), (status, err, corruptions)
             if status == 2:
                 assert_one_error_line(err, names=("fuzzed.hdf5",))

@@ -29,7 +29,7 @@ def snap(tmp_path, fixture_file):
 
 def refused(capsys, tmp_path, argv, *, needle=None, monkeypatch=None):
     before = tree_state(tmp_path)
-    status, out, err = run_cli(capsys, argv, probe=monkeypatch)
+    status, _out, err = run_cli(capsys, argv, probe=monkeypatch)
     assert status == 2, (status, err)
     line = assert_one_error_line(err)
     if needle:
@@ -148,7 +148,7 @@ def test_audit_accepts_a_new_empty_or_report_directory(tmp_path, capsys, monkeyp
         out.mkdir()
         (out / MANIFEST).write_text(json.dumps({"snapcheck_version": "0.1.0", "files": ["index.html"]}))
         (out / "index.html").write_text("old report\n")
-    status, out_text, err = run_cli(capsys, ["audit", snap, "-o", out, "-q"], probe=monkeypatch)
+    status, _out, err = run_cli(capsys, ["audit", snap, "-o", out, "-q"], probe=monkeypatch)
     assert status == "work", err
     assert not (out / ".snapcheck-probe").exists()
 
@@ -276,7 +276,7 @@ def test_a_read_only_directory_is_refused(tmp_path, capsys, monkeypatch, snap):
 
 
 def test_json_to_dev_null_is_written_in_place(tmp_path, capsys, snap):
-    status, out, err = run_cli(capsys, ["info", snap, "--json", os.devnull])
+    status, _out, err = run_cli(capsys, ["info", snap, "--json", os.devnull])
     assert status == 0 and err == ""
     assert os.path.exists(os.devnull) and not os.path.isfile(os.devnull)
 
@@ -295,7 +295,7 @@ def tiny_result(tmp_path_factory):
 def test_a_report_replaces_only_the_files_its_manifest_lists(tmp_path, tiny_result):
     from snapcheck.report import write_report
 
-    path, result = tiny_result
+    _path, result = tiny_result
     out = tmp_path / "out"
     write_report(result, out)
     manifest = json.loads((out / MANIFEST).read_text())
@@ -320,7 +320,7 @@ def test_force_writes_into_a_foreign_directory_and_deletes_nothing(tmp_path, tin
     from snapcheck.errors import InvalidParameterError
     from snapcheck.report import write_report
 
-    path, result = tiny_result
+    _path, result = tiny_result
     out = tmp_path / "out"
     (out / "figures").mkdir(parents=True)
     (out / "figures" / "my_plot.png").write_text("mine\n")
@@ -337,7 +337,7 @@ def test_a_failure_while_moving_in_restores_the_previous_report(tmp_path, tiny_r
     import snapcheck.report.csv as csv_mod
     from snapcheck.report import write_report
 
-    path, result = tiny_result
+    _path, result = tiny_result
     out = tmp_path / "out"
     write_report(result, out)
     (out / "figures" / "my_plot.png").write_text("mine\n")
@@ -361,13 +361,12 @@ def test_a_failure_between_two_commits_rolls_back_both(tmp_path):
     (out / "mine.txt").write_text("mine\n")
     before = tree_state(tmp_path)
     check_report_dir(out, files=("snapshots/a.hdf5",), subdirs=("snapshots",))
-    with pytest.raises(KeyboardInterrupt):
-        with ReportWriter(out, kind="demo") as w:
-            w.path("snapshots/a.hdf5").write_text("new a\n")
-            w.commit()
-            assert (out / "snapshots" / "a.hdf5").read_text() == "new a\n"
-            w.path("index.html").write_text("page\n")
-            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt), ReportWriter(out, kind="demo") as w:
+        w.path("snapshots/a.hdf5").write_text("new a\n")
+        w.commit()
+        assert (out / "snapshots" / "a.hdf5").read_text() == "new a\n"
+        w.path("index.html").write_text("page\n")
+        raise KeyboardInterrupt
     assert tree_state(tmp_path) == before
 
 
@@ -377,7 +376,7 @@ def test_the_cli_writes_a_report_then_replaces_it(tmp_path, capsys):
     assert run_cli(capsys, ["audit", path, "-o", out, "-q", "--json", tmp_path / "s.json"])[0] == 0
     assert (out / MANIFEST).is_file() and (tmp_path / "s.json").is_file()
     (out / "figures" / "my_plot.png").write_text("mine\n")
-    status, stdout, err = run_cli(capsys, ["audit", path, "-o", out, "-q", "--json", tmp_path / "s.json"])
+    status, _out, err = run_cli(capsys, ["audit", path, "-o", out, "-q", "--json", tmp_path / "s.json"])
     assert status == 0 and err == ""
     assert (out / "figures" / "my_plot.png").read_text() == "mine\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep", "s.json", "tiny.hdf5"]
@@ -407,7 +406,7 @@ def test_demo_rewrites_its_own_directory_and_keeps_the_users_files(tmp_path, cap
     assert set(json.loads((out / MANIFEST).read_text())["files"]) == {"snapshots/cloud_hmin_large.hdf5",
                                                                       "snapshots/cloud_hmin_small.hdf5"}
     (out / "mine.txt").write_text("mine\n")
-    status, stdout, err = run_cli(capsys, [*argv, "--seed", "2"])
+    status, _out, err = run_cli(capsys, [*argv, "--seed", "2"])
     assert status == 0 and err == ""
     assert (out / "mine.txt").read_text() == "mine\n"
     after = tree_state(out)

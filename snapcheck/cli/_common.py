@@ -106,6 +106,26 @@ def write_json(data, target: str) -> None:
         atomic_write(target, lambda p: Path(p).write_text(text + "\n", encoding="utf-8"), option="--json")
 
 
+class reading:
+    """Context manager: an unexpected exception while reading the snapshot ``path`` becomes a
+    :class:`~snapcheck.errors.SnapshotError` naming the file (one line, exit 2; ``--debug`` shows
+    the original traceback). SnapcheckErrors, interrupts and MemoryError pass unchanged."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        from ..errors import SnapcheckError, SnapshotError
+
+        if exc is None or not isinstance(exc, Exception) or isinstance(exc, (SnapcheckError, MemoryError)):
+            return False
+        text = " ".join(str(exc).split())[:300]
+        raise SnapshotError(self.path, f"cannot be read as a snapshot ({type(exc).__name__}: {text})") from exc
+
+
 def stderr_is_terminal() -> bool:
     """Whether progress bars should be shown (stderr is an interactive terminal)."""
     try:

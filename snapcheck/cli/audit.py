@@ -10,6 +10,7 @@ from ._common import (
     add_force,
     int_type,
     positive_quantity_type,
+    reading,
     stderr_is_terminal,
     write_json,
 )
@@ -121,7 +122,10 @@ def run(args) -> int:
     # every output location is checked before any input is read, and again against every member
     # file once the inputs are open; every input is opened and its resolution checked before any work
     check_outputs(args.snapshots)
-    snaps = open_all(args.snapshots, overrides, source="command line")
+    snaps = []
+    for path in args.snapshots:
+        with reading(path):
+            snaps.extend(open_all([path], overrides, source="command line"))
     inputs = [*args.snapshots, *outputs.input_files(snaps)]
     check_outputs(inputs)
     result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,

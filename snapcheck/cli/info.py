@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from ..errors import MissingResolutionError
-from ._common import add_force, positive_quantity_type, write_json
+from ._common import add_force, positive_quantity_type, reading, write_json
 
 __all__ = ["register", "run", "describe"]
 
@@ -184,12 +184,14 @@ def run(args) -> int:
         overrides["softening"] = args.softening
     if args.h_min is not None:
         overrides["h_min"] = args.h_min
-    snap = io.open(args.snapshot)
+    with reading(args.snapshot):
+        snap = io.open(args.snapshot)
     outputs.check_file(args.json, option="--json", kind="info", force=args.force,
                        inputs=[args.snapshot, *outputs.input_files([snap])])
-    if overrides:
-        snap = snap.with_resolution(source="command line", **overrides)
-    d = describe(snap, check=not args.no_check)
+    with reading(args.snapshot):
+        if overrides:
+            snap = snap.with_resolution(source="command line", **overrides)
+        d = describe(snap, check=not args.no_check)
     if args.json == "-":
         write_json(_clean(d), "-")
         return 0

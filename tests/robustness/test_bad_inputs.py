@@ -111,18 +111,11 @@ SWIFT_META = [
     ("no_gas_group", del_item("PartType0")),
 ]
 
-# what info and audit must do with each mutation: an exit status of 2 (one line naming the file),
-# and whether the case waits for the reader validation of the io branch (it fails before)
-SWIFT_EXPECT_PENDING = {
-    "no_units_group", "numpart_string", "numpart_total_string", "numpart_short",
-    "time_string", "time_nan", "unit_length_string", "unit_length_zero", "unit_length_negative",
-    "unit_mass_zero", "unit_time_zero", "unit_mass_missing", "h_min_ratio_string",
-    "h_min_ratio_negative", "eta_string", "eta_zero", "softening_negative", "softening_nan",
-    "kernel_unknown", "coordinates_int", "coordinates_string", "coordinates_n2",
-    "coordinates_n4", "boxsize_zero", "boxsize_nan", "boxsize_negative",
-    "boxsize_string",
-   
-}
+# every mutation must give exit 2 and one line naming the file; these still fail after the merge of
+# the io branch (cosmo14) and wait for more reader validation (see the report of safety11):
+# NumPart_Total is not read for a single file, a NumPart_ThisFile of 2 entries is read as its first
+# one, and an unknown kernel name is reported without the file
+SWIFT_EXPECT_PENDING = {"numpart_total_string", "numpart_short", "kernel_unknown"}
 
 GADGET_META = [
     ("g4_unit_length_zero", set_attr("Parameters", "UnitLength_in_cm", 0.0)),
@@ -133,12 +126,15 @@ GADGET_META = [
     ("g4_boxsize_nan", set_attr("Header", "BoxSize", np.nan)),
     ("g4_coordinates_n2", replace_dataset("PartType0/Coordinates", first_col_only)),
     ("g4_coordinates_int", replace_dataset("PartType0/Coordinates", lambda a: a.astype(np.int32))),
-    ("g4_softening_negative", set_attr("Parameters", "SofteningMaxPhysClass0", -0.03)),
+    ("g4_softening_negative", set_attr("Parameters", "SofteningComovingClass0", -0.03)),
 ]
-GADGET_EXPECT_PENDING = {name for name, _ in GADGET_META}
+GADGET_EXPECT_PENDING: set[str] = set()
 
 CASES = [(SWIFT, name, m) for name, m in SWIFT_META] + [(GADGET, name, m) for name, m in GADGET_META]
-PENDING_CASES = {"info": SWIFT_EXPECT_PENDING | GADGET_EXPECT_PENDING,
+# correct behaviour: info describes a file whose resolution is incomplete with exit 0 and says why in
+# its resolution section (docs/cli.md); the audit refuses it
+INFO_DESCRIBES = {"softening_negative": "is negative", "g4_softening_negative": "is negative"}
+PENDING_CASES = {"info": (SWIFT_EXPECT_PENDING | GADGET_EXPECT_PENDING) - set(INFO_DESCRIBES),
                  # the audit's resolution check already refuses a negative or NaN softening
                  "audit": (SWIFT_EXPECT_PENDING | GADGET_EXPECT_PENDING) - {"softening_negative", "softening_nan"}}
 
@@ -173,7 +169,13 @@ def test_info_refuses_bad_metadata_with_one_line_naming_the_file(tmp_path, capsy
                                                                   mutate):
     path = mutated_copy(tmp_path, fixture_file, fixture, name, mutate)
     before = tree_state(tmp_path)
-    status, _out, err = run_cli(capsys, ["info", path, "--json", tmp_path / "info.json"])
+    status, out, err = run_cli(capsys, ["info", path, "--json", tmp_path / "info.json"])
+    if name in INFO_DESCRIBES:
+        assert status == 0 and err == "", (status, err)
+        assert INFO_DESCRIBES[name] in out and path.name in out
+        (tmp_path / "info.json").unlink()
+        assert tree_state(tmp_path) == before
+        return
     check_refused(status, err, path, before, tmp_path)
 
 
@@ -262,7 +264,6 @@ def test_missing_member_of_a_multi_file_set(tmp_path, capsys, monkeypatch, fixtu
     assert tree_state(tmp_path) == before
 
 
-@pending("io")
 @pytest.mark.parametrize("rel, open_name, member", [
     (SWIFT_SET, "snap_0003.0.hdf5", "snap_0003.1.hdf5"),
     (GADGET_SET, "snapshot_003.0.hdf5", "snapshot_003.1.hdf5"),
@@ -287,12 +288,12 @@ def tiny_mutation(dataset, value, where):
 
 
 DATA_CASES = [
-    ("densities_nan", tiny_mutation("Densities", np.nan, 4), "io"),
-    ("densities_zero", tiny_mutation("Densities", 0.0, 4), "io"),
-    ("densities_negative", tiny_mutation("Densities", -1.0, slice(0, 10)), "io"),
-    ("smoothing_nan", tiny_mutation("SmoothingLengths", np.nan, 2), "io"),
-    ("smoothing_zero", tiny_mutation("SmoothingLengths", 0.0, 2), "io"),
-    ("smoothing_negative", tiny_mutation("SmoothingLengths", -0.1, slice(0, 10)), "io"),
+    ("densities_nan", tiny_mutation("Densities", np.nan, 4), None),
+    ("densities_zero", tiny_mutation("Densities", 0.0, 4), None),
+    ("densities_negative", tiny_mutation("Densities", -1.0, slice(0, 10)), None),
+    ("smoothing_nan", tiny_mutation("SmoothingLengths", np.nan, 2), None),
+    ("smoothing_zero", tiny_mutation("SmoothingLengths", 0.0, 2), None),
+    ("smoothing_negative", tiny_mutation("SmoothingLengths", -0.1, slice(0, 10)), None),
     ("masses_nan", tiny_mutation("Masses", np.nan, 1), None),
     ("masses_negative", tiny_mutation("Masses", -1.0, 1), None),
 ]

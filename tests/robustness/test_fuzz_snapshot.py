@@ -19,7 +19,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from robust_helpers import (
     assert_one_error_line,
-    pending,
     run_cli,
     tree_state,
     write_tiny,
@@ -61,6 +60,8 @@ def corrupt_dataset(fh, name, how, index):
     if how == "delete":
         del fh[name]
         return
+    if how in ("nan", "inf", "zero", "negative", "int") and data.dtype.kind not in "fiu":
+        return  # PartTypeNames and other strings: only deleted, truncated, flattened or emptied
     if how in ("nan", "inf", "zero", "negative"):
         if data.dtype.kind != "f" or data.size == 0:
             data = data.astype(float)
@@ -71,7 +72,7 @@ def corrupt_dataset(fh, name, how, index):
     elif how == "truncate":
         new = data[: max(0, len(data) // 2)] if data.ndim else data
     elif how == "int":
-        new = np.nan_to_num(np.asarray(data, dtype=float)).astype(np.int64) if data.dtype.kind in "fiu" else data
+        new = np.nan_to_num(np.asarray(data, dtype=float), posinf=0.0, neginf=0.0).astype(np.int64)
     elif how == "string":
         new = np.asarray(data).astype("S12")
     elif how == "flatten":
@@ -92,7 +93,6 @@ corruption = st.one_of(
 )
 
 
-@pending("io")
 # hypothesis' failure report imports mypy_extensions, which warns (an error under this suite's filterwarnings)
 @pytest.mark.filterwarnings("ignore:mypy_extensions.TypedDict is deprecated:DeprecationWarning")
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -112,7 +112,8 @@ def test_random_corruption_never_crashes_the_cli(pristine, capsys, monkeypatch, 
                 else:
                     name = datasets[pick % len(datasets)]
                     if name in fh:
-                        corrupt_dataset(fh, name, *arg)
+                        with np.errstate(all="ignore"):
+                            corrupt_dataset(fh, name, *arg)
         digest = hashlib.sha256(path.read_bytes()).hexdigest()
         before = tree_state(tmp)
         for argv, output in ((["info", path, "--json", tmp / "i.json"], tmp / "i.json"),

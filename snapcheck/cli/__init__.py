@@ -102,7 +102,17 @@ def main(argv: list[str] | None = None) -> int:
     """Run the ``snapcheck`` command line and return its exit status (see the module docstring)."""
     parser = build_parser()
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except BrokenPipeError:  # --help into a closed pipe (snapcheck audit --help | head -1)
+        _quiet_stdout()
+        return 0
+    except SystemExit:
+        try:
+            sys.stdout.flush()
+        except BrokenPipeError:
+            _quiet_stdout()
+        raise
     if not getattr(args, "func", None):
         parser.print_help(sys.stderr)
         return 2

@@ -393,6 +393,8 @@ def run(args) -> int:
     if args.json:
         try:
             write_json(summary, args.json)
+        except BrokenPipeError:  # --json - into a closed pipe: main() ends quietly
+            raise
         except OSError as exc:
             raise InvalidParameterError("--json", args.json, f"cannot write: {exc.strerror or exc}") from None
     if not args.quiet and args.json != "-":

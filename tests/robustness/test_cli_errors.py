@@ -163,3 +163,14 @@ def test_debug_shows_the_traceback(tmp_path):
     (tmp_path / "notes.hdf5").write_text("not a snapshot\n")
     proc = run_process(["--debug", "info", tmp_path / "notes.hdf5"])
     assert proc.returncode == 1 and "Traceback" in proc.stderr and "UnsupportedFormatError" in proc.stderr
+
+
+@pytest.mark.parametrize("argv", [["audit", "--help"], ["criteria", "--preset", "EAGLE", "--json", "-"],
+                                  ["criteria", "--list-presets"]], ids=["help", "json-stdout", "list"])
+def test_other_outputs_into_a_closed_pipe_end_quietly(argv):
+    proc = subprocess.Popen([*SNAPCHECK, *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=subprocess_env())
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    proc.stderr.close()
+    assert proc.wait(timeout=300) == 0
+    assert err == ""

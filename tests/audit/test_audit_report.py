@@ -35,7 +35,7 @@ def test_default_min_members_reproduces_the_papers_50_and_18():
     assert default_min_members(1e5) == 50
     assert default_min_members(8e5) == 18
     # the minimum clump mass then grows by the paper's "factor of ~2.9"
-    assert 18 * 8e5 / (50 * 1e5) == pytest.approx(2.9, abs=0.05)
+    assert default_min_members(8e5) * 8e5 / (default_min_members(1e5) * 1e5) == pytest.approx(2.9, abs=0.05)
 
 
 def test_summary_has_every_design_key_and_validates_against_the_schema():
@@ -85,6 +85,7 @@ def report(tmp_path_factory):
     return result, out, index
 
 
+@pytest.mark.slow
 def test_report_directory_holds_every_file_and_csv_matches_the_tables(report):
     result, out, index = report
     assert index == out / "index.html"
@@ -105,6 +106,7 @@ def test_report_directory_holds_every_file_and_csv_matches_the_tables(report):
     assert len(summary["snapshots"]) == 3
 
 
+@pytest.mark.slow
 def test_html_is_self_contained_with_the_verdict_first(report):
     result, out, index = report
     text = index.read_text()
@@ -119,6 +121,7 @@ def test_html_is_self_contained_with_the_verdict_first(report):
     assert "a note &lt;with&gt; markup &amp; ampersand" in text
 
 
+@pytest.mark.slow
 def test_several_snapshots_of_one_run_get_a_comparison_and_a_time_series(report):
     result, out, index = report
     assert result.same_run

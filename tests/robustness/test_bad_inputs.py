@@ -268,6 +268,7 @@ def test_missing_member_of_a_multi_file_set(tmp_path, capsys, monkeypatch, fixtu
     (SWIFT_SET, "snap_0003.0.hdf5", "snap_0003.1.hdf5"),
     (GADGET_SET, "snapshot_003.0.hdf5", "snapshot_003.1.hdf5"),
 ], ids=["swift", "gadget"])
+@pytest.mark.slow
 def test_a_member_with_non_numeric_numpart_is_named(tmp_path, capsys, fixture_file, rel, open_name, member):
     d = copy_set(tmp_path, fixture_file, rel)
     with h5py.File(d / member, "r+") as fh:
@@ -327,6 +328,7 @@ def test_info_does_not_read_densities_and_accepts_the_file(tmp_path, capsys, nam
     assert tree_state(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_the_tiny_snapshot_audits_cleanly(tmp_path, capsys):
     """The control: the small file the data cases break is audited, exit 0, JSON written."""
     path = write_tiny(tmp_path / "tiny.hdf5")

@@ -124,6 +124,7 @@ def run_process(args, **kw):
                           timeout=300, check=False, **kw)
 
 
+@pytest.mark.slow
 def test_broken_pipe_ends_quietly():
     """``snapcheck criteria --preset EAGLE | head -0``: the reader is gone before the table is written."""
     proc = subprocess.Popen([*SNAPCHECK, "criteria", "--preset", "EAGLE"], stdout=subprocess.PIPE,
@@ -135,12 +136,14 @@ def test_broken_pipe_ends_quietly():
     assert err == ""
 
 
+@pytest.mark.slow
 def test_head_minus_1_through_a_shell_pipe():
     proc = subprocess.run(" ".join([*SNAPCHECK, "criteria", "--preset", "EAGLE", "--list-presets"]) + " | head -1",
                           shell=True, capture_output=True, text=True, env=subprocess_env(), timeout=300, check=False)
     assert proc.stdout.startswith("name") and proc.stderr == ""
 
 
+@pytest.mark.slow
 def test_exit_statuses_seen_by_a_shell(tmp_path, fixture_file):
     snap = tmp_path / "snap.hdf5"
     shutil.copyfile(fixture_file(SWIFT), snap)
@@ -159,12 +162,14 @@ def test_exit_statuses_seen_by_a_shell(tmp_path, fixture_file):
     assert tree_state(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_debug_shows_the_traceback(tmp_path):
     (tmp_path / "notes.hdf5").write_text("not a snapshot\n")
     proc = run_process(["--debug", "info", tmp_path / "notes.hdf5"])
     assert proc.returncode == 1 and "Traceback" in proc.stderr and "UnsupportedFormatError" in proc.stderr
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("argv", [["audit", "--help"], ["criteria", "--preset", "EAGLE", "--json", "-"],
                                   ["criteria", "--list-presets"]], ids=["help", "json-stdout", "list"])
 def test_other_outputs_into_a_closed_pipe_end_quietly(argv):

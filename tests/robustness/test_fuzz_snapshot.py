@@ -93,6 +93,7 @@ corruption = st.one_of(
 )
 
 
+@pytest.mark.slow
 # hypothesis' failure report imports mypy_extensions, which warns (an error under this suite's filterwarnings)
 @pytest.mark.filterwarnings("ignore:mypy_extensions.TypedDict is deprecated:DeprecationWarning")
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -89,6 +89,7 @@ def test_criteria_json_replaces_its_own_output_and_force_replaces_any_file(tmp_p
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.json", "other.txt"]  # no temporary left
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("suffix", ["png", "pdf", "svg"])
 def test_criteria_plot_replaces_its_own_figure_but_not_another(tmp_path, capsys, suffix):
     plot = tmp_path / f"plane.{suffix}"
@@ -292,6 +293,7 @@ def tiny_result(tmp_path_factory):
     return path, snapcheck.audit(snapcheck.open(path), progress=False)
 
 
+@pytest.mark.slow
 def test_a_report_replaces_only_the_files_its_manifest_lists(tmp_path, tiny_result):
     from snapcheck.report import write_report
 
@@ -316,6 +318,7 @@ def test_a_report_replaces_only_the_files_its_manifest_lists(tmp_path, tiny_resu
                                               "summary.json", "zones.csv"])
 
 
+@pytest.mark.slow
 def test_force_writes_into_a_foreign_directory_and_deletes_nothing(tmp_path, tiny_result):
     from snapcheck.errors import InvalidParameterError
     from snapcheck.report import write_report
@@ -333,6 +336,7 @@ def test_force_writes_into_a_foreign_directory_and_deletes_nothing(tmp_path, tin
     assert (out / MANIFEST).is_file() and (out / "index.html").is_file()
 
 
+@pytest.mark.slow
 def test_a_failure_while_moving_in_restores_the_previous_report(tmp_path, tiny_result, monkeypatch):
     import snapcheck.report.csv as csv_mod
     from snapcheck.report import write_report
@@ -370,6 +374,7 @@ def test_a_failure_between_two_commits_rolls_back_both(tmp_path):
     assert tree_state(tmp_path) == before
 
 
+@pytest.mark.slow
 def test_the_cli_writes_a_report_then_replaces_it(tmp_path, capsys):
     path = write_tiny(tmp_path / "tiny.hdf5")
     out = tmp_path / "rep"
@@ -398,6 +403,7 @@ def test_an_audit_into_a_demo_directory_keeps_the_demo_snapshots(tmp_path):
     assert (out / "index.html").read_text() == "new page\n"
 
 
+@pytest.mark.slow
 def test_demo_rewrites_its_own_directory_and_keeps_the_users_files(tmp_path, capsys):
     out = tmp_path / "demo"
     argv = ["demo", "-o", out, "-n", "400", "--t-end", "1Myr", "-q"]

@@ -22,6 +22,27 @@ One rule for every command that writes (``audit -o/--json``, ``info --json``, ``
   :func:`os.replace`; a report is written to a temporary directory and moved in file by file, the
   replaced files kept aside until the end, so that a failure (or Ctrl-C) rolls back to the
   previous state.
+
+Examples
+--------
+>>> import json, tempfile
+>>> from pathlib import Path
+>>> from snapcheck.outputs import check_file, check_report_dir, json_kind
+>>> d = Path(tempfile.mkdtemp())
+>>> mine = d / "notes.json"
+>>> _ = mine.write_text('{"mine": 1}')
+>>> check_file(mine, option="--json", kind="criteria")
+Traceback (most recent call last):
+...
+snapcheck.errors.InvalidParameterError: --json = '...notes.json': exists and is not a criteria JSON written by snapcheck; choose another file or pass --force to replace it
+>>> ours = d / "c.json"
+>>> _ = ours.write_text(json.dumps({"snapcheck_output": "criteria", "snapcheck_version": "0.1.0"}))
+>>> json_kind(ours), check_file(ours, option="--json", kind="criteria").name
+('criteria', 'c.json')
+>>> check_report_dir(d, option="-o")
+Traceback (most recent call last):
+...
+snapcheck.errors.InvalidParameterError: -o = '...': exists, is not empty and is not a snapcheck report (no .snapcheck-report.json); choose a new directory or pass --force to write into it (nothing of yours is deleted)
 """
 
 from __future__ import annotations

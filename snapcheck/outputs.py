@@ -57,9 +57,20 @@ from pathlib import Path
 
 from .errors import InvalidParameterError
 
-__all__ = ["MANIFEST", "check_file", "check_report_dir", "atomic_write", "ReportWriter", "read_manifest",
-           "input_files", "same_file", "json_kind", "is_snapcheck_snapshot", "is_snapcheck_figure",
-           "figure_metadata"]
+__all__ = [
+    "MANIFEST",
+    "ReportWriter",
+    "atomic_write",
+    "check_file",
+    "check_report_dir",
+    "figure_metadata",
+    "input_files",
+    "is_snapcheck_figure",
+    "is_snapcheck_snapshot",
+    "json_kind",
+    "read_manifest",
+    "same_file",
+]
 
 MANIFEST = ".snapcheck-report.json"
 """Name of the manifest snapcheck writes into every report directory it writes."""

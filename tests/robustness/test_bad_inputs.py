@@ -297,6 +297,8 @@ DATA_CASES = [
     ("smoothing_negative", tiny_mutation("SmoothingLengths", -0.1, slice(0, 10)), None),
     ("masses_nan", tiny_mutation("Masses", np.nan, 1), None),
     ("masses_negative", tiny_mutation("Masses", -1.0, 1), None),
+    ("densities_string", replace_dataset("PartType0/Densities", lambda a: a.astype("S12")), "io"),
+    ("smoothing_int", replace_dataset("PartType0/SmoothingLengths", lambda a: a.astype(np.int64)), None),
 ]
 
 

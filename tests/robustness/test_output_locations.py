@@ -166,9 +166,11 @@ def test_an_input_inside_a_report_is_never_replaced(tmp_path, capsys, monkeypatc
 def test_demo_refuses_a_directory_with_a_users_snapshot(tmp_path, capsys):
     (tmp_path / "d" / "snapshots").mkdir(parents=True)
     (tmp_path / "d" / "snapshots" / "cloud_hmin_large.hdf5").write_text("my run\n")
-    refused(capsys, tmp_path, ["demo", "-o", tmp_path / "d", "-n", "400"], needle="not a snapcheck report")
+    argv = ["demo", "-o", tmp_path / "d", "-n", "400", "--outputs", "1"]
+    refused(capsys, tmp_path, argv, needle="not a snapcheck report")
     (tmp_path / "d" / MANIFEST).write_text(json.dumps({"snapcheck_version": "0.1.0", "files": []}))
-    refused(capsys, tmp_path, ["demo", "-o", tmp_path / "d", "-n", "400"], needle="cloud_hmin_large.hdf5")
+    refused(capsys, tmp_path, argv, needle="cloud_hmin_large.hdf5")
+    refused(capsys, tmp_path, [*argv[:-2], "--outputs", "4", "--seed", "-1"], needle="--seed")
 
 
 @pytest.mark.parametrize("force", [False, True])
@@ -406,7 +408,7 @@ def test_an_audit_into_a_demo_directory_keeps_the_demo_snapshots(tmp_path):
 @pytest.mark.slow
 def test_demo_rewrites_its_own_directory_and_keeps_the_users_files(tmp_path, capsys):
     out = tmp_path / "demo"
-    argv = ["demo", "-o", out, "-n", "400", "--t-end", "1Myr", "-q"]
+    argv = ["demo", "-o", out, "-n", "400", "--t-end", "1Myr", "--outputs", "1", "-q"]
     assert run_cli(capsys, [*argv, "--no-audit"])[:1] == (0,)
     first = tree_state(out)
     assert set(json.loads((out / MANIFEST).read_text())["files"]) == {"snapshots/cloud_hmin_large.hdf5",

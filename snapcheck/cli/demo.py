@@ -11,7 +11,7 @@ import numpy as np
 import unyt
 
 from ..errors import InvalidParameterError
-from ._common import positive_quantity_type, stderr_is_terminal
+from ._common import add_force, int_type, positive_quantity_type, stderr_is_terminal
 
 __all__ = ["register", "run", "density_comparison", "clump_numbers", "DEMO_CLOUD", "SCAN_RATIOS"]
 
@@ -66,7 +66,8 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="gas particles per run (default: 2000; the cost grows as N^2)")
     p.add_argument("--t-end", type=positive_quantity_type("time", "--t-end"), default="72Myr", metavar="T",
                    help="end time of both runs (default: 72Myr, about 4 free-fall times of the initial clumps)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the shared initial conditions (default: 1)")
+    p.add_argument("--seed", type=int_type("--seed", minimum=0, maximum=2**63 - 1), default=1,
+                   help="seed of the shared initial conditions, an integer >= 0 (default: 1)")
     p.add_argument("--large-ratio", type=float, default=0.5, metavar="R",
                    help="h_min_ratio of the large-h_min run (default: 0.5, h_min = 155 pc)")
     p.add_argument("--small-ratio", type=float, default=1e-4, metavar="R",
@@ -84,6 +85,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help=f"h_min_ratio values of --scan (default: {','.join(f'{r:g}' for r in SCAN_RATIOS)})")
     p.add_argument("--no-audit", action="store_true", help="only print the density comparison, write no report")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    add_force(p)
     p.set_defaults(func=run)
     return p
 
@@ -140,19 +142,38 @@ def _run_pairs(args):
     return [("large", args.large_ratio), ("small", args.small_ratio)]
 
 
+def _stage_report(writer, result):
+    """Stage the report files of ``result`` in ``writer`` (moved in when the transaction ends)."""
+    from ..report import _figure_filename, render_pngs
+    from ..report import csv as _csv
+    from ..report.html import render_html
+    from ..report.json_summary import summary_text
+
+    pngs = render_pngs(result)
+    for key, png in pngs.items():
+        writer.path(f"figures/{_figure_filename(result, key)}").write_bytes(png)
+    writer.path("summary.json").write_text(summary_text(result.summary), encoding="utf-8")
+    writer.path("clumps.csv").write_text(_csv.clumps_csv(result), encoding="utf-8")
+    writer.path("zones.csv").write_text(_csv.zones_csv(result), encoding="utf-8")
+    writer.path("snapshots.csv").write_text(_csv.snapshots_csv(result), encoding="utf-8")
+    writer.path("index.html").write_text(render_html(result, pngs), encoding="utf-8")
+    return writer.directory / "index.html"
+
+
 def run(args) -> int:
     """Run the demo (or, with ``--scan``, the h_min scan); return the exit status."""
     import snapcheck
 
+    from .. import outputs as owned
     from ..synth import setups
-    from ..synth.run import synthesise, write_outputs
+    from ..synth.run import output_paths, synthesise, write_snapshot
     from ..units import to_internal
 
     if args.n_particles < 400:
         raise InvalidParameterError("--n-particles", args.n_particles, "must be at least 400 (two clumps of 200)")
     for name, value in (("--large-ratio", args.large_ratio), ("--small-ratio", args.small_ratio)):
-        if not value >= 0:
-            raise InvalidParameterError(name, value, "must be >= 0")
+        if not 0 <= value < 1e6:
+            raise InvalidParameterError(name, value, "must be >= 0 (and finite)")
     if args.outputs < 1:
         raise InvalidParameterError("--outputs", args.outputs, "must be at least 1")
     if not 0 <= args.sf_efficiency <= 1:
@@ -160,43 +181,57 @@ def run(args) -> int:
     pairs = _run_pairs(args)
     outputs = 1 if args.scan else args.outputs
     out = os.path.abspath(args.output)
-    if os.path.exists(out) and not os.path.isdir(out):
-        raise InvalidParameterError("--output", args.output, "exists and is not a directory")
-    os.makedirs(os.path.join(out, "snapshots"), exist_ok=True)
+    stems = {label: (f"cloud_hmin{label}" if args.scan else f"cloud_hmin_{label}") for label, _ in pairs}
+    rel_paths = {label: output_paths(f"snapshots/{stem}.hdf5", outputs, "swift") for label, stem in stems.items()}
+    # the directory is checked before any work: new, empty, or written by snapcheck (or --force)
+    owned.check_report_dir(args.output, option="-o", force=args.force,
+                           files=(*(p for v in rel_paths.values() for p in v), "index.html", "summary.json",
+                                  "clumps.csv", "zones.csv", "snapshots.csv"), subdirs=("figures", "snapshots"))
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
     progress = stderr_is_terminal() and not args.quiet
 
     ics = setups.clumpy_cloud(args.n_particles, seed=args.seed, **DEMO_CLOUD)
     t_end = to_internal(args.t_end, "time")
-    paths = {}
+    runs = {}
     t0 = time.perf_counter()
     for label, ratio in pairs:
         say(f"snapcheck demo: run with h_min_ratio {ratio:g} ({len(ics)} gas particles, {t_end:.0f} Myr, "
             f"e_sf = {args.sf_efficiency:g}, {outputs} output{'s' if outputs > 1 else ''})")
-        result = synthesise("clumpy_cloud", h_min_ratio=ratio, t_end=args.t_end, seed=args.seed,
-                            n_particles=args.n_particles, initial=ics, progress=progress, cloud=DEMO_CLOUD,
-                            temperature=DEMO_TEMPERATURE, stiffening_nH=DEMO_STIFFENING_NH,
-                            stiffening_gamma=DEMO_STIFFENING_GAMMA, star_formation=True,
-                            sf_efficiency=args.sf_efficiency, outputs=outputs)
-        stem = f"cloud_hmin{label}" if args.scan else f"cloud_hmin_{label}"
-        paths[label] = write_outputs(os.path.join(out, "snapshots", f"{stem}.hdf5"), result, format="swift")
-        say(f"  {result.steps} steps, {int((~result.particles.is_gas).sum())} stars formed, "
-            f"{time.perf_counter() - t0:.0f} s; wrote {_describe(paths[label])}")
+        runs[label] = synthesise("clumpy_cloud", h_min_ratio=ratio, t_end=args.t_end, seed=args.seed,
+                                 n_particles=args.n_particles, initial=ics, progress=progress, cloud=DEMO_CLOUD,
+                                 temperature=DEMO_TEMPERATURE, stiffening_nH=DEMO_STIFFENING_NH,
+                                 stiffening_gamma=DEMO_STIFFENING_GAMMA, star_formation=True,
+                                 sf_efficiency=args.sf_efficiency, outputs=outputs)
+        say(f"  {runs[label].steps} steps, {int((~runs[label].particles.is_gas).sum())} stars formed, "
+            f"{time.perf_counter() - t0:.0f} s")
 
     labels = [label for label, _ in pairs]
     report = None
     finals = {}
-    if args.no_audit:
-        comparison = {label: density_comparison(snapcheck.open(paths[label][-1])) for label in labels}
-    else:
-        say(f"snapcheck demo: auditing {sum(len(v) for v in paths.values())} snapshots")
-        snaps = [snapcheck.open(path) for label in labels for path in paths[label]]
-        result = snapcheck.audit(snaps, progress=progress)
-        report = result.write_report(out)
-        by_file = {os.path.abspath(a.filename): a for a in result.snapshots}
-        finals = {label: by_file[os.path.abspath(paths[label][-1])] for label in labels}
-        # the audit has recomputed every density already: reuse its arrays
-        comparison = {label: _comparison_from_audit(a) for label, a in finals.items()}
+    # one transaction: the snapshots are moved in, audited where they stay, then the report is
+    # written; any failure (or Ctrl-C) restores the directory as it was
+    with owned.ReportWriter(out, kind="demo", force=args.force, option="-o") as writer:
+        paths = {}
+        for label in labels:
+            parts = runs[label].output_runs()
+            rels = output_paths(f"snapshots/{stems[label]}.hdf5", len(parts), "swift")
+            for rel, one in zip(rels, parts):
+                write_snapshot(writer.path(rel), one, format="swift")
+            paths[label] = [os.path.join(out, rel) for rel in rels]
+        writer.commit()
+        for label in labels:
+            say(f"snapcheck demo: wrote {_describe(paths[label])}")
+        if args.no_audit:
+            comparison = {label: density_comparison(snapcheck.open(paths[label][-1])) for label in labels}
+        else:
+            say(f"snapcheck demo: auditing {sum(len(v) for v in paths.values())} snapshots")
+            snaps = [snapcheck.open(path) for label in labels for path in paths[label]]
+            result = snapcheck.audit(snaps, progress=progress)
+            report = _stage_report(writer, result)
+            by_file = {os.path.abspath(a.filename): a for a in result.snapshots}
+            finals = {label: by_file[os.path.abspath(paths[label][-1])] for label in labels}
+            # the audit has recomputed every density already: reuse its arrays
+            comparison = {label: _comparison_from_audit(a) for label, a in finals.items()}
     if not args.quiet:
         _print_summary(pairs, comparison, finals, args, report, time.perf_counter() - t0)
     return 0

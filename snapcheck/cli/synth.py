@@ -7,7 +7,7 @@ import os
 import sys
 
 from ..errors import InvalidParameterError
-from ._common import positive_quantity_type, stderr_is_terminal
+from ._common import add_force, int_type, positive_quantity_type, stderr_is_terminal
 
 __all__ = ["register", "run"]
 
@@ -42,12 +42,14 @@ def register(subparsers) -> argparse.ArgumentParser:
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("output", metavar="OUT.hdf5", help="snapshot file to write (overwritten if it exists)")
+    p.add_argument("output", metavar="OUT.hdf5", help="snapshot file to write (an existing file is replaced only "
+                   "if snapcheck wrote it, or with --force)")
     p.add_argument("--setup", choices=tuple(_SETUP_HELP), default="clumpy_cloud",
                    help="initial conditions (default: clumpy_cloud; see below)")
     p.add_argument("--format", choices=("swift", "gadget"), default="swift",
                    help="file layout: SWIFT-like or Gadget-4-like (default: swift)")
-    p.add_argument("--seed", type=int, default=1, help="seed of the initial conditions (default: 1)")
+    p.add_argument("--seed", type=int_type("--seed", minimum=0, maximum=2**63 - 1), default=1,
+                   help="seed of the initial conditions, an integer >= 0 (default: 1)")
     p.add_argument("-n", "--n-particles", type=int, default=3000, metavar="N",
                    help="gas particles (default: 3000; direct-sum gravity costs N^2 per step)")
     p.add_argument("--h-min-ratio", type=float, default=0.25, metavar="R",
@@ -84,6 +86,7 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="run the same initial conditions once per h_min_ratio value, writing OUT_hmin<R>.hdf5 "
                    "(with --outputs: OUT_hmin<R>_0000.hdf5 ...); audit them together for the h_min scan figure")
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors")
+    add_force(p)
     p.set_defaults(func=run)
     return p
 
@@ -110,20 +113,25 @@ def scan_path(path: str, ratio: float) -> str:
 
 def run(args) -> int:
     """Synthesise and write the snapshot; return the exit status."""
-    from ..synth.run import eta_for_gadget, synthesise, write_outputs
+    from .. import outputs as owned
+    from ..synth.run import eta_for_gadget, output_paths, synthesise, write_snapshot
 
-    if args.h_min_ratio < 0:
-        raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "must be >= 0")
+    if not 0 <= args.h_min_ratio < 1e6:
+        raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "must be >= 0 (and finite)")
     if args.n_particles < 10:
         raise InvalidParameterError("--n-particles", args.n_particles, "must be at least 10")
-    out_dir = os.path.dirname(os.path.abspath(args.output))
-    if not os.path.isdir(out_dir):
-        raise InvalidParameterError("OUT.hdf5", args.output, f"directory {out_dir} does not exist")
+    if args.n_particles > 10**7:
+        raise InvalidParameterError("--n-particles", args.n_particles, "must be at most 1e7 (direct-sum gravity)")
     if args.outputs < 1:
         raise InvalidParameterError("--outputs", args.outputs, "must be at least 1")
     if not 0 <= args.sf_efficiency <= 1:
         raise InvalidParameterError("--sf-efficiency", args.sf_efficiency, "must be between 0 and 1")
     ratios = parse_scan(args.scan) if args.scan is not None else [args.h_min_ratio]
+    # every output is checked before any work: a snapshot snapcheck wrote is replaced, anything else needs --force
+    for ratio in ratios:
+        target = scan_path(args.output, ratio) if args.scan is not None else args.output
+        for path in output_paths(target, args.outputs, args.format):
+            owned.check_file(path, option="OUT.hdf5", kind="snapshot", force=args.force)
     eta = eta_for_gadget() if args.format == "gadget" else 1.2348
     for ratio in ratios:  # the same seed gives the scan's runs the same initial conditions
         result = synthesise(args.setup, n_particles=args.n_particles, softening=args.softening,
@@ -134,7 +142,11 @@ def run(args) -> int:
                             stiffening_nH=args.stiffening_nH, stiffening_gamma=args.stiffening_gamma,
                             nH=args.nH, progress=stderr_is_terminal() and not args.quiet)
         target = scan_path(args.output, ratio) if args.scan is not None else args.output
-        paths = write_outputs(target, result, format=args.format)
+        parts = result.output_runs()
+        paths = output_paths(target, len(parts), args.format)
+        for path, one in zip(paths, parts):  # each file written to a temporary sibling and moved in
+            owned.atomic_write(path, lambda tmp, one=one: write_snapshot(tmp, one, format=args.format),
+                               option="OUT.hdf5")
         if not args.quiet:
             p = result.particles
             where = paths[0] if len(paths) == 1 else f"{paths[0]} ... {os.path.basename(paths[-1])}"

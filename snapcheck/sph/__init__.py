@@ -8,12 +8,20 @@ Density
     :func:`definition_for_code`
 """
 
-from ._density import DensityResult, definition_for_code, density, kernel_density, recompute_density
+from ._density import (
+    DensityConvergenceWarning,
+    DensityResult,
+    definition_for_code,
+    density,
+    kernel_density,
+    recompute_density,
+)
 from .kernels import KERNELS, Kernel, get_kernel, support_from_stored
 
 __all__ = [
     # kernels
     "KERNELS", "Kernel", "get_kernel", "support_from_stored",
     # density
-    "density", "kernel_density", "recompute_density", "DensityResult", "definition_for_code",
+    "density", "kernel_density", "recompute_density", "DensityResult", "DensityConvergenceWarning",
+    "definition_for_code",
 ]

@@ -43,17 +43,24 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 import unyt
 
 from .. import units
-from ..errors import CorruptDataError, InvalidParameterError, MissingResolutionError, UnitError
+from ..errors import (
+    CorruptDataError,
+    InvalidParameterError,
+    MissingResolutionError,
+    UnitError,
+)
+from ..validation import box_sides, worker_count, wrap_into_box
 from ._reference import density_reference
 from .kernels import Kernel, get_kernel
 
-__all__ = ["DensityResult", "density", "kernel_density", "recompute_density", "BACKENDS", "definition_for_code"]
+__all__ = ["DensityResult", "DensityConvergenceWarning", "density", "kernel_density", "recompute_density", "BACKENDS", "definition_for_code"]
 
 _CHUNK_GROUPS = 2048  # leaf groups per numba call when a progress bar is shown
 _PARALLEL_CHUNK = 4
@@ -116,6 +123,11 @@ class DensityResult:
         """Hydrogen number density X_H rho / m_H in cm^-3 (Ploeckinger et al. 2023, sec. 2.1)."""
         return units.density_to_nH(self.densities, X_H=self.hydrogen_mass_fraction)
 
+    @property
+    def n_not_converged(self) -> int:
+        """Number of recomputed particles with ``converged = False`` (for the audit's summary)."""
+        return int(np.count_nonzero(self.recomputed & ~self.converged))
+
     def __len__(self) -> int:
         return int(self.densities.shape[0])
 
@@ -129,7 +141,7 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
     """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over leaf groups of targets."""
     import numba
 
-    from ._solve import group_guesses, solve_groups
+    from . import _solve
     from ._tree import build_tree, leaf_of_slots
 
     n = pos.shape[0]
@@ -148,13 +160,13 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
     leaves = leaf_of[ttree]
     cuts = np.flatnonzero(np.diff(leaves)) + 1
     group_start = np.concatenate(([0], cuts, [K])).astype(np.int64)
-    group_guess = np.ascontiguousarray(group_guesses(start, end, left, lo, hi, float(n_ngb))[leaves[group_start[:-1]]])
+    group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[leaves[group_start[:-1]]])
     periodic = box is not None
     box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
     res = {
         "H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),
         "iterations": np.zeros(K, np.int64), "converged": np.zeros(K, bool),
-        "at_h_min": np.zeros(K, bool), "at_h_max": np.zeros(K, bool),
+        "at_h_min": np.zeros(K, bool), "at_h_max": np.zeros(K, bool), "stalled": np.zeros(K, bool),
     }
     G = group_start.shape[0] - 1
     chunk = _CHUNK_GROUPS if progress else G
@@ -174,11 +186,12 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
                 break
             a, b = group_start[ga], group_start[gb]
             sl = slice(a, b)
-            solve_groups(ttree[sl], group_start[ga:gb + 1] - a, group_guess[ga:gb], tpos, tmass, start, end,
-                         left, lo, hi, periodic, box_arr, kernel.kernel_id, kernel.norm, float(n_ngb),
-                         bool(mass_weighted), float(H_min), float(H_max), guess[sl], float(tol),
-                         res["H"][sl], res["rho"][sl], res["ngb"][sl], res["iterations"][sl],
-                         res["converged"][sl], res["at_h_min"][sl], res["at_h_max"][sl])
+            _solve.solve_groups(ttree[sl], group_start[ga:gb + 1] - a, group_guess[ga:gb], tpos, tmass, start,
+                                end, left, lo, hi, periodic, box_arr, kernel.kernel_id, kernel.norm, float(n_ngb),
+                                bool(mass_weighted), float(H_min), float(H_max), guess[sl], float(tol),
+                                int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST), res["H"][sl], res["rho"][sl], res["ngb"][sl],
+                                res["iterations"][sl], res["converged"][sl], res["at_h_min"][sl],
+                                res["at_h_max"][sl], res["stalled"][sl])
             if bar is not None:
                 bar.update(int(b - a))
     finally:
@@ -219,8 +232,7 @@ def _positions(positions, box, name="positions"):
         raise InvalidParameterError(name, f"<shape {pos.shape}>",
                                     f"{int(bad.sum())} rows are NaN or infinite (first at index {i})")
     if box is not None:
-        pos = np.mod(pos, box)
-        pos[pos >= box] = 0.0  # x % L is exactly L for tiny negative x: fold to 0
+        pos = wrap_into_box(pos, box)
     return np.ascontiguousarray(pos)
 
 
@@ -247,10 +259,9 @@ def _boxsize(boxsize):
     b = units.to_internal(boxsize, "length", "boxsize") if isinstance(boxsize, unyt.unyt_array) else None
     if b is None:
         raise UnitError("boxsize", boxsize, "needs a unit of length (for example pc), or None for open boundaries")
-    b = np.broadcast_to(np.asarray(b, dtype=np.float64), (3,)).copy()
-    if not (np.isfinite(b).all() and (b > 0).all()):
-        raise InvalidParameterError("boxsize", boxsize, "must be positive and finite")
-    return b
+    if np.ndim(b) > 1 or np.size(b) not in (1, 3):
+        raise InvalidParameterError("boxsize", boxsize, "must be one value or one per axis")
+    return box_sides(b)
 
 
 def _length_scalar(value, name, allow_none=False):
@@ -263,17 +274,6 @@ def _length_scalar(value, name, allow_none=False):
     if not (v >= 0.0) or math.isnan(v):
         raise InvalidParameterError(name, value, "must be a non-negative length")
     return v
-
-
-def _workers(workers):
-    import numba
-
-    n_all = numba.config.NUMBA_NUM_THREADS
-    if workers is None or workers == -1:
-        return n_all
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise InvalidParameterError("workers", workers, "must be a positive integer, -1 or None (all cores)")
-    return int(min(workers, n_all))
 
 
 def _targets(particles, n):
@@ -346,6 +346,13 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
         For arrays of the wrong shape, NaN or infinite coordinates, non-positive masses, missing
         units, or parameters out of range.
 
+    Warns
+    -----
+    DensityConvergenceWarning
+        When a particle that has a solution did not reach it within the iteration limit (it keeps
+        ``converged = False``; :attr:`DensityResult.n_not_converged` counts all unconverged ones).
+        The safeguarded iteration converges from any starting h, so this signals a bug.
+
     Notes
     -----
     With h_min = 0 and equal masses, h = eta (m / rho)^(1/3), eq. (7) of Ploeckinger et al.
@@ -391,7 +398,7 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
             raise UnitError("h_guess", _short(np.asarray(h_guess)), "needs a unit of length")
         g = np.broadcast_to(np.asarray(g, dtype=np.float64), (n,))
         guess = np.where(np.isfinite(g) & (g > 0), g, 0.0)[targets] * k.gamma_k
-    threads = _workers(workers)
+    threads = worker_count(workers)
     if targets.size == 0:  # nothing to solve (e.g. no particle at h_min)
         raw = {key: np.empty(0, dtype) for key, dtype in (
             ("H", float), ("rho", float), ("ngb", float), ("iterations", np.int64), ("converged", bool),
@@ -399,7 +406,23 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
     else:
         raw = BACKENDS[backend](pos, mass, k, n_ngb, definition == "gadget", H_min, H_max, box, guess,
                                 float(tolerance), threads, targets, bool(progress))
+    _warn_stalled(raw, targets)
     return _assemble(raw, targets, n, k, definition, n_ngb, hmin, x_h)
+
+
+class DensityConvergenceWarning(RuntimeWarning):
+    """Some particles' h-rho solve hit the iteration (or gather) limit although a root exists."""
+
+
+def _warn_stalled(raw, targets):
+    stalled = raw.get("stalled")
+    if stalled is None or not stalled.any():
+        return
+    rows = targets[np.flatnonzero(stalled)]
+    shown = ", ".join(str(int(r)) for r in rows[:6]) + (", ..." if rows.size > 6 else "")
+    warnings.warn(f"{rows.size} particle(s) did not converge in the h-rho solve (rows {shown}); they have "
+                  f"converged=False and their density is unreliable (DensityResult.n_not_converged)",
+                  DensityConvergenceWarning, stacklevel=3)
 
 
 def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2", boxsize=None, workers=None,
@@ -466,7 +489,7 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
 
     previous = numba.get_num_threads()
     try:
-        numba.set_num_threads(_workers(workers))
+        numba.set_num_threads(worker_count(workers))
         kernel_sums(np.ascontiguousarray(ttree[order]), np.ascontiguousarray(H[targets][order]),
                     np.ascontiguousarray(pos[perm]), np.ascontiguousarray(mass[perm]), start, end, left, lo, hi,
                     box is not None, np.ones(3) if box is None else box, k.kernel_id, k.norm, out)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from numba import njit
 
-__all__ = ["shape", "shape_and_dq"]
+__all__ = ["shape", "shape_and_dq", "kernel_sum"]
 
 
 @njit(cache=True)
@@ -75,3 +75,24 @@ def shape_and_dq(kernel_id: int, q: float):
     u7 = u ** 7
     return (u7 * u * (1.0 + 8.0 * q + 25.0 * q * q + 32.0 * q * q * q),
             -22.0 * q * (1.0 + 7.0 * q + 16.0 * q * q) * u7)
+
+
+@njit(cache=True)
+def kernel_sum(count, r, m, inv_h, kernel_id, mass_weighted):
+    """The one kernel-sum loop of the numba core, over ``r[:count]`` (distances) and ``m[:count]``.
+
+    Returns ``S = sum_j w_j f(q_j)`` and ``dS/dln H = -sum_j w_j q_j f'(q_j)`` with
+    ``q_j = r_j inv_h`` (``inv_h = 1 / H``), ``w_j = m_j`` when ``mass_weighted`` and 1 otherwise;
+    terms with ``q >= 1`` vanish. The density is ``norm / H^3`` times the mass-weighted ``S``; the
+    h-rho solve takes its Newton step in ln H from the pair.
+    """
+    s = 0.0
+    ds = 0.0
+    for j in range(count):
+        q = r[j] * inv_h
+        if q < 1.0:
+            f, df = shape_and_dq(kernel_id, q)
+            w = m[j] if mass_weighted else 1.0
+            s += w * f
+            ds -= w * df * q
+    return s, ds

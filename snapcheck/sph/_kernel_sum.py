@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 
-from ._kernel_core import shape
-from ._tree import gather_ball
+from ._kernel_core import kernel_sum
+from ._tree import gather_box_growing
 
 __all__ = ["kernel_sums"]
+
+_BLOCK = 64  # targets per parallel work item
+_FIRST_CAPACITY = 256
 
 
 @njit(cache=True, parallel=True)
@@ -20,17 +21,22 @@ def kernel_sums(targets, H, tpos, tmass, start, end, left, lo, hi, periodic, box
     ``out_rho`` (Msun/pc^3) gets norm / H^3 sum_j m_j f(r_ij / H), the particle itself included.
     """
     K = targets.shape[0]
-    nblocks = (K + 63) // 64
+    nblocks = (K + _BLOCK - 1) // _BLOCK
     for blk in prange(nblocks):
-        buf_r = np.empty(256)
-        buf_m = np.empty(256)
-        for t in range(blk * 64, min(K, (blk + 1) * 64)):
+        gx = np.empty(_FIRST_CAPACITY)
+        gy = np.empty(_FIRST_CAPACITY)
+        gz = np.empty(_FIRST_CAPACITY)
+        gm = np.empty(_FIRST_CAPACITY)
+        r = np.empty(_FIRST_CAPACITY)
+        for t in range(blk * _BLOCK, min(K, (blk + 1) * _BLOCK)):
             i = targets[t]
             Ht = H[t]
-            count, buf_r, buf_m = gather_ball(tpos[i, 0], tpos[i, 1], tpos[i, 2], Ht, tpos, tmass, start, end,
-                                              left, lo, hi, periodic, box, buf_r, buf_m)
-            inv_h = 1.0 / Ht
-            s = 0.0
+            count, gx, gy, gz, gm = gather_box_growing(tpos[i, 0], tpos[i, 1], tpos[i, 2], 0.0, 0.0, 0.0, Ht, tpos,
+                                                       tmass, start, end, left, lo, hi, periodic, box, gx, gy, gz, gm)
+            if r.shape[0] < count:
+                r = np.empty(gx.shape[0])
             for j in range(count):
-                s += buf_m[j] * shape(kernel_id, math.sqrt(buf_r[j]) * inv_h)
+                r[j] = np.sqrt(gx[j] * gx[j] + gy[j] * gy[j] + gz[j] * gz[j])
+            inv_h = 1.0 / Ht
+            s, _ = kernel_sum(count, r, gm, inv_h, kernel_id, True)
             out_rho[t] = norm * s * inv_h * inv_h * inv_h

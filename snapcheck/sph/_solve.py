@@ -30,10 +30,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._kernel_core import shape, shape_and_dq
-from ._tree import STACK_SIZE, gather_ball
+from ._kernel_core import kernel_sum, shape
+from ._tree import gather_box_growing
 
-__all__ = ["solve_groups", "group_guesses", "MAX_ITERATIONS", "MAX_GATHERS"]
+__all__ = ["solve_groups", "group_guesses", "MAX_ITERATIONS", "MAX_GATHERS", "GUESS_TRUST"]
 
 MAX_ITERATIONS = 100
 """Newton/bisection steps per particle before it is flagged as not converged."""
@@ -42,58 +42,45 @@ MAX_GATHERS = 60
 
 FOUR_PI_3 = 4.0 * math.pi / 3.0
 GROUP_MARGIN = 1.15  # group gather radius over the largest starting support in the group
+BALL_MARGIN = 1.1  # a particle's first ball radius over its starting support
 GROUP_ATTEMPTS = 3  # group gathers before the remaining particles gather alone
 GUESS_MIN_COUNT = 16  # particles of the node whose density sets the starting support
-
-
-@njit(cache=True)
-def _sums(count, r, m, inv_h, kernel_id):
-    s = 0.0
-    ds = 0.0
-    for j in range(count):
-        q = r[j] * inv_h
-        if q < 1.0:
-            f, df = shape_and_dq(kernel_id, q)
-            s += m[j] * f
-            ds -= m[j] * df * q
-    return s, ds
-
-
-@njit(cache=True)
-def _sum(count, r, m, inv_h, kernel_id):
-    s = 0.0
-    for j in range(count):
-        q = r[j] * inv_h
-        if q < 1.0:
-            s += m[j] * shape(kernel_id, q)
-    return s
-
-
-@njit(cache=True)
-def _count_sum(count, r, inv_h, kernel_id):
-    s = 0.0
-    for j in range(count):
-        q = r[j] * inv_h
-        if q < 1.0:
-            s += shape(kernel_id, q)
-    return s
+GUESS_TRUST = 2.0  # a given starting support is used only within this factor of the tree's estimate
+GROW_MIN = 1.25  # bounds on the growth of a ball radius that did not bracket the root
+GROW_MAX = 4.0
+NEWTON_SHRINK = 0.5  # a Newton step must be below this fraction of the step two iterations back
+FIRST_CAPACITY = 1024  # starting size of the candidate buffers (grown x4 when too small)
 
 
 @njit(cache=True)
 def _g(count, r, m, inv_h, kernel_id, mass_weighted, m_i):
-    if mass_weighted:
-        return _sum(count, r, m, inv_h, kernel_id) / m_i
-    return _count_sum(count, r, inv_h, kernel_id)
+    s, _ = kernel_sum(count, r, m, inv_h, kernel_id, mass_weighted)
+    return s / m_i if mass_weighted else s
 
 
 @njit(cache=True)
-def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, tol):
+def _grow(R, gR, T):
+    """Next ball radius after a gather of radius R that holds g(R) = gR < T."""
+    grow = (T / gR) ** (1.0 / 3.0) * BALL_MARGIN if gR > 0.0 else 2.0
+    return R * min(max(grow, GROW_MIN), GROW_MAX)
+
+
+@njit(cache=True)
+def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, tol, max_iter):
     """Root of g(H) = T in (0, R] from the cached distances (g(R) >= T is known).
 
-    Returns (H, iterations, converged, at_h_min).
+    A safeguarded Newton iteration in ln H (Press et al.'s ``rtsafe``): the root stays bracketed
+    in (lo, hi]; a Newton step that leaves the bracket, or that is not below half the step of two
+    iterations back (Newton oscillating between the two sides, as for an isolated particle far
+    from a clump), is replaced by a bisection (geometric once lo > 0). The bracket at least halves
+    every second step, so from any start in (0, R] the iteration converges in
+    O(log2(ln(R / H) / tol)) steps.
+
+    Returns (H, iterations, converged, at_h_min, stalled); ``stalled`` is true only when
+    ``max_iter`` steps were not enough (``converged`` is then false), not when no root exists.
     """
     if H_min > 0.0 and _g(count, r, m, 1.0 / H_min, kernel_id, mass_weighted, m_i) >= T:
-        return H_min, 0, True, True
+        return H_min, 0, True, True, False
     # weight at zero distance: the particle itself and exact duplicates
     g0 = 0.0
     rpos = np.inf
@@ -104,70 +91,81 @@ def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, t
         elif r[j] < rpos:
             rpos = r[j]
     if g0 >= T:  # no root: more duplicates than neighbours wanted
-        return (rpos if rpos < np.inf else R), 0, False, False
+        return (rpos if rpos < np.inf else R), 0, False, False, False
     lo_h = H_min
     hi_h = R
     H = min(Hg, R)
     if H <= lo_h:
         H = math.sqrt(lo_h * hi_h) if lo_h > 0.0 else 0.5 * hi_h
     lnT = math.log(T)
-    for it in range(MAX_ITERATIONS):
-        if mass_weighted:
-            s, ds = _sums(count, r, m, 1.0 / H, kernel_id)
-            s /= m_i
-            ds /= m_i
-        else:
-            s, ds = _sums_unweighted(count, r, 1.0 / H, kernel_id)
+    scale = 1.0 / m_i if mass_weighted else 1.0
+    step = np.inf  # |ln| of the last step and of the one before
+    step_old = np.inf
+    for it in range(max_iter):
+        s, ds = kernel_sum(count, r, m, 1.0 / H, kernel_id, mass_weighted)
+        s *= scale
+        ds *= scale
         if s == T:
-            return H, it + 1, True, False
+            return H, it + 1, True, False, False
         if s > T:
             hi_h = H
         else:
             lo_h = H
+        Hn = -1.0
         if ds > 0.0 and s > 0.0:
-            Hn = H * math.exp(-(math.log(s) - lnT) * s / ds)
-        else:
-            Hn = -1.0
+            dln = -(math.log(s) - lnT) * s / ds
+            if abs(dln) < NEWTON_SHRINK * step_old:
+                Hn = H * math.exp(dln)
         if not (Hn > lo_h and Hn < hi_h):
             Hn = math.sqrt(lo_h * hi_h) if lo_h > 0.0 else 0.5 * hi_h
+        step_old = step
+        step = abs(math.log(Hn / H))
         done = abs(Hn - H) <= tol * H
         H = Hn
         if done:
-            return H, it + 1, True, False
-    return H, MAX_ITERATIONS, False, False
+            return H, it + 1, True, False, False
+    return H, max_iter, False, False, True
 
 
 @njit(cache=True)
 def _finish(count, r, m, m_i, H, kernel_id, norm, mass_weighted):
     """Density (Msun/pc^3) and weighted neighbour number at support H."""
     inv_h = 1.0 / H
-    rho_sum = 0.0
-    count_sum = 0.0
-    for j in range(count):
-        q = r[j] * inv_h
-        if q < 1.0:
-            f = shape(kernel_id, q)
-            rho_sum += m[j] * f
-            count_sum += f
+    rho_sum, _ = kernel_sum(count, r, m, inv_h, kernel_id, True)
     rho = norm * rho_sum * inv_h * inv_h * inv_h
     if mass_weighted:
         ngb = FOUR_PI_3 * norm * rho_sum / m_i
     else:
+        count_sum, _ = kernel_sum(count, r, m, inv_h, kernel_id, False)
         ngb = FOUR_PI_3 * norm * count_sum
     return rho, ngb
 
 
 @njit(cache=True)
+def _distances(count, gx, gy, gz, px, py, pz, R2, gm, buf_r, buf_m):
+    """Distances (< sqrt(R2)) and masses of the candidates around (px, py, pz) into buf_r, buf_m."""
+    n = 0
+    for j in range(count):
+        dx = gx[j] - px
+        dy = gy[j] - py
+        dz = gz[j] - pz
+        r2 = dx * dx + dy * dy + dz * dz
+        if r2 < R2:
+            buf_r[n] = math.sqrt(r2)
+            buf_m[n] = gm[j]
+            n += 1
+    return n
+
+
+@njit(cache=True)
 def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
-                 mass_weighted, H_min, H_max, cap_r, tol, buf_r, buf_m):
+                 mass_weighted, H_min, H_max, cap_r, tol, max_iter, gx, gy, gz, gm, buf_r, buf_m):
     """Solve particle i with its own ball gathers (grown until the root is bracketed).
 
-    Returns (H, rho, ngb, iterations, converged, at_h_min, at_h_max, buf_r, buf_m).
+    Returns (H, rho, ngb, iterations, converged, at_h_min, at_h_max, stalled) and the (possibly
+    grown) work arrays gx, gy, gz, gm, buf_r, buf_m.
     """
     n_total = tpos.shape[0]
-    x = tpos[i, 0]
-    y = tpos[i, 1]
-    z = tpos[i, 2]
     m_i = tmass[i]
     capped = False
     if R >= cap_r:
@@ -175,11 +173,14 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
         capped = True
     count = 0
     gR = 0.0
-    for _ in range(MAX_GATHERS):
-        count, buf_r, buf_m = gather_ball(x, y, z, R, tpos, tmass, start, end, left, lo, hi,
-                                          periodic, box, buf_r, buf_m)
-        for j in range(count):
-            buf_r[j] = math.sqrt(buf_r[j])
+    gathers = 0
+    for gathers in range(MAX_GATHERS):
+        count, gx, gy, gz, gm = gather_box_growing(tpos[i, 0], tpos[i, 1], tpos[i, 2], 0.0, 0.0, 0.0, R, tpos,
+                                                   tmass, start, end, left, lo, hi, periodic, box, gx, gy, gz, gm)
+        if buf_r.shape[0] < count:
+            buf_r = np.empty(gx.shape[0])
+            buf_m = np.empty(gx.shape[0])
+        count = _distances(count, gx, gy, gz, 0.0, 0.0, 0.0, np.inf, gm, buf_r, buf_m)
         gR = _g(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted, m_i)
         if gR >= T or capped:
             break
@@ -191,8 +192,7 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
             g_inf *= shape(kernel_id, 0.0)
             if g_inf <= T:
                 break
-        grow = (T / gR) ** (1.0 / 3.0) * 1.1 if gR > 0.0 else 2.0
-        R *= min(max(grow, 1.25), 4.0)
+        R = _grow(R, gR, T)
         if R >= cap_r:
             R = cap_r
             capped = True
@@ -200,91 +200,18 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
         # no root below the cap: the H_max clamp, or too few particles / a box too small
         rho, ngb = _finish(count, buf_r, buf_m, m_i, R, kernel_id, norm, mass_weighted)
         at_max = R >= H_max
-        return R, rho, ngb, 0, at_max, False, at_max, buf_r, buf_m
-    H, iters, conv, at_min = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id, T,
-                                           mass_weighted, H_min, tol)
+        stalled = gathers == MAX_GATHERS - 1 and not capped
+        return R, rho, ngb, 0, at_max, False, at_max, stalled, gx, gy, gz, gm, buf_r, buf_m
+    H, iters, conv, at_min, stalled = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id, T,
+                                                    mass_weighted, H_min, tol, max_iter)
     rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)
-    return H, rho, ngb, iters, conv, at_min, False, buf_r, buf_m
-
-
-@njit(cache=True)
-def _gather_group(cx, cy, cz, wx, wy, wz, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
-                  gx, gy, gz, gm):
-    """Candidates within R of the box centred on (cx, cy, cz) with half-widths (wx, wy, wz).
-
-    Positions are stored relative to the centre (minimum image). Returns the count, or -1 if the
-    buffers are too small.
-    """
-    R2 = R * R
-    stack = np.empty(STACK_SIZE + 4, np.int64)
-    stack[0] = 0
-    sp = 1
-    count = 0
-    cap = gx.shape[0]
-    bx = box[0]
-    by = box[1]
-    bz = box[2]
-    while sp > 0:
-        sp -= 1
-        node = stack[sp]
-        # box-box gap, per dimension, on the circle for periodic boxes
-        g2 = 0.0
-        for d in range(3):
-            c = cx if d == 0 else (cy if d == 1 else cz)
-            w = wx if d == 0 else (wy if d == 1 else wz)
-            dc = 0.5 * (lo[node, d] + hi[node, d]) - c
-            if periodic:
-                L = box[d]
-                if dc > 0.5 * L:
-                    dc -= L
-                elif dc < -0.5 * L:
-                    dc += L
-            gap = abs(dc) - 0.5 * (hi[node, d] - lo[node, d]) - w
-            if gap > 0.0:
-                g2 += gap * gap
-        if g2 >= R2:
-            continue
-        ch = left[node]
-        if ch >= 0:
-            stack[sp] = ch + 1
-            stack[sp + 1] = ch
-            sp += 2
-            continue
-        for k in range(start[node], end[node]):
-            dx = tpos[k, 0] - cx
-            dy = tpos[k, 1] - cy
-            dz = tpos[k, 2] - cz
-            if periodic:
-                if dx > 0.5 * bx:
-                    dx -= bx
-                elif dx < -0.5 * bx:
-                    dx += bx
-                if dy > 0.5 * by:
-                    dy -= by
-                elif dy < -0.5 * by:
-                    dy += by
-                if dz > 0.5 * bz:
-                    dz -= bz
-                elif dz < -0.5 * bz:
-                    dz += bz
-            ex = max(abs(dx) - wx, 0.0)
-            ey = max(abs(dy) - wy, 0.0)
-            ez = max(abs(dz) - wz, 0.0)
-            if ex * ex + ey * ey + ez * ez < R2:
-                if count == cap:
-                    return -1
-                gx[count] = dx
-                gy[count] = dy
-                gz[count] = dz
-                gm[count] = tmass[k]
-                count += 1
-    return count
+    return H, rho, ngb, iters, conv, at_min, False, stalled, gx, gy, gz, gm, buf_r, buf_m
 
 
 @njit(cache=True, parallel=True)
 def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
-                 kernel_id, norm, n_ngb, mass_weighted, H_min, H_max, H_guess, tol,
-                 out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax):
+                 kernel_id, norm, n_ngb, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust,
+                 out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
     """Solve g(H) = T and sum the density for the particles ``targets`` (tree-order indices).
 
     Targets come in groups that share a tree leaf (``targets[group_start[g]:group_start[g + 1]]``).
@@ -317,15 +244,22 @@ def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, lef
     H_min, H_max : float
         Clamps on the support in pc; 0 for H_min and inf for H_max mean none.
     H_guess : float64 (K,)
-        Starting supports in pc (<= 0: none).
+        Starting supports in pc (<= 0: none). A guess farther than a factor ``trust`` from the
+        group's tree estimate is ignored (the particle starts as without a guess).
     tol : float
         Relative tolerance on H.
+    max_iter : int
+        Newton/bisection steps per particle before it is flagged (:data:`MAX_ITERATIONS`).
+    trust : float
+        A given starting support is used only within this factor of the group's tree estimate
+        (:data:`GUESS_TRUST`; ``inf`` uses every guess).
     out_H, out_rho, out_ngb : float64 (K,)
         Support (pc), density (Msun/pc^3) and weighted neighbour number, written here.
     out_iter : int64 (K,)
         Newton/bisection steps.
-    out_conv, out_hmin, out_hmax : bool (K,)
-        Converged; clamped at H_min; clamped at H_max.
+    out_conv, out_hmin, out_hmax, out_stalled : bool (K,)
+        Converged; clamped at H_min; clamped at H_max; not converged within the step or gather
+        limits although a root exists (a bug to report, unlike the cases without a root).
     """
     G = group_start.shape[0] - 1
     T = n_ngb / (FOUR_PI_3 * norm)
@@ -337,20 +271,27 @@ def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, lef
     cap_r = min(cap_r, H_max)
     for g in prange(G):
         _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
-                     kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, cap_r, half_box,
-                     out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax)
+                     kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box,
+                     out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled)
+
+
+@njit(cache=True)
+def _trusted(h_guess, estimate, trust):
+    """The given starting support if it agrees with the tree's estimate within ``trust``, else 0."""
+    if h_guess > 0.0 and estimate <= trust * h_guess and h_guess <= trust * estimate:
+        return h_guess
+    return 0.0
 
 
 @njit(cache=True)
 def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
-                 kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, cap_r, half_box,
-                 out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax):
+                 kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box,
+                 out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
     # One group of solve_groups (kept out of the parallel loop: parfor lowering of a large body
     # is slow to compile).
     a = group_start[g]
     b = group_start[g + 1]
-    buf_r = np.empty(256)
-    buf_m = np.empty(256)
+    est = group_guess[g]
     # group box and first radius
     blo0 = np.inf
     blo1 = np.inf
@@ -367,8 +308,8 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
         bhi0 = max(bhi0, tpos[i, 0])
         bhi1 = max(bhi1, tpos[i, 1])
         bhi2 = max(bhi2, tpos[i, 2])
-        hg = H_guess[t] if H_guess[t] > 0.0 else group_guess[g]
-        Rg = max(Rg, GROUP_MARGIN * hg)
+        hg = _trusted(H_guess[t], est, trust)
+        Rg = max(Rg, GROUP_MARGIN * (hg if hg > 0.0 else est))
     Rg = min(max(Rg, H_min), cap_r)
     cx = 0.5 * (blo0 + bhi0)
     cy = 0.5 * (blo1 + bhi1)
@@ -380,71 +321,53 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
     todo = np.arange(a, b)
     ntodo = b - a
     r_need = np.zeros(b - a)
-    capg = 1024
-    gx = np.empty(capg)
-    gy = np.empty(capg)
-    gz = np.empty(capg)
-    gm = np.empty(capg)
+    gx = np.empty(FIRST_CAPACITY)
+    gy = np.empty(FIRST_CAPACITY)
+    gz = np.empty(FIRST_CAPACITY)
+    gm = np.empty(FIRST_CAPACITY)
+    buf_r = np.empty(FIRST_CAPACITY)
+    buf_m = np.empty(FIRST_CAPACITY)
     for attempt in range(GROUP_ATTEMPTS):
         if periodic and half_diag + Rg >= 0.9 * half_box:
             break  # too close to half the box for a shared minimum image: solve alone
-        while True:
-            nc = _gather_group(cx, cy, cz, wx, wy, wz, Rg, tpos, tmass, start, end, left, lo, hi,
-                               periodic, box, gx, gy, gz, gm)
-            if nc >= 0:
-                break
-            capg *= 4
-            gx = np.empty(capg)
-            gy = np.empty(capg)
-            gz = np.empty(capg)
-            gm = np.empty(capg)
+        nc, gx, gy, gz, gm = gather_box_growing(cx, cy, cz, wx, wy, wz, Rg, tpos, tmass, start, end, left, lo,
+                                                hi, periodic, box, gx, gy, gz, gm)
         if buf_r.shape[0] < nc:
-            buf_r = np.empty(nc)
-            buf_m = np.empty(nc)
+            buf_r = np.empty(gx.shape[0])
+            buf_m = np.empty(gx.shape[0])
         npend = 0
         H_prev = -1.0
         for idx in range(ntodo):
             t = todo[idx]
             i = targets[t]
             m_i = tmass[i]
+            given = _trusted(H_guess[t], est, trust) if attempt == 0 else 0.0
             if attempt > 0:
-                Hg = r_need[t - a] / 1.1
-            elif H_guess[t] > 0.0:
-                Hg = H_guess[t]
+                Hg = r_need[t - a] / BALL_MARGIN
+            elif given > 0.0:
+                Hg = given
             elif H_prev > 0.0:
                 Hg = H_prev
             else:
-                Hg = group_guess[g]
-            R = min(max(1.1 * Hg, H_min), Rg)
+                Hg = est
+            R = min(max(BALL_MARGIN * Hg, H_min), Rg)
             px = tpos[i, 0] - cx
             py = tpos[i, 1] - cy
             pz = tpos[i, 2] - cz
             done = False
             gR = 0.0
             for _ in range(MAX_GATHERS):
-                R2 = R * R
-                count = 0
-                for j in range(nc):
-                    dx = gx[j] - px
-                    dy = gy[j] - py
-                    dz = gz[j] - pz
-                    r2 = dx * dx + dy * dy + dz * dz
-                    if r2 < R2:
-                        buf_r[count] = math.sqrt(r2)
-                        buf_m[count] = gm[j]
-                        count += 1
+                count = _distances(nc, gx, gy, gz, px, py, pz, R * R, gm, buf_r, buf_m)
+                gR, dgR = kernel_sum(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted)
                 if mass_weighted:
-                    gR, dgR = _sums(count, buf_r, buf_m, 1.0 / R, kernel_id)
                     gR /= m_i
                     dgR /= m_i
-                else:
-                    gR, dgR = _sums_unweighted(count, buf_r, 1.0 / R, kernel_id)
                 if gR >= T:
                     # without a given guess, a Newton step in ln H from R itself gives the start
-                    if not (attempt == 0 and H_guess[t] > 0.0) and dgR > 0.0 and gR > T:
+                    if given <= 0.0 and dgR > 0.0 and gR > T:
                         Hg = R * math.exp(-(math.log(gR) - math.log(T)) * gR / dgR)
-                    H, iters, conv, at_min = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id,
-                                                           T, mass_weighted, H_min, tol)
+                    H, iters, conv, at_min, stalled = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id,
+                                                                    T, mass_weighted, H_min, tol, max_iter)
                     rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)
                     out_H[t] = H
                     out_rho[t] = rho
@@ -453,16 +376,15 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
                     out_conv[t] = conv
                     out_hmin[t] = at_min
                     out_hmax[t] = False
+                    out_stalled[t] = stalled
                     H_prev = H
                     done = True
                     break
                 if R >= Rg:
                     break
-                grow = (T / gR) ** (1.0 / 3.0) * 1.1 if gR > 0.0 else 2.0
-                R = min(R * min(max(grow, 1.25), 4.0), Rg)
+                R = min(_grow(R, gR, T), Rg)
             if not done:
-                grow = (T / gR) ** (1.0 / 3.0) * 1.1 if gR > 0.0 else 2.0
-                r_need[t - a] = min(R * min(max(grow, 1.25), 4.0), cap_r)
+                r_need[t - a] = min(_grow(R, gR, T), cap_r)
                 todo[npend] = t
                 npend += 1
         ntodo = npend
@@ -475,12 +397,15 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
     for idx in range(ntodo):
         t = todo[idx]
         i = targets[t]
-        Hg = r_need[t - a] / 1.1 if r_need[t - a] > 0.0 else \
-            (H_guess[t] if H_guess[t] > 0.0 else group_guess[g])
-        R = min(max(1.1 * Hg, H_min), cap_r)
-        H, rho, ngb, iters, conv, at_min, at_max, buf_r, buf_m = _solve_alone(
+        if r_need[t - a] > 0.0:
+            Hg = r_need[t - a] / BALL_MARGIN
+        else:
+            hg = _trusted(H_guess[t], est, trust)
+            Hg = hg if hg > 0.0 else est
+        R = min(max(BALL_MARGIN * Hg, H_min), cap_r)
+        H, rho, ngb, iters, conv, at_min, at_max, stalled, gx, gy, gz, gm, buf_r, buf_m = _solve_alone(
             i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
-            mass_weighted, H_min, H_max, cap_r, tol, buf_r, buf_m)
+            mass_weighted, H_min, H_max, cap_r, tol, max_iter, gx, gy, gz, gm, buf_r, buf_m)
         out_H[t] = H
         out_rho[t] = rho
         out_ngb[t] = ngb
@@ -488,6 +413,7 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
         out_conv[t] = conv
         out_hmin[t] = at_min
         out_hmax[t] = at_max
+        out_stalled[t] = stalled
 
 
 @njit(cache=True)
@@ -521,16 +447,3 @@ def group_guesses(start, end, left, lo, hi, n_ngb):
             vol = 1.0
         guess[node] = (n_ngb * vol / (FOUR_PI_3 * max(n, 1))) ** (1.0 / 3.0)
     return guess
-
-
-@njit(cache=True)
-def _sums_unweighted(count, r, inv_h, kernel_id):
-    s = 0.0
-    ds = 0.0
-    for j in range(count):
-        q = r[j] * inv_h
-        if q < 1.0:
-            f, df = shape_and_dq(kernel_id, q)
-            s += f
-            ds -= df * q
-    return s, ds

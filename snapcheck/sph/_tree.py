@@ -20,7 +20,9 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["build_tree", "gather_ball", "leaf_of_slots", "STACK_SIZE"]
+from ..validation import minimum_image
+
+__all__ = ["build_tree", "gather_box", "gather_box_growing", "leaf_of_slots", "STACK_SIZE"]
 
 STACK_SIZE = 512
 """Depth budget of a tree walk; the build refuses to go deeper (a leaf is made instead)."""
@@ -136,150 +138,98 @@ def _grow_box(a, newcap):
 
 
 @njit(cache=True)
-def _box_dist2(x, y, z, lo, hi, node, periodic, box):
-    d2 = 0.0
-    for d in range(3):
-        v = x if d == 0 else (y if d == 1 else z)
-        a = 0.0
-        if v < lo[node, d]:
-            a = lo[node, d] - v
-            if periodic:
-                b = v + box[d] - hi[node, d]
-                if b < a:
-                    a = b
-        elif v > hi[node, d]:
-            a = v - hi[node, d]
-            if periodic:
-                b = lo[node, d] + box[d] - v
-                if b < a:
-                    a = b
-        d2 += a * a
-    return d2
+def gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo, hi, periodic, box,
+               gx, gy, gz, gm):
+    """Collect every particle closer than ``radius`` to a box (a point when the half-widths are 0).
 
-
-@njit(cache=True)
-def _gather_into(x, y, z, r2max, tpos, tmass, start, end, left, lo, hi, periodic, box, buf_r2, buf_m):
-    # Fill the buffers; return the count, or -1 when they are too small (nothing is grown here:
-    # re-binding the buffers inside the loop would keep numba from optimising it).
-    hx = 0.5 * box[0]
-    hy = 0.5 * box[1]
-    hz = 0.5 * box[2]
-    bx = box[0]
-    by = box[1]
-    bz = box[2]
-    stack = np.empty(STACK_SIZE + 4, np.int64)
-    stack[0] = 0
-    sp = 1
-    count = 0
-    cap = buf_r2.shape[0]
-    while sp > 0:
-        sp -= 1
-        node = stack[sp]
-        if _box_dist2(x, y, z, lo, hi, node, periodic, box) >= r2max:
-            continue
-        c = left[node]
-        if c >= 0:
-            stack[sp] = c + 1
-            stack[sp + 1] = c
-            sp += 2
-            continue
-        for k in range(start[node], end[node]):
-            dx = tpos[k, 0] - x
-            dy = tpos[k, 1] - y
-            dz = tpos[k, 2] - z
-            if periodic:
-                if dx > hx:
-                    dx -= bx
-                elif dx < -hx:
-                    dx += bx
-                if dy > hy:
-                    dy -= by
-                elif dy < -hy:
-                    dy += by
-                if dz > hz:
-                    dz -= bz
-                elif dz < -hz:
-                    dz += bz
-            r2 = dx * dx + dy * dy + dz * dz
-            if r2 < r2max:
-                if count == cap:
-                    return -1
-                buf_r2[count] = r2
-                buf_m[count] = tmass[k]
-                count += 1
-    return count
-
-
-@njit(cache=True)
-def _count_ball(x, y, z, r2max, tpos, start, end, left, lo, hi, periodic, box):
-    hx = 0.5 * box[0]
-    hy = 0.5 * box[1]
-    hz = 0.5 * box[2]
-    stack = np.empty(STACK_SIZE + 4, np.int64)
-    stack[0] = 0
-    sp = 1
-    count = 0
-    while sp > 0:
-        sp -= 1
-        node = stack[sp]
-        if _box_dist2(x, y, z, lo, hi, node, periodic, box) >= r2max:
-            continue
-        c = left[node]
-        if c >= 0:
-            stack[sp] = c + 1
-            stack[sp + 1] = c
-            sp += 2
-            continue
-        for k in range(start[node], end[node]):
-            dx = abs(tpos[k, 0] - x)
-            dy = abs(tpos[k, 1] - y)
-            dz = abs(tpos[k, 2] - z)
-            if periodic:
-                dx = min(dx, box[0] - dx)
-                dy = min(dy, box[1] - dy)
-                dz = min(dz, box[2] - dz)
-            if dx * dx + dy * dy + dz * dz < r2max:
-                count += 1
-    return count
-
-
-@njit(cache=True)
-def gather_ball(x, y, z, radius, tpos, tmass, start, end, left, lo, hi, periodic, box, buf_r2, buf_m):
-    """Collect every particle with distance < ``radius`` from (x, y, z).
+    The one tree walk of the density core: a ball gather around one particle is the case
+    ``wx = wy = wz = 0``; a leaf group gathers once around its bounding box. Node and particle
+    distances use the minimum image in a periodic box (:func:`snapcheck.validation.minimum_image`).
 
     Parameters
     ----------
-    x, y, z : float
-        Centre of the ball (inside the box for periodic runs).
+    cx, cy, cz : float
+        Centre of the query box (inside the box for periodic runs).
+    wx, wy, wz : float
+        Half-widths of the query box (>= 0).
     radius : float
-        Search radius; below half the box size for periodic runs (minimum image).
+        Search radius; ``radius + |w|`` below half the box size for periodic runs.
     tpos, tmass : float64 arrays, shapes (N, 3) and (N,)
         Positions and masses in tree order.
     start, end, left, lo, hi : tree arrays from :func:`build_tree`.
     periodic : bool
     box : float64 (3,)
         Box side lengths (ignored when not periodic).
-    buf_r2, buf_m : float64 arrays
-        Work buffers; when too small, new ones are allocated and returned.
+    gx, gy, gz, gm : float64 arrays
+        Output: separations from the centre (minimum image) and masses of the gathered particles.
 
     Returns
     -------
-    count : int
-        Number of particles gathered (the centre particle itself included).
-    buf_r2, buf_m : float64 arrays
-        Squared distances and masses of the gathered particles in ``[:count]``.
+    int
+        Number gathered into ``[:count]``, or -1 when the output arrays are too small (nothing is
+        grown here: re-binding arrays inside the walk would keep numba from optimising it).
     """
-    r2max = radius * radius
-    count = _gather_into(x, y, z, r2max, tpos, tmass, start, end, left, lo, hi, periodic, box, buf_r2, buf_m)
-    if count < 0:
-        need = _count_ball(x, y, z, r2max, tpos, start, end, left, lo, hi, periodic, box)
-        cap = buf_r2.shape[0]
-        while cap < need:
-            cap *= 2
-        buf_r2 = np.empty(cap)
-        buf_m = np.empty(cap)
-        count = _gather_into(x, y, z, r2max, tpos, tmass, start, end, left, lo, hi, periodic, box, buf_r2, buf_m)
-    return count, buf_r2, buf_m
+    R2 = radius * radius
+    stack = np.empty(STACK_SIZE + 4, np.int64)
+    stack[0] = 0
+    sp = 1
+    count = 0
+    cap = gx.shape[0]
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        # box-box gap, per dimension, on the circle for periodic boxes
+        g2 = 0.0
+        for d in range(3):
+            c = cx if d == 0 else (cy if d == 1 else cz)
+            w = wx if d == 0 else (wy if d == 1 else wz)
+            dc = minimum_image(0.5 * (lo[node, d] + hi[node, d]) - c, box[d], periodic)
+            gap = abs(dc) - 0.5 * (hi[node, d] - lo[node, d]) - w
+            if gap > 0.0:
+                g2 += gap * gap
+        if g2 >= R2:
+            continue
+        ch = left[node]
+        if ch >= 0:
+            stack[sp] = ch + 1
+            stack[sp + 1] = ch
+            sp += 2
+            continue
+        for k in range(start[node], end[node]):
+            dx = minimum_image(tpos[k, 0] - cx, box[0], periodic)
+            dy = minimum_image(tpos[k, 1] - cy, box[1], periodic)
+            dz = minimum_image(tpos[k, 2] - cz, box[2], periodic)
+            ex = max(abs(dx) - wx, 0.0)
+            ey = max(abs(dy) - wy, 0.0)
+            ez = max(abs(dz) - wz, 0.0)
+            if ex * ex + ey * ey + ez * ez < R2:
+                if count == cap:
+                    return -1
+                gx[count] = dx
+                gy[count] = dy
+                gz[count] = dz
+                gm[count] = tmass[k]
+                count += 1
+    return count
+
+
+@njit(cache=True)
+def gather_box_growing(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo, hi, periodic, box,
+                       gx, gy, gz, gm):
+    """:func:`gather_box`, with the output arrays grown (x4) until everything fits.
+
+    Returns ``(count, gx, gy, gz, gm)``.
+    """
+    while True:
+        count = gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo, hi, periodic,
+                           box, gx, gy, gz, gm)
+        if count >= 0:
+            return count, gx, gy, gz, gm
+        cap = 4 * gx.shape[0]
+        gx = np.empty(cap)
+        gy = np.empty(cap)
+        gz = np.empty(cap)
+        gm = np.empty(cap)
 
 
 @njit(cache=True)

@@ -4,7 +4,12 @@ For N clumpy gas particles (a uniform medium plus truncated Plummer clumps: kern
 over ~6 orders of magnitude) it runs, in one process and interleaved, with medians over repeats:
 
 * ``snapcheck``: :func:`snapcheck.sph.density` (numba kd-tree, SWIFT's h-rho relation, Wendland C2,
-  eta = 1.2348, i.e. 57.27 neighbours);
+  eta = 1.2348, i.e. 57.27 neighbours) from no guess (from scratch);
+* ``snapcheck_clamped``: the same, started from the smoothing lengths a run with a minimum smoothing
+  length stores: max(h, h_min), with h_min the 57th percentile of the true h (57 % of the particles
+  clamped, as in the 1e6 galaxy of issue 16 with h_min = 77.5 pc; the true h many times smaller
+  in the clumps);
+* ``snapcheck_x30``: started from 30 times the true h everywhere;
 * ``ckdtree``: scipy's cKDTree, a k = 64 neighbour query in blocks of 65,536 particles and a
   vectorised SWIFT-style bisection of the same relation on those 64 distances (what one writes
   first; particles whose root lies beyond the 64th neighbour are left as they are);
@@ -22,6 +27,12 @@ Usage::
 
     python benchmarks/bench_density.py                  # 1e5 and 1e6 particles, 3 repeats, 2 threads
     python benchmarks/bench_density.py -n 1e5 -r 5 --workers 2 --json out.json
+    python benchmarks/bench_density.py -n 1e6 1e7 -r 2 --methods snapcheck snapcheck_clamped snapcheck_x30 pynbody
+
+For every method and N it prints the median time, the time per particle, the peak memory of the call
+(MB and bytes per particle, fresh process) and the ratio to pynbody; for the starting-h cases also
+the ratio to the from-scratch time (target: within 1.2x). The true h of the starting cases comes
+from one untimed from-scratch solve.
 """
 
 from __future__ import annotations
@@ -94,13 +105,48 @@ class PeakRSS:
         return False
 
 
-def run_snapcheck(pos, workers):
+CLAMPED_PERCENTILE = 57.0  # h_min at this percentile of the true h: that fraction of particles clamped
+TOO_LARGE = 30.0  # the "30x too large" starting case
+
+_STARTS: dict = {}
+
+
+def prepare(method: str, pos, workers) -> None:
+    """Compute (untimed) the starting smoothing lengths that ``method`` needs, in pc."""
+    if method not in ("snapcheck_clamped", "snapcheck_x30") or _STARTS.get("n") == len(pos):
+        return
     import unyt
 
     from snapcheck.sph import density
 
-    d = density(pos * unyt.pc, PARTICLE_MASS_MSUN * unyt.Msun, boxsize=BOX_PC * unyt.pc, workers=workers)
+    h = density(pos * unyt.pc, PARTICLE_MASS_MSUN * unyt.Msun, boxsize=BOX_PC * unyt.pc,
+                workers=workers).smoothing_lengths.d
+    h_min = float(np.percentile(h, CLAMPED_PERCENTILE))
+    _STARTS.update(n=len(pos), snapcheck_clamped=np.maximum(h, h_min), snapcheck_x30=TOO_LARGE * h, h_min=h_min)
+
+
+def _snapcheck(pos, workers, h_guess=None):
+    import unyt
+
+    from snapcheck.sph import density
+
+    d = density(pos * unyt.pc, PARTICLE_MASS_MSUN * unyt.Msun, boxsize=BOX_PC * unyt.pc, workers=workers,
+                h_guess=None if h_guess is None else h_guess * unyt.pc)
     return d.densities.d
+
+
+def run_snapcheck(pos, workers):
+    return _snapcheck(pos, workers)
+
+
+def run_snapcheck_clamped(pos, workers):
+    prepare("snapcheck_clamped", pos, workers)
+    return _snapcheck(pos, workers, _STARTS["snapcheck_clamped"])
+
+
+def run_snapcheck_x30(pos, workers):
+    prepare("snapcheck_x30", pos, workers)
+    return _snapcheck(pos, workers, _STARTS["snapcheck_x30"])
 
 
 def run_ckdtree(pos, workers, k=64, block=65_536):
@@ -141,7 +187,9 @@ def run_pynbody(pos, workers):
     return np.asarray(f["rho"].in_units("Msol pc^-3"))
 
 
-METHODS = {"snapcheck": run_snapcheck, "ckdtree": run_ckdtree, "pynbody": run_pynbody}
+METHODS = {"snapcheck": run_snapcheck, "snapcheck_clamped": run_snapcheck_clamped, "snapcheck_x30": run_snapcheck_x30,
+           "ckdtree": run_ckdtree, "pynbody": run_pynbody}
+DEFAULT_METHODS = ["snapcheck", "snapcheck_clamped", "snapcheck_x30", "ckdtree", "pynbody"]
 
 
 def memory_probe(method: str, n: int, workers: int) -> tuple[float, float]:
@@ -152,13 +200,13 @@ def memory_probe(method: str, n: int, workers: int) -> tuple[float, float]:
         "import resource, sys; sys.path.insert(0, %r); import bench_density as b; import numpy, unyt, scipy.spatial; "
         "import snapcheck.sph; pos = b.clumpy_particles(%d); "
         "%s"
-        "b.run_snapcheck(b.clumpy_particles(2000, seed=1), %d); "
+        "b.run_snapcheck(b.clumpy_particles(2000, seed=1), %d); b.prepare(%r, pos, %d); "
         "m = b.PeakRSS(); m.__enter__(); b.METHODS[%r](pos, %d); m.__exit__(None, None, None); "
         "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')]; "
         "print(m.peak_mb, float(hwm[0].split()[1]) / 1024.0 if hwm else "
         "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"
     ) % (str(__import__("pathlib").Path(__file__).parent), n,
-         "import pynbody; " if method == "pynbody" else "", workers, method, workers)
+         "import pynbody; " if method == "pynbody" else "", workers, method, workers, method, workers)
     out = subprocess.run([sys.executable, "-W", "ignore", "-c", code], capture_output=True, text=True, check=True)
     increase, peak = out.stdout.strip().splitlines()[-1].split()
     return float(increase), float(peak)
@@ -171,7 +219,8 @@ def main(argv=None) -> int:
                         help="particle numbers (default: 1e5 1e6)")
     parser.add_argument("-r", "--repeats", type=int, default=3, help="repeats per method (default: 3)")
     parser.add_argument("--workers", type=int, default=2, help="threads for every method (default: 2)")
-    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=list(METHODS),
+    parser.add_argument("--no-memory", action="store_true", help="skip the fresh-process memory probes")
+    parser.add_argument("--methods", nargs="+", default=DEFAULT_METHODS, choices=list(METHODS),
                         help="methods to run (default: all)")
     parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args(argv)
@@ -193,6 +242,9 @@ def main(argv=None) -> int:
         times = {m: [] for m in methods}
         mems = {m: [] for m in methods}
         outputs = {}
+        for m in methods:
+            if m in METHODS and m.startswith("snapcheck_"):
+                prepare(m, pos, args.workers)
         for rep in range(args.repeats):
             for m in methods:  # interleaved
                 with PeakRSS() as mem:
@@ -209,6 +261,9 @@ def main(argv=None) -> int:
             row[m] = {"median_s": statistics.median(times[m]), "times_s": times[m],
                       "rss_increase_in_session_mb": max(mems[m]),
                       }
+            if args.no_memory:
+                row[m]["peak_increase_mb"] = row[m]["process_peak_rss_mb"] = float("nan")
+                continue
             row[m]["peak_increase_mb"], row[m]["process_peak_rss_mb"] = memory_probe(m, n, args.workers)
             print(f"N={n:>8d} {m:>9s}: memory +{row[m]['peak_increase_mb']:.1f} MB during the call, process peak "
                   f"{row[m]['process_peak_rss_mb']:.0f} MB (fresh process)", file=sys.stderr)
@@ -217,15 +272,25 @@ def main(argv=None) -> int:
             ratio = outputs["pynbody"] / outputs["snapcheck"]
             row["pynbody_over_snapcheck_density"] = {"median": float(np.median(ratio)),
                                                     "min": float(ratio.min()), "max": float(ratio.max())}
+        for m in methods:
+            row[m]["us_per_particle"] = row[m]["median_s"] / n * 1e6
+            row[m]["peak_bytes_per_particle"] = row[m]["peak_increase_mb"] * 2**20 / n
+            if "pynbody" in methods:
+                row[m]["ratio_to_pynbody"] = row[m]["median_s"] / row["pynbody"]["median_s"]
+            if m.startswith("snapcheck_") and "snapcheck" in methods:
+                row[m]["ratio_to_from_scratch"] = row[m]["median_s"] / row["snapcheck"]["median_s"]
         if "snapcheck" in methods and "ckdtree" in methods:
             row["ratio_snapcheck_over_ckdtree"] = row["snapcheck"]["median_s"] / row["ckdtree"]["median_s"]
         results.append(row)
 
-    print(f"{'N':>9s} {'method':>10s} {'median s':>9s} {'+MB call':>9s} {'peak RSS MB':>12s}")
+    print(f"{'N':>9s} {'method':>18s} {'median s':>9s} {'us/part':>8s} {'+MB call':>9s} {'B/part':>7s} "
+          f"{'peak RSS MB':>12s} {'/pynbody':>9s} {'/scratch':>9s}")
     for row in results:
         for m in methods:
-            print(f"{row['N']:>9d} {m:>10s} {row[m]['median_s']:9.2f} {row[m]['peak_increase_mb']:9.1f} "
-                  f"{row[m]['process_peak_rss_mb']:12.0f}")
+            r = row[m]
+            print(f"{row['N']:>9d} {m:>18s} {r['median_s']:9.2f} {r['us_per_particle']:8.2f} "
+                  f"{r['peak_increase_mb']:9.1f} {r['peak_bytes_per_particle']:7.0f} {r['process_peak_rss_mb']:12.0f} "
+                  f"{r.get('ratio_to_pynbody', float('nan')):9.2f} {r.get('ratio_to_from_scratch', float('nan')):9.2f}")
         if "ratio_snapcheck_over_pynbody" in row:
             print(f"{'':>9s} snapcheck/pynbody = {row['ratio_snapcheck_over_pynbody']:.2f}; "
                   f"density range 10^{row['log10_density_range']:.1f}")

@@ -31,7 +31,7 @@ def worker_count(workers) -> int:
     Parameters
     ----------
     workers : int or None
-        A positive whole number, or ``None`` / ``-1`` for every thread numba has
+        A positive whole number (``2.0`` is accepted), or ``None`` / ``-1`` for every thread numba has
         (``numba.config.NUMBA_NUM_THREADS``). Larger values are capped there.
 
     Returns
@@ -44,10 +44,11 @@ def worker_count(workers) -> int:
         For booleans, non-integers, zero and negative values other than -1.
     """
     available = numba.config.NUMBA_NUM_THREADS
-    if workers is None or (not isinstance(workers, bool) and isinstance(workers, (int, np.integer))
-                           and workers == -1):
+    whole = (not isinstance(workers, bool) and isinstance(workers, (int, np.integer, float, np.floating))
+             and float(workers).is_integer())
+    if workers is None or (whole and workers == -1):
         return available
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+    if not whole or workers < 1:
         raise InvalidParameterError("workers", workers, "must be a positive integer, -1 or None (all threads)")
     return int(min(int(workers), available))
 
@@ -84,7 +85,7 @@ def wrap_into_box(pos: np.ndarray, box: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, inline="always")
 def minimum_image(dx: float, side: float, periodic: bool) -> float:
     """Separation ``dx`` (both points inside ``[0, side)``) folded to ``[-side/2, side/2]``."""
     if periodic:

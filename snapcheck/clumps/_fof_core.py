@@ -29,6 +29,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ..validation import minimum_image
+
 # Relative margin that keeps the grid-based shortcuts exact: a cell is at most
 # l / sqrt(3) * (1 - _CELL_MARGIN) wide, and a bounding-box test only prunes when the gap
 # exceeds l by the factor (1 + _PRUNE_MARGIN). Both are far above float64 rounding.
@@ -141,22 +143,11 @@ def cell_boxes(pos, start):
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _wrap(dx, box, periodic):
-    """Minimum-image separation along one axis."""
-    if periodic:
-        if dx > 0.5 * box:
-            dx -= box
-        elif dx < -0.5 * box:
-            dx += box
-    return dx
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
 def _boxes_apart(centre, half, a, b, box, periodic, l2_prune):
     """True if the particle bounding boxes of cells ``a`` and ``b`` are farther apart than l."""
     gap2 = 0.0
     for d in range(3):
-        g = abs(_wrap(centre[a, d] - centre[b, d], box[d], periodic)) - half[a, d] - half[b, d]
+        g = abs(minimum_image(centre[a, d] - centre[b, d], box[d], periodic)) - half[a, d] - half[b, d]
         if g > 0.0:
             gap2 += g * g
     return gap2 > l2_prune
@@ -172,15 +163,15 @@ def _cells_touch(pos, start, centre, half, a, b, box, periodic, l2, l2_prune):
         # distance from particle i to the bounding box of cell b
         gi2 = 0.0
         for d in range(3):
-            g = abs(_wrap(pos[i, d] - centre[b, d], box[d], periodic)) - half[b, d]
+            g = abs(minimum_image(pos[i, d] - centre[b, d], box[d], periodic)) - half[b, d]
             if g > 0.0:
                 gi2 += g * g
         if gi2 > l2_prune:
             continue
         for j in range(start[b], start[b + 1]):
-            dx = _wrap(pos[i, 0] - pos[j, 0], box[0], periodic)
-            dy = _wrap(pos[i, 1] - pos[j, 1], box[1], periodic)
-            dz = _wrap(pos[i, 2] - pos[j, 2], box[2], periodic)
+            dx = minimum_image(pos[i, 0] - pos[j, 0], box[0], periodic)
+            dy = minimum_image(pos[i, 1] - pos[j, 1], box[1], periodic)
+            dz = minimum_image(pos[i, 2] - pos[j, 2], box[2], periodic)
             if dx * dx + dy * dy + dz * dz < l2:
                 return True
     return False
@@ -415,9 +406,9 @@ def brute_force_labels(pos, box, periodic, l2):
     parent = np.arange(n)
     for i in range(n):
         for j in range(i + 1, n):
-            dx = _wrap(pos[i, 0] - pos[j, 0], box[0], periodic)
-            dy = _wrap(pos[i, 1] - pos[j, 1], box[1], periodic)
-            dz = _wrap(pos[i, 2] - pos[j, 2], box[2], periodic)
+            dx = minimum_image(pos[i, 0] - pos[j, 0], box[0], periodic)
+            dy = minimum_image(pos[i, 1] - pos[j, 1], box[1], periodic)
+            dz = minimum_image(pos[i, 2] - pos[j, 2], box[2], periodic)
             if dx * dx + dy * dy + dz * dz < l2:
                 ra = _find(parent, i)
                 rb = _find(parent, j)

@@ -26,6 +26,7 @@ from unyt import unyt_array
 
 from ..errors import InvalidParameterError, UnitError
 from ..units import to_internal
+from ..validation import worker_count, wrap_into_box
 from . import _fof_core as _core
 
 __all__ = ["fof", "relabel_groups", "attach_to_nearest", "gadget4_search_radius", "NO_GROUP"]
@@ -188,7 +189,7 @@ def attach_to_nearest(primary_positions, primary_labels, secondary_positions, se
     if p.shape[0] == 0 or s.shape[0] == 0:
         return np.full(s.shape[0], NO_GROUP, dtype=np.int64)
     if box is not None:
-        p, s = _wrap_into_box(p, box), _wrap_into_box(s, box)
+        p, s = wrap_into_box(p, box), wrap_into_box(s, box)
     tree = cKDTree(p, boxsize=box)
     dist, index = tree.query(s, k=1)
     out = labels[index]
@@ -344,7 +345,7 @@ def _coerce(positions, linking_length, boxsize, fraction):
     if not (math.isfinite(l) and l > 0):
         raise InvalidParameterError("linking_length", linking_length, "must be positive and finite")
     if box is not None:
-        pos = _wrap_into_box(pos, box)
+        pos = wrap_into_box(pos, box)
     return pos, box, l
 
 
@@ -412,25 +413,10 @@ def _check_min_members(min_members):
     return int(min_members)
 
 
-def _wrap_into_box(pos, box):
-    """Positions folded into [0, L) (``x % L`` can round to exactly L for tiny negative x)."""
-    if np.all((pos >= 0) & (pos < box)):
-        return pos
-    out = np.mod(pos, box)
-    out[out >= box] = 0.0
-    return np.broadcast_to(out, pos.shape).copy() if out.shape != pos.shape else out
-
-
 @contextmanager
 def _threads(workers):
     """Run numba's parallel loops with ``workers`` threads; yields the thread count used."""
-    available = numba.config.NUMBA_NUM_THREADS
-    if workers is None or workers == -1:
-        n = available
-    else:
-        if isinstance(workers, bool) or int(workers) != workers or workers < 1:
-            raise InvalidParameterError("workers", workers, "must be a positive whole number or -1 (all threads)")
-        n = min(int(workers), available)
+    n = worker_count(workers)
     previous = numba.get_num_threads()
     numba.set_num_threads(n)
     try:

@@ -148,19 +148,30 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
     perm, start, end, left, lo, hi = build_tree(pos, _LEAFSIZE)
     tpos = np.ascontiguousarray(pos[perm])
     tmass = np.ascontiguousarray(mass[perm])
-    rank = np.empty(n, np.int64)
-    rank[perm] = np.arange(n)
-    leaf_of = leaf_of_slots(start, end, left, n)
-    ttree = rank[targets]
-    order = np.argsort(ttree, kind="stable")
-    ttree = np.ascontiguousarray(ttree[order])
-    K = ttree.shape[0]
+    K = targets.shape[0]
+    if K == n:  # every particle (targets = arange): tree order is perm itself, groups are the leaves
+        order = perm
+        ttree = np.arange(n, dtype=np.int64)
+        leaf_nodes = np.flatnonzero(left < 0)
+        leaf_nodes = leaf_nodes[np.argsort(start[leaf_nodes], kind="stable")]
+        leaf_nodes = leaf_nodes[end[leaf_nodes] > start[leaf_nodes]]
+        group_start = np.concatenate((start[leaf_nodes], [n])).astype(np.int64)
+        group_leaf = leaf_nodes
+    else:
+        rank = np.empty(n, np.int64)
+        rank[perm] = np.arange(n)
+        ttree = rank[targets]
+        del rank
+        order = np.argsort(ttree, kind="stable")
+        ttree = np.ascontiguousarray(ttree[order])
+        # groups: runs of targets in the same leaf
+        leaves = leaf_of_slots(start, end, left, n)[ttree]
+        cuts = np.flatnonzero(np.diff(leaves)) + 1
+        group_start = np.concatenate(([0], cuts, [K])).astype(np.int64)
+        group_leaf = leaves[group_start[:-1]]
+        del leaves, cuts
     guess = np.zeros(K) if H_guess is None else np.ascontiguousarray(H_guess[order], dtype=np.float64)
-    # groups: runs of targets in the same leaf
-    leaves = leaf_of[ttree]
-    cuts = np.flatnonzero(np.diff(leaves)) + 1
-    group_start = np.concatenate(([0], cuts, [K])).astype(np.int64)
-    group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[leaves[group_start[:-1]]])
+    group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_leaf])
     periodic = box is not None
     box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
     res = {
@@ -189,8 +200,8 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
             _solve.solve_groups(ttree[sl], group_start[ga:gb + 1] - a, group_guess[ga:gb], tpos, tmass, start,
                                 end, left, lo, hi, periodic, box_arr, kernel.kernel_id, kernel.norm, float(n_ngb),
                                 bool(mass_weighted), float(H_min), float(H_max), guess[sl], float(tol),
-                                int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST), res["H"][sl], res["rho"][sl], res["ngb"][sl],
-                                res["iterations"][sl], res["converged"][sl], res["at_h_min"][sl],
+                                int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST), res["H"][sl], res["rho"][sl],
+                                res["ngb"][sl], res["iterations"][sl], res["converged"][sl], res["at_h_min"][sl],
                                 res["at_h_max"][sl], res["stalled"][sl])
             if bar is not None:
                 bar.update(int(b - a))
@@ -199,9 +210,14 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
         numba.set_num_threads(previous_threads)
         if bar is not None:
             bar.close()
-    inverse = np.empty(K, np.int64)
-    inverse[order] = np.arange(K)
-    return {key: value[inverse] for key, value in res.items()}
+    del guess, tpos, tmass
+    out = {}
+    for key in list(res):  # back to the targets' order, one array at a time (peak memory)
+        value = res.pop(key)
+        out[key] = np.empty_like(value)
+        out[key][order] = value
+        del value
+    return out
 
 
 BACKENDS = {"numba": _density_numba, "reference": density_reference}

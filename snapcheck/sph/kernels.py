@@ -19,6 +19,10 @@ References
 Dehnen W., Aly H., 2012, MNRAS, 425, 1068 (kernel definitions, Table 1 values of gamma_k).
 Monaghan J. J., Lattanzio J. C., 1985, A&A, 149, 135 (cubic spline).
 Wendland H., 1995, Adv. Comput. Math., 4, 389 (Wendland functions).
+
+Numba cores elsewhere in snapcheck call the jitted forms, keyed by :attr:`Kernel.kernel_id`:
+:func:`jit_shape` (``f(q)``), :func:`jit_shape_and_dq` (``f`` and ``df/dq``) and
+:func:`jit_kernel_sum` (the one kernel-sum loop, ``sum_j w_j f(r_j / H)`` and its derivative in ln H).
 """
 
 from __future__ import annotations
@@ -29,8 +33,14 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InvalidParameterError
+from ._kernel_core import kernel_sum as jit_kernel_sum
+from ._kernel_core import shape as jit_shape
+from ._kernel_core import shape_and_dq as jit_shape_and_dq
 
 __all__ = [
+    "jit_kernel_sum",
+    "jit_shape",
+    "jit_shape_and_dq",
     "Kernel",
     "KERNELS",
     "get_kernel",

@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from snapcheck.sph import KERNELS, get_kernel
-from snapcheck.sph._kernel_core import kernel_sum, shape, shape_and_dq
+from snapcheck.sph.kernels import jit_kernel_sum as kernel_sum
+from snapcheck.sph.kernels import jit_shape as shape
+from snapcheck.sph.kernels import jit_shape_and_dq as shape_and_dq
 
 Q = np.concatenate([np.linspace(0.0, 1.2, 1201), [1.0 / 3.0, 0.5, 2.0 / 3.0, 1.0 - 1e-12]])
 

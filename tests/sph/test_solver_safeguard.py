@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from snapcheck.sph import _solve, get_kernel
-from snapcheck.sph._kernel_core import kernel_sum
+from snapcheck.sph.kernels import jit_kernel_sum as kernel_sum
 
 ROW_606570 = (
     "eNot04lTVmUUB2ASTRnRFLcUaVwGURTcWEozickFzUK+e7/lfu97zrkKueWSSViJSyaW4waMmQYmo6EW6CjqGFiO2+Ce5kKK"

@@ -29,7 +29,8 @@ Usage::
     python benchmarks/bench_density.py -n 1e5 -r 5 --workers 2 --json out.json
     python benchmarks/bench_density.py -n 1e6 1e7 -r 2 --methods snapcheck snapcheck_clamped snapcheck_x30 pynbody
 
-For every method and N it prints the median time, the time per particle, the peak memory of the call
+Run it with ``PYTHONPATH=.`` from the checkout to measure the working tree (otherwise Python imports
+whichever snapcheck is installed). For every method and N it prints the median time, the time per particle, the peak memory of the call
 (MB and bytes per particle, fresh process) and the ratio to pynbody; for the starting-h cases also
 the ratio to the from-scratch time (target: within 1.2x). The true h of the starting cases comes
 from one untimed from-scratch solve.

@@ -42,7 +42,7 @@ import numba
 import numpy as np
 
 from ..errors import InvalidParameterError
-from ..sph._kernel_core import shape_and_dq
+from ..sph.kernels import jit_shape_and_dq as shape_and_dq
 from ..sph.kernels import get_kernel
 
 __all__ = ["EquationOfState", "DensityState", "solve_density", "hydro_accelerations", "thermal_energy"]

@@ -17,70 +17,10 @@ import numpy as np
 import pytest
 import unyt
 
-BOX = 10.0  # kpc
-N_GAS = 200_000
-N_STARS = 20_000
-STALE = 0.95  # stored h of the sparse region, over its solved value
 
-
-SPARSE_LO = np.array([5.0, 3.5, 5.5])  # kpc; the sparse region is this + [0, 3.5) per axis
-
-
-def in_empty(x):
-    """The region without gas or stars: x, y >= 7.3 kpc, 2.3 <= z < 5.2 kpc (holds cells 6-7, 6-7, 2-3 of 8)."""
-    return (x[:, 0] >= 7.3) & (x[:, 1] >= 7.3) & (x[:, 2] >= 2.3) & (x[:, 2] < 5.2)
-
-
-def in_sparse(x):
-    return np.all((x >= SPARSE_LO) & (x < SPARSE_LO + 3.5), axis=1)
-
-
-def plummer(rng, n, centre, a):
-    u = rng.uniform(1e-6, 0.97, n)
-    r = a / np.sqrt(u ** (-2.0 / 3.0) - 1.0)
-    v = rng.normal(size=(n, 3))
-    v /= np.linalg.norm(v, axis=1)[:, None]
-    return np.asarray(centre) + v * np.minimum(r, 10 * a)[:, None]
-
-
-def make_gas(rng, n):
-    n_clump = int(0.3 * n)
-    n_sparse = 2000
-    n_bg = n - n_clump - n_sparse
-    bg = rng.uniform(0, BOX, (3 * n_bg, 3))
-    keep = ~in_empty(bg) & ~in_sparse(bg)
-    bg = bg[keep][:n_bg]
-    assert len(bg) == n_bg
-    centres = [(0.0, 0.0, 0.0), (5.0, 5.0, 5.0)] + [tuple(c) for c in rng.uniform(0.5, 6.5, (8, 3))]
-    per = np.full(len(centres), n_clump // len(centres))
-    per[0] += n_clump - per.sum()
-    clumps = np.concatenate([plummer(rng, k, c, 0.08) for k, c in zip(per, centres)])
-    sparse = rng.uniform(0, 0.35 * BOX, (n_sparse, 3)) + SPARSE_LO
-    pos = np.mod(np.concatenate([bg, clumps, sparse]), BOX)
-    is_sparse = np.zeros(len(pos), bool)
-    is_sparse[-n_sparse:] = True
-    return pos, is_sparse
-
-
-def make_stars(rng, n):
-    n_field = int(0.4 * n)
-    field = rng.uniform(0, BOX, (n_field, 3))
-    field = field[~in_empty(field)]
-    centres = [(0.0, 0.0, 0.0), (5.0, 5.0, 5.0), (2.5, 0.02, 7.0)] + [tuple(c) for c in rng.uniform(0.5, 6.5, (37, 3))]
-    n_cl = n - len(field)
-    per = np.full(len(centres), n_cl // len(centres))
-    per[0] += n_cl - per.sum()
-    clusters = np.concatenate([plummer(rng, k, c, 0.02) for k, c in zip(per, centres)])
-    return np.mod(np.concatenate([field, clusters]), BOX)
-
-
-def stored_h(pos, mass, h_min_pc, kernel, definition="swift", n_ngb=None):
-    from snapcheck.sph import density
-
-    kw = {} if n_ngb is None else {"n_ngb": n_ngb}
-    res = density(unyt.unyt_array(pos, "kpc"), unyt.unyt_array(mass, "Msun"), kernel=kernel,
-                  h_min=h_min_pc * unyt.pc, boxsize=BOX * unyt.kpc, definition=definition, **kw)
-    return res.smoothing_lengths.to_value("kpc")
+from scale_support import (  # noqa: F401  (re-exported for the fixtures below)
+    BOX, N_GAS, N_STARS, STALE, SPARSE_LO, in_empty, in_sparse, plummer, make_gas, make_stars, stored_h, TIGHT, LINK_KPC, by_id, canonical_partition,
+)
 
 
 @pytest.fixture(scope="session")
@@ -126,24 +66,6 @@ def gadget_multi(tmp_path_factory):
     write_gadget4(out, boxsize=BOX * unyt.kpc, time=500 * unyt.Myr, gas=gas, stars=stars, softening=50 * unyt.pc,
                   nfiles=4)
     return out
-
-
-TIGHT = 1e-13  # h-solve tolerance at which chunked and in-memory solves agree to rounding
-LINK_KPC = 0.025  # 25 pc, the paper's FoF linking length
-
-
-def by_id(ids, *arrays):
-    """Arrays reordered by ascending particle ID."""
-    o = np.argsort(ids, kind="stable")
-    return (np.asarray(ids)[o],) + tuple(np.asarray(a)[o] for a in arrays)
-
-
-def canonical_partition(ids, labels):
-    """(sorted IDs, smallest ID of each particle's group): equal for equal partitions."""
-    ids, labels = by_id(np.asarray(ids, np.int64), np.asarray(labels, np.int64))
-    smallest = np.full(int(labels.max(initial=-1)) + 1, np.iinfo(np.int64).max, np.int64)
-    np.minimum.at(smallest, labels, ids)
-    return ids, smallest[labels]
 
 
 @pytest.fixture(scope="session")

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import unyt
-from conftest import LINK_KPC, canonical_partition
+from scale_support import LINK_KPC, canonical_partition
 
 from snapcheck.scale import chunked_fof, plan_chunks
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import unyt
-from conftest import TIGHT, by_id
+from scale_support import TIGHT, by_id
 
 from snapcheck.errors import InvalidParameterError
 from snapcheck.scale import chunked_density, make_region, region_chunks

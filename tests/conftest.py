@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 from hypothesis import settings
+from snapcheck_testing import DOC_BLOCKS_NOT_RUN, FIXTURES_ENV, fixtures_path, require_or_skip
 
 # Numba compiles on first call and CI shares two cores, so example timings are meaningless:
 # no per-example deadline. CI (CI=true) derandomizes so a run is reproducible from its log.
@@ -19,27 +20,11 @@ settings.register_profile("snapcheck", deadline=None)
 settings.register_profile("ci", deadline=None, derandomize=True, print_blob=True)
 settings.load_profile("ci" if os.environ.get("CI") else "snapcheck")
 
-FIXTURES_ENV = "SNAPCHECK_FIXTURES"
-REPOSITORY = Path(__file__).resolve().parents[1]
-
-
 def pytest_addoption(parser):
     parser.addoption(
         "--require-fixtures", action="store_true", default=False,
         help="fail, instead of skipping, a test whose real fixture data or browser is missing",
     )
-
-
-def require_or_skip(config, reason: str):
-    """Skip with ``reason``, or fail under ``--require-fixtures``: what is required is missing."""
-    if config.getoption("--require-fixtures"):
-        pytest.fail(f"required by --require-fixtures: {reason}", pytrace=False)
-    pytest.skip(reason)
-
-
-def fixtures_path() -> Path:
-    """``$SNAPCHECK_FIXTURES`` if set, else the repository's ``fixtures/`` (not checked to exist)."""
-    return Path(os.environ.get(FIXTURES_ENV) or REPOSITORY / "fixtures")
 
 
 @pytest.fixture(scope="session")
@@ -62,10 +47,6 @@ def fixture_file(request, fixtures_dir):
         return path
 
     return find
-
-
-DOC_BLOCKS_NOT_RUN = pytest.StashKey[list]()
-"""tests/test_docs.py stores here the documentation blocks marked ``skip-test``, with their reasons."""
 
 
 def pytest_terminal_summary(terminalreporter, exitstatus, config):

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import DOC_BLOCKS_NOT_RUN
+from snapcheck_testing import DOC_BLOCKS_NOT_RUN
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 PAGES = [REPOSITORY / "README.md"] + sorted((REPOSITORY / "docs").glob("*.md"))

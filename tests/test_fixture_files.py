@@ -21,7 +21,7 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import FIXTURES_ENV, fixtures_path
+from snapcheck_testing import FIXTURES_ENV, fixtures_path
 
 REPOSITORY = Path(__file__).resolve().parents[1]
 MANIFEST = json.loads((REPOSITORY / "fixtures" / "MANIFEST.json").read_text())

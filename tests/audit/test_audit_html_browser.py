@@ -13,7 +13,7 @@ import subprocess
 import pytest
 
 from audit_fakes import fake_result
-from conftest import require_or_skip
+from snapcheck_testing import require_or_skip
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable", "chrome")
 

@@ -23,7 +23,14 @@ WITHOUT_EXAMPLES = {
     "snapcheck.clumps._fof_core", "snapcheck.sph._kernel_core", "snapcheck.sph._kernel_sum",
     "snapcheck.sph._reference", "snapcheck.sph._solve", "snapcheck.sph._tree",
     "snapcheck.io._region", "snapcheck.io.detect", "snapcheck.io.gadget", "snapcheck.io.snapshot",
-    "snapcheck.io.swift",
+    "snapcheck.io.mu",
+    # the audit's stages and their orchestrator: tests/stages and tests/audit run them on real files
+    "snapcheck.auditing", "snapcheck.stages", "snapcheck.stages.density", "snapcheck.stages.figure_data",
+    "snapcheck.stages.gas", "snapcheck.stages.partials", "snapcheck.stages.read", "snapcheck.stages.recommend",
+    "snapcheck.stages.result",
+    # chunk machinery: every example needs a multi-file snapshot on disk; tests/scale writes and runs them
+    "snapcheck.scale", "snapcheck.scale.density", "snapcheck.scale.engines", "snapcheck.scale.fof",
+    "snapcheck.scale.ghosts", "snapcheck.scale.plan", "snapcheck.scale.read", "snapcheck.scale.region",
     "snapcheck.report.csv", "snapcheck.report.figures", "snapcheck.report.html",
     "snapcheck.report.json_summary",
     "snapcheck.synth.hydro", "snapcheck.synth.setups",

@@ -46,6 +46,15 @@ def number(filename, where: str, value, *, integer: bool = False, finite: bool =
         Require an integer (particle counts).
     finite : bool
         Reject NaN and infinity.
+
+    Examples
+    --------
+    >>> number("snap.hdf5", "/Header/Time", [0.5])
+    0.5
+    >>> number("snap.hdf5", "/Header/Time", "soon")
+    Traceback (most recent call last):
+    ...
+    snapcheck.errors.CorruptDataError: snap.hdf5: /Header/Time: 'soon' is not a number
     """
     try:
         arr = np.asarray(value)
@@ -121,6 +130,8 @@ def check_column(filename, where: str, name: str, data: np.ndarray) -> None:
     data : numpy.ndarray
         The values as read.
     """
+    if name in POSITIVE_COLUMNS + ("coordinates",) and np.asarray(data).dtype.kind not in "fiu":
+        raise CorruptDataError(filename, f"{where}: dtype {np.asarray(data).dtype}, expected numbers")
     if name == "coordinates":
         bad = ~np.isfinite(data)
         what = "NaN or infinite values"

@@ -40,7 +40,8 @@ def _fake_gas(nH, nH_rec, T, m, res, zone_mass, zone_mass_stored):
 
 
 def fake_snapshot_audit(name="fake_0001.hdf5", *, time_Myr=100.0, zone_mass=2.1e9, seed=0, n_gas=5000,
-                        n_stars=3000, h_min_pc=77.5, n_clumps=3, zone_mass_stored=None) -> SnapshotAudit:
+                        n_stars=3000, h_min_pc=77.5, n_clumps=3, zone_mass_stored=None,
+                        nH_hmin_cm3=12.0) -> SnapshotAudit:
     import unyt
 
     from snapcheck.criteria.resolution import Resolution
@@ -78,7 +79,7 @@ def fake_snapshot_audit(name="fake_0001.hdf5", *, time_Myr=100.0, zone_mass=2.1e
     return SnapshotAudit(
         info=info, gas=_fake_gas(nH, nH_rec, T, m, res, zone_mass, zone_mass_stored),
         clumping=ClumpResult(clumps, (0.0, 0.0, 0.0), 25.0, 50, n_stars),
-        advice=advice, drawing=FigureData((nb, Tb), 12.0, jeans, star_map),
+        advice=advice, drawing=FigureData((nb, Tb), nH_hmin_cm3, jeans, star_map),
         judgement=Verdict("flagged" if flagged else "ok", sentence), condition_ii="fit",
         arrays=GasArrays(m, nH, nH_rec, T, nH > 12), notes=("a note <with> markup & ampersand",),
         timings={"read": 0.1},

@@ -113,8 +113,8 @@ def test_a_scan_of_h_min_is_recognised_and_its_numbers_are_the_audits():
     snaps = []
     for k, (h, clumps, n_stars) in enumerate(((310.0, 5, 1000), (155.0, 4, 1000), (77.5, 0, 1000), (0.031, 0, 0))):
         s = fake_snapshot_audit(name=f"cloud_hmin{k}.hdf5", time_Myr=72.0, h_min_pc=h, n_clumps=clumps,
-                                n_stars=n_stars, zone_mass=1e8 if clumps else 0.0, seed=k)
-        s.nH_hmin_cm3 = 5.6 * (h / 100) ** -3
+                                n_stars=n_stars, zone_mass=1e8 if clumps else 0.0, seed=k,
+                                nH_hmin_cm3=5.6 * (h / 100) ** -3)
         snaps.append(s)
     result = AuditResult(snaps)
     scan = h_min_scan(result.snapshots, group_runs(result.snapshots))

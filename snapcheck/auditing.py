@@ -363,7 +363,12 @@ def open_all(snap_or_snaps, resolution_overrides: dict | None = None, *,
     overrides = {k: v for k, v in (resolution_overrides or {}).items() if v is not None}
     snaps = []
     for item in items:
-        snap = _io.open(item) if isinstance(item, (str, os.PathLike)) else item
+        if isinstance(item, (str, os.PathLike)):
+            snap = _io.open(item)
+        elif hasattr(item, "gas") and hasattr(item, "resolution"):  # a Snapshot, or one built in memory
+            snap = item
+        else:
+            raise InvalidParameterError("snapshot", item, "must be a snapshot file path or a snapcheck Snapshot")
         if overrides:
             snap = snap.with_resolution(source=source, **overrides)
         _check_resolution(snap, cli=source == "command line")

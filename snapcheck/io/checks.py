@@ -17,9 +17,9 @@ import math
 
 import numpy as np
 
-from ..errors import CorruptDataError
+from ..errors import CorruptDataError, FieldNotFoundError
 
-__all__ = ["number", "positive_number", "check_vector_dataset", "check_boxsize", "check_column",
+__all__ = ["number", "positive_number", "header_counts", "check_vector_dataset", "check_boxsize", "check_column",
            "POSITIVE_COLUMNS"]
 
 POSITIVE_COLUMNS = ("densities", "smoothing_lengths", "kernel_support", "masses")
@@ -91,6 +91,25 @@ def counts(filename, where: str, value) -> np.ndarray:
     out = arr.astype(np.int64)
     if np.any(out < 0):
         raise CorruptDataError(filename, f"{where}: negative particle count {_short(value)}")
+    return out
+
+
+def header_counts(filename, attrs: dict, ntypes: int | None = None) -> np.ndarray:
+    """One file's particle counts per type from its decoded ``/Header`` attributes, validated.
+
+    ``NumPart_ThisFile`` (else ``NumPart_Total``) gives the counts; ``NumPart_Total`` and
+    ``NumPart_Total_HighWord`` are checked too where present; with ``ntypes`` (SWIFT's
+    ``NumPartTypes``) the counts must have one entry per type.
+    """
+    key = "NumPart_ThisFile" if "NumPart_ThisFile" in attrs else "NumPart_Total"
+    if key not in attrs:
+        raise FieldNotFoundError(filename, "/Header", "NumPart_ThisFile")
+    out = counts(filename, f"/Header/{key}", attrs[key])
+    for other in ("NumPart_Total", "NumPart_Total_HighWord"):
+        if other != key and other in attrs:
+            counts(filename, f"/Header/{other}", attrs[other])
+    if ntypes is not None and len(out) != ntypes:
+        raise CorruptDataError(filename, f"/Header/{key}: {len(out)} entries, expected {ntypes} (NumPartTypes)")
     return out
 
 

@@ -26,7 +26,7 @@ import math
 import numpy as np
 import unyt
 
-from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, UnsupportedFormatError
+from ..errors import CorruptDataError, InvalidParameterError, UnsupportedFormatError
 from ..sph.kernels import get_kernel
 from . import checks
 from ._fields import DIMENSIONLESS_FIELDS, GADGET_CONVENTIONS, PART_TYPE_NAMES, attribute_name
@@ -278,16 +278,11 @@ def _kernel(flavour: str, config: dict, params: dict) -> tuple[str, str]:
 def _counts(filename, files, header: dict) -> list[np.ndarray]:
     """Particle counts per file (``NumPart_ThisFile``), validated."""
     if len(files) == 1:
-        key = "NumPart_ThisFile" if "NumPart_ThisFile" in header else "NumPart_Total"
-        return [checks.counts(filename, f"/Header/{key}", header[key])]
+        return [checks.header_counts(filename, header)]
     out = []
     for path in files:
         with open_file(path) as fh:
-            attrs = _header(fh)
-            key = "NumPart_ThisFile" if "NumPart_ThisFile" in attrs else "NumPart_Total"
-            if key not in attrs:
-                raise FieldNotFoundError(path, "/Header", "NumPart_ThisFile")
-            out.append(checks.counts(path, f"/Header/{key}", attrs[key]))
+            out.append(checks.header_counts(path, _header(fh)))
     return out
 
 

@@ -219,19 +219,14 @@ def _field_spec(name: str, dataset, base: dict, a: float, h: float) -> FieldSpec
                      a_exponent=a_exp)
 
 
-def _counts(filename, files, header: dict) -> list[np.ndarray]:
+def _counts(filename, files, header: dict, ntypes: int) -> list[np.ndarray]:
     """Particle counts per file (``NumPart_ThisFile``), validated."""
     if len(files) == 1:
-        key = "NumPart_ThisFile" if "NumPart_ThisFile" in header else "NumPart_Total"
-        return [checks.counts(filename, f"/Header/{key}", header[key])]
+        return [checks.header_counts(filename, header, ntypes)]
     out = []
     for path in files:
         with open_file(path) as fh:
-            attrs = read_attrs(fh.get("Header"))
-            key = "NumPart_ThisFile" if "NumPart_ThisFile" in attrs else "NumPart_Total"
-            if key not in attrs:
-                raise FieldNotFoundError(path, "/Header", "NumPart_ThisFile")
-            out.append(checks.counts(path, f"/Header/{key}", attrs[key]))
+            out.append(checks.header_counts(path, read_attrs(fh.get("Header")), ntypes))
     return out
 
 
@@ -252,7 +247,7 @@ def _particle_types(filename, files, handle, header: dict, base: dict, a: float,
     """Particle type name -> ParticleTypeInfo, with each group's fields described."""
     names = PART_TYPE_NAMES["SWIFT"]
     ntypes = _header_value(filename, header, "NumPartTypes", 7, integer=True)
-    per_file = _counts(filename, files, header)
+    per_file = _counts(filename, files, header, ntypes)
     types = {}
     for index in range(ntypes):
         group_name = f"PartType{index}"
@@ -281,7 +276,10 @@ def _kernel(handle, hydro: dict) -> tuple[str | None, str]:
     """Kernel name and source: HydroScheme, else ``--with-kernel=``, else SWIFT's default."""
     text = get_attr(hydro, "Kernel function")
     if text:
-        return get_kernel(re.sub(r"\s*\(.*?\)", "", str(text))).name, "HydroScheme 'Kernel function'"
+        try:
+            return get_kernel(re.sub(r"\s*\(.*?\)", "", str(text))).name, "HydroScheme 'Kernel function'"
+        except InvalidParameterError as exc:
+            raise CorruptDataError(handle.filename, f"/HydroScheme 'Kernel function': {exc}") from None
     config = str(read_attrs(handle.get("Code")).get("Configuration options", ""))
     match = re.search(r"--with-kernel=([\w-]+)", config)
     if match:

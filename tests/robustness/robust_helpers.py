@@ -1,10 +1,4 @@
-"""Shared pieces of the bad-input suite: run the CLI, record a directory, the pending-merge marker.
-
-``pending(branch)`` is the ONE place that marks cases whose behaviour another branch implements
-(reader validation in snapcheck/io by the io branch, the "undetermined" audit status by the stages
-branch): once a branch is merged, delete its entry from :data:`PENDING` and the cases run strictly.
-``SNAPCHECK_STRICT_PENDING=1`` runs every case strictly without editing anything.
-"""
+"""Shared pieces of the bad-input suite: run the CLI, record a directory and its files' hashes."""
 
 from __future__ import annotations
 
@@ -14,25 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 import unyt
-
-PENDING = {
-    "io": "needs reader validation from the io branch",
-    # merged from main (stages12): the audit says "undetermined" with exit 4; the entry is gone, the marks stay
-    # "stages": "needs undetermined status from the stages branch",
-    # not assigned to any branch: snapcheck.auditing.open_all takes None for a snapshot
-    "auditing": "needs an argument check in snapcheck.auditing.open_all",
-}
-
-
-def pending(branch: str):
-    """The mark for a case that passes only once ``branch`` is merged (a no-op mark after that)."""
-    reason = None if os.environ.get("SNAPCHECK_STRICT_PENDING") else PENDING.get(branch)
-    if reason is None:
-        return pytest.mark.skipif(False, reason="merged")
-    return pytest.mark.xfail(reason=reason, strict=False)
-
 
 class ReachedWork(BaseException):
     """Raised by the stand-in audit: every check passed and the work would start now."""

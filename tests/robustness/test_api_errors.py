@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-from robust_helpers import pending
 
 import snapcheck as sc
 from snapcheck.errors import SnapcheckError
@@ -17,7 +16,6 @@ def test_open_refuses_what_is_not_a_path(value):
     assert len(str(info.value).splitlines()) == 1
 
 
-@pending("auditing")
 @pytest.mark.parametrize("value", [None, 42], ids=["None", "int"])
 def test_audit_refuses_what_is_not_a_snapshot(value):
     with pytest.raises(SnapcheckError) as info:

@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 from robust_helpers import (
     assert_one_error_line,
-    pending,
     run_cli,
     tree_state,
     write_tiny,
@@ -115,7 +114,6 @@ SWIFT_META = [
 # the io branch (cosmo14) and wait for more reader validation (see the report of safety11):
 # NumPart_Total is not read for a single file, a NumPart_ThisFile of 2 entries is read as its first
 # one, and an unknown kernel name is reported without the file
-SWIFT_EXPECT_PENDING = {"numpart_total_string", "numpart_short", "kernel_unknown"}
 
 GADGET_META = [
     ("g4_unit_length_zero", set_attr("Parameters", "UnitLength_in_cm", 0.0)),
@@ -128,22 +126,17 @@ GADGET_META = [
     ("g4_coordinates_int", replace_dataset("PartType0/Coordinates", lambda a: a.astype(np.int32))),
     ("g4_softening_negative", set_attr("Parameters", "SofteningComovingClass0", -0.03)),
 ]
-GADGET_EXPECT_PENDING: set[str] = set()
 
 CASES = [(SWIFT, name, m) for name, m in SWIFT_META] + [(GADGET, name, m) for name, m in GADGET_META]
 # correct behaviour: info describes a file whose resolution is incomplete with exit 0 and says why in
 # its resolution section (docs/cli.md); the audit refuses it
 INFO_DESCRIBES = {"softening_negative": "is negative", "g4_softening_negative": "is negative"}
-PENDING_CASES = {"info": (SWIFT_EXPECT_PENDING | GADGET_EXPECT_PENDING) - set(INFO_DESCRIBES),
-                 # the audit's resolution check already refuses a negative or NaN softening
-                 "audit": (SWIFT_EXPECT_PENDING | GADGET_EXPECT_PENDING) - {"softening_negative", "softening_nan"}}
 
 
 def _params(command):
     out = []
     for fixture, name, mutate in CASES:
-        marks = [pending("io")] if name in PENDING_CASES[command] else []
-        out.append(pytest.param(fixture, name, mutate, marks=marks, id=f"{command}-{name}"))
+        out.append(pytest.param(fixture, name, mutate, id=f"{command}-{name}"))
     return out
 
 
@@ -304,8 +297,6 @@ DATA_CASES = [
 
 @pytest.mark.parametrize("name, mutate, branch", DATA_CASES, ids=[c[0] for c in DATA_CASES])
 def test_audit_refuses_bad_gas_values_with_one_line(tmp_path, capsys, name, mutate, branch, request):
-    if branch:
-        request.applymarker(pending(branch))
     work = tmp_path / "in"
     work.mkdir()
     path = write_tiny(work / f"{name}.hdf5")
@@ -340,7 +331,6 @@ def test_the_tiny_snapshot_audits_cleanly(tmp_path, capsys):
 
 
 # -- no verdict without evidence (the stages branch) ---------------------------------------------
-@pending("stages")
 @pytest.mark.parametrize("n", [1, 2, 3])
 def test_one_to_three_gas_particles_give_no_verdict(tmp_path, capsys, n):
     path = write_tiny(tmp_path / f"gas{n}.hdf5", n=n)
@@ -349,7 +339,6 @@ def test_one_to_three_gas_particles_give_no_verdict(tmp_path, capsys, n):
     assert "Traceback" not in err
 
 
-@pending("stages")
 def test_particles_at_one_position_give_no_verdict(tmp_path, capsys):
     path = write_tiny(tmp_path / "point.hdf5", n=3000)
     with h5py.File(path, "r+") as fh:

@@ -19,7 +19,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from robust_helpers import (
     assert_one_error_line,
-    pending,
     run_cli,
     tree_state,
     write_tiny,
@@ -95,7 +94,6 @@ corruption = st.one_of(
 
 
 @pytest.mark.slow
-@pending("io")  # string-dtype Densities: TypeError in snapcheck/io/checks.py check_column (np.isfinite)
 # hypothesis' failure report imports mypy_extensions, which warns (an error under this suite's filterwarnings)
 @pytest.mark.filterwarnings("ignore:mypy_extensions.TypedDict is deprecated:DeprecationWarning")
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

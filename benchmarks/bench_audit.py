@@ -38,8 +38,9 @@ def main(argv=None) -> int:
                         "(times reading from disk too)")
     args = parser.parse_args(argv)
 
-    import snapcheck
     from audit_fakes import clumpy_disc_snapshot
+
+    import snapcheck
 
     n_gas, n_stars = int(args.gas), int(args.stars)
     print(f"snapcheck {snapcheck.__version__}; {os.cpu_count()} cores visible; workers = {args.workers}")

@@ -95,8 +95,10 @@ def _refuse(option: str, path, problem: str):
 # inputs and recognition of snapcheck's own outputs
 # ----------------------------------------------------------------------------------------------
 def input_files(items) -> list[str]:
-    """Every file behind ``items`` (paths or opened snapshots): all members of a multi-file set, and
-    the files a SWIFT virtual file's datasets point to."""
+    """Every file behind ``items`` (paths or opened snapshots).
+
+    All members of a multi-file set, and the files a SWIFT virtual file's datasets point to.
+    """
     files = []
     for item in items or ():
         if isinstance(item, (str, os.PathLike)):
@@ -132,6 +134,7 @@ def _virtual_sources(path: str) -> list[str]:
 
 
 def same_file(a: str, b: str) -> bool:
+    """Whether paths ``a`` and ``b`` are one file (same real path, or a hard link to it)."""
     try:
         if os.path.realpath(a) == os.path.realpath(b):
             return True

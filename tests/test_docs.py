@@ -41,7 +41,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-
 from snapcheck_testing import DOC_BLOCKS_NOT_RUN
 
 REPOSITORY = Path(__file__).resolve().parents[1]
@@ -111,7 +110,7 @@ def parse_page(page: Path) -> list[Block]:
         blocks.append(block)
         i += 1
         prose_start = i
-    for previous, block in zip(blocks, blocks[1:]):
+    for previous, block in zip(blocks, blocks[1:], strict=False):
         if (previous.kind == "python" and block.language in OUTPUT_LANGUAGES and block.marker is None
                 and not any(l.startswith("$ ") for l in block.text.splitlines())
                 and not re.search(r"^\s*#", block.prose_before, re.M)):
@@ -161,7 +160,7 @@ def output_mismatch(expected: str, actual: str) -> str | None:
     match = re.fullmatch("".join(pattern), actual.strip(), re.S)
     if match is None:
         return f"expected (doctest-style):\n{expected.strip()}\n--- got:\n{actual.strip()}"
-    for want, got in zip(numbers, match.groups()):
+    for want, got in zip(numbers, match.groups(), strict=False):
         if abs(_value(got) - _value(want)) > _tolerance(want):
             return f"number {got} where the docs show {want}\n--- got:\n{actual.strip()}"
     return None

@@ -14,13 +14,12 @@ import json
 import subprocess
 import sys
 import tarfile
-import tomllib
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
-
+import tomllib
 from snapcheck_testing import FIXTURES_ENV, fixtures_path
 
 REPOSITORY = Path(__file__).resolve().parents[1]

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 import unyt
-from hypothesis import given, strategies as st
+from hypothesis import given
+from hypothesis import strategies as st
 from unyt.testing import assert_allclose_units
 
 from snapcheck.errors import UnitError

@@ -107,9 +107,11 @@ def write_json(data, target: str) -> None:
 
 
 class reading:
-    """Context manager: an unexpected exception while reading the snapshot ``path`` becomes a
-    :class:`~snapcheck.errors.SnapshotError` naming the file (one line, exit 2; ``--debug`` shows
-    the original traceback). SnapcheckErrors, interrupts and MemoryError pass unchanged."""
+    """Context manager turning an unexpected exception while reading ``path`` into a SnapshotError.
+
+    The :class:`~snapcheck.errors.SnapshotError` names the file (one line, exit 2; ``--debug`` shows
+    the original traceback). SnapcheckErrors, interrupts and MemoryError pass unchanged.
+    """
 
     def __init__(self, path):
         self.path = path

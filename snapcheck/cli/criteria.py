@@ -331,7 +331,7 @@ def _list_presets() -> str:
         rows.append((name, f"{float(r.particle_mass.v):.3g}", f"{float(r.softening.v):g}", f"{float(r.h_min.v):.4g}",
                      r.softening_mode, row["reference"]))
     widths = [max(len(r[i]) for r in rows) + 2 for i in range(len(rows[0]) - 1)]
-    return "\n".join("".join(f"{c:<{w}}" for c, w in zip(r[:-1], widths)) + r[-1] for r in rows)
+    return "\n".join("".join(f"{c:<{w}}" for c, w in zip(r[:-1], widths, strict=False)) + r[-1] for r in rows)
 
 
 def _check_plot_format(target: str) -> None:

@@ -215,7 +215,7 @@ def run(args) -> int:
         for label in labels:
             parts = runs[label].output_runs()
             rels = output_paths(f"snapshots/{stems[label]}.hdf5", len(parts), "swift")
-            for rel, one in zip(rels, parts):
+            for rel, one in zip(rels, parts, strict=True):
                 write_snapshot(writer.path(rel), one, format="swift")
             paths[label] = [os.path.join(out, rel) for rel in rels]
         writer.commit()

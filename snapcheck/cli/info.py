@@ -152,7 +152,7 @@ def _text(d: dict) -> str:
             lines.append(f"    derived {f}: {how}")
     if "gas_extent_kpc" in d:
         lo, hi = d["gas_extent_kpc"]
-        lines.append("gas extent  " + ", ".join(f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(lo, hi)) + " kpc")
+        lines.append("gas extent  " + ", ".join(f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(lo, hi, strict=True)) + " kpc")
     lines.append("resolution")
     res = d["resolution"]
     if "error" in res:

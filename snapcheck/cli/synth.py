@@ -144,7 +144,7 @@ def run(args) -> int:
         target = scan_path(args.output, ratio) if args.scan is not None else args.output
         parts = result.output_runs()
         paths = output_paths(target, len(parts), args.format)
-        for path, one in zip(paths, parts):  # each file written to a temporary sibling and moved in
+        for path, one in zip(paths, parts, strict=True):  # each file written to a temporary sibling and moved in
             owned.atomic_write(path, lambda tmp, one=one: write_snapshot(tmp, one, format=args.format),
                                option="OUT.hdf5")
         if not args.quiet:

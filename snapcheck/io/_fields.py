@@ -90,7 +90,7 @@ def snake_case(name: str) -> str:
 
 
 def attribute_name(dataset: str) -> str:
-    """snapcheck's attribute name for a dataset: the alias when there is one, else snake_case."""
+    """Snapcheck's attribute name for a dataset: the alias when there is one, else snake_case."""
     return ALIASES.get(dataset, snake_case(dataset))
 
 

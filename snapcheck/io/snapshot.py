@@ -136,6 +136,7 @@ class ParticleSet:
     """
 
     def __new__(cls, *args, **kwargs):
+        """A subclass with one property per field of this set, so each column reads as an attribute."""
         if cls is not ParticleSet:
             return super().__new__(cls)
         names = kwargs.get("field_names_")

@@ -265,8 +265,9 @@ def write_swift(path, *, boxsize, time=None, gas: dict, stars: dict | None = Non
 
 
 def _swift_order_and_ranges(sets, counts, u, a_code, box_code, cells, nfiles):
-    """Order of each type's particles (by top-level cell when ``cells > 0``, as SWIFT stores them) and
-    the index range of each member file.
+    """Order of each type's particles and the index range of each member file.
+
+    Particles are ordered by top-level cell when ``cells > 0``, as SWIFT stores them.
 
     Returns
     -------
@@ -741,7 +742,9 @@ def write_gadget4(path, *, boxsize, time=None, gas: dict, dark_matter: dict | No
 def write_arepo(path, *, boxsize, time=None, gas: dict, dark_matter=None, stars=None, black_holes=None, softening=None,
                 comoving_softening=None, scale_factor: float = 1.0, little_h=None, cosmology=None, units=None,
                 nfiles: int = 1, mass_table=None, parameters=None) -> None:
-    """Write an Arepo/IllustrisTNG-like snapshot: no ``SmoothingLength``, ``VORONOI`` in Config,
+    """Write an Arepo/IllustrisTNG-like snapshot.
+
+    No ``SmoothingLength``, ``VORONOI`` in Config,
     per-field ``to_cgs``/``a_scaling``/``h_scaling``, units in the Header, ``GFM_*`` star fields.
 
     Parameters are those of :func:`write_gadget4`; ``smoothing_lengths`` is dropped if given.
@@ -757,7 +760,9 @@ def write_eagle(path, *, boxsize, time=None, gas: dict, dark_matter=None, stars=
                 comoving_softening=None, des_num_ngb: int | None = 58, min_gas_hsml_fractional=None,
                 scale_factor: float = 1.0, little_h=None, cosmology=None, units=None, nfiles: int = 1,
                 mass_table=None, parameters=None) -> None:
-    """Write an EAGLE-like (Gadget-3) snapshot: ``/RuntimePars``, ``/Units``, per-field
+    """Write an EAGLE-like (Gadget-3) snapshot.
+
+    ``/RuntimePars``, ``/Units``, per-field
     ``CGSConversionFactor``, ``aexp-scale-exponent``, ``h-scale-exponent``; EAGLE names (``Mass``,
     ``Velocity``, ``ElementAbundance/Hydrogen`` from ``hydrogen_mass_fractions``).
 
@@ -774,7 +779,9 @@ def write_eagle(path, *, boxsize, time=None, gas: dict, dark_matter=None, stars=
 def write_gizmo(path, *, boxsize, time=None, gas: dict, dark_matter=None, stars=None, black_holes=None,
                 scale_factor: float = 1.0, little_h=None, cosmology=None, units=None, write_units: bool = True,
                 nfiles: int = 1, mass_table=None, parameters=None) -> None:
-    """Write a GIZMO-like snapshot: ``Header/GIZMO_version``, optional ``UnitLength_In_CGS``... in
+    """Write a GIZMO-like snapshot.
+
+    ``Header/GIZMO_version``, optional ``UnitLength_In_CGS``... in
     the Header, no per-field unit attributes (Gadget-2 conventions), support in ``SmoothingLength``.
 
     ``parameters`` (e.g. ``{"Softening_Type0": ..., "DesNumNgb": 32}``, code units) are written

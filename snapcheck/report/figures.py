@@ -162,8 +162,11 @@ def _nice_up(x: float) -> float:
 
 
 def map_radius(snapshots) -> float | None:
-    """Half-side [pc] of the stellar maps: 1.2 x the radius holding 99 % of every snapshot's mapped
-    stellar mass, rounded up to a nice number, at most the audit's map radius."""
+    """Half-side [pc] of the stellar maps.
+
+    1.2 x the radius holding 99 % of every snapshot's mapped stellar mass, rounded up to a nice
+    number, at most the audit's map radius.
+    """
     radii, limit = [], []
     for s in snapshots:
         sm = s.star_map or {}
@@ -353,7 +356,7 @@ def _axes_width_in(ax) -> float:
 
 
 def _zone_outline(zone_boundary, zone_nH_min_cm3, log_nH_max):
-    """log n_H and log T of the zone's upper edge from n_H,hmin to ``log_nH_max`` (the plot's edge)."""
+    """Log n_H and log T of the zone's upper edge from n_H,hmin to ``log_nH_max`` (the plot's edge)."""
     nb, Tb = (np.asarray(a, float) for a in zone_boundary)
     sel = (nb >= zone_nH_min_cm3) & np.isfinite(Tb) & (Tb > 0)
     if not sel.any():
@@ -609,7 +612,7 @@ def plot_h_min_scan(ax_zone, ax_frac, scan):
     ax_zone.set_ylim(bottom=floor)
     ax_zone.set_ylabel("M$_{zone}$ [M$_\\odot$]")
     ax_frac.plot(h, fr, "s-", color="tab:blue")
-    for x, y, n in zip(h, fr, n_cl):
+    for x, y, n in zip(h, fr, n_cl, strict=True):
         if np.isfinite(y):
             ax_frac.annotate(f"{n}", (x, y), textcoords="offset points", xytext=(0, 6), ha="center", fontsize=7)
     ax_frac.set_ylim(-0.05, 1.05)
@@ -859,8 +862,10 @@ def _resolution_for(s):
 
 
 def comparison_snapshots(snapshots, runs=None) -> list:
-    """Indices of the snapshots the comparison figure shows: the last output of each run when
-    there are several runs, else every snapshot (at most 6)."""
+    """Indices of the snapshots the comparison figure shows.
+
+    The last output of each run when there are several runs, else every snapshot (at most 6).
+    """
     runs = group_runs(snapshots) if runs is None else runs
     picks = [r[-1] for r in runs] if len(runs) > 1 else list(range(len(snapshots)))
     return picks[:6]

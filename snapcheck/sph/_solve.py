@@ -174,7 +174,7 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
     count = 0
     gR = 0.0
     gathers = 0
-    for gathers in range(MAX_GATHERS):
+    for gathers in range(MAX_GATHERS):  # noqa: B007  (the last value is read after the loop)
         count, gx, gy, gz, gm = gather_box_growing(tpos[i, 0], tpos[i, 1], tpos[i, 2], 0.0, 0.0, 0.0, R, tpos,
                                                    tmass, start, end, left, lo, hi, periodic, box, gx, gy, gz, gm)
         if buf_r.shape[0] < count:

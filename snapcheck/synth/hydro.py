@@ -42,8 +42,8 @@ import numba
 import numpy as np
 
 from ..errors import InvalidParameterError
-from ..sph.kernels import jit_shape_and_dq as shape_and_dq
 from ..sph.kernels import get_kernel
+from ..sph.kernels import jit_shape_and_dq as shape_and_dq
 
 __all__ = ["EquationOfState", "DensityState", "solve_density", "hydro_accelerations", "thermal_energy"]
 
@@ -140,7 +140,7 @@ def _gather(x, y, z, radius, pos, cell, lo, ncell, order, start, idx, dist, fill
 
 @numba.njit(cache=True)
 def _neighbour_count(dist, n, H, kid, norm):
-    """norm * sum_j f(r_j / H) and its derivative with respect to H."""
+    """Norm * sum_j f(r_j / H) and its derivative with respect to H."""
     s = 0.0
     ds = 0.0
     for k in range(n):

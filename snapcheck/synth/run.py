@@ -386,7 +386,7 @@ def write_outputs(path, run: SynthRun, *, format="swift") -> list:
     """
     runs = run.output_runs()
     paths = output_paths(path, len(runs), format)
-    for target, one in zip(paths, runs):
+    for target, one in zip(paths, runs, strict=True):
         write_snapshot(target, one, format=format)
     return paths
 

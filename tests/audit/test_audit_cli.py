@@ -10,7 +10,6 @@ from snapcheck.cli import main
 from snapcheck.report.json_summary import validate_summary
 
 
-
 @pytest.fixture
 def large(fixture_file):
     return fixture_file("swift/coldbox_hmin_large_0004.hdf5")

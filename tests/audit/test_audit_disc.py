@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from audit_fakes import clumpy_disc_snapshot
 
 import snapcheck
-from audit_fakes import clumpy_disc_snapshot
 
 
 @pytest.fixture(scope="module")

@@ -11,7 +11,6 @@ import shutil
 import subprocess
 
 import pytest
-
 from audit_fakes import fake_result
 from snapcheck_testing import require_or_skip
 

@@ -11,10 +11,10 @@ import re
 import jsonschema
 import numpy as np
 import pytest
+from audit_fakes import fake_result, fake_snapshot_audit
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from audit_fakes import fake_result, fake_snapshot_audit
 from snapcheck.auditing import AuditResult, default_min_members
 from snapcheck.report import REPORT_FILES, write_report
 from snapcheck.report.json_summary import load_schema, validate_summary

@@ -9,8 +9,13 @@ import pandas as pd
 import pytest
 import unyt
 
-from snapcheck.clumps import (CATALOGUE_COLUMNS, find_clumps, select_formed_stars, shrinking_sphere_centre,
-                              write_catalogue_csv)
+from snapcheck.clumps import (
+    CATALOGUE_COLUMNS,
+    find_clumps,
+    select_formed_stars,
+    shrinking_sphere_centre,
+    write_catalogue_csv,
+)
 from snapcheck.errors import FieldNotFoundError, InvalidParameterError, UnitError
 
 

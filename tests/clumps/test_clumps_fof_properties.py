@@ -16,8 +16,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from snapcheck.clumps import fof, relabel_groups
 from snapcheck.clumps import _fof_core as core
+from snapcheck.clumps import fof, relabel_groups
 from snapcheck.errors import InvalidParameterError, UnitError
 
 F = sys.modules["snapcheck.clumps.fof"]

@@ -12,8 +12,13 @@ import unyt
 
 import snapcheck
 from snapcheck.cli import main
-from snapcheck.errors import (CorruptDataError, FieldNotFoundError, MissingFileError, SnapshotError,
-                              UnsupportedFormatError)
+from snapcheck.errors import (
+    CorruptDataError,
+    FieldNotFoundError,
+    MissingFileError,
+    SnapshotError,
+    UnsupportedFormatError,
+)
 from snapcheck.io.write import write_gadget4, write_swift
 
 

@@ -17,8 +17,13 @@ import numpy as np
 import pytest
 
 import snapcheck
-from snapcheck.errors import (CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError,
-                              SnapcheckError)
+from snapcheck.errors import (
+    CorruptDataError,
+    FieldNotFoundError,
+    InvalidParameterError,
+    MissingResolutionError,
+    SnapcheckError,
+)
 
 SWIFT_MEMBER = "swift_cosmo/snap_0000/snap_0000.0.hdf5"
 GADGET_MEMBER = "gadget4_cosmo/snapdir_000/snapshot_000.0.hdf5"

@@ -12,8 +12,16 @@ from hypothesis import strategies as st
 
 import snapcheck
 from snapcheck.errors import MissingFileError
-from snapcheck.io.write import (GADGET_UNITS, SWIFT_UNITS, write_arepo, write_eagle, write_gadget2, write_gadget4,
-                                write_gizmo, write_swift)
+from snapcheck.io.write import (
+    GADGET_UNITS,
+    SWIFT_UNITS,
+    write_arepo,
+    write_eagle,
+    write_gadget2,
+    write_gadget4,
+    write_gizmo,
+    write_swift,
+)
 from snapcheck.units import m_H
 
 UL, UM, UV = GADGET_UNITS["length"], GADGET_UNITS["mass"], GADGET_UNITS["velocity"]

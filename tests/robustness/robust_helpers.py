@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import unyt
 
+
 class ReachedWork(BaseException):
     """Raised by the stand-in audit: every check passed and the work would start now."""
 

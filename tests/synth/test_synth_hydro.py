@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 import unyt
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from snapcheck.sph.kernels import get_kernel
 from snapcheck.synth import hydro

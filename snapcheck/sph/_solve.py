@@ -283,6 +283,8 @@ def _trusted(h_guess, estimate, trust):
     return 0.0
 
 
+# A long jitted kernel on purpose: the group gather, the per-particle solves and the retries share
+# the gathered buffers, which numba cannot pass between small functions without copies.
 @njit(cache=True)
 def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
                  kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box,

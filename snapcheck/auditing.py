@@ -43,7 +43,7 @@ import unyt
 from . import __version__
 from .criteria import zones as crit_zones
 from .criteria.zones import CONDITION_II
-from .errors import InvalidParameterError, MissingResolutionError
+from .errors import InvalidParameterError, MissingResolutionError, SnapshotError
 from .stages import (
     ClumpResult,
     GasArrays,
@@ -74,6 +74,14 @@ __all__ = ["audit", "open_all", "finish_audit", "AuditResult", "SnapshotAudit", 
 # re-exported for code written against snapcheck 0.1 (each has one home, named in its import above)
 _REEXPORTED = (REFERENCE_MIN_MEMBERS, REFERENCE_PARTICLE_MASS_MSUN, JEANS_LINE_PARTICLES, STAR_MAP_RADIUS_PC,
                AT_H_MIN_RTOL)
+
+DEFAULT_DENSITY_TOLERANCE = 1e-10
+"""Relative tolerance of the audit's h-rho solve (in memory and per chunk), tight enough that a
+chunked audit equals the in-memory one to rounding; SWIFT's own is 1e-4 (docs/scale.md)."""
+IN_MEMORY_BYTES_PER_GAS = 370
+"""Measured growth of the in-memory audit's peak memory per gas particle (issue 13, snapcheck 0.1)."""
+DEFAULT_MEMORY_BUDGET = 8_000_000_000
+"""Snapshots whose estimated in-memory audit exceeds this (about 2e7 gas particles) run chunked at it."""
 
 STAGES = ("read", "density", "zones", "clumps", "recommendations", "figures")
 """The timed stages of one snapshot, in order (the verdict is instantaneous)."""
@@ -235,7 +243,8 @@ def _table_row(s: SnapshotAudit) -> dict:
 def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_recompute=0,
           linking_length=25 * unyt.pc, min_members: int | None = None, centre=None,
           workers: int | None = None, progress=None, quick: bool = False,
-          condition_ii: str = "fit", n_sim_max=None) -> AuditResult:
+          condition_ii: str = "fit", n_sim_max=None, memory_limit=None, client=None, region=None,
+          density_tolerance: float = DEFAULT_DENSITY_TOLERANCE, min_chunks: int = 1) -> AuditResult:
     """Audit one or several snapshots for artificial clumping (Ploeckinger et al. 2023, sec. 4).
 
     Parameters
@@ -278,6 +287,26 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
         softening recommendations are given at it and, separately, at the highest recomputed
         density. Default :data:`DEFAULT_N_SIM_MAX_CM3` = 1e4 cm^-3 (the reference density of
         eq. 11).
+    memory_limit : str or int, optional
+        Bytes per process (``"2GB"``): audit the gas in spatial chunks with ghost layers that fit
+        it (:func:`snapcheck.scale.plan_chunks`), on a serial loop or on ``client``. Default: in
+        memory, unless the snapshot's estimated in-memory audit (:data:`IN_MEMORY_BYTES_PER_GAS`
+        per gas particle) exceeds :data:`DEFAULT_MEMORY_BUDGET`, in which case it runs chunked
+        at that budget. The numbers are the same either way (docs/scale.md).
+    client : distributed.Client or str, optional
+        Run the chunks on Dask: a Client, ``"local:N"`` (a LocalCluster of N one-thread worker
+        processes, ``memory_limit`` each) or a scheduler address ``"tcp://host:8786"``.
+    region : Region, dict or None
+        Audit only the gas inside a sphere or box (:func:`snapcheck.scale.make_region`, or a dict
+        of its keywords ``centre``, ``radius`` / ``box``); densities still use every neighbour.
+        Runs chunked. The stars of the clump stage are the whole snapshot's.
+    density_tolerance : float
+        Relative tolerance of the h-rho solve, in memory and in chunks alike. The default
+        :data:`DEFAULT_DENSITY_TOLERANCE` = 1e-10 makes a chunked audit equal to the in-memory one
+        to rounding (at SWIFT's 1e-4 a particle's solved h depends at the 1e-4 level on which
+        particles are solved together).
+    min_chunks : int
+        At least this many chunks (chunked runs).
 
     Returns
     -------
@@ -301,11 +330,38 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
                              min_members=min_members, centre=centre, condition_ii=condition_ii, n_sim_max=n_sim_max)
     snaps = open_all(snap_or_snaps, resolution_overrides)
     report_stage = _progress_reporter(progress, len(snaps) * len(STAGES))
-    audits = [_audit_one(snap, workers=workers, quick=quick, report_stage=report_stage, **options) for snap in snaps]
+    own_client = isinstance(client, str)
+    engine = None
+    try:
+        if own_client:
+            from .scale import make_client
+
+            engine = make_client(client, memory_limit=memory_limit or "2GB")
+        else:
+            engine = client
+        audits = []
+        for snap in snaps:
+            limit = _memory_limit_for(snap, memory_limit, engine, region)
+            if limit is None:
+                audits.append(_audit_one(snap, workers=workers, quick=quick, report_stage=report_stage,
+                                         density_tolerance=density_tolerance, **options))
+            else:
+                audits.append(_audit_chunked(snap, workers=workers, quick=quick, report_stage=report_stage,
+                                             density_tolerance=density_tolerance, memory_limit=limit, engine=engine,
+                                             region=region, min_chunks=min_chunks, progress=progress, **options))
+    finally:
+        if own_client and engine is not None:
+            cluster = getattr(engine, "cluster", None)
+            engine.close()
+            if cluster is not None:
+                cluster.close()
     report_stage(None)
     settings = {"h_min_recompute_pc": options["h_rec_pc"], "linking_length_pc": options["link_pc"],
                 "quick": bool(quick), "condition_ii": condition_ii, "workers": workers,
-                "n_sim_max_cm3": options["n_sim_max_cm3"],
+                "n_sim_max_cm3": options["n_sim_max_cm3"], "density_tolerance": float(density_tolerance),
+                "memory_limit": None if memory_limit is None else str(memory_limit),
+                "dask": None if client is None else str(client if own_client else getattr(client, "scheduler", client)),
+                "region": None if region is None else _as_region(region).describe(),
                 "resolution_overrides": {k: str(v) for k, v in (resolution_overrides or {}).items()}}
     return AuditResult(audits, settings=settings)
 
@@ -399,14 +455,80 @@ class _Clock:
         self._report(stage)
 
 
+def _as_region(region):
+    from .scale import Region, make_region
+
+    return region if isinstance(region, Region) else make_region(**dict(region))
+
+
+def _memory_limit_for(snap, memory_limit, engine, region):
+    """The chunked run's memory limit for this snapshot, or None to audit it in memory."""
+    if memory_limit is not None:
+        return memory_limit
+    if engine is not None or region is not None:
+        return DEFAULT_MEMORY_BUDGET if engine is None else "2GB"
+    try:
+        n_gas = len(snap.gas)
+    except Exception:  # noqa: BLE001 - the in-memory read reports the problem
+        return None
+    return DEFAULT_MEMORY_BUDGET if n_gas * IN_MEMORY_BYTES_PER_GAS > DEFAULT_MEMORY_BUDGET else None
+
+
+def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii, n_sim_max_cm3,
+                   report_stage, density_tolerance, memory_limit, engine, region, min_chunks, progress) -> SnapshotAudit:
+    """Audit one snapshot in chunks: the gas stages per chunk (serial or Dask), combined; then the rest once."""
+    from .scale import plan_chunks, region_chunks
+    from .scale.audit import chunked_gas_partials
+
+    if quick:
+        raise InvalidParameterError("quick", quick, "is not available for a chunked audit (memory_limit, client, "
+                                    "region); every density is recomputed")
+    clock = _Clock(report_stage)
+    info = read_info(snap)
+    plan = plan_chunks(snap, memory_limit, min_chunks=int(min_chunks),
+                       baseline=0 if engine is not None else None)
+    reg = None
+    if region is not None:
+        reg = _as_region(region)
+        plan = region_chunks(plan, reg)
+    clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
+    partials, run = chunked_gas_partials(snap, info, plan=plan, engine=engine, condition_ii=condition_ii,
+                                         h_min_pc=h_rec_pc, tolerance=density_tolerance, workers=workers, region=reg,
+                                         progress=bool(progress) if progress is not None and not callable(progress)
+                                         else None)
+    if partials.count == 0:
+        raise SnapshotError(info.filename, "no gas particles" + (f" in the region {reg.describe()}" if reg else "")
+                            + "; the audit needs gas")
+    clock.done("density")  # read + density + zones of every chunk
+    clock.timings["zones"] = 0.0
+    report_stage("zones")
+    notes = []
+    if partials.nonconverged_count:
+        notes.append(f"density recomputation: {partials.nonconverged_count} particles did not converge")
+    where = f", region {reg.describe()}" if reg else ""
+    notes.append(f"gas stages run in {run['chunks']} chunks on the {run['engine']} engine"
+                 + (f" ({run['workers']} workers)" if run["engine"] == "dask" else "") + where
+                 + f"; h-rho tolerance {density_tolerance:g}")
+    engine_entry = {"engine": run["engine"], "chunks": run["chunks"], "workers": run["workers"],
+                    "region": reg.describe() if reg else None, "density_tolerance": float(density_tolerance),
+                    "memory_limit_bytes": run["memory_limit_bytes"], "cell_source": run["cell_source"],
+                    "redone": run["redone"], "largest_chunk_read": run["largest_chunk_read"],
+                    "chunk_density_s": round(run["chunk_density_s"], 4),
+                    "chunk_zones_s": round(run["chunk_zones_s"], 4)}
+    return finish_audit(snap, info, partials, condition_ii=condition_ii, link_pc=link_pc, min_members=min_members,
+                        centre_pc=centre_pc, n_sim_max_cm3=n_sim_max_cm3, workers=workers, notes=tuple(notes),
+                        arrays=None, clock=clock, engine=engine_entry)
+
+
 def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii, n_sim_max_cm3,
-               report_stage) -> SnapshotAudit:
+               report_stage, density_tolerance=DEFAULT_DENSITY_TOLERANCE) -> SnapshotAudit:
     """Audit one opened snapshot in memory: the gas stages on all particles (one chunk), then the rest."""
     clock = _Clock(report_stage)
     info = read_info(snap)
     gas = read_gas(snap.gas, info.h_min_pc, filename=info.filename)
     clock.done("read")
-    dens = recompute(snap, gas, h_min_recompute_pc=h_rec_pc, workers=workers, quick=quick)
+    dens = recompute(snap, gas, h_min_recompute_pc=h_rec_pc, workers=workers, quick=quick,
+                     tolerance=density_tolerance)
     clock.done("density")
     partials = chunk_partials(info, gas, dens, condition_ii)
     clock.done("zones")
@@ -419,7 +541,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
 def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_ii: str = "fit", link_pc: float = 25.0,
                  min_members: int | None = None, centre_pc=None, n_sim_max_cm3: float | None = None, workers=None,
                  notes: tuple = (), arrays: GasArrays | None = None, clock=None,
-                 clumps: ClumpResult | None = None) -> SnapshotAudit:
+                 clumps: ClumpResult | None = None, engine: dict | None = None) -> SnapshotAudit:
     """The stages after the gas partials: clumps, recommendations, figures, verdict -> SnapshotAudit.
 
     The in-memory audit calls it with the partials of all particles; a chunked audit calls it
@@ -442,6 +564,8 @@ def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_i
     clumps : ClumpResult, optional
         A clump stage computed elsewhere (e.g. FoF merged across chunks); default: run
         :func:`~snapcheck.stages.clumps.find_star_clumps` on ``snap``.
+    engine : dict, optional
+        How the gas stages ran (``SnapshotAudit.engine``); default: in memory.
     """
     clock = clock or _Clock(lambda stage: None)
     if clumps is None:
@@ -460,7 +584,8 @@ def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_i
     notes = (*notes, info.x_h_note(), *_zone_notes(condition_ii), *clumps.notes, *map_notes)
     return SnapshotAudit(info=info, gas=partials, clumping=clumps, advice=advice, drawing=drawing,
                          judgement=judgement, condition_ii=condition_ii, zone_method=zone_method(condition_ii),
-                         arrays=arrays, notes=notes, timings=clock.timings)
+                         arrays=arrays, notes=notes, timings=clock.timings,
+                         **({"engine": engine} if engine is not None else {}))
 
 
 def _zone_notes(condition_ii: str) -> tuple:

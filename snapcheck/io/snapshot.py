@@ -336,6 +336,23 @@ class ParticleSet:
                             derived=self.derived, field_names_=self.field_names, parent=self, index=index)
         return child
 
+    def with_columns(self, columns: dict) -> "ParticleSet":
+        """A set of other particles of this type whose stored columns are given (e.g. rows read by a chunk).
+
+        Derived columns (``temperatures``, ``nH``, ``kernel_support``...) follow this snapshot's
+        rules, exactly as for the whole set; a stored column that is not given cannot be read.
+
+        Parameters
+        ----------
+        columns : dict of str to unyt_array or numpy.ndarray
+            Stored columns of the same particles (same length), in any unit of the right dimension.
+        """
+        n = len(next(iter(columns.values()))) if columns else 0
+        ps = ParticleSet(name=self.name, count=n, snapshot=self._snapshot, specs=self._specs,
+                         derived=self.derived, field_names_=self.field_names)
+        ps._cache.update(columns)
+        return ps
+
     def select_rows(self, ranges, mask, coordinates=None) -> "ParticleSet":
         """A lazy set of the particles at file rows ``ranges`` that ``mask`` keeps, for a snapshot view.
 

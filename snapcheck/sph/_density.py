@@ -540,7 +540,8 @@ def definition_for_code(code: str) -> tuple[str, float | None]:
                                     f"{', '.join(_DEFINITION_OF_CODE)}") from None
 
 
-def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=None) -> DensityResult:
+def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=None,
+                      tolerance=1e-4) -> DensityResult:
     """Recompute a snapshot's gas densities as its own code would, with any minimum smoothing length.
 
     Parameters
@@ -561,6 +562,8 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
         density and h, with ``recomputed = False``.
     progress : bool, optional
         Progress bar; None shows it when stderr is a terminal.
+    tolerance : float
+        Relative tolerance on h (SWIFT's default 1e-4), passed to :func:`density`.
 
     Returns
     -------
@@ -627,7 +630,7 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
     x_h = getattr(snap, "hydrogen_mass_fraction", None) or units.X_H
     result = density(coordinates, masses, kernel=kernel, eta=eta, h_min=h_min_value, boxsize=box,
                      h_guess=stored_h, workers=workers, definition=definition, n_ngb=n_ngb,
-                     progress=progress, particles=subset, hydrogen_mass_fraction=x_h)
+                     progress=progress, particles=subset, hydrogen_mass_fraction=x_h, tolerance=tolerance)
     if fill is None:
         return result
     sel = ~result.recomputed

@@ -32,7 +32,8 @@ class DensitySolve:
         return int(self.converged.size - np.count_nonzero(self.converged))
 
 
-def recompute(snap, gas: GasColumns, *, h_min_recompute_pc: float, workers=None, quick: bool = False) -> DensitySolve:
+def recompute(snap, gas: GasColumns, *, h_min_recompute_pc: float, workers=None, quick: bool = False,
+              tolerance: float = 1e-4) -> DensitySolve:
     """Recompute the gas densities of ``snap`` with :func:`snapcheck.sph.recompute_density`.
 
     Parameters
@@ -45,13 +46,16 @@ def recompute(snap, gas: GasColumns, *, h_min_recompute_pc: float, workers=None,
     workers : int, optional
     quick : bool
         Solve only the particles at h_min (``particles="at_h_min"``).
+    tolerance : float
+        Relative tolerance of the h solve (SWIFT's default 1e-4; see :data:`snapcheck.auditing.DEFAULT_DENSITY_TOLERANCE`).
     """
     from ..sph import recompute_density
 
     notes = (QUICK_NOTE,) if quick else ()
     if quick and not gas.at_h_min.any():  # nothing is held at h_min: nothing can change
         return DensitySolve(gas.nH_stored.copy(), np.ones(len(gas), bool), True, notes)
-    kwargs = {"h_min": unyt.unyt_quantity(h_min_recompute_pc, "pc"), "workers": workers, "progress": False}
+    kwargs = {"h_min": unyt.unyt_quantity(h_min_recompute_pc, "pc"), "workers": workers, "progress": False,
+              "tolerance": tolerance}
     if quick:
         kwargs["particles"] = "at_h_min"
     dres = recompute_density(snap, **kwargs)

@@ -61,6 +61,9 @@ class SnapshotAudit:
     notes : tuple of str
     timings : dict of str -> float
         Seconds per stage.
+    engine : dict
+        How the gas stages ran (summary.json "engine"): ``engine`` ("in-memory", "serial" or
+        "dask"), ``chunks``, ``workers``, ``region`` (None: the whole snapshot), ``density_tolerance``.
 
     The flat names of snapcheck 0.1 (``zone_mass_recomputed_Msun``, ``density_ratio``,
     ``resolution``, ``nH_recomputed``...) are read-only properties computed from these.
@@ -77,6 +80,7 @@ class SnapshotAudit:
     arrays: GasArrays | None = field(default=None, repr=False)
     notes: tuple = ()
     timings: dict = field(default_factory=dict)
+    engine: dict = field(default_factory=lambda: {"engine": "in-memory", "chunks": 1, "workers": 1, "region": None})
 
     # --- status ---------------------------------------------------------------------------
     status = property(lambda self: self.judgement.status, doc='"ok", "flagged" or "undetermined".')
@@ -171,6 +175,7 @@ class SnapshotAudit:
             "centre_pc": None if self.centre_pc is None else [float(c) for c in self.centre_pc],
             "notes": [str(n) for n in self.notes],
             "timings_s": {k: round(float(v), 4) for k, v in self.timings.items()},
+            "engine": {k: jsonable(v) for k, v in self.engine.items()},
         }
 
     def _resolution_entry(self) -> dict:

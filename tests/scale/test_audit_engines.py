@@ -1,0 +1,190 @@
+"""The whole audit in memory, chunked on the serial loop (>= 27 chunks) and on Dask: the same numbers.
+
+Snapshot: the 8-member SWIFT layout of ``conftest.swift_multi`` (2e5 gas, 2e4 stars, 8^3 cells,
+periodic 10 kpc box; a star cluster on the box corner, cut by the periodic boundary, and one at
+the box centre, cut by the chunk faces; an empty block of cells, a sparse region of large
+supports) written here with a populated runaway collapse zone: h_min = 20 pc (the stored h is
+clamped there), stored densities from that clamped solve and temperatures from 5 K to 1e4 K, so
+that the recomputed densities (h_min -> 0) put gas in the zone.
+"""
+
+import math
+
+import numpy as np
+import pytest
+import unyt
+from conftest import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars
+
+ZONE_RTOL = 1e-10
+QUANTILE_RTOL = 2.5e-4  # RatioHistogram: within 10**(step/2) = 1 +- 1.15e-4 of np.quantile, each
+
+
+@pytest.fixture(scope="module")
+def zone_snapshot(tmp_path_factory):
+    from snapcheck.io.write import write_swift
+    from snapcheck.sph import density
+
+    rng = np.random.default_rng(13)
+    gpos, sparse = make_gas(rng, N_GAS)
+    spos = make_stars(rng, N_STARS)
+    gm = np.full(len(gpos), 1e4)
+    res = density(unyt.unyt_array(gpos, "kpc"), unyt.unyt_array(gm, "Msun"), kernel="wendland_c2",
+                  h_min=20 * unyt.pc, boxsize=BOX * unyt.kpc)
+    h = res.smoothing_lengths.to_value("kpc")
+    h[sparse] *= STALE
+    u = 10 ** rng.uniform(-2.3, 1.9, len(gpos))  # km^2/s^2: T from ~5 K to ~1e4 K
+    out = tmp_path_factory.mktemp("audit_engines") / "snap_0000.hdf5"
+    gas = {"coordinates": unyt.unyt_array(gpos, "kpc"), "masses": unyt.unyt_array(gm, "Msun"),
+           "smoothing_lengths": unyt.unyt_array(h, "kpc"),
+           "particle_ids": np.arange(len(gpos), dtype=np.int64) + 1,
+           "densities": res.densities.to("Msun/kpc**3"),
+           "internal_energies": unyt.unyt_array(u, "km**2/s**2")}
+    stars = {"coordinates": unyt.unyt_array(spos, "kpc"), "masses": unyt.unyt_array(np.full(len(spos), 1e4), "Msun"),
+             "particle_ids": np.arange(len(spos), dtype=np.int64) + 10_000_001}
+    write_swift(out, boxsize=BOX * unyt.kpc, time=500 * unyt.Myr, gas=gas, stars=stars, softening=20 * unyt.pc,
+                h_min_ratio=1.0, cells=8, nfiles=8, virtual=True)
+    return out
+
+
+OPTIONS = {"min_members": 20, "workers": None}
+
+
+@pytest.fixture(scope="module")
+def in_memory(zone_snapshot):
+    import snapcheck
+
+    return snapcheck.audit(str(zone_snapshot), **OPTIONS)
+
+
+@pytest.fixture(scope="module")
+def serial(zone_snapshot):
+    import snapcheck
+
+    return snapcheck.audit(str(zone_snapshot), memory_limit="4GB", min_chunks=27, **OPTIONS)
+
+
+def _rel(a, b):
+    return abs(a - b) / max(abs(a), abs(b), 1e-300)
+
+
+def assert_same_audit(a, b):
+    """Zone masses to 1e-10, counts, zone table, quantiles within the histogram accuracy, clumps, verdict."""
+    sa, sb = a.snapshots[0], b.snapshots[0]
+    assert sa.gas_count == sb.gas_count
+    for source in ("stored", "recomputed"):
+        ma, mb = sa.gas.zone_mass_Msun(source), sb.gas.zone_mass_Msun(source)
+        assert _rel(ma, mb) <= ZONE_RTOL, (source, ma, mb)
+        assert sa.gas.zone_count(source) == sb.gas.zone_count(source)
+    za, zb = sa.zones, sb.zones
+    assert list(za["zone"]) == list(zb["zone"])
+    for col in ("count_stored", "count_recomputed"):
+        assert list(za[col]) == list(zb[col])
+    for col in ("mass_stored_Msun", "mass_recomputed_Msun"):
+        np.testing.assert_allclose(zb[col], za[col], rtol=ZONE_RTOL, atol=0)
+    for key in ("median", "p90", "p99"):
+        assert _rel(sa.density_ratio[key], sb.density_ratio[key]) <= QUANTILE_RTOL, key
+    assert _rel(sa.gas.nH_max_recomputed, sb.gas.nH_max_recomputed) <= 1e-9
+    for k in ("stored", "recomputed"):
+        ha, hb = sa.gas.phase[k].mass_Msun, sb.gas.phase[k].mass_Msun
+        assert np.allclose(ha, hb, rtol=1e-10, atol=1e-6 * float(ha.max()))
+    ca, cb = sa.clumps, sb.clumps
+    assert len(ca) == len(cb)
+    assert list(ca["members"]) == list(cb["members"])
+    np.testing.assert_allclose(cb["mass_Msun"], ca["mass_Msun"], rtol=1e-12)
+    for c in ("x_pc", "y_pc", "z_pc"):
+        np.testing.assert_allclose(cb[c], ca[c], rtol=0, atol=1e-6)
+    assert sa.status == sb.status and a.status == b.status
+    assert sa.verdict == sb.verdict
+
+
+def test_zone_is_populated_and_clumps_cut_by_boundaries(in_memory, serial):
+    """The comparison is not vacuous: gas in the runaway zone, and clumps on the corner and at the centre."""
+    s = in_memory.snapshots[0]
+    assert s.zone_mass_recomputed_Msun > 1e6 and s.zone_count_recomputed > 100
+    assert s.status == "flagged"
+    pos = s.clumps[["x_pc", "y_pc", "z_pc"]].to_numpy() / 1000.0
+    d_corner = np.linalg.norm(pos - BOX * np.round(pos / BOX), axis=1)  # distance to the nearest box corner
+    assert (d_corner < 0.1).any()  # the periodic cluster, found whole (members on 8 sides of the box)
+    assert (np.linalg.norm(pos - BOX / 2, axis=1) < 0.1).any()
+    e = serial.snapshots[0].engine
+    assert e["engine"] == "serial" and e["chunks"] >= 27 and e["workers"] == 1 and e["region"] is None
+
+
+def test_serial_chunks_equal_in_memory(in_memory, serial):
+    assert_same_audit(in_memory, serial)
+    assert in_memory.snapshots[0].engine["engine"] == "in-memory"
+    summary = serial.summary["snapshots"][0]
+    assert summary["engine"]["chunks"] == serial.snapshots[0].engine["chunks"]
+    assert set(summary["timings_s"]) >= {"read", "density", "zones", "clumps"}
+
+
+def test_summary_validates_against_schema(serial):
+    jsonschema = pytest.importorskip("jsonschema")
+    import json
+    from importlib import resources
+
+    schema = json.loads(resources.files("snapcheck.report").joinpath("summary_schema.json").read_text())
+    doc = json.loads(json.dumps(serial.summary))
+    jsonschema.validate(doc, schema)
+
+
+def test_dask_two_workers_equal_in_memory(zone_snapshot, in_memory):
+    pytest.importorskip("distributed")
+    import snapcheck
+    from snapcheck.scale import make_client
+
+    client = make_client("local:2", memory_limit="1GB", quiet=True)
+    try:
+        res = snapcheck.audit(str(zone_snapshot), client=client, memory_limit="1GB", min_chunks=8, **OPTIONS)
+    finally:
+        cluster = client.cluster
+        client.close()
+        cluster.close()
+    assert res.snapshots[0].engine["engine"] == "dask" and res.snapshots[0].engine["workers"] == 2
+    assert_same_audit(in_memory, res)
+
+
+def test_region_sphere_equals_in_memory_selection(zone_snapshot, in_memory):
+    """A sphere around the centre clump: the gas partials of the in-memory particles inside it."""
+    import snapcheck
+    from snapcheck.stages import gas_partials
+    from snapcheck.stages.gas import zone_method
+
+    centre, radius = np.array([5.0, 5.0, 5.0]), 1.5
+    res = snapcheck.audit(str(zone_snapshot), region={"centre": centre * unyt.kpc, "radius": radius * unyt.kpc},
+                          memory_limit="4GB", min_chunks=8, **OPTIONS)
+    s = in_memory.snapshots[0]
+    x = snapcheck.open(str(zone_snapshot)).gas.coordinates.to_value("kpc")
+    d = x - centre
+    d -= BOX * np.round(d / BOX)
+    inside = np.einsum("ij,ij->i", d, d) <= radius ** 2
+    arr = s.arrays
+    from snapcheck.criteria import zones as crit_zones
+
+    info = s.info
+    zone = crit_zones.runaway_zone(info.resolution, condition_ii="fit", X_H=info.X_H)
+    ref = gas_partials(arr.masses[inside], arr.nH_stored[inside], arr.nH_recomputed[inside],
+                       arr.temperatures[inside], arr.at_h_min[inside], np.ones(int(inside.sum()), bool), zone=zone,
+                       resolution=info.resolution, zone_method=zone_method("fit"), X_H=info.X_H)
+    got = res.snapshots[0].gas
+    assert got.count == ref.count == int(inside.sum()) and 0 < got.count < N_GAS
+    assert ref.zone_mass_Msun("recomputed") > 0
+    for source in ("stored", "recomputed"):
+        assert _rel(got.zone_mass_Msun(source), ref.zone_mass_Msun(source)) <= ZONE_RTOL
+        assert got.zone_count(source) == ref.zone_count(source)
+    assert math.isclose(got.mass_Msun, ref.mass_Msun, rel_tol=1e-12)
+    e = res.snapshots[0].engine
+    assert e["region"].startswith("sphere centre (5, 5, 5) kpc, radius 1.5 kpc")
+    assert "region" in res.summary["settings"] and res.summary["settings"]["region"] == e["region"]
+
+
+@pytest.mark.parametrize("relative", ["swift_cosmo/snap_0003/snap_0003.hdf5",
+                                      "gadget4_cosmo/snapdir_003/snapshot_003.0.hdf5"])
+def test_real_cosmological_outputs_chunked_equal_in_memory(fixture_file, relative):
+    import snapcheck
+
+    path = str(fixture_file(relative))
+    a = snapcheck.audit(path)
+    b = snapcheck.audit(path, memory_limit="4GB", min_chunks=8)
+    assert b.snapshots[0].engine["chunks"] >= 8
+    assert_same_audit(a, b)

@@ -76,9 +76,62 @@ def register(subparsers) -> argparse.ArgumentParser:
     a.add_argument("--fail-if-zone-mass", metavar="M", type=positive_quantity_type("mass", "--fail-if-zone-mass",
                    allow_zero=True), default=None,
                    help="exit 3 if any snapshot has more recomputed gas mass than M in the runaway zone, e.g. 1e8Msun")
+    _add_scale_options(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors; only the exit status")
     p.set_defaults(func=run)
     return p
+
+
+# --- large snapshots: chunks, Dask, a sub-volume (snapcheck.scale; docs/scale.md) -------------------
+def _add_scale_options(p) -> None:
+    s = p.add_argument_group("large snapshots (spatial chunks with ghost layers; docs/scale.md)")
+    s.add_argument("--memory-limit", metavar="BYTES", default=None,
+                   help="audit in chunks that fit this memory per process, e.g. 2GB (default: in memory, unless "
+                   "the snapshot needs more than 8GB)")
+    s.add_argument("--dask", metavar="SPEC", default=None,
+                   help="run the chunks on Dask: local:N (a LocalCluster of N worker processes) or a scheduler "
+                   "address tcp://host:8786; needs pip install 'snapcheck[dask]'")
+    s.add_argument("--region", metavar="SHAPE", type=_region_type, default=None,
+                   help="audit only the gas in sphere=X,Y,Z,R or box=X0,Y0,Z0,X1,Y1,Z1, numbers in the unit that "
+                   "ends the list (default kpc), e.g. sphere=5,5,5,1.5kpc or box=0,0,0,2000,2000,2000pc")
+    s.add_argument("--density-tolerance", metavar="TOL", type=float, default=None,
+                   help="relative tolerance of the h-rho solve (default 1e-10; SWIFT's own is 1e-4)")
+
+
+def _region_type(text: str) -> dict:
+    """``sphere=X,Y,Z,R[unit]`` or ``box=X0,Y0,Z0,X1,Y1,Z1[unit]`` -> make_region keywords (unyt)."""
+    import re
+
+    import unyt
+
+    shape, _, rest = text.partition("=")
+    m = re.fullmatch(r"\s*([-+0-9.eE,\s]+?)\s*([A-Za-z]+)?\s*", rest)
+    n_want = {"sphere": 4, "box": 6}.get(shape.strip())
+    if n_want is None or m is None:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected sphere=X,Y,Z,R or box=X0,Y0,Z0,X1,Y1,Z1 (unit at the end)")
+    try:
+        values = [float(v) for v in m.group(1).split(",")]
+        unit = unyt.Unit(m.group(2) or "kpc")
+    except (ValueError, unyt.exceptions.UnitParseError):
+        raise argparse.ArgumentTypeError(f"{text!r}: numbers separated by commas, then a length unit") from None
+    if len(values) != n_want or unit.dimensions != unyt.dimensions.length:
+        raise argparse.ArgumentTypeError(f"{text!r}: {shape} needs {n_want} numbers and a length unit")
+    q = unyt.unyt_array(values, unit)
+    if shape.strip() == "sphere":
+        if not q[3] > 0:
+            raise argparse.ArgumentTypeError(f"{text!r}: the radius must be positive")
+        return {"centre": q[:3], "radius": q[3]}
+    if not (q[3:] > q[:3]).all():
+        raise argparse.ArgumentTypeError(f"{text!r}: the upper corner must exceed the lower one on every axis")
+    return {"box": (q[:3], q[3:])}
+
+
+def _scale_kwargs(args) -> dict:
+    out = {k: v for k, v in (("memory_limit", args.memory_limit), ("client", args.dask),
+                                ("region", args.region)) if v is not None}
+    if args.density_tolerance is not None:
+        out["density_tolerance"] = args.density_tolerance
+    return out
 
 
 def _overrides(args) -> dict:
@@ -132,7 +185,7 @@ def run(args) -> int:
     result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
                    min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
                    progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,
-                   condition_ii=args.condition_ii, n_sim_max=args.n_sim_max)
+                   condition_ii=args.condition_ii, n_sim_max=args.n_sim_max, **_scale_kwargs(args))
     summary = result.summary
     if output is not None:
         index = result.write_report(output)

@@ -188,3 +188,25 @@ def test_real_cosmological_outputs_chunked_equal_in_memory(fixture_file, relativ
     b = snapcheck.audit(path, memory_limit="4GB", min_chunks=8)
     assert b.snapshots[0].engine["chunks"] >= 8
     assert_same_audit(a, b)
+
+
+def test_cli_memory_limit_and_region(zone_snapshot, in_memory, tmp_path, capsys):
+    """``snapcheck audit --memory-limit 4GB [--region sphere=...]``: summary.json states the engine and region."""
+    import json
+
+    from snapcheck.cli import main
+
+    out = tmp_path / "summary.json"
+    cmd = ["audit", str(zone_snapshot), "--json", str(out), "-q", "--min-members", "20", "--memory-limit", "4GB"]
+    assert main(cmd) == 0  # flagged, without --fail-if-zone-mass
+    snap = json.loads(out.read_text())["snapshots"][0]
+    assert snap["engine"]["engine"] == "serial" and snap["engine"]["region"] is None
+    ref = in_memory.snapshots[0].zone_mass_recomputed_Msun
+    assert _rel(snap["runaway_zone"]["mass_recomputed_Msun"], ref) <= ZONE_RTOL
+    with pytest.raises(SystemExit) as bad:
+        main(cmd + ["--region", "sphere=5,5,5"])
+    assert bad.value.code == 2 and "sphere needs 4 numbers" in capsys.readouterr().err
+    assert main(cmd + ["--region", "sphere=5000,5000,5000,1500pc"]) == 0
+    snap = json.loads(out.read_text())["snapshots"][0]
+    assert snap["engine"]["region"] == "sphere centre (5, 5, 5) kpc, radius 1.5 kpc"
+    assert 0 < snap["gas"]["count"] < N_GAS

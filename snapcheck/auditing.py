@@ -485,7 +485,7 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
                                     "region); every density is recomputed")
     clock = _Clock(report_stage)
     info = read_info(snap)
-    plan = plan_chunks(snap, memory_limit, min_chunks=int(min_chunks),
+    plan = plan_chunks(snap, memory_limit, min_chunks=int(min_chunks), linking_length=link_pc / 1000.0,
                        baseline=0 if engine is not None else None)
     reg = None
     if region is not None:
@@ -515,9 +515,27 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
                     "redone": run["redone"], "largest_chunk_read": run["largest_chunk_read"],
                     "chunk_density_s": round(run["chunk_density_s"], 4),
                     "chunk_zones_s": round(run["chunk_zones_s"], 4)}
+    clumps = _chunked_clumps(snap, info, plan, engine, link_pc=link_pc, min_members=min_members,
+                             centre_pc=centre_pc, workers=workers, progress=progress)
     return finish_audit(snap, info, partials, condition_ii=condition_ii, link_pc=link_pc, min_members=min_members,
                         centre_pc=centre_pc, n_sim_max_cm3=n_sim_max_cm3, workers=workers, notes=tuple(notes),
-                        arrays=None, clock=clock, engine=engine_entry)
+                        arrays=None, clock=clock, engine=engine_entry, clumps=clumps)
+
+
+def _chunked_clumps(snap, info, plan, engine, *, link_pc, min_members, centre_pc, workers, progress):
+    """Stage "clumps" with the FoF across the chunks (the region's cells only, for a region)."""
+    from .scale.audit import clump_members
+    from .stages.clumps import has_birth_times, stars_or_none
+
+    n_min = int(min_members) if min_members is not None else default_min_members(info.particle_mass_Msun)
+    stars = stars_or_none(snap)
+    members = None
+    if stars is not None and plan.fof_type == "stars":
+        members, _ = clump_members(snap, plan, engine, min_members=n_min, include_initial=not has_birth_times(stars),
+                                   workers=workers,
+                                   progress=bool(progress) if progress is not None and not callable(progress) else None)
+    return find_star_clumps(snap, linking_length_pc=link_pc, min_members=n_min, centre_pc=centre_pc,
+                            gas_context=info.resolution, workers=workers, members=members)
 
 
 def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii, n_sim_max_cm3,

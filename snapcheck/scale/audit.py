@@ -21,7 +21,7 @@ import unyt
 from .engines import engine_name, map_chunks
 from .ghosts import read_owned
 
-__all__ = ["gas_chunk", "chunked_gas_partials", "GAS_STAGE_COLUMNS"]
+__all__ = ["GAS_STAGE_COLUMNS", "CLUMP_STAR_COLUMNS", "chunked_gas_partials", "clump_members", "formed_selection", "gas_chunk"]
 
 GAS_STAGE_COLUMNS = ("masses", "densities", "nH", "temperatures", "smoothing_lengths", "kernel_support",
                      "internal_energies", "electron_abundances", "smoothed_element_abundance_hydrogen",
@@ -130,3 +130,108 @@ def _n_workers(client) -> int:
         return len(client.scheduler_info().get("workers", {}))
     except Exception:  # noqa: BLE001 - a report number only
         return 0
+
+
+CLUMP_STAR_COLUMNS = ("coordinates", "masses", "particle_ids", "birth_times", "birth_scale_factors",
+                      "birth_densities", "birth_temperatures")
+"""Stored star columns the clump catalogue uses (:func:`snapcheck.clumps.find_clumps`)."""
+
+
+def formed_selection(stars, include_initial: bool):
+    """(select function for :func:`fof_chunk`, its keys): the stars formed during the run (birth > 0).
+
+    The rule of :func:`snapcheck.clumps.select_formed_stars` with its default ``formed_after``: a
+    birth time (or scale factor) > 0; every star when ``include_initial``.
+    """
+    if include_initial:
+        return None, ()
+    stored = set(stars.field_names) - set(stars.derived)
+    key = "birth_times" if "birth_times" in stored else "birth_scale_factors"
+    return partial(_born_after_zero, key), (key,)
+
+
+def _born_after_zero(key, columns):
+    return np.asarray(columns[key]) > 0
+
+
+def _fof_pass(plan, boundary, select, keys, workers, chunk):
+    from .fof import fof_chunk
+
+    return fof_chunk(plan, chunk, boundary[chunk.index], workers=workers, select=select, select_keys=keys)
+
+
+def _members_pass(plan, boundary, select, keys, stored, workers, item):
+    from .fof import fof_chunk
+
+    chunk, label_of = item
+    if not (label_of >= 0).any():
+        return None
+    r = fof_chunk(plan, chunk, boundary[chunk.index], members=True, workers=workers, select=select, select_keys=keys)
+    member_ids = r.owned_ids[label_of[r.owned_labels] >= 0]
+    if member_ids.size == 0:
+        return None
+    cols = read_owned(plan, chunk, "stars", stored)
+    keep = np.isin(np.asarray(cols["particle_ids"]), member_ids)
+    # plain arrays and unit strings: Dask's array serialisation drops ndarray subclasses (unyt)
+    out = {k: (np.asarray(v)[keep], str(getattr(v, "units", ""))) for k, v in cols.items()}
+    out["_file_row"] = owned_file_rows(plan, chunk, "stars")[keep]
+    return out
+
+
+def owned_file_rows(plan, chunk, ptype: str) -> np.ndarray:
+    """(file index, row) of each owned row of ``chunk``, in the order :func:`read_owned` reads them, shape (n, 2).
+
+    Sorting gathered rows by it restores the snapshot's own particle order (member files in
+    order, as a virtual file concatenates them), so order-dependent tie-breaks are the in-memory ones.
+    """
+    tc = plan.table.types[ptype]
+    cells = np.asarray(chunk.cells, dtype=np.int64)
+    parts = []
+    if tc.files is not None:
+        for f, a, b in tc.ranges(cells):
+            rows = np.arange(a, b, dtype=np.int64)
+            parts.append(np.stack([np.full(rows.size, f, np.int64), rows], axis=1))
+    else:
+        wanted = np.zeros(plan.table.ncells, bool)
+        wanted[cells] = True
+        for f, path in enumerate(tc.cell_files):
+            if not tc.present[f, cells].any():
+                continue
+            rows = np.flatnonzero(wanted[np.load(path, mmap_mode="r")])
+            parts.append(np.stack([np.full(rows.size, f, np.int64), rows], axis=1))
+    return np.concatenate(parts) if parts else np.zeros((0, 2), np.int64)
+
+
+def clump_members(snap, plan, engine=None, *, min_members: int, include_initial: bool, workers=None, progress=None):
+    """The clump member stars (a ParticleSet of ``snap.stars``' type), by a FoF across the chunks.
+
+    Two passes over the chunks: local FoF with a ghost layer of one linking length, merged by
+    particle ID (:func:`snapcheck.scale.merge_fof`, groups of at least ``min_members`` formed
+    stars); then each chunk returns the stored columns of its owned members of those groups only
+    (few particles), from which :func:`snapcheck.stages.find_star_clumps` computes the catalogue.
+    """
+    from .fof import boundary_cells, merge_fof
+
+    if engine is not None and engine != "serial" and workers is None:
+        workers = 1
+    stars = snap.stars
+    select, keys = formed_selection(stars, include_initial)
+    boundary = boundary_cells(plan)
+    results = map_chunks(partial(_fof_pass, plan, boundary, select, keys, workers), plan.chunks, engine,
+                         progress=progress, desc="FoF chunks")
+    groups = merge_fof(results, min_members=int(min_members), boxsize=plan.source.box)
+    stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
+    items = [(c, groups.label_of[c.index] if c.index < len(groups.label_of) else np.zeros(0, np.int64))
+             for c in plan.chunks]
+    parts = [p for p in map_chunks(partial(_members_pass, plan, boundary, select, keys, stored, workers), items,
+                                   engine, progress=progress, desc="clump members") if p is not None]
+    if parts:
+        pos = np.concatenate([p["_file_row"] for p in parts])
+        order = np.lexsort((pos[:, 1], pos[:, 0]))  # the snapshot's own order
+        cols = {}
+        for k in stored:
+            values, unit = np.concatenate([p[k][0] for p in parts])[order], parts[0][k][1]
+            cols[k] = unyt.unyt_array(values, unit) if unit else values
+    else:
+        cols = {k: v[:0] for k, v in read_owned(plan, plan.chunks[0], "stars", stored).items()} if plan.chunks else {}
+    return stars.with_columns(cols), groups

@@ -12,7 +12,7 @@ import unyt
 from ..errors import FieldNotFoundError
 from ..units import to_internal
 
-__all__ = ["ClumpResult", "find_star_clumps", "default_min_members", "stars_or_none",
+__all__ = ["ClumpResult", "find_star_clumps", "default_min_members", "stars_or_none", "has_birth_times",
            "REFERENCE_PARTICLE_MASS_MSUN", "REFERENCE_MIN_MEMBERS", "MIN_STARS_FOR_CENTRE"]
 
 REFERENCE_PARTICLE_MASS_MSUN = 1e5
@@ -104,7 +104,8 @@ def stars_or_none(snap):
     return stars if stars is not None and len(stars) else None
 
 
-def _has_birth_times(stars) -> bool:
+def has_birth_times(stars) -> bool:
+    """Whether the stars carry birth times or birth scale factors (else every star is used)."""
     names = getattr(stars, "field_names", None)
     if names is not None:
         return "birth_times" in names or "birth_scale_factors" in names
@@ -132,7 +133,7 @@ def _centre(snap, stars, formed, centre_pc, boxsize):
 
 
 def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre_pc=None, gas_context=None,
-                     workers=None) -> ClumpResult:
+                     workers=None, members=None) -> ClumpResult:
     """Stage "clumps": FoF on the stars formed during the run (25 pc, 50 members for 1e5 Msun; sec. 4).
 
     Parameters
@@ -147,6 +148,11 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
     gas_context : Resolution, optional
         For the Jeans mass at the clumps' birth densities.
     workers : int, optional
+    members : ParticleSet or dict, optional
+        Only the stars of the clumps (formed stars in FoF groups of at least ``min_members``),
+        e.g. gathered from a FoF across chunks (:func:`snapcheck.scale.audit.clump_members`): the
+        catalogue is computed from them (FoF groups are connected components, so the FoF of the
+        members alone gives the same groups); the centre and counts still come from ``snap``.
     """
     from ..clumps import find_clumps, select_formed_stars
 
@@ -155,7 +161,7 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
     boxsize = snap.boxsize if getattr(snap, "periodic", False) else None
     notes, formed, include_initial = [], None, False
     if n_stars:
-        include_initial = not _has_birth_times(stars)
+        include_initial = not has_birth_times(stars)
         formed, rule = select_formed_stars(stars, include_initial=include_initial)
         notes.append(NO_BIRTH_TIMES_NOTE if include_initial
                      else f"stars used for the clumps and the map: {rule} ({int(formed.sum())} of {n_stars})")
@@ -164,9 +170,11 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
         notes.append(note)
     table = empty_clump_table()
     if n_stars:
-        table = find_clumps(stars, linking_length=unyt.unyt_quantity(linking_length_pc, "pc"),
+        table = find_clumps(stars if members is None else members,
+                            linking_length=unyt.unyt_quantity(linking_length_pc, "pc"),
                             min_members=min_members, centre=unyt.unyt_array(centre, "pc"), boxsize=boxsize,
-                            include_initial=include_initial, gas_context=gas_context, workers=workers)
+                            include_initial=include_initial or members is not None, gas_context=gas_context,
+                            workers=workers)
         table = pd.DataFrame(table).reset_index(drop=True)
     else:
         notes.append("no star particles: no clumps can be found")

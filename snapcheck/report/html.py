@@ -292,6 +292,11 @@ def render_html(result, pngs: dict) -> str:
         parts.append("</ul>")
         if s.get("notes"):
             parts.append("<h3>Notes</h3><ul class='notes'>" + "".join(f"<li>{_e(n)}</li>" for n in s["notes"]) + "</ul>")
+        eng, times = s.get("engine") or {}, s.get("timings_s") or {}
+        if eng:  # how the audit ran (docs/scale.md): engine, chunks, workers, region, seconds per stage
+            parts.append("<p class='meta'>" + _e(f"engine: {eng.get('engine')}, {eng.get('chunks')} chunk(s), "
+                         f"{eng.get('workers')} worker(s), region: {eng.get('region') or 'whole snapshot'}; "
+                         "stage times: " + ", ".join(f"{k} {v:.3g} s" for k, v in times.items())) + "</p>")
         parts.append("<h3>Figures</h3><div class='figs'>")
         for kind, caption in _FIG_CAPTIONS.items():
             key = f"{i}_{kind}"

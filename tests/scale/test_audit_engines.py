@@ -210,3 +210,10 @@ def test_cli_memory_limit_and_region(zone_snapshot, in_memory, tmp_path, capsys)
     snap = json.loads(out.read_text())["snapshots"][0]
     assert snap["engine"]["region"] == "sphere centre (5, 5, 5) kpc, radius 1.5 kpc"
     assert 0 < snap["gas"]["count"] < N_GAS
+
+
+def test_report_states_engine(serial, tmp_path):
+    index = serial.write_report(tmp_path / "report")
+    html = index.read_text()
+    e = serial.snapshots[0].engine
+    assert f"engine: serial, {e['chunks']} chunk(s), 1 worker(s), region: whole snapshot; stage times: read" in html

@@ -59,6 +59,7 @@ from .stages import (
     recommend,
     recompute,
 )
+from .stages.density import DEFAULT_TOLERANCE
 from .stages.clumps import REFERENCE_MIN_MEMBERS, REFERENCE_PARTICLE_MASS_MSUN
 from .stages.figure_data import JEANS_LINE_PARTICLES, STAR_MAP_RADIUS_PC
 from .stages.gas import chunk_partials, zone_method
@@ -75,8 +76,8 @@ __all__ = ["audit", "open_all", "finish_audit", "AuditResult", "SnapshotAudit", 
 _REEXPORTED = (REFERENCE_MIN_MEMBERS, REFERENCE_PARTICLE_MASS_MSUN, JEANS_LINE_PARTICLES, STAR_MAP_RADIUS_PC,
                AT_H_MIN_RTOL)
 
-DEFAULT_DENSITY_TOLERANCE = 1e-10
-"""Relative tolerance of the audit's h-rho solve (in memory and per chunk), tight enough that a
+DEFAULT_DENSITY_TOLERANCE = DEFAULT_TOLERANCE
+"""Relative tolerance of the audit's h-rho solve (in memory and per chunk), 1e-10: tight enough that a
 chunked audit equals the in-memory one to rounding; SWIFT's own is 1e-4 (docs/scale.md)."""
 IN_MEMORY_BYTES_PER_GAS = 370
 """Measured growth of the in-memory audit's peak memory per gas particle (issue 13, snapcheck 0.1)."""

@@ -9,7 +9,11 @@ import unyt
 
 from .read import GasColumns
 
-__all__ = ["DensitySolve", "recompute"]
+__all__ = ["DensitySolve", "recompute", "DEFAULT_TOLERANCE"]
+
+DEFAULT_TOLERANCE = 1e-10
+"""Relative tolerance of the audit's h-rho solve, in memory and per chunk: tight enough that a chunked
+audit equals the in-memory one to rounding (SWIFT's own is 1e-4; docs/scale.md, "Auditing a large snapshot")."""
 
 QUICK_NOTE = ("quick mode: densities recomputed only for the particles at h_min (exact for a gather SPH density: "
               "the others keep their stored values)")
@@ -33,7 +37,7 @@ class DensitySolve:
 
 
 def recompute(snap, gas: GasColumns, *, h_min_recompute_pc: float, workers=None, quick: bool = False,
-              tolerance: float = 1e-4) -> DensitySolve:
+              tolerance: float = DEFAULT_TOLERANCE) -> DensitySolve:
     """Recompute the gas densities of ``snap`` with :func:`snapcheck.sph.recompute_density`.
 
     Parameters
@@ -47,7 +51,7 @@ def recompute(snap, gas: GasColumns, *, h_min_recompute_pc: float, workers=None,
     quick : bool
         Solve only the particles at h_min (``particles="at_h_min"``).
     tolerance : float
-        Relative tolerance of the h solve (SWIFT's default 1e-4; see :data:`snapcheck.auditing.DEFAULT_DENSITY_TOLERANCE`).
+        Relative tolerance of the h solve (default :data:`DEFAULT_TOLERANCE` = 1e-10; SWIFT's is 1e-4).
     """
     from ..sph import recompute_density
 

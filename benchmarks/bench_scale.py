@@ -19,6 +19,7 @@ Run::
 
     python benchmarks/bench_scale.py --sizes 1e6 3e6            # writes to ./bench_scale_data
     python benchmarks/bench_scale.py --sizes 1e6 --modes serial dask
+    python benchmarks/bench_scale.py --sizes 1e6 3e6 --modes audit-inmem audit-serial audit-dask   # whole audit
 """
 
 from __future__ import annotations
@@ -146,7 +147,25 @@ def run_mode(mode, path):
 
     t0 = time.time()
     out = {"mode": mode}
-    if mode == "inmem":
+    if mode.startswith("audit-"):  # the whole audit (snapcheck.audit) in memory, chunked at 1 GB, or Dask 2 x 1 GB
+        client = None
+        if mode == "audit-dask":
+            from snapcheck.scale import make_client
+
+            client = make_client("local:2", memory_limit="1GB", quiet=True)
+        kw = {} if mode == "audit-inmem" else {"memory_limit": "1GB", "client": client,
+                                               "min_chunks": 1 if client is None else 8}
+        s = snapcheck.audit(path, **kw).snapshots[0]
+        hist = s.gas.phase["recomputed"].mass_Msun
+        out.update(n_groups=int(s.clump_counts["count"]), chunks=int(s.engine["chunks"]),
+                   zone_mass_recomputed=float(s.zone_mass_recomputed_Msun), timings=s.timings)
+        out["peak_bytes"] = {"driver": vm_hwm()}
+        if client is not None:
+            out["peak_bytes"].update({f"worker{i}": v for i, v in enumerate(client.run(vm_hwm).values())})
+            cluster = client.cluster
+            client.close()
+            cluster.close()
+    elif mode == "inmem":
         from snapcheck.clumps import fof
         from snapcheck.sph import recompute_density
 
@@ -218,7 +237,8 @@ def main():
             peaks = r["peak_bytes"]
             print(f"{n:9.2g} {mode:7s} {r['wall_s']:7.1f} s  chunks {r['chunks']:4d}  "
                   f"peak/process {max(peaks.values()) / 1e9:5.2f} GB ({', '.join(f'{k} {v / 1e9:.2f}' for k, v in peaks.items())})"
-                  f"  groups {r['n_groups']}  hist {r['hist_sha']}", flush=True)
+                  f"  groups {r['n_groups']}  hist {r['hist_sha']}"
+                  + (f"  zone {r['zone_mass_recomputed']:.6g} Msun" if "zone_mass_recomputed" in r else ""), flush=True)
     print(json.dumps(rows), file=sys.stderr)
 
 

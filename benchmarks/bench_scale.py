@@ -119,7 +119,10 @@ def write_snapshot(outdir, n_total, base, gen_data):
     write_swift(path, boxsize=box * unyt.kpc, time=1000 * unyt.Myr,
                 gas={"coordinates": unyt.unyt_array(g, "kpc"), "masses": unyt.unyt_array(np.full(ng, 1e5), "Msun"),
                      "smoothing_lengths": unyt.unyt_array(hh, "kpc"),
-                     "particle_ids": np.arange(ng, dtype=np.int64) + 1},
+                     "particle_ids": np.arange(ng, dtype=np.int64) + 1,
+                     # for the whole-audit modes: rho from h = eta (m / rho)^(1/3) (SWIFT), cold gas (~10 K)
+                     "densities": unyt.unyt_array(1e5 * (1.2348 / hh) ** 3, "Msun/kpc**3"),
+                     "internal_energies": unyt.unyt_array(np.full(ng, 0.01), "km**2/s**2")},
                 stars={"coordinates": unyt.unyt_array(s, "kpc"), "masses": unyt.unyt_array(np.full(ns, 1e5), "Msun"),
                        "particle_ids": np.arange(ns, dtype=np.int64) + ng + 1},
                 softening=0.2 * unyt.kpc, h_min_ratio=H_MIN_PC / 1000 * 1.936492 / (3 * 0.2) * 1.0,

@@ -59,8 +59,8 @@ from .stages import (
     recommend,
     recompute,
 )
-from .stages.density import DEFAULT_TOLERANCE
 from .stages.clumps import REFERENCE_MIN_MEMBERS, REFERENCE_PARTICLE_MASS_MSUN
+from .stages.density import DEFAULT_TOLERANCE
 from .stages.figure_data import JEANS_LINE_PARTICLES, STAR_MAP_RADIUS_PC
 from .stages.gas import chunk_partials, zone_method
 from .stages.recommend import DEFAULT_N_SIM_MAX_CM3

@@ -19,6 +19,7 @@ Run::
 
     python benchmarks/bench_scale.py --sizes 1e6 3e6            # writes to ./bench_scale_data
     python benchmarks/bench_scale.py --sizes 1e6 --modes serial dask
+    python benchmarks/bench_scale.py --sizes 1e6 3e6 --modes audit-inmem audit-serial audit-dask   # whole audit
 """
 
 from __future__ import annotations
@@ -118,7 +119,10 @@ def write_snapshot(outdir, n_total, base, gen_data):
     write_swift(path, boxsize=box * unyt.kpc, time=1000 * unyt.Myr,
                 gas={"coordinates": unyt.unyt_array(g, "kpc"), "masses": unyt.unyt_array(np.full(ng, 1e5), "Msun"),
                      "smoothing_lengths": unyt.unyt_array(hh, "kpc"),
-                     "particle_ids": np.arange(ng, dtype=np.int64) + 1},
+                     "particle_ids": np.arange(ng, dtype=np.int64) + 1,
+                     # for the whole-audit modes: rho from h = eta (m / rho)^(1/3) (SWIFT), cold gas (~10 K)
+                     "densities": unyt.unyt_array(1e5 * (1.2348 / hh) ** 3, "Msun/kpc**3"),
+                     "internal_energies": unyt.unyt_array(np.full(ng, 0.01), "km**2/s**2")},
                 stars={"coordinates": unyt.unyt_array(s, "kpc"), "masses": unyt.unyt_array(np.full(ns, 1e5), "Msun"),
                        "particle_ids": np.arange(ns, dtype=np.int64) + ng + 1},
                 softening=0.2 * unyt.kpc, h_min_ratio=H_MIN_PC / 1000 * 1.936492 / (3 * 0.2) * 1.0,
@@ -146,7 +150,25 @@ def run_mode(mode, path):
 
     t0 = time.time()
     out = {"mode": mode}
-    if mode == "inmem":
+    if mode.startswith("audit-"):  # the whole audit (snapcheck.audit) in memory, chunked at 1 GB, or Dask 2 x 1 GB
+        client = None
+        if mode == "audit-dask":
+            from snapcheck.scale import make_client
+
+            client = make_client("local:2", memory_limit="1GB", quiet=True)
+        kw = {} if mode == "audit-inmem" else {"memory_limit": "1GB", "client": client,
+                                               "min_chunks": 1 if client is None else 8}
+        s = snapcheck.audit(path, **kw).snapshots[0]
+        hist = s.gas.phase["recomputed"].mass_Msun
+        out.update(n_groups=int(s.clump_counts["count"]), chunks=int(s.engine["chunks"]),
+                   zone_mass_recomputed=float(s.zone_mass_recomputed_Msun), timings=s.timings)
+        out["peak_bytes"] = {"driver": vm_hwm()}
+        if client is not None:
+            out["peak_bytes"].update({f"worker{i}": v for i, v in enumerate(client.run(vm_hwm).values())})
+            cluster = client.cluster
+            client.close()
+            cluster.close()
+    elif mode == "inmem":
         from snapcheck.clumps import fof
         from snapcheck.sph import recompute_density
 
@@ -218,7 +240,8 @@ def main():
             peaks = r["peak_bytes"]
             print(f"{n:9.2g} {mode:7s} {r['wall_s']:7.1f} s  chunks {r['chunks']:4d}  "
                   f"peak/process {max(peaks.values()) / 1e9:5.2f} GB ({', '.join(f'{k} {v / 1e9:.2f}' for k, v in peaks.items())})"
-                  f"  groups {r['n_groups']}  hist {r['hist_sha']}", flush=True)
+                  f"  groups {r['n_groups']}  hist {r['hist_sha']}"
+                  + (f"  zone {r['zone_mass_recomputed']:.6g} Msun" if "zone_mass_recomputed" in r else ""), flush=True)
     print(json.dumps(rows), file=sys.stderr)
 
 

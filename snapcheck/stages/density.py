@@ -9,7 +9,11 @@ import unyt
 
 from .read import GasColumns
 
-__all__ = ["DensitySolve", "recompute"]
+__all__ = ["DensitySolve", "recompute", "DEFAULT_TOLERANCE"]
+
+DEFAULT_TOLERANCE = 1e-10
+"""Relative tolerance of the audit's h-rho solve, in memory and per chunk: tight enough that a chunked
+audit equals the in-memory one to rounding (SWIFT's own is 1e-4; docs/scale.md, "Auditing a large snapshot")."""
 
 QUICK_NOTE = ("quick mode: densities recomputed only for the particles at h_min (exact for a gather SPH density: "
               "the others keep their stored values)")
@@ -32,7 +36,8 @@ class DensitySolve:
         return int(self.converged.size - np.count_nonzero(self.converged))
 
 
-def recompute(snap, gas: GasColumns, *, h_min_recompute_pc: float, workers=None, quick: bool = False) -> DensitySolve:
+def recompute(snap, gas: GasColumns, *, h_min_recompute_pc: float, workers=None, quick: bool = False,
+              tolerance: float = DEFAULT_TOLERANCE) -> DensitySolve:
     """Recompute the gas densities of ``snap`` with :func:`snapcheck.sph.recompute_density`.
 
     Parameters
@@ -45,13 +50,16 @@ def recompute(snap, gas: GasColumns, *, h_min_recompute_pc: float, workers=None,
     workers : int, optional
     quick : bool
         Solve only the particles at h_min (``particles="at_h_min"``).
+    tolerance : float
+        Relative tolerance of the h solve (default :data:`DEFAULT_TOLERANCE` = 1e-10; SWIFT's is 1e-4).
     """
     from ..sph import recompute_density
 
     notes = (QUICK_NOTE,) if quick else ()
     if quick and not gas.at_h_min.any():  # nothing is held at h_min: nothing can change
         return DensitySolve(gas.nH_stored.copy(), np.ones(len(gas), bool), True, notes)
-    kwargs = {"h_min": unyt.unyt_quantity(h_min_recompute_pc, "pc"), "workers": workers, "progress": False}
+    kwargs = {"h_min": unyt.unyt_quantity(h_min_recompute_pc, "pc"), "workers": workers, "progress": False,
+              "tolerance": tolerance}
     if quick:
         kwargs["particles"] = "at_h_min"
     dres = recompute_density(snap, **kwargs)

@@ -1,0 +1,237 @@
+"""The audit's gas stages per chunk: read, density, zones -> one additive GasPartials per chunk.
+
+:func:`chunked_gas_partials` plans the chunks (or takes a plan), runs :func:`gas_chunk` on each with
+:func:`snapcheck.scale.map_chunks` (serial loop or Dask) and sums the partials with
+``GasPartials.combine``. Per chunk: the density of the owned gas (:func:`solve_chunk`, ghosts
+included), the owned rows' stored columns (:func:`read_owned`) turned into the stage inputs by the
+snapshot's own derivations (``ParticleSet.with_columns`` + :func:`snapcheck.stages.read_gas`, so
+T and n_H are derived exactly as for the in-memory audit), and
+:func:`snapcheck.stages.gas.chunk_partials`. Only the partials (fixed-grid histograms and sums)
+leave a chunk.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import partial
+
+import numpy as np
+import unyt
+
+from .engines import engine_name, map_chunks
+from .ghosts import read_owned
+
+__all__ = ["GAS_STAGE_COLUMNS", "CLUMP_STAR_COLUMNS", "chunked_gas_partials", "clump_members", "formed_selection", "gas_chunk"]
+
+GAS_STAGE_COLUMNS = ("masses", "densities", "nH", "temperatures", "smoothing_lengths", "kernel_support",
+                     "internal_energies", "electron_abundances", "smoothed_element_abundance_hydrogen",
+                     "element_abundance_hydrogen", "element_mass_fractions", "metallicities")
+"""Stored gas columns the read stage may need (masses, n_H, T, h and what T and n_H derive from)."""
+
+_OPEN: dict = {}
+
+
+def _snapshot(path: str):
+    """The snapshot opened once per process (a Dask worker opens it on its first chunk)."""
+    snap = _OPEN.get(path)
+    if snap is None:
+        from ..io import open as open_snapshot
+
+        snap = _OPEN[path] = open_snapshot(path)
+    return snap
+
+
+def gas_chunk(plan, info, condition_ii: str, h_min_pc: float, tolerance: float, workers, region, chunk):
+    """Stages read, density and zones for the owned gas of one chunk -> (GasPartials, stats dict).
+
+    ``region``: a :class:`snapcheck.scale.Region` (owned particles outside it are dropped after
+    the solve, so their neighbours are the whole snapshot's) or None.
+    """
+    from ..stages import DensitySolve, GasPartials, read_gas
+    from ..stages.gas import chunk_partials
+    from ..units import X_H, density_to_nH
+    from .density import solve_chunk
+
+    t0 = time.perf_counter()
+    d = solve_chunk(plan, chunk, h_min=h_min_pc, workers=workers, tolerance=tolerance)
+    t1 = time.perf_counter()
+    stats = {"owned": int(d.particle_ids.size), "read": int(d.n_read), "redone": int(d.redone), "density_s": t1 - t0}
+    if d.particle_ids.size == 0:
+        stats["zones_s"] = time.perf_counter() - t1
+        return GasPartials.empty(), stats
+    snap = _snapshot(plan.source.path)
+    gas_set = snap.gas
+    stored = [n for n in GAS_STAGE_COLUMNS if n in gas_set.field_names and n not in gas_set.derived]
+    keys = list(dict.fromkeys(stored + (["coordinates"] if region is not None else [])))
+    cols = read_owned(plan, chunk, "gas", keys)
+    keep = None
+    if region is not None:
+        keep = region.contains(np.asarray(cols["coordinates"].to_value("kpc")), plan.source.box)
+        cols = {k: v[keep] for k, v in cols.items()}
+        stats["owned"] = int(keep.sum())
+        if not keep.any():
+            stats["zones_s"] = time.perf_counter() - t1
+            return GasPartials.empty(), stats
+    gas = read_gas(gas_set.with_columns(cols), info.h_min_pc, filename=info.filename)
+    x_h = getattr(snap, "hydrogen_mass_fraction", None) or X_H  # as snapcheck.sph.recompute_density
+    rho, conv = d.densities, d.converged
+    if keep is not None:
+        rho, conv = rho[keep], conv[keep]
+    nH = np.asarray(density_to_nH(unyt.unyt_array(rho, "Msun/pc**3"), X_H=x_h).to_value("cm**-3"), np.float64)
+    part = chunk_partials(info, gas, DensitySolve(nH, np.asarray(conv, bool)), condition_ii)
+    stats["zones_s"] = time.perf_counter() - t1
+    return part, stats
+
+
+def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "fit", h_min_pc: float = 0.0,
+                         tolerance: float = 1e-4, workers=None, region=None, progress=None) -> tuple:
+    """(combined GasPartials, run description) of the gas stages over every chunk of ``plan``.
+
+    Parameters
+    ----------
+    snap : Snapshot
+        Opened by path (workers reopen ``plan.source.path``).
+    info : SnapshotInfo
+    plan : ChunkPlan
+    engine : None, "serial", or distributed.Client
+    condition_ii : str
+    h_min_pc : float
+        Minimum smoothing length of the recomputation [pc].
+    tolerance : float
+        h-solve tolerance.
+    workers : int, optional
+        Numba threads per chunk (1 on Dask).
+    region : Region, optional
+    progress : bool, optional
+        tqdm bar over chunks (None: when stderr is a terminal).
+    """
+    from ..stages import GasPartials
+
+    if engine is not None and engine != "serial" and workers is None:
+        workers = 1
+    fn = partial(gas_chunk, plan, info, condition_ii, float(h_min_pc), float(tolerance), workers, region)
+    out = map_chunks(fn, plan.chunks, engine, progress=progress, desc="gas chunks")
+    parts = [p for p, _ in out]
+    stats = [s for _, s in out]
+    run = {"engine": "serial" if engine is None or engine == "serial" else "dask",
+           "engine_description": engine_name(engine), "chunks": len(plan.chunks),
+           "workers": 1 if engine is None or engine == "serial" else _n_workers(engine),
+           "cell_source": plan.summary().get("cell_source"), "memory_limit_bytes": int(plan.memory_limit),
+           "bytes_per_particle": float(plan.bytes_per_particle),
+           "largest_chunk_read": max((s["read"] for s in stats), default=0),
+           "redone": int(sum(s["redone"] for s in stats)),
+           "chunk_density_s": float(sum(s["density_s"] for s in stats)),
+           "chunk_zones_s": float(sum(s["zones_s"] for s in stats))}
+    return GasPartials.combine(parts) if parts else GasPartials.empty(), run
+
+
+def _n_workers(client) -> int:
+    try:
+        return len(client.scheduler_info().get("workers", {}))
+    except Exception:  # noqa: BLE001 - a report number only
+        return 0
+
+
+CLUMP_STAR_COLUMNS = ("coordinates", "masses", "particle_ids", "birth_times", "birth_scale_factors",
+                      "birth_densities", "birth_temperatures")
+"""Stored star columns the clump catalogue uses (:func:`snapcheck.clumps.find_clumps`)."""
+
+
+def formed_selection(stars, include_initial: bool):
+    """(select function for :func:`fof_chunk`, its keys): the stars formed during the run (birth > 0).
+
+    The rule of :func:`snapcheck.clumps.select_formed_stars` with its default ``formed_after``: a
+    birth time (or scale factor) > 0; every star when ``include_initial``.
+    """
+    if include_initial:
+        return None, ()
+    stored = set(stars.field_names) - set(stars.derived)
+    key = "birth_times" if "birth_times" in stored else "birth_scale_factors"
+    return partial(_born_after_zero, key), (key,)
+
+
+def _born_after_zero(key, columns):
+    return np.asarray(columns[key]) > 0
+
+
+def _fof_pass(plan, boundary, select, keys, workers, chunk):
+    from .fof import fof_chunk
+
+    return fof_chunk(plan, chunk, boundary[chunk.index], workers=workers, select=select, select_keys=keys)
+
+
+def _members_pass(plan, boundary, select, keys, stored, workers, item):
+    from .fof import fof_chunk
+
+    chunk, label_of = item
+    if not (label_of >= 0).any():
+        return None
+    r = fof_chunk(plan, chunk, boundary[chunk.index], members=True, workers=workers, select=select, select_keys=keys)
+    member_ids = r.owned_ids[label_of[r.owned_labels] >= 0]
+    if member_ids.size == 0:
+        return None
+    cols = read_owned(plan, chunk, "stars", stored)
+    keep = np.isin(np.asarray(cols["particle_ids"]), member_ids)
+    # plain arrays and unit strings: Dask's array serialisation drops ndarray subclasses (unyt)
+    out = {k: (np.asarray(v)[keep], str(getattr(v, "units", ""))) for k, v in cols.items()}
+    out["_file_row"] = owned_file_rows(plan, chunk, "stars")[keep]
+    return out
+
+
+def owned_file_rows(plan, chunk, ptype: str) -> np.ndarray:
+    """(file index, row) of each owned row of ``chunk``, in the order :func:`read_owned` reads them, shape (n, 2).
+
+    Sorting gathered rows by it restores the snapshot's own particle order (member files in
+    order, as a virtual file concatenates them), so order-dependent tie-breaks are the in-memory ones.
+    """
+    tc = plan.table.types[ptype]
+    cells = np.asarray(chunk.cells, dtype=np.int64)
+    parts = []
+    if tc.files is not None:
+        for f, a, b in tc.ranges(cells):
+            rows = np.arange(a, b, dtype=np.int64)
+            parts.append(np.stack([np.full(rows.size, f, np.int64), rows], axis=1))
+    else:
+        wanted = np.zeros(plan.table.ncells, bool)
+        wanted[cells] = True
+        for f, path in enumerate(tc.cell_files):
+            if not tc.present[f, cells].any():
+                continue
+            rows = np.flatnonzero(wanted[np.load(path, mmap_mode="r")])
+            parts.append(np.stack([np.full(rows.size, f, np.int64), rows], axis=1))
+    return np.concatenate(parts) if parts else np.zeros((0, 2), np.int64)
+
+
+def clump_members(snap, plan, engine=None, *, min_members: int, include_initial: bool, workers=None, progress=None):
+    """The clump member stars (a ParticleSet of ``snap.stars``' type), by a FoF across the chunks.
+
+    Two passes over the chunks: local FoF with a ghost layer of one linking length, merged by
+    particle ID (:func:`snapcheck.scale.merge_fof`, groups of at least ``min_members`` formed
+    stars); then each chunk returns the stored columns of its owned members of those groups only
+    (few particles), from which :func:`snapcheck.stages.find_star_clumps` computes the catalogue.
+    """
+    from .fof import boundary_cells, merge_fof
+
+    if engine is not None and engine != "serial" and workers is None:
+        workers = 1
+    stars = snap.stars
+    select, keys = formed_selection(stars, include_initial)
+    boundary = boundary_cells(plan)
+    results = map_chunks(partial(_fof_pass, plan, boundary, select, keys, workers), plan.chunks, engine,
+                         progress=progress, desc="FoF chunks")
+    groups = merge_fof(results, min_members=int(min_members), boxsize=plan.source.box)
+    stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
+    items = [(c, groups.label_of[c.index] if c.index < len(groups.label_of) else np.zeros(0, np.int64))
+             for c in plan.chunks]
+    parts = [p for p in map_chunks(partial(_members_pass, plan, boundary, select, keys, stored, workers), items,
+                                   engine, progress=progress, desc="clump members") if p is not None]
+    if parts:
+        pos = np.concatenate([p["_file_row"] for p in parts])
+        order = np.lexsort((pos[:, 1], pos[:, 0]))  # the snapshot's own order
+        cols = {}
+        for k in stored:
+            values, unit = np.concatenate([p[k][0] for p in parts])[order], parts[0][k][1]
+            cols[k] = unyt.unyt_array(values, unit) if unit else values
+    else:
+        cols = {k: v[:0] for k, v in read_owned(plan, plan.chunks[0], "stars", stored).items()} if plan.chunks else {}
+    return stars.with_columns(cols), groups

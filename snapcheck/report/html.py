@@ -240,7 +240,7 @@ def render_html(result, pngs: dict) -> str:
             parts.append("<h2>h_min scan</h2>")
             parts.append('<div class="figs">' + _img(pngs["h_min_scan"], "h_min scan", _SCAN_CAPTION) + "</div>")
             parts.append(_scan_table(result))
-    for i, (s, sa) in enumerate(zip(snaps, result.snapshots)):
+    for i, (s, sa) in enumerate(zip(snaps, result.snapshots, strict=True)):
         rz, cl, rec, g, dr = s["runaway_zone"], s["clumps"], s["recommendations"], s["gas"], s["density_ratio"]
         parts.append(f'<h2 id="snap{i}">{_e(s["name"])}</h2>')
         parts.append(f'<p class="meta">{_e(s["snapshot"])}: {_e(s["code"])}, t = {_num(s["time_Myr"], 5)} Myr'

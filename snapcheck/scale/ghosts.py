@@ -103,6 +103,7 @@ class ChunkData:
 
     @property
     def n_read(self) -> int:
+        """Particles read for this chunk: owned plus ghosts."""
         return int(next(iter(self.columns.values())).shape[0]) if self.columns else 0
 
     @property
@@ -164,8 +165,10 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
 
 
 def read_owned(plan: ChunkPlan, chunk: Chunk, ptype: str, keys) -> dict:
-    """Stored columns of the chunk's own particles, as unyt arrays, in the row order of
-    :func:`read_chunk` (and so of :func:`snapcheck.scale.density.solve_chunk`'s results).
+    """Stored columns of the chunk's own particles, as unyt arrays.
+
+    In the row order of :func:`read_chunk` (and so of :func:`snapcheck.scale.density.solve_chunk`'s
+    results).
 
     ``keys`` are snapcheck.io column names (``"densities"``, ``"internal_energies"``,
     ``"birth_scale_factors"``...); derived columns (``temperatures``, ``nH``) are not available

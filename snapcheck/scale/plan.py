@@ -107,7 +107,7 @@ class TypeCells:
         f, o, n = self.files[cells], self.offsets[cells], self.counts[cells]
         order = np.lexsort((o, f))
         out = []
-        for fi, oi, ni in zip(f[order], o[order], n[order]):
+        for fi, oi, ni in zip(f[order], o[order], n[order], strict=True):
             if out and out[-1][0] == fi and out[-1][2] == oi:
                 out[-1] = (int(fi), out[-1][1], int(oi + ni))
             else:
@@ -128,6 +128,7 @@ class CellTable:
 
     @property
     def ncells(self) -> int:
+        """Number of top-level cells in the plan's grid."""
         return int(self.ijk.shape[0])
 
 

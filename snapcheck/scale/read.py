@@ -71,6 +71,7 @@ class TypeSource:
 
     @property
     def count(self) -> int:
+        """Number of particles of this type in the snapshot, over every member file."""
         return int(sum(self.counts))
 
 

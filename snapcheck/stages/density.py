@@ -33,6 +33,7 @@ class DensitySolve:
 
     @property
     def nonconverged_count(self) -> int:
+        """Particles whose h-rho solve did not converge."""
         return int(self.converged.size - np.count_nonzero(self.converged))
 
 

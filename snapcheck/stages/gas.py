@@ -107,10 +107,12 @@ class GasPartials:
 
     @property
     def fraction_at_h_min_mass(self) -> float:
+        """Mass fraction of the gas held at h_min (stored h within AT_H_MIN_RTOL)."""
         return self.at_h_min_mass_Msun / self.mass_Msun if self.mass_Msun > 0 else 0.0
 
     @property
     def fraction_at_h_min_number(self) -> float:
+        """Number fraction of the gas held at h_min."""
         return self.at_h_min_count / self.count if self.count else 0.0
 
     @property
@@ -132,6 +134,7 @@ class GasPartials:
 
     @classmethod
     def empty(cls) -> "GasPartials":
+        """Partials of no particles: the identity of ``combine``."""
         return cls(0, 0.0, 0, 0.0, 0, 0.0, 0.0, -math.inf, -math.inf, ZoneTally.empty(),
                    {k: PhaseHistogram.empty() for k in ZoneTally.SOURCES},
                    {k: MassHistogram.empty() for k in ZoneTally.SOURCES},

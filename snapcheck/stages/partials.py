@@ -92,6 +92,7 @@ class PhaseHistogram:
 
     @classmethod
     def empty(cls) -> "PhaseHistogram":
+        """A histogram of no particles on the fixed grid."""
         return cls(np.zeros((LOG_NH_EDGES.size - 1, LOG_T_EDGES.size - 1)))
 
     @classmethod
@@ -133,10 +134,12 @@ class MassHistogram:
 
     @classmethod
     def empty(cls) -> "MassHistogram":
+        """A mass histogram of no particles on the fixed n_H grid."""
         return cls(np.zeros(LOG_NH_EDGES.size + 1))
 
     @classmethod
     def from_particles(cls, nH_cm3, masses_Msun) -> "MassHistogram":
+        """Mass [Msun] per fixed log n_H bin [cm^-3] of these particles."""
         n = LOG_NH_EDGES.size - 1
         i = _bin_index(_log10(nH_cm3), LOG_NH_EDGES[0], LOG_NH_STEP, n)
         m = np.asarray(masses_Msun, dtype=np.float64)
@@ -194,14 +197,17 @@ class RatioHistogram:
 
     @staticmethod
     def n_bins() -> int:
+        """Number of log-ratio bins of the fixed grid."""
         return int(round((LOG_RATIO_HI - LOG_RATIO_LO) / LOG_RATIO_STEP))
 
     @classmethod
     def empty(cls) -> "RatioHistogram":
+        """A ratio histogram of no values."""
         return cls(np.zeros(cls.n_bins() + 2, dtype=np.int64))
 
     @classmethod
     def from_values(cls, ratio) -> "RatioHistogram":
+        """Counts per fixed log bin of the density ratios (recomputed / stored)."""
         r = np.asarray(ratio, dtype=np.float64)
         r = r[np.isfinite(r) & (r > 0)]
         n = cls.n_bins()
@@ -258,6 +264,7 @@ class ZoneTally:
 
     @classmethod
     def empty(cls) -> "ZoneTally":
+        """A tally of no particles in every zone."""
         return cls(np.zeros((5, 2)), np.zeros((5, 2), dtype=np.int64))
 
     @classmethod

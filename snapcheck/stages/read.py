@@ -43,13 +43,16 @@ class SnapshotInfo:
 
     @property
     def h_min_pc(self) -> float:
+        """The minimum smoothing length h_min [pc] (SWIFT's h convention)."""
         return float(self.resolution.h_min.v) if self.resolution.h_min is not None else 0.0
 
     @property
     def particle_mass_Msun(self) -> float:
+        """The baryonic particle mass m_B [Msun]."""
         return float(self.resolution.particle_mass.v)
 
     def x_h_note(self) -> str:
+        """The note saying where the hydrogen mass fraction X_H comes from."""
         where = "(from the file)" if self.X_H_from_file else "(the paper's value; the file has none)"
         return f"hydrogen mass fraction X_H = {self.X_H:g} {where} for n_H and every criterion"
 

@@ -51,6 +51,7 @@ class Recommendation:
     source: str
 
     def to_dict(self) -> dict:
+        """The recommendation as the plain-number dict of summary.json."""
         def clean(x):
             return x if math.isfinite(x) else None
 

@@ -104,6 +104,7 @@ class SnapshotAudit:
 
     @property
     def resolution_sources(self) -> dict:
+        """Where each resolution parameter comes from (file metadata, preset, command line)."""
         return dict(self.info.resolution.sources or {})
 
     # --- gas ------------------------------------------------------------------------------
@@ -151,7 +152,7 @@ class SnapshotAudit:
         return log_or_none(self.zone_mass_recomputed_Msun)
 
     def summary(self) -> dict:
-        """This snapshot's entry of summary.json (keys of report/summary_schema.json)."""
+        """The snapshot's entry of summary.json (keys of report/summary_schema.json)."""
         return {
             "snapshot": self.filename, "name": self.name, "code": self.code,
             "time_Myr": finite_or_none(self.time_Myr), "redshift": finite_or_none(self.redshift),

@@ -57,10 +57,12 @@ class Verdict:
 
     @property
     def flagged(self) -> bool:
+        """Whether the gas in the runaway collapse zone crosses the flag threshold."""
         return self.status == "flagged"
 
     @property
     def undetermined(self) -> bool:
+        """Whether the audit could not judge (too few particles, unconverged densities)."""
         return self.status == "undetermined"
 
 

@@ -16,10 +16,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import unyt
-
-
 from scale_support import (  # noqa: F401  (re-exported for the fixtures below)
-    BOX, N_GAS, N_STARS, STALE, SPARSE_LO, in_empty, in_sparse, plummer, make_gas, make_stars, stored_h, TIGHT, LINK_KPC, by_id, canonical_partition,
+    BOX,
+    LINK_KPC,
+    N_GAS,
+    N_STARS,
+    SPARSE_LO,
+    STALE,
+    TIGHT,
+    by_id,
+    canonical_partition,
+    in_empty,
+    in_sparse,
+    make_gas,
+    make_stars,
+    plummer,
+    stored_h,
 )
 
 

@@ -7,9 +7,7 @@ directories have a conftest.py.
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import unyt
-
 
 BOX = 10.0  # kpc
 N_GAS = 200_000
@@ -48,7 +46,7 @@ def make_gas(rng, n):
     centres = [(0.0, 0.0, 0.0), (5.0, 5.0, 5.0)] + [tuple(c) for c in rng.uniform(0.5, 6.5, (8, 3))]
     per = np.full(len(centres), n_clump // len(centres))
     per[0] += n_clump - per.sum()
-    clumps = np.concatenate([plummer(rng, k, c, 0.08) for k, c in zip(per, centres)])
+    clumps = np.concatenate([plummer(rng, k, c, 0.08) for k, c in zip(per, centres, strict=True)])
     sparse = rng.uniform(0, 0.35 * BOX, (n_sparse, 3)) + SPARSE_LO
     pos = np.mod(np.concatenate([bg, clumps, sparse]), BOX)
     is_sparse = np.zeros(len(pos), bool)
@@ -64,7 +62,7 @@ def make_stars(rng, n):
     n_cl = n - len(field)
     per = np.full(len(centres), n_cl // len(centres))
     per[0] += n_cl - per.sum()
-    clusters = np.concatenate([plummer(rng, k, c, 0.02) for k, c in zip(per, centres)])
+    clusters = np.concatenate([plummer(rng, k, c, 0.02) for k, c in zip(per, centres, strict=True)])
     return np.mod(np.concatenate([field, clusters]), BOX)
 
 

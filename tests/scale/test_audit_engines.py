@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 import unyt
-from conftest import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars
+from scale_support import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars
 
 ZONE_RTOL = 1e-10
 QUANTILE_RTOL = 2.5e-4  # RatioHistogram: within 10**(step/2) = 1 +- 1.15e-4 of np.quantile, each

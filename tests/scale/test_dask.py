@@ -51,7 +51,7 @@ def test_dask_density_and_fof_equal_serial_and_in_memory(client, swift_plan, swi
     assert engine_name(client) == "dask (2 workers)"
     res, serial = _dask_density(client, swift_plan, every)
     if serial is not None:  # bit-identical to the serial loop (thread count does not matter)
-        for a, b in zip(res, serial):
+        for a, b in zip(res, serial, strict=True):
             assert np.array_equal(a.kernel_support, b.kernel_support) and np.array_equal(a.densities, b.densities)
     ids = np.concatenate([r.particle_ids for r in res])
     H = np.concatenate([r.kernel_support for r in res])

@@ -46,7 +46,7 @@ def test_support_spanning_chunks_is_complete(serial, swift_plan, swift_reference
     size = plan.table.size
     box = plan.source.box
     crossing = wrapping = 0
-    for chunk, r in zip(plan.chunks, serial):
+    for chunk, r in zip(plan.chunks, serial, strict=True):
         if r.particle_ids.size == 0:
             continue
         x = pos[order[np.searchsorted(swift_reference["ids"][order], r.particle_ids)]]

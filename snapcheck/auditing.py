@@ -63,6 +63,7 @@ from .stages.clumps import REFERENCE_MIN_MEMBERS, REFERENCE_PARTICLE_MASS_MSUN
 from .stages.density import DEFAULT_TOLERANCE
 from .stages.figure_data import JEANS_LINE_PARTICLES, STAR_MAP_RADIUS_PC
 from .stages.gas import chunk_partials, zone_method
+from .stages.read import temperature_note
 from .stages.recommend import DEFAULT_N_SIM_MAX_CM3
 from .stages.result import same_resolution
 from .stages.text import jsonable
@@ -605,7 +606,8 @@ def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_i
     drawing, map_notes = figure_data(snap, info, zone, zone_method(condition_ii), clumps)
     clock.done("figures")
     judgement = judge(info, partials, clumps, advice)
-    notes = (*notes, info.x_h_note(), *_zone_notes(condition_ii), *clumps.notes, *map_notes)
+    notes = (*notes, info.x_h_note(), temperature_note(snap), *_zone_notes(condition_ii), *clumps.notes,
+             *map_notes)
     return SnapshotAudit(info=info, gas=partials, clumping=clumps, advice=advice, drawing=drawing,
                          judgement=judgement, condition_ii=condition_ii, zone_method=zone_method(condition_ii),
                          arrays=arrays, notes=notes, timings=clock.timings,

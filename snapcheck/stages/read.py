@@ -57,6 +57,17 @@ class SnapshotInfo:
         return f"hydrogen mass fraction X_H = {self.X_H:g} {where} for n_H and every criterion"
 
 
+def temperature_note(snap) -> str:
+    """Where the audit's gas temperatures come from: the file's column, or how they were derived.
+
+    The derivation (the code's own mean molecular weight, an isothermal equation of state...) is the
+    reader's record in ``snap.gas.derived``; in-memory snapshots built by hand may have none.
+    """
+    derived = getattr(snap.gas, "derived", None) or {}
+    how = derived.get("temperatures")
+    return f"gas temperatures: {how}" if how else "gas temperatures: as stored (not derived by snapcheck)"
+
+
 @dataclass(frozen=True)
 class GasColumns:
     """Per-particle gas columns (float64): masses [Msun], stored n_H [cm^-3], T [K], stored h [pc]."""

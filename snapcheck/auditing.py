@@ -360,7 +360,9 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
     report_stage(None)
     settings = {"h_min_recompute_pc": options["h_rec_pc"], "linking_length_pc": options["link_pc"],
                 "quick": bool(quick), "condition_ii": condition_ii, "workers": workers,
-                "n_sim_max_cm3": options["n_sim_max_cm3"], "density_tolerance": float(density_tolerance),
+                "n_sim_max_cm3": (DEFAULT_N_SIM_MAX_CM3 if options["n_sim_max_cm3"] is None
+                                  else options["n_sim_max_cm3"]),  # the value the recommendation used
+                "density_tolerance": float(density_tolerance),
                 "memory_limit": None if memory_limit is None else str(memory_limit),
                 "dask": None if client is None else str(client if own_client else getattr(client, "scheduler", client)),
                 "region": None if region is None else _as_region(region).describe(),

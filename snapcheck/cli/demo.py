@@ -55,7 +55,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         "demo",
         help="synthesise two small runs (large and tiny h_min) and audit both",
         description="Synthesise two runs of the same cold clumpy cloud with snapcheck's built-in integrator, "
-        "one with a large minimum smoothing length (h_min_ratio 0.25) and one with a tiny one (1e-4), "
+        "one with a large minimum smoothing length (h_min_ratio 0.5 by default) and one with a tiny one (1e-4), "
         "audit both and write one report.",
         epilog=_EPILOG,
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -63,8 +63,9 @@ def temperature_note(snap) -> str:
     The derivation (the code's own mean molecular weight, an isothermal equation of state...) is the
     reader's record in ``snap.gas.derived``; in-memory snapshots built by hand may have none.
     """
-    derived = getattr(snap.gas, "derived", None) or {}
-    how = derived.get("temperatures")
+    from ..io import ParticleSet
+
+    how = snap.gas.derived.get("temperatures") if isinstance(snap.gas, ParticleSet) else None
     return f"gas temperatures: {how}" if how else "gas temperatures: as stored (not derived by snapcheck)"
 
 

@@ -144,14 +144,14 @@ def _run_pairs(args):
 
 def _stage_report(writer, result):
     """Stage the report files of ``result`` in ``writer`` (moved in when the transaction ends)."""
-    from ..report import _figure_filename, render_pngs
     from ..report import csv as _csv
+    from ..report import figure_filename, render_pngs
     from ..report.html import render_html
     from ..report.json_summary import summary_text
 
     pngs = render_pngs(result)
     for key, png in pngs.items():
-        writer.path(f"figures/{_figure_filename(result, key)}").write_bytes(png)
+        writer.path(f"figures/{figure_filename(result, key)}").write_bytes(png)
     writer.path("summary.json").write_text(summary_text(result.summary), encoding="utf-8")
     writer.path("clumps.csv").write_text(_csv.clumps_csv(result), encoding="utf-8")
     writer.path("zones.csv").write_text(_csv.zones_csv(result), encoding="utf-8")

@@ -23,7 +23,7 @@ from unyt import unyt_array
 from ..errors import FieldNotFoundError, InvalidParameterError, SnapcheckError, UnitError
 from ..units import X_H, density_to_nH, to_internal
 from .centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
-from .fof import NO_GROUP, _check_min_members, _coerce_box, fof
+from .fof import NO_GROUP, check_min_members, coerce_box, fof
 
 __all__ = ["find_clumps", "select_formed_stars", "write_catalogue_csv", "CATALOGUE_COLUMNS"]
 
@@ -139,7 +139,7 @@ def find_clumps(stars, linking_length=25 * unyt.pc, min_members: int = 50, *, fo
     0      200  20000000.0            True    False
     """
     stars = _as_namespace(stars)
-    min_members = _check_min_members(min_members)
+    min_members = check_min_members(min_members)
     pos = _required(stars, "coordinates", "length")
     mass = _required(stars, "masses", "mass")
     n = pos.shape[0]
@@ -150,7 +150,7 @@ def find_clumps(stars, linking_length=25 * unyt.pc, min_members: int = 50, *, fo
     link_pc = float(to_internal(linking_length, "length", "linking_length"))
     excl_pc = float(to_internal(exclusion_radius, "length", "exclusion_radius"))
     massive_Msun = float(to_internal(massive_mass, "mass", "massive_mass"))
-    box = None if boxsize is None else _coerce_box(boxsize, unitful=True)
+    box = None if boxsize is None else coerce_box(boxsize, unitful=True)
     if box is not None:
         pos = np.mod(pos, box)
         pos[pos >= box] = 0.0

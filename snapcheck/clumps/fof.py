@@ -96,7 +96,7 @@ def fof(positions, linking_length=None, boxsize=None, min_members: int = 1, *, m
     """
     pos, box, l = _coerce(positions, linking_length, boxsize, mean_separation_fraction)
     n = pos.shape[0]
-    min_members = _check_min_members(min_members)
+    min_members = check_min_members(min_members)
     weights = None if masses is None else _coerce_masses(masses, n, unitful=isinstance(positions, unyt_array))
     if n == 0:
         return np.zeros(0, dtype=np.int64)
@@ -130,7 +130,7 @@ def relabel_groups(labels, min_members: int = 1, masses=None) -> np.ndarray:
     labels = np.asarray(labels)
     if labels.ndim != 1 or not np.issubdtype(labels.dtype, np.integer):
         raise InvalidParameterError("labels", labels.shape, "must be a 1-d array of integers")
-    min_members = _check_min_members(min_members)
+    min_members = check_min_members(min_members)
     valid = labels >= 0
     compact = np.full(labels.shape[0], -1, dtype=np.int64)
     uniq, inverse = np.unique(labels[valid], return_inverse=True)
@@ -185,7 +185,7 @@ def attach_to_nearest(primary_positions, primary_labels, secondary_positions, se
                              (s.shape[0],))
     if np.any(~(radius > 0)):
         raise InvalidParameterError("search_radius", search_radius, "must be positive")
-    box = None if boxsize is None else _coerce_box(boxsize, unitful)
+    box = None if boxsize is None else coerce_box(boxsize, unitful)
     if p.shape[0] == 0 or s.shape[0] == 0:
         return np.full(s.shape[0], NO_GROUP, dtype=np.int64)
     if box is not None:
@@ -326,7 +326,7 @@ def _canonical(compact: np.ndarray, ngroups: int, weights, min_members: int) -> 
 def _coerce(positions, linking_length, boxsize, fraction):
     unitful = isinstance(positions, unyt_array)
     pos = _coerce_positions(positions, "positions", unitful)
-    box = None if boxsize is None else _coerce_box(boxsize, unitful)
+    box = None if boxsize is None else coerce_box(boxsize, unitful)
     if (linking_length is None) == (fraction is None):
         raise InvalidParameterError("linking_length", linking_length,
                                     "give exactly one of linking_length and mean_separation_fraction")
@@ -382,7 +382,7 @@ def _coerce_length(value, name, unitful, allow_array=False):
     return out
 
 
-def _coerce_box(boxsize, unitful):
+def coerce_box(boxsize, unitful):
     box = np.asarray(_coerce_length(boxsize, "boxsize", unitful, allow_array=True), dtype=np.float64)
     box = np.broadcast_to(box, (3,)).copy() if box.ndim == 0 or box.shape == (1,) else box
     if box.shape != (3,):
@@ -407,7 +407,7 @@ def _coerce_masses(masses, n, unitful):
     return arr
 
 
-def _check_min_members(min_members):
+def check_min_members(min_members):
     if isinstance(min_members, bool) or int(min_members) != min_members or min_members < 1:
         raise InvalidParameterError("min_members", min_members, "must be a whole number >= 1")
     return int(min_members)

@@ -27,7 +27,7 @@ def render_pngs(result, dpi: int = 150) -> dict:
     return pngs
 
 
-def _figure_filename(result, key: str) -> str:
+def figure_filename(result, key: str) -> str:
     index, _, kind = key.partition("_")
     if not index.isdigit():
         return f"{key}.png"
@@ -87,7 +87,7 @@ def write_report(result, directory, *, json_target: str | None = None, force: bo
     with outputs.ReportWriter(out, kind="audit-report", force=force, inputs=inputs,
                               option="output directory") as writer:
         for key, png in pngs.items():
-            writer.path(f"figures/{_figure_filename(result, key)}").write_bytes(png)
+            writer.path(f"figures/{figure_filename(result, key)}").write_bytes(png)
         writer.path("summary.json").write_text(text, encoding="utf-8")
         writer.path("clumps.csv").write_text(_csv.clumps_csv(result), encoding="utf-8")
         writer.path("zones.csv").write_text(_csv.zones_csv(result), encoding="utf-8")

@@ -185,7 +185,7 @@ def map_radius(snapshots) -> float | None:
     return min(r, max(limit)) if limit else r
 
 
-def _has_stars(s) -> bool:
+def has_stars(s) -> bool:
     return len((s.star_map or {}).get("x_pc", [])) > 0
 
 
@@ -244,7 +244,7 @@ def colour_scales(snapshots) -> ColourScales:
     radius = map_radius(snapshots)
     mmax = []
     for s in snapshots:
-        if _has_stars(s):
+        if has_stars(s):
             sm = s.star_map
             H, _, _ = _map_hist(sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius)
             if (H > 0).any():
@@ -798,7 +798,7 @@ def make_figures(result) -> dict:
                         title=f"{label}: cumulative mass fraction")
         figs[f"{i}_cumulative"] = fig
         sm = s.star_map
-        if _has_stars(s) and scales.map_norm is not None:
+        if has_stars(s) and scales.map_norm is not None:
             fig = _new_figure(5.5, 5.0)
             fig.subplots_adjust(left=0.13, right=0.88, bottom=0.1, top=0.86)
             ax = fig.add_subplot()
@@ -875,7 +875,7 @@ def _comparison_figure(snaps, scales, runs=None) -> Figure:
     """Side by side: recomputed phase diagram and stellar map of each run (the paper's Figs. 9/10)."""
     picks = [snaps[j] for j in comparison_snapshots(snaps, runs)]
     n = len(picks)
-    with_stars = any(_has_stars(s) for s in picks) and scales.map_norm is not None
+    with_stars = any(has_stars(s) for s in picks) and scales.map_norm is not None
     rows = 2 if with_stars else 1
     fig = Figure(figsize=(3.6 * n + 1.4, 3.7 * rows + 0.3), dpi=DPI)
     axes = fig.subplots(rows, n, squeeze=False)
@@ -896,7 +896,7 @@ def _comparison_figure(snaps, scales, runs=None) -> Figure:
         sm = s.star_map
         ax = axes[1, j]
         title = f"{s.clump_counts.get('count', 0)} clumps, {_clump_mass(s):.2g} M$_\\odot$"
-        if _has_stars(s):
+        if has_stars(s):
             im_m = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
                                  norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
                                  clump_massive=sm["clump_massive"], title=title)

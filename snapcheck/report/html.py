@@ -133,13 +133,13 @@ def _no_map_reason(sa) -> str:
 
 
 def _comparison_caption(result) -> str:
-    from .figures import _has_stars, comparison_snapshots
+    from .figures import comparison_snapshots, has_stars
 
     picks = [result.snapshots[j] for j in comparison_snapshots(result.snapshots)]
     names = ", ".join(s.name for s in picks)
     text = (f"Side by side ({names}): recomputed phase diagrams (top) and the surface density of the stars formed "
             "in the run (bottom), same colour scales (the paper's Figs. 9/10).")
-    empty = [s.name for s in picks if not _has_stars(s)]
+    empty = [s.name for s in picks if not has_stars(s)]
     if len(empty) == len(picks):
         return (f"Recomputed phase diagrams of {names}, same colour scale; no stellar maps: no stars formed in any "
                 "of them.")

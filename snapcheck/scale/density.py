@@ -116,9 +116,9 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     if n_own == 0:
         return ChunkDensity(np.zeros(0, np.int64), empty, empty, empty, np.zeros(0, bool), np.zeros(0, bool), empty,
                             empty, data.n_read, 0, width)
-    from .fof import _owned_cells_of_rows
+    from .fof import owned_cells_of_rows
 
-    row_width = widths[np.searchsorted(cells, _owned_cells_of_rows(plan, chunk, ptype, n_own))]
+    row_width = widths[np.searchsorted(cells, owned_cells_of_rows(plan, chunk, ptype, n_own))]
     res = _solve(plan, data, np.arange(n_own), h_min_pc, workers, tolerance)
     H = res.kernel_support.to_value("pc")[:n_own].copy()
     rho = res.densities.to_value("Msun/pc**3")[:n_own].copy()

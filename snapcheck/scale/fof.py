@@ -110,7 +110,7 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     data = read_chunk(plan, chunk, ptype, keys, l)
     n_own = data.n_owned
     c = data.columns
-    own_cell = _owned_cells_of_rows(plan, chunk, ptype, n_own)
+    own_cell = owned_cells_of_rows(plan, chunk, ptype, n_own)
     if select is not None:
         mask = np.asarray(select(c), dtype=bool)
         c = {k: v[mask] for k, v in c.items()}
@@ -164,7 +164,7 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
                     owned_labels=own_labels.copy() if members else None, n_read=data.n_read)
 
 
-def _owned_cells_of_rows(plan, chunk, ptype, n_own):
+def owned_cells_of_rows(plan, chunk, ptype, n_own):
     """Cell of each owned row, in the order :func:`read_chunk` reads them."""
     tc = plan.table.types[ptype]
     cells = np.asarray(chunk.cells, dtype=np.int64)

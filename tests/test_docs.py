@@ -141,14 +141,12 @@ def _tolerance(expected: str) -> float:
     return max(1e-3 * abs(_value(expected)), half_unit)
 
 
-def output_mismatch(expected: str, actual: str) -> str | None:
-    """None when ``actual`` matches ``expected`` doctest-style, else what differs."""
+def _segment_pattern(tokens) -> tuple[str, list]:
+    """The regex of a run of expected tokens without ``...``, and the numbers it holds."""
     pattern, numbers = [], []
-    for token in TOKENS.finditer(expected.strip()):
+    for token in tokens:
         kind = token.lastgroup
-        if kind == "ellipsis":
-            pattern.append(r".*?")
-        elif kind == "number":
+        if kind == "number":
             pattern.append(f"({NUMBER})")
             numbers.append(token.group())
         elif kind == "space":
@@ -157,10 +155,59 @@ def output_mismatch(expected: str, actual: str) -> str | None:
             pattern.append(rf"\s*{re.escape(token.group())}\s*")   # JSON condensed or one key a line
         else:
             pattern.append(re.escape(token.group()))
-    match = re.fullmatch("".join(pattern), actual.strip(), re.S)
-    if match is None:
+    return "".join(pattern), numbers
+
+
+def _segments(expected: str) -> list:
+    """``expected`` cut at each ``...``: a list of (regex, numbers) pieces."""
+    pieces, current = [], []
+    for token in TOKENS.finditer(expected.strip()):
+        if token.lastgroup == "ellipsis":
+            pieces.append(_segment_pattern(current))
+            current = []
+        else:
+            current.append(token)
+    pieces.append(_segment_pattern(current))
+    return pieces
+
+
+def _match_pieces(pieces, actual: str):
+    """The numbers ``actual`` holds where the pieces expect them, or None when it does not match.
+
+    As doctest's ELLIPSIS: the first piece must match at the start, the last at the end, and each
+    piece in between at its leftmost place after the previous one. Matching piece by piece keeps the
+    time linear in the number of pieces (one regex with a ``.*?`` per ``...`` backtracks
+    exponentially when the output differs).
+    """
+    if len(pieces) == 1:
+        match = re.fullmatch(pieces[0][0], actual, re.S)
+        return None if match is None else list(match.groups())
+    (first, _), (last, _) = pieces[0], pieces[-1]
+    head = re.match(first, actual, re.S)
+    if head is None:
+        return None
+    found, position = list(head.groups()), head.end()
+    for regex, _ in pieces[1:-1]:
+        match = re.compile(regex, re.S).search(actual, position)
+        if match is None:
+            return None
+        found += match.groups()
+        position = match.end()
+    for start in range(position, len(actual) + 1):  # the last piece: the leftmost place that ends the text
+        tail = re.compile(last, re.S).fullmatch(actual, start)
+        if tail is not None:
+            return found + list(tail.groups())
+    return None
+
+
+def output_mismatch(expected: str, actual: str) -> str | None:
+    """None when ``actual`` matches ``expected`` doctest-style, else what differs."""
+    pieces = _segments(expected)
+    numbers = [n for _, piece_numbers in pieces for n in piece_numbers]
+    got_numbers = _match_pieces(pieces, actual.strip())
+    if got_numbers is None:
         return f"expected (doctest-style):\n{expected.strip()}\n--- got:\n{actual.strip()}"
-    for want, got in zip(numbers, match.groups(), strict=False):
+    for want, got in zip(numbers, got_numbers, strict=True):
         if abs(_value(got) - _value(want)) > _tolerance(want):
             return f"number {got} where the docs show {want}\n--- got:\n{actual.strip()}"
     return None

@@ -39,20 +39,21 @@ H_MIN_PC = 50.0
 EDGES = np.arange(-8.0, 6.0 + 1e-9, 0.01)  # log10 rho (Msun/pc^3)
 
 
-def vm_rss() -> int:
+def _proc_status_bytes(key: str) -> int:
+    """``VmRSS``, ``VmHWM``... of this process from /proc/self/status, in bytes (0 if absent)."""
     with open("/proc/self/status") as fh:
         for line in fh:
-            if line.startswith("VmRSS:"):
+            if line.startswith(key + ":"):
                 return int(line.split()[1]) * 1024
     return 0
+
+
+def vm_rss() -> int:
+    return _proc_status_bytes("VmRSS")
 
 
 def vm_hwm() -> int:
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith("VmHWM:"):
-                return int(line.split()[1]) * 1024
-    return 0
+    return _proc_status_bytes("VmHWM")
 
 
 # ------------------------------------------------------------------------------------------------

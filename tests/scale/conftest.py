@@ -30,6 +30,7 @@ from scale_support import (  # noqa: F401  (re-exported for the fixtures below)
     in_sparse,
     make_gas,
     make_stars,
+    particle_columns,
     plummer,
     stored_h,
 )
@@ -46,13 +47,7 @@ def swift_multi(tmp_path_factory):
     h = stored_h(gpos, gm, 20.0, "wendland_c2")
     h[sparse] *= STALE
     out = tmp_path_factory.mktemp("swift_multi") / "snap_0000.hdf5"
-    gas = {"coordinates": unyt.unyt_array(gpos, "kpc"), "masses": unyt.unyt_array(gm, "Msun"),
-           "smoothing_lengths": unyt.unyt_array(h, "kpc"),
-           "particle_ids": np.arange(len(gpos), dtype=np.int64) + 1,
-           "densities": unyt.unyt_array(np.ones(len(gpos)), "Msun/kpc**3"),
-           "internal_energies": unyt.unyt_array(np.full(len(gpos), 100.0), "km**2/s**2")}
-    stars = {"coordinates": unyt.unyt_array(spos, "kpc"), "masses": unyt.unyt_array(np.full(len(spos), 1e4), "Msun"),
-             "particle_ids": np.arange(len(spos), dtype=np.int64) + 10_000_001}
+    gas, stars = particle_columns(gpos, gm, h, spos, 1e4)
     write_swift(out, boxsize=BOX * unyt.kpc, time=500 * unyt.Myr, gas=gas, stars=stars, softening=20 * unyt.pc,
                 h_min_ratio=0.1, cells=8, nfiles=8, virtual=True)
     return out
@@ -68,13 +63,7 @@ def gadget_multi(tmp_path_factory):
     gm = np.full(len(gpos), 1e5)
     h = stored_h(gpos, gm, 0.0, "cubic_spline", definition="gadget", n_ngb=64)
     out = tmp_path_factory.mktemp("gadget_multi") / "snapshot_000.hdf5"
-    gas = {"coordinates": unyt.unyt_array(gpos, "kpc"), "masses": unyt.unyt_array(gm, "Msun"),
-           "smoothing_lengths": unyt.unyt_array(h, "kpc"),
-           "particle_ids": np.arange(len(gpos), dtype=np.int64) + 1,
-           "densities": unyt.unyt_array(np.ones(len(gpos)), "Msun/kpc**3"),
-           "internal_energies": unyt.unyt_array(np.full(len(gpos), 100.0), "km**2/s**2")}
-    stars = {"coordinates": unyt.unyt_array(spos, "kpc"), "masses": unyt.unyt_array(np.full(len(spos), 1e5), "Msun"),
-             "particle_ids": np.arange(len(spos), dtype=np.int64) + 10_000_001}
+    gas, stars = particle_columns(gpos, gm, h, spos, 1e5)
     write_gadget4(out, boxsize=BOX * unyt.kpc, time=500 * unyt.Myr, gas=gas, stars=stars, softening=50 * unyt.pc,
                   nfiles=4)
     return out

@@ -93,3 +93,14 @@ def canonical_partition(ids, labels):
     return ids, smallest[labels]
 
 
+def particle_columns(gas_pos, gas_mass, h, star_pos, star_mass: float) -> tuple[dict, dict]:
+    """The gas and star columns the test writers take (kpc, Msun, km/s; IDs from 1 and 10,000,001)."""
+    gas = {"coordinates": unyt.unyt_array(gas_pos, "kpc"), "masses": unyt.unyt_array(gas_mass, "Msun"),
+           "smoothing_lengths": unyt.unyt_array(h, "kpc"),
+           "particle_ids": np.arange(len(gas_pos), dtype=np.int64) + 1,
+           "densities": unyt.unyt_array(np.ones(len(gas_pos)), "Msun/kpc**3"),
+           "internal_energies": unyt.unyt_array(np.full(len(gas_pos), 100.0), "km**2/s**2")}
+    stars = {"coordinates": unyt.unyt_array(star_pos, "kpc"),
+             "masses": unyt.unyt_array(np.full(len(star_pos), star_mass), "Msun"),
+             "particle_ids": np.arange(len(star_pos), dtype=np.int64) + 10_000_001}
+    return gas, stars

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 import unyt
-from scale_support import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars
+from scale_support import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars, particle_columns
 
 ZONE_RTOL = 1e-10
 QUANTILE_RTOL = 2.5e-4  # RatioHistogram: within 10**(step/2) = 1 +- 1.15e-4 of np.quantile, each
@@ -34,13 +34,8 @@ def zone_snapshot(tmp_path_factory):
     h[sparse] *= STALE
     u = 10 ** rng.uniform(-2.3, 1.9, len(gpos))  # km^2/s^2: T from ~5 K to ~1e4 K
     out = tmp_path_factory.mktemp("audit_engines") / "snap_0000.hdf5"
-    gas = {"coordinates": unyt.unyt_array(gpos, "kpc"), "masses": unyt.unyt_array(gm, "Msun"),
-           "smoothing_lengths": unyt.unyt_array(h, "kpc"),
-           "particle_ids": np.arange(len(gpos), dtype=np.int64) + 1,
-           "densities": res.densities.to("Msun/kpc**3"),
-           "internal_energies": unyt.unyt_array(u, "km**2/s**2")}
-    stars = {"coordinates": unyt.unyt_array(spos, "kpc"), "masses": unyt.unyt_array(np.full(len(spos), 1e4), "Msun"),
-             "particle_ids": np.arange(len(spos), dtype=np.int64) + 10_000_001}
+    gas, stars = particle_columns(gpos, gm, h, spos, 1e4)
+    gas.update(densities=res.densities.to("Msun/kpc**3"), internal_energies=unyt.unyt_array(u, "km**2/s**2"))
     write_swift(out, boxsize=BOX * unyt.kpc, time=500 * unyt.Myr, gas=gas, stars=stars, softening=20 * unyt.pc,
                 h_min_ratio=1.0, cells=8, nfiles=8, virtual=True)
     return out

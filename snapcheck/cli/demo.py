@@ -19,6 +19,9 @@ DEMO_OUTPUTS = 4
 """Snapshots per demo run (t = 0, 24, 48, 72 Myr)."""
 DEMO_SF_EFFICIENCY = 0.2
 """e_sf of the demo runs (eq. 14): 20 %, so that a 72 Myr run turns a good part of the dense gas into stars."""
+DEMO_SF_CRITERION = "jeans"
+"""Star-formation criterion of the demo runs: the paper's thresholds and Jeans instability at the particle's own
+SPH density (:func:`snapcheck.synth.integrator.jeans_mass`)."""
 DEMO_TEMPERATURE = 100 * unyt.K
 """Gas temperature of the demo cloud below the stiffening density."""
 DEMO_STIFFENING_NH = 1.0 * unyt.cm**-3
@@ -78,6 +81,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--sf-efficiency", type=float, default=DEMO_SF_EFFICIENCY, metavar="E",
                    help=f"star formation efficiency e_sf of eq. 14 (default: {DEMO_SF_EFFICIENCY:g}, chosen so "
                    "the demo forms stars in its short run; the paper's runs use 0.0032)")
+    p.add_argument("--sf-criterion", choices=("threshold", "jeans"), default=DEMO_SF_CRITERION,
+                   help=f"star formation criterion (default: {DEMO_SF_CRITERION}: gas forms stars only where its "
+                   "particle mass exceeds its Jeans mass at its own SPH density and pressure; threshold: the "
+                   "paper's n_H > 0.1 cm^-3 and T < 1000 K only)")
     p.add_argument("--scan", action="store_true",
                    help="instead of the two runs, run the same cloud once per --scan-ratios value and draw "
                    "M_zone and the fraction of new stars in clumps against h_min (about 5-8 minutes)")
@@ -201,7 +208,8 @@ def run(args) -> int:
                                  n_particles=args.n_particles, initial=ics, progress=progress, cloud=DEMO_CLOUD,
                                  temperature=DEMO_TEMPERATURE, stiffening_nH=DEMO_STIFFENING_NH,
                                  stiffening_gamma=DEMO_STIFFENING_GAMMA, star_formation=True,
-                                 sf_efficiency=args.sf_efficiency, outputs=outputs)
+                                 sf_efficiency=args.sf_efficiency, sf_criterion=args.sf_criterion,
+                                 outputs=outputs)
         say(f"  {runs[label].steps} steps, {int((~runs[label].particles.is_gas).sum())} stars formed, "
             f"{time.perf_counter() - t0:.0f} s")
 

@@ -74,6 +74,10 @@ def register(subparsers) -> argparse.ArgumentParser:
                    default="0.1cm**-3", metavar="N", help="star formation needs n_H above this (default: 0.1cm**-3)")
     p.add_argument("--sf-T-max", type=positive_quantity_type("temperature", "--sf-T-max"), default="1000K",
                    metavar="T", help="star formation needs T below this (default: 1000K)")
+    p.add_argument("--sf-criterion", choices=("threshold", "jeans"), default="threshold",
+                   help="threshold (default): the n_H and T thresholds only, as the paper's runs; jeans: the "
+                   "particle must also be Jeans-unstable at its own SPH density (mass above the Newtonian Jeans "
+                   "mass with the sound speed of the equation of state)")
     p.add_argument("--stiffening-nH", type=positive_quantity_type("number_density", "--stiffening-nH"), default=None,
                    metavar="N", help="barotropic stiffening above this n_H, P = c_s^2 rho (1 + (rho/rho_c)^(gamma-1)) "
                    "(default: none, isothermal gas)")
@@ -139,6 +143,7 @@ def run(args) -> int:
                             particle_mass=args.particle_mass, seed=args.seed, gravity_kernel=args.gravity_kernel,
                             eta=eta, star_formation=args.star_formation, sf_efficiency=args.sf_efficiency,
                             sf_nH_threshold=args.sf_nH_threshold, sf_T_max=args.sf_T_max, outputs=args.outputs,
+                            sf_criterion=args.sf_criterion,
                             stiffening_nH=args.stiffening_nH, stiffening_gamma=args.stiffening_gamma,
                             nH=args.nH, progress=stderr_is_terminal() and not args.quiet)
         target = scan_path(args.output, ratio) if args.scan is not None else args.output

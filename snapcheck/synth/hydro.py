@@ -139,17 +139,24 @@ def _gather(x, y, z, radius, pos, cell, lo, ncell, order, start, idx, dist, fill
 
 
 @numba.njit(cache=True)
-def _neighbour_count(dist, n, H, kid, norm):
-    """Norm * sum_j f(r_j / H) and its derivative with respect to H."""
+def _kernel_sums(dist, weight, n, H, kid):
+    """``sum_j w_j f(q_j)`` and ``sum_j w_j q_j f'(q_j)`` over the first ``n`` neighbours, q = r / H."""
     s = 0.0
-    ds = 0.0
+    sq = 0.0
     for k in range(n):
         q = dist[k] / H
         if q < 1.0:
             f, df = shape_and_dq(kid, q)
-            s += f
-            ds -= df * q / H
-    return norm * s, norm * ds
+            s += weight[k] * f
+            sq += weight[k] * q * df
+    return s, sq
+
+
+@numba.njit(cache=True)
+def _neighbour_count(dist, ones, n, H, kid, norm):
+    """Norm * sum_j f(r_j / H) and its derivative with respect to H."""
+    s, sq = _kernel_sums(dist, ones, n, H, kid)
+    return norm * s, -norm * sq / H
 
 
 @numba.njit(cache=True, parallel=True)
@@ -168,7 +175,8 @@ def _solve_h_rho(pos, mass, H_guess, H_min, target, kid, norm, tol, cell, lo, nc
             idx = np.empty(cnt, dtype=np.int64)
             dist = np.empty(cnt)
             _gather(x, y, z, S, pos, cell, lo, ncell, order, start, idx, dist, True)
-            val, _ = _neighbour_count(dist, cnt, S, kid, norm)
+            ones = np.ones(cnt)
+            val, _ = _neighbour_count(dist, ones, cnt, S, kid, norm)
             if val >= target or cnt >= n:
                 break
             S *= 1.6
@@ -177,7 +185,7 @@ def _solve_h_rho(pos, mass, H_guess, H_min, target, kid, norm, tol, cell, lo, nc
         b = S
         H = min(max(H_guess[i], 1e-3 * S), S)
         for _ in range(100):
-            val, dval = _neighbour_count(dist, cnt, H, kid, norm)
+            val, dval = _neighbour_count(dist, ones, cnt, H, kid, norm)
             fval = val - target
             if fval < 0.0:
                 a = H
@@ -196,18 +204,10 @@ def _solve_h_rho(pos, mass, H_guess, H_min, target, kid, norm, tol, cell, lo, nc
         clamped = H < H_min
         if clamped:
             H = H_min
-        rho = 0.0
-        drho = 0.0
-        for k in range(cnt):
-            q = dist[k] / H
-            if q < 1.0:
-                f, df = shape_and_dq(kid, q)
-                m = mass[idx[k]]
-                rho += m * f
-                drho -= m * (3.0 * f + q * df)
+        sm, smq = _kernel_sums(dist, mass[idx], cnt, H, kid)
         h3 = H * H * H
-        rho *= norm / h3
-        drho *= norm / (h3 * H)
+        rho = sm * norm / h3
+        drho = -(3.0 * sm + smq) * norm / (h3 * H)
         H_out[i] = H
         rho_out[i] = rho
         clamped_out[i] = clamped

@@ -37,10 +37,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import InvalidParameterError
+from ..sph.kernels import get_kernel
 from ..units import G_INTERNAL, M_H_MSUN, MU, PC_CM, X_H, k_B
 from . import gravity, hydro
 
-__all__ = ["Particles", "RunParameters", "Integrator", "evolve", "update_gas_density", "isothermal_cs2"]
+__all__ = ["Particles", "RunParameters", "Integrator", "evolve", "update_gas_density", "isothermal_cs2",
+           "jeans_length", "softened_jeans_length", "SF_CRITERIA"]
+
+SF_CRITERIA = ("threshold", "jeans")
+"""Star-formation criteria of :class:`RunParameters`: the paper's thresholds, or those and Jeans instability."""
 
 _K_B_MSUN_PC2_MYR2 = float(k_B.to("Msun*pc**2/(Myr**2*K)"))
 
@@ -48,6 +53,45 @@ _K_B_MSUN_PC2_MYR2 = float(k_B.to("Msun*pc**2/(Myr**2*K)"))
 def isothermal_cs2(T, mu=MU):
     """Isothermal sound speed squared ``k_B T / (mu m_H)`` in (pc/Myr)^2 for T in K."""
     return _K_B_MSUN_PC2_MYR2 * float(T) / (mu * M_H_MSUN)
+
+
+def jeans_length(rho, eos):
+    """Newtonian Jeans length of gas on a barotropic equation of state, pc (Ploeckinger et al. 2023, eq. A9-A14).
+
+    ``lambda_J,N = c t_ff,N`` with ``t_ff,N = sqrt(3 pi / (32 G rho))`` and the sound speed of the
+    equation of state, ``c^2 = dP / drho = c_s^2 [1 + gamma_b (rho / rho_c)^(gamma_b - 1)]``. With a
+    stiffening of index ``gamma_b = 2`` it tends to a constant above rho_c (52 pc for 100 K and
+    rho_c at n_H = 1 cm^-3).
+
+    Parameters
+    ----------
+    rho : numpy.ndarray, Msun/pc^3
+    eos : snapcheck.synth.hydro.EquationOfState
+
+    Examples
+    --------
+    >>> eos = hydro.EquationOfState(isothermal_cs2(10.0))      # 10 K, isothermal
+    >>> rho = 100 * M_H_MSUN / X_H * PC_CM**3                  # n_H = 100 cm^-3
+    >>> round(float(jeans_length(rho, eos)) * (5 / 3) ** 0.5, 1)    # the paper's 1.5 pc (its c_s has gamma = 5/3)
+    1.5
+    """
+    rho = np.asarray(rho, dtype=float)
+    c2 = np.full_like(rho, eos.cs2)
+    if eos.rho_c > 0:
+        c2 = eos.cs2 * (1.0 + eos.gamma_b * (rho / eos.rho_c) ** (eos.gamma_b - 1.0))
+    return np.sqrt(c2 * 3.0 * np.pi / (32.0 * G_INTERNAL * rho))
+
+
+def softened_jeans_length(rho, eos, softening, gravity_kernel="wendland_c2"):
+    """Softened Jeans length lambda_J,s of gas on a barotropic equation of state, pc (eq. A18-A37, sec. 3.2).
+
+    :func:`jeans_length` times :func:`snapcheck.criteria.softened_jeans_ratio` (exact free fall) at
+    ``epsilon / lambda_J,N``; ``softening`` is the Plummer-equivalent epsilon in pc.
+    """
+    from ..criteria import softened_jeans_ratio
+
+    lam = jeans_length(rho, eos)
+    return lam * softened_jeans_ratio(float(softening) / lam, gravity_kernel, "exact")
 
 
 @dataclass
@@ -147,6 +191,10 @@ class RunParameters:
         e_sf of eq. 14 (0.0032 = 0.32 %, the paper's fiducial value).
     sf_nH_threshold : float, cm^-3
     sf_T_max : float, K
+    sf_criterion : {"threshold", "jeans"}
+        ``"threshold"``: the paper's n_H and T thresholds only. ``"jeans"``: in addition the gas must be
+        unstable below its own kernel support, ``lambda_J,s < H`` (:func:`softened_jeans_length` at
+        the particle's SPH density and pressure; the paper's condition for sub-kernel collapse, sec. 3.2).
     seed : int
         Seed of the star-formation random numbers.
     """
@@ -169,6 +217,7 @@ class RunParameters:
     sf_efficiency: float = 0.0032
     sf_nH_threshold: float = 0.1
     sf_T_max: float = 1000.0
+    sf_criterion: str = "threshold"
     seed: int = 0
 
     def __post_init__(self):
@@ -181,6 +230,8 @@ class RunParameters:
         if self.temperature < 0:
             raise InvalidParameterError("temperature", self.temperature, "must be >= 0 K")
         gravity.softening_id(self.gravity_kernel)
+        if self.sf_criterion not in SF_CRITERIA:
+            raise InvalidParameterError("sf_criterion", self.sf_criterion, f"must be one of {', '.join(SF_CRITERIA)}")
 
     @property
     def eos(self) -> hydro.EquationOfState:
@@ -304,6 +355,10 @@ class Integrator:
         gas = np.flatnonzero(p.is_gas)
         nH = p.densities[gas] * X_H / M_H_MSUN / PC_CM**3
         cand = gas[nH > prm.sf_nH_threshold]
+        if prm.sf_criterion == "jeans" and cand.size:
+            support = get_kernel(prm.kernel).support(p.smoothing_lengths[cand])
+            lam = softened_jeans_length(p.densities[cand], prm.eos, prm.softening, prm.gravity_kernel)
+            cand = cand[lam < support]
         if cand.size == 0:
             return
         t_ff = np.sqrt(3.0 * np.pi / (32.0 * G_INTERNAL * p.densities[cand]))

@@ -131,7 +131,7 @@ def synthesise(setup="clumpy_cloud", *, n_particles=3000, softening=200 * unyt.p
                t_end=None, temperature=100 * unyt.K, particle_mass=1e5 * unyt.Msun, seed=1,
                gravity_kernel="wendland_c2", kernel="wendland_c2", eta=1.2348, star_formation=False,
                sf_efficiency=0.0032, sf_nH_threshold=0.1 * unyt.cm**-3, sf_T_max=1000 * unyt.K,
-               outputs=1, cloud=None, stiffening_nH=None, stiffening_gamma=2.0, nH=None, progress=False,
+               sf_criterion="threshold", outputs=1, cloud=None, stiffening_nH=None, stiffening_gamma=2.0, nH=None, progress=False,
                initial=None) -> SynthRun:
     """Build and evolve one of :data:`SETUP_NAMES`.
 
@@ -169,6 +169,11 @@ def synthesise(setup="clumpy_cloud", *, n_particles=3000, softening=200 * unyt.p
         Star formation needs n_H above this (default 0.1 cm^-3, the paper's).
     sf_T_max : unyt_quantity, temperature
         Star formation needs T below this (default 1000 K, the paper's).
+    sf_criterion : {"threshold", "jeans"}
+        ``"threshold"`` (default): the thresholds above only (the paper's runs). ``"jeans"``: the
+        particle must also be Jeans-unstable at its own SPH density, its mass above the Newtonian
+        Jeans mass with the sound speed of the equation of state
+        (:func:`~snapcheck.synth.integrator.jeans_mass`).
     outputs : int
         Snapshots to keep: 1 (the end state) or n > 1 evenly spaced from t = 0 to ``t_end``
         (:func:`output_times`), in :attr:`SynthRun.outputs`.
@@ -225,12 +230,14 @@ def synthesise(setup="clumpy_cloud", *, n_particles=3000, softening=200 * unyt.p
     params = RunParameters(rho_c=rho_c, gamma_b=float(stiffening_gamma), softening=eps, gravity_kernel=gravity_kernel, h_min=h_min, eta=eta, kernel=kernel,
                            temperature=T, star_formation=star_formation, seed=seed,
                            hydro=setup != "cold_sphere", sf_efficiency=float(sf_efficiency),
-                           sf_nH_threshold=float(sf_n), sf_T_max=float(sf_T))
+                           sf_nH_threshold=float(sf_n), sf_T_max=float(sf_T),
+                           sf_criterion=str(sf_criterion))
     info = {"setup": setup, "seed": seed, "n_particles": n_particles, "t_end_Myr": t1}
     if rho_c > 0:
         info.update(stiffening_nH_cm3=float(setups.rho_to_nH(rho_c)), stiffening_gamma=float(stiffening_gamma))
     if star_formation:
-        info.update(sf_efficiency=float(sf_efficiency), sf_nH_threshold_cm3=float(sf_n), sf_T_max_K=float(sf_T))
+        info.update(sf_efficiency=float(sf_efficiency), sf_nH_threshold_cm3=float(sf_n), sf_T_max_K=float(sf_T),
+                    sf_criterion=str(sf_criterion))
     cloud_kw = _cloud_keywords(cloud)
     if initial is not None:
         p = initial.copy()

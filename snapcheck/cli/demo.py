@@ -42,12 +42,14 @@ example:
 
 What it shows (Ploeckinger et al. 2023, sec. 3.1 and 4): the same cold clumpy cloud (2000 gas
 particles of 1e5 Msun, 100 K with a barotropic stiffening above n_H = 1 cm^-3, eps = 200 pc,
-star formation of eq. 14 with e_sf = 0.2) is evolved for 72 Myr once with h_min_ratio 0.5
-(h_min = 155 pc) and once with 1e-4, four outputs each. With the large h_min the clumps collapse
-below h_min, where their stored SPH density (and so their pressure) is underestimated:
-recomputing it with h_min = 0 raises it by a factor of several hundred, and the report shows the
-gas in the runaway zone, the stellar clumps and their time series. The densities of the tiny-h_min
-run are right (ratio 1). See docs/synth.md for the measured numbers.
+star formation of eq. 14 with e_sf = 0.2 where the gas is Jeans-unstable below its kernel support)
+is evolved for 72 Myr once with h_min_ratio 0.5 (h_min = 155 pc) and once with 1e-4, four outputs
+each. With the large h_min the clumps collapse below h_min, where their stored SPH density (and so
+their pressure) is underestimated: recomputing it with h_min = 0 raises it by a factor of several
+hundred, the gas stays unstable at the kernel scale and turns into stellar clumps; the report
+shows the gas in the runaway zone, the clumps and their time series. The densities of the
+tiny-h_min run are right (ratio 1): its dense gas is Jeans-stable, and its stars form no clumps.
+See docs/synth.md for the measured numbers.
 Takes about 2-4 minutes on 2 cores, plus numba compilation on the first run.
 """
 
@@ -203,7 +205,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     for label, ratio in pairs:
         say(f"snapcheck demo: run with h_min_ratio {ratio:g} ({len(ics)} gas particles, {t_end:.0f} Myr, "
-            f"e_sf = {args.sf_efficiency:g}, {outputs} output{'s' if outputs > 1 else ''})")
+            f"e_sf = {args.sf_efficiency:g}, {args.sf_criterion} criterion, {outputs} output{'s' if outputs > 1 else ''})")
         runs[label] = synthesise("clumpy_cloud", h_min_ratio=ratio, t_end=args.t_end, seed=args.seed,
                                  n_particles=args.n_particles, initial=ics, progress=progress, cloud=DEMO_CLOUD,
                                  temperature=DEMO_TEMPERATURE, stiffening_nH=DEMO_STIFFENING_NH,

@@ -1,7 +1,8 @@
 """`snapcheck demo`: the two star-forming runs, audited as two runs of four outputs (slow, about 3-5 min).
 
-Pins the numbers measured for the default demo (seed 1, 2000 particles, 72 Myr, e_sf = 0.2,
-h_min_ratio 0.5 and 1e-4; docs/synth.md "snapcheck demo").
+Pins the numbers measured for the default demo (seed 1, 2000 particles, 72 Myr, e_sf = 0.2, the
+softened-Jeans star-formation criterion, h_min_ratio 0.5 and 1e-4; docs/synth.md "snapcheck demo"):
+6 stellar clumps (5.5e7 Msun) in the large-h_min run, none at any output of the tiny one.
 """
 
 from __future__ import annotations
@@ -10,7 +11,9 @@ import json
 
 import pytest
 
+import snapcheck
 from snapcheck.cli import main
+from snapcheck.clumps import find_clumps
 
 pytestmark = pytest.mark.slow
 
@@ -44,18 +47,24 @@ def test_large_h_min_has_gas_in_the_runaway_zone_and_star_clumps_tiny_h_min_has_
     assert small["density_ratio"]["p99"] == pytest.approx(1.0, abs=1e-3)
     assert large["runaway_zone"]["mass_recomputed_Msun"] > 1e7
     assert small["runaway_zone"]["mass_recomputed_Msun"] == 0
-    # both runs form stars; the audit finds stellar clumps (FoF 25 pc, >= 50 members) in the large one
-    assert large["clumps"]["count"] >= 3
+    # both runs form stars; the audit finds stellar clumps (FoF 25 pc, >= 50 members) in the large one only
+    # (measured 6 clumps, 5.5e7 Msun; seeds 2 and 3: 7 and 4) and none at any output of the tiny one
+    assert large["clumps"]["count"] >= 4
     assert large["clumps"]["min_members"] == 50
-    # more stellar mass in clumps with the large h_min (measured 5.5e7 vs 4.2e7 Msun, 6 vs 4 clumps; the
-    # same runs with one output, as in the scan, 6.1e7 vs 3.4e7, 7 vs 4)
+    assert [by_name[f"cloud_hmin_small_{k:04d}.hdf5"]["clumps"]["count"] for k in range(4)] == [0, 0, 0, 0]
     import csv
     import io
 
     rows = list(csv.DictReader(io.StringIO((out / "clumps.csv").read_text())))
     mass = {name: sum(float(r["mass_Msun"]) for r in rows if r["snapshot"] == name)
             for name in ("cloud_hmin_large_0003.hdf5", "cloud_hmin_small_0003.hdf5")}
-    assert mass["cloud_hmin_large_0003.hdf5"] > 1.1 * mass["cloud_hmin_small_0003.hdf5"]
+    assert mass["cloud_hmin_large_0003.hdf5"] > 3e7 and mass["cloud_hmin_small_0003.hdf5"] == 0
+    # the tiny run forms stars too (measured 5.2e7 Msun against 1.4e8), but where its gas is Jeans-stable at the
+    # kernel scale none form: its largest FoF group of new stars has 18 members (large run: 147)
+    small_stars = snapcheck.open(out / "snapshots" / "cloud_hmin_small_0003.hdf5").stars
+    assert float(small_stars.masses.sum().to_value("Msun")) > 2e7
+    groups = find_clumps(small_stars, min_members=2)
+    assert int(max(groups["members"], default=0)) < 30
     # the time series: no clumps at t = 0, clumps by the end
     counts = [by_name[f"cloud_hmin_large_{k:04d}.hdf5"]["clumps"]["count"] for k in range(4)]
     assert counts[0] == 0 and counts[-1] == max(counts)

@@ -237,6 +237,7 @@ def run(args) -> int:
             say(f"snapcheck demo: auditing {sum(len(v) for v in paths.values())} snapshots")
             snaps = [snapcheck.open(path) for label in labels for path in paths[label]]
             result = snapcheck.audit(snaps, progress=progress)
+            _note_star_formation(result, args)
             report = _stage_report(writer, result)
             by_file = {os.path.abspath(a.filename): a for a in result.snapshots}
             finals = {label: by_file[os.path.abspath(paths[label][-1])] for label in labels}
@@ -245,6 +246,17 @@ def run(args) -> int:
     if not args.quiet:
         _print_summary(pairs, comparison, finals, args, report, time.perf_counter() - t0)
     return 0
+
+
+def _note_star_formation(result, args) -> None:
+    """Add the demo's star-formation settings to every snapshot's notes (the report lists them)."""
+    import dataclasses
+
+    how = ("where the gas is Jeans-unstable below its kernel support (softened Jeans length < gamma_k h at its "
+           "SPH density and pressure)" if args.sf_criterion == "jeans" else "above n_H = 0.1 cm^-3 and below 1000 K")
+    note = (f"synthetic run (snapcheck demo): star formation of eq. 14 with e_sf = {args.sf_efficiency:g} (the paper's "
+            f"runs: 0.0032) {how}; no feedback")
+    result.snapshots = [dataclasses.replace(a, notes=(*a.notes, note)) for a in result.snapshots]
 
 
 def _describe(paths) -> str:

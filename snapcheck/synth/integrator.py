@@ -13,8 +13,9 @@ the new accelerations (viscosity with the predicted velocities), kick by dt/2.
 
 Star formation (optional; Ploeckinger et al. 2023, eq. 14): after each step, a gas particle with
 ``n_H > sf_nH_threshold`` and ``T < sf_T_max`` turns into a star with probability
-``1 - exp(-e_sf dt / t_ff,N)``, ``t_ff,N = sqrt(3 pi / (32 G rho))`` (eq. A10). Stars feel and
-exert gravity only.
+``1 - exp(-e_sf dt / t_ff,N)``, ``t_ff,N = sqrt(3 pi / (32 G rho))`` (eq. A10); with
+``sf_criterion="jeans"`` only if also its softened Jeans length is below its kernel support
+(:func:`softened_jeans_length`). Stars feel and exert gravity only.
 
 Conservation (tests/synth/test_synth_integrator.py): momentum to round-off (1e-12 of the sum of
 |m v|) with gravity, pressure and viscosity; energy (kinetic + softened potential + the

@@ -36,6 +36,11 @@ def test_demo_writes_four_numbered_outputs_per_run_and_one_report(demo):
     assert {"comparison.png", "time_series.png"} <= figures
     text = (out / "index.html").read_text()
     assert "No stellar map" in text          # the t = 0 outputs have no stars: said in words, no empty map
+    # the report states the demo's star formation (e_sf and criterion) in every snapshot's notes
+    note = ("synthetic run (snapcheck demo): star formation of eq. 14 with e_sf = 0.2 (the paper's runs: 0.0032) "
+            "where the gas is Jeans-unstable below its kernel support")
+    assert all(any(n.startswith(note) for n in s["notes"]) for s in by_name.values())
+    assert text.count("e_sf = 0.2 (the paper&#x27;s runs: 0.0032)") >= 8      # html-escaped, one per snapshot
 
 
 def test_large_h_min_has_gas_in_the_runaway_zone_and_star_clumps_tiny_h_min_has_right_densities(demo):

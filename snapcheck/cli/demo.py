@@ -19,6 +19,9 @@ DEMO_OUTPUTS = 4
 """Snapshots per demo run (t = 0, 24, 48, 72 Myr)."""
 DEMO_SF_EFFICIENCY = 0.2
 """e_sf of the demo runs (eq. 14): 20 %, so that a 72 Myr run turns a good part of the dense gas into stars."""
+DEMO_SF_CRITERION = "jeans"
+"""Star-formation criterion of the demo runs: the paper's thresholds and Jeans instability at the particle's own
+SPH density (:func:`snapcheck.synth.integrator.jeans_mass`)."""
 DEMO_TEMPERATURE = 100 * unyt.K
 """Gas temperature of the demo cloud below the stiffening density."""
 DEMO_STIFFENING_NH = 1.0 * unyt.cm**-3
@@ -39,12 +42,14 @@ example:
 
 What it shows (Ploeckinger et al. 2023, sec. 3.1 and 4): the same cold clumpy cloud (2000 gas
 particles of 1e5 Msun, 100 K with a barotropic stiffening above n_H = 1 cm^-3, eps = 200 pc,
-star formation of eq. 14 with e_sf = 0.2) is evolved for 72 Myr once with h_min_ratio 0.5
-(h_min = 155 pc) and once with 1e-4, four outputs each. With the large h_min the clumps collapse
-below h_min, where their stored SPH density (and so their pressure) is underestimated:
-recomputing it with h_min = 0 raises it by a factor of several hundred, and the report shows the
-gas in the runaway zone, the stellar clumps and their time series. The densities of the tiny-h_min
-run are right (ratio 1). See docs/synth.md for the measured numbers.
+star formation of eq. 14 with e_sf = 0.2 where the gas is Jeans-unstable below its kernel support)
+is evolved for 72 Myr once with h_min_ratio 0.5 (h_min = 155 pc) and once with 1e-4, four outputs
+each. With the large h_min the clumps collapse below h_min, where their stored SPH density (and so
+their pressure) is underestimated: recomputing it with h_min = 0 raises it by a factor of several
+hundred, the gas stays unstable at the kernel scale and turns into stellar clumps; the report
+shows the gas in the runaway zone, the clumps and their time series. The densities of the
+tiny-h_min run are right (ratio 1): its dense gas is Jeans-stable, and its stars form no clumps.
+See docs/synth.md for the measured numbers.
 Takes about 2-4 minutes on 2 cores, plus numba compilation on the first run.
 """
 
@@ -78,6 +83,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--sf-efficiency", type=float, default=DEMO_SF_EFFICIENCY, metavar="E",
                    help=f"star formation efficiency e_sf of eq. 14 (default: {DEMO_SF_EFFICIENCY:g}, chosen so "
                    "the demo forms stars in its short run; the paper's runs use 0.0032)")
+    p.add_argument("--sf-criterion", choices=("threshold", "jeans"), default=DEMO_SF_CRITERION,
+                   help=f"star formation criterion (default: {DEMO_SF_CRITERION}: gas forms stars only where its "
+                   "particle mass exceeds its Jeans mass at its own SPH density and pressure; threshold: the "
+                   "paper's n_H > 0.1 cm^-3 and T < 1000 K only)")
     p.add_argument("--scan", action="store_true",
                    help="instead of the two runs, run the same cloud once per --scan-ratios value and draw "
                    "M_zone and the fraction of new stars in clumps against h_min (about 5-8 minutes)")
@@ -196,12 +205,13 @@ def run(args) -> int:
     t0 = time.perf_counter()
     for label, ratio in pairs:
         say(f"snapcheck demo: run with h_min_ratio {ratio:g} ({len(ics)} gas particles, {t_end:.0f} Myr, "
-            f"e_sf = {args.sf_efficiency:g}, {outputs} output{'s' if outputs > 1 else ''})")
+            f"e_sf = {args.sf_efficiency:g}, {args.sf_criterion} criterion, {outputs} output{'s' if outputs > 1 else ''})")
         runs[label] = synthesise("clumpy_cloud", h_min_ratio=ratio, t_end=args.t_end, seed=args.seed,
                                  n_particles=args.n_particles, initial=ics, progress=progress, cloud=DEMO_CLOUD,
                                  temperature=DEMO_TEMPERATURE, stiffening_nH=DEMO_STIFFENING_NH,
                                  stiffening_gamma=DEMO_STIFFENING_GAMMA, star_formation=True,
-                                 sf_efficiency=args.sf_efficiency, outputs=outputs)
+                                 sf_efficiency=args.sf_efficiency, sf_criterion=args.sf_criterion,
+                                 outputs=outputs)
         say(f"  {runs[label].steps} steps, {int((~runs[label].particles.is_gas).sum())} stars formed, "
             f"{time.perf_counter() - t0:.0f} s")
 
@@ -227,6 +237,7 @@ def run(args) -> int:
             say(f"snapcheck demo: auditing {sum(len(v) for v in paths.values())} snapshots")
             snaps = [snapcheck.open(path) for label in labels for path in paths[label]]
             result = snapcheck.audit(snaps, progress=progress)
+            _note_star_formation(result, args)
             report = _stage_report(writer, result)
             by_file = {os.path.abspath(a.filename): a for a in result.snapshots}
             finals = {label: by_file[os.path.abspath(paths[label][-1])] for label in labels}
@@ -235,6 +246,17 @@ def run(args) -> int:
     if not args.quiet:
         _print_summary(pairs, comparison, finals, args, report, time.perf_counter() - t0)
     return 0
+
+
+def _note_star_formation(result, args) -> None:
+    """Add the demo's star-formation settings to every snapshot's notes (the report lists them)."""
+    import dataclasses
+
+    how = ("where the gas is Jeans-unstable below its kernel support (softened Jeans length < gamma_k h at its "
+           "SPH density and pressure)" if args.sf_criterion == "jeans" else "above n_H = 0.1 cm^-3 and below 1000 K")
+    note = (f"synthetic run (snapcheck demo): star formation of eq. 14 with e_sf = {args.sf_efficiency:g} (the paper's "
+            f"runs: 0.0032) {how}; no feedback")
+    result.snapshots = [dataclasses.replace(a, notes=(*a.notes, note)) for a in result.snapshots]
 
 
 def _describe(paths) -> str:

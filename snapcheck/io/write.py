@@ -31,6 +31,7 @@ SWIFT 100 77.46
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 
@@ -529,20 +530,35 @@ _FLAVOUR_NAMES = {
 }
 
 
-def _write_gadget_family(path, flavour, *, boxsize, time, gas, dark_matter, stars, black_holes, softening,
-                         comoving_softening, des_num_ngb, kernel, scale_factor, little_h, cosmology, units, nfiles,
-                         min_gas_hsml_fractional, mass_table, isothermal, write_units, parameters):
-    path = os.fspath(path)
-    if flavour in ("Gadget-2", "GIZMO") and units is None:
-        units = dict(GADGET_UNITS)
+@dataclasses.dataclass(frozen=True)
+class _GadgetFrame:
+    """The code-unit frame of one Gadget-family file set: units, cosmology, time and box in code units."""
+
+    flavour: str
+    u: dict  # code units {"length": cm, "mass": g, "velocity": cm/s}
+    a: float  # scale factor
+    cosmological: bool
+    cosmology: object  # astropy FLRW, or None
+    h: float  # little h of the cosmology (1.0 outside cosmological runs)
+    z: float  # redshift (0.0 outside cosmological runs)
+    time_code: float  # Header/Time: a in cosmological runs, else time / (code length / code velocity)
+    box_code: float  # side of the cubic box in code units (comoving, /h in cosmological runs)
+    kernel: object  # snapcheck.sph.kernels.Kernel
+
+    @property
+    def u_t(self) -> float:
+        """Code time unit [s]: code length / code velocity."""
+        return self.u["length"] / self.u["velocity"]
+
+
+def _gadget_frame(flavour, *, boxsize, time, kernel, scale_factor, little_h, cosmology, units) -> _GadgetFrame:
+    """Code units, cosmology, Header/Time and the cubic box in code units of one Gadget-family write."""
     u = dict(GADGET_UNITS, **(units or {}))
     a = float(scale_factor)
     cosmological = a != 1.0 or little_h is not None or cosmology is not None
     if cosmological and cosmology is None:
         cosmology = _default_cosmology(little_h)
     h = float(cosmology.H0.value / 100.0) if cosmological else 1.0
-    hh = h if cosmological else 1.0
-    z = 1.0 / a - 1.0 if cosmological else 0.0
     u_t = u["length"] / u["velocity"]
     if cosmological:
         time_code = a
@@ -551,110 +567,152 @@ def _write_gadget_family(path, flavour, *, boxsize, time, gas, dark_matter, star
     box = np.broadcast_to(np.asarray(unyt.unyt_array(boxsize).to("cm").d, dtype=float), (3,))
     if not np.allclose(box, box[0]):
         raise InvalidParameterError("boxsize", boxsize, "Gadget-family files need a cubic box")
-    box_code = float(box[0]) / u["length"] * (hh / a if cosmological else 1.0)
-    k = get_kernel(kernel)
-    sets = {name: dict(data) for name, data in (("gas", gas), ("dark_matter", dark_matter), ("stars", stars),
-                                                ("black_holes", black_holes)) if data is not None}
+    box_code = float(box[0]) / u["length"] * (h / a if cosmological else 1.0)
+    return _GadgetFrame(flavour, u, a, cosmological, cosmology, h, 1.0 / a - 1.0 if cosmological else 0.0,
+                        time_code, box_code, get_kernel(kernel))
+
+
+def _gadget_particle_sets(frame: _GadgetFrame, columns: dict, mass_table):
+    """The columns to write per type, their counts and Header/MassTable (code units).
+
+    Arepo files carry no smoothing length; the others store the support ``gamma_k h`` as
+    ``kernel_support``. Types in ``mass_table`` lose their ``masses`` column to the table.
+    """
+    sets = {name: dict(data) for name, data in columns.items() if data is not None}
     counts = {name: _check_columns(name, data) for name, data in sets.items()}
     if "gas" in sets:
         g = sets["gas"]
-        if flavour == "Arepo":
+        if frame.flavour == "Arepo":
             g.pop("smoothing_lengths", None)
             g.pop("kernel_support", None)
         elif "smoothing_lengths" in g and "kernel_support" not in g:
-            g["kernel_support"] = g.pop("smoothing_lengths") * k.gamma_k
-    mass_table = dict(mass_table or {})
+            g["kernel_support"] = g.pop("smoothing_lengths") * frame.kernel.gamma_k
     table = np.zeros(6)
-    for name, value in mass_table.items():
-        table[_GADGET_TYPES[name]] = _scalar(value, "g", f"mass_table[{name}]") / u["mass"] * hh
+    for name, value in dict(mass_table or {}).items():
+        table[_GADGET_TYPES[name]] = _scalar(value, "g", f"mass_table[{name}]") / frame.u["mass"] * frame.h
         sets[name].pop("masses", None)
-    ranges = {name: _split(counts[name], nfiles) for name in sets}
-    eps = None if softening is None else _scalar(softening, "cm", "softening") / u["length"] * hh
+    return sets, counts, table
+
+
+_GADGET_SOFTENING_KEYS = {  # flavour: (comoving, maximal physical) softening parameter, softening class keys
+    "Gadget-4": ("SofteningComovingClass0", "SofteningMaxPhysClass0", "SofteningClassOfPartType{}"),
+    "Arepo": ("SofteningComovingType0", "SofteningMaxPhysType0", "SofteningTypeOfPartType{}"),
+    "GIZMO": ("Softening_Type0", "Softening_Type0_MaxPhysLimit", None),
+}
+
+
+def _gadget_parameters(frame: _GadgetFrame, *, softening, comoving_softening, des_num_ngb, min_gas_hsml_fractional,
+                       parameters) -> dict:
+    """The ``/Parameters`` (or EAGLE ``/RuntimePars``) entries in code units for these settings."""
+    u, h, flavour = frame.u, frame.h, frame.flavour
+    eps = None if softening is None else _scalar(softening, "cm", "softening") / u["length"] * h
     if comoving_softening is not None:
-        eps_com = _scalar(comoving_softening, "cm", "comoving_softening") / u["length"] * hh
+        eps_com = _scalar(comoving_softening, "cm", "comoving_softening") / u["length"] * h
     else:
-        eps_com = None if eps is None else eps / a
+        eps_com = None if eps is None else eps / frame.a
     params = {}
     if eps is not None:
-        if flavour == "Gadget-4":
-            params.update({"SofteningComovingClass0": eps_com, "SofteningMaxPhysClass0": eps})
-            params.update({f"SofteningClassOfPartType{t}": 0 for t in range(6)})
-        elif flavour == "Arepo":
-            params.update({"SofteningComovingType0": eps_com, "SofteningMaxPhysType0": eps})
-            params.update({f"SofteningTypeOfPartType{t}": 0 for t in range(6)})
-        elif flavour == "GIZMO":
-            params.update({"Softening_Type0": eps_com, "Softening_Type0_MaxPhysLimit": eps})
-        else:
-            params.update({"SofteningGas": eps_com, "SofteningGasMaxPhys": eps})
+        comoving_key, phys_key, class_key = _GADGET_SOFTENING_KEYS.get(
+            flavour, ("SofteningGas", "SofteningGasMaxPhys", None))
+        params.update({comoving_key: eps_com, phys_key: eps})
+        if class_key is not None:
+            params.update({class_key.format(t): 0 for t in range(6)})
     if des_num_ngb is not None:
         params["DesNumNgb"] = des_num_ngb
     if min_gas_hsml_fractional is not None:
         params["MinGasHsmlFractional"] = float(min_gas_hsml_fractional)
     if flavour in ("Gadget-4", "Arepo", "EAGLE"):
-        params.update({"ComovingIntegrationOn": int(cosmological), "HubbleParam": h, "BoxSize": box_code,
+        params.update({"ComovingIntegrationOn": int(frame.cosmological), "HubbleParam": h, "BoxSize": frame.box_code,
                        "UnitLength_in_cm": u["length"], "UnitMass_in_g": u["mass"],
                        "UnitVelocity_in_cm_per_s": u["velocity"]})
-        if cosmological:
-            params.update({"Omega0": float(cosmology.Om0), "OmegaLambda": float(cosmology.Ode0),
-                           "OmegaBaryon": float(cosmology.Ob0 or 0.0)})
+        if frame.cosmological:
+            params.update({"Omega0": float(frame.cosmology.Om0), "OmegaLambda": float(frame.cosmology.Ode0),
+                           "OmegaBaryon": float(frame.cosmology.Ob0 or 0.0)})
     params.update(parameters or {})
+    return params
+
+
+def _gadget_header_attrs(frame: _GadgetFrame, table, num_this, num_total, nfiles: int, write_units: bool) -> dict:
+    """The ``/Header`` attributes of one member file, in the flavour's convention."""
+    flavour, u, cosmological, cosmology = frame.flavour, frame.u, frame.cosmological, frame.cosmology
+    hattrs = {"BoxSize": frame.box_code, "MassTable": table, "NumPart_ThisFile": num_this,
+              "NumPart_Total": num_total, "NumFilesPerSnapshot": np.int32(nfiles), "Time": float(frame.time_code),
+              "Redshift": float(frame.z),
+              "SnapcheckWriter": f"snapcheck.io.write ({flavour})"}  # snapcheck.outputs recognises its files
+    if flavour != "Gadget-4":
+        hattrs.update({"NumPart_ThisFile": num_this.astype(np.uint32),
+                       "NumPart_Total": (num_total % 2**32).astype(np.uint32),
+                       "NumPart_Total_HighWord": (num_total // 2**32).astype(np.uint32),
+                       "HubbleParam": frame.h, "Omega0": float(cosmology.Om0) if cosmological else 0.0,
+                       "OmegaLambda": float(cosmology.Ode0) if cosmological else 0.0,
+                       "Flag_Sfr": np.int32(0), "Flag_Cooling": np.int32(0), "Flag_Feedback": np.int32(0),
+                       "Flag_StellarAge": np.int32(0), "Flag_Metals": np.int32(0),
+                       "Flag_DoublePrecision": np.int32(1)})
+    if flavour == "EAGLE":
+        hattrs["ExpansionFactor"] = frame.a
+        hattrs["OmegaBaryon"] = float(cosmology.Ob0 or 0.0) if cosmological else 0.0
+    if flavour == "GIZMO":
+        hattrs["GIZMO_version"] = np.int32(2022)
+        hattrs["ComovingIntegrationOn"] = np.int32(int(cosmological))
+        if write_units:
+            hattrs.update({"UnitLength_In_CGS": u["length"], "UnitMass_In_CGS": u["mass"],
+                           "UnitVelocity_In_CGS": u["velocity"]})
+    if flavour == "Arepo":
+        hattrs.update({"UnitLength_in_cm": u["length"], "UnitMass_in_g": u["mass"],
+                       "UnitVelocity_in_cm_per_s": u["velocity"]})
+    return hattrs
+
+
+def _write_gadget_run_groups(fh, frame: _GadgetFrame, params: dict, isothermal: bool) -> None:
+    """``/Config``, ``/Parameters`` or EAGLE's ``/RuntimePars``, ``/Units`` and ``/Constants`` of one member file.
+
+    GIZMO and Gadget-2 get a ``/Parameters`` group only when there is something to put in it.
+    """
+    flavour, u = frame.flavour, frame.u
+    if flavour in ("Gadget-4", "Arepo"):
+        config = {"PERIODIC": "", _GADGET_KERNEL_FLAGS[frame.kernel.name]: ""} if flavour == "Gadget-4" else \
+            {"PERIODIC": "", "VORONOI": ""}
+        if isothermal:
+            config["ISOTHERM_EQS"] = ""
+        _set_attrs(fh.create_group("Config"), config)
+    if flavour == "EAGLE":
+        _set_attrs(fh.create_group("RuntimePars"), params)
+        _set_attrs(fh.create_group("Units"), {"UnitLength_in_cm": u["length"], "UnitMass_in_g": u["mass"],
+                                              "UnitVelocity_in_cm_per_s": u["velocity"], "UnitTime_in_s": frame.u_t})
+        _set_attrs(fh.create_group("Constants"), {"PROTONMASS": 1.6726e-24})
+    elif flavour in ("Gadget-4", "Arepo") or params:
+        _set_attrs(fh.create_group("Parameters"), params)
+
+
+def _write_gadget_family(path, flavour, *, boxsize, time, gas, dark_matter, stars, black_holes, softening,
+                         comoving_softening, des_num_ngb, kernel, scale_factor, little_h, cosmology, units, nfiles,
+                         min_gas_hsml_fractional, mass_table, isothermal, write_units, parameters):
+    """Write the member files of one Gadget-family snapshot (the ``write_*`` functions below document the arguments)."""
+    frame = _gadget_frame(flavour, boxsize=boxsize, time=time, kernel=kernel, scale_factor=scale_factor,
+                          little_h=little_h, cosmology=cosmology, units=units)
+    sets, counts, table = _gadget_particle_sets(
+        frame, {"gas": gas, "dark_matter": dark_matter, "stars": stars, "black_holes": black_holes}, mass_table)
+    ranges = {name: _split(counts[name], nfiles) for name in sets}
+    params = _gadget_parameters(frame, softening=softening, comoving_softening=comoving_softening,
+                                des_num_ngb=des_num_ngb, min_gas_hsml_fractional=min_gas_hsml_fractional,
+                                parameters=parameters)
     names = dict(_GADGET_NAMES, **_FLAVOUR_NAMES.get(flavour, {}))
-    for i, member in enumerate(_member_paths(path, nfiles)):
+    for i, member in enumerate(_member_paths(os.fspath(path), nfiles)):
         num_this = np.zeros(6, dtype=np.uint64)
         num_total = np.zeros(6, dtype=np.uint64)
         for name in sets:
             num_this[_GADGET_TYPES[name]] = ranges[name][i][1] - ranges[name][i][0]
             num_total[_GADGET_TYPES[name]] = counts[name]
         with h5py.File(member, "w") as fh:
-            header = fh.create_group("Header")
-            hattrs = {"BoxSize": box_code, "MassTable": table, "NumPart_ThisFile": num_this,
-                      "NumPart_Total": num_total, "NumFilesPerSnapshot": np.int32(nfiles), "Time": float(time_code),
-                      "Redshift": float(z),
-                      "SnapcheckWriter": f"snapcheck.io.write ({flavour})"}  # snapcheck.outputs recognises its files
-            if flavour != "Gadget-4":
-                hattrs.update({"NumPart_ThisFile": num_this.astype(np.uint32),
-                               "NumPart_Total": (num_total % 2**32).astype(np.uint32),
-                               "NumPart_Total_HighWord": (num_total // 2**32).astype(np.uint32),
-                               "HubbleParam": h, "Omega0": float(cosmology.Om0) if cosmological else 0.0,
-                               "OmegaLambda": float(cosmology.Ode0) if cosmological else 0.0,
-                               "Flag_Sfr": np.int32(0), "Flag_Cooling": np.int32(0), "Flag_Feedback": np.int32(0),
-                               "Flag_StellarAge": np.int32(0), "Flag_Metals": np.int32(0),
-                               "Flag_DoublePrecision": np.int32(1)})
-            if flavour == "EAGLE":
-                hattrs["ExpansionFactor"] = a
-                hattrs["OmegaBaryon"] = float(cosmology.Ob0 or 0.0) if cosmological else 0.0
-            if flavour == "GIZMO":
-                hattrs["GIZMO_version"] = np.int32(2022)
-                hattrs["ComovingIntegrationOn"] = np.int32(int(cosmological))
-                if write_units:
-                    hattrs.update({"UnitLength_In_CGS": u["length"], "UnitMass_In_CGS": u["mass"],
-                                   "UnitVelocity_In_CGS": u["velocity"]})
-            if flavour == "Arepo":
-                hattrs.update({"UnitLength_in_cm": u["length"], "UnitMass_in_g": u["mass"],
-                               "UnitVelocity_in_cm_per_s": u["velocity"]})
-            _set_attrs(header, hattrs)
-            if flavour in ("Gadget-4", "Arepo"):
-                config = {"PERIODIC": "", _GADGET_KERNEL_FLAGS[k.name]: ""} if flavour == "Gadget-4" else \
-                    {"PERIODIC": "", "VORONOI": ""}
-                if isothermal:
-                    config["ISOTHERM_EQS"] = ""
-                _set_attrs(fh.create_group("Config"), config)
-            if flavour == "EAGLE":
-                _set_attrs(fh.create_group("RuntimePars"), params)
-                _set_attrs(fh.create_group("Units"), {"UnitLength_in_cm": u["length"], "UnitMass_in_g": u["mass"],
-                                                      "UnitVelocity_in_cm_per_s": u["velocity"],
-                                                      "UnitTime_in_s": u_t})
-                _set_attrs(fh.create_group("Constants"), {"PROTONMASS": 1.6726e-24})
-            elif flavour in ("Gadget-4", "Arepo") or (flavour in ("GIZMO", "Gadget-2") and params and parameters is not None):
-                _set_attrs(fh.create_group("Parameters"), params)
-            elif flavour in ("GIZMO", "Gadget-2") and params:
-                _set_attrs(fh.create_group("Parameters"), params)
+            _set_attrs(fh.create_group("Header"),
+                       _gadget_header_attrs(frame, table, num_this, num_total, nfiles, write_units))
+            _write_gadget_run_groups(fh, frame, params, isothermal)
             for name, data in sets.items():
                 lo, hi = ranges[name][i]
                 grp = fh.create_group(f"PartType{_GADGET_TYPES[name]}")
                 for key, values in data.items():
-                    dname = names.get(key, _camel(key))
-                    _write_gadget_column(grp, flavour, key, dname, values, lo, hi, u, a, hh, cosmological)
+                    _write_gadget_column(grp, flavour, key, names.get(key, _camel(key)), values, lo, hi, frame.u,
+                                         frame.a, frame.h, frame.cosmological)
 
 
 def _write_gadget_column(grp, flavour, key, dname, values, lo, hi, u, a, h, cosmological):

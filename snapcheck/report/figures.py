@@ -778,51 +778,65 @@ def make_figures(result) -> dict:
     figs = {}
     drawer = _criteria_plane_drawer()
     for i, s in enumerate(snaps):
-        label = s.name
-        for kind in ("stored", "recomputed"):
-            fig = _new_figure()
-            ax = fig.add_subplot()
-            mass = s.zone_mass_stored_Msun if kind == "stored" else s.zone_mass_recomputed_Msun
-            H, xe, ye = _snapshot_phase(s, kind, scales.log_nH_range, scales.log_T_range)
-            im = plot_phase_histogram(ax, H, xe, ye, log_nH_range=scales.log_nH_range,
-                                      log_T_range=scales.log_T_range, norm=scales.phase_norm,
-                                      zone_nH_min_cm3=s.zone_nH_min_cm3, zone_boundary=s.zone_boundary,
-                                      zone_mass_Msun=mass, jeans_lines=s.jeans_lines, nH_hmin_cm3=s.nH_hmin_cm3,
-                                      title=f"{label}: {kind} densities",
-                                      density_label="n_H" if kind == "stored" else "n_H,recomputed")
-            fig.colorbar(im, ax=ax, label="log gas mass per pixel [M$_\\odot$]")
-            figs[f"{i}_phase_{kind}"] = fig
-        fig = _new_figure(5.5, 4.2)
-        plot_cumulative(fig.add_subplot(), {"stored": s.cumulative["stored"], "recomputed": s.cumulative["recomputed"]},
-                        nH_hmin_cm3=s.nH_hmin_cm3, log_nH_range=scales.log_nH_range,
-                        title=f"{label}: cumulative mass fraction")
-        figs[f"{i}_cumulative"] = fig
-        sm = s.star_map
-        if has_stars(s) and scales.map_norm is not None:
-            fig = _new_figure(5.5, 5.0)
-            fig.subplots_adjust(left=0.13, right=0.88, bottom=0.1, top=0.86)
-            ax = fig.add_subplot()
-            im = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
-                               norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
-                               clump_massive=sm["clump_massive"], title=f"{label}: new stars",
-                               projection=_short_projection(sm.get("projection", "")))
-            fig.colorbar(im, ax=ax, label="stellar surface density [M$_\\odot$ pc$^{-2}$]", extend="min")
-            figs[f"{i}_stars"] = fig
+        figs.update(_snapshot_figures(i, s, scales, drawer))
+    figs.update(_run_figures(snaps, scales))
+    return figs
+
+
+def _snapshot_figures(i: int, s, scales, drawer) -> dict:
+    """Phase diagrams, cumulative mass fraction, stellar map and criteria plane of snapshot ``i``."""
+    figs = {}
+    label = s.name
+    for kind in ("stored", "recomputed"):
         fig = _new_figure()
         ax = fig.add_subplot()
-        title = (f"{label}: m$_B$ = {s.resolution.get('particle_mass_Msun'):.3g} M$_\\odot$, "
-                 f"$\\epsilon$ = {s.resolution.get('softening_pc'):.3g} pc, "
-                 f"h$_{{min}}$ = {s.resolution.get('h_min_pc'):.3g} pc")
-        if drawer is not None:
-            fig.set_size_inches(7.0, 5.5)
-            method = s.condition_ii if s.condition_ii in ("fit", "root", "exact") else "fit"
-            drawer(ax, s.resolution_obj if s.resolution_obj is not None else _resolution_for(s),
-                   condition_ii=s.condition_ii, method=method, title=_fit_title(title, 5.9, 9))
-        else:
-            plot_criteria_plane(ax, log_nH_range=scales.log_nH_range, log_T_range=scales.log_T_range,
-                                zone_nH_min_cm3=s.zone_nH_min_cm3, zone_boundary=s.zone_boundary,
-                                jeans_lines=s.jeans_lines, nH_hmin_cm3=s.nH_hmin_cm3, title=title)
-        figs[f"{i}_criteria_plane"] = fig
+        mass = s.zone_mass_stored_Msun if kind == "stored" else s.zone_mass_recomputed_Msun
+        H, xe, ye = _snapshot_phase(s, kind, scales.log_nH_range, scales.log_T_range)
+        im = plot_phase_histogram(ax, H, xe, ye, log_nH_range=scales.log_nH_range,
+                                  log_T_range=scales.log_T_range, norm=scales.phase_norm,
+                                  zone_nH_min_cm3=s.zone_nH_min_cm3, zone_boundary=s.zone_boundary,
+                                  zone_mass_Msun=mass, jeans_lines=s.jeans_lines, nH_hmin_cm3=s.nH_hmin_cm3,
+                                  title=f"{label}: {kind} densities",
+                                  density_label="n_H" if kind == "stored" else "n_H,recomputed")
+        fig.colorbar(im, ax=ax, label="log gas mass per pixel [M$_\\odot$]")
+        figs[f"{i}_phase_{kind}"] = fig
+    fig = _new_figure(5.5, 4.2)
+    plot_cumulative(fig.add_subplot(), {"stored": s.cumulative["stored"], "recomputed": s.cumulative["recomputed"]},
+                    nH_hmin_cm3=s.nH_hmin_cm3, log_nH_range=scales.log_nH_range,
+                    title=f"{label}: cumulative mass fraction")
+    figs[f"{i}_cumulative"] = fig
+    sm = s.star_map
+    if has_stars(s) and scales.map_norm is not None:
+        fig = _new_figure(5.5, 5.0)
+        fig.subplots_adjust(left=0.13, right=0.88, bottom=0.1, top=0.86)
+        ax = fig.add_subplot()
+        im = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
+                           norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
+                           clump_massive=sm["clump_massive"], title=f"{label}: new stars",
+                           projection=_short_projection(sm.get("projection", "")))
+        fig.colorbar(im, ax=ax, label="stellar surface density [M$_\\odot$ pc$^{-2}$]", extend="min")
+        figs[f"{i}_stars"] = fig
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    title = (f"{label}: m$_B$ = {s.resolution.get('particle_mass_Msun'):.3g} M$_\\odot$, "
+             f"$\\epsilon$ = {s.resolution.get('softening_pc'):.3g} pc, "
+             f"h$_{{min}}$ = {s.resolution.get('h_min_pc'):.3g} pc")
+    if drawer is not None:
+        fig.set_size_inches(7.0, 5.5)
+        method = s.condition_ii if s.condition_ii in ("fit", "root", "exact") else "fit"
+        drawer(ax, s.resolution_obj if s.resolution_obj is not None else _resolution_for(s),
+               condition_ii=s.condition_ii, method=method, title=_fit_title(title, 5.9, 9))
+    else:
+        plot_criteria_plane(ax, log_nH_range=scales.log_nH_range, log_T_range=scales.log_T_range,
+                            zone_nH_min_cm3=s.zone_nH_min_cm3, zone_boundary=s.zone_boundary,
+                            jeans_lines=s.jeans_lines, nH_hmin_cm3=s.nH_hmin_cm3, title=title)
+    figs[f"{i}_criteria_plane"] = fig
+    return figs
+
+
+def _run_figures(snaps, scales) -> dict:
+    """The figures over several snapshots: comparison, time series of each run, h_min scan."""
+    figs = {}
     runs = group_runs(snaps)
     if len(snaps) > 1:
         figs["comparison"] = _comparison_figure(snaps, scales, runs)

@@ -184,6 +184,149 @@ def _resolution_rows(s: dict) -> list:
     return rows
 
 
+def _head(summary: dict) -> list:
+    """The document head, the title line and the overall verdict (the first thing on the page)."""
+    snaps = summary["snapshots"]
+    bad = summary["flagged"]
+    return [
+        "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
+        f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>snapcheck audit: {_e(', '.join(s['name'] for s in snaps))}</title>",
+        f"<style>{_CSS}</style><script>{_SCRIPT}</script></head><body>",
+        "<h1>snapcheck audit</h1>",
+        f'<p class="meta">snapcheck {_e(summary["snapcheck_version"])}; criteria of Ploeckinger et al. (2023, '
+        "MNRAS 528, 2930); condition (ii) of the runaway zone evaluated with "
+        f'"{_e(snaps[0]["runaway_zone"]["condition_ii"])}"</p>',
+        f'<div class="verdict {"bad" if bad else "good"}" id="verdict"><strong>Verdict:</strong> '
+        f'{_e(summary["verdict"])}</div>',
+    ]
+
+
+def _figs(png: bytes, alt: str, caption: str, wide: bool = False) -> str:
+    return '<div class="figs">' + _img(png, alt, caption, wide=wide) + "</div>"
+
+
+def _comparison_section(result, snaps: list, pngs: dict) -> list:
+    """Several snapshots (``snaps``: their summary dicts): a table row each, the comparison figures, the h_min scan."""
+    rows = []
+    for s in snaps:
+        rz, cl, rec = s["runaway_zone"], s["clumps"], s["recommendations"]
+        rows.append([_e(s["name"]), _num(s["time_Myr"], 4), _num(s["resolution"]["particle_mass_Msun"]),
+                     _num(s["resolution"]["softening_pc"]), _num(s["resolution"]["h_min_pc"]),
+                     _num(s["gas"]["n_H_hmin_cm3"]), _num(s["gas"]["fraction_at_h_min"]),
+                     _num(rz["log_mass_stored"], 4), _num(rz["log_mass_recomputed"], 4),
+                     _num(s["density_ratio"]["median"]), _num(s["density_ratio"]["p99"]),
+                     f'{cl["count"]} / {cl["count_outside_centre"]} / {cl["count_massive"]}',
+                     _num(rec["h_min_max_pc"])])
+    parts = ["<h2>Comparison</h2>",
+             _table(rows, ["snapshot", "t [Myr]", "m_B [Msun]", "epsilon [pc]", "h_min [pc]",
+                           "n_H,hmin [cm^-3]", "mass fraction at h_min", "log M_zone stored [Msun]",
+                           "log M_zone recomputed [Msun]", "rho_rec/rho median", "rho_rec/rho p99",
+                           "clumps all / outside 3 kpc / > 1e8 Msun", "recommended h_min < [pc]"])]
+    if "comparison" in pngs:
+        parts.append(_figs(pngs["comparison"], "comparison", _comparison_caption(result), wide=True))
+    if "time_series" in pngs:
+        parts.append(_figs(pngs["time_series"], "time series", _TIME_SERIES_CAPTION))
+    if "h_min_scan" in pngs:
+        parts.append("<h2>h_min scan</h2>")
+        parts.append(_figs(pngs["h_min_scan"], "h_min scan", _SCAN_CAPTION))
+        parts.append(_scan_table(result))
+    return parts
+
+
+def _gas_tables(s: dict) -> list:
+    """The gas and runaway-zone table, the density-ratio quantiles and the zone table of one snapshot."""
+    rz, g, dr = s["runaway_zone"], s["gas"], s["density_ratio"]
+    rows = [
+        ["gas particles", _num(g["count"], 7), ""], ["gas mass", _num(g["mass_Msun"]), "Msun"],
+        ["n_H,hmin (eq. 8)", _num(g["n_H_hmin_cm3"]), "cm^-3"],
+        ["gas at h_min (by mass)", _num(g["fraction_at_h_min"]), ""],
+        ["gas at h_min (by number)", _num(g.get("fraction_at_h_min_number")), ""],
+        ["M_zone, stored densities", _num(rz["mass_stored_Msun"]), "Msun"],
+        ["M_zone, recomputed densities", _num(rz["mass_recomputed_Msun"]), "Msun"],
+        ["log M_zone stored / recomputed", f'{_num(rz["log_mass_stored"], 4)} / {_num(rz["log_mass_recomputed"], 4)}',
+         "log Msun"],
+    ]
+    parts = ["<h3>Gas and the runaway collapse zone</h3>", _table(rows, ["quantity", "value", "unit"]),
+             "<h3>Recomputed / stored density</h3>"]
+    ah = dr.get("at_h_min", {})
+    rows = [["all gas", _num(dr["median"]), _num(dr["p90"]), _num(dr["p99"]), _num(dr["max"])],
+            ["gas at h_min", _num(ah.get("median")), _num(ah.get("p90")), _num(ah.get("p99")), _num(ah.get("max"))]]
+    parts.append(_table(rows, ["particles", "median", "p90", "p99", "max"]))
+    parts.append("<h3>Zones of sec. 3.2</h3>")
+    rows = [[_e(z["zone"]), _num(z["mass_stored_Msun"]), _num(z["mass_recomputed_Msun"]),
+             _num(z["count_stored"], 8), _num(z["count_recomputed"], 8)] for z in s["zones"]]
+    parts.append(_table(rows, ["zone", "mass, stored n_H [Msun]", "mass, recomputed n_H [Msun]",
+                               "particles, stored", "particles, recomputed"]))
+    return parts
+
+
+def _clump_section(cl: dict, table) -> list:
+    """The clump counts and the first 30 rows of the clump catalogue ``table`` (a DataFrame)."""
+    parts = ["<h3>Stellar clumps</h3>",
+             f'<p>{cl["count"]} clumps (FoF on stars, linking length {_num(cl["linking_length_pc"])} pc, '
+             f'at least {cl["min_members"]} members), {cl["count_outside_centre"]} outside the inner 3 kpc, '
+             f'{cl["count_massive"]} above 1e8 Msun.</p>']
+    if len(table):
+        cols = [c for c in ("id", "members", "mass_Msun", "x_pc", "y_pc", "z_pc", "distance_pc", "outside_centre",
+                            "massive") if c in table.columns]
+        rows = [[_e(v) if not isinstance(v, float) else _num(v, 4) for v in rec_] for rec_ in
+                table[cols].head(30).itertuples(index=False)]
+        parts.append(_table(rows, cols, left=()))
+        if len(table) > 30:
+            parts.append(f"<p class='meta'>first 30 of {len(table)} clumps; all are in clumps.csv</p>")
+    return parts
+
+
+def _advice_section(s: dict) -> list:
+    """Recommendations, notes, and how the audit ran (engine, chunks, workers, stage times)."""
+    rec = s["recommendations"]
+    parts = ["<h3>Recommendations</h3><ul class='msgs'>",
+             f"<li>recommended h_min &lt; {_num(rec['h_min_max_pc'])} pc (eq. 11/15, at the highest recomputed "
+             f"density)</li><li>minimum constant softening against sub-kernel fragmentation: "
+             f"{_num(rec['softening_min_subk_pc'])} pc (eq. 13)</li>"]
+    parts += [f"<li>{_e(m)}</li>" for m in rec["messages"]]
+    parts.append("</ul>")
+    if s.get("notes"):
+        parts.append("<h3>Notes</h3><ul class='notes'>" + "".join(f"<li>{_e(n)}</li>" for n in s["notes"]) + "</ul>")
+    eng, times = s.get("engine") or {}, s.get("timings_s") or {}
+    if eng:  # how the audit ran (docs/scale.md): engine, chunks, workers, region, seconds per stage
+        parts.append("<p class='meta'>" + _e(f"engine: {eng.get('engine')}, {eng.get('chunks')} chunk(s), "
+                     f"{eng.get('workers')} worker(s), region: {eng.get('region') or 'whole snapshot'}; "
+                     "stage times: " + ", ".join(f"{k} {v:.3g} s" for k, v in times.items())) + "</p>")
+    return parts
+
+
+def _figure_section(i: int, s: dict, sa, pngs: dict) -> list:
+    """The figures of snapshot ``i``, and why there is no stellar map if there is none."""
+    parts = ["<h3>Figures</h3><div class='figs'>"]
+    for kind, caption in _FIG_CAPTIONS.items():
+        key = f"{i}_{kind}"
+        if key in pngs:
+            parts.append(_img(pngs[key], f"{s['name']} {kind}", caption))
+    parts.append("</div>")
+    if f"{i}_stars" not in pngs:
+        parts.append(f"<p class='meta'>No stellar map: {_e(_no_map_reason(sa))}.</p>")
+    return parts
+
+
+def _snapshot_section(i: int, s: dict, sa, pngs: dict, several: bool) -> list:
+    """Everything about snapshot ``i``: its summary dict ``s`` and its ``SnapshotAudit`` ``sa``."""
+    parts = [f'<h2 id="snap{i}">{_e(s["name"])}</h2>',
+             f'<p class="meta">{_e(s["snapshot"])}: {_e(s["code"])}, t = {_num(s["time_Myr"], 5)} Myr'
+             + (f', z = {_num(s["redshift"], 4)}' if s["redshift"] is not None else "") + "</p>"]
+    if several:
+        parts.append(f'<div class="verdict {"bad" if s["flagged"] else "good"}">{_e(s["verdict"])}</div>')
+    parts.append("<h3>Resolution parameters</h3>")
+    parts.append(_table(_resolution_rows(s), ["parameter", "value", "unit", "source"], left=(0, 3)))
+    parts += _gas_tables(s)
+    parts += _clump_section(s["clumps"], sa.clumps)
+    parts += _advice_section(s)
+    parts += _figure_section(i, s, sa, pngs)
+    return parts
+
+
 def render_html(result, pngs: dict) -> str:
     """Render the report page.
 
@@ -200,113 +343,12 @@ def render_html(result, pngs: dict) -> str:
     """
     summary = result.summary
     snaps = summary["snapshots"]
-    bad = summary["flagged"]
-    parts = [
-        "<!DOCTYPE html>", '<html lang="en"><head><meta charset="utf-8">',
-        f'<meta http-equiv="Content-Security-Policy" content="{_CSP}">',
-        '<meta name="viewport" content="width=device-width, initial-scale=1">',
-        f"<title>snapcheck audit: {_e(', '.join(s['name'] for s in snaps))}</title>",
-        f"<style>{_CSS}</style><script>{_SCRIPT}</script></head><body>",
-        "<h1>snapcheck audit</h1>",
-        f'<p class="meta">snapcheck {_e(summary["snapcheck_version"])}; criteria of Ploeckinger et al. (2023, '
-        "MNRAS 528, 2930); condition (ii) of the runaway zone evaluated with "
-        f'"{_e(snaps[0]["runaway_zone"]["condition_ii"])}"</p>',
-        f'<div class="verdict {"bad" if bad else "good"}" id="verdict"><strong>Verdict:</strong> '
-        f'{_e(summary["verdict"])}</div>',
-    ]
+    parts = _head(summary)
     if len(snaps) > 1:
-        parts.append("<h2>Comparison</h2>")
-        rows = []
-        for s in snaps:
-            rz, cl, rec = s["runaway_zone"], s["clumps"], s["recommendations"]
-            rows.append([_e(s["name"]), _num(s["time_Myr"], 4), _num(s["resolution"]["particle_mass_Msun"]),
-                         _num(s["resolution"]["softening_pc"]), _num(s["resolution"]["h_min_pc"]),
-                         _num(s["gas"]["n_H_hmin_cm3"]), _num(s["gas"]["fraction_at_h_min"]),
-                         _num(rz["log_mass_stored"], 4), _num(rz["log_mass_recomputed"], 4),
-                         _num(s["density_ratio"]["median"]), _num(s["density_ratio"]["p99"]),
-                         f'{cl["count"]} / {cl["count_outside_centre"]} / {cl["count_massive"]}',
-                         _num(rec["h_min_max_pc"])])
-        parts.append(_table(rows, ["snapshot", "t [Myr]", "m_B [Msun]", "epsilon [pc]", "h_min [pc]",
-                                   "n_H,hmin [cm^-3]", "mass fraction at h_min", "log M_zone stored [Msun]",
-                                   "log M_zone recomputed [Msun]", "rho_rec/rho median", "rho_rec/rho p99",
-                                   "clumps all / outside 3 kpc / > 1e8 Msun", "recommended h_min < [pc]"]))
-        if "comparison" in pngs:
-            parts.append('<div class="figs">' + _img(pngs["comparison"], "comparison", _comparison_caption(result),
-                                                     wide=True) + "</div>")
-        if "time_series" in pngs:
-            parts.append('<div class="figs">' + _img(pngs["time_series"], "time series", _TIME_SERIES_CAPTION)
-                         + "</div>")
-        if "h_min_scan" in pngs:
-            parts.append("<h2>h_min scan</h2>")
-            parts.append('<div class="figs">' + _img(pngs["h_min_scan"], "h_min scan", _SCAN_CAPTION) + "</div>")
-            parts.append(_scan_table(result))
+        parts += _comparison_section(result, snaps, pngs)
     for i, (s, sa) in enumerate(zip(snaps, result.snapshots, strict=True)):
-        rz, cl, rec, g, dr = s["runaway_zone"], s["clumps"], s["recommendations"], s["gas"], s["density_ratio"]
-        parts.append(f'<h2 id="snap{i}">{_e(s["name"])}</h2>')
-        parts.append(f'<p class="meta">{_e(s["snapshot"])}: {_e(s["code"])}, t = {_num(s["time_Myr"], 5)} Myr'
-                     + (f', z = {_num(s["redshift"], 4)}' if s["redshift"] is not None else "") + "</p>")
-        if len(snaps) > 1:
-            parts.append(f'<div class="verdict {"bad" if s["flagged"] else "good"}">{_e(s["verdict"])}</div>')
-        parts.append("<h3>Resolution parameters</h3>")
-        parts.append(_table(_resolution_rows(s), ["parameter", "value", "unit", "source"], left=(0, 3)))
-        parts.append("<h3>Gas and the runaway collapse zone</h3>")
-        rows = [
-            ["gas particles", _num(g["count"], 7), ""], ["gas mass", _num(g["mass_Msun"]), "Msun"],
-            ["n_H,hmin (eq. 8)", _num(g["n_H_hmin_cm3"]), "cm^-3"],
-            ["gas at h_min (by mass)", _num(g["fraction_at_h_min"]), ""],
-            ["gas at h_min (by number)", _num(g.get("fraction_at_h_min_number")), ""],
-            ["M_zone, stored densities", _num(rz["mass_stored_Msun"]), "Msun"],
-            ["M_zone, recomputed densities", _num(rz["mass_recomputed_Msun"]), "Msun"],
-            ["log M_zone stored / recomputed", f'{_num(rz["log_mass_stored"], 4)} / {_num(rz["log_mass_recomputed"], 4)}',
-             "log Msun"],
-        ]
-        parts.append(_table(rows, ["quantity", "value", "unit"]))
-        parts.append("<h3>Recomputed / stored density</h3>")
-        ah = dr.get("at_h_min", {})
-        rows = [["all gas", _num(dr["median"]), _num(dr["p90"]), _num(dr["p99"]), _num(dr["max"])],
-                ["gas at h_min", _num(ah.get("median")), _num(ah.get("p90")), _num(ah.get("p99")), _num(ah.get("max"))]]
-        parts.append(_table(rows, ["particles", "median", "p90", "p99", "max"]))
-        parts.append("<h3>Zones of sec. 3.2</h3>")
-        rows = [[_e(z["zone"]), _num(z["mass_stored_Msun"]), _num(z["mass_recomputed_Msun"]),
-                 _num(z["count_stored"], 8), _num(z["count_recomputed"], 8)] for z in s["zones"]]
-        parts.append(_table(rows, ["zone", "mass, stored n_H [Msun]", "mass, recomputed n_H [Msun]",
-                                   "particles, stored", "particles, recomputed"]))
-        parts.append("<h3>Stellar clumps</h3>")
-        parts.append(f'<p>{cl["count"]} clumps (FoF on stars, linking length {_num(cl["linking_length_pc"])} pc, '
-                     f'at least {cl["min_members"]} members), {cl["count_outside_centre"]} outside the inner 3 kpc, '
-                     f'{cl["count_massive"]} above 1e8 Msun.</p>')
-        table = sa.clumps
-        if len(table):
-            cols = [c for c in ("id", "members", "mass_Msun", "x_pc", "y_pc", "z_pc", "distance_pc", "outside_centre",
-                                "massive") if c in table.columns]
-            rows = [[_e(v) if not isinstance(v, float) else _num(v, 4) for v in rec_] for rec_ in
-                    table[cols].head(30).itertuples(index=False)]
-            parts.append(_table(rows, cols, left=()))
-            if len(table) > 30:
-                parts.append(f"<p class='meta'>first 30 of {len(table)} clumps; all are in clumps.csv</p>")
-        parts.append("<h3>Recommendations</h3><ul class='msgs'>")
-        parts.append(f"<li>recommended h_min &lt; {_num(rec['h_min_max_pc'])} pc (eq. 11/15, at the highest recomputed "
-                     f"density)</li><li>minimum constant softening against sub-kernel fragmentation: "
-                     f"{_num(rec['softening_min_subk_pc'])} pc (eq. 13)</li>")
-        parts += [f"<li>{_e(m)}</li>" for m in rec["messages"]]
-        parts.append("</ul>")
-        if s.get("notes"):
-            parts.append("<h3>Notes</h3><ul class='notes'>" + "".join(f"<li>{_e(n)}</li>" for n in s["notes"]) + "</ul>")
-        eng, times = s.get("engine") or {}, s.get("timings_s") or {}
-        if eng:  # how the audit ran (docs/scale.md): engine, chunks, workers, region, seconds per stage
-            parts.append("<p class='meta'>" + _e(f"engine: {eng.get('engine')}, {eng.get('chunks')} chunk(s), "
-                         f"{eng.get('workers')} worker(s), region: {eng.get('region') or 'whole snapshot'}; "
-                         "stage times: " + ", ".join(f"{k} {v:.3g} s" for k, v in times.items())) + "</p>")
-        parts.append("<h3>Figures</h3><div class='figs'>")
-        for kind, caption in _FIG_CAPTIONS.items():
-            key = f"{i}_{kind}"
-            if key in pngs:
-                parts.append(_img(pngs[key], f"{s['name']} {kind}", caption))
-        parts.append("</div>")
-        if f"{i}_stars" not in pngs:
-            parts.append(f"<p class='meta'>No stellar map: {_e(_no_map_reason(sa))}.</p>")
+        parts += _snapshot_section(i, s, sa, pngs, several=len(snaps) > 1)
     parts.append("<h2>Files</h2><p>summary.json (numbers, schema in snapcheck/report/summary_schema.json), clumps.csv, "
                  "zones.csv, snapshots.csv and figures/*.png are next to this page.</p>")
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"
-

@@ -226,17 +226,18 @@ def parse_quantity(text: str, kind: str, name: str = "value") -> unyt_quantity:
 
 
 def nH_to_density(nH, X_H: float = X_H) -> unyt_array:
-    """Mass density of gas with hydrogen number density ``nH``: rho = n_H m_H / X_H.
+    """Mass density of gas with hydrogen number density ``nH``: rho = n_H m_H / X_H (sec. 2.1).
 
     Parameters
     ----------
-    nH : unyt_array, number density
+    nH : unyt_array or unyt_quantity, number density
     X_H : float
-        Hydrogen mass fraction.
+        Hydrogen mass fraction (default :data:`X_H`, 0.74 as in the paper).
 
     Returns
     -------
     unyt_array, mass density in g/cm^3
+        A unyt_quantity for a scalar ``nH``. :func:`density_to_nH` is the inverse.
     """
     n = to_internal(nH, "number_density", "nH")
     return unyt_array(np.asarray(n) * float(m_H.to("g")) / X_H, "g/cm**3") if np.ndim(n) else \
@@ -246,15 +247,12 @@ def nH_to_density(nH, X_H: float = X_H) -> unyt_array:
 def density_to_nH(density, X_H: float = X_H) -> unyt_array:
     """Hydrogen number density of gas of mass density ``density``: n_H = X_H rho / m_H.
 
-    Parameters
-    ----------
-    density : unyt_array, mass density
-    X_H : float
-        Hydrogen mass fraction.
+    The inverse of :func:`nH_to_density`, with the same ``X_H`` (hydrogen mass fraction).
 
     Returns
     -------
     unyt_array, number density in cm^-3
+        A unyt_quantity for a scalar ``density`` (any unit of mass density).
     """
     rho = np.asarray(to_internal(density, "density", "density"))
     n = rho * X_H / M_H_MSUN / PC_CM**3

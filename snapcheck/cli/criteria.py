@@ -36,6 +36,20 @@ exit status: 0 success, 2 bad input (one line on stderr). See docs/cli.md and do
 
 _CONDITIONS = ("fit", "root", "exact", "paper_eq10")
 
+_RESOLUTION_OPTIONS = (  # (flag, metavar, help) of the resolution parameters, all strings checked in run()
+    ("--preset", "NAME", "a literature parameter set, case-insensitive (EAGLE, EAGLE-HIGH-RES, APOSTLE-L1, "
+     "ALTERNATIVE, ISOLATED-FIDUCIAL, FIREBOX, TNG50, ...; see --list-presets)"),
+    ("--particle-mass", "M", "baryon particle mass m_B with a unit, e.g. 1e5Msun"),
+    ("--softening", "L", "Plummer-equivalent gravitational softening epsilon, e.g. 250pc (the floor epsilon_min "
+     "for adaptive softening)"),
+    ("--h-min", "L", "minimum smoothing length in SWIFT's h convention, e.g. 77.5pc (0 for none)"),
+    ("--h-min-ratio", "R", "SWIFT's SPH:h_min_ratio instead of --h-min: h_min = R x 3 epsilon / gamma_k"),
+    ("--eta", "ETA", "eta_res, smoothing length over mean particle separation (default 1.2348, about 58 "
+     "neighbours with Wendland C2)"),
+    ("--kernel", "NAME", "SPH kernel (default wendland_c2; also cubic_spline, quintic_spline, wendland_c4, "
+     "wendland_c6)"),
+)
+
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``criteria`` subcommand to ``subparsers``."""
@@ -51,20 +65,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     )
     src = p.add_argument_group("resolution parameters (a preset, or your own; options given with a preset "
                                "replace the preset's values)")
-    src.add_argument("--preset", metavar="NAME", help="a literature parameter set, case-insensitive "
-                     "(EAGLE, EAGLE-HIGH-RES, APOSTLE-L1, ALTERNATIVE, ISOLATED-FIDUCIAL, FIREBOX, TNG50, ...; "
-                     "see --list-presets)")
-    src.add_argument("--particle-mass", metavar="M", help="baryon particle mass m_B with a unit, e.g. 1e5Msun")
-    src.add_argument("--softening", metavar="L", help="Plummer-equivalent gravitational softening epsilon, e.g. "
-                     "250pc (the floor epsilon_min for adaptive softening)")
-    src.add_argument("--h-min", metavar="L", help="minimum smoothing length in SWIFT's h convention, e.g. 77.5pc "
-                     "(0 for none)")
-    src.add_argument("--h-min-ratio", metavar="R", help="SWIFT's SPH:h_min_ratio instead of --h-min: "
-                     "h_min = R x 3 epsilon / gamma_k")
-    src.add_argument("--eta", metavar="ETA", help="eta_res, smoothing length over mean particle separation "
-                     "(default 1.2348, about 58 neighbours with Wendland C2)")
-    src.add_argument("--kernel", metavar="NAME", help="SPH kernel (default wendland_c2; also cubic_spline, "
-                     "quintic_spline, wendland_c4, wendland_c6)")
+    for flag, metavar, text in _RESOLUTION_OPTIONS:
+        src.add_argument(flag, metavar=metavar, help=text)
     src.add_argument("--adaptive-softening", action="store_true", help="the softening is adaptive "
                      "(l_soft = l_smooth) down to --softening")
     crit = p.add_argument_group("criteria")

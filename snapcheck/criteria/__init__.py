@@ -49,35 +49,13 @@ from .zones import (
     zone_name,
 )
 
-__all__ = [
-    # resolution parameters
+__all__ = [  # grouped as in the module docstring
     "Resolution",
-    # Jeans scales
-    "free_fall_time",
-    "free_fall_ratio",
-    "jeans_length",
-    "jeans_mass",
-    "softened_jeans_length",
-    "softened_jeans_mass",
+    "free_fall_time", "free_fall_ratio", "jeans_length", "jeans_mass", "softened_jeans_length", "softened_jeans_mass",
     "softened_jeans_ratio",
-    # zones
-    "smoothing_length",
-    "nH_at_h_min",
-    "runaway_zone",
-    "RunawayZone",
-    "classify",
-    "zone_name",
-    "ZONE_NAMES",
-    "RUNAWAY_FLAG",
-    "jeans_resolved_temperature",
-    "jeans_resolved_lines",
-    "temperature_at_jeans_length",
+    "smoothing_length", "nH_at_h_min", "runaway_zone", "RunawayZone", "classify", "zone_name", "ZONE_NAMES",
+    "RUNAWAY_FLAG", "jeans_resolved_temperature", "jeans_resolved_lines", "temperature_at_jeans_length",
     "temperature_at_softened_jeans_length",
-    # recommendations
-    "max_h_min",
-    "min_softening_subk",
-    "min_l_soft_subk",
-    # plane
-    "criteria_plane",
-    "PlaneCurves",
+    "max_h_min", "min_softening_subk", "min_l_soft_subk",
+    "criteria_plane", "PlaneCurves",
 ]

@@ -168,6 +168,19 @@ def _as_array(value, kind: str, name: str, positive: bool = False) -> np.ndarray
     return arr
 
 
+
+def _gas_state(nH, T) -> tuple[np.ndarray, np.ndarray]:
+    """Checked n_H [cm^-3] (> 0) and T [K] (>= 0) as float64 arrays."""
+    return _as_array(nH, "number_density", "nH", positive=True), _as_array(T, "temperature", "T")
+
+
+def _softened_inputs(nH, T, softening, kernel: str, method: str):
+    """Checked inputs of the softened Jeans scales: n_H [cm^-3], T [K], epsilon [pc], kernel and method names."""
+    kernel = gravity_kernel_name(kernel)
+    method = check_method(method, METHODS)
+    n, temp = _gas_state(nH, T)
+    return n, temp, _as_array(softening, "length", "softening"), kernel, method
+
 def _wrap(values: np.ndarray, unit: str):
     values = np.asarray(values, dtype=np.float64)
     if values.ndim == 0:
@@ -571,8 +584,7 @@ def jeans_length(nH, T, mu: float = MU, gamma: float = GAMMA, X_H: float = X_H):
     >>> print(f"{float(jeans_length(1 * unyt.cm**-3, 1e4 * unyt.K)):.0f} pc")
     469 pc
     """
-    n = _as_array(nH, "number_density", "nH", positive=True)
-    temp = _as_array(T, "temperature", "T")
+    n, temp = _gas_state(nH, T)
     return _wrap(jeans_length_pc(n, temp, mu, gamma, X_H), "pc")
 
 
@@ -581,14 +593,15 @@ def jeans_mass(nH, T, mu: float = MU, gamma: float = GAMMA, X_H: float = X_H):
 
     Parameters
     ----------
-    nH : unyt_array, number density
-    T : unyt_array, temperature
-    mu, gamma, X_H : float
+    nH, T, mu, gamma, X_H
+        As for :func:`jeans_length`: n_H and T as unyt arrays (broadcast), the mean molecular
+        weight, adiabatic index and hydrogen mass fraction.
 
     Returns
     -------
     unyt_array, mass in Msun
-        ``46 Msun (T/10 K)^3/2 (n_H/100 cm^-3)^-1/2`` with the default constants.
+        ``46 Msun (T/10 K)^3/2 (n_H/100 cm^-3)^-1/2`` with the default constants: the mass of a
+        sphere of radius lambda_J,N at rho = n_H m_H / X_H.
 
     Examples
     --------
@@ -596,8 +609,7 @@ def jeans_mass(nH, T, mu: float = MU, gamma: float = GAMMA, X_H: float = X_H):
     >>> print(f"{float(jeans_mass(100 * unyt.cm**-3, 30 * unyt.K)):.0f} Msun")   # Fig. 1: ~1e2
     238 Msun
     """
-    n = _as_array(nH, "number_density", "nH", positive=True)
-    temp = _as_array(T, "temperature", "T")
+    n, temp = _gas_state(nH, T)
     return _wrap(_jeans_mass_Msun(n, temp, mu, gamma, X_H), "Msun")
 
 
@@ -630,11 +642,7 @@ def softened_jeans_length(nH, T, softening, kernel: str = "wendland_c2", method:
     >>> print(f"{float(softened_jeans_length(n, T, 100 * unyt.pc)):.1f} pc")   # Wendland C2, exact
     30.5 pc
     """
-    kernel = gravity_kernel_name(kernel)
-    method = check_method(method, METHODS)
-    n = _as_array(nH, "number_density", "nH", positive=True)
-    temp = _as_array(T, "temperature", "T")
-    eps = _as_array(softening, "length", "softening")
+    n, temp, eps, kernel, method = _softened_inputs(nH, T, softening, kernel, method)
     return _wrap(softened_jeans_length_pc(n, temp, eps, kernel, method, mu, gamma, X_H), "pc")
 
 
@@ -644,13 +652,9 @@ def softened_jeans_mass(nH, T, softening, kernel: str = "wendland_c2", method: s
 
     Parameters
     ----------
-    nH : unyt_array, number density
-    T : unyt_array, temperature
-    softening : unyt_array, length
-        Plummer-equivalent softening epsilon (>= 0).
-    kernel : {"wendland_c2", "plummer"}
-    method : {"exact", "root", "fit"}
-    mu, gamma, X_H : float
+    nH, T, softening, kernel, method, mu, gamma, X_H
+        As for :func:`softened_jeans_length`: n_H, T and the Plummer-equivalent epsilon as unyt
+        arrays (broadcast), the gravity kernel and the way lambda_J,s is computed.
 
     Returns
     -------
@@ -669,10 +673,6 @@ def softened_jeans_mass(nH, T, softening, kernel: str = "wendland_c2", method: s
     >>> print(" ".join(f"{v:.1e}" for v in m.to_value("Msun")))     # Fig. 1: ~1e5, ~1e7
     2.6e+05 1.7e+07
     """
-    kernel = gravity_kernel_name(kernel)
-    method = check_method(method, METHODS)
-    n = _as_array(nH, "number_density", "nH", positive=True)
-    temp = _as_array(T, "temperature", "T")
-    eps = _as_array(softening, "length", "softening")
+    n, temp, eps, kernel, method = _softened_inputs(nH, T, softening, kernel, method)
     lam = softened_jeans_length_pc(n, temp, eps, kernel, method, mu, gamma, X_H)
     return _wrap(4.0 * np.pi / 3.0 * rho_from_nH(n, X_H) * lam**3, "Msun")

@@ -71,6 +71,22 @@ def _quantity(value: Any, kind: str, name: str, unit: str) -> unyt_quantity:
     return unyt_quantity(number, unit)
 
 
+def _check_h_min_ratio(value) -> float:
+    """SWIFT's ``SPH:h_min_ratio`` as a float; a non-number, NaN or a negative value raises."""
+    try:
+        ratio = float(value)
+    except (TypeError, ValueError):
+        raise InvalidParameterError("h_min_ratio", value, "must be a number") from None
+    if not (math.isfinite(ratio) and ratio >= 0):
+        raise InvalidParameterError("h_min_ratio", value, "must be >= 0")
+    return ratio
+
+
+def _h_min_of_ratio(ratio: float, eps: unyt_quantity, kernel: str) -> unyt_quantity:
+    """SWIFT's rule h_min = h_min_ratio x 3 epsilon / gamma_k [pc] (Wendland C2 gravity support 3 epsilon, sec. 3.1)."""
+    return unyt_quantity(ratio * WENDLAND_SUPPORT_PER_EPS * float(eps.v) / get_kernel(kernel).gamma_k, "pc")
+
+
 @dataclass(frozen=True)
 class Resolution:
     """Resolution parameters of a simulation, with the source of each value.
@@ -193,6 +209,8 @@ class Resolution:
         Returns
         -------
         Resolution
+            With ``h_min`` [pc] from the ratio; ``sources["h_min"]`` is ``"h_min_ratio = <ratio>"``
+            unless ``sources`` gives one.
 
         Examples
         --------
@@ -201,17 +219,11 @@ class Resolution:
         >>> print(f"{float(r.h_min):.2f} pc")   # Table 2: 108.50 pc (with 1.55 for 3/gamma_k)
         108.44 pc
         """
-        try:
-            ratio = float(h_min_ratio)
-        except (TypeError, ValueError):
-            raise InvalidParameterError("h_min_ratio", h_min_ratio, "must be a number") from None
-        if not (math.isfinite(ratio) and ratio >= 0):
-            raise InvalidParameterError("h_min_ratio", h_min_ratio, "must be >= 0")
+        ratio = _check_h_min_ratio(h_min_ratio)
         eps = _quantity(softening, "length", "softening", "pc")
         if not eps.v > 0:
             raise InvalidParameterError("softening", softening, "must be positive")
-        gamma_k = get_kernel(kw.get("kernel", "wendland_c2")).gamma_k
-        h_min = unyt_quantity(ratio * WENDLAND_SUPPORT_PER_EPS * float(eps.v) / gamma_k, "pc")
+        h_min = _h_min_of_ratio(ratio, eps, kw.get("kernel", "wendland_c2"))
         sources = dict(kw.pop("sources", {}) or {})
         sources.setdefault("h_min", f"h_min_ratio = {ratio:g}")
         return cls(particle_mass, eps, h_min=h_min, sources=sources, **kw)
@@ -327,6 +339,7 @@ class Resolution:
         Returns
         -------
         Resolution
+            A new object (a Resolution is frozen); the fields not in ``changes`` keep their values and sources.
 
         Examples
         --------
@@ -346,15 +359,9 @@ class Resolution:
             if ratio is None:
                 changes["h_min"] = None
             else:
-                try:
-                    ratio = float(ratio)
-                except (TypeError, ValueError):
-                    raise InvalidParameterError("h_min_ratio", ratio, "must be a number") from None
-                if not (math.isfinite(ratio) and ratio >= 0):
-                    raise InvalidParameterError("h_min_ratio", ratio, "must be >= 0")
+                ratio = _check_h_min_ratio(ratio)
                 eps = _quantity(changes.get("softening", self.softening), "length", "softening", "pc")
-                gamma_k = get_kernel(changes.get("kernel", self.kernel)).gamma_k
-                changes["h_min"] = unyt_quantity(ratio * WENDLAND_SUPPORT_PER_EPS * float(eps.v) / gamma_k, "pc")
+                changes["h_min"] = _h_min_of_ratio(ratio, eps, changes.get("kernel", self.kernel))
         sources = dict(self.sources)
         for key in changes:
             if key not in ("sources", "name"):

@@ -760,6 +760,13 @@ def _mass_and_eta(resolution_or_mass, eta):
     return m, float(eta), get_kernel("wendland_c2").gamma_k  # a bare mass: SWIFT's default SPH kernel
 
 
+def _h_at_density(resolution, nH, default_cm3: float, name: str, eta: float, X_H: float):
+    """Eq. (7) h [pc] at ``nH`` (``default_cm3`` [cm^-3] when None), and the SPH kernel's gamma_k."""
+    m, eta_, gamma_k = _mass_and_eta(resolution, eta)
+    n = _nH(unyt_quantity(default_cm3, "cm**-3") if nH is None else nH, name)
+    return _h_pc(n, m, eta_, X_H), gamma_k
+
+
 def max_h_min(resolution, nH_max=None, eta: float = DEFAULT_ETA, X_H: float = X_H):
     """Largest safe minimum smoothing length, h(n_sim,max) >= h_min (eqs. 11 and 15).
 
@@ -783,9 +790,7 @@ def max_h_min(resolution, nH_max=None, eta: float = DEFAULT_ETA, X_H: float = X_
     >>> print(f"{float(max_h_min(1e5 * unyt.Msun, 1e4 * unyt.cm**-3)):.1f} pc")   # eq. (11)
     8.3 pc
     """
-    m, eta_, _ = _mass_and_eta(resolution, eta)
-    n = _nH(unyt_quantity(1e4, "cm**-3") if nH_max is None else nH_max, "nH_max")
-    return _wrap(_h_pc(n, m, eta_, X_H), "pc")
+    return _wrap(_h_at_density(resolution, nH_max, 1e4, "nH_max", eta, X_H)[0], "pc")
 
 
 def min_l_soft_subk(resolution, nH_max_subk=None, eta: float = DEFAULT_ETA, X_H: float = X_H):
@@ -802,9 +807,8 @@ def min_l_soft_subk(resolution, nH_max_subk=None, eta: float = DEFAULT_ETA, X_H:
     >>> print(f"{float(min_l_soft_subk(1e5 * unyt.Msun, 10 * unyt.cm**-3)):.0f} pc")   # eq. (13)
     160 pc
     """
-    m, eta_, gamma_k = _mass_and_eta(resolution, eta)
-    n = _nH(unyt_quantity(10.0, "cm**-3") if nH_max_subk is None else nH_max_subk, "nH_max_subk")
-    return _wrap(gamma_k * _h_pc(n, m, eta_, X_H), "pc")
+    h_pc, gamma_k = _h_at_density(resolution, nH_max_subk, 10.0, "nH_max_subk", eta, X_H)
+    return _wrap(gamma_k * h_pc, "pc")
 
 
 def min_softening_subk(resolution, nH_max_subk=None, eta: float = DEFAULT_ETA, X_H: float = X_H):

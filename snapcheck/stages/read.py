@@ -70,11 +70,21 @@ def temperature_note(snap) -> str:
 
 
 @dataclass(frozen=True)
-class GasColumns:
-    """Per-particle gas columns (float64): masses [Msun], stored n_H [cm^-3], T [K], stored h [pc]."""
+class GasParticles:
+    """The per-particle gas arrays every per-particle record starts with: masses [Msun], stored n_H [cm^-3].
+
+    :class:`GasColumns` (what "read" returns) and :class:`snapcheck.stages.GasArrays` (what an
+    in-memory audit keeps) add their own columns after these.
+    """
 
     masses: np.ndarray = field(repr=False)
     nH_stored: np.ndarray = field(repr=False)
+
+
+@dataclass(frozen=True)
+class GasColumns(GasParticles):
+    """Per-particle gas columns (float64): masses [Msun], stored n_H [cm^-3], T [K], stored h [pc], at-h_min mask."""
+
     temperatures: np.ndarray = field(repr=False)
     h_stored: np.ndarray = field(repr=False)
     at_h_min: np.ndarray = field(repr=False)

@@ -33,16 +33,17 @@ DEFAULT_N_SIM_MAX_SOURCE = "the default, the reference density of eq. 11"
 class Recommendation:
     """Eqs. (11)/(15) and (13) at one density.
 
+    :class:`Recommendations` holds two: at the run's n_sim,max (default
+    :data:`DEFAULT_N_SIM_MAX_CM3`) and at the highest recomputed density of the snapshot.
+
     Attributes
     ----------
     n_H_cm3 : float
-        The density [cm^-3] (NaN when unknown: no finite recomputed density).
-    h_min_max_pc : float
-        Largest h_min [pc] for which h(n_H) >= h_min (eq. 11/15).
-    softening_min_subk_pc : float
-        Smallest constant softening [pc] with l_soft >= l_smooth up to n_H (eq. 13).
-    source : str
-        Where n_H comes from.
+        The density [cm^-3] (NaN when unknown: no finite recomputed density); ``source`` says
+        where it comes from.
+    h_min_max_pc, softening_min_subk_pc : float
+        Largest h_min [pc] for which h(n_H) >= h_min (eq. 11/15), and smallest constant softening
+        [pc] with l_soft >= l_smooth up to n_H (eq. 13).
     """
 
     n_H_cm3: float

@@ -11,7 +11,7 @@ import pandas as pd
 from .clumps import ClumpResult
 from .figure_data import FigureData
 from .gas import GasPartials
-from .read import SnapshotInfo
+from .read import GasParticles, SnapshotInfo
 from .recommend import Recommendations
 from .text import finite_or_none, jsonable, log_or_none, overall_source
 from .verdict import Verdict
@@ -20,11 +20,12 @@ __all__ = ["SnapshotAudit", "GasArrays"]
 
 
 @dataclass(frozen=True)
-class GasArrays:
-    """Per-particle gas arrays of an in-memory audit (a chunked audit has none): Msun, cm^-3, K."""
+class GasArrays(GasParticles):
+    """Per-particle gas arrays of an in-memory audit (a chunked audit has none): Msun, cm^-3, K.
 
-    masses: np.ndarray = field(repr=False)
-    nH_stored: np.ndarray = field(repr=False)
+    ``GasArrays(masses, nH_stored, nH_recomputed, temperatures, at_h_min)``.
+    """
+
     nH_recomputed: np.ndarray = field(repr=False)
     temperatures: np.ndarray = field(repr=False)
     at_h_min: np.ndarray = field(repr=False)

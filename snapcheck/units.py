@@ -52,6 +52,7 @@ __all__ = [
     "density_to_nH",
     "sound_speed",
     "temperature_from_sound_speed",
+    "format_number",
 ]
 
 # --- gas constants, each with where it comes from ----------------------------------------------
@@ -288,3 +289,45 @@ def temperature_from_sound_speed(c_s, mu: float = MU, gamma: float = GAMMA) -> u
     v = np.asarray(to_internal(c_s, "velocity", "c_s")) * (PC_CM / 1e5) * 1e5 / MYR_S
     temp = mu * float(m_H.to("g")) * v**2 / (gamma * float(k_B.to("erg/K")))
     return unyt_quantity(float(temp), "K") if temp.ndim == 0 else unyt_array(temp, "K")
+
+
+# --- numbers in sentences ---------------------------------------------------------------------
+def format_number(x, digits: int = 3, unit: str | None = None) -> str:
+    """``x`` to ``digits`` significant figures as a person writes it, with its unit: the one number format.
+
+    The verdict, the recommendations, the report page and the CLI tables all print numbers with
+    it, so "1050" and "2.41e5" never stand beside "1.05e+03" and "2.41e+05". Plain notation from
+    0.01 up to 10^max(4, digits) (trailing zeros dropped: 77.5, 0.031, 1050), otherwise a mantissa
+    with ``digits`` figures and a short exponent (2.41e5, 1.00e4, 3.10e-5); Python and numpy
+    integers in full (a particle count). None, NaN and infinity print as "n/a", without the unit.
+
+    Parameters
+    ----------
+    x : float, int or None
+    digits : int
+        Significant figures (>= 1).
+    unit : str, optional
+        Appended after a space ("Msun", "pc", "cm^-3").
+
+    Examples
+    --------
+    >>> format_number(2.1e9, unit="Msun"), format_number(1050), format_number(0.031), format_number(None)
+    ('2.10e9 Msun', '1050', '0.031', 'n/a')
+    >>> format_number(9.3222, 4), format_number(32768), format_number(-3.1e-5), format_number(9999.7)
+    ('9.322', '32768', '-3.10e-5', '1.00e4')
+    """
+    if isinstance(x, (int, np.integer)) and not isinstance(x, (bool, np.bool_)):
+        text = str(int(x))
+    else:
+        value = float("nan") if x is None else float(x)
+        if not np.isfinite(value):
+            return "n/a"
+        rounded = float(f"{value:.{digits}g}")
+        if rounded == 0:
+            text = "0"
+        elif 1e-2 <= abs(rounded) < 10.0 ** max(4, digits):
+            text = np.format_float_positional(rounded, precision=digits, unique=False, fractional=False, trim="-")
+        else:
+            mantissa, exponent = f"{value:.{digits - 1}e}".split("e")
+            text = f"{mantissa}e{int(exponent)}"
+    return f"{text} {unit}" if unit else text

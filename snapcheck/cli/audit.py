@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from ..errors import InvalidParameterError
+from ..units import format_number
 from ._common import (
     add_force,
     int_type,
@@ -205,7 +206,9 @@ def run(args) -> int:
         over = [s for s in result.snapshots if s.zone_mass_recomputed_Msun > limit]
         if over:
             if not args.quiet:
-                names = ", ".join(f"{s.name} ({s.zone_mass_recomputed_Msun:.3g} Msun)" for s in over)
-                print(f"snapcheck: runaway-zone gas mass above {limit:.3g} Msun in {names}", file=sys.stderr)
+                names = ", ".join(f"{s.name} ({format_number(s.zone_mass_recomputed_Msun, unit='Msun')})"
+                                  for s in over)
+                print(f"snapcheck: runaway-zone gas mass above {format_number(limit, unit='Msun')} in {names}",
+                      file=sys.stderr)
             return 3
     return 4 if result.undetermined else 0

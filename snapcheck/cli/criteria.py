@@ -13,7 +13,7 @@ import math
 import unyt
 
 from ..errors import InvalidParameterError, MissingResolutionError
-from ..units import parse_quantity
+from ..units import format_number, parse_quantity
 from ._common import add_force, check_range, write_json
 
 __all__ = ["register", "run", "criteria_summary"]
@@ -211,21 +211,25 @@ def criteria_summary(res, condition_ii: str = "fit", n_max_cm3: float = 1e4, n_m
     eps_ok = eps >= eps_min if res.softening_mode == "constant" else True
     messages = []
     if h_ok:
-        messages.append(f"h_min = {h_min:.3g} pc is below h(n_max = {n_max_cm3:g} cm^-3) = {h_max:.3g} pc: "
+        messages.append(f"h_min = {format_number(h_min, unit='pc')} is below h(n_max = {format_number(n_max_cm3, unit='cm^-3')}) = "
+                        f"{format_number(h_max, unit='pc')}: "
                         "the smoothing length is not held at h_min up to n_max (eqs. 11/15).")
     else:
-        messages.append(f"h_min = {h_min:.3g} pc is too large for densities up to {n_max_cm3:g} cm^-3: set "
-                        f"h_min below {h_max:.3g} pc (eqs. 11/15), e.g. h_min_ratio "
-                        f"{h_max * res.gamma_k / (3 * eps):.3g} in SWIFT.")
+        messages.append(f"h_min = {format_number(h_min, unit='pc')} is too large for densities up to "
+                        f"{format_number(n_max_cm3, unit='cm^-3')}: set "
+                        f"h_min below {format_number(h_max, unit='pc')} (eqs. 11/15), e.g. h_min_ratio "
+                        f"{format_number(h_max * res.gamma_k / (3 * eps))} in SWIFT.")
     if res.softening_mode == "adaptive":
         messages.append("adaptive softening: sub-kernel collapse is suppressed by design (sec. 3.2.2.2); "
                         "eq. 13 applies to constant softening only.")
     elif eps_ok:
-        messages.append(f"epsilon = {eps:.3g} pc keeps l_soft = 1.5 epsilon above l_smooth for n_H > "
-                        f"{n_max_subk_cm3:g} cm^-3 (eq. 13 needs epsilon >= {eps_min:.3g} pc).")
+        messages.append(f"epsilon = {format_number(eps, unit='pc')} keeps l_soft = 1.5 epsilon above l_smooth for n_H > "
+                        f"{format_number(n_max_subk_cm3, unit='cm^-3')} (eq. 13 needs epsilon >= "
+                        f"{format_number(eps_min, unit='pc')}).")
     else:
-        messages.append(f"epsilon = {eps:.3g} pc allows sub-kernel collapse (zone D) above {n_max_subk_cm3:g} cm^-3: "
-                        f"eq. 13 needs epsilon >= {eps_min:.3g} pc (l_soft = 1.5 epsilon >= {l_soft_min:.3g} pc).")
+        messages.append(f"epsilon = {format_number(eps, unit='pc')} allows sub-kernel collapse (zone D) above "
+                        f"{format_number(n_max_subk_cm3, unit='cm^-3')}: eq. 13 needs epsilon >= "
+                        f"{format_number(eps_min, unit='pc')} (l_soft = 1.5 epsilon >= {format_number(l_soft_min, unit='pc')}).")
     n_cross = (float(zones.nH_at_l_soft_equals_l_smooth(res).v) if res.softening_mode == "constant" else math.nan)
     out = res.to_dict()
     out.update({
@@ -261,17 +265,14 @@ def criteria_summary(res, condition_ii: str = "fit", n_max_cm3: float = 1e4, n_m
 
 
 def _fmt(x, unit: str = "") -> str:
+    """A table value: :func:`snapcheck.units.format_number`, 4 figures in plain notation, 3 with an exponent."""
     if x is None:
         return "none" if unit else "-"
     if isinstance(x, str):
         return x
     if x == math.inf:
-        text = "inf"
-    elif x != 0 and (abs(x) >= 1e5 or abs(x) < 1e-2):
-        text = f"{x:.3g}"
-    else:
-        text = f"{x:.4g}"
-    return f"{text} {unit}".rstrip()
+        return f"inf {unit}".rstrip()
+    return format_number(x, 4 if 1e-2 <= abs(x) < 1e4 else 3, unit or None)
 
 
 def _table(summary: dict, res) -> str:
@@ -288,7 +289,7 @@ def _table(summary: dict, res) -> str:
         ("softening mode", summary["softening_mode"], src["softening_mode"]),
         ("h_min (SWIFT's h)", _fmt(summary["h_min_pc"], "pc"), src["h_min"]),
         ("h_min_ratio = gamma_k h_min / (3 epsilon)", _fmt(summary["h_min_ratio"]), "derived (SWIFT's definition)"),
-        ("eta_res", f"{summary['eta']:g}", src["eta"]),
+        ("eta_res", format_number(summary["eta"], 5), src["eta"]),
         ("SPH kernel", summary["kernel"], src["kernel"]),
         ("derived", None, None),
         ("gamma_k (support / h)", f"{s['gamma_k']:.6g}", "Dehnen & Aly (2012)"),
@@ -305,10 +306,10 @@ def _table(summary: dict, res) -> str:
         ("n_H where l_soft = l_smooth", _fmt(s["nH_l_soft_eq_l_smooth_cm3"], "cm^-3")
          if res.softening_mode == "constant" else "n/a (adaptive)", "Fig. 7; zone D below it"),
         ("recommendations", None, None),
-        (f"h_min below h(n_max = {r['n_max_cm3']:g} cm^-3)", _fmt(r["h_min_max_pc"], "pc"),
+        (f"h_min below h(n_max = {format_number(r['n_max_cm3'], unit='cm^-3')})", _fmt(r["h_min_max_pc"], "pc"),
          "eqs. 11/15: " + ("ok" if r["h_min_ok"] else "h_min TOO LARGE")),
-        (f"epsilon at least (zone D only below {r['n_max_subk_cm3']:g} cm^-3)", _fmt(r["softening_min_subk_pc"], "pc"),
-         f"eq. 13 (l_soft >= {r['l_soft_min_subk_pc']:.3g} pc): "
+        (f"epsilon at least (zone D only below {format_number(r['n_max_subk_cm3'], unit='cm^-3')})", _fmt(r["softening_min_subk_pc"], "pc"),
+         f"eq. 13 (l_soft >= {format_number(r['l_soft_min_subk_pc'], unit='pc')}): "
          + ("n/a (adaptive)" if res.softening_mode == "adaptive" else ("ok" if r["softening_ok"] else "epsilon too small"))),
     ]
     width = max(len(r[0]) for r in rows if r[1] is not None) + 2
@@ -330,8 +331,8 @@ def _list_presets() -> str:
     rows = [("name", "m_B [Msun]", "eps [pc]", "h_min [pc]", "mode", "reference")]
     for name, row in load_presets().items():
         r = Resolution.preset(name)
-        rows.append((name, f"{float(r.particle_mass.v):.3g}", f"{float(r.softening.v):g}", f"{float(r.h_min.v):.4g}",
-                     r.softening_mode, row["reference"]))
+        rows.append((name, format_number(float(r.particle_mass.v)), format_number(float(r.softening.v), 4),
+                     format_number(float(r.h_min.v), 4), r.softening_mode, row["reference"]))
     widths = [max(len(r[i]) for r in rows) + 2 for i in range(len(rows[0]) - 1)]
     return "\n".join("".join(f"{c:<{w}}" for c, w in zip(r[:-1], widths, strict=False)) + r[-1] for r in rows)
 

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from ..errors import MissingResolutionError
+from ..units import format_number
 from ._common import add_force, positive_quantity_type, reading, write_json
 
 __all__ = ["register", "run", "describe"]
@@ -94,7 +95,7 @@ def describe(snap, check: bool = True) -> dict:
         if params.get("particle_mass", (None,))[0] == "median" and snap.particle_counts.get("gas"):
             # the reader defers the median to first use; show the number, not the placeholder
             median = float(np.median(snap.gas.masses.to_value("Msun")))
-            params = {**params, "particle_mass": (f"{median:.4g} Msun", params["particle_mass"][1])}
+            params = {**params, "particle_mass": (format_number(median, 4, "Msun"), params["particle_mass"][1])}
         res = {"missing": [k for k in ("particle_mass", "softening") if params.get(k, (None,))[0] is None],
                "error": str(exc),
                "parameters": {k: {"value": _jsonable(v), "source": s} for k, (v, s) in params.items()}}
@@ -110,32 +111,24 @@ def _jsonable(value):
     return float(value)
 
 
-def _fmt(x: float, digits: int = 4) -> str:
-    if x == 0:
-        return "0"
-    if 1e-3 <= abs(x) < 1e6:
-        return f"{x:.{digits}g}"
-    return f"{x:.{digits - 1}e}"
-
-
 def _text(d: dict) -> str:
     lines = [f"snapshot    {d['snapshot']}" + (f"  ({len(d['files'])} files)" if len(d["files"]) > 1 else "")]
     lines.append(f"code        {d['code']}")
-    when = f"{_fmt(d['time_Myr'])} Myr"
+    when = f"{format_number(d['time_Myr'], 4)} Myr"
     if d["redshift"] is not None:
         when += f"   redshift {d['redshift']:.4f}, scale factor {d['scale_factor']:.5f}, h {d['little_h']}"
     else:
         when += "   (not cosmological)"
     lines.append(f"time        {when}")
     if d["boxsize_kpc"]:
-        box = " x ".join(_fmt(v, 6) for v in d["boxsize_kpc"])
+        box = " x ".join(format_number(v, 6) for v in d["boxsize_kpc"])
         lines.append(f"box         {box} kpc (physical), {'periodic' if d['periodic'] else 'not periodic'}")
     else:
         lines.append("box         none")
     counts = ", ".join(f"{k} {v:,}" for k, v in d["particle_counts"].items())
     lines.append(f"particles   {counts}")
     u = d["units"]
-    unit_text = ", ".join(f"{k.split('_')[0]} {_fmt(v)} {k.split('_', 1)[1].replace('_per_', '/')}"
+    unit_text = ", ".join(f"{k.split('_')[0]} {format_number(v, 4)} {k.split('_', 1)[1].replace('_per_', '/')}"
                           for k, v in u.items() if k.endswith(("_cm", "_g", "_s", "_cm_per_s")) and
                           not k.startswith("internal"))
     lines.append(f"units       {unit_text}   [{u.get('system', '')}]")
@@ -152,7 +145,8 @@ def _text(d: dict) -> str:
             lines.append(f"    derived {f}: {how}")
     if "gas_extent_kpc" in d:
         lo, hi = d["gas_extent_kpc"]
-        lines.append("gas extent  " + ", ".join(f"[{_fmt(a)}, {_fmt(b)}]" for a, b in zip(lo, hi, strict=True)) + " kpc")
+        extent = ", ".join(f"[{format_number(a, 4)}, {format_number(b, 4)}]" for a, b in zip(lo, hi, strict=True))
+        lines.append(f"gas extent  {extent} kpc")
     lines.append("resolution")
     res = d["resolution"]
     if "error" in res:
@@ -162,12 +156,12 @@ def _text(d: dict) -> str:
         lines.append(f"  -> {res['error']}")
     else:
         src = res["source"]
-        rows = [("particle_mass", f"{_fmt(res['particle_mass_Msun'])} Msun"),
-                ("softening", f"{_fmt(res['softening_pc'])} pc (Plummer-equivalent, physical)"),
+        rows = [("particle_mass", f"{format_number(res['particle_mass_Msun'], 4, 'Msun')}"),
+                ("softening", f"{format_number(res['softening_pc'], 4, 'pc')} (Plummer-equivalent, physical)"),
                 ("h_min", "MISSING" if res["h_min_pc"] is None else
-                 f"{_fmt(res['h_min_pc'])} pc (SWIFT h convention)" +
-                 ("" if res["h_min_ratio"] is None else f", h_min_ratio {_fmt(res['h_min_ratio'])}")),
-                ("eta", f"{_fmt(res['eta'], 6)}"), ("kernel", res["kernel"]),
+                 f"{format_number(res['h_min_pc'], 4, 'pc')} (SWIFT h convention)" +
+                 ("" if res["h_min_ratio"] is None else f", h_min_ratio {format_number(res['h_min_ratio'], 4)}")),
+                ("eta", f"{format_number(res['eta'], 6)}"), ("kernel", res["kernel"]),
                 ("softening_mode", res["softening_mode"])]
         for key, value in rows:
             lines.append(f"  {key:15s} {value:45s} {src.get(key, '')}")

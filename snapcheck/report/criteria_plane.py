@@ -19,6 +19,7 @@ import numpy as np
 from matplotlib.patches import Rectangle
 
 from ..criteria.plane import PlaneCurves, criteria_plane
+from ..units import format_number
 
 __all__ = ["draw_criteria_plane", "criteria_plane_figure"]
 
@@ -102,9 +103,9 @@ def draw_criteria_plane(ax, resolution, *, log_nH_range=(-4.0, 8.0), log_T_range
     ax.set_ylabel(r"log $T$ [K]")
     if title is None:
         r = resolution
-        h = "unknown" if r.h_min is None else f"{float(r.h_min.v):.3g} pc"
-        title = (f"{r.name + ': ' if r.name else ''}$m_B$ = {float(r.particle_mass.v):.3g} M$_\\odot$, "
-                 f"$\\epsilon$ = {float(r.softening.v):.3g} pc ({r.softening_mode}), $h_{{min}}$ = {h}")
+        h = "unknown" if r.h_min is None else format_number(float(r.h_min.v), unit='pc')
+        title = (f"{r.name + ': ' if r.name else ''}$m_B$ = {format_number(float(r.particle_mass.v))} M$_\\odot$, "
+                 f"$\\epsilon$ = {format_number(float(r.softening.v), unit='pc')} ({r.softening_mode}), $h_{{min}}$ = {h}")
     ax.set_title(title, fontsize=9)
     if legend:
         ax.legend(fontsize=6, loc="upper left", framealpha=0.85)

@@ -20,6 +20,8 @@ import numpy as np
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
+from ..units import format_number
+
 __all__ = [
     "ColourScales",
     "colour_scales",
@@ -332,7 +334,7 @@ def plot_phase_histogram(ax, mass_Msun, log_nH_edges, log_T_edges, *, log_nH_ran
                         label=f"M$_{{J,s}}$ = {n} m$_B$")
     if nH_hmin_cm3 and math.isfinite(nH_hmin_cm3) and x0 < math.log10(nH_hmin_cm3) < x1:
         ax.axvline(math.log10(nH_hmin_cm3), color="k", ls=":", lw=1.2,
-                   label=f"n$_{{H,hmin}}$ = {nH_hmin_cm3:.3g} cm$^{{-3}}$")
+                   label=f"n$_{{H,hmin}}$ = {format_number(nH_hmin_cm3)} cm$^{{-3}}$")
     if zone_mass_Msun > 0:
         ax.text(0.03, 0.95, f"log M$_{{zone}}$ [M$_\\odot$] = {math.log10(zone_mass_Msun):.2f}",
                 transform=ax.transAxes, va="top", ha="left", fontsize=9,
@@ -388,7 +390,7 @@ def plot_cumulative(ax, curves: dict, *, nH_hmin_cm3=math.inf, log_nH_range=None
         ok = (nH > 0) & (frac > 0)
         ax.plot(nH[ok], frac[ok], ls="--" if "recomputed" in label else "-", label=label)
     if nH_hmin_cm3 and math.isfinite(nH_hmin_cm3):
-        ax.axvline(nH_hmin_cm3, color="k", ls=":", lw=1.2, label=f"n$_{{H,hmin}}$ = {nH_hmin_cm3:.3g} cm$^{{-3}}$")
+        ax.axvline(nH_hmin_cm3, color="k", ls=":", lw=1.2, label=f"n$_{{H,hmin}}$ = {format_number(nH_hmin_cm3)} cm$^{{-3}}$")
     ax.set_xscale("log")
     ax.set_yscale("log")
     if log_nH_range:
@@ -623,7 +625,7 @@ def plot_h_min_scan(ax_zone, ax_frac, scan):
         ax.set_xscale("log")
         ax.set_xlim(h[0] / 2, h[-1] * 2)
         if rec and math.isfinite(rec) and rec > 0:
-            ax.axvline(rec, color="k", ls="-.", lw=1.2, label=f"recommended h$_{{min}}$ < {rec:.3g} pc (eq. 11)"
+            ax.axvline(rec, color="k", ls="-.", lw=1.2, label=f"recommended h$_{{min}}$ < {format_number(rec, unit='pc')} (eq. 11)"
                        if ax is ax_zone else None)
     coeff = scan.get("nH_hmin_coefficient")
     if coeff and math.isfinite(coeff) and coeff > 0:
@@ -692,8 +694,8 @@ def _formed_mass(s) -> float:
 def _run_label(s) -> str:
     h = s.resolution.get("h_min_pc")
     ratio = s.resolution.get("h_min_ratio")
-    text = f"h$_{{min}}$ = {h:.3g} pc" if h is not None else s.name
-    return text + (f" (ratio {ratio:g})" if isinstance(ratio, (int, float)) else "")
+    text = f"h$_{{min}}$ = {format_number(h, unit='pc')}" if h is not None else s.name
+    return text + (f" (ratio {format_number(ratio)})" if isinstance(ratio, (int, float)) else "")
 
 
 def run_series(snapshots, runs) -> list:
@@ -818,9 +820,9 @@ def _snapshot_figures(i: int, s, scales, drawer) -> dict:
         figs[f"{i}_stars"] = fig
     fig = _new_figure()
     ax = fig.add_subplot()
-    title = (f"{label}: m$_B$ = {s.resolution.get('particle_mass_Msun'):.3g} M$_\\odot$, "
-             f"$\\epsilon$ = {s.resolution.get('softening_pc'):.3g} pc, "
-             f"h$_{{min}}$ = {s.resolution.get('h_min_pc'):.3g} pc")
+    title = (f"{label}: m$_B$ = {format_number(s.resolution.get('particle_mass_Msun'))} M$_\\odot$, "
+             f"$\\epsilon$ = {format_number(s.resolution.get('softening_pc'), unit='pc')}, "
+             f"h$_{{min}}$ = {format_number(s.resolution.get('h_min_pc'), unit='pc')}")
     if drawer is not None:
         fig.set_size_inches(7.0, 5.5)
         method = s.condition_ii if s.condition_ii in ("fit", "root", "exact") else "fit"
@@ -897,7 +899,7 @@ def _comparison_figure(snaps, scales, runs=None) -> Figure:
                         wspace=0.38, hspace=0.38)
     im_p = im_m = None
     for j, s in enumerate(picks):
-        t = f", t = {s.time_Myr:.3g} Myr" if s.time_Myr is not None else ""
+        t = f", t = {format_number(s.time_Myr, unit='Myr')}" if s.time_Myr is not None else ""
         H, xe, ye = _snapshot_phase(s, "recomputed", scales.log_nH_range, scales.log_T_range)
         im_p = plot_phase_histogram(axes[0, j], H, xe, ye, log_nH_range=scales.log_nH_range,
                                     log_T_range=scales.log_T_range, norm=scales.phase_norm,
@@ -909,7 +911,7 @@ def _comparison_figure(snaps, scales, runs=None) -> Figure:
             continue
         sm = s.star_map
         ax = axes[1, j]
-        title = f"{s.clump_counts.get('count', 0)} clumps, {_clump_mass(s):.2g} M$_\\odot$"
+        title = f"{s.clump_counts.get('count', 0)} clumps, {format_number(_clump_mass(s), 2)} M$_\\odot$"
         if has_stars(s):
             im_m = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
                                  norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],

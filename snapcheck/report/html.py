@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import base64
 import html
-import math
+
+import numpy as np
+
+from ..units import format_number
 
 __all__ = ["render_html"]
 
@@ -65,19 +68,13 @@ def _e(x) -> str:
 
 
 def _num(x, digits: int = 3) -> str:
-    if x is None:
-        return "n/a"
+    """A number of the page in the one number format (:func:`snapcheck.units.format_number`); text escaped."""
+    if x is None or isinstance(x, (int, float, np.integer, np.floating)):
+        return format_number(x, digits)
     try:
-        x = float(x)
+        return format_number(float(x), digits)
     except (TypeError, ValueError):
         return _e(x)
-    if not math.isfinite(x):
-        return "n/a"
-    if x == 0:
-        return "0"
-    if 1e-2 <= abs(x) < 1e5:
-        return f"{x:.{digits}g}"
-    return f"{x:.{digits - 1}e}"
 
 
 def _table(rows: list, header: list, left=(0,)) -> str:
@@ -294,7 +291,7 @@ def _advice_section(s: dict) -> list:
     if eng:  # how the audit ran (docs/scale.md): engine, chunks, workers, region, seconds per stage
         parts.append("<p class='meta'>" + _e(f"engine: {eng.get('engine')}, {eng.get('chunks')} chunk(s), "
                      f"{eng.get('workers')} worker(s), region: {eng.get('region') or 'whole snapshot'}; "
-                     "stage times: " + ", ".join(f"{k} {v:.3g} s" for k, v in times.items())) + "</p>")
+                     "stage times: " + ", ".join(f"{k} {format_number(v, unit='s')}" for k, v in times.items())) + "</p>")
     return parts
 
 

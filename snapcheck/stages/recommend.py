@@ -92,19 +92,20 @@ def _at(resolution, nH_cm3: float, X_H: float, source: str) -> Recommendation:
 def _messages(rec: Recommendation, label: str, h_min_pc: float, softening_pc: float) -> list:
     if not math.isfinite(rec.h_min_max_pc):
         return []
-    where = label.format(n=fmt(rec.n_H_cm3))
+    where = label.format(n=fmt(rec.n_H_cm3, "cm^-3"))
     if h_min_pc > rec.h_min_max_pc:
-        out = [f"h_min = {fmt(h_min_pc)} pc is larger than the smoothing length at {where}: use h_min < "
-               f"{fmt(rec.h_min_max_pc)} pc (eq. 11/15)"]
+        out = [f"h_min = {fmt(h_min_pc, 'pc')} is larger than the smoothing length at {where}: use h_min < "
+               f"{fmt(rec.h_min_max_pc, 'pc')} (eq. 11/15)"]
     else:
-        out = [f"h_min = {fmt(h_min_pc)} pc is below the smoothing length at {where}, h = {fmt(rec.h_min_max_pc)} "
-               "pc: no particle up to that density needs to be held at h_min (eq. 11/15)"]
+        out = [f"h_min = {fmt(h_min_pc, 'pc')} is below the smoothing length at {where}, "
+               f"h = {fmt(rec.h_min_max_pc, 'pc')}: no particle up to that density needs to be held at h_min "
+               "(eq. 11/15)"]
     if math.isfinite(softening_pc) and softening_pc < rec.softening_min_subk_pc:
-        out.append(f"softening {fmt(softening_pc)} pc < {fmt(rec.softening_min_subk_pc)} pc: sub-kernel "
+        out.append(f"softening {fmt(softening_pc, 'pc')} < {fmt(rec.softening_min_subk_pc, 'pc')}: sub-kernel "
                    f"fragmentation (l_soft < l_smooth) is possible up to {where} (eq. 13)")
     elif math.isfinite(softening_pc):
-        out.append(f"softening {fmt(softening_pc)} pc >= {fmt(rec.softening_min_subk_pc)} pc: l_soft > l_smooth "
-                   f"up to {where}, no sub-kernel fragmentation is induced (eq. 13)")
+        out.append(f"softening {fmt(softening_pc, 'pc')} >= {fmt(rec.softening_min_subk_pc, 'pc')}: "
+                   f"l_soft > l_smooth up to {where}, no sub-kernel fragmentation is induced (eq. 13)")
     return out
 
 
@@ -133,10 +134,10 @@ def recommend(resolution, *, nH_max_recomputed_cm3: float, n_sim_max_cm3: float 
     at_max = _at(resolution, nH_max_recomputed_cm3, X_H, "highest recomputed density of the snapshot")
     h_min_pc = float(resolution.h_min.v) if resolution.h_min is not None else 0.0
     eps = float(resolution.softening.v)
-    messages = _messages(at_user, "n_sim,max = {n} cm^-3 (" + src + ")", h_min_pc, eps)
-    messages += _messages(at_max, "the highest recomputed density (n_H = {n} cm^-3)", h_min_pc, eps)
+    messages = _messages(at_user, "n_sim,max = {n} (" + src + ")", h_min_pc, eps)
+    messages += _messages(at_max, "the highest recomputed density (n_H = {n})", h_min_pc, eps)
     m_B = float(resolution.particle_mass.v)
     if zone_mass_recomputed_Msun > 0:
-        messages.append(f"{fmt(zone_mass_recomputed_Msun)} Msun of gas ({fmt(zone_mass_recomputed_Msun / m_B)} "
+        messages.append(f"{fmt(zone_mass_recomputed_Msun, 'Msun')} of gas ({fmt(zone_mass_recomputed_Msun / m_B)} "
                         "particle masses) is in the runaway collapse zone with the recomputed densities")
     return Recommendations(at_user, at_max, tuple(messages))

@@ -1,4 +1,4 @@
-"""Number formatting for the stages' sentences and JSON conversion for summary.json."""
+"""Number formatting for the stages' sentences (:func:`snapcheck.units.format_number`) and JSON for summary.json."""
 
 from __future__ import annotations
 
@@ -6,24 +6,20 @@ import math
 
 import numpy as np
 
+from ..units import format_number
+
 __all__ = ["fmt", "finite_or_none", "log_or_none", "jsonable", "overall_source"]
 
 
-def fmt(x) -> str:
-    """Three significant figures, as a person would write them (2.1e9, 77.5, 0.031); "n/a" for None/NaN.
+def fmt(x, unit: str | None = None, digits: int = 3) -> str:
+    """A number in the stages' sentences: :func:`snapcheck.units.format_number` (the one number format).
 
     Examples
     --------
-    >>> fmt(2.1e9), fmt(77.5), fmt(0.031), fmt(None)
-    ('2.10e9', '77.5', '0.031', 'n/a')
+    >>> fmt(2.1e9, "Msun"), fmt(1050, "cm^-3"), fmt(77.5), fmt(0.031), fmt(None)
+    ('2.10e9 Msun', '1050 cm^-3', '77.5', '0.031', 'n/a')
     """
-    if x is None or not math.isfinite(x):
-        return "n/a"
-    if x == 0:
-        return "0"
-    if 1e-2 <= abs(x) < 1e4:
-        return f"{x:.3g}"
-    return f"{x:.2e}".replace("e+0", "e").replace("e-0", "e-").replace("e+", "e")
+    return format_number(x, digits, unit)
 
 
 def finite_or_none(x):

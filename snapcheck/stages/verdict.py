@@ -75,9 +75,9 @@ def _reasons(gas, m_B: float, min_gas: int) -> list:
     converged_zone = gas.zone_mass_Msun("recomputed") - gas.nonconverged_zone_mass_Msun
     if gas.nonconverged_count and converged_zone < threshold <= converged_zone + gas.nonconverged_mass_Msun:
         out.append(f"the density solve did not converge for {gas.nonconverged_count} of {gas.count} particles "
-                   f"({fmt(gas.nonconverged_mass_Msun)} Msun, {fmt(100 * gas.nonconverged_mass_Msun / gas.mass_Msun)} "
-                   f"% of the gas mass), enough to change whether the runaway zone holds the {fmt(threshold)} Msun "
-                   "that flags a run")
+                   f"({fmt(gas.nonconverged_mass_Msun, 'Msun')}, "
+                   f"{fmt(100 * gas.nonconverged_mass_Msun / gas.mass_Msun, '%')} of the gas mass), enough to "
+                   f"change whether the runaway zone holds the {fmt(threshold, 'Msun')} that flags a run")
     return out
 
 
@@ -107,19 +107,19 @@ def judge(info, gas, clumps, recs, *, min_gas: int | None = None) -> Verdict:
         user, hi = recs.at_n_sim_max, recs.at_highest_recomputed
         tail = ""
         if math.isfinite(user.h_min_max_pc):
-            tail = (f"; recommended h_min < {fmt(user.h_min_max_pc)} pc for gas up to n_sim,max = "
-                    f"{fmt(user.n_H_cm3)} cm^-3")
+            tail = (f"; recommended h_min < {fmt(user.h_min_max_pc, 'pc')} for gas up to n_sim,max = "
+                    f"{fmt(user.n_H_cm3, 'cm^-3')}")
         if math.isfinite(hi.h_min_max_pc):
-            tail += (f" (h_min < {fmt(hi.h_min_max_pc)} pc at the highest recomputed density, "
-                     f"{fmt(hi.n_H_cm3)} cm^-3)")
-        return Verdict("flagged", f"h_min is too large for this run: {fmt(m_rec)} Msun of gas is in the runaway "
-                       f"collapse zone (recomputed densities; {fmt(m_stored)} Msun with the stored ones){tail}.")
+            tail += (f" (h_min < {fmt(hi.h_min_max_pc, 'pc')} at the highest recomputed density, "
+                     f"{fmt(hi.n_H_cm3, 'cm^-3')})")
+        return Verdict("flagged", f"h_min is too large for this run: {fmt(m_rec, 'Msun')} of gas is in the runaway "
+                       f"collapse zone (recomputed densities; {fmt(m_stored, 'Msun')} with the stored ones){tail}.")
     h_min_pc = info.h_min_pc
     from ..criteria import zones as crit_zones
 
     nH_hmin = float(crit_zones.nH_at_h_min(res, X_H=info.X_H).to_value("cm**-3"))
-    where = f"n_H,hmin = {fmt(nH_hmin)} cm^-3" if math.isfinite(nH_hmin) else "no minimum smoothing length"
-    msg = (f"No significant gas mass is in the runaway collapse zone (h_min = {fmt(h_min_pc)} pc, {where}): "
+    where = f"n_H,hmin = {fmt(nH_hmin, 'cm^-3')}" if math.isfinite(nH_hmin) else "no minimum smoothing length"
+    msg = (f"No significant gas mass is in the runaway collapse zone (h_min = {fmt(h_min_pc, 'pc')}, {where}): "
            "h_min is small enough for this run")
     n_out = clumps.counts.get("count_outside_centre", 0)
     if n_out:

@@ -69,7 +69,7 @@ def test_json_to_stdout_validates_and_fail_if_zone_mass_exits_3(capsys, large):
     validate_summary(summary)
     entry = summary["snapshots"][0]
     assert entry["runaway_zone"]["mass_recomputed_Msun"] > 1e8
-    assert "runaway-zone gas mass above 1e+08 Msun" in captured.err
+    assert "runaway-zone gas mass above 1.00e8 Msun" in captured.err
 
 
 def test_override_of_h_min_is_used_and_recorded_as_command_line(capsys, small):

@@ -112,7 +112,8 @@ def test_html_is_self_contained_with_the_verdict_first(report):
     text = index.read_text()
     body = text[text.index("<body>"):]
     assert body.index('id="verdict"') < body.index("<h2")
-    assert "2.1e+09 Msun" in body or "2.1e9" in body
+    # the page's own numbers use the one number format: M_zone (recomputed) = 2.1e9 Msun of the fake
+    assert '<td class="l">M_zone, recomputed densities</td><td class="">2.10e9</td><td class="">Msun</td>' in body
     # every figure is embedded; nothing is fetched from anywhere
     assert len(re.findall(r'<img src="data:image/png;base64,', text)) == 17
     assert not re.search(r'(src|href)="(?!data:)', text)
@@ -158,3 +159,15 @@ def test_colour_scales_are_shared_by_all_snapshots():
     # the phase colour scale spans the heaviest pixel of any panel: at least one particle mass
     assert scales.phase_norm.vmax >= math.log10(1e5)
     assert scales.map_norm.vmax > scales.map_norm.vmin > 0
+
+
+def test_report_tables_print_numbers_in_the_one_format():
+    """snapcheck.units.format_number everywhere: "2.10e9" and "1050", never Python's "2.1e+09" or "1.05e+03"."""
+    from snapcheck.report.html import render_html
+
+    page = render_html(fake_result(3), {})
+    cells = re.findall(r"<td[^>]*>([^<]*)</td>", page)
+    assert len(cells) > 100
+    assert [c for c in cells if re.search(r"\de[+]|\de-0", c)] == []
+    # the fake's zone mass 2.1e9 Msun and the third snapshot's h_min 77.5 / 100 = 0.775 pc
+    assert "2.10e9" in cells and "0.775" in cells

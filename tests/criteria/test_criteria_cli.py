@@ -16,7 +16,7 @@ def run(capsys, *argv):
 def test_preset_eagle_prints_the_table_with_units_and_sources(capsys):
     status, out, err = run(capsys, "--preset", "EAGLE")
     assert status == 0 and err == ""
-    for needle in ("1.81e+06 Msun", "700 pc", "108.5 pc", "79.83 cm^-3", "eq. 8", "eqs. 11/15", "eq. 13",
+    for needle in ("1.81e6 Msun", "700 pc", "108.5 pc", "79.83 cm^-3", "eq. 8", "eqs. 11/15", "eq. 13",
                    "preset EAGLE (Table 2)", "TOO LARGE"):
         assert needle in out, needle
 

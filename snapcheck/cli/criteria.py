@@ -177,6 +177,28 @@ def _finite(x):
     return x if math.isfinite(x) else None
 
 
+def _messages(res, *, h_min, h_max, eps, eps_min, l_soft_min, n_max_cm3, n_max_subk_cm3, h_ok, eps_ok) -> list:
+    """What to change, one sentence for h_min (eqs. 11/15) and one for the softening (eq. 13); lengths in pc."""
+    pc = lambda x: format_number(x, unit="pc")  # noqa: E731
+    n_max, n_subk = format_number(n_max_cm3, unit="cm^-3"), format_number(n_max_subk_cm3, unit="cm^-3")
+    if h_ok:
+        messages = [f"h_min = {pc(h_min)} is below h(n_max = {n_max}) = {pc(h_max)}: the smoothing length is not "
+                    "held at h_min up to n_max (eqs. 11/15)."]
+    else:
+        messages = [f"h_min = {pc(h_min)} is too large for densities up to {n_max}: set h_min below {pc(h_max)} "
+                    f"(eqs. 11/15), e.g. h_min_ratio {format_number(h_max * res.gamma_k / (3 * eps))} in SWIFT."]
+    if res.softening_mode == "adaptive":
+        messages.append("adaptive softening: sub-kernel collapse is suppressed by design (sec. 3.2.2.2); "
+                        "eq. 13 applies to constant softening only.")
+    elif eps_ok:
+        messages.append(f"epsilon = {pc(eps)} keeps l_soft = 1.5 epsilon above l_smooth for n_H > {n_subk} "
+                        f"(eq. 13 needs epsilon >= {pc(eps_min)}).")
+    else:
+        messages.append(f"epsilon = {pc(eps)} allows sub-kernel collapse (zone D) above {n_subk}: eq. 13 needs "
+                        f"epsilon >= {pc(eps_min)} (l_soft = 1.5 epsilon >= {pc(l_soft_min)}).")
+    return messages
+
+
 def criteria_summary(res, condition_ii: str = "fit", n_max_cm3: float = 1e4, n_max_subk_cm3: float = 10.0) -> dict:
     """The numbers ``snapcheck criteria`` prints, as a JSON-ready dict.
 
@@ -209,27 +231,8 @@ def criteria_summary(res, condition_ii: str = "fit", n_max_cm3: float = 1e4, n_m
     eps = float(res.softening.v)
     h_ok = h_min <= h_max
     eps_ok = eps >= eps_min if res.softening_mode == "constant" else True
-    messages = []
-    if h_ok:
-        messages.append(f"h_min = {format_number(h_min, unit='pc')} is below h(n_max = {format_number(n_max_cm3, unit='cm^-3')}) = "
-                        f"{format_number(h_max, unit='pc')}: "
-                        "the smoothing length is not held at h_min up to n_max (eqs. 11/15).")
-    else:
-        messages.append(f"h_min = {format_number(h_min, unit='pc')} is too large for densities up to "
-                        f"{format_number(n_max_cm3, unit='cm^-3')}: set "
-                        f"h_min below {format_number(h_max, unit='pc')} (eqs. 11/15), e.g. h_min_ratio "
-                        f"{format_number(h_max * res.gamma_k / (3 * eps))} in SWIFT.")
-    if res.softening_mode == "adaptive":
-        messages.append("adaptive softening: sub-kernel collapse is suppressed by design (sec. 3.2.2.2); "
-                        "eq. 13 applies to constant softening only.")
-    elif eps_ok:
-        messages.append(f"epsilon = {format_number(eps, unit='pc')} keeps l_soft = 1.5 epsilon above l_smooth for n_H > "
-                        f"{format_number(n_max_subk_cm3, unit='cm^-3')} (eq. 13 needs epsilon >= "
-                        f"{format_number(eps_min, unit='pc')}).")
-    else:
-        messages.append(f"epsilon = {format_number(eps, unit='pc')} allows sub-kernel collapse (zone D) above "
-                        f"{format_number(n_max_subk_cm3, unit='cm^-3')}: eq. 13 needs epsilon >= "
-                        f"{format_number(eps_min, unit='pc')} (l_soft = 1.5 epsilon >= {format_number(l_soft_min, unit='pc')}).")
+    messages = _messages(res, h_min=h_min, h_max=h_max, eps=eps, eps_min=eps_min, l_soft_min=l_soft_min,
+                         n_max_cm3=n_max_cm3, n_max_subk_cm3=n_max_subk_cm3, h_ok=h_ok, eps_ok=eps_ok)
     n_cross = (float(zones.nH_at_l_soft_equals_l_smooth(res).v) if res.softening_mode == "constant" else math.nan)
     out = res.to_dict()
     out.update({

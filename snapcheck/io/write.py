@@ -212,6 +212,67 @@ def write_swift(path, *, boxsize, time=None, gas: dict, stars: dict | None = Non
         With ``nfiles > 1``, also write the virtual meta-file at ``path``.
     """
     path = os.fspath(path)
+    frame = _swift_frame(boxsize=boxsize, time=time, kernel=kernel, scale_factor=scale_factor, little_h=little_h,
+                         cosmology=cosmology, units=units)
+    u = frame.u
+    sets = {name: data for name, data in (("gas", gas), ("dark_matter", dark_matter), ("stars", stars),
+                                          ("black_holes", black_holes)) if data is not None}
+    counts = {name: _check_columns(name, data) for name, data in sets.items()}
+    layout = _swift_order_and_ranges(sets, counts, u, frame.a_code, frame.box_code, cells, nfiles)
+    eps_phys, eps_com = _swift_softenings(softening, comoving_softening, u, frame.a)
+    u_iso_code = None
+    if isothermal_internal_energy is not None:
+        u_iso_code = _scalar(isothermal_internal_energy, "cm**2/s**2", "isothermal_internal_energy") / u["velocity"] ** 2
+    params = _swift_parameters(periodic=periodic, eta=eta, x_h=hydrogen_mass_fraction, u=u, h_min_ratio=h_min_ratio,
+                               eps_phys=eps_phys, eps_com=eps_com, u_iso_code=u_iso_code,
+                               cosmological=frame.cosmological, h=frame.h, a=frame.a, parameters=parameters)
+    run = _SwiftRun(_swift_initial_masses(sets, counts, u), eta, hydrogen_mass_fraction, equation_of_state, u_iso_code,
+                    adiabatic_index, eps_phys, eps_com, params, adaptive_softening)
+    member_paths = _member_paths(path, nfiles)
+    for i, member in enumerate(member_paths):
+        _write_swift_member(member, i, frame, run, sets, counts, layout, cells, nfiles)
+    if nfiles > 1 and virtual:
+        _write_swift_virtual(path, member_paths, sets, counts, layout[2], frame, run)
+
+
+@dataclasses.dataclass(frozen=True)
+class _SwiftFrame:
+    """The code-unit frame of one SWIFT write: units, cosmology, time and box in code units."""
+
+    u: dict  # code units {"length": cm, "mass": g, "velocity": cm/s}
+    a: float  # scale factor
+    cosmological: bool
+    cosmology: object  # astropy FLRW, or None
+    h: float  # little h (1.0 outside cosmological runs)
+    z: float  # 1 / a - 1
+    time_code: float  # time / (code length / code velocity)
+    box_code: np.ndarray  # (3,) comoving box in code units
+    kernel: object  # snapcheck.sph.kernels.Kernel
+
+    @property
+    def a_code(self) -> float:
+        """The a that turns physical into the stored comoving values (1 outside cosmological runs)."""
+        return self.a if self.cosmological else 1.0
+
+
+@dataclasses.dataclass(frozen=True)
+class _SwiftRun:
+    """The run's settings that every member file's metadata records (code units)."""
+
+    initial_mass: np.ndarray  # Header InitialMassTable
+    eta: float
+    x_h: float  # hydrogen mass fraction
+    eos: str  # HydroScheme "Equation of state"
+    u_iso_code: float | None  # isothermal internal energy
+    gamma: float  # adiabatic index
+    eps_phys: float | None  # maximal physical baryon softening
+    eps_com: float | None  # comoving baryon softening
+    params: dict  # /Parameters entries
+    adaptive: bool  # --with-adaptive-softening
+
+
+def _swift_frame(*, boxsize, time, kernel, scale_factor, little_h, cosmology, units) -> _SwiftFrame:
+    """Code units, cosmology, time (default: the cosmology's age at a, or 0) and box of one SWIFT write."""
     u = dict(SWIFT_UNITS, **(units or {}))
     u_t = u["length"] / u["velocity"]
     a = float(scale_factor)
@@ -226,43 +287,24 @@ def write_swift(path, *, boxsize, time=None, gas: dict, stars: dict | None = Non
         time_s = _scalar(time, "s", "time")
     box = np.broadcast_to(np.asarray(unyt.unyt_array(boxsize).to("cm").d, dtype=float), (3,)).copy()
     box_code = box / u["length"] / (a if cosmological else 1.0)
-    k = get_kernel(kernel)
-    sets = {name: data for name, data in (("gas", gas), ("dark_matter", dark_matter), ("stars", stars),
-                                          ("black_holes", black_holes)) if data is not None}
-    counts = {name: _check_columns(name, data) for name, data in sets.items()}
+    return _SwiftFrame(u, a, cosmological, cosmology, h, z, time_s / u_t, box_code, get_kernel(kernel))
 
-    order, cell_of, ranges, file_of_cell = _swift_order_and_ranges(sets, counts, u, a if cosmological else 1.0,
-                                                                   box_code, cells, nfiles)
-    initial_mass = _swift_initial_masses(sets, counts, u)
-    eps_phys, eps_com = _swift_softenings(softening, comoving_softening, u, a)
-    u_iso_code = None
-    if isothermal_internal_energy is not None:
-        u_iso_code = _scalar(isothermal_internal_energy, "cm**2/s**2", "isothermal_internal_energy") / u["velocity"] ** 2
-    params = _swift_parameters(periodic=periodic, eta=eta, x_h=hydrogen_mass_fraction, u=u, h_min_ratio=h_min_ratio,
-                               eps_phys=eps_phys, eps_com=eps_com, u_iso_code=u_iso_code, cosmological=cosmological,
-                               h=h, a=a, parameters=parameters)
 
-    member_paths = _member_paths(path, nfiles)
-    for i, member in enumerate(member_paths):
-        num_this, num_total = _swift_member_counts(sets, counts, ranges, i)
-        with h5py.File(member, "w") as fh:
-            _write_swift_metadata(fh, box_code, time_s / u_t, a, z, cosmological, cosmology, h, num_this, num_total,
-                                  initial_mass, nfiles, i, False, u, k, eta, hydrogen_mass_fraction, equation_of_state,
-                                  u_iso_code, adaptive_index=adiabatic_index, eps_phys=eps_phys, eps_com=eps_com,
-                                  params=params, adaptive=adaptive_softening)
-            for name, data in sets.items():
-                lo, hi = ranges[name][i]
-                grp = fh.create_group(f"PartType{_SWIFT_TYPES[name]}")
-                sel = order[name][lo:hi]
-                for key, values in data.items():
-                    _write_swift_column(grp, key, values, sel, u, a if cosmological else 1.0)
-            if cells > 0:
-                _write_swift_cells(fh, sets, cell_of, order, ranges, file_of_cell, cells, box_code, u, a,
-                                   cosmological, i)
-    if nfiles > 1 and virtual:
-        _write_swift_virtual(path, member_paths, sets, counts, ranges, box_code, time_s / u_t, a, z, cosmological,
-                             cosmology, h, initial_mass, u, k, eta, hydrogen_mass_fraction, equation_of_state,
-                             u_iso_code, adiabatic_index, eps_phys, eps_com, params, adaptive_softening)
+def _write_swift_member(member, i, frame: _SwiftFrame, run: _SwiftRun, sets, counts, layout, cells, nfiles) -> None:
+    """Member file ``i``: metadata, its share of each type's particles and (with cells) the cell table."""
+    order, cell_of, ranges, file_of_cell = layout
+    num_this, num_total = _swift_member_counts(sets, counts, ranges, i)
+    with h5py.File(member, "w") as fh:
+        _write_swift_metadata(fh, frame, run, num_this, num_total, nfiles, i, False)
+        for name, data in sets.items():
+            lo, hi = ranges[name][i]
+            grp = fh.create_group(f"PartType{_SWIFT_TYPES[name]}")
+            sel = order[name][lo:hi]
+            for key, values in data.items():
+                _write_swift_column(grp, key, values, sel, frame.u, frame.a_code)
+        if cells > 0:
+            _write_swift_cells(fh, sets, cell_of, order, ranges, file_of_cell, cells, frame.box_code, frame.u,
+                               frame.a, frame.cosmological, i)
 
 
 def _swift_order_and_ranges(sets, counts, u, a_code, box_code, cells, nfiles):
@@ -359,9 +401,13 @@ def _swift_unit_attrs(obj, u: dict) -> None:
                      "Unit temperature in cgs (U_T)": np.array([1.0])})
 
 
-def _write_swift_metadata(fh, box_code, time_code, a, z, cosmological, cosmology, h, num_this, num_total,
-                          initial_mass, nfiles, this_file, virtual, u, k, eta, x_h, eos, u_iso_code, *,
-                          adaptive_index, eps_phys, eps_com, params, adaptive):
+def _write_swift_metadata(fh, frame: _SwiftFrame, run: _SwiftRun, num_this, num_total, nfiles, this_file,
+                          virtual) -> None:
+    """Header, Units, Code, Cosmology, GravityScheme, HydroScheme and Parameters groups, as SWIFT writes them."""
+    box_code, time_code, a, z, cosmological = frame.box_code, frame.time_code, frame.a, frame.z, frame.cosmological
+    cosmology, h, u, k = frame.cosmology, frame.h, frame.u, frame.kernel
+    initial_mass, eta, x_h, eos, u_iso_code = run.initial_mass, run.eta, run.x_h, run.eos, run.u_iso_code
+    adaptive_index, eps_phys, eps_com, params, adaptive = run.gamma, run.eps_phys, run.eps_com, run.params, run.adaptive
     header = fh.create_group("Header")
     _set_attrs(header, {
         "BoxSize": np.asarray(box_code, dtype=np.float64), "Code": "SWIFT", "Dimension": np.array([3], dtype=np.int32),
@@ -480,16 +526,13 @@ def _write_swift_cells(fh, sets, cell_of, order, ranges, file_of_cell, cells, bo
         grp["MaxPositions"].create_dataset(group, data=maxs)
 
 
-def _write_swift_virtual(path, member_paths, sets, counts, ranges, box_code, time_code, a, z, cosmological,
-                         cosmology, h, initial_mass, u, k, eta, x_h, eos, u_iso_code, gamma, eps_phys, eps_com,
-                         params, adaptive):
+def _write_swift_virtual(path, member_paths, sets, counts, ranges, frame: _SwiftFrame, run: _SwiftRun) -> None:
+    """SWIFT's virtual meta-file at ``path``: the members' datasets as one virtual dataset per field."""
     num_total = np.zeros(7, dtype=np.int64)
     for name in sets:
         num_total[_SWIFT_TYPES[name]] = counts[name]
     with h5py.File(path, "w") as fh:
-        _write_swift_metadata(fh, box_code, time_code, a, z, cosmological, cosmology, h, num_total, num_total,
-                              initial_mass, 1, 0, True, u, k, eta, x_h, eos, u_iso_code, adaptive_index=gamma,
-                              eps_phys=eps_phys, eps_com=eps_com, params=params, adaptive=adaptive)
+        _write_swift_metadata(fh, frame, run, num_total, num_total, 1, 0, True)
         fh["Header"].attrs["NumFilesPerSnapshot"] = np.array([len(member_paths)], dtype=np.int32)
         with h5py.File(member_paths[0], "r") as first:
             for name in sets:

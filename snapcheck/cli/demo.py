@@ -11,6 +11,7 @@ import numpy as np
 import unyt
 
 from ..errors import InvalidParameterError
+from ..units import format_number
 from ._common import add_force, int_type, positive_quantity_type, stderr_is_terminal
 
 __all__ = ["register", "run", "density_comparison", "clump_numbers", "DEMO_CLOUD", "SCAN_RATIOS"]
@@ -275,21 +276,23 @@ def clump_numbers(snapshot_audit) -> dict:
 
 
 def _print_summary(pairs, comparison, finals, args, report, elapsed):
+    num = format_number
     print("recomputed (h_min = 0) / stored gas density at the end of each run:")
     print(f"  {'run':<28}{'at h_min':>9}{'median':>9}{'p99':>9}{'max':>9}{'densest 1%':>12}")
     for label, ratio in pairs:
         c = comparison[label]
-        print(f"  {f'h_min_ratio {ratio:g}':<28}{100 * c['fraction_at_h_min']:>8.1f}%{c['median']:>9.3g}"
-              f"{c['p99']:>9.3g}{c['max']:>9.3g}{c['densest_1pc_median']:>12.3g}")
+        print(f"  {f'h_min_ratio {ratio:g}':<28}{100 * c['fraction_at_h_min']:>8.1f}%{num(c['median']):>9}"
+              f"{num(c['p99']):>9}{num(c['max']):>9}{num(c['densest_1pc_median']):>12}")
     if finals:
-        print(f"stars and clumps at the end of each run (e_sf = {args.sf_efficiency:g}; FoF 25 pc, >= 50 members):")
+        print(f"stars and clumps at the end of each run (e_sf = {args.sf_efficiency:g}; FoF 25 pc, >= 50 members;"
+              " masses in Msun):")
         print(f"  {'run':<28}{'new stars':>12}{'clumps':>8}{'in clumps':>12}{'fraction':>10}{'M_zone rec':>12}"
               f"{'M_zone st':>11}")
         for label, ratio in pairs:
             n = clump_numbers(finals[label])
-            print(f"  {f'h_min_ratio {ratio:g}':<28}{n['formed_mass_Msun']:>12.3g}{n['clumps']:>8d}"
-                  f"{n['clump_mass_Msun']:>12.3g}{n['fraction_in_clumps']:>10.2f}{n['zone_recomputed_Msun']:>12.3g}"
-                  f"{n['zone_stored_Msun']:>11.3g}  Msun")
+            print(f"  {f'h_min_ratio {ratio:g}':<28}{num(n['formed_mass_Msun']):>12}{n['clumps']:>8d}"
+                  f"{num(n['clump_mass_Msun']):>12}{n['fraction_in_clumps']:>10.2f}"
+                  f"{num(n['zone_recomputed_Msun']):>12}{num(n['zone_stored_Msun']):>11}")
     if not args.scan and len(pairs) == 2:
         big, small = comparison["large"]["densest_1pc_median"], comparison["small"]["densest_1pc_median"]
         print(f"With the large h_min the densest 1 % of the gas is {big:.1f}x denser than stored; with the tiny "

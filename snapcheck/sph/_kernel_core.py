@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from numba import njit
 
-__all__ = ["shape", "shape_and_dq", "kernel_sum"]
+__all__ = ["shape", "shape_and_dq", "kernel_sum", "mass_and_count_sums"]
 
 
 @njit(cache=True)
@@ -77,6 +77,33 @@ def shape_and_dq(kernel_id: int, q: float):
             -22.0 * q * (1.0 + 7.0 * q + 16.0 * q * q) * u7)
 
 
+# Reassociation lets LLVM vectorise the reductions (the sums then differ from a serial loop in the
+# last bits only, the same way for any thread count); contraction allows fused multiply-adds.
+_FAST = {"reassoc", "contract"}
+
+
+@njit(cache=True, fastmath=_FAST)
+def _wendland_c2_sums(count, r, m, inv_h, weighted):
+    """Branch-free sum_j w_j f(q_j) and -sum_j w_j q_j f'(q_j) for Wendland C2 (``q`` clipped at 1)."""
+    s = 0.0
+    ds = 0.0
+    if weighted:
+        for j in range(count):
+            q = min(r[j] * inv_h, 1.0)
+            u = 1.0 - q
+            u3 = u * u * u
+            s += m[j] * (u3 * u * (1.0 + 4.0 * q))
+            ds += m[j] * (20.0 * q * q * u3)
+    else:
+        for j in range(count):
+            q = min(r[j] * inv_h, 1.0)
+            u = 1.0 - q
+            u3 = u * u * u
+            s += u3 * u * (1.0 + 4.0 * q)
+            ds += 20.0 * q * q * u3
+    return s, ds
+
+
 @njit(cache=True)
 def kernel_sum(count, r, m, inv_h, kernel_id, mass_weighted):
     """The one kernel-sum loop of the numba core, over ``r[:count]`` (distances) and ``m[:count]``.
@@ -84,8 +111,11 @@ def kernel_sum(count, r, m, inv_h, kernel_id, mass_weighted):
     Returns ``S = sum_j w_j f(q_j)`` and ``dS/dln H = -sum_j w_j q_j f'(q_j)`` with
     ``q_j = r_j inv_h`` (``inv_h = 1 / H``), ``w_j = m_j`` when ``mass_weighted`` and 1 otherwise;
     terms with ``q >= 1`` vanish. The density is ``norm / H^3`` times the mass-weighted ``S``; the
-    h-rho solve takes its Newton step in ln H from the pair.
+    h-rho solve takes its Newton step in ln H from the pair. Wendland C2 (SWIFT's default) has a
+    branch-free, vectorised loop; the other kernels the generic one.
     """
+    if kernel_id == 0:
+        return _wendland_c2_sums(count, r, m, inv_h, mass_weighted)
     s = 0.0
     ds = 0.0
     for j in range(count):
@@ -96,3 +126,23 @@ def kernel_sum(count, r, m, inv_h, kernel_id, mass_weighted):
             s += w * f
             ds -= w * df * q
     return s, ds
+
+
+@njit(cache=True, fastmath=_FAST)
+def mass_and_count_sums(count, r, m, inv_h, kernel_id):
+    """``sum_j m_j f(q_j)`` and ``sum_j f(q_j)`` in one pass (the density and SWIFT's neighbour number)."""
+    sm = 0.0
+    s1 = 0.0
+    if kernel_id == 0:
+        for j in range(count):
+            q = min(r[j] * inv_h, 1.0)
+            u = 1.0 - q
+            f = u * u * u * u * (1.0 + 4.0 * q)
+            sm += m[j] * f
+            s1 += f
+        return sm, s1
+    for j in range(count):
+        f = shape(kernel_id, r[j] * inv_h)
+        sm += m[j] * f
+        s1 += f
+    return sm, s1

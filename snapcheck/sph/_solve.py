@@ -30,8 +30,9 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ._kernel_core import kernel_sum, shape
-from ._tree import gather_box_growing
+from ..validation import minimum_image
+from ._kernel_core import kernel_sum, mass_and_count_sums, shape
+from ._tree import gather_box_growing, gather_leaves_growing
 
 __all__ = ["solve_groups", "group_guesses", "MAX_ITERATIONS", "MAX_GATHERS", "GUESS_TRUST"]
 
@@ -50,6 +51,7 @@ GROW_MIN = 1.25  # bounds on the growth of a ball radius that did not bracket th
 GROW_MAX = 4.0
 NEWTON_SHRINK = 0.5  # a Newton step must be below this fraction of the step two iterations back
 FIRST_CAPACITY = 1024  # starting size of the candidate buffers (grown x4 when too small)
+FIRST_LEAVES = 128  # starting size of a group's leaf list (grown x4 when too small)
 
 
 @njit(cache=True)
@@ -131,13 +133,9 @@ def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, t
 def _finish(count, r, m, m_i, H, kernel_id, norm, mass_weighted):
     """Density (Msun/pc^3) and weighted neighbour number at support H."""
     inv_h = 1.0 / H
-    rho_sum, _ = kernel_sum(count, r, m, inv_h, kernel_id, True)
+    rho_sum, count_sum = mass_and_count_sums(count, r, m, inv_h, kernel_id)
     rho = norm * rho_sum * inv_h * inv_h * inv_h
-    if mass_weighted:
-        ngb = FOUR_PI_3 * norm * rho_sum / m_i
-    else:
-        count_sum, _ = kernel_sum(count, r, m, inv_h, kernel_id, False)
-        ngb = FOUR_PI_3 * norm * count_sum
+    ngb = FOUR_PI_3 * norm * (rho_sum / m_i if mass_weighted else count_sum)
     return rho, ngb
 
 
@@ -283,109 +281,167 @@ def _trusted(h_guess, estimate, trust):
     return 0.0
 
 
-# A long jitted kernel on purpose: the group gather, the per-particle solves and the retries share
-# the gathered buffers, which numba cannot pass between small functions without copies.
+@njit(cache=True)
+def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2, periodic, box, buf_r, buf_m):
+    """Distances (< sqrt(R2)) and masses of the particles around ``c + p`` from a group's leaves.
+
+    ``(px, py, pz)`` is the particle's offset from the group centre ``(cx, cy, cz)``; ``lbox`` and
+    ``lrange`` come from :func:`snapcheck.sph._tree.gather_leaves` around that centre. A leaf is
+    read only if its box overlaps the ball, so a particle tests its ~20 overlapping leaves' particles
+    instead of all of the group's candidates. The separations are formed as ``(x_k - c + shift) - p``,
+    the same operations (in the same leaf order) as a minimum-image gather around ``c`` followed by a
+    filter, so the sums do not depend on how the candidates were found. Returns the count in
+    ``buf_r[:count]``, ``buf_m[:count]`` (their capacity must exceed the number of particles in the leaves).
+    """
+    R2box = R2 * (1.0 + 1e-9)  # a leaf is skipped only when clearly outside (rounding)
+    n = 0
+    for leaf in range(nl):
+        gx = max(abs(lbox[leaf, 0] - px) - lbox[leaf, 3], 0.0)
+        gy = max(abs(lbox[leaf, 1] - py) - lbox[leaf, 4], 0.0)
+        gz = max(abs(lbox[leaf, 2] - pz) - lbox[leaf, 5], 0.0)
+        if gx * gx + gy * gy + gz * gz >= R2box:
+            continue
+        k0 = lrange[leaf, 0]
+        k1 = lrange[leaf, 1]
+        if lrange[leaf, 2] == 1:
+            sx = lbox[leaf, 6]
+            sy = lbox[leaf, 7]
+            sz = lbox[leaf, 8]
+            for k in range(k0, k1):  # branch-free compaction: always write, advance when inside
+                dx = (tpos[k, 0] - cx + sx) - px
+                dy = (tpos[k, 1] - cy + sy) - py
+                dz = (tpos[k, 2] - cz + sz) - pz
+                r2 = dx * dx + dy * dy + dz * dz
+                buf_r[n] = r2
+                buf_m[n] = tmass[k]
+                n += r2 < R2
+        else:
+            for k in range(k0, k1):
+                dx = minimum_image(tpos[k, 0] - cx, box[0], periodic) - px
+                dy = minimum_image(tpos[k, 1] - cy, box[1], periodic) - py
+                dz = minimum_image(tpos[k, 2] - cz, box[2], periodic) - pz
+                r2 = dx * dx + dy * dy + dz * dz
+                buf_r[n] = r2
+                buf_m[n] = tmass[k]
+                n += r2 < R2
+    for j in range(n):
+        buf_r[j] = math.sqrt(buf_r[j])
+    return n
+
+
+@njit(cache=True)
+def _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r):
+    """Centre, half-widths (pc) and first gather radius of the group ``targets[a:b]``."""
+    blo = np.full(3, np.inf)
+    bhi = np.full(3, -np.inf)
+    Rg = 0.0
+    for t in range(a, b):
+        i = targets[t]
+        for d in range(3):
+            blo[d] = min(blo[d], tpos[i, d])
+            bhi[d] = max(bhi[d], tpos[i, d])
+        hg = _trusted(H_guess[t], est, trust)
+        Rg = max(Rg, GROUP_MARGIN * (hg if hg > 0.0 else est))
+    Rg = min(max(Rg, H_min), cap_r)
+    return (0.5 * (blo[0] + bhi[0]), 0.5 * (blo[1] + bhi[1]), 0.5 * (blo[2] + bhi[2]),
+            0.5 * (bhi[0] - blo[0]), 0.5 * (bhi[1] - blo[1]), 0.5 * (bhi[2] - blo[2]), Rg)
+
+
+@njit(cache=True)
+def _solve_in_group(i, Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id, norm, T,
+                    mass_weighted, H_min, tol, max_iter, buf_r, buf_m):
+    """Solve particle i from its group's leaves, growing its ball up to the group radius Rg.
+
+    Returns (done, H, rho, ngb, iterations, converged, at_h_min, stalled, R, g(R)); when ``done``
+    is false the root lies beyond Rg and (R, g(R)) say how far the particle got.
+    """
+    m_i = tmass[i]
+    R = min(max(BALL_MARGIN * Hg, H_min), Rg)
+    px = tpos[i, 0] - cx
+    py = tpos[i, 1] - cy
+    pz = tpos[i, 2] - cz
+    gR = 0.0
+    for _ in range(MAX_GATHERS):
+        count = _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R * R, periodic, box,
+                                  buf_r, buf_m)
+        gR, dgR = kernel_sum(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted)
+        if mass_weighted:
+            gR /= m_i
+            dgR /= m_i
+        if gR >= T:
+            # without a given guess, a Newton step in ln H from R itself gives the start
+            if given <= 0.0 and dgR > 0.0 and gR > T:
+                Hg = R * math.exp(-(math.log(gR) - math.log(T)) * gR / dgR)
+            H, iters, conv, at_min, stalled = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id, T,
+                                                            mass_weighted, H_min, tol, max_iter)
+            rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)
+            return True, H, rho, ngb, iters, conv, at_min, stalled, R, gR
+        if R >= Rg:
+            break
+        R = min(_grow(R, gR, T), Rg)
+    return False, 0.0, 0.0, 0.0, 0, False, False, False, R, gR
+
+
+@njit(cache=True)
+def _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled,
+           out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
+    """Write one particle's solution into the output arrays at slot t."""
+    out_H[t] = H
+    out_rho[t] = rho
+    out_ngb[t] = ngb
+    out_iter[t] = iters
+    out_conv[t] = conv
+    out_hmin[t] = at_min
+    out_hmax[t] = at_max
+    out_stalled[t] = stalled
+
+
 @njit(cache=True)
 def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
                  kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box,
                  out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
-    # One group of solve_groups (kept out of the parallel loop: parfor lowering of a large body
-    # is slow to compile).
+    """One group of :func:`solve_groups` (out of the parallel loop: parfor lowering of a large body is slow).
+
+    Up to GROUP_ATTEMPTS walks list the leaves around the group's box (radius grown for the
+    particles whose root lay beyond it); what is left is solved with the particle's own gathers.
+    """
     a = group_start[g]
     b = group_start[g + 1]
     est = group_guess[g]
-    # group box and first radius
-    blo0 = np.inf
-    blo1 = np.inf
-    blo2 = np.inf
-    bhi0 = -np.inf
-    bhi1 = -np.inf
-    bhi2 = -np.inf
-    Rg = 0.0
-    for t in range(a, b):
-        i = targets[t]
-        blo0 = min(blo0, tpos[i, 0])
-        blo1 = min(blo1, tpos[i, 1])
-        blo2 = min(blo2, tpos[i, 2])
-        bhi0 = max(bhi0, tpos[i, 0])
-        bhi1 = max(bhi1, tpos[i, 1])
-        bhi2 = max(bhi2, tpos[i, 2])
-        hg = _trusted(H_guess[t], est, trust)
-        Rg = max(Rg, GROUP_MARGIN * (hg if hg > 0.0 else est))
-    Rg = min(max(Rg, H_min), cap_r)
-    cx = 0.5 * (blo0 + bhi0)
-    cy = 0.5 * (blo1 + bhi1)
-    cz = 0.5 * (blo2 + bhi2)
-    wx = 0.5 * (bhi0 - blo0)
-    wy = 0.5 * (bhi1 - blo1)
-    wz = 0.5 * (bhi2 - blo2)
+    cx, cy, cz, wx, wy, wz, Rg = _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r)
     half_diag = math.sqrt(wx * wx + wy * wy + wz * wz)
     todo = np.arange(a, b)
     ntodo = b - a
     r_need = np.zeros(b - a)
-    gx = np.empty(FIRST_CAPACITY)
-    gy = np.empty(FIRST_CAPACITY)
-    gz = np.empty(FIRST_CAPACITY)
-    gm = np.empty(FIRST_CAPACITY)
+    lbox = np.empty((FIRST_LEAVES, 9))
+    lrange = np.empty((FIRST_LEAVES, 3), np.int64)
     buf_r = np.empty(FIRST_CAPACITY)
     buf_m = np.empty(FIRST_CAPACITY)
     for attempt in range(GROUP_ATTEMPTS):
         if periodic and half_diag + Rg >= 0.9 * half_box:
             break  # too close to half the box for a shared minimum image: solve alone
-        nc, gx, gy, gz, gm = gather_box_growing(cx, cy, cz, wx, wy, wz, Rg, tpos, tmass, start, end, left, lo,
-                                                hi, periodic, box, gx, gy, gz, gm)
-        if buf_r.shape[0] < nc:
-            buf_r = np.empty(gx.shape[0])
-            buf_m = np.empty(gx.shape[0])
+        nl, total, lbox, lrange = gather_leaves_growing(cx, cy, cz, wx, wy, wz, Rg, start, end, left, lo, hi,
+                                                        periodic, box, lbox, lrange)
+        if buf_r.shape[0] < total:
+            buf_r = np.empty(2 * total)
+            buf_m = np.empty(2 * total)
         npend = 0
         H_prev = -1.0
         for idx in range(ntodo):
             t = todo[idx]
-            i = targets[t]
-            m_i = tmass[i]
             given = _trusted(H_guess[t], est, trust) if attempt == 0 else 0.0
             if attempt > 0:
                 Hg = r_need[t - a] / BALL_MARGIN
-            elif given > 0.0:
-                Hg = given
-            elif H_prev > 0.0:
-                Hg = H_prev
             else:
-                Hg = est
-            R = min(max(BALL_MARGIN * Hg, H_min), Rg)
-            px = tpos[i, 0] - cx
-            py = tpos[i, 1] - cy
-            pz = tpos[i, 2] - cz
-            done = False
-            gR = 0.0
-            for _ in range(MAX_GATHERS):
-                count = _distances(nc, gx, gy, gz, px, py, pz, R * R, gm, buf_r, buf_m)
-                gR, dgR = kernel_sum(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted)
-                if mass_weighted:
-                    gR /= m_i
-                    dgR /= m_i
-                if gR >= T:
-                    # without a given guess, a Newton step in ln H from R itself gives the start
-                    if given <= 0.0 and dgR > 0.0 and gR > T:
-                        Hg = R * math.exp(-(math.log(gR) - math.log(T)) * gR / dgR)
-                    H, iters, conv, at_min, stalled = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id,
-                                                                    T, mass_weighted, H_min, tol, max_iter)
-                    rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)
-                    out_H[t] = H
-                    out_rho[t] = rho
-                    out_ngb[t] = ngb
-                    out_iter[t] = iters
-                    out_conv[t] = conv
-                    out_hmin[t] = at_min
-                    out_hmax[t] = False
-                    out_stalled[t] = stalled
-                    H_prev = H
-                    done = True
-                    break
-                if R >= Rg:
-                    break
-                R = min(_grow(R, gR, T), Rg)
-            if not done:
+                Hg = given if given > 0.0 else (H_prev if H_prev > 0.0 else est)
+            done, H, rho, ngb, iters, conv, at_min, stalled, R, gR = _solve_in_group(
+                targets[t], Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id,
+                norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m)
+            if done:
+                _store(t, H, rho, ngb, iters, conv, at_min, False, stalled,
+                       out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled)
+                H_prev = H
+            else:
                 r_need[t - a] = min(_grow(R, gR, T), cap_r)
                 todo[npend] = t
                 npend += 1
@@ -395,10 +451,15 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
         Rg = 0.0
         for idx in range(ntodo):
             Rg = max(Rg, r_need[todo[idx] - a])
+    if ntodo == 0:
+        return
     # whatever is left: each particle with its own gathers
+    gx = np.empty(FIRST_CAPACITY)
+    gy = np.empty(FIRST_CAPACITY)
+    gz = np.empty(FIRST_CAPACITY)
+    gm = np.empty(FIRST_CAPACITY)
     for idx in range(ntodo):
         t = todo[idx]
-        i = targets[t]
         if r_need[t - a] > 0.0:
             Hg = r_need[t - a] / BALL_MARGIN
         else:
@@ -406,16 +467,10 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
             Hg = hg if hg > 0.0 else est
         R = min(max(BALL_MARGIN * Hg, H_min), cap_r)
         H, rho, ngb, iters, conv, at_min, at_max, stalled, gx, gy, gz, gm, buf_r, buf_m = _solve_alone(
-            i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
+            targets[t], Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
             mass_weighted, H_min, H_max, cap_r, tol, max_iter, gx, gy, gz, gm, buf_r, buf_m)
-        out_H[t] = H
-        out_rho[t] = rho
-        out_ngb[t] = ngb
-        out_iter[t] = iters
-        out_conv[t] = conv
-        out_hmin[t] = at_min
-        out_hmax[t] = at_max
-        out_stalled[t] = stalled
+        _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled,
+               out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled)
 
 
 @njit(cache=True)

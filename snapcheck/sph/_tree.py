@@ -22,7 +22,8 @@ from numba import njit
 
 from ..validation import minimum_image
 
-__all__ = ["build_tree", "gather_box", "gather_box_growing", "leaf_of_slots", "STACK_SIZE"]
+__all__ = ["build_tree", "gather_box", "gather_box_growing", "gather_leaves", "gather_leaves_growing", "leaf_of_slots",
+           "STACK_SIZE"]
 
 STACK_SIZE = 512
 """Depth budget of a tree walk; the build refuses to go deeper (a leaf is made instead)."""
@@ -230,6 +231,98 @@ def gather_box_growing(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, 
         gy = np.empty(cap)
         gz = np.empty(cap)
         gm = np.empty(cap)
+
+
+@njit(cache=True)
+def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box, lbox, lrange):
+    """Collect every leaf whose box is closer than ``radius`` to a query box (one walk per group).
+
+    The group walk of the density core: instead of copying particles, it lists the leaves a
+    group's particles may need, so that each particle then tests those leaves' boxes against its
+    own ball and reads only the particles of the leaves it overlaps (contiguous in tree order).
+
+    Parameters
+    ----------
+    cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box
+        As for :func:`gather_box`.
+    lbox : float64 (cap, 9)
+        Output per leaf: its box centre relative to ``(cx, cy, cz)`` in the minimum image (3),
+        its half-widths (3) and the periodic shift added to ``tpos - c`` of its particles (3).
+    lrange : int64 (cap, 3)
+        Output per leaf: first and end tree slot, and 1 when the shift is exact for every
+        particle of the leaf (the leaf lies within half a box of the centre), else 0 (the
+        particles then need their own minimum image).
+
+    Returns
+    -------
+    (int, int)
+        Number of leaves in ``[:count]`` (-1 when the output arrays are too small) and the number
+        of particles they hold.
+    """
+    R2 = radius * radius
+    stack = np.empty(STACK_SIZE + 4, np.int64)
+    stack[0] = 0
+    sp = 1
+    count = 0
+    total = 0
+    cap = lbox.shape[0]
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        g2 = 0.0
+        for d in range(3):
+            c = cx if d == 0 else (cy if d == 1 else cz)
+            w = wx if d == 0 else (wy if d == 1 else wz)
+            dc = minimum_image(0.5 * (lo[node, d] + hi[node, d]) - c, box[d], periodic)
+            gap = abs(dc) - 0.5 * (hi[node, d] - lo[node, d]) - w
+            if gap > 0.0:
+                g2 += gap * gap
+        if g2 >= R2:
+            continue
+        ch = left[node]
+        if ch >= 0:
+            stack[sp] = ch + 1
+            stack[sp + 1] = ch
+            sp += 2
+            continue
+        if count == cap:
+            return -1, total
+        exact = 1
+        for d in range(3):
+            c = cx if d == 0 else (cy if d == 1 else cz)
+            raw = 0.5 * (lo[node, d] + hi[node, d]) - c
+            dc = minimum_image(raw, box[d], periodic)
+            half = 0.5 * (hi[node, d] - lo[node, d])
+            shift = 0.0
+            if dc != raw:
+                shift = -box[d] if raw > 0.0 else box[d]
+            if periodic and abs(dc) + half > 0.5 * box[d]:
+                exact = 0
+            lbox[count, d] = dc
+            lbox[count, 3 + d] = half
+            lbox[count, 6 + d] = shift
+        lrange[count, 0] = start[node]
+        lrange[count, 1] = end[node]
+        lrange[count, 2] = exact
+        total += end[node] - start[node]
+        count += 1
+    return count, total
+
+
+@njit(cache=True)
+def gather_leaves_growing(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box, lbox, lrange):
+    """:func:`gather_leaves`, with the output arrays grown (x4) until every leaf fits.
+
+    Returns ``(count, total, lbox, lrange)``.
+    """
+    while True:
+        count, total = gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box,
+                                     lbox, lrange)
+        if count >= 0:
+            return count, total, lbox, lrange
+        cap = 4 * lbox.shape[0]
+        lbox = np.empty((cap, 9))
+        lrange = np.empty((cap, 3), np.int64)
 
 
 @njit(cache=True)

@@ -65,6 +65,7 @@ __all__ = ["DensityResult", "DensityConvergenceWarning", "density", "kernel_dens
 _CHUNK_GROUPS = 2048  # leaf groups per numba call when a progress bar is shown
 _PARALLEL_CHUNK = 4
 _LEAFSIZE = 16
+_GROUP_MAX = 32  # particles per solve group (a tree node): one leaf walk serves them all
 _AT_H_MIN_RTOL = 1e-4  # stored h within SWIFT's default h tolerance of h_min counts as "at h_min"
 
 
@@ -136,42 +137,46 @@ class DensityResult:
 # backends: same signature, float64 pc / Msun in, dict of arrays for the targets out
 
 
+def _solve_groups_of(tree_order, targets, n, start, end, left):
+    """Targets in tree order and their groups (runs sharing a group node of :func:`group_nodes`).
+
+    Returns ``order`` (targets[order] is in tree order), ``ttree`` (their tree slots),
+    ``group_start`` (group boundaries in ``ttree``) and ``group_node`` (each group's node).
+    """
+    from ._tree import group_nodes, node_of_slots
+
+    nodes = group_nodes(start, end, left, _GROUP_MAX)
+    K = targets.shape[0]
+    if K == n:  # every particle (targets = arange): tree order is perm itself, groups are the nodes
+        return tree_order, np.arange(n, dtype=np.int64), np.concatenate((start[nodes], [n])).astype(np.int64), nodes
+    rank = np.empty(n, np.int64)
+    rank[tree_order] = np.arange(n)
+    ttree = rank[targets]
+    del rank
+    order = np.argsort(ttree, kind="stable")
+    ttree = np.ascontiguousarray(ttree[order])
+    owner = node_of_slots(start, end, nodes, n)[ttree]
+    cuts = np.flatnonzero(np.diff(owner)) + 1
+    group_start = np.concatenate(([0], cuts, [K])).astype(np.int64)
+    return order, ttree, group_start, owner[group_start[:-1]]
+
+
 def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H_guess, tol,
                    workers, targets, progress):
-    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over leaf groups of targets."""
+    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over groups of targets."""
     import numba
 
     from . import _solve
-    from ._tree import build_tree, leaf_of_slots
+    from ._tree import build_tree
 
     n = pos.shape[0]
     perm, start, end, left, lo, hi = build_tree(pos, _LEAFSIZE)
     tpos = np.ascontiguousarray(pos[perm])
     tmass = np.ascontiguousarray(mass[perm])
     K = targets.shape[0]
-    if K == n:  # every particle (targets = arange): tree order is perm itself, groups are the leaves
-        order = perm
-        ttree = np.arange(n, dtype=np.int64)
-        leaf_nodes = np.flatnonzero(left < 0)
-        leaf_nodes = leaf_nodes[np.argsort(start[leaf_nodes], kind="stable")]
-        leaf_nodes = leaf_nodes[end[leaf_nodes] > start[leaf_nodes]]
-        group_start = np.concatenate((start[leaf_nodes], [n])).astype(np.int64)
-        group_leaf = leaf_nodes
-    else:
-        rank = np.empty(n, np.int64)
-        rank[perm] = np.arange(n)
-        ttree = rank[targets]
-        del rank
-        order = np.argsort(ttree, kind="stable")
-        ttree = np.ascontiguousarray(ttree[order])
-        # groups: runs of targets in the same leaf
-        leaves = leaf_of_slots(start, end, left, n)[ttree]
-        cuts = np.flatnonzero(np.diff(leaves)) + 1
-        group_start = np.concatenate(([0], cuts, [K])).astype(np.int64)
-        group_leaf = leaves[group_start[:-1]]
-        del leaves, cuts
+    order, ttree, group_start, group_node = _solve_groups_of(perm, targets, n, start, end, left)
     guess = np.zeros(K) if H_guess is None else np.ascontiguousarray(H_guess[order], dtype=np.float64)
-    group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_leaf])
+    group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_node])
     periodic = box is not None
     box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
     res = {
@@ -200,9 +205,8 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
             _solve.solve_groups(ttree[sl], group_start[ga:gb + 1] - a, group_guess[ga:gb], tpos, tmass, start,
                                 end, left, lo, hi, periodic, box_arr, kernel.kernel_id, kernel.norm, float(n_ngb),
                                 bool(mass_weighted), float(H_min), float(H_max), guess[sl], float(tol),
-                                int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST), res["H"][sl], res["rho"][sl],
-                                res["ngb"][sl], res["iterations"][sl], res["converged"][sl], res["at_h_min"][sl],
-                                res["at_h_max"][sl], res["stalled"][sl])
+                                int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST),
+                                *(res[key][sl] for key in res))
             if bar is not None:
                 bar.update(int(b - a))
     finally:
@@ -211,8 +215,13 @@ def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H
         if bar is not None:
             bar.close()
     del guess, tpos, tmass
+    return _to_target_order(res, order)
+
+
+def _to_target_order(res, order):
+    """The solver's arrays (tree order) back in the targets' order, one array at a time (peak memory)."""
     out = {}
-    for key in list(res):  # back to the targets' order, one array at a time (peak memory)
+    for key in list(res):
         value = res.pop(key)
         out[key] = np.empty_like(value)
         out[key][order] = value

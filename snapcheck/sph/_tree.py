@@ -22,7 +22,7 @@ from numba import njit
 
 from ..validation import minimum_image
 
-__all__ = ["build_tree", "gather_box", "gather_box_growing", "gather_leaves", "gather_leaves_growing", "leaf_of_slots",
+__all__ = ["build_tree", "gather_box", "gather_box_growing", "gather_leaves", "gather_leaves_growing", "group_nodes", "node_of_slots",
            "STACK_SIZE"]
 
 STACK_SIZE = 512
@@ -326,11 +326,36 @@ def gather_leaves_growing(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, 
 
 
 @njit(cache=True)
-def leaf_of_slots(start, end, left, n):
-    """Leaf node of every tree slot (``out[k]`` is the leaf holding ``perm[k]``)."""
+def group_nodes(start, end, left, max_count):
+    """The largest nodes holding at most ``max_count`` particles (leaves if larger), in tree order.
+
+    These are the solve's groups: one walk per group lists the leaves around it. Returns an int64
+    array of node indices whose particle ranges ``start:end`` tile ``[0, N)`` in ascending order.
+    """
+    out = np.empty(start.shape[0], np.int64)
+    m = 0
+    stack = np.empty(STACK_SIZE + 4, np.int64)
+    stack[0] = 0
+    sp = 1
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        if left[node] < 0 or end[node] - start[node] <= max_count:
+            if end[node] > start[node]:
+                out[m] = node
+                m += 1
+            continue
+        stack[sp] = left[node] + 1
+        stack[sp + 1] = left[node]
+        sp += 2
+    return out[:m].copy()
+
+
+@njit(cache=True)
+def node_of_slots(start, end, nodes, n):
+    """Node of every tree slot among ``nodes`` (which tile the slots): ``out[k]`` holds ``perm[k]``."""
     out = np.empty(n, np.int64)
-    for node in range(start.shape[0]):
-        if left[node] < 0:
-            for k in range(start[node], end[node]):
-                out[k] = node
+    for node in nodes:
+        for k in range(start[node], end[node]):
+            out[k] = node
     return out

@@ -49,6 +49,9 @@ import numpy as np
 
 BOX_PC = 10_000.0
 PARTICLE_MASS_MSUN = 1e4
+GALAXY_BOX_PC = 100_000.0  # the gen_data.py galaxy, shifted by +50 kpc into a 100 kpc periodic box
+SETUP = {"box": np.full(3, BOX_PC), "mass": PARTICLE_MASS_MSUN}
+"""Box sides (pc) and particle mass (Msun) of the data set being measured (set by :func:`particles`)."""
 
 
 def clumpy_particles(n: int, seed: int = 42) -> np.ndarray:
@@ -73,6 +76,31 @@ def clumpy_particles(n: int, seed: int = 42) -> np.ndarray:
     pos = np.concatenate(parts) % BOX_PC
     pos[pos >= BOX_PC] = 0.0
     return pos
+
+
+def galaxy_particles(n: int, path: str) -> np.ndarray:
+    """Positions (pc) of ``n // N0`` copies of the gen_data.py galaxy ``path`` (N0 particles, kpc).
+
+    Each copy is shifted by +50 kpc into its own 100 kpc cell, the cells in a row along x; the box
+    is then ``(100 k, 100, 100)`` kpc, so every particle has the same neighbours as in the single
+    galaxy in a 100 kpc periodic box: the density distribution does not change with ``n``.
+    """
+    gal = np.load(path)[:, :3] * 1e3 + 0.5 * GALAXY_BOX_PC
+    tiles, rest = divmod(n, len(gal))
+    if rest or tiles < 1:
+        raise SystemExit(f"--galaxy: N must be a multiple of the file's {len(gal)} particles, not {n}")
+    pos = np.concatenate([gal + [k * GALAXY_BOX_PC, 0.0, 0.0] for k in range(tiles)])
+    SETUP.update(box=np.array([tiles * GALAXY_BOX_PC, GALAXY_BOX_PC, GALAXY_BOX_PC]),
+                 mass=float(np.load(path, mmap_mode="r")[0, 3]))
+    return np.ascontiguousarray(pos % SETUP["box"])
+
+
+def particles(n: int, galaxy: str | None = None) -> np.ndarray:
+    """The benchmark positions (pc): :func:`clumpy_particles`, or tiled copies of a galaxy file."""
+    if galaxy:
+        return galaxy_particles(n, galaxy)
+    SETUP.update(box=np.full(3, BOX_PC), mass=PARTICLE_MASS_MSUN)
+    return clumpy_particles(n)
 
 
 class PeakRSS:
@@ -120,7 +148,7 @@ def prepare(method: str, pos, workers) -> None:
 
     from snapcheck.sph import density
 
-    h = density(pos * unyt.pc, PARTICLE_MASS_MSUN * unyt.Msun, boxsize=BOX_PC * unyt.pc,
+    h = density(pos * unyt.pc, SETUP["mass"] * unyt.Msun, boxsize=SETUP["box"] * unyt.pc,
                 workers=workers).smoothing_lengths.d
     h_min = float(np.percentile(h, CLAMPED_PERCENTILE))
     _STARTS.update(n=len(pos), snapcheck_clamped=np.maximum(h, h_min), snapcheck_x30=TOO_LARGE * h, h_min=h_min)
@@ -131,7 +159,7 @@ def _snapcheck(pos, workers, h_guess=None):
 
     from snapcheck.sph import density
 
-    d = density(pos * unyt.pc, PARTICLE_MASS_MSUN * unyt.Msun, boxsize=BOX_PC * unyt.pc, workers=workers,
+    d = density(pos * unyt.pc, SETUP["mass"] * unyt.Msun, boxsize=SETUP["box"] * unyt.pc, workers=workers,
                 h_guess=None if h_guess is None else h_guess * unyt.pc)
     return d.densities.d
 
@@ -158,7 +186,7 @@ def run_ckdtree(pos, workers, k=64, block=65_536):
 
     kern = get_kernel("wendland_c2")
     target = (kern.gamma_k * 1.2348) ** 3 / kern.norm  # sum_j f(r_j / H) at the root
-    tree = cKDTree(pos, boxsize=BOX_PC)
+    tree = cKDTree(pos, boxsize=SETUP["box"])
     rho = np.empty(len(pos))
     for a in range(0, len(pos), block):
         r, _ = tree.query(pos[a:a + block], k=k, workers=workers)
@@ -171,7 +199,7 @@ def run_ckdtree(pos, workers, k=64, block=65_536):
             lo = np.where(low, H, lo)
             hi = np.where(low, hi, H)
         H = 0.5 * (lo + hi)
-        rho[a:a + block] = kern.norm * PARTICLE_MASS_MSUN * kern.shape(np.minimum(r / H[:, None], 1.0)).sum(axis=1) / H**3
+        rho[a:a + block] = kern.norm * SETUP["mass"] * kern.shape(np.minimum(r / H[:, None], 1.0)).sum(axis=1) / H**3
     return rho
 
 
@@ -183,8 +211,10 @@ def run_pynbody(pos, workers):
     pynbody.config["number_of_threads"] = workers
     f = pynbody.new(gas=len(pos))
     f["pos"] = pynbody.array.SimArray(pos, "pc")
-    f["mass"] = pynbody.array.SimArray(np.full(len(pos), PARTICLE_MASS_MSUN), "Msol")
-    f.properties["boxsize"] = pynbody.units.Unit(f"{BOX_PC} pc")
+    f["mass"] = pynbody.array.SimArray(np.full(len(pos), SETUP["mass"]), "Msol")
+    # pynbody's box is a cube: its side is the longest one (tiled galaxies: the same neighbours but
+    # for the outermost halo particles, whose periodic images lie farther away)
+    f.properties["boxsize"] = pynbody.units.Unit(f"{float(np.max(SETUP['box']))} pc")
     return np.asarray(f["rho"].in_units("Msol pc^-3"))
 
 
@@ -193,20 +223,20 @@ METHODS = {"snapcheck": run_snapcheck, "snapcheck_clamped": run_snapcheck_clampe
 DEFAULT_METHODS = ["snapcheck", "snapcheck_clamped", "snapcheck_x30", "ckdtree", "pynbody"]
 
 
-def memory_probe(method: str, n: int, workers: int) -> tuple[float, float]:
+def memory_probe(method: str, n: int, workers: int, galaxy: str | None = None) -> tuple[float, float]:
     """Peak RSS increase during one call of ``method`` and the process's peak RSS, in MB, in a fresh process."""
     import subprocess
 
     code = (
         "import resource, sys; sys.path.insert(0, %r); import bench_density as b; import numpy, unyt, scipy.spatial; "
-        "import snapcheck.sph; pos = b.clumpy_particles(%d); "
+        "import snapcheck.sph; pos = b.particles(%d, %r); "
         "%s"
-        "b.run_snapcheck(b.clumpy_particles(2000, seed=1), %d); b.prepare(%r, pos, %d); "
+        "s = dict(b.SETUP); b.run_snapcheck(b.particles(2000), %d); b.SETUP.update(s); b.prepare(%r, pos, %d); "
         "m = b.PeakRSS(); m.__enter__(); b.METHODS[%r](pos, %d); m.__exit__(None, None, None); "
         "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')]; "
         "print(m.peak_mb, float(hwm[0].split()[1]) / 1024.0 if hwm else "
         "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)"
-    ) % (str(__import__("pathlib").Path(__file__).parent), n,
+    ) % (str(__import__("pathlib").Path(__file__).parent), n, galaxy,
          "import pynbody; " if method == "pynbody" else "", workers, method, workers, method, workers)
     out = subprocess.run([sys.executable, "-W", "ignore", "-c", code], capture_output=True, text=True, check=True)
     increase, peak = out.stdout.strip().splitlines()[-1].split()
@@ -223,6 +253,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-memory", action="store_true", help="skip the fresh-process memory probes")
     parser.add_argument("--methods", nargs="+", default=DEFAULT_METHODS, choices=list(METHODS),
                         help="methods to run (default: all)")
+    parser.add_argument("--galaxy", metavar="GAS_NPY",
+                        help="measure tiled copies of this gen_data.py galaxy (gas_1000000.npy of "
+                             "../shared/bench/gen_data.py) instead of the clumpy box; N must be a multiple of its size")
     parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args(argv)
 
@@ -234,13 +267,14 @@ def main(argv=None) -> int:
             print("pynbody is not installed (pip install -e .[bench]): skipped", file=sys.stderr)
             methods.remove("pynbody")
     # compile (or load from cache) the numba cores outside the timings
-    run_snapcheck(clumpy_particles(2000, seed=1), args.workers)
+    run_snapcheck(particles(2000), args.workers)
 
     results = []
     for n_float in args.particles:
         n = int(n_float)
-        pos = clumpy_particles(n)
+        pos = particles(n, args.galaxy)
         times = {m: [] for m in methods}
+        cpus = {m: [] for m in methods}
         mems = {m: [] for m in methods}
         outputs = {}
         for m in methods:
@@ -249,23 +283,27 @@ def main(argv=None) -> int:
         for rep in range(args.repeats):
             for m in methods:  # interleaved
                 with PeakRSS() as mem:
+                    c0 = time.process_time()
                     t0 = time.perf_counter()
                     outputs[m] = METHODS[m](pos, args.workers)
                     dt = time.perf_counter() - t0
+                    cpus[m].append(time.process_time() - c0)
                 times[m].append(dt)
                 mems[m].append(mem.peak_mb)
-                print(f"N={n:>8d} rep {rep} {m:>9s}: {dt:7.2f} s, +{mem.peak_mb:7.1f} MB", file=sys.stderr)
+                print(f"N={n:>8d} rep {rep} {m:>9s}: {dt:7.2f} s (cpu {cpus[m][-1]:7.2f} s), +{mem.peak_mb:7.1f} MB, "
+                      f"load {open('/proc/loadavg').read().split()[0]}", file=sys.stderr)
         rho = outputs[methods[0]]
-        row = {"N": n, "workers": args.workers, "repeats": args.repeats,
+        row = {"N": n, "workers": args.workers, "repeats": args.repeats, "dataset": args.galaxy or "clumpy",
                "log10_density_range": float(np.log10(rho.max() / rho.min()))}
         for m in methods:
             row[m] = {"median_s": statistics.median(times[m]), "times_s": times[m],
+                      "median_cpu_s": statistics.median(cpus[m]), "cpu_s": cpus[m],
                       "rss_increase_in_session_mb": max(mems[m]),
                       }
             if args.no_memory:
                 row[m]["peak_increase_mb"] = row[m]["process_peak_rss_mb"] = float("nan")
                 continue
-            row[m]["peak_increase_mb"], row[m]["process_peak_rss_mb"] = memory_probe(m, n, args.workers)
+            row[m]["peak_increase_mb"], row[m]["process_peak_rss_mb"] = memory_probe(m, n, args.workers, args.galaxy)
             print(f"N={n:>8d} {m:>9s}: memory +{row[m]['peak_increase_mb']:.1f} MB during the call, process peak "
                   f"{row[m]['process_peak_rss_mb']:.0f} MB (fresh process)", file=sys.stderr)
         if "snapcheck" in methods and "pynbody" in methods:
@@ -278,20 +316,22 @@ def main(argv=None) -> int:
             row[m]["peak_bytes_per_particle"] = row[m]["peak_increase_mb"] * 2**20 / n
             if "pynbody" in methods:
                 row[m]["ratio_to_pynbody"] = row[m]["median_s"] / row["pynbody"]["median_s"]
+                row[m]["cpu_ratio_to_pynbody"] = row[m]["median_cpu_s"] / row["pynbody"]["median_cpu_s"]
             if m.startswith("snapcheck_") and "snapcheck" in methods:
                 row[m]["ratio_to_from_scratch"] = row[m]["median_s"] / row["snapcheck"]["median_s"]
         if "snapcheck" in methods and "ckdtree" in methods:
             row["ratio_snapcheck_over_ckdtree"] = row["snapcheck"]["median_s"] / row["ckdtree"]["median_s"]
         results.append(row)
 
-    print(f"{'N':>9s} {'method':>18s} {'median s':>9s} {'us/part':>8s} {'+MB call':>9s} {'B/part':>7s} "
-          f"{'peak RSS MB':>12s} {'/pynbody':>9s} {'/scratch':>9s}")
+    print(f"{'N':>9s} {'method':>18s} {'median s':>9s} {'cpu s':>8s} {'us/part':>8s} {'+MB call':>9s} {'B/part':>7s} "
+          f"{'peak RSS MB':>12s} {'/pynbody':>9s} {'cpu/pyn':>8s} {'/scratch':>9s}")
     for row in results:
         for m in methods:
             r = row[m]
-            print(f"{row['N']:>9d} {m:>18s} {r['median_s']:9.2f} {r['us_per_particle']:8.2f} "
+            print(f"{row['N']:>9d} {m:>18s} {r['median_s']:9.2f} {r['median_cpu_s']:8.2f} {r['us_per_particle']:8.2f} "
                   f"{r['peak_increase_mb']:9.1f} {r['peak_bytes_per_particle']:7.0f} {r['process_peak_rss_mb']:12.0f} "
-                  f"{r.get('ratio_to_pynbody', float('nan')):9.2f} {r.get('ratio_to_from_scratch', float('nan')):9.2f}")
+                  f"{r.get('ratio_to_pynbody', float('nan')):9.2f} {r.get('cpu_ratio_to_pynbody', float('nan')):8.2f} "
+                  f"{r.get('ratio_to_from_scratch', float('nan')):9.2f}")
         if "ratio_snapcheck_over_pynbody" in row:
             print(f"{'':>9s} snapcheck/pynbody = {row['ratio_snapcheck_over_pynbody']:.2f}; "
                   f"density range 10^{row['log10_density_range']:.1f}")

@@ -223,6 +223,91 @@ METHODS = {"snapcheck": run_snapcheck, "snapcheck_clamped": run_snapcheck_clampe
 DEFAULT_METHODS = ["snapcheck", "snapcheck_clamped", "snapcheck_x30", "ckdtree", "pynbody"]
 
 
+def time_split(pos) -> dict:
+    """CPU seconds of the density step's parts, one thread, SWIFT definition, from scratch.
+
+    The solve is timed whole, then re-enacted in parts with the final supports H of that solve:
+    the group walks alone (one leaf walk per group of :func:`snapcheck.sph._tree.group_nodes`,
+    radius 1.15 max H of the group), the walks plus one ball filter per particle (radius 1.1 H),
+    and on top the kernel sums a particle needs (the bracket check, one per Newton step, the
+    final density and neighbour number). What is left of the whole solve is the bookkeeping and
+    the re-filtering of particles whose first ball was too small.
+    """
+    import numba
+    import unyt
+
+    from snapcheck.sph import _density, _solve, density, get_kernel
+    from snapcheck.sph._kernel_core import kernel_sum, mass_and_count_sums
+    from snapcheck.sph._tree import build_tree, gather_leaves_growing, group_nodes
+
+    @numba.njit
+    def parts(gs, tpos, tmass, start, end, left, lo, hi, box, H, iters, filt, sums):
+        lb = np.empty((128, 9))
+        lr = np.empty((128, 3), np.int64)
+        br = np.empty(1024)
+        bm = np.empty(1024)
+        zero = np.zeros(tpos.shape[0])
+        tg = np.arange(tpos.shape[0])
+        acc = 0.0
+        for g in range(gs.shape[0] - 1):
+            a, b = gs[g], gs[g + 1]
+            cx, cy, cz, wx, wy, wz, _ = _solve._group_box(a, b, tg, tpos, zero, 1.0, 1.0, 0.0, np.inf)
+            Rg = 1.15 * H[a:b].max()
+            nl, total, lb, lr = gather_leaves_growing(cx, cy, cz, wx, wy, wz, Rg, start, end, left, lo, hi, True,
+                                                      box, lb, lr)
+            if br.shape[0] < total:
+                br = np.empty(2 * total)
+                bm = np.empty(2 * total)
+            for i in range(a, b) if filt else range(0):
+                R = 1.1 * H[i]
+                c = _solve._ball_from_leaves(nl, lb, lr, tpos, tmass, cx, cy, cz, tpos[i, 0] - cx, tpos[i, 1] - cy,
+                                             tpos[i, 2] - cz, R * R, True, box, br, bm)
+                for _ in range(1 + iters[i] if sums else 0):
+                    acc += kernel_sum(c, br, bm, 1.0 / H[i], 0, False)[0]
+                if sums:
+                    acc += mass_and_count_sums(c, br, bm, 1.0 / H[i], 0)[0]
+        return acc
+
+    kern = get_kernel("wendland_c2")
+    n_ngb = 4.0 * np.pi / 3.0 * (kern.gamma_k * 1.2348) ** 3
+    box = np.ascontiguousarray(SETUP["box"], dtype=np.float64)
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        d = density(pos * unyt.pc, SETUP["mass"] * unyt.Msun, boxsize=box * unyt.pc, workers=1)
+        out = {}
+        c0 = time.process_time()
+        perm, start, end, left, lo, hi = build_tree(pos, _density._LEAFSIZE)
+        out["tree build"] = time.process_time() - c0
+        c0 = time.process_time()
+        tpos = np.ascontiguousarray(pos[perm])
+        tmass = np.full(len(pos), SETUP["mass"])
+        nodes = group_nodes(start, end, left, _density._GROUP_MAX)
+        gs = np.concatenate((start[nodes], [len(pos)])).astype(np.int64)
+        gg = _solve.group_guesses(start, end, left, lo, hi, n_ngb)[nodes]
+        out["tree order, groups, estimates"] = time.process_time() - c0
+        H = np.ascontiguousarray(d.kernel_support.d[perm])
+        iters = np.ascontiguousarray(d.iterations[perm])
+        K = len(pos)
+        res = [np.empty(K), np.empty(K), np.empty(K), np.zeros(K, np.int64)] + [np.zeros(K, bool) for _ in range(4)]
+        c0 = time.process_time()
+        _solve.solve_groups(np.arange(K), gs, gg, tpos, tmass, start, end, left, lo, hi, True, box, kern.kernel_id,
+                            kern.norm, n_ngb, False, 0.0, np.inf, np.zeros(K), 1e-4, _solve.MAX_ITERATIONS,
+                            _solve.GUESS_TRUST, *res)
+        out["solve (whole)"] = time.process_time() - c0
+        parts(gs[:3], tpos, tmass, start, end, left, lo, hi, box, H, iters, True, True)  # compile
+        for name, filt, sums in (("walks", False, False), ("walks + 1 filter", True, False),
+                                 ("walks + 1 filter + kernel sums", True, True)):
+            c0 = time.process_time()
+            parts(gs, tpos, tmass, start, end, left, lo, hi, box, H, iters, filt, sums)
+            out[name] = time.process_time() - c0
+        out["groups"] = len(nodes)
+        out["mean Newton steps"] = float(d.iterations.mean())
+    finally:
+        numba.set_num_threads(previous)
+    return out
+
+
 def memory_probe(method: str, n: int, workers: int, galaxy: str | None = None) -> tuple[float, float]:
     """Peak RSS increase during one call of ``method`` and the process's peak RSS, in MB, in a fresh process."""
     import subprocess
@@ -256,6 +341,8 @@ def main(argv=None) -> int:
     parser.add_argument("--galaxy", metavar="GAS_NPY",
                         help="measure tiled copies of this gen_data.py galaxy (gas_1000000.npy of "
                              "../shared/bench/gen_data.py) instead of the clumpy box; N must be a multiple of its size")
+    parser.add_argument("--split", action="store_true",
+                        help="only print the CPU time of the density step's parts (one thread, from scratch)")
     parser.add_argument("--json", help="also write the results to this file")
     args = parser.parse_args(argv)
 
@@ -268,6 +355,15 @@ def main(argv=None) -> int:
             methods.remove("pynbody")
     # compile (or load from cache) the numba cores outside the timings
     run_snapcheck(particles(2000), args.workers)
+    if args.split:
+        for n_float in args.particles:
+            pos = particles(int(n_float), args.galaxy)
+            split = time_split(pos)
+            print(f"N = {len(pos)}, {args.galaxy or 'clumpy box'}, load {open('/proc/loadavg').read().split()[0]}")
+            for key, value in split.items():
+                print(f"  {key:>32s}: {value:.2f}" + (" s (cpu, 1 thread)" if isinstance(value, float)
+                                                      and key[0] != "m" else ""))
+        return 0
 
     results = []
     for n_float in args.particles:

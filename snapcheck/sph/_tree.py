@@ -56,25 +56,13 @@ def build_tree(pos, leafsize):
     start[0] = 0
     end[0] = n
     nnodes = 1
-    stack = np.empty(STACK_SIZE + 4, np.int64)
-    stack[0] = 0
-    sp = 1
+    stack, sp = _root_stack()
     while sp > 0:
         sp -= 1
         node = stack[sp]
         s = start[node]
         e = end[node]
-        for d in range(3):
-            lo[node, d] = np.inf
-            hi[node, d] = -np.inf
-        for k in range(s, e):
-            p = perm[k]
-            for d in range(3):
-                v = pos[p, d]
-                if v < lo[node, d]:
-                    lo[node, d] = v
-                if v > hi[node, d]:
-                    hi[node, d] = v
+        _tight_box(pos, perm, s, e, lo, hi, node)
         if e - s <= leafsize or depth[node] >= STACK_SIZE - 2:
             continue
         dim = 0
@@ -85,29 +73,14 @@ def build_tree(pos, leafsize):
                 dim = d
         if ext <= 0.0:
             continue  # identical positions: one leaf
-        mid = 0.5 * (lo[node, dim] + hi[node, dim])
-        # partition perm[s:e] so that pos < mid comes first
-        i = s
-        j = e - 1
-        while i <= j:
-            if pos[perm[i], dim] < mid:
-                i += 1
-            else:
-                t = perm[i]
-                perm[i] = perm[j]
-                perm[j] = t
-                j -= 1
+        i = _partition(pos, perm, s, e, dim, 0.5 * (lo[node, dim] + hi[node, dim]))
         if i == s or i == e:
             continue  # rounding left one side empty: keep as a leaf
         if nnodes + 2 > cap:
-            newcap = 2 * cap
-            start = _grow_int(start, newcap, 0)
-            end = _grow_int(end, newcap, 0)
-            left = _grow_int(left, newcap, -1)
-            depth = _grow_int(depth, newcap, 0)
-            lo = _grow_box(lo, newcap)
-            hi = _grow_box(hi, newcap)
-            cap = newcap
+            cap *= 2
+            start, end, left, depth = (_grow_int(start, cap, 0), _grow_int(end, cap, 0), _grow_int(left, cap, -1),
+                                       _grow_int(depth, cap, 0))
+            lo, hi = _grow_box(lo, cap), _grow_box(hi, cap)
         c = nnodes
         nnodes += 2
         left[node] = c
@@ -125,6 +98,46 @@ def build_tree(pos, leafsize):
 
 
 @njit(cache=True)
+def _root_stack():
+    """A walk stack holding the root node, and its size (1)."""
+    stack = np.empty(STACK_SIZE + 4, np.int64)
+    stack[0] = 0
+    return stack, 1
+
+
+@njit(cache=True)
+def _tight_box(pos, perm, s, e, lo, hi, node):
+    """Set ``lo[node]``, ``hi[node]`` to the bounding box of ``pos[perm[s:e]]``."""
+    for d in range(3):
+        lo[node, d] = np.inf
+        hi[node, d] = -np.inf
+    for k in range(s, e):
+        p = perm[k]
+        for d in range(3):
+            v = pos[p, d]
+            if v < lo[node, d]:
+                lo[node, d] = v
+            if v > hi[node, d]:
+                hi[node, d] = v
+
+
+@njit(cache=True)
+def _partition(pos, perm, s, e, dim, mid):
+    """Reorder ``perm[s:e]`` so that positions below ``mid`` along ``dim`` come first; returns the split."""
+    i = s
+    j = e - 1
+    while i <= j:
+        if pos[perm[i], dim] < mid:
+            i += 1
+        else:
+            t = perm[i]
+            perm[i] = perm[j]
+            perm[j] = t
+            j -= 1
+    return i
+
+
+@njit(cache=True)
 def _grow_int(a, newcap, fill):
     out = np.full(newcap, fill, np.int64)
     out[: a.shape[0]] = a
@@ -136,6 +149,41 @@ def _grow_box(a, newcap):
     out = np.empty((newcap, 3))
     out[: a.shape[0]] = a
     return out
+
+
+@njit(cache=True, inline="always")
+def _node_gap2(node, cx, cy, cz, wx, wy, wz, lo, hi, periodic, box):
+    """Squared gap between a node's box and the query box (centre c, half-widths w), minimum image."""
+    g2 = 0.0
+    for d in range(3):
+        c = cx if d == 0 else (cy if d == 1 else cz)
+        w = wx if d == 0 else (wy if d == 1 else wz)
+        dc = minimum_image(0.5 * (lo[node, d] + hi[node, d]) - c, box[d], periodic)
+        gap = abs(dc) - 0.5 * (hi[node, d] - lo[node, d]) - w
+        if gap > 0.0:
+            g2 += gap * gap
+    return g2
+
+
+@njit(cache=True, inline="always")
+def _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, box):
+    """Depth-first walk step: the next leaf closer than sqrt(R2) to the query box, and the new stack top.
+
+    Returns ``(-1, 0)`` when the walk is over. Children are visited left first, so the leaves come
+    in tree order.
+    """
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        if _node_gap2(node, cx, cy, cz, wx, wy, wz, lo, hi, periodic, box) >= R2:
+            continue
+        ch = left[node]
+        if ch < 0:
+            return node, sp
+        stack[sp] = ch + 1
+        stack[sp + 1] = ch
+        sp += 2
+    return -1, 0
 
 
 @njit(cache=True)
@@ -171,31 +219,13 @@ def gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo
         grown here: re-binding arrays inside the walk would keep numba from optimising it).
     """
     R2 = radius * radius
-    stack = np.empty(STACK_SIZE + 4, np.int64)
-    stack[0] = 0
-    sp = 1
+    stack, sp = _root_stack()
     count = 0
     cap = gx.shape[0]
-    while sp > 0:
-        sp -= 1
-        node = stack[sp]
-        # box-box gap, per dimension, on the circle for periodic boxes
-        g2 = 0.0
-        for d in range(3):
-            c = cx if d == 0 else (cy if d == 1 else cz)
-            w = wx if d == 0 else (wy if d == 1 else wz)
-            dc = minimum_image(0.5 * (lo[node, d] + hi[node, d]) - c, box[d], periodic)
-            gap = abs(dc) - 0.5 * (hi[node, d] - lo[node, d]) - w
-            if gap > 0.0:
-                g2 += gap * gap
-        if g2 >= R2:
-            continue
-        ch = left[node]
-        if ch >= 0:
-            stack[sp] = ch + 1
-            stack[sp + 1] = ch
-            sp += 2
-            continue
+    while True:
+        node, sp = _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, box)
+        if node < 0:
+            return count
         for k in range(start[node], end[node]):
             dx = minimum_image(tpos[k, 0] - cx, box[0], periodic)
             dy = minimum_image(tpos[k, 1] - cy, box[1], periodic)
@@ -211,7 +241,6 @@ def gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo
                 gz[count] = dz
                 gm[count] = tmass[k]
                 count += 1
-    return count
 
 
 @njit(cache=True)
@@ -260,31 +289,14 @@ def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, peri
         of particles they hold.
     """
     R2 = radius * radius
-    stack = np.empty(STACK_SIZE + 4, np.int64)
-    stack[0] = 0
-    sp = 1
+    stack, sp = _root_stack()
     count = 0
     total = 0
     cap = lbox.shape[0]
-    while sp > 0:
-        sp -= 1
-        node = stack[sp]
-        g2 = 0.0
-        for d in range(3):
-            c = cx if d == 0 else (cy if d == 1 else cz)
-            w = wx if d == 0 else (wy if d == 1 else wz)
-            dc = minimum_image(0.5 * (lo[node, d] + hi[node, d]) - c, box[d], periodic)
-            gap = abs(dc) - 0.5 * (hi[node, d] - lo[node, d]) - w
-            if gap > 0.0:
-                g2 += gap * gap
-        if g2 >= R2:
-            continue
-        ch = left[node]
-        if ch >= 0:
-            stack[sp] = ch + 1
-            stack[sp + 1] = ch
-            sp += 2
-            continue
+    while True:
+        node, sp = _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, box)
+        if node < 0:
+            return count, total
         if count == cap:
             return -1, total
         exact = 1
@@ -306,7 +318,6 @@ def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, peri
         lrange[count, 2] = exact
         total += end[node] - start[node]
         count += 1
-    return count, total
 
 
 @njit(cache=True)
@@ -325,30 +336,21 @@ def gather_leaves_growing(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, 
         lrange = np.empty((cap, 3), np.int64)
 
 
-@njit(cache=True)
 def group_nodes(start, end, left, max_count):
     """The largest nodes holding at most ``max_count`` particles (leaves if larger), in tree order.
 
     These are the solve's groups: one walk per group lists the leaves around it. Returns an int64
     array of node indices whose particle ranges ``start:end`` tile ``[0, N)`` in ascending order.
     """
-    out = np.empty(start.shape[0], np.int64)
-    m = 0
-    stack = np.empty(STACK_SIZE + 4, np.int64)
-    stack[0] = 0
-    sp = 1
-    while sp > 0:
-        sp -= 1
-        node = stack[sp]
-        if left[node] < 0 or end[node] - start[node] <= max_count:
-            if end[node] > start[node]:
-                out[m] = node
-                m += 1
-            continue
-        stack[sp] = left[node] + 1
-        stack[sp + 1] = left[node]
-        sp += 2
-    return out[:m].copy()
+    count = end - start
+    parent = np.full(start.shape[0], -1, np.int64)
+    inner = np.flatnonzero(left >= 0)
+    parent[left[inner]] = inner
+    parent[left[inner] + 1] = inner
+    small = (left < 0) | (count <= max_count)
+    top = (parent < 0) | (count[np.maximum(parent, 0)] > max_count)
+    nodes = np.flatnonzero(small & top & (count > 0))
+    return nodes[np.argsort(start[nodes], kind="stable")].astype(np.int64)
 
 
 @njit(cache=True)

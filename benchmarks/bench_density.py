@@ -16,6 +16,10 @@ over ~6 orders of magnitude) it runs, in one process and interleaved, with media
 * ``pynbody``: pynbody's C++ tree, ``f["rho"]`` with the Wendland C2 kernel and 58 neighbours
   (its k-nearest-neighbour h, not SWIFT's relation: the numbers differ, the work is comparable).
 
+With ``--galaxy gas_1000000.npy`` (from ``../shared/bench/gen_data.py``) the particles are instead
+N / 1e6 copies of that galaxy side by side (:func:`galaxy_particles`), so that the time per particle
+can be compared between 1e6 and 1e7 on one density distribution.
+
 Peak memory is measured separately, each method in a fresh subprocess (the RSS increase during
 the call, and the process's peak RSS, VmHWM, including Python, numba and the positions; not
 ``ru_maxrss``, which Linux carries over from the parent across exec), since freed memory stays in
@@ -28,9 +32,13 @@ Usage::
     python benchmarks/bench_density.py                  # 1e5 and 1e6 particles, 3 repeats, 2 threads
     python benchmarks/bench_density.py -n 1e5 -r 5 --workers 2 --json out.json
     python benchmarks/bench_density.py -n 1e6 1e7 -r 2 --methods snapcheck snapcheck_clamped snapcheck_x30 pynbody
+    python benchmarks/bench_density.py -n 1e6 1e7 -r 1 --methods snapcheck pynbody \
+        --galaxy bench_data/gas_1000000.npy      # 1 and 10 copies of the gen_data.py galaxy
+    python benchmarks/bench_density.py -n 1e6 --split   # CPU time of the solve's parts, one thread
 
 Run it with ``PYTHONPATH=.`` from the checkout to measure the working tree (otherwise Python imports
-whichever snapcheck is installed). For every method and N it prints the median time, the time per particle, the peak memory of the call
+whichever snapcheck is installed). For every method and N it prints the median wall and CPU time (CPU time, summed over threads, is
+less sensitive to other jobs on a shared machine), the time per particle, the peak memory of the call
 (MB and bytes per particle, fresh process) and the ratio to pynbody; for the starting-h cases also
 the ratio to the from-scratch time (target: within 1.2x). The true h of the starting cases comes
 from one untimed from-scratch solve.

@@ -16,11 +16,12 @@ g is proportional to H^3) that re-uses the cached distances. Only when g(R) < T 
 gathered again, with a radius grown from the shortfall. The density is then the kernel sum at
 the final H: rho_i = norm / H^3 sum_j m_j f(r_ij / H), the particle itself included.
 
-Particles are processed in groups that share a tree leaf (in the spirit of SWIFT's cells): one
-tree walk per group collects the candidates around the group's box, and each particle filters its
-own ball from that short, contiguous list. The first particle of a group starts from the tree's
-local density estimate (or the given guess), the next ones from the previous particle's H. Groups
-are fixed by the tree, not by the threads, so results do not depend on the number of threads.
+Particles are processed in groups, the largest tree nodes of at most 32 particles (in the spirit
+of SWIFT's cells): one tree walk per group lists the leaves around the group's box, and each
+particle tests those leaves' boxes against its own ball and reads only the particles of the leaves
+it overlaps (contiguous in tree order, no copy). The first particle of a group starts from the
+tree's local density estimate (or the given guess), the next ones from the previous particle's H.
+Groups are fixed by the tree, not by the threads, so results do not depend on the number of threads.
 """
 
 from __future__ import annotations
@@ -212,10 +213,10 @@ def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, lef
                  out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
     """Solve g(H) = T and sum the density for the particles ``targets`` (tree-order indices).
 
-    Targets come in groups that share a tree leaf (``targets[group_start[g]:group_start[g + 1]]``).
-    One tree walk per group collects the candidates around the group's bounding box; each
-    particle then filters its own ball from them. A particle whose ball outgrows the group's
-    radius falls back to its own gathers.
+    Targets come in groups that share a tree node (``targets[group_start[g]:group_start[g + 1]]``).
+    One tree walk per group lists the leaves around the group's bounding box; each particle then
+    reads its own ball from the leaves it overlaps. A particle whose ball outgrows the group's
+    radius waits for the next (wider) group walk, after GROUP_ATTEMPTS for its own gathers.
 
     Parameters
     ----------

@@ -22,7 +22,8 @@ from numba import njit
 
 from ..validation import minimum_image
 
-__all__ = ["build_tree", "gather_box", "gather_box_growing", "leaf_of_slots", "STACK_SIZE"]
+__all__ = ["build_tree", "gather_box", "gather_box_growing", "gather_leaves", "gather_leaves_growing", "group_nodes", "node_of_slots",
+           "STACK_SIZE"]
 
 STACK_SIZE = 512
 """Depth budget of a tree walk; the build refuses to go deeper (a leaf is made instead)."""
@@ -55,25 +56,13 @@ def build_tree(pos, leafsize):
     start[0] = 0
     end[0] = n
     nnodes = 1
-    stack = np.empty(STACK_SIZE + 4, np.int64)
-    stack[0] = 0
-    sp = 1
+    stack, sp = _root_stack()
     while sp > 0:
         sp -= 1
         node = stack[sp]
         s = start[node]
         e = end[node]
-        for d in range(3):
-            lo[node, d] = np.inf
-            hi[node, d] = -np.inf
-        for k in range(s, e):
-            p = perm[k]
-            for d in range(3):
-                v = pos[p, d]
-                if v < lo[node, d]:
-                    lo[node, d] = v
-                if v > hi[node, d]:
-                    hi[node, d] = v
+        _tight_box(pos, perm, s, e, lo, hi, node)
         if e - s <= leafsize or depth[node] >= STACK_SIZE - 2:
             continue
         dim = 0
@@ -84,29 +73,14 @@ def build_tree(pos, leafsize):
                 dim = d
         if ext <= 0.0:
             continue  # identical positions: one leaf
-        mid = 0.5 * (lo[node, dim] + hi[node, dim])
-        # partition perm[s:e] so that pos < mid comes first
-        i = s
-        j = e - 1
-        while i <= j:
-            if pos[perm[i], dim] < mid:
-                i += 1
-            else:
-                t = perm[i]
-                perm[i] = perm[j]
-                perm[j] = t
-                j -= 1
+        i = _partition(pos, perm, s, e, dim, 0.5 * (lo[node, dim] + hi[node, dim]))
         if i == s or i == e:
             continue  # rounding left one side empty: keep as a leaf
         if nnodes + 2 > cap:
-            newcap = 2 * cap
-            start = _grow_int(start, newcap, 0)
-            end = _grow_int(end, newcap, 0)
-            left = _grow_int(left, newcap, -1)
-            depth = _grow_int(depth, newcap, 0)
-            lo = _grow_box(lo, newcap)
-            hi = _grow_box(hi, newcap)
-            cap = newcap
+            cap *= 2
+            start, end, left, depth = (_grow_int(start, cap, 0), _grow_int(end, cap, 0), _grow_int(left, cap, -1),
+                                       _grow_int(depth, cap, 0))
+            lo, hi = _grow_box(lo, cap), _grow_box(hi, cap)
         c = nnodes
         nnodes += 2
         left[node] = c
@@ -124,6 +98,46 @@ def build_tree(pos, leafsize):
 
 
 @njit(cache=True)
+def _root_stack():
+    """A walk stack holding the root node, and its size (1)."""
+    stack = np.empty(STACK_SIZE + 4, np.int64)
+    stack[0] = 0
+    return stack, 1
+
+
+@njit(cache=True)
+def _tight_box(pos, perm, s, e, lo, hi, node):
+    """Set ``lo[node]``, ``hi[node]`` to the bounding box of ``pos[perm[s:e]]``."""
+    for d in range(3):
+        lo[node, d] = np.inf
+        hi[node, d] = -np.inf
+    for k in range(s, e):
+        p = perm[k]
+        for d in range(3):
+            v = pos[p, d]
+            if v < lo[node, d]:
+                lo[node, d] = v
+            if v > hi[node, d]:
+                hi[node, d] = v
+
+
+@njit(cache=True)
+def _partition(pos, perm, s, e, dim, mid):
+    """Reorder ``perm[s:e]`` so that positions below ``mid`` along ``dim`` come first; returns the split."""
+    i = s
+    j = e - 1
+    while i <= j:
+        if pos[perm[i], dim] < mid:
+            i += 1
+        else:
+            t = perm[i]
+            perm[i] = perm[j]
+            perm[j] = t
+            j -= 1
+    return i
+
+
+@njit(cache=True)
 def _grow_int(a, newcap, fill):
     out = np.full(newcap, fill, np.int64)
     out[: a.shape[0]] = a
@@ -135,6 +149,41 @@ def _grow_box(a, newcap):
     out = np.empty((newcap, 3))
     out[: a.shape[0]] = a
     return out
+
+
+@njit(cache=True, inline="always")
+def _node_gap2(node, cx, cy, cz, wx, wy, wz, lo, hi, periodic, box):
+    """Squared gap between a node's box and the query box (centre c, half-widths w), minimum image."""
+    g2 = 0.0
+    for d in range(3):
+        c = cx if d == 0 else (cy if d == 1 else cz)
+        w = wx if d == 0 else (wy if d == 1 else wz)
+        dc = minimum_image(0.5 * (lo[node, d] + hi[node, d]) - c, box[d], periodic)
+        gap = abs(dc) - 0.5 * (hi[node, d] - lo[node, d]) - w
+        if gap > 0.0:
+            g2 += gap * gap
+    return g2
+
+
+@njit(cache=True, inline="always")
+def _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, box):
+    """Depth-first walk step: the next leaf closer than sqrt(R2) to the query box, and the new stack top.
+
+    Returns ``(-1, 0)`` when the walk is over. Children are visited left first, so the leaves come
+    in tree order.
+    """
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        if _node_gap2(node, cx, cy, cz, wx, wy, wz, lo, hi, periodic, box) >= R2:
+            continue
+        ch = left[node]
+        if ch < 0:
+            return node, sp
+        stack[sp] = ch + 1
+        stack[sp + 1] = ch
+        sp += 2
+    return -1, 0
 
 
 @njit(cache=True)
@@ -170,31 +219,13 @@ def gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo
         grown here: re-binding arrays inside the walk would keep numba from optimising it).
     """
     R2 = radius * radius
-    stack = np.empty(STACK_SIZE + 4, np.int64)
-    stack[0] = 0
-    sp = 1
+    stack, sp = _root_stack()
     count = 0
     cap = gx.shape[0]
-    while sp > 0:
-        sp -= 1
-        node = stack[sp]
-        # box-box gap, per dimension, on the circle for periodic boxes
-        g2 = 0.0
-        for d in range(3):
-            c = cx if d == 0 else (cy if d == 1 else cz)
-            w = wx if d == 0 else (wy if d == 1 else wz)
-            dc = minimum_image(0.5 * (lo[node, d] + hi[node, d]) - c, box[d], periodic)
-            gap = abs(dc) - 0.5 * (hi[node, d] - lo[node, d]) - w
-            if gap > 0.0:
-                g2 += gap * gap
-        if g2 >= R2:
-            continue
-        ch = left[node]
-        if ch >= 0:
-            stack[sp] = ch + 1
-            stack[sp + 1] = ch
-            sp += 2
-            continue
+    while True:
+        node, sp = _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, box)
+        if node < 0:
+            return count
         for k in range(start[node], end[node]):
             dx = minimum_image(tpos[k, 0] - cx, box[0], periodic)
             dy = minimum_image(tpos[k, 1] - cy, box[1], periodic)
@@ -210,7 +241,6 @@ def gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo
                 gz[count] = dz
                 gm[count] = tmass[k]
                 count += 1
-    return count
 
 
 @njit(cache=True)
@@ -233,11 +263,101 @@ def gather_box_growing(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, 
 
 
 @njit(cache=True)
-def leaf_of_slots(start, end, left, n):
-    """Leaf node of every tree slot (``out[k]`` is the leaf holding ``perm[k]``)."""
+def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box, lbox, lrange):
+    """Collect every leaf whose box is closer than ``radius`` to a query box (one walk per group).
+
+    The group walk of the density core: instead of copying particles, it lists the leaves a
+    group's particles may need, so that each particle then tests those leaves' boxes against its
+    own ball and reads only the particles of the leaves it overlaps (contiguous in tree order).
+
+    Parameters
+    ----------
+    cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box
+        As for :func:`gather_box`.
+    lbox : float64 (cap, 9)
+        Output per leaf: its box centre relative to ``(cx, cy, cz)`` in the minimum image (3),
+        its half-widths (3) and the periodic shift added to ``tpos - c`` of its particles (3).
+    lrange : int64 (cap, 3)
+        Output per leaf: first and end tree slot, and 1 when the shift is exact for every
+        particle of the leaf (the leaf lies within half a box of the centre), else 0 (the
+        particles then need their own minimum image).
+
+    Returns
+    -------
+    (int, int)
+        Number of leaves in ``[:count]`` (-1 when the output arrays are too small) and the number
+        of particles they hold.
+    """
+    R2 = radius * radius
+    stack, sp = _root_stack()
+    count = 0
+    total = 0
+    cap = lbox.shape[0]
+    while True:
+        node, sp = _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, box)
+        if node < 0:
+            return count, total
+        if count == cap:
+            return -1, total
+        exact = 1
+        for d in range(3):
+            c = cx if d == 0 else (cy if d == 1 else cz)
+            raw = 0.5 * (lo[node, d] + hi[node, d]) - c
+            dc = minimum_image(raw, box[d], periodic)
+            half = 0.5 * (hi[node, d] - lo[node, d])
+            shift = 0.0
+            if dc != raw:
+                shift = -box[d] if raw > 0.0 else box[d]
+            if periodic and abs(dc) + half > 0.5 * box[d]:
+                exact = 0
+            lbox[count, d] = dc
+            lbox[count, 3 + d] = half
+            lbox[count, 6 + d] = shift
+        lrange[count, 0] = start[node]
+        lrange[count, 1] = end[node]
+        lrange[count, 2] = exact
+        total += end[node] - start[node]
+        count += 1
+
+
+@njit(cache=True)
+def gather_leaves_growing(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box, lbox, lrange):
+    """:func:`gather_leaves`, with the output arrays grown (x4) until every leaf fits.
+
+    Returns ``(count, total, lbox, lrange)``.
+    """
+    while True:
+        count, total = gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box,
+                                     lbox, lrange)
+        if count >= 0:
+            return count, total, lbox, lrange
+        cap = 4 * lbox.shape[0]
+        lbox = np.empty((cap, 9))
+        lrange = np.empty((cap, 3), np.int64)
+
+
+def group_nodes(start, end, left, max_count):
+    """The largest nodes holding at most ``max_count`` particles (leaves if larger), in tree order.
+
+    These are the solve's groups: one walk per group lists the leaves around it. Returns an int64
+    array of node indices whose particle ranges ``start:end`` tile ``[0, N)`` in ascending order.
+    """
+    count = end - start
+    parent = np.full(start.shape[0], -1, np.int64)
+    inner = np.flatnonzero(left >= 0)
+    parent[left[inner]] = inner
+    parent[left[inner] + 1] = inner
+    small = (left < 0) | (count <= max_count)
+    top = (parent < 0) | (count[np.maximum(parent, 0)] > max_count)
+    nodes = np.flatnonzero(small & top & (count > 0))
+    return nodes[np.argsort(start[nodes], kind="stable")].astype(np.int64)
+
+
+@njit(cache=True)
+def node_of_slots(start, end, nodes, n):
+    """Node of every tree slot among ``nodes`` (which tile the slots): ``out[k]`` holds ``perm[k]``."""
     out = np.empty(n, np.int64)
-    for node in range(start.shape[0]):
-        if left[node] < 0:
-            for k in range(start[node], end[node]):
-                out[k] = node
+    for node in nodes:
+        for k in range(start[node], end[node]):
+            out[k] = node
     return out

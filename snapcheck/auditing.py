@@ -524,27 +524,44 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
                     "redone": run["redone"], "largest_chunk_read": run["largest_chunk_read"],
                     "chunk_density_s": round(run["chunk_density_s"], 4),
                     "chunk_zones_s": round(run["chunk_zones_s"], 4)}
-    clumps = _chunked_clumps(snap, info, plan, engine, link_pc=link_pc, min_members=min_members,
-                             centre_pc=centre_pc, workers=workers, progress=progress)
+    clumps, star_map = _chunked_clumps(snap, info, plan, engine, link_pc=link_pc, min_members=min_members,
+                                       centre_pc=centre_pc, workers=workers, progress=progress, region=reg)
     return finish_audit(snap, info, partials, condition_ii=condition_ii, link_pc=link_pc, min_members=min_members,
                         centre_pc=centre_pc, n_sim_max_cm3=n_sim_max_cm3, workers=workers, notes=tuple(notes),
-                        arrays=None, clock=clock, engine=engine_entry, clumps=clumps)
+                        arrays=None, clock=clock, engine=engine_entry, clumps=clumps, star_map=star_map)
 
 
-def _chunked_clumps(snap, info, plan, engine, *, link_pc, min_members, centre_pc, workers, progress):
-    """Stage "clumps" with the FoF across the chunks (the region's cells only, for a region)."""
+def _chunked_clumps(snap, info, plan, engine, *, link_pc, min_members, centre_pc, workers, progress, region=None):
+    """Stage "clumps" chunked: (ClumpResult, the star map's function of it) for :func:`finish_audit`.
+
+    The star counts and the galaxy centre are per-chunk reductions (:mod:`snapcheck.scale.stars`),
+    the clumps a FoF across the chunks whose members alone are gathered (the region's cells
+    only, for a region; its centre and map from the stars inside it).
+    """
     from .scale.audit import clump_members
+    from .scale.stars import chunked_star_map, chunked_star_side
     from .stages.clumps import has_birth_times, stars_or_none
+    from .stages.figure_data import empty_star_map
 
     n_min = int(min_members) if min_members is not None else default_min_members(info.particle_mass_Msun)
     stars = stars_or_none(snap)
+    side = chunked_star_side(snap, plan, engine, centre_pc=centre_pc, region=region)
     members = None
     if stars is not None and plan.fof_type == "stars":
         members, _ = clump_members(snap, plan, engine, min_members=n_min, include_initial=not has_birth_times(stars),
                                    workers=workers,
                                    progress=bool(progress) if progress is not None and not callable(progress) else None)
-    return find_star_clumps(snap, linking_length_pc=link_pc, min_members=n_min, centre_pc=centre_pc,
-                            gas_context=info.resolution, workers=workers, members=members)
+    clumps = find_star_clumps(snap, linking_length_pc=link_pc, min_members=n_min, centre_pc=side["centre_pc"],
+                              gas_context=info.resolution, workers=workers, members=members,
+                              star_counts=(side["n_stars"], side["n_formed"], side["note"]))
+    velocities = stars is not None and "velocities" in stars.field_names
+
+    def star_map(result):
+        if not side["n_stars"] or side["selection"] is None:
+            return empty_star_map(), ()
+        return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, engine, velocities=velocities)
+
+    return clumps, star_map
 
 
 def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii, n_sim_max_cm3,
@@ -568,7 +585,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
 def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_ii: str = "fit", link_pc: float = 25.0,
                  min_members: int | None = None, centre_pc=None, n_sim_max_cm3: float | None = None, workers=None,
                  notes: tuple = (), arrays: GasArrays | None = None, clock=None,
-                 clumps: ClumpResult | None = None, engine: dict | None = None) -> SnapshotAudit:
+                 clumps: ClumpResult | None = None, engine: dict | None = None, star_map=None) -> SnapshotAudit:
     """The stages after the gas partials: clumps, recommendations, figures, verdict -> SnapshotAudit.
 
     The in-memory audit calls it with the partials of all particles; a chunked audit calls it
@@ -593,6 +610,9 @@ def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_i
         :func:`~snapcheck.stages.clumps.find_star_clumps` on ``snap``.
     engine : dict, optional
         How the gas stages ran (``SnapshotAudit.engine``); default: in memory.
+    star_map : callable, optional
+        ``star_map(clumps) -> (map dict, notes)`` for the figures stage (a chunked audit's
+        additive map); default: :func:`~snapcheck.stages.figure_data.star_map` of ``snap``'s stars.
     """
     clock = clock or _Clock(lambda stage: None)
     if clumps is None:
@@ -605,7 +625,8 @@ def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_i
                        X_H=info.X_H)
     clock.done("recommendations")
     zone = crit_zones.runaway_zone(info.resolution, condition_ii=condition_ii, X_H=info.X_H)
-    drawing, map_notes = figure_data(snap, info, zone, zone_method(condition_ii), clumps)
+    drawing, map_notes = figure_data(snap, info, zone, zone_method(condition_ii), clumps,
+                                     star_map_data=None if star_map is None else star_map(clumps))
     clock.done("figures")
     judgement = judge(info, partials, clumps, advice)
     notes = (*notes, info.x_h_note(), temperature_note(snap), *_zone_notes(condition_ii), *clumps.notes,

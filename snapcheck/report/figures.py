@@ -173,7 +173,9 @@ def map_radius(snapshots) -> float | None:
         if "radius_pc" in sm:
             limit.append(float(sm["radius_pc"]))
         x = np.asarray(sm.get("x_pc", []), float)
-        if x.size:
+        if "r99_pc" in sm:  # the audit's mass profile (chunked audits carry no star positions)
+            radii.append(float(sm["r99_pc"]))
+        elif x.size:
             r = np.hypot(x, np.asarray(sm["y_pc"], float))
             m = np.asarray(sm["masses_Msun"], float)
             o = np.argsort(r)
@@ -186,7 +188,19 @@ def map_radius(snapshots) -> float | None:
 
 
 def has_stars(s) -> bool:
-    return len((s.star_map or {}).get("x_pc", [])) > 0
+    sm = s.star_map or {}
+    return len(sm.get("x_pc", [])) > 0 or float(sm.get("mass_Msun", 0.0)) > 0
+
+
+def map_image(sm, radius_pc):
+    """Surface density [Msun pc^-2] of a star map on MAP_BINS pixels within ``radius_pc``.
+
+    The audit's additive image at that radius (``sm["images"]``, mass per pixel), else the stars binned.
+    """
+    for R, H in (sm.get("images") or {}).items():
+        if abs(R - radius_pc) <= 1e-9 * radius_pc and np.shape(H) == (MAP_BINS, MAP_BINS):
+            return np.asarray(H) / (2 * radius_pc / MAP_BINS) ** 2
+    return _map_hist(sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc)[0]
 
 
 def _fit_title(text: str, width_in: float, fontsize: float) -> str:
@@ -246,7 +260,7 @@ def colour_scales(snapshots) -> ColourScales:
     for s in snapshots:
         if has_stars(s):
             sm = s.star_map
-            H, _, _ = _map_hist(sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius)
+            H = map_image(sm, radius)
             if (H > 0).any():
                 mmax.append(H.max())
     map_norm = LogNorm(vmin=max(mmax) / MAP_DYNAMIC_RANGE, vmax=max(mmax)) if mmax else None
@@ -401,7 +415,7 @@ def plot_cumulative(ax, curves: dict, *, nH_hmin_cm3=math.inf, log_nH_range=None
 
 
 def plot_star_map(ax, x_pc, y_pc, masses_Msun, *, radius_pc, norm, clump_x_pc=(), clump_y_pc=(),
-                  clump_massive=(), title="", projection="", smooth_pixels=1.0):
+                  clump_massive=(), title="", projection="", smooth_pixels=1.0, image=None):
     """Draw the stellar surface density within ``radius_pc`` with clumps marked (the paper's Fig. 9).
 
     The stars' masses are binned on :data:`MAP_BINS` x :data:`MAP_BINS` pixels and smoothed with a
@@ -423,6 +437,8 @@ def plot_star_map(ax, x_pc, y_pc, masses_Msun, *, radius_pc, norm, clump_x_pc=()
     title, projection : str
     smooth_pixels : float
         Gaussian sigma of the smoothing, in pixels (0: none).
+    image : numpy.ndarray, shape (MAP_BINS, MAP_BINS), optional
+        The surface density [Msun pc^-2] already binned (:func:`map_image`), instead of binning the stars.
 
     Returns
     -------
@@ -432,7 +448,11 @@ def plot_star_map(ax, x_pc, y_pc, masses_Msun, *, radius_pc, norm, clump_x_pc=()
 
     unit, name = (1e-3, "kpc") if radius_pc >= 2e3 else (1.0, "pc")
     r = radius_pc * unit
-    H, _, _ = _map_hist(np.asarray(x_pc, float), np.asarray(y_pc, float), np.asarray(masses_Msun, float), radius_pc)
+    if image is not None:
+        H = np.asarray(image, float)
+    else:
+        H, _, _ = _map_hist(np.asarray(x_pc, float), np.asarray(y_pc, float), np.asarray(masses_Msun, float),
+                            radius_pc)
     if smooth_pixels > 0:
         H = gaussian_filter(H, smooth_pixels, mode="constant")
     base = matplotlib.colormaps["magma"]
@@ -686,7 +706,8 @@ def _clump_mass(s) -> float:
 
 def _formed_mass(s) -> float:
     """Mass of the stars formed in the run [Msun], as mapped (within the audit's map radius)."""
-    return float(np.sum((s.star_map or {}).get("masses_Msun", np.zeros(0))))
+    sm = s.star_map or {}
+    return float(sm["mass_Msun"]) if "mass_Msun" in sm else float(np.sum(sm.get("masses_Msun", np.zeros(0))))
 
 
 def _run_label(s) -> str:
@@ -805,7 +826,8 @@ def make_figures(result) -> dict:
             im = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
                                norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
                                clump_massive=sm["clump_massive"], title=f"{label}: new stars",
-                               projection=_short_projection(sm.get("projection", "")))
+                               projection=_short_projection(sm.get("projection", "")),
+                               image=map_image(sm, scales.map_radius_pc))
             fig.colorbar(im, ax=ax, label="stellar surface density [M$_\\odot$ pc$^{-2}$]", extend="min")
             figs[f"{i}_stars"] = fig
         fig = _new_figure()
@@ -899,7 +921,8 @@ def _comparison_figure(snaps, scales, runs=None) -> Figure:
         if has_stars(s):
             im_m = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
                                  norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
-                                 clump_massive=sm["clump_massive"], title=title)
+                                 clump_massive=sm["clump_massive"], title=title,
+                                 image=map_image(sm, scales.map_radius_pc))
         else:
             _no_stars_panel(ax, title="no clumps", text="no stars formed")
     fig.colorbar(im_p, ax=list(axes[0]), label="log gas mass per pixel [M$_\\odot$]")

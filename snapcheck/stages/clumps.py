@@ -116,24 +116,45 @@ NO_BIRTH_TIMES_NOTE = ("the stars have no birth times: all star particles are us
                        "(the paper excludes stars present in the initial conditions)")
 
 
+def formed_rule(stars) -> str:
+    """The words of :func:`snapcheck.clumps.select_formed_stars`' default rule for these stars (birth time or scale factor > 0)."""
+    if "birth_times" in getattr(stars, "field_names", ()):
+        return "star particles born after t = 0 Myr (birth_times > formed_after)"
+    return "star particles born after a = 0 (birth_scale_factors > formed_after)"
+
+
+def centre_note(c, use_stars: bool) -> str:
+    """The note that names the shrinking-sphere centre [pc] and the particles it was found on."""
+    return ("galaxy centre: shrinking-sphere centre of the " + ("stars" if use_stars else "gas")
+            + f" at ({c[0]:.4g}, {c[1]:.4g}, {c[2]:.4g}) pc")
+
+
 def _centre(snap, stars, formed, centre_pc, boxsize):
-    """(centre [pc], note or None): the given one, or the shrinking-sphere centre of the stars or gas."""
-    from ..clumps import shrinking_sphere_centre
+    """(centre [pc], note or None): the given one, or the shrinking-sphere centre of the stars or gas.
+
+    The subsample of large sets is keyed by particle ID when the set has IDs (as in a chunked
+    audit, :mod:`snapcheck.scale.stars`, so both pick the same particles).
+    """
+    from ..clumps.centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
 
     if centre_pc is not None:
         return np.asarray(centre_pc, float).reshape(3), None
     use_stars = formed is not None and int(formed.sum()) >= MIN_STARS_FOR_CENTRE
     ps = stars if use_stars else snap.gas
     sel = formed if use_stars else slice(None)
-    c = np.asarray(to_internal(shrinking_sphere_centre(ps.coordinates[sel], ps.masses[sel], boxsize),
-                               "length", "centre"), float).reshape(3)
-    note = ("galaxy centre: shrinking-sphere centre of the " + ("stars" if use_stars else "gas")
-            + f" at ({c[0]:.4g}, {c[1]:.4g}, {c[2]:.4g}) pc")
-    return c, note
+    x = np.asarray(to_internal(ps.coordinates[sel], "length", "centre"), np.float64)
+    m = np.asarray(to_internal(ps.masses[sel], "mass", "masses"), np.float64)
+    names = getattr(ps, "field_names", ())
+    keys = np.asarray(ps.particle_ids)[sel] if "particle_ids" in names else None
+    box = None
+    if boxsize is not None:
+        box = np.broadcast_to(np.asarray(to_internal(boxsize, "length", "boxsize"), np.float64), (3,))
+    c = np.asarray(shrinking_sphere_centre_pc(x, m, box, SHRINK_FACTOR, MIN_PARTICLES, keys=keys), float).reshape(3)
+    return c, centre_note(c, use_stars)
 
 
 def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre_pc=None, gas_context=None,
-                     workers=None, members=None) -> ClumpResult:
+                     workers=None, members=None, star_counts=None) -> ClumpResult:
     """Stage "clumps": FoF on the stars formed during the run (25 pc, 50 members for 1e5 Msun; sec. 4).
 
     Parameters
@@ -152,22 +173,36 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
         Only the stars of the clumps (formed stars in FoF groups of at least ``min_members``),
         e.g. gathered from a FoF across chunks (:func:`snapcheck.scale.audit.clump_members`): the
         catalogue is computed from them (FoF groups are connected components, so the FoF of the
-        members alone gives the same groups); the centre and counts still come from ``snap``.
+        members alone gives the same groups); the centre and counts still come from ``snap``
+        unless given.
+    star_counts : tuple (n_stars, n_formed, centre note or None), optional
+        The star counts when computed elsewhere (a chunked audit, with ``centre_pc`` and
+        ``members``): no per-star array of ``snap`` is read here, and ``formed`` is None.
     """
     from ..clumps import find_clumps, select_formed_stars
 
     stars = stars_or_none(snap)
-    n_stars = len(stars) if stars is not None else 0
     boxsize = snap.boxsize if getattr(snap, "periodic", False) else None
     notes, formed, include_initial = [], None, False
-    if n_stars:
-        include_initial = not has_birth_times(stars)
-        formed, rule = select_formed_stars(stars, include_initial=include_initial)
-        notes.append(NO_BIRTH_TIMES_NOTE if include_initial
-                     else f"stars used for the clumps and the map: {rule} ({int(formed.sum())} of {n_stars})")
-    centre, note = _centre(snap, stars, formed, centre_pc, boxsize)
-    if note:
-        notes.append(note)
+    if star_counts is not None:
+        n_stars, n_formed, note = int(star_counts[0]), int(star_counts[1]), star_counts[2]
+        include_initial = bool(n_stars) and not has_birth_times(stars)
+        if n_stars:
+            notes.append(NO_BIRTH_TIMES_NOTE if include_initial
+                         else f"stars used for the clumps and the map: {formed_rule(stars)} ({n_formed} of {n_stars})")
+        if note:
+            notes.append(note)
+    else:
+        n_stars = len(stars) if stars is not None else 0
+        if n_stars:
+            include_initial = not has_birth_times(stars)
+            formed, rule = select_formed_stars(stars, include_initial=include_initial)
+            notes.append(NO_BIRTH_TIMES_NOTE if include_initial
+                         else f"stars used for the clumps and the map: {rule} ({int(formed.sum())} of {n_stars})")
+        centre_pc, note = _centre(snap, stars, formed, centre_pc, boxsize)
+        if note:
+            notes.append(note)
+    centre = np.asarray(centre_pc, float).reshape(3)
     table = empty_clump_table()
     if n_stars:
         table = find_clumps(stars if members is None else members,

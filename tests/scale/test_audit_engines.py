@@ -90,6 +90,22 @@ def assert_same_audit(a, b):
         np.testing.assert_allclose(cb[c], ca[c], rtol=0, atol=1e-6)
     assert sa.status == sb.status and a.status == b.status
     assert sa.verdict == sb.verdict
+    assert_same_stars(sa, sb)
+
+
+def assert_same_stars(sa, sb):
+    """Galaxy centre to 1e-12 relative, the same star counts and the same stellar-map images (chunked: additive)."""
+    ca, cb = np.asarray(sa.centre_pc), np.asarray(sb.centre_pc)
+    assert np.max(np.abs(ca - cb)) <= 1e-12 * np.max(np.abs(ca)), (ca, cb)
+    assert sa.clumping.n_stars == sb.clumping.n_stars
+    assert [n for n in sa.notes if n.startswith("stars used")] == [n for n in sb.notes if n.startswith("stars used")]
+    ma, mb = sa.star_map, sb.star_map
+    assert ma["projection"] == mb["projection"] and ma["radius_pc"] == mb["radius_pc"]
+    assert set(ma.get("images", {})) == set(mb.get("images", {}))
+    for R, H in ma.get("images", {}).items():
+        np.testing.assert_allclose(mb["images"][R], H, rtol=1e-12, atol=1e-9 * max(float(H.max()), 1.0))
+    if "r99_pc" in ma:
+        assert ma["r99_pc"] == mb["r99_pc"] and math.isclose(ma["mass_Msun"], mb["mass_Msun"], rel_tol=1e-12)
 
 
 def test_zone_is_populated_and_clumps_cut_by_boundaries(in_memory, serial):

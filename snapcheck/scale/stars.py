@@ -1,0 +1,338 @@
+"""The star side of a chunked audit as per-chunk reductions: counts, the galaxy centre, the stellar map.
+
+Nothing per-particle of the whole snapshot is gathered (only the clump members are, by
+:func:`snapcheck.scale.audit.clump_members`):
+
+* **Counts**: stars and formed stars (birth time or scale factor > 0, the rule of
+  :func:`snapcheck.clumps.select_formed_stars`) per chunk, added.
+* **Centre**: the shrinking sphere of :func:`snapcheck.clumps.centre.shrink_loop`, run on a
+  :class:`ChunkedSphere`: each step is one pass over the chunks that returns, per chunk, the count,
+  sum m and sum m (x - c) of its particles inside the current sphere and every earlier one (a
+  chunk re-applies the list of spheres to its particles). The first centre comes from additive
+  sums (centre of mass, or the periodic circular mean), the first radius from a max. Above
+  :data:`~snapcheck.clumps.centre.SUBSAMPLE_ABOVE` particles the in-memory loop first shrinks on a
+  subsample picked per particle by its ID (:func:`~snapcheck.clumps.centre.subsample_mask`): that
+  sample (about 1e5 particles, whatever N) is gathered once and shrunk in memory by the same loop.
+  The result equals the in-memory centre to float rounding (summation order).
+* **Map**: the face-on rotation from additive sums (:func:`snapcheck.stages.figure_data.face_on_sums`),
+  then per chunk the fixed-grid images and radial profile of :func:`~snapcheck.stages.figure_data.map_partial`,
+  added: the in-memory map's numbers.
+
+A pass reads only the cells whose particles' bounding boxes reach the current sphere. Passes
+over few particles (fewer than :data:`DRIVER_ROWS` in the cells they read) run on the driver's
+serial loop rather than as Dask tasks (no scheduler round trip per shrink step), and each process
+keeps the particles still inside the spheres, up to :data:`CACHE_ROWS` rows, for the next step.
+"""
+
+from __future__ import annotations
+
+import uuid
+from dataclasses import dataclass, field, replace
+from functools import partial
+
+import numpy as np
+
+from .engines import map_chunks
+from .ghosts import read_owned
+from .plan import box_distance
+
+__all__ = ["StarSelection", "ChunkedSphere", "chunked_star_side", "CACHE_ROWS", "DRIVER_ROWS"]
+
+CACHE_ROWS = 2_000_000
+"""Rows (positions and masses, 32 bytes each) a process keeps between shrink steps, over all chunks."""
+DRIVER_ROWS = 2_000_000
+"""A pass over cells holding fewer particles than this runs on the driver (serial), not on Dask."""
+
+_CACHE: dict = {}
+
+
+@dataclass(frozen=True)
+class StarSelection:
+    """Which particles a star-side pass uses: a type, the formed rule's column, a region.
+
+    ``birth_key``: a column whose value must be > 0 (``"birth_times"`` or
+    ``"birth_scale_factors"``), None for every particle. ``token``: names the run's cache entries.
+    """
+
+    ptype: str
+    birth_key: str | None = None
+    region: object = None
+    token: str = field(default_factory=lambda: uuid.uuid4().hex)
+
+
+def _cells_near(plan, ptype, cells, centre_pc, radius_pc):
+    """The cells of ``cells`` whose particles' bounding boxes come within ``radius_pc`` of ``centre_pc``."""
+    tc = plan.table.types[ptype]
+    cells = np.asarray(cells, dtype=np.int64)
+    cells = cells[tc.counts[cells] > 0]
+    if centre_pc is None or cells.size == 0:
+        return cells
+    c = np.asarray(centre_pc, np.float64) / 1000.0
+    d = box_distance(tc.lo[cells], tc.hi[cells], c, c, plan.source.box)
+    return cells[d <= radius_pc / 1000.0 * (1 + 1e-12) + 1e-12]
+
+
+def _read(plan, chunk, sel: StarSelection, cells, extra=()):
+    """(columns of the selected particles of ``cells`` of the chunk, rows read): ``x`` pc, ``m`` Msun, extras."""
+    from ..units import to_internal
+
+    keys = ["coordinates", "masses", *([sel.birth_key] if sel.birth_key else []), *extra]
+    cols = read_owned(plan, replace(chunk, cells=np.asarray(cells, np.int64)), sel.ptype, list(dict.fromkeys(keys)))
+    x = np.asarray(to_internal(cols["coordinates"], "length", "coordinates"), np.float64)
+    n = x.shape[0]
+    keep = np.ones(n, bool)
+    if sel.birth_key:
+        keep &= np.asarray(cols[sel.birth_key]) > 0
+    if sel.region is not None:
+        keep &= sel.region.contains(x / 1000.0, plan.source.box)
+    out = {"x": x[keep], "m": np.asarray(to_internal(cols["masses"], "mass", "masses"), np.float64)[keep]}
+    for k in extra:
+        out[k] = cols[k][keep]
+    return out, n
+
+
+def _box_pc(plan):
+    return None if plan.source.box is None else np.asarray(plan.source.box, np.float64) * 1000.0
+
+
+def _count_pass(plan, sel, chunk):
+    """Per chunk: (rows of the type, selected rows, :func:`~snapcheck.clumps.centre.centre_sums` of the selected)."""
+    from ..clumps.centre import centre_sums
+
+    cells = _cells_near(plan, sel.ptype, chunk.cells, None, None)
+    if cells.size == 0:
+        return 0, 0, np.zeros(7)
+    got, n_rows = _read(plan, chunk, sel, cells)
+    return n_rows, int(got["m"].size), centre_sums(got["x"], got["m"], _box_pc(plan))
+
+
+def _survivors(plan, sel, spheres, chunk):
+    """(x, m) of the chunk's selected particles inside every sphere of ``spheres`` [(centre pc, r pc), ...]."""
+    from ..clumps.centre import offsets
+
+    key = (sel.token, chunk.index)
+    hit = _CACHE.get(key)
+    if hit is not None and hit[0] == spheres[: len(hit[0])]:
+        done, x, m = hit
+    else:
+        last = spheres[-1] if spheres else (None, None)
+        cells = _cells_near(plan, sel.ptype, chunk.cells, *last)
+        got = _read(plan, chunk, sel, cells)[0] if cells.size else {"x": np.zeros((0, 3)), "m": np.zeros(0)}
+        done, x, m = (), got["x"], got["m"]
+    box = _box_pc(plan)
+    for c, r in spheres[len(done):]:
+        d = offsets(x, np.asarray(c), box)
+        inside = (d * d).sum(1) < r * r
+        x, m = x[inside], m[inside]
+    _CACHE.pop(key, None)
+    if m.size + sum(v[2].size for k, v in _CACHE.items() if k[0] == sel.token) <= CACHE_ROWS:
+        _CACHE[key] = (tuple(spheres), x, m)
+    return x, m
+
+
+def _sphere_pass(plan, sel, spheres, query, chunk):
+    """One chunk's share of a shrink step: ``("sums", c, r)`` -> (n, sum m, sum m d); ``("max_r2", c)``."""
+    from ..clumps.centre import offsets
+
+    x, m = _survivors(plan, sel, spheres, chunk)
+    d = offsets(x, np.asarray(query[1]), _box_pc(plan))
+    r2 = (d * d).sum(1)
+    if query[0] == "max_r2":
+        return float(r2.max()) if r2.size else 0.0
+    inside = r2 < query[2] * query[2]
+    mi = m[inside]
+    return int(np.count_nonzero(inside)), float(mi.sum()), (mi[:, None] * d[inside]).sum(0)
+
+
+def _sample_pass(plan, sel, n_total, chunk):
+    """The chunk's particles of the ID-keyed subsample of a set of ``n_total`` (x pc, m Msun)."""
+    from ..clumps.centre import subsample_mask
+
+    cells = _cells_near(plan, sel.ptype, chunk.cells, None, None)
+    if cells.size == 0:
+        return np.zeros((0, 3)), np.zeros(0)
+    got, _ = _read(plan, chunk, sel, cells, extra=("particle_ids",))
+    keep = subsample_mask(np.asarray(got["particle_ids"]), n_total)
+    return got["x"][keep], got["m"][keep]
+
+
+class ChunkedSphere:
+    """The particle set of :func:`snapcheck.clumps.centre.shrink_loop` over the chunks of a plan.
+
+    ``restrict`` only records the sphere; ``sums`` and ``max_r2`` are one pass over the chunks
+    whose cells reach the last sphere, each applying every recorded sphere to its particles.
+    """
+
+    def __init__(self, plan, sel: StarSelection, engine=None):
+        self.plan, self.sel, self.engine = plan, sel, engine
+        self.spheres: tuple = ()
+        self.passes = 0
+
+    def _map(self, query):
+        chunks, rows = self.plan.chunks, None
+        if self.spheres:
+            c, r = self.spheres[-1]
+            tc = self.plan.table.types[self.sel.ptype]
+            near = [(ch, _cells_near(self.plan, self.sel.ptype, ch.cells, c, r)) for ch in chunks]
+            chunks = [ch for ch, cells in near if cells.size]
+            rows = int(sum(tc.counts[cells].sum() for _, cells in near))
+        engine = None if rows is not None and rows < DRIVER_ROWS else self.engine
+        self.passes += 1
+        return map_chunks(partial(_sphere_pass, self.plan, self.sel, self.spheres, query), chunks, engine,
+                          progress=False)
+
+    def max_r2(self, c) -> float:
+        """Largest squared distance [pc^2] of the set from ``c``."""
+        return max(self._map(("max_r2", tuple(float(v) for v in c))), default=0.0)
+
+    def sums(self, c, r):
+        """(count, sum m, sum m d) over the chunks, in chunk order."""
+        out = self._map(("sums", tuple(float(v) for v in c), float(r)))
+        n = sum(o[0] for o in out)
+        msum = float(np.sum([o[1] for o in out])) if out else 0.0
+        mom = np.sum([o[2] for o in out], axis=0) if out else np.zeros(3)
+        return int(n), msum, mom
+
+    def restrict(self, c, r):
+        """Record the sphere: later passes keep only particles inside it."""
+        self.spheres = (*self.spheres, (tuple(float(v) for v in c), float(r)))
+
+
+def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=None) -> tuple:
+    """(centre [pc], passes): the shrinking-sphere centre of the selected particles, as in memory.
+
+    The same steps as :func:`snapcheck.clumps.centre.shrinking_sphere_centre_pc` with the particle
+    IDs as subsample keys.
+    """
+    from ..clumps.centre import (
+        MIN_PARTICLES,
+        SHRINK_FACTOR,
+        SUBSAMPLE_ABOVE,
+        ArraySphere,
+        initial_centre,
+        shrink_loop,
+        stop_count,
+        subsample_stop,
+    )
+
+    box = _box_pc(plan)
+    c = initial_centre(sums, box)
+    stop = stop_count(n_total, MIN_PARTICLES)
+    r = None
+    passes = 0
+    if n_total > SUBSAMPLE_ABOVE:
+        parts = map_chunks(partial(_sample_pass, plan, sel, int(n_total)), plan.chunks, engine, progress=False)
+        x = np.concatenate([p[0] for p in parts])
+        m = np.concatenate([p[1] for p in parts])
+        c, r = shrink_loop(ArraySphere(x, m, box), c, None, box, SHRINK_FACTOR, subsample_stop(stop))
+        r /= SHRINK_FACTOR
+        passes += 1
+    s = ChunkedSphere(plan, sel, engine)
+    try:
+        c, _ = shrink_loop(s, c, r, box, SHRINK_FACTOR, stop)
+    finally:
+        for k in [k for k in _CACHE if k[0] == sel.token]:
+            del _CACHE[k]
+    return np.asarray(c, np.float64), passes + s.passes
+
+
+def _face_on_pass(plan, sel, centre, radius, velocities, chunk):
+    from ..stages.figure_data import face_on_sums
+    from ..units import to_internal
+
+    x, m, v = _map_stars(plan, sel, centre, radius, velocities, chunk)
+    if v is not None and len(v):
+        v = np.asarray(to_internal(v, "velocity", "star velocities"), np.float64)
+    return face_on_sums(x, v, m)
+
+
+def _map_stars(plan, sel, centre, radius, velocities, chunk):
+    """(x - centre [pc] minimum image, m [Msun], velocities or None) of the chunk's selected stars within ``radius``."""
+    from ..clumps.centre import offsets
+
+    cells = _cells_near(plan, sel.ptype, chunk.cells, centre, radius)
+    if cells.size == 0:
+        return np.zeros((0, 3)), np.zeros(0), (np.zeros((0, 3)) if velocities else None)
+    got, _ = _read(plan, chunk, sel, cells, extra=("velocities",) if velocities else ())
+    x = offsets(got["x"], np.asarray(centre), _box_pc(plan))
+    inside = (x**2).sum(axis=1) < radius**2
+    return x[inside], got["m"][inside], (got["velocities"][inside] if velocities else None)
+
+
+def _image_pass(plan, sel, centre, radius, rot, chunk):
+    from ..stages.figure_data import map_partial, map_radii
+
+    x, m, _ = _map_stars(plan, sel, centre, radius, False, chunk)
+    return map_partial(x @ rot.T, m, map_radii(radius)) if m.size else None
+
+
+def chunked_star_map(plan, sel: StarSelection, centre_pc, clumps, engine=None, *, velocities: bool) -> tuple:
+    """(map dict, notes) of :func:`snapcheck.stages.figure_data.star_map`, from two passes of additive partials."""
+    from ..stages.figure_data import (
+        NO_VELOCITIES_NOTE,
+        clump_entries,
+        combine_map,
+        empty_star_map,
+        face_on,
+        map_entries,
+        map_radius_limit,
+    )
+
+    box = _box_pc(plan)
+    radius = map_radius_limit(box)
+    centre = tuple(float(v) for v in centre_pc)
+    sums = map_chunks(partial(_face_on_pass, plan, sel, centre, radius, velocities), plan.chunks, engine, progress=False)
+    rot, projection = face_on(np.sum(sums, axis=0) if sums else np.zeros(10), velocities)
+    part = None
+    for p in map_chunks(partial(_image_pass, plan, sel, centre, radius, rot), plan.chunks, engine, progress=False):
+        part = combine_map(part, p)
+    out = dict(empty_star_map(), projection=projection, radius_pc=radius, **map_entries(part))
+    out.update(clump_entries(clumps, np.asarray(centre), rot, box))
+    return out, (() if velocities else (NO_VELOCITIES_NOTE,))
+
+
+def chunked_star_side(snap, plan, engine=None, *, centre_pc=None, region=None) -> dict:
+    """Counts and galaxy centre of a chunked audit: ``{"n_stars", "n_formed", "centre_pc", "note", "selection", "passes"}``.
+
+    As the in-memory clump stage: the centre of the formed stars when there are at least
+    :data:`snapcheck.stages.clumps.MIN_STARS_FOR_CENTRE`, else of the gas; ``centre_pc`` given:
+    no centre passes. For a ``region``, only its particles count.
+    """
+    from ..stages.clumps import MIN_STARS_FOR_CENTRE, centre_note, has_birth_times, stars_or_none
+
+    stars = stars_or_none(snap)
+    out = {"n_stars": 0, "n_formed": 0, "note": None, "passes": 0, "selection": None}
+    sel = None
+    if stars is not None and "stars" in plan.table.types:
+        stored = set(stars.field_names) - set(stars.derived)
+        key = None
+        if has_birth_times(stars):
+            key = "birth_times" if "birth_times" in stored else "birth_scale_factors"
+        sel = StarSelection("stars", key, region)
+        formed = map_chunks(partial(_count_pass, plan, sel), plan.chunks, engine, progress=False)
+        if region is not None and key:  # the region's stars, formed or not
+            counts = map_chunks(partial(_count_pass, plan, StarSelection("stars", None, region)), plan.chunks, engine,
+                                progress=False)
+        else:
+            counts = None
+        if region is None:
+            out["n_stars"] = int(sum(c[0] for c in formed))
+        else:
+            out["n_stars"] = int(sum(c[1] for c in (counts if counts is not None else formed)))
+        out["n_formed"] = int(sum(c[1] for c in formed))
+        out["selection"] = sel
+        star_sums = np.sum([c[2] for c in formed], axis=0)
+        out["passes"] += 1 + (counts is not None)
+    if centre_pc is not None:
+        out["centre_pc"] = np.asarray(centre_pc, np.float64).reshape(3)
+        return out
+    if out["n_formed"] >= MIN_STARS_FOR_CENTRE:
+        n, sums, use_stars = out["n_formed"], star_sums, True
+    else:
+        sel = StarSelection("gas", None, region)
+        gas = map_chunks(partial(_count_pass, plan, sel), plan.chunks, engine, progress=False)
+        n, sums, use_stars = int(sum(c[1] for c in gas)), np.sum([c[2] for c in gas], axis=0), False
+        out["passes"] += 1
+    c, passes = chunked_centre(plan, sel, n, sums, engine)
+    out.update(centre_pc=c, note=centre_note(c, use_stars), passes=out["passes"] + passes)
+    return out

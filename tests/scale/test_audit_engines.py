@@ -228,3 +228,85 @@ def test_report_states_engine(serial, tmp_path):
     html = index.read_text()
     e = serial.snapshots[0].engine
     assert f"engine: serial, {e['chunks']} chunk(s), 1 worker(s), region: whole snapshot; stage times: read" in html
+
+
+def kill_once_plugin(marker, victim, delay_s=0.3):
+    """A Dask worker plugin: the first worker to start chunk task ``victim`` of a run dies (SIGKILL) mid-task.
+
+    ``marker`` (a file, created atomically) records that it happened, so the restarted worker and
+    the rerun survive.
+    """
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class KillOnce(WorkerPlugin):
+        name = "snapcheck-kill-once"
+
+        def transition(self, key, start, finish, **kwargs):
+            import os
+            import signal
+            import threading
+
+            name = key if isinstance(key, str) else str(key)
+            if finish != "executing" or not name.startswith("snapcheck-chunk-") or not name.endswith(f"-{victim}"):
+                return
+            try:
+                fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                return
+            os.write(fd, f"{os.getpid()} {name}".encode())
+            os.close(fd)
+            threading.Timer(delay_s, os.kill, (os.getpid(), signal.SIGKILL)).start()
+
+    return KillOnce()
+
+
+def _comparable(result):
+    """summary.json without the wall-clock entries (stage and chunk times)."""
+    import json
+
+    def strip(x):
+        if isinstance(x, dict):
+            return {k: strip(v) for k, v in x.items() if not (k.endswith("_s") or k == "timings_s")}
+        if isinstance(x, list):
+            return [strip(v) for v in x]
+        return x
+
+    return json.dumps(strip(result.summary), sort_keys=True, default=str)
+
+
+@pytest.mark.slow
+def test_dask_audit_with_a_killed_worker_equals_an_undisturbed_run(zone_snapshot, tmp_path):
+    """Issue 13, Faults: a worker process killed mid-run (during a chunk task); the audit's result is identical."""
+    pytest.importorskip("distributed")
+    import os
+    import sys
+
+    import cloudpickle
+
+    import snapcheck
+    from snapcheck.scale import make_client
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    client = make_client("local:2", memory_limit="1GB", quiet=True)
+    try:
+        calm = snapcheck.audit(str(zone_snapshot), client=client, memory_limit="1GB", min_chunks=8, **OPTIONS)
+        pids = set(client.run(os.getpid).values())
+        marker = str(tmp_path / "killed")
+        client.register_plugin(kill_once_plugin(marker, victim=3))
+        hit = snapcheck.audit(str(zone_snapshot), client=client, memory_limit="1GB", min_chunks=8, **OPTIONS)
+        client.wait_for_workers(2, timeout=60)
+        after = set(client.run(os.getpid).values())
+    finally:
+        cluster = client.cluster
+        client.close()
+        cluster.close()
+    assert os.path.exists(marker)
+    with open(marker) as fh:
+        killed = int(fh.read().split()[0])
+    assert killed in pids and killed not in after  # that worker process really died; the nanny started a new one
+    assert _comparable(hit) == _comparable(calm)
+    sa, sb = calm.snapshots[0], hit.snapshots[0]
+    for source in ("stored", "recomputed"):
+        assert sa.gas.zone_mass_Msun(source) == sb.gas.zone_mass_Msun(source)
+    assert sa.clumps.equals(sb.clumps)
+    assert all(np.array_equal(sa.star_map["images"][R], sb.star_map["images"][R]) for R in sa.star_map["images"])

@@ -13,13 +13,16 @@ h_min -> 0, reduced per chunk to a mass-weighted histogram of log10 rho (0.01 de
 of the stars (l = 25 pc, >= 50 members). Each mode runs in a fresh subprocess; peak memory is
 Linux's VmHWM of each process (the driver, and each Dask worker via ``client.run``), wall time
 includes opening the snapshot, the plan (its bytes-per-particle measurement) and, for Dask,
-starting the cluster.
+starting the cluster. The whole-audit modes (``audit-*``) also print the cluster start and the
+``snapcheck.audit`` call separately: the 1.3x target is for the audit call (a running cluster, as
+on Slurm), the total wall time includes the interpreter start and imports of each process.
 
 Run::
 
     python benchmarks/bench_scale.py --sizes 1e6 3e6            # writes to ./bench_scale_data
     python benchmarks/bench_scale.py --sizes 1e6 --modes serial dask
     python benchmarks/bench_scale.py --sizes 1e6 3e6 --modes audit-inmem audit-serial audit-dask   # whole audit
+    python benchmarks/bench_scale.py --sizes 1e6 --modes audit-inmem audit-dask --repeat 3          # medians
 """
 
 from __future__ import annotations
@@ -151,15 +154,21 @@ def run_mode(mode, path):
 
     t0 = time.time()
     out = {"mode": mode}
+    out["load_avg"] = os.getloadavg()[0]
     if mode.startswith("audit-"):  # the whole audit (snapcheck.audit) in memory, chunked at 1 GB, or Dask 2 x 1 GB
         client = None
+        out["cluster_s"] = 0.0
         if mode == "audit-dask":
             from snapcheck.scale import make_client
 
-            client = make_client("local:2", memory_limit="1GB", quiet=True)
-        kw = {} if mode == "audit-inmem" else {"memory_limit": "1GB", "client": client,
-                                               "min_chunks": 1 if client is None else 8}
+            t = time.time()
+            client = make_client("local:2", memory_limit="1GB", quiet=True)  # also starts the workers' warm-up
+            out["cluster_s"] = time.time() - t
+        # Dask: the audit's default of 2 chunks per worker
+        kw = {} if mode == "audit-inmem" else {"memory_limit": "1GB", "client": client}
+        t = time.time()
         s = snapcheck.audit(path, **kw).snapshots[0]
+        out["audit_s"] = time.time() - t
         hist = s.gas.phase["recomputed"].mass_Msun
         out.update(n_groups=int(s.clump_counts["count"]), chunks=int(s.engine["chunks"]),
                    zone_mass_recomputed=float(s.zone_mass_recomputed_Msun), timings=s.timings)
@@ -220,6 +229,7 @@ def main():
     ap.add_argument("--modes", nargs="+", default=["inmem", "serial", "dask"])
     ap.add_argument("--outdir", default="bench_scale_data")
     ap.add_argument("--gen-data", default="/work/shared/bench/gen_data.py")
+    ap.add_argument("--repeat", type=int, default=1, help="rounds over the modes (alternated), for medians")
     ap.add_argument("--run", nargs=2, metavar=("MODE", "PATH"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.run:
@@ -229,7 +239,7 @@ def main():
     rows = []
     for n in a.sizes:
         path = write_snapshot(a.outdir, int(n), int(a.base), a.gen_data)
-        for mode in a.modes:
+        for mode in [m for _ in range(a.repeat) for m in a.modes]:
             proc = subprocess.run([sys.executable, __file__, "--run", mode, path], capture_output=True, text=True, check=False,
                                   env=dict(os.environ, PYTHONPATH=os.getcwd()))
             if proc.returncode != 0:
@@ -239,7 +249,9 @@ def main():
             r["n"] = n
             rows.append(r)
             peaks = r["peak_bytes"]
-            print(f"{n:9.2g} {mode:7s} {r['wall_s']:7.1f} s  chunks {r['chunks']:4d}  "
+            audit = (f" (cluster start {r['cluster_s']:.1f} s, audit call {r['audit_s']:.1f} s)"
+                     if "audit_s" in r else "")
+            print(f"{n:9.2g} {mode:7s} {r['wall_s']:7.1f} s{audit}  load {r['load_avg']:.1f}  chunks {r['chunks']:4d}  "
                   f"peak/process {max(peaks.values()) / 1e9:5.2f} GB ({', '.join(f'{k} {v / 1e9:.2f}' for k, v in peaks.items())})"
                   f"  groups {r['n_groups']}  hist {r['hist_sha']}"
                   + (f"  zone {r['zone_mass_recomputed']:.6g} Msun" if "zone_mass_recomputed" in r else ""), flush=True)

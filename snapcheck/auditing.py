@@ -308,7 +308,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
         to rounding (at SWIFT's 1e-4 a particle's solved h depends at the 1e-4 level on which
         particles are solved together).
     min_chunks : int
-        At least this many chunks (chunked runs).
+        At least this many chunks (chunked runs); on Dask at least 2 per worker
+        (:data:`snapcheck.scale.engines.CHUNKS_PER_WORKER`).
 
     Returns
     -------
@@ -488,12 +489,15 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
     """Audit one snapshot in chunks: the gas stages per chunk (serial or Dask), combined; then the rest once."""
     from .scale import plan_chunks, region_chunks
     from .scale.audit import chunked_gas_partials
+    from .scale.engines import CHUNKS_PER_WORKER, n_workers
 
     if quick:
         raise InvalidParameterError("quick", quick, "is not available for a chunked audit (memory_limit, client, "
                                     "region); every density is recomputed")
     clock = _Clock(report_stage)
     info = read_info(snap)
+    if engine is not None:  # every worker gets work: at least CHUNKS_PER_WORKER chunks each
+        min_chunks = max(int(min_chunks), CHUNKS_PER_WORKER * n_workers(engine))
     plan = plan_chunks(snap, memory_limit, min_chunks=int(min_chunks), linking_length=link_pc / 1000.0,
                        baseline=0 if engine is not None else None)
     reg = None

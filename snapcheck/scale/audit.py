@@ -18,7 +18,7 @@ from functools import partial
 import numpy as np
 import unyt
 
-from .engines import engine_name, map_chunks
+from .engines import engine_name, map_chunks, n_workers
 from .ghosts import read_owned
 
 __all__ = ["GAS_STAGE_COLUMNS", "CLUMP_STAR_COLUMNS", "chunked_gas_partials", "clump_members", "formed_selection", "gas_chunk"]
@@ -115,7 +115,7 @@ def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "
     stats = [s for _, s in out]
     run = {"engine": "serial" if engine is None or engine == "serial" else "dask",
            "engine_description": engine_name(engine), "chunks": len(plan.chunks),
-           "workers": 1 if engine is None or engine == "serial" else _n_workers(engine),
+           "workers": n_workers(engine),
            "cell_source": plan.summary().get("cell_source"), "memory_limit_bytes": int(plan.memory_limit),
            "bytes_per_particle": float(plan.bytes_per_particle),
            "largest_chunk_read": max((s["read"] for s in stats), default=0),
@@ -123,13 +123,6 @@ def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "
            "chunk_density_s": float(sum(s["density_s"] for s in stats)),
            "chunk_zones_s": float(sum(s["zones_s"] for s in stats))}
     return GasPartials.combine(parts) if parts else GasPartials.empty(), run
-
-
-def _n_workers(client) -> int:
-    try:
-        return len(client.scheduler_info().get("workers", {}))
-    except Exception:  # noqa: BLE001 - a report number only
-        return 0
 
 
 CLUMP_STAR_COLUMNS = ("coordinates", "masses", "particle_ids", "birth_times", "birth_scale_factors",

@@ -18,7 +18,12 @@ import uuid
 
 from ..errors import InvalidParameterError
 
-__all__ = ["engine_name", "make_client", "map_chunks"]
+__all__ = ["engine_name", "make_client", "map_chunks", "n_workers", "warm_workers", "CHUNKS_PER_WORKER"]
+
+CHUNKS_PER_WORKER = 2
+"""A Dask audit plans at least this many chunks per worker (balanced load, few ghost layers)."""
+
+_WARMING: dict = {}  # id(client) -> the warm-up futures (kept so that the scheduler runs them)
 
 
 def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet: bool = False):
@@ -57,7 +62,48 @@ def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet:
         raise InvalidParameterError("dask", spec, 'must be "local:N" or a scheduler address like tcp://host:8786')
     if not quiet:
         print(f"snapcheck: Dask dashboard at {client.dashboard_link}", file=sys.stderr)
+    warm_workers(client)
     return client
+
+
+def _warm() -> int:
+    """Import the chunk code and load numba's kernels (density solve, FoF) in this worker process."""
+    import os
+
+    from .plan import warm_up
+
+    warm_up(parallel=False)
+    return os.getpid()
+
+
+def warm_workers(client) -> list:
+    """Start, without waiting, one warm-up task per worker: imports and numba's cache load (about 2-6 s each).
+
+    They run while the driver plans the chunks, so the first chunk task of a worker does not pay
+    for them. Returns the futures (also kept with the client until it is closed).
+    """
+    try:
+        workers = list(client.scheduler_info().get("workers", {}))
+    except Exception:  # noqa: BLE001 - warming is an optimisation only
+        return []
+    futures = [client.submit(_warm, workers=[w], allow_other_workers=False, pure=False,
+                             key=f"snapcheck-warm-{uuid.uuid4().hex[:8]}") for w in workers]
+    _WARMING[id(client)] = futures
+    return futures
+
+
+def _apply(fn, chunk):
+    return fn(chunk)
+
+
+def n_workers(engine) -> int:
+    """Worker processes of a Dask client (1 for the serial loop, 0 if the scheduler does not answer)."""
+    if engine is None or engine == "serial":
+        return 1
+    try:
+        return len(engine.scheduler_info().get("workers", {}))
+    except Exception:  # noqa: BLE001 - a planning hint and a report number only
+        return 0
 
 
 def engine_name(engine) -> str:
@@ -113,7 +159,9 @@ def map_chunks(fn, chunks, engine=None, *, progress=None, desc: str = "chunks", 
 
             token = uuid.uuid4().hex[:12]
             keys = [f"snapcheck-chunk-{token}-{i}" for i in range(len(chunks))]
-            futures = client.map(fn, chunks, key=keys, pure=False, retries=retries)
+            # the function (with the plan, megabytes for a large cell table) goes to each worker once
+            fn_ref = client.scatter(fn, broadcast=True, hash=False) if len(chunks) > 1 else fn
+            futures = client.map(_apply, [fn_ref] * len(chunks), chunks, key=keys, pure=False, retries=retries)
             index = {f.key: i for i, f in enumerate(futures)}
             out = [None] * len(chunks)
             for fut in as_completed(futures):
@@ -125,6 +173,7 @@ def map_chunks(fn, chunks, engine=None, *, progress=None, desc: str = "chunks", 
         finally:
             if own:
                 cluster = getattr(client, "cluster", None)
+                _WARMING.pop(id(client), None)
                 client.close()
                 if cluster is not None:
                     cluster.close()

@@ -252,25 +252,13 @@ def merge_fof(results, *, min_members: int = 1, boxsize=None) -> FoFGroups:
     root = _components(int(offset[-1]), glab[same], glab[same + 1])
     # partials of every local group with owned members, by root
     box = None if boxsize is None else np.asarray(boxsize, dtype=np.float64)
-    roots, count, mass, anchor, moment, min_id = [], [], [], [], [], []
-    for r in results:
-        if r.n_groups == 0:
-            continue
-        roots.append(root[offset[r.chunk] + np.arange(r.n_groups)])
-        count.append(r.count)
-        mass.append(r.mass)
-        anchor.append(r.anchor)
-        moment.append(r.moment)
-        min_id.append(r.min_id)
-    if not roots:
+    have = [r for r in results if r.n_groups]
+    if not have:
         return FoFGroups(np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64),
                          [np.full(n, -1, np.int64) for n in n_local])
-    roots = np.concatenate(roots)
-    count = np.concatenate(count)
-    mass = np.concatenate(mass)
-    anchor = np.concatenate(anchor)
-    moment = np.concatenate(moment)
-    min_id = np.concatenate(min_id)
+    roots = np.concatenate([root[offset[r.chunk] + np.arange(r.n_groups)] for r in have])
+    count, mass, anchor, moment, min_id = (np.concatenate([getattr(r, f) for r in have])
+                                           for f in ("count", "mass", "anchor", "moment", "min_id"))
     u, inv = np.unique(roots, return_inverse=True)
     G = u.size
     g_count = np.bincount(inv, weights=count, minlength=G).astype(np.int64)

@@ -37,6 +37,7 @@ __all__ = [
     "box_distance",
     "cell_table",
     "measure_bytes_per_particle",
+    "BYTES_PER_PARTICLE_BOUND",
     "parse_memory",
     "plan_chunks",
 ]
@@ -173,6 +174,7 @@ class ChunkPlan:
     linking_length: float | None
     density_type: str | None
     fof_type: str | None
+    measured: bool = True
 
     def __len__(self) -> int:
         return len(self.chunks)
@@ -182,7 +184,7 @@ class ChunkPlan:
         est = [sum(c.estimate.values()) for c in self.chunks]
         return {"n_chunks": len(self.chunks), "cells": self.table.ncells, "cell_source": self.table.source,
                 "memory_limit_bytes": self.memory_limit, "chunk_budget_bytes": self.chunk_budget,
-                "bytes_per_particle": self.bytes_per_particle,
+                "bytes_per_particle": self.bytes_per_particle, "bytes_per_particle_measured": self.measured,
                 "largest_chunk_particles": int(max(est, default=0)),
                 "largest_chunk_bytes": int(max(est, default=0) * self.bytes_per_particle)}
 
@@ -404,16 +406,26 @@ def measure_peak(work, *args, **kwargs):
     return result, max(int(traced), int(rss_peak))
 
 
-def _warm_up() -> None:
-    """Load the numba kernels of the density solve and of FoF on a few hundred random points."""
+BYTES_PER_PARTICLE_BOUND = 700.0
+"""Upper bound [bytes per particle read] of the chunked density's peak memory: 2.2x the largest value
+measured (317 B on the 3e6-particle benchmark snapshot; 200-320 B on the test snapshots)."""
+
+
+def warm_up(parallel: bool = True) -> None:
+    """Load the numba kernels of the density solve and of FoF on a few hundred random points.
+
+    ``parallel``: also the multi-threaded variants (the serial loop's); a Dask worker runs one thread.
+    """
     import unyt
 
     from ..clumps import fof
     from ..sph import density
+    from . import audit  # noqa: F401 - imports the chunk stages (criteria, io) too
 
     x = np.random.default_rng(0).random((300, 3))
     density(unyt.unyt_array(x, "kpc"), unyt.unyt_array(np.ones(300), "Msun"), boxsize=1.0 * unyt.kpc, workers=1)
-    density(unyt.unyt_array(x, "kpc"), unyt.unyt_array(np.ones(300), "Msun"), boxsize=1.0 * unyt.kpc)
+    if parallel:
+        density(unyt.unyt_array(x, "kpc"), unyt.unyt_array(np.ones(300), "Msun"), boxsize=1.0 * unyt.kpc)
     fof(x, 0.05, boxsize=1.0, workers=1)
 
 
@@ -435,7 +447,7 @@ def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000) -> f
     cells = np.sort(order[:k])
     chunk = Chunk(index=-1, lo=tuple(ijk[cells].min(axis=0)), hi=tuple(ijk[cells].max(axis=0) + 1), cells=cells,
                   counts={name: int(tcs.counts[cells].sum()) for name, tcs in plan.table.types.items()})
-    _warm_up()  # numba compiles (or loads its cache) outside the measurement
+    warm_up()  # numba compiles (or loads its cache) outside the measurement
     result, peak = measure_peak(work, plan, chunk)
     n_read = max(1, int(getattr(result, "n_read", 0)) or sum(chunk.counts.values()))
     return peak / n_read
@@ -490,7 +502,10 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     min_chunks : int
         Split further until there are at least this many chunks.
     bytes_per_particle : float, optional
-        Peak bytes per particle read; default: measured by running ``work`` on a sample chunk.
+        Peak bytes per particle read; default: measured by running ``work`` on a sample chunk,
+        unless the snapshot fits in ``min_chunks`` chunks even at :data:`BYTES_PER_PARTICLE_BOUND`
+        (then the measured value could not change the chunks: the plan is made at the bound,
+        ``plan.measured`` is False, and the 3-10 s of the measurement are saved).
     work : callable(plan, chunk), optional
         The per-chunk work to measure; default the chunked density (:func:`snapcheck.scale.density.solve_chunk`).
     linking_length : unyt_quantity or float (kpc), optional
@@ -550,6 +565,13 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
                      chunk_budget=int(budget), ghost_margin=float(ghost_margin),
                      linking_length=None if linking_length is None else float(linking_length),
                      density_type=density_type, fof_type=fof_type)
+    if bytes_per_particle is None and work is None and density_type and grid is None:
+        plan.bytes_per_particle = BYTES_PER_PARTICLE_BOUND
+        chunks = _bisect(plan, budget, int(min_chunks))
+        if len(chunks) <= max(1, int(min_chunks)) and all(c.counts for c in chunks):
+            # no chunk was split for the budget: a measured value (<= the bound) gives the same chunks
+            plan.chunks, plan.measured = chunks, False
+            return plan
     if bytes_per_particle is None:
         if work is None:
             from .density import solve_chunk

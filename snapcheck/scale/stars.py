@@ -19,9 +19,10 @@ Nothing per-particle of the whole snapshot is gathered (only the clump members a
   added: the in-memory map's numbers.
 
 A pass reads only the cells whose particles' bounding boxes reach the current sphere. Passes
-over few particles (fewer than :data:`DRIVER_ROWS` in the cells they read) run on the driver's
-serial loop rather than as Dask tasks (no scheduler round trip per shrink step), and each process
-keeps the particles still inside the spheres, up to :data:`CACHE_ROWS` rows, for the next step.
+over few particles (fewer than :data:`DRIVER_ROWS` in the cells they read, or in the whole
+snapshot) run on the driver's serial loop, chunk by chunk, rather than as Dask tasks (no scheduler
+round trip per shrink step), and each process keeps the particles still inside the spheres, up
+to :data:`CACHE_ROWS` rows, for the next step.
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ from .engines import map_chunks
 from .ghosts import read_owned
 from .plan import box_distance
 
-__all__ = ["StarSelection", "ChunkedSphere", "chunked_star_side", "CACHE_ROWS", "DRIVER_ROWS"]
+__all__ = ["StarSelection", "ChunkedSphere", "chunked_centre", "chunked_star_map", "chunked_star_side", "engine_for",
+           "CACHE_ROWS", "DRIVER_ROWS"]
 
 CACHE_ROWS = 2_000_000
 """Rows (positions and masses, 32 bytes each) a process keeps between shrink steps, over all chunks."""
@@ -89,6 +91,15 @@ def _read(plan, chunk, sel: StarSelection, cells, extra=()):
     for k in extra:
         out[k] = cols[k][keep]
     return out, n
+
+
+def engine_for(plan, ptype, engine):
+    """``engine``, or None (the driver's serial loop) when the plan's chunks hold fewer than DRIVER_ROWS of ``ptype``."""
+    tc = plan.table.types.get(ptype)
+    if engine is None or tc is None:
+        return None if tc is None else engine
+    rows = int(sum(int(tc.counts[np.asarray(c.cells, np.int64)].sum()) for c in plan.chunks))
+    return None if rows < DRIVER_ROWS else engine
 
 
 def _box_pc(plan):
@@ -215,6 +226,7 @@ def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=None) ->
         subsample_stop,
     )
 
+    engine = engine_for(plan, sel.ptype, engine)
     box = _box_pc(plan)
     c = initial_centre(sums, box)
     stop = stop_count(n_total, MIN_PARTICLES)
@@ -278,6 +290,7 @@ def chunked_star_map(plan, sel: StarSelection, centre_pc, clumps, engine=None, *
         map_radius_limit,
     )
 
+    engine = engine_for(plan, sel.ptype, engine)
     box = _box_pc(plan)
     radius = map_radius_limit(box)
     centre = tuple(float(v) for v in centre_pc)
@@ -303,6 +316,7 @@ def chunked_star_side(snap, plan, engine=None, *, centre_pc=None, region=None) -
     stars = stars_or_none(snap)
     out = {"n_stars": 0, "n_formed": 0, "note": None, "passes": 0, "selection": None}
     sel = None
+    gas_engine, engine = engine, engine_for(plan, "stars", engine)
     if stars is not None and "stars" in plan.table.types:
         stored = set(stars.field_names) - set(stars.derived)
         key = None
@@ -330,6 +344,7 @@ def chunked_star_side(snap, plan, engine=None, *, centre_pc=None, region=None) -
         n, sums, use_stars = out["n_formed"], star_sums, True
     else:
         sel = StarSelection("gas", None, region)
+        engine = engine_for(plan, "gas", gas_engine)
         gas = map_chunks(partial(_count_pass, plan, sel), plan.chunks, engine, progress=False)
         n, sums, use_stars = int(sum(c[1] for c in gas)), np.sum([c[2] for c in gas], axis=0), False
         out["passes"] += 1

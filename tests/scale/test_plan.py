@@ -131,3 +131,19 @@ def test_ghost_cells_wrap_periodic_boundary(swift_plan):
     g = ghost_cells(plan.table, np.array([corner]), "stars", 0.025, plan.source.box)
     far = plan.table.ijk[g]
     assert (far == 7).any()  # cells across the periodic boundary are ghosts of the corner cell
+
+
+def test_measurement_skipped_only_when_it_cannot_change_the_chunks(swift_multi, swift_plan):
+    """At BYTES_PER_PARTICLE_BOUND the snapshot fits in min_chunks chunks: the plan is the measured one's."""
+    from snapcheck.scale.plan import BYTES_PER_PARTICLE_BOUND
+
+    quick = plan_chunks(swift_multi, "4GB", baseline=0, min_chunks=8, linking_length=0.025)
+    assert not quick.measured and quick.bytes_per_particle == BYTES_PER_PARTICLE_BOUND
+    assert quick.summary()["bytes_per_particle_measured"] is False
+    bpp = swift_plan.bytes_per_particle
+    assert bpp < BYTES_PER_PARTICLE_BOUND  # the bound holds on this snapshot
+    measured = plan_chunks(swift_multi, "4GB", baseline=0, min_chunks=8, linking_length=0.025, bytes_per_particle=bpp)
+    assert [c.cells.tolist() for c in quick.chunks] == [c.cells.tolist() for c in measured.chunks]
+    # a budget that needs more chunks than min_chunks at the bound: measured
+    tight = plan_chunks(swift_multi, int(150_000 * BYTES_PER_PARTICLE_BOUND), baseline=0, linking_length=0.025)
+    assert tight.measured and tight.bytes_per_particle == pytest.approx(bpp, rel=0.5)

@@ -60,7 +60,7 @@ from .stages import (
     recompute,
 )
 from .stages.clumps import REFERENCE_MIN_MEMBERS, REFERENCE_PARTICLE_MASS_MSUN
-from .stages.density import DEFAULT_TOLERANCE
+from .stages.density import DEFAULT_TOLERANCE, QUICK_NOTE
 from .stages.figure_data import JEANS_LINE_PARTICLES, STAR_MAP_RADIUS_PC
 from .stages.gas import chunk_partials, zone_method
 from .stages.read import temperature_note
@@ -491,9 +491,6 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
     from .scale.audit import chunked_gas_partials
     from .scale.engines import CHUNKS_PER_WORKER, n_workers
 
-    if quick:
-        raise InvalidParameterError("quick", quick, "is not available for a chunked audit (memory_limit, client, "
-                                    "region); every density is recomputed")
     clock = _Clock(report_stage)
     info = read_info(snap)
     if engine is not None:  # every worker gets work: at least CHUNKS_PER_WORKER chunks each
@@ -507,6 +504,7 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
     clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
     partials, run = chunked_gas_partials(snap, info, plan=plan, engine=engine, condition_ii=condition_ii,
                                          h_min_pc=h_rec_pc, tolerance=density_tolerance, workers=workers, region=reg,
+                                         quick=quick,
                                          progress=bool(progress) if progress is not None and not callable(progress)
                                          else None)
     if partials.count == 0:
@@ -515,7 +513,7 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
     clock.done("density")  # read + density + zones of every chunk
     clock.timings["zones"] = 0.0
     report_stage("zones")
-    notes = []
+    notes = [QUICK_NOTE] if quick else []
     if partials.nonconverged_count:
         notes.append(f"density recomputation: {partials.nonconverged_count} particles did not converge")
     where = f", region {reg.describe()}" if reg else ""

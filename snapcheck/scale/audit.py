@@ -41,11 +41,19 @@ def _snapshot(path: str):
     return snap
 
 
-def gas_chunk(plan, info, condition_ii: str, h_min_pc: float, tolerance: float, workers, region, chunk):
+def at_h_min_rows(h_min_pc: float, stored_h_pc):
+    """The owned rows whose stored h is at the snapshot's h_min (:func:`snapcheck.stages.read.at_h_min_mask`)."""
+    from ..stages.read import at_h_min_mask
+
+    return at_h_min_mask(stored_h_pc, h_min_pc)
+
+
+def gas_chunk(plan, info, condition_ii: str, h_min_pc: float, tolerance: float, workers, region, chunk, quick=False):
     """Stages read, density and zones for the owned gas of one chunk -> (GasPartials, stats dict).
 
     ``region``: a :class:`snapcheck.scale.Region` (owned particles outside it are dropped after
-    the solve, so their neighbours are the whole snapshot's) or None.
+    the solve, so their neighbours are the whole snapshot's) or None. ``quick``: solve only the
+    particles at h_min, the others keep their stored n_H (as the in-memory ``quick=True``).
     """
     from ..stages import DensitySolve, GasPartials, read_gas
     from ..stages.gas import chunk_partials
@@ -53,7 +61,8 @@ def gas_chunk(plan, info, condition_ii: str, h_min_pc: float, tolerance: float, 
     from .density import solve_chunk
 
     t0 = time.perf_counter()
-    d = solve_chunk(plan, chunk, h_min=h_min_pc, workers=workers, tolerance=tolerance)
+    select = partial(at_h_min_rows, info.h_min_pc) if quick else None
+    d = solve_chunk(plan, chunk, h_min=h_min_pc, workers=workers, tolerance=tolerance, select=select)
     t1 = time.perf_counter()
     stats = {"owned": int(d.particle_ids.size), "read": int(d.n_read), "redone": int(d.redone), "density_s": t1 - t0}
     if d.particle_ids.size == 0:
@@ -78,13 +87,15 @@ def gas_chunk(plan, info, condition_ii: str, h_min_pc: float, tolerance: float, 
     if keep is not None:
         rho, conv = rho[keep], conv[keep]
     nH = np.asarray(density_to_nH(unyt.unyt_array(rho, "Msun/pc**3"), X_H=x_h).to_value("cm**-3"), np.float64)
-    part = chunk_partials(info, gas, DensitySolve(nH, np.asarray(conv, bool)), condition_ii)
+    if quick:  # as stages.density.recompute: the stored n_H where not recomputed
+        nH = np.where(np.isfinite(nH) & gas.at_h_min, nH, gas.nH_stored)
+    part = chunk_partials(info, gas, DensitySolve(nH, np.asarray(conv, bool), bool(quick)), condition_ii)
     stats["zones_s"] = time.perf_counter() - t1
     return part, stats
 
 
 def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "fit", h_min_pc: float = 0.0,
-                         tolerance: float = 1e-4, workers=None, region=None, progress=None) -> tuple:
+                         tolerance: float = 1e-4, workers=None, region=None, progress=None, quick=False) -> tuple:
     """(combined GasPartials, run description) of the gas stages over every chunk of ``plan``.
 
     Parameters
@@ -104,12 +115,15 @@ def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "
     region : Region, optional
     progress : bool, optional
         tqdm bar over chunks (None: when stderr is a terminal).
+    quick : bool
+        Solve only the particles at h_min (:func:`gas_chunk`).
     """
     from ..stages import GasPartials
 
     if engine is not None and engine != "serial" and workers is None:
         workers = 1
-    fn = partial(gas_chunk, plan, info, condition_ii, float(h_min_pc), float(tolerance), workers, region)
+    fn = partial(gas_chunk, plan, info, condition_ii, float(h_min_pc), float(tolerance), workers, region,
+                 quick=bool(quick))
     out = map_chunks(fn, plan.chunks, engine, progress=progress, desc="gas chunks")
     parts = [p for p, _ in out]
     stats = [s for _, s in out]

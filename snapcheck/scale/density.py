@@ -76,7 +76,7 @@ def _solve(plan, data, targets, h_min_pc, workers, tolerance):
 
 
 def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None = None, tolerance: float = 1e-4,
-                max_rounds: int = 8) -> ChunkDensity:
+                max_rounds: int = 8, select=None) -> ChunkDensity:
     """Solve the density of the chunk's own gas particles.
 
     Parameters
@@ -92,6 +92,10 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
         The solver's path (not its root) depends on which particles share a tree leaf, so at 1e-4
         a few particles in a thousand differ from the in-memory solve by up to the tolerance; at
         1e-8 chunked and in-memory solves agree to rounding (docs/scale.md).
+    select : callable, optional
+        ``select(stored h [pc] of the owned rows) -> bool mask``: solve only those (the audit's
+        ``quick=True``: the particles at h_min); the others get density NaN, ``converged`` True
+        and their stored support.
 
     Returns
     -------
@@ -116,14 +120,21 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     if n_own == 0:
         return ChunkDensity(np.zeros(0, np.int64), empty, empty, empty, np.zeros(0, bool), np.zeros(0, bool), empty,
                             empty, data.n_read, 0, width)
+    from ..sph import get_kernel
     from .fof import owned_cells_of_rows
 
+    gamma = get_kernel(plan.source.kernel).gamma_k
     row_width = widths[np.searchsorted(cells, owned_cells_of_rows(plan, chunk, ptype, n_own))]
-    res = _solve(plan, data, np.arange(n_own), h_min_pc, workers, tolerance)
-    H = res.kernel_support.to_value("pc")[:n_own].copy()
-    rho = res.densities.to_value("Msun/pc**3")[:n_own].copy()
-    conv = res.converged[:n_own].copy()
-    at_min = res.at_h_min[:n_own].copy()
+    stored_h = data.columns["smoothing_lengths"][:n_own] * 1000.0
+    targets = np.arange(n_own) if select is None else np.flatnonzero(np.asarray(select(stored_h), bool))
+    H, rho = gamma * stored_h, np.full(n_own, np.nan)
+    conv, at_min = np.ones(n_own, bool), np.zeros(n_own, bool)
+    if targets.size:
+        res = _solve(plan, data, targets, h_min_pc, workers, tolerance)
+        H[targets] = res.kernel_support.to_value("pc")[targets]
+        rho[targets] = res.densities.to_value("Msun/pc**3")[targets]
+        conv[targets] = res.converged[targets]
+        at_min[targets] = res.at_h_min[targets]
     redone = 0
     box = plan.source.box
     full = None if box is None else 0.5 * float(np.min(box))
@@ -143,11 +154,8 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
         conv[bad] = res.converged[bad]
         at_min[bad] = res.at_h_min[bad]
         redone += int(bad.size)
-    from ..sph import get_kernel
-
-    gamma = get_kernel(plan.source.kernel).gamma_k
     c = data.columns
     return ChunkDensity(particle_ids=c["particle_ids"][:n_own].copy(), densities=rho, kernel_support=H,
                         smoothing_lengths=H / gamma, converged=conv, at_h_min=at_min,
-                        stored_h=c["smoothing_lengths"][:n_own] * 1000.0, masses=c["masses"][:n_own].copy(),
+                        stored_h=stored_h, masses=c["masses"][:n_own].copy(),
                         n_read=data.n_read, redone=redone, width_kpc=width)

@@ -310,3 +310,16 @@ def test_dask_audit_with_a_killed_worker_equals_an_undisturbed_run(zone_snapshot
         assert sa.gas.zone_mass_Msun(source) == sb.gas.zone_mass_Msun(source)
     assert sa.clumps.equals(sb.clumps)
     assert all(np.array_equal(sa.star_map["images"][R], sb.star_map["images"][R]) for R in sa.star_map["images"])
+
+
+def test_quick_chunked_equals_quick_in_memory(zone_snapshot):
+    """quick=True (solve only the particles at h_min, the others keep their stored n_H) in 8 chunks."""
+    import snapcheck
+    from snapcheck.stages.density import QUICK_NOTE
+
+    a = snapcheck.audit(str(zone_snapshot), quick=True, **OPTIONS)
+    b = snapcheck.audit(str(zone_snapshot), quick=True, memory_limit="4GB", min_chunks=8, **OPTIONS)
+    assert_same_audit(a, b)
+    sa, sb = a.snapshots[0], b.snapshots[0]
+    assert QUICK_NOTE in sa.notes and QUICK_NOTE in sb.notes and b.summary["settings"]["quick"] is True
+    assert 0 < sa.fraction_at_h_min_mass < 1  # some particles solved, the others kept: the comparison is not vacuous

@@ -33,6 +33,32 @@ from functools import partial
 
 import numpy as np
 
+from ..clumps import centre as centre_module
+from ..clumps.centre import (
+    MIN_PARTICLES,
+    SHRINK_FACTOR,
+    ArraySphere,
+    centre_sums,
+    initial_centre,
+    offsets,
+    shrink_loop,
+    stop_count,
+    subsample_mask,
+    subsample_stop,
+)
+from ..stages.figure_data import (
+    NO_VELOCITIES_NOTE,
+    clump_entries,
+    combine_map,
+    empty_star_map,
+    face_on,
+    face_on_sums,
+    map_entries,
+    map_partial,
+    map_radii,
+    map_radius_limit,
+)
+from ..units import to_internal
 from .engines import map_chunks
 from .ghosts import read_owned
 from .plan import box_distance
@@ -76,8 +102,6 @@ def _cells_near(plan, ptype, cells, centre_pc, radius_pc):
 
 def _read(plan, chunk, sel: StarSelection, cells, extra=()):
     """(columns of the selected particles of ``cells`` of the chunk, rows read): ``x`` pc, ``m`` Msun, extras."""
-    from ..units import to_internal
-
     keys = ["coordinates", "masses", *([sel.birth_key] if sel.birth_key else []), *extra]
     cols = read_owned(plan, replace(chunk, cells=np.asarray(cells, np.int64)), sel.ptype, list(dict.fromkeys(keys)))
     x = np.asarray(to_internal(cols["coordinates"], "length", "coordinates"), np.float64)
@@ -108,8 +132,6 @@ def _box_pc(plan):
 
 def _count_pass(plan, sel, chunk):
     """Per chunk: (rows of the type, selected rows, :func:`~snapcheck.clumps.centre.centre_sums` of the selected)."""
-    from ..clumps.centre import centre_sums
-
     cells = _cells_near(plan, sel.ptype, chunk.cells, None, None)
     if cells.size == 0:
         return 0, 0, np.zeros(7)
@@ -119,8 +141,6 @@ def _count_pass(plan, sel, chunk):
 
 def _survivors(plan, sel, spheres, chunk):
     """(x, m) of the chunk's selected particles inside every sphere of ``spheres`` [(centre pc, r pc), ...]."""
-    from ..clumps.centre import offsets
-
     key = (sel.token, chunk.index)
     hit = _CACHE.get(key)
     if hit is not None and hit[0] == spheres[: len(hit[0])]:
@@ -143,8 +163,6 @@ def _survivors(plan, sel, spheres, chunk):
 
 def _sphere_pass(plan, sel, spheres, query, chunk):
     """One chunk's share of a shrink step: ``("sums", c, r)`` -> (n, sum m, sum m d); ``("max_r2", c)``."""
-    from ..clumps.centre import offsets
-
     x, m = _survivors(plan, sel, spheres, chunk)
     d = offsets(x, np.asarray(query[1]), _box_pc(plan))
     r2 = (d * d).sum(1)
@@ -157,8 +175,6 @@ def _sphere_pass(plan, sel, spheres, query, chunk):
 
 def _sample_pass(plan, sel, n_total, chunk):
     """The chunk's particles of the ID-keyed subsample of a set of ``n_total`` (x pc, m Msun)."""
-    from ..clumps.centre import subsample_mask
-
     cells = _cells_near(plan, sel.ptype, chunk.cells, None, None)
     if cells.size == 0:
         return np.zeros((0, 3)), np.zeros(0)
@@ -215,24 +231,13 @@ def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=None) ->
     The same steps as :func:`snapcheck.clumps.centre.shrinking_sphere_centre_pc` with the particle
     IDs as subsample keys.
     """
-    from ..clumps.centre import (
-        MIN_PARTICLES,
-        SHRINK_FACTOR,
-        SUBSAMPLE_ABOVE,
-        ArraySphere,
-        initial_centre,
-        shrink_loop,
-        stop_count,
-        subsample_stop,
-    )
-
     engine = engine_for(plan, sel.ptype, engine)
     box = _box_pc(plan)
     c = initial_centre(sums, box)
     stop = stop_count(n_total, MIN_PARTICLES)
     r = None
     passes = 0
-    if n_total > SUBSAMPLE_ABOVE:
+    if n_total > centre_module.SUBSAMPLE_ABOVE:  # read at call time, as the in-memory loop does
         parts = map_chunks(partial(_sample_pass, plan, sel, int(n_total)), plan.chunks, engine, progress=False)
         x = np.concatenate([p[0] for p in parts])
         m = np.concatenate([p[1] for p in parts])
@@ -249,9 +254,6 @@ def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=None) ->
 
 
 def _face_on_pass(plan, sel, centre, radius, velocities, chunk):
-    from ..stages.figure_data import face_on_sums
-    from ..units import to_internal
-
     x, m, v = _map_stars(plan, sel, centre, radius, velocities, chunk)
     if v is not None and len(v):
         v = np.asarray(to_internal(v, "velocity", "star velocities"), np.float64)
@@ -260,8 +262,6 @@ def _face_on_pass(plan, sel, centre, radius, velocities, chunk):
 
 def _map_stars(plan, sel, centre, radius, velocities, chunk):
     """(x - centre [pc] minimum image, m [Msun], velocities or None) of the chunk's selected stars within ``radius``."""
-    from ..clumps.centre import offsets
-
     cells = _cells_near(plan, sel.ptype, chunk.cells, centre, radius)
     if cells.size == 0:
         return np.zeros((0, 3)), np.zeros(0), (np.zeros((0, 3)) if velocities else None)
@@ -272,24 +272,12 @@ def _map_stars(plan, sel, centre, radius, velocities, chunk):
 
 
 def _image_pass(plan, sel, centre, radius, rot, chunk):
-    from ..stages.figure_data import map_partial, map_radii
-
     x, m, _ = _map_stars(plan, sel, centre, radius, False, chunk)
     return map_partial(x @ rot.T, m, map_radii(radius)) if m.size else None
 
 
 def chunked_star_map(plan, sel: StarSelection, centre_pc, clumps, engine=None, *, velocities: bool) -> tuple:
     """(map dict, notes) of :func:`snapcheck.stages.figure_data.star_map`, from two passes of additive partials."""
-    from ..stages.figure_data import (
-        NO_VELOCITIES_NOTE,
-        clump_entries,
-        combine_map,
-        empty_star_map,
-        face_on,
-        map_entries,
-        map_radius_limit,
-    )
-
     engine = engine_for(plan, sel.ptype, engine)
     box = _box_pc(plan)
     radius = map_radius_limit(box)

@@ -53,8 +53,16 @@ def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet:
             raise InvalidParameterError("dask", spec, 'must be "local:N" or a scheduler address') from None
         if n_workers < 1:
             raise InvalidParameterError("dask", spec, "needs at least one worker")
-        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker, processes=True,
-                               memory_limit=memory_limit, dashboard_address=":0")
+        import dask
+
+        # Dask sets MALLOC_TRIM_THRESHOLD_=65536 in worker processes, which turns off glibc's
+        # dynamic mmap threshold: every large temporary array is then mmapped and page-faulted
+        # afresh, +20 % CPU for a chunk's density solve (measured, 1e6 snapshot, 4 chunks)
+        env = {k: v for k, v in dict(dask.config.get("distributed.nanny.pre-spawn-environ", {})).items()
+               if k != "MALLOC_TRIM_THRESHOLD_"}
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
+            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker, processes=True,
+                                   memory_limit=memory_limit, dashboard_address=":0")
         client = Client(cluster)
     elif "://" in text or ":" in text:
         client = Client(text)

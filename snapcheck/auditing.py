@@ -487,16 +487,20 @@ def _memory_limit_for(snap, memory_limit, engine, region):
 def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii, n_sim_max_cm3,
                    report_stage, density_tolerance, memory_limit, engine, region, min_chunks, progress) -> SnapshotAudit:
     """Audit one snapshot in chunks: the gas stages per chunk (serial or Dask), combined; then the rest once."""
-    from .scale import plan_chunks, region_chunks
+    from .scale import parse_memory, plan_chunks, region_chunks
     from .scale.audit import chunked_gas_partials
-    from .scale.engines import CHUNKS_PER_WORKER, n_workers
+    from .scale.engines import CHUNKS_PER_WORKER, DASK_MEMORY_FRACTION, n_workers, worker_baseline
 
     clock = _Clock(report_stage)
     info = read_info(snap)
+    baseline = None  # the serial loop: this process's resident memory
     if engine is not None:  # every worker gets work: at least CHUNKS_PER_WORKER chunks each
         min_chunks = max(int(min_chunks), CHUNKS_PER_WORKER * n_workers(engine))
+        # a worker's own memory counts against its limit, and Dask kills it at 95 % of the limit
+        memory_limit = int(DASK_MEMORY_FRACTION * parse_memory(memory_limit))
+        baseline = worker_baseline(engine)
     plan = plan_chunks(snap, memory_limit, min_chunks=int(min_chunks), linking_length=link_pc / 1000.0,
-                       baseline=0 if engine is not None else None)
+                       baseline=baseline)
     reg = None
     if region is not None:
         reg = _as_region(region)

@@ -18,7 +18,8 @@ import uuid
 
 from ..errors import InvalidParameterError
 
-__all__ = ["engine_name", "make_client", "map_chunks", "n_workers", "warm_workers", "CHUNKS_PER_WORKER"]
+__all__ = ["engine_name", "make_client", "map_chunks", "n_workers", "warm_workers", "worker_baseline", "CHUNKS_PER_WORKER",
+           "DASK_MEMORY_FRACTION", "WORKER_BASELINE_BYTES"]
 
 CHUNKS_PER_WORKER = 2
 """A Dask audit plans at least this many chunks per worker (balanced load, few ghost layers)."""
@@ -102,6 +103,32 @@ def warm_workers(client) -> list:
 
 def _apply(fn, chunk):
     return fn(chunk)
+
+
+WORKER_BASELINE_BYTES = 400_000_000
+"""Lowest resident memory assumed for a Dask worker process (Python, numpy, numba, h5py, distributed)."""
+DASK_MEMORY_FRACTION = 0.85
+"""A Dask audit plans its chunks for this fraction of the per-worker limit (Dask kills a worker at 95 %)."""
+
+
+def _rss_bytes() -> int:
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 0
+
+
+def worker_baseline(client) -> int:
+    """Resident memory [bytes] of the busiest Dask worker process now, at least :data:`WORKER_BASELINE_BYTES`."""
+    try:
+        measured = max(client.run(_rss_bytes).values(), default=0)
+    except Exception:  # noqa: BLE001 - a planning floor only
+        measured = 0
+    return max(int(measured), WORKER_BASELINE_BYTES)
 
 
 def n_workers(engine) -> int:

@@ -31,7 +31,7 @@ WITHOUT_EXAMPLES = {
     # chunk machinery: every example needs a multi-file snapshot on disk; tests/scale writes and runs them
     "snapcheck.scale", "snapcheck.scale.density", "snapcheck.scale.engines", "snapcheck.scale.fof",
     "snapcheck.scale.ghosts", "snapcheck.scale.plan", "snapcheck.scale.read", "snapcheck.scale.region",
-    "snapcheck.scale.audit",
+    "snapcheck.scale.audit", "snapcheck.scale.stars",
     "snapcheck.report.csv", "snapcheck.report.figures", "snapcheck.report.html",
     "snapcheck.report.json_summary",
     "snapcheck.synth.hydro", "snapcheck.synth.setups",

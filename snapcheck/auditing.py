@@ -60,7 +60,7 @@ from .stages import (
     recompute,
 )
 from .stages.clumps import REFERENCE_MIN_MEMBERS, REFERENCE_PARTICLE_MASS_MSUN
-from .stages.density import DEFAULT_TOLERANCE
+from .stages.density import DEFAULT_TOLERANCE, QUICK_NOTE
 from .stages.figure_data import JEANS_LINE_PARTICLES, STAR_MAP_RADIUS_PC
 from .stages.gas import chunk_partials, zone_method
 from .stages.read import temperature_note
@@ -308,7 +308,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
         to rounding (at SWIFT's 1e-4 a particle's solved h depends at the 1e-4 level on which
         particles are solved together).
     min_chunks : int
-        At least this many chunks (chunked runs).
+        At least this many chunks (chunked runs); on Dask at least 2 per worker
+        (:data:`snapcheck.scale.engines.CHUNKS_PER_WORKER`).
 
     Returns
     -------
@@ -486,16 +487,20 @@ def _memory_limit_for(snap, memory_limit, engine, region):
 def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii, n_sim_max_cm3,
                    report_stage, density_tolerance, memory_limit, engine, region, min_chunks, progress) -> SnapshotAudit:
     """Audit one snapshot in chunks: the gas stages per chunk (serial or Dask), combined; then the rest once."""
-    from .scale import plan_chunks, region_chunks
+    from .scale import parse_memory, plan_chunks, region_chunks
     from .scale.audit import chunked_gas_partials
+    from .scale.engines import CHUNKS_PER_WORKER, DASK_MEMORY_FRACTION, n_workers, worker_baseline
 
-    if quick:
-        raise InvalidParameterError("quick", quick, "is not available for a chunked audit (memory_limit, client, "
-                                    "region); every density is recomputed")
     clock = _Clock(report_stage)
     info = read_info(snap)
+    baseline = None  # the serial loop: this process's resident memory
+    if engine is not None:  # every worker gets work: at least CHUNKS_PER_WORKER chunks each
+        min_chunks = max(int(min_chunks), CHUNKS_PER_WORKER * n_workers(engine))
+        # a worker's own memory counts against its limit, and Dask kills it at 95 % of the limit
+        memory_limit = int(DASK_MEMORY_FRACTION * parse_memory(memory_limit))
+        baseline = worker_baseline(engine)
     plan = plan_chunks(snap, memory_limit, min_chunks=int(min_chunks), linking_length=link_pc / 1000.0,
-                       baseline=0 if engine is not None else None)
+                       baseline=baseline)
     reg = None
     if region is not None:
         reg = _as_region(region)
@@ -503,6 +508,7 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
     clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
     partials, run = chunked_gas_partials(snap, info, plan=plan, engine=engine, condition_ii=condition_ii,
                                          h_min_pc=h_rec_pc, tolerance=density_tolerance, workers=workers, region=reg,
+                                         quick=quick,
                                          progress=bool(progress) if progress is not None and not callable(progress)
                                          else None)
     if partials.count == 0:
@@ -511,7 +517,7 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
     clock.done("density")  # read + density + zones of every chunk
     clock.timings["zones"] = 0.0
     report_stage("zones")
-    notes = []
+    notes = [QUICK_NOTE] if quick else []
     if partials.nonconverged_count:
         notes.append(f"density recomputation: {partials.nonconverged_count} particles did not converge")
     where = f", region {reg.describe()}" if reg else ""
@@ -524,27 +530,44 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
                     "redone": run["redone"], "largest_chunk_read": run["largest_chunk_read"],
                     "chunk_density_s": round(run["chunk_density_s"], 4),
                     "chunk_zones_s": round(run["chunk_zones_s"], 4)}
-    clumps = _chunked_clumps(snap, info, plan, engine, link_pc=link_pc, min_members=min_members,
-                             centre_pc=centre_pc, workers=workers, progress=progress)
+    clumps, star_map = _chunked_clumps(snap, info, plan, engine, link_pc=link_pc, min_members=min_members,
+                                       centre_pc=centre_pc, workers=workers, progress=progress, region=reg)
     return finish_audit(snap, info, partials, condition_ii=condition_ii, link_pc=link_pc, min_members=min_members,
                         centre_pc=centre_pc, n_sim_max_cm3=n_sim_max_cm3, workers=workers, notes=tuple(notes),
-                        arrays=None, clock=clock, engine=engine_entry, clumps=clumps)
+                        arrays=None, clock=clock, engine=engine_entry, clumps=clumps, star_map=star_map)
 
 
-def _chunked_clumps(snap, info, plan, engine, *, link_pc, min_members, centre_pc, workers, progress):
-    """Stage "clumps" with the FoF across the chunks (the region's cells only, for a region)."""
+def _chunked_clumps(snap, info, plan, engine, *, link_pc, min_members, centre_pc, workers, progress, region=None):
+    """Stage "clumps" chunked: (ClumpResult, the star map's function of it) for :func:`finish_audit`.
+
+    The star counts and the galaxy centre are per-chunk reductions (:mod:`snapcheck.scale.stars`),
+    the clumps a FoF across the chunks whose members alone are gathered (the region's cells
+    only, for a region; its centre and map from the stars inside it).
+    """
     from .scale.audit import clump_members
+    from .scale.stars import chunked_star_map, chunked_star_side
     from .stages.clumps import has_birth_times, stars_or_none
+    from .stages.figure_data import empty_star_map
 
     n_min = int(min_members) if min_members is not None else default_min_members(info.particle_mass_Msun)
     stars = stars_or_none(snap)
+    side = chunked_star_side(snap, plan, engine, centre_pc=centre_pc, region=region)
     members = None
     if stars is not None and plan.fof_type == "stars":
         members, _ = clump_members(snap, plan, engine, min_members=n_min, include_initial=not has_birth_times(stars),
                                    workers=workers,
                                    progress=bool(progress) if progress is not None and not callable(progress) else None)
-    return find_star_clumps(snap, linking_length_pc=link_pc, min_members=n_min, centre_pc=centre_pc,
-                            gas_context=info.resolution, workers=workers, members=members)
+    clumps = find_star_clumps(snap, linking_length_pc=link_pc, min_members=n_min, centre_pc=side["centre_pc"],
+                              gas_context=info.resolution, workers=workers, members=members,
+                              star_counts=(side["n_stars"], side["n_formed"], side["note"]))
+    velocities = stars is not None and "velocities" in stars.field_names
+
+    def star_map(result):
+        if not side["n_stars"] or side["selection"] is None:
+            return empty_star_map(), ()
+        return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, engine, velocities=velocities)
+
+    return clumps, star_map
 
 
 def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii, n_sim_max_cm3,
@@ -568,7 +591,7 @@ def _audit_one(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quic
 def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_ii: str = "fit", link_pc: float = 25.0,
                  min_members: int | None = None, centre_pc=None, n_sim_max_cm3: float | None = None, workers=None,
                  notes: tuple = (), arrays: GasArrays | None = None, clock=None,
-                 clumps: ClumpResult | None = None, engine: dict | None = None) -> SnapshotAudit:
+                 clumps: ClumpResult | None = None, engine: dict | None = None, star_map=None) -> SnapshotAudit:
     """The stages after the gas partials: clumps, recommendations, figures, verdict -> SnapshotAudit.
 
     The in-memory audit calls it with the partials of all particles; a chunked audit calls it
@@ -593,6 +616,9 @@ def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_i
         :func:`~snapcheck.stages.clumps.find_star_clumps` on ``snap``.
     engine : dict, optional
         How the gas stages ran (``SnapshotAudit.engine``); default: in memory.
+    star_map : callable, optional
+        ``star_map(clumps) -> (map dict, notes)`` for the figures stage (a chunked audit's
+        additive map); default: :func:`~snapcheck.stages.figure_data.star_map` of ``snap``'s stars.
     """
     clock = clock or _Clock(lambda stage: None)
     if clumps is None:
@@ -605,7 +631,8 @@ def finish_audit(snap, info: SnapshotInfo, partials: GasPartials, *, condition_i
                        X_H=info.X_H)
     clock.done("recommendations")
     zone = crit_zones.runaway_zone(info.resolution, condition_ii=condition_ii, X_H=info.X_H)
-    drawing, map_notes = figure_data(snap, info, zone, zone_method(condition_ii), clumps)
+    drawing, map_notes = figure_data(snap, info, zone, zone_method(condition_ii), clumps,
+                                     star_map_data=None if star_map is None else star_map(clumps))
     clock.done("figures")
     judgement = judge(info, partials, clumps, advice)
     notes = (*notes, info.x_h_note(), temperature_note(snap), *_zone_notes(condition_ii), *clumps.notes,

@@ -133,7 +133,7 @@ def _reset_peak_rss() -> bool:
         return False
 
 
-def _peak_rss() -> int:
+def _peak_rss() -> int:  # its own /proc reader: the kdcount worker must not import snapcheck
     """Peak RSS in bytes since the last reset (VmHWM), else since the process started."""
     try:
         with open("/proc/self/status") as f:

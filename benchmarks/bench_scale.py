@@ -28,6 +28,7 @@ Run::
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import subprocess
@@ -42,21 +43,18 @@ H_MIN_PC = 50.0
 EDGES = np.arange(-8.0, 6.0 + 1e-9, 0.01)  # log10 rho (Msun/pc^3)
 
 
-def _proc_status_bytes(key: str) -> int:
-    """``VmRSS``, ``VmHWM``... of this process from /proc/self/status, in bytes (0 if absent)."""
-    with open("/proc/self/status") as fh:
-        for line in fh:
-            if line.startswith(key + ":"):
-                return int(line.split()[1]) * 1024
-    return 0
-
-
 def vm_rss() -> int:
-    return _proc_status_bytes("VmRSS")
+    """Resident bytes of this process (0 where /proc/self/status is absent)."""
+    from snapcheck.scale.plan import process_memory
+
+    return (process_memory() or (0, 0))[0]
 
 
 def vm_hwm() -> int:
-    return _proc_status_bytes("VmHWM")
+    """Peak resident bytes of this process (VmHWM; 0 where absent)."""
+    from snapcheck.scale.plan import process_memory
+
+    return (process_memory() or (0, 0))[1]
 
 
 # ------------------------------------------------------------------------------------------------
@@ -147,6 +145,17 @@ def _hist_task(plan, workers, chunk):
         np.zeros(EDGES.size - 1)
 
 
+def _peaks_and_close(client) -> dict:
+    """Peak resident bytes of the driver and of each Dask worker; closes the client and its cluster."""
+    peaks = {"driver": vm_hwm()}
+    if client is not None:
+        peaks.update({f"worker{i}": v for i, v in enumerate(client.run(vm_hwm).values())})
+        cluster = client.cluster
+        client.close()
+        cluster.close()
+    return peaks
+
+
 def run_mode(mode, path):
     import unyt
 
@@ -172,12 +181,7 @@ def run_mode(mode, path):
         hist = s.gas.phase["recomputed"].mass_Msun
         out.update(n_groups=int(s.clump_counts["count"]), chunks=int(s.engine["chunks"]),
                    zone_mass_recomputed=float(s.zone_mass_recomputed_Msun), timings=s.timings)
-        out["peak_bytes"] = {"driver": vm_hwm()}
-        if client is not None:
-            out["peak_bytes"].update({f"worker{i}": v for i, v in enumerate(client.run(vm_hwm).values())})
-            cluster = client.cluster
-            client.close()
-            cluster.close()
+        out["peak_bytes"] = _peaks_and_close(client)
     elif mode == "inmem":
         from snapcheck.clumps import fof
         from snapcheck.sph import recompute_density
@@ -210,15 +214,10 @@ def run_mode(mode, path):
         hist = np.sum(parts, axis=0)
         groups, _ = chunked_fof(plan, client, min_members=50)
         out.update(n_groups=len(groups), chunks=len(plan), plan=plan.summary())
-        out["peak_bytes"] = {"driver": vm_hwm()}
-        if client is not None:
-            out["peak_bytes"].update({f"worker{i}": v for i, v in enumerate(client.run(vm_hwm).values())})
-            cluster = client.cluster
-            client.close()
-            cluster.close()
+        out["peak_bytes"] = _peaks_and_close(client)
     out["wall_s"] = time.time() - t0
     out["hist_mass"] = float(hist.sum())
-    out["hist_sha"] = __import__("hashlib").sha1(np.round(hist, 3).tobytes()).hexdigest()[:10]
+    out["hist_sha"] = hashlib.sha1(np.round(hist, 3).tobytes()).hexdigest()[:10]
     print(json.dumps(out))
 
 

@@ -112,14 +112,10 @@ DASK_MEMORY_FRACTION = 0.85
 
 
 def _rss_bytes() -> int:
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    return 0
+    from .plan import process_memory
+
+    status = process_memory()
+    return status[0] if status else 0
 
 
 def worker_baseline(client) -> int:

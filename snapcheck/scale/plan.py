@@ -37,6 +37,9 @@ __all__ = [
     "box_distance",
     "cell_table",
     "measure_bytes_per_particle",
+    "measure_peak",
+    "process_memory",
+    "reset_peak_memory",
     "BYTES_PER_PARTICLE_BOUND",
     "parse_memory",
     "plan_chunks",
@@ -366,7 +369,8 @@ def cell_table(source: SnapshotSource, *, cells_per_side=None, scratch=None) -> 
 # memory measurement
 
 
-def _rss_status():
+def process_memory():
+    """(resident bytes, peak resident bytes) of this process from Linux's /proc/self/status, or None."""
     try:
         with open("/proc/self/status") as fh:
             vals = dict(line.split(":", 1) for line in fh)
@@ -375,7 +379,8 @@ def _rss_status():
         return None
 
 
-def _reset_hwm() -> bool:
+def reset_peak_memory() -> bool:
+    """Reset this process's peak-resident mark (Linux >= 4.0, /proc/self/clear_refs); False where impossible."""
     try:
         with open("/proc/self/clear_refs", "w") as fh:
             fh.write("5")
@@ -390,8 +395,8 @@ def measure_peak(work, *args, **kwargs):
     The larger of the RSS high-water mark increase (Linux: VmHWM after resetting it through
     /proc/self/clear_refs; includes numba's allocations) and tracemalloc's peak (numpy arrays).
     """
-    before = _rss_status()
-    reset = before is not None and _reset_hwm()
+    before = process_memory()
+    reset = before is not None and reset_peak_memory()
     tracemalloc.start()
     try:
         result = work(*args, **kwargs)
@@ -400,7 +405,7 @@ def measure_peak(work, *args, **kwargs):
         tracemalloc.stop()
     rss_peak = 0
     if reset:
-        after = _rss_status()
+        after = process_memory()
         if after is not None:
             rss_peak = max(0, after[1] - before[0])
     return result, max(int(traced), int(rss_peak))
@@ -547,7 +552,7 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         check_members(source)
     limit = parse_memory(memory_limit)
     if baseline is None:
-        st = _rss_status()
+        st = process_memory()
         baseline = st[0] if st else 0
     budget = limit - baseline
     if budget < 0.1 * limit:

@@ -41,6 +41,7 @@ Schaller M. et al., 2024, MNRAS, 530, 2378 (SWIFT; Dehnen & Aly 2012 smoothing l
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import warnings
@@ -161,76 +162,91 @@ def _solve_groups_of(tree_order, targets, n, start, end, left):
     return order, ttree, group_start, owner[group_start[:-1]]
 
 
-def _density_numba(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H_guess, tol,
-                   workers, targets, progress):
-    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over groups of targets."""
+@contextlib.contextmanager
+def _numba_threads(workers, chunksize=0):
+    """Run numba's parallel loops on ``workers`` threads, in chunks of ``chunksize`` (0: numba's own)."""
     import numba
 
-    from . import _solve
-    from ._tree import build_tree
-
-    n = pos.shape[0]
-    perm, start, end, left, lo, hi = build_tree(pos, _LEAFSIZE)
-    tpos = np.ascontiguousarray(pos[perm])
-    tmass = np.ascontiguousarray(mass[perm])
-    K = targets.shape[0]
-    order, ttree, group_start, group_node = _solve_groups_of(perm, targets, n, start, end, left)
-    guess = np.zeros(K) if H_guess is None else np.ascontiguousarray(H_guess[order], dtype=np.float64)
-    group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_node])
-    periodic = box is not None
-    box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
-    res = {
-        "H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),
-        "iterations": np.zeros(K, np.int64), "converged": np.zeros(K, bool),
-        "at_h_min": np.zeros(K, bool), "at_h_max": np.zeros(K, bool), "stalled": np.zeros(K, bool),
-    }
-    G = group_start.shape[0] - 1
-    chunk = _CHUNK_GROUPS if progress else G
-    bar = None
-    if progress:
-        from tqdm.auto import tqdm
-
-        bar = tqdm(total=K, unit="particle", desc="SPH density", file=sys.stderr)
     previous_threads = numba.get_num_threads()
     previous_chunk = numba.get_parallel_chunksize()
     try:
         numba.set_num_threads(workers)
-        numba.set_parallel_chunksize(_PARALLEL_CHUNK)  # groups handed out in small chunks: clumps balance
-        for ga in range(0, max(G, 1), max(chunk, 1)):
-            gb = min(G, ga + chunk)
-            if gb <= ga:
-                break
-            a, b = group_start[ga], group_start[gb]
-            sl = slice(a, b)
-            _solve.solve_groups(ttree[sl], group_start[ga:gb + 1] - a, group_guess[ga:gb], tpos, tmass, start,
-                                end, left, lo, hi, periodic, box_arr, kernel.kernel_id, kernel.norm, float(n_ngb),
-                                bool(mass_weighted), float(H_min), float(H_max), guess[sl], float(tol),
-                                int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST),
-                                *(res[key][sl] for key in res))
-            if bar is not None:
-                bar.update(int(b - a))
+        numba.set_parallel_chunksize(chunksize)
+        yield
     finally:
         numba.set_parallel_chunksize(previous_chunk)
         numba.set_num_threads(previous_threads)
-        if bar is not None:
-            bar.close()
-    del guess, tpos, tmass
-    return _to_target_order(res, order)
+
+
+def _density_numba(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, targets, progress):
+    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over groups of targets.
+
+    ``inputs`` (``"pos"`` pc, ``"mass"`` Msun, ``"guess"``: starting supports of the targets in pc
+    or None) is emptied as the arrays are used up: the solve keeps only their tree-order copies.
+    """
+    from . import _solve
+    from ._tree import build_tree_sorted, gather_in_order
+
+    K = targets.shape[0]
+    with _numba_threads(workers):
+        perm, tpos, start, end, left, lo, hi = build_tree_sorted(inputs.pop("pos"), _LEAFSIZE)
+        n = perm.shape[0]
+        tmass = gather_in_order(inputs.pop("mass"), perm)
+        order, ttree, group_start, group_node = _solve_groups_of(perm, targets, n, start, end, left)
+        H_guess = inputs.pop("guess")
+        guess = np.zeros(K) if H_guess is None else gather_in_order(np.asarray(H_guess, dtype=np.float64), order)
+        del H_guess
+        group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_node])
+        periodic = box is not None
+        box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
+        res = {
+            "H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),
+            "iterations": np.zeros(K, np.int64), "converged": np.zeros(K, bool),
+            "at_h_min": np.zeros(K, bool), "at_h_max": np.zeros(K, bool), "stalled": np.zeros(K, bool),
+        }
+        G = group_start.shape[0] - 1
+        chunk = _CHUNK_GROUPS if progress else G
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=K, unit="particle", desc="SPH density", file=sys.stderr)
+        try:
+            with _numba_threads(workers, _PARALLEL_CHUNK):  # groups a few at a time: clumps balance
+                for ga in range(0, max(G, 1), max(chunk, 1)):
+                    gb = min(G, ga + chunk)
+                    if gb <= ga:
+                        break
+                    a, b = group_start[ga], group_start[gb]
+                    sl = slice(a, b)
+                    _solve.solve_groups(ttree[sl], group_start[ga:gb + 1] - a, group_guess[ga:gb], tpos, tmass, start,
+                                        end, left, lo, hi, periodic, box_arr, kernel.kernel_id, kernel.norm,
+                                        float(n_ngb), bool(mass_weighted), float(H_min), float(H_max), guess[sl],
+                                        float(tol), int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST),
+                                        *(res[key][sl] for key in res))
+                    if bar is not None:
+                        bar.update(int(b - a))
+        finally:
+            if bar is not None:
+                bar.close()
+        del guess, tpos, tmass
+        return _to_target_order(res, order)
 
 
 def _to_target_order(res, order):
     """The solver's arrays (tree order) back in the targets' order, one array at a time (peak memory)."""
+    from ._tree import scatter_in_order
+
     out = {}
     for key in list(res):
         value = res.pop(key)
-        out[key] = np.empty_like(value)
-        out[key][order] = value
+        out[key] = scatter_in_order(value, order)
         del value
     return out
 
 
 BACKENDS = {"numba": _density_numba, "reference": density_reference}
-"""Density backends by name, all with the same signature (float64 pc and Msun in)."""
+"""Density backends by name, all with the same signature (a dict of float64 pc and Msun arrays in)."""
 
 
 # ----------------------------------------------------------------------------------------------
@@ -423,14 +439,17 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
             raise UnitError("h_guess", _short(np.asarray(h_guess)), "needs a unit of length")
         g = np.broadcast_to(np.asarray(g, dtype=np.float64), (n,))
         guess = np.where(np.isfinite(g) & (g > 0), g, 0.0)[targets] * k.gamma_k
+        del g
     threads = worker_count(workers)
     if targets.size == 0:  # nothing to solve (e.g. no particle at h_min)
         raw = {key: np.empty(0, dtype) for key, dtype in (
             ("H", float), ("rho", float), ("ngb", float), ("iterations", np.int64), ("converged", bool),
             ("at_h_min", bool), ("at_h_max", bool))}
     else:
-        raw = BACKENDS[backend](pos, mass, k, n_ngb, definition == "gadget", H_min, H_max, box, guess,
-                                float(tolerance), threads, targets, bool(progress))
+        inputs = {"pos": pos, "mass": mass, "guess": guess}
+        del pos, mass, guess  # the backend drops each once it has its own copy (peak memory)
+        raw = BACKENDS[backend](inputs, k, n_ngb, definition == "gadget", H_min, H_max, box, float(tolerance),
+                                threads, targets, bool(progress))
     _warn_stalled(raw, targets)
     return _assemble(raw, targets, n, k, definition, n_ngb, hmin, x_h)
 
@@ -486,7 +505,7 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
     1.00
     """
     from ._kernel_sum import kernel_sums
-    from ._tree import build_tree
+    from ._tree import build_tree_sorted, gather_in_order
 
     k = get_kernel(kernel)
     box = _boxsize(boxsize)
@@ -504,22 +523,16 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
     if box is not None and H.max() >= 0.5 * box.min():
         raise InvalidParameterError("smoothing_lengths", _short(h), "kernel supports must stay below half the box")
     targets = _targets(particles, n)
-    perm, start, end, left, lo, hi = build_tree(pos, _LEAFSIZE)
-    rank = np.empty(n, np.int64)
-    rank[perm] = np.arange(n)
-    ttree = rank[targets]
-    order = np.argsort(ttree, kind="stable")
-    out = np.empty(targets.shape[0])
-    import numba
-
-    previous = numba.get_num_threads()
-    try:
-        numba.set_num_threads(worker_count(workers))
-        kernel_sums(np.ascontiguousarray(ttree[order]), np.ascontiguousarray(H[targets][order]),
-                    np.ascontiguousarray(pos[perm]), np.ascontiguousarray(mass[perm]), start, end, left, lo, hi,
-                    box is not None, np.ones(3) if box is None else box, k.kernel_id, k.norm, out)
-    finally:
-        numba.set_num_threads(previous)
+    with _numba_threads(worker_count(workers)):
+        perm, tpos, start, end, left, lo, hi = build_tree_sorted(pos, _LEAFSIZE)
+        rank = np.empty(n, np.int64)
+        rank[perm] = np.arange(n)
+        ttree = rank[targets]
+        order = np.argsort(ttree, kind="stable")
+        out = np.empty(targets.shape[0])
+        kernel_sums(np.ascontiguousarray(ttree[order]), np.ascontiguousarray(H[targets][order]), tpos,
+                    gather_in_order(mass, perm), start, end, left, lo, hi, box is not None,
+                    np.ones(3) if box is None else box, k.kernel_id, k.norm, out)
     rho = np.full(n, np.nan)
     rho[targets[order]] = out
     return unyt.unyt_array(rho, "Msun/pc**3")

@@ -16,16 +16,19 @@ from scipy.optimize import brentq
 __all__ = ["density_reference"]
 
 
-def density_reference(pos, mass, kernel, n_ngb, mass_weighted, H_min, H_max, box, H_guess, tol,
-                      workers, targets, progress):
+def density_reference(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, targets, progress):
     """Solve every target particle by brute force; same signature as the numba backend.
+
+    ``inputs`` holds ``"pos"`` (float64 (N, 3), pc), ``"mass"`` (float64 (N,), Msun) and
+    ``"guess"`` (starting supports of the targets, pc, or None; unused here).
 
     Returns
     -------
     dict of numpy arrays for ``targets``: ``H``, ``rho``, ``ngb``, ``iterations``, ``converged``,
     ``at_h_min``, ``at_h_max``.
     """
-    del H_guess, workers, progress  # a brute-force solve needs no starting point
+    del workers, progress  # a brute-force solve needs no starting point
+    pos, mass = inputs.pop("pos"), inputs.pop("mass")
     K = targets.shape[0]
     out = {
         "H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),

@@ -18,18 +18,24 @@ Maneewongvatana S., Mount D. M., 1999, "It's okay to be skinny, if your friends 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..validation import minimum_image
 
-__all__ = ["build_tree", "gather_box", "gather_box_growing", "gather_leaves", "gather_leaves_growing", "group_nodes", "node_of_slots",
+__all__ = ["build_tree", "build_tree_sorted", "gather_box", "gather_box_growing", "gather_leaves", "gather_leaves_growing", "group_nodes", "node_of_slots",
+           "gather_in_order", "scatter_in_order",
            "STACK_SIZE"]
 
 STACK_SIZE = 512
 """Depth budget of a tree walk; the build refuses to go deeper (a leaf is made instead)."""
 
 
-@njit(cache=True)
+TOP_COUNT = 8192
+"""Particles above which a node is split by the level-by-level top of the build; smaller nodes are
+whole subtrees, built one per thread. A constant (not a function of the thread count), so the tree
+is the same for any number of threads."""
+
+
 def build_tree(pos, leafsize):
     """Build the kd-tree of ``pos`` (float64, shape (N, 3)).
 
@@ -44,57 +50,238 @@ def build_tree(pos, leafsize):
     lo, hi : float64 (M, 3)
         Tight bounding box of each node's particles.
     """
+    perm, _, start, end, left, lo, hi = build_tree_sorted(pos, leafsize)
+    return perm, start, end, left, lo, hi
+
+
+@njit(cache=True, parallel=True)
+def build_tree_sorted(pos, leafsize):
+    """:func:`build_tree`, also returning ``tpos = pos[perm]`` (made by the build itself, no extra copy).
+
+    The build carries the positions along with ``perm`` so that every pass over a node reads
+    memory in order. Nodes of more than :data:`TOP_COUNT` particles are split level by level (the
+    nodes of a level in parallel); each smaller node is then a subtree built depth first by one
+    thread into its own stretch of a node slab, and the slabs are packed into one array set.
+    Splitting a node depends only on which particles it holds, so the tree is the same whatever
+    the number of threads.
+
+    Returns ``(perm, tpos, start, end, left, lo, hi)``.
+    """
     n = pos.shape[0]
     perm = np.arange(n)
-    cap = max(16, 4 * (n // max(leafsize, 1)) + 16)
-    start = np.empty(cap, np.int64)
-    end = np.empty(cap, np.int64)
-    left = np.full(cap, -1, np.int64)
-    depth = np.zeros(cap, np.int64)
-    lo = np.empty((cap, 3))
-    hi = np.empty((cap, 3))
+    tpos = np.empty((n, 3))
+    for i in prange(n):
+        for d in range(3):
+            tpos[i, d] = pos[i, d]
+    top, roots = _build_top(tpos, perm, leafsize, TOP_COUNT)
+    tstart, tend, tleft, tdepth, tlo, thi, T = top
+    built = _build_subtrees(tpos, perm, leafsize, roots, tstart, tend, tdepth)
+    used, used2 = built[2], built[5]
+    total = T
+    for f in range(roots.shape[0]):
+        total += (used[f] if used[f] >= 0 else used2[f]) - 1
+    start = np.empty(total, np.int64)
+    end = np.empty(total, np.int64)
+    left = np.empty(total, np.int64)
+    lo = np.empty((total, 3))
+    hi = np.empty((total, 3))
+    for k in prange(T):
+        start[k] = tstart[k]
+        end[k] = tend[k]
+        left[k] = tleft[k]
+        for d in range(3):
+            lo[k, d] = tlo[k, d]
+            hi[k, d] = thi[k, d]
+    _pack_subtrees(roots, built, T, start, end, left, lo, hi)
+    return perm, tpos, start, end, left, lo, hi
+
+
+@njit(cache=True)
+def _node_arrays(cap):
+    """Empty node arrays (start, end, left, depth, lo, hi) for ``cap`` nodes."""
+    return (np.empty(cap, np.int64), np.empty(cap, np.int64), np.full(cap, -1, np.int64),
+            np.zeros(cap, np.int64), np.empty((cap, 3)), np.empty((cap, 3)))
+
+
+@njit(cache=True)
+def _split_node(tpos, perm, node, leafsize, start, end, depth, lo, hi):
+    """Tight box of ``node``, then the slot where its particles split (-1: the node is a leaf)."""
+    s = start[node]
+    e = end[node]
+    _tight_box(tpos, s, e, lo, hi, node)
+    if e - s <= leafsize or depth[node] >= STACK_SIZE - 2:
+        return -1
+    dim = 0
+    ext = hi[node, 0] - lo[node, 0]
+    for d in range(1, 3):
+        if hi[node, d] - lo[node, d] > ext:
+            ext = hi[node, d] - lo[node, d]
+            dim = d
+    if ext <= 0.0:
+        return -1  # identical positions: one leaf
+    i = _partition(tpos, perm, s, e, dim, 0.5 * (lo[node, dim] + hi[node, dim]))
+    if i == s or i == e:
+        return -1  # rounding left one side empty: keep as a leaf
+    return i
+
+
+@njit(cache=True, parallel=True)
+def _build_top(tpos, perm, leafsize, top_count):
+    """Split every node of more than ``top_count`` particles, one tree level at a time.
+
+    Returns the top's node arrays with their count, and the nodes left unsplit with at most
+    ``top_count`` particles (the subtree roots), in tree order.
+    """
+    n = tpos.shape[0]
+    cap = 64
+    start, end, left, depth, lo, hi = _node_arrays(cap)
     start[0] = 0
     end[0] = n
     nnodes = 1
-    stack, sp = _root_stack()
-    while sp > 0:
-        sp -= 1
-        node = stack[sp]
-        s = start[node]
-        e = end[node]
-        _tight_box(pos, perm, s, e, lo, hi, node)
-        if e - s <= leafsize or depth[node] >= STACK_SIZE - 2:
-            continue
-        dim = 0
-        ext = hi[node, 0] - lo[node, 0]
-        for d in range(1, 3):
-            if hi[node, d] - lo[node, d] > ext:
-                ext = hi[node, d] - lo[node, d]
-                dim = d
-        if ext <= 0.0:
-            continue  # identical positions: one leaf
-        i = _partition(pos, perm, s, e, dim, 0.5 * (lo[node, dim] + hi[node, dim]))
-        if i == s or i == e:
-            continue  # rounding left one side empty: keep as a leaf
-        if nnodes + 2 > cap:
-            cap *= 2
+    level = np.zeros(1, np.int64)
+    roots = np.empty(0, np.int64)
+    if n <= top_count:  # the root is the one subtree
+        roots = level
+        level = np.empty(0, np.int64)
+    while level.shape[0] > 0:
+        L = level.shape[0]
+        cut = np.empty(L, np.int64)
+        for j in prange(L):
+            cut[j] = _split_node(tpos, perm, level[j], leafsize, start, end, depth, lo, hi)
+        if nnodes + 2 * L > cap:
+            cap = 2 * (nnodes + 2 * L)
             start, end, left, depth = (_grow_int(start, cap, 0), _grow_int(end, cap, 0), _grow_int(left, cap, -1),
                                        _grow_int(depth, cap, 0))
             lo, hi = _grow_box(lo, cap), _grow_box(hi, cap)
+        nxt = np.empty(2 * L, np.int64)
+        small = np.empty(2 * L, np.int64)
+        nn = 0
+        ns = 0
+        for j in range(L):
+            node = level[j]
+            if cut[j] < 0:
+                continue
+            c = nnodes
+            nnodes += 2
+            left[node] = c
+            start[c], end[c] = start[node], cut[j]
+            start[c + 1], end[c + 1] = cut[j], end[node]
+            for child in (c, c + 1):
+                depth[child] = depth[node] + 1
+                if end[child] - start[child] > top_count:
+                    nxt[nn] = child
+                    nn += 1
+                else:
+                    small[ns] = child
+                    ns += 1
+        roots = np.concatenate((roots, small[:ns]))
+        level = nxt[:nn].copy()
+    order = np.argsort(start[roots], kind="mergesort")
+    return (start, end, left, depth, lo, hi, nnodes), roots[order]
+
+
+@njit(cache=True, parallel=True)
+def _build_subtrees(tpos, perm, leafsize, roots, tstart, tend, tdepth):
+    """Build each subtree root's subtree depth first, one root per thread, into node slabs.
+
+    Each root gets a stretch of ``m / 3 + 32`` nodes of one slab (m its particle count; the tree
+    averages ~m / 5); a subtree that does not fit is built again, from where the first try left
+    its particles, into a second slab at its exact bound (2 m - 1 nodes). Both tries depend only
+    on the root's particles, so the result is the same for any number of threads.
+
+    Returns ``(slab, base, used, slab2, base2, used2)``: subtree f lives in ``slab`` at
+    ``base[f]`` with ``used[f]`` nodes (its root first), or, where ``used[f] < 0``, in ``slab2``
+    at ``base2[f]`` with ``used2[f]`` nodes.
+    """
+    F = roots.shape[0]
+    count = np.empty(F, np.int64)
+    for f in range(F):
+        count[f] = tend[roots[f]] - tstart[roots[f]]
+    base = np.zeros(F + 1, np.int64)
+    for f in range(F):
+        base[f + 1] = base[f] + count[f] // 3 + 32
+    slab = _node_arrays(base[F])
+    used = np.empty(F, np.int64)
+    for f in prange(F):
+        used[f] = _build_range(tpos, perm, leafsize, tstart[roots[f]], tend[roots[f]], tdepth[roots[f]], base[f],
+                               base[f + 1], slab)
+    base2 = np.zeros(F + 1, np.int64)
+    for f in range(F):
+        base2[f + 1] = base2[f] + (2 * count[f] if used[f] < 0 else 0)
+    slab2 = _node_arrays(max(base2[F], 1))
+    used2 = np.zeros(F, np.int64)
+    for f in prange(F):
+        if used[f] < 0:
+            used2[f] = _build_range(tpos, perm, leafsize, tstart[roots[f]], tend[roots[f]], tdepth[roots[f]],
+                                    base2[f], base2[f + 1], slab2)
+    return slab, base, used, slab2, base2, used2
+
+
+@njit(cache=True)
+def _build_range(tpos, perm, leafsize, s0, e0, d0, first, limit, slab):
+    """Depth-first build of the subtree of slots ``[s0, e0)`` (depth ``d0``) into ``slab[first:limit]``.
+
+    The root goes to ``first``; the children of a node are consecutive (``left``, ``left + 1``),
+    as absolute slab indices. Returns the number of nodes made, or -1 when ``limit`` is reached.
+    """
+    start, end, left, depth, lo, hi = slab
+    start[first] = s0
+    end[first] = e0
+    depth[first] = d0
+    nnodes = first + 1
+    stack = np.empty(STACK_SIZE + 4, np.int64)
+    stack[0] = first
+    sp = 1
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        left[node] = -1
+        i = _split_node(tpos, perm, node, leafsize, start, end, depth, lo, hi)
+        if i < 0:
+            continue
+        if nnodes + 2 > limit:
+            return -1
         c = nnodes
         nnodes += 2
         left[node] = c
-        start[c] = s
-        end[c] = i
-        start[c + 1] = i
-        end[c + 1] = e
+        start[c], end[c] = start[node], i
+        start[c + 1], end[c + 1] = i, end[node]
         depth[c] = depth[node] + 1
         depth[c + 1] = depth[node] + 1
         stack[sp] = c + 1
         stack[sp + 1] = c
         sp += 2
-    return perm, start[:nnodes].copy(), end[:nnodes].copy(), left[:nnodes].copy(), \
-        lo[:nnodes].copy(), hi[:nnodes].copy()
+    return nnodes - first
+
+
+@njit(cache=True, parallel=True)
+def _pack_subtrees(roots, built, T, start, end, left, lo, hi):
+    """Copy every subtree from its slab into the packed arrays after the ``T`` top nodes.
+
+    A subtree's root takes the place of its top node; its other nodes follow the previous
+    subtree's, in their depth-first order, with ``left`` moved to the packed indices.
+    """
+    slab, base, used, slab2, base2, used2 = built
+    F = roots.shape[0]
+    dst = np.empty(F, np.int64)
+    k = T
+    for f in range(F):
+        dst[f] = k
+        k += (used[f] if used[f] >= 0 else used2[f]) - 1
+    for f in prange(F):
+        src = slab if used[f] >= 0 else slab2
+        first = base[f] if used[f] >= 0 else base2[f]
+        u = used[f] if used[f] >= 0 else used2[f]
+        sstart, send, sleft, _, slo, shi = src
+        shift = dst[f] - first - 1
+        for q in range(first, first + u):
+            j = roots[f] if q == first else q + shift
+            start[j] = sstart[q]
+            end[j] = send[q]
+            left[j] = sleft[q] + shift if sleft[q] >= 0 else -1
+            for d in range(3):
+                lo[j, d] = slo[q, d]
+                hi[j, d] = shi[q, d]
 
 
 @njit(cache=True)
@@ -106,15 +293,14 @@ def _root_stack():
 
 
 @njit(cache=True)
-def _tight_box(pos, perm, s, e, lo, hi, node):
-    """Set ``lo[node]``, ``hi[node]`` to the bounding box of ``pos[perm[s:e]]``."""
+def _tight_box(tpos, s, e, lo, hi, node):
+    """Set ``lo[node]``, ``hi[node]`` to the bounding box of ``tpos[s:e]``."""
     for d in range(3):
         lo[node, d] = np.inf
         hi[node, d] = -np.inf
     for k in range(s, e):
-        p = perm[k]
         for d in range(3):
-            v = pos[p, d]
+            v = tpos[k, d]
             if v < lo[node, d]:
                 lo[node, d] = v
             if v > hi[node, d]:
@@ -122,17 +308,24 @@ def _tight_box(pos, perm, s, e, lo, hi, node):
 
 
 @njit(cache=True)
-def _partition(pos, perm, s, e, dim, mid):
-    """Reorder ``perm[s:e]`` so that positions below ``mid`` along ``dim`` come first; returns the split."""
+def _partition(tpos, perm, s, e, dim, mid):
+    """Reorder slots ``s:e`` (``perm`` and ``tpos`` rows): positions below ``mid`` along ``dim`` first.
+
+    Returns the split slot.
+    """
     i = s
     j = e - 1
     while i <= j:
-        if pos[perm[i], dim] < mid:
+        if tpos[i, dim] < mid:
             i += 1
         else:
             t = perm[i]
             perm[i] = perm[j]
             perm[j] = t
+            for d in range(3):
+                v = tpos[i, d]
+                tpos[i, d] = tpos[j, d]
+                tpos[j, d] = v
             j -= 1
     return i
 
@@ -360,4 +553,22 @@ def node_of_slots(start, end, nodes, n):
     for node in nodes:
         for k in range(start[node], end[node]):
             out[k] = node
+    return out
+
+
+@njit(cache=True, parallel=True)
+def gather_in_order(values, index):
+    """``values[index]`` (1-d), read in parallel: the tree-order copy of a per-particle array."""
+    out = np.empty(index.shape[0], values.dtype)
+    for k in prange(index.shape[0]):
+        out[k] = values[index[k]]
+    return out
+
+
+@njit(cache=True, parallel=True)
+def scatter_in_order(values, index):
+    """``out[index] = values`` (1-d, ``index`` a permutation), written in parallel."""
+    out = np.empty(values.shape[0], values.dtype)
+    for k in prange(values.shape[0]):
+        out[index[k]] = values[k]
     return out

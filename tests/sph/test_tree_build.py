@@ -56,7 +56,7 @@ def test_tree_is_valid_and_independent_of_the_thread_count(n, leafsize):
     finally:
         numba.set_num_threads(previous)
     _check_tree(pos, leafsize, *trees[0])
-    for a, b in zip(*trees):
+    for a, b in zip(*trees, strict=True):
         np.testing.assert_array_equal(a, b)
     if leafsize == 1:
         assert trees[0][2].shape[0] > 1.5 * n  # about 2 n - 1 nodes: the rebuild kept them all

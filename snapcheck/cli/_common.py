@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from ..errors import InvalidParameterError, UnitError
-from ..units import parse_quantity
+from ..units import format_number, parse_quantity
 
 __all__ = ["quantity_type", "positive_quantity_type", "int_type", "write_json", "stderr_is_terminal",
            "add_force", "check_range", "RANGES"]
@@ -31,7 +31,8 @@ def check_range(q, kind: str, option: str, text=None) -> None:
         v = abs(float(q.to_value(unit)))
         if not lo <= v <= hi:
             raise InvalidParameterError(option, text if text is not None else str(q),
-                                        f"out of range: give between {lo:g} and {hi:g} {unit}")
+                                        f"out of range: give between {format_number(lo, 1)} and "
+                                        f"{format_number(hi, 1, unit.replace('**', '^'))}")
 
 
 def quantity_type(kind: str, option: str):

@@ -18,7 +18,7 @@ from unyt import unyt_array, unyt_quantity
 
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError
 from ..sph.kernels import get_kernel
-from ..units import X_H, m_H
+from ..units import X_H, format_number, m_H
 from . import checks
 from ._fields import PART_TYPE_NAMES
 from ._hdf5 import open_file
@@ -29,6 +29,7 @@ from .swift import H_MIN_CLAMP_RTOL
 __all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
 
 _M_H_G = float(m_H.to("g"))
+_H_MIN_MAX_PC = 1e10  # an h_min the file's h_min_ratio gives above this is corrupt (the CLI's length bound)
 _RESOLUTION_KEYS = frozenset({"particle_mass", "softening", "h_min", "h_min_ratio", "eta", "kernel",
                               "softening_mode"})
 
@@ -710,7 +711,16 @@ class Snapshot:
         if h_min is None and ratio is not None:
             note = self.metadata.derivations.get("h_min_note") if "softening" not in self._overrides else None
             sources["h_min"] = f"{r_src} = {float(ratio):g}: h_min = ratio x 3 eps / gamma_k" + (f", {note}" if note else "")
-            res = Resolution.from_h_min_ratio(mass, eps, float(ratio), sources=sources, **kw)
+            try:
+                res = Resolution.from_h_min_ratio(mass, eps, float(ratio), sources=sources, **kw)
+                if not res.h_min.to_value("pc") <= _H_MIN_MAX_PC:
+                    raise InvalidParameterError("h_min", res.h_min, f"is beyond any simulation (> {format_number(_H_MIN_MAX_PC, 1, 'pc')})")
+            except InvalidParameterError as err:
+                if {"softening", "h_min_ratio"} & set(self._overrides):
+                    raise
+                # a ratio the file holds (e.g. 1e308) that gives no usable h_min with the file's softening
+                raise CorruptDataError(self.filename, f"{r_src} = {float(ratio):g} gives an unusable h_min "
+                                       f"({err.problem}; softening from {sources['softening']})") from None
             if self.metadata.derivations.get("h_min_from_clamp") and not {"softening", "h_min_ratio"} & set(self._overrides):
                 res = self._h_min_from_clamp(res, float(ratio))
             return res

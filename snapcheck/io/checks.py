@@ -81,6 +81,18 @@ def positive_number(filename, where: str, value) -> float:
     return out
 
 
+def unit_exponent(filename, where: str, value) -> float:
+    """A unit exponent of a dataset (``U_L exponent``...): a small multiple of 1/6, else a CorruptDataError.
+
+    SWIFT writes integers and halves (h^-1, a^0.5); sixths cover every physical combination. A
+    value like 1e-300 or 1e300 is damage, and would turn a length into a dimensionless number.
+    """
+    out = number(filename, where, value)
+    if not (abs(out) <= 12 and abs(6 * out - round(6 * out)) <= 1e-6):
+        raise CorruptDataError(filename, f"{where}: {out!r} is not a unit exponent (a small multiple of 1/6)")
+    return out
+
+
 def counts(filename, where: str, value) -> np.ndarray:
     """A 1-D int64 array of particle counts (``NumPart_ThisFile``), all >= 0."""
     arr = np.atleast_1d(np.asarray(value))

@@ -45,6 +45,7 @@ import unyt
 
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, UnsupportedFormatError
 from ..sph.kernels import get_kernel
+from ..units import format_number
 from . import checks
 from ._fields import PART_TYPE_NAMES, attribute_name
 from ._hdf5 import decode, get_attr, open_file, parse_parameter, read_attrs
@@ -65,6 +66,9 @@ H_MIN_CLAMP_RTOL = 1e-3
 
 _DEFAULT_H_IONIZATION_K = 1e4
 """SWIFT's ``hydro_props_default_H_ionization_temperature`` (``src/hydro_properties.c``)."""
+
+_BOX_RANGE_PC = (1e-10, 1e12)
+"""Box sides (pc) a file can hold; outside, /Header/BoxSize or /Units is damaged (the largest runs are ~1e10 pc)."""
 
 _BASE_KEYS = {
     "mass": "Unit mass in cgs (U_M)",
@@ -171,7 +175,12 @@ def _time_box_periodic(filename, header: dict, params: dict, base: dict, a: floa
     boxsize = None
     if "BoxSize" in header:
         box = checks.check_boxsize(filename, "/Header/BoxSize", header["BoxSize"])
-        boxsize = unyt.unyt_array(box * base["length"] * (a if cosmological else 1.0), "cm").to("kpc")
+        with np.errstate(over="ignore"):  # an overflow is caught just below, with the file's name
+            boxsize = unyt.unyt_array(box * base["length"] * (a if cosmological else 1.0), "cm").to("kpc")
+            side_pc = boxsize.to_value("pc")
+        if not np.all((side_pc >= _BOX_RANGE_PC[0]) & (side_pc <= _BOX_RANGE_PC[1])):
+            raise CorruptDataError(filename, f"/Header/BoxSize: {side_pc.tolist()} pc with /Units U_L, outside "
+                                   f"{format_number(_BOX_RANGE_PC[0], 1)} - {format_number(_BOX_RANGE_PC[1], 1, 'pc')}")
         sources["boxsize"] = "Header/BoxSize x /Units U_L" + (" x a" if cosmological else "")
     periodic_param = params.get("InitialConditions:periodic")
     if periodic_param is not None:
@@ -193,8 +202,9 @@ def _field_spec(name: str, dataset, base: dict, a: float, h: float) -> FieldSpec
                          str(attrs.get("Description", "")))
     if "U_L exponent" in attrs:
         filename = dataset.file.filename
-        exps = {k: checks.number(filename, f"{dataset.name} '{key}'", attrs.get(key, 0.0))
+        exps = {k: checks.unit_exponent(filename, f"{dataset.name} '{key}'", attrs.get(key, 0.0))
                 for k, key in _EXPONENT_KEYS.items()}
+        _check_dimension(filename, dataset.name, exps)
         cgs = math.prod(base[k] ** e for k, e in exps.items())
         a_exp = checks.number(filename, f"{dataset.name} 'a-scale exponent'", get_attr(attrs, "a-scale exponent", default=0.0))
         h_exp = checks.number(filename, f"{dataset.name} 'h-scale exponent'", get_attr(attrs, "h-scale exponent", default=0.0))
@@ -217,6 +227,18 @@ def _field_spec(name: str, dataset, base: dict, a: float, h: float) -> FieldSpec
     return FieldSpec(name, path, unit, factor, True, shape,
                      f"SWIFT IC convention for {dataset.name.rsplit('/', 1)[-1]} with /Units -> {unit}", "",
                      a_exponent=a_exp)
+
+
+def _check_dimension(filename, dataset_name: str, exps: dict) -> None:
+    """The unit exponents of a dataset snapcheck reads by name must give its dimension (Coordinates a length)."""
+    dims = _IC_DIMENSIONS.get(dataset_name.rsplit("/", 1)[-1])
+    if dims is None:
+        return
+    got = (exps["length"], exps["mass"], exps["time"])
+    if got != tuple(float(d) for d in dims) or exps["temperature"] != 0 or exps["current"] != 0:
+        raise CorruptDataError(filename, f"{dataset_name}: unit exponents U_L^{got[0]:g} U_M^{got[1]:g} "
+                               f"U_t^{got[2]:g} U_T^{exps['temperature']:g} U_I^{exps['current']:g}, expected "
+                               f"U_L^{dims[0]} U_M^{dims[1]} U_t^{dims[2]}")
 
 
 def _counts(filename, files, header: dict, ntypes: int) -> list[np.ndarray]:

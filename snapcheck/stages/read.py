@@ -9,8 +9,10 @@ from pathlib import Path
 import numpy as np
 
 from ..criteria.resolution import Resolution
-from ..errors import SnapshotError
-from ..units import AT_H_MIN_RTOL, X_H, to_internal
+from ..errors import CorruptDataError, SnapshotError
+from ..units import AT_H_MIN_RTOL, X_H, format_number, to_internal
+
+_MAX_PARTICLE_MASS_MSUN = 1e20  # a gas particle above this (the CLI's mass bound) means damaged masses or units
 
 __all__ = ["SnapshotInfo", "GasColumns", "read_info", "read_gas", "at_h_min_mask"]
 
@@ -125,6 +127,11 @@ def read_gas(gas, h_min_pc: float, *, filename: str = "snapshot") -> GasColumns:
     if n_gas == 0:
         raise SnapshotError(filename, "no gas particles; the audit needs gas")
     masses = np.asarray(to_internal(gas.masses, "mass", "gas masses"), dtype=np.float64)
+    if not np.all((masses > 0) & (masses <= _MAX_PARTICLE_MASS_MSUN)):
+        bad = np.flatnonzero(~((masses > 0) & (masses <= _MAX_PARTICLE_MASS_MSUN)))
+        raise CorruptDataError(filename, f"gas masses: {bad.size} outside (0, {format_number(_MAX_PARTICLE_MASS_MSUN, 1)}] "
+                               f"Msun (first {format_number(float(masses[bad[0]]), unit='Msun')} at row {bad[0]}): "
+                               f"the masses or the mass unit are damaged")
     nH = np.asarray(gas.nH.to_value("cm**-3"), dtype=np.float64)
     T = np.asarray(to_internal(gas.temperatures, "temperature", "gas temperatures"), dtype=np.float64)
     if T.shape != masses.shape:  # a single temperature for all (e.g. an isothermal run)

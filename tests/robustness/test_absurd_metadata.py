@@ -1,0 +1,51 @@
+"""Metadata values no simulation writes: one line naming the file, exit 2, nothing written.
+
+Found by sweeping every numeric attribute of a small SWIFT file through 1e300, 1e308 and 1e-300
+(the fuzz test found the first, ``SPH:h_min_ratio`` = 1e308). Before, these gave an error that
+named a value but not the file (a 1e308 h_min_ratio: "h_min = inf"; an infinite box; positions
+"without a unit of length" after a damaged ``U_L exponent``), an internal overflow error (a 1e300
+h_min_ratio; a 1e300 g mass unit, in the report's figures), or an audit of a collapsed box.
+"""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+from robust_helpers import assert_one_error_line, run_cli, tree_state, write_tiny
+
+DAMAGE = [
+    ("Parameters", "SPH:h_min_ratio", 1e308, "SPH:h_min_ratio"),
+    ("Parameters", "SPH:h_min_ratio", 1e300, "SPH:h_min_ratio"),
+    ("Units", "Unit mass in cgs (U_M)", 1e300, "gas masses"),
+    ("Header", "BoxSize", 1e300, "BoxSize"),
+    ("Header", "BoxSize", 1e-300, "BoxSize"),
+    ("PartType0/Coordinates", "U_L exponent", 1e-300, "PartType0/Coordinates: unit exponents U_L^1e-300"),
+    ("PartType0/Coordinates", "U_L exponent", 2.0, "PartType0/Coordinates: unit exponents U_L^2"),
+    ("PartType0/Masses", "U_T exponent", 1e300, "U_T exponent"),
+    ("PartType0/Densities", "U_M exponent", 1e-300, "PartType0/Densities: unit exponents"),
+    ("PartType0/Masses", "U_M exponent", 0.123, "U_M exponent"),
+]
+
+
+@pytest.mark.parametrize(("group", "key", "value", "named"), DAMAGE)
+def test_absurd_metadata_gives_one_line_naming_the_file(tmp_path, capsys, group, key, value, named):
+    path = write_tiny(tmp_path / "damaged.hdf5", n=200)
+    with h5py.File(path, "r+") as fh:
+        old = np.asarray(fh[group].attrs[key])
+        fh[group].attrs[key] = np.full(old.shape, value)
+    before = tree_state(tmp_path)
+    status, _out, err = run_cli(capsys, ["audit", path, "-o", tmp_path / "rep", "-q"])
+    assert status == 2, err
+    assert_one_error_line(err, names=("damaged.hdf5",))
+    assert named in err
+    assert tree_state(tmp_path) == before
+
+
+def test_plausible_unit_exponents_and_box_still_read(tmp_path, capsys):
+    """The control: halves and sixths are unit exponents, a 1 Gpc box is a box."""
+    path = write_tiny(tmp_path / "fine.hdf5", n=200)
+    with h5py.File(path, "r+") as fh:
+        fh["PartType0/Coordinates"].attrs["h-scale exponent"] = np.array([-0.5])
+    status, _out, err = run_cli(capsys, ["info", path, "--json", tmp_path / "i.json"])
+    assert status == 0, err

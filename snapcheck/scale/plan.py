@@ -20,7 +20,7 @@ import heapq
 import os
 import tempfile
 import tracemalloc
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import h5py
 import numpy as np
@@ -34,12 +34,14 @@ __all__ = [
     "ChunkPlan",
     "TypeCells",
     "bin_particles",
+    "best_cut",
     "box_distance",
     "cell_table",
     "measure_bytes_per_particle",
     "measure_peak",
     "process_memory",
     "reset_peak_memory",
+    "sample_solve",
     "BYTES_PER_PARTICLE_BOUND",
     "parse_memory",
     "plan_chunks",
@@ -434,6 +436,20 @@ def warm_up(parallel: bool = True) -> None:
     fof(x, 0.05, boxsize=1.0, workers=1)
 
 
+def sample_solve(plan: ChunkPlan, chunk: Chunk):
+    """The chunked density of every particle of ``chunk`` without a ghost layer: the plan's default measured work.
+
+    Every particle read is a target (each carries the solver's per-target arrays as well as the
+    inputs and the tree, the most a particle read can cost), so its peak per particle read bounds
+    a chunk's, whose ghosts are inputs only; without ghosts (a negligible layer, no wider retry)
+    the sample costs only its own particles' solve (~0.4 s for the 86,000 particles of the densest
+    cell of the 1e6 benchmark snapshot, instead of 1.5 s with its 290,000 ghosts).
+    """
+    from .density import solve_chunk
+
+    return solve_chunk(replace(plan, ghost_margin=1e-9), chunk, h_min=0.0, max_rounds=0)
+
+
 def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000) -> float:
     """Peak memory of ``work(plan, chunk)`` per particle read, on a sample chunk of ~``sample`` particles.
 
@@ -512,7 +528,7 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         (then the measured value could not change the chunks: the plan is made at the bound,
         ``plan.measured`` is False, and the 3-10 s of the measurement are saved).
     work : callable(plan, chunk), optional
-        The per-chunk work to measure; default the chunked density (:func:`snapcheck.scale.density.solve_chunk`).
+        The per-chunk work to measure; default :func:`sample_solve` (the chunked density, every particle a target).
     linking_length : unyt_quantity or float (kpc), optional
         FoF linking length: the ghost width of ``fof_type``.
     ghost_margin : float
@@ -579,10 +595,7 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
             return plan
     if bytes_per_particle is None:
         if work is None:
-            from .density import solve_chunk
-
-            def work(p, c):
-                return solve_chunk(p, c, h_min=0.0)
+            work = sample_solve
         bytes_per_particle = measure_bytes_per_particle(plan, work) if density_type else 200.0
     plan.bytes_per_particle = float(bytes_per_particle)
     plan.chunks = _bisect(plan, budget, int(min_chunks)) if grid is None else _blocks(plan, grid)
@@ -609,10 +622,70 @@ def _blocks(plan: ChunkPlan, grid) -> list:
     return chunks
 
 
+GHOST_WEIGHT = 0.5
+"""A cut's score adds this fraction of the ghosts it creates to its larger half: between two cuts with
+equally large halves, the one with fewer ghosts (less reading and tree building) wins."""
+
+
+CUT_BALANCE = 0.25
+"""A cut leaves at least this fraction of the box's particles on each side when some cut can."""
+
+
+def best_cut(ijk, extent, counts, ghost_counts, reach) -> tuple:
+    """(axis, cut) for splitting a box of cells [0, extent) at ``cut`` cells along ``axis``.
+
+    Every axis longer than one cell and every cut position are scored by the larger of the two
+    halves' estimated reads: owned particles (``counts`` per cell, every type) plus the ghosts
+    the cut adds, the density type's particles (``ghost_counts``) in the slabs across the cut
+    that the other side's cells reach (``reach``: each cell's ghost width in cells per axis; a
+    slab reaches as far as its widest cell), plus :data:`GHOST_WEIGHT` x those ghosts. Among the
+    cuts that leave at least :data:`CUT_BALANCE` of the particles on each side (when any does),
+    the lowest score wins: a cut through empty or sparse space between dense regions where one
+    exists, else a balanced cut with few ghosts. Ties: the more balanced
+    cut, then the longer axis, then the cut nearer the middle. Cheap: O(extent^2) per axis.
+    """
+    best = None
+    for axis in range(3):
+        n = int(extent[axis])
+        if n <= 1:
+            continue
+        along = ijk[:, axis]
+        owned = np.bincount(along, weights=counts, minlength=n)
+        slab = np.concatenate([[0.0], np.cumsum(np.bincount(along, weights=ghost_counts, minlength=n))])
+        width = np.zeros(n, np.int64)
+        np.maximum.at(width, along, reach[:, axis])
+        s = np.arange(n)
+        m = np.arange(1, n)
+        # how many slabs across cut m the cells on each side reach (0 when none)
+        gap_r = s[None, :] - m[:, None]  # slab s right of the cut: s >= m
+        depth_r = np.where(gap_r >= 0, width[None, :] - gap_r, 0).max(axis=1).clip(0)
+        gap_l = m[:, None] - 1 - s[None, :]
+        depth_l = np.where(gap_l >= 0, width[None, :] - gap_l, 0).max(axis=1).clip(0)
+        ghost_r = slab[m] - slab[np.maximum(m - depth_r, 0)]  # left slabs read by the right half
+        ghost_l = slab[np.minimum(m + depth_l, n)] - slab[m]
+        left = np.cumsum(owned)[:-1]
+        right = owned.sum() - left
+        score = np.maximum(left + ghost_l, right + ghost_r) + GHOST_WEIGHT * (ghost_l + ghost_r)
+        # halves of at least CUT_BALANCE of the particles each, where the box allows it
+        fair = np.minimum(left, right) >= CUT_BALANCE * owned.sum()
+        score = np.where(fair, score, score + 2.0 * owned.sum() + 1.0)
+        k = int(np.lexsort((np.abs(2 * m - n), np.abs(left - right), score))[0])
+        cand = (float(score[k]), float(abs(left[k] - right[k])), -n, abs(2 * int(m[k]) - n), axis, int(m[k]))
+        if best is None or cand < best:
+            best = cand
+    return best[4], best[5]
+
+
 def _bisect(plan: ChunkPlan, budget: float, min_chunks: int) -> list:
     table = plan.table
     ijk = table.ijk
     total_counts = sum(tc.counts for tc in table.types.values())
+    dens = table.types.get(plan.density_type)
+    ghost_counts = dens.counts if dens is not None else total_counts
+    if dens is not None and dens.hmax is not None:  # each cell's density ghost width, in cells per axis
+        reach = np.ceil(plan.ghost_margin * dens.hmax[:, None] / table.size[None, :]).astype(np.int64)
+    else:
+        reach = np.ones((table.ncells, 3), np.int64)
 
     def make(lo, hi):
         lo, hi = np.asarray(lo), np.asarray(hi)
@@ -637,13 +710,7 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int) -> list:
         if not need or extent.max() <= 1:
             done.append((lo, hi, cells, est))
             continue
-        axis = int(np.argmax(extent))
-        w = total_counts[cells]
-        along = ijk[cells, axis]
-        hist = np.bincount(along - lo_a[axis], weights=w, minlength=extent[axis])
-        csum = np.cumsum(hist)
-        cut = int(np.searchsorted(csum, csum[-1] / 2.0)) + 1 if csum[-1] > 0 else extent[axis] // 2
-        cut = int(np.clip(cut, 1, extent[axis] - 1))
+        axis, cut = best_cut(ijk[cells] - lo_a, extent, total_counts[cells], ghost_counts[cells], reach[cells])
         mid = lo_a[axis] + cut
         left_hi = hi_a.copy()
         left_hi[axis] = mid

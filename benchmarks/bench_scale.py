@@ -169,10 +169,14 @@ def run_mode(mode, path):
         out["cluster_s"] = 0.0
         if mode == "audit-dask":
             from snapcheck.scale import make_client
+            from snapcheck.scale.engines import wait_warm
 
             t = time.time()
             client = make_client("local:2", memory_limit="1GB", quiet=True)  # also starts the workers' warm-up
             out["cluster_s"] = time.time() - t
+            # a running cluster, as on Slurm: the workers have imported snapcheck and loaded numba's kernels
+            wait_warm(client)
+            out["warm_s"] = time.time() - t - out["cluster_s"]
         # Dask: the audit's default of 2 chunks per worker
         kw = {} if mode == "audit-inmem" else {"memory_limit": "1GB", "client": client}
         t = time.time()
@@ -248,12 +252,14 @@ def main():
             r["n"] = n
             rows.append(r)
             peaks = r["peak_bytes"]
-            audit = (f" (cluster start {r['cluster_s']:.1f} s, audit call {r['audit_s']:.1f} s)"
-                     if "audit_s" in r else "")
+            audit = (f" (cluster start {r['cluster_s']:.1f} s + warm-up {r.get('warm_s', 0.0):.1f} s, "
+                     f"audit call {r['audit_s']:.1f} s)" if "audit_s" in r else "")
             print(f"{n:9.2g} {mode:7s} {r['wall_s']:7.1f} s{audit}  load {r['load_avg']:.1f}  chunks {r['chunks']:4d}  "
                   f"peak/process {max(peaks.values()) / 1e9:5.2f} GB ({', '.join(f'{k} {v / 1e9:.2f}' for k, v in peaks.items())})"
                   f"  groups {r['n_groups']}  hist {r['hist_sha']}"
-                  + (f"  zone {r['zone_mass_recomputed']:.6g} Msun" if "zone_mass_recomputed" in r else ""), flush=True)
+                  + (f"  zone {r['zone_mass_recomputed']:.6g} Msun" if "zone_mass_recomputed" in r else "")
+                  + ("  stages " + " ".join(f"{k} {v:.1f}" for k, v in r["timings"].items() if v >= 0.05) + " s"
+                     if "timings" in r else ""), flush=True)
     print(json.dumps(rows), file=sys.stderr)
 
 

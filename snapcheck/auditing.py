@@ -500,7 +500,7 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
         memory_limit = int(DASK_MEMORY_FRACTION * parse_memory(memory_limit))
         baseline = worker_baseline(engine)
     plan = plan_chunks(snap, memory_limit, min_chunks=int(min_chunks), linking_length=link_pc / 1000.0,
-                       baseline=baseline)
+                       baseline=baseline, client=engine)
     reg = None
     if region is not None:
         reg = _as_region(region)

@@ -18,7 +18,8 @@ import uuid
 
 from ..errors import InvalidParameterError
 
-__all__ = ["engine_name", "make_client", "map_chunks", "n_workers", "warm_workers", "worker_baseline", "CHUNKS_PER_WORKER",
+__all__ = ["engine_name", "make_client", "map_chunks", "n_workers", "wait_warm", "warm_workers", "worker_baseline",
+           "CHUNKS_PER_WORKER",
            "DASK_MEMORY_FRACTION", "WORKER_BASELINE_BYTES"]
 
 CHUNKS_PER_WORKER = 2
@@ -99,6 +100,16 @@ def warm_workers(client) -> list:
                              key=f"snapcheck-warm-{uuid.uuid4().hex[:8]}") for w in workers]
     _WARMING[id(client)] = futures
     return futures
+
+
+def wait_warm(client) -> int:
+    """Wait until the warm-up tasks of :func:`warm_workers` have finished; the number of workers warmed.
+
+    A cluster that has just been started is then ready as a long-running one is (its workers have
+    imported the chunk code and loaded numba's kernels), e.g. before timing an audit on it.
+    """
+    futures = _WARMING.get(id(client), [])
+    return len(set(client.gather(futures))) if futures else 0
 
 
 def _apply(fn, chunk):

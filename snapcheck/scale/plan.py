@@ -436,7 +436,7 @@ def warm_up(parallel: bool = True) -> None:
     fof(x, 0.05, boxsize=1.0, workers=1)
 
 
-def sample_solve(plan: ChunkPlan, chunk: Chunk):
+def sample_solve(plan: ChunkPlan, chunk: Chunk, workers: int | None = None):
     """The chunked density of every particle of ``chunk`` without a ghost layer: the plan's default measured work.
 
     Every particle read is a target (each carries the solver's per-target arrays as well as the
@@ -447,13 +447,14 @@ def sample_solve(plan: ChunkPlan, chunk: Chunk):
     """
     from .density import solve_chunk
 
-    return solve_chunk(replace(plan, ghost_margin=1e-9), chunk, h_min=0.0, max_rounds=0)
+    return solve_chunk(replace(plan, ghost_margin=1e-9), chunk, h_min=0.0, max_rounds=0, workers=workers)
 
 
-def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000) -> float:
+def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000, parallel: bool = True) -> float:
     """Peak memory of ``work(plan, chunk)`` per particle read, on a sample chunk of ~``sample`` particles.
 
     The sample chunk is grown cell by cell around the densest cell of ``plan.density_type``.
+    ``parallel``: warm up the multi-threaded kernels too (False in a one-thread Dask worker).
     """
     t = plan.density_type or next(iter(plan.table.types))
     tc = plan.table.types[t]
@@ -468,7 +469,7 @@ def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000) -> f
     cells = np.sort(order[:k])
     chunk = Chunk(index=-1, lo=tuple(ijk[cells].min(axis=0)), hi=tuple(ijk[cells].max(axis=0) + 1), cells=cells,
                   counts={name: int(tcs.counts[cells].sum()) for name, tcs in plan.table.types.items()})
-    warm_up()  # numba compiles (or loads its cache) outside the measurement
+    warm_up(parallel)  # numba compiles (or loads its cache) outside the measurement
     result, peak = measure_peak(work, plan, chunk)
     n_read = max(1, int(getattr(result, "n_read", 0)) or sum(chunk.counts.values()))
     return peak / n_read
@@ -512,7 +513,7 @@ def chunk_estimate(plan_like, cells) -> dict:
 def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_particle: float | None = None,
                 work=None, linking_length=None, ghost_margin: float = 1.1, density_type: str | None = "gas",
                 fof_type: str | None = "stars", cells_per_side: int | None = None, scratch: str | None = None,
-                baseline: int | None = None, check: bool = True, grid=None) -> ChunkPlan:
+                baseline: int | None = None, check: bool = True, grid=None, client=None) -> ChunkPlan:
     """Split a snapshot into chunks of whole cells whose work fits ``memory_limit``.
 
     Parameters
@@ -546,6 +547,11 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     grid : int or tuple of 3 int, optional
         Cut the cell grid into this many equal blocks per axis instead of bisecting by the budget
         (uniform boxes; the memory check is then not applied).
+
+    client : distributed.Client, optional
+        The Dask engine the chunks will run on: the bytes-per-particle measurement runs as a task
+        on one of its workers (the processes the budget is for, whose kernels are already
+        loaded), not in this process.
 
     Returns
     -------
@@ -596,7 +602,16 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     if bytes_per_particle is None:
         if work is None:
             work = sample_solve
-        bytes_per_particle = measure_bytes_per_particle(plan, work) if density_type else 200.0
+        if not density_type:
+            bytes_per_particle = 200.0
+        elif client is not None:
+            from functools import partial
+
+            on_worker = partial(sample_solve, workers=1) if work is sample_solve else work
+            bytes_per_particle = client.submit(measure_bytes_per_particle, plan, on_worker, parallel=False,
+                                               pure=False).result()
+        else:
+            bytes_per_particle = measure_bytes_per_particle(plan, work)
     plan.bytes_per_particle = float(bytes_per_particle)
     plan.chunks = _bisect(plan, budget, int(min_chunks)) if grid is None else _blocks(plan, grid)
     return plan

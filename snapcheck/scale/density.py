@@ -68,10 +68,15 @@ def _solve(plan, data, targets, h_min_pc, workers, tolerance):
     c = data.columns
     box = None if src.box is None else unyt.unyt_array(src.box, "kpc")
     kw = {"eta": src.eta} if src.definition == "swift" else {"n_ngb": src.n_ngb}
+    # the targets as a mask: the same sorted indices, without density()'s np.unique of an index
+    # array (numpy's hash-based unique: 1.35 s per 1e6 indices, a quarter of the solve)
+    mask = np.zeros(c["masses"].shape[0], bool)
+    mask[targets] = True
     return density(unyt.unyt_array(c["coordinates"], "kpc"), unyt.unyt_array(c["masses"], "Msun"),
                    kernel=src.kernel, h_min=unyt.unyt_quantity(h_min_pc, "pc"), boxsize=box,
                    h_guess=unyt.unyt_array(c["smoothing_lengths"], "kpc"), workers=workers,
-                   definition=src.definition, particles=targets, progress=False, tolerance=tolerance,
+                   definition=src.definition, particles=None if mask.all() else mask, progress=False,
+                   tolerance=tolerance,
                    hydrogen_mass_fraction=src.hydrogen_mass_fraction, **kw)
 
 

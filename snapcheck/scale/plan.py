@@ -594,8 +594,8 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
                      density_type=density_type, fof_type=fof_type)
     if bytes_per_particle is None and work is None and density_type and grid is None:
         plan.bytes_per_particle = BYTES_PER_PARTICLE_BOUND
-        chunks = _bisect(plan, budget, int(min_chunks))
-        if len(chunks) <= max(1, int(min_chunks)) and all(c.counts for c in chunks):
+        chunks = _bisect(plan, budget, int(min_chunks), max_chunks=max(1, int(min_chunks)))
+        if chunks is not None and all(c.counts for c in chunks):
             # no chunk was split for the budget: a measured value (<= the bound) gives the same chunks
             plan.chunks, plan.measured = chunks, False
             return plan
@@ -691,7 +691,11 @@ def best_cut(ijk, extent, counts, ghost_counts, reach) -> tuple:
     return best[4], best[5]
 
 
-def _bisect(plan: ChunkPlan, budget: float, min_chunks: int) -> list:
+def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | None = None) -> list | None:
+    """Chunks by recursive bisection (largest estimated cost first) until every chunk fits ``budget``.
+
+    ``max_chunks``: give up (None) as soon as more chunks than that would be needed.
+    """
     table = plan.table
     ijk = table.ijk
     total_counts = sum(tc.counts for tc in table.types.values())
@@ -722,6 +726,8 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int) -> list:
         lo_a, hi_a = np.asarray(lo), np.asarray(hi)
         extent = hi_a - lo_a
         need = -neg > budget or (len(heap) + len(done) + 1) < min_chunks
+        if need and max_chunks is not None and len(heap) + len(done) + 2 > max_chunks:
+            return None
         if not need or extent.max() <= 1:
             done.append((lo, hi, cells, est))
             continue

@@ -24,7 +24,7 @@ from .plan import CellTable, Chunk, ChunkPlan, box_distance
 from .read import read_ranges, read_rows_masked
 
 __all__ = ["ChunkData", "ghost_cells", "near_owned_cells", "owned_box", "point_box_distance", "read_chunk",
-           "read_owned", "NEAR_BLOCK"]
+           "read_owned", "near_kernel"]
 
 
 def owned_box(table: CellTable, cells: np.ndarray, ptype: str):
@@ -147,14 +147,6 @@ class _Cells:
     cells: np.ndarray
 
 
-NEAR_BLOCK = 1 << 18
-"""Particle x owned-cell pairs per vectorised step of :func:`near_owned_cells` (~100 bytes of temporaries each)."""
-
-
-def _axis_gap(x, lo, hi):
-    return np.maximum(0.0, np.maximum(lo - x, x - hi))
-
-
 def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, box=None) -> np.ndarray:
     """Mask of the ghost rows ``x`` (in cells ``row_cells``) within ``widths[k]`` of the particles of owned cell ``cells[k]``.
 
@@ -162,35 +154,63 @@ def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, 
     an owned particle of that cell can reach within the cell's width (a superset of the needed
     ones); a ghost far from the cells with wide layers is dropped even when another owned cell's
     width would reach it from the chunk's bounding box. Per ghost cell, only the owned cells whose
-    boxes come within their width of the ghost cell's box are tested. Lengths in kpc.
+    boxes come within their width of the ghost cell's box are tested (numba kernel
+    :func:`near_kernel`). Lengths in kpc.
     """
     tc = table.types[ptype]
     cells = np.asarray(cells, dtype=np.int64)
     has = tc.counts[cells] > 0
     own, w = cells[has], np.asarray(widths, dtype=np.float64)[has]
-    keep = np.zeros(len(x), bool)
     if own.size == 0 or len(x) == 0:
-        return keep
+        return np.zeros(len(x), bool)
     order = np.argsort(row_cells, kind="stable")
     sorted_cells = row_cells[order]
     cuts = np.flatnonzero(np.diff(sorted_cells)) + 1
-    for a, b in zip(np.concatenate([[0], cuts]), np.concatenate([cuts, [len(order)]]), strict=True):
+    starts = np.concatenate([[0], cuts]).astype(np.int64)
+    stops = np.concatenate([cuts, [len(order)]]).astype(np.int64)
+    lists, offsets = [], [0]
+    for a in starts:  # per ghost cell: the owned cells whose layer reaches its box
         g = int(sorted_cells[a])
-        near = box_distance(tc.lo[own], tc.hi[own], tc.lo[g], tc.hi[g], box) < w
-        lo_c, hi_c, w_c = tc.lo[own[near]], tc.hi[own[near]], w[near]
-        idx = order[a:b]
-        xs = x[idx]
-        hit = np.zeros(len(idx), bool)
-        step = max(1, NEAR_BLOCK // max(len(idx), 1))
-        for k in range(0, len(w_c), step):
-            lo_k, hi_k = lo_c[None, k:k + step], hi_c[None, k:k + step]
-            gap = _axis_gap(xs[:, None], lo_k, hi_k)
-            if box is not None:  # minimum image along each axis
-                for shift in (-box, box):
-                    gap = np.minimum(gap, _axis_gap(xs[:, None] + shift, lo_k, hi_k))
-            hit |= np.any(np.einsum("ijk,ijk->ij", gap, gap) < w_c[None, k:k + step] ** 2, axis=1)
-        keep[idx] = hit
+        near = np.flatnonzero(box_distance(tc.lo[own], tc.hi[own], tc.lo[g], tc.hi[g], box) < w)
+        lists.append(near)
+        offsets.append(offsets[-1] + near.size)
+    near_idx = np.concatenate(lists).astype(np.int64) if lists else np.zeros(0, np.int64)
+    periodic = box is not None
+    box_arr = np.asarray(box, dtype=np.float64) if periodic else np.ones(3)
+    return near_kernel(np.ascontiguousarray(x[order], dtype=np.float64), starts, stops,
+                       np.asarray(offsets, np.int64), near_idx, np.ascontiguousarray(tc.lo[own]),
+                       np.ascontiguousarray(tc.hi[own]), w * w, periodic, box_arr)[np.argsort(order)]
+
+
+def _near_kernel(x, starts, stops, offsets, near_idx, lo, hi, w2, periodic, box):
+    # numba kernel: per ghost particle, the first owned cell box within that cell's width (early exit)
+    n = x.shape[0]
+    keep = np.zeros(n, np.bool_)
+    for g in range(starts.shape[0]):
+        for i in range(starts[g], stops[g]):
+            for m in range(offsets[g], offsets[g + 1]):
+                k = near_idx[m]
+                d2 = 0.0
+                for a in range(3):
+                    v = x[i, a]
+                    gap = max(0.0, max(lo[k, a] - v, v - hi[k, a]))
+                    if periodic:
+                        for s in (-box[a], box[a]):
+                            gap = min(gap, max(0.0, max(lo[k, a] - v - s, v + s - hi[k, a])))
+                    d2 += gap * gap
+                if d2 < w2[k]:
+                    keep[i] = True
+                    break
     return keep
+
+
+def _jit(fn):
+    import numba
+
+    return numba.njit(cache=True, nogil=True)(fn)
+
+
+near_kernel = _jit(_near_kernel)
 
 
 def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned: dict | None = None) -> ChunkData:
@@ -206,16 +226,16 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     gh = _read_cells(plan, ptype, keys, ghosts) if ghosts.size else None
     if gh is not None and "coordinates" in gh:
         # keep only the ghosts within the width of the owned particles' bounding box
-        lo, hi = owned_box(plan.table, cells, ptype)
         x = gh["coordinates"]
-        keep = point_box_distance(x, lo, hi, plan.source.box) < float(np.max(width))
         w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
-        if keep.any() and not np.all(w == w[0]):  # per-cell widths: each ghost within its owned cells' own
+        if np.all(w == w[0]):
+            lo, hi = owned_box(plan.table, cells, ptype)
+            keep = point_box_distance(x, lo, hi, plan.source.box) < float(np.max(width))
+        else:  # per-cell widths: each ghost within the width of an owned cell that reaches it
             from .fof import owned_cells_of_rows
 
-            rows = np.flatnonzero(keep)
-            ghost_of = owned_cells_of_rows(plan, _Cells(ghosts), ptype, x.shape[0])[rows]
-            keep[rows[~near_owned_cells(plan.table, ptype, cells, w, ghost_of, x[rows], plan.source.box)]] = False
+            ghost_of = owned_cells_of_rows(plan, _Cells(ghosts), ptype, x.shape[0])
+            keep = near_owned_cells(plan.table, ptype, cells, w, ghost_of, x, plan.source.box)
         gh = {k: v[keep] for k, v in gh.items()}
     n_owned = int(own[keys[0]].shape[0])
     cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None else own[k]) for k in keys}

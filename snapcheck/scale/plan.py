@@ -434,6 +434,10 @@ def warm_up(parallel: bool = True) -> None:
     if parallel:
         density(unyt.unyt_array(x, "kpc"), unyt.unyt_array(np.ones(300), "Msun"), boxsize=1.0 * unyt.kpc)
     fof(x, 0.05, boxsize=1.0, workers=1)
+    from .ghosts import near_kernel
+
+    one = np.zeros(1, np.int64)
+    near_kernel(x, one, one + 1, np.array([0, 1]), one, x[:1], x[:1], np.ones(1), True, np.ones(3))
 
 
 def sample_solve(plan: ChunkPlan, chunk: Chunk, workers: int | None = None):

@@ -21,7 +21,8 @@ import unyt
 from .engines import engine_name, map_chunks, n_workers
 from .ghosts import read_owned
 
-__all__ = ["GAS_STAGE_COLUMNS", "CLUMP_STAR_COLUMNS", "chunked_gas_partials", "clump_members", "formed_selection", "gas_chunk"]
+__all__ = ["GAS_STAGE_COLUMNS", "CLUMP_STAR_COLUMNS", "chunked_gas_partials", "clump_members", "formed_selection",
+           "gas_chunk", "warm_driver"]
 
 GAS_STAGE_COLUMNS = ("masses", "densities", "nH", "temperatures", "smoothing_lengths", "kernel_support",
                      "internal_energies", "electron_abundances", "smoothed_element_abundance_hydrogen",
@@ -94,6 +95,24 @@ def gas_chunk(plan, info, condition_ii: str, h_min_pc: float, tolerance: float, 
     return part, stats
 
 
+def warm_driver() -> None:
+    """Import the clump stage's modules and load numba's FoF kernel in this process.
+
+    A Dask audit's driver runs no density solve, but its clump catalogue runs FoF over the
+    gathered members (about 1.5 s of imports and cache loading on the 2-core test machine); a
+    thread does it while the driver waits for the gas chunks.
+    """
+    from ..clumps import (
+        catalogue,  # noqa: F401 - the clump stage's imports
+        fof,
+    )
+    from . import stars  # noqa: F401
+
+    x = np.random.default_rng(0).random((300, 3))
+    fof(x, 0.05, boxsize=1.0, workers=1)
+    fof(x, 0.05, boxsize=None, min_members=2)
+
+
 def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "fit", h_min_pc: float = 0.0,
                          tolerance: float = 1e-4, workers=None, region=None, progress=None, quick=False) -> tuple:
     """(combined GasPartials, run description) of the gas stages over every chunk of ``plan``.
@@ -124,7 +143,15 @@ def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "
         workers = 1
     fn = partial(gas_chunk, plan, info, condition_ii, float(h_min_pc), float(tolerance), workers, region,
                  quick=bool(quick))
+    warming = None
+    if engine is not None and engine != "serial":  # the driver idles while the workers solve
+        import threading
+
+        warming = threading.Thread(target=warm_driver, name="snapcheck-warm-driver", daemon=True)
+        warming.start()
     out = map_chunks(fn, plan.chunks, engine, progress=progress, desc="gas chunks")
+    if warming is not None:
+        warming.join()
     parts = [p for p, _ in out]
     stats = [s for _, s in out]
     run = {"engine": "serial" if engine is None or engine == "serial" else "dask",

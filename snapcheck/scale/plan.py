@@ -604,21 +604,21 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
             plan.chunks, plan.measured = chunks, False
             return plan
     if bytes_per_particle is None:
-        if work is None:
-            work = sample_solve
-        if not density_type:
-            bytes_per_particle = 200.0
-        elif client is not None:
-            from functools import partial
-
-            on_worker = partial(sample_solve, workers=1) if work is sample_solve else work
-            bytes_per_particle = client.submit(measure_bytes_per_particle, plan, on_worker, parallel=False,
-                                               pure=False).result()
-        else:
-            bytes_per_particle = measure_bytes_per_particle(plan, work)
+        bytes_per_particle = _measure(plan, work, client) if density_type else 200.0
     plan.bytes_per_particle = float(bytes_per_particle)
     plan.chunks = _bisect(plan, budget, int(min_chunks)) if grid is None else _blocks(plan, grid)
     return plan
+
+
+def _measure(plan: ChunkPlan, work, client) -> float:
+    """Bytes per particle of ``work`` (default :func:`sample_solve`), here or as a task on one of ``client``'s workers."""
+    work = work or sample_solve
+    if client is None:
+        return measure_bytes_per_particle(plan, work)
+    from functools import partial
+
+    on_worker = partial(sample_solve, workers=1) if work is sample_solve else work
+    return client.submit(measure_bytes_per_particle, plan, on_worker, parallel=False, pure=False).result()
 
 
 def _blocks(plan: ChunkPlan, grid) -> list:

@@ -243,9 +243,15 @@ def clump_members(snap, plan, engine=None, *, min_members: int, include_initial:
     particle ID (:func:`snapcheck.scale.merge_fof`, groups of at least ``min_members`` formed
     stars); then each chunk returns the stored columns of its owned members of those groups only
     (few particles), from which :func:`snapcheck.stages.find_star_clumps` computes the catalogue.
+    On Dask, snapshots with fewer than :data:`snapcheck.scale.stars.DRIVER_ROWS` stars run both
+    passes on the driver, chunk by chunk.
     """
     from .fof import boundary_cells, merge_fof
+    from .stars import engine_for
 
+    # few stars (< stars.DRIVER_ROWS in the plan's chunks): both passes on the driver's serial loop,
+    # no scheduler round trips (the star side does the same)
+    engine = engine_for(plan, plan.fof_type, engine) if plan.fof_type else engine
     if engine is not None and engine != "serial" and workers is None:
         workers = 1
     stars = snap.stars

@@ -93,6 +93,19 @@ def unit_exponent(filename, where: str, value) -> float:
     return out
 
 
+BOX_RANGE_PC = (1e-10, 1e12)
+"""Box sides (pc) a file can hold; outside, the box or the length unit is damaged (the largest runs are ~1e10 pc)."""
+
+
+def box_in_range(filename, where: str, boxsize_kpc) -> None:
+    """Refuse a box (unyt, after the unit conversion) whose sides are not within :data:`BOX_RANGE_PC`."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        side_pc = np.atleast_1d(np.asarray(boxsize_kpc.to_value("pc"), dtype=np.float64))
+    if not np.all((side_pc >= BOX_RANGE_PC[0]) & (side_pc <= BOX_RANGE_PC[1])):
+        raise CorruptDataError(filename, f"{where}: sides {side_pc.tolist()} pc after the unit conversion, outside "
+                               f"{BOX_RANGE_PC[0]:.0e} - {BOX_RANGE_PC[1]:.0e} pc")
+
+
 def counts(filename, where: str, value) -> np.ndarray:
     """A 1-D int64 array of particle counts (``NumPart_ThisFile``), all >= 0."""
     arr = np.atleast_1d(np.asarray(value))

@@ -328,8 +328,10 @@ def _box_and_periodic(filename, flavour, header, params, config, code_units, a, 
         values = np.asarray(box)
         zero = values.dtype.kind in "biuf" and values.size and np.all(values == 0)
         if not (zero and not periodic_flag):  # Gadget-2 writes BoxSize 0 for open boundaries
-            arr = checks.check_boxsize(filename, "/Header/BoxSize", box) * code_units["length"]
-            boxsize = unyt.unyt_array(arr * (a / hh if cosmological else 1.0), "cm").to("kpc")
+            arr = checks.check_boxsize(filename, "/Header/BoxSize", box)
+            with np.errstate(over="ignore"):  # an overflow is caught just below, with the file's name
+                boxsize = unyt.unyt_array(arr * code_units["length"] * (a / hh if cosmological else 1.0), "cm").to("kpc")
+            checks.box_in_range(filename, "/Header/BoxSize x UnitLength", boxsize)
             sources["boxsize"] = "Header/BoxSize x UnitLength" + (" x a / h" if cosmological else "")
     if periodic_flag is not None:
         sources["periodic"] = "Config PERIODIC" if "PERIODIC" in config else "no PERIODIC in Config"
@@ -364,8 +366,9 @@ def _particle_types(filename, flavour, files, header, code_units, a, hh, cosmolo
             continue
         mt = None
         if index < len(mass_table) and mass_table[index] > 0:
-            mt_cgs = mass_table[index] * code_units["mass"] / (hh if cosmological else 1.0)
-            mt = float(unyt.unyt_quantity(mt_cgs, "g").to("Msun").v)
+            with np.errstate(over="ignore"):  # an infinite mass is refused with the file's name (Snapshot.resolution)
+                mt_cgs = mass_table[index] * code_units["mass"] / (hh if cosmological else 1.0)
+                mt = float(unyt.unyt_quantity(mt_cgs, "g").to("Msun").v)
         name = names.get(index, key.lower())
         types[name] = ParticleTypeInfo(name, key, counts, freeze(dict(groups.get(key, {}))), mt)
     return types
@@ -378,6 +381,8 @@ def _hydro(filename, flavour, handle, params, params_src, config, sources) -> tu
     eta = None
     if "DesNumNgb" in params:
         n_ngb = checks.positive_number(filename, f"/{params_src} DesNumNgb", params["DesNumNgb"])
+        if not 1.0 < n_ngb <= 1e4:
+            raise CorruptDataError(filename, f"/{params_src} DesNumNgb: {n_ngb!r}, a neighbour number must lie in (1, 1e4]")
         eta = (3.0 * n_ngb / (4.0 * math.pi)) ** (1.0 / 3.0) / gamma_k
         sources["eta"] = f"{params_src} DesNumNgb = {n_ngb:g}: eta = (3 N / 4 pi)^(1/3) / gamma_k"
     x_h = None

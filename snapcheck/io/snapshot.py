@@ -29,7 +29,6 @@ from .swift import H_MIN_CLAMP_RTOL
 __all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
 
 _M_H_G = float(m_H.to("g"))
-_H_MIN_MAX_PC = 1e10  # an h_min the file's h_min_ratio gives above this is corrupt (the CLI's length bound)
 _RESOLUTION_KEYS = frozenset({"particle_mass", "softening", "h_min", "h_min_ratio", "eta", "kernel",
                               "softening_mode"})
 
@@ -686,7 +685,36 @@ class Snapshot:
         ------
         MissingResolutionError
             The particle mass or softening is neither in the file nor overridden.
+        CorruptDataError
+            A value from the file that no simulation has (an infinite particle mass, a softening
+            above 1e10 pc).
         """
+        try:
+            res = self._resolution_of_parameters()
+        except InvalidParameterError as err:
+            if err.name in self._overrides or err.name not in self.resolution_parameters:
+                raise
+            raise CorruptDataError(self.filename, f"{err.name} from {self.resolution_parameters[err.name][1]}: "
+                                   f"{err.problem}") from None
+        self._check_plausible(res)
+        return res
+
+    def _check_plausible(self, res) -> None:
+        """Refuse resolution values from the file beyond any simulation (damaged attributes or units)."""
+        bounds = {"particle_mass": (res.particle_mass, "Msun", 1e20), "softening": (res.softening, "pc", 1e10),
+                  "h_min": (res.h_min, "pc", 1e10)}
+        for key, (value, unit, top) in bounds.items():
+            if key in self._overrides or value is None:
+                continue
+            if not float(value.to_value(unit)) <= top:
+                raise CorruptDataError(self.filename, f"{key} = {format_number(float(value.to_value(unit)), unit=unit)} "
+                                       f"from {res.sources.get(key, 'the file')}: beyond any simulation "
+                                       f"(> {format_number(top, 1, unit)})")
+        if "eta" not in self._overrides and not 0.0 < res.eta <= 10.0:
+            raise CorruptDataError(self.filename, f"eta = {res.eta:g} from {res.sources.get('eta', 'the file')}: "
+                                   "a resolution parameter must lie in (0, 10]")
+
+    def _resolution_of_parameters(self):
         from ..criteria.resolution import Resolution
 
         params = self.resolution_parameters
@@ -713,8 +741,6 @@ class Snapshot:
             sources["h_min"] = f"{r_src} = {float(ratio):g}: h_min = ratio x 3 eps / gamma_k" + (f", {note}" if note else "")
             try:
                 res = Resolution.from_h_min_ratio(mass, eps, float(ratio), sources=sources, **kw)
-                if not res.h_min.to_value("pc") <= _H_MIN_MAX_PC:
-                    raise InvalidParameterError("h_min", res.h_min, f"is beyond any simulation (> {format_number(_H_MIN_MAX_PC, 1, 'pc')})")
             except InvalidParameterError as err:
                 if {"softening", "h_min_ratio"} & set(self._overrides):
                     raise

@@ -45,7 +45,6 @@ import unyt
 
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, UnsupportedFormatError
 from ..sph.kernels import get_kernel
-from ..units import format_number
 from . import checks
 from ._fields import PART_TYPE_NAMES, attribute_name
 from ._hdf5 import decode, get_attr, open_file, parse_parameter, read_attrs
@@ -66,9 +65,6 @@ H_MIN_CLAMP_RTOL = 1e-3
 
 _DEFAULT_H_IONIZATION_K = 1e4
 """SWIFT's ``hydro_props_default_H_ionization_temperature`` (``src/hydro_properties.c``)."""
-
-_BOX_RANGE_PC = (1e-10, 1e12)
-"""Box sides (pc) a file can hold; outside, /Header/BoxSize or /Units is damaged (the largest runs are ~1e10 pc)."""
 
 _BASE_KEYS = {
     "mass": "Unit mass in cgs (U_M)",
@@ -177,10 +173,7 @@ def _time_box_periodic(filename, header: dict, params: dict, base: dict, a: floa
         box = checks.check_boxsize(filename, "/Header/BoxSize", header["BoxSize"])
         with np.errstate(over="ignore"):  # an overflow is caught just below, with the file's name
             boxsize = unyt.unyt_array(box * base["length"] * (a if cosmological else 1.0), "cm").to("kpc")
-            side_pc = boxsize.to_value("pc")
-        if not np.all((side_pc >= _BOX_RANGE_PC[0]) & (side_pc <= _BOX_RANGE_PC[1])):
-            raise CorruptDataError(filename, f"/Header/BoxSize: {side_pc.tolist()} pc with /Units U_L, outside "
-                                   f"{format_number(_BOX_RANGE_PC[0], 1)} - {format_number(_BOX_RANGE_PC[1], 1, 'pc')}")
+        checks.box_in_range(filename, "/Header/BoxSize x /Units U_L", boxsize)
         sources["boxsize"] = "Header/BoxSize x /Units U_L" + (" x a" if cosmological else "")
     periodic_param = params.get("InitialConditions:periodic")
     if periodic_param is not None:

@@ -329,8 +329,10 @@ def _targets(particles, n):
         raise InvalidParameterError("particles", _short(p), "must be a boolean mask or a 1D array of indices")
     if p.size and (p.min() < -n or p.max() >= n):
         raise InvalidParameterError("particles", _short(p), f"indices must lie in [0, {n})")
-    p = np.unique(np.where(p < 0, p + n, p)).astype(np.int64)
-    return p
+    p = np.where(p < 0, p + n, p).astype(np.int64)
+    if p.size > 1 and np.all(p[1:] > p[:-1]):  # already sorted and unique (the usual case): no sort
+        return p
+    return np.unique(p)
 
 
 # ----------------------------------------------------------------------------------------------

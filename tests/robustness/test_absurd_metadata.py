@@ -9,6 +9,8 @@ h_min_ratio; a 1e300 g mass unit, in the report's figures), or an audit of a col
 
 from __future__ import annotations
 
+import shutil
+
 import h5py
 import numpy as np
 import pytest
@@ -49,3 +51,29 @@ def test_plausible_unit_exponents_and_box_still_read(tmp_path, capsys):
         fh["PartType0/Coordinates"].attrs["h-scale exponent"] = np.array([-0.5])
     status, _out, err = run_cli(capsys, ["info", path, "--json", tmp_path / "i.json"])
     assert status == 0, err
+
+
+GADGET_DAMAGE = [
+    ("Header", "BoxSize", 1e300, "BoxSize"),
+    ("Header", "BoxSize", 1e-300, "BoxSize"),
+    ("Header", "MassTable", 1e300, "particle_mass"),
+    ("Parameters", "DesNumNgb", 1e300, "DesNumNgb"),
+    ("Parameters", "DesNumNgb", 1e-300, "DesNumNgb"),
+    ("Parameters", "SofteningComovingClass0", 1e300, "softening"),
+]
+
+
+@pytest.mark.parametrize(("group", "key", "value", "named"), GADGET_DAMAGE)
+def test_absurd_gadget_metadata_gives_one_line_naming_the_file(tmp_path, capsys, fixture_file, group, key, value,
+                                                               named):
+    path = tmp_path / "damaged_gadget.hdf5"
+    shutil.copyfile(fixture_file("gadget4/runC_isothermal_gasfof/snapshot_008.hdf5"), path)
+    with h5py.File(path, "r+") as fh:
+        old = np.asarray(fh[group].attrs[key])
+        fh[group].attrs[key] = np.full(old.shape, value)
+    before = tree_state(tmp_path)
+    status, _out, err = run_cli(capsys, ["audit", path, "-o", tmp_path / "rep", "-q"])
+    assert status == 2, err
+    assert_one_error_line(err, names=("damaged_gadget.hdf5",))
+    assert named in err
+    assert tree_state(tmp_path) == before

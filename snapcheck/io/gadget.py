@@ -227,8 +227,12 @@ def _field_spec(flavour, path, dataset, units, a, h, cosmological, name) -> Fiel
         return FieldSpec(name, path, "dimensionless", 1.0, True, shape, "dimensionless", desc)
     conv = GADGET_CONVENTIONS.get(leaf)
     if flavour in ("Gadget-4", "Arepo") and "to_cgs" in attrs:
-        l_exp, m_exp, v_exp = (num(k) for k in ("length_scaling", "mass_scaling", "velocity_scaling"))
-        a_exp, h_exp = num("a_scaling"), num("h_scaling")
+        l_exp, m_exp, v_exp, a_exp, h_exp = (
+            checks.unit_exponent(filename, f"{dataset.name} '{k}'", attrs.get(k, 0.0))
+            for k in ("length_scaling", "mass_scaling", "velocity_scaling", "a_scaling", "h_scaling"))
+        if conv is not None and (l_exp, m_exp, v_exp) != tuple(float(c) for c in conv[:3]):
+            raise CorruptDataError(filename, f"{dataset.name}: length/mass/velocity_scaling {l_exp:g}/{m_exp:g}/"
+                                   f"{v_exp:g}, expected {conv[0]}/{conv[1]}/{conv[2]} for {leaf}")
         cgs = factor_attr("to_cgs") * a ** a_exp * h ** h_exp
         unit, factor = unit_and_factor(cgs, l_exp + v_exp, m_exp, -v_exp)
         return FieldSpec(name, path, unit, factor, True, shape,

@@ -413,9 +413,11 @@ def measure_peak(work, *args, **kwargs):
     return result, max(int(traced), int(rss_peak))
 
 
-BYTES_PER_PARTICLE_BOUND = 700.0
+BYTES_PER_PARTICLE_BOUND = 550.0
 """Upper bound [bytes per particle read] of the chunked density's peak memory: 2.2x the largest value
-measured (317 B on the 3e6-particle benchmark snapshot; 200-320 B on the test snapshots)."""
+measured since the density core keeps only tree-order copies of its inputs (245 B on the SWIFT
+cosmological fixture, 225 B on the Gadget-4 one, 229-234 B on the 1e6 and 3e6 benchmark snapshots;
+before, 317 B at 3e6 against a bound of 700 B)."""
 
 
 def warm_up(parallel: bool = True) -> None:

@@ -30,18 +30,22 @@ DAMAGE = [
 ]
 
 
-@pytest.mark.parametrize(("group", "key", "value", "named"), DAMAGE)
-def test_absurd_metadata_gives_one_line_naming_the_file(tmp_path, capsys, group, key, value, named):
-    path = write_tiny(tmp_path / "damaged.hdf5", n=200)
+def _damaged_audit_refuses(tmp_path, capsys, path, group, key, value, named):
+    """Set one attribute of ``path`` to ``value``; the audit must refuse in one line naming the file and ``named``."""
     with h5py.File(path, "r+") as fh:
         old = np.asarray(fh[group].attrs[key])
         fh[group].attrs[key] = np.full(old.shape, value)
     before = tree_state(tmp_path)
     status, _out, err = run_cli(capsys, ["audit", path, "-o", tmp_path / "rep", "-q"])
     assert status == 2, err
-    assert_one_error_line(err, names=("damaged.hdf5",))
+    assert_one_error_line(err, names=(path.name,))
     assert named in err
     assert tree_state(tmp_path) == before
+
+
+@pytest.mark.parametrize(("group", "key", "value", "named"), DAMAGE)
+def test_absurd_metadata_gives_one_line_naming_the_file(tmp_path, capsys, group, key, value, named):
+    _damaged_audit_refuses(tmp_path, capsys, write_tiny(tmp_path / "damaged.hdf5", n=200), group, key, value, named)
 
 
 def test_plausible_unit_exponents_and_box_still_read(tmp_path, capsys):
@@ -68,12 +72,4 @@ def test_absurd_gadget_metadata_gives_one_line_naming_the_file(tmp_path, capsys,
                                                                named):
     path = tmp_path / "damaged_gadget.hdf5"
     shutil.copyfile(fixture_file("gadget4/runC_isothermal_gasfof/snapshot_008.hdf5"), path)
-    with h5py.File(path, "r+") as fh:
-        old = np.asarray(fh[group].attrs[key])
-        fh[group].attrs[key] = np.full(old.shape, value)
-    before = tree_state(tmp_path)
-    status, _out, err = run_cli(capsys, ["audit", path, "-o", tmp_path / "rep", "-q"])
-    assert status == 2, err
-    assert_one_error_line(err, names=("damaged_gadget.hdf5",))
-    assert named in err
-    assert tree_state(tmp_path) == before
+    _damaged_audit_refuses(tmp_path, capsys, path, group, key, value, named)

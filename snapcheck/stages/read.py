@@ -127,8 +127,8 @@ def read_gas(gas, h_min_pc: float, *, filename: str = "snapshot") -> GasColumns:
     if n_gas == 0:
         raise SnapshotError(filename, "no gas particles; the audit needs gas")
     masses = np.asarray(to_internal(gas.masses, "mass", "gas masses"), dtype=np.float64)
-    if not np.all((masses > 0) & (masses <= _MAX_PARTICLE_MASS_MSUN)):
-        bad = np.flatnonzero(~((masses > 0) & (masses <= _MAX_PARTICLE_MASS_MSUN)))
+    bad = np.flatnonzero(~((masses > 0) & (masses <= _MAX_PARTICLE_MASS_MSUN)))
+    if bad.size:
         raise CorruptDataError(filename, f"gas masses: {bad.size} outside (0, {format_number(_MAX_PARTICLE_MASS_MSUN, 1)}] "
                                f"Msun (first {format_number(float(masses[bad[0]]), unit='Msun')} at row {bad[0]}): "
                                f"the masses or the mass unit are damaged")

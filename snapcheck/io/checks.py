@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import unyt
 
 from ..errors import CorruptDataError, FieldNotFoundError
 
@@ -160,8 +161,8 @@ def check_boxsize(filename, where: str, value) -> np.ndarray:
     return arr
 
 
-def check_column(filename, where: str, name: str, data: np.ndarray) -> None:
-    """Coordinates finite; densities, smoothing lengths and masses positive and finite.
+def check_column(filename, where: str, name: str, data: np.ndarray, unit: str | None = None) -> None:
+    """Coordinates finite (and within :data:`BOX_RANGE_PC` of the origin); densities, smoothing lengths and masses positive and finite.
 
     Parameters
     ----------
@@ -173,12 +174,20 @@ def check_column(filename, where: str, name: str, data: np.ndarray) -> None:
         snapcheck's column name.
     data : numpy.ndarray
         The values as read.
+    unit : str, optional
+        Their unit; with it, coordinates farther than the largest box side from the origin are
+        refused (a damaged length unit: without the check, such positions make the shrinking-sphere
+        centre and the FoF grid run without end).
     """
     if name in POSITIVE_COLUMNS + ("coordinates",) and np.asarray(data).dtype.kind not in "fiu":
         raise CorruptDataError(filename, f"{where}: dtype {np.asarray(data).dtype}, expected numbers")
     if name == "coordinates":
         bad = ~np.isfinite(data)
         what = "NaN or infinite values"
+        if unit is not None and not bad.any():
+            limit = float(unyt.unyt_quantity(BOX_RANGE_PC[1], "pc").to_value(unit))
+            bad = np.abs(data) > limit
+            what = f"positions beyond {BOX_RANGE_PC[1]:.0e} pc (the length unit is damaged)"
     elif name in POSITIVE_COLUMNS:
         bad = ~(np.isfinite(data) & (data > 0))
         what = "zero, negative, NaN or infinite values"

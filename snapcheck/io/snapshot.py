@@ -257,7 +257,8 @@ class ParticleSet:
         if self._loader is None:
             raise InvalidParameterError("name", name, "read_rows needs a set read from the files, not a subset")
         data = self._loader.read(spec, ranges)
-        checks.check_column(self._snapshot.filename, f"/{self._loader.ptype.group}/{spec.dataset}", name, data)
+        checks.check_column(self._snapshot.filename, f"/{self._loader.ptype.group}/{spec.dataset}", name, data,
+                            spec.unit)
         return data
 
     def comoving(self, name: str) -> unyt_array:

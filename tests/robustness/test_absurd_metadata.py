@@ -64,6 +64,8 @@ GADGET_DAMAGE = [
     ("Parameters", "DesNumNgb", 1e300, "DesNumNgb"),
     ("Parameters", "DesNumNgb", 1e-300, "DesNumNgb"),
     ("Parameters", "SofteningComovingClass0", 1e300, "softening"),
+    # star positions of ~1e300 kpc: the shrinking-sphere centre ran without end
+    ("PartType4/Coordinates", "to_cgs", 1e300, "/PartType4/Coordinates holds positions beyond"),
 ]
 
 

@@ -488,7 +488,7 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
                    report_stage, density_tolerance, memory_limit, engine, region, min_chunks, progress) -> SnapshotAudit:
     """Audit one snapshot in chunks: the gas stages per chunk (serial or Dask), combined; then the rest once."""
     from .scale import parse_memory, plan_chunks, region_chunks
-    from .scale.audit import chunked_gas_partials
+    from .scale.audit import chunked_gas_partials, warm_driver
     from .scale.engines import CHUNKS_PER_WORKER, DASK_MEMORY_FRACTION, n_workers, worker_baseline
 
     clock = _Clock(report_stage)
@@ -499,18 +499,21 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
         # a worker's own memory counts against its limit, and Dask kills it at 95 % of the limit
         memory_limit = int(DASK_MEMORY_FRACTION * parse_memory(memory_limit))
         baseline = worker_baseline(engine)
+    reg = None if region is None else _as_region(region)
+    star_stage = _ChunkedStarStage(snap, info, engine, link_pc=link_pc, min_members=min_members,
+                                   centre_pc=centre_pc, workers=workers, progress=progress, region=reg)
+    # a Dask driver loads the clump stage's kernels while a worker measures the bytes per particle;
+    # the stage itself then runs while the workers solve the gas chunks
     plan = plan_chunks(snap, memory_limit, min_chunks=int(min_chunks), linking_length=link_pc / 1000.0,
-                       baseline=baseline, client=engine)
-    reg = None
-    if region is not None:
-        reg = _as_region(region)
+                       baseline=baseline, client=engine, while_measuring=lambda _plan: warm_driver())
+    if reg is not None:
         plan = region_chunks(plan, reg)
     clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
     partials, run = chunked_gas_partials(snap, info, plan=plan, engine=engine, condition_ii=condition_ii,
                                          h_min_pc=h_rec_pc, tolerance=density_tolerance, workers=workers, region=reg,
                                          quick=quick,
                                          progress=bool(progress) if progress is not None and not callable(progress)
-                                         else None)
+                                         else None, while_waiting=lambda: star_stage.early(plan))
     if partials.count == 0:
         raise SnapshotError(info.filename, "no gas particles" + (f" in the region {reg.describe()}" if reg else "")
                             + "; the audit needs gas")
@@ -530,11 +533,76 @@ def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, 
                     "redone": run["redone"], "largest_chunk_read": run["largest_chunk_read"],
                     "chunk_density_s": round(run["chunk_density_s"], 4),
                     "chunk_zones_s": round(run["chunk_zones_s"], 4)}
-    clumps, star_map = _chunked_clumps(snap, info, plan, engine, link_pc=link_pc, min_members=min_members,
-                                       centre_pc=centre_pc, workers=workers, progress=progress, region=reg)
+    clumps, star_map = star_stage.result(plan)
+    engine_entry["star_stage"] = star_stage.how
+    engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
     return finish_audit(snap, info, partials, condition_ii=condition_ii, link_pc=link_pc, min_members=min_members,
                         centre_pc=centre_pc, n_sim_max_cm3=n_sim_max_cm3, workers=workers, notes=tuple(notes),
                         arrays=None, clock=clock, engine=engine_entry, clumps=clumps, star_map=star_map)
+
+
+class _ChunkedStarStage:
+    """Stage "clumps" of a chunked audit, on the gathered stars where they are few, else chunked.
+
+    With the stars gathered (:func:`snapcheck.scale.gathered.can_gather`), :meth:`early` runs
+    the in-memory stage on a Dask driver while it waits for the gas chunks (unless the centre
+    needs the gas: too few formed stars). :meth:`result` runs what is left. ``how``:
+    ``"gathered"`` or ``"chunked"``; ``overlapped_s``: driver seconds spent in :meth:`early`
+    (inside the "density" stage's time).
+    """
+
+    def __init__(self, snap, info, engine, *, link_pc, min_members, centre_pc, workers, progress, region):
+        self.snap, self.info, self.engine, self.region = snap, info, engine, region
+        self.link_pc, self.centre_pc, self.workers, self.progress = link_pc, centre_pc, workers, progress
+        self.n_min = int(min_members) if min_members is not None else default_min_members(info.particle_mass_Msun)
+        self.how, self.stars, self.done, self.overlapped_s = None, None, None, 0.0
+
+    def _decide(self, plan) -> None:
+        from .scale.gathered import can_gather
+        from .stages.clumps import stars_or_none
+
+        if self.how is None:
+            gather = stars_or_none(self.snap) is not None and can_gather(plan, self.region)
+            self.how = "gathered" if gather else "chunked"
+
+    def _stage(self, centre_pc, note=None):
+        from .scale.gathered import gathered_star_stage
+
+        return gathered_star_stage(self.snap, self.info, self.stars, link_pc=self.link_pc, min_members=self.n_min,
+                                   centre_pc=centre_pc, workers=self.workers, centre_note=note)
+
+    def early(self, plan) -> None:
+        """The gathered stage now, if it needs no chunked pass (called while the driver waits)."""
+        from .scale.gathered import gather_stars, needs_gas_centre
+
+        self._decide(plan)
+        if self.how != "gathered" or self.stars is not None:
+            return
+        t = _time.perf_counter()
+        self.stars = gather_stars(self.snap, plan, self.region)
+        if not needs_gas_centre(self.stars, self.centre_pc):
+            self.done = self._stage(self.centre_pc)
+        self.overlapped_s += _time.perf_counter() - t
+
+    def result(self, plan) -> tuple:
+        """(ClumpResult, the star map's function of it), on the audit's (region) ``plan``."""
+        from .scale.gathered import gather_stars, needs_gas_centre
+        from .scale.stars import chunked_star_side
+
+        self._decide(plan)
+        if self.done is not None:
+            return self.done
+        if self.how == "chunked":
+            return _chunked_clumps(self.snap, self.info, plan, self.engine, link_pc=self.link_pc,
+                                   min_members=self.n_min, centre_pc=self.centre_pc, workers=self.workers,
+                                   progress=self.progress, region=self.region)
+        if self.stars is None:
+            self.stars = gather_stars(self.snap, plan, self.region)
+        centre, note = self.centre_pc, None
+        if needs_gas_centre(self.stars, centre):  # the gas centre, by passes over the chunks
+            side = chunked_star_side(self.snap, plan, self.engine, region=self.region)
+            centre, note = side["centre_pc"], side["note"]
+        return self._stage(centre, note)
 
 
 def _chunked_clumps(snap, info, plan, engine, *, link_pc, min_members, centre_pc, workers, progress, region=None):

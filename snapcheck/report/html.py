@@ -291,7 +291,10 @@ def _advice_section(s: dict) -> list:
     if eng:  # how the audit ran (docs/scale.md): engine, chunks, workers, region, seconds per stage
         parts.append("<p class='meta'>" + _e(f"engine: {eng.get('engine')}, {eng.get('chunks')} chunk(s), "
                      f"{eng.get('workers')} worker(s), region: {eng.get('region') or 'whole snapshot'}; "
-                     "stage times: " + ", ".join(f"{k} {format_number(v, unit='s')}" for k, v in times.items())) + "</p>")
+                     + (f"clump stage on the {eng['star_stage']} stars"
+                        + (f" ({format_number(eng['clumps_overlapped_s'], unit='s')} of it while the gas chunks ran)"
+                           if eng.get("clumps_overlapped_s") else "") + "; " if eng.get("star_stage") else "")
+                     + "stage times: " + ", ".join(f"{k} {format_number(v, unit='s')}" for k, v in times.items())) + "</p>")
     return parts
 
 

@@ -95,12 +95,15 @@ def gas_chunk(plan, info, condition_ii: str, h_min_pc: float, tolerance: float, 
     return part, stats
 
 
-def warm_driver() -> None:
-    """Import the clump stage's modules and load numba's FoF kernel in this process.
+_WARM = []
 
-    A Dask audit's driver runs no density solve, but its clump catalogue runs FoF over the
-    gathered members (about 1.5 s of imports and cache loading on the 2-core test machine); a
-    thread does it while the driver waits for the gas chunks.
+
+def warm_driver() -> None:
+    """Import the clump stage's modules and load numba's FoF kernel in this process (once).
+
+    A Dask audit's driver runs no density solve, but its clump stage runs FoF (about 0.5 s of
+    imports and cache loading on the 2-core test machine); it does so while it waits: for a
+    worker's bytes-per-particle measurement, or once the gas chunk tasks are submitted.
     """
     from ..clumps import (
         catalogue,  # noqa: F401 - the clump stage's imports
@@ -108,13 +111,17 @@ def warm_driver() -> None:
     )
     from . import stars  # noqa: F401
 
+    if _WARM:
+        return
     x = np.random.default_rng(0).random((300, 3))
     fof(x, 0.05, boxsize=1.0, workers=1)
     fof(x, 0.05, boxsize=None, min_members=2)
+    _WARM.append(True)
 
 
 def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "fit", h_min_pc: float = 0.0,
-                         tolerance: float = 1e-4, workers=None, region=None, progress=None, quick=False) -> tuple:
+                         tolerance: float = 1e-4, workers=None, region=None, progress=None, quick=False,
+                         while_waiting=None) -> tuple:
     """(combined GasPartials, run description) of the gas stages over every chunk of ``plan``.
 
     Parameters
@@ -136,6 +143,9 @@ def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "
         tqdm bar over chunks (None: when stderr is a terminal).
     quick : bool
         Solve only the particles at h_min (:func:`gas_chunk`).
+    while_waiting : callable, optional
+        Dask: driver work to run while the workers solve the chunks (after :func:`warm_driver`);
+        the serial loop does not call it.
     """
     from ..stages import GasPartials
 
@@ -143,15 +153,13 @@ def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "
         workers = 1
     fn = partial(gas_chunk, plan, info, condition_ii, float(h_min_pc), float(tolerance), workers, region,
                  quick=bool(quick))
-    warming = None
-    if engine is not None and engine != "serial":  # the driver idles while the workers solve
-        import threading
+    def on_driver():  # the driver idles while the workers solve; once they have their tasks (a thread
+        # loading numba's kernels would hold the GIL while the driver sends them); cheap when done
+        warm_driver()
+        if while_waiting is not None:
+            while_waiting()
 
-        warming = threading.Thread(target=warm_driver, name="snapcheck-warm-driver", daemon=True)
-        warming.start()
-    out = map_chunks(fn, plan.chunks, engine, progress=progress, desc="gas chunks")
-    if warming is not None:
-        warming.join()
+    out = map_chunks(fn, plan.chunks, engine, progress=progress, desc="gas chunks", while_waiting=on_driver)
     parts = [p for p, _ in out]
     stats = [s for _, s in out]
     run = {"engine": "serial" if engine is None or engine == "serial" else "dask",

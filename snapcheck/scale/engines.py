@@ -169,7 +169,8 @@ def _progress(total, desc, progress):
     return tqdm(total=total, unit="chunk", desc=desc, file=sys.stderr)
 
 
-def map_chunks(fn, chunks, engine=None, *, progress=None, desc: str = "chunks", retries: int = 0) -> list:
+def map_chunks(fn, chunks, engine=None, *, progress=None, desc: str = "chunks", retries: int = 0,
+               while_waiting=None) -> list:
     """``[fn(c) for c in chunks]`` on the serial loop or on Dask; results in the order of ``chunks``.
 
     Parameters
@@ -183,6 +184,10 @@ def map_chunks(fn, chunks, engine=None, *, progress=None, desc: str = "chunks", 
         tqdm bar over chunks (None: when stderr is a terminal).
     retries : int
         Dask only: extra attempts for a task that raised (a killed worker is always rerun).
+    while_waiting : callable, optional
+        Dask only: called with no argument on the driver once every task is submitted, before
+        the results are collected (driver work that overlaps the workers'; the serial loop does
+        not call it).
     """
     chunks = list(chunks)
     bar = _progress(len(chunks), desc, progress)
@@ -204,6 +209,12 @@ def map_chunks(fn, chunks, engine=None, *, progress=None, desc: str = "chunks", 
             # the function (with the plan, megabytes for a large cell table) goes to each worker once
             fn_ref = client.scatter(fn, broadcast=True, hash=False) if len(chunks) > 1 else fn
             futures = client.map(_apply, [fn_ref] * len(chunks), chunks, key=keys, pure=False, retries=retries)
+            if while_waiting is not None:
+                try:
+                    while_waiting()
+                except BaseException:
+                    client.cancel(futures)
+                    raise
             index = {f.key: i for i, f in enumerate(futures)}
             out = [None] * len(chunks)
             for fut in as_completed(futures):

@@ -461,6 +461,11 @@ def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000, para
 
     The sample chunk is grown cell by cell around the densest cell of ``plan.density_type``.
     ``parallel``: warm up the multi-threaded kernels too (False in a one-thread Dask worker).
+
+    The sample must not be much smaller: the process's first read of the snapshot (opening its
+    files, caches) adds a few MB that do not grow with the particles read. A 20,000-particle
+    sample measured 415-510 B per particle as the first task of a Dask worker, and 238-267 B
+    as a later one (1e6 benchmark snapshot); the densest cell (86,000 particles) 243 B.
     """
     t = plan.density_type or next(iter(plan.table.types))
     tc = plan.table.types[t]
@@ -519,7 +524,8 @@ def chunk_estimate(plan_like, cells) -> dict:
 def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_particle: float | None = None,
                 work=None, linking_length=None, ghost_margin: float = 1.1, density_type: str | None = "gas",
                 fof_type: str | None = "stars", cells_per_side: int | None = None, scratch: str | None = None,
-                baseline: int | None = None, check: bool = True, grid=None, client=None) -> ChunkPlan:
+                baseline: int | None = None, check: bool = True, grid=None, client=None,
+                while_measuring=None) -> ChunkPlan:
     """Split a snapshot into chunks of whole cells whose work fits ``memory_limit``.
 
     Parameters
@@ -558,6 +564,10 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         The Dask engine the chunks will run on: the bytes-per-particle measurement runs as a task
         on one of its workers (the processes the budget is for, whose kernels are already
         loaded), not in this process.
+    while_measuring : callable, optional
+        With ``client``: ``while_measuring(plan)`` runs here while the worker measures (the plan
+        has its cell table and budget, not yet its chunks), e.g. driver work that needs only
+        the cells. Not called when nothing is measured.
 
     Returns
     -------
@@ -606,13 +616,13 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
             plan.chunks, plan.measured = chunks, False
             return plan
     if bytes_per_particle is None:
-        bytes_per_particle = _measure(plan, work, client) if density_type else 200.0
+        bytes_per_particle = _measure(plan, work, client, while_measuring) if density_type else 200.0
     plan.bytes_per_particle = float(bytes_per_particle)
     plan.chunks = _bisect(plan, budget, int(min_chunks)) if grid is None else _blocks(plan, grid)
     return plan
 
 
-def _measure(plan: ChunkPlan, work, client) -> float:
+def _measure(plan: ChunkPlan, work, client, while_measuring=None) -> float:
     """Bytes per particle of ``work`` (default :func:`sample_solve`), here or as a task on one of ``client``'s workers."""
     work = work or sample_solve
     if client is None:
@@ -620,7 +630,14 @@ def _measure(plan: ChunkPlan, work, client) -> float:
     from functools import partial
 
     on_worker = partial(sample_solve, workers=1) if work is sample_solve else work
-    return client.submit(measure_bytes_per_particle, plan, on_worker, parallel=False, pure=False).result()
+    future = client.submit(measure_bytes_per_particle, plan, on_worker, parallel=False, pure=False)
+    if while_measuring is not None:
+        try:
+            while_measuring(plan)
+        except BaseException:
+            future.cancel()
+            raise
+    return future.result()
 
 
 def _blocks(plan: ChunkPlan, grid) -> list:

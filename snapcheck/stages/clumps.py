@@ -154,7 +154,7 @@ def _centre(snap, stars, formed, centre_pc, boxsize):
 
 
 def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre_pc=None, gas_context=None,
-                     workers=None, members=None, star_counts=None) -> ClumpResult:
+                     workers=None, members=None, star_counts=None, centre_note=None) -> ClumpResult:
     """Stage "clumps": FoF on the stars formed during the run (25 pc, 50 members for 1e5 Msun; sec. 4).
 
     Parameters
@@ -178,6 +178,9 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
     star_counts : tuple (n_stars, n_formed, centre note or None), optional
         The star counts when computed elsewhere (a chunked audit, with ``centre_pc`` and
         ``members``): no per-star array of ``snap`` is read here, and ``formed`` is None.
+    centre_note : str, optional
+        With ``centre_pc``: the note of a centre found elsewhere (:func:`centre_note`, e.g. a
+        chunked audit's gas centre), placed where the centre found here would put its own.
     """
     from ..clumps import find_clumps, select_formed_stars
 
@@ -200,6 +203,7 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
             notes.append(NO_BIRTH_TIMES_NOTE if include_initial
                          else f"stars used for the clumps and the map: {rule} ({int(formed.sum())} of {n_stars})")
         centre_pc, note = _centre(snap, stars, formed, centre_pc, boxsize)
+        note = note or centre_note
         if note:
             notes.append(note)
     centre = np.asarray(centre_pc, float).reshape(3)

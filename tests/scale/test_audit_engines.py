@@ -58,6 +58,17 @@ def serial(zone_snapshot):
     return snapcheck.audit(str(zone_snapshot), memory_limit="4GB", min_chunks=27, **OPTIONS)
 
 
+@pytest.fixture(scope="module")
+def serial_chunked_stars(zone_snapshot):
+    """The serial audit with the star stage forced onto the chunks (FoF across chunks, merged; chunked centre and map)."""
+    import snapcheck
+    import snapcheck.scale.gathered as gathered
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(gathered, "GATHER_BYTES_PER_STAR", float("inf"))
+        return snapcheck.audit(str(zone_snapshot), memory_limit="4GB", min_chunks=27, **OPTIONS)
+
+
 def _rel(a, b):
     return abs(a - b) / max(abs(a), abs(b), 1e-300)
 
@@ -127,6 +138,15 @@ def test_serial_chunks_equal_in_memory(in_memory, serial):
     summary = serial.summary["snapshots"][0]
     assert summary["engine"]["chunks"] == serial.snapshots[0].engine["chunks"]
     assert set(summary["timings_s"]) >= {"read", "density", "zones", "clumps"}
+
+
+def test_star_stage_gathered_or_chunked_equal_in_memory(in_memory, serial, serial_chunked_stars):
+    """2e4 stars are gathered (the in-memory stage); forced onto the 27+ chunks, the FoF across them gives the same."""
+    assert serial.snapshots[0].engine["star_stage"] == "gathered"
+    assert serial_chunked_stars.snapshots[0].engine["star_stage"] == "chunked"
+    assert serial_chunked_stars.snapshots[0].engine["chunks"] >= 27
+    assert_same_audit(in_memory, serial_chunked_stars)
+    assert_same_audit(serial, serial_chunked_stars)
 
 
 def test_summary_validates_against_schema(serial):
@@ -227,7 +247,8 @@ def test_report_states_engine(serial, tmp_path):
     index = serial.write_report(tmp_path / "report")
     html = index.read_text()
     e = serial.snapshots[0].engine
-    assert f"engine: serial, {e['chunks']} chunk(s), 1 worker(s), region: whole snapshot; stage times: read" in html
+    assert (f"engine: serial, {e['chunks']} chunk(s), 1 worker(s), region: whole snapshot; clump stage on the "
+            "gathered stars; stage times: read") in html
 
 
 def kill_once_plugin(marker, victim, delay_s=0.3):

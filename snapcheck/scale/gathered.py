@@ -1,0 +1,116 @@
+"""The star stage of a chunked audit when the stars are few: one gathered set, the in-memory stage.
+
+A galaxy or zoom snapshot has ~10 times fewer stars than gas particles, and most of the
+stage's work per star is small, so when the stars of the plan's cells fit a fixed share of one
+chunk's budget (:func:`can_gather`), they are read once, in the snapshot's own order, and the
+in-memory clump stage (:func:`snapcheck.stages.find_star_clumps`) and star map
+(:func:`snapcheck.stages.figure_data.star_map`) run on them: the same numbers as the in-memory
+audit by construction, without the FoF across chunks, the merge and the dozens of shrinking-sphere
+passes of :mod:`snapcheck.scale.stars`. The row cap is fixed, so memory stays flat as the
+snapshot grows; above it (or for too small a budget) the chunked star side runs instead.
+
+It needs only the plan's cell table; on Dask the driver runs it while the workers solve the gas
+chunks (:func:`snapcheck.scale.audit.chunked_gas_partials`' ``while_waiting``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .audit import CLUMP_STAR_COLUMNS
+from .ghosts import read_owned
+from .plan import Chunk
+from .stars import DRIVER_ROWS
+
+__all__ = ["GATHER_BYTES_PER_STAR", "GATHER_COLUMNS", "can_gather", "gather_stars", "gathered_cells", "gathered_rows",
+           "gathered_star_stage", "needs_gas_centre"]
+
+GATHER_BYTES_PER_STAR = 600.0
+"""Upper bound [bytes per star] of the in-memory clump stage and star map's peak memory: 2.5x the
+228-237 B measured (``measure_peak``) on the 1e6 and 3e6 benchmark snapshots of
+``benchmarks/bench_scale.py`` (1e5 and 3e5 stars, 110 and 330 clumps)."""
+
+GATHER_COLUMNS = (*CLUMP_STAR_COLUMNS, "velocities")
+"""Stored star columns the in-memory clump stage and star map read."""
+
+
+def gathered_cells(plan, region=None) -> np.ndarray:
+    """The cells holding stars (whose stars' bounding boxes overlap ``region``, for one): what :func:`gather_stars` reads.
+
+    Needs only the plan's cell table, not its chunks (the chunks cover every cell).
+    """
+    tc = plan.table.types.get("stars")
+    if tc is None:
+        return np.zeros(0, np.int64)
+    has = tc.counts > 0
+    if region is not None:
+        has[has] = region.overlaps(tc.lo[has], tc.hi[has], plan.source.box)
+    return np.flatnonzero(has)
+
+
+def gathered_rows(plan, region=None) -> int:
+    """Star rows in :func:`gathered_cells` (what :func:`gather_stars` reads)."""
+    tc = plan.table.types.get("stars")
+    return 0 if tc is None else int(tc.counts[gathered_cells(plan, region)].sum())
+
+
+def can_gather(plan, region=None) -> bool:
+    """Whether the plan's stars are gathered: fewer than :data:`~snapcheck.scale.stars.DRIVER_ROWS`,
+    and :data:`GATHER_BYTES_PER_STAR` each within the plan's chunk budget."""
+    rows = gathered_rows(plan, region)
+    return plan.fof_type == "stars" and rows < DRIVER_ROWS and rows * GATHER_BYTES_PER_STAR <= plan.chunk_budget
+
+
+def gather_stars(snap, plan, region=None):
+    """The stars of the plan's cells (those inside ``region`` for one), in the snapshot's order.
+
+    Returns a :class:`~snapcheck.io.ParticleSet` of ``snap.stars``' type holding the stored
+    :data:`GATHER_COLUMNS` the file has (derived columns follow the snapshot's rules). Cells
+    are read in file order (SWIFT cell offsets or the binning pass's rows), which is the
+    snapshot's own particle order, so order-dependent tie-breaks are the in-memory ones.
+    """
+    stars = snap.stars
+    keys = [k for k in GATHER_COLUMNS if k in stars.field_names and k not in stars.derived]
+    cells = gathered_cells(plan, region)
+    cols = read_owned(plan, Chunk(index=-1, lo=(0, 0, 0), hi=tuple(int(v) for v in plan.table.dims), cells=cells,
+                                  counts={}), "stars", keys)
+    if region is not None:
+        keep = region.contains(np.asarray(cols["coordinates"].to_value("kpc")), plan.source.box)
+        cols = {k: v[keep] for k, v in cols.items()}
+    return stars.with_columns(cols)
+
+
+def gathered_star_stage(snap, info, stars, *, link_pc: float, min_members: int, centre_pc=None, workers=None,
+                        centre_note=None) -> tuple:
+    """(ClumpResult, star map function) of the in-memory stage on ``stars`` (:func:`gather_stars`).
+
+    ``centre_pc``: the galaxy centre when given, or when computed elsewhere (the chunked gas
+    centre of a snapshot with too few formed stars, with its ``centre_note``); None: the
+    in-memory shrinking-sphere centre of the gathered formed stars.
+    """
+    from ..stages.clumps import find_star_clumps
+    from ..stages.figure_data import empty_star_map, star_map
+
+    view = snap.view(particle_sets={"stars": stars})  # no gas: the stage must not read the whole gas
+    clumps = find_star_clumps(view, linking_length_pc=link_pc, min_members=int(min_members), centre_pc=centre_pc,
+                              gas_context=info.resolution, workers=workers, centre_note=centre_note)
+
+    def star_map_of(result):
+        if not result.n_stars:
+            return empty_star_map(), ()
+        return star_map(view, view.stars, result.formed, np.asarray(result.centre_pc), result.table)
+
+    return clumps, star_map_of
+
+
+def needs_gas_centre(stars, centre_pc) -> bool:
+    """Whether the galaxy centre must come from the gas: none given and too few formed stars."""
+    from ..clumps import select_formed_stars
+    from ..stages.clumps import MIN_STARS_FOR_CENTRE, has_birth_times
+
+    if centre_pc is not None:
+        return False
+    if not len(stars):
+        return True
+    formed, _ = select_formed_stars(stars, include_initial=not has_birth_times(stars))
+    return int(np.count_nonzero(formed)) < MIN_STARS_FOR_CENTRE

@@ -55,8 +55,11 @@ def gathered_rows(plan, region=None) -> int:
 
 
 def can_gather(plan, region=None) -> bool:
-    """Whether the plan's stars are gathered: fewer than :data:`~snapcheck.scale.stars.DRIVER_ROWS`,
-    and :data:`GATHER_BYTES_PER_STAR` each within the plan's chunk budget."""
+    """Whether the plan's stars are gathered (:func:`gathered_rows` within the caps).
+
+    Fewer than :data:`~snapcheck.scale.stars.DRIVER_ROWS` rows, and
+    :data:`GATHER_BYTES_PER_STAR` per row within the plan's chunk budget.
+    """
     rows = gathered_rows(plan, region)
     return plan.fof_type == "stars" and rows < DRIVER_ROWS and rows * GATHER_BYTES_PER_STAR <= plan.chunk_budget
 

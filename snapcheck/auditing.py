@@ -623,7 +623,7 @@ def _chunked_clumps(snap, info, plan, engine, *, link_pc, min_members, centre_pc
     members = None
     if stars is not None and plan.fof_type == "stars":
         members, _ = clump_members(snap, plan, engine, min_members=n_min, include_initial=not has_birth_times(stars),
-                                   workers=workers,
+                                   workers=workers, region=region,
                                    progress=bool(progress) if progress is not None and not callable(progress) else None)
     clumps = find_star_clumps(snap, linking_length_pc=link_pc, min_members=n_min, centre_pc=side["centre_pc"],
                               gas_context=info.resolution, workers=workers, members=members,

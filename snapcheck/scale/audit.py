@@ -179,21 +179,28 @@ CLUMP_STAR_COLUMNS = ("coordinates", "masses", "particle_ids", "birth_times", "b
 """Stored star columns the clump catalogue uses (:func:`snapcheck.clumps.find_clumps`)."""
 
 
-def formed_selection(stars, include_initial: bool):
+def formed_selection(stars, include_initial: bool, region=None, box=None):
     """(select function for :func:`fof_chunk`, its keys): the stars formed during the run (birth > 0).
 
     The rule of :func:`snapcheck.clumps.select_formed_stars` with its default ``formed_after``: a
-    birth time (or scale factor) > 0; every star when ``include_initial``.
+    birth time (or scale factor) > 0; every star when ``include_initial``. With a ``region``
+    (and the periodic ``box``, kpc), only the stars inside it, as the gathered star stage.
     """
-    if include_initial:
+    key = None
+    if not include_initial:
+        stored = set(stars.field_names) - set(stars.derived)
+        key = "birth_times" if "birth_times" in stored else "birth_scale_factors"
+    if key is None and region is None:
         return None, ()
-    stored = set(stars.field_names) - set(stars.derived)
-    key = "birth_times" if "birth_times" in stored else "birth_scale_factors"
-    return partial(_born_after_zero, key), (key,)
+    keys = ((key,) if key else ()) + (("coordinates",) if region is not None else ())
+    return partial(_selected, key, region, box), keys
 
 
-def _born_after_zero(key, columns):
-    return np.asarray(columns[key]) > 0
+def _selected(key, region, box, columns):
+    keep = np.asarray(columns[key]) > 0 if key else np.ones(len(columns["coordinates"]), bool)
+    if region is not None:
+        keep &= region.contains(np.asarray(columns["coordinates"], np.float64), box)
+    return keep
 
 
 def _fof_pass(plan, boundary, select, keys, workers, chunk):
@@ -244,7 +251,8 @@ def owned_file_rows(plan, chunk, ptype: str) -> np.ndarray:
     return np.concatenate(parts) if parts else np.zeros((0, 2), np.int64)
 
 
-def clump_members(snap, plan, engine=None, *, min_members: int, include_initial: bool, workers=None, progress=None):
+def clump_members(snap, plan, engine=None, *, min_members: int, include_initial: bool, workers=None, progress=None,
+                  region=None):
     """The clump member stars (a ParticleSet of ``snap.stars``' type), by a FoF across the chunks.
 
     Two passes over the chunks: local FoF with a ghost layer of one linking length, merged by
@@ -252,7 +260,7 @@ def clump_members(snap, plan, engine=None, *, min_members: int, include_initial:
     stars); then each chunk returns the stored columns of its owned members of those groups only
     (few particles), from which :func:`snapcheck.stages.find_star_clumps` computes the catalogue.
     On Dask, snapshots with fewer than :data:`snapcheck.scale.stars.DRIVER_ROWS` stars run both
-    passes on the driver, chunk by chunk.
+    passes on the driver, chunk by chunk. ``region``: only the stars inside it.
     """
     from .fof import boundary_cells, merge_fof
     from .stars import engine_for
@@ -263,7 +271,7 @@ def clump_members(snap, plan, engine=None, *, min_members: int, include_initial:
     if engine is not None and engine != "serial" and workers is None:
         workers = 1
     stars = snap.stars
-    select, keys = formed_selection(stars, include_initial)
+    select, keys = formed_selection(stars, include_initial, region, plan.source.box)
     boundary = boundary_cells(plan)
     results = map_chunks(partial(_fof_pass, plan, boundary, select, keys, workers), plan.chunks, engine,
                          progress=progress, desc="FoF chunks")

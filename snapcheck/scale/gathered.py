@@ -11,6 +11,27 @@ snapshot grows; above it (or for too small a budget) the chunked star side runs 
 
 It needs only the plan's cell table; on Dask the driver runs it while the workers solve the gas
 chunks (:func:`snapcheck.scale.audit.chunked_gas_partials`' ``while_waiting``).
+
+>>> import os, tempfile
+>>> import numpy as np, unyt
+>>> import snapcheck
+>>> from snapcheck.io.write import write_swift
+>>> from snapcheck.scale import plan_chunks
+>>> rng = np.random.default_rng(1)
+>>> path = os.path.join(tempfile.mkdtemp(), "snap_0000.hdf5")
+>>> gas = {"coordinates": unyt.unyt_array(rng.uniform(0, 10, (2000, 3)), "kpc"),
+...        "masses": unyt.unyt_array(np.full(2000, 1e5), "Msun"),
+...        "smoothing_lengths": unyt.unyt_array(np.full(2000, 0.9), "kpc"), "particle_ids": np.arange(2000) + 1}
+>>> stars = {"coordinates": unyt.unyt_array(rng.uniform(0, 10, (300, 3)), "kpc"),
+...          "masses": unyt.unyt_array(np.full(300, 1e5), "Msun"), "particle_ids": np.arange(300) + 5000}
+>>> _ = write_swift(path, boxsize=10 * unyt.kpc, gas=gas, stars=stars, cells=4, nfiles=2)
+>>> plan = plan_chunks(path, "1GB", grid=2, linking_length=0.025, bytes_per_particle=300.0)
+>>> can_gather(plan), gathered_rows(plan)
+(True, 300)
+>>> snap = snapcheck.open(path)
+>>> got = gather_stars(snap, plan)   # every star once, in the files' order (the writer sorts by cell)
+>>> bool(np.all(np.asarray(got.particle_ids) == np.asarray(snap.stars.particle_ids)))
+True
 """
 
 from __future__ import annotations

@@ -149,6 +149,28 @@ def test_star_stage_gathered_or_chunked_equal_in_memory(in_memory, serial, seria
     assert_same_audit(serial, serial_chunked_stars)
 
 
+def test_region_star_stage_gathered_equals_chunked(zone_snapshot):
+    """A region's clumps, star counts, centre and map: the stars inside it, gathered or by FoF across chunks."""
+    import snapcheck
+    import snapcheck.scale.gathered as gathered
+
+    region = {"centre": np.array([5.0, 5.0, 5.0]) * unyt.kpc, "radius": 1.5 * unyt.kpc}
+    a = snapcheck.audit(str(zone_snapshot), region=region, memory_limit="4GB", min_chunks=8, **OPTIONS)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(gathered, "GATHER_BYTES_PER_STAR", float("inf"))
+        b = snapcheck.audit(str(zone_snapshot), region=region, memory_limit="4GB", min_chunks=8, **OPTIONS)
+    sa, sb = a.snapshots[0], b.snapshots[0]
+    assert (sa.engine["star_stage"], sb.engine["star_stage"]) == ("gathered", "chunked")
+    assert 0 < sa.clumping.n_stars < N_STARS and len(sa.clumps) >= 1
+    assert list(sa.clumps["members"]) == list(sb.clumps["members"])
+    np.testing.assert_allclose(sb.clumps["mass_Msun"], sa.clumps["mass_Msun"], rtol=1e-12)
+    for c in ("x_pc", "y_pc", "z_pc"):
+        np.testing.assert_allclose(sb.clumps[c], sa.clumps[c], rtol=0, atol=1e-6)
+        d = sa.clumps[c].to_numpy() / 1000.0 - 5.0
+        assert np.all(np.abs(d) < 1.5)  # every clump inside the sphere
+    assert_same_stars(sa, sb)
+
+
 def test_summary_validates_against_schema(serial):
     jsonschema = pytest.importorskip("jsonschema")
     import json

@@ -125,3 +125,23 @@ def test_subsampled_centre_equals_in_memory(disc_plan, in_memory, monkeypatch, p
     got, passes = chunked_centre(disc_plan, sel, int(pick.sum()), centre.centre_sums(x, m, box))
     assert _centre_close(got, ref) <= 1e-12
     assert 1500 < centre.subsample_mask(ids, int(pick.sum())).sum() < 2500  # about SUBSAMPLE_SIZE
+
+
+def test_gathered_stars_are_the_snapshot_stars_in_order(disc, disc_plan, in_memory):
+    """gather_stars reads every star of the plan's cells once, in the file order (4 members, 64 chunks)."""
+    from dataclasses import replace
+
+    import snapcheck
+    from snapcheck.scale.gathered import GATHER_BYTES_PER_STAR, can_gather, gather_stars, gathered_rows
+
+    snap = snapcheck.open(disc)
+    got = gather_stars(snap, disc_plan)
+    ref = in_memory[0].stars
+    assert gathered_rows(disc_plan) == len(got) == N_DISC
+    np.testing.assert_array_equal(np.asarray(got.particle_ids), np.asarray(ref.particle_ids))
+    np.testing.assert_array_equal(got.coordinates.to_value("kpc"), ref.coordinates.to_value("kpc"))
+    np.testing.assert_array_equal(got.birth_times.to_value("Myr"), ref.birth_times.to_value("Myr"))
+    assert can_gather(disc_plan)
+    # the cap: 600 B per star must fit one chunk's budget
+    assert not can_gather(replace(disc_plan, chunk_budget=int(N_DISC * GATHER_BYTES_PER_STAR) - 1))
+    assert can_gather(replace(disc_plan, chunk_budget=int(N_DISC * GATHER_BYTES_PER_STAR)))

@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 import unyt
-from scale_support import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars, particle_columns
+from scale_support import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars, particle_columns, stored_h
 
 ZONE_RTOL = 1e-10
 QUANTILE_RTOL = 2.5e-4  # RatioHistogram: within 10**(step/2) = 1 +- 1.15e-4 of np.quantile, each
@@ -366,3 +366,32 @@ def test_quick_chunked_equals_quick_in_memory(zone_snapshot):
     sa, sb = a.snapshots[0], b.snapshots[0]
     assert QUICK_NOTE in sa.notes and QUICK_NOTE in sb.notes and b.summary["settings"]["quick"] is True
     assert 0 < sa.fraction_at_h_min_mass < 1  # some particles solved, the others kept: the comparison is not vacuous
+
+
+def test_few_formed_stars_centre_from_the_gas(tmp_path):
+    """5 formed stars (of 40): the gathered stage takes the chunked gas centre, as in memory (centre, note, map)."""
+    import snapcheck
+    from snapcheck.io.write import write_swift
+    from snapcheck.stages.clumps import MIN_STARS_FOR_CENTRE
+
+    rng = np.random.default_rng(21)
+    gpos = np.mod(rng.normal(3.0, 1.2, (6000, 3)), BOX)
+    gm = np.full(len(gpos), 1e4)
+    spos = np.mod(rng.normal(7.0, 0.5, (40, 3)), BOX)
+    gas, stars = particle_columns(gpos, gm, stored_h(gpos, gm, 0.0, "wendland_c2"), spos, 1e4)
+    birth = np.full(40, -1.0)
+    birth[:5] = 100.0
+    assert 5 < MIN_STARS_FOR_CENTRE
+    stars["birth_times"] = unyt.unyt_array(birth, "Myr")
+    path = tmp_path / "few_0000.hdf5"
+    write_swift(path, boxsize=BOX * unyt.kpc, time=500 * unyt.Myr, gas=gas, stars=stars, softening=20 * unyt.pc,
+                h_min_ratio=1.0, cells=8, nfiles=4)
+    a = snapcheck.audit(str(path), **OPTIONS)
+    b = snapcheck.audit(str(path), memory_limit="4GB", min_chunks=8, **OPTIONS)
+    sa, sb = a.snapshots[0], b.snapshots[0]
+    assert sb.engine["star_stage"] == "gathered" and sb.engine["chunks"] >= 8
+    assert_same_stars(sa, sb)
+    gas_note = [n for n in sa.notes if n.startswith("galaxy centre: shrinking-sphere centre of the gas")]
+    assert len(gas_note) == 1
+    assert [n for n in sb.notes if n.startswith("galaxy centre")] == gas_note
+    assert sa.clumping.n_stars == sb.clumping.n_stars == 40

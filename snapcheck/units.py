@@ -40,6 +40,7 @@ __all__ = [
     "DEFAULT_ETA",
     "AT_H_MIN_RTOL",
     "L_SOFT_PER_EPS",
+    "PLAUSIBLE_RANGES",
     "CONSTANT_SOURCES",
     "G",
     "m_H",
@@ -75,6 +76,12 @@ mask and quick mode (``particles="at_h_min"``) must both use it."""
 L_SOFT_PER_EPS = 1.5
 """Gravitational resolution scale over the Plummer-equivalent softening, l_soft = 1.5 epsilon
 (Ploeckinger et al. 2023, sec. 3.2)."""
+PLAUSIBLE_RANGES = {"length": (1e-10, 1e10, "pc"), "mass": (1e-10, 1e20, "Msun"), "time": (1e-10, 1e10, "Myr"),
+                    "temperature": (1e-10, 1e12, "K"), "number_density": (1e-20, 1e30, "cm**-3")}
+"""Magnitudes of a resolution quantity, per kind: (smallest positive, largest, unit). Far outside any
+simulation, and inside what the criteria formulas can evaluate in double precision (a softening of
+1e-300 pc overflows them). The command line refuses options outside them; the readers refuse file
+values above them (a particle mass, a softening or h_min: a damaged attribute or unit)."""
 
 CONSTANT_SOURCES = {
     "X_H": "Ploeckinger et al. (2023), sec. 2.1",

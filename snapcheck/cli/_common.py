@@ -9,16 +9,13 @@ import sys
 from pathlib import Path
 
 from ..errors import InvalidParameterError, UnitError
-from ..units import format_number, parse_quantity
+from ..units import PLAUSIBLE_RANGES, format_number, parse_quantity
 
 __all__ = ["quantity_type", "positive_quantity_type", "int_type", "write_json", "stderr_is_terminal",
            "add_force", "check_range", "RANGES"]
 
-RANGES = {"length": (1e-10, 1e10, "pc"), "mass": (1e-10, 1e20, "Msun"), "time": (1e-10, 1e10, "Myr"),
-          "temperature": (1e-10, 1e12, "K"), "number_density": (1e-20, 1e30, "cm**-3")}
-"""Magnitudes a quantity option accepts, per kind: (smallest positive, largest, unit). Far outside any
-simulation, and inside what the criteria formulas can evaluate in double precision (a softening of
-1e-300 pc overflows them)."""
+RANGES = PLAUSIBLE_RANGES
+"""Magnitudes a quantity option accepts, per kind: :data:`snapcheck.units.PLAUSIBLE_RANGES`."""
 
 
 def check_range(q, kind: str, option: str, text=None) -> None:

@@ -702,8 +702,12 @@ class Snapshot:
 
     def _check_plausible(self, res) -> None:
         """Refuse resolution values from the file beyond any simulation (damaged attributes or units)."""
-        bounds = {"particle_mass": (res.particle_mass, "Msun", 1e20), "softening": (res.softening, "pc", 1e10),
-                  "h_min": (res.h_min, "pc", 1e10)}
+        from ..units import PLAUSIBLE_RANGES
+
+        top_mass, top_length = PLAUSIBLE_RANGES["mass"], PLAUSIBLE_RANGES["length"]
+        bounds = {"particle_mass": (res.particle_mass, top_mass[2], top_mass[1]),
+                  "softening": (res.softening, top_length[2], top_length[1]),
+                  "h_min": (res.h_min, top_length[2], top_length[1])}
         for key, (value, unit, top) in bounds.items():
             if key in self._overrides or value is None:
                 continue

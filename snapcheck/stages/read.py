@@ -10,9 +10,9 @@ import numpy as np
 
 from ..criteria.resolution import Resolution
 from ..errors import CorruptDataError, SnapshotError
-from ..units import AT_H_MIN_RTOL, X_H, format_number, to_internal
+from ..units import AT_H_MIN_RTOL, PLAUSIBLE_RANGES, X_H, format_number, to_internal
 
-_MAX_PARTICLE_MASS_MSUN = 1e20  # a gas particle above this (the CLI's mass bound) means damaged masses or units
+_MAX_PARTICLE_MASS_MSUN = PLAUSIBLE_RANGES["mass"][1]  # above it: damaged masses or units (PLAUSIBLE_RANGES is in Msun)
 
 __all__ = ["SnapshotInfo", "GasColumns", "read_info", "read_gas", "at_h_min_mask"]
 

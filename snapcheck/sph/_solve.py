@@ -297,9 +297,19 @@ def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2,
     R2box = R2 * (1.0 + 1e-9)  # a leaf is skipped only when clearly outside (rounding)
     n = 0
     for leaf in range(nl):
-        gx = max(abs(lbox[leaf, 0] - px) - lbox[leaf, 3], 0.0)
-        gy = max(abs(lbox[leaf, 1] - py) - lbox[leaf, 4], 0.0)
-        gz = max(abs(lbox[leaf, 2] - pz) - lbox[leaf, 5], 0.0)
+        ex = lbox[leaf, 0] - px
+        ey = lbox[leaf, 1] - py
+        ez = lbox[leaf, 2] - pz
+        if lrange[leaf, 2] != 1:
+            # a leaf across the half-box from the centre: its particles take their own minimum
+            # image, which for some of them is not the image of the leaf's box centre, so the box
+            # is tested in the image nearest the particle (periodic distance from p to the box)
+            ex = minimum_image(ex, box[0], periodic)
+            ey = minimum_image(ey, box[1], periodic)
+            ez = minimum_image(ez, box[2], periodic)
+        gx = max(abs(ex) - lbox[leaf, 3], 0.0)
+        gy = max(abs(ey) - lbox[leaf, 4], 0.0)
+        gz = max(abs(ez) - lbox[leaf, 5], 0.0)
         if gx * gx + gy * gy + gz * gz >= R2box:
             continue
         k0 = lrange[leaf, 0]

@@ -8,7 +8,7 @@ jumped between the two sides of the root) and were flagged ``converged=False`` w
 import numpy as np
 import pytest
 import unyt
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from snapcheck.sph import DensityConvergenceWarning, _solve, density
@@ -64,6 +64,11 @@ def test_isolated_particles_converge_from_a_support_many_times_too_large(monkeyp
     trust_all=st.booleans(),
     spread=st.floats(0.0, 3.0),
 )
+# found by this test: in a 300 pc periodic box, a group's leaf lying across the half-box from the
+# group centre was skipped by its box in the wrong image, and particle 66 missed 3 of its 84
+# neighbours (H 0.036 % too large, rho 0.19 % too low); _solve._ball_from_leaves now tests such
+# leaves in the image nearest the particle
+@example(seed=487, n_bg=128, clumps=[(76, 5.0)], periodic=True, definition="swift", trust_all=False, spread=0.0)
 def test_any_starting_h_gives_the_brute_force_result(monkeypatch, seed, n_bg, clumps, periodic, definition,
                                                      trust_all, spread):
     """Random starting h (log-uniform over +-spread dex around 10 pc) on clumpy sets."""

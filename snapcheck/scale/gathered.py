@@ -115,7 +115,8 @@ def gathered_star_stage(snap, info, stars, *, link_pc: float, min_members: int, 
     from ..stages.clumps import find_star_clumps
     from ..stages.figure_data import empty_star_map, star_map
 
-    view = snap.view(particle_sets={"stars": stars})  # no gas: the stage must not read the whole gas
+    # the view's gas would be read whole if asked for: a gas centre must come in as centre_pc
+    view = snap.view(particle_sets={"stars": stars})
     clumps = find_star_clumps(view, linking_length_pc=link_pc, min_members=int(min_members), centre_pc=centre_pc,
                               gas_context=info.resolution, workers=workers, centre_note=centre_note)
 

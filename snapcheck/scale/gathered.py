@@ -111,11 +111,20 @@ def gathered_star_stage(snap, info, stars, *, link_pc: float, min_members: int, 
     ``centre_pc``: the galaxy centre when given, or when computed elsewhere (the chunked gas
     centre of a snapshot with too few formed stars, with its ``centre_note``); None: the
     in-memory shrinking-sphere centre of the gathered formed stars.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``centre_pc`` is None and there are too few formed stars for their own centre
+        (:func:`needs_gas_centre`).
     """
+    from ..errors import InvalidParameterError
     from ..stages.clumps import find_star_clumps
     from ..stages.figure_data import empty_star_map, star_map
 
-    # the view's gas would be read whole if asked for: a gas centre must come in as centre_pc
+    if needs_gas_centre(stars, centre_pc):  # the view's gas would be read whole
+        raise InvalidParameterError("centre_pc", None, "needed: too few formed stars for their own centre; pass "
+                                    "the chunked gas centre (snapcheck.scale.stars.chunked_star_side)")
     view = snap.view(particle_sets={"stars": stars})
     clumps = find_star_clumps(view, linking_length_pc=link_pc, min_members=int(min_members), centre_pc=centre_pc,
                               gas_context=info.resolution, workers=workers, centre_note=centre_note)

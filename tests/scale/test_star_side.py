@@ -145,3 +145,21 @@ def test_gathered_stars_are_the_snapshot_stars_in_order(disc, disc_plan, in_memo
     # the cap: 600 B per star must fit one chunk's budget
     assert not can_gather(replace(disc_plan, chunk_budget=int(N_DISC * GATHER_BYTES_PER_STAR) - 1))
     assert can_gather(replace(disc_plan, chunk_budget=int(N_DISC * GATHER_BYTES_PER_STAR)))
+
+
+def test_gathered_stage_refuses_to_read_the_gas_for_a_centre(disc, disc_plan):
+    """Too few formed stars and no centre given: an error, not a read of the whole gas."""
+    import snapcheck
+    from snapcheck.errors import InvalidParameterError
+    from snapcheck.scale.gathered import gather_stars, gathered_star_stage
+    from snapcheck.stages.read import read_info
+
+    snap = snapcheck.open(disc)
+    stars = gather_stars(snap, disc_plan)
+    few = stars.with_columns({k: getattr(stars, k)[:5] for k in ("coordinates", "masses", "particle_ids",
+                                                              "birth_times", "velocities")})
+    with pytest.raises(InvalidParameterError, match="centre_pc"):
+        gathered_star_stage(snap, read_info(snap), few, link_pc=25.0, min_members=20)
+    clumps, _ = gathered_star_stage(snap, read_info(snap), few, link_pc=25.0, min_members=20,
+                                    centre_pc=np.array([9600.0, 5000.0, 5000.0]))
+    assert clumps.n_stars == 5

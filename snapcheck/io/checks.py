@@ -177,7 +177,8 @@ def check_column(filename, where: str, name: str, data: np.ndarray, unit: str | 
     unit : str, optional
         Their unit; with it, coordinates farther than the largest box side from the origin are
         refused (a damaged length unit: without the check, such positions make the shrinking-sphere
-        centre and the FoF grid run without end).
+        centre and the FoF grid run without end), and so are two or more positions all within the
+        smallest box side of the origin (a length unit of 1e-300 cm collapses the set to a point).
     """
     if name in POSITIVE_COLUMNS + ("coordinates",) and np.asarray(data).dtype.kind not in "fiu":
         raise CorruptDataError(filename, f"{where}: dtype {np.asarray(data).dtype}, expected numbers")
@@ -188,6 +189,10 @@ def check_column(filename, where: str, name: str, data: np.ndarray, unit: str | 
             limit = float(unyt.unyt_quantity(BOX_RANGE_PC[1], "pc").to_value(unit))
             bad = np.abs(data) > limit
             what = f"positions beyond {BOX_RANGE_PC[1]:.0e} pc (the length unit is damaged)"
+            tiny = float(unyt.unyt_quantity(BOX_RANGE_PC[0], "pc").to_value(unit))
+            if not bad.any() and len(data) > 1 and float(np.abs(data).max()) < tiny:
+                raise CorruptDataError(filename, f"{where}: all {len(data)} positions within "
+                                       f"{BOX_RANGE_PC[0]:.0e} pc of the origin (the length unit is damaged)")
     elif name in POSITIVE_COLUMNS:
         bad = ~(np.isfinite(data) & (data > 0))
         what = "zero, negative, NaN or infinite values"

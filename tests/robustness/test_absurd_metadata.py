@@ -66,6 +66,9 @@ GADGET_DAMAGE = [
     ("Parameters", "SofteningComovingClass0", 1e300, "softening"),
     # star positions of ~1e300 kpc: the shrinking-sphere centre ran without end
     ("PartType4/Coordinates", "to_cgs", 1e300, "/PartType4/Coordinates holds positions beyond"),
+    # every position collapsed onto the origin: the gas gave exit 4 (cannot judge), the stars an audit
+    ("PartType0/Coordinates", "to_cgs", 1e-300, "/PartType0/Coordinates: all 32768 positions within 1e-10 pc"),
+    ("PartType4/Coordinates", "to_cgs", 1e-300, "/PartType4/Coordinates: all 2048 positions within 1e-10 pc"),
 ]
 
 

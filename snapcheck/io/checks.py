@@ -185,12 +185,14 @@ def check_column(filename, where: str, name: str, data: np.ndarray, unit: str | 
     if name == "coordinates":
         bad = ~np.isfinite(data)
         what = "NaN or infinite values"
-        if unit is not None and not bad.any():
+        if unit is not None and data.size and not bad.any():
+            # the largest |x| from min and max: no temporary array on every read of the positions
+            reach = max(-float(data.min()), float(data.max()))
             limit = float(unyt.unyt_quantity(BOX_RANGE_PC[1], "pc").to_value(unit))
-            bad = np.abs(data) > limit
-            what = f"positions beyond {BOX_RANGE_PC[1]:.0e} pc (the length unit is damaged)"
-            tiny = float(unyt.unyt_quantity(BOX_RANGE_PC[0], "pc").to_value(unit))
-            if not bad.any() and len(data) > 1 and float(np.abs(data).max()) < tiny:
+            if reach > limit:
+                bad = np.abs(data) > limit
+                what = f"positions beyond {BOX_RANGE_PC[1]:.0e} pc (the length unit is damaged)"
+            elif len(data) > 1 and reach < float(unyt.unyt_quantity(BOX_RANGE_PC[0], "pc").to_value(unit)):
                 raise CorruptDataError(filename, f"{where}: all {len(data)} positions within "
                                        f"{BOX_RANGE_PC[0]:.0e} pc of the origin (the length unit is damaged)")
     elif name in POSITIVE_COLUMNS:

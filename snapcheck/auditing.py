@@ -587,7 +587,7 @@ class _ChunkedStarStage:
     def result(self, plan) -> tuple:
         """(ClumpResult, the star map's function of it), on the audit's (region) ``plan``."""
         from .scale.gathered import gather_stars, needs_gas_centre
-        from .scale.stars import chunked_star_side
+        from .scale.stars import chunked_gas_centre
 
         self._decide(plan)
         if self.done is not None:
@@ -600,8 +600,7 @@ class _ChunkedStarStage:
             self.stars = gather_stars(self.snap, plan, self.region)
         centre, note = self.centre_pc, None
         if needs_gas_centre(self.stars, centre):  # the gas centre, by passes over the chunks
-            side = chunked_star_side(self.snap, plan, self.engine, region=self.region)
-            centre, note = side["centre_pc"], side["note"]
+            centre, note, _ = chunked_gas_centre(plan, self.engine, region=self.region)
         return self._stage(centre, note)
 
 

@@ -124,7 +124,7 @@ def gathered_star_stage(snap, info, stars, *, link_pc: float, min_members: int, 
 
     if needs_gas_centre(stars, centre_pc):  # the view's gas would be read whole
         raise InvalidParameterError("centre_pc", None, "needed: too few formed stars for their own centre; pass "
-                                    "the chunked gas centre (snapcheck.scale.stars.chunked_star_side)")
+                                    "the chunked gas centre (snapcheck.scale.stars.chunked_gas_centre)")
     view = snap.view(particle_sets={"stars": stars})
     clumps = find_star_clumps(view, linking_length_pc=link_pc, min_members=int(min_members), centre_pc=centre_pc,
                               gas_context=info.resolution, workers=workers, centre_note=centre_note)

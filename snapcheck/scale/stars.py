@@ -63,7 +63,8 @@ from .engines import map_chunks
 from .ghosts import read_owned
 from .plan import box_distance
 
-__all__ = ["StarSelection", "ChunkedSphere", "chunked_centre", "chunked_star_map", "chunked_star_side", "engine_for",
+__all__ = ["StarSelection", "ChunkedSphere", "chunked_centre", "chunked_gas_centre", "chunked_star_map",
+           "chunked_star_side", "engine_for",
            "CACHE_ROWS", "DRIVER_ROWS"]
 
 CACHE_ROWS = 2_000_000
@@ -328,14 +329,26 @@ def chunked_star_side(snap, plan, engine=None, *, centre_pc=None, region=None) -
     if centre_pc is not None:
         out["centre_pc"] = np.asarray(centre_pc, np.float64).reshape(3)
         return out
-    if out["n_formed"] >= MIN_STARS_FOR_CENTRE:
-        n, sums, use_stars = out["n_formed"], star_sums, True
-    else:
-        sel = StarSelection("gas", None, region)
-        engine = engine_for(plan, "gas", gas_engine)
-        gas = map_chunks(partial(_count_pass, plan, sel), plan.chunks, engine, progress=False)
-        n, sums, use_stars = int(sum(c[1] for c in gas)), np.sum([c[2] for c in gas], axis=0), False
-        out["passes"] += 1
-    c, passes = chunked_centre(plan, sel, n, sums, engine)
-    out.update(centre_pc=c, note=centre_note(c, use_stars), passes=out["passes"] + passes)
+    if out["n_formed"] < MIN_STARS_FOR_CENTRE:
+        c, note, passes = chunked_gas_centre(plan, gas_engine, region=region)
+        out.update(centre_pc=c, note=note, passes=out["passes"] + passes)
+        return out
+    c, passes = chunked_centre(plan, sel, out["n_formed"], star_sums, engine)
+    out.update(centre_pc=c, note=centre_note(c, True), passes=out["passes"] + passes)
     return out
+
+
+def chunked_gas_centre(plan, engine=None, *, region=None) -> tuple:
+    """(centre [pc], its note, passes): the shrinking-sphere centre of the gas (of a region's gas).
+
+    The centre of a snapshot with fewer than :data:`snapcheck.stages.clumps.MIN_STARS_FOR_CENTRE`
+    formed stars, as the in-memory clump stage takes it.
+    """
+    from ..stages.clumps import centre_note
+
+    sel = StarSelection("gas", None, region)
+    engine = engine_for(plan, "gas", engine)
+    gas = map_chunks(partial(_count_pass, plan, sel), plan.chunks, engine, progress=False)
+    n, sums = int(sum(c[1] for c in gas)), np.sum([c[2] for c in gas], axis=0)
+    c, passes = chunked_centre(plan, sel, n, sums, engine)
+    return c, centre_note(c, False), passes + 1

@@ -18,7 +18,7 @@ from unyt import unyt_array, unyt_quantity
 
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError
 from ..sph.kernels import get_kernel
-from ..units import X_H, format_number, m_H
+from ..units import PLAUSIBLE_RANGES, X_H, format_number, m_H
 from . import checks
 from ._fields import PART_TYPE_NAMES
 from ._hdf5 import open_file
@@ -702,8 +702,6 @@ class Snapshot:
 
     def _check_plausible(self, res) -> None:
         """Refuse resolution values from the file beyond any simulation (damaged attributes or units)."""
-        from ..units import PLAUSIBLE_RANGES
-
         top_mass, top_length = PLAUSIBLE_RANGES["mass"], PLAUSIBLE_RANGES["length"]
         bounds = {"particle_mass": (res.particle_mass, top_mass[2], top_mass[1]),
                   "softening": (res.softening, top_length[2], top_length[1]),

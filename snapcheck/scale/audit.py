@@ -13,7 +13,7 @@ leave a chunk.
 from __future__ import annotations
 
 import time
-from functools import partial
+from functools import cache, partial
 
 import numpy as np
 import unyt
@@ -95,9 +95,7 @@ def gas_chunk(plan, info, condition_ii: str, h_min_pc: float, tolerance: float, 
     return part, stats
 
 
-_WARM = []
-
-
+@cache
 def warm_driver() -> None:
     """Import the clump stage's modules and load numba's FoF kernel in this process (once).
 
@@ -111,12 +109,9 @@ def warm_driver() -> None:
     )
     from . import stars  # noqa: F401
 
-    if _WARM:
-        return
     x = np.random.default_rng(0).random((300, 3))
     fof(x, 0.05, boxsize=1.0, workers=1)
     fof(x, 0.05, boxsize=None, min_members=2)
-    _WARM.append(True)
 
 
 def chunked_gas_partials(snap, info, *, plan, engine=None, condition_ii: str = "fit", h_min_pc: float = 0.0,

@@ -85,6 +85,9 @@ IN_MEMORY_BYTES_PER_GAS = 370
 DEFAULT_MEMORY_BUDGET = 8_000_000_000
 """Snapshots whose estimated in-memory audit exceeds this (about 2e7 gas particles) run chunked at it."""
 
+MEMORY_SCOPES = ("audit", "process")
+"""What ``memory_limit`` bounds on the serial loop: the memory the audit adds, or the whole process."""
+
 STAGES = ("read", "density", "zones", "clumps", "recommendations", "figures")
 """The timed stages of one snapshot, in order (the verdict is instantaneous)."""
 
@@ -246,7 +249,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
           linking_length=25 * unyt.pc, min_members: int | None = None, centre=None,
           workers: int | None = None, progress=None, quick: bool = False,
           condition_ii: str = "fit", n_sim_max=None, memory_limit=None, client=None, region=None,
-          density_tolerance: float = DEFAULT_DENSITY_TOLERANCE, min_chunks: int = 1) -> AuditResult:
+          density_tolerance: float = DEFAULT_DENSITY_TOLERANCE, min_chunks: int = 1,
+          memory_scope: str = "audit") -> AuditResult:
     """Audit one or several snapshots for artificial clumping (Ploeckinger et al. 2023, sec. 4).
 
     Parameters
@@ -295,6 +299,12 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
         memory, unless the snapshot's estimated in-memory audit (:data:`IN_MEMORY_BYTES_PER_GAS`
         per gas particle) exceeds :data:`DEFAULT_MEMORY_BUDGET`, in which case it runs chunked
         at that budget. The numbers are the same either way (docs/scale.md).
+    memory_scope : {"audit", "process"}
+        What ``memory_limit`` bounds on the serial loop: ``"audit"`` (default), the memory the
+        audit adds to this process (a notebook's own arrays do not count, nor does loading
+        snapcheck's compiled kernels, which stay loaded like any import); ``"process"``, this
+        whole process's resident memory (the command line: a batch job's memory per core). A
+        Dask worker's limit is always the whole worker process's.
     client : distributed.Client or str, optional
         Run the chunks on Dask: a Client, ``"local:N"`` (a LocalCluster of N one-thread worker
         processes, ``memory_limit`` each) or a scheduler address ``"tcp://host:8786"``.
@@ -331,6 +341,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
     """
     options = _check_options(linking_length=linking_length, h_min_recompute=h_min_recompute,
                              min_members=min_members, centre=centre, condition_ii=condition_ii, n_sim_max=n_sim_max)
+    if memory_scope not in MEMORY_SCOPES:
+        raise InvalidParameterError("memory_scope", memory_scope, f"must be one of {', '.join(MEMORY_SCOPES)}")
     snaps = open_all(snap_or_snaps, resolution_overrides)
     report_stage = _progress_reporter(progress, len(snaps) * len(STAGES))
     own_client = isinstance(client, str)
@@ -351,7 +363,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
             else:
                 audits.append(_audit_chunked(snap, workers=workers, quick=quick, report_stage=report_stage,
                                              density_tolerance=density_tolerance, memory_limit=limit, engine=engine,
-                                             region=region, min_chunks=min_chunks, progress=progress, **options))
+                                             region=region, min_chunks=min_chunks, progress=progress,
+                                             memory_scope=memory_scope, **options))
     finally:
         if own_client and engine is not None:
             cluster = getattr(engine, "cluster", None)
@@ -485,15 +498,16 @@ def _memory_limit_for(snap, memory_limit, engine, region):
 
 
 def _audit_chunked(snap, *, h_rec_pc, link_pc, min_members, centre_pc, workers, quick, condition_ii, n_sim_max_cm3,
-                   report_stage, density_tolerance, memory_limit, engine, region, min_chunks, progress) -> SnapshotAudit:
+                   report_stage, density_tolerance, memory_limit, engine, region, min_chunks, progress,
+                   memory_scope="audit") -> SnapshotAudit:
     """Audit one snapshot in chunks: the gas stages per chunk (serial or Dask), combined; then the rest once."""
     from .scale import parse_memory, plan_chunks, region_chunks
     from .scale.audit import chunked_gas_partials, warm_driver
-    from .scale.engines import CHUNKS_PER_WORKER, DASK_MEMORY_FRACTION, n_workers, worker_baseline
+    from .scale.engines import CHUNKS_PER_WORKER, DASK_MEMORY_FRACTION, n_workers, process_baseline, worker_baseline
 
     clock = _Clock(report_stage)
     info = read_info(snap)
-    baseline = None  # the serial loop: this process's resident memory
+    baseline = process_baseline() if memory_scope == "process" else 0  # the serial loop
     if engine is not None:  # every worker gets work: at least CHUNKS_PER_WORKER chunks each
         min_chunks = max(int(min_chunks), CHUNKS_PER_WORKER * n_workers(engine))
         # a worker's own memory counts against its limit, and Dask kills it at 95 % of the limit

@@ -27,3 +27,16 @@ def fixtures_path() -> Path:
 
 DOC_BLOCKS_NOT_RUN = pytest.StashKey[list]()
 """tests/test_docs.py stores here the documentation blocks marked ``skip-test``, with their reasons."""
+
+
+def run_cli(args, *, timeout: float = 600, env: dict | None = None):
+    """``snapcheck ARGS`` in a process of its own, as a user runs it: a CompletedProcess with text output.
+
+    For what depends on the process itself (its memory, signals, exit codes of the interpreter),
+    which an in-process ``snapcheck.cli.main`` call inside the test process would not show.
+    """
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "snapcheck", *map(str, args)], capture_output=True, text=True,
+                          timeout=timeout, env=None if env is None else {**os.environ, **env})

@@ -98,8 +98,8 @@ def register(subparsers) -> argparse.ArgumentParser:
 def _add_scale_options(p) -> None:
     s = p.add_argument_group("large snapshots (spatial chunks with ghost layers; docs/scale.md)")
     s.add_argument("--memory-limit", metavar="BYTES", default=None,
-                   help="audit in chunks that fit this memory per process, e.g. 2GB (default: in memory, unless "
-                   "the snapshot needs more than 8GB)")
+                   help="audit in chunks so that no process of the audit exceeds this resident memory, e.g. 2GB "
+                   "(default: in memory, unless the snapshot needs more than 8GB)")
     s.add_argument("--dask", metavar="SPEC", default=None,
                    help="run the chunks on Dask: local:N (a LocalCluster of N worker processes) or a scheduler "
                    "address tcp://host:8786; needs pip install 'snapcheck[dask]'")
@@ -143,6 +143,7 @@ def _scale_kwargs(args) -> dict:
                                 ("region", args.region)) if v is not None}
     if args.density_tolerance is not None:
         out["density_tolerance"] = args.density_tolerance
+    out["memory_scope"] = "process"  # this process is the audit: the limit bounds all of it
     return out
 
 

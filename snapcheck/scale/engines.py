@@ -18,7 +18,8 @@ import uuid
 
 from ..errors import InvalidParameterError
 
-__all__ = ["engine_name", "make_client", "map_chunks", "n_workers", "wait_warm", "warm_workers", "worker_baseline",
+__all__ = ["engine_name", "make_client", "map_chunks", "n_workers", "process_baseline", "wait_warm", "warm_workers",
+           "worker_baseline",
            "CHUNKS_PER_WORKER",
            "DASK_MEMORY_FRACTION", "WORKER_BASELINE_BYTES"]
 
@@ -127,6 +128,18 @@ def _rss_bytes() -> int:
 
     status = process_memory()
     return status[0] if status else 0
+
+
+def process_baseline() -> int:
+    """Resident memory [bytes] of this process with snapcheck's kernels loaded (loads them first).
+
+    What a limit on the whole process (``memory_scope="process"``, the command line) leaves for
+    the chunks is the limit minus this.
+    """
+    from .plan import warm_up
+
+    warm_up(parallel=True)
+    return _rss_bytes()
 
 
 def worker_baseline(client) -> int:

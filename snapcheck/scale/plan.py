@@ -17,6 +17,7 @@ Lengths are physical kpc throughout.
 from __future__ import annotations
 
 import heapq
+import math
 import os
 import tempfile
 import tracemalloc
@@ -43,34 +44,47 @@ __all__ = [
     "reset_peak_memory",
     "sample_solve",
     "BYTES_PER_PARTICLE_BOUND",
+    "format_bytes",
     "parse_memory",
     "plan_chunks",
 ]
 
 
 def parse_memory(value) -> int:
-    """Bytes from ``2e9``, ``"2GB"``, ``"512MiB"``."""
+    """Bytes from ``2e9``, ``"2GB"``, ``"512MiB"``: a positive, finite amount of at most 1 PB."""
+    problem = 'must look like "2GB" or "512MiB"'
+    if isinstance(value, (bool, np.bool_)):
+        raise InvalidParameterError("memory_limit", value, problem)
     if isinstance(value, (int, float, np.integer, np.floating)):
-        out = int(value)
+        number, factor = float(value), 1.0
     else:
         text = str(value).strip().replace(" ", "")
         units = {"KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40, "KB": 1e3, "MB": 1e6, "GB": 1e9, "TB": 1e12,
                  "K": 1e3, "M": 1e6, "G": 1e9, "B": 1}
-        for suffix, factor in units.items():
-            if text.upper().endswith(suffix):
-                try:
-                    out = int(float(text[: -len(suffix)]) * factor)
-                except ValueError:
-                    raise InvalidParameterError("memory_limit", value, 'must look like "2GB" or "512MiB"') from None
-                break
-        else:
-            try:
-                out = int(float(text))
-            except ValueError:
-                raise InvalidParameterError("memory_limit", value, 'must look like "2GB" or "512MiB"') from None
-    if out <= 0:
+        suffix = next((u for u in units if text.upper().endswith(u)), "")
+        factor = units.get(suffix, 1.0)
+        try:
+            number = float(text[: len(text) - len(suffix)])
+        except ValueError:
+            raise InvalidParameterError("memory_limit", value, problem) from None
+    total = number * factor
+    if not math.isfinite(total) or total > MAX_MEMORY_BYTES:
+        raise InvalidParameterError("memory_limit", value, f"must be finite, at most {format_bytes(MAX_MEMORY_BYTES)}")
+    if total < 1:
         raise InvalidParameterError("memory_limit", value, "must be positive")
-    return out
+    return int(total)
+
+
+MAX_MEMORY_BYTES = 1e15
+"""The largest memory limit accepted (1 PB): beyond any one process."""
+
+
+def format_bytes(n: float) -> str:
+    """``1.5GB``, ``380MB``: a byte count as the memory options take it (decimal units)."""
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= size:
+            return f"{n / size:.3g}{unit}"
+    return f"{int(n)}B"
 
 
 def box_distance(lo, hi, blo, bhi, box=None):
@@ -524,7 +538,7 @@ def chunk_estimate(plan_like, cells) -> dict:
 def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_particle: float | None = None,
                 work=None, linking_length=None, ghost_margin: float = 1.1, density_type: str | None = "gas",
                 fof_type: str | None = "stars", cells_per_side: int | None = None, scratch: str | None = None,
-                baseline: int | None = None, check: bool = True, grid=None, client=None,
+                baseline: int = 0, check: bool = True, grid=None, client=None,
                 while_measuring=None) -> ChunkPlan:
     """Split a snapshot into chunks of whole cells whose work fits ``memory_limit``.
 
@@ -532,7 +546,7 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     ----------
     snap : str, os.PathLike or snapcheck.io.Snapshot
     memory_limit : int or str
-        Bytes per process (``"2GB"``); a chunk may use this minus the process baseline.
+        Bytes (``"2GB"``); a chunk's work may use this minus ``baseline``.
     min_chunks : int
         Split further until there are at least this many chunks.
     bytes_per_particle : float, optional
@@ -552,8 +566,11 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         Grid of the binning pass (files without a cell table).
     scratch : str, optional
         Directory of the binning pass's row-to-cell files.
-    baseline : int, optional
-        Bytes the process uses before any chunk (default: this process's resident memory now).
+    baseline : int
+        Bytes of the process that count against the limit before any chunk: 0 (the default) when
+        the limit bounds what the audit adds to the process; the resident memory of the process
+        with snapcheck's kernels loaded when it bounds the whole process (the command line, a Dask
+        worker; :func:`snapcheck.scale.engines.process_baseline`).
     check : bool
         Check every member file first (:func:`snapcheck.scale.read.check_members`).
     grid : int or tuple of 3 int, optional
@@ -589,14 +606,13 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     if check:
         check_members(source)
     limit = parse_memory(memory_limit)
-    if baseline is None:
-        st = process_memory()
-        baseline = st[0] if st else 0
-    budget = limit - baseline
+    budget = limit - int(baseline)
     if budget < 0.1 * limit:
+        smallest = math.ceil(int(baseline) * 1.05 / 0.9 / 1e7) * 1e7  # 5 % for the process's own variation
         raise InvalidParameterError("memory_limit", memory_limit,
                                     f"leaves {budget / 1e6:.0f} MB for a chunk after the process's own "
-                                    f"{baseline / 1e6:.0f} MB; raise it")
+                                    f"{baseline / 1e6:.0f} MB; the smallest limit that works is "
+                                    f"{format_bytes(smallest)}")
     if linking_length is not None and not isinstance(linking_length, (int, float)):
         linking_length = float(to_internal(linking_length, "length", "linking_length")) / 1000.0
     if density_type not in source.types:

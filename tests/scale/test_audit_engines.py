@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 import unyt
 from scale_support import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars, particle_columns, stored_h
+from snapcheck_testing import run_cli
 
 ZONE_RTOL = 1e-10
 QUANTILE_RTOL = 2.5e-4  # RatioHistogram: within 10**(step/2) = 1 +- 1.15e-4 of np.quantile, each
@@ -243,23 +244,24 @@ def test_real_cosmological_outputs_chunked_equal_in_memory(fixture_file, relativ
     assert_same_audit(a, b)
 
 
-def test_cli_memory_limit_and_region(zone_snapshot, in_memory, tmp_path, capsys):
-    """``snapcheck audit --memory-limit 4GB [--region sphere=...]``: summary.json states the engine and region."""
-    import json
+def test_cli_memory_limit_and_region(zone_snapshot, in_memory, tmp_path):
+    """``snapcheck audit --memory-limit 4GB [--region sphere=...]``: summary.json states the engine and region.
 
-    from snapcheck.cli import main
+    Run as the user runs it, in a process of its own: on the command line the limit bounds the whole
+    process, so the test process's own memory must not count.
+    """
+    import json
 
     out = tmp_path / "summary.json"
     cmd = ["audit", str(zone_snapshot), "--json", str(out), "-q", "--min-members", "20", "--memory-limit", "4GB"]
-    assert main(cmd) == 0  # flagged, without --fail-if-zone-mass
+    assert run_cli(cmd).returncode == 0  # flagged, without --fail-if-zone-mass
     snap = json.loads(out.read_text())["snapshots"][0]
     assert snap["engine"]["engine"] == "serial" and snap["engine"]["region"] is None
     ref = in_memory.snapshots[0].zone_mass_recomputed_Msun
     assert _rel(snap["runaway_zone"]["mass_recomputed_Msun"], ref) <= ZONE_RTOL
-    with pytest.raises(SystemExit) as bad:
-        main(cmd + ["--region", "sphere=5,5,5"])
-    assert bad.value.code == 2 and "sphere needs 4 numbers" in capsys.readouterr().err
-    assert main(cmd + ["--region", "sphere=5000,5000,5000,1500pc"]) == 0
+    bad = run_cli(cmd + ["--region", "sphere=5,5,5"])
+    assert bad.returncode == 2 and "sphere needs 4 numbers" in bad.stderr
+    assert run_cli(cmd + ["--region", "sphere=5000,5000,5000,1500pc"]).returncode == 0
     snap = json.loads(out.read_text())["snapshots"][0]
     assert snap["engine"]["region"] == "sphere centre (5, 5, 5) kpc, radius 1.5 kpc"
     assert 0 < snap["gas"]["count"] < N_GAS

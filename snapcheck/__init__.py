@@ -20,7 +20,7 @@ Criteria (the paper's physics)
 Clumps
     clumps (subpackage), find_clumps
 Audit
-    audit, AuditResult
+    audit, AuditOptions, AuditResult, pipeline (subpackage)
 Errors
     SnapcheckError and its subclasses in :mod:`snapcheck.errors`
 
@@ -67,8 +67,10 @@ _LAZY = {
     # synthetic snapshots
     "synth": "snapcheck.synth:",
     # audit
-    "audit": "snapcheck.auditing:audit",
-    "AuditResult": "snapcheck.auditing:AuditResult",
+    "audit": "snapcheck.pipeline:audit",
+    "AuditResult": "snapcheck.pipeline:AuditResult",
+    "AuditOptions": "snapcheck.options:AuditOptions",
+    "pipeline": "snapcheck.pipeline:",
     # units and errors
     "units": "snapcheck.units:",
     "errors": "snapcheck.errors:",

@@ -38,7 +38,13 @@ __all__ = [
     "GAMMA",
     "MU",
     "DEFAULT_ETA",
+    "DEFAULT_LINKING_LENGTH_PC",
+    "DEFAULT_DENSITY_TOLERANCE",
+    "IN_MEMORY_BYTES_PER_GAS",
+    "DEFAULT_MEMORY_BUDGET",
+    "DEFAULT_WORKER_MEMORY",
     "AT_H_MIN_RTOL",
+    "at_h_min_mask",
     "L_SOFT_PER_EPS",
     "PLAUSIBLE_RANGES",
     "CONSTANT_SOURCES",
@@ -73,9 +79,37 @@ AT_H_MIN_RTOL = 1e-4
 storage and SWIFT's drift of inactive particles' h. On the SWIFT fixture coldbox_hmin_large_0004 it counts
 22,871 of 32,768 particles, of which 22,815 hold h_min exactly (fixtures/swift/README.md). The audit's at-h_min
 mask and quick mode (``particles="at_h_min"``) must both use it."""
+
+
+def at_h_min_mask(h_stored, h_min) -> np.ndarray:
+    """Stored h equal to h_min within :data:`AT_H_MIN_RTOL` (float32 storage, SWIFT's drift), as a bool array.
+
+    ``h_stored`` and ``h_min`` in the same unit; False everywhere when h_min is not positive and finite.
+    """
+    h_min = float(h_min)
+    if not (h_min > 0 and np.isfinite(h_min)):
+        return np.zeros(np.shape(h_stored), bool)
+    return np.asarray(h_stored) <= h_min * (1.0 + AT_H_MIN_RTOL)
+
+
 L_SOFT_PER_EPS = 1.5
 """Gravitational resolution scale over the Plummer-equivalent softening, l_soft = 1.5 epsilon
 (Ploeckinger et al. 2023, sec. 3.2)."""
+DEFAULT_LINKING_LENGTH_PC = 25.0
+"""FoF linking length of the clump finder on the star particles [pc] (Ploeckinger et al. 2023, sec. 4)."""
+DEFAULT_DENSITY_TOLERANCE = 1e-10
+"""Relative tolerance of the audit's h-rho solve, in memory and per chunk: tight enough that a chunked
+audit equals the in-memory one to rounding (SWIFT's own ``SPH:h_tolerance`` is 1e-4; docs/scale.md)."""
+
+# --- memory: when the audit runs in chunks, and with what --------------------------------------
+IN_MEMORY_BYTES_PER_GAS = 370
+"""Measured growth of the in-memory audit's peak memory per gas particle (snapcheck 0.1, 1e6-3e7 gas)."""
+DEFAULT_MEMORY_BUDGET = 8_000_000_000
+"""Bytes: snapshots whose estimated in-memory audit exceeds this (about 2e7 gas particles) run in chunks
+within it."""
+DEFAULT_WORKER_MEMORY = "2GB"
+"""Memory limit per Dask worker when none is given (the LocalCluster of ``--dask local:N`` and the plan)."""
+
 PLAUSIBLE_RANGES = {"length": (1e-10, 1e10, "pc"), "mass": (1e-10, 1e20, "Msun"), "time": (1e-10, 1e10, "Myr"),
                     "temperature": (1e-10, 1e12, "K"), "number_density": (1e-20, 1e30, "cm**-3")}
 """Magnitudes of a resolution quantity, per kind: (smallest positive, largest, unit). Far outside any
@@ -91,6 +125,7 @@ CONSTANT_SOURCES = {
     "DEFAULT_ETA": "SWIFT default SPH:resolution_eta",
     "AT_H_MIN_RTOL": "SWIFT default SPH:h_tolerance",
     "L_SOFT_PER_EPS": "Ploeckinger et al. (2023), sec. 3.2",
+    "DEFAULT_LINKING_LENGTH_PC": "Ploeckinger et al. (2023), sec. 4",
 }
 
 G = unyt.physical_constants.G

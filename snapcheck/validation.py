@@ -1,18 +1,13 @@
-"""Argument checks shared by the public functions: worker counts, periodic boxes, positive values.
+"""Argument checks shared by the public functions: worker counts, periodic box sides, positive values.
 
 Every check raises :class:`snapcheck.errors.InvalidParameterError` naming the argument, its value and
-what is wrong, so that each public function reports bad input the same way. The periodic helpers
-come in two forms: :func:`wrap_into_box` folds positions into ``[0, L)`` (NumPy, at the API
-boundary) and :func:`minimum_image` is the jitted minimum-image separation used by the numba
-cores (:mod:`snapcheck.sph`, :mod:`snapcheck.clumps`).
+what is wrong, so that each public function reports bad input the same way. The periodic geometry
+itself (folding into the box, the minimum image) is :mod:`snapcheck.geometry`.
 
 Examples
 --------
->>> import numpy as np
->>> wrap_into_box(np.array([[-1.0, 5.0, 10.0]]), np.array([10.0, 10.0, 10.0])).tolist()
-[[9.0, 5.0, 0.0]]
->>> minimum_image(9.0, 10.0, True)
--1.0
+>>> box_sides(10.0).tolist()
+[10.0, 10.0, 10.0]
 """
 
 from __future__ import annotations
@@ -22,7 +17,7 @@ import numpy as np
 
 from .errors import InvalidParameterError
 
-__all__ = ["worker_count", "wrap_into_box", "minimum_image", "positive_finite", "box_sides"]
+__all__ = ["worker_count", "positive_finite", "box_sides"]
 
 
 def worker_count(workers) -> int:
@@ -69,28 +64,3 @@ def box_sides(box, name: str = "boxsize") -> np.ndarray:
     if arr.shape != (3,):
         raise InvalidParameterError(name, box, "must be one value or one per axis")
     return positive_finite(arr, name).copy()
-
-
-def wrap_into_box(pos: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """Positions folded into ``[0, L)`` per axis (same unit as ``box``).
-
-    ``x % L`` is exactly ``L`` for tiny negative ``x`` (rounding); such values are folded to 0.
-    The input is returned unchanged (not copied) when it is inside the box already.
-    """
-    pos = np.asarray(pos, dtype=np.float64)
-    if np.all((pos >= 0) & (pos < box)):
-        return pos
-    out = np.mod(pos, box)
-    out[out >= box] = 0.0
-    return out
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def minimum_image(dx: float, side: float, periodic: bool) -> float:
-    """Separation ``dx`` (both points inside ``[0, side)``) folded to ``[-side/2, side/2]``."""
-    if periodic:
-        if dx > 0.5 * side:
-            return dx - side
-        if dx < -0.5 * side:
-            return dx + side
-    return dx

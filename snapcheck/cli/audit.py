@@ -168,7 +168,7 @@ def run(args) -> int:
     import unyt
 
     from .. import outputs
-    from ..auditing import audit, open_all
+    from ..pipeline import audit, open_all
     from ..report import write_report
 
     overrides = _overrides(args)

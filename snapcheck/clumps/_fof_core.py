@@ -29,7 +29,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..validation import minimum_image
+from ..geometry import minimum_image
 
 # Relative margin that keeps the grid-based shortcuts exact: a cell is at most
 # l / sqrt(3) * (1 - _CELL_MARGIN) wide, and a bounding-box test only prunes when the gap

@@ -25,8 +25,9 @@ import numpy as np
 from unyt import unyt_array
 
 from ..errors import InvalidParameterError, UnitError
+from ..geometry import wrap_into_box
 from ..units import to_internal
-from ..validation import worker_count, wrap_into_box
+from ..validation import worker_count
 from . import _fof_core as _core
 
 __all__ = ["fof", "relabel_groups", "attach_to_nearest", "gadget4_search_radius", "NO_GROUP"]

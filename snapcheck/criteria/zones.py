@@ -114,7 +114,13 @@ __all__ = [
     "max_h_min",
     "min_softening_subk",
     "min_l_soft_subk",
+    "DEFAULT_N_SIM_MAX_CM3",
 ]
+
+DEFAULT_N_SIM_MAX_CM3 = 1e4
+"""Default n_sim,max [cm^-3], the highest density a run is meant to resolve: the reference density of
+the paper's eq. (11), h_min < 8.3 pc (m_B / 1e5 Msun)^1/3 (n_sim,max / 1e4 cm^-3)^-1/3 (Ploeckinger et al.
+2023, sec. 3.1)."""
 
 CONDITION_II = ("fit", "root", "exact", "paper_eq10")
 """How condition (ii) of the runaway zone (lambda_J,s < h_min) is evaluated; see the module notes."""
@@ -790,7 +796,7 @@ def max_h_min(resolution, nH_max=None, eta: float = DEFAULT_ETA, X_H: float = X_
     >>> print(f"{float(max_h_min(1e5 * unyt.Msun, 1e4 * unyt.cm**-3)):.1f} pc")   # eq. (11)
     8.3 pc
     """
-    return _wrap(_h_at_density(resolution, nH_max, 1e4, "nH_max", eta, X_H)[0], "pc")
+    return _wrap(_h_at_density(resolution, nH_max, DEFAULT_N_SIM_MAX_CM3, "nH_max", eta, X_H)[0], "pc")
 
 
 def min_l_soft_subk(resolution, nH_max_subk=None, eta: float = DEFAULT_ETA, X_H: float = X_H):

@@ -21,7 +21,7 @@ import unyt
 from ..errors import CorruptDataError, FieldNotFoundError
 
 __all__ = ["number", "positive_number", "header_counts", "check_vector_dataset", "check_boxsize", "check_column",
-           "POSITIVE_COLUMNS"]
+           "column_problem", "collapsed_positions", "column_message", "POSITIVE_COLUMNS"]
 
 POSITIVE_COLUMNS = ("densities", "smoothing_lengths", "kernel_support", "masses")
 """Columns that must be positive and finite wherever snapcheck uses them (checked on read)."""
@@ -161,45 +161,76 @@ def check_boxsize(filename, where: str, value) -> np.ndarray:
     return arr
 
 
+def column_problem(name: str, data: np.ndarray, unit: str | None = None):
+    """What is wrong with the values of column ``name``: ``(what, bad rows mask)``, or None.
+
+    Coordinates must be finite and, with their ``unit``, within the largest box side
+    (:data:`BOX_RANGE_PC`) of the origin (a damaged length unit: without the check, such positions
+    make the shrinking-sphere centre and the FoF grid run without end); densities, smoothing
+    lengths and masses positive and finite. ``what`` says it in words. The set-wide rule (two or
+    more positions all within the smallest box side of the origin) is :func:`collapsed_positions`.
+    """
+    if name in POSITIVE_COLUMNS + ("coordinates",) and np.asarray(data).dtype.kind not in "fiu":
+        return f"dtype {np.asarray(data).dtype}, expected numbers", None
+    if name == "coordinates":
+        if data.size == 0:
+            return None
+        lo, hi = float(np.min(data)), float(np.max(data))  # no temporary array on every read of the positions
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            bad = ~np.isfinite(data)
+            return "NaN or infinite values", bad.any(axis=-1) if bad.ndim > 1 else bad
+        if unit is not None:
+            limit = float(unyt.unyt_quantity(BOX_RANGE_PC[1], "pc").to_value(unit))
+            if max(-lo, hi) > limit:
+                bad = np.abs(data) > limit
+                return (f"positions beyond {BOX_RANGE_PC[1]:.0e} pc (the length unit is damaged)",
+                        bad.any(axis=-1) if bad.ndim > 1 else bad)
+        return None
+    if name in POSITIVE_COLUMNS:
+        bad = ~(np.isfinite(data) & (data > 0))
+        if bad.any():
+            return "zero, negative, NaN or infinite values", bad.any(axis=-1) if bad.ndim > 1 else bad
+    return None
+
+
+def collapsed_positions(data: np.ndarray, unit: str | None) -> bool:
+    """Two or more positions all within the smallest box side of the origin: a length unit of ~1e-300 cm."""
+    if unit is None or len(data) < 2:
+        return False
+    reach = max(-float(np.min(data)), float(np.max(data)))
+    return reach < float(unyt.unyt_quantity(BOX_RANGE_PC[0], "pc").to_value(unit))
+
+
+def column_message(where: str, what: str, n_bad: int, n: int, first_row: int | None) -> str:
+    """The one line of a bad column: ``/PartType0/Densities holds ... for 3 of 2272 particles (first at row 17)``."""
+    if first_row is None:
+        return f"{where}: {what}"
+    return f"{where} holds {what} for {n_bad} of {n} particles (first at row {first_row})"
+
+
 def check_column(filename, where: str, name: str, data: np.ndarray, unit: str | None = None) -> None:
-    """Coordinates finite (and within :data:`BOX_RANGE_PC` of the origin); densities, smoothing lengths and masses positive and finite.
+    """Refuse a column read whole with :func:`column_problem` or :func:`collapsed_positions` (CorruptDataError).
 
     Parameters
     ----------
     filename : str
-        The snapshot, for the message.
+        The file the values come from, for the message.
     where : str
         The dataset path (``"/PartType0/Densities"``).
     name : str
         snapcheck's column name.
     data : numpy.ndarray
-        The values as read.
+        The values as read (every row of the dataset).
     unit : str, optional
-        Their unit; with it, coordinates farther than the largest box side from the origin are
-        refused (a damaged length unit: without the check, such positions make the shrinking-sphere
-        centre and the FoF grid run without end), and so are two or more positions all within the
-        smallest box side of the origin (a length unit of 1e-300 cm collapses the set to a point).
+        Their unit (for the coordinate ranges).
     """
-    if name in POSITIVE_COLUMNS + ("coordinates",) and np.asarray(data).dtype.kind not in "fiu":
-        raise CorruptDataError(filename, f"{where}: dtype {np.asarray(data).dtype}, expected numbers")
-    if name == "coordinates":
-        bad = ~np.isfinite(data)
-        what = "NaN or infinite values"
-        if unit is not None and data.size and not bad.any():
-            # the largest |x| from min and max: no temporary array on every read of the positions
-            reach = max(-float(data.min()), float(data.max()))
-            limit = float(unyt.unyt_quantity(BOX_RANGE_PC[1], "pc").to_value(unit))
-            if reach > limit:
-                bad = np.abs(data) > limit
-                what = f"positions beyond {BOX_RANGE_PC[1]:.0e} pc (the length unit is damaged)"
-            elif len(data) > 1 and reach < float(unyt.unyt_quantity(BOX_RANGE_PC[0], "pc").to_value(unit)):
-                raise CorruptDataError(filename, f"{where}: all {len(data)} positions within "
-                                       f"{BOX_RANGE_PC[0]:.0e} pc of the origin (the length unit is damaged)")
-    elif name in POSITIVE_COLUMNS:
-        bad = ~(np.isfinite(data) & (data > 0))
-        what = "zero, negative, NaN or infinite values"
-    else:
-        return
-    if bad.any():
-        n_bad = int(bad.any(axis=-1).sum()) if data.ndim > 1 else int(bad.sum())
-        raise CorruptDataError(filename, f"{where} holds {what} for {n_bad} of {len(data)} particles")
+    problem = column_problem(name, data, unit)
+    if problem is not None:
+        what, bad = problem
+        if bad is None:
+            raise CorruptDataError(filename, column_message(where, what, 0, len(data), None))
+        rows = np.flatnonzero(bad)
+        raise CorruptDataError(filename, column_message(where, what, int(rows.size), len(data), int(rows[0])))
+    if name == "coordinates" and collapsed_positions(data, unit):
+        raise CorruptDataError(filename, f"{where}: all {len(data)} positions within {BOX_RANGE_PC[0]:.0e} pc of "
+                               "the origin (the length unit is damaged)")

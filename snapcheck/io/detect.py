@@ -13,6 +13,7 @@ import re
 from ..errors import CorruptDataError, FieldNotFoundError, MissingFileError, UnsupportedFormatError
 from . import gadget, swift
 from ._hdf5 import decode, open_file
+from .cells import virtual_members
 from .metadata import SnapshotMetadata
 
 __all__ = ["resolve_files", "read_metadata", "detect_code"]
@@ -89,21 +90,14 @@ def detect_code(handle) -> str | None:
     return gadget.detect_flavour(handle)
 
 
-def _check_virtual_sources(path: str, handle) -> None:
-    base = os.path.dirname(os.path.abspath(path))
-    for key in handle:
-        if not key.startswith("PartType"):
-            continue
-        for ds in handle[key].values():
-            if not getattr(ds, "is_virtual", False):
-                continue
-            for source in ds.virtual_sources():
-                target = source.file_name
-                full = target if os.path.isabs(target) else os.path.join(base, target)
-                if target != "." and not os.path.exists(full):
-                    raise MissingFileError(full, f"member of the SWIFT virtual snapshot {os.path.basename(path)} "
-                                           "is missing")
-            break
+def _virtual_members(path: str) -> list:
+    """The members of a SWIFT virtual file, each checked to exist (empty for an ordinary file)."""
+    members = virtual_members(path)
+    for i, full in enumerate(members):
+        if not os.path.exists(full):
+            raise MissingFileError(full, f"member {i} of the SWIFT virtual snapshot {os.path.basename(path)} "
+                                   "is missing")
+    return members
 
 
 def read_metadata(path, units: dict | None = None) -> SnapshotMetadata:
@@ -133,8 +127,10 @@ def read_metadata(path, units: dict | None = None) -> SnapshotMetadata:
             raise UnsupportedFormatError(filename, "HDF5 file but not a simulation snapshot: no /Header with "
                                          f"NumPart_ThisFile (top-level groups: {groups})")
         if code == "SWIFT":
-            _check_virtual_sources(files[0], handle)
-            metadata = swift.read_metadata(files, handle, filename)
+            # a virtual file is read through its members: the same rows, faster, and the cell
+            # table's offsets are the members'
+            members = _virtual_members(files[0]) if len(files) == 1 else []
+            metadata = swift.read_metadata(members or files, handle, filename)
         else:
             metadata = gadget.read_metadata(files, handle, filename, units=units)
     for ptype in metadata.particle_types.values():

@@ -12,12 +12,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
-from types import MappingProxyType
 from typing import Any, Mapping
 
 import unyt
 
-__all__ = ["FieldSpec", "ParticleTypeInfo", "SnapshotMetadata", "unit_and_factor", "freeze"]
+__all__ = ["FieldSpec", "ParticleTypeInfo", "SnapshotMetadata", "FrozenMapping", "unit_and_factor", "freeze"]
 
 
 @dataclass(frozen=True)
@@ -83,7 +82,9 @@ class ParticleTypeInfo:
 class SnapshotMetadata:
     """Everything a reader learns about a snapshot without reading particle data.
 
-    Lengths, masses and times are unyt quantities in physical units; mappings are read-only.
+    Lengths, masses and times are unyt quantities in physical units; mappings are read-only. It
+    pickles, so that a :class:`~snapcheck.io.Snapshot` (which pickles as its metadata and
+    overrides) can be sent to the workers of a distributed audit without reopening the file.
     ``resolution_inputs`` maps each resolution field to ``(value, source)``, where ``value`` is
     None when the file does not say (never a guess); ``particle_mass`` may instead be the string
     ``"median"``, meaning "the median of the gas ``masses`` column".
@@ -113,9 +114,33 @@ class SnapshotMetadata:
     virtual: bool = False
 
 
+class FrozenMapping(Mapping):
+    """A read-only mapping that pickles (unlike ``types.MappingProxyType``): metadata travels to Dask workers."""
+
+    __slots__ = ("_data",)
+
+    def __init__(self, data=None):
+        object.__setattr__(self, "_data", dict(data or {}))
+
+    def __getitem__(self, key):
+        return self._data[key]
+
+    def __iter__(self):
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __repr__(self) -> str:
+        return f"FrozenMapping({self._data!r})"
+
+    def __reduce__(self):
+        return FrozenMapping, (self._data,)
+
+
 def freeze(mapping: Mapping | None) -> Mapping:
-    """A read-only view of a copy of ``mapping``."""
-    return MappingProxyType(dict(mapping or {}))
+    """A read-only, picklable copy of ``mapping``."""
+    return FrozenMapping(mapping)
 
 
 @lru_cache(maxsize=512)

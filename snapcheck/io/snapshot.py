@@ -17,13 +17,14 @@ import numpy as np
 from unyt import unyt_array, unyt_quantity
 
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError
+from ..geometry import Region, make_region
 from ..sph.kernels import get_kernel
 from ..units import PLAUSIBLE_RANGES, X_H, format_number, m_H
-from . import checks
 from ._fields import PART_TYPE_NAMES
-from ._hdf5 import open_file
-from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata
+from .cells import check_rows_in_cells, read_cells
+from .metadata import ParticleTypeInfo, SnapshotMetadata
 from .mu import mu_description, temperature_from_internal_energy
+from .rows import RowReader, Rows
 from .swift import H_MIN_CLAMP_RTOL
 
 __all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
@@ -31,60 +32,6 @@ __all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
 _M_H_G = float(m_H.to("g"))
 _RESOLUTION_KEYS = frozenset({"particle_mass", "softening", "h_min", "h_min_ratio", "eta", "kernel",
                               "softening_mode"})
-
-
-class _Loader:
-    """Reads (rows of) one particle type's datasets from the snapshot files, scaled to physical units."""
-
-    def __init__(self, metadata: SnapshotMetadata, ptype: ParticleTypeInfo):
-        self.metadata = metadata
-        self.ptype = ptype
-        self.files = metadata.files
-        self.counts = ptype.counts
-
-    def read(self, spec: FieldSpec, ranges=None) -> np.ndarray:
-        """Read ``spec``'s dataset over ``ranges`` ([(file_index, start, stop), ...]; None = all)."""
-        if ranges is None:
-            ranges = [(i, 0, n) for i, n in enumerate(self.counts) if n > 0]
-        total = sum(stop - start for _, start, stop in ranges)
-        dtype = np.float64 if spec.is_float else None
-        out = None
-        offset = 0
-        by_file: dict[int, list] = {}
-        for i, start, stop in ranges:
-            by_file.setdefault(i, []).append((start, stop))
-        for i in sorted(by_file):
-            path = self.files[i]
-            with open_file(path) as fh:
-                group = fh.get(self.ptype.group)
-                ds = None if group is None else group.get(spec.dataset)
-                if ds is None:
-                    raise FieldNotFoundError(path, f"/{self.ptype.group}", spec.dataset)
-                if ds.shape[0] != self.counts[i]:
-                    raise CorruptDataError(path, f"/{self.ptype.group}/{spec.dataset} has {ds.shape[0]} rows but "
-                                           f"the header counts {self.counts[i]} particles")
-                if out is None:
-                    out = np.empty((total,) + ds.shape[1:], dtype=dtype or ds.dtype)
-                for start, stop in by_file[i]:
-                    n = stop - start
-                    if n <= 0:
-                        continue
-                    try:
-                        if start == 0 and stop == ds.shape[0] and n == total:
-                            ds.read_direct(out)
-                        else:
-                            ds.read_direct(out, source_sel=np.s_[start:stop], dest_sel=np.s_[offset:offset + n])
-                    except (OSError, RuntimeError) as exc:
-                        raise CorruptDataError(path, f"cannot read /{self.ptype.group}/{spec.dataset} "
-                                               f"({' '.join(str(exc).split())[:120]}); the file may be truncated") from None
-                    offset += n
-        if out is None:
-            out = np.empty((0,) + spec.shape, dtype=dtype or np.float64)
-        if spec.column is not None:
-            out = np.ascontiguousarray(out[:, spec.column])
-        if spec.is_float and spec.factor != 1.0:
-            out *= spec.factor
-        return out
 
 
 class ColumnNotFoundError(FieldNotFoundError, AttributeError):
@@ -233,15 +180,17 @@ class ParticleSet:
         self._cache[name] = value
         return value
 
-    def read_rows(self, name: str, ranges=None) -> np.ndarray:
+    def read_rows(self, name: str, rows=None) -> np.ndarray:
         """Read stored column ``name`` over file rows, checked, without caching it.
 
         Parameters
         ----------
         name : str
             A stored column (not a derived one).
-        ranges : list of (file_index, start, stop), optional
-            Rows of the snapshot's files (None: every row). Used by :meth:`Snapshot.region`.
+        rows : Rows or list of (file_index, start, stop), optional
+            Rows of the snapshot's files (None: every row): a :class:`snapcheck.io.rows.Rows`
+            selection, or contiguous ranges. Used by :meth:`Snapshot.region` and the chunks of a
+            chunked audit.
 
         Returns
         -------
@@ -251,15 +200,15 @@ class ParticleSet:
         Raises
         ------
         CorruptDataError
-            NaN coordinates; zero, negative or non-finite densities, smoothing lengths or masses.
+            NaN coordinates; zero, negative or non-finite densities, smoothing lengths or masses
+            (:mod:`snapcheck.io.rows`: the same message whichever rows are read).
         """
         spec = self._specs[name]
         if self._loader is None:
             raise InvalidParameterError("name", name, "read_rows needs a set read from the files, not a subset")
-        data = self._loader.read(spec, ranges)
-        checks.check_column(self._snapshot.filename, f"/{self._loader.ptype.group}/{spec.dataset}", name, data,
-                            spec.unit)
-        return data
+        if rows is not None and not isinstance(rows, Rows):
+            rows = Rows.from_ranges(rows)
+        return self._loader.read(spec, rows)
 
     def comoving(self, name: str) -> unyt_array:
         """Column ``name`` as the file stores it, comoving (and h-scaled), in the same unit as the physical one.
@@ -355,27 +304,32 @@ class ParticleSet:
         ps._cache.update(columns)
         return ps
 
-    def select_rows(self, ranges, mask, coordinates=None) -> "ParticleSet":
-        """A lazy set of the particles at file rows ``ranges`` that ``mask`` keeps, for a snapshot view.
+    def select_rows(self, rows, mask=None, columns: dict | None = None) -> "ParticleSet":
+        """A lazy set of the particles at file ``rows`` that ``mask`` keeps (a region, a chunk of a chunked audit).
 
-        Pass it to :meth:`Snapshot.view` (``particle_sets={name: set}``), which attaches it to the
-        new view; until then it belongs to this set's snapshot.
+        Stored columns are read on first use over those rows only (checked as every read is);
+        derived columns follow this snapshot's rules. Pass it to :meth:`Snapshot.view`
+        (``particle_sets={name: set}``) to attach it to a new view; until then it belongs to this
+        set's snapshot.
 
         Parameters
         ----------
-        ranges : list of (file_index, start, stop) or None
+        rows : Rows, list of (file_index, start, stop), or None
             Rows of the snapshot's files (None: every row).
-        mask : numpy.ndarray of bool
-            Over the rows of ``ranges``, in order.
-        coordinates : unyt_array, optional
-            The already-read coordinates of the kept particles (cached in the new set).
+        mask : numpy.ndarray of bool, optional
+            Over the rows of ``rows``, in order (None: keep every row).
+        columns : dict of str to unyt_array, optional
+            Columns of the kept particles already read (e.g. their coordinates), cached in the new set.
         """
-        ranges = None if ranges is None else (list(ranges) or [(0, 0, 0)])
-        ps = ParticleSet(name=self.name, count=int(np.count_nonzero(mask)), snapshot=self._snapshot, specs=self._specs,
+        if rows is None:
+            rows = Rows.every(self._loader.counts)
+        elif not isinstance(rows, Rows):
+            rows = Rows.from_ranges(rows)
+        count = len(rows) if mask is None else int(np.count_nonzero(mask))
+        ps = ParticleSet(name=self.name, count=count, snapshot=self._snapshot, specs=self._specs,
                          derived=self.derived, field_names_=self.field_names, loader=self._loader,
-                         ranges=ranges, mask=mask)
-        if coordinates is not None:
-            ps._cache["coordinates"] = coordinates
+                         ranges=rows, mask=mask)
+        ps._cache.update(columns or {})
         return ps
 
 
@@ -420,9 +374,14 @@ class Snapshot:
         if unknown:
             raise InvalidParameterError("resolution_overrides", sorted(unknown), "unknown resolution field(s)")
         self._sets: dict[str, ParticleSet] = {}
+        self._view_sets: dict[str, ParticleSet] = {}  # the particle sets a view was built with
         self._root: Snapshot = self
         self.region_info: dict | None = None
         """For a region view: ``centre``, ``radius``, ``box`` and ``rows_read`` per type; else None."""
+
+    def __reduce__(self):
+        # the file's description and the overrides: a worker reads its own rows (no cached columns travel)
+        return Snapshot, (self.metadata, self._overrides, self._override_source)
 
     def view(self, *, resolution_overrides: dict | None = None, source: str | None = None,
              particle_sets: dict | None = None, region_info: dict | None = None) -> "Snapshot":
@@ -452,8 +411,10 @@ class Snapshot:
         out._root = self._root
         if particle_sets is None:
             out._sets = self._sets
+            out._view_sets = self._view_sets
         else:
             out._sets = dict(particle_sets)
+            out._view_sets = {**self._view_sets, **particle_sets}
             for ps in out._sets.values():
                 ps._snapshot = out
         out.region_info = self.region_info if region_info is None else region_info
@@ -482,8 +443,10 @@ class Snapshot:
 
     @property
     def particle_counts(self) -> dict:
-        """Particle type name -> number of particles (all files)."""
-        return {name: info.count for name, info in self.metadata.particle_types.items()}
+        """Particle type name -> number of particles (all files; a view's own sets where it has them)."""
+        own = self._view_sets
+        return {name: len(own[name]) if name in own else info.count
+                for name, info in self.metadata.particle_types.items()}
 
     @property
     def particle_types(self) -> tuple:
@@ -520,7 +483,7 @@ class Snapshot:
         derived = self._derivations(info, specs)
         names = sorted(set(specs) | set(derived))
         ps = ParticleSet(name=name, count=info.count, snapshot=self, specs=specs, derived=derived,
-                         field_names_=names, loader=_Loader(self.metadata, info))
+                         field_names_=names, loader=RowReader(self.metadata.files, info))
         self._sets[name] = ps
         return ps
 
@@ -790,13 +753,14 @@ class Snapshot:
     def region(self, centre=None, radius=None, *, box=None) -> "Snapshot":
         """A Snapshot-like view holding only the particles in a sphere or a box.
 
-        SWIFT snapshots carry a top-level cell table (``/Cells``): only cells whose particle
-        bounding boxes overlap the region are read, then particles are masked exactly. Other files
-        are read whole and masked. Periodic boxes use the minimum image.
+        SWIFT snapshots carry a top-level cell table (``/Cells``, :mod:`snapcheck.io.cells`): only
+        cells whose particle bounding boxes overlap the region are read, then particles are
+        masked exactly. Other files are read whole and masked. Periodic boxes use the minimum
+        image.
 
         Parameters
         ----------
-        centre : unyt_array, shape (3,), length
+        centre : unyt_array, shape (3,), length, or a :class:`snapcheck.geometry.Region`
         radius : unyt_quantity, length
         box : tuple of two unyt_array, shape (3,), length, optional
             ``(lower, upper)`` corners instead of a sphere.
@@ -804,8 +768,48 @@ class Snapshot:
         Returns
         -------
         Snapshot
-            Its particle sets hold the selected particles; its resolution is the full snapshot's.
+            Its particle sets hold the selected particles (``particle_counts`` counts them); its
+            resolution is the full snapshot's.
         """
-        from ._region import make_region
+        region = centre if isinstance(centre, Region) else make_region(centre, radius, box)
+        box_pc = self.box_pc
+        cells = self.cells
+        info_out = {"centre": centre, "radius": radius, "box": box, "region": region, "rows_read": {}}
+        sets = {}
+        for name, info in self.metadata.particle_types.items():
+            if info.count == 0 or "coordinates" not in info.fields:
+                continue
+            full = self[name]
+            table = None if cells is None else cells.types.get(name)
+            rows = None
+            if table is not None:
+                near = np.flatnonzero((table.counts > 0) & region.overlaps(table.lo, table.hi, box_pc))
+                rows = Rows.from_ranges(table.ranges(near))
+            coords = full.read_rows("coordinates", rows)
+            x_pc = coords * (1000.0 if full.units_of("coordinates") == "kpc" else
+                             float(unyt_quantity(1.0, full.units_of("coordinates")).to_value("pc")))
+            if table is not None:
+                check_rows_in_cells(self.metadata.files[0], info.group, table, cells.centres, near, x_pc, box_pc)
+            mask = region.contains(x_pc, box_pc)
+            info_out["rows_read"][name] = len(coords)
+            sets[name] = full.select_rows(rows, mask, {"coordinates": unyt_array(coords[mask],
+                                                                               full.units_of("coordinates"))})
+        return self.view(particle_sets=sets, region_info=info_out)
 
-        return make_region(self, centre, radius, box)
+    @property
+    def box_pc(self):
+        """Periodic box sides [physical pc] as a float64 array (3,), or None for open boundaries."""
+        if not self.periodic or self.boxsize is None:
+            return None
+        return np.asarray(self.boxsize.to_value("pc"), dtype=np.float64) * np.ones(3)
+
+    @property
+    def cells(self):
+        """SWIFT's top-level cell table (:class:`snapcheck.io.cells.SwiftCells`, pc), validated; None for other files.
+
+        Read once per opened snapshot (its views share it).
+        """
+        root = self._root
+        if not hasattr(root, "_cells"):
+            root._cells = read_cells(self.metadata)
+        return root._cells

@@ -1,8 +1,8 @@
-"""The report's figures, drawn with matplotlib from arrays that :mod:`snapcheck.auditing` computed.
+"""The report's figures, drawn with matplotlib from arrays that :mod:`snapcheck.pipeline` computed.
 
 Each ``plot_*`` function draws one panel into a given Axes from plain float64 arrays in pc,
 Msun, K and cm^-3 (the unit is in every argument's name), so it can be reused outside a report.
-:func:`make_figures` lays the panels of an :class:`~snapcheck.auditing.AuditResult` out as figures,
+:func:`make_figures` lays the panels of an :class:`~snapcheck.pipeline.AuditResult` out as figures,
 with one colour scale per kind of panel shared by every snapshot of the report (as the paper's
 Figs. 8-10: "both colour maps are logarithmic and span the same range across all simulations").
 

@@ -1,15 +1,16 @@
 """Chunked SPH density: each chunk solves its own gas particles over its own + ghost particles.
 
 The solve is :func:`snapcheck.sph.density` with ``particles=`` the owned rows, the snapshot's
-kernel, neighbour definition (SWIFT's eta or Gadget's DesNumNgb), box, and the stored h as the
-starting guess, exactly as :func:`snapcheck.sph.recompute_density` does for the whole snapshot.
+own configuration (:func:`snapcheck.sph.density_settings`: kernel, neighbour definition, box) and
+the stored h as the starting guess, exactly as :func:`snapcheck.sph.recompute_density` does for the
+whole snapshot.
 An owned particle's sums need every particle within its support H; the ghost layer holds every
 particle within w of an owned one (:mod:`snapcheck.scale.ghosts`), with w = ``ghost_margin`` x the
 largest stored support of each owned cell (its own layer). After the solve, owned particles with
 H >= their cell's w are solved again with a layer 1.25 x their largest H wide, until none is left
 (or the layer covers half the box).
 
-Density in Msun/pc^3, supports and h (SWIFT convention, H = gamma_k h) in pc.
+Density in Msun/pc^3, supports, h (SWIFT convention, H = gamma_k h) and widths in pc.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 import unyt
 
+from ..errors import FieldNotFoundError
+from ..sph import density, density_settings
 from .ghosts import read_chunk
 from .plan import Chunk, ChunkPlan
 
@@ -44,7 +47,7 @@ class ChunkDensity:
         Owned + ghost particles in the final layer.
     redone : int
         Owned particles solved again with a wider layer.
-    width_kpc : float
+    width_pc : float
         Final ghost width.
     """
 
@@ -58,26 +61,19 @@ class ChunkDensity:
     masses: np.ndarray
     n_read: int
     redone: int
-    width_kpc: float
+    width_pc: float
 
 
 def _solve(plan, data, targets, h_min_pc, workers, tolerance):
-    from ..sph import density
-
-    src = plan.source
     c = data.columns
-    box = None if src.box is None else unyt.unyt_array(src.box, "kpc")
-    kw = {"eta": src.eta} if src.definition == "swift" else {"n_ngb": src.n_ngb}
     # the targets as a mask: the same sorted indices, without density()'s np.unique of an index
     # array (numpy's hash-based unique: 1.35 s per 1e6 indices, a quarter of the solve)
     mask = np.zeros(c["masses"].shape[0], bool)
     mask[targets] = True
-    return density(unyt.unyt_array(c["coordinates"], "kpc"), unyt.unyt_array(c["masses"], "Msun"),
-                   kernel=src.kernel, h_min=unyt.unyt_quantity(h_min_pc, "pc"), boxsize=box,
-                   h_guess=unyt.unyt_array(c["smoothing_lengths"], "kpc"), workers=workers,
-                   definition=src.definition, particles=None if mask.all() else mask, progress=False,
-                   tolerance=tolerance,
-                   hydrogen_mass_fraction=src.hydrogen_mass_fraction, **kw)
+    return density(unyt.unyt_array(c["coordinates"], "pc"), unyt.unyt_array(c["masses"], "Msun"),
+                   h_min=unyt.unyt_quantity(h_min_pc, "pc"), h_guess=unyt.unyt_array(c["smoothing_lengths"], "pc"),
+                   workers=workers, particles=None if mask.all() else mask, progress=False, tolerance=tolerance,
+                   **density_settings(plan.snapshot))
 
 
 def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None = None, tolerance: float = 1e-4,
@@ -112,12 +108,10 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     h_min_pc = float(h_min.to_value("pc")) if hasattr(h_min, "to_value") else float(h_min)
     hmax = plan.table.types[ptype].hmax
     if hmax is None:
-        from ..errors import FieldNotFoundError
-
-        raise FieldNotFoundError(plan.source.path, f"/{plan.source.types[ptype].group}", "SmoothingLengths",
+        raise FieldNotFoundError(plan.snapshot.filename, f"/{plan.table.types[ptype].group}", "SmoothingLengths",
                                  hint="the chunked density takes its ghost width from the stored smoothing lengths")
     cells = np.asarray(chunk.cells, dtype=np.int64)
-    widths = np.maximum(hmax[cells] * plan.ghost_margin, 1e-12)  # each owned cell's own layer
+    widths = np.maximum(hmax[cells] * plan.ghost_margin, 1e-9)  # each owned cell's own layer
     data = read_chunk(plan, chunk, ptype, list(KEYS), widths)
     n_own = data.n_owned
     width = float(widths.max(initial=0.0))
@@ -125,12 +119,9 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     if n_own == 0:
         return ChunkDensity(np.zeros(0, np.int64), empty, empty, empty, np.zeros(0, bool), np.zeros(0, bool), empty,
                             empty, data.n_read, 0, width)
-    from ..sph import get_kernel
-    from .fof import owned_cells_of_rows
-
-    gamma = get_kernel(plan.source.kernel).gamma_k
-    row_width = widths[np.searchsorted(cells, owned_cells_of_rows(plan, chunk, ptype, n_own))]
-    stored_h = data.columns["smoothing_lengths"][:n_own] * 1000.0
+    gamma = density_settings(plan.snapshot)["kernel"].gamma_k
+    row_width = widths[np.searchsorted(cells, data.owned_cells)]
+    stored_h = data.columns["smoothing_lengths"][:n_own]
     targets = np.arange(n_own) if select is None else np.flatnonzero(np.asarray(select(stored_h), bool))
     H, rho = gamma * stored_h, np.full(n_own, np.nan)
     conv, at_min = np.ones(n_own, bool), np.zeros(n_own, bool)
@@ -141,13 +132,13 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
         conv[targets] = res.converged[targets]
         at_min[targets] = res.at_h_min[targets]
     redone = 0
-    box = plan.source.box
+    box = plan.box
     full = None if box is None else 0.5 * float(np.min(box))
     for _ in range(max_rounds):
-        bad = np.flatnonzero(H >= row_width * 1000.0)
+        bad = np.flatnonzero(H >= row_width)
         if bad.size == 0 or (full is not None and width >= full):
             break
-        width = float(1.25 * H[bad].max() / 1000.0)
+        width = float(1.25 * H[bad].max())
         if full is not None:
             width = min(width, full)
         row_width = np.maximum(row_width, width)
@@ -163,4 +154,4 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     return ChunkDensity(particle_ids=c["particle_ids"][:n_own].copy(), densities=rho, kernel_support=H,
                         smoothing_lengths=H / gamma, converged=conv, at_h_min=at_min,
                         stored_h=stored_h, masses=c["masses"][:n_own].copy(),
-                        n_read=data.n_read, redone=redone, width_kpc=width)
+                        n_read=data.n_read, redone=redone, width_pc=width)

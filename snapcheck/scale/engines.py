@@ -1,32 +1,260 @@
-"""One code path, two engines: ``map_chunks(fn, chunks, engine)``.
+"""Engines run the chunks: :class:`SerialEngine` (an in-process loop) or :class:`DaskEngine` (one task per chunk).
 
-* ``engine=None`` or ``"serial"``: an in-process loop, one chunk at a time (memory bounded by the
-  largest chunk), with a tqdm bar over chunks when stderr is a terminal.
-* a :class:`distributed.Client` (or ``"local:N"`` / ``"tcp://host:8786"``, see :func:`make_client`):
-  one Dask task per chunk. A worker that dies mid-task has its tasks rerun elsewhere by the
-  scheduler (up to ``distributed.scheduler.allowed-failures`` times); chunk tasks are pure
-  functions of the chunk, so a rerun gives the same result.
+Both have the same small interface, so the chunked audit has one code path:
 
-``fn(chunk)`` must return a small partial (sums, histograms, boundary reports), never per-particle
-arrays of the whole snapshot. Dask is imported only when used (``pip install "snapcheck[dask]"``).
+* ``engine.map(fn, chunks)``: ``[fn(c) for c in chunks]``, results in the order of ``chunks``;
+* ``engine.distributed``, ``engine.n_workers``, ``engine.threads`` (numba threads per chunk: all on
+  the serial loop, one in a one-thread Dask worker), ``engine.describe()``;
+* ``engine.baseline(scope)``: the resident memory that counts against a memory limit before any
+  chunk (:mod:`snapcheck.scale.memory`); ``engine.plan_limit(limit)``: the part of the limit a plan
+  may use;
+* ``engine.close()``: closes what the engine started (a LocalCluster), nothing else.
+
+On Dask a worker that dies mid-task has its tasks rerun elsewhere by the scheduler (up to
+``distributed.scheduler.allowed-failures`` times); chunk tasks are pure functions of the chunk, so
+a rerun gives the same result. ``fn(chunk)`` must return a small partial (sums, histograms,
+boundary reports), never per-particle arrays of the whole snapshot. Dask is imported only when used
+(``pip install "snapcheck[dask]"``).
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import uuid
 
-from ..errors import InvalidParameterError
+import numpy as np
+import unyt
 
-__all__ = ["engine_name", "make_client", "map_chunks", "n_workers", "process_baseline", "wait_warm", "warm_workers",
-           "worker_baseline",
-           "CHUNKS_PER_WORKER",
-           "DASK_MEMORY_FRACTION", "WORKER_BASELINE_BYTES"]
+from ..clumps import fof
+from ..errors import InvalidParameterError
+from ..sph import density
+from .ghosts import near_kernel
+from .memory import DASK_MEMORY_FRACTION, WORKER_BASELINE_BYTES, resident_bytes
+
+__all__ = ["SerialEngine", "DaskEngine", "SERIAL", "as_engine", "make_client", "map_chunks", "warm_up",
+           "process_baseline", "wait_warm", "warm_workers", "worker_baseline", "CHUNKS_PER_WORKER"]
 
 CHUNKS_PER_WORKER = 2
 """A Dask audit plans at least this many chunks per worker (balanced load, few ghost layers)."""
 
 _WARMING: dict = {}  # id(client) -> the warm-up futures (kept so that the scheduler runs them)
+
+
+def warm_up(parallel: bool = True) -> None:
+    """Load the numba kernels of the density solve, FoF and the ghost filter on a few hundred random points.
+
+    ``parallel``: also the multi-threaded variants (the serial loop's); a Dask worker runs one thread.
+    """
+    x = np.random.default_rng(0).random((300, 3))
+    density(unyt.unyt_array(x, "kpc"), unyt.unyt_array(np.ones(300), "Msun"), boxsize=1.0 * unyt.kpc, workers=1)
+    if parallel:
+        density(unyt.unyt_array(x, "kpc"), unyt.unyt_array(np.ones(300), "Msun"), boxsize=1.0 * unyt.kpc)
+    fof(x, 0.05, boxsize=1.0, workers=1)
+    one = np.zeros(1, np.int64)
+    near_kernel(x, one, one + 1, np.array([0, 1]), one, x[:1], x[:1], np.ones(1), True, np.ones(3))
+
+
+def process_baseline() -> int:
+    """Resident memory [bytes] of this process with snapcheck's kernels loaded (loads them first).
+
+    What a limit on the whole process (``memory_scope="process"``, the command line) leaves for
+    the chunks is the limit minus this.
+    """
+    warm_up(parallel=True)
+    return resident_bytes()
+
+
+def worker_baseline(client) -> int:
+    """Resident memory [bytes] of the busiest Dask worker process now, at least :data:`WORKER_BASELINE_BYTES`."""
+    try:
+        measured = max(client.run(resident_bytes).values(), default=0)
+    except Exception:  # noqa: BLE001 - a planning floor only
+        measured = 0
+    return max(int(measured), WORKER_BASELINE_BYTES)
+
+
+def _progress(total, desc, progress):
+    if progress is None:
+        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, unit="chunk", desc=desc, file=sys.stderr)
+
+
+class SerialEngine:
+    """The chunks one after another in this process: memory bounded by the largest chunk."""
+
+    distributed = False
+    n_workers = 1
+    threads = None  # numba's threads: every core
+
+    def describe(self) -> str:
+        """``"serial"``, for reports."""
+        return "serial"
+
+    def baseline(self, scope: str) -> int:
+        """Bytes that count against the limit before any chunk: this process's, for ``scope="process"``, else 0."""
+        return process_baseline() if scope == "process" else 0
+
+    def plan_limit(self, limit: int) -> int:
+        """The part of ``limit`` a plan may use: all of it."""
+        return int(limit)
+
+    def map(self, fn, items, *, progress=None, desc: str = "chunks", retries: int = 0, while_waiting=None) -> list:
+        """``[fn(c) for c in items]`` with a tqdm bar over them (None: when stderr is a terminal)."""
+        items = list(items)
+        bar = _progress(len(items), desc, progress)
+        try:
+            out = []
+            for c in items:
+                out.append(fn(c))
+                if bar is not None:
+                    bar.update(1)
+            return out
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def submit(self, fn, *args, **kwargs):
+        """Run ``fn`` here now (a Dask engine runs it on a worker): returns its result."""
+        return fn(*args, **kwargs)
+
+    def close(self) -> None:
+        """Nothing to close."""
+
+
+SERIAL = SerialEngine()
+"""The serial engine (it holds no state)."""
+
+
+def _apply(fn, chunk):
+    return fn(chunk)
+
+
+class DaskEngine:
+    """One Dask task per chunk on a :class:`distributed.Client`.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    own : bool
+        Whether the engine started the client (and its cluster): :meth:`close` then closes both.
+    """
+
+    distributed = True
+    threads = 1
+
+    def __init__(self, client, own: bool = False):
+        self.client, self.own = client, bool(own)
+
+    @classmethod
+    def start(cls, spec: str, *, memory_limit="2GB", quiet: bool = False) -> DaskEngine:
+        """A LocalCluster (``"local:N"``) or a connection to a scheduler (``"tcp://host:8786"``), owned."""
+        return cls(make_client(spec, memory_limit=memory_limit, quiet=quiet), own=True)
+
+    @property
+    def n_workers(self) -> int:
+        """Worker processes (0 if the scheduler does not answer)."""
+        try:
+            return len(self.client.scheduler_info().get("workers", {}))
+        except Exception:  # noqa: BLE001 - a planning hint and a report number only
+            return 0
+
+    def describe(self) -> str:
+        """``"dask (N workers)"`` for reports."""
+        return f"dask ({self.n_workers or '?'} workers)"
+
+    @property
+    def address(self) -> str:
+        """The scheduler's address, for summary.json."""
+        return str(getattr(self.client, "scheduler", None) and self.client.scheduler.address or self.client)
+
+    def baseline(self, scope: str = "process") -> int:
+        """The busiest worker's resident memory: a worker's limit is always the whole worker's."""
+        return worker_baseline(self.client)
+
+    def plan_limit(self, limit: int) -> int:
+        """:data:`~snapcheck.scale.memory.DASK_MEMORY_FRACTION` of the limit (Dask kills a worker at 95 %)."""
+        return int(DASK_MEMORY_FRACTION * limit)
+
+    def submit(self, fn, *args, **kwargs):
+        """Run ``fn`` as a task on one worker; returns its future."""
+        return self.client.submit(fn, *args, pure=False, **kwargs)
+
+    def map(self, fn, items, *, progress=None, desc: str = "chunks", retries: int = 0, while_waiting=None) -> list:
+        """One task per item; ``while_waiting()`` runs on the driver once every task is submitted."""
+        from distributed import as_completed
+
+        items = list(items)
+        bar = _progress(len(items), desc, progress)
+        client = self.client
+        try:
+            token = uuid.uuid4().hex[:12]
+            keys = [f"snapcheck-chunk-{token}-{i}" for i in range(len(items))]
+            # the function (with the plan, megabytes for a large cell table) goes to each worker once
+            fn_ref = client.scatter(fn, broadcast=True, hash=False) if len(items) > 1 else fn
+            futures = client.map(_apply, [fn_ref] * len(items), items, key=keys, pure=False, retries=retries)
+            if while_waiting is not None:
+                try:
+                    while_waiting()
+                except BaseException:
+                    client.cancel(futures)
+                    raise
+            index = {f.key: i for i, f in enumerate(futures)}
+            out = [None] * len(items)
+            for fut in as_completed(futures):
+                out[index[fut.key]] = fut.result()
+                fut.release()
+                if bar is not None:
+                    bar.update(1)
+            return out
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def close(self) -> None:
+        """Close the client and its cluster if this engine started them."""
+        if not self.own:
+            return
+        cluster = getattr(self.client, "cluster", None)
+        _WARMING.pop(id(self.client), None)
+        self.client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def as_engine(engine, *, memory_limit="2GB"):
+    """An engine from ``None`` / ``"serial"`` (the serial loop), an engine, a Client, or a ``"local:N"`` / address text.
+
+    Raises
+    ------
+    InvalidParameterError
+        (argument ``client``) for anything else.
+    """
+    if engine is None or engine == "serial":
+        return SERIAL
+    if isinstance(engine, (SerialEngine, DaskEngine)):
+        return engine
+    if isinstance(engine, str):
+        return DaskEngine.start(engine, memory_limit=memory_limit)
+    if hasattr(engine, "submit") and hasattr(engine, "scheduler_info"):
+        return DaskEngine(engine, own=False)
+    raise InvalidParameterError("client", engine, 'must be a distributed.Client, "local:N" or a scheduler address '
+                                "like tcp://host:8786")
+
+
+def map_chunks(fn, chunks, engine=None, *, progress=None, desc: str = "chunks", retries: int = 0,
+               while_waiting=None) -> list:
+    """``[fn(c) for c in chunks]`` on any engine (:func:`as_engine`); an engine started here is closed at the end."""
+    eng = as_engine(engine)
+    try:
+        return eng.map(fn, chunks, progress=progress, desc=desc, retries=retries, while_waiting=while_waiting)
+    finally:
+        if eng is not engine:
+            eng.close()
 
 
 def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet: bool = False):
@@ -79,10 +307,6 @@ def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet:
 
 def _warm() -> int:
     """Import the chunk code and load numba's kernels (density solve, FoF) in this worker process."""
-    import os
-
-    from .plan import warm_up
-
     warm_up(parallel=False)
     return os.getpid()
 
@@ -111,138 +335,3 @@ def wait_warm(client) -> int:
     """
     futures = _WARMING.get(id(client), [])
     return len(set(client.gather(futures))) if futures else 0
-
-
-def _apply(fn, chunk):
-    return fn(chunk)
-
-
-WORKER_BASELINE_BYTES = 400_000_000
-"""Lowest resident memory assumed for a Dask worker process (Python, numpy, numba, h5py, distributed)."""
-DASK_MEMORY_FRACTION = 0.85
-"""A Dask audit plans its chunks for this fraction of the per-worker limit (Dask kills a worker at 95 %)."""
-
-
-def _rss_bytes() -> int:
-    from .plan import process_memory
-
-    status = process_memory()
-    return status[0] if status else 0
-
-
-def process_baseline() -> int:
-    """Resident memory [bytes] of this process with snapcheck's kernels loaded (loads them first).
-
-    What a limit on the whole process (``memory_scope="process"``, the command line) leaves for
-    the chunks is the limit minus this.
-    """
-    from .plan import warm_up
-
-    warm_up(parallel=True)
-    return _rss_bytes()
-
-
-def worker_baseline(client) -> int:
-    """Resident memory [bytes] of the busiest Dask worker process now, at least :data:`WORKER_BASELINE_BYTES`."""
-    try:
-        measured = max(client.run(_rss_bytes).values(), default=0)
-    except Exception:  # noqa: BLE001 - a planning floor only
-        measured = 0
-    return max(int(measured), WORKER_BASELINE_BYTES)
-
-
-def n_workers(engine) -> int:
-    """Worker processes of a Dask client (1 for the serial loop, 0 if the scheduler does not answer)."""
-    if engine is None or engine == "serial":
-        return 1
-    try:
-        return len(engine.scheduler_info().get("workers", {}))
-    except Exception:  # noqa: BLE001 - a planning hint and a report number only
-        return 0
-
-
-def engine_name(engine) -> str:
-    """``"serial"`` or ``"dask (N workers)"`` for reports."""
-    if engine is None or engine == "serial":
-        return "serial"
-    try:
-        n = len(engine.scheduler_info().get("workers", {}))
-    except Exception:  # noqa: BLE001 - a report string only
-        n = "?"
-    return f"dask ({n} workers)"
-
-
-def _progress(total, desc, progress):
-    if progress is None:
-        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    if not progress:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=total, unit="chunk", desc=desc, file=sys.stderr)
-
-
-def map_chunks(fn, chunks, engine=None, *, progress=None, desc: str = "chunks", retries: int = 0,
-               while_waiting=None) -> list:
-    """``[fn(c) for c in chunks]`` on the serial loop or on Dask; results in the order of ``chunks``.
-
-    Parameters
-    ----------
-    fn : callable
-        A picklable function of one chunk returning a small partial.
-    chunks : sequence
-    engine : None, "serial", distributed.Client, or str
-        A string is passed to :func:`make_client` (the client is closed at the end).
-    progress : bool, optional
-        tqdm bar over chunks (None: when stderr is a terminal).
-    retries : int
-        Dask only: extra attempts for a task that raised (a killed worker is always rerun).
-    while_waiting : callable, optional
-        Dask only: called with no argument on the driver once every task is submitted, before
-        the results are collected (driver work that overlaps the workers'; the serial loop does
-        not call it).
-    """
-    chunks = list(chunks)
-    bar = _progress(len(chunks), desc, progress)
-    try:
-        if engine is None or engine == "serial":
-            out = []
-            for c in chunks:
-                out.append(fn(c))
-                if bar is not None:
-                    bar.update(1)
-            return out
-        own = isinstance(engine, str)
-        client = make_client(engine) if own else engine
-        try:
-            from distributed import as_completed
-
-            token = uuid.uuid4().hex[:12]
-            keys = [f"snapcheck-chunk-{token}-{i}" for i in range(len(chunks))]
-            # the function (with the plan, megabytes for a large cell table) goes to each worker once
-            fn_ref = client.scatter(fn, broadcast=True, hash=False) if len(chunks) > 1 else fn
-            futures = client.map(_apply, [fn_ref] * len(chunks), chunks, key=keys, pure=False, retries=retries)
-            if while_waiting is not None:
-                try:
-                    while_waiting()
-                except BaseException:
-                    client.cancel(futures)
-                    raise
-            index = {f.key: i for i, f in enumerate(futures)}
-            out = [None] * len(chunks)
-            for fut in as_completed(futures):
-                out[index[fut.key]] = fut.result()
-                fut.release()
-                if bar is not None:
-                    bar.update(1)
-            return out
-        finally:
-            if own:
-                cluster = getattr(client, "cluster", None)
-                _WARMING.pop(id(client), None)
-                client.close()
-                if cluster is not None:
-                    cluster.close()
-    finally:
-        if bar is not None:
-            bar.close()

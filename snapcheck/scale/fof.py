@@ -11,7 +11,7 @@ as distributed halo finders do. Each chunk's per-group partial sums (members, ma
 offset from an anchor particle) over its owned members then add up to the merged groups'.
 
 The merged partition equals the in-memory FoF partition of all the particles (tests check it).
-Lengths in kpc, masses in Msun.
+Lengths in pc, masses in Msun.
 """
 
 from __future__ import annotations
@@ -19,8 +19,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
-from .ghosts import ghost_cells, read_chunk
+from ..clumps import fof
+from ..geometry import offsets
+from .cells import ghost_cells
+from .ghosts import read_chunk
 from .plan import Chunk, ChunkPlan
 
 __all__ = ["ChunkFoF", "FoFGroups", "boundary_cells", "fof_chunk", "merge_fof"]
@@ -39,9 +44,9 @@ class ChunkFoF:
         (ID, local label) of the ghosts and of the owned particles in boundary cells.
     count, mass : numpy.ndarray, shape (n_groups,)
     anchor : numpy.ndarray, shape (n_groups, 3)
-        Position of one owned member (kpc).
+        Position of one owned member [pc].
     moment : numpy.ndarray, shape (n_groups, 3)
-        Sum of m (x - anchor) over owned members, minimum image (Msun kpc).
+        Sum of m (x - anchor) over owned members, minimum image [Msun pc].
     min_id : numpy.ndarray, shape (n_groups,)
         Smallest owned member ID.
     owned_ids, owned_labels : numpy.ndarray or None
@@ -73,16 +78,10 @@ def boundary_cells(plan: ChunkPlan, ptype: str | None = None) -> list:
         owner[ch.cells] = ch.index
     is_ghost = np.zeros(ncells, bool)
     for ch in plan.chunks:
-        g = ghost_cells(plan.table, ch.cells, ptype, plan.linking_length, plan.source.box)
+        g = ghost_cells(plan.table, ch.cells, ptype, plan.linking_length, plan.box)
         is_ghost[g] = True
         read_by[g] += 1
     return [np.asarray(ch.cells)[is_ghost[ch.cells]] for ch in plan.chunks]
-
-
-def _min_image(d, box):
-    if box is None:
-        return d
-    return d - box * np.round(d / box)
 
 
 def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str | None = None,
@@ -100,17 +99,15 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
         formed during the run from ``select_keys=("birth_scale_factors",)``; unselected rows take
         no part (the same selection applied to the whole snapshot gives the same groups).
     """
-    from ..clumps import fof
-
     ptype = ptype or plan.fof_type
     l = plan.linking_length
-    box = plan.source.box
+    box = plan.box
     keys = ["coordinates", "masses", "particle_ids"] + [k for k in select_keys if k not in
                                                          ("coordinates", "masses", "particle_ids")]
     data = read_chunk(plan, chunk, ptype, keys, l)
     n_own = data.n_owned
     c = data.columns
-    own_cell = owned_cells_of_rows(plan, chunk, ptype, n_own)
+    own_cell = data.owned_cells
     if select is not None:
         mask = np.asarray(select(c), dtype=bool)
         c = {k: v[mask] for k, v in c.items()}
@@ -126,7 +123,7 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     if box is not None:
         # unwrap around the chunk: FoF's grid then spans the chunk and its layer, not the whole box
         ref = x[0]
-        xu = ref + _min_image(x - ref, box)
+        xu = ref + offsets(x, ref, box)
         if np.all(np.ptp(xu, axis=0) < box - 2.0 * l):
             xf, fbox = xu, None
     if workers is None and data.n_read < 100_000:
@@ -148,7 +145,7 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     mass = np.bincount(own_labels, weights=m[:n_own], minlength=n_groups)
     firsts = np.sort(first)
     anchor = x[firsts].copy()
-    d = _min_image(x[:n_own] - anchor[own_labels], box)
+    d = offsets(x[:n_own], anchor[own_labels], box)
     moment = np.stack([np.bincount(own_labels, weights=m[:n_own] * d[:, k], minlength=n_groups) for k in range(3)],
                       axis=1)
     min_id = np.full(n_groups, np.iinfo(np.int64).max, np.int64)
@@ -164,37 +161,12 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
                     owned_labels=own_labels.copy() if members else None, n_read=data.n_read)
 
 
-def owned_cells_of_rows(plan, chunk, ptype, n_own):
-    """Cell of each owned row, in the order :func:`read_chunk` reads them."""
-    tc = plan.table.types[ptype]
-    cells = np.asarray(chunk.cells, dtype=np.int64)
-    if tc.files is not None:
-        cells = cells[tc.counts[cells] > 0]
-        order = np.lexsort((tc.offsets[cells], tc.files[cells]))
-        return np.repeat(cells[order], tc.counts[cells[order]])
-    wanted = np.zeros(plan.table.ncells, bool)
-    wanted[cells] = True
-    parts = []
-    for f, path in enumerate(tc.cell_files):
-        if not tc.present[f, cells].any():
-            continue
-        cid = np.load(path, mmap_mode="r")
-        sel = np.asarray(cid[wanted[cid]], dtype=np.int64)
-        parts.append(sel)
-    out = np.concatenate(parts) if parts else np.zeros(0, np.int64)
-    assert out.size == n_own
-    return out
-
-
 def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Root label of each of ``n`` labels after merging the pairs (a[k], b[k]) (union-find result).
 
     The connected components of the label graph (scipy.sparse.csgraph), the same partition a
     union-find over the pairs gives, in O(n + pairs).
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     if n == 0:
         return np.zeros(0, np.int64)
     g = coo_matrix((np.ones(a.size, np.int8), (a, b)), shape=(n, n))
@@ -209,7 +181,7 @@ class FoFGroups:
     Attributes
     ----------
     count, mass : numpy.ndarray, per group, by decreasing mass (ties: smaller min_id first)
-    centre : numpy.ndarray, shape (G, 3), kpc (mass-weighted, minimum image, wrapped into the box)
+    centre : numpy.ndarray, shape (G, 3), pc (mass-weighted, minimum image, wrapped into the box)
     min_id : numpy.ndarray
     label_of : list of numpy.ndarray
         For each chunk, the final group of each local label (-1: below ``min_members``).
@@ -271,7 +243,7 @@ def merge_fof(results, *, min_members: int = 1, boxsize=None) -> FoFGroups:
     firsts = piece_order[np.concatenate([[True], inv[piece_order][1:] != inv[piece_order][:-1]])]
     ref_piece[inv[firsts]] = firsts
     ref = anchor[ref_piece]
-    shift = _min_image(anchor - ref[inv], box)
+    shift = offsets(anchor, ref[inv], box)
     mom = moment + mass[:, None] * shift
     g_mom = np.stack([np.bincount(inv, weights=mom[:, k], minlength=G) for k in range(3)], axis=1)
     centre = ref + g_mom / np.where(g_mass > 0, g_mass, 1.0)[:, None]

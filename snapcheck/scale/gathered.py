@@ -10,7 +10,7 @@ passes of :mod:`snapcheck.scale.stars`. The row cap is fixed, so memory stays fl
 snapshot grows; above it (or for too small a budget) the chunked star side runs instead.
 
 It needs only the plan's cell table; on Dask the driver runs it while the workers solve the gas
-chunks (:func:`snapcheck.scale.audit.chunked_gas_partials`' ``while_waiting``).
+chunks (:func:`snapcheck.scale.runner.chunked_gas_partials`' ``while_waiting``).
 
 >>> import os, tempfile
 >>> import numpy as np, unyt
@@ -25,7 +25,7 @@ chunks (:func:`snapcheck.scale.audit.chunked_gas_partials`' ``while_waiting``).
 >>> stars = {"coordinates": unyt.unyt_array(rng.uniform(0, 10, (300, 3)), "kpc"),
 ...          "masses": unyt.unyt_array(np.full(300, 1e5), "Msun"), "particle_ids": np.arange(300) + 5000}
 >>> _ = write_swift(path, boxsize=10 * unyt.kpc, gas=gas, stars=stars, cells=4, nfiles=2)
->>> plan = plan_chunks(path, "1GB", grid=2, linking_length=0.025, bytes_per_particle=300.0)
+>>> plan = plan_chunks(path, "1GB", grid=2, linking_length=25.0, bytes_per_particle=300.0)
 >>> can_gather(plan), gathered_rows(plan)
 (True, 300)
 >>> snap = snapcheck.open(path)
@@ -38,22 +38,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from .audit import CLUMP_STAR_COLUMNS
-from .ghosts import read_owned
-from .plan import Chunk
+from ..clumps import select_formed_stars
+from ..errors import InvalidParameterError
+from ..stages.clumps import MIN_STARS_FOR_CENTRE, find_star_clumps, has_birth_times
+from ..stages.figure_data import empty_star_map, star_map
+from .cells import read_arrays
 from .stars import DRIVER_ROWS
 
-__all__ = ["GATHER_BYTES_PER_STAR", "GATHER_COLUMNS", "can_gather", "gather_stars", "gathered_cells", "gathered_rows",
+__all__ = ["GATHER_BYTES_PER_STAR", "can_gather", "gather_stars", "gathered_cells", "gathered_rows",
            "gathered_star_stage", "needs_gas_centre"]
 
 GATHER_BYTES_PER_STAR = 600.0
 """Upper bound [bytes per star] of the in-memory clump stage and star map's peak memory: 2.5x the
 228-237 B measured (``measure_peak``) on the 1e6 and 3e6 benchmark snapshots of
 ``benchmarks/bench_scale.py`` (1e5 and 3e5 stars, 110 and 330 clumps)."""
-
-GATHER_COLUMNS = (*CLUMP_STAR_COLUMNS, "velocities")
-"""Stored star columns the in-memory clump stage and star map read."""
-
 
 def gathered_cells(plan, region=None) -> np.ndarray:
     """The cells holding stars (whose stars' bounding boxes overlap ``region``, for one): what :func:`gather_stars` reads.
@@ -65,7 +63,7 @@ def gathered_cells(plan, region=None) -> np.ndarray:
         return np.zeros(0, np.int64)
     has = tc.counts > 0
     if region is not None:
-        has[has] = region.overlaps(tc.lo[has], tc.hi[has], plan.source.box)
+        has[has] = region.overlaps(tc.lo[has], tc.hi[has], plan.box)
     return np.flatnonzero(has)
 
 
@@ -88,20 +86,18 @@ def can_gather(plan, region=None) -> bool:
 def gather_stars(snap, plan, region=None):
     """The stars of the plan's cells (those inside ``region`` for one), in the snapshot's order.
 
-    Returns a :class:`~snapcheck.io.ParticleSet` of ``snap.stars``' type holding the stored
-    :data:`GATHER_COLUMNS` the file has (derived columns follow the snapshot's rules). Cells
-    are read in file order (SWIFT cell offsets or the binning pass's rows), which is the
-    snapshot's own particle order, so order-dependent tie-breaks are the in-memory ones.
+    Returns a lazy :class:`~snapcheck.io.ParticleSet` of ``snap``'s stars over those rows: its
+    columns are read (and checked) when the stage uses them, and derived columns follow the
+    snapshot's rules. Cells are read in file order (SWIFT cell offsets or the binning pass's rows),
+    which is the snapshot's own particle order, so order-dependent tie-breaks are the in-memory ones.
     """
-    stars = snap.stars
-    keys = [k for k in GATHER_COLUMNS if k in stars.field_names and k not in stars.derived]
     cells = gathered_cells(plan, region)
-    cols = read_owned(plan, Chunk(index=-1, lo=(0, 0, 0), hi=tuple(int(v) for v in plan.table.dims), cells=cells,
-                                  counts={}), "stars", keys)
-    if region is not None:
-        keep = region.contains(np.asarray(cols["coordinates"].to_value("kpc")), plan.source.box)
-        cols = {k: v[keep] for k, v in cols.items()}
-    return stars.with_columns(cols)
+    rows = plan.table.types["stars"].rows(cells)
+    x = read_arrays(snap, "stars", ["coordinates"], rows)["coordinates"]
+    plan.table.check_rows(snap, "stars", cells, x, plan.box)
+    if region is None:
+        return snap.stars.select_rows(rows)
+    return snap.stars.select_rows(rows, region.contains(x, plan.box))
 
 
 def gathered_star_stage(snap, info, stars, *, link_pc: float, min_members: int, centre_pc=None, workers=None,
@@ -118,10 +114,6 @@ def gathered_star_stage(snap, info, stars, *, link_pc: float, min_members: int, 
         ``centre_pc`` is None and there are too few formed stars for their own centre
         (:func:`needs_gas_centre`).
     """
-    from ..errors import InvalidParameterError
-    from ..stages.clumps import find_star_clumps
-    from ..stages.figure_data import empty_star_map, star_map
-
     if needs_gas_centre(stars, centre_pc):  # the view's gas would be read whole
         raise InvalidParameterError("centre_pc", None, "needed: too few formed stars for their own centre; pass "
                                     "the chunked gas centre (snapcheck.scale.stars.chunked_gas_centre)")
@@ -139,9 +131,6 @@ def gathered_star_stage(snap, info, stars, *, link_pc: float, min_members: int, 
 
 def needs_gas_centre(stars, centre_pc) -> bool:
     """Whether the galaxy centre must come from the gas: none given and too few formed stars."""
-    from ..clumps import select_formed_stars
-    from ..stages.clumps import MIN_STARS_FOR_CENTRE, has_birth_times
-
     if centre_pc is not None:
         return False
     if not len(stars):

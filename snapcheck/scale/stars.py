@@ -1,7 +1,7 @@
 """The star side of a chunked audit as per-chunk reductions: counts, the galaxy centre, the stellar map.
 
 Nothing per-particle of the whole snapshot is gathered (only the clump members are, by
-:func:`snapcheck.scale.audit.clump_members`):
+:func:`snapcheck.scale.runner.clump_members`):
 
 * **Counts**: stars and formed stars (birth time or scale factor > 0, the rule of
   :func:`snapcheck.clumps.select_formed_stars`) per chunk, added.
@@ -28,7 +28,7 @@ to :data:`CACHE_ROWS` rows, for the next step.
 from __future__ import annotations
 
 import uuid
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import partial
 
 import numpy as np
@@ -46,6 +46,8 @@ from ..clumps.centre import (
     subsample_mask,
     subsample_stop,
 )
+from ..geometry import box_distance
+from ..stages.clumps import MIN_STARS_FOR_CENTRE, centre_note, has_birth_times, stars_or_none
 from ..stages.figure_data import (
     NO_VELOCITIES_NOTE,
     clump_entries,
@@ -58,10 +60,8 @@ from ..stages.figure_data import (
     map_radii,
     map_radius_limit,
 )
-from ..units import to_internal
-from .engines import map_chunks
-from .ghosts import read_owned
-from .plan import box_distance
+from .cells import read_arrays
+from .engines import SERIAL
 
 __all__ = ["StarSelection", "ChunkedSphere", "chunked_centre", "chunked_gas_centre", "chunked_star_map",
            "chunked_star_side", "engine_for",
@@ -96,39 +96,40 @@ def _cells_near(plan, ptype, cells, centre_pc, radius_pc):
     cells = cells[tc.counts[cells] > 0]
     if centre_pc is None or cells.size == 0:
         return cells
-    c = np.asarray(centre_pc, np.float64) / 1000.0
-    d = box_distance(tc.lo[cells], tc.hi[cells], c, c, plan.source.box)
-    return cells[d <= radius_pc / 1000.0 * (1 + 1e-12) + 1e-12]
+    c = np.asarray(centre_pc, np.float64)
+    d = box_distance(tc.lo[cells], tc.hi[cells], c, c, plan.box)
+    return cells[d <= radius_pc * (1 + 1e-12) + 1e-9]
 
 
 def _read(plan, chunk, sel: StarSelection, cells, extra=()):
     """(columns of the selected particles of ``cells`` of the chunk, rows read): ``x`` pc, ``m`` Msun, extras."""
     keys = ["coordinates", "masses", *([sel.birth_key] if sel.birth_key else []), *extra]
-    cols = read_owned(plan, replace(chunk, cells=np.asarray(cells, np.int64)), sel.ptype, list(dict.fromkeys(keys)))
-    x = np.asarray(to_internal(cols["coordinates"], "length", "coordinates"), np.float64)
+    rows = plan.table.types[sel.ptype].rows(np.asarray(cells, np.int64))
+    cols = read_arrays(plan.snapshot, sel.ptype, list(dict.fromkeys(keys)), rows)
+    x = cols["coordinates"]
     n = x.shape[0]
     keep = np.ones(n, bool)
     if sel.birth_key:
         keep &= np.asarray(cols[sel.birth_key]) > 0
     if sel.region is not None:
-        keep &= sel.region.contains(x / 1000.0, plan.source.box)
-    out = {"x": x[keep], "m": np.asarray(to_internal(cols["masses"], "mass", "masses"), np.float64)[keep]}
+        keep &= sel.region.contains(x, plan.box)
+    out = {"x": x[keep], "m": cols["masses"][keep]}
     for k in extra:
         out[k] = cols[k][keep]
     return out, n
 
 
 def engine_for(plan, ptype, engine):
-    """``engine``, or None (the driver's serial loop) when the plan's chunks hold fewer than DRIVER_ROWS of ``ptype``."""
+    """``engine``, or the driver's serial loop when the plan's chunks hold fewer than DRIVER_ROWS of ``ptype``."""
     tc = plan.table.types.get(ptype)
-    if engine is None or tc is None:
-        return None if tc is None else engine
+    if tc is None or not engine.distributed:
+        return SERIAL if tc is None else engine
     rows = int(sum(int(tc.counts[np.asarray(c.cells, np.int64)].sum()) for c in plan.chunks))
-    return None if rows < DRIVER_ROWS else engine
+    return SERIAL if rows < DRIVER_ROWS else engine
 
 
 def _box_pc(plan):
-    return None if plan.source.box is None else np.asarray(plan.source.box, np.float64) * 1000.0
+    return plan.box
 
 
 def _count_pass(plan, sel, chunk):
@@ -191,7 +192,7 @@ class ChunkedSphere:
     whose cells reach the last sphere, each applying every recorded sphere to its particles.
     """
 
-    def __init__(self, plan, sel: StarSelection, engine=None):
+    def __init__(self, plan, sel: StarSelection, engine=SERIAL):
         self.plan, self.sel, self.engine = plan, sel, engine
         self.spheres: tuple = ()
         self.passes = 0
@@ -204,10 +205,9 @@ class ChunkedSphere:
             near = [(ch, _cells_near(self.plan, self.sel.ptype, ch.cells, c, r)) for ch in chunks]
             chunks = [ch for ch, cells in near if cells.size]
             rows = int(sum(tc.counts[cells].sum() for _, cells in near))
-        engine = None if rows is not None and rows < DRIVER_ROWS else self.engine
+        engine = SERIAL if rows is not None and rows < DRIVER_ROWS else self.engine
         self.passes += 1
-        return map_chunks(partial(_sphere_pass, self.plan, self.sel, self.spheres, query), chunks, engine,
-                          progress=False)
+        return engine.map(partial(_sphere_pass, self.plan, self.sel, self.spheres, query), chunks, progress=False)
 
     def max_r2(self, c) -> float:
         """Largest squared distance [pc^2] of the set from ``c``."""
@@ -226,7 +226,7 @@ class ChunkedSphere:
         self.spheres = (*self.spheres, (tuple(float(v) for v in c), float(r)))
 
 
-def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=None) -> tuple:
+def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=SERIAL) -> tuple:
     """(centre [pc], passes): the shrinking-sphere centre of the selected particles, as in memory.
 
     The same steps as :func:`snapcheck.clumps.centre.shrinking_sphere_centre_pc` with the particle
@@ -239,7 +239,7 @@ def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=None) ->
     r = None
     passes = 0
     if n_total > centre_module.SUBSAMPLE_ABOVE:  # read at call time, as the in-memory loop does
-        parts = map_chunks(partial(_sample_pass, plan, sel, int(n_total)), plan.chunks, engine, progress=False)
+        parts = engine.map(partial(_sample_pass, plan, sel, int(n_total)), plan.chunks, progress=False)
         x = np.concatenate([p[0] for p in parts])
         m = np.concatenate([p[1] for p in parts])
         c, r = shrink_loop(ArraySphere(x, m, box), c, None, box, SHRINK_FACTOR, subsample_stop(stop))
@@ -256,8 +256,6 @@ def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=None) ->
 
 def _face_on_pass(plan, sel, centre, radius, velocities, chunk):
     x, m, v = _map_stars(plan, sel, centre, radius, velocities, chunk)
-    if v is not None and len(v):
-        v = np.asarray(to_internal(v, "velocity", "star velocities"), np.float64)
     return face_on_sums(x, v, m)
 
 
@@ -277,31 +275,29 @@ def _image_pass(plan, sel, centre, radius, rot, chunk):
     return map_partial(x @ rot.T, m, map_radii(radius)) if m.size else None
 
 
-def chunked_star_map(plan, sel: StarSelection, centre_pc, clumps, engine=None, *, velocities: bool) -> tuple:
+def chunked_star_map(plan, sel: StarSelection, centre_pc, clumps, engine=SERIAL, *, velocities: bool) -> tuple:
     """(map dict, notes) of :func:`snapcheck.stages.figure_data.star_map`, from two passes of additive partials."""
     engine = engine_for(plan, sel.ptype, engine)
     box = _box_pc(plan)
     radius = map_radius_limit(box)
     centre = tuple(float(v) for v in centre_pc)
-    sums = map_chunks(partial(_face_on_pass, plan, sel, centre, radius, velocities), plan.chunks, engine, progress=False)
+    sums = engine.map(partial(_face_on_pass, plan, sel, centre, radius, velocities), plan.chunks, progress=False)
     rot, projection = face_on(np.sum(sums, axis=0) if sums else np.zeros(10), velocities)
     part = None
-    for p in map_chunks(partial(_image_pass, plan, sel, centre, radius, rot), plan.chunks, engine, progress=False):
+    for p in engine.map(partial(_image_pass, plan, sel, centre, radius, rot), plan.chunks, progress=False):
         part = combine_map(part, p)
     out = dict(empty_star_map(), projection=projection, radius_pc=radius, **map_entries(part))
     out.update(clump_entries(clumps, np.asarray(centre), rot, box))
     return out, (() if velocities else (NO_VELOCITIES_NOTE,))
 
 
-def chunked_star_side(snap, plan, engine=None, *, centre_pc=None, region=None) -> dict:
+def chunked_star_side(snap, plan, engine=SERIAL, *, centre_pc=None, region=None) -> dict:
     """Counts and galaxy centre of a chunked audit: ``{"n_stars", "n_formed", "centre_pc", "note", "selection", "passes"}``.
 
     As the in-memory clump stage: the centre of the formed stars when there are at least
     :data:`snapcheck.stages.clumps.MIN_STARS_FOR_CENTRE`, else of the gas; ``centre_pc`` given:
     no centre passes. For a ``region``, only its particles count.
     """
-    from ..stages.clumps import MIN_STARS_FOR_CENTRE, centre_note, has_birth_times, stars_or_none
-
     stars = stars_or_none(snap)
     out = {"n_stars": 0, "n_formed": 0, "note": None, "passes": 0, "selection": None}
     sel = None
@@ -312,9 +308,9 @@ def chunked_star_side(snap, plan, engine=None, *, centre_pc=None, region=None) -
         if has_birth_times(stars):
             key = "birth_times" if "birth_times" in stored else "birth_scale_factors"
         sel = StarSelection("stars", key, region)
-        formed = map_chunks(partial(_count_pass, plan, sel), plan.chunks, engine, progress=False)
+        formed = engine.map(partial(_count_pass, plan, sel), plan.chunks, progress=False)
         if region is not None and key:  # the region's stars, formed or not
-            counts = map_chunks(partial(_count_pass, plan, StarSelection("stars", None, region)), plan.chunks, engine,
+            counts = engine.map(partial(_count_pass, plan, StarSelection("stars", None, region)), plan.chunks,
                                 progress=False)
         else:
             counts = None
@@ -338,17 +334,15 @@ def chunked_star_side(snap, plan, engine=None, *, centre_pc=None, region=None) -
     return out
 
 
-def chunked_gas_centre(plan, engine=None, *, region=None) -> tuple:
+def chunked_gas_centre(plan, engine=SERIAL, *, region=None) -> tuple:
     """(centre [pc], its note, passes): the shrinking-sphere centre of the gas (of a region's gas).
 
     The centre of a snapshot with fewer than :data:`snapcheck.stages.clumps.MIN_STARS_FOR_CENTRE`
     formed stars, as the in-memory clump stage takes it.
     """
-    from ..stages.clumps import centre_note
-
     sel = StarSelection("gas", None, region)
     engine = engine_for(plan, "gas", engine)
-    gas = map_chunks(partial(_count_pass, plan, sel), plan.chunks, engine, progress=False)
+    gas = engine.map(partial(_count_pass, plan, sel), plan.chunks, progress=False)
     n, sums = int(sum(c[1] for c in gas)), np.sum([c[2] for c in gas], axis=0)
     c, passes = chunked_centre(plan, sel, n, sums, engine)
     return c, centre_note(c, False), passes + 1

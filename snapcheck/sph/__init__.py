@@ -5,7 +5,7 @@ Kernels
 Density
     :func:`density` (arrays), :func:`recompute_density` (a snapshot), :func:`kernel_density`
     (a kernel sum at given h), :class:`DensityResult`,
-    :func:`definition_for_code`
+    :func:`definition_for_code`, :func:`density_settings` (a snapshot's own solve configuration)
 """
 
 from ._density import (
@@ -13,6 +13,7 @@ from ._density import (
     DensityResult,
     definition_for_code,
     density,
+    density_settings,
     kernel_density,
     recompute_density,
 )
@@ -23,5 +24,5 @@ __all__ = [
     "KERNELS", "Kernel", "get_kernel", "support_from_stored",
     # density
     "density", "kernel_density", "recompute_density", "DensityResult", "DensityConvergenceWarning",
-    "definition_for_code",
+    "definition_for_code", "density_settings",
 ]

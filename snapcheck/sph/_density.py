@@ -57,7 +57,8 @@ from ..errors import (
     MissingResolutionError,
     UnitError,
 )
-from ..validation import box_sides, worker_count, wrap_into_box
+from ..geometry import wrap_into_box
+from ..validation import box_sides, worker_count
 from ._reference import density_reference
 from .kernels import Kernel, get_kernel
 
@@ -67,7 +68,6 @@ _CHUNK_GROUPS = 2048  # leaf groups per numba call when a progress bar is shown
 _PARALLEL_CHUNK = 4
 _LEAFSIZE = 16
 _GROUP_MAX = 32  # particles per solve group (a tree node): one leaf walk serves them all
-_AT_H_MIN_RTOL = 1e-4  # stored h within SWIFT's default h tolerance of h_min counts as "at h_min"
 
 
 @dataclass(frozen=True)
@@ -603,6 +603,28 @@ def definition_for_code(code: str) -> tuple[str, float | None]:
                                     f"{', '.join(_DEFINITION_OF_CODE)}") from None
 
 
+def density_settings(snap) -> dict:
+    """How a snapshot's own code computes its densities: the keywords of :func:`density` for its gas.
+
+    The one place the solve's configuration comes from a snapshot, for the in-memory audit
+    (:func:`recompute_density`) and every chunk of a chunked one: ``kernel`` (a :class:`Kernel`,
+    the file's or the code's default), ``definition`` and ``eta`` (SWIFT) or ``n_ngb`` (the Gadget
+    family: ``Parameters/DesNumNgb``, else the code's default), ``boxsize`` (periodic boxes only)
+    and ``hydrogen_mass_fraction`` (the file's, else :data:`snapcheck.units.X_H`).
+    """
+    definition, default_ngb = definition_for_code(str(snap.code))
+    params = getattr(snap, "parameters", None) or {}
+    kernel = get_kernel(getattr(snap, "kernel", None) or ("wendland_c2" if definition == "swift" else "cubic_spline"))
+    out = {"kernel": kernel, "definition": definition,
+           "boxsize": snap.boxsize if getattr(snap, "periodic", False) else None,
+           "hydrogen_mass_fraction": getattr(snap, "hydrogen_mass_fraction", None) or units.X_H}
+    if definition == "gadget":
+        out["n_ngb"] = float(params.get("DesNumNgb", default_ngb))
+    else:
+        out["eta"] = getattr(snap, "eta", None) or units.DEFAULT_ETA
+    return out
+
+
 def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=None,
                       tolerance=1e-4) -> DensityResult:
     """Recompute a snapshot's gas densities as its own code would, with any minimum smoothing length.
@@ -641,14 +663,8 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
         NaN or infinite gas coordinates, or non-positive masses, in the file.
     """
     gas = snap.gas
-    code = str(snap.code)
-    definition, default_ngb = definition_for_code(code)
-    params = getattr(snap, "parameters", None) or {}
-    kernel = get_kernel(getattr(snap, "kernel", None) or ("wendland_c2" if definition == "swift" else "cubic_spline"))
-    eta = getattr(snap, "eta", None) or 1.2348
-    n_ngb = None
-    if definition == "gadget":
-        n_ngb = float(params.get("DesNumNgb", default_ngb))
+    settings = density_settings(snap)
+    kernel = settings["kernel"]
     resolution = getattr(snap, "resolution", None)
     snap_hmin = getattr(resolution, "h_min", None) if resolution is not None else None
     filename = str(getattr(snap, "filename", None) or getattr(snap, "path", None) or "snapshot")
@@ -668,7 +684,6 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
     coordinates = gas.coordinates
     masses = gas.masses
     stored_h = gas.smoothing_lengths
-    box = snap.boxsize if getattr(snap, "periodic", False) else None
     c = np.asarray(coordinates.d if hasattr(coordinates, "d") else coordinates)
     if c.ndim != 2 or not np.isfinite(c).all():
         raise CorruptDataError(filename, "gas Coordinates hold NaN or infinite values (or have the wrong shape)")
@@ -684,16 +699,14 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
                                          'use particles="all"')
         h_snap = float(units.to_internal(snap_hmin, "length", "snap.resolution.h_min"))
         h_stored = np.asarray(units.to_internal(stored_h, "length", "smoothing_lengths"))
-        subset = np.flatnonzero(h_stored <= h_snap * (1.0 + _AT_H_MIN_RTOL))
+        subset = np.flatnonzero(units.at_h_min_mask(h_stored, h_snap))
         fill = {"H": h_stored * kernel.gamma_k,
                 "rho": np.asarray(units.to_internal(gas.densities, "density", "densities")),
                 "at_h_min": np.zeros(n, bool)}
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    x_h = getattr(snap, "hydrogen_mass_fraction", None) or units.X_H
-    result = density(coordinates, masses, kernel=kernel, eta=eta, h_min=h_min_value, boxsize=box,
-                     h_guess=stored_h, workers=workers, definition=definition, n_ngb=n_ngb,
-                     progress=progress, particles=subset, hydrogen_mass_fraction=x_h, tolerance=tolerance)
+    result = density(coordinates, masses, h_min=h_min_value, h_guess=stored_h, workers=workers, progress=progress,
+                     particles=subset, tolerance=tolerance, **settings)
     if fill is None:
         return result
     sel = ~result.recomputed

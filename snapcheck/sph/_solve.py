@@ -31,7 +31,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..validation import minimum_image
+from ..geometry import minimum_image
 from ._kernel_core import kernel_sum, mass_and_count_sums, shape
 from ._tree import gather_box_growing, gather_leaves_growing
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from ..validation import minimum_image
+from ..geometry import minimum_image
 
 __all__ = ["build_tree", "build_tree_sorted", "gather_box", "gather_box_growing", "gather_leaves", "gather_leaves_growing", "group_nodes", "node_of_slots",
            "gather_in_order", "scatter_in_order",
@@ -386,7 +386,7 @@ def gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo
 
     The one tree walk of the density core: a ball gather around one particle is the case
     ``wx = wy = wz = 0``; a leaf group gathers once around its bounding box. Node and particle
-    distances use the minimum image in a periodic box (:func:`snapcheck.validation.minimum_image`).
+    distances use the minimum image in a periodic box (:func:`snapcheck.geometry.minimum_image`).
 
     Parameters
     ----------

@@ -13,9 +13,10 @@ module              function                             result (combine rule)
 ==================  ===================================  ===============================================
 
 :mod:`.partials` holds the additive building blocks (fixed-grid histograms, zone tallies) and
-:mod:`.result` the :class:`SnapshotAudit` made of the results. :func:`snapcheck.audit` runs them
-in this order; a chunked audit runs read/density/gas per chunk, combines the GasPartials, and
-runs the rest once (docs/architecture.md).
+:mod:`.result` the :class:`RunResult` a runner hands to the audit's finish. :func:`snapcheck.audit`
+runs them in this order; a chunked audit runs read/density/gas per chunk, combines the
+GasPartials, and runs the rest once (docs/architecture.md); :class:`snapcheck.pipeline.SnapshotAudit`
+is made of the results.
 """
 
 from __future__ import annotations
@@ -32,9 +33,9 @@ from .partials import (
     RatioHistogram,
     ZoneTally,
 )
-from .read import GasColumns, SnapshotInfo, read_gas, read_info
+from .read import GasArrays, GasColumns, SnapshotInfo, read_gas, read_info
 from .recommend import Recommendation, Recommendations, recommend
-from .result import GasArrays, SnapshotAudit
+from .result import RunResult
 from .verdict import Verdict, judge, minimum_gas_particles
 
 __all__ = [
@@ -46,5 +47,5 @@ __all__ = [
     "Recommendation", "Recommendations", "recommend",
     "FigureData", "figure_data",
     "Verdict", "judge", "minimum_gas_particles",
-    "SnapshotAudit", "GasArrays",
+    "GasArrays", "RunResult",
 ]

@@ -21,6 +21,9 @@ REFERENCE_MIN_MEMBERS = 50
 """FoF minimum membership of the paper for m_B = 1e5 Msun (sec. 4)."""
 MIN_STARS_FOR_CENTRE = 10
 """The galaxy centre is found on the formed stars when there are at least this many, else on the gas."""
+CLUMP_STAR_COLUMNS = ("coordinates", "masses", "particle_ids", "birth_times", "birth_scale_factors",
+                      "birth_densities", "birth_temperatures")
+"""Stored star columns the clump catalogue uses (:func:`snapcheck.clumps.find_clumps`)."""
 
 
 def default_min_members(particle_mass_Msun: float) -> int:
@@ -171,7 +174,7 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
     workers : int, optional
     members : ParticleSet or dict, optional
         Only the stars of the clumps (formed stars in FoF groups of at least ``min_members``),
-        e.g. gathered from a FoF across chunks (:func:`snapcheck.scale.audit.clump_members`): the
+        e.g. gathered from a FoF across chunks (:func:`snapcheck.scale.runner.clump_members`): the
         catalogue is computed from them (FoF groups are connected components, so the FoF of the
         members alone gives the same groups); the centre and counts still come from ``snap``
         unless given.

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -10,11 +9,11 @@ import numpy as np
 
 from ..criteria.resolution import Resolution
 from ..errors import CorruptDataError, SnapshotError
-from ..units import AT_H_MIN_RTOL, PLAUSIBLE_RANGES, X_H, format_number, to_internal
+from ..units import PLAUSIBLE_RANGES, X_H, at_h_min_mask, format_number, to_internal
 
 _MAX_PARTICLE_MASS_MSUN = PLAUSIBLE_RANGES["mass"][1]  # above it: damaged masses or units (PLAUSIBLE_RANGES is in Msun)
 
-__all__ = ["SnapshotInfo", "GasColumns", "read_info", "read_gas", "at_h_min_mask"]
+__all__ = ["SnapshotInfo", "GasColumns", "GasArrays", "read_info", "read_gas"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +94,18 @@ class GasColumns(GasParticles):
         return int(self.masses.size)
 
 
+@dataclass(frozen=True)
+class GasArrays(GasParticles):
+    """Per-particle gas arrays of an in-memory audit (a chunked audit has none): Msun, cm^-3, K.
+
+    ``GasArrays(masses, nH_stored, nH_recomputed, temperatures, at_h_min)``.
+    """
+
+    nH_recomputed: np.ndarray = field(repr=False)
+    temperatures: np.ndarray = field(repr=False)
+    at_h_min: np.ndarray = field(repr=False)
+
+
 def read_info(snap) -> SnapshotInfo:
     """Metadata of an opened snapshot (a :class:`snapcheck.io.Snapshot` or a duck-typed one)."""
     time = getattr(snap, "time", None)
@@ -106,13 +117,6 @@ def read_info(snap) -> SnapshotInfo:
         redshift=None if redshift is None else float(redshift), resolution=snap.resolution,
         X_H=float(x_file or X_H), X_H_from_file=bool(x_file),
     )
-
-
-def at_h_min_mask(h_stored_pc: np.ndarray, h_min_pc: float) -> np.ndarray:
-    """Stored h equal to h_min within :data:`snapcheck.units.AT_H_MIN_RTOL` (float32 storage, SWIFT drifts)."""
-    if not (h_min_pc > 0 and math.isfinite(h_min_pc)):
-        return np.zeros(np.shape(h_stored_pc), bool)
-    return np.asarray(h_stored_pc) <= h_min_pc * (1.0 + AT_H_MIN_RTOL)
 
 
 def read_gas(gas, h_min_pc: float, *, filename: str = "snapshot") -> GasColumns:

@@ -19,13 +19,11 @@ from dataclasses import dataclass
 import unyt
 
 from ..criteria import zones as crit_zones
+from ..criteria.zones import DEFAULT_N_SIM_MAX_CM3
 from .text import fmt
 
 __all__ = ["Recommendation", "Recommendations", "recommend", "DEFAULT_N_SIM_MAX_CM3"]
 
-DEFAULT_N_SIM_MAX_CM3 = 1e4
-"""Default n_sim,max [cm^-3]: the reference density of the paper's eq. (11), h_min < 8.3 pc
-(m_B / 1e5 Msun)^1/3 (n_sim,max / 1e4 cm^-3)^-1/3 (Ploeckinger et al. 2023, sec. 3.1)."""
 DEFAULT_N_SIM_MAX_SOURCE = "the default, the reference density of eq. 11"
 
 

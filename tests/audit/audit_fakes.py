@@ -9,14 +9,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from snapcheck.auditing import AuditResult
+from snapcheck.pipeline import AuditResult, SnapshotAudit
 from snapcheck.stages import (
     ClumpResult,
     FigureData,
     GasArrays,
     Recommendation,
     Recommendations,
-    SnapshotAudit,
     SnapshotInfo,
     Verdict,
     ZoneTally,

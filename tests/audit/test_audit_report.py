@@ -15,9 +15,10 @@ from audit_fakes import fake_result, fake_snapshot_audit
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from snapcheck.auditing import AuditResult, default_min_members
+from snapcheck.pipeline import AuditResult
 from snapcheck.report import REPORT_FILES, write_report
 from snapcheck.report.json_summary import load_schema, validate_summary
+from snapcheck.stages import default_min_members
 
 DESIGN_KEYS = {
     "resolution": {"particle_mass_Msun", "softening_pc", "h_min_pc", "eta", "kernel", "softening_mode", "source"},

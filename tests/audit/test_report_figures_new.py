@@ -10,7 +10,7 @@ import pytest
 from audit_fakes import fake_snapshot_audit
 from matplotlib.figure import Figure
 
-from snapcheck.auditing import AuditResult
+from snapcheck.pipeline import AuditResult
 from snapcheck.report import render_pngs
 from snapcheck.report.figures import (
     DPI,

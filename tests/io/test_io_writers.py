@@ -251,7 +251,9 @@ def test_multifile_swift_with_virtual_file_and_cells(tmp_path):
     write_swift(path, boxsize=3 * unyt.kpc, gas=gas, softening=200 * unyt.pc, h_min_ratio=0.1, cells=3, nfiles=2)
     virtual = snapcheck.open(path)
     member = snapcheck.open(tmp_path / "snap_0003.1.hdf5")
-    assert virtual.metadata.virtual and len(virtual.files) == 1 and len(member.files) == 2
+    # the virtual file is read through its members (the same rows in the same order)
+    assert virtual.metadata.virtual and virtual.files == member.files and len(member.files) == 2
+    assert virtual.filename == str(path)
     order = np.argsort(virtual.gas.particle_ids.d)
     np.testing.assert_allclose(virtual.gas.coordinates.d[order], gas["coordinates"].d, rtol=1e-12)
     np.testing.assert_array_equal(virtual.gas.particle_ids.d, member.gas.particle_ids.d)

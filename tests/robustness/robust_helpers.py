@@ -16,7 +16,7 @@ class ReachedWork(BaseException):
 
 
 def audit_probe(snaps, **kwargs):
-    """Stand-in for :func:`snapcheck.auditing.audit`: read what the audit reads first, then stop.
+    """Stand-in for :func:`snapcheck.pipeline.audit`: read what the audit reads first, then stop.
 
     Reading the gas arrays gives the reader the chance to reject bad values where they are used.
     """
@@ -36,7 +36,7 @@ def run_cli(capsys, argv, *, probe=None):
     from snapcheck.cli import main
 
     if probe is not None:
-        probe.setattr("snapcheck.auditing.audit", audit_probe)
+        probe.setattr("snapcheck.pipeline.audit", audit_probe)
     try:
         status = main([str(a) for a in argv])
     except ReachedWork:

@@ -19,6 +19,7 @@ import unyt
 from scale_support import (  # noqa: F401  (re-exported for the fixtures below)
     BOX,
     LINK_KPC,
+    LINK_PC,
     N_GAS,
     N_STARS,
     SPARSE_LO,
@@ -73,7 +74,7 @@ def gadget_multi(tmp_path_factory):
 def swift_plan(swift_multi):
     from snapcheck.scale import plan_chunks
 
-    return plan_chunks(swift_multi, "1GB", grid=4, linking_length=LINK_KPC, ghost_margin=1.0)
+    return plan_chunks(swift_multi, "1GB", grid=4, linking_length=LINK_PC, ghost_margin=1.0)
 
 
 @pytest.fixture(scope="session")

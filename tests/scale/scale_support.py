@@ -77,6 +77,7 @@ def stored_h(pos, mass, h_min_pc, kernel, definition="swift", n_ngb=None):
 
 TIGHT = 1e-13  # h-solve tolerance at which chunked and in-memory solves agree to rounding
 LINK_KPC = 0.025  # 25 pc, the paper's FoF linking length
+LINK_PC = 25.0  # the same, in the unit of snapcheck.scale (pc)
 
 
 def by_id(ids, *arrays):

@@ -9,13 +9,10 @@ from snapcheck.scale import chunked_density, chunked_fof, plan_chunks
 
 
 def _density_matches(plan, snap):
-    from snapcheck.sph import density
+    from snapcheck.sph import density, density_settings
 
     g = snap.gas
-    src = plan.source
-    kw = {"eta": src.eta} if src.definition == "swift" else {"n_ngb": src.n_ngb}
-    ref = density(g.coordinates, g.masses, kernel=src.kernel, boxsize=snap.boxsize, h_guess=g.smoothing_lengths,
-                  definition=src.definition, tolerance=TIGHT, **kw)
+    ref = density(g.coordinates, g.masses, h_guess=g.smoothing_lengths, tolerance=TIGHT, **density_settings(snap))
     res = chunked_density(plan, tolerance=TIGHT)
     ids, H, rho = by_id(np.concatenate([r.particle_ids for r in res]), np.concatenate([r.kernel_support for r in res]),
                         np.concatenate([r.densities for r in res]))
@@ -28,7 +25,7 @@ def _fof_matches(plan, snap):
     from snapcheck.clumps import fof
 
     dm = snap.dark_matter
-    ref = fof(dm.coordinates, plan.linking_length * unyt.kpc, boxsize=snap.boxsize)
+    ref = fof(dm.coordinates, plan.linking_length * unyt.pc, boxsize=snap.boxsize)
     groups, results = chunked_fof(plan, members=True)
     a = canonical_partition(dm.particle_ids.d, ref)
     b = canonical_partition(*groups.membership(results))
@@ -47,10 +44,10 @@ def test_cosmological_outputs_chunked(fixture_file, fixtures_dir, tmp_path, rela
         path = fixtures_dir / relative
     snap = snapcheck.open(path)
     n = len(snap.dark_matter)
-    l_kpc = 0.2 * float(snap.boxsize[0].to_value("kpc")) / n ** (1 / 3)  # b = 0.2
-    plan = plan_chunks(path, "1GB", grid=grid, linking_length=l_kpc, fof_type="dark_matter", bytes_per_particle=300,
+    l_pc = 0.2 * float(snap.boxsize[0].to_value("pc")) / n ** (1 / 3)  # b = 0.2
+    plan = plan_chunks(path, "1GB", grid=grid, linking_length=l_pc, fof_type="dark_matter", bytes_per_particle=300,
                        scratch=str(tmp_path), cells_per_side=4)
-    assert plan.table.source == source and len(plan.source.files) == 2
+    assert plan.table.source == source and len(plan.snapshot.files) == 2
     assert len(plan) == grid ** 3
     _density_matches(plan, snap)
     _fof_matches(plan, snap)

@@ -60,7 +60,7 @@ def test_bisected_plans_of_the_test_snapshot_still_cut_its_clusters(swift_multi,
     """The audit-engine tests need chunk faces through the centre cluster and the periodic corner one."""
     from snapcheck.scale import plan_chunks
 
-    plan = plan_chunks(swift_multi, "4GB", min_chunks=min_chunks, linking_length=0.025, bytes_per_particle=300,
+    plan = plan_chunks(swift_multi, "4GB", min_chunks=min_chunks, linking_length=25.0, bytes_per_particle=300,
                        baseline=0)
     owner = np.empty(plan.table.ncells, np.int64)
     for c in plan.chunks:

@@ -46,9 +46,9 @@ def _dask_density(client, plan, every):
 @pytest.mark.parametrize("every", [pytest.param(1, marks=pytest.mark.slow), 5])
 def test_dask_density_and_fof_equal_serial_and_in_memory(client, swift_plan, swift_reference, every):
     """Every chunk (slow), or every 5th chunk against the serial loop too; FoF over all chunks."""
-    from snapcheck.scale import chunked_fof, engine_name
+    from snapcheck.scale import as_engine, chunked_fof
 
-    assert engine_name(client) == "dask (2 workers)"
+    assert as_engine(client).describe() == "dask (2 workers)"
     res, serial = _dask_density(client, swift_plan, every)
     if serial is not None:  # bit-identical to the serial loop (thread count does not matter)
         for a, b in zip(res, serial, strict=True):
@@ -100,8 +100,8 @@ def test_killed_worker_chunk_is_rerun(client, swift_plan, tmp_path):
     results = map_chunks(fn, plan.chunks, client)
     assert os.path.exists(marker)  # a worker process really died mid-run
     serial = map_chunks(partial(_fof_or_die, plan, boundary, marker, -1), plan.chunks, None)
-    got = merge_fof(results, boxsize=plan.source.box)
-    want = merge_fof(serial, boxsize=plan.source.box)
+    got = merge_fof(results, boxsize=plan.box)
+    want = merge_fof(serial, boxsize=plan.box)
     assert np.array_equal(got.count, want.count) and np.array_equal(got.min_id, want.min_id)
     assert np.array_equal(got.centre, want.centre)
     a = canonical_partition(*got.membership(results))

@@ -33,7 +33,7 @@ def test_chunked_equals_in_memory(serial, swift_plan, swift_reference):
     # a chunk without gas, and supports larger than a cell (1.25 kpc) and than a chunk (2.5 kpc)? the
     # sparse region's supports span more than one cell
     assert any(r.particle_ids.size == 0 for r in serial)
-    cell = float(swift_plan.table.size.min()) * 1000
+    cell = float(swift_plan.table.size.min())
     assert max(r.kernel_support.max(initial=0) for r in serial) > 0.5 * cell
 
 
@@ -41,10 +41,10 @@ def test_support_spanning_chunks_is_complete(serial, swift_plan, swift_reference
     """Owned particles whose kernel reaches into other chunks (across faces and the periodic box)."""
     plan = swift_plan
     snap = swift_reference["snap"]
-    pos = snap.gas.coordinates.to_value("kpc")
+    pos = snap.gas.coordinates.to_value("pc")
     order = np.argsort(swift_reference["ids"])
     size = plan.table.size
-    box = plan.source.box
+    box = plan.box
     crossing = wrapping = 0
     for chunk, r in zip(plan.chunks, serial, strict=True):
         if r.particle_ids.size == 0:
@@ -52,7 +52,7 @@ def test_support_spanning_chunks_is_complete(serial, swift_plan, swift_reference
         x = pos[order[np.searchsorted(swift_reference["ids"][order], r.particle_ids)]]
         lo = np.asarray(chunk.lo) * size
         hi = np.asarray(chunk.hi) * size
-        H = r.kernel_support / 1000
+        H = r.kernel_support
         reach_lo = x - H[:, None] < lo
         reach_hi = x + H[:, None] > hi
         crossing += int(np.any(reach_lo | reach_hi, axis=1).sum())
@@ -81,7 +81,7 @@ def test_gadget_binned_density(gadget_multi, tmp_path):
     import snapcheck
     from snapcheck.sph import density
 
-    plan = plan_chunks(gadget_multi, "1GB", grid=3, linking_length=0.025, bytes_per_particle=300,
+    plan = plan_chunks(gadget_multi, "1GB", grid=3, linking_length=25.0, bytes_per_particle=300,
                        scratch=str(tmp_path), cells_per_side=6)
     res = chunked_density(plan, tolerance=TIGHT)
     snap = snapcheck.open(gadget_multi)

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import unyt
-from scale_support import LINK_KPC, canonical_partition
+from scale_support import LINK_KPC, LINK_PC, canonical_partition
 
 from snapcheck.scale import chunked_fof, plan_chunks
 
@@ -32,7 +32,7 @@ def test_clumps_cut_by_chunk_and_periodic_boundaries(merged, swift_plan, swift_r
     ids, labels = groups.membership(results)
     owner = np.concatenate([np.full(r.owned_ids.size, r.chunk) for r in results])
     # the cluster on the box corner: its members are owned by 8 chunks, across the periodic boundary
-    pos = swift_reference["star_pos"]
+    pos = swift_reference["star_pos"]  # kpc
     sid = swift_reference["star_ids"]
     corner = sid[np.linalg.norm(np.minimum(pos, 10.0 - pos), axis=1) < 0.01]
     g = np.unique(labels[np.isin(ids, corner)])
@@ -40,7 +40,7 @@ def test_clumps_cut_by_chunk_and_periodic_boundaries(merged, swift_plan, swift_r
     members = labels == g[0]
     assert np.unique(owner[members]).size == 8
     # its centre from the partials is on the corner (minimum image)
-    c = groups.centre[g[0]]
+    c = groups.centre[g[0]] / 1000.0  # pc -> kpc
     assert np.all(np.minimum(c, 10.0 - c) < 0.01)
     # the central cluster at (5, 5, 5) sits on chunk faces: one group owned by several chunks
     centre = sid[np.linalg.norm(pos - 5.0, axis=1) < 0.01]
@@ -70,7 +70,7 @@ def test_gadget_binned_fof(gadget_multi, tmp_path):
     import snapcheck
     from snapcheck.clumps import fof
 
-    plan = plan_chunks(gadget_multi, "1GB", grid=3, linking_length=LINK_KPC, bytes_per_particle=300,
+    plan = plan_chunks(gadget_multi, "1GB", grid=3, linking_length=LINK_PC, bytes_per_particle=300,
                        scratch=str(tmp_path), cells_per_side=6)
     groups, results = chunked_fof(plan, members=True)
     snap = snapcheck.open(gadget_multi)
@@ -93,7 +93,7 @@ def test_selection_applies_to_owned_and_ghosts(swift_plan, swift_reference):
     boundary = boundary_cells(swift_plan)
     results = map_chunks(lambda c: fof_chunk(swift_plan, c, boundary[c.index], members=True, select=_even_ids),
                          swift_plan.chunks)
-    groups = merge_fof(results, boxsize=swift_plan.source.box)
+    groups = merge_fof(results, boxsize=swift_plan.box)
     sid = swift_reference["star_ids"]
     keep = sid % 2 == 0
     ref = fof(swift_reference["star_pos"][keep] * unyt.kpc, LINK_KPC * unyt.kpc, boxsize=10 * unyt.kpc)
@@ -102,12 +102,14 @@ def test_selection_applies_to_owned_and_ghosts(swift_plan, swift_reference):
     assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
 
 
-def test_read_owned_matches_solve_order(swift_plan):
+def test_owned_set_matches_solve_order(swift_plan):
+    """A chunk's owned particles as a lazy ParticleSet: the solve's order, the snapshot's units and derivations."""
     from snapcheck.scale import solve_chunk
-    from snapcheck.scale.ghosts import read_owned
+    from snapcheck.scale.ghosts import owned_set
 
     chunk = max(swift_plan.chunks, key=lambda c: c.counts["gas"])
-    cols = read_owned(swift_plan, chunk, "gas", ["particle_ids", "internal_energies", "masses"])
+    owned = owned_set(swift_plan, chunk, "gas")
     r = solve_chunk(swift_plan, chunk)
-    assert np.array_equal(cols["particle_ids"], r.particle_ids)
-    assert str(cols["masses"].units) == "Msun" and np.allclose(cols["internal_energies"].to_value("km**2/s**2"), 100.0)
+    assert np.array_equal(np.asarray(owned.particle_ids), r.particle_ids)
+    assert str(owned.masses.units) == "Msun" and np.allclose(owned.internal_energies.to_value("km**2/s**2"), 100.0)
+    assert len(owned) == r.particle_ids.size and owned.temperatures.size == len(owned)

@@ -15,7 +15,7 @@ from snapcheck_testing import run_cli
 import snapcheck
 from snapcheck.errors import InvalidParameterError
 from snapcheck.scale import parse_memory, plan_chunks
-from snapcheck.scale.plan import process_memory
+from snapcheck.scale.memory import process_memory
 
 
 def _resident() -> int:
@@ -24,11 +24,11 @@ def _resident() -> int:
 
 def test_plan_budget_is_the_limit_whatever_the_process_holds(swift_multi):
     """The budget of a plan made in a process holding an extra 1.6 GB is the same as without it."""
-    before = plan_chunks(swift_multi, "1GB", bytes_per_particle=300, linking_length=0.025)
+    before = plan_chunks(swift_multi, "1GB", bytes_per_particle=300, linking_length=25.0)
     ballast = np.ones(200_000_000)  # 1.6 GB, touched: resident
     try:
         assert _resident() > 1.6e9
-        after = plan_chunks(swift_multi, "1GB", bytes_per_particle=300, linking_length=0.025)
+        after = plan_chunks(swift_multi, "1GB", bytes_per_particle=300, linking_length=25.0)
     finally:
         del ballast
     assert before.chunk_budget == after.chunk_budget == 1_000_000_000

@@ -7,9 +7,15 @@ import h5py
 import numpy as np
 import pytest
 
+import snapcheck
 from snapcheck.errors import CorruptDataError, InvalidParameterError, MissingFileError
-from snapcheck.scale import check_members, parse_memory, plan_chunks
-from snapcheck.scale.ghosts import ghost_cells, read_chunk
+from snapcheck.io.rows import check_files
+from snapcheck.scale import parse_memory, plan_chunks
+from snapcheck.scale.cells import ghost_cells, read_arrays
+from snapcheck.scale.engines import SERIAL
+from snapcheck.scale.ghosts import read_chunk
+from snapcheck.scale.measure import measurer
+from snapcheck.scale.memory import BYTES_PER_PARTICLE_BOUND
 
 
 def test_parse_memory():
@@ -30,22 +36,22 @@ def test_swift_plan_cells_partition(swift_plan, swift_multi):
     assert sum(c.counts["stars"] for c in plan.chunks) == 20_000
     # the empty corner octant: at least one chunk owns no gas and no stars
     assert any(c.counts["gas"] == 0 and c.counts["stars"] == 0 for c in plan.chunks)
-    # bytes per particle were measured (a solve's peak: tree, sums, result arrays: > 100 B)
-    assert 100 < plan.bytes_per_particle < 5000
+    # no measurement asked for: the bound
+    assert plan.bytes_per_particle == BYTES_PER_PARTICLE_BOUND and not plan.measured
     # the member files are read, not the virtual file
-    assert len(plan.source.files) == 8 and all(".hdf5" in f for f in plan.source.files)
+    assert len(plan.snapshot.files) == 8 and all(".hdf5" in f for f in plan.snapshot.files)
 
 
 def test_budget_drives_chunk_count(swift_multi, swift_plan):
-    bpp = swift_plan.bytes_per_particle
-    big = plan_chunks(swift_multi, "4GB", bytes_per_particle=bpp, baseline=0, linking_length=0.025)
+    bpp = 300.0
+    big = plan_chunks(swift_multi, "4GB", bytes_per_particle=bpp, baseline=0, linking_length=25.0)
     assert len(big) == 1
-    bisected = plan_chunks(swift_multi, "4GB", bytes_per_particle=bpp, baseline=0, linking_length=0.025,
+    bisected = plan_chunks(swift_multi, "4GB", bytes_per_particle=bpp, baseline=0, linking_length=25.0,
                            min_chunks=27)
     assert len(bisected) >= 27
     assert np.array_equal(np.sort(np.concatenate([c.cells for c in bisected.chunks])), np.arange(512))
     budget = int(60_000 * bpp)  # room for ~60000 particles with ghosts
-    small = plan_chunks(swift_multi, budget, bytes_per_particle=bpp, baseline=0, linking_length=0.025)
+    small = plan_chunks(swift_multi, budget, bytes_per_particle=bpp, baseline=0, linking_length=25.0)
     assert len(small) > 4
     assert max(sum(c.estimate.values()) for c in small.chunks) * bpp <= budget or \
         any(np.prod(np.subtract(c.hi, c.lo)) == 1 for c in small.chunks)
@@ -55,11 +61,11 @@ def test_ghost_layer_holds_every_near_particle(swift_plan, swift_reference):
     """Read ghosts == brute force: every gas particle within w of an owned one, no more needed."""
     plan = swift_plan
     snap = swift_reference["snap"]
-    pos = snap.gas.coordinates.to_value("kpc")
+    pos = snap.gas.coordinates.to_value("pc")
     ids = swift_reference["ids"]
-    box = plan.source.box
+    box = plan.box
     for chunk in plan.chunks[::9]:
-        w = 0.3
+        w = 300.0
         data = read_chunk(plan, chunk, "gas", ["coordinates", "particle_ids"], w)
         own = data.columns["coordinates"][: data.n_owned]
         if own.shape[0] == 0:
@@ -74,21 +80,21 @@ def test_ghost_layer_holds_every_near_particle(swift_plan, swift_reference):
 
 
 def test_gadget_binning_pass(gadget_multi, tmp_path):
-    plan = plan_chunks(gadget_multi, "1GB", min_chunks=8, linking_length=0.025, bytes_per_particle=300,
+    plan = plan_chunks(gadget_multi, "1GB", min_chunks=8, linking_length=25.0, bytes_per_particle=300,
                        scratch=str(tmp_path / "cells"), cells_per_side=6)
     assert plan.table.source == "binned"
-    assert len(plan.source.files) == 4 and len(plan) >= 8
+    assert len(plan.snapshot.files) == 4 and len(plan) >= 8
     t = plan.table.types["gas"]
     assert t.counts.sum() == 30_000 and t.hmax is not None
     # the row-to-cell files agree with the positions
-    from snapcheck.scale.read import read_ranges
+    from snapcheck.io.rows import Rows
 
     for f, path in enumerate(t.cell_files):
         cid = np.load(path)
-        x = read_ranges(plan.source, "gas", ["coordinates"], [(f, 0, len(cid))])["coordinates"]
+        x = read_arrays(plan.snapshot, "gas", ["coordinates"], Rows.from_ranges([(f, 0, len(cid))]))["coordinates"]
         ijk = plan.table.ijk[cid]
         lo = ijk * plan.table.size
-        assert np.all((x >= lo - 1e-9) & (x < lo + plan.table.size + 1e-9))
+        assert np.all((x >= lo - 1e-6) & (x < lo + plan.table.size + 1e-6))
     assert sum(len(read_chunk(plan, c, "gas", ["particle_ids"], 0.0).columns["particle_ids"])
                for c in plan.chunks) == 30_000
 
@@ -104,16 +110,13 @@ def test_missing_member_is_one_line_error_before_work(swift_multi, tmp_path):
 
 
 def test_unreadable_member_is_one_line_error(swift_multi, tmp_path):
-    import snapcheck
-    from snapcheck.scale import SnapshotSource
-
     d = tmp_path / "copy"
     shutil.copytree(os.path.dirname(swift_multi), d)
-    source = SnapshotSource.from_snapshot(snapcheck.open(d / "snap_0000.hdf5"))
+    metadata = snapcheck.open(d / "snap_0000.hdf5").metadata
     with open(d / "snap_0000.5.hdf5", "r+b") as fh:
         fh.truncate(1000)
     with pytest.raises(CorruptDataError) as info:
-        check_members(source)
+        check_files(metadata)
     assert "\n" not in str(info.value) and str(info.value).startswith(str(d / "snap_0000.5.hdf5"))
     # a dataset with the wrong number of rows
     shutil.copy(os.path.dirname(swift_multi) + "/snap_0000.5.hdf5", d / "snap_0000.5.hdf5")
@@ -121,29 +124,27 @@ def test_unreadable_member_is_one_line_error(swift_multi, tmp_path):
         data = fh["PartType0/Masses"][:-1]
         del fh["PartType0/Masses"]
         fh["PartType0/Masses"] = data
-    with pytest.raises(CorruptDataError, match=r"snap_0000.6.hdf5: /PartType0/Masses: .* rows"):
-        check_members(source)
+    with pytest.raises(CorruptDataError, match=r"snap_0000.6.hdf5: /PartType0/Masses has .* rows"):
+        check_files(metadata)
 
 
 def test_ghost_cells_wrap_periodic_boundary(swift_plan):
     plan = swift_plan
     corner = int(np.flatnonzero(np.all(plan.table.ijk == 0, axis=1))[0])
-    g = ghost_cells(plan.table, np.array([corner]), "stars", 0.025, plan.source.box)
+    g = ghost_cells(plan.table, np.array([corner]), "stars", 25.0, plan.box)
     far = plan.table.ijk[g]
     assert (far == 7).any()  # cells across the periodic boundary are ghosts of the corner cell
 
 
-def test_measurement_skipped_only_when_it_cannot_change_the_chunks(swift_multi, swift_plan):
+def test_measurement_skipped_only_when_it_cannot_change_the_chunks(swift_multi):
     """At BYTES_PER_PARTICLE_BOUND the snapshot fits in min_chunks chunks: the plan is the measured one's."""
-    from snapcheck.scale.plan import BYTES_PER_PARTICLE_BOUND
-
-    quick = plan_chunks(swift_multi, "4GB", baseline=0, min_chunks=8, linking_length=0.025)
+    measure = measurer(SERIAL)
+    quick = plan_chunks(swift_multi, "4GB", min_chunks=8, linking_length=25.0, measure=measure)
     assert not quick.measured and quick.bytes_per_particle == BYTES_PER_PARTICLE_BOUND
     assert quick.summary()["bytes_per_particle_measured"] is False
-    bpp = swift_plan.bytes_per_particle
-    assert bpp < BYTES_PER_PARTICLE_BOUND  # the bound holds on this snapshot
-    measured = plan_chunks(swift_multi, "4GB", baseline=0, min_chunks=8, linking_length=0.025, bytes_per_particle=bpp)
-    assert [c.cells.tolist() for c in quick.chunks] == [c.cells.tolist() for c in measured.chunks]
     # a budget that needs more chunks than min_chunks at the bound: measured
-    tight = plan_chunks(swift_multi, int(150_000 * BYTES_PER_PARTICLE_BOUND), baseline=0, linking_length=0.025)
-    assert tight.measured and tight.bytes_per_particle == pytest.approx(bpp, rel=0.5)
+    tight = plan_chunks(swift_multi, int(150_000 * BYTES_PER_PARTICLE_BOUND), linking_length=25.0, measure=measure)
+    assert tight.measured and 100 < tight.bytes_per_particle < BYTES_PER_PARTICLE_BOUND  # the bound holds here
+    bpp = tight.bytes_per_particle
+    measured = plan_chunks(swift_multi, "4GB", min_chunks=8, linking_length=25.0, bytes_per_particle=bpp)
+    assert [c.cells.tolist() for c in quick.chunks] == [c.cells.tolist() for c in measured.chunks]

@@ -6,7 +6,8 @@ import unyt
 from scale_support import TIGHT, by_id
 
 from snapcheck.errors import InvalidParameterError
-from snapcheck.scale import chunked_density, make_region, region_chunks
+from snapcheck.geometry import make_region
+from snapcheck.scale import chunked_density, region_chunks
 
 
 def test_sphere_across_periodic_corner(swift_plan, swift_reference):
@@ -19,8 +20,8 @@ def test_sphere_across_periodic_corner(swift_plan, swift_reference):
     ids = np.concatenate([r.particle_ids for r in res])
     H = np.concatenate([r.kernel_support for r in res])
     snap = swift_reference["snap"]
-    pos = snap.gas.coordinates.to_value("kpc")
-    inside = region.contains(pos, swift_plan.source.box)
+    pos = snap.gas.coordinates.to_value("pc")
+    inside = region.contains(pos, swift_plan.box)
     ref_ids = swift_reference["ids"]
     assert np.all(np.isin(ref_ids[inside], ids))  # every particle inside was solved
     ids, H = by_id(ids, H)
@@ -34,6 +35,8 @@ def test_box_region_and_errors(swift_plan):
     sub = region_chunks(swift_plan, region)
     assert 1 <= len(sub) <= 8
     with pytest.raises(InvalidParameterError):
-        make_region(centre=[0, 0, 0])
+        make_region(centre=[0, 0, 0] * unyt.kpc)
     with pytest.raises(InvalidParameterError):
-        make_region(box=([1, 1, 1], [0, 0, 0]))
+        make_region(box=([1, 1, 1] * unyt.kpc, [0, 0, 0] * unyt.kpc))
+    with pytest.raises(InvalidParameterError):  # bare numbers carry no unit
+        make_region(centre=[0, 0, 0], radius=1.0)

@@ -9,7 +9,7 @@ chunks. The chunked passes never hold more than one chunk's stars.
 import numpy as np
 import pytest
 import unyt
-from scale_support import BOX, LINK_KPC, stored_h
+from scale_support import BOX, LINK_PC, stored_h
 
 CENTRE_KPC = np.array([9.6, 5.0, 5.0])
 N_DISC = 30_000
@@ -47,7 +47,7 @@ def disc(tmp_path_factory):
 def disc_plan(disc):
     from snapcheck.scale import plan_chunks
 
-    return plan_chunks(disc, "1GB", grid=4, linking_length=LINK_KPC)
+    return plan_chunks(disc, "1GB", grid=4, linking_length=LINK_PC)
 
 
 @pytest.fixture(scope="module")

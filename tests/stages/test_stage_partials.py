@@ -55,8 +55,8 @@ def large(fixture_file):
     snap = snapcheck.open(fixture_file("swift/coldbox_hmin_large_0004.hdf5"))
     res = snap.resolution
     cols = read_gas(snap.gas, float(res.h_min.v))
-    dens = recompute(snap, cols, h_min_recompute_pc=0.0)
     x_h = snap.hydrogen_mass_fraction
+    dens = recompute(snap, cols, h_min_recompute_pc=0.0, X_H=x_h)
     return snap, res, cols, dens, runaway_zone(res, X_H=x_h), x_h
 
 
@@ -150,8 +150,9 @@ def test_audit_from_combined_chunk_partials_equals_the_in_memory_audit(large):
     """What snapcheck.scale does: per-chunk partials -> combine -> finish_audit; same summary.json numbers."""
     import dataclasses
 
-    from snapcheck.auditing import finish_audit
-    from snapcheck.stages import DensitySolve, GasColumns, read_info
+    from snapcheck.options import AuditOptions
+    from snapcheck.pipeline import finish
+    from snapcheck.stages import DensitySolve, GasColumns, RunResult, read_info
     from snapcheck.stages.gas import chunk_partials
 
     snap, res, cols, dens, zone, x_h = large
@@ -163,7 +164,7 @@ def test_audit_from_combined_chunk_partials_equals_the_in_memory_audit(large):
         idx = np.flatnonzero(part == k)
         sub = GasColumns(*(getattr(cols, f.name)[idx] for f in dataclasses.fields(GasColumns)))
         parts.append(chunk_partials(info, sub, DensitySolve(dens.nH_recomputed[idx], dens.converged[idx]), "fit"))
-    chunked = finish_audit(snap, info, GasPartials.combine(parts), link_pc=25.0).summary()
+    chunked = finish(snap, RunResult(info=info, partials=GasPartials.combine(parts)), AuditOptions()).summary()
     for entry in (in_memory, chunked):
         entry.pop("timings_s")
     assert chunked["runaway_zone"]["mass_recomputed_Msun"] == pytest.approx(

@@ -1,11 +1,12 @@
-"""Shared argument checks of snapcheck.validation (worker counts, box sides, wrapping, minimum image)."""
+"""Shared argument checks (snapcheck.validation: worker counts, box sides) and periodic geometry (snapcheck.geometry)."""
 
 import numba
 import numpy as np
 import pytest
 
 from snapcheck.errors import InvalidParameterError
-from snapcheck.validation import box_sides, minimum_image, positive_finite, worker_count, wrap_into_box
+from snapcheck.geometry import minimum_image, wrap_into_box
+from snapcheck.validation import box_sides, positive_finite, worker_count
 
 
 def test_worker_count_accepts_whole_numbers_and_all():

@@ -1,0 +1,199 @@
+"""The options of an audit, parsed and validated once: :class:`AuditOptions`.
+
+:func:`snapcheck.audit` builds one from its keyword arguments (or takes one ready-made), and every
+runner (in memory, chunked on the serial loop or on Dask) and the chunk planner read it: there is
+one place where a linking length becomes parsecs, a memory limit becomes bytes and a region text
+becomes a :class:`~snapcheck.geometry.Region`. The options are frozen and picklable (they travel
+to Dask workers inside the chunk tasks).
+
+It sits below both :mod:`snapcheck.scale` and :mod:`snapcheck.pipeline` (which picks a runner),
+so that the chunk planner can take it without importing the package that calls it.
+
+Examples
+--------
+>>> import unyt
+>>> opts = AuditOptions.create(linking_length=50 * unyt.pc, memory_limit="1GB", region="sphere=5,5,5,1kpc")
+>>> opts.linking_length_pc, opts.memory_limit, opts.chunked
+(50.0, 1000000000, True)
+>>> opts.region.describe()
+'sphere centre (5, 5, 5) kpc, radius 1 kpc'
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .criteria.zones import CONDITION_II
+from .errors import InvalidParameterError
+from .geometry import Region, make_region, parse_region
+from .units import (
+    DEFAULT_DENSITY_TOLERANCE,
+    DEFAULT_LINKING_LENGTH_PC,
+    DEFAULT_MEMORY_BUDGET,
+    IN_MEMORY_BYTES_PER_GAS,
+    to_internal,
+)
+
+__all__ = ["AuditOptions", "MEMORY_SCOPES"]
+
+MEMORY_SCOPES = ("audit", "process")
+"""What ``memory_limit`` bounds on the serial loop: the memory the audit adds, or the whole process."""
+
+
+@dataclass(frozen=True)
+class AuditOptions:
+    """How to audit: the analysis settings in internal units (pc, cm^-3) and how to run the gas stages.
+
+    Attributes
+    ----------
+    h_min_recompute_pc : float
+        Minimum smoothing length of the recomputation [pc, SWIFT's h]; the paper's test is 0.
+    linking_length_pc : float
+        FoF linking length on the stars [pc] (default 25 pc, paper sec. 4).
+    min_members : int or None
+        Minimum clump membership (None: :func:`snapcheck.stages.default_min_members` of m_B).
+    centre_pc : tuple of 3 float or None
+        Galaxy centre [pc] (None: the shrinking-sphere centre).
+    workers : int or None
+        Threads of the density solve and FoF (None: all; a Dask worker uses one).
+    quick : bool
+        Recompute only the particles at h_min.
+    condition_ii : str
+        How condition (ii) of the runaway zone is evaluated (:data:`snapcheck.criteria.zones.CONDITION_II`).
+    n_sim_max_cm3 : float or None
+        The run's n_sim,max [cm^-3] for the recommendation (None: the default of eq. 11).
+    density_tolerance : float
+        Relative tolerance of the h-rho solve, in memory and per chunk alike.
+    memory_limit : int or None
+        Bytes: run the gas stages in chunks that fit it (None: in memory unless the snapshot is
+        larger than :data:`snapcheck.units.DEFAULT_MEMORY_BUDGET` allows).
+    memory_limit_text : str or None
+        The limit as the user gave it (``"200MB"``), for messages and summary.json.
+    memory_scope : {"audit", "process"}
+        What the limit bounds on the serial loop (:data:`MEMORY_SCOPES`); a Dask worker's limit is
+        always the whole worker's.
+    region : Region or None
+        Audit only the gas inside it (chunked).
+    min_chunks : int
+        At least this many chunks in a chunked run.
+    dask : str or None
+        How the Dask engine was given (``"local:2"``, a scheduler address), for summary.json.
+    """
+
+    h_min_recompute_pc: float = 0.0
+    linking_length_pc: float = DEFAULT_LINKING_LENGTH_PC
+    min_members: int | None = None
+    centre_pc: tuple | None = None
+    workers: int | None = None
+    quick: bool = False
+    condition_ii: str = "fit"
+    n_sim_max_cm3: float | None = None
+    density_tolerance: float = DEFAULT_DENSITY_TOLERANCE
+    memory_limit: int | None = None
+    memory_limit_text: str | None = None
+    memory_scope: str = "audit"
+    region: Region | None = field(default=None, compare=False)
+    min_chunks: int = 1
+    dask: str | None = None
+
+    @classmethod
+    def create(cls, *, h_min_recompute=0, linking_length=None, min_members=None, centre=None, workers=None,
+               quick: bool = False, condition_ii: str = "fit", n_sim_max=None, density_tolerance=None,
+               memory_limit=None, memory_scope: str = "audit", region=None, min_chunks: int = 1,
+               dask: str | None = None) -> AuditOptions:
+        """Validate the keyword arguments of :func:`snapcheck.audit` and convert them to internal units.
+
+        Raises
+        ------
+        InvalidParameterError
+            Naming the argument: a negative or non-length linking length, ``min_members`` below
+            2, an unknown ``condition_ii`` or ``memory_scope``, a memory limit that is not an
+            amount of bytes, a region that is not a Region, dict or ``sphere=...`` text.
+        """
+        from .scale.memory import parse_memory
+
+        if condition_ii not in CONDITION_II:
+            raise InvalidParameterError("condition_ii", condition_ii, f"must be one of {', '.join(CONDITION_II)}")
+        if memory_scope not in MEMORY_SCOPES:
+            raise InvalidParameterError("memory_scope", memory_scope, f"must be one of {', '.join(MEMORY_SCOPES)}")
+        link_pc = DEFAULT_LINKING_LENGTH_PC if linking_length is None else float(
+            to_internal(linking_length, "length", "linking_length"))
+        if not 0 < link_pc < float("inf"):
+            raise InvalidParameterError("linking_length", linking_length, "must be positive and finite")
+        h_rec_pc = float(to_internal(h_min_recompute, "length", "h_min_recompute"))
+        if not 0 <= h_rec_pc < float("inf"):
+            raise InvalidParameterError("h_min_recompute", h_min_recompute, "must be >= 0 and finite")
+        if min_members is not None and (isinstance(min_members, bool) or int(min_members) != min_members
+                                        or min_members < 2):
+            raise InvalidParameterError("min_members", min_members, "must be an integer >= 2")
+        n_sim = None
+        if n_sim_max is not None:
+            n_sim = float(to_internal(n_sim_max, "number_density", "n_sim_max"))
+            if not 0 < n_sim < float("inf"):
+                raise InvalidParameterError("n_sim_max", n_sim_max, "must be a positive, finite number density")
+        centre_pc = None
+        if centre is not None:
+            c = np.asarray(to_internal(centre, "length", "centre"), float).reshape(-1)
+            if c.shape != (3,) or not np.all(np.isfinite(c)):
+                raise InvalidParameterError("centre", centre, "must be 3 finite lengths")
+            centre_pc = tuple(float(v) for v in c)
+        tolerance = DEFAULT_DENSITY_TOLERANCE if density_tolerance is None else density_tolerance
+        if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float, np.floating)) or not 0 < tolerance < 1:
+            raise InvalidParameterError("density_tolerance", density_tolerance, "must be a number in (0, 1)")
+        if isinstance(min_chunks, bool) or int(min_chunks) != min_chunks or min_chunks < 1:
+            raise InvalidParameterError("min_chunks", min_chunks, "must be a positive integer")
+        limit = None if memory_limit is None else parse_memory(memory_limit)
+        return cls(h_min_recompute_pc=h_rec_pc, linking_length_pc=link_pc,
+                   min_members=None if min_members is None else int(min_members), centre_pc=centre_pc,
+                   workers=workers, quick=bool(quick), condition_ii=condition_ii, n_sim_max_cm3=n_sim,
+                   density_tolerance=float(tolerance), memory_limit=limit,
+                   memory_limit_text=None if memory_limit is None else str(memory_limit), memory_scope=memory_scope,
+                   region=as_region(region), min_chunks=int(min_chunks), dask=dask)
+
+    def replace(self, **changes) -> AuditOptions:
+        """A copy with some fields replaced (already in internal units)."""
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def chunked(self) -> bool:
+        """Whether the options alone ask for a chunked run (a memory limit, a region or a Dask engine)."""
+        return self.memory_limit is not None or self.region is not None or self.dask is not None
+
+    def runs_chunked(self, n_gas: int | None) -> bool:
+        """Whether a snapshot of ``n_gas`` gas particles is audited in chunks with these options.
+
+        Chunked when asked for (:attr:`chunked`), or when its estimated in-memory audit
+        (:data:`~snapcheck.units.IN_MEMORY_BYTES_PER_GAS` per gas particle) exceeds
+        :data:`~snapcheck.units.DEFAULT_MEMORY_BUDGET`.
+        """
+        return self.chunked or (n_gas is not None and n_gas * IN_MEMORY_BYTES_PER_GAS > DEFAULT_MEMORY_BUDGET)
+
+    def settings(self, resolution_overrides: dict | None = None) -> dict:
+        """summary.json's ``settings`` block (plain numbers and strings)."""
+        from .criteria.zones import DEFAULT_N_SIM_MAX_CM3
+
+        return {"h_min_recompute_pc": self.h_min_recompute_pc, "linking_length_pc": self.linking_length_pc,
+                "quick": self.quick, "condition_ii": self.condition_ii, "workers": self.workers,
+                "n_sim_max_cm3": DEFAULT_N_SIM_MAX_CM3 if self.n_sim_max_cm3 is None else self.n_sim_max_cm3,
+                "density_tolerance": self.density_tolerance, "memory_limit": self.memory_limit_text,
+                "dask": self.dask, "region": None if self.region is None else self.region.describe(),
+                "resolution_overrides": {k: str(v) for k, v in (resolution_overrides or {}).items()}}
+
+
+def as_region(region) -> Region | None:
+    """A :class:`Region` from a Region, a dict of :func:`~snapcheck.geometry.make_region` keywords or its text."""
+    if region is None or isinstance(region, Region):
+        return region
+    if isinstance(region, str):
+        return parse_region(region)
+    if isinstance(region, dict):
+        unknown = set(region) - {"centre", "radius", "box"}
+        if unknown:
+            raise InvalidParameterError("region", region, f"unknown keys {sorted(unknown)}; use centre and radius, "
+                                        "or box")
+        return make_region(**region)
+    raise InvalidParameterError("region", region, 'must be a Region, a dict (centre=, radius= or box=) or text like '
+                                '"sphere=5,5,5,1.5kpc"')

@@ -1,0 +1,14 @@
+"""The audit as a pipeline: options in, a runner per snapshot, one finish, results out.
+
+:func:`audit` (also ``snapcheck.audit``), :func:`open_all`, :func:`finish`; the results
+:class:`AuditResult` and :class:`SnapshotAudit`; the runners :func:`run_in_memory` (here) and
+:func:`snapcheck.scale.runner.run_chunked`; the options :class:`snapcheck.options.AuditOptions`.
+"""
+
+from ..options import AuditOptions
+from .audit import STAGES, Clock, audit, finish, open_all
+from .in_memory import run_in_memory
+from .result import AuditResult, SnapshotAudit, same_resolution
+
+__all__ = ["audit", "open_all", "finish", "run_in_memory", "AuditResult", "SnapshotAudit", "AuditOptions", "Clock",
+           "STAGES", "same_resolution"]

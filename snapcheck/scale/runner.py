@@ -1,0 +1,363 @@
+"""The chunked runner: the gas stages per chunk and the star stage, on an engine, for one snapshot.
+
+:func:`run_chunked` is the peer of the in-memory runner (:mod:`snapcheck.pipeline.in_memory`):
+both take an :class:`~snapcheck.options.AuditOptions` and return a
+:class:`~snapcheck.stages.RunResult` to the same ``finish`` (:mod:`snapcheck.pipeline.audit`),
+so every number after the gas partials is computed by the same code.
+
+* **Plan** (:func:`plan_audit`): the chunks of whole cells that fit the options' memory limit on
+  this engine (the limit minus the process's own memory, :mod:`snapcheck.scale.memory`), at least
+  :data:`~snapcheck.scale.engines.CHUNKS_PER_WORKER` per Dask worker, restricted to the region's cells.
+* **Gas** (:func:`gas_chunk`, :func:`chunked_gas_partials`): per chunk, the density of the owned
+  gas (:func:`~snapcheck.scale.density.solve_chunk`, ghosts included), the owned rows as a lazy
+  :class:`~snapcheck.io.ParticleSet` through :func:`snapcheck.stages.read_gas` (T and n_H derived and
+  checked exactly as in memory), :func:`snapcheck.stages.density.density_solve` and
+  :func:`snapcheck.stages.gas.chunk_partials`. Only the additive partials leave a chunk.
+* **Stars** (:class:`StarStage`): the gathered stars and the in-memory stage when they are few
+  (:mod:`snapcheck.scale.gathered`; on Dask on the driver while the workers solve the gas), else the
+  counts, centre and map as per-chunk reductions (:mod:`snapcheck.scale.stars`) and the clumps by a
+  FoF across the chunks whose members alone are gathered (:func:`clump_members`).
+"""
+
+from __future__ import annotations
+
+import time
+from functools import cache, partial
+
+import numpy as np
+import unyt
+
+from ..clumps import fof
+from ..errors import SnapshotError
+from ..stages import GasPartials, RunResult, default_min_members, find_star_clumps, read_gas
+from ..stages.clumps import CLUMP_STAR_COLUMNS, has_birth_times, stars_or_none
+from ..stages.density import density_solve, stage_notes
+from ..stages.figure_data import empty_star_map
+from ..stages.gas import chunk_partials
+from ..units import DEFAULT_MEMORY_BUDGET, DEFAULT_WORKER_MEMORY, at_h_min_mask
+from .cells import read_arrays
+from .density import solve_chunk
+from .engines import CHUNKS_PER_WORKER, SERIAL
+from .fof import boundary_cells, fof_chunk, merge_fof
+from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
+from .ghosts import owned_rows, owned_set
+from .measure import measurer
+from .memory import parse_memory
+from .plan import plan_chunks, region_chunks
+from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
+
+__all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
+           "StarStage", "warm_driver"]
+
+
+# ----------------------------------------------------------------------------------------------
+# the plan
+def plan_audit(snap, options, engine=SERIAL, *, while_measuring=None):
+    """The chunk plan of a chunked audit of ``snap`` with ``options`` on ``engine``.
+
+    The options' memory limit (default :data:`snapcheck.units.DEFAULT_MEMORY_BUDGET` on the serial
+    loop, :data:`snapcheck.units.DEFAULT_WORKER_MEMORY` per Dask worker) minus what
+    the engine's processes hold (:meth:`SerialEngine.baseline` for the options' ``memory_scope``; a
+    Dask worker's own memory, of :data:`~snapcheck.scale.memory.DASK_MEMORY_FRACTION` of its
+    limit); at least ``options.min_chunks`` chunks, and 2 per Dask worker; the region's cells only.
+    """
+    default = DEFAULT_WORKER_MEMORY if engine.distributed else DEFAULT_MEMORY_BUDGET
+    limit = options.memory_limit or parse_memory(default)
+    min_chunks = int(options.min_chunks)
+    if engine.distributed:  # every worker gets work
+        min_chunks = max(min_chunks, CHUNKS_PER_WORKER * engine.n_workers)
+    plan = plan_chunks(snap, engine.plan_limit(limit), min_chunks=min_chunks, linking_length=options.linking_length_pc,
+                       baseline=engine.baseline(options.memory_scope), measure=measurer(engine, while_measuring))
+    plan.memory_limit = int(limit)  # what the user asked for (the plan used the engine's share of it)
+    return plan if options.region is None else region_chunks(plan, options.region)
+
+
+# ----------------------------------------------------------------------------------------------
+# the gas stages
+def _at_h_min(h_min_pc: float, stored_h_pc):
+    return at_h_min_mask(stored_h_pc, h_min_pc)
+
+
+def gas_chunk(plan, info, options, threads, chunk):
+    """Stages read, density and zones for the owned gas of one chunk -> (GasPartials, stats dict).
+
+    Owned particles outside ``options.region`` are dropped after the solve (their neighbours are
+    the whole snapshot's). Quick mode solves only the particles at h_min; the others keep their
+    stored n_H, as in memory.
+    """
+    t0 = time.perf_counter()
+    select = partial(_at_h_min, info.h_min_pc) if options.quick else None
+    d = solve_chunk(plan, chunk, h_min=options.h_min_recompute_pc, workers=threads,
+                    tolerance=options.density_tolerance, select=select)
+    t1 = time.perf_counter()
+    stats = {"owned": int(d.particle_ids.size), "read": int(d.n_read), "redone": int(d.redone), "density_s": t1 - t0}
+    if d.particle_ids.size == 0:
+        stats["zones_s"] = time.perf_counter() - t1
+        return GasPartials.empty(), stats
+    keep = None
+    if options.region is not None:
+        x = read_arrays(plan.snapshot, "gas", ["coordinates"], owned_rows(plan, chunk, "gas"))["coordinates"]
+        keep = options.region.contains(x, plan.box)
+        stats["owned"] = int(keep.sum())
+        if not keep.any():
+            stats["zones_s"] = time.perf_counter() - t1
+            return GasPartials.empty(), stats
+    sel = slice(None) if keep is None else keep
+    read = {"masses": unyt.unyt_array(d.masses[sel], "Msun"), "smoothing_lengths": unyt.unyt_array(d.stored_h[sel], "pc")}
+    gas = read_gas(owned_set(plan, chunk, "gas", keep, read), info.h_min_pc, filename=info.filename)
+    recomputed = None if select is None else select(d.stored_h)[sel]
+    dens = density_solve(gas, d.densities[sel], d.converged[sel], recomputed, X_H=info.X_H, quick=options.quick)
+    part = chunk_partials(info, gas, dens, options.condition_ii)
+    stats["zones_s"] = time.perf_counter() - t1
+    return part, stats
+
+
+@cache
+def warm_driver() -> None:
+    """Load numba's FoF kernel in this process (once): a Dask driver's clump stage runs FoF, not the density solve."""
+    x = np.random.default_rng(0).random((300, 3))
+    fof(x, 0.05, boxsize=1.0, workers=1)
+    fof(x, 0.05, boxsize=None, min_members=2)
+
+
+def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=None, while_waiting=None) -> tuple:
+    """(combined GasPartials, run description) of the gas stages over every chunk of ``plan``.
+
+    ``progress``: tqdm bar over chunks (None: when stderr is a terminal). ``while_waiting``: Dask
+    driver work to run while the workers solve the chunks (after :func:`warm_driver`).
+    """
+    threads = options.workers if engine.threads is None else engine.threads
+    fn = partial(gas_chunk, plan, info, options, threads)
+
+    def on_driver():  # the driver idles while the workers solve; once they have their tasks (a thread
+        # loading numba's kernels would hold the GIL while the driver sends them); cheap when done
+        warm_driver()
+        if while_waiting is not None:
+            while_waiting()
+
+    out = engine.map(fn, plan.chunks, progress=progress, desc="gas chunks", while_waiting=on_driver)
+    parts = [p for p, _ in out]
+    stats = [s for _, s in out]
+    run = {"engine": "dask" if engine.distributed else "serial", "engine_description": engine.describe(),
+           "chunks": len(plan.chunks), "workers": engine.n_workers,
+           "cell_source": plan.table.source, "memory_limit_bytes": int(plan.memory_limit),
+           "bytes_per_particle": float(plan.bytes_per_particle),
+           "largest_chunk_read": max((s["read"] for s in stats), default=0),
+           "redone": int(sum(s["redone"] for s in stats)),
+           "chunk_density_s": float(sum(s["density_s"] for s in stats)),
+           "chunk_zones_s": float(sum(s["zones_s"] for s in stats))}
+    return GasPartials.combine(parts) if parts else GasPartials.empty(), run
+
+
+# ----------------------------------------------------------------------------------------------
+# FoF across chunks: the clump members
+def formed_selection(stars, include_initial: bool, region=None, box=None):
+    """(select function for :func:`~snapcheck.scale.fof.fof_chunk`, its keys): the stars formed during the run.
+
+    The rule of :func:`snapcheck.clumps.select_formed_stars` with its default ``formed_after``: a
+    birth time (or scale factor) > 0; every star when ``include_initial``. With a ``region`` (and
+    the periodic ``box``, pc), only the stars inside it, as the gathered star stage.
+    """
+    key = None
+    if not include_initial:
+        stored = set(stars.field_names) - set(stars.derived)
+        key = "birth_times" if "birth_times" in stored else "birth_scale_factors"
+    if key is None and region is None:
+        return None, ()
+    keys = ((key,) if key else ()) + (("coordinates",) if region is not None else ())
+    return partial(_selected, key, region, box), keys
+
+
+def _selected(key, region, box, columns):
+    keep = np.asarray(columns[key]) > 0 if key else np.ones(len(columns["coordinates"]), bool)
+    if region is not None:
+        keep &= region.contains(np.asarray(columns["coordinates"], np.float64), box)
+    return keep
+
+
+def _fof_pass(plan, boundary, select, keys, threads, chunk):
+    return fof_chunk(plan, chunk, boundary[chunk.index], workers=threads, select=select, select_keys=keys)
+
+
+def _members_pass(plan, boundary, select, keys, stored, threads, item):
+    chunk, label_of = item
+    if not (label_of >= 0).any():
+        return None
+    r = fof_chunk(plan, chunk, boundary[chunk.index], members=True, workers=threads, select=select, select_keys=keys)
+    member_ids = r.owned_ids[label_of[r.owned_labels] >= 0]
+    if member_ids.size == 0:
+        return None
+    rows = owned_rows(plan, chunk, "stars")
+    owned = owned_set(plan, chunk, "stars")
+    keep = np.isin(np.asarray(owned.particle_ids), member_ids)
+    # plain arrays and unit strings: Dask's array serialisation drops ndarray subclasses (unyt)
+    out = {}
+    for k in stored:
+        v = getattr(owned, k)
+        out[k] = (np.asarray(v)[keep], str(getattr(v, "units", "")))
+    out["_file_row"] = rows.file_rows()[keep]
+    return out
+
+
+def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initial: bool, threads=None,
+                  progress=None, region=None):
+    """The clump member stars (a ParticleSet of ``snap.stars``' type) and the merged groups, by a FoF across the chunks.
+
+    Two passes over the chunks: local FoF with a ghost layer of one linking length, merged by
+    particle ID (:func:`~snapcheck.scale.fof.merge_fof`, groups of at least ``min_members`` formed
+    stars); then each chunk returns the stored columns of its owned members of those groups only
+    (few particles), from which :func:`snapcheck.stages.find_star_clumps` computes the catalogue.
+    Few stars (< :data:`snapcheck.scale.stars.DRIVER_ROWS`) run both passes on the driver's serial
+    loop (no scheduler round trips). ``region``: only the stars inside it.
+    """
+    engine = engine_for(plan, plan.fof_type, engine) if plan.fof_type else engine
+    threads = threads if engine.threads is None else engine.threads
+    stars = snap.stars
+    select, keys = formed_selection(stars, include_initial, region, plan.box)
+    boundary = boundary_cells(plan)
+    results = engine.map(partial(_fof_pass, plan, boundary, select, keys, threads), plan.chunks, progress=progress,
+                         desc="FoF chunks")
+    groups = merge_fof(results, min_members=int(min_members), boxsize=plan.box)
+    stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
+    items = [(c, groups.label_of[c.index] if c.index < len(groups.label_of) else np.zeros(0, np.int64))
+             for c in plan.chunks]
+    parts = [p for p in engine.map(partial(_members_pass, plan, boundary, select, keys, stored, threads), items,
+                                   progress=progress, desc="clump members") if p is not None]
+    if parts:
+        pos = np.concatenate([p["_file_row"] for p in parts])
+        order = np.lexsort((pos[:, 1], pos[:, 0]))  # the snapshot's own order
+        cols = {}
+        for k in stored:
+            values, unit = np.concatenate([p[k][0] for p in parts])[order], parts[0][k][1]
+            cols[k] = unyt.unyt_array(values, unit) if unit else values
+        return stars.with_columns(cols), groups
+    none = stars.select_rows([])
+    return stars.with_columns({k: getattr(none, k) for k in stored}), groups
+
+
+# ----------------------------------------------------------------------------------------------
+# the star stage
+class StarStage:
+    """Stage "clumps" of a chunked audit, on the gathered stars where they are few, else chunked.
+
+    With the stars gathered (:func:`snapcheck.scale.gathered.can_gather`), :meth:`early` runs the
+    in-memory stage on a Dask driver while it waits for the gas chunks (unless the centre needs the
+    gas: too few formed stars). :meth:`result` runs what is left. ``how``: ``"gathered"`` or
+    ``"chunked"``; ``overlapped_s``: driver seconds spent in :meth:`early` (inside the "density"
+    stage's time).
+    """
+
+    def __init__(self, snap, info, engine, options, progress=None):
+        self.snap, self.info, self.engine, self.options, self.progress = snap, info, engine, options, progress
+        mm = options.min_members
+        self.n_min = int(mm) if mm is not None else default_min_members(info.particle_mass_Msun)
+        self.how, self.stars, self.done, self.overlapped_s = None, None, None, 0.0
+
+    @property
+    def centre_pc(self):
+        """The options' galaxy centre [pc], or None."""
+        return None if self.options.centre_pc is None else np.asarray(self.options.centre_pc, float)
+
+    def _decide(self, plan) -> None:
+        if self.how is None:
+            gather = stars_or_none(self.snap) is not None and can_gather(plan, self.options.region)
+            self.how = "gathered" if gather else "chunked"
+
+    def _stage(self, centre_pc, note=None):
+        return gathered_star_stage(self.snap, self.info, self.stars, link_pc=self.options.linking_length_pc,
+                                   min_members=self.n_min, centre_pc=centre_pc, workers=self.options.workers,
+                                   centre_note=note)
+
+    def early(self, plan) -> None:
+        """The gathered stage now, if it needs no chunked pass (called while the driver waits)."""
+        self._decide(plan)
+        if self.how != "gathered" or self.stars is not None:
+            return
+        t = time.perf_counter()
+        self.stars = gather_stars(self.snap, plan, self.options.region)
+        if not needs_gas_centre(self.stars, self.centre_pc):
+            self.done = self._stage(self.centre_pc)
+        self.overlapped_s += time.perf_counter() - t
+
+    def result(self, plan) -> tuple:
+        """(ClumpResult, the star map's function of it), on the audit's (region) ``plan``."""
+        self._decide(plan)
+        if self.done is not None:
+            return self.done
+        if self.how == "chunked":
+            return self._chunked(plan)
+        if self.stars is None:
+            self.stars = gather_stars(self.snap, plan, self.options.region)
+        centre, note = self.centre_pc, None
+        if needs_gas_centre(self.stars, centre):  # the gas centre, by passes over the chunks
+            centre, note, _ = chunked_gas_centre(plan, self.engine, region=self.options.region)
+        return self._stage(centre, note)
+
+    def _chunked(self, plan) -> tuple:
+        """The counts and galaxy centre as per-chunk reductions, the clumps by a FoF across the chunks."""
+        snap, region = self.snap, self.options.region
+        stars = stars_or_none(snap)
+        side = chunked_star_side(snap, plan, self.engine, centre_pc=self.centre_pc, region=region)
+        members = None
+        if stars is not None and plan.fof_type == "stars":
+            members, _ = clump_members(snap, plan, self.engine, min_members=self.n_min,
+                                       include_initial=not has_birth_times(stars), threads=self.options.workers,
+                                       region=region, progress=self.progress)
+        clumps = find_star_clumps(snap, linking_length_pc=self.options.linking_length_pc, min_members=self.n_min,
+                                  centre_pc=side["centre_pc"], gas_context=self.info.resolution,
+                                  workers=self.options.workers, members=members,
+                                  star_counts=(side["n_stars"], side["n_formed"], side["note"]))
+        velocities = stars is not None and "velocities" in stars.field_names
+
+        def star_map(result):
+            if not side["n_stars"] or side["selection"] is None:
+                return empty_star_map(), ()
+            return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, self.engine,
+                                    velocities=velocities)
+
+        return clumps, star_map
+
+
+# ----------------------------------------------------------------------------------------------
+# the runner
+def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> RunResult:
+    """Audit one snapshot's gas in chunks on ``engine`` and its stars by :class:`StarStage`.
+
+    ``clock.done(stage)`` marks the end of stages "read" (the plan), "density" (read, density and
+    zones of every chunk) and "zones"; the star stage runs before the result is returned (its time
+    is the "clumps" stage of ``finish``).
+
+    Raises
+    ------
+    SnapshotError
+        No gas particle (in the region).
+    """
+    region = options.region
+    star_stage = StarStage(snap, info, engine, options, progress=progress)
+    # a Dask driver loads the clump stage's kernels while a worker measures the bytes per particle;
+    # the stage itself then runs while the workers solve the gas chunks
+    plan = plan_audit(snap, options, engine, while_measuring=lambda _plan: warm_driver())
+    clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
+    partials, run = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
+                                         while_waiting=lambda: star_stage.early(plan))
+    if partials.count == 0:
+        raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}" if region else "")
+                            + "; the audit needs gas")
+    clock.done("density")
+    clock.timings["zones"] = 0.0
+    clock.report("zones")
+    where = f", region {region.describe()}" if region else ""
+    notes = (*stage_notes(options.quick, partials.nonconverged_count),
+             f"gas stages run in {run['chunks']} chunks on the {run['engine']} engine"
+             + (f" ({run['workers']} workers)" if engine.distributed else "") + where
+             + f"; h-rho tolerance {options.density_tolerance:g}")
+    engine_entry = {"engine": run["engine"], "chunks": run["chunks"], "workers": run["workers"],
+                    "region": region.describe() if region else None, "density_tolerance": options.density_tolerance,
+                    "memory_limit_bytes": run["memory_limit_bytes"], "cell_source": run["cell_source"],
+                    "redone": run["redone"], "largest_chunk_read": run["largest_chunk_read"],
+                    "chunk_density_s": round(run["chunk_density_s"], 4),
+                    "chunk_zones_s": round(run["chunk_zones_s"], 4)}
+    clumps, star_map = star_stage.result(plan)
+    engine_entry["star_stage"] = star_stage.how
+    engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
+    return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map)

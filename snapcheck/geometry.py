@@ -29,8 +29,10 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
+import unyt
 
 from .errors import InvalidParameterError
+from .units import to_internal
 
 __all__ = ["wrap_into_box", "minimum_image", "offsets", "box_distance", "point_box_distance", "Region",
            "make_region", "parse_region"]
@@ -134,8 +136,6 @@ class Region:
 
 
 def _pc(value, name: str, shape=None) -> np.ndarray:
-    from .units import to_internal
-
     if isinstance(value, str):
         value = _length_text(value, name)
     arr = np.asarray(to_internal(value, "length", name), dtype=np.float64)
@@ -148,8 +148,6 @@ def _pc(value, name: str, shape=None) -> np.ndarray:
 
 def _length_text(text: str, name: str):
     """``"1.5kpc"`` or ``"5,5,5 kpc"`` -> a unyt quantity or array."""
-    import unyt
-
     m = re.fullmatch(r"\s*([-+0-9.eE,\s]+?)\s*([A-Za-z]+)\s*", text)
     if m is None:
         raise InvalidParameterError(name, text, "must be numbers separated by commas, then a length unit")
@@ -209,8 +207,6 @@ def parse_region(text: str) -> Region:
     InvalidParameterError
         (argument ``region``) with what is wrong with the text.
     """
-    import unyt
-
     shape, _, rest = str(text).partition("=")
     shape = shape.strip()
     m = re.fullmatch(r"\s*([-+0-9.eE,\s]+?)\s*([A-Za-z]+)?\s*", rest)

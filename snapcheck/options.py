@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .criteria.zones import CONDITION_II
+from .criteria.zones import CONDITION_II, DEFAULT_N_SIM_MAX_CM3
 from .errors import InvalidParameterError
 from .geometry import Region, make_region, parse_region
 from .units import (
@@ -34,6 +34,7 @@ from .units import (
     DEFAULT_LINKING_LENGTH_PC,
     DEFAULT_MEMORY_BUDGET,
     IN_MEMORY_BYTES_PER_GAS,
+    parse_memory,
     to_internal,
 )
 
@@ -113,8 +114,6 @@ class AuditOptions:
             2, an unknown ``condition_ii`` or ``memory_scope``, a memory limit that is not an
             amount of bytes, a region that is not a Region, dict or ``sphere=...`` text.
         """
-        from .scale.memory import parse_memory
-
         if condition_ii not in CONDITION_II:
             raise InvalidParameterError("condition_ii", condition_ii, f"must be one of {', '.join(CONDITION_II)}")
         if memory_scope not in MEMORY_SCOPES:
@@ -173,8 +172,6 @@ class AuditOptions:
 
     def settings(self, resolution_overrides: dict | None = None) -> dict:
         """summary.json's ``settings`` block (plain numbers and strings)."""
-        from .criteria.zones import DEFAULT_N_SIM_MAX_CM3
-
         return {"h_min_recompute_pc": self.h_min_recompute_pc, "linking_length_pc": self.linking_length_pc,
                 "quick": self.quick, "condition_ii": self.condition_ii, "workers": self.workers,
                 "n_sim_max_cm3": DEFAULT_N_SIM_MAX_CM3 if self.n_sim_max_cm3 is None else self.n_sim_max_cm3,

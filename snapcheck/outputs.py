@@ -55,7 +55,10 @@ import stat
 import tempfile
 from pathlib import Path
 
+from . import __version__
 from .errors import InvalidParameterError
+from .io.cells import virtual_members
+from .io.write import is_snapcheck_snapshot
 
 __all__ = [
     "MANIFEST",
@@ -82,8 +85,6 @@ _MAX_JSON_BYTES = 256 * 2**20
 
 
 def _version() -> str:
-    from . import __version__
-
     return __version__
 
 
@@ -103,8 +104,8 @@ def input_files(items) -> list[str]:
     for item in items or ():
         if isinstance(item, (str, os.PathLike)):
             names = [os.fspath(item)]
-        else:
-            names = [os.fspath(n) for n in (getattr(item, "files", None) or [getattr(item, "filename", None)]) if n]
+        else:  # the path given (a virtual file), then the files read (its members)
+            names = [os.fspath(n) for n in (getattr(item, "filename", None), *(getattr(item, "files", None) or ())) if n]
         for name in names:
             files.append(name)
             files.extend(_virtual_sources(name))
@@ -112,23 +113,9 @@ def input_files(items) -> list[str]:
 
 
 def _virtual_sources(path: str) -> list[str]:
-    """The source files of the virtual datasets in the HDF5 file ``path`` (none if it is not HDF5)."""
+    """The member files of a SWIFT virtual file (none if it is not one, or not HDF5)."""
     try:
-        import h5py
-
-        if not h5py.is_hdf5(path):
-            return []
-        found = []
-        base = os.path.dirname(os.path.abspath(path))
-        with h5py.File(path, "r") as fh:
-            def visit(name, obj):
-                if isinstance(obj, h5py.Dataset) and obj.is_virtual:
-                    for source in obj.virtual_sources():
-                        name = source.file_name
-                        if name and name != ".":
-                            found.append(name if os.path.isabs(name) else os.path.join(base, name))
-            fh.visititems(visit)
-        return list(dict.fromkeys(found))
+        return virtual_members(path)
     except (OSError, KeyError, ValueError, TypeError, RuntimeError):
         return []
 
@@ -176,30 +163,6 @@ def json_kind(path) -> str | None:
     if {"particle_mass_Msun", "runaway_zone", "scales", "recommendations"} <= data.keys():
         return "criteria"
     return None
-
-
-def is_snapcheck_snapshot(path) -> bool:
-    """Whether ``path`` is an HDF5 snapshot written by :mod:`snapcheck.io.write` (``synth``, ``demo``).
-
-    Recognised by the header: SWIFT-like files carry ``Header/RunName =
-    "snapcheck.io.write.write_swift"``, Gadget-like files ``Header/SnapcheckWriter``.
-    """
-    try:
-        import h5py
-
-        with h5py.File(path, "r") as fh:
-            header = fh.get("Header")
-            if header is None:
-                return False
-            attrs = header.attrs
-            if "SnapcheckWriter" in attrs:
-                return True
-            run = attrs.get("RunName")
-            if isinstance(run, bytes):
-                run = run.decode("utf-8", "replace")
-            return isinstance(run, str) and run.startswith("snapcheck.io.write")
-    except (OSError, KeyError, ValueError, TypeError, RuntimeError):  # not HDF5, unreadable: not ours
-        return False
 
 
 FIGURE_MARK = "snapcheck criteria --plot"

@@ -24,6 +24,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 
@@ -31,7 +32,7 @@ import numpy as np
 import unyt
 from unyt import unyt_array, unyt_quantity
 
-from .errors import UnitError
+from .errors import InvalidParameterError, UnitError
 
 __all__ = [
     "X_H",
@@ -60,6 +61,9 @@ __all__ = [
     "sound_speed",
     "temperature_from_sound_speed",
     "format_number",
+    "parse_memory",
+    "format_bytes",
+    "MAX_MEMORY_BYTES",
 ]
 
 # --- gas constants, each with where it comes from ----------------------------------------------
@@ -134,6 +138,44 @@ m_H = unyt.physical_constants.mass_hydrogen
 """Mass of a hydrogen atom, from unyt."""
 k_B = unyt.physical_constants.boltzmann_constant
 """Boltzmann's constant, from unyt."""
+
+
+# --- memory amounts, as the memory options take them -------------------------------------------
+def parse_memory(value) -> int:
+    """Bytes from ``2e9``, ``"2GB"``, ``"512MiB"``: a positive, finite amount of at most 1 PB."""
+    problem = 'must look like "2GB" or "512MiB"'
+    if isinstance(value, (bool, np.bool_)):
+        raise InvalidParameterError("memory_limit", value, problem)
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        number, factor = float(value), 1.0
+    else:
+        text = str(value).strip().replace(" ", "")
+        units = {"KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40, "KB": 1e3, "MB": 1e6, "GB": 1e9, "TB": 1e12,
+                 "K": 1e3, "M": 1e6, "G": 1e9, "B": 1}
+        suffix = next((u for u in units if text.upper().endswith(u)), "")
+        factor = units.get(suffix, 1.0)
+        try:
+            number = float(text[: len(text) - len(suffix)])
+        except ValueError:
+            raise InvalidParameterError("memory_limit", value, problem) from None
+    total = number * factor
+    if not math.isfinite(total) or total > MAX_MEMORY_BYTES:
+        raise InvalidParameterError("memory_limit", value, f"must be finite, at most {format_bytes(MAX_MEMORY_BYTES)}")
+    if total < 1:
+        raise InvalidParameterError("memory_limit", value, "must be positive")
+    return int(total)
+
+
+MAX_MEMORY_BYTES = 1e15
+"""The largest memory limit accepted (1 PB): beyond any one process."""
+
+
+def format_bytes(n: float) -> str:
+    """``1.5GB``, ``380MB``: a byte count as the memory options take it (decimal units)."""
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= size:
+            return f"{n / size:.3g}{unit}"
+    return f"{int(n)}B"
 
 
 @dataclass(frozen=True)

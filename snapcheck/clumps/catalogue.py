@@ -18,8 +18,10 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import unyt
+from scipy.spatial import cKDTree
 from unyt import unyt_array
 
+from ..criteria import softened_jeans_mass
 from ..errors import FieldNotFoundError, InvalidParameterError, SnapcheckError, UnitError
 from ..units import X_H, density_to_nH, to_internal
 from .centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
@@ -336,8 +338,6 @@ def _describe(stars, pos, mass, labels, box, centre_pc, excl_pc, massive_Msun, g
 
 def _densest(d, m):
     """Index of the member with the highest k-nearest-neighbour stellar density."""
-    from scipy.spatial import cKDTree
-
     k = min(_DENSITY_NEIGHBOURS, d.shape[0])
     if k < 2:
         return 0
@@ -366,8 +366,6 @@ def _birth_context(stars, order, bounds, gas_context):
     ok = np.isfinite(nH) & np.isfinite(T) & (nH > 0) & (T > 0)
     if gas_context is not None and ok.any():
         softening, kernel, method = _softening_of(gas_context)
-        from ..criteria import softened_jeans_mass
-
         jeans[ok] = softened_jeans_mass(unyt_array(nH[ok], "cm**-3"), unyt_array(T[ok], "K"), softening,
                                         kernel=kernel, method=method).to_value("Msun")
     return nH, T, jeans

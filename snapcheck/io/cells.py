@@ -28,7 +28,8 @@ from ..errors import CorruptDataError
 from ..geometry import offsets
 from ._hdf5 import open_file, read_attrs
 
-__all__ = ["CellTypeTable", "SwiftCells", "read_cells", "virtual_members", "check_rows_in_cells"]
+__all__ = ["CellTypeTable", "SwiftCells", "read_cells", "virtual_members", "check_rows_in_cells", "rows_outside",
+           "outside_message"]
 
 
 @dataclass(frozen=True)
@@ -215,13 +216,41 @@ def read_cells(metadata) -> SwiftCells | None:
     return SwiftCells(dims=dims, size=size_code * factor, centres=centres * factor, types=types)
 
 
-def check_rows_in_cells(path: str, group: str, table: CellTypeTable, centres: np.ndarray, cells, x_pc: np.ndarray,
-                        box_pc=None) -> None:
-    """Rows read for ``cells`` (in :meth:`CellTypeTable.ranges` order) lie inside their cells' particle bounds.
+def rows_outside(table: CellTypeTable, centres: np.ndarray, of: np.ndarray, x_pc: np.ndarray, box_pc=None) -> tuple:
+    """(how many rows lie outside their cell's particle bounds, the cell of the first), for rows of cells ``of``.
 
     SWIFT's bounds of a cell across a periodic boundary extend beyond the box (a particle stored
     at y = L - 28 pc in a cell at the y = 0 face is bounded at y = -28 pc), so each row is taken in
     the minimum image nearest its cell's centre (``centres``, pc) first.
+    """
+    n_out, first = 0, None
+    for a in range(0, len(x_pc), _CHECK_ROWS):  # bounded temporaries
+        cell = of[a:a + _CHECK_ROWS]
+        c = centres[cell]
+        x = c + offsets(x_pc[a:a + _CHECK_ROWS], c, box_pc)
+        lo, hi = table.lo[cell], table.hi[cell]
+        # a relative margin for the bounds' float storage and the unit conversion
+        tol = 1e-6 * (np.abs(lo) + np.abs(hi) + (hi - lo)) + 1e-9
+        outside = np.any((x < lo - tol) | (x > hi + tol), axis=1)
+        if outside.any():
+            n_out += int(outside.sum())
+            if first is None:
+                first = int(cell[np.flatnonzero(outside)[0]])
+    return n_out, first
+
+
+def outside_message(group: str, n_out: int, n: int, first: int) -> str:
+    """The one line of a cell table whose rows lie outside their cells (naming ``/Cells/OffsetsInFile``)."""
+    return (f"/Cells/OffsetsInFile/{group}: {n_out} of {n} particles lie outside their cells' bounds (first: cell "
+            f"{first}); the cell table does not match the particles")
+
+
+def check_rows_in_cells(path: str, group: str, table: CellTypeTable, centres: np.ndarray, cells, x_pc: np.ndarray,
+                        box_pc=None, whole_table=None) -> None:
+    """Rows read for ``cells`` (in :meth:`CellTypeTable.ranges` order) lie inside their cells' particle bounds.
+
+    ``whole_table``: called when some rows do not, to check every row of the type and raise with
+    the whole table's count (so the message does not depend on which rows a path read).
 
     Raises
     ------
@@ -231,15 +260,11 @@ def check_rows_in_cells(path: str, group: str, table: CellTypeTable, centres: np
     """
     if not table.bounds_are_particles or len(x_pc) == 0:
         return
-    of = table.cells_of_rows(cells)
-    c = centres[of]
-    x = c + offsets(x_pc, c, box_pc)
-    lo, hi = table.lo[of], table.hi[of]
-    # a relative margin for the bounds' float storage and the unit conversion
-    tol = 1e-6 * (np.abs(lo) + np.abs(hi) + (hi - lo)) + 1e-9
-    outside = np.any((x < lo - tol) | (x > hi + tol), axis=1)
-    if outside.any():
-        k = int(np.flatnonzero(outside)[0])
-        raise CorruptDataError(path, f"/Cells/OffsetsInFile/{group}: {int(outside.sum())} of {len(x_pc)} particles "
-                               f"read for their cells lie outside the cells' bounds (first: cell {int(of[k])}); the cell "
-                               "table does not match the particles")
+    n_out, first = rows_outside(table, centres, table.cells_of_rows(cells), x_pc, box_pc)
+    if n_out:
+        if whole_table is not None:
+            whole_table()
+        raise CorruptDataError(path, outside_message(group, n_out, len(x_pc), first))
+
+
+_CHECK_ROWS = 1 << 20

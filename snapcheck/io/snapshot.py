@@ -16,15 +16,16 @@ from functools import cached_property
 import numpy as np
 from unyt import unyt_array, unyt_quantity
 
+from ..criteria.resolution import Resolution
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError
 from ..geometry import Region, make_region
 from ..sph.kernels import get_kernel
 from ..units import PLAUSIBLE_RANGES, X_H, format_number, m_H
 from ._fields import PART_TYPE_NAMES
-from .cells import check_rows_in_cells, read_cells
+from .cells import check_rows_in_cells, outside_message, read_cells, rows_outside
 from .metadata import ParticleTypeInfo, SnapshotMetadata
 from .mu import mu_description, temperature_from_internal_energy
-from .rows import RowReader, Rows
+from .rows import RowReader, Rows, iter_slices
 from .swift import H_MIN_CLAMP_RTOL
 
 __all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
@@ -135,6 +136,11 @@ class ParticleSet:
     def count(self) -> int:
         """Number of particles."""
         return self._count
+
+    @property
+    def counts_per_file(self) -> tuple:
+        """Rows of this type in each of the snapshot's files (a set read from the files)."""
+        return tuple(self._loader.counts) if self._loader is not None else (self._count,)
 
     @property
     def filename(self) -> str:
@@ -681,8 +687,6 @@ class Snapshot:
                                    "a resolution parameter must lie in (0, 10]")
 
     def _resolution_of_parameters(self):
-        from ..criteria.resolution import Resolution
-
         params = self.resolution_parameters
         sources = {}
         mass, sources["particle_mass"] = params.get("particle_mass", (None, ""))
@@ -789,7 +793,8 @@ class Snapshot:
             x_pc = coords * (1000.0 if full.units_of("coordinates") == "kpc" else
                              float(unyt_quantity(1.0, full.units_of("coordinates")).to_value("pc")))
             if table is not None:
-                check_rows_in_cells(self.metadata.files[0], info.group, table, cells.centres, near, x_pc, box_pc)
+                check_rows_in_cells(self.metadata.files[0], info.group, table, cells.centres, near, x_pc, box_pc,
+                                    whole_table=lambda name=name: self.check_cells(name))
             mask = region.contains(x_pc, box_pc)
             info_out["rows_read"][name] = len(coords)
             sets[name] = full.select_rows(rows, mask, {"coordinates": unyt_array(coords[mask],
@@ -802,6 +807,39 @@ class Snapshot:
         if not self.periodic or self.boxsize is None:
             return None
         return np.asarray(self.boxsize.to_value("pc"), dtype=np.float64) * np.ones(3)
+
+    def check_cells(self, name: str) -> None:
+        """Refuse a SWIFT cell table that assigns rows of type ``name`` to the wrong cells (no-op without one).
+
+        Compares every particle's position with SWIFT's bounds of its cell, as every chunked read
+        does, so an in-memory audit refuses exactly the files a chunked one refuses. Uses the
+        positions already in memory, or reads them in slices.
+
+        Raises
+        ------
+        CorruptDataError
+            Naming ``/Cells/OffsetsInFile``, with how many of the type's particles lie outside.
+        """
+        cells = self.cells
+        table = None if cells is None else cells.types.get(name)
+        if table is None or not table.bounds_are_particles:
+            return
+        ps = self[name]
+        of = table.cells_of_rows(np.arange(cells.ncells))
+        if ps.is_loaded("coordinates"):
+            n_out, first = rows_outside(table, cells.centres, of, ps.coordinates.to_value("pc"), self.box_pc)
+        else:
+            n_out, first, start = 0, None, 0
+            for f, n in enumerate(ps.counts_per_file):
+                for a, b in iter_slices(n):
+                    x = ps.read_rows("coordinates", [(f, a, b)]) * float(unyt_quantity(1.0, ps.units_of(
+                        "coordinates")).to_value("pc"))
+                    k, c = rows_outside(table, cells.centres, of[start + a:start + b], x, self.box_pc)
+                    n_out, first = n_out + k, first if first is not None else c
+                start += n
+        if n_out:
+            raise CorruptDataError(self.metadata.files[0], outside_message(self._type_info(name).group, n_out, len(ps),
+                                                                           first))
 
     @property
     def cells(self):

@@ -42,7 +42,7 @@ import unyt
 from ..errors import InvalidParameterError
 from ..sph.kernels import get_kernel
 
-__all__ = ["write_swift", "write_gadget4", "write_gadget2", "write_eagle", "write_gizmo", "write_arepo",
+__all__ = ["is_snapcheck_snapshot", "write_swift", "write_gadget4", "write_gadget2", "write_eagle", "write_gizmo", "write_arepo",
            "SWIFT_UNITS", "GADGET_UNITS"]
 
 SWIFT_UNITS = {"length": 3.08567758149e21, "mass": 1.98841e43, "velocity": 1e5}
@@ -908,3 +908,25 @@ def write_gadget2(path, *, boxsize, time=None, gas: dict, dark_matter=None, star
                          kernel="cubic_spline", scale_factor=scale_factor, little_h=little_h, cosmology=cosmology,
                          units=units, nfiles=nfiles, min_gas_hsml_fractional=None, mass_table=mass_table,
                          isothermal=False, write_units=False, parameters=None)
+
+
+def is_snapcheck_snapshot(path) -> bool:
+    """Whether ``path`` is an HDF5 snapshot written by :mod:`snapcheck.io.write` (``synth``, ``demo``).
+
+    Recognised by the header: SWIFT-like files carry ``Header/RunName =
+    "snapcheck.io.write.write_swift"``, Gadget-like files ``Header/SnapcheckWriter``.
+    """
+    try:
+        with h5py.File(path, "r") as fh:
+            header = fh.get("Header")
+            if header is None:
+                return False
+            attrs = header.attrs
+            if "SnapcheckWriter" in attrs:
+                return True
+            run = attrs.get("RunName")
+            if isinstance(run, bytes):
+                run = run.decode("utf-8", "replace")
+            return isinstance(run, str) and run.startswith("snapcheck.io.write")
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError):  # not HDF5, unreadable: not ours
+        return False

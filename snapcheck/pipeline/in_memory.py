@@ -15,8 +15,16 @@ __all__ = ["run_in_memory"]
 
 
 def run_in_memory(snap, info, options, *, clock) -> RunResult:
-    """Stages read, density and zones on all of ``snap``'s gas; ``clock.done(stage)`` after each."""
+    """Stages read, density and zones on all of ``snap``'s gas; ``clock.done(stage)`` after each.
+
+    SWIFT's cell table is checked against the positions the audit reads anyway, so that the
+    in-memory and chunked audits refuse the same files (:meth:`snapcheck.io.Snapshot.check_cells`).
+    """
     gas = read_gas(snap.gas, info.h_min_pc, filename=info.filename)
+    check_cells = getattr(snap, "check_cells", None)  # snapshots built in memory have no cell table
+    for name in ("gas", "stars") if check_cells is not None else ():
+        if snap.particle_counts.get(name):
+            check_cells(name)
     clock.done("read")
     dens = recompute(snap, gas, h_min_recompute_pc=options.h_min_recompute_pc, X_H=info.X_H, workers=options.workers,
                      quick=options.quick, tolerance=options.density_tolerance)

@@ -2,7 +2,7 @@
 
 Plan
     :func:`plan_chunks` (chunks of whole cells sized by a memory budget), :class:`ChunkPlan`,
-    :class:`Chunk`, :func:`region_chunks`, :func:`cell_table`, :func:`parse_memory`
+    :class:`Chunk`, :func:`region_chunks`, :func:`cell_table`
 Per-chunk work
     :func:`solve_chunk` (chunked SPH density of the owned gas), :func:`fof_chunk` and
     :func:`merge_fof` (FoF across chunks), :func:`boundary_cells`, :func:`read_chunk`
@@ -24,13 +24,12 @@ from .density import ChunkDensity, solve_chunk
 from .engines import SERIAL, DaskEngine, SerialEngine, as_engine, make_client, map_chunks
 from .fof import ChunkFoF, FoFGroups, boundary_cells, fof_chunk, merge_fof
 from .ghosts import ChunkData, read_chunk
-from .memory import format_bytes, parse_memory
 from .plan import Chunk, ChunkPlan, plan_chunks, region_chunks
 
 __all__ = [
     "CellTable", "Chunk", "ChunkData", "ChunkDensity", "ChunkFoF", "ChunkPlan", "DaskEngine", "FoFGroups",
     "SERIAL", "SerialEngine", "as_engine", "boundary_cells", "cell_table", "chunked_density", "chunked_fof",
-    "fof_chunk", "format_bytes", "ghost_cells", "make_client", "map_chunks", "merge_fof", "parse_memory",
+    "fof_chunk", "ghost_cells", "make_client", "map_chunks", "merge_fof",
     "plan_chunks", "read_chunk", "region_chunks", "solve_chunk",
 ]
 

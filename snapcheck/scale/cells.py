@@ -129,7 +129,8 @@ class CellTable:
         tc = self.types[ptype]
         if tc.checked_bounds:
             table = snap.cells.types[ptype]
-            check_rows_in_cells(snap.files[0], tc.group, table, self.centres, cells, x_pc, box_pc)
+            check_rows_in_cells(snap.files[0], tc.group, table, self.centres, cells, x_pc, box_pc,
+                                whole_table=lambda: snap.check_cells(ptype))
 
 
 def owned_box(table: CellTable, cells: np.ndarray, ptype: str):

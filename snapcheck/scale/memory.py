@@ -1,7 +1,6 @@
 """Memory: limits as the user writes them, this process's resident memory, peak measurement, baselines.
 
-``memory_limit`` (``"2GB"``, ``"512MiB"``, ``2e9``) is parsed once (:func:`parse_memory`) and printed
-back in the same decimal units (:func:`format_bytes`). Resident memory comes from Linux's
+Resident memory comes from Linux's
 ``/proc/self/status`` (VmRSS, VmHWM); :func:`measure_peak` resets the high-water mark around a piece
 of work, so it includes what numba and h5py allocate outside Python's allocator.
 
@@ -11,60 +10,16 @@ memory with the kernels loaded (``memory_scope="process"``, the command line,
 :func:`snapcheck.scale.engines.process_baseline`); on Dask, the worker's limit times
 :data:`DASK_MEMORY_FRACTION` minus the busiest worker's resident memory.
 
-Examples
---------
->>> parse_memory("2GB"), parse_memory("512MiB"), format_bytes(1.5e9)
-(2000000000, 536870912, '1.5GB')
+Limits are parsed by :func:`snapcheck.units.parse_memory` and printed by
+:func:`snapcheck.units.format_bytes`.
 """
 
 from __future__ import annotations
 
-import math
 import tracemalloc
 
-import numpy as np
-
-from ..errors import InvalidParameterError
-
-__all__ = ["parse_memory", "format_bytes", "process_memory", "reset_peak_memory", "measure_peak", "resident_bytes",
-           "MAX_MEMORY_BYTES", "BYTES_PER_PARTICLE_BOUND", "WORKER_BASELINE_BYTES", "DASK_MEMORY_FRACTION"]
-
-
-def parse_memory(value) -> int:
-    """Bytes from ``2e9``, ``"2GB"``, ``"512MiB"``: a positive, finite amount of at most 1 PB."""
-    problem = 'must look like "2GB" or "512MiB"'
-    if isinstance(value, (bool, np.bool_)):
-        raise InvalidParameterError("memory_limit", value, problem)
-    if isinstance(value, (int, float, np.integer, np.floating)):
-        number, factor = float(value), 1.0
-    else:
-        text = str(value).strip().replace(" ", "")
-        units = {"KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40, "KB": 1e3, "MB": 1e6, "GB": 1e9, "TB": 1e12,
-                 "K": 1e3, "M": 1e6, "G": 1e9, "B": 1}
-        suffix = next((u for u in units if text.upper().endswith(u)), "")
-        factor = units.get(suffix, 1.0)
-        try:
-            number = float(text[: len(text) - len(suffix)])
-        except ValueError:
-            raise InvalidParameterError("memory_limit", value, problem) from None
-    total = number * factor
-    if not math.isfinite(total) or total > MAX_MEMORY_BYTES:
-        raise InvalidParameterError("memory_limit", value, f"must be finite, at most {format_bytes(MAX_MEMORY_BYTES)}")
-    if total < 1:
-        raise InvalidParameterError("memory_limit", value, "must be positive")
-    return int(total)
-
-
-MAX_MEMORY_BYTES = 1e15
-"""The largest memory limit accepted (1 PB): beyond any one process."""
-
-
-def format_bytes(n: float) -> str:
-    """``1.5GB``, ``380MB``: a byte count as the memory options take it (decimal units)."""
-    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
-        if n >= size:
-            return f"{n / size:.3g}{unit}"
-    return f"{int(n)}B"
+__all__ = ["process_memory", "reset_peak_memory", "measure_peak", "resident_bytes",
+           "BYTES_PER_PARTICLE_BOUND", "WORKER_BASELINE_BYTES", "DASK_MEMORY_FRACTION"]
 
 
 def process_memory():

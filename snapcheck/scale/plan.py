@@ -20,9 +20,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ..errors import InvalidParameterError
+from ..io import open as open_snapshot
 from ..io.rows import check_files
+from ..units import format_bytes, parse_memory
 from .cells import CellTable, cell_table, ghost_cells
-from .memory import BYTES_PER_PARTICLE_BOUND, format_bytes, parse_memory
+from .memory import BYTES_PER_PARTICLE_BOUND
 
 __all__ = ["Chunk", "ChunkPlan", "plan_chunks", "region_chunks", "best_cut", "chunk_estimate"]
 
@@ -176,8 +178,6 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     InvalidParameterError
         A limit below what the process holds already (the message gives the smallest that works).
     """
-    from ..io import open as open_snapshot
-
     if isinstance(snap, (str, bytes)) or hasattr(snap, "__fspath__"):
         snap = open_snapshot(snap)
     if check:

@@ -34,7 +34,7 @@ from ..stages.clumps import CLUMP_STAR_COLUMNS, has_birth_times, stars_or_none
 from ..stages.density import density_solve, stage_notes
 from ..stages.figure_data import empty_star_map
 from ..stages.gas import chunk_partials
-from ..units import DEFAULT_MEMORY_BUDGET, DEFAULT_WORKER_MEMORY, at_h_min_mask
+from ..units import DEFAULT_MEMORY_BUDGET, DEFAULT_WORKER_MEMORY, at_h_min_mask, parse_memory
 from .cells import read_arrays
 from .density import solve_chunk
 from .engines import CHUNKS_PER_WORKER, SERIAL
@@ -42,7 +42,6 @@ from .fof import boundary_cells, fof_chunk, merge_fof
 from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
 from .measure import measurer
-from .memory import parse_memory
 from .plan import plan_chunks, region_chunks
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 

@@ -9,6 +9,8 @@ import numpy as np
 import pandas as pd
 import unyt
 
+from ..clumps import find_clumps, select_formed_stars
+from ..clumps.centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
 from ..errors import FieldNotFoundError
 from ..units import to_internal
 
@@ -138,8 +140,6 @@ def _centre(snap, stars, formed, centre_pc, boxsize):
     The subsample of large sets is keyed by particle ID when the set has IDs (as in a chunked
     audit, :mod:`snapcheck.scale.stars`, so both pick the same particles).
     """
-    from ..clumps.centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
-
     if centre_pc is not None:
         return np.asarray(centre_pc, float).reshape(3), None
     use_stars = formed is not None and int(formed.sum()) >= MIN_STARS_FOR_CENTRE
@@ -185,8 +185,6 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
         With ``centre_pc``: the note of a centre found elsewhere (:func:`centre_note`, e.g. a
         chunked audit's gas centre), placed where the centre found here would put its own.
     """
-    from ..clumps import find_clumps, select_formed_stars
-
     stars = stars_or_none(snap)
     boxsize = snap.boxsize if getattr(snap, "periodic", False) else None
     notes, formed, include_initial = [], None, False

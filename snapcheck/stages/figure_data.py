@@ -15,6 +15,7 @@ import unyt
 from ..criteria import zones as crit_zones
 from ..errors import FieldNotFoundError
 from ..units import to_internal
+from .clumps import stars_or_none
 
 __all__ = ["FigureData", "figure_data", "star_map", "map_partial", "combine_map", "face_on_sums", "face_on", "map_radii",
            "NH_GRID_CM3", "STAR_MAP_RADIUS_PC", "JEANS_LINE_PARTICLES", "STAR_MAP_BINS", "PROFILE_EDGES_PC"]
@@ -233,8 +234,6 @@ def figure_data(snap, info, zone, zone_method: str, clumps, *, star_map_data=Non
     ``star_map_data``: a (map dict, notes) computed elsewhere (a chunked audit's
     :func:`snapcheck.scale.stars.chunked_star_map`); default: :func:`star_map` of ``snap``'s stars.
     """
-    from .clumps import stars_or_none
-
     if star_map_data is None:
         stars = stars_or_none(snap) if clumps.n_stars else None
         star_map_data = star_map(snap, stars, clumps.formed, np.asarray(clumps.centre_pc), clumps.table)

@@ -9,6 +9,7 @@ import numpy as np
 
 from ..criteria.resolution import Resolution
 from ..errors import CorruptDataError, SnapshotError
+from ..io import ParticleSet
 from ..units import PLAUSIBLE_RANGES, X_H, at_h_min_mask, format_number, to_internal
 
 _MAX_PARTICLE_MASS_MSUN = PLAUSIBLE_RANGES["mass"][1]  # above it: damaged masses or units (PLAUSIBLE_RANGES is in Msun)
@@ -64,8 +65,6 @@ def temperature_note(snap) -> str:
     The derivation (the code's own mean molecular weight, an isothermal equation of state...) is the
     reader's record in ``snap.gas.derived``; in-memory snapshots built by hand may have none.
     """
-    from ..io import ParticleSet
-
     how = snap.gas.derived.get("temperatures") if isinstance(snap.gas, ParticleSet) else None
     return f"gas temperatures: {how}" if how else "gas temperatures: as stored (not derived by snapcheck)"
 

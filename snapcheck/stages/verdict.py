@@ -21,6 +21,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from ..criteria import zones as crit_zones
+from ..sph.kernels import get_kernel
 from .text import fmt
 
 __all__ = ["Verdict", "judge", "minimum_gas_particles", "ZONE_FLAG_PARTICLES", "MIN_GAS_NEIGHBOUR_MULTIPLE",
@@ -41,8 +43,6 @@ def minimum_gas_particles(kernel: str, eta: float) -> int:
     >>> minimum_gas_particles("wendland_c2", 1.2348)
     172
     """
-    from ..sph.kernels import get_kernel
-
     n_ngb = 4.0 * math.pi / 3.0 * (get_kernel(kernel).gamma_k * float(eta)) ** 3
     return int(math.ceil(MIN_GAS_NEIGHBOUR_MULTIPLE * n_ngb))
 
@@ -115,8 +115,6 @@ def judge(info, gas, clumps, recs, *, min_gas: int | None = None) -> Verdict:
         return Verdict("flagged", f"h_min is too large for this run: {fmt(m_rec, 'Msun')} of gas is in the runaway "
                        f"collapse zone (recomputed densities; {fmt(m_stored, 'Msun')} with the stored ones){tail}.")
     h_min_pc = info.h_min_pc
-    from ..criteria import zones as crit_zones
-
     nH_hmin = float(crit_zones.nH_at_h_min(res, X_H=info.X_H).to_value("cm**-3"))
     where = f"n_H,hmin = {fmt(nH_hmin, 'cm^-3')}" if math.isfinite(nH_hmin) else "no minimum smoothing length"
     msg = (f"No significant gas mass is in the runaway collapse zone (h_min = {fmt(h_min_pc, 'pc')}, {where}): "

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..criteria import softened_jeans_ratio
 from ..errors import InvalidParameterError
 from ..sph.kernels import get_kernel
 from ..units import G_INTERNAL, M_H_MSUN, MU, PC_CM, X_H, k_B
@@ -89,8 +90,6 @@ def softened_jeans_length(rho, eos, softening, gravity_kernel="wendland_c2"):
     :func:`jeans_length` times :func:`snapcheck.criteria.softened_jeans_ratio` (exact free fall) at
     ``epsilon / lambda_J,N``; ``softening`` is the Plummer-equivalent epsilon in pc.
     """
-    from ..criteria import softened_jeans_ratio
-
     lam = jeans_length(rho, eos)
     return lam * softened_jeans_ratio(float(softening) / lam, gravity_kernel, "exact")
 

@@ -14,8 +14,9 @@ from snapcheck_testing import run_cli
 
 import snapcheck
 from snapcheck.errors import InvalidParameterError
-from snapcheck.scale import parse_memory, plan_chunks
+from snapcheck.scale import plan_chunks
 from snapcheck.scale.memory import process_memory
+from snapcheck.units import parse_memory
 
 
 def _resident() -> int:

@@ -10,12 +10,13 @@ import pytest
 import snapcheck
 from snapcheck.errors import CorruptDataError, InvalidParameterError, MissingFileError
 from snapcheck.io.rows import check_files
-from snapcheck.scale import parse_memory, plan_chunks
+from snapcheck.scale import plan_chunks
 from snapcheck.scale.cells import ghost_cells, read_arrays
 from snapcheck.scale.engines import SERIAL
 from snapcheck.scale.ghosts import read_chunk
 from snapcheck.scale.measure import measurer
 from snapcheck.scale.memory import BYTES_PER_PARTICLE_BOUND
+from snapcheck.units import parse_memory
 
 
 def test_parse_memory():

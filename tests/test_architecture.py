@@ -93,7 +93,7 @@ def test_imports_go_down_the_layers(path):
         return  # the lazy public namespace
     own = _layer_of(name)
     bad = []
-    for line, target, at_top in _imports(path):
+    for line, target, _at_top in _imports(path):
         if not target.startswith("snapcheck") or target == "snapcheck":
             continue  # other packages; `from snapcheck import __version__`
         other = _layer_of(target)

@@ -23,6 +23,7 @@ from unyt import unyt_array
 
 from ..criteria import softened_jeans_mass
 from ..errors import FieldNotFoundError, InvalidParameterError, SnapcheckError, UnitError
+from ..geometry import offsets
 from ..units import X_H, density_to_nH, to_internal
 from .centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
 from .fof import NO_GROUP, check_min_members, coerce_box, fof
@@ -292,9 +293,7 @@ def _describe(stars, pos, mass, labels, box, centre_pc, excl_pc, massive_Msun, g
     counts = np.diff(bounds)
     # unwrap each clump around its first member (FoF groups are far smaller than half a box)
     ref = np.repeat(x[bounds[:-1]], counts, axis=0)
-    d = x - ref
-    if box is not None:
-        d -= box * np.round(d / box)
+    d = offsets(x, ref, box)
     M = np.bincount(lab, weights=m, minlength=ngroups)
     com_rel = np.stack([np.bincount(lab, weights=m * d[:, k], minlength=ngroups) for k in range(3)], 1) / M[:, None]
     com = x[bounds[:-1]] + com_rel
@@ -319,9 +318,7 @@ def _describe(stars, pos, mass, labels, box, centre_pc, excl_pc, massive_Msun, g
         densest[g] = x[bounds[g]] + d[lo + _densest(d[lo:hi], m[lo:hi])]
     if box is not None:
         densest = np.mod(densest, box)
-    to_c = com - centre_pc
-    if box is not None:
-        to_c -= box * np.round(to_c / box)
+    to_c = offsets(com, centre_pc, box)
     dist = np.sqrt((to_c * to_c).sum(1))
     with np.errstate(divide="ignore"):
         mean_density = 0.5 * M / (4.0 / 3.0 * np.pi * r_half**3)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InvalidParameterError
+from ..geometry import offsets
 from ..units import from_internal, to_internal
 
 __all__ = ["shrinking_sphere_centre", "SHRINK_FACTOR", "MIN_PARTICLES", "SUBSAMPLE_ABOVE", "SUBSAMPLE_SIZE"]
@@ -208,11 +209,3 @@ def shrink_loop(s, c, r, box, shrink, stop):
         if box is not None:
             c = np.mod(c, box)
     return c, r
-
-
-def offsets(x, c, box):
-    """Offsets x - c, minimum image in a periodic box [pc]."""
-    d = x - c
-    if box is not None:
-        d -= box * np.round(d / box)
-    return d

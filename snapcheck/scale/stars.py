@@ -40,13 +40,12 @@ from ..clumps.centre import (
     ArraySphere,
     centre_sums,
     initial_centre,
-    offsets,
     shrink_loop,
     stop_count,
     subsample_mask,
     subsample_stop,
 )
-from ..geometry import box_distance
+from ..geometry import box_distance, offsets
 from ..stages.clumps import MIN_STARS_FOR_CENTRE, centre_note, has_birth_times, stars_or_none
 from ..stages.figure_data import (
     NO_VELOCITIES_NOTE,

@@ -24,7 +24,7 @@ from unyt import unyt_array
 from ..criteria import softened_jeans_mass
 from ..errors import FieldNotFoundError, InvalidParameterError, SnapcheckError, UnitError
 from ..geometry import offsets
-from ..units import X_H, density_to_nH, to_internal
+from ..units import DEFAULT_LINKING_LENGTH_PC, X_H, density_to_nH, to_internal
 from .centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
 from .fof import NO_GROUP, check_min_members, coerce_box, fof
 
@@ -55,7 +55,7 @@ CATALOGUE_COLUMNS = {
 _DENSITY_NEIGHBOURS = 32
 
 
-def find_clumps(stars, linking_length=25 * unyt.pc, min_members: int = 50, *, formed_after=None,
+def find_clumps(stars, linking_length=DEFAULT_LINKING_LENGTH_PC * unyt.pc, min_members: int = 50, *, formed_after=None,
                 include_initial: bool = False, centre=None, exclusion_radius=3 * unyt.kpc,
                 massive_mass=1e8 * unyt.Msun, boxsize=None, gas_context=None,
                 workers: int | None = None, return_labels: bool = False):

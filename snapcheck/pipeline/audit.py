@@ -43,7 +43,7 @@ from ..scale.runner import run_chunked
 from ..stages import SnapshotInfo, default_min_members, figure_data, find_star_clumps, judge, read_info, recommend
 from ..stages.gas import zone_method
 from ..stages.read import temperature_note
-from ..units import DEFAULT_WORKER_MEMORY
+from ..units import DEFAULT_LINKING_LENGTH_PC, DEFAULT_WORKER_MEMORY
 from .in_memory import run_in_memory
 from .result import AuditResult, SnapshotAudit
 
@@ -54,7 +54,7 @@ STAGES = ("read", "density", "zones", "clumps", "recommendations", "figures")
 
 
 def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_recompute=0,
-          linking_length=25 * unyt.pc, min_members: int | None = None, centre=None,
+          linking_length=DEFAULT_LINKING_LENGTH_PC * unyt.pc, min_members: int | None = None, centre=None,
           workers: int | None = None, progress=None, quick: bool = False,
           condition_ii: str = "fit", n_sim_max=None, memory_limit=None, client=None, region=None,
           density_tolerance: float | None = None, min_chunks: int = 1, memory_scope: str = "audit",

@@ -44,6 +44,7 @@ import numpy as np
 from ..errors import InvalidParameterError
 from ..sph.kernels import get_kernel
 from ..sph.kernels import jit_shape_and_dq as shape_and_dq
+from ..units import DEFAULT_ETA
 
 __all__ = ["EquationOfState", "DensityState", "solve_density", "hydro_accelerations", "thermal_energy"]
 
@@ -248,7 +249,7 @@ def _grid_cell(pos, H):
     return cell
 
 
-def solve_density(pos, mass, *, h_min=0.0, eta=1.2348, kernel="wendland_c2", h_guess=None,
+def solve_density(pos, mass, *, h_min=0.0, eta=DEFAULT_ETA, kernel="wendland_c2", h_guess=None,
                   tolerance=1e-6):
     """Solve SWIFT's h-rho condition for every gas particle, with h clamped at ``h_min``.
 

@@ -40,7 +40,7 @@ import numpy as np
 from ..criteria import softened_jeans_ratio
 from ..errors import InvalidParameterError
 from ..sph.kernels import get_kernel
-from ..units import G_INTERNAL, M_H_MSUN, MU, PC_CM, X_H, k_B
+from ..units import DEFAULT_ETA, G_INTERNAL, M_H_MSUN, MU, PC_CM, X_H, k_B
 from . import gravity, hydro
 
 __all__ = ["Particles", "RunParameters", "Integrator", "evolve", "update_gas_density", "isothermal_cs2",
@@ -202,7 +202,7 @@ class RunParameters:
     softening: float
     gravity_kernel: str = "wendland_c2"
     h_min: float = 0.0
-    eta: float = 1.2348
+    eta: float = DEFAULT_ETA
     kernel: str = "wendland_c2"
     temperature: float = 100.0
     rho_c: float = 0.0

@@ -26,7 +26,7 @@ import unyt
 
 from ..errors import InvalidParameterError
 from ..sph.kernels import get_kernel
-from ..units import GAMMA, MU, X_H, to_internal
+from ..units import DEFAULT_ETA, GAMMA, MU, X_H, to_internal
 from . import setups
 from .integrator import Integrator, Particles, RunParameters, isothermal_cs2, update_gas_density
 
@@ -129,7 +129,7 @@ def output_paths(path, outputs, format="swift"):
 
 def synthesise(setup="clumpy_cloud", *, n_particles=3000, softening=200 * unyt.pc, h_min_ratio=0.25,
                t_end=None, temperature=100 * unyt.K, particle_mass=1e5 * unyt.Msun, seed=1,
-               gravity_kernel="wendland_c2", kernel="wendland_c2", eta=1.2348, star_formation=False,
+               gravity_kernel="wendland_c2", kernel="wendland_c2", eta=DEFAULT_ETA, star_formation=False,
                sf_efficiency=0.0032, sf_nH_threshold=0.1 * unyt.cm**-3, sf_T_max=1000 * unyt.K,
                sf_criterion="threshold", outputs=1, cloud=None, stiffening_nH=None, stiffening_gamma=2.0, nH=None, progress=False,
                initial=None) -> SynthRun:
@@ -398,7 +398,7 @@ def write_outputs(path, run: SynthRun, *, format="swift") -> list:
     return paths
 
 
-def eta_for_gadget(kernel="wendland_c2", eta=1.2348):
+def eta_for_gadget(kernel="wendland_c2", eta=DEFAULT_ETA):
     """The eta whose neighbour number (4 pi / 3)(gamma_k eta)^3 is the integer Gadget's DesNumNgb stores."""
     k = get_kernel(kernel)
     n = round(4.0 * np.pi / 3.0 * (k.gamma_k * eta) ** 3)

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import InvalidParameterError
 from ..sph.kernels import get_kernel
-from ..units import G_INTERNAL, M_H_MSUN, PC_CM, X_H
+from ..units import DEFAULT_ETA, G_INTERNAL, M_H_MSUN, PC_CM, X_H
 from .integrator import Integrator, Particles, RunParameters
 
 __all__ = [
@@ -83,7 +83,7 @@ def _fibonacci_sphere(n):
 _FIG2_MAX_PARTICLES = 50_000  # each particle at h_min then has up to ~N neighbours
 
 
-def fig2_particles(nH_cm3, *, clumped=True, n_clump=100, particle_mass=1e5, h_min=15.5, eta=1.2348,
+def fig2_particles(nH_cm3, *, clumped=True, n_clump=100, particle_mass=1e5, h_min=15.5, eta=DEFAULT_ETA,
                    kernel="wendland_c2", seed=0) -> Particles:
     """Particles of the Fig. 2 construction (Ploeckinger et al. 2023, sec. 3.1), at rest.
 
@@ -131,7 +131,7 @@ def fig2_particles(nH_cm3, *, clumped=True, n_clump=100, particle_mass=1e5, h_mi
     return Particles(pos, np.zeros_like(pos), particle_mass, True)
 
 
-def fig2_central_density(particles: Particles, *, nH_cm3, h_min=15.5, eta=1.2348, kernel="wendland_c2"):
+def fig2_central_density(particles: Particles, *, nH_cm3, h_min=15.5, eta=DEFAULT_ETA, kernel="wendland_c2"):
     """SPH density at the centre, with h = max(h_correct, h_min) as in Fig. 2.
 
     ``h_correct`` is eq. 7, ``h = eta (m_B / rho)^(1/3)`` at the set density.

@@ -22,6 +22,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -82,6 +83,11 @@ class AuditOptions:
         At least this many chunks in a chunked run.
     dask : str or None
         How the Dask engine was given (``"local:2"``, a scheduler address), for summary.json.
+    checkpoint_dir : str or None
+        Write each chunk's results there as it finishes (:mod:`snapcheck.scale.checkpoint`); runs
+        chunked.
+    resume : bool
+        Reuse the valid chunk records of ``checkpoint_dir`` (else they are removed first).
     """
 
     h_min_recompute_pc: float = 0.0
@@ -99,12 +105,14 @@ class AuditOptions:
     region: Region | None = field(default=None, compare=False)
     min_chunks: int = 1
     dask: str | None = None
+    checkpoint_dir: str | None = field(default=None, compare=False)
+    resume: bool = False
 
     @classmethod
     def create(cls, *, h_min_recompute=0, linking_length=None, min_members=None, centre=None, workers=None,
                quick: bool = False, condition_ii: str = "fit", n_sim_max=None, density_tolerance=None,
                memory_limit=None, memory_scope: str = "audit", region=None, min_chunks: int = 1,
-               dask: str | None = None) -> AuditOptions:
+               dask: str | None = None, checkpoint_dir=None, resume: bool = False) -> AuditOptions:
         """Validate the keyword arguments of :func:`snapcheck.audit` and convert them to internal units.
 
         Raises
@@ -145,12 +153,18 @@ class AuditOptions:
         if isinstance(min_chunks, bool) or int(min_chunks) != min_chunks or min_chunks < 1:
             raise InvalidParameterError("min_chunks", min_chunks, "must be a positive integer")
         limit = None if memory_limit is None else parse_memory(memory_limit)
+        if not isinstance(resume, bool):
+            raise InvalidParameterError("resume", resume, "must be True or False")
+        if resume and checkpoint_dir is None:
+            raise InvalidParameterError("resume", resume, "needs checkpoint_dir=, the directory of the chunk records "
+                                        "to resume from")
         return cls(h_min_recompute_pc=h_rec_pc, linking_length_pc=link_pc,
                    min_members=None if min_members is None else int(min_members), centre_pc=centre_pc,
                    workers=workers, quick=bool(quick), condition_ii=condition_ii, n_sim_max_cm3=n_sim,
                    density_tolerance=float(tolerance), memory_limit=limit,
                    memory_limit_text=None if memory_limit is None else str(memory_limit), memory_scope=memory_scope,
-                   region=as_region(region), min_chunks=int(min_chunks), dask=dask)
+                   region=as_region(region), min_chunks=int(min_chunks), dask=dask,
+                   checkpoint_dir=None if checkpoint_dir is None else os.fspath(checkpoint_dir), resume=resume)
 
     def replace(self, **changes) -> AuditOptions:
         """A copy with some fields replaced (already in internal units)."""
@@ -158,8 +172,9 @@ class AuditOptions:
 
     @property
     def chunked(self) -> bool:
-        """Whether the options alone ask for a chunked run (a memory limit, a region or a Dask engine)."""
-        return self.memory_limit is not None or self.region is not None or self.dask is not None
+        """Whether the options alone ask for a chunked run (a memory limit, a region, a Dask engine or checkpoints)."""
+        return (self.memory_limit is not None or self.region is not None or self.dask is not None
+                or self.checkpoint_dir is not None)
 
     def runs_chunked(self, n_gas: int | None) -> bool:
         """Whether a snapshot of ``n_gas`` gas particles is audited in chunks with these options.

@@ -61,9 +61,14 @@ from .io.cells import virtual_members
 from .io.write import is_snapcheck_snapshot
 
 __all__ = [
+    "CHECKPOINTS",
     "MANIFEST",
     "ReportWriter",
     "atomic_write",
+    "checkpoint_dir",
+    "clear_checkpoints",
+    "is_checkpoint_dir",
+    "remove_checkpoint_dir",
     "check_file",
     "check_report_dir",
     "figure_metadata",
@@ -356,7 +361,8 @@ def check_report_dir(directory, *, option: str = "-o", force: bool = False, inpu
     if not os.path.isdir(text):
         raise _refuse(option, text, "exists and is not a directory")
     manifest = read_manifest(text)
-    entries = [e for e in os.listdir(text) if not e.startswith(_TMP_PREFIX)]
+    entries = [e for e in os.listdir(text) if not e.startswith(_TMP_PREFIX)
+               and not (e == CHECKPOINTS and is_checkpoint_dir(os.path.join(text, e)))]
     if entries and manifest is None and not force:
         raise _refuse(option, text, f"exists, is not empty and is not a snapcheck report (no {MANIFEST}); "
                       "choose a new directory or pass --force to write into it (nothing of yours is deleted)")
@@ -613,3 +619,109 @@ def describe_os_error(exc: OSError) -> str:
         extra = f" -> {exc.filename2}" if getattr(exc, "filename2", None) else ""
         return f"{os.fsdecode(name)}{extra}: {reason}"
     return " ".join(str(exc).split())
+
+
+# ----------------------------------------------------------------------------------------------
+# checkpoint directories: a chunked audit's per-chunk records (snapcheck.scale.checkpoint)
+# ----------------------------------------------------------------------------------------------
+CHECKPOINTS = ".snapcheck-checkpoints"
+"""The subdirectory of a report directory that holds a chunked audit's checkpoints (``--resume``)."""
+
+_CHECKPOINT_MARK = ".snapcheck-checkpoints.json"
+_RECORD_SUFFIX = ".sccr"
+
+
+def is_checkpoint_dir(path) -> bool:
+    """Whether ``path`` is a checkpoint directory snapcheck made (a real directory holding its mark)."""
+    p = os.fspath(path)
+    if os.path.islink(p) or not os.path.isdir(p):
+        return False
+    try:
+        with open(os.path.join(p, _CHECKPOINT_MARK), encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError, UnicodeDecodeError):
+        return False
+    return isinstance(data, dict) and data.get("snapcheck_output") == "checkpoints"
+
+
+def checkpoint_dir(path, *, option: str = "checkpoint_dir") -> Path:
+    """Check, and create if new, the checkpoint directory ``path``; return it.
+
+    It must be new, empty, or one snapcheck made (its mark file); its parent must exist. Records
+    written there are snapcheck's own: :func:`clear_checkpoints` and :func:`remove_checkpoint_dir`
+    remove those and nothing else.
+
+    Raises
+    ------
+    InvalidParameterError
+        One line naming ``option``, the path and what is wrong.
+    """
+    text = os.fspath(path)
+    if not text.strip():
+        raise _refuse(option, text, "empty directory name")
+    parent = _existing_parent(option, text.rstrip(os.sep) or os.sep)
+    _check_names(option, text, parent)
+    if _system_path(text):
+        raise _refuse(option, text, "is under /proc, /sys or /dev; choose a directory elsewhere")
+    if os.path.islink(text):
+        raise _refuse(option, text, "is a symbolic link; snapcheck writes its checkpoints into a directory it makes")
+    if os.path.lexists(text):
+        if not os.path.isdir(text):
+            raise _refuse(option, text, "exists and is not a directory")
+        if not is_checkpoint_dir(text) and any(not e.startswith(_TMP_PREFIX) for e in os.listdir(text)):
+            raise _refuse(option, text, f"exists, is not empty and is not a snapcheck checkpoint directory (no "
+                          f"{_CHECKPOINT_MARK}); choose a new directory")
+    else:
+        try:
+            os.mkdir(text)
+        except OSError as exc:
+            raise _refuse(option, text, f"cannot be created ({exc.strerror or exc})") from None
+    if not is_checkpoint_dir(text):
+        mark = {"snapcheck_output": "checkpoints", "snapcheck_version": _version()}
+        atomic_write(os.path.join(text, _CHECKPOINT_MARK),
+                     lambda p: Path(p).write_text(json.dumps(mark) + "\n", encoding="utf-8"))
+    _probe_directory(option, text, text)
+    return Path(text)
+
+
+def _records(path) -> list:
+    p = os.fspath(path)
+    return [os.path.join(p, e) for e in os.listdir(p)
+            if e.endswith(_RECORD_SUFFIX) and os.path.isfile(os.path.join(p, e))
+            and not os.path.islink(os.path.join(p, e))]
+
+
+def clear_checkpoints(path) -> int:
+    """Remove the chunk records of the checkpoint directory ``path`` (a fresh, non-resumed audit); how many."""
+    if not is_checkpoint_dir(path):
+        return 0
+    n = 0
+    for f in _records(path):
+        try:
+            os.unlink(f)
+            n += 1
+        except OSError:
+            pass
+    return n
+
+
+def remove_checkpoint_dir(path) -> None:
+    """Remove the checkpoint directory ``path`` after a completed audit: its records, its mark, then the directory.
+
+    Anything else in it (not snapcheck's) is left, and then so is the directory.
+    """
+    if not is_checkpoint_dir(path):
+        return
+    clear_checkpoints(path)
+    p = os.fspath(path)
+    for e in os.listdir(p):
+        if e.startswith(_TMP_PREFIX) and e.endswith(_RECORD_SUFFIX):  # left by a killed writer
+            try:
+                os.unlink(os.path.join(p, e))
+            except OSError:
+                pass
+    try:
+        os.unlink(os.path.join(p, _CHECKPOINT_MARK))
+        os.rmdir(p)
+    except OSError:
+        pass

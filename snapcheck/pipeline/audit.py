@@ -58,7 +58,7 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
           workers: int | None = None, progress=None, quick: bool = False,
           condition_ii: str = "fit", n_sim_max=None, memory_limit=None, client=None, region=None,
           density_tolerance: float | None = None, min_chunks: int = 1, memory_scope: str = "audit",
-          options: AuditOptions | None = None) -> AuditResult:
+          checkpoint_dir=None, resume: bool = False, options: AuditOptions | None = None) -> AuditResult:
     """Audit one or several snapshots for artificial clumping (Ploeckinger et al. 2023, sec. 4).
 
     Parameters
@@ -130,6 +130,17 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
     min_chunks : int
         At least this many chunks (chunked runs); on Dask at least 2 per worker
         (:data:`snapcheck.scale.engines.CHUNKS_PER_WORKER`).
+    checkpoint_dir : str or os.PathLike, optional
+        Run chunked and write each chunk's results into this directory as the chunk finishes
+        (made if new; it must be new, empty or an earlier checkpoint directory; on Dask one the
+        workers can write). They are kept after the audit (remove the directory when done); the
+        command line keeps them in ``<report>/.snapcheck-checkpoints`` and removes them once the
+        report is written. See docs/scale.md, "Restart".
+    resume : bool
+        Reuse every valid chunk record of ``checkpoint_dir`` (same input files, sizes and
+        modification times, same analysis options, same chunk) and compute only the other chunks:
+        the numbers are those of an uninterrupted audit. Default False: the snapshot's earlier
+        records there are removed first.
 
     options : AuditOptions, optional
         Every analysis and run option at once, already validated (then the keywords above, but
@@ -160,7 +171,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
                                       condition_ii=condition_ii, n_sim_max=n_sim_max,
                                       density_tolerance=density_tolerance, memory_limit=memory_limit,
                                       memory_scope=memory_scope, region=region, min_chunks=min_chunks,
-                                      dask=client if own_engine else None)
+                                      dask=client if own_engine else None, checkpoint_dir=checkpoint_dir,
+                                      resume=resume)
     snaps = open_all(snap_or_snaps, resolution_overrides)
     report_stage = _progress_reporter(progress, len(snaps) * len(STAGES))
     chunk_bars = bool(progress) if progress is not None and not callable(progress) else None

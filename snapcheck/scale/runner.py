@@ -17,6 +17,9 @@ so every number after the gas partials is computed by the same code.
   (:mod:`snapcheck.scale.gathered`; on Dask on the driver while the workers solve the gas), else the
   counts, centre and map as per-chunk reductions (:mod:`snapcheck.scale.stars`) and the clumps by a
   FoF across the chunks whose members alone are gathered (:func:`clump_members`).
+* **Checkpoints** (:func:`open_store`): with ``options.checkpoint_dir`` every gas chunk, local FoF
+  and clump-member pass writes its record as it finishes (:mod:`snapcheck.scale.checkpoint`), and
+  a resumed audit (``options.resume``) computes only the chunks without a valid record.
 """
 
 from __future__ import annotations
@@ -29,6 +32,7 @@ import unyt
 
 from ..clumps import fof
 from ..errors import SnapshotError
+from ..outputs import checkpoint_dir
 from ..stages import GasPartials, RunResult, default_min_members, find_star_clumps, read_gas
 from ..stages.clumps import CLUMP_STAR_COLUMNS, has_birth_times, stars_or_none
 from ..stages.density import density_solve, stage_notes
@@ -36,6 +40,17 @@ from ..stages.figure_data import empty_star_map
 from ..stages.gas import chunk_partials
 from ..units import DEFAULT_MEMORY_BUDGET, DEFAULT_WORKER_MEMORY, at_h_min_mask, parse_memory
 from .cells import read_arrays
+from .checkpoint import (
+    ChunkStore,
+    pack_fof,
+    pack_members,
+    pack_partials,
+    parse_record,
+    record_bytes,
+    unpack_fof,
+    unpack_members,
+    unpack_partials,
+)
 from .density import solve_chunk
 from .engines import CHUNKS_PER_WORKER, SERIAL
 from .fof import boundary_cells, fof_chunk, merge_fof
@@ -46,7 +61,7 @@ from .plan import plan_chunks, region_chunks
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
 __all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
-           "StarStage", "warm_driver"]
+           "StarStage", "warm_driver", "open_store"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -119,14 +134,63 @@ def warm_driver() -> None:
     fof(x, 0.05, boxsize=None, min_members=2)
 
 
-def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=None, while_waiting=None) -> tuple:
+# ----------------------------------------------------------------------------------------------
+# checkpoints: each chunk's record written as it finishes, reused on resume
+def open_store(snap, info, options):
+    """The :class:`~snapcheck.scale.checkpoint.ChunkStore` of ``snap`` in ``options.checkpoint_dir``, or None.
+
+    The directory is checked (and made) first (:func:`snapcheck.outputs.checkpoint_dir`); without
+    ``options.resume`` this snapshot's earlier records there are removed.
+    """
+    if options.checkpoint_dir is None:
+        return None
+    directory = checkpoint_dir(options.checkpoint_dir, option="checkpoint_dir")
+    try:
+        store = ChunkStore.for_run(directory, snap, options, info)
+    except ValueError:
+        raise SnapshotError(info.filename, "a snapshot without files cannot be checkpointed; audit it without "
+                            "checkpoint_dir") from None
+    if not options.resume:
+        store.clear()
+    return store
+
+
+def _gas_record(store, plan, info, options, threads, chunk) -> bytes:
+    """One gas chunk as record bytes (:func:`gas_chunk`'s partials and stats), written to ``store`` first if given."""
+    part, stats = gas_chunk(plan, info, options, threads, chunk)
+    arrays, meta = pack_partials(part)
+    meta["stats"] = stats
+    if store is not None:
+        return store.save("gas", plan, chunk, arrays, meta)
+    return record_bytes(arrays, meta)
+
+
+def _resumed(store, kind, plan, chunks) -> dict:
+    """Chunk index -> (arrays, meta) of the chunks with a valid record in ``store`` (none without one)."""
+    if store is None or not store.resume:
+        return {}
+    out = {}
+    for c in chunks:
+        rec = store.load(kind, plan, c)
+        if rec is not None:
+            out[c.index] = rec
+    return out
+
+
+def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=None, while_waiting=None,
+                         store=None) -> tuple:
     """(combined GasPartials, run description) of the gas stages over every chunk of ``plan``.
 
     ``progress``: tqdm bar over chunks (None: when stderr is a terminal). ``while_waiting``: Dask
-    driver work to run while the workers solve the chunks (after :func:`warm_driver`).
+    driver work to run while the workers solve the chunks (after :func:`warm_driver`). ``store``:
+    checkpoints (:func:`open_store`): each chunk's record is written as it finishes, and the chunks
+    with a valid record are not computed again when resuming. Each chunk returns its record's
+    compressed bytes (not its ~10 MB of histograms); they are added up one by one, exactly.
     """
     threads = options.workers if engine.threads is None else engine.threads
-    fn = partial(gas_chunk, plan, info, options, threads)
+    fn = partial(_gas_record, store, plan, info, options, threads)
+    done = _resumed(store, "gas", plan, plan.chunks)
+    todo = [c for c in plan.chunks if c.index not in done]
 
     def on_driver():  # the driver idles while the workers solve; once they have their tasks (a thread
         # loading numba's kernels would hold the GIL while the driver sends them); cheap when done
@@ -134,9 +198,17 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
         if while_waiting is not None:
             while_waiting()
 
-    out = engine.map(fn, plan.chunks, progress=progress, desc="gas chunks", while_waiting=on_driver)
-    parts = [p for p, _ in out]
-    stats = [s for _, s in out]
+    out = engine.map(fn, todo, progress=progress, desc="gas chunks", while_waiting=on_driver) if todo else []
+    if not todo:
+        on_driver()
+    records = dict(done)
+    for c, data in zip(todo, out, strict=True):
+        records[c.index] = parse_record(data)
+    total, stats = GasPartials.empty(), []
+    for index in sorted(records):  # any order gives the same numbers (exact masses); this one is fixed anyway
+        arrays, meta = records.pop(index)
+        total = total + unpack_partials(arrays, meta)
+        stats.append(meta["stats"])
     run = {"engine": "dask" if engine.distributed else "serial", "engine_description": engine.describe(),
            "chunks": len(plan.chunks), "workers": engine.n_workers,
            "cell_source": plan.table.source, "memory_limit_bytes": int(plan.memory_limit),
@@ -144,8 +216,9 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
            "largest_chunk_read": max((s["read"] for s in stats), default=0),
            "redone": int(sum(s["redone"] for s in stats)),
            "chunk_density_s": float(sum(s["density_s"] for s in stats)),
-           "chunk_zones_s": float(sum(s["zones_s"] for s in stats))}
-    return GasPartials.combine(parts) if parts else GasPartials.empty(), run
+           "chunk_zones_s": float(sum(s["zones_s"] for s in stats)),
+           "chunks_resumed": len(done), "chunks_computed": len(todo)}
+    return total, run
 
 
 # ----------------------------------------------------------------------------------------------
@@ -198,8 +271,30 @@ def _members_pass(plan, boundary, select, keys, stored, threads, item):
     return out
 
 
+def _recorded(store, kind, pack, plan, fn, chunk):
+    """``fn(chunk)`` (a FoF pass), its result written to ``store`` as a record of ``kind`` first."""
+    item = chunk
+    if isinstance(chunk, tuple):  # the members pass takes (chunk, labels)
+        chunk = chunk[0]
+    result = fn(item)
+    store.save(kind, plan, chunk, *pack(result))
+    return result
+
+
+def _map_recorded(engine, store, kind, pack, unpack, plan, fn, items, **kw) -> list:
+    """``engine.map(fn, items)``, each result recorded in ``store``; on resume, recorded results are loaded."""
+    if store is None:
+        return engine.map(fn, items, **kw)
+    chunk_of = [it[0] if isinstance(it, tuple) else it for it in items]
+    done = _resumed(store, kind, plan, chunk_of)
+    todo = [it for it, c in zip(items, chunk_of, strict=True) if c.index not in done]
+    out = engine.map(partial(_recorded, store, kind, pack, plan, fn), todo, **kw) if todo else []
+    got = {c.index: r for c, r in zip([c for c in chunk_of if c.index not in done], out, strict=True)}
+    return [unpack(*done[c.index]) if c.index in done else got[c.index] for c in chunk_of]
+
+
 def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initial: bool, threads=None,
-                  progress=None, region=None):
+                  progress=None, region=None, store=None):
     """The clump member stars (a ParticleSet of ``snap.stars``' type) and the merged groups, by a FoF across the chunks.
 
     Two passes over the chunks: local FoF with a ghost layer of one linking length, merged by
@@ -207,21 +302,24 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
     stars); then each chunk returns the stored columns of its owned members of those groups only
     (few particles), from which :func:`snapcheck.stages.find_star_clumps` computes the catalogue.
     Few stars (< :data:`snapcheck.scale.stars.DRIVER_ROWS`) run both passes on the driver's serial
-    loop (no scheduler round trips). ``region``: only the stars inside it.
+    loop (no scheduler round trips). ``region``: only the stars inside it. ``store``: checkpoints
+    of both passes (:func:`open_store`).
     """
     engine = engine_for(plan, plan.fof_type, engine) if plan.fof_type else engine
     threads = threads if engine.threads is None else engine.threads
     stars = snap.stars
     select, keys = formed_selection(stars, include_initial, region, plan.box)
     boundary = boundary_cells(plan)
-    results = engine.map(partial(_fof_pass, plan, boundary, select, keys, threads), plan.chunks, progress=progress,
-                         desc="FoF chunks")
+    results = _map_recorded(engine, store, "fof", pack_fof, unpack_fof, plan,
+                            partial(_fof_pass, plan, boundary, select, keys, threads), plan.chunks, progress=progress,
+                            desc="FoF chunks")
     groups = merge_fof(results, min_members=int(min_members), boxsize=plan.box)
     stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
     items = [(c, groups.label_of[c.index] if c.index < len(groups.label_of) else np.zeros(0, np.int64))
              for c in plan.chunks]
-    parts = [p for p in engine.map(partial(_members_pass, plan, boundary, select, keys, stored, threads), items,
-                                   progress=progress, desc="clump members") if p is not None]
+    parts = [p for p in _map_recorded(engine, store, "members", pack_members, unpack_members, plan,
+                                      partial(_members_pass, plan, boundary, select, keys, stored, threads), items,
+                                      progress=progress, desc="clump members") if p is not None]
     if parts:
         pos = np.concatenate([p["_file_row"] for p in parts])
         order = np.lexsort((pos[:, 1], pos[:, 0]))  # the snapshot's own order
@@ -246,8 +344,9 @@ class StarStage:
     stage's time).
     """
 
-    def __init__(self, snap, info, engine, options, progress=None):
+    def __init__(self, snap, info, engine, options, progress=None, store=None):
         self.snap, self.info, self.engine, self.options, self.progress = snap, info, engine, options, progress
+        self.store = store
         mm = options.min_members
         self.n_min = int(mm) if mm is not None else default_min_members(info.particle_mass_Msun)
         self.how, self.stars, self.done, self.overlapped_s = None, None, None, 0.0
@@ -301,7 +400,7 @@ class StarStage:
         if stars is not None and plan.fof_type == "stars":
             members, _ = clump_members(snap, plan, self.engine, min_members=self.n_min,
                                        include_initial=not has_birth_times(stars), threads=self.options.workers,
-                                       region=region, progress=self.progress)
+                                       region=region, progress=self.progress, store=self.store)
         clumps = find_star_clumps(snap, linking_length_pc=self.options.linking_length_pc, min_members=self.n_min,
                                   centre_pc=side["centre_pc"], gas_context=self.info.resolution,
                                   workers=self.options.workers, members=members,
@@ -332,13 +431,14 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
         No gas particle (in the region).
     """
     region = options.region
-    star_stage = StarStage(snap, info, engine, options, progress=progress)
+    store = open_store(snap, info, options)
+    star_stage = StarStage(snap, info, engine, options, progress=progress, store=store)
     # a Dask driver loads the clump stage's kernels while a worker measures the bytes per particle;
     # the stage itself then runs while the workers solve the gas chunks
     plan = plan_audit(snap, options, engine, while_measuring=lambda _plan: warm_driver())
     clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
     partials, run = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
-                                         while_waiting=lambda: star_stage.early(plan))
+                                         while_waiting=lambda: star_stage.early(plan), store=store)
     if partials.count == 0:
         raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}" if region else "")
                             + "; the audit needs gas")
@@ -355,7 +455,8 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
                     "memory_limit_bytes": run["memory_limit_bytes"], "cell_source": run["cell_source"],
                     "redone": run["redone"], "largest_chunk_read": run["largest_chunk_read"],
                     "chunk_density_s": round(run["chunk_density_s"], 4),
-                    "chunk_zones_s": round(run["chunk_zones_s"], 4)}
+                    "chunk_zones_s": round(run["chunk_zones_s"], 4),
+                    "chunks_resumed": run["chunks_resumed"], "chunks_computed": run["chunks_computed"]}
     clumps, star_map = star_stage.result(plan)
     engine_entry["star_stage"] = star_stage.how
     engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)

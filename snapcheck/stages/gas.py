@@ -4,7 +4,10 @@ Input: per-particle masses, stored and recomputed n_H, temperatures, the at-h_mi
 convergence flags of the density solve (stages "read" and "density"). Output: zone masses and
 counts per zone and density source (sec. 3.1 and 3.2 of Ploeckinger et al. 2023), phase
 histograms, cumulative mass, the density-ratio histograms, the at-h_min and non-converged counts,
-all of which add up exactly over disjoint sets of particles (:mod:`snapcheck.stages.partials`).
+all of which add up exactly over disjoint sets of particles (:mod:`snapcheck.stages.partials`):
+counts as integers, masses as fixed-point integers on the snapshot's mass quantum
+(:mod:`snapcheck.stages.exact_sum`), so that every split of the particles, combined in any order,
+gives the same floats.
 """
 
 from __future__ import annotations
@@ -17,12 +20,14 @@ import pandas as pd
 import unyt
 
 from ..criteria import zones as crit_zones
+from .exact_sum import ExactMass, mass_quantum_exponent
 from .partials import (
     MassHistogram,
     PhaseHistogram,
     RatioHistogram,
     ZoneTally,
     combine_all,
+    exact_plus,
 )
 
 __all__ = ["GasPartials", "gas_partials", "chunk_partials", "zone_method", "ZONE_TABLE_COLUMNS"]
@@ -57,6 +62,10 @@ class GasPartials:
         ``"stored"`` and ``"recomputed"`` mass per log n_H bin (the cumulative mass curves).
     ratio, ratio_at_h_min : RatioHistogram
         n_H,recomputed / n_H,stored, for every particle and for those at h_min.
+    exact_masses : ExactMass or None
+        ``mass_Msun``, ``at_h_min_mass_Msun``, ``nonconverged_mass_Msun`` and
+        ``nonconverged_zone_mass_Msun`` as exact integers, shape (4,), from which those floats
+        are read (None: float sums, for partials made by hand).
     """
 
     count: int
@@ -73,22 +82,31 @@ class GasPartials:
     cumulative: dict = field(repr=False)
     ratio: RatioHistogram = field(repr=False)
     ratio_at_h_min: RatioHistogram = field(repr=False)
+    exact_masses: ExactMass | None = field(default=None, repr=False, compare=False)
 
     # --- combining ------------------------------------------------------------------------
     def __add__(self, other: "GasPartials") -> "GasPartials":
+        exact = exact_plus(self.exact_masses, other.exact_masses, self.count == 0, other.count == 0)
+        if exact is not None:
+            masses = exact.to_float()
+        else:
+            masses = (self.mass_Msun + other.mass_Msun, self.at_h_min_mass_Msun + other.at_h_min_mass_Msun,
+                      self.nonconverged_mass_Msun + other.nonconverged_mass_Msun,
+                      self.nonconverged_zone_mass_Msun + other.nonconverged_zone_mass_Msun)
         return GasPartials(
-            count=self.count + other.count, mass_Msun=self.mass_Msun + other.mass_Msun,
+            count=self.count + other.count, mass_Msun=float(masses[0]),
             at_h_min_count=self.at_h_min_count + other.at_h_min_count,
-            at_h_min_mass_Msun=self.at_h_min_mass_Msun + other.at_h_min_mass_Msun,
+            at_h_min_mass_Msun=float(masses[1]),
             nonconverged_count=self.nonconverged_count + other.nonconverged_count,
-            nonconverged_mass_Msun=self.nonconverged_mass_Msun + other.nonconverged_mass_Msun,
-            nonconverged_zone_mass_Msun=self.nonconverged_zone_mass_Msun + other.nonconverged_zone_mass_Msun,
+            nonconverged_mass_Msun=float(masses[2]),
+            nonconverged_zone_mass_Msun=float(masses[3]),
             nH_max_recomputed_cm3=max(self.nH_max_recomputed_cm3, other.nH_max_recomputed_cm3),
             nH_max_stored_cm3=max(self.nH_max_stored_cm3, other.nH_max_stored_cm3),
             zones=self.zones + other.zones,
             phase={k: self.phase[k] + other.phase[k] for k in self.phase},
             cumulative={k: self.cumulative[k] + other.cumulative[k] for k in self.cumulative},
             ratio=self.ratio + other.ratio, ratio_at_h_min=self.ratio_at_h_min + other.ratio_at_h_min,
+            exact_masses=exact,
         )
 
     @classmethod
@@ -181,6 +199,9 @@ def gas_partials(masses, nH_stored, nH_recomputed, temperatures, at_h_min, conve
     Returns
     -------
     GasPartials
+        Masses summed exactly on the quantum of ``resolution``'s particle mass
+        (:func:`~snapcheck.stages.exact_sum.mass_quantum_exponent`), the same for every chunk of a
+        snapshot: any split of these particles, combined in any order, gives the same floats.
     """
     m = np.asarray(masses, dtype=np.float64)
     n_s, n_r = np.asarray(nH_stored, np.float64), np.asarray(nH_recomputed, np.float64)
@@ -191,17 +212,24 @@ def gas_partials(masses, nH_stored, nH_recomputed, temperatures, at_h_min, conve
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = n_r / np.where(n_s > 0, n_s, np.nan)
     bad = ~converged
+    e = mass_quantum_exponent(float(resolution.particle_mass.to_value("Msun")))
+    # the four scalar masses: every particle, at h_min, not converged, not converged in the zone
+    sums = [ExactMass.of_sum(x, e) for x in (m, m[at_h_min], m[bad], m[bad & coded["recomputed"][1]])]
+    exact = ExactMass(np.stack([s.limbs for s in sums]), e)
+    masses = exact.to_float()
     return GasPartials(
-        count=int(m.size), mass_Msun=float(m.sum()),
-        at_h_min_count=int(np.count_nonzero(at_h_min)), at_h_min_mass_Msun=float(m[at_h_min].sum()),
-        nonconverged_count=int(np.count_nonzero(bad)), nonconverged_mass_Msun=float(m[bad].sum()),
-        nonconverged_zone_mass_Msun=float(m[bad & coded["recomputed"][1]].sum()),
+        count=int(m.size), mass_Msun=float(masses[0]),
+        at_h_min_count=int(np.count_nonzero(at_h_min)), at_h_min_mass_Msun=float(masses[1]),
+        nonconverged_count=int(np.count_nonzero(bad)), nonconverged_mass_Msun=float(masses[2]),
+        nonconverged_zone_mass_Msun=float(masses[3]),
         nH_max_recomputed_cm3=_finite_max(n_r), nH_max_stored_cm3=_finite_max(n_s),
-        zones=ZoneTally.from_codes(coded, m),
-        phase={"stored": PhaseHistogram.from_particles(n_s, T, m),
-               "recomputed": PhaseHistogram.from_particles(n_r, T, m)},
-        cumulative={"stored": MassHistogram.from_particles(n_s, m), "recomputed": MassHistogram.from_particles(n_r, m)},
+        zones=ZoneTally.from_codes(coded, m, e),
+        phase={"stored": PhaseHistogram.from_particles(n_s, T, m, e),
+               "recomputed": PhaseHistogram.from_particles(n_r, T, m, e)},
+        cumulative={"stored": MassHistogram.from_particles(n_s, m, e),
+                    "recomputed": MassHistogram.from_particles(n_r, m, e)},
         ratio=RatioHistogram.from_values(ratio), ratio_at_h_min=RatioHistogram.from_values(ratio[at_h_min]),
+        exact_masses=exact,
     )
 
 

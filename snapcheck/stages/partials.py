@@ -6,9 +6,11 @@ fixed (they do not depend on the data) and every particle is binned by its own v
 combination of the partials of disjoint subsets is the partial of their union:
 
 - integer counts (particles per bin, per zone) combine exactly, whatever the split;
-- masses combine by floating-point addition: the sums of the parts differ from the sum of the
-  whole only by rounding, ~1e-14 relative in practice (measured on the SWIFT fixtures: 2e-14),
-  because float addition is not associative; exact equality would need fixed-point masses;
+- masses are summed as fixed-point integers on a quantum set by the snapshot's particle mass
+  (:mod:`snapcheck.stages.exact_sum`; pass ``mass_exponent``), so they too combine exactly: any
+  split of the particles, combined in any order, gives the same floats (a float sum would differ
+  at the 1e-15 level between splits, float addition not being associative). Partials made
+  without ``mass_exponent`` (hand-made ones) add as floats;
 - maxima and minima combine exactly.
 
 The in-memory audit computes these partials once, over all particles (one chunk), so a chunked
@@ -22,6 +24,8 @@ from dataclasses import dataclass, field
 from typing import Iterable
 
 import numpy as np
+
+from .exact_sum import ExactMass
 
 __all__ = [
     "LOG_NH_EDGES", "LOG_T_EDGES", "LOG_RATIO_LO", "LOG_RATIO_HI", "LOG_RATIO_STEP",
@@ -58,6 +62,20 @@ def _log10(x: np.ndarray) -> np.ndarray:
         return np.log10(np.asarray(x, dtype=np.float64))
 
 
+def exact_plus(a: ExactMass | None, b: ExactMass | None, a_empty: bool, b_empty: bool) -> ExactMass | None:
+    """The exact sum of two partials' masses; a partial of no particles without one counts as zero.
+
+    None when one side has only float masses (then the caller's float sum stands).
+    """
+    if a is not None and b is not None:
+        return a + b
+    if a is None and a_empty:
+        return b
+    if b is None and b_empty:
+        return a
+    return None
+
+
 @dataclass(frozen=True)
 class PhaseHistogram:
     """Mass-weighted density-temperature histogram on the fixed grid (CONTRACT.md item 3).
@@ -77,6 +95,9 @@ class PhaseHistogram:
     count : numpy.ndarray of int64, shape (440, 200)
         Particles per bin (combines exactly).
     count_outside : int
+    exact : ExactMass or None
+        The masses of the 88,000 bins (row-major) and of the outside, as exact integers, from
+        which ``mass_Msun`` and ``mass_outside_Msun`` are read (None: float masses only).
     """
 
     mass_Msun: np.ndarray = field(repr=False)
@@ -85,10 +106,19 @@ class PhaseHistogram:
     mass_outside_Msun: float = 0.0
     count: np.ndarray | None = field(default=None, repr=False)
     count_outside: int = 0
+    exact: ExactMass | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self):
         if self.count is None:
             object.__setattr__(self, "count", np.zeros(self.mass_Msun.shape, dtype=np.int64))
+
+    @classmethod
+    def from_exact(cls, exact: ExactMass, count: np.ndarray, count_outside: int) -> "PhaseHistogram":
+        """The histogram whose float masses are read from ``exact`` (bins row-major, then the outside)."""
+        m = exact.to_float()
+        n_i, n_j = LOG_NH_EDGES.size - 1, LOG_T_EDGES.size - 1
+        return cls(m[:-1].reshape(n_i, n_j), mass_outside_Msun=float(m[-1]), count=count,
+                   count_outside=int(count_outside), exact=exact)
 
     @classmethod
     def empty(cls) -> "PhaseHistogram":
@@ -96,20 +126,31 @@ class PhaseHistogram:
         return cls(np.zeros((LOG_NH_EDGES.size - 1, LOG_T_EDGES.size - 1)))
 
     @classmethod
-    def from_particles(cls, nH_cm3, T_K, masses_Msun) -> "PhaseHistogram":
-        """Histogram of particles with n_H [cm^-3], T [K] and masses [Msun] (arrays of one shape)."""
+    def from_particles(cls, nH_cm3, T_K, masses_Msun, mass_exponent: int | None = None) -> "PhaseHistogram":
+        """Histogram of particles with n_H [cm^-3], T [K] and masses [Msun] (arrays of one shape).
+
+        ``mass_exponent``: the snapshot's mass quantum (:func:`~snapcheck.stages.exact_sum.mass_quantum_exponent`)
+        for exact masses; None: float sums.
+        """
         n_i, n_j = LOG_NH_EDGES.size - 1, LOG_T_EDGES.size - 1
         i = _bin_index(_log10(nH_cm3), LOG_NH_EDGES[0], LOG_NH_STEP, n_i)
         j = _bin_index(_log10(T_K), LOG_T_EDGES[0], LOG_T_STEP, n_j)
         m = np.asarray(masses_Msun, dtype=np.float64)
         inside = (i >= 0) & (i < n_i) & (j >= 0) & (j < n_j)
         flat_index = i[inside] * n_j + j[inside]
+        count = np.bincount(flat_index, minlength=n_i * n_j).astype(np.int64).reshape(n_i, n_j)
+        n_out = int(np.count_nonzero(~inside))
+        if mass_exponent is not None:
+            every = np.where(inside, i * n_j + j, n_i * n_j)  # the outside is the last bin
+            return cls.from_exact(ExactMass.of_bins(every, m, n_i * n_j + 1, mass_exponent), count, n_out)
         flat = np.bincount(flat_index, weights=m[inside], minlength=n_i * n_j)
-        count = np.bincount(flat_index, minlength=n_i * n_j).astype(np.int64)
-        return cls(flat.reshape(n_i, n_j), mass_outside_Msun=float(m[~inside].sum()),
-                   count=count.reshape(n_i, n_j), count_outside=int(np.count_nonzero(~inside)))
+        return cls(flat.reshape(n_i, n_j), mass_outside_Msun=float(m[~inside].sum()), count=count, count_outside=n_out)
 
     def __add__(self, other: "PhaseHistogram") -> "PhaseHistogram":
+        count, count_outside = self.count + other.count, self.count_outside + other.count_outside
+        exact = exact_plus(self.exact, other.exact, self.is_empty, other.is_empty)
+        if exact is not None:
+            return PhaseHistogram.from_exact(exact, count, count_outside)
         return PhaseHistogram(self.mass_Msun + other.mass_Msun,
                               mass_outside_Msun=self.mass_outside_Msun + other.mass_outside_Msun,
                               count=self.count + other.count, count_outside=self.count_outside + other.count_outside)
@@ -118,6 +159,11 @@ class PhaseHistogram:
     def total_Msun(self) -> float:
         """Total mass, inside and outside the grid [Msun]."""
         return float(self.mass_Msun.sum()) + self.mass_outside_Msun
+
+    @property
+    def is_empty(self) -> bool:
+        """Whether no particle was binned (the identity of ``+``)."""
+        return self.count_outside == 0 and not self.count.any()
 
 
 @dataclass(frozen=True)
@@ -131,6 +177,8 @@ class MassHistogram:
 
     mass_Msun: np.ndarray = field(repr=False)
     mass_invalid_Msun: float = 0.0
+    exact: ExactMass | None = field(default=None, repr=False, compare=False)
+    """The 442 bins' and the invalid mass as exact integers (None: float masses only)."""
 
     @classmethod
     def empty(cls) -> "MassHistogram":
@@ -138,16 +186,32 @@ class MassHistogram:
         return cls(np.zeros(LOG_NH_EDGES.size + 1))
 
     @classmethod
-    def from_particles(cls, nH_cm3, masses_Msun) -> "MassHistogram":
-        """Mass [Msun] per fixed log n_H bin [cm^-3] of these particles."""
+    def from_exact(cls, exact: ExactMass) -> "MassHistogram":
+        """The histogram whose float masses are read from ``exact`` (442 bins, then the invalid mass)."""
+        m = exact.to_float()
+        return cls(m[:-1], float(m[-1]), exact)
+
+    @classmethod
+    def from_particles(cls, nH_cm3, masses_Msun, mass_exponent: int | None = None) -> "MassHistogram":
+        """Mass [Msun] per fixed log n_H bin [cm^-3] of these particles (``mass_exponent``: exact, as PhaseHistogram)."""
         n = LOG_NH_EDGES.size - 1
         i = _bin_index(_log10(nH_cm3), LOG_NH_EDGES[0], LOG_NH_STEP, n)
         m = np.asarray(masses_Msun, dtype=np.float64)
         ok = i >= -1
+        if mass_exponent is not None:
+            return cls.from_exact(ExactMass.of_bins(np.where(ok, i + 1, n + 2), m, n + 3, mass_exponent))
         return cls(np.bincount(i[ok] + 1, weights=m[ok], minlength=n + 2), float(m[~ok].sum()))
 
     def __add__(self, other: "MassHistogram") -> "MassHistogram":
+        exact = exact_plus(self.exact, other.exact, self.is_empty, other.is_empty)
+        if exact is not None:
+            return MassHistogram.from_exact(exact)
         return MassHistogram(self.mass_Msun + other.mass_Msun, self.mass_invalid_Msun + other.mass_invalid_Msun)
+
+    @property
+    def is_empty(self) -> bool:
+        """Whether it holds no mass (the identity of ``+``)."""
+        return self.mass_invalid_Msun == 0 and not self.mass_Msun.any()
 
     def fraction_above(self) -> tuple[np.ndarray, np.ndarray]:
         """(n_H [cm^-3] at edges of :data:`LOG_NH_EDGES`, mass fraction of gas with n_H >= it).
@@ -258,6 +322,8 @@ class ZoneTally:
 
     mass_Msun: np.ndarray = field(repr=False)
     count: np.ndarray = field(repr=False)
+    exact: ExactMass | None = field(default=None, repr=False, compare=False)
+    """``mass_Msun`` as exact integers, shape (5, 2) (None: float masses only)."""
 
     SOURCES = ("stored", "recomputed")
     RUNAWAY_ROW = 4
@@ -268,21 +334,36 @@ class ZoneTally:
         return cls(np.zeros((5, 2)), np.zeros((5, 2), dtype=np.int64))
 
     @classmethod
-    def from_codes(cls, codes_by_source: dict, masses_Msun) -> "ZoneTally":
-        """From ``{"stored": (zone codes 0-3 or -1, runaway bool), "recomputed": (...)}`` per particle."""
+    def from_codes(cls, codes_by_source: dict, masses_Msun, mass_exponent: int | None = None) -> "ZoneTally":
+        """From ``{"stored": (zone codes 0-3 or -1, runaway bool), "recomputed": (...)}`` per particle.
+
+        ``mass_exponent``: exact masses, as :class:`PhaseHistogram`.
+        """
         m = np.asarray(masses_Msun, dtype=np.float64)
         mass, count = np.zeros((5, 2)), np.zeros((5, 2), dtype=np.int64)
+        limbs = np.zeros((5, 2, 3), np.int64)
         for col, source in enumerate(cls.SOURCES):
             codes, runaway = codes_by_source[source]
             ok = codes >= 0
-            mass[:4, col] = np.bincount(codes[ok], weights=m[ok], minlength=4)[:4]
             count[:4, col] = np.bincount(codes[ok], minlength=4)[:4]
-            mass[4, col] = float(m[runaway].sum())
             count[4, col] = int(np.count_nonzero(runaway))
+            if mass_exponent is not None:
+                limbs[:4, col] = ExactMass.of_bins(codes, m, 4, mass_exponent).limbs
+                limbs[4, col] = ExactMass.of_sum(m[runaway], mass_exponent).limbs
+                continue
+            mass[:4, col] = np.bincount(codes[ok], weights=m[ok], minlength=4)[:4]
+            mass[4, col] = float(m[runaway].sum())
+        if mass_exponent is not None:
+            exact = ExactMass(limbs, int(mass_exponent))
+            return cls(exact.to_float(), count, exact)
         return cls(mass, count)
 
     def __add__(self, other: "ZoneTally") -> "ZoneTally":
-        return ZoneTally(self.mass_Msun + other.mass_Msun, self.count + other.count)
+        count = self.count + other.count
+        exact = exact_plus(self.exact, other.exact, not self.count.any(), not other.count.any())
+        if exact is not None:
+            return ZoneTally(exact.to_float(), count, exact)
+        return ZoneTally(self.mass_Msun + other.mass_Msun, count)
 
 
 def combine_all(parts: Iterable):

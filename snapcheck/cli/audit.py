@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from ..errors import InvalidParameterError
@@ -108,6 +109,11 @@ def _add_scale_options(p) -> None:
                    "ends the list (default kpc), e.g. sphere=5,5,5,1.5kpc or box=0,0,0,2000,2000,2000pc")
     s.add_argument("--density-tolerance", metavar="TOL", type=float, default=None,
                    help="relative tolerance of the h-rho solve (default 1e-10; SWIFT's own is 1e-4)")
+    s.add_argument("--resume", action="store_true",
+                   help="continue a chunked audit that was stopped (killed, Ctrl-C): reuse the chunk results it "
+                   "wrote into DIR/.snapcheck-checkpoints for the same input files and options, compute the rest "
+                   "(the numbers are those of an uninterrupted run); needs -o DIR. A chunked audit with -o always "
+                   "writes them, and removes them once the report is written")
 
 
 def _region_type(text: str) -> dict:
@@ -145,6 +151,25 @@ def _scale_kwargs(args) -> dict:
         out["density_tolerance"] = args.density_tolerance
     out["memory_scope"] = "process"  # this process is the audit: the limit bounds all of it
     return out
+
+
+def _checkpoints(args, output, snaps):
+    """The checkpoint directory of this audit (``output``/.snapcheck-checkpoints), or None.
+
+    A chunked audit (a memory limit, Dask, a region, a snapshot too large for memory, or
+    ``--resume``) with a report directory keeps its chunk records there, so that a stopped run can
+    be resumed with ``--resume``.
+    """
+    from ..outputs import CHECKPOINTS
+    from ..units import DEFAULT_MEMORY_BUDGET, IN_MEMORY_BYTES_PER_GAS
+
+    if args.resume and output is None:
+        raise InvalidParameterError("--resume", True, "needs -o DIR, the report directory whose checkpoints to resume")
+    if output is None:
+        return None
+    large = any(s.particle_counts.get("gas", 0) * IN_MEMORY_BYTES_PER_GAS > DEFAULT_MEMORY_BUDGET for s in snaps)
+    chunked = args.resume or large or any(v is not None for v in (args.memory_limit, args.dask, args.region))
+    return os.path.join(output, CHECKPOINTS) if chunked else None
 
 
 def _overrides(args) -> dict:
@@ -188,13 +213,32 @@ def run(args) -> int:
             snaps.extend(open_all([path], overrides, source="command line"))
     inputs = [*args.snapshots, *outputs.input_files(snaps)]
     check_outputs(inputs)
-    result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
-                   min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
-                   progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,
-                   condition_ii=args.condition_ii, n_sim_max=args.n_sim_max, **_scale_kwargs(args))
+    checkpoints = _checkpoints(args, output, snaps)
+    made_output = checkpoints is not None and not os.path.lexists(output)
+    if checkpoints is not None:
+        if made_output:
+            os.mkdir(output)
+        outputs.checkpoint_dir(checkpoints, option="-o")
+    try:
+        result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
+                       min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
+                       progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,
+                       condition_ii=args.condition_ii, n_sim_max=args.n_sim_max, checkpoint_dir=checkpoints,
+                       resume=bool(args.resume), **_scale_kwargs(args))
+    except Exception:  # an error, not a stop (Ctrl-C, a signal): nothing to resume, nothing left behind
+        if checkpoints is not None:
+            outputs.remove_checkpoint_dir(checkpoints)
+            if made_output:
+                try:
+                    os.rmdir(output)  # only if empty: the directory this run made
+                except OSError:
+                    pass
+        raise
     summary = result.summary
     if output is not None:
         index = write_report(result, output, force=args.force, inputs=inputs)
+        if checkpoints is not None:  # the audit is complete: its chunk records are no longer needed
+            outputs.remove_checkpoint_dir(checkpoints)
         if not args.quiet:
             print(f"{summary['verdict']}", file=sys.stdout if args.json != "-" else sys.stderr)
             print(f"report: {index}", file=sys.stdout if args.json != "-" else sys.stderr)

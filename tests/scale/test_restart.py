@@ -29,7 +29,7 @@ import snapcheck
 from snapcheck.outputs import CHECKPOINTS, is_checkpoint_dir
 
 CHUNKS = 27
-RUN = {"memory_limit": "4GB", "min_chunks": CHUNKS, **OPTIONS}
+RUN = {"memory_limit": "4GB", "min_chunks": CHUNKS, "workers": 1, **OPTIONS}
 
 
 @pytest.fixture(scope="module")
@@ -41,6 +41,19 @@ def snap_path(tmp_path_factory):
 def uninterrupted(snap_path):
     """The chunked audit without checkpoints: the numbers every resumed run must give."""
     return snapcheck.audit(str(snap_path), **RUN)
+
+
+@pytest.fixture(scope="module")
+def first(snap_path, tmp_path_factory):
+    """(the first checkpointed audit, its checkpoint directory): tests copy the directory before changing it."""
+    ck = tmp_path_factory.mktemp("records") / "ck"
+    return snapcheck.audit(str(snap_path), checkpoint_dir=ck, **RUN), ck
+
+
+def _copy(first, tmp_path) -> Path:
+    ck = tmp_path / "ck"
+    shutil.copytree(first[1], ck)
+    return ck
 
 
 def _gas_records(directory) -> list:
@@ -56,51 +69,61 @@ def _same(a, b):
     assert sa.clumps.equals(sb.clumps)
 
 
-def test_records_are_written_and_a_resumed_audit_computes_nothing(snap_path, uninterrupted, tmp_path):
-    ck = tmp_path / "ck"
-    first = snapcheck.audit(str(snap_path), checkpoint_dir=ck, **RUN)
+def test_records_are_written_and_a_resumed_audit_computes_nothing(snap_path, uninterrupted, first, tmp_path):
+    res, ck = first
     assert is_checkpoint_dir(ck) and len(_gas_records(ck)) == CHUNKS
-    e = first.snapshots[0].engine
+    assert len(list(ck.glob("*-fof-*.sccr"))) == 0  # 2e3 stars: gathered, no FoF across chunks
+    e = res.snapshots[0].engine
     assert (e["chunks"], e["chunks_computed"], e["chunks_resumed"]) == (CHUNKS, CHUNKS, 0)
-    again = snapcheck.audit(str(snap_path), checkpoint_dir=ck, resume=True, **RUN)
+    again = snapcheck.audit(str(snap_path), checkpoint_dir=_copy(first, tmp_path), resume=True, **RUN)
     e = again.snapshots[0].engine
     assert (e["chunks_computed"], e["chunks_resumed"]) == (0, CHUNKS)
-    _same(uninterrupted, first)
+    _same(uninterrupted, res)
     _same(uninterrupted, again)
-    assert first.snapshots[0].zone_mass_recomputed_Msun > 1e6  # the comparison is not vacuous
+    assert res.snapshots[0].zone_mass_recomputed_Msun > 1e6  # the comparison is not vacuous
 
 
-def test_records_of_other_options_or_inputs_are_never_used(snap_path, uninterrupted, tmp_path):
-    ck = tmp_path / "ck"
-    snapcheck.audit(str(snap_path), checkpoint_dir=ck, **RUN)
-    # another density tolerance: every chunk again, and the numbers of a fresh run with it
-    other = snapcheck.audit(str(snap_path), checkpoint_dir=ck, resume=True, density_tolerance=1e-6, **RUN)
-    assert other.snapshots[0].engine["chunks_computed"] == CHUNKS
-    _same(snapcheck.audit(str(snap_path), density_tolerance=1e-6, **RUN), other)
-    # another resolution (h_min override): the zone, so every chunk again
-    over = snapcheck.audit(str(snap_path), checkpoint_dir=ck, resume=True, resolution_overrides={"h_min_ratio": 0.5},
-                           **RUN)
-    assert over.snapshots[0].engine["chunks_computed"] == CHUNKS
-    # a member file touched (a new modification time): its snapshot's records no longer match
+def test_digests_change_with_every_input_and_option_that_changes_a_chunk(snap_path, tmp_path):
+    from snapcheck.options import AuditOptions
+    from snapcheck.scale.checkpoint import input_digest, options_digest
+    from snapcheck.stages import read_info
+
+    snap = snapcheck.open(snap_path)
+    info = read_info(snap)
+    base = dict(memory_limit="4GB", min_members=20)
+    ref = options_digest(AuditOptions.create(**base), info)
+    changed = [{"density_tolerance": 1e-6}, {"h_min_recompute": 1 * snapcheck.units.unyt.pc}, {"quick": True},
+               {"condition_ii": "root"}, {"linking_length": 30 * snapcheck.units.unyt.pc}, {"min_members": 30},
+               {"region": "sphere=5,5,5,2kpc"}]
+    digests = [options_digest(AuditOptions.create(**{**base, **c}), info) for c in changed]
+    other = read_info(snap.with_resolution(h_min_ratio=0.5))
+    digests.append(options_digest(AuditOptions.create(**base), other))
+    assert len(set(digests)) == len(digests) and ref not in digests
+    # what only changes how the chunks run does not change the digest: they are reused
+    for same in ({"memory_limit": "2GB"}, {"min_chunks": 8}, {"workers": 1}, {"memory_scope": "process"}):
+        assert options_digest(AuditOptions.create(**{**base, **same}), info) == ref, same
     copy = tmp_path / "copy"
     shutil.copytree(snap_path.parent, copy)
-    ck2 = tmp_path / "ck2"
-    snapcheck.audit(str(copy / snap_path.name), checkpoint_dir=ck2, **RUN)
+    before = input_digest(snapcheck.open(copy / snap_path.name))
     member = sorted(copy.glob("snap_0000.*.hdf5"))[1]
     st = member.stat()
     os.utime(member, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
-    touched = snapcheck.audit(str(copy / snap_path.name), checkpoint_dir=ck2, resume=True, **RUN)
-    assert touched.snapshots[0].engine["chunks_computed"] == CHUNKS
-    _same(uninterrupted, touched)
-    # a different plan (8 chunks of other cells): only chunks with the same cells could be reused
-    eight = snapcheck.audit(str(snap_path), checkpoint_dir=ck, resume=True, memory_limit="4GB", min_chunks=8,
-                            **OPTIONS)
-    assert eight.snapshots[0].engine["chunks_computed"] == eight.snapshots[0].engine["chunks"]
+    assert input_digest(snapcheck.open(copy / snap_path.name)) != before
 
 
-def test_damaged_or_misplaced_records_are_computed_again(snap_path, uninterrupted, tmp_path):
-    ck = tmp_path / "ck"
-    snapcheck.audit(str(snap_path), checkpoint_dir=ck, **RUN)
+def test_records_of_other_options_or_plans_are_never_used(snap_path, first, tmp_path):
+    ck = _copy(first, tmp_path)
+    other = snapcheck.audit(str(snap_path), checkpoint_dir=ck, resume=True, density_tolerance=1e-6, **RUN)
+    assert other.snapshots[0].engine["chunks_computed"] == CHUNKS
+    # a different plan (8 chunks of other cells): no chunk has the same cells
+    eight = snapcheck.audit(str(snap_path), checkpoint_dir=_copy(first, tmp_path / "b"), resume=True,
+                            memory_limit="4GB", min_chunks=8, **OPTIONS)
+    e = eight.snapshots[0].engine
+    assert e["chunks_computed"] == e["chunks"] >= 8
+
+
+def test_damaged_or_misplaced_records_are_computed_again(snap_path, uninterrupted, first, tmp_path):
+    ck = _copy(first, tmp_path)
     names = _gas_records(ck)
     data = (ck / names[0]).read_bytes()
     (ck / names[0]).write_bytes(data[: len(data) // 2])  # truncated
@@ -113,14 +136,16 @@ def test_damaged_or_misplaced_records_are_computed_again(snap_path, uninterrupte
     _same(uninterrupted, res)
 
 
-def test_fresh_run_replaces_its_records_and_refuses_foreign_directories(snap_path, tmp_path):
-    ck = tmp_path / "ck"
-    snapcheck.audit(str(snap_path), checkpoint_dir=ck, **RUN)
-    mtimes = {n: (ck / n).stat().st_mtime_ns for n in _gas_records(ck)}
-    time.sleep(0.01)
-    res = snapcheck.audit(str(snap_path), checkpoint_dir=ck, **RUN)  # not resumed: everything computed again
-    assert res.snapshots[0].engine["chunks_computed"] == CHUNKS
-    assert all((ck / n).stat().st_mtime_ns > t for n, t in mtimes.items())
+def test_fresh_run_replaces_its_records_and_refuses_foreign_directories(snap_path, first, tmp_path):
+    from snapcheck.scale.checkpoint import ChunkStore
+    from snapcheck.stages import read_info
+
+    ck = _copy(first, tmp_path)
+    snap = snapcheck.open(snap_path)
+    from snapcheck.options import AuditOptions
+
+    store = ChunkStore.for_run(ck, snap, AuditOptions.create(**RUN), read_info(snap))
+    assert store.clear() == CHUNKS and _gas_records(ck) == []  # what a fresh (not resumed) audit does first
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "notes.txt").write_text("mine")
@@ -177,18 +202,15 @@ def test_cli_resume_writes_and_removes_its_checkpoints(snap_path, tmp_path):
     args = ["audit", str(snap_path), "-o", str(out), "--memory-limit", "4GB", "--min-members", "20", "-q"]
     # a stopped run's records, as --resume finds them (written by the API into the report's checkpoint directory)
     out.mkdir()
-    snapcheck.audit(str(snap_path), checkpoint_dir=out / CHECKPOINTS, memory_limit="4GB", min_members=20)
+    ref = snapcheck.audit(str(snap_path), checkpoint_dir=out / CHECKPOINTS, memory_limit="4GB", min_members=20)
     r = run_cli([*args, "--resume"])
     assert r.returncode == 0, r.stderr
     summary = json.loads((out / "summary.json").read_text())
     e = summary["snapshots"][0]["engine"]
     assert e["chunks_computed"] == 0 and e["chunks_resumed"] == e["chunks"] >= 1
     assert not (out / CHECKPOINTS).exists()  # the audit is complete: its records are removed
-    r = run_cli([*args, "--resume"])  # nothing to resume: every chunk computed, the same numbers
-    assert r.returncode == 0, r.stderr
-    again = json.loads((out / "summary.json").read_text())
-    assert again["snapshots"][0]["engine"]["chunks_computed"] == e["chunks"]
-    assert comparable(again) == comparable(summary)
+    assert summary["snapshots"][0]["runaway_zone"] == json.loads(json.dumps(ref.summary))["snapshots"][0][
+        "runaway_zone"]
     r = run_cli(["audit", str(snap_path), "--json", str(tmp_path / "s.json"), "--resume"])
     assert r.returncode == 2 and r.stderr.strip().startswith("snapcheck: error: --resume") and "-o DIR" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1

@@ -88,6 +88,8 @@ class AuditOptions:
         chunked.
     resume : bool
         Reuse the valid chunk records of ``checkpoint_dir`` (else they are removed first).
+    particles_dir : str or None
+        Write the per-particle audit files there (:mod:`snapcheck.io.write_particles`).
     """
 
     h_min_recompute_pc: float = 0.0
@@ -107,12 +109,14 @@ class AuditOptions:
     dask: str | None = None
     checkpoint_dir: str | None = field(default=None, compare=False)
     resume: bool = False
+    particles_dir: str | None = field(default=None, compare=False)
 
     @classmethod
     def create(cls, *, h_min_recompute=0, linking_length=None, min_members=None, centre=None, workers=None,
                quick: bool = False, condition_ii: str = "fit", n_sim_max=None, density_tolerance=None,
                memory_limit=None, memory_scope: str = "audit", region=None, min_chunks: int = 1,
-               dask: str | None = None, checkpoint_dir=None, resume: bool = False) -> AuditOptions:
+               dask: str | None = None, checkpoint_dir=None, resume: bool = False,
+               particles_dir=None) -> AuditOptions:
         """Validate the keyword arguments of :func:`snapcheck.audit` and convert them to internal units.
 
         Raises
@@ -164,7 +168,8 @@ class AuditOptions:
                    density_tolerance=float(tolerance), memory_limit=limit,
                    memory_limit_text=None if memory_limit is None else str(memory_limit), memory_scope=memory_scope,
                    region=as_region(region), min_chunks=int(min_chunks), dask=dask,
-                   checkpoint_dir=None if checkpoint_dir is None else os.fspath(checkpoint_dir), resume=resume)
+                   checkpoint_dir=None if checkpoint_dir is None else os.fspath(checkpoint_dir), resume=resume,
+                   particles_dir=None if particles_dir is None else os.fspath(particles_dir))
 
     def replace(self, **changes) -> AuditOptions:
         """A copy with some fields replaced (already in internal units)."""

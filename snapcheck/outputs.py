@@ -63,6 +63,7 @@ from .io.write import is_snapcheck_snapshot
 __all__ = [
     "CHECKPOINTS",
     "MANIFEST",
+    "PARTICLES",
     "ReportWriter",
     "atomic_write",
     "checkpoint_dir",
@@ -362,7 +363,8 @@ def check_report_dir(directory, *, option: str = "-o", force: bool = False, inpu
         raise _refuse(option, text, "exists and is not a directory")
     manifest = read_manifest(text)
     entries = [e for e in os.listdir(text) if not e.startswith(_TMP_PREFIX)
-               and not (e == CHECKPOINTS and is_checkpoint_dir(os.path.join(text, e)))]
+               and not (e == CHECKPOINTS and is_checkpoint_dir(os.path.join(text, e)))
+               and not (e == PARTICLES and is_checkpoint_dir(os.path.join(text, e), kind="particles"))]
     if entries and manifest is None and not force:
         raise _refuse(option, text, f"exists, is not empty and is not a snapcheck report (no {MANIFEST}); "
                       "choose a new directory or pass --force to write into it (nothing of yours is deleted)")
@@ -627,12 +629,15 @@ def describe_os_error(exc: OSError) -> str:
 CHECKPOINTS = ".snapcheck-checkpoints"
 """The subdirectory of a report directory that holds a chunked audit's checkpoints (``--resume``)."""
 
+PARTICLES = "particles"
+"""The subdirectory of a report directory that holds the per-particle audit files (``--particles``)."""
+
 _CHECKPOINT_MARK = ".snapcheck-checkpoints.json"
 _RECORD_SUFFIX = ".sccr"
 
 
-def is_checkpoint_dir(path) -> bool:
-    """Whether ``path`` is a checkpoint directory snapcheck made (a real directory holding its mark)."""
+def is_checkpoint_dir(path, *, kind: str = "checkpoints") -> bool:
+    """Whether ``path`` is a directory snapcheck made for ``kind`` ("checkpoints", "particles"): a real one with its mark."""
     p = os.fspath(path)
     if os.path.islink(p) or not os.path.isdir(p):
         return False
@@ -641,10 +646,10 @@ def is_checkpoint_dir(path) -> bool:
             data = json.load(fh)
     except (OSError, ValueError, UnicodeDecodeError):
         return False
-    return isinstance(data, dict) and data.get("snapcheck_output") == "checkpoints"
+    return isinstance(data, dict) and data.get("snapcheck_output") == kind
 
 
-def checkpoint_dir(path, *, option: str = "checkpoint_dir") -> Path:
+def checkpoint_dir(path, *, option: str = "checkpoint_dir", kind: str = "checkpoints") -> Path:
     """Check, and create if new, the checkpoint directory ``path``; return it.
 
     It must be new, empty, or one snapcheck made (its mark file); its parent must exist. Records
@@ -668,16 +673,17 @@ def checkpoint_dir(path, *, option: str = "checkpoint_dir") -> Path:
     if os.path.lexists(text):
         if not os.path.isdir(text):
             raise _refuse(option, text, "exists and is not a directory")
-        if not is_checkpoint_dir(text) and any(not e.startswith(_TMP_PREFIX) for e in os.listdir(text)):
-            raise _refuse(option, text, f"exists, is not empty and is not a snapcheck checkpoint directory (no "
+        if not is_checkpoint_dir(text, kind=kind) and any(not e.startswith(_TMP_PREFIX) for e in os.listdir(text)):
+            what = "checkpoint directory" if kind == "checkpoints" else f"{kind} directory"
+            raise _refuse(option, text, f"exists, is not empty and is not a snapcheck {what} (no "
                           f"{_CHECKPOINT_MARK}); choose a new directory")
     else:
         try:
             os.mkdir(text)
         except OSError as exc:
             raise _refuse(option, text, f"cannot be created ({exc.strerror or exc})") from None
-    if not is_checkpoint_dir(text):
-        mark = {"snapcheck_output": "checkpoints", "snapcheck_version": _version()}
+    if not is_checkpoint_dir(text, kind=kind):
+        mark = {"snapcheck_output": kind, "snapcheck_version": _version()}
         atomic_write(os.path.join(text, _CHECKPOINT_MARK),
                      lambda p: Path(p).write_text(json.dumps(mark) + "\n", encoding="utf-8"))
     _probe_directory(option, text, text)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 
 from ..errors import InvalidParameterError
@@ -109,6 +110,11 @@ def _add_scale_options(p) -> None:
                    "ends the list (default kpc), e.g. sphere=5,5,5,1.5kpc or box=0,0,0,2000,2000,2000pc")
     s.add_argument("--density-tolerance", metavar="TOL", type=float, default=None,
                    help="relative tolerance of the h-rho solve (default 1e-10; SWIFT's own is 1e-4)")
+    s.add_argument("--particles", action="store_true",
+                   help="also write per-particle audit files into DIR/particles/: for every snapshot file an HDF5 "
+                   "file in its particle order (recomputed density and smoothing length in the snapshot's units, "
+                   "h/h_min, runaway-zone and h_min flags) and a virtual file overlaying them on the snapshot; "
+                   "needs -o DIR")
     s.add_argument("--resume", action="store_true",
                    help="continue a chunked audit that was stopped (killed, Ctrl-C): reuse the chunk results it "
                    "wrote into DIR/.snapcheck-checkpoints for the same input files and options, compute the rest "
@@ -214,25 +220,27 @@ def run(args) -> int:
     inputs = [*args.snapshots, *outputs.input_files(snaps)]
     check_outputs(inputs)
     checkpoints = _checkpoints(args, output, snaps)
-    made_output = checkpoints is not None and not os.path.lexists(output)
+    if args.particles and output is None:
+        raise InvalidParameterError("--particles", True, "needs -o DIR, the report directory to write particles/ into")
+    particles = os.path.join(output, outputs.PARTICLES) if args.particles else None
+    made_output = (checkpoints is not None or particles is not None) and not os.path.lexists(output)
+    if made_output:
+        os.mkdir(output)
     if checkpoints is not None:
-        if made_output:
-            os.mkdir(output)
         outputs.checkpoint_dir(checkpoints, option="-o")
+    if particles is not None:
+        outputs.checkpoint_dir(particles, option="-o", kind="particles")
     try:
         result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
                        min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
                        progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,
                        condition_ii=args.condition_ii, n_sim_max=args.n_sim_max, checkpoint_dir=checkpoints,
-                       resume=bool(args.resume), **_scale_kwargs(args))
+                       resume=bool(args.resume), particles_dir=particles, **_scale_kwargs(args))
     except Exception:  # an error, not a stop (Ctrl-C, a signal): nothing to resume, nothing left behind
         if checkpoints is not None:
             outputs.remove_checkpoint_dir(checkpoints)
-            if made_output:
-                try:
-                    os.rmdir(output)  # only if empty: the directory this run made
-                except OSError:
-                    pass
+        if made_output:  # this run made the directory: everything in it is this run's
+            shutil.rmtree(output, ignore_errors=True)
         raise
     summary = result.summary
     if output is not None:

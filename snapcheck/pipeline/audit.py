@@ -58,7 +58,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
           workers: int | None = None, progress=None, quick: bool = False,
           condition_ii: str = "fit", n_sim_max=None, memory_limit=None, client=None, region=None,
           density_tolerance: float | None = None, min_chunks: int = 1, memory_scope: str = "audit",
-          checkpoint_dir=None, resume: bool = False, options: AuditOptions | None = None) -> AuditResult:
+          checkpoint_dir=None, resume: bool = False, particles_dir=None,
+          options: AuditOptions | None = None) -> AuditResult:
     """Audit one or several snapshots for artificial clumping (Ploeckinger et al. 2023, sec. 4).
 
     Parameters
@@ -141,6 +142,11 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
         modification times, same analysis options, same chunk) and compute only the other chunks:
         the numbers are those of an uninterrupted audit. Default False: the snapshot's earlier
         records there are removed first.
+    particles_dir : str or os.PathLike, optional
+        Write per-particle audit files there (made if new): for every member file of each
+        snapshot an HDF5 file in its particle order with the recomputed density and smoothing
+        length, h / h_min and the zone flags, plus a virtual file overlaying them on the
+        snapshot (:mod:`snapcheck.io.write_particles`; files of the same name are replaced).
 
     options : AuditOptions, optional
         Every analysis and run option at once, already validated (then the keywords above, but
@@ -172,7 +178,7 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
                                       density_tolerance=density_tolerance, memory_limit=memory_limit,
                                       memory_scope=memory_scope, region=region, min_chunks=min_chunks,
                                       dask=client if own_engine else None, checkpoint_dir=checkpoint_dir,
-                                      resume=resume)
+                                      resume=resume, particles_dir=particles_dir)
     snaps = open_all(snap_or_snaps, resolution_overrides)
     report_stage = _progress_reporter(progress, len(snaps) * len(STAGES))
     chunk_bars = bool(progress) if progress is not None and not callable(progress) else None

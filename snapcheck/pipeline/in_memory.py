@@ -7,8 +7,14 @@ plus the per-particle arrays only an in-memory run keeps.
 
 from __future__ import annotations
 
+import numpy as np
+import unyt
+
+from ..io.rows import Rows
+from ..scale.particles import ParticleFiles, gas_columns, save_rows
+from ..sph import recompute_density
 from ..stages import GasArrays, RunResult, read_gas, recompute
-from ..stages.density import stage_notes
+from ..stages.density import density_solve, stage_notes
 from ..stages.gas import chunk_partials
 
 __all__ = ["run_in_memory"]
@@ -26,11 +32,35 @@ def run_in_memory(snap, info, options, *, clock) -> RunResult:
         if snap.particle_counts.get(name):
             check_cells(name)
     clock.done("read")
-    dens = recompute(snap, gas, h_min_recompute_pc=options.h_min_recompute_pc, X_H=info.X_H, workers=options.workers,
-                     quick=options.quick, tolerance=options.density_tolerance)
+    if options.particles_dir is None:
+        dens = recompute(snap, gas, h_min_recompute_pc=options.h_min_recompute_pc, X_H=info.X_H,
+                         workers=options.workers, quick=options.quick, tolerance=options.density_tolerance)
+    else:
+        dens, dres = _recompute_keeping_h(snap, gas, info, options)
     clock.done("density")
     partials = chunk_partials(info, gas, dens, options.condition_ii)
+    if options.particles_dir is not None:  # the per-particle files, as one chunk of every row
+        files = ParticleFiles(snap, options.particles_dir)
+        rows = Rows.every(snap.gas.counts_per_file).file_rows()
+        rho = dres.densities.to_value("Msun/pc**3")
+        if options.quick:  # the particles not solved have no recomputed density, as in a chunk
+            rho = np.where(dres.recomputed, rho, np.nan)
+        save_rows(files.pieces, files.name(0), rows, gas_columns(snap, info, options, gas, dens.nH_recomputed, rho,
+                                                                 dres.smoothing_lengths.to_value("pc")))
+        files.assemble([0])
     clock.done("zones")
     arrays = GasArrays(gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min)
     return RunResult(info=info, partials=partials, notes=stage_notes(options.quick, partials.nonconverged_count),
                      arrays=arrays)
+
+
+def _recompute_keeping_h(snap, gas, info, options):
+    """Stage "density" as :func:`snapcheck.stages.recompute` does it, keeping the solve's densities and h for the files."""
+    kwargs = {"h_min": unyt.unyt_quantity(options.h_min_recompute_pc, "pc"), "workers": options.workers,
+              "progress": False, "tolerance": options.density_tolerance}
+    if options.quick:
+        kwargs["particles"] = "at_h_min"
+    dres = recompute_density(snap, **kwargs)
+    dens = density_solve(gas, dres.densities.to_value("Msun/pc**3"), dres.converged, dres.recomputed, X_H=info.X_H,
+                         quick=options.quick)
+    return dens, dres

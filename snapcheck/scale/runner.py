@@ -57,6 +57,7 @@ from .fof import boundary_cells, fof_chunk, merge_fof
 from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
 from .measure import measurer
+from .particles import ParticleFiles, gas_columns, save_rows
 from .plan import plan_chunks, region_chunks
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
@@ -92,12 +93,13 @@ def _at_h_min(h_min_pc: float, stored_h_pc):
     return at_h_min_mask(stored_h_pc, h_min_pc)
 
 
-def gas_chunk(plan, info, options, threads, chunk):
+def gas_chunk(plan, info, options, threads, chunk, rows_to=None):
     """Stages read, density and zones for the owned gas of one chunk -> (GasPartials, stats dict).
 
     Owned particles outside ``options.region`` are dropped after the solve (their neighbours are
     the whole snapshot's). Quick mode solves only the particles at h_min; the others keep their
-    stored n_H, as in memory.
+    stored n_H, as in memory. ``rows_to``: (directory, record name): also write the chunk's
+    per-particle audit rows there (:mod:`snapcheck.scale.particles`).
     """
     t0 = time.perf_counter()
     select = partial(_at_h_min, info.h_min_pc) if options.quick else None
@@ -106,6 +108,8 @@ def gas_chunk(plan, info, options, threads, chunk):
     t1 = time.perf_counter()
     stats = {"owned": int(d.particle_ids.size), "read": int(d.n_read), "redone": int(d.redone), "density_s": t1 - t0}
     if d.particle_ids.size == 0:
+        if rows_to is not None:
+            save_rows(rows_to[0], rows_to[1], np.zeros((0, 2), np.int64), {})
         stats["zones_s"] = time.perf_counter() - t1
         return GasPartials.empty(), stats
     keep = None
@@ -114,6 +118,8 @@ def gas_chunk(plan, info, options, threads, chunk):
         keep = options.region.contains(x, plan.box)
         stats["owned"] = int(keep.sum())
         if not keep.any():
+            if rows_to is not None:
+                save_rows(rows_to[0], rows_to[1], np.zeros((0, 2), np.int64), {})
             stats["zones_s"] = time.perf_counter() - t1
             return GasPartials.empty(), stats
     sel = slice(None) if keep is None else keep
@@ -122,8 +128,18 @@ def gas_chunk(plan, info, options, threads, chunk):
     recomputed = None if select is None else select(d.stored_h)[sel]
     dens = density_solve(gas, d.densities[sel], d.converged[sel], recomputed, X_H=info.X_H, quick=options.quick)
     part = chunk_partials(info, gas, dens, options.condition_ii)
+    if rows_to is not None:
+        _save_rows(plan, chunk, info, options, gas, dens, d, sel, rows_to)
     stats["zones_s"] = time.perf_counter() - t1
     return part, stats
+
+
+def _save_rows(plan, chunk, info, options, gas, dens, d, sel, rows_to) -> None:
+    """The chunk's per-particle audit rows (its owned gas, in the region) as a record file."""
+    rows = owned_rows(plan, chunk, "gas").file_rows()[sel]
+    cols = gas_columns(plan.snapshot, info, options, gas, dens.nH_recomputed, d.densities[sel],
+                       d.smoothing_lengths[sel])
+    save_rows(rows_to[0], rows_to[1], rows, cols)
 
 
 @cache
@@ -155,9 +171,13 @@ def open_store(snap, info, options):
     return store
 
 
-def _gas_record(store, plan, info, options, threads, chunk) -> bytes:
-    """One gas chunk as record bytes (:func:`gas_chunk`'s partials and stats), written to ``store`` first if given."""
-    part, stats = gas_chunk(plan, info, options, threads, chunk)
+def _gas_record(store, plan, info, options, threads, rows, chunk) -> bytes:
+    """One gas chunk as record bytes (:func:`gas_chunk`'s partials and stats), written to ``store`` first if given.
+
+    ``rows``: the snapshot's :class:`~snapcheck.scale.particles.ParticleFiles` (per-particle rows), or None.
+    """
+    rows_to = None if rows is None else (rows.pieces, rows.name(chunk.index))
+    part, stats = gas_chunk(plan, info, options, threads, chunk, rows_to)
     arrays, meta = pack_partials(part)
     meta["stats"] = stats
     if store is not None:
@@ -178,7 +198,7 @@ def _resumed(store, kind, plan, chunks) -> dict:
 
 
 def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=None, while_waiting=None,
-                         store=None) -> tuple:
+                         store=None, rows=None) -> tuple:
     """(combined GasPartials, run description) of the gas stages over every chunk of ``plan``.
 
     ``progress``: tqdm bar over chunks (None: when stderr is a terminal). ``while_waiting``: Dask
@@ -186,10 +206,14 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
     checkpoints (:func:`open_store`): each chunk's record is written as it finishes, and the chunks
     with a valid record are not computed again when resuming. Each chunk returns its record's
     compressed bytes (not its ~10 MB of histograms); they are added up one by one, exactly.
+    ``rows``: per-particle audit rows (:class:`~snapcheck.scale.particles.ParticleFiles`), written
+    by each chunk (a resumed chunk whose rows are missing is computed again).
     """
     threads = options.workers if engine.threads is None else engine.threads
-    fn = partial(_gas_record, store, plan, info, options, threads)
+    fn = partial(_gas_record, store, plan, info, options, threads, rows)
     done = _resumed(store, "gas", plan, plan.chunks)
+    if rows is not None:
+        done = {i: r for i, r in done.items() if rows.has(i)}
     todo = [c for c in plan.chunks if c.index not in done]
 
     def on_driver():  # the driver idles while the workers solve; once they have their tasks (a thread
@@ -432,13 +456,19 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     """
     region = options.region
     store = open_store(snap, info, options)
+    rows = None
+    if options.particles_dir is not None:
+        rows = ParticleFiles(snap, options.particles_dir, pieces=None if store is None else store.directory,
+                             key=store.run_key if store is not None else "rows")
     star_stage = StarStage(snap, info, engine, options, progress=progress, store=store)
     # a Dask driver loads the clump stage's kernels while a worker measures the bytes per particle;
     # the stage itself then runs while the workers solve the gas chunks
     plan = plan_audit(snap, options, engine, while_measuring=lambda _plan: warm_driver())
     clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
     partials, run = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
-                                         while_waiting=lambda: star_stage.early(plan), store=store)
+                                         while_waiting=lambda: star_stage.early(plan), store=store, rows=rows)
+    if rows is not None:
+        rows.assemble([c.index for c in plan.chunks])
     if partials.count == 0:
         raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}" if region else "")
                             + "; the audit needs gas")

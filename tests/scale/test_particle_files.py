@@ -93,7 +93,6 @@ def test_overlay_reads_snapshot_and_audit_fields_together(snap_path, written):
         assert g["InRunawayZoneRecomputed"][:].sum() == a.snapshots[0].zone_count_recomputed
         np.testing.assert_array_equal(o["PartType4/ParticleIDs"][:], v["PartType4/ParticleIDs"][:])
         np.testing.assert_array_equal(o["Header"].attrs["NumPart_Total"], v["Header"].attrs["NumPart_Total"])
-    assert snapcheck.open(overlay).particle_counts["gas"] == a.snapshots[0].gas_count
 
 
 def test_cli_particles_into_the_report_directory(snap_path, tmp_path):

@@ -28,7 +28,7 @@ from ..errors import CorruptDataError
 from ..geometry import offsets
 from ._hdf5 import open_file, read_attrs
 
-__all__ = ["CellTypeTable", "SwiftCells", "read_cells", "virtual_members", "check_rows_in_cells", "rows_outside",
+__all__ = ["CellTypeTable", "SwiftCells", "cell_ranges", "cells_of_rows", "read_cells", "virtual_members", "check_rows_in_cells", "rows_outside",
            "outside_message"]
 
 
@@ -56,26 +56,36 @@ class CellTypeTable:
 
     def ranges(self, cells) -> list:
         """Row ranges ``[(file, start, stop)]`` of ``cells``, in file order, adjacent ranges merged."""
-        cells = np.asarray(cells, dtype=np.int64)
-        cells = cells[self.counts[cells] > 0]
-        if cells.size == 0:
-            return []
-        f, o, n = self.files[cells], self.offsets[cells], self.counts[cells]
-        order = np.lexsort((o, f))
-        out = []
-        for fi, oi, ni in zip(f[order], o[order], n[order], strict=True):
-            if out and out[-1][0] == fi and out[-1][2] == oi:
-                out[-1] = (int(fi), out[-1][1], int(oi + ni))
-            else:
-                out.append((int(fi), int(oi), int(oi + ni)))
-        return out
+        return cell_ranges(self.counts, self.files, self.offsets, cells)
 
     def cells_of_rows(self, cells) -> np.ndarray:
         """The cell of each row of :meth:`ranges` ``(cells)``, in the same order."""
-        cells = np.asarray(cells, dtype=np.int64)
-        cells = cells[self.counts[cells] > 0]
-        order = np.lexsort((self.offsets[cells], self.files[cells]))
-        return np.repeat(cells[order], self.counts[cells[order]])
+        return cells_of_rows(self.counts, self.files, self.offsets, cells)
+
+
+def cell_ranges(counts, files, offsets, cells) -> list:
+    """Row ranges ``[(file, start, stop)]`` of ``cells`` of a cell table, in file order, adjacent ranges merged."""
+    cells = np.asarray(cells, dtype=np.int64)
+    cells = cells[counts[cells] > 0]
+    if cells.size == 0:
+        return []
+    f, o, n = files[cells], offsets[cells], counts[cells]
+    order = np.lexsort((o, f))
+    out = []
+    for fi, oi, ni in zip(f[order], o[order], n[order], strict=True):
+        if out and out[-1][0] == fi and out[-1][2] == oi:
+            out[-1] = (int(fi), out[-1][1], int(oi + ni))
+        else:
+            out.append((int(fi), int(oi), int(oi + ni)))
+    return out
+
+
+def cells_of_rows(counts, files, offsets, cells) -> np.ndarray:
+    """The cell of each row of :func:`cell_ranges` ``(cells)``, in the same order."""
+    cells = np.asarray(cells, dtype=np.int64)
+    cells = cells[counts[cells] > 0]
+    order = np.lexsort((offsets[cells], files[cells]))
+    return np.repeat(cells[order], counts[cells[order]])
 
 
 @dataclass(frozen=True)

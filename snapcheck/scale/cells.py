@@ -21,7 +21,7 @@ import numpy as np
 from scipy.ndimage import maximum_filter
 
 from ..geometry import box_distance
-from ..io.cells import check_rows_in_cells
+from ..io.cells import cell_ranges, cells_of_rows, check_rows_in_cells
 from ..io.rows import Rows, iter_slices
 from ..sph import density_settings, get_kernel
 from ..units import to_internal
@@ -57,19 +57,7 @@ class TypeCells:
 
     def ranges(self, cells) -> list:
         """Row ranges [(file, start, stop)] of ``cells`` (SWIFT tables), merged and sorted."""
-        cells = np.asarray(cells, dtype=np.int64)
-        cells = cells[self.counts[cells] > 0]
-        if cells.size == 0:
-            return []
-        f, o, n = self.files[cells], self.offsets[cells], self.counts[cells]
-        order = np.lexsort((o, f))
-        out = []
-        for fi, oi, ni in zip(f[order], o[order], n[order], strict=True):
-            if out and out[-1][0] == fi and out[-1][2] == oi:
-                out[-1] = (int(fi), out[-1][1], int(oi + ni))
-            else:
-                out.append((int(fi), int(oi), int(oi + ni)))
-        return out
+        return cell_ranges(self.counts, self.files, self.offsets, cells)
 
     def _wanted(self, ncells: int, cells) -> np.ndarray:
         wanted = np.zeros(ncells, bool)
@@ -92,9 +80,7 @@ class TypeCells:
         """The cell of each row of :meth:`rows` ``(cells)``, in the same order."""
         cells = np.asarray(cells, dtype=np.int64)
         if self.files is not None:
-            cells = cells[self.counts[cells] > 0]
-            order = np.lexsort((self.offsets[cells], self.files[cells]))
-            return np.repeat(cells[order], self.counts[cells[order]])
+            return cells_of_rows(self.counts, self.files, self.offsets, cells)
         wanted = self._wanted(self.counts.size, cells)
         parts = []
         for f, path in enumerate(self.cell_files):

@@ -74,14 +74,28 @@ def worker_baseline(client) -> int:
     return max(int(measured), WORKER_BASELINE_BYTES)
 
 
-def _progress(total, desc, progress):
-    if progress is None:
-        progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    if not progress:
-        return None
-    from tqdm.auto import tqdm
+class _Bar:
+    """A tqdm bar over chunks on stderr (``progress`` None: when stderr is a terminal), or nothing."""
 
-    return tqdm(total=total, unit="chunk", desc=desc, file=sys.stderr)
+    def __init__(self, total: int, desc: str, progress):
+        if progress is None:
+            progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
+        self.bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, unit="chunk", desc=desc, file=sys.stderr)
+
+    def update(self) -> None:
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 class SerialEngine:
@@ -106,17 +120,12 @@ class SerialEngine:
     def map(self, fn, items, *, progress=None, desc: str = "chunks", retries: int = 0, while_waiting=None) -> list:
         """``[fn(c) for c in items]`` with a tqdm bar over them (None: when stderr is a terminal)."""
         items = list(items)
-        bar = _progress(len(items), desc, progress)
-        try:
+        with _Bar(len(items), desc, progress) as bar:
             out = []
             for c in items:
                 out.append(fn(c))
-                if bar is not None:
-                    bar.update(1)
+                bar.update()
             return out
-        finally:
-            if bar is not None:
-                bar.close()
 
     def submit(self, fn, *args, **kwargs):
         """Run ``fn`` here now (a Dask engine runs it on a worker): returns its result."""
@@ -189,9 +198,8 @@ class DaskEngine:
         from distributed import as_completed
 
         items = list(items)
-        bar = _progress(len(items), desc, progress)
         client = self.client
-        try:
+        with _Bar(len(items), desc, progress) as bar:
             token = uuid.uuid4().hex[:12]
             keys = [f"snapcheck-chunk-{token}-{i}" for i in range(len(items))]
             # the function (with the plan, megabytes for a large cell table) goes to each worker once
@@ -208,12 +216,8 @@ class DaskEngine:
             for fut in as_completed(futures):
                 out[index[fut.key]] = fut.result()
                 fut.release()
-                if bar is not None:
-                    bar.update(1)
+                bar.update()
             return out
-        finally:
-            if bar is not None:
-                bar.close()
 
     def close(self) -> None:
         """Close the client and its cluster if this engine started them."""

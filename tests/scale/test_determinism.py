@@ -12,8 +12,6 @@ densities: equal to 1e-12.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -70,25 +68,24 @@ def test_serial_any_chunk_and_thread_count_is_identical_to_in_memory(snap_path, 
 
 @pytest.mark.slow
 def test_dask_four_two_one_workers_identical_to_in_memory(snap_path, in_memory):
-    """One LocalCluster, scaled from 4 workers to 2 and 1 between the audits (8+ chunks each)."""
+    """A LocalCluster of 4, then 2, then 1 worker (8+ chunks each): the in-memory numbers every time.
+
+    One cluster per worker count (scaling a LocalCluster down races in distributed's bookkeeping).
+    """
     pytest.importorskip("distributed")
     from snapcheck.scale import make_client
 
-    client = make_client("local:4", memory_limit="1GB", quiet=True)
-    cluster = client.cluster
-    try:
-        for n_workers in (4, 2, 1):
-            if n_workers != 4:
-                cluster.scale(n_workers)
-                client.wait_for_workers(n_workers)
-                while len(client.scheduler_info()["workers"]) > n_workers:
-                    time.sleep(0.1)
+    for n_workers in (4, 2, 1):
+        client = make_client(f"local:{n_workers}", memory_limit="1GB", quiet=True)
+        cluster = client.cluster
+        try:
+            client.wait_for_workers(n_workers)
             res = snapcheck.audit(str(snap_path), client=client, memory_limit="1GB", min_chunks=8, **OPTIONS)
-            assert res.snapshots[0].engine["workers"] == n_workers
-            assert_identical(in_memory, res)
-    finally:
-        client.close()
-        cluster.close()
+        finally:
+            client.close()
+            cluster.close()
+        assert res.snapshots[0].engine["workers"] == n_workers
+        assert_identical(in_memory, res)
 
 
 def test_chunked_star_stage_gives_the_identical_catalogue(snap_path, in_memory):

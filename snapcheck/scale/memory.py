@@ -12,6 +12,13 @@ memory with the kernels loaded (``memory_scope="process"``, the command line,
 
 Limits are parsed by :func:`snapcheck.units.parse_memory` and printed by
 :func:`snapcheck.units.format_bytes`.
+
+Examples
+--------
+>>> import numpy as np
+>>> _, peak = measure_peak(np.ones, 10_000_000)   # 80 MB, touched
+>>> 79e6 < peak < 200e6, resident_bytes() > 0
+(True, True)
 """
 
 from __future__ import annotations

@@ -41,7 +41,6 @@ Schaller M. et al., 2024, MNRAS, 530, 2378 (SWIFT; Dehnen & Aly 2012 smoothing l
 
 from __future__ import annotations
 
-import contextlib
 import math
 import sys
 import warnings
@@ -51,6 +50,7 @@ import numpy as np
 import unyt
 
 from .. import units
+from .._threads import parallel_ranges
 from ..errors import (
     CorruptDataError,
     InvalidParameterError,
@@ -63,8 +63,7 @@ from .kernels import Kernel, get_kernel
 
 __all__ = ["DensityResult", "DensityConvergenceWarning", "density", "kernel_density", "recompute_density", "BACKENDS", "definition_for_code"]
 
-_CHUNK_GROUPS = 2048  # leaf groups per numba call when a progress bar is shown
-_PARALLEL_CHUNK = 4
+_GROUP_CHUNK = 16  # groups per work item on the threads (clumps balance; a constant: same result for any thread count)
 _LEAFSIZE = 16
 _GROUP_MAX = 32  # particles per solve group (a tree node): one leaf walk serves them all
 _AT_H_MIN_RTOL = 1e-4  # stored h within SWIFT's default h tolerance of h_min counts as "at h_min"
@@ -162,86 +161,73 @@ def _solve_groups_of(tree_order, targets, n, start, end, left):
     return order, ttree, group_start, owner[group_start[:-1]]
 
 
-@contextlib.contextmanager
-def _numba_threads(workers, chunksize=0):
-    """Run numba's parallel loops on ``workers`` threads, in chunks of ``chunksize`` (0: numba's own)."""
-    import numba
-
-    previous_threads = numba.get_num_threads()
-    previous_chunk = numba.get_parallel_chunksize()
-    try:
-        numba.set_num_threads(workers)
-        numba.set_parallel_chunksize(chunksize)
-        yield
-    finally:
-        numba.set_parallel_chunksize(previous_chunk)
-        numba.set_num_threads(previous_threads)
-
-
 def _density_numba(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, targets, progress):
-    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over groups of targets.
+    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over groups of targets, on ``workers`` threads.
 
     ``inputs`` (``"pos"`` pc, ``"mass"`` Msun, ``"guess"``: starting supports of the targets in pc
-    or None) is emptied as the arrays are used up: the solve keeps only their tree-order copies.
+    or None) is emptied as the arrays are used up: the build reorders the positions in place
+    (they become the tree-order copy) and the solve keeps only tree-order copies of the rest.
     """
     from . import _solve
     from ._tree import build_tree_sorted, gather_in_order
 
     K = targets.shape[0]
-    with _numba_threads(workers):
-        perm, tpos, start, end, left, lo, hi = build_tree_sorted(inputs.pop("pos"), _LEAFSIZE)
-        n = perm.shape[0]
-        tmass = gather_in_order(inputs.pop("mass"), perm)
-        order, ttree, group_start, group_node = _solve_groups_of(perm, targets, n, start, end, left)
-        H_guess = inputs.pop("guess")
-        guess = np.zeros(K) if H_guess is None else gather_in_order(np.asarray(H_guess, dtype=np.float64), order)
-        del H_guess
-        group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_node])
-        periodic = box is not None
-        box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
-        res = {
-            "H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),
-            "iterations": np.zeros(K, np.int64), "converged": np.zeros(K, bool),
-            "at_h_min": np.zeros(K, bool), "at_h_max": np.zeros(K, bool), "stalled": np.zeros(K, bool),
-        }
-        G = group_start.shape[0] - 1
-        chunk = _CHUNK_GROUPS if progress else G
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
+    perm, tpos, start, end, left, lo, hi = build_tree_sorted(inputs.pop("pos"), _LEAFSIZE, workers)
+    n = perm.shape[0]
+    tmass = gather_in_order(inputs.pop("mass"), perm, workers)
+    order, ttree, group_start, group_node = _solve_groups_of(perm, targets, n, start, end, left)
+    H_guess = inputs.pop("guess")
+    guess = np.zeros(K) if H_guess is None else gather_in_order(np.asarray(H_guess, dtype=np.float64), order, workers)
+    del H_guess
+    group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_node])
+    periodic = box is not None
+    box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
+    res = {"H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K), "iterations": np.zeros(K, np.uint8),
+           "flags": np.zeros(K, np.uint8)}
+    G = group_start.shape[0] - 1
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
 
-            bar = tqdm(total=K, unit="particle", desc="SPH density", file=sys.stderr)
-        try:
-            with _numba_threads(workers, _PARALLEL_CHUNK):  # groups a few at a time: clumps balance
-                for ga in range(0, max(G, 1), max(chunk, 1)):
-                    gb = min(G, ga + chunk)
-                    if gb <= ga:
-                        break
-                    a, b = group_start[ga], group_start[gb]
-                    sl = slice(a, b)
-                    _solve.solve_groups(ttree[sl], group_start[ga:gb + 1] - a, group_guess[ga:gb], tpos, tmass, start,
-                                        end, left, lo, hi, periodic, box_arr, kernel.kernel_id, kernel.norm,
-                                        float(n_ngb), bool(mass_weighted), float(H_min), float(H_max), guess[sl],
-                                        float(tol), int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST),
-                                        *(res[key][sl] for key in res))
-                    if bar is not None:
-                        bar.update(int(b - a))
-        finally:
-            if bar is not None:
-                bar.close()
-        del guess, tpos, tmass
-        return _to_target_order(res, order)
+        bar = tqdm(total=K, unit="particle", desc="SPH density", file=sys.stderr)
+    args = (ttree, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box_arr,
+            kernel.kernel_id, kernel.norm, float(n_ngb), bool(mass_weighted), float(H_min), float(H_max), guess,
+            float(tol), int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST), *res.values())
+
+    def solve_and_count(ga, gb, *solve_args):
+        _solve.solve_groups(ga, gb, *solve_args)
+        bar.update(int(group_start[gb] - group_start[ga]))
+
+    try:
+        parallel_ranges(_solve.solve_groups if bar is None else solve_and_count, G, workers, _GROUP_CHUNK, *args)
+    finally:
+        if bar is not None:
+            bar.close()
+    del args, guess, tpos, tmass, start, end, left, lo, hi
+    return _to_target_order(res, order, workers)
 
 
-def _to_target_order(res, order):
-    """The solver's arrays (tree order) back in the targets' order, one array at a time (peak memory)."""
+def _to_target_order(res, order, workers):
+    """The solver's arrays (tree order) back in the targets' order, one array at a time (peak memory).
+
+    The flag bits become the boolean arrays of the backend's result, the uint8 step counts int64.
+    """
+    from . import _solve
     from ._tree import scatter_in_order
 
     out = {}
-    for key in list(res):
+    for key in ("H", "rho", "ngb"):
         value = res.pop(key)
-        out[key] = scatter_in_order(value, order)
+        out[key] = scatter_in_order(value, order, workers)
         del value
+    it = res.pop("iterations")
+    out["iterations"] = np.empty(it.shape[0], np.int64)
+    out["iterations"][order] = it
+    del it
+    flags = scatter_in_order(res.pop("flags"), order, workers)
+    for key, bit in (("converged", _solve.CONVERGED), ("at_h_min", _solve.AT_H_MIN), ("at_h_max", _solve.AT_H_MAX),
+                     ("stalled", _solve.STALLED)):
+        out[key] = (flags & bit) != 0
     return out
 
 
@@ -506,7 +492,7 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
     >>> print(f"{float(rho[0].to('Msun/pc**3')):.2f}")   # m / (10 pc)^3 = 1
     1.00
     """
-    from ._kernel_sum import kernel_sums
+    from ._kernel_sum import TARGET_CHUNK, kernel_sums
     from ._tree import build_tree_sorted, gather_in_order
 
     k = get_kernel(kernel)
@@ -525,16 +511,20 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
     if box is not None and H.max() >= 0.5 * box.min():
         raise InvalidParameterError("smoothing_lengths", _short(h), "kernel supports must stay below half the box")
     targets = _targets(particles, n)
-    with _numba_threads(worker_count(workers)):
-        perm, tpos, start, end, left, lo, hi = build_tree_sorted(pos, _LEAFSIZE)
-        rank = np.empty(n, np.int64)
-        rank[perm] = np.arange(n)
-        ttree = rank[targets]
-        order = np.argsort(ttree, kind="stable")
-        out = np.empty(targets.shape[0])
-        kernel_sums(np.ascontiguousarray(ttree[order]), np.ascontiguousarray(H[targets][order]), tpos,
-                    gather_in_order(mass, perm), start, end, left, lo, hi, box is not None,
-                    np.ones(3) if box is None else box, k.kernel_id, k.norm, out)
+    threads = worker_count(workers)
+    perm, tpos, start, end, left, lo, hi = build_tree_sorted(pos, _LEAFSIZE, threads)
+    del pos
+    rank = np.empty(n, np.int64)
+    rank[perm] = np.arange(n)
+    ttree = rank[targets]
+    order = np.argsort(ttree, kind="stable")
+    ttree = np.ascontiguousarray(ttree[order])
+    Ht = np.ascontiguousarray(H[targets][order])
+    tmass = gather_in_order(mass, perm, threads)
+    box_arr = np.ones(3) if box is None else box
+    out = np.empty(targets.shape[0])
+    parallel_ranges(kernel_sums, targets.shape[0], threads, TARGET_CHUNK, ttree, Ht, tpos, tmass, start, end, left, lo,
+                    hi, box is not None, box_arr, k.kernel_id, k.norm, out)
     rho = np.full(n, np.nan)
     rho[targets[order]] = out
     return unyt.unyt_array(rho, "Msun/pc**3")

@@ -15,7 +15,7 @@ from numba import njit
 __all__ = ["shape", "shape_and_dq", "kernel_sum", "mass_and_count_sums"]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def shape(kernel_id: int, q: float) -> float:
     """Kernel shape f(q) for ``0 <= q``; zero for ``q >= 1``."""
     if q >= 1.0:
@@ -44,7 +44,7 @@ def shape(kernel_id: int, q: float) -> float:
     return u4 * u4 * (1.0 + 8.0 * q + 25.0 * q * q + 32.0 * q * q * q)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def shape_and_dq(kernel_id: int, q: float):
     """Kernel shape f(q) and its derivative df/dq; both zero for ``q >= 1``."""
     if q >= 1.0:
@@ -82,7 +82,7 @@ def shape_and_dq(kernel_id: int, q: float):
 _FAST = {"reassoc", "contract"}
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def _wendland_c2_sums(count, r, m, inv_h, weighted):
     """Branch-free sum_j w_j f(q_j) and -sum_j w_j q_j f'(q_j) for Wendland C2 (``q`` clipped at 1)."""
     s = 0.0
@@ -104,7 +104,7 @@ def _wendland_c2_sums(count, r, m, inv_h, weighted):
     return s, ds
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def kernel_sum(count, r, m, inv_h, kernel_id, mass_weighted):
     """The one kernel-sum loop of the numba core, over ``r[:count]`` (distances) and ``m[:count]``.
 
@@ -128,7 +128,7 @@ def kernel_sum(count, r, m, inv_h, kernel_id, mass_weighted):
     return s, ds
 
 
-@njit(cache=True, fastmath=_FAST)
+@njit(cache=True, nogil=True, fastmath=_FAST)
 def mass_and_count_sums(count, r, m, inv_h, kernel_id):
     """``sum_j m_j f(q_j)`` and ``sum_j f(q_j)`` in one pass (the density and SWIFT's neighbour number)."""
     sm = 0.0

@@ -29,13 +29,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..validation import minimum_image
 from ._kernel_core import kernel_sum, mass_and_count_sums, shape
 from ._tree import gather_box_growing, gather_leaves_growing
 
-__all__ = ["solve_groups", "group_guesses", "MAX_ITERATIONS", "MAX_GATHERS", "GUESS_TRUST"]
+__all__ = ["solve_groups", "group_guesses", "MAX_ITERATIONS", "MAX_GATHERS", "GUESS_TRUST", "CONVERGED", "AT_H_MIN",
+           "AT_H_MAX", "STALLED"]
 
 MAX_ITERATIONS = 100
 """Newton/bisection steps per particle before it is flagged as not converged."""
@@ -55,20 +56,20 @@ FIRST_CAPACITY = 1024  # starting size of the candidate buffers (grown x4 when t
 FIRST_LEAVES = 128  # starting size of a group's leaf list (grown x4 when too small)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _g(count, r, m, inv_h, kernel_id, mass_weighted, m_i):
     s, _ = kernel_sum(count, r, m, inv_h, kernel_id, mass_weighted)
     return s / m_i if mass_weighted else s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _grow(R, gR, T):
     """Next ball radius after a gather of radius R that holds g(R) = gR < T."""
     grow = (T / gR) ** (1.0 / 3.0) * BALL_MARGIN if gR > 0.0 else 2.0
     return R * min(max(grow, GROW_MIN), GROW_MAX)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, tol, max_iter):
     """Root of g(H) = T in (0, R] from the cached distances (g(R) >= T is known).
 
@@ -130,7 +131,7 @@ def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, t
     return H, max_iter, False, False, True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _finish(count, r, m, m_i, H, kernel_id, norm, mass_weighted):
     """Density (Msun/pc^3) and weighted neighbour number at support H."""
     inv_h = 1.0 / H
@@ -140,7 +141,7 @@ def _finish(count, r, m, m_i, H, kernel_id, norm, mass_weighted):
     return rho, ngb
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _distances(count, gx, gy, gz, px, py, pz, R2, gm, buf_r, buf_m):
     """Distances (< sqrt(R2)) and masses of the candidates around (px, py, pz) into buf_r, buf_m."""
     n = 0
@@ -156,7 +157,7 @@ def _distances(count, gx, gy, gz, px, py, pz, R2, gm, buf_r, buf_m):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
                  mass_weighted, H_min, H_max, cap_r, tol, max_iter, gx, gy, gz, gm, buf_r, buf_m):
     """Solve particle i with its own ball gathers (grown until the root is bracketed).
@@ -207,19 +208,33 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
     return H, rho, ngb, iters, conv, at_min, False, stalled, gx, gy, gz, gm, buf_r, buf_m
 
 
-@njit(cache=True, parallel=True)
-def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
+CONVERGED = 1
+"""Bit of the solver's ``out_flags``: converged."""
+AT_H_MIN = 2
+"""Bit of ``out_flags``: clamped at H_min."""
+AT_H_MAX = 4
+"""Bit of ``out_flags``: clamped at H_max."""
+STALLED = 8
+"""Bit of ``out_flags``: not converged within the step or gather limits although a root exists."""
+
+
+@njit(cache=True, nogil=True)
+def solve_groups(g0, g1, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
                  kernel_id, norm, n_ngb, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust,
-                 out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
-    """Solve g(H) = T and sum the density for the particles ``targets`` (tree-order indices).
+                 out_H, out_rho, out_ngb, out_iter, out_flags):
+    """Solve g(H) = T and sum the density for the particles of groups ``g0:g1`` (tree-order indices).
 
     Targets come in groups that share a tree node (``targets[group_start[g]:group_start[g + 1]]``).
     One tree walk per group lists the leaves around the group's bounding box; each particle then
     reads its own ball from the leaves it overlaps. A particle whose ball outgrows the group's
     radius waits for the next (wider) group walk, after GROUP_ATTEMPTS for its own gathers.
+    A ``nogil`` kernel: :func:`snapcheck._threads.parallel_ranges` runs ranges of groups on threads
+    (each group writes only its own particles' slots).
 
     Parameters
     ----------
+    g0, g1 : int
+        The groups to solve.
     targets : int64 (K,)
         Tree-order indices of the particles to solve, ascending.
     group_start : int64 (G + 1,)
@@ -248,19 +263,19 @@ def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, lef
     tol : float
         Relative tolerance on H.
     max_iter : int
-        Newton/bisection steps per particle before it is flagged (:data:`MAX_ITERATIONS`).
+        Newton/bisection steps per particle before it is flagged (:data:`MAX_ITERATIONS`, < 256).
     trust : float
         A given starting support is used only within this factor of the group's tree estimate
         (:data:`GUESS_TRUST`; ``inf`` uses every guess).
     out_H, out_rho, out_ngb : float64 (K,)
         Support (pc), density (Msun/pc^3) and weighted neighbour number, written here.
-    out_iter : int64 (K,)
+    out_iter : uint8 (K,)
         Newton/bisection steps.
-    out_conv, out_hmin, out_hmax, out_stalled : bool (K,)
-        Converged; clamped at H_min; clamped at H_max; not converged within the step or gather
-        limits although a root exists (a bug to report, unlike the cases without a root).
+    out_flags : uint8 (K,)
+        Bits :data:`CONVERGED`, :data:`AT_H_MIN`, :data:`AT_H_MAX` and :data:`STALLED` (not
+        converged within the step or gather limits although a root exists: a bug to report,
+        unlike the cases without a root).
     """
-    G = group_start.shape[0] - 1
     T = n_ngb / (FOUR_PI_3 * norm)
     cap_r = np.inf
     half_box = np.inf
@@ -268,13 +283,13 @@ def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, lef
         half_box = 0.5 * min(box[0], min(box[1], box[2]))
         cap_r = half_box * (1.0 - 1e-12)
     cap_r = min(cap_r, H_max)
-    for g in prange(G):
+    for g in range(g0, g1):
         _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
                      kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box,
-                     out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled)
+                     out_H, out_rho, out_ngb, out_iter, out_flags)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _trusted(h_guess, estimate, trust):
     """The given starting support if it agrees with the tree's estimate within ``trust``, else 0."""
     if h_guess > 0.0 and estimate <= trust * h_guess and h_guess <= trust * estimate:
@@ -282,7 +297,7 @@ def _trusted(h_guess, estimate, trust):
     return 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2, periodic, box, buf_r, buf_m):
     """Distances (< sqrt(R2)) and masses of the particles around ``c + p`` from a group's leaves.
 
@@ -340,7 +355,7 @@ def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2,
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r):
     """Centre, half-widths (pc) and first gather radius of the group ``targets[a:b]``."""
     blo = np.full(3, np.inf)
@@ -358,7 +373,7 @@ def _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r):
             0.5 * (bhi[0] - blo[0]), 0.5 * (bhi[1] - blo[1]), 0.5 * (bhi[2] - blo[2]), Rg)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_in_group(i, Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id, norm, T,
                     mass_weighted, H_min, tol, max_iter, buf_r, buf_m):
     """Solve particle i from its group's leaves, growing its ball up to the group radius Rg.
@@ -393,25 +408,22 @@ def _solve_in_group(i, Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz,
     return False, 0.0, 0.0, 0.0, 0, False, False, False, R, gR
 
 
-@njit(cache=True)
-def _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled,
-           out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
+@njit(cache=True, nogil=True)
+def _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled, out_H, out_rho, out_ngb, out_iter, out_flags):
     """Write one particle's solution into the output arrays at slot t."""
     out_H[t] = H
     out_rho[t] = rho
     out_ngb[t] = ngb
     out_iter[t] = iters
-    out_conv[t] = conv
-    out_hmin[t] = at_min
-    out_hmax[t] = at_max
-    out_stalled[t] = stalled
+    out_flags[t] = (CONVERGED if conv else 0) | (AT_H_MIN if at_min else 0) | (AT_H_MAX if at_max else 0) \
+        | (STALLED if stalled else 0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
                  kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box,
-                 out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
-    """One group of :func:`solve_groups` (out of the parallel loop: parfor lowering of a large body is slow).
+                 out_H, out_rho, out_ngb, out_iter, out_flags):
+    """One group of :func:`solve_groups` .
 
     Up to GROUP_ATTEMPTS walks list the leaves around the group's box (radius grown for the
     particles whose root lay beyond it); what is left is solved with the particle's own gathers.
@@ -449,8 +461,8 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
                 targets[t], Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id,
                 norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m)
             if done:
-                _store(t, H, rho, ngb, iters, conv, at_min, False, stalled,
-                       out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled)
+                _store(t, H, rho, ngb, iters, conv, at_min, False, stalled, out_H, out_rho, out_ngb, out_iter,
+                       out_flags)
                 H_prev = H
             else:
                 r_need[t - a] = min(_grow(R, gR, T), cap_r)
@@ -480,11 +492,10 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
         H, rho, ngb, iters, conv, at_min, at_max, stalled, gx, gy, gz, gm, buf_r, buf_m = _solve_alone(
             targets[t], Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
             mass_weighted, H_min, H_max, cap_r, tol, max_iter, gx, gy, gz, gm, buf_r, buf_m)
-        _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled,
-               out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled)
+        _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled, out_H, out_rho, out_ngb, out_iter, out_flags)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def group_guesses(start, end, left, lo, hi, n_ngb):
     """Starting support of every node: from the smallest ancestor (or itself) of >= 16 particles.
 

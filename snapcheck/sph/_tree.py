@@ -18,8 +18,9 @@ Maneewongvatana S., Mount D. M., 1999, "It's okay to be skinny, if your friends 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
+from .._threads import parallel_ranges
 from ..validation import minimum_image
 
 __all__ = ["build_tree", "build_tree_sorted", "gather_box", "gather_box_growing", "gather_leaves", "gather_leaves_growing", "group_nodes", "node_of_slots",
@@ -36,8 +37,8 @@ whole subtrees, built one per thread. A constant (not a function of the thread c
 is the same for any number of threads."""
 
 
-def build_tree(pos, leafsize):
-    """Build the kd-tree of ``pos`` (float64, shape (N, 3)).
+def build_tree(pos, leafsize, workers=1):
+    """Build the kd-tree of ``pos`` (float64, shape (N, 3); not modified).
 
     Returns
     -------
@@ -50,60 +51,78 @@ def build_tree(pos, leafsize):
     lo, hi : float64 (M, 3)
         Tight bounding box of each node's particles.
     """
-    perm, _, start, end, left, lo, hi = build_tree_sorted(pos, leafsize)
+    perm, _, start, end, left, lo, hi = build_tree_sorted(np.array(pos, dtype=np.float64, order="C"), leafsize,
+                                                           workers)
     return perm, start, end, left, lo, hi
 
 
-@njit(cache=True, parallel=True)
-def build_tree_sorted(pos, leafsize):
-    """:func:`build_tree`, also returning ``tpos = pos[perm]`` (made by the build itself, no extra copy).
+def build_tree_sorted(pos, leafsize, workers=1):
+    """:func:`build_tree` on positions that the build may reorder: returns ``tpos``, ``pos`` in tree order.
 
-    The build carries the positions along with ``perm`` so that every pass over a node reads
-    memory in order. Nodes of more than :data:`TOP_COUNT` particles are split level by level (the
-    nodes of a level in parallel); each smaller node is then a subtree built depth first by one
-    thread into its own stretch of a node slab, and the slabs are packed into one array set.
-    Splitting a node depends only on which particles it holds, so the tree is the same whatever
-    the number of threads.
+    ``pos`` (float64, C-contiguous, shape (N, 3)) is taken over: its rows are swapped together
+    with ``perm`` by the build, so every pass over a node reads memory in order, and it is
+    returned as ``tpos = pos_given[perm]`` (no copy). Nodes of more than :data:`TOP_COUNT`
+    particles are split level by level (the nodes of a level on ``workers`` threads); each smaller
+    node is then a subtree built depth first by one thread into its own stretch of a node slab,
+    and the slabs are packed into one array set. Splitting a node depends only on which particles
+    it holds, so the tree is the same whatever the number of threads.
 
     Returns ``(perm, tpos, start, end, left, lo, hi)``.
     """
-    n = pos.shape[0]
-    perm = np.arange(n)
-    tpos = np.empty((n, 3))
-    for i in prange(n):
-        for d in range(3):
-            tpos[i, d] = pos[i, d]
-    top, roots = _build_top(tpos, perm, leafsize, TOP_COUNT)
-    tstart, tend, tleft, tdepth, tlo, thi, T = top
-    built = _build_subtrees(tpos, perm, leafsize, roots, tstart, tend, tdepth)
-    used, used2 = built[2], built[5]
-    total = T
-    for f in range(roots.shape[0]):
-        total += (used[f] if used[f] >= 0 else used2[f]) - 1
+    tpos = pos
+    n = tpos.shape[0]
+    perm = np.arange(n, dtype=np.int64)
+    tstart, tend, tleft, tdepth, tlo, thi, T, roots = _build_top(tpos, perm, leafsize, TOP_COUNT, workers)
+    F = roots.shape[0]
+    count = tend[roots] - tstart[roots]
+    # each root's stretch of the first slab: m / 3 + 32 nodes (a tree averages ~m / 5)
+    base = np.concatenate(([0], np.cumsum(count // 3 + 32))).astype(np.int64)
+    slab = _node_arrays(int(base[-1]))
+    used = np.empty(F, np.int64)
+    parallel_ranges(_build_subtrees, F, workers, SUBTREE_CHUNK, tpos, perm, leafsize, roots, tstart, tend, tdepth, base,
+                    used, *slab)
+    # subtrees that overflowed their stretch: again, into a second slab at the exact bound 2 m - 1
+    over = used < 0
+    base2 = np.concatenate(([0], np.cumsum(np.where(over, 2 * count, 0)))).astype(np.int64)
+    slab2 = _node_arrays(max(int(base2[-1]), 1))
+    used2 = np.zeros(F, np.int64)
+    if over.any():
+        parallel_ranges(_build_subtrees, F, workers, SUBTREE_CHUNK, tpos, perm, leafsize, roots, tstart, tend, tdepth,
+                        base2, used2, *slab2)
+    size = np.where(over, used2, used)
+    dst = T + np.concatenate(([0], np.cumsum(size - 1)[:-1])).astype(np.int64)
+    total = int(T + (size - 1).sum())
     start = np.empty(total, np.int64)
     end = np.empty(total, np.int64)
     left = np.empty(total, np.int64)
     lo = np.empty((total, 3))
     hi = np.empty((total, 3))
-    for k in prange(T):
-        start[k] = tstart[k]
-        end[k] = tend[k]
-        left[k] = tleft[k]
-        for d in range(3):
-            lo[k, d] = tlo[k, d]
-            hi[k, d] = thi[k, d]
-    _pack_subtrees(roots, built, T, start, end, left, lo, hi)
+    start[:T], end[:T], left[:T], lo[:T], hi[:T] = tstart[:T], tend[:T], tleft[:T], tlo[:T], thi[:T]
+    del tstart, tend, tleft, tdepth, tlo, thi
+    parallel_ranges(_pack_subtrees, F, workers, SUBTREE_CHUNK, roots, over, dst, base, used, *slab, base2, used2, *slab2,
+                    start, end, left, lo, hi)
     return perm, tpos, start, end, left, lo, hi
 
 
-@njit(cache=True)
+SUBTREE_CHUNK = 4
+"""Subtrees per work item of the parallel build."""
+
+
 def _node_arrays(cap):
     """Empty node arrays (start, end, left, depth, lo, hi) for ``cap`` nodes."""
     return (np.empty(cap, np.int64), np.empty(cap, np.int64), np.full(cap, -1, np.int64),
             np.zeros(cap, np.int64), np.empty((cap, 3)), np.empty((cap, 3)))
 
 
-@njit(cache=True)
+def _grow(arrays, cap):
+    """The node arrays of :func:`_node_arrays`, with room for ``cap`` nodes (contents kept)."""
+    out = _node_arrays(cap)
+    for old, new in zip(arrays, out, strict=True):
+        new[: old.shape[0]] = old
+    return out
+
+
+@njit(cache=True, nogil=True)
 def _split_node(tpos, perm, node, leafsize, start, end, depth, lo, hi):
     """Tight box of ``node``, then the slot where its particles split (-1: the node is a leaf)."""
     s = start[node]
@@ -125,106 +144,72 @@ def _split_node(tpos, perm, node, leafsize, start, end, depth, lo, hi):
     return i
 
 
-@njit(cache=True, parallel=True)
-def _build_top(tpos, perm, leafsize, top_count):
+@njit(cache=True, nogil=True)
+def _split_level(a, b, level, tpos, perm, leafsize, start, end, depth, lo, hi, cut):
+    """:func:`_split_node` for the nodes ``level[a:b]`` of one level of the top; cuts into ``cut``."""
+    for j in range(a, b):
+        cut[j] = _split_node(tpos, perm, level[j], leafsize, start, end, depth, lo, hi)
+
+
+def _build_top(tpos, perm, leafsize, top_count, workers):
     """Split every node of more than ``top_count`` particles, one tree level at a time.
 
-    Returns the top's node arrays with their count, and the nodes left unsplit with at most
-    ``top_count`` particles (the subtree roots), in tree order.
+    Returns the top's node arrays (start, end, left, depth, lo, hi), their count, and the nodes
+    left unsplit with at most ``top_count`` particles (the subtree roots), in tree order.
     """
     n = tpos.shape[0]
-    cap = 64
-    start, end, left, depth, lo, hi = _node_arrays(cap)
-    start[0] = 0
-    end[0] = n
+    start, end, left, depth, lo, hi = _node_arrays(64)
+    start[0], end[0] = 0, n
     nnodes = 1
-    level = np.zeros(1, np.int64)
-    roots = np.empty(0, np.int64)
-    if n <= top_count:  # the root is the one subtree
-        roots = level
-        level = np.empty(0, np.int64)
+    roots = [np.zeros(1, np.int64)] if n <= top_count else []
+    level = np.zeros(0 if n <= top_count else 1, np.int64)
     while level.shape[0] > 0:
         L = level.shape[0]
         cut = np.empty(L, np.int64)
-        for j in prange(L):
-            cut[j] = _split_node(tpos, perm, level[j], leafsize, start, end, depth, lo, hi)
-        if nnodes + 2 * L > cap:
-            cap = 2 * (nnodes + 2 * L)
-            start, end, left, depth = (_grow_int(start, cap, 0), _grow_int(end, cap, 0), _grow_int(left, cap, -1),
-                                       _grow_int(depth, cap, 0))
-            lo, hi = _grow_box(lo, cap), _grow_box(hi, cap)
-        nxt = np.empty(2 * L, np.int64)
-        small = np.empty(2 * L, np.int64)
-        nn = 0
-        ns = 0
-        for j in range(L):
-            node = level[j]
-            if cut[j] < 0:
-                continue
-            c = nnodes
-            nnodes += 2
-            left[node] = c
-            start[c], end[c] = start[node], cut[j]
-            start[c + 1], end[c + 1] = cut[j], end[node]
-            for child in (c, c + 1):
-                depth[child] = depth[node] + 1
-                if end[child] - start[child] > top_count:
-                    nxt[nn] = child
-                    nn += 1
-                else:
-                    small[ns] = child
-                    ns += 1
-        roots = np.concatenate((roots, small[:ns]))
-        level = nxt[:nn].copy()
-    order = np.argsort(start[roots], kind="mergesort")
-    return (start, end, left, depth, lo, hi, nnodes), roots[order]
+        parallel_ranges(_split_level, L, workers, 1, level, tpos, perm, leafsize, start, end, depth, lo, hi, cut)
+        split = level[cut >= 0]
+        cuts = cut[cut >= 0]
+        m = split.shape[0]
+        if nnodes + 2 * m > start.shape[0]:
+            start, end, left, depth, lo, hi = _grow((start, end, left, depth, lo, hi), 2 * (nnodes + 2 * m))
+        c = nnodes + 2 * np.arange(m, dtype=np.int64)
+        nnodes += 2 * m
+        left[split] = c
+        start[c], end[c] = start[split], cuts
+        start[c + 1], end[c + 1] = cuts, end[split]
+        depth[c] = depth[c + 1] = depth[split] + 1
+        children = np.stack((c, c + 1), axis=1).reshape(-1)
+        big = end[children] - start[children] > top_count
+        roots.append(children[~big])
+        level = children[big]
+    roots = np.concatenate(roots) if roots else np.zeros(0, np.int64)
+    roots = roots[np.argsort(start[roots], kind="stable")]
+    return start, end, left, depth, lo, hi, nnodes, roots
 
 
-@njit(cache=True, parallel=True)
-def _build_subtrees(tpos, perm, leafsize, roots, tstart, tend, tdepth):
-    """Build each subtree root's subtree depth first, one root per thread, into node slabs.
+@njit(cache=True, nogil=True)
+def _build_subtrees(a, b, tpos, perm, leafsize, roots, tstart, tend, tdepth, base, used, sstart, send, sleft, sdepth,
+                    slo, shi):
+    """Build the subtrees of ``roots[a:b]`` depth first, root f into the slab at ``base[f]:base[f + 1]``.
 
-    Each root gets a stretch of ``m / 3 + 32`` nodes of one slab (m its particle count; the tree
-    averages ~m / 5); a subtree that does not fit is built again, from where the first try left
-    its particles, into a second slab at its exact bound (2 m - 1 nodes). Both tries depend only
-    on the root's particles, so the result is the same for any number of threads.
-
-    Returns ``(slab, base, used, slab2, base2, used2)``: subtree f lives in ``slab`` at
-    ``base[f]`` with ``used[f]`` nodes (its root first), or, where ``used[f] < 0``, in ``slab2``
-    at ``base2[f]`` with ``used2[f]`` nodes.
+    ``used[f]`` gets the number of nodes made, or -1 when the stretch was too small (the subtree is
+    then built again, from where this try left its particles, into a slab at its exact bound,
+    2 m - 1 nodes). Both tries depend only on the root's particles, so the result is the same for
+    any number of threads.
     """
-    F = roots.shape[0]
-    count = np.empty(F, np.int64)
-    for f in range(F):
-        count[f] = tend[roots[f]] - tstart[roots[f]]
-    base = np.zeros(F + 1, np.int64)
-    for f in range(F):
-        base[f + 1] = base[f] + count[f] // 3 + 32
-    slab = _node_arrays(base[F])
-    used = np.empty(F, np.int64)
-    for f in prange(F):
-        used[f] = _build_range(tpos, perm, leafsize, tstart[roots[f]], tend[roots[f]], tdepth[roots[f]], base[f],
-                               base[f + 1], slab)
-    base2 = np.zeros(F + 1, np.int64)
-    for f in range(F):
-        base2[f + 1] = base2[f] + (2 * count[f] if used[f] < 0 else 0)
-    slab2 = _node_arrays(max(base2[F], 1))
-    used2 = np.zeros(F, np.int64)
-    for f in prange(F):
-        if used[f] < 0:
-            used2[f] = _build_range(tpos, perm, leafsize, tstart[roots[f]], tend[roots[f]], tdepth[roots[f]],
-                                    base2[f], base2[f + 1], slab2)
-    return slab, base, used, slab2, base2, used2
+    for f in range(a, b):
+        if base[f + 1] > base[f]:
+            used[f] = _build_range(tpos, perm, leafsize, tstart[roots[f]], tend[roots[f]], tdepth[roots[f]], base[f],
+                                   base[f + 1], sstart, send, sleft, sdepth, slo, shi)
 
 
-@njit(cache=True)
-def _build_range(tpos, perm, leafsize, s0, e0, d0, first, limit, slab):
+@njit(cache=True, nogil=True)
+def _build_range(tpos, perm, leafsize, s0, e0, d0, first, limit, start, end, left, depth, lo, hi):
     """Depth-first build of the subtree of slots ``[s0, e0)`` (depth ``d0``) into ``slab[first:limit]``.
 
     The root goes to ``first``; the children of a node are consecutive (``left``, ``left + 1``),
     as absolute slab indices. Returns the number of nodes made, or -1 when ``limit`` is reached.
     """
-    start, end, left, depth, lo, hi = slab
     start[first] = s0
     end[first] = e0
     depth[first] = d0
@@ -254,37 +239,36 @@ def _build_range(tpos, perm, leafsize, s0, e0, d0, first, limit, slab):
     return nnodes - first
 
 
-@njit(cache=True, parallel=True)
-def _pack_subtrees(roots, built, T, start, end, left, lo, hi):
-    """Copy every subtree from its slab into the packed arrays after the ``T`` top nodes.
+@njit(cache=True, nogil=True)
+def _pack_subtrees(a, b, roots, over, dst, base, used, sstart, send, sleft, _sdepth, slo, shi, base2, used2, sstart2,
+                   send2, sleft2, _sdepth2, slo2, shi2, start, end, left, lo, hi):
+    """Copy the subtrees ``a:b`` from their slab into the packed arrays after the top nodes.
 
-    A subtree's root takes the place of its top node; its other nodes follow the previous
-    subtree's, in their depth-first order, with ``left`` moved to the packed indices.
+    A subtree's root takes the place of its top node; its other nodes go to ``dst[f]`` on, in
+    their depth-first order, with ``left`` moved to the packed indices.
     """
-    slab, base, used, slab2, base2, used2 = built
-    F = roots.shape[0]
-    dst = np.empty(F, np.int64)
-    k = T
-    for f in range(F):
-        dst[f] = k
-        k += (used[f] if used[f] >= 0 else used2[f]) - 1
-    for f in prange(F):
-        src = slab if used[f] >= 0 else slab2
-        first = base[f] if used[f] >= 0 else base2[f]
-        u = used[f] if used[f] >= 0 else used2[f]
-        sstart, send, sleft, _, slo, shi = src
-        shift = dst[f] - first - 1
-        for q in range(first, first + u):
-            j = roots[f] if q == first else q + shift
-            start[j] = sstart[q]
-            end[j] = send[q]
-            left[j] = sleft[q] + shift if sleft[q] >= 0 else -1
-            for d in range(3):
-                lo[j, d] = slo[q, d]
-                hi[j, d] = shi[q, d]
+    for f in range(a, b):
+        if over[f]:
+            _pack_one(roots[f], dst[f], base2[f], used2[f], sstart2, send2, sleft2, slo2, shi2, start, end, left, lo,
+                      hi)
+        else:
+            _pack_one(roots[f], dst[f], base[f], used[f], sstart, send, sleft, slo, shi, start, end, left, lo, hi)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def _pack_one(root, dst, first, u, sstart, send, sleft, slo, shi, start, end, left, lo, hi):
+    shift = dst - first - 1
+    for q in range(first, first + u):
+        j = root if q == first else q + shift
+        start[j] = sstart[q]
+        end[j] = send[q]
+        left[j] = sleft[q] + shift if sleft[q] >= 0 else -1
+        for d in range(3):
+            lo[j, d] = slo[q, d]
+            hi[j, d] = shi[q, d]
+
+
+@njit(cache=True, nogil=True)
 def _root_stack():
     """A walk stack holding the root node, and its size (1)."""
     stack = np.empty(STACK_SIZE + 4, np.int64)
@@ -292,7 +276,7 @@ def _root_stack():
     return stack, 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _tight_box(tpos, s, e, lo, hi, node):
     """Set ``lo[node]``, ``hi[node]`` to the bounding box of ``tpos[s:e]``."""
     for d in range(3):
@@ -307,7 +291,7 @@ def _tight_box(tpos, s, e, lo, hi, node):
                 hi[node, d] = v
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _partition(tpos, perm, s, e, dim, mid):
     """Reorder slots ``s:e`` (``perm`` and ``tpos`` rows): positions below ``mid`` along ``dim`` first.
 
@@ -330,21 +314,7 @@ def _partition(tpos, perm, s, e, dim, mid):
     return i
 
 
-@njit(cache=True)
-def _grow_int(a, newcap, fill):
-    out = np.full(newcap, fill, np.int64)
-    out[: a.shape[0]] = a
-    return out
-
-
-@njit(cache=True)
-def _grow_box(a, newcap):
-    out = np.empty((newcap, 3))
-    out[: a.shape[0]] = a
-    return out
-
-
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _node_gap2(node, cx, cy, cz, wx, wy, wz, lo, hi, periodic, box):
     """Squared gap between a node's box and the query box (centre c, half-widths w), minimum image."""
     g2 = 0.0
@@ -358,7 +328,7 @@ def _node_gap2(node, cx, cy, cz, wx, wy, wz, lo, hi, periodic, box):
     return g2
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, nogil=True, inline="always")
 def _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, box):
     """Depth-first walk step: the next leaf closer than sqrt(R2) to the query box, and the new stack top.
 
@@ -379,7 +349,7 @@ def _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, bo
     return -1, 0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo, hi, periodic, box,
                gx, gy, gz, gm):
     """Collect every particle closer than ``radius`` to a box (a point when the half-widths are 0).
@@ -436,7 +406,7 @@ def gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo
                 count += 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gather_box_growing(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo, hi, periodic, box,
                        gx, gy, gz, gm):
     """:func:`gather_box`, with the output arrays grown (x4) until everything fits.
@@ -455,7 +425,7 @@ def gather_box_growing(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, 
         gm = np.empty(cap)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box, lbox, lrange):
     """Collect every leaf whose box is closer than ``radius`` to a query box (one walk per group).
 
@@ -513,7 +483,7 @@ def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, peri
         count += 1
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gather_leaves_growing(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box, lbox, lrange):
     """:func:`gather_leaves`, with the output arrays grown (x4) until every leaf fits.
 
@@ -546,7 +516,7 @@ def group_nodes(start, end, left, max_count):
     return nodes[np.argsort(start[nodes], kind="stable")].astype(np.int64)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def node_of_slots(start, end, nodes, n):
     """Node of every tree slot among ``nodes`` (which tile the slots): ``out[k]`` holds ``perm[k]``."""
     out = np.empty(n, np.int64)
@@ -556,19 +526,45 @@ def node_of_slots(start, end, nodes, n):
     return out
 
 
-@njit(cache=True, parallel=True)
-def gather_in_order(values, index):
-    """``values[index]`` (1-d), read in parallel: the tree-order copy of a per-particle array."""
+GATHER_CHUNK = 1 << 16
+"""Items per work item of the parallel gathers and scatters."""
+
+
+def gather_in_order(values, index, workers=1):
+    """``values[index]`` (1-d), read on ``workers`` threads: the tree-order copy of a per-particle array.
+
+    8-byte values (float64, int64) go through one compiled kernel, as int64 words; other dtypes
+    use NumPy's fancy indexing.
+    """
+    values = np.ascontiguousarray(values)
+    if values.dtype.itemsize != 8:
+        return values[index]
     out = np.empty(index.shape[0], values.dtype)
-    for k in prange(index.shape[0]):
-        out[k] = values[index[k]]
+    src, dst = values.view(np.int64), out.view(np.int64)
+    parallel_ranges(_gather_words, index.shape[0], workers, GATHER_CHUNK, src, index, dst)
     return out
 
 
-@njit(cache=True, parallel=True)
-def scatter_in_order(values, index):
-    """``out[index] = values`` (1-d, ``index`` a permutation), written in parallel."""
+def scatter_in_order(values, index, workers=1):
+    """``out[index] = values`` (1-d, ``index`` a permutation), written on ``workers`` threads."""
+    values = np.ascontiguousarray(values)
+    if values.dtype.itemsize != 8:
+        out = np.empty_like(values)
+        out[index] = values
+        return out
     out = np.empty(values.shape[0], values.dtype)
-    for k in prange(values.shape[0]):
-        out[index[k]] = values[k]
+    src, dst = values.view(np.int64), out.view(np.int64)
+    parallel_ranges(_scatter_words, values.shape[0], workers, GATHER_CHUNK, src, index, dst)
     return out
+
+
+@njit(cache=True, nogil=True)
+def _gather_words(a, b, values, index, out):
+    for k in range(a, b):
+        out[k] = values[index[k]]
+
+
+@njit(cache=True, nogil=True)
+def _scatter_words(a, b, values, index, out):
+    for k in range(a, b):
+        out[index[k]] = values[k]

@@ -1,6 +1,5 @@
 """The parallel kd-tree build: a valid tree, the same for any thread count, through both slab paths."""
 
-import numba
 import numpy as np
 import pytest
 
@@ -47,16 +46,11 @@ def test_tree_is_valid_and_independent_of_the_thread_count(n, leafsize):
     # n above TOP_COUNT: a level-by-level top and many subtrees; leafsize 1 overflows every
     # subtree's first slab (2 m - 1 nodes > m / 3 + 32), so the exact-bound rebuild is exercised
     pos = _clumpy(n, seed=n + leafsize)
-    previous = numba.get_num_threads()
-    try:
-        trees = []
-        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
-            numba.set_num_threads(threads)
-            trees.append(build_tree_sorted(pos, leafsize))
-    finally:
-        numba.set_num_threads(previous)
+    # the build reorders the positions it is given (they become tpos): each build gets its own copy
+    trees = [build_tree_sorted(pos.copy(), leafsize, workers) for workers in (1, 2, 3)]
     _check_tree(pos, leafsize, *trees[0])
-    for a, b in zip(*trees, strict=True):
-        np.testing.assert_array_equal(a, b)
+    for other in trees[1:]:
+        for a, b in zip(trees[0], other, strict=True):
+            np.testing.assert_array_equal(a, b)
     if leafsize == 1:
         assert trees[0][2].shape[0] > 1.5 * n  # about 2 n - 1 nodes: the rebuild kept them all

@@ -213,6 +213,9 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=3, help="interleaved repetitions (default: 3)")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    # SWIFT runs inside its run folder: every path it is given (the parameter file, and the ICs
+    # named inside it) must not be relative to the folder this benchmark was started from
+    args.gas, args.workdir = args.gas.resolve(), args.workdir.resolve()
     if args.child:
         _child(args.gas, args.workdir, args.threads)
         return

@@ -18,10 +18,14 @@ units or of the public API. The algorithm:
    A dense clump therefore costs about one successful comparison per cell pair.
 
 Memory is O(N) and does not grow with the number of close pairs: no pair list is ever built.
-Parallelism: the cells are cut into slabs of whole ``ix`` columns; each thread links the cell
-pairs inside its slab (a union-find restricted to the slab's index range, so threads never
-touch each other's nodes), then one serial pass links the pairs across slab boundaries. The
-partition is the same for any number of threads.
+Parallelism: the kernels are serial ``nogil`` functions over ranges of particles, cells or
+slabs, run on Python threads by :func:`snapcheck._threads.parallel_ranges` (no ``parallel=True``:
+it costs seconds to compile and its cache load starts numba's threading layer). The cells are cut
+into a fixed number of slabs of whole ``ix`` columns; each thread links the cell pairs inside its
+slabs (a union-find restricted to the slab's index range, so threads never touch each other's
+nodes), then one serial pass links the pairs across slab boundaries. The roots are the lowest
+cell index of each set whatever the order of the unions, so the result is the same for any
+number of threads.
 """
 
 from __future__ import annotations
@@ -56,44 +60,61 @@ def _union(parent, a, b):
         parent[a] = b
 
 
-@numba.njit(cache=True, parallel=True)
-def cell_keys(pos, origin, cell_size, dims, periodic):
-    """Cell key of every particle.
+@numba.njit(cache=True, nogil=True)
+def bounds(r0, r1, chunk, pos, lo, hi):
+    """Lowest and highest coordinate per axis of the ranges ``r0:r1`` of ``chunk`` rows of ``pos``.
+
+    Range ``r`` writes ``lo[r]`` and ``hi[r]`` (shape (3,) each); the values must be finite.
+    """
+    n = pos.shape[0]
+    for r in range(r0, r1):
+        for d in range(3):
+            lo[r, d] = np.inf
+            hi[r, d] = -np.inf
+        for i in range(r * chunk, min(n, (r + 1) * chunk)):
+            for d in range(3):
+                v = pos[i, d]
+                lo[r, d] = min(lo[r, d], v)
+                hi[r, d] = max(hi[r, d], v)
+
+
+@numba.njit(cache=True, nogil=True)
+def cell_keys(i0, i1, pos, origin, cell_size, dims, keys):
+    """Cell key of the particles ``i0:i1`` into ``keys``.
 
     Parameters
     ----------
+    i0, i1 : int
+        The particles to key (a range of :func:`snapcheck._threads.parallel_ranges`).
     pos : float64 array, shape (N, 3)
-        Positions; inside [0, L) per axis when ``periodic``.
+        Positions; inside [0, L) per axis in a periodic box.
     origin : float64 array, shape (3,)
         Lower corner of the grid.
     cell_size : float64 array, shape (3,)
         Cell side per axis.
     dims : int64 array, shape (3,)
         Number of cells per axis.
-    periodic : bool
-        Whether indices wrap (only used to clip rounding at the upper edge).
-
-    Returns
-    -------
-    int64 array, shape (N,)
-        ``(ix * ny + iy) * nz + iz``.
+    keys : int64 array, shape (N,)
+        Output: ``(ix * ny + iy) * nz + iz``, each index clipped to the grid (rounding at the upper edge).
     """
-    n = pos.shape[0]
-    keys = np.empty(n, dtype=np.int64)
-    for i in numba.prange(n):
+    inv = np.empty(3)
+    for d in range(3):
+        inv[d] = 1.0 / cell_size[d]
+    for i in range(i0, i1):
         key = 0
         for d in range(3):
-            c = np.int64(np.floor((pos[i, d] - origin[d]) / cell_size[d]))
-            if c < 0:
-                c = 0
+            # truncation of a non-negative offset; a product by 1 / size may differ from the
+            # quotient in the last bit, which moves a particle on a cell face to the next cell:
+            # harmless, the cells are CELL_MARGIN smaller than the size that keeps them exact
+            v = (pos[i, d] - origin[d]) * inv[d]
+            c = np.int64(v) if v > 0.0 else 0
             if c >= dims[d]:
                 c = dims[d] - 1
             key = key * dims[d] + c
         keys[i] = key
-    return keys
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def cell_table(sorted_keys):
     """Occupied cells of sorted particle keys.
 
@@ -121,13 +142,10 @@ def cell_table(sorted_keys):
     return keys, start
 
 
-@numba.njit(cache=True, parallel=True)
-def cell_boxes(pos, start):
-    """Centre and half-width of the particle bounding box of each cell, shape (C, 3) each."""
-    ncell = start.shape[0] - 1
-    centre = np.empty((ncell, 3))
-    half = np.empty((ncell, 3))
-    for c in numba.prange(ncell):
+@numba.njit(cache=True, nogil=True)
+def cell_boxes(c0, c1, pos, start, centre, half):
+    """Centre and half-width (into ``centre``, ``half``, shape (C, 3)) of the particle bounding box of cells ``c0:c1``."""
+    for c in range(c0, c1):
         for d in range(3):
             lo = pos[start[c], d]
             hi = lo
@@ -139,7 +157,6 @@ def cell_boxes(pos, start):
                     hi = v
             centre[c, d] = 0.5 * (lo + hi)
             half[c, d] = 0.5 * (hi - lo)
-    return centre, half
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -306,13 +323,33 @@ def _link_cell(c, keys, pos, start, centre, half, dims, k, box, periodic, l2, l2
                     j += 1
 
 
-@numba.njit(cache=True, parallel=True)
-def link_cells(keys, pos, start, centre, half, dims, k, box, periodic, l2, l2_prune, slab_start,
-               slab_ix_first, slab_ix_last):
-    """Union-find forest over the occupied cells: the FoF groups as sets of cells.
+def forward_rows(k):
+    """The neighbour rows ``(dx, dy, dz_lo, dz_hi)`` of a cell with larger keys (half of the stencil), int64 (R, 4).
+
+    Every cell within ``k`` cells along each axis whose key is larger than the cell's own: the
+    rows ``dx > 0`` (any ``dy``), ``dx = 0, dy > 0``, each with ``dz`` in ``[-k, k]``, and the
+    cell's own row with ``dz`` in ``[1, k]``.
+    """
+    rows = [(0, 0, 1, k)] + [(0, dy, -k, k) for dy in range(1, k + 1)]
+    rows += [(dx, dy, -k, k) for dx in range(1, k + 1) for dy in range(-k, k + 1)]
+    return np.array(rows, dtype=np.int64)
+
+
+@numba.njit(cache=True, nogil=True)
+def link_slabs(s0, s1, keys, pos, start, centre, half, dims, k, box, periodic, l2, l2_prune, slab_start, rows,
+               parent):
+    """Link the cell pairs inside each slab ``s0:s1`` that do not wrap around a periodic box (phase 1).
+
+    A slab's unions touch only its own nodes, so slabs can run on different threads. Each cell is
+    compared with the cells of its forward rows (:func:`forward_rows`) in the slab; the cells are
+    visited in key order, so the first candidate of each row only moves forwards and is found by a
+    short linear scan from where the previous cell's left it. The distances are direct (no
+    minimum image): pairs across a periodic boundary are left to :func:`link_boundaries`.
 
     Parameters
     ----------
+    s0, s1 : int
+        The slabs to link.
     keys, start : int64 arrays
         From :func:`cell_table`.
     pos : float64 array, shape (N, 3)
@@ -330,49 +367,90 @@ def link_cells(keys, pos, start, centre, half, dims, k, box, periodic, l2, l2_pr
         Squared linking length, and the squared gap above which a bounding box is pruned.
     slab_start : int64 array, shape (S + 1,)
         Cell index ranges of the slabs (each a run of whole ix columns).
-    slab_ix_first, slab_ix_last : int64 arrays, shape (S,)
-        First and last ix column of each slab.
+    rows : int64 array, shape (R, 4)
+        From :func:`forward_rows`.
+    parent : int64 array, shape (C,)
+        The union-find forest (``arange(C)`` to start with), modified in place.
+    """
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    nrows = rows.shape[0]
+    ptr = np.empty(nrows, dtype=np.int64)
+    delta = np.empty(nrows, dtype=np.int64)
+    for r in range(nrows):
+        delta[r] = (rows[r, 0] * ny + rows[r, 1]) * nz
+    for s in range(s0, s1):
+        lo = slab_start[s]
+        hi = slab_start[s + 1]
+        ptr[:] = lo
+        for c in range(lo, hi):
+            key = keys[c]
+            iz = key % nz
+            rest = key // nz
+            iy = rest % ny
+            ix = rest // ny
+            ra = _find(parent, c)
+            for r in range(nrows):
+                x2 = ix + rows[r, 0]
+                y2 = iy + rows[r, 1]
+                if x2 >= nx or y2 < 0 or y2 >= ny:
+                    continue
+                z0 = max(iz + rows[r, 2], 0)
+                z1 = min(iz + rows[r, 3], nz - 1)
+                if z0 > z1:
+                    continue
+                first = key + delta[r] + (z0 - iz)
+                last = first + (z1 - z0)
+                j = ptr[r]
+                while j < hi and keys[j] < first:
+                    j += 1
+                ptr[r] = j
+                while j < hi and keys[j] <= last:
+                    if not _boxes_apart(centre, half, c, j, box, False, l2_prune):
+                        rb = _find(parent, j)
+                        if ra != rb and _cells_touch(pos, start, centre, half, c, j, box, False, l2, l2_prune):
+                            _union(parent, ra, rb)
+                            ra = min(ra, rb)
+                    j += 1
 
-    Returns
-    -------
-    int64 array, shape (C,)
-        Root cell of each cell (fully compressed).
+
+@numba.njit(cache=True, nogil=True)
+def link_boundaries(keys, pos, start, centre, half, dims, k, box, periodic, l2, l2_prune, slab_start,
+                    slab_ix_first, slab_ix_last, parent):
+    """Phase 2 of the union-find, serially: the cell pairs across slab boundaries and across periodic faces.
+
+    ``slab_ix_first``, ``slab_ix_last`` (shape (S,)) are each slab's first and last ix column;
+    the other arguments are those of :func:`link_slabs`. Afterwards ``parent`` holds the root
+    cell of every cell (fully compressed): the FoF groups as sets of cells.
     """
     ncell = keys.shape[0]
     nslab = slab_start.shape[0] - 1
-    nyz = dims[1] * dims[2]
-    parent = np.arange(ncell)
-    # phase 1: inside each slab, in parallel; a slab's unions only touch its own nodes
-    for s in numba.prange(nslab):
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    xs = np.empty(2 * k + 1, dtype=np.int64)
+    ys = np.empty(2 * k + 1, dtype=np.int64)
+    zr = np.empty(4, dtype=np.int64)
+    ptr = np.zeros(2 * (2 * k + 1) ** 2, dtype=np.int64)
+    for s in range(nslab):
         lo = slab_start[s]
         hi = slab_start[s + 1]
-        xs = np.empty(2 * k + 1, dtype=np.int64)
-        ys = np.empty(2 * k + 1, dtype=np.int64)
-        zr = np.empty(4, dtype=np.int64)
-        ptr = np.full(2 * (2 * k + 1) ** 2, lo, dtype=np.int64)
         for c in range(lo, hi):
-            _link_cell(c, keys, pos, start, centre, half, dims, k, box, periodic, l2, l2_prune,
-                       parent, lo, hi, 0, 0, xs, ys, zr, ptr)
-    # phase 2: pairs across slab boundaries (including the periodic x wrap), serially
-    if nslab > 1:
-        xs = np.empty(2 * k + 1, dtype=np.int64)
-        ys = np.empty(2 * k + 1, dtype=np.int64)
-        zr = np.empty(4, dtype=np.int64)
-        ptr = np.zeros(2 * (2 * k + 1) ** 2, dtype=np.int64)
-        for s in range(nslab):
-            lo = slab_start[s]
-            hi = slab_start[s + 1]
-            for c in range(lo, hi):
-                ix = keys[c] // nyz
-                if ix < slab_ix_first[s] + k or ix > slab_ix_last[s] - k:
-                    _link_cell(c, keys, pos, start, centre, half, dims, k, box, periodic, l2,
-                               l2_prune, parent, 0, ncell, lo, hi, xs, ys, zr, ptr)
+            key = keys[c]
+            iz = key % nz
+            iy = (key // nz) % ny
+            ix = key // (nz * ny)
+            # within k cells of a periodic face: every neighbour, its own slab's too (phase 1
+            # left the wrapped pairs out); near a slab boundary: the other slabs' cells
+            face = periodic and (ix < k or ix >= nx - k or iy < k or iy >= ny - k or iz < k or iz >= nz - k)
+            if face:
+                _link_cell(c, keys, pos, start, centre, half, dims, k, box, periodic, l2,
+                           l2_prune, parent, 0, ncell, 0, 0, xs, ys, zr, ptr)
+            elif nslab > 1 and (ix < slab_ix_first[s] + k or ix > slab_ix_last[s] - k):
+                _link_cell(c, keys, pos, start, centre, half, dims, k, box, periodic, l2,
+                           l2_prune, parent, 0, ncell, lo, hi, xs, ys, zr, ptr)
     for c in range(ncell):
         parent[c] = _find(parent, c)
-    return parent
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def compact_roots(roots):
     """Number the distinct roots 0.. in order of first appearance; shape (C,) -> (C,), count."""
     n = roots.shape[0]
@@ -388,7 +466,7 @@ def compact_roots(roots):
     return out, count
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def first_index(labels, ngroups):
     """Lowest particle index of each group 0..ngroups-1 (labels < 0 ignored)."""
     out = np.full(ngroups, labels.shape[0], dtype=np.int64)
@@ -399,7 +477,7 @@ def first_index(labels, ngroups):
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def brute_force_labels(pos, box, periodic, l2):
     """Reference FoF by comparing every pair (O(N^2); small N, tests only). Root per particle."""
     n = pos.shape[0]
@@ -419,31 +497,38 @@ def brute_force_labels(pos, box, periodic, l2):
     return parent
 
 
-@numba.njit(cache=True, parallel=True)
-def gather_rows(pos, order):
-    """``pos[order]`` for an (N, 3) array, in parallel."""
-    n = order.shape[0]
-    out = np.empty((n, 3))
-    for i in numba.prange(n):
+@numba.njit(cache=True, nogil=True)
+def gather_sorted(i0, i1, order, keys, pos, sorted_keys, sorted_pos):
+    """``sorted_keys = keys[order]`` and ``sorted_pos = pos[order]`` for the rows ``i0:i1``."""
+    for i in range(i0, i1):
         j = order[i]
-        out[i, 0] = pos[j, 0]
-        out[i, 1] = pos[j, 1]
-        out[i, 2] = pos[j, 2]
-    return out
+        sorted_keys[i] = keys[j]
+        sorted_pos[i, 0] = pos[j, 0]
+        sorted_pos[i, 1] = pos[j, 1]
+        sorted_pos[i, 2] = pos[j, 2]
 
 
-@numba.njit(cache=True)
-def scatter_cell_groups(cell_group, start, order, n):
-    """Group of every particle in input order, from the group of each cell."""
-    out = np.empty(n, dtype=np.int64)
-    for c in range(cell_group.shape[0]):
-        g = cell_group[c]
+@numba.njit(cache=True, nogil=True)
+def cell_first(c0, c1, start, order, first):
+    """Lowest particle index (input order) of each cell ``c0:c1`` into ``first``."""
+    for c in range(c0, c1):
+        lowest = order[start[c]]
+        for i in range(start[c] + 1, start[c + 1]):
+            if order[i] < lowest:
+                lowest = order[i]
+        first[c] = lowest
+
+
+@numba.njit(cache=True, nogil=True)
+def label_particles(c0, c1, start, order, cell_label, labels):
+    """``labels[order[i]] = cell_label[c]`` for the particles ``i`` of cells ``c0:c1`` (input order)."""
+    for c in range(c0, c1):
+        g = cell_label[c]
         for i in range(start[c], start[c + 1]):
-            out[order[i]] = g
-    return out
+            labels[order[i]] = g
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def canonical_by_size(compact, ngroups, min_members):
     """Renumber compact group ids by decreasing size, ties by lowest particle index; -1 below min.
 
@@ -489,13 +574,12 @@ def canonical_by_size(compact, ngroups, min_members):
     return out
 
 
-@numba.njit(cache=True, parallel=True)
-def argsort_keys(keys, nyz, nx):
-    """Permutation sorting ``keys`` (order within equal keys arbitrary).
+@numba.njit(cache=True, nogil=True)
+def column_order(keys, nyz, nx):
+    """Counting sort of the particles by column ``ix = key // nyz``: (order, column offsets).
 
-    A counting sort on the column ``ix = key // nyz`` (O(N), serial), then the columns sorted in
-    parallel; about 3x faster than ``np.argsort`` for 1e7 keys on two cores. Needs ``nx`` (the
-    number of columns) of the order of N or less.
+    O(N); the order within a column is the input order. Needs ``nx`` (the number of columns) of
+    the order of N or less. :func:`sort_columns` then sorts each column by key.
     """
     n = keys.shape[0]
     offsets = np.zeros(nx + 1, dtype=np.int64)
@@ -509,17 +593,41 @@ def argsort_keys(keys, nyz, nx):
         b = keys[i] // nyz
         order[fill[b]] = i
         fill[b] += 1
-    for b in numba.prange(nx):
+    return order, offsets
+
+
+@numba.njit(cache=True, nogil=True)
+def sort_columns(b0, b1, offsets, keys, nyz, order):
+    """Sort ``order`` by ``keys[order]`` within each column ``b0:b1`` of :func:`column_order` (in place).
+
+    Short columns by insertion sort, longer ones by a plain sort of (key offset, position) packed
+    in one int64 (needs ``nyz * N < 2**62``); the order within equal keys (one cell) does not matter.
+    """
+    for b in range(b0, b1):
         lo = offsets[b]
         hi = offsets[b + 1]
-        if hi - lo > 1:
-            sub = np.empty(hi - lo, dtype=np.int64)
-            for i in range(lo, hi):
-                sub[i - lo] = keys[order[i]]
-            o = np.argsort(sub)
-            tmp = np.empty(hi - lo, dtype=np.int64)
-            for i in range(hi - lo):
-                tmp[i] = order[lo + o[i]]
-            for i in range(hi - lo):
-                order[lo + i] = tmp[i]
-    return order
+        m = hi - lo
+        if m <= 1:
+            continue
+        if m <= 24:
+            for i in range(lo + 1, hi):
+                o = order[i]
+                kv = keys[o]
+                j = i - 1
+                while j >= lo and keys[order[j]] > kv:
+                    order[j + 1] = order[j]
+                    j -= 1
+                order[j + 1] = o
+            continue
+        # key offset within the column (< nyz) and position in the column packed in one int64,
+        # so that a plain sort (no indirection) orders them; the caller checks nyz * m < 2**62
+        base = keys[order[lo]] - keys[order[lo]] % nyz
+        sub = np.empty(m, dtype=np.int64)
+        for i in range(m):
+            sub[i] = (keys[order[lo + i]] - base) * m + i
+        sub.sort()
+        tmp = np.empty(m, dtype=np.int64)
+        for i in range(m):
+            tmp[i] = order[lo + sub[i] % m]
+        for i in range(m):
+            order[lo + i] = tmp[i]

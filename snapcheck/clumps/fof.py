@@ -18,12 +18,11 @@ Ploeckinger S., Nobels F. S. J., Schaller M., Schaye J., 2023, MNRAS, 528, 2930.
 from __future__ import annotations
 
 import math
-from contextlib import contextmanager
 
-import numba
 import numpy as np
 from unyt import unyt_array
 
+from .._threads import parallel_ranges
 from ..errors import InvalidParameterError, UnitError
 from ..units import to_internal
 from ..validation import worker_count, wrap_into_box
@@ -100,9 +99,7 @@ def fof(positions, linking_length=None, boxsize=None, min_members: int = 1, *, m
     weights = None if masses is None else _coerce_masses(masses, n, unitful=isinstance(positions, unyt_array))
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    with _threads(workers) as nthreads:
-        compact, ngroups = _fof_compact(pos, l, box, nthreads)
-    return _canonical(compact, ngroups, weights, min_members)
+    return _fof_labels(pos, l, box, worker_count(workers), weights, min_members)
 
 
 def relabel_groups(labels, min_members: int = 1, masses=None) -> np.ndarray:
@@ -237,8 +234,14 @@ def gadget4_search_radius(initial_radius, linking_length):
 # the work
 # ------------------------------------------------------------------------------------------
 
-def _fof_compact(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: int):
-    """Groups of ``pos`` (float64, wrapped into the box) as compact ids 0.. in arbitrary order."""
+_ROWS = 1 << 16  # particles per work item of the threaded kernels
+_CELLS = 1 << 14  # cells per work item
+_COLUMNS = 64  # grid columns per work item of the sort
+_SLABS = 16  # slabs of the union-find: a constant, so that the work does not depend on the thread count
+
+
+def _fof_labels(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: int, weights, min_members: int):
+    """FoF labels of ``pos`` (float64, wrapped into the box), numbered as :func:`fof` documents."""
     n = pos.shape[0]
     periodic = box is not None
     side = l / math.sqrt(3.0) * (1.0 - _core.CELL_MARGIN)
@@ -247,8 +250,8 @@ def _fof_compact(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: in
         origin = np.zeros(3)
         box_arr = box.astype(np.float64)
     else:
-        origin = pos.min(axis=0)
-        span = pos.max(axis=0) - origin
+        origin, top = _bounds(pos, nthreads)
+        span = top - origin
         counts = [int(s // side) + 1 for s in span]
         box_arr = np.zeros(3)
     if counts[0] * counts[1] * counts[2] > _MAX_KEY:
@@ -259,32 +262,82 @@ def _fof_compact(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: in
     cell = box / dims if periodic else np.full(3, side)
     # neighbour range in cells, with a margin for the rounding of the cell index
     k = int(max(math.ceil(l / c * (1.0 + _core.CELL_MARGIN)) for c in cell))
-    keys = _core.cell_keys(pos, origin, cell, dims, periodic)
+    keys = np.empty(n, np.int64)
+    parallel_ranges(_core.cell_keys, n, nthreads, _ROWS, pos, origin, cell, dims, keys)
     nyz = int(dims[1]) * int(dims[2])
-    if dims[0] <= 4 * n + 1024:                     # any order within a cell will do
-        order = _core.argsort_keys(keys, nyz, int(dims[0]))
+    if dims[0] <= 4 * n + 1024 and nyz * n < 2**62:  # any order within a cell will do
+        order, offsets = _core.column_order(keys, nyz, int(dims[0]))
+        parallel_ranges(_core.sort_columns, int(dims[0]), nthreads, _COLUMNS, offsets, keys, nyz, order)
+        del offsets
     else:
         order = np.argsort(keys, kind="quicksort")
-    sorted_keys = keys[order]
+    sorted_keys = np.empty(n, np.int64)
+    spos = np.empty((n, 3))
+    parallel_ranges(_core.gather_sorted, n, nthreads, _ROWS, order, keys, pos, sorted_keys, spos)
     del keys
-    spos = _core.gather_rows(pos, order)
     cell_keys, start = _core.cell_table(sorted_keys)
     del sorted_keys
-    centre, half = _core.cell_boxes(spos, start)
-    slab_start, ix_first, ix_last = _slabs(cell_keys, start, dims, k, nthreads)
-    roots = _core.link_cells(cell_keys, spos, start, centre, half, dims, k, box_arr, periodic,
-                             l * l, (l * l) * (1.0 + _core.PRUNE_MARGIN), slab_start, ix_first, ix_last)
-    del spos, centre, half
-    cell_group, ngroups = _core.compact_roots(roots)
-    return _core.scatter_cell_groups(cell_group, start, order, n), ngroups
+    ncell = cell_keys.shape[0]
+    centre = np.empty((ncell, 3))
+    half = np.empty((ncell, 3))
+    parallel_ranges(_core.cell_boxes, ncell, nthreads, _CELLS, spos, start, centre, half)
+    slab_start, ix_first, ix_last = _slabs(cell_keys, start, dims, k)
+    parent = np.arange(ncell, dtype=np.int64)
+    link = (cell_keys, spos, start, centre, half, dims, k, box_arr, periodic, l * l,
+            (l * l) * (1.0 + _core.PRUNE_MARGIN), slab_start)
+    parallel_ranges(_core.link_slabs, slab_start.shape[0] - 1, nthreads, 1, *link, _core.forward_rows(k), parent)
+    _core.link_boundaries(*link, ix_first, ix_last, parent)
+    del link, spos, centre, half
+    cell_group, ngroups = _core.compact_roots(parent)
+    del parent
+    return _number_groups(cell_group, ngroups, start, order, n, weights, min_members, nthreads)
 
 
-def _slabs(cell_keys, start, dims, k, nthreads):
+def _bounds(pos, nthreads):
+    """Lowest and highest coordinate per axis of ``pos`` (float64 (N, 3), N >= 1), in one threaded pass."""
+    nranges = (pos.shape[0] + _ROWS - 1) // _ROWS
+    lo = np.empty((nranges, 3))
+    hi = np.empty((nranges, 3))
+    parallel_ranges(_core.bounds, nranges, nthreads, 4, _ROWS, pos, lo, hi)
+    return lo.min(axis=0), hi.max(axis=0)
+
+
+def _number_groups(cell_group, ngroups, start, order, n, weights, min_members, nthreads):
+    """Particle labels from each cell's group: by decreasing size (or mass), ties by lowest particle index.
+
+    Only the groups of at least ``min_members`` are ranked (the others get -1), so the numbering
+    costs O(N) passes over the cells in parallel and a sort of the kept groups alone.
+    """
+    ncell = cell_group.shape[0]
+    first = np.empty(ncell, np.int64)
+    parallel_ranges(_core.cell_first, ncell, nthreads, _CELLS, start, order, first)
+    size = np.bincount(cell_group, weights=np.diff(start), minlength=ngroups).astype(np.int64)
+    group_first = np.full(ngroups, n, np.int64)
+    np.minimum.at(group_first, cell_group, first)
+    del first
+    keep = np.flatnonzero(size >= min_members)
+    if weights is None:
+        key = size[keep]
+    else:
+        # group masses summed over particles in input order (np.bincount), as the numbering always did
+        compact = np.empty(n, np.int64)
+        parallel_ranges(_core.label_particles, ncell, nthreads, _CELLS, start, order, cell_group, compact)
+        key = np.bincount(compact, weights=weights, minlength=ngroups)[keep]
+        del compact
+    ranked = keep[np.lexsort((group_first[keep], -key))]
+    new_id = np.full(ngroups, NO_GROUP, dtype=np.int64)
+    new_id[ranked] = np.arange(ranked.shape[0], dtype=np.int64)
+    labels = np.empty(n, np.int64)
+    parallel_ranges(_core.label_particles, ncell, nthreads, _CELLS, start, order, new_id[cell_group], labels)
+    return labels
+
+
+def _slabs(cell_keys, start, dims, k):
     """Cut the cells into runs of whole ix columns holding about equal numbers of particles."""
     ncell = cell_keys.shape[0]
     nyz = int(dims[1]) * int(dims[2])
     ix = cell_keys // nyz
-    nslab = 1 if nthreads <= 1 else 4 * nthreads
+    nslab = _SLABS
     # slabs narrower than ~4k columns would leave most of the work to the serial boundary pass
     nslab = max(1, min(nslab, int(dims[0]) // (4 * k)))
     if nslab == 1:
@@ -361,7 +414,9 @@ def _coerce_positions(positions, name, unitful):
     arr = np.ascontiguousarray(arr, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != 3:
         raise InvalidParameterError(name, arr.shape, "must have shape (N, 3)")
-    if not np.all(np.isfinite(arr)):
+    # min and max are NaN when any value is, and infinite when any value is: two flat reductions
+    # instead of an isfinite mask of the whole array
+    if arr.size and not (np.isfinite(arr.min()) and np.isfinite(arr.max())):
         bad = int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])
         raise InvalidParameterError(name, f"row {bad}", "holds a NaN or infinite coordinate")
     return arr
@@ -411,15 +466,3 @@ def check_min_members(min_members):
     if isinstance(min_members, bool) or int(min_members) != min_members or min_members < 1:
         raise InvalidParameterError("min_members", min_members, "must be a whole number >= 1")
     return int(min_members)
-
-
-@contextmanager
-def _threads(workers):
-    """Run numba's parallel loops with ``workers`` threads; yields the thread count used."""
-    n = worker_count(workers)
-    previous = numba.get_num_threads()
-    numba.set_num_threads(n)
-    try:
-        yield n
-    finally:
-        numba.set_num_threads(previous)

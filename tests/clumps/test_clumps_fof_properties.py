@@ -117,21 +117,22 @@ def test_two_clusters_just_within_the_linking_length_join_and_just_beyond_split(
 
 
 @pytest.mark.slow
-def test_thread_slabs_do_not_change_the_groups():
-    """Many slabs (the parallel path, whatever the machine's thread count) give the same groups."""
+def test_thread_slabs_do_not_change_the_groups(monkeypatch):
+    """One slab (serial), 16 (the default) or 64 slabs on 1-3 threads give the same groups as brute force."""
     rng = np.random.default_rng(3)
     centres = rng.uniform(0, 100, (60, 3))
     x = np.vstack([rng.uniform(0, 100, (8000, 3))] +
                   [c + rng.normal(0, 0.6, (200, 3)) for c in centres]) % 100.0
     for box in (100.0, None):
         l = 1.05
-        serial, n1 = F._fof_compact(np.ascontiguousarray(x), l, None if box is None else np.full(3, box), 1)
-        reference = partition(serial)
-        for threads in (2, 3, 8):
-            labels, n = F._fof_compact(np.ascontiguousarray(x), l, None if box is None else np.full(3, box), threads)
-            assert n == n1 and partition(labels) == reference
-        assert np.array_equal(fof(x, l, boxsize=box, workers=1), fof(x, l, boxsize=box, workers=2))
-        assert np.array_equal(fof(x, l, boxsize=box, workers=-1), brute_force(x, l, box))
+        reference = brute_force(x, l, box)
+        for slabs in (1, 16, 64):
+            monkeypatch.setattr(F, "_SLABS", slabs)
+            for workers in (1, 2, 3):
+                assert np.array_equal(fof(x, l, boxsize=box, workers=workers), reference)
+        # with masses: the numbering by mass is the same for any thread count too
+        m = rng.uniform(1.0, 2.0, x.shape[0])
+        assert np.array_equal(fof(x, l, boxsize=box, masses=m, workers=1), fof(x, l, boxsize=box, masses=m, workers=3))
 
 
 def test_groups_are_numbered_by_mass_when_masses_are_given():

@@ -24,6 +24,7 @@ from unyt import unyt_array
 
 from .._threads import parallel_ranges
 from ..errors import InvalidParameterError, UnitError
+from ..sph import register_kernels
 from ..units import to_internal
 from ..validation import worker_count, wrap_into_box
 from . import _fof_core as _core
@@ -34,6 +35,10 @@ NO_GROUP = -1
 """Label of a particle in no group (or in a group below ``min_members``)."""
 
 _MAX_KEY = 2**62
+
+register_kernels(_core.bounds, _core.cell_keys, _core.column_order, _core.sort_columns, _core.gather_sorted,
+                 _core.cell_table, _core.cell_boxes, _core.link_slabs, _core.link_boundaries, _core.compact_roots,
+                 _core.cell_first, _core.label_particles)
 
 
 def fof(positions, linking_length=None, boxsize=None, min_members: int = 1, *, masses=None,

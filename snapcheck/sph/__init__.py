@@ -6,8 +6,11 @@ Density
     :func:`density` (arrays), :func:`recompute_density` (a snapshot), :func:`kernel_density`
     (a kernel sum at given h), :class:`DensityResult`,
     :func:`definition_for_code`
+Compilation
+    :func:`kernels_cached`: whether numba's cache already holds the kernels of an audit
 """
 
+from ._cache_status import kernels_cached, register_kernels  # noqa: F401 - register_kernels: for snapcheck.clumps
 from ._density import (
     DensityConvergenceWarning,
     DensityResult,
@@ -24,4 +27,6 @@ __all__ = [
     # density
     "density", "kernel_density", "recompute_density", "DensityResult", "DensityConvergenceWarning",
     "definition_for_code",
+    # compilation
+    "kernels_cached",
 ]

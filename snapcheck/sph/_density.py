@@ -58,6 +58,8 @@ from ..errors import (
     UnitError,
 )
 from ..validation import box_sides, worker_count, wrap_into_box
+from . import _solve, _tree
+from ._cache_status import register_kernels
 from ._reference import density_reference
 from .kernels import Kernel, get_kernel
 
@@ -230,6 +232,9 @@ def _to_target_order(res, order, workers):
         out[key] = (flags & bit) != 0
     return out
 
+
+register_kernels(_tree._split_level, _tree._build_subtrees, _tree._pack_subtrees, _tree._gather_words,
+                 _tree._scatter_words, _tree.node_of_slots, _solve.group_guesses, _solve.solve_groups)
 
 BACKENDS = {"numba": _density_numba, "reference": density_reference}
 """Density backends by name, all with the same signature (a dict of float64 pc and Msun arrays in)."""

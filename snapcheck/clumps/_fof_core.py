@@ -373,6 +373,7 @@ def link_slabs(s0, s1, keys, pos, start, centre, half, dims, k, box, periodic, l
         The union-find forest (``arange(C)`` to start with), modified in place.
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
+    direct = periodic and not periodic  # False, typed as a plain bool: one compiled version of the helpers
     nrows = rows.shape[0]
     ptr = np.empty(nrows, dtype=np.int64)
     delta = np.empty(nrows, dtype=np.int64)
@@ -405,9 +406,9 @@ def link_slabs(s0, s1, keys, pos, start, centre, half, dims, k, box, periodic, l
                     j += 1
                 ptr[r] = j
                 while j < hi and keys[j] <= last:
-                    if not _boxes_apart(centre, half, c, j, box, False, l2_prune):
+                    if not _boxes_apart(centre, half, c, j, box, direct, l2_prune):
                         rb = _find(parent, j)
-                        if ra != rb and _cells_touch(pos, start, centre, half, c, j, box, False, l2, l2_prune):
+                        if ra != rb and _cells_touch(pos, start, centre, half, c, j, box, direct, l2, l2_prune):
                             _union(parent, ra, rb)
                             ra = min(ra, rb)
                     j += 1
@@ -440,12 +441,12 @@ def link_boundaries(keys, pos, start, centre, half, dims, k, box, periodic, l2, 
             # within k cells of a periodic face: every neighbour, its own slab's too (phase 1
             # left the wrapped pairs out); near a slab boundary: the other slabs' cells
             face = periodic and (ix < k or ix >= nx - k or iy < k or iy >= ny - k or iz < k or iz >= nz - k)
-            if face:
+            near_slab_edge = nslab > 1 and (ix < slab_ix_first[s] + k or ix > slab_ix_last[s] - k)
+            if face or near_slab_edge:
+                skip_lo = lo if not face else ncell  # a face cell links its own slab's cells too
+                skip_hi = hi if not face else ncell
                 _link_cell(c, keys, pos, start, centre, half, dims, k, box, periodic, l2,
-                           l2_prune, parent, 0, ncell, 0, 0, xs, ys, zr, ptr)
-            elif nslab > 1 and (ix < slab_ix_first[s] + k or ix > slab_ix_last[s] - k):
-                _link_cell(c, keys, pos, start, centre, half, dims, k, box, periodic, l2,
-                           l2_prune, parent, 0, ncell, lo, hi, xs, ys, zr, ptr)
+                           l2_prune, parent, 0, ncell, skip_lo, skip_hi, xs, ys, zr, ptr)
     for c in range(ncell):
         parent[c] = _find(parent, c)
 
@@ -597,6 +598,32 @@ def column_order(keys, nyz, nx):
 
 
 @numba.njit(cache=True, nogil=True)
+def _sift_down(a, root, end):
+    """Restore the max-heap property of ``a[:end]`` below ``root``."""
+    while True:
+        child = 2 * root + 1
+        if child >= end:
+            return
+        if child + 1 < end and a[child + 1] > a[child]:
+            child += 1
+        if a[root] >= a[child]:
+            return
+        a[root], a[child] = a[child], a[root]
+        root = child
+
+
+@numba.njit(cache=True, nogil=True)
+def _heap_sort(a):
+    """Sort the int64 array ``a`` in place (heap sort: small to compile, O(m log m), no recursion)."""
+    m = a.shape[0]
+    for root in range(m // 2 - 1, -1, -1):
+        _sift_down(a, root, m)
+    for end in range(m - 1, 0, -1):
+        a[0], a[end] = a[end], a[0]
+        _sift_down(a, 0, end)
+
+
+@numba.njit(cache=True, nogil=True)
 def sort_columns(b0, b1, offsets, keys, nyz, order):
     """Sort ``order`` by ``keys[order]`` within each column ``b0:b1`` of :func:`column_order` (in place).
 
@@ -625,7 +652,7 @@ def sort_columns(b0, b1, offsets, keys, nyz, order):
         sub = np.empty(m, dtype=np.int64)
         for i in range(m):
             sub[i] = (keys[order[lo + i]] - base) * m + i
-        sub.sort()
+        _heap_sort(sub)
         tmp = np.empty(m, dtype=np.int64)
         for i in range(m):
             tmp[i] = order[lo + sub[i] % m]

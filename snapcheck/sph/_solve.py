@@ -33,7 +33,7 @@ from numba import njit
 
 from ..validation import minimum_image
 from ._kernel_core import kernel_sum, mass_and_count_sums, shape
-from ._tree import gather_box_growing, gather_leaves_growing
+from ._tree import gather_leaves_growing
 
 __all__ = ["solve_groups", "group_guesses", "MAX_ITERATIONS", "MAX_GATHERS", "GUESS_TRUST", "CONVERGED", "AT_H_MIN",
            "AT_H_MAX", "STALLED"]
@@ -142,31 +142,22 @@ def _finish(count, r, m, m_i, H, kernel_id, norm, mass_weighted):
 
 
 @njit(cache=True, nogil=True)
-def _distances(count, gx, gy, gz, px, py, pz, R2, gm, buf_r, buf_m):
-    """Distances (< sqrt(R2)) and masses of the candidates around (px, py, pz) into buf_r, buf_m."""
-    n = 0
-    for j in range(count):
-        dx = gx[j] - px
-        dy = gy[j] - py
-        dz = gz[j] - pz
-        r2 = dx * dx + dy * dy + dz * dz
-        if r2 < R2:
-            buf_r[n] = math.sqrt(r2)
-            buf_m[n] = gm[j]
-            n += 1
-    return n
-
-
-@njit(cache=True, nogil=True)
 def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
-                 mass_weighted, H_min, H_max, cap_r, tol, max_iter, gx, gy, gz, gm, buf_r, buf_m):
+                 mass_weighted, H_min, H_max, cap_r, tol, max_iter, lbox, lrange, buf_r, buf_m):
     """Solve particle i with its own ball gathers (grown until the root is bracketed).
 
+    Each gather is a leaf walk around the particle itself (:func:`gather_leaves_growing` with a
+    query box of zero width) and :func:`_ball_from_leaves` from it: the same candidates in the same
+    order as a particle gather, with the code the group solve compiles anyway.
+
     Returns (H, rho, ngb, iterations, converged, at_h_min, at_h_max, stalled) and the (possibly
-    grown) work arrays gx, gy, gz, gm, buf_r, buf_m.
+    grown) work arrays lbox, lrange, buf_r, buf_m.
     """
     n_total = tpos.shape[0]
     m_i = tmass[i]
+    px = tpos[i, 0]
+    py = tpos[i, 1]
+    pz = tpos[i, 2]
     capped = False
     if R >= cap_r:
         R = cap_r
@@ -175,12 +166,13 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
     gR = 0.0
     gathers = 0
     for gathers in range(MAX_GATHERS):  # noqa: B007  (the last value is read after the loop)
-        count, gx, gy, gz, gm = gather_box_growing(tpos[i, 0], tpos[i, 1], tpos[i, 2], 0.0, 0.0, 0.0, R, tpos,
-                                                   tmass, start, end, left, lo, hi, periodic, box, gx, gy, gz, gm)
-        if buf_r.shape[0] < count:
-            buf_r = np.empty(gx.shape[0])
-            buf_m = np.empty(gx.shape[0])
-        count = _distances(count, gx, gy, gz, 0.0, 0.0, 0.0, np.inf, gm, buf_r, buf_m)
+        nl, total, lbox, lrange = gather_leaves_growing(px, py, pz, 0.0, 0.0, 0.0, R, start, end, left, lo, hi,
+                                                        periodic, box, lbox, lrange)
+        if buf_r.shape[0] < total:
+            buf_r = np.empty(2 * total)
+            buf_m = np.empty(2 * total)
+        count = _ball_from_leaves(nl, lbox, lrange, tpos, tmass, px, py, pz, 0.0, 0.0, 0.0, R * R, periodic, box,
+                                  buf_r, buf_m)
         gR = _g(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted, m_i)
         if gR >= T or capped:
             break
@@ -201,11 +193,11 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
         rho, ngb = _finish(count, buf_r, buf_m, m_i, R, kernel_id, norm, mass_weighted)
         at_max = R >= H_max
         stalled = gathers == MAX_GATHERS - 1 and not capped
-        return R, rho, ngb, 0, at_max, False, at_max, stalled, gx, gy, gz, gm, buf_r, buf_m
+        return R, rho, ngb, 0, at_max, capped and not capped, at_max, stalled, lbox, lrange, buf_r, buf_m
     H, iters, conv, at_min, stalled = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id, T,
                                                     mass_weighted, H_min, tol, max_iter)
     rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)
-    return H, rho, ngb, iters, conv, at_min, False, stalled, gx, gy, gz, gm, buf_r, buf_m
+    return H, rho, ngb, iters, conv, at_min, at_min and not at_min, stalled, lbox, lrange, buf_r, buf_m
 
 
 CONVERGED = 1
@@ -461,8 +453,10 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
                 targets[t], Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id,
                 norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m)
             if done:
-                _store(t, H, rho, ngb, iters, conv, at_min, False, stalled, out_H, out_rho, out_ngb, out_iter,
-                       out_flags)
+                # ``at_min and not at_min``: False typed as a plain bool, not as a literal, so that
+                # numba compiles one version of the helper for both call sites
+                _store(t, H, rho, ngb, iters, conv, at_min, at_min and not at_min, stalled, out_H, out_rho, out_ngb,
+                       out_iter, out_flags)
                 H_prev = H
             else:
                 r_need[t - a] = min(_grow(R, gR, T), cap_r)
@@ -477,10 +471,6 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
     if ntodo == 0:
         return
     # whatever is left: each particle with its own gathers
-    gx = np.empty(FIRST_CAPACITY)
-    gy = np.empty(FIRST_CAPACITY)
-    gz = np.empty(FIRST_CAPACITY)
-    gm = np.empty(FIRST_CAPACITY)
     for idx in range(ntodo):
         t = todo[idx]
         if r_need[t - a] > 0.0:
@@ -489,9 +479,9 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
             hg = _trusted(H_guess[t], est, trust)
             Hg = hg if hg > 0.0 else est
         R = min(max(BALL_MARGIN * Hg, H_min), cap_r)
-        H, rho, ngb, iters, conv, at_min, at_max, stalled, gx, gy, gz, gm, buf_r, buf_m = _solve_alone(
+        H, rho, ngb, iters, conv, at_min, at_max, stalled, lbox, lrange, buf_r, buf_m = _solve_alone(
             targets[t], Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
-            mass_weighted, H_min, H_max, cap_r, tol, max_iter, gx, gy, gz, gm, buf_r, buf_m)
+            mass_weighted, H_min, H_max, cap_r, tol, max_iter, lbox, lrange, buf_r, buf_m)
         _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled, out_H, out_rho, out_ngb, out_iter, out_flags)
 
 

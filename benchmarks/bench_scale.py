@@ -3,7 +3,7 @@
 The snapshots are clumpy SWIFT snapshots with 16 member files and a cell table (6.25 kpc cells),
 written with :func:`snapcheck.io.write.write_swift`: one galaxy of ``--base`` gas particles (+10 %
 stars) tiled k times on a lattice of 100 kpc, so that the density distribution is the same at every
-size. The galaxy is /work/shared/bench/gen_data.py's ``make_gas``/``make_stars`` when that file is
+size. The galaxy is ../shared/bench/gen_data.py's (beside the repository) ``make_gas``/``make_stars`` when that file is
 there (``--gen-data``), else an exponential disc with Plummer clumps made here. Stored h: the SPH
 solve with h_min = 50 pc (dense gas clamped there, as in the paper's runs), solved once for the
 base galaxy and tiled with it.
@@ -231,7 +231,8 @@ def main():
     ap.add_argument("--base", type=float, default=1e6, help="gas particles of the tiled galaxy")
     ap.add_argument("--modes", nargs="+", default=["inmem", "serial", "dask"])
     ap.add_argument("--outdir", default="bench_scale_data")
-    ap.add_argument("--gen-data", default="/work/shared/bench/gen_data.py")
+    ap.add_argument("--gen-data", default=os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
+                                                                         "..", "..", "shared", "bench", "gen_data.py")))
     ap.add_argument("--repeat", type=int, default=1, help="rounds over the modes (alternated), for medians")
     ap.add_argument("--run", nargs=2, metavar=("MODE", "PATH"), help=argparse.SUPPRESS)
     a = ap.parse_args()

@@ -52,8 +52,8 @@ GUESS_TRUST = 2.0  # a given starting support is used only within this factor of
 GROW_MIN = 1.25  # bounds on the growth of a ball radius that did not bracket the root
 GROW_MAX = 4.0
 NEWTON_SHRINK = 0.5  # a Newton step must be below this fraction of the step two iterations back
-FIRST_CAPACITY = 1024  # starting size of the candidate buffers (grown x4 when too small)
-FIRST_LEAVES = 128  # starting size of a group's leaf list (grown x4 when too small)
+FIRST_CAPACITY = 4096  # starting size of the candidate buffers (grown when too small; kept across groups)
+FIRST_LEAVES = 512  # starting size of a group's leaf list (x4 when too small; kept across groups): ~130 at 1e6
 
 
 @njit(cache=True, nogil=True)
@@ -143,7 +143,7 @@ def _finish(count, r, m, m_i, H, kernel_id, norm, mass_weighted):
 
 @njit(cache=True, nogil=True)
 def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
-                 mass_weighted, H_min, H_max, cap_r, tol, max_iter, lbox, lrange, buf_r, buf_m):
+                 mass_weighted, H_min, H_max, cap_r, tol, max_iter, lbox, lrange, buf_r, buf_m, sel):
     """Solve particle i with its own ball gathers (grown until the root is bracketed).
 
     Each gather is a leaf walk around the particle itself (:func:`gather_leaves_growing` with a
@@ -151,7 +151,7 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
     order as a particle gather, with the code the group solve compiles anyway.
 
     Returns (H, rho, ngb, iterations, converged, at_h_min, at_h_max, stalled) and the (possibly
-    grown) work arrays lbox, lrange, buf_r, buf_m.
+    grown) work arrays lbox, lrange, buf_r, buf_m, sel.
     """
     n_total = tpos.shape[0]
     m_i = tmass[i]
@@ -168,11 +168,13 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
     for gathers in range(MAX_GATHERS):  # noqa: B007  (the last value is read after the loop)
         nl, total, lbox, lrange = gather_leaves_growing(px, py, pz, 0.0, 0.0, 0.0, R, start, end, left, lo, hi,
                                                         periodic, box, lbox, lrange)
+        if sel.shape[0] < nl:
+            sel = np.empty(lbox.shape[0], np.int64)
         if buf_r.shape[0] < total:
             buf_r = np.empty(2 * total)
             buf_m = np.empty(2 * total)
         count = _ball_from_leaves(nl, lbox, lrange, tpos, tmass, px, py, pz, 0.0, 0.0, 0.0, R * R, periodic, box,
-                                  buf_r, buf_m)
+                                  buf_r, buf_m, sel)
         gR = _g(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted, m_i)
         if gR >= T or capped:
             break
@@ -193,11 +195,11 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
         rho, ngb = _finish(count, buf_r, buf_m, m_i, R, kernel_id, norm, mass_weighted)
         at_max = R >= H_max
         stalled = gathers == MAX_GATHERS - 1 and not capped
-        return R, rho, ngb, 0, at_max, capped and not capped, at_max, stalled, lbox, lrange, buf_r, buf_m
+        return R, rho, ngb, 0, at_max, capped and not capped, at_max, stalled, lbox, lrange, buf_r, buf_m, sel
     H, iters, conv, at_min, stalled = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id, T,
                                                     mass_weighted, H_min, tol, max_iter)
     rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)
-    return H, rho, ngb, iters, conv, at_min, at_min and not at_min, stalled, lbox, lrange, buf_r, buf_m
+    return H, rho, ngb, iters, conv, at_min, at_min and not at_min, stalled, lbox, lrange, buf_r, buf_m, sel
 
 
 CONVERGED = 1
@@ -275,10 +277,20 @@ def solve_groups(g0, g1, targets, group_start, group_guess, tpos, tmass, start, 
         half_box = 0.5 * min(box[0], min(box[1], box[2]))
         cap_r = half_box * (1.0 - 1e-12)
     cap_r = min(cap_r, H_max)
+    # work arrays shared by the range's groups (grown when a group needs more): a walk that
+    # overflows its leaf list is walked again, so they start large enough for most groups
+    lbox = np.empty((FIRST_LEAVES, 9))
+    lrange = np.empty((FIRST_LEAVES, 3), np.int64)
+    buf_r = np.empty(FIRST_CAPACITY)
+    buf_m = np.empty(FIRST_CAPACITY)
+    sel = np.empty(FIRST_LEAVES, np.int64)
+    todo = np.empty(64, np.int64)
+    r_need = np.empty(64)
     for g in range(g0, g1):
-        _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
-                     kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box,
-                     out_H, out_rho, out_ngb, out_iter, out_flags)
+        lbox, lrange, buf_r, buf_m, sel, todo, r_need = _solve_group(
+            g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id,
+            norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box, out_H, out_rho,
+            out_ngb, out_iter, out_flags, lbox, lrange, buf_r, buf_m, sel, todo, r_need)
 
 
 @njit(cache=True, nogil=True)
@@ -289,20 +301,23 @@ def _trusted(h_guess, estimate, trust):
     return 0.0
 
 
-@njit(cache=True, nogil=True)
-def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2, periodic, box, buf_r, buf_m):
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2, periodic, box, buf_r, buf_m, sel):
     """Distances (< sqrt(R2)) and masses of the particles around ``c + p`` from a group's leaves.
 
     ``(px, py, pz)`` is the particle's offset from the group centre ``(cx, cy, cz)``; ``lbox`` and
     ``lrange`` come from :func:`snapcheck.sph._tree.gather_leaves` around that centre. A leaf is
     read only if its box overlaps the ball, so a particle tests its ~20 overlapping leaves' particles
-    instead of all of the group's candidates. The separations are formed as ``(x_k - c + shift) - p``,
-    the same operations (in the same leaf order) as a minimum-image gather around ``c`` followed by a
-    filter, so the sums do not depend on how the candidates were found. Returns the count in
-    ``buf_r[:count]``, ``buf_m[:count]`` (their capacity must exceed the number of particles in the leaves).
+    instead of all of the group's candidates. The leaves are first selected into ``sel`` (int64,
+    capacity at least ``nl``) without a branch per leaf, then read in their listed order; a leaf's
+    separations are formed as ``x_k + ((shift - c) - p)`` in a loop LLVM vectorises, and then
+    compacted. The candidates and their order depend only on the particle, its ball and the
+    listed leaves, so the sums do not depend on the thread count. Returns the count in
+    ``buf_r[:count]``, ``buf_m[:count]`` (their capacity must exceed the number of particles in the
+    leaves).
     """
     R2box = R2 * (1.0 + 1e-9)  # a leaf is skipped only when clearly outside (rounding)
-    n = 0
+    ns = 0
     for leaf in range(nl):
         ex = lbox[leaf, 0] - px
         ey = lbox[leaf, 1] - py
@@ -317,21 +332,31 @@ def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2,
         gx = max(abs(ex) - lbox[leaf, 3], 0.0)
         gy = max(abs(ey) - lbox[leaf, 4], 0.0)
         gz = max(abs(ez) - lbox[leaf, 5], 0.0)
-        if gx * gx + gy * gy + gz * gz >= R2box:
-            continue
+        sel[ns] = leaf  # branch-free selection: always write, advance when the box is within reach
+        ns += gx * gx + gy * gy + gz * gz < R2box
+    n = 0
+    for s in range(ns):
+        leaf = sel[s]
         k0 = lrange[leaf, 0]
         k1 = lrange[leaf, 1]
         if lrange[leaf, 2] == 1:
-            sx = lbox[leaf, 6]
-            sy = lbox[leaf, 7]
-            sz = lbox[leaf, 8]
-            for k in range(k0, k1):  # branch-free compaction: always write, advance when inside
-                dx = (tpos[k, 0] - cx + sx) - px
-                dy = (tpos[k, 1] - cy + sy) - py
-                dz = (tpos[k, 2] - cz + sz) - pz
-                r2 = dx * dx + dy * dy + dz * dz
+            # one offset per axis, (shift - centre) - particle offset, added to each position
+            ox = (lbox[leaf, 6] - cx) - px
+            oy = (lbox[leaf, 7] - cy) - py
+            oz = (lbox[leaf, 8] - cz) - pz
+            # the leaf's squared separations first, into the slots from n on (a loop without a
+            # carried index, which LLVM vectorises), then compacted in place (never ahead of them)
+            for j in range(k1 - k0):
+                k = k0 + j
+                dx = tpos[k, 0] + ox
+                dy = tpos[k, 1] + oy
+                dz = tpos[k, 2] + oz
+                buf_r[n + j] = dx * dx + dy * dy + dz * dz
+            n0 = n
+            for j in range(k1 - k0):  # branch-free compaction: always write, advance when inside
+                r2 = buf_r[n0 + j]
                 buf_r[n] = r2
-                buf_m[n] = tmass[k]
+                buf_m[n] = tmass[k0 + j]
                 n += r2 < R2
         else:
             for k in range(k0, k1):
@@ -367,7 +392,7 @@ def _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r):
 
 @njit(cache=True, nogil=True)
 def _solve_in_group(i, Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id, norm, T,
-                    mass_weighted, H_min, tol, max_iter, buf_r, buf_m):
+                    mass_weighted, H_min, tol, max_iter, buf_r, buf_m, sel):
     """Solve particle i from its group's leaves, growing its ball up to the group radius Rg.
 
     Returns (done, H, rho, ngb, iterations, converged, at_h_min, stalled, R, g(R)); when ``done``
@@ -381,7 +406,7 @@ def _solve_in_group(i, Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz,
     gR = 0.0
     for _ in range(MAX_GATHERS):
         count = _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R * R, periodic, box,
-                                  buf_r, buf_m)
+                                  buf_r, buf_m, sel)
         gR, dgR = kernel_sum(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted)
         if mass_weighted:
             gR /= m_i
@@ -414,29 +439,33 @@ def _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled, out_H, out_rho,
 @njit(cache=True, nogil=True)
 def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
                  kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box,
-                 out_H, out_rho, out_ngb, out_iter, out_flags):
-    """One group of :func:`solve_groups` .
+                 out_H, out_rho, out_ngb, out_iter, out_flags, lbox, lrange, buf_r, buf_m, sel, todo, r_need):
+    """One group of :func:`solve_groups`.
 
     Up to GROUP_ATTEMPTS walks list the leaves around the group's box (radius grown for the
     particles whose root lay beyond it); what is left is solved with the particle's own gathers.
+    The work arrays (leaf lists, candidate buffers, the group's pending list) come from the
+    caller and go back to it, grown if this group needed more.
     """
     a = group_start[g]
     b = group_start[g + 1]
     est = group_guess[g]
     cx, cy, cz, wx, wy, wz, Rg = _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r)
     half_diag = math.sqrt(wx * wx + wy * wy + wz * wz)
-    todo = np.arange(a, b)
     ntodo = b - a
-    r_need = np.zeros(b - a)
-    lbox = np.empty((FIRST_LEAVES, 9))
-    lrange = np.empty((FIRST_LEAVES, 3), np.int64)
-    buf_r = np.empty(FIRST_CAPACITY)
-    buf_m = np.empty(FIRST_CAPACITY)
+    if todo.shape[0] < ntodo:
+        todo = np.empty(2 * ntodo, np.int64)
+        r_need = np.empty(2 * ntodo)
+    for idx in range(ntodo):
+        todo[idx] = a + idx
+        r_need[idx] = 0.0
     for attempt in range(GROUP_ATTEMPTS):
         if periodic and half_diag + Rg >= 0.9 * half_box:
             break  # too close to half the box for a shared minimum image: solve alone
         nl, total, lbox, lrange = gather_leaves_growing(cx, cy, cz, wx, wy, wz, Rg, start, end, left, lo, hi,
                                                         periodic, box, lbox, lrange)
+        if sel.shape[0] < nl:
+            sel = np.empty(lbox.shape[0], np.int64)
         if buf_r.shape[0] < total:
             buf_r = np.empty(2 * total)
             buf_m = np.empty(2 * total)
@@ -451,7 +480,7 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
                 Hg = given if given > 0.0 else (H_prev if H_prev > 0.0 else est)
             done, H, rho, ngb, iters, conv, at_min, stalled, R, gR = _solve_in_group(
                 targets[t], Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id,
-                norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m)
+                norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m, sel)
             if done:
                 # ``at_min and not at_min``: False typed as a plain bool, not as a literal, so that
                 # numba compiles one version of the helper for both call sites
@@ -469,7 +498,7 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
         for idx in range(ntodo):
             Rg = max(Rg, r_need[todo[idx] - a])
     if ntodo == 0:
-        return
+        return lbox, lrange, buf_r, buf_m, sel, todo, r_need
     # whatever is left: each particle with its own gathers
     for idx in range(ntodo):
         t = todo[idx]
@@ -479,10 +508,11 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
             hg = _trusted(H_guess[t], est, trust)
             Hg = hg if hg > 0.0 else est
         R = min(max(BALL_MARGIN * Hg, H_min), cap_r)
-        H, rho, ngb, iters, conv, at_min, at_max, stalled, lbox, lrange, buf_r, buf_m = _solve_alone(
+        H, rho, ngb, iters, conv, at_min, at_max, stalled, lbox, lrange, buf_r, buf_m, sel = _solve_alone(
             targets[t], Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
-            mass_weighted, H_min, H_max, cap_r, tol, max_iter, lbox, lrange, buf_r, buf_m)
+            mass_weighted, H_min, H_max, cap_r, tol, max_iter, lbox, lrange, buf_r, buf_m, sel)
         _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled, out_H, out_rho, out_ngb, out_iter, out_flags)
+    return lbox, lrange, buf_r, buf_m, sel, todo, r_need
 
 
 @njit(cache=True, nogil=True)

@@ -50,7 +50,7 @@ def test_ball_from_the_group_leaves_is_the_brute_force_ball(n, clumped):
             p = rng.uniform(-1.0, 1.0, 3) * half
             R = rng.uniform(0.3, 1.0) * radius
             count = _solve._ball_from_leaves(nl, lbox, lrange, tpos, tmass, *centre, *p, R * R, True, box,
-                                             buf_r, buf_m)
+                                             buf_r, buf_m, np.empty(nl, np.int64))
             expected = _brute_ball(pos, (centre + p) % BOX, R)
             np.testing.assert_allclose(np.sort(buf_r[:count]), expected, rtol=1e-12, atol=1e-9)
     if not clumped:

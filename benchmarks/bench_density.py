@@ -250,10 +250,11 @@ def time_split(pos) -> dict:
 
     @numba.njit
     def parts(gs, tpos, tmass, start, end, left, lo, hi, box, H, iters, filt, sums):
-        lb = np.empty((128, 9))
-        lr = np.empty((128, 3), np.int64)
-        br = np.empty(1024)
-        bm = np.empty(1024)
+        lb = np.empty((512, 9))
+        lr = np.empty((512, 3), np.int64)
+        sel = np.empty(512, np.int64)
+        br = np.empty(4096)
+        bm = np.empty(4096)
         zero = np.zeros(tpos.shape[0])
         tg = np.arange(tpos.shape[0])
         acc = 0.0
@@ -266,10 +267,12 @@ def time_split(pos) -> dict:
             if br.shape[0] < total:
                 br = np.empty(2 * total)
                 bm = np.empty(2 * total)
+            if sel.shape[0] < nl:
+                sel = np.empty(lb.shape[0], np.int64)
             for i in range(a, b) if filt else range(0):
                 R = 1.1 * H[i]
                 c = _solve._ball_from_leaves(nl, lb, lr, tpos, tmass, cx, cy, cz, tpos[i, 0] - cx, tpos[i, 1] - cy,
-                                             tpos[i, 2] - cz, R * R, True, box, br, bm)
+                                             tpos[i, 2] - cz, R * R, True, box, br, bm, sel)
                 for _ in range(1 + iters[i] if sums else 0):
                     acc += kernel_sum(c, br, bm, 1.0 / H[i], 0, False)[0]
                 if sums:
@@ -279,40 +282,36 @@ def time_split(pos) -> dict:
     kern = get_kernel("wendland_c2")
     n_ngb = 4.0 * np.pi / 3.0 * (kern.gamma_k * 1.2348) ** 3
     box = np.ascontiguousarray(SETUP["box"], dtype=np.float64)
-    previous = numba.get_num_threads()
-    numba.set_num_threads(1)
-    try:
-        d = density(pos * unyt.pc, SETUP["mass"] * unyt.Msun, boxsize=box * unyt.pc, workers=1)
-        out = {}
+    d = density(pos * unyt.pc, SETUP["mass"] * unyt.Msun, boxsize=box * unyt.pc, workers=1)
+    out = {}
+    c0 = time.process_time()
+    perm, start, end, left, lo, hi = build_tree(pos, _density._LEAFSIZE)
+    out["tree build"] = time.process_time() - c0
+    c0 = time.process_time()
+    tpos = np.ascontiguousarray(pos[perm])
+    tmass = np.full(len(pos), SETUP["mass"])
+    nodes = group_nodes(start, end, left, _density._GROUP_MAX)
+    gs = np.concatenate((start[nodes], [len(pos)])).astype(np.int64)
+    gg = _solve.group_guesses(start, end, left, lo, hi, n_ngb)[nodes]
+    out["tree order, groups, estimates"] = time.process_time() - c0
+    H = np.ascontiguousarray(d.kernel_support.d[perm])
+    iters = np.ascontiguousarray(d.iterations[perm])
+    K = len(pos)
+    res = [np.empty(K), np.empty(K), np.empty(K), np.zeros(K, np.uint8), np.zeros(K, np.uint8)]
+    c0 = time.process_time()
+    _solve.solve_groups(0, len(nodes), np.arange(K), gs, gg, tpos, tmass, start, end, left, lo, hi, True, box,
+                        kern.kernel_id,
+                        kern.norm, n_ngb, False, 0.0, np.inf, np.zeros(K), 1e-4, _solve.MAX_ITERATIONS,
+                        _solve.GUESS_TRUST, *res)
+    out["solve (whole)"] = time.process_time() - c0
+    parts(gs[:3], tpos, tmass, start, end, left, lo, hi, box, H, iters, True, True)  # compile
+    for name, filt, sums in (("walks", False, False), ("walks + 1 filter", True, False),
+                             ("walks + 1 filter + kernel sums", True, True)):
         c0 = time.process_time()
-        perm, start, end, left, lo, hi = build_tree(pos, _density._LEAFSIZE)
-        out["tree build"] = time.process_time() - c0
-        c0 = time.process_time()
-        tpos = np.ascontiguousarray(pos[perm])
-        tmass = np.full(len(pos), SETUP["mass"])
-        nodes = group_nodes(start, end, left, _density._GROUP_MAX)
-        gs = np.concatenate((start[nodes], [len(pos)])).astype(np.int64)
-        gg = _solve.group_guesses(start, end, left, lo, hi, n_ngb)[nodes]
-        out["tree order, groups, estimates"] = time.process_time() - c0
-        H = np.ascontiguousarray(d.kernel_support.d[perm])
-        iters = np.ascontiguousarray(d.iterations[perm])
-        K = len(pos)
-        res = [np.empty(K), np.empty(K), np.empty(K), np.zeros(K, np.int64)] + [np.zeros(K, bool) for _ in range(4)]
-        c0 = time.process_time()
-        _solve.solve_groups(np.arange(K), gs, gg, tpos, tmass, start, end, left, lo, hi, True, box, kern.kernel_id,
-                            kern.norm, n_ngb, False, 0.0, np.inf, np.zeros(K), 1e-4, _solve.MAX_ITERATIONS,
-                            _solve.GUESS_TRUST, *res)
-        out["solve (whole)"] = time.process_time() - c0
-        parts(gs[:3], tpos, tmass, start, end, left, lo, hi, box, H, iters, True, True)  # compile
-        for name, filt, sums in (("walks", False, False), ("walks + 1 filter", True, False),
-                                 ("walks + 1 filter + kernel sums", True, True)):
-            c0 = time.process_time()
-            parts(gs, tpos, tmass, start, end, left, lo, hi, box, H, iters, filt, sums)
-            out[name] = time.process_time() - c0
-        out["groups"] = len(nodes)
-        out["mean Newton steps"] = float(d.iterations.mean())
-    finally:
-        numba.set_num_threads(previous)
+        parts(gs, tpos, tmass, start, end, left, lo, hi, box, H, iters, filt, sums)
+        out[name] = time.process_time() - c0
+    out["groups"] = len(nodes)
+    out["mean Newton steps"] = float(d.iterations.mean())
     return out
 
 

@@ -2,21 +2,30 @@
 
 Methods (each optional except snapcheck; missing ones are reported and skipped):
 
-- ``snapcheck``: :func:`snapcheck.clumps.fof` (union-find over grid cells, numba, all threads);
+- ``snapcheck``: :func:`snapcheck.clumps.fof` (union-find over grid cells, numba, all threads),
+  unyt positions and linking length as a user passes them, timed after a warm-up call on 1,000
+  particles (numba's cache already loaded);
+- ``snapcheck_cold``: the same, timed as the first call of a fresh process: numba's start-up in
+  the process and the loading of the cached kernels are included (the cache itself is warm: run
+  ``snapcheck`` once first, or any FoF call, so that nothing compiles);
 - ``scipy``: ``cKDTree.query_pairs`` + ``scipy.sparse.csgraph.connected_components`` (a pair list);
 - ``pyfof``: ``pyfof.friends_of_friends`` (R-tree, C++; needs Debian's libboost-dev to build);
 - ``kdcount``: ``kdcount.cluster.fof`` (kd-tree, C), tree construction included.
 
 Every measurement runs in a fresh subprocess, so that methods don't share memory or caches: the
 subprocess loads the positions, imports its library, warms up on 1,000 particles (numba's cache
-load for snapcheck), then times one call. Peak memory is the process's peak RSS during the call
+load for snapcheck; not for ``snapcheck_cold``), then times one call. Peak memory is the process's peak RSS during the call
 (Linux's VmHWM, reset just before it) minus its RSS just before the call, i.e. what the FoF
 itself needed on top of the input. Methods are interleaved (snapcheck, scipy, pyfof, kdcount, snapcheck, ...) and the
-table shows medians over the repetitions and each method's time as a multiple of snapcheck's.
+table shows medians over the repetitions, each method's time as a multiple of snapcheck's and of
+kdcount's, and the median of the pairwise ratios snapcheck_cold / kdcount (same repetition).
 
-The particles (:func:`clumped_stars`): half in an exponential disc (scale length 3 kpc, scale
-height 300 pc), half in Plummer clumps of ~1,000 stars with scale radii of 10-40 pc, the kind of
-data the paper's FoF runs on (Fig. 9); linking length 25 pc. The pair list of the scipy method
+Two particle sets (``--sets``): ``clumps`` (:func:`clumped_stars`): half in an exponential disc
+(scale length 3 kpc, scale height 300 pc), half in Plummer clumps of ~1,000 stars with scale radii
+of 10-40 pc, the kind of data the paper's FoF runs on (Fig. 9); and ``gen_data``: the
+``stars_<N>.npy`` of ``../shared/bench/gen_data.py`` (beside the repository; ``--gen-data``),
+made with its own function and seed (half a thick disc, half Plummer clusters of 10-3,000 stars
+with 10-80 pc scale radii), the set the issues' targets are measured on. Linking length 25 pc. The pair list of the scipy method
 grows with the number of close pairs (7.5e7 at 1e6 particles), so it is skipped above
 ``--scipy-max`` particles (default 2e6). Each method's number of groups
 with at least 50 members is printed as a check that all methods found the same clumps
@@ -24,7 +33,8 @@ with at least 50 members is printed as a check that all methods found the same c
 
 Run::
 
-    python benchmarks/bench_fof.py                    # 1e5 and 1e6, 3 repetitions
+    python benchmarks/bench_fof.py                    # 1e5 and 1e6, both sets, 3 repetitions
+    python benchmarks/bench_fof.py --sets gen_data --sizes 1e6 1e7 --repeat 3 --methods snapcheck snapcheck_cold kdcount
     python benchmarks/bench_fof.py --sizes 1e7 --repeat 1 --methods snapcheck kdcount pyfof
 """
 
@@ -42,7 +52,9 @@ from pathlib import Path
 
 import numpy as np
 
-METHODS = ("snapcheck", "scipy", "pyfof", "kdcount")
+METHODS = ("snapcheck", "snapcheck_cold", "scipy", "pyfof", "kdcount")
+SETS = ("clumps", "gen_data")
+GEN_DATA = Path(__file__).resolve().parents[2] / "shared" / "bench" / "gen_data.py"
 LINK_PC = 25.0
 MIN_MEMBERS = 50
 
@@ -80,13 +92,32 @@ def clumped_stars(n: int, seed: int = 42) -> np.ndarray:
 # one measurement (runs in the subprocess)
 # ------------------------------------------------------------------------------------------
 
-def _run_snapcheck(x):
+def gen_data_stars(n: int, gen_data: Path) -> np.ndarray:
+    """Positions in pc of gen_data.py's ``stars_<n>.npy`` (its ``make_stars`` with its default seed)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("gen_data", gen_data)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    stars, _ = module.make_stars(n, 2930 + 7 * n)  # gen_data.py's --seed default and its per-size seed
+    return np.ascontiguousarray(stars[:, :3] * 1e3)
+
+
+def _run_snapcheck(x, warm=True):
+    import unyt
+
     from snapcheck.clumps import fof
 
-    fof(x[:1000], LINK_PC)                                  # numba: load the compiled cache
+    xu, link = unyt.unyt_array(x, "pc"), LINK_PC * unyt.pc
+    if warm:
+        fof(xu[:1000], link)                                 # numba: start and load the compiled cache
     def run():
-        return fof(x, LINK_PC)
+        return fof(xu, link, min_members=MIN_MEMBERS)
     return run, lambda labels: labels
+
+
+def _run_snapcheck_cold(x):
+    return _run_snapcheck(x, warm=False)
 
 
 def _run_scipy(x):
@@ -171,7 +202,8 @@ def _worker(method: str, path: str) -> dict:
 # ------------------------------------------------------------------------------------------
 
 def _available(method: str) -> bool:
-    module = {"snapcheck": "snapcheck", "scipy": "scipy.spatial", "pyfof": "pyfof", "kdcount": "kdcount"}[method]
+    module = {"snapcheck": "snapcheck", "snapcheck_cold": "snapcheck", "scipy": "scipy.spatial", "pyfof": "pyfof",
+              "kdcount": "kdcount"}[method]
     try:
         __import__(module)
         return True
@@ -197,6 +229,10 @@ def main(argv=None) -> int:
     parser.add_argument("--sizes", nargs="+", default=["1e5", "1e6"], help="particle numbers (default 1e5 1e6)")
     parser.add_argument("--repeat", type=int, default=3, help="repetitions per method and size (default 3)")
     parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--sets", nargs="+", default=list(SETS), choices=SETS,
+                        help="particle sets (default: both): bench_fof's clumps, gen_data.py's stars")
+    parser.add_argument("--gen-data", type=Path, default=GEN_DATA,
+                        help="gen_data.py of the shared benchmark sets (default: ../shared/bench beside the repository)")
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds per measurement (default 900)")
     parser.add_argument("--scipy-max", type=float, default=2e6,
                         help="skip the scipy pair list above this many particles (default 2e6)")
@@ -212,45 +248,59 @@ def main(argv=None) -> int:
         print(f"# {m}: not installed, skipped (pip install {m}; pyfof needs libboost-dev)")
     print(f"# {os.cpu_count()} CPUs; numba threads: "
           f"{os.environ.get('NUMBA_NUM_THREADS', 'default (all)')}; linking length {LINK_PC} pc")
+    if "gen_data" in args.sets and not args.gen_data.exists():
+        parser.error(f"--gen-data {args.gen_data}: not found (the gen_data set needs ../shared/bench/gen_data.py)")
     records = []
     with tempfile.TemporaryDirectory() as tmp:
-        for size in args.sizes:
-            n = int(float(size))
-            path = str(Path(tmp) / f"stars_{n}.npy")
-            np.save(path, clumped_stars(n))
-            for rep in range(args.repeat):
-                for method in methods:
-                    if method == "scipy" and n > args.scipy_max:
-                        rec = {"method": method, "error": f"skipped above --scipy-max {args.scipy_max:.0e}"}
-                    else:
-                        rec = _measure(method, path, args.timeout)
-                    rec.update(n=n, rep=rep)
-                    records.append(rec)
-                    msg = rec.get("error") or f"{rec['seconds']:.3f} s, +{rec['peak_extra_MB']:.0f} MB"
-                    print(f"#   n={n:.0e} rep {rep} {method:9s} {msg}", flush=True)
-    _table(records, methods, args.sizes)
+        for which in args.sets:
+            for size in args.sizes:
+                n = int(float(size))
+                path = str(Path(tmp) / f"{which}_{n}.npy")
+                np.save(path, clumped_stars(n) if which == "clumps" else gen_data_stars(n, args.gen_data))
+                for rep in range(args.repeat):
+                    for method in methods:
+                        if method == "scipy" and n > args.scipy_max:
+                            rec = {"method": method, "error": f"skipped above --scipy-max {args.scipy_max:.0e}"}
+                        else:
+                            rec = _measure(method, path, args.timeout)
+                        rec.update(n=n, rep=rep, set=which)
+                        records.append(rec)
+                        msg = rec.get("error") or f"{rec['seconds']:.3f} s, +{rec['peak_extra_MB']:.0f} MB"
+                        print(f"#   {which} n={n:.0e} rep {rep} {method:14s} {msg}", flush=True)
+                os.remove(path)
+    for which in args.sets:
+        _table([r for r in records if r['set'] == which], methods, args.sizes, which)
     if args.json:
         Path(args.json).write_text(json.dumps(records, indent=1))
     return 0
 
 
-def _table(records, methods, sizes):
-    print(f"\n{'N':>8s} {'method':10s} {'median s':>9s} {'x snapcheck':>11s} {'peak MB':>8s} "
-          f"{'groups>=50':>10s} {'largest':>8s} {'runs':>4s}")
+def _table(records, methods, sizes, which):
+    print(f"\n{which}: {'N':>8s} {'method':14s} {'median s':>9s} {'x snapcheck':>11s} {'/ kdcount':>9s} "
+          f"{'peak MB':>8s} {'groups>=50':>10s} {'largest':>8s} {'runs':>4s}")
     for size in sizes:
         n = int(float(size))
         ok = {m: [r for r in records if r["n"] == n and r["method"] == m and "error" not in r] for m in methods}
-        base = statistics.median(r["seconds"] for r in ok["snapcheck"]) if ok.get("snapcheck") else float("nan")
+        med = {m: statistics.median(r["seconds"] for r in ok[m]) if ok[m] else float("nan") for m in methods}
+        base = med.get("snapcheck", float("nan"))
+        kd = med.get("kdcount", float("nan"))
         for m in methods:
             runs = ok[m]
             if not runs:
                 err = next((r["error"] for r in records if r["n"] == n and r["method"] == m), "no run")
-                print(f"{n:8.0e} {m:10s} {'-':>9s} {'-':>11s} {'-':>8s} {'-':>10s} {'-':>8s}    0  ({err})")
+                print(f"{'':>{len(which) + 1}s} {n:8.0e} {m:14s} {'-':>9s} {'-':>11s} {'-':>9s} {'-':>8s} {'-':>10s} "
+                      f"{'-':>8s}    0  ({err})")
                 continue
-            t = statistics.median(r["seconds"] for r in runs)
+            t = med[m]
             mem = statistics.median(r["peak_extra_MB"] for r in runs)
-            print(f"{n:8.0e} {m:10s} {t:9.3f} {t / base:11.2f} {mem:8.0f} "
+            print(f"{'':>{len(which) + 1}s} {n:8.0e} {m:14s} {t:9.3f} {t / base:11.2f} {t / kd:9.2f} {mem:8.0f} "
                   f"{runs[0]['groups_ge_min']:10d} {runs[0]['largest']:8d} {len(runs):4d}")
+        if ok.get("kdcount"):
+            cold = ok.get("snapcheck_cold", [])
+            pairs = [(a["seconds"], b["seconds"]) for a, b in zip(cold, ok["kdcount"][:len(cold)], strict=True)]
+            if pairs:
+                print(f"{'':>{len(which) + 1}s} {n:8.0e} snapcheck_cold / kdcount, pairwise median: "
+                      f"{statistics.median(a / b for a, b in pairs):.2f}")
 
 
 if __name__ == "__main__":

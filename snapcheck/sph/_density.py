@@ -142,15 +142,17 @@ class DensityResult:
 def _solve_groups_of(tree_order, targets, n, start, end, left):
     """Targets in tree order and their groups (runs sharing a group node of :func:`group_nodes`).
 
-    Returns ``order`` (targets[order] is in tree order), ``ttree`` (their tree slots),
-    ``group_start`` (group boundaries in ``ttree``) and ``group_node`` (each group's node).
+    Returns ``order`` (targets[order] is in tree order), ``ttree`` (their tree slots; empty when
+    every particle is a target: slot t is target t), ``group_start`` (group boundaries in the
+    targets' tree order) and ``group_node`` (each group's node).
     """
     from ._tree import group_nodes, node_of_slots
 
     nodes = group_nodes(start, end, left, _GROUP_MAX)
     K = targets.shape[0]
-    if K == n:  # every particle (targets = arange): tree order is perm itself, groups are the nodes
-        return tree_order, np.arange(n, dtype=np.int64), np.concatenate((start[nodes], [n])).astype(np.int64), nodes
+    if K == n:  # every particle (targets = arange): tree order is perm itself, groups are the nodes, and
+        # the solver's targets are the slots themselves (an empty array says so: no arange of N held)
+        return tree_order, np.empty(0, np.int64), np.concatenate((start[nodes], [n])).astype(np.int64), nodes
     rank = np.empty(n, np.int64)
     rank[tree_order] = np.arange(n)
     ttree = rank[targets]
@@ -163,23 +165,26 @@ def _solve_groups_of(tree_order, targets, n, start, end, left):
     return order, ttree, group_start, owner[group_start[:-1]]
 
 
-def _density_numba(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, targets, progress):
+def _density_numba(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, progress):
     """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over groups of targets, on ``workers`` threads.
 
     ``inputs`` (``"pos"`` pc, ``"mass"`` Msun, ``"guess"``: starting supports of the targets in pc
-    or None) is emptied as the arrays are used up: the build reorders the positions in place
-    (they become the tree-order copy) and the solve keeps only tree-order copies of the rest.
+    or None, ``"targets"``: the indices to solve) is emptied as the arrays are used up: the build
+    reorders the positions in place (they become the tree-order copy) and the solve keeps only
+    tree-order copies of the rest.
     """
     from . import _solve
     from ._tree import build_tree_sorted, gather_in_order
 
+    targets = inputs.pop("targets")
     K = targets.shape[0]
     perm, tpos, start, end, left, lo, hi = build_tree_sorted(inputs.pop("pos"), _LEAFSIZE, workers)
     n = perm.shape[0]
     tmass = gather_in_order(inputs.pop("mass"), perm, workers)
     order, ttree, group_start, group_node = _solve_groups_of(perm, targets, n, start, end, left)
+    del targets
     H_guess = inputs.pop("guess")
-    guess = np.zeros(K) if H_guess is None else gather_in_order(np.asarray(H_guess, dtype=np.float64), order, workers)
+    guess = np.empty(0) if H_guess is None else gather_in_order(np.asarray(H_guess, dtype=np.float64), order, workers)
     del H_guess
     group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_node])
     periodic = box is not None
@@ -425,13 +430,15 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
     H_min = k.gamma_k * hmin
     H_max = math.inf if hmax is None else k.gamma_k * hmax
     targets = _targets(particles, n)
+    full = targets.shape[0] == n
     guess = None
     if h_guess is not None:
         g = units.to_internal(h_guess, "length", "h_guess") if isinstance(h_guess, unyt.unyt_array) else None
         if g is None:
             raise UnitError("h_guess", _short(np.asarray(h_guess)), "needs a unit of length")
         g = np.broadcast_to(np.asarray(g, dtype=np.float64), (n,))
-        guess = np.where(np.isfinite(g) & (g > 0), g, 0.0)[targets] * k.gamma_k
+        guess = np.where(np.isfinite(g) & (g > 0), g, 0.0)
+        guess = guess * k.gamma_k if full else guess[targets] * k.gamma_k
         del g
     threads = worker_count(workers)
     if targets.size == 0:  # nothing to solve (e.g. no particle at h_min)
@@ -439,10 +446,14 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
             ("H", float), ("rho", float), ("ngb", float), ("iterations", np.int64), ("converged", bool),
             ("at_h_min", bool), ("at_h_max", bool))}
     else:
-        inputs = {"pos": pos, "mass": mass, "guess": guess}
+        inputs = {"pos": pos, "mass": mass, "guess": guess, "targets": targets}
         del pos, mass, guess  # the backend drops each once it has its own copy (peak memory)
+        if full:
+            del targets  # every particle: an arange of N, rebuilt below only if a warning needs it
         raw = BACKENDS[backend](inputs, k, n_ngb, definition == "gadget", H_min, H_max, box, float(tolerance),
-                                threads, targets, bool(progress))
+                                threads, bool(progress))
+        if full:
+            targets = None
     _warn_stalled(raw, targets)
     return _assemble(raw, targets, n, k, definition, n_ngb, hmin, x_h)
 
@@ -455,7 +466,7 @@ def _warn_stalled(raw, targets):
     stalled = raw.get("stalled")
     if stalled is None or not stalled.any():
         return
-    rows = targets[np.flatnonzero(stalled)]
+    rows = np.flatnonzero(stalled) if targets is None else targets[np.flatnonzero(stalled)]
     shown = ", ".join(str(int(r)) for r in rows[:6]) + (", ..." if rows.size > 6 else "")
     warnings.warn(f"{rows.size} particle(s) did not converge in the h-rho solve (rows {shown}); they have "
                   f"converged=False and their density is unreliable (DensityResult.n_not_converged)",
@@ -536,7 +547,7 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
 
 
 def _assemble(raw, targets, n, k: Kernel, definition, n_ngb, hmin, x_h) -> DensityResult:
-    full = targets.shape[0] == n
+    full = targets is None or targets.shape[0] == n
     if full:
         H, rho = raw["H"], raw["rho"]
         ngb, it = raw["ngb"], raw["iterations"]

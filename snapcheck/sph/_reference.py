@@ -16,11 +16,12 @@ from scipy.optimize import brentq
 __all__ = ["density_reference"]
 
 
-def density_reference(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, targets, progress):
+def density_reference(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, progress):
     """Solve every target particle by brute force; same signature as the numba backend.
 
     ``inputs`` holds ``"pos"`` (float64 (N, 3), pc), ``"mass"`` (float64 (N,), Msun) and
-    ``"guess"`` (starting supports of the targets, pc, or None; unused here).
+    ``"guess"`` (starting supports of the targets, pc, or None; unused here) and ``"targets"`` (the
+    indices to solve, int64).
 
     Returns
     -------
@@ -28,7 +29,7 @@ def density_reference(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, t
     ``at_h_min``, ``at_h_max``.
     """
     del workers, progress  # a brute-force solve needs no starting point
-    pos, mass = inputs.pop("pos"), inputs.pop("mass")
+    pos, mass, targets = inputs.pop("pos"), inputs.pop("mass"), inputs.pop("targets")
     K = targets.shape[0]
     out = {
         "H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),

@@ -229,8 +229,9 @@ def solve_groups(g0, g1, targets, group_start, group_guess, tpos, tmass, start, 
     ----------
     g0, g1 : int
         The groups to solve.
-    targets : int64 (K,)
-        Tree-order indices of the particles to solve, ascending.
+    targets : int64 (K,) or (0,)
+        Tree-order indices of the particles to solve, ascending; empty when every particle is
+        solved (target t is tree slot t).
     group_start : int64 (G + 1,)
         Group boundaries in ``targets``.
     group_guess : float64 (G,)
@@ -251,8 +252,8 @@ def solve_groups(g0, g1, targets, group_start, group_guess, tpos, tmass, start, 
         Gadget's definition (w_j = m_j / m_i) when true, SWIFT's (w_j = 1) when false.
     H_min, H_max : float
         Clamps on the support in pc; 0 for H_min and inf for H_max mean none.
-    H_guess : float64 (K,)
-        Starting supports in pc (<= 0: none). A guess farther than a factor ``trust`` from the
+    H_guess : float64 (K,) or (0,)
+        Starting supports in pc (<= 0: none; an empty array: none for any target). A guess farther than a factor ``trust`` from the
         group's tree estimate is ignored (the particle starts as without a guess).
     tol : float
         Relative tolerance on H.
@@ -291,6 +292,18 @@ def solve_groups(g0, g1, targets, group_start, group_guess, tpos, tmass, start, 
             g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id,
             norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box, out_H, out_rho,
             out_ngb, out_iter, out_flags, lbox, lrange, buf_r, buf_m, sel, todo, r_need)
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _slot(targets, t):
+    """Tree slot of target t: ``targets[t]``, or t itself when ``targets`` is empty (every particle)."""
+    return t if targets.shape[0] == 0 else targets[t]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _guess_of(H_guess, t):
+    """Starting support given for target t, 0 (none) when ``H_guess`` is empty (no guesses at all)."""
+    return 0.0 if H_guess.shape[0] == 0 else H_guess[t]
 
 
 @njit(cache=True, nogil=True)
@@ -379,11 +392,11 @@ def _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r):
     bhi = np.full(3, -np.inf)
     Rg = 0.0
     for t in range(a, b):
-        i = targets[t]
+        i = _slot(targets, t)
         for d in range(3):
             blo[d] = min(blo[d], tpos[i, d])
             bhi[d] = max(bhi[d], tpos[i, d])
-        hg = _trusted(H_guess[t], est, trust)
+        hg = _trusted(_guess_of(H_guess, t), est, trust)
         Rg = max(Rg, GROUP_MARGIN * (hg if hg > 0.0 else est))
     Rg = min(max(Rg, H_min), cap_r)
     return (0.5 * (blo[0] + bhi[0]), 0.5 * (blo[1] + bhi[1]), 0.5 * (blo[2] + bhi[2]),
@@ -473,13 +486,13 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
         H_prev = -1.0
         for idx in range(ntodo):
             t = todo[idx]
-            given = _trusted(H_guess[t], est, trust) if attempt == 0 else 0.0
+            given = _trusted(_guess_of(H_guess, t), est, trust) if attempt == 0 else 0.0
             if attempt > 0:
                 Hg = r_need[t - a] / BALL_MARGIN
             else:
                 Hg = given if given > 0.0 else (H_prev if H_prev > 0.0 else est)
             done, H, rho, ngb, iters, conv, at_min, stalled, R, gR = _solve_in_group(
-                targets[t], Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id,
+                _slot(targets, t), Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id,
                 norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m, sel)
             if done:
                 # ``at_min and not at_min``: False typed as a plain bool, not as a literal, so that
@@ -505,11 +518,11 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
         if r_need[t - a] > 0.0:
             Hg = r_need[t - a] / BALL_MARGIN
         else:
-            hg = _trusted(H_guess[t], est, trust)
+            hg = _trusted(_guess_of(H_guess, t), est, trust)
             Hg = hg if hg > 0.0 else est
         R = min(max(BALL_MARGIN * Hg, H_min), cap_r)
         H, rho, ngb, iters, conv, at_min, at_max, stalled, lbox, lrange, buf_r, buf_m, sel = _solve_alone(
-            targets[t], Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
+            _slot(targets, t), Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
             mass_weighted, H_min, H_max, cap_r, tol, max_iter, lbox, lrange, buf_r, buf_m, sel)
         _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled, out_H, out_rho, out_ngb, out_iter, out_flags)
     return lbox, lrange, buf_r, buf_m, sel, todo, r_need

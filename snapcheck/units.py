@@ -24,6 +24,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass
 
@@ -31,14 +32,20 @@ import numpy as np
 import unyt
 from unyt import unyt_array, unyt_quantity
 
-from .errors import UnitError
+from .errors import InvalidParameterError, UnitError
 
 __all__ = [
     "X_H",
     "GAMMA",
     "MU",
     "DEFAULT_ETA",
+    "DEFAULT_LINKING_LENGTH_PC",
+    "DEFAULT_DENSITY_TOLERANCE",
+    "IN_MEMORY_BYTES_PER_GAS",
+    "DEFAULT_MEMORY_BUDGET",
+    "DEFAULT_WORKER_MEMORY",
     "AT_H_MIN_RTOL",
+    "at_h_min_mask",
     "L_SOFT_PER_EPS",
     "PLAUSIBLE_RANGES",
     "CONSTANT_SOURCES",
@@ -54,6 +61,9 @@ __all__ = [
     "sound_speed",
     "temperature_from_sound_speed",
     "format_number",
+    "parse_memory",
+    "format_bytes",
+    "MAX_MEMORY_BYTES",
 ]
 
 # --- gas constants, each with where it comes from ----------------------------------------------
@@ -73,9 +83,37 @@ AT_H_MIN_RTOL = 1e-4
 storage and SWIFT's drift of inactive particles' h. On the SWIFT fixture coldbox_hmin_large_0004 it counts
 22,871 of 32,768 particles, of which 22,815 hold h_min exactly (fixtures/swift/README.md). The audit's at-h_min
 mask and quick mode (``particles="at_h_min"``) must both use it."""
+
+
+def at_h_min_mask(h_stored, h_min) -> np.ndarray:
+    """Stored h equal to h_min within :data:`AT_H_MIN_RTOL` (float32 storage, SWIFT's drift), as a bool array.
+
+    ``h_stored`` and ``h_min`` in the same unit; False everywhere when h_min is not positive and finite.
+    """
+    h_min = float(h_min)
+    if not (h_min > 0 and np.isfinite(h_min)):
+        return np.zeros(np.shape(h_stored), bool)
+    return np.asarray(h_stored) <= h_min * (1.0 + AT_H_MIN_RTOL)
+
+
 L_SOFT_PER_EPS = 1.5
 """Gravitational resolution scale over the Plummer-equivalent softening, l_soft = 1.5 epsilon
 (Ploeckinger et al. 2023, sec. 3.2)."""
+DEFAULT_LINKING_LENGTH_PC = 25.0
+"""FoF linking length of the clump finder on the star particles [pc] (Ploeckinger et al. 2023, sec. 4)."""
+DEFAULT_DENSITY_TOLERANCE = 1e-10
+"""Relative tolerance of the audit's h-rho solve, in memory and per chunk: tight enough that a chunked
+audit equals the in-memory one to rounding (SWIFT's own ``SPH:h_tolerance`` is 1e-4; docs/scale.md)."""
+
+# --- memory: when the audit runs in chunks, and with what --------------------------------------
+IN_MEMORY_BYTES_PER_GAS = 370
+"""Measured growth of the in-memory audit's peak memory per gas particle (snapcheck 0.1, 1e6-3e7 gas)."""
+DEFAULT_MEMORY_BUDGET = 8_000_000_000
+"""Bytes: snapshots whose estimated in-memory audit exceeds this (about 2e7 gas particles) run in chunks
+within it."""
+DEFAULT_WORKER_MEMORY = "2GB"
+"""Memory limit per Dask worker when none is given (the LocalCluster of ``--dask local:N`` and the plan)."""
+
 PLAUSIBLE_RANGES = {"length": (1e-10, 1e10, "pc"), "mass": (1e-10, 1e20, "Msun"), "time": (1e-10, 1e10, "Myr"),
                     "temperature": (1e-10, 1e12, "K"), "number_density": (1e-20, 1e30, "cm**-3")}
 """Magnitudes of a resolution quantity, per kind: (smallest positive, largest, unit). Far outside any
@@ -91,6 +129,7 @@ CONSTANT_SOURCES = {
     "DEFAULT_ETA": "SWIFT default SPH:resolution_eta",
     "AT_H_MIN_RTOL": "SWIFT default SPH:h_tolerance",
     "L_SOFT_PER_EPS": "Ploeckinger et al. (2023), sec. 3.2",
+    "DEFAULT_LINKING_LENGTH_PC": "Ploeckinger et al. (2023), sec. 4",
 }
 
 G = unyt.physical_constants.G
@@ -99,6 +138,44 @@ m_H = unyt.physical_constants.mass_hydrogen
 """Mass of a hydrogen atom, from unyt."""
 k_B = unyt.physical_constants.boltzmann_constant
 """Boltzmann's constant, from unyt."""
+
+
+# --- memory amounts, as the memory options take them -------------------------------------------
+def parse_memory(value) -> int:
+    """Bytes from ``2e9``, ``"2GB"``, ``"512MiB"``: a positive, finite amount of at most 1 PB."""
+    problem = 'must look like "2GB" or "512MiB"'
+    if isinstance(value, (bool, np.bool_)):
+        raise InvalidParameterError("memory_limit", value, problem)
+    if isinstance(value, (int, float, np.integer, np.floating)):
+        number, factor = float(value), 1.0
+    else:
+        text = str(value).strip().replace(" ", "")
+        units = {"KIB": 2**10, "MIB": 2**20, "GIB": 2**30, "TIB": 2**40, "KB": 1e3, "MB": 1e6, "GB": 1e9, "TB": 1e12,
+                 "K": 1e3, "M": 1e6, "G": 1e9, "B": 1}
+        suffix = next((u for u in units if text.upper().endswith(u)), "")
+        factor = units.get(suffix, 1.0)
+        try:
+            number = float(text[: len(text) - len(suffix)])
+        except ValueError:
+            raise InvalidParameterError("memory_limit", value, problem) from None
+    total = number * factor
+    if not math.isfinite(total) or total > MAX_MEMORY_BYTES:
+        raise InvalidParameterError("memory_limit", value, f"must be finite, at most {format_bytes(MAX_MEMORY_BYTES)}")
+    if total < 1:
+        raise InvalidParameterError("memory_limit", value, "must be positive")
+    return int(total)
+
+
+MAX_MEMORY_BYTES = 1e15
+"""The largest memory limit accepted (1 PB): beyond any one process."""
+
+
+def format_bytes(n: float) -> str:
+    """``1.5GB``, ``380MB``: a byte count as the memory options take it (decimal units)."""
+    for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= size:
+            return f"{n / size:.3g}{unit}"
+    return f"{int(n)}B"
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ Kernels
 Density
     :func:`density` (arrays), :func:`recompute_density` (a snapshot), :func:`kernel_density`
     (a kernel sum at given h), :class:`DensityResult`,
-    :func:`definition_for_code`
+    :func:`definition_for_code`, :func:`density_settings` (a snapshot's own solve configuration)
 Compilation
     :func:`kernels_cached`: whether numba's cache already holds the kernels of an audit
 """
@@ -16,6 +16,7 @@ from ._density import (
     DensityResult,
     definition_for_code,
     density,
+    density_settings,
     kernel_density,
     recompute_density,
 )
@@ -26,7 +27,7 @@ __all__ = [
     "KERNELS", "Kernel", "get_kernel", "support_from_stored",
     # density
     "density", "kernel_density", "recompute_density", "DensityResult", "DensityConvergenceWarning",
-    "definition_for_code",
+    "definition_for_code", "density_settings",
     # compilation
     "kernels_cached",
 ]

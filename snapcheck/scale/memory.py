@@ -1,0 +1,81 @@
+"""Memory: limits as the user writes them, this process's resident memory, peak measurement, baselines.
+
+Resident memory comes from Linux's
+``/proc/self/status`` (VmRSS, VmHWM); :func:`measure_peak` resets the high-water mark around a piece
+of work, so it includes what numba and h5py allocate outside Python's allocator.
+
+What a limit leaves for the chunks: on the serial loop in a user's process, all of it (the limit
+bounds what the audit adds, ``memory_scope="audit"``) or the limit minus this process's resident
+memory with the kernels loaded (``memory_scope="process"``, the command line,
+:func:`snapcheck.scale.engines.process_baseline`); on Dask, the worker's limit times
+:data:`DASK_MEMORY_FRACTION` minus the busiest worker's resident memory.
+
+Limits are parsed by :func:`snapcheck.units.parse_memory` and printed by
+:func:`snapcheck.units.format_bytes`.
+"""
+
+from __future__ import annotations
+
+import tracemalloc
+
+__all__ = ["process_memory", "reset_peak_memory", "measure_peak", "resident_bytes",
+           "BYTES_PER_PARTICLE_BOUND", "WORKER_BASELINE_BYTES", "DASK_MEMORY_FRACTION"]
+
+
+def process_memory():
+    """(resident bytes, peak resident bytes) of this process from Linux's /proc/self/status, or None."""
+    try:
+        with open("/proc/self/status") as fh:
+            vals = dict(line.split(":", 1) for line in fh)
+        return int(vals["VmRSS"].split()[0]) * 1024, int(vals["VmHWM"].split()[0]) * 1024
+    except (OSError, KeyError, ValueError):
+        return None
+
+
+def reset_peak_memory() -> bool:
+    """Reset this process's peak-resident mark (Linux >= 4.0, /proc/self/clear_refs); False where impossible."""
+    try:
+        with open("/proc/self/clear_refs", "w") as fh:
+            fh.write("5")
+        return True
+    except OSError:
+        return False
+
+
+def measure_peak(work, *args, **kwargs):
+    """Run ``work(*args, **kwargs)`` and return (result, peak bytes above the starting memory).
+
+    The larger of the RSS high-water mark increase (Linux: VmHWM after resetting it through
+    /proc/self/clear_refs; includes numba's allocations) and tracemalloc's peak (numpy arrays).
+    """
+    before = process_memory()
+    reset = before is not None and reset_peak_memory()
+    tracemalloc.start()
+    try:
+        result = work(*args, **kwargs)
+        _, traced = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    rss_peak = 0
+    if reset:
+        after = process_memory()
+        if after is not None:
+            rss_peak = max(0, after[1] - before[0])
+    return result, max(int(traced), int(rss_peak))
+
+
+def resident_bytes() -> int:
+    """Resident memory of this process now [bytes] (0 where /proc is not available)."""
+    status = process_memory()
+    return status[0] if status else 0
+
+
+BYTES_PER_PARTICLE_BOUND = 550.0
+"""Upper bound [bytes per particle read] of the chunked density's peak memory: 2.2x the largest value
+measured since the density core keeps only tree-order copies of its inputs (245 B on the SWIFT
+cosmological fixture, 225 B on the Gadget-4 one, 229-234 B on the 1e6 and 3e6 benchmark snapshots)."""
+
+WORKER_BASELINE_BYTES = 400_000_000
+"""Lowest resident memory assumed for a Dask worker process (Python, numpy, numba, h5py, distributed)."""
+DASK_MEMORY_FRACTION = 0.85
+"""A Dask audit plans its chunks for this fraction of the per-worker limit (Dask kills a worker at 95 %)."""

@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.spatial import cKDTree
 from unyt import unyt_array
 
 from .._threads import parallel_ranges
@@ -176,8 +177,6 @@ def attach_to_nearest(primary_positions, primary_labels, secondary_positions, se
     doubles while no primary particle is found and the radius is below ``4 l``; see
     :func:`gadget4_search_radius`.
     """
-    from scipy.spatial import cKDTree
-
     unitful = isinstance(primary_positions, unyt_array)
     p = _coerce_positions(primary_positions, "primary_positions", unitful)
     s = _coerce_positions(secondary_positions, "secondary_positions", unitful)

@@ -61,7 +61,9 @@ from ..geometry import wrap_into_box
 from ..validation import box_sides, worker_count
 from . import _solve, _tree
 from ._cache_status import register_kernels
+from ._kernel_sum import TARGET_CHUNK, kernel_sums
 from ._reference import density_reference
+from ._tree import build_tree_sorted, gather_in_order, group_nodes, node_of_slots, scatter_in_order
 from .kernels import Kernel, get_kernel
 
 __all__ = ["DensityResult", "DensityConvergenceWarning", "density", "kernel_density", "recompute_density", "BACKENDS", "definition_for_code"]
@@ -146,8 +148,6 @@ def _solve_groups_of(tree_order, targets, n, start, end, left):
     every particle is a target: slot t is target t), ``group_start`` (group boundaries in the
     targets' tree order) and ``group_node`` (each group's node).
     """
-    from ._tree import group_nodes, node_of_slots
-
     nodes = group_nodes(start, end, left, _GROUP_MAX)
     K = targets.shape[0]
     if K == n:  # every particle (targets = arange): tree order is perm itself, groups are the nodes, and
@@ -173,9 +173,6 @@ def _density_numba(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol,
     reorders the positions in place (they become the tree-order copy) and the solve keeps only
     tree-order copies of the rest.
     """
-    from . import _solve
-    from ._tree import build_tree_sorted, gather_in_order
-
     targets = inputs.pop("targets")
     K = targets.shape[0]
     perm, tpos, start, end, left, lo, hi = build_tree_sorted(inputs.pop("pos"), _LEAFSIZE, workers)
@@ -219,9 +216,6 @@ def _to_target_order(res, order, workers):
 
     The flag bits become the boolean arrays of the backend's result, the uint8 step counts int64.
     """
-    from . import _solve
-    from ._tree import scatter_in_order
-
     out = {}
     for key in ("H", "rho", "ngb"):
         value = res.pop(key)
@@ -508,9 +502,6 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
     >>> print(f"{float(rho[0].to('Msun/pc**3')):.2f}")   # m / (10 pc)^3 = 1
     1.00
     """
-    from ._kernel_sum import TARGET_CHUNK, kernel_sums
-    from ._tree import build_tree_sorted, gather_in_order
-
     k = get_kernel(kernel)
     box = _boxsize(boxsize)
     pos = _positions(positions, box)

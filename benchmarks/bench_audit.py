@@ -3,6 +3,11 @@
 The target (issue 7) is under 2 minutes on 2 cores for the audit itself (reading, density
 recomputation with h_min -> 0, criteria, FoF on stars, star map) and the report.
 
+Memory: the peak resident set size of the process during the audit call (Linux's VmHWM, reset just
+before the call) minus its resident set size just before it (the process floor: Python, the
+libraries, numba's kernels loaded by a warm-up audit of a small snapshot, and the snapshot itself),
+printed in MB and in bytes per gas particle (target of issue 28: at most 150 B at 1e7 gas).
+
 The snapshot is built in memory (a rotating exponential disc of gas and stars with dense gas
 clumps below h_min and star clumps; the builder is ``clumpy_disc_snapshot`` in
 tests/audit/audit_fakes.py). Its "stored" densities are computed with h_min = 77.5 pc, as the
@@ -12,11 +17,13 @@ Run::
 
     python benchmarks/bench_audit.py                 # 1e6 gas, 1e5 stars, all cores
     python benchmarks/bench_audit.py --gas 2e5 --stars 2e4 --workers 2 --report /tmp/bench_report
+    python benchmarks/bench_audit.py --gas 1e7 --stars 1e6 --workers 2   # the memory target's size
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 import time
@@ -51,9 +58,16 @@ def main(argv=None) -> int:
 
     if args.via_file:
         snap = _write(snap, args.via_file)
+    small = clumpy_disc_snapshot(n_gas=4000, n_stars=400, n_gas_clumps=2, n_star_clumps=1, workers=args.workers)
+    snapcheck.audit(small, workers=args.workers, quick=args.quick)  # loads numba's kernels: not in the floor's growth
+    del small
+    gc.collect()
+    floor = _rss("VmRSS")
+    reset = _reset_peak()
     t0 = time.perf_counter()
     result = snapcheck.audit(snap, workers=args.workers, quick=args.quick)
     total = time.perf_counter() - t0
+    peak = _rss("VmHWM") - floor if reset else float("nan")
     s = result.snapshots[0]
     print(f"audit of {n_gas:.3g} gas + {n_stars:.3g} stars: {total:.1f} s")
     for stage, seconds in s.timings.items():
@@ -65,10 +79,31 @@ def main(argv=None) -> int:
         extra = time.perf_counter() - t1
         print(f"  {'report':10s} {extra:8.2f} s  ({args.report})")
     print(f"total {total + extra:.1f} s (target < 120 s on 2 cores)")
+    print(f"memory: peak {peak / 2**20:.0f} MB above the process floor of {floor / 2**20:.0f} MB during the audit call, "
+          f"{peak / n_gas:.0f} B per gas particle (target <= 150 B at 1e7 gas)")
     print(f"zone mass stored {s.zone_mass_stored_Msun:.3g} Msun, recomputed {s.zone_mass_recomputed_Msun:.3g} Msun; "
           f"clumps {s.clump_counts}")
     print(f"verdict: {s.verdict}")
     return 0
+
+
+def _rss(field: str) -> float:
+    """A memory line of /proc/self/status in bytes (VmRSS: now; VmHWM: peak since the last reset)."""
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return float(line.split()[1]) * 1024
+    return float("nan")
+
+
+def _reset_peak() -> bool:
+    """Reset the kernel's peak-RSS mark (Linux >= 4.0) so that VmHWM counts from here."""
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        return True
+    except OSError:
+        return False
 
 
 def _write(snap, path):

@@ -38,7 +38,7 @@ NO_GROUP = -1
 
 _MAX_KEY = 2**62
 
-register_kernels(_core.bounds, _core.cell_keys, _core.column_order, _core.sort_columns, _core.gather_sorted,
+register_kernels("fof", _core.bounds, _core.cell_keys, _core.column_order, _core.sort_columns, _core.gather_sorted,
                  _core.cell_table, _core.cell_boxes, _core.link_slabs, _core.link_boundaries, _core.compact_roots,
                  _core.cell_first, _core.label_particles)
 

@@ -14,11 +14,16 @@ from __future__ import annotations
 __all__ = ["kernels_cached", "register_kernels"]
 
 _KERNELS: list = []
+_GROUPS: dict = {}
 
 
-def register_kernels(*dispatchers) -> None:
-    """Add numba dispatchers (``@njit(cache=True)`` functions called from Python) to those an audit runs."""
+def register_kernels(group: str, *dispatchers) -> None:
+    """Add numba dispatchers (``@njit(cache=True)`` functions called from Python) to those an audit runs.
+
+    ``group`` names the stage that runs them (``"density"``, ``"fof"``), for :func:`kernels_cached`.
+    """
     _KERNELS.extend(dispatchers)
+    _GROUPS.setdefault(group, []).extend(dispatchers)
 
 
 def _has_cache_entry(dispatcher) -> bool:
@@ -32,18 +37,32 @@ def _has_cache_entry(dispatcher) -> bool:
     return bool(index)
 
 
-def kernels_cached() -> bool:
-    """Whether every numba kernel of an audit (density solve, FoF) is in numba's cache or loaded already.
+def kernels_cached(*groups: str) -> bool:
+    """Whether the numba kernels of an audit are in numba's cache (or loaded in this process already).
 
-    Reads only the cache's small index files: no compilation, no loading of machine code. True
-    means the first audit of this process loads the kernels (well under a second); False means
-    it compiles them first (about 15 s on two cores, once per machine and snapcheck version).
-    A cache written on a machine with another CPU is not recognised as stale here (numba then
-    compiles anyway).
+    Parameters
+    ----------
+    *groups : str
+        Only these stages' kernels: ``"density"`` (the tree and the h-rho solve, every audit) and
+        ``"fof"`` (the clump stage, which runs only on snapshots with formed stars; registered
+        when :mod:`snapcheck.clumps` is imported). None given: every registered kernel.
+
+    Returns
+    -------
+    bool
+        True: the first audit of this process loads the kernels (milliseconds each). False: it
+        compiles them first (about 15 s for the density kernels and 5 s for FoF on two cores,
+        once per machine and snapcheck version). Only the cache's small index files are read: no
+        compilation, no loading of machine code. A cache written on a machine with another CPU
+        is not recognised as stale here (numba then compiles anyway).
 
     Examples
     --------
-    >>> isinstance(kernels_cached(), bool)
+    >>> isinstance(kernels_cached("density"), bool)
     True
     """
-    return all(_has_cache_entry(d) for d in _KERNELS)
+    unknown = [g for g in groups if g not in _GROUPS]
+    if unknown:
+        raise ValueError(f"kernels_cached: unknown group(s) {unknown}; registered: {sorted(_GROUPS)}")
+    kernels = [d for g in groups for d in _GROUPS[g]] if groups else _KERNELS
+    return all(_has_cache_entry(d) for d in kernels)

@@ -232,7 +232,7 @@ def _to_target_order(res, order, workers):
     return out
 
 
-register_kernels(_tree._split_level, _tree._build_subtrees, _tree._pack_subtrees, _tree._gather_words,
+register_kernels("density", _tree._split_level, _tree._build_subtrees, _tree._pack_subtrees, _tree._gather_words,
                  _tree._scatter_words, _tree.node_of_slots, _solve.group_guesses, _solve.solve_groups)
 
 BACKENDS = {"numba": _density_numba, "reference": density_reference}

@@ -28,8 +28,11 @@ def test_every_audit_kernel_is_registered_and_cached_once_used():
     assert {"solve_groups", "group_guesses", "link_slabs", "cell_keys"} <= names
     x = np.random.default_rng(0).uniform(0.0, 100.0, (500, 3))
     sph.density(x * unyt.pc, 1.0 * unyt.Msun, boxsize=100 * unyt.pc)
+    assert sph.kernels_cached("density")
     snapcheck.clumps.fof(x, 5.0)
-    assert sph.kernels_cached()
+    assert sph.kernels_cached() and sph.kernels_cached("density", "fof")
+    with pytest.raises(ValueError, match="unknown group"):
+        sph.kernels_cached("no such stage")
 
 
 def test_an_empty_cache_says_false_without_compiling(tmp_path):
@@ -52,11 +55,12 @@ def test_a_kernel_compiled_by_one_process_counts_as_cached_in_the_next(tmp_path)
         def twice(x):
             return 2 * x
 
-        register_kernels(twice)
+        register_kernels("test", twice)
     """))
     code = """
         import one_kernel, snapcheck.sph._cache_status as c
         c._KERNELS[:] = [one_kernel.twice]
+        assert c.kernels_cached("test") == c.kernels_cached()
         before = c.kernels_cached()
         one_kernel.twice(1.0)
         print(before, c.kernels_cached())

@@ -84,7 +84,7 @@ class DensityResult:
         SWIFT's h convention for every code: ``kernel_support / gamma_k``.
     kernel_support : unyt_array, shape (N,), pc
         H, the radius where the kernel falls to zero (what Gadget calls SmoothingLength).
-    iterations : numpy.ndarray of int, shape (N,)
+    iterations : numpy.ndarray of int16, shape (N,)
         Newton/bisection steps of the h-rho solve (0 for clamped or not recomputed particles).
     neighbour_counts : numpy.ndarray of float, shape (N,)
         The weighted neighbour number of the definition used at the final H:
@@ -214,7 +214,7 @@ def _density_numba(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol,
 def _to_target_order(res, order, workers):
     """The solver's arrays (tree order) back in the targets' order, one array at a time (peak memory).
 
-    The flag bits become the boolean arrays of the backend's result, the uint8 step counts int64.
+    The flag bits become the boolean arrays of the backend's result, the uint8 step counts int16.
     """
     out = {}
     for key in ("H", "rho", "ngb"):
@@ -222,7 +222,7 @@ def _to_target_order(res, order, workers):
         out[key] = scatter_in_order(value, order, workers)
         del value
     it = res.pop("iterations")
-    out["iterations"] = np.empty(it.shape[0], np.int64)
+    out["iterations"] = np.empty(it.shape[0], np.int16)
     out["iterations"][order] = it
     del it
     flags = scatter_in_order(res.pop("flags"), order, workers)
@@ -437,7 +437,7 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
     threads = worker_count(workers)
     if targets.size == 0:  # nothing to solve (e.g. no particle at h_min)
         raw = {key: np.empty(0, dtype) for key, dtype in (
-            ("H", float), ("rho", float), ("ngb", float), ("iterations", np.int64), ("converged", bool),
+            ("H", float), ("rho", float), ("ngb", float), ("iterations", np.int16), ("converged", bool),
             ("at_h_min", bool), ("at_h_max", bool))}
     else:
         inputs = {"pos": pos, "mass": mass, "guess": guess, "targets": targets}
@@ -548,7 +548,7 @@ def _assemble(raw, targets, n, k: Kernel, definition, n_ngb, hmin, x_h) -> Densi
         H = np.full(n, np.nan)
         rho = np.full(n, np.nan)
         ngb = np.full(n, np.nan)
-        it = np.zeros(n, np.int64)
+        it = np.zeros(n, np.int16)
         conv = np.ones(n, bool)
         amin = np.zeros(n, bool)
         amax = np.zeros(n, bool)

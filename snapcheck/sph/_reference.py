@@ -33,7 +33,7 @@ def density_reference(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, t
     K = targets.shape[0]
     out = {
         "H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),
-        "iterations": np.zeros(K, np.int64), "converged": np.ones(K, bool),
+        "iterations": np.zeros(K, np.int16), "converged": np.ones(K, bool),
         "at_h_min": np.zeros(K, bool), "at_h_max": np.zeros(K, bool),
     }
     T = n_ngb / (4.0 * math.pi / 3.0 * kernel.norm)

@@ -41,7 +41,6 @@ Schaller M. et al., 2024, MNRAS, 530, 2378 (SWIFT; Dehnen & Aly 2012 smoothing l
 
 from __future__ import annotations
 
-import contextlib
 import math
 import sys
 import warnings
@@ -51,6 +50,7 @@ import numpy as np
 import unyt
 
 from .. import units
+from .._threads import parallel_ranges
 from ..errors import (
     CorruptDataError,
     InvalidParameterError,
@@ -59,13 +59,16 @@ from ..errors import (
 )
 from ..geometry import wrap_into_box
 from ..validation import box_sides, worker_count
+from . import _solve, _tree
+from ._cache_status import register_kernels
+from ._kernel_sum import TARGET_CHUNK, kernel_sums
 from ._reference import density_reference
+from ._tree import build_tree_sorted, gather_in_order, group_nodes, node_of_slots, scatter_in_order
 from .kernels import Kernel, get_kernel
 
 __all__ = ["DensityResult", "DensityConvergenceWarning", "density", "kernel_density", "recompute_density", "BACKENDS", "definition_for_code"]
 
-_CHUNK_GROUPS = 2048  # leaf groups per numba call when a progress bar is shown
-_PARALLEL_CHUNK = 4
+_GROUP_CHUNK = 16  # groups per work item on the threads (clumps balance; a constant: same result for any thread count)
 _LEAFSIZE = 16
 _GROUP_MAX = 32  # particles per solve group (a tree node): one leaf walk serves them all
 
@@ -81,7 +84,7 @@ class DensityResult:
         SWIFT's h convention for every code: ``kernel_support / gamma_k``.
     kernel_support : unyt_array, shape (N,), pc
         H, the radius where the kernel falls to zero (what Gadget calls SmoothingLength).
-    iterations : numpy.ndarray of int, shape (N,)
+    iterations : numpy.ndarray of int16, shape (N,)
         Newton/bisection steps of the h-rho solve (0 for clamped or not recomputed particles).
     neighbour_counts : numpy.ndarray of float, shape (N,)
         The weighted neighbour number of the definition used at the final H:
@@ -141,15 +144,15 @@ class DensityResult:
 def _solve_groups_of(tree_order, targets, n, start, end, left):
     """Targets in tree order and their groups (runs sharing a group node of :func:`group_nodes`).
 
-    Returns ``order`` (targets[order] is in tree order), ``ttree`` (their tree slots),
-    ``group_start`` (group boundaries in ``ttree``) and ``group_node`` (each group's node).
+    Returns ``order`` (targets[order] is in tree order), ``ttree`` (their tree slots; empty when
+    every particle is a target: slot t is target t), ``group_start`` (group boundaries in the
+    targets' tree order) and ``group_node`` (each group's node).
     """
-    from ._tree import group_nodes, node_of_slots
-
     nodes = group_nodes(start, end, left, _GROUP_MAX)
     K = targets.shape[0]
-    if K == n:  # every particle (targets = arange): tree order is perm itself, groups are the nodes
-        return tree_order, np.arange(n, dtype=np.int64), np.concatenate((start[nodes], [n])).astype(np.int64), nodes
+    if K == n:  # every particle (targets = arange): tree order is perm itself, groups are the nodes, and
+        # the solver's targets are the slots themselves (an empty array says so: no arange of N held)
+        return tree_order, np.empty(0, np.int64), np.concatenate((start[nodes], [n])).astype(np.int64), nodes
     rank = np.empty(n, np.int64)
     rank[tree_order] = np.arange(n)
     ttree = rank[targets]
@@ -162,88 +165,75 @@ def _solve_groups_of(tree_order, targets, n, start, end, left):
     return order, ttree, group_start, owner[group_start[:-1]]
 
 
-@contextlib.contextmanager
-def _numba_threads(workers, chunksize=0):
-    """Run numba's parallel loops on ``workers`` threads, in chunks of ``chunksize`` (0: numba's own)."""
-    import numba
-
-    previous_threads = numba.get_num_threads()
-    previous_chunk = numba.get_parallel_chunksize()
-    try:
-        numba.set_num_threads(workers)
-        numba.set_parallel_chunksize(chunksize)
-        yield
-    finally:
-        numba.set_parallel_chunksize(previous_chunk)
-        numba.set_num_threads(previous_threads)
-
-
-def _density_numba(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, targets, progress):
-    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over groups of targets.
+def _density_numba(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, progress):
+    """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over groups of targets, on ``workers`` threads.
 
     ``inputs`` (``"pos"`` pc, ``"mass"`` Msun, ``"guess"``: starting supports of the targets in pc
-    or None) is emptied as the arrays are used up: the solve keeps only their tree-order copies.
+    or None, ``"targets"``: the indices to solve) is emptied as the arrays are used up: the build
+    reorders the positions in place (they become the tree-order copy) and the solve keeps only
+    tree-order copies of the rest.
     """
-    from . import _solve
-    from ._tree import build_tree_sorted, gather_in_order
-
+    targets = inputs.pop("targets")
     K = targets.shape[0]
-    with _numba_threads(workers):
-        perm, tpos, start, end, left, lo, hi = build_tree_sorted(inputs.pop("pos"), _LEAFSIZE)
-        n = perm.shape[0]
-        tmass = gather_in_order(inputs.pop("mass"), perm)
-        order, ttree, group_start, group_node = _solve_groups_of(perm, targets, n, start, end, left)
-        H_guess = inputs.pop("guess")
-        guess = np.zeros(K) if H_guess is None else gather_in_order(np.asarray(H_guess, dtype=np.float64), order)
-        del H_guess
-        group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_node])
-        periodic = box is not None
-        box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
-        res = {
-            "H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),
-            "iterations": np.zeros(K, np.int64), "converged": np.zeros(K, bool),
-            "at_h_min": np.zeros(K, bool), "at_h_max": np.zeros(K, bool), "stalled": np.zeros(K, bool),
-        }
-        G = group_start.shape[0] - 1
-        chunk = _CHUNK_GROUPS if progress else G
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
+    perm, tpos, start, end, left, lo, hi = build_tree_sorted(inputs.pop("pos"), _LEAFSIZE, workers)
+    n = perm.shape[0]
+    tmass = gather_in_order(inputs.pop("mass"), perm, workers)
+    order, ttree, group_start, group_node = _solve_groups_of(perm, targets, n, start, end, left)
+    del targets
+    H_guess = inputs.pop("guess")
+    guess = np.empty(0) if H_guess is None else gather_in_order(np.asarray(H_guess, dtype=np.float64), order, workers)
+    del H_guess
+    group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_node])
+    periodic = box is not None
+    box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
+    res = {"H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K), "iterations": np.zeros(K, np.uint8),
+           "flags": np.zeros(K, np.uint8)}
+    G = group_start.shape[0] - 1
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
 
-            bar = tqdm(total=K, unit="particle", desc="SPH density", file=sys.stderr)
-        try:
-            with _numba_threads(workers, _PARALLEL_CHUNK):  # groups a few at a time: clumps balance
-                for ga in range(0, max(G, 1), max(chunk, 1)):
-                    gb = min(G, ga + chunk)
-                    if gb <= ga:
-                        break
-                    a, b = group_start[ga], group_start[gb]
-                    sl = slice(a, b)
-                    _solve.solve_groups(ttree[sl], group_start[ga:gb + 1] - a, group_guess[ga:gb], tpos, tmass, start,
-                                        end, left, lo, hi, periodic, box_arr, kernel.kernel_id, kernel.norm,
-                                        float(n_ngb), bool(mass_weighted), float(H_min), float(H_max), guess[sl],
-                                        float(tol), int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST),
-                                        *(res[key][sl] for key in res))
-                    if bar is not None:
-                        bar.update(int(b - a))
-        finally:
-            if bar is not None:
-                bar.close()
-        del guess, tpos, tmass
-        return _to_target_order(res, order)
+        bar = tqdm(total=K, unit="particle", desc="SPH density", file=sys.stderr)
+    args = (ttree, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box_arr,
+            kernel.kernel_id, kernel.norm, float(n_ngb), bool(mass_weighted), float(H_min), float(H_max), guess,
+            float(tol), int(_solve.MAX_ITERATIONS), float(_solve.GUESS_TRUST), *res.values())
+
+    def solve_and_count(ga, gb, *solve_args):
+        _solve.solve_groups(ga, gb, *solve_args)
+        bar.update(int(group_start[gb] - group_start[ga]))
+
+    try:
+        parallel_ranges(_solve.solve_groups if bar is None else solve_and_count, G, workers, _GROUP_CHUNK, *args)
+    finally:
+        if bar is not None:
+            bar.close()
+    del args, guess, tpos, tmass, start, end, left, lo, hi
+    return _to_target_order(res, order, workers)
 
 
-def _to_target_order(res, order):
-    """The solver's arrays (tree order) back in the targets' order, one array at a time (peak memory)."""
-    from ._tree import scatter_in_order
+def _to_target_order(res, order, workers):
+    """The solver's arrays (tree order) back in the targets' order, one array at a time (peak memory).
 
+    The flag bits become the boolean arrays of the backend's result, the uint8 step counts int16.
+    """
     out = {}
-    for key in list(res):
+    for key in ("H", "rho", "ngb"):
         value = res.pop(key)
-        out[key] = scatter_in_order(value, order)
+        out[key] = scatter_in_order(value, order, workers)
         del value
+    it = res.pop("iterations")
+    out["iterations"] = np.empty(it.shape[0], np.int16)
+    out["iterations"][order] = it
+    del it
+    flags = scatter_in_order(res.pop("flags"), order, workers)
+    for key, bit in (("converged", _solve.CONVERGED), ("at_h_min", _solve.AT_H_MIN), ("at_h_max", _solve.AT_H_MAX),
+                     ("stalled", _solve.STALLED)):
+        out[key] = (flags & bit) != 0
     return out
 
+
+register_kernels("density", _tree._split_level, _tree._build_subtrees, _tree._pack_subtrees, _tree._gather_words,
+                 _tree._scatter_words, _tree.node_of_slots, _solve.group_guesses, _solve.solve_groups)
 
 BACKENDS = {"numba": _density_numba, "reference": density_reference}
 """Density backends by name, all with the same signature (a dict of float64 pc and Msun arrays in)."""
@@ -434,24 +424,30 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
     H_min = k.gamma_k * hmin
     H_max = math.inf if hmax is None else k.gamma_k * hmax
     targets = _targets(particles, n)
+    full = targets.shape[0] == n
     guess = None
     if h_guess is not None:
         g = units.to_internal(h_guess, "length", "h_guess") if isinstance(h_guess, unyt.unyt_array) else None
         if g is None:
             raise UnitError("h_guess", _short(np.asarray(h_guess)), "needs a unit of length")
         g = np.broadcast_to(np.asarray(g, dtype=np.float64), (n,))
-        guess = np.where(np.isfinite(g) & (g > 0), g, 0.0)[targets] * k.gamma_k
+        guess = np.where(np.isfinite(g) & (g > 0), g, 0.0)
+        guess = guess * k.gamma_k if full else guess[targets] * k.gamma_k
         del g
     threads = worker_count(workers)
     if targets.size == 0:  # nothing to solve (e.g. no particle at h_min)
         raw = {key: np.empty(0, dtype) for key, dtype in (
-            ("H", float), ("rho", float), ("ngb", float), ("iterations", np.int64), ("converged", bool),
+            ("H", float), ("rho", float), ("ngb", float), ("iterations", np.int16), ("converged", bool),
             ("at_h_min", bool), ("at_h_max", bool))}
     else:
-        inputs = {"pos": pos, "mass": mass, "guess": guess}
+        inputs = {"pos": pos, "mass": mass, "guess": guess, "targets": targets}
         del pos, mass, guess  # the backend drops each once it has its own copy (peak memory)
+        if full:
+            del targets  # every particle: an arange of N, rebuilt below only if a warning needs it
         raw = BACKENDS[backend](inputs, k, n_ngb, definition == "gadget", H_min, H_max, box, float(tolerance),
-                                threads, targets, bool(progress))
+                                threads, bool(progress))
+        if full:
+            targets = None
     _warn_stalled(raw, targets)
     return _assemble(raw, targets, n, k, definition, n_ngb, hmin, x_h)
 
@@ -464,7 +460,7 @@ def _warn_stalled(raw, targets):
     stalled = raw.get("stalled")
     if stalled is None or not stalled.any():
         return
-    rows = targets[np.flatnonzero(stalled)]
+    rows = np.flatnonzero(stalled) if targets is None else targets[np.flatnonzero(stalled)]
     shown = ", ".join(str(int(r)) for r in rows[:6]) + (", ..." if rows.size > 6 else "")
     warnings.warn(f"{rows.size} particle(s) did not converge in the h-rho solve (rows {shown}); they have "
                   f"converged=False and their density is unreliable (DensityResult.n_not_converged)",
@@ -506,9 +502,6 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
     >>> print(f"{float(rho[0].to('Msun/pc**3')):.2f}")   # m / (10 pc)^3 = 1
     1.00
     """
-    from ._kernel_sum import kernel_sums
-    from ._tree import build_tree_sorted, gather_in_order
-
     k = get_kernel(kernel)
     box = _boxsize(boxsize)
     pos = _positions(positions, box)
@@ -525,23 +518,27 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
     if box is not None and H.max() >= 0.5 * box.min():
         raise InvalidParameterError("smoothing_lengths", _short(h), "kernel supports must stay below half the box")
     targets = _targets(particles, n)
-    with _numba_threads(worker_count(workers)):
-        perm, tpos, start, end, left, lo, hi = build_tree_sorted(pos, _LEAFSIZE)
-        rank = np.empty(n, np.int64)
-        rank[perm] = np.arange(n)
-        ttree = rank[targets]
-        order = np.argsort(ttree, kind="stable")
-        out = np.empty(targets.shape[0])
-        kernel_sums(np.ascontiguousarray(ttree[order]), np.ascontiguousarray(H[targets][order]), tpos,
-                    gather_in_order(mass, perm), start, end, left, lo, hi, box is not None,
-                    np.ones(3) if box is None else box, k.kernel_id, k.norm, out)
+    threads = worker_count(workers)
+    perm, tpos, start, end, left, lo, hi = build_tree_sorted(pos, _LEAFSIZE, threads)
+    del pos
+    rank = np.empty(n, np.int64)
+    rank[perm] = np.arange(n)
+    ttree = rank[targets]
+    order = np.argsort(ttree, kind="stable")
+    ttree = np.ascontiguousarray(ttree[order])
+    Ht = np.ascontiguousarray(H[targets][order])
+    tmass = gather_in_order(mass, perm, threads)
+    box_arr = np.ones(3) if box is None else box
+    out = np.empty(targets.shape[0])
+    parallel_ranges(kernel_sums, targets.shape[0], threads, TARGET_CHUNK, ttree, Ht, tpos, tmass, start, end, left, lo,
+                    hi, box is not None, box_arr, k.kernel_id, k.norm, out)
     rho = np.full(n, np.nan)
     rho[targets[order]] = out
     return unyt.unyt_array(rho, "Msun/pc**3")
 
 
 def _assemble(raw, targets, n, k: Kernel, definition, n_ngb, hmin, x_h) -> DensityResult:
-    full = targets.shape[0] == n
+    full = targets is None or targets.shape[0] == n
     if full:
         H, rho = raw["H"], raw["rho"]
         ngb, it = raw["ngb"], raw["iterations"]
@@ -551,7 +548,7 @@ def _assemble(raw, targets, n, k: Kernel, definition, n_ngb, hmin, x_h) -> Densi
         H = np.full(n, np.nan)
         rho = np.full(n, np.nan)
         ngb = np.full(n, np.nan)
-        it = np.zeros(n, np.int64)
+        it = np.zeros(n, np.int16)
         conv = np.ones(n, bool)
         amin = np.zeros(n, bool)
         amax = np.zeros(n, bool)

@@ -9,10 +9,11 @@ import sys
 from pathlib import Path
 
 from ..errors import InvalidParameterError, UnitError
+from ..sph.kernels import get_kernel
 from ..units import PLAUSIBLE_RANGES, format_number, parse_quantity
 
 __all__ = ["quantity_type", "positive_quantity_type", "int_type", "write_json", "stderr_is_terminal",
-           "add_force", "check_range", "RANGES"]
+           "add_force", "check_range", "RANGES", "density_overrides"]
 
 RANGES = PLAUSIBLE_RANGES
 """Magnitudes a quantity option accepts, per kind: :data:`snapcheck.units.PLAUSIBLE_RANGES`."""
@@ -132,3 +133,26 @@ def stderr_is_terminal() -> bool:
         return sys.stderr.isatty()
     except (AttributeError, ValueError):
         return False
+
+
+def density_overrides(args) -> dict:
+    """``kernel``, ``eta`` and ``neighbours`` overrides from ``--kernel``, ``--eta``, ``--neighbours`` (checked)."""
+    out = {}
+    eta, n = getattr(args, "eta", None), getattr(args, "neighbours", None)
+    if eta is not None and n is not None:
+        raise InvalidParameterError("--neighbours", n, "give --eta or --neighbours, not both (each fixes the other)")
+    if eta is not None:
+        if not (math.isfinite(eta) and 0 < eta < 1e3):
+            raise InvalidParameterError("--eta", eta, "must be positive (and finite)")
+        out["eta"] = eta
+    if n is not None:
+        if not (math.isfinite(n) and 1 < n <= 1e4):
+            raise InvalidParameterError("--neighbours", n, "a neighbour number must lie in (1, 1e4]")
+        out["neighbours"] = n
+    kernel = getattr(args, "kernel", None)
+    if kernel is not None:
+        try:
+            out["kernel"] = get_kernel(kernel).name
+        except InvalidParameterError as exc:
+            raise InvalidParameterError("--kernel", kernel, exc.problem) from None
+    return out

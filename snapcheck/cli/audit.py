@@ -9,6 +9,7 @@ from ..errors import InvalidParameterError
 from ..units import format_number
 from ._common import (
     add_force,
+    density_overrides,
     int_type,
     positive_quantity_type,
     reading,
@@ -67,7 +68,12 @@ def register(subparsers) -> argparse.ArgumentParser:
                    help="SWIFT's SPH:h_min_ratio; h_min = R x 3 epsilon / gamma_k (give this or --h-min)")
     g.add_argument("--eta", metavar="ETA", type=float, help="eta_res, smoothing length over mean separation "
                    "(SWIFT default 1.2348)")
+    g.add_argument("--neighbours", metavar="N", type=float, help="neighbour number N_ngb of the density estimate "
+                   "(Gadget's DesNumNgb); give this or --eta (default: from the file, or estimated from its data)")
     g.add_argument("--kernel", metavar="NAME", help="SPH kernel: wendland_c2, cubic_spline, quintic_spline, ...")
+    g.add_argument("--params", metavar="FILE", help="the run's parameter file (Gadget-2, GIZMO, AREPO), for what "
+                   "the snapshots do not record (GIZMO's MinGasHsmlFractional, Gadget-2's softening, DesNumNgb)")
+    g.add_argument("--config", metavar="FILE", help="the run's Config.sh (compile options such as GIZMO's BOX_PERIODIC)")
     a = p.add_argument_group("analysis")
     a.add_argument("--linking-length", metavar="L", type=positive_quantity_type("length", "--linking-length"),
                    default=None, help="FoF linking length on stars (default 25pc, as in the paper)")
@@ -152,14 +158,12 @@ def _overrides(args) -> dict:
         raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "give --h-min or --h-min-ratio, not both")
     if args.h_min_ratio is not None and not 0 <= args.h_min_ratio < 1e6:
         raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "must be >= 0 (and finite)")
-    if args.eta is not None and not 0 < args.eta < 1e3:
-        raise InvalidParameterError("--eta", args.eta, "must be positive (and finite)")
     if args.min_members is not None and args.min_members < 2:
         raise InvalidParameterError("--min-members", args.min_members, "must be at least 2")
     if args.workers is not None and args.workers < 1 and args.workers != -1:
         raise InvalidParameterError("--workers", args.workers, "must be positive (or -1 for all cores)")
     out = {"particle_mass": args.particle_mass, "softening": args.softening, "h_min": args.h_min,
-           "h_min_ratio": args.h_min_ratio, "eta": args.eta, "kernel": args.kernel}
+           "h_min_ratio": args.h_min_ratio, **density_overrides(args)}
     return {k: v for k, v in out.items() if v is not None}
 
 
@@ -167,7 +171,7 @@ def run(args) -> int:
     """Run ``snapcheck audit``; return the exit status (0, 3 for a crossed threshold, 4 undetermined)."""
     import unyt
 
-    from .. import outputs
+    from .. import io, outputs
     from ..auditing import audit, open_all
     from ..report import write_report
 
@@ -185,7 +189,9 @@ def run(args) -> int:
     snaps = []
     for path in args.snapshots:
         with reading(path):
-            snaps.extend(open_all([path], overrides, source="command line"))
+            item = path if args.params is None and args.config is None else \
+                io.open(path, parameter_file=args.params, config_file=args.config)
+            snaps.extend(open_all([item], overrides, source="command line"))
     inputs = [*args.snapshots, *outputs.input_files(snaps)]
     check_outputs(inputs)
     result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import MissingResolutionError
 from ..units import format_number
-from ._common import add_force, positive_quantity_type, reading, write_json
+from ._common import add_force, density_overrides, positive_quantity_type, reading, write_json
 
 __all__ = ["register", "run", "describe"]
 
@@ -43,6 +43,17 @@ def register(subparsers) -> None:
                         help="override the Plummer-equivalent softening, e.g. 250pc (default: from the file)")
     parser.add_argument("--h-min", type=positive_quantity_type("length", "--h-min", allow_zero=True), default=None,
                         help="override the minimum smoothing length (SWIFT's h), e.g. 77.5pc (default: from the file)")
+    parser.add_argument("--kernel", metavar="NAME", default=None,
+                        help="override the SPH kernel, e.g. wendland_c2 (default: from the file)")
+    parser.add_argument("--eta", metavar="ETA", type=float, default=None,
+                        help="override eta_res (SWIFT's resolution_eta); give this or --neighbours (default: from the file)")
+    parser.add_argument("--neighbours", metavar="N", type=float, default=None,
+                        help="override the neighbour number N_ngb (DesNumNgb), e.g. 32 (default: from the file)")
+    parser.add_argument("--params", metavar="FILE", default=None,
+                        help="the run's parameter file (Gadget-2, GIZMO, AREPO), for what the snapshot does not record "
+                        "(GIZMO's MinGasHsmlFractional, Gadget-2's softening and DesNumNgb); default: none")
+    parser.add_argument("--config", metavar="FILE", default=None,
+                        help="the run's Config.sh (compile options, e.g. GIZMO's BOX_PERIODIC); default: none")
     parser.add_argument("--no-check", action="store_true",
                         help="do not read the gas coordinates (faster on huge files; default: read and check them)")
     add_force(parser)
@@ -71,10 +82,15 @@ def describe(snap, check: bool = True) -> dict:
         "periodic": snap.periodic,
         "particle_counts": snap.particle_counts,
         "units": {k: (v if isinstance(v, (str, bool)) else float(v)) for k, v in snap.units.items()},
+        "periodic_source": snap.metadata.sources.get("periodic", ""),
+        "hydro_method": snap.hydro_method,
+        "hydro_method_source": snap.metadata.sources.get("hydro_method", ""),
         "kernel": snap.kernel,
         "eta": snap.eta,
         "hydrogen_mass_fraction": snap.hydrogen_mass_fraction,
-        "mean_molecular_weight": snap.mu_description(),
+        "hydrogen_mass_fraction_source": snap.hydrogen_mass_fraction_source,
+        "mean_molecular_weight": snap.mu_description("gas" in snap.particle_types and "electron_abundances"
+                                                     in snap.gas.field_names),
         "cosmology": None if snap.cosmology is None else repr(snap.cosmology),
         "fields": {}, "derived": {},
     }
@@ -89,14 +105,20 @@ def describe(snap, check: bool = True) -> dict:
         out["gas_extent_kpc"] = [[float(v) for v in coords.min(axis=0)], [float(v) for v in coords.max(axis=0)]]
     params = snap.resolution_parameters
     try:
+        dd = snap.density_definition
+        out["density_definition"] = {"kernel": dd.kernel, "neighbours": dd.n_ngb, "eta": dd.eta,
+                                     "definition": dd.definition, "recompute": dd.recompute, "sources": dict(dd.sources)}
+    except MissingResolutionError as exc:
+        out["density_definition"] = {"error": str(exc)}
+    try:
         res = snap.resolution.to_dict()
+        if snap.softening_in_effect is not None:
+            res["softening_in_effect"] = dict(snap.softening_in_effect)
         res["missing"] = [k for k in ("h_min",) if res.get("h_min_pc") is None]
     except MissingResolutionError as exc:
-        if params.get("particle_mass", (None,))[0] == "median" and snap.particle_counts.get("gas"):
-            # the reader defers the median to first use; show the number, not the placeholder
-            median = float(np.median(snap.gas.masses.to_value("Msun")))
-            params = {**params, "particle_mass": (format_number(median, 4, "Msun"), params["particle_mass"][1])}
-        res = {"missing": [k for k in ("particle_mass", "softening") if params.get(k, (None,))[0] is None],
+        params = snap.resolved_parameters()  # the median mass, the clamp, the neighbour number: what the data says
+        res = {"missing": [k for k in ("particle_mass", "softening", "h_min", "kernel")
+                           if params.get(k, (None,))[0] is None],
                "error": str(exc),
                "parameters": {k: {"value": _jsonable(v), "source": s} for k, (v, s) in params.items()}}
     out["resolution"] = res
@@ -107,8 +129,8 @@ def _jsonable(value):
     if value is None or isinstance(value, (str, bool, int)):
         return value
     if hasattr(value, "units"):
-        return f"{float(value.v):.6g} {value.units}"
-    return float(value)
+        return format_number(float(value.v), 4, str(value.units))
+    return format_number(float(value), 6)
 
 
 def _text(d: dict) -> str:
@@ -122,9 +144,11 @@ def _text(d: dict) -> str:
     lines.append(f"time        {when}")
     if d["boxsize_kpc"]:
         box = " x ".join(format_number(v, 6) for v in d["boxsize_kpc"])
-        lines.append(f"box         {box} kpc (physical), {'periodic' if d['periodic'] else 'not periodic'}")
+        lines.append(f"box         {box} kpc (physical), {'periodic' if d['periodic'] else 'not periodic'}   "
+                     f"[{d['periodic_source']}]")
     else:
-        lines.append("box         none")
+        lines.append(f"box         none, not periodic   [{d['periodic_source']}]")
+    lines.append(f"hydro       {d['hydro_method'].replace('_', ' ')}   [{d['hydro_method_source']}]")
     counts = ", ".join(f"{k} {v:,}" for k, v in d["particle_counts"].items())
     lines.append(f"particles   {counts}")
     u = d["units"]
@@ -132,9 +156,20 @@ def _text(d: dict) -> str:
                           for k, v in u.items() if k.endswith(("_cm", "_g", "_s", "_cm_per_s")) and
                           not k.startswith("internal"))
     lines.append(f"units       {unit_text}   [{u.get('system', '')}]")
-    kern = d["kernel"] or "unknown"
-    lines.append(f"kernel      {kern}, eta {d['eta'] if d['eta'] is not None else 'unknown'}, "
-                 f"X_H {d['hydrogen_mass_fraction'] if d['hydrogen_mass_fraction'] is not None else 'not in file'}")
+    dd = d["density_definition"]
+    if "error" in dd:
+        lines.append(f"density     {dd['error']}")
+    elif not dd["recompute"]:
+        lines.append(f"density     not recomputed ({dd['sources']['definition']}); l_smooth = the cell radius, "
+                     f"eta {format_number(dd['eta'], 4)} with {dd['kernel']}'s gamma_k")
+    else:
+        weighting = "unweighted" if dd["definition"] == "swift" else "mass-weighted"
+        lines.append(f"density     kernel {dd['kernel']}   [{dd['sources']['kernel']}]")
+        lines.append(f"            N_ngb {format_number(dd['neighbours'], 6)} ({weighting} count), "
+                     f"eta {format_number(dd['eta'], 6)}   [{dd['sources']['neighbours']}]")
+    x_h = d["hydrogen_mass_fraction"]
+    lines.append(f"X_H         {format_number(x_h, 4) if x_h is not None else 'unknown'} for temperatures and n_H   "
+                 f"[{d['hydrogen_mass_fraction_source']}]")
     if d.get("mean_molecular_weight"):
         lines.append(f"mu          {d['mean_molecular_weight']}")
     lines.append("fields")
@@ -159,12 +194,23 @@ def _text(d: dict) -> str:
         rows = [("particle_mass", f"{format_number(res['particle_mass_Msun'], 4, 'Msun')}"),
                 ("softening", f"{format_number(res['softening_pc'], 4, 'pc')} (Plummer-equivalent, physical)"),
                 ("h_min", "MISSING" if res["h_min_pc"] is None else
+                 "none (moving mesh)" if d["hydro_method"] == "moving_mesh" else
                  f"{format_number(res['h_min_pc'], 4, 'pc')} (SWIFT h convention)" +
                  ("" if res["h_min_ratio"] is None else f", h_min_ratio {format_number(res['h_min_ratio'], 4)}")),
                 ("eta", f"{format_number(res['eta'], 6)}"), ("kernel", res["kernel"]),
                 ("softening_mode", res["softening_mode"])]
+        dd = d["density_definition"]
+        if "error" not in dd and dd["recompute"]:
+            weighting = "unweighted" if dd["definition"] == "swift" else "mass-weighted"
+            rows.insert(4, ("neighbours", f"{format_number(dd['neighbours'], 6)} ({weighting} count)"))
+            src = {**src, "neighbours": dd["sources"]["neighbours"]}
         for key, value in rows:
             lines.append(f"  {key:15s} {value:45s} {src.get(key, '')}")
+        eff = res.get("softening_in_effect")
+        if eff:
+            lines.append(f"  {'in effect':15s} {format_number(eff['min_pc'], 4)} to {format_number(eff['max_pc'], 4, 'pc')}"
+                         f" (median {format_number(eff['median_pc'], 4, 'pc')}) over {eff['count']:,} gas "
+                         f"particles: the softening above is the floor   [{eff['source']}]")
     return "\n".join(lines)
 
 
@@ -181,8 +227,9 @@ def run(args) -> int:
         overrides["softening"] = args.softening
     if args.h_min is not None:
         overrides["h_min"] = args.h_min
+    overrides.update(density_overrides(args))
     with reading(args.snapshot):
-        snap = io.open(args.snapshot)
+        snap = io.open(args.snapshot, parameter_file=args.params, config_file=args.config)
     outputs.check_file(args.json, option="--json", kind="info", force=args.force,
                        inputs=[args.snapshot, *outputs.input_files([snap])])
     with reading(args.snapshot):

@@ -12,12 +12,14 @@ import os
 
 from ..errors import InvalidParameterError
 from .detect import read_metadata, resolve_files
+from .run_files import RunFiles
 from .snapshot import ColumnNotFoundError, ParticleSet, Snapshot
 
 __all__ = ["open", "Snapshot", "ParticleSet", "ColumnNotFoundError", "resolve_files"]
 
 
-def open(path, *, resolution_overrides: dict | None = None, units: dict | None = None) -> Snapshot:  # noqa: A001
+def open(path, *, resolution_overrides: dict | None = None, units: dict | None = None,  # noqa: A001
+         parameter_file=None, config_file=None) -> Snapshot:
     """Open a snapshot of any supported format, read-only.
 
     Parameters
@@ -27,10 +29,16 @@ def open(path, *, resolution_overrides: dict | None = None, units: dict | None =
         (``snap_010``), or a SWIFT virtual file.
     resolution_overrides : dict, optional
         Resolution values that replace or fill in the file's: ``particle_mass``, ``softening``,
-        ``h_min`` (unyt quantities), ``h_min_ratio``, ``eta``, ``kernel``, ``softening_mode``.
+        ``h_min`` (unyt quantities), ``h_min_ratio``, ``eta``, ``neighbours`` (N_ngb), ``kernel``,
+        ``softening_mode``.
     units : dict, optional
         Code units for files that do not record them (plain Gadget-2/3, GIZMO): ``{"length":
         3.085678e21, "mass": 1.989e43, "velocity": 1e5}`` in CGS, or unyt quantities.
+    parameter_file, config_file : str or os.PathLike, optional
+        The run's parameter file and ``Config.sh`` (Gadget-2, GIZMO, AREPO), for what the
+        snapshot does not record: GIZMO's ``MinGasHsmlFractional`` and ``BOX_PERIODIC``, Gadget-2's
+        softening, ``DesNumNgb`` and units (:mod:`snapcheck.io.run_files`). The snapshot's own
+        ``/Parameters`` and ``/Config`` win where both say something.
 
     Returns
     -------
@@ -47,5 +55,6 @@ def open(path, *, resolution_overrides: dict | None = None, units: dict | None =
     """
     if not isinstance(path, (str, os.PathLike)) or isinstance(path, bool):
         raise InvalidParameterError("path", path, "must be a snapshot file path (str or os.PathLike)")
-    metadata = read_metadata(os.fspath(path), units=units)
+    run_files = RunFiles(parameter_file, config_file) if parameter_file is not None or config_file is not None else None
+    metadata = read_metadata(os.fspath(path), units=units, run_files=run_files)
     return Snapshot(metadata, resolution_overrides)

@@ -106,8 +106,12 @@ def _check_virtual_sources(path: str, handle) -> None:
             break
 
 
-def read_metadata(path, units: dict | None = None) -> SnapshotMetadata:
+def read_metadata(path, units: dict | None = None, run_files=None) -> SnapshotMetadata:
     """Detect the format of ``path`` and read its metadata (no particle data).
+
+    ``run_files`` (:class:`snapcheck.io.run_files.RunFiles`): the run's parameter file and
+    Config.sh, for the Gadget family's snapshots, which do not record everything (a SWIFT
+    snapshot carries its parameters and build configuration, and refuses them).
 
     Raises
     ------
@@ -133,10 +137,14 @@ def read_metadata(path, units: dict | None = None) -> SnapshotMetadata:
             raise UnsupportedFormatError(filename, "HDF5 file but not a simulation snapshot: no /Header with "
                                          f"NumPart_ThisFile (top-level groups: {groups})")
         if code == "SWIFT":
+            if run_files:
+                raise UnsupportedFormatError(run_files.parameter_file or run_files.config_file,
+                                             f"a Gadget/GIZMO/AREPO run file, but {filename} is a SWIFT snapshot, which "
+                                             "records its own parameters and configuration")
             _check_virtual_sources(files[0], handle)
             metadata = swift.read_metadata(files, handle, filename)
         else:
-            metadata = gadget.read_metadata(files, handle, filename, units=units)
+            metadata = gadget.read_metadata(files, handle, filename, units=units, run_files=run_files)
     for ptype in metadata.particle_types.values():
         for i, n in enumerate(ptype.counts):
             if n > 0 and not ptype.fields:

@@ -22,17 +22,19 @@ conventions of :data:`snapcheck.io._fields.GADGET_CONVENTIONS`.
 from __future__ import annotations
 
 import math
+import os
 
 import numpy as np
 import unyt
 
 from ..errors import CorruptDataError, InvalidParameterError, UnsupportedFormatError
 from ..sph.kernels import get_kernel
-from . import checks
+from . import arepo, checks, gizmo
 from ._fields import DIMENSIONLESS_FIELDS, GADGET_CONVENTIONS, PART_TYPE_NAMES, attribute_name
 from ._hdf5 import open_file, parse_parameter, read_attrs
 from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata, freeze, unit_and_factor
-from .mu import gadget_mu_recipe, mu_description
+from .mu import GADGET_CONSTANTS, gadget_mu_recipe, mu_description
+from .run_files import RunFiles
 
 __all__ = ["is_gadget", "detect_flavour", "read_metadata", "DEFAULT_UNITS"]
 
@@ -47,11 +49,6 @@ _KERNEL_FLAGS = {
     "WENDLAND_C4_KERNEL": "wendland_c4", "WENDLAND_C6_KERNEL": "wendland_c6",
     "QUINTIC_KERNEL": "quintic_spline", "WENDLAND_C2": "wendland_c2",
 }
-_GIZMO_KERNELS = {1: "cubic_spline", 2: "quintic_spline", 3: "wendland_c2", 4: "wendland_c4",
-                  5: "wendland_c6"}
-"""GIZMO ``KERNEL_FUNCTION`` values (users guide, Config options)."""
-
-
 def _header(handle) -> dict:
     return read_attrs(handle.get("Header"))
 
@@ -124,7 +121,8 @@ _UNIT_KEYS = (
 """Where Gadget-family files record their code units, in the order they are looked for."""
 
 
-def _code_units(filename, flavour: str, handle, header: dict, params: dict, override: dict | None):
+def _code_units(filename, flavour: str, handle, header: dict, params: dict, override: dict | None,
+                run: RunFiles | None = None):
     """Code units (cm, g, cm/s), each validated as > 0, and where they came from."""
     units, src = None, ""
     tables = {"Parameters": params if flavour in ("Gadget-4", "Arepo") else {}, "Header": header,
@@ -136,6 +134,11 @@ def _code_units(filename, flavour: str, handle, header: dict, params: dict, over
                      for kind, key in zip(("length", "mass", "velocity"), keys, strict=True)}
             src = f"/{group} {', '.join(keys)}" if group != "Header" else f"Header {', '.join(keys)}"
             break
+    if units is None and run is not None and all(k in run.parameters for k in _UNIT_KEYS[0][1]):
+        keys = _UNIT_KEYS[0][1]
+        units = {kind: checks.positive_number(run.parameter_file, f"{run.parameter_source(key)}", run.parameters[key])
+                 for kind, key in zip(("length", "mass", "velocity"), keys, strict=True)}
+        src = run.parameter_source(", ".join(keys))
     if override:
         units = dict(units or DEFAULT_UNITS)
         for kind, value in override.items():
@@ -260,21 +263,25 @@ def _field_spec(flavour, path, dataset, units, a, h, cosmological, name) -> Fiel
                      a_exponent=a_exp, h_exponent=h_exp)
 
 
-def _kernel(flavour: str, config: dict, params: dict) -> tuple[str, str]:
+def _kernel(filename, flavour: str, t: "_Tables") -> tuple[str | None, str]:
+    """The SPH kernel and its source: GIZMO's header, the compile options, else the code's default."""
+    if flavour == "GIZMO" and "Kernel_Function_ID" in t.header:
+        _, name, src = gizmo.kernel_of_id(filename, t.header["Kernel_Function_ID"])
+        return name, src
     for flag, name in _KERNEL_FLAGS.items():
-        if flag in config:
-            return name, f"Config {flag}"
-    if "KERNEL_FUNCTION" in config:
-        try:
-            return _GIZMO_KERNELS[int(config["KERNEL_FUNCTION"])], "Config KERNEL_FUNCTION"
-        except (KeyError, ValueError):
-            pass
+        if flag in t.config:
+            return name, t.cwhere(flag)
+    if "KERNEL_FUNCTION" in t.config:
+        _, name, src = gizmo.kernel_of_id(t.cfile("KERNEL_FUNCTION"), t.config["KERNEL_FUNCTION"])
+        return name, src.replace("Header Kernel_Function_ID", t.cwhere("KERNEL_FUNCTION"))
     defaults = {
         "EAGLE": ("wendland_c2", "EAGLE's SPH (Anarchy) uses the Wendland C2 kernel (Schaye et al. 2015)"),
         "Gadget-4": ("cubic_spline", "Gadget-4 default (no *_KERNEL option in Config)"),
         "Gadget-2": ("cubic_spline", "Gadget-2/3 cubic spline kernel (Springel 2005)"),
-        "GIZMO": ("cubic_spline", "GIZMO default KERNEL_FUNCTION=3 cubic spline (no Config in file)"),
-        "Arepo": ("cubic_spline", "Arepo has no SPH kernel: cubic spline assumed for density recomputation"),
+        "GIZMO": ("cubic_spline", "GIZMO default KERNEL_FUNCTION=3, cubic spline (kernel.h L10-L12; no "
+                  "Kernel_Function_ID in the header)"),
+        "Arepo": ("cubic_spline", "AREPO has no SPH kernel (moving mesh): the cubic spline's gamma_k only expresses "
+                  "the cell radius as l_smooth"),
     }
     return defaults[flavour]
 
@@ -323,25 +330,49 @@ def _time_and_cosmology(filename, flavour, header, params, code_units, cosmologi
     return 1.0, None, None, h, 1.0, time, "Header/Time x UnitLength/UnitVelocity"
 
 
-def _box_and_periodic(filename, flavour, header, params, config, code_units, a, hh, cosmological, sources):
+def _box_and_periodic(filename, flavour, t: "_Tables", code_units, a, hh, cosmological, sources):
     """Physical box (kpc, or None) and periodicity; a NaN, negative or (periodic) zero box is refused."""
+    header, params = t.header, t.params
     box = header.get("BoxSize", params.get("BoxSize"))
-    periodic_flag = ("PERIODIC" in config or flavour == "EAGLE") if config else None
     boxsize = None
     if box is not None:
         values = np.asarray(box)
         zero = values.dtype.kind in "biuf" and values.size and np.all(values == 0)
-        if not (zero and not periodic_flag):  # Gadget-2 writes BoxSize 0 for open boundaries
+        if not zero:  # Gadget-2 writes BoxSize 0 for open boundaries
             arr = checks.check_boxsize(filename, "/Header/BoxSize", box)
             with np.errstate(over="ignore"):  # an overflow is caught just below, with the file's name
                 boxsize = unyt.unyt_array(arr * code_units["length"] * (a / hh if cosmological else 1.0), "cm").to("kpc")
             checks.box_in_range(filename, "/Header/BoxSize x UnitLength", boxsize)
             sources["boxsize"] = "Header/BoxSize x UnitLength" + (" x a / h" if cosmological else "")
-    if periodic_flag is not None:
-        sources["periodic"] = "Config PERIODIC" if "PERIODIC" in config else "no PERIODIC in Config"
-        return boxsize, periodic_flag and boxsize is not None
-    sources["periodic"] = "assumed from Header/BoxSize > 0 (no Config group)"
-    return boxsize, boxsize is not None
+    periodic, sources["periodic"] = _periodicity(filename, flavour, t, boxsize is not None, cosmological)
+    if periodic and boxsize is None:
+        if box is not None:
+            raise CorruptDataError(filename, f"/Header/BoxSize = {box!r} is zero, but the run is periodic "
+                                   f"({sources['periodic']})")
+        return None, False
+    return boxsize, periodic
+
+
+def _periodicity(filename, flavour, t: "_Tables", has_box: bool, cosmological: bool) -> tuple[bool, str]:
+    """Whether the box is periodic, and the source, as each code decides it."""
+    if flavour == "Arepo":
+        return arepo.periodicity(filename, t.config, t.params, has_box)
+    if flavour == "GIZMO":
+        return gizmo.periodicity(t.config, t.config_where, cosmological)
+    if flavour == "EAGLE":
+        return True, "EAGLE runs are periodic boxes"
+    if "PERIODIC" in t.config:
+        return True, t.cwhere("PERIODIC")
+    if flavour == "Gadget-2" and "PeriodicBoundariesOn" in t.params:
+        flag = checks.number(t.pfile("PeriodicBoundariesOn"), t.pwhere("PeriodicBoundariesOn"),
+                             t.params["PeriodicBoundariesOn"], integer=True)
+        return bool(flag), (f"{t.pwhere('PeriodicBoundariesOn')} = {flag} (Gadget-2 requires it to match its PERIODIC "
+                            "option, begrun.c L704-L722)")
+    if t.config_where is not None:
+        return False, f"no PERIODIC in {t.config_where}"
+    if not has_box:
+        return False, "open: Header/BoxSize is 0 or absent (no Config group)"
+    return True, "assumed from Header/BoxSize > 0 (no Config group, no PeriodicBoundariesOn)"
 
 
 def _particle_types(filename, flavour, files, header, code_units, a, hh, cosmological) -> dict:
@@ -378,64 +409,210 @@ def _particle_types(filename, flavour, files, header, code_units, a, hh, cosmolo
     return types
 
 
-def _hydro(filename, flavour, handle, params, params_src, config, sources) -> tuple:
-    """Kernel, eta (from DesNumNgb), X_H and the temperature recipe (mu, gamma, isothermal)."""
-    kernel, sources["kernel"] = _kernel(flavour, config, params)
-    gamma_k = get_kernel(kernel).gamma_k
+_NEIGHBOUR_DEFINITIONS = {
+    "Gadget-2": ("swift", "Gadget-2 counts neighbours unweighted, (4 pi/3) H^3 sum_j W (density.c L556, L581)"),
+    "GIZMO": ("swift", "GIZMO counts neighbours unweighted, (4 pi/3) H^3 sum_j W (hydro/density.c L289, L518)"),
+    "Gadget-4": ("gadget", "Gadget-4: the mass-weighted number (4 pi/3) H^3 rho_i / m_i"),
+    "EAGLE": ("gadget", "EAGLE (Gadget-3): the mass-weighted number (4 pi/3) H^3 rho_i / m_i"),
+    "Arepo": ("gadget", "AREPO has no SPH neighbour number (moving mesh)"),
+}
+"""How each code counts the neighbour number it iterates h to (``definition`` of :func:`snapcheck.sph.density`;
+"swift" is the unweighted count, "gadget" the mass-weighted one)."""
+
+
+def _neighbours(filename, flavour, t: "_Tables") -> tuple:
+    """(N_ngb, or "estimate" when the data must say, or None; source) of the code's density estimate."""
+    if flavour == "Arepo":
+        return None, arepo.DESNUMNGB_NOTE
+    if flavour == "GIZMO":
+        n, src = gizmo.neighbours_from_header(filename, t.header)
+        if n is not None:
+            return n, src
+    key, value = gizmo.parameter(t.params, "DesNumNgb") if flavour == "GIZMO" else (
+        ("DesNumNgb", t.params["DesNumNgb"]) if "DesNumNgb" in t.params else (None, None))
+    if key is not None:
+        n = checks.positive_number(t.pfile(key), t.pwhere(key), value)
+        if not 1.0 < n <= 1e4:
+            raise CorruptDataError(t.pfile(key), f"{t.pwhere(key)}: {n!r}, a neighbour number must lie in (1, 1e4]")
+        return n, f"{t.pwhere(key)} = {n:g}"
+    if flavour in ("Gadget-2", "GIZMO"):
+        return "estimate", (f"{flavour} does not record DesNumNgb in its snapshots (pass the run's parameter file, "
+                            "--params, or --neighbours)")
+    return None, f"not in the file (no {t.pwhere('DesNumNgb')})"
+
+
+def _hydro(filename, flavour, handle, t: "_Tables", sources) -> tuple:
+    """Kernel, neighbours, eta, X_H and the temperature recipe (mu, gamma, isothermal)."""
+    params, config = t.params, t.config
+    kernel, sources["kernel"] = _kernel(filename, flavour, t)
+    gamma_k = get_kernel(kernel).gamma_k if kernel else None
+    n_ngb, sources["neighbours"] = _neighbours(filename, flavour, t)
+    definition, sources["neighbour_definition"] = _NEIGHBOUR_DEFINITIONS[flavour]
     eta = None
-    if "DesNumNgb" in params:
-        n_ngb = checks.positive_number(filename, f"/{params_src} DesNumNgb", params["DesNumNgb"])
-        if not 1.0 < n_ngb <= 1e4:
-            raise CorruptDataError(filename, f"/{params_src} DesNumNgb: {n_ngb!r}, a neighbour number must lie in (1, 1e4]")
+    if flavour == "Arepo":
+        eta = arepo.eta_of_cell_radius(gamma_k)
+        sources["eta"] = arepo.CELL_RADIUS_ETA_NOTE
+    elif isinstance(n_ngb, float) and gamma_k:
         eta = (3.0 * n_ngb / (4.0 * math.pi)) ** (1.0 / 3.0) / gamma_k
-        sources["eta"] = f"{params_src} DesNumNgb = {n_ngb:g}: eta = (3 N / 4 pi)^(1/3) / gamma_k"
+        sources["eta"] = f"{sources['neighbours']}: eta = (3 N / 4 pi)^(1/3) / gamma_k"
     x_h = None
     chemistry = read_attrs(handle.get("Parameters/ChemicalElements")) if flavour == "EAGLE" else {}
     for key in ("InitAbundance_Hydrogen", "HYDROGEN_MASSFRAC"):
-        for where, table in ((params_src, params), ("Config", config), ("Parameters/ChemicalElements", chemistry)):
+        for where, table, whence in ((t.pwhere(key), params, t.pfile(key)), (t.cwhere(key), config, t.cfile(key)),
+                                     ("/Parameters/ChemicalElements " + key, chemistry, filename)):
             if key in table and x_h is None:
-                x_h = checks.number(filename, f"/{where} {key}", table[key])
-                sources["hydrogen_mass_fraction"] = f"{where} {key}"
-    recipe = gadget_mu_recipe(flavour, x_h, sources.get("hydrogen_mass_fraction"))
+                x_h = checks.number(whence, where, table[key])
+                if not 0.0 < x_h <= 1.0:
+                    raise CorruptDataError(whence, f"{where} = {x_h!r}: a hydrogen mass fraction lies in (0, 1]")
+                sources["hydrogen_mass_fraction"] = where.lstrip("/")
+    if x_h is None:
+        x_h = GADGET_CONSTANTS["hydrogen_mass_fraction"]
+        sources["hydrogen_mass_fraction"] = f"{_HYDROGEN_CONVENTION[flavour]} (the file records none)"
+    recipe = gadget_mu_recipe(flavour, x_h, sources["hydrogen_mass_fraction"])
     sources["mu"] = mu_description(recipe, False)
     gamma = params.get("GAMMA", config.get("GAMMA", 5.0 / 3.0))
     derivations = {"isothermal_eqs": "ISOTHERM_EQS" in config, "mu": freeze(recipe),
-                   "adiabatic_index": checks.number(filename, "GAMMA", gamma) if gamma else 5.0 / 3.0}
-    return kernel, gamma_k, eta, x_h, derivations
+                   "adiabatic_index": checks.number(filename, "GAMMA", gamma) if gamma else 5.0 / 3.0,
+                   "neighbour_definition": definition}
+    derivations["hydro_method"], sources["hydro_method"] = _hydro_method(flavour, t, handle)
+    return kernel, gamma_k, n_ngb, eta, x_h, derivations
 
 
-def _resolution_inputs(filename, flavour, params, params_src, config, types, code_units, a, hh, cosmological,
-                       kernel, gamma_k, eta, sources) -> dict:
+_HYDROGEN_CONVENTION = {
+    "Gadget-2": "Gadget-2's HYDROGEN_MASSFRAC 0.76 (allvars.h L57)",
+    "GIZMO": "GIZMO's HYDROGEN_MASSFRAC 0.76 (allvars.h L1101)",
+    "Arepo": "AREPO's HYDROGEN_MASSFRAC 0.76 (src/main/allvars.h L414)",
+    "Gadget-4": "GADGET-4's HYDROGEN_MASSFRAC 0.76 (src/data/constants.h)",
+    "EAGLE": "GADGET's HYDROGEN_MASSFRAC 0.76 (EAGLE's files normally record InitAbundance_Hydrogen)",
+}
+"""The hydrogen mass fraction each code assumes when nothing else is set: one X_H for temperatures and n_H."""
+
+
+def _hydro_method(flavour, t: "_Tables", handle) -> tuple[str, str]:
+    """("sph", "meshless" or "moving_mesh", source)."""
+    if flavour == "Arepo":
+        return "moving_mesh", "AREPO: moving Voronoi mesh (cell density = mass / volume; no smoothing length)"
+    if flavour != "GIZMO":
+        return "sph", f"{flavour}: SPH"
+    for key, method in (("HYDRO_DENSITY_SPH", "sph"), ("HYDRO_PRESSURE_SPH", "sph"),
+                        ("HYDRO_MESHLESS_FINITE_MASS", "meshless"), ("HYDRO_MESHLESS_FINITE_VOLUME", "meshless")):
+        if key in t.config:
+            return method, t.cwhere(key)
+    gas = handle.get("PartType0")
+    if gas is not None and "ArtificialViscosity" in gas:
+        return "sph", ("PartType0/ArtificialViscosity present (written by GIZMO's SPH builds, "
+                       "SPHAV_CD10_VISCOSITY_SWITCH, io.c L976-L981)")
+    return "meshless", ("no ArtificialViscosity: a meshless (MFM/MFV, GIZMO's default) build; its Density is the same "
+                        "kernel sum at the stored support")
+
+
+def _h_min(filename, flavour, t: "_Tables", eps, eps_src, gizmo_support, gamma_k, length_to_pc, derivations):
+    """(h_min quantity, "clamp" when the data must say, or None; source) of each code's minimum smoothing length."""
+    if flavour == "Arepo":
+        return unyt.unyt_quantity(0.0, "pc"), "AREPO moving mesh: no smoothing length and no minimum (h_min does not apply)"
+    if flavour == "GIZMO" and gizmo_support is not None:
+        key, _ = gizmo.parameter(t.params, "MinGasHsmlFractional")
+        where = t.pwhere(key) if key else "the run's parameter file"
+        whence = t.pfile(key) if key else filename
+        min_hsml, src = gizmo.min_hsml_from_parameters(whence, {key: t.params[key]} if key else {}, where.rsplit(" ", 1)[0]
+                                                       if key else where, gizmo_support)
+        if min_hsml is not None and gamma_k:
+            support_pc = min_hsml * length_to_pc
+            derivations["h_min_support_pc"] = support_pc
+            return unyt.unyt_quantity(support_pc / gamma_k, "pc"), src
+        return "clamp", ("GIZMO does not record MinGasHsmlFractional in its snapshots (pass the run's parameter file, "
+                         "--params, or --h-min)")
+    key = "MinGasHsmlFractional"
+    if key in t.params and eps:
+        frac = checks.number(t.pfile(key), t.pwhere(key), t.params[key])
+        support_pc = frac * _GADGET_FORCE_SOFTENING_PER_EPS * eps * length_to_pc
+        derivations["h_min_support_pc"] = support_pc
+        if not gamma_k:
+            return None, f"{t.pwhere(key)} = {frac:g}, but the kernel is unknown"
+        return (unyt.unyt_quantity(support_pc / gamma_k, "pc"),
+                f"{t.pwhere(key)} = {frac:g}: support = frac x 2.8 eps (Gadget-2 gravtree.c L501-L503), "
+                "h_min = support / gamma_k")
+    if flavour == "Gadget-4":
+        return unyt.unyt_quantity(0.0, "pc"), "no MinGasHsmlFractional in /Parameters: Gadget-4 applies no minimum smoothing length"
+    if flavour in ("Gadget-2", "GIZMO"):
+        return "clamp", (f"{flavour} does not record MinGasHsmlFractional in its snapshots (pass the run's parameter "
+                         "file, --params, or --h-min)")
+    return None, f"not in the file (no {t.pwhere(key)})"
+
+
+def _resolution_inputs(filename, flavour, t: "_Tables", types, code_units, a, hh, cosmological,
+                       kernel, gamma_k, n_ngb, eta, sources, derivations) -> dict:
     res = {}
     gas = types.get("gas")
     if gas is not None and gas.mass_table:
         res["particle_mass"] = (unyt.unyt_quantity(gas.mass_table, "Msun"), "Header/MassTable[0]")
     elif gas is not None and "masses" in gas.fields:
-        res["particle_mass"] = ("median", f"median of PartType0/{gas.fields['masses'].dataset}")
+        note = " (cell masses drift on a moving mesh)" if flavour == "Arepo" else ""
+        res["particle_mass"] = ("median", f"median of PartType0/{gas.fields['masses'].dataset}{note}")
     else:
         res["particle_mass"] = (None, "not in the file (no gas masses)")
-    eps, eps_src, mode, mode_src = _softening(filename, flavour, params, params_src, config, a, cosmological)
     length_to_pc = code_units["length"] / hh / float(unyt.unyt_quantity(1, "pc").in_cgs().v)
+    eps, eps_src, mode, mode_src, gizmo_support = _softening(filename, flavour, t, a, cosmological,
+                                                             gas.fields if gas is not None else {}, length_to_pc,
+                                                             derivations)
     res["softening"] = ((unyt.unyt_quantity(eps * length_to_pc, "pc"), eps_src) if eps else (None, eps_src))
     res["softening_mode"] = (mode, mode_src)
-    if "MinGasHsmlFractional" in params and eps:
-        frac = checks.number(filename, f"/{params_src} MinGasHsmlFractional", params["MinGasHsmlFractional"])
-        support = frac * _GADGET_FORCE_SOFTENING_PER_EPS * eps * length_to_pc
-        res["h_min"] = (unyt.unyt_quantity(support / gamma_k, "pc"),
-                        f"{params_src} MinGasHsmlFractional = {frac:g}: support = frac x 2.8 eps, h_min = support / gamma_k")
-    elif flavour == "Gadget-4":
-        res["h_min"] = (unyt.unyt_quantity(0.0, "pc"),
-                        "no MinGasHsmlFractional in /Parameters: Gadget-4 applies no minimum smoothing length")
-    elif flavour == "Arepo":
-        res["h_min"] = (unyt.unyt_quantity(0.0, "pc"), "Arepo moving mesh: no minimum cell (smoothing) size")
-    else:
-        res["h_min"] = (None, f"not in the file (no {params_src} MinGasHsmlFractional)")
-    res["eta"] = (eta, sources.get("eta", f"not in the file (no {params_src} DesNumNgb)"))
+    if gizmo_support is not None:
+        derivations["gas_force_support_pc"] = gizmo_support * length_to_pc * (a if cosmological else 1.0)
+    res["h_min"] = _h_min(filename, flavour, t, eps, eps_src, gizmo_support, gamma_k,
+                          length_to_pc * (a if cosmological else 1.0), derivations)
+    res["eta"] = (eta, sources.get("eta", f"not in the file ({sources['neighbours']})"))
     res["kernel"] = (kernel, sources["kernel"])
+    res["neighbours"] = (n_ngb, sources["neighbours"])
     return res
 
 
-def read_metadata(files, handle, filename: str | None = None, units: dict | None = None) -> SnapshotMetadata:
+class _Tables:
+    """A file's Header, run-time parameters and compile options, with the run's own files (if given) behind them.
+
+    The snapshot's own ``/Parameters`` (``/RuntimePars``) and ``/Config`` win over the parameter
+    file and Config.sh the user passes; each value's source names where it came from.
+    """
+
+    def __init__(self, filename, flavour, handle, run_files: RunFiles | None):
+        self.filename = filename
+        self.header = _header(handle)
+        self.file_params, self.group = _parameters(flavour, handle)
+        self.file_config = read_attrs(handle.get("Config"))
+        self.run = run_files or RunFiles()
+        self.params = {**self.run.parameters, **self.file_params}
+        self.config = {**self.run.config, **self.file_config}
+
+    @property
+    def config_where(self) -> str | None:
+        """Where compile options come from: "/Config", the Config.sh given, or None when neither exists."""
+        if self.file_config:
+            return "/Config"
+        return self.run.config_source("").strip() if self.run.config_file else None
+
+    def pwhere(self, key: str) -> str:
+        """The source of parameter ``key``."""
+        if key in self.file_params or not self.run.parameter_file:
+            return f"/{self.group} {key}"
+        return self.run.parameter_source(key)
+
+    def pfile(self, key: str) -> str:
+        """The file a bad value of parameter ``key`` is reported against."""
+        return self.filename if key in self.file_params or not self.run.parameter_file else self.run.parameter_file
+
+    def cwhere(self, key: str) -> str:
+        """The source of compile option ``key``."""
+        if key in self.file_config or not self.run.config_file:
+            return f"Config {key}"
+        return self.run.config_source(key)
+
+    def cfile(self, key: str) -> str:
+        """The file a bad value of compile option ``key`` is reported against."""
+        return self.filename if key in self.file_config or not self.run.config_file else self.run.config_file
+
+
+def read_metadata(files, handle, filename: str | None = None, units: dict | None = None,
+                  run_files: RunFiles | None = None) -> SnapshotMetadata:
     """Read a Gadget-family snapshot's metadata (attributes, units, dataset names; no particle data).
 
     Parameters
@@ -449,6 +626,8 @@ def read_metadata(files, handle, filename: str | None = None, units: dict | None
     units : dict, optional
         Code units to use instead of the file's (or the Gadget-2 defaults): keys ``"length"``,
         ``"mass"``, ``"velocity"``, values CGS floats or unyt quantities.
+    run_files : RunFiles, optional
+        The run's parameter file and Config.sh, for what the snapshot does not record.
 
     Returns
     -------
@@ -464,20 +643,20 @@ def read_metadata(files, handle, filename: str | None = None, units: dict | None
     flavour = detect_flavour(handle)
     if flavour is None:
         raise UnsupportedFormatError(filename, "no Gadget Header with NumPart_ThisFile: not a snapshot")
-    header = _header(handle)
-    config = read_attrs(handle.get("Config"))
-    params, params_src = _parameters(flavour, handle)
-    code_units, units_src = _code_units(filename, flavour, handle, header, params, units)
+    t = _Tables(filename, flavour, handle, run_files)
+    header, params = t.header, t.params
+    code_units, units_src = _code_units(filename, flavour, handle, header, t.file_params, units, t.run)
     cosmological, cosmo_src = _is_cosmological(filename, flavour, header, params)
     a, z, cosmology, h, hh, time, time_src = _time_and_cosmology(filename, flavour, header, params, code_units,
                                                                  cosmological)
     sources = {"time": time_src, "units": units_src, "cosmological": cosmo_src}
-    boxsize, periodic = _box_and_periodic(filename, flavour, header, params, config, code_units, a, hh,
-                                          cosmological, sources)
+    if t.run:
+        sources["run_files"] = ", ".join(p for p in (t.run.parameter_file, t.run.config_file) if p)
+    boxsize, periodic = _box_and_periodic(filename, flavour, t, code_units, a, hh, cosmological, sources)
     types = _particle_types(filename, flavour, files, header, code_units, a, hh, cosmological)
-    kernel, gamma_k, eta, x_h, derivations = _hydro(filename, flavour, handle, params, params_src, config, sources)
-    res = _resolution_inputs(filename, flavour, params, params_src, config, types, code_units, a, hh, cosmological,
-                             kernel, gamma_k, eta, sources)
+    kernel, gamma_k, n_ngb, eta, x_h, derivations = _hydro(filename, flavour, handle, t, sources)
+    res = _resolution_inputs(filename, flavour, t, types, code_units, a, hh, cosmological,
+                             kernel, gamma_k, n_ngb, eta, sources, derivations)
     unit_info = {"system": units_src, "length_cm": code_units["length"], "mass_g": code_units["mass"],
                  "velocity_cm_per_s": code_units["velocity"],
                  "time_s": code_units["length"] / code_units["velocity"], "little_h_applied": cosmological}
@@ -504,16 +683,35 @@ def _describe(flavour, group, code_units, a, h, cosmological) -> dict:
     return fields
 
 
-def _softening(filename, flavour, params, src, config, a, cosmological):
-    """Plummer-equivalent gas softening in code length units (comoving units / h removed later)."""
+def _softening(filename, flavour, t: "_Tables", a, cosmological, gas_fields, length_to_pc, derivations):
+    """Plummer-equivalent gas softening in code length units (comoving units / h removed later).
+
+    Returns (eps or None, source, mode, mode source, GIZMO's gas kernel support ForceSoftening[0] or None).
+    """
+    params, config = t.params, t.config
     mode, mode_src = "constant", f"{flavour}: constant softening (no adaptive option in the file)"
+    gizmo_support = None
     if flavour == "Arepo" and "ADAPTIVE_HYDRO_SOFTENING" in config:
-        mode, mode_src = "adaptive", "Config ADAPTIVE_HYDRO_SOFTENING"
-        if "MinimumComovingHydroSoftening" in params:
-            value = float(params["MinimumComovingHydroSoftening"]) * (a if cosmological else 1.0)
-            return value, f"{src} MinimumComovingHydroSoftening (floor)", mode, mode_src
-    if flavour == "GIZMO" and any(k.startswith("ADAPTIVE_GRAVSOFT") for k in config):
-        mode, mode_src = "adaptive", "Config ADAPTIVE_GRAVSOFT_*"
+        mode = "adaptive"
+        table = arepo.adaptive_softening_parameters(t.pfile("GasSoftFactor"), params,
+                                                    t.pwhere("GasSoftFactor").rsplit(" ", 1)[0])
+        mode_src = (f"{t.cwhere('ADAPTIVE_HYDRO_SOFTENING')}: each cell's softening follows GasSoftFactor x its radius "
+                    "/ 2.8 (grav_softening.c L106-L117), down to the floor")
+        if table is not None:
+            derivations["adaptive_softening"] = freeze({**table, "comoving_to_pc": length_to_pc * (a if cosmological
+                                                                                                  else 1.0)})
+            value = table["MinimumComovingHydroSoftening"] * (a if cosmological else 1.0)
+            return (value, f"{t.pwhere('MinimumComovingHydroSoftening')} (the adaptive softening's floor; the softening "
+                    "in effect is larger, see softening_in_effect)", mode, mode_src, None)
+    if flavour == "GIZMO":
+        kid = t.header.get("Kernel_Function_ID", 3)
+        eps, gizmo_support, src = gizmo.softening_from_header(filename, t.header, kid)
+        mode, mode_src = gizmo.adaptive_gravsoft(config, t.config_where, gas_fields)
+        if gizmo_support is not None:
+            if eps is None:
+                return None, src, mode, mode_src, gizmo_support
+            return eps * (a if cosmological else 1.0), src + (" x a" if cosmological else ""), mode, mode_src, \
+                gizmo_support
     pairs = []
     if flavour in ("Gadget-4",):
         cls = int(params.get("SofteningClassOfPartType0", 0))
@@ -524,15 +722,19 @@ def _softening(filename, flavour, params, src, config, a, cosmological):
     pairs += [("SofteningGas", "SofteningGasMaxPhys"), ("Softening_Type0", "Softening_Type0_MaxPhysLimit")]
     for comoving_key, max_key in pairs:
         if comoving_key in params:
-            comoving = checks.number(filename, f"/{src} {comoving_key}", params[comoving_key])
+            comoving = checks.number(t.pfile(comoving_key), t.pwhere(comoving_key), params[comoving_key])
             if comoving < 0:
-                return None, f"{src} {comoving_key} = {comoving:g} in the file is negative", mode, mode_src
+                return None, f"{t.pwhere(comoving_key)} = {comoving:g} is negative", mode, mode_src, None
             if cosmological and max_key in params:
-                max_phys = checks.number(filename, f"/{src} {max_key}", params[max_key])
+                max_phys = checks.number(t.pfile(max_key), t.pwhere(max_key), params[max_key])
                 if max_phys < 0:
-                    return None, f"{src} {max_key} = {max_phys:g} in the file is negative", mode, mode_src
+                    return None, f"{t.pwhere(max_key)} = {max_phys:g} is negative", mode, mode_src, None
                 if a * comoving < max_phys:
-                    return a * comoving, f"a x {src} {comoving_key}", mode, mode_src
-                return max_phys, f"{src} {max_key}", mode, mode_src
-            return comoving * (a if cosmological else 1.0), f"{src} {comoving_key}", mode, mode_src
-    return None, f"not in the file (no softening parameter in {src})", mode, mode_src
+                    return a * comoving, f"a x {t.pwhere(comoving_key)}", mode, mode_src, None
+                return max_phys, t.pwhere(max_key), mode, mode_src, None
+            return comoving * (a if cosmological else 1.0), t.pwhere(comoving_key), mode, mode_src, None
+    where = t.group if not t.run.parameter_file else f"/{t.group} or {os.path.basename(t.run.parameter_file)}"
+    if flavour in ("Gadget-2", "GIZMO") and not t.run.parameter_file:
+        return None, (f"not in the file ({flavour} does not record its softening; pass the run's parameter file, "
+                      "--params, or --softening)"), mode, mode_src, None
+    return None, f"not in the file (no softening parameter in {where})", mode, mode_src, None

@@ -19,9 +19,10 @@ from unyt import unyt_array, unyt_quantity
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError
 from ..sph.kernels import get_kernel
 from ..units import PLAUSIBLE_RANGES, X_H, format_number, m_H
-from . import checks
+from . import arepo, checks, clamp
 from ._fields import PART_TYPE_NAMES
 from ._hdf5 import open_file
+from .density_definition import DensityDefinition, resolve_density_definition
 from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata
 from .mu import mu_description, temperature_from_internal_energy
 from .swift import H_MIN_CLAMP_RTOL
@@ -30,7 +31,7 @@ __all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
 
 _M_H_G = float(m_H.to("g"))
 _RESOLUTION_KEYS = frozenset({"particle_mass", "softening", "h_min", "h_min_ratio", "eta", "kernel",
-                              "softening_mode"})
+                              "softening_mode", "neighbours"})
 
 
 class _Loader:
@@ -419,6 +420,12 @@ class Snapshot:
         unknown = set(self._overrides) - _RESOLUTION_KEYS
         if unknown:
             raise InvalidParameterError("resolution_overrides", sorted(unknown), "unknown resolution field(s)")
+        if {"eta", "neighbours"} <= set(self._overrides):
+            raise InvalidParameterError("resolution_overrides", ["eta", "neighbours"],
+                                        "give eta or neighbours, not both (each fixes the other for a kernel)")
+        n = self._overrides.get("neighbours")
+        if n is not None and not (isinstance(n, (int, float)) and not isinstance(n, bool) and 1.0 < float(n) <= 1e4):
+            raise InvalidParameterError("neighbours", n, "a neighbour number must lie in (1, 1e4]")
         self._sets: dict[str, ParticleSet] = {}
         self._root: Snapshot = self
         self.region_info: dict | None = None
@@ -450,7 +457,9 @@ class Snapshot:
         overrides = self._overrides if resolution_overrides is None else resolution_overrides
         out = Snapshot(self.metadata, overrides, source or self._override_source)
         out._root = self._root
-        if particle_sets is None:
+        if particle_sets is None and out._column_kernel() != self._column_kernel():
+            out._sets = {}  # derived h = support / gamma_k (or the reverse) follows the new kernel: fresh sets
+        elif particle_sets is None:
             out._sets = self._sets
         else:
             out._sets = dict(particle_sets)
@@ -474,7 +483,15 @@ class Snapshot:
     kernel = property(lambda self: self.metadata.kernel, doc="SPH kernel name as in snapcheck.sph.kernels, or None.")
     eta = property(lambda self: self.metadata.eta, doc="eta_res from the file, or None.")
     hydrogen_mass_fraction = property(lambda self: self.metadata.hydrogen_mass_fraction,
-                                      doc="Hydrogen mass fraction from the file's metadata, or None.")
+                                      doc="The snapshot's one hydrogen mass fraction (float), for its temperatures "
+                                      "and n_H: the file's, else its code's own convention; see "
+                                      ":attr:`hydrogen_mass_fraction_source`.")
+    hydrogen_mass_fraction_source = property(
+        lambda self: self.metadata.sources.get("hydrogen_mass_fraction", "snapcheck default (the file records none)"),
+        doc="Where :attr:`hydrogen_mass_fraction` comes from (a file attribute or the code's convention).")
+    hydro_method = property(lambda self: self.metadata.derivations.get("hydro_method", "sph"),
+                            doc='"sph", "meshless" (GIZMO MFM/MFV) or "moving_mesh" (AREPO): how the gas density is '
+                            "estimated; a moving mesh has no smoothing length and is not recomputed.")
     parameters = property(lambda self: self.metadata.parameters,
                           doc="Run-time parameters as the file stores them (read-only mapping).")
     hydro_scheme = property(lambda self: self.metadata.hydro_scheme,
@@ -544,14 +561,13 @@ class Snapshot:
                 and specs["metallicities"].shape[0] >= 2:
             return "X_H = 1 - Z - Y from column metallicities[:, 0] (Z) and [:, 1] (He), GIZMO layout", "metallicities"
         if self.metadata.hydrogen_mass_fraction is not None:
-            return (f"X_H = {self.metadata.hydrogen_mass_fraction:g} from the file "
-                    f"({self.metadata.sources.get('hydrogen_mass_fraction', 'metadata')})"), None
+            return f"X_H = {self.metadata.hydrogen_mass_fraction:g} ({self.hydrogen_mass_fraction_source})", None
         return f"X_H = {X_H:g} (snapcheck default; the file records none)", None
 
     def _derivations(self, info: ParticleTypeInfo, specs: dict) -> dict:
         md = self.metadata
         out = {}
-        kernel = md.kernel
+        kernel = self._column_kernel()
         gamma = get_kernel(kernel).gamma_k if kernel else None
         if "masses" not in specs and info.mass_table:
             out["masses"] = f"Header/MassTable = {info.mass_table:.6g} Msun for every particle"
@@ -586,6 +602,10 @@ class Snapshot:
             out["birth_times"] = "cosmic time at birth_scale_factors from the file's cosmology"
         return out
 
+    def _column_kernel(self) -> str | None:
+        """The kernel that turns a stored support into SWIFT's h and back: the overridden one, else the file's."""
+        return self._overrides.get("kernel") or self.metadata.kernel
+
     def _derive(self, ps: ParticleSet, name: str) -> unyt_array:
         md = self.metadata
         if name not in ps.derived:
@@ -593,7 +613,8 @@ class Snapshot:
         info = self._type_info(ps.name)
         if name == "masses":
             return unyt_array(np.full(len(ps), info.mass_table, dtype=np.float64), "Msun")
-        gamma = get_kernel(md.kernel).gamma_k if md.kernel else None
+        kernel = self._column_kernel()
+        gamma = get_kernel(kernel).gamma_k if kernel else None
         if name == "kernel_support":
             if "smoothing_lengths" in ps._specs:
                 h = ps._get("smoothing_lengths")
@@ -672,6 +693,28 @@ class Snapshot:
                 out["h_min"] = (None, "from h_min_ratio")
         return out
 
+    def resolved_parameters(self) -> dict:
+        """:attr:`resolution_parameters` with what the data decides filled in (no softening needed).
+
+        The median gas mass, the run's own clamp (h_min), and the neighbour number, eta and kernel
+        of :attr:`density_definition`: what ``info`` shows when the resolution is incomplete.
+        """
+        out = dict(self.resolution_parameters)
+        mass = out.get("particle_mass", (None, ""))
+        if mass[0] == "median" and "gas" in self.metadata.particle_types and len(self._root.gas):
+            out["particle_mass"] = (unyt_quantity(float(np.median(self._root.gas.masses.to_value("Msun"))), "Msun"),
+                                    mass[1])
+        try:
+            dd = self.density_definition
+        except MissingResolutionError as exc:
+            out["kernel"] = (None, str(exc))
+            return out
+        out["kernel"] = (dd.kernel, dd.sources["kernel"])
+        out["eta"] = (dd.eta, dd.sources["eta"])
+        out["neighbours"] = (dd.n_ngb, dd.sources["neighbours"])
+        out["h_min"] = self._h_min_parameter(out, dd)
+        return out
+
     @cached_property
     def resolution(self):
         """The run's resolution parameters as a :class:`snapcheck.criteria.Resolution`.
@@ -732,12 +775,14 @@ class Snapshot:
                 raise MissingResolutionError(key, f"{self.filename}: {params[key][1]}; pass {flag} "
                                              f"(or resolution_overrides={{'{key}': ...}})")
         kw = {}
-        for key in ("eta", "kernel", "softening_mode"):
-            value, src = params.get(key, (None, ""))
-            kw[key] = value
-            sources[key] = src if value is not None else (f"default ({src})" if src else "default")
-        kw = {k: v for k, v in kw.items() if v is not None}
-        h_min, h_src = params.get("h_min", (None, ""))
+        value, src = params.get("softening_mode", (None, ""))
+        if value is not None:
+            kw["softening_mode"] = value
+        sources["softening_mode"] = src if value is not None else (f"default ({src})" if src else "default")
+        dd = self.density_definition
+        kw["kernel"], kw["eta"] = dd.kernel, dd.eta
+        sources["kernel"], sources["eta"] = dd.sources["kernel"], dd.sources["eta"]
+        h_min, h_src = self._h_min_parameter(params, dd)
         ratio, r_src = params.get("h_min_ratio", (None, ""))
         if h_min is None and ratio is not None:
             note = self.metadata.derivations.get("h_min_note") if "softening" not in self._overrides else None
@@ -753,8 +798,125 @@ class Snapshot:
             if self.metadata.derivations.get("h_min_from_clamp") and not {"softening", "h_min_ratio"} & set(self._overrides):
                 res = self._h_min_from_clamp(res, float(ratio))
             return res
-        sources["h_min"] = h_src if h_min is not None else f"unknown: {r_src or h_src}"
+        sources["h_min"] = h_src if h_min is not None else f"unknown: {h_src or r_src}"
         return Resolution(mass, eps, h_min=h_min, sources=sources, **kw)
+
+    def _h_min_parameter(self, params: dict, dd: DensityDefinition) -> tuple:
+        """(h_min or None, source): the file's, the run's own clamp in the data, or unknown.
+
+        A minimum the code sets on the kernel support (Gadget-2, GIZMO) is converted to SWIFT's h
+        with the kernel in use, so an overridden kernel keeps the support where the run put it.
+        """
+        h_min, h_src = params.get("h_min", (None, ""))
+        derivations = self.metadata.derivations
+        if "h_min" in self._overrides:
+            return h_min, h_src
+        gamma_k = get_kernel(dd.kernel).gamma_k
+        if isinstance(h_min, str) and h_min == "clamp":
+            found = self._root._support_clamp()
+            if found is None:
+                return None, f"{h_src}; {self._root._no_clamp_text()}"
+            text = found.describe(unit=" pc")
+            force = derivations.get("gas_force_support_pc")
+            if force:
+                text += (f"; that is {found.support / force:.4g} x the gas gravity kernel support "
+                         f"(Header/Fixed_ForceSoftening_Keplerian_Kernel_Extent[0]): MinGasHsmlFractional "
+                         f"{found.support / force:.4g}")
+            return unyt_quantity(found.support / gamma_k, "pc"), f"{text}; h_min = support / gamma_k"
+        support = derivations.get("h_min_support_pc")
+        if support is not None and "kernel" in self._overrides:
+            return unyt_quantity(support / gamma_k, "pc"), f"{h_src} (support {support:.6g} pc / gamma_k of {dd.kernel})"
+        return h_min, h_src
+
+    # -- what the data shows when the metadata does not say (Gadget-2, GIZMO) ----------------------
+    def _support_columns(self):
+        """(stored kernel supports [pc], densities [Msun/pc^3], masses [Msun]) of the gas, cached on the root."""
+        cache = self.__dict__.setdefault("_data_cache", {})
+        if "columns" not in cache:
+            gas = self.gas
+            cache["columns"] = (gas.kernel_support.to_value("pc"), gas.densities.to_value("Msun/pc**3"),
+                                gas.masses.to_value("Msun"))
+        return cache["columns"]
+
+    def _support_clamp(self):
+        """The run's own clamp on the kernel support in the data (:func:`snapcheck.io.clamp.find_support_clamp`)."""
+        cache = self.__dict__.setdefault("_data_cache", {})
+        if "clamp" not in cache:
+            if "gas" not in self.metadata.particle_types or not len(self.gas) or "densities" not in self.gas.field_names:
+                cache["clamp"] = None
+            else:
+                n_file = self.metadata.resolution_inputs.get("neighbours", (None, ""))[0]
+                target = float(n_file) if isinstance(n_file, (int, float)) else None
+                cache["clamp"] = clamp.find_support_clamp(*self._support_columns(), target)
+        return cache["clamp"]
+
+    def _no_clamp_text(self) -> str:
+        H = self._support_columns()[0] if "gas" in self.metadata.particle_types and len(self.gas) else None
+        if H is None or not H.size:
+            return "no gas to look for a clamp in"
+        low = float(H.min())
+        return (f"no clamp visible in the data (smallest SmoothingLength {low:.6g} pc, held by "
+                f"{int(np.count_nonzero(H == low))} particle(s))")
+
+    def _estimate_neighbours(self) -> tuple:
+        """(N_ngb, source) from the stored supports and densities, for codes that do not record it."""
+        root = self._root
+        return clamp.estimate_neighbours(*root._support_columns(), root._support_clamp())
+
+    @cached_property
+    def density_definition(self) -> DensityDefinition:
+        """Kernel, N_ngb, eta and neighbour counting of this snapshot's density estimate, after overrides.
+
+        The one source for the resolution's kernel and eta and for every density solve
+        (:func:`snapcheck.sph.recompute_density`); see :mod:`snapcheck.io.density_definition`.
+        A Gadget-2 or GIZMO file without its neighbour number gets it from the data
+        (:func:`snapcheck.io.clamp.estimate_neighbours`), which reads the gas supports and densities.
+
+        Raises
+        ------
+        MissingResolutionError
+            A kernel snapcheck does not implement (GIZMO's M5 quartic, ...): pass ``kernel=``.
+        """
+        params = self.resolution_parameters
+        return resolve_density_definition(params, set(self._overrides), self.metadata.code, self.metadata.derivations,
+                                          estimate=self._estimate_neighbours, filename=self.filename,
+                                          definition_source=self.metadata.sources.get("neighbour_definition", ""))
+
+    @cached_property
+    def softening_in_effect(self) -> dict | None:
+        """The gas softening in effect at this output where it varies per particle (adaptive softening).
+
+        AREPO with ``ADAPTIVE_HYDRO_SOFTENING``: each cell's table entry (:func:`snapcheck.io.arepo.
+        adaptive_softening`); SWIFT with adaptive softening: the per-particle ``Softenings`` when
+        written, else the kernel support / 3 within the run's limits. ``resolution.softening`` is
+        then only the floor.
+
+        Returns
+        -------
+        dict or None
+            ``min_pc``, ``median_pc``, ``max_pc`` (Plummer-equivalent, physical), ``count`` and
+            ``source``; None when the softening is one constant (``resolution.softening``).
+        """
+        table = self.metadata.derivations.get("adaptive_softening")
+        if table is None or "gas" not in self.metadata.particle_types or not len(self._root.gas):
+            return None
+        gas = self._root.gas
+        if table.get("kind") == "swift":
+            if "softenings" in gas.field_names and "softenings" not in gas.derived:
+                eps = gas.softenings.to_value("pc")
+                src = "PartType0/Softenings (SWIFT's per-particle Plummer-equivalent softening)"
+            else:
+                eps = np.clip(gas.kernel_support.to_value("pc") / 3.0, table["min_pc"], table["max_pc"])
+                src = ("kernel support / 3 within Gravity:min/max_adaptive_softening (SWIFT adaptive_softening.h "
+                       "gravity_update_softening; Wendland C2 gravity support = 3 eps)")
+        else:
+            c2pc = float(table["comoving_to_pc"])
+            eps = arepo.adaptive_softening(gas.kernel_support.to_value("pc") / c2pc, table) * c2pc
+            src = ("MinimumComovingHydroSoftening x AdaptiveHydroSofteningSpacing^k per cell, the entry nearest "
+                   "GasSoftFactor x cell radius / 2.8 (AREPO grav_softening.c L106-L117)")
+        eps = np.asarray(eps, dtype=np.float64)
+        return {"min_pc": float(eps.min()), "median_pc": float(np.median(eps)), "max_pc": float(eps.max()),
+                "count": int(eps.size), "source": src}
 
     def _h_min_from_clamp(self, rule, ratio: float):
         """SWIFT without ``Softenings``: h_min (and eps) from the run's own clamp when particles sit at it."""

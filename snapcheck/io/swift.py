@@ -63,6 +63,9 @@ a larger difference means the dataset holds something else (adaptive softening) 
 H_MIN_CLAMP_RTOL = 1e-3
 """The minimum stored h is taken as the run's own clamp only within this of the header-a rule."""
 
+_PRIMORDIAL_HE_FRACTION = 0.248
+"""SWIFT's ``const_primordial_He_fraction_cgs`` (``src/physical_constants_cgs.h`` L144)."""
+
 _DEFAULT_H_IONIZATION_K = 1e4
 """SWIFT's ``hydro_props_default_H_ionization_temperature`` (``src/hydro_properties.c``)."""
 
@@ -334,8 +337,10 @@ def _composition(filename, hydro: dict, params: dict, constants: dict) -> tuple[
         x_h = 1.0 - checks.number(filename, "/PhysicalConstants/CGS primordial_He_fraction",
                                   constants["primordial_He_fraction"])
         sources["hydrogen_mass_fraction"] = "1 - PhysicalConstants/CGS primordial_He_fraction (SWIFT's default)"
-    else:
-        x_h = None
+    else:  # SWIFT's own default, hydro_props_init: 1 - const_primordial_He_fraction
+        x_h = 1.0 - _PRIMORDIAL_HE_FRACTION
+        sources["hydrogen_mass_fraction"] = ("SWIFT's default 1 - primordial He fraction 0.248 (src/hydro_properties.c "
+                                             "L150-L153, src/physical_constants_cgs.h L144; the file records none)")
     if "SPH:H_ionization_temperature" in params:
         t_tr = checks.number(filename, "/Parameters SPH:H_ionization_temperature", params["SPH:H_ionization_temperature"])
         t_src = "Parameters SPH:H_ionization_temperature"
@@ -462,6 +467,43 @@ def _softening_in_effect(filename, files, types, rule_cm, rule_src, regime, cosm
                   ("; h_min from the run's own clamp when particles sit at it)" if clamp else ")")), clamp
 
 
+_ADAPTIVE_DEFAULT_MAX = 1e37
+"""Above this, ``Gravity:max_adaptive_softening`` is SWIFT's default FLT_MAX / 3 (no limit,
+``src/gravity_properties.c`` L44, L248-L257); SWIFT writes it (and the minimum, default 0) in every
+snapshot's ``/Parameters``, adaptive or not."""
+
+
+def _adaptive_softening(filename, handle, params: dict) -> tuple[bool, str, dict]:
+    """(adaptive, source, {"min", "max"} comoving Plummer-equivalent limits in internal units) of SWIFT's gas softening.
+
+    Adaptive softening is a build option (``./configure --with-adaptive-softening=yes``,
+    ``configure.ac``, which defines ``ADAPTIVE_SOFTENING``; without it the gas softening is the
+    baryon one, ``src/gravity/MultiSoftening/gravity.h`` L362-L364). The limits are read in every
+    build (``src/gravity_properties.c`` L248-L257), so their presence proves nothing: only the
+    configuration does, or, when the file has none, limits set away from their defaults.
+    """
+    limits = {}
+    for kind, key, default in (("min", "Gravity:min_adaptive_softening", 0.0),
+                               ("max", "Gravity:max_adaptive_softening", math.inf)):
+        value = params.get(key)
+        limits[kind] = default if value is None else checks.number(filename, f"/Parameters {key}", value)
+        if kind == "max" and limits[kind] >= _ADAPTIVE_DEFAULT_MAX:
+            limits[kind] = math.inf
+    config = str(read_attrs(handle.get("Code")).get("Configuration options", ""))
+    match = re.search(r"--with-adaptive-softening(?:=['\"]?([A-Za-z]+))?", config)
+    text = f"Gravity:min/max_adaptive_softening = {limits['min']:g}/{limits['max']:g}"
+    if match:
+        on = (match.group(1) or "yes").lower() != "no"
+        flag = f"--with-adaptive-softening={'yes' if on else 'no'} in Code 'Configuration options'"
+        return on, (f"{flag}; {text}" if on else flag), limits
+    if config:
+        return False, "SWIFT default (no --with-adaptive-softening in Code 'Configuration options')", limits
+    if limits["min"] > 0 or math.isfinite(limits["max"]):
+        return True, (f"assumed adaptive: {text} set away from the defaults, and the file records no build "
+                      "configuration to say whether the build uses them"), limits
+    return False, "SWIFT default (no Code 'Configuration options'; adaptive-softening limits at their defaults)", limits
+
+
 def _resolution_inputs(filename, files, handle, header, params, gravity, types, internal, a, cosmological,
                        kernel, eta, kernel_src, eta_src) -> tuple[dict, dict]:
     res, derivations = {}, {}
@@ -475,15 +517,18 @@ def _resolution_inputs(filename, files, handle, header, params, gravity, types, 
         res["particle_mass"] = ("median", "median of PartType0/Masses")
     else:
         res["particle_mass"] = (None, "not in the file")
-    config = str(read_attrs(handle.get("Code")).get("Configuration options", ""))
-    adaptive = "adaptive-softening" in config
-    if adaptive:
-        res["softening_mode"] = ("adaptive", "Code 'Configuration options' (--with-adaptive-softening)")
-    else:
-        res["softening_mode"] = ("constant", "SWIFT default (no --with-adaptive-softening in Code 'Configuration options')"
-                                 if config else "SWIFT default")
+    adaptive, mode_src, limits = _adaptive_softening(filename, handle, params)
+    res["softening_mode"] = ("adaptive" if adaptive else "constant", mode_src)
     rule_cm, rule_src, regime = _softening_rule(filename, gravity, params, a, cosmological, internal["length"])
     eps, eps_src, clamp = _softening_in_effect(filename, files, types, rule_cm, rule_src, regime, cosmological, adaptive)
+    if adaptive and eps is not None:
+        to_pc = internal["length"] * (a if cosmological else 1.0) / float(unyt.unyt_quantity(1, "pc").in_cgs().v)
+        lo, hi = (limits[k] * to_pc for k in ("min", "max"))
+        derivations["adaptive_softening"] = freeze({"kind": "swift", "min_pc": lo, "max_pc": hi})
+        eps_src += (f"; adaptive gas softening: the gas gravity support is the SPH kernel support within "
+                    f"Gravity:min/max_adaptive_softening = {lo:.4g}/{hi:.4g} pc (src/adaptive_softening.h, "
+                    f"gravity_update_softening), so this baryon softening (stars; it sets h_min through "
+                    f"h_min_ratio, hydro_properties.c L405) is only an upper bound of the gas softening's floor")
     res["softening"] = (eps, eps_src)
     derivations["h_min_from_clamp"] = clamp
     if eps_src.startswith("in effect"):

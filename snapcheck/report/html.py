@@ -28,6 +28,7 @@ h3{font-size:1.05em}
 .verdict{font-size:1.15em;padding:.8em 1em;border-radius:6px;margin:1em 0}
 .verdict.bad{background:#fde2e1;border-left:6px solid #c0392b}
 .verdict.good{background:#e3f6e5;border-left:6px solid #2e8b3e}
+.verdict.na{background:#eef1f5;border-left:6px solid #6b7a8f}
 table{border-collapse:collapse;margin:.6em 0;font-size:.9em}
 th,td{border:1px solid #ccc;padding:.25em .6em;text-align:right}
 th{background:#f3f3f3} td.l,th.l{text-align:left}
@@ -181,6 +182,11 @@ def _resolution_rows(s: dict) -> list:
     return rows
 
 
+def _na_or_good(status: str) -> str:
+    """The verdict box's class when not flagged: neutral for a criterion that does not apply (a moving mesh)."""
+    return "na" if status == "not_applicable" else "good"
+
+
 def _head(summary: dict) -> list:
     """The document head, the title line and the overall verdict (the first thing on the page)."""
     snaps = summary["snapshots"]
@@ -195,7 +201,7 @@ def _head(summary: dict) -> list:
         f'<p class="meta">snapcheck {_e(summary["snapcheck_version"])}; criteria of Ploeckinger et al. (2023, '
         "MNRAS 528, 2930); condition (ii) of the runaway zone evaluated with "
         f'"{_e(snaps[0]["runaway_zone"]["condition_ii"])}"</p>',
-        f'<div class="verdict {"bad" if bad else "good"}" id="verdict"><strong>Verdict:</strong> '
+        f'<div class="verdict {"bad" if bad else _na_or_good(summary["status"])}" id="verdict"><strong>Verdict:</strong> '
         f'{_e(summary["verdict"])}</div>',
     ]
 
@@ -317,7 +323,7 @@ def _snapshot_section(i: int, s: dict, sa, pngs: dict, several: bool) -> list:
              f'<p class="meta">{_e(s["snapshot"])}: {_e(s["code"])}, t = {_num(s["time_Myr"], 5)} Myr'
              + (f', z = {_num(s["redshift"], 4)}' if s["redshift"] is not None else "") + "</p>"]
     if several:
-        parts.append(f'<div class="verdict {"bad" if s["flagged"] else "good"}">{_e(s["verdict"])}</div>')
+        parts.append(f'<div class="verdict {"bad" if s["flagged"] else _na_or_good(s["status"])}">{_e(s["verdict"])}</div>')
     parts.append("<h3>Resolution parameters</h3>")
     parts.append(_table(_resolution_rows(s), ["parameter", "value", "unit", "source"], left=(0, 3)))
     parts += _gas_tables(s)

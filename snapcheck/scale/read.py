@@ -121,6 +121,9 @@ class SnapshotSource:
         md = snap.metadata
         definition, default_ngb = definition_for_code(str(md.code))
         kernel = md.kernel or ("wendland_c2" if definition == "swift" else "cubic_spline")
+        spec = getattr(snap, "density_definition", None)  # snapcheck.io's, with the overrides (issue 24)
+        if spec is not None and spec.recompute:
+            kernel, definition = spec.kernel, spec.definition
         gamma = get_kernel(kernel).gamma_k
         types = {}
         for name, info in md.particle_types.items():
@@ -160,10 +163,13 @@ class SnapshotSource:
                 files, types = direct
                 virtual = False
         n_ngb = float((md.parameters or {}).get("DesNumNgb", default_ngb)) if definition == "gadget" else None
+        eta = float(md.eta or 1.2348)
+        if spec is not None and spec.recompute:
+            eta, n_ngb = spec.eta, spec.n_ngb
         return cls(path=os.fspath(md.filename), files=files,
                    members=tuple(dict.fromkeys(os.path.abspath(m) for m in members)), code=md.code,
                    boxsize=box, periodic=bool(md.periodic), kernel=kernel, types=types, virtual=virtual,
-                   eta=float(md.eta or 1.2348), definition=definition, n_ngb=n_ngb,
+                   eta=eta, definition=definition, n_ngb=n_ngb,
                    hydrogen_mass_fraction=md.hydrogen_mass_fraction)
 
 

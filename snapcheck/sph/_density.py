@@ -610,8 +610,10 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
     Parameters
     ----------
     snap : snapcheck.io Snapshot
-        From :func:`snapcheck.open`; its code, kernel, eta (or ``DesNumNgb``), box and hydrogen
-        fraction are used.
+        From :func:`snapcheck.open`: its ``density_definition`` (kernel, N_ngb, eta and how
+        neighbours are counted, after the user's ``kernel``/``eta``/``neighbours`` overrides),
+        box and hydrogen mass fraction are used. For a snapshot-like object without
+        ``density_definition``, its code's conventions (:func:`definition_for_code`).
     h_min : 0, "snapshot" or unyt_quantity (length)
         0 removes the clamp (the audit's "h_min -> 0"); ``"snapshot"`` uses the run's own
         ``snap.resolution.h_min``, which reproduces the stored densities; a length sets any value
@@ -637,18 +639,24 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
     ------
     MissingResolutionError
         ``h_min="snapshot"`` or ``particles="at_h_min"`` on a snapshot whose h_min is unknown.
+    InvalidParameterError
+        A moving-mesh snapshot (AREPO): its densities are cell mass over volume.
     CorruptDataError
         NaN or infinite gas coordinates, or non-positive masses, in the file.
     """
     gas = snap.gas
     code = str(snap.code)
-    definition, default_ngb = definition_for_code(code)
-    params = getattr(snap, "parameters", None) or {}
-    kernel = get_kernel(getattr(snap, "kernel", None) or ("wendland_c2" if definition == "swift" else "cubic_spline"))
-    eta = getattr(snap, "eta", None) or 1.2348
-    n_ngb = None
-    if definition == "gadget":
-        n_ngb = float(params.get("DesNumNgb", default_ngb))
+    spec = getattr(snap, "density_definition", None)  # snapcheck.io: the one source, with the user's overrides
+    if spec is not None:
+        if not spec.recompute:
+            raise InvalidParameterError("snap", code, f"{spec.describe()}: there is no SPH density to recompute")
+        kernel, eta, definition, n_ngb = get_kernel(spec.kernel), spec.eta, spec.definition, spec.n_ngb
+    else:  # a snapshot-like object built by hand: the code's conventions
+        definition, default_ngb = definition_for_code(code)
+        params = getattr(snap, "parameters", None) or {}
+        kernel = get_kernel(getattr(snap, "kernel", None) or ("wendland_c2" if definition == "swift" else "cubic_spline"))
+        eta = getattr(snap, "eta", None) or 1.2348
+        n_ngb = float(params.get("DesNumNgb", default_ngb)) if definition == "gadget" else None
     resolution = getattr(snap, "resolution", None)
     snap_hmin = getattr(resolution, "h_min", None) if resolution is not None else None
     filename = str(getattr(snap, "filename", None) or getattr(snap, "path", None) or "snapshot")

@@ -31,7 +31,12 @@ class SnapshotInfo:
     X_H : float
         Hydrogen mass fraction used for n_H and every criterion.
     X_H_from_file : bool
-        Whether the file records it (otherwise the paper's 0.74).
+        Whether the file records it (otherwise its code's convention, or the paper's 0.74 for a
+        snapshot built by hand).
+    X_H_source : str
+        Where X_H comes from (``Snapshot.hydrogen_mass_fraction_source``); "" when not known.
+    hydro_method : str
+        ``"sph"``, ``"meshless"`` or ``"moving_mesh"`` (``Snapshot.hydro_method``).
     """
 
     filename: str
@@ -42,6 +47,8 @@ class SnapshotInfo:
     resolution: Resolution = field(repr=False)
     X_H: float = X_H
     X_H_from_file: bool = False
+    X_H_source: str = ""
+    hydro_method: str = "sph"
 
     @property
     def h_min_pc(self) -> float:
@@ -55,6 +62,9 @@ class SnapshotInfo:
 
     def x_h_note(self) -> str:
         """The note saying where the hydrogen mass fraction X_H comes from."""
+        if self.X_H_source:
+            return (f"hydrogen mass fraction X_H = {self.X_H:g} ({self.X_H_source}) for the temperatures, n_H and "
+                    "every criterion")
         where = "(from the file)" if self.X_H_from_file else "(the paper's value; the file has none)"
         return f"hydrogen mass fraction X_H = {self.X_H:g} {where} for n_H and every criterion"
 
@@ -100,11 +110,13 @@ def read_info(snap) -> SnapshotInfo:
     time = getattr(snap, "time", None)
     redshift = getattr(snap, "redshift", None)
     x_file = getattr(snap, "hydrogen_mass_fraction", None)
+    x_src = str(getattr(snap, "hydrogen_mass_fraction_source", "") or "")
     return SnapshotInfo(
         filename=str(snap.filename), name=Path(str(snap.filename)).name, code=str(snap.code),
         time_Myr=None if time is None else float(to_internal(time, "time", "snapshot time")),
         redshift=None if redshift is None else float(redshift), resolution=snap.resolution,
-        X_H=float(x_file or X_H), X_H_from_file=bool(x_file),
+        X_H=float(x_file or X_H), X_H_from_file=bool(x_file) and "records none" not in x_src, X_H_source=x_src,
+        hydro_method=str(getattr(snap, "hydro_method", "sph") or "sph"),
     )
 
 

@@ -14,6 +14,15 @@ No verdict without the evidence for it (CONTRACT.md item 1, issue 11 item 4):
   the flag threshold (:data:`ZONE_FLAG_PARTICLES` particle masses) in the runaway zone, ok when
   even adding all non-converged mass stays below it. Otherwise (the threshold lies between the
   two) the status is "undetermined".
+- **A moving mesh** (AREPO, ``info.hydro_method == "moving_mesh"``). There is no smoothing
+  length and no h_min: a cell's density is its mass over its volume, and nothing holds it
+  at a floor, so the runaway-collapse test of sec. 3.1 cannot fail and is not run as if it
+  could. The status is "not_applicable" and the sentence states what was audited instead: the
+  mesh analogue of the sec. 3.2 zones, with the cell radius (3 m / 4 pi rho)^(1/3) as l_smooth
+  and the run's constant or adaptive softening as l_soft (the gas mass where the Newtonian Jeans
+  length is below a cell, where the softened one is too and l_soft < r_cell, so fragmentation
+  below a cell is possible, the analogue of zone D, and where it is suppressed), and the
+  stellar clumps, which a mesh code can form as well.
 """
 
 from __future__ import annotations
@@ -30,7 +39,9 @@ ZONE_FLAG_PARTICLES = 10
 """The verdict flags a run when the recomputed runaway-zone mass is at least this many particle masses."""
 MIN_GAS_NEIGHBOUR_MULTIPLE = 3
 """Fewest gas particles for a verdict, in units of the kernel's neighbour number N_ngb (see the module notes)."""
-STATUSES = ("ok", "flagged", "undetermined")
+STATUSES = ("ok", "flagged", "undetermined", "not_applicable")
+"""``not_applicable``: the runaway-collapse criterion does not exist for the snapshot's hydro scheme (a
+moving mesh); the sentence says which mesh analogues were evaluated."""
 
 
 def minimum_gas_particles(kernel: str, eta: float) -> int:
@@ -65,6 +76,11 @@ class Verdict:
         """Whether the audit could not judge (too few particles, unconverged densities)."""
         return self.status == "undetermined"
 
+    @property
+    def not_applicable(self) -> bool:
+        """Whether the paper's runaway-collapse test does not apply (a moving mesh)."""
+        return self.status == "not_applicable"
+
 
 def _reasons(gas, m_B: float, min_gas: int) -> list:
     out = []
@@ -96,6 +112,8 @@ def judge(info, gas, clumps, recs, *, min_gas: int | None = None) -> Verdict:
     """
     res = info.resolution
     m_B = info.particle_mass_Msun
+    if getattr(info, "hydro_method", "sph") == "moving_mesh":
+        return _moving_mesh(info, gas, clumps)
     if min_gas is None:
         min_gas = minimum_gas_particles(res.kernel, res.eta)
     reasons = _reasons(gas, m_B, min_gas)
@@ -125,3 +143,28 @@ def judge(info, gas, clumps, recs, *, min_gas: int | None = None) -> Verdict:
     if n_out:
         msg += f"; {n_out} stellar clump(s) outside the centre need another explanation"
     return Verdict("ok", msg + ".")
+
+
+def _moving_mesh(info, gas, clumps) -> Verdict:
+    """The "not_applicable" verdict of a moving-mesh snapshot, with the mesh analogues it was audited for."""
+    res = info.resolution
+    table = gas.zone_table().set_index("zone")["mass_stored_Msun"]
+    total = gas.mass_Msun if gas.mass_Msun > 0 else float("nan")
+
+    def part(zone: str) -> str:
+        m = float(table.get(zone, 0.0))
+        return f"{fmt(m, 'Msun')} ({fmt(100 * m / total, '%')})"
+
+    soft = (f"adaptive softening (l_soft follows the cells, floor eps = {fmt(float(res.softening.v), 'pc')})"
+            if res.softening_mode == "adaptive" else f"constant softening eps = {fmt(float(res.softening.v), 'pc')}")
+    msg = (f"Moving mesh ({info.code}): the runaway-collapse test does not apply (no smoothing length and no h_min; a "
+           f"cell's density is its mass over its volume). Mesh analogue of the sec. 3.2 zones, with the cell radius as "
+           f"l_smooth and {soft}: {part('unresolved_stable')} of the gas is unresolved but stable "
+           f"(lambda_J,N < r_cell < lambda_J,s), {part('subkernel_induced')} could fragment below a cell "
+           f"(lambda_J,s < r_cell, l_soft < r_cell), {part('subkernel_suppressed')} has that fragmentation suppressed "
+           f"(l_soft >= r_cell)")
+    counts = clumps.counts
+    if counts.get("count", 0):
+        msg += (f"; {counts['count']} stellar clump(s), {counts.get('count_outside_centre', 0)} outside the centre "
+                "(the clump criteria apply to any code)")
+    return Verdict("not_applicable", msg + ".")

@@ -41,6 +41,11 @@ def implied_neighbours(support, density, mass) -> np.ndarray:
 
     For equal masses this is the unweighted number (4 pi / 3) H^3 sum_j W(r_ij, H) that Gadget-2
     and GIZMO iterate to ``DesNumNgb``, exactly where the stored density is fresh.
+
+    Examples
+    --------
+    >>> round(float(implied_neighbours(2.0, 3.0 / (4.0 * math.pi), 1.0)), 12)   # (4 pi/3) 2^3 x 3/(4 pi) / 1
+    8.0
     """
     H = np.asarray(support, dtype=np.float64)
     return 4.0 * math.pi / 3.0 * H**3 * np.asarray(density, dtype=np.float64) / np.asarray(mass, dtype=np.float64)
@@ -98,6 +103,20 @@ def find_support_clamp(support, density, mass, target: float | None) -> SupportC
     Returns
     -------
     SupportClamp or None
+
+    Examples
+    --------
+    A lattice where every particle holds the target number is no clamp; supports raised to a
+    floor, which then hold more neighbours than the target, are:
+
+    >>> import numpy as np
+    >>> H = np.full(1000, 2.0)
+    >>> rho = np.full(1000, 32 / (4 * np.pi / 3 * 8.0))        # 32 neighbours at H = 2
+    >>> find_support_clamp(H, rho, np.ones(1000), 32) is None
+    True
+    >>> c = find_support_clamp(np.maximum(H, 3.0), rho, np.ones(1000), 32)
+    >>> c.count, c.below, round(c.median_neighbours, 1)        # 32 x (3/2)^3 = 108
+    (1000, 0, 108.0)
     """
     H = np.asarray(support)
     if H.size < MIN_CLAMPED:

@@ -46,7 +46,7 @@ def eta_of_neighbours(n_ngb: float, gamma_k: float) -> float:
     Examples
     --------
     >>> round(eta_of_neighbours(32, 1.825742), 4)          # GIZMO's 32 with the cubic spline
-    1.0788
+    1.0787
     """
     return (3.0 * n_ngb / (4.0 * math.pi)) ** (1.0 / 3.0) / gamma_k
 
@@ -91,6 +91,14 @@ class DensityDefinition:
                 f"eta = {self.eta:.6g}")
 
 
+def _estimated(estimate) -> bool:
+    """Whether ``estimate`` gives a usable neighbour number (the data may lack the columns)."""
+    if estimate is None:
+        return False
+    n_ngb, _ = estimate()
+    return _number(n_ngb) and n_ngb > 1
+
+
 def _number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(float(value))
 
@@ -119,8 +127,7 @@ def resolve_density_definition(parameters: Mapping[str, tuple], overridden: set,
     Raises
     ------
     MissingResolutionError
-        No kernel snapcheck implements (a GIZMO kernel it has not got), or a neighbour number
-        that must come from the data without an ``estimate``.
+        No kernel snapcheck implements (a GIZMO kernel it has not got).
     """
     kernel, k_src = parameters.get("kernel", (None, "not in the file"))
     if not kernel:
@@ -146,18 +153,17 @@ def resolve_density_definition(parameters: Mapping[str, tuple], overridden: set,
     elif _number(n_val):
         n_ngb, eta = float(n_val), eta_of_neighbours(float(n_val), gamma_k)
         sources["neighbours"], sources["eta"] = n_src, f"{n_src}: eta = (3 N / 4 pi)^(1/3) / gamma_k"
-    elif n_val == "estimate":
-        if estimate is None:
-            raise MissingResolutionError("neighbours", f"{filename}: {n_src}")
+    elif n_val == "estimate" and _estimated(estimate):
         n_ngb, e_src = estimate()
-        if not (_number(n_ngb) and n_ngb > 1):
-            raise MissingResolutionError("neighbours", f"{filename}: {n_src}; {e_src}")
         eta = eta_of_neighbours(float(n_ngb), gamma_k)
         sources["neighbours"] = f"{e_src} ({n_src})"
         sources["eta"] = "from that N_ngb: eta = (3 N / 4 pi)^(1/3) / gamma_k"
     elif default_ngb is not None:
         n_ngb, eta = float(default_ngb), eta_of_neighbours(float(default_ngb), gamma_k)
-        sources["neighbours"] = f"default: {code}'s usual DesNumNgb {default_ngb:g} ({n_src or 'not in the file'})"
+        why = n_src or "not in the file"
+        if n_val == "estimate":
+            why += "; the file has no SmoothingLength and Density to estimate it from"
+        sources["neighbours"] = f"default: snapcheck's usual DesNumNgb {default_ngb:g} for {code} ({why})"
         sources["eta"] = "default (from that N_ngb)"
     else:
         eta = DEFAULT_ETA

@@ -334,23 +334,17 @@ def _box_and_periodic(filename, flavour, t: "_Tables", code_units, a, hh, cosmol
     """Physical box (kpc, or None) and periodicity; a NaN, negative or (periodic) zero box is refused."""
     header, params = t.header, t.params
     box = header.get("BoxSize", params.get("BoxSize"))
+    values = None if box is None else np.asarray(box)
+    zero = values is not None and values.dtype.kind in "biuf" and values.size and np.all(values == 0)
+    periodic, sources["periodic"] = _periodicity(filename, flavour, t, box is not None and not zero, cosmological)
     boxsize = None
-    if box is not None:
-        values = np.asarray(box)
-        zero = values.dtype.kind in "biuf" and values.size and np.all(values == 0)
-        if not zero:  # Gadget-2 writes BoxSize 0 for open boundaries
-            arr = checks.check_boxsize(filename, "/Header/BoxSize", box)
-            with np.errstate(over="ignore"):  # an overflow is caught just below, with the file's name
-                boxsize = unyt.unyt_array(arr * code_units["length"] * (a / hh if cosmological else 1.0), "cm").to("kpc")
-            checks.box_in_range(filename, "/Header/BoxSize x UnitLength", boxsize)
-            sources["boxsize"] = "Header/BoxSize x UnitLength" + (" x a / h" if cosmological else "")
-    periodic, sources["periodic"] = _periodicity(filename, flavour, t, boxsize is not None, cosmological)
-    if periodic and boxsize is None:
-        if box is not None:
-            raise CorruptDataError(filename, f"/Header/BoxSize = {box!r} is zero, but the run is periodic "
-                                   f"({sources['periodic']})")
-        return None, False
-    return boxsize, periodic
+    if box is not None and (not zero or periodic):  # Gadget-2 writes BoxSize 0 for open boundaries
+        arr = checks.check_boxsize(filename, "/Header/BoxSize", box)
+        with np.errstate(over="ignore"):  # an overflow is caught just below, with the file's name
+            boxsize = unyt.unyt_array(arr * code_units["length"] * (a / hh if cosmological else 1.0), "cm").to("kpc")
+        checks.box_in_range(filename, "/Header/BoxSize x UnitLength", boxsize)
+        sources["boxsize"] = "Header/BoxSize x UnitLength" + (" x a / h" if cosmological else "")
+    return boxsize, periodic and boxsize is not None
 
 
 def _periodicity(filename, flavour, t: "_Tables", has_box: bool, cosmological: bool) -> tuple[bool, str]:
@@ -506,8 +500,12 @@ def _hydro_method(flavour, t: "_Tables", handle) -> tuple[str, str]:
                         "kernel sum at the stored support")
 
 
-def _h_min(filename, flavour, t: "_Tables", eps, eps_src, gizmo_support, gamma_k, length_to_pc, derivations):
-    """(h_min quantity, "clamp" when the data must say, or None; source) of each code's minimum smoothing length."""
+def _h_min(filename, flavour, t: "_Tables", eps, eps_src, gizmo_support, gamma_k, length_to_pc, comoving_to_pc,
+           derivations):
+    """(h_min quantity, "clamp" when the data must say, or None; source) of each code's minimum smoothing length.
+
+    ``eps`` is physical (code units); ``gizmo_support`` (GIZMO's header) comoving.
+    """
     if flavour == "Arepo":
         return unyt.unyt_quantity(0.0, "pc"), "AREPO moving mesh: no smoothing length and no minimum (h_min does not apply)"
     if flavour == "GIZMO" and gizmo_support is not None:
@@ -517,7 +515,7 @@ def _h_min(filename, flavour, t: "_Tables", eps, eps_src, gizmo_support, gamma_k
         min_hsml, src = gizmo.min_hsml_from_parameters(whence, {key: t.params[key]} if key else {}, where.rsplit(" ", 1)[0]
                                                        if key else where, gizmo_support)
         if min_hsml is not None and gamma_k:
-            support_pc = min_hsml * length_to_pc
+            support_pc = min_hsml * comoving_to_pc
             derivations["h_min_support_pc"] = support_pc
             return unyt.unyt_quantity(support_pc / gamma_k, "pc"), src
         return "clamp", ("GIZMO does not record MinGasHsmlFractional in its snapshots (pass the run's parameter file, "
@@ -559,7 +557,7 @@ def _resolution_inputs(filename, flavour, t: "_Tables", types, code_units, a, hh
     res["softening_mode"] = (mode, mode_src)
     if gizmo_support is not None:
         derivations["gas_force_support_pc"] = gizmo_support * length_to_pc * (a if cosmological else 1.0)
-    res["h_min"] = _h_min(filename, flavour, t, eps, eps_src, gizmo_support, gamma_k,
+    res["h_min"] = _h_min(filename, flavour, t, eps, eps_src, gizmo_support, gamma_k, length_to_pc,
                           length_to_pc * (a if cosmological else 1.0), derivations)
     res["eta"] = (eta, sources.get("eta", f"not in the file ({sources['neighbours']})"))
     res["kernel"] = (kernel, sources["kernel"])
@@ -593,7 +591,7 @@ class _Tables:
     def pwhere(self, key: str) -> str:
         """The source of parameter ``key``."""
         if key in self.file_params or not self.run.parameter_file:
-            return f"/{self.group} {key}"
+            return f"{self.group} {key}"
         return self.run.parameter_source(key)
 
     def pfile(self, key: str) -> str:
@@ -724,11 +722,11 @@ def _softening(filename, flavour, t: "_Tables", a, cosmological, gas_fields, len
         if comoving_key in params:
             comoving = checks.number(t.pfile(comoving_key), t.pwhere(comoving_key), params[comoving_key])
             if comoving < 0:
-                return None, f"{t.pwhere(comoving_key)} = {comoving:g} is negative", mode, mode_src, None
+                return None, f"{t.pwhere(comoving_key)} = {comoving:g} in the file is negative", mode, mode_src, None
             if cosmological and max_key in params:
                 max_phys = checks.number(t.pfile(max_key), t.pwhere(max_key), params[max_key])
                 if max_phys < 0:
-                    return None, f"{t.pwhere(max_key)} = {max_phys:g} is negative", mode, mode_src, None
+                    return None, f"{t.pwhere(max_key)} = {max_phys:g} in the file is negative", mode, mode_src, None
                 if a * comoving < max_phys:
                     return a * comoving, f"a x {t.pwhere(comoving_key)}", mode, mode_src, None
                 return max_phys, t.pwhere(max_key), mode, mode_src, None

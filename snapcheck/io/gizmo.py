@@ -90,7 +90,15 @@ def parameter(params: dict, tag: str):
 
 
 def kernel_of_id(filename, value) -> tuple[int, str | None, str]:
-    """(ID, snapcheck kernel or None when snapcheck has not got it, source text) of ``Kernel_Function_ID``."""
+    """(ID, snapcheck kernel or None when snapcheck has not got it, source text) of ``Kernel_Function_ID``.
+
+    Examples
+    --------
+    >>> kernel_of_id("snap.hdf5", 6)[:2], kernel_of_id("snap.hdf5", 4)[:2], kernel_of_id("snap.hdf5", 5)[:2]
+    ((6, 'wendland_c2'), (4, 'quintic_spline'), (5, None))
+    >>> round(0.056 / plummer_support_factor(3), 6), round(0.06 / plummer_support_factor(6), 6)  # eps = 0.02
+    (0.02, 0.02)
+    """
     kid = checks.number(filename, "/Header/Kernel_Function_ID", value, integer=True)
     if kid not in KERNELS:
         raise CorruptDataError(filename, f"/Header/Kernel_Function_ID = {kid}: GIZMO's kernel.h defines 1-9 only")

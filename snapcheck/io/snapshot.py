@@ -842,7 +842,7 @@ class Snapshot:
         """The run's own clamp on the kernel support in the data (:func:`snapcheck.io.clamp.find_support_clamp`)."""
         cache = self.__dict__.setdefault("_data_cache", {})
         if "clamp" not in cache:
-            if "gas" not in self.metadata.particle_types or not len(self.gas) or "densities" not in self.gas.field_names:
+            if not self._has_support_columns():
                 cache["clamp"] = None
             else:
                 n_file = self.metadata.resolution_inputs.get("neighbours", (None, ""))[0]
@@ -851,17 +851,28 @@ class Snapshot:
         return cache["clamp"]
 
     def _no_clamp_text(self) -> str:
-        H = self._support_columns()[0] if "gas" in self.metadata.particle_types and len(self.gas) else None
-        if H is None or not H.size:
-            return "no gas to look for a clamp in"
+        if not self._has_support_columns():
+            return "no SmoothingLength and Density in the file to look for a clamp in"
+        H = self._support_columns()[0]
         low = float(H.min())
         return (f"no clamp visible in the data (smallest SmoothingLength {low:.6g} pc, held by "
                 f"{int(np.count_nonzero(H == low))} particle(s))")
 
+    def _has_support_columns(self) -> bool:
+        info = self.metadata.particle_types.get("gas")
+        return info is not None and info.count > 0 and {"kernel_support", "densities", "masses"} <= set(
+            self.gas.field_names)
+
     def _estimate_neighbours(self) -> tuple:
         """(N_ngb, source) from the stored supports and densities, for codes that do not record it."""
         root = self._root
-        return clamp.estimate_neighbours(*root._support_columns(), root._support_clamp())
+        cache = root.__dict__.setdefault("_data_cache", {})
+        if "neighbours" not in cache:
+            if not root._has_support_columns():
+                cache["neighbours"] = (None, "no SmoothingLength and Density in the file")
+            else:
+                cache["neighbours"] = clamp.estimate_neighbours(*root._support_columns(), root._support_clamp())
+        return cache["neighbours"]
 
     @cached_property
     def density_definition(self) -> DensityDefinition:

@@ -121,9 +121,9 @@ class SnapshotSource:
         md = snap.metadata
         definition, default_ngb = definition_for_code(str(md.code))
         kernel = md.kernel or ("wendland_c2" if definition == "swift" else "cubic_spline")
-        spec = getattr(snap, "density_definition", None)  # snapcheck.io's, with the overrides (issue 24)
-        if spec is not None and spec.recompute:
-            kernel, definition = spec.kernel, spec.definition
+        solve = getattr(snap, "density_definition", None)  # snapcheck.io's, with the overrides (issue 24)
+        if solve is not None and solve.recompute:
+            kernel, definition = solve.kernel, solve.definition
         gamma = get_kernel(kernel).gamma_k
         types = {}
         for name, info in md.particle_types.items():
@@ -164,8 +164,8 @@ class SnapshotSource:
                 virtual = False
         n_ngb = float((md.parameters or {}).get("DesNumNgb", default_ngb)) if definition == "gadget" else None
         eta = float(md.eta or 1.2348)
-        if spec is not None and spec.recompute:
-            eta, n_ngb = spec.eta, spec.n_ngb
+        if solve is not None and solve.recompute:
+            eta, n_ngb = solve.eta, solve.n_ngb
         return cls(path=os.fspath(md.filename), files=files,
                    members=tuple(dict.fromkeys(os.path.abspath(m) for m in members)), code=md.code,
                    boxsize=box, periodic=bool(md.periodic), kernel=kernel, types=types, virtual=virtual,

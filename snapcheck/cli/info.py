@@ -84,7 +84,7 @@ def describe(snap, check: bool = True) -> dict:
         "units": {k: (v if isinstance(v, (str, bool)) else float(v)) for k, v in snap.units.items()},
         "periodic_source": snap.metadata.sources.get("periodic", ""),
         "hydro_method": snap.hydro_method,
-        "hydro_method_source": snap.metadata.sources.get("hydro_method", ""),
+        "hydro_method_source": _hydro_source(snap),
         "kernel": snap.kernel,
         "eta": snap.eta,
         "hydrogen_mass_fraction": snap.hydrogen_mass_fraction,
@@ -123,6 +123,15 @@ def describe(snap, check: bool = True) -> dict:
                "parameters": {k: {"value": _jsonable(v), "source": s} for k, (v, s) in params.items()}}
     out["resolution"] = res
     return out
+
+
+def _hydro_source(snap) -> str:
+    """Where the hydro method comes from: the reader's source, else SWIFT's ``HydroScheme 'Scheme'``."""
+    src = snap.metadata.sources.get("hydro_method")
+    if src:
+        return src
+    scheme = snap.hydro_scheme.get("Scheme") if snap.hydro_scheme else None
+    return f"HydroScheme 'Scheme' = {scheme}" if scheme else f"{snap.code}: SPH"
 
 
 def _jsonable(value):

@@ -775,13 +775,13 @@ class Snapshot:
                 raise MissingResolutionError(key, f"{self.filename}: {params[key][1]}; pass {flag} "
                                              f"(or resolution_overrides={{'{key}': ...}})")
         kw = {}
+        dd = self.density_definition
+        kw["eta"], kw["kernel"] = dd.eta, dd.kernel
+        sources["eta"], sources["kernel"] = dd.sources["eta"], dd.sources["kernel"]
         value, src = params.get("softening_mode", (None, ""))
         if value is not None:
             kw["softening_mode"] = value
         sources["softening_mode"] = src if value is not None else (f"default ({src})" if src else "default")
-        dd = self.density_definition
-        kw["kernel"], kw["eta"] = dd.kernel, dd.eta
-        sources["kernel"], sources["eta"] = dd.sources["kernel"], dd.sources["eta"]
         h_min, h_src = self._h_min_parameter(params, dd)
         ratio, r_src = params.get("h_min_ratio", (None, ""))
         if h_min is None and ratio is not None:

@@ -143,7 +143,7 @@ def resolve_density_definition(parameters: Mapping[str, tuple], overridden: set,
     if "neighbours" in overridden:
         n_ngb, eta = float(n_val), eta_of_neighbours(float(n_val), gamma_k)
         sources["neighbours"], sources["eta"] = n_src, f"{n_src}: eta = (3 N / 4 pi)^(1/3) / gamma_k"
-    elif "eta" in overridden or (eta_val is not None and not _number(n_val) and n_val != "estimate"):
+    elif "eta" in overridden or (eta_val is not None and not moving and not _number(n_val) and n_val != "estimate"):
         eta, n_ngb = float(eta_val), neighbours_of_eta(float(eta_val), gamma_k)
         sources["eta"], sources["neighbours"] = eta_src, f"(4 pi/3) (gamma_k eta)^3 from eta ({eta_src})"
     elif moving:  # the cell radius as l_smooth, whatever the kernel: eta follows gamma_k

@@ -657,7 +657,8 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
         kernel = get_kernel(getattr(snap, "kernel", None) or ("wendland_c2" if definition == "swift" else "cubic_spline"))
         eta = getattr(snap, "eta", None) or 1.2348
         n_ngb = float(params.get("DesNumNgb", default_ngb)) if definition == "gadget" else None
-    resolution = getattr(snap, "resolution", None)
+    needs_h_min = (isinstance(h_min, str) and h_min == "snapshot") or particles == "at_h_min"
+    resolution = getattr(snap, "resolution", None) if needs_h_min else None  # a complete Resolution only then
     snap_hmin = getattr(resolution, "h_min", None) if resolution is not None else None
     filename = str(getattr(snap, "filename", None) or getattr(snap, "path", None) or "snapshot")
 

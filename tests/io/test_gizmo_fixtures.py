@@ -265,3 +265,17 @@ def test_info_shows_softening_kernel_neighbours_h_min_and_periodicity_with_sourc
     data = json.loads(capsys.readouterr().out)
     assert data["density_definition"]["neighbours"] == 32.0 and data["periodic"] is False
     assert data["resolution"]["h_min_pc"] == pytest.approx(76.68, abs=0.005)
+
+
+@pytest.mark.slow
+def test_the_audit_solves_with_the_overridden_neighbours_in_memory_and_chunked_and_says_so(fixture_file):
+    # issue 24 item 4: --neighbours reaches every solve (the in-memory stage and the chunked path alike)
+    snap = snapcheck.open(fixture_file(HMIN_3)).with_resolution(source="command line", neighbours=64)
+    memory = snapcheck.audit(snap).snapshots[0]
+    note = next(n for n in memory.notes if n.startswith("density recomputation:"))
+    assert "N_ngb = 64 (command line)" in note and "kernel cubic_spline" in note
+    chunked = snapcheck.audit(snap, memory_limit="1GB", min_chunks=2).snapshots[0]
+    assert chunked.engine["chunks"] >= 2
+    assert chunked.density_ratio["median"] == pytest.approx(memory.density_ratio["median"], rel=2e-4)
+    default = snapcheck.audit(snapcheck.open(fixture_file(HMIN_3))).snapshots[0]
+    assert abs(default.density_ratio["median"] / memory.density_ratio["median"] - 1) > 1e-3

@@ -28,6 +28,7 @@ ALIASES = {
     "Mass": "masses",                  # EAGLE
     "ParticleIDs": "particle_ids",
     "ParticleIDGenerationNumber": "particle_id_generation_numbers",
+    "ParticleChildIDsNumber": "particle_child_id_numbers",   # GIZMO: per particle, plural like the others
     # SPH
     "Density": "densities",
     "Densities": "densities",

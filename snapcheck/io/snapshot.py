@@ -767,7 +767,12 @@ class Snapshot:
         sources = {}
         mass, sources["particle_mass"] = params.get("particle_mass", (None, ""))
         if isinstance(mass, str) and mass == "median":
-            mass = unyt_quantity(float(np.median(self._root.gas.masses.to_value("Msun"))), "Msun")
+            masses = self._root.gas.masses.to_value("Msun")
+            mass = unyt_quantity(float(np.median(masses)), "Msun")
+            if self.hydro_method == "moving_mesh" and masses.size:
+                p1, p99 = np.percentile(masses, [1, 99])
+                sources["particle_mass"] += (f"; the cell masses span p1-p99 {format_number(float(p1), 3)}-"
+                                             f"{format_number(float(p99), 3, 'Msun')}")
         eps, sources["softening"] = params.get("softening", (None, ""))
         for key, value, flag in (("particle_mass", mass, "--particle-mass 1e5Msun"),
                                  ("softening", eps, "--softening 250pc")):

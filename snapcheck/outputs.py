@@ -55,12 +55,21 @@ import stat
 import tempfile
 from pathlib import Path
 
+from . import __version__
 from .errors import InvalidParameterError
+from .io.cells import virtual_members
+from .io.write import is_snapcheck_snapshot
 
 __all__ = [
+    "CHECKPOINTS",
     "MANIFEST",
+    "PARTICLES",
     "ReportWriter",
     "atomic_write",
+    "checkpoint_dir",
+    "clear_checkpoints",
+    "is_checkpoint_dir",
+    "remove_checkpoint_dir",
     "check_file",
     "check_report_dir",
     "figure_metadata",
@@ -82,8 +91,6 @@ _MAX_JSON_BYTES = 256 * 2**20
 
 
 def _version() -> str:
-    from . import __version__
-
     return __version__
 
 
@@ -103,8 +110,8 @@ def input_files(items) -> list[str]:
     for item in items or ():
         if isinstance(item, (str, os.PathLike)):
             names = [os.fspath(item)]
-        else:
-            names = [os.fspath(n) for n in (getattr(item, "files", None) or [getattr(item, "filename", None)]) if n]
+        else:  # the path given (a virtual file), then the files read (its members)
+            names = [os.fspath(n) for n in (getattr(item, "filename", None), *(getattr(item, "files", None) or ())) if n]
         for name in names:
             files.append(name)
             files.extend(_virtual_sources(name))
@@ -112,23 +119,9 @@ def input_files(items) -> list[str]:
 
 
 def _virtual_sources(path: str) -> list[str]:
-    """The source files of the virtual datasets in the HDF5 file ``path`` (none if it is not HDF5)."""
+    """The member files of a SWIFT virtual file (none if it is not one, or not HDF5)."""
     try:
-        import h5py
-
-        if not h5py.is_hdf5(path):
-            return []
-        found = []
-        base = os.path.dirname(os.path.abspath(path))
-        with h5py.File(path, "r") as fh:
-            def visit(name, obj):
-                if isinstance(obj, h5py.Dataset) and obj.is_virtual:
-                    for source in obj.virtual_sources():
-                        name = source.file_name
-                        if name and name != ".":
-                            found.append(name if os.path.isabs(name) else os.path.join(base, name))
-            fh.visititems(visit)
-        return list(dict.fromkeys(found))
+        return virtual_members(path)
     except (OSError, KeyError, ValueError, TypeError, RuntimeError):
         return []
 
@@ -176,30 +169,6 @@ def json_kind(path) -> str | None:
     if {"particle_mass_Msun", "runaway_zone", "scales", "recommendations"} <= data.keys():
         return "criteria"
     return None
-
-
-def is_snapcheck_snapshot(path) -> bool:
-    """Whether ``path`` is an HDF5 snapshot written by :mod:`snapcheck.io.write` (``synth``, ``demo``).
-
-    Recognised by the header: SWIFT-like files carry ``Header/RunName =
-    "snapcheck.io.write.write_swift"``, Gadget-like files ``Header/SnapcheckWriter``.
-    """
-    try:
-        import h5py
-
-        with h5py.File(path, "r") as fh:
-            header = fh.get("Header")
-            if header is None:
-                return False
-            attrs = header.attrs
-            if "SnapcheckWriter" in attrs:
-                return True
-            run = attrs.get("RunName")
-            if isinstance(run, bytes):
-                run = run.decode("utf-8", "replace")
-            return isinstance(run, str) and run.startswith("snapcheck.io.write")
-    except (OSError, KeyError, ValueError, TypeError, RuntimeError):  # not HDF5, unreadable: not ours
-        return False
 
 
 FIGURE_MARK = "snapcheck criteria --plot"
@@ -393,7 +362,9 @@ def check_report_dir(directory, *, option: str = "-o", force: bool = False, inpu
     if not os.path.isdir(text):
         raise _refuse(option, text, "exists and is not a directory")
     manifest = read_manifest(text)
-    entries = [e for e in os.listdir(text) if not e.startswith(_TMP_PREFIX)]
+    entries = [e for e in os.listdir(text) if not e.startswith(_TMP_PREFIX)
+               and not (e == CHECKPOINTS and is_checkpoint_dir(os.path.join(text, e)))
+               and not (e == PARTICLES and is_checkpoint_dir(os.path.join(text, e), kind="particles"))]
     if entries and manifest is None and not force:
         raise _refuse(option, text, f"exists, is not empty and is not a snapcheck report (no {MANIFEST}); "
                       "choose a new directory or pass --force to write into it (nothing of yours is deleted)")
@@ -650,3 +621,113 @@ def describe_os_error(exc: OSError) -> str:
         extra = f" -> {exc.filename2}" if getattr(exc, "filename2", None) else ""
         return f"{os.fsdecode(name)}{extra}: {reason}"
     return " ".join(str(exc).split())
+
+
+# ----------------------------------------------------------------------------------------------
+# checkpoint directories: a chunked audit's per-chunk records (snapcheck.scale.checkpoint)
+# ----------------------------------------------------------------------------------------------
+CHECKPOINTS = ".snapcheck-checkpoints"
+"""The subdirectory of a report directory that holds a chunked audit's checkpoints (``--resume``)."""
+
+PARTICLES = "particles"
+"""The subdirectory of a report directory that holds the per-particle audit files (``--particles``)."""
+
+_CHECKPOINT_MARK = ".snapcheck-checkpoints.json"
+_RECORD_SUFFIX = ".sccr"
+
+
+def is_checkpoint_dir(path, *, kind: str = "checkpoints") -> bool:
+    """Whether ``path`` is a directory snapcheck made for ``kind`` ("checkpoints", "particles"): a real one with its mark."""
+    p = os.fspath(path)
+    if os.path.islink(p) or not os.path.isdir(p):
+        return False
+    try:
+        with open(os.path.join(p, _CHECKPOINT_MARK), encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError, UnicodeDecodeError):
+        return False
+    return isinstance(data, dict) and data.get("snapcheck_output") == kind
+
+
+def checkpoint_dir(path, *, option: str = "checkpoint_dir", kind: str = "checkpoints") -> Path:
+    """Check, and create if new, the checkpoint directory ``path``; return it.
+
+    It must be new, empty, or one snapcheck made (its mark file); its parent must exist. Records
+    written there are snapcheck's own: :func:`clear_checkpoints` and :func:`remove_checkpoint_dir`
+    remove those and nothing else.
+
+    Raises
+    ------
+    InvalidParameterError
+        One line naming ``option``, the path and what is wrong.
+    """
+    text = os.fspath(path)
+    if not text.strip():
+        raise _refuse(option, text, "empty directory name")
+    parent = _existing_parent(option, text.rstrip(os.sep) or os.sep)
+    _check_names(option, text, parent)
+    if _system_path(text):
+        raise _refuse(option, text, "is under /proc, /sys or /dev; choose a directory elsewhere")
+    if os.path.islink(text):
+        raise _refuse(option, text, "is a symbolic link; snapcheck writes its checkpoints into a directory it makes")
+    if os.path.lexists(text):
+        if not os.path.isdir(text):
+            raise _refuse(option, text, "exists and is not a directory")
+        if not is_checkpoint_dir(text, kind=kind) and any(not e.startswith(_TMP_PREFIX) for e in os.listdir(text)):
+            what = "checkpoint directory" if kind == "checkpoints" else f"{kind} directory"
+            raise _refuse(option, text, f"exists, is not empty and is not a snapcheck {what} (no "
+                          f"{_CHECKPOINT_MARK}); choose a new directory")
+    else:
+        try:
+            os.mkdir(text)
+        except OSError as exc:
+            raise _refuse(option, text, f"cannot be created ({exc.strerror or exc})") from None
+    if not is_checkpoint_dir(text, kind=kind):
+        mark = {"snapcheck_output": kind, "snapcheck_version": _version()}
+        atomic_write(os.path.join(text, _CHECKPOINT_MARK),
+                     lambda p: Path(p).write_text(json.dumps(mark) + "\n", encoding="utf-8"))
+    _probe_directory(option, text, text)
+    return Path(text)
+
+
+def _records(path) -> list:
+    p = os.fspath(path)
+    return [os.path.join(p, e) for e in os.listdir(p)
+            if e.endswith(_RECORD_SUFFIX) and os.path.isfile(os.path.join(p, e))
+            and not os.path.islink(os.path.join(p, e))]
+
+
+def clear_checkpoints(path) -> int:
+    """Remove the chunk records of the checkpoint directory ``path`` (a fresh, non-resumed audit); how many."""
+    if not is_checkpoint_dir(path):
+        return 0
+    n = 0
+    for f in _records(path):
+        try:
+            os.unlink(f)
+            n += 1
+        except OSError:
+            pass
+    return n
+
+
+def remove_checkpoint_dir(path) -> None:
+    """Remove the checkpoint directory ``path`` after a completed audit: its records, its mark, then the directory.
+
+    Anything else in it (not snapcheck's) is left, and then so is the directory.
+    """
+    if not is_checkpoint_dir(path):
+        return
+    clear_checkpoints(path)
+    p = os.fspath(path)
+    for e in os.listdir(p):
+        if e.startswith(_TMP_PREFIX) and e.endswith(_RECORD_SUFFIX):  # left by a killed writer
+            try:
+                os.unlink(os.path.join(p, e))
+            except OSError:
+                pass
+    try:
+        os.unlink(os.path.join(p, _CHECKPOINT_MARK))
+        os.rmdir(p)
+    except OSError:
+        pass

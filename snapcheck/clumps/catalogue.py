@@ -18,10 +18,13 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import unyt
+from scipy.spatial import cKDTree
 from unyt import unyt_array
 
+from ..criteria import softened_jeans_mass
 from ..errors import FieldNotFoundError, InvalidParameterError, SnapcheckError, UnitError
-from ..units import X_H, density_to_nH, to_internal
+from ..geometry import offsets
+from ..units import DEFAULT_LINKING_LENGTH_PC, X_H, density_to_nH, to_internal
 from .centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
 from .fof import NO_GROUP, check_min_members, coerce_box, fof
 
@@ -52,7 +55,7 @@ CATALOGUE_COLUMNS = {
 _DENSITY_NEIGHBOURS = 32
 
 
-def find_clumps(stars, linking_length=25 * unyt.pc, min_members: int = 50, *, formed_after=None,
+def find_clumps(stars, linking_length=DEFAULT_LINKING_LENGTH_PC * unyt.pc, min_members: int = 50, *, formed_after=None,
                 include_initial: bool = False, centre=None, exclusion_radius=3 * unyt.kpc,
                 massive_mass=1e8 * unyt.Msun, boxsize=None, gas_context=None,
                 workers: int | None = None, return_labels: bool = False):
@@ -290,9 +293,7 @@ def _describe(stars, pos, mass, labels, box, centre_pc, excl_pc, massive_Msun, g
     counts = np.diff(bounds)
     # unwrap each clump around its first member (FoF groups are far smaller than half a box)
     ref = np.repeat(x[bounds[:-1]], counts, axis=0)
-    d = x - ref
-    if box is not None:
-        d -= box * np.round(d / box)
+    d = offsets(x, ref, box)
     M = np.bincount(lab, weights=m, minlength=ngroups)
     com_rel = np.stack([np.bincount(lab, weights=m * d[:, k], minlength=ngroups) for k in range(3)], 1) / M[:, None]
     com = x[bounds[:-1]] + com_rel
@@ -317,9 +318,7 @@ def _describe(stars, pos, mass, labels, box, centre_pc, excl_pc, massive_Msun, g
         densest[g] = x[bounds[g]] + d[lo + _densest(d[lo:hi], m[lo:hi])]
     if box is not None:
         densest = np.mod(densest, box)
-    to_c = com - centre_pc
-    if box is not None:
-        to_c -= box * np.round(to_c / box)
+    to_c = offsets(com, centre_pc, box)
     dist = np.sqrt((to_c * to_c).sum(1))
     with np.errstate(divide="ignore"):
         mean_density = 0.5 * M / (4.0 / 3.0 * np.pi * r_half**3)
@@ -336,8 +335,6 @@ def _describe(stars, pos, mass, labels, box, centre_pc, excl_pc, massive_Msun, g
 
 def _densest(d, m):
     """Index of the member with the highest k-nearest-neighbour stellar density."""
-    from scipy.spatial import cKDTree
-
     k = min(_DENSITY_NEIGHBOURS, d.shape[0])
     if k < 2:
         return 0
@@ -366,8 +363,6 @@ def _birth_context(stars, order, bounds, gas_context):
     ok = np.isfinite(nH) & np.isfinite(T) & (nH > 0) & (T > 0)
     if gas_context is not None and ok.any():
         softening, kernel, method = _softening_of(gas_context)
-        from ..criteria import softened_jeans_mass
-
         jeans[ok] = softened_jeans_mass(unyt_array(nH[ok], "cm**-3"), unyt_array(T[ok], "K"), softening,
                                         kernel=kernel, method=method).to_value("Msun")
     return nH, T, jeans

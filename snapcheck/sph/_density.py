@@ -57,7 +57,8 @@ from ..errors import (
     MissingResolutionError,
     UnitError,
 )
-from ..validation import box_sides, worker_count, wrap_into_box
+from ..geometry import wrap_into_box
+from ..validation import box_sides, worker_count
 from ._reference import density_reference
 from .kernels import Kernel, get_kernel
 
@@ -67,7 +68,6 @@ _CHUNK_GROUPS = 2048  # leaf groups per numba call when a progress bar is shown
 _PARALLEL_CHUNK = 4
 _LEAFSIZE = 16
 _GROUP_MAX = 32  # particles per solve group (a tree node): one leaf walk serves them all
-_AT_H_MIN_RTOL = 1e-4  # stored h within SWIFT's default h tolerance of h_min counts as "at h_min"
 
 
 @dataclass(frozen=True)
@@ -603,6 +603,41 @@ def definition_for_code(code: str) -> tuple[str, float | None]:
                                     f"{', '.join(_DEFINITION_OF_CODE)}") from None
 
 
+def density_settings(snap) -> dict:
+    """How a snapshot's own code computes its densities: the keywords of :func:`density` for its gas.
+
+    The one place the solve's configuration comes from a snapshot, for the in-memory audit
+    (:func:`recompute_density`) and every chunk of a chunked one: ``kernel`` (a :class:`Kernel`),
+    ``definition`` and ``eta`` (unweighted count) or ``n_ngb`` (mass-weighted), from the snapshot's
+    ``density_definition`` (:mod:`snapcheck.io.density_definition`: the file's kernel and
+    neighbour number as its code defines them, after ``kernel``/``eta``/``neighbours``
+    overrides); ``boxsize`` (periodic boxes only) and ``hydrogen_mass_fraction`` (the
+    snapshot's one X_H). A snapshot-like object without ``density_definition``, and a moving mesh
+    (whose cells the in-memory audit does not recompute), get the code's conventions
+    (:func:`definition_for_code`; ``Parameters/DesNumNgb``).
+    """
+    out = {"boxsize": snap.boxsize if getattr(snap, "periodic", False) else None,
+           "hydrogen_mass_fraction": getattr(snap, "hydrogen_mass_fraction", None) or units.X_H}
+    spec = getattr(snap, "density_definition", None)  # snapcheck.io: kernel, N_ngb, eta after the overrides
+    if spec is not None and spec.recompute:
+        out["kernel"], out["definition"] = get_kernel(spec.kernel), spec.definition
+        if spec.definition == "gadget":
+            out["n_ngb"] = spec.n_ngb
+        else:
+            out["eta"] = spec.eta
+        return out
+    # a snapshot-like object built by hand, or a moving mesh (an SPH estimate over its cells): the code's conventions
+    definition, default_ngb = definition_for_code(str(snap.code))
+    params = getattr(snap, "parameters", None) or {}
+    out["kernel"] = get_kernel(getattr(snap, "kernel", None) or ("wendland_c2" if definition == "swift" else "cubic_spline"))
+    out["definition"] = definition
+    if definition == "gadget":
+        out["n_ngb"] = float(params.get("DesNumNgb", default_ngb))
+    else:
+        out["eta"] = getattr(snap, "eta", None) or units.DEFAULT_ETA
+    return out
+
+
 def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=None,
                       tolerance=1e-4) -> DensityResult:
     """Recompute a snapshot's gas densities as its own code would, with any minimum smoothing length.
@@ -646,17 +681,11 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
     """
     gas = snap.gas
     code = str(snap.code)
-    spec = getattr(snap, "density_definition", None)  # snapcheck.io: the one source, with the user's overrides
-    if spec is not None:
-        if not spec.recompute:
-            raise InvalidParameterError("snap", code, f"{spec.describe()}: there is no SPH density to recompute")
-        kernel, eta, definition, n_ngb = get_kernel(spec.kernel), spec.eta, spec.definition, spec.n_ngb
-    else:  # a snapshot-like object built by hand: the code's conventions
-        definition, default_ngb = definition_for_code(code)
-        params = getattr(snap, "parameters", None) or {}
-        kernel = get_kernel(getattr(snap, "kernel", None) or ("wendland_c2" if definition == "swift" else "cubic_spline"))
-        eta = getattr(snap, "eta", None) or 1.2348
-        n_ngb = float(params.get("DesNumNgb", default_ngb)) if definition == "gadget" else None
+    spec = getattr(snap, "density_definition", None)  # snapcheck.io's, with the user's overrides
+    if spec is not None and not spec.recompute:
+        raise InvalidParameterError("snap", code, f"{spec.describe()}: there is no SPH density to recompute")
+    settings = density_settings(snap)
+    kernel = settings["kernel"]
     needs_h_min = (isinstance(h_min, str) and h_min == "snapshot") or particles == "at_h_min"
     resolution = getattr(snap, "resolution", None) if needs_h_min else None  # a complete Resolution only then
     snap_hmin = getattr(resolution, "h_min", None) if resolution is not None else None
@@ -677,7 +706,6 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
     coordinates = gas.coordinates
     masses = gas.masses
     stored_h = gas.smoothing_lengths
-    box = snap.boxsize if getattr(snap, "periodic", False) else None
     c = np.asarray(coordinates.d if hasattr(coordinates, "d") else coordinates)
     if c.ndim != 2 or not np.isfinite(c).all():
         raise CorruptDataError(filename, "gas Coordinates hold NaN or infinite values (or have the wrong shape)")
@@ -693,16 +721,14 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
                                          'use particles="all"')
         h_snap = float(units.to_internal(snap_hmin, "length", "snap.resolution.h_min"))
         h_stored = np.asarray(units.to_internal(stored_h, "length", "smoothing_lengths"))
-        subset = np.flatnonzero(h_stored <= h_snap * (1.0 + _AT_H_MIN_RTOL))
+        subset = np.flatnonzero(units.at_h_min_mask(h_stored, h_snap))
         fill = {"H": h_stored * kernel.gamma_k,
                 "rho": np.asarray(units.to_internal(gas.densities, "density", "densities")),
                 "at_h_min": np.zeros(n, bool)}
     if progress is None:
         progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
-    x_h = getattr(snap, "hydrogen_mass_fraction", None) or units.X_H
-    result = density(coordinates, masses, kernel=kernel, eta=eta, h_min=h_min_value, boxsize=box,
-                     h_guess=stored_h, workers=workers, definition=definition, n_ngb=n_ngb,
-                     progress=progress, particles=subset, hydrogen_mass_fraction=x_h, tolerance=tolerance)
+    result = density(coordinates, masses, h_min=h_min_value, h_guess=stored_h, workers=workers, progress=progress,
+                     particles=subset, tolerance=tolerance, **settings)
     if fill is None:
         return result
     sel = ~result.recomputed

@@ -608,11 +608,10 @@ def density_settings(snap) -> dict:
 
     The one place the solve's configuration comes from a snapshot, for the in-memory audit
     (:func:`recompute_density`) and every chunk of a chunked one: ``kernel`` (a :class:`Kernel`),
-    ``definition`` and ``eta`` (unweighted count) or ``n_ngb`` (mass-weighted), from the snapshot's
-    ``density_definition`` (:mod:`snapcheck.io.density_definition`: the file's kernel and
-    neighbour number as its code defines them, after ``kernel``/``eta``/``neighbours``
-    overrides); ``boxsize`` (periodic boxes only) and ``hydrogen_mass_fraction`` (the
-    snapshot's one X_H). A snapshot-like object without ``density_definition``, and a moving mesh
+    ``definition`` and ``n_ngb``, from the snapshot's ``density_definition``
+    (:mod:`snapcheck.io.density_definition`: the file's kernel and neighbour number as its code
+    defines them, after ``kernel``/``eta``/``neighbours`` overrides); ``boxsize`` (periodic boxes
+    only) and ``hydrogen_mass_fraction`` (the snapshot's one X_H). A snapshot-like object without ``density_definition``, and a moving mesh
     (whose cells the in-memory audit does not recompute), get the code's conventions
     (:func:`definition_for_code`; ``Parameters/DesNumNgb``).
     """
@@ -620,11 +619,7 @@ def density_settings(snap) -> dict:
            "hydrogen_mass_fraction": getattr(snap, "hydrogen_mass_fraction", None) or units.X_H}
     spec = getattr(snap, "density_definition", None)  # snapcheck.io: kernel, N_ngb, eta after the overrides
     if spec is not None and spec.recompute:
-        out["kernel"], out["definition"] = get_kernel(spec.kernel), spec.definition
-        if spec.definition == "gadget":
-            out["n_ngb"] = spec.n_ngb
-        else:
-            out["eta"] = spec.eta
+        out["kernel"], out["definition"], out["n_ngb"] = get_kernel(spec.kernel), spec.definition, spec.n_ngb
         return out
     # a snapshot-like object built by hand, or a moving mesh (an SPH estimate over its cells): the code's conventions
     definition, default_ngb = definition_for_code(str(snap.code))

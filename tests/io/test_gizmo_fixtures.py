@@ -14,7 +14,7 @@ import pytest
 import unyt
 
 import snapcheck
-from snapcheck.auditing import open_all
+from snapcheck.pipeline import open_all
 from snapcheck.cli import main
 from snapcheck.errors import MissingResolutionError
 from snapcheck.sph import get_kernel, kernel_density, recompute_density

@@ -14,9 +14,9 @@ import pytest
 import unyt
 
 import snapcheck
-from snapcheck.pipeline import open_all
 from snapcheck.cli import main
 from snapcheck.errors import MissingResolutionError
+from snapcheck.pipeline import open_all
 from snapcheck.sph import get_kernel, kernel_density, recompute_density
 from snapcheck.stages import read_gas, read_info
 from snapcheck.stages.density import fixed_h_agreement, fixed_h_note

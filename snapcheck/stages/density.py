@@ -34,8 +34,12 @@ MOVING_MESH_NOTE = ("moving mesh: no density recomputation. A cell's density is 
                     "with no smoothing length and no h_min to lower, so the 'recomputed' densities are the stored "
                     "ones (density ratio 1 by construction) and the runaway-collapse test of sec. 3.1 does not apply")
 
-FIXED_H_SAMPLE = 200_000
+FIXED_H_SAMPLE = 10_000
 """At most this many gas particles (every k-th) enter the fixed-h consistency check."""
+
+FIXED_H_MAX_GAS = 2_000_000
+"""Above this many gas particles the check is not made: its kernel sums need a tree over all of them, on
+top of the solve's (about 100 MB at this size), which a large in-memory audit should not pay."""
 
 
 @dataclass(frozen=True)
@@ -160,7 +164,8 @@ def fixed_h_agreement(snap, spec) -> dict | None:
     -------
     dict or None
         ``median``, ``p99``, ``max`` of the relative difference and ``count``; None when it cannot be
-        measured (no stored densities or smoothing lengths, a kernel support above half a periodic box).
+        measured (no stored densities or smoothing lengths, a kernel support above half a periodic box,
+        more than :data:`FIXED_H_MAX_GAS` gas particles).
     """
     if spec is None:
         return None
@@ -172,6 +177,8 @@ def fixed_h_agreement(snap, spec) -> dict | None:
     if "smoothing_lengths" in derived and "kernel_support" in derived:  # a derived support (a mesh): no stored h
         return None
     n = len(gas)
+    if n > FIXED_H_MAX_GAS:
+        return None
     step = max(1, -(-n // FIXED_H_SAMPLE))
     sample = np.arange(0, n, step)
     box = snap.boxsize if getattr(snap, "periodic", False) else None

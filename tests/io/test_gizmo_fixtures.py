@@ -78,15 +78,19 @@ def test_stored_densities_are_the_kernel_sum_at_the_stored_support_to_float32(re
     assert np.percentile(dev, 99) <= 1e-6
     assert np.median(dev) <= 1e-7
     fixed = fixed_h_agreement(snap, snap.density_definition)
-    assert fixed["count"] == len(gas) and fixed["p99"] <= 1e-6
+    assert fixed["count"] == len(range(0, len(gas), 2)) and fixed["p99"] <= 1e-6  # every 2nd of 17,256
 
 
 @pytest.mark.parametrize("relative, p99_readme", [(SPH_4, 1.1e-2), (MFM_4, 4.4e-2)])
 def test_mid_step_outputs_agree_only_to_the_drift_and_the_audit_says_so(relative, p99_readme, fixture_file):
     # issue 24 item 10, README section 5: drifted rho and H of inactive particles: p99 1.1e-2 (sph), 4.4e-2 (mfm)
     snap = snapcheck.open(fixture_file(relative))
-    fixed = fixed_h_agreement(snap, snap.density_definition)
-    assert fixed["p99"] == pytest.approx(p99_readme, rel=0.1)
+    gas = snap.gas
+    rho = kernel_density(gas.coordinates, gas.masses, gas.kernel_support / CUBIC, kernel="cubic_spline")
+    dev = _deviation(rho.to_value("Msun/pc**3"), gas.densities.to_value("Msun/pc**3"))
+    assert np.percentile(dev, 99) == pytest.approx(p99_readme, rel=0.1)
+    fixed = fixed_h_agreement(snap, snap.density_definition)  # the audit's check, on every 2nd particle
+    assert fixed["p99"] == pytest.approx(p99_readme, rel=0.3)
     assert 1e-5 < fixed["median"] < 1e-3
     note = fixed_h_note(fixed)
     assert "mid-step output" in note and "cannot agree better than this" in note

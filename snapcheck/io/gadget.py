@@ -14,6 +14,13 @@ Detection is from file contents only (:func:`detect_flavour`):
 Every code of this family stores the kernel **support** in ``SmoothingLength``
 (:data:`snapcheck.sph.kernels.STORED_H_CONVENTION`).
 
+Each code's resolution metadata is read as its source defines it: GIZMO's header
+(``Kernel_Function_ID``, ``Fixed_ForceSoftening_Keplerian_Kernel_Extent``,
+``Effective_Kernel_NeighborNumber``; :mod:`snapcheck.io.gizmo`), AREPO's ``/Config`` and
+``/Parameters`` (periodicity, adaptive hydro softening, the moving mesh; :mod:`snapcheck.io.arepo`),
+and, for what Gadget-2 and GIZMO do not record, the run's parameter file and Config.sh when given
+(:mod:`snapcheck.io.run_files`), else what the data shows (:mod:`snapcheck.io.clamp`).
+
 Physical values (per field): Gadget-4/Arepo ``to_cgs * a**a_scaling * h**h_scaling``; EAGLE
 ``CGSConversionFactor * a**aexp * h**hexp``; Gadget-2/GIZMO the code units with the Gadget-2
 conventions of :data:`snapcheck.io._fields.GADGET_CONVENTIONS`.

@@ -100,8 +100,12 @@ def _virtual_members(path: str) -> list:
     return members
 
 
-def read_metadata(path, units: dict | None = None) -> SnapshotMetadata:
+def read_metadata(path, units: dict | None = None, run_files=None) -> SnapshotMetadata:
     """Detect the format of ``path`` and read its metadata (no particle data).
+
+    ``run_files`` (:class:`snapcheck.io.run_files.RunFiles`): the run's parameter file and
+    Config.sh, for the Gadget family's snapshots, which do not record everything (a SWIFT
+    snapshot carries its parameters and build configuration, and refuses them).
 
     Raises
     ------
@@ -127,12 +131,16 @@ def read_metadata(path, units: dict | None = None) -> SnapshotMetadata:
             raise UnsupportedFormatError(filename, "HDF5 file but not a simulation snapshot: no /Header with "
                                          f"NumPart_ThisFile (top-level groups: {groups})")
         if code == "SWIFT":
+            if run_files:
+                raise UnsupportedFormatError(run_files.parameter_file or run_files.config_file,
+                                             f"a Gadget/GIZMO/AREPO run file, but {filename} is a SWIFT snapshot, which "
+                                             "records its own parameters and configuration")
             # a virtual file is read through its members: the same rows, faster, and the cell
             # table's offsets are the members'
             members = _virtual_members(files[0]) if len(files) == 1 else []
             metadata = swift.read_metadata(members or files, handle, filename)
         else:
-            metadata = gadget.read_metadata(files, handle, filename, units=units)
+            metadata = gadget.read_metadata(files, handle, filename, units=units, run_files=run_files)
     for ptype in metadata.particle_types.values():
         for i, n in enumerate(ptype.counts):
             if n > 0 and not ptype.fields:

@@ -14,7 +14,7 @@ from ..io.rows import Rows
 from ..scale.particles import ParticleFiles, gas_columns, save_rows
 from ..sph import recompute_density
 from ..stages import GasArrays, RunResult, read_gas, recompute
-from ..stages.density import density_solve, stage_notes
+from ..stages.density import density_notes, density_solve, stage_notes
 from ..stages.gas import chunk_partials
 
 __all__ = ["run_in_memory"]
@@ -50,8 +50,8 @@ def run_in_memory(snap, info, options, *, clock) -> RunResult:
         files.assemble([0])
     clock.done("zones")
     arrays = GasArrays(gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min)
-    return RunResult(info=info, partials=partials, notes=stage_notes(options.quick, partials.nonconverged_count),
-                     arrays=arrays)
+    notes = (*density_notes(snap), *stage_notes(options.quick, partials.nonconverged_count))
+    return RunResult(info=info, partials=partials, notes=notes, arrays=arrays)
 
 
 def _recompute_keeping_h(snap, gas, info, options):

@@ -35,7 +35,7 @@ from ..errors import SnapshotError
 from ..outputs import checkpoint_dir
 from ..stages import GasPartials, RunResult, default_min_members, find_star_clumps, read_gas
 from ..stages.clumps import CLUMP_STAR_COLUMNS, has_birth_times, stars_or_none
-from ..stages.density import density_solve, stage_notes
+from ..stages.density import density_notes, density_solve, stage_notes
 from ..stages.figure_data import empty_star_map
 from ..stages.gas import chunk_partials
 from ..units import DEFAULT_MEMORY_BUDGET, DEFAULT_WORKER_MEMORY, at_h_min_mask, parse_memory
@@ -476,7 +476,7 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     clock.timings["zones"] = 0.0
     clock.report("zones")
     where = f", region {region.describe()}" if region else ""
-    notes = (*stage_notes(options.quick, partials.nonconverged_count),
+    notes = (*density_notes(snap, fixed_h=False), *stage_notes(options.quick, partials.nonconverged_count),
              f"gas stages run in {run['chunks']} chunks on the {run['engine']} engine"
              + (f" ({run['workers']} workers)" if engine.distributed else "") + where
              + f"; h-rho tolerance {options.density_tolerance:g}")

@@ -604,17 +604,25 @@ def density_settings(snap) -> dict:
     """How a snapshot's own code computes its densities: the keywords of :func:`density` for its gas.
 
     The one place the solve's configuration comes from a snapshot, for the in-memory audit
-    (:func:`recompute_density`) and every chunk of a chunked one: ``kernel`` (a :class:`Kernel`,
-    the file's or the code's default), ``definition`` and ``eta`` (SWIFT) or ``n_ngb`` (the Gadget
-    family: ``Parameters/DesNumNgb``, else the code's default), ``boxsize`` (periodic boxes only)
-    and ``hydrogen_mass_fraction`` (the file's, else :data:`snapcheck.units.X_H`).
+    (:func:`recompute_density`) and every chunk of a chunked one: ``kernel`` (a :class:`Kernel`),
+    ``definition`` and ``n_ngb``, from the snapshot's ``density_definition``
+    (:mod:`snapcheck.io.density_definition`: the file's kernel and neighbour number as its code
+    defines them, after ``kernel``/``eta``/``neighbours`` overrides); ``boxsize`` (periodic boxes
+    only) and ``hydrogen_mass_fraction`` (the snapshot's one X_H). A snapshot-like object without ``density_definition``, and a moving mesh
+    (whose cells the in-memory audit does not recompute), get the code's conventions
+    (:func:`definition_for_code`; ``Parameters/DesNumNgb``).
     """
+    out = {"boxsize": snap.boxsize if getattr(snap, "periodic", False) else None,
+           "hydrogen_mass_fraction": getattr(snap, "hydrogen_mass_fraction", None) or units.X_H}
+    spec = getattr(snap, "density_definition", None)  # snapcheck.io: kernel, N_ngb, eta after the overrides
+    if spec is not None and spec.recompute:
+        out["kernel"], out["definition"], out["n_ngb"] = get_kernel(spec.kernel), spec.definition, spec.n_ngb
+        return out
+    # a snapshot-like object built by hand, or a moving mesh (an SPH estimate over its cells): the code's conventions
     definition, default_ngb = definition_for_code(str(snap.code))
     params = getattr(snap, "parameters", None) or {}
-    kernel = get_kernel(getattr(snap, "kernel", None) or ("wendland_c2" if definition == "swift" else "cubic_spline"))
-    out = {"kernel": kernel, "definition": definition,
-           "boxsize": snap.boxsize if getattr(snap, "periodic", False) else None,
-           "hydrogen_mass_fraction": getattr(snap, "hydrogen_mass_fraction", None) or units.X_H}
+    out["kernel"] = get_kernel(getattr(snap, "kernel", None) or ("wendland_c2" if definition == "swift" else "cubic_spline"))
+    out["definition"] = definition
     if definition == "gadget":
         out["n_ngb"] = float(params.get("DesNumNgb", default_ngb))
     else:
@@ -629,8 +637,10 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
     Parameters
     ----------
     snap : snapcheck.io Snapshot
-        From :func:`snapcheck.open`; its code, kernel, eta (or ``DesNumNgb``), box and hydrogen
-        fraction are used.
+        From :func:`snapcheck.open`: its ``density_definition`` (kernel, N_ngb, eta and how
+        neighbours are counted, after the user's ``kernel``/``eta``/``neighbours`` overrides),
+        box and hydrogen mass fraction are used. For a snapshot-like object without
+        ``density_definition``, its code's conventions (:func:`definition_for_code`).
     h_min : 0, "snapshot" or unyt_quantity (length)
         0 removes the clamp (the audit's "h_min -> 0"); ``"snapshot"`` uses the run's own
         ``snap.resolution.h_min``, which reproduces the stored densities; a length sets any value
@@ -656,13 +666,20 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
     ------
     MissingResolutionError
         ``h_min="snapshot"`` or ``particles="at_h_min"`` on a snapshot whose h_min is unknown.
+    InvalidParameterError
+        A moving-mesh snapshot (AREPO): its densities are cell mass over volume.
     CorruptDataError
         NaN or infinite gas coordinates, or non-positive masses, in the file.
     """
     gas = snap.gas
+    code = str(snap.code)
+    spec = getattr(snap, "density_definition", None)  # snapcheck.io's, with the user's overrides
+    if spec is not None and not spec.recompute:
+        raise InvalidParameterError("snap", code, f"{spec.describe()}: there is no SPH density to recompute")
     settings = density_settings(snap)
     kernel = settings["kernel"]
-    resolution = getattr(snap, "resolution", None)
+    needs_h_min = (isinstance(h_min, str) and h_min == "snapshot") or particles == "at_h_min"
+    resolution = getattr(snap, "resolution", None) if needs_h_min else None  # a complete Resolution only then
     snap_hmin = getattr(resolution, "h_min", None) if resolution is not None else None
     filename = str(getattr(snap, "filename", None) or getattr(snap, "path", None) or "snapshot")
 

@@ -29,6 +29,7 @@ __all__ = [
     "MissingFileError",
     "CorruptDataError",
     "MissingResolutionError",
+    "OutputWriteError",
 ]
 
 
@@ -143,3 +144,42 @@ class MissingResolutionError(SnapcheckError, ValueError):
 
     def __str__(self) -> str:
         return f"{self.parameter} is not known: {self.hint}"
+
+
+class OutputWriteError(SnapcheckError, OSError):
+    """An output could not be written (full disk, quota, I/O error); nothing half-written is left.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file or directory the user named (never a temporary name).
+    problem : str
+        What failed, in plain words ("writing figures/00_snap_stars.png: No space left on device").
+    option : str, optional
+        The option or argument that named ``path`` (``"-o"``, ``"--json"``), for the message.
+    errno : int, optional
+        The operating system's error number.
+
+    Examples
+    --------
+    >>> str(OutputWriteError("out/", "writing index.html: No space left on device", option="-o", errno=28))
+    "-o = 'out/': writing index.html: No space left on device"
+    """
+
+    def __init__(self, path, problem: str, *, option: str | None = None, errno: int | None = None):
+        self.path = str(path)
+        self.problem = problem
+        self.option = option
+        super().__init__(errno, problem)
+        self.filename = self.path
+
+    def __reduce__(self):
+        return _rebuild_output_error, (self.path, self.problem, self.option, self.errno)
+
+    def __str__(self) -> str:
+        where = f"{self.option} = {self.path!r}" if self.option else self.path
+        return f"{where}: {self.problem}"
+
+
+def _rebuild_output_error(path, problem, option, errno):
+    return OutputWriteError(path, problem, option=option, errno=errno)

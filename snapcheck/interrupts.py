@@ -40,7 +40,8 @@ import sys
 import threading
 from contextlib import contextmanager
 
-__all__ = ["Interrupted", "SIGNALS", "deferred", "install", "on_hard_exit", "exit_status", "signal_name"]
+__all__ = ["Interrupted", "SIGNALS", "deferred", "exit_status", "install", "message", "on_hard_exit", "signal_name",
+           "watch_compiles"]
 
 SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
 """The signals handled like Ctrl-C (SIGHUP does not exist on Windows)."""
@@ -77,7 +78,9 @@ def _in_main_thread() -> bool:
     return threading.current_thread() is threading.main_thread()
 
 
-def _message(signum: int) -> str:
+def message(exc_or_signum) -> str:
+    """``"snapcheck: interrupted"``, with the signal's name unless it was Ctrl-C (SIGINT)."""
+    signum = int(getattr(exc_or_signum, "signum", exc_or_signum if isinstance(exc_or_signum, int) else signal.SIGINT))
     return "snapcheck: interrupted" + ("" if signum == signal.SIGINT else f" ({signal_name(signum)})")
 
 
@@ -93,7 +96,7 @@ def _hard_exit(signum: int) -> None:
     except (OSError, ValueError):
         pass
     try:
-        os.write(2, (_message(signum) + "\n").encode())
+        os.write(2, (message(signum) + "\n").encode())
     except OSError:
         pass
     os._exit(128 + signum)
@@ -105,9 +108,19 @@ def _handler(signum, frame):
     raise Interrupted(signum)
 
 
-def _watch_compiles() -> None:
-    """Count the main thread's holds of numba's global compiler lock (numba's documented event API)."""
-    from numba.core import event  # numba is optional (snapcheck.sph falls back to numpy without it)
+def watch_compiles() -> None:
+    """Count the main thread's holds of numba's global compiler lock (numba's documented event API).
+
+    Called once by the commands that compile (it imports numba); without it a signal during a
+    compilation raises as anywhere else.
+    """
+    if _watching:
+        return
+    try:
+        from numba.core import event  # numba is optional (snapcheck.sph falls back to numpy without it)
+    except ImportError:
+        return
+    _watching.append(True)
 
     class Listener(event.Listener):
         def on_start(self, ev):
@@ -121,23 +134,33 @@ def _watch_compiles() -> None:
     event.register("numba:compiler_lock", Listener())
 
 
-def install() -> None:
-    """Handle SIGINT, SIGTERM and SIGHUP as described in the module docstring (main thread only)."""
-    if not _in_main_thread():
-        return
-    for signum in SIGNALS:
-        try:
-            if signal.getsignal(signum) is signal.SIG_IGN:
-                continue  # ignored by whoever started us (nohup, a background job): keep ignoring it
-            signal.signal(signum, _handler)
-        except (OSError, ValueError, RuntimeError):
-            pass
-    if not _watching:
-        try:
-            _watch_compiles()
-            _watching.append(True)
-        except ImportError:  # numba missing: nothing compiles
-            pass
+def install():
+    """Handle SIGINT, SIGTERM and SIGHUP as described in the module docstring; returns ``restore()``.
+
+    Signals that are ignored when snapcheck starts (``nohup``, a background job) stay ignored.
+    Outside the main thread nothing is installed. ``restore()`` puts the previous handlers back
+    (``snapcheck.cli.main`` called from Python leaves the caller's handlers as they were).
+    """
+    previous = {}
+    if _in_main_thread():
+        for signum in SIGNALS:
+            try:
+                handler = signal.getsignal(signum)
+                if handler is signal.SIG_IGN:
+                    continue
+                signal.signal(signum, _handler)
+                previous[signum] = handler
+            except (OSError, ValueError, RuntimeError):
+                pass
+
+    def restore() -> None:
+        for signum, handler in previous.items():
+            try:
+                signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
+            except (OSError, ValueError, RuntimeError):
+                pass
+
+    return restore
 
 
 def on_hard_exit(cleanup):

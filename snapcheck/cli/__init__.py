@@ -7,26 +7,50 @@ every :class:`snapcheck.errors.SnapcheckError` into one line on stderr with exit
 (no traceback unless ``--debug``).
 
 Exit codes (docs/cli.md): 0 success; 2 bad usage, unreadable input or an output that may not be
-written; 3 a ``--fail-if`` threshold was crossed; 4 the audit could not judge; 1 an internal error
-(a bug: one line ``snapcheck: internal error: ...``, the traceback with ``--debug``); 130
-interrupted. A closed stdout (``snapcheck criteria --preset EAGLE | head -1``) ends quietly with 0.
+written (a full disk included); 3 a ``--fail-if`` threshold was crossed; 4 the audit could not
+judge; 1 an internal error (a bug: one line ``snapcheck: internal error: ...``, the traceback with
+``--debug``); 130 interrupted by Ctrl-C, 143 by SIGTERM, 129 by SIGHUP (the three are handled
+alike, :mod:`snapcheck.interrupts`: outputs are left as they were, or complete). A closed stdout
+(``snapcheck criteria --preset EAGLE | head -1``) ends quietly with 0.
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import re
+import signal
 import sys
 
-from .. import __version__
+from .. import __version__, interrupts
 from ..errors import SnapcheckError
 
 __all__ = ["main", "build_parser", "COMMANDS"]
 
 COMMANDS = ("info", "audit", "criteria", "synth", "demo")
 """Subcommand modules, in the order ``snapcheck --help`` lists them."""
+
+
+def _leave_ctrl_c_to_the_parent() -> None:
+    """In a worker process spawned for ``--dask local:N``, ignore Ctrl-C: the command stops its workers.
+
+    multiprocessing's spawn runs the parent's main script (the ``snapcheck`` command, which imports
+    this package) in each child before the child loads Dask, with the child's own command line
+    still in ``sys.orig_argv``. A Ctrl-C in a terminal reaches every process of the foreground
+    group; without this, a worker that was still starting printed its own KeyboardInterrupt
+    traceback. (``python -m snapcheck`` children skip the parent's ``__main__`` module, as
+    multiprocessing does for every package's ``__main__``.)
+    """
+    if "--multiprocessing-fork" in getattr(sys, "orig_argv", ()):
+        try:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        except (OSError, ValueError):
+            pass
+
+
+_leave_ctrl_c_to_the_parent()
 
 
 class _Parser(argparse.ArgumentParser):
@@ -88,6 +112,15 @@ def _one_line(text: str) -> str:
     return " ".join(str(text).split())
 
 
+def _describe_os_error(exc: OSError) -> str:
+    """One line for an OSError that escaped the commands' own handling: ``path: reason``."""
+    text = exc.strerror or errno.errorcode.get(exc.errno or 0, "") or str(exc)
+    if exc.filename is not None:
+        extra = f" -> {os.fsdecode(exc.filename2)}" if getattr(exc, "filename2", None) else ""
+        return f"{os.fsdecode(exc.filename)}{extra}: {text}"
+    return str(exc)
+
+
 def _quiet_stdout() -> None:
     """After a broken pipe: point stdout at /dev/null so that the exit-time flush is silent too."""
     try:
@@ -100,22 +133,42 @@ def _quiet_stdout() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the ``snapcheck`` command line and return its exit status (see the module docstring)."""
-    parser = build_parser()
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
+    restore_signals = interrupts.install()  # first: a Ctrl-C while the modules load is handled too
     try:
-        args = parser.parse_args(argv)
-    except BrokenPipeError:  # --help into a closed pipe (snapcheck audit --help | head -1)
-        _quiet_stdout()
-        return 0
-    except SystemExit:
         try:
-            sys.stdout.flush()
-        except BrokenPipeError:
+            parser = build_parser()
+            args = parser.parse_args(argv)
+            interrupts.watch_compiles()
+        except BrokenPipeError:  # --help into a closed pipe (snapcheck audit --help | head -1)
             _quiet_stdout()
-        raise
-    if not getattr(args, "func", None):
-        parser.print_help(sys.stderr)
-        return 2
+            return 0
+        except SystemExit:
+            try:
+                sys.stdout.flush()
+            except BrokenPipeError:
+                _quiet_stdout()
+            raise
+        except KeyboardInterrupt as exc:
+            if "--debug" in argv:
+                raise
+            return _interrupted(exc)
+        if not getattr(args, "func", None):
+            parser.print_help(sys.stderr)
+            return 2
+        return _run(args)
+    finally:
+        restore_signals()
+
+
+def _interrupted(exc) -> int:
+    with interrupts.deferred():  # a second signal does not cut the message
+        print(interrupts.message(exc), file=sys.stderr)
+    return interrupts.exit_status(exc)
+
+
+def _run(args) -> int:
+    """Run the parsed command; every failure becomes one line and an exit status."""
     try:
         status = int(args.func(args) or 0)
         sys.stdout.flush()
@@ -125,11 +178,10 @@ def main(argv: list[str] | None = None) -> int:
             raise
         _quiet_stdout()
         return 0
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:  # Ctrl-C, SIGTERM, SIGHUP
         if args.debug:
             raise
-        print("snapcheck: interrupted", file=sys.stderr)
-        return 130
+        return _interrupted(exc)
     except SnapcheckError as exc:
         if args.debug:
             raise
@@ -138,9 +190,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a write that failed after the checks (disk full, permissions changed...)
         if args.debug:
             raise
-        from ..outputs import describe_os_error
-
-        print(f"snapcheck: error: {_one_line(describe_os_error(exc))}", file=sys.stderr)
+        print(f"snapcheck: error: {_one_line(_describe_os_error(exc))}", file=sys.stderr)
         return 2
     except MemoryError:
         if args.debug:

@@ -5,9 +5,11 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ..errors import InvalidParameterError
+from ..errors import InvalidParameterError, SnapshotError
+from ..sph.kernels import get_kernel
 from ..units import format_number
 from ._common import (
+    RANGES,
     add_force,
     int_type,
     positive_quantity_type,
@@ -129,6 +131,13 @@ def _region_type(text: str) -> dict:
     if len(values) != n_want or unit.dimensions != unyt.dimensions.length:
         raise argparse.ArgumentTypeError(f"{text!r}: {shape} needs {n_want} numbers and a length unit")
     q = unyt.unyt_array(values, unit)
+    lo, hi, range_unit = RANGES["length"]
+    size = abs(q.to_value(range_unit))
+    if not (size <= hi).all():
+        raise argparse.ArgumentTypeError(f"{text!r}: out of range: every number must be at most "
+                                         f"{format_number(hi, 1, range_unit)} in size")
+    if shape.strip() == "sphere" and 0 < size[3] < lo:
+        raise argparse.ArgumentTypeError(f"{text!r}: the radius must be at least {format_number(lo, 1, range_unit)}")
     if shape.strip() == "sphere":
         if not q[3] > 0:
             raise argparse.ArgumentTypeError(f"{text!r}: the radius must be positive")
@@ -158,9 +167,23 @@ def _overrides(args) -> dict:
         raise InvalidParameterError("--min-members", args.min_members, "must be at least 2")
     if args.workers is not None and args.workers < 1 and args.workers != -1:
         raise InvalidParameterError("--workers", args.workers, "must be positive (or -1 for all cores)")
+    if args.kernel is not None:
+        try:
+            get_kernel(args.kernel)
+        except InvalidParameterError as exc:
+            raise InvalidParameterError("--kernel", args.kernel, exc.problem) from None
     out = {"particle_mass": args.particle_mass, "softening": args.softening, "h_min": args.h_min,
            "h_min_ratio": args.h_min_ratio, "eta": args.eta, "kernel": args.kernel}
     return {k: v for k, v in out.items() if v is not None}
+
+
+def _check_has_gas(path, snap) -> None:
+    """The audit needs gas: a snapshot with none is refused before any work, naming what it holds."""
+    counts = getattr(snap, "particle_counts", None)
+    if counts is None or counts.get("gas", 0) > 0:
+        return
+    held = ", ".join(f"{name} {n:,}" for name, n in counts.items() if n) or "no particles"
+    raise SnapshotError(path, f"no gas particles ({held}); the audit needs gas")
 
 
 def run(args) -> int:
@@ -175,6 +198,7 @@ def run(args) -> int:
     output = args.output if args.output is not None else (None if args.json else "audit")
 
     def check_outputs(inputs):
+        outputs.check_json_beside_report(args.json, output, json_option="--json")
         if output is not None:
             outputs.check_report_dir(output, option="-o", force=args.force, inputs=inputs)
         outputs.check_file(args.json, option="--json", kind="audit", force=args.force, inputs=inputs)
@@ -186,6 +210,7 @@ def run(args) -> int:
     for path in args.snapshots:
         with reading(path):
             snaps.extend(open_all([path], overrides, source="command line"))
+            _check_has_gas(path, snaps[-1])
     inputs = [*args.snapshots, *outputs.input_files(snaps)]
     check_outputs(inputs)
     result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
@@ -194,7 +219,7 @@ def run(args) -> int:
                    condition_ii=args.condition_ii, n_sim_max=args.n_sim_max, **_scale_kwargs(args))
     summary = result.summary
     if output is not None:
-        index = write_report(result, output, force=args.force, inputs=inputs)
+        index = write_report(result, output, force=args.force, inputs=inputs, option="-o")
         if not args.quiet:
             print(f"{summary['verdict']}", file=sys.stdout if args.json != "-" else sys.stderr)
             print(f"report: {index}", file=sys.stdout if args.json != "-" else sys.stderr)

@@ -51,7 +51,7 @@ Traceback (most recent call last):
 snapcheck.errors.InvalidParameterError: -o = '...': exists, is not empty and is not a snapcheck report (no .snapcheck-report.json); choose a new directory or pass --force to write into it (nothing of yours is deleted)
 """
 
-from .atomic import ChildWriteError, atomic_write, describe_os_error, free_bytes, run_isolated
+from .atomic import ChildWriteError, atomic_write, free_bytes, run_isolated
 from .locations import check_file, check_free_space, check_json_beside_report, check_report_dir
 from .recognise import (
     FIGURE_MARK,
@@ -76,7 +76,6 @@ __all__ = [
     "check_free_space",
     "check_json_beside_report",
     "check_report_dir",
-    "describe_os_error",
     "figure_metadata",
     "free_bytes",
     "input_files",

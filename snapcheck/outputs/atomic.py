@@ -43,7 +43,7 @@ from ..errors import OutputWriteError, SnapcheckError
 from ..interrupts import SIGNALS, Interrupted
 from .recognise import TMP_PREFIX
 
-__all__ = ["ChildWriteError", "atomic_write", "describe_os_error", "free_bytes", "run_isolated"]
+__all__ = ["ChildWriteError", "atomic_write", "free_bytes", "run_isolated"]
 
 
 def writable_in_place(path: str) -> bool:
@@ -239,13 +239,3 @@ def free_bytes(directory) -> int | None:
     except (OSError, AttributeError, ValueError):
         return None
     return int(st.f_bavail) * int(st.f_frsize)
-
-
-def describe_os_error(exc: OSError) -> str:
-    """One line for an OSError: ``path: reason``."""
-    text = exc.strerror or errno_codes.errorcode.get(exc.errno or 0, "") or str(exc)
-    name = exc.filename
-    if name is not None:
-        extra = f" -> {exc.filename2}" if getattr(exc, "filename2", None) else ""
-        return f"{os.fsdecode(name)}{extra}: {text}"
-    return " ".join(str(exc).split())

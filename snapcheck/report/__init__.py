@@ -9,7 +9,15 @@ Modules: :mod:`.figures` (matplotlib panels and figures), :mod:`.html` (the self
 from __future__ import annotations
 
 import io
+import os
+import sys
 from pathlib import Path
+
+from .. import outputs
+from ..errors import InvalidParameterError
+from . import csv as _csv
+from .html import render_html
+from .json_summary import summary_text
 
 __all__ = ["write_report", "render_pngs", "REPORT_FILES"]
 
@@ -37,27 +45,32 @@ def figure_filename(result, key: str) -> str:
 
 
 def write_report(result, directory, *, json_target: str | None = None, force: bool = False,
-                 inputs=None) -> Path:
+                 inputs=None, option: str = "output directory") -> Path:
     """Write the report of ``result`` into ``directory``, following the ownership rule of :mod:`snapcheck.outputs`.
 
     The directory must be new, empty, or a previous snapcheck report (it holds
     ``.snapcheck-report.json``, the list of files snapcheck wrote there); only those files are
     replaced or removed, anything else in it is left alone. Every file is written to a staging
     directory first and moved in at the end, the replaced files kept aside until the new report is
-    complete: an error while drawing or writing (or Ctrl-C) leaves the previous state.
+    complete: an error while drawing or writing (a full disk, Ctrl-C, SIGTERM) leaves the previous
+    state, and a report left half moved in by a killed process is repaired by the next write.
 
     Parameters
     ----------
     result : AuditResult
+        What :func:`snapcheck.audit` returned.
     directory : str or os.PathLike
         Created if it does not exist.
-    json_target : str, optional
+    json_target : str or os.PathLike, optional
         Also write summary.json to this path, or to stdout for ``"-"``.
     force : bool
         Also write into a directory that is not a snapcheck report, replacing regular files with
         the names snapcheck writes (never deleting anything else, never an input).
     inputs : iterable of str, optional
-        Files that must never be replaced (default: the audited snapshots).
+        Files that must never be replaced (default: every file of the audited snapshots: each
+        member of a multi-file set and the sources of a virtual file).
+    option : str
+        How ``directory`` is named in messages (the command line passes ``"-o"``).
 
     Returns
     -------
@@ -67,25 +80,29 @@ def write_report(result, directory, *, json_target: str | None = None, force: bo
     Raises
     ------
     InvalidParameterError
-        If the directory (or ``json_target``) may not be written; checked before anything is drawn.
+        ``result`` is not an audit result, or the directory (or ``json_target``) may not be
+        written; checked before anything is drawn.
+    OutputWriteError
+        Writing failed (a full disk); the directory is as it was.
     """
-    from .. import outputs
-    from . import csv as _csv
-    from .html import render_html
-    from .json_summary import summary_text
-
+    if not (hasattr(result, "snapshots") and hasattr(result, "summary") and hasattr(result, "figures")):
+        raise InvalidParameterError("result", _short(result), "must be the AuditResult of snapcheck.audit(...)")
+    if not isinstance(directory, (str, os.PathLike)) or isinstance(directory, bool):
+        raise InvalidParameterError("directory", _short(directory), "must be a directory path (str or os.PathLike)")
+    if json_target is not None and (not isinstance(json_target, (str, os.PathLike)) or isinstance(json_target, bool)):
+        raise InvalidParameterError("json_target", _short(json_target), 'must be a file path or "-"')
     if inputs is None:
-        inputs = [s.filename for s in getattr(result, "snapshots", ()) if getattr(s, "filename", None)]
-    out = outputs.check_report_dir(directory, option="output directory", force=force, inputs=inputs)
+        inputs = outputs.input_files([s.filename for s in result.snapshots if getattr(s, "filename", None)])
+    out = outputs.check_report_dir(directory, option=option, force=force, inputs=inputs)
     if json_target is not None:
+        outputs.check_json_beside_report(json_target, directory, json_option="json_target")
         outputs.check_file(json_target, option="json_target", kind="audit", force=force, inputs=inputs)
 
     summary = result.summary
     text = summary_text(summary)
     pngs = render_pngs(result)
     page = render_html(result, pngs)
-    with outputs.ReportWriter(out, kind="audit-report", force=force, inputs=inputs,
-                              option="output directory") as writer:
+    with outputs.ReportWriter(out, kind="audit-report", force=force, inputs=inputs, option=option) as writer:
         for key, png in pngs.items():
             writer.path(f"figures/{figure_filename(result, key)}").write_bytes(png)
         writer.path("summary.json").write_text(text, encoding="utf-8")
@@ -94,10 +111,14 @@ def write_report(result, directory, *, json_target: str | None = None, force: bo
         writer.path("snapshots.csv").write_text(_csv.snapshots_csv(result), encoding="utf-8")
         writer.path("index.html").write_text(page, encoding="utf-8")
     if json_target is not None:
-        if json_target == "-":
-            import sys
-
+        if os.fspath(json_target) == "-":
             sys.stdout.write(text)
         else:
-            outputs.atomic_write(json_target, lambda p: Path(p).write_text(text, encoding="utf-8"))
+            outputs.atomic_write(json_target, lambda p: Path(p).write_text(text, encoding="utf-8"),
+                                 option="json_target")
     return out / "index.html"
+
+
+def _short(value) -> str:
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 60 else text[:57] + "..."

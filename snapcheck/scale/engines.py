@@ -13,12 +13,19 @@ arrays of the whole snapshot. Dask is imported only when used (``pip install "sn
 
 from __future__ import annotations
 
+import contextlib
+import logging
+import math
+import re
 import sys
 import uuid
 
 from ..errors import InvalidParameterError
+from ..interrupts import deferred
+from .plan import format_bytes, parse_memory
 
-__all__ = ["engine_name", "make_client", "map_chunks", "n_workers", "process_baseline", "wait_warm", "warm_workers",
+__all__ = ["check_worker_limit", "engine_name", "make_client", "map_chunks", "parse_dask_spec", "quiet_dask",
+           "smallest_worker_limit", "n_workers", "process_baseline", "wait_warm", "warm_workers",
            "worker_baseline",
            "CHUNKS_PER_WORKER",
            "DASK_MEMORY_FRACTION", "WORKER_BASELINE_BYTES"]
@@ -29,8 +36,109 @@ CHUNKS_PER_WORKER = 2
 _WARMING: dict = {}  # id(client) -> the warm-up futures (kept so that the scheduler runs them)
 
 
+_SCHEMES = ("tcp", "tls", "ws", "wss")
+"""Scheduler address schemes :func:`make_client` accepts (Dask's network transports)."""
+_MAX_LOCAL_WORKERS = 4096
+_ADDRESS = re.compile(r"^(?:(?P<scheme>[A-Za-z]+)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[^\s:/\[\]]+)?(?::(?P<port>[^:/]*))?/?$")
+_HOW = 'must be "local:N" or a scheduler address like tcp://host:8786'
+
+
+def parse_dask_spec(spec) -> tuple[str, object]:
+    """``("local", N)`` or ``("address", "tcp://host:port")`` from a ``--dask`` value, or one clear error.
+
+    Examples
+    --------
+    >>> parse_dask_spec("local:4"), parse_dask_spec("tcp://10.0.0.5:8786"), parse_dask_spec("node7:8786")
+    (('local', 4), ('address', 'tcp://10.0.0.5:8786'), ('address', 'tcp://node7:8786'))
+    >>> parse_dask_spec("tcp://127.0.0.1")
+    Traceback (most recent call last):
+    ...
+    snapcheck.errors.InvalidParameterError: dask = 'tcp://127.0.0.1': needs a port, e.g. tcp://127.0.0.1:8786
+    """
+    if not isinstance(spec, str):
+        raise InvalidParameterError("dask", spec, _HOW + " (a string), or a distributed.Client")
+    text = spec.strip()
+    if text == "local" or text.startswith("local:"):
+        n = text.partition(":")[2] or "2"
+        try:
+            count = int(n)
+        except ValueError:
+            raise InvalidParameterError("dask", spec, _HOW) from None
+        if not 1 <= count <= _MAX_LOCAL_WORKERS:
+            raise InvalidParameterError("dask", spec, f"needs between 1 and {_MAX_LOCAL_WORKERS} workers")
+        return "local", count
+    match = _ADDRESS.match(text)
+    if not text or match is None or ("://" not in text and ":" not in text):
+        raise InvalidParameterError("dask", spec, _HOW)
+    scheme = (match.group("scheme") or "tcp").lower()
+    host, port = match.group("host"), match.group("port")
+    if scheme not in _SCHEMES:
+        raise InvalidParameterError("dask", spec, f"unknown scheme {scheme!r}; use one of {', '.join(_SCHEMES)}")
+    if not host:
+        raise InvalidParameterError("dask", spec, "needs a host and a port, e.g. tcp://127.0.0.1:8786")
+    if not port:
+        raise InvalidParameterError("dask", spec, f"needs a port, e.g. {scheme}://{host}:8786")
+    if not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise InvalidParameterError("dask", spec, f"port {port!r} is not a number between 1 and 65535")
+    return "address", f"{scheme}://{host}:{int(port)}"
+
+
+def smallest_worker_limit() -> int:
+    """The smallest per-worker ``memory_limit`` [bytes] a Dask audit can plan a chunk in.
+
+    A worker process holds at least :data:`WORKER_BASELINE_BYTES` of its own; the audit plans for
+    :data:`DASK_MEMORY_FRACTION` of the limit and needs a tenth of that for a chunk, with 5 %
+    for the worker's own variation (the rule of :func:`snapcheck.scale.plan_chunks`), rounded up to 10 MB.
+    """
+    return int(math.ceil(WORKER_BASELINE_BYTES * 1.05 / 0.9 / DASK_MEMORY_FRACTION / 1e7) * 1e7)
+
+
+def check_worker_limit(memory_limit) -> int:
+    """``memory_limit`` (the user's value) in bytes, refused with that value if no worker could run in it."""
+    limit = parse_memory(memory_limit)
+    smallest = smallest_worker_limit()
+    if limit < smallest:
+        raise InvalidParameterError("memory_limit", memory_limit, f"is too small for a Dask worker, which needs "
+                                    f"at least {format_bytes(smallest)} (its own {format_bytes(WORKER_BASELINE_BYTES)} "
+                                    f"and room for a chunk, within the {DASK_MEMORY_FRACTION:.0%} Dask lets it use)")
+    return limit
+
+
+@contextlib.contextmanager
+def quiet_dask():
+    """Silence Dask's, tornado's and asyncio's loggers in this process (shutting a cluster down)."""
+    loggers = [logging.getLogger(name) for name in ("distributed", "tornado", "asyncio")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels, strict=True):
+            lg.setLevel(level)
+
+
+def _close_quietly(*things) -> None:
+    """Close clients and clusters without a log line or a traceback, whatever state they are in."""
+    with quiet_dask(), deferred():
+        for thing in things:
+            if thing is None:
+                continue
+            try:
+                thing.close(timeout=CLOSE_TIMEOUT_S)
+            except BaseException:  # noqa: BLE001 - a half-started cluster cannot always close; its workers die with us
+                pass
+
+
+CLOSE_TIMEOUT_S = 10
+"""Seconds a client or cluster is given to close (Dask's own default is 20 to 30)."""
+
+
 def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet: bool = False):
     """A :class:`distributed.Client` from ``"local:N"`` (a LocalCluster of N worker processes) or an address.
+
+    The client and its cluster close quietly (no Dask log lines or tracebacks on stderr, also after
+    an interrupt or a failed task: snapcheck reports the problem itself in one line).
 
     Parameters
     ----------
@@ -38,43 +146,78 @@ def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet:
         ``"local:4"``: LocalCluster with 4 worker processes, ``memory_limit`` each;
         ``"tcp://host:8786"``: connect to a running scheduler (e.g. one started by dask-jobqueue).
     memory_limit : str or int
-        Per worker, for LocalCluster (Dask pauses a worker at 80 % and restarts it at 95 %).
+        Per worker (Dask pauses a worker at 80 % and restarts it at 95 %); at least
+        :func:`smallest_worker_limit` (550MB).
     threads_per_worker : int
     quiet : bool
         Do not print the dashboard link.
+
+    Raises
+    ------
+    InvalidParameterError
+        ``spec`` is neither ``local:N`` nor ``scheme://host:port``, or ``memory_limit`` is not
+        a memory amount or too small for a worker (the message shows the value as given).
     """
+    kind, value = parse_dask_spec(spec)
+    check_worker_limit(memory_limit)
     try:
         from distributed import Client, LocalCluster
+        from distributed.deploy.spec import SpecCluster
     except ImportError:  # pragma: no cover - the extra is installed in CI
         raise InvalidParameterError("dask", spec, 'needs the optional extra: pip install "snapcheck[dask]"') from None
-    text = str(spec)
-    if text.startswith("local"):
-        n = text.partition(":")[2] or "2"
-        try:
-            n_workers = int(n)
-        except ValueError:
-            raise InvalidParameterError("dask", spec, 'must be "local:N" or a scheduler address') from None
-        if n_workers < 1:
-            raise InvalidParameterError("dask", spec, "needs at least one worker")
-        import dask
 
-        # Dask sets MALLOC_TRIM_THRESHOLD_=65536 in worker processes, which turns off glibc's
-        # dynamic mmap threshold: every large temporary array is then mmapped and page-faulted
-        # afresh, +20 % CPU for a chunk's density solve (measured, 1e6 snapshot, 4 chunks)
-        env = {k: v for k, v in dict(dask.config.get("distributed.nanny.pre-spawn-environ", {})).items()
-               if k != "MALLOC_TRIM_THRESHOLD_"}
-        with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
-            cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker, processes=True,
-                                   memory_limit=memory_limit, dashboard_address=":0")
-        client = Client(cluster)
-    elif "://" in text or ":" in text:
-        client = Client(text)
-    else:
-        raise InvalidParameterError("dask", spec, 'must be "local:N" or a scheduler address like tcp://host:8786')
+    class QuietClient(Client):
+        """A Client that closes its LocalCluster with it, without log lines."""
+
+        def close(self, *args, **kwargs):
+            cluster = getattr(self, "_snapcheck_cluster", None)
+            with quiet_dask(), deferred():
+                try:
+                    return super().close(*args, **kwargs)
+                finally:
+                    if cluster is not None:
+                        self._snapcheck_cluster = None
+                        _close_quietly(cluster)
+
+    before = set(SpecCluster._instances)
+    cluster = client = None
+    try:
+        if kind == "local":
+            import dask
+
+            # Dask sets MALLOC_TRIM_THRESHOLD_=65536 in worker processes, which turns off glibc's
+            # dynamic mmap threshold: every large temporary array is then mmapped and page-faulted
+            # afresh, +20 % CPU for a chunk's density solve (measured, 1e6 snapshot, 4 chunks)
+            env = {k: v for k, v in dict(dask.config.get("distributed.nanny.pre-spawn-environ", {})).items()
+                   if k != "MALLOC_TRIM_THRESHOLD_"}
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
+                cluster = LocalCluster(n_workers=value, threads_per_worker=threads_per_worker, processes=True,
+                                       memory_limit=memory_limit, dashboard_address=":0",
+                                       silence_logs=logging.CRITICAL)
+            client = QuietClient(cluster)
+            client._snapcheck_cluster = cluster
+        else:
+            try:
+                client = QuietClient(value, timeout=CONNECT_TIMEOUT_S)
+            except (OSError, TimeoutError) as exc:
+                raise InvalidParameterError("dask", spec, f"no Dask scheduler answers at {value} "
+                                            f"({' '.join(str(exc).split())[:200]})") from None
+    except BaseException:
+        # interrupted (or failed) while the cluster starts: close what exists, and keep Dask's own
+        # exit-time cleanup away from the half-started cluster (it would print a traceback)
+        started = [c for c in SpecCluster._instances if c not in before]
+        _close_quietly(client, *started)
+        for c in started:
+            SpecCluster._instances.discard(c)
+        raise
     if not quiet:
         print(f"snapcheck: Dask dashboard at {client.dashboard_link}", file=sys.stderr)
     warm_workers(client)
     return client
+
+
+CONNECT_TIMEOUT_S = 30
+"""Seconds :func:`make_client` waits for a scheduler address to answer."""
 
 
 def _warm() -> int:

@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import sys
 import warnings
 from dataclasses import dataclass, field
@@ -603,6 +604,18 @@ def definition_for_code(code: str) -> tuple[str, float | None]:
                                     f"{', '.join(_DEFINITION_OF_CODE)}") from None
 
 
+def _check_snapshot_argument(snap) -> None:
+    """``snap`` must be an opened snapshot (or an object with ``gas`` and ``code`` like one)."""
+    if isinstance(snap, (str, bytes, os.PathLike)):
+        raise InvalidParameterError("snap", snap, "must be a Snapshot: open the file first, "
+                                    "recompute_density(snapcheck.open(path))")
+    has_gas = hasattr(type(snap), "gas") or "gas" in getattr(snap, "__dict__", {})
+    if not has_gas or not hasattr(snap, "code"):
+        text = " ".join(repr(snap).split())
+        raise InvalidParameterError("snap", snap if len(text) <= 60 else text[:57] + "...",
+                                    "must be a Snapshot from snapcheck.open(path)")
+
+
 def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=None,
                       tolerance=1e-4) -> DensityResult:
     """Recompute a snapshot's gas densities as its own code would, with any minimum smoothing length.
@@ -639,7 +652,10 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
         ``h_min="snapshot"`` or ``particles="at_h_min"`` on a snapshot whose h_min is unknown.
     CorruptDataError
         NaN or infinite gas coordinates, or non-positive masses, in the file.
+    InvalidParameterError
+        ``snap`` is not a snapshot (a path, a number...).
     """
+    _check_snapshot_argument(snap)
     gas = snap.gas
     code = str(snap.code)
     definition, default_ngb = definition_for_code(code)

@@ -6,10 +6,10 @@ import argparse
 import sys
 
 from ..errors import InvalidParameterError, SnapshotError
+from ..geometry import parse_region
 from ..sph.kernels import get_kernel
 from ..units import format_number
 from ._common import (
-    RANGES,
     add_force,
     int_type,
     positive_quantity_type,
@@ -112,39 +112,12 @@ def _add_scale_options(p) -> None:
                    help="relative tolerance of the h-rho solve (default 1e-10; SWIFT's own is 1e-4)")
 
 
-def _region_type(text: str) -> dict:
-    """``sphere=X,Y,Z,R[unit]`` or ``box=X0,Y0,Z0,X1,Y1,Z1[unit]`` -> make_region keywords (unyt)."""
-    import re
-
-    import unyt
-
-    shape, _, rest = text.partition("=")
-    m = re.fullmatch(r"\s*([-+0-9.eE,\s]+?)\s*([A-Za-z]+)?\s*", rest)
-    n_want = {"sphere": 4, "box": 6}.get(shape.strip())
-    if n_want is None or m is None:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected sphere=X,Y,Z,R or box=X0,Y0,Z0,X1,Y1,Z1 (unit at the end)")
+def _region_type(text: str):
+    """``sphere=X,Y,Z,R[unit]`` or ``box=X0,Y0,Z0,X1,Y1,Z1[unit]`` -> a Region (:func:`snapcheck.geometry.parse_region`)."""
     try:
-        values = [float(v) for v in m.group(1).split(",")]
-        unit = unyt.Unit(m.group(2) or "kpc")
-    except (ValueError, unyt.exceptions.UnitParseError):
-        raise argparse.ArgumentTypeError(f"{text!r}: numbers separated by commas, then a length unit") from None
-    if len(values) != n_want or unit.dimensions != unyt.dimensions.length:
-        raise argparse.ArgumentTypeError(f"{text!r}: {shape} needs {n_want} numbers and a length unit")
-    q = unyt.unyt_array(values, unit)
-    lo, hi, range_unit = RANGES["length"]
-    size = abs(q.to_value(range_unit))
-    if not (size <= hi).all():
-        raise argparse.ArgumentTypeError(f"{text!r}: out of range: every number must be at most "
-                                         f"{format_number(hi, 1, range_unit)} in size")
-    if shape.strip() == "sphere" and 0 < size[3] < lo:
-        raise argparse.ArgumentTypeError(f"{text!r}: the radius must be at least {format_number(lo, 1, range_unit)}")
-    if shape.strip() == "sphere":
-        if not q[3] > 0:
-            raise argparse.ArgumentTypeError(f"{text!r}: the radius must be positive")
-        return {"centre": q[:3], "radius": q[3]}
-    if not (q[3:] > q[:3]).all():
-        raise argparse.ArgumentTypeError(f"{text!r}: the upper corner must exceed the lower one on every axis")
-    return {"box": (q[:3], q[3:])}
+        return parse_region(text)
+    except InvalidParameterError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc.problem}") from None
 
 
 def _scale_kwargs(args) -> dict:

@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from ..errors import MissingResolutionError
+from ..io import reader_notes
 from ..units import format_number
 from ._common import add_force, positive_quantity_type, reading, write_json
 
@@ -76,6 +77,7 @@ def describe(snap, check: bool = True) -> dict:
         "hydrogen_mass_fraction": snap.hydrogen_mass_fraction,
         "mean_molecular_weight": snap.mu_description(),
         "cosmology": None if snap.cosmology is None else repr(snap.cosmology),
+        "notes": list(reader_notes(snap)),
         "fields": {}, "derived": {},
     }
     for name in snap.particle_types:
@@ -120,6 +122,7 @@ def _text(d: dict) -> str:
     else:
         when += "   (not cosmological)"
     lines.append(f"time        {when}")
+    lines.extend(f"note        {note}" for note in d.get("notes", ()))
     if d["boxsize_kpc"]:
         box = " x ".join(format_number(v, 6) for v in d["boxsize_kpc"])
         lines.append(f"box         {box} kpc (physical), {'periodic' if d['periodic'] else 'not periodic'}")

@@ -18,7 +18,7 @@ from .detect import read_metadata, resolve_files
 from .snapshot import ColumnNotFoundError, ParticleSet, Snapshot
 
 __all__ = ["open", "Snapshot", "ParticleSet", "ColumnNotFoundError", "resolve_files", "check_resolution_overrides",
-           "RESOLUTION_KEYS"]
+           "reader_notes", "RESOLUTION_KEYS"]
 
 RESOLUTION_KEYS = ("particle_mass", "softening", "h_min", "h_min_ratio", "eta", "kernel", "softening_mode")
 """The resolution values a caller may give instead of (or in addition to) the file's."""
@@ -60,6 +60,16 @@ def check_resolution_overrides(overrides, *, name: str = "resolution_overrides")
     if overrides.get("kernel") is not None:
         get_kernel(overrides["kernel"])
     return dict(overrides)
+
+
+def reader_notes(snap) -> tuple:
+    """What the reader noted about an unusual snapshot it still reads (a scale factor > 1...).
+
+    The readers record each such note in the metadata's sources under a key ending in
+    ``_note``; ``snapcheck info``, the report and summary.json show them.
+    """
+    sources = getattr(getattr(snap, "metadata", None), "sources", None) or {}
+    return tuple(str(v) for k, v in sources.items() if str(k).endswith("_note"))
 
 
 _QUANTITY_KEYS = {"particle_mass": "1e5 * unyt.Msun", "softening": "250 * unyt.pc", "h_min": "77.5 * unyt.pc"}

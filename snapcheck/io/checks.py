@@ -20,7 +20,7 @@ import unyt
 
 from ..errors import CorruptDataError, FieldNotFoundError
 
-__all__ = ["number", "positive_number", "header_counts", "check_vector_dataset", "check_boxsize", "check_column",
+__all__ = ["future_note", "number", "positive_number", "header_counts", "check_vector_dataset", "check_boxsize", "check_column",
            "column_problem", "collapsed_positions", "column_message", "POSITIVE_COLUMNS"]
 
 POSITIVE_COLUMNS = ("densities", "smoothing_lengths", "kernel_support", "masses")
@@ -92,6 +92,22 @@ def unit_exponent(filename, where: str, value) -> float:
     if not (abs(out) <= 12 and abs(6 * out - round(6 * out)) <= 1e-6):
         raise CorruptDataError(filename, f"{where}: {out!r} is not a unit exponent (a small multiple of 1/6)")
     return out
+
+
+def future_note(where: str, a: float, z) -> str:
+    """The note for a comoving output past today: scale factor a > 1, a negative redshift.
+
+    Runs into the future exist (the fate of structures); the audit reads them as any other output,
+    with physical values at this a, and says so in ``info``, the report and summary.json.
+
+    Examples
+    --------
+    >>> future_note("Header/Scale-factor", 2.0, -0.5)
+    'Header/Scale-factor = 2 > 1: an output past today (redshift -0.5); read as any other, physical values at this scale factor'
+    """
+    redshift = 1.0 / a - 1.0 if z is None else float(z)
+    return (f"{where} = {a:g} > 1: an output past today (redshift {redshift:g}); read as any other, "
+            "physical values at this scale factor")
 
 
 BOX_RANGE_PC = (1e-10, 1e12)

@@ -26,7 +26,7 @@ import math
 import numpy as np
 import unyt
 
-from ..errors import CorruptDataError, InvalidParameterError, UnsupportedFormatError
+from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, UnsupportedFormatError
 from ..sph.kernels import get_kernel
 from . import checks
 from ._fields import DIMENSIONLESS_FIELDS, GADGET_CONVENTIONS, PART_TYPE_NAMES, attribute_name
@@ -164,20 +164,23 @@ def _is_cosmological(filename, flavour: str, header: dict, params: dict) -> tupl
     return False, "Header Redshift and Time not those of a comoving run"
 
 
-def _cosmology(header: dict, params: dict, h: float):
+def _cosmology(filename, header: dict, params: dict, h: float):
+    """An astropy LambdaCDM from the Header/Parameters density parameters (each checked) and ``h``."""
     from astropy.cosmology import LambdaCDM
 
     def pick(*keys, default=0.0):
         for key in keys:
-            if key in header:
-                return float(header[key])
-            if key in params:
-                return float(params[key])
+            for where, table in (("/Header", header), ("/Parameters", params)):
+                if key in table:
+                    return checks.number(filename, f"{where} {key}", table[key])
         return default
 
     om = pick("Omega0", "Omega_Matter")  # GIZMO writes Omega_Matter, Omega_Lambda, Omega_Baryon
     ode = pick("OmegaLambda", "Omega_Lambda")
     ob = pick("OmegaBaryon", "Omega_Baryon") or 0.0
+    for name, value in (("Omega0", om), ("OmegaLambda", ode), ("OmegaBaryon", ob)):
+        if not 0.0 <= value <= 10.0:
+            raise CorruptDataError(filename, f"{name}: {value!r} is not a density parameter (0 to 10)")
     return LambdaCDM(H0=100.0 * h, Om0=om, Ode0=ode, Ob0=ob, name="Gadget Header/Parameters")
 
 
@@ -302,10 +305,21 @@ def _header_number(filename, header: dict, key: str, default=None):
 
 
 def _time_and_cosmology(filename, flavour, header, params, code_units, cosmological):
-    """(a, z, cosmology, h used for units, time, time source) of a snapshot."""
+    """(a, z, cosmology, h used for units, time, time source) of a snapshot.
+
+    A comoving run needs h: its values are h-scaled (comoving kpc/h, 1e10 Msun/h, the Gadget
+    family's convention) and its time is the age of its cosmology. Without ``HubbleParam`` in
+    the header or the parameters it is refused (assuming h = 1 gave a gas mass 1.5 times too
+    small for h = 0.68). A scale factor > 1 (a run past today, negative redshift) is read as any
+    other; :func:`_future_note` records it.
+    """
     h = _header_number(filename, header, "HubbleParam")
     if h is None and "HubbleParam" in params:
         h = checks.number(filename, "/Parameters HubbleParam", params["HubbleParam"])
+    if cosmological and h is None:
+        raise FieldNotFoundError(filename, "/Parameters", "HubbleParam",
+                                 hint="neither is /Header/HubbleParam, and this cosmological run's values are "
+                                 "h-scaled (kpc/h, 1e10 Msun/h): they cannot be converted without h")
     h = 1.0 if h is None or (h == 0 and not cosmological) else h  # unset (0) outside comoving runs
     if cosmological:
         if not h > 0:
@@ -315,12 +329,22 @@ def _time_and_cosmology(filename, flavour, header, params, code_units, cosmologi
         if not a > 0:
             raise CorruptDataError(filename, f"/Header/{key}: {a!r}, must be a positive scale factor")
         z = _header_number(filename, header, "Redshift", 1.0 / a - 1.0)
-        cosmology = _cosmology(header, params, h)
+        if not z > -1.0:
+            raise CorruptDataError(filename, f"/Header/Redshift: {z!r}, a redshift must exceed -1")
+        cosmology = _cosmology(filename, header, params, h)
         time = unyt.unyt_quantity(float(cosmology.age(z).to("Myr").value), "Myr")
         return a, z, cosmology, h, h, time, "age of the universe at Header/Redshift from the file's cosmology"
     t_unit = code_units["length"] / code_units["velocity"]
     time = unyt.unyt_quantity(_header_number(filename, header, "Time", 0.0) * t_unit, "s").to("Myr")
     return 1.0, None, None, h, 1.0, time, "Header/Time x UnitLength/UnitVelocity"
+
+
+def _future_note(header: dict, a: float, z, cosmological: bool) -> dict:
+    """``{"scale_factor_note": ...}`` for a comoving output with a > 1 (negative redshift), else ``{}``."""
+    if not cosmological or not a > 1.0:
+        return {}
+    key = "ExpansionFactor" if "ExpansionFactor" in header else "Time"
+    return {"scale_factor_note": checks.future_note(f"Header/{key}", a, z)}
 
 
 def _box_and_periodic(filename, flavour, header, params, config, code_units, a, hh, cosmological, sources):
@@ -471,7 +495,7 @@ def read_metadata(files, handle, filename: str | None = None, units: dict | None
     cosmological, cosmo_src = _is_cosmological(filename, flavour, header, params)
     a, z, cosmology, h, hh, time, time_src = _time_and_cosmology(filename, flavour, header, params, code_units,
                                                                  cosmological)
-    sources = {"time": time_src, "units": units_src, "cosmological": cosmo_src}
+    sources = {"time": time_src, "units": units_src, "cosmological": cosmo_src, **_future_note(header, a, z, cosmological)}
     boxsize, periodic = _box_and_periodic(filename, flavour, header, params, config, code_units, a, hh,
                                           cosmological, sources)
     types = _particle_types(filename, flavour, files, header, code_units, a, hh, cosmological)

@@ -545,6 +545,8 @@ def read_metadata(files, handle, filename: str | None = None) -> SnapshotMetadat
     z = _header_value(filename, header, "Redshift", 0.0)
     little_h = float(get_attr(cosmo_attrs, "h")) if cosmological else None
     time, boxsize, periodic, sources = _time_box_periodic(filename, header, params, base, a, cosmological)
+    if cosmological and a > 1.0:  # a run past today: read as any other, and said in info, the report, summary.json
+        sources["scale_factor_note"] = checks.future_note("Header/Scale-factor", a, z)
     types = _particle_types(filename, files, handle, header, base, a, little_h or 1.0)
     (kernel, eta, x_h), derivations, hydro_sources = _hydro(filename, handle, hydro, params, internal)
     sources.update(hydro_sources)

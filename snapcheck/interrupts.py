@@ -12,7 +12,9 @@ are Ctrl-C to snapcheck), with two exceptions:
   signal handler lands inside LLVM's callbacks and leaves numba broken (a segfault, or
   ``RuntimeError: no compiled object yet`` on the next call). The process then ends at once,
   with the same message and exit status, after the cleanups registered with
-  :func:`on_hard_exit` have run (a report transaction's rollback).
+  :func:`on_hard_exit` have run (a report transaction's rollback). The command line tells this
+  module when numba holds its compiler lock (:func:`compilation_started`, through numba's
+  event API).
 
 The exit status is 128 + the signal number (130 for SIGINT, 143 for SIGTERM, 129 for SIGHUP),
 as a shell reports a process killed by that signal. Without :func:`install` (the Python API),
@@ -41,7 +43,7 @@ import threading
 from contextlib import contextmanager
 
 __all__ = ["Interrupted", "SIGNALS", "deferred", "exit_status", "install", "message", "on_hard_exit", "signal_name",
-           "watch_compiles"]
+           "compilation_started", "compilation_ended"]
 
 SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name))
 """The signals handled like Ctrl-C (SIGHUP does not exist on Windows)."""
@@ -71,7 +73,6 @@ def exit_status(exc: BaseException) -> int:
 _state = threading.local()
 _cleanups: list = []
 _compiling = [0]  # numba compiler-lock depth of the main thread
-_watching: list = []
 
 
 def _in_main_thread() -> bool:
@@ -108,30 +109,16 @@ def _handler(signum, frame):
     raise Interrupted(signum)
 
 
-def watch_compiles() -> None:
-    """Count the main thread's holds of numba's global compiler lock (numba's documented event API).
+def compilation_started() -> None:
+    """A compilation began in the main thread (the CLI's numba listener calls this)."""
+    if _in_main_thread():
+        _compiling[0] += 1
 
-    Called once by the commands that compile (it imports numba); without it a signal during a
-    compilation raises as anywhere else.
-    """
-    if _watching:
-        return
-    try:
-        from numba.core import event  # numba is optional (snapcheck.sph falls back to numpy without it)
-    except ImportError:
-        return
-    _watching.append(True)
 
-    class Listener(event.Listener):
-        def on_start(self, ev):
-            if _in_main_thread():
-                _compiling[0] += 1
-
-        def on_end(self, ev):
-            if _in_main_thread():
-                _compiling[0] = max(0, _compiling[0] - 1)
-
-    event.register("numba:compiler_lock", Listener())
+def compilation_ended() -> None:
+    """A compilation of :func:`compilation_started` ended."""
+    if _in_main_thread():
+        _compiling[0] = max(0, _compiling[0] - 1)
 
 
 def install():

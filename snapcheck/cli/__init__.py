@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
         try:
             parser = build_parser()
             args = parser.parse_args(argv)
-            interrupts.watch_compiles()
+            _watch_numba_compiles()
         except BrokenPipeError:  # --help into a closed pipe (snapcheck audit --help | head -1)
             _quiet_stdout()
             return 0
@@ -159,6 +159,29 @@ def main(argv: list[str] | None = None) -> int:
         return _run(args)
     finally:
         restore_signals()
+
+
+def _watch_numba_compiles() -> None:
+    """Tell :mod:`snapcheck.interrupts` when numba holds its compiler lock (numba's documented event API)."""
+    if _WATCHING:
+        return
+    try:
+        from numba.core import event  # the command line's lazy start: numba only once a command runs
+    except ImportError:  # without numba nothing compiles
+        return
+
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            interrupts.compilation_started()
+
+        def on_end(self, ev):
+            interrupts.compilation_ended()
+
+    event.register("numba:compiler_lock", Listener())
+    _WATCHING.append(True)
+
+
+_WATCHING: list = []
 
 
 def _interrupted(exc) -> int:

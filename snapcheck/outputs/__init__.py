@@ -51,6 +51,7 @@ Traceback (most recent call last):
 snapcheck.errors.InvalidParameterError: -o = '...': exists, is not empty and is not a snapcheck report (no .snapcheck-report.json); choose a new directory or pass --force to write into it (nothing of yours is deleted)
 """
 
+from ..io.write import is_snapcheck_snapshot
 from .atomic import ChildWriteError, atomic_write, free_bytes, run_isolated
 from .locations import check_file, check_free_space, check_json_beside_report, check_report_dir
 from .recognise import (
@@ -59,7 +60,6 @@ from .recognise import (
     figure_metadata,
     input_files,
     is_snapcheck_figure,
-    is_snapcheck_snapshot,
     json_kind,
     read_manifest,
     same_file,

@@ -24,14 +24,14 @@ import json
 import os
 from pathlib import Path
 
-import h5py
-
 from .. import __version__
 from ..errors import InvalidParameterError, SnapcheckError
+from ..io.cells import virtual_members
 from ..io.detect import resolve_files
+from ..io.write import is_snapcheck_snapshot
 
-__all__ = ["MANIFEST", "FIGURE_MARK", "figure_metadata", "input_files", "is_snapcheck_figure",
-           "is_snapcheck_snapshot", "json_kind", "read_manifest", "same_file"]
+__all__ = ["MANIFEST", "FIGURE_MARK", "figure_metadata", "input_files", "is_snapcheck_figure", "json_kind",
+           "read_manifest", "same_file"]
 
 MANIFEST = ".snapcheck-report.json"
 """Name of the manifest snapcheck writes into every report directory it writes."""
@@ -61,8 +61,8 @@ def input_files(items) -> list[str]:
     for item in items or ():
         if isinstance(item, (str, os.PathLike)):
             names = [os.fspath(item), *_members(os.fspath(item))]
-        else:
-            names = [os.fspath(n) for n in (getattr(item, "files", None) or [getattr(item, "filename", None)]) if n]
+        else:  # the path given (a virtual file), then the files read (its members)
+            names = [os.fspath(n) for n in (getattr(item, "filename", None), *(getattr(item, "files", None) or ())) if n]
         for name in names:
             files.append(name)
             files.extend(_virtual_sources(name))
@@ -77,21 +77,9 @@ def _members(path: str) -> list[str]:
 
 
 def _virtual_sources(path: str) -> list[str]:
-    """The source files of the virtual datasets in the HDF5 file ``path`` (none if it is not HDF5)."""
+    """The member files of a SWIFT virtual file (none if it is not one, or not HDF5)."""
     try:
-        if not h5py.is_hdf5(path):
-            return []
-        found = []
-        base = os.path.dirname(os.path.abspath(path))
-        with h5py.File(path, "r") as fh:
-            def visit(name, obj):
-                if isinstance(obj, h5py.Dataset) and obj.is_virtual:
-                    for source in obj.virtual_sources():
-                        name = source.file_name
-                        if name and name != ".":
-                            found.append(name if os.path.isabs(name) else os.path.join(base, name))
-            fh.visititems(visit)
-        return list(dict.fromkeys(found))
+        return virtual_members(path)
     except (OSError, KeyError, ValueError, TypeError, RuntimeError):
         return []
 
@@ -141,28 +129,6 @@ def json_kind(path) -> str | None:
     if {"particle_mass_Msun", "runaway_zone", "scales", "recommendations"} <= data.keys():
         return "criteria"
     return None
-
-
-def is_snapcheck_snapshot(path) -> bool:
-    """Whether ``path`` is an HDF5 snapshot written by :mod:`snapcheck.io.write` (``synth``, ``demo``).
-
-    Recognised by the header: SWIFT-like files carry ``Header/RunName =
-    "snapcheck.io.write.write_swift"``, Gadget-like files ``Header/SnapcheckWriter``.
-    """
-    try:
-        with h5py.File(path, "r") as fh:
-            header = fh.get("Header")
-            if header is None:
-                return False
-            attrs = header.attrs
-            if "SnapcheckWriter" in attrs:
-                return True
-            run = attrs.get("RunName")
-            if isinstance(run, bytes):
-                run = run.decode("utf-8", "replace")
-            return isinstance(run, str) and run.startswith("snapcheck.io.write")
-    except (OSError, KeyError, ValueError, TypeError, RuntimeError):  # not HDF5, unreadable: not ours
-        return False
 
 
 def figure_metadata(fmt: str) -> dict:

@@ -19,6 +19,8 @@ True
 
 from __future__ import annotations
 
+import os
+
 __all__ = [
     "SnapcheckError",
     "InvalidParameterError",
@@ -170,7 +172,7 @@ class OutputWriteError(SnapcheckError, OSError):
         self.path = str(path)
         self.problem = problem
         self.option = option
-        super().__init__(errno, problem)
+        super().__init__(errno, os.strerror(errno) if errno else problem)  # strerror: the system's reason alone
         self.filename = self.path
 
     def __reduce__(self):

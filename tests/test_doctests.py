@@ -16,7 +16,7 @@ import pytest
 import snapcheck
 
 WITHOUT_EXAMPLES = {
-    "snapcheck", "snapcheck.clumps", "snapcheck.criteria", "snapcheck.io", "snapcheck.report",
+    "snapcheck", "snapcheck.clumps", "snapcheck.criteria", "snapcheck.report",
     "snapcheck.sph", "snapcheck.synth",
     "snapcheck.cli", "snapcheck.cli._common", "snapcheck.cli.audit", "snapcheck.cli.criteria",
     "snapcheck.cli.demo", "snapcheck.cli.info", "snapcheck.cli.synth",
@@ -30,7 +30,7 @@ WITHOUT_EXAMPLES = {
     "snapcheck.stages.gas", "snapcheck.stages.partials", "snapcheck.stages.read", "snapcheck.stages.recommend",
     "snapcheck.stages.result",
     # chunk machinery: every example needs a multi-file snapshot on disk; tests/scale writes and runs them
-    "snapcheck.scale", "snapcheck.scale.density", "snapcheck.scale.engines", "snapcheck.scale.fof",
+    "snapcheck.scale", "snapcheck.scale.density", "snapcheck.scale.fof",
     "snapcheck.scale.ghosts", "snapcheck.scale.plan", "snapcheck.scale.cells", "snapcheck.scale.measure",
     "snapcheck.scale.runner", "snapcheck.scale.stars",
     "snapcheck.report.csv", "snapcheck.report.figures", "snapcheck.report.html",

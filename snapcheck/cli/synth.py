@@ -118,7 +118,7 @@ def scan_path(path: str, ratio: float) -> str:
 def run(args) -> int:
     """Synthesise and write the snapshot; return the exit status."""
     from .. import outputs as owned
-    from ..synth.run import eta_for_gadget, output_paths, synthesise, write_snapshot
+    from ..synth.run import eta_for_gadget, output_paths, snapshot_bytes_min, synthesise, write_snapshot
 
     if not 0 <= args.h_min_ratio < 1e6:
         raise InvalidParameterError("--h-min-ratio", args.h_min_ratio, "must be >= 0 (and finite)")
@@ -132,10 +132,16 @@ def run(args) -> int:
         raise InvalidParameterError("--sf-efficiency", args.sf_efficiency, "must be between 0 and 1")
     ratios = parse_scan(args.scan) if args.scan is not None else [args.h_min_ratio]
     # every output is checked before any work: a snapshot snapcheck wrote is replaced, anything else needs --force
+    every = []
     for ratio in ratios:
         target = scan_path(args.output, ratio) if args.scan is not None else args.output
         for path in output_paths(target, args.outputs, args.format):
             owned.check_file(path, option="OUT.hdf5", kind="snapshot", force=args.force)
+            every.append(path)
+    # and room for them (a lower bound): a full disk is found before the run, not after it
+    what = f"{len(every)} snapshot{'s' if len(every) > 1 else ''} of {args.n_particles:,} particles"
+    owned.check_free_space(args.output, len(every) * snapshot_bytes_min(args.n_particles), option="OUT.hdf5",
+                           what=what)
     eta = eta_for_gadget() if args.format == "gadget" else 1.2348
     for ratio in ratios:  # the same seed gives the scan's runs the same initial conditions
         result = synthesise(args.setup, n_particles=args.n_particles, softening=args.softening,

@@ -6,9 +6,9 @@ raised as one :class:`~snapcheck.errors.OutputWriteError` naming the option and 
 user gave (never the temporary name) with the system's reason.
 
 HDF5 cannot recover from a write that fails halfway (a full disk): the library is left in a
-state that crashes the interpreter later (a segfault at exit). ``isolate=True`` therefore runs
-the write in a forked child process, which reports the failure and exits without tearing the
-library down; the parent removes the temporary file and raises the one-line error.
+state that crashes the interpreter later (a segfault at exit). :func:`run_isolated` therefore
+runs such a write in a forked child process, which reports the failure and exits without
+tearing the library down (:func:`snapcheck.synth.run.write_snapshot` uses it).
 
 Examples
 --------
@@ -80,7 +80,7 @@ def _errno_of(exc: BaseException) -> int | None:
     return int(found.group(1)) if found else None
 
 
-def atomic_write(path, write, *, option: str = "output", isolate: bool = False) -> Path:
+def atomic_write(path, write, *, option: str = "output") -> Path:
     """Write one file atomically: ``write(tmp_path)`` fills a temporary sibling, then it is moved in.
 
     Parameters
@@ -91,8 +91,6 @@ def atomic_write(path, write, *, option: str = "output", isolate: bool = False) 
         ``write(tmp_path)`` writes the whole file.
     option : str
         The option that named ``path``, for the message.
-    isolate : bool
-        Run ``write`` in a child process (:func:`run_isolated`): for HDF5 writers.
 
     Raises
     ------
@@ -103,7 +101,7 @@ def atomic_write(path, write, *, option: str = "output", isolate: bool = False) 
     text = os.fspath(path)
     if writable_in_place(text):
         try:
-            (run_isolated if isolate else _call)(write, text)
+            write(text)
         except (OSError, RuntimeError) as exc:
             if not is_io_failure(exc):
                 raise
@@ -118,7 +116,7 @@ def atomic_write(path, write, *, option: str = "output", isolate: bool = False) 
                                errno=_errno_of(exc)) from exc
     os.close(fd)
     try:
-        (run_isolated if isolate else _call)(write, tmp)
+        write(tmp)
         try:
             mode = stat.S_IMODE(os.stat(text).st_mode) if os.path.isfile(text) else 0o666 & ~_umask()
             os.chmod(tmp, mode)
@@ -135,10 +133,6 @@ def atomic_write(path, write, *, option: str = "output", isolate: bool = False) 
                                    errno=_errno_of(exc)) from exc
         raise
     return Path(text)
-
-
-def _call(write, target) -> None:
-    write(target)
 
 
 def is_io_failure(exc: BaseException) -> bool:
@@ -229,7 +223,7 @@ def run_isolated(write, target) -> None:
             raise RuntimeError(f"the writer crashed (signal {os.WTERMSIG(status)})")
     if number is None:  # not an I/O failure: a bug, reported as such
         raise RuntimeError(f"{report.get('type', 'error')} in the writer: {report.get('message', '')}")
-    raise ChildWriteError(number, os.strerror(number))
+    raise ChildWriteError(number, os.strerror(number), os.fspath(target))
 
 
 def free_bytes(directory) -> int | None:

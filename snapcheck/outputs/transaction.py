@@ -35,6 +35,7 @@ Examples
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import shutil
@@ -49,11 +50,6 @@ from ..errors import OutputWriteError
 from ..interrupts import deferred, on_hard_exit
 from .atomic import atomic_write, is_io_failure, reason
 from .recognise import MANIFEST, TMP_PREFIX, is_input, read_manifest, refuse, safe_relative, through_symlink
-
-try:
-    import fcntl
-except ImportError:  # pragma: no cover - Windows: no advisory locks, a live transaction is told by its age
-    fcntl = None
 
 __all__ = ["ReportWriter", "repair_report_dir"]
 
@@ -76,11 +72,10 @@ class _Journal:
     def __init__(self, path: Path, txid: str, kind: str):
         self.path = path
         self.fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_APPEND, 0o600)
-        if fcntl is not None:
-            try:
-                fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:  # a file system without locks: the pid and host below still tell
-                pass
+        try:  # flock, not lockf: a lock per open file, which another open of the journal cannot release
+            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # a file system without locks: the pid and host below still tell who it was
+            pass
         self.add(begin=txid, kind=kind, pid=os.getpid(), host=socket.gethostname(), time=time.time())
 
     def add(self, **step) -> None:
@@ -114,8 +109,6 @@ def _read_journal(path: Path) -> tuple[dict, list]:
 
 def _locked_by_someone(path: Path) -> bool:
     """Whether another open transaction holds the journal's lock (this process included)."""
-    if fcntl is None:  # pragma: no cover
-        return False
     try:
         fd = os.open(path, os.O_RDONLY)
     except OSError:
@@ -260,6 +253,7 @@ class ReportWriter:
         self.option = option
         self._created = False
         self._stage = None
+        self._stage_path = None  # kept after the stage is removed, to name a file that failed
         self._journal = None
         self._txid = None
         self._written: list[str] = []
@@ -277,7 +271,7 @@ class ReportWriter:
         self._old = read_manifest(out)
         self._txid = uuid.uuid4().hex
         with deferred():  # a stage exists only with its journal
-            self._stage = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=out))
+            self._stage = self._stage_path = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=out))
             try:
                 self._journal = _Journal(self._stage / JOURNAL, self._txid, self.kind)
             except BaseException:
@@ -352,10 +346,10 @@ class ReportWriter:
 
     def staged_name(self, path) -> str | None:
         """The report-relative name of ``path`` if it lies in this writer's staging area, else None."""
-        if self._stage is None or path is None:
+        if self._stage_path is None or path is None:
             return None
         try:
-            return str(Path(os.path.abspath(os.fspath(path))).relative_to(os.path.abspath(self._stage / "new")))
+            return str(Path(os.path.abspath(os.fspath(path))).relative_to(os.path.abspath(self._stage_path / "new")))
         except (ValueError, TypeError):
             return None
 

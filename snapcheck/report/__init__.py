@@ -104,12 +104,12 @@ def write_report(result, directory, *, json_target: str | None = None, force: bo
     page = render_html(result, pngs)
     with outputs.ReportWriter(out, kind="audit-report", force=force, inputs=inputs, option=option) as writer:
         for key, png in pngs.items():
-            writer.path(f"figures/{figure_filename(result, key)}").write_bytes(png)
-        writer.path("summary.json").write_text(text, encoding="utf-8")
-        writer.path("clumps.csv").write_text(_csv.clumps_csv(result), encoding="utf-8")
-        writer.path("zones.csv").write_text(_csv.zones_csv(result), encoding="utf-8")
-        writer.path("snapshots.csv").write_text(_csv.snapshots_csv(result), encoding="utf-8")
-        writer.path("index.html").write_text(page, encoding="utf-8")
+            _stage(writer, f"figures/{figure_filename(result, key)}", png)
+        _stage(writer, "summary.json", text)
+        _stage(writer, "clumps.csv", _csv.clumps_csv(result))
+        _stage(writer, "zones.csv", _csv.zones_csv(result))
+        _stage(writer, "snapshots.csv", _csv.snapshots_csv(result))
+        _stage(writer, "index.html", page)
     if json_target is not None:
         if os.fspath(json_target) == "-":
             sys.stdout.write(text)
@@ -117,6 +117,20 @@ def write_report(result, directory, *, json_target: str | None = None, force: bo
             outputs.atomic_write(json_target, lambda p: Path(p).write_text(text, encoding="utf-8"),
                                  option="json_target")
     return out / "index.html"
+
+
+def _stage(writer, rel: str, data) -> None:
+    """Stage one report file; a failed write names it (the writer then says which report file failed)."""
+    path = writer.path(rel)
+    try:
+        if isinstance(data, bytes):
+            path.write_bytes(data)
+        else:
+            path.write_text(data, encoding="utf-8")
+    except OSError as exc:
+        if exc.filename is None:
+            exc.filename = str(path)
+        raise
 
 
 def _short(value) -> str:

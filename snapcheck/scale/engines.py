@@ -34,8 +34,9 @@ from ..clumps import fof
 from ..errors import InvalidParameterError
 from ..interrupts import deferred
 from ..sph import density
+from ..units import format_bytes, parse_memory
 from .ghosts import near_kernel
-from .memory import DASK_MEMORY_FRACTION, WORKER_BASELINE_BYTES, format_bytes, parse_memory, resident_bytes
+from .memory import DASK_MEMORY_FRACTION, WORKER_BASELINE_BYTES, resident_bytes
 
 __all__ = ["SerialEngine", "DaskEngine", "SERIAL", "as_engine", "check_worker_limit", "make_client", "map_chunks",
            "parse_dask_spec", "quiet_dask", "smallest_worker_limit", "warm_up", "process_baseline", "wait_warm",

@@ -25,6 +25,8 @@ import numpy as np
 import unyt
 
 from ..errors import InvalidParameterError
+from ..io.write import SWIFT_UNITS, write_gadget4, write_swift
+from ..outputs import run_isolated
 from ..sph.kernels import get_kernel
 from ..units import GAMMA, MU, X_H, to_internal
 from . import setups
@@ -316,9 +318,11 @@ def write_snapshot(path, run: SynthRun, *, format="swift") -> None:
     ------
     InvalidParameterError
         For an unknown format.
+    OSError
+        The file could not be written (a full disk: ``errno`` ENOSPC). The HDF5 writer runs in a
+        child process (:func:`snapcheck.outputs.run_isolated`): HDF5 cannot recover from a write
+        that fails halfway, and in this process it would segfault the interpreter later.
     """
-    from ..io.write import write_gadget4, write_swift
-
     fmt = str(format).lower()
     if fmt in ("gadget4", "gadget-4"):
         fmt = "gadget"
@@ -360,8 +364,6 @@ def write_snapshot(path, run: SynthRun, *, format="swift") -> None:
         if np.isfinite(birth).any():
             # stars of the initial conditions: SWIFT writes a birth time of -1 (internal units), Gadget-4 a
             # formation time of 0
-            from ..io.write import SWIFT_UNITS
-
             ic = -float(unyt.unyt_quantity(SWIFT_UNITS["length"] / SWIFT_UNITS["velocity"], "s").to("Myr")) \
                 if fmt == "swift" else 0.0
             stars["birth_times"] = unyt.unyt_array(np.where(np.isfinite(birth), birth, ic), "Myr")
@@ -375,13 +377,24 @@ def write_snapshot(path, run: SynthRun, *, format="swift") -> None:
     if fmt == "swift":
         eos = {"equation_of_state": "Isothermal gas", "isothermal_internal_energy": u_int * unyt.pc**2 / unyt.Myr**2} \
             if isothermal else {"equation_of_state": "Barotropic gas"}
-        write_swift(path, h_min_ratio=run.h_min_ratio, eta=prm.eta, hydrogen_mass_fraction=X_H, periodic=False,
-                    **eos, **common)
+        run_isolated(lambda target: write_swift(target, h_min_ratio=run.h_min_ratio, eta=prm.eta,
+                                                hydrogen_mass_fraction=X_H, periodic=False, **eos, **common), path)
     else:
         n_ngb = 4.0 * np.pi / 3.0 * (k.gamma_k * prm.eta) ** 3
         frac = k.gamma_k * prm.h_min / (2.8 * prm.softening)
-        write_gadget4(path, des_num_ngb=int(round(n_ngb)), min_gas_hsml_fractional=frac, isothermal=isothermal,
-                      **common)
+        run_isolated(lambda target: write_gadget4(target, des_num_ngb=int(round(n_ngb)), min_gas_hsml_fractional=frac,
+                                                  isothermal=isothermal, **common), path)
+
+
+BYTES_PER_PARTICLE_MIN = 64
+"""Fewest bytes a written snapshot takes per particle (coordinates, velocities, mass, ID, density, h,
+u and T: 96 B in double precision, 104.5 B measured with the metadata for 3000 particles): the
+lower bound ``synth`` checks the free space against before it runs."""
+
+
+def snapshot_bytes_min(n_particles: int) -> int:
+    """A lower bound [bytes] of one written snapshot of ``n_particles`` particles (and 16 kB of metadata)."""
+    return int(n_particles) * BYTES_PER_PARTICLE_MIN + 16_000
 
 
 def write_outputs(path, run: SynthRun, *, format="swift") -> list:

@@ -20,7 +20,7 @@ import unyt
 
 from ..errors import CorruptDataError, FieldNotFoundError
 
-__all__ = ["future_note", "number", "positive_number", "header_counts", "check_vector_dataset", "check_boxsize", "check_column",
+__all__ = ["future_note", "number", "positive_number", "unit_factor", "header_counts", "check_vector_dataset", "check_boxsize", "check_column",
            "column_problem", "collapsed_positions", "column_message", "POSITIVE_COLUMNS"]
 
 POSITIVE_COLUMNS = ("densities", "smoothing_lengths", "kernel_support", "masses")
@@ -79,6 +79,30 @@ def positive_number(filename, where: str, value) -> float:
     out = number(filename, where, value)
     if not out > 0:
         raise CorruptDataError(filename, f"{where}: {out!r}, must be positive")
+    return out
+
+
+UNIT_FACTOR_RANGE_CGS = (1e-30, 1e60)
+"""CGS factors a base unit can have: from below an electron's mass (9e-28 g) to beyond any box (1e28 cm)
+or mass (1e54 g, 1e21 Msun); outside, the unit attribute is damaged (1e-300 makes every mass 0 in Msun)."""
+
+
+def unit_factor(filename, where: str, value) -> float:
+    """A base unit's CGS factor (``/Units U_M``): positive, finite, within :data:`UNIT_FACTOR_RANGE_CGS`.
+
+    Examples
+    --------
+    >>> unit_factor("snap.hdf5", "/Units 'Unit mass in cgs (U_M)'", [1.98841e43])
+    1.98841e+43
+    >>> unit_factor("snap.hdf5", "/Units 'Unit mass in cgs (U_M)'", [1e-300])
+    Traceback (most recent call last):
+    ...
+    snapcheck.errors.CorruptDataError: snap.hdf5: /Units 'Unit mass in cgs (U_M)': 1e-300 is not a unit (a CGS factor between 1e-30 and 1e+60)
+    """
+    out = positive_number(filename, where, value)
+    lo, hi = UNIT_FACTOR_RANGE_CGS
+    if not lo <= out <= hi:
+        raise CorruptDataError(filename, f"{where}: {out:g} is not a unit (a CGS factor between {lo:g} and {hi:g})")
     return out
 
 

@@ -128,7 +128,7 @@ def _base_units(filename, handle, group: str) -> dict[str, float]:
                 raise FieldNotFoundError(filename, f"/{group}", key)
             out[kind] = 1.0
         else:
-            out[kind] = checks.positive_number(filename, f"/{group} '{key}'", value)
+            out[kind] = checks.unit_factor(filename, f"/{group} '{key}'", value)
     return out
 
 

@@ -160,8 +160,8 @@ def repair_report_dir(directory, *, option: str = "-o") -> list[str]:
 
     Each staging directory (``.snapcheck-tmp-*``) with a journal whose transaction is not running
     is replayed: completed if the manifest that transaction wrote is in place, else rolled back
-    to the previous report. Staging directories without a journal (nothing was moved in yet)
-    and temporary files older than :data:`UNJOURNALLED_GRACE_S` are removed.
+    to the previous report. Empty staging directories, and staging directories without a journal
+    (nothing was moved in) or temporary files older than :data:`UNJOURNALLED_GRACE_S`, are removed.
 
     Returns
     -------
@@ -197,6 +197,13 @@ def repair_report_dir(directory, *, option: str = "-o") -> list[str]:
                     _replay_rollback(directory, path, steps)
                 _discard_stage(path)
             done.append(f"{name}: {'completed' if committed else 'rolled back'} ({len(steps)} steps)")
+            continue
+        if path.is_dir() and not any(path.iterdir()):  # a stage cut down to nothing (or one not yet used)
+            try:
+                path.rmdir()
+                done.append(f"{name}: removed (empty)")
+            except OSError:
+                pass
             continue
         try:
             age = now - os.lstat(path).st_mtime
@@ -267,16 +274,21 @@ class ReportWriter:
         if not out.exists():
             out.mkdir()
             self._created = True
-        repair_report_dir(out, option=self.option)
-        self._old = read_manifest(out)
-        self._txid = uuid.uuid4().hex
-        with deferred():  # a stage exists only with its journal
-            self._stage = self._stage_path = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=out))
-            try:
+        try:
+            repair_report_dir(out, option=self.option)
+            self._old = read_manifest(out)
+            self._txid = uuid.uuid4().hex
+            with deferred():  # a stage exists only with its journal (a signal here is raised at the block's end)
+                self._stage = self._stage_path = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=out))
                 self._journal = _Journal(self._stage / JOURNAL, self._txid, self.kind)
-            except BaseException:
-                shutil.rmtree(self._stage, ignore_errors=True)
-                raise
+        except BaseException:  # no ``with`` block runs, so no __exit__: clean up here
+            self._close(committed=False)
+            if self._created:
+                try:
+                    out.rmdir()
+                except OSError:
+                    pass
+            raise
         self._unhook = on_hard_exit(self._abandon)
         return self
 

@@ -1,7 +1,8 @@
 """Metadata values no simulation writes: one line naming the file, exit 2, nothing written.
 
 Found by sweeping every numeric attribute of a small SWIFT file through 1e300, 1e308 and 1e-300
-(the fuzz test found the first, ``SPH:h_min_ratio`` = 1e308). Before, these gave an error that
+(the fuzz test found the first, ``SPH:h_min_ratio`` = 1e308), and a base unit of ``/Units``
+beyond any unit (outside 1e-30 to 1e60 in CGS). Before, these gave an error that
 named a value but not the file (a 1e308 h_min_ratio: "h_min = inf"; an infinite box; positions
 "without a unit of length" after a damaged ``U_L exponent``), an internal overflow error (a 1e300
 h_min_ratio; a 1e300 g mass unit, in the report's figures), or an audit of a collapsed box.
@@ -19,7 +20,12 @@ from robust_helpers import assert_one_error_line, run_cli, tree_state, write_tin
 DAMAGE = [
     ("Parameters", "SPH:h_min_ratio", 1e308, "SPH:h_min_ratio"),
     ("Parameters", "SPH:h_min_ratio", 1e300, "SPH:h_min_ratio"),
-    ("Units", "Unit mass in cgs (U_M)", 1e300, "gas masses"),
+    # a damaged base unit is blamed on itself (U_M = 1e-300 was blamed on the file's SPH:h_min_ratio, then on the
+    # masses that it turned into zeros)
+    ("Units", "Unit mass in cgs (U_M)", 1e300, "/Units 'Unit mass in cgs (U_M)': 1e+300 is not a unit"),
+    ("Units", "Unit mass in cgs (U_M)", 1e-300, "/Units 'Unit mass in cgs (U_M)': 1e-300 is not a unit"),
+    ("Units", "Unit length in cgs (U_L)", 1e-300, "/Units 'Unit length in cgs (U_L)': 1e-300 is not a unit"),
+    ("Units", "Unit time in cgs (U_t)", 1e300, "/Units 'Unit time in cgs (U_t)': 1e+300 is not a unit"),
     ("Header", "BoxSize", 1e300, "BoxSize"),
     ("Header", "BoxSize", 1e-300, "BoxSize"),
     ("PartType0/Coordinates", "U_L exponent", 1e-300, "PartType0/Coordinates: unit exponents U_L^1e-300"),

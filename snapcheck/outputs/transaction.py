@@ -281,13 +281,16 @@ class ReportWriter:
             with deferred():  # a stage exists only with its journal (a signal here is raised at the block's end)
                 self._stage = self._stage_path = Path(tempfile.mkdtemp(prefix=TMP_PREFIX, dir=out))
                 self._journal = _Journal(self._stage / JOURNAL, self._txid, self.kind)
-        except BaseException:  # no ``with`` block runs, so no __exit__: clean up here
+        except BaseException as exc:  # no ``with`` block runs, so no __exit__: clean up here
             self._close(committed=False)
             if self._created:
                 try:
                     out.rmdir()
                 except OSError:
                     pass
+            translated = self._as_output_error(exc)
+            if translated is not None:
+                raise translated from exc
             raise
         self._unhook = on_hard_exit(self._abandon)
         return self

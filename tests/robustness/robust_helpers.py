@@ -101,3 +101,54 @@ def subprocess_env() -> dict:
 
 
 SNAPCHECK = [sys.executable, "-m", "snapcheck"]
+
+
+def report_state(directory) -> dict:
+    """:func:`tree_state`, with the report manifest compared by content less its transaction id."""
+    import json
+
+    from snapcheck.outputs import MANIFEST
+
+    state = tree_state(directory)
+    manifest = Path(directory) / MANIFEST
+    if manifest.is_file():
+        data = json.loads(manifest.read_text())
+        data.pop("transaction", None)
+        state[MANIFEST] = json.dumps(data, sort_keys=True)
+    return state
+
+
+class Death(BaseException):
+    """The process dies here (kill -9): no rollback, no cleanup."""
+
+
+def dying_at(monkeypatch, step):
+    """Make the ``step``-th file operation of a transaction kill it (in this process, simulated)."""
+    count = [0]
+    real = {name: getattr(os, name) for name in ("replace", "unlink", "rmdir", "mkdir")}
+
+    def counted(name):
+        def op(*args, **kwargs):
+            count[0] += 1
+            if count[0] == step:
+                raise Death
+            return real[name](*args, **kwargs)
+        return op
+
+    for name in real:
+        monkeypatch.setattr(os, name, counted(name))
+    from snapcheck.outputs import ReportWriter
+
+    exit_ = ReportWriter.__exit__
+
+    def dying_exit(self, exc_type, exc, tb):
+        if exc_type is Death:  # the kernel closes a killed process's files, which releases the journal's lock
+            if self._journal is not None:
+                self._journal.close()
+            return False
+        return exit_(self, exc_type, exc, tb)
+
+    monkeypatch.setattr(ReportWriter, "__exit__", dying_exit)
+    return count
+
+

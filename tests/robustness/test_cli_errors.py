@@ -179,3 +179,62 @@ def test_other_outputs_into_a_closed_pipe_end_quietly(argv):
     proc.stderr.close()
     assert proc.wait(timeout=300) == 0
     assert err == ""
+
+
+# -- issue 25: internal errors and unclear messages, one line each, nothing written -------------------
+def _stars_only(tmp_path):
+    from robust_helpers import write_tiny
+
+    path = write_tiny(tmp_path / "stars.hdf5")
+    import h5py
+
+    with h5py.File(path, "r+") as fh:  # the gas becomes stars: a stars-only snapshot
+        fh.move("PartType0", "PartType4")
+        for key in ("NumPart_ThisFile", "NumPart_Total"):
+            counts = fh["Header"].attrs[key].copy()
+            counts[4], counts[0] = counts[0], 0
+            fh["Header"].attrs[key] = counts
+    return path
+
+
+ISSUE_25_CASES = [
+    (["--region", "sphere=0,0,0,1e300kpc"], "argument --region: 'sphere=0,0,0,1e300kpc': beyond any simulation"),
+    (["--region", "box=0,0,0,1,1,1e300kpc"], "beyond any simulation"),
+    (["--dask", "tcp://127.0.0.1"], "dask = 'tcp://127.0.0.1': needs a port, e.g. tcp://127.0.0.1:8786"),
+    (["--dask", "tcp://"], "dask = 'tcp://': needs a host and a port"),
+    (["--dask", "tcp://node:http"], "port 'http' is not a number"),
+    (["--dask", "udp://node:8786"], "unknown scheme 'udp'"),
+    (["--dask", "local:0"], "needs between 1 and 4096 workers"),
+    (["--kernel", "banana"], "--kernel = 'banana': unknown kernel; known: wendland_c2"),
+    (["--dask", "local:1", "--memory-limit", "1B"], "memory_limit = '1B': is too small for a Dask worker"),
+    (["--dask", "local:1", "--memory-limit", "200MB"], "memory_limit = '200MB': is too small for a Dask worker, "
+                                                        "which needs at least 550MB"),
+    (["-o", "{tmp}/same", "--json", "{tmp}/same"], "--json = '{tmp}/same': is the report directory"),
+    (["-o", "{tmp}/rep", "--json", "{tmp}/rep/index.html"], "is a file the report writes"),
+]
+
+
+@pytest.mark.parametrize("extra, needle", ISSUE_25_CASES, ids=[" ".join(c[0]) for c in ISSUE_25_CASES])
+def test_issue_25_cases_are_one_line_and_exit_2(tmp_path, capsys, extra, needle):
+    from robust_helpers import write_tiny
+
+    snap = write_tiny(tmp_path / "tiny.hdf5")
+    extra = [a.format(tmp=tmp_path) for a in extra]
+    argv = ["audit", snap, *(extra if "-o" in extra else ["-o", tmp_path / "rep", *extra]), "-q"]
+    before = tree_state(tmp_path)
+    status, out, err = run_cli(capsys, argv)
+    assert status == 2, err
+    line = assert_one_error_line(err)
+    assert needle.format(tmp=tmp_path) in line, line
+    assert out == "" and tree_state(tmp_path) == before
+
+
+def test_a_stars_only_snapshot_is_refused_for_missing_gas(tmp_path, capsys):
+    snap = _stars_only(tmp_path)
+    before = tree_state(tmp_path)
+    status, _out, err = run_cli(capsys, ["audit", snap, "-o", tmp_path / "rep", "-q"])
+    assert status == 2
+    line = assert_one_error_line(err, names=("stars.hdf5",))
+    assert "no gas particles (stars 300); the audit needs gas" in line
+    assert tree_state(tmp_path) == before
+    assert run_cli(capsys, ["info", snap])[0] == 0  # info describes it

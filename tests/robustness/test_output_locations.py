@@ -422,3 +422,79 @@ def test_demo_rewrites_its_own_directory_and_keeps_the_users_files(tmp_path, cap
     files = set(json.loads((out / MANIFEST).read_text())["files"])
     assert {"index.html", "summary.json", "snapshots/cloud_hmin_small.hdf5"} <= files and "mine.txt" not in files
     assert not [name for name in os.listdir(out) if name.startswith(".snapcheck-tmp")]
+
+
+# -- issue 25: the cleanup never goes through a link; the API protects every member ------------------
+def test_the_stale_figure_cleanup_never_goes_through_a_symlinked_directory(tmp_path):
+    """A tampered manifest lists a file under a symlinked figures/ subdirectory: it is not snapcheck's."""
+    out, elsewhere = tmp_path / "out", tmp_path / "elsewhere"
+    with ReportWriter(out) as w:
+        w.path("index.html").write_text("old page\n")
+        w.path("figures/00_a_stars.png").write_text("old figure\n")
+    elsewhere.mkdir()
+    (elsewhere / "x.png").write_text("the user's file\n")
+    (out / "figures" / "sub").symlink_to(elsewhere)
+    manifest = json.loads((out / MANIFEST).read_text())
+    manifest["files"] += ["figures/sub/x.png", "figures/sub"]
+    (out / MANIFEST).write_text(json.dumps(manifest))
+    before = tree_state(elsewhere)
+    with ReportWriter(out) as w:  # draws no figure: every old one is stale
+        w.path("index.html").write_text("new page\n")
+    assert tree_state(elsewhere) == before
+    assert (out / "figures" / "sub").is_symlink()
+    assert not (out / "figures" / "00_a_stars.png").exists()  # the report's own stale figure is removed
+    assert "figures/sub/x.png" not in json.loads((out / MANIFEST).read_text())["files"]
+
+
+def test_a_new_file_is_never_moved_in_through_a_symlinked_directory(tmp_path):
+    out, elsewhere = tmp_path / "out", tmp_path / "elsewhere"
+    with ReportWriter(out) as w:
+        w.path("figures/a.png").write_text("a\n")
+    elsewhere.mkdir()
+    (out / "figures" / "sub").symlink_to(elsewhere)
+    from snapcheck.errors import InvalidParameterError
+
+    with pytest.raises(InvalidParameterError, match="figures/sub/ is a symbolic link"), ReportWriter(out) as w:
+        w.path("figures/sub/b.png").write_text("b\n")
+    assert list(elsewhere.iterdir()) == []
+
+
+@pytest.fixture(scope="module")
+def two_file_set(tmp_path_factory):
+    """A SWIFT-like set of two member files (no virtual file) and its audit."""
+    import numpy as np
+    import unyt
+
+    import snapcheck
+    from snapcheck.io.write import write_swift
+
+    d = tmp_path_factory.mktemp("set")
+    rng = np.random.default_rng(3)
+    n, box = 400, 2.0
+    rho, h = n * 1e5 / box**3, 1.2348 * (box**3 / n) ** (1 / 3)
+    gas = {"coordinates": unyt.unyt_array(rng.random((n, 3)) * box, "kpc"),
+           "masses": unyt.unyt_array(np.full(n, 1e5), "Msun"),
+           "densities": unyt.unyt_array(np.full(n, rho), "Msun/kpc**3"),
+           "smoothing_lengths": unyt.unyt_array(np.full(n, h), "kpc"),
+           "velocities": unyt.unyt_array(np.zeros((n, 3)), "km/s"),
+           "internal_energies": unyt.unyt_array(np.full(n, 100.0), "km**2/s**2")}
+    write_swift(d / "snap.hdf5", boxsize=box * unyt.kpc, gas=gas, softening=200 * unyt.pc, h_min_ratio=0.1,
+                nfiles=2, virtual=False)
+    members = sorted(d.glob("snap.*.hdf5"))
+    assert [m.name for m in members] == ["snap.0.hdf5", "snap.1.hdf5"]
+    return members, snapcheck.audit(str(d / "snap"), progress=False)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("member", [0, 1])
+def test_write_report_never_replaces_a_member_of_the_audited_set(tmp_path, two_file_set, member):
+    """The API protects every member, as the CLI does (it protected only the first, even with force)."""
+    from snapcheck.errors import InvalidParameterError
+    from snapcheck.report import write_report
+
+    members, result = two_file_set
+    before = {m.name: m.read_bytes() for m in members}
+    with pytest.raises(InvalidParameterError, match="is an input"):
+        write_report(result, tmp_path / "out", json_target=members[member], force=True)
+    assert {m.name: m.read_bytes() for m in members} == before
+    assert not (tmp_path / "out").exists()

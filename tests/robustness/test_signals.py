@@ -13,7 +13,6 @@ with one line. A signal while a Dask cluster starts no longer prints Dask's trac
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
@@ -23,24 +22,13 @@ import threading
 from pathlib import Path
 
 import pytest
-from robust_helpers import SNAPCHECK, subprocess_env, tree_state, write_tiny
+from robust_helpers import SNAPCHECK, Death, dying_at, report_state, subprocess_env, write_tiny
 from signal_child import REPORTS, write
 
 from snapcheck import interrupts
-from snapcheck.outputs import MANIFEST, ReportWriter, check_report_dir, repair_report_dir
+from snapcheck.outputs import ReportWriter, check_report_dir, repair_report_dir
 
 CHILD = [sys.executable, str(Path(__file__).with_name("signal_child.py"))]
-
-
-def report_state(directory) -> dict:
-    """tree_state, with the manifest compared by content less its transaction id."""
-    state = tree_state(directory)
-    manifest = Path(directory) / MANIFEST
-    if manifest.is_file():
-        data = json.loads(manifest.read_text())
-        data.pop("transaction", None)
-        state[MANIFEST] = json.dumps(data, sort_keys=True)
-    return state
 
 
 def _watchdog(proc, seconds=300):
@@ -69,7 +57,9 @@ def _run_signalled(args, signum, *, env=None):
 
 
 # -- every moment, each signal the CLI handles ---------------------------------------------------
-@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=lambda s: signal.Signals(s).name)
+@pytest.mark.parametrize("signum", [signal.SIGTERM, pytest.param(signal.SIGHUP, marks=pytest.mark.slow),
+                                    pytest.param(signal.SIGINT, marks=pytest.mark.slow)],
+                         ids=lambda s: signal.Signals(s).name)
 def test_a_signal_at_every_step_leaves_the_old_or_the_new_report(tmp_path, signum):
     status, lines, err = _run_signalled(["loop", tmp_path], signum)
     assert status == 0, err
@@ -88,7 +78,8 @@ def test_a_signal_at_every_step_leaves_the_old_or_the_new_report(tmp_path, signu
     assert outcomes[0] == "old" and "new" in outcomes.values()
 
 
-@pytest.mark.parametrize("signum, status", [(signal.SIGTERM, 143), (signal.SIGHUP, 129), (signal.SIGINT, 130)])
+@pytest.mark.parametrize("signum, status", [(signal.SIGTERM, 143), pytest.param(signal.SIGHUP, 129, marks=pytest.mark.slow),
+                                            pytest.param(signal.SIGINT, 130, marks=pytest.mark.slow)])
 def test_the_process_ends_with_one_line_and_128_plus_the_signal(tmp_path, signum, status):
     d = tmp_path / "report"
     write(d, "old")
@@ -100,6 +91,7 @@ def test_the_process_ends_with_one_line_and_128_plus_the_signal(tmp_path, signum
 
 
 # -- kill -9: repaired by the next run -----------------------------------------------------------
+@pytest.mark.slow
 def test_a_real_kill_9_during_the_move_in_is_repaired_by_the_next_run(tmp_path):
     reference = tmp_path / "reference"
     write(reference, "old")
@@ -119,45 +111,13 @@ def test_a_real_kill_9_during_the_move_in_is_repaired_by_the_next_run(tmp_path):
         assert report_state(d) == new
 
 
-class _Death(BaseException):
-    """The process dies here (kill -9): no rollback, no cleanup."""
-
-
-def _dying_at(monkeypatch, step):
-    """Make the ``step``-th file operation of a transaction kill it (in this process, simulated)."""
-    count = [0]
-    real = {name: getattr(os, name) for name in ("replace", "unlink", "rmdir", "mkdir")}
-
-    def counted(name):
-        def op(*args, **kwargs):
-            count[0] += 1
-            if count[0] == step:
-                raise _Death
-            return real[name](*args, **kwargs)
-        return op
-
-    for name in real:
-        monkeypatch.setattr(os, name, counted(name))
-    exit_ = ReportWriter.__exit__
-
-    def dying_exit(self, exc_type, exc, tb):
-        if exc_type is _Death:  # the kernel closes a killed process's files, which releases the journal's lock
-            if self._journal is not None:
-                self._journal.close()
-            return False
-        return exit_(self, exc_type, exc, tb)
-
-    monkeypatch.setattr(ReportWriter, "__exit__", dying_exit)
-    return count
-
-
 def _rewrite_dying(monkeypatch, d, step):
     with monkeypatch.context() as m:
-        count = _dying_at(m, step)
+        count = dying_at(m, step)
         try:
             write(d, "new")
             return False, count[0]
-        except _Death:
+        except Death:
             return True, count[0]
 
 
@@ -176,10 +136,10 @@ def test_a_death_at_every_step_and_during_the_repair_is_repaired(tmp_path, monke
         # a second death during the repair, at its first few operations, then a clean repair
         for j in (1, 2):
             with monkeypatch.context() as m:
-                _dying_at(m, j)
+                dying_at(m, j)
                 try:
                     repair_report_dir(d)
-                except _Death:
+                except Death:
                     pass
         done = repair_report_dir(d)
         state = report_state(d)

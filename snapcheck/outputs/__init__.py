@@ -27,7 +27,8 @@ One rule for every command that writes (``audit -o/--json``, ``info --json``, ``
   the option and the path the user gave, and leaves nothing behind.
 
 Modules: :mod:`.recognise` (inputs, snapcheck's own outputs, the manifest), :mod:`.locations`
-(the checks before any work), :mod:`.atomic` (one file), :mod:`.transaction` (a directory).
+(the checks before any work), :mod:`.atomic` (one file), :mod:`.transaction` (a directory),
+:mod:`.checkpoints` (a chunked audit's checkpoint and per-particle directories).
 
 Examples
 --------
@@ -53,12 +54,16 @@ snapcheck.errors.InvalidParameterError: -o = '...': exists, is not empty and is 
 
 from ..io.write import is_snapcheck_snapshot
 from .atomic import ChildWriteError, atomic_write, free_bytes, run_isolated
+from .checkpoints import checkpoint_dir, clear_checkpoints, remove_checkpoint_dir
 from .locations import check_file, check_free_space, check_json_beside_report, check_report_dir
 from .recognise import (
+    CHECKPOINTS,
     FIGURE_MARK,
     MANIFEST,
+    PARTICLES,
     figure_metadata,
     input_files,
+    is_checkpoint_dir,
     is_snapcheck_figure,
     json_kind,
     read_manifest,
@@ -67,8 +72,10 @@ from .recognise import (
 from .transaction import ReportWriter, repair_report_dir
 
 __all__ = [
+    "CHECKPOINTS",
     "FIGURE_MARK",
     "MANIFEST",
+    "PARTICLES",
     "ChildWriteError",
     "ReportWriter",
     "atomic_write",
@@ -76,13 +83,17 @@ __all__ = [
     "check_free_space",
     "check_json_beside_report",
     "check_report_dir",
+    "checkpoint_dir",
+    "clear_checkpoints",
     "figure_metadata",
     "free_bytes",
     "input_files",
+    "is_checkpoint_dir",
     "is_snapcheck_figure",
     "is_snapcheck_snapshot",
     "json_kind",
     "read_manifest",
+    "remove_checkpoint_dir",
     "repair_report_dir",
     "run_isolated",
     "same_file",

@@ -32,7 +32,18 @@ from pathlib import Path
 
 from ..units import format_number
 from .atomic import free_bytes, writable_in_place
-from .recognise import MANIFEST, TMP_PREFIX, is_input, read_manifest, recognised, refuse, same_file
+from .recognise import (
+    CHECKPOINTS,
+    MANIFEST,
+    PARTICLES,
+    TMP_PREFIX,
+    is_checkpoint_dir,
+    is_input,
+    read_manifest,
+    recognised,
+    refuse,
+    same_file,
+)
 from .transaction import repair_report_dir
 
 __all__ = ["check_file", "check_free_space", "check_json_beside_report", "check_report_dir"]
@@ -47,7 +58,7 @@ def _name_max(directory: str) -> int:
         return 255
 
 
-def _check_names(option: str, path: str, parent: str) -> None:
+def check_names(option: str, path: str, parent: str) -> None:
     limit = _name_max(parent)
     for part in Path(path).parts:
         if len(os.fsencode(part)) > limit:
@@ -56,7 +67,7 @@ def _check_names(option: str, path: str, parent: str) -> None:
         raise refuse(option, path, "path too long")
 
 
-def _system_path(path: str) -> bool:
+def system_path(path: str) -> bool:
     """Whether ``path`` (as given, or resolved) lies under /proc, /sys or /dev."""
     for p in (os.path.abspath(path), os.path.realpath(path)):
         if any(p == root or p.startswith(root + os.sep) for root in _SYSTEM_ROOTS):
@@ -64,7 +75,7 @@ def _system_path(path: str) -> bool:
     return False
 
 
-def _probe_directory(option: str, target, directory: str) -> None:
+def probe_directory(option: str, target, directory: str) -> None:
     """Create and remove a temporary file in ``directory``: the real test that it can be written."""
     try:
         fd, name = tempfile.mkstemp(prefix=TMP_PREFIX, dir=directory)
@@ -77,7 +88,7 @@ def _probe_directory(option: str, target, directory: str) -> None:
         pass
 
 
-def _existing_parent(option: str, path: str) -> str:
+def existing_parent(option: str, path: str) -> str:
     parent = os.path.dirname(os.path.abspath(path)) or os.sep
     if not os.path.exists(parent):
         raise refuse(option, path, f"directory {parent} does not exist")
@@ -140,12 +151,12 @@ def check_file(path, *, option: str, kind: str, force: bool = False, inputs=()) 
         raise refuse(option, text, "empty file name")
     if text.endswith(os.sep) or os.path.basename(text) in ("", ".", ".."):
         raise refuse(option, text, "is a directory name, a file name is needed")
-    parent = _existing_parent(option, text)
-    _check_names(option, text, parent)
+    parent = existing_parent(option, text)
+    check_names(option, text, parent)
     clash = is_input(text, inputs)
     if clash is not None:
         raise refuse(option, text, f"is an input of this command ({clash}); choose another file")
-    if _system_path(text) and not (os.path.exists(text) and writable_in_place(text)):
+    if system_path(text) and not (os.path.exists(text) and writable_in_place(text)):
         raise refuse(option, text, "is under /proc, /sys or /dev; choose a file elsewhere")
     if os.path.lexists(text):
         try:
@@ -163,7 +174,7 @@ def check_file(path, *, option: str, kind: str, force: bool = False, inputs=()) 
                     "snapshot": "a snapshot", "figure": "a figure"}[kind]
             mine = f"exists and is not {what} written by snapcheck"
             raise refuse(option, text, f"{mine}; choose another file or pass --force to replace it")
-    _probe_directory(option, text, parent)
+    probe_directory(option, text, parent)
     return Path(text)
 
 
@@ -201,19 +212,21 @@ def check_report_dir(directory, *, option: str = "-o", force: bool = False, inpu
     text = os.fspath(directory)
     if not text.strip():
         raise refuse(option, text, "empty directory name")
-    parent = _existing_parent(option, text.rstrip(os.sep) or os.sep)
-    _check_names(option, text, parent)
-    if _system_path(text):
+    parent = existing_parent(option, text.rstrip(os.sep) or os.sep)
+    check_names(option, text, parent)
+    if system_path(text):
         raise refuse(option, text, "is under /proc, /sys or /dev; choose a directory elsewhere")
     if not os.path.lexists(text):
-        _probe_directory(option, text, parent)
+        probe_directory(option, text, parent)
         return Path(text)
     if not os.path.isdir(text):
         raise refuse(option, text, "exists and is not a directory")
     if os.access(text, os.W_OK):
         repair_report_dir(text, option=option)
     manifest = read_manifest(text)
-    entries = [e for e in os.listdir(text) if not e.startswith(TMP_PREFIX)]
+    entries = [e for e in os.listdir(text) if not e.startswith(TMP_PREFIX)
+               and not (e == CHECKPOINTS and is_checkpoint_dir(os.path.join(text, e)))
+               and not (e == PARTICLES and is_checkpoint_dir(os.path.join(text, e), kind="particles"))]
     if entries and manifest is None and not force:
         raise refuse(option, text, f"exists, is not empty and is not a snapcheck report (no {MANIFEST}); "
                      "choose a new directory or pass --force to write into it (nothing of yours is deleted)")
@@ -241,5 +254,5 @@ def check_report_dir(directory, *, option: str = "-o", force: bool = False, inpu
         clash = is_input(os.path.join(text, name), inputs)
         if clash is not None:
             raise refuse(option, text, f"{name} would be replaced, and is an input of this command ({clash})")
-    _probe_directory(option, text, text)
+    probe_directory(option, text, text)
     return Path(text)

@@ -30,8 +30,8 @@ from ..io.cells import virtual_members
 from ..io.detect import resolve_files
 from ..io.write import is_snapcheck_snapshot
 
-__all__ = ["MANIFEST", "FIGURE_MARK", "figure_metadata", "input_files", "is_snapcheck_figure", "json_kind",
-           "read_manifest", "same_file"]
+__all__ = ["CHECKPOINTS", "MANIFEST", "PARTICLES", "FIGURE_MARK", "figure_metadata", "input_files",
+           "is_checkpoint_dir", "is_snapcheck_figure", "json_kind", "read_manifest", "same_file"]
 
 MANIFEST = ".snapcheck-report.json"
 """Name of the manifest snapcheck writes into every report directory it writes."""
@@ -41,6 +41,15 @@ TMP_PREFIX = ".snapcheck-tmp-"
 
 MAX_JSON_BYTES = 256 * 2**20
 """JSON files larger than this are never parsed to recognise them (not ours)."""
+
+CHECKPOINTS = ".snapcheck-checkpoints"
+"""The subdirectory of a report directory that holds a chunked audit's checkpoints (``--resume``)."""
+
+PARTICLES = "particles"
+"""The subdirectory of a report directory that holds the per-particle audit files (``--particles``)."""
+
+CHECKPOINT_MARK = ".snapcheck-checkpoints.json"
+"""The mark file snapcheck writes into each checkpoint or particles directory it makes."""
 
 FIGURE_MARK = "snapcheck criteria --plot"
 """Text that ``criteria --plot`` puts in a figure's metadata (PNG Software, PDF/SVG Creator)."""
@@ -155,6 +164,19 @@ def recognised(kind: str, path) -> bool:
     if kind == "figure":
         return is_snapcheck_figure(path)
     return json_kind(path) == kind
+
+
+def is_checkpoint_dir(path, *, kind: str = "checkpoints") -> bool:
+    """Whether ``path`` is a directory snapcheck made for ``kind`` ("checkpoints", "particles"): a real one with its mark."""
+    p = os.fspath(path)
+    if os.path.islink(p) or not os.path.isdir(p):
+        return False
+    try:
+        with open(os.path.join(p, CHECKPOINT_MARK), encoding="utf-8") as fh:
+            data = json.load(fh)
+    except (OSError, ValueError, UnicodeDecodeError):
+        return False
+    return isinstance(data, dict) and data.get("snapcheck_output") == kind
 
 
 def read_manifest(directory) -> dict | None:

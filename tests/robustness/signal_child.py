@@ -3,8 +3,9 @@
 The report directory is rewritten through :class:`snapcheck.outputs.ReportWriter`, with the
 command line's signal handling (:func:`snapcheck.interrupts.install`). Every file operation of the
 transaction (``os.replace``, ``os.unlink``, ``os.rmdir``, ``os.mkdir``) is counted; at operation
-number PAUSE_AT (0: while staging, before any move) the process prints ``PAUSE <n>`` and sleeps
-0.3 s, so that the test sends its signal at exactly that moment.
+number PAUSE_AT (0: while staging, before any move) the process prints ``PAUSE <n>`` and waits for
+a line on stdin, which the test writes once it has sent its signal: the signal's handler has then
+run at exactly that moment, however loaded the machine is.
 
 ``python signal_child.py once DIR PAUSE_AT``
     Rewrite DIR (the "old" report) with the "new" one, pausing at PAUSE_AT (-1: never); print
@@ -24,7 +25,6 @@ from __future__ import annotations
 import os
 import shutil
 import sys
-import time
 from pathlib import Path
 
 from snapcheck import interrupts
@@ -53,7 +53,7 @@ def write(directory: Path, version: str) -> None:
 def _pause_if(n: int) -> None:
     if _COUNTING[0] and n == _PAUSE_AT[0]:
         print(f"PAUSE {n}", flush=True)
-        time.sleep(0.3)
+        sys.stdin.readline()  # the handler runs while this waits (a held signal is recorded, then the wait goes on)
 
 
 def _counted(real):

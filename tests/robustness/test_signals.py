@@ -39,9 +39,9 @@ def _watchdog(proc, seconds=300):
 
 
 def _run_signalled(args, signum, *, env=None):
-    """Run the child; send ``signum`` when it prints PAUSE; return (returncode, stdout lines, stderr)."""
-    with subprocess.Popen([*CHILD, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                          env=env or subprocess_env()) as proc:
+    """Run the child; when it prints PAUSE, send ``signum``, then let it go on; return (returncode, stdout lines, stderr)."""
+    with subprocess.Popen([*CHILD, *map(str, args)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                          stderr=subprocess.PIPE, text=True, env=env or subprocess_env()) as proc:
         timer = _watchdog(proc)
         lines = []
         try:
@@ -49,6 +49,11 @@ def _run_signalled(args, signum, *, env=None):
                 lines.append(line.strip())
                 if line.startswith("PAUSE"):
                     os.kill(proc.pid, signum)
+                    try:
+                        proc.stdin.write("go\n")
+                        proc.stdin.flush()
+                    except BrokenPipeError:  # SIGKILL: it is gone
+                        pass
             err = proc.stderr.read()
             proc.wait()
         finally:

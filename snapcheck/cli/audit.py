@@ -7,7 +7,9 @@ import os
 import shutil
 import sys
 
-from ..errors import InvalidParameterError
+from ..errors import InvalidParameterError, SnapshotError
+from ..geometry import parse_region
+from ..sph.kernels import get_kernel
 from ..units import format_number
 from ._common import (
     add_force,
@@ -128,32 +130,12 @@ def _add_scale_options(p) -> None:
                    "writes them, and removes them once the report is written")
 
 
-def _region_type(text: str) -> dict:
-    """``sphere=X,Y,Z,R[unit]`` or ``box=X0,Y0,Z0,X1,Y1,Z1[unit]`` -> make_region keywords (unyt)."""
-    import re
-
-    import unyt
-
-    shape, _, rest = text.partition("=")
-    m = re.fullmatch(r"\s*([-+0-9.eE,\s]+?)\s*([A-Za-z]+)?\s*", rest)
-    n_want = {"sphere": 4, "box": 6}.get(shape.strip())
-    if n_want is None or m is None:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected sphere=X,Y,Z,R or box=X0,Y0,Z0,X1,Y1,Z1 (unit at the end)")
+def _region_type(text: str):
+    """``sphere=X,Y,Z,R[unit]`` or ``box=X0,Y0,Z0,X1,Y1,Z1[unit]`` -> a Region (:func:`snapcheck.geometry.parse_region`)."""
     try:
-        values = [float(v) for v in m.group(1).split(",")]
-        unit = unyt.Unit(m.group(2) or "kpc")
-    except (ValueError, unyt.exceptions.UnitParseError):
-        raise argparse.ArgumentTypeError(f"{text!r}: numbers separated by commas, then a length unit") from None
-    if len(values) != n_want or unit.dimensions != unyt.dimensions.length:
-        raise argparse.ArgumentTypeError(f"{text!r}: {shape} needs {n_want} numbers and a length unit")
-    q = unyt.unyt_array(values, unit)
-    if shape.strip() == "sphere":
-        if not q[3] > 0:
-            raise argparse.ArgumentTypeError(f"{text!r}: the radius must be positive")
-        return {"centre": q[:3], "radius": q[3]}
-    if not (q[3:] > q[:3]).all():
-        raise argparse.ArgumentTypeError(f"{text!r}: the upper corner must exceed the lower one on every axis")
-    return {"box": (q[:3], q[3:])}
+        return parse_region(text)
+    except InvalidParameterError as exc:
+        raise argparse.ArgumentTypeError(f"{text!r}: {exc.problem}") from None
 
 
 def _scale_kwargs(args) -> dict:
@@ -193,9 +175,23 @@ def _overrides(args) -> dict:
         raise InvalidParameterError("--min-members", args.min_members, "must be at least 2")
     if args.workers is not None and args.workers < 1 and args.workers != -1:
         raise InvalidParameterError("--workers", args.workers, "must be positive (or -1 for all cores)")
+    if args.kernel is not None:
+        try:
+            get_kernel(args.kernel)
+        except InvalidParameterError as exc:
+            raise InvalidParameterError("--kernel", args.kernel, exc.problem) from None
     out = {"particle_mass": args.particle_mass, "softening": args.softening, "h_min": args.h_min,
            "h_min_ratio": args.h_min_ratio, **density_overrides(args)}
     return {k: v for k, v in out.items() if v is not None}
+
+
+def _check_has_gas(path, snap) -> None:
+    """The audit needs gas: a snapshot with none is refused before any work, naming what it holds."""
+    counts = getattr(snap, "particle_counts", None)
+    if counts is None or counts.get("gas", 0) > 0:
+        return
+    held = ", ".join(f"{name} {n:,}" for name, n in counts.items() if n) or "no particles"
+    raise SnapshotError(path, f"no gas particles ({held}); the audit needs gas")
 
 
 def run(args) -> int:
@@ -210,6 +206,7 @@ def run(args) -> int:
     output = args.output if args.output is not None else (None if args.json else "audit")
 
     def check_outputs(inputs):
+        outputs.check_json_beside_report(args.json, output, json_option="--json")
         if output is not None:
             outputs.check_report_dir(output, option="-o", force=args.force, inputs=inputs)
         outputs.check_file(args.json, option="--json", kind="audit", force=args.force, inputs=inputs)
@@ -223,6 +220,7 @@ def run(args) -> int:
             item = path if args.params is None and args.config is None else \
                 io.open(path, parameter_file=args.params, config_file=args.config)
             snaps.extend(open_all([item], overrides, source="command line"))
+            _check_has_gas(path, snaps[-1])
     inputs = [*args.snapshots, *outputs.input_files(snaps)]
     check_outputs(inputs)
     checkpoints = _checkpoints(args, output, snaps)
@@ -250,7 +248,7 @@ def run(args) -> int:
         raise
     summary = result.summary
     if output is not None:
-        index = write_report(result, output, force=args.force, inputs=inputs)
+        index = write_report(result, output, force=args.force, inputs=inputs, option="-o")
         if checkpoints is not None:  # the audit is complete: its chunk records are no longer needed
             outputs.remove_checkpoint_dir(checkpoints)
         if not args.quiet:

@@ -20,7 +20,7 @@ import unyt
 
 from ..errors import CorruptDataError, FieldNotFoundError
 
-__all__ = ["number", "positive_number", "header_counts", "check_vector_dataset", "check_boxsize", "check_column",
+__all__ = ["future_note", "number", "positive_number", "unit_factor", "header_counts", "check_vector_dataset", "check_boxsize", "check_column",
            "column_problem", "collapsed_positions", "column_message", "POSITIVE_COLUMNS"]
 
 POSITIVE_COLUMNS = ("densities", "smoothing_lengths", "kernel_support", "masses")
@@ -82,6 +82,30 @@ def positive_number(filename, where: str, value) -> float:
     return out
 
 
+UNIT_FACTOR_RANGE_CGS = (1e-30, 1e60)
+"""CGS factors a base unit can have: from below an electron's mass (9e-28 g) to beyond any box (1e28 cm)
+or mass (1e54 g, 1e21 Msun); outside, the unit attribute is damaged (1e-300 makes every mass 0 in Msun)."""
+
+
+def unit_factor(filename, where: str, value) -> float:
+    """A base unit's CGS factor (``/Units U_M``): positive, finite, within :data:`UNIT_FACTOR_RANGE_CGS`.
+
+    Examples
+    --------
+    >>> unit_factor("snap.hdf5", "/Units 'Unit mass in cgs (U_M)'", [1.98841e43])
+    1.98841e+43
+    >>> unit_factor("snap.hdf5", "/Units 'Unit mass in cgs (U_M)'", [1e-300])
+    Traceback (most recent call last):
+    ...
+    snapcheck.errors.CorruptDataError: snap.hdf5: /Units 'Unit mass in cgs (U_M)': 1e-300 is not a unit (a CGS factor between 1e-30 and 1e+60)
+    """
+    out = positive_number(filename, where, value)
+    lo, hi = UNIT_FACTOR_RANGE_CGS
+    if not lo <= out <= hi:
+        raise CorruptDataError(filename, f"{where}: {out:g} is not a unit (a CGS factor between {lo:g} and {hi:g})")
+    return out
+
+
 def unit_exponent(filename, where: str, value) -> float:
     """A unit exponent of a dataset (``U_L exponent``...): a small multiple of 1/6, else a CorruptDataError.
 
@@ -92,6 +116,22 @@ def unit_exponent(filename, where: str, value) -> float:
     if not (abs(out) <= 12 and abs(6 * out - round(6 * out)) <= 1e-6):
         raise CorruptDataError(filename, f"{where}: {out!r} is not a unit exponent (a small multiple of 1/6)")
     return out
+
+
+def future_note(where: str, a: float, z) -> str:
+    """The note for a comoving output past today: scale factor a > 1, a negative redshift.
+
+    Runs into the future exist (the fate of structures); the audit reads them as any other output,
+    with physical values at this a, and says so in ``info``, the report and summary.json.
+
+    Examples
+    --------
+    >>> future_note("Header/Scale-factor", 2.0, -0.5)
+    'Header/Scale-factor = 2 > 1: an output past today (redshift -0.5); read as any other, physical values at this scale factor'
+    """
+    redshift = 1.0 / a - 1.0 if z is None else float(z)
+    return (f"{where} = {a:g} > 1: an output past today (redshift {redshift:g}); read as any other, "
+            "physical values at this scale factor")
 
 
 BOX_RANGE_PC = (1e-10, 1e12)

@@ -42,6 +42,7 @@ Schaller M. et al., 2024, MNRAS, 530, 2378 (SWIFT; Dehnen & Aly 2012 smoothing l
 from __future__ import annotations
 
 import math
+import os
 import sys
 import warnings
 from dataclasses import dataclass, field
@@ -600,6 +601,18 @@ def definition_for_code(code: str) -> tuple[str, float | None]:
                                     f"{', '.join(_DEFINITION_OF_CODE)}") from None
 
 
+def _check_snapshot_argument(snap) -> None:
+    """``snap`` must be an opened snapshot (or an object with ``gas`` and ``code`` like one)."""
+    if isinstance(snap, (str, bytes, os.PathLike)):
+        raise InvalidParameterError("snap", snap, "must be a Snapshot: open the file first, "
+                                    "recompute_density(snapcheck.open(path))")
+    has_gas = hasattr(type(snap), "gas") or "gas" in getattr(snap, "__dict__", {})
+    if not has_gas or not hasattr(snap, "code"):
+        text = " ".join(repr(snap).split())
+        raise InvalidParameterError("snap", snap if len(text) <= 60 else text[:57] + "...",
+                                    "must be a Snapshot from snapcheck.open(path)")
+
+
 def density_settings(snap) -> dict:
     """How a snapshot's own code computes its densities: the keywords of :func:`density` for its gas.
 
@@ -670,7 +683,10 @@ def recompute_density(snap, h_min=0, *, workers=None, particles="all", progress=
         A moving-mesh snapshot (AREPO): its densities are cell mass over volume.
     CorruptDataError
         NaN or infinite gas coordinates, or non-positive masses, in the file.
+    InvalidParameterError
+        ``snap`` is not a snapshot (a path, a number...).
     """
+    _check_snapshot_argument(snap)
     gas = snap.gas
     code = str(snap.code)
     spec = getattr(snap, "density_definition", None)  # snapcheck.io's, with the user's overrides

@@ -29,6 +29,7 @@ __all__ = [
     "MissingFileError",
     "CorruptDataError",
     "MissingResolutionError",
+    "ParameterFileError",
 ]
 
 
@@ -143,3 +144,32 @@ class MissingResolutionError(SnapcheckError, ValueError):
 
     def __str__(self) -> str:
         return f"{self.parameter} is not known: {self.hint}"
+
+
+class ParameterFileError(SnapcheckError, ValueError):
+    """A run's parameter file (SWIFT ``.yml``, GADGET or GIZMO ``param.txt``, ``Config.sh``) cannot be used.
+
+    Parameters
+    ----------
+    filename : str or os.PathLike
+        The file at fault.
+    problem : str
+        What is wrong, and if possible what to try.
+    line : int, optional
+        The line (1-based) the problem is on.
+
+    Examples
+    --------
+    >>> print(ParameterFileError("run.yml", "SPH:h_min_ratio = 'abc' is not a number", line=12))
+    run.yml:12: SPH:h_min_ratio = 'abc' is not a number
+    """
+
+    def __init__(self, filename, problem: str, line: int | None = None):
+        self.filename = str(filename)
+        self.problem = problem
+        self.line = line
+        super().__init__(self.filename, problem, line)
+
+    def __str__(self) -> str:
+        where = self.filename if self.line is None else f"{self.filename}:{self.line}"
+        return f"{where}: {self.problem}"

@@ -104,14 +104,7 @@ def judge(info, gas, clumps, recs, *, min_gas: int | None = None) -> Verdict:
                        tuple(reasons))
     m_rec, m_stored = gas.zone_mass_Msun("recomputed"), gas.zone_mass_Msun("stored")
     if m_rec - gas.nonconverged_zone_mass_Msun >= ZONE_FLAG_PARTICLES * m_B:
-        user, hi = recs.at_n_sim_max, recs.at_highest_recomputed
-        tail = ""
-        if math.isfinite(user.h_min_max_pc):
-            tail = (f"; recommended h_min < {fmt(user.h_min_max_pc, 'pc')} for gas up to n_sim,max = "
-                    f"{fmt(user.n_H_cm3, 'cm^-3')}")
-        if math.isfinite(hi.h_min_max_pc):
-            tail += (f" (h_min < {fmt(hi.h_min_max_pc, 'pc')} at the highest recomputed density, "
-                     f"{fmt(hi.n_H_cm3, 'cm^-3')})")
+        tail = recs.for_status("flagged").verdict_clause()  # the one recommendation, in the code's own parameter
         return Verdict("flagged", f"h_min is too large for this run: {fmt(m_rec, 'Msun')} of gas is in the runaway "
                        f"collapse zone (recomputed densities; {fmt(m_stored, 'Msun')} with the stored ones){tail}.")
     h_min_pc = info.h_min_pc

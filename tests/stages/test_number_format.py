@@ -50,10 +50,12 @@ def test_the_printed_number_reads_back_to_its_significant_figures(x, digits):
 
 def test_recommendation_messages_print_1050_cm3_plainly():
     res = Resolution(1e5 * unyt.Msun, 250 * unyt.pc, h_min=77.5 * unyt.pc)
-    recs = recommend(res, nH_max_recomputed_cm3=1050.0, X_H=0.74)
+    recs = recommend(res, nH_max_recomputed_cm3=1050.0, zone_mass_recomputed_Msun=1e7, X_H=0.74)
     text = " ".join(recs.messages)
-    assert "n_H = 1050 cm^-3" in text
+    assert "reaches 1050 cm^-3" in text
     assert not re.search(r"\de[+]", text)
-    # eq. 11/15: h = 8.26 pc at 1e4 cm^-3 (the paper rounds to 8.3 pc), x (1e4 / 1050)^1/3 = 2.12 at 1050 cm^-3
-    assert "n_sim,max = 1.00e4 cm^-3" in text and "use h_min < 8.26 pc" in text and "use h_min < 17.5 pc" in text
+    # eq. 11/15: h = 8.26 pc at 1e4 cm^-3 (the paper rounds to 8.3 pc), x (1e4 / 1050)^1/3 = 2.12 at 1050 cm^-3;
+    # the first is the recommendation, the second only a diagnostic (issue 27)
+    assert "n_sim,max = 1.00e4 cm^-3" in text and "set h_min <= 8.26 pc" in text
+    assert "h_min would have to be < 17.5 pc" in text
 

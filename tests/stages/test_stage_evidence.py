@@ -117,7 +117,11 @@ def test_n_sim_max_recommendation_is_eq_11_and_is_kept_apart_from_the_highest_de
         assert ("default" if n == 1e4 else "given by the user") in rec["at_n_sim_max"]["source"]
         assert "highest recomputed" in hi["source"]
         assert f"n_sim,max = {'1.00e4' if n == 1e4 else '1.00e6'} cm^-3" in s.verdict
-        assert "at the highest recomputed density" in s.verdict
+        # issue 27: one recommendation, in SWIFT's own parameter; the highest density is no recommendation
+        ratio = rec["at_n_sim_max"]["h_min_max_pc"] * s.resolution_obj.gamma_k / (3 * s.resolution["softening_pc"])
+        printed = float(s.verdict.split("set `SPH:h_min_ratio` <= ")[1].split()[0])
+        assert ratio * (1 - 1e-2) <= printed <= ratio   # 3 figures, rounded down so that it is safe
+        assert "highest recomputed" not in s.verdict
     # the paper's scaling: 8.3 pc (m_B / 1e5 Msun)^1/3 at 1e4 cm^-3, and x100 in density is /100^(1/3)
     assert default.advice.at_n_sim_max.h_min_max_pc == pytest.approx(8.3 * (m_B / 1e5) ** (1 / 3), rel=0.01)
     assert user.advice.at_n_sim_max.h_min_max_pc == pytest.approx(

@@ -12,7 +12,10 @@ import math
 
 import unyt
 
+from ..criteria import run_parameters as rp
 from ..errors import InvalidParameterError, MissingResolutionError
+from ..params import check_parameters
+from ..params.snapshot import from_resolution
 from ..units import format_number, parse_quantity
 from ._common import add_force, check_range, write_json
 
@@ -28,6 +31,11 @@ examples:
       a preset with h_min changed on the command line, as JSON on stdout
   snapcheck criteria --list-presets
       the literature parameter sets snapcheck knows
+  snapcheck criteria --params run/params.yml --kernel wendland_c2
+      pre-flight of a SWIFT parameter file: softening, h_min and the runaway zone over the run's outputs,
+      and the one recommendation in SWIFT's own SPH:h_min_ratio (m_B from the ICs the file names)
+  snapcheck criteria --params param.txt --particle-mass 1.2e6Msun
+      the same for GADGET-2/4 or GIZMO (Config.sh read from beside the file, or --config)
 
 Lengths and masses take units: 250pc, 0.25kpc, 1e5Msun. h_min is SWIFT's smoothing length h
 (the kernel support is gamma_k h; Gadget, EAGLE and GIZMO store the support: divide by gamma_k).
@@ -69,12 +77,22 @@ def register(subparsers) -> argparse.ArgumentParser:
         src.add_argument(flag, metavar=metavar, help=text)
     src.add_argument("--adaptive-softening", action="store_true", help="the softening is adaptive "
                      "(l_soft = l_smooth) down to --softening")
+    pre = p.add_argument_group("pre-flight of a run's parameter file (instead of the values above; --particle-mass "
+                               "and --kernel still apply)")
+    pre.add_argument("--params", metavar="FILE", help="a SWIFT .yml (or used_parameters.yml), a GADGET-2/4 or GIZMO "
+                     "parameter file: read softening, h_min rule, eta and outputs from it, and m_B from the initial "
+                     "conditions it names when they exist (else give --particle-mass)")
+    pre.add_argument("--config", metavar="FILE", help="the run's Config.sh (GADGET-4, GIZMO; default: the one beside "
+                     "--params, if any)")
+    pre.add_argument("--code", metavar="NAME", help="the code the parameter file is for, when its names do not say "
+                     "(SWIFT, Gadget-2, Gadget-4, GIZMO; default: detected)")
     crit = p.add_argument_group("criteria")
     crit.add_argument("--condition-ii", metavar="HOW", default="fit", help="how condition (ii) of the runaway "
                       "zone, lambda_J,s < h_min, is evaluated: fit (eq. A36, default), root (eq. A35), exact "
                       "(exact free fall), or paper_eq10 (the paper's eq. 10 with its 27 K)")
-    crit.add_argument("--n-max", metavar="N", default="1e4", help="highest gas density expected in the run, "
-                      "n_sim,max in cm^-3, for the h_min recommendation of eqs. 11/15 (default 1e4)")
+    crit.add_argument("--n-max", "--n-sim-max", dest="n_max", metavar="N", default="1e4", help="highest gas density "
+                      "the run must resolve, n_sim,max in cm^-3, for the h_min recommendation of eqs. 11/15 "
+                      "(default 1e4; --n-sim-max as for snapcheck audit)")
     crit.add_argument("--n-max-subk", metavar="N", default="10", help="density in cm^-3 below which sub-kernel "
                       "collapse (zone D) is tolerated, for the softening recommendation of eq. 13 (default 10)")
     out = p.add_argument_group("output")
@@ -235,6 +253,7 @@ def criteria_summary(res, condition_ii: str = "fit", n_max_cm3: float = 1e4, n_m
                          n_max_cm3=n_max_cm3, n_max_subk_cm3=n_max_subk_cm3, h_ok=h_ok, eps_ok=eps_ok)
     n_cross = (float(zones.nH_at_l_soft_equals_l_smooth(res).v) if res.softening_mode == "constant" else math.nan)
     out = res.to_dict()
+    advice = rp.advise(from_resolution(res, 0.74), n_max_cm3, n_max_subk_cm3)
     out.update({
         "n_H_hmin_cm3": _finite(n_hmin),
         "runaway_zone": {
@@ -263,6 +282,7 @@ def criteria_summary(res, condition_ii: str = "fit", n_max_cm3: float = 1e4, n_m
             "softening_ok": bool(eps_ok),
             "messages": messages,
         },
+        "recommendation": advice.to_dict(),
     })
     return out
 
@@ -324,6 +344,7 @@ def _table(summary: dict, res) -> str:
             continue
         lines.append(f"  {label:<{width}}{value:<{vwidth}}{source}")
     lines.append("")
+    lines.append(f"recommendation: {summary['recommendation']['headline']}")
     lines.extend(f"* {m}" for m in r["messages"])
     return "\n".join(lines)
 
@@ -353,17 +374,11 @@ def _check_plot_format(target: str) -> None:
                                     f"{', '.join(sorted(formats))}")
 
 
-def run(args) -> int:
-    """Run ``snapcheck criteria``; returns the exit status."""
-    if args.list_presets:
-        print(_list_presets())
-        return 0
-    cond = str(args.condition_ii).strip().lower()
-    if cond not in _CONDITIONS:
-        raise InvalidParameterError("--condition-ii", args.condition_ii, f"must be one of {', '.join(_CONDITIONS)}")
-    n_max = _positive_float(str(args.n_max).replace("cm**-3", "").replace("cm^-3", "").strip(), "--n-max")
-    n_subk = _positive_float(str(args.n_max_subk).replace("cm**-3", "").replace("cm^-3", "").strip(), "--n-max-subk")
-    res = _resolution(args)
+_NOT_WITH_PARAMS = ("preset", "softening", "h_min", "h_min_ratio", "eta", "adaptive_softening")
+
+
+def _check_outputs(args) -> None:
+    """Every output location (--plot, --json) checked before any work."""
     from .. import outputs
 
     if args.plot is not None:
@@ -375,34 +390,91 @@ def run(args) -> int:
         outputs.check_file(args.json, option="--json", kind="criteria", force=args.force)
     if args.plot and args.json and args.json != "-" and outputs.same_file(args.plot, args.json):
         raise InvalidParameterError("--json", args.json, "is also the --plot file; give two different files")
+
+
+def _run_params(args, cond: str, n_max: float, n_subk: float) -> int:
+    """``snapcheck criteria --params FILE``: the pre-flight of a run's parameter file."""
+    import unyt
+
+    for key in _NOT_WITH_PARAMS:
+        if getattr(args, key) not in (None, False):
+            flag = "--" + key.replace("_", "-")
+            raise InvalidParameterError(flag, getattr(args, key), "comes from the --params file; edit the file, or "
+                                        "leave out --params")
+    mass = None if args.particle_mass is None else _quantity(args.particle_mass, "mass", "--particle-mass")
+    kernel = None
+    if args.kernel is not None:
+        from ..sph.kernels import get_kernel
+
+        kernel = get_kernel(args.kernel).name
+    _check_outputs(args)
+    check = check_parameters(args.params, particle_mass=mass, kernel=kernel, code=args.code, config=args.config,
+                             n_sim_max=n_max * unyt.cm**-3, n_max_subk=n_subk * unyt.cm**-3, condition_ii=cond)
+    summary = {"snapcheck_output": "criteria", "snapcheck_version": _version(), **check.summary}
+    if args.plot:
+        _write_plot(args.plot, check.run.resolution(check.run.binding_scale_factor), cond)
+    if args.json:
+        _write(summary, args.json)
+    if not args.quiet and args.json != "-":
+        print(check.text())
+        if args.plot:
+            print(f"\nplot written to {args.plot}")
+    return 0
+
+
+def _write_plot(target: str, res, cond: str) -> None:
+    import os
+
+    from .. import outputs
+    from ..report.criteria_plane import criteria_plane_figure
+
+    fig, _ = criteria_plane_figure(res, condition_ii=cond)
+    fmt = os.path.splitext(target)[1].lstrip(".").lower()
+    try:
+        outputs.atomic_write(target, lambda p: fig.savefig(p, format=fmt, metadata=outputs.figure_metadata(fmt)),
+                             option="--plot")
+    except OSError as exc:
+        raise InvalidParameterError("--plot", target, f"cannot write the figure: {exc.strerror or exc}") from None
+    except ValueError as exc:  # matplotlib: unknown file format
+        raise InvalidParameterError("--plot", target, f"cannot write the figure: {exc}") from None
+
+
+def _write(summary: dict, target: str) -> None:
+    try:
+        write_json(summary, target)
+    except BrokenPipeError:  # --json - into a closed pipe: main() ends quietly
+        raise
+    except OSError as exc:
+        raise InvalidParameterError("--json", target, f"cannot write: {exc.strerror or exc}") from None
+
+
+def run(args) -> int:
+    """Run ``snapcheck criteria``; returns the exit status."""
+    if args.list_presets:
+        print(_list_presets())
+        return 0
+    cond = str(args.condition_ii).strip().lower()
+    if cond not in _CONDITIONS:
+        raise InvalidParameterError("--condition-ii", args.condition_ii, f"must be one of {', '.join(_CONDITIONS)}")
+    n_max = _positive_float(str(args.n_max).replace("cm**-3", "").replace("cm^-3", "").strip(), "--n-max")
+    n_subk = _positive_float(str(args.n_max_subk).replace("cm**-3", "").replace("cm^-3", "").strip(), "--n-max-subk")
+    if args.params is not None:
+        return _run_params(args, cond, n_max, n_subk)
+    for flag in ("config", "code"):
+        if getattr(args, flag) is not None:
+            raise InvalidParameterError(f"--{flag}", getattr(args, flag), "goes with --params FILE")
+    res = _resolution(args)
+    _check_outputs(args)
     try:
         summary = criteria_summary(res, cond, n_max, n_subk)
     except (OverflowError, ZeroDivisionError, FloatingPointError) as exc:
         raise InvalidParameterError("resolution parameters", res.name or "command line",
                                     f"the criteria cannot be evaluated ({exc}); check the values") from None
     summary = {"snapcheck_output": "criteria", "snapcheck_version": _version(), **summary}
-
     if args.plot:
-        import os
-
-        from ..report.criteria_plane import criteria_plane_figure
-
-        fig, _ = criteria_plane_figure(res, condition_ii=cond)
-        fmt = os.path.splitext(args.plot)[1].lstrip(".").lower()
-        try:
-            outputs.atomic_write(args.plot, lambda p: fig.savefig(p, format=fmt, metadata=outputs.figure_metadata(fmt)),
-                                 option="--plot")
-        except OSError as exc:
-            raise InvalidParameterError("--plot", args.plot, f"cannot write the figure: {exc.strerror or exc}") from None
-        except ValueError as exc:  # matplotlib: unknown file format
-            raise InvalidParameterError("--plot", args.plot, f"cannot write the figure: {exc}") from None
+        _write_plot(args.plot, res, cond)
     if args.json:
-        try:
-            write_json(summary, args.json)
-        except BrokenPipeError:  # --json - into a closed pipe: main() ends quietly
-            raise
-        except OSError as exc:
-            raise InvalidParameterError("--json", args.json, f"cannot write: {exc.strerror or exc}") from None
+        _write(summary, args.json)
     if not args.quiet and args.json != "-":
         print(_table(summary, res))
         if args.plot:

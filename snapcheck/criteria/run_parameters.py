@@ -631,9 +631,9 @@ def advise(run: RunParameters, n_sim_max_cm3: float = DEFAULT_N_SIM_MAX_CM3,
         sentences.append(f"{now}: {verdict} for gas up to n_sim,max = {n_text}, where h = {_pc(h_max)} "
                          f"(eqs. 11/15, m_B = {format_number(run.particle_mass_Msun, unit='Msun')})")
         if run.cosmological and rule.kind == "ratio":
-            sentences.append(f"h_min follows the softening (epsilon = {_pc(eps)}{where}); the bound holds at every "
-                             f"output from z = {format_number(_z(run.scale_factors[0]), 3)} to "
-                             f"z = {format_number(_z(run.scale_factors[-1]), 3)}, where h_min is at most this large")
+            sentences.append(f"h_min grows with the physical softening and is largest{where} (epsilon = {_pc(eps)}), "
+                             f"so the bound holds at every output, z = {format_number(_z(run.scale_factors[0]), 3)} "
+                             f"to {format_number(_z(run.scale_factors[-1]), 3)}")
         if rule.floor and math.isfinite(max_value) and max_value < rule.floor:
             sentences.append(f"the softening itself must change: {run.code} never lets {rule.parameter} act below "
                              f"{rule.floor:g} ({rule.source}), which gives h_min = "

@@ -19,11 +19,13 @@ from pathlib import Path
 from ..criteria.run_parameters import (
     GADGET_SUPPORT_PER_EPS,
     GIZMO_KERNEL_FUNCTIONS,
+    AdaptiveSoftening,
     HMinRule,
     RunParameters,
     SofteningRule,
 )
 from ..errors import ParameterFileError
+from ..units import L_SOFT_PER_EPS
 from . import gadget, swift
 from ._text import Parameters, Value
 
@@ -64,8 +66,12 @@ def _from_resolution(code: str, res, X_H: float, name: str, why: str) -> RunPara
     sources = {"particle_mass": res.sources.get("particle_mass", ""), "softening": res.sources.get("softening", ""),
                "h_min": res.sources.get("h_min", ""), "kernel": res.sources.get("kernel", ""),
                "eta": res.sources.get("eta", "")}
+    adaptive = None
+    if res.softening_mode == "adaptive":  # snapcheck's convention: l_soft = max(l_soft,min, l_smooth), sec. 3.2.1.2
+        adaptive = AdaptiveSoftening(None, math.inf, res.sources.get("softening_mode", "adaptive softening"),
+                                     support_per_eps=L_SOFT_PER_EPS)
     return RunParameters(code, rule, SofteningRule(None, eps, sources["softening"]), float(res.particle_mass.v),
-                         res.kernel, res.eta, (), None, X_H, sources, (why,) if why else (), name)
+                         res.kernel, res.eta, (), adaptive, X_H, sources, (why,) if why else (), name)
 
 
 def from_resolution(resolution, X_H: float, code: str | None = None, name: str = "") -> RunParameters:
@@ -78,8 +84,8 @@ def from_resolution(resolution, X_H: float, code: str | None = None, name: str =
     """
     if code is None:
         source = str(resolution.sources.get("h_min", ""))
-        code = ("SWIFT" if "SPH:h_min_ratio" in source else "Gadget-2" if "MinGasHsmlFractional =" in source
-                else "Gadget-4" if "Gadget-4" in source else "unknown")
+        code = ("SWIFT" if ("h_min_ratio" in source or "h-min-ratio" in source) else
+                "Gadget-2" if "MinGasHsmlFractional =" in source else "Gadget-4" if "Gadget-4" in source else "unknown")
     return _from_resolution(code, resolution, float(X_H), name, "")
 
 

@@ -17,6 +17,8 @@ Density recomputation
     recompute_density, DensityResult
 Criteria (the paper's physics)
     criteria (subpackage), runaway_zone
+Pre-flight of a run's parameter file
+    params (subpackage), check_parameters
 Clumps
     clumps (subpackage), find_clumps
 Audit
@@ -61,6 +63,9 @@ _LAZY = {
     # criteria
     "criteria": "snapcheck.criteria:",
     "runaway_zone": "snapcheck.criteria.zones:runaway_zone",
+    # pre-flight of a parameter file
+    "params": "snapcheck.params:",
+    "check_parameters": "snapcheck.params:check_parameters",
     # clumps
     "clumps": "snapcheck.clumps:",
     "find_clumps": "snapcheck.clumps:find_clumps",

@@ -245,7 +245,7 @@ def run(args) -> int:
             # the audit has recomputed every density already: reuse its arrays
             comparison = {label: _comparison_from_audit(a) for label, a in finals.items()}
     if not args.quiet:
-        _print_summary(pairs, comparison, finals, args, report, time.perf_counter() - t0)
+        _print_summary(pairs, comparison, finals, args, report, time.perf_counter() - t0, stems)
     return 0
 
 
@@ -275,7 +275,17 @@ def clump_numbers(snapshot_audit) -> dict:
             "zone_stored_Msun": float(snapshot_audit.zone_mass_stored_Msun)}
 
 
-def _print_summary(pairs, comparison, finals, args, report, elapsed):
+def headlines(pairs, finals, stems) -> list:
+    """One verdict line per run, naming the run and its last output (not the initial conditions)."""
+    lines = []
+    for label, ratio in pairs:
+        a = finals[label]
+        t = "" if a.time_Myr is None else f", t = {format_number(a.time_Myr, 3, 'Myr')}"
+        lines.append(f"{stems[label]} (h_min_ratio {ratio:g}; last output {a.name}{t}): {a.verdict}")
+    return lines
+
+
+def _print_summary(pairs, comparison, finals, args, report, elapsed, stems):
     num = format_number
     print("recomputed (h_min = 0) / stored gas density at the end of each run:")
     print(f"  {'run':<28}{'at h_min':>9}{'median':>9}{'p99':>9}{'max':>9}{'densest 1%':>12}")
@@ -297,6 +307,10 @@ def _print_summary(pairs, comparison, finals, args, report, elapsed):
         big, small = comparison["large"]["densest_1pc_median"], comparison["small"]["densest_1pc_median"]
         print(f"With the large h_min the densest 1 % of the gas is {big:.1f}x denser than stored; with the tiny "
               f"h_min {small:.3f}x.")
+    if finals:
+        print("verdict of each run, at its last output:")
+        for line in headlines(pairs, finals, stems):
+            print(f"  {line}")
     if report is not None:
         print(f"report: {os.path.join(str(report), 'index.html') if os.path.isdir(str(report)) else report}")
     print(f"total {elapsed:.0f} s")

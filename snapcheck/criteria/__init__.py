@@ -16,6 +16,8 @@ Recommendations (eqs. 11, 13, 15)
     max_h_min, min_softening_subk, min_l_soft_subk
 The density-temperature plane as arrays (:mod:`snapcheck.criteria.plane`)
     criteria_plane, PlaneCurves
+The recommendation in the code's own parameter (:mod:`snapcheck.criteria.run_parameters`)
+    RunParameters, SofteningRule, HMinRule, AdaptiveSoftening, ParameterAdvice, advise, zone_rows
 """
 
 from __future__ import annotations
@@ -31,6 +33,15 @@ from .jeans import (
 )
 from .plane import PlaneCurves, criteria_plane
 from .resolution import Resolution
+from .run_parameters import (
+    AdaptiveSoftening,
+    HMinRule,
+    ParameterAdvice,
+    RunParameters,
+    SofteningRule,
+    advise,
+    zone_rows,
+)
 from .zones import (
     RUNAWAY_FLAG,
     ZONE_NAMES,
@@ -58,4 +69,5 @@ __all__ = [  # grouped as in the module docstring
     "temperature_at_softened_jeans_length",
     "max_h_min", "min_softening_subk", "min_l_soft_subk",
     "criteria_plane", "PlaneCurves",
+    "RunParameters", "SofteningRule", "HMinRule", "AdaptiveSoftening", "ParameterAdvice", "advise", "zone_rows",
 ]

@@ -515,6 +515,15 @@ class ParameterAdvice:
     softening_ok: bool | None
     sentences: tuple = ()
 
+    @property
+    def bound(self) -> str:
+        """The bound alone: "SPH:h_min_ratio <= 0.0267", "h_min <= 8.3 pc", or "" when there is nothing to set."""
+        if self.max_value is None:
+            return ""
+        if self.parameter == "h_min":
+            return f"h_min <= {_pc(self.h_min_max_pc)}"
+        return f"{self.parameter} <= {_value_text(self.max_value)}"
+
     def to_dict(self) -> dict:
         """JSON-ready (None for non-finite numbers)."""
         def clean(x):
@@ -524,7 +533,8 @@ class ParameterAdvice:
                 "max_value": clean(self.max_value), "h_min_pc": clean(self.h_min_pc),
                 "h_min_max_pc": clean(self.h_min_max_pc), "n_sim_max_cm3": self.n_sim_max_cm3,
                 "at_scale_factor": clean(self.at_scale_factor), "at_redshift": clean(self.at_redshift),
-                "ok": bool(self.ok), "headline": self.headline, "softening_pc": clean(self.softening_pc),
+                "ok": bool(self.ok), "headline": self.headline, "bound": self.bound,
+                "softening_pc": clean(self.softening_pc),
                 "softening_min_subk_pc": clean(self.softening_min_subk_pc), "n_max_subk_cm3": self.n_max_subk_cm3,
                 "softening_ok": self.softening_ok, "sentences": list(self.sentences)}
 

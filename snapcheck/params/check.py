@@ -154,7 +154,7 @@ def _density(value, name: str) -> float:
 def check_parameters(path, *, particle_mass=None, kernel: str | None = None, code: str | None = None,
                      config=None, n_sim_max=rp.DEFAULT_N_SIM_MAX_CM3, n_max_subk=rp.DEFAULT_N_MAX_SUBK_CM3,
                      condition_ii: str = "fit") -> ParameterCheck:
-    """Check a run's parameter file before the run: the runaway zone at each output and the one recommendation.
+    r"""Check a run's parameter file before the run: the runaway zone at each output and the one recommendation.
 
     Parameters
     ----------
@@ -187,10 +187,20 @@ def check_parameters(path, *, particle_mass=None, kernel: str | None = None, cod
 
     Examples
     --------
-    >>> import unyt
-    >>> check = check_parameters("fixtures/swift/coldbox_hmin_large.yml", kernel="wendland_c2")  # doctest: +SKIP
-    >>> check.headline                                                                           # doctest: +SKIP
-    'set `SPH:h_min_ratio` <= 0.0267 (h_min <= 8.3 pc)'
+    A GADGET-4 file: no minimum smoothing length, so nothing to set; eq. (13) still checks the
+    softening: l_soft = 1.5 x 50 pc is below l_smooth = gamma_k h(10 cm^-3) = 1.8257 x 197 pc = 360 pc
+    for m_B = 1e6 Msun and 64 neighbours (eq. 7), so eq. (13) needs epsilon >= 360 / 1.5 = 241 pc:
+
+    >>> import os, pathlib, tempfile, unyt
+    >>> path = os.path.join(tempfile.mkdtemp(), "param.txt")
+    >>> _ = pathlib.Path(path).write_text("UnitLength_in_cm 3.085678e21\nUnitMass_in_g 1.989e43\n"
+    ...                                   "ComovingIntegrationOn 0\nSofteningComovingClass0 0.05\n"
+    ...                                   "SofteningClassOfPartType0 0\nDesNumNgb 64\n")
+    >>> check = check_parameters(path, particle_mass=1e6 * unyt.Msun)
+    >>> check.run.code, check.headline
+    ('Gadget-4', 'nothing to set: Gadget-4 applies no minimum smoothing length (h_min = 0)')
+    >>> check.advice.softening_ok, round(check.advice.softening_min_subk_pc)
+    (False, 241)
     """
     if condition_ii not in CONDITION_II:
         raise InvalidParameterError("condition_ii", condition_ii, f"must be one of {', '.join(CONDITION_II)}")

@@ -1,4 +1,20 @@
-"""Which format a parameter file is in, and reading it into a run description."""
+r"""Which format a parameter file is in, and reading it into a run description.
+
+Examples
+--------
+GIZMO's own parameter names (``Softening_Type0``, ``Minimum_Gas_KernelSize_RelativetoSoftening``)
+say which code the file is for; GIZMO's MinHsml is the fraction times the cubic-spline support
+2.8 epsilon: 0.5 x 2.8 x 50 pc, h_min = 70 pc / 1.8257 = 38.3 pc:
+
+>>> import os, pathlib, tempfile
+>>> path = os.path.join(tempfile.mkdtemp(), "gizmo.params")
+>>> _ = pathlib.Path(path).write_text("UnitLength_in_cm 3.085678e21\nUnitMass_in_g 1.989e43\n"
+...                                   "ComovingIntegrationOn 0\nSoftening_Type0 0.05\nDesNumNgb 32\n"
+...                                   "Minimum_Gas_KernelSize_RelativetoSoftening 0.5\n")
+>>> run = read_parameters(path)
+>>> run.code, run.h_min.parameter, f"{run.h_min_pc():.1f} pc"
+('GIZMO', 'MinGasHsmlFractional', '38.3 pc')
+"""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""GADGET-2/3, GADGET-4 and GIZMO parameter files (``param.txt``), with their ``Config.sh`` where given.
+r"""GADGET-2/3, GADGET-4 and GIZMO parameter files (``param.txt``), with their ``Config.sh`` where given.
 
 The format (GADGET-2 ``read_parameter_file``, Gadget2/begrun.c:603-606; GADGET-4 and GIZMO keep it):
 one ``Name value`` per line, anything after them ignored, lines whose first word starts with ``%``
@@ -28,6 +28,20 @@ What the run's resolution is made of (conventions in :mod:`snapcheck.criteria.ru
 - outputs: ``TimeBegin`` .. ``TimeMax`` (scale factors in a comoving run), and the
   ``OutputListFilename`` list (``OutputListOn 1``) or ``TimeOfFirstSnapshot`` x ``TimeBetSnapshot``^k;
 - particle mass: the HDF5 initial conditions ``InitCondFile`` (+ ``.hdf5``; ``ICFormat 3``).
+
+Examples
+--------
+GADGET-2 with ``SofteningGas`` 0.02 kpc and ``MinGasHsmlFractional`` 0.1 (the Evrard run of the
+shared Gadget-2 set): the support floor is 0.1 x 2.8 x 20 pc = 5.6 pc, h_min = 5.6 / 1.8257 = 3.07 pc:
+
+>>> import os, pathlib, tempfile
+>>> path = os.path.join(tempfile.mkdtemp(), "param.txt")
+>>> _ = pathlib.Path(path).write_text("% Evrard\nUnitLength_in_cm 3.085678e21\nUnitMass_in_g 1.989e43\n"
+...                                   "ComovingIntegrationOn 0\nSofteningGas 0.02\nMinGasHsmlFractional 0.1\n"
+...                                   "DesNumNgb 32\nInitCondFile evrard\nICFormat 3\n")
+>>> run = run_parameters(parse(path))
+>>> run.code, f"{run.h_min_pc():.3f} pc", f"{run.eta:.4f}"
+('Gadget-2', '3.067 pc', '1.0787')
 """
 
 from __future__ import annotations

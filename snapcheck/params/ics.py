@@ -4,6 +4,17 @@ Only the header and at most :data:`MAX_MASSES_READ` values of the gas ``Masses``
 pre-flight of a 1e10-particle run stays fast. m_B is the median of those values (or the header's
 ``MassTable`` entry when it is set), converted with the file's own ``/Units`` when it has them,
 else with the run's internal (code) units, as the codes read their ICs.
+
+Examples
+--------
+>>> import os, tempfile, h5py, numpy as np
+>>> from pathlib import Path
+>>> path = Path(tempfile.mkdtemp()) / "ics.hdf5"
+>>> with h5py.File(path, "w") as f:
+...     _ = f.create_dataset("PartType0/Masses", data=np.full(64, 1e-5))    # 1e-5 x 1e10 Msun/h
+>>> mass, how = gadget_gas_mass(path, 1.989e43, little_h=0.7)
+>>> print(f"{mass:.4g} Msun", "|", how)
+1.429e+05 Msun | median gas mass of the ICs ics.hdf5 x UnitMass_in_g / HubbleParam
 """
 
 from __future__ import annotations

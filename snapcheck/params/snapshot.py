@@ -8,6 +8,25 @@ eta and X_H are the audit's (the snapshot's, with any overrides). When the snaps
 usable parameters, or the audit's h_min or softening is not the one its parameters give (an
 override on the command line), the run is described by the audit's :class:`Resolution` alone:
 the code's own rule at that softening, or the physical h_min for other codes.
+
+Examples
+--------
+A cosmological SWIFT-layout snapshot at z = 3 with SWIFT's softening rule in its ``/Parameters``
+(comoving 2 kpc, at most 500 pc physical: 500 pc from z = 3 on) and ``h_min_ratio`` 0.1:
+
+>>> import numpy as np, unyt, tempfile, os, snapcheck
+>>> from snapcheck.io.write import write_swift
+>>> rng = np.random.default_rng(1)
+>>> gas = {"coordinates": unyt.unyt_array(rng.random((100, 3)), "Mpc"),
+...        "masses": unyt.unyt_array(np.full(100, 1e6), "Msun"),
+...        "smoothing_lengths": unyt.unyt_array(np.full(100, 0.01), "Mpc")}
+>>> path = os.path.join(tempfile.mkdtemp(), "snap_0010.hdf5")
+>>> write_swift(path, boxsize=1 * unyt.Mpc, gas=gas, scale_factor=0.25, softening=500 * unyt.pc,
+...             comoving_softening=2 * unyt.kpc, h_min_ratio=0.1,
+...             parameters={"Cosmology:a_begin": 0.01, "Cosmology:a_end": 0.5})
+>>> run = run_parameters_of(snapcheck.open(path))
+>>> run.code, run.h_min.parameter, round(run.softening_pc(), 1), run.scale_factors
+('SWIFT', 'SPH:h_min_ratio', 500.0, (0.01, 0.5))
 """
 
 from __future__ import annotations
@@ -125,6 +144,12 @@ def run_parameters_of(snap, resolution=None, X_H: float | None = None) -> RunPar
     directory = Path(str(getattr(snap, "filename", "."))).parent
     run, why = None, ""
     if mapping and code in ("SWIFT", "Gadget-4", "Gadget-2", "GIZMO"):
+        mapping = dict(mapping)
+        units = getattr(meta, "units", None) or {}
+        if code == "SWIFT":  # the internal units, from the reader when /Parameters lacks them
+            for key, unit in (("UnitMass_in_cgs", "internal_mass_g"), ("UnitLength_in_cgs", "internal_length_cm")):
+                if units.get(unit) is not None:
+                    mapping.setdefault(f"InternalUnitSystem:{key}", units[unit])
         params = _as_parameters(str(getattr(snap, "filename", "snapshot")), mapping)
         try:
             if code == "SWIFT":

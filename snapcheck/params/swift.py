@@ -1,4 +1,4 @@
-"""SWIFT parameter files (``*.yml``, SWIFT's ``used_parameters.yml``) and SWIFT snapshots' ``/Parameters``.
+r"""SWIFT parameter files (``*.yml``, SWIFT's ``used_parameters.yml``) and SWIFT snapshots' ``/Parameters``.
 
 SWIFT does not read YAML: it reads its own line format (src/parser.c of SWIFTSIM/SWIFT 8a8f0d7,
 ``parse_line``, ``parse_value``, ``parse_section_param``), and so does this reader, because 22 of
@@ -26,6 +26,17 @@ What the run's resolution is made of (the conventions are in :mod:`snapcheck.cri
 - outputs: ``Cosmology:a_begin`` .. ``a_end``, and ``Snapshots:output_list`` (when
   ``output_list_on``) or ``scale_factor_first`` times powers of ``delta_time``;
 - particle mass: the initial conditions ``InitialConditions:file_name`` (:mod:`snapcheck.params.ics`).
+
+Examples
+--------
+A tab, no space after the colon and a trailing comment, as SWIFT's examples/ have them:
+
+>>> import os, pathlib, tempfile
+>>> path = os.path.join(tempfile.mkdtemp(), "p.yml")
+>>> _ = pathlib.Path(path).write_text("SPH:\n  h_min_ratio:\t0.01   # in units of the softening\n  resolution_eta:1.2348\n")
+>>> params = parse(path)
+>>> params.number("SPH:h_min_ratio"), params.number("SPH:resolution_eta"), params.line("SPH:resolution_eta")
+(0.01, 1.2348, 3)
 """
 
 from __future__ import annotations

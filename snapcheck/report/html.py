@@ -118,8 +118,8 @@ _SCAN_CAPTION = (
     "The same initial conditions run at several h_min (last output of each run): top, gas mass in the runaway "
     "collapse zone [Msun] (filled: recomputed densities, open: stored; triangles on the bottom edge: zero); "
     "bottom, the fraction of the stellar mass formed in the run that sits in FoF clumps (numbers: clumps found). "
-    "Top axis: n_H,hmin of each h_min (eq. 8); dash-dotted: the recommended h_min of eq. 11, at the highest "
-    "recomputed density of the run with the smallest h_min.")
+    "Top axis: n_H,hmin of each h_min (eq. 8); dash-dotted: the h_min of eq. 11 at the highest recomputed "
+    "density of the run with the smallest h_min (a diagnostic, not the recommendation).")
 
 
 def _no_map_reason(sa) -> str:
@@ -207,20 +207,20 @@ def _figs(png: bytes, alt: str, caption: str, wide: bool = False) -> str:
 def _comparison_section(result, snaps: list, pngs: dict) -> list:
     """Several snapshots (``snaps``: their summary dicts): a table row each, the comparison figures, the h_min scan."""
     rows = []
-    for s in snaps:
-        rz, cl, rec = s["runaway_zone"], s["clumps"], s["recommendations"]
+    for s, sa in zip(snaps, result.snapshots, strict=True):
+        rz, cl = s["runaway_zone"], s["clumps"]
         rows.append([_e(s["name"]), _num(s["time_Myr"], 4), _num(s["resolution"]["particle_mass_Msun"]),
                      _num(s["resolution"]["softening_pc"]), _num(s["resolution"]["h_min_pc"]),
                      _num(s["gas"]["n_H_hmin_cm3"]), _num(s["gas"]["fraction_at_h_min"]),
                      _num(rz["log_mass_stored"], 4), _num(rz["log_mass_recomputed"], 4),
                      _num(s["density_ratio"]["median"]), _num(s["density_ratio"]["p99"]),
                      f'{cl["count"]} / {cl["count_outside_centre"]} / {cl["count_massive"]}',
-                     _num(rec["h_min_max_pc"])])
+                     _e(_recommendation_cell(sa))])
     parts = ["<h2>Comparison</h2>",
              _table(rows, ["snapshot", "t [Myr]", "m_B [Msun]", "epsilon [pc]", "h_min [pc]",
                            "n_H,hmin [cm^-3]", "mass fraction at h_min", "log M_zone stored [Msun]",
                            "log M_zone recomputed [Msun]", "rho_rec/rho median", "rho_rec/rho p99",
-                           "clumps all / outside 3 kpc / > 1e8 Msun", "recommended h_min < [pc]"])]
+                           "clumps all / outside 3 kpc / > 1e8 Msun", "recommendation (eq. 11 at n_sim,max)"])]
     if "comparison" in pngs:
         parts.append(_figs(pngs["comparison"], "comparison", _comparison_caption(result), wide=True))
     if "time_series" in pngs:
@@ -276,14 +276,25 @@ def _clump_section(cl: dict, table) -> list:
     return parts
 
 
-def _advice_section(s: dict) -> list:
-    """Recommendations, notes, and how the audit ran (engine, chunks, workers, stage times)."""
-    rec = s["recommendations"]
-    parts = ["<h3>Recommendations</h3><ul class='msgs'>",
-             f"<li>recommended h_min &lt; {_num(rec['h_min_max_pc'])} pc (eq. 11/15, at the highest recomputed "
-             f"density)</li><li>minimum constant softening against sub-kernel fragmentation: "
-             f"{_num(rec['softening_min_subk_pc'])} pc (eq. 13)</li>"]
-    parts += [f"<li>{_e(m)}</li>" for m in rec["messages"]]
+def _recommendation_cell(sa) -> str:
+    """The comparison table's recommendation: the code's parameter bound when the snapshot is flagged, else none."""
+    rec = sa.advice.for_status(sa.status)
+    p = rec.parameter
+    if not rec.recommends:
+        return f"none ({sa.status})"
+    return p.bound if p.bound and not p.ok else rec.headline
+
+
+def _advice_section(s: dict, sa) -> list:
+    """The recommendation, the zone sentences, notes, and how the audit ran (engine, chunks, workers, stage times)."""
+    rec = sa.advice.for_status(sa.status)
+    parts = ["<h3>Recommendation</h3><ul class='msgs'>"]
+    parts += [f"<li>{_e(m)}</li>" for m in rec.messages]
+    parts += [f"<li>{_e(z['sentence'])}</li>" for z in rec.zones if not z["collapsed"]]
+    folded = [z for z in rec.zones if z["collapsed"]]
+    if folded:
+        parts.append("<li><details><summary>the other zones (they do not decide the verdict)</summary><ul>"
+                     + "".join(f"<li>{_e(z['sentence'])}</li>" for z in folded) + "</ul></details></li>")
     parts.append("</ul>")
     if s.get("notes"):
         parts.append("<h3>Notes</h3><ul class='notes'>" + "".join(f"<li>{_e(n)}</li>" for n in s["notes"]) + "</ul>")
@@ -322,7 +333,7 @@ def _snapshot_section(i: int, s: dict, sa, pngs: dict, several: bool) -> list:
     parts.append(_table(_resolution_rows(s), ["parameter", "value", "unit", "source"], left=(0, 3)))
     parts += _gas_tables(s)
     parts += _clump_section(s["clumps"], sa.clumps)
-    parts += _advice_section(s)
+    parts += _advice_section(s, sa)
     parts += _figure_section(i, s, sa, pngs)
     return parts
 

@@ -55,7 +55,10 @@ def test_recommended_h_min_is_eq_11_at_the_highest_recomputed_density(large):
     expected = 8.3 * (0.752 / 0.74) ** (1 / 3) * (large.recommendations["n_H_max_recomputed_cm3"] / 1e4) ** (-1 / 3)
     assert large.recommendations["h_min_max_pc"] == pytest.approx(expected, rel=0.02)
     assert large.recommendations["h_min_max_pc"] < large.resolution["h_min_pc"]
-    assert f"{large.recommendations['h_min_max_pc']:.3g}" in large.verdict
+    # issue 27: that density is the collapse itself, a diagnostic sentence, not the verdict's recommendation
+    assert f"{large.recommendations['h_min_max_pc']:.3g}" not in large.verdict
+    assert any(f"h_min would have to be < {large.recommendations['h_min_max_pc']:.3g} pc" in m
+               for m in large.recommendations["messages"])
 
 
 def test_tiny_h_min_run_has_equal_stored_and_recomputed_zone_masses(small):

@@ -123,7 +123,8 @@ def test_manifest_records_the_originals_in_shared():
     still present (the development machine), their digests must be the ones MANIFEST.json records,
     so the manifest describes the real outputs and not the copies. A clone has no ../shared and
     skips this; the copies are checked against the manifest above."""
-    differ = [relative for relative in sorted(MANIFEST) if len(set(_digest(SHARED / relative, MANIFEST[relative]))) != 1]
+    from_shared = [r for r in sorted(MANIFEST) if "source" not in MANIFEST[r]]  # "source": copied from elsewhere
+    differ = [relative for relative in from_shared if len(set(_digest(SHARED / relative, MANIFEST[relative]))) != 1]
     assert not differ, f"MANIFEST.json does not describe these originals in {SHARED}: {differ}"
 
 

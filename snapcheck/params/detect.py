@@ -61,6 +61,9 @@ def read_parameters(path, *, code: str | None = None, config=None, kernel: str |
         The file is missing, unreadable, of no known format, or lacks what the criteria need.
     """
     path = Path(path)
+    known = {c.lower(): c for c in gadget.CODES}
+    if code is not None and code.lower() not in known and code.lower() != "swift":
+        raise ParameterFileError(path, f"code {code!r}: one of SWIFT, {', '.join(gadget.CODES)}")
     if code is not None and code.lower() == "swift" or code is None and _is_swift(path):
         params = swift.parse(path)
         if not swift.looks_like_swift(params):
@@ -72,8 +75,5 @@ def read_parameters(path, *, code: str | None = None, config=None, kernel: str |
         options = gadget.parse_config(config)
     else:
         options, _ = gadget.read_config_beside(path)
-    known = {c.lower(): c for c in gadget.CODES}
-    if code is not None and code.lower() not in known:
-        raise ParameterFileError(path, f"code {code!r}: one of SWIFT, {', '.join(gadget.CODES)}")
     return gadget.run_parameters(params, config=options, code=None if code is None else known[code.lower()],
                                  kernel=kernel)

@@ -96,14 +96,16 @@ def _from_resolution(code: str, res, X_H: float, name: str, why: str) -> RunPara
 def from_resolution(resolution, X_H: float, code: str | None = None, name: str = "") -> RunParameters:
     """The run as a :class:`Resolution` alone describes it: the code's rule at its (fixed) softening.
 
-    Without ``code``, the code is read from where the resolution's h_min came from: SWIFT's
-    ``SPH:h_min_ratio``, GADGET-2's ``MinGasHsmlFractional``, GADGET-4's "no minimum"; any other
-    source (a command-line h_min, a preset) gives the physical h_min. A snapshot's run is better
+    Without ``code``, the code is read from where the resolution's values came from: SWIFT's
+    ``SPH:`` parameters (``SPH:h_min_ratio``, ``SPH:resolution_eta``), GADGET-2's
+    ``MinGasHsmlFractional``, GADGET-4's "no minimum"; other sources (the command line, a preset)
+    give the physical h_min. A snapshot's run is better
     described by :func:`run_parameters_of`, which reads its parameters.
     """
     if code is None:
         source = str(resolution.sources.get("h_min", ""))
-        code = ("SWIFT" if ("h_min_ratio" in source or "h-min-ratio" in source) else
+        swift_names = any("SPH:" in str(v) for v in resolution.sources.values())  # SWIFT's Section:name
+        code = ("SWIFT" if ("h_min_ratio" in source or "h-min-ratio" in source or swift_names) else
                 "Gadget-2" if "MinGasHsmlFractional =" in source else "Gadget-4" if "Gadget-4" in source else "unknown")
     return _from_resolution(code, resolution, float(X_H), name, "")
 

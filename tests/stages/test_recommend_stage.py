@@ -153,7 +153,7 @@ def test_the_unwired_stage_falls_back_to_the_resolution_source(large):
 @pytest.mark.xfail(strict=True, reason="needs the wiring of the h27 report: finish_audit passes run= and zones=, "
                    "SnapshotAudit._recommendations_entry passes the new keys (remove this marker with it)")
 def test_summary_json_carries_the_recommendation_of_the_whole_run(cosmo):
-    """z = 9 is ok, but its summary still states the run's parameter, and the zone table's sentences."""
+    """z = 2.5 (flagged): summary.json states the bound of the whole run (at z <= 4), and a sentence per zone."""
     rec = cosmo["snap_0003"][1].summary()["recommendations"]
     assert rec["headline"] == "set `SPH:h_min_ratio` <= 0.0235 (h_min <= 109 pc at z <= 4)"
     assert rec["parameter"]["at_redshift"] == pytest.approx(4.0) and len(rec["zones"]) == 5

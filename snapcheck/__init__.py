@@ -22,7 +22,7 @@ Pre-flight of a run's parameter file
 Clumps
     clumps (subpackage), find_clumps
 Audit
-    audit, AuditResult
+    audit, AuditOptions, AuditResult, pipeline (subpackage)
 Errors
     SnapcheckError and its subclasses in :mod:`snapcheck.errors`
 
@@ -72,8 +72,10 @@ _LAZY = {
     # synthetic snapshots
     "synth": "snapcheck.synth:",
     # audit
-    "audit": "snapcheck.auditing:audit",
-    "AuditResult": "snapcheck.auditing:AuditResult",
+    "audit": "snapcheck.pipeline:audit",
+    "AuditResult": "snapcheck.pipeline:AuditResult",
+    "AuditOptions": "snapcheck.options:AuditOptions",
+    "pipeline": "snapcheck.pipeline:",
     # units and errors
     "units": "snapcheck.units:",
     "errors": "snapcheck.errors:",

@@ -89,6 +89,7 @@ from ..units import DEFAULT_ETA, X_H, format_number
 from . import zones as _zones
 from .jeans import WENDLAND_SUPPORT_PER_EPS
 from .resolution import Resolution
+from .zones import DEFAULT_N_SIM_MAX_CM3
 
 __all__ = [
     "SofteningRule", "AdaptiveSoftening", "HMinRule", "RunParameters", "ParameterAdvice", "advise",
@@ -96,8 +97,6 @@ __all__ = [
     "DEFAULT_N_SIM_MAX_CM3", "DEFAULT_N_MAX_SUBK_CM3",
 ]
 
-DEFAULT_N_SIM_MAX_CM3 = 1e4
-"""n_sim,max [cm^-3] when the user gives none: the reference density of eq. (11)."""
 DEFAULT_N_MAX_SUBK_CM3 = 10.0
 """n_max,subk [cm^-3] of eq. (13) when the user gives none: the paper's reference density."""
 

@@ -303,7 +303,9 @@ def run_parameters(params: Parameters, *, config: dict | None = None, code: str 
         if fmt == 3 and not path.suffix:
             path = path.with_name(path.name + ".hdf5")
         if fmt == 3 or path.suffix in (".hdf5", ".h5"):
-            mass, mass_src = ics.gadget_gas_mass(path, mass_g, little_h)
+            units = {"length": params.number("UnitLength_in_cm", positive=True), "mass": mass_g,
+                     "velocity": params.number("UnitVelocity_in_cm_per_s", 1e5, positive=True)}
+            mass, mass_src = ics.gadget_gas_mass(path, units, little_h)
         else:
             mass_src = f"not known: the initial conditions {ic_name} are not HDF5 (ICFormat {fmt:g})"
     sources["particle_mass"] = mass_src

@@ -61,7 +61,6 @@ SWIFT_DEFAULT_KERNEL = "cubic_spline"
 
 _FLT_MAX = 3.4028234663852886e38
 _PC_CM = float(unyt.unyt_quantity(1.0, "pc").to("cm"))
-_MSUN_G = float(unyt.unyt_quantity(1.0, "Msun").to("g"))
 _OUTPUT_KINDS = {"redshift": "redshift", "scale factor": "a", "scale-factor": "a", "time": "time"}
 
 
@@ -249,7 +248,7 @@ def run_parameters(params: Parameters, *, directory=None, kernel: str | None = N
         params.require(key, "SWIFT needs the InternalUnitSystem section (not a SWIFT parameter file?)")
     if not any(k.startswith("SPH:") for k in params.keys()):
         raise ParameterFileError(file, "no SPH section: a run without SPH gas, so no smoothing length to check")
-    mass_g = params.number("InternalUnitSystem:UnitMass_in_cgs", positive=True)
+    params.number("InternalUnitSystem:UnitMass_in_cgs", positive=True)
     length_pc = params.number("InternalUnitSystem:UnitLength_in_cgs", positive=True) / _PC_CM
     cosmological = "Cosmology:a_begin" in params
     softening, notes = _softening(params, length_pc, cosmological)
@@ -288,7 +287,7 @@ def run_parameters(params: Parameters, *, directory=None, kernel: str | None = N
         scale_factors, sources["outputs"] = _outputs(params, directory, a_begin, a_end)
     mass, mass_src = None, "not known"
     if read_ics:
-        mass, mass_src = ics.swift_gas_mass(params, directory, mass_g)
+        mass, mass_src = ics.swift_gas_mass(params, directory)
     sources["particle_mass"] = mass_src
     return RunParameters("SWIFT", HMinRule.swift(ratio, kernel_name), softening, mass, kernel_name, eta,
                          scale_factors, adaptive, x_h, sources, tuple(notes), name or Path(file).name)
@@ -298,7 +297,3 @@ def read(path, *, kernel: str | None = None) -> RunParameters:
     """Read a SWIFT parameter file: :func:`parse` then :func:`run_parameters`."""
     return run_parameters(parse(path), kernel=kernel)
 
-
-def msun_per_internal_mass(params: Parameters) -> float:
-    """Msun per internal mass unit of a SWIFT parameter set."""
-    return params.number("InternalUnitSystem:UnitMass_in_cgs", positive=True) / _MSUN_G

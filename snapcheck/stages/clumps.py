@@ -9,6 +9,8 @@ import numpy as np
 import pandas as pd
 import unyt
 
+from ..clumps import find_clumps, select_formed_stars
+from ..clumps.centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
 from ..errors import FieldNotFoundError
 from ..units import to_internal
 
@@ -21,6 +23,9 @@ REFERENCE_MIN_MEMBERS = 50
 """FoF minimum membership of the paper for m_B = 1e5 Msun (sec. 4)."""
 MIN_STARS_FOR_CENTRE = 10
 """The galaxy centre is found on the formed stars when there are at least this many, else on the gas."""
+CLUMP_STAR_COLUMNS = ("coordinates", "masses", "particle_ids", "birth_times", "birth_scale_factors",
+                      "birth_densities", "birth_temperatures")
+"""Stored star columns the clump catalogue uses (:func:`snapcheck.clumps.find_clumps`)."""
 
 
 def default_min_members(particle_mass_Msun: float) -> int:
@@ -135,8 +140,6 @@ def _centre(snap, stars, formed, centre_pc, boxsize):
     The subsample of large sets is keyed by particle ID when the set has IDs (as in a chunked
     audit, :mod:`snapcheck.scale.stars`, so both pick the same particles).
     """
-    from ..clumps.centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
-
     if centre_pc is not None:
         return np.asarray(centre_pc, float).reshape(3), None
     use_stars = formed is not None and int(formed.sum()) >= MIN_STARS_FOR_CENTRE
@@ -171,7 +174,7 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
     workers : int, optional
     members : ParticleSet or dict, optional
         Only the stars of the clumps (formed stars in FoF groups of at least ``min_members``),
-        e.g. gathered from a FoF across chunks (:func:`snapcheck.scale.audit.clump_members`): the
+        e.g. gathered from a FoF across chunks (:func:`snapcheck.scale.runner.clump_members`): the
         catalogue is computed from them (FoF groups are connected components, so the FoF of the
         members alone gives the same groups); the centre and counts still come from ``snap``
         unless given.
@@ -182,8 +185,6 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
         With ``centre_pc``: the note of a centre found elsewhere (:func:`centre_note`, e.g. a
         chunked audit's gas centre), placed where the centre found here would put its own.
     """
-    from ..clumps import find_clumps, select_formed_stars
-
     stars = stars_or_none(snap)
     boxsize = snap.boxsize if getattr(snap, "periodic", False) else None
     notes, formed, include_initial = [], None, False

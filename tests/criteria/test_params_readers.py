@@ -6,12 +6,12 @@ codes' rules (snapcheck.criteria.run_parameters, with file and line of each code
 
 import math
 
-import h5py
 import numpy as np
 import pytest
 import unyt
 
 from snapcheck.errors import MissingResolutionError, ParameterFileError
+from snapcheck.io.write import write_swift
 from snapcheck.params import check_parameters, read_parameters
 from snapcheck.params import gadget as gadget_params
 from snapcheck.params import swift as swift_params
@@ -115,16 +115,25 @@ def test_adaptive_softening_only_when_its_limits_differ_from_swifts_defaults(tmp
 
 
 def test_initial_conditions_give_the_particle_mass_with_h_factors_and_generated_gas(tmp_path):
-    ics = tmp_path / "ics.hdf5"
-    with h5py.File(ics, "w") as f:
-        f.create_dataset("PartType1/Masses", data=np.full(8, 1e-3))        # 1e7 Msun of dark matter
+    rng = np.random.default_rng(3)
+    box = {"coordinates": unyt.unyt_array(rng.random((8, 3)), "kpc"), "smoothing_lengths": unyt.unyt_array(
+        np.full(8, 0.1), "kpc")}
+    write_swift(tmp_path / "ics.hdf5", boxsize=1 * unyt.kpc, softening=200 * unyt.pc,
+                gas={**box, "masses": unyt.unyt_array(np.full(8, 1e5), "Msun")},
+                dark_matter={"coordinates": box["coordinates"], "masses": unyt.unyt_array(np.full(8, 1e7), "Msun")})
     text = (SWIFT_MINIMAL.replace("Gravity:\n", "Cosmology:\n  h: 0.7\n  a_begin: 0.1\n  a_end: 1.0\n  Omega_cdm: 0.25\n"
                                   "  Omega_b: 0.05\nGravity:\n  comoving_baryon_softening: 1.0\n")
             + "InitialConditions:\n  file_name: ics.hdf5\n  cleanup_h_factors: 1\n  generate_gas_in_ics: 1\n")
     run = read_parameters(write(tmp_path, "p.yml", text))
     # m_gas = m_DM / h x Omega_b / Omega_m (SWIFT src/space.c:1974-1975)
-    assert run.particle_mass_Msun == pytest.approx(1e-3 * 1.98841e43 / 1.98841586e33 / 0.7 * 0.05 / 0.30, rel=1e-9)
+    assert run.particle_mass_Msun == pytest.approx(1e7 / 0.7 * 0.05 / 0.30, rel=1e-9)
     assert "generate_gas_in_ics" in run.sources["particle_mass"] and "cleanup_h_factors" in run.sources["particle_mass"]
+    plain = read_parameters(write(tmp_path, "q.yml", SWIFT_MINIMAL + "InitialConditions:\n  file_name: ics.hdf5\n"))
+    assert plain.particle_mass_Msun == pytest.approx(1e5, rel=1e-9)
+    # ICs snapcheck cannot read: the reason, and the pre-flight asks for the mass
+    (tmp_path / "bad.hdf5").write_bytes(b"not hdf5")
+    bad = read_parameters(write(tmp_path, "b.yml", SWIFT_MINIMAL + "InitialConditions:\n  file_name: bad.hdf5\n"))
+    assert bad.particle_mass_Msun is None and "the initial conditions cannot be read" in bad.sources["particle_mass"]
 
 
 # ---- the fixtures' own parameter files ---------------------------------------------------------

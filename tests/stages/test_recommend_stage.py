@@ -2,7 +2,7 @@
 
 The stage runs on the gas partials of real audits (fixtures/swift, swift_cosmo, gadget4) with the
 run described by the snapshot's own /Parameters (snapcheck.params.run_parameters_of), as
-``auditing.finish_audit`` calls it once wired (see the report of this change); its headline must be
+``snapcheck.pipeline.audit.finish`` calls it once wired (see the report of this change); its headline must be
 ``snapcheck criteria --params`` of the same run.
 """
 
@@ -18,7 +18,7 @@ pytestmark = pytest.mark.slow   # each module fixture audits a real snapshot
 
 
 def _stage(snap, audit, **kw):
-    """The stage as finish_audit runs it, with the run from the snapshot's parameters and the zone table."""
+    """The stage as pipeline.audit.finish runs it, with the run from the snapshot's parameters and the zone table."""
     info, gas = audit.info, audit.gas
     return recommend(info.resolution, nH_max_recomputed_cm3=gas.nH_max_recomputed,
                      zone_mass_recomputed_Msun=gas.zone_mass_Msun("recomputed"), X_H=info.X_H,
@@ -145,13 +145,13 @@ def test_an_overridden_h_min_is_described_by_the_audits_resolution(large):
 
 
 def test_the_unwired_stage_falls_back_to_the_resolution_source(large):
-    """Before finish_audit passes ``run=``, a SWIFT snapshot's h_min source still names SPH:h_min_ratio."""
+    """Before pipeline.audit.finish passes ``run=``, a SWIFT snapshot's h_min source still names SPH:h_min_ratio."""
     snap, audit = large
     assert audit.advice.headline == _stage(snap, audit).headline
 
 
-@pytest.mark.xfail(strict=True, reason="needs the wiring of the h27 report: finish_audit passes run= and zones=, "
-                   "SnapshotAudit._recommendations_entry passes the new keys (remove this marker with it)")
+@pytest.mark.xfail(strict=True, reason="needs the wiring of the h27 report: pipeline.audit.finish passes run= and zones=, "
+                   "pipeline.result.SnapshotAudit._recommendations_entry passes the new keys (remove this marker with it)")
 def test_summary_json_carries_the_recommendation_of_the_whole_run(cosmo):
     """z = 2.5 (flagged): summary.json states the bound of the whole run (at z <= 4), and a sentence per zone."""
     rec = cosmo["snap_0003"][1].summary()["recommendations"]

@@ -25,6 +25,7 @@ PACKAGES = [
     ("snapcheck", "The names most scripts need, resolved on first use."),
     ("snapcheck.io", "Reading snapshots: detection, lazy columns with units, the row reader, writers."),
     ("snapcheck.criteria", "The paper's physics: resolution parameters, Jeans scales, zones, recommendations."),
+    ("snapcheck.params", "Run parameter files read without a snapshot: the pre-flight check."),
     ("snapcheck.sph", "SPH kernels and the density recomputation."),
     ("snapcheck.clumps", "Friends-of-friends and the clump catalogue."),
     ("snapcheck.geometry", "Periodic geometry and regions."),

@@ -65,9 +65,9 @@ def main(argv=None) -> int:
         extra = time.perf_counter() - t1
         print(f"  {'report':10s} {extra:8.2f} s  ({args.report})")
     print(f"total {total + extra:.1f} s (target < 120 s on 2 cores)")
-    print(f"zone mass stored {s.zone_mass_stored_Msun:.3g} Msun, recomputed {s.zone_mass_recomputed_Msun:.3g} Msun; "
-          f"clumps {s.clump_counts}")
-    print(f"verdict: {s.verdict}")
+    print(f"zone mass stored {s.gas.zone_mass_Msun('stored'):.3g} Msun, recomputed {s.gas.zone_mass_Msun('recomputed'):.3g} Msun; "
+          f"clumps {s.clumps.counts}")
+    print(f"verdict: {s.verdict.sentence}")
     return 0
 
 

@@ -183,8 +183,8 @@ def run_mode(mode, path):
         s = snapcheck.audit(path, **kw).snapshots[0]
         out["audit_s"] = time.time() - t
         hist = s.gas.phase["recomputed"].mass_Msun
-        out.update(n_groups=int(s.clump_counts["count"]), chunks=int(s.engine["chunks"]),
-                   zone_mass_recomputed=float(s.zone_mass_recomputed_Msun), timings=s.timings)
+        out.update(n_groups=int(s.clumps.counts["count"]), chunks=int(s.engine["chunks"]),
+                   zone_mass_recomputed=float(s.gas.zone_mass_Msun("recomputed")), timings=s.timings)
         out["peak_bytes"] = _peaks_and_close(client)
     elif mode == "inmem":
         from snapcheck.clumps import fof

@@ -204,12 +204,12 @@ def run(args) -> int:
         write_json(summary, args.json)
     if args.fail_if_zone_mass is not None:
         limit = float(args.fail_if_zone_mass.to_value("Msun"))
-        over = [s for s in result.snapshots if s.zone_mass_recomputed_Msun > limit]
+        over = [s for s in result.snapshots if s.gas.zone_mass_Msun("recomputed") > limit]
         if over:
             if not args.quiet:
-                names = ", ".join(f"{s.name} ({format_number(s.zone_mass_recomputed_Msun, unit='Msun')})"
+                names = ", ".join(f"{s.name} ({format_number(s.gas.zone_mass_Msun('recomputed'), unit='Msun')})"
                                   for s in over)
                 print(f"snapcheck: runaway-zone gas mass above {format_number(limit, unit='Msun')} in {names}",
                       file=sys.stderr)
             return 3
-    return 4 if result.undetermined else 0
+    return 4 if result.verdict.undetermined else 0

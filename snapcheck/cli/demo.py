@@ -123,8 +123,8 @@ def density_comparison(snap) -> dict:
 
 def _comparison_from_audit(snapshot_audit) -> dict:
     """The same numbers as :func:`density_comparison`, from arrays the audit already computed."""
-    return _ratio_statistics(snapshot_audit.nH_stored, snapshot_audit.nH_recomputed,
-                             snapshot_audit.fraction_at_h_min_number)
+    arrays = snapshot_audit.arrays
+    return _ratio_statistics(arrays.nH_stored, arrays.nH_recomputed, snapshot_audit.gas.fraction_at_h_min_number)
 
 
 def _ratio_statistics(nH_stored, nH_recomputed, fraction_at_h_min: float) -> dict:
@@ -154,19 +154,14 @@ def _run_pairs(args):
 
 def _stage_report(writer, result):
     """Stage the report files of ``result`` in ``writer`` (moved in when the transaction ends)."""
-    from ..report import csv as _csv
-    from ..report import figure_filename, render_pngs
-    from ..report.html import render_html
-    from ..report.json_summary import summary_text
+    from ..report import report_files
 
-    pngs = render_pngs(result)
-    for key, png in pngs.items():
-        writer.path(f"figures/{figure_filename(result, key)}").write_bytes(png)
-    writer.path("summary.json").write_text(summary_text(result.summary), encoding="utf-8")
-    writer.path("clumps.csv").write_text(_csv.clumps_csv(result), encoding="utf-8")
-    writer.path("zones.csv").write_text(_csv.zones_csv(result), encoding="utf-8")
-    writer.path("snapshots.csv").write_text(_csv.snapshots_csv(result), encoding="utf-8")
-    writer.path("index.html").write_text(render_html(result, pngs), encoding="utf-8")
+    for rel, data in report_files(result).items():
+        path = writer.path(rel)
+        if isinstance(data, bytes):
+            path.write_bytes(data)
+        else:
+            path.write_text(data, encoding="utf-8")
     return writer.directory / "index.html"
 
 
@@ -240,7 +235,7 @@ def run(args) -> int:
             result = snapcheck.audit(snaps, progress=progress)
             _note_star_formation(result, args)
             report = _stage_report(writer, result)
-            by_file = {os.path.abspath(a.filename): a for a in result.snapshots}
+            by_file = {os.path.abspath(a.info.filename): a for a in result.snapshots}
             finals = {label: by_file[os.path.abspath(paths[label][-1])] for label in labels}
             # the audit has recomputed every density already: reuse its arrays
             comparison = {label: _comparison_from_audit(a) for label, a in finals.items()}
@@ -266,13 +261,13 @@ def _describe(paths) -> str:
 
 def clump_numbers(snapshot_audit) -> dict:
     """Stars formed, clumps and the mass in them for one audited snapshot (Msun)."""
-    c = snapshot_audit.clumps
-    formed = float(np.sum(snapshot_audit.star_map.get("masses_Msun", np.zeros(0))))
+    c = snapshot_audit.clumps.table
+    formed = float(np.sum(snapshot_audit.figure_data.star_map.get("masses_Msun", np.zeros(0))))
     in_clumps = float(c["mass_Msun"].sum()) if len(c) else 0.0
-    return {"clumps": int(snapshot_audit.clump_counts.get("count", 0)), "clump_mass_Msun": in_clumps,
+    return {"clumps": int(snapshot_audit.clumps.counts.get("count", 0)), "clump_mass_Msun": in_clumps,
             "formed_mass_Msun": formed, "fraction_in_clumps": in_clumps / formed if formed > 0 else 0.0,
-            "zone_recomputed_Msun": float(snapshot_audit.zone_mass_recomputed_Msun),
-            "zone_stored_Msun": float(snapshot_audit.zone_mass_stored_Msun)}
+            "zone_recomputed_Msun": snapshot_audit.gas.zone_mass_Msun("recomputed"),
+            "zone_stored_Msun": snapshot_audit.gas.zone_mass_Msun("stored")}
 
 
 def _print_summary(pairs, comparison, finals, args, report, elapsed):

@@ -6,9 +6,10 @@
 """
 
 from ..options import AuditOptions
+from ..report.runs import same_resolution
 from .audit import STAGES, Clock, audit, finish, open_all
 from .in_memory import run_in_memory
-from .result import AuditResult, SnapshotAudit, same_resolution
+from .result import AuditResult, SnapshotAudit
 
 __all__ = ["audit", "open_all", "finish", "run_in_memory", "AuditResult", "SnapshotAudit", "AuditOptions", "Clock",
            "STAGES", "same_resolution"]

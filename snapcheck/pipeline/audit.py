@@ -304,14 +304,15 @@ def finish(snap, run, options: AuditOptions, *, clock: Clock | None = None) -> S
     clock.done("recommendations")
     zone = crit_zones.runaway_zone(info.resolution, condition_ii=options.condition_ii, X_H=info.X_H)
     method = zone_method(options.condition_ii)
-    drawing, map_notes = figure_data(snap, info, zone, method, clumps,
-                                     star_map_data=None if run.star_map is None else run.star_map(clumps))
+    drawn, map_notes = figure_data(snap, info, zone, method, clumps,
+                                     star_map_data=None if run.star_map is None else run.star_map(clumps),
+                                     arrays=run.arrays)
     clock.done("figures")
-    judgement = judge(info, partials, clumps, advice)
+    verdict = judge(info, partials, clumps, advice)
     notes = (*run.notes, info.x_h_note(), temperature_note(snap), *_zone_notes(options.condition_ii), *clumps.notes,
              *map_notes)
-    return SnapshotAudit(info=info, gas=partials, clumping=clumps, advice=advice, drawing=drawing,
-                         judgement=judgement, condition_ii=options.condition_ii, zone_method=method,
+    return SnapshotAudit(info=info, gas=partials, clumps=clumps, recommendations=advice, figure_data=drawn,
+                         verdict=verdict, condition_ii=options.condition_ii, zone_method=method,
                          arrays=run.arrays, notes=notes, timings=clock.timings,
                          **({"engine": run.engine} if run.engine is not None else {}))
 

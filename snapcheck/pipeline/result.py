@@ -6,66 +6,68 @@ reads: every number of summary.json is a property here, computed from the stages
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-import numpy as np
 import pandas as pd
 
 from .. import __version__
+from ..report import write_report
+from ..report.figures import make_figures
+from ..report.runs import one_run
 from ..stages import ClumpResult, FigureData, GasArrays, GasPartials, Recommendations, SnapshotInfo, Verdict
 from ..stages.text import finite_or_none, jsonable, log_or_none, overall_source
 
-__all__ = ["SnapshotAudit", "AuditResult", "same_resolution"]
+__all__ = ["SnapshotAudit", "AuditResult"]
 
 
-_NO_ARRAY = np.zeros(0)
 
 
 @dataclass(frozen=True)
 class SnapshotAudit:
-    """The audit of one snapshot: one result per stage.
+    """The audit of one snapshot: one result per stage, and how the audit ran.
 
     Attributes
     ----------
     info : SnapshotInfo
-        Stage "read": file, code, time, resolution (with sources), X_H.
+        Stage "read": file, code, time, resolution parameters (with sources), X_H.
     gas : GasPartials
-        Stage "zones": the additive gas summary (zone masses, phase histograms, density ratio...).
-    clumping : ClumpResult
-        Stage "clumps".
-    advice : Recommendations
-        Stage "recommendations": eqs. (11)/(15) and (13) at n_sim,max and at the highest recomputed density.
-    drawing : FigureData
-        Stage "figures": criteria curves and the stellar map.
-    judgement : Verdict
-        Stage "verdict": status, reasons, sentence.
+        Stage "zones": the additive summary of every gas particle (zone masses
+        ``gas.zone_mass_Msun("recomputed")``, phase histograms ``gas.phase``, density ratio
+        ``gas.ratio``...).
+    clumps : ClumpResult
+        Stage "clumps": the catalogue (``clumps.table``, a DataFrame), ``clumps.counts``, the
+        galaxy centre.
+    recommendations : Recommendations
+        Stage "recommendations": eqs. (11)/(15) and (13) at n_sim,max (``.at_n_sim_max``) and at
+        the highest recomputed density (``.at_highest_recomputed``).
+    figure_data : FigureData
+        Stage "figures": criteria curves, the stellar map and the zone-gas map.
+    verdict : Verdict
+        Stage "verdict": ``status`` ("ok", "flagged", "undetermined"), ``sentence``, ``reasons``.
     condition_ii : str
-        How condition (ii) of the runaway zone was evaluated.
+        How condition (ii) of the runaway zone was evaluated ("fit", "root", "exact", "paper_eq10").
     zone_method : str
         How lambda_J,s was computed for the sec. 3.2 zone table ("fit" when condition_ii is
-        "paper_eq10": eq. 10 is an approximation of condition (ii) only).
+        "paper_eq10": eq. 10 approximates condition (ii) only).
     arrays : GasArrays or None
-        Per-particle arrays (in-memory audits only), for figures that still draw from them.
+        Per-particle gas arrays (in-memory audits only; a chunked audit keeps none).
     notes : tuple of str
+        What the reader and the stages want the reader of the report to know.
     timings : dict of str -> float
         Seconds per stage.
     engine : dict
         How the gas stages ran (summary.json "engine"): ``engine`` ("in-memory", "serial" or
         "dask"), ``chunks``, ``workers``, ``region`` (None: the whole snapshot), ``density_tolerance``.
-
-    The flat names of snapcheck 0.1 (``zone_mass_recomputed_Msun``, ``density_ratio``,
-    ``resolution``, ``nH_recomputed``...) are read-only properties computed from these.
     """
 
     info: SnapshotInfo
     gas: GasPartials = field(repr=False)
-    clumping: ClumpResult = field(repr=False)
-    advice: Recommendations = field(repr=False)
-    drawing: FigureData = field(repr=False)
-    judgement: Verdict
+    clumps: ClumpResult = field(repr=False)
+    recommendations: Recommendations = field(repr=False)
+    figure_data: FigureData = field(repr=False)
+    verdict: Verdict
     condition_ii: str = "fit"
     zone_method: str = "fit"
     arrays: GasArrays | None = field(default=None, repr=False)
@@ -73,107 +75,55 @@ class SnapshotAudit:
     timings: dict = field(default_factory=dict)
     engine: dict = field(default_factory=lambda: {"engine": "in-memory", "chunks": 1, "workers": 1, "region": None})
 
-    # --- status ---------------------------------------------------------------------------
-    status = property(lambda self: self.judgement.status, doc='"ok", "flagged" or "undetermined".')
-    flagged = property(lambda self: self.judgement.flagged, doc="Gas in the runaway zone above the threshold.")
-    undetermined = property(lambda self: self.judgement.undetermined, doc="The audit cannot judge.")
-    undetermined_reasons = property(lambda self: list(self.judgement.reasons), doc="Why it cannot judge.")
-    verdict = property(lambda self: self.judgement.sentence, doc="The one-sentence verdict.")
-
-    # --- metadata -------------------------------------------------------------------------
-    filename = property(lambda self: self.info.filename)
-    name = property(lambda self: self.info.name)
-    code = property(lambda self: self.info.code)
-    time_Myr = property(lambda self: self.info.time_Myr)
-    redshift = property(lambda self: self.info.redshift)
-    resolution_obj = property(lambda self: self.info.resolution, doc="The Resolution the audit used.")
+    @property
+    def name(self) -> str:
+        """The snapshot's file name without its directory (the report's label)."""
+        return self.info.name
 
     @property
-    def resolution(self) -> dict:
-        """The Resolution as a dict (``particle_mass_Msun``, ``softening_pc``, ``h_min_pc``...)."""
-        return self.info.resolution.to_dict()
+    def region(self) -> str | None:
+        """The audited region's description, None for the whole snapshot."""
+        return (self.engine or {}).get("region")
 
     @property
-    def resolution_sources(self) -> dict:
-        """Where each resolution parameter comes from (file metadata, preset, command line)."""
-        return dict(self.info.resolution.sources or {})
-
-    # --- gas ------------------------------------------------------------------------------
-    gas_count = property(lambda self: self.gas.count)
-    gas_mass_Msun = property(lambda self: self.gas.mass_Msun)
-    fraction_at_h_min_mass = property(lambda self: self.gas.fraction_at_h_min_mass)
-    fraction_at_h_min_number = property(lambda self: self.gas.fraction_at_h_min_number)
-    zone_mass_stored_Msun = property(lambda self: self.gas.zone_mass_Msun("stored"))
-    zone_mass_recomputed_Msun = property(lambda self: self.gas.zone_mass_Msun("recomputed"))
-    zone_count_stored = property(lambda self: self.gas.zone_count("stored"))
-    zone_count_recomputed = property(lambda self: self.gas.zone_count("recomputed"))
-    zones = property(lambda self: self.gas.zone_table(), doc="The zone table (sec. 3.2 zones and the runaway zone).")
-    density_ratio = property(lambda self: self.gas.ratio.summary())
-    density_ratio_at_h_min = property(lambda self: self.gas.ratio_at_h_min.summary())
-    cumulative = property(lambda self: self.gas.cumulative_curves())
-    phase_histograms = property(lambda self: dict(self.gas.phase),
-                                doc='{"stored", "recomputed"} -> PhaseHistogram (CONTRACT.md item 3).')
-    nH_hmin_cm3 = property(lambda self: self.drawing.zone_nH_min_cm3, doc="n_H,hmin of eq. (8) [cm^-3].")
-    zone_nH_min_cm3 = property(lambda self: self.drawing.zone_nH_min_cm3)
-    zone_boundary = property(lambda self: self.drawing.zone_boundary)
-    jeans_lines = property(lambda self: self.drawing.jeans_lines)
-    star_map = property(lambda self: self.drawing.star_map)
-    nH_stored = property(lambda self: self.arrays.nH_stored if self.arrays else _NO_ARRAY)
-    nH_recomputed = property(lambda self: self.arrays.nH_recomputed if self.arrays else _NO_ARRAY)
-    temperatures = property(lambda self: self.arrays.temperatures if self.arrays else _NO_ARRAY)
-    masses = property(lambda self: self.arrays.masses if self.arrays else _NO_ARRAY)
-    at_h_min = property(lambda self: self.arrays.at_h_min if self.arrays else _NO_ARRAY.astype(bool))
-
-    # --- clumps and recommendations -------------------------------------------------------
-    clumps = property(lambda self: self.clumping.table, doc="The clump catalogue (DataFrame).")
-    clump_counts = property(lambda self: self.clumping.counts)
-    linking_length_pc = property(lambda self: self.clumping.linking_length_pc)
-    min_members = property(lambda self: self.clumping.min_members)
-    centre_pc = property(lambda self: self.clumping.centre_pc)
-    recommendations = property(lambda self: self.advice.to_dict())
-
-    @property
-    def log_zone_mass_stored(self) -> float | None:
-        """log10 of the stored-density zone mass in Msun, None when it is zero (as the paper prints it)."""
-        return log_or_none(self.zone_mass_stored_Msun)
-
-    @property
-    def log_zone_mass_recomputed(self) -> float | None:
-        """log10 of the recomputed-density zone mass in Msun, None when it is zero."""
-        return log_or_none(self.zone_mass_recomputed_Msun)
+    def nH_hmin_cm3(self) -> float:
+        """n_H,hmin of eq. (8) [cm^-3], condition (i) of the runaway zone (inf without h_min)."""
+        return self.figure_data.zone_nH_min_cm3
 
     def summary(self) -> dict:
         """The snapshot's entry of summary.json (keys of report/summary_schema.json)."""
+        info, gas, counts = self.info, self.gas, self.clumps.counts
+        m_stored, m_rec = gas.zone_mass_Msun("stored"), gas.zone_mass_Msun("recomputed")
+        centre = self.clumps.centre_pc
         return {
-            "snapshot": self.filename, "name": self.name, "code": self.code,
-            "time_Myr": finite_or_none(self.time_Myr), "redshift": finite_or_none(self.redshift),
+            "snapshot": info.filename, "name": info.name, "code": info.code,
+            "time_Myr": finite_or_none(info.time_Myr), "redshift": finite_or_none(info.redshift),
             "resolution": self._resolution_entry(),
             "gas": self._gas_entry(),
             "runaway_zone": {
-                "mass_stored_Msun": float(self.zone_mass_stored_Msun),
-                "mass_recomputed_Msun": float(self.zone_mass_recomputed_Msun),
-                "log_mass_stored": self.log_zone_mass_stored, "log_mass_recomputed": self.log_zone_mass_recomputed,
-                "count_stored": int(self.zone_count_stored), "count_recomputed": int(self.zone_count_recomputed),
-                "n_H_min_cm3": finite_or_none(self.zone_nH_min_cm3), "condition_ii": self.condition_ii,
+                "mass_stored_Msun": float(m_stored), "mass_recomputed_Msun": float(m_rec),
+                "log_mass_stored": log_or_none(m_stored), "log_mass_recomputed": log_or_none(m_rec),
+                "count_stored": int(gas.zone_count("stored")), "count_recomputed": int(gas.zone_count("recomputed")),
+                "n_H_min_cm3": finite_or_none(self.nH_hmin_cm3), "condition_ii": self.condition_ii,
                 "zone_table_method": self.zone_method,
             },
-            "zones": [{k: jsonable(v) for k, v in row.items()} for row in self.zones.to_dict(orient="records")],
-            "density_ratio": {**_ratio_entry(self.density_ratio), "at_h_min": _ratio_entry(self.density_ratio_at_h_min)},
-            "clumps": {**self.clump_counts, "linking_length_pc": float(self.linking_length_pc),
-                       "min_members": int(self.min_members)},
+            "zones": [{k: jsonable(v) for k, v in row.items()} for row in gas.zone_table().to_dict(orient="records")],
+            "density_ratio": {**_ratio_entry(gas.ratio.summary()), "at_h_min": _ratio_entry(gas.ratio_at_h_min.summary())},
+            "clumps": {**counts, "linking_length_pc": float(self.clumps.linking_length_pc),
+                       "min_members": int(self.clumps.min_members)},
             "recommendations": self._recommendations_entry(),
-            "verdict": self.verdict, "status": self.status, "undetermined_reasons": self.undetermined_reasons,
-            "flagged": bool(self.flagged),
-            "centre_pc": None if self.centre_pc is None else [float(c) for c in self.centre_pc],
+            "verdict": self.verdict.sentence, "status": self.verdict.status,
+            "undetermined_reasons": list(self.verdict.reasons), "flagged": bool(self.verdict.flagged),
+            "centre_pc": None if centre is None else [float(c) for c in centre],
             "notes": [str(n) for n in self.notes],
             "timings_s": {k: round(float(v), 4) for k, v in self.timings.items()},
             "engine": {k: jsonable(v) for k, v in self.engine.items()},
         }
 
     def _resolution_entry(self) -> dict:
-        res = self.resolution
+        res = self.info.resolution.to_dict()
         res.pop("source", None)
-        sources = self.resolution_sources
+        sources = dict(self.info.resolution.sources or {})
         res["source"] = overall_source(sources)
         res["sources"] = {str(k): str(v) for k, v in sources.items()}
         return {k: jsonable(v) for k, v in res.items()}
@@ -187,7 +137,7 @@ class SnapshotAudit:
                 "nonconverged_mass_Msun": float(g.nonconverged_mass_Msun)}
 
     def _recommendations_entry(self) -> dict:
-        r = self.recommendations
+        r = self.recommendations.to_dict()
         return {"h_min_max_pc": finite_or_none(r["h_min_max_pc"]),
                 "softening_min_subk_pc": finite_or_none(r["softening_min_subk_pc"]),
                 "n_H_max_recomputed_cm3": finite_or_none(r["n_H_max_recomputed_cm3"]),
@@ -199,18 +149,26 @@ def _ratio_entry(d: dict) -> dict:
     return {k: (int(v) if k == "count" else finite_or_none(v)) for k, v in d.items()}
 
 
-def same_resolution(a: SnapshotAudit, b: SnapshotAudit) -> bool:
-    """Same particle mass, softening and h_min (to 1e-6 relative)."""
-    for k in ("particle_mass_Msun", "softening_pc", "h_min_pc"):
-        x, y = a.resolution.get(k), b.resolution.get(k)
-        if x is None or y is None or not math.isclose(float(x), float(y), rel_tol=1e-6, abs_tol=1e-12):
-            return False
-    return True
-
-
-def empty_frame_like(frames) -> pd.DataFrame:
-    frames = list(frames)
-    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+def _combined_verdict(snaps: list) -> Verdict:
+    if len(snaps) == 1:
+        return snaps[0].verdict
+    unsure = [s for s in snaps if s.verdict.undetermined]
+    bad = [s for s in snaps if s.verdict.flagged]
+    status = "undetermined" if unsure else "flagged" if bad else "ok"
+    reasons = tuple(f"{s.name}: {r}" for s in unsure for r in s.verdict.reasons)
+    head = ""
+    if unsure:
+        head = (f"The audit cannot judge {len(unsure)} of {len(snaps)} snapshots ("
+                + "; ".join(f"{s.name}: {', '.join(s.verdict.reasons)}" for s in unsure) + "). ")
+    if not bad:
+        judged = len(snaps) - len(unsure)
+        if not judged:
+            return Verdict(status, head.strip(), reasons)
+        return Verdict(status, head + (f"None of the {judged} judged snapshots has gas in the runaway collapse zone: "
+                                       "h_min is small enough in every one."), reasons)
+    worst = max(bad, key=lambda s: s.gas.zone_mass_Msun("recomputed"))
+    return Verdict(status, head + (f"{len(bad)} of {len(snaps)} snapshots have gas in the runaway collapse zone; "
+                                   f"worst: {worst.name}: {worst.verdict.sentence}"), reasons)
 
 
 class AuditResult:
@@ -220,6 +178,11 @@ class AuditResult:
     ----------
     snapshots : list of SnapshotAudit
         One entry per audited snapshot, in the order given.
+    settings : dict
+        The audit's options, as summary.json records them.
+    verdict : Verdict
+        Of all snapshots: ``status`` "undetermined" if any snapshot is, else "flagged" if any is,
+        else "ok"; one ``sentence`` for the whole report.
     summary : dict
         The content of summary.json: ``{"snapcheck_version", "verdict", "status", "snapshots": [...]}``.
     tables : dict of pandas.DataFrame
@@ -228,8 +191,9 @@ class AuditResult:
     figures : dict of matplotlib.figure.Figure
         The report's figures, drawn on first access by :mod:`snapcheck.report.figures`.
     same_run : bool
-        Whether the snapshots look like outputs of one run (same code, same resolution
-        parameters, distinct times; the gas count may fall as stars form): the report then adds a time series.
+        Whether the snapshots look like outputs of one run (:func:`one_run`: same code, same
+        resolution parameters, or for a cosmological run the same particle mass and h_min_ratio;
+        distinct times): the report then adds a time series.
     """
 
     def __init__(self, snapshots: Sequence[SnapshotAudit], *, settings: dict | None = None):
@@ -237,43 +201,10 @@ class AuditResult:
         self.settings = dict(settings or {})
         self._figures = None
 
-    # --- numbers -------------------------------------------------------------------------
     @property
-    def flagged(self) -> bool:
-        """Whether any snapshot has gas in the runaway collapse zone above the flag threshold."""
-        return any(s.flagged for s in self.snapshots)
-
-    @property
-    def undetermined(self) -> bool:
-        """Whether the audit could not judge at least one snapshot (too few gas particles, unconverged densities)."""
-        return any(s.undetermined for s in self.snapshots)
-
-    @property
-    def status(self) -> str:
-        """``"undetermined"`` if any snapshot is, else ``"flagged"`` if any is, else ``"ok"``."""
-        return "undetermined" if self.undetermined else "flagged" if self.flagged else "ok"
-
-    @property
-    def verdict(self) -> str:
-        """One sentence for the whole report."""
-        snaps = self.snapshots
-        if len(snaps) == 1:
-            return snaps[0].verdict
-        unsure = [s for s in snaps if s.undetermined]
-        bad = [s for s in snaps if s.flagged]
-        head = ""
-        if unsure:
-            head = (f"The audit cannot judge {len(unsure)} of {len(snaps)} snapshots ("
-                    + "; ".join(f"{s.name}: {', '.join(s.undetermined_reasons)}" for s in unsure) + "). ")
-        if not bad:
-            judged = len(snaps) - len(unsure)
-            if not judged:
-                return head.strip()
-            return head + (f"None of the {judged} judged snapshots has gas in the runaway collapse zone: "
-                           "h_min is small enough in every one.")
-        worst = max(bad, key=lambda s: s.zone_mass_recomputed_Msun)
-        return head + (f"{len(bad)} of {len(snaps)} snapshots have gas in the runaway collapse zone; "
-                       f"worst: {worst.name}: {worst.verdict}")
+    def verdict(self) -> Verdict:
+        """The verdict of the whole audit (see the class docstring)."""
+        return _combined_verdict(self.snapshots)
 
     @property
     def same_run(self) -> bool:
@@ -281,20 +212,21 @@ class AuditResult:
         if len(self.snapshots) < 2:
             return False
         first = self.snapshots[0]
-        times = [s.time_Myr for s in self.snapshots]
+        times = [s.info.time_Myr for s in self.snapshots]
         if any(t is None for t in times) or len(set(times)) != len(times):
             return False
-        return all(s.code == first.code and s.gas_count > 0 and same_resolution(s, first) for s in self.snapshots[1:])
+        return all(s.gas.count > 0 and one_run(s, first) for s in self.snapshots[1:])
 
     @property
     def summary(self) -> dict:
         """The summary.json document."""
+        verdict = self.verdict
         return {
             "snapcheck_version": __version__,
-            "verdict": self.verdict,
-            "status": self.status,
-            "flagged": self.flagged,
-            "undetermined": self.undetermined,
+            "verdict": verdict.sentence,
+            "status": verdict.status,
+            "flagged": any(s.verdict.flagged for s in self.snapshots),
+            "undetermined": verdict.undetermined,
             "same_run": self.same_run,
             "settings": {k: jsonable(v) for k, v in self.settings.items()},
             "snapshots": [s.summary() for s in self.snapshots],
@@ -304,8 +236,9 @@ class AuditResult:
     def tables(self) -> dict:
         """The report's tables as DataFrames: ``snapshots``, ``zones``, ``clumps``."""
         rows = [_table_row(s) for s in self.snapshots]
-        zones = [z.assign(snapshot=s.name)[["snapshot", *z.columns]] for s in self.snapshots for z in [s.zones]]
-        clumps = [c.assign(snapshot=s.name)[["snapshot", *c.columns]] for s in self.snapshots for c in [s.clumps]]
+        zones = [z.assign(snapshot=s.name)[["snapshot", *z.columns]] for s in self.snapshots
+                 for z in [s.gas.zone_table()]]
+        clumps = [c.assign(snapshot=s.name)[["snapshot", *c.columns]] for s in self.snapshots for c in [s.clumps.table]]
         return {
             "snapshots": pd.DataFrame(rows),
             "zones": pd.concat(zones, ignore_index=True) if zones else pd.DataFrame(),
@@ -317,13 +250,11 @@ class AuditResult:
     def figures(self) -> dict:
         """The report's figures (matplotlib Figures by name), drawn once on first access."""
         if self._figures is None:
-            from ..report.figures import make_figures
-
             self._figures = make_figures(self)
         return self._figures
 
     def write_report(self, directory, *, json_target: str | None = None) -> Path:
-        """Write index.html, summary.json, clumps.csv, zones.csv, snapshots.csv and figures/*.png to ``directory``.
+        """Write index.html, summary.json, clumps.csv, zones.csv, snapshots.csv and figures/ to ``directory``.
 
         Parameters
         ----------
@@ -338,26 +269,29 @@ class AuditResult:
         pathlib.Path
             The path of index.html.
         """
-        from ..report import write_report
-
         return write_report(self, directory, json_target=json_target)
 
     def __repr__(self) -> str:
-        return f"AuditResult({len(self.snapshots)} snapshot(s), status={self.status!r}, verdict={self.verdict!r})"
+        v = self.verdict
+        return f"AuditResult({len(self.snapshots)} snapshot(s), status={v.status!r}, verdict={v.sentence!r})"
 
 
 def _table_row(s: SnapshotAudit) -> dict:
     """One row of the comparison table (snapshots.csv)."""
-    rec, res = s.recommendations, s.resolution
+    res, counts = s.info.resolution.to_dict(), s.clumps.counts
+    ratio = s.gas.ratio.summary()
+    hi, user = s.recommendations.at_highest_recomputed, s.recommendations.at_n_sim_max
     return {
-        "snapshot": s.name, "code": s.code, "time_Myr": s.time_Myr,
+        "snapshot": s.name, "code": s.info.code, "time_Myr": s.info.time_Myr,
         "particle_mass_Msun": res.get("particle_mass_Msun"), "softening_pc": res.get("softening_pc"),
-        "h_min_pc": res.get("h_min_pc"), "n_H_hmin_cm3": s.nH_hmin_cm3, "fraction_at_h_min": s.fraction_at_h_min_mass,
-        "zone_mass_stored_Msun": s.zone_mass_stored_Msun, "zone_mass_recomputed_Msun": s.zone_mass_recomputed_Msun,
-        "density_ratio_median": s.density_ratio.get("median"), "density_ratio_p99": s.density_ratio.get("p99"),
-        "clumps": s.clump_counts.get("count", 0), "clumps_outside_centre": s.clump_counts.get("count_outside_centre", 0),
-        "clumps_massive": s.clump_counts.get("count_massive", 0),
-        "h_min_max_pc": rec.get("h_min_max_pc"), "softening_min_subk_pc": rec.get("softening_min_subk_pc"),
-        "h_min_max_at_n_sim_max_pc": rec["at_n_sim_max"]["h_min_max_pc"],
-        "flagged": s.flagged, "status": s.status,
+        "h_min_pc": res.get("h_min_pc"), "n_H_hmin_cm3": s.nH_hmin_cm3,
+        "fraction_at_h_min": s.gas.fraction_at_h_min_mass,
+        "zone_mass_stored_Msun": s.gas.zone_mass_Msun("stored"),
+        "zone_mass_recomputed_Msun": s.gas.zone_mass_Msun("recomputed"),
+        "density_ratio_median": ratio.get("median"), "density_ratio_p99": ratio.get("p99"),
+        "clumps": counts.get("count", 0), "clumps_outside_centre": counts.get("count_outside_centre", 0),
+        "clumps_massive": counts.get("count_massive", 0),
+        "h_min_max_pc": hi.h_min_max_pc, "softening_min_subk_pc": hi.softening_min_subk_pc,
+        "h_min_max_at_n_sim_max_pc": user.h_min_max_pc,
+        "flagged": s.verdict.flagged, "status": s.verdict.status,
     }

@@ -1,39 +1,80 @@
-"""Write an audit as a report: index.html, summary.json, clumps.csv, zones.csv, figures/*.png.
+"""Write an audit as a report: index.html, summary.json, clumps.csv, zones.csv, figures/ (PNG and PDF).
 
 The report draws and formats what :func:`snapcheck.audit` computed and computes nothing new.
 
-Modules: :mod:`.figures` (matplotlib panels and figures), :mod:`.html` (the self-contained page),
-:mod:`.json_summary` (summary.json and its schema), :mod:`.csv` (the tables).
+Modules: :mod:`.figures` (the report's figures), :mod:`.layout` (their layout in inches),
+:mod:`.criteria_plane` (the density-temperature plane of a Resolution), :mod:`.runs` (which
+snapshots are one run), :mod:`.html` (the self-contained page), :mod:`.json_summary`
+(summary.json and its schema), :mod:`.csv` (the tables).
 """
 
 from __future__ import annotations
 
 import io
+import sys
 from pathlib import Path
 
-__all__ = ["write_report", "render_pngs", "REPORT_FILES"]
+from .. import outputs
+from . import csv as _csv
+from .html import render_html
+from .json_summary import summary_text
+from .layout import DPI
+
+__all__ = ["write_report", "render_pngs", "render_figures", "report_files", "figure_filename", "REPORT_FILES",
+           "FIGURE_FORMATS"]
 
 REPORT_FILES = ("index.html", "summary.json", "clumps.csv", "zones.csv", "snapshots.csv")
 """The files a report directory holds, besides ``figures/``."""
+FIGURE_FORMATS = ("png", "pdf")
+"""Every figure is written in these formats: PNG for the page, PDF (vector) for a paper."""
 
 
-def render_pngs(result, dpi: int = 150) -> dict:
-    """Draw every figure of ``result`` and return ``{key: PNG bytes}``."""
-    pngs = {}
+def render_figures(result, formats=FIGURE_FORMATS, dpi: int = DPI) -> dict:
+    """Draw every figure of ``result``: ``{format: {key: bytes}}`` for each of ``formats``."""
+    out = {fmt: {} for fmt in formats}
     for key, fig in result.figures.items():
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi)
-        pngs[key] = buf.getvalue()
-    return pngs
+        for fmt in formats:
+            buf = io.BytesIO()
+            fig.savefig(buf, format=fmt, dpi=dpi, metadata=outputs.figure_metadata(fmt))
+            out[fmt][key] = buf.getvalue()
+    return out
+
+
+def render_pngs(result, dpi: int = DPI) -> dict:
+    """Draw every figure of ``result`` and return ``{key: PNG bytes}``."""
+    return render_figures(result, ("png",), dpi)["png"]
+
+
+def figure_stem(result, key: str) -> str:
+    """The file name of figure ``key`` in figures/, without its extension."""
+    index, _, kind = key.partition("_")
+    if not index.isdigit():
+        return key
+    stem = Path(result.snapshots[int(index)].name).stem
+    stem = "".join(c if c.isalnum() or c in "-_." else "_" for c in stem)[:100]  # a file name is at most 255 bytes
+    return f"{int(index):02d}_{stem}_{kind}"
 
 
 def figure_filename(result, key: str) -> str:
-    index, _, kind = key.partition("_")
-    if not index.isdigit():
-        return f"{key}.png"
-    stem = Path(result.snapshots[int(index)].name).stem
-    stem = "".join(c if c.isalnum() or c in "-_." else "_" for c in stem)[:100]  # a file name is at most 255 bytes
-    return f"{int(index):02d}_{stem}_{kind}.png"
+    """The PNG file name of figure ``key`` in figures/."""
+    return f"{figure_stem(result, key)}.png"
+
+
+def report_files(result) -> dict:
+    """Every file of the report of ``result``: ``{path relative to the report directory: bytes or str}``.
+
+    ``figures/<stem>.png`` and ``.pdf`` for every figure, summary.json, clumps.csv, zones.csv,
+    snapshots.csv and index.html (which embeds the PNGs and links both files of each figure).
+    """
+    drawn = render_figures(result)
+    stems = {key: figure_stem(result, key) for key in drawn["png"]}
+    files = {f"figures/{stems[key]}.{fmt}": data for fmt, figs in drawn.items() for key, data in figs.items()}
+    files["summary.json"] = summary_text(result.summary)
+    files["clumps.csv"] = _csv.clumps_csv(result)
+    files["zones.csv"] = _csv.zones_csv(result)
+    files["snapshots.csv"] = _csv.snapshots_csv(result)
+    files["index.html"] = render_html(result, drawn["png"], stems)
+    return files
 
 
 def write_report(result, directory, *, json_target: str | None = None, force: bool = False,
@@ -69,34 +110,24 @@ def write_report(result, directory, *, json_target: str | None = None, force: bo
     InvalidParameterError
         If the directory (or ``json_target``) may not be written; checked before anything is drawn.
     """
-    from .. import outputs
-    from . import csv as _csv
-    from .html import render_html
-    from .json_summary import summary_text
-
     if inputs is None:
-        inputs = [s.filename for s in getattr(result, "snapshots", ()) if getattr(s, "filename", None)]
+        inputs = [s.info.filename for s in getattr(result, "snapshots", ()) if getattr(s.info, "filename", None)]
     out = outputs.check_report_dir(directory, option="output directory", force=force, inputs=inputs)
     if json_target is not None:
         outputs.check_file(json_target, option="json_target", kind="audit", force=force, inputs=inputs)
 
-    summary = result.summary
-    text = summary_text(summary)
-    pngs = render_pngs(result)
-    page = render_html(result, pngs)
+    files = report_files(result)
+    text = files["summary.json"]
     with outputs.ReportWriter(out, kind="audit-report", force=force, inputs=inputs,
                               option="output directory") as writer:
-        for key, png in pngs.items():
-            writer.path(f"figures/{figure_filename(result, key)}").write_bytes(png)
-        writer.path("summary.json").write_text(text, encoding="utf-8")
-        writer.path("clumps.csv").write_text(_csv.clumps_csv(result), encoding="utf-8")
-        writer.path("zones.csv").write_text(_csv.zones_csv(result), encoding="utf-8")
-        writer.path("snapshots.csv").write_text(_csv.snapshots_csv(result), encoding="utf-8")
-        writer.path("index.html").write_text(page, encoding="utf-8")
+        for rel, data in files.items():
+            path = writer.path(rel)
+            if isinstance(data, bytes):
+                path.write_bytes(data)
+            else:
+                path.write_text(data, encoding="utf-8")
     if json_target is not None:
         if json_target == "-":
-            import sys
-
             sys.stdout.write(text)
         else:
             outputs.atomic_write(json_target, lambda p: Path(p).write_text(text, encoding="utf-8"))

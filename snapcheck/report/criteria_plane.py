@@ -20,6 +20,7 @@ from matplotlib.patches import Rectangle
 
 from ..criteria.plane import PlaneCurves, criteria_plane
 from ..units import format_number
+from .layout import FONT_PT, TITLE_PT, Layout
 
 __all__ = ["draw_criteria_plane", "criteria_plane_figure"]
 
@@ -50,6 +51,7 @@ def draw_criteria_plane(ax, resolution, *, log_nH_range=(-4.0, 8.0), log_T_range
     contours : bool
         Draw the softened Jeans mass contours.
     legend : bool
+        Draw a legend inside the axes (:func:`criteria_plane_figure` puts it under them instead).
     title : str, optional
         Defaults to the resolution's name and parameters.
 
@@ -66,7 +68,7 @@ def draw_criteria_plane(ax, resolution, *, log_nH_range=(-4.0, 8.0), log_T_range
     if contours:
         levels = np.arange(np.floor(np.nanmin(c.log_M_Js)), np.ceil(np.nanmax(c.log_M_Js)) + 1.0, 1.0)
         cs = ax.contour(x, c.log_T, c.log_M_Js, levels=levels, colors="0.55", linewidths=0.6)
-        ax.clabel(cs, fmt="%d", fontsize=6, inline=True)
+        ax.clabel(cs, fmt="%d", fontsize=FONT_PT, inline=True)
         ax.plot([], [], color="0.55", lw=0.6, label=r"log $M_{\rm J,s}$ [M$_\odot$]")
 
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -95,7 +97,7 @@ def draw_criteria_plane(ax, resolution, *, log_nH_range=(-4.0, 8.0), log_T_range
     for name, (n_lo, n_hi, t_lo, t_hi) in c.ism_phases.items():
         ax.add_patch(Rectangle((np.log10(n_lo), np.log10(t_lo)), np.log10(n_hi / n_lo), np.log10(t_hi / t_lo),
                                color="k", alpha=0.55, lw=0))
-        ax.text(np.log10(n_lo * n_hi) / 2, np.log10(t_hi) + 0.08, name, ha="center", va="bottom", fontsize=7)
+        ax.text(np.log10(n_lo * n_hi) / 2, np.log10(t_hi) + 0.08, name, ha="center", va="bottom", fontsize=FONT_PT)
 
     ax.set_xlim(*log_nH_range)
     ax.set_ylim(y0, y1)
@@ -105,24 +107,37 @@ def draw_criteria_plane(ax, resolution, *, log_nH_range=(-4.0, 8.0), log_T_range
         r = resolution
         h = "unknown" if r.h_min is None else format_number(float(r.h_min.v), unit='pc')
         title = (f"{r.name + ': ' if r.name else ''}$m_B$ = {format_number(float(r.particle_mass.v))} M$_\\odot$, "
-                 f"$\\epsilon$ = {format_number(float(r.softening.v), unit='pc')} ({r.softening_mode}), $h_{{min}}$ = {h}")
-    ax.set_title(title, fontsize=9)
+                 f"$\\epsilon$ = {format_number(float(r.softening.v), unit='pc')} ({r.softening_mode}),\n$h_{{min}}$ = {h}")
+    ax.set_title(title, fontsize=TITLE_PT)
     if legend:
-        ax.legend(fontsize=6, loc="upper left", framealpha=0.85)
+        ax.legend(fontsize=FONT_PT, loc="upper left", framealpha=0.85)
     return c
 
 
-def criteria_plane_figure(resolution, figsize=(7.0, 5.5), dpi: int = 120, **kw):
+def criteria_plane_figure(resolution, width_in: float = 6.4, panel_in: float = 4.2, dpi: int | None = None, **kw):
     """A matplotlib Figure (Agg canvas, no display needed) with :func:`draw_criteria_plane` on it.
+
+    The legend is under the axes (it covers no curve) and the title has its own band above them;
+    the figure's height follows from the legend's (:class:`snapcheck.report.layout.Layout`).
+
+    Parameters
+    ----------
+    resolution : snapcheck.criteria.Resolution
+    width_in, panel_in : float
+        Figure width and the axes' height [inch].
+    dpi : int, optional
+        Default :data:`snapcheck.report.layout.DPI`.
+    **kw
+        As for :func:`draw_criteria_plane` (but ``legend``).
 
     Returns
     -------
     (matplotlib.figure.Figure, PlaneCurves)
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize, dpi=dpi, layout="constrained")
-    FigureCanvasAgg(fig)
-    curves = draw_criteria_plane(fig.add_subplot(), resolution, **kw)
-    return fig, curves
+    lay = Layout(width_in, panel_in, top_in=0.65)
+    if dpi is not None:
+        lay.fig.set_dpi(dpi)
+    ax = lay.axes[0]
+    curves = draw_criteria_plane(ax, resolution, legend=False, **kw)
+    lay.legend(ax.get_legend_handles_labels()[0])
+    return lay.fig, curves

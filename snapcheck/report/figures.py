@@ -1,10 +1,20 @@
-"""The report's figures, drawn with matplotlib from arrays that :mod:`snapcheck.pipeline` computed.
+"""The report's figures, drawn with matplotlib from what :mod:`snapcheck.pipeline` computed.
 
 Each ``plot_*`` function draws one panel into a given Axes from plain float64 arrays in pc,
 Msun, K and cm^-3 (the unit is in every argument's name), so it can be reused outside a report.
 :func:`make_figures` lays the panels of an :class:`~snapcheck.pipeline.AuditResult` out as figures,
 with one colour scale per kind of panel shared by every snapshot of the report (as the paper's
 Figs. 8-10: "both colour maps are logarithmic and span the same range across all simulations").
+
+What a reader of a paper expects of them, and what the tests check:
+
+* every text is at least :data:`MIN_FONT_PT` points at the size the report shows the figure
+  (the HTML page displays a figure at its size in inches, 96 CSS pixels per inch);
+* legends sit outside the data (below the axes), so they hide no gas;
+* the axis ranges contain all the gas of the fixed histogram grid, and gas beyond the grid's
+  edges is marked on that edge with its mass;
+* a panel is drawn only for a quantity that exists (no stellar-mass axis without stars);
+* a map circles only the clumps whose stars it draws, and lists the others.
 
 Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas (no pyplot, no
 global state, no display needed).
@@ -13,14 +23,20 @@ global state, no display needed).
 from __future__ import annotations
 
 import math
+import textwrap
 from dataclasses import dataclass
 
 import matplotlib
 import numpy as np
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from scipy.ndimage import gaussian_filter
 
 from ..units import format_number
+from .criteria_plane import draw_criteria_plane
+from .layout import DPI, FONT_PT, MIN_FONT_PT, TITLE_PT, Layout
+from .runs import one_run
 
 __all__ = [
     "ColourScales",
@@ -30,10 +46,12 @@ __all__ = [
     "plot_phase_histogram",
     "plot_phase_diagram",
     "plot_cumulative",
+    "plot_map",
     "plot_star_map",
     "plot_criteria_plane",
     "plot_time_series",
     "plot_run_series",
+    "run_series_panels",
     "plot_h_min_scan",
     "group_runs",
     "make_figures",
@@ -41,21 +59,23 @@ __all__ = [
     "PHASE_LOG_T_EDGES",
     "MAP_BINS",
     "DPI",
+    "MIN_FONT_PT",
+    "FONT_PT",
 ]
 
 PHASE_LOG_NH_EDGES = np.round(np.linspace(-8.0, 14.0, 441), 10)
-"""Fixed log10 n_H [cm^-3] bin edges of the phase diagrams: -8 to 14 in 0.05 dex (CONTRACT item 3)."""
+"""Fixed log10 n_H [cm^-3] bin edges of the phase diagrams: -8 to 14 in 0.05 dex (the audit's grid)."""
 PHASE_LOG_T_EDGES = np.round(np.linspace(0.0, 10.0, 201), 10)
 """Fixed log10 T [K] bin edges of the phase diagrams: 0 to 10 in 0.05 dex."""
 MAP_BINS = 160
 """Pixels along each side of the stellar surface density map."""
 MAP_DYNAMIC_RANGE = 1e3
-"""Stellar maps span this factor in surface density below their brightest pixel."""
-DPI = 150
-"""Resolution of the figures (dots per inch), sharp in the HTML report."""
+"""Maps span this factor in surface density below their brightest pixel."""
 ZONE_COLOUR = "tab:red"
 JEANS_STYLES = {1: ":", 10: "--", 100: "-"}
 RUN_COLOURS = ("tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown")
+MSUN = "M$_\\odot$"
+_BEYOND_TEXT = ("n$_H$ below {v} cm$^{{-3}}$", "n$_H$ above {v} cm$^{{-3}}$", "T below {v} K", "T above {v} K")
 
 
 @dataclass(frozen=True)
@@ -65,7 +85,8 @@ class ColourScales:
     Attributes
     ----------
     log_nH_range : tuple of float
-        log10 n_H [cm^-3] limits of the phase diagrams and cumulative plots.
+        log10 n_H [cm^-3] limits of the phase diagrams and cumulative plots: every occupied bin
+        of every snapshot's histograms, and n_H,hmin when it is near the gas.
     log_T_range : tuple of float
         log10 T [K] limits of the phase diagrams.
     phase_norm : matplotlib.colors.Normalize
@@ -73,8 +94,10 @@ class ColourScales:
     map_norm : matplotlib.colors.LogNorm or None
         Colour scale of the stellar surface density [Msun pc^-2]; None when no snapshot has stars.
     map_radius_pc : float or None
-        Half the side of the drawn stellar maps [pc]: the extent of the stars of every snapshot
-        (at most the audit's map radius), so a small run is not a dot in a 50 kpc square.
+        Half the side of the drawn maps [pc]: the extent of the stars and of the zone gas of
+        every snapshot (at most the audit's map radius), so a small run is not a dot in a 50 kpc square.
+    zone_norm : matplotlib.colors.LogNorm or None
+        Colour scale of the zone-gas surface density [Msun pc^-2]; None when no snapshot has zone gas.
     """
 
     log_nH_range: tuple
@@ -82,8 +105,11 @@ class ColourScales:
     phase_norm: Normalize
     map_norm: LogNorm | None
     map_radius_pc: float | None = None
+    zone_norm: LogNorm | None = None
 
 
+# ------------------------------------------------------------------------------------------
+# phase histograms
 def phase_histogram(nH_cm3, T_K, masses_Msun, log_nH_edges=PHASE_LOG_NH_EDGES, log_T_edges=PHASE_LOG_T_EDGES):
     """Mass-weighted 2-D histogram of log n_H [cm^-3] and log T [K] on fixed edges.
 
@@ -123,27 +149,21 @@ def crop_phase_histogram(mass_Msun, log_nH_edges, log_T_edges, log_nH_range, log
     return H, xe, ye
 
 
-def _phase_hist(nH_cm3, T_K, masses_Msun, log_nH_range, log_T_range):
-    H, xe, ye = phase_histogram(nH_cm3, T_K, masses_Msun)
-    return crop_phase_histogram(H, xe, ye, log_nH_range, log_T_range)
+def _histogram_of(s, kind):
+    """(mass per bin [Msun], log n_H edges, log T edges, mass beyond the 4 grid edges [Msun]) of a SnapshotAudit."""
+    h = s.gas.phase[kind]
+    beyond = getattr(h, "mass_beyond_Msun", None)
+    return (np.asarray(h.mass_Msun, float), np.asarray(h.log_nH_edges, float), np.asarray(h.log_T_edges, float),
+            np.zeros(4) if beyond is None else np.asarray(beyond, float))
 
 
-def _stored_histogram(s, kind):
-    """The audit's precomputed PhaseHistogram of ``kind`` ("stored"/"recomputed"), if it has one."""
-    hists = getattr(s, "phase_histograms", None)
-    h = hists.get(kind) if isinstance(hists, dict) else None
-    if h is None:
+def _occupied_range(s, kind):
+    """(log n_H lo, hi, log T lo, hi) of the occupied bins of a snapshot's histogram, or None."""
+    H, xe, ye, _ = _histogram_of(s, kind)
+    rows, cols = np.flatnonzero(H.sum(axis=1) > 0), np.flatnonzero(H.sum(axis=0) > 0)
+    if rows.size == 0:
         return None
-    return np.asarray(h.mass_Msun, float), np.asarray(h.log_nH_edges, float), np.asarray(h.log_T_edges, float)
-
-
-def _snapshot_phase(s, kind, log_nH_range, log_T_range):
-    """Cropped phase histogram of a SnapshotAudit: its precomputed one, else from its arrays."""
-    pre = _stored_histogram(s, kind)
-    if pre is not None:
-        return crop_phase_histogram(*pre, log_nH_range, log_T_range)
-    nH = s.nH_stored if kind == "stored" else s.nH_recomputed
-    return _phase_hist(nH, s.temperatures, s.masses, log_nH_range, log_T_range)
+    return xe[rows[0]], xe[rows[-1] + 1], ye[cols[0]], ye[cols[-1] + 1]
 
 
 def _map_hist(x_pc, y_pc, masses_Msun, radius_pc, bins=MAP_BINS):
@@ -163,39 +183,60 @@ def _nice_up(x: float) -> float:
     return 10.0 ** (k + 1)
 
 
-def map_radius(snapshots) -> float | None:
-    """Half-side [pc] of the stellar maps.
+def _map_r99(sm) -> float | None:
+    """The projected radius [pc] holding 99 % of a map's mass: the audit's, else from the stars' positions."""
+    if not sm:
+        return None
+    if "r99_pc" in sm:
+        return float(sm["r99_pc"])
+    x = np.asarray(sm.get("x_pc", []), float)
+    if not x.size:
+        return None
+    r = np.hypot(x, np.asarray(sm["y_pc"], float))
+    m = np.asarray(sm["masses_Msun"], float)
+    o = np.argsort(r)
+    c = np.cumsum(m[o])
+    return float(r[o][np.searchsorted(c, 0.99 * c[-1])])
 
-    1.2 x the radius holding 99 % of every snapshot's mapped stellar mass, rounded up to a nice
-    number, at most the audit's map radius.
+
+def map_radius(snapshots) -> float | None:
+    """Half-side [pc] of the maps.
+
+    1.2 x the largest radius holding 99 % of a snapshot's mapped stellar or zone-gas mass,
+    rounded up to a nice number, at most the audit's map radius.
     """
     radii, limit = [], []
     for s in snapshots:
-        sm = s.star_map or {}
-        if "radius_pc" in sm:
-            limit.append(float(sm["radius_pc"]))
-        x = np.asarray(sm.get("x_pc", []), float)
-        if "r99_pc" in sm:  # the audit's mass profile (chunked audits carry no star positions)
-            radii.append(float(sm["r99_pc"]))
-        elif x.size:
-            r = np.hypot(x, np.asarray(sm["y_pc"], float))
-            m = np.asarray(sm["masses_Msun"], float)
-            o = np.argsort(r)
-            c = np.cumsum(m[o])
-            radii.append(float(r[o][np.searchsorted(c, 0.99 * c[-1])]))
+        for sm in (s.figure_data.star_map, s.figure_data.zone_map):
+            if sm and "radius_pc" in sm:
+                limit.append(float(sm["radius_pc"]))
+            r = _map_r99(sm) if sm and (has_map_mass(sm)) else None
+            if r is not None:
+                radii.append(r)
     if not radii:
         return None
     r = _nice_up(max(1.2 * max(radii), 100.0))
     return min(r, max(limit)) if limit else r
 
 
-def has_stars(s) -> bool:
-    sm = s.star_map or {}
+def has_map_mass(sm) -> bool:
+    """Whether a map dict holds any mass."""
+    sm = sm or {}
     return len(sm.get("x_pc", [])) > 0 or float(sm.get("mass_Msun", 0.0)) > 0
 
 
+def has_stars(s) -> bool:
+    """Whether the snapshot's stellar map has stars."""
+    return has_map_mass(s.figure_data.star_map)
+
+
+def has_zone_gas(s) -> bool:
+    """Whether the snapshot's zone-gas map has gas (in-memory audits with gas in the runaway zone)."""
+    return has_map_mass(s.figure_data.zone_map)
+
+
 def map_image(sm, radius_pc):
-    """Surface density [Msun pc^-2] of a star map on MAP_BINS pixels within ``radius_pc``.
+    """Surface density [Msun pc^-2] of a map on MAP_BINS pixels within ``radius_pc``.
 
     The audit's additive image at that radius (``sm["images"]``, mass per pixel), else the stars binned.
     """
@@ -207,8 +248,6 @@ def map_image(sm, radius_pc):
 
 def _fit_title(text: str, width_in: float, fontsize: float) -> str:
     """Wrap ``text`` (long file names too) so it fits ``width_in`` inches at ``fontsize`` points."""
-    import textwrap
-
     chars = max(12, int(width_in * 72.0 / (0.58 * fontsize)))
     out = []
     for line in str(text).split("\n"):
@@ -216,8 +255,17 @@ def _fit_title(text: str, width_in: float, fontsize: float) -> str:
     return "\n".join(out)
 
 
+def _log_norm(images) -> LogNorm | None:
+    peaks = [float(H.max()) for H in images if H is not None and (H > 0).any()]
+    return LogNorm(vmin=max(peaks) / MAP_DYNAMIC_RANGE, vmax=max(peaks)) if peaks else None
+
+
 def colour_scales(snapshots) -> ColourScales:
     """Choose axis ranges and colour scales that fit every snapshot of a report.
+
+    The phase-diagram ranges contain every occupied bin of every snapshot's stored and
+    recomputed histograms (0.5 dex of margin in n_H, 1 dex in T, at least 4 dex of T), within
+    the fixed grid; gas beyond the grid is marked on its edge (:func:`plot_phase_histogram`).
 
     Parameters
     ----------
@@ -227,48 +275,38 @@ def colour_scales(snapshots) -> ColourScales:
     -------
     ColourScales
     """
-    lo, hi, tlo, thi = [], [], [], []
+    spans = [r for s in snapshots for kind in ("stored", "recomputed") for r in [_occupied_range(s, kind)] if r]
+    x_lo, x_hi = PHASE_LOG_NH_EDGES[0], PHASE_LOG_NH_EDGES[-1]
+    t_lo, t_hi = PHASE_LOG_T_EDGES[0], PHASE_LOG_T_EDGES[-1]
+    x0 = math.floor(min((r[0] for r in spans), default=-3.0) - 0.5)
+    x1 = math.ceil(max((r[1] for r in spans), default=3.0) + 0.5)
+    # the n_H,hmin marker and the zone edge should be on the plot when they are near the gas
     for s in snapshots:
-        for nH in (s.nH_stored, s.nH_recomputed):
-            v = nH[(nH > 0) & np.isfinite(nH)]
-            if v.size:
-                lo.append(np.log10(v.min()))
-                hi.append(np.log10(v.max()))
-        t = s.temperatures[(s.temperatures > 0) & np.isfinite(s.temperatures)]
-        if t.size:
-            tlo.append(np.log10(t.min()))
-            thi.append(np.log10(t.max()))
-    x0 = math.floor(min(lo, default=-3.0) - 0.5)
-    x1 = math.ceil(max(hi, default=3.0) + 0.5)
-    # the n_H,hmin marker and the zone edge should be on the plot when they are near the data
-    for s in snapshots:
-        if s.nH_hmin_cm3 and math.isfinite(s.nH_hmin_cm3) and x0 < math.log10(s.nH_hmin_cm3) < x1 + 3:
-            x1 = max(x1, math.ceil(math.log10(s.nH_hmin_cm3) + 0.5))
-    y0 = math.floor(min(tlo, default=1.0) - 1.0)
-    y1 = math.ceil(max(thi, default=4.0) + 1.0)
+        n = s.nH_hmin_cm3
+        if n and math.isfinite(n) and x0 < math.log10(n) < x1 + 3:
+            x1 = max(x1, math.ceil(math.log10(n) + 1.5))  # and 1.5 dex of the zone beyond it
+    y0 = math.floor(min((r[2] for r in spans), default=1.0) - 1.0)
+    y1 = math.ceil(max((r[3] for r in spans), default=4.0) + 1.0)
     while y1 - y0 < 4:  # an isothermal run still gets a readable temperature axis
         y0, y1 = y0 - 1, y1 + 1
-    y0 = max(y0, 0)
+    x0, x1 = max(x0, x_lo), min(x1, x_hi)
+    y0, y1 = max(y0, t_lo), min(y1, t_hi)
     pmax, pmin = [], []
     for s in snapshots:
         for kind in ("stored", "recomputed"):
-            H, _, _ = _snapshot_phase(s, kind, (x0, x1), (y0, y1))
+            H, _, _ = crop_phase_histogram(*_histogram_of(s, kind)[:3], (x0, x1), (y0, y1))
             if (H > 0).any():
                 pmax.append(H.max())
                 pmin.append(H[H > 0].min())
     phase_norm = Normalize(vmin=math.log10(min(pmin)) if pmin else 0.0, vmax=math.log10(max(pmax)) if pmax else 1.0)
     radius = map_radius(snapshots)
-    mmax = []
-    for s in snapshots:
-        if has_stars(s):
-            sm = s.star_map
-            H = map_image(sm, radius)
-            if (H > 0).any():
-                mmax.append(H.max())
-    map_norm = LogNorm(vmin=max(mmax) / MAP_DYNAMIC_RANGE, vmax=max(mmax)) if mmax else None
-    return ColourScales((x0, x1), (y0, y1), phase_norm, map_norm, radius)
+    star_images = [map_image(s.figure_data.star_map, radius) for s in snapshots if radius and has_stars(s)]
+    zone_images = [map_image(s.figure_data.zone_map, radius) for s in snapshots if radius and has_zone_gas(s)]
+    return ColourScales((x0, x1), (y0, y1), phase_norm, _log_norm(star_images), radius, _log_norm(zone_images))
 
 
+# ------------------------------------------------------------------------------------------
+# panels
 def plot_phase_diagram(ax, nH_cm3, T_K, masses_Msun, **kwargs):
     """Draw a density-temperature diagram of gas particles (the paper's Fig. 8).
 
@@ -288,9 +326,36 @@ def plot_phase_diagram(ax, nH_cm3, T_K, masses_Msun, **kwargs):
     return plot_phase_histogram(ax, H, xe, ye, **kwargs)
 
 
+def _legend_below(ax, handles=None, ncol=2, offset=0.17):
+    """A legend under the axes (below the x label), so that it covers no data."""
+    handles = handles if handles is not None else ax.get_legend_handles_labels()[0]
+    if not handles:
+        return None
+    return ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -offset), ncol=ncol,
+                     fontsize=FONT_PT, frameon=False, handlelength=1.8, columnspacing=1.2)
+
+
+def _beyond_markers(ax, beyond_Msun, total_Msun, log_nH_range, log_T_range) -> None:
+    """Mark gas beyond the histogram grid on the axis edge it left, labelled with its mass (for the legend)."""
+    x0, x1 = log_nH_range
+    y0, y1 = log_T_range
+    spots = (((x0, 0.5 * (y0 + y1)), "<"), ((x1, 0.5 * (y0 + y1)), ">"), ((0.5 * (x0 + x1), y0), "v"),
+             ((0.5 * (x0 + x1), y1), "^"))
+    grid = (PHASE_LOG_NH_EDGES[0], PHASE_LOG_NH_EDGES[-1], PHASE_LOG_T_EDGES[0], PHASE_LOG_T_EDGES[-1])
+    for k, mass in enumerate(np.asarray(beyond_Msun, float)):
+        if not mass > 0:
+            continue
+        (x, y), marker = spots[k]
+        share = f" ({format_number(100 * mass / total_Msun, 2)} %)" if total_Msun > 0 else ""
+        where = _BEYOND_TEXT[k].format(v=format_number(10 ** grid[k]))
+        ax.plot([x], [y], marker=marker, color="k", ms=9, clip_on=False, ls="none", zorder=5,
+                label=f"{where}: {format_number(mass, 3)} {MSUN}{share}, off the grid")
+
+
 def plot_phase_histogram(ax, mass_Msun, log_nH_edges, log_T_edges, *, log_nH_range, log_T_range, norm,
                          zone_nH_min_cm3=math.inf, zone_boundary=None, zone_mass_Msun=0.0, jeans_lines=None,
-                         nH_hmin_cm3=math.inf, title="", density_label="n_H", rebin=1):
+                         nH_hmin_cm3=math.inf, title="", density_label="n_H", rebin=1, beyond_Msun=None,
+                         total_Msun=0.0, legend=True):
     """Draw a mass-weighted density-temperature histogram (the paper's Fig. 8).
 
     Parameters
@@ -311,14 +376,22 @@ def plot_phase_histogram(ax, mass_Msun, log_nH_edges, log_T_edges, *, log_nH_ran
         shading is drawn to the right edge of the plot (extrapolated as a power law beyond the
         last point given).
     zone_mass_Msun : float
-        Gas mass in the zone, printed as log M_zone [Msun] when positive (as in Fig. 9).
+        Gas mass in the zone, printed in the title as log M_zone [Msun] (as in Fig. 9).
     jeans_lines : dict, optional
         ``{N: (nH_cm3, T_K)}``: where the softened Jeans mass equals N particle masses.
     nH_hmin_cm3 : float
         n_H at which h reaches h_min (eq. 8), marked with a dotted vertical line.
     title : str
+    density_label : str
+        "n_H" or "n_H,recomputed" (the x label).
     rebin : int
         Sum ``rebin`` x ``rebin`` bins into one pixel.
+    beyond_Msun : array of 4 float, optional
+        Gas mass beyond the grid's edges (n_H below, above; T below, above), marked on the edge.
+    total_Msun : float
+        All gas mass, for the share of the gas beyond the grid.
+    legend : bool
+        Draw the legend (below the axes, outside the data).
 
     Returns
     -------
@@ -348,21 +421,18 @@ def plot_phase_histogram(ax, mass_Msun, log_nH_edges, log_T_edges, *, log_nH_ran
                         label=f"M$_{{J,s}}$ = {n} m$_B$")
     if nH_hmin_cm3 and math.isfinite(nH_hmin_cm3) and x0 < math.log10(nH_hmin_cm3) < x1:
         ax.axvline(math.log10(nH_hmin_cm3), color="k", ls=":", lw=1.2,
-                   label=f"n$_{{H,hmin}}$ = {format_number(nH_hmin_cm3)} cm$^{{-3}}$")
-    if zone_mass_Msun > 0:
-        ax.text(0.03, 0.95, f"log M$_{{zone}}$ [M$_\\odot$] = {math.log10(zone_mass_Msun):.2f}",
-                transform=ax.transAxes, va="top", ha="left", fontsize=9,
-                bbox=dict(facecolor="white", alpha=0.8, lw=0))
-    else:
-        ax.text(0.03, 0.95, "M$_{zone}$ = 0 M$_\\odot$", transform=ax.transAxes, va="top", ha="left", fontsize=9,
-                bbox=dict(facecolor="white", alpha=0.8, lw=0))
+                   label=f"n$_{{H,hmin}}$ = {format_number(nH_hmin_cm3)} cm$^{{-3}}$ (eq. 8)")
+    if beyond_Msun is not None:
+        _beyond_markers(ax, beyond_Msun, total_Msun, log_nH_range, log_T_range)
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
     ax.set_xlabel("log n$_H$" + (" (recomputed)" if "recomputed" in density_label else "") + " [cm$^{-3}$]")
     ax.set_ylabel("log T [K]")
-    ax.set_title(_fit_title(title, _axes_width_in(ax), 10), fontsize=10)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="lower right", fontsize=7, framealpha=0.8)
+    mass = (f"log M$_{{zone}}$ [M$_\\odot$] = {math.log10(zone_mass_Msun):.2f}" if zone_mass_Msun > 0
+            else "M$_{zone}$ = 0 M$_\\odot$")
+    ax.set_title(_fit_title(title, _axes_width_in(ax), TITLE_PT) + "\n" + mass, fontsize=TITLE_PT)
+    if legend:
+        _legend_below(ax)
     return im
 
 
@@ -387,7 +457,7 @@ def _zone_outline(zone_boundary, zone_nH_min_cm3, log_nH_max):
     return xs, ys
 
 
-def plot_cumulative(ax, curves: dict, *, nH_hmin_cm3=math.inf, log_nH_range=None, title=""):
+def plot_cumulative(ax, curves: dict, *, nH_hmin_cm3=math.inf, log_nH_range=None, title="", legend=True):
     """Draw the cumulative gas mass fraction above n_H (right column of the paper's Fig. 8).
 
     Parameters
@@ -399,86 +469,167 @@ def plot_cumulative(ax, curves: dict, *, nH_hmin_cm3=math.inf, log_nH_range=None
         Marked with a dotted vertical line (eq. 8).
     log_nH_range : tuple of float, optional
     title : str
+    legend : bool
+        Draw the legend (below the axes).
     """
     for label, (nH, frac) in curves.items():
         ok = (nH > 0) & (frac > 0)
-        ax.plot(nH[ok], frac[ok], ls="--" if "recomputed" in label else "-", label=label)
+        ax.plot(nH[ok], frac[ok], ls="--" if "recomputed" in label else "-", label=f"{label} densities")
     if nH_hmin_cm3 and math.isfinite(nH_hmin_cm3):
-        ax.axvline(nH_hmin_cm3, color="k", ls=":", lw=1.2, label=f"n$_{{H,hmin}}$ = {format_number(nH_hmin_cm3)} cm$^{{-3}}$")
+        ax.axvline(nH_hmin_cm3, color="k", ls=":", lw=1.2,
+                   label=f"n$_{{H,hmin}}$ = {format_number(nH_hmin_cm3)} cm$^{{-3}}$ (eq. 8)")
     ax.set_xscale("log")
     ax.set_yscale("log")
     if log_nH_range:
         ax.set_xlim(10 ** log_nH_range[0], 10 ** log_nH_range[1])
     ax.set_xlabel("n$_H$ [cm$^{-3}$]")
     ax.set_ylabel("gas mass fraction above n$_H$")
-    ax.set_title(_fit_title(title, _axes_width_in(ax), 10), fontsize=10)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(fontsize=7)
+    ax.set_title(_fit_title(title, _axes_width_in(ax), TITLE_PT), fontsize=TITLE_PT)
+    if legend:
+        _legend_below(ax, ncol=2)
 
 
-def plot_star_map(ax, x_pc, y_pc, masses_Msun, *, radius_pc, norm, clump_x_pc=(), clump_y_pc=(),
-                  clump_massive=(), title="", projection="", smooth_pixels=1.0, image=None):
-    """Draw the stellar surface density within ``radius_pc`` with clumps marked (the paper's Fig. 9).
+def _map_unit(radius_pc: float):
+    return (1e-3, "kpc") if radius_pc >= 2e3 else (1.0, "pc")
 
-    The stars' masses are binned on :data:`MAP_BINS` x :data:`MAP_BINS` pixels and smoothed with a
-    Gaussian of ``smooth_pixels`` pixels; pixels below the colour scale's floor show its darkest
-    colour (zero surface density), not a separate background.
+
+def plot_map(ax, image, *, radius_pc, norm, cmap="magma", title="", smooth_pixels=1.0):
+    """Draw a surface density image [Msun pc^-2] over [-radius_pc, radius_pc]^2 (a map of the report).
+
+    Pixels below the colour scale's floor show its darkest colour (zero surface density), not a
+    separate background.
 
     Parameters
     ----------
     ax : matplotlib.axes.Axes
-    x_pc, y_pc, masses_Msun : numpy.ndarray, shape (N,)
-        Projected star positions [pc] relative to the centre, and masses [Msun]. N must be > 0:
-        callers say "no stars" in words instead of drawing an empty map.
+    image : numpy.ndarray, shape (n, n)
+        Surface density [Msun pc^-2], x along the first axis.
     radius_pc : float
-        Half the map's side [pc].
-    norm : matplotlib.colors.LogNorm
-        Colour scale of the surface density [Msun pc^-2]; share it across panels.
-    clump_x_pc, clump_y_pc : array_like
-        Projected clump centres [pc]; circles, or diamonds where ``clump_massive`` (> 1e8 Msun).
-    title, projection : str
+    norm : matplotlib.colors.LogNorm or None
+        Share it across panels; None: 3 dex below this image's brightest pixel.
+    cmap : str
+    title : str
     smooth_pixels : float
         Gaussian sigma of the smoothing, in pixels (0: none).
-    image : numpy.ndarray, shape (MAP_BINS, MAP_BINS), optional
-        The surface density [Msun pc^-2] already binned (:func:`map_image`), instead of binning the stars.
 
     Returns
     -------
     matplotlib.image.AxesImage
     """
-    from scipy.ndimage import gaussian_filter
-
-    unit, name = (1e-3, "kpc") if radius_pc >= 2e3 else (1.0, "pc")
+    unit, name = _map_unit(radius_pc)
     r = radius_pc * unit
-    if image is not None:
-        H = np.asarray(image, float)
-    else:
-        H, _, _ = _map_hist(np.asarray(x_pc, float), np.asarray(y_pc, float), np.asarray(masses_Msun, float),
-                            radius_pc)
+    H = np.asarray(image, float)
     if smooth_pixels > 0:
         H = gaussian_filter(H, smooth_pixels, mode="constant")
-    base = matplotlib.colormaps["magma"]
-    cmap = base.with_extremes(under=base(0.0), bad=base(0.0))
+    base = matplotlib.colormaps[cmap]
+    cm = base.with_extremes(under=base(0.0), bad=base(0.0))
     floor = norm.vmin if norm is not None and norm.vmin else max(H.max(), 1e-30) / MAP_DYNAMIC_RANGE
+    if norm is None:
+        norm = LogNorm(vmin=floor, vmax=max(H.max(), floor * MAP_DYNAMIC_RANGE))
     img = np.where(H > 0, H, 0.5 * floor)
-    im = ax.imshow(img.T, origin="lower", extent=[-r, r, -r, r], norm=norm, cmap=cmap, interpolation="nearest")
-    cx, cy = np.asarray(clump_x_pc, float) * unit, np.asarray(clump_y_pc, float) * unit
-    massive = np.asarray(clump_massive, bool) if len(clump_massive) else np.zeros(cx.size, bool)
-    if (~massive).any():
-        ax.scatter(cx[~massive], cy[~massive], s=70, facecolors="none", edgecolors="cyan", lw=1.0,
-                   label=f"clump ({int((~massive).sum())})")
-    if cx.size:
-        if massive.any():
-            ax.scatter(cx[massive], cy[massive], s=90, marker="D", facecolors="none", edgecolors="lime", lw=1.2,
-                       label=f"clump > 1e8 M$_\\odot$ ({int(massive.sum())})")
-        ax.legend(loc="lower right", fontsize=7, framealpha=0.8)
+    im = ax.imshow(img.T, origin="lower", extent=[-r, r, -r, r], norm=norm, cmap=cm, interpolation="nearest")
     ax.set_xlim(-r, r)
     ax.set_ylim(-r, r)
     ax.set_aspect("equal")
     ax.set_xlabel(f"x [{name}]")
     ax.set_ylabel(f"y [{name}]")
-    text = title + (f" ({projection})" if projection else "")
-    ax.set_title(_fit_title(text, _axes_width_in(ax), 9), fontsize=9)
+    ax.set_title(_fit_title(title, _axes_width_in(ax) * 1.3, FONT_PT), fontsize=FONT_PT)
+    return im
+
+
+def _clump_marks(ax, sm, radius_pc) -> None:
+    """Circle the clumps whose stars the map draws and name the others, as labelled artists (for the legend)."""
+    unit, name = _map_unit(radius_pc)
+    _group_marks(ax, sm, radius_pc, unit)
+    cx, cy = np.asarray(sm.get("clump_x_pc", ()), float), np.asarray(sm.get("clump_y_pc", ()), float)
+    if not cx.size:
+        return
+    massive = np.asarray(sm.get("clump_massive", np.zeros(cx.size, bool)), bool)
+    inside = np.asarray(sm.get("clump_inside", np.ones(cx.size, bool)), bool)
+    drawn = inside & (np.abs(cx) <= radius_pc) & (np.abs(cy) <= radius_pc)
+    n_min = sm.get("min_members")
+    for sel, marker, colour, size, label in ((drawn & ~massive, "o", "cyan", 70, "clump"),
+                                             (drawn & massive, "D", "lime", 90, "clump > 1e8 M$_\\odot$")):
+        if sel.any():
+            what = f" (FoF, >= {n_min} stars)" if n_min else ""
+            ax.scatter(cx[sel] * unit, cy[sel] * unit, s=size, marker=marker, facecolors="none", edgecolors=colour,
+                       lw=1.2, label=f"{label}{what}: {int(sel.sum())}")
+    missed = ~drawn
+    if missed.any():
+        d = np.asarray(sm.get("clump_distance_pc", np.hypot(cx, cy)), float)[missed]
+        where = ("beyond the mapped " + format_number(float(sm.get("radius_pc", radius_pc)) * unit, 3, name)
+                 if not inside[missed].all() else "outside the drawn square")
+        listed = ", ".join(format_number(v * unit, 3) for v in np.sort(d)[:4]) + (", ..." if d.size > 4 else "")
+        ax.plot([], [], ls="none", label=f"not drawn: {int(missed.sum())} clump(s) {where} "
+                                         f"(at {listed} {name} from the centre)")
+
+
+def _group_marks(ax, sm, radius_pc, unit) -> None:
+    """Mark the compact star groups below the clump threshold (FoF groups of the map's stars that are not clumps)."""
+    gx, gy = np.asarray(sm.get("group_x_pc", ()), float), np.asarray(sm.get("group_y_pc", ()), float)
+    sel = (np.abs(gx) <= radius_pc) & (np.abs(gy) <= radius_pc)
+    if not sel.any():
+        return
+    lo, hi = sm.get("group_min_members"), sm.get("min_members")
+    sizes = f" of {lo}-{hi - 1} stars" if lo and hi else ""
+    ax.scatter(gx[sel] * unit, gy[sel] * unit, s=45, marker="s", facecolors="none", edgecolors="violet", lw=1.1,
+               label=f"group{sizes}, below the clump threshold: {int(sel.sum())}")
+
+
+def plot_star_map(ax, x_pc, y_pc, masses_Msun, *, radius_pc, norm, clump_x_pc=(), clump_y_pc=(),
+                  clump_massive=(), clump_inside=None, clump_distance_pc=None, title="", projection="",
+                  smooth_pixels=1.0, image=None, legend=True, marks=None):
+    """Draw the stellar surface density within ``radius_pc`` with the clumps it shows marked (the paper's Fig. 9).
+
+    The stars' masses are binned on :data:`MAP_BINS` x :data:`MAP_BINS` pixels and smoothed with a
+    Gaussian of ``smooth_pixels`` pixels (:func:`plot_map`). A clump is circled (a diamond above
+    1e8 Msun) only when its stars are in the map (``clump_inside``) and it lies in the drawn
+    square; the others are listed in the legend with their distance from the centre.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    x_pc, y_pc, masses_Msun : numpy.ndarray, shape (N,)
+        Projected star positions [pc] relative to the centre, and masses [Msun] (unused with ``image``).
+    radius_pc : float
+        Half the map's side [pc].
+    norm : matplotlib.colors.LogNorm
+        Colour scale of the surface density [Msun pc^-2]; share it across panels.
+    clump_x_pc, clump_y_pc : array_like
+        Projected clump centres [pc].
+    clump_massive, clump_inside : array_like of bool, optional
+    clump_distance_pc : array_like, optional
+        Distance of each clump from the centre [pc], for the list of clumps not drawn.
+    title, projection : str
+    smooth_pixels : float
+    image : numpy.ndarray, shape (MAP_BINS, MAP_BINS), optional
+        The surface density [Msun pc^-2] already binned (:func:`map_image`), instead of binning the stars.
+    legend : bool
+        Draw the legend (below the axes).
+    marks : dict, optional
+        More of the audit's star-map entries: ``min_members`` (the clump threshold),
+        ``group_x_pc``, ``group_y_pc``, ``group_min_members`` (compact groups below it, marked
+        with dotted squares).
+
+    Returns
+    -------
+    matplotlib.image.AxesImage
+    """
+    if image is None:
+        image = _map_hist(np.asarray(x_pc, float), np.asarray(y_pc, float), np.asarray(masses_Msun, float),
+                          radius_pc)[0]
+    text = title + (f"\n{projection}" if projection else "")
+    im = plot_map(ax, image, radius_pc=radius_pc, norm=norm, title=text, smooth_pixels=smooth_pixels)
+    sm = {"clump_x_pc": clump_x_pc, "clump_y_pc": clump_y_pc, "radius_pc": radius_pc, **(marks or {})}
+    if len(clump_massive):
+        sm["clump_massive"] = clump_massive
+    if clump_inside is not None:
+        sm["clump_inside"] = clump_inside
+    if clump_distance_pc is not None:
+        sm["clump_distance_pc"] = clump_distance_pc
+    _clump_marks(ax, sm, radius_pc)
+    if legend:
+        _legend_below(ax, ncol=1, offset=0.14)
     return im
 
 
@@ -487,8 +638,8 @@ def _no_stars_panel(ax, title="", text="no stars formed"):
     ax.set_facecolor("0.95")
     ax.set_xticks([])
     ax.set_yticks([])
-    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=10, color="0.3")
-    ax.set_title(_fit_title(title, _axes_width_in(ax), 9), fontsize=9)
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=TITLE_PT, color="0.3")
+    ax.set_title(_fit_title(title, _axes_width_in(ax), FONT_PT), fontsize=FONT_PT)
     ax.set_aspect("equal")
 
 
@@ -496,18 +647,15 @@ def plot_criteria_plane(ax, *, log_nH_range, log_T_range, zone_nH_min_cm3, zone_
                         nH_hmin_cm3, title=""):
     """Draw the run's criteria in the density-temperature plane without the gas (the paper's Figs. 4-7).
 
-    Used when :mod:`snapcheck.criteria` offers no drawing function of its own: it shows the
-    runaway collapse zone (eqs. 9, 10), n_H,hmin (eq. 8) and the 1/10/100-particle softened
-    Jeans mass lines for the run's parameters.
+    The runaway collapse zone (eqs. 9, 10), n_H,hmin (eq. 8) and the 1/10/100-particle softened
+    Jeans mass lines for the run's parameters, from the audit's curves
+    (:func:`snapcheck.report.criteria_plane.draw_criteria_plane` draws the full plane).
     """
-    x0, x1 = log_nH_range
-    y0, y1 = log_T_range
     empty = np.zeros(0)
-    plot_phase_diagram(ax, empty, empty, empty, log_nH_range=(x0, x1), log_T_range=(y0, y1),
+    plot_phase_diagram(ax, empty, empty, empty, log_nH_range=log_nH_range, log_T_range=log_T_range,
                        norm=Normalize(0, 1), zone_nH_min_cm3=zone_nH_min_cm3, zone_boundary=zone_boundary,
                        zone_mass_Msun=0.0, jeans_lines=jeans_lines, nH_hmin_cm3=nH_hmin_cm3, title=title)
-    for t in list(ax.texts):
-        t.remove()
+    ax.set_title(_fit_title(title, _axes_width_in(ax), TITLE_PT), fontsize=TITLE_PT)
 
 
 def plot_time_series(ax, times_Myr, zone_stored_Msun, zone_recomputed_Msun, clump_counts, *, title=""):
@@ -529,71 +677,121 @@ def plot_time_series(ax, times_Myr, zone_stored_Msun, zone_recomputed_Msun, clum
     ax2.plot(t[order], np.asarray(clump_counts, float)[order], color="k", marker="s", ls=":", label="clumps")
     ax2.set_ylabel("number of stellar clumps")
     ax2.set_ylim(bottom=0)
-    h1, l1 = ax.get_legend_handles_labels()
-    h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, fontsize=7, loc="upper left")
-    ax.set_title(_fit_title(title, _axes_width_in(ax), 10), fontsize=10)
+    h1, _ = ax.get_legend_handles_labels()
+    h2, _ = ax2.get_legend_handles_labels()
+    _legend_below(ax, h1 + h2)
+    ax.set_title(_fit_title(title, _axes_width_in(ax), TITLE_PT), fontsize=TITLE_PT)
 
 
-def plot_run_series(axes, series):
-    """Draw the time series of one or several runs on three stacked Axes.
+def run_series_panels(series) -> tuple:
+    """The panels of the time series that have something to show.
+
+    ``"zone"`` when some output has gas in the runaway zone, ``"clumps"`` when some output has
+    stars, ``"stellar_mass"`` when some stars formed in the run (or, without birth times, exist).
+    """
+    def any_positive(key):
+        return any(float(np.max(np.asarray(r[key], float), initial=0.0)) > 0 for r in series)
+
+    panels = []
+    if any_positive("zone_recomputed_Msun") or any_positive("zone_stored_Msun"):
+        panels.append("zone")
+    if any(bool(np.any(r.get("has_stars", [True]))) for r in series) and (
+            any_positive("formed_mass_Msun") or any_positive("clump_counts")):
+        panels.append("clumps")
+    if any_positive("formed_mass_Msun") or any_positive("clump_mass_Msun"):
+        panels.append("stellar_mass")
+    return tuple(panels)
+
+
+def _log_limits(values) -> tuple | None:
+    v = np.asarray([x for x in values if x > 0 and math.isfinite(x)], float)
+    if not v.size:
+        return None
+    return float(v.min()) / 3.0, float(v.max()) * 3.0
+
+
+def plot_run_series(axes, series, panels=None):
+    """Draw the time series of one or several runs on stacked Axes, one per panel that exists.
 
     Parameters
     ----------
-    axes : sequence of 3 matplotlib.axes.Axes
-        Top: gas mass in the runaway zone [Msun] (recomputed densities solid, stored dashed);
-        middle: number of stellar clumps (the legend names the runs by colour); bottom: stellar
-        mass in clumps [Msun] (solid, diamonds) and of all stars formed in the run (dotted).
+    axes : sequence of matplotlib.axes.Axes
+        One per entry of ``panels``.
     series : list of dict
         One per run: ``label`` and arrays ``times_Myr``, ``zone_stored_Msun``,
         ``zone_recomputed_Msun``, ``clump_counts``, ``clump_mass_Msun``, ``formed_mass_Msun``.
-    """
-    from matplotlib.lines import Line2D
+    panels : sequence of str, optional
+        Of ``"zone"`` (gas mass in the runaway zone [Msun], recomputed densities solid, stored
+        dashed; an output without zone gas is a triangle on the lower edge), ``"clumps"`` (number
+        of stellar clumps), ``"stellar_mass"`` (stellar mass in clumps [Msun], diamonds, and of
+        all stars formed, dotted); default :func:`run_series_panels`.
 
-    a_zone, a_count, a_mass = axes
-    zone_max = mass_max = 0.0
-    zero_runs = []
+    Returns
+    -------
+    list of matplotlib.lines.Line2D
+        The legend handles (runs by colour, then line styles), for a legend outside the axes.
+    """
+    panels = tuple(run_series_panels(series) if panels is None else panels)
+    ax_of = dict(zip(panels, axes, strict=True))
+    runs = []
     for k, run in enumerate(series):
-        c = RUN_COLOURS[k % len(RUN_COLOURS)]
         t = np.asarray(run["times_Myr"], float)
         o = np.argsort(t)
-        t = t[o]
+        runs.append((RUN_COLOURS[k % len(RUN_COLOURS)], t[o], o, run))
+    t_all = np.concatenate([t for _, t, _, _ in runs])
+    handles = [Line2D([], [], color=c, lw=2, label=r["label"]) for c, _, _, r in runs]
+    if "zone" in ax_of:
+        handles += _zone_series(ax_of["zone"], runs)
+    if "clumps" in ax_of:
+        ax = ax_of["clumps"]
+        for c, t, o, run in runs:
+            ax.plot(t, _col("clump_counts", run, o), color=c, marker="s", ms=5)
+        top = max([float(np.max(r["clump_counts"], initial=0)) for r in series] + [1.0])
+        ax.set_ylim(-0.1 * top - 0.3, top * 1.15 + 0.5)
+        ax.yaxis.get_major_locator().set_params(integer=True)
+        ax.set_ylabel("stellar clumps")
+    if "stellar_mass" in ax_of:
+        ax, values = ax_of["stellar_mass"], []
+        for c, t, o, run in runs:
+            cm, fm = _col("clump_mass_Msun", run, o), _col("formed_mass_Msun", run, o)
+            values += [*cm, *fm]
+            ax.plot(t, np.where(cm > 0, cm, np.nan), color=c, marker="D", ms=5)
+            ax.plot(t, np.where(fm > 0, fm, np.nan), color=c, ls=":", marker=".")
+        ax.set_yscale("log")
+        ax.set_ylim(*_log_limits(values))
+        ax.set_ylabel("stellar mass [M$_\\odot$]")
+        handles += [Line2D([], [], color="0.3", marker="D", ms=5, ls="-", label="stellar mass in clumps"),
+                    Line2D([], [], color="0.3", ls=":", marker=".", label="all stars formed in the run")]
+    span = float(t_all.max() - t_all.min()) if t_all.size else 0.0
+    pad = 0.06 * span if span > 0 else 1.0
+    for ax in axes:
+        ax.set_xlim(float(t_all.min()) - pad, float(t_all.max()) + pad)
+    axes[-1].set_xlabel("time [Myr]")
+    return handles
+
+
+def _zone_series(ax, runs) -> list:
+    """The runaway-zone panel of :func:`plot_run_series`; returns its legend handles."""
+    values = [v for _, _, o, run in runs for key in ("zone_recomputed_Msun", "zone_stored_Msun")
+              for v in _col(key, run, o)]
+    lo, hi = _log_limits(values)
+    zero = False
+    for c, t, o, run in runs:
         zr, zs = _col("zone_recomputed_Msun", run, o), _col("zone_stored_Msun", run, o)
-        zone_max = max(zone_max, float(np.max(zr, initial=0)), float(np.max(zs, initial=0)))
-        if not ((zr > 0).any() or (zs > 0).any()):
-            zero_runs.append((c, run["label"]))
-        a_zone.plot(t, np.where(zr > 0, zr, np.nan), color=c, marker="o", ms=4)
-        a_zone.plot(t, np.where(zs > 0, zs, np.nan), color=c, marker="o", ms=3, ls="--", mfc="none")
-        a_count.plot(t, _col("clump_counts", run, o), color=c, marker="s", ms=4, label=run["label"])
-        cm, fm = _col("clump_mass_Msun", run, o), _col("formed_mass_Msun", run, o)
-        mass_max = max(mass_max, float(np.max(cm, initial=0)), float(np.max(fm, initial=0)))
-        a_mass.plot(t, np.where(cm > 0, cm, np.nan), color=c, marker="D", ms=4)
-        a_mass.plot(t, np.where(fm > 0, fm, np.nan), color=c, ls=":")
-    style = [Line2D([], [], color="0.3", marker="o", ms=4, label="recomputed n$_H$"),
-             Line2D([], [], color="0.3", marker="o", ms=3, ls="--", mfc="none", label="stored n$_H$")]
-    style += [Line2D([], [], color=c, marker="v", ls="none", label=f"{label}: zero at all times")
-              for c, label in zero_runs]
-    if zone_max > 0:
-        a_zone.set_yscale("log")
-        a_zone.set_ylim(top=zone_max * 8)           # room for the legend above the data
-    a_zone.legend(handles=style, fontsize=6, loc="upper left", framealpha=0.8, ncol=2)
-    if mass_max > 0:
-        a_mass.set_yscale("log")
-        a_mass.set_ylim(top=mass_max * 8)
-    else:
-        a_mass.text(0.5, 0.5, "no stars formed", transform=a_mass.transAxes, ha="center", va="center", fontsize=8,
-                    color="0.3")
-    a_mass.legend(handles=[Line2D([], [], color="0.3", marker="D", ms=4, label="in clumps"),
-                           Line2D([], [], color="0.3", ls=":", label="all stars formed in the run")],
-                  fontsize=6, loc="upper left", framealpha=0.8, ncol=2)
-    a_zone.set_ylabel("M$_{zone}$ [M$_\\odot$]")
-    a_count.set_ylabel("stellar clumps")
-    top = max([float(np.max(r["clump_counts"], initial=0)) for r in series] + [1.0])
-    a_count.set_ylim(0, top * 1.5 + 0.5)
-    a_count.yaxis.get_major_locator().set_params(integer=True)
-    a_count.legend(fontsize=6, loc="upper left", framealpha=0.8, ncol=2 if len(series) > 1 else 1)
-    a_mass.set_ylabel("stellar mass [M$_\\odot$]")
-    a_mass.set_xlabel("time [Myr]")
+        ax.plot(t, np.where(zr > 0, zr, np.nan), color=c, marker="o", ms=5)
+        ax.plot(t, np.where(zs > 0, zs, np.nan), color=c, marker="o", ms=4, ls="--", mfc="none")
+        none = (zr <= 0) & (zs <= 0)
+        if none.any():
+            zero = True
+            ax.plot(t[none], np.full(int(none.sum()), lo), "v", color=c, ms=7, clip_on=False, ls="none", zorder=5)
+    ax.set_yscale("log")
+    ax.set_ylim(lo, hi)
+    ax.set_ylabel("M$_{zone}$ [M$_\\odot$]")
+    handles = [Line2D([], [], color="0.3", marker="o", ms=5, label="M$_{zone}$, recomputed n$_H$"),
+               Line2D([], [], color="0.3", marker="o", ms=4, ls="--", mfc="none", label="M$_{zone}$, stored n$_H$")]
+    if zero:
+        handles.append(Line2D([], [], color="0.3", marker="v", ls="none", label="M$_{zone}$ = 0 (on the lower edge)"))
+    return handles
 
 
 def _col(key, run, order):
@@ -615,6 +813,11 @@ def plot_h_min_scan(ax_zone, ax_frac, scan):
         ``clump_counts`` (arrays over the runs), ``nH_hmin_coefficient`` (n_H,hmin h_min^3 in
         cm^-3 pc^3, eq. 8) and ``h_min_recommended_pc`` (eq. 11, at the highest recomputed density
         of the run with the smallest h_min).
+
+    Returns
+    -------
+    list of matplotlib.lines.Line2D
+        The legend handles, for a legend outside the axes.
     """
     h = np.asarray(scan["h_min_pc"], float)
     o = np.argsort(h)
@@ -631,13 +834,13 @@ def plot_h_min_scan(ax_zone, ax_frac, scan):
     if zero.any():
         ax_zone.plot(h[zero], np.full(zero.sum(), floor), "v", color="k", ms=7, clip_on=False, label="M$_{zone}$ = 0")
     ax_zone.set_yscale("log")
-    ax_zone.set_ylim(bottom=floor)
+    ax_zone.set_ylim(bottom=floor, top=max(positive.max() * 5, floor * 10) if positive.size else floor * 10)
     ax_zone.set_ylabel("M$_{zone}$ [M$_\\odot$]")
-    ax_frac.plot(h, fr, "s-", color="tab:blue")
+    ax_frac.plot(h, fr, "s-", color="tab:blue", label="fraction in clumps (numbers: clumps found)")
     for x, y, n in zip(h, fr, n_cl, strict=True):
         if np.isfinite(y):
-            ax_frac.annotate(f"{n}", (x, y), textcoords="offset points", xytext=(0, 6), ha="center", fontsize=7)
-    ax_frac.set_ylim(-0.05, 1.05)
+            ax_frac.annotate(f"{n}", (x, y), textcoords="offset points", xytext=(0, 6), ha="center", fontsize=FONT_PT)
+    ax_frac.set_ylim(-0.05, 1.15)
     ax_frac.set_ylabel("fraction of new stars in clumps")
     ax_frac.set_xlabel("h$_{min}$ [pc] (SWIFT h)")
     rec = scan.get("h_min_recommended_pc")
@@ -645,41 +848,23 @@ def plot_h_min_scan(ax_zone, ax_frac, scan):
         ax.set_xscale("log")
         ax.set_xlim(h[0] / 2, h[-1] * 2)
         if rec and math.isfinite(rec) and rec > 0:
-            ax.axvline(rec, color="k", ls="-.", lw=1.2, label=f"recommended h$_{{min}}$ < {format_number(rec, unit='pc')} (eq. 11)"
-                       if ax is ax_zone else None)
+            ax.axvline(rec, color="k", ls="-.", lw=1.2, label=f"recommended h$_{{min}}$ < {format_number(rec, unit='pc')} "
+                       "(eq. 11)" if ax is ax_zone else None)
     coeff = scan.get("nH_hmin_coefficient")
     if coeff and math.isfinite(coeff) and coeff > 0:
         top = ax_zone.secondary_xaxis("top", functions=(lambda x: coeff / np.maximum(x, 1e-30) ** 3,
                                                         lambda n: (coeff / np.maximum(n, 1e-300)) ** (1.0 / 3.0)))
         top.set_xlabel("n$_{H,hmin}$ [cm$^{-3}$] (eq. 8)")
-    ax_zone.legend(fontsize=7, loc="lower right", framealpha=0.8)
-    ax_frac.text(0.02, 0.95, "numbers: clumps found", transform=ax_frac.transAxes, va="top", fontsize=7,
-                 color="0.3")
+    return ax_zone.get_legend_handles_labels()[0] + ax_frac.get_legend_handles_labels()[0]
 
 
 # ------------------------------------------------------------------------------------------
-def _criteria_plane_drawer():
-    """:func:`snapcheck.report.criteria_plane.draw_criteria_plane`, or None where it is not installed."""
-    try:
-        from .criteria_plane import draw_criteria_plane
-    except ImportError:
-        return None
-    return draw_criteria_plane
-
-
-def _new_figure(w=6.0, h=4.5) -> Figure:
-    # fixed margins: matplotlib's constrained layout costs about a second per figure
-    fig = Figure(figsize=(w, h), dpi=DPI)
-    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.12, top=0.88)
-    return fig
-
-
-def _close(a, b) -> bool:
-    return a is not None and b is not None and math.isclose(float(a), float(b), rel_tol=1e-6, abs_tol=1e-12)
-
-
+# figures
 def group_runs(snapshots) -> list:
-    """Group snapshots into runs: the same code and resolution (m_B, epsilon, h_min), distinct times.
+    """Group snapshots into runs: outputs of one run (:func:`snapcheck.report.runs.one_run`).
+
+    The same code and resolution (m_B, epsilon, h_min), or for a cosmological run the same m_B
+    and h_min_ratio, at distinct times.
 
     Returns
     -------
@@ -689,32 +874,36 @@ def group_runs(snapshots) -> list:
     runs = []
     for i, s in enumerate(snapshots):
         for run in runs:
-            f = snapshots[run[0]]
-            if (s.code == f.code and all(_close(s.resolution.get(k), f.resolution.get(k))
-                                         for k in ("particle_mass_Msun", "softening_pc", "h_min_pc"))
-                    and s.time_Myr is not None and all(snapshots[j].time_Myr not in (None, s.time_Myr) for j in run)):
+            if all(one_run(s, snapshots[j]) for j in run):
                 run.append(i)
                 break
         else:
             runs.append([i])
-    return [sorted(r, key=lambda j: (snapshots[j].time_Myr is None, snapshots[j].time_Myr or 0.0)) for r in runs]
+    return [sorted(r, key=lambda j: (snapshots[j].info.time_Myr is None, snapshots[j].info.time_Myr or 0.0))
+            for r in runs]
 
 
 def _clump_mass(s) -> float:
     """Stellar mass in the snapshot's clumps [Msun]."""
-    c = s.clumps
+    c = s.clumps.table
     return float(c["mass_Msun"].sum()) if c is not None and len(c) and "mass_Msun" in c else 0.0
 
 
 def _formed_mass(s) -> float:
     """Mass of the stars formed in the run [Msun], as mapped (within the audit's map radius)."""
-    sm = s.star_map or {}
+    sm = s.figure_data.star_map or {}
     return float(sm["mass_Msun"]) if "mass_Msun" in sm else float(np.sum(sm.get("masses_Msun", np.zeros(0))))
 
 
+def _res(s) -> dict:
+    return s.info.resolution.to_dict()
+
+
 def _run_label(s) -> str:
-    h = s.resolution.get("h_min_pc")
-    ratio = s.resolution.get("h_min_ratio")
+    r = _res(s)
+    h, ratio = r.get("h_min_pc"), r.get("h_min_ratio")
+    if s.info.redshift is not None and isinstance(ratio, (int, float)):
+        return f"h$_{{min}}$ ratio {format_number(ratio)}"
     text = f"h$_{{min}}$ = {format_number(h, unit='pc')}" if h is not None else s.name
     return text + (f" (ratio {format_number(ratio)})" if isinstance(ratio, (int, float)) else "")
 
@@ -728,12 +917,14 @@ def run_series(snapshots, runs) -> list:
         ss = [snapshots[j] for j in run]
         out.append({
             "label": _run_label(ss[0]),
-            "times_Myr": [s.time_Myr for s in ss],
-            "zone_stored_Msun": [s.zone_mass_stored_Msun for s in ss],
-            "zone_recomputed_Msun": [s.zone_mass_recomputed_Msun for s in ss],
-            "clump_counts": [s.clump_counts.get("count", 0) for s in ss],
+            "times_Myr": [s.info.time_Myr for s in ss],
+            "redshifts": [s.info.redshift for s in ss],
+            "zone_stored_Msun": [s.gas.zone_mass_Msun("stored") for s in ss],
+            "zone_recomputed_Msun": [s.gas.zone_mass_Msun("recomputed") for s in ss],
+            "clump_counts": [s.clumps.counts.get("count", 0) for s in ss],
             "clump_mass_Msun": [_clump_mass(s) for s in ss],
             "formed_mass_Msun": [_formed_mass(s) for s in ss],
+            "has_stars": [bool(s.clumps.n_stars) for s in ss],
         })
     return out
 
@@ -747,12 +938,13 @@ def h_min_scan(snapshots, runs) -> dict | None:
     last = [snapshots[r[-1]] for r in runs]
     if len(last) < 3:
         return None
-    f = last[0]
+    f = _res(last[0])
     for s in last[1:]:
-        if s.code != f.code or not all(_close(s.resolution.get(k), f.resolution.get(k))
-                                       for k in ("particle_mass_Msun", "softening_pc")):
+        r = _res(s)
+        if s.info.code != last[0].info.code or not all(_close(r.get(k), f.get(k))
+                                                       for k in ("particle_mass_Msun", "softening_pc")):
             return None
-    h = [s.resolution.get("h_min_pc") for s in last]
+    h = [_res(s).get("h_min_pc") for s in last]
     if any(x is None or not x > 0 for x in h) or len({round(math.log10(x), 6) for x in h}) < 3:
         return None
     formed = np.array([_formed_mass(s) for s in last])
@@ -760,23 +952,27 @@ def h_min_scan(snapshots, runs) -> dict | None:
     with np.errstate(divide="ignore", invalid="ignore"):
         frac = np.where(formed > 0, clump / formed, np.nan)
     smallest = last[int(np.argmin(h))]
-    coeffs = [s.nH_hmin_cm3 * s.resolution["h_min_pc"] ** 3 for s in last
+    coeffs = [s.nH_hmin_cm3 * hh ** 3 for s, hh in zip(last, h, strict=True)
               if s.nH_hmin_cm3 and math.isfinite(s.nH_hmin_cm3)]
     return {
         "names": [s.name for s in last],
         "h_min_pc": np.array(h, float),
-        "h_min_ratio": [s.resolution.get("h_min_ratio") for s in last],
-        "time_Myr": [s.time_Myr for s in last],
-        "zone_recomputed_Msun": np.array([s.zone_mass_recomputed_Msun for s in last]),
-        "zone_stored_Msun": np.array([s.zone_mass_stored_Msun for s in last]),
-        "clump_counts": np.array([s.clump_counts.get("count", 0) for s in last]),
+        "h_min_ratio": [_res(s).get("h_min_ratio") for s in last],
+        "time_Myr": [s.info.time_Myr for s in last],
+        "zone_recomputed_Msun": np.array([s.gas.zone_mass_Msun("recomputed") for s in last]),
+        "zone_stored_Msun": np.array([s.gas.zone_mass_Msun("stored") for s in last]),
+        "clump_counts": np.array([s.clumps.counts.get("count", 0) for s in last]),
         "clump_mass_Msun": clump,
         "formed_mass_Msun": formed,
         "clump_fraction": frac,
         "nH_hmin_cm3": np.array([s.nH_hmin_cm3 for s in last], float),
         "nH_hmin_coefficient": float(np.median(coeffs)) if coeffs else None,
-        "h_min_recommended_pc": smallest.recommendations.get("h_min_max_pc"),
+        "h_min_recommended_pc": smallest.recommendations.at_highest_recomputed.h_min_max_pc,
     }
+
+
+def _close(a, b) -> bool:
+    return a is not None and b is not None and math.isclose(float(a), float(b), rel_tol=1e-6, abs_tol=1e-12)
 
 
 def make_figures(result) -> dict:
@@ -790,72 +986,166 @@ def make_figures(result) -> dict:
     -------
     dict
         ``{key: Figure}`` with keys ``"<i>_phase_stored"``, ``"<i>_phase_recomputed"``,
-        ``"<i>_cumulative"``, ``"<i>_stars"`` (only when the snapshot has new stars),
-        ``"<i>_criteria_plane"`` for snapshot index i, plus ``"comparison"`` for several
-        snapshots (the last output of each run side by side), ``"time_series"`` when a run has
-        several outputs (:func:`group_runs`) and ``"h_min_scan"`` when the runs differ only in
-        h_min (at least three values, :func:`h_min_scan`).
+        ``"<i>_cumulative"``, ``"<i>_stars"`` (only when the snapshot has stars in its map),
+        ``"<i>_zone_gas"`` (only when it has gas in the runaway zone and the audit kept the
+        particles), ``"<i>_criteria_plane"`` for snapshot index i, plus ``"comparison"`` for
+        several snapshots (the last output of each run side by side), ``"time_series"`` when a
+        run has several outputs and something changes over them (:func:`group_runs`,
+        :func:`run_series_panels`) and ``"h_min_scan"`` when the runs differ only in h_min (at
+        least three values, :func:`h_min_scan`).
     """
     snaps = result.snapshots
     scales = colour_scales(snaps)
     figs = {}
-    drawer = _criteria_plane_drawer()
     for i, s in enumerate(snaps):
-        figs.update(_snapshot_figures(i, s, scales, drawer))
+        figs.update(_snapshot_figures(i, s, scales))
     figs.update(_run_figures(snaps, scales))
     return figs
 
 
-def _snapshot_figures(i: int, s, scales, drawer) -> dict:
-    """Phase diagrams, cumulative mass fraction, stellar map and criteria plane of snapshot ``i``."""
-    figs = {}
-    label = s.name
-    for kind in ("stored", "recomputed"):
-        fig = _new_figure()
-        ax = fig.add_subplot()
-        mass = s.zone_mass_stored_Msun if kind == "stored" else s.zone_mass_recomputed_Msun
-        H, xe, ye = _snapshot_phase(s, kind, scales.log_nH_range, scales.log_T_range)
-        im = plot_phase_histogram(ax, H, xe, ye, log_nH_range=scales.log_nH_range,
-                                  log_T_range=scales.log_T_range, norm=scales.phase_norm,
-                                  zone_nH_min_cm3=s.zone_nH_min_cm3, zone_boundary=s.zone_boundary,
-                                  zone_mass_Msun=mass, jeans_lines=s.jeans_lines, nH_hmin_cm3=s.nH_hmin_cm3,
-                                  title=f"{label}: {kind} densities",
-                                  density_label="n_H" if kind == "stored" else "n_H,recomputed")
-        fig.colorbar(im, ax=ax, label="log gas mass per pixel [M$_\\odot$]")
-        figs[f"{i}_phase_{kind}"] = fig
-    fig = _new_figure(5.5, 4.2)
-    plot_cumulative(fig.add_subplot(), {"stored": s.cumulative["stored"], "recomputed": s.cumulative["recomputed"]},
-                    nH_hmin_cm3=s.nH_hmin_cm3, log_nH_range=scales.log_nH_range,
-                    title=f"{label}: cumulative mass fraction")
-    figs[f"{i}_cumulative"] = fig
-    sm = s.star_map
+def _handles(ax) -> list:
+    return ax.get_legend_handles_labels()[0]
+
+
+def _phase_figure(s, kind, scales) -> Figure:
+    lay = Layout(6.4, 3.3, colour_bar=True, top_in=0.62)
+    ax = lay.axes[0]
+    H, xe, ye, beyond = _histogram_of(s, kind)
+    im = plot_phase_histogram(ax, H, xe, ye, log_nH_range=scales.log_nH_range, log_T_range=scales.log_T_range,
+                              norm=scales.phase_norm, zone_nH_min_cm3=s.figure_data.zone_nH_min_cm3,
+                              zone_boundary=s.figure_data.zone_boundary,
+                              zone_mass_Msun=s.gas.zone_mass_Msun(kind), jeans_lines=s.figure_data.jeans_lines,
+                              nH_hmin_cm3=s.nH_hmin_cm3, title=f"{s.name}: {kind} densities",
+                              density_label="n_H" if kind == "stored" else "n_H,recomputed", beyond_Msun=beyond,
+                              total_Msun=s.gas.mass_Msun, legend=False)
+    lay.fig.colorbar(im, cax=lay.caxes[0], label="log gas mass per pixel [M$_\\odot$]")
+    lay.legend(_handles(ax))
+    return lay.fig
+
+
+def _cumulative_figure(s, scales) -> Figure:
+    lay = Layout(6.4, 3.0, top_in=0.45, left_in=0.9)
+    ax = lay.axes[0]
+    curves = s.gas.cumulative_curves()
+    plot_cumulative(ax, {"stored": curves["stored"], "recomputed": curves["recomputed"]}, nH_hmin_cm3=s.nH_hmin_cm3,
+                    log_nH_range=scales.log_nH_range, title=f"{s.name}: cumulative mass fraction", legend=False)
+    lay.legend(_handles(ax))
+    return lay.fig
+
+
+def _which_stars(sm) -> str:
+    return "all stars (no birth times in the file)" if sm.get("which") == "all" else "stars formed in the run"
+
+
+def _short_projection(sm) -> str:
+    text = str(sm.get("projection", ""))
+    if sm.get("whole_box") or text.startswith("the whole"):
+        return "the whole periodic box, along z"
+    if text.startswith("face-on"):
+        return "face-on"
+    if "no net rotation" in text:
+        return "x-y plane (the stars do not rotate)"
+    return "x-y plane" if text.startswith("x-y") else ""
+
+
+MAP_PANEL_IN = 3.6
+"""Side of a map panel [inch]."""
+
+
+def _star_figure(s, scales) -> Figure:
+    sm = s.figure_data.star_map
+    lay = Layout(MAP_PANEL_IN + 2.0, MAP_PANEL_IN, colour_bar=True, top_in=0.62, left_in=0.75)
+    ax = lay.axes[0]
+    marks = {k: sm[k] for k in ("group_x_pc", "group_y_pc", "group_min_members") if k in sm}
+    marks["min_members"] = s.clumps.min_members
+    im = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
+                       norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
+                       clump_massive=sm["clump_massive"], clump_inside=sm.get("clump_inside"),
+                       clump_distance_pc=sm.get("clump_distance_pc"), title=f"{s.name}: {_which_stars(sm)}",
+                       projection=_short_projection(sm), image=map_image(sm, scales.map_radius_pc), legend=False,
+                       marks=marks)
+    lay.fig.colorbar(im, cax=lay.caxes[0], label="stellar surface density [M$_\\odot$ pc$^{-2}$]", extend="min")
+    lay.legend(_handles(ax), ncol=1)
+    return lay.fig
+
+
+def _zone_figure(s, scales) -> Figure:
+    zm = s.figure_data.zone_map
+    lay = Layout(MAP_PANEL_IN + 2.0, MAP_PANEL_IN, colour_bar=True, top_in=0.62, left_in=0.75)
+    ax = lay.axes[0]
+    inside, total = float(zm.get("mass_Msun", 0.0)), float(zm.get("mass_total_Msun", 0.0))
+    share = ("" if total <= 0 or inside >= total * (1 - 1e-9)
+             else f" ({format_number(100 * inside / total, 2)} % of it in the map)")
+    title = (f"{s.name}: gas in the runaway zone\nrecomputed densities; "
+             f"{_short_projection(s.figure_data.star_map) or 'x-y plane'}")
+    im = plot_map(ax, map_image(zm, scales.map_radius_pc), radius_pc=scales.map_radius_pc, norm=scales.zone_norm,
+                  cmap="inferno", title=title)
+    ax.plot([], [], ls="none", label=f"M$_{{zone}}$ = {format_number(total, 3)} {MSUN}{share}")
+    lay.fig.colorbar(im, cax=lay.caxes[0], label="zone gas surface density [M$_\\odot$ pc$^{-2}$]", extend="min")
+    lay.legend(_handles(ax), ncol=1)
+    return lay.fig
+
+
+def _criteria_figure(s) -> Figure:
+    r = _res(s)
+    title = (f"{s.name}\nm$_B$ = {format_number(r.get('particle_mass_Msun'))} M$_\\odot$, "
+             f"$\\epsilon$ = {format_number(r.get('softening_pc'), unit='pc')}, "
+             f"h$_{{min}}$ = {format_number(r.get('h_min_pc'), unit='pc')}")
+    lay = Layout(6.4, 4.2, top_in=0.62)
+    ax = lay.axes[0]
+    method = s.condition_ii if s.condition_ii in ("fit", "root", "exact") else "fit"
+    draw_criteria_plane(ax, s.info.resolution, condition_ii=s.condition_ii, method=method, title=title, legend=False)
+    lay.legend(_handles(ax))
+    return lay.fig
+
+
+def _snapshot_figures(i: int, s, scales) -> dict:
+    """Phase diagrams, cumulative mass fraction, maps and criteria plane of snapshot ``i``."""
+    figs = {f"{i}_phase_{kind}": _phase_figure(s, kind, scales) for kind in ("stored", "recomputed")}
+    figs[f"{i}_cumulative"] = _cumulative_figure(s, scales)
     if has_stars(s) and scales.map_norm is not None:
-        fig = _new_figure(5.5, 5.0)
-        fig.subplots_adjust(left=0.13, right=0.88, bottom=0.1, top=0.86)
-        ax = fig.add_subplot()
-        im = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
-                           norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
-                           clump_massive=sm["clump_massive"], title=f"{label}: new stars",
-                           projection=_short_projection(sm.get("projection", "")),
-                           image=map_image(sm, scales.map_radius_pc))
-        fig.colorbar(im, ax=ax, label="stellar surface density [M$_\\odot$ pc$^{-2}$]", extend="min")
-        figs[f"{i}_stars"] = fig
-    fig = _new_figure()
-    ax = fig.add_subplot()
-    title = (f"{label}: m$_B$ = {format_number(s.resolution.get('particle_mass_Msun'))} M$_\\odot$, "
-             f"$\\epsilon$ = {format_number(s.resolution.get('softening_pc'), unit='pc')}, "
-             f"h$_{{min}}$ = {format_number(s.resolution.get('h_min_pc'), unit='pc')}")
-    if drawer is not None:
-        fig.set_size_inches(7.0, 5.5)
-        method = s.condition_ii if s.condition_ii in ("fit", "root", "exact") else "fit"
-        drawer(ax, s.resolution_obj if s.resolution_obj is not None else _resolution_for(s),
-               condition_ii=s.condition_ii, method=method, title=_fit_title(title, 5.9, 9))
-    else:
-        plot_criteria_plane(ax, log_nH_range=scales.log_nH_range, log_T_range=scales.log_T_range,
-                            zone_nH_min_cm3=s.zone_nH_min_cm3, zone_boundary=s.zone_boundary,
-                            jeans_lines=s.jeans_lines, nH_hmin_cm3=s.nH_hmin_cm3, title=title)
-    figs[f"{i}_criteria_plane"] = fig
+        figs[f"{i}_stars"] = _star_figure(s, scales)
+    if has_zone_gas(s) and scales.zone_norm is not None:
+        figs[f"{i}_zone_gas"] = _zone_figure(s, scales)
+    figs[f"{i}_criteria_plane"] = _criteria_figure(s)
     return figs
+
+
+def _redshift_axis(ax, series) -> None:
+    """A top axis with the outputs' redshifts when every output of every run has one."""
+    pairs = sorted({(float(t), float(z)) for r in series for t, z in zip(r["times_Myr"], r.get("redshifts", ()),
+                                                                          strict=False) if z is not None})
+    if not pairs or any(z is None for r in series for z in r.get("redshifts", [None])):
+        return
+    top = ax.twiny()
+    top.set_xlim(ax.get_xlim())
+    top.set_xticks([t for t, _ in pairs])
+    top.set_xticklabels([format_number(z, 3) for _, z in pairs])
+    top.set_xlabel("redshift")
+
+
+def _time_series_figure(series, panels) -> Figure:
+    lay = Layout(6.6, 2.2, len(panels), top_in=0.95 if all(all(z is not None for z in r.get("redshifts", [None]))
+                                                            for r in series) else 0.45, gap_in=0.12, left_in=0.95)
+    for ax in lay.axes[:-1]:
+        ax.tick_params(labelbottom=False)
+    handles = plot_run_series(lay.axes, series, panels)
+    what = {"zone": "runaway-zone gas mass", "clumps": "stellar clumps", "stellar_mass": "stellar mass"}
+    title = ", ".join(what[p] for p in panels) + " over " + ("the run" if len(series) == 1 else f"{len(series)} runs")
+    _redshift_axis(lay.axes[0], series)
+    lay.fig.suptitle(title, fontsize=TITLE_PT, y=1 - 0.08 / lay.height)
+    lay.legend(handles)
+    return lay.fig
+
+
+def _scan_figure(scan) -> Figure:
+    lay = Layout(6.6, 2.6, 2, top_in=1.0, gap_in=0.12, left_in=0.95)
+    lay.axes[0].tick_params(labelbottom=False)
+    handles = plot_h_min_scan(lay.axes[0], lay.axes[1], scan)
+    lay.fig.suptitle("h$_{min}$ scan: the same run at " + f"{len(scan['names'])} values of h$_{{min}}$",
+                     fontsize=TITLE_PT, y=1 - 0.08 / lay.height)
+    lay.legend(handles)
+    return lay.fig
 
 
 def _run_figures(snaps, scales) -> dict:
@@ -865,38 +1155,13 @@ def _run_figures(snaps, scales) -> dict:
     if len(snaps) > 1:
         figs["comparison"] = _comparison_figure(snaps, scales, runs)
     series = run_series(snaps, runs)
-    if series:
-        fig = Figure(figsize=(6.5, 7.0), dpi=DPI)
-        axes = fig.subplots(3, 1, sharex=True)
-        fig.subplots_adjust(left=0.14, right=0.96, bottom=0.08, top=0.94, hspace=0.12)
-        plot_run_series(axes, series)
-        axes[0].set_title("runaway-zone gas mass and stellar clumps over " + ("the run" if len(series) == 1 else
-                                                                              f"{len(series)} runs"), fontsize=10)
-        figs["time_series"] = fig
+    panels = run_series_panels(series) if series else ()
+    if panels:
+        figs["time_series"] = _time_series_figure(series, panels)
     scan = h_min_scan(snaps, runs)
     if scan is not None:
-        fig = Figure(figsize=(6.5, 6.5), dpi=DPI)
-        axes = fig.subplots(2, 1, sharex=True)
-        fig.subplots_adjust(left=0.14, right=0.96, bottom=0.09, top=0.88, hspace=0.1)
-        plot_h_min_scan(axes[0], axes[1], scan)
-        fig.suptitle("h$_{min}$ scan: the same run at " + f"{len(scan['names'])} values of h$_{{min}}$", fontsize=10)
-        figs["h_min_scan"] = fig
+        figs["h_min_scan"] = _scan_figure(scan)
     return figs
-
-
-def _short_projection(text: str) -> str:
-    return "face-on" if str(text).startswith("face-on") else ("x-y" if str(text).startswith("x-y") else "")
-
-
-def _resolution_for(s):
-    """Rebuild the Resolution of a SnapshotAudit made without one (hand-made, in tests)."""
-    import unyt
-
-    from ..criteria.resolution import Resolution
-
-    r = s.resolution
-    return Resolution(particle_mass=r["particle_mass_Msun"] * unyt.Msun, softening=r["softening_pc"] * unyt.pc,
-                      h_min=r["h_min_pc"] * unyt.pc, kernel=r.get("kernel", "wendland_c2"))
 
 
 def comparison_snapshots(snapshots, runs=None) -> list:
@@ -909,39 +1174,58 @@ def comparison_snapshots(snapshots, runs=None) -> list:
     return picks[:6]
 
 
+COMPARISON_COLUMNS = 3
+"""Panels side by side in the comparison figure (more snapshots take more rows)."""
+
+
 def _comparison_figure(snaps, scales, runs=None) -> Figure:
     """Side by side: recomputed phase diagram and stellar map of each run (the paper's Figs. 9/10)."""
     picks = [snaps[j] for j in comparison_snapshots(snaps, runs)]
     n = len(picks)
+    cols = min(n, COMPARISON_COLUMNS)
+    blocks = math.ceil(n / cols)
     with_stars = any(has_stars(s) for s in picks) and scales.map_norm is not None
-    rows = 2 if with_stars else 1
-    fig = Figure(figsize=(3.6 * n + 1.4, 3.7 * rows + 0.3), dpi=DPI)
-    axes = fig.subplots(rows, n, squeeze=False)
-    fig.subplots_adjust(left=0.07, right=0.88, bottom=0.08 if rows == 2 else 0.16, top=0.92 if rows == 2 else 0.86,
-                        wspace=0.38, hspace=0.38)
+    per_block = 2 if with_stars else 1
+    rows = blocks * per_block
+    width, height = 3.7 * cols + 1.5, 3.9 * rows + 0.4
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    axes = fig.subplots(rows, cols, squeeze=False)
+    fig.subplots_adjust(left=0.75 / width, right=1 - 1.3 / width, bottom=0.6 / height, top=1 - 0.75 / height,
+                        wspace=0.42, hspace=0.62)
     im_p = im_m = None
     for j, s in enumerate(picks):
-        t = f", t = {format_number(s.time_Myr, unit='Myr')}" if s.time_Myr is not None else ""
-        H, xe, ye = _snapshot_phase(s, "recomputed", scales.log_nH_range, scales.log_T_range)
-        im_p = plot_phase_histogram(axes[0, j], H, xe, ye, log_nH_range=scales.log_nH_range,
+        b, c = divmod(j, cols)
+        t = f", t = {format_number(s.info.time_Myr, unit='Myr')}" if s.info.time_Myr is not None else ""
+        z = f", z = {format_number(s.info.redshift, 3)}" if s.info.redshift is not None else ""
+        H, xe, ye, beyond = _histogram_of(s, "recomputed")
+        im_p = plot_phase_histogram(axes[b * per_block, c], H, xe, ye, log_nH_range=scales.log_nH_range,
                                     log_T_range=scales.log_T_range, norm=scales.phase_norm,
-                                    zone_nH_min_cm3=s.zone_nH_min_cm3, zone_boundary=s.zone_boundary,
-                                    zone_mass_Msun=s.zone_mass_recomputed_Msun, jeans_lines=None,
-                                    nH_hmin_cm3=s.nH_hmin_cm3, title=f"{_run_label(s)}{t}",
-                                    density_label="n_H,recomputed")
+                                    zone_nH_min_cm3=s.figure_data.zone_nH_min_cm3,
+                                    zone_boundary=s.figure_data.zone_boundary,
+                                    zone_mass_Msun=s.gas.zone_mass_Msun("recomputed"), jeans_lines=None,
+                                    nH_hmin_cm3=s.nH_hmin_cm3, title=f"{_run_label(s)}{t}{z}",
+                                    density_label="n_H,recomputed", legend=False)
         if not with_stars:
             continue
-        sm = s.star_map
-        ax = axes[1, j]
-        title = f"{s.clump_counts.get('count', 0)} clumps, {format_number(_clump_mass(s), 2)} M$_\\odot$"
+        sm = s.figure_data.star_map
+        ax = axes[b * per_block + 1, c]
+        title = f"{s.clumps.counts.get('count', 0)} clumps, {format_number(_clump_mass(s), 2)} M$_\\odot$"
         if has_stars(s):
             im_m = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
                                  norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
-                                 clump_massive=sm["clump_massive"], title=title,
-                                 image=map_image(sm, scales.map_radius_pc))
+                                 clump_massive=sm["clump_massive"], clump_inside=sm.get("clump_inside"),
+                                 clump_distance_pc=sm.get("clump_distance_pc"), title=title,
+                                 image=map_image(sm, scales.map_radius_pc), legend=False)
         else:
             _no_stars_panel(ax, title="no clumps", text="no stars formed")
-    fig.colorbar(im_p, ax=list(axes[0]), label="log gas mass per pixel [M$_\\odot$]")
+    for j in range(n, blocks * cols):  # the empty places of the last block
+        b, c = divmod(j, cols)
+        for r in range(per_block):
+            axes[b * per_block + r, c].set_visible(False)
+    phase_axes = [axes[b * per_block, c] for b in range(blocks) for c in range(cols)]
+    fig.colorbar(im_p, ax=phase_axes, label="log gas mass per pixel [M$_\\odot$]", fraction=0.03, pad=0.04)
     if with_stars and im_m is not None:
-        fig.colorbar(im_m, ax=list(axes[1]), label="new stars [M$_\\odot$ pc$^{-2}$]", extend="min")
+        star_axes = [axes[b * per_block + 1, c] for b in range(blocks) for c in range(cols)]
+        fig.colorbar(im_m, ax=star_axes, label="stars [M$_\\odot$ pc$^{-2}$]", extend="min", fraction=0.03,
+                     pad=0.04)
     return fig

@@ -51,13 +51,16 @@ from ..stages.figure_data import (
     NO_VELOCITIES_NOTE,
     clump_entries,
     combine_map,
+    empty_face_on_sums,
     empty_star_map,
     face_on,
     face_on_sums,
+    in_map,
     map_entries,
     map_partial,
     map_radii,
     map_radius_limit,
+    whole_box,
 )
 from .cells import read_arrays
 from .engines import SERIAL
@@ -264,8 +267,9 @@ def _map_stars(plan, sel, centre, radius, velocities, chunk):
     if cells.size == 0:
         return np.zeros((0, 3)), np.zeros(0), (np.zeros((0, 3)) if velocities else None)
     got, _ = _read(plan, chunk, sel, cells, extra=("velocities",) if velocities else ())
-    x = offsets(got["x"], np.asarray(centre), _box_pc(plan))
-    inside = (x**2).sum(axis=1) < radius**2
+    box = _box_pc(plan)
+    x = offsets(got["x"], np.asarray(centre), box)
+    inside = in_map(x, radius, box)
     return x[inside], got["m"][inside], (got["velocities"][inside] if velocities else None)
 
 
@@ -281,13 +285,14 @@ def chunked_star_map(plan, sel: StarSelection, centre_pc, clumps, engine=SERIAL,
     radius = map_radius_limit(box)
     centre = tuple(float(v) for v in centre_pc)
     sums = engine.map(partial(_face_on_pass, plan, sel, centre, radius, velocities), plan.chunks, progress=False)
-    rot, projection = face_on(np.sum(sums, axis=0) if sums else np.zeros(10), velocities)
+    rot, projection = face_on(np.sum(sums, axis=0) if sums else empty_face_on_sums(), velocities, whole=whole_box(box))
     part = None
     for p in engine.map(partial(_image_pass, plan, sel, centre, radius, rot), plan.chunks, progress=False):
         part = combine_map(part, p)
-    out = dict(empty_star_map(), projection=projection, radius_pc=radius, **map_entries(part))
-    out.update(clump_entries(clumps, np.asarray(centre), rot, box))
-    return out, (() if velocities else (NO_VELOCITIES_NOTE,))
+    out = dict(empty_star_map(), projection=projection, radius_pc=radius, rotation=rot, whole_box=whole_box(box),
+               **map_entries(part))
+    out.update(clump_entries(clumps, np.asarray(centre), rot, box, radius))
+    return out, (() if velocities or whole_box(box) else (NO_VELOCITIES_NOTE,))
 
 
 def chunked_star_side(snap, plan, engine=SERIAL, *, centre_pc=None, region=None) -> dict:

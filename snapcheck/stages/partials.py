@@ -77,6 +77,10 @@ class PhaseHistogram:
     count : numpy.ndarray of int64, shape (440, 200)
         Particles per bin (combines exactly).
     count_outside : int
+    mass_beyond_Msun : numpy.ndarray, shape (4,)
+        Where the mass outside the grid lies: n_H below the grid (or 0), above it, T below the
+        grid (or 0), above it (:data:`BEYOND_EDGES`). A particle beyond two edges counts at both;
+        NaN or negative values count at none.
     """
 
     mass_Msun: np.ndarray = field(repr=False)
@@ -85,10 +89,16 @@ class PhaseHistogram:
     mass_outside_Msun: float = 0.0
     count: np.ndarray | None = field(default=None, repr=False)
     count_outside: int = 0
+    mass_beyond_Msun: np.ndarray | None = field(default=None, repr=False)
+
+    BEYOND_EDGES = ("n_H below", "n_H above", "T below", "T above")
+    """The edges of :attr:`mass_beyond_Msun`, in order."""
 
     def __post_init__(self):
         if self.count is None:
             object.__setattr__(self, "count", np.zeros(self.mass_Msun.shape, dtype=np.int64))
+        if self.mass_beyond_Msun is None:
+            object.__setattr__(self, "mass_beyond_Msun", np.zeros(4))
 
     @classmethod
     def empty(cls) -> "PhaseHistogram":
@@ -106,13 +116,16 @@ class PhaseHistogram:
         flat_index = i[inside] * n_j + j[inside]
         flat = np.bincount(flat_index, weights=m[inside], minlength=n_i * n_j)
         count = np.bincount(flat_index, minlength=n_i * n_j).astype(np.int64)
+        beyond = np.array([m[i == -1].sum(), m[i == n_i].sum(), m[j == -1].sum(), m[j == n_j].sum()], np.float64)
         return cls(flat.reshape(n_i, n_j), mass_outside_Msun=float(m[~inside].sum()),
-                   count=count.reshape(n_i, n_j), count_outside=int(np.count_nonzero(~inside)))
+                   count=count.reshape(n_i, n_j), count_outside=int(np.count_nonzero(~inside)),
+                   mass_beyond_Msun=beyond)
 
     def __add__(self, other: "PhaseHistogram") -> "PhaseHistogram":
         return PhaseHistogram(self.mass_Msun + other.mass_Msun,
                               mass_outside_Msun=self.mass_outside_Msun + other.mass_outside_Msun,
-                              count=self.count + other.count, count_outside=self.count_outside + other.count_outside)
+                              count=self.count + other.count, count_outside=self.count_outside + other.count_outside,
+                              mass_beyond_Msun=self.mass_beyond_Msun + other.mass_beyond_Msun)
 
     @property
     def total_Msun(self) -> float:

@@ -38,9 +38,20 @@ def _fake_gas(nH, nH_rec, T, m, res, zone_mass, zone_mass_stored):
     return dataclasses.replace(partials, zones=ZoneTally(mass, count))
 
 
+def _fake_zone_map(rng, zone_mass, spread_pc=6000.0):
+    """A zone-gas map of ``zone_mass`` Msun in 20 gas clumps within ``spread_pc``, with the audit's map entries."""
+    from snapcheck.stages.figure_data import map_entries, map_partial, map_radii
+
+    centres = rng.uniform(-spread_pc, spread_pc, (20, 3))
+    x = (centres[:, None, :] + rng.normal(0, spread_pc / 75, (20, 50, 3))).reshape(-1, 3)
+    m = np.full(len(x), zone_mass / len(x))
+    return {"radius_pc": 25e3, "projection": "face-on", "mass_total_Msun": float(zone_mass),
+            **map_entries(map_partial(x, m, map_radii(25e3)))}
+
+
 def fake_snapshot_audit(name="fake_0001.hdf5", *, time_Myr=100.0, zone_mass=2.1e9, seed=0, n_gas=5000,
                         n_stars=3000, h_min_pc=77.5, n_clumps=3, zone_mass_stored=None,
-                        nH_hmin_cm3=12.0) -> SnapshotAudit:
+                        nH_hmin_cm3=12.0, zone_spread_pc=6000.0) -> SnapshotAudit:
     import unyt
 
     from snapcheck.criteria.resolution import Resolution
@@ -75,11 +86,12 @@ def fake_snapshot_audit(name="fake_0001.hdf5", *, time_Myr=100.0, zone_mass=2.1e
     flagged = zone_mass > 1e6
     sentence = (f"h_min is too large for this run: {zone_mass:.2g} Msun of gas is in the runaway collapse zone; "
                 "recommended h_min < 4.2 pc.") if flagged else "No significant gas mass is in the runaway collapse zone."
+    zone_map = _fake_zone_map(rng, zone_mass, zone_spread_pc) if zone_mass > 0 else {"mass_Msun": 0.0, "mass_total_Msun": 0.0}
     return SnapshotAudit(
         info=info, gas=_fake_gas(nH, nH_rec, T, m, res, zone_mass, zone_mass_stored),
-        clumping=ClumpResult(clumps, (0.0, 0.0, 0.0), 25.0, 50, n_stars),
-        advice=advice, drawing=FigureData((nb, Tb), nH_hmin_cm3, jeans, star_map),
-        judgement=Verdict("flagged" if flagged else "ok", sentence), condition_ii="fit",
+        clumps=ClumpResult(clumps, (0.0, 0.0, 0.0), 25.0, 50, n_stars),
+        recommendations=advice, figure_data=FigureData((nb, Tb), nH_hmin_cm3, jeans, star_map, zone_map),
+        verdict=Verdict("flagged" if flagged else "ok", sentence), condition_ii="fit",
         arrays=GasArrays(m, nH, nH_rec, T, nH > 12), notes=("a note <with> markup & ampersand",),
         timings={"read": 0.1},
     )

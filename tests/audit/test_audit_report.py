@@ -93,8 +93,8 @@ def test_report_directory_holds_every_file_and_csv_matches_the_tables(report):
     for name in REPORT_FILES:
         assert (out / name).is_file(), name
     pngs = sorted((out / "figures").glob("*.png"))
-    # 5 figures per snapshot + the side-by-side comparison + the time series
-    assert len(pngs) == 17
+    # 6 figures per snapshot (with the zone-gas map) + the side-by-side comparison + the time series
+    assert len(pngs) == 20
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
     rows = list(csv.DictReader(io.StringIO((out / "clumps.csv").read_text())))
     assert len(rows) == 9 and {r["snapshot"] for r in rows} == {"run_0000.hdf5", "run_0001.hdf5", "run_0002.hdf5"}
@@ -114,10 +114,17 @@ def test_html_is_self_contained_with_the_verdict_first(report):
     body = text[text.index("<body>"):]
     assert body.index('id="verdict"') < body.index("<h2")
     # the page's own numbers use the one number format: M_zone (recomputed) = 2.1e9 Msun of the fake
-    assert '<td class="l">M_zone, recomputed densities</td><td class="">2.10e9</td><td class="">Msun</td>' in body
+    assert '<td class="l">M_zone, recomputed densities</td><td class="" data-v="2100000000.0">2.10e9</td>' in body
     # every figure is embedded; nothing is fetched from anywhere
-    assert len(re.findall(r'<img src="data:image/png;base64,', text)) == 17
-    assert not re.search(r'(src|href)="(?!data:)', text)
+    assert len(re.findall(r'<img src="data:image/png;base64,', text)) == 20
+    # nothing is fetched: every src is a data URI, every link a section of the page or a file beside it
+    assert not re.search(r'src="(?!data:)', text)
+    links = re.findall(r'href="([^"]*)"', text)
+    assert links and all(h.startswith("#") or re.fullmatch(r"figures/[\w.-]+\.(pdf|png)", h) for h in links)
+    # every page-internal link has its target, and every figure linked is written
+    ids = set(re.findall(r'id="([^"]+)"', text))
+    assert {h[1:] for h in links if h.startswith("#")} <= ids
+    assert all((out / h).is_file() for h in links if h.startswith("figures/"))
     assert "default-src 'none'" in text
     # text from the audit is escaped
     assert "a note &lt;with&gt; markup &amp; ampersand" in text
@@ -130,7 +137,7 @@ def test_several_snapshots_of_one_run_get_a_comparison_and_a_time_series(report)
     names = {p.name for p in (out / "figures").glob("*.png")}
     assert {"comparison.png", "time_series.png"} <= names
     text = index.read_text()
-    assert "<h2>Comparison</h2>" in text and text.count("run_000") >= 6
+    assert '<h2 id="comparison">Comparison</h2>' in text and text.count("run_000") >= 6
     # snapshots with different h_min are not one run: no time series
     assert not fake_result(2, same_run=False).same_run
 
@@ -155,7 +162,7 @@ def test_colour_scales_are_shared_by_all_snapshots():
     result = fake_result(2)
     scales = colour_scales(result.snapshots)
     for s in result.snapshots:
-        for nH in (s.nH_stored, s.nH_recomputed):
+        for nH in (s.arrays.nH_stored, s.arrays.nH_recomputed):
             assert scales.log_nH_range[0] <= math.log10(nH.min()) and math.log10(nH.max()) <= scales.log_nH_range[1]
     # the phase colour scale spans the heaviest pixel of any panel: at least one particle mass
     assert scales.phase_norm.vmax >= math.log10(1e5)

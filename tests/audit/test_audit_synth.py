@@ -26,10 +26,10 @@ def test_audit_of_a_synthetic_run_recovers_its_fresh_densities(tmp_path, capsys,
     s = snapcheck.audit(path).snapshots[0]
     # the integrator writes fresh kernel sums: particles not held at h_min are reproduced exactly,
     # those at h_min can only gain density when the clamp is lifted
-    free = ~s.at_h_min
-    ratio = s.nH_recomputed / s.nH_stored
-    assert free.sum() > 0.5 * s.gas_count
+    free = ~s.arrays.at_h_min
+    ratio = s.arrays.nH_recomputed / s.arrays.nH_stored
+    assert free.sum() > 0.5 * s.gas.count
     assert np.median(np.abs(ratio[free] - 1)) < 1e-9
-    if s.at_h_min.any():
-        assert np.all(ratio[s.at_h_min] > 1 - 1e-9)
-    assert entry["gas"]["fraction_at_h_min"] == pytest.approx(s.fraction_at_h_min_mass)
+    if s.arrays.at_h_min.any():
+        assert np.all(ratio[s.arrays.at_h_min] > 1 - 1e-9)
+    assert entry["gas"]["fraction_at_h_min"] == pytest.approx(s.gas.fraction_at_h_min_mass)

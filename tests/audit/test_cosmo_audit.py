@@ -24,7 +24,7 @@ CASES = {  # how the output is named -> (output, softening [pc], h_min [pc])
 
 
 def _resolution_table(index_html: str) -> dict:
-    start = index_html.index("<h3>Resolution parameters</h3>")
+    start = re.search(r"<h3[^>]*>Resolution parameters</h3>", index_html).start()
     table = index_html[start:index_html.index("</table>", start)]
     rows = {}
     for row in re.findall(r"<tr>(.*?)</tr>", table, flags=re.S)[1:]:

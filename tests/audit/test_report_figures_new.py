@@ -71,10 +71,11 @@ def _run(name, h, times, n_stars, clumps):
     out = []
     for i, t in enumerate(times):
         s = fake_snapshot_audit(name=f"{name}_{i:04d}.hdf5", time_Myr=t, seed=i, h_min_pc=h,
-                                n_stars=n_stars[i], n_clumps=clumps[i], zone_mass=1e8 * clumps[i])
+                                n_stars=n_stars[i], n_clumps=clumps[i], zone_mass=1e8 * clumps[i],
+                                zone_spread_pc=150.0)
         if n_stars[i]:
-            s.star_map["x_pc"] = s.star_map["x_pc"] / 20.0     # a 200 pc cloud, not a 4 kpc disc
-            s.star_map["y_pc"] = s.star_map["y_pc"] / 20.0
+            s.figure_data.star_map["x_pc"] = s.figure_data.star_map["x_pc"] / 20.0     # a 200 pc cloud, not a 4 kpc disc
+            s.figure_data.star_map["y_pc"] = s.figure_data.star_map["y_pc"] / 20.0
         out.append(s)
     return out
 
@@ -104,7 +105,7 @@ def test_two_runs_of_several_outputs_get_one_time_series_and_a_comparison_of_the
     from matplotlib.image import imread
 
     img = imread(io.BytesIO(pngs["time_series"]))
-    assert img.shape[1] == round(6.5 * DPI)           # drawn at 150 dpi
+    assert img.shape[1] == round(figs["time_series"].get_figwidth() * DPI)           # drawn at 150 dpi
     # the right edge of the time series is white space, not cut-off tick labels
     assert np.all(img[:, -3:, :3] > 0.95)
 

@@ -157,7 +157,7 @@ def test_clean_files_are_audited_on_every_path(originals):
     for path in originals.values():
         a = snapcheck.audit(str(path), min_members=20).snapshots[0]
         b = snapcheck.audit(str(path), min_members=20, memory_limit="1GB", min_chunks=8).snapshots[0]
-        assert a.gas_count == b.gas_count == N
+        assert a.gas.count == b.gas.count == N
         assert b.summary()["gas"]["mass_Msun"] == pytest.approx(a.summary()["gas"]["mass_Msun"], rel=1e-12)
 
 

@@ -77,41 +77,41 @@ def _rel(a, b):
 def assert_same_audit(a, b):
     """Zone masses to 1e-10, counts, zone table, quantiles within the histogram accuracy, clumps, verdict."""
     sa, sb = a.snapshots[0], b.snapshots[0]
-    assert sa.gas_count == sb.gas_count
+    assert sa.gas.count == sb.gas.count
     for source in ("stored", "recomputed"):
         ma, mb = sa.gas.zone_mass_Msun(source), sb.gas.zone_mass_Msun(source)
         assert _rel(ma, mb) <= ZONE_RTOL, (source, ma, mb)
         assert sa.gas.zone_count(source) == sb.gas.zone_count(source)
-    za, zb = sa.zones, sb.zones
+    za, zb = sa.gas.zone_table(), sb.gas.zone_table()
     assert list(za["zone"]) == list(zb["zone"])
     for col in ("count_stored", "count_recomputed"):
         assert list(za[col]) == list(zb[col])
     for col in ("mass_stored_Msun", "mass_recomputed_Msun"):
         np.testing.assert_allclose(zb[col], za[col], rtol=ZONE_RTOL, atol=0)
     for key in ("median", "p90", "p99"):
-        assert _rel(sa.density_ratio[key], sb.density_ratio[key]) <= QUANTILE_RTOL, key
+        assert _rel(sa.gas.ratio.summary()[key], sb.gas.ratio.summary()[key]) <= QUANTILE_RTOL, key
     assert _rel(sa.gas.nH_max_recomputed, sb.gas.nH_max_recomputed) <= 1e-9
     for k in ("stored", "recomputed"):
         ha, hb = sa.gas.phase[k].mass_Msun, sb.gas.phase[k].mass_Msun
         assert np.allclose(ha, hb, rtol=1e-10, atol=1e-6 * float(ha.max()))
-    ca, cb = sa.clumps, sb.clumps
+    ca, cb = sa.clumps.table, sb.clumps.table
     assert len(ca) == len(cb)
     assert list(ca["members"]) == list(cb["members"])
     np.testing.assert_allclose(cb["mass_Msun"], ca["mass_Msun"], rtol=1e-12)
     for c in ("x_pc", "y_pc", "z_pc"):
         np.testing.assert_allclose(cb[c], ca[c], rtol=0, atol=1e-6)
-    assert sa.status == sb.status and a.status == b.status
-    assert sa.verdict == sb.verdict
+    assert sa.verdict.status == sb.verdict.status and a.verdict.status == b.verdict.status
+    assert sa.verdict.sentence == sb.verdict.sentence
     assert_same_stars(sa, sb)
 
 
 def assert_same_stars(sa, sb):
     """Galaxy centre to 1e-12 relative, the same star counts and the same stellar-map images (chunked: additive)."""
-    ca, cb = np.asarray(sa.centre_pc), np.asarray(sb.centre_pc)
+    ca, cb = np.asarray(sa.clumps.centre_pc), np.asarray(sb.clumps.centre_pc)
     assert np.max(np.abs(ca - cb)) <= 1e-12 * np.max(np.abs(ca)), (ca, cb)
-    assert sa.clumping.n_stars == sb.clumping.n_stars
+    assert sa.clumps.n_stars == sb.clumps.n_stars
     assert [n for n in sa.notes if n.startswith("stars used")] == [n for n in sb.notes if n.startswith("stars used")]
-    ma, mb = sa.star_map, sb.star_map
+    ma, mb = sa.figure_data.star_map, sb.figure_data.star_map
     assert ma["projection"] == mb["projection"] and ma["radius_pc"] == mb["radius_pc"]
     assert set(ma.get("images", {})) == set(mb.get("images", {}))
     for R, H in ma.get("images", {}).items():
@@ -123,9 +123,9 @@ def assert_same_stars(sa, sb):
 def test_zone_is_populated_and_clumps_cut_by_boundaries(in_memory, serial):
     """The comparison is not vacuous: gas in the runaway zone, and clumps on the corner and at the centre."""
     s = in_memory.snapshots[0]
-    assert s.zone_mass_recomputed_Msun > 1e6 and s.zone_count_recomputed > 100
-    assert s.status == "flagged"
-    pos = s.clumps[["x_pc", "y_pc", "z_pc"]].to_numpy() / 1000.0
+    assert s.gas.zone_mass_Msun("recomputed") > 1e6 and s.gas.zone_count("recomputed") > 100
+    assert s.verdict.status == "flagged"
+    pos = s.clumps.table[["x_pc", "y_pc", "z_pc"]].to_numpy() / 1000.0
     d_corner = np.linalg.norm(pos - BOX * np.round(pos / BOX), axis=1)  # distance to the nearest box corner
     assert (d_corner < 0.1).any()  # the periodic cluster, found whole (members on 8 sides of the box)
     assert (np.linalg.norm(pos - BOX / 2, axis=1) < 0.1).any()
@@ -162,12 +162,12 @@ def test_region_star_stage_gathered_equals_chunked(zone_snapshot):
         b = snapcheck.audit(str(zone_snapshot), region=region, memory_limit="4GB", min_chunks=8, **OPTIONS)
     sa, sb = a.snapshots[0], b.snapshots[0]
     assert (sa.engine["star_stage"], sb.engine["star_stage"]) == ("gathered", "chunked")
-    assert 0 < sa.clumping.n_stars < N_STARS and len(sa.clumps) >= 1
-    assert list(sa.clumps["members"]) == list(sb.clumps["members"])
-    np.testing.assert_allclose(sb.clumps["mass_Msun"], sa.clumps["mass_Msun"], rtol=1e-12)
+    assert 0 < sa.clumps.n_stars < N_STARS and len(sa.clumps.table) >= 1
+    assert list(sa.clumps.table["members"]) == list(sb.clumps.table["members"])
+    np.testing.assert_allclose(sb.clumps.table["mass_Msun"], sa.clumps.table["mass_Msun"], rtol=1e-12)
     for c in ("x_pc", "y_pc", "z_pc"):
-        np.testing.assert_allclose(sb.clumps[c], sa.clumps[c], rtol=0, atol=1e-6)
-        d = sa.clumps[c].to_numpy() / 1000.0 - 5.0
+        np.testing.assert_allclose(sb.clumps.table[c], sa.clumps.table[c], rtol=0, atol=1e-6)
+        d = sa.clumps.table[c].to_numpy() / 1000.0 - 5.0
         assert np.all(np.abs(d) < 1.5)  # every clump inside the sphere
     assert_same_stars(sa, sb)
 
@@ -353,8 +353,8 @@ def test_dask_audit_with_a_killed_worker_equals_an_undisturbed_run(zone_snapshot
     sa, sb = calm.snapshots[0], hit.snapshots[0]
     for source in ("stored", "recomputed"):
         assert sa.gas.zone_mass_Msun(source) == sb.gas.zone_mass_Msun(source)
-    assert sa.clumps.equals(sb.clumps)
-    assert all(np.array_equal(sa.star_map["images"][R], sb.star_map["images"][R]) for R in sa.star_map["images"])
+    assert sa.clumps.table.equals(sb.clumps.table)
+    assert all(np.array_equal(sa.figure_data.star_map["images"][R], sb.figure_data.star_map["images"][R]) for R in sa.figure_data.star_map["images"])
 
 
 def test_quick_chunked_equals_quick_in_memory(zone_snapshot):
@@ -367,7 +367,7 @@ def test_quick_chunked_equals_quick_in_memory(zone_snapshot):
     assert_same_audit(a, b)
     sa, sb = a.snapshots[0], b.snapshots[0]
     assert QUICK_NOTE in sa.notes and QUICK_NOTE in sb.notes and b.summary["settings"]["quick"] is True
-    assert 0 < sa.fraction_at_h_min_mass < 1  # some particles solved, the others kept: the comparison is not vacuous
+    assert 0 < sa.gas.fraction_at_h_min_mass < 1  # some particles solved, the others kept: the comparison is not vacuous
 
 
 def test_few_formed_stars_centre_from_the_gas(tmp_path):
@@ -396,4 +396,4 @@ def test_few_formed_stars_centre_from_the_gas(tmp_path):
     gas_note = [n for n in sa.notes if n.startswith("galaxy centre: shrinking-sphere centre of the gas")]
     assert len(gas_note) == 1
     assert [n for n in sb.notes if n.startswith("galaxy centre")] == gas_note
-    assert sa.clumping.n_stars == sb.clumping.n_stars == 40
+    assert sa.clumps.n_stars == sb.clumps.n_stars == 40

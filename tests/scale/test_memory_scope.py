@@ -47,8 +47,8 @@ def test_audit_in_a_large_process_is_not_refused(swift_multi):
     a, b = small.snapshots[0], large.snapshots[0]
     assert b.engine["engine"] == "serial" and b.engine["memory_limit_bytes"] == a.engine["memory_limit_bytes"]
     assert b.engine["chunks"] == a.engine["chunks"] >= 4
-    assert b.zone_mass_recomputed_Msun == a.zone_mass_recomputed_Msun
-    assert b.gas_count == a.gas_count
+    assert b.gas.zone_mass_Msun("recomputed") == a.gas.zone_mass_Msun("recomputed")
+    assert b.gas.count == a.gas.count
 
 
 def test_process_scope_counts_this_process(swift_multi):

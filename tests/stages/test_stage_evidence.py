@@ -43,10 +43,10 @@ def test_a_handful_of_gas_particles_is_undetermined(tmp_path, n_gas):
     path = _write(tmp_path / f"few_{n_gas}.hdf5", np.random.default_rng(n_gas).uniform(0, 10, (n_gas, 3)))
     result = snapcheck.audit(path)
     s = result.snapshots[0]
-    assert result.undetermined and result.status == "undetermined" and not result.flagged
-    assert s.status == "undetermined"
-    assert s.verdict.startswith("The audit cannot judge this snapshot")
-    assert "small enough" not in s.verdict and f"only {n_gas} gas particle" in s.verdict
+    assert result.verdict.undetermined and result.verdict.status == "undetermined" and not result.verdict.flagged
+    assert s.verdict.status == "undetermined"
+    assert s.verdict.sentence.startswith("The audit cannot judge this snapshot")
+    assert "small enough" not in s.verdict.sentence and f"only {n_gas} gas particle" in s.verdict.sentence
     summary = result.summary
     validate_summary(summary)
     assert summary["status"] == "undetermined"
@@ -61,9 +61,9 @@ def test_particles_at_one_position_do_not_converge_and_give_no_recommendation_as
     # 3000 exact duplicates: no h gives N_ngb distinct neighbours, no density converges
     assert s.gas.nonconverged_count == 3000
     assert s.gas.nonconverged_mass_Msun == pytest.approx(3000 * M_B, rel=1e-12)
-    assert s.status == "undetermined"
-    assert "recommended h_min" not in s.verdict
-    assert "did not converge for 3000 of 3000 particles" in s.verdict
+    assert s.verdict.status == "undetermined"
+    assert "recommended h_min" not in s.verdict.sentence
+    assert "did not converge for 3000 of 3000 particles" in s.verdict.sentence
     entry = s.summary()
     assert entry["gas"]["nonconverged_count"] == 3000 and entry["status"] == "undetermined"
 
@@ -89,13 +89,13 @@ def test_unconverged_mass_only_matters_when_it_can_change_the_verdict(large):
     s = snapcheck.audit(large, quick=True).snapshots[0]
     m_B = float(large.resolution.particle_mass.to_value("Msun"))
     threshold = ZONE_FLAG_PARTICLES * m_B
-    assert s.status == "flagged" and s.zone_mass_recomputed_Msun > 100 * threshold
+    assert s.verdict.status == "flagged" and s.gas.zone_mass_Msun("recomputed") > 100 * threshold
     # the converged particles alone flag the run: a few unconverged ones do not change it
     g = _partials_with_nonconverged(s, 50 * m_B, 50 * m_B)
-    assert judge(s.info, g, s.clumping, s.advice).status == "flagged"
+    assert judge(s.info, g, s.clumps, s.recommendations).status == "flagged"
     # all zone mass unconverged: the verdict hangs on them
-    g = _partials_with_nonconverged(s, s.zone_mass_recomputed_Msun, s.zone_mass_recomputed_Msun)
-    v = judge(s.info, g, s.clumping, s.advice)
+    g = _partials_with_nonconverged(s, s.gas.zone_mass_Msun("recomputed"), s.gas.zone_mass_Msun("recomputed"))
+    v = judge(s.info, g, s.clumps, s.recommendations)
     assert v.status == "undetermined" and "did not converge" in v.reasons[0]
 
 
@@ -116,12 +116,12 @@ def test_n_sim_max_recommendation_is_eq_11_and_is_kept_apart_from_the_highest_de
         assert rec["h_min_max_pc"] == hi["h_min_max_pc"]  # the 0.1 key keeps its meaning
         assert ("default" if n == 1e4 else "given by the user") in rec["at_n_sim_max"]["source"]
         assert "highest recomputed" in hi["source"]
-        assert f"n_sim,max = {'1.00e4' if n == 1e4 else '1.00e6'} cm^-3" in s.verdict
-        assert "at the highest recomputed density" in s.verdict
+        assert f"n_sim,max = {'1.00e4' if n == 1e4 else '1.00e6'} cm^-3" in s.verdict.sentence
+        assert "at the highest recomputed density" in s.verdict.sentence
     # the paper's scaling: 8.3 pc (m_B / 1e5 Msun)^1/3 at 1e4 cm^-3, and x100 in density is /100^(1/3)
-    assert default.advice.at_n_sim_max.h_min_max_pc == pytest.approx(8.3 * (m_B / 1e5) ** (1 / 3), rel=0.01)
-    assert user.advice.at_n_sim_max.h_min_max_pc == pytest.approx(
-        default.advice.at_n_sim_max.h_min_max_pc / 100 ** (1 / 3), rel=1e-9)
+    assert default.recommendations.at_n_sim_max.h_min_max_pc == pytest.approx(8.3 * (m_B / 1e5) ** (1 / 3), rel=0.01)
+    assert user.recommendations.at_n_sim_max.h_min_max_pc == pytest.approx(
+        default.recommendations.at_n_sim_max.h_min_max_pc / 100 ** (1 / 3), rel=1e-9)
     with pytest.raises(snapcheck.errors.InvalidParameterError):
         snapcheck.audit(large, quick=True, n_sim_max=-1 * unyt.cm**-3)
 

@@ -74,9 +74,9 @@ def test_random_chunks_of_a_real_snapshot_combine_to_the_whole(large, n_parts):
     # and the whole is what the in-memory audit reports (it uses exactly these partials)
     s = snapcheck.audit(snap, quick=False).snapshots[0] if n_parts == 2 else None
     if s is not None:
-        assert s.zone_mass_recomputed_Msun == whole.zone_mass_Msun("recomputed")
-        assert s.density_ratio == whole.ratio.summary()
-        np.testing.assert_array_equal(s.phase_histograms["recomputed"].mass_Msun, whole.phase["recomputed"].mass_Msun)
+        assert s.gas.zone_mass_Msun("recomputed") == whole.zone_mass_Msun("recomputed")
+        assert s.gas.ratio.summary() == whole.ratio.summary()
+        np.testing.assert_array_equal(s.gas.phase["recomputed"].mass_Msun, whole.phase["recomputed"].mass_Msun)
 
 
 def test_unequal_masses_combine_to_1e12_and_counts_exactly():

@@ -13,6 +13,7 @@ Examples
 >>> import numpy as np
 >>> wrap_into_box(np.array([[-1.0, 5.0, 10.0]]), np.array([10.0, 10.0, 10.0])).tolist()
 [[9.0, 5.0, 0.0]]
+>>> from snapcheck.geometry import minimum_image    # jitted with numba on this first use
 >>> minimum_image(9.0, 10.0, True)
 -1.0
 >>> offsets(np.array([[9.0, 1.0, 5.0]]), np.array([1.0, 9.0, 5.0]), np.full(3, 10.0)).tolist()
@@ -24,17 +25,18 @@ Examples
 
 from __future__ import annotations
 
+import importlib
 import re
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 import unyt
 
 from .errors import InvalidParameterError
 from .units import to_internal
 
-__all__ = ["wrap_into_box", "minimum_image", "offsets", "box_distance", "point_box_distance", "Region",
+__all__ = ["wrap_into_box", "minimum_image",  # noqa: F822 - made by __getattr__
+           "offsets", "box_distance", "point_box_distance", "Region",
            "make_region", "parse_region"]
 
 
@@ -52,15 +54,29 @@ def wrap_into_box(pos: np.ndarray, box: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def minimum_image(dx: float, side: float, periodic: bool) -> float:
-    """Separation ``dx`` (both points inside ``[0, side)``) folded to ``[-side/2, side/2]``."""
+def _minimum_image(dx: float, side: float, periodic: bool) -> float:
+    """Separation ``dx`` (both points inside ``[0, side)``) folded to ``[-side/2, side/2]``.
+
+    Jitted on first use as :data:`minimum_image` (a module attribute made by ``__getattr__``), so
+    that importing this module does not import numba (``snapcheck info`` needs the geometry, not
+    the compiled cores that call the numba form).
+    """
     if periodic:
         if dx > 0.5 * side:
             return dx - side
         if dx < -0.5 * side:
             return dx + side
     return dx
+
+
+def __getattr__(name: str):
+    """:data:`minimum_image`: :func:`_minimum_image` jitted with numba (imported here, on first use)."""
+    if name == "minimum_image":
+        numba = importlib.import_module("numba")
+        value = numba.njit(cache=True, nogil=True, inline="always")(_minimum_image)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def offsets(x, c, box=None) -> np.ndarray:

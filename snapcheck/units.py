@@ -47,6 +47,7 @@ __all__ = [
     "AT_H_MIN_RTOL",
     "at_h_min_mask",
     "L_SOFT_PER_EPS",
+    "WENDLAND_SUPPORT_PER_EPS",
     "PLAUSIBLE_RANGES",
     "CONSTANT_SOURCES",
     "G",
@@ -99,6 +100,9 @@ def at_h_min_mask(h_stored, h_min) -> np.ndarray:
 L_SOFT_PER_EPS = 1.5
 """Gravitational resolution scale over the Plummer-equivalent softening, l_soft = 1.5 epsilon
 (Ploeckinger et al. 2023, sec. 3.2)."""
+WENDLAND_SUPPORT_PER_EPS = 3.0
+"""Support of the Wendland C2 gravity kernel in units of the Plummer-equivalent epsilon, H = 3 epsilon
+(Ploeckinger et al. 2023, sec. 2; SWIFT's gravity softening)."""
 DEFAULT_LINKING_LENGTH_PC = 25.0
 """FoF linking length of the clump finder on the star particles [pc] (Ploeckinger et al. 2023, sec. 4)."""
 DEFAULT_DENSITY_TOLERANCE = 1e-10
@@ -129,6 +133,7 @@ CONSTANT_SOURCES = {
     "DEFAULT_ETA": "SWIFT default SPH:resolution_eta",
     "AT_H_MIN_RTOL": "SWIFT default SPH:h_tolerance",
     "L_SOFT_PER_EPS": "Ploeckinger et al. (2023), sec. 3.2",
+    "WENDLAND_SUPPORT_PER_EPS": "Ploeckinger et al. (2023), sec. 2",
     "DEFAULT_LINKING_LENGTH_PC": "Ploeckinger et al. (2023), sec. 4",
 }
 

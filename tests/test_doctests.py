@@ -19,7 +19,7 @@ WITHOUT_EXAMPLES = {
     "snapcheck", "snapcheck.clumps", "snapcheck.criteria", "snapcheck.io", "snapcheck.report",
     "snapcheck.sph", "snapcheck.synth",
     "snapcheck.cli", "snapcheck.cli._common", "snapcheck.cli.audit", "snapcheck.cli.criteria",
-    "snapcheck.cli.demo", "snapcheck.cli.info", "snapcheck.cli.synth",
+    "snapcheck.cli.demo", "snapcheck.cli.info", "snapcheck.cli.notices", "snapcheck.cli.synth",
     "snapcheck.clumps._fof_core", "snapcheck.sph._kernel_core", "snapcheck.sph._kernel_sum",
     "snapcheck.sph._reference", "snapcheck.sph._solve", "snapcheck.sph._tree",
     "snapcheck.io.cells", "snapcheck.io.detect", "snapcheck.io.gadget", "snapcheck.io.snapshot",

@@ -81,6 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue
         module.register(sub)
+    parser.subcommands = sub.choices  # name -> the subcommand's parser (its usage errors name its --help)
     return parser
 
 
@@ -103,7 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
     try:
-        args = parser.parse_args(argv)
+        args, extras = parser.parse_known_args(argv)
+        if extras:  # said by the subcommand's parser, so that the message points to its own --help
+            getattr(parser, "subcommands", {}).get(getattr(args, "command", None), parser).error(
+                "unrecognized arguments: " + " ".join(extras))
     except BrokenPipeError:  # --help into a closed pipe (snapcheck audit --help | head -1)
         _quiet_stdout()
         return 0

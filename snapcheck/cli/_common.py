@@ -8,10 +8,12 @@ import math
 import sys
 from pathlib import Path
 
+import unyt
+
 from ..errors import InvalidParameterError, UnitError
 from ..units import PLAUSIBLE_RANGES, format_number, parse_quantity
 
-__all__ = ["quantity_type", "positive_quantity_type", "int_type", "write_json", "stderr_is_terminal",
+__all__ = ["quantity_type", "positive_quantity_type", "number_density_type", "int_type", "write_json", "stderr_is_terminal",
            "add_force", "check_range", "RANGES"]
 
 RANGES = PLAUSIBLE_RANGES
@@ -61,6 +63,41 @@ def positive_quantity_type(kind: str, option: str, allow_zero: bool = False):
 
     parse.__name__ = kind
     return parse
+
+
+def number_density_type(option: str):
+    """An argparse ``type=`` for a number density: a bare number in cm^-3 (``1e4``) or with a unit (``1e4cm**-3``).
+
+    The one rule of every subcommand's n_sim,max. Returns the value in cm^-3 (a float), positive
+    and within :data:`RANGES`.
+    """
+
+    def parse(text: str) -> float:
+        raw = str(text).strip()
+        try:
+            q = unyt.unyt_quantity(float(raw), "cm**-3")
+        except ValueError:
+            try:
+                q = parse_quantity(raw, "number_density", option)
+            except UnitError as exc:
+                raise argparse.ArgumentTypeError(f"{option} = {text!r}: give a number in cm^-3 (1e4) or a number "
+                                                 f"with a unit (1e4cm**-3){_why(exc)}") from None
+        try:
+            check_range(q, "number_density", option, text)
+        except InvalidParameterError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+        if not q.v > 0:
+            raise argparse.ArgumentTypeError(f"{option} = {text!r}: must be positive")
+        return float(q.to_value("cm**-3"))
+
+    parse.__name__ = "number density"
+    return parse
+
+
+def _why(exc) -> str:
+    """What was wrong with a unit the user gave ("unknown unit 'foo'", "'pc' is not a unit of number density")."""
+    problem = str(getattr(exc, "problem", ""))
+    return f" ({problem})" if "unit" in problem and "expected a number" not in problem else ""
 
 
 def int_type(option: str, minimum: int | None = None, maximum: int | None = None, allow: tuple = ()):

@@ -10,6 +10,7 @@ from ..units import format_number
 from ._common import (
     add_force,
     int_type,
+    number_density_type,
     positive_quantity_type,
     reading,
     stderr_is_terminal,
@@ -76,9 +77,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     a.add_argument("--condition-ii", choices=("fit", "root", "exact", "paper_eq10"), default="fit",
                    help="how lambda_J,s < h_min is evaluated: fit (eq. A36, default), root (eq. A35), exact free fall, or the "
                    "paper's eq. 10 approximation")
-    a.add_argument("--n-sim-max", metavar="N", type=positive_quantity_type("number_density", "--n-sim-max"),
-                   default=None, help="highest density the run should resolve, n_sim,max of eq. 11, e.g. 1e4cm**-3: "
-                   "h_min is recommended at it (default 1e4cm**-3) and, separately, at the highest recomputed density")
+    a.add_argument("--n-sim-max", metavar="N", type=number_density_type("--n-sim-max"),
+                   default=None, help="highest density the run should resolve, n_sim,max of eq. 11, in cm^-3 (1e4) "
+                   "or with a unit (1e4cm**-3): h_min is recommended at it (default 1e4) and, separately, at the "
+                   "highest recomputed density")
     a.add_argument("--workers", metavar="N", type=int_type("--workers", minimum=1, maximum=4096, allow=(-1,)),
                    default=None, help="threads for the density recomputation "
                    "(default: all cores)")
@@ -168,8 +170,9 @@ def run(args) -> int:
     import unyt
 
     from .. import outputs
-    from ..pipeline import audit, open_all
+    from ..pipeline import LogProgress, TerminalProgress, audit, open_all
     from ..report import write_report
+    from .notices import CompileNotice, small_for_dask
 
     overrides = _overrides(args)
     output = args.output if args.output is not None else (None if args.json else "audit")
@@ -188,12 +191,21 @@ def run(args) -> int:
             snaps.extend(open_all([path], overrides, source="command line"))
     inputs = [*args.snapshots, *outputs.input_files(snaps)]
     check_outputs(inputs)
-    result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
-                   min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
-                   progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,
-                   condition_ii=args.condition_ii, n_sim_max=args.n_sim_max, **_scale_kwargs(args))
+    if args.dask and not args.quiet:
+        note = small_for_dask(snaps)
+        if note:
+            print(f"snapcheck: note: {note}", file=sys.stderr)
+    # bars on a terminal, one line per stage and per ~10 % of the chunks on a log (snapcheck.pipeline.progress)
+    progress = None if args.quiet else TerminalProgress() if stderr_is_terminal() else LogProgress()
+    with CompileNotice(enabled=not args.quiet):
+        result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
+                       min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
+                       progress=progress, quick=args.quick, condition_ii=args.condition_ii, n_sim_max=args.n_sim_max,
+                       **_scale_kwargs(args))
     summary = result.summary
     if output is not None:
+        if isinstance(progress, LogProgress):
+            progress.line(f"drawing the report into {output}")
         index = write_report(result, output, force=args.force, inputs=inputs)
         if not args.quiet:
             print(f"{summary['verdict']}", file=sys.stdout if args.json != "-" else sys.stderr)

@@ -14,7 +14,7 @@ import unyt
 
 from ..errors import InvalidParameterError, MissingResolutionError
 from ..units import format_number, parse_quantity
-from ._common import add_force, check_range, write_json
+from ._common import add_force, check_range, number_density_type, write_json
 
 __all__ = ["register", "run", "criteria_summary"]
 
@@ -73,9 +73,12 @@ def register(subparsers) -> argparse.ArgumentParser:
     crit.add_argument("--condition-ii", metavar="HOW", default="fit", help="how condition (ii) of the runaway "
                       "zone, lambda_J,s < h_min, is evaluated: fit (eq. A36, default), root (eq. A35), exact "
                       "(exact free fall), or paper_eq10 (the paper's eq. 10 with its 27 K)")
-    crit.add_argument("--n-max", metavar="N", default="1e4", help="highest gas density expected in the run, "
-                      "n_sim,max in cm^-3, for the h_min recommendation of eqs. 11/15 (default 1e4)")
-    crit.add_argument("--n-max-subk", metavar="N", default="10", help="density in cm^-3 below which sub-kernel "
+    crit.add_argument("--n-sim-max", "--n-max", dest="n_max", metavar="N", default="1e4",
+                      type=number_density_type("--n-sim-max"), help="highest gas density expected in the run, "
+                      "n_sim,max, in cm^-3 (1e4) or with a unit (1e4cm**-3), as for snapcheck audit, for the h_min "
+                      "recommendation of eqs. 11/15 (default 1e4)")
+    crit.add_argument("--n-max-subk", metavar="N", default="10", type=number_density_type("--n-max-subk"),
+                      help="density (cm^-3, or with a unit) below which sub-kernel "
                       "collapse (zone D) is tolerated, for the softening recommendation of eq. 13 (default 10)")
     out = p.add_argument_group("output")
     out.add_argument("--json", metavar="FILE", help="write the numbers as JSON to FILE ('-' for stdout, which "

@@ -167,12 +167,9 @@ def _stage_report(writer, result):
 
 def run(args) -> int:
     """Run the demo (or, with ``--scan``, the h_min scan); return the exit status."""
-    import snapcheck
-
     from .. import outputs as owned
-    from ..synth import setups
-    from ..synth.run import output_paths, synthesise, write_snapshot
-    from ..units import to_internal
+    from ..synth.run import output_paths
+    from .notices import KERNEL_MODULES, SYNTH_MODULES, CompileNotice
 
     if args.n_particles < 400:
         raise InvalidParameterError("--n-particles", args.n_particles, "must be at least 400 (two clumps of 200)")
@@ -193,7 +190,22 @@ def run(args) -> int:
                            files=(*(p for v in rel_paths.values() for p in v), "index.html", "summary.json",
                                   "clumps.csv", "zones.csv", "snapshots.csv"), subdirs=("figures", "snapshots"))
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
-    progress = stderr_is_terminal() and not args.quiet
+    with CompileNotice(enabled=not args.quiet, modules=KERNEL_MODULES + SYNTH_MODULES):
+        return _run_demo(args, pairs, outputs, out, stems, say)
+
+
+def _run_demo(args, pairs, outputs, out, stems, say) -> int:
+    """Synthesise the runs, write their snapshots, audit them and write the report (see :func:`run`)."""
+    import snapcheck
+
+    from .. import outputs as owned
+    from ..pipeline import LogProgress, TerminalProgress
+    from ..synth import setups
+    from ..synth.run import output_paths, synthesise, write_snapshot
+    from ..units import to_internal
+
+    progress = not args.quiet and stderr_is_terminal()
+    audit_progress = None if args.quiet else TerminalProgress() if progress else LogProgress()
 
     ics = setups.clumpy_cloud(args.n_particles, seed=args.seed, **DEMO_CLOUD)
     t_end = to_internal(args.t_end, "time")
@@ -232,7 +244,7 @@ def run(args) -> int:
         else:
             say(f"snapcheck demo: auditing {sum(len(v) for v in paths.values())} snapshots")
             snaps = [snapcheck.open(path) for label in labels for path in paths[label]]
-            result = snapcheck.audit(snaps, progress=progress)
+            result = snapcheck.audit(snaps, progress=audit_progress)
             _note_star_formation(result, args)
             report = _stage_report(writer, result)
             by_file = {os.path.abspath(a.info.filename): a for a in result.snapshots}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 
 import numpy as np
 
@@ -62,6 +63,7 @@ def describe(snap, check: bool = True) -> dict:
         "snapcheck_version": __version__,
         "snapshot": snap.filename,
         "files": snap.files,
+        "virtual": bool(getattr(getattr(snap, "metadata", None), "virtual", False)),
         "code": snap.code,
         "time_Myr": float(snap.time.to_value("Myr")),
         "redshift": snap.redshift,
@@ -112,7 +114,7 @@ def _jsonable(value):
 
 
 def _text(d: dict) -> str:
-    lines = [f"snapshot    {d['snapshot']}" + (f"  ({len(d['files'])} files)" if len(d["files"]) > 1 else "")]
+    lines = [f"snapshot    {d['snapshot']}" + _files_text(d)]
     lines.append(f"code        {d['code']}")
     when = f"{format_number(d['time_Myr'], 4)} Myr"
     if d["redshift"] is not None:
@@ -133,7 +135,7 @@ def _text(d: dict) -> str:
                           not k.startswith("internal"))
     lines.append(f"units       {unit_text}   [{u.get('system', '')}]")
     kern = d["kernel"] or "unknown"
-    lines.append(f"kernel      {kern}, eta {d['eta'] if d['eta'] is not None else 'unknown'}, "
+    lines.append(f"kernel      {kern}, eta {format_number(d['eta'], 5) if d['eta'] is not None else 'unknown'}, "
                  f"X_H {d['hydrogen_mass_fraction'] if d['hydrogen_mass_fraction'] is not None else 'not in file'}")
     if d.get("mean_molecular_weight"):
         lines.append(f"mu          {d['mean_molecular_weight']}")
@@ -166,6 +168,17 @@ def _text(d: dict) -> str:
         for key, value in rows:
             lines.append(f"  {key:15s} {value:45s} {src.get(key, '')}")
     return "\n".join(lines)
+
+
+def _files_text(d: dict) -> str:
+    """How the snapshot is stored: one file, a SWIFT virtual file over its members, or a multi-file set."""
+    files = [os.path.basename(f) for f in d["files"]]
+    if d.get("virtual"):
+        return f"  (SWIFT virtual file over {len(files)} member files: {', '.join(files)})"
+    if len(files) > 1:
+        shown = ", ".join(files[:4]) + (f", ... ({len(files) - 4} more)" if len(files) > 4 else "")
+        return f"  ({len(files)} files: {shown})"
+    return ""
 
 
 def run(args) -> int:

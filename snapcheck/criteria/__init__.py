@@ -16,38 +16,21 @@ Recommendations (eqs. 11, 13, 15)
     max_h_min, min_softening_subk, min_l_soft_subk
 The density-temperature plane as arrays (:mod:`snapcheck.criteria.plane`)
     criteria_plane, PlaneCurves
+
+The names are imported from their modules on first use, so that opening a snapshot (which needs
+:class:`Resolution` only) does not import the Jeans-scale solvers.
 """
 
 from __future__ import annotations
 
-from .jeans import (
-    free_fall_ratio,
-    free_fall_time,
-    jeans_length,
-    jeans_mass,
-    softened_jeans_length,
-    softened_jeans_mass,
-    softened_jeans_ratio,
-)
-from .plane import PlaneCurves, criteria_plane
-from .resolution import Resolution
-from .zones import (
-    RUNAWAY_FLAG,
-    ZONE_NAMES,
-    RunawayZone,
-    classify,
-    jeans_resolved_lines,
-    jeans_resolved_temperature,
-    max_h_min,
-    min_l_soft_subk,
-    min_softening_subk,
-    nH_at_h_min,
-    runaway_zone,
-    smoothing_length,
-    temperature_at_jeans_length,
-    temperature_at_softened_jeans_length,
-    zone_name,
-)
+import importlib
+
+_HOMES = {  # public name -> the module that defines it, imported on first use (PEP 562)
+    **dict.fromkeys(('free_fall_ratio', 'free_fall_time', 'jeans_length', 'jeans_mass', 'softened_jeans_length', 'softened_jeans_mass', 'softened_jeans_ratio'), '.jeans'),
+    **dict.fromkeys(('PlaneCurves', 'criteria_plane'), '.plane'),
+    **dict.fromkeys(('Resolution',), '.resolution'),
+    **dict.fromkeys(('RUNAWAY_FLAG', 'ZONE_NAMES', 'RunawayZone', 'classify', 'jeans_resolved_lines', 'jeans_resolved_temperature', 'max_h_min', 'min_l_soft_subk', 'min_softening_subk', 'nH_at_h_min', 'runaway_zone', 'smoothing_length', 'temperature_at_jeans_length', 'temperature_at_softened_jeans_length', 'zone_name'), '.zones'),
+}
 
 __all__ = [  # grouped as in the module docstring
     "Resolution",
@@ -59,3 +42,16 @@ __all__ = [  # grouped as in the module docstring
     "max_h_min", "min_softening_subk", "min_l_soft_subk",
     "criteria_plane", "PlaneCurves",
 ]
+
+
+def __getattr__(name: str):
+    """Import a public name's module on first use: a Resolution without scipy's solvers (the Jeans scales)."""
+    if name in _HOMES:
+        value = getattr(importlib.import_module(_HOMES[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

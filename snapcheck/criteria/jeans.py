@@ -89,6 +89,7 @@ from ..units import (
     MU,
     MYR_S,
     PC_CM,
+    WENDLAND_SUPPORT_PER_EPS,
     X_H,
     k_B,
     m_H,
@@ -113,8 +114,6 @@ GRAVITY_KERNELS = ("wendland_c2", "plummer")
 METHODS = ("exact", "root", "fit")
 """Ways to compute the softened Jeans length; see the module docstring."""
 
-WENDLAND_SUPPORT_PER_EPS = 3.0
-"""Support of the Wendland C2 gravity kernel in units of the Plummer-equivalent epsilon (H = 3 eps)."""
 
 _GRAVITY_ALIASES = {
     "wendland_c2": "wendland_c2", "wendland": "wendland_c2", "wendland c2": "wendland_c2",

@@ -47,8 +47,7 @@ from unyt import unyt_array, unyt_quantity
 
 from ..errors import InvalidParameterError, UnitError
 from ..sph.kernels import get_kernel
-from ..units import DEFAULT_ETA, L_SOFT_PER_EPS, to_internal
-from .jeans import WENDLAND_SUPPORT_PER_EPS
+from ..units import DEFAULT_ETA, L_SOFT_PER_EPS, WENDLAND_SUPPORT_PER_EPS, to_internal
 
 __all__ = ["Resolution", "SOFTENING_MODES", "DEFAULT_ETA", "load_presets"]
 # DEFAULT_ETA (SWIFT's default eta_res) is defined in snapcheck.units and re-exported here.

@@ -76,12 +76,12 @@ from ..units import (
     M_H_MSUN,
     MU,
     PC_CM,
+    WENDLAND_SUPPORT_PER_EPS,
     X_H,
     to_internal,
 )
 from .jeans import (
     METHODS,
-    WENDLAND_SUPPORT_PER_EPS,
     check_method,
     gravity_kernel_name,
     jeans_length_pc,

@@ -30,7 +30,6 @@ from __future__ import annotations
 import os
 import time
 import types
-from typing import Callable
 
 import unyt
 
@@ -44,7 +43,9 @@ from ..stages import SnapshotInfo, default_min_members, figure_data, find_star_c
 from ..stages.gas import zone_method
 from ..stages.read import temperature_note
 from ..units import DEFAULT_LINKING_LENGTH_PC, DEFAULT_WORKER_MEMORY
+from ..validation import worker_count
 from .in_memory import run_in_memory
+from .progress import Progress, as_progress
 from .result import AuditResult, SnapshotAudit
 
 __all__ = ["audit", "open_all", "finish", "Clock", "STAGES"]
@@ -83,8 +84,11 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
         no stars). Clumps within 3 kpc of it count as central.
     workers : int, optional
         Threads for the density recomputation (-1 or None: all).
-    progress : bool or callable, optional
-        True: a tqdm bar on stderr; a callable is called with each stage's name.
+    progress : bool, callable or Progress, optional
+        What the audit says while it runs (:mod:`snapcheck.pipeline.progress`): None or False
+        nothing; True tqdm bars when stderr is a terminal, else one line per stage and per ~10 %
+        of the chunks on stderr; a callable is called with each stage's name; a
+        :class:`~snapcheck.pipeline.progress.Progress` gets every stage and chunk count.
     quick : bool
         Recompute only the particles whose stored h equals h_min. Exact for the others in a
         gather SPH density (rho_i depends on h_i and the positions only), up to SWIFT's drifted
@@ -162,8 +166,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
                                       memory_scope=memory_scope, region=region, min_chunks=min_chunks,
                                       dask=client if own_engine else None)
     snaps = open_all(snap_or_snaps, resolution_overrides)
-    report_stage = _progress_reporter(progress, len(snaps) * len(STAGES))
-    chunk_bars = bool(progress) if progress is not None and not callable(progress) else None
+    reporter = as_progress(progress)
+    reporter.start([_name_of(s) for s in snaps], STAGES)
     engine = SERIAL
     try:
         if client is not None:
@@ -172,18 +176,22 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
                 options = options.replace(dask=engine.address)
         audits = []
         for snap in snaps:
-            clock = Clock(report_stage)
             info = read_info(snap)
+            clock = Clock(reporter, info.name)
             if engine.distributed or options.runs_chunked(_gas_count(snap)):
-                run = run_chunked(snap, info, options, engine, clock=clock, progress=chunk_bars)
+                run = run_chunked(snap, info, options, engine, clock=clock, progress=reporter)
             else:
                 run = run_in_memory(snap, info, options, clock=clock)
             audits.append(finish(snap, run, options, clock=clock))
     finally:
         if own_engine:
             engine.close()
-    report_stage(None)
+        reporter.close()
     return AuditResult(audits, settings=options.settings(resolution_overrides))
+
+
+def _name_of(snap) -> str:
+    return os.path.basename(str(getattr(snap, "filename", "snapshot")))
 
 
 def _gas_count(snap) -> int | None:
@@ -251,25 +259,26 @@ def _check_resolution(snap, *, cli: bool) -> None:
 
 
 class Clock:
-    """Times the stages of one snapshot and reports each to the progress callback.
+    """Times the stages of one snapshot and tells the audit's :class:`~snapcheck.pipeline.progress.Progress`.
 
     ``done(stage)`` records the time since the last mark as the stage's; ``report(stage)`` only
     reports it (a stage that took no time of its own); ``timings`` maps stage to seconds.
     """
 
-    def __init__(self, report_stage: Callable | None = None):
-        self.timings, self._report, self._t0 = {}, report_stage or (lambda stage: None), time.perf_counter()
+    def __init__(self, progress: Progress | None = None, snapshot: str = "snapshot"):
+        self.timings, self._t0 = {}, time.perf_counter()
+        self._progress, self._snapshot = progress or Progress(), snapshot
 
     def done(self, stage: str) -> None:
         """Mark the end of ``stage``."""
         now = time.perf_counter()
         self.timings[stage] = now - self._t0
         self._t0 = now
-        self._report(stage)
+        self._progress.stage_done(self._snapshot, stage, self.timings[stage])
 
     def report(self, stage: str) -> None:
-        """Tell the progress callback that ``stage`` is done, without timing it."""
-        self._report(stage)
+        """Tell the progress that ``stage`` is done, without timing it."""
+        self._progress.stage_done(self._snapshot, stage, None)
 
 
 def finish(snap, run, options: AuditOptions, *, clock: Clock | None = None) -> SnapshotAudit:
@@ -314,7 +323,12 @@ def finish(snap, run, options: AuditOptions, *, clock: Clock | None = None) -> S
     return SnapshotAudit(info=info, gas=partials, clumps=clumps, recommendations=advice, figure_data=drawn,
                          verdict=verdict, condition_ii=options.condition_ii, zone_method=method,
                          arrays=run.arrays, notes=notes, timings=clock.timings,
-                         **({"engine": run.engine} if run.engine is not None else {}))
+                         engine=run.engine if run.engine is not None else _in_memory_engine(options))
+
+
+def _in_memory_engine(options: AuditOptions) -> dict:
+    """summary.json's ``engine`` of an in-memory run: one chunk, the density solve's threads as its workers."""
+    return {"engine": "in-memory", "chunks": 1, "workers": worker_count(options.workers), "region": None}
 
 
 def _zone_notes(condition_ii: str) -> tuple:
@@ -322,22 +336,3 @@ def _zone_notes(condition_ii: str) -> tuple:
         return ()
     return ("condition (ii) by the paper's eq. (10); the sec. 3.2 zone table computes lambda_J,s with the fit "
             "(A36), since eq. (10) approximates condition (ii) only",)
-
-
-def _progress_reporter(progress, total: int) -> Callable:
-    if callable(progress):
-        return lambda stage: progress(stage) if stage is not None else None
-    if not progress:
-        return lambda stage: None
-    from tqdm import tqdm
-
-    bar = tqdm(total=total, desc="audit", unit="stage", leave=False)
-
-    def report(stage):
-        if stage is None:
-            bar.close()
-        else:
-            bar.set_postfix_str(stage)
-            bar.update(1)
-
-    return report

@@ -4,6 +4,14 @@ The report's HTML page displays every figure at its size in inches (96 CSS pixel
 :func:`snapcheck.report.html.render_html`), so fonts set in points here are the fonts the reader
 sees. :class:`Layout` stacks panels, their colour bars and a legend under them, and sizes the
 figure to what it holds.
+
+Examples
+--------
+>>> lay = Layout(6.4, 3.0, colour_bar=True)
+>>> _ = lay.axes[0].plot([0, 1], [0, 1], label="a line")
+>>> _ = lay.legend(lay.axes[0].get_legend_handles_labels()[0])
+>>> float(lay.fig.get_figwidth()), bool(3.0 + 0.75 + 0.6 < lay.fig.get_figheight() < 5.0)
+(6.4, True)
 """
 
 from __future__ import annotations

@@ -5,6 +5,17 @@ times differ. A cosmological run with comoving softening has a physical softenin
 that changes from output to output, so it is recognised by its particle mass and h_min_ratio.
 The functions take :class:`~snapcheck.pipeline.SnapshotAudit` objects (anything with ``.info``, a
 :class:`~snapcheck.stages.SnapshotInfo`).
+
+Examples
+--------
+>>> import unyt
+>>> from types import SimpleNamespace as NS
+>>> from snapcheck.criteria import Resolution
+>>> res = Resolution(1e5 * unyt.Msun, 200 * unyt.pc, h_min=77.5 * unyt.pc)
+>>> first = NS(info=NS(code="SWIFT", time_Myr=10.0, redshift=None, resolution=res))
+>>> later = NS(info=NS(code="SWIFT", time_Myr=20.0, redshift=None, resolution=res))
+>>> one_run(first, later), one_run(first, first)
+(True, False)
 """
 
 from __future__ import annotations

@@ -78,6 +78,9 @@ class _Bar:
     """A tqdm bar over chunks on stderr (``progress`` None: when stderr is a terminal), or nothing."""
 
     def __init__(self, total: int, desc: str, progress):
+        if hasattr(progress, "chunk_counter"):  # an audit's reporter (snapcheck.pipeline.progress.Progress)
+            self.bar = progress.chunk_counter(total, desc)
+            return
         if progress is None:
             progress = bool(getattr(sys.stderr, "isatty", lambda: False)())
         self.bar = None

@@ -347,7 +347,7 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     clock.report("zones")
     where = f", region {region.describe()}" if region else ""
     notes = (*stage_notes(options.quick, partials.nonconverged_count),
-             f"gas stages run in {run['chunks']} chunks on the {run['engine']} engine"
+             f"gas stages run in {run['chunks']} chunk{'s' if run['chunks'] != 1 else ''} on the {run['engine']} engine"
              + (f" ({run['workers']} workers)" if engine.distributed else "") + where
              + f"; h-rho tolerance {options.density_tolerance:g}")
     engine_entry = {"engine": run["engine"], "chunks": run["chunks"], "workers": run["workers"],

@@ -1,5 +1,8 @@
 """SPH kernels and the kd-tree density recomputation (h_min -> 0).
 
+The names below are imported on first use, so that reading a snapshot's metadata (which needs
+the kernel table only) does not load numba and the compiled density solve.
+
 Kernels
     :class:`Kernel`, :data:`KERNELS`, :func:`get_kernel`, :func:`support_from_stored`
 Density
@@ -8,17 +11,13 @@ Density
     :func:`definition_for_code`, :func:`density_settings` (a snapshot's own solve configuration)
 """
 
-from ._density import (
-    DensityConvergenceWarning,
-    DensityResult,
-    definition_for_code,
-    density,
-    density_settings,
-    kernel_density,
-    recompute_density,
-)
-from .kernels import KERNELS, Kernel, get_kernel, support_from_stored
+import importlib
 
+_HOMES = {  # public name -> the module that defines it, imported on first use (PEP 562)
+    **{name: "._density" for name in ("DensityConvergenceWarning", "DensityResult", "definition_for_code", "density",
+                                       "density_settings", "kernel_density", "recompute_density")},
+    **{name: ".kernels" for name in ("KERNELS", "Kernel", "get_kernel", "support_from_stored")},
+}
 __all__ = [
     # kernels
     "KERNELS", "Kernel", "get_kernel", "support_from_stored",
@@ -26,3 +25,16 @@ __all__ = [
     "density", "kernel_density", "recompute_density", "DensityResult", "DensityConvergenceWarning",
     "definition_for_code", "density_settings",
 ]
+
+
+def __getattr__(name: str):
+    """Import a public name's module on first use: the kernel table (``snapcheck.sph.kernels``) without numba."""
+    if name in _HOMES:
+        value = getattr(importlib.import_module(_HOMES[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

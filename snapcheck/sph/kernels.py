@@ -27,15 +27,16 @@ Numba cores elsewhere in snapcheck call the jitted forms, keyed by :attr:`Kernel
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
 from ..errors import InvalidParameterError
-from ._kernel_core import kernel_sum as jit_kernel_sum
-from ._kernel_core import shape as jit_shape
-from ._kernel_core import shape_and_dq as jit_shape_and_dq
+
+_JITTED = {"jit_kernel_sum": "kernel_sum", "jit_shape": "shape", "jit_shape_and_dq": "shape_and_dq"}
+"""The numba forms, loaded from :mod:`snapcheck.sph._kernel_core` on first use (numba is not imported before)."""
 
 __all__ = [
     "jit_kernel_sum",
@@ -230,3 +231,12 @@ def support_from_stored(stored, code: str, kernel: str | Kernel):
     k = get_kernel(kernel)
     stored = np.asarray(stored, dtype=float)
     return k.support(stored) if convention == "h" else stored
+
+
+def __getattr__(name: str):
+    """The jitted kernel functions (:data:`_JITTED`), imported with numba on first use."""
+    if name in _JITTED:
+        value = getattr(importlib.import_module("._kernel_core", __package__), _JITTED[name])
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -13,6 +13,7 @@ from ..clumps import find_clumps, select_formed_stars
 from ..clumps.centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
 from ..errors import FieldNotFoundError
 from ..units import to_internal
+from .text import fmt_lengths
 
 __all__ = ["ClumpResult", "find_star_clumps", "default_min_members", "stars_or_none", "has_birth_times",
            "REFERENCE_PARTICLE_MASS_MSUN", "REFERENCE_MIN_MEMBERS", "MIN_STARS_FOR_CENTRE"]
@@ -131,7 +132,7 @@ def formed_rule(stars) -> str:
 def centre_note(c, use_stars: bool) -> str:
     """The note that names the shrinking-sphere centre [pc] and the particles it was found on."""
     return ("galaxy centre: shrinking-sphere centre of the " + ("stars" if use_stars else "gas")
-            + f" at ({c[0]:.4g}, {c[1]:.4g}, {c[2]:.4g}) pc")
+            + f" at {fmt_lengths(c)}")
 
 
 def _centre(snap, stars, formed, centre_pc, boxsize):

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..units import format_number
 
-__all__ = ["fmt", "finite_or_none", "log_or_none", "jsonable", "overall_source"]
+__all__ = ["fmt", "fmt_lengths", "finite_or_none", "log_or_none", "jsonable", "overall_source"]
 
 
 def fmt(x, unit: str | None = None, digits: int = 3) -> str:
@@ -20,6 +20,20 @@ def fmt(x, unit: str | None = None, digits: int = 3) -> str:
     ('2.10e9 Msun', '1050 cm^-3', '77.5', '0.031', 'n/a')
     """
     return format_number(x, digits, unit)
+
+
+def fmt_lengths(values_pc, digits: int = 4) -> str:
+    """Lengths given in pc, printed together in the unit that suits the largest (pc, kpc or Mpc).
+
+    Examples
+    --------
+    >>> fmt_lengths((2900.0, 2546.0, 1162.0)), fmt_lengths((1.904e6, 2.1e5, 3.3e4)), fmt_lengths((12.5, 3.0))
+    ('(2.9, 2.546, 1.162) kpc', '(1.904, 0.21, 0.033) Mpc', '(12.5, 3) pc')
+    """
+    values = [float(v) for v in values_pc]
+    big = max((abs(v) for v in values), default=0.0)
+    scale, unit = (1e6, "Mpc") if big >= 1e6 else (1e3, "kpc") if big >= 1e3 else (1.0, "pc")
+    return "(" + ", ".join(format_number(v / scale, digits) for v in values) + f") {unit}"
 
 
 def finite_or_none(x):

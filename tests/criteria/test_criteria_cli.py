@@ -103,13 +103,14 @@ def test_list_presets(capsys):
     (["--preset", "EAGLE", "--condition-ii", "guess"], "--condition-ii"),
     (["--preset", "EAGLE", "--kernel", "gauss"], "kernel"),
     (["--preset", "EAGLE", "--eta", "zero"], "--eta"),
-    (["--preset", "EAGLE", "--n-max", "-5"], "--n-max"),
+    (["--preset", "EAGLE", "--n-max", "-5"], "--n-sim-max"),  # the one name of n_sim,max in every subcommand
 ])
 def test_bad_input_is_one_line_on_stderr_and_exit_2(capsys, argv, needle):
     status, out, err = run(capsys, *argv)
     assert status == 2
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("snapcheck: error: "), err
+    # checked by the command ("snapcheck: error: ...") or by the option's type ("snapcheck criteria: error: argument")
+    assert len(lines) == 1 and lines[0].startswith(("snapcheck: error: ", "snapcheck criteria: error: argument ")), err
     assert needle in lines[0]
     assert "Traceback" not in err
 

@@ -8,7 +8,10 @@ from snapcheck.cli import main
 
 
 def run(capsys, *argv):
-    status = main(["criteria", *argv])
+    try:
+        status = main(["criteria", *argv])
+    except SystemExit as stop:  # a usage error found by argparse (an option's type): exit status 2
+        status = stop.code
     out, err = capsys.readouterr()
     return status, out, err
 

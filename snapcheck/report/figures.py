@@ -28,6 +28,7 @@ from dataclasses import dataclass
 
 import matplotlib
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -1000,6 +1001,9 @@ def make_figures(result) -> dict:
     for i, s in enumerate(snaps):
         figs.update(_snapshot_figures(i, s, scales))
     figs.update(_run_figures(snaps, scales))
+    for fig in figs.values():  # the Agg canvas (no display): drawn and measured the same everywhere
+        if not isinstance(fig.canvas, FigureCanvasAgg):
+            FigureCanvasAgg(fig)
     return figs
 
 

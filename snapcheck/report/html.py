@@ -5,6 +5,7 @@ written to ``figures/``), the style sheet and the script are inline, and a
 Content-Security-Policy forbids every network request, so the page shows the same thing on a
 laptop without network as on the machine that made it. The verdict is the first thing on the
 page, then a table of contents; every number says its unit and where it came from.
+A link to ``index.html#sort=<table id>:<column>[:desc]`` opens the page with that table sorted.
 
 Every figure is shown at its size in inches (96 CSS pixels per inch), so its fonts are the
 points they were drawn in (:mod:`snapcheck.report.layout`). Tables sort by any column on a click
@@ -57,7 +58,7 @@ figcaption a{color:#555}
 .meta{color:#666;font-size:.85em}
 """
 
-_SCRIPT = """
+_SCRIPT = r"""
 (function(){
   var errors=[];
   function note(){document.body.setAttribute('data-errors',errors.join(' | '));}
@@ -83,6 +84,10 @@ _SCRIPT = """
         ths[col].addEventListener('click',function(){sortBy(table,col,ths[col]);});})(c);}
     })(tables[t]);}
     document.body.setAttribute('data-sortable-tables',String(tables.length));
+    var m=/^#sort=([\w-]+):(\d+)(:desc)?$/.exec(location.hash);
+    var table=m&&document.getElementById(m[1]);
+    if(table){var th=table.tHead.rows[0].cells[+m[2]];if(th){if(m[3]){th.setAttribute('aria-sort','ascending');}
+      sortBy(table,+m[2],th);}}
   });
   window.addEventListener('load',function(){
     var imgs=document.images,ok=0;

@@ -39,9 +39,9 @@ _JITTED = {"jit_kernel_sum": "kernel_sum", "jit_shape": "shape", "jit_shape_and_
 """The numba forms, loaded from :mod:`snapcheck.sph._kernel_core` on first use (numba is not imported before)."""
 
 __all__ = [
-    "jit_kernel_sum",
-    "jit_shape",
-    "jit_shape_and_dq",
+    "jit_kernel_sum",  # noqa: F822 - the numba forms, made by __getattr__ on first use
+    "jit_shape",  # noqa: F822
+    "jit_shape_and_dq",  # noqa: F822
     "Kernel",
     "KERNELS",
     "get_kernel",

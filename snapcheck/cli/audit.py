@@ -200,8 +200,8 @@ def run(args) -> int:
     with CompileNotice(enabled=not args.quiet):
         result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
                        min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
-                       progress=progress, quick=args.quick, condition_ii=args.condition_ii, n_sim_max=args.n_sim_max,
-                       **_scale_kwargs(args))
+                       progress=progress, quick=args.quick, condition_ii=args.condition_ii,
+                       n_sim_max=None if args.n_sim_max is None else args.n_sim_max * unyt.cm**-3, **_scale_kwargs(args))
     summary = result.summary
     if output is not None:
         if isinstance(progress, LogProgress):

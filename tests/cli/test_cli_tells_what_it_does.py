@@ -1,0 +1,167 @@
+"""The command line tells the user what it is doing (issue 26): progress in a log, the one-time
+compile, a cluster too big for the input, one n_sim,max rule, and an info that loads no kernels."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+import snapcheck
+from snapcheck.cli import main
+from snapcheck.cli.notices import CompileNotice, kernels_cached, small_for_dask
+from snapcheck.pipeline import LogProgress, Progress
+from snapcheck.validation import worker_count
+
+
+def test_kernels_cached_reads_the_index_files_beside_each_kernel_module(tmp_path):
+    pkg = tmp_path / "pkg"
+    (pkg / "sph" / "__pycache__").mkdir(parents=True)
+    (pkg / "sph" / "_solve.py").write_text("# a kernel module\n")
+    modules = ("sph/_solve.py",)
+    assert not kernels_cached(modules, package=pkg)  # nothing compiled yet
+    index = pkg / "sph" / "__pycache__" / "_solve.solve_groups-210.py311.nbi"
+    index.write_bytes(b"index")
+    assert kernels_cached(modules, package=pkg)
+    os.utime(pkg / "sph" / "_solve.py", (index.stat().st_mtime + 10,) * 2)  # the source edited since
+    assert not kernels_cached(modules, package=pkg)
+
+
+def test_the_compile_notice_comes_before_and_the_measured_compile_time_after(monkeypatch):
+    import numba
+
+    import snapcheck.cli.notices as notices
+
+    monkeypatch.setattr(notices, "kernels_cached", lambda modules=(): False)
+    out = io.StringIO()
+    with CompileNotice(stream=out) as notice:
+        # a function numba has never seen: it compiles now (about a second)
+        fresh = numba.njit(lambda x: x * 2.0 + 0.318309886)
+        assert fresh(1.0) > 1.0
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("snapcheck: compiling snapcheck's numerical kernels once (about ")
+    assert notice.compiled_s > 0.0
+    if notice.compiled_s >= 1.0:  # how long it took, when it took long enough to matter
+        assert lines[-1].startswith("snapcheck: compiled the kernels in ")
+    # a warm cache and nothing compiled: not a word
+    monkeypatch.setattr(notices, "kernels_cached", lambda modules=(): True)
+    quiet = io.StringIO()
+    with CompileNotice(stream=quiet):
+        pass
+    assert quiet.getvalue() == ""
+    with CompileNotice(enabled=False, stream=quiet):
+        pass
+    assert quiet.getvalue() == ""
+
+
+def test_a_log_gets_one_line_per_stage_and_per_tenth_of_the_chunks(fixture_file):
+    buf = io.StringIO()
+    path = fixture_file("swift/coldbox_hmin_small_0004.hdf5")
+    snapcheck.audit(path, progress=LogProgress(buf), memory_limit="2GB", min_chunks=20)
+    lines = buf.getvalue().splitlines()
+    assert lines[0] == ("snapcheck: auditing 1 snapshot: stages read, density, zones, clumps, recommendations, "
+                        "figures")
+    for stage in ("read", "density", "zones", "clumps", "recommendations", "figures"):
+        assert sum(line.startswith(f"snapcheck: coldbox_hmin_small_0004.hdf5: {stage} done") for line in lines) == 1
+    chunks = [line for line in lines if line.startswith("snapcheck: gas chunks ")]
+    n = int(chunks[0].split(" of ")[1].split()[0])
+    assert n >= 20 and 9 <= len(chunks) <= 11 and chunks[-1].endswith("of %d (100 %%)" % n)
+    assert lines[-1].startswith("snapcheck: audit done in ")
+
+
+def test_the_command_logs_its_progress_to_stderr_without_a_terminal_and_q_silences_it(capsys, tmp_path,
+                                                                                        fixture_file):
+    path = str(fixture_file("swift/coldbox_hmin_small_0004.hdf5"))
+    assert main(["audit", path, "-o", str(tmp_path / "a")]) == 0
+    out, err = capsys.readouterr()
+    assert "report:" in out
+    assert "snapcheck: coldbox_hmin_small_0004.hdf5: density done" in err
+    assert f"snapcheck: drawing the report into {tmp_path / 'a'}" in err
+    assert main(["audit", path, "-o", str(tmp_path / "b"), "-q"]) == 0
+    out, err = capsys.readouterr()
+    assert out == "" and err == ""
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    # an in-memory audit ran its density solve on every thread numba has: the engine says so
+    assert summary["snapshots"][0]["engine"]["workers"] == worker_count(None)
+
+
+@pytest.mark.parametrize("value", ["1e3", "1e3cm**-3", "1000 cm^-3", "1e9 m**-3"])
+def test_n_sim_max_takes_a_bare_number_in_cm3_or_a_unit_in_audit_and_criteria(capsys, tmp_path, fixture_file,
+                                                                                 value):
+    path = str(fixture_file("swift/coldbox_hmin_small_0004.hdf5"))
+    assert main(["audit", path, "--n-sim-max", value, "--json", str(tmp_path / "s.json"), "-q"]) == 0
+    rec = json.loads((tmp_path / "s.json").read_text())["snapshots"][0]["recommendations"]["at_n_sim_max"]
+    assert rec["n_H_cm3"] == pytest.approx(1e3, rel=1e-12)
+    assert main(["criteria", "--preset", "EAGLE", "--n-sim-max", value, "--json", "-"]) == 0
+    out, _ = capsys.readouterr()
+    assert json.loads(out)["recommendations"]["n_max_cm3"] == pytest.approx(1e3, rel=1e-12)
+
+
+def test_a_bad_option_points_to_the_subcommands_own_help(capsys, fixture_file):
+    path = str(fixture_file("swift/coldbox_hmin_small_0004.hdf5"))
+    with pytest.raises(SystemExit) as stop:
+        main(["audit", path, "--no-such-option"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "snapcheck audit: error: unrecognized arguments: --no-such-option (see snapcheck audit --help)"
+
+
+def test_dask_on_a_small_snapshot_gets_a_note():
+    class Snap:
+        def __init__(self, n):
+            self.particle_counts = {"gas": n}
+
+    note = small_for_dask([Snap(13824), Snap(32768)])
+    assert note.startswith("the largest snapshot has 32,768 gas particles: the in-memory audit")
+    assert small_for_dask([Snap(50_000_000)]) is None
+
+
+@pytest.mark.parametrize("relative", ["swift/coldbox_hmin_large_0004.hdf5", "swift_cosmo/snap_0003/snap_0003.hdf5"])
+def test_info_loads_no_numerical_kernels_and_names_a_virtual_files_members(fixture_file, relative):
+    path = fixture_file(relative)
+    script = textwrap.dedent(f"""
+        import sys
+        from snapcheck.cli import main
+        status = main(["info", {str(path)!r}])
+        print("loaded:", sorted(m for m in ("numba", "scipy", "matplotlib", "pandas", "snapcheck.sph._density")
+                                if m in sys.modules))
+        sys.exit(status)
+    """)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(snapcheck.__path__[0].rsplit(os.sep, 1)[0]),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.splitlines()
+    if "cosmo" in relative:  # astropy's cosmology (for the redshift's time) brings scipy, but no numba
+        assert lines[-1] == "loaded: ['scipy']"
+        assert lines[0].endswith("(SWIFT virtual file over 2 member files: snap_0003.0.hdf5, snap_0003.1.hdf5)")
+    else:
+        assert lines[-1] == "loaded: []"
+        assert lines[0] == "snapshot    " + str(path)
+
+
+def test_info_rounds_eta(capsys, fixture_file):
+    assert main(["info", str(fixture_file("gadget4/runA_adiabatic_dmfof/snapshot_009.hdf5")), "--no-check"]) == 0
+    out = capsys.readouterr().out
+    assert "kernel      cubic_spline, eta 1.3591, X_H" in out and "1.3591197" not in out
+
+
+def test_the_progress_argument_takes_the_documented_kinds():
+    from snapcheck.errors import InvalidParameterError
+    from snapcheck.pipeline.progress import StageCallback, as_progress
+
+    assert type(as_progress(None)) is Progress and type(as_progress(False)) is Progress
+    seen = []
+    reporter = as_progress(seen.append)
+    assert isinstance(reporter, StageCallback)
+    reporter.stage_done("x.hdf5", "density", 1.0)
+    assert seen == ["density"]
+    log = LogProgress(io.StringIO())
+    assert as_progress(log) is log
+    with pytest.raises(InvalidParameterError):
+        as_progress(42)

@@ -5,11 +5,11 @@ The keys are those of DESIGN.md ("summary.json") and are stable; the schema that
 unit in their key (``_Msun``, ``_pc``, ``_cm3``, ``_Myr``); a quantity that does not exist (no
 h_min, so n_H,hmin is infinite; no gas in the zone, so no log mass) is ``null``.
 
-Keys added after 0.1 (additively; older keys keep their meaning): the top-level and per-snapshot
-``status`` ("ok", "flagged", "undetermined") with ``undetermined_reasons``; ``gas.nonconverged_count``
-and ``nonconverged_mass_Msun``; ``runaway_zone.zone_table_method``; ``recommendations.at_n_sim_max``
-and ``recommendations.at_highest_recomputed`` (the 0.1 keys ``h_min_max_pc`` and
-``softening_min_subk_pc`` are the latter).
+Besides the keys of DESIGN.md, each snapshot's entry has its ``status`` ("ok", "flagged",
+"undetermined") with ``undetermined_reasons``, ``gas.nonconverged_count`` and
+``nonconverged_mass_Msun``, ``runaway_zone.zone_table_method``, and the recommendations at both
+densities, ``recommendations.at_n_sim_max`` and ``recommendations.at_highest_recomputed`` (the
+block's own ``h_min_max_pc`` and ``softening_min_subk_pc`` are those at the highest recomputed density).
 """
 
 from __future__ import annotations

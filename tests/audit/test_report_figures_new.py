@@ -12,16 +12,12 @@ from matplotlib.figure import Figure
 
 from snapcheck.pipeline import AuditResult
 from snapcheck.report import render_pngs
-from snapcheck.report.figures import (
-    DPI,
+from snapcheck.report.figures import colour_scales, group_runs, h_min_scan, make_figures, map_radius
+from snapcheck.report.layout import DPI
+from snapcheck.report.panels import (
     PHASE_LOG_NH_EDGES,
     PHASE_LOG_T_EDGES,
-    colour_scales,
     crop_phase_histogram,
-    group_runs,
-    h_min_scan,
-    make_figures,
-    map_radius,
     phase_histogram,
     plot_phase_diagram,
     plot_phase_histogram,

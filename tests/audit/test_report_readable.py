@@ -21,16 +21,9 @@ from matplotlib.text import Text
 
 from snapcheck.pipeline import AuditResult
 from snapcheck.report import render_pngs, report_files
-from snapcheck.report.figures import (
-    MIN_FONT_PT,
-    colour_scales,
-    make_figures,
-    map_image,
-    plot_star_map,
-    run_series,
-    run_series_panels,
-)
-from snapcheck.report.layout import Layout
+from snapcheck.report.figures import colour_scales, make_figures, map_image, run_series
+from snapcheck.report.layout import MIN_FONT_PT, Layout
+from snapcheck.report.panels import plot_star_map, run_series_panels
 from snapcheck.stages.figure_data import (
     FACE_ON_MIN_SPIN,
     clump_entries,

@@ -84,7 +84,7 @@ def test_counts_and_centre_equal_in_memory(disc_plan, in_memory):
 
 
 def test_star_map_is_the_in_memory_image(disc_plan, in_memory):
-    from snapcheck.report.figures import MAP_BINS
+    from snapcheck.report.panels import MAP_BINS
     from snapcheck.scale.stars import StarSelection, chunked_star_map
 
     snap, clumps, smap, _ = in_memory

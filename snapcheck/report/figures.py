@@ -432,7 +432,7 @@ def _star_figure(s, scales) -> Figure:
     im = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
                        norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
                        clump_massive=sm["clump_massive"], clump_inside=sm.get("clump_inside"),
-                       clump_distance_pc=sm.get("clump_distance_pc"), title=f"{s.name}: {_which_stars(sm)}",
+                       clump_distance_pc=sm.get("clump_distance_pc"), title=f"{s.name}\n{_which_stars(sm)}",
                        projection=_short_projection(sm), image=map_image(sm, scales.map_radius_pc), legend=False,
                        marks=marks)
     lay.fig.colorbar(im, cax=lay.caxes[0], label="stellar surface density [M$_\\odot$ pc$^{-2}$]", extend="min")
@@ -447,8 +447,7 @@ def _zone_figure(s, scales) -> Figure:
     inside, total = float(zm.get("mass_Msun", 0.0)), float(zm.get("mass_total_Msun", 0.0))
     share = ("" if total <= 0 or inside >= total * (1 - 1e-9)
              else f" ({format_number(100 * inside / total, 2)} % of it in the map)")
-    title = (f"{s.name}: gas in the runaway zone\nrecomputed densities; "
-             f"{_short_projection(s.figure_data.star_map) or 'x-y plane'}")
+    title = f"{s.name}\ngas in the runaway zone (recomputed densities)\n{_short_projection(zm) or 'x-y plane'}"
     im = plot_map(ax, map_image(zm, scales.map_radius_pc), radius_pc=scales.map_radius_pc, norm=scales.zone_norm,
                   cmap="inferno", title=title)
     ax.plot([], [], ls="none", label=f"M$_{{zone}}$ = {format_number(total, 3)} {MSUN}{share}")
@@ -566,15 +565,15 @@ def _comparison_figure(snaps, scales, runs=None) -> Figure:
     im_p = im_m = None
     for j, s in enumerate(picks):
         b, c = divmod(j, cols)
-        t = f", t = {format_number(s.info.time_Myr, unit='Myr')}" if s.info.time_Myr is not None else ""
-        z = f", z = {format_number(s.info.redshift, 3)}" if s.info.redshift is not None else ""
+        when = [f"t = {format_number(s.info.time_Myr, unit='Myr')}"] if s.info.time_Myr is not None else []
+        when += [f"z = {format_number(s.info.redshift, 3)}"] if s.info.redshift is not None else []
         H, xe, ye, beyond = _histogram_of(s, "recomputed")
         im_p = plot_phase_histogram(axes[b * per_block, c], H, xe, ye, log_nH_range=scales.log_nH_range,
                                     log_T_range=scales.log_T_range, norm=scales.phase_norm,
                                     zone_nH_min_cm3=s.figure_data.zone_nH_min_cm3,
                                     zone_boundary=s.figure_data.zone_boundary,
                                     zone_mass_Msun=s.gas.zone_mass_Msun("recomputed"), jeans_lines=None,
-                                    nH_hmin_cm3=s.nH_hmin_cm3, title=f"{_run_label(s)}{t}{z}",
+                                    nH_hmin_cm3=s.nH_hmin_cm3, title=_run_label(s) + "\n" + ", ".join(when),
                                     density_label="n_H,recomputed", legend=False)
         if not with_stars:
             continue

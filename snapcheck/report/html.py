@@ -199,7 +199,7 @@ def _stars_caption(sa) -> str:
                      else "along the snapshot's z axis (they do not rotate)"))
     return (f"Surface density [Msun pc^-2] of {which}, {where}; Gaussian-smoothed over one pixel, 3 dex below the "
             "brightest pixel of the report, zoomed to the extent of the stars and the zone gas. Circles: the "
-            "FoF clumps whose stars the map shows (diamonds: > 1e8 Msun); dotted squares: compact groups below "
+            "FoF clumps whose stars the map shows (diamonds: > 1e8 Msun); violet squares: compact groups below "
             "the clump threshold; clumps outside the map are listed in the legend.")
 
 
@@ -232,7 +232,7 @@ def _no_map_reason(sa) -> str:
 
 def _no_zone_map_reason(sa) -> str | None:
     if sa.gas.zone_mass_Msun("recomputed") <= 0:
-        return None  # nothing to map: the zone masses say so
+        return "no gas is in the runaway zone with the recomputed densities"
     if sa.arrays is None:
         return ("a chunked audit keeps no per-particle gas data; the zone mass and the phase diagrams are "
                 "complete")
@@ -243,11 +243,12 @@ def _comparison_caption(result) -> str:
     picks = [result.snapshots[j] for j in comparison_snapshots(result.snapshots)]
     names = ", ".join(s.name for s in picks)
     text = (f"Side by side ({names}): recomputed phase diagrams (top) and the surface density of the stars of the "
-            "map (bottom), same colour scales (the paper's Figs. 9/10).")
+            "map (bottom), same colour scales (the paper's Figs. 9/10); red: the runaway collapse zone, its gas mass in "
+            "the title; dotted: n_H,hmin (eq. 8).")
     empty = [s.name for s in picks if not has_stars(s)]
     if len(empty) == len(picks):
-        return (f"Recomputed phase diagrams of {names}, same colour scale; no stellar maps: no stars formed in any "
-                "of them.")
+        return (f"Recomputed phase diagrams of {names}, same colour scale (red: the runaway collapse zone, its gas mass "
+                "in the title; dotted: n_H,hmin, eq. 8); no stellar maps: no stars formed in any of them.")
     if empty:
         text += f" No stars formed in {', '.join(empty)}: its panel says so instead of showing an empty map."
     return text
@@ -288,7 +289,8 @@ def _resolution_rows(s: dict, sa) -> list:
             continue
         field = key.rsplit("_", 1)[0] if unit else ("h_min" if key == "h_min_ratio" else key)
         source = src.get(field, src.get(key, r.get("source", "")))
-        value = _num(r[key], 4) if isinstance(r[key], (int, float)) or r[key] is None else _e(r[key])
+        digits = 5 if key == "eta" else 4
+        value = _num(r[key], digits) if isinstance(r[key], (int, float)) or r[key] is None else _e(r[key])
         rows.append([_e(label), value, _e(unit), _e(source)])
     rows.append(_x_h_row(sa))
     return rows
@@ -325,12 +327,12 @@ def _head(summary: dict, result) -> list:
     ]
 
 
-_SECTIONS = (("resolution", "Resolution parameters"), ("gas", "Gas and the runaway collapse zone"),
-             ("ratio", "Recomputed / stored density"), ("zones", "Zones of sec. 3.2"), ("clumps", "Stellar clumps"),
-             ("recommendations", "Recommendations"), ("notes", "Notes"), ("figures", "Figures"))
+_SECTIONS = (("resolution", "resolution"), ("gas", "gas and zone"), ("ratio", "density ratio"), ("zones", "zones"),
+             ("clumps", "clumps"), ("recommendations", "recommendations"), ("notes", "notes"), ("figures", "figures"))
+"""The sections of a snapshot (their ids ``snap<i>-<key>``) and their names in the contents."""
 
 
-def _toc(summary: dict, pngs: dict, several: bool) -> str:
+def _toc(summary: dict, result, pngs: dict, several: bool) -> str:
     """The table of contents: the report's parts and, for each snapshot, its sections."""
     items = []
     if several:
@@ -339,9 +341,9 @@ def _toc(summary: dict, pngs: dict, several: bool) -> str:
             items.append('<li><a href="#time-series">Time series</a></li>')
         if "h_min_scan" in pngs:
             items.append('<li><a href="#h-min-scan">h_min scan</a></li>')
-    for i, s in enumerate(summary["snapshots"]):
-        subs = "".join(f'<a href="#snap{i}-{key}">{_e(label.split(" ")[0].lower() if key != "ratio" else "density ratio")}'
-                       "</a> " for key, label in _SECTIONS if key != "notes" or s.get("notes"))
+    for i, (s, sa) in enumerate(zip(summary["snapshots"], result.snapshots, strict=True)):
+        subs = ", ".join(f'<a href="#snap{i}-{key}">{_e(label)}</a>' for key, label in _SECTIONS
+                         if key != "notes" or _shown_notes(sa))
         items.append(f'<li><a href="#snap{i}">{_e(s["name"])}</a> <span class="st">({_e(s["status"])}; '
                      f"{subs.strip()})</span></li>")
     items.append('<li><a href="#files">Files</a></li>')
@@ -543,7 +545,7 @@ def render_html(result, pngs: dict, files: dict | None = None) -> str:
     snaps = summary["snapshots"]
     several = len(snaps) > 1
     parts = _head(summary, result)
-    parts.append(_toc(summary, pngs, several))
+    parts.append(_toc(summary, result, pngs, several))
     if several:
         parts += _comparison_section(result, snaps, pngs, files)
     for i, (s, sa) in enumerate(zip(snaps, result.snapshots, strict=True)):

@@ -247,7 +247,7 @@ def plot_phase_histogram(ax, mass_Msun, log_nH_edges, log_T_edges, *, log_nH_ran
     ax.set_ylabel("log T [K]")
     mass = (f"log M$_{{zone}}$ [M$_\\odot$] = {math.log10(zone_mass_Msun):.2f}" if zone_mass_Msun > 0
             else "M$_{zone}$ = 0 M$_\\odot$")
-    ax.set_title(fit_title(title, _axes_width_in(ax), TITLE_PT) + "\n" + mass, fontsize=TITLE_PT)
+    ax.set_title(fit_title(title, _axes_width_in(ax) * 1.15, TITLE_PT) + "\n" + mass, fontsize=TITLE_PT)
     if legend:
         _legend_below(ax)
     return im

@@ -385,7 +385,8 @@ def zone_map(snap, zone, arrays, centre_pc, smap: dict) -> dict:
         The audit's per-particle arrays; None (a chunked audit): no map, ``{}``.
     centre_pc : array of 3 float
     smap : dict
-        The stellar map (:func:`star_map`): its ``rotation``, ``radius_pc`` and ``projection``.
+        The stellar map (:func:`star_map`): its ``rotation``, ``radius_pc`` and ``projection``
+        (without stars, the frame of a stellar map of stars at rest).
 
     Returns
     -------
@@ -401,13 +402,17 @@ def zone_map(snap, zone, arrays, centre_pc, smap: dict) -> dict:
     sel = np.zeros(nH.shape, bool)
     if ok.any():
         sel[ok] = np.asarray(zone.contains(unyt.unyt_array(nH[ok], "cm**-3"), unyt.unyt_array(T[ok], "K")), bool)
-    radius = float(smap.get("radius_pc", map_radius_limit(_box_pc(snap))))
-    rot = np.asarray(smap.get("rotation", np.eye(3)), float)
-    out = {"radius_pc": radius, "projection": smap.get("projection", "none"), "mass_total_Msun": float(m[sel].sum()),
+    L = _box_pc(snap)
+    if smap.get("projection", "none") != "none":  # the stellar map's frame
+        radius, rot = float(smap["radius_pc"]), np.asarray(smap.get("rotation", np.eye(3)), float)
+        whole, projection = bool(smap.get("whole_box")), smap["projection"]
+    else:  # no stars: the frame a stellar map would have without rotation
+        radius, rot, whole = map_radius_limit(L), np.eye(3), whole_box(L)
+        projection = face_on(empty_face_on_sums(), False, whole=whole)[1] if whole else "x-y plane of the snapshot"
+    out = {"radius_pc": radius, "projection": projection, "whole_box": whole, "mass_total_Msun": float(m[sel].sum()),
            "mass_Msun": 0.0}
     if not sel.any():
         return out
-    L = _box_pc(snap)
     x = _offsets(snap.gas.coordinates[sel], np.asarray(centre_pc, float), L, "gas coordinates")
     inside = in_map(x, radius, L)
     out.update(map_entries(map_partial(x[inside] @ rot.T, m[sel][inside], map_radii(radius))))

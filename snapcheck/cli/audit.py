@@ -208,10 +208,10 @@ def run(args) -> int:
             progress.line(f"drawing the report into {output}")
         index = write_report(result, output, force=args.force, inputs=inputs)
         if not args.quiet:
-            print(f"{summary['verdict']}", file=sys.stdout if args.json != "-" else sys.stderr)
+            print(result.headline, file=sys.stdout if args.json != "-" else sys.stderr)
             print(f"report: {index}", file=sys.stdout if args.json != "-" else sys.stderr)
     elif not args.quiet and args.json != "-":
-        print(summary["verdict"])
+        print(result.headline)
     if args.json is not None:
         write_json(summary, args.json)
     if args.fail_if_zone_mass is not None:

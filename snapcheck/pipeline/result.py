@@ -183,6 +183,8 @@ class AuditResult:
     verdict : Verdict
         Of all snapshots: ``status`` "undetermined" if any snapshot is, else "flagged" if any is,
         else "ok"; one ``sentence`` for the whole report.
+    headline : str
+        The sentence as printed, beginning "In the region ... only:" for a region audit.
     summary : dict
         The content of summary.json: ``{"snapcheck_version", "verdict", "status", "snapshots": [...]}``.
     tables : dict of pandas.DataFrame
@@ -205,6 +207,13 @@ class AuditResult:
     def verdict(self) -> Verdict:
         """The verdict of the whole audit (see the class docstring)."""
         return _combined_verdict(self.snapshots)
+
+    @property
+    def headline(self) -> str:
+        """The verdict's sentence as the report and the command line print it: with the region, for a region audit."""
+        regions = sorted({s.region for s in self.snapshots if s.region})
+        sentence = self.verdict.sentence
+        return f"In the region {', '.join(regions)} only: {sentence}" if regions else sentence
 
     @property
     def same_run(self) -> bool:

@@ -296,15 +296,6 @@ def _resolution_rows(s: dict, sa) -> list:
     return rows
 
 
-def _headline(summary: dict, result) -> str:
-    """The overall verdict, with the region when the audit covered only part of the snapshot."""
-    regions = {sa.region for sa in result.snapshots if sa.region}
-    text = summary["verdict"]
-    if regions:
-        text = f"In the region {', '.join(sorted(regions))} only: {text}"
-    return text
-
-
 def _verdict_class(status: str) -> str:
     return {"flagged": "bad", "undetermined": "unsure"}.get(status, "good")
 
@@ -323,7 +314,7 @@ def _head(summary: dict, result) -> list:
         "MNRAS 528, 2930); condition (ii) of the runaway zone evaluated with "
         f'"{_e(snaps[0]["runaway_zone"]["condition_ii"])}"</p>',
         f'<div class="verdict {_verdict_class(summary["status"])}" id="verdict"><strong>Verdict:</strong> '
-        f"{_e(_headline(summary, result))}</div>",
+        f"{_e(result.headline)}</div>",
     ]
 
 

@@ -165,3 +165,14 @@ def test_the_progress_argument_takes_the_documented_kinds():
     assert as_progress(log) is log
     with pytest.raises(InvalidParameterError):
         as_progress(42)
+
+
+def test_a_region_audit_says_so_in_its_headline(capsys, tmp_path, fixture_file):
+    path = str(fixture_file("swift/coldbox_hmin_large_0004.hdf5"))
+    assert main(["audit", path, "--region", "sphere=1.8,1.8,1.8,1kpc", "-o", str(tmp_path / "r")]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("In the region sphere centre (1.8, 1.8, 1.8) kpc, radius 1 kpc only: h_min is too large")
+    page = (tmp_path / "r" / "index.html").read_text()
+    assert "<strong>Verdict:</strong> In the region sphere centre (1.8, 1.8, 1.8) kpc, radius 1 kpc only:" in page
+    summary = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert summary["verdict"] == out[0].split(" only: ", 1)[1]  # summary.json's sentence is the verdict's own

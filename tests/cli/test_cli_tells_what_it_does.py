@@ -176,3 +176,19 @@ def test_a_region_audit_says_so_in_its_headline(capsys, tmp_path, fixture_file):
     assert "<strong>Verdict:</strong> In the region sphere centre (1.8, 1.8, 1.8) kpc, radius 1 kpc only:" in page
     summary = json.loads((tmp_path / "r" / "summary.json").read_text())
     assert summary["verdict"] == out[0].split(" only: ", 1)[1]  # summary.json's sentence is the verdict's own
+
+
+def test_the_criteria_plot_has_room_for_its_title_and_its_legend_under_the_axes():
+    from snapcheck.criteria import Resolution
+    from snapcheck.report.criteria_plane import criteria_plane_figure
+    from snapcheck.report.layout import MIN_FONT_PT
+
+    fig, _ = criteria_plane_figure(Resolution.preset("EAGLE"), n_nH=61, n_T=41)
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    (ax,) = fig.axes
+    title = ax.title.get_window_extent(renderer)
+    assert fig.bbox.y1 - title.y1 >= 0.1 * fig.dpi  # at least 0.1 inch above the title
+    legend = fig.legends[0].get_window_extent(renderer)
+    assert legend.y1 < ax.get_window_extent(renderer).y0 and legend.y0 >= 0  # under the axes, inside the figure
+    assert min(t.get_fontsize() for t in fig.legends[0].get_texts()) >= MIN_FONT_PT

@@ -8,7 +8,7 @@ in the docs are the ones the current code draws::
     python tools/make_doc_images.py            # writes docs/images/audit_*.png
     python tools/make_doc_images.py --check    # lists what would be written, writes nothing
 
-It only ever writes the six PNG files named in ``GUIDE_IMAGES`` below.
+It only ever writes the seven PNG files named in ``GUIDE_IMAGES`` below.
 """
 
 import argparse
@@ -31,6 +31,7 @@ GUIDE_IMAGES = {
     "audit_large_criteria_plane.png": ("coldbox", "*coldbox_hmin_large_0004*criteria_plane*.png"),
     "audit_comparison.png": ("coldbox", "*comparison*.png"),
     "audit_clumps_stars.png": ("clumps", "*clumps_stars_gas_0002*stars*.png"),
+    "audit_large_zone_gas.png": ("coldbox", "*coldbox_hmin_large_0004*zone_gas*.png"),
 }
 
 

@@ -165,6 +165,26 @@ def _overrides(args) -> dict:
     return {k: v for k, v in out.items() if v is not None}
 
 
+class _as_options:
+    """Name the command-line option (and the text typed) in an error the audit raises for its keyword."""
+
+    OPTIONS = {"memory_limit": ("--memory-limit", "memory_limit"), "density_tolerance": ("--density-tolerance",
+               "density_tolerance"), "client": ("--dask", "dask"), "dask": ("--dask", "dask")}
+
+    def __init__(self, args):
+        self.args = args
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if isinstance(exc, InvalidParameterError) and exc.name in self.OPTIONS:
+            option, attr = self.OPTIONS[exc.name]
+            typed = getattr(self.args, attr, None)
+            raise InvalidParameterError(option, typed if typed is not None else exc.value, exc.problem) from exc
+        return False
+
+
 def run(args) -> int:
     """Run ``snapcheck audit``; return the exit status (0, 3 for a crossed threshold, 4 undetermined)."""
     import unyt
@@ -197,7 +217,7 @@ def run(args) -> int:
             print(f"snapcheck: note: {note}", file=sys.stderr)
     # bars on a terminal, one line per stage and per ~10 % of the chunks on a log (snapcheck.pipeline.progress)
     progress = None if args.quiet else TerminalProgress() if stderr_is_terminal() else LogProgress()
-    with CompileNotice(enabled=not args.quiet):
+    with CompileNotice(enabled=not args.quiet), _as_options(args):
         result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
                        min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
                        progress=progress, quick=args.quick, condition_ii=args.condition_ii,

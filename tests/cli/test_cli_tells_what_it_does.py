@@ -192,3 +192,12 @@ def test_the_criteria_plot_has_room_for_its_title_and_its_legend_under_the_axes(
     legend = fig.legends[0].get_window_extent(renderer)
     assert legend.y1 < ax.get_window_extent(renderer).y0 and legend.y0 >= 0  # under the axes, inside the figure
     assert min(t.get_fontsize() for t in fig.legends[0].get_texts()) >= MIN_FONT_PT
+
+
+def test_a_memory_limit_too_small_is_named_as_typed_with_the_limit_that_works(capsys, tmp_path, fixture_file):
+    path = str(fixture_file("swift/coldbox_hmin_small_0004.hdf5"))
+    assert main(["audit", path, "--memory-limit", "1MB", "-o", str(tmp_path / "m"), "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("snapcheck: error: --memory-limit = '1MB': leaves ")
+    assert "; the smallest limit that works is " in err and err.endswith("MB")
+    assert not (tmp_path / "m").exists()

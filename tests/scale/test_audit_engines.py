@@ -257,7 +257,7 @@ def test_cli_memory_limit_and_region(zone_snapshot, in_memory, tmp_path):
     assert run_cli(cmd).returncode == 0  # flagged, without --fail-if-zone-mass
     snap = json.loads(out.read_text())["snapshots"][0]
     assert snap["engine"]["engine"] == "serial" and snap["engine"]["region"] is None
-    ref = in_memory.snapshots[0].zone_mass_recomputed_Msun
+    ref = in_memory.snapshots[0].gas.zone_mass_Msun("recomputed")
     assert _rel(snap["runaway_zone"]["mass_recomputed_Msun"], ref) <= ZONE_RTOL
     bad = run_cli(cmd + ["--region", "sphere=5,5,5"])
     assert bad.returncode == 2 and "sphere needs 4 numbers" in bad.stderr

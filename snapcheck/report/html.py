@@ -204,9 +204,13 @@ def _stars_caption(sa) -> str:
 
 
 def _zone_caption(sa) -> str:
+    zm = sa.figure_data.zone_map
+    where = ("the whole periodic box, projected along its z axis" if zm.get("whole_box")
+             else f"within {format_number(float(zm.get('radius_pc', 25e3)) / 1e3, 3, 'kpc')} of the centre")
     return ("Surface density [Msun pc^-2] of the gas in the runaway collapse zone with the recomputed densities "
-            "(the gas the verdict is about), in the frame and at the scale of the stellar map; 3 dex below the "
-            "brightest pixel of the report.")
+            f"(the gas the verdict is about), {where}, in the frame and at the scale of the stellar map; 3 dex "
+            "below the brightest pixel of the report. The legend gives the zone mass and, when some of it lies "
+            "outside the map, the share inside.")
 
 
 _TIME_SERIES_CAPTION = (

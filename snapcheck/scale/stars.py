@@ -53,14 +53,13 @@ from ..stages.figure_data import (
     combine_map,
     empty_face_on_sums,
     empty_star_map,
-    face_on,
     face_on_sums,
     in_map,
     map_entries,
+    map_frame,
     map_partial,
     map_radii,
     map_radius_limit,
-    whole_box,
 )
 from .cells import read_arrays
 from .engines import SERIAL
@@ -257,24 +256,27 @@ def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=SERIAL) 
 
 
 def _face_on_pass(plan, sel, centre, radius, velocities, chunk):
-    x, m, v = _map_stars(plan, sel, centre, radius, velocities, chunk)
+    x, m, v = _map_stars(plan, sel, centre, radius, velocities, False, chunk)
     return face_on_sums(x, v, m)
 
 
-def _map_stars(plan, sel, centre, radius, velocities, chunk):
-    """(x - centre [pc] minimum image, m [Msun], velocities or None) of the chunk's selected stars within ``radius``."""
-    cells = _cells_near(plan, sel.ptype, chunk.cells, centre, radius)
+def _map_stars(plan, sel, centre, radius, velocities, whole, chunk):
+    """(x - centre [pc] minimum image, m [Msun], velocities or None) of the chunk's selected stars in the map.
+
+    Within ``radius``, or every star of the box for a ``whole``-box map (:func:`~snapcheck.stages.figure_data.map_frame`).
+    """
+    cells = chunk.cells if whole else _cells_near(plan, sel.ptype, chunk.cells, centre, radius)
     if cells.size == 0:
         return np.zeros((0, 3)), np.zeros(0), (np.zeros((0, 3)) if velocities else None)
     got, _ = _read(plan, chunk, sel, cells, extra=("velocities",) if velocities else ())
     box = _box_pc(plan)
     x = offsets(got["x"], np.asarray(centre), box)
-    inside = in_map(x, radius, box)
+    inside = in_map(x, radius, whole)
     return x[inside], got["m"][inside], (got["velocities"][inside] if velocities else None)
 
 
-def _image_pass(plan, sel, centre, radius, rot, chunk):
-    x, m, _ = _map_stars(plan, sel, centre, radius, False, chunk)
+def _image_pass(plan, sel, centre, radius, rot, whole, chunk):
+    x, m, _ = _map_stars(plan, sel, centre, radius, False, whole, chunk)
     return map_partial(x @ rot.T, m, map_radii(radius)) if m.size else None
 
 
@@ -285,14 +287,14 @@ def chunked_star_map(plan, sel: StarSelection, centre_pc, clumps, engine=SERIAL,
     radius = map_radius_limit(box)
     centre = tuple(float(v) for v in centre_pc)
     sums = engine.map(partial(_face_on_pass, plan, sel, centre, radius, velocities), plan.chunks, progress=False)
-    rot, projection = face_on(np.sum(sums, axis=0) if sums else empty_face_on_sums(), velocities, whole=whole_box(box))
+    rot, projection, whole = map_frame(np.sum(sums, axis=0) if sums else empty_face_on_sums(), velocities, box)
     part = None
-    for p in engine.map(partial(_image_pass, plan, sel, centre, radius, rot), plan.chunks, progress=False):
+    for p in engine.map(partial(_image_pass, plan, sel, centre, radius, rot, whole), plan.chunks, progress=False):
         part = combine_map(part, p)
-    out = dict(empty_star_map(), projection=projection, radius_pc=radius, rotation=rot, whole_box=whole_box(box),
+    out = dict(empty_star_map(), projection=projection, radius_pc=radius, rotation=rot, whole_box=whole,
                **map_entries(part))
-    out.update(clump_entries(clumps, np.asarray(centre), rot, box, radius))
-    return out, (() if velocities or whole_box(box) else (NO_VELOCITIES_NOTE,))
+    out.update(clump_entries(clumps, np.asarray(centre), rot, box, radius, whole))
+    return out, (() if velocities or whole else (NO_VELOCITIES_NOTE,))
 
 
 def chunked_star_side(snap, plan, engine=SERIAL, *, centre_pc=None, region=None) -> dict:

@@ -8,11 +8,11 @@ diagrams and cumulative curves come from :class:`~snapcheck.stages.gas.GasPartia
 The maps are additive images on fixed grids (:func:`map_partial`), so a chunked audit builds the
 stellar map chunk by chunk (:mod:`snapcheck.scale.stars`). Their frame:
 
-* a periodic box smaller than the paper's 50 kpc map is drawn whole, along its z axis;
-* otherwise the stars within 25 kpc of the centre, face-on when they rotate (their angular
-  momentum along the line of sight, :func:`face_on`) and along the snapshot's z axis when they
-  do not (stars at rest, or in random motion, have no stable face-on direction: two outputs of
-  one run would be drawn turned differently).
+* the stars within 25 kpc of the centre (half the box in a smaller periodic box), face-on when
+  they rotate (their angular momentum along the line of sight, :func:`face_on`);
+* when they do not rotate (stars at rest, or in random motion, have no stable face-on direction:
+  two outputs of one run would be drawn turned differently), along the snapshot's z axis, and a
+  periodic box smaller than the paper's 50 kpc map whole (:func:`map_frame`).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ from ..units import to_internal
 from .clumps import NO_BIRTH_TIMES_NOTE, stars_or_none
 
 __all__ = ["FigureData", "figure_data", "star_map", "zone_map", "map_partial", "combine_map", "face_on_sums",
-           "empty_face_on_sums", "face_on", "spin_parameter", "in_map", "whole_box", "map_radii", "NH_GRID_CM3",
+           "empty_face_on_sums", "face_on", "map_frame", "spin_parameter", "in_map", "whole_box", "map_radii", "NH_GRID_CM3",
            "STAR_MAP_RADIUS_PC", "JEANS_LINE_PARTICLES", "STAR_MAP_BINS", "PROFILE_EDGES_PC", "FACE_ON_MIN_SPIN"]
 
 NH_GRID_CM3 = np.logspace(-6.0, 10.0, 161)
@@ -154,17 +154,17 @@ def map_radii(limit_pc: float) -> tuple:
 
 
 def whole_box(box_pc) -> bool:
-    """Whether the map shows a whole periodic box: one smaller than the paper's map (2 x 25 kpc)."""
+    """Whether a map without rotation shows a whole periodic box: one smaller than the paper's map (2 x 25 kpc)."""
     return box_pc is not None and 0.5 * float(np.min(box_pc)) <= STAR_MAP_RADIUS_PC
 
 
-def in_map(x, radius_pc: float, box_pc=None) -> np.ndarray:
+def in_map(x, radius_pc: float, whole: bool = False) -> np.ndarray:
     """Which positions ``x`` [pc] (N, 3; relative to the centre, minimum image) the map keeps.
 
-    All of them in a whole-box map (:func:`whole_box`), else those within ``radius_pc``.
+    All of them in a whole-box map (``whole``, :func:`map_frame`), else those within ``radius_pc``.
     """
     x = np.asarray(x, float)
-    if whole_box(box_pc):
+    if whole:
         return np.ones(len(x), bool)
     return (x**2).sum(axis=1) < radius_pc**2
 
@@ -239,6 +239,19 @@ def face_on(sums, has_velocities: bool, whole: bool = False):
     return np.eye(3), f"x-y plane of the snapshot (the stars have no net rotation, spin {kappa:.2f})"
 
 
+def map_frame(sums, has_velocities: bool, box_pc) -> tuple:
+    """(rotation, projection text, whole box) of a map, from the :func:`face_on_sums` of the stars within its radius.
+
+    Face-on when the stars rotate (:func:`face_on`); otherwise along z, the whole box when the
+    box is periodic and smaller than the paper's map (:func:`whole_box`).
+    """
+    rot, projection = face_on(sums, has_velocities)
+    if projection.startswith("face-on") or not whole_box(box_pc):
+        return rot, projection, False
+    rot, projection = face_on(sums, has_velocities, whole=True)
+    return rot, projection, True
+
+
 def map_partial(xr, m, radii) -> dict | None:
     """Additive map partial of particles at projected positions ``xr`` [pc] (N, 3) with masses ``m`` [Msun].
 
@@ -273,18 +286,18 @@ def map_entries(part) -> dict:
             "r99_pc": r99, "mass_Msun": part["mass"]}
 
 
-def clump_entries(clumps, centre_pc, rot, L, radius_pc: float | None = None) -> dict:
+def clump_entries(clumps, centre_pc, rot, L, radius_pc: float | None = None, whole: bool = False) -> dict:
     """Projected clump positions [pc] for the map (``clump_x_pc``...), from the catalogue.
 
     ``clump_inside`` marks the clumps whose centre is inside the map's selection (:func:`in_map`
-    with ``radius_pc``; all of them without a radius): only those are drawn, the others are
-    listed with their ``clump_distance_pc`` from the centre.
+    with ``radius_pc`` and ``whole``; all of them without a radius): only those are drawn, the
+    others are listed with their ``clump_distance_pc`` from the centre.
     """
     if not (len(clumps) and {"x_pc", "y_pc", "z_pc"} <= set(clumps.columns)):
         return {}
     c = offsets(clumps[["x_pc", "y_pc", "z_pc"]].to_numpy(float), centre_pc, L)
     cr = c @ rot.T
-    inside = np.ones(len(c), bool) if radius_pc is None else in_map(c, radius_pc, L)
+    inside = np.ones(len(c), bool) if radius_pc is None else in_map(c, radius_pc, whole)
     return {"clump_x_pc": cr[:, 0], "clump_y_pc": cr[:, 1],
             "clump_massive": clumps["massive"].to_numpy(bool) if "massive" in clumps else np.zeros(len(c), bool),
             "clump_mass_Msun": clumps["mass_Msun"].to_numpy(float) if "mass_Msun" in clumps else np.zeros(len(c)),
@@ -347,23 +360,23 @@ def star_map(snap, stars, formed, centre_pc, clumps, *, linking_length_pc=None, 
         return empty_star_map(), ()
     L = _box_pc(snap)
     x = _offsets(stars.coordinates, centre_pc, L, "star coordinates")[formed]
-    radius = map_radius_limit(L)  # a box smaller than the paper's 50 kpc map: map the whole box
-    whole = whole_box(L)
+    radius = map_radius_limit(L)  # in a box smaller than the paper's 50 kpc map: half its side
     m = np.asarray(to_internal(stars.masses, "mass", "star masses"), np.float64)[formed]
-    inside = in_map(x, radius, L)
     v = _star_velocities(stars)
+    sphere = in_map(x, radius)
+    rot, projection, whole = map_frame(face_on_sums(x[sphere], None if v is None else v[formed][sphere], m[sphere]),
+                                       v is not None, L)
     notes = () if v is not None or whole else (NO_VELOCITIES_NOTE,)
-    rot, projection = face_on(face_on_sums(x[inside], None if v is None else v[formed][inside], m[inside]),
-                              v is not None, whole=whole)
+    inside = in_map(x, radius, whole)
     xr = x[inside] @ rot.T
     out = dict(empty_star_map(), x_pc=xr[:, 0], y_pc=xr[:, 1], masses_Msun=m[inside], projection=projection,
                radius_pc=radius, rotation=rot, whole_box=whole,
                **map_entries(map_partial(xr, m[inside], map_radii(radius))))
-    out.update(clump_entries(clumps, centre_pc, rot, L, radius))
+    out.update(clump_entries(clumps, centre_pc, rot, L, radius, whole))
     if linking_length_pc is not None and min_members is not None:
         x_abs = np.asarray(to_internal(stars.coordinates, "length", "star coordinates"), np.float64)[formed][inside]
         g = offsets(small_groups(x_abs, m[inside], L, linking_length_pc, min_members), centre_pc, L)
-        g = g[in_map(g, radius, L)] @ rot.T
+        g = g[in_map(g, radius, whole)] @ rot.T
         out.update(group_x_pc=g[:, 0], group_y_pc=g[:, 1],
                    group_min_members=max(GROUP_MIN_MEMBERS, int(min_members) // 5))
     return out, notes
@@ -414,7 +427,7 @@ def zone_map(snap, zone, arrays, centre_pc, smap: dict) -> dict:
     if not sel.any():
         return out
     x = _offsets(snap.gas.coordinates[sel], np.asarray(centre_pc, float), L, "gas coordinates")
-    inside = in_map(x, radius, L)
+    inside = in_map(x, radius, whole)
     out.update(map_entries(map_partial(x[inside] @ rot.T, m[sel][inside], map_radii(radius))))
     return out
 

@@ -30,6 +30,7 @@ from snapcheck.stages.figure_data import (
     face_on,
     face_on_sums,
     in_map,
+    map_frame,
     small_groups,
     spin_parameter,
 )
@@ -151,11 +152,16 @@ def test_stars_without_net_rotation_are_drawn_along_a_fixed_axis():
     rot, text = face_on(face_on_sums(x, v, m), True)
     assert text.startswith("face-on")
     np.testing.assert_allclose(rot @ np.array([1.0, 0.0, 0.0]), [0.0, 0.0, 1.0], atol=1e-2)  # L of a sampled disc
-    # a whole small periodic box is always along its own z axis
-    rot, text = face_on(face_on_sums(x, v, m), True, whole=True)
+    # in a small periodic box: a rotating disc is still drawn face-on (within half the box), stars
+    # without net rotation are the whole box along its z axis
+    box = np.full(3, 4000.0)
+    rot, text, whole = map_frame(face_on_sums(x, v, m), True, box)
+    assert text.startswith("face-on") and not whole
+    rot, text, whole = map_frame(face_on_sums(x, np.zeros_like(x), m), True, box)
+    assert whole and text == "the whole periodic box along its z axis"
     np.testing.assert_array_equal(rot, np.eye(3))
-    assert in_map(np.array([[1900.0, 1900.0, 1900.0]]), 2000.0, np.full(3, 4000.0)).all()
-    assert not in_map(np.array([[1900.0, 1900.0, 1900.0]]), 2000.0, None).any()
+    corner = np.array([[1900.0, 1900.0, 1900.0]])
+    assert in_map(corner, 2000.0, whole=True).all() and not in_map(corner, 2000.0).any()
 
 
 @settings(max_examples=40, deadline=None)

@@ -271,7 +271,7 @@ def test_report_states_engine(serial, tmp_path):
     index = serial.write_report(tmp_path / "report")
     html = index.read_text()
     e = serial.snapshots[0].engine
-    assert (f"engine: serial, {e['chunks']} chunk(s), 1 worker(s), region: whole snapshot; clump stage on the "
+    assert (f"engine: serial, {e['chunks']} chunks, 1 worker, region: whole snapshot; clump stage on the "
             "gathered stars; stage times: read") in html
 
 

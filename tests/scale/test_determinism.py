@@ -40,7 +40,7 @@ def assert_identical(a, b):
     for source in ("stored", "recomputed"):
         assert ga.zone_mass_Msun(source) == gb.zone_mass_Msun(source)
         assert ga.zone_count(source) == gb.zone_count(source)
-    assert sa.zones.equals(sb.zones)
+    assert sa.gas.zone_table().equals(sb.gas.zone_table())
     assert (ga.count, ga.mass_Msun, ga.at_h_min_count, ga.at_h_min_mass_Msun) == \
         (gb.count, gb.mass_Msun, gb.at_h_min_count, gb.at_h_min_mass_Msun)
     for k in ("stored", "recomputed"):

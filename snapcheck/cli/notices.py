@@ -36,12 +36,11 @@ Dask cluster has started its workers (14k particles: 48 s on ``--dask local:2``,
 
 
 def _cache_dirs(module: Path) -> list:
-    """Where numba may have written a module's cache: beside it, under NUMBA_CACHE_DIR, in the user's cache."""
-    dirs = [module.parent / "__pycache__"]
+    """Where numba keeps a module's cache, in the order it looks: NUMBA_CACHE_DIR alone when it is set,
+    else beside the module (``__pycache__``) and, where that is not writable, the user's cache."""
     if os.environ.get("NUMBA_CACHE_DIR"):
-        dirs.append(Path(os.environ["NUMBA_CACHE_DIR"]))
-    dirs.append(Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "numba")
-    return dirs
+        return [Path(os.environ["NUMBA_CACHE_DIR"])]
+    return [module.parent / "__pycache__", Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "numba"]
 
 
 def kernels_cached(modules=KERNEL_MODULES, package: Path = _PACKAGE) -> bool:

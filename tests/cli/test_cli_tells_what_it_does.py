@@ -201,3 +201,17 @@ def test_a_memory_limit_too_small_is_named_as_typed_with_the_limit_that_works(ca
     assert err.startswith("snapcheck: error: --memory-limit = '1MB': leaves ")
     assert "; the smallest limit that works is " in err and err.endswith("MB")
     assert not (tmp_path / "m").exists()
+
+
+def test_kernels_cached_looks_only_in_numba_cache_dir_when_it_is_set(tmp_path, monkeypatch):
+    pkg = tmp_path / "pkg"
+    (pkg / "sph" / "__pycache__").mkdir(parents=True)
+    (pkg / "sph" / "_tree.py").write_text("# a kernel module\n")
+    (pkg / "sph" / "__pycache__" / "_tree.build-57.py311.nbi").write_bytes(b"index")
+    assert kernels_cached(("sph/_tree.py",), package=pkg)
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "empty"))  # numba then ignores __pycache__
+    assert not kernels_cached(("sph/_tree.py",), package=pkg)
+    nested = tmp_path / "empty" / "pkg" / "sph"
+    nested.mkdir(parents=True)
+    (nested / "_tree.build-57.py311.nbi").write_bytes(b"index")
+    assert kernels_cached(("sph/_tree.py",), package=pkg)

@@ -1,7 +1,9 @@
 """The results of an audit: :class:`SnapshotAudit` (one snapshot, one field per stage) and :class:`AuditResult`.
 
 Both are what the report draws (:mod:`snapcheck.report` computes nothing new) and what a script
-reads: every number of summary.json is a property here, computed from the stages' frozen results.
+reads. A :class:`SnapshotAudit` holds the stages' frozen results under the names of what they are
+(``info``, ``gas``, ``clumps``, ``recommendations``, ``figure_data``, ``verdict``); summary.json's
+entry of a snapshot (:meth:`SnapshotAudit.summary`) is computed from them.
 """
 
 from __future__ import annotations
@@ -20,8 +22,6 @@ from ..stages import ClumpResult, FigureData, GasArrays, GasPartials, Recommenda
 from ..stages.text import finite_or_none, jsonable, log_or_none, overall_source
 
 __all__ = ["SnapshotAudit", "AuditResult"]
-
-
 
 
 @dataclass(frozen=True)

@@ -81,9 +81,9 @@ def main(argv=None) -> int:
     print(f"total {total + extra:.1f} s (target < 120 s on 2 cores)")
     print(f"memory: peak {peak / 2**20:.0f} MB above the process floor of {floor / 2**20:.0f} MB during the audit call, "
           f"{peak / n_gas:.0f} B per gas particle (target <= 150 B at 1e7 gas)")
-    print(f"zone mass stored {s.zone_mass_stored_Msun:.3g} Msun, recomputed {s.zone_mass_recomputed_Msun:.3g} Msun; "
-          f"clumps {s.clump_counts}")
-    print(f"verdict: {s.verdict}")
+    print(f"zone mass stored {s.gas.zone_mass_Msun('stored'):.3g} Msun, recomputed {s.gas.zone_mass_Msun('recomputed'):.3g} Msun; "
+          f"clumps {s.clumps.counts}")
+    print(f"verdict: {s.verdict.sentence}")
     return 0
 
 

@@ -105,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
                 raise
             continue
         module.register(sub)
+    parser.subcommands = sub.choices  # name -> the subcommand's parser (its usage errors name its --help)
     return parser
 
 
@@ -138,8 +139,12 @@ def main(argv: list[str] | None = None) -> int:
     try:
         try:
             parser = build_parser()
-            args = parser.parse_args(argv)
-            _watch_numba_compiles()
+            args, extras = parser.parse_known_args(argv)
+            if extras:  # said by the subcommand's parser, so that the message points to its own --help
+                getattr(parser, "subcommands", {}).get(getattr(args, "command", None), parser).error(
+                    "unrecognized arguments: " + " ".join(extras))
+            if getattr(args, "command", None) in _COMPILING_COMMANDS:
+                _watch_numba_compiles()
         except BrokenPipeError:  # --help into a closed pipe (snapcheck audit --help | head -1)
             _quiet_stdout()
             return 0
@@ -182,6 +187,8 @@ def _watch_numba_compiles() -> None:
 
 
 _WATCHING: list = []
+_COMPILING_COMMANDS = ("audit", "demo", "synth")
+"""The commands that run numba kernels (info and criteria load neither numba nor scipy)."""
 
 
 def _interrupted(exc) -> int:

@@ -15,6 +15,7 @@ from ._common import (
     add_force,
     density_overrides,
     int_type,
+    number_density_type,
     positive_quantity_type,
     reading,
     stderr_is_terminal,
@@ -86,9 +87,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     a.add_argument("--condition-ii", choices=("fit", "root", "exact", "paper_eq10"), default="fit",
                    help="how lambda_J,s < h_min is evaluated: fit (eq. A36, default), root (eq. A35), exact free fall, or the "
                    "paper's eq. 10 approximation")
-    a.add_argument("--n-sim-max", metavar="N", type=positive_quantity_type("number_density", "--n-sim-max"),
-                   default=None, help="highest density the run should resolve, n_sim,max of eq. 11, e.g. 1e4cm**-3: "
-                   "h_min is recommended at it (default 1e4cm**-3) and, separately, at the highest recomputed density")
+    a.add_argument("--n-sim-max", metavar="N", type=number_density_type("--n-sim-max"),
+                   default=None, help="highest density the run should resolve, n_sim,max of eq. 11, in cm^-3 (1e4) "
+                   "or with a unit (1e4cm**-3): h_min is recommended at it (default 1e4) and, separately, at the "
+                   "highest recomputed density")
     a.add_argument("--workers", metavar="N", type=int_type("--workers", minimum=1, maximum=4096, allow=(-1,)),
                    default=None, help="threads for the density recomputation "
                    "(default: all cores)")
@@ -194,13 +196,34 @@ def _check_has_gas(path, snap) -> None:
     raise SnapshotError(path, f"no gas particles ({held}); the audit needs gas")
 
 
+class _as_options:
+    """Name the command-line option (and the text typed) in an error the audit raises for its keyword."""
+
+    OPTIONS = {"memory_limit": ("--memory-limit", "memory_limit"), "density_tolerance": ("--density-tolerance",
+               "density_tolerance"), "client": ("--dask", "dask"), "dask": ("--dask", "dask")}
+
+    def __init__(self, args):
+        self.args = args
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if isinstance(exc, InvalidParameterError) and exc.name in self.OPTIONS:
+            option, attr = self.OPTIONS[exc.name]
+            typed = getattr(self.args, attr, None)
+            raise InvalidParameterError(option, typed if typed is not None else exc.value, exc.problem) from exc
+        return False
+
+
 def run(args) -> int:
     """Run ``snapcheck audit``; return the exit status (0, 3 for a crossed threshold, 4 undetermined)."""
     import unyt
 
     from .. import io, outputs
-    from ..pipeline import audit, open_all
+    from ..pipeline import LogProgress, TerminalProgress, audit, open_all
     from ..report import write_report
+    from .notices import CompileNotice, small_for_dask
 
     overrides = _overrides(args)
     output = args.output if args.output is not None else (None if args.json else "audit")
@@ -223,6 +246,10 @@ def run(args) -> int:
             _check_has_gas(path, snaps[-1])
     inputs = [*args.snapshots, *outputs.input_files(snaps)]
     check_outputs(inputs)
+    if args.dask and not args.quiet:
+        note = small_for_dask(snaps)
+        if note:
+            print(f"snapcheck: note: {note}", file=sys.stderr)
     checkpoints = _checkpoints(args, output, snaps)
     if args.particles and output is None:
         raise InvalidParameterError("--particles", True, "needs -o DIR, the report directory to write particles/ into")
@@ -234,12 +261,16 @@ def run(args) -> int:
         outputs.checkpoint_dir(checkpoints, option="-o")
     if particles is not None:
         outputs.checkpoint_dir(particles, option="-o", kind="particles")
+    # bars on a terminal, one line per stage and per ~10 % of the chunks on a log (snapcheck.pipeline.progress)
+    progress = None if args.quiet else TerminalProgress() if stderr_is_terminal() else LogProgress()
     try:
-        result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
-                       min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
-                       progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,
-                       condition_ii=args.condition_ii, n_sim_max=args.n_sim_max, checkpoint_dir=checkpoints,
-                       resume=bool(args.resume), particles_dir=particles, **_scale_kwargs(args))
+        with CompileNotice(enabled=not args.quiet), _as_options(args):
+            result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
+                           min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
+                           progress=progress, quick=args.quick, condition_ii=args.condition_ii,
+                           n_sim_max=None if args.n_sim_max is None else args.n_sim_max * unyt.cm**-3,
+                           checkpoint_dir=checkpoints, resume=bool(args.resume), particles_dir=particles,
+                           **_scale_kwargs(args))
     except Exception:  # an error, not a stop (Ctrl-C, a signal): nothing to resume, nothing left behind
         if checkpoints is not None:
             outputs.remove_checkpoint_dir(checkpoints)
@@ -248,24 +279,26 @@ def run(args) -> int:
         raise
     summary = result.summary
     if output is not None:
+        if isinstance(progress, LogProgress):
+            progress.line(f"drawing the report into {output}")
         index = write_report(result, output, force=args.force, inputs=inputs, option="-o")
         if checkpoints is not None:  # the audit is complete: its chunk records are no longer needed
             outputs.remove_checkpoint_dir(checkpoints)
         if not args.quiet:
-            print(f"{summary['verdict']}", file=sys.stdout if args.json != "-" else sys.stderr)
+            print(result.headline, file=sys.stdout if args.json != "-" else sys.stderr)
             print(f"report: {index}", file=sys.stdout if args.json != "-" else sys.stderr)
     elif not args.quiet and args.json != "-":
-        print(summary["verdict"])
+        print(result.headline)
     if args.json is not None:
         write_json(summary, args.json)
     if args.fail_if_zone_mass is not None:
         limit = float(args.fail_if_zone_mass.to_value("Msun"))
-        over = [s for s in result.snapshots if s.zone_mass_recomputed_Msun > limit]
+        over = [s for s in result.snapshots if s.gas.zone_mass_Msun("recomputed") > limit]
         if over:
             if not args.quiet:
-                names = ", ".join(f"{s.name} ({format_number(s.zone_mass_recomputed_Msun, unit='Msun')})"
+                names = ", ".join(f"{s.name} ({format_number(s.gas.zone_mass_Msun('recomputed'), unit='Msun')})"
                                   for s in over)
                 print(f"snapcheck: runaway-zone gas mass above {format_number(limit, unit='Msun')} in {names}",
                       file=sys.stderr)
             return 3
-    return 4 if result.undetermined else 0
+    return 4 if result.verdict.undetermined else 0

@@ -12,12 +12,9 @@ import math
 
 import unyt
 
-from ..criteria import run_parameters as rp
 from ..errors import InvalidParameterError, MissingResolutionError
-from ..params import check_parameters
-from ..params.snapshot import from_resolution
 from ..units import format_number, parse_quantity
-from ._common import add_force, check_range, write_json
+from ._common import add_force, check_range, number_density_type, write_json
 
 __all__ = ["register", "run", "criteria_summary"]
 
@@ -90,10 +87,12 @@ def register(subparsers) -> argparse.ArgumentParser:
     crit.add_argument("--condition-ii", metavar="HOW", default="fit", help="how condition (ii) of the runaway "
                       "zone, lambda_J,s < h_min, is evaluated: fit (eq. A36, default), root (eq. A35), exact "
                       "(exact free fall), or paper_eq10 (the paper's eq. 10 with its 27 K)")
-    crit.add_argument("--n-max", "--n-sim-max", dest="n_max", metavar="N", default="1e4", help="highest gas density "
-                      "the run must resolve, n_sim,max in cm^-3, for the h_min recommendation of eqs. 11/15 "
-                      "(default 1e4; --n-sim-max as for snapcheck audit)")
-    crit.add_argument("--n-max-subk", metavar="N", default="10", help="density in cm^-3 below which sub-kernel "
+    crit.add_argument("--n-sim-max", "--n-max", dest="n_max", metavar="N", default="1e4",
+                      type=number_density_type("--n-sim-max"), help="highest gas density expected in the run, "
+                      "n_sim,max, in cm^-3 (1e4) or with a unit (1e4cm**-3), as for snapcheck audit, for the h_min "
+                      "recommendation of eqs. 11/15 (default 1e4)")
+    crit.add_argument("--n-max-subk", metavar="N", default="10", type=number_density_type("--n-max-subk"),
+                      help="density (cm^-3, or with a unit) below which sub-kernel "
                       "collapse (zone D) is tolerated, for the softening recommendation of eq. 13 (default 10)")
     out = p.add_argument_group("output")
     out.add_argument("--json", metavar="FILE", help="write the numbers as JSON to FILE ('-' for stdout, which "
@@ -253,6 +252,9 @@ def criteria_summary(res, condition_ii: str = "fit", n_max_cm3: float = 1e4, n_m
                          n_max_cm3=n_max_cm3, n_max_subk_cm3=n_max_subk_cm3, h_ok=h_ok, eps_ok=eps_ok)
     n_cross = (float(zones.nH_at_l_soft_equals_l_smooth(res).v) if res.softening_mode == "constant" else math.nan)
     out = res.to_dict()
+    from ..criteria import run_parameters as rp  # scipy's solvers load only when criteria runs
+    from ..params.snapshot import from_resolution
+
     advice = rp.advise(from_resolution(res, 0.74), n_max_cm3, n_max_subk_cm3)
     out.update({
         "n_H_hmin_cm3": _finite(n_hmin),
@@ -395,6 +397,8 @@ def _check_outputs(args) -> None:
 def _run_params(args, cond: str, n_max: float, n_subk: float) -> int:
     """``snapcheck criteria --params FILE``: the pre-flight of a run's parameter file."""
     import unyt
+
+    from ..params import check_parameters
 
     for key in _NOT_WITH_PARAMS:
         if getattr(args, key) not in (None, False):

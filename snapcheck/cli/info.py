@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 
 import numpy as np
 
@@ -74,6 +75,7 @@ def describe(snap, check: bool = True) -> dict:
         "snapcheck_version": __version__,
         "snapshot": snap.filename,
         "files": snap.files,
+        "virtual": bool(getattr(getattr(snap, "metadata", None), "virtual", False)),
         "code": snap.code,
         "time_Myr": float(snap.time.to_value("Myr")),
         "redshift": snap.redshift,
@@ -145,7 +147,7 @@ def _jsonable(value):
 
 
 def _text(d: dict) -> str:
-    lines = [f"snapshot    {d['snapshot']}" + (f"  ({len(d['files'])} files)" if len(d["files"]) > 1 else "")]
+    lines = [f"snapshot    {d['snapshot']}" + _files_text(d)]
     lines.append(f"code        {d['code']}")
     when = f"{format_number(d['time_Myr'], 4)} Myr"
     if d["redshift"] is not None:
@@ -178,7 +180,7 @@ def _text(d: dict) -> str:
         weighting = "unweighted" if dd["definition"] == "swift" else "mass-weighted"
         lines.append(f"density     kernel {dd['kernel']}   [{dd['sources']['kernel']}]")
         lines.append(f"            N_ngb {format_number(dd['neighbours'], 6)} ({weighting} count), "
-                     f"eta {format_number(dd['eta'], 6)}   [{dd['sources']['neighbours']}]")
+                     f"eta {format_number(dd['eta'], 5)}   [{dd['sources']['neighbours']}]")
     x_h = d["hydrogen_mass_fraction"]
     lines.append(f"X_H         {format_number(x_h, 4) if x_h is not None else 'unknown'} for temperatures and n_H   "
                  f"[{d['hydrogen_mass_fraction_source']}]")
@@ -224,6 +226,17 @@ def _text(d: dict) -> str:
                          f" (median {format_number(eff['median_pc'], 4, 'pc')}) over {eff['count']:,} gas "
                          f"particles: the softening above is the floor   [{eff['source']}]")
     return "\n".join(lines)
+
+
+def _files_text(d: dict) -> str:
+    """How the snapshot is stored: one file, a SWIFT virtual file over its members, or a multi-file set."""
+    files = [os.path.basename(f) for f in d["files"]]
+    if d.get("virtual"):
+        return f"  (SWIFT virtual file over {len(files)} member files: {', '.join(files)})"
+    if len(files) > 1:
+        shown = ", ".join(files[:4]) + (f", ... ({len(files) - 4} more)" if len(files) > 4 else "")
+        return f"  ({len(files)} files: {shown})"
+    return ""
 
 
 def run(args) -> int:

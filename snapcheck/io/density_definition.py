@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Mapping
 
 from ..errors import MissingResolutionError
-from ..sph import definition_for_code
+from ..sph.definitions import definition_for_code
 from ..sph.kernels import get_kernel
 from ..units import DEFAULT_ETA
 from .arepo import CELL_RADIUS_ETA_NOTE, eta_of_cell_radius

@@ -1,9 +1,11 @@
-"""Write an audit as a report: index.html, summary.json, clumps.csv, zones.csv, figures/*.png.
+"""Write an audit as a report: index.html, summary.json, clumps.csv, zones.csv, figures/ (PNG and PDF).
 
 The report draws and formats what :func:`snapcheck.audit` computed and computes nothing new.
 
-Modules: :mod:`.figures` (matplotlib panels and figures), :mod:`.html` (the self-contained page),
-:mod:`.json_summary` (summary.json and its schema), :mod:`.csv` (the tables).
+Modules: :mod:`.figures` (the report's figures), :mod:`.layout` (their layout in inches),
+:mod:`.criteria_plane` (the density-temperature plane of a Resolution), :mod:`.runs` (which
+snapshots are one run), :mod:`.html` (the self-contained page), :mod:`.json_summary`
+(summary.json and its schema), :mod:`.csv` (the tables).
 """
 
 from __future__ import annotations
@@ -18,30 +20,63 @@ from ..errors import InvalidParameterError
 from . import csv as _csv
 from .html import render_html
 from .json_summary import summary_text
+from .layout import DPI
 
-__all__ = ["write_report", "render_pngs", "REPORT_FILES"]
+__all__ = ["write_report", "render_pngs", "render_figures", "report_files", "figure_filename", "REPORT_FILES",
+           "FIGURE_FORMATS"]
 
 REPORT_FILES = ("index.html", "summary.json", "clumps.csv", "zones.csv", "snapshots.csv")
 """The files a report directory holds, besides ``figures/``."""
+FIGURE_FORMATS = ("png", "pdf")
+"""Every figure is written in these formats: PNG for the page, PDF (vector) for a paper."""
 
 
-def render_pngs(result, dpi: int = 150) -> dict:
-    """Draw every figure of ``result`` and return ``{key: PNG bytes}``."""
-    pngs = {}
+def render_figures(result, formats=FIGURE_FORMATS, dpi: int = DPI) -> dict:
+    """Draw every figure of ``result``: ``{format: {key: bytes}}`` for each of ``formats``."""
+    out = {fmt: {} for fmt in formats}
     for key, fig in result.figures.items():
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=dpi)
-        pngs[key] = buf.getvalue()
-    return pngs
+        for fmt in formats:
+            buf = io.BytesIO()
+            fig.savefig(buf, format=fmt, dpi=dpi, metadata=outputs.figure_metadata(fmt))
+            out[fmt][key] = buf.getvalue()
+    return out
+
+
+def render_pngs(result, dpi: int = DPI) -> dict:
+    """Draw every figure of ``result`` and return ``{key: PNG bytes}``."""
+    return render_figures(result, ("png",), dpi)["png"]
+
+
+def figure_stem(result, key: str) -> str:
+    """The file name of figure ``key`` in figures/, without its extension."""
+    index, _, kind = key.partition("_")
+    if not index.isdigit():
+        return key
+    stem = Path(result.snapshots[int(index)].name).stem
+    stem = "".join(c if c.isalnum() or c in "-_." else "_" for c in stem)[:100]  # a file name is at most 255 bytes
+    return f"{int(index):02d}_{stem}_{kind}"
 
 
 def figure_filename(result, key: str) -> str:
-    index, _, kind = key.partition("_")
-    if not index.isdigit():
-        return f"{key}.png"
-    stem = Path(result.snapshots[int(index)].name).stem
-    stem = "".join(c if c.isalnum() or c in "-_." else "_" for c in stem)[:100]  # a file name is at most 255 bytes
-    return f"{int(index):02d}_{stem}_{kind}.png"
+    """The PNG file name of figure ``key`` in figures/."""
+    return f"{figure_stem(result, key)}.png"
+
+
+def report_files(result) -> dict:
+    """Every file of the report of ``result``: ``{path relative to the report directory: bytes or str}``.
+
+    ``figures/<stem>.png`` and ``.pdf`` for every figure, summary.json, clumps.csv, zones.csv,
+    snapshots.csv and index.html (which embeds the PNGs and links both files of each figure).
+    """
+    drawn = render_figures(result)
+    stems = {key: figure_stem(result, key) for key in drawn["png"]}
+    files = {f"figures/{stems[key]}.{fmt}": data for fmt, figs in drawn.items() for key, data in figs.items()}
+    files["summary.json"] = summary_text(result.summary)
+    files["clumps.csv"] = _csv.clumps_csv(result)
+    files["zones.csv"] = _csv.zones_csv(result)
+    files["snapshots.csv"] = _csv.snapshots_csv(result)
+    files["index.html"] = render_html(result, drawn["png"], stems)
+    return files
 
 
 def write_report(result, directory, *, json_target: str | None = None, force: bool = False,
@@ -92,24 +127,17 @@ def write_report(result, directory, *, json_target: str | None = None, force: bo
     if json_target is not None and (not isinstance(json_target, (str, os.PathLike)) or isinstance(json_target, bool)):
         raise InvalidParameterError("json_target", _short(json_target), 'must be a file path or "-"')
     if inputs is None:
-        inputs = outputs.input_files([s.filename for s in result.snapshots if getattr(s, "filename", None)])
+        inputs = outputs.input_files([s.info.filename for s in result.snapshots if getattr(s.info, "filename", None)])
     out = outputs.check_report_dir(directory, option=option, force=force, inputs=inputs)
     if json_target is not None:
         outputs.check_json_beside_report(json_target, directory, json_option="json_target")
         outputs.check_file(json_target, option="json_target", kind="audit", force=force, inputs=inputs)
 
-    summary = result.summary
-    text = summary_text(summary)
-    pngs = render_pngs(result)
-    page = render_html(result, pngs)
+    files = report_files(result)
+    text = files["summary.json"]
     with outputs.ReportWriter(out, kind="audit-report", force=force, inputs=inputs, option=option) as writer:
-        for key, png in pngs.items():
-            _stage(writer, f"figures/{figure_filename(result, key)}", png)
-        _stage(writer, "summary.json", text)
-        _stage(writer, "clumps.csv", _csv.clumps_csv(result))
-        _stage(writer, "zones.csv", _csv.zones_csv(result))
-        _stage(writer, "snapshots.csv", _csv.snapshots_csv(result))
-        _stage(writer, "index.html", page)
+        for rel, data in files.items():
+            _stage(writer, rel, data)
     if json_target is not None:
         if os.fspath(json_target) == "-":
             sys.stdout.write(text)

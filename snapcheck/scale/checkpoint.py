@@ -153,6 +153,8 @@ def pack_partials(p: GasPartials) -> tuple[dict, dict]:
         ph = p.phase[k]
         _sparse(arrays, f"phase.{k}.count", ph.count)
         _sparse(arrays, f"phase.{k}.limbs", ph.exact.limbs, 1)
+        if ph.exact_beyond is not None:  # where the gas off the grid lies (the report's marks)
+            arrays[f"phase.{k}.beyond"] = ph.exact_beyond.limbs
         meta[f"phase.{k}.count_outside"] = ph.count_outside
         arrays[f"cumulative.{k}.limbs"] = p.cumulative[k].exact.limbs
     for name in ("ratio", "ratio_at_h_min"):
@@ -172,9 +174,11 @@ def unpack_partials(arrays: dict, meta: dict) -> GasPartials:
     z = ExactMass(arrays["zones.limbs"], e)
     phase, cumulative = {}, {}
     for k in ZoneTally.SOURCES:
+        beyond = arrays.get(f"phase.{k}.beyond")
         phase[k] = PhaseHistogram.from_exact(ExactMass(_dense(arrays, f"phase.{k}.limbs", np.int64), e),
                                              _dense(arrays, f"phase.{k}.count", np.int64),
-                                             int(meta[f"phase.{k}.count_outside"]))
+                                             int(meta[f"phase.{k}.count_outside"]),
+                                             None if beyond is None else ExactMass(np.asarray(beyond), e))
         cumulative[k] = MassHistogram.from_exact(ExactMass(arrays[f"cumulative.{k}.limbs"], e))
     ratios = {name: RatioHistogram(_dense(arrays, f"{name}.counts", np.int64), int(meta[f"{name}.count"]),
                                    float(meta[f"{name}.min"]), float(meta[f"{name}.max"]))

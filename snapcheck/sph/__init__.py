@@ -1,33 +1,41 @@
 """SPH kernels and the kd-tree density recomputation (h_min -> 0).
 
+The names below are imported on first use, so that reading a snapshot's metadata (which needs
+the kernel table only) does not load numba and the compiled density solve.
+
 Kernels
     :class:`Kernel`, :data:`KERNELS`, :func:`get_kernel`, :func:`support_from_stored`
 Density
     :func:`density` (arrays), :func:`recompute_density` (a snapshot), :func:`kernel_density`
     (a kernel sum at given h), :class:`DensityResult`,
     :func:`definition_for_code`, :func:`density_settings` (a snapshot's own solve configuration)
-Compilation
-    :func:`kernels_cached`: whether numba's cache already holds the kernels of an audit
 """
 
-from ._cache_status import kernels_cached, register_kernels  # noqa: F401 - register_kernels: for snapcheck.clumps
-from ._density import (
-    DensityConvergenceWarning,
-    DensityResult,
-    definition_for_code,
-    density,
-    density_settings,
-    kernel_density,
-    recompute_density,
-)
-from .kernels import KERNELS, Kernel, get_kernel, support_from_stored
+import importlib
 
+_HOMES = {  # public name -> the module that defines it, imported on first use (PEP 562)
+    **{name: "._density" for name in ("DensityConvergenceWarning", "DensityResult", "density",
+                                       "density_settings", "kernel_density", "recompute_density")},
+    "definition_for_code": ".definitions",
+    **{name: ".kernels" for name in ("KERNELS", "Kernel", "get_kernel", "support_from_stored")},
+}
 __all__ = [
     # kernels
     "KERNELS", "Kernel", "get_kernel", "support_from_stored",
     # density
     "density", "kernel_density", "recompute_density", "DensityResult", "DensityConvergenceWarning",
     "definition_for_code", "density_settings",
-    # compilation
-    "kernels_cached",
 ]
+
+
+def __getattr__(name: str):
+    """Import a public name's module on first use: the kernel table (``snapcheck.sph.kernels``) without numba."""
+    if name in _HOMES:
+        value = getattr(importlib.import_module(_HOMES[name], __name__), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

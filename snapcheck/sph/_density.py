@@ -60,11 +60,11 @@ from ..errors import (
 )
 from ..geometry import wrap_into_box
 from ..validation import box_sides, worker_count
-from . import _solve, _tree
-from ._cache_status import register_kernels
+from . import _solve
 from ._kernel_sum import TARGET_CHUNK, kernel_sums
 from ._reference import density_reference
 from ._tree import build_tree_sorted, gather_in_order, group_nodes, node_of_slots, scatter_in_order
+from .definitions import definition_for_code
 from .kernels import Kernel, get_kernel
 
 __all__ = ["DensityResult", "DensityConvergenceWarning", "density", "kernel_density", "recompute_density", "BACKENDS", "definition_for_code"]
@@ -233,8 +233,6 @@ def _to_target_order(res, order, workers):
     return out
 
 
-register_kernels("density", _tree._split_level, _tree._build_subtrees, _tree._pack_subtrees, _tree._gather_words,
-                 _tree._scatter_words, _tree.node_of_slots, _solve.group_guesses, _solve.solve_groups)
 
 BACKENDS = {"numba": _density_numba, "reference": density_reference}
 """Density backends by name, all with the same signature (a dict of float64 pc and Msun arrays in)."""
@@ -566,39 +564,6 @@ def _assemble(raw, targets, n, k: Kernel, definition, n_ngb, hmin, x_h) -> Densi
         recomputed=recomputed, h_min=unyt.unyt_quantity(hmin, "pc"), kernel=k.name,
         definition=definition, n_ngb=float(n_ngb), hydrogen_mass_fraction=x_h,
     )
-
-
-_DEFINITION_OF_CODE = {
-    "SWIFT": ("swift", None),
-    "Gadget-2": ("gadget", 64), "Gadget-3": ("gadget", 64), "Gadget-4": ("gadget", 64),
-    "EAGLE": ("gadget", 58), "GIZMO": ("gadget", 32), "Arepo": ("gadget", 64),
-}
-
-
-def definition_for_code(code: str) -> tuple[str, float | None]:
-    """Neighbour definition and default N_ngb of a simulation code.
-
-    SWIFT uses its unweighted number (``"swift"``; N_ngb from eta). Gadget-2/3/4 and the codes built
-    on them use the mass-weighted number with the particle's own mass (``"gadget"``): EAGLE (a
-    Gadget-3 derivative with Wendland C2, 58 neighbours by default, Schaye et al. 2015), GIZMO
-    (32 by default) and Arepo (whose SPH-like estimates use DesNumNgb, 64 by default). For equal
-    masses the two definitions coincide. ``snap.parameters["DesNumNgb"]`` overrides the default.
-
-    Examples
-    --------
-    >>> definition_for_code("Gadget-4")
-    ('gadget', 64)
-    >>> definition_for_code("SWIFT")
-    ('swift', None)
-    """
-    try:
-        return _DEFINITION_OF_CODE[code]
-    except KeyError:
-        for key, value in _DEFINITION_OF_CODE.items():
-            if str(code).lower().startswith(key.lower().split("-")[0]):
-                return value
-        raise InvalidParameterError("code", code, f"no neighbour definition known; known codes: "
-                                    f"{', '.join(_DEFINITION_OF_CODE)}") from None
 
 
 def _check_snapshot_argument(snap) -> None:

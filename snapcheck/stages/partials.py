@@ -78,7 +78,7 @@ def exact_plus(a: ExactMass | None, b: ExactMass | None, a_empty: bool, b_empty:
 
 @dataclass(frozen=True)
 class PhaseHistogram:
-    """Mass-weighted density-temperature histogram on the fixed grid (CONTRACT.md item 3).
+    """Mass-weighted density-temperature histogram on the fixed grid.
 
     Attributes
     ----------
@@ -98,6 +98,12 @@ class PhaseHistogram:
     exact : ExactMass or None
         The masses of the 88,000 bins (row-major) and of the outside, as exact integers, from
         which ``mass_Msun`` and ``mass_outside_Msun`` are read (None: float masses only).
+    mass_beyond_Msun : numpy.ndarray, shape (4,)
+        Where the mass outside the grid lies, for the report's marks on the diagram's edges: n_H
+        below the grid (or 0), above it, T below the grid (or 0), above it (:attr:`BEYOND_EDGES`).
+        A particle beyond two edges counts at both; NaN or negative values count at none.
+    exact_beyond : ExactMass or None
+        The same four masses as exact integers (combined exactly, as ``exact``).
     """
 
     mass_Msun: np.ndarray = field(repr=False)
@@ -107,18 +113,27 @@ class PhaseHistogram:
     count: np.ndarray | None = field(default=None, repr=False)
     count_outside: int = 0
     exact: ExactMass | None = field(default=None, repr=False, compare=False)
+    mass_beyond_Msun: np.ndarray | None = field(default=None, repr=False, compare=False)
+    exact_beyond: ExactMass | None = field(default=None, repr=False, compare=False)
+
+    BEYOND_EDGES = ("n_H below", "n_H above", "T below", "T above")
+    """The edges of :attr:`mass_beyond_Msun`, in order."""
 
     def __post_init__(self):
         if self.count is None:
             object.__setattr__(self, "count", np.zeros(self.mass_Msun.shape, dtype=np.int64))
+        if self.mass_beyond_Msun is None:
+            beyond = np.zeros(4) if self.exact_beyond is None else self.exact_beyond.to_float()
+            object.__setattr__(self, "mass_beyond_Msun", beyond)
 
     @classmethod
-    def from_exact(cls, exact: ExactMass, count: np.ndarray, count_outside: int) -> "PhaseHistogram":
+    def from_exact(cls, exact: ExactMass, count: np.ndarray, count_outside: int,
+                   exact_beyond: ExactMass | None = None) -> "PhaseHistogram":
         """The histogram whose float masses are read from ``exact`` (bins row-major, then the outside)."""
         m = exact.to_float()
         n_i, n_j = LOG_NH_EDGES.size - 1, LOG_T_EDGES.size - 1
         return cls(m[:-1].reshape(n_i, n_j), mass_outside_Msun=float(m[-1]), count=count,
-                   count_outside=int(count_outside), exact=exact)
+                   count_outside=int(count_outside), exact=exact, exact_beyond=exact_beyond)
 
     @classmethod
     def empty(cls) -> "PhaseHistogram":
@@ -140,20 +155,27 @@ class PhaseHistogram:
         flat_index = i[inside] * n_j + j[inside]
         count = np.bincount(flat_index, minlength=n_i * n_j).astype(np.int64).reshape(n_i, n_j)
         n_out = int(np.count_nonzero(~inside))
+        side_nH = np.where(i == -1, 0, np.where(i == n_i, 1, -1))  # the edges of mass_beyond_Msun
+        side_T = np.where(j == -1, 2, np.where(j == n_j, 3, -1))
         if mass_exponent is not None:
             every = np.where(inside, i * n_j + j, n_i * n_j)  # the outside is the last bin
-            return cls.from_exact(ExactMass.of_bins(every, m, n_i * n_j + 1, mass_exponent), count, n_out)
+            beyond = ExactMass.of_bins(side_nH, m, 4, mass_exponent) + ExactMass.of_bins(side_T, m, 4, mass_exponent)
+            return cls.from_exact(ExactMass.of_bins(every, m, n_i * n_j + 1, mass_exponent), count, n_out, beyond)
         flat = np.bincount(flat_index, weights=m[inside], minlength=n_i * n_j)
-        return cls(flat.reshape(n_i, n_j), mass_outside_Msun=float(m[~inside].sum()), count=count, count_outside=n_out)
+        beyond = np.array([m[side_nH == 0].sum(), m[side_nH == 1].sum(), m[side_T == 2].sum(), m[side_T == 3].sum()])
+        return cls(flat.reshape(n_i, n_j), mass_outside_Msun=float(m[~inside].sum()), count=count, count_outside=n_out,
+                   mass_beyond_Msun=beyond)
 
     def __add__(self, other: "PhaseHistogram") -> "PhaseHistogram":
         count, count_outside = self.count + other.count, self.count_outside + other.count_outside
         exact = exact_plus(self.exact, other.exact, self.is_empty, other.is_empty)
         if exact is not None:
-            return PhaseHistogram.from_exact(exact, count, count_outside)
+            beyond = exact_plus(self.exact_beyond, other.exact_beyond, self.is_empty, other.is_empty)
+            return PhaseHistogram.from_exact(exact, count, count_outside, beyond)
         return PhaseHistogram(self.mass_Msun + other.mass_Msun,
                               mass_outside_Msun=self.mass_outside_Msun + other.mass_outside_Msun,
-                              count=self.count + other.count, count_outside=self.count_outside + other.count_outside)
+                              count=count, count_outside=count_outside,
+                              mass_beyond_Msun=self.mass_beyond_Msun + other.mass_beyond_Msun)
 
     @property
     def total_Msun(self) -> float:

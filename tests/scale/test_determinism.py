@@ -40,7 +40,7 @@ def assert_identical(a, b):
     for source in ("stored", "recomputed"):
         assert ga.zone_mass_Msun(source) == gb.zone_mass_Msun(source)
         assert ga.zone_count(source) == gb.zone_count(source)
-    assert sa.zones.equals(sb.zones)
+    assert sa.gas.zone_table().equals(sb.gas.zone_table())
     assert (ga.count, ga.mass_Msun, ga.at_h_min_count, ga.at_h_min_mass_Msun) == \
         (gb.count, gb.mass_Msun, gb.at_h_min_count, gb.at_h_min_mass_Msun)
     for k in ("stored", "recomputed"):
@@ -50,19 +50,19 @@ def assert_identical(a, b):
         np.testing.assert_array_equal(ga.cumulative[k].mass_Msun, gb.cumulative[k].mass_Msun)
     np.testing.assert_array_equal(ga.ratio.counts, gb.ratio.counts)
     for key in ("count", "median", "p90", "p99"):  # read from the histogram's counts
-        assert sa.density_ratio[key] == sb.density_ratio[key], key
+        assert sa.gas.ratio.summary()[key] == sb.gas.ratio.summary()[key], key
     for key in ("min", "max"):  # extremes of the per-particle densities: their last bits depend on the chunk
-        assert abs(sa.density_ratio[key] - sb.density_ratio[key]) <= 1e-12 * sa.density_ratio[key], key
+        assert abs(sa.gas.ratio.summary()[key] - sb.gas.ratio.summary()[key]) <= 1e-12 * sa.gas.ratio.summary()[key], key
     assert abs(ga.nH_max_recomputed - gb.nH_max_recomputed) <= 1e-12 * ga.nH_max_recomputed
-    assert sa.clumps.equals(sb.clumps)  # catalogue, IDs, members, masses, centres: bit for bit
-    assert sa.verdict == sb.verdict
+    assert sa.clumps.table.equals(sb.clumps.table)  # catalogue, IDs, members, masses, centres: bit for bit
+    assert sa.verdict == sb.verdict  # status, sentence, reasons
 
 
 @pytest.mark.parametrize(("chunks", "workers"), [(1, None), (8, 1), (8, 2), (27, 1), (27, 2)])
 def test_serial_any_chunk_and_thread_count_is_identical_to_in_memory(snap_path, in_memory, chunks, workers):
     res = snapcheck.audit(str(snap_path), memory_limit="4GB", min_chunks=chunks, **{**OPTIONS, "workers": workers})
     assert res.snapshots[0].engine["chunks"] >= chunks
-    assert in_memory.snapshots[0].zone_mass_recomputed_Msun > 1e6  # not vacuous
+    assert in_memory.snapshots[0].gas.zone_mass_Msun("recomputed") > 1e6  # not vacuous
     assert_identical(in_memory, res)
 
 
@@ -96,11 +96,11 @@ def test_chunked_star_stage_gives_the_identical_catalogue(snap_path, in_memory):
         mp.setattr(gathered, "GATHER_BYTES_PER_STAR", float("inf"))
         res = snapcheck.audit(str(snap_path), memory_limit="4GB", min_chunks=27, **{**OPTIONS, "workers": 1})
     sa, sb = in_memory.snapshots[0], res.snapshots[0]
-    assert sb.engine["star_stage"] == "chunked" and len(sa.clumps) >= 10
+    assert sb.engine["star_stage"] == "chunked" and len(sa.clumps.table) >= 10
     cols = ["id", "members", "mass_Msun"]
-    assert sa.clumps[cols].equals(sb.clumps[cols])
+    assert sa.clumps.table[cols].equals(sb.clumps.table[cols])
     for c in ("x_pc", "y_pc", "z_pc"):  # the centre of mass of the same members in the same order
-        np.testing.assert_array_equal(sa.clumps[c], sb.clumps[c])
+        np.testing.assert_array_equal(sa.clumps.table[c], sb.clumps.table[c])
 
 
 _RES = Resolution(1e5 * snapcheck.units.unyt.Msun, 200 * snapcheck.units.unyt.pc,

@@ -51,8 +51,8 @@ def test_one_file_per_member_in_its_order_with_the_snapshot_units(snap_path, wri
         flags[k] = np.concatenate([h5py.File(a_dir / f"snap_0000.{i}.audit.hdf5", "r")["PartType0"][k][:]
                                    for i in range(4)])
     # the flags add up to the audit's own counts
-    assert flags["InRunawayZoneRecomputed"].sum() == s.zone_count_recomputed > 100
-    assert flags["InRunawayZoneStored"].sum() == s.zone_count_stored
+    assert flags["InRunawayZoneRecomputed"].sum() == s.gas.zone_count("recomputed") > 100
+    assert flags["InRunawayZoneStored"].sum() == s.gas.zone_count("stored")
     assert flags["AtHMin"].sum() == s.gas.at_h_min_count
     # densities in the snapshot's units: converted as the reader converts the stored ones, the solve's values
     spec = snap.metadata.particle_types["gas"].fields["densities"]  # how the reader converts the stored Densities
@@ -90,7 +90,7 @@ def test_overlay_reads_snapshot_and_audit_fields_together(snap_path, written):
         assert g["RecomputedDensities"].shape == g["Densities"].shape
         ratio = g["RecomputedDensities"][:] / g["Densities"][:]
         assert np.nanmax(ratio) > 1.5  # the recomputed (h_min -> 0) densities of the clumped gas are higher
-        assert g["InRunawayZoneRecomputed"][:].sum() == a.snapshots[0].zone_count_recomputed
+        assert g["InRunawayZoneRecomputed"][:].sum() == a.snapshots[0].gas.zone_count("recomputed")
         np.testing.assert_array_equal(o["PartType4/ParticleIDs"][:], v["PartType4/ParticleIDs"][:])
         np.testing.assert_array_equal(o["Header"].attrs["NumPart_Total"], v["Header"].attrs["NumPart_Total"])
 

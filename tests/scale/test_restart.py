@@ -66,7 +66,7 @@ def _same(a, b):
     for k in ("stored", "recomputed"):
         np.testing.assert_array_equal(sa.gas.phase[k].mass_Msun, sb.gas.phase[k].mass_Msun)
         np.testing.assert_array_equal(sa.gas.cumulative[k].mass_Msun, sb.gas.cumulative[k].mass_Msun)
-    assert sa.clumps.equals(sb.clumps)
+    assert sa.clumps.table.equals(sb.clumps.table)
 
 
 def test_records_are_written_and_a_resumed_audit_computes_nothing(snap_path, uninterrupted, first, tmp_path):
@@ -80,7 +80,7 @@ def test_records_are_written_and_a_resumed_audit_computes_nothing(snap_path, uni
     assert (e["chunks_computed"], e["chunks_resumed"]) == (0, CHUNKS)
     _same(uninterrupted, res)
     _same(uninterrupted, again)
-    assert res.snapshots[0].zone_mass_recomputed_Msun > 1e6  # the comparison is not vacuous
+    assert res.snapshots[0].gas.zone_mass_Msun("recomputed") > 1e6  # the comparison is not vacuous
 
 
 def test_digests_change_with_every_input_and_option_that_changes_a_chunk(snap_path, tmp_path):

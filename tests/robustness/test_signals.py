@@ -27,6 +27,7 @@ from signal_child import REPORTS, write
 
 from snapcheck import interrupts
 from snapcheck.outputs import ReportWriter, check_report_dir, repair_report_dir
+from snapcheck.report import REPORT_FILES
 
 CHILD = [sys.executable, str(Path(__file__).with_name("signal_child.py"))]
 
@@ -245,4 +246,7 @@ def test_a_signal_while_a_dask_cluster_starts_prints_no_traceback(tmp_path, dela
     assert proc.returncode == 143, err
     assert lines[-1] == "snapcheck: interrupted (SIGTERM)"
     assert all(line.startswith("snapcheck: Dask dashboard at") for line in lines[:-1]), lines
-    assert not (tmp_path / "rep").exists()
+    rep = tmp_path / "rep"
+    if rep.exists():  # the signal came after the move-in (the cluster was shutting down): the new report, whole
+        assert set(REPORT_FILES) <= {p.name for p in rep.iterdir()}
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["rep", "tiny.hdf5"]  # no staging left

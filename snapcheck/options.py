@@ -22,13 +22,16 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .criteria.zones import CONDITION_II, DEFAULT_N_SIM_MAX_CM3
-from .errors import InvalidParameterError
+from .errors import InvalidParameterError, SnapcheckError
 from .geometry import Region, make_region, parse_region
+from .io.haloes import find_haloes, halo_region, read_haloes
+from .stages.mode import MODES, decide_mode
 from .units import (
     DEFAULT_DENSITY_TOLERANCE,
     DEFAULT_LINKING_LENGTH_PC,
@@ -82,6 +85,27 @@ class AuditOptions:
         At least this many chunks in a chunked run.
     dask : str or None
         How the Dask engine was given (``"local:2"``, a scheduler address), for summary.json.
+    haloes : str
+        The per-halo audit's catalogue: ``"auto"`` (the one the snapshot's code wrote beside it,
+        :func:`snapcheck.io.haloes.find_haloes`), ``"none"``, or a path (:func:`snapcheck.io.haloes.read_haloes`).
+    halo_aperture_pc : float or None
+        SOAP catalogues without membership files: the aperture [physical pc] (None: R_200,crit, else 50 kpc).
+    halo_level : str or None
+        GADGET-4 SUBFIND catalogues: ``"groups"`` or ``"subhaloes"`` (None: subhaloes).
+    halo_mass_min_Msun : float or None
+        Haloes at least this heavy are ranked by zone fraction (None: 100 m_B,
+        :data:`snapcheck.stages.haloes.DEFAULT_HALO_MASS_CUT_MB`).
+    mode : str or None
+        ``"galaxy"`` or ``"box"`` (None: decided from each snapshot, :func:`snapcheck.stages.mode.decide_mode`).
+
+    The fields below are set per snapshot by :meth:`for_snapshot` (the options of one snapshot's audit):
+
+    halo_catalogue : HaloCatalogue or None
+        The snapshot's catalogue.
+    halo_note : str or None
+        Which catalogue the audit used and how it was found, or why there is none.
+    mode_reason : str or None
+        The snapshot's mode (``mode``) and why.
     """
 
     h_min_recompute_pc: float = 0.0
@@ -99,12 +123,21 @@ class AuditOptions:
     region: Region | None = field(default=None, compare=False)
     min_chunks: int = 1
     dask: str | None = None
+    haloes: str = "auto"
+    halo_aperture_pc: float | None = None
+    halo_level: str | None = None
+    halo_mass_min_Msun: float | None = None
+    mode: str | None = None
+    halo_catalogue: object = field(default=None, compare=False, repr=False)
+    halo_note: str | None = field(default=None, compare=False)
+    mode_reason: str | None = field(default=None, compare=False)
 
     @classmethod
     def create(cls, *, h_min_recompute=0, linking_length=None, min_members=None, centre=None, workers=None,
                quick: bool = False, condition_ii: str = "fit", n_sim_max=None, density_tolerance=None,
                memory_limit=None, memory_scope: str = "audit", region=None, min_chunks: int = 1,
-               dask: str | None = None) -> AuditOptions:
+               dask: str | None = None, haloes=None, halo_aperture=None, halo_level: str | None = None,
+               halo_mass_min=None, mode: str | None = None) -> AuditOptions:
         """Validate the keyword arguments of :func:`snapcheck.audit` and convert them to internal units.
 
         Raises
@@ -112,8 +145,19 @@ class AuditOptions:
         InvalidParameterError
             Naming the argument: a negative or non-length linking length, ``min_members`` below
             2, an unknown ``condition_ii`` or ``memory_scope``, a memory limit that is not an
-            amount of bytes, a region that is not a Region, dict or ``sphere=...`` text.
+            amount of bytes, a region that is not a Region, dict or ``sphere=...`` text, an
+            unknown ``mode`` or ``halo_level``, a non-length aperture or non-mass halo-mass cut.
         """
+        if mode not in (None, *MODES):
+            raise InvalidParameterError("mode", mode, f"must be one of {', '.join(MODES)} (or None: decided per snapshot)")
+        if halo_level not in (None, "groups", "subhaloes"):
+            raise InvalidParameterError("halo_level", halo_level, "must be 'groups' or 'subhaloes'")
+        aperture_pc = None if halo_aperture is None else float(to_internal(halo_aperture, "length", "halo_aperture"))
+        if aperture_pc is not None and not 0 < aperture_pc < float("inf"):
+            raise InvalidParameterError("halo_aperture", halo_aperture, "must be a positive, finite length")
+        mass_min = None if halo_mass_min is None else float(to_internal(halo_mass_min, "mass", "halo_mass_min"))
+        if mass_min is not None and not 0 <= mass_min < float("inf"):
+            raise InvalidParameterError("halo_mass_min", halo_mass_min, "must be a mass >= 0")
         if condition_ii not in CONDITION_II:
             raise InvalidParameterError("condition_ii", condition_ii, f"must be one of {', '.join(CONDITION_II)}")
         if memory_scope not in MEMORY_SCOPES:
@@ -150,11 +194,61 @@ class AuditOptions:
                    workers=workers, quick=bool(quick), condition_ii=condition_ii, n_sim_max_cm3=n_sim,
                    density_tolerance=float(tolerance), memory_limit=limit,
                    memory_limit_text=None if memory_limit is None else str(memory_limit), memory_scope=memory_scope,
-                   region=as_region(region), min_chunks=int(min_chunks), dask=dask)
+                   region=as_region(region), min_chunks=int(min_chunks), dask=dask, haloes=_haloes(haloes),
+                   halo_aperture_pc=aperture_pc, halo_level=halo_level, halo_mass_min_Msun=mass_min, mode=mode)
 
     def replace(self, **changes) -> AuditOptions:
         """A copy with some fields replaced (already in internal units)."""
         return dataclasses.replace(self, **changes)
+
+    def for_snapshot(self, snap) -> AuditOptions:
+        """The options of one snapshot's audit: its halo catalogue, its region in physical pc, its mode.
+
+        The catalogue is ``haloes`` (a path) or the one found beside the snapshot (``"auto"``; one
+        that cannot be read, or belongs to another output, is skipped with a note); a comoving or
+        h-scaled region is converted with the snapshot's own a and h, a ``halo=ID`` region with its
+        catalogue (:func:`snapcheck.io.haloes.halo_region`); the mode is decided from the snapshot
+        unless given (:func:`snapcheck.stages.mode.decide_mode`). In box mode without a galaxy
+        centre, the clump stage uses the box centre for its geometry and no shrinking sphere.
+
+        Raises
+        ------
+        SnapcheckError
+            A ``haloes`` path that is not a catalogue of this snapshot; a ``halo=ID`` region
+            without a catalogue or with an unknown ID.
+        """
+        catalogue, note = self._catalogue(snap)
+        region = self.region
+        if region is not None and region.halo is not None and region.centre is None:
+            if catalogue is None:
+                raise InvalidParameterError("region", region.describe(), f"needs a halo catalogue ({note})")
+            region = halo_region(catalogue, snap, region.halo)
+        elif region is not None and not region.is_physical:
+            region = region.resolve(getattr(snap, "scale_factor", 1.0) or 1.0, getattr(snap, "little_h", None))
+        mode = decide_mode(snap, self.mode)
+        centre = self.centre_pc
+        box = getattr(snap, "box_pc", None)
+        if mode.box and centre is None and box is not None:
+            centre = tuple(float(c) for c in 0.5 * np.asarray(box, float))
+        return self.replace(halo_catalogue=catalogue, halo_note=note, region=region, mode=mode.mode,
+                            mode_reason=mode.reason, centre_pc=centre)
+
+    def _catalogue(self, snap) -> tuple:
+        if self.haloes == "none":
+            return None, "no per-halo audit (--haloes none)"
+        if not getattr(snap, "files", None) or getattr(snap, "region_info", None) is not None:
+            return None, "no per-halo audit: " + ("a region view of a snapshot" if getattr(snap, "files", None)
+                                                   else "a snapshot built in memory")
+        kwargs = {"aperture_pc": self.halo_aperture_pc, "level": self.halo_level}
+        if self.haloes != "auto":
+            return read_haloes(self.haloes, snap, found="given (--haloes)", **kwargs), None
+        path, note = find_haloes(snap)
+        if path is None:
+            return None, note
+        try:
+            return read_haloes(path, snap, found=note, **kwargs), None
+        except SnapcheckError as err:  # a file of the code's naming that is not this output's catalogue
+            return None, f"halo catalogue {path} not used: {err}"
 
     @property
     def chunked(self) -> bool:
@@ -177,7 +271,20 @@ class AuditOptions:
                 "n_sim_max_cm3": DEFAULT_N_SIM_MAX_CM3 if self.n_sim_max_cm3 is None else self.n_sim_max_cm3,
                 "density_tolerance": self.density_tolerance, "memory_limit": self.memory_limit_text,
                 "dask": self.dask, "region": None if self.region is None else self.region.describe(),
+                "haloes": self.haloes, "mode": self.mode, "halo_aperture_pc": self.halo_aperture_pc,
+                "halo_level": self.halo_level, "halo_mass_min_Msun": self.halo_mass_min_Msun,
                 "resolution_overrides": {k: str(v) for k, v in (resolution_overrides or {}).items()}}
+
+
+def _haloes(haloes) -> str:
+    """``haloes`` of :meth:`AuditOptions.create`: None or "auto", False or "none", or a path."""
+    if haloes is None or haloes is True or haloes == "auto":
+        return "auto"
+    if haloes is False or haloes == "none":
+        return "none"
+    if isinstance(haloes, (str, os.PathLike)):
+        return os.fspath(haloes)
+    raise InvalidParameterError("haloes", haloes, 'must be a catalogue path, "auto" or "none"')
 
 
 def as_region(region) -> Region | None:
@@ -187,7 +294,7 @@ def as_region(region) -> Region | None:
     if isinstance(region, str):
         return parse_region(region)
     if isinstance(region, dict):
-        unknown = set(region) - {"centre", "radius", "box"}
+        unknown = set(region) - {"centre", "radius", "box", "comoving", "h_scaled", "halo"}
         if unknown:
             raise InvalidParameterError("region", region, f"unknown keys {sorted(unknown)}; use centre and radius, "
                                         "or box")

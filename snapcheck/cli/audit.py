@@ -27,6 +27,11 @@ examples:
       and the summary on stdout for a script
   snapcheck audit snap_0100.hdf5 --h-min-ratio 0.25 --softening 200pc --fail-if-zone-mass 1e8Msun
       override what the file records; exit 3 when more than 1e8 Msun of gas is in the zone
+  snapcheck audit run/ -o audit/
+      every output of a run directory (snapshots, snap_NNNN/ or snapdir_NNN/; not the catalogues) as one
+      series against redshift, with a per-halo table (haloes.csv) from the halo catalogues beside them
+  snapcheck audit snap_0003.hdf5 --region sphere=7.61786,5.27278,0.8673,0.45cMpc
+      a sphere given in comoving Mpc, as a catalogue writes it (also ckpc, Mpc/h, cMpc/h, or halo=ID)
 
 exit status: 0 audited, 2 bad usage, unreadable input or an output that may not be written
 (nothing written), 3 the --fail-if-zone-mass threshold was crossed (the report is still written),
@@ -51,7 +56,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("snapshots", nargs="+", metavar="SNAP", help="snapshot file(s): SWIFT, Gadget-2/3/4, EAGLE, "
-                   "GIZMO, Arepo HDF5; several make one report")
+                   "GIZMO, Arepo HDF5; several make one report; a run directory audits every output in it as one series")
     p.add_argument("-o", "--output", metavar="DIR", default=None,
                    help="report directory (default: audit/ in the current directory, unless --json is given)")
     p.add_argument("--json", metavar="FILE", default=None, help="also write summary.json to FILE ('-' for stdout); "
@@ -87,11 +92,38 @@ def register(subparsers) -> argparse.ArgumentParser:
     a.add_argument("--fail-if-zone-mass", metavar="M", type=positive_quantity_type("mass", "--fail-if-zone-mass",
                    allow_zero=True), default=None,
                    help="exit 3 if any snapshot has more recomputed gas mass than M in the runaway zone, e.g. 1e8Msun")
+    _add_cosmology_options(p)
     _add_scale_options(p)
     p.add_argument("-q", "--quiet", action="store_true", help="print nothing but errors; only the exit status")
     add_force(p)
     p.set_defaults(func=run)
     return p
+
+
+# --- cosmological volumes: haloes, box or galaxy mode (snapcheck.io.haloes, snapcheck.stages.mode) -----
+def _add_cosmology_options(p) -> None:
+    h = p.add_argument_group("haloes and volumes (docs/guide.md, 'A cosmological run')")
+    h.add_argument("--haloes", metavar="PATH", default=None,
+                   help="halo catalogue of the per-halo audit (haloes.csv): SWIFT fof_output_NNNN.hdf5, GADGET-4 "
+                   "fof_tab/fof_subhalo_tab (file, stem or groups_NNN/), SOAP halo_properties_NNNN.hdf5; 'none' for no "
+                   "per-halo audit (default: the catalogue the code wrote beside each snapshot, if any)")
+    h.add_argument("--halo-aperture", metavar="L", type=positive_quantity_type("length", "--halo-aperture"),
+                   default=None, help="SOAP catalogues without membership files: the particles within L of a halo's "
+                   "centre belong to it (default R_200,crit, else 50kpc)")
+    h.add_argument("--halo-level", choices=("groups", "subhaloes"), default=None,
+                   help="GADGET-4 SUBFIND catalogues: audit the FoF groups or the subhaloes (default subhaloes)")
+    h.add_argument("--halo-mass-min", metavar="M", type=positive_quantity_type("mass", "--halo-mass-min",
+                   allow_zero=True), default=None,
+                   help="rank haloes at least this heavy by their runaway-zone fraction (default 100 particle masses)")
+    h.add_argument("--mode", choices=("galaxy", "box"), default=None,
+                   help="galaxy: one galaxy to centre on (clumps inside/outside its inner 3 kpc, face-on map); box: a "
+                   "volume (no centre, clumps and zone gas located in haloes); default: box for cosmological runs and "
+                   "for periodic boxes the gas fills, galaxy otherwise")
+
+
+def _cosmology_kwargs(args) -> dict:
+    return {"haloes": args.haloes, "halo_aperture": args.halo_aperture, "halo_level": args.halo_level,
+            "halo_mass_min": args.halo_mass_min, "mode": args.mode}
 
 
 # --- large snapshots: chunks, Dask, a sub-volume (snapcheck.scale; docs/scale.md) -------------------
@@ -105,37 +137,21 @@ def _add_scale_options(p) -> None:
                    "address tcp://host:8786; needs pip install 'snapcheck[dask]'")
     s.add_argument("--region", metavar="SHAPE", type=_region_type, default=None,
                    help="audit only the gas in sphere=X,Y,Z,R or box=X0,Y0,Z0,X1,Y1,Z1, numbers in the unit that "
-                   "ends the list (default kpc), e.g. sphere=5,5,5,1.5kpc or box=0,0,0,2000,2000,2000pc")
+                   "ends the list (default kpc; comoving cMpc, ckpc, h-scaled Mpc/h, cMpc/h as catalogues write them, "
+                   "converted with each snapshot's a and h), e.g. sphere=5,5,5,1.5kpc or box=0,0,0,2000,2000,2000pc; "
+                   "or halo=ID, a halo of the catalogue")
     s.add_argument("--density-tolerance", metavar="TOL", type=float, default=None,
                    help="relative tolerance of the h-rho solve (default 1e-10; SWIFT's own is 1e-4)")
 
 
-def _region_type(text: str) -> dict:
-    """``sphere=X,Y,Z,R[unit]`` or ``box=X0,Y0,Z0,X1,Y1,Z1[unit]`` -> make_region keywords (unyt)."""
-    import re
+def _region_type(text: str):
+    """``sphere=...``, ``box=...`` (any length unit, comoving or h-scaled) or ``halo=ID`` -> a Region."""
+    from ..geometry import parse_region  # the command line's lazy start: geometry loads numba
 
-    import unyt
-
-    shape, _, rest = text.partition("=")
-    m = re.fullmatch(r"\s*([-+0-9.eE,\s]+?)\s*([A-Za-z]+)?\s*", rest)
-    n_want = {"sphere": 4, "box": 6}.get(shape.strip())
-    if n_want is None or m is None:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected sphere=X,Y,Z,R or box=X0,Y0,Z0,X1,Y1,Z1 (unit at the end)")
     try:
-        values = [float(v) for v in m.group(1).split(",")]
-        unit = unyt.Unit(m.group(2) or "kpc")
-    except (ValueError, unyt.exceptions.UnitParseError):
-        raise argparse.ArgumentTypeError(f"{text!r}: numbers separated by commas, then a length unit") from None
-    if len(values) != n_want or unit.dimensions != unyt.dimensions.length:
-        raise argparse.ArgumentTypeError(f"{text!r}: {shape} needs {n_want} numbers and a length unit")
-    q = unyt.unyt_array(values, unit)
-    if shape.strip() == "sphere":
-        if not q[3] > 0:
-            raise argparse.ArgumentTypeError(f"{text!r}: the radius must be positive")
-        return {"centre": q[:3], "radius": q[3]}
-    if not (q[3:] > q[:3]).all():
-        raise argparse.ArgumentTypeError(f"{text!r}: the upper corner must exceed the lower one on every axis")
-    return {"box": (q[:3], q[3:])}
+        return parse_region(text)
+    except InvalidParameterError as err:
+        raise argparse.ArgumentTypeError(f"{text!r}: {err.problem}") from None
 
 
 def _scale_kwargs(args) -> dict:
@@ -191,7 +207,8 @@ def run(args) -> int:
     result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
                    min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
                    progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,
-                   condition_ii=args.condition_ii, n_sim_max=args.n_sim_max, **_scale_kwargs(args))
+                   condition_ii=args.condition_ii, n_sim_max=args.n_sim_max, **_cosmology_kwargs(args),
+                   **_scale_kwargs(args))
     summary = result.summary
     if output is not None:
         index = write_report(result, output, force=args.force, inputs=inputs)

@@ -37,19 +37,23 @@ import unyt
 from ..criteria import zones as crit_zones
 from ..errors import InvalidParameterError, MissingResolutionError
 from ..io import open as open_snapshot
+from ..io.runs import is_run_directory, run_outputs
 from ..options import AuditOptions
 from ..scale.engines import SERIAL, as_engine
 from ..scale.runner import run_chunked
 from ..stages import SnapshotInfo, default_min_members, figure_data, find_star_clumps, judge, read_info, recommend
+from ..stages.clumps import in_box_mode, min_members_note
 from ..stages.gas import zone_method
+from ..stages.haloes import DEFAULT_HALO_MASS_CUT_MB, HaloGasPartials, halo_result, snapshot_star_partials
 from ..stages.read import temperature_note
 from ..units import DEFAULT_LINKING_LENGTH_PC, DEFAULT_WORKER_MEMORY
 from .in_memory import run_in_memory
 from .result import AuditResult, SnapshotAudit
+from .series import run_identity
 
 __all__ = ["audit", "open_all", "finish", "Clock", "STAGES"]
 
-STAGES = ("read", "density", "zones", "clumps", "recommendations", "figures")
+STAGES = ("read", "density", "zones", "clumps", "haloes", "recommendations", "figures")
 """The timed stages of one snapshot, in order (the verdict is instantaneous)."""
 
 
@@ -58,14 +62,16 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
           workers: int | None = None, progress=None, quick: bool = False,
           condition_ii: str = "fit", n_sim_max=None, memory_limit=None, client=None, region=None,
           density_tolerance: float | None = None, min_chunks: int = 1, memory_scope: str = "audit",
+          haloes=None, halo_aperture=None, halo_level: str | None = None, halo_mass_min=None, mode: str | None = None,
           options: AuditOptions | None = None) -> AuditResult:
     """Audit one or several snapshots for artificial clumping (Ploeckinger et al. 2023, sec. 4).
 
     Parameters
     ----------
     snap_or_snaps : Snapshot, str, os.PathLike, or a sequence of them
-        Snapshots, or paths that :func:`snapcheck.open` reads. Every path is opened (and its
-        resolution parameters checked) before any work starts.
+        Snapshots, or paths that :func:`snapcheck.open` reads, or run directories (every output in
+        them, :func:`snapcheck.io.runs.run_outputs`). Every path is opened (and its resolution
+        parameters checked) before any work starts.
     resolution_overrides : dict, optional
         Resolution parameters that replace the file's (``particle_mass``, ``softening``,
         ``h_min``, ``h_min_ratio``, ``eta``, ``kernel``...), recorded with source
@@ -121,7 +127,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
         Audit only the gas inside a sphere or box (a :class:`snapcheck.geometry.Region`, a dict
         of :func:`~snapcheck.geometry.make_region`'s keywords ``centre``, ``radius`` / ``box``, or
         the command line's text ``"sphere=5,5,5,1.5kpc"``); densities still use every neighbour.
-        Runs chunked.
+        Comoving and h-scaled lengths (``"sphere=7.6,5.3,0.87,0.45cMpc"``, ``cMpc/h``) are converted
+        with each snapshot's a and h; ``"halo=ID"`` is the sphere of a halo of the catalogue. Runs chunked.
     density_tolerance : float, optional
         Relative tolerance of the h-rho solve, in memory and in chunks alike. The default
         :data:`snapcheck.units.DEFAULT_DENSITY_TOLERANCE` = 1e-10 makes a chunked audit equal to the in-memory one
@@ -130,6 +137,19 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
     min_chunks : int
         At least this many chunks (chunked runs); on Dask at least 2 per worker
         (:data:`snapcheck.scale.engines.CHUNKS_PER_WORKER`).
+    haloes : str, os.PathLike or False, optional
+        The halo catalogue of the per-halo audit: a path (SWIFT FoF, GADGET-4 FoF/SUBFIND, SOAP;
+        :func:`snapcheck.io.haloes.read_haloes`), None for the one each snapshot's code wrote beside it
+        (:func:`snapcheck.io.haloes.find_haloes`), False for none.
+    halo_aperture : unyt_quantity, length, optional
+        SOAP catalogues without membership files: the aperture (default R_200,crit, else 50 kpc).
+    halo_level : {"groups", "subhaloes"}, optional
+        GADGET-4 SUBFIND catalogues: FoF groups or subhaloes (default subhaloes).
+    halo_mass_min : unyt_quantity, mass, optional
+        Haloes ranked by zone fraction are at least this heavy (default 100 m_B).
+    mode : {"galaxy", "box"}, optional
+        One galaxy to centre on, or a volume of haloes; default: decided from each snapshot
+        (:func:`snapcheck.stages.mode.decide_mode`: box mode for cosmological runs and boxes the gas fills).
 
     options : AuditOptions, optional
         Every analysis and run option at once, already validated (then the keywords above, but
@@ -160,7 +180,8 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
                                       condition_ii=condition_ii, n_sim_max=n_sim_max,
                                       density_tolerance=density_tolerance, memory_limit=memory_limit,
                                       memory_scope=memory_scope, region=region, min_chunks=min_chunks,
-                                      dask=client if own_engine else None)
+                                      dask=client if own_engine else None, haloes=haloes, halo_aperture=halo_aperture,
+                                      halo_level=halo_level, halo_mass_min=halo_mass_min, mode=mode)
     snaps = open_all(snap_or_snaps, resolution_overrides)
     report_stage = _progress_reporter(progress, len(snaps) * len(STAGES))
     chunk_bars = bool(progress) if progress is not None and not callable(progress) else None
@@ -174,11 +195,12 @@ def audit(snap_or_snaps, *, resolution_overrides: dict | None = None, h_min_reco
         for snap in snaps:
             clock = Clock(report_stage)
             info = read_info(snap)
-            if engine.distributed or options.runs_chunked(_gas_count(snap)):
-                run = run_chunked(snap, info, options, engine, clock=clock, progress=chunk_bars)
+            snap_options = options.for_snapshot(snap)  # its catalogue, its region in physical pc, its mode
+            if engine.distributed or snap_options.runs_chunked(_gas_count(snap)):
+                run = run_chunked(snap, info, snap_options, engine, clock=clock, progress=chunk_bars)
             else:
-                run = run_in_memory(snap, info, options, clock=clock)
-            audits.append(finish(snap, run, options, clock=clock))
+                run = run_in_memory(snap, info, snap_options, clock=clock)
+            audits.append(finish(snap, run, snap_options, clock=clock))
     finally:
         if own_engine:
             engine.close()
@@ -200,6 +222,7 @@ def open_all(snap_or_snaps, resolution_overrides: dict | None = None, *,
     Parameters
     ----------
     snap_or_snaps : Snapshot, path, or a sequence of them
+        A path may be a run directory: every output in it (:func:`snapcheck.io.runs.run_outputs`).
     resolution_overrides : dict, optional
         ``particle_mass``, ``softening``, ``h_min``, ``h_min_ratio``, ``eta``, ``kernel``,
         ``softening_mode``.
@@ -220,8 +243,14 @@ def open_all(snap_or_snaps, resolution_overrides: dict | None = None, *,
     if not items:
         raise InvalidParameterError("snap_or_snaps", snap_or_snaps, "no snapshot given")
     overrides = {k: v for k, v in (resolution_overrides or {}).items() if v is not None}
-    snaps = []
+    expanded = []
     for item in items:
+        if isinstance(item, (str, os.PathLike)) and is_run_directory(item):
+            expanded += run_outputs(item)[0]
+        else:
+            expanded.append(item)
+    snaps = []
+    for item in expanded:
         if isinstance(item, (str, os.PathLike)):
             snap = open_snapshot(item)
         elif hasattr(item, "gas") and hasattr(item, "resolution"):  # a Snapshot, or one built in memory
@@ -297,7 +326,12 @@ def finish(snap, run, options: AuditOptions, *, clock: Clock | None = None) -> S
             info.particle_mass_Msun)
         clumps = find_star_clumps(snap, linking_length_pc=options.linking_length_pc, min_members=n_min,
                                   centre_pc=options.centre_pc, gas_context=info.resolution, workers=options.workers)
+    if options.mode == "box":
+        clumps = in_box_mode(clumps, options.mode_reason)
+    floor = min_members_note(info.particle_mass_Msun, clumps.min_members, options.min_members is not None)
     clock.done("clumps")
+    haloes = audit_haloes(snap, run, options, clumps, info)
+    clock.done("haloes")
     advice = recommend(info.resolution, nH_max_recomputed_cm3=partials.nH_max_recomputed,
                        n_sim_max_cm3=options.n_sim_max_cm3,
                        zone_mass_recomputed_Msun=partials.zone_mass_Msun("recomputed"), X_H=info.X_H)
@@ -308,12 +342,33 @@ def finish(snap, run, options: AuditOptions, *, clock: Clock | None = None) -> S
                                      star_map_data=None if run.star_map is None else run.star_map(clumps))
     clock.done("figures")
     judgement = judge(info, partials, clumps, advice)
+    halo_notes = (options.halo_note,) if options.halo_note and (options.mode == "box" or options.haloes != "auto") \
+        else ()
     notes = (*run.notes, info.x_h_note(), temperature_note(snap), *_zone_notes(options.condition_ii), *clumps.notes,
-             *map_notes)
+             *((floor,) if floor else ()), *(haloes.notes if haloes is not None else halo_notes), *map_notes)
     return SnapshotAudit(info=info, gas=partials, clumping=clumps, advice=advice, drawing=drawing,
                          judgement=judgement, condition_ii=options.condition_ii, zone_method=method,
-                         arrays=run.arrays, notes=notes, timings=clock.timings,
+                         arrays=run.arrays, notes=notes, timings=clock.timings, haloes=haloes,
+                         mode=options.mode or "galaxy", mode_reason=options.mode_reason or "", run=run_identity(snap),
                          **({"engine": run.engine} if run.engine is not None else {}))
+
+
+def audit_haloes(snap, run, options: AuditOptions, clumps, info):
+    """Stage "haloes": the halo table from the runner's per-halo gas partials and the stars (None: no catalogue)."""
+    cat = options.halo_catalogue
+    if cat is None:
+        return None
+    gas = run.haloes if run.haloes is not None else HaloGasPartials.empty(len(cat))
+    stars = run.halo_stars(clumps.table) if run.halo_stars is not None else snapshot_star_partials(snap, cat,
+                                                                                                   clumps.table)
+    cut = options.halo_mass_min_Msun
+    if cut is None:
+        cut = DEFAULT_HALO_MASS_CUT_MB * info.particle_mass_Msun
+    notes = (f"haloes: {cat.describe()}", )
+    if options.region is not None:
+        notes += ("haloes: only the gas and stars of the region are counted in each halo",)
+    return halo_result(cat, gas, stars, clumps.table, redshift=info.redshift,
+                       scale_factor=getattr(snap, "scale_factor", 1.0) or 1.0, mass_cut_Msun=cut, notes=notes)
 
 
 def _zone_notes(condition_ii: str) -> tuple:

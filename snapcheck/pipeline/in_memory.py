@@ -10,6 +10,7 @@ from __future__ import annotations
 from ..stages import GasArrays, RunResult, read_gas, recompute
 from ..stages.density import stage_notes
 from ..stages.gas import chunk_partials
+from ..stages.haloes import chunk_halo_partials, gas_labels
 
 __all__ = ["run_in_memory"]
 
@@ -30,7 +31,10 @@ def run_in_memory(snap, info, options, *, clock) -> RunResult:
                      quick=options.quick, tolerance=options.density_tolerance)
     clock.done("density")
     partials = chunk_partials(info, gas, dens, options.condition_ii)
+    cat = options.halo_catalogue
+    haloes = None if cat is None else chunk_halo_partials(info, gas, dens, gas_labels(snap, cat), len(cat),
+                                                          options.condition_ii)
     clock.done("zones")
     arrays = GasArrays(gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min)
     return RunResult(info=info, partials=partials, notes=stage_notes(options.quick, partials.nonconverged_count),
-                     arrays=arrays)
+                     arrays=arrays, haloes=haloes)

@@ -16,7 +16,9 @@ import pandas as pd
 
 from .. import __version__
 from ..stages import ClumpResult, FigureData, GasArrays, GasPartials, Recommendations, SnapshotInfo, Verdict
+from ..stages.haloes import HaloResult
 from ..stages.text import finite_or_none, jsonable, log_or_none, overall_source
+from .series import group_series
 
 __all__ = ["SnapshotAudit", "AuditResult", "same_resolution"]
 
@@ -55,6 +57,13 @@ class SnapshotAudit:
     engine : dict
         How the gas stages ran (summary.json "engine"): ``engine`` ("in-memory", "serial" or
         "dask"), ``chunks``, ``workers``, ``region`` (None: the whole snapshot), ``density_tolerance``.
+    haloes : HaloResult or None
+        Stage "haloes": the per-halo table, totals and rankings (None: no halo catalogue).
+    mode, mode_reason : str
+        "galaxy" or "box" (:mod:`snapcheck.stages.mode`) and why.
+    run : dict
+        The run key of the output (:func:`snapcheck.pipeline.series.run_identity`): which run it
+        belongs to, its scale factor, redshift and time.
 
     The flat names of snapcheck 0.1 (``zone_mass_recomputed_Msun``, ``density_ratio``,
     ``resolution``, ``nH_recomputed``...) are read-only properties computed from these.
@@ -72,6 +81,10 @@ class SnapshotAudit:
     notes: tuple = ()
     timings: dict = field(default_factory=dict)
     engine: dict = field(default_factory=lambda: {"engine": "in-memory", "chunks": 1, "workers": 1, "region": None})
+    haloes: HaloResult | None = field(default=None, repr=False)
+    mode: str = "galaxy"
+    mode_reason: str = ""
+    run: dict = field(default_factory=dict, repr=False)
 
     # --- status ---------------------------------------------------------------------------
     status = property(lambda self: self.judgement.status, doc='"ok", "flagged" or "undetermined".')
@@ -86,6 +99,9 @@ class SnapshotAudit:
     code = property(lambda self: self.info.code)
     time_Myr = property(lambda self: self.info.time_Myr)
     redshift = property(lambda self: self.info.redshift)
+    scale_factor = property(lambda self: float(self.run.get("scale_factor", 1.0)) if self.run else
+                            (1.0 / (1.0 + self.redshift) if self.redshift is not None else 1.0),
+                            doc="Scale factor a of the output (1 when not cosmological).")
     resolution_obj = property(lambda self: self.info.resolution, doc="The Resolution the audit used.")
 
     @property
@@ -147,6 +163,7 @@ class SnapshotAudit:
         return {
             "snapshot": self.filename, "name": self.name, "code": self.code,
             "time_Myr": finite_or_none(self.time_Myr), "redshift": finite_or_none(self.redshift),
+            "scale_factor": float(self.scale_factor),
             "resolution": self._resolution_entry(),
             "gas": self._gas_entry(),
             "runaway_zone": {
@@ -163,8 +180,10 @@ class SnapshotAudit:
                        "min_members": int(self.min_members)},
             "recommendations": self._recommendations_entry(),
             "verdict": self.verdict, "status": self.status, "undetermined_reasons": self.undetermined_reasons,
+            "mode": {"mode": self.mode, "reason": self.mode_reason},
+            "haloes": None if self.haloes is None else self.haloes.summary(),
             "flagged": bool(self.flagged),
-            "centre_pc": None if self.centre_pc is None else [float(c) for c in self.centre_pc],
+            "centre_pc": None if self.centre_pc is None or self.mode == "box" else [float(c) for c in self.centre_pc],
             "notes": [str(n) for n in self.notes],
             "timings_s": {k: round(float(v), 4) for k, v in self.timings.items()},
             "engine": {k: jsonable(v) for k, v in self.engine.items()},
@@ -276,15 +295,20 @@ class AuditResult:
                        f"worst: {worst.name}: {worst.verdict}")
 
     @property
+    def series(self) -> list:
+        """The runs among the snapshots (:func:`snapcheck.pipeline.series.group_series`), each a Series in time order."""
+        return group_series(self.snapshots)
+
+    @property
     def same_run(self) -> bool:
         """True when the snapshots are several outputs of one run (see the class docstring)."""
         if len(self.snapshots) < 2:
             return False
-        first = self.snapshots[0]
         times = [s.time_Myr for s in self.snapshots]
         if any(t is None for t in times) or len(set(times)) != len(times):
             return False
-        return all(s.code == first.code and s.gas_count > 0 and same_resolution(s, first) for s in self.snapshots[1:])
+        series = self.series
+        return len(series) == 1 and all(s.gas_count > 0 for s in self.snapshots)
 
     @property
     def summary(self) -> dict:
@@ -296,20 +320,30 @@ class AuditResult:
             "flagged": self.flagged,
             "undetermined": self.undetermined,
             "same_run": self.same_run,
+            "series": [x.summary(self.snapshots) for x in self.series if len(x.indices) > 1],
             "settings": {k: jsonable(v) for k, v in self.settings.items()},
             "snapshots": [s.summary() for s in self.snapshots],
         }
 
     @property
     def tables(self) -> dict:
-        """The report's tables as DataFrames: ``snapshots``, ``zones``, ``clumps``."""
+        """The report's tables as DataFrames: ``snapshots``, ``zones``, ``clumps``, ``haloes`` (each with z and a), ``series``."""
         rows = [_table_row(s) for s in self.snapshots]
-        zones = [z.assign(snapshot=s.name)[["snapshot", *z.columns]] for s in self.snapshots for z in [s.zones]]
-        clumps = [c.assign(snapshot=s.name)[["snapshot", *c.columns]] for s in self.snapshots for c in [s.clumps]]
+
+        def tagged(s, t):
+            return t.assign(snapshot=s.name, redshift=s.redshift, scale_factor=s.scale_factor)[
+                ["snapshot", "redshift", "scale_factor", *[c for c in t.columns if c not in ("redshift", "scale_factor")]]]
+
+        zones = [tagged(s, s.zones) for s in self.snapshots]
+        clumps = [tagged(s, s.clumps) for s in self.snapshots]
+        haloes = [tagged(s, s.haloes.table) for s in self.snapshots if s.haloes is not None]
+        series = [x.table(self.snapshots).assign(series=k) for k, x in enumerate(self.series) if len(x.indices) > 1]
         return {
             "snapshots": pd.DataFrame(rows),
             "zones": pd.concat(zones, ignore_index=True) if zones else pd.DataFrame(),
             "clumps": pd.concat(clumps, ignore_index=True) if clumps else pd.DataFrame(),
+            "haloes": pd.concat(haloes, ignore_index=True) if haloes else pd.DataFrame(),
+            "series": pd.concat(series, ignore_index=True) if series else pd.DataFrame(),
         }
 
     # --- drawing and writing (delegated to snapcheck.report) ---------------------------------
@@ -350,12 +384,13 @@ def _table_row(s: SnapshotAudit) -> dict:
     """One row of the comparison table (snapshots.csv)."""
     rec, res = s.recommendations, s.resolution
     return {
-        "snapshot": s.name, "code": s.code, "time_Myr": s.time_Myr,
+        "snapshot": s.name, "code": s.code, "time_Myr": s.time_Myr, "redshift": s.redshift,
+        "scale_factor": s.scale_factor, "mode": s.mode,
         "particle_mass_Msun": res.get("particle_mass_Msun"), "softening_pc": res.get("softening_pc"),
         "h_min_pc": res.get("h_min_pc"), "n_H_hmin_cm3": s.nH_hmin_cm3, "fraction_at_h_min": s.fraction_at_h_min_mass,
         "zone_mass_stored_Msun": s.zone_mass_stored_Msun, "zone_mass_recomputed_Msun": s.zone_mass_recomputed_Msun,
         "density_ratio_median": s.density_ratio.get("median"), "density_ratio_p99": s.density_ratio.get("p99"),
-        "clumps": s.clump_counts.get("count", 0), "clumps_outside_centre": s.clump_counts.get("count_outside_centre", 0),
+        "clumps": s.clump_counts.get("count", 0), "clumps_outside_centre": s.clump_counts.get("count_outside_centre"),
         "clumps_massive": s.clump_counts.get("count_massive", 0),
         "h_min_max_pc": rec.get("h_min_max_pc"), "softening_min_subk_pc": rec.get("softening_min_subk_pc"),
         "h_min_max_at_n_sim_max_pc": rec["at_n_sim_max"]["h_min_max_pc"],

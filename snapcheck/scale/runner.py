@@ -34,6 +34,7 @@ from ..stages.clumps import CLUMP_STAR_COLUMNS, has_birth_times, stars_or_none
 from ..stages.density import density_solve, stage_notes
 from ..stages.figure_data import empty_star_map
 from ..stages.gas import chunk_partials
+from ..stages.haloes import HaloGasPartials, HaloStarPartials, chunk_halo_partials, halo_star_partials
 from ..units import DEFAULT_MEMORY_BUDGET, DEFAULT_WORKER_MEMORY, at_h_min_mask, parse_memory
 from .cells import read_arrays
 from .density import solve_chunk
@@ -46,7 +47,7 @@ from .plan import plan_chunks, region_chunks
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
 __all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
-           "StarStage", "warm_driver"]
+           "StarStage", "warm_driver", "chunked_halo_stars", "where_gas"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -78,12 +79,15 @@ def _at_h_min(h_min_pc: float, stored_h_pc):
 
 
 def gas_chunk(plan, info, options, threads, chunk):
-    """Stages read, density and zones for the owned gas of one chunk -> (GasPartials, stats dict).
+    """Stages read, density, zones and haloes for the owned gas of one chunk -> (GasPartials, stats dict, HaloGasPartials or None).
 
     Owned particles outside ``options.region`` are dropped after the solve (their neighbours are
     the whole snapshot's). Quick mode solves only the particles at h_min; the others keep their
-    stored n_H, as in memory.
+    stored n_H, as in memory. With a halo catalogue (``options.halo_catalogue``), the owned rows
+    are labelled by halo as in memory (:meth:`snapcheck.io.haloes.HaloCatalogue.labels`).
     """
+    cat = options.halo_catalogue
+    no_haloes = None if cat is None else HaloGasPartials.empty(len(cat))
     t0 = time.perf_counter()
     select = partial(_at_h_min, info.h_min_pc) if options.quick else None
     d = solve_chunk(plan, chunk, h_min=options.h_min_recompute_pc, workers=threads,
@@ -92,23 +96,28 @@ def gas_chunk(plan, info, options, threads, chunk):
     stats = {"owned": int(d.particle_ids.size), "read": int(d.n_read), "redone": int(d.redone), "density_s": t1 - t0}
     if d.particle_ids.size == 0:
         stats["zones_s"] = time.perf_counter() - t1
-        return GasPartials.empty(), stats
-    keep = None
-    if options.region is not None:
+        return GasPartials.empty(), stats, no_haloes
+    keep, x = None, None
+    if options.region is not None or (cat is not None and cat.membership == "aperture"):
         x = read_arrays(plan.snapshot, "gas", ["coordinates"], owned_rows(plan, chunk, "gas"))["coordinates"]
+    if options.region is not None:
         keep = options.region.contains(x, plan.box)
         stats["owned"] = int(keep.sum())
         if not keep.any():
             stats["zones_s"] = time.perf_counter() - t1
-            return GasPartials.empty(), stats
+            return GasPartials.empty(), stats, no_haloes
     sel = slice(None) if keep is None else keep
     read = {"masses": unyt.unyt_array(d.masses[sel], "Msun"), "smoothing_lengths": unyt.unyt_array(d.stored_h[sel], "pc")}
     gas = read_gas(owned_set(plan, chunk, "gas", keep, read), info.h_min_pc, filename=info.filename)
     recomputed = None if select is None else select(d.stored_h)[sel]
     dens = density_solve(gas, d.densities[sel], d.converged[sel], recomputed, X_H=info.X_H, quick=options.quick)
     part = chunk_partials(info, gas, dens, options.condition_ii)
+    haloes = no_haloes
+    if cat is not None:
+        labels = cat.labels(plan.snapshot, "gas", owned_rows(plan, chunk, "gas"), coordinates_pc=x)[sel]
+        haloes = chunk_halo_partials(info, gas, dens, labels, len(cat), options.condition_ii)
     stats["zones_s"] = time.perf_counter() - t1
-    return part, stats
+    return part, stats, haloes
 
 
 @cache
@@ -120,7 +129,7 @@ def warm_driver() -> None:
 
 
 def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=None, while_waiting=None) -> tuple:
-    """(combined GasPartials, run description) of the gas stages over every chunk of ``plan``.
+    """(combined GasPartials, run description, combined HaloGasPartials or None) of the gas stages over every chunk of ``plan``.
 
     ``progress``: tqdm bar over chunks (None: when stderr is a terminal). ``while_waiting``: Dask
     driver work to run while the workers solve the chunks (after :func:`warm_driver`).
@@ -135,8 +144,9 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
             while_waiting()
 
     out = engine.map(fn, plan.chunks, progress=progress, desc="gas chunks", while_waiting=on_driver)
-    parts = [p for p, _ in out]
-    stats = [s for _, s in out]
+    parts = [p for p, _, _ in out]
+    stats = [s for _, s, _ in out]
+    haloes = [h for _, _, h in out if h is not None]
     run = {"engine": "dask" if engine.distributed else "serial", "engine_description": engine.describe(),
            "chunks": len(plan.chunks), "workers": engine.n_workers,
            "cell_source": plan.table.source, "memory_limit_bytes": int(plan.memory_limit),
@@ -145,7 +155,9 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
            "redone": int(sum(s["redone"] for s in stats)),
            "chunk_density_s": float(sum(s["density_s"] for s in stats)),
            "chunk_zones_s": float(sum(s["zones_s"] for s in stats))}
-    return GasPartials.combine(parts) if parts else GasPartials.empty(), run
+    cat = options.halo_catalogue
+    halo_total = None if cat is None else sum(haloes, HaloGasPartials.empty(len(cat)))
+    return GasPartials.combine(parts) if parts else GasPartials.empty(), run, halo_total
 
 
 # ----------------------------------------------------------------------------------------------
@@ -337,11 +349,11 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     # the stage itself then runs while the workers solve the gas chunks
     plan = plan_audit(snap, options, engine, while_measuring=lambda _plan: warm_driver())
     clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
-    partials, run = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
-                                         while_waiting=lambda: star_stage.early(plan))
+    partials, run, haloes = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
+                                                 while_waiting=lambda: star_stage.early(plan))
     if partials.count == 0:
-        raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}" if region else "")
-                            + "; the audit needs gas")
+        raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}{where_gas(snap)}"
+                                                                 if region else "") + "; the audit needs gas")
     clock.done("density")
     clock.timings["zones"] = 0.0
     clock.report("zones")
@@ -359,4 +371,47 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     clumps, star_map = star_stage.result(plan)
     engine_entry["star_stage"] = star_stage.how
     engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
-    return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map)
+    halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, plan, options, engine)
+    return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map,
+                     haloes=haloes, halo_stars=halo_stars)
+
+
+def where_gas(snap) -> str:
+    """Where the gas is, for a region that holds none: the physical box at this output (and a, z)."""
+    box = snap.box_pc
+    if box is None:
+        return ""
+    side = ", ".join(f"{float(v) / 1e3:.6g}" for v in np.unique(box))
+    when = f" at z = {snap.redshift:.4g} (a = {snap.scale_factor:.4g})" if snap.redshift is not None else ""
+    hint = "; a comoving position needs a comoving unit (cMpc, ckpc, cMpc/h)" if snap.redshift is not None else ""
+    return f" (the particles fill the periodic box [0, {side}] kpc physical{when}{hint})"
+
+
+# ----------------------------------------------------------------------------------------------
+# the stars per halo
+def _halo_star_chunk(plan, options, clumps, chunk):
+    cat = options.halo_catalogue
+    rows = owned_rows(plan, chunk, "stars")
+    if len(rows) == 0:
+        return HaloStarPartials.empty(len(cat))
+    got = read_arrays(plan.snapshot, "stars", ["coordinates", "masses"], rows)
+    x, m = got["coordinates"], got["masses"]
+    labels = cat.labels(plan.snapshot, "stars", rows, coordinates_pc=x)
+    if options.region is not None:
+        keep = options.region.contains(x, plan.box)
+        x, m, labels = x[keep], m[keep], labels[keep]
+    return halo_star_partials(labels, len(cat), m, x, clumps, plan.box)
+
+
+def chunked_halo_stars(snap, plan, options, engine, clumps) -> HaloStarPartials:
+    """The per-halo star partials as one pass over the star chunks, after the clump stage (its clumps' votes).
+
+    Per chunk: the owned stars (inside the region), their halo labels, masses and the stars within
+    each clump's extent (:func:`snapcheck.stages.haloes.halo_star_partials`); summed exactly as in memory.
+    """
+    cat = options.halo_catalogue
+    if stars_or_none(snap) is None or "stars" not in plan.table.types:
+        return HaloStarPartials.empty(len(cat))
+    parts = engine.map(partial(_halo_star_chunk, plan, options, clumps), plan.chunks, progress=None,
+                       desc="haloes: star chunks")
+    return sum(parts, HaloStarPartials.empty(len(cat)))

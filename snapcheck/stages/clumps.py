@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -15,12 +16,19 @@ from ..errors import FieldNotFoundError
 from ..units import to_internal
 
 __all__ = ["ClumpResult", "find_star_clumps", "default_min_members", "stars_or_none", "has_birth_times",
-           "REFERENCE_PARTICLE_MASS_MSUN", "REFERENCE_MIN_MEMBERS", "MIN_STARS_FOR_CENTRE"]
+           "in_box_mode", "REFERENCE_PARTICLE_MASS_MSUN", "REFERENCE_MIN_MEMBERS", "MIN_MEMBERS_FLOOR",
+           "MIN_STARS_FOR_CENTRE"]
 
 REFERENCE_PARTICLE_MASS_MSUN = 1e5
 """Particle mass at which the paper uses 50 FoF members (sec. 4)."""
 REFERENCE_MIN_MEMBERS = 50
 """FoF minimum membership of the paper for m_B = 1e5 Msun (sec. 4)."""
+MIN_MEMBERS_FLOOR = 10
+"""Floor of the default minimum clump size (issue 22): the paper's scaling gives 10 at m_B = 2.5e6 Msun,
+just above EAGLE's 1.81e6 Msun (12; Table 2), and fewer members for the heavier particles of
+cosmological volumes (2 at 2.3e8 Msun: any two stars within 25 pc would be a clump). 10 is also the
+smallest group SWIFT's FoF keeps in the star-clump fixture (``FOF:min_group_size``). An explicit
+``min_members`` (``--min-members``) below it is honoured."""
 MIN_STARS_FOR_CENTRE = 10
 """The galaxy centre is found on the formed stars when there are at least this many, else on the gas."""
 CLUMP_STAR_COLUMNS = ("coordinates", "masses", "particle_ids", "birth_times", "birth_scale_factors",
@@ -33,7 +41,9 @@ def default_min_members(particle_mass_Msun: float) -> int:
 
     The paper uses 50 members for m_B = 1e5 Msun and 18 for m_B = 8e5 Msun (sec. 4, "a
     compromise between choosing the same number of particles and the same mass"): the minimum
-    clump mass grows by 18 x 8 / 50 = 2.9, i.e. N_min = 50 (m_B / 1e5 Msun)^(-1/2), rounded.
+    clump mass grows by 18 x 8 / 50 = 2.9, i.e. N_min = 50 (m_B / 1e5 Msun)^(-1/2), rounded, and at
+    least :data:`MIN_MEMBERS_FLOOR` = 10 (above m_B = 2.5e6 Msun the scaling would allow clumps of a
+    few star particles).
 
     Parameters
     ----------
@@ -43,17 +53,27 @@ def default_min_members(particle_mass_Msun: float) -> int:
     Returns
     -------
     int
-        At least 2.
+        At least :data:`MIN_MEMBERS_FLOOR`.
 
     Examples
     --------
-    >>> default_min_members(1e5), default_min_members(8e5), default_min_members(1e4)
-    (50, 18, 158)
+    >>> default_min_members(1e5), default_min_members(8e5), default_min_members(1e4), default_min_members(2.3e8)
+    (50, 18, 158, 10)
     """
     if not (particle_mass_Msun > 0 and math.isfinite(particle_mass_Msun)):
         return REFERENCE_MIN_MEMBERS
     n = REFERENCE_MIN_MEMBERS * (particle_mass_Msun / REFERENCE_PARTICLE_MASS_MSUN) ** -0.5
-    return max(2, int(round(n)))
+    return max(MIN_MEMBERS_FLOOR, int(round(n)))
+
+
+def min_members_note(particle_mass_Msun: float, min_members: int, given: bool) -> str | None:
+    """The note that the default minimum clump size was raised to its floor (None when it was not)."""
+    n = REFERENCE_MIN_MEMBERS * (particle_mass_Msun / REFERENCE_PARTICLE_MASS_MSUN) ** -0.5 \
+        if particle_mass_Msun > 0 and math.isfinite(particle_mass_Msun) else REFERENCE_MIN_MEMBERS
+    if given or round(n) >= MIN_MEMBERS_FLOOR:
+        return None
+    return (f"minimum clump size {min_members} star particles: the floor of the default (the paper's 50 (m_B / 1e5 "
+            f"Msun)^-1/2 gives {max(1, int(round(n)))} at m_B = {particle_mass_Msun:.3g} Msun); --min-members sets another")
 
 
 @dataclass(frozen=True)
@@ -73,6 +93,9 @@ class ClumpResult:
     formed : numpy.ndarray of bool or None
         Which stars were used (formed during the run), None without stars.
     notes : tuple of str
+    mode : {"galaxy", "box"}
+        Box mode (:mod:`snapcheck.stages.mode`): no galaxy centre, no clump "outside the centre";
+        ``centre_pc`` is then the box centre, the stellar map's.
     """
 
     table: pd.DataFrame = field(repr=False)
@@ -82,14 +105,25 @@ class ClumpResult:
     n_stars: int = 0
     formed: np.ndarray | None = field(default=None, repr=False)
     notes: tuple = ()
+    mode: str = "galaxy"
 
     @property
     def counts(self) -> dict:
-        """``{"count", "count_outside_centre", "count_massive"}``."""
+        """``{"count", "count_outside_centre", "count_massive"}`` (``count_outside_centre`` None in box mode)."""
         t = self.table
-        return {"count": int(len(t)),
-                "count_outside_centre": int(t["outside_centre"].sum()) if "outside_centre" in t else 0,
+        outside = int(t["outside_centre"].sum()) if "outside_centre" in t else 0
+        return {"count": int(len(t)), "count_outside_centre": None if self.mode == "box" else outside,
                 "count_massive": int(t["massive"].sum()) if "massive" in t else 0}
+
+
+def in_box_mode(result: ClumpResult, reason: str) -> ClumpResult:
+    """The clump stage's result in box mode: no distance from a galaxy centre, no clump outside it, the mode's note first."""
+    table = result.table.copy()
+    if "distance_pc" in table:
+        table["distance_pc"] = np.nan
+    if "outside_centre" in table:
+        table["outside_centre"] = False
+    return dataclasses.replace(result, table=table, mode="box", notes=(reason, *result.notes))
 
 
 def empty_clump_table() -> pd.DataFrame:

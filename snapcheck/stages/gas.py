@@ -25,7 +25,8 @@ from .partials import (
     combine_all,
 )
 
-__all__ = ["GasPartials", "gas_partials", "chunk_partials", "zone_method", "ZONE_TABLE_COLUMNS"]
+__all__ = ["GasPartials", "gas_partials", "chunk_partials", "zone_method", "runaway_mask", "classifiable",
+           "ZONE_TABLE_COLUMNS"]
 
 ZONE_TABLE_COLUMNS = ("zone", "mass_stored_Msun", "mass_recomputed_Msun", "count_stored", "count_recomputed")
 RUNAWAY_ROW_NAME = "runaway_collapse"
@@ -141,17 +142,33 @@ class GasPartials:
                    RatioHistogram.empty(), RatioHistogram.empty())
 
 
+def classifiable(nH, T) -> np.ndarray:
+    """Particles a zone can be given to: finite positive n_H [cm^-3] and a temperature >= 0 [K]."""
+    return np.isfinite(nH) & (nH > 0) & ~np.isnan(T) & (T >= 0)
+
+
+def runaway_mask(nH, T, zone) -> np.ndarray:
+    """Whether each particle (n_H [cm^-3], T [K]) is in the runaway collapse zone; False where it cannot be classified.
+
+    The one rule of the zone masses, whole-snapshot and per halo (:mod:`snapcheck.stages.haloes`).
+    """
+    nH, T = np.asarray(nH, np.float64), np.asarray(T, np.float64)
+    ok = classifiable(nH, T)
+    runaway = np.zeros(nH.shape, bool)
+    if ok.any():
+        runaway[ok] = np.asarray(zone.contains(unyt.unyt_array(nH[ok], "cm**-3"), unyt.unyt_array(T[ok], "K")), bool)
+    return runaway
+
+
 def _classify(nH, T, zone, resolution, method, x_h):
     """(sec. 3.2 code per particle, -1 where n_H is not finite and positive; runaway-zone mask)."""
-    ok = np.isfinite(nH) & (nH > 0) & ~np.isnan(T) & (T >= 0)
+    ok = classifiable(nH, T)
     codes = np.full(nH.shape, -1, dtype=np.int64)
-    runaway = np.zeros(nH.shape, bool)
     if ok.any():
         n_q, T_q = unyt.unyt_array(nH[ok], "cm**-3"), unyt.unyt_array(T[ok], "K")
         codes[ok] = np.asarray(crit_zones.classify(n_q, T_q, resolution, method=method, runaway=False,
                                                    X_H=x_h)) & 3
-        runaway[ok] = np.asarray(zone.contains(n_q, T_q), bool)
-    return codes, runaway
+    return codes, runaway_mask(nH, T, zone)
 
 
 def _finite_max(x: np.ndarray) -> float:

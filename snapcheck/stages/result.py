@@ -13,6 +13,7 @@ from typing import Callable
 
 from .clumps import ClumpResult
 from .gas import GasPartials
+from .haloes import HaloGasPartials
 from .read import GasArrays, SnapshotInfo
 
 __all__ = ["RunResult"]
@@ -39,6 +40,11 @@ class RunResult:
     star_map : callable or None
         ``star_map(clumps) -> (map dict, notes)`` (a chunked run's additive map); None: the
         in-memory map of the snapshot's stars.
+    haloes : HaloGasPartials or None
+        The per-halo gas partials over every gas particle (None: no halo catalogue).
+    halo_stars : callable or None
+        ``halo_stars(clump table) -> HaloStarPartials`` (a chunked run's pass over the star
+        chunks); None: ``finish`` computes them from the snapshot's stars.
     """
 
     info: SnapshotInfo
@@ -48,3 +54,5 @@ class RunResult:
     engine: dict | None = None
     clumps: ClumpResult | None = field(default=None, repr=False)
     star_map: Callable | None = field(default=None, repr=False)
+    haloes: HaloGasPartials | None = field(default=None, repr=False)
+    halo_stars: Callable | None = field(default=None, repr=False)

@@ -130,7 +130,7 @@ def same_run(a: dict, b: dict) -> bool:
         return all(a["rules"][k][0] == b["rules"][k][0] and _close(a["rules"][k][1], b["rules"][k][1], VALUE_RTOL)
                    for k in a["rules"])
     pa, pb = a["physical"], b["physical"]
-    return all(_close(pa[k], pb[k], VALUE_RTOL) or (pa[k] == pb[k] == 0.0) for k in pa)
+    return all(_close(pa.get(k), pb.get(k), VALUE_RTOL) or pa.get(k) == pb.get(k) for k in set(pa) | set(pb))
 
 
 @dataclass(frozen=True)
@@ -159,7 +159,7 @@ class Series:
         rows = []
         for i in self.indices:
             s = audits[i]
-            run = s.run or {}
+            run = _key(s)
             a_sw = run.get("switch_scale_factor")
             regime = None if a_sw is None else ("comoving" if run.get("scale_factor", 1.0) < a_sw else "maximal physical")
             halo = s.haloes
@@ -194,23 +194,33 @@ def _plain(v):
     return v
 
 
+def _key(s) -> dict:
+    """The run key of a SnapshotAudit: its own, or (an audit built without a snapshot) one of its physical values."""
+    if s.run:
+        return s.run
+    res = s.resolution
+    return {"code": s.code, "identity": {}, "rules": {}, "overridden": [], "particle_mass_is_median": False,
+            "physical": {"softening_pc": res.get("softening_pc"), "h_min_pc": res.get("h_min_pc")},
+            "particle_mass_Msun": res.get("particle_mass_Msun"), "scale_factor": s.scale_factor,
+            "redshift": s.redshift, "time_Myr": s.time_Myr, "switch_scale_factor": None}
+
+
 def group_series(audits) -> list[Series]:
     """The runs among the audited outputs: each a :class:`Series` (a single output is a series of one)."""
     groups: list[list[int]] = []
-    for i, s in enumerate(audits):
-        key = s.run
+    keys = [_key(s) for s in audits]
+    for i, key in enumerate(keys):
         for g in groups:
-            first = audits[g[0]].run
-            if key and first and same_run(first, key):
+            if same_run(keys[g[0]], key):
                 g.append(i)
                 break
         else:
             groups.append([i])
     out = []
     for g in groups:
-        runs = [audits[i].run or {} for i in g]
+        runs = [keys[i] for i in g]
         cosmological = all(r.get("redshift") is not None for r in runs)
-        order = sorted(g, key=lambda i: (audits[i].run or {}).get("scale_factor", 1.0) if cosmological
+        order = sorted(g, key=lambda i: keys[i].get("scale_factor", 1.0) if cosmological
                        else (audits[i].time_Myr if audits[i].time_Myr is not None else math.inf))
         first = runs[0]
         a_sw = first.get("switch_scale_factor")

@@ -92,6 +92,11 @@ def write_report(result, directory, *, json_target: str | None = None, force: bo
         writer.path("clumps.csv").write_text(_csv.clumps_csv(result), encoding="utf-8")
         writer.path("zones.csv").write_text(_csv.zones_csv(result), encoding="utf-8")
         writer.path("snapshots.csv").write_text(_csv.snapshots_csv(result), encoding="utf-8")
+        tables = result.tables
+        for name, table, text in (("haloes.csv", tables.get("haloes"), _csv.haloes_csv),
+                                  ("series.csv", tables.get("series"), _csv.series_csv)):
+            if table is not None and len(table):  # a catalogue (haloes.csv), outputs of one run (series.csv)
+                writer.path(name).write_text(text(result), encoding="utf-8")
         writer.path("index.html").write_text(page, encoding="utf-8")
     if json_target is not None:
         if json_target == "-":

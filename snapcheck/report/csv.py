@@ -1,13 +1,14 @@
-"""clumps.csv and zones.csv: the report's tables as CSV, one row per clump or zone per snapshot.
+"""clumps.csv, zones.csv, haloes.csv, series.csv: the report's tables as CSV, one row per clump, zone, halo or output.
 
-Column names carry their units (``mass_Msun``, ``x_pc``); the ``snapshot`` column names the file.
+Column names carry their units (``mass_Msun``, ``x_pc``); the ``snapshot`` column names the file,
+``redshift`` and ``scale_factor`` the output's z and a.
 """
 
 from __future__ import annotations
 
 import pandas as pd
 
-__all__ = ["clumps_csv", "zones_csv", "snapshots_csv"]
+__all__ = ["clumps_csv", "zones_csv", "snapshots_csv", "haloes_csv", "series_csv"]
 
 
 def _csv(table: pd.DataFrame) -> str:
@@ -27,3 +28,13 @@ def zones_csv(result) -> str:
 def snapshots_csv(result) -> str:
     """The comparison table: one row per snapshot."""
     return _csv(result.tables["snapshots"])
+
+
+def haloes_csv(result) -> str:
+    """Every halo of every snapshot with a catalogue, and the gas outside them (``halo_id`` -1): haloes.csv."""
+    return _csv(result.tables["haloes"])
+
+
+def series_csv(result) -> str:
+    """The outputs of each run in time order, against redshift or time (``series`` numbers the runs)."""
+    return _csv(result.tables["series"])

@@ -17,9 +17,10 @@ A clump belongs to the row with the most stars within its extent (``max_extent_p
 mass, which holds every member), ties to the lower row: an exact count, the same on every path.
 
 Density ratio quantiles per halo are read from a histogram of log10 ratio in
-:data:`HALO_RATIO_STEP` = 1e-3 dex bins (1e-6 .. 1e10, np.quantile's interpolation): within a
-factor 10**(step/2) = 1 +- 1.15e-3 of np.quantile of the halo's particles; sparse, so its size is
-at most the number of particles.
+:data:`HALO_RATIO_STEP` = 1e-3 dex bins centred on 10^(k x 1e-3) (so that unchanged gas, a ratio of
+1 +- 1.15e-3, reads 1; 1e-6 .. 1e10, np.quantile's interpolation): within a factor 10**(step/2) =
+1 +- 1.15e-3 of np.quantile of the halo's particles, clamped to the exact extremes. The histogram
+is sparse: one entry per (halo, bin) that holds gas, at most the number of particles.
 """
 
 from __future__ import annotations
@@ -172,7 +173,7 @@ class HaloGasPartials:
     def _order_statistic(self, rows, positions, cum) -> np.ndarray:
         entry = np.searchsorted(cum, positions, side="right")
         b = self.ratio_keys[entry] % _NB
-        centre = 10.0 ** (LOG_RATIO_LO + (b - 1 + 0.5) * HALO_RATIO_STEP)
+        centre = 10.0 ** (LOG_RATIO_LO + (b - 1) * HALO_RATIO_STEP)
         lo, hi = self.ratio_min[rows], self.ratio_max[rows]
         return np.where(b == 0, lo, np.where(b == _NB - 1, hi, np.clip(centre, lo, hi)))
 
@@ -209,7 +210,7 @@ def halo_gas_partials(labels, n: int, masses, nH_stored, nH_recomputed, temperat
     ok = np.isfinite(ratio) & (ratio > 0)
     r, rr = ratio[ok], rows[ok]
     with np.errstate(invalid="ignore"):
-        f = (np.log10(r) - LOG_RATIO_LO) / HALO_RATIO_STEP
+        f = (np.log10(r) - LOG_RATIO_LO) / HALO_RATIO_STEP + 0.5  # bins centred on the grid: a ratio of 1 is a centre
     b = np.clip(np.floor(f), -1.0, float(_NB - 2)).astype(np.int64) + 1
     keys, counts = _sparse_counts(rr * _NB + b)
     rmin, rmax = np.full(size, np.inf), np.full(size, -np.inf)

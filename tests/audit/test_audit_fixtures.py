@@ -135,4 +135,4 @@ def test_cooling_run_with_stored_temperatures_matches_its_readme(fixture_file):
 def test_progress_callable_sees_every_stage_of_every_snapshot(fixture_file):
     stages = []
     snapcheck.audit([fixture_file("swift/coldbox_hmin_small_0004.hdf5")] * 2, progress=stages.append, quick=True)
-    assert stages == ["read", "density", "zones", "clumps", "recommendations", "figures"] * 2
+    assert stages == ["read", "density", "zones", "clumps", "haloes", "recommendations", "figures"] * 2

@@ -241,7 +241,13 @@ def _length_to_pc(unit: str) -> float:
 
 
 def global_rows(rows: Rows, counts) -> np.ndarray:
-    """Rows as indices into the concatenated files of one particle type (file 0's rows first)."""
+    """Rows as indices into the concatenated files of one particle type (file 0's rows first).
+
+    Examples
+    --------
+    >>> global_rows(Rows.from_ranges([(0, 1, 2), (1, 0, 2)]), counts=[3, 4]).tolist()
+    [1, 3, 4]
+    """
     start = np.concatenate([[0], np.cumsum(np.asarray(counts, np.int64))])
     fr = rows.file_rows()
     return start[fr[:, 0]] + fr[:, 1] if fr.size else np.zeros(0, np.int64)

@@ -58,7 +58,13 @@ def _snapshots_in(directory: str, skipped: list) -> list[str]:
 
 
 def is_run_directory(path) -> bool:
-    """Whether ``path`` is a directory of several outputs (not a single multi-file set such as ``snapdir_003/``)."""
+    """Whether ``path`` is a directory of several outputs (not a single multi-file set such as ``snapdir_003/``).
+
+    Examples
+    --------
+    >>> is_run_directory("no/such/directory"), is_run_directory(__file__)
+    (False, False)
+    """
     path = os.fspath(path)
     if not os.path.isdir(path):
         return False

@@ -115,7 +115,23 @@ def _close(x, y, rtol) -> bool:
 
 
 def same_run(a: dict, b: dict) -> bool:
-    """Whether two run keys (:func:`run_identity`) are outputs of one run (the module docstring's rule)."""
+    """Whether two run keys (:func:`run_identity`) are outputs of one run (the module docstring's rule).
+
+    Examples
+    --------
+    Two outputs of one SWIFT run, at z = 9 and z = 2.5: their physical softenings differ (1.5 and
+    3 kpc), their rules do not; another h_min ratio is another run.
+
+    >>> rules = {"comoving_softening": ("Gravity:comoving_baryon_softening", 0.015),
+    ...          "max_physical_softening": ("Gravity:max_physical_baryon_softening", 0.003),
+    ...          "h_min_rule": ("SPH:h_min_ratio", 0.1)}
+    >>> z9 = {"code": "SWIFT", "identity": {"RunName": "L8N24"}, "rules": rules, "overridden": [],
+    ...       "particle_mass_Msun": 2.278e8, "particle_mass_is_median": False,
+    ...       "physical": {"softening_pc": 1500.0, "h_min_pc": 232.4}}
+    >>> z25 = dict(z9, physical={"softening_pc": 3000.0, "h_min_pc": 464.8})
+    >>> same_run(z9, z25), same_run(z9, dict(z25, rules={**rules, "h_min_rule": ("SPH:h_min_ratio", 0.01)}))
+    (True, False)
+    """
     if a["code"] != b["code"]:
         return False
     shared = set(a["identity"]) & set(b["identity"])

@@ -281,6 +281,15 @@ def halo_star_partials(labels, n: int, masses, coordinates_pc=None, clumps: pd.D
 
     ``coordinates_pc`` (physical pc) are needed only for the clump votes (``clumps`` with
     ``x_pc, y_pc, z_pc, max_extent_pc``); ``box`` (3,) pc for a periodic snapshot.
+
+    Examples
+    --------
+    Two chunks of stars of a catalogue of 2 haloes (-1: in none) add up to their union:
+
+    >>> a = halo_star_partials([0, 1, -1], 2, [1.0, 2.0, 4.0])
+    >>> b = halo_star_partials([1, 1], 2, [8.0, 16.0])
+    >>> (a + b).count.tolist(), (a + b).mass_Msun.tolist()
+    ([1, 3, 1], [1.0, 26.0, 4.0])
     """
     rows = _rows(labels, n)
     m = np.asarray(masses, np.float64)

@@ -78,7 +78,17 @@ def _cell_index(x: np.ndarray, box: np.ndarray, n: int) -> np.ndarray:
 
 
 def decide_mode(snap, requested: str | None = None) -> Mode:
-    """Box or galaxy mode for ``snap`` (see the module docstring); ``requested`` overrides the decision."""
+    """Box or galaxy mode for ``snap`` (see the module docstring); ``requested`` overrides the decision.
+
+    Examples
+    --------
+    >>> class Output:  # what the decision reads of a cosmological snapshot
+    ...     redshift, scale_factor = 2.5, 1 / 3.5
+    >>> decide_mode(Output()).reason
+    'box mode: a cosmological run (z = 2.5, a = 0.2857), a volume of many haloes with no one galaxy to centre on'
+    >>> decide_mode(Output(), "galaxy").mode
+    'galaxy'
+    """
     if requested is not None:
         return Mode(requested, f"{requested} mode as asked (--mode {requested})")
     z = getattr(snap, "redshift", None)

@@ -8,10 +8,11 @@ densities (Ploeckinger et al. 2023, sec. 3.1; the same rule as the whole-snapsho
 n_H,recomputed / n_H,stored; :class:`HaloStarPartials` the star count and mass and, per clump of
 the clump stage, the stars within its extent in each row (the clump's vote). Both are additive over
 disjoint sets of particles, like :class:`~snapcheck.stages.gas.GasPartials`: counts (and the
-ratio histograms, and so the quantiles) combine exactly, masses to float rounding (the rows of the
-partials of a chunked audit sum to those of the in-memory one to ~1e-14). :func:`halo_result` turns
+ratio histograms, and so the quantiles) and masses combine exactly. :func:`halo_result` turns
 them into one row per halo (``haloes.csv``), the most affected haloes and the totals, whose sums
-over the rows are the whole-snapshot numbers.
+over the rows are the whole-snapshot numbers. Masses are summed as fixed-point integers on the
+snapshot's mass quantum, as the whole-snapshot partials are (:mod:`snapcheck.stages.exact_sum`):
+the tables of any chunking, on any engine, are identical, bit for bit.
 
 A clump belongs to the row with the most stars within its extent (``max_extent_pc`` of its centre of
 mass, which holds every member), ties to the lower row: an exact count, the same on every path.
@@ -36,11 +37,12 @@ from ..criteria import zones as crit_zones
 from ..geometry import offsets
 from ..units import to_internal
 from .clumps import stars_or_none
+from .exact_sum import ExactMass, mass_quantum_exponent
 from .gas import runaway_mask
 from .partials import LOG_RATIO_HI, LOG_RATIO_LO
 
 __all__ = ["HaloGasPartials", "HaloStarPartials", "HaloResult", "halo_gas_partials", "chunk_halo_partials",
-           "halo_star_partials", "halo_result", "gas_labels", "snapshot_star_partials", "HALO_TABLE_COLUMNS", "HALO_RATIO_STEP", "DEFAULT_HALO_MASS_CUT_MB",
+           "halo_star_partials", "halo_result", "gas_labels", "snapshot_star_partials", "quantum_of", "HALO_TABLE_COLUMNS", "HALO_RATIO_STEP", "DEFAULT_HALO_MASS_CUT_MB",
            "TOP_HALOES"]
 
 HALO_RATIO_STEP = 1e-3
@@ -101,19 +103,24 @@ def _rows(labels, n: int) -> np.ndarray:
     return np.where(lab >= 0, lab, n)
 
 
+_GAS_MASSES = ("gas", "zone_stored", "zone_recomputed", "at_h_min")  # the exact mass sums per row, in this order
+
+
 @dataclass(frozen=True)
 class HaloGasPartials:
-    """The gas of a set of particles per halo row (n haloes + "outside"); ``a + b`` combines disjoint sets.
+    """The gas of a set of particles per halo row (n haloes + "outside"); ``a + b`` combines disjoint sets exactly.
 
     Attributes
     ----------
     n : int
         Haloes in the catalogue; arrays have n + 1 rows, the last for the gas in no halo.
     count, at_h_min_count : numpy.ndarray of int64, shape (n + 1,)
-    mass_Msun, at_h_min_mass_Msun : numpy.ndarray, shape (n + 1,)
-    zone_mass_Msun : numpy.ndarray, shape (n + 1, 2)
-        Runaway-zone mass with the stored (column 0) and recomputed (1) densities.
     zone_count : numpy.ndarray of int64, shape (n + 1, 2)
+        Runaway-zone particles with the stored (column 0) and recomputed (1) densities.
+    exact : ExactMass, shape (n + 1, 4)
+        Gas mass, zone mass (stored, recomputed) and mass at h_min per row, as fixed-point integers
+        on the snapshot's mass quantum (:mod:`snapcheck.stages.exact_sum`): any split of the
+        particles gives the same sums, bit for bit.
     ratio_keys, ratio_counts : numpy.ndarray of int64
         Sparse histogram of log10(n_H,rec / n_H,stored): key = row x bins + bin, sorted, unique.
     ratio_min, ratio_max : numpy.ndarray, shape (n + 1,)
@@ -122,33 +129,54 @@ class HaloGasPartials:
 
     n: int
     count: np.ndarray = field(repr=False)
-    mass_Msun: np.ndarray = field(repr=False)
-    zone_mass_Msun: np.ndarray = field(repr=False)
     zone_count: np.ndarray = field(repr=False)
     at_h_min_count: np.ndarray = field(repr=False)
-    at_h_min_mass_Msun: np.ndarray = field(repr=False)
+    exact: ExactMass = field(repr=False)
     ratio_keys: np.ndarray = field(repr=False)
     ratio_counts: np.ndarray = field(repr=False)
     ratio_min: np.ndarray = field(repr=False)
     ratio_max: np.ndarray = field(repr=False)
 
     @classmethod
-    def empty(cls, n: int) -> "HaloGasPartials":
-        """The partials of no particles for a catalogue of ``n`` haloes."""
-        z = np.zeros(n + 1)
+    def empty(cls, n: int, exponent: int) -> "HaloGasPartials":
+        """The partials of no particles for a catalogue of ``n`` haloes, masses in quanta of 2**``exponent`` Msun."""
         zi = np.zeros(n + 1, np.int64)
-        return cls(int(n), zi, z, np.zeros((n + 1, 2)), np.zeros((n + 1, 2), np.int64), zi.copy(), z.copy(),
-                   np.zeros(0, np.int64), np.zeros(0, np.int64), np.full(n + 1, np.nan), np.full(n + 1, np.nan))
+        return cls(int(n), zi, np.zeros((n + 1, 2), np.int64), zi.copy(),
+                   ExactMass.zeros((n + 1, len(_GAS_MASSES)), exponent), np.zeros(0, np.int64), np.zeros(0, np.int64),
+                   np.full(n + 1, np.nan), np.full(n + 1, np.nan))
 
     def __add__(self, other: "HaloGasPartials") -> "HaloGasPartials":
         if other.n != self.n:
             raise ValueError("halo partials of different catalogues")
         keys, counts = _merge_sparse(self.ratio_keys, self.ratio_counts, other.ratio_keys, other.ratio_counts)
-        return HaloGasPartials(self.n, self.count + other.count, self.mass_Msun + other.mass_Msun,
-                               self.zone_mass_Msun + other.zone_mass_Msun, self.zone_count + other.zone_count,
-                               self.at_h_min_count + other.at_h_min_count,
-                               self.at_h_min_mass_Msun + other.at_h_min_mass_Msun, keys, counts,
+        return HaloGasPartials(self.n, self.count + other.count, self.zone_count + other.zone_count,
+                               self.at_h_min_count + other.at_h_min_count, self.exact + other.exact, keys, counts,
                                np.fmin(self.ratio_min, other.ratio_min), np.fmax(self.ratio_max, other.ratio_max))
+
+    def masses_Msun(self) -> dict:
+        """``{"gas", "zone_stored", "zone_recomputed", "at_h_min"}`` -> mass per row [Msun] (floats of the exact sums)."""
+        m = self.exact.to_float()
+        return {k: m[:, i] for i, k in enumerate(_GAS_MASSES)}
+
+    def to_arrays(self, prefix: str = "haloes.") -> dict:
+        """The partials as plain arrays (a chunk record's; :meth:`from_arrays` reads them back bit for bit)."""
+        return {f"{prefix}count": self.count, f"{prefix}zone_count": self.zone_count,
+                f"{prefix}at_h_min_count": self.at_h_min_count, f"{prefix}limbs": self.exact.limbs,
+                f"{prefix}exponent": np.asarray([self.exact.exponent], np.int64),
+                f"{prefix}ratio_keys": self.ratio_keys, f"{prefix}ratio_counts": self.ratio_counts,
+                f"{prefix}ratio_min": self.ratio_min, f"{prefix}ratio_max": self.ratio_max}
+
+    @classmethod
+    def from_arrays(cls, arrays: dict, prefix: str = "haloes.") -> "HaloGasPartials":
+        """The partials of :meth:`to_arrays`' output."""
+        count = np.asarray(arrays[f"{prefix}count"], np.int64)
+        return cls(count.size - 1, count, np.asarray(arrays[f"{prefix}zone_count"], np.int64),
+                   np.asarray(arrays[f"{prefix}at_h_min_count"], np.int64),
+                   ExactMass(np.asarray(arrays[f"{prefix}limbs"], np.int64), int(arrays[f"{prefix}exponent"][0])),
+                   np.asarray(arrays[f"{prefix}ratio_keys"], np.int64), np.asarray(arrays[f"{prefix}ratio_counts"],
+                                                                                 np.int64),
+                   np.asarray(arrays[f"{prefix}ratio_min"], np.float64), np.asarray(arrays[f"{prefix}ratio_max"],
+                                                                                 np.float64))
 
     def quantiles(self, qs=(0.5, 0.9, 0.99)) -> np.ndarray:
         """Density-ratio quantiles per row, shape (n + 1, len(qs)), np.quantile's definition (NaN: no ratio)."""
@@ -178,7 +206,8 @@ class HaloGasPartials:
         return np.where(b == 0, lo, np.where(b == _NB - 1, hi, np.clip(centre, lo, hi)))
 
 
-def halo_gas_partials(labels, n: int, masses, nH_stored, nH_recomputed, temperatures, at_h_min, zone) -> HaloGasPartials:
+def halo_gas_partials(labels, n: int, masses, nH_stored, nH_recomputed, temperatures, at_h_min, zone, *,
+                      exponent: int) -> HaloGasPartials:
     """The per-halo gas partials of a set of particles (stage "haloes").
 
     Parameters
@@ -193,6 +222,8 @@ def halo_gas_partials(labels, n: int, masses, nH_stored, nH_recomputed, temperat
     at_h_min : numpy.ndarray of bool
     zone : RunawayZone
         The runaway collapse zone of the run (sec. 3.1), as in the whole-snapshot partials.
+    exponent : int
+        The snapshot's mass quantum, 2**exponent Msun (:func:`snapcheck.stages.exact_sum.mass_quantum_exponent`).
     """
     rows = _rows(labels, n)
     m = np.asarray(masses, np.float64)
@@ -200,11 +231,14 @@ def halo_gas_partials(labels, n: int, masses, nH_stored, nH_recomputed, temperat
     T = np.asarray(temperatures, np.float64)
     at = np.asarray(at_h_min, bool)
     size = n + 1
-    zone_mass, zone_count = np.zeros((size, 2)), np.zeros((size, 2), np.int64)
+    zone_count = np.zeros((size, 2), np.int64)
+    sums = [ExactMass.of_bins(rows, m, size, exponent)]
     for col, nH in enumerate((n_s, n_r)):
         inside = runaway_mask(nH, T, zone)
-        zone_mass[:, col] = np.bincount(rows[inside], weights=m[inside], minlength=size)
+        sums.append(ExactMass.of_bins(rows[inside], m[inside], size, exponent))
         zone_count[:, col] = np.bincount(rows[inside], minlength=size)
+    sums.append(ExactMass.of_bins(rows[at], m[at], size, exponent))
+    exact = ExactMass(np.stack([x.limbs for x in sums], axis=1), exponent)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = n_r / np.where(n_s > 0, n_s, np.nan)
     ok = np.isfinite(ratio) & (ratio > 0)
@@ -218,10 +252,13 @@ def halo_gas_partials(labels, n: int, masses, nH_stored, nH_recomputed, temperat
     np.maximum.at(rmax, rr, r)
     rmin[~np.isfinite(rmin)] = np.nan
     rmax[~np.isfinite(rmax)] = np.nan
-    return HaloGasPartials(int(n), np.bincount(rows, minlength=size).astype(np.int64),
-                           np.bincount(rows, weights=m, minlength=size), zone_mass, zone_count,
-                           np.bincount(rows[at], minlength=size).astype(np.int64),
-                           np.bincount(rows[at], weights=m[at], minlength=size), keys, counts, rmin, rmax)
+    return HaloGasPartials(int(n), np.bincount(rows, minlength=size).astype(np.int64), zone_count,
+                           np.bincount(rows[at], minlength=size).astype(np.int64), exact, keys, counts, rmin, rmax)
+
+
+def quantum_of(info) -> int:
+    """The mass quantum exponent of a snapshot (:class:`SnapshotInfo`), as its whole-snapshot partials use."""
+    return mass_quantum_exponent(info.particle_mass_Msun)
 
 
 def chunk_halo_partials(info, gas, dens, labels, n: int, condition_ii: str) -> HaloGasPartials:
@@ -231,36 +268,43 @@ def chunk_halo_partials(info, gas, dens, labels, n: int, condition_ii: str) -> H
     """
     zone = crit_zones.runaway_zone(info.resolution, condition_ii=condition_ii, X_H=info.X_H)
     return halo_gas_partials(labels, n, gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min,
-                             zone)
+                             zone, exponent=quantum_of(info))
 
 
 @dataclass(frozen=True)
 class HaloStarPartials:
-    """The stars of a set of particles per halo row, and each clump's votes; ``a + b`` combines disjoint sets.
+    """The stars of a set of particles per halo row, and each clump's votes; ``a + b`` combines disjoint sets exactly.
 
     Attributes
     ----------
     n : int
     count : numpy.ndarray of int64, shape (n + 1,)
-    mass_Msun : numpy.ndarray, shape (n + 1,)
+    exact : ExactMass, shape (n + 1,)
+        Star mass per row, fixed-point on the snapshot's mass quantum.
     vote_keys, vote_counts : numpy.ndarray of int64
         Stars within each clump's extent per row: key = clump x (n + 1) + row, sorted, unique.
     """
 
     n: int
     count: np.ndarray = field(repr=False)
-    mass_Msun: np.ndarray = field(repr=False)
+    exact: ExactMass = field(repr=False)
     vote_keys: np.ndarray = field(repr=False)
     vote_counts: np.ndarray = field(repr=False)
 
+    @property
+    def mass_Msun(self) -> np.ndarray:
+        """Star mass per row [Msun]."""
+        return self.exact.to_float()
+
     @classmethod
-    def empty(cls, n: int) -> "HaloStarPartials":
+    def empty(cls, n: int, exponent: int) -> "HaloStarPartials":
         """No stars, for a catalogue of ``n`` haloes."""
-        return cls(int(n), np.zeros(n + 1, np.int64), np.zeros(n + 1), np.zeros(0, np.int64), np.zeros(0, np.int64))
+        return cls(int(n), np.zeros(n + 1, np.int64), ExactMass.zeros(n + 1, exponent), np.zeros(0, np.int64),
+                   np.zeros(0, np.int64))
 
     def __add__(self, other: "HaloStarPartials") -> "HaloStarPartials":
         keys, counts = _merge_sparse(self.vote_keys, self.vote_counts, other.vote_keys, other.vote_counts)
-        return HaloStarPartials(self.n, self.count + other.count, self.mass_Msun + other.mass_Msun, keys, counts)
+        return HaloStarPartials(self.n, self.count + other.count, self.exact + other.exact, keys, counts)
 
     def clump_rows(self, n_clumps: int) -> np.ndarray:
         """The row of each clump: the one with most stars within its extent (ties: the lower row; none: outside)."""
@@ -276,18 +320,19 @@ class HaloStarPartials:
 
 
 def halo_star_partials(labels, n: int, masses, coordinates_pc=None, clumps: pd.DataFrame | None = None,
-                       box=None) -> HaloStarPartials:
+                       box=None, *, exponent: int) -> HaloStarPartials:
     """The per-halo star partials of a set of star particles.
 
     ``coordinates_pc`` (physical pc) are needed only for the clump votes (``clumps`` with
-    ``x_pc, y_pc, z_pc, max_extent_pc``); ``box`` (3,) pc for a periodic snapshot.
+    ``x_pc, y_pc, z_pc, max_extent_pc``); ``box`` (3,) pc for a periodic snapshot; masses summed
+    on the quantum 2**``exponent`` Msun.
 
     Examples
     --------
     Two chunks of stars of a catalogue of 2 haloes (-1: in none) add up to their union:
 
-    >>> a = halo_star_partials([0, 1, -1], 2, [1.0, 2.0, 4.0])
-    >>> b = halo_star_partials([1, 1], 2, [8.0, 16.0])
+    >>> a = halo_star_partials([0, 1, -1], 2, [1.0, 2.0, 4.0], exponent=-40)
+    >>> b = halo_star_partials([1, 1], 2, [8.0, 16.0], exponent=-40)
     >>> (a + b).count.tolist(), (a + b).mass_Msun.tolist()
     ([1, 3, 1], [1.0, 26.0, 4.0])
     """
@@ -316,7 +361,7 @@ def halo_star_partials(labels, n: int, masses, coordinates_pc=None, clumps: pd.D
         if pairs:
             keys, counts = _sparse_counts(np.concatenate(pairs))
     return HaloStarPartials(int(n), np.bincount(rows, minlength=size).astype(np.int64),
-                            np.bincount(rows, weights=m, minlength=size), keys, counts)
+                            ExactMass.of_bins(rows, m, size, exponent), keys, counts)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -408,7 +453,7 @@ def halo_result(catalogue, gas: HaloGasPartials, stars: HaloStarPartials | None,
                 redshift: float | None, scale_factor: float, mass_cut_Msun: float, notes: tuple = ()) -> HaloResult:
     """The halo table of one snapshot from its combined partials and clump catalogue."""
     n = len(catalogue)
-    stars = stars if stars is not None else HaloStarPartials.empty(n)
+    stars = stars if stars is not None else HaloStarPartials.empty(n, gas.exact.exponent)
     size = n + 1
     n_clumps = 0 if clumps is None else len(clumps)
     clump_rows = stars.clump_rows(n_clumps)
@@ -420,9 +465,10 @@ def halo_result(catalogue, gas: HaloGasPartials, stars: HaloStarPartials | None,
     centres = pad([np.asarray(catalogue.centres_pc, float).reshape(-1, 3), np.full((1, 3), np.nan)])
     radii = np.full(n, np.nan) if catalogue.radii_pc is None else np.asarray(catalogue.radii_pc, float)
     sizes = np.full(n, -1, np.int64) if catalogue.sizes is None else np.asarray(catalogue.sizes, np.int64)
+    m = gas.masses_Msun()
     with np.errstate(divide="ignore", invalid="ignore"):
-        zone_fraction = np.where(gas.mass_Msun > 0, gas.zone_mass_Msun[:, 1] / gas.mass_Msun, 0.0)
-        at_fraction = np.where(gas.mass_Msun > 0, gas.at_h_min_mass_Msun / gas.mass_Msun, 0.0)
+        zone_fraction = np.where(m["gas"] > 0, m["zone_recomputed"] / m["gas"], 0.0)
+        at_fraction = np.where(m["gas"] > 0, m["at_h_min"] / m["gas"], 0.0)
     table = pd.DataFrame({
         "redshift": np.full(size, np.nan if redshift is None else float(redshift)),
         "scale_factor": np.full(size, float(scale_factor)),
@@ -433,11 +479,11 @@ def halo_result(catalogue, gas: HaloGasPartials, stars: HaloStarPartials | None,
         "x_pc": centres[:, 0], "y_pc": centres[:, 1], "z_pc": centres[:, 2],
         "radius_pc": pad([radii, [np.nan]]),
         "members_catalogue": pad([sizes, [-1]]).astype(np.int64),
-        "gas_count": gas.count, "gas_mass_Msun": gas.mass_Msun,
-        "zone_mass_stored_Msun": gas.zone_mass_Msun[:, 0], "zone_mass_recomputed_Msun": gas.zone_mass_Msun[:, 1],
+        "gas_count": gas.count, "gas_mass_Msun": m["gas"],
+        "zone_mass_stored_Msun": m["zone_stored"], "zone_mass_recomputed_Msun": m["zone_recomputed"],
         "zone_count_stored": gas.zone_count[:, 0], "zone_count_recomputed": gas.zone_count[:, 1],
         "zone_fraction": zone_fraction, "at_h_min_count": gas.at_h_min_count,
-        "at_h_min_mass_Msun": gas.at_h_min_mass_Msun, "fraction_at_h_min": at_fraction,
+        "at_h_min_mass_Msun": m["at_h_min"], "fraction_at_h_min": at_fraction,
         "ratio_median": q[:, 0], "ratio_p90": q[:, 1], "ratio_p99": q[:, 2], "ratio_max": gas.ratio_max,
         "star_count": stars.count, "star_mass_Msun": stars.mass_Msun,
         "clump_count": np.bincount(clump_rows, minlength=size).astype(np.int64), "clump_mass_Msun": clump_mass,
@@ -455,13 +501,13 @@ def gas_labels(snap, catalogue) -> np.ndarray:
     return catalogue.labels(snap, "gas", None, coordinates_pc=x)
 
 
-def snapshot_star_partials(snap, catalogue, clumps: pd.DataFrame | None) -> HaloStarPartials:
+def snapshot_star_partials(snap, catalogue, clumps: pd.DataFrame | None, exponent: int) -> HaloStarPartials:
     """The per-halo star partials of every star of ``snap`` (in memory), with the clumps' votes."""
     stars = stars_or_none(snap)
     n = len(catalogue)
     if stars is None:
-        return HaloStarPartials.empty(n)
+        return HaloStarPartials.empty(n, exponent)
     x = np.asarray(to_internal(stars.coordinates, "length", "star coordinates"), np.float64)
     m = np.asarray(to_internal(stars.masses, "mass", "star masses"), np.float64)
     return halo_star_partials(catalogue.labels(snap, "stars", None, coordinates_pc=x), n, m, x, clumps,
-                              getattr(snap, "box_pc", None))
+                              getattr(snap, "box_pc", None), exponent=exponent)

@@ -1,8 +1,9 @@
 """Per-halo tables in memory, chunked on the serial loop and on Dask: the same tables.
 
-Counts (gas, zone, at h_min, stars, clumps) are equal exactly, masses to 1e-12 relative (float
-addition in another order), density-ratio quantiles within the per-halo histogram's accuracy
-(1 +- 1.15e-3) and the chunked solve's 1e-10 tolerance. Real outputs: SWIFT (cells, virtual file),
+Counts (gas, zone, at h_min, stars, clumps) and masses are equal exactly (masses are fixed-point
+sums, stages/exact_sum.py), density-ratio quantiles within the per-halo histogram's accuracy
+(1 +- 1.15e-3): the chunked solve's densities agree with the in-memory ones to its 1e-10 tolerance,
+so a particle's ratio may sit in the next bin. Real outputs: SWIFT (cells, virtual file),
 GADGET-4 (binned chunks), and SWIFT's star-clump box (the chunked star pass and the clump votes).
 """
 
@@ -30,7 +31,7 @@ def assert_same_tables(a, b):
     for c in INTEGER:
         assert ta[c].tolist() == tb[c].tolist(), c
     for c in MASSES:
-        np.testing.assert_allclose(tb[c].to_numpy(float), ta[c].to_numpy(float), rtol=1e-12, atol=0, err_msg=c)
+        np.testing.assert_array_equal(tb[c].to_numpy(float), ta[c].to_numpy(float), err_msg=c)
     for c in QUANTILES:
         np.testing.assert_allclose(tb[c].to_numpy(float), ta[c].to_numpy(float), rtol=QUANTILE_RTOL, err_msg=c)
     assert a.snapshots[0].haloes.clump_halo_ids.tolist() == b.snapshots[0].haloes.clump_halo_ids.tolist()
@@ -71,3 +72,19 @@ def test_dask_halo_tables_equal_the_in_memory_ones(fixture_file):
     for a, b in zip(in_memory.snapshots, on_dask.snapshots, strict=True):
         assert b.engine["engine"] == "dask"
         assert_same_tables(snapcheck.AuditResult([a]), snapcheck.AuditResult([b]))
+
+
+def test_resumed_audit_reuses_halo_partials_only_of_the_same_catalogue(fixture_file, tmp_path):
+    path = fixture_file(CASES["swift_cosmo"][0])
+    kwargs = {"quick": True, "min_chunks": 8, "checkpoint_dir": tmp_path / "ck"}
+    first = snapcheck.audit(path, **kwargs)
+    again = snapcheck.audit(path, resume=True, **kwargs)
+    e = again.snapshots[0].engine
+    assert e["chunks_resumed"] == e["chunks"] and e["chunks_computed"] == 0
+    assert_same_tables(first, again)
+    # records with per-halo partials are not reused by an audit without the catalogue, and back
+    without = snapcheck.audit(path, resume=True, haloes=False, **kwargs)
+    assert without.snapshots[0].engine["chunks_computed"] == e["chunks"] and without.snapshots[0].haloes is None
+    back = snapcheck.audit(path, resume=True, **kwargs)
+    assert back.snapshots[0].engine["chunks_computed"] == e["chunks"]
+    assert_same_tables(first, back)

@@ -21,6 +21,7 @@ from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
 from ..units import format_number
+from .haloes import draws_map, halo_figures, title_when
 
 __all__ = [
     "ColourScales",
@@ -803,13 +804,14 @@ def make_figures(result) -> dict:
     for i, s in enumerate(snaps):
         figs.update(_snapshot_figures(i, s, scales, drawer))
     figs.update(_run_figures(snaps, scales))
+    figs.update(halo_figures(result))  # haloes (zone fraction against halo mass) and runs against redshift
     return figs
 
 
 def _snapshot_figures(i: int, s, scales, drawer) -> dict:
     """Phase diagrams, cumulative mass fraction, stellar map and criteria plane of snapshot ``i``."""
     figs = {}
-    label = s.name
+    label = s.name + title_when(s)
     for kind in ("stored", "recomputed"):
         fig = _new_figure()
         ax = fig.add_subplot()
@@ -829,7 +831,7 @@ def _snapshot_figures(i: int, s, scales, drawer) -> dict:
                     title=f"{label}: cumulative mass fraction")
     figs[f"{i}_cumulative"] = fig
     sm = s.star_map
-    if has_stars(s) and scales.map_norm is not None:
+    if has_stars(s) and scales.map_norm is not None and draws_map(s):
         fig = _new_figure(5.5, 5.0)
         fig.subplots_adjust(left=0.13, right=0.88, bottom=0.1, top=0.86)
         ax = fig.add_subplot()
@@ -922,6 +924,7 @@ def _comparison_figure(snaps, scales, runs=None) -> Figure:
     im_p = im_m = None
     for j, s in enumerate(picks):
         t = f", t = {format_number(s.time_Myr, unit='Myr')}" if s.time_Myr is not None else ""
+        t = title_when(s) + t
         H, xe, ye = _snapshot_phase(s, "recomputed", scales.log_nH_range, scales.log_T_range)
         im_p = plot_phase_histogram(axes[0, j], H, xe, ye, log_nH_range=scales.log_nH_range,
                                     log_T_range=scales.log_T_range, norm=scales.phase_norm,

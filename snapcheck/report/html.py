@@ -18,6 +18,7 @@ import html
 import numpy as np
 
 from ..units import format_number
+from .haloes import clump_location, halo_section, series_section
 
 __all__ = ["render_html"]
 
@@ -123,6 +124,8 @@ _SCAN_CAPTION = (
 
 
 def _no_map_reason(sa) -> str:
+    if sa.mode == "box" and sa.clumping.n_stars:
+        return "box mode: no face-on map of a volume larger than the 50 kpc map; the stars per halo are in the halo table"
     notes = " ".join(str(n) for n in sa.notes)
     if "no star particles" in notes:
         return "the snapshot has no star particles"
@@ -214,7 +217,8 @@ def _comparison_section(result, snaps: list, pngs: dict) -> list:
                      _num(s["gas"]["n_H_hmin_cm3"]), _num(s["gas"]["fraction_at_h_min"]),
                      _num(rz["log_mass_stored"], 4), _num(rz["log_mass_recomputed"], 4),
                      _num(s["density_ratio"]["median"]), _num(s["density_ratio"]["p99"]),
-                     f'{cl["count"]} / {cl["count_outside_centre"]} / {cl["count_massive"]}',
+                     f'{cl["count"]} / {"-" if cl["count_outside_centre"] is None else cl["count_outside_centre"]} / '
+                     f'{cl["count_massive"]}',
                      _num(rec["h_min_max_pc"])])
     parts = ["<h2>Comparison</h2>",
              _table(rows, ["snapshot", "t [Myr]", "m_B [Msun]", "epsilon [pc]", "h_min [pc]",
@@ -263,7 +267,7 @@ def _clump_section(cl: dict, table) -> list:
     """The clump counts and the first 30 rows of the clump catalogue ``table`` (a DataFrame)."""
     parts = ["<h3>Stellar clumps</h3>",
              f'<p>{cl["count"]} clumps (FoF on stars, linking length {_num(cl["linking_length_pc"])} pc, '
-             f'at least {cl["min_members"]} members), {cl["count_outside_centre"]} outside the inner 3 kpc, '
+             f'at least {cl["min_members"]} members), {_e(clump_location(cl))}, '
              f'{cl["count_massive"]} above 1e8 Msun.</p>']
     if len(table):
         cols = [c for c in ("id", "members", "mass_Msun", "x_pc", "y_pc", "z_pc", "distance_pc", "outside_centre",
@@ -322,6 +326,7 @@ def _snapshot_section(i: int, s: dict, sa, pngs: dict, several: bool) -> list:
     parts.append(_table(_resolution_rows(s), ["parameter", "value", "unit", "source"], left=(0, 3)))
     parts += _gas_tables(s)
     parts += _clump_section(s["clumps"], sa.clumps)
+    parts += halo_section(i, sa, pngs)  # the mode and, with a catalogue, the most affected haloes
     parts += _advice_section(s)
     parts += _figure_section(i, s, sa, pngs)
     return parts
@@ -346,9 +351,11 @@ def render_html(result, pngs: dict) -> str:
     parts = _head(summary)
     if len(snaps) > 1:
         parts += _comparison_section(result, snaps, pngs)
+    parts += series_section(result, pngs)  # outputs of one run, against redshift or time
     for i, (s, sa) in enumerate(zip(snaps, result.snapshots, strict=True)):
         parts += _snapshot_section(i, s, sa, pngs, several=len(snaps) > 1)
     parts.append("<h2>Files</h2><p>summary.json (numbers, schema in snapcheck/report/summary_schema.json), clumps.csv, "
-                 "zones.csv, snapshots.csv and figures/*.png are next to this page.</p>")
+                 "zones.csv, snapshots.csv, haloes.csv (with a halo catalogue), series.csv (outputs of one run) and "
+                 "figures/*.png are next to this page.</p>")
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"

@@ -319,7 +319,8 @@ def _snapshot_section(i: int, s: dict, sa, pngs: dict, several: bool) -> list:
     """Everything about snapshot ``i``: its summary dict ``s`` and its ``SnapshotAudit`` ``sa``."""
     parts = [f'<h2 id="snap{i}">{_e(s["name"])}</h2>',
              f'<p class="meta">{_e(s["snapshot"])}: {_e(s["code"])}, t = {_num(s["time_Myr"], 5)} Myr'
-             + (f', z = {_num(s["redshift"], 4)}' if s["redshift"] is not None else "") + "</p>"]
+             + (f', z = {_num(s["redshift"], 4)} (a = {_num(s.get("scale_factor"), 4)})' if s["redshift"] is not None
+                else "") + "</p>"]
     if several:
         parts.append(f'<div class="verdict {"bad" if s["flagged"] else "good"}">{_e(s["verdict"])}</div>')
     parts.append("<h3>Resolution parameters</h3>")

@@ -226,3 +226,50 @@ def test_a_soap_membership_file_is_not_a_catalogue(soap_dir, swift):
     d, _ = soap_dir
     with pytest.raises(UnsupportedFormatError, match="SOAP membership file; give the halo_properties file"):
         read_haloes(d / "membership_0003" / "membership_0003.0.hdf5", swift[0])
+
+
+def _subfind_copy(fixture_file, out):
+    """GADGET-4's fof_tab_003 as one fof_subhalo_tab file with SUBFIND's Subhalo layout (fof_io.cc names):
+    each group's first subhalo holds the first half of its rows of each type, the second the rest but 3."""
+    groups = {}
+    for i in (0, 1):
+        with h5py.File(fixture_file(f"gadget4_cosmo/groups_003/fof_tab_003.{i}.hdf5"), "r") as fh:
+            header, params = dict(fh["Header"].attrs), dict(fh["Parameters"].attrs)
+            for k in ("GroupLenType", "GroupOffsetType", "GroupPos", "GroupMass", "GroupLen"):
+                groups.setdefault(k, []).append(fh[f"Group/{k}"][...])
+    g = {k: np.concatenate(v) for k, v in groups.items()}
+    first = g["GroupLenType"] // 2
+    second = np.maximum(g["GroupLenType"] - first - 3, 0)
+    len_type = np.stack([first, second], axis=1).reshape(-1, 6)
+    off_type = np.stack([g["GroupOffsetType"], g["GroupOffsetType"] + first], axis=1).reshape(-1, 6)
+    n = len(len_type)
+    with h5py.File(out, "w") as fh:
+        header.update(NumFiles=np.int32(1), Ngroups_ThisFile=np.uint64(len(g["GroupLen"])),
+                      Nsubhalos_Total=np.uint64(n), Nsubhalos_ThisFile=np.uint64(n))
+        fh.create_group("Header").attrs.update(header)
+        fh.create_group("Parameters").attrs.update(params)
+        for k, v in g.items():
+            fh[f"Group/{k}"] = v
+        fh["Subhalo/SubhaloLenType"] = len_type.astype(np.int32)
+        fh["Subhalo/SubhaloOffsetType"] = off_type.astype(np.int64)
+        fh["Subhalo/SubhaloLen"] = len_type.sum(axis=1).astype(np.int32)
+        fh["Subhalo/SubhaloPos"] = np.repeat(g["GroupPos"], 2, axis=0)
+        fh["Subhalo/SubhaloMass"] = np.repeat(g["GroupMass"], 2) / 2
+        fh["Subhalo/SubhaloGroupNr"] = np.repeat(np.arange(len(g["GroupLen"])), 2).astype(np.int64)
+        fh["Subhalo/SubhaloHalfmassRad"] = np.full(n, 10.0)
+    return len_type, g["GroupLenType"]
+
+
+def test_gadget4_subfind_subhaloes_and_their_groups(gadget, fixture_file, tmp_path):
+    snap, _ = gadget
+    path = tmp_path / "fof_subhalo_tab_003.hdf5"
+    sub_len, group_len = _subfind_copy(fixture_file, path)
+    subs = read_haloes(path, snap)
+    assert subs.kind == "GADGET-4 SUBFIND" and subs.level == "subhaloes" and len(subs) == 64
+    assert member_counts(subs, snap, "gas").tolist() == sub_len[:, 0].tolist()
+    assert member_counts(subs, snap, "dark_matter").tolist() == sub_len[:, 1].tolist()
+    assert subs.host_ids.tolist() == np.repeat(np.arange(32), 2).tolist()
+    # the particles of a group in no subhalo (its last 3 rows of each type) are outside every subhalo
+    assert (subs.labels(snap, "gas") >= 0).sum() == sub_len[:, 0].sum() < group_len[:, 0].sum()
+    groups = read_haloes(path, snap, level="groups")
+    assert groups.level == "groups" and member_counts(groups, snap, "gas").tolist() == group_len[:, 0].tolist()

@@ -29,13 +29,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from ..geometry import minimum_image
 from ._kernel_core import kernel_sum, mass_and_count_sums, shape
-from ._tree import gather_box_growing, gather_leaves_growing
+from ._tree import gather_leaves_growing
 
-__all__ = ["solve_groups", "group_guesses", "MAX_ITERATIONS", "MAX_GATHERS", "GUESS_TRUST"]
+__all__ = ["solve_groups", "group_guesses", "MAX_ITERATIONS", "MAX_GATHERS", "GUESS_TRUST", "CONVERGED", "AT_H_MIN",
+           "AT_H_MAX", "STALLED"]
 
 MAX_ITERATIONS = 100
 """Newton/bisection steps per particle before it is flagged as not converged."""
@@ -51,24 +52,24 @@ GUESS_TRUST = 2.0  # a given starting support is used only within this factor of
 GROW_MIN = 1.25  # bounds on the growth of a ball radius that did not bracket the root
 GROW_MAX = 4.0
 NEWTON_SHRINK = 0.5  # a Newton step must be below this fraction of the step two iterations back
-FIRST_CAPACITY = 1024  # starting size of the candidate buffers (grown x4 when too small)
-FIRST_LEAVES = 128  # starting size of a group's leaf list (grown x4 when too small)
+FIRST_CAPACITY = 4096  # starting size of the candidate buffers (grown when too small; kept across groups)
+FIRST_LEAVES = 512  # starting size of a group's leaf list (x4 when too small; kept across groups): ~130 at 1e6
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _g(count, r, m, inv_h, kernel_id, mass_weighted, m_i):
     s, _ = kernel_sum(count, r, m, inv_h, kernel_id, mass_weighted)
     return s / m_i if mass_weighted else s
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _grow(R, gR, T):
     """Next ball radius after a gather of radius R that holds g(R) = gR < T."""
     grow = (T / gR) ** (1.0 / 3.0) * BALL_MARGIN if gR > 0.0 else 2.0
     return R * min(max(grow, GROW_MIN), GROW_MAX)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, tol, max_iter):
     """Root of g(H) = T in (0, R] from the cached distances (g(R) >= T is known).
 
@@ -130,7 +131,7 @@ def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, t
     return H, max_iter, False, False, True
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _finish(count, r, m, m_i, H, kernel_id, norm, mass_weighted):
     """Density (Msun/pc^3) and weighted neighbour number at support H."""
     inv_h = 1.0 / H
@@ -140,32 +141,23 @@ def _finish(count, r, m, m_i, H, kernel_id, norm, mass_weighted):
     return rho, ngb
 
 
-@njit(cache=True)
-def _distances(count, gx, gy, gz, px, py, pz, R2, gm, buf_r, buf_m):
-    """Distances (< sqrt(R2)) and masses of the candidates around (px, py, pz) into buf_r, buf_m."""
-    n = 0
-    for j in range(count):
-        dx = gx[j] - px
-        dy = gy[j] - py
-        dz = gz[j] - pz
-        r2 = dx * dx + dy * dy + dz * dz
-        if r2 < R2:
-            buf_r[n] = math.sqrt(r2)
-            buf_m[n] = gm[j]
-            n += 1
-    return n
-
-
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
-                 mass_weighted, H_min, H_max, cap_r, tol, max_iter, gx, gy, gz, gm, buf_r, buf_m):
+                 mass_weighted, H_min, H_max, cap_r, tol, max_iter, lbox, lrange, buf_r, buf_m, sel):
     """Solve particle i with its own ball gathers (grown until the root is bracketed).
 
+    Each gather is a leaf walk around the particle itself (:func:`gather_leaves_growing` with a
+    query box of zero width) and :func:`_ball_from_leaves` from it: the same candidates in the same
+    order as a particle gather, with the code the group solve compiles anyway.
+
     Returns (H, rho, ngb, iterations, converged, at_h_min, at_h_max, stalled) and the (possibly
-    grown) work arrays gx, gy, gz, gm, buf_r, buf_m.
+    grown) work arrays lbox, lrange, buf_r, buf_m, sel.
     """
     n_total = tpos.shape[0]
     m_i = tmass[i]
+    px = tpos[i, 0]
+    py = tpos[i, 1]
+    pz = tpos[i, 2]
     capped = False
     if R >= cap_r:
         R = cap_r
@@ -174,12 +166,15 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
     gR = 0.0
     gathers = 0
     for gathers in range(MAX_GATHERS):  # noqa: B007  (the last value is read after the loop)
-        count, gx, gy, gz, gm = gather_box_growing(tpos[i, 0], tpos[i, 1], tpos[i, 2], 0.0, 0.0, 0.0, R, tpos,
-                                                   tmass, start, end, left, lo, hi, periodic, box, gx, gy, gz, gm)
-        if buf_r.shape[0] < count:
-            buf_r = np.empty(gx.shape[0])
-            buf_m = np.empty(gx.shape[0])
-        count = _distances(count, gx, gy, gz, 0.0, 0.0, 0.0, np.inf, gm, buf_r, buf_m)
+        nl, total, lbox, lrange = gather_leaves_growing(px, py, pz, 0.0, 0.0, 0.0, R, start, end, left, lo, hi,
+                                                        periodic, box, lbox, lrange)
+        if sel.shape[0] < nl:
+            sel = np.empty(lbox.shape[0], np.int64)
+        if buf_r.shape[0] < total:
+            buf_r = np.empty(2 * total)
+            buf_m = np.empty(2 * total)
+        count = _ball_from_leaves(nl, lbox, lrange, tpos, tmass, px, py, pz, 0.0, 0.0, 0.0, R * R, periodic, box,
+                                  buf_r, buf_m, sel)
         gR = _g(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted, m_i)
         if gR >= T or capped:
             break
@@ -200,28 +195,43 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
         rho, ngb = _finish(count, buf_r, buf_m, m_i, R, kernel_id, norm, mass_weighted)
         at_max = R >= H_max
         stalled = gathers == MAX_GATHERS - 1 and not capped
-        return R, rho, ngb, 0, at_max, False, at_max, stalled, gx, gy, gz, gm, buf_r, buf_m
+        return R, rho, ngb, 0, at_max, capped and not capped, at_max, stalled, lbox, lrange, buf_r, buf_m, sel
     H, iters, conv, at_min, stalled = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id, T,
                                                     mass_weighted, H_min, tol, max_iter)
     rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)
-    return H, rho, ngb, iters, conv, at_min, False, stalled, gx, gy, gz, gm, buf_r, buf_m
+    return H, rho, ngb, iters, conv, at_min, at_min and not at_min, stalled, lbox, lrange, buf_r, buf_m, sel
 
 
-@njit(cache=True, parallel=True)
-def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
+CONVERGED = 1
+"""Bit of the solver's ``out_flags``: converged."""
+AT_H_MIN = 2
+"""Bit of ``out_flags``: clamped at H_min."""
+AT_H_MAX = 4
+"""Bit of ``out_flags``: clamped at H_max."""
+STALLED = 8
+"""Bit of ``out_flags``: not converged within the step or gather limits although a root exists."""
+
+
+@njit(cache=True, nogil=True)
+def solve_groups(g0, g1, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
                  kernel_id, norm, n_ngb, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust,
-                 out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
-    """Solve g(H) = T and sum the density for the particles ``targets`` (tree-order indices).
+                 out_H, out_rho, out_ngb, out_iter, out_flags):
+    """Solve g(H) = T and sum the density for the particles of groups ``g0:g1`` (tree-order indices).
 
     Targets come in groups that share a tree node (``targets[group_start[g]:group_start[g + 1]]``).
     One tree walk per group lists the leaves around the group's bounding box; each particle then
     reads its own ball from the leaves it overlaps. A particle whose ball outgrows the group's
     radius waits for the next (wider) group walk, after GROUP_ATTEMPTS for its own gathers.
+    A ``nogil`` kernel: :func:`snapcheck._threads.parallel_ranges` runs ranges of groups on threads
+    (each group writes only its own particles' slots).
 
     Parameters
     ----------
-    targets : int64 (K,)
-        Tree-order indices of the particles to solve, ascending.
+    g0, g1 : int
+        The groups to solve.
+    targets : int64 (K,) or (0,)
+        Tree-order indices of the particles to solve, ascending; empty when every particle is
+        solved (target t is tree slot t).
     group_start : int64 (G + 1,)
         Group boundaries in ``targets``.
     group_guess : float64 (G,)
@@ -242,25 +252,25 @@ def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, lef
         Gadget's definition (w_j = m_j / m_i) when true, SWIFT's (w_j = 1) when false.
     H_min, H_max : float
         Clamps on the support in pc; 0 for H_min and inf for H_max mean none.
-    H_guess : float64 (K,)
-        Starting supports in pc (<= 0: none). A guess farther than a factor ``trust`` from the
+    H_guess : float64 (K,) or (0,)
+        Starting supports in pc (<= 0: none; an empty array: none for any target). A guess farther than a factor ``trust`` from the
         group's tree estimate is ignored (the particle starts as without a guess).
     tol : float
         Relative tolerance on H.
     max_iter : int
-        Newton/bisection steps per particle before it is flagged (:data:`MAX_ITERATIONS`).
+        Newton/bisection steps per particle before it is flagged (:data:`MAX_ITERATIONS`, < 256).
     trust : float
         A given starting support is used only within this factor of the group's tree estimate
         (:data:`GUESS_TRUST`; ``inf`` uses every guess).
     out_H, out_rho, out_ngb : float64 (K,)
         Support (pc), density (Msun/pc^3) and weighted neighbour number, written here.
-    out_iter : int64 (K,)
+    out_iter : uint8 (K,)
         Newton/bisection steps.
-    out_conv, out_hmin, out_hmax, out_stalled : bool (K,)
-        Converged; clamped at H_min; clamped at H_max; not converged within the step or gather
-        limits although a root exists (a bug to report, unlike the cases without a root).
+    out_flags : uint8 (K,)
+        Bits :data:`CONVERGED`, :data:`AT_H_MIN`, :data:`AT_H_MAX` and :data:`STALLED` (not
+        converged within the step or gather limits although a root exists: a bug to report,
+        unlike the cases without a root).
     """
-    G = group_start.shape[0] - 1
     T = n_ngb / (FOUR_PI_3 * norm)
     cap_r = np.inf
     half_box = np.inf
@@ -268,13 +278,35 @@ def solve_groups(targets, group_start, group_guess, tpos, tmass, start, end, lef
         half_box = 0.5 * min(box[0], min(box[1], box[2]))
         cap_r = half_box * (1.0 - 1e-12)
     cap_r = min(cap_r, H_max)
-    for g in prange(G):
-        _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
-                     kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box,
-                     out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled)
+    # work arrays shared by the range's groups (grown when a group needs more): a walk that
+    # overflows its leaf list is walked again, so they start large enough for most groups
+    lbox = np.empty((FIRST_LEAVES, 9))
+    lrange = np.empty((FIRST_LEAVES, 3), np.int64)
+    buf_r = np.empty(FIRST_CAPACITY)
+    buf_m = np.empty(FIRST_CAPACITY)
+    sel = np.empty(FIRST_LEAVES, np.int64)
+    todo = np.empty(64, np.int64)
+    r_need = np.empty(64)
+    for g in range(g0, g1):
+        lbox, lrange, buf_r, buf_m, sel, todo, r_need = _solve_group(
+            g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id,
+            norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box, out_H, out_rho,
+            out_ngb, out_iter, out_flags, lbox, lrange, buf_r, buf_m, sel, todo, r_need)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True, inline="always")
+def _slot(targets, t):
+    """Tree slot of target t: ``targets[t]``, or t itself when ``targets`` is empty (every particle)."""
+    return t if targets.shape[0] == 0 else targets[t]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _guess_of(H_guess, t):
+    """Starting support given for target t, 0 (none) when ``H_guess`` is empty (no guesses at all)."""
+    return 0.0 if H_guess.shape[0] == 0 else H_guess[t]
+
+
+@njit(cache=True, nogil=True)
 def _trusted(h_guess, estimate, trust):
     """The given starting support if it agrees with the tree's estimate within ``trust``, else 0."""
     if h_guess > 0.0 and estimate <= trust * h_guess and h_guess <= trust * estimate:
@@ -282,20 +314,23 @@ def _trusted(h_guess, estimate, trust):
     return 0.0
 
 
-@njit(cache=True)
-def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2, periodic, box, buf_r, buf_m):
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2, periodic, box, buf_r, buf_m, sel):
     """Distances (< sqrt(R2)) and masses of the particles around ``c + p`` from a group's leaves.
 
     ``(px, py, pz)`` is the particle's offset from the group centre ``(cx, cy, cz)``; ``lbox`` and
     ``lrange`` come from :func:`snapcheck.sph._tree.gather_leaves` around that centre. A leaf is
     read only if its box overlaps the ball, so a particle tests its ~20 overlapping leaves' particles
-    instead of all of the group's candidates. The separations are formed as ``(x_k - c + shift) - p``,
-    the same operations (in the same leaf order) as a minimum-image gather around ``c`` followed by a
-    filter, so the sums do not depend on how the candidates were found. Returns the count in
-    ``buf_r[:count]``, ``buf_m[:count]`` (their capacity must exceed the number of particles in the leaves).
+    instead of all of the group's candidates. The leaves are first selected into ``sel`` (int64,
+    capacity at least ``nl``) without a branch per leaf, then read in their listed order; a leaf's
+    separations are formed as ``x_k + ((shift - c) - p)`` in a loop LLVM vectorises, and then
+    compacted. The candidates and their order depend only on the particle, its ball and the
+    listed leaves, so the sums do not depend on the thread count. Returns the count in
+    ``buf_r[:count]``, ``buf_m[:count]`` (their capacity must exceed the number of particles in the
+    leaves).
     """
     R2box = R2 * (1.0 + 1e-9)  # a leaf is skipped only when clearly outside (rounding)
-    n = 0
+    ns = 0
     for leaf in range(nl):
         ex = lbox[leaf, 0] - px
         ey = lbox[leaf, 1] - py
@@ -310,21 +345,31 @@ def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2,
         gx = max(abs(ex) - lbox[leaf, 3], 0.0)
         gy = max(abs(ey) - lbox[leaf, 4], 0.0)
         gz = max(abs(ez) - lbox[leaf, 5], 0.0)
-        if gx * gx + gy * gy + gz * gz >= R2box:
-            continue
+        sel[ns] = leaf  # branch-free selection: always write, advance when the box is within reach
+        ns += gx * gx + gy * gy + gz * gz < R2box
+    n = 0
+    for s in range(ns):
+        leaf = sel[s]
         k0 = lrange[leaf, 0]
         k1 = lrange[leaf, 1]
         if lrange[leaf, 2] == 1:
-            sx = lbox[leaf, 6]
-            sy = lbox[leaf, 7]
-            sz = lbox[leaf, 8]
-            for k in range(k0, k1):  # branch-free compaction: always write, advance when inside
-                dx = (tpos[k, 0] - cx + sx) - px
-                dy = (tpos[k, 1] - cy + sy) - py
-                dz = (tpos[k, 2] - cz + sz) - pz
-                r2 = dx * dx + dy * dy + dz * dz
+            # one offset per axis, (shift - centre) - particle offset, added to each position
+            ox = (lbox[leaf, 6] - cx) - px
+            oy = (lbox[leaf, 7] - cy) - py
+            oz = (lbox[leaf, 8] - cz) - pz
+            # the leaf's squared separations first, into the slots from n on (a loop without a
+            # carried index, which LLVM vectorises), then compacted in place (never ahead of them)
+            for j in range(k1 - k0):
+                k = k0 + j
+                dx = tpos[k, 0] + ox
+                dy = tpos[k, 1] + oy
+                dz = tpos[k, 2] + oz
+                buf_r[n + j] = dx * dx + dy * dy + dz * dz
+            n0 = n
+            for j in range(k1 - k0):  # branch-free compaction: always write, advance when inside
+                r2 = buf_r[n0 + j]
                 buf_r[n] = r2
-                buf_m[n] = tmass[k]
+                buf_m[n] = tmass[k0 + j]
                 n += r2 < R2
         else:
             for k in range(k0, k1):
@@ -340,27 +385,27 @@ def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2,
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r):
     """Centre, half-widths (pc) and first gather radius of the group ``targets[a:b]``."""
     blo = np.full(3, np.inf)
     bhi = np.full(3, -np.inf)
     Rg = 0.0
     for t in range(a, b):
-        i = targets[t]
+        i = _slot(targets, t)
         for d in range(3):
             blo[d] = min(blo[d], tpos[i, d])
             bhi[d] = max(bhi[d], tpos[i, d])
-        hg = _trusted(H_guess[t], est, trust)
+        hg = _trusted(_guess_of(H_guess, t), est, trust)
         Rg = max(Rg, GROUP_MARGIN * (hg if hg > 0.0 else est))
     Rg = min(max(Rg, H_min), cap_r)
     return (0.5 * (blo[0] + bhi[0]), 0.5 * (blo[1] + bhi[1]), 0.5 * (blo[2] + bhi[2]),
             0.5 * (bhi[0] - blo[0]), 0.5 * (bhi[1] - blo[1]), 0.5 * (bhi[2] - blo[2]), Rg)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_in_group(i, Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id, norm, T,
-                    mass_weighted, H_min, tol, max_iter, buf_r, buf_m):
+                    mass_weighted, H_min, tol, max_iter, buf_r, buf_m, sel):
     """Solve particle i from its group's leaves, growing its ball up to the group radius Rg.
 
     Returns (done, H, rho, ngb, iterations, converged, at_h_min, stalled, R, g(R)); when ``done``
@@ -374,7 +419,7 @@ def _solve_in_group(i, Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz,
     gR = 0.0
     for _ in range(MAX_GATHERS):
         count = _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R * R, periodic, box,
-                                  buf_r, buf_m)
+                                  buf_r, buf_m, sel)
         gR, dgR = kernel_sum(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted)
         if mass_weighted:
             gR /= m_i
@@ -393,46 +438,47 @@ def _solve_in_group(i, Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz,
     return False, 0.0, 0.0, 0.0, 0, False, False, False, R, gR
 
 
-@njit(cache=True)
-def _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled,
-           out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
+@njit(cache=True, nogil=True)
+def _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled, out_H, out_rho, out_ngb, out_iter, out_flags):
     """Write one particle's solution into the output arrays at slot t."""
     out_H[t] = H
     out_rho[t] = rho
     out_ngb[t] = ngb
     out_iter[t] = iters
-    out_conv[t] = conv
-    out_hmin[t] = at_min
-    out_hmax[t] = at_max
-    out_stalled[t] = stalled
+    out_flags[t] = (CONVERGED if conv else 0) | (AT_H_MIN if at_min else 0) | (AT_H_MAX if at_max else 0) \
+        | (STALLED if stalled else 0)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, left, lo, hi, periodic, box,
                  kernel_id, norm, T, mass_weighted, H_min, H_max, H_guess, tol, max_iter, trust, cap_r, half_box,
-                 out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled):
-    """One group of :func:`solve_groups` (out of the parallel loop: parfor lowering of a large body is slow).
+                 out_H, out_rho, out_ngb, out_iter, out_flags, lbox, lrange, buf_r, buf_m, sel, todo, r_need):
+    """One group of :func:`solve_groups`.
 
     Up to GROUP_ATTEMPTS walks list the leaves around the group's box (radius grown for the
     particles whose root lay beyond it); what is left is solved with the particle's own gathers.
+    The work arrays (leaf lists, candidate buffers, the group's pending list) come from the
+    caller and go back to it, grown if this group needed more.
     """
     a = group_start[g]
     b = group_start[g + 1]
     est = group_guess[g]
     cx, cy, cz, wx, wy, wz, Rg = _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r)
     half_diag = math.sqrt(wx * wx + wy * wy + wz * wz)
-    todo = np.arange(a, b)
     ntodo = b - a
-    r_need = np.zeros(b - a)
-    lbox = np.empty((FIRST_LEAVES, 9))
-    lrange = np.empty((FIRST_LEAVES, 3), np.int64)
-    buf_r = np.empty(FIRST_CAPACITY)
-    buf_m = np.empty(FIRST_CAPACITY)
+    if todo.shape[0] < ntodo:
+        todo = np.empty(2 * ntodo, np.int64)
+        r_need = np.empty(2 * ntodo)
+    for idx in range(ntodo):
+        todo[idx] = a + idx
+        r_need[idx] = 0.0
     for attempt in range(GROUP_ATTEMPTS):
         if periodic and half_diag + Rg >= 0.9 * half_box:
             break  # too close to half the box for a shared minimum image: solve alone
         nl, total, lbox, lrange = gather_leaves_growing(cx, cy, cz, wx, wy, wz, Rg, start, end, left, lo, hi,
                                                         periodic, box, lbox, lrange)
+        if sel.shape[0] < nl:
+            sel = np.empty(lbox.shape[0], np.int64)
         if buf_r.shape[0] < total:
             buf_r = np.empty(2 * total)
             buf_m = np.empty(2 * total)
@@ -440,17 +486,19 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
         H_prev = -1.0
         for idx in range(ntodo):
             t = todo[idx]
-            given = _trusted(H_guess[t], est, trust) if attempt == 0 else 0.0
+            given = _trusted(_guess_of(H_guess, t), est, trust) if attempt == 0 else 0.0
             if attempt > 0:
                 Hg = r_need[t - a] / BALL_MARGIN
             else:
                 Hg = given if given > 0.0 else (H_prev if H_prev > 0.0 else est)
             done, H, rho, ngb, iters, conv, at_min, stalled, R, gR = _solve_in_group(
-                targets[t], Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id,
-                norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m)
+                _slot(targets, t), Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id,
+                norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m, sel)
             if done:
-                _store(t, H, rho, ngb, iters, conv, at_min, False, stalled,
-                       out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled)
+                # ``at_min and not at_min``: False typed as a plain bool, not as a literal, so that
+                # numba compiles one version of the helper for both call sites
+                _store(t, H, rho, ngb, iters, conv, at_min, at_min and not at_min, stalled, out_H, out_rho, out_ngb,
+                       out_iter, out_flags)
                 H_prev = H
             else:
                 r_need[t - a] = min(_grow(R, gR, T), cap_r)
@@ -463,28 +511,24 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
         for idx in range(ntodo):
             Rg = max(Rg, r_need[todo[idx] - a])
     if ntodo == 0:
-        return
+        return lbox, lrange, buf_r, buf_m, sel, todo, r_need
     # whatever is left: each particle with its own gathers
-    gx = np.empty(FIRST_CAPACITY)
-    gy = np.empty(FIRST_CAPACITY)
-    gz = np.empty(FIRST_CAPACITY)
-    gm = np.empty(FIRST_CAPACITY)
     for idx in range(ntodo):
         t = todo[idx]
         if r_need[t - a] > 0.0:
             Hg = r_need[t - a] / BALL_MARGIN
         else:
-            hg = _trusted(H_guess[t], est, trust)
+            hg = _trusted(_guess_of(H_guess, t), est, trust)
             Hg = hg if hg > 0.0 else est
         R = min(max(BALL_MARGIN * Hg, H_min), cap_r)
-        H, rho, ngb, iters, conv, at_min, at_max, stalled, gx, gy, gz, gm, buf_r, buf_m = _solve_alone(
-            targets[t], Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
-            mass_weighted, H_min, H_max, cap_r, tol, max_iter, gx, gy, gz, gm, buf_r, buf_m)
-        _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled,
-               out_H, out_rho, out_ngb, out_iter, out_conv, out_hmin, out_hmax, out_stalled)
+        H, rho, ngb, iters, conv, at_min, at_max, stalled, lbox, lrange, buf_r, buf_m, sel = _solve_alone(
+            _slot(targets, t), Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
+            mass_weighted, H_min, H_max, cap_r, tol, max_iter, lbox, lrange, buf_r, buf_m, sel)
+        _store(t, H, rho, ngb, iters, conv, at_min, at_max, stalled, out_H, out_rho, out_ngb, out_iter, out_flags)
+    return lbox, lrange, buf_r, buf_m, sel, todo, r_need
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def group_guesses(start, end, left, lo, hi, n_ngb):
     """Starting support of every node: from the smallest ancestor (or itself) of >= 16 particles.
 

@@ -8,7 +8,7 @@ what an audit says while it runs, :mod:`snapcheck.pipeline.progress` (:class:`Pr
 """
 
 from ..options import AuditOptions
-from ..report.runs import same_resolution
+from ..stages.series import same_resolution
 from .audit import STAGES, Clock, audit, finish, open_all
 from .in_memory import run_in_memory
 from .progress import LogProgress, Progress, TerminalProgress

@@ -16,6 +16,7 @@ from ..sph import recompute_density
 from ..stages import GasArrays, RunResult, read_gas, recompute
 from ..stages.density import density_notes, density_solve, stage_notes
 from ..stages.gas import chunk_partials
+from ..stages.haloes import chunk_halo_partials, gas_labels
 
 __all__ = ["run_in_memory"]
 
@@ -39,6 +40,9 @@ def run_in_memory(snap, info, options, *, clock) -> RunResult:
         dens, dres = _recompute_keeping_h(snap, gas, info, options)
     clock.done("density")
     partials = chunk_partials(info, gas, dens, options.condition_ii)
+    cat = options.halo_catalogue
+    haloes = None if cat is None else chunk_halo_partials(info, gas, dens, gas_labels(snap, cat), len(cat),
+                                                          options.condition_ii)
     if options.particles_dir is not None:  # the per-particle files, as one chunk of every row
         files = ParticleFiles(snap, options.particles_dir)
         rows = Rows.every(snap.gas.counts_per_file).file_rows()
@@ -51,7 +55,7 @@ def run_in_memory(snap, info, options, *, clock) -> RunResult:
     clock.done("zones")
     arrays = GasArrays(gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min)
     notes = (*density_notes(snap), *stage_notes(options.quick, partials.nonconverged_count))
-    return RunResult(info=info, partials=partials, notes=notes, arrays=arrays)
+    return RunResult(info=info, partials=partials, notes=notes, arrays=arrays, haloes=haloes)
 
 
 def _recompute_keeping_h(snap, gas, info, options):

@@ -17,8 +17,9 @@ import pandas as pd
 from .. import __version__
 from ..report import write_report
 from ..report.figures import make_figures
-from ..report.runs import one_run
 from ..stages import ClumpResult, FigureData, GasArrays, GasPartials, Recommendations, SnapshotInfo, Verdict
+from ..stages.haloes import HaloResult
+from ..stages.series import group_series
 from ..stages.text import finite_or_none, jsonable, log_or_none, overall_source
 
 __all__ = ["SnapshotAudit", "AuditResult"]
@@ -60,6 +61,13 @@ class SnapshotAudit:
     engine : dict
         How the gas stages ran (summary.json "engine"): ``engine`` ("in-memory", "serial" or
         "dask"), ``chunks``, ``workers``, ``region`` (None: the whole snapshot), ``density_tolerance``.
+    haloes : HaloResult or None
+        Stage "haloes": the per-halo table, totals and rankings (None: no halo catalogue).
+    mode, mode_reason : str
+        "galaxy" or "box" (:mod:`snapcheck.stages.mode`) and why.
+    run : dict
+        The run key of the output (:func:`snapcheck.stages.series.run_identity`): which run it
+        belongs to, its scale factor, redshift and time.
     """
 
     info: SnapshotInfo
@@ -74,11 +82,24 @@ class SnapshotAudit:
     notes: tuple = ()
     timings: dict = field(default_factory=dict)
     engine: dict = field(default_factory=lambda: {"engine": "in-memory", "chunks": 1, "workers": 1, "region": None})
+    haloes: HaloResult | None = field(default=None, repr=False)
+    mode: str = "galaxy"
+    mode_reason: str = ""
+    run: dict = field(default_factory=dict, repr=False)
 
     @property
     def name(self) -> str:
         """The snapshot's file name without its directory (the report's label)."""
         return self.info.name
+
+    @property
+    def scale_factor(self) -> float:
+        """Scale factor a of the output (1 when not cosmological)."""
+        if self.run:
+            return float(self.run.get("scale_factor", 1.0))
+        z = self.info.redshift
+        return 1.0 / (1.0 + z) if z is not None else 1.0
+
 
     @property
     def region(self) -> str | None:
@@ -98,6 +119,7 @@ class SnapshotAudit:
         return {
             "snapshot": info.filename, "name": info.name, "code": info.code,
             "time_Myr": finite_or_none(info.time_Myr), "redshift": finite_or_none(info.redshift),
+            "scale_factor": float(self.scale_factor),
             "resolution": self._resolution_entry(),
             "gas": self._gas_entry(),
             "runaway_zone": {
@@ -114,7 +136,9 @@ class SnapshotAudit:
             "recommendations": self._recommendations_entry(),
             "verdict": self.verdict.sentence, "status": self.verdict.status,
             "undetermined_reasons": list(self.verdict.reasons), "flagged": bool(self.verdict.flagged),
-            "centre_pc": None if centre is None else [float(c) for c in centre],
+            "mode": {"mode": self.mode, "reason": self.mode_reason},
+            "haloes": None if self.haloes is None else self.haloes.summary(),
+            "centre_pc": None if centre is None or self.mode == "box" else [float(c) for c in centre],
             "notes": [str(n) for n in self.notes],
             "timings_s": {k: round(float(v), 4) for k, v in self.timings.items()},
             "engine": {k: jsonable(v) for k, v in self.engine.items()},
@@ -193,9 +217,9 @@ class AuditResult:
     figures : dict of matplotlib.figure.Figure
         The report's figures, drawn on first access by :mod:`snapcheck.report.figures`.
     same_run : bool
-        Whether the snapshots look like outputs of one run (:func:`one_run`: same code, same
-        resolution parameters, or for a cosmological run the same particle mass and h_min_ratio;
-        distinct times): the report then adds a time series.
+        Whether the snapshots are the outputs of one run (:func:`snapcheck.stages.series.group_series`:
+        one simulation's identity, particle mass and softening/h_min rules; distinct times): the
+        report then adds a time series.
     """
 
     def __init__(self, snapshots: Sequence[SnapshotAudit], *, settings: dict | None = None):
@@ -216,15 +240,19 @@ class AuditResult:
         return f"In the region {', '.join(regions)} only: {sentence}" if regions else sentence
 
     @property
+    def series(self) -> list:
+        """The runs among the snapshots (:func:`snapcheck.stages.series.group_series`), each a Series in time order."""
+        return group_series(self.snapshots)
+
+    @property
     def same_run(self) -> bool:
         """True when the snapshots are several outputs of one run (see the class docstring)."""
         if len(self.snapshots) < 2:
             return False
-        first = self.snapshots[0]
         times = [s.info.time_Myr for s in self.snapshots]
         if any(t is None for t in times) or len(set(times)) != len(times):
             return False
-        return all(s.gas.count > 0 and one_run(s, first) for s in self.snapshots[1:])
+        return len(self.series) == 1 and all(s.gas.count > 0 for s in self.snapshots)
 
     @property
     def summary(self) -> dict:
@@ -237,21 +265,30 @@ class AuditResult:
             "flagged": any(s.verdict.flagged for s in self.snapshots),
             "undetermined": verdict.undetermined,
             "same_run": self.same_run,
+            "series": [x.summary(self.snapshots) for x in self.series if len(x.indices) > 1],
             "settings": {k: jsonable(v) for k, v in self.settings.items()},
             "snapshots": [s.summary() for s in self.snapshots],
         }
 
     @property
     def tables(self) -> dict:
-        """The report's tables as DataFrames: ``snapshots``, ``zones``, ``clumps``."""
+        """The report's tables as DataFrames: ``snapshots``, ``zones``, ``clumps``, ``haloes`` (each with z and a), ``series``."""
         rows = [_table_row(s) for s in self.snapshots]
-        zones = [z.assign(snapshot=s.name)[["snapshot", *z.columns]] for s in self.snapshots
-                 for z in [s.gas.zone_table()]]
-        clumps = [c.assign(snapshot=s.name)[["snapshot", *c.columns]] for s in self.snapshots for c in [s.clumps.table]]
+
+        def tagged(s, t):
+            return t.assign(snapshot=s.name, redshift=s.redshift, scale_factor=s.scale_factor)[
+                ["snapshot", "redshift", "scale_factor", *[c for c in t.columns if c not in ("redshift", "scale_factor")]]]
+
+        zones = [tagged(s, s.gas.zone_table()) for s in self.snapshots]
+        clumps = [tagged(s, s.clumps.table) for s in self.snapshots]
+        haloes = [tagged(s, s.haloes.table) for s in self.snapshots if s.haloes is not None]
+        series = [x.table(self.snapshots).assign(series=k) for k, x in enumerate(self.series) if len(x.indices) > 1]
         return {
             "snapshots": pd.DataFrame(rows),
             "zones": pd.concat(zones, ignore_index=True) if zones else pd.DataFrame(),
             "clumps": pd.concat(clumps, ignore_index=True) if clumps else pd.DataFrame(),
+            "haloes": pd.concat(haloes, ignore_index=True) if haloes else pd.DataFrame(),
+            "series": pd.concat(series, ignore_index=True) if series else pd.DataFrame(),
         }
 
     # --- drawing and writing (delegated to snapcheck.report) ---------------------------------
@@ -291,7 +328,8 @@ def _table_row(s: SnapshotAudit) -> dict:
     ratio = s.gas.ratio.summary()
     hi, user = s.recommendations.at_highest_recomputed, s.recommendations.at_n_sim_max
     return {
-        "snapshot": s.name, "code": s.info.code, "time_Myr": s.info.time_Myr,
+        "snapshot": s.name, "code": s.info.code, "time_Myr": s.info.time_Myr, "redshift": s.info.redshift,
+        "scale_factor": s.scale_factor, "mode": s.mode,
         "particle_mass_Msun": res.get("particle_mass_Msun"), "softening_pc": res.get("softening_pc"),
         "h_min_pc": res.get("h_min_pc"), "n_H_hmin_cm3": s.nH_hmin_cm3,
         "fraction_at_h_min": s.gas.fraction_at_h_min_mass,

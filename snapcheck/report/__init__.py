@@ -66,7 +66,7 @@ def report_files(result) -> dict:
     """Every file of the report of ``result``: ``{path relative to the report directory: bytes or str}``.
 
     ``figures/<stem>.png`` and ``.pdf`` for every figure, summary.json, clumps.csv, zones.csv,
-    snapshots.csv and index.html (which embeds the PNGs and links both files of each figure).
+    snapshots.csv, haloes.csv (with a halo catalogue), series.csv (outputs of one run) and index.html (which embeds the PNGs and links both files of each figure).
     """
     drawn = render_figures(result)
     stems = {key: figure_stem(result, key) for key in drawn["png"]}
@@ -75,6 +75,10 @@ def report_files(result) -> dict:
     files["clumps.csv"] = _csv.clumps_csv(result)
     files["zones.csv"] = _csv.zones_csv(result)
     files["snapshots.csv"] = _csv.snapshots_csv(result)
+    tables = result.tables
+    for name, key, text in (("haloes.csv", "haloes", _csv.haloes_csv), ("series.csv", "series", _csv.series_csv)):
+        if tables.get(key) is not None and len(tables[key]):  # a halo catalogue; outputs of one run
+            files[name] = text(result)
     files["index.html"] = render_html(result, drawn["png"], stems)
     return files
 

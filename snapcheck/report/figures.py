@@ -30,8 +30,10 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm, Normalize
 from matplotlib.figure import Figure
 
+from ..stages.series import group_series
 from ..units import format_number
 from .criteria_plane import draw_criteria_plane
+from .haloes import draws_map, halo_figures, title_when
 from .layout import DPI, TITLE_PT, Layout
 from .panels import (
     MAP_BINS,
@@ -50,7 +52,6 @@ from .panels import (
     plot_star_map,
     run_series_panels,
 )
-from .runs import one_run
 
 __all__ = ["ColourScales", "colour_scales", "make_figures", "group_runs", "run_series", "h_min_scan",
            "comparison_snapshots", "map_radius", "map_image", "has_stars", "has_zone_gas", "COMPARISON_COLUMNS",
@@ -229,26 +230,14 @@ def colour_scales(snapshots) -> ColourScales:
 
 
 def group_runs(snapshots) -> list:
-    """Group snapshots into runs: outputs of one run (:func:`snapcheck.report.runs.one_run`).
-
-    The same code and resolution (m_B, epsilon, h_min), or for a cosmological run the same m_B
-    and h_min_ratio, at distinct times.
+    """Group snapshots into runs (:func:`snapcheck.stages.series.group_series`: one simulation's outputs).
 
     Returns
     -------
     list of list of int
         Indices into ``snapshots``, each run's in time order, runs in order of first appearance.
     """
-    runs = []
-    for i, s in enumerate(snapshots):
-        for run in runs:
-            if all(one_run(s, snapshots[j]) for j in run):
-                run.append(i)
-                break
-        else:
-            runs.append([i])
-    return [sorted(r, key=lambda j: (snapshots[j].info.time_Myr is None, snapshots[j].info.time_Myr or 0.0))
-            for r in runs]
+    return [list(series.indices) for series in group_series(snapshots)]
 
 
 def _clump_mass(s) -> float:
@@ -368,6 +357,7 @@ def make_figures(result) -> dict:
     for i, s in enumerate(snaps):
         figs.update(_snapshot_figures(i, s, scales))
     figs.update(_run_figures(snaps, scales))
+    figs.update(halo_figures(result))  # haloes (zone fraction against halo mass) and runs against redshift
     for fig in figs.values():  # the Agg canvas (no display): drawn and measured the same everywhere
         if not isinstance(fig.canvas, FigureCanvasAgg):
             FigureCanvasAgg(fig)
@@ -386,7 +376,7 @@ def _phase_figure(s, kind, scales) -> Figure:
                               norm=scales.phase_norm, zone_nH_min_cm3=s.figure_data.zone_nH_min_cm3,
                               zone_boundary=s.figure_data.zone_boundary,
                               zone_mass_Msun=s.gas.zone_mass_Msun(kind), jeans_lines=s.figure_data.jeans_lines,
-                              nH_hmin_cm3=s.nH_hmin_cm3, title=f"{s.name}: {kind} densities",
+                              nH_hmin_cm3=s.nH_hmin_cm3, title=f"{s.name}{title_when(s)}: {kind} densities",
                               density_label="n_H" if kind == "stored" else "n_H,recomputed", beyond_Msun=beyond,
                               total_Msun=s.gas.mass_Msun, legend=False)
     lay.fig.colorbar(im, cax=lay.caxes[0], label="log gas mass per pixel [M$_\\odot$]")
@@ -399,7 +389,7 @@ def _cumulative_figure(s, scales) -> Figure:
     ax = lay.axes[0]
     curves = s.gas.cumulative_curves()
     plot_cumulative(ax, {"stored": curves["stored"], "recomputed": curves["recomputed"]}, nH_hmin_cm3=s.nH_hmin_cm3,
-                    log_nH_range=scales.log_nH_range, title=f"{s.name}: cumulative mass fraction", legend=False)
+                    log_nH_range=scales.log_nH_range, title=f"{s.name}{title_when(s)}: cumulative mass fraction", legend=False)
     lay.legend(_handles(ax))
     return lay.fig
 
@@ -432,7 +422,7 @@ def _star_figure(s, scales) -> Figure:
     im = plot_star_map(ax, sm["x_pc"], sm["y_pc"], sm["masses_Msun"], radius_pc=scales.map_radius_pc,
                        norm=scales.map_norm, clump_x_pc=sm["clump_x_pc"], clump_y_pc=sm["clump_y_pc"],
                        clump_massive=sm["clump_massive"], clump_inside=sm.get("clump_inside"),
-                       clump_distance_pc=sm.get("clump_distance_pc"), title=f"{s.name}\n{_which_stars(sm)}",
+                       clump_distance_pc=sm.get("clump_distance_pc"), title=f"{s.name}{title_when(s)}\n{_which_stars(sm)}",
                        projection=_short_projection(sm), image=map_image(sm, scales.map_radius_pc), legend=False,
                        marks=marks)
     lay.fig.colorbar(im, cax=lay.caxes[0], label="stellar surface density [M$_\\odot$ pc$^{-2}$]", extend="min")
@@ -473,7 +463,7 @@ def _snapshot_figures(i: int, s, scales) -> dict:
     """Phase diagrams, cumulative mass fraction, maps and criteria plane of snapshot ``i``."""
     figs = {f"{i}_phase_{kind}": _phase_figure(s, kind, scales) for kind in ("stored", "recomputed")}
     figs[f"{i}_cumulative"] = _cumulative_figure(s, scales)
-    if has_stars(s) and scales.map_norm is not None:
+    if has_stars(s) and scales.map_norm is not None and draws_map(s):
         figs[f"{i}_stars"] = _star_figure(s, scales)
     if has_zone_gas(s) and scales.zone_norm is not None:
         figs[f"{i}_zone_gas"] = _zone_figure(s, scales)

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..units import format_number
 from .figures import comparison_snapshots, group_runs, h_min_scan, has_stars
+from .haloes import clump_location, halo_section, series_section
 from .layout import CSS_PX_PER_INCH, DPI
 
 __all__ = ["render_html", "display_width_px"]
@@ -229,6 +230,8 @@ _SCAN_CAPTION = (
 
 
 def _no_map_reason(sa) -> str:
+    if sa.mode == "box" and sa.clumps.n_stars:
+        return "box mode: no face-on map of a volume larger than the 50 kpc map; the stars per halo are in the halo table"
     notes = " ".join(str(n) for n in sa.notes)
     if "no star particles" in notes or not sa.clumps.n_stars:
         return "the snapshot has no star particles"
@@ -361,7 +364,8 @@ def _comparison_section(result, snaps: list, pngs: dict, files: dict) -> list:
                      _n(s["resolution"]["h_min_pc"]), _n(s["gas"]["n_H_hmin_cm3"]), _n(s["gas"]["fraction_at_h_min"]),
                      _n(rz["log_mass_stored"], 4), _n(rz["log_mass_recomputed"], 4),
                      _n(s["density_ratio"]["median"]), _n(s["density_ratio"]["p99"]),
-                     Cell(f'{cl["count"]} / {cl["count_outside_centre"]} / {cl["count_massive"]}', cl["count"]),
+                     Cell(f'{cl["count"]} / {"-" if cl["count_outside_centre"] is None else cl["count_outside_centre"]} / '
+                          f'{cl["count_massive"]}', cl["count"]),
                      _recommendation_cell(sa), Cell(_e(s["status"]), None)])
     parts = ['<h2 id="comparison">Comparison</h2>',
              _table(rows, ["snapshot", "t [Myr]", "m_B [Msun]", "epsilon [pc]", "h_min [pc]",
@@ -424,7 +428,7 @@ def _clump_section(i: int, cl: dict, table) -> list:
     """The clump counts and the first 30 rows of the clump catalogue ``table`` (a DataFrame)."""
     parts = [f'<h3 id="snap{i}-clumps">Stellar clumps</h3>',
              f'<p>{cl["count"]} clumps (FoF on stars, linking length {_num(cl["linking_length_pc"])} pc, '
-             f'at least {cl["min_members"]} members), {cl["count_outside_centre"]} outside the inner 3 kpc, '
+             f'at least {cl["min_members"]} members), {_e(clump_location(cl))}, '
              f'{cl["count_massive"]} above 1e8 Msun.</p>']
     if len(table):
         cols = [c for c in _CLUMP_COLUMNS if c[0] in table.columns]
@@ -516,7 +520,8 @@ def _snapshot_section(i: int, s: dict, sa, pngs: dict, several: bool, files: dic
     """Everything about snapshot ``i``: its summary dict ``s`` and its ``SnapshotAudit`` ``sa``."""
     parts = [f'<h2 id="snap{i}">{_e(s["name"])}</h2>',
              f'<p class="meta">{_e(s["snapshot"])}: {_e(s["code"])}, t = {_num(s["time_Myr"], 5)} Myr'
-             + (f', z = {_num(s["redshift"], 4)}' if s["redshift"] is not None else "")
+             + (f', z = {_num(s["redshift"], 4)} (a = {_num(s.get("scale_factor"), 4)})' if s["redshift"] is not None
+                else "")
              + (f'; region {_e(sa.region)}' if sa.region else "") + "</p>"]
     if several:
         parts.append(f'<div class="verdict {_verdict_class(s["status"])}">{_e(s["verdict"])}</div>')
@@ -525,6 +530,7 @@ def _snapshot_section(i: int, s: dict, sa, pngs: dict, several: bool, files: dic
                         sortable=False))
     parts += _gas_tables(i, s)
     parts += _clump_section(i, s["clumps"], sa.clumps.table)
+    parts += halo_section(i, sa, pngs)  # the mode and, with a catalogue, the most affected haloes
     parts += _advice_section(i, s, sa)
     parts += _figure_section(i, s, sa, pngs, files)
     return parts
@@ -554,10 +560,12 @@ def render_html(result, pngs: dict, files: dict | None = None) -> str:
     parts.append(_toc(summary, result, pngs, several))
     if several:
         parts += _comparison_section(result, snaps, pngs, files)
+    parts += series_section(result, pngs)  # outputs of one run, against redshift or time
     for i, (s, sa) in enumerate(zip(snaps, result.snapshots, strict=True)):
         parts += _snapshot_section(i, s, sa, pngs, several, files)
     parts.append('<h2 id="files">Files</h2><p>summary.json (every number; schema in '
-                 "snapcheck/report/summary_schema.json), clumps.csv, zones.csv, snapshots.csv, and figures/ (each "
+                 "snapcheck/report/summary_schema.json), clumps.csv, zones.csv, snapshots.csv, haloes.csv (with a halo "
+                 "catalogue), series.csv (outputs of one run) and figures/ (each "
                  "figure as PNG and as PDF) are next to this page.</p>")
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"

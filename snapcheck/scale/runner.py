@@ -24,6 +24,8 @@ so every number after the gas partials is computed by the same code.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import time
 from functools import cache, partial
 
@@ -38,6 +40,7 @@ from ..stages.clumps import CLUMP_STAR_COLUMNS, has_birth_times, stars_or_none
 from ..stages.density import density_notes, density_solve, stage_notes
 from ..stages.figure_data import empty_star_map
 from ..stages.gas import chunk_partials
+from ..stages.haloes import HaloGasPartials, HaloStarPartials, chunk_halo_partials, halo_star_partials, quantum_of
 from ..units import DEFAULT_MEMORY_BUDGET, DEFAULT_WORKER_MEMORY, at_h_min_mask, parse_memory
 from .cells import read_arrays
 from .checkpoint import (
@@ -62,7 +65,7 @@ from .plan import plan_chunks, region_chunks
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
 __all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
-           "StarStage", "warm_driver", "open_store"]
+           "StarStage", "warm_driver", "open_store", "chunked_halo_stars", "where_gas"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -94,13 +97,17 @@ def _at_h_min(h_min_pc: float, stored_h_pc):
 
 
 def gas_chunk(plan, info, options, threads, chunk, rows_to=None):
-    """Stages read, density and zones for the owned gas of one chunk -> (GasPartials, stats dict).
+    """Stages read, density, zones and haloes for the owned gas of one chunk -> (GasPartials, stats dict, HaloGasPartials or None).
 
     Owned particles outside ``options.region`` are dropped after the solve (their neighbours are
     the whole snapshot's). Quick mode solves only the particles at h_min; the others keep their
     stored n_H, as in memory. ``rows_to``: (directory, record name): also write the chunk's
-    per-particle audit rows there (:mod:`snapcheck.scale.particles`).
+    per-particle audit rows there (:mod:`snapcheck.scale.particles`). With a halo catalogue
+    (``options.halo_catalogue``) the owned rows are labelled by halo as in memory
+    (:meth:`snapcheck.io.haloes.HaloCatalogue.labels`).
     """
+    cat = options.halo_catalogue
+    no_haloes = None if cat is None else HaloGasPartials.empty(len(cat), quantum_of(info))
     t0 = time.perf_counter()
     select = partial(_at_h_min, info.h_min_pc) if options.quick else None
     d = solve_chunk(plan, chunk, h_min=options.h_min_recompute_pc, workers=threads,
@@ -111,27 +118,32 @@ def gas_chunk(plan, info, options, threads, chunk, rows_to=None):
         if rows_to is not None:
             save_rows(rows_to[0], rows_to[1], np.zeros((0, 2), np.int64), {})
         stats["zones_s"] = time.perf_counter() - t1
-        return GasPartials.empty(), stats
-    keep = None
-    if options.region is not None:
+        return GasPartials.empty(), stats, no_haloes
+    keep, x = None, None
+    if options.region is not None or (cat is not None and cat.membership == "aperture"):
         x = read_arrays(plan.snapshot, "gas", ["coordinates"], owned_rows(plan, chunk, "gas"))["coordinates"]
+    if options.region is not None:
         keep = options.region.contains(x, plan.box)
         stats["owned"] = int(keep.sum())
         if not keep.any():
             if rows_to is not None:
                 save_rows(rows_to[0], rows_to[1], np.zeros((0, 2), np.int64), {})
             stats["zones_s"] = time.perf_counter() - t1
-            return GasPartials.empty(), stats
+            return GasPartials.empty(), stats, no_haloes
     sel = slice(None) if keep is None else keep
     read = {"masses": unyt.unyt_array(d.masses[sel], "Msun"), "smoothing_lengths": unyt.unyt_array(d.stored_h[sel], "pc")}
     gas = read_gas(owned_set(plan, chunk, "gas", keep, read), info.h_min_pc, filename=info.filename)
     recomputed = None if select is None else select(d.stored_h)[sel]
     dens = density_solve(gas, d.densities[sel], d.converged[sel], recomputed, X_H=info.X_H, quick=options.quick)
     part = chunk_partials(info, gas, dens, options.condition_ii)
+    haloes = no_haloes
+    if cat is not None:
+        labels = cat.labels(plan.snapshot, "gas", owned_rows(plan, chunk, "gas"), coordinates_pc=x)[sel]
+        haloes = chunk_halo_partials(info, gas, dens, labels, len(cat), options.condition_ii)
     if rows_to is not None:
         _save_rows(plan, chunk, info, options, gas, dens, d, sel, rows_to)
     stats["zones_s"] = time.perf_counter() - t1
-    return part, stats
+    return part, stats, haloes
 
 
 def _save_rows(plan, chunk, info, options, gas, dens, d, sel, rows_to) -> None:
@@ -177,9 +189,12 @@ def _gas_record(store, plan, info, options, threads, rows, chunk) -> bytes:
     ``rows``: the snapshot's :class:`~snapcheck.scale.particles.ParticleFiles` (per-particle rows), or None.
     """
     rows_to = None if rows is None else (rows.pieces, rows.name(chunk.index))
-    part, stats = gas_chunk(plan, info, options, threads, chunk, rows_to)
+    part, stats, haloes = gas_chunk(plan, info, options, threads, chunk, rows_to)
     arrays, meta = pack_partials(part)
     meta["stats"] = stats
+    meta["haloes"] = halo_digest(options.halo_catalogue)
+    if haloes is not None:  # the per-halo partials travel (and are checkpointed) in the same record
+        arrays.update(haloes.to_arrays())
     if store is not None:
         return store.save("gas", plan, chunk, arrays, meta)
     return record_bytes(arrays, meta)
@@ -214,6 +229,8 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
     done = _resumed(store, "gas", plan, plan.chunks)
     if rows is not None:
         done = {i: r for i, r in done.items() if rows.has(i)}
+    haloes_now = halo_digest(options.halo_catalogue)  # a record of another catalogue (or none) is computed again
+    done = {i: r for i, r in done.items() if r[1].get("haloes") == haloes_now}
     todo = [c for c in plan.chunks if c.index not in done]
 
     def on_driver():  # the driver idles while the workers solve; once they have their tasks (a thread
@@ -229,10 +246,14 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
     for c, data in zip(todo, out, strict=True):
         records[c.index] = parse_record(data)
     total, stats = GasPartials.empty(), []
+    cat = options.halo_catalogue
+    halo_total = None if cat is None else HaloGasPartials.empty(len(cat), quantum_of(info))
     for index in sorted(records):  # any order gives the same numbers (exact masses); this one is fixed anyway
         arrays, meta = records.pop(index)
         total = total + unpack_partials(arrays, meta)
         stats.append(meta["stats"])
+        if halo_total is not None:
+            halo_total = halo_total + HaloGasPartials.from_arrays(arrays)
     run = {"engine": "dask" if engine.distributed else "serial", "engine_description": engine.describe(),
            "chunks": len(plan.chunks), "workers": engine.n_workers,
            "cell_source": plan.table.source, "memory_limit_bytes": int(plan.memory_limit),
@@ -242,7 +263,22 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
            "chunk_density_s": float(sum(s["density_s"] for s in stats)),
            "chunk_zones_s": float(sum(s["zones_s"] for s in stats)),
            "chunks_resumed": len(done), "chunks_computed": len(todo)}
-    return total, run
+    return total, run, halo_total
+
+
+def halo_digest(catalogue) -> str | None:
+    """What identifies the halo catalogue a gas record's per-halo partials belong to (None: no catalogue)."""
+    if catalogue is None:
+        return None
+    files = []
+    for f in catalogue.files + tuple(catalogue.member_files):
+        try:
+            st = os.stat(f)
+            files.append(f"{os.path.abspath(f)}:{st.st_size}:{st.st_mtime_ns}")
+        except OSError:
+            files.append(os.path.abspath(f))
+    return hashlib.sha256("|".join([catalogue.kind, catalogue.level, catalogue.membership, str(len(catalogue)),
+                                    *files]).encode()).hexdigest()
 
 
 # ----------------------------------------------------------------------------------------------
@@ -465,13 +501,13 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     # the stage itself then runs while the workers solve the gas chunks
     plan = plan_audit(snap, options, engine, while_measuring=lambda _plan: warm_driver())
     clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
-    partials, run = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
-                                         while_waiting=lambda: star_stage.early(plan), store=store, rows=rows)
+    partials, run, haloes = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
+                                                 while_waiting=lambda: star_stage.early(plan), store=store, rows=rows)
     if rows is not None:
         rows.assemble([c.index for c in plan.chunks])
     if partials.count == 0:
-        raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}" if region else "")
-                            + "; the audit needs gas")
+        raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}{where_gas(snap)}"
+                                                                 if region else "") + "; the audit needs gas")
     clock.done("density")
     clock.timings["zones"] = 0.0
     clock.report("zones")
@@ -490,4 +526,49 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     clumps, star_map = star_stage.result(plan)
     engine_entry["star_stage"] = star_stage.how
     engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
-    return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map)
+    halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, plan, options,
+                                                                     engine)
+    return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map,
+                     haloes=haloes, halo_stars=halo_stars)
+
+
+def where_gas(snap) -> str:
+    """Where the gas is, for a region that holds none: the physical box at this output (and a, z)."""
+    box = snap.box_pc
+    if box is None:
+        return ""
+    side = ", ".join(f"{float(v) / 1e3:.6g}" for v in np.unique(box))
+    when = f" at z = {snap.redshift:.4g} (a = {snap.scale_factor:.4g})" if snap.redshift is not None else ""
+    hint = "; a comoving position needs a comoving unit (cMpc, ckpc, cMpc/h)" if snap.redshift is not None else ""
+    return f" (the particles fill the periodic box [0, {side}] kpc physical{when}{hint})"
+
+
+# ----------------------------------------------------------------------------------------------
+# the stars per halo
+def _halo_star_chunk(plan, info, options, clumps, chunk):
+    cat = options.halo_catalogue
+    e = quantum_of(info)
+    rows = owned_rows(plan, chunk, "stars")
+    if len(rows) == 0:
+        return HaloStarPartials.empty(len(cat), e)
+    got = read_arrays(plan.snapshot, "stars", ["coordinates", "masses"], rows)
+    x, m = got["coordinates"], got["masses"]
+    labels = cat.labels(plan.snapshot, "stars", rows, coordinates_pc=x)
+    if options.region is not None:
+        keep = options.region.contains(x, plan.box)
+        x, m, labels = x[keep], m[keep], labels[keep]
+    return halo_star_partials(labels, len(cat), m, x, clumps, plan.box, exponent=e)
+
+
+def chunked_halo_stars(snap, info, plan, options, engine, clumps) -> HaloStarPartials:
+    """The per-halo star partials as one pass over the star chunks, after the clump stage (its clumps' votes).
+
+    Per chunk: the owned stars (inside the region), their halo labels, masses and the stars within
+    each clump's extent (:func:`snapcheck.stages.haloes.halo_star_partials`); summed exactly, as in memory.
+    """
+    cat = options.halo_catalogue
+    if stars_or_none(snap) is None or "stars" not in plan.table.types:
+        return HaloStarPartials.empty(len(cat), quantum_of(info))
+    parts = engine.map(partial(_halo_star_chunk, plan, info, options, clumps), plan.chunks, progress=None,
+                       desc="haloes: star chunks")
+    return sum(parts, HaloStarPartials.empty(len(cat), quantum_of(info)))

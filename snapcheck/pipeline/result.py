@@ -276,7 +276,7 @@ class AuditResult:
         rows = [_table_row(s) for s in self.snapshots]
 
         def tagged(s, t):
-            return t.assign(snapshot=s.name, redshift=s.redshift, scale_factor=s.scale_factor)[
+            return t.assign(snapshot=s.name, redshift=s.info.redshift, scale_factor=s.scale_factor)[
                 ["snapshot", "redshift", "scale_factor", *[c for c in t.columns if c not in ("redshift", "scale_factor")]]]
 
         zones = [tagged(s, s.gas.zone_table()) for s in self.snapshots]

@@ -213,13 +213,20 @@ def _plain(v):
 
 
 def _key(s) -> dict:
-    """The run key of a SnapshotAudit: its own, or (an audit built without a snapshot) one of its physical values."""
+    """The run key of a SnapshotAudit: its own, or (an audit built without a snapshot) one from its resolution.
+
+    The latter compares the physical softening and h_min, or for a cosmological output the h_min
+    ratio (its physical values change with a).
+    """
     if getattr(s, "run", None):
         return s.run
     info = s.info
     res = info.resolution.to_dict()
     z = info.redshift
-    return {"code": info.code, "identity": {}, "rules": {}, "overridden": [], "particle_mass_is_median": False,
+    ratio = getattr(info.resolution, "h_min_ratio", None)
+    # a cosmological output's physical softening follows a; without the run's parameters its h_min ratio is the rule
+    rules = {"h_min_rule": ("h_min_ratio", float(ratio))} if z is not None and ratio is not None else {}
+    return {"code": info.code, "identity": {}, "rules": rules, "overridden": [], "particle_mass_is_median": False,
             "physical": {"softening_pc": res.get("softening_pc"), "h_min_pc": res.get("h_min_pc")},
             "particle_mass_Msun": res.get("particle_mass_Msun"), "scale_factor": 1.0 / (1.0 + z) if z is not None else 1.0,
             "redshift": z, "time_Myr": info.time_Myr, "switch_scale_factor": None}

@@ -128,7 +128,7 @@ def test_box_mode_has_no_galaxy_centre_and_says_why(fixture_file):
     assert any("floor of the default" in n for n in s.notes)
     g = snapcheck.audit(fixture_file("swift_cosmo/snap_0003/snap_0003.hdf5"), quick=True, mode="galaxy",
                         min_members=4).snapshots[0]
-    assert g.mode == "galaxy" and g.summary()["centre_pc"] is not None and g.min_members == 4
+    assert g.mode == "galaxy" and g.summary()["centre_pc"] is not None and g.clumps.min_members == 4
     assert not any("floor of the default" in n for n in g.notes)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import copy
 import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -40,8 +41,8 @@ def test_run_directory_lists_the_outputs_not_the_catalogues(fixtures_dir):
 
 def test_swift_outputs_are_one_run_against_redshift_though_their_physical_values_differ(swift_run):
     a, b = swift_run.snapshots
-    assert a.resolution["softening_pc"] == pytest.approx(1500.0, rel=1e-6)
-    assert b.resolution["softening_pc"] == pytest.approx(3000.0, rel=1e-6)
+    assert a.info.resolution.to_dict()["softening_pc"] == pytest.approx(1500.0, rel=1e-6)
+    assert b.info.resolution.to_dict()["softening_pc"] == pytest.approx(3000.0, rel=1e-6)
     assert not snapcheck.pipeline.same_resolution(a, b)  # the old rule would split them
     assert swift_run.same_run
     (series,) = swift_run.series
@@ -121,7 +122,7 @@ def test_non_cosmological_outputs_of_one_run_are_a_series_against_time(tmp_path)
 
     class Output:  # what group_series reads of a SnapshotAudit
         def __init__(self, key):
-            self.run, self.time_Myr = key, key["time_Myr"]
+            self.run, self.info = key, SimpleNamespace(time_Myr=key["time_Myr"])
 
     series = group_series([Output(k) for k in keys])
     assert [(x.indices, x.against, x.switch_redshift) for x in series] == [((1, 0), "time", None), ((2,), "time", None)]

@@ -132,6 +132,49 @@ def write_snapshot(outdir, n_total, base, gen_data):
     return path
 
 
+GALAXY_BOX = 100.0  # kpc, the periodic box of the single-galaxy case
+GALAXY_SOFTENING_PC = 200.0
+GALAXY_H_MIN_RATIO = 0.25
+
+
+def write_galaxy_box(outdir, n_gas, gen_data):
+    """The single galaxy in a box of issue 29: gen_data's clumpy galaxy (``n_gas`` gas, n_gas / 10 stars) at the
+    centre of a 100 kpc periodic box, 16^3 cells in 8 member files, softening 200 pc, h_min_ratio 0.25 (h_min
+    77.5 pc), stored h the SPH solve with that h_min."""
+    import unyt
+
+    from snapcheck.io.write import write_swift
+    from snapcheck.sph import density, get_kernel
+
+    path = os.path.join(outdir, f"galaxy_{int(n_gas)}", "snap_0000.hdf5")
+    if os.path.exists(path):
+        return path
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    sys.path.insert(0, os.path.dirname(gen_data))
+    import gen_data as g
+
+    gas = g.make_gas(int(n_gas), 2930 + int(n_gas))[0][:, :3] + 0.5 * GALAXY_BOX
+    stars = g.make_stars(int(n_gas) // 10, 2930 + 7 * (int(n_gas) // 10))[0][:, :3] + 0.5 * GALAXY_BOX
+    gas, stars = np.mod(gas, GALAXY_BOX), np.mod(stars, GALAXY_BOX)
+    h_min_pc = GALAXY_H_MIN_RATIO * 3 * GALAXY_SOFTENING_PC / get_kernel("wendland_c2").gamma_k
+    t = time.time()
+    h = density(unyt.unyt_array(gas, "kpc"), 1e5 * unyt.Msun, h_min=h_min_pc * unyt.pc,
+                boxsize=GALAXY_BOX * unyt.kpc).smoothing_lengths.to_value("kpc")
+    print(f"stored h of the galaxy in a box (h_min {h_min_pc:.1f} pc): {time.time() - t:.1f} s", file=sys.stderr)
+    ng, ns = len(gas), len(stars)
+    write_swift(path, boxsize=GALAXY_BOX * unyt.kpc, time=1000 * unyt.Myr,
+                gas={"coordinates": unyt.unyt_array(gas, "kpc"), "masses": unyt.unyt_array(np.full(ng, 1e5), "Msun"),
+                     "smoothing_lengths": unyt.unyt_array(h, "kpc"),
+                     "particle_ids": np.arange(ng, dtype=np.int64) + 1,
+                     "densities": unyt.unyt_array(1e5 * (1.2348 / h) ** 3, "Msun/kpc**3"),
+                     "internal_energies": unyt.unyt_array(np.full(ng, 0.01), "km**2/s**2")},
+                stars={"coordinates": unyt.unyt_array(stars, "kpc"),
+                       "masses": unyt.unyt_array(np.full(ns, 1e5), "Msun"),
+                       "particle_ids": np.arange(ns, dtype=np.int64) + ng + 1},
+                softening=GALAXY_SOFTENING_PC * unyt.pc, h_min_ratio=GALAXY_H_MIN_RATIO, cells=16, nfiles=8)
+    return path
+
+
 # ------------------------------------------------------------------------------------------------
 # one measurement per subprocess
 

@@ -82,6 +82,9 @@ class AuditOptions:
         At least this many chunks in a chunked run.
     dask : str or None
         How the Dask engine was given (``"local:2"``, a scheduler address), for summary.json.
+    max_readers : int or None
+        At most this many processes of a machine read the snapshot's files at once (chunked runs;
+        :func:`snapcheck.io.rows.limit_readers`); None: no limit.
     """
 
     h_min_recompute_pc: float = 0.0
@@ -99,12 +102,13 @@ class AuditOptions:
     region: Region | None = field(default=None, compare=False)
     min_chunks: int = 1
     dask: str | None = None
+    max_readers: int | None = None
 
     @classmethod
     def create(cls, *, h_min_recompute=0, linking_length=None, min_members=None, centre=None, workers=None,
                quick: bool = False, condition_ii: str = "fit", n_sim_max=None, density_tolerance=None,
                memory_limit=None, memory_scope: str = "audit", region=None, min_chunks: int = 1,
-               dask: str | None = None) -> AuditOptions:
+               dask: str | None = None, max_readers: int | None = None) -> AuditOptions:
         """Validate the keyword arguments of :func:`snapcheck.audit` and convert them to internal units.
 
         Raises
@@ -112,7 +116,8 @@ class AuditOptions:
         InvalidParameterError
             Naming the argument: a negative or non-length linking length, ``min_members`` below
             2, an unknown ``condition_ii`` or ``memory_scope``, a memory limit that is not an
-            amount of bytes, a region that is not a Region, dict or ``sphere=...`` text.
+            amount of bytes, a region that is not a Region, dict or ``sphere=...`` text, a
+            ``max_readers`` that is not a positive integer.
         """
         if condition_ii not in CONDITION_II:
             raise InvalidParameterError("condition_ii", condition_ii, f"must be one of {', '.join(CONDITION_II)}")
@@ -144,13 +149,17 @@ class AuditOptions:
             raise InvalidParameterError("density_tolerance", density_tolerance, "must be a number in (0, 1)")
         if isinstance(min_chunks, bool) or int(min_chunks) != min_chunks or min_chunks < 1:
             raise InvalidParameterError("min_chunks", min_chunks, "must be a positive integer")
+        if max_readers is not None and (isinstance(max_readers, bool) or not isinstance(max_readers, (int, np.integer))
+                                        or max_readers < 1):
+            raise InvalidParameterError("max_readers", max_readers, "must be a positive integer")
         limit = None if memory_limit is None else parse_memory(memory_limit)
         return cls(h_min_recompute_pc=h_rec_pc, linking_length_pc=link_pc,
                    min_members=None if min_members is None else int(min_members), centre_pc=centre_pc,
                    workers=workers, quick=bool(quick), condition_ii=condition_ii, n_sim_max_cm3=n_sim,
                    density_tolerance=float(tolerance), memory_limit=limit,
                    memory_limit_text=None if memory_limit is None else str(memory_limit), memory_scope=memory_scope,
-                   region=as_region(region), min_chunks=int(min_chunks), dask=dask)
+                   region=as_region(region), min_chunks=int(min_chunks), dask=dask,
+                   max_readers=None if max_readers is None else int(max_readers))
 
     def replace(self, **changes) -> AuditOptions:
         """A copy with some fields replaced (already in internal units)."""

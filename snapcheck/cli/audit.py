@@ -108,6 +108,9 @@ def _add_scale_options(p) -> None:
                    "ends the list (default kpc), e.g. sphere=5,5,5,1.5kpc or box=0,0,0,2000,2000,2000pc")
     s.add_argument("--density-tolerance", metavar="TOL", type=float, default=None,
                    help="relative tolerance of the h-rho solve (default 1e-10; SWIFT's own is 1e-4)")
+    s.add_argument("--max-readers", metavar="N", type=int_type("--max-readers", minimum=1), default=None,
+                   help="at most N processes of this machine (this one, its Dask workers, other snapcheck runs) "
+                   "read snapshot files at once, e.g. 4 on a shared file system (default: no limit)")
 
 
 def _region_type(text: str) -> dict:
@@ -168,6 +171,7 @@ def run(args) -> int:
     import unyt
 
     from .. import outputs
+    from ..io.rows import limit_readers
     from ..pipeline import audit, open_all
     from ..report import write_report
 
@@ -188,6 +192,7 @@ def run(args) -> int:
             snaps.extend(open_all([path], overrides, source="command line"))
     inputs = [*args.snapshots, *outputs.input_files(snaps)]
     check_outputs(inputs)
+    limit_readers(args.max_readers)  # this process's reads and, through the chunked audit, its workers'
     result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
                    min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
                    progress=(not args.quiet) and stderr_is_terminal(), quick=args.quick,

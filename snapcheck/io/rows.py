@@ -22,16 +22,29 @@ Examples
 
 from __future__ import annotations
 
+import atexit
+import os
+import tempfile
+import time
+from collections import OrderedDict
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import CorruptDataError, FieldNotFoundError
+from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError
 from . import checks
 from ._hdf5 import open_file
 from .metadata import FieldSpec, ParticleTypeInfo
 
-__all__ = ["Rows", "RowReader", "SLICE_ROWS", "check_files", "iter_slices"]
+try:  # POSIX
+    import fcntl
+except ImportError:  # pragma: no cover - Windows
+    fcntl = None
+    import msvcrt
+
+__all__ = ["Rows", "RowReader", "SLICE_ROWS", "check_files", "iter_slices", "FILES", "READS", "READERS",
+           "close_files", "limit_readers", "read_stats", "reset_read_stats"]
 
 SLICE_ROWS = 1 << 20
 """Rows per h5py read when a file is scanned or picked from (bounded temporary memory)."""
@@ -94,6 +107,190 @@ class Rows:
         return np.concatenate(parts) if parts else np.zeros((0, 2), np.int64)
 
 
+class OpenFiles:
+    """Open read-only HDF5 files of this process, reused by every read (least recently used closed beyond ``capacity``).
+
+    A file is opened once per process and kept open for the reads that follow (a chunked audit
+    reads each member file many times: every column of every chunk). A file is known by its path,
+    inode, size and modification time, so a file replaced or rewritten since it was opened is
+    opened again. :func:`close_files` closes every one (the chunked runner calls it at the end of
+    an audit, on the driver and on every Dask worker); so does the interpreter's exit. ``opens``
+    counts the opens per path since :func:`reset_read_stats`.
+    """
+
+    capacity = 16
+
+    def __init__(self):
+        self._files: OrderedDict = OrderedDict()
+        self._pid = os.getpid()
+        self.opens: dict = {}
+
+    @contextmanager
+    def handle(self, path):
+        """An open read-only h5py.File for ``path`` (the snapshot errors of :func:`open_file` if it cannot be)."""
+        path = os.fspath(path)
+        if self._pid != os.getpid():  # a forked child: its parent's handles are not its own
+            self._files, self._pid = OrderedDict(), os.getpid()
+        try:
+            st = os.stat(path)
+            key = (path, st.st_ino, st.st_size, st.st_mtime_ns)
+        except OSError:
+            key = None
+        entry = self._files.get(path)
+        if entry is not None and entry[0] != key:
+            self._close(path)
+            entry = None
+        if entry is None:
+            context = open_file(path)
+            fh = context.__enter__()  # raises the snapshot error; kept open until closed here
+            entry = (key, context, fh)
+            self._files[path] = entry
+            self.opens[path] = self.opens.get(path, 0) + 1
+            while len(self._files) > self.capacity:
+                self._close(next(iter(self._files)))
+        self._files.move_to_end(path)
+        yield entry[2]
+
+    def _close(self, path) -> None:
+        _, context, _ = self._files.pop(path)
+        context.__exit__(None, None, None)
+
+    def close(self) -> None:
+        """Close every file this process holds open."""
+        if self._pid != os.getpid():
+            self._files, self._pid = OrderedDict(), os.getpid()
+        while self._files:
+            self._close(next(iter(self._files)))
+
+
+class ReadCounts:
+    """Bytes this process read through :class:`RowReader`, per member file and dataset, and the datasets' sizes.
+
+    ``needed``: the size of every dataset read at least once (each needed column's bytes);
+    ``read``: the bytes the reads asked HDF5 for (a picked row set reads the span of rows around its
+    picks). Their ratio is how many times the audit read each needed byte.
+    """
+
+    def __init__(self):
+        self.read: dict = {}
+        self.needed: dict = {}
+
+    def add(self, path: str, ds, nbytes: int) -> None:
+        key = (path, ds.name)
+        if key not in self.needed:
+            self.needed[key] = int(ds.size * ds.dtype.itemsize)
+        self.read[key] = self.read.get(key, 0) + int(nbytes)
+
+
+class ReaderSlots:
+    """At most ``n`` snapcheck processes of this machine read snapshot files at once (``--max-readers``).
+
+    A reader holds one of ``n`` lock files (``snapcheck-readers/slot-<i>.lock`` in the system's
+    temporary directory, ``fcntl.flock`` or ``msvcrt.locking``) while it reads a column; the
+    operating system releases it if the process dies. Reads nested in a read (a check re-reading a
+    whole member) use the slot already held. ``n = None``: no limit.
+    """
+
+    directory = os.path.join(tempfile.gettempdir(), "snapcheck-readers")
+    poll_s = 0.01
+
+    def __init__(self):
+        self.n, self._held, self._depth = None, None, 0
+
+    def configure(self, n) -> None:
+        """Allow at most ``n`` concurrent readers (None: any number)."""
+        if n is not None and (isinstance(n, bool) or int(n) != n or n < 1):
+            raise InvalidParameterError("max_readers", n, "must be a positive integer")
+        self.n = None if n is None else int(n)
+
+    @contextmanager
+    def slot(self):
+        """Hold a reader slot for the duration of the block (waits for one; none without a limit)."""
+        if self.n is None or self._depth:
+            self._depth += 1
+            try:
+                yield
+            finally:
+                self._depth -= 1
+            return
+        os.makedirs(self.directory, exist_ok=True)
+        fd = self._acquire()
+        self._depth += 1
+        try:
+            yield
+        finally:
+            self._depth -= 1
+            _unlock(fd)
+            os.close(fd)
+
+    def _acquire(self) -> int:
+        start = os.getpid() % self.n
+        while True:
+            for k in range(self.n):
+                path = os.path.join(self.directory, f"slot-{(start + k) % self.n}.lock")
+                fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+                if _try_lock(fd):
+                    return fd
+                os.close(fd)
+            time.sleep(self.poll_s)
+
+
+def _try_lock(fd: int) -> bool:
+    try:
+        if fcntl is not None:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        else:  # pragma: no cover - Windows
+            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        return True
+    except OSError:
+        return False
+
+
+def _unlock(fd: int) -> None:
+    if fcntl is not None:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+    else:  # pragma: no cover - Windows
+        msvcrt.locking(fd, msvcrt.LK_UNLCK, 1)
+
+
+FILES = OpenFiles()
+"""This process's open snapshot files (:class:`OpenFiles`)."""
+READS = ReadCounts()
+"""What this process read (:class:`ReadCounts`)."""
+READERS = ReaderSlots()
+"""This process's share of the machine's reader slots (:class:`ReaderSlots`)."""
+atexit.register(FILES.close)
+
+
+def close_files() -> None:
+    """Close every snapshot file this process holds open (:data:`FILES`)."""
+    FILES.close()
+
+
+def limit_readers(n) -> None:
+    """At most ``n`` processes of this machine read snapshot files at once (None: no limit); see :class:`ReaderSlots`."""
+    READERS.configure(n)
+
+
+def read_stats() -> dict:
+    """What this process read since :func:`reset_read_stats`.
+
+    ``bytes_read`` (asked of HDF5), ``bytes_needed`` (the datasets read at least once, whole),
+    ``file_opens`` and ``files_opened`` (distinct member files), ``datasets`` ({"file:dataset": [read, size]}).
+    """
+    return {"bytes_read": int(sum(READS.read.values())), "bytes_needed": int(sum(READS.needed.values())),
+            "file_opens": int(sum(FILES.opens.values())), "files_opened": len(FILES.opens),
+            "datasets": {f"{os.path.basename(p)}:{d}": [READS.read[(p, d)], READS.needed[(p, d)]]
+                         for p, d in READS.read}}
+
+
+def reset_read_stats() -> None:
+    """Start counting reads and file opens afresh (files already open stay open and are not counted again)."""
+    READS.read.clear()
+    READS.needed.clear()
+    FILES.opens.clear()
+
+
 class RowReader:
     """Reads (rows of) one particle type's stored datasets, scaled to physical units and checked.
 
@@ -135,13 +332,14 @@ class RowReader:
             by_file.setdefault(seg[0], []).append(seg)
         for i in sorted(by_file):
             path = self.files[i]
-            with open_file(path) as fh:
+            with READERS.slot(), FILES.handle(path) as fh:
                 ds = self._dataset(fh, path, i, spec)
                 if out is None:
                     out = np.empty((total,) + ds.shape[1:], dtype=dtype or ds.dtype)
                 start_of_file = offset
                 for _, a, b, picks in by_file[i]:
                     offset = self._read_segment(ds, path, spec, out, offset, a, b, picks, total)
+                    READS.add(path, ds, (b - a) * ds.dtype.itemsize * int(np.prod(ds.shape[1:], dtype=np.int64)))
             part = out[start_of_file:offset]
             if spec.column is not None:
                 part = part[:, spec.column]
@@ -230,7 +428,7 @@ def check_files(metadata) -> None:
     MissingFileError, UnsupportedFormatError, CorruptDataError, FieldNotFoundError
     """
     for i, path in enumerate(metadata.files):
-        with open_file(path) as fh:
+        with FILES.handle(path) as fh:
             for ptype in metadata.particle_types.values():
                 if not ptype.counts[i]:
                     continue

@@ -17,7 +17,7 @@ import html
 
 import numpy as np
 
-from ..units import format_number
+from ..units import format_bytes, format_number
 
 __all__ = ["render_html"]
 
@@ -294,6 +294,7 @@ def _advice_section(s: dict) -> list:
                      + (f"clump stage on the {eng['star_stage']} stars"
                         + (f" ({format_number(eng['clumps_overlapped_s'], unit='s')} of it while the gas chunks ran)"
                            if eng.get("clumps_overlapped_s") else "") + "; " if eng.get("star_stage") else "")
+                     + (f"peak memory {format_bytes(max(eng['peak_rss_bytes']['workers'] or [eng['peak_rss_bytes']['driver']]))} per process, limit {format_bytes(eng['memory_limit_bytes'])} ({eng['memory_scope']} scope); " if eng.get("peak_rss_bytes") else "")
                      + "stage times: " + ", ".join(f"{k} {format_number(v, unit='s')}" for k, v in times.items())) + "</p>")
     return parts
 

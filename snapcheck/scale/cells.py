@@ -15,19 +15,21 @@ from __future__ import annotations
 
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import maximum_filter
+from scipy.spatial import cKDTree
 
-from ..geometry import box_distance
-from ..io.cells import check_rows_in_cells
-from ..io.rows import Rows, iter_slices
+from ..errors import CorruptDataError
+from ..geometry import box_distance, wrap_into_box
+from ..io.cells import check_rows_in_cells, outside_message, rows_outside
+from ..io.rows import SLICE_ROWS, Rows, iter_slices
 from ..sph import density_settings, get_kernel
 from ..units import to_internal
 
-__all__ = ["CellTable", "TypeCells", "bin_particles", "cell_table", "ghost_cells", "owned_box", "read_arrays",
-           "ARRAY_KINDS"]
+__all__ = ["CellTable", "TypeCells", "bin_particles", "cell_table", "cells_within", "clustered_rows", "ghost_cells",
+           "kernel_gamma", "near_cell_pairs",
+           "owned_box", "read_arrays", "ARRAY_KINDS"]
 
 ARRAY_KINDS = {"coordinates": "length", "smoothing_lengths": "length", "kernel_support": "length", "masses": "mass",
                "birth_times": "time", "velocities": "velocity"}
@@ -42,6 +44,11 @@ class TypeCells:
     ``files[c]``) or ``cell_files`` (binned: per member, the scratch .npy with each row's cell, and
     ``present``, the cells each member holds). ``lo``/``hi`` bound the particles of each cell [pc];
     ``hmax`` is the largest stored kernel support H = gamma_k h in each cell [pc] (gas only, else None).
+
+    ``split`` (SWIFT tables with sub-cells, :mod:`snapcheck.scale.refine`): for each top-level cell
+    split by position, ``(file, first row, Morton code of each of its rows, first code of each
+    sub-cell, sub-cell ids)``; its own count is then 0 and its rows belong to its sub-cells, whose
+    ``top`` entry is that top-level cell.
     """
 
     group: str
@@ -54,9 +61,11 @@ class TypeCells:
     present: np.ndarray | None = None  # bool (nfiles, ncells) for binned tables
     hmax: np.ndarray | None = None
     checked_bounds: bool = False  # rows are checked against SWIFT's own per-cell particle bounds
+    split: dict | None = None
+    top: np.ndarray | None = None  # top-level cell of each cell (SWIFT tables with sub-cells)
 
     def ranges(self, cells) -> list:
-        """Row ranges [(file, start, stop)] of ``cells`` (SWIFT tables), merged and sorted."""
+        """Row ranges [(file, start, stop)] of ``cells`` (SWIFT tables without sub-cells), merged and sorted."""
         cells = np.asarray(cells, dtype=np.int64)
         cells = cells[self.counts[cells] > 0]
         if cells.size == 0:
@@ -76,11 +85,42 @@ class TypeCells:
         wanted[np.asarray(cells, dtype=np.int64)] = True
         return wanted
 
+    def _layout(self, cells) -> list:
+        """(file, first row, rows or None, cells of those rows or the cell) per piece, in file order (SWIFT tables).
+
+        A whole cell is one piece ``(file, offset, None, cell)``; the selected sub-cells of a split
+        top-level cell are one piece of picked rows.
+        """
+        cells = np.asarray(cells, dtype=np.int64)
+        cells = cells[self.counts[cells] > 0]
+        subs = self.top[cells] != cells if self.split else np.zeros(cells.size, bool)  # pieces of split cells
+        pieces = [(int(self.files[c]), int(self.offsets[c]), None, int(c)) for c in cells[~subs]]
+        if subs.any():
+            wanted = self._wanted(self.counts.size, cells[subs])
+            for t in np.unique(self.top[cells[subs]]):
+                f, start, codes, starts, ids = self.split[int(t)]
+                cell_of = ids[np.searchsorted(starts, codes, side="right") - 1]
+                mask = wanted[cell_of]
+                pieces.append((int(f), int(start), start + np.flatnonzero(mask), cell_of[mask]))
+        pieces.sort(key=lambda p: (p[0], p[1]))
+        return pieces
+
     def rows(self, cells) -> Rows:
         """The rows of ``cells`` in the snapshot's own order (member files in order, rows ascending)."""
         cells = np.asarray(cells, dtype=np.int64)
-        if self.files is not None:
+        if self.files is not None and not self.split:
             return Rows.from_ranges(self.ranges(cells))
+        if self.files is not None:
+            out, run = Rows(), []
+            for f, start, picks, c in self._layout(cells):
+                if picks is None:
+                    if run and run[-1][0] == f and run[-1][2] == start:
+                        run[-1] = (f, run[-1][1], start + int(self.counts[c]))
+                    else:
+                        run.append((f, start, start + int(self.counts[c])))
+                    continue
+                out, run = out + Rows.from_ranges(run) + clustered_rows(f, picks), []
+            return out + Rows.from_ranges(run)
         wanted = self._wanted(self.counts.size, cells)
         out = Rows()
         for f, path in enumerate(self.cell_files):
@@ -91,10 +131,14 @@ class TypeCells:
     def cells_of_rows(self, cells) -> np.ndarray:
         """The cell of each row of :meth:`rows` ``(cells)``, in the same order."""
         cells = np.asarray(cells, dtype=np.int64)
-        if self.files is not None:
+        if self.files is not None and not self.split:
             cells = cells[self.counts[cells] > 0]
             order = np.lexsort((self.offsets[cells], self.files[cells]))
             return np.repeat(cells[order], self.counts[cells[order]])
+        if self.files is not None:
+            parts = [np.full(int(self.counts[c]), c, np.int64) if picks is None else c
+                     for _, _, picks, c in self._layout(cells)]
+            return np.concatenate(parts) if parts else np.zeros(0, np.int64)
         wanted = self._wanted(self.counts.size, cells)
         parts = []
         for f, path in enumerate(self.cell_files):
@@ -106,9 +150,13 @@ class TypeCells:
 
 @dataclass
 class CellTable:
-    """A regular grid of top-level cells (``dims`` per axis, side ``size`` pc from ``origin``).
+    """A regular grid of cells (``dims`` per axis, side ``size`` pc from ``origin``).
 
     ``source``: ``"cells"`` (the snapshot's own) or ``"binned"``; ``centres`` [pc] of SWIFT's cells.
+    A table with sub-cells (:mod:`snapcheck.scale.refine`) is ``levels`` times finer than its
+    top-level cells: cell ``c`` is ``2**(levels - level[c])`` grid cells per axis from grid index
+    ``ijk[c]``, and ``top[c]`` is the top-level cell it lies in (``ijk``, ``dims`` and ``size`` are
+    those of the finest grid).
     """
 
     dims: np.ndarray
@@ -118,19 +166,81 @@ class CellTable:
     types: dict
     source: str
     centres: np.ndarray | None = None
+    levels: int = 0
+    level: np.ndarray | None = None  # refinement level of each cell (None: all 0)
+    top: np.ndarray | None = None  # top-level cell of each cell (None: itself)
+    _nominal: tuple | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def ncells(self) -> int:
-        """Number of top-level cells in the plan's grid."""
+        """Number of cells in the plan's grid (top-level cells and sub-cells)."""
         return int(self.ijk.shape[0])
+
+    def nominal(self) -> tuple:
+        """(centres, sides) [pc] of every cell's nominal box on the grid, (ncells, 3) each (computed once)."""
+        if self._nominal is None:
+            level = self.level if self.level is not None else np.zeros(self.ncells, np.int64)
+            side = (2 ** (self.levels - level))[:, None] * self.size[None, :]
+            self._nominal = (self.origin + self.ijk * self.size + 0.5 * side, side)
+        return self._nominal
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_nominal"] = None  # recomputed where needed
+        return state
+
+    def top_of(self, cells) -> np.ndarray:
+        """The top-level cell of each of ``cells``."""
+        cells = np.asarray(cells, dtype=np.int64)
+        return cells if self.top is None else self.top[cells]
 
     def check_rows(self, snap, ptype: str, cells, x_pc: np.ndarray, box_pc) -> None:
         """Refuse rows read for ``cells`` that lie outside SWIFT's own bounds of their cells (a damaged table)."""
         tc = self.types[ptype]
-        if tc.checked_bounds:
-            table = snap.cells.types[ptype]
+        if not tc.checked_bounds:
+            return
+        table = snap.cells.types[ptype]
+        if self.top is None:
             check_rows_in_cells(snap.files[0], tc.group, table, self.centres, cells, x_pc, box_pc,
                                 whole_table=lambda: snap.check_cells(ptype))
+            return
+        if len(x_pc) == 0 or not table.bounds_are_particles:
+            return
+        of = self.top[tc.cells_of_rows(cells)]  # sub-cells: their top-level cell's bounds
+        n_out, first = rows_outside(table, self.centres, of, x_pc, box_pc)
+        if n_out:
+            snap.check_cells(ptype)
+            raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), first))
+
+
+GAP_ROWS = 2048
+"""Picked rows less than this far apart are read in one span (reading the rows between costs less than
+another HDF5 read call)."""
+
+
+def clustered_rows(file_index: int, picks) -> Rows:
+    """Sorted rows of one file read as few spans as possible: runs of rows read whole, picks within a span.
+
+    SWIFT stores each top-level cell's particles in the order of its cell tree (``cell_split``
+    sorts a cell's particles into its 8 progeny, recursively: SWIFT ``src/cell_split.c``), so the
+    rows of a sub-cell are a few runs of its top-level cell's rows; each span starts and ends at
+    a pick and holds no gap of :data:`GAP_ROWS` or more, and at most :data:`~snapcheck.io.rows.SLICE_ROWS`
+    rows (bounded temporaries).
+    """
+    picks = np.asarray(picks, dtype=np.int64)
+    if picks.size == 0:
+        return Rows()
+    cuts = np.flatnonzero(np.diff(picks) >= GAP_ROWS) + 1
+    segments = []
+    for group in np.split(picks, cuts):
+        first = 0
+        while first < group.size:
+            last = int(np.searchsorted(group, group[first] + SLICE_ROWS)) - 1
+            part = group[first:last + 1]
+            a, b = int(part[0]), int(part[-1]) + 1
+            segments.append((int(file_index), a, b, None if b - a == part.size else part))
+            first = last + 1
+    return Rows(tuple(segments))
 
 
 def owned_box(table: CellTable, cells: np.ndarray, ptype: str):
@@ -147,10 +257,14 @@ def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width, box=None
 
     ``width`` is one length [pc] for every owned cell, or one per entry of ``cells`` (the density
     layer: each owned cell's own largest support, so that one large support in the chunk's
-    outskirts does not widen the layer everywhere).
+    outskirts does not widen the layer everywhere). With one width (a scalar), the cells within it
+    of the bounding box of the owned particles; with one per cell (an array), the cells whose
+    particles' box comes within some owned cell's width of that cell's particles' box
+    (:func:`cells_within`).
     """
     tc = table.types[ptype]
     cells = np.asarray(cells, dtype=np.int64)
+    uniform = np.ndim(width) == 0
     w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
     has = tc.counts[cells] > 0
     own, w = cells[has], w[has]
@@ -159,28 +273,74 @@ def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width, box=None
     lo_o, hi_o = tc.lo[own].min(axis=0), tc.hi[own].max(axis=0)
     cand = np.flatnonzero(tc.counts > 0)
     cand = cand[box_distance(tc.lo[cand], tc.hi[cand], lo_o, hi_o, box) < w.max()]
-    if np.all(w == w[0]) or cand.size == 0:
-        return np.setdiff1d(cand, cells)
-    # per-cell widths: dilate each owned cell on the cell grid by its width in cells (plus how far
-    # any cell's particles reach beyond its nominal box), grouped by radius; a superset of the
-    # cells within each owned cell's width, found in O(cells) per distinct radius
-    nominal_lo = table.origin + table.ijk * table.size
-    filled = tc.counts > 0
-    over = np.maximum(np.max(np.maximum(nominal_lo[filled] - tc.lo[filled], 0.0), axis=0, initial=0.0),
-                      np.max(np.maximum(tc.hi[filled] - nominal_lo[filled] - table.size, 0.0), axis=0, initial=0.0))
-    radius = np.ceil((w[:, None] + 2.0 * over[None, :]) / table.size).astype(np.int64)
-    radius = np.minimum(radius, table.dims // 2 + 1)
-    dims = tuple(int(v) for v in table.dims)
-    flat = (table.ijk[:, 0] * dims[1] + table.ijk[:, 1]) * dims[2] + table.ijk[:, 2]
-    reach = np.zeros(dims, bool)
-    for r in np.unique(radius, axis=0):
-        sel = own[np.all(radius == r, axis=1)]
-        grid = np.zeros(dims, bool)
-        grid.flat[flat[sel]] = True
-        grid = maximum_filter(grid, size=tuple(int(2 * v + 1) for v in r), mode="wrap" if box is not None else "constant")
-        reach |= grid
-    keep = reach.flat[flat[cand]]
-    return np.setdiff1d(cand[keep], cells)
+    cand = np.setdiff1d(cand, cells)
+    if uniform or cand.size == 0:
+        return cand
+    return cand[cells_within(tc.lo, tc.hi, cand, own, w, box, table)]
+
+
+def cells_within(lo, hi, cand, own, widths, box, table: CellTable) -> np.ndarray:
+    """Mask over ``cand``: the cells whose box ``[lo, hi]`` comes within ``widths[k]`` of owned cell ``own[k]``'s.
+
+    Exact at the level of the cells' particle boxes (minimum image in a periodic ``box``), with
+    the pairs found by :func:`near_cell_pairs` (``table`` gives the cells' nominal boxes).
+    """
+    i, _ = near_cell_pairs(table, lo, hi, own, widths, cand, box)
+    keep = np.zeros(cand.size, bool)
+    keep[np.unique(i)] = True  # i indexes cand (the queries are the candidates' boxes against the owned)
+    return keep
+
+
+def near_cell_pairs(table: CellTable, lo, hi, a, widths, b, box=None) -> tuple:
+    """(i, j): the pairs of cells ``b[i]``, ``a[j]`` whose particle boxes are closer than ``widths[j]``.
+
+    ``lo``/``hi`` are the particle boxes of every cell (one type's), ``a`` the cells with widths
+    [pc], ``b`` the cells tested against them. Candidates come from k-d trees (Chebyshev metric) of
+    the cells' nominal boxes on the table's grid, one per refinement level and width octave, each
+    queried with that group's largest reach, so the cost grows with the pairs that are near rather
+    than with ``len(a) * len(b)``; every candidate is then tested exactly on the particle boxes.
+    """
+    a, b = np.asarray(a, dtype=np.int64), np.asarray(b, dtype=np.int64)
+    widths = np.asarray(widths, dtype=np.float64)
+    if a.size == 0 or b.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    level = table.level if table.level is not None else np.zeros(table.ncells, np.int64)
+    centre, side = table.nominal()
+
+    def reach(cells):  # half the nominal side plus how far the particles lie outside it (SWIFT's drift)
+        c, h = centre[cells], 0.5 * side[cells]
+        out = np.max(np.maximum(np.maximum(c - h - lo[cells], hi[cells] - c - h), 0.0), axis=1)
+        return h.max(axis=1) + np.where(np.isfinite(out), out, 0.0)
+
+    def positions(cells):
+        return centre[cells] if box is None else wrap_into_box(centre[cells], box)
+
+    reach_a, reach_b = reach(a), reach(b)
+    level_a, level_b = level[a], level[b]
+    octave = np.floor(np.log2(np.maximum(widths, 1e-300))).astype(np.int64)
+    out_i, out_j = [], []
+    for lb in np.unique(level_b):
+        ib = np.flatnonzero(level_b == lb)
+        jb = b[ib]
+        tree_b = cKDTree(positions(jb), boxsize=box)
+        for key in np.unique(np.stack([level_a, octave], axis=1)[widths > 0], axis=0):
+            sel = np.flatnonzero((level_a == key[0]) & (octave == key[1]) & (widths > 0))
+            r = float(widths[sel].max() + reach_a[sel].max() + reach_b[ib].max())
+            pairs = tree_b.sparse_distance_matrix(cKDTree(positions(a[sel]), boxsize=box), r, p=np.inf,
+                                                  output_type="ndarray")
+            i, j = pairs["i"].astype(np.int64), sel[pairs["j"]]
+            for k in range(0, i.size, _PAIR_BLOCK):  # bounded temporaries
+                ii, jj = i[k:k + _PAIR_BLOCK], j[k:k + _PAIR_BLOCK]
+                cb, ca = jb[ii], a[jj]
+                ok = box_distance(lo[cb], hi[cb], lo[ca], hi[ca], box) < widths[jj]
+                out_i.append(ib[ii[ok]])
+                out_j.append(jj[ok])
+    if not out_i:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    return np.concatenate(out_i), np.concatenate(out_j)
+
+
+_PAIR_BLOCK = 1 << 20
 
 
 def read_arrays(snap, ptype: str, keys, rows: Rows) -> dict:
@@ -252,6 +412,11 @@ def _cell_hmax(snap, table: CellTable) -> None:
 
 def _kernel_name(snap) -> str:
     return density_settings(snap)["kernel"].name
+
+
+def kernel_gamma(snap) -> float:
+    """gamma_k of the snapshot's kernel: the stored support H = gamma_k h."""
+    return get_kernel(_kernel_name(snap)).gamma_k
 
 
 def bin_particles(snap, cells_per_side: int | None = None, scratch: str | None = None) -> CellTable:

@@ -7,8 +7,9 @@ whole snapshot.
 An owned particle's sums need every particle within its support H; the ghost layer holds every
 particle within w of an owned one (:mod:`snapcheck.scale.ghosts`), with w = ``ghost_margin`` x the
 largest stored support of each owned cell (its own layer). After the solve, owned particles with
-H >= their cell's w are solved again with a layer 1.25 x their largest H wide, until none is left
-(or the layer covers half the box).
+H >= their cell's w are solved again, over the owned particles and a layer 1.25 x their largest H
+wide around their own cells only (the chunk's other particles are solved already), until none is
+left (or the layer covers half the box).
 
 Density in Msun/pc^3, supports, h (SWIFT convention, H = gamma_k h) and widths in pc.
 """
@@ -44,7 +45,7 @@ class ChunkDensity:
     stored_h : numpy.ndarray, pc
     masses : numpy.ndarray, Msun
     n_read : int
-        Owned + ghost particles in the final layer.
+        Owned + ghost particles of the largest layer read.
     redone : int
         Owned particles solved again with a wider layer.
     width_pc : float
@@ -114,13 +115,13 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     widths = np.maximum(hmax[cells] * plan.ghost_margin, 1e-9)  # each owned cell's own layer
     data = read_chunk(plan, chunk, ptype, list(KEYS), widths)
     n_own = data.n_owned
-    width = float(widths.max(initial=0.0))
     empty = np.zeros(0)
     if n_own == 0:
         return ChunkDensity(np.zeros(0, np.int64), empty, empty, empty, np.zeros(0, bool), np.zeros(0, bool), empty,
-                            empty, data.n_read, 0, width)
+                            empty, data.n_read, 0, float(widths.max(initial=0.0)))
     gamma = density_settings(plan.snapshot)["kernel"].gamma_k
-    row_width = widths[np.searchsorted(cells, data.owned_cells)]
+    row_cell = np.searchsorted(cells, data.owned_cells)  # each owned row's entry of ``cells``
+    layer = widths.copy()  # the width read so far around each owned cell
     stored_h = data.columns["smoothing_lengths"][:n_own]
     targets = np.arange(n_own) if select is None else np.flatnonzero(np.asarray(select(stored_h), bool))
     H, rho = gamma * stored_h, np.full(n_own, np.nan)
@@ -133,25 +134,30 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
         at_min[targets] = res.at_h_min[targets]
     redone = 0
     box = plan.box
-    full = None if box is None else 0.5 * float(np.min(box))
+    full = np.inf if box is None else 0.5 * float(np.min(box))
+    own = {k: v[:n_own] for k, v in data.columns.items()}
+    n_read = data.n_read
     for _ in range(max_rounds):
-        bad = np.flatnonzero(H >= row_width)
-        if bad.size == 0 or (full is not None and width >= full):
+        bad = np.flatnonzero(H >= layer[row_cell])
+        bad = bad[layer[row_cell[bad]] < full]  # a layer of half the box holds every neighbour already
+        if bad.size == 0:
             break
-        width = float(1.25 * H[bad].max())
-        if full is not None:
-            width = min(width, full)
-        row_width = np.maximum(row_width, width)
-        own = {k: v[:n_own] for k, v in data.columns.items()}
-        data = read_chunk(plan, chunk, ptype, list(KEYS), np.maximum(widths, width), owned=own)
+        # a wider layer around the cells of the particles to solve again only: the others are done
+        need = np.zeros(cells.size)
+        np.maximum.at(need, row_cell[bad], np.minimum(1.25 * H[bad], full))
+        wider = need > 0
+        layer[wider] = np.maximum(layer[wider], need[wider])
+        data = read_chunk(plan, chunk, ptype, list(KEYS), np.where(wider, layer, 1e-9), owned=own)
+        n_read = max(n_read, data.n_read)
         res = _solve(plan, data, bad, h_min_pc, workers, tolerance)
         H[bad] = res.kernel_support.to_value("pc")[bad]
         rho[bad] = res.densities.to_value("Msun/pc**3")[bad]
         conv[bad] = res.converged[bad]
         at_min[bad] = res.at_h_min[bad]
         redone += int(bad.size)
+    width = float(layer.max(initial=0.0))
     c = data.columns
     return ChunkDensity(particle_ids=c["particle_ids"][:n_own].copy(), densities=rho, kernel_support=H,
                         smoothing_lengths=H / gamma, converged=conv, at_h_min=at_min,
                         stored_h=stored_h, masses=c["masses"][:n_own].copy(),
-                        n_read=data.n_read, redone=redone, width_pc=width)
+                        n_read=n_read, redone=redone, width_pc=width)

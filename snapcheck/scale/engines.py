@@ -8,6 +8,8 @@ Both have the same small interface, so the chunked audit has one code path:
 * ``engine.baseline(scope)``: the resident memory that counts against a memory limit before any
   chunk (:mod:`snapcheck.scale.memory`); ``engine.plan_limit(limit)``: the part of the limit a plan
   may use;
+* ``engine.everywhere(fn)``: ``fn()`` in every process of the engine, ``{"driver": ..., "workers": [...]}``
+  (the audit's :class:`Session`: peak memory and reads per process, reader slots, open files);
 * ``engine.close()``: closes what the engine started (a LocalCluster), nothing else.
 
 On Dask a worker that dies mid-task has its tasks rerun elsewhere by the scheduler (up to
@@ -28,12 +30,22 @@ import unyt
 
 from ..clumps import fof
 from ..errors import InvalidParameterError
+from ..io.rows import FILES, READERS, close_files, limit_readers, read_stats, reset_read_stats
 from ..sph import density
 from .ghosts import near_kernel
-from .memory import DASK_MEMORY_FRACTION, WORKER_BASELINE_BYTES, resident_bytes
+from .memory import (
+    DASK_MEMORY_FRACTION,
+    LIMIT_TOLERANCE,
+    WORKER_BASELINE_BYTES,
+    io_counters,
+    recorded_peak,
+    resident_bytes,
+    start_peak_record,
+)
 
 __all__ = ["SerialEngine", "DaskEngine", "SERIAL", "as_engine", "make_client", "map_chunks", "warm_up",
-           "process_baseline", "wait_warm", "warm_workers", "worker_baseline", "CHUNKS_PER_WORKER"]
+           "process_baseline", "wait_warm", "warm_workers", "worker_baseline", "CHUNKS_PER_WORKER", "Session",
+           "session_start", "session_end"]
 
 CHUNKS_PER_WORKER = 2
 """A Dask audit plans at least this many chunks per worker (balanced load, few ghost layers)."""
@@ -122,6 +134,10 @@ class SerialEngine:
         """Run ``fn`` here now (a Dask engine runs it on a worker): returns its result."""
         return fn(*args, **kwargs)
 
+    def everywhere(self, fn, *args) -> dict:
+        """``{"driver": fn(*args)}``: this process is the only one."""
+        return {"driver": fn(*args)}
+
     def close(self) -> None:
         """Nothing to close."""
 
@@ -183,6 +199,11 @@ class DaskEngine:
     def submit(self, fn, *args, **kwargs):
         """Run ``fn`` as a task on one worker; returns its future."""
         return self.client.submit(fn, *args, pure=False, **kwargs)
+
+    def everywhere(self, fn, *args) -> dict:
+        """``{"driver": fn(*args), "workers": [fn(*args) in each worker]}`` (``client.run``, in worker order)."""
+        workers = self.client.run(fn, *args)
+        return {"driver": fn(*args), "workers": [workers[k] for k in sorted(workers)]}
 
     def map(self, fn, items, *, progress=None, desc: str = "chunks", retries: int = 0, while_waiting=None) -> list:
         """One task per item; ``while_waiting()`` runs on the driver once every task is submitted."""
@@ -335,3 +356,66 @@ def wait_warm(client) -> int:
     """
     futures = _WARMING.get(id(client), [])
     return len(set(client.gather(futures))) if futures else 0
+
+
+# ----------------------------------------------------------------------------------------------
+# what an audit's processes used: peak memory, reads, file opens
+_SESSION: dict = {}
+
+
+def session_start(max_readers=None) -> bool:
+    """In this process: start an audit's record (peak memory, reads), allow ``max_readers`` concurrent readers."""
+    limit_readers(max_readers)
+    reset_read_stats()
+    _SESSION["io"] = start_peak_record()
+    return True
+
+
+def session_end() -> dict:
+    """In this process: the audit's record since :func:`session_start`; closes the snapshot files it opened."""
+    io0, io1 = _SESSION.get("io", {"rchar": 0, "read_bytes": 0}), io_counters()
+    out = {**recorded_peak(), "rchar": io1["rchar"] - io0["rchar"], "read_bytes": io1["read_bytes"] - io0["read_bytes"],
+           **read_stats(), "max_opens_per_file": max(FILES.opens.values(), default=0)}
+    close_files()
+    return out
+
+
+class Session:
+    """An audit's record on an engine: started in every process, ended with summary.json's numbers.
+
+    ``max_readers``: concurrent readers per machine in every process (None: this process's own
+    setting, :func:`snapcheck.io.rows.limit_readers`, e.g. the command line's ``--max-readers``).
+    ``limit``: the memory limit [bytes] each process's peak is compared with; ``scope``: what it
+    bounds (``"process"``: the resident memory; ``"audit"``: the growth of the calling process
+    during the audit; a Dask worker's limit is always its whole process's).
+    """
+
+    def __init__(self, engine, *, limit: int, scope: str, max_readers=None):
+        self.engine, self.limit, self.scope = engine, int(limit), "process" if engine.distributed else scope
+        self.max_readers = READERS.n if max_readers is None else int(max_readers)
+        engine.everywhere(session_start, self.max_readers)
+
+    def finish(self) -> dict:
+        """summary.json's engine entries: peak and starting resident memory per process, reads, opens."""
+        got = self.engine.everywhere(session_end)
+        procs = [got["driver"], *got.get("workers", [])]
+        needed = {}
+        for p in procs:
+            for name, (_, size) in p["datasets"].items():
+                needed[name] = size
+        read = sum(p["bytes_read"] for p in procs)
+        bounded = got.get("workers") if self.engine.distributed else [got["driver"]]
+        used = [p["peak_rss_bytes"] - (p["start_rss_bytes"] if self.scope == "audit" else 0) for p in bounded]
+        return {"memory_scope": self.scope, "limit_tolerance": LIMIT_TOLERANCE,
+                "peak_rss_bytes": {"driver": got["driver"]["peak_rss_bytes"],
+                                   "workers": [p["peak_rss_bytes"] for p in got.get("workers", [])]},
+                "start_rss_bytes": {"driver": got["driver"]["start_rss_bytes"],
+                                    "workers": [p["start_rss_bytes"] for p in got.get("workers", [])]},
+                "within_limit": bool(all(u <= self.limit * (1 + LIMIT_TOLERANCE) for u in used)),
+                "reads": {"rchar_bytes": int(sum(p["rchar"] for p in procs)),
+                          "storage_bytes": int(sum(p["read_bytes"] for p in procs)),
+                          "columns_read_bytes": int(read), "columns_needed_bytes": int(sum(needed.values())),
+                          "read_ratio": round(read / max(1, sum(needed.values())), 3),
+                          "file_opens": int(sum(p["file_opens"] for p in procs)),
+                          "max_opens_per_file_per_process": int(max(p["max_opens_per_file"] for p in procs)),
+                          "max_readers": self.max_readers}}

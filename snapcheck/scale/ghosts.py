@@ -135,7 +135,7 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
         # keep only the ghosts within the width of the owned particles' bounding box
         x = gh["coordinates"]
         w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
-        if np.all(w == w[0]):
+        if np.ndim(width) == 0:
             lo, hi = owned_box(plan.table, cells, ptype)
             keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
         else:  # per-cell widths: each ghost within the width of an owned cell that reaches it

@@ -18,8 +18,9 @@ from __future__ import annotations
 
 import tracemalloc
 
-__all__ = ["process_memory", "reset_peak_memory", "measure_peak", "resident_bytes",
-           "BYTES_PER_PARTICLE_BOUND", "WORKER_BASELINE_BYTES", "DASK_MEMORY_FRACTION"]
+__all__ = ["process_memory", "reset_peak_memory", "measure_peak", "resident_bytes", "start_peak_record",
+           "recorded_peak", "io_counters", "BYTES_PER_PARTICLE_BOUND", "WORKER_BASELINE_BYTES", "DASK_MEMORY_FRACTION",
+           "LIMIT_TOLERANCE"]
 
 
 def process_memory():
@@ -32,14 +33,58 @@ def process_memory():
         return None
 
 
+_PEAK = {"seen": 0}  # the highest VmHWM seen before a reset since start_peak_record()
+
+
 def reset_peak_memory() -> bool:
-    """Reset this process's peak-resident mark (Linux >= 4.0, /proc/self/clear_refs); False where impossible."""
+    """Reset this process's peak-resident mark (Linux >= 4.0, /proc/self/clear_refs); False where impossible.
+
+    The mark before the reset is kept for :func:`recorded_peak`, so a measurement that resets it
+    (:func:`measure_peak`) does not hide an earlier peak from the audit's record.
+    """
+    status = process_memory()
+    if status is not None:
+        _PEAK["seen"] = max(_PEAK["seen"], status[1])
     try:
         with open("/proc/self/clear_refs", "w") as fh:
             fh.write("5")
         return True
     except OSError:
         return False
+
+
+def start_peak_record() -> dict:
+    """Start recording this process's peak resident memory afresh; returns :func:`io_counters` now.
+
+    The peak since then is :func:`recorded_peak` (Linux: the high-water mark is reset; elsewhere
+    the process's peak since it started).
+    """
+    reset_peak_memory()
+    status = process_memory()
+    _PEAK["seen"] = status[0] if status else 0
+    _PEAK["start"] = status[0] if status else 0
+    return io_counters()
+
+
+def recorded_peak() -> dict:
+    """``{"peak_rss_bytes", "start_rss_bytes"}`` of this process since :func:`start_peak_record` (0 where unknown)."""
+    status = process_memory()
+    return {"peak_rss_bytes": int(max(_PEAK["seen"], status[1] if status else 0)),
+            "start_rss_bytes": int(_PEAK.get("start", 0))}
+
+
+def io_counters() -> dict:
+    """Bytes read so far by this process, from Linux's /proc/self/io (zeros where unavailable).
+
+    ``rchar``: bytes read by any read call, from the page cache or not; ``read_bytes``: bytes fetched
+    from storage.
+    """
+    try:
+        with open("/proc/self/io") as fh:
+            vals = dict(line.split(":", 1) for line in fh)
+        return {"rchar": int(vals["rchar"]), "read_bytes": int(vals["read_bytes"])}
+    except (OSError, KeyError, ValueError):
+        return {"rchar": 0, "read_bytes": 0}
 
 
 def measure_peak(work, *args, **kwargs):
@@ -79,3 +124,8 @@ WORKER_BASELINE_BYTES = 400_000_000
 """Lowest resident memory assumed for a Dask worker process (Python, numpy, numba, h5py, distributed)."""
 DASK_MEMORY_FRACTION = 0.85
 """A Dask audit plans its chunks for this fraction of the per-worker limit (Dask kills a worker at 95 %)."""
+
+LIMIT_TOLERANCE = 0.05
+"""How far above the limit a process's measured peak may go (5 %): the plan sizes chunks by estimates
+(owned and ghost particles x the measured bytes per particle) and the process's own memory moves by a
+few per cent (allocator, h5py's and numba's caches); docs/scale.md gives the measured margins."""

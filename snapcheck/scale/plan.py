@@ -23,10 +23,12 @@ from ..errors import InvalidParameterError
 from ..io import open as open_snapshot
 from ..io.rows import check_files
 from ..units import format_bytes, parse_memory
-from .cells import CellTable, cell_table, ghost_cells
+from .cells import CellTable, cell_table, ghost_cells, near_cell_pairs
 from .memory import BYTES_PER_PARTICLE_BOUND
+from .refine import MAX_LEVELS, Refinement, cell_estimates
 
-__all__ = ["Chunk", "ChunkPlan", "plan_chunks", "region_chunks", "best_cut", "chunk_estimate"]
+__all__ = ["Chunk", "ChunkPlan", "plan_chunks", "plan_record", "region_chunks", "best_cut", "chunk_estimate",
+           "smallest_limit"]
 
 
 @dataclass(frozen=True)
@@ -84,13 +86,28 @@ class ChunkPlan:
         return self.snapshot.box_pc
 
     def summary(self) -> dict:
-        """Numbers for a report: chunks, cells, budget, bytes per particle, largest chunk."""
+        """Numbers for a report: chunks, cells, budget, bytes per particle, largest chunk, sub-cells."""
         est = [sum(c.estimate.values()) for c in self.chunks]
         return {"n_chunks": len(self.chunks), "cells": self.table.ncells, "cell_source": self.table.source,
                 "memory_limit_bytes": self.memory_limit, "chunk_budget_bytes": self.chunk_budget,
                 "bytes_per_particle": self.bytes_per_particle, "bytes_per_particle_measured": self.measured,
                 "largest_chunk_particles": int(max(est, default=0)),
-                "largest_chunk_bytes": int(max(est, default=0) * self.bytes_per_particle)}
+                "largest_chunk_bytes": int(max(est, default=0) * self.bytes_per_particle), **plan_record(self)}
+
+
+def plan_record(plan: ChunkPlan) -> dict:
+    """summary.json's engine entries about the plan: budget, bytes per particle, sub-cells, planned reads.
+
+    ``split_cells``: top-level cells split into sub-cells (:mod:`snapcheck.scale.refine`),
+    ``sub_cells``: how many; ``planned_read_ratio``: particles the chunks read (owned + ghosts, as
+    planned at cell granularity) over the particles they own.
+    """
+    table = plan.table
+    level = table.level if table.level is not None else np.zeros(table.ncells, np.int64)
+    return {"chunk_budget_bytes": int(plan.chunk_budget), "bytes_per_particle": round(float(plan.bytes_per_particle), 1),
+            "bytes_per_particle_measured": bool(plan.measured),
+            "split_cells": int(np.unique(table.top_of(np.flatnonzero(level > 0))).size),
+            "sub_cells": int(np.count_nonzero(level > 0)), "planned_read_ratio": round(read_ratio(plan.chunks), 3)}
 
 
 def _ghost_estimate(table: CellTable, cells: np.ndarray, ptype: str, width: float, box) -> int:
@@ -106,13 +123,54 @@ def _density_width(table: CellTable, cells, ptype, margin):
     return margin * tc.hmax[cells]
 
 
-def chunk_estimate(plan_like, cells) -> dict:
-    """Owned + ghost particles per type for a set of owned cells (what :func:`plan_chunks` sizes by)."""
+def density_neighbours(plan_like) -> tuple | None:
+    """For every cell, the cells of its density ghost layer: (indptr, indices) over cell ids, or None.
+
+    The cells whose particles' boxes come within ``ghost_margin`` x the cell's largest stored
+    support of its own (:func:`snapcheck.scale.cells.near_cell_pairs`): the union over a chunk's
+    cells, less the chunk's own, is what :func:`snapcheck.scale.cells.ghost_cells` reads for it.
+    """
+    table = plan_like.table
+    tc = table.types.get(plan_like.density_type)
+    if tc is None or tc.hmax is None:
+        return None
+    has = np.flatnonzero(tc.counts > 0)
+    i, j = near_cell_pairs(table, tc.lo, tc.hi, has, plan_like.ghost_margin * tc.hmax[has], has, plan_like.box)
+    owner, other = has[j], has[i]
+    keep = owner != other
+    owner, other = owner[keep], other[keep]
+    order = np.argsort(owner, kind="stable")
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=table.ncells))])
+    return indptr, other[order]
+
+
+def _layer_of(neighbours, cells, ncells: int) -> np.ndarray:
+    """The cells of ``neighbours`` (:func:`density_neighbours`) of any of ``cells``, less ``cells``."""
+    indptr, indices = neighbours
+    starts, stops = indptr[cells], indptr[cells + 1]
+    n = stops - starts
+    if n.sum() == 0:
+        return np.zeros(0, np.int64)
+    at = np.repeat(starts - np.concatenate([[0], np.cumsum(n)[:-1]]), n) + np.arange(int(n.sum()))
+    mark = np.zeros(ncells, bool)
+    mark[indices[at]] = True
+    mark[cells] = False
+    return np.flatnonzero(mark)
+
+
+def chunk_estimate(plan_like, cells, neighbours=None) -> dict:
+    """Owned + ghost particles per type for a set of owned cells (what :func:`plan_chunks` sizes by).
+
+    ``neighbours``: the density layers of :func:`density_neighbours`, computed once for many calls.
+    """
     table, box = plan_like.table, plan_like.box
+    cells = np.asarray(cells, dtype=np.int64)
     out = {}
     for name, tc in table.types.items():
         n = int(tc.counts[cells].sum())
-        if name == plan_like.density_type:
+        if name == plan_like.density_type and neighbours is not None:
+            n += int(tc.counts[_layer_of(neighbours, cells, table.ncells)].sum())
+        elif name == plan_like.density_type:
             n += _ghost_estimate(table, cells, name, _density_width(table, cells, name, plan_like.ghost_margin), box)
         elif name == plan_like.fof_type and plan_like.linking_length:
             n += _ghost_estimate(table, cells, name, plan_like.linking_length, box)
@@ -185,11 +243,10 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     limit = parse_memory(memory_limit)
     budget = limit - int(baseline)
     if budget < 0.1 * limit:
-        smallest = math.ceil(int(baseline) * 1.05 / 0.9 / 1e7) * 1e7  # 5 % for the process's own variation
         raise InvalidParameterError("memory_limit", memory_limit,
                                     f"leaves {budget / 1e6:.0f} MB for a chunk after the process's own "
                                     f"{baseline / 1e6:.0f} MB; the smallest limit that works is "
-                                    f"{format_bytes(smallest)}")
+                                    f"{format_bytes(smallest_limit(baseline))}")
     types = {name for name, info in snap.metadata.particle_types.items() if info.count and "coordinates" in info.fields}
     if density_type not in types:
         density_type = None
@@ -212,8 +269,70 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         plan.bytes_per_particle = float(bytes_per_particle)
     elif not density_type:
         plan.bytes_per_particle = 200.0
-    plan.chunks = _bisect(plan, budget, int(min_chunks)) if grid is None else _blocks(plan, grid)
+    if grid is not None:
+        plan.chunks = _blocks(plan, grid)
+        return plan
+    estimates = cell_estimates(plan)
+    heavy = estimates * plan.bytes_per_particle > budget
+    if not heavy.any():
+        plan.chunks = _bisect(plan, budget, int(min_chunks))
+        if read_ratio(plan.chunks) <= READ_RATIO_TARGET:
+            return plan
+    # cells too heavy for a chunk, or so coarse that whole ghost cells make chunks read much more
+    # than they own: split them (one read of their positions) and plan again
+    coarse = estimates * plan.bytes_per_particle > budget / COARSE_CELLS
+    unsplit = (plan.table, plan.chunks)
+    refinement = Refinement(plan, np.flatnonzero(heavy | coarse))
+    plan.table, estimates = refinement.grow(budget)
+    need = float(estimates.max(initial=0)) * plan.bytes_per_particle
+    if need > budget:
+        raise InvalidParameterError("memory_limit", memory_limit,
+                                    _too_small(refinement.smallest_budget(need), baseline, plan.table))
+    plan.chunks = _bisect(plan, budget, int(min_chunks))
+    if not heavy.any() and read_ratio(plan.chunks) >= read_ratio(unsplit[1]):
+        plan.table, plan.chunks = unsplit
     return plan
+
+
+READ_RATIO_TARGET = 1.3
+"""A plan of whole top-level cells whose chunks read more than this times the particles they own
+(ghost cells) has its coarse cells split (:data:`COARSE_CELLS`) and is made again."""
+
+COARSE_CELLS = 8
+"""A top-level cell whose one-cell chunk needs more than 1/COARSE_CELLS of the budget is coarse: chunks
+of such cells carry ghost layers of whole neighbouring cells as large as themselves."""
+
+
+def read_ratio(chunks) -> float:
+    """Particles the chunks read as planned (owned + ghosts) over the particles they own (1 for no chunks)."""
+    owned = sum(sum(c.counts.values()) for c in chunks)
+    read = sum(sum(c.estimate.values()) + sum(v for k, v in c.counts.items() if k not in c.estimate) for c in chunks)
+    return read / owned if owned else 1.0
+
+
+LIMIT_HEADROOM = 1.05
+"""A refused limit's message names the smallest limit that works with this margin (the process's own
+memory and a measured bytes per particle vary by a few per cent between runs)."""
+
+
+def smallest_limit(baseline: float, chunk_bytes: float = 0.0) -> int:
+    """The smallest memory limit [bytes] that leaves ``chunk_bytes`` for a chunk beside ``baseline``.
+
+    At least what leaves 10 % of the limit for the chunks, with :data:`LIMIT_HEADROOM`, rounded up
+    to 3 significant digits (as :func:`snapcheck.units.format_bytes` prints it).
+
+    >>> smallest_limit(1_172_000_000)
+    1370000000
+    """
+    need = max(float(baseline) / 0.9, float(baseline) + float(chunk_bytes), 1.0) * LIMIT_HEADROOM
+    step = 10.0 ** (math.floor(math.log10(need)) - 2)
+    return int(math.ceil(need / step) * step)
+
+
+def _too_small(need: float, baseline: float, table) -> str:
+    return (f"too small for this snapshot: its densest cell needs {format_bytes(need)} for a chunk, even split "
+            f"up to {2 ** MAX_LEVELS}-fold per axis, beside the process's own {format_bytes(baseline)}; the smallest "
+            f"limit that works is {format_bytes(smallest_limit(baseline, need))}")
 
 
 def region_chunks(plan: ChunkPlan, region) -> ChunkPlan:
@@ -327,11 +446,13 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | N
     else:
         reach = np.ones((table.ncells, 3), np.int64)
 
+    neighbours = density_neighbours(plan)
+
     def make(lo, hi):
         lo, hi = np.asarray(lo), np.asarray(hi)
         inside = np.all((ijk >= lo) & (ijk < hi), axis=1)
         cells = np.flatnonzero(inside)
-        est = chunk_estimate(plan, cells)
+        est = chunk_estimate(plan, cells, neighbours)
         cost = (sum(est.values()) + sum(int(tc.counts[cells].sum()) for n, tc in table.types.items()
                                         if n not in est)) * plan.bytes_per_particle
         return cells, est, cost
@@ -349,7 +470,7 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | N
         need = -neg > budget or (len(heap) + len(done) + 1) < min_chunks
         if need and max_chunks is not None and len(heap) + len(done) + 2 > max_chunks:
             return None
-        if not need or extent.max() <= 1:
+        if not need or extent.max() <= 1 or np.count_nonzero(total_counts[cells]) <= 1:
             done.append((lo, hi, cells, est))
             continue
         axis, cut = best_cut(ijk[cells] - lo_a, extent, total_counts[cells], ghost_counts[cells], reach[cells])
@@ -360,6 +481,8 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | N
         right_lo[axis] = mid
         for a, b in ((lo_a, left_hi), (right_lo, hi_a)):
             c, e, k = make(a, b)
+            if c.size == 0:  # a grid with sub-cells has boxes without cells
+                continue
             counter += 1
             heapq.heappush(heap, (-k, counter, tuple(int(v) for v in a), tuple(int(v) for v in b), c, e))
     done.sort(key=lambda item: (item[0], item[1]))

@@ -37,12 +37,12 @@ from ..stages.gas import chunk_partials
 from ..units import DEFAULT_MEMORY_BUDGET, DEFAULT_WORKER_MEMORY, at_h_min_mask, parse_memory
 from .cells import read_arrays
 from .density import solve_chunk
-from .engines import CHUNKS_PER_WORKER, SERIAL
+from .engines import CHUNKS_PER_WORKER, SERIAL, Session
 from .fof import boundary_cells, fof_chunk, merge_fof
 from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
 from .measure import measurer
-from .plan import plan_chunks, region_chunks
+from .plan import plan_chunks, plan_record, region_chunks
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
 __all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
@@ -332,6 +332,9 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
         No gas particle (in the region).
     """
     region = options.region
+    default = DEFAULT_WORKER_MEMORY if engine.distributed else DEFAULT_MEMORY_BUDGET
+    session = Session(engine, limit=options.memory_limit or parse_memory(default), scope=options.memory_scope,
+                      max_readers=options.max_readers)  # peak memory and reads of every process
     star_stage = StarStage(snap, info, engine, options, progress=progress)
     # a Dask driver loads the clump stage's kernels while a worker measures the bytes per particle;
     # the stage itself then runs while the workers solve the gas chunks
@@ -359,4 +362,5 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     clumps, star_map = star_stage.result(plan)
     engine_entry["star_stage"] = star_stage.how
     engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
+    engine_entry.update(plan_record(plan), **session.finish())
     return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map)

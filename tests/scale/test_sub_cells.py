@@ -1,0 +1,149 @@
+"""Sub-cells (issue 29): top-level cells too heavy for one chunk are split by position, and nothing else changes.
+
+A budget of a few thousand particles per chunk makes the Plummer clumps' cells of ``swift_multi``
+(6000 particles each in 1.25 kpc cells, with ghosts) and of ``gadget_multi``'s binning pass too
+heavy for a chunk: the plan splits them (SWIFT's own cells and binned cells alike), every chunk then
+fits the budget, every particle is owned by exactly one chunk, and the chunked density and FoF
+equal the in-memory ones (tolerance 1e-13: to rounding, docs/scale.md).
+"""
+
+import re
+
+import numpy as np
+import pytest
+import unyt
+from scale_support import LINK_KPC, LINK_PC, TIGHT, by_id, canonical_partition
+
+import snapcheck
+from snapcheck.errors import InvalidParameterError
+from snapcheck.scale import chunked_density, chunked_fof, plan_chunks
+from snapcheck.scale.cells import read_arrays
+from snapcheck.scale.refine import MAX_LEVELS, cell_estimates
+from snapcheck.units import parse_memory
+
+BPP = 300.0  # bytes per particle of the plans below (given, not measured: the same plan on any machine)
+BUDGET = int(20_000 * BPP)  # room for 20,000 particles read per chunk: 23 of the 512 top-level cells need more
+
+
+@pytest.fixture(scope="module")
+def split_plan(swift_multi):
+    return plan_chunks(swift_multi, BUDGET, bytes_per_particle=BPP, linking_length=LINK_PC)
+
+
+@pytest.fixture(scope="module")
+def binned_plan(gadget_multi, tmp_path_factory):
+    return plan_chunks(gadget_multi, int(3000 * BPP), bytes_per_particle=BPP, linking_length=LINK_PC,
+                       scratch=str(tmp_path_factory.mktemp("cells")))
+
+
+def _owned_ids(plan, ptype):
+    return np.concatenate([read_arrays(plan.snapshot, ptype, ["particle_ids"],
+                                       plan.table.types[ptype].rows(c.cells))["particle_ids"] for c in plan.chunks])
+
+
+@pytest.mark.parametrize("which", ["split_plan", "binned_plan"])
+def test_heavy_cells_are_split_until_every_chunk_fits(which, request):
+    plan = request.getfixturevalue(which)
+    table = plan.table
+    assert table.levels >= 1 and np.count_nonzero(table.level > 0) > 8  # some cells were split
+    est = cell_estimates(plan)
+    assert est.max() * BPP <= plan.chunk_budget  # every cell alone fits
+    for c in plan.chunks:  # and so does every chunk, owned + ghost particles as planned
+        read = sum(c.estimate.values()) + sum(v for k, v in c.counts.items() if k not in c.estimate)
+        assert read * BPP <= plan.chunk_budget
+    # a split top-level cell keeps no particle of its own; each sub-cell lies in its top-level cell
+    split_tops = np.unique(table.top[table.level > 0])
+    for tc in table.types.values():
+        assert np.all(tc.counts[split_tops] == 0)
+    span = 2 ** (table.levels - table.level)
+    top_span = 2 ** table.levels
+    inside = (table.ijk >= table.ijk[table.top]) & (table.ijk + span[:, None] <= table.ijk[table.top] + top_span)
+    assert inside.all()
+
+
+@pytest.mark.parametrize("which", ["split_plan", "binned_plan"])
+def test_every_particle_is_owned_by_exactly_one_chunk(which, request):
+    plan = request.getfixturevalue(which)
+    snap = plan.snapshot
+    for ptype in ("gas", "stars"):
+        owned = _owned_ids(plan, ptype)
+        assert owned.size == len(snap[ptype]) and np.unique(owned).size == owned.size
+        assert sum(c.counts[ptype] for c in plan.chunks) == owned.size
+
+
+def test_sub_cell_rows_are_in_the_snapshot_order_and_inside_their_cells(split_plan):
+    """Rows of any cell set come in file order, and each row lies in its (sub-)cell's particle box."""
+    table, tc = split_plan.table, split_plan.table.types["gas"]
+    rng = np.random.default_rng(3)
+    cells = np.sort(rng.choice(table.ncells, 200, replace=False))
+    cells = np.union1d(cells, np.flatnonzero(table.level > 0)[::5])
+    rows = tc.rows(cells).file_rows()
+    assert np.all(np.diff(rows[:, 0] * 10**9 + rows[:, 1]) > 0)
+    of = tc.cells_of_rows(cells)
+    x = read_arrays(split_plan.snapshot, "gas", ["coordinates"], tc.rows(cells))["coordinates"]
+    assert of.size == x.shape[0] == int(tc.counts[cells].sum())
+    box = split_plan.box
+    centre = 0.5 * (tc.lo[of] + tc.hi[of])
+    d = x - centre
+    d -= box * np.round(d / box)
+    xu = centre + d
+    assert np.all((xu >= tc.lo[of] - 1e-6) & (xu <= tc.hi[of] + 1e-6))
+
+
+def test_chunked_density_on_sub_cells_equals_in_memory(split_plan, swift_reference):
+    parts = chunked_density(split_plan, tolerance=TIGHT)
+    ids = np.concatenate([p.particle_ids for p in parts])
+    rho = np.concatenate([p.densities for p in parts])
+    ids, rho = by_id(ids, rho)
+    ref_ids, ref_rho = by_id(swift_reference["ids"], swift_reference["tight"].densities.to_value("Msun/pc**3"))
+    assert np.array_equal(ids, ref_ids)
+    np.testing.assert_allclose(rho, ref_rho, rtol=1e-12)
+    # the chunks read what was planned at most (ghost particles are a subset of the ghost cells)
+    for p, c in zip(parts, split_plan.chunks, strict=True):
+        assert p.n_read <= c.estimate.get("gas", 0) + (p.redone > 0) * 10**9
+
+
+def test_fof_across_sub_cells_equals_in_memory(split_plan, swift_reference):
+    groups, results = chunked_fof(split_plan, min_members=1, members=True)
+    ids, labels = groups.membership(results)
+    a = canonical_partition(swift_reference["star_ids"], swift_reference["star_labels"])
+    b = canonical_partition(ids, labels)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    # groups merged across chunks: some have members owned by several chunks
+    owner = np.concatenate([np.full(r.owned_ids.size, r.chunk) for r in results])
+    spread = [np.unique(owner[labels == g]).size for g in np.unique(labels)]
+    assert max(spread) >= 2
+    assert LINK_KPC * 1000 == LINK_PC
+
+
+def test_binned_chunked_density_on_sub_cells_equals_in_memory(binned_plan, gadget_multi):
+    snap = snapcheck.open(gadget_multi)
+    g = snap.gas
+    from snapcheck.sph import density, density_settings
+
+    ref = density(g.coordinates, g.masses, h_guess=g.smoothing_lengths, h_min=0 * unyt.pc, tolerance=TIGHT,
+                  **density_settings(snap))
+    parts = chunked_density(binned_plan, tolerance=TIGHT)
+    ids, rho = by_id(np.concatenate([p.particle_ids for p in parts]), np.concatenate([p.densities for p in parts]))
+    ref_ids, ref_rho = by_id(g.particle_ids.d.astype(np.int64), ref.densities.to_value("Msun/pc**3"))
+    assert np.array_equal(ids, ref_ids)
+    np.testing.assert_allclose(rho, ref_rho, rtol=1e-12)
+
+
+@pytest.mark.slow
+def test_a_limit_no_split_can_meet_is_refused_with_the_smallest_that_works(swift_multi):
+    """Below what the densest leaf needs, plan_chunks refuses before any chunk and names a limit that plans."""
+    with pytest.raises(InvalidParameterError) as err:
+        plan_chunks(swift_multi, int(2000 * BPP), bytes_per_particle=BPP, linking_length=LINK_PC)
+    message = str(err.value)
+    assert "densest cell" in message and f"{2 ** MAX_LEVELS}-fold" in message
+    smallest = parse_memory(re.search(r"smallest limit that works is (\S+)", message).group(1))
+    plan = plan_chunks(swift_multi, smallest, bytes_per_particle=BPP, linking_length=LINK_PC)
+    assert max(sum(c.estimate.values()) for c in plan.chunks) * BPP <= smallest
+
+
+def test_the_top_level_plan_would_not_fit(swift_multi, split_plan):
+    """Without sub-cells some cells alone exceed the budget: the split is what keeps the limit."""
+    whole = plan_chunks(swift_multi, "1GB", bytes_per_particle=BPP, linking_length=LINK_PC, grid=1)
+    assert (cell_estimates(whole) * BPP > BUDGET).sum() >= 10
+    assert split_plan.summary()["split_cells"] >= 10 and split_plan.summary()["planned_read_ratio"] < 3.5

@@ -16,6 +16,8 @@ import unyt
 from scale_support import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars, particle_columns, stored_h
 from snapcheck_testing import run_cli
 
+from snapcheck.units import format_bytes
+
 ZONE_RTOL = 1e-10
 QUANTILE_RTOL = 2.5e-4  # RatioHistogram: within 10**(step/2) = 1 +- 1.15e-4 of np.quantile, each
 
@@ -272,7 +274,11 @@ def test_report_states_engine(serial, tmp_path):
     html = index.read_text()
     e = serial.snapshots[0].engine
     assert (f"engine: serial, {e['chunks']} chunk(s), 1 worker(s), region: whole snapshot; clump stage on the "
-            "gathered stars; stage times: read") in html
+            "gathered stars; peak memory ") in html
+    # the measured peak and the limit it is held to (issue 29)
+    assert e["peak_rss_bytes"]["driver"] > e["start_rss_bytes"]["driver"] > 0 and e["within_limit"]
+    peak = format_bytes(e["peak_rss_bytes"]["driver"])
+    assert f"peak memory {peak} per process, limit 4GB (audit scope); stage times: read" in html
 
 
 def kill_once_plugin(marker, victim, delay_s=0.3):

@@ -147,3 +147,43 @@ def test_the_top_level_plan_would_not_fit(swift_multi, split_plan):
     whole = plan_chunks(swift_multi, "1GB", bytes_per_particle=BPP, linking_length=LINK_PC, grid=1)
     assert (cell_estimates(whole) * BPP > BUDGET).sum() >= 10
     assert split_plan.summary()["split_cells"] >= 10 and split_plan.summary()["planned_read_ratio"] < 3.5
+
+
+# ----------------------------------------------------------------------------------------------
+# the whole audit on sub-cells: the in-memory numbers
+@pytest.fixture(scope="module")
+def zone_path(tmp_path_factory):
+    from zone_support import write_zone_snapshot
+
+    return str(write_zone_snapshot(tmp_path_factory.mktemp("sub_cells_zone") / "snap_0000.hdf5"))
+
+
+@pytest.fixture(scope="module")
+def zone_in_memory(zone_path):
+    from zone_support import OPTIONS
+
+    return snapcheck.audit(zone_path, **OPTIONS).snapshots[0]
+
+
+def _same_numbers(chunked, ref):
+    assert chunked.zone_mass_recomputed_Msun == ref.zone_mass_recomputed_Msun > 0
+    assert chunked.zone_mass_stored_Msun == ref.zone_mass_stored_Msun
+    assert chunked.gas_count == ref.gas_count
+    a, b = chunked.summary(), ref.summary()
+    assert a["runaway_zone"] == b["runaway_zone"] and a["gas"] == b["gas"]
+    for q in ("median", "p90", "p99"):
+        assert a["density_ratio"][q] == pytest.approx(b["density_ratio"][q], rel=2.5e-4)
+    assert a["density_ratio"]["max"] == pytest.approx(b["density_ratio"]["max"], rel=1e-12)
+    assert a["clumps"] == b["clumps"]
+
+
+@pytest.mark.parametrize("limit", ["2MB", pytest.param("1MB", marks=pytest.mark.slow)])
+def test_audit_on_sub_cells_gives_the_in_memory_numbers(zone_path, zone_in_memory, limit):
+    """2 MB: 11 chunks, 28 top-level cells split, the stars gathered; 1 MB: ~46 chunks and the stars' FoF across them."""
+    from zone_support import OPTIONS
+
+    s = snapcheck.audit(zone_path, memory_limit=limit, **OPTIONS).snapshots[0]
+    e = s.engine
+    assert e["split_cells"] >= 5 and e["sub_cells"] > 100 and e["chunks"] >= 8
+    assert e["star_stage"] == ("gathered" if limit == "2MB" else "chunked")
+    _same_numbers(s, zone_in_memory)

@@ -137,30 +137,58 @@ GALAXY_SOFTENING_PC = 200.0
 GALAXY_H_MIN_RATIO = 0.25
 
 
-def write_galaxy_box(outdir, n_gas, gen_data):
-    """The single galaxy in a box of issue 29: gen_data's clumpy galaxy (``n_gas`` gas, n_gas / 10 stars) at the
-    centre of a 100 kpc periodic box, 16^3 cells in 8 member files, softening 200 pc, h_min_ratio 0.25 (h_min
-    77.5 pc), stored h the SPH solve with that h_min."""
+def swift_order(pos, box, levels: int = 10):
+    """Row order of particles as SWIFT stores them: by top-level cell, and inside each cell by its cell tree.
+
+    SWIFT's ``cell_split`` sorts a cell's particles into its 8 progeny, recursively (SWIFT
+    ``src/cell_split.c``), so a top-level cell's rows follow an octree (Morton) order of position;
+    :func:`snapcheck.io.write.write_swift` sorts by top-level cell keeping the input order inside each.
+    """
+    from snapcheck.scale.refine import morton
+
+    q = np.clip(np.floor(np.mod(pos, box) / box * 2 ** levels), 0, 2 ** levels - 1).astype(np.int64)
+    return np.argsort(morton(q, levels), kind="stable")
+
+
+def write_galaxy_box(outdir, n_gas, gen_data, order="swift"):
+    """The single galaxy in a box of issue 29.
+
+    gen_data's clumpy galaxy (``n_gas`` gas, n_gas / 10 stars) at the centre of a 100 kpc periodic
+    box, 16^3 cells in 8 member files, softening 200 pc, h_min_ratio 0.25 (h_min 77.5 pc), stored
+    h the SPH solve with that h_min (cached in ``galaxy_box_<n>.npz``). ``order``: ``"swift"``, the
+    rows of each top-level cell in the order of SWIFT's cell tree (:func:`swift_order`), or
+    ``"random"``, gen_data's own (random) order inside each cell.
+    """
     import unyt
 
     from snapcheck.io.write import write_swift
     from snapcheck.sph import density, get_kernel
 
-    path = os.path.join(outdir, f"galaxy_{int(n_gas)}", "snap_0000.hdf5")
+    path = os.path.join(outdir, f"galaxy_{int(n_gas)}" + ("" if order == "random" else f"_{order}"), "snap_0000.hdf5")
     if os.path.exists(path):
         return path
     os.makedirs(os.path.dirname(path), exist_ok=True)
-    sys.path.insert(0, os.path.dirname(gen_data))
-    import gen_data as g
+    cache = os.path.join(outdir, f"galaxy_box_{int(n_gas)}.npz")
+    if os.path.exists(cache):
+        z = np.load(cache)
+        gas, stars, h = z["gas"], z["stars"], z["h"]
+    else:
+        sys.path.insert(0, os.path.dirname(gen_data))
+        import gen_data as g
 
-    gas = g.make_gas(int(n_gas), 2930 + int(n_gas))[0][:, :3] + 0.5 * GALAXY_BOX
-    stars = g.make_stars(int(n_gas) // 10, 2930 + 7 * (int(n_gas) // 10))[0][:, :3] + 0.5 * GALAXY_BOX
-    gas, stars = np.mod(gas, GALAXY_BOX), np.mod(stars, GALAXY_BOX)
-    h_min_pc = GALAXY_H_MIN_RATIO * 3 * GALAXY_SOFTENING_PC / get_kernel("wendland_c2").gamma_k
-    t = time.time()
-    h = density(unyt.unyt_array(gas, "kpc"), 1e5 * unyt.Msun, h_min=h_min_pc * unyt.pc,
-                boxsize=GALAXY_BOX * unyt.kpc).smoothing_lengths.to_value("kpc")
-    print(f"stored h of the galaxy in a box (h_min {h_min_pc:.1f} pc): {time.time() - t:.1f} s", file=sys.stderr)
+        gas = np.mod(g.make_gas(int(n_gas), 2930 + int(n_gas))[0][:, :3] + 0.5 * GALAXY_BOX, GALAXY_BOX)
+        stars = np.mod(g.make_stars(int(n_gas) // 10, 2930 + 7 * (int(n_gas) // 10))[0][:, :3] + 0.5 * GALAXY_BOX,
+                       GALAXY_BOX)
+        h_min_pc = GALAXY_H_MIN_RATIO * 3 * GALAXY_SOFTENING_PC / get_kernel("wendland_c2").gamma_k
+        t = time.time()
+        h = density(unyt.unyt_array(gas, "kpc"), 1e5 * unyt.Msun, h_min=h_min_pc * unyt.pc,
+                    boxsize=GALAXY_BOX * unyt.kpc).smoothing_lengths.to_value("kpc")
+        print(f"stored h of the galaxy in a box (h_min {h_min_pc:.1f} pc): {time.time() - t:.1f} s", file=sys.stderr)
+        np.savez(cache, gas=gas, stars=stars, h=h)
+    if order == "swift":
+        o = swift_order(gas, GALAXY_BOX)
+        gas, h = gas[o], h[o]
+        stars = stars[swift_order(stars, GALAXY_BOX)]
     ng, ns = len(gas), len(stars)
     write_swift(path, boxsize=GALAXY_BOX * unyt.kpc, time=1000 * unyt.Myr,
                 gas={"coordinates": unyt.unyt_array(gas, "kpc"), "masses": unyt.unyt_array(np.full(ng, 1e5), "Msun"),

@@ -104,6 +104,9 @@ class AuditOptions:
         Reuse the valid chunk records of ``checkpoint_dir`` (else they are removed first).
     particles_dir : str or None
         Write the per-particle audit files there (:mod:`snapcheck.io.write_particles`).
+    max_readers : int or None
+        At most this many processes of a machine read the snapshot's files at once (chunked runs;
+        :func:`snapcheck.io.rows.limit_readers`); None: no limit.
 
     The fields below are set per snapshot by :meth:`for_snapshot` (the options of one snapshot's audit):
 
@@ -141,6 +144,7 @@ class AuditOptions:
     checkpoint_dir: str | None = field(default=None, compare=False)
     resume: bool = False
     particles_dir: str | None = field(default=None, compare=False)
+    max_readers: int | None = None
 
     @classmethod
     def create(cls, *, h_min_recompute=0, linking_length=None, min_members=None, centre=None, workers=None,
@@ -148,7 +152,8 @@ class AuditOptions:
                memory_limit=None, memory_scope: str = "audit", region=None, min_chunks: int = 1,
                dask: str | None = None, checkpoint_dir=None, resume: bool = False,
                particles_dir=None, haloes=None, halo_aperture=None, halo_level: str | None = None,
-               halo_mass_min=None, mode: str | None = None) -> AuditOptions:
+               halo_mass_min=None, mode: str | None = None,
+               max_readers: int | None = None) -> AuditOptions:
         """Validate the keyword arguments of :func:`snapcheck.audit` and convert them to internal units.
 
         Raises
@@ -157,7 +162,8 @@ class AuditOptions:
             Naming the argument: a negative or non-length linking length, ``min_members`` below
             2, an unknown ``condition_ii`` or ``memory_scope``, a memory limit that is not an
             amount of bytes, a region that is not a Region, dict or ``sphere=...`` text, an
-            unknown ``mode`` or ``halo_level``, a non-length aperture or non-mass halo-mass cut.
+            unknown ``mode`` or ``halo_level``, a non-length aperture or non-mass halo-mass cut, a
+            ``max_readers`` that is not a positive integer.
         """
         if mode not in (None, *MODES):
             raise InvalidParameterError("mode", mode, f"must be one of {', '.join(MODES)} (or None: decided per snapshot)")
@@ -199,6 +205,9 @@ class AuditOptions:
             raise InvalidParameterError("density_tolerance", density_tolerance, "must be a number in (0, 1)")
         if isinstance(min_chunks, bool) or int(min_chunks) != min_chunks or min_chunks < 1:
             raise InvalidParameterError("min_chunks", min_chunks, "must be a positive integer")
+        if max_readers is not None and (isinstance(max_readers, bool) or not isinstance(max_readers, (int, np.integer))
+                                        or max_readers < 1):
+            raise InvalidParameterError("max_readers", max_readers, "must be a positive integer")
         limit = None if memory_limit is None else parse_memory(memory_limit)
         if not isinstance(resume, bool):
             raise InvalidParameterError("resume", resume, "must be True or False")
@@ -213,7 +222,8 @@ class AuditOptions:
                    region=as_region(region), min_chunks=int(min_chunks), dask=dask,
                    checkpoint_dir=None if checkpoint_dir is None else os.fspath(checkpoint_dir), resume=resume,
                    particles_dir=None if particles_dir is None else os.fspath(particles_dir), haloes=_haloes(haloes),
-                   halo_aperture_pc=aperture_pc, halo_level=halo_level, halo_mass_min_Msun=mass_min, mode=mode)
+                   halo_aperture_pc=aperture_pc, halo_level=halo_level, halo_mass_min_Msun=mass_min, mode=mode,
+                   max_readers=None if max_readers is None else int(max_readers))
 
     def replace(self, **changes) -> AuditOptions:
         """A copy with some fields replaced (already in internal units)."""

@@ -154,6 +154,9 @@ def _add_scale_options(p) -> None:
                    "or halo=ID, a halo of the catalogue")
     s.add_argument("--density-tolerance", metavar="TOL", type=float, default=None,
                    help="relative tolerance of the h-rho solve (default 1e-10; SWIFT's own is 1e-4)")
+    s.add_argument("--max-readers", metavar="N", type=int_type("--max-readers", minimum=1), default=None,
+                   help="at most N processes of this machine (this one, its Dask workers, other snapcheck runs) "
+                   "read snapshot files at once, e.g. 4 on a shared file system (default: no limit)")
     s.add_argument("--particles", action="store_true",
                    help="also write per-particle audit files into DIR/particles/: for every snapshot file an HDF5 "
                    "file in its particle order (recomputed density and smoothing length in the snapshot's units, "
@@ -255,6 +258,7 @@ def run(args) -> int:
     import unyt
 
     from .. import io, outputs
+    from ..io.rows import limit_readers
     from ..pipeline import LogProgress, TerminalProgress, audit, open_all
     from ..report import write_report
     from .notices import CompileNotice, small_for_dask
@@ -284,6 +288,7 @@ def run(args) -> int:
         note = small_for_dask(snaps)
         if note:
             print(f"snapcheck: note: {note}", file=sys.stderr)
+    limit_readers(args.max_readers)  # this process's reads and, through the chunked audit, its workers'
     checkpoints = _checkpoints(args, output, snaps)
     if args.particles and output is None:
         raise InvalidParameterError("--particles", True, "needs -o DIR, the report directory to write particles/ into")

@@ -24,7 +24,7 @@ import struct
 
 import numpy as np
 
-from ..units import format_number
+from ..units import format_bytes, format_number
 from .figures import comparison_snapshots, group_runs, h_min_scan, has_stars
 from .haloes import clump_location, halo_section, series_section
 from .layout import CSS_PX_PER_INCH, DPI
@@ -495,6 +495,10 @@ def _engine_line(s: dict) -> str:
         if eng.get("clumps_overlapped_s"):
             text += f" ({format_number(eng['clumps_overlapped_s'], unit='s')} of it while the gas chunks ran)"
         text += "; "
+    peak = eng.get("peak_rss_bytes")
+    if peak:  # the measured peak per process and the limit it is held to (docs/scale.md)
+        text += (f"peak memory {format_bytes(max(peak['workers'] or [peak['driver']]))} per process, limit "
+                 f"{format_bytes(eng['memory_limit_bytes'])} ({eng['memory_scope']} scope); ")
     text += "stage times: " + ", ".join(f"{k} {format_number(v, unit='s')}" for k, v in times.items())
     return "<p class='meta'>" + _e(text) + "</p>"
 

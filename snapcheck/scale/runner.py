@@ -55,13 +55,13 @@ from .checkpoint import (
     unpack_partials,
 )
 from .density import solve_chunk
-from .engines import CHUNKS_PER_WORKER, SERIAL
+from .engines import CHUNKS_PER_WORKER, SERIAL, Session
 from .fof import boundary_cells, fof_chunk, merge_fof
 from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
 from .measure import measurer
 from .particles import ParticleFiles, gas_columns, save_rows
-from .plan import plan_chunks, region_chunks
+from .plan import plan_chunks, plan_record, region_chunks
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
 __all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
@@ -491,6 +491,9 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
         No gas particle (in the region).
     """
     region = options.region
+    default = DEFAULT_WORKER_MEMORY if engine.distributed else DEFAULT_MEMORY_BUDGET
+    session = Session(engine, limit=options.memory_limit or parse_memory(default), scope=options.memory_scope,
+                      max_readers=options.max_readers)  # peak memory and reads of every process
     store = open_store(snap, info, options)
     rows = None
     if options.particles_dir is not None:
@@ -528,6 +531,7 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
     halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, plan, options,
                                                                      engine)
+    engine_entry.update(plan_record(plan), **session.finish())
     return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map,
                      haloes=haloes, halo_stars=halo_stars)
 

@@ -48,6 +48,9 @@ def _imports(path: Path):
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     tree = ast.parse(path.read_text())
     top = {id(node) for node in tree.body}
+    for node in tree.body:  # a platform's module imported in a top-level try (fcntl, else msvcrt) is at the top too
+        if isinstance(node, ast.Try):
+            top |= {id(n) for block in (node.body, *[h.body for h in node.handlers]) for n in block}
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for alias in node.names:

@@ -37,16 +37,22 @@ import unyt
 
 __all__ = ["GAS_FIELDS", "audit_file_name", "create_particle_files", "write_gas_rows", "write_overlay"]
 
+DIMENSIONLESS = ("ParticleIDs",)
+"""The snapshot dataset whose unit attributes a dimensionless audit field takes: in a SWIFT file its
+unit exponents are all 0 and its conversion factors 1, the form swiftsimio needs to read a field.
+Gadget-family files are read without unit attributes, so theirs are not copied."""
+
 GAS_FIELDS = {  # name -> (dtype, fill value, description, snapshot dataset whose unit attributes it takes)
     "RecomputedDensities": (np.float32, np.nan, "SPH density recomputed by snapcheck as if h_min were 0",
                             ("Densities", "Density")),
     "RecomputedSmoothingLengths": (np.float32, np.nan, "smoothing length of that solve (the snapshot's convention)",
                                    ("SmoothingLengths", "SmoothingLength")),
-    "SmoothingLengthOverHMin": (np.float32, np.nan, "stored smoothing length over h_min", ()),
+    "SmoothingLengthOverHMin": (np.float32, np.nan, "stored smoothing length over h_min", DIMENSIONLESS),
     "InRunawayZoneStored": (np.uint8, 0, "1: in the runaway collapse zone with the stored density "
-                            "(Ploeckinger et al. 2023, sec. 3.1)", ()),
-    "InRunawayZoneRecomputed": (np.uint8, 0, "1: in the runaway collapse zone with the recomputed density", ()),
-    "AtHMin": (np.uint8, 0, "1: stored smoothing length at h_min", ()),
+                            "(Ploeckinger et al. 2023, sec. 3.1)", DIMENSIONLESS),
+    "InRunawayZoneRecomputed": (np.uint8, 0, "1: in the runaway collapse zone with the recomputed density",
+                                DIMENSIONLESS),
+    "AtHMin": (np.uint8, 0, "1: stored smoothing length at h_min", DIMENSIONLESS),
 }
 """The per-gas-particle datasets of an audit file."""
 
@@ -82,7 +88,10 @@ def create_particle_files(metadata, directory) -> list:
             g = fh.create_group(gas.group)
             for name, (dtype, fill, text, source) in GAS_FIELDS.items():
                 ds = g.create_dataset(name, shape=(int(n),), dtype=dtype, fillvalue=fill)
-                for k, v in _source_attrs(member, gas.group, source).items():
+                attrs = _source_attrs(member, gas.group, source)
+                if source is DIMENSIONLESS and "U_L exponent" not in attrs:
+                    attrs = {}  # a Gadget-family ID's attributes say nothing about a dimensionless number
+                for k, v in attrs.items():
                     ds.attrs[k] = v
                 ds.attrs["Description"] = text
         paths.append(path)

@@ -1,7 +1,7 @@
 """Per-particle audit files (issue 27): one per member file, in its order, chunked = in memory, and an overlay.
 
-Read back with h5py (swiftsimio is not installed on the test machines; the overlay holds the
-snapshot's own groups and unit attributes, which is what swiftsimio reads).
+Read back with h5py; tests/io/test_particles_in_swiftsimio.py loads the overlay of a real SWIFT run
+in swiftsimio.
 """
 
 from __future__ import annotations

@@ -1,0 +1,67 @@
+"""The per-particle audit files of a real SWIFT run open in swiftsimio as one snapshot.
+
+The overlay (``particles/<snapshot>.audit-overlay.hdf5``) is what a swiftsimio user loads: the
+snapshot's own fields and the audit's side by side, with SWIFT's unit metadata. Checked on the
+real two-file SWIFT cosmological output, in memory and chunked.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import unyt
+
+import snapcheck
+
+sw = pytest.importorskip("swiftsimio")
+
+
+@pytest.fixture(scope="module")
+def audits(tmp_path_factory, fixture_file):
+    path = fixture_file("swift_cosmo/snap_0003/snap_0003.hdf5")
+    out = {}
+    for how, kwargs in (("in_memory", {}), ("chunked", {"memory_limit": "4GB", "min_chunks": 8, "workers": 1})):
+        directory = tmp_path_factory.mktemp(how) / "particles"
+        out[how] = (snapcheck.audit(str(path), particles_dir=directory, **kwargs).snapshots[0], directory)
+    return out
+
+
+@pytest.mark.parametrize("how", ["in_memory", "chunked"])
+def test_the_overlay_loads_in_swiftsimio_with_the_audit_beside_the_snapshot(audits, how):
+    s, directory = audits[how]
+    data = sw.load(str(directory / "snap_0003.audit-overlay.hdf5"))
+    gas = data.gas
+    assert gas.coordinates.shape == (s.gas.count, 3) == (13824, 3)
+    # the audit's densities in SWIFT's comoving units, converted by swiftsimio like the snapshot's own
+    rho = gas.recomputed_densities.to_physical().to("g/cm**3")
+    nH = (s.info.X_H * rho / unyt.mh).to_value("cm**-3")
+    reference = audits["in_memory"][0].arrays.nH_recomputed
+    # float32 storage, and swiftsimio's own constants and a (a constant factor 1 + 3e-6 here)
+    np.testing.assert_allclose(nH, reference, rtol=1e-5)
+    stored = gas.densities.to_physical().to("g/cm**3")
+    assert np.all(rho.v > 0) and np.median(rho.v / stored.v) > 1.0  # h_min -> 0: denser than stored
+    at = np.asarray(gas.at_hmin, dtype=bool)
+    ratio = np.asarray(gas.smoothing_length_over_hmin)
+    assert np.allclose(ratio[at], 1.0, rtol=1e-4) and np.all(ratio[~at] > 1.0 - 1e-4)
+
+
+def _overlays(audits):
+    return {how: sw.load(str(d / "snap_0003.audit-overlay.hdf5")).gas for how, (_, d) in audits.items()}
+
+
+def test_chunked_and_in_memory_overlays_agree_to_the_solve_tolerance(audits):
+    loaded = _overlays(audits)
+    for field in ("in_runaway_zone_recomputed", "in_runaway_zone_stored", "at_hmin"):
+        np.testing.assert_array_equal(np.asarray(getattr(loaded["in_memory"], field)),
+                                      np.asarray(getattr(loaded["chunked"], field)))
+    for field in ("recomputed_densities", "recomputed_smoothing_lengths"):  # one float32 step at most
+        np.testing.assert_allclose(np.asarray(getattr(loaded["chunked"], field)),
+                                   np.asarray(getattr(loaded["in_memory"], field)), rtol=2.4e-7, atol=0)
+
+
+@pytest.mark.xfail(strict=True, reason="the chunked h-rho solve converges from other initial guesses and sums its "
+                   "neighbours in another order: 1 of 13,824 densities differs by one float32 step (9e-8)")
+def test_chunked_and_in_memory_overlays_are_identical(audits):
+    loaded = _overlays(audits)
+    np.testing.assert_array_equal(np.asarray(loaded["in_memory"].recomputed_densities),
+                                  np.asarray(loaded["chunked"].recomputed_densities))

@@ -45,14 +45,14 @@ EDGES = np.arange(-8.0, 6.0 + 1e-9, 0.01)  # log10 rho (Msun/pc^3)
 
 def vm_rss() -> int:
     """Resident bytes of this process (0 where /proc/self/status is absent)."""
-    from snapcheck.scale.plan import process_memory
+    from snapcheck.scale.memory import process_memory
 
     return (process_memory() or (0, 0))[0]
 
 
 def vm_hwm() -> int:
     """Peak resident bytes of this process (VmHWM; 0 where absent)."""
-    from snapcheck.scale.plan import process_memory
+    from snapcheck.scale.memory import process_memory
 
     return (process_memory() or (0, 0))[1]
 
@@ -69,6 +69,8 @@ def _galaxy(n, gen_data):
         gas, _ = g.make_gas(n, 2930 + n)
         stars, _ = g.make_stars(n // 10, 2930 + 7 * n)
         return gas[:, :3], stars[:, :3]
+    print(f"{gen_data}: not found; the galaxy is this file's disc with Plummer clumps (its stars have no clump "
+          "of 50 at 25 pc): pass --gen-data for the documented tables", file=sys.stderr)
     rng = np.random.default_rng(n)
     r = rng.gamma(2.0, 3.0, n)
     phi = rng.uniform(0, 2 * np.pi, n)
@@ -203,6 +205,12 @@ def write_galaxy_box(outdir, n_gas, gen_data, order="swift"):
     return path
 
 
+def member_path(path: str) -> str:
+    """The first member file (``snap_0000.0.hdf5``) of the set whose virtual file is ``path``."""
+    stem, ext = os.path.splitext(path)
+    return f"{stem}.0{ext}"
+
+
 # ------------------------------------------------------------------------------------------------
 # one measurement per subprocess
 
@@ -227,7 +235,7 @@ def _peaks_and_close(client) -> dict:
     return peaks
 
 
-def run_mode(mode, path):
+def run_mode(mode, path, limit="1GB", scope="process"):
     import unyt
 
     import snapcheck
@@ -235,7 +243,7 @@ def run_mode(mode, path):
     t0 = time.time()
     out = {"mode": mode}
     out["load_avg"] = os.getloadavg()[0]
-    if mode.startswith("audit-"):  # the whole audit (snapcheck.audit) in memory, chunked at 1 GB, or Dask 2 x 1 GB
+    if mode.startswith("audit-"):  # the whole audit (snapcheck.audit) in memory, chunked at `limit`, or Dask 2 x `limit`
         client = None
         out["cluster_s"] = 0.0
         if mode == "audit-dask":
@@ -243,19 +251,25 @@ def run_mode(mode, path):
             from snapcheck.scale.engines import wait_warm
 
             t = time.time()
-            client = make_client("local:2", memory_limit="1GB", quiet=True)  # also starts the workers' warm-up
+            client = make_client("local:2", memory_limit=limit, quiet=True)  # also starts the workers' warm-up
             out["cluster_s"] = time.time() - t
             # a running cluster, as on Slurm: the workers have imported snapcheck and loaded numba's kernels
             wait_warm(client)
             out["warm_s"] = time.time() - t - out["cluster_s"]
-        # Dask: the audit's default of 2 chunks per worker
-        kw = {} if mode == "audit-inmem" else {"memory_limit": "1GB", "client": client}
+        # Dask: the audit's default of 2 chunks per worker. Serial: the limit bounds this whole process
+        # (scope "process", as on the command line), since the process runs nothing but the audit.
+        kw = {} if mode == "audit-inmem" else {"memory_limit": limit, "client": client, "memory_scope": scope}
         t = time.time()
         s = snapcheck.audit(path, **kw).snapshots[0]
         out["audit_s"] = time.time() - t
-        hist = s.gas.phase["recomputed"].mass_Msun
+        # the snapshots' gas is colder than the phase grid's lowest T (all of it beyond its edge), so the
+        # digest is of the recomputed/stored density-ratio histogram (1e-4 dex bins, exact counts)
+        hist = s.gas.ratio.counts
         out.update(n_groups=int(s.clumps.counts["count"]), chunks=int(s.engine["chunks"]),
-                   zone_mass_recomputed=float(s.gas.zone_mass_Msun("recomputed")), timings=s.timings)
+                   zone_mass_recomputed=float(s.gas.zone_mass_Msun("recomputed")),
+                   zone_count_recomputed=int(s.gas.zone_count("recomputed")), timings=s.timings,
+                   engine={k: v for k, v in s.engine.items() if not isinstance(v, (list, dict)) or k in
+                           ("peak_rss_bytes", "start_rss_bytes", "reads", "plan")})
         out["peak_bytes"] = _peaks_and_close(client)
     elif mode == "inmem":
         from snapcheck.clumps import fof
@@ -278,11 +292,11 @@ def run_mode(mode, path):
             import cloudpickle
 
             cloudpickle.register_pickle_by_value(sys.modules[__name__])
-            client = make_client("local:2", memory_limit="1GB", quiet=True)
+            client = make_client("local:2", memory_limit=limit, quiet=True)
         # a chunk may use the budget minus what the process holds before its first chunk
         baseline = None if client is None else max(client.run(vm_rss).values())
         # on Dask, at least 4 chunks per worker so that both workers have work
-        plan = plan_chunks(path, "1GB", linking_length=25 * unyt.pc, baseline=baseline,
+        plan = plan_chunks(path, limit, linking_length=25 * unyt.pc, baseline=baseline,
                            min_chunks=1 if client is None else 8)
         parts = map_chunks(partial(_hist_task, plan, None if client is None else 1), plan.chunks, client,
                            progress=False)
@@ -296,16 +310,45 @@ def run_mode(mode, path):
     print(json.dumps(out))
 
 
+def _line(n, mode, r) -> str:
+    """One printed row: wall times, chunks, peak memory per process, the numbers, and the engine block's record."""
+    peaks = r["peak_bytes"]
+    audit = (f" (cluster start {r['cluster_s']:.1f} s + warm-up {r.get('warm_s', 0.0):.1f} s, "
+             f"audit call {r['audit_s']:.1f} s)" if "audit_s" in r else "")
+    line = (f"{n:9.2g} {mode:7s} {r['wall_s']:7.1f} s{audit}  load {r['load_avg']:.1f}  chunks {r['chunks']:4d}  "
+            f"peak/process {max(peaks.values()) / 1e9:5.2f} GB ({', '.join(f'{k} {v / 1e9:.2f}' for k, v in peaks.items())})"
+            f"  groups {r['n_groups']}  hist {r['hist_sha']}"
+            + (f"  zone {r['zone_mass_recomputed']:.6g} Msun ({r['zone_count_recomputed']} particles)"
+               if "zone_mass_recomputed" in r else "")
+            + ("  stages " + " ".join(f"{k} {v:.1f}" for k, v in r["timings"].items() if v >= 0.05) + " s"
+               if "timings" in r else ""))
+    eng = r.get("engine", {})
+    if "reads" in eng:
+        rd = eng["reads"]
+        line += (f"\n{'':19s}engine: limit {eng.get('memory_limit_bytes', 0) / 1e9:.2f} GB ({eng.get('memory_scope')})"
+                 f" within_limit {eng.get('within_limit')}  largest chunk read {eng.get('largest_chunk_read')}"
+                 f"  rchar {rd['rchar_bytes'] / 1e9:.2f} GB  columns read {rd['columns_read_bytes'] / 1e9:.2f} GB"
+                 f" / needed {rd['columns_needed_bytes'] / 1e9:.2f} GB ({rd['read_ratio']}x)"
+                 f"  opens {rd['file_opens']} (max {rd['max_opens_per_file_per_process']} per file per process)")
+    return line
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=float, nargs="+", default=[1e6, 3e6])
     ap.add_argument("--base", type=float, default=1e6, help="gas particles of the tiled galaxy")
+    ap.add_argument("--galaxy-box", action="store_true",
+                    help="the single galaxy in a 100 kpc box (write_galaxy_box) of --sizes gas instead of the tiles")
+    ap.add_argument("--order", default="swift", choices=["swift", "random"], help="--galaxy-box rows within a cell")
     ap.add_argument("--modes", nargs="+", default=["inmem", "serial", "dask"])
+    ap.add_argument("--memory-limit", default="1GB", help="audit-serial's limit and each audit-dask worker's")
+    ap.add_argument("--memory-scope", default="process", choices=["process", "audit"],
+                    help="what audit-serial's limit bounds (the command line's is 'process')")
     ap.add_argument("--outdir", default="bench_scale_data")
     ap.add_argument("--gen-data", default=os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
                                                                          "..", "..", "shared", "bench", "gen_data.py")))
     ap.add_argument("--repeat", type=int, default=1, help="rounds over the modes (alternated), for medians")
-    ap.add_argument("--run", nargs=2, metavar=("MODE", "PATH"), help=argparse.SUPPRESS)
+    ap.add_argument("--run", nargs=4, metavar=("MODE", "PATH", "LIMIT", "SCOPE"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.run:
         run_mode(*a.run)
@@ -313,25 +356,23 @@ def main():
     os.makedirs(a.outdir, exist_ok=True)
     rows = []
     for n in a.sizes:
-        path = write_snapshot(a.outdir, int(n), int(a.base), a.gen_data)
+        path = (write_galaxy_box(a.outdir, int(n), a.gen_data, a.order) if a.galaxy_box
+                else write_snapshot(a.outdir, int(n), int(a.base), a.gen_data))
+        # the audit opens the set by its first member: a virtual file whose last members hold no
+        # particle at all lists fewer members than its cell table's file indices (snapcheck.io.cells
+        # virtual_members reads them from the virtual datasets' sources, which skip empty members) and
+        # is refused; the tiled lattice leaves members empty at every size
+        path = member_path(path)
         for mode in [m for _ in range(a.repeat) for m in a.modes]:
-            proc = subprocess.run([sys.executable, __file__, "--run", mode, path], capture_output=True, text=True, check=False,
-                                  env=dict(os.environ, PYTHONPATH=os.getcwd()))
+            proc = subprocess.run([sys.executable, __file__, "--run", mode, path, a.memory_limit, a.memory_scope],
+                                  capture_output=True, text=True, check=False, env=dict(os.environ, PYTHONPATH=os.getcwd()))
             if proc.returncode != 0:
-                print(proc.stderr[-2000:], file=sys.stderr)
+                print(f"{n:9.2g} {mode}: failed\n" + proc.stderr[-2000:], file=sys.stderr, flush=True)
                 continue
             r = json.loads(proc.stdout.strip().splitlines()[-1])
             r["n"] = n
             rows.append(r)
-            peaks = r["peak_bytes"]
-            audit = (f" (cluster start {r['cluster_s']:.1f} s + warm-up {r.get('warm_s', 0.0):.1f} s, "
-                     f"audit call {r['audit_s']:.1f} s)" if "audit_s" in r else "")
-            print(f"{n:9.2g} {mode:7s} {r['wall_s']:7.1f} s{audit}  load {r['load_avg']:.1f}  chunks {r['chunks']:4d}  "
-                  f"peak/process {max(peaks.values()) / 1e9:5.2f} GB ({', '.join(f'{k} {v / 1e9:.2f}' for k, v in peaks.items())})"
-                  f"  groups {r['n_groups']}  hist {r['hist_sha']}"
-                  + (f"  zone {r['zone_mass_recomputed']:.6g} Msun" if "zone_mass_recomputed" in r else "")
-                  + ("  stages " + " ".join(f"{k} {v:.1f}" for k, v in r["timings"].items() if v >= 0.05) + " s"
-                     if "timings" in r else ""), flush=True)
+            print(_line(n, mode, r), flush=True)
     print(json.dumps(rows), file=sys.stderr)
 
 

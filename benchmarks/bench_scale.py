@@ -87,6 +87,14 @@ def _galaxy(n, gen_data):
     return gas, stars
 
 
+def _tiled(x, offsets):
+    """``x`` repeated at each offset (kpc), as one array written in place."""
+    out = np.empty((len(offsets) * len(x), 3))
+    for i, o in enumerate(offsets):
+        np.add(x, o, out=out[i * len(x):(i + 1) * len(x)])
+    return out
+
+
 def write_snapshot(outdir, n_total, base, gen_data):
     import unyt
 
@@ -115,17 +123,19 @@ def write_snapshot(outdir, n_total, base, gen_data):
     m = int(np.ceil(k ** (1 / 3) - 1e-9))
     lattice = np.array([(i, j, l) for i in range(m) for j in range(m) for l in range(m)][:k], dtype=float)
     offsets = (lattice + 0.5) * TILE
-    g = np.concatenate([gas + o for o in offsets])
-    s = np.concatenate([stars + o for o in offsets])
+    g, s = _tiled(gas, offsets), _tiled(stars, offsets)  # filled in place: 1e8 gas is 2.4 GB of positions
     hh = np.tile(h, k)
+    rho = np.divide(1.2348, hh)  # for the whole-audit modes: rho from h = eta (m / rho)^(1/3) (SWIFT)
+    rho **= 3
+    rho *= 1e5
     box = m * TILE
     ng, ns = len(g), len(s)
     write_swift(path, boxsize=box * unyt.kpc, time=1000 * unyt.Myr,
                 gas={"coordinates": unyt.unyt_array(g, "kpc"), "masses": unyt.unyt_array(np.full(ng, 1e5), "Msun"),
                      "smoothing_lengths": unyt.unyt_array(hh, "kpc"),
                      "particle_ids": np.arange(ng, dtype=np.int64) + 1,
-                     # for the whole-audit modes: rho from h = eta (m / rho)^(1/3) (SWIFT), cold gas (~10 K)
-                     "densities": unyt.unyt_array(1e5 * (1.2348 / hh) ** 3, "Msun/kpc**3"),
+                     "densities": unyt.unyt_array(rho, "Msun/kpc**3"),
+                     # cold gas (~10 K)
                      "internal_energies": unyt.unyt_array(np.full(ng, 0.01), "km**2/s**2")},
                 stars={"coordinates": unyt.unyt_array(s, "kpc"), "masses": unyt.unyt_array(np.full(ns, 1e5), "Msun"),
                        "particle_ids": np.arange(ns, dtype=np.int64) + ng + 1},

@@ -17,12 +17,14 @@ side (:func:`snapcheck.scale.cells.bin_particles`), 128^3 here. Per cell:
 * stars: ``--star-fraction`` of the gas count, with weights ``w^1.5`` (more concentrated);
 * bounds: the whole cell for every occupied cell (what a cell of hundreds of particles has);
 * largest kernel support: ``--support-boost`` x the mean-density support H_mean
-  (``(3 N_ngb / 4 pi)^(1/3)`` interparticle spacings) x (cell density / mean)^(-1/3).
+  (``(3 N_ngb / 4 pi)^(1/3)`` interparticle spacings) x (cell density / mean)^(-1/3), the density
+  floored at :data:`VOID_CONTRAST` x the mean.
 
 These are assumptions of the table, not EAGLE's numbers; the planner's own rules (budget, ghost
-layers from the supports, bisection, the read-ratio check) do the rest. A plan that would split
-cells into sub-cells must read their positions (:mod:`snapcheck.scale.refine`): it is reported,
-not run.
+layers from the supports, bisection, the read-ratio check) do the rest, through its helpers
+(``plan_chunks`` itself needs a snapshot to read). A plan that would split cells into sub-cells
+must read their positions (:mod:`snapcheck.scale.refine`): how many is reported, and the plan
+given is the whole-cell one (an upper bound on the ghost overhead).
 
 Run::
 
@@ -33,17 +35,21 @@ Run::
 from __future__ import annotations
 
 import argparse
+import time
 from types import SimpleNamespace
 
 import numpy as np
 
 from snapcheck.scale.cells import CellTable, TypeCells
 from snapcheck.scale.engines import CHUNKS_PER_WORKER
-from snapcheck.scale.memory import DASK_MEMORY_FRACTION, WORKER_BASELINE_BYTES
-from snapcheck.scale.plan import plan_chunks, read_ratio
+from snapcheck.scale.memory import BYTES_PER_PARTICLE_BOUND, DASK_MEMORY_FRACTION, WORKER_BASELINE_BYTES
+from snapcheck.scale.plan import COARSE_CELLS, READ_RATIO_TARGET, ChunkPlan, _bisect, read_ratio
+from snapcheck.scale.refine import cell_estimates
 from snapcheck.units import format_bytes, parse_memory
 
 MPC = 1e6  # pc
+VOID_CONTRAST = 0.1
+"""Lowest density over the mean the supports follow (z = 0 void centres: delta ~ -0.9)."""
 
 
 def gaussian_field(n: int, slope: float, rng) -> np.ndarray:
@@ -78,7 +84,9 @@ def synthetic_table(n_gas: float, n_star: float, box_pc: float, cells: int, sigm
         tlo, thi = np.where(occupied[:, None], lo, np.inf), np.where(occupied[:, None], hi, -np.inf)
         hmax = None
         if name == "gas":
-            contrast = np.maximum(counts, 1) / (n_gas / ncells)
+            # the support follows the local density, floored at a void's (a cell of a few particles
+            # has neighbours in the cells around it: its support is not set by its own count)
+            contrast = np.maximum(counts / (n_gas / ncells), VOID_CONTRAST)
             hmax = np.where(occupied, support_boost * h_mean * contrast ** (-1 / 3), 0.0)
         types[name] = TypeCells(group=f"PartType{0 if name == 'gas' else 4}", counts=counts, lo=tlo, hi=thi,
                                 present=np.ones((1, ncells), bool), hmax=hmax)
@@ -93,8 +101,27 @@ def stand_in(table: CellTable, box_pc: float):
     return SimpleNamespace(metadata=SimpleNamespace(particle_types=types), box_pc=np.full(3, box_pc))
 
 
-class _NoParticles(RuntimeError):
-    pass
+def whole_cell_plan(table: CellTable, box_pc: float, limit: int, workers: int, bytes_per_particle: float,
+                    linking_length_pc: float):
+    """plan_chunks' steps up to its sub-cells, on the table alone: (plan, per-cell estimates, heavy, coarse).
+
+    The budget and minimum chunk count of a Dask audit (:func:`snapcheck.scale.runner.plan_audit`:
+    :data:`DASK_MEMORY_FRACTION` of the worker's limit less its own memory, at least
+    :data:`CHUNKS_PER_WORKER` chunks per worker), the per-cell estimates and the bisection of
+    :func:`snapcheck.scale.plan.plan_chunks`. Where plan_chunks would go on to split the heavy and
+    coarse cells into sub-cells (it reads their positions), the plan returned is the whole-cell one.
+    """
+    planned_limit = int(DASK_MEMORY_FRACTION * limit)
+    budget = planned_limit - WORKER_BASELINE_BYTES
+    plan = ChunkPlan(snapshot=stand_in(table, box_pc), table=table, chunks=[], bytes_per_particle=bytes_per_particle,
+                     memory_limit=planned_limit, chunk_budget=int(budget), ghost_margin=1.1,
+                     linking_length=linking_length_pc, density_type="gas",
+                     fof_type="stars" if "stars" in table.types else None)
+    estimates = cell_estimates(plan)
+    heavy = estimates * bytes_per_particle > budget
+    coarse = estimates * bytes_per_particle > budget / COARSE_CELLS
+    plan.chunks = _bisect(plan, budget, CHUNKS_PER_WORKER * workers)
+    return plan, estimates, heavy, coarse
 
 
 def main():
@@ -111,8 +138,8 @@ def main():
     ap.add_argument("--support-boost", type=float, default=2.0,
                     help="a cell's largest kernel support over the support at its mean density")
     ap.add_argument("--neighbours", type=float, default=58.0, help="SPH neighbour number (EAGLE: 58)")
-    ap.add_argument("--bytes-per-particle", type=float, default=None,
-                    help="measured peak bytes per particle read (default: the planner's bound)")
+    ap.add_argument("--bytes-per-particle", type=float, default=BYTES_PER_PARTICLE_BOUND,
+                    help="peak bytes per particle read [B] (default: the planner's bound; a Dask plan measures it)")
     ap.add_argument("--seconds-per-particle", type=float, default=None,
                     help="measured core-seconds per gas particle of the chunked audit, for the projection")
     ap.add_argument("--linking-length-pc", type=float, default=25.0)
@@ -122,47 +149,46 @@ def main():
     n_gas = a.gas
     cells = a.cells or int(np.clip(round((n_gas * (1 + a.star_fraction) / 2000) ** (1 / 3)), 4, 128))
     box_pc = a.box_mpc * MPC
+    t0 = time.time()
     table = synthetic_table(n_gas, a.star_fraction * n_gas, box_pc, cells, a.sigma, a.slope, a.support_boost,
                             a.neighbours, a.seed)
     limit = parse_memory(a.worker_memory)
-    # a Dask audit's plan: DASK_MEMORY_FRACTION of the worker's limit, less the worker's own memory,
-    # at least CHUNKS_PER_WORKER chunks per worker (snapcheck.scale.runner.plan_audit)
-    planned_limit = int(DASK_MEMORY_FRACTION * limit)
-    snap = stand_in(table, box_pc)
-    try:
-        plan = plan_chunks(snap, planned_limit, min_chunks=CHUNKS_PER_WORKER * a.workers, check=False, table=table,
-                           baseline=WORKER_BASELINE_BYTES, bytes_per_particle=a.bytes_per_particle,
-                           linking_length=a.linking_length_pc)
-    except (AttributeError, TypeError) as err:  # the stand-in has no rows: the plan wanted sub-cells
-        raise _NoParticles(f"the plan splits cells into sub-cells, which reads their positions ({err})") from None
-
+    plan, estimates, heavy, coarse = whole_cell_plan(table, box_pc, limit, a.workers, a.bytes_per_particle,
+                                                     a.linking_length_pc)
+    bpp = plan.bytes_per_particle
     gas = table.types["gas"]
     mean = n_gas / table.ncells
     owned = np.array([sum(c.counts.values()) for c in plan.chunks])
     est = np.array([sum(c.estimate.values()) for c in plan.chunks])
-    peak = est.max() * plan.bytes_per_particle + WORKER_BASELINE_BYTES
+    peak = est.max() * bpp + WORKER_BASELINE_BYTES
+    ratio = read_ratio(plan.chunks)
     print(f"synthetic table: {a.gas:.3g} gas + {a.star_fraction * a.gas:.3g} stars in a {a.box_mpc:g} Mpc box "
           f"({a.files} files), {cells}^3 cells of {box_pc / cells / 1e3:.0f} kpc; gas per cell: mean {mean:.0f}, "
-          f"max {gas.counts.max()} ({gas.counts.max() / mean:.0f}x), empty {np.mean(gas.counts == 0):.1%}; "
-          f"largest support per cell median {np.median(gas.hmax[gas.counts > 0]) / 1e3:.0f} kpc")
+          f"max {gas.counts.max()} ({gas.counts.max() / mean:.0f}x the mean), empty {np.mean(gas.counts == 0):.1%}; "
+          f"largest support per cell: median {np.median(gas.hmax[gas.counts > 0]) / 1e3:.0f} kpc, "
+          f"max {gas.hmax.max() / 1e3:.0f} kpc")
     print(f"plan for {a.workers} workers x {a.worker_memory}: budget {format_bytes(plan.chunk_budget)} per chunk "
           f"({DASK_MEMORY_FRACTION:.0%} of the limit less a {format_bytes(WORKER_BASELINE_BYTES)} worker), "
-          f"{plan.bytes_per_particle:.0f} B per particle read ({'given' if a.bytes_per_particle else 'the bound'})")
-    print(f"chunks: {len(plan)} ({len(plan) / a.workers:.1f} per worker); owned particles per chunk: median "
-          f"{np.median(owned):.3g}, max {owned.max():.3g}; read (owned + ghosts): median {np.median(est):.3g}, "
-          f"max {est.max():.3g}")
-    print(f"ghost overhead (planned, whole ghost cells): {read_ratio(plan.chunks) - 1:.1%} of the owned particles; "
-          f"sub-cells {plan.summary()['sub_cells']}")
-    print(f"estimated peak per worker: {format_bytes(peak)} ({peak / limit:.0%} of {a.worker_memory}; "
-          f"largest chunk {format_bytes(est.max() * plan.bytes_per_particle)} + the worker's "
-          f"{format_bytes(WORKER_BASELINE_BYTES)})")
+          f"{bpp:.0f} B per particle read, at least {CHUNKS_PER_WORKER * a.workers} chunks")
+    print(f"cells a one-cell chunk of which exceeds the budget (heavy): {int(heavy.sum())}; coarse (> 1/{COARSE_CELLS} "
+          f"of it): {int(coarse.sum())}; largest one-cell chunk {estimates.max():.3g} particles "
+          f"({format_bytes(estimates.max() * bpp)})")
+    print(f"whole-cell plan: {len(plan)} chunks ({len(plan) / a.workers:.1f} per worker); owned particles per chunk: "
+          f"median {np.median(owned):.3g}, max {owned.max():.3g}; read (owned + ghosts, whole ghost cells): median "
+          f"{np.median(est):.3g}, max {est.max():.3g}; ghost overhead {ratio - 1:.1%} of the owned particles")
+    split = ratio > READ_RATIO_TARGET or heavy.any()
+    print(f"estimated peak per worker: {format_bytes(peak)} ({peak / limit:.0%} of {a.worker_memory}: the largest "
+          f"chunk {format_bytes(est.max() * bpp)} + the worker's {format_bytes(WORKER_BASELINE_BYTES)})"
+          + (f"; plan_chunks would split {int((heavy | coarse).sum())} cells into sub-cells (read ratio "
+             f"{ratio:.2f} > {READ_RATIO_TARGET}{' and heavy cells' if heavy.any() else ''}), reading their positions "
+             "once: not done here" if split else ""))
     if a.seconds_per_particle:
-        core_s = a.seconds_per_particle * n_gas * read_ratio(plan.chunks)
-        wall = core_s / a.workers
-        print(f"projected: {core_s / 3600:.1f} core-hours ({a.seconds_per_particle:.3g} core-s per gas particle "
-              f"read x {n_gas:.3g} x {read_ratio(plan.chunks):.3f}); {wall / 60:.0f} min on {a.workers} workers "
-              f"if the chunks balance (the largest chunk alone: "
-              f"{a.seconds_per_particle * est.max() / 60:.1f} min)")
+        core_s = a.seconds_per_particle * n_gas
+        print(f"projected: {core_s / 3600:.1f} core-hours ({a.seconds_per_particle:.3g} core-s per gas particle, "
+              f"measured with its own ghost overhead, x {n_gas:.3g}; x {ratio:.2f} if every ghost read cost as much "
+              f"as an owned particle: {core_s * ratio / 3600:.1f}); {core_s / a.workers / 60:.0f} min on "
+              f"{a.workers} workers if the chunks balance")
+    print(f"({time.time() - t0:.0f} s)")
 
 
 if __name__ == "__main__":

@@ -48,6 +48,7 @@ def main(argv=None) -> int:
     from audit_fakes import clumpy_disc_snapshot
 
     import snapcheck
+    from snapcheck.scale.memory import reset_peak_memory
 
     n_gas, n_stars = int(args.gas), int(args.stars)
     print(f"snapcheck {snapcheck.__version__}; {os.cpu_count()} cores visible; workers = {args.workers}")
@@ -63,7 +64,7 @@ def main(argv=None) -> int:
     del small
     gc.collect()
     floor = _rss("VmRSS")
-    reset = _reset_peak()
+    reset = reset_peak_memory()
     t0 = time.perf_counter()
     result = snapcheck.audit(snap, workers=args.workers, quick=args.quick)
     total = time.perf_counter() - t0
@@ -94,16 +95,6 @@ def _rss(field: str) -> float:
             if line.startswith(field + ":"):
                 return float(line.split()[1]) * 1024
     return float("nan")
-
-
-def _reset_peak() -> bool:
-    """Reset the kernel's peak-RSS mark (Linux >= 4.0) so that VmHWM counts from here."""
-    try:
-        with open("/proc/self/clear_refs", "w") as f:
-            f.write("5")
-        return True
-    except OSError:
-        return False
 
 
 def _write(snap, path):

@@ -25,7 +25,7 @@ The names are imported from their modules on first use, so that opening a snapsh
 
 from __future__ import annotations
 
-import importlib
+from .._lazy import lazy_names
 
 _HOMES = {  # public name -> the module that defines it, imported on first use (PEP 562)
     **dict.fromkeys(('free_fall_ratio', 'free_fall_time', 'jeans_length', 'jeans_mass', 'softened_jeans_length', 'softened_jeans_mass', 'softened_jeans_ratio'), '.jeans'),
@@ -48,14 +48,4 @@ __all__ = [  # grouped as in the module docstring
 ]
 
 
-def __getattr__(name: str):
-    """Import a public name's module on first use: a Resolution without scipy's solvers (the Jeans scales)."""
-    if name in _HOMES:
-        value = getattr(importlib.import_module(_HOMES[name], __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _HOMES, __all__)

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from .. import __version__
 from .atomic import atomic_write
-from .locations import check_names, existing_parent, probe_directory, system_path
+from .locations import check_directory_path, probe_directory
 from .recognise import CHECKPOINT_MARK, TMP_PREFIX, is_checkpoint_dir, refuse
 
 __all__ = ["checkpoint_dir", "clear_checkpoints", "remove_checkpoint_dir"]
@@ -44,12 +44,7 @@ def checkpoint_dir(path, *, option: str = "checkpoint_dir", kind: str = "checkpo
         One line naming ``option``, the path and what is wrong.
     """
     text = os.fspath(path)
-    if not text.strip():
-        raise refuse(option, text, "empty directory name")
-    parent = existing_parent(option, text.rstrip(os.sep) or os.sep)
-    check_names(option, text, parent)
-    if system_path(text):
-        raise refuse(option, text, "is under /proc, /sys or /dev; choose a directory elsewhere")
+    check_directory_path(option, text)
     if os.path.islink(text):
         raise refuse(option, text, "is a symbolic link; snapcheck writes its checkpoints into a directory it makes")
     if os.path.lexists(text):

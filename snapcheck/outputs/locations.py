@@ -97,6 +97,21 @@ def existing_parent(option: str, path: str) -> str:
     return parent
 
 
+def check_directory_path(option: str, text: str) -> str:
+    """The checks every output directory passes first; returns its nearest existing parent.
+
+    Refused: an empty name, a missing or unwritable parent, a name the file system cannot hold,
+    and anything under /proc, /sys or /dev.
+    """
+    if not text.strip():
+        raise refuse(option, text, "empty directory name")
+    parent = existing_parent(option, text.rstrip(os.sep) or os.sep)
+    check_names(option, text, parent)
+    if system_path(text):
+        raise refuse(option, text, "is under /proc, /sys or /dev; choose a directory elsewhere")
+    return parent
+
+
 def check_free_space(path, needed_bytes: float, *, option: str, what: str = "the output") -> None:
     """Refuse ``path`` when its file system has less room than ``needed_bytes`` (a lower bound of the output).
 
@@ -210,12 +225,7 @@ def check_report_dir(directory, *, option: str = "-o", force: bool = False, inpu
         One line naming the option, the path and what is wrong.
     """
     text = os.fspath(directory)
-    if not text.strip():
-        raise refuse(option, text, "empty directory name")
-    parent = existing_parent(option, text.rstrip(os.sep) or os.sep)
-    check_names(option, text, parent)
-    if system_path(text):
-        raise refuse(option, text, "is under /proc, /sys or /dev; choose a directory elsewhere")
+    parent = check_directory_path(option, text)
     if not os.path.lexists(text):
         probe_directory(option, text, parent)
         return Path(text)

@@ -11,7 +11,7 @@ Density
     :func:`definition_for_code`, :func:`density_settings` (a snapshot's own solve configuration)
 """
 
-import importlib
+from .._lazy import lazy_names
 
 _HOMES = {  # public name -> the module that defines it, imported on first use (PEP 562)
     **{name: "._density" for name in ("DensityConvergenceWarning", "DensityResult", "density",
@@ -28,14 +28,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    """Import a public name's module on first use: the kernel table (``snapcheck.sph.kernels``) without numba."""
-    if name in _HOMES:
-        value = getattr(importlib.import_module(_HOMES[name], __name__), name)
-        globals()[name] = value
-        return value
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(__name__, _HOMES, __all__)

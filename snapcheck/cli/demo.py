@@ -287,8 +287,8 @@ def headlines(pairs, finals, stems) -> list:
     lines = []
     for label, ratio in pairs:
         a = finals[label]
-        t = "" if a.time_Myr is None else f", t = {format_number(a.time_Myr, 3, 'Myr')}"
-        lines.append(f"{stems[label]} (h_min_ratio {ratio:g}; last output {a.name}{t}): {a.verdict}")
+        t = "" if a.info.time_Myr is None else f", t = {format_number(a.info.time_Myr, 3, 'Myr')}"
+        lines.append(f"{stems[label]} (h_min_ratio {ratio:g}; last output {a.name}{t}): {a.verdict.sentence}")
     return lines
 
 

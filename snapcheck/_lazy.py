@@ -16,6 +16,14 @@ def lazy_names(package: str, homes: dict, public) -> tuple:
     """``(__getattr__, __dir__)`` for ``package``: ``homes`` maps a public name to its module (``".kernels"``).
 
     A name is imported on its first use and then kept in the package's namespace.
+
+    Examples
+    --------
+    >>> import snapcheck.sph
+    >>> snapcheck.sph.get_kernel("wendland_c2").gamma_k  # imports snapcheck.sph.kernels, not the solve
+    1.936492
+    >>> "get_kernel" in vars(snapcheck.sph)  # kept: the next use is a plain attribute
+    True
     """
     namespace = vars(sys.modules[package])
 

@@ -38,6 +38,7 @@ from ..errors import InvalidParameterError, MissingResolutionError
 from ..io import open as open_snapshot
 from ..io.runs import is_run_directory, run_outputs
 from ..options import AuditOptions
+from ..params import run_parameters_of
 from ..scale.engines import SERIAL, as_engine
 from ..scale.runner import run_chunked
 from ..stages import SnapshotInfo, default_min_members, figure_data, find_star_clumps, judge, read_info, recommend
@@ -362,7 +363,8 @@ def finish(snap, run, options: AuditOptions, *, clock: Clock | None = None) -> S
     clock.done("haloes")
     advice = recommend(info.resolution, nH_max_recomputed_cm3=partials.nH_max_recomputed,
                        n_sim_max_cm3=options.n_sim_max_cm3,
-                       zone_mass_recomputed_Msun=partials.zone_mass_Msun("recomputed"), X_H=info.X_H)
+                       zone_mass_recomputed_Msun=partials.zone_mass_Msun("recomputed"), X_H=info.X_H,
+                       run=run_parameters_of(snap, info.resolution, info.X_H), zones=partials.zone_table())
     clock.done("recommendations")
     zone = crit_zones.runaway_zone(info.resolution, condition_ii=options.condition_ii, X_H=info.X_H)
     method = zone_method(options.condition_ii)

@@ -161,12 +161,8 @@ class SnapshotAudit:
                 "nonconverged_mass_Msun": float(g.nonconverged_mass_Msun)}
 
     def _recommendations_entry(self) -> dict:
-        r = self.recommendations.to_dict()
-        return {"h_min_max_pc": finite_or_none(r["h_min_max_pc"]),
-                "softening_min_subk_pc": finite_or_none(r["softening_min_subk_pc"]),
-                "n_H_max_recomputed_cm3": finite_or_none(r["n_H_max_recomputed_cm3"]),
-                "messages": [str(m) for m in r["messages"]],
-                "at_n_sim_max": r["at_n_sim_max"], "at_highest_recomputed": r["at_highest_recomputed"]}
+        r = self.recommendations.for_status(self.verdict.status).to_dict()
+        return {k: jsonable(v) for k, v in r.items()}
 
 
 def _ratio_entry(d: dict) -> dict:

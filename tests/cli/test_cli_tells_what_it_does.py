@@ -64,9 +64,9 @@ def test_a_log_gets_one_line_per_stage_and_per_tenth_of_the_chunks(fixture_file)
     path = fixture_file("swift/coldbox_hmin_small_0004.hdf5")
     snapcheck.audit(path, progress=LogProgress(buf), memory_limit="2GB", min_chunks=20)
     lines = buf.getvalue().splitlines()
-    assert lines[0] == ("snapcheck: auditing 1 snapshot: stages read, density, zones, clumps, recommendations, "
-                        "figures")
-    for stage in ("read", "density", "zones", "clumps", "recommendations", "figures"):
+    assert lines[0] == ("snapcheck: auditing 1 snapshot: stages read, density, zones, clumps, haloes, "
+                        "recommendations, figures")
+    for stage in ("read", "density", "zones", "clumps", "haloes", "recommendations", "figures"):
         assert sum(line.startswith(f"snapcheck: coldbox_hmin_small_0004.hdf5: {stage} done") for line in lines) == 1
     chunks = [line for line in lines if line.startswith("snapcheck: gas chunks ")]
     n = int(chunks[0].split(" of ")[1].split()[0])

@@ -146,9 +146,10 @@ def test_the_moving_mesh_audit_is_not_applicable_and_says_what_it_checked(fixtur
     snap = snapcheck.open(fixture_file(SNAP_4))
     result = audit(snap)
     s = result.snapshots[0]
-    assert s.status == "not_applicable" and s.judgement.not_applicable and not s.flagged and not s.undetermined
-    assert "runaway-collapse test does not apply" in s.verdict and "cell radius as l_smooth" in s.verdict
-    assert "constant softening eps = 20 pc" in s.verdict
+    v = s.verdict
+    assert v.status == "not_applicable" and v.not_applicable and not v.flagged and not v.undetermined
+    assert "runaway-collapse test does not apply" in v.sentence and "cell radius as l_smooth" in v.sentence
+    assert "constant softening eps = 20 pc" in v.sentence
     summary = s.summary()
     assert summary["status"] == "not_applicable" and summary["undetermined_reasons"] == []
     assert summary["density_ratio"]["median"] == 1.0 and summary["density_ratio"]["max"] == 1.0
@@ -156,10 +157,10 @@ def test_the_moving_mesh_audit_is_not_applicable_and_says_what_it_checked(fixtur
     assert summary["runaway_zone"]["mass_recomputed_Msun"] == 0.0
     validate_summary(result.summary)
     # every cell is in exactly one sec. 3.2 zone, by mass
-    zones = s.zones.set_index("zone")
+    zones = s.gas.zone_table().set_index("zone")
     total = zones.loc[["resolved", "unresolved_stable", "subkernel_induced", "subkernel_suppressed"],
                       "mass_stored_Msun"].sum()
-    assert total == pytest.approx(s.gas_mass_Msun, rel=1e-12)
+    assert total == pytest.approx(s.gas.mass_Msun, rel=1e-12)
 
 
 def test_info_shows_the_moving_mesh_periodicity_and_softening_with_sources(fixture_file, capsys):

@@ -280,6 +280,6 @@ def test_the_audit_solves_with_the_overridden_neighbours_in_memory_and_chunked_a
     assert "N_ngb = 64 (command line)" in note and "kernel cubic_spline" in note
     chunked = snapcheck.audit(snap, memory_limit="1GB", min_chunks=2).snapshots[0]
     assert chunked.engine["chunks"] >= 2
-    assert chunked.density_ratio["median"] == pytest.approx(memory.density_ratio["median"], rel=2e-4)
+    assert chunked.gas.ratio.summary()["median"] == pytest.approx(memory.gas.ratio.summary()["median"], rel=2e-4)
     default = snapcheck.audit(snapcheck.open(fixture_file(HMIN_3))).snapshots[0]
-    assert abs(default.density_ratio["median"] / memory.density_ratio["median"] - 1) > 1e-3
+    assert abs(default.gas.ratio.summary()["median"] / memory.gas.ratio.summary()["median"] - 1) > 1e-3

@@ -52,7 +52,7 @@ def test_flagged_coldbox_gets_one_recommendation_equal_to_the_pre_flight(large, 
     pre = check_parameters(fixture_file("swift/coldbox_hmin_large.yml"), kernel="wendland_c2")
     assert recs.flagged and recs.headline == pre.headline == "set `SPH:h_min_ratio` <= 0.0267 (h_min <= 8.3 pc)"
     assert recs.parameter.max_value == pytest.approx(pre.advice.max_value, rel=1e-5)   # m_B 99999.7 vs 1e5 Msun
-    verdict = judge(audit.info, audit.gas, audit.clumping, recs)
+    verdict = judge(audit.info, audit.gas, audit.clumps, recs)
     assert verdict.status == "flagged"
     assert verdict.sentence.endswith("; set `SPH:h_min_ratio` <= 0.0267 (h_min <= 8.3 pc) for gas up to "
                                      "n_sim,max = 1.00e4 cm^-3.")
@@ -99,8 +99,8 @@ def test_ok_snapshot_gets_no_recommendation(small):
     assert not recs.flagged and recs.headline is None and recs.verdict_clause() == ""
     assert recs.messages == ("no change needed: the runaway collapse zone holds less than 10 particle masses of gas",)
     assert recs.to_dict()["headline"] is None
-    assert judge(audit.info, audit.gas, audit.clumping, recs).status == "ok"
-    assert audit.advice.for_status("ok").headline is None
+    assert judge(audit.info, audit.gas, audit.clumps, recs).status == "ok"
+    assert audit.recommendations.for_status("ok").headline is None
 
 
 def test_undetermined_withdraws_the_recommendation(large):
@@ -122,7 +122,7 @@ def test_a_comoving_run_gets_the_same_ratio_at_every_output(cosmo, fixture_file)
         assert recs.parameter.headline == pre.headline == "set `SPH:h_min_ratio` <= 0.0235 (h_min <= 109 pc at z <= 4)"
     # z = 9 has half the softening of z = 2.5: the snapshot's own softening would give twice the ratio
     assert bounds[0] == pytest.approx(bounds[1], rel=1e-9)
-    assert cosmo["snap_0000"][1].resolution["softening_pc"] == pytest.approx(1500.0, rel=1e-6)
+    assert cosmo["snap_0000"][1].info.resolution.to_dict()["softening_pc"] == pytest.approx(1500.0, rel=1e-6)
     assert _stage(*cosmo["snap_0003"]).flagged and not _stage(*cosmo["snap_0000"]).flagged
 
 
@@ -147,11 +147,9 @@ def test_an_overridden_h_min_is_described_by_the_audits_resolution(large):
 def test_the_unwired_stage_falls_back_to_the_resolution_source(large):
     """Before pipeline.audit.finish passes ``run=``, a SWIFT snapshot's h_min source still names SPH:h_min_ratio."""
     snap, audit = large
-    assert audit.advice.headline == _stage(snap, audit).headline
+    assert audit.recommendations.headline == _stage(snap, audit).headline
 
 
-@pytest.mark.xfail(strict=True, reason="needs the wiring of the h27 report: pipeline.audit.finish passes run= and zones=, "
-                   "pipeline.result.SnapshotAudit._recommendations_entry passes the new keys (remove this marker with it)")
 def test_summary_json_carries_the_recommendation_of_the_whole_run(cosmo):
     """z = 2.5 (flagged): summary.json states the bound of the whole run (at z <= 4), and a sentence per zone."""
     rec = cosmo["snap_0003"][1].summary()["recommendations"]

@@ -136,14 +136,16 @@ def map_radius(snapshots) -> float | None:
     """Half-side [pc] of the maps.
 
     1.2 x the largest radius holding 99 % of a snapshot's mapped stellar or zone-gas mass,
-    rounded up to a nice number, at most the audit's map radius.
+    rounded up to a nice number, at most the largest radius the audit mapped (maps with mass only).
     """
     radii, limit = [], []
     for s in snapshots:
         for sm in (s.figure_data.star_map, s.figure_data.zone_map):
-            if sm and "radius_pc" in sm:
+            if not (sm and has_map_mass(sm)):  # an empty map (no stars) neither sets nor limits the radius
+                continue
+            if "radius_pc" in sm:
                 limit.append(float(sm["radius_pc"]))
-            r = _map_r99(sm) if sm and (has_map_mass(sm)) else None
+            r = _map_r99(sm)
             if r is not None:
                 radii.append(r)
     if not radii:

@@ -269,6 +269,10 @@ def run_mode(mode, path, limit="1GB", scope="process"):
         # Dask: the audit's default of 2 chunks per worker. Serial: the limit bounds this whole process
         # (scope "process", as on the command line), since the process runs nothing but the audit.
         kw = {} if mode == "audit-inmem" else {"memory_limit": limit, "client": client, "memory_scope": scope}
+        if mode == "audit-inmem":  # in memory at every size: above 8 GB estimated the audit would chunk by itself
+            import snapcheck.options
+
+            snapcheck.options.DEFAULT_MEMORY_BUDGET = float("inf")
         t = time.time()
         s = snapcheck.audit(path, **kw).snapshots[0]
         out["audit_s"] = time.time() - t

@@ -23,6 +23,13 @@ Run::
     python benchmarks/bench_scale.py --sizes 1e6 --modes serial dask
     python benchmarks/bench_scale.py --sizes 1e6 3e6 --modes audit-inmem audit-serial audit-dask   # whole audit
     python benchmarks/bench_scale.py --sizes 1e6 --modes audit-inmem audit-dask --repeat 3          # medians
+    python benchmarks/bench_scale.py --galaxy-box --sizes 3e6 --modes audit-inmem audit-serial --memory-limit 500MB
+    python benchmarks/bench_scale.py --sizes 1e8 --modes audit-serial --gen-data ../shared/bench/gen_data.py
+
+``--memory-limit`` is the serial audit's limit and each Dask worker's (default 1GB); the serial audit's
+limit bounds its whole process (``--memory-scope process``, as on the command line). ``audit-inmem``
+stays in memory at every size (the audit alone would chunk above its 8 GB estimate). Writing the
+1e8-gas snapshot takes about 12 GB of memory and 7 GB of disk.
 """
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ from unyt import unyt_array
 
 from ..criteria import softened_jeans_mass
 from ..errors import FieldNotFoundError, InvalidParameterError, SnapcheckError, UnitError
-from ..geometry import offsets
+from ..geometry import offsets, wrap_into_box
 from ..units import DEFAULT_LINKING_LENGTH_PC, X_H, density_to_nH, to_internal
 from .centre import MIN_PARTICLES, SHRINK_FACTOR, shrinking_sphere_centre_pc
 from .fof import NO_GROUP, check_min_members, coerce_box, fof
@@ -155,8 +155,7 @@ def find_clumps(stars, linking_length=DEFAULT_LINKING_LENGTH_PC * unyt.pc, min_m
     massive_Msun = float(to_internal(massive_mass, "mass", "massive_mass"))
     box = None if boxsize is None else coerce_box(boxsize, unitful=True)
     if box is not None:
-        pos = np.mod(pos, box)
-        pos[pos >= box] = 0.0
+        pos = wrap_into_box(pos, box)
     selected, rule = select_formed_stars(stars, formed_after=formed_after, include_initial=include_initial)
 
     if centre is None:
@@ -298,7 +297,7 @@ def _describe(stars, pos, mass, labels, box, centre_pc, excl_pc, massive_Msun, g
     com_rel = np.stack([np.bincount(lab, weights=m * d[:, k], minlength=ngroups) for k in range(3)], 1) / M[:, None]
     com = x[bounds[:-1]] + com_rel
     if box is not None:
-        com = np.mod(com, box)
+        com = wrap_into_box(com, box)
     dr = d - np.repeat(com_rel, counts, axis=0)
     r = np.sqrt((dr * dr).sum(1))
     # half-mass radius: sort by radius inside each clump
@@ -317,7 +316,7 @@ def _describe(stars, pos, mass, labels, box, centre_pc, excl_pc, massive_Msun, g
         r_max[g] = rs[hi - 1]
         densest[g] = x[bounds[g]] + d[lo + _densest(d[lo:hi], m[lo:hi])]
     if box is not None:
-        densest = np.mod(densest, box)
+        densest = wrap_into_box(densest, box)
     to_c = offsets(com, centre_pc, box)
     dist = np.sqrt((to_c * to_c).sum(1))
     with np.errstate(divide="ignore"):

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InvalidParameterError
-from ..geometry import offsets
+from ..geometry import offsets, wrap_into_box
 from ..units import from_internal, to_internal
 
 __all__ = ["shrinking_sphere_centre", "SHRINK_FACTOR", "MIN_PARTICLES", "SUBSAMPLE_ABOVE", "SUBSAMPLE_SIZE"]
@@ -207,5 +207,5 @@ def shrink_loop(s, c, r, box, shrink, stop):
         s.restrict(c, r)
         c = c + mom / msum
         if box is not None:
-            c = np.mod(c, box)
+            c = wrap_into_box(c, box)
     return c, r

@@ -54,7 +54,7 @@ from ..errors import (
     MissingFileError,
     UnsupportedFormatError,
 )
-from ..geometry import Region, offsets
+from ..geometry import Region, offsets, wrap_into_box
 from ._hdf5 import decode, open_file, parse_parameter, read_attrs
 from .metadata import FieldSpec, FrozenMapping, ParticleTypeInfo
 from .rows import RowReader, Rows, iter_slices
@@ -216,8 +216,7 @@ class HaloCatalogue:
         if len(x) == 0:
             return out
         if box is not None:
-            x = np.mod(x, box)
-            x[x >= box] = 0.0
+            x = wrap_into_box(x, box)
             tree = cKDTree(x, boxsize=box)
         else:
             tree = cKDTree(x)
@@ -466,11 +465,7 @@ _SWIFT_SOURCES = {"ids": "Groups/GroupIDs", "centres": "Groups/Centres (centre o
 
 def _wrap(x: np.ndarray, snap) -> np.ndarray:
     box = snap.box_pc
-    if box is None:
-        return x
-    out = np.mod(x, box)
-    out[out >= box] = 0.0
-    return out
+    return x if box is None else wrap_into_box(x, box)
 
 
 def _gadget_units(path: str, params: dict, header: dict) -> tuple[float, float, float]:

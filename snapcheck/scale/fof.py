@@ -23,7 +23,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..clumps import fof
-from ..geometry import offsets
+from ..geometry import offsets, wrap_into_box
 from .cells import ghost_cells
 from .ghosts import read_chunk
 from .plan import Chunk, ChunkPlan
@@ -248,7 +248,7 @@ def merge_fof(results, *, min_members: int = 1, boxsize=None) -> FoFGroups:
     g_mom = np.stack([np.bincount(inv, weights=mom[:, k], minlength=G) for k in range(3)], axis=1)
     centre = ref + g_mom / np.where(g_mass > 0, g_mass, 1.0)[:, None]
     if box is not None:
-        centre = np.mod(centre, box)
+        centre = wrap_into_box(centre, box)
     keep = g_count >= min_members
     rank = np.lexsort((g_min, -g_mass))
     rank = rank[keep[rank]]

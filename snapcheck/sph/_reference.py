@@ -13,6 +13,8 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
+from ..geometry import offsets
+
 __all__ = ["density_reference"]
 
 
@@ -40,9 +42,7 @@ def density_reference(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, t
     cap = math.inf if box is None else 0.5 * float(np.min(box)) * (1.0 - 1e-12)
     cap = min(cap, H_max)
     for t, i in enumerate(targets):
-        d = pos - pos[i]
-        if box is not None:
-            d -= box * np.round(d / box)
+        d = offsets(pos, pos[i], box)
         r = np.sqrt(np.einsum("ij,ij->i", d, d))
         w = mass / mass[i] if mass_weighted else np.ones_like(mass)
 

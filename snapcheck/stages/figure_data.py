@@ -331,9 +331,7 @@ def small_groups(x_pc, m_Msun, L, linking_length_pc: float, min_members: int) ->
     lo = max(GROUP_MIN_MEMBERS, int(min_members) // 5)
     if len(x_pc) < lo or lo >= min_members:
         return np.zeros((0, 3))
-    box = None if L is None else L
-    labels = fof(x_pc - (0.0 if L is None else np.floor(x_pc / L) * L), float(linking_length_pc), boxsize=box,
-                 min_members=lo)
+    labels = fof(x_pc, float(linking_length_pc), boxsize=L, min_members=lo)  # fof folds x into the box
     sizes = np.bincount(labels[labels >= 0]) if (labels >= 0).any() else np.zeros(0, np.int64)
     keep = np.flatnonzero((sizes >= lo) & (sizes < min_members))
     centres = []

@@ -34,7 +34,7 @@ import pandas as pd
 from scipy.spatial import cKDTree
 
 from ..criteria import zones as crit_zones
-from ..geometry import offsets
+from ..geometry import offsets, wrap_into_box
 from ..units import to_internal
 from .clumps import stars_or_none
 from .exact_sum import ExactMass, mass_quantum_exponent
@@ -346,10 +346,7 @@ def halo_star_partials(labels, n: int, masses, coordinates_pc=None, clumps: pd.D
         centres = clumps[["x_pc", "y_pc", "z_pc"]].to_numpy(float)
         radii = clumps["max_extent_pc"].to_numpy(float) * (1.0 + 1e-9) + 1e-6
         if box is not None:
-            x = np.mod(x, box)
-            x[x >= box] = 0.0
-            centres = np.mod(centres, box)
-            centres[centres >= box] = 0.0
+            x, centres = wrap_into_box(x, box), wrap_into_box(centres, box)
         tree = cKDTree(x, boxsize=box) if box is not None else cKDTree(x)
         pairs = []
         for k, found in enumerate(tree.query_ball_point(centres, radii, return_sorted=False)):

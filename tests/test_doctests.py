@@ -23,7 +23,6 @@ WITHOUT_EXAMPLES = {
     "snapcheck.clumps._fof_core", "snapcheck.sph._kernel_core", "snapcheck.sph._kernel_sum",
     "snapcheck.sph._reference", "snapcheck.sph._solve", "snapcheck.sph._tree",
     "snapcheck.io.cells", "snapcheck.io.detect", "snapcheck.io.gadget", "snapcheck.io.snapshot",
-    "snapcheck.io.mu",
     # the audit's stages and their orchestrator: tests/stages and tests/audit run them on real files
     "snapcheck.pipeline", "snapcheck.pipeline.audit", "snapcheck.pipeline.in_memory", "snapcheck.pipeline.result",
     "snapcheck.stages", "snapcheck.stages.density", "snapcheck.stages.figure_data",

@@ -40,7 +40,7 @@ from . import arepo, checks, gizmo
 from ._fields import DIMENSIONLESS_FIELDS, GADGET_CONVENTIONS, PART_TYPE_NAMES, attribute_name
 from ._hdf5 import open_file, parse_parameter, read_attrs
 from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata, freeze, unit_and_factor
-from .mu import GADGET_CONSTANTS, gadget_mu_recipe, mu_description
+from .mu import GADGET_X_H, GadgetMu
 from .run_files import RunFiles
 
 __all__ = ["is_gadget", "detect_flavour", "read_metadata", "DEFAULT_UNITS"]
@@ -467,7 +467,7 @@ def _neighbours(filename, flavour, t: "_Tables") -> tuple:
 
 
 def _hydro(filename, flavour, handle, t: "_Tables", sources) -> tuple:
-    """Kernel, neighbours, eta, X_H and the temperature recipe (mu, gamma, isothermal)."""
+    """Kernel, neighbours, eta, X_H and how temperatures follow from u (mu, gamma, isothermal)."""
     params, config = t.params, t.config
     kernel, sources["kernel"] = _kernel(filename, flavour, t)
     gamma_k = get_kernel(kernel).gamma_k if kernel else None
@@ -491,12 +491,12 @@ def _hydro(filename, flavour, handle, t: "_Tables", sources) -> tuple:
                     raise CorruptDataError(whence, f"{where} = {x_h!r}: a hydrogen mass fraction lies in (0, 1]")
                 sources["hydrogen_mass_fraction"] = where.lstrip("/")
     if x_h is None:
-        x_h = GADGET_CONSTANTS["hydrogen_mass_fraction"]
+        x_h = GADGET_X_H
         sources["hydrogen_mass_fraction"] = f"{_HYDROGEN_CONVENTION[flavour]} (the file records none)"
-    recipe = gadget_mu_recipe(flavour, x_h, sources["hydrogen_mass_fraction"])
-    sources["mu"] = mu_description(recipe, False)
+    mu = GadgetMu(flavour, float(x_h), sources["hydrogen_mass_fraction"])
+    sources["mu"] = mu.description()
     gamma = params.get("GAMMA", config.get("GAMMA", 5.0 / 3.0))
-    derivations = {"isothermal_eqs": "ISOTHERM_EQS" in config, "mu": freeze(recipe),
+    derivations = {"isothermal_eqs": "ISOTHERM_EQS" in config, "mu": mu,
                    "adiabatic_index": checks.number(filename, "GAMMA", gamma) if gamma else 5.0 / 3.0,
                    "neighbour_definition": definition}
     derivations["hydro_method"], sources["hydro_method"] = _hydro_method(flavour, t, handle)

@@ -87,7 +87,10 @@ class SnapshotMetadata:
     overrides) can be sent to the workers of a distributed audit without reopening the file.
     ``resolution_inputs`` maps each resolution field to ``(value, source)``, where ``value`` is
     None when the file does not say (never a guess); ``particle_mass`` may instead be the string
-    ``"median"``, meaning "the median of the gas ``masses`` column".
+    ``"median"``, meaning "the median of the gas ``masses`` column". ``hydrogen_mass_fraction``
+    is the snapshot's one X_H (the file's, else its code's convention, :mod:`snapcheck.io.mu`),
+    with its source in ``sources["hydrogen_mass_fraction"]``; ``derivations["mu"]`` is the
+    code's :class:`~snapcheck.io.mu.MeanMolecularWeight`.
     """
 
     filename: str
@@ -103,7 +106,7 @@ class SnapshotMetadata:
     units: Mapping[str, Any]
     kernel: str | None
     eta: float | None
-    hydrogen_mass_fraction: float | None
+    hydrogen_mass_fraction: float
     parameters: Mapping[str, Any]
     hydro_scheme: Mapping[str, Any]
     particle_types: Mapping[str, ParticleTypeInfo]

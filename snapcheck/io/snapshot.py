@@ -20,13 +20,12 @@ from ..criteria.resolution import Resolution
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError
 from ..geometry import Region, make_region
 from ..sph.kernels import get_kernel
-from ..units import PLAUSIBLE_RANGES, X_H, format_number, m_H
+from ..units import PLAUSIBLE_RANGES, format_number, m_H
 from . import arepo, clamp
 from ._fields import PART_TYPE_NAMES
 from .cells import check_rows_in_cells, outside_message, read_cells, rows_outside
 from .density_definition import DensityDefinition, resolve_density_definition
 from .metadata import ParticleTypeInfo, SnapshotMetadata
-from .mu import mu_description, temperature_from_internal_energy
 from .rows import RowReader, Rows, iter_slices
 from .swift import H_MIN_CLAMP_RTOL
 
@@ -455,7 +454,7 @@ class Snapshot:
                                       "and n_H: the file's, else its code's own convention; see "
                                       ":attr:`hydrogen_mass_fraction_source`.")
     hydrogen_mass_fraction_source = property(
-        lambda self: self.metadata.sources.get("hydrogen_mass_fraction", "snapcheck default (the file records none)"),
+        lambda self: self.metadata.sources["hydrogen_mass_fraction"],
         doc="Where :attr:`hydrogen_mass_fraction` comes from (a file attribute or the code's convention).")
     hydro_method = property(lambda self: self.metadata.derivations.get("hydro_method", "sph"),
                             doc='"sph", "meshless" (GIZMO MFM/MFV) or "moving_mesh" (AREPO): how the gas density is '
@@ -530,9 +529,7 @@ class Snapshot:
         if self.metadata.code == "GIZMO" and "metallicities" in specs and specs["metallicities"].shape \
                 and specs["metallicities"].shape[0] >= 2:
             return "X_H = 1 - Z - Y from column metallicities[:, 0] (Z) and [:, 1] (He), GIZMO layout", "metallicities"
-        if self.metadata.hydrogen_mass_fraction is not None:
-            return f"X_H = {self.metadata.hydrogen_mass_fraction:g} ({self.hydrogen_mass_fraction_source})", None
-        return f"X_H = {X_H:g} (snapcheck default; the file records none)", None
+        return f"X_H = {self.metadata.hydrogen_mass_fraction:g} ({self.hydrogen_mass_fraction_source})", None
 
     def _derivations(self, info: ParticleTypeInfo, specs: dict) -> dict:
         md = self.metadata
@@ -614,28 +611,23 @@ class Snapshot:
         ``cooling_get_temperature``); Gadget family: from ``ElectronAbundance`` when present,
         else neutral (GADGET-4 ``src/cooling_sfr/cooling.cc``). See :mod:`snapcheck.io.mu`.
         """
-        recipe = self.metadata.derivations.get("mu")
-        if recipe is None:
-            return "no mean molecular weight recipe for this file"
-        return mu_description(recipe, electron_abundances)
+        return self.metadata.derivations["mu"].description(electron_abundances)
 
     def _temperatures(self, ps: ParticleSet) -> np.ndarray:
         md = self.metadata
-        recipe = md.derivations["mu"]
+        mu = md.derivations["mu"]
         iso = md.derivations.get("isothermal_specific_energy")
         if iso is not None:
-            u_cgs = np.full(len(ps), float(iso[0].to_value("cm**2/s**2")))
-            return temperature_from_internal_energy(u_cgs, recipe)
+            return mu.temperatures(np.full(len(ps), float(iso[0].to_value("cm**2/s**2"))))
         u = ps._get("internal_energies").to_value("cm**2/s**2")
         n_e, x_h = None, None
-        if recipe.get("code") != "SWIFT":
+        if mu.per_particle:
             if "electron_abundances" in ps._specs:
                 n_e = ps._get("electron_abundances").d
-            if self._x_h_description(ps._specs)[1] is not None or md.hydrogen_mass_fraction is not None:
-                x_h = self._hydrogen_fraction(ps)
+            x_h = self._hydrogen_fraction(ps)
         gamma = md.derivations.get("adiabatic_index") or 5.0 / 3.0
-        return temperature_from_internal_energy(u, recipe, gamma=gamma, isothermal=bool(md.derivations.get(
-            "isothermal_eqs")), electron_abundances=n_e, x_h=x_h)
+        return mu.temperatures(u, gamma=gamma, isothermal=bool(md.derivations.get("isothermal_eqs")),
+                               electron_abundances=n_e, x_h=x_h)
 
     def _hydrogen_fraction(self, ps: ParticleSet):
         _, column = self._x_h_description(ps._specs)
@@ -646,9 +638,7 @@ class Snapshot:
             return 1.0 - z[:, 0] - z[:, 1]
         if column is not None:
             return ps._get(column).d
-        if self.metadata.hydrogen_mass_fraction is not None:
-            return float(self.metadata.hydrogen_mass_fraction)
-        return X_H
+        return float(self.metadata.hydrogen_mass_fraction)
 
     # -- resolution ---------------------------------------------------------------------------------
     @property

@@ -49,8 +49,9 @@ from . import checks
 from ._fields import PART_TYPE_NAMES, attribute_name
 from ._hdf5 import decode, get_attr, open_file, parse_parameter, read_attrs
 from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata, freeze, unit_and_factor
+from .mu import SWIFT_DEFAULT_H_IONIZATION_K, SWIFT_DEFAULT_X_H, SwiftMu
 
-__all__ = ["is_swift", "read_metadata", "swift_mu", "SWIFT_DEFAULT_KERNEL", "SOFTENING_IN_EFFECT_RTOL",
+__all__ = ["is_swift", "read_metadata", "SWIFT_DEFAULT_KERNEL", "SOFTENING_IN_EFFECT_RTOL",
            "H_MIN_CLAMP_RTOL"]
 
 SWIFT_DEFAULT_KERNEL = "cubic_spline"
@@ -62,12 +63,6 @@ a larger difference means the dataset holds something else (adaptive softening) 
 
 H_MIN_CLAMP_RTOL = 1e-3
 """The minimum stored h is taken as the run's own clamp only within this of the header-a rule."""
-
-_PRIMORDIAL_HE_FRACTION = 0.248
-"""SWIFT's ``const_primordial_He_fraction_cgs`` (``src/physical_constants_cgs.h`` L144)."""
-
-_DEFAULT_H_IONIZATION_K = 1e4
-"""SWIFT's ``hydro_props_default_H_ionization_temperature`` (``src/hydro_properties.c``)."""
 
 _BASE_KEYS = {
     "mass": "Unit mass in cgs (U_M)",
@@ -310,22 +305,18 @@ def _kernel(handle, hydro: dict) -> tuple[str | None, str]:
     return SWIFT_DEFAULT_KERNEL, f"SWIFT default kernel, the cubic spline ({where})"
 
 
-def swift_mu(x_h: float) -> tuple[float, float]:
-    """SWIFT's neutral and fully ionised mean molecular weights for hydrogen mass fraction ``x_h``.
+def _composition(filename, hydro: dict, params: dict, constants: dict) -> tuple[float, SwiftMu, dict]:
+    """The snapshot's hydrogen mass fraction and its SWIFT mu, with their sources.
 
-    As ``hydro_props_init`` in SWIFT's ``src/hydro_properties.c``: ``mu_neutral = 4 / (1 + 3 X_H)``
-    and ``mu_ionised = 4 / (8 - 5 (1 - X_H))`` (primordial H + He gas).
+    X_H from ``SPH:H_mass_fraction``, else the HydroScheme's, else 1 - the file's primordial He
+    fraction, else SWIFT's default 1 - 0.248 (:data:`snapcheck.io.mu.SWIFT_DEFAULT_X_H`).
 
     Examples
     --------
-    >>> [round(m, 4) for m in swift_mu(0.752)]
-    [1.2285, 0.5917]
+    >>> x_h, mu, sources = _composition("snap.hdf5", {}, {}, {})
+    >>> x_h, mu.transition_K, round(mu.neutral, 4), sources["hydrogen_mass_fraction"][:36]
+    (0.752, 10000.0, 1.2285, "SWIFT's default 1 - primordial He fr")
     """
-    return 4.0 / (1.0 + 3.0 * x_h), 4.0 / (8.0 - 5.0 * (1.0 - x_h))
-
-
-def _composition(filename, hydro: dict, params: dict, constants: dict) -> tuple[float | None, dict, dict]:
-    """Hydrogen mass fraction and the mean-molecular-weight recipe, each with its source."""
     sources = {}
     if "SPH:H_mass_fraction" in params:
         x_h = checks.number(filename, "/Parameters SPH:H_mass_fraction", params["SPH:H_mass_fraction"])
@@ -338,7 +329,7 @@ def _composition(filename, hydro: dict, params: dict, constants: dict) -> tuple[
                                   constants["primordial_He_fraction"])
         sources["hydrogen_mass_fraction"] = "1 - PhysicalConstants/CGS primordial_He_fraction (SWIFT's default)"
     else:  # SWIFT's own default, hydro_props_init: 1 - const_primordial_He_fraction
-        x_h = 1.0 - _PRIMORDIAL_HE_FRACTION
+        x_h = SWIFT_DEFAULT_X_H
         sources["hydrogen_mass_fraction"] = ("SWIFT's default 1 - primordial He fraction 0.248 (src/hydro_properties.c "
                                              "L150-L153, src/physical_constants_cgs.h L144; the file records none)")
     if "SPH:H_ionization_temperature" in params:
@@ -348,20 +339,15 @@ def _composition(filename, hydro: dict, params: dict, constants: dict) -> tuple[
         t_tr = float(get_attr(hydro, "Hydrogen ionization transition temperature"))
         t_src = "HydroScheme 'Hydrogen ionization transition temperature'"
     else:
-        t_tr, t_src = _DEFAULT_H_IONIZATION_K, "SWIFT default 1e4 K"
+        t_tr, t_src = SWIFT_DEFAULT_H_IONIZATION_K, "SWIFT default 1e4 K"
     m_p = constants.get("proton_mass")
     k_b = constants.get("boltzmann_k")
-    mu = {"code": "SWIFT", "transition_K": t_tr,
-          "proton_mass_g": float(m_p) if m_p is not None else float(unyt.mp.in_cgs()),
-          "boltzmann_cgs": float(k_b) if k_b is not None else float(unyt.kb.in_cgs()),
-          "constants_source": "PhysicalConstants/CGS proton_mass, boltzmann_k" if m_p is not None and k_b is not None
-          else "unyt proton mass and k_B (no /PhysicalConstants/CGS)"}
-    x = x_h if x_h is not None else 0.752
-    mu["neutral"], mu["ionised"] = swift_mu(x)
-    mu["description"] = (f"SWIFT's mu (src/hydro_properties.c, cooling_get_temperature): neutral 4/(1+3 X_H) = "
-                         f"{mu['neutral']:.4f}, ionised 4/(8-5(1-X_H)) = {mu['ionised']:.4f} with X_H = {x:g}; "
-                         f"T = T_tr = {t_tr:g} K ({t_src}) in between; m_p from {mu['constants_source']}")
-    sources["mu"] = mu["description"]
+    mu = SwiftMu(hydrogen_mass_fraction=x_h, transition_K=t_tr, transition_source=t_src,
+                 proton_mass_g=float(m_p) if m_p is not None else float(unyt.mp.in_cgs()),
+                 boltzmann_cgs=float(k_b) if k_b is not None else float(unyt.kb.in_cgs()),
+                 constants_source="PhysicalConstants/CGS proton_mass, boltzmann_k" if m_p is not None and k_b is not None
+                 else "unyt proton mass and k_B (no /PhysicalConstants/CGS)")
+    sources["mu"] = mu.description()
     return x_h, mu, sources
 
 
@@ -380,7 +366,7 @@ def _hydro(filename, handle, hydro: dict, params: dict, internal: dict):
     constants = read_attrs(handle.get("PhysicalConstants/CGS"))
     x_h, mu, more = _composition(filename, hydro, params, constants)
     sources.update(more)
-    derivations = {"mu": freeze(mu)}
+    derivations = {"mu": mu}
     eos = str(get_attr(hydro, "Equation of state", default="") or "")
     derivations["equation_of_state"] = eos or None
     gamma = get_attr(hydro, "Adiabatic index")

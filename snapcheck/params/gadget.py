@@ -60,14 +60,13 @@ from ..criteria.run_parameters import (
     SofteningRule,
 )
 from ..errors import ParameterFileError
+from ..io.mu import GADGET_X_H
 from ..sph.kernels import get_kernel
 from . import ics
 from ._text import Parameters, Value, read_output_list, read_text
 
-__all__ = ["parse", "parse_config", "detect_code", "run_parameters", "GADGET_X_H", "CODES"]
+__all__ = ["parse", "parse_config", "detect_code", "run_parameters", "CODES"]
 
-GADGET_X_H = 0.76
-"""``HYDROGEN_MASSFRAC`` of GADGET-2, GADGET-4 and GIZMO."""
 CODES = ("Gadget-2", "Gadget-4", "GIZMO", "Arepo")
 
 _PC_CM = float(unyt.unyt_quantity(1.0, "pc").to("cm"))

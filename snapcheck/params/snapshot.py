@@ -127,7 +127,7 @@ def run_parameters_of(snap, resolution=None, X_H: float | None = None) -> RunPar
     resolution : Resolution, optional
         The audit's (after overrides); default ``snap.resolution``.
     X_H : float, optional
-        The audit's hydrogen mass fraction; default the snapshot's, else the paper's 0.74.
+        The audit's hydrogen mass fraction; default the snapshot's one X_H (``snap.hydrogen_mass_fraction``).
 
     Returns
     -------
@@ -138,7 +138,7 @@ def run_parameters_of(snap, resolution=None, X_H: float | None = None) -> RunPar
     res = snap.resolution if resolution is None else resolution
     code = str(getattr(snap, "code", "unknown") or "unknown")
     name = Path(str(getattr(snap, "filename", "snapshot"))).name
-    x_h = float(X_H if X_H is not None else (getattr(snap, "hydrogen_mass_fraction", None) or 0.74))
+    x_h = float(X_H if X_H is not None else snap.hydrogen_mass_fraction)
     meta = getattr(snap, "metadata", None)
     mapping = getattr(meta, "parameters", None) or {}
     redshift = getattr(snap, "redshift", None)

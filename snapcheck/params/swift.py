@@ -48,14 +48,13 @@ import unyt
 
 from ..criteria.run_parameters import AdaptiveSoftening, HMinRule, RunParameters, SofteningRule
 from ..errors import ParameterFileError
+from ..io.mu import SWIFT_DEFAULT_X_H
 from ..sph.kernels import get_kernel
 from . import ics
 from ._text import Parameters, Value, read_output_list, read_text
 
-__all__ = ["parse", "run_parameters", "read", "SWIFT_DEFAULT_X_H", "looks_like_swift"]
+__all__ = ["parse", "run_parameters", "read", "looks_like_swift"]
 
-SWIFT_DEFAULT_X_H = 1.0 - 0.248
-"""SWIFT's hydrogen mass fraction without ``SPH:H_mass_fraction``: 1 - const_primordial_He_fraction_cgs."""
 SWIFT_DEFAULT_KERNEL = "cubic_spline"
 """SWIFT's SPH kernel without ``--with-kernel`` (configure.ac)."""
 

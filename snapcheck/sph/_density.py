@@ -45,7 +45,7 @@ import math
 import os
 import sys
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import unyt
@@ -122,7 +122,7 @@ class DensityResult:
     kernel: str
     definition: str
     n_ngb: float
-    hydrogen_mass_fraction: float = field(default=units.X_H)
+    hydrogen_mass_fraction: float
 
     @property
     def nH(self) -> unyt.unyt_array:
@@ -586,12 +586,13 @@ def density_settings(snap) -> dict:
     ``definition`` and ``n_ngb``, from the snapshot's ``density_definition``
     (:mod:`snapcheck.io.density_definition`: the file's kernel and neighbour number as its code
     defines them, after ``kernel``/``eta``/``neighbours`` overrides); ``boxsize`` (periodic boxes
-    only) and ``hydrogen_mass_fraction`` (the snapshot's one X_H). A snapshot-like object without ``density_definition``, and a moving mesh
-    (whose cells the in-memory audit does not recompute), get the code's conventions
+    only) and ``hydrogen_mass_fraction`` (the snapshot's one X_H, as its reader decided it). A
+    snapshot-like object without ``density_definition``, and a moving mesh (whose cells the
+    in-memory audit does not recompute), get the code's conventions
     (:func:`definition_for_code`; ``Parameters/DesNumNgb``).
     """
     out = {"boxsize": snap.boxsize if getattr(snap, "periodic", False) else None,
-           "hydrogen_mass_fraction": getattr(snap, "hydrogen_mass_fraction", None) or units.X_H}
+           "hydrogen_mass_fraction": getattr(snap, "hydrogen_mass_fraction", None)}  # None: density()'s default
     spec = getattr(snap, "density_definition", None)  # snapcheck.io: kernel, N_ngb, eta after the overrides
     if spec is not None and spec.recompute:
         out["kernel"], out["definition"], out["n_ngb"] = get_kernel(spec.kernel), spec.definition, spec.n_ngb

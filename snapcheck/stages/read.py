@@ -29,10 +29,11 @@ class SnapshotInfo:
     resolution : Resolution
         The run's resolution parameters with their sources (after any overrides).
     X_H : float
-        Hydrogen mass fraction used for n_H and every criterion.
+        Hydrogen mass fraction used for n_H and every criterion: the snapshot's
+        (``Snapshot.hydrogen_mass_fraction``, decided by its reader); the paper's 0.74 only for
+        an info built by hand without one.
     X_H_from_file : bool
-        Whether the file records it (otherwise its code's convention, or the paper's 0.74 for a
-        snapshot built by hand).
+        Whether the file records it (otherwise its code's convention).
     X_H_source : str
         Where X_H comes from (``Snapshot.hydrogen_mass_fraction_source``); "" when not known.
     hydro_method : str
@@ -119,13 +120,13 @@ def read_info(snap) -> SnapshotInfo:
     """Metadata of an opened snapshot (a :class:`snapcheck.io.Snapshot` or a duck-typed one)."""
     time = getattr(snap, "time", None)
     redshift = getattr(snap, "redshift", None)
-    x_file = getattr(snap, "hydrogen_mass_fraction", None)
+    x_h = float(snap.hydrogen_mass_fraction)  # the reader's one X_H (the file's, else its code's convention)
     x_src = str(getattr(snap, "hydrogen_mass_fraction_source", "") or "")
     return SnapshotInfo(
         filename=str(snap.filename), name=Path(str(snap.filename)).name, code=str(snap.code),
         time_Myr=None if time is None else float(to_internal(time, "time", "snapshot time")),
         redshift=None if redshift is None else float(redshift), resolution=snap.resolution,
-        X_H=float(x_file or X_H), X_H_from_file=bool(x_file) and "records none" not in x_src, X_H_source=x_src,
+        X_H=x_h, X_H_from_file="records none" not in x_src, X_H_source=x_src,
         hydro_method=str(getattr(snap, "hydro_method", "sph") or "sph"),
     )
 

@@ -258,11 +258,11 @@ def test_temperatures_from_internal_energy_use_swifts_mu_and_regimes(fixture_fil
     assert np.isclose(stored, 100.0, rtol=1e-4).sum() > 1000 and (stored > 1e5).sum() > 10
     neutral_only = (2 / 3) * snap.gas.internal_energies.to_value("cm**2/s**2") * 1.67262192369e-24 / 1.380649e-16 * 1.2285
     assert np.all(np.abs(T / neutral_only - 1)[stored > 1e5] > 0.5)  # mu = 1.28 (or 1.2285) would be 2x off
-    assert snapcheck.io.swift.swift_mu(0.752) == pytest.approx((4 / (1 + 3 * 0.752), 4 / (8 - 5 * 0.248)), rel=1e-15)
+    assert snapcheck.io.mu.swift_mu(0.752) == pytest.approx((4 / (1 + 3 * 0.752), 4 / (8 - 5 * 0.248)), rel=1e-15)
     # the example: u of 100.7 K neutral gas
-    assert snapcheck.io.mu.temperature_from_internal_energy(
-        np.array([100.7 * 1.380649e-16 / (2 / 3 * 1.67262192369e-24 * 4 / (1 + 3 * 0.752))]),
-        snap.metadata.derivations["mu"])[0] == pytest.approx(100.7, rel=1e-6)
+    assert snap.metadata.derivations["mu"].temperatures(
+        np.array([100.7 * 1.380649e-16 / (2 / 3 * 1.67262192369e-24 * 4 / (1 + 3 * 0.752))]))[0] == pytest.approx(
+        100.7, rel=1e-6)
 
 
 def test_kernel_without_hydroscheme_comes_from_configuration_options(fixture_file, tmp_path):

@@ -42,6 +42,7 @@ import unyt
 from ..errors import InvalidParameterError
 from ..sph.kernels import get_kernel
 from ..units import DEFAULT_ETA
+from .mu import SWIFT_DEFAULT_X_H
 
 __all__ = ["is_snapcheck_snapshot", "write_swift", "write_gadget4", "write_gadget2", "write_eagle", "write_gizmo", "write_arepo",
            "SWIFT_UNITS", "GADGET_UNITS"]
@@ -156,7 +157,7 @@ def _cell_order(coords: np.ndarray, box: np.ndarray, cells: int):
 def write_swift(path, *, boxsize, time=None, gas: dict, stars: dict | None = None, dark_matter: dict | None = None,
                 black_holes: dict | None = None, softening=None, comoving_softening=None, h_min_ratio=None,
                 eta: float = DEFAULT_ETA, kernel: str = "wendland_c2", scale_factor: float = 1.0, little_h=None,
-                cosmology=None, units: dict | None = None, hydrogen_mass_fraction: float = 0.752,
+                cosmology=None, units: dict | None = None, hydrogen_mass_fraction: float = SWIFT_DEFAULT_X_H,
                 equation_of_state: str = "Ideal gas", isothermal_internal_energy=None, adiabatic_index: float = 5 / 3,
                 periodic: bool = True, adaptive_softening: bool = False, parameters: dict | None = None,
                 cells: int = 0, nfiles: int = 1, virtual: bool = True) -> None:
@@ -193,7 +194,8 @@ def write_swift(path, *, boxsize, time=None, gas: dict, stars: dict | None = Non
     units : dict, optional
         Code units ``{"length": cm, "mass": g, "velocity": cm/s}``; default :data:`SWIFT_UNITS`.
     hydrogen_mass_fraction : float
-        Written as ``SPH:H_mass_fraction`` and HydroScheme "Hydrogen mass fraction".
+        Written as ``SPH:H_mass_fraction`` and HydroScheme "Hydrogen mass fraction"; default
+        SWIFT's own, 1 - 0.248.
     equation_of_state : str
         HydroScheme "Equation of state" ("Ideal gas", "Isothermal gas").
     isothermal_internal_energy : unyt_quantity, specific energy, optional

@@ -25,7 +25,7 @@ REFERENCE_PARTICLE_MASS_MSUN = 1e5
 REFERENCE_MIN_MEMBERS = 50
 """FoF minimum membership of the paper for m_B = 1e5 Msun (sec. 4)."""
 MIN_MEMBERS_FLOOR = 10
-"""Floor of the default minimum clump size (issue 22): the paper's scaling gives 10 at m_B = 2.5e6 Msun,
+"""Floor of the default minimum clump size: the paper's scaling gives 10 at m_B = 2.5e6 Msun,
 just above EAGLE's 1.81e6 Msun (12; Table 2), and fewer members for the heavier particles of
 cosmological volumes (2 at 2.3e8 Msun: any two stars within 25 pc would be a clump). 10 is also the
 smallest group SWIFT's FoF keeps in the star-clump fixture (``FOF:min_group_size``). An explicit

@@ -34,10 +34,10 @@ __all__ = [
 
 LOG_NH_STEP = 0.05
 LOG_NH_EDGES = np.linspace(-8.0, 14.0, 441)
-"""log10 n_H [cm^-3] bin edges of the phase histograms and cumulative mass (-8 to 14, 0.05 dex; CONTRACT.md item 3)."""
+"""log10 n_H [cm^-3] bin edges of the phase histograms and cumulative mass (-8 to 14, 0.05 dex; fixed, so partials add)."""
 LOG_T_STEP = 0.05
 LOG_T_EDGES = np.linspace(0.0, 10.0, 201)
-"""log10 T [K] bin edges of the phase histograms (0 to 10, 0.05 dex; CONTRACT.md item 3)."""
+"""log10 T [K] bin edges of the phase histograms (0 to 10, 0.05 dex; fixed, so partials add)."""
 LOG_RATIO_LO, LOG_RATIO_HI, LOG_RATIO_STEP = -6.0, 10.0, 1e-4
 """log10 grid of the density-ratio histogram: 1e-6 to 1e10 in 1e-4 dex (160,000 bins)."""
 

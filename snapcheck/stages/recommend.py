@@ -1,6 +1,6 @@
 """Stage "recommendations": one recommendation, in the code's own parameter, and what the zones mean.
 
-The recommendation (issue 27) is eq. (11)/(15) at the run's n_sim,max (``n_sim_max=``, default
+The recommendation is eq. (11)/(15) at the run's n_sim,max (``n_sim_max=``, default
 :data:`DEFAULT_N_SIM_MAX_CM3`), stated as the parameter the user sets: "set `SPH:h_min_ratio` <=
 0.0267 (h_min <= 8.3 pc)" for SWIFT, ``MinGasHsmlFractional`` for GADGET-2 and GIZMO, the physical
 h_min for other codes, and for a comoving softening the bound that holds at every output of the
@@ -9,13 +9,13 @@ run (:func:`snapcheck.criteria.run_parameters.advise`, the same computation as `
 (:data:`~snapcheck.stages.verdict.ZONE_FLAG_PARTICLES` particle masses, recomputed densities): the
 verdict is then flagged or undetermined, never ok, so an "ok" snapshot gets no recommendation.
 
-Two evaluations are kept as numbers for scripts (the 0.1 keys):
+Two evaluations are kept as numbers for scripts:
 
 ``at_n_sim_max``
     eqs. (11)/(15) and (13) at n_sim,max: the recommendation's h_min bound;
 ``at_highest_recomputed``
     the same at the highest recomputed density of the snapshot. In a run with runaway collapse that
-    density is the artefact itself (issue 14: 1.5e8 cm^-3 gives h_min < 0.34 pc where 1e4 cm^-3
+    density is the artefact itself (1.5e8 cm^-3 gives h_min < 0.34 pc where 1e4 cm^-3
     gives ~8 pc), so it is a diagnostic sentence, never a recommendation.
 
 The sentences (``messages``) say each number once: the recommendation (or that none is needed), the
@@ -154,10 +154,11 @@ class Recommendations:
         return replace(out, messages=tuple(_messages(out)))
 
     def to_dict(self) -> dict:
-        """summary.json's ``recommendations``: the 0.1 keys, both evaluations, and the new ones.
+        """summary.json's ``recommendations``: the diagnostic bounds, both evaluations, and the recommendation.
 
-        The 0.1 keys ``h_min_max_pc`` and ``softening_min_subk_pc`` are at the highest recomputed
-        density (a diagnostic); ``headline``, ``parameter``, ``diagnostic`` and ``zones`` are issue 27's.
+        ``h_min_max_pc`` and ``softening_min_subk_pc`` are at the highest recomputed density (a
+        diagnostic); ``headline``, ``parameter``, ``diagnostic`` and ``zones`` state the
+        recommendation and what each zone means.
         """
         hi = self.at_highest_recomputed
         return {"h_min_max_pc": hi.h_min_max_pc, "softening_min_subk_pc": hi.softening_min_subk_pc,

@@ -1,6 +1,6 @@
 """Stage "verdict": the status ("ok", "flagged", "undetermined"), its reasons and one sentence.
 
-No verdict without the evidence for it (CONTRACT.md item 1, issue 11 item 4):
+No verdict without the evidence for it:
 
 - **Too few gas particles.** An SPH density sums over ~N_ngb neighbours (57.3 for Wendland C2
   and eta = 1.2348). With fewer than :data:`MIN_GAS_NEIGHBOUR_MULTIPLE` x N_ngb gas particles in

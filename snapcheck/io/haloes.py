@@ -222,7 +222,7 @@ class HaloCatalogue:
             tree = cKDTree(x)
         radii = np.asarray(self.aperture_pc, np.float64)
         best = np.full(len(x), np.inf)
-        for k, found in enumerate(tree.query_ball_point(self.centres_pc if box is None else np.mod(self.centres_pc, box),
+        for k, found in enumerate(tree.query_ball_point(self.centres_pc if box is None else wrap_into_box(self.centres_pc, box),
                                                         radii, return_sorted=False)):
             if not found:
                 continue

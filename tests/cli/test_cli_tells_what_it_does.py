@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -199,8 +200,12 @@ def test_a_memory_limit_too_small_is_named_as_typed_with_the_limit_that_works(ca
     assert main(["audit", path, "--memory-limit", "1MB", "-o", str(tmp_path / "m"), "-q"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("snapcheck: error: --memory-limit = '1MB': leaves ")
-    assert "; the smallest limit that works is " in err and err.endswith("MB")
     assert not (tmp_path / "m").exists()
+    # the limit it names depends on what this process holds (the command line's limit is the process's);
+    # whatever it is, it works
+    found = re.search(r"; the smallest limit that works is (\d+(?:\.\d+)?[MG]B)$", err)
+    assert found, err
+    assert main(["audit", path, "--memory-limit", found.group(1), "-o", str(tmp_path / "m"), "-q"]) == 0
 
 
 def test_kernels_cached_looks_only_in_numba_cache_dir_when_it_is_set(tmp_path, monkeypatch):

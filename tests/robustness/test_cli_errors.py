@@ -206,8 +206,8 @@ ISSUE_25_CASES = [
     (["--dask", "udp://node:8786"], "unknown scheme 'udp'"),
     (["--dask", "local:0"], "needs between 1 and 4096 workers"),
     (["--kernel", "banana"], "--kernel = 'banana': unknown kernel; known: wendland_c2"),
-    (["--dask", "local:1", "--memory-limit", "1B"], "memory_limit = '1B': is too small for a Dask worker"),
-    (["--dask", "local:1", "--memory-limit", "200MB"], "memory_limit = '200MB': is too small for a Dask worker, "
+    (["--dask", "local:1", "--memory-limit", "1B"], "--memory-limit = '1B': is too small for a Dask worker"),
+    (["--dask", "local:1", "--memory-limit", "200MB"], "--memory-limit = '200MB': is too small for a Dask worker, "
                                                         "which needs at least 550MB"),
     (["-o", "{tmp}/same", "--json", "{tmp}/same"], "--json = '{tmp}/same': is the report directory"),
     (["-o", "{tmp}/rep", "--json", "{tmp}/rep/index.html"], "is a file the report writes"),

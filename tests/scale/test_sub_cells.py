@@ -166,9 +166,9 @@ def zone_in_memory(zone_path):
 
 
 def _same_numbers(chunked, ref):
-    assert chunked.zone_mass_recomputed_Msun == ref.zone_mass_recomputed_Msun > 0
-    assert chunked.zone_mass_stored_Msun == ref.zone_mass_stored_Msun
-    assert chunked.gas_count == ref.gas_count
+    assert chunked.gas.zone_mass_Msun("recomputed") == ref.gas.zone_mass_Msun("recomputed") > 0
+    assert chunked.gas.zone_mass_Msun("stored") == ref.gas.zone_mass_Msun("stored")
+    assert chunked.gas.count == ref.gas.count
     a, b = chunked.summary(), ref.summary()
     assert a["runaway_zone"] == b["runaway_zone"] and a["gas"] == b["gas"]
     for q in ("median", "p90", "p99"):

@@ -150,8 +150,11 @@ def _segment_pattern(tokens) -> tuple[str, list]:
             pattern.append(f"({NUMBER})")
             numbers.append(token.group())
         elif kind == "space":
-            pattern.append(r"\s+")
+            if not (pattern and pattern[-1].endswith(r"\s*")):  # "\s*\s+" would backtrack without end
+                pattern.append(r"\s+")
         elif token.group() in "{}[],:":
+            if pattern and pattern[-1] == r"\s+":
+                pattern.pop()
             pattern.append(rf"\s*{re.escape(token.group())}\s*")   # JSON condensed or one key a line
         else:
             pattern.append(re.escape(token.group()))

@@ -116,13 +116,32 @@ def virtual_members(path) -> list:
     path = os.fspath(path)
     base = os.path.dirname(os.path.abspath(path))
     with h5py.File(path, "r") as fh:
+        n_files = fh["Header"].attrs.get("NumFilesPerSnapshot") if "Header" in fh else None
         for gname in sorted(g for g in fh if g.startswith("PartType")):
             for ds in fh[gname].values():
                 if isinstance(ds, h5py.Dataset) and ds.is_virtual:
                     maps = sorted(ds.virtual_sources(), key=lambda m: m.vspace.get_select_bounds()[0][0])
                     names = [m.file_name for m in maps if m.file_name != "."]
-                    return list(dict.fromkeys(n if os.path.isabs(n) else os.path.join(base, n) for n in names))
+                    found = list(dict.fromkeys(n if os.path.isabs(n) else os.path.join(base, n) for n in names))
+                    return _with_empty_members(path, found, n_files)
     return []
+
+
+def _with_empty_members(path: str, found: list, n_files) -> list:
+    """Every member of the run, also those without particles (a virtual dataset maps none of their rows).
+
+    SWIFT writes ``<base>.<rank>.hdf5`` for each rank beside the virtual ``<base>.hdf5`` and records
+    their number in ``Header/NumFilesPerSnapshot``; ``/Cells/Files`` counts in that numbering.
+    """
+    try:
+        n = int(np.asarray(n_files).reshape(-1)[0])
+    except (TypeError, ValueError, IndexError):
+        return found
+    stem = os.path.abspath(path)[:-5] if path.endswith(".hdf5") else None
+    if stem is None or n <= len(found):
+        return found
+    every = [f"{stem}.{rank}.hdf5" for rank in range(n)]
+    return every if set(found) <= set(every) else found
 
 
 def _integers(path: str, where: str, values) -> np.ndarray:

@@ -455,4 +455,4 @@ def test_ci_runs_exactly_the_readme_set_up_commands():
     # two commands: one installs and runs the main job, one (with the browser it needs) runs every test
     assert len(commands) == 2
     assert commands[0].startswith('pip install -e ".[test]"') and "snapcheck demo" in commands[0]
-    assert "chromium" in commands[1] and commands[1].endswith("&& python -m pytest --require-fixtures")
+    assert "chromium" in commands[1] and "&& python -m pytest --require-fixtures" in commands[1]

@@ -20,7 +20,8 @@ from snapcheck.pipeline import LogProgress, Progress
 from snapcheck.validation import worker_count
 
 
-def test_kernels_cached_reads_the_index_files_beside_each_kernel_module(tmp_path):
+def test_kernels_cached_reads_the_index_files_beside_each_kernel_module(tmp_path, monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)  # numba's own default: beside the module
     pkg = tmp_path / "pkg"
     (pkg / "sph" / "__pycache__").mkdir(parents=True)
     (pkg / "sph" / "_solve.py").write_text("# a kernel module\n")
@@ -209,6 +210,7 @@ def test_a_memory_limit_too_small_is_named_as_typed_with_the_limit_that_works(ca
 
 
 def test_kernels_cached_looks_only_in_numba_cache_dir_when_it_is_set(tmp_path, monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     pkg = tmp_path / "pkg"
     (pkg / "sph" / "__pycache__").mkdir(parents=True)
     (pkg / "sph" / "_tree.py").write_text("# a kernel module\n")

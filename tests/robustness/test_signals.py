@@ -26,7 +26,7 @@ from robust_helpers import SNAPCHECK, Death, dying_at, report_state, subprocess_
 from signal_child import REPORTS, write
 
 from snapcheck import interrupts
-from snapcheck.outputs import ReportWriter, check_report_dir, repair_report_dir
+from snapcheck.outputs import CHECKPOINTS, ReportWriter, check_report_dir, repair_report_dir
 from snapcheck.report import REPORT_FILES
 
 CHILD = [sys.executable, str(Path(__file__).with_name("signal_child.py"))]
@@ -247,6 +247,8 @@ def test_a_signal_while_a_dask_cluster_starts_prints_no_traceback(tmp_path, dela
     assert lines[-1] == "snapcheck: interrupted (SIGTERM)"
     assert all(line.startswith("snapcheck: Dask dashboard at") for line in lines[:-1]), lines
     rep = tmp_path / "rep"
-    if rep.exists():  # the signal came after the move-in (the cluster was shutting down): the new report, whole
-        assert set(REPORT_FILES) <= {p.name for p in rep.iterdir()}
+    if rep.exists():
+        held = {p.name for p in rep.iterdir()}
+        # stopped while auditing: only the chunk records --resume reuses; after the move-in: the whole new report
+        assert held == {CHECKPOINTS} or set(REPORT_FILES) <= held, held
         assert sorted(p.name for p in tmp_path.iterdir()) == ["rep", "tiny.hdf5"]  # no staging left

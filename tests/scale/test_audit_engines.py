@@ -312,12 +312,14 @@ def kill_once_plugin(marker, victim, delay_s=0.3):
 
 
 def _comparable(result):
-    """summary.json without the wall-clock entries (stage and chunk times)."""
+    """summary.json without what is measured of the run itself: times, memory, bytes read, chunks redone."""
     import json
+
+    measured = ("timings_s", "peak_rss_bytes", "start_rss_bytes", "reads", "within_limit", "redone")
 
     def strip(x):
         if isinstance(x, dict):
-            return {k: strip(v) for k, v in x.items() if not (k.endswith("_s") or k == "timings_s")}
+            return {k: strip(v) for k, v in x.items() if not (k.endswith("_s") or k in measured)}
         if isinstance(x, list):
             return [strip(v) for v in x]
         return x

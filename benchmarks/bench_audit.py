@@ -10,7 +10,7 @@ printed in MB and in bytes per gas particle (target of issue 28: at most 150 B a
 
 The snapshot is built in memory (a rotating exponential disc of gas and stars with dense gas
 clumps below h_min and star clumps; the builder is ``clumpy_disc_snapshot`` in
-tests/audit/audit_fakes.py). Its "stored" densities are computed with h_min = 77.5 pc, as the
+tests/snapcheck_testing/fakes.py). Its "stored" densities are computed with h_min = 77.5 pc, as the
 simulation would have; that set-up is timed separately and is not part of the audit.
 
 Run::
@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE.parent / "tests" / "audit"))
+sys.path.insert(0, str(HERE.parent / "tests"))
 
 
 def main(argv=None) -> int:
@@ -45,7 +45,7 @@ def main(argv=None) -> int:
                         "(times reading from disk too)")
     args = parser.parse_args(argv)
 
-    from audit_fakes import clumpy_disc_snapshot
+    from snapcheck_testing.fakes import clumpy_disc_snapshot
 
     import snapcheck
 

@@ -2,8 +2,8 @@
 
 Every module must run at least one example, except the modules listed in ``WITHOUT_EXAMPLES``
 (package ``__init__`` files that only re-export, numba kernels, the command-line modules, which
-tests/*/test_*_cli.py run through ``snapcheck.cli.main``, and the report writers, which
-tests/audit/test_audit_report.py checks on drawn reports). The list is checked both ways: a listed
+tests/cli/test_*_cli.py run through ``snapcheck.cli.main``, and the report writers, which
+tests/report/test_report_writers.py checks on drawn reports). The list is checked both ways: a listed
 module that gains examples, or no longer exists, fails too, so the list cannot go stale.
 """
 
@@ -24,7 +24,7 @@ WITHOUT_EXAMPLES = {
     "snapcheck.sph._reference", "snapcheck.sph._solve", "snapcheck.sph._tree",
     "snapcheck.io.cells", "snapcheck.io.detect", "snapcheck.io.gadget", "snapcheck.io.snapshot",
     "snapcheck.io.mu",
-    # the audit's stages and their orchestrator: tests/stages and tests/audit run them on real files
+    # the audit's stages and their orchestrator: tests/stages and tests/pipeline run them on real files
     "snapcheck.pipeline", "snapcheck.pipeline.audit", "snapcheck.pipeline.in_memory", "snapcheck.pipeline.result",
     "snapcheck.stages", "snapcheck.stages.density", "snapcheck.stages.figure_data",
     "snapcheck.stages.gas", "snapcheck.stages.partials", "snapcheck.stages.read", "snapcheck.stages.recommend",

@@ -4,7 +4,7 @@ Sources of truth: SWIFT's ``fof_output_0003.hdf5`` (``Groups/Sizes``, DM counts 
 fixtures/swift_cosmo README, ``FOFGroupIDs`` of every particle), GADGET-4's ``fof_tab_003.*.hdf5``
 (``GroupLenType``, and snapcheck's own FoF of the snapshot, which reproduces GADGET-4's groups:
 tests/clumps/test_cosmo_fof.py), GADGET-4's ``GroupMassType`` for the stars of a non-cosmological
-run, and a SOAP-layout catalogue written from SWIFT's groups (tests/io/soap_layout.py).
+run, and a SOAP-layout catalogue written from SWIFT's groups (tests/snapcheck_testing/soap.py).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import pytest
 import unyt
 from hypothesis import given
 from hypothesis import strategies as st
-from soap_layout import catalogue_index, write_soap
+from snapcheck_testing.soap import catalogue_index, write_soap
 
 import snapcheck
 from snapcheck.clumps import attach_to_nearest, fof, gadget4_search_radius, relabel_groups

@@ -15,7 +15,8 @@ import shutil
 import h5py
 import numpy as np
 import pytest
-from robust_helpers import assert_one_error_line, run_cli, tree_state, write_tiny
+from snapcheck_testing.files import tree_state, write_tiny
+from snapcheck_testing.in_process import assert_one_error_line, run_main
 
 DAMAGE = [
     ("Parameters", "SPH:h_min_ratio", 1e308, "SPH:h_min_ratio"),
@@ -42,7 +43,7 @@ def _damaged_audit_refuses(tmp_path, capsys, path, group, key, value, named):
         old = np.asarray(fh[group].attrs[key])
         fh[group].attrs[key] = np.full(old.shape, value)
     before = tree_state(tmp_path)
-    status, _out, err = run_cli(capsys, ["audit", path, "-o", tmp_path / "rep", "-q"])
+    status, _out, err = run_main(capsys, ["audit", path, "-o", tmp_path / "rep", "-q"])
     assert status == 2, err
     assert_one_error_line(err, names=(path.name,))
     assert named in err
@@ -59,7 +60,7 @@ def test_plausible_unit_exponents_and_box_still_read(tmp_path, capsys):
     path = write_tiny(tmp_path / "fine.hdf5", n=200)
     with h5py.File(path, "r+") as fh:
         fh["PartType0/Coordinates"].attrs["h-scale exponent"] = np.array([-0.5])
-    status, _out, err = run_cli(capsys, ["info", path, "--json", tmp_path / "i.json"])
+    status, _out, err = run_main(capsys, ["info", path, "--json", tmp_path / "i.json"])
     assert status == 0, err
 
 

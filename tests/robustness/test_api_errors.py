@@ -73,7 +73,7 @@ def test_wrong_arguments_raise_one_line_naming_the_argument(fixture_file, index)
 
 @pytest.fixture(scope="module")
 def tiny_audit(tmp_path_factory):
-    from robust_helpers import write_tiny
+    from snapcheck_testing.files import write_tiny
 
     path = write_tiny(tmp_path_factory.mktemp("tiny") / "tiny.hdf5")
     return path, sc.audit(path, progress=False)

@@ -3,8 +3,8 @@
 Each case copies a fixture into tmp_path, breaks it with h5py, runs the command in-process and
 asserts: the exit status (2 and one line on stderr naming the file, or a result), no traceback, the
 input byte-identical afterwards and no stray files. ``audit`` on the real fixtures runs with a
-stand-in for the audit itself (``robust_helpers.audit_probe``): metadata is validated when the file
-is opened, before any work, so reaching the work means the file was accepted. Bad values in the
+stand-in for the audit itself (``snapcheck_testing.in_process.audit_probe``): metadata is validated
+when the file is opened, before any work, so reaching the work means the file was accepted. Bad values in the
 arrays the audit uses (densities, smoothing lengths, masses) run the real audit on a small file.
 """
 
@@ -15,12 +15,8 @@ import shutil
 import h5py
 import numpy as np
 import pytest
-from robust_helpers import (
-    assert_one_error_line,
-    run_cli,
-    tree_state,
-    write_tiny,
-)
+from snapcheck_testing.files import tree_state, write_tiny
+from snapcheck_testing.in_process import assert_one_error_line, run_main
 
 SWIFT = "swift/coldbox_hmin_large_0004.hdf5"
 GADGET = "gadget4/runC_isothermal_gasfof/snapshot_008.hdf5"
@@ -162,7 +158,7 @@ def test_info_refuses_bad_metadata_with_one_line_naming_the_file(tmp_path, capsy
                                                                   mutate):
     path = mutated_copy(tmp_path, fixture_file, fixture, name, mutate)
     before = tree_state(tmp_path)
-    status, out, err = run_cli(capsys, ["info", path, "--json", tmp_path / "info.json"])
+    status, out, err = run_main(capsys, ["info", path, "--json", tmp_path / "info.json"])
     if name in INFO_DESCRIBES:
         assert status == 0 and err == "", (status, err)
         assert INFO_DESCRIBES[name] in out and path.name in out
@@ -177,7 +173,7 @@ def test_audit_refuses_bad_metadata_before_any_work(tmp_path, capsys, monkeypatc
                                                     mutate):
     path = mutated_copy(tmp_path, fixture_file, fixture, name, mutate)
     before = tree_state(tmp_path)
-    status, _out, err = run_cli(capsys, ["audit", path, "-o", tmp_path / "rep", "--json", tmp_path / "s.json", "-q"],
+    status, _out, err = run_main(capsys, ["audit", path, "-o", tmp_path / "rep", "--json", tmp_path / "s.json", "-q"],
                                probe=monkeypatch)
     check_refused(status, err, path, before, tmp_path)
 
@@ -217,7 +213,7 @@ def test_broken_files_are_one_line_and_exit_2(tmp_path, capsys, monkeypatch, fix
     damage(path)
     before = tree_state(tmp_path)
     argv = ["info", path] if command == "info" else ["audit", path, "-o", tmp_path / "rep", "-q"]
-    status, _out, err = run_cli(capsys, argv, probe=monkeypatch)
+    status, _out, err = run_main(capsys, argv, probe=monkeypatch)
     check_refused(status, err, path, before, tmp_path)
 
 
@@ -227,7 +223,7 @@ def test_a_directory_or_a_missing_path_as_input(tmp_path, capsys, monkeypatch, c
     for target in (tmp_path / "adir.hdf5", tmp_path / "nope.hdf5"):
         before = tree_state(tmp_path)
         argv = ["info", target] if command == "info" else ["audit", target, "-o", tmp_path / "rep", "-q"]
-        status, _out, err = run_cli(capsys, argv, probe=monkeypatch)
+        status, _out, err = run_main(capsys, argv, probe=monkeypatch)
         check_refused(status, err, target, before, tmp_path)
 
 
@@ -251,7 +247,7 @@ def test_missing_member_of_a_multi_file_set(tmp_path, capsys, monkeypatch, fixtu
     (d / missing).unlink()
     before = tree_state(tmp_path)
     argv = ["info", d / open_name] if command == "info" else ["audit", d / open_name, "-o", tmp_path / "rep", "-q"]
-    status, _out, err = run_cli(capsys, argv, probe=monkeypatch)
+    status, _out, err = run_main(capsys, argv, probe=monkeypatch)
     assert status == 2, err
     assert_one_error_line(err, names=(missing, open_name))
     assert tree_state(tmp_path) == before
@@ -267,7 +263,7 @@ def test_a_member_with_non_numeric_numpart_is_named(tmp_path, capsys, fixture_fi
     with h5py.File(d / member, "r+") as fh:
         fh["Header"].attrs["NumPart_ThisFile"] = np.bytes_(b"many")
     before = tree_state(tmp_path)
-    status, _out, err = run_cli(capsys, ["info", d / open_name])
+    status, _out, err = run_main(capsys, ["info", d / open_name])
     if status == 0:  # a reader that takes the counts from the first member only never reads them
         assert err == ""
     else:
@@ -303,7 +299,7 @@ def test_audit_refuses_bad_gas_values_with_one_line(tmp_path, capsys, name, muta
     with h5py.File(path, "r+") as fh:
         mutate(fh)
     before = tree_state(tmp_path)
-    status, _out, err = run_cli(capsys, ["audit", path, "--json", tmp_path / "s.json", "-q"])
+    status, _out, err = run_main(capsys, ["audit", path, "--json", tmp_path / "s.json", "-q"])
     check_refused(status, err, path, before, tmp_path)
 
 
@@ -316,7 +312,7 @@ def test_info_does_not_read_densities_and_accepts_the_file(tmp_path, capsys, nam
     with h5py.File(path, "r+") as fh:
         mutate(fh)
     before = tree_state(tmp_path)
-    status, out, err = run_cli(capsys, ["info", path])
+    status, out, err = run_main(capsys, ["info", path])
     assert status == 0 and err == "" and "resolution" in out
     assert tree_state(tmp_path) == before
 
@@ -325,7 +321,7 @@ def test_info_does_not_read_densities_and_accepts_the_file(tmp_path, capsys, nam
 def test_the_tiny_snapshot_audits_cleanly(tmp_path, capsys):
     """The control: the small file the data cases break is audited, exit 0, JSON written."""
     path = write_tiny(tmp_path / "tiny.hdf5")
-    status, _out, err = run_cli(capsys, ["audit", path, "--json", tmp_path / "s.json", "-q"])
+    status, _out, err = run_main(capsys, ["audit", path, "--json", tmp_path / "s.json", "-q"])
     assert status == 0 and err == ""
     assert (tmp_path / "s.json").is_file()
 
@@ -334,7 +330,7 @@ def test_the_tiny_snapshot_audits_cleanly(tmp_path, capsys):
 @pytest.mark.parametrize("n", [1, 2, 3])
 def test_one_to_three_gas_particles_give_no_verdict(tmp_path, capsys, n):
     path = write_tiny(tmp_path / f"gas{n}.hdf5", n=n)
-    status, _out, err = run_cli(capsys, ["audit", path, "--json", "-", "-q"])
+    status, _out, err = run_main(capsys, ["audit", path, "--json", "-", "-q"])
     assert status == 4, (status, err)
     assert "Traceback" not in err
 
@@ -345,6 +341,6 @@ def test_particles_at_one_position_give_no_verdict(tmp_path, capsys):
         c = fh["PartType0/Coordinates"][...]
         c[:] = c[0]
         fh["PartType0/Coordinates"][...] = c
-    status, _out, err = run_cli(capsys, ["audit", path, "--json", "-", "-q"])
+    status, _out, err = run_main(capsys, ["audit", path, "--json", "-", "-q"])
     assert status == 4, (status, err)
     assert "Traceback" not in err

@@ -10,13 +10,9 @@ import shutil
 import subprocess
 
 import pytest
-from robust_helpers import (
-    SNAPCHECK,
-    assert_one_error_line,
-    run_cli,
-    subprocess_env,
-    tree_state,
-)
+from snapcheck_testing import SNAPCHECK, subprocess_env
+from snapcheck_testing.files import tree_state
+from snapcheck_testing.in_process import assert_one_error_line, run_main
 
 SWIFT = "swift/coldbox_hmin_large_0004.hdf5"
 
@@ -63,7 +59,7 @@ def test_bad_values_are_one_line_and_exit_2_before_any_work(tmp_path, capsys, mo
     shutil.copyfile(fixture_file(SWIFT), snap)
     argv = [a.format(tmp=tmp_path, snap=snap) for a in argv]
     before = tree_state(tmp_path)
-    status, _out, err = run_cli(capsys, argv, probe=monkeypatch)
+    status, _out, err = run_main(capsys, argv, probe=monkeypatch)
     assert status == 2, (status, err)
     line = assert_one_error_line(err)
     assert needle in line, line
@@ -72,7 +68,7 @@ def test_bad_values_are_one_line_and_exit_2_before_any_work(tmp_path, capsys, mo
 
 def test_usage_errors_are_one_line(capsys):
     for argv in (["audit"], ["criteria", "--nonsense"], ["synth"], ["info", "a", "b"], ["frobnicate"]):
-        status, _out, err = run_cli(capsys, argv)
+        status, _out, err = run_main(capsys, argv)
         assert status == 2, argv
         line = assert_one_error_line(err)
         assert "error:" in line and "--help" in line
@@ -85,12 +81,12 @@ def test_an_unexpected_exception_is_one_line_exit_1_and_debug_shows_it(capsys, m
         raise RuntimeError("a bug\nover two lines")
 
     monkeypatch.setattr(crit, "criteria_summary", boom)
-    status, _out, err = run_cli(capsys, ["criteria", "--preset", "EAGLE"])
+    status, _out, err = run_main(capsys, ["criteria", "--preset", "EAGLE"])
     assert status == 1
     line = assert_one_error_line(err, code_line="snapcheck: internal error")
     assert "RuntimeError: a bug over two lines" in line and "--debug" in line
     with pytest.raises(RuntimeError):
-        run_cli(capsys, ["--debug", "criteria", "--preset", "EAGLE"])
+        run_main(capsys, ["--debug", "criteria", "--preset", "EAGLE"])
 
 
 def test_an_os_error_while_writing_is_one_line_exit_2(tmp_path, capsys, monkeypatch):
@@ -100,7 +96,7 @@ def test_an_os_error_while_writing_is_one_line_exit_2(tmp_path, capsys, monkeypa
         raise OSError(28, "No space left on device", str(path))
 
     monkeypatch.setattr(outputs, "atomic_write", full)
-    status, _out, err = run_cli(capsys, ["criteria", "--preset", "EAGLE", "--json", tmp_path / "c.json", "-q"])
+    status, _out, err = run_main(capsys, ["criteria", "--preset", "EAGLE", "--json", tmp_path / "c.json", "-q"])
     assert status == 2
     line = assert_one_error_line(err)
     assert "c.json" in line and "No space left" in line
@@ -114,7 +110,7 @@ def test_interrupt_is_one_line_exit_130(capsys, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(crit, "criteria_summary", interrupted)
-    status, _out, err = run_cli(capsys, ["criteria", "--preset", "EAGLE"])
+    status, _out, err = run_main(capsys, ["criteria", "--preset", "EAGLE"])
     assert status == 130 and err.strip() == "snapcheck: interrupted"
 
 
@@ -183,7 +179,7 @@ def test_other_outputs_into_a_closed_pipe_end_quietly(argv):
 
 # -- issue 25: internal errors and unclear messages, one line each, nothing written -------------------
 def _stars_only(tmp_path):
-    from robust_helpers import write_tiny
+    from snapcheck_testing.files import write_tiny
 
     path = write_tiny(tmp_path / "stars.hdf5")
     import h5py
@@ -216,13 +212,13 @@ ISSUE_25_CASES = [
 
 @pytest.mark.parametrize("extra, needle", ISSUE_25_CASES, ids=[" ".join(c[0]) for c in ISSUE_25_CASES])
 def test_issue_25_cases_are_one_line_and_exit_2(tmp_path, capsys, extra, needle):
-    from robust_helpers import write_tiny
+    from snapcheck_testing.files import write_tiny
 
     snap = write_tiny(tmp_path / "tiny.hdf5")
     extra = [a.format(tmp=tmp_path) for a in extra]
     argv = ["audit", snap, *(extra if "-o" in extra else ["-o", tmp_path / "rep", *extra]), "-q"]
     before = tree_state(tmp_path)
-    status, out, err = run_cli(capsys, argv)
+    status, out, err = run_main(capsys, argv)
     assert status == 2, err
     line = assert_one_error_line(err)
     assert needle.format(tmp=tmp_path) in line, line
@@ -232,9 +228,9 @@ def test_issue_25_cases_are_one_line_and_exit_2(tmp_path, capsys, extra, needle)
 def test_a_stars_only_snapshot_is_refused_for_missing_gas(tmp_path, capsys):
     snap = _stars_only(tmp_path)
     before = tree_state(tmp_path)
-    status, _out, err = run_cli(capsys, ["audit", snap, "-o", tmp_path / "rep", "-q"])
+    status, _out, err = run_main(capsys, ["audit", snap, "-o", tmp_path / "rep", "-q"])
     assert status == 2
     line = assert_one_error_line(err, names=("stars.hdf5",))
     assert "no gas particles (stars 300); the audit needs gas" in line
     assert tree_state(tmp_path) == before
-    assert run_cli(capsys, ["info", snap])[0] == 0  # info describes it
+    assert run_main(capsys, ["info", snap])[0] == 0  # info describes it

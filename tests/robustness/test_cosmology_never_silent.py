@@ -18,7 +18,8 @@ import shutil
 import h5py
 import numpy as np
 import pytest
-from robust_helpers import assert_one_error_line, run_cli, tree_state
+from snapcheck_testing.files import tree_state
+from snapcheck_testing.in_process import assert_one_error_line, run_main
 
 import snapcheck as sc
 from snapcheck.errors import CorruptDataError, FieldNotFoundError
@@ -71,7 +72,7 @@ def test_a_comoving_gadget_set_without_hubbleparam_is_refused(tmp_path, capsys, 
     path = _gadget(tmp_path, fixture_file, _no_hubble)
     before = tree_state(tmp_path)
     argv = [command, path] + (["-o", tmp_path / "rep", "-q"] if command == "audit" else [])
-    status, out, err = run_cli(capsys, argv)
+    status, out, err = run_main(capsys, argv)
     assert status == 2 and out == ""
     line = assert_one_error_line(err, names=("snapshot_003.0.hdf5",))
     assert "/Parameters/HubbleParam not found; neither is /Header/HubbleParam" in line
@@ -99,7 +100,7 @@ def test_a_scale_factor_above_one_is_read_with_a_note(tmp_path, capsys, fixture_
     assert snap.scale_factor == 2.0 and snap.redshift == pytest.approx(-0.5)
     (note,) = reader_notes(snap)
     assert note.startswith(where) and "an output past today (redshift -0.5)" in note
-    status, out, err = run_cli(capsys, ["info", path, "--json", tmp_path / "i.json"])
+    status, out, err = run_main(capsys, ["info", path, "--json", tmp_path / "i.json"])
     assert status == 0, err
     assert f"note        {note}" in out.splitlines()
     assert json.loads((tmp_path / "i.json").read_text())["notes"] == [note]
@@ -110,7 +111,7 @@ def test_a_scale_factor_above_one_is_read_with_a_note(tmp_path, capsys, fixture_
                    "snapcheck.io.reader_notes(snap) to the audit's notes")
 def test_the_audit_of_an_output_past_today_says_so_in_summary_and_report(tmp_path, capsys, fixture_file):
     path = _swift(tmp_path, fixture_file, _future_swift)
-    status, _out, err = run_cli(capsys, ["audit", path, "-o", tmp_path / "rep", "-q"])
+    status, _out, err = run_main(capsys, ["audit", path, "-o", tmp_path / "rep", "-q"])
     assert status in (0, 4), err
     notes = json.loads((tmp_path / "rep" / "summary.json").read_text())["snapshots"][0]["notes"]
     assert any("an output past today (redshift -0.5)" in n for n in notes)
@@ -130,7 +131,7 @@ def test_the_audit_of_an_output_past_today_says_so_in_summary_and_report(tmp_pat
 ], ids=["a=0", "a<0", "z=-1", "Omega0-nan", "OmegaLambda-1e300", "SWIFT-a=0"])
 def test_impossible_cosmologies_stay_refused(tmp_path, capsys, fixture_file, reader, edit, needle):
     path = reader(tmp_path, fixture_file, edit)
-    status, _out, err = run_cli(capsys, ["info", path])
+    status, _out, err = run_main(capsys, ["info", path])
     assert status == 2
     assert needle in assert_one_error_line(err, names=(path.name,))
     with pytest.raises(CorruptDataError):

@@ -12,7 +12,8 @@ import shutil
 import subprocess
 
 import pytest
-from robust_helpers import assert_one_error_line, run_cli, tree_state, write_tiny
+from snapcheck_testing.files import tree_state, write_tiny
+from snapcheck_testing.in_process import assert_one_error_line, run_main
 
 from snapcheck.synth.run import snapshot_bytes_min
 
@@ -49,7 +50,7 @@ def _contents(where):
 
 
 def _refused(capsys, argv, where, *, names):
-    status, _out, err = run_cli(capsys, argv)
+    status, _out, err = run_main(capsys, argv)
     assert status == 2, err
     line = assert_one_error_line(err, names=names)
     assert "No space left on device" in line or "not enough space" in line, line
@@ -82,11 +83,11 @@ def test_a_report_onto_a_full_file_system_names_the_file(small_fs, capsys, tmp_p
 def test_a_report_rewrite_that_fills_the_disk_keeps_the_old_report(small_fs, capsys, tmp_path):
     snap = write_tiny(tmp_path / "tiny.hdf5")
     where = small_fs("1m")
-    assert run_cli(capsys, ["audit", snap, "-o", where / "rep", "-q"])[0] == 0
+    assert run_main(capsys, ["audit", snap, "-o", where / "rep", "-q"])[0] == 0
     before = tree_state(where)
     st = os.statvfs(where)
     (where / "filler").write_bytes(b"\0" * (st.f_bavail * st.f_frsize - 8000))
-    status, _out, err = run_cli(capsys, ["audit", snap, "-o", where / "rep", "-q"])
+    status, _out, err = run_main(capsys, ["audit", snap, "-o", where / "rep", "-q"])
     assert status == 2 and "No space left on device" in err
     after = tree_state(where)
     after.pop("filler")

@@ -17,12 +17,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from robust_helpers import (
-    assert_one_error_line,
-    run_cli,
-    tree_state,
-    write_tiny,
-)
+from snapcheck_testing.files import tree_state, write_tiny
+from snapcheck_testing.in_process import assert_one_error_line, run_main
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +115,7 @@ def test_random_corruption_never_crashes_the_cli(pristine, capsys, monkeypatch, 
         before = tree_state(tmp)
         for argv, output in ((["info", path, "--json", tmp / "i.json"], tmp / "i.json"),
                              (["audit", path, "-o", tmp / "rep", "-q"], None)):
-            status, _out, err = run_cli(capsys, argv, probe=monkeypatch)
+            status, _out, err = run_main(capsys, argv, probe=monkeypatch)
             assert status in (0, 2, "work"), (status, err, corruptions)
             if status == 2:
                 assert_one_error_line(err, names=("fuzzed.hdf5",))
@@ -138,5 +134,5 @@ def test_the_uncorrupted_snapshot_passes_every_command(pristine, capsys, monkeyp
     """The control for the fuzz test: the small file itself is read and would be audited."""
     source, attrs, datasets = pristine
     assert len(attrs) > 50 and "PartType0/Coordinates" in datasets
-    assert run_cli(capsys, ["info", source])[0] == 0
-    assert run_cli(capsys, ["audit", source, "-q", "--json", "-"], probe=monkeypatch)[0] == "work"
+    assert run_main(capsys, ["info", source])[0] == 0
+    assert run_main(capsys, ["audit", source, "-q", "--json", "-"], probe=monkeypatch)[0] == "work"

@@ -12,7 +12,8 @@ import os
 import shutil
 
 import pytest
-from robust_helpers import assert_one_error_line, run_cli, tree_state, write_tiny
+from snapcheck_testing.files import tree_state, write_tiny
+from snapcheck_testing.in_process import assert_one_error_line, run_main
 
 from snapcheck.outputs import MANIFEST, ReportWriter, check_report_dir
 
@@ -29,7 +30,7 @@ def snap(tmp_path, fixture_file):
 
 def refused(capsys, tmp_path, argv, *, needle=None, monkeypatch=None):
     before = tree_state(tmp_path)
-    status, _out, err = run_cli(capsys, argv, probe=monkeypatch)
+    status, _out, err = run_main(capsys, argv, probe=monkeypatch)
     assert status == 2, (status, err)
     line = assert_one_error_line(err)
     if needle:
@@ -77,14 +78,14 @@ def test_criteria_json_refuses_a_file_that_is_not_a_criteria_json(tmp_path, caps
 
 def test_criteria_json_replaces_its_own_output_and_force_replaces_any_file(tmp_path, capsys):
     target = tmp_path / "c.json"
-    assert run_cli(capsys, ["criteria", "--preset", "EAGLE", "--json", target, "-q"])[0] == 0
+    assert run_main(capsys, ["criteria", "--preset", "EAGLE", "--json", target, "-q"])[0] == 0
     first = json.loads(target.read_text())
     assert first["snapcheck_output"] == "criteria" and first["particle_mass_Msun"] == pytest.approx(1.81e6)
-    assert run_cli(capsys, ["criteria", "--preset", "TNG50", "--json", target, "-q"])[0] == 0
+    assert run_main(capsys, ["criteria", "--preset", "TNG50", "--json", target, "-q"])[0] == 0
     assert json.loads(target.read_text())["particle_mass_Msun"] != first["particle_mass_Msun"]
     other = tmp_path / "other.txt"
     other.write_text("mine\n")
-    assert run_cli(capsys, ["criteria", "--preset", "EAGLE", "--json", other, "-q", "--force"])[0] == 0
+    assert run_main(capsys, ["criteria", "--preset", "EAGLE", "--json", other, "-q", "--force"])[0] == 0
     assert json.loads(other.read_text())["snapcheck_output"] == "criteria"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c.json", "other.txt"]  # no temporary left
 
@@ -93,24 +94,24 @@ def test_criteria_json_replaces_its_own_output_and_force_replaces_any_file(tmp_p
 @pytest.mark.parametrize("suffix", ["png", "pdf", "svg"])
 def test_criteria_plot_replaces_its_own_figure_but_not_another(tmp_path, capsys, suffix):
     plot = tmp_path / f"plane.{suffix}"
-    assert run_cli(capsys, ["criteria", "--preset", "EAGLE", "--plot", plot, "-q"])[0] == 0
+    assert run_main(capsys, ["criteria", "--preset", "EAGLE", "--plot", plot, "-q"])[0] == 0
     first = plot.read_bytes()
-    assert run_cli(capsys, ["criteria", "--preset", "TNG50", "--plot", plot, "-q"])[0] == 0
+    assert run_main(capsys, ["criteria", "--preset", "TNG50", "--plot", plot, "-q"])[0] == 0
     assert plot.read_bytes() != first
     mine = tmp_path / f"mine.{suffix}"
     mine.write_bytes(b"my own figure")
     refused(capsys, tmp_path, ["criteria", "--preset", "EAGLE", "--plot", mine, "-q"], needle="--force")
-    assert run_cli(capsys, ["criteria", "--preset", "EAGLE", "--plot", mine, "-q", "--force"])[0] == 0
+    assert run_main(capsys, ["criteria", "--preset", "EAGLE", "--plot", mine, "-q", "--force"])[0] == 0
     assert mine.read_bytes() != b"my own figure"
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([plot.name, mine.name])
 
 
 def test_info_json_is_written_then_replaced_but_not_an_audit_summary(tmp_path, capsys, snap):
     target = tmp_path / "i.json"
-    assert run_cli(capsys, ["info", snap, "--json", target])[0] == 0
+    assert run_main(capsys, ["info", snap, "--json", target])[0] == 0
     data = json.loads(target.read_text())
     assert data["snapcheck_output"] == "info" and data["particle_counts"]["gas"] == 32768
-    assert run_cli(capsys, ["info", snap, "--json", target])[0] == 0
+    assert run_main(capsys, ["info", snap, "--json", target])[0] == 0
     summary = tmp_path / "summary.json"
     summary.write_text(json.dumps({"snapcheck_version": "0.1.0", "verdict": "x", "snapshots": []}))
     refused(capsys, tmp_path, ["info", snap, "--json", summary], needle="info JSON")
@@ -149,7 +150,7 @@ def test_audit_accepts_a_new_empty_or_report_directory(tmp_path, capsys, monkeyp
         out.mkdir()
         (out / MANIFEST).write_text(json.dumps({"snapcheck_version": "0.1.0", "files": ["index.html"]}))
         (out / "index.html").write_text("old report\n")
-    status, _out, err = run_cli(capsys, ["audit", snap, "-o", out, "-q"], probe=monkeypatch)
+    status, _out, err = run_main(capsys, ["audit", snap, "-o", out, "-q"], probe=monkeypatch)
     assert status == "work", err
     assert not (out / ".snapcheck-probe").exists()
 
@@ -186,9 +187,9 @@ def test_synth_refuses_to_overwrite_a_real_snapshot(tmp_path, capsys, snap, forc
 def test_synth_replaces_its_own_output_but_not_other_hdf5(tmp_path, capsys):
     out = tmp_path / "s.hdf5"
     argv = ["synth", out, "--setup", "fig2_clumped", "--seed", "3", "-q"]
-    assert run_cli(capsys, argv)[0] == 0
+    assert run_main(capsys, argv)[0] == 0
     first = out.read_bytes()
-    assert run_cli(capsys, ["synth", out, "--setup", "fig2_clumped", "--seed", "4", "-q"])[0] == 0
+    assert run_main(capsys, ["synth", out, "--setup", "fig2_clumped", "--seed", "4", "-q"])[0] == 0
     assert out.read_bytes() != first
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.hdf5"]
     import h5py
@@ -279,7 +280,7 @@ def test_a_read_only_directory_is_refused(tmp_path, capsys, monkeypatch, snap):
 
 
 def test_json_to_dev_null_is_written_in_place(tmp_path, capsys, snap):
-    status, _out, err = run_cli(capsys, ["info", snap, "--json", os.devnull])
+    status, _out, err = run_main(capsys, ["info", snap, "--json", os.devnull])
     assert status == 0 and err == ""
     assert os.path.exists(os.devnull) and not os.path.isfile(os.devnull)
 
@@ -380,10 +381,10 @@ def test_a_failure_between_two_commits_rolls_back_both(tmp_path):
 def test_the_cli_writes_a_report_then_replaces_it(tmp_path, capsys):
     path = write_tiny(tmp_path / "tiny.hdf5")
     out = tmp_path / "rep"
-    assert run_cli(capsys, ["audit", path, "-o", out, "-q", "--json", tmp_path / "s.json"])[0] == 0
+    assert run_main(capsys, ["audit", path, "-o", out, "-q", "--json", tmp_path / "s.json"])[0] == 0
     assert (out / MANIFEST).is_file() and (tmp_path / "s.json").is_file()
     (out / "figures" / "my_plot.png").write_text("mine\n")
-    status, _out, err = run_cli(capsys, ["audit", path, "-o", out, "-q", "--json", tmp_path / "s.json"])
+    status, _out, err = run_main(capsys, ["audit", path, "-o", out, "-q", "--json", tmp_path / "s.json"])
     assert status == 0 and err == ""
     assert (out / "figures" / "my_plot.png").read_text() == "mine\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["rep", "s.json", "tiny.hdf5"]
@@ -409,12 +410,12 @@ def test_an_audit_into_a_demo_directory_keeps_the_demo_snapshots(tmp_path):
 def test_demo_rewrites_its_own_directory_and_keeps_the_users_files(tmp_path, capsys):
     out = tmp_path / "demo"
     argv = ["demo", "-o", out, "-n", "400", "--t-end", "1Myr", "--outputs", "1", "-q"]
-    assert run_cli(capsys, [*argv, "--no-audit"])[:1] == (0,)
+    assert run_main(capsys, [*argv, "--no-audit"])[:1] == (0,)
     first = tree_state(out)
     assert set(json.loads((out / MANIFEST).read_text())["files"]) == {"snapshots/cloud_hmin_large.hdf5",
                                                                       "snapshots/cloud_hmin_small.hdf5"}
     (out / "mine.txt").write_text("mine\n")
-    status, _out, err = run_cli(capsys, [*argv, "--seed", "2"])
+    status, _out, err = run_main(capsys, [*argv, "--seed", "2"])
     assert status == 0 and err == ""
     assert (out / "mine.txt").read_text() == "mine\n"
     after = tree_state(out)

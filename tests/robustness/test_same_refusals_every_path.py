@@ -17,7 +17,7 @@ import h5py
 import numpy as np
 import pytest
 import unyt
-from robust_helpers import run_cli
+from snapcheck_testing.in_process import run_main
 
 import snapcheck
 from snapcheck.errors import SnapcheckError
@@ -169,7 +169,7 @@ def test_command_line_refuses_the_same_on_every_path(tmp_path, capsys, originals
     path = _broken(tmp_path, originals, code, mutate)
     lines = set()
     for extra in ([], ["--memory-limit", "4GB"], ["--region", "sphere=2,2,2,10kpc"], ["--dask", "local:1"]):
-        status, out, err = run_cli(capsys, ["audit", path, "--json", tmp_path / "s.json", "-q", *extra])
+        status, out, err = run_main(capsys, ["audit", path, "--json", tmp_path / "s.json", "-q", *extra])
         assert status == 2, (extra, status, err)
         err_lines = [line for line in err.strip().splitlines() if line.startswith("snapcheck: error:")]
         assert len(err_lines) == 1, (extra, err)

@@ -1,7 +1,7 @@
 """SIGTERM, SIGHUP and Ctrl-C at any moment leave the old report or the new one; kill -9 is repaired.
 
-Real signals are sent to a real process (``signal_child.py``) at every file operation of a report
-rewrite: the process pauses at operation k and the test signals it then. A kill -9 cannot be
+Real signals are sent to a real process (``snapcheck_testing.signal_child``) at every file operation
+of a report rewrite: the process pauses at operation k and the test signals it then. A kill -9 cannot be
 handled, so after one the next run must recognise the half-staged directory as snapcheck's own and
 repair it; that is checked with real SIGKILLs at a few moments and, in this process, at every
 moment (a simulated death: the transaction stops without rolling back and releases its lock, as
@@ -19,17 +19,18 @@ import signal
 import subprocess
 import sys
 import threading
-from pathlib import Path
 
 import pytest
-from robust_helpers import SNAPCHECK, Death, dying_at, report_state, subprocess_env, write_tiny
-from signal_child import REPORTS, write
+from snapcheck_testing import SNAPCHECK, subprocess_env
+from snapcheck_testing.files import write_tiny
+from snapcheck_testing.signal_child import REPORTS, write
+from snapcheck_testing.transactions import Death, dying_at, report_state
 
 from snapcheck import interrupts
 from snapcheck.outputs import ReportWriter, check_report_dir, repair_report_dir
 from snapcheck.report import REPORT_FILES
 
-CHILD = [sys.executable, str(Path(__file__).with_name("signal_child.py"))]
+CHILD = [sys.executable, "-m", "snapcheck_testing.signal_child"]
 
 
 def _watchdog(proc, seconds=300):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from robust_helpers import Death, dying_at, report_state
+from snapcheck_testing.transactions import Death, dying_at, report_state
 
 from snapcheck.errors import InvalidParameterError
 from snapcheck.outputs import ReportWriter, repair_report_dir

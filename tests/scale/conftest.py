@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import unyt
-from scale_support import (  # noqa: F401  (re-exported for the fixtures below)
+from snapcheck_testing.scale import (  # noqa: F401  (re-exported for the fixtures below)
     BOX,
     LINK_KPC,
     LINK_PC,

@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 import unyt
-from scale_support import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars, particle_columns, stored_h
 from snapcheck_testing import run_cli
+from snapcheck_testing.scale import BOX, N_GAS, N_STARS, STALE, make_gas, make_stars, particle_columns, stored_h
 
 from snapcheck.units import format_bytes
 

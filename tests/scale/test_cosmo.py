@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import unyt
-from scale_support import TIGHT, by_id, canonical_partition
+from snapcheck_testing.scale import TIGHT, by_id, canonical_partition
 
 from snapcheck.scale import chunked_density, chunked_fof, plan_chunks
 

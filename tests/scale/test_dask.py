@@ -6,7 +6,7 @@ import sys
 
 import numpy as np
 import pytest
-from scale_support import TIGHT, by_id, canonical_partition
+from snapcheck_testing.scale import TIGHT, by_id, canonical_partition
 
 distributed = pytest.importorskip("distributed")
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from zone_support import OPTIONS, write_zone_snapshot
+from snapcheck_testing.zones import OPTIONS, write_zone_snapshot
 
 import snapcheck
 from snapcheck.criteria import Resolution

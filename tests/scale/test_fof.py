@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import unyt
-from scale_support import LINK_KPC, LINK_PC, canonical_partition
+from snapcheck_testing.scale import LINK_KPC, LINK_PC, canonical_partition
 
 from snapcheck.scale import chunked_fof, plan_chunks
 

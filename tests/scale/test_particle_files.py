@@ -10,7 +10,7 @@ import h5py
 import numpy as np
 import pytest
 from snapcheck_testing import run_cli
-from zone_support import OPTIONS, write_zone_snapshot
+from snapcheck_testing.zones import OPTIONS, write_zone_snapshot
 
 import snapcheck
 from snapcheck.io.write_particles import GAS_FIELDS

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 import unyt
-from scale_support import TIGHT, by_id
+from snapcheck_testing.scale import TIGHT, by_id
 
 from snapcheck.errors import InvalidParameterError
 from snapcheck.geometry import make_region

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from snapcheck_testing import run_cli
-from zone_support import OPTIONS, comparable, write_zone_snapshot
+from snapcheck_testing.zones import OPTIONS, comparable, write_zone_snapshot
 
 import snapcheck
 from snapcheck.outputs import CHECKPOINTS, is_checkpoint_dir

@@ -9,7 +9,7 @@ chunks. The chunked passes never hold more than one chunk's stars.
 import numpy as np
 import pytest
 import unyt
-from scale_support import BOX, LINK_PC, stored_h
+from snapcheck_testing.scale import BOX, LINK_PC, stored_h
 
 CENTRE_KPC = np.array([9.6, 5.0, 5.0])
 N_DISC = 30_000

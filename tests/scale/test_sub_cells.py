@@ -12,7 +12,7 @@ import re
 import numpy as np
 import pytest
 import unyt
-from scale_support import LINK_KPC, LINK_PC, TIGHT, by_id, canonical_partition
+from snapcheck_testing.scale import LINK_KPC, LINK_PC, TIGHT, by_id, canonical_partition
 
 import snapcheck
 from snapcheck.errors import InvalidParameterError
@@ -153,14 +153,14 @@ def test_the_top_level_plan_would_not_fit(swift_multi, split_plan):
 # the whole audit on sub-cells: the in-memory numbers
 @pytest.fixture(scope="module")
 def zone_path(tmp_path_factory):
-    from zone_support import write_zone_snapshot
+    from snapcheck_testing.zones import write_zone_snapshot
 
     return str(write_zone_snapshot(tmp_path_factory.mktemp("sub_cells_zone") / "snap_0000.hdf5"))
 
 
 @pytest.fixture(scope="module")
 def zone_in_memory(zone_path):
-    from zone_support import OPTIONS
+    from snapcheck_testing.zones import OPTIONS
 
     return snapcheck.audit(zone_path, **OPTIONS).snapshots[0]
 
@@ -180,7 +180,7 @@ def _same_numbers(chunked, ref):
 @pytest.mark.parametrize("limit", ["2MB", pytest.param("1MB", marks=pytest.mark.slow)])
 def test_audit_on_sub_cells_gives_the_in_memory_numbers(zone_path, zone_in_memory, limit):
     """2 MB: 11 chunks, 28 top-level cells split, the stars gathered; 1 MB: ~46 chunks and the stars' FoF across them."""
-    from zone_support import OPTIONS
+    from snapcheck_testing.zones import OPTIONS
 
     s = snapcheck.audit(zone_path, memory_limit=limit, **OPTIONS).snapshots[0]
     e = s.engine

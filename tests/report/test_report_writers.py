@@ -11,9 +11,9 @@ import re
 import jsonschema
 import numpy as np
 import pytest
-from audit_fakes import fake_result, fake_snapshot_audit
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from snapcheck_testing.fakes import fake_result, fake_snapshot_audit
 
 from snapcheck.pipeline import AuditResult
 from snapcheck.report import REPORT_FILES, write_report

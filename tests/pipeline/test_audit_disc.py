@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from audit_fakes import clumpy_disc_snapshot
+from snapcheck_testing.fakes import clumpy_disc_snapshot
 
 import snapcheck
 

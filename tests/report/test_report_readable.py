@@ -13,11 +13,11 @@ import math
 
 import numpy as np
 import pytest
-from audit_fakes import fake_result, fake_snapshot_audit
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from matplotlib.image import imread
 from matplotlib.text import Text
+from snapcheck_testing.fakes import fake_result, fake_snapshot_audit
 
 from snapcheck.pipeline import AuditResult
 from snapcheck.report import render_pngs, report_files

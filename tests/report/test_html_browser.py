@@ -11,8 +11,8 @@ import shutil
 import subprocess
 
 import pytest
-from audit_fakes import fake_result
 from snapcheck_testing import require_or_skip
+from snapcheck_testing.fakes import fake_result
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome", "google-chrome-stable", "chrome")
 

@@ -1,8 +1,4 @@
-"""Shared test data and helpers of tests/scale (imported by conftest.py and the tests).
-
-A module of its own, not conftest: ``from conftest import`` is ambiguous when several test
-directories have a conftest.py.
-"""
+"""Shared test data and helpers of tests/scale (imported by tests/scale/conftest.py and the tests)."""
 
 from __future__ import annotations
 

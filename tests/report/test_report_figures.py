@@ -7,8 +7,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from audit_fakes import fake_snapshot_audit
 from matplotlib.figure import Figure
+from snapcheck_testing.fakes import fake_snapshot_audit
 
 from snapcheck.pipeline import AuditResult
 from snapcheck.report import render_pngs

@@ -7,17 +7,18 @@ number PAUSE_AT (0: while staging, before any move) the process prints ``PAUSE <
 a line on stdin, which the test writes once it has sent its signal: the signal's handler has then
 run at exactly that moment, however loaded the machine is.
 
-``python signal_child.py once DIR PAUSE_AT``
+``python -m snapcheck_testing.signal_child once DIR PAUSE_AT``
     Rewrite DIR (the "old" report) with the "new" one, pausing at PAUSE_AT (-1: never); print
     ``OPS <count>`` at the end. An interrupt ends the process as ``snapcheck.cli.main`` does: one
     line on stderr and 128 + the signal number.
-``python signal_child.py loop WORK``
+``python -m snapcheck_testing.signal_child loop WORK``
     Write WORK/old and WORK/new (the two reports, undisturbed), then for every step k of the
     rewrite copy WORK/old to WORK/k and rewrite it pausing at k, print ``DONE k interrupted`` or
     ``DONE k completed``, and go on: one process for every moment (each interrupt is caught).
 
 The two report versions share some files, differ in others, and the new one no longer draws one
 old figure (pruned), so the move-in replaces, adds, creates a directory and removes a file.
+The test runs it with :func:`snapcheck_testing.subprocess_env`, which puts tests/ on ``PYTHONPATH``.
 """
 
 from __future__ import annotations

@@ -15,7 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 import unyt
-from scale_support import BOX, STALE, make_gas, make_stars, particle_columns
+
+from .scale import BOX, STALE, make_gas, make_stars, particle_columns
 
 OPTIONS = {"min_members": 20}
 

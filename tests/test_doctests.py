@@ -23,7 +23,6 @@ WITHOUT_EXAMPLES = {
     "snapcheck.clumps._fof_core", "snapcheck.sph._kernel_core", "snapcheck.sph._kernel_sum",
     "snapcheck.sph._reference", "snapcheck.sph._solve", "snapcheck.sph._tree",
     "snapcheck.io.cells", "snapcheck.io.detect", "snapcheck.io.gadget", "snapcheck.io.snapshot",
-    "snapcheck.io.mu",
     # the audit's stages and their orchestrator: tests/stages and tests/pipeline run them on real files
     "snapcheck.pipeline", "snapcheck.pipeline.audit", "snapcheck.pipeline.in_memory", "snapcheck.pipeline.result",
     "snapcheck.stages", "snapcheck.stages.density", "snapcheck.stages.figure_data",
@@ -31,10 +30,10 @@ WITHOUT_EXAMPLES = {
     "snapcheck.stages.result",
     # chunk machinery: every example needs a multi-file snapshot on disk; tests/scale writes and runs them
     "snapcheck.scale", "snapcheck.scale.density", "snapcheck.scale.fof",
-    "snapcheck.scale.ghosts", "snapcheck.scale.plan", "snapcheck.scale.cells", "snapcheck.scale.measure",
+    "snapcheck.scale.ghosts", "snapcheck.scale.cells", "snapcheck.scale.measure",
     "snapcheck.scale.runner", "snapcheck.scale.stars", "snapcheck.scale.checkpoint", "snapcheck.scale.particles",
     "snapcheck.io.write_particles",
-    "snapcheck.report.csv", "snapcheck.report.figures", "snapcheck.report.html",
+    "snapcheck.report.csv", "snapcheck.report.figures", "snapcheck.report.html", "snapcheck.report.haloes",
     "snapcheck.report.json_summary",
     "snapcheck.synth.hydro", "snapcheck.synth.setups",
 }

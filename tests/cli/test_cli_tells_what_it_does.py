@@ -6,6 +6,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -64,9 +65,9 @@ def test_a_log_gets_one_line_per_stage_and_per_tenth_of_the_chunks(fixture_file)
     path = fixture_file("swift/coldbox_hmin_small_0004.hdf5")
     snapcheck.audit(path, progress=LogProgress(buf), memory_limit="2GB", min_chunks=20)
     lines = buf.getvalue().splitlines()
-    assert lines[0] == ("snapcheck: auditing 1 snapshot: stages read, density, zones, clumps, recommendations, "
-                        "figures")
-    for stage in ("read", "density", "zones", "clumps", "recommendations", "figures"):
+    assert lines[0] == ("snapcheck: auditing 1 snapshot: stages read, density, zones, clumps, haloes, "
+                        "recommendations, figures")
+    for stage in ("read", "density", "zones", "clumps", "haloes", "recommendations", "figures"):
         assert sum(line.startswith(f"snapcheck: coldbox_hmin_small_0004.hdf5: {stage} done") for line in lines) == 1
     chunks = [line for line in lines if line.startswith("snapcheck: gas chunks ")]
     n = int(chunks[0].split(" of ")[1].split()[0])
@@ -199,8 +200,12 @@ def test_a_memory_limit_too_small_is_named_as_typed_with_the_limit_that_works(ca
     assert main(["audit", path, "--memory-limit", "1MB", "-o", str(tmp_path / "m"), "-q"]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("snapcheck: error: --memory-limit = '1MB': leaves ")
-    assert "; the smallest limit that works is " in err and err.endswith("MB")
     assert not (tmp_path / "m").exists()
+    # the limit it names depends on what this process holds (the command line's limit is the process's);
+    # whatever it is, it works
+    found = re.search(r"; the smallest limit that works is (\d+(?:\.\d+)?[MG]B)$", err)
+    assert found, err
+    assert main(["audit", path, "--memory-limit", found.group(1), "-o", str(tmp_path / "m"), "-q"]) == 0
 
 
 def test_kernels_cached_looks_only_in_numba_cache_dir_when_it_is_set(tmp_path, monkeypatch):

@@ -7,9 +7,12 @@ softened-Jeans star-formation criterion, h_min_ratio 0.5 and 1e-4; docs/synth.md
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 
 import pytest
+import test_docs
 
 import snapcheck
 from snapcheck.cli import main
@@ -21,10 +24,25 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
     out = tmp_path_factory.mktemp("demo")
-    assert main(["demo", "-o", str(out), "-q"]) == 0
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):  # as a terminal shows both
+        assert main(["demo", "-o", str(out)]) == 0
     summary = json.loads((out / "summary.json").read_text())
     by_name = {s["name"]: s for s in summary["snapshots"]}
+    DEMO_PRINTED[0] = printed.getvalue().replace(str(out), ".../demo")
     return out, summary, by_name
+
+
+DEMO_PRINTED = [""]
+
+
+def test_the_demo_prints_what_docs_cli_shows(demo):
+    """docs/cli.md's demo example, compared as tests/test_docs.py compares every block (the demo runs once)."""
+    block = next(b for b in test_docs.BLOCKS if b.page.name == "cli.md" and b.text.startswith("$ snapcheck demo -o demo"))
+    ((command, expected),) = test_docs.shell_commands(block.text)
+    assert command == "snapcheck demo -o demo"
+    why = test_docs.output_mismatch(expected, DEMO_PRINTED[0])
+    assert why is None, why
 
 
 def test_demo_writes_four_numbered_outputs_per_run_and_one_report(demo):

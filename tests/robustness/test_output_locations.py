@@ -463,24 +463,10 @@ def test_a_new_file_is_never_moved_in_through_a_symlinked_directory(tmp_path):
 @pytest.fixture(scope="module")
 def two_file_set(tmp_path_factory):
     """A SWIFT-like set of two member files (no virtual file) and its audit."""
-    import numpy as np
-    import unyt
-
     import snapcheck
-    from snapcheck.io.write import write_swift
 
     d = tmp_path_factory.mktemp("set")
-    rng = np.random.default_rng(3)
-    n, box = 400, 2.0
-    rho, h = n * 1e5 / box**3, 1.2348 * (box**3 / n) ** (1 / 3)
-    gas = {"coordinates": unyt.unyt_array(rng.random((n, 3)) * box, "kpc"),
-           "masses": unyt.unyt_array(np.full(n, 1e5), "Msun"),
-           "densities": unyt.unyt_array(np.full(n, rho), "Msun/kpc**3"),
-           "smoothing_lengths": unyt.unyt_array(np.full(n, h), "kpc"),
-           "velocities": unyt.unyt_array(np.zeros((n, 3)), "km/s"),
-           "internal_energies": unyt.unyt_array(np.full(n, 100.0), "km**2/s**2")}
-    write_swift(d / "snap.hdf5", boxsize=box * unyt.kpc, gas=gas, softening=200 * unyt.pc, h_min_ratio=0.1,
-                nfiles=2, virtual=False)
+    write_tiny(d / "snap.hdf5", n=400, seed=3, nfiles=2, virtual=False)
     members = sorted(d.glob("snap.*.hdf5"))
     assert [m.name for m in members] == ["snap.0.hdf5", "snap.1.hdf5"]
     return members, snapcheck.audit(str(d / "snap"), progress=False)

@@ -29,8 +29,11 @@ def tree_state(root) -> dict:
     return state
 
 
-def write_tiny(path, n: int = 300, seed: int = 5):
-    """A small uniform SWIFT-like snapshot (n gas particles of 1e5 Msun in a 2 kpc box)."""
+def write_tiny(path, n: int = 300, seed: int = 5, **write_options):
+    """A small uniform SWIFT-like snapshot (n gas particles of 1e5 Msun in a 2 kpc box).
+
+    ``write_options`` go to :func:`snapcheck.io.write.write_swift` (``nfiles``, ``virtual``...).
+    """
     rng = np.random.default_rng(seed)
     box = 2.0
     rho = n * 1e5 / box**3  # Msun / kpc^3, the mean density
@@ -41,5 +44,5 @@ def write_tiny(path, n: int = 300, seed: int = 5):
            "smoothing_lengths": unyt.unyt_array(np.full(n, h), "kpc"),
            "velocities": unyt.unyt_array(np.zeros((n, 3)), "km/s"),
            "internal_energies": unyt.unyt_array(np.full(n, 100.0), "km**2/s**2")}
-    write_swift(path, boxsize=box * unyt.kpc, gas=gas, softening=200 * unyt.pc, h_min_ratio=0.1)
+    write_swift(path, boxsize=box * unyt.kpc, gas=gas, softening=200 * unyt.pc, h_min_ratio=0.1, **write_options)
     return Path(path)

@@ -43,6 +43,12 @@ def test_the_demo_prints_what_docs_cli_shows(demo):
     assert command == "snapcheck demo -o demo"
     why = test_docs.output_mismatch(expected, DEMO_PRINTED[0])
     assert why is None, why
+    # and the block after it: the report's verdict, read from demo/summary.json
+    block = next(b for b in test_docs.BLOCKS if b.page.name == "cli.md" and "demo/summary.json" in b.text
+                 and b.text.startswith("$ python"))
+    ((_command, expected),) = test_docs.shell_commands(block.text)
+    why = test_docs.output_mismatch(expected, demo[1]["verdict"] + "\n")
+    assert why is None, why
 
 
 def test_demo_writes_four_numbered_outputs_per_run_and_one_report(demo):

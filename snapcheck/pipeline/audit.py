@@ -36,6 +36,7 @@ import unyt
 from ..criteria import zones as crit_zones
 from ..errors import InvalidParameterError, MissingResolutionError
 from ..io import open as open_snapshot
+from ..io import reader_notes
 from ..io.runs import is_run_directory, run_outputs
 from ..options import AuditOptions
 from ..params import run_parameters_of
@@ -375,7 +376,8 @@ def finish(snap, run, options: AuditOptions, *, clock: Clock | None = None) -> S
     verdict = judge(info, partials, clumps, advice)
     halo_notes = (options.halo_note,) if options.halo_note and (options.mode == "box" or options.haloes != "auto") \
         else ()
-    notes = (*run.notes, info.x_h_note(), temperature_note(snap), *_zone_notes(options.condition_ii), *clumps.notes,
+    notes = (*reader_notes(snap), *run.notes, info.x_h_note(), temperature_note(snap), *_zone_notes(options.condition_ii),
+             *clumps.notes,
              *((floor,) if floor else ()), *(haloes.notes if haloes is not None else halo_notes), *map_notes)
     return SnapshotAudit(info=info, gas=partials, clumps=clumps, recommendations=advice, figure_data=drawn,
                          verdict=verdict, condition_ii=options.condition_ii, zone_method=method,

@@ -107,8 +107,6 @@ def test_a_scale_factor_above_one_is_read_with_a_note(tmp_path, capsys, fixture_
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the pipeline (snapcheck/pipeline/audit.py finish) does not yet add "
-                   "snapcheck.io.reader_notes(snap) to the audit's notes")
 def test_the_audit_of_an_output_past_today_says_so_in_summary_and_report(tmp_path, capsys, fixture_file):
     path = _swift(tmp_path, fixture_file, _future_swift)
     status, _out, err = run_main(capsys, ["audit", path, "-o", tmp_path / "rep", "-q"])

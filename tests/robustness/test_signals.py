@@ -231,7 +231,7 @@ def test_a_signal_while_numba_compiles_exits_cleanly(tmp_path, script, signum):
 @pytest.mark.parametrize("delay", [0.5, 2.0, 4.0, 7.0])
 def test_a_signal_while_a_dask_cluster_starts_prints_no_traceback(tmp_path, delay):
     pytest.importorskip("distributed")
-    snap = write_tiny(tmp_path / "tiny.hdf5")
+    snap = write_tiny(tmp_path / "tiny.hdf5", ids=True)  # a Dask audit reads ParticleIDs
     with subprocess.Popen([*SNAPCHECK, "audit", str(snap), "-o", str(tmp_path / "rep"), "--dask", "local:1", "-q"],
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=subprocess_env()) as proc:
         timer = threading.Timer(delay, os.kill, (proc.pid, signal.SIGTERM))

@@ -29,10 +29,11 @@ def tree_state(root) -> dict:
     return state
 
 
-def write_tiny(path, n: int = 300, seed: int = 5, **write_options):
+def write_tiny(path, n: int = 300, seed: int = 5, ids: bool = False, **write_options):
     """A small uniform SWIFT-like snapshot (n gas particles of 1e5 Msun in a 2 kpc box).
 
-    ``write_options`` go to :func:`snapcheck.io.write.write_swift` (``nfiles``, ``virtual``...).
+    ``ids``: also write ParticleIDs (the chunked and Dask audits need them). ``write_options`` go
+    to :func:`snapcheck.io.write.write_swift` (``nfiles``, ``virtual``...).
     """
     rng = np.random.default_rng(seed)
     box = 2.0
@@ -44,5 +45,7 @@ def write_tiny(path, n: int = 300, seed: int = 5, **write_options):
            "smoothing_lengths": unyt.unyt_array(np.full(n, h), "kpc"),
            "velocities": unyt.unyt_array(np.zeros((n, 3)), "km/s"),
            "internal_energies": unyt.unyt_array(np.full(n, 100.0), "km**2/s**2")}
+    if ids:
+        gas["particle_ids"] = unyt.unyt_array(np.arange(1, n + 1), "dimensionless")
     write_swift(path, boxsize=box * unyt.kpc, gas=gas, softening=200 * unyt.pc, h_min_ratio=0.1, **write_options)
     return Path(path)

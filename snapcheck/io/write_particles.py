@@ -64,13 +64,18 @@ def audit_file_name(member) -> str:
     return f"{stem}.audit.hdf5"
 
 
-def _source_attrs(member, group: str, names) -> dict:
+def _unit_attrs(member, group: str) -> dict:
+    """``{audit field: the unit attributes it takes from the member's snapshot dataset}``, in one open of the member."""
+    out = {}
     with h5py.File(member, "r") as fh:
         g = fh.get(group)
-        for n in names:
-            if g is not None and n in g:
-                return {k: v for k, v in g[n].attrs.items() if k != "Description"}
-    return {}
+        for name, (_dtype, _fill, _text, source) in GAS_FIELDS.items():
+            found = next((n for n in source if g is not None and n in g), None)
+            attrs = {} if found is None else {k: v for k, v in g[found].attrs.items() if k != "Description"}
+            if source is DIMENSIONLESS and "U_L exponent" not in attrs:
+                attrs = {}  # a Gadget-family ID's attributes say nothing about a dimensionless number
+            out[name] = attrs
+    return out
 
 
 def create_particle_files(metadata, directory) -> list:
@@ -86,12 +91,10 @@ def create_particle_files(metadata, directory) -> list:
             fh.attrs["snapcheck_output"] = "particles"
             fh.attrs["snapshot_member"] = os.path.basename(os.fspath(member))
             g = fh.create_group(gas.group)
-            for name, (dtype, fill, text, source) in GAS_FIELDS.items():
+            units = _unit_attrs(member, gas.group)
+            for name, (dtype, fill, text, _source) in GAS_FIELDS.items():
                 ds = g.create_dataset(name, shape=(int(n),), dtype=dtype, fillvalue=fill)
-                attrs = _source_attrs(member, gas.group, source)
-                if source is DIMENSIONLESS and "U_L exponent" not in attrs:
-                    attrs = {}  # a Gadget-family ID's attributes say nothing about a dimensionless number
-                for k, v in attrs.items():
+                for k, v in units[name].items():
                     ds.attrs[k] = v
                 ds.attrs["Description"] = text
         paths.append(path)

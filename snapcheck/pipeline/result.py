@@ -100,7 +100,6 @@ class SnapshotAudit:
         z = self.info.redshift
         return 1.0 / (1.0 + z) if z is not None else 1.0
 
-
     @property
     def region(self) -> str | None:
         """The audited region's description, None for the whole snapshot."""

@@ -160,6 +160,17 @@ class ParticleSet:
                 out[n] = self.derived.get(n, "")
         return out
 
+    def file_rows(self) -> np.ndarray:
+        """(file index, row) of each particle of this set, in its order, shape (N, 2).
+
+        Where each particle sits in the snapshot's files: what the per-particle audit files are
+        written by (:mod:`snapcheck.io.write_particles`).
+        """
+        if self._parent is not None:
+            return self._parent.file_rows()[self._index]
+        rows = self._ranges.file_rows() if self._ranges is not None else Rows.every(self._loader.counts).file_rows()
+        return rows if self._mask is None else rows[self._mask]
+
     def is_loaded(self, name: str) -> bool:
         """Whether column ``name`` is in memory."""
         return name in self._cache

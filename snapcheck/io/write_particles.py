@@ -13,12 +13,19 @@ particle and in the member's own row order (group ``/PartType0``, or the snapsho
 ``AtHMin``                        1 if the stored h is at h_min
 ================================  ======================================================================
 
+and per star particle (group ``/PartType4``, when the snapshot has stars):
+
+================================  ======================================================================
+``ClumpIDs``                      the ``id`` of the star's clump in the audit's ``clumps.csv`` (FoF of
+                                  the stars formed in the run, sec. 4 of the paper), -1 for none
+================================  ======================================================================
+
 The unit attributes of the two dimensional fields are the snapshot's own: the attributes of its
 ``Densities`` / ``SmoothingLengths`` datasets (SWIFT: ``U_L exponent``..., ``a-scale exponent``,
 ``Conversion factor to CGS...``; Gadget-4: ``a_scaling``, ``h_scaling``, ``to_cgs``) are copied,
 and the values are written in the stored units (the inverse of the reader's factor,
 :attr:`snapcheck.io.metadata.FieldSpec.factor`), so that a reader applies the same conversion
-to both. Particles the audit did not look at (outside a ``region``) hold NaN and 0.
+to both. Particles the audit did not look at (outside a ``region``) hold NaN and 0 (stars: -1).
 
 :func:`write_overlay` writes a virtual file that holds every group of the snapshot's first member
 but the particle groups, and per particle group one virtual dataset for each snapshot dataset
@@ -35,7 +42,8 @@ import h5py
 import numpy as np
 import unyt
 
-__all__ = ["GAS_FIELDS", "audit_file_name", "create_particle_files", "write_gas_rows", "write_overlay"]
+__all__ = ["GAS_FIELDS", "STAR_FIELDS", "FIELDS", "audit_file_name", "create_particle_files", "write_rows",
+           "write_overlay"]
 
 DIMENSIONLESS = ("ParticleIDs",)
 """The snapshot dataset whose unit attributes a dimensionless audit field takes: in a SWIFT file its
@@ -56,6 +64,15 @@ GAS_FIELDS = {  # name -> (dtype, fill value, description, snapshot dataset whos
 }
 """The per-gas-particle datasets of an audit file."""
 
+STAR_FIELDS = {
+    "ClumpIDs": (np.int64, -1, "id of the star's clump in the audit's clumps.csv (friends-of-friends of the stars "
+                 "formed in the run, Ploeckinger et al. 2023, sec. 4); -1: in none", DIMENSIONLESS),
+}
+"""The per-star-particle datasets of an audit file."""
+
+FIELDS = {"gas": GAS_FIELDS, "stars": STAR_FIELDS}
+"""Particle type -> its audit datasets."""
+
 
 def audit_file_name(member) -> str:
     """``snap_0000.3.hdf5`` -> ``snap_0000.3.audit.hdf5``."""
@@ -64,39 +81,46 @@ def audit_file_name(member) -> str:
     return f"{stem}.audit.hdf5"
 
 
-def _unit_attrs(member, group: str) -> dict:
-    """``{audit field: the unit attributes it takes from the member's snapshot dataset}``, in one open of the member."""
+def _unit_attrs(fh, group: str, fields: dict) -> dict:
+    """``{audit field: the unit attributes it takes from the member's snapshot dataset}`` (``fh``: the open member)."""
     out = {}
-    with h5py.File(member, "r") as fh:
-        g = fh.get(group)
-        for name, (_dtype, _fill, _text, source) in GAS_FIELDS.items():
-            found = next((n for n in source if g is not None and n in g), None)
-            attrs = {} if found is None else {k: v for k, v in g[found].attrs.items() if k != "Description"}
-            if source is DIMENSIONLESS and "U_L exponent" not in attrs:
-                attrs = {}  # a Gadget-family ID's attributes say nothing about a dimensionless number
-            out[name] = attrs
+    g = fh.get(group)
+    for name, (_dtype, _fill, _text, source) in fields.items():
+        found = next((n for n in source if g is not None and n in g), None)
+        attrs = {} if found is None else {k: v for k, v in g[found].attrs.items() if k != "Description"}
+        if source is DIMENSIONLESS and "U_L exponent" not in attrs:
+            attrs = {}  # a Gadget-family ID's attributes say nothing about a dimensionless number
+        out[name] = attrs
     return out
 
 
+def audited_types(metadata) -> dict:
+    """``{particle type: its audit fields}`` of the types an audit file of ``metadata`` holds: gas, and stars if any."""
+    types = metadata.particle_types
+    return {t: f for t, f in FIELDS.items() if t in types and (t == "gas" or int(types[t].count) > 0)}
+
+
 def create_particle_files(metadata, directory) -> list:
-    """Create the audit file of every member of ``metadata`` in ``directory``, filled with NaN and 0.
+    """Create the audit file of every member of ``metadata`` in ``directory``, filled with NaN, 0 and -1.
 
     Returns the paths, in member order.
     """
-    gas = metadata.particle_types["gas"]
+    kinds = audited_types(metadata)
     paths = []
-    for member, n in zip(metadata.files, gas.counts, strict=True):
+    for i, member in enumerate(metadata.files):
         path = Path(directory) / audit_file_name(member)
-        with h5py.File(path, "w") as fh:
+        with h5py.File(path, "w") as fh, h5py.File(member, "r") as snapshot:
             fh.attrs["snapcheck_output"] = "particles"
             fh.attrs["snapshot_member"] = os.path.basename(os.fspath(member))
-            g = fh.create_group(gas.group)
-            units = _unit_attrs(member, gas.group)
-            for name, (dtype, fill, text, _source) in GAS_FIELDS.items():
-                ds = g.create_dataset(name, shape=(int(n),), dtype=dtype, fillvalue=fill)
-                for k, v in units[name].items():
-                    ds.attrs[k] = v
-                ds.attrs["Description"] = text
+            for ptype, fields in kinds.items():
+                info = metadata.particle_types[ptype]
+                g = fh.create_group(info.group)
+                units = _unit_attrs(snapshot, info.group, fields)
+                for name, (dtype, fill, text, _source) in fields.items():
+                    ds = g.create_dataset(name, shape=(int(info.counts[i]),), dtype=dtype, fillvalue=fill)
+                    for k, v in units[name].items():
+                        ds.attrs[k] = v
+                    ds.attrs["Description"] = text
         paths.append(path)
     return paths
 
@@ -117,7 +141,7 @@ def stored_units(metadata, densities_Msun_pc3, h_pc, gamma_k: float) -> dict:
     return out
 
 
-def write_gas_rows(paths, group: str, file_rows: np.ndarray, columns: dict) -> None:
+def write_rows(paths, group: str, file_rows: np.ndarray, columns: dict) -> None:
     """Write ``columns`` (name -> values) of the rows ``file_rows`` ((file index, row) each) into the audit files."""
     file_rows = np.asarray(file_rows, np.int64).reshape(-1, 2)
     order = np.lexsort((file_rows[:, 1], file_rows[:, 0]))
@@ -147,7 +171,6 @@ def write_overlay(metadata, paths, path, template=None) -> Path:
     """
     members = [os.path.abspath(os.fspath(m)) for m in metadata.files]
     groups = {info.group: info for info in metadata.particle_types.values()}
-    gas_group = metadata.particle_types["gas"].group
     with h5py.File(path, "w") as out, h5py.File(members[0], "r") as first:
         for k, v in first.attrs.items():
             out.attrs[k] = v
@@ -173,9 +196,10 @@ def write_overlay(metadata, paths, path, template=None) -> Path:
         for group, info in groups.items():
             g = out.create_group(group)
             _virtual_group(g, group, info.counts, members, first)
-            if group == gas_group:
-                with h5py.File(paths[0] if template is None else template, "r") as a:
-                    _virtual_group(g, group, info.counts, [os.path.basename(os.fspath(p)) for p in paths], a)
+        with h5py.File(paths[0] if template is None else template, "r") as a:
+            for group, info in groups.items():
+                if group in a:
+                    _virtual_group(out[group], group, info.counts, [os.path.basename(os.fspath(p)) for p in paths], a)
     return Path(path)
 
 

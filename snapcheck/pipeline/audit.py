@@ -359,6 +359,11 @@ def finish(snap, run, options: AuditOptions, *, clock: Clock | None = None) -> S
     if options.mode == "box":
         clumps = in_box_mode(clumps, options.mode_reason)
     floor = min_members_note(info.particle_mass_Msun, clumps.min_members, options.min_members is not None)
+    files = run.particle_files
+    if files is not None:  # the per-particle files, now that the stars have their clumps
+        if run.clumps is None and clumps.labels is not None:  # the in-memory stage: a label per star
+            files.save_stars(0, snap.stars.file_rows(), clumps.labels)
+        files.assemble(run.particle_chunks)
     clock.done("clumps")
     haloes = audit_haloes(snap, run, options, clumps, info)
     clock.done("haloes")

@@ -43,6 +43,7 @@ def run_in_memory(snap, info, options, *, clock) -> RunResult:
     cat = options.halo_catalogue
     haloes = None if cat is None else chunk_halo_partials(info, gas, dens, gas_labels(snap, cat), len(cat),
                                                           options.condition_ii)
+    files = None
     if options.particles_dir is not None:  # the per-particle files, as one chunk of every row
         files = ParticleFiles(snap, options.particles_dir)
         rows = Rows.every(snap.gas.counts_per_file).file_rows()
@@ -51,11 +52,11 @@ def run_in_memory(snap, info, options, *, clock) -> RunResult:
             rho = np.where(dres.recomputed, rho, np.nan)
         save_rows(files.pieces, files.name(0), rows, gas_columns(snap, info, options, gas, dens.nH_recomputed, rho,
                                                                  dres.smoothing_lengths.to_value("pc")))
-        files.assemble([0])
     clock.done("zones")
     arrays = GasArrays(gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min)
     notes = (*density_notes(snap), *stage_notes(options.quick, partials.nonconverged_count))
-    return RunResult(info=info, partials=partials, notes=notes, arrays=arrays, haloes=haloes)
+    return RunResult(info=info, partials=partials, notes=notes, arrays=arrays, haloes=haloes, particle_files=files,
+                     particle_chunks=(0,))
 
 
 def _recompute_keeping_h(snap, gas, info, options):

@@ -194,7 +194,8 @@ def unpack_partials(arrays: dict, meta: dict) -> GasPartials:
 
 # ----------------------------------------------------------------------------------------------
 # the FoF passes' results <-> arrays
-_FOF_ARRAYS = ("link_ids", "link_labels", "count", "mass", "anchor", "moment", "min_id", "owned_ids", "owned_labels")
+_FOF_ARRAYS = ("link_ids", "link_labels", "count", "mass", "anchor", "moment", "min_id", "owned_ids", "owned_labels",
+               "groups")
 
 
 def pack_fof(r) -> tuple[dict, dict]:
@@ -332,12 +333,12 @@ class ChunkStore:
                    bool(options.resume))
 
     def path(self, kind: str, index: int) -> Path:
-        """The record of chunk ``index`` for ``kind`` (``"gas"``, ``"fof"``, ``"members"``, ``"rows"``)."""
+        """The record of chunk ``index`` for ``kind`` (``"gas"``, ``"fof"``, ``"members<batch>"``, ``"rows"``)."""
         return Path(self.directory) / f"{self.run_key[:16]}-{kind}-{int(index):06d}{RECORD_SUFFIX}"
 
     def digest(self, kind: str, plan, chunk) -> str:
         """The digest a record of ``kind`` for ``chunk`` of ``plan`` must hold."""
-        if kind in ("fof", "members"):  # boundary reports and labels depend on the other chunks too
+        if kind == "fof" or kind.startswith("members"):  # boundary reports and labels depend on the other chunks too
             return _hash(kind, plan_digest(plan, self.run_key), chunk.index)
         return _hash(kind, chunk_digest(plan, chunk, self.run_key))
 

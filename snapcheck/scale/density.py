@@ -93,7 +93,7 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
         Relative tolerance of the h solve (:func:`snapcheck.sph.density`; SWIFT's default 1e-4).
         The solver's path (not its root) depends on which particles share a tree leaf, so at 1e-4
         a few particles in a thousand differ from the in-memory solve by up to the tolerance; at
-        1e-8 chunked and in-memory solves agree to rounding (docs/scale.md).
+        the audit's 1e-10 both end at the float64 root and agree to ~1e-14 (docs/scale.md).
     select : callable, optional
         ``select(stored h [pc] of the owned rows) -> bool mask``: solve only those (the audit's
         ``quick=True``: the particles at h_min); the others get density NaN, ``converged`` True
@@ -103,7 +103,8 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     -------
     ChunkDensity
         Equal to the in-memory solve of the whole snapshot for these particles (same neighbours,
-        same starting guess; only the order of the floating-point sums can differ).
+        same starting guess; only the solver's path and the order of the floating-point sums can
+        differ).
     """
     ptype = plan.density_type
     h_min_pc = float(h_min.to_value("pc")) if hasattr(h_min, "to_value") else float(h_min)

@@ -52,6 +52,11 @@ class ChunkFoF:
     owned_ids, owned_labels : numpy.ndarray or None
         Every owned particle's ID and local label (only with ``members=True``).
     n_read : int
+    groups : numpy.ndarray or None
+        The local labels ``count`` ... ``min_id`` describe (None: every one, 0..n_groups-1). With
+        ``fof_chunk(..., min_members=k)`` a group with fewer than k owned members and no particle
+        in the boundary reports is left out: it is the whole of its global group, too small to
+        count, and a field of single stars would otherwise cost ~72 bytes a star on the driver.
     """
 
     chunk: int
@@ -66,6 +71,7 @@ class ChunkFoF:
     owned_ids: np.ndarray | None
     owned_labels: np.ndarray | None
     n_read: int
+    groups: np.ndarray | None = None
 
 
 def boundary_cells(plan: ChunkPlan, ptype: str | None = None) -> list:
@@ -85,7 +91,8 @@ def boundary_cells(plan: ChunkPlan, ptype: str | None = None) -> list:
 
 
 def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str | None = None,
-              members: bool = False, workers: int | None = None, select=None, select_keys=()) -> ChunkFoF:
+              members: bool = False, workers: int | None = None, select=None, select_keys=(),
+              min_members: int = 1) -> ChunkFoF:
     """Local FoF of one chunk with a ghost layer of one linking length.
 
     Parameters
@@ -98,6 +105,9 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
         ``select(columns) -> bool mask`` over the rows read (owned and ghosts alike), e.g. the stars
         formed during the run from ``select_keys=("birth_scale_factors",)``; unselected rows take
         no part (the same selection applied to the whole snapshot gives the same groups).
+    min_members : int
+        The merged groups' smallest size: local groups below it that no other chunk links to are
+        left out of the partials (``ChunkFoF.groups``); their labels stay the same.
     """
     ptype = ptype or plan.fof_type
     l = plan.linking_length
@@ -155,10 +165,20 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     in_boundary[boundary] = True
     link_own = np.flatnonzero(in_boundary[own_cell])
     link = np.concatenate([link_own, np.arange(n_own, data.n_read)])
-    return ChunkFoF(chunk=chunk.index, n_groups=n_groups, link_ids=ids[link].astype(np.int64), link_labels=labels[link],
+    link_labels = labels[link]
+    groups = None
+    if min_members > 1:
+        linked = np.zeros(n_groups, bool)
+        linked[link_labels[link_labels < n_groups]] = True
+        keep = linked | (count >= min_members)
+        if not keep.all():
+            groups = np.flatnonzero(keep)
+            count, mass, anchor, moment, min_id = count[groups], mass[groups], anchor[groups], moment[groups], \
+                min_id[groups]
+    return ChunkFoF(chunk=chunk.index, n_groups=n_groups, link_ids=ids[link].astype(np.int64), link_labels=link_labels,
                     count=count, mass=mass, anchor=anchor, moment=moment, min_id=min_id,
                     owned_ids=ids[:n_own].astype(np.int64) if members else None,
-                    owned_labels=own_labels.copy() if members else None, n_read=data.n_read)
+                    owned_labels=own_labels.copy() if members else None, n_read=data.n_read, groups=groups)
 
 
 def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -228,7 +248,8 @@ def merge_fof(results, *, min_members: int = 1, boxsize=None) -> FoFGroups:
     if not have:
         return FoFGroups(np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 3)), np.zeros(0, np.int64),
                          [np.full(n, -1, np.int64) for n in n_local])
-    roots = np.concatenate([root[offset[r.chunk] + np.arange(r.n_groups)] for r in have])
+    roots = np.concatenate([root[offset[r.chunk] + (np.arange(r.n_groups) if r.groups is None else r.groups)]
+                            for r in have])
     count, mass, anchor, moment, min_id = (np.concatenate([getattr(r, f) for r in have])
                                            for f in ("count", "mass", "anchor", "moment", "min_id"))
     u, inv = np.unique(roots, return_inverse=True)

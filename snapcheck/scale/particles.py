@@ -3,11 +3,13 @@
 Each chunk (or the in-memory audit, as one chunk) turns its owned gas rows into the columns of
 :data:`snapcheck.io.write_particles.GAS_FIELDS` (:func:`gas_columns`) and writes them, with each
 row's (member file, row), as a record file of its own (:func:`save_rows`; into the checkpoint
-directory when there is one, so a resumed audit reuses them). No process holds the rows of the
-whole snapshot: the driver then creates the audit files in a staging directory and copies the
-records into them one at a time (:meth:`ParticleFiles.assemble`), writes the overlay, and moves
-the files into ``particles_dir`` (each by an atomic rename). The files of a chunked audit hold the
-in-memory audit's values: the same flags, and densities equal to the solve's last bits.
+directory when there is one, so a resumed audit reuses them). The clump stage then writes the
+clump ID of its member stars the same way (:meth:`ParticleFiles.save_stars`, one record per batch
+of clumps; the other stars keep -1). No process holds the rows of the whole snapshot: the driver
+then creates the audit files in a staging directory and copies the records into them one at a
+time (:meth:`ParticleFiles.assemble`), writes the overlay, and moves the files into
+``particles_dir`` (each by an atomic rename). The files of a chunked audit hold the in-memory
+audit's values bit for bit.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 import unyt
 
 from ..criteria import zones as crit_zones
-from ..io.write_particles import audit_file_name, create_particle_files, stored_units, write_gas_rows, write_overlay
+from ..io.write_particles import audit_file_name, create_particle_files, stored_units, write_overlay, write_rows
 from ..outputs import checkpoint_dir
 from ..sph import density_settings
 from .checkpoint import read_record, record_bytes, write_record
@@ -82,6 +84,8 @@ class ParticleFiles:
         self.pieces = pieces if pieces is not None else tempfile.mkdtemp(prefix=".snapcheck-tmp-rows-",
                                                                            dir=self.directory)
         self.key = key[:16]
+        self.star_batches = 0  # star records saved by the clump stage (:meth:`save_stars`)
+        self.star_maps = None  # batch -> its clump ids in the combined catalogue (:meth:`renumber_stars`)
 
     def name(self, index: int) -> str:
         """The record name of chunk ``index``'s rows."""
@@ -91,21 +95,44 @@ class ParticleFiles:
         """Whether chunk ``index``'s rows were written (a resumed audit does not write them again)."""
         return read_record(Path(self.pieces) / self.name(index), self.name(index)) is not None
 
+    def star_name(self, index: int) -> str:
+        """The record name of the clump stage's batch ``index`` of member stars."""
+        return f"{self.key}-stars-{int(index):06d}.sccr"
+
+    def save_stars(self, index: int, file_rows, clump_ids) -> None:
+        """Record the clump IDs of some stars (``file_rows``: (member, row) each): batch ``index`` of the clump stage."""
+        save_rows(self.pieces, self.star_name(index), file_rows, {"ClumpIDs": np.asarray(clump_ids, np.int64)})
+        self.star_batches = max(self.star_batches, int(index) + 1)
+
+    def renumber_stars(self, maps) -> None:
+        """Map batch b's clump IDs k to ``maps[b][k]`` when the files are assembled (the combined catalogue's ids)."""
+        self.star_maps = [np.asarray(m, np.int64) for m in maps]
+
     def assemble(self, indices) -> list:
-        """Create the audit files from the records of chunks ``indices`` and the overlay; move them in. The paths."""
+        """Create the audit files from the gas records of chunks ``indices``, the star records and the overlay; move them in.
+
+        Returns the paths.
+        """
         meta = self.snap.metadata
-        group = meta.particle_types["gas"].group
+        groups = {"gas": meta.particle_types["gas"].group}
+        if "stars" in meta.particle_types:
+            groups["stars"] = meta.particle_types["stars"].group
+        names = [("gas", None, self.name(i)) for i in indices]
+        names += [("stars", b, self.star_name(b)) for b in range(self.star_batches)]
         stage = Path(tempfile.mkdtemp(prefix=".snapcheck-tmp-", dir=self.directory))
         try:
             staged = create_particle_files(meta, stage)
-            for i in indices:
-                rec = read_record(Path(self.pieces) / self.name(i), self.name(i))
+            for ptype, batch, name in names:
+                rec = read_record(Path(self.pieces) / name, name)
                 if rec is None:
-                    raise RuntimeError(f"per-particle rows of chunk {i} are missing")
+                    raise RuntimeError(f"per-particle rows {name} are missing")
                 arrays, _ = rec
                 rows = arrays.pop("file_rows")
+                if ptype == "stars" and self.star_maps is not None:
+                    ids, batch_map = arrays["ClumpIDs"], self.star_maps[batch]
+                    arrays["ClumpIDs"] = np.where(ids >= 0, batch_map[np.maximum(ids, 0)], -1)
                 if rows.size:
-                    write_gas_rows(staged, group, rows, arrays)
+                    write_rows(staged, groups[ptype], rows, arrays)
             final = [self.directory / p.name for p in staged]
             overlay_name = audit_file_name(meta.filename).replace(".audit.hdf5", OVERLAY_SUFFIX)
             write_overlay(meta, final, stage / overlay_name, template=staged[0])

@@ -24,6 +24,7 @@ so every number after the gas partials is computed by the same code.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import time
@@ -42,6 +43,7 @@ from ..stages.figure_data import empty_star_map
 from ..stages.gas import chunk_partials
 from ..stages.haloes import HaloGasPartials, HaloStarPartials, chunk_halo_partials, halo_star_partials, quantum_of
 from ..units import DEFAULT_MEMORY_BUDGET, DEFAULT_WORKER_MEMORY, at_h_min_mask, parse_memory
+from .batches import batch_rows, combine_batches, first_members, member_batches
 from .cells import read_arrays
 from .checkpoint import (
     ChunkStore,
@@ -307,8 +309,9 @@ def _selected(key, region, box, columns):
     return keep
 
 
-def _fof_pass(plan, boundary, select, keys, threads, chunk):
-    return fof_chunk(plan, chunk, boundary[chunk.index], workers=threads, select=select, select_keys=keys)
+def _fof_pass(plan, boundary, select, keys, threads, min_members, chunk):
+    return fof_chunk(plan, chunk, boundary[chunk.index], workers=threads, select=select, select_keys=keys,
+                     min_members=min_members)
 
 
 def _members_pass(plan, boundary, select, keys, stored, threads, item):
@@ -354,16 +357,19 @@ def _map_recorded(engine, store, kind, pack, unpack, plan, fn, items, **kw) -> l
 
 
 def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initial: bool, threads=None,
-                  progress=None, region=None, store=None):
-    """The clump member stars (a ParticleSet of ``snap.stars``' type) and the merged groups, by a FoF across the chunks.
+                  progress=None, region=None, store=None, cap_rows=None):
+    """(merged groups, batches) of a FoF across the chunks; each batch: (member stars, their (file, row)).
 
     Two passes over the chunks: local FoF with a ghost layer of one linking length, merged by
     particle ID (:func:`~snapcheck.scale.fof.merge_fof`, groups of at least ``min_members`` formed
-    stars); then each chunk returns the stored columns of its owned members of those groups only
-    (few particles), from which :func:`snapcheck.stages.find_star_clumps` computes the catalogue.
-    Few stars (< :data:`snapcheck.scale.stars.DRIVER_ROWS`) run both passes on the driver's serial
-    loop (no scheduler round trips). ``region``: only the stars inside it. ``store``: checkpoints
-    of both passes (:func:`open_store`).
+    stars); then, batch by batch (:func:`~snapcheck.scale.batches.member_batches`, at most
+    ``cap_rows`` members a batch, default :func:`~snapcheck.scale.batches.batch_rows`), each chunk
+    holding members of the batch's groups returns the stored columns of those owned members, from
+    which :func:`snapcheck.stages.find_star_clumps` computes the batch's catalogue. The members of a
+    batch are a ParticleSet of ``snap.stars``' type in the snapshot's order; ``batches`` is a
+    generator, so one batch is held at a time. Few stars (< :data:`snapcheck.scale.stars.DRIVER_ROWS`)
+    run the passes on the driver's serial loop (no scheduler round trips). ``region``: only the
+    stars inside it. ``store``: checkpoints of every pass (:func:`open_store`).
     """
     engine = engine_for(plan, plan.fof_type, engine) if plan.fof_type else engine
     threads = threads if engine.threads is None else engine.threads
@@ -371,25 +377,44 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
     select, keys = formed_selection(stars, include_initial, region, plan.box)
     boundary = boundary_cells(plan)
     results = _map_recorded(engine, store, "fof", pack_fof, unpack_fof, plan,
-                            partial(_fof_pass, plan, boundary, select, keys, threads), plan.chunks, progress=progress,
+                            partial(_fof_pass, plan, boundary, select, keys, threads, int(min_members)), plan.chunks,
+                            progress=progress,
                             desc="FoF chunks")
     groups = merge_fof(results, min_members=int(min_members), boxsize=plan.box)
+    del results
     stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
-    items = [(c, groups.label_of[c.index] if c.index < len(groups.label_of) else np.zeros(0, np.int64))
-             for c in plan.chunks]
-    parts = [p for p in _map_recorded(engine, store, "members", pack_members, unpack_members, plan,
-                                      partial(_members_pass, plan, boundary, select, keys, stored, threads), items,
-                                      progress=progress, desc="clump members") if p is not None]
-    if parts:
-        pos = np.concatenate([p["_file_row"] for p in parts])
-        order = np.lexsort((pos[:, 1], pos[:, 0]))  # the snapshot's own order
-        cols = {}
-        for k in stored:
-            values, unit = np.concatenate([p[k][0] for p in parts])[order], parts[0][k][1]
-            cols[k] = unyt.unyt_array(values, unit) if unit else values
-        return stars.with_columns(cols), groups
-    none = stars.select_rows([])
-    return stars.with_columns({k: getattr(none, k) for k in stored}), groups
+    cap = batch_rows(plan) if cap_rows is None else int(cap_rows)
+
+    def batches():
+        for b, labels in enumerate(member_batches(groups, cap)):
+            in_batch = np.zeros(groups.count.size, bool)
+            in_batch[labels] = True
+            items = []
+            for c in plan.chunks:
+                lab = groups.label_of[c.index] if c.index < len(groups.label_of) else np.zeros(0, np.int64)
+                lab = np.where((lab >= 0) & in_batch[np.maximum(lab, 0)], lab, -1)
+                if (lab >= 0).any():
+                    items.append((c, lab))
+            parts = [p for p in _map_recorded(engine, store, f"members{b}", pack_members, unpack_members, plan,
+                                              partial(_members_pass, plan, boundary, select, keys, stored, threads),
+                                              items, progress=progress, desc="clump members") if p is not None]
+            yield _batch_members(stars, stored, parts)
+
+    return groups, batches()
+
+
+def _batch_members(stars, stored, parts) -> tuple:
+    """(member stars in the snapshot's order, their (file, row)) from the members pass's chunk parts."""
+    if not parts:
+        none = stars.select_rows([])
+        return stars.with_columns({k: getattr(none, k) for k in stored}), np.zeros((0, 2), np.int64)
+    pos = np.concatenate([p["_file_row"] for p in parts])
+    order = np.lexsort((pos[:, 1], pos[:, 0]))  # the snapshot's own order
+    cols = {}
+    for k in stored:
+        values, unit = np.concatenate([p[k][0] for p in parts])[order], parts[0][k][1]
+        cols[k] = unyt.unyt_array(values, unit) if unit else values
+    return stars.with_columns(cols), pos[order]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -404,9 +429,10 @@ class StarStage:
     stage's time).
     """
 
-    def __init__(self, snap, info, engine, options, progress=None, store=None):
+    def __init__(self, snap, info, engine, options, progress=None, store=None, particle_files=None):
         self.snap, self.info, self.engine, self.options, self.progress = snap, info, engine, options, progress
-        self.store = store
+        self.store, self.particle_files = store, particle_files
+        self.cap_rows = None  # member stars per clump batch (None: from the plan's chunk budget)
         mm = options.min_members
         self.n_min = int(mm) if mm is not None else default_min_members(info.particle_mass_Msun)
         self.how, self.stars, self.done, self.overlapped_s = None, None, None, 0.0
@@ -422,9 +448,13 @@ class StarStage:
             self.how = "gathered" if gather else "chunked"
 
     def _stage(self, centre_pc, note=None):
-        return gathered_star_stage(self.snap, self.info, self.stars, link_pc=self.options.linking_length_pc,
-                                   min_members=self.n_min, centre_pc=centre_pc, workers=self.options.workers,
-                                   centre_note=note)
+        out = gathered_star_stage(self.snap, self.info, self.stars, link_pc=self.options.linking_length_pc,
+                                  min_members=self.n_min, centre_pc=centre_pc, workers=self.options.workers,
+                                  centre_note=note)
+        labels = out[0].labels
+        if self.particle_files is not None and labels is not None:  # a label per gathered star
+            self.particle_files.save_stars(0, self.stars.file_rows(), labels)
+        return out
 
     def early(self, plan) -> None:
         """The gathered stage now, if it needs no chunked pass (called while the driver waits)."""
@@ -451,20 +481,41 @@ class StarStage:
             centre, note, _ = chunked_gas_centre(plan, self.engine, region=self.options.region)
         return self._stage(centre, note)
 
+    def _batched(self, plan, catalogue, stars, region):
+        """The clump stage batch by batch of whole clumps (:mod:`snapcheck.scale.batches`), or None without clumps."""
+        _, batches = clump_members(self.snap, plan, self.engine, min_members=self.n_min,
+                                   include_initial=not has_birth_times(stars), threads=self.options.workers,
+                                   region=region, progress=self.progress, store=self.store, cap_rows=self.cap_rows)
+        first, tables, firsts = None, [], []
+        for b, (members, rows) in enumerate(batches):
+            result = catalogue(members=members)
+            if first is None:
+                first = result
+            tables.append(result.table)
+            firsts.append(first_members(result.labels, rows, len(result.table)))
+            if self.particle_files is not None:
+                self.particle_files.save_stars(b, rows, result.labels)
+        if first is None:
+            return None
+        table, maps = combine_batches(tables, firsts)
+        if self.particle_files is not None:
+            self.particle_files.renumber_stars(maps)
+        return dataclasses.replace(first, table=table, labels=None)
+
     def _chunked(self, plan) -> tuple:
         """The counts and galaxy centre as per-chunk reductions, the clumps by a FoF across the chunks."""
         snap, region = self.snap, self.options.region
         stars = stars_or_none(snap)
         side = chunked_star_side(snap, plan, self.engine, centre_pc=self.centre_pc, region=region)
-        members = None
+        catalogue = partial(find_star_clumps, snap, linking_length_pc=self.options.linking_length_pc,
+                            min_members=self.n_min, centre_pc=side["centre_pc"], gas_context=self.info.resolution,
+                            workers=self.options.workers, star_counts=(side["n_stars"], side["n_formed"], side["note"]))
+        clumps = None
         if stars is not None and plan.fof_type == "stars":
-            members, _ = clump_members(snap, plan, self.engine, min_members=self.n_min,
-                                       include_initial=not has_birth_times(stars), threads=self.options.workers,
-                                       region=region, progress=self.progress, store=self.store)
-        clumps = find_star_clumps(snap, linking_length_pc=self.options.linking_length_pc, min_members=self.n_min,
-                                  centre_pc=side["centre_pc"], gas_context=self.info.resolution,
-                                  workers=self.options.workers, members=members,
-                                  star_counts=(side["n_stars"], side["n_formed"], side["note"]))
+            clumps = self._batched(plan, catalogue, stars, region)
+        if clumps is None:  # no star, or no clump: the stage's result without members
+            clumps = catalogue(members=None if stars is None or plan.fof_type != "stars" else
+                               _batch_members(stars, [], [])[0])
         velocities = stars is not None and "velocities" in stars.field_names
 
         def star_map(result):
@@ -499,15 +550,13 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     if options.particles_dir is not None:
         rows = ParticleFiles(snap, options.particles_dir, pieces=None if store is None else store.directory,
                              key=store.run_key if store is not None else "rows")
-    star_stage = StarStage(snap, info, engine, options, progress=progress, store=store)
+    star_stage = StarStage(snap, info, engine, options, progress=progress, store=store, particle_files=rows)
     # a Dask driver loads the clump stage's kernels while a worker measures the bytes per particle;
     # the stage itself then runs while the workers solve the gas chunks
     plan = plan_audit(snap, options, engine, while_measuring=lambda _plan: warm_driver())
     clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
     partials, run, haloes = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
                                                  while_waiting=lambda: star_stage.early(plan), store=store, rows=rows)
-    if rows is not None:
-        rows.assemble([c.index for c in plan.chunks])
     if partials.count == 0:
         raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}{where_gas(snap)}"
                                                                  if region else "") + "; the audit needs gas")
@@ -533,7 +582,8 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
                                                                      engine)
     engine_entry.update(plan_record(plan), **session.finish())
     return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map,
-                     haloes=haloes, halo_stars=halo_stars)
+                     haloes=haloes, halo_stars=halo_stars, particle_files=rows,
+                     particle_chunks=tuple(c.index for c in plan.chunks))
 
 
 def where_gas(snap) -> str:

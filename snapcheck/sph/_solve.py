@@ -120,15 +120,37 @@ def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, t
             dln = -(math.log(s) - lnT) * s / ds
             if abs(dln) < NEWTON_SHRINK * step_old:
                 Hn = H * math.exp(dln)
-        if not (Hn > lo_h and Hn < hi_h):
+        bisected = not (Hn > lo_h and Hn < hi_h)
+        if bisected:
             Hn = math.sqrt(lo_h * hi_h) if lo_h > 0.0 else 0.5 * hi_h
         step_old = step
         step = abs(math.log(Hn / H))
         done = abs(Hn - H) <= tol * H
         H = Hn
         if done:
+            if bisected:
+                H = _polish(count, r, m, H, kernel_id, scale, lnT, mass_weighted, tol)
             return H, it + 1, True, False, False
     return H, max_iter, False, False, True
+
+
+@njit(cache=True, nogil=True)
+def _polish(count, r, m, H, kernel_id, scale, lnT, mass_weighted, tol):
+    """One Newton step from a root found by bisection to ``tol``: to the root in float64.
+
+    A Newton step that meets the tolerance leaves H within ~tol^2 of the root, whatever the
+    path; a bisection step leaves it anywhere within tol. The solve of a particle starts where
+    its tree group puts it, so an in-memory and a chunked solve (other trees) of one particle
+    would otherwise end up to tol apart, and a density stored in float32 one step apart.
+    """
+    s, ds = kernel_sum(count, r, m, 1.0 / H, kernel_id, mass_weighted)
+    s *= scale
+    ds *= scale
+    if ds > 0.0 and s > 0.0:
+        dln = -(math.log(s) - lnT) * s / ds
+        if abs(dln) <= 2.0 * tol:
+            H *= math.exp(dln)
+    return H
 
 
 @njit(cache=True, nogil=True)

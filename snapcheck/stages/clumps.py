@@ -97,6 +97,10 @@ class ClumpResult:
     mode : {"galaxy", "box"}
         Box mode (:mod:`snapcheck.stages.mode`): no galaxy centre, no clump "outside the centre";
         ``centre_pc`` is then the box centre, the stellar map's.
+    labels : numpy.ndarray of int64 or None
+        The ``id`` (table row) of each star's clump, -1 for a star in none: per star particle of
+        the snapshot, or per member star when the catalogue was computed from ``members`` (a
+        chunked audit); None without stars. The per-particle audit files' ``ClumpIDs``.
     """
 
     table: pd.DataFrame = field(repr=False)
@@ -107,6 +111,7 @@ class ClumpResult:
     formed: np.ndarray | None = field(default=None, repr=False)
     notes: tuple = ()
     mode: str = "galaxy"
+    labels: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def counts(self) -> dict:
@@ -243,15 +248,15 @@ def find_star_clumps(snap, *, linking_length_pc: float, min_members: int, centre
         if note:
             notes.append(note)
     centre = np.asarray(centre_pc, float).reshape(3)
-    table = empty_clump_table()
+    table, labels = empty_clump_table(), None
     if n_stars:
-        table = find_clumps(stars if members is None else members,
-                            linking_length=unyt.unyt_quantity(linking_length_pc, "pc"),
-                            min_members=min_members, centre=unyt.unyt_array(centre, "pc"), boxsize=boxsize,
-                            include_initial=include_initial or members is not None, gas_context=gas_context,
-                            workers=workers)
+        table, labels = find_clumps(stars if members is None else members,
+                                    linking_length=unyt.unyt_quantity(linking_length_pc, "pc"),
+                                    min_members=min_members, centre=unyt.unyt_array(centre, "pc"), boxsize=boxsize,
+                                    include_initial=include_initial or members is not None, gas_context=gas_context,
+                                    workers=workers, return_labels=True)
         table = pd.DataFrame(table).reset_index(drop=True)
     else:
         notes.append("no star particles: no clumps can be found")
     return ClumpResult(table, tuple(float(c) for c in centre), float(linking_length_pc), int(min_members),
-                       n_stars, formed, tuple(notes))
+                       n_stars, formed, tuple(notes), labels=labels)

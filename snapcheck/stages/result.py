@@ -45,6 +45,11 @@ class RunResult:
     halo_stars : callable or None
         ``halo_stars(clump table) -> HaloStarPartials`` (a chunked run's pass over the star
         chunks); None: ``finish`` computes them from the snapshot's stars.
+    particle_files : ParticleFiles or None
+        The per-particle audit files (``particles_dir``), their gas rows recorded: ``finish``
+        adds the stars' clump IDs and assembles them (:class:`snapcheck.scale.particles.ParticleFiles`).
+    particle_chunks : tuple of int
+        The chunks whose gas row records the files take.
     """
 
     info: SnapshotInfo
@@ -56,3 +61,5 @@ class RunResult:
     star_map: Callable | None = field(default=None, repr=False)
     haloes: HaloGasPartials | None = field(default=None, repr=False)
     halo_stars: Callable | None = field(default=None, repr=False)
+    particle_files: object | None = field(default=None, repr=False)
+    particle_chunks: tuple = ()

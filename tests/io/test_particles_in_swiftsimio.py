@@ -49,19 +49,11 @@ def _overlays(audits):
     return {how: sw.load(str(d / "snap_0003.audit-overlay.hdf5")).gas for how, (_, d) in audits.items()}
 
 
-def test_chunked_and_in_memory_overlays_agree_to_the_solve_tolerance(audits):
-    loaded = _overlays(audits)
-    for field in ("in_runaway_zone_recomputed", "in_runaway_zone_stored", "at_hmin"):
-        np.testing.assert_array_equal(np.asarray(getattr(loaded["in_memory"], field)),
-                                      np.asarray(getattr(loaded["chunked"], field)))
-    for field in ("recomputed_densities", "recomputed_smoothing_lengths"):  # one float32 step at most
-        np.testing.assert_allclose(np.asarray(getattr(loaded["chunked"], field)),
-                                   np.asarray(getattr(loaded["in_memory"], field)), rtol=2.4e-7, atol=0)
-
-
-@pytest.mark.xfail(strict=True, reason="the chunked h-rho solve converges from other initial guesses and sums its "
-                   "neighbours in another order: 1 of 13,824 densities differs by one float32 step (9e-8)")
 def test_chunked_and_in_memory_overlays_are_identical(audits):
+    # every float64 h of the two solves is the float64 root (a bisection-ended solve takes one
+    # Newton step more), so they agree to ~1e-14 and their float32 files bit for bit
     loaded = _overlays(audits)
-    np.testing.assert_array_equal(np.asarray(loaded["in_memory"].recomputed_densities),
-                                  np.asarray(loaded["chunked"].recomputed_densities))
+    for field in ("in_runaway_zone_recomputed", "in_runaway_zone_stored", "at_hmin", "recomputed_densities",
+                  "recomputed_smoothing_lengths", "smoothing_length_over_hmin"):
+        np.testing.assert_array_equal(np.asarray(getattr(loaded["in_memory"], field)),
+                                      np.asarray(getattr(loaded["chunked"], field)), err_msg=field)

@@ -73,7 +73,9 @@ def __getattr__(name: str):
     """:data:`minimum_image`: :func:`_minimum_image` jitted with numba (imported here, on first use)."""
     if name == "minimum_image":
         numba = importlib.import_module("numba")
-        value = numba.njit(cache=True, nogil=True, inline="always")(_minimum_image)
+        # not cached on its own: inlined into every caller, it is compiled (and cached) only as part of them,
+        # and a cache flag here would make the compile notice wait for a file numba never writes
+        value = numba.njit(nogil=True, inline="always")(_minimum_image)
         globals()[name] = value
         return value
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -24,9 +24,10 @@ __all__ = ["kernels_cached", "CompileNotice", "small_for_dask", "KERNEL_MODULES"
 
 _PACKAGE = Path(__file__).resolve().parents[1]
 KERNEL_MODULES = ("sph/_kernel_core.py", "sph/_kernel_sum.py", "sph/_tree.py", "sph/_solve.py", "clumps/_fof_core.py",
-                  "geometry.py", "stages/exact_sum.py", "scale/ghosts.py")
-"""The modules of the numba kernels an audit runs (density solve, FoF, minimum image, exact sums,
-the chunked path's ghost layers), relative to the package."""
+                  "stages/exact_sum.py", "scale/ghosts.py")
+"""The modules of the numba kernels an audit runs (density solve, FoF, exact sums, the chunked
+path's ghost layers), relative to the package. The minimum image of :mod:`snapcheck.geometry` is
+inlined into the solver's and tree's kernels and cached with them."""
 SYNTH_MODULES = ("synth/gravity.py", "synth/hydro.py")
 """The modules of the built-in integrator's numba kernels (``snapcheck synth``, ``snapcheck demo``)."""
 COMPILE_ESTIMATE_S = 20

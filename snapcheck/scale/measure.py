@@ -40,10 +40,11 @@ def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000, para
     The sample chunk is grown cell by cell around the densest cell of ``plan.density_type``.
     ``parallel``: warm up the multi-threaded kernels too (False in a one-thread Dask worker).
 
-    The sample must not be much smaller: the process's first read of the snapshot (opening its
-    files, caches) adds a few MB that do not grow with the particles read. A 20,000-particle
-    sample measured 415-510 B per particle as the first task of a Dask worker, and 238-267 B
-    as a later one (1e6 benchmark snapshot); the densest cell (86,000 particles) 243 B.
+    The work runs once on the sample's smallest cell first, unmeasured, so that what the plan and
+    the process build on first use (cell row tables, open files; a Dask worker receives the plan
+    without them) is not counted as the sample's: that is what grows with the snapshot's cells,
+    not with the particles read. The sample must still not be much smaller than ~40,000
+    particles: the solve's own fixed costs are then amortised.
     """
     t = plan.density_type or next(iter(plan.table.types))
     tc = plan.table.types[t]
@@ -56,12 +57,23 @@ def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000, para
     total = np.cumsum(tc.counts[order])
     k = int(np.searchsorted(total, min(sample, total[-1]))) + 1
     cells = np.sort(order[:k])
-    chunk = Chunk(index=-1, lo=tuple(ijk[cells].min(axis=0)), hi=tuple(ijk[cells].max(axis=0) + 1), cells=cells,
-                  counts={name: int(tcs.counts[cells].sum()) for name, tcs in plan.table.types.items()})
     warm_up(parallel)  # numba compiles (or loads its cache) outside the measurement
-    result, peak = measure_peak(work, plan, chunk)
+    # the plan's state built on first use (row tables of the cells, open files) outside it too: in a
+    # Dask worker the plan arrives without it, and building it counted 446 B per particle on the
+    # 1e7 benchmark snapshot instead of the 212 B of the same sample measured again (3e7: 723 B)
+    held = cells[tc.counts[cells] > 0]
+    small = held[np.argmin(tc.counts[held])] if held.size else cells[0]
+    work(plan, _chunk_of(plan, np.asarray([small])))
+    result, peak = measure_peak(work, plan, _chunk_of(plan, cells))
     n_read = max(1, int(getattr(result, "n_read", 0)) or sum(chunk.counts.values()))
     return peak / n_read
+
+
+def _chunk_of(plan, cells) -> Chunk:
+    """A chunk of ``cells`` (sorted) of ``plan``, outside the plan's own chunks (index -1)."""
+    ijk = plan.table.ijk
+    return Chunk(index=-1, lo=tuple(ijk[cells].min(axis=0)), hi=tuple(ijk[cells].max(axis=0) + 1), cells=cells,
+                 counts={name: int(tcs.counts[cells].sum()) for name, tcs in plan.table.types.items()})
 
 
 def measurer(engine, while_measuring=None):

@@ -57,3 +57,27 @@ def test_chunked_and_in_memory_overlays_are_identical(audits):
                   "recomputed_smoothing_lengths", "smoothing_length_over_hmin"):
         np.testing.assert_array_equal(np.asarray(getattr(loaded["in_memory"], field)),
                                       np.asarray(getattr(loaded["chunked"], field)), err_msg=field)
+
+
+def test_the_stars_clump_ids_load_in_swiftsimio_beside_their_coordinates(fixture_file, tmp_path):
+    # the real SWIFT run with stars in three clumps (fixtures/swift/README.md), in memory and chunked
+    path = fixture_file("swift/clumps_stars_gas_0002.hdf5")
+    loaded = {}
+    for how, kwargs in (("in_memory", {}), ("chunked", {"memory_limit": "4GB", "min_chunks": 8, "workers": 1})):
+        directory = tmp_path / how
+        s = snapcheck.audit(str(path), particles_dir=directory, **kwargs).snapshots[0]
+        stars = sw.load(str(directory / "clumps_stars_gas_0002.audit-overlay.hdf5")).stars
+        loaded[how] = np.asarray(stars.clump_ids)
+        assert stars.coordinates.shape == (s.clumps.n_stars, 3) == (2815, 3)
+        counts = np.bincount(loaded[how][loaded[how] >= 0])
+        assert counts.tolist() == s.clumps.table["members"].tolist() == [371, 183, 89]
+        # a clump's stars sit around its centre in the catalogue (minimum image in the periodic box)
+        box = snapcheck.open(str(path)).box_pc  # 4 kpc periodic
+        assert box is not None
+        x = stars.coordinates.to_physical().to("pc").v
+        for row in s.clumps.table.itertuples():
+            d = x[loaded[how] == row.id] - np.array([row.x_pc, row.y_pc, row.z_pc])
+            if box is not None:
+                d -= np.asarray(box) * np.round(d / np.asarray(box))
+            assert np.max(np.linalg.norm(d, axis=1)) <= row.max_extent_pc * (1 + 1e-6) + 1e-6
+    np.testing.assert_array_equal(loaded["in_memory"], loaded["chunked"])

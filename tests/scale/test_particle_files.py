@@ -13,7 +13,7 @@ from snapcheck_testing import run_cli
 from snapcheck_testing.zones import OPTIONS, write_zone_snapshot
 
 import snapcheck
-from snapcheck.io.write_particles import GAS_FIELDS
+from snapcheck.io.write_particles import GAS_FIELDS, STAR_FIELDS
 
 
 @pytest.fixture(scope="module")
@@ -63,20 +63,20 @@ def test_one_file_per_member_in_its_order_with_the_snapshot_units(snap_path, wri
 
 
 def test_chunked_files_equal_in_memory_files(written):
+    # bit for bit: every h is the float64 root of its solve (tests/sph/test_density_path_independence.py)
     _, a_dir, _, b_dir = written
-    n_same = n_all = 0
+    fields = {"PartType0": GAS_FIELDS, "PartType4": STAR_FIELDS}
+    compared = 0
     for f in sorted(a_dir.glob("*.audit.hdf5")):
         with h5py.File(f, "r") as x, h5py.File(b_dir / f.name, "r") as y:
-            for k in GAS_FIELDS:
-                u, v = x["PartType0"][k][:], y["PartType0"][k][:]
-                assert u.dtype == v.dtype and u.shape == v.shape
-                if u.dtype == np.uint8:
-                    np.testing.assert_array_equal(u, v)  # the flags: identical
-                else:  # float32 of densities that agree to ~1e-13: equal but where one straddles a float32 rounding
-                    np.testing.assert_allclose(u, v, rtol=2e-7)
-                    n_same += int(np.sum(u == v))
-                    n_all += u.size
-    assert n_same >= 0.999 * n_all
+            assert set(x) == set(y)
+            for group in x:
+                for k in fields[group]:
+                    u, v = x[group][k][:], y[group][k][:]
+                    assert u.dtype == v.dtype and u.shape == v.shape
+                    np.testing.assert_array_equal(u, v, err_msg=f"{f.name} {group}/{k}")
+                    compared += u.size
+    assert compared > 0
 
 
 def test_overlay_reads_snapshot_and_audit_fields_together(snap_path, written):

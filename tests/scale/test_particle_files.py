@@ -106,3 +106,16 @@ def test_cli_particles_into_the_report_directory(snap_path, tmp_path):
     assert r.returncode == 0, r.stderr  # an earlier report with its particles/ is replaced
     r = run_cli(["audit", str(snap_path), "--json", "-", "--particles"])
     assert r.returncode == 2 and r.stderr.strip().startswith("snapcheck: error: --particles")
+
+
+@pytest.mark.slow
+def test_dask_files_equal_in_memory_files(snap_path, written, tmp_path):
+    pytest.importorskip("distributed")
+    _, a_dir, _, _ = written
+    c_dir = tmp_path / "p"
+    snapcheck.audit(str(snap_path), particles_dir=c_dir, client="local:2", memory_limit="1GB", **OPTIONS)
+    for f in sorted(a_dir.glob("*.audit.hdf5")):
+        with h5py.File(f, "r") as x, h5py.File(c_dir / f.name, "r") as y:
+            for group in x:
+                for k in x[group]:
+                    np.testing.assert_array_equal(x[group][k][:], y[group][k][:], err_msg=f"{f.name} {group}/{k}")

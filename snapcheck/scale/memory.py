@@ -26,7 +26,7 @@ from __future__ import annotations
 import tracemalloc
 
 __all__ = ["process_memory", "reset_peak_memory", "measure_peak", "resident_bytes", "start_peak_record",
-           "recorded_peak", "io_counters", "BYTES_PER_PARTICLE_BOUND", "WORKER_BASELINE_BYTES", "DASK_MEMORY_FRACTION",
+           "stage_peak", "recorded_peak", "io_counters", "BYTES_PER_PARTICLE_BOUND", "WORKER_BASELINE_BYTES", "DASK_MEMORY_FRACTION",
            "LIMIT_TOLERANCE"]
 
 
@@ -71,6 +71,19 @@ def start_peak_record() -> dict:
     _PEAK["seen"] = status[0] if status else 0
     _PEAK["start"] = status[0] if status else 0
     return io_counters()
+
+
+def stage_peak() -> int:
+    """This process's peak resident bytes since the last call (or :func:`start_peak_record`); then a fresh mark.
+
+    For summary.json's peak per stage of a chunked audit. The overall peak stays in
+    :func:`recorded_peak`. Where the mark cannot be reset, the peak since the process started.
+    """
+    status = process_memory()
+    if status is None:
+        return 0
+    reset_peak_memory()
+    return int(status[1])
 
 
 def recorded_peak() -> dict:

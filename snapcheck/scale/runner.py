@@ -62,6 +62,7 @@ from .fof import boundary_cells, fof_chunk, merge_fof
 from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
 from .measure import measurer
+from .memory import stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
 from .plan import plan_chunks, plan_record, region_chunks
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
@@ -555,8 +556,10 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     # the stage itself then runs while the workers solve the gas chunks
     plan = plan_audit(snap, options, engine, while_measuring=lambda _plan: warm_driver())
     clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
+    stage_peaks = {"plan": stage_peak()}  # this process's peak per stage, for summary.json
     partials, run, haloes = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
                                                  while_waiting=lambda: star_stage.early(plan), store=store, rows=rows)
+    stage_peaks["gas chunks"] = stage_peak()
     if partials.count == 0:
         raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}{where_gas(snap)}"
                                                                  if region else "") + "; the audit needs gas")
@@ -576,6 +579,8 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
                     "chunk_zones_s": round(run["chunk_zones_s"], 4),
                     "chunks_resumed": run["chunks_resumed"], "chunks_computed": run["chunks_computed"]}
     clumps, star_map = star_stage.result(plan)
+    stage_peaks["clumps"] = stage_peak()
+    engine_entry["driver_peak_rss_by_stage"] = stage_peaks
     engine_entry["star_stage"] = star_stage.how
     engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
     halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, plan, options,

@@ -315,7 +315,8 @@ def _comparable(result):
     """summary.json without what is measured of the run itself: times, memory, bytes read, chunks redone."""
     import json
 
-    measured = ("timings_s", "peak_rss_bytes", "start_rss_bytes", "reads", "within_limit", "redone")
+    measured = ("timings_s", "peak_rss_bytes", "start_rss_bytes", "driver_peak_rss_by_stage", "reads", "within_limit",
+                "redone")
 
     def strip(x):
         if isinstance(x, dict):

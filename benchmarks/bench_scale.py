@@ -290,7 +290,7 @@ def run_mode(mode, path, limit="1GB", scope="process"):
                    zone_mass_recomputed=float(s.gas.zone_mass_Msun("recomputed")),
                    zone_count_recomputed=int(s.gas.zone_count("recomputed")), timings=s.timings,
                    engine={k: v for k, v in s.engine.items() if not isinstance(v, (list, dict)) or k in
-                           ("peak_rss_bytes", "start_rss_bytes", "reads", "plan")})
+                           ("peak_rss_bytes", "start_rss_bytes", "reads", "plan", "driver_peak_rss_by_stage")})
         out["peak_bytes"] = _peaks_and_close(client)
     elif mode == "inmem":
         from snapcheck.clumps import fof
@@ -333,7 +333,11 @@ def run_mode(mode, path, limit="1GB", scope="process"):
 
 def _line(n, mode, r) -> str:
     """One printed row: wall times, chunks, peak memory per process, the numbers, and the engine block's record."""
-    peaks = r["peak_bytes"]
+    peaks = dict(r["peak_bytes"])
+    eng = r.get("engine", {})
+    if "peak_rss_bytes" in eng:  # the audit's own record: it keeps the peaks from before its resets of VmHWM
+        peaks = {"driver": eng["peak_rss_bytes"]["driver"],
+                 **{f"worker{i}": v for i, v in enumerate(eng["peak_rss_bytes"]["workers"])}}
     audit = (f" (cluster start {r['cluster_s']:.1f} s + warm-up {r.get('warm_s', 0.0):.1f} s, "
              f"audit call {r['audit_s']:.1f} s)" if "audit_s" in r else "")
     line = (f"{n:9.2g} {mode:7s} {r['wall_s']:7.1f} s{audit}  load {r['load_avg']:.1f}  chunks {r['chunks']:4d}  "
@@ -343,7 +347,9 @@ def _line(n, mode, r) -> str:
                if "zone_mass_recomputed" in r else "")
             + ("  stages " + " ".join(f"{k} {v:.1f}" for k, v in r["timings"].items() if v >= 0.05) + " s"
                if "timings" in r else ""))
-    eng = r.get("engine", {})
+    if "driver_peak_rss_by_stage" in eng:
+        line += "\n" + " " * 19 + "driver peak by stage: " + ", ".join(
+            f"{k} {v / 1e9:.2f} GB" for k, v in eng["driver_peak_rss_by_stage"].items())
     if "reads" in eng:
         rd = eng["reads"]
         line += (f"\n{'':19s}engine: limit {eng.get('memory_limit_bytes', 0) / 1e9:.2f} GB ({eng.get('memory_scope')})"

@@ -304,6 +304,9 @@ def near_cell_pairs(table: CellTable, lo, hi, a, widths, b, box=None) -> tuple:
     reach_a, reach_b = reach(a), reach(b)
     level_a, level_b = level[a], level[b]
     octave = np.floor(np.log2(np.maximum(widths, 1e-300))).astype(np.int64)
+    # the pairs kept in the smallest integers that hold the indices: at 1e8 gas (1.3e5 cells with gas,
+    # ~300 candidates each) the candidates alone took 0.8 GB in one query
+    itype = np.int32 if max(a.size, b.size) < 2**31 else np.int64
     out_i, out_j = [], []
     for lb in np.unique(level_b):
         ib = np.flatnonzero(level_b == lb)
@@ -312,21 +315,38 @@ def near_cell_pairs(table: CellTable, lo, hi, a, widths, b, box=None) -> tuple:
         for key in np.unique(np.stack([level_a, octave], axis=1)[widths > 0], axis=0):
             sel = np.flatnonzero((level_a == key[0]) & (octave == key[1]) & (widths > 0))
             r = float(widths[sel].max() + reach_a[sel].max() + reach_b[ib].max())
-            pairs = tree_b.sparse_distance_matrix(cKDTree(positions(a[sel]), boxsize=box), r, p=np.inf,
-                                                  output_type="ndarray")
-            i, j = pairs["i"].astype(np.int64), sel[pairs["j"]]
-            for k in range(0, i.size, _PAIR_BLOCK):  # bounded temporaries
-                ii, jj = i[k:k + _PAIR_BLOCK], j[k:k + _PAIR_BLOCK]
-                cb, ca = jb[ii], a[jj]
-                ok = box_distance(lo[cb], hi[cb], lo[ca], hi[ca], box) < widths[jj]
-                out_i.append(ib[ii[ok]])
-                out_j.append(jj[ok])
+            for part in _query_blocks(tree_b, positions, a, sel, r):
+                pairs = tree_b.sparse_distance_matrix(cKDTree(positions(a[part]), boxsize=box), r, p=np.inf,
+                                                      output_type="ndarray")
+                i, j = pairs["i"].astype(np.int64), part[pairs["j"]]
+                del pairs
+                cb, ca = jb[i], a[j]
+                ok = box_distance(lo[cb], hi[cb], lo[ca], hi[ca], box) < widths[j]
+                out_i.append(ib[i[ok]].astype(itype))
+                out_j.append(j[ok].astype(itype))
     if not out_i:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     return np.concatenate(out_i), np.concatenate(out_j)
 
 
-_PAIR_BLOCK = 1 << 20
+_PAIR_BLOCK = 1 << 18
+"""Candidate pairs per k-d tree query (bounded temporaries: ~40 bytes a candidate)."""
+
+
+def _query_blocks(tree_b, positions, a, sel, r):
+    """``sel`` in blocks whose queries give about :data:`_PAIR_BLOCK` candidate pairs each.
+
+    The candidates per query cell are counted on a sample of the queries (the cells are in grid
+    order, so a block is a region of the grid); at least 1 cell a block.
+    """
+    if sel.size <= 256:
+        yield sel
+        return
+    sample = sel[np.linspace(0, sel.size - 1, 256).astype(np.int64)]
+    per = float(np.mean(tree_b.query_ball_point(positions(a[sample]), r, p=np.inf, return_length=True)))
+    step = max(1, int(_PAIR_BLOCK / max(per, 1.0)))
+    for k in range(0, sel.size, step):
+        yield sel[k:k + step]
 
 
 def read_arrays(snap, ptype: str, keys, rows: Rows) -> dict:

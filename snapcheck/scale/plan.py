@@ -134,13 +134,17 @@ def density_neighbours(plan_like) -> tuple | None:
     tc = table.types.get(plan_like.density_type)
     if tc is None or tc.hmax is None:
         return None
-    has = np.flatnonzero(tc.counts > 0)
+    itype = np.int32 if table.ncells < 2**31 else np.int64  # ~1e7 pairs at 1e8 gas: 4 bytes each, not 8
+    has = np.flatnonzero(tc.counts > 0).astype(itype)
     i, j = near_cell_pairs(table, tc.lo, tc.hi, has, plan_like.ghost_margin * tc.hmax[has], has, plan_like.box)
     owner, other = has[j], has[i]
+    del i, j
     keep = owner != other
     owner, other = owner[keep], other[keep]
+    del keep
     order = np.argsort(owner, kind="stable")
     indptr = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=table.ncells))])
+    del owner
     return indptr, other[order]
 
 

@@ -64,7 +64,8 @@ def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000, para
     held = cells[tc.counts[cells] > 0]
     small = held[np.argmin(tc.counts[held])] if held.size else cells[0]
     work(plan, _chunk_of(plan, np.asarray([small])))
-    result, peak = measure_peak(work, plan, _chunk_of(plan, cells))
+    chunk = _chunk_of(plan, cells)
+    result, peak = measure_peak(work, plan, chunk)
     n_read = max(1, int(getattr(result, "n_read", 0)) or sum(chunk.counts.values()))
     return peak / n_read
 

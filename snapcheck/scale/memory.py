@@ -74,7 +74,7 @@ def start_peak_record() -> dict:
 
 
 def stage_peak() -> int:
-    """This process's peak resident bytes since the last call (or :func:`start_peak_record`); then a fresh mark.
+    """Peak resident bytes of this process since the last call (or :func:`start_peak_record`); then a fresh mark.
 
     For summary.json's peak per stage of a chunked audit. The overall peak stays in
     :func:`recorded_peak`. Where the mark cannot be reset, the peak since the process started.

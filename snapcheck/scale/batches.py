@@ -69,6 +69,14 @@ def combine_batches(tables, firsts) -> tuple:
     row) of each of its clumps' first member (:func:`first_members`). Clumps are ranked by
     decreasing ``mass_Msun``, ties by the first member's place in the snapshot. ``maps[b][k]``:
     the combined ``id`` of batch b's clump k.
+
+    >>> import numpy as np, pandas as pd
+    >>> a = pd.DataFrame({"id": [0, 1], "mass_Msun": [4e7, 1e7]})   # batch 0: two clumps
+    >>> b = pd.DataFrame({"id": [0], "mass_Msun": [2e7]})           # batch 1: one
+    >>> firsts = [first_members([0, 0, 1, -1], [[0, 5], [0, 9], [1, 2], [1, 3]], 2), np.array([[0, 7]])]
+    >>> table, maps = combine_batches([a, b], firsts)
+    >>> table["mass_Msun"].tolist(), [m.tolist() for m in maps]
+    ([40000000.0, 20000000.0, 10000000.0], [[0, 2], [1]])
     """
     if not tables:
         return None, []

@@ -42,8 +42,8 @@ import h5py
 import numpy as np
 import unyt
 
-__all__ = ["GAS_FIELDS", "STAR_FIELDS", "FIELDS", "audit_file_name", "create_particle_files", "write_rows",
-           "write_overlay"]
+__all__ = ["GAS_FIELDS", "STAR_FIELDS", "FIELDS", "audit_file_name", "audited_types", "create_particle_files",
+           "write_rows", "write_overlay"]
 
 DIMENSIONLESS = ("ParticleIDs",)
 """The snapshot dataset whose unit attributes a dimensionless audit field takes: in a SWIFT file its

@@ -23,7 +23,14 @@ import numpy as np
 import unyt
 
 from ..criteria import zones as crit_zones
-from ..io.write_particles import audit_file_name, create_particle_files, stored_units, write_overlay, write_rows
+from ..io.write_particles import (
+    audit_file_name,
+    audited_types,
+    create_particle_files,
+    stored_units,
+    write_overlay,
+    write_rows,
+)
 from ..outputs import checkpoint_dir
 from ..sph import density_settings
 from .checkpoint import read_record, record_bytes, write_record
@@ -114,9 +121,7 @@ class ParticleFiles:
         Returns the paths.
         """
         meta = self.snap.metadata
-        groups = {"gas": meta.particle_types["gas"].group}
-        if "stars" in meta.particle_types:
-            groups["stars"] = meta.particle_types["stars"].group
+        groups = {t: meta.particle_types[t].group for t in audited_types(meta)}
         names = [("gas", None, self.name(i)) for i in indices]
         names += [("stars", b, self.star_name(b)) for b in range(self.star_batches)]
         stage = Path(tempfile.mkdtemp(prefix=".snapcheck-tmp-", dir=self.directory))
@@ -130,7 +135,8 @@ class ParticleFiles:
                 rows = arrays.pop("file_rows")
                 if ptype == "stars" and self.star_maps is not None:
                     ids, batch_map = arrays["ClumpIDs"], self.star_maps[batch]
-                    arrays["ClumpIDs"] = np.where(ids >= 0, batch_map[np.maximum(ids, 0)], -1)
+                    if batch_map.size:  # a batch without a clump keeps its -1s
+                        arrays["ClumpIDs"] = np.where(ids >= 0, batch_map[np.maximum(ids, 0)], -1)
                 if rows.size:
                     write_rows(staged, groups[ptype], rows, arrays)
             final = [self.directory / p.name for p in staged]

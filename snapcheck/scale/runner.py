@@ -386,16 +386,23 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
     stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
     cap = batch_rows(plan) if cap_rows is None else int(cap_rows)
 
+    batch_of = np.full(groups.count.size, -1, np.int64)  # each merged group's batch
+    n_batches = 0
+    for b, labels in enumerate(member_batches(groups, cap)):
+        batch_of[labels] = b
+        n_batches = b + 1
+    touching = [[] for _ in range(n_batches)]  # the chunks holding members of each batch, found once
+    for c in plan.chunks:
+        lab = groups.label_of[c.index] if c.index < len(groups.label_of) else np.zeros(0, np.int64)
+        for b in np.unique(batch_of[lab[lab >= 0]]):
+            touching[b].append(c)
+
     def batches():
-        for b, labels in enumerate(member_batches(groups, cap)):
-            in_batch = np.zeros(groups.count.size, bool)
-            in_batch[labels] = True
+        for b in range(n_batches):
             items = []
-            for c in plan.chunks:
-                lab = groups.label_of[c.index] if c.index < len(groups.label_of) else np.zeros(0, np.int64)
-                lab = np.where((lab >= 0) & in_batch[np.maximum(lab, 0)], lab, -1)
-                if (lab >= 0).any():
-                    items.append((c, lab))
+            for c in touching[b]:
+                lab = groups.label_of[c.index]
+                items.append((c, np.where((lab >= 0) & (batch_of[np.maximum(lab, 0)] == b), lab, -1)))
             parts = [p for p in _map_recorded(engine, store, f"members{b}", pack_members, unpack_members, plan,
                                               partial(_members_pass, plan, boundary, select, keys, stored, threads),
                                               items, progress=progress, desc="clump members") if p is not None]
@@ -433,7 +440,6 @@ class StarStage:
     def __init__(self, snap, info, engine, options, progress=None, store=None, particle_files=None):
         self.snap, self.info, self.engine, self.options, self.progress = snap, info, engine, options, progress
         self.store, self.particle_files = store, particle_files
-        self.cap_rows = None  # member stars per clump batch (None: from the plan's chunk budget)
         mm = options.min_members
         self.n_min = int(mm) if mm is not None else default_min_members(info.particle_mass_Msun)
         self.how, self.stars, self.done, self.overlapped_s = None, None, None, 0.0
@@ -486,7 +492,7 @@ class StarStage:
         """The clump stage batch by batch of whole clumps (:mod:`snapcheck.scale.batches`), or None without clumps."""
         _, batches = clump_members(self.snap, plan, self.engine, min_members=self.n_min,
                                    include_initial=not has_birth_times(stars), threads=self.options.workers,
-                                   region=region, progress=self.progress, store=self.store, cap_rows=self.cap_rows)
+                                   region=region, progress=self.progress, store=self.store)
         first, tables, firsts = None, [], []
         for b, (members, rows) in enumerate(batches):
             result = catalogue(members=members)
@@ -511,12 +517,10 @@ class StarStage:
         catalogue = partial(find_star_clumps, snap, linking_length_pc=self.options.linking_length_pc,
                             min_members=self.n_min, centre_pc=side["centre_pc"], gas_context=self.info.resolution,
                             workers=self.options.workers, star_counts=(side["n_stars"], side["n_formed"], side["note"]))
-        clumps = None
-        if stars is not None and plan.fof_type == "stars":
-            clumps = self._batched(plan, catalogue, stars, region)
-        if clumps is None:  # no star, or no clump: the stage's result without members
-            clumps = catalogue(members=None if stars is None or plan.fof_type != "stars" else
-                               _batch_members(stars, [], [])[0])
+        if stars is None or plan.fof_type != "stars":
+            clumps = catalogue(members=None)
+        else:  # no clump at all: the stage's result on no member
+            clumps = self._batched(plan, catalogue, stars, region) or catalogue(members=_batch_members(stars, [], [])[0])
         velocities = stars is not None and "velocities" in stars.field_names
 
         def star_map(result):

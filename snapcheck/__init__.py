@@ -22,7 +22,8 @@ Pre-flight of a run's parameter file
 Clumps
     clumps (subpackage), find_clumps
 Audit
-    audit, AuditOptions, AuditResult, pipeline (subpackage)
+    audit, AuditOptions, AuditResult, pipeline (subpackage), precompile (numba's kernels compiled
+    on every core before a first audit)
 Errors
     SnapcheckError and its subclasses in :mod:`snapcheck.errors`
 
@@ -76,6 +77,7 @@ _LAZY = {
     "AuditResult": "snapcheck.pipeline:AuditResult",
     "AuditOptions": "snapcheck.options:AuditOptions",
     "pipeline": "snapcheck.pipeline:",
+    "precompile": "snapcheck.pipeline.precompile:precompile",
     # units and errors
     "units": "snapcheck.units:",
     "errors": "snapcheck.errors:",

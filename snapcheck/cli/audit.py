@@ -194,15 +194,20 @@ def _checkpoints(args, output, snaps):
     be resumed with ``--resume``.
     """
     from ..outputs import CHECKPOINTS
-    from ..units import DEFAULT_MEMORY_BUDGET, IN_MEMORY_BYTES_PER_GAS
 
     if args.resume and output is None:
         raise InvalidParameterError("--resume", True, "needs -o DIR, the report directory whose checkpoints to resume")
     if output is None:
         return None
+    return os.path.join(output, CHECKPOINTS) if _chunked(args, snaps) else None
+
+
+def _chunked(args, snaps) -> bool:
+    """Whether the audit runs chunked: a memory limit, Dask, a region, ``--resume`` or a snapshot too large for memory."""
+    from ..units import DEFAULT_MEMORY_BUDGET, IN_MEMORY_BYTES_PER_GAS
+
     large = any(s.particle_counts.get("gas", 0) * IN_MEMORY_BYTES_PER_GAS > DEFAULT_MEMORY_BUDGET for s in snaps)
-    chunked = args.resume or large or any(v is not None for v in (args.memory_limit, args.dask, args.region))
-    return os.path.join(output, CHECKPOINTS) if chunked else None
+    return bool(args.resume or large or any(v is not None for v in (args.memory_limit, args.dask, args.region)))
 
 
 def _overrides(args) -> dict:
@@ -259,6 +264,7 @@ def run(args) -> int:
 
     from .. import io, outputs
     from ..io.rows import limit_readers
+    from ..kernel_families import audit_families
     from ..pipeline import LogProgress, TerminalProgress, audit, open_all
     from ..report import write_report
     from .notices import CompileNotice, small_for_dask
@@ -303,7 +309,9 @@ def run(args) -> int:
     # bars on a terminal, one line per stage and per ~10 % of the chunks on a log (snapcheck.pipeline.progress)
     progress = None if args.quiet else TerminalProgress() if stderr_is_terminal() else LogProgress()
     try:
-        with CompileNotice(enabled=not args.quiet), _as_options(args):
+        notice = CompileNotice(enabled=not args.quiet, families=audit_families(snaps, _chunked(args, snaps)),
+                               processes=args.workers if args.workers not in (None, -1) else None)
+        with notice, _as_options(args):
             result = audit(snaps, linking_length=args.linking_length if args.linking_length is not None else 25 * unyt.pc,
                            min_members=args.min_members, workers=None if args.workers in (None, -1) else args.workers,
                            progress=progress, quick=args.quick, condition_ii=args.condition_ii,

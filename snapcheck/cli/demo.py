@@ -168,8 +168,9 @@ def _stage_report(writer, result):
 def run(args) -> int:
     """Run the demo (or, with ``--scan``, the h_min scan); return the exit status."""
     from .. import outputs as owned
+    from ..kernel_families import SYNTH_MODULES, families_for
     from ..synth.run import output_paths
-    from .notices import KERNEL_MODULES, SYNTH_MODULES, CompileNotice
+    from .notices import CompileNotice
 
     if args.n_particles < 400:
         raise InvalidParameterError("--n-particles", args.n_particles, "must be at least 400 (two clumps of 200)")
@@ -190,7 +191,8 @@ def run(args) -> int:
                            files=(*(p for v in rel_paths.values() for p in v), "index.html", "summary.json",
                                   "clumps.csv", "zones.csv", "snapshots.csv"), subdirs=("figures", "snapshots"))
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, file=sys.stderr))
-    with CompileNotice(enabled=not args.quiet, modules=KERNEL_MODULES + SYNTH_MODULES):
+    with CompileNotice(enabled=not args.quiet, families=families_for(stars=True, chunked=False),
+                       extra_modules=SYNTH_MODULES):
         return _run_demo(args, pairs, outputs, out, stems, say)
 
 

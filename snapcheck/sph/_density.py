@@ -174,9 +174,23 @@ def _density_numba(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol,
     reorders the positions in place (they become the tree-order copy) and the solve keeps only
     tree-order copies of the rest.
     """
+    inputs["tree"] = build_tree_sorted(inputs.pop("pos"), _LEAFSIZE, workers)
+    return solve_on_tree(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, progress)
+
+
+def solve_on_tree(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, workers, progress=None):
+    """The h-rho solve of :func:`_density_numba` on a built tree, ``inputs["tree"]``.
+
+    ``inputs["tree"]`` is :func:`snapcheck.sph._tree.build_tree_sorted`'s tuple ``(perm, tpos,
+    start, end, left, lo, hi)``; the other keys are those of :func:`_density_numba` but ``"pos"``.
+    The dictionary is emptied as its arrays are used up (the tree's arrays are freed before the
+    results are put back in the targets' order). A seam of its own so that the solve's kernels can
+    be compiled on a one-leaf tree (:mod:`snapcheck.pipeline.precompile`) while another process
+    compiles the tree build.
+    """
+    perm, tpos, start, end, left, lo, hi = inputs.pop("tree")
     targets = inputs.pop("targets")
     K = targets.shape[0]
-    perm, tpos, start, end, left, lo, hi = build_tree_sorted(inputs.pop("pos"), _LEAFSIZE, workers)
     n = perm.shape[0]
     tmass = gather_in_order(inputs.pop("mass"), perm, workers)
     order, ttree, group_start, group_node = _solve_groups_of(perm, targets, n, start, end, left)
@@ -518,8 +532,25 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
         raise InvalidParameterError("smoothing_lengths", _short(h), "kernel supports must stay below half the box")
     targets = _targets(particles, n)
     threads = worker_count(workers)
-    perm, tpos, start, end, left, lo, hi = build_tree_sorted(pos, _LEAFSIZE, threads)
+    tree = build_tree_sorted(pos, _LEAFSIZE, threads)
     del pos
+    rho = np.full(n, np.nan)
+    rho[targets] = sums_on_tree(tree, mass, H, targets, k, box, threads)
+    return unyt.unyt_array(rho, "Msun/pc**3")
+
+
+def sums_on_tree(tree, mass, H, targets, kernel: Kernel, box, workers) -> np.ndarray:
+    """Kernel sums of :func:`kernel_density` on a built tree: the densities [Msun/pc^3] of ``targets``.
+
+    ``tree`` is :func:`snapcheck.sph._tree.build_tree_sorted`'s tuple; ``mass`` [Msun] and ``H``
+    (kernel supports [pc]) are per particle in the input order, ``targets`` int64 indices; ``box``
+    the box sides [pc] or None. A seam of its own for :mod:`snapcheck.pipeline.precompile`.
+    """
+    perm, tpos, start, end, left, lo, hi = tree
+    del tree
+    n = perm.shape[0]
+    threads = workers
+    k = kernel
     rank = np.empty(n, np.int64)
     rank[perm] = np.arange(n)
     ttree = rank[targets]
@@ -531,9 +562,9 @@ def kernel_density(positions, masses, smoothing_lengths, *, kernel="wendland_c2"
     out = np.empty(targets.shape[0])
     parallel_ranges(kernel_sums, targets.shape[0], threads, TARGET_CHUNK, ttree, Ht, tpos, tmass, start, end, left, lo,
                     hi, box is not None, box_arr, k.kernel_id, k.norm, out)
-    rho = np.full(n, np.nan)
-    rho[targets[order]] = out
-    return unyt.unyt_array(rho, "Msun/pc**3")
+    rho = np.empty(targets.shape[0])
+    rho[order] = out
+    return rho
 
 
 def _assemble(raw, targets, n, k: Kernel, definition, n_ngb, hmin, x_h) -> DensityResult:

@@ -5,14 +5,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ._kernel_core import kernel_sum
-from ._tree import gather_box_growing
+from ._kernel_core import mass_and_count_sums
+from ._solve import FIRST_CAPACITY, FIRST_LEAVES, own_ball
 
 __all__ = ["kernel_sums", "TARGET_CHUNK"]
 
 TARGET_CHUNK = 256
 """Targets per work item of :func:`kernel_sums` on threads."""
-_FIRST_CAPACITY = 256
 
 
 @njit(cache=True, nogil=True)
@@ -20,21 +19,22 @@ def kernel_sums(t0, t1, targets, H, tpos, tmass, start, end, left, lo, hi, perio
     """Density of the particles ``targets[t0:t1]`` (tree-order indices) at their supports ``H`` (pc).
 
     ``out_rho`` (Msun/pc^3) gets norm / H^3 sum_j m_j f(r_ij / H), the particle itself included.
+    Each ball is gathered as the h-rho solve gathers a particle's own ball
+    (:func:`snapcheck.sph._solve.own_ball`) and summed with the solve's final density sum: the same
+    candidates, order and arithmetic as a solved particle's density at the same support, and no
+    second tree walk to compile.
     """
-    gx = np.empty(_FIRST_CAPACITY)
-    gy = np.empty(_FIRST_CAPACITY)
-    gz = np.empty(_FIRST_CAPACITY)
-    gm = np.empty(_FIRST_CAPACITY)
-    r = np.empty(_FIRST_CAPACITY)
+    lbox = np.empty((FIRST_LEAVES, 9))
+    lrange = np.empty((FIRST_LEAVES, 3), np.int64)
+    sel = np.empty(FIRST_LEAVES, np.int64)
+    buf_r = np.empty(FIRST_CAPACITY)
+    buf_m = np.empty(FIRST_CAPACITY)
     for t in range(t0, t1):
         i = targets[t]
         Ht = H[t]
-        count, gx, gy, gz, gm = gather_box_growing(tpos[i, 0], tpos[i, 1], tpos[i, 2], 0.0, 0.0, 0.0, Ht, tpos,
-                                                   tmass, start, end, left, lo, hi, periodic, box, gx, gy, gz, gm)
-        if r.shape[0] < count:
-            r = np.empty(gx.shape[0])
-        for j in range(count):
-            r[j] = np.sqrt(gx[j] * gx[j] + gy[j] * gy[j] + gz[j] * gz[j])
+        count, lbox, lrange, buf_r, buf_m, sel = own_ball(tpos[i, 0], tpos[i, 1], tpos[i, 2], Ht, tpos, tmass, start,
+                                                          end, left, lo, hi, periodic, box, lbox, lrange, buf_r,
+                                                          buf_m, sel)
         inv_h = 1.0 / Ht
-        s, _ = kernel_sum(count, r, gm, inv_h, kernel_id, True)
-        out_rho[t] = norm * s * inv_h * inv_h * inv_h
+        rho_sum, _ = mass_and_count_sums(count, buf_r, buf_m, inv_h, kernel_id)
+        out_rho[t] = norm * rho_sum * inv_h * inv_h * inv_h

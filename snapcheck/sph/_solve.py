@@ -35,7 +35,7 @@ from ..geometry import minimum_image
 from ._kernel_core import kernel_sum, mass_and_count_sums, shape
 from ._tree import gather_leaves_growing
 
-__all__ = ["solve_groups", "group_guesses", "MAX_ITERATIONS", "MAX_GATHERS", "GUESS_TRUST", "CONVERGED", "AT_H_MIN",
+__all__ = ["solve_groups", "group_guesses", "own_ball", "MAX_ITERATIONS", "MAX_GATHERS", "GUESS_TRUST", "CONVERGED", "AT_H_MIN",
            "AT_H_MAX", "STALLED"]
 
 MAX_ITERATIONS = 100
@@ -164,13 +164,32 @@ def _finish(count, r, m, m_i, H, kernel_id, norm, mass_weighted):
 
 
 @njit(cache=True, nogil=True)
+def own_ball(px, py, pz, R, tpos, tmass, start, end, left, lo, hi, periodic, box, lbox, lrange, buf_r, buf_m, sel):
+    """Distances and masses of the particles within ``R`` of the point ``p``, gathered as a group gathers.
+
+    A leaf walk around the point itself (:func:`gather_leaves_growing` with a query box of zero
+    width), then :func:`_ball_from_leaves`: the same candidates in the same order as a particle
+    of a group, with the code the group solve compiles anyway. The work arrays are grown when too
+    small. Returns ``(count, lbox, lrange, buf_r, buf_m, sel)``: ``buf_r[:count]``, ``buf_m[:count]``.
+    """
+    nl, total, lbox, lrange = gather_leaves_growing(px, py, pz, 0.0, 0.0, 0.0, R, start, end, left, lo, hi,
+                                                    periodic, box, lbox, lrange)
+    if sel.shape[0] < nl:
+        sel = np.empty(lbox.shape[0], np.int64)
+    if buf_r.shape[0] < total:
+        buf_r = np.empty(2 * total)
+        buf_m = np.empty(2 * total)
+    count = _ball_from_leaves(nl, lbox, lrange, tpos, tmass, px, py, pz, 0.0, 0.0, 0.0, R * R, periodic, box,
+                              buf_r, buf_m, sel)
+    return count, lbox, lrange, buf_r, buf_m, sel
+
+
+@njit(cache=True, nogil=True)
 def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box, kernel_id, norm, T,
                  mass_weighted, H_min, H_max, cap_r, tol, max_iter, lbox, lrange, buf_r, buf_m, sel):
     """Solve particle i with its own ball gathers (grown until the root is bracketed).
 
-    Each gather is a leaf walk around the particle itself (:func:`gather_leaves_growing` with a
-    query box of zero width) and :func:`_ball_from_leaves` from it: the same candidates in the same
-    order as a particle gather, with the code the group solve compiles anyway.
+    Each gather is :func:`own_ball` around the particle.
 
     Returns (H, rho, ngb, iterations, converged, at_h_min, at_h_max, stalled) and the (possibly
     grown) work arrays lbox, lrange, buf_r, buf_m, sel.
@@ -188,15 +207,8 @@ def _solve_alone(i, Hg, R, tpos, tmass, start, end, left, lo, hi, periodic, box,
     gR = 0.0
     gathers = 0
     for gathers in range(MAX_GATHERS):  # noqa: B007  (the last value is read after the loop)
-        nl, total, lbox, lrange = gather_leaves_growing(px, py, pz, 0.0, 0.0, 0.0, R, start, end, left, lo, hi,
-                                                        periodic, box, lbox, lrange)
-        if sel.shape[0] < nl:
-            sel = np.empty(lbox.shape[0], np.int64)
-        if buf_r.shape[0] < total:
-            buf_r = np.empty(2 * total)
-            buf_m = np.empty(2 * total)
-        count = _ball_from_leaves(nl, lbox, lrange, tpos, tmass, px, py, pz, 0.0, 0.0, 0.0, R * R, periodic, box,
-                                  buf_r, buf_m, sel)
+        count, lbox, lrange, buf_r, buf_m, sel = own_ball(px, py, pz, R, tpos, tmass, start, end, left, lo, hi,
+                                                          periodic, box, lbox, lrange, buf_r, buf_m, sel)
         gR = _g(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted, m_i)
         if gR >= T or capped:
             break

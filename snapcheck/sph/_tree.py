@@ -23,7 +23,7 @@ from numba import njit
 from .._threads import parallel_ranges
 from ..geometry import minimum_image
 
-__all__ = ["build_tree", "build_tree_sorted", "gather_box", "gather_box_growing", "gather_leaves", "gather_leaves_growing", "group_nodes", "node_of_slots",
+__all__ = ["build_tree", "build_tree_sorted", "gather_leaves", "gather_leaves_growing", "group_nodes", "node_of_slots",
            "gather_in_order", "scatter_in_order",
            "STACK_SIZE"]
 
@@ -130,7 +130,7 @@ def _split_node(tpos, perm, node, leafsize, start, end, depth, lo, hi):
     _tight_box(tpos, s, e, lo, hi, node)
     if e - s <= leafsize or depth[node] >= STACK_SIZE - 2:
         return -1
-    dim = 0
+    dim = np.int64(0)  # not a literal 0: numba would compile _partition once more for Literal[int](0)
     ext = hi[node, 0] - lo[node, 0]
     for d in range(1, 3):
         if hi[node, d] - lo[node, d] > ext:
@@ -350,82 +350,6 @@ def _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, bo
 
 
 @njit(cache=True, nogil=True)
-def gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo, hi, periodic, box,
-               gx, gy, gz, gm):
-    """Collect every particle closer than ``radius`` to a box (a point when the half-widths are 0).
-
-    The one tree walk of the density core: a ball gather around one particle is the case
-    ``wx = wy = wz = 0``; a leaf group gathers once around its bounding box. Node and particle
-    distances use the minimum image in a periodic box (:func:`snapcheck.geometry.minimum_image`).
-
-    Parameters
-    ----------
-    cx, cy, cz : float
-        Centre of the query box (inside the box for periodic runs).
-    wx, wy, wz : float
-        Half-widths of the query box (>= 0).
-    radius : float
-        Search radius; ``radius + |w|`` below half the box size for periodic runs.
-    tpos, tmass : float64 arrays, shapes (N, 3) and (N,)
-        Positions and masses in tree order.
-    start, end, left, lo, hi : tree arrays from :func:`build_tree`.
-    periodic : bool
-    box : float64 (3,)
-        Box side lengths (ignored when not periodic).
-    gx, gy, gz, gm : float64 arrays
-        Output: separations from the centre (minimum image) and masses of the gathered particles.
-
-    Returns
-    -------
-    int
-        Number gathered into ``[:count]``, or -1 when the output arrays are too small (nothing is
-        grown here: re-binding arrays inside the walk would keep numba from optimising it).
-    """
-    R2 = radius * radius
-    stack, sp = _root_stack()
-    count = 0
-    cap = gx.shape[0]
-    while True:
-        node, sp = _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, box)
-        if node < 0:
-            return count
-        for k in range(start[node], end[node]):
-            dx = minimum_image(tpos[k, 0] - cx, box[0], periodic)
-            dy = minimum_image(tpos[k, 1] - cy, box[1], periodic)
-            dz = minimum_image(tpos[k, 2] - cz, box[2], periodic)
-            ex = max(abs(dx) - wx, 0.0)
-            ey = max(abs(dy) - wy, 0.0)
-            ez = max(abs(dz) - wz, 0.0)
-            if ex * ex + ey * ey + ez * ez < R2:
-                if count == cap:
-                    return -1
-                gx[count] = dx
-                gy[count] = dy
-                gz[count] = dz
-                gm[count] = tmass[k]
-                count += 1
-
-
-@njit(cache=True, nogil=True)
-def gather_box_growing(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo, hi, periodic, box,
-                       gx, gy, gz, gm):
-    """:func:`gather_box`, with the output arrays grown (x4) until everything fits.
-
-    Returns ``(count, gx, gy, gz, gm)``.
-    """
-    while True:
-        count = gather_box(cx, cy, cz, wx, wy, wz, radius, tpos, tmass, start, end, left, lo, hi, periodic,
-                           box, gx, gy, gz, gm)
-        if count >= 0:
-            return count, gx, gy, gz, gm
-        cap = 4 * gx.shape[0]
-        gx = np.empty(cap)
-        gy = np.empty(cap)
-        gz = np.empty(cap)
-        gm = np.empty(cap)
-
-
-@njit(cache=True, nogil=True)
 def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box, lbox, lrange):
     """Collect every leaf whose box is closer than ``radius`` to a query box (one walk per group).
 
@@ -435,8 +359,17 @@ def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, peri
 
     Parameters
     ----------
-    cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, periodic, box
-        As for :func:`gather_box`.
+    cx, cy, cz : float
+        Centre of the query box (inside the box for periodic runs).
+    wx, wy, wz : float
+        Half-widths of the query box (>= 0; 0 for the ball around one particle).
+    radius : float
+        Search radius; ``radius + |w|`` below half the box size for periodic runs.
+    start, end, left, lo, hi : tree arrays from :func:`build_tree`.
+    periodic : bool
+    box : float64 (3,)
+        Box side lengths (ignored when not periodic); node distances use the minimum image
+        (:func:`snapcheck.geometry.minimum_image`).
     lbox : float64 (cap, 9)
         Output per leaf: its box centre relative to ``(cx, cy, cz)`` in the minimum image (3),
         its half-widths (3) and the periodic shift added to ``tpos - c`` of its particles (3).

@@ -3,9 +3,12 @@ compile, a cluster too big for the input, one n_sim,max rule, and an info that l
 
 from __future__ import annotations
 
+import hashlib
+import importlib.metadata
 import io
 import json
 import os
+import pickle
 import re
 import subprocess
 import sys
@@ -20,17 +23,32 @@ from snapcheck.pipeline import LogProgress, Progress
 from snapcheck.validation import worker_count
 
 
+def _numba_index(path, source: bytes, version=None) -> None:
+    """A cache index as numba writes one: its version, then the pickled (source stamp, overloads)."""
+    with open(path, "wb") as f:
+        pickle.dump(importlib.metadata.version("numba") if version is None else version, f, protocol=-1)
+        f.write(pickle.dumps((hashlib.sha256(source).digest(), {}), protocol=-1))
+
+
 def test_kernels_cached_reads_the_index_files_beside_each_kernel_module(tmp_path, monkeypatch):
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)  # numba's own default: beside the module
     pkg = tmp_path / "pkg"
     (pkg / "sph" / "__pycache__").mkdir(parents=True)
-    (pkg / "sph" / "_solve.py").write_text("# a kernel module\n")
+    source = pkg / "sph" / "_solve.py"
+    source.write_text("# a kernel module\n")
     modules = ("sph/_solve.py",)
     assert not kernels_cached(modules, package=pkg)  # nothing compiled yet
     index = pkg / "sph" / "__pycache__" / "_solve.solve_groups-210.py311.nbi"
-    index.write_bytes(b"index")
+    _numba_index(index, source.read_bytes())
     assert kernels_cached(modules, package=pkg)
-    os.utime(pkg / "sph" / "_solve.py", (index.stat().st_mtime + 10,) * 2)  # the source edited since
+    os.utime(source, (index.stat().st_mtime + 10,) * 2)  # touched, not changed (a checkout): numba loads it
+    assert kernels_cached(modules, package=pkg)
+    source.write_text("# a kernel module, edited\n")  # edited since: numba recompiles
+    os.utime(source, (index.stat().st_mtime + 10,) * 2)
+    assert not kernels_cached(modules, package=pkg)
+    _numba_index(index, source.read_bytes(), version="0.0.1")  # written by another numba
+    assert not kernels_cached(modules, package=pkg)
+    index.write_bytes(b"not an index")
     assert not kernels_cached(modules, package=pkg)
 
 
@@ -41,7 +59,7 @@ def test_the_compile_notice_comes_before_and_the_measured_compile_time_after(mon
 
     monkeypatch.setattr(notices, "kernels_cached", lambda modules=(): False)
     out = io.StringIO()
-    with CompileNotice(stream=out) as notice:
+    with CompileNotice(stream=out, compile_ahead=False) as notice:
         # a function numba has never seen: it compiles now (about a second)
         fresh = numba.njit(lambda x: x * 2.0 + 0.318309886)
         assert fresh(1.0) > 1.0
@@ -59,6 +77,23 @@ def test_the_compile_notice_comes_before_and_the_measured_compile_time_after(mon
     with CompileNotice(enabled=False, stream=quiet):
         pass
     assert quiet.getvalue() == ""
+
+
+def test_a_gas_only_audit_does_not_wait_for_fof_or_ghost_kernels_it_never_compiles(monkeypatch):
+    # an in-memory audit of a snapshot without stars compiles neither FoF nor the ghost filter: their
+    # empty cache must not make every such run say that it compiles (it did, each time)
+    import snapcheck.cli.notices as notices
+    from snapcheck.kernel_families import families_for
+
+    never = {"clumps/_fof_core.py", "scale/ghosts.py"}
+    monkeypatch.setattr(notices, "kernels_cached", lambda modules=(): not never & set(modules))
+    out = io.StringIO()
+    with CompileNotice(stream=out, families=families_for(stars=False, chunked=False)):
+        pass
+    assert out.getvalue() == ""
+    with CompileNotice(stream=out, families=families_for(stars=True, chunked=False), compile_ahead=False):
+        pass
+    assert out.getvalue().startswith("snapcheck: compiling snapcheck's numerical kernels once (about 7 s)")
 
 
 def test_a_log_gets_one_line_per_stage_and_per_tenth_of_the_chunks(fixture_file):
@@ -214,11 +249,26 @@ def test_kernels_cached_looks_only_in_numba_cache_dir_when_it_is_set(tmp_path, m
     pkg = tmp_path / "pkg"
     (pkg / "sph" / "__pycache__").mkdir(parents=True)
     (pkg / "sph" / "_tree.py").write_text("# a kernel module\n")
-    (pkg / "sph" / "__pycache__" / "_tree.build-57.py311.nbi").write_bytes(b"index")
+    _numba_index(pkg / "sph" / "__pycache__" / "_tree.build-57.py311.nbi", b"# a kernel module\n")
     assert kernels_cached(("sph/_tree.py",), package=pkg)
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "empty"))  # numba then ignores __pycache__
     assert not kernels_cached(("sph/_tree.py",), package=pkg)
     nested = tmp_path / "empty" / "pkg" / "sph"
     nested.mkdir(parents=True)
-    (nested / "_tree.build-57.py311.nbi").write_bytes(b"index")
+    _numba_index(nested / "_tree.build-57.py311.nbi", b"# a kernel module\n")
     assert kernels_cached(("sph/_tree.py",), package=pkg)
+
+
+def test_the_demo_notice_counts_the_integrator_it_compiles_itself(monkeypatch):
+    # the demo's integrator compiles on first use after the audit's families are compiled ahead:
+    # its time belongs in the estimate (a fresh clone's demo: "about 13 s" said, 26 s taken)
+    import snapcheck.cli.notices as notices
+    from snapcheck.kernel_families import FAMILY_SECONDS, SYNTH_MODULES, SYNTH_SECONDS, families_for
+
+    monkeypatch.setattr(notices, "kernels_cached", lambda modules=(): False)
+    out = io.StringIO()
+    with CompileNotice(stream=out, families=families_for(stars=True, chunked=False), extra_modules=SYNTH_MODULES,
+                       processes=2, compile_ahead=False):
+        pass
+    serial = sum(FAMILY_SECONDS[f] for f in families_for(stars=True, chunked=False)) + SYNTH_SECONDS
+    assert f"(about {serial:.0f} s)" in out.getvalue()

@@ -43,11 +43,15 @@ except ImportError:  # pragma: no cover - Windows
     fcntl = None
     import msvcrt
 
-__all__ = ["Rows", "RowReader", "SLICE_ROWS", "check_files", "iter_slices", "FILES", "READS", "READERS",
+__all__ = ["Rows", "RowReader", "SLICE_ROWS", "SELECT_GAP_ROWS", "check_files", "iter_slices", "FILES", "READS", "READERS",
            "close_files", "limit_readers", "read_stats", "reset_read_stats"]
 
 SLICE_ROWS = 1 << 20
 """Rows per h5py read when a file is scanned or picked from (bounded temporary memory)."""
+
+SELECT_GAP_ROWS = 4096
+""":meth:`Rows.select` reads across a gap of fewer unselected rows than this (one h5py read instead
+of two; the gap's bytes are read and dropped), and skips longer gaps."""
 
 
 def iter_slices(n: int, step: int = SLICE_ROWS):
@@ -94,6 +98,36 @@ class Rows:
 
     def __add__(self, other: Rows) -> Rows:
         return Rows(self.segments + other.segments)
+
+    def select(self, mask, gap: int = SELECT_GAP_ROWS) -> Rows:
+        """The rows where ``mask`` (bool, one per row in read order) is true, in the same order.
+
+        Runs of selected rows closer than ``gap`` rows are read as one span (picked from), farther
+        ones apart, so a sparse selection reads about its own rows' bytes, not the span around them.
+
+        >>> rows = Rows.from_ranges([(0, 0, 10_000)]).select(np.arange(10_000) % 5000 < 3)
+        >>> len(rows), [(a, b) for _, a, b, _ in rows.segments]
+        (6, [(0, 3), (5000, 5003)])
+        """
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (len(self),):
+            raise ValueError(f"a mask of {mask.size} for {len(self)} rows")
+        segments, offset = [], 0
+        for f, a, b, picks in self.segments:
+            n = b - a if picks is None else picks.size
+            sub = mask[offset:offset + n]
+            offset += n
+            if not sub.any():
+                continue
+            if picks is None and sub.all():
+                segments.append((f, a, b, None))
+                continue
+            rows = (np.arange(a, b, dtype=np.int64) if picks is None else picks)[sub]
+            cuts = np.flatnonzero(np.diff(rows) > gap) + 1
+            for run in np.split(rows, cuts):
+                r0, r1 = int(run[0]), int(run[-1]) + 1
+                segments.append((f, r0, r1, None if run.size == r1 - r0 else run))
+        return Rows(tuple(segments))
 
     def __len__(self) -> int:
         return int(sum(b - a if p is None else p.size for _, a, b, p in self.segments))

@@ -22,6 +22,7 @@ boundary reports), never per-particle arrays of the whole snapshot. Dask is impo
 from __future__ import annotations
 
 import contextlib
+import copy
 import logging
 import math
 import os
@@ -55,6 +56,15 @@ __all__ = ["SerialEngine", "DaskEngine", "SERIAL", "as_engine", "check_worker_li
 
 CHUNKS_PER_WORKER = 2
 """A Dask audit plans at least this many chunks per worker (balanced load, few ghost layers)."""
+
+LOCAL_WORKER_MEMORY = {"distributed.worker.memory.target": False, "distributed.worker.memory.spill": False,
+                       "distributed.worker.memory.pause": False, "distributed.worker.memory.terminate": 0.95}
+"""Dask memory settings of the LocalCluster workers :func:`make_client` starts: the nanny restarts
+a worker above 95 % of its limit, nothing else (see the comment there)."""
+
+RESUBMITS = 2
+"""How many times :meth:`DaskEngine.map` submits again the items whose tasks Dask forgot (their
+scattered function lost with the workers that held it)."""
 
 _WARMING: dict = {}  # id(client) -> the warm-up futures (kept so that the scheduler runs them)
 
@@ -224,29 +234,50 @@ class DaskEngine:
         return {"driver": fn(*args), "workers": [workers[k] for k in sorted(workers)]}
 
     def map(self, fn, items, *, progress=None, desc: str = "chunks", retries: int = 0, while_waiting=None) -> list:
-        """One task per item; ``while_waiting()`` runs on the driver once every task is submitted."""
+        """One task per item; ``while_waiting()`` runs on the driver once every task is submitted.
+
+        The function (with the plan, megabytes for a large cell table) is scattered to every worker
+        once. Scattered data cannot be recomputed: when every worker holding it has been restarted
+        (Dask restarts a worker at 95 % of its memory limit), the scheduler forgets the tasks that
+        need it and their futures are cancelled. The items not finished then are submitted again
+        with the function scattered anew, up to :data:`RESUBMITS` times.
+        """
         from distributed import as_completed
+        from distributed.client import FutureCancelledError
 
         items = list(items)
         client = self.client
+        out = [None] * len(items)
+        pending = list(range(len(items)))
         with _Bar(len(items), desc, progress) as bar:
             token = uuid.uuid4().hex[:12]
-            keys = [f"snapcheck-chunk-{token}-{i}" for i in range(len(items))]
-            # the function (with the plan, megabytes for a large cell table) goes to each worker once
-            fn_ref = client.scatter(fn, broadcast=True, hash=False) if len(items) > 1 else fn
-            futures = client.map(_apply, [fn_ref] * len(items), items, key=keys, pure=False, retries=retries)
-            if while_waiting is not None:
-                try:
-                    while_waiting()
-                except BaseException:
-                    client.cancel(futures)
-                    raise
-            index = {f.key: i for i, f in enumerate(futures)}
-            out = [None] * len(items)
-            for fut in as_completed(futures):
-                out[index[fut.key]] = fut.result()
-                fut.release()
-                bar.update()
+            for attempt in range(RESUBMITS + 1):
+                keys = [f"snapcheck-chunk-{token}-{attempt}-{i}" for i in pending]
+                fn_ref = client.scatter(fn, broadcast=True, hash=False) if len(items) > 1 else fn
+                futures = client.map(_apply, [fn_ref] * len(pending), [items[i] for i in pending], key=keys,
+                                     pure=False, retries=retries)
+                if attempt == 0 and while_waiting is not None:
+                    try:
+                        while_waiting()
+                    except BaseException:
+                        client.cancel(futures)
+                        raise
+                index = {f.key: i for f, i in zip(futures, pending, strict=True)}
+                lost = []
+                for fut in as_completed(futures):
+                    try:
+                        out[index[fut.key]] = fut.result()
+                    except FutureCancelledError:
+                        if attempt == RESUBMITS:
+                            raise
+                        lost.append(index[fut.key])
+                        continue
+                    fut.release()
+                    bar.update()
+                del fn_ref, futures
+                if not lost:
+                    return out
+                pending = sorted(lost)
             return out
 
     def close(self) -> None:
@@ -401,7 +432,8 @@ def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet:
         ``"local:4"``: LocalCluster with 4 worker processes, ``memory_limit`` each;
         ``"tcp://host:8786"``: connect to a running scheduler (e.g. one started by dask-jobqueue).
     memory_limit : str or int
-        Per worker (Dask pauses a worker at 80 % and restarts it at 95 %); at least
+        Per worker (a local worker is restarted above 95 % of it, and neither spills nor pauses:
+        :data:`LOCAL_WORKER_MEMORY`); at least
         :func:`smallest_worker_limit` (550MB).
     threads_per_worker : int
     quiet : bool
@@ -445,10 +477,18 @@ def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet:
             # afresh, +20 % CPU for a chunk's density solve (measured, 1e6 snapshot, 4 chunks)
             env = {k: v for k, v in dict(dask.config.get("distributed.nanny.pre-spawn-environ", {})).items()
                    if k != "MALLOC_TRIM_THRESHOLD_"}
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": env}):
+            # no spilling and no pause: the chunks are sized to the limit already, and the only data a
+            # worker holds is the scattered plan: spilling it at 60-70 % of the limit frees little
+            # (the heap stays), unspilling it for the next task makes a second copy, and a pause at
+            # 80 % (below the 85 % the chunks are planned to) can hold a worker idle for good; at 1e8
+            # gas (a 107 MB plan) workers kept being killed at 95 %. The whole configuration goes to
+            # each nanny, which gives it to every worker process it starts: a worker it restarts
+            # would otherwise get the configuration of that moment, Dask's defaults.
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": env, **LOCAL_WORKER_MEMORY}):
+                config = copy.deepcopy(dask.config.config)
                 cluster = LocalCluster(n_workers=value, threads_per_worker=threads_per_worker, processes=True,
                                        memory_limit=memory_limit, dashboard_address=":0",
-                                       silence_logs=logging.CRITICAL)
+                                       silence_logs=logging.CRITICAL, config=config)
             client = QuietClient(cluster)
             client._snapcheck_cluster = cluster
         else:

@@ -130,17 +130,23 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     tc = plan.table.types[ptype]
     own = owned if owned is not None else _read_cells(plan, ptype, keys, cells)
     ghosts = ghost_cells(plan.table, cells, ptype, width, plan.box)
-    gh = _read_cells(plan, ptype, keys, ghosts) if ghosts.size else None
-    if gh is not None and "coordinates" in gh:
-        # keep only the ghosts within the width of the owned particles' bounding box
-        x = gh["coordinates"]
+    gh = None
+    if ghosts.size and "coordinates" in keys:
+        # the ghost cells' positions first; the other columns only for the ghosts kept: those within
+        # the width of the owned particles' bounding box (or of an owned cell that reaches them)
+        x = _read_cells(plan, ptype, ["coordinates"], ghosts)["coordinates"]
         w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
         if np.ndim(width) == 0:
             lo, hi = owned_box(plan.table, cells, ptype)
             keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
-        else:  # per-cell widths: each ghost within the width of an owned cell that reaches it
+        else:
             keep = near_owned_cells(plan.table, ptype, cells, w, tc.cells_of_rows(ghosts), x, plan.box)
-        gh = {k: v[keep] for k, v in gh.items()}
+        rest = [k for k in keys if k != "coordinates"]
+        gh = read_arrays(plan.snapshot, ptype, rest, tc.rows(ghosts).select(keep)) if rest else {}
+        gh["coordinates"] = x[keep]
+        del x
+    elif ghosts.size:
+        gh = _read_cells(plan, ptype, keys, ghosts)
     n_owned = int(own[keys[0]].shape[0])
     cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None else own[k]) for k in keys}
     return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(np.max(width, initial=0.0)),

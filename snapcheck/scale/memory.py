@@ -25,7 +25,9 @@ from __future__ import annotations
 
 import tracemalloc
 
-__all__ = ["process_memory", "reset_peak_memory", "measure_peak", "resident_bytes", "start_peak_record",
+import numpy as np
+
+__all__ = ["process_memory", "reset_peak_memory", "measure_peak", "resident_bytes", "array_bytes", "start_peak_record",
            "stage_peak", "recorded_peak", "io_counters", "BYTES_PER_PARTICLE_BOUND", "WORKER_BASELINE_BYTES", "DASK_MEMORY_FRACTION",
            "LIMIT_TOLERANCE"]
 
@@ -127,6 +129,27 @@ def measure_peak(work, *args, **kwargs):
         if after is not None:
             rss_peak = max(0, after[1] - before[0])
     return result, max(int(traced), int(rss_peak))
+
+
+def array_bytes(obj, _depth: int = 0) -> int:
+    """Bytes of the NumPy arrays held by ``obj``: its own, its attributes', its containers' (4 levels deep).
+
+    What a plan's cell table adds to every process that runs chunks (the plan travels with each
+    chunk's function), which a memory limit must leave room for.
+
+    >>> array_bytes({"a": np.zeros(10), "b": [np.zeros(5, np.int32)]})
+    100
+    """
+    if isinstance(obj, np.ndarray):
+        return int(obj.nbytes)
+    if _depth >= 4 or obj is None or isinstance(obj, (str, bytes, int, float, bool)):
+        return 0
+    if isinstance(obj, dict):
+        return sum(array_bytes(v, _depth + 1) for v in obj.values())
+    if isinstance(obj, (list, tuple)):
+        return sum(array_bytes(v, _depth + 1) for v in obj)
+    state = getattr(obj, "__dict__", None)
+    return sum(array_bytes(v, _depth + 1) for v in state.values()) if isinstance(state, dict) else 0
 
 
 def resident_bytes() -> int:

@@ -24,7 +24,7 @@ from ..io import open as open_snapshot
 from ..io.rows import check_files
 from ..units import format_bytes, parse_memory
 from .cells import CellTable, cell_table, ghost_cells, near_cell_pairs
-from .memory import BYTES_PER_PARTICLE_BOUND
+from .memory import BYTES_PER_PARTICLE_BOUND, array_bytes
 from .refine import MAX_LEVELS, Refinement, cell_estimates
 
 __all__ = ["Chunk", "ChunkPlan", "plan_chunks", "plan_record", "region_chunks", "best_cut", "chunk_estimate",
@@ -63,6 +63,9 @@ class ChunkPlan:
         FoF ghost width [pc] for ``fof_type``.
     measured : bool
         Whether ``bytes_per_particle`` was measured (False: the bound, or given).
+    table_bytes : int
+        Memory [bytes] every process running chunks holds for the plan (:data:`PLAN_COPIES` times
+        the cell table's arrays as planned); the chunk budget leaves room for it.
     """
 
     snapshot: object
@@ -76,6 +79,7 @@ class ChunkPlan:
     density_type: str | None
     fof_type: str | None
     measured: bool = False
+    table_bytes: int = 0
 
     def __len__(self) -> int:
         return len(self.chunks)
@@ -246,21 +250,22 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         check_files(snap.metadata)
     limit = parse_memory(memory_limit)
     budget = limit - int(baseline)
-    if budget < 0.1 * limit:
-        raise InvalidParameterError("memory_limit", memory_limit,
-                                    f"leaves {budget / 1e6:.0f} MB for a chunk after the process's own "
-                                    f"{baseline / 1e6:.0f} MB; the smallest limit that works is "
-                                    f"{format_bytes(smallest_limit(baseline))}")
+    _check_room(memory_limit, limit, budget, baseline)  # before the cell table is made (a binning pass)
     types = {name for name, info in snap.metadata.particle_types.items() if info.count and "coordinates" in info.fields}
     if density_type not in types:
         density_type = None
     if fof_type not in types:
         fof_type = None
     table = table if table is not None else cell_table(snap, cells_per_side=cells_per_side, scratch=scratch)
+    # the cell table travels with every chunk's function: each process running chunks holds it
+    # beside its baseline (PLAN_COPIES x its arrays)
+    held = PLAN_COPIES * array_bytes(table)
+    budget -= held
+    _check_room(memory_limit, limit, budget, baseline, held)
     plan = ChunkPlan(snapshot=snap, table=table, chunks=[], bytes_per_particle=BYTES_PER_PARTICLE_BOUND,
                      memory_limit=limit, chunk_budget=int(budget), ghost_margin=float(ghost_margin),
                      linking_length=None if linking_length is None else float(linking_length),
-                     density_type=density_type, fof_type=fof_type)
+                     density_type=density_type, fof_type=fof_type, table_bytes=int(held))
     if bytes_per_particle is None and grid is None and density_type and measure is not None:
         chunks = _bisect(plan, budget, int(min_chunks), max_chunks=max(1, int(min_chunks)))
         if chunks is not None and all(c.counts for c in chunks):
@@ -291,12 +296,19 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     need = float(estimates.max(initial=0)) * plan.bytes_per_particle
     if need > budget:
         raise InvalidParameterError("memory_limit", memory_limit,
-                                    _too_small(refinement.smallest_budget(need), baseline, plan.table))
+                                    _too_small(refinement.smallest_budget(need), baseline + held, plan.table))
     plan.chunks = _bisect(plan, budget, int(min_chunks))
     if not heavy.any() and read_ratio(plan.chunks) >= read_ratio(unsplit[1]):
         plan.table, plan.chunks = unsplit
     return plan
 
+
+PLAN_COPIES = 2.0
+"""Resident memory a process running chunks holds for the plan, in units of its cell table's arrays
+(:attr:`ChunkPlan.table_bytes` is this times them). Measured on a Dask worker with the 1e8-gas
+benchmark snapshot's plan (102 MB of table arrays, 107 MB pickled): +169 MB when the plan was
+scattered to it (the received frames and the unpickled arrays), +38 MB more once its cells'
+nominal boxes were computed; 207 MB in all, 2.0x."""
 
 READ_RATIO_TARGET = 1.3
 """A plan of whole top-level cells whose chunks read more than this times the particles they own
@@ -319,6 +331,17 @@ LIMIT_HEADROOM = 1.05
 memory and a measured bytes per particle vary by a few per cent between runs)."""
 
 
+def _check_room(memory_limit, limit: int, budget: float, baseline: float, held: float = 0.0) -> None:
+    """Refuse a limit that leaves a chunk less than 10 % of it beside the process and the plan's table."""
+    if budget >= 0.1 * limit:
+        return
+    table = f" and the plan's cell table ({held / 1e6:.0f} MB)" if held else ""
+    raise InvalidParameterError("memory_limit", memory_limit,
+                                f"leaves {budget / 1e6:.0f} MB for a chunk after the process's own "
+                                f"{baseline / 1e6:.0f} MB{table}; the smallest limit that works is "
+                                f"{format_bytes(smallest_limit(baseline + held))}")
+
+
 def smallest_limit(baseline: float, chunk_bytes: float = 0.0) -> int:
     """The smallest memory limit [bytes] that leaves ``chunk_bytes`` for a chunk beside ``baseline``.
 
@@ -335,7 +358,8 @@ def smallest_limit(baseline: float, chunk_bytes: float = 0.0) -> int:
 
 def _too_small(need: float, baseline: float, table) -> str:
     return (f"too small for this snapshot: its densest cell needs {format_bytes(need)} for a chunk, even split "
-            f"up to {2 ** MAX_LEVELS}-fold per axis, beside the process's own {format_bytes(baseline)}; the smallest "
+            f"up to {2 ** MAX_LEVELS}-fold per axis, beside the process's own {format_bytes(baseline)} (with the cell "
+            "table); the smallest "
             f"limit that works is {format_bytes(smallest_limit(baseline, need))}")
 
 

@@ -107,3 +107,44 @@ def test_killed_worker_chunk_is_rerun(client, swift_plan, tmp_path):
     a = canonical_partition(*got.membership(results))
     b = canonical_partition(*want.membership(serial))
     assert np.array_equal(a[1], b[1])
+
+
+def _square_slowly(offset, x):
+    import time
+
+    time.sleep(0.5)
+    return offset + x * x
+
+
+def test_chunks_whose_scattered_function_was_lost_are_submitted_again(client):
+    # a restart of every worker loses the scattered function (with the plan) and Dask forgets the
+    # tasks that need it: the engine scatters it again and submits the unfinished items once more
+    from functools import partial
+
+    import cloudpickle
+
+    from snapcheck.scale.engines import DaskEngine
+
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    engine = DaskEngine(client)
+    restarts = []
+
+    def restart_every_worker():
+        client.restart(wait_for_workers=True)
+        restarts.append(True)
+
+    out = engine.map(partial(_square_slowly, 100), list(range(8)), while_waiting=restart_every_worker)
+    assert restarts == [True]
+    assert out == [100 + i * i for i in range(8)]
+
+
+def test_local_workers_neither_spill_nor_pause(client):
+    # the scattered plan is a worker's only data: spilling and reloading it made a second copy and
+    # workers cycled through the nanny's kill at 95 % at 1e8 gas (the chunks are sized to the limit)
+    import dask
+
+    def settings():
+        return {k: dask.config.get(f"distributed.worker.memory.{k}") for k in ("target", "spill", "pause", "terminate")}
+
+    for got in client.run(settings).values():
+        assert got == {"target": False, "spill": False, "pause": False, "terminate": 0.95}

@@ -156,6 +156,7 @@ class CellTable:
     level: np.ndarray | None = None  # refinement level of each cell (None: all 0)
     top: np.ndarray | None = None  # top-level cell of each cell (None: itself)
     _nominal: tuple | None = field(default=None, init=False, repr=False, compare=False)
+    _occupied: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     @property
     def ncells(self) -> int:
@@ -173,7 +174,30 @@ class CellTable:
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
         state["_nominal"] = None  # recomputed where needed
+        state["_occupied"] = {}
         return state
+
+    def occupied(self, ptype: str, box=None) -> tuple:
+        """(cells holding ``ptype`` particles, k-d tree of their nominal centres, largest reach [pc]), made once.
+
+        The reach of a cell is half its nominal side plus how far its particles lie outside it: a
+        cell's particles are within that distance of its centre along every axis. A chunk's ghost
+        candidates are then a ball query (Chebyshev) around its owned box instead of a scan of every
+        cell, for each of the thousands of boxes a plan weighs (:func:`ghost_cells`). ``box``: the
+        periodic box [pc] the tree wraps in (None: open).
+        """
+        key = (ptype, None if box is None else tuple(float(v) for v in np.broadcast_to(box, 3)))
+        hit = self._occupied.get(key)
+        if hit is None:
+            tc = self.types[ptype]
+            cells = np.flatnonzero(tc.counts > 0)
+            centre, side = self.nominal()
+            c, h = centre[cells], 0.5 * side[cells]
+            drift = np.max(np.maximum(np.maximum(c - h - tc.lo[cells], tc.hi[cells] - c - h), 0.0), axis=1)
+            reach = h.max(axis=1) + np.where(np.isfinite(drift), drift, 0.0)
+            tree = cKDTree(c if box is None else wrap_into_box(c, box), boxsize=box) if cells.size else None
+            hit = self._occupied[key] = (cells, tree, float(reach.max(initial=0.0)))
+        return hit
 
     def top_of(self, cells) -> np.ndarray:
         """The top-level cell of each of ``cells``."""
@@ -257,12 +281,29 @@ def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width, box=None
     if own.size == 0 or not (w.max(initial=0.0) > 0):
         return np.zeros(0, np.int64)
     lo_o, hi_o = tc.lo[own].min(axis=0), tc.hi[own].max(axis=0)
-    cand = np.flatnonzero(tc.counts > 0)
+    cand = _candidates(table, ptype, lo_o, hi_o, float(w.max()), box)
     cand = cand[box_distance(tc.lo[cand], tc.hi[cand], lo_o, hi_o, box) < w.max()]
     cand = np.setdiff1d(cand, cells)
     if uniform or cand.size == 0:
         return cand
     return cand[cells_within(tc.lo, tc.hi, cand, own, w, box, table)]
+
+
+def _candidates(table: CellTable, ptype: str, lo, hi, width: float, box) -> np.ndarray:
+    """Sorted cells holding ``ptype`` particles that may come within ``width`` of the box [lo, hi]: a superset.
+
+    A k-d tree query around the box's centre (:meth:`CellTable.occupied`); every cell whose particles
+    could be that close is among them (the exact test on the particle boxes follows in the caller).
+    """
+    cells, tree, reach = table.occupied(ptype, box)
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    radius = float(half.max()) + reach + width
+    if tree is None or not np.isfinite(radius) or (box is not None and radius >= 0.5 * float(np.min(box))):
+        return cells  # the query would cover the box anyway
+    if box is not None:
+        centre = wrap_into_box(centre[None, :], box)[0]
+    found = tree.query_ball_point(centre, radius * (1.0 + 1e-12), p=np.inf, return_sorted=True)
+    return cells[np.asarray(found, dtype=np.int64)]
 
 
 def cells_within(lo, hi, cand, own, widths, box, table: CellTable) -> np.ndarray:

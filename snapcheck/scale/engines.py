@@ -46,6 +46,7 @@ from .memory import (
     WORKER_BASELINE_BYTES,
     io_counters,
     recorded_peak,
+    release_freed_memory,
     resident_bytes,
     start_peak_record,
 )
@@ -175,7 +176,10 @@ SERIAL = SerialEngine()
 
 
 def _apply(fn, chunk):
-    return fn(chunk)
+    try:
+        return fn(chunk)
+    finally:
+        release_freed_memory()  # the next chunk starts from what the worker holds, not from this one's heap
 
 
 class DaskEngine:

@@ -16,7 +16,7 @@ import numpy as np
 
 from .density import solve_chunk
 from .engines import warm_up
-from .memory import measure_peak
+from .memory import measure_peak, release_freed_memory
 from .plan import Chunk, ChunkPlan
 
 __all__ = ["sample_solve", "measure_bytes_per_particle", "measurer"]
@@ -77,6 +77,14 @@ def _chunk_of(plan, cells) -> Chunk:
                  counts={name: int(tcs.counts[cells].sum()) for name, tcs in plan.table.types.items()})
 
 
+def _measure_and_release(plan: ChunkPlan, work) -> float:
+    """:func:`measure_bytes_per_particle` as a one-thread Dask task, its freed heap given back after it."""
+    try:
+        return measure_bytes_per_particle(plan, work, parallel=False)
+    finally:
+        release_freed_memory()
+
+
 def measurer(engine, while_measuring=None):
     """``measure(plan) -> bytes per particle`` for :func:`snapcheck.scale.plan_chunks` on ``engine``.
 
@@ -87,7 +95,7 @@ def measurer(engine, while_measuring=None):
     def measure(plan: ChunkPlan) -> float:
         if not engine.distributed:
             return measure_bytes_per_particle(plan, sample_solve)
-        future = engine.submit(measure_bytes_per_particle, plan, partial(sample_solve, workers=1), parallel=False)
+        future = engine.submit(_measure_and_release, plan, partial(sample_solve, workers=1))
         if while_measuring is not None:
             try:
                 while_measuring(plan)

@@ -23,11 +23,13 @@ Examples
 
 from __future__ import annotations
 
+import functools
 import tracemalloc
 
 import numpy as np
 
-__all__ = ["process_memory", "reset_peak_memory", "measure_peak", "resident_bytes", "array_bytes", "start_peak_record",
+__all__ = ["process_memory", "reset_peak_memory", "measure_peak", "resident_bytes", "array_bytes", "release_freed_memory",
+           "start_peak_record",
            "stage_peak", "recorded_peak", "io_counters", "BYTES_PER_PARTICLE_BOUND", "WORKER_BASELINE_BYTES", "DASK_MEMORY_FRACTION",
            "LIMIT_TOLERANCE"]
 
@@ -131,25 +133,61 @@ def measure_peak(work, *args, **kwargs):
     return result, max(int(traced), int(rss_peak))
 
 
-def array_bytes(obj, _depth: int = 0) -> int:
-    """Bytes of the NumPy arrays held by ``obj``: its own, its attributes', its containers' (4 levels deep).
+def array_bytes(obj, _seen: set | None = None) -> int:
+    """Bytes of the NumPy arrays held by ``obj``: its own, its attributes', its containers', at any depth.
 
     What a plan's cell table adds to every process that runs chunks (the plan travels with each
-    chunk's function), which a memory limit must leave room for.
+    chunk's function), which a memory limit must leave room for; each array is counted once. A
+    table with sub-cells holds its split cells' row codes four containers deep
+    (``types[name].split[cell][2]``): a depth limit of 4 missed them (about 100 MB at 1e8 gas).
 
-    >>> array_bytes({"a": np.zeros(10), "b": [np.zeros(5, np.int32)]})
-    100
+    >>> array_bytes({"a": np.zeros(10), "b": [np.zeros(5, np.int32), {"c": (np.zeros(2, np.uint16),)}]})
+    104
     """
+    seen = set() if _seen is None else _seen
+    if obj is None or isinstance(obj, (str, bytes, int, float, bool)) or id(obj) in seen:
+        return 0
+    seen.add(id(obj))
     if isinstance(obj, np.ndarray):
         return int(obj.nbytes)
-    if _depth >= 4 or obj is None or isinstance(obj, (str, bytes, int, float, bool)):
-        return 0
     if isinstance(obj, dict):
-        return sum(array_bytes(v, _depth + 1) for v in obj.values())
+        return sum(array_bytes(v, seen) for v in obj.values())
     if isinstance(obj, (list, tuple)):
-        return sum(array_bytes(v, _depth + 1) for v in obj)
-    state = getattr(obj, "__dict__", None)
-    return sum(array_bytes(v, _depth + 1) for v in state.values()) if isinstance(state, dict) else 0
+        return sum(array_bytes(v, seen) for v in obj)
+    try:
+        state = obj.__getstate__() if hasattr(obj, "__getstate__") else None
+    except TypeError:  # an object that does not pickle (a lock, an open file)
+        state = None
+    if not isinstance(state, dict):  # Python < 3.11 has no default __getstate__; slots give a tuple
+        state = getattr(obj, "__dict__", None)
+    # what the object pickles as (the state a worker receives; caches it drops are not counted)
+    return sum(array_bytes(v, seen) for v in state.values()) if isinstance(state, dict) else 0
+
+
+def release_freed_memory() -> None:
+    """Give the memory freed by the last task back to the system (glibc ``malloc_trim``; elsewhere nothing).
+
+    Arrays below glibc's dynamic mmap threshold (up to 32 MB) live in the heap, and the pages a
+    finished chunk freed there stay resident until trimmed: a Dask worker that had measured the
+    bytes per particle (the plan arrives inside that task) kept 136 MB more than its neighbour at
+    1e8 gas, and then started its first chunk at 844 MB of a 1 GB limit.
+    """
+    libc = _libc()
+    if libc is not None:
+        libc.malloc_trim(0)
+
+
+@functools.lru_cache(maxsize=1)
+def _libc():
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.malloc_trim.argtypes = [ctypes.c_size_t]
+        return libc
+    except (OSError, AttributeError):  # not glibc (macOS, musl without malloc_trim)
+        return None
 
 
 def resident_bytes() -> int:

@@ -160,6 +160,8 @@ def _layer_of(neighbours, cells, ncells: int) -> np.ndarray:
     if n.sum() == 0:
         return np.zeros(0, np.int64)
     at = np.repeat(starts - np.concatenate([[0], np.cumsum(n)[:-1]]), n) + np.arange(int(n.sum()))
+    if at.size < ncells // 16:  # a small chunk: sort its few neighbours rather than mark a table-sized mask
+        return np.setdiff1d(np.unique(indices[at]), cells, assume_unique=True).astype(np.int64, copy=False)
     mark = np.zeros(ncells, bool)
     mark[indices[at]] = True
     mark[cells] = False
@@ -476,10 +478,11 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | N
 
     neighbours = density_neighbours(plan)
 
-    def make(lo, hi):
+    def make(lo, hi, among):
+        """The cells of ``among`` (sorted indices, a box's parent's cells) inside [lo, hi), their estimate and cost."""
         lo, hi = np.asarray(lo), np.asarray(hi)
-        inside = np.all((ijk >= lo) & (ijk < hi), axis=1)
-        cells = np.flatnonzero(inside)
+        sub = ijk[among]
+        cells = among[np.all((sub >= lo) & (sub < hi), axis=1)]
         est = chunk_estimate(plan, cells, neighbours)
         cost = (sum(est.values()) + sum(int(tc.counts[cells].sum()) for n, tc in table.types.items()
                                         if n not in est)) * plan.bytes_per_particle
@@ -488,7 +491,7 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | N
     heap = []
     counter = 0
     lo0, hi0 = np.zeros(3, np.int64), table.dims.copy()
-    cells, est, cost = make(lo0, hi0)
+    cells, est, cost = make(lo0, hi0, np.arange(table.ncells))
     heapq.heappush(heap, (-cost, counter, tuple(lo0), tuple(hi0), cells, est))
     done = []
     while heap:
@@ -508,7 +511,7 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | N
         right_lo = lo_a.copy()
         right_lo[axis] = mid
         for a, b in ((lo_a, left_hi), (right_lo, hi_a)):
-            c, e, k = make(a, b)
+            c, e, k = make(a, b, cells)  # a half's cells are among its parent's: no scan of the whole table
             if c.size == 0:  # a grid with sub-cells has boxes without cells
                 continue
             counter += 1

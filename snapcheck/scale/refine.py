@@ -90,37 +90,51 @@ def _grid_of(prefix: np.ndarray, level: int) -> np.ndarray:
     return q
 
 
-def ghost_counts(table: CellTable, ptype: str, widths, box=None) -> np.ndarray:
+def ghost_counts(table: CellTable, ptype: str, widths, box=None, targets=None) -> np.ndarray:
     """Per cell: the ``ptype`` particles of the other cells whose box comes within ``widths[c]`` of cell c's.
 
     What :func:`snapcheck.scale.cells.ghost_cells` selects for a chunk of one cell, counted.
+    ``targets`` (sorted cell indices): count for these cells only (the result is aligned with
+    them); the pair search then runs from these cells alone, not from the whole table.
     """
     tc = table.types[ptype]
     widths = np.broadcast_to(np.asarray(widths, dtype=np.float64), tc.counts.shape)
-    out = np.zeros(tc.counts.size, np.int64)
     has = np.flatnonzero(tc.counts > 0)
-    if has.size < 2:
+    if targets is None:
+        out = np.zeros(tc.counts.size, np.int64)
+        if has.size < 2:
+            return out
+        i, j = near_cell_pairs(table, tc.lo, tc.hi, has, widths[has], has, box)
+        pair = i != j
+        np.add.at(out, has[j[pair]], tc.counts[has[i[pair]]])
         return out
-    i, j = near_cell_pairs(table, tc.lo, tc.hi, has, widths[has], has, box)
-    pair = i != j
-    np.add.at(out, has[j[pair]], tc.counts[has[i[pair]]])
+    targets = np.asarray(targets, dtype=np.int64)
+    out = np.zeros(targets.size, np.int64)
+    a = np.flatnonzero(tc.counts[targets] > 0)  # a cell without particles of the type has no box to be near
+    if a.size == 0 or has.size < 2:
+        return out
+    i, j = near_cell_pairs(table, tc.lo, tc.hi, targets[a], widths[targets[a]], has, box)
+    pair = has[i] != targets[a[j]]
+    np.add.at(out, a[j[pair]], tc.counts[has[i[pair]]])
     return out
 
 
-def cell_estimates(plan, table: CellTable | None = None) -> np.ndarray:
+def cell_estimates(plan, table: CellTable | None = None, cells=None) -> np.ndarray:
     """Per cell: the particles a chunk of that cell alone reads (owned, every type, plus its ghost layers).
 
     The density type's layer is ``plan.ghost_margin`` x the cell's largest stored support, the
     FoF type's the linking length, as :func:`snapcheck.scale.plan.chunk_estimate` counts a chunk.
+    ``cells`` (sorted indices): the estimates of these cells only, aligned with them.
     """
     table = plan.table if table is None else table
-    total = np.zeros(table.ncells, np.int64)
+    cells = None if cells is None else np.asarray(cells, dtype=np.int64)
+    total = np.zeros(table.ncells if cells is None else cells.size, np.int64)
     for name, tc in table.types.items():
-        total += tc.counts
+        total += tc.counts if cells is None else tc.counts[cells]
         if name == plan.density_type and tc.hmax is not None:
-            total += ghost_counts(table, name, plan.ghost_margin * tc.hmax, plan.box)
+            total += ghost_counts(table, name, plan.ghost_margin * tc.hmax, plan.box, cells)
         elif name == plan.fof_type and plan.linking_length:
-            total += ghost_counts(table, name, plan.linking_length, plan.box)
+            total += ghost_counts(table, name, plan.linking_length, plan.box, cells)
     return total
 
 
@@ -381,7 +395,7 @@ class Refinement:
         n0 = table.ncells
         for level in range(MAX_LEVELS):
             temp = _with_leaves(table, cells, leaves, fines)
-            est_l = cell_estimates(plan, temp)[n0:]
+            est_l = cell_estimates(plan, temp, np.arange(n0, temp.ncells))  # the leaves' only
             count_l = sum(tc.counts[n0:] for tc in temp.types.values())
             side = top_side / 2.0 ** leaves.level
             layer = _mean_layer(plan, leaves, fines)

@@ -16,9 +16,10 @@ from snapcheck_testing.scale import LINK_KPC, LINK_PC, TIGHT, by_id, canonical_p
 
 import snapcheck
 from snapcheck.errors import InvalidParameterError
+from snapcheck.geometry import box_distance
 from snapcheck.scale import chunked_density, chunked_fof, plan_chunks
-from snapcheck.scale.cells import read_arrays
-from snapcheck.scale.refine import MAX_LEVELS, cell_estimates
+from snapcheck.scale.cells import cells_within, ghost_cells, read_arrays
+from snapcheck.scale.refine import MAX_LEVELS, cell_estimates, ghost_counts
 from snapcheck.units import parse_memory
 
 BPP = 300.0  # bytes per particle of the plans below (given, not measured: the same plan on any machine)
@@ -187,3 +188,51 @@ def test_audit_on_sub_cells_gives_the_in_memory_numbers(zone_path, zone_in_memor
     assert e["split_cells"] >= 5 and e["sub_cells"] > 100 and e["chunks"] >= 8
     assert e["star_stage"] == ("gathered" if limit == "2MB" else "chunked")
     _same_numbers(s, zone_in_memory)
+
+
+@pytest.mark.parametrize("which", ["split_plan", "binned_plan"])
+def test_the_estimates_of_some_cells_equal_those_of_the_whole_table(which, request):
+    """The refinement counts the ghosts of its new sub-cells only: the same numbers as over the whole table."""
+    plan = request.getfixturevalue(which)
+    table = plan.table
+    rng = np.random.default_rng(29)
+    cells = np.union1d(np.sort(rng.choice(table.ncells, 150, replace=False)), np.flatnonzero(table.level > 0)[::3])
+    full = cell_estimates(plan)
+    assert np.array_equal(cell_estimates(plan, cells=cells), full[cells])
+    gas = table.types["gas"]
+    widths = plan.ghost_margin * gas.hmax
+    assert np.array_equal(ghost_counts(table, "gas", widths, plan.box, cells),
+                          ghost_counts(table, "gas", widths, plan.box)[cells])
+    assert ghost_counts(table, "gas", widths, plan.box, cells).sum() > 0
+
+
+def _ghost_cells_by_scan(table, cells, ptype, width, box):
+    """:func:`ghost_cells` as it was written first: a scan of every occupied cell."""
+    tc = table.types[ptype]
+    w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
+    has = tc.counts[cells] > 0
+    own, w = cells[has], w[has]
+    lo, hi = tc.lo[own].min(axis=0), tc.hi[own].max(axis=0)
+    cand = np.flatnonzero(tc.counts > 0)
+    cand = np.setdiff1d(cand[box_distance(tc.lo[cand], tc.hi[cand], lo, hi, box) < w.max()], cells)
+    if np.ndim(width) == 0 or cand.size == 0:
+        return cand
+    return cand[cells_within(tc.lo, tc.hi, cand, own, w, box, table)]
+
+
+def test_ghost_cells_from_the_cell_tree_equal_a_scan_of_every_cell(split_plan):
+    """The ghost candidates come from a k-d tree of the occupied cells: the same cells as scanning them all."""
+    table, rng = split_plan.table, np.random.default_rng(7)
+    found = 0
+    for trial in range(120):
+        k = int(rng.integers(1, 60))
+        start = int(rng.integers(0, table.ncells - k))
+        cells = np.arange(start, start + k) if trial % 2 else np.sort(rng.choice(table.ncells, k, replace=False))
+        if not (table.types["gas"].counts[cells] > 0).any() or not (table.types["stars"].counts[cells] > 0).any():
+            continue
+        for ptype, width in (("stars", float(rng.uniform(1, 400))), ("gas", rng.uniform(1, 300, k))):
+            for box in (split_plan.box, None):
+                got = ghost_cells(table, cells, ptype, width, box)
+                assert np.array_equal(got, _ghost_cells_by_scan(table, cells, ptype, width, box))
+                found += got.size
+    assert found > 1000

@@ -262,7 +262,7 @@ def owned_box(table: CellTable, cells: np.ndarray, ptype: str):
     return tc.lo[cells].min(axis=0), tc.hi[cells].max(axis=0)
 
 
-def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width, box=None) -> np.ndarray:
+def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width, box=None, indexed: bool = False) -> np.ndarray:
     """Cells (not in ``cells``) holding ``ptype`` particles that may lie within ``width`` of an owned one.
 
     ``width`` is one length [pc] for every owned cell, or one per entry of ``cells`` (the density
@@ -270,7 +270,9 @@ def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width, box=None
     outskirts does not widen the layer everywhere). With one width (a scalar), the cells within it
     of the bounding box of the owned particles; with one per cell (an array), the cells whose
     particles' box comes within some owned cell's width of that cell's particles' box
-    (:func:`cells_within`).
+    (:func:`cells_within`). ``indexed``: take the candidates from the table's k-d tree of occupied
+    cells (:meth:`CellTable.occupied`, made once and kept): for callers that ask for many cell sets
+    of one table (the planner); one query costs less as a scan of every cell.
     """
     tc = table.types[ptype]
     cells = np.asarray(cells, dtype=np.int64)
@@ -281,7 +283,10 @@ def ghost_cells(table: CellTable, cells: np.ndarray, ptype: str, width, box=None
     if own.size == 0 or not (w.max(initial=0.0) > 0):
         return np.zeros(0, np.int64)
     lo_o, hi_o = tc.lo[own].min(axis=0), tc.hi[own].max(axis=0)
-    cand = _candidates(table, ptype, lo_o, hi_o, float(w.max()), box)
+    if indexed:
+        cand = _candidates(table, ptype, lo_o, hi_o, float(w.max()), box)
+    else:
+        cand = np.flatnonzero(tc.counts > 0)
     cand = cand[box_distance(tc.lo[cand], tc.hi[cand], lo_o, hi_o, box) < w.max()]
     cand = np.setdiff1d(cand, cells)
     if uniform or cand.size == 0:

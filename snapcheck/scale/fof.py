@@ -84,7 +84,7 @@ def boundary_cells(plan: ChunkPlan, ptype: str | None = None) -> list:
         owner[ch.cells] = ch.index
     is_ghost = np.zeros(ncells, bool)
     for ch in plan.chunks:
-        g = ghost_cells(plan.table, ch.cells, ptype, plan.linking_length, plan.box)
+        g = ghost_cells(plan.table, ch.cells, ptype, plan.linking_length, plan.box, indexed=True)
         is_ghost[g] = True
         read_by[g] += 1
     return [np.asarray(ch.cells)[is_ghost[ch.cells]] for ch in plan.chunks]

@@ -115,7 +115,7 @@ def plan_record(plan: ChunkPlan) -> dict:
 
 
 def _ghost_estimate(table: CellTable, cells: np.ndarray, ptype: str, width: float, box) -> int:
-    g = ghost_cells(table, cells, ptype, width, box)
+    g = ghost_cells(table, cells, ptype, width, box, indexed=True)  # the planner weighs thousands of cell sets
     return int(table.types[ptype].counts[g].sum())
 
 

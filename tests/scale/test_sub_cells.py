@@ -232,7 +232,7 @@ def test_ghost_cells_from_the_cell_tree_equal_a_scan_of_every_cell(split_plan):
             continue
         for ptype, width in (("stars", float(rng.uniform(1, 400))), ("gas", rng.uniform(1, 300, k))):
             for box in (split_plan.box, None):
-                got = ghost_cells(table, cells, ptype, width, box)
+                got = ghost_cells(table, cells, ptype, width, box, indexed=True)
                 assert np.array_equal(got, _ghost_cells_by_scan(table, cells, ptype, width, box))
                 found += got.size
     assert found > 1000

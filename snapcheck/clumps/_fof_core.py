@@ -6,12 +6,13 @@ units or of the public API. The algorithm:
 1. Particles are binned on a grid of cubic cells of side ``s <= l / sqrt(3)``, so that any two
    particles in one cell are closer than the linking length ``l``: each occupied cell is
    linked as a whole and becomes one node of a union-find forest.
-2. Particles are sorted by cell key ``(ix * ny + iy) * nz + iz``; the occupied cells form a
-   sorted key array, and the cells of one ``(ix, iy)`` row with ``iz`` in a range are
-   contiguous in it. A cell's neighbours (up to ``k = ceil(l / s)`` cells away per axis) are
-   found with one search per row; since the cells are visited in key order, each row's search
-   starts where the previous cell's ended (a short gallop), so finding neighbours costs
-   O(1) per row on average.
+2. Particles are sorted by cell key ``(ix * ny + iy) * nz + iz`` (the key and the particle
+   index packed in one int64, sorted by numpy; :func:`cell_keys`, :func:`gather_cells`); the
+   occupied cells form a sorted key array, in which the cells of one ``ix`` column with ``iy``
+   and ``iz`` in ranges lie in one run. A cell's neighbours (up to ``k = ceil(l / s)`` cells away
+   per axis) are found in ``k + 1`` such runs; since the cells are visited in key order, each
+   run's search starts where the previous cell's ended, so finding neighbours costs O(1) per
+   run on average.
 3. For each pair of neighbouring cells whose particle bounding boxes are within ``l`` and that
    are not yet in one set, particles are compared until one pair closer than ``l`` is found
    (then the two sets are merged) or none is; the bounding box also prunes single particles.
@@ -61,26 +62,8 @@ def _union(parent, a, b):
 
 
 @numba.njit(cache=True, nogil=True)
-def bounds(r0, r1, chunk, pos, lo, hi):
-    """Lowest and highest coordinate per axis of the ranges ``r0:r1`` of ``chunk`` rows of ``pos``.
-
-    Range ``r`` writes ``lo[r]`` and ``hi[r]`` (shape (3,) each); the values must be finite.
-    """
-    n = pos.shape[0]
-    for r in range(r0, r1):
-        for d in range(3):
-            lo[r, d] = np.inf
-            hi[r, d] = -np.inf
-        for i in range(r * chunk, min(n, (r + 1) * chunk)):
-            for d in range(3):
-                v = pos[i, d]
-                lo[r, d] = min(lo[r, d], v)
-                hi[r, d] = max(hi[r, d], v)
-
-
-@numba.njit(cache=True, nogil=True)
-def cell_keys(i0, i1, pos, origin, cell_size, dims, keys):
-    """Cell key of the particles ``i0:i1`` into ``keys``.
+def cell_keys(i0, i1, pos, origin, cell_size, dims, shift, keys):
+    """Cell key of the particles ``i0:i1``, with the particle's index in its low bits, into ``keys``.
 
     Parameters
     ----------
@@ -94,8 +77,11 @@ def cell_keys(i0, i1, pos, origin, cell_size, dims, keys):
         Cell side per axis.
     dims : int64 array, shape (3,)
         Number of cells per axis.
+    shift : int
+        Bits of the particle index: ``N <= 2**shift`` and ``nx ny nz <= 2**(63 - shift)``.
     keys : int64 array, shape (N,)
-        Output: ``(ix * ny + iy) * nz + iz``, each index clipped to the grid (rounding at the upper edge).
+        Output: ``key << shift | i`` with ``key = (ix * ny + iy) * nz + iz``, each index clipped
+        to the grid (rounding at the upper edge); sorting these sorts by key, then index.
     """
     inv = np.empty(3)
     for d in range(3):
@@ -111,35 +97,24 @@ def cell_keys(i0, i1, pos, origin, cell_size, dims, keys):
             if c >= dims[d]:
                 c = dims[d] - 1
             key = key * dims[d] + c
-        keys[i] = key
+        keys[i] = (key << shift) | i
 
 
 @numba.njit(cache=True, nogil=True)
-def cell_table(sorted_keys):
-    """Occupied cells of sorted particle keys.
+def gather_cells(i0, i1, packed, shift, pos, order, sorted_keys, sorted_pos):
+    """Unpack the sorted keys of :func:`cell_keys` and copy the positions into that order, for rows ``i0:i1``.
 
-    Returns
-    -------
-    keys : int64 array, shape (C,)
-        Distinct keys in increasing order.
-    start : int64 array, shape (C + 1,)
-        Particles of cell c are ``start[c]:start[c + 1]`` in sorted order.
+    ``order[i]`` is the particle index in the low ``shift`` bits of ``packed[i]``,
+    ``sorted_keys[i]`` its cell key, ``sorted_pos[i] = pos[order[i]]``.
     """
-    n = sorted_keys.shape[0]
-    count = 0
-    for i in range(n):
-        if i == 0 or sorted_keys[i] != sorted_keys[i - 1]:
-            count += 1
-    keys = np.empty(count, dtype=np.int64)
-    start = np.empty(count + 1, dtype=np.int64)
-    c = 0
-    for i in range(n):
-        if i == 0 or sorted_keys[i] != sorted_keys[i - 1]:
-            keys[c] = sorted_keys[i]
-            start[c] = i
-            c += 1
-    start[count] = n
-    return keys, start
+    mask = (np.int64(1) << shift) - 1
+    for i in range(i0, i1):
+        j = packed[i] & mask
+        order[i] = j
+        sorted_keys[i] = packed[i] >> shift
+        sorted_pos[i, 0] = pos[j, 0]
+        sorted_pos[i, 1] = pos[j, 1]
+        sorted_pos[i, 2] = pos[j, 2]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -168,6 +143,25 @@ def _boxes_apart(centre, half, a, b, box, periodic, l2_prune):
         if g > 0.0:
             gap2 += g * g
     return gap2 > l2_prune
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _box_gap2(c0, c1, c2, h0, h1, h2, centre, half, b):
+    """Squared gap between the box of centre ``(c0, c1, c2)`` and half-width ``(h0, h1, h2)`` and cell ``b``'s box (direct distance).
+
+    The operations of :func:`_boxes_apart` without the periodic fold, with one box in registers.
+    """
+    gap2 = 0.0
+    g = abs(c0 - centre[b, 0]) - h0 - half[b, 0]
+    if g > 0.0:
+        gap2 += g * g
+    g = abs(c1 - centre[b, 1]) - h1 - half[b, 1]
+    if g > 0.0:
+        gap2 += g * g
+    g = abs(c2 - centre[b, 2]) - h2 - half[b, 2]
+    if g > 0.0:
+        gap2 += g * g
+    return gap2
 
 
 @numba.njit(cache=True, nogil=True)
@@ -323,39 +317,30 @@ def _link_cell(c, keys, pos, start, centre, half, dims, k, box, periodic, l2, l2
                     j += 1
 
 
-def forward_rows(k):
-    """The neighbour rows ``(dx, dy, dz_lo, dz_hi)`` of a cell with larger keys (half of the stencil), int64 (R, 4).
-
-    Every cell within ``k`` cells along each axis whose key is larger than the cell's own: the
-    rows ``dx > 0`` (any ``dy``), ``dx = 0, dy > 0``, each with ``dz`` in ``[-k, k]``, and the
-    cell's own row with ``dz`` in ``[1, k]``.
-    """
-    rows = [(0, 0, 1, k)] + [(0, dy, -k, k) for dy in range(1, k + 1)]
-    rows += [(dx, dy, -k, k) for dx in range(1, k + 1) for dy in range(-k, k + 1)]
-    return np.array(rows, dtype=np.int64)
-
-
 @numba.njit(cache=True, nogil=True)
-def link_slabs(s0, s1, keys, pos, start, centre, half, dims, k, box, periodic, l2, l2_prune, slab_start, rows,
-               parent):
-    """Link the cell pairs inside each slab ``s0:s1`` that do not wrap around a periodic box (phase 1).
+def link_slabs(s0, s1, keys, pos, start, centre, half, dims, k, box, periodic, l2, l2_prune, slab_start, parent):
+    """Bounding boxes of the cells of slabs ``s0:s1``, and the unions of their cell pairs that do not wrap (phase 1).
 
-    A slab's unions touch only its own nodes, so slabs can run on different threads. Each cell is
-    compared with the cells of its forward rows (:func:`forward_rows`) in the slab; the cells are
-    visited in key order, so the first candidate of each row only moves forwards and is found by a
-    short linear scan from where the previous cell's left it. The distances are direct (no
-    minimum image): pairs across a periodic boundary are left to :func:`link_boundaries`.
+    A slab's unions touch only its own nodes, so slabs can run on different threads. Each cell
+    ``c`` is compared with the cells after it within ``k`` cells per axis, found in ``k + 1``
+    runs of keys: the rest of its own ``ix`` column up to ``iy + k``, and each column
+    ``ix + dx`` (``1 <= dx <= k``) from ``(iy - k, iz - k)`` to ``(iy + k, iz + k)``; a run
+    holds whole ``(ix, iy)`` rows in between, whose cells outside ``iz +- k`` are passed over.
+    The cells are visited in key order, so each run's first cell is found by a short scan from
+    where the previous cell's run started. The distances are direct (no minimum image): pairs
+    across a periodic boundary are left to :func:`link_boundaries`.
 
     Parameters
     ----------
     s0, s1 : int
         The slabs to link.
     keys, start : int64 arrays
-        From :func:`cell_table`.
+        From :func:`sort_cells`.
     pos : float64 array, shape (N, 3)
         Positions in cell order.
     centre, half : float64 arrays, shape (C, 3)
-        From :func:`cell_boxes`.
+        Output: the centre and half-width of each cell's particle bounding box
+        (:func:`cell_boxes`), for the cells of these slabs.
     dims : int64 array, shape (3,)
         Cells per axis.
     k : int
@@ -367,46 +352,52 @@ def link_slabs(s0, s1, keys, pos, start, centre, half, dims, k, box, periodic, l
         Squared linking length, and the squared gap above which a bounding box is pruned.
     slab_start : int64 array, shape (S + 1,)
         Cell index ranges of the slabs (each a run of whole ix columns).
-    rows : int64 array, shape (R, 4)
-        From :func:`forward_rows`.
     parent : int64 array, shape (C,)
         The union-find forest (``arange(C)`` to start with), modified in place.
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
     direct = periodic and not periodic  # False, typed as a plain bool: one compiled version of the helpers
-    nrows = rows.shape[0]
-    ptr = np.empty(nrows, dtype=np.int64)
-    delta = np.empty(nrows, dtype=np.int64)
-    for r in range(nrows):
-        delta[r] = (rows[r, 0] * ny + rows[r, 1]) * nz
+    ptr = np.empty(k + 1, dtype=np.int64)
     for s in range(s0, s1):
         lo = slab_start[s]
         hi = slab_start[s + 1]
+        cell_boxes(lo, hi, pos, start, centre, half)
+        cz = np.empty(hi - lo, dtype=np.int64)  # iz of each cell: no division per candidate
+        for c in range(lo, hi):
+            cz[c - lo] = keys[c] % nz
         ptr[:] = lo
         for c in range(lo, hi):
             key = keys[c]
-            iz = key % nz
+            iz = cz[c - lo]
             rest = key // nz
             iy = rest % ny
             ix = rest // ny
+            z_lo = max(iz - k, 0)
+            z_hi = min(iz + k, nz - 1)
+            y_lo = max(iy - k, 0)
+            y_hi = min(iy + k, ny - 1)
             ra = _find(parent, c)
-            for r in range(nrows):
-                x2 = ix + rows[r, 0]
-                y2 = iy + rows[r, 1]
-                if x2 >= nx or y2 < 0 or y2 >= ny:
-                    continue
-                z0 = max(iz + rows[r, 2], 0)
-                z1 = min(iz + rows[r, 3], nz - 1)
-                if z0 > z1:
-                    continue
-                first = key + delta[r] + (z0 - iz)
-                last = first + (z1 - z0)
-                j = ptr[r]
-                while j < hi and keys[j] < first:
-                    j += 1
-                ptr[r] = j
+            c0, c1, c2 = centre[c, 0], centre[c, 1], centre[c, 2]
+            h0, h1, h2 = half[c, 0], half[c, 1], half[c, 2]
+            for dx in range(k + 1):
+                if ix + dx >= nx:
+                    break
+                column = (ix + dx) * ny * nz  # key of (ix + dx, 0, 0)
+                last = column + y_hi * nz + z_hi
+                if dx == 0:
+                    j = c + 1
+                else:
+                    first = column + y_lo * nz + z_lo
+                    j = ptr[dx]
+                    # the run's start moves forwards, except when y_lo is clipped at 0 and z_lo drops
+                    while j > lo and keys[j - 1] >= first:
+                        j -= 1
+                    while j < hi and keys[j] < first:
+                        j += 1
+                    ptr[dx] = j
                 while j < hi and keys[j] <= last:
-                    if not _boxes_apart(centre, half, c, j, box, direct, l2_prune):
+                    z = cz[j - lo]
+                    if z >= z_lo and z <= z_hi and _box_gap2(c0, c1, c2, h0, h1, h2, centre, half, j) <= l2_prune:
                         rb = _find(parent, j)
                         if ra != rb and _cells_touch(pos, start, centre, half, c, j, box, direct, l2, l2_prune):
                             _union(parent, ra, rb)
@@ -416,12 +407,23 @@ def link_slabs(s0, s1, keys, pos, start, centre, half, dims, k, box, periodic, l
 
 @numba.njit(cache=True, nogil=True)
 def link_boundaries(keys, pos, start, centre, half, dims, k, box, periodic, l2, l2_prune, slab_start,
-                    slab_ix_first, slab_ix_last, parent):
-    """Phase 2 of the union-find, serially: the cell pairs across slab boundaries and across periodic faces.
+                    slab_ix_last, parent, order):
+    """Phase 2 of the union-find, serially: the cell pairs across slab boundaries and across periodic faces; the groups.
 
-    ``slab_ix_first``, ``slab_ix_last`` (shape (S,)) are each slab's first and last ix column;
-    the other arguments are those of :func:`link_slabs`. Afterwards ``parent`` holds the root
-    cell of every cell (fully compressed): the FoF groups as sets of cells.
+    ``slab_ix_last`` (shape (S,)) is each slab's last ix column;
+    ``order`` (shape (N,)) is the input index of each particle in cell order (increasing within
+    a cell, as :func:`snapcheck.clumps.fof._sort_cells` sorts); the other
+    arguments are those of :func:`link_slabs`, after it ran on every slab.
+
+    Returns
+    -------
+    cell_group : int64 array, shape (C,)
+        Group of each cell, numbered 0.. in order of the groups' first cells.
+    ngroups : int
+    size : int64 array, shape (ngroups,)
+        Particles per group.
+    first : int64 array, shape (ngroups,)
+        Lowest input index of a particle of each group.
     """
     ncell = keys.shape[0]
     nslab = slab_start.shape[0] - 1
@@ -439,9 +441,10 @@ def link_boundaries(keys, pos, start, centre, half, dims, k, box, periodic, l2, 
             iy = (key // nz) % ny
             ix = key // (nz * ny)
             # within k cells of a periodic face: every neighbour, its own slab's too (phase 1
-            # left the wrapped pairs out); near a slab boundary: the other slabs' cells
+            # left the wrapped pairs out); within k columns of its slab's end: the later slabs'
+            # cells (only neighbours after c are linked, so a slab's first columns have none)
             face = periodic and (ix < k or ix >= nx - k or iy < k or iy >= ny - k or iz < k or iz >= nz - k)
-            near_slab_edge = nslab > 1 and (ix < slab_ix_first[s] + k or ix > slab_ix_last[s] - k)
+            near_slab_edge = nslab > 1 and ix > slab_ix_last[s] - k
             if face or near_slab_edge:
                 skip_lo = lo if not face else ncell  # a face cell links its own slab's cells too
                 skip_hi = hi if not face else ncell
@@ -449,10 +452,18 @@ def link_boundaries(keys, pos, start, centre, half, dims, k, box, periodic, l2, 
                            l2_prune, parent, 0, ncell, skip_lo, skip_hi, xs, ys, zr, ptr)
     for c in range(ncell):
         parent[c] = _find(parent, c)
+    cell_group, ngroups = _compact_roots(parent)
+    size = np.zeros(ngroups, dtype=np.int64)
+    first = np.full(ngroups, order.shape[0], dtype=np.int64)
+    for c in range(ncell):
+        g = cell_group[c]
+        size[g] += start[c + 1] - start[c]
+        first[g] = min(first[g], order[start[c]])  # a cell's particles are in input order
+    return cell_group, ngroups, size, first
 
 
 @numba.njit(cache=True, nogil=True)
-def compact_roots(roots):
+def _compact_roots(roots):
     """Number the distinct roots 0.. in order of first appearance; shape (C,) -> (C,), count."""
     n = roots.shape[0]
     lookup = np.full(n, -1, dtype=np.int64)
@@ -496,28 +507,6 @@ def brute_force_labels(pos, box, periodic, l2):
     for i in range(n):
         parent[i] = _find(parent, i)
     return parent
-
-
-@numba.njit(cache=True, nogil=True)
-def gather_sorted(i0, i1, order, keys, pos, sorted_keys, sorted_pos):
-    """``sorted_keys = keys[order]`` and ``sorted_pos = pos[order]`` for the rows ``i0:i1``."""
-    for i in range(i0, i1):
-        j = order[i]
-        sorted_keys[i] = keys[j]
-        sorted_pos[i, 0] = pos[j, 0]
-        sorted_pos[i, 1] = pos[j, 1]
-        sorted_pos[i, 2] = pos[j, 2]
-
-
-@numba.njit(cache=True, nogil=True)
-def cell_first(c0, c1, start, order, first):
-    """Lowest particle index (input order) of each cell ``c0:c1`` into ``first``."""
-    for c in range(c0, c1):
-        lowest = order[start[c]]
-        for i in range(start[c] + 1, start[c + 1]):
-            if order[i] < lowest:
-                lowest = order[i]
-        first[c] = lowest
 
 
 @numba.njit(cache=True, nogil=True)
@@ -573,88 +562,3 @@ def canonical_by_size(compact, ngroups, min_members):
     for i in range(n):
         out[i] = new_id[compact[i]] if compact[i] >= 0 else -1
     return out
-
-
-@numba.njit(cache=True, nogil=True)
-def column_order(keys, nyz, nx):
-    """Counting sort of the particles by column ``ix = key // nyz``: (order, column offsets).
-
-    O(N); the order within a column is the input order. Needs ``nx`` (the number of columns) of
-    the order of N or less. :func:`sort_columns` then sorts each column by key.
-    """
-    n = keys.shape[0]
-    offsets = np.zeros(nx + 1, dtype=np.int64)
-    for i in range(n):
-        offsets[keys[i] // nyz + 1] += 1
-    for b in range(nx):
-        offsets[b + 1] += offsets[b]
-    fill = offsets[:-1].copy()
-    order = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        b = keys[i] // nyz
-        order[fill[b]] = i
-        fill[b] += 1
-    return order, offsets
-
-
-@numba.njit(cache=True, nogil=True)
-def _sift_down(a, root, end):
-    """Restore the max-heap property of ``a[:end]`` below ``root``."""
-    while True:
-        child = 2 * root + 1
-        if child >= end:
-            return
-        if child + 1 < end and a[child + 1] > a[child]:
-            child += 1
-        if a[root] >= a[child]:
-            return
-        a[root], a[child] = a[child], a[root]
-        root = child
-
-
-@numba.njit(cache=True, nogil=True)
-def _heap_sort(a):
-    """Sort the int64 array ``a`` in place (heap sort: small to compile, O(m log m), no recursion)."""
-    m = a.shape[0]
-    for root in range(m // 2 - 1, -1, -1):
-        _sift_down(a, root, m)
-    for end in range(m - 1, 0, -1):
-        a[0], a[end] = a[end], a[0]
-        _sift_down(a, 0, end)
-
-
-@numba.njit(cache=True, nogil=True)
-def sort_columns(b0, b1, offsets, keys, nyz, order):
-    """Sort ``order`` by ``keys[order]`` within each column ``b0:b1`` of :func:`column_order` (in place).
-
-    Short columns by insertion sort, longer ones by a plain sort of (key offset, position) packed
-    in one int64 (needs ``nyz * N < 2**62``); the order within equal keys (one cell) does not matter.
-    """
-    for b in range(b0, b1):
-        lo = offsets[b]
-        hi = offsets[b + 1]
-        m = hi - lo
-        if m <= 1:
-            continue
-        if m <= 24:
-            for i in range(lo + 1, hi):
-                o = order[i]
-                kv = keys[o]
-                j = i - 1
-                while j >= lo and keys[order[j]] > kv:
-                    order[j + 1] = order[j]
-                    j -= 1
-                order[j + 1] = o
-            continue
-        # key offset within the column (< nyz) and position in the column packed in one int64,
-        # so that a plain sort (no indirection) orders them; the caller checks nyz * m < 2**62
-        base = keys[order[lo]] - keys[order[lo]] % nyz
-        sub = np.empty(m, dtype=np.int64)
-        for i in range(m):
-            sub[i] = (keys[order[lo + i]] - base) * m + i
-        _heap_sort(sub)
-        tmp = np.empty(m, dtype=np.int64)
-        for i in range(m):
-            tmp[i] = order[lo + sub[i] % m]
-        for i in range(m):
-            order[lo + i] = tmp[i]

@@ -18,15 +18,16 @@ Ploeckinger S., Nobels F. S. J., Schaller M., Schaye J., 2023, MNRAS, 528, 2930.
 from __future__ import annotations
 
 import math
+import threading
 
 import numpy as np
 from scipy.spatial import cKDTree
-from unyt import unyt_array
+from unyt import Unit, unyt_array
 
 from .._threads import parallel_ranges
 from ..errors import InvalidParameterError, UnitError
 from ..geometry import wrap_into_box
-from ..units import to_internal
+from ..units import INTERNAL, to_internal
 from ..validation import worker_count
 from . import _fof_core as _core
 
@@ -96,13 +97,19 @@ def fof(positions, linking_length=None, boxsize=None, min_members: int = 1, *, m
     >>> fof(x, 25 * unyt.pc, boxsize=110 * unyt.pc)   # 100 pc and 0 pc are 10 pc apart
     array([0, 0, 0, 0])
     """
-    pos, box, l = _coerce(positions, linking_length, boxsize, mean_separation_fraction)
-    n = pos.shape[0]
-    min_members = check_min_members(min_members)
-    weights = None if masses is None else _coerce_masses(masses, n, unitful=isinstance(positions, unyt_array))
-    if n == 0:
-        return np.zeros(0, dtype=np.int64)
-    return _fof_labels(pos, l, box, worker_count(workers), weights, min_members)
+    nthreads = worker_count(workers)
+    loader = _start_loading(nthreads)
+    try:
+        pos, box, l = _coerce(positions, linking_length, boxsize, mean_separation_fraction)
+        n = pos.shape[0]
+        min_members = check_min_members(min_members)
+        weights = None if masses is None else _coerce_masses(masses, n, unitful=isinstance(positions, unyt_array))
+        if n == 0:
+            return np.zeros(0, dtype=np.int64)
+        return _fof_labels(pos, l, box, nthreads, weights, min_members, loader)
+    finally:
+        if loader is not None:
+            loader.join()
 
 
 def relabel_groups(labels, min_members: int = 1, masses=None) -> np.ndarray:
@@ -237,85 +244,182 @@ def gadget4_search_radius(initial_radius, linking_length):
 
 _ROWS = 1 << 16  # particles per work item of the threaded kernels
 _CELLS = 1 << 14  # cells per work item
-_COLUMNS = 64  # grid columns per work item of the sort
 _SLABS = 16  # slabs of the union-find: a constant, so that the work does not depend on the thread count
 
 
-def _fof_labels(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: int, weights, min_members: int):
-    """FoF labels of ``pos`` (float64, wrapped into the box), numbered as :func:`fof` documents."""
+def _fof_labels(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: int, weights, min_members: int,
+                loader: threading.Thread | None = None):
+    """FoF labels of ``pos`` (float64, wrapped into the box), numbered as :func:`fof` documents.
+
+    With a ``loader`` (see :func:`_start_loading`) the particles are sorted with numpy while it
+    runs, and the numba kernels wait for it.
+    """
     n = pos.shape[0]
     periodic = box is not None
+    origin, cell, dims, k = _grid(pos, l, box)
+    if loader is None:
+        order, spos, cell_keys, start = _sort_cells(pos, origin, cell, dims, nthreads)
+    else:
+        order, spos, cell_keys, start = _sort_cells_numpy(pos, origin, cell, dims)
+        loader.join()
+    ncell = cell_keys.shape[0]
+    centre = np.empty((ncell, 3))
+    half = np.empty((ncell, 3))
+    slab_start, ix_last = _slabs(cell_keys, start, dims, k)
+    parent = np.arange(ncell, dtype=np.int64)
+    box_arr = box.astype(np.float64) if periodic else np.zeros(3)
+    link = (cell_keys, spos, start, centre, half, dims, k, box_arr, periodic, l * l,
+            (l * l) * (1.0 + _core.PRUNE_MARGIN), slab_start)
+    parallel_ranges(_core.link_slabs, slab_start.shape[0] - 1, nthreads, 1, *link, parent)
+    cell_group, ngroups, size, group_first = _core.link_boundaries(*link, ix_last, parent, order)
+    del link, spos, centre, half, parent
+    return _number_groups(cell_group, ngroups, size, group_first, start, order, n, weights, min_members, nthreads)
+
+
+def _grid(pos, l, box):
+    """The cell grid: origin (3,), cell size (3,), cells per axis (int64 (3,)) and the neighbour range in cells.
+
+    The cells are at most ``l / sqrt(3)`` wide (any two particles of a cell are friends); in a
+    periodic box they tile it, else they cover the particles' bounding box.
+    """
     side = l / math.sqrt(3.0) * (1.0 - _core.CELL_MARGIN)
-    if periodic:
+    if box is not None:
         counts = [max(1, math.ceil(b / side)) for b in box]
         origin = np.zeros(3)
-        box_arr = box.astype(np.float64)
     else:
-        origin, top = _bounds(pos, nthreads)
-        span = top - origin
-        counts = [int(s // side) + 1 for s in span]
-        box_arr = np.zeros(3)
+        origin = np.array([pos[:, d].min() for d in range(3)])
+        top = np.array([pos[:, d].max() for d in range(3)])
+        counts = [int(s // side) + 1 for s in top - origin]
     if counts[0] * counts[1] * counts[2] > _MAX_KEY:
         raise InvalidParameterError(
             "linking_length", l, f"is too small for the particles' extent ({counts[0]:.3g} x {counts[1]:.3g} x "
             f"{counts[2]:.3g} grid cells would be needed); select a region first")
     dims = np.array(counts, dtype=np.int64)
-    cell = box / dims if periodic else np.full(3, side)
+    cell = box / dims if box is not None else np.full(3, side)
     # neighbour range in cells, with a margin for the rounding of the cell index
     k = int(max(math.ceil(l / c * (1.0 + _core.CELL_MARGIN)) for c in cell))
+    return origin, cell, dims, k
+
+
+def _index_bits(n, dims):
+    """Bits for the particle index below the cell key in one int64 (see :func:`_core.cell_keys`), or 0 if they don't fit."""
+    shift = max(1, (n - 1).bit_length())
+    top = int(dims[0]) * int(dims[1]) * int(dims[2]) - 1
+    return shift if top.bit_length() + shift <= 63 else 0
+
+
+def _sort_cells(pos, origin, cell, dims, nthreads):
+    """Particles sorted by cell, and the occupied cells.
+
+    Returns
+    -------
+    order : int64 (N,)
+        Input index of each particle in sorted order (within a cell: increasing).
+    sorted_pos : float64 (N, 3)
+        ``pos[order]``.
+    cell_keys : int64 (C,)
+        The occupied cells' keys, increasing.
+    start : int64 (C + 1,)
+        Particles of cell c are ``start[c]:start[c + 1]`` in sorted order.
+    """
+    n = pos.shape[0]
+    shift = _index_bits(n, dims)
+    if not shift:
+        return _sort_cells_numpy(pos, origin, cell, dims)
+    packed = np.empty(n, np.int64)
+    parallel_ranges(_core.cell_keys, n, nthreads, _ROWS, pos, origin, cell, dims, shift, packed)
+    packed.sort()  # numpy's vectorised sort: keys and index in one int64, no argsort
+    order = np.empty(n, np.int64)
     keys = np.empty(n, np.int64)
-    parallel_ranges(_core.cell_keys, n, nthreads, _ROWS, pos, origin, cell, dims, keys)
-    nyz = int(dims[1]) * int(dims[2])
-    if dims[0] <= 4 * n + 1024 and nyz * n < 2**62:  # any order within a cell will do
-        order, offsets = _core.column_order(keys, nyz, int(dims[0]))
-        parallel_ranges(_core.sort_columns, int(dims[0]), nthreads, _COLUMNS, offsets, keys, nyz, order)
-        del offsets
-    else:
-        order = np.argsort(keys, kind="quicksort")
-    sorted_keys = np.empty(n, np.int64)
     spos = np.empty((n, 3))
-    parallel_ranges(_core.gather_sorted, n, nthreads, _ROWS, order, keys, pos, sorted_keys, spos)
-    del keys
-    cell_keys, start = _core.cell_table(sorted_keys)
-    del sorted_keys
-    ncell = cell_keys.shape[0]
-    centre = np.empty((ncell, 3))
-    half = np.empty((ncell, 3))
-    parallel_ranges(_core.cell_boxes, ncell, nthreads, _CELLS, spos, start, centre, half)
-    slab_start, ix_first, ix_last = _slabs(cell_keys, start, dims, k)
-    parent = np.arange(ncell, dtype=np.int64)
-    link = (cell_keys, spos, start, centre, half, dims, k, box_arr, periodic, l * l,
-            (l * l) * (1.0 + _core.PRUNE_MARGIN), slab_start)
-    parallel_ranges(_core.link_slabs, slab_start.shape[0] - 1, nthreads, 1, *link, _core.forward_rows(k), parent)
-    _core.link_boundaries(*link, ix_first, ix_last, parent)
-    del link, spos, centre, half
-    cell_group, ngroups = _core.compact_roots(parent)
-    del parent
-    return _number_groups(cell_group, ngroups, start, order, n, weights, min_members, nthreads)
+    parallel_ranges(_core.gather_cells, n, nthreads, _ROWS, packed, shift, pos, order, keys, spos)
+    del packed
+    return (order, spos) + _cell_table(keys)
 
 
-def _bounds(pos, nthreads):
-    """Lowest and highest coordinate per axis of ``pos`` (float64 (N, 3), N >= 1), in one threaded pass."""
-    nranges = (pos.shape[0] + _ROWS - 1) // _ROWS
-    lo = np.empty((nranges, 3))
-    hi = np.empty((nranges, 3))
-    parallel_ranges(_core.bounds, nranges, nthreads, 4, _ROWS, pos, lo, hi)
-    return lo.min(axis=0), hi.max(axis=0)
+def _sort_cells_numpy(pos, origin, cell, dims):
+    """:func:`_sort_cells` with numpy alone (for the first call, while numba starts).
+
+    The same keys (the same float64 operations as :func:`_core.cell_keys`) and order.
+    """
+    n = pos.shape[0]
+    index = pos - origin
+    index *= 1.0 / cell
+    index = index.astype(np.int64)  # truncation; negative offsets become 0 below
+    np.clip(index, 0, dims - 1, out=index)
+    keys = index[:, 0] * dims[1]
+    keys += index[:, 1]
+    keys *= dims[2]
+    keys += index[:, 2]
+    del index
+    shift = _index_bits(n, dims)
+    if shift:
+        keys <<= shift
+        keys |= np.arange(n)
+        keys.sort()
+        order = keys & ((1 << shift) - 1)
+        keys >>= shift
+    else:
+        order = np.argsort(keys, kind="stable")
+        keys = keys[order]
+    return (order, np.take(pos, order, axis=0)) + _cell_table(keys)
 
 
-def _number_groups(cell_group, ngroups, start, order, n, weights, min_members, nthreads):
+def _cell_table(sorted_keys):
+    """Distinct keys (C,) of sorted particle keys, and where each cell's particles start (C + 1,)."""
+    n = sorted_keys.shape[0]
+    new_cell = np.empty(n, dtype=bool)
+    new_cell[0] = True
+    np.not_equal(sorted_keys[1:], sorted_keys[:-1], out=new_cell[1:])
+    first = np.flatnonzero(new_cell)
+    return sorted_keys[first], np.append(first, n).astype(np.int64)
+
+
+def _start_loading(nthreads):
+    """On the first call in a process, a started thread that loads the kernels (:func:`_load_kernels`); else None.
+
+    Numba's start in a process and the loading of the cached kernels take 0.3-0.5 s, mostly
+    Python holding the GIL; the calling thread meanwhile checks the input and sorts the particles
+    with numpy, whose loops release the GIL. Not with one worker thread.
+    """
+    if nthreads <= 1 or _kernels_loaded():
+        return None
+    loader = threading.Thread(target=_load_kernels, daemon=True)
+    loader.start()
+    return loader
+
+
+def _kernels_loaded() -> bool:
+    """True once this process has loaded (or compiled) the FoF kernels."""
+    return bool(_core.link_boundaries.overloads)
+
+
+def _load_kernels():
+    """Call every kernel of the FoF path once on no particles: numba starts and loads them from its cache.
+
+    The arguments have the types of the real calls, so that these are the compiled versions the
+    real calls use (a test checks that each kernel ends up with one signature).
+    """
+    none_i = np.empty(0, dtype=np.int64)
+    none_x = np.empty((0, 3))
+    one = np.ones(3)
+    dims = np.ones(3, dtype=np.int64)
+    zero = np.zeros(1, dtype=np.int64)
+    _core.cell_keys(0, 0, none_x, one, one, dims, 1, none_i)
+    _core.gather_cells(0, 0, none_i, 1, none_x, none_i, none_i, none_x)
+    link = (none_i, none_x, zero, none_x, none_x, dims, 1, one, False, 1.0, 1.0, zero)
+    _core.link_slabs(0, 0, *link, none_i)
+    _core.link_boundaries(*link, none_i, none_i, none_i)
+    _core.label_particles(0, 0, zero, none_i, none_i, none_i)
+
+
+def _number_groups(cell_group, ngroups, size, group_first, start, order, n, weights, min_members, nthreads):
     """Particle labels from each cell's group: by decreasing size (or mass), ties by lowest particle index.
 
     Only the groups of at least ``min_members`` are ranked (the others get -1), so the numbering
     costs O(N) passes over the cells in parallel and a sort of the kept groups alone.
     """
     ncell = cell_group.shape[0]
-    first = np.empty(ncell, np.int64)
-    parallel_ranges(_core.cell_first, ncell, nthreads, _CELLS, start, order, first)
-    size = np.bincount(cell_group, weights=np.diff(start), minlength=ngroups).astype(np.int64)
-    group_first = np.full(ngroups, n, np.int64)
-    np.minimum.at(group_first, cell_group, first)
-    del first
     keep = np.flatnonzero(size >= min_members)
     if weights is None:
         key = size[keep]
@@ -334,7 +438,10 @@ def _number_groups(cell_group, ngroups, start, order, n, weights, min_members, n
 
 
 def _slabs(cell_keys, start, dims, k):
-    """Cut the cells into runs of whole ix columns holding about equal numbers of particles."""
+    """Cut the cells into runs of whole ix columns holding about equal numbers of particles.
+
+    Returns the runs' cell index bounds (int64 (S + 1,)) and each run's last ix column (int64 (S,)).
+    """
     ncell = cell_keys.shape[0]
     nyz = int(dims[1]) * int(dims[2])
     ix = cell_keys // nyz
@@ -348,9 +455,7 @@ def _slabs(cell_keys, start, dims, k):
         cuts = np.searchsorted(start, targets)            # cell index near each target
         cuts = np.searchsorted(ix, ix[np.minimum(cuts, ncell - 1)], side="left")  # column start
         bounds = np.unique(np.concatenate(([0], cuts, [ncell]))).astype(np.int64)
-    first = ix[bounds[:-1]]
-    last = ix[bounds[1:] - 1]
-    return bounds, first.astype(np.int64), last.astype(np.int64)
+    return bounds, ix[bounds[1:] - 1].astype(np.int64)
 
 
 def _canonical(compact: np.ndarray, ngroups: int, weights, min_members: int) -> np.ndarray:
@@ -407,7 +512,10 @@ def _coerce_positions(positions, name, unitful):
     if unitful:
         if not isinstance(positions, unyt_array):
             raise UnitError(name, type(positions).__name__, "must be a unyt length like the other positions")
-        arr = to_internal(positions, "length", name)
+        # already in the internal unit (the usual case): read in place, as plain floats are; the
+        # positions are never written to, and a copy of 1e6 rows costs more than the search
+        same = positions.units == Unit(INTERNAL.unit("length"))
+        arr = positions.d if same else to_internal(positions, "length", name)
     else:
         if isinstance(positions, unyt_array):
             raise UnitError(name, positions.units, "plain-float and unyt positions cannot be mixed")

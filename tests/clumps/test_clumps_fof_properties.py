@@ -135,6 +135,52 @@ def test_thread_slabs_do_not_change_the_groups(monkeypatch):
         assert np.array_equal(fof(x, l, boxsize=box, masses=m, workers=1), fof(x, l, boxsize=box, masses=m, workers=3))
 
 
+def _clustered(seed, n_field=3000, n_clumps=20):
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(0, 100, (n_clumps, 3))
+    return np.vstack([rng.uniform(0, 100, (n_field, 3))] +
+                     [c + rng.normal(0, 0.6, (100, 3)) for c in centres]) % 100.0
+
+
+@pytest.mark.parametrize("box", [None, 100.0])
+@pytest.mark.parametrize("pack", [True, False])
+def test_the_numpy_sort_of_the_first_call_equals_the_numba_sort(monkeypatch, box, pack):
+    """The first call sorts with numpy while numba loads: the same order, positions and cell table."""
+    x = _clustered(4)
+    if not pack:  # keys too wide for the particle index beside them: numpy's stable argsort
+        monkeypatch.setattr(F, "_index_bits", lambda n, dims: 0)
+    origin, cell, dims, _ = F._grid(x, 1.05, None if box is None else np.full(3, box))
+    numba_sorted = F._sort_cells(x, origin, cell, dims, 2)
+    numpy_sorted = F._sort_cells_numpy(x, origin, cell, dims)
+    for a, b in zip(numba_sorted, numpy_sorted, strict=True):
+        assert a.dtype == b.dtype and np.array_equal(a, b)
+    order, spos, keys, start = numba_sorted
+    assert np.array_equal(spos, x[order])
+    assert np.all(np.diff(keys) > 0) and start[0] == 0 and start[-1] == x.shape[0]
+    within = np.diff(order) > 0  # particles of one cell in input order
+    assert np.all(within[np.setdiff1d(np.arange(x.shape[0] - 1), start[1:-1] - 1)])
+
+
+@pytest.mark.parametrize("box", [None, 100.0])
+def test_the_first_call_path_gives_the_same_labels_and_kernel_signatures(monkeypatch, box):
+    """With the kernels loaded in a second thread (a process's first call) the labels are the same.
+
+    Each kernel of the FoF path ends up compiled for one signature only: the loader's calls on no
+    particles have the types of the real calls, so nothing is typed (or compiled) twice.
+    """
+    x = _clustered(5)
+    m = np.random.default_rng(6).uniform(1.0, 2.0, x.shape[0])
+    warm = [fof(x, 1.05, boxsize=box, workers=2), fof(x, 1.05, boxsize=box, masses=m, min_members=3, workers=2)]
+    monkeypatch.setattr(F, "_kernels_loaded", lambda: False)
+    first = [fof(x, 1.05, boxsize=box, workers=2), fof(x, 1.05, boxsize=box, masses=m, min_members=3, workers=2)]
+    for a, b in zip(warm, first, strict=True):
+        assert np.array_equal(a, b)
+    assert np.array_equal(warm[0], brute_force(x, 1.05, box))
+    for kernel in (core.cell_keys, core.gather_cells, core.link_slabs, core.link_boundaries,
+                   core.label_particles):
+        assert len(kernel.signatures) == 1, kernel.__name__
+
+
 def test_groups_are_numbered_by_mass_when_masses_are_given():
     x = np.array([[0, 0, 0], [0.5, 0, 0], [0.9, 0, 0], [10, 0, 0], [10.5, 0, 0]], float)
     assert fof(x, 0.6).tolist() == [0, 0, 0, 1, 1]
@@ -164,6 +210,16 @@ def test_mean_separation_fraction_uses_box_volume_over_count():
 def test_positions_outside_the_box_are_wrapped():
     x = np.array([[-0.1, 1, 1], [10.05, 1, 1], [5, 5, 5]])
     assert fof(x, 0.2, boxsize=10.0).tolist() == [0, 0, 1]
+
+
+def test_positions_in_the_internal_unit_are_read_in_place_and_left_unchanged():
+    """pc positions are not copied (the internal unit); wrapping into the box still copies them."""
+    x = unyt.unyt_array([[-0.1, 1, 1], [10.05, 1, 1], [5, 5, 5]], "pc")
+    before = x.d.copy()
+    assert np.shares_memory(F._coerce_positions(x, "positions", True), x.d)
+    assert fof(x, 0.2 * unyt.pc, boxsize=10 * unyt.pc).tolist() == [0, 0, 1]
+    assert fof(x.to("kpc"), 0.2 * unyt.pc, boxsize=10 * unyt.pc).tolist() == [0, 0, 1]
+    assert np.array_equal(x.d, before)
 
 
 def test_empty_and_single_particle_sets():

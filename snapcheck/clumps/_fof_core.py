@@ -216,6 +216,14 @@ def _gallop(keys, value, base, hi):
     return _lower_bound(keys, value, lo + 1, min(base + step, hi))
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _skip_to(keys, value, j, hi):
+    """First index in [j, hi) with keys[index] >= value: a look at ``j`` first (the usual answer), else a gallop."""
+    if j >= hi or keys[j] >= value:
+        return j
+    return _gallop(keys, value, j, hi)
+
+
 @numba.njit(cache=True, nogil=True)
 def _axis_neighbours(i, k, n, periodic, out):
     """Distinct cell indices within ``k`` of ``i`` along an axis of ``n`` cells; returns their count."""
@@ -325,7 +333,8 @@ def link_slabs(s0, s1, keys, pos, start, centre, half, dims, k, box, periodic, l
     ``c`` is compared with the cells after it within ``k`` cells per axis, found in ``k + 1``
     runs of keys: the rest of its own ``ix`` column up to ``iy + k``, and each column
     ``ix + dx`` (``1 <= dx <= k``) from ``(iy - k, iz - k)`` to ``(iy + k, iz + k)``; a run
-    holds whole ``(ix, iy)`` rows in between, whose cells outside ``iz +- k`` are passed over.
+    holds whole ``(ix, iy)`` rows in between: a cell beyond ``iz + k`` ends the row (a gallop to
+    the next row's ``iz - k``), cells below ``iz - k`` are stepped over.
     The cells are visited in key order, so each run's first cell is found by a short scan from
     where the previous cell's run started. The distances are direct (no minimum image): pairs
     across a periodic boundary are left to :func:`link_boundaries`.
@@ -397,7 +406,10 @@ def link_slabs(s0, s1, keys, pos, start, centre, half, dims, k, box, periodic, l
                     ptr[dx] = j
                 while j < hi and keys[j] <= last:
                     z = cz[j - lo]
-                    if z >= z_lo and z <= z_hi and _box_gap2(c0, c1, c2, h0, h1, h2, centre, half, j) <= l2_prune:
+                    if z > z_hi:  # the rest of this (ix, iy) row is out of reach: on to the next row's z_lo
+                        j = _skip_to(keys, keys[j] - z + nz + z_lo, j + 1, hi)
+                        continue
+                    if z >= z_lo and _box_gap2(c0, c1, c2, h0, h1, h2, centre, half, j) <= l2_prune:
                         rb = _find(parent, j)
                         if ra != rb and _cells_touch(pos, start, centre, half, c, j, box, direct, l2, l2_prune):
                             _union(parent, ra, rb)

@@ -261,7 +261,7 @@ def _fof_labels(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: int
         order, spos, cell_keys, start = _sort_cells(pos, origin, cell, dims, nthreads)
     else:
         order, spos, cell_keys, start = _sort_cells_numpy(pos, origin, cell, dims)
-        loader.join()
+        loader.linking.wait()
     ncell = cell_keys.shape[0]
     centre = np.empty((ncell, 3))
     half = np.empty((ncell, 3))
@@ -384,9 +384,23 @@ def _start_loading(nthreads):
     """
     if nthreads <= 1 or _kernels_loaded():
         return None
-    loader = threading.Thread(target=_load_kernels, daemon=True)
+    loader = _Loader()
     loader.start()
     return loader
+
+
+class _Loader(threading.Thread):
+    """Runs :func:`_load_kernels`; its ``linking`` event is set once the kernels after the sort are loaded."""
+
+    def __init__(self):
+        super().__init__(daemon=True)
+        self.linking = threading.Event()
+
+    def run(self):
+        try:
+            _load_kernels(self.linking)
+        finally:
+            self.linking.set()  # also on an error: the calling thread then meets it itself
 
 
 def _kernels_loaded() -> bool:
@@ -394,23 +408,27 @@ def _kernels_loaded() -> bool:
     return bool(_core.link_boundaries.overloads)
 
 
-def _load_kernels():
+def _load_kernels(linking: threading.Event | None = None):
     """Call every kernel of the FoF path once on no particles: numba starts and loads them from its cache.
 
     The arguments have the types of the real calls, so that these are the compiled versions the
-    real calls use (a test checks that each kernel ends up with one signature).
+    real calls use (a test checks that each kernel ends up with one signature). The kernels of
+    the union-find and the labels come first and ``linking`` is set after them; the sort's
+    kernels (used from the second call on) load while the first call links.
     """
     none_i = np.empty(0, dtype=np.int64)
     none_x = np.empty((0, 3))
     one = np.ones(3)
     dims = np.ones(3, dtype=np.int64)
     zero = np.zeros(1, dtype=np.int64)
-    _core.cell_keys(0, 0, none_x, one, one, dims, 1, none_i)
-    _core.gather_cells(0, 0, none_i, 1, none_x, none_i, none_i, none_x)
     link = (none_i, none_x, zero, none_x, none_x, dims, 1, one, False, 1.0, 1.0, zero)
     _core.link_slabs(0, 0, *link, none_i)
     _core.link_boundaries(*link, none_i, none_i, none_i)
     _core.label_particles(0, 0, zero, none_i, none_i, none_i)
+    if linking is not None:
+        linking.set()
+    _core.cell_keys(0, 0, none_x, one, one, dims, 1, none_i)
+    _core.gather_cells(0, 0, none_i, 1, none_x, none_i, none_i, none_x)
 
 
 def _number_groups(cell_group, ngroups, size, group_first, start, order, n, weights, min_members, nthreads):

@@ -248,7 +248,7 @@ _SLABS = 16  # slabs of the union-find: a constant, so that the work does not de
 
 
 def _fof_labels(pos: np.ndarray, l: float, box: np.ndarray | None, nthreads: int, weights, min_members: int,
-                loader: threading.Thread | None = None):
+                loader: _Loader | None = None):
     """FoF labels of ``pos`` (float64, wrapped into the box), numbered as :func:`fof` documents.
 
     With a ``loader`` (see :func:`_start_loading`) the particles are sorted with numpy while it

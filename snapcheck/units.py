@@ -55,6 +55,7 @@ __all__ = [
     "k_B",
     "INTERNAL",
     "to_internal",
+    "internal_view",
     "from_internal",
     "parse_quantity",
     "nH_to_density",
@@ -260,6 +261,20 @@ def to_internal(value, kind: str, name: str = "value") -> np.ndarray | float:
         raise UnitError(name, value, f"is not a {kind.replace('_', ' ')} (unit {value.units})")
     out = value.to_value(unit).astype(np.float64, copy=False) if value.ndim else float(value.to_value(unit))
     return out
+
+
+def internal_view(value, kind: str, name: str = "value") -> np.ndarray | float:
+    """:func:`to_internal`, without a copy for an array already float64 in the internal unit of ``kind``.
+
+    That array comes back as a view of ``value``'s data (a conversion factor of exactly 1 would only
+    copy the same numbers); anything else as :func:`to_internal` converts it. For per-particle
+    columns that the caller reads and never writes (the in-memory audit's peak memory). The view
+    stays writeable: numba compiles its kernels once, for writeable arrays.
+    """
+    if isinstance(value, unyt_array) and value.ndim and value.dtype == np.float64 \
+            and value.units == unyt.Unit(INTERNAL.unit(kind)):
+        return value.d
+    return to_internal(value, kind, name)
 
 
 def from_internal(value, kind: str) -> unyt_array | unyt_quantity:

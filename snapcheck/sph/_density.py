@@ -150,8 +150,8 @@ def _solve_groups_of(tree_order, targets, n, start, end, left):
     targets' tree order) and ``group_node`` (each group's node).
     """
     nodes = group_nodes(start, end, left, _GROUP_MAX)
-    K = targets.shape[0]
-    if K == n:  # every particle (targets = arange): tree order is perm itself, groups are the nodes, and
+    K = n if targets is None else targets.shape[0]
+    if K == n:  # every particle (targets None or an arange): tree order is perm itself, groups are the nodes, and
         # the solver's targets are the slots themselves (an empty array says so: no arange of N held)
         return tree_order, np.empty(0, np.int64), np.concatenate((start[nodes], [n])).astype(np.int64), nodes
     rank = np.empty(n, np.int64)
@@ -170,7 +170,7 @@ def _density_numba(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol,
     """Kd-tree build, then :func:`snapcheck.sph._solve.solve_groups` over groups of targets, on ``workers`` threads.
 
     ``inputs`` (``"pos"`` pc, ``"mass"`` Msun, ``"guess"``: starting supports of the targets in pc
-    or None, ``"targets"``: the indices to solve) is emptied as the arrays are used up: the build
+    or None, ``"targets"``: the indices to solve, None for every particle) is emptied as the arrays are used up: the build
     reorders the positions in place (they become the tree-order copy) and the solve keeps only
     tree-order copies of the rest.
     """
@@ -190,8 +190,8 @@ def solve_on_tree(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, 
     """
     perm, tpos, start, end, left, lo, hi = inputs.pop("tree")
     targets = inputs.pop("targets")
-    K = targets.shape[0]
     n = perm.shape[0]
+    K = n if targets is None else targets.shape[0]
     tmass = gather_in_order(inputs.pop("mass"), perm, workers)
     order, ttree, group_start, group_node = _solve_groups_of(perm, targets, n, start, end, left)
     del targets
@@ -201,8 +201,10 @@ def solve_on_tree(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, tol, 
     group_guess = np.ascontiguousarray(_solve.group_guesses(start, end, left, lo, hi, float(n_ngb))[group_node])
     periodic = box is not None
     box_arr = np.ones(3) if box is None else np.ascontiguousarray(box, dtype=np.float64)
-    res = {"H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K), "iterations": np.zeros(K, np.uint8),
-           "flags": np.zeros(K, np.uint8)}
+    # the guesses are the solved supports' array: the solver reads each target's guess before it
+    # writes that target's H (:func:`_solve.solve_groups`), so one array of K floats serves both
+    res = {"H": guess if guess.shape[0] else np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),
+           "iterations": np.zeros(K, np.uint8), "flags": np.zeros(K, np.uint8)}
     G = group_start.shape[0] - 1
     bar = None
     if progress:
@@ -263,11 +265,15 @@ def _short(value) -> str:
 
 
 def _positions(positions, box, name="positions"):
-    pos = units.to_internal(positions, "length", name) if isinstance(positions, unyt.unyt_array) \
+    """The positions as float64 pc, (N, 3), in an array of their own (the tree build reorders it)."""
+    pos = units.internal_view(positions, "length", name) if isinstance(positions, unyt.unyt_array) \
         else None
     if pos is None:
         raise UnitError(name, _short(np.asarray(positions)), "needs a unit of length (for example pc)")
-    pos = np.array(pos, dtype=np.float64, ndmin=2, copy=True)
+    if np.may_share_memory(pos, positions.d):  # the caller's array, in pc already: the one copy
+        pos = np.array(pos, dtype=np.float64, ndmin=2)
+    else:  # the conversion's own array
+        pos = np.atleast_2d(np.asarray(pos, dtype=np.float64))
     if pos.ndim != 2 or pos.shape[1] != 3 or pos.shape[0] == 0:
         raise InvalidParameterError(name, f"<shape {np.shape(positions)}>", "must have shape (N, 3) with N >= 1")
     bad = ~np.isfinite(pos).all(axis=1)
@@ -281,7 +287,8 @@ def _positions(positions, box, name="positions"):
 
 
 def _masses(masses, n):
-    m = units.to_internal(masses, "mass", "masses") if isinstance(masses, unyt.unyt_array) else None
+    """The masses as float64 Msun, (N,); a view of ``masses`` (never written) when they are that already."""
+    m = units.internal_view(masses, "mass", "masses") if isinstance(masses, unyt.unyt_array) else None
     if m is None:
         raise UnitError("masses", _short(np.asarray(masses)), "needs a unit of mass (for example Msun)")
     m = np.asarray(m, dtype=np.float64)
@@ -436,31 +443,32 @@ def density(positions, masses, *, kernel="wendland_c2", eta=1.2348, h_min=0, h_m
         raise InvalidParameterError("h_max", h_max, f"must be larger than h_min = {hmin} pc")
     H_min = k.gamma_k * hmin
     H_max = math.inf if hmax is None else k.gamma_k * hmax
-    targets = _targets(particles, n)
-    full = targets.shape[0] == n
+    targets = None if particles is None else _targets(particles, n)
+    full = targets is None or targets.shape[0] == n
+    if full:
+        targets = None  # every particle (sorted unique indices of all n are an arange): none held
     guess = None
     if h_guess is not None:
-        g = units.to_internal(h_guess, "length", "h_guess") if isinstance(h_guess, unyt.unyt_array) else None
+        g = units.internal_view(h_guess, "length", "h_guess") if isinstance(h_guess, unyt.unyt_array) else None
         if g is None:
             raise UnitError("h_guess", _short(np.asarray(h_guess)), "needs a unit of length")
         g = np.broadcast_to(np.asarray(g, dtype=np.float64), (n,))
         guess = np.where(np.isfinite(g) & (g > 0), g, 0.0)
-        guess = guess * k.gamma_k if full else guess[targets] * k.gamma_k
         del g
+        if full:
+            guess *= k.gamma_k
+        else:
+            guess = guess[targets] * k.gamma_k
     threads = worker_count(workers)
-    if targets.size == 0:  # nothing to solve (e.g. no particle at h_min)
+    if targets is not None and targets.size == 0:  # nothing to solve (e.g. no particle at h_min)
         raw = {key: np.empty(0, dtype) for key, dtype in (
             ("H", float), ("rho", float), ("ngb", float), ("iterations", np.int16), ("converged", bool),
             ("at_h_min", bool), ("at_h_max", bool))}
     else:
         inputs = {"pos": pos, "mass": mass, "guess": guess, "targets": targets}
         del pos, mass, guess  # the backend drops each once it has its own copy (peak memory)
-        if full:
-            del targets  # every particle: an arange of N, rebuilt below only if a warning needs it
         raw = BACKENDS[backend](inputs, k, n_ngb, definition == "gadget", H_min, H_max, box, float(tolerance),
                                 threads, bool(progress))
-        if full:
-            targets = None
     _warn_stalled(raw, targets)
     return _assemble(raw, targets, n, k, definition, n_ngb, hmin, x_h)
 

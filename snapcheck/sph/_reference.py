@@ -23,7 +23,7 @@ def density_reference(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, t
 
     ``inputs`` holds ``"pos"`` (float64 (N, 3), pc), ``"mass"`` (float64 (N,), Msun) and
     ``"guess"`` (starting supports of the targets, pc, or None; unused here) and ``"targets"`` (the
-    indices to solve, int64).
+    indices to solve, int64; None for every particle).
 
     Returns
     -------
@@ -32,6 +32,8 @@ def density_reference(inputs, kernel, n_ngb, mass_weighted, H_min, H_max, box, t
     """
     del workers, progress  # a brute-force solve needs no starting point
     pos, mass, targets = inputs.pop("pos"), inputs.pop("mass"), inputs.pop("targets")
+    if targets is None:
+        targets = np.arange(pos.shape[0])
     K = targets.shape[0]
     out = {
         "H": np.empty(K), "rho": np.empty(K), "ngb": np.empty(K),

@@ -27,7 +27,7 @@ from ..clumps import fof
 from ..criteria import zones as crit_zones
 from ..errors import FieldNotFoundError
 from ..geometry import offsets
-from ..units import to_internal
+from ..units import internal_view, to_internal
 from .clumps import NO_BIRTH_TIMES_NOTE, stars_or_none
 
 __all__ = ["FigureData", "figure_data", "star_map", "zone_map", "map_partial", "combine_map", "face_on_sums",
@@ -319,7 +319,8 @@ def _box_pc(snap):
 
 
 def _offsets(coordinates, centre_pc, L, name: str) -> np.ndarray:
-    return offsets(np.asarray(to_internal(coordinates, "length", name), np.float64), centre_pc, L)
+    """Offsets [pc] of ``coordinates`` from ``centre_pc``, minimum image in the box ``L`` (a new array)."""
+    return offsets(np.asarray(internal_view(coordinates, "length", name), np.float64), centre_pc, L)
 
 
 def small_groups(x_pc, m_Msun, L, linking_length_pc: float, min_members: int) -> np.ndarray:
@@ -424,10 +425,22 @@ def zone_map(snap, zone, arrays, centre_pc, smap: dict) -> dict:
            "mass_Msun": 0.0}
     if not sel.any():
         return out
-    x = _offsets(snap.gas.coordinates[sel], np.asarray(centre_pc, float), L, "gas coordinates")
-    inside = in_map(x, radius, whole)
-    out.update(map_entries(map_partial(x[inside] @ rot.T, m[sel][inside], map_radii(radius))))
+    xr, m_in = _in_frame(snap.gas.coordinates, sel, m, np.asarray(centre_pc, float), L, radius, whole, rot)
+    out.update(map_entries(map_partial(xr, m_in, map_radii(radius))))
     return out
+
+
+def _in_frame(coordinates, sel, m, centre_pc, L, radius: float, whole: bool, rot) -> tuple:
+    """(positions [pc] in the map's frame, masses [Msun]) of the particles ``sel`` that the map keeps (:func:`in_map`).
+
+    ``coordinates`` and ``m`` are of every particle. A function of its own so that the selected
+    coordinates and their unrotated offsets are freed before the map is binned (the zone map's
+    peak memory).
+    """
+    x = _offsets(coordinates[sel], centre_pc, L, "gas coordinates")
+    inside = in_map(x, radius, whole)
+    x = x[inside]
+    return x @ rot.T, m[sel][inside]
 
 
 def figure_data(snap, info, zone, zone_method: str, clumps, *, star_map_data=None, arrays=None

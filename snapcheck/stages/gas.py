@@ -31,7 +31,7 @@ from .partials import (
 )
 
 __all__ = ["GasPartials", "gas_partials", "chunk_partials", "zone_method", "runaway_mask", "classifiable",
-           "ZONE_TABLE_COLUMNS"]
+           "ZONE_TABLE_COLUMNS", "ZONE_BLOCK"]
 
 ZONE_TABLE_COLUMNS = ("zone", "mass_stored_Msun", "mass_recomputed_Msun", "count_stored", "count_recomputed")
 RUNAWAY_ROW_NAME = "runaway_collapse"
@@ -259,8 +259,16 @@ def zone_method(condition_ii: str) -> str:
     return condition_ii if condition_ii in ("fit", "root", "exact") else "fit"
 
 
-def chunk_partials(info, gas, dens, condition_ii: str) -> GasPartials:
-    """Stage "zones" for one set of owned particles (a chunk, or all of them).
+ZONE_BLOCK = 1 << 19
+"""Particles per block of stage "zones": its per-particle temporaries (float64 n_H, T and Jeans
+lengths, int64 bins; ~150 B per particle) are one block's, not the whole snapshot's."""
+
+
+def chunk_partials(info, gas, dens, condition_ii: str, *, block: int = ZONE_BLOCK) -> GasPartials:
+    """Stage "zones" for one set of owned particles (a chunk, or all of them), ``block`` particles at a time.
+
+    The blocks' partials add up exactly to those of all the particles at once
+    (:mod:`snapcheck.stages.partials`), so the block size changes the peak memory only.
 
     Parameters
     ----------
@@ -272,8 +280,15 @@ def chunk_partials(info, gas, dens, condition_ii: str) -> GasPartials:
         Stage "density" of the same particles, in the same order.
     condition_ii : str
         Condition (ii) of the runaway zone (:data:`snapcheck.criteria.zones.CONDITION_II`).
+    block : int
+        Particles per block (default :data:`ZONE_BLOCK`).
     """
     zone = crit_zones.runaway_zone(info.resolution, condition_ii=condition_ii, X_H=info.X_H)
-    return gas_partials(gas.masses, gas.nH_stored, dens.nH_recomputed, gas.temperatures, gas.at_h_min,
-                        dens.converged, zone=zone, resolution=info.resolution, zone_method=zone_method(condition_ii),
-                        X_H=info.X_H)
+    total = None
+    for a in range(0, max(len(gas), 1), block):
+        s = slice(a, a + block)
+        part = gas_partials(gas.masses[s], gas.nH_stored[s], dens.nH_recomputed[s], gas.temperatures[s],
+                            gas.at_h_min[s], dens.converged[s], zone=zone, resolution=info.resolution,
+                            zone_method=zone_method(condition_ii), X_H=info.X_H)
+        total = part if total is None else total + part  # a running sum: one block's histograms at a time
+    return total

@@ -10,7 +10,7 @@ import numpy as np
 from ..criteria.resolution import Resolution
 from ..errors import CorruptDataError, SnapshotError
 from ..io import ParticleSet
-from ..units import PLAUSIBLE_RANGES, X_H, at_h_min_mask, format_number, to_internal
+from ..units import PLAUSIBLE_RANGES, X_H, at_h_min_mask, format_number, internal_view, to_internal
 
 _MAX_PARTICLE_MASS_MSUN = PLAUSIBLE_RANGES["mass"][1]  # above it: damaged masses or units (PLAUSIBLE_RANGES is in Msun)
 
@@ -134,6 +134,9 @@ def read_info(snap) -> SnapshotInfo:
 def read_gas(gas, h_min_pc: float, *, filename: str = "snapshot") -> GasColumns:
     """The gas columns of a particle set (``snap.gas``, or one chunk of it).
 
+    Columns already float64 in pc, Msun, K and cm^-3 are views of the set's arrays (never written)
+    (:func:`snapcheck.units.internal_view`), not copies.
+
     Raises
     ------
     SnapshotError
@@ -142,15 +145,15 @@ def read_gas(gas, h_min_pc: float, *, filename: str = "snapshot") -> GasColumns:
     n_gas = len(gas) if gas is not None else 0
     if n_gas == 0:
         raise SnapshotError(filename, "no gas particles; the audit needs gas")
-    masses = np.asarray(to_internal(gas.masses, "mass", "gas masses"), dtype=np.float64)
+    masses = np.asarray(internal_view(gas.masses, "mass", "gas masses"), dtype=np.float64)
     bad = np.flatnonzero(~((masses > 0) & (masses <= _MAX_PARTICLE_MASS_MSUN)))
     if bad.size:
         raise CorruptDataError(filename, f"gas masses: {bad.size} outside (0, {format_number(_MAX_PARTICLE_MASS_MSUN, 1)}] "
                                f"Msun (first {format_number(float(masses[bad[0]]), unit='Msun')} at row {bad[0]}): "
                                f"the masses or the mass unit are damaged")
-    nH = np.asarray(gas.nH.to_value("cm**-3"), dtype=np.float64)
-    T = np.asarray(to_internal(gas.temperatures, "temperature", "gas temperatures"), dtype=np.float64)
+    nH = np.asarray(internal_view(gas.nH, "number_density", "gas nH"), dtype=np.float64)
+    T = np.asarray(internal_view(gas.temperatures, "temperature", "gas temperatures"), dtype=np.float64)
     if T.shape != masses.shape:  # a single temperature for all (e.g. an isothermal run)
         T = np.broadcast_to(T, masses.shape).astype(np.float64)
-    h = np.asarray(to_internal(gas.smoothing_lengths, "length", "smoothing lengths"), dtype=np.float64)
+    h = np.asarray(internal_view(gas.smoothing_lengths, "length", "smoothing lengths"), dtype=np.float64)
     return GasColumns(masses, nH, T, h, at_h_min_mask(h, h_min_pc))

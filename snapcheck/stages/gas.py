@@ -261,7 +261,7 @@ def zone_method(condition_ii: str) -> str:
 
 ZONE_BLOCK = 1 << 19
 """Particles per block of stage "zones": its per-particle temporaries (float64 n_H, T and Jeans
-lengths, int64 bins; ~150 B per particle) are one block's, not the whole snapshot's."""
+lengths, int64 bins; ~120 B per particle) are one block's, not the whole snapshot's."""
 
 
 def chunk_partials(info, gas, dens, condition_ii: str, *, block: int = ZONE_BLOCK) -> GasPartials:

@@ -20,8 +20,10 @@ from snapcheck.stages import (
     RatioHistogram,
     gas_partials,
     read_gas,
+    read_info,
     recompute,
 )
+from snapcheck.stages.gas import ZONE_BLOCK, chunk_partials
 from snapcheck.stages.partials import LOG_NH_EDGES, LOG_RATIO_STEP, LOG_T_EDGES
 
 
@@ -176,3 +178,35 @@ def test_audit_from_combined_chunk_partials_equals_the_in_memory_audit(large):
     for a, b in zip(chunked["zones"], in_memory["zones"], strict=True):
         assert a["count_stored"] == b["count_stored"] and a["count_recomputed"] == b["count_recomputed"]
         assert a["mass_recomputed_Msun"] == pytest.approx(b["mass_recomputed_Msun"], rel=1e-12)
+
+
+@pytest.mark.parametrize("block", [997, 4096, 10_000])
+def test_zones_stage_in_blocks_gives_the_numbers_of_one_block(large, block):
+    """chunk_partials bins ZONE_BLOCK particles at a time (peak memory); any block size gives the same floats."""
+    snap, res, cols, dens, zone, x_h = large
+    info = read_info(snap)
+    one = chunk_partials(info, cols, dens, "fit", block=len(cols))
+    blocks = chunk_partials(info, cols, dens, "fit", block=block)
+    _assert_same(one, blocks)
+    assert blocks.zones.mass_Msun.tolist() == one.zones.mass_Msun.tolist()  # exact sums: not only to 1e-12
+    for key in ("stored", "recomputed"):
+        np.testing.assert_array_equal(blocks.phase[key].mass_Msun, one.phase[key].mass_Msun)
+        np.testing.assert_array_equal(blocks.cumulative[key].mass_Msun, one.cumulative[key].mass_Msun)
+    assert (blocks.mass_Msun, blocks.at_h_min_mass_Msun) == (one.mass_Msun, one.at_h_min_mass_Msun)
+    assert len(cols) > 3 * block and len(cols) < ZONE_BLOCK  # several blocks here, one in the audit
+
+
+def test_read_gas_views_columns_already_in_internal_units():
+    """Stage "read" copies no column that is float64 in Msun, cm^-3, K and pc already (peak memory)."""
+    from snapcheck_testing.fakes import clumpy_disc_snapshot
+
+    snap = clumpy_disc_snapshot(n_gas=3000, n_stars=300, n_gas_clumps=2, n_star_clumps=1)
+    cols = read_gas(snap.gas, 77.5)
+    for col, stored in ((cols.masses, snap.gas.masses), (cols.nH_stored, snap.gas.nH),
+                        (cols.temperatures, snap.gas.temperatures), (cols.h_stored, snap.gas.smoothing_lengths)):
+        assert col.dtype == np.float64 and np.shares_memory(col, stored.d)
+    kpc = read_gas(type(snap.gas)("x", "/PartType0", masses=snap.gas.masses, nH=snap.gas.nH,
+                                  temperatures=snap.gas.temperatures,
+                                  smoothing_lengths=snap.gas.smoothing_lengths.to("kpc")), 77.5)
+    assert not np.shares_memory(kpc.h_stored, snap.gas.smoothing_lengths.d)  # converted: its own array
+    np.testing.assert_allclose(kpc.h_stored, cols.h_stored, rtol=1e-15)

@@ -167,8 +167,10 @@ def _snapcheck(pos, workers, h_guess=None):
 
     from snapcheck.sph import density
 
-    d = density(pos * unyt.pc, SETUP["mass"] * unyt.Msun, boxsize=SETUP["box"] * unyt.pc, workers=workers,
-                h_guess=None if h_guess is None else h_guess * unyt.pc)
+    # the inputs as a snapshot's columns are (unyt arrays over the numbers, no copy): ``pos * unyt.pc``
+    # would put a copy of the positions, 24 B per particle, inside the measured call
+    d = density(unyt.unyt_array(pos, "pc"), SETUP["mass"] * unyt.Msun, boxsize=SETUP["box"] * unyt.pc,
+                workers=workers, h_guess=None if h_guess is None else unyt.unyt_array(h_guess, "pc"))
     return d.densities.d
 
 

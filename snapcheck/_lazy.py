@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 import sys
 
-__all__ = ["lazy_names"]
+__all__ = ["lazy_names", "lazy_module"]
 
 
 def lazy_names(package: str, homes: dict, public) -> tuple:
@@ -38,3 +38,33 @@ def lazy_names(package: str, homes: dict, public) -> tuple:
         return sorted(set(namespace) | set(public))
 
     return __getattr__, __dir__
+
+
+class _LazyModule:
+    """A module imported on the first attribute asked of it."""
+
+    __slots__ = ("_name",)
+
+    def __init__(self, name: str):
+        self._name = name
+
+    def __getattr__(self, attr: str):
+        return getattr(importlib.import_module(self._name), attr)
+
+    def __repr__(self) -> str:
+        return f"<lazy module {self._name!r}>"
+
+
+def lazy_module(name: str):
+    """Module ``name``, imported on first use: for unyt (~0.5 s, sympy) in modules that the readers import.
+
+    Opening a snapshot and ``snapcheck info`` then run without it; the first ``unyt.unyt_array``
+    asked for imports it.
+
+    Examples
+    --------
+    >>> fractions = lazy_module("fractions")
+    >>> fractions.Fraction(3, 6)
+    Fraction(1, 2)
+    """
+    return _LazyModule(name)

@@ -30,10 +30,12 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
-import unyt
 
+from ._lazy import lazy_module
 from .errors import InvalidParameterError
 from .units import to_internal
+
+unyt = lazy_module("unyt")  # imported on first use: the readers and `snapcheck info` need no unyt
 
 __all__ = ["wrap_into_box", "minimum_image",  # noqa: F822 - made by __getattr__
            "offsets", "box_distance", "point_box_distance", "Region",

@@ -26,13 +26,15 @@ from __future__ import annotations
 
 import math
 import re
+import sys
 from dataclasses import dataclass
 
 import numpy as np
-import unyt
-from unyt import unyt_array, unyt_quantity
 
+from ._lazy import lazy_module
 from .errors import InvalidParameterError, UnitError
+
+unyt = lazy_module("unyt")  # imported on first use: ~0.5 s (sympy), which the readers and `snapcheck info` skip
 
 __all__ = [
     "X_H",
@@ -50,9 +52,9 @@ __all__ = [
     "WENDLAND_SUPPORT_PER_EPS",
     "PLAUSIBLE_RANGES",
     "CONSTANT_SOURCES",
-    "G",
-    "m_H",
-    "k_B",
+    "G",  # noqa: F822 (G, m_H and k_B are made on first use, by the module's __getattr__)
+    "m_H",  # noqa: F822
+    "k_B",  # noqa: F822
     "INTERNAL",
     "to_internal",
     "internal_view",
@@ -66,6 +68,9 @@ __all__ = [
     "parse_memory",
     "format_bytes",
     "MAX_MEMORY_BYTES",
+    "BASE_VALUES",
+    "convert",
+    "is_unyt",
 ]
 
 # --- gas constants, each with where it comes from ----------------------------------------------
@@ -138,12 +143,47 @@ CONSTANT_SOURCES = {
     "DEFAULT_LINKING_LENGTH_PC": "Ploeckinger et al. (2023), sec. 4",
 }
 
-G = unyt.physical_constants.G
-"""Newton's constant, from unyt (CODATA)."""
-m_H = unyt.physical_constants.mass_hydrogen
-"""Mass of a hydrogen atom, from unyt."""
-k_B = unyt.physical_constants.boltzmann_constant
-"""Boltzmann's constant, from unyt."""
+_CONSTANTS = {"G": ("G", "Newton's constant"), "m_H": ("mass_hydrogen", "mass of a hydrogen atom"),
+              "k_B": ("boltzmann_constant", "Boltzmann's constant")}
+
+
+def __getattr__(name):
+    # G, m_H and k_B are unyt quantities made on first use: importing unyt costs ~0.5 s (sympy), and
+    # the readers and ``snapcheck info`` run without it
+    if name in _CONSTANTS:
+        value = getattr(unyt.physical_constants, _CONSTANTS[name][0])
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def is_unyt(value) -> bool:
+    """Whether ``value`` is a unyt array or quantity (False without importing unyt when it is not loaded)."""
+    loaded = sys.modules.get("unyt")
+    return loaded is not None and isinstance(value, loaded.unyt_array)
+
+
+BASE_VALUES = {"cm": 0.01, "m": 1.0, "km": 1000.0, "pc": 3.085677580962325e16, "kpc": 3.085677580962325e19,
+               "Mpc": 3.085677580962325e22, "g": 0.001, "kg": 1.0, "Msun": 1.98841586e30, "s": 1.0,
+               "yr": 31557600.0, "Myr": 31557600000000.0, "Gyr": 3.15576e16, "K": 1.0,
+               "cm/s": 0.01, "km/s": 1000.0, "cm**2/s**2": 0.0001, "km**2/s**2": 1000000.0,
+               "Msun*kpc**(-3)": 6.767925712378865e-29, "Msun/pc**3": 6.767925712378866e-20}
+"""unyt's value of each unit in its base system (MKS), the numbers ``unyt.Unit(u).base_value`` gives
+(a test holds them to unyt's): the units the readers convert between without importing unyt."""
+
+
+def convert(value, unit: str, to: str):
+    """``value`` in ``unit`` expressed in ``to``, the same floats as ``unyt_quantity(value, unit).to_value(to)``.
+
+    unyt multiplies by ``base_value(unit) / base_value(to)``; so does this, with the units of
+    :data:`BASE_VALUES`, without importing unyt (the readers' metadata, ``snapcheck info``).
+
+    Examples
+    --------
+    >>> convert(1.0, "kpc", "pc"), convert(3.15576e13, "s", "Myr")
+    (1000.0, 1.0)
+    """
+    return value * (BASE_VALUES[unit] / BASE_VALUES[to])
 
 
 # --- memory amounts, as the memory options take them -------------------------------------------
@@ -207,22 +247,27 @@ class _UnitSystem:
 INTERNAL = _UnitSystem()
 """The internal unit system: pc, Msun, Myr, K; n_H in cm^-3."""
 
-# G in the internal system, a plain float for numeric cores: pc^3 / (Msun Myr^2)
-G_INTERNAL = float(G.to("pc**3/(Msun*Myr**2)"))
-M_H_MSUN = float(m_H.to("Msun"))
-PC_CM = float(unyt.unyt_quantity(1.0, "pc").to("cm"))
-MYR_S = float(unyt.unyt_quantity(1.0, "Myr").to("s"))
+# unyt's own numbers as plain floats, for the numeric cores and the readers (a test holds each to
+# unyt's: G.to("pc**3/(Msun*Myr**2)"), m_H.to("Msun"), m_H.to("g"), pc in cm, Myr in s, m_p and k_B in CGS)
+G_INTERNAL = 0.004498367422513956
+"""Newton's constant in pc^3 / (Msun Myr^2)."""
+M_H_MSUN = 8.417430465502254e-58
+"""Mass of a hydrogen atom in Msun."""
+M_H_G = 1.6737352238051868e-24
+"""Mass of a hydrogen atom in g."""
+M_P_G = 1.6726231099999997e-24
+"""Proton mass in g (unyt's ``mp``)."""
+K_B_CGS = 1.3806488e-16
+"""Boltzmann's constant in erg / K (unyt's ``kb``)."""
+PC_CM = convert(1.0, "pc", "cm")
+MYR_S = convert(1.0, "Myr", "s")
 
-_DIMENSION_OF_KIND = {
-    "length": unyt.dimensions.length,
-    "mass": unyt.dimensions.mass,
-    "time": unyt.dimensions.time,
-    "temperature": unyt.dimensions.temperature,
-    "velocity": unyt.dimensions.velocity,
-    "density": unyt.dimensions.density,
-    "number_density": unyt.dimensions.number_density,
-    "specific_energy": unyt.dimensions.velocity**2,
-}
+
+def _dimension_of_kind(kind: str):
+    dims = unyt.dimensions
+    return {"length": dims.length, "mass": dims.mass, "time": dims.time, "temperature": dims.temperature,
+            "velocity": dims.velocity, "density": dims.density, "number_density": dims.number_density,
+            "specific_energy": dims.velocity**2}[kind]
 
 
 def to_internal(value, kind: str, name: str = "value") -> np.ndarray | float:
@@ -250,12 +295,12 @@ def to_internal(value, kind: str, name: str = "value") -> np.ndarray | float:
         If ``value`` has no unit or the wrong dimension.
     """
     unit = INTERNAL.unit(kind)
-    if not isinstance(value, unyt_array):
+    if not is_unyt(value):
         arr = np.asarray(value, dtype=float)
         if arr.size and np.all(arr == 0):
             return float(arr) if arr.ndim == 0 else arr.astype(np.float64)
         raise UnitError(name, value, f"needs a unit of {kind} (for example {unit})")
-    if value.units.dimensions != _DIMENSION_OF_KIND[kind]:
+    if value.units.dimensions != _dimension_of_kind(kind):
         if value.units.is_dimensionless and np.all(value.d == 0):
             return float(value.d) if value.ndim == 0 else value.d.astype(np.float64)
         raise UnitError(name, value, f"is not a {kind.replace('_', ' ')} (unit {value.units})")
@@ -271,24 +316,27 @@ def internal_view(value, kind: str, name: str = "value") -> np.ndarray | float:
     columns that the caller reads and never writes (the in-memory audit's peak memory). The view
     stays writeable: numba compiles its kernels once, for writeable arrays.
     """
-    if isinstance(value, unyt_array) and value.ndim and value.dtype == np.float64 \
+    if is_unyt(value) and value.ndim and value.dtype == np.float64 \
             and value.units == unyt.Unit(INTERNAL.unit(kind)):
         return value.d
     return to_internal(value, kind, name)
 
 
-def from_internal(value, kind: str) -> unyt_array | unyt_quantity:
-    """Attach the internal unit of ``kind`` to a float or array (the inverse of :func:`to_internal`)."""
+def from_internal(value, kind: str):
+    """Attach the internal unit of ``kind`` to a float or array (the inverse of :func:`to_internal`).
+
+    Returns a unyt_quantity for a scalar, else a unyt_array.
+    """
     unit = INTERNAL.unit(kind)
     if np.ndim(value) == 0:
-        return unyt_quantity(float(value), unit)
-    return unyt_array(np.asarray(value, dtype=np.float64), unit)
+        return unyt.unyt_quantity(float(value), unit)
+    return unyt.unyt_array(np.asarray(value, dtype=np.float64), unit)
 
 
 _QUANTITY_RE = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*\*?\s*([A-Za-z_][\w*/^() .-]*)?\s*$")
 
 
-def parse_quantity(text: str, kind: str, name: str = "value") -> unyt_quantity:
+def parse_quantity(text: str, kind: str, name: str = "value"):
     """Read a number with a unit, as typed on the command line (``"250pc"``, ``"1e5 Msun"``).
 
     Parameters
@@ -322,15 +370,15 @@ def parse_quantity(text: str, kind: str, name: str = "value") -> unyt_quantity:
                         f"{'250pc' if kind == 'length' else '1e5Msun' if kind == 'mass' else '10' + INTERNAL.unit(kind)}")
     number, unit = float(match.group(1)), match.group(2).strip().replace("^", "**")
     try:
-        quantity = unyt_quantity(number, unit)
+        quantity = unyt.unyt_quantity(number, unit)
     except Exception:  # unyt raises several types for unknown symbols
         raise UnitError(name, text, f"unknown unit {unit!r}") from None
-    if quantity.units.dimensions != _DIMENSION_OF_KIND[kind]:
+    if quantity.units.dimensions != _dimension_of_kind(kind):
         raise UnitError(name, text, f"{unit!r} is not a unit of {kind.replace('_', ' ')}")
     return quantity
 
 
-def nH_to_density(nH, X_H: float = X_H) -> unyt_array:
+def nH_to_density(nH, X_H: float = X_H):
     """Mass density of gas with hydrogen number density ``nH``: rho = n_H m_H / X_H (sec. 2.1).
 
     Parameters
@@ -345,11 +393,11 @@ def nH_to_density(nH, X_H: float = X_H) -> unyt_array:
         A unyt_quantity for a scalar ``nH``. :func:`density_to_nH` is the inverse.
     """
     n = to_internal(nH, "number_density", "nH")
-    return unyt_array(np.asarray(n) * float(m_H.to("g")) / X_H, "g/cm**3") if np.ndim(n) else \
-        unyt_quantity(n * float(m_H.to("g")) / X_H, "g/cm**3")
+    return unyt.unyt_array(np.asarray(n) * M_H_G / X_H, "g/cm**3") if np.ndim(n) else \
+        unyt.unyt_quantity(n * M_H_G / X_H, "g/cm**3")
 
 
-def density_to_nH(density, X_H: float = X_H) -> unyt_array:
+def density_to_nH(density, X_H: float = X_H):
     """Hydrogen number density of gas of mass density ``density``: n_H = X_H rho / m_H.
 
     The inverse of :func:`nH_to_density`, with the same ``X_H`` (hydrogen mass fraction).
@@ -364,7 +412,7 @@ def density_to_nH(density, X_H: float = X_H) -> unyt_array:
     return from_internal(n, "number_density")
 
 
-def sound_speed(T, mu: float = MU, gamma: float = GAMMA) -> unyt_array:
+def sound_speed(T, mu: float = MU, gamma: float = GAMMA):
     """Adiabatic sound speed c_s = sqrt(gamma k_B T / (mu m_H)) (Ploeckinger et al. 2023, eq. A12).
 
     Parameters
@@ -378,12 +426,12 @@ def sound_speed(T, mu: float = MU, gamma: float = GAMMA) -> unyt_array:
     unyt_array, velocity in km/s
     """
     temp = np.asarray(to_internal(T, "temperature", "T"))
-    cs2 = gamma * float(k_B.to("erg/K")) * temp / (mu * float(m_H.to("g")))  # cm^2/s^2
+    cs2 = gamma * K_B_CGS * temp / (mu * M_H_G)  # cm^2/s^2
     out = np.sqrt(cs2) / 1e5
-    return unyt_quantity(float(out), "km/s") if out.ndim == 0 else unyt_array(out, "km/s")
+    return unyt.unyt_quantity(float(out), "km/s") if out.ndim == 0 else unyt.unyt_array(out, "km/s")
 
 
-def temperature_from_sound_speed(c_s, mu: float = MU, gamma: float = GAMMA) -> unyt_array:
+def temperature_from_sound_speed(c_s, mu: float = MU, gamma: float = GAMMA):
     """Temperature whose adiabatic sound speed is ``c_s`` (inverse of :func:`sound_speed`).
 
     Returns
@@ -391,8 +439,8 @@ def temperature_from_sound_speed(c_s, mu: float = MU, gamma: float = GAMMA) -> u
     unyt_array, temperature in K
     """
     v = np.asarray(to_internal(c_s, "velocity", "c_s")) * (PC_CM / 1e5) * 1e5 / MYR_S
-    temp = mu * float(m_H.to("g")) * v**2 / (gamma * float(k_B.to("erg/K")))
-    return unyt_quantity(float(temp), "K") if temp.ndim == 0 else unyt_array(temp, "K")
+    temp = mu * M_H_G * v**2 / (gamma * K_B_CGS)
+    return unyt.unyt_quantity(float(temp), "K") if temp.ndim == 0 else unyt.unyt_array(temp, "K")
 
 
 # --- numbers in sentences ---------------------------------------------------------------------

@@ -8,11 +8,12 @@ import math
 import sys
 from pathlib import Path
 
-import unyt
-
+from .._lazy import lazy_module
 from ..errors import InvalidParameterError, UnitError
 from ..sph.kernels import get_kernel
 from ..units import PLAUSIBLE_RANGES, format_number, parse_quantity
+
+unyt = lazy_module("unyt")  # imported on first use: the readers and `snapcheck info` need no unyt
 
 __all__ = ["quantity_type", "positive_quantity_type", "number_density_type", "int_type", "write_json",
            "stderr_is_terminal", "add_force", "check_range", "RANGES", "density_overrides"]

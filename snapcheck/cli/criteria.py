@@ -10,11 +10,12 @@ from __future__ import annotations
 import argparse
 import math
 
-import unyt
-
+from .._lazy import lazy_module
 from ..errors import InvalidParameterError, MissingResolutionError
 from ..units import format_number, parse_quantity
 from ._common import add_force, check_range, number_density_type, write_json
+
+unyt = lazy_module("unyt")  # imported on first use: building the parser needs no unyt
 
 __all__ = ["register", "run", "criteria_summary"]
 

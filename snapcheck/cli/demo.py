@@ -8,11 +8,13 @@ import sys
 import time
 
 import numpy as np
-import unyt
 
+from .._lazy import lazy_module
 from ..errors import InvalidParameterError
 from ..units import format_number
 from ._common import add_force, int_type, positive_quantity_type, stderr_is_terminal
+
+unyt = lazy_module("unyt")  # imported on first use: building the parser needs no unyt
 
 __all__ = ["register", "run", "density_comparison", "clump_numbers", "DEMO_CLOUD", "SCAN_RATIOS"]
 
@@ -23,10 +25,10 @@ DEMO_SF_EFFICIENCY = 0.2
 DEMO_SF_CRITERION = "jeans"
 """Star-formation criterion of the demo runs: the paper's thresholds and Jeans instability at the particle's own
 SPH density (:func:`snapcheck.synth.integrator.jeans_mass`)."""
-DEMO_TEMPERATURE = 100 * unyt.K
-"""Gas temperature of the demo cloud below the stiffening density."""
-DEMO_STIFFENING_NH = 1.0 * unyt.cm**-3
-"""Above this n_H the demo gas stiffens, P = c_s^2 rho (1 + rho / rho_c): an effective equation of state."""
+DEMO_TEMPERATURE_K = 100.0
+"""Gas temperature of the demo cloud below the stiffening density [K]."""
+DEMO_STIFFENING_NH = 1.0
+"""[cm^-3] Above this n_H the demo gas stiffens, P = c_s^2 rho (1 + rho / rho_c): an effective equation of state."""
 DEMO_STIFFENING_GAMMA = 2.0
 DEMO_CLOUD = {"nH_clump": 5.0, "nH_cloud": 0.1, "particles_per_clump": 200}
 """The clumpy cloud of the demo (n_H in cm^-3)."""
@@ -218,7 +220,8 @@ def _run_demo(args, pairs, outputs, out, stems, say) -> int:
             f"e_sf = {args.sf_efficiency:g}, {args.sf_criterion} criterion, {outputs} output{'s' if outputs > 1 else ''})")
         runs[label] = synthesise("clumpy_cloud", h_min_ratio=ratio, t_end=args.t_end, seed=args.seed,
                                  n_particles=args.n_particles, initial=ics, progress=progress, cloud=DEMO_CLOUD,
-                                 temperature=DEMO_TEMPERATURE, stiffening_nH=DEMO_STIFFENING_NH,
+                                 temperature=DEMO_TEMPERATURE_K * unyt.K,
+                                 stiffening_nH=DEMO_STIFFENING_NH * unyt.cm**-3,
                                  stiffening_gamma=DEMO_STIFFENING_GAMMA, star_formation=True,
                                  sf_efficiency=args.sf_efficiency, sf_criterion=args.sf_criterion,
                                  outputs=outputs)

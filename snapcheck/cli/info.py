@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import MissingResolutionError
 from ..io import reader_notes
-from ..units import format_number
+from ..units import convert, format_number
 from ._common import add_force, density_overrides, positive_quantity_type, reading, write_json
 
 __all__ = ["register", "run", "describe"]
@@ -77,11 +77,11 @@ def describe(snap, check: bool = True) -> dict:
         "files": snap.files,
         "virtual": bool(getattr(getattr(snap, "metadata", None), "virtual", False)),
         "code": snap.code,
-        "time_Myr": float(snap.time.to_value("Myr")),
+        "time_Myr": float(snap.metadata.time_Myr),
         "redshift": snap.redshift,
         "scale_factor": snap.scale_factor,
         "little_h": snap.little_h,
-        "boxsize_kpc": None if snap.boxsize is None else [float(v) for v in snap.boxsize.to_value("kpc")],
+        "boxsize_kpc": None if snap.metadata.boxsize_kpc is None else [float(v) for v in snap.metadata.boxsize_kpc],
         "periodic": snap.periodic,
         "particle_counts": snap.particle_counts,
         "units": {k: (v if isinstance(v, (str, bool)) else float(v)) for k, v in snap.units.items()},
@@ -94,7 +94,7 @@ def describe(snap, check: bool = True) -> dict:
         "hydrogen_mass_fraction_source": snap.hydrogen_mass_fraction_source,
         "mean_molecular_weight": snap.mu_description("gas" in snap.particle_types and "electron_abundances"
                                                      in snap.gas.field_names),
-        "cosmology": None if snap.cosmology is None else repr(snap.cosmology),
+        "cosmology": None if snap.metadata.cosmology is None else snap.metadata.cosmology.describe(),
         "notes": list(reader_notes(snap)),
         "fields": {}, "derived": {},
     }
@@ -105,9 +105,8 @@ def describe(snap, check: bool = True) -> dict:
         out["fields"][name] = {f: ps.units_of(f) for f in ps.field_names if f not in ps.derived}
         out["derived"][name] = dict(ps.derived)
     if check and snap.particle_counts.get("gas"):
-        coords = snap.gas.coordinates.to_value("kpc")
+        coords = _positions_kpc(snap.gas)
         out["gas_extent_kpc"] = [[float(v) for v in coords.min(axis=0)], [float(v) for v in coords.max(axis=0)]]
-    params = snap.resolution_parameters
     try:
         dd = snap.density_definition
         out["density_definition"] = {"kernel": dd.kernel, "neighbours": dd.n_ngb, "eta": dd.eta,
@@ -120,11 +119,13 @@ def describe(snap, check: bool = True) -> dict:
             res["softening_in_effect"] = dict(snap.softening_in_effect)
         res["missing"] = [k for k in ("h_min",) if res.get("h_min_pc") is None]
     except MissingResolutionError as exc:
-        params = snap.resolved_parameters()  # the median mass, the clamp, the neighbour number: what the data says
+        # the median mass, the clamp, the neighbour number: what the data says (Msun and pc numbers)
+        params = snap.resolved_parameters(quantities=False)
         res = {"missing": [k for k in ("particle_mass", "softening", "h_min", "kernel")
                            if params.get(k, (None,))[0] is None],
                "error": str(exc),
-               "parameters": {k: {"value": _jsonable(v), "source": s} for k, (v, s) in params.items()}}
+               "parameters": {k: {"value": _jsonable(v, _PARAMETER_UNITS.get(k)), "source": s}
+                              for k, (v, s) in params.items()}}
     out["resolution"] = res
     return out
 
@@ -138,12 +139,26 @@ def _hydro_source(snap) -> str:
     return f"HydroScheme 'Scheme' = {scheme}" if scheme else f"{snap.code}: SPH"
 
 
-def _jsonable(value):
+_PARAMETER_UNITS = {"particle_mass": "Msun", "softening": "pc", "h_min": "pc"}
+"""The unit of the resolution numbers :meth:`Snapshot.resolved_parameters` gives as plain floats."""
+
+
+def _jsonable(value, unit: str | None = None):
     if value is None or isinstance(value, (str, bool, int)):
         return value
     if hasattr(value, "units"):
         return format_number(float(value.v), 4, str(value.units))
+    if unit is not None:
+        return format_number(float(value), 4, unit)
     return format_number(float(value), 6)
+
+
+def _positions_kpc(gas) -> np.ndarray:
+    """The gas positions in kpc, read and checked as every read is, without caching them as a unyt column."""
+    if gas.is_loaded("coordinates") or gas._loader is None:
+        return gas.coordinates.to_value("kpc")
+    factor = 1.0 if gas.units_of("coordinates") == "kpc" else convert(1.0, gas.units_of("coordinates"), "kpc")
+    return gas.read_rows("coordinates") * factor
 
 
 def _text(d: dict) -> str:

@@ -38,36 +38,50 @@ from __future__ import annotations
 import csv
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from functools import lru_cache
 from importlib import resources
 from typing import Any, Mapping
 
-from unyt import unyt_array, unyt_quantity
-
+from .._lazy import lazy_module
 from ..errors import InvalidParameterError, UnitError
 from ..sph.kernels import get_kernel
-from ..units import DEFAULT_ETA, L_SOFT_PER_EPS, WENDLAND_SUPPORT_PER_EPS, to_internal
+from ..units import DEFAULT_ETA, INTERNAL, L_SOFT_PER_EPS, WENDLAND_SUPPORT_PER_EPS, is_unyt, to_internal
 
 __all__ = ["Resolution", "SOFTENING_MODES", "DEFAULT_ETA", "load_presets"]
+
+unyt = lazy_module("unyt")  # imported on the first quantity asked for: the readers build a Resolution without it
 # DEFAULT_ETA (SWIFT's default eta_res) is defined in snapcheck.units and re-exported here.
 
 SOFTENING_MODES = ("constant", "adaptive")
 """``constant``: epsilon fixed; ``adaptive``: l_soft follows l_smooth down to the floor epsilon."""
 
 
+_ARGUMENTS = ("particle_mass", "softening", "h_min", "eta", "kernel", "softening_mode", "name", "sources")
+"""The constructor's arguments: what :meth:`Resolution.replace` takes."""
+
 _FIELD_DEFAULTS = {"h_min": None, "eta": DEFAULT_ETA, "kernel": "wendland_c2", "softening_mode": "constant"}
 
 
-def _quantity(value: Any, kind: str, name: str, unit: str) -> unyt_quantity:
-    """Convert a scalar quantity to ``unit``; refuse bare numbers (except 0) and arrays."""
-    if isinstance(value, unyt_array) and value.ndim != 0 and value.size != 1:
+def _number(value: Any, kind: str, name: str) -> float:
+    """A scalar quantity as a float in snapcheck's internal unit (pc, Msun); refuse bare numbers (except 0) and arrays."""
+    if is_unyt(value) and value.ndim != 0 and value.size != 1:
         raise InvalidParameterError(name, value, "must be a single value, not an array")
     number = to_internal(value, kind, name)  # raises UnitError for bare numbers / wrong dimension
     number = float(number.reshape(())) if hasattr(number, "reshape") else float(number)
     if not math.isfinite(number):
         raise InvalidParameterError(name, value, "must be finite")
-    return unyt_quantity(number, unit)
+    return number
+
+
+def _quantity(value: float | None, unit: str):
+    return None if value is None else unyt.unyt_quantity(value, unit)
+
+
+class _Internal(float):
+    """A number already in snapcheck's internal unit (pc, Msun): how the readers build a Resolution without unyt."""
+
+    __slots__ = ()
 
 
 def _check_h_min_ratio(value) -> float:
@@ -81,12 +95,20 @@ def _check_h_min_ratio(value) -> float:
     return ratio
 
 
-def _h_min_of_ratio(ratio: float, eps: unyt_quantity, kernel: str) -> unyt_quantity:
+def _h_min_of_ratio(ratio: float, eps_pc: float, kernel: str) -> float:
     """SWIFT's rule h_min = h_min_ratio x 3 epsilon / gamma_k [pc] (Wendland C2 gravity support 3 epsilon, sec. 3.1)."""
-    return unyt_quantity(ratio * WENDLAND_SUPPORT_PER_EPS * float(eps.v) / get_kernel(kernel).gamma_k, "pc")
+    return ratio * WENDLAND_SUPPORT_PER_EPS * eps_pc / get_kernel(kernel).gamma_k
 
 
-@dataclass(frozen=True)
+def _internal(value: Any, kind: str, name: str) -> float:
+    if not isinstance(value, _Internal):
+        return _number(value, kind, name)
+    if not math.isfinite(value):
+        raise InvalidParameterError(name, _quantity(float(value), INTERNAL.unit(kind)), "must be finite")
+    return float(value)
+
+
+@dataclass(frozen=True, init=False)
 class Resolution:
     """Resolution parameters of a simulation, with the source of each value.
 
@@ -113,6 +135,12 @@ class Resolution:
         Where each field's value came from. Fields missing from it are filled in as
         ``"default"`` (value equal to the field's default) or ``"argument"``.
 
+    Attributes
+    ----------
+    particle_mass_Msun, softening_pc, h_min_pc : float (h_min_pc None when unknown)
+        The values as plain numbers, as stored; ``particle_mass``, ``softening`` and ``h_min`` give
+        them as unyt quantities.
+
     Raises
     ------
     UnitError
@@ -137,54 +165,85 @@ class Resolution:
     snapcheck.errors.InvalidParameterError: particle_mass = unyt_quantity(-1., 'Msun'): must be positive
     """
 
-    particle_mass: unyt_quantity
-    softening: unyt_quantity
-    h_min: unyt_quantity | None = None
-    eta: float = DEFAULT_ETA
-    kernel: str = "wendland_c2"
-    softening_mode: str = "constant"
-    name: str | None = None
-    sources: Mapping[str, str] = field(default_factory=dict)
+    particle_mass_Msun: float
+    softening_pc: float
+    h_min_pc: float | None
+    eta: float
+    kernel: str
+    softening_mode: str
+    name: str | None
+    sources: Mapping[str, str]
 
-    def __post_init__(self) -> None:
+    def __init__(self, particle_mass, softening, h_min=None, eta: float = DEFAULT_ETA, kernel: str = "wendland_c2",
+                 softening_mode: str = "constant", name: str | None = None, sources: Mapping[str, str] | None = None):
         set_ = object.__setattr__
-        mass = _quantity(self.particle_mass, "mass", "particle_mass", "Msun")
-        if not mass.v > 0:
-            raise InvalidParameterError("particle_mass", mass, "must be positive")
-        eps = _quantity(self.softening, "length", "softening", "pc")
-        if not eps.v > 0:
-            raise InvalidParameterError("softening", eps, "must be positive")
-        h_min = self.h_min
+        mass = _internal(particle_mass, "mass", "particle_mass")
+        if not mass > 0:
+            raise InvalidParameterError("particle_mass", _quantity(mass, "Msun"), "must be positive")
+        eps = _internal(softening, "length", "softening")
+        if not eps > 0:
+            raise InvalidParameterError("softening", _quantity(eps, "pc"), "must be positive")
+        h = None
         if h_min is not None:
-            h_min = _quantity(h_min, "length", "h_min", "pc")
-            if h_min.v < 0:
-                raise InvalidParameterError("h_min", h_min, "must be >= 0 (0 means no minimum)")
-        if isinstance(self.eta, unyt_array) and not self.eta.units.is_dimensionless:
-            raise UnitError("eta", self.eta, "must be a plain number (eta_res is dimensionless)")
+            h = _internal(h_min, "length", "h_min")
+            if h < 0:
+                raise InvalidParameterError("h_min", _quantity(h, "pc"), "must be >= 0 (0 means no minimum)")
+        if is_unyt(eta) and not eta.units.is_dimensionless:
+            raise UnitError("eta", eta, "must be a plain number (eta_res is dimensionless)")
         try:
-            eta = float(self.eta)
+            eta_value = float(eta)
         except (TypeError, ValueError):
-            raise InvalidParameterError("eta", self.eta, "must be a number") from None
-        if not (math.isfinite(eta) and eta > 0):
-            raise InvalidParameterError("eta", self.eta, "must be positive")
-        kernel = get_kernel(self.kernel).name
-        mode = str(self.softening_mode).strip().lower()
+            raise InvalidParameterError("eta", eta, "must be a number") from None
+        if not (math.isfinite(eta_value) and eta_value > 0):
+            raise InvalidParameterError("eta", eta, "must be positive")
+        kernel_name = get_kernel(kernel).name
+        mode = str(softening_mode).strip().lower()
         if mode not in SOFTENING_MODES:
-            raise InvalidParameterError("softening_mode", self.softening_mode,
+            raise InvalidParameterError("softening_mode", softening_mode,
                                         f"unknown softening mode; known: {', '.join(SOFTENING_MODES)}")
-        set_(self, "particle_mass", mass)
-        set_(self, "softening", eps)
-        set_(self, "h_min", h_min)
-        set_(self, "eta", eta)
-        set_(self, "kernel", kernel)
+        set_(self, "particle_mass_Msun", mass)
+        set_(self, "softening_pc", eps)
+        set_(self, "h_min_pc", h)
+        set_(self, "eta", eta_value)
+        set_(self, "kernel", kernel_name)
         set_(self, "softening_mode", mode)
-        sources = {str(k): str(v) for k, v in dict(self.sources or {}).items()}
-        values = {"h_min": h_min, "eta": eta, "kernel": kernel, "softening_mode": mode}
+        set_(self, "name", name)
+        given = {str(k): str(v) for k, v in dict(sources or {}).items()}
+        values = {"h_min": h, "eta": eta_value, "kernel": kernel_name, "softening_mode": mode}
         for key in ("particle_mass", "softening", "h_min", "eta", "kernel", "softening_mode"):
-            if key not in sources:
+            if key not in given:
                 default = _FIELD_DEFAULTS.get(key, dataclasses.MISSING)
-                sources[key] = "default" if key in values and values[key] == default else "argument"
-        set_(self, "sources", sources)
+                given[key] = "default" if key in values and values[key] == default else "argument"
+        set_(self, "sources", given)
+
+    @classmethod
+    def from_values(cls, particle_mass_Msun: float, softening_pc: float, h_min_pc: float | None = None,
+                    **kw) -> "Resolution":
+        """A Resolution from plain numbers in Msun and pc (what a reader knows), checked as the constructor checks.
+
+        Examples
+        --------
+        >>> r = Resolution.from_values(1e5, 250.0, 77.5)
+        >>> r.particle_mass_Msun, r.softening_pc, r.h_min_pc
+        (100000.0, 250.0, 77.5)
+        """
+        h = None if h_min_pc is None else _Internal(h_min_pc)
+        return cls(_Internal(particle_mass_Msun), _Internal(softening_pc), h, **kw)
+
+    @property
+    def particle_mass(self):
+        """Baryon particle mass m_B, unyt_quantity in Msun."""
+        return _quantity(self.particle_mass_Msun, "Msun")
+
+    @property
+    def softening(self):
+        """Plummer-equivalent softening epsilon (the floor for adaptive softening), unyt_quantity in pc."""
+        return _quantity(self.softening_pc, "pc")
+
+    @property
+    def h_min(self):
+        """Minimum smoothing length (SWIFT's h), unyt_quantity in pc; None when unknown, 0 for no minimum."""
+        return _quantity(self.h_min_pc, "pc")
 
     # -- alternative constructors -------------------------------------------------------------
     @classmethod
@@ -219,13 +278,13 @@ class Resolution:
         108.44 pc
         """
         ratio = _check_h_min_ratio(h_min_ratio)
-        eps = _quantity(softening, "length", "softening", "pc")
-        if not eps.v > 0:
+        eps = _internal(softening, "length", "softening")
+        if not eps > 0:
             raise InvalidParameterError("softening", softening, "must be positive")
         h_min = _h_min_of_ratio(ratio, eps, kw.get("kernel", "wendland_c2"))
         sources = dict(kw.pop("sources", {}) or {})
         sources.setdefault("h_min", f"h_min_ratio = {ratio:g}")
-        return cls(particle_mass, eps, h_min=h_min, sources=sources, **kw)
+        return cls(particle_mass, _Internal(eps), h_min=_Internal(h_min), sources=sources, **kw)
 
     @classmethod
     def preset(cls, name: str) -> "Resolution":
@@ -262,16 +321,15 @@ class Resolution:
         source = f"preset {key} ({row['reference']})"
         h_min_text = row["h_min_pc"].strip()
         if h_min_text:
-            h_min = unyt_quantity(float(h_min_text), "pc")
+            h_min = float(h_min_text)
         else:
             gamma_k = get_kernel(row["kernel"]).gamma_k
-            h_min = unyt_quantity(float(row["h_min_ratio"]) * WENDLAND_SUPPORT_PER_EPS
-                                  * float(row["softening_pc"]) / gamma_k, "pc")
+            h_min = float(row["h_min_ratio"]) * WENDLAND_SUPPORT_PER_EPS * float(row["softening_pc"]) / gamma_k
         fields = ("particle_mass", "softening", "h_min", "eta", "kernel", "softening_mode")
         return cls(
-            particle_mass=unyt_quantity(float(row["particle_mass_Msun"]), "Msun"),
-            softening=unyt_quantity(float(row["softening_pc"]), "pc"),
-            h_min=h_min,
+            particle_mass=_Internal(float(row["particle_mass_Msun"])),
+            softening=_Internal(float(row["softening_pc"])),
+            h_min=_Internal(h_min),
             eta=float(row["eta"]),
             kernel=row["kernel"],
             softening_mode=row["softening_mode"],
@@ -299,29 +357,29 @@ class Resolution:
     @property
     def h_min_ratio(self) -> float | None:
         """SWIFT's ``h_min_ratio = gamma_k h_min / (3 epsilon)``; None when h_min is unknown."""
-        if self.h_min is None:
+        if self.h_min_pc is None:
             return None
-        return float(self.h_min.v) * self.gamma_k / (WENDLAND_SUPPORT_PER_EPS * float(self.softening.v))
+        return self.h_min_pc * self.gamma_k / (WENDLAND_SUPPORT_PER_EPS * self.softening_pc)
 
     @property
-    def l_soft(self) -> unyt_quantity:
+    def l_soft(self):
         """Gravitational softening scale l_soft = 1.5 epsilon, in pc (sec. 3.2).
 
         For adaptive softening this is the floor l_soft,min.
         """
-        return unyt_quantity(L_SOFT_PER_EPS * float(self.softening.v), "pc")
+        return _quantity(L_SOFT_PER_EPS * self.softening_pc, "pc")
 
     @property
-    def l_smooth_min(self) -> unyt_quantity | None:
+    def l_smooth_min(self):
         """Minimum kernel support l_smooth,min = gamma_k h_min, in pc (sec. 3.2); None if unknown."""
-        if self.h_min is None:
+        if self.h_min_pc is None:
             return None
-        return unyt_quantity(self.gamma_k * float(self.h_min.v), "pc")
+        return _quantity(self.gamma_k * self.h_min_pc, "pc")
 
     @property
-    def H_grav(self) -> unyt_quantity:
+    def H_grav(self):
         """Support of the Wendland C2 gravity kernel, H = 3 epsilon, in pc (Appendix A.2)."""
-        return unyt_quantity(WENDLAND_SUPPORT_PER_EPS * float(self.softening.v), "pc")
+        return _quantity(WENDLAND_SUPPORT_PER_EPS * self.softening_pc, "pc")
 
     # -- copies and serialisation -------------------------------------------------------------
     def replace(self, source: str = "command line", **changes) -> "Resolution":
@@ -347,7 +405,7 @@ class Resolution:
         >>> float(r.h_min), r.sources["h_min"], r.name
         (0.0, 'command line', 'EAGLE')
         """
-        unknown = set(changes) - {f.name for f in dataclasses.fields(self)} - {"h_min_ratio"}
+        unknown = set(changes) - set(_ARGUMENTS) - {"h_min_ratio"}
         if unknown:
             raise InvalidParameterError("replace", sorted(unknown), "unknown Resolution field(s)")
         if "h_min_ratio" in changes:
@@ -359,15 +417,18 @@ class Resolution:
                 changes["h_min"] = None
             else:
                 ratio = _check_h_min_ratio(ratio)
-                eps = _quantity(changes.get("softening", self.softening), "length", "softening", "pc")
-                changes["h_min"] = _h_min_of_ratio(ratio, eps, changes.get("kernel", self.kernel))
+                eps = _internal(changes.get("softening", _Internal(self.softening_pc)), "length", "softening")
+                changes["h_min"] = _Internal(_h_min_of_ratio(ratio, eps, changes.get("kernel", self.kernel)))
         sources = dict(self.sources)
         for key in changes:
             if key not in ("sources", "name"):
                 sources[key] = source
         if "sources" in changes:
             sources.update(changes.pop("sources") or {})
-        return dataclasses.replace(self, sources=sources, **changes)
+        current = {"particle_mass": _Internal(self.particle_mass_Msun), "softening": _Internal(self.softening_pc),
+                   "h_min": None if self.h_min_pc is None else _Internal(self.h_min_pc), "eta": self.eta,
+                   "kernel": self.kernel, "softening_mode": self.softening_mode, "name": self.name}
+        return Resolution(**{**current, **changes, "sources": sources})
 
     def to_dict(self) -> dict:
         """A JSON-ready dict (the ``resolution`` entry of summary.json).
@@ -386,9 +447,9 @@ class Resolution:
         (1810000.0, 700.0, 108.5, 'wendland_c2')
         """
         return {
-            "particle_mass_Msun": float(self.particle_mass.v),
-            "softening_pc": float(self.softening.v),
-            "h_min_pc": None if self.h_min is None else float(self.h_min.v),
+            "particle_mass_Msun": self.particle_mass_Msun,
+            "softening_pc": self.softening_pc,
+            "h_min_pc": self.h_min_pc,
             "h_min_ratio": self.h_min_ratio,
             "eta": self.eta,
             "kernel": self.kernel,
@@ -398,8 +459,7 @@ class Resolution:
         }
 
     def __hash__(self) -> int:
-        h = None if self.h_min is None else float(self.h_min.v)
-        return hash((float(self.particle_mass.v), float(self.softening.v), h, self.eta, self.kernel,
+        return hash((self.particle_mass_Msun, self.softening_pc, self.h_min_pc, self.eta, self.kernel,
                      self.softening_mode, self.name))
 
     def __eq__(self, other: object) -> bool:

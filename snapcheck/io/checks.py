@@ -16,9 +16,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import unyt
 
+from .._lazy import lazy_module
 from ..errors import CorruptDataError, FieldNotFoundError
+from ..units import BASE_VALUES, convert
+
+unyt = lazy_module("unyt")  # only for a column unit outside BASE_VALUES: reading needs no unyt
 
 __all__ = ["future_note", "number", "positive_number", "unit_factor", "header_counts", "check_vector_dataset", "check_boxsize", "check_column",
            "column_problem", "collapsed_positions", "column_message", "POSITIVE_COLUMNS"]
@@ -139,9 +142,9 @@ BOX_RANGE_PC = (1e-10, 1e12)
 
 
 def box_in_range(filename, where: str, boxsize_kpc) -> None:
-    """Refuse a box (unyt, after the unit conversion) whose sides are not within :data:`BOX_RANGE_PC`."""
+    """Refuse a box (sides in kpc, after the unit conversion) whose sides are not within :data:`BOX_RANGE_PC`."""
     with np.errstate(over="ignore", invalid="ignore"):
-        side_pc = np.atleast_1d(np.asarray(boxsize_kpc.to_value("pc"), dtype=np.float64))
+        side_pc = np.atleast_1d(np.asarray(convert(np.asarray(boxsize_kpc, dtype=np.float64), "kpc", "pc")))
     if not np.all((side_pc >= BOX_RANGE_PC[0]) & (side_pc <= BOX_RANGE_PC[1])):
         raise CorruptDataError(filename, f"{where}: sides {side_pc.tolist()} pc after the unit conversion, outside "
                                f"{BOX_RANGE_PC[0]:.0e} - {BOX_RANGE_PC[1]:.0e} pc")
@@ -220,7 +223,7 @@ def column_problem(name: str, data: np.ndarray, unit: str | None = None):
             bad = ~np.isfinite(data)
             return "NaN or infinite values", bad.any(axis=-1) if bad.ndim > 1 else bad
         if unit is not None:
-            limit = float(unyt.unyt_quantity(BOX_RANGE_PC[1], "pc").to_value(unit))
+            limit = _pc_in(BOX_RANGE_PC[1], unit)
             if max(-lo, hi) > limit:
                 bad = np.abs(data) > limit
                 return (f"positions beyond {BOX_RANGE_PC[1]:.0e} pc (the length unit is damaged)",
@@ -238,7 +241,14 @@ def collapsed_positions(data: np.ndarray, unit: str | None) -> bool:
     if unit is None or len(data) < 2:
         return False
     reach = max(-float(np.min(data)), float(np.max(data)))
-    return reach < float(unyt.unyt_quantity(BOX_RANGE_PC[0], "pc").to_value(unit))
+    return reach < _pc_in(BOX_RANGE_PC[0], unit)
+
+
+def _pc_in(value_pc: float, unit: str) -> float:
+    """``value_pc`` pc in the length ``unit`` of a column (unyt's own numbers; unyt only for a unit snapcheck does not list)."""
+    if unit in BASE_VALUES:
+        return float(convert(value_pc, "pc", unit))
+    return float(unyt.unyt_quantity(value_pc, "pc").to_value(unit))
 
 
 def column_message(where: str, what: str, n_bad: int, n: int, first_row: int | None) -> str:

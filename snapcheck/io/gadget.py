@@ -32,14 +32,14 @@ import math
 import os
 
 import numpy as np
-import unyt
 
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, UnsupportedFormatError
 from ..sph.kernels import get_kernel
+from ..units import convert, is_unyt
 from . import arepo, checks, gizmo
 from ._fields import DIMENSIONLESS_FIELDS, GADGET_CONVENTIONS, PART_TYPE_NAMES, attribute_name
 from ._hdf5 import open_file, parse_parameter, read_attrs
-from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata, freeze, unit_and_factor
+from .metadata import Cosmology, FieldSpec, ParticleTypeInfo, SnapshotMetadata, freeze, unit_and_factor
 from .mu import GADGET_X_H, GadgetMu
 from .run_files import RunFiles
 
@@ -107,7 +107,7 @@ def detect_flavour(handle) -> str | None:
 
 
 def _as_cgs(value, kind: str) -> float:
-    if isinstance(value, unyt.unyt_array):
+    if is_unyt(value):
         target = {"length": "cm", "mass": "g", "velocity": "cm/s"}[kind]
         try:
             return float(value.to(target).v)
@@ -175,8 +175,7 @@ def _is_cosmological(filename, flavour: str, header: dict, params: dict) -> tupl
 
 
 def _cosmology(filename, header: dict, params: dict, h: float):
-    """An astropy LambdaCDM from the Header/Parameters density parameters (each checked) and ``h``."""
-    from astropy.cosmology import LambdaCDM
+    """A LambdaCDM :class:`~snapcheck.io.metadata.Cosmology` from the Header/Parameters densities (checked) and ``h``."""
 
     def pick(*keys, default=0.0):
         for key in keys:
@@ -191,7 +190,8 @@ def _cosmology(filename, header: dict, params: dict, h: float):
     for name, value in (("Omega0", om), ("OmegaLambda", ode), ("OmegaBaryon", ob)):
         if not 0.0 <= value <= 10.0:
             raise CorruptDataError(filename, f"{name}: {value!r} is not a density parameter (0 to 10)")
-    return LambdaCDM(H0=100.0 * h, Om0=om, Ode0=ode, Ob0=ob, name="Gadget Header/Parameters")
+    return Cosmology("LambdaCDM", (("H0", 100.0 * h), ("Om0", om), ("Ode0", ode), ("Ob0", ob),
+                                   ("name", "Gadget Header/Parameters")))
 
 
 def _walk(group, prefix=""):
@@ -346,10 +346,10 @@ def _time_and_cosmology(filename, flavour, header, params, code_units, cosmologi
         if not z > -1.0:
             raise CorruptDataError(filename, f"/Header/Redshift: {z!r}, a redshift must exceed -1")
         cosmology = _cosmology(filename, header, params, h)
-        time = unyt.unyt_quantity(float(cosmology.age(z).to("Myr").value), "Myr")
+        time = float(cosmology.build().age(z).to("Myr").value)
         return a, z, cosmology, h, h, time, "age of the universe at Header/Redshift from the file's cosmology"
     t_unit = code_units["length"] / code_units["velocity"]
-    time = unyt.unyt_quantity(_header_number(filename, header, "Time", 0.0) * t_unit, "s").to("Myr")
+    time = float(convert(_header_number(filename, header, "Time", 0.0) * t_unit, "s", "Myr"))
     return 1.0, None, None, h, 1.0, time, "Header/Time x UnitLength/UnitVelocity"
 
 
@@ -372,7 +372,8 @@ def _box_and_periodic(filename, flavour, t: "_Tables", code_units, a, hh, cosmol
     if box is not None and (not zero or periodic):  # Gadget-2 writes BoxSize 0 for open boundaries
         arr = checks.check_boxsize(filename, "/Header/BoxSize", box)
         with np.errstate(over="ignore"):  # an overflow is caught just below, with the file's name
-            boxsize = unyt.unyt_array(arr * code_units["length"] * (a / hh if cosmological else 1.0), "cm").to("kpc")
+            boxsize = convert(np.asarray(arr * code_units["length"] * (a / hh if cosmological else 1.0), dtype=np.float64),
+                              "cm", "kpc")
         checks.box_in_range(filename, "/Header/BoxSize x UnitLength", boxsize)
         sources["boxsize"] = "Header/BoxSize x UnitLength" + (" x a / h" if cosmological else "")
     return boxsize, periodic and boxsize is not None
@@ -428,7 +429,7 @@ def _particle_types(filename, flavour, files, header, code_units, a, hh, cosmolo
         if index < len(mass_table) and mass_table[index] > 0:
             with np.errstate(over="ignore"):  # an infinite mass is refused with the file's name (Snapshot.resolution)
                 mt_cgs = mass_table[index] * code_units["mass"] / (hh if cosmological else 1.0)
-                mt = float(unyt.unyt_quantity(mt_cgs, "g").to("Msun").v)
+                mt = float(convert(mt_cgs, "g", "Msun"))
         name = names.get(index, key.lower())
         types[name] = ParticleTypeInfo(name, key, counts, freeze(dict(groups.get(key, {}))), mt)
     return types
@@ -533,12 +534,12 @@ def _hydro_method(flavour, t: "_Tables", handle) -> tuple[str, str]:
 
 def _h_min(filename, flavour, t: "_Tables", eps, eps_src, gizmo_support, gamma_k, length_to_pc, comoving_to_pc,
            derivations):
-    """(h_min quantity, "clamp" when the data must say, or None; source) of each code's minimum smoothing length.
+    """(h_min in pc, "clamp" when the data must say, or None; source) of each code's minimum smoothing length.
 
     ``eps`` is physical (code units); ``gizmo_support`` (GIZMO's header) comoving.
     """
     if flavour == "Arepo":
-        return unyt.unyt_quantity(0.0, "pc"), "AREPO moving mesh: no smoothing length and no minimum (h_min does not apply)"
+        return 0.0, "AREPO moving mesh: no smoothing length and no minimum (h_min does not apply)"
     if flavour == "GIZMO" and gizmo_support is not None:
         key, _ = gizmo.parameter(t.params, "MinGasHsmlFractional")
         where = t.pwhere(key) if key else "the run's parameter file"
@@ -548,7 +549,7 @@ def _h_min(filename, flavour, t: "_Tables", eps, eps_src, gizmo_support, gamma_k
         if min_hsml is not None and gamma_k:
             support_pc = min_hsml * comoving_to_pc
             derivations["h_min_support_pc"] = support_pc
-            return unyt.unyt_quantity(support_pc / gamma_k, "pc"), src
+            return support_pc / gamma_k, src
         return "clamp", ("GIZMO does not record MinGasHsmlFractional in its snapshots (pass the run's parameter file, "
                          "--params, or --h-min)")
     key = "MinGasHsmlFractional"
@@ -558,11 +559,11 @@ def _h_min(filename, flavour, t: "_Tables", eps, eps_src, gizmo_support, gamma_k
         derivations["h_min_support_pc"] = support_pc
         if not gamma_k:
             return None, f"{t.pwhere(key)} = {frac:g}, but the kernel is unknown"
-        return (unyt.unyt_quantity(support_pc / gamma_k, "pc"),
+        return (support_pc / gamma_k,
                 f"{t.pwhere(key)} = {frac:g}: support = frac x 2.8 eps (Gadget-2 gravtree.c L501-L503), "
                 "h_min = support / gamma_k")
     if flavour == "Gadget-4":
-        return unyt.unyt_quantity(0.0, "pc"), "no MinGasHsmlFractional in /Parameters: Gadget-4 applies no minimum smoothing length"
+        return 0.0, "no MinGasHsmlFractional in /Parameters: Gadget-4 applies no minimum smoothing length"
     if flavour in ("Gadget-2", "GIZMO"):
         return "clamp", (f"{flavour} does not record MinGasHsmlFractional in its snapshots (pass the run's parameter "
                          "file, --params, or --h-min)")
@@ -574,17 +575,17 @@ def _resolution_inputs(filename, flavour, t: "_Tables", types, code_units, a, hh
     res = {}
     gas = types.get("gas")
     if gas is not None and gas.mass_table:
-        res["particle_mass"] = (unyt.unyt_quantity(gas.mass_table, "Msun"), "Header/MassTable[0]")
+        res["particle_mass"] = (float(gas.mass_table), "Header/MassTable[0]")
     elif gas is not None and "masses" in gas.fields:
         note = " (cell masses drift on a moving mesh)" if flavour == "Arepo" else ""
         res["particle_mass"] = ("median", f"median of PartType0/{gas.fields['masses'].dataset}{note}")
     else:
         res["particle_mass"] = (None, "not in the file (no gas masses)")
-    length_to_pc = code_units["length"] / hh / float(unyt.unyt_quantity(1, "pc").in_cgs().v)
+    length_to_pc = code_units["length"] / hh / float(convert(1.0, "pc", "cm"))
     eps, eps_src, mode, mode_src, gizmo_support = _softening(filename, flavour, t, a, cosmological,
                                                              gas.fields if gas is not None else {}, length_to_pc,
                                                              derivations)
-    res["softening"] = ((unyt.unyt_quantity(eps * length_to_pc, "pc"), eps_src) if eps else (None, eps_src))
+    res["softening"] = ((eps * length_to_pc, eps_src) if eps else (None, eps_src))
     res["softening_mode"] = (mode, mode_src)
     if gizmo_support is not None:
         derivations["gas_force_support_pc"] = gizmo_support * length_to_pc * (a if cosmological else 1.0)
@@ -690,9 +691,9 @@ def read_metadata(files, handle, filename: str | None = None, units: dict | None
                  "velocity_cm_per_s": code_units["velocity"],
                  "time_s": code_units["length"] / code_units["velocity"], "little_h_applied": cosmological}
     return SnapshotMetadata(
-        filename=filename, files=tuple(str(f) for f in files), code=flavour, time=time,
+        filename=filename, files=tuple(str(f) for f in files), code=flavour, time_Myr=time,
         redshift=z, scale_factor=a, little_h=h if (cosmological or "HubbleParam" in header) else None,
-        boxsize=boxsize, periodic=periodic, cosmology=cosmology, units=freeze(unit_info), kernel=kernel,
+        boxsize_kpc=None if boxsize is None else tuple(float(v) for v in boxsize), periodic=periodic, cosmology=cosmology, units=freeze(unit_info), kernel=kernel,
         eta=eta, hydrogen_mass_fraction=x_h, parameters=freeze(params), hydro_scheme=freeze({}),
         particle_types=freeze(types), stored_h_convention="support", resolution_inputs=freeze(res),
         derivations=freeze(derivations), sources=freeze(sources),

@@ -14,9 +14,12 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any, Mapping
 
-import unyt
+from .._lazy import lazy_module
 
-__all__ = ["FieldSpec", "ParticleTypeInfo", "SnapshotMetadata", "FrozenMapping", "unit_and_factor", "freeze"]
+unyt = lazy_module("unyt")  # only for a column unit outside CGS_VALUES: the readers need no unyt
+
+__all__ = ["FieldSpec", "ParticleTypeInfo", "SnapshotMetadata", "FrozenMapping", "Cosmology", "unit_and_factor",
+           "freeze"]
 
 
 @dataclass(frozen=True)
@@ -82,7 +85,10 @@ class ParticleTypeInfo:
 class SnapshotMetadata:
     """Everything a reader learns about a snapshot without reading particle data.
 
-    Lengths, masses and times are unyt quantities in physical units; mappings are read-only. It
+    Numbers are plain floats in fixed physical units, so that a reader needs no unyt (whose import
+    alone costs ~0.5 s): ``time_Myr``, ``boxsize_kpc`` (three sides, or None), and in
+    ``resolution_inputs`` a particle mass in Msun and a softening and h_min in pc;
+    :class:`~snapcheck.io.Snapshot` gives them as unyt quantities. Mappings are read-only. It
     pickles, so that a :class:`~snapcheck.io.Snapshot` (which pickles as its metadata and
     overrides) can be sent to the workers of a distributed audit without reopening the file.
     ``resolution_inputs`` maps each resolution field to ``(value, source)``, where ``value`` is
@@ -96,13 +102,13 @@ class SnapshotMetadata:
     filename: str
     files: tuple
     code: str
-    time: Any
+    time_Myr: float
     redshift: float | None
     scale_factor: float
     little_h: float | None
-    boxsize: Any
+    boxsize_kpc: tuple | None
     periodic: bool
-    cosmology: Any
+    cosmology: Cosmology | None
     units: Mapping[str, Any]
     kernel: str | None
     eta: float | None
@@ -115,6 +121,53 @@ class SnapshotMetadata:
     derivations: Mapping[str, Any] = field(default_factory=dict)
     sources: Mapping[str, str] = field(default_factory=dict)
     virtual: bool = False
+
+
+@dataclass(frozen=True)
+class Cosmology:
+    """A run's cosmology as its file states it: an astropy class and its arguments, built on first use.
+
+    Reading a snapshot's metadata (and ``snapcheck info``) then needs no astropy, whose cosmology
+    module costs ~0.5 s to import; :meth:`build` gives the astropy object (one per distinct
+    cosmology, cached).
+
+    Attributes
+    ----------
+    kind : str
+        ``"LambdaCDM"`` or ``"w0waCDM"`` (:mod:`astropy.cosmology`).
+    parameters : tuple of (str, value)
+        The class's keyword arguments: ``H0`` in km/s/Mpc, ``Om0``, ``Ode0``, ``Ob0``, ``Tcmb0``
+        in K, ``w0``, ``wa``, ``name``.
+
+    Examples
+    --------
+    >>> c = Cosmology("LambdaCDM", (("H0", 67.77), ("Om0", 0.307), ("Ode0", 0.693), ("name", "test")))
+    >>> c.describe()
+    'LambdaCDM(H0=67.77 km/s/Mpc, Om0=0.307, Ode0=0.693; test)'
+    >>> round(float(c.build().age(0).to("Gyr").value), 2)
+    13.82
+    """
+
+    kind: str
+    parameters: tuple
+
+    def build(self):
+        """The astropy cosmology (imports astropy.cosmology on the first call)."""
+        return _astropy_cosmology(self)
+
+    def describe(self) -> str:
+        """One line: the class, H0 in km/s/Mpc, the density parameters, w0/wa and Tcmb0 when set, and the name."""
+        units = {"H0": " km/s/Mpc", "Tcmb0": " K"}
+        args = ", ".join(f"{k}={v:.6g}{units.get(k, '')}" for k, v in self.parameters if k != "name")
+        name = dict(self.parameters).get("name")
+        return f"{self.kind}({args}" + (f"; {name})" if name else ")")
+
+
+@lru_cache(maxsize=16)
+def _astropy_cosmology(spec: Cosmology):
+    import astropy.cosmology
+
+    return getattr(astropy.cosmology, spec.kind)(**dict(spec.parameters))
 
 
 class FrozenMapping(Mapping):
@@ -146,8 +199,35 @@ def freeze(mapping: Mapping | None) -> Mapping:
     return FrozenMapping(mapping)
 
 
+CGS_VALUES = {
+    "kpc": 3.085677580962325e+21,
+    "Msun": 1.98841586e+33,
+    "km/s": 100000.0,
+    "K": 1.0,
+    "Myr": 31557600000000.0,
+    "(km/s)**2": 10000000000.0,
+    "Msun*(km/s)**2": 1.9884158600000001e+43,
+    "Msun*kpc**(-3)": 6.767925712378866e-32,
+    "Msun*kpc**(-3)*(km/s)**2": 6.767925712378865e-22,
+    "kpc**(-1)*km/s": 3.24077929e-17,
+    "kpc**(-2)*(km/s)**2": 1.0502650406492902e-33,
+    "Msun**(-0.666667)*kpc**2*(km/s)**2": 6.021229468701116e+30,
+    "kpc**2": 9.521406133653505e+42,
+    "kpc**3": 2.9379989445851784e+64,
+    "Msun/yr": 6.300909638248788e+25,
+    "kpc*km/s": 3.085677580962325e+26,
+    "Msun*kpc*km/s": 6.135610240831921e+59,
+    "kpc**(-3)": 3.4036771927472283e-65,
+    "Msun*kpc**2*(km/s)**2": 1.8932514965657908e+86,
+}
+"""unyt's CGS value of the display units the readers meet (``unyt_quantity(1, u).in_cgs()``, a test holds
+each to unyt's): these columns' factors need no unyt, whose import costs ~0.5 s; other units ask unyt."""
+
+
 @lru_cache(maxsize=512)
 def _cgs_value(unit: str) -> float:
+    if unit in CGS_VALUES:
+        return CGS_VALUES[unit]
     return float(unyt.unyt_quantity(1.0, unit).in_cgs().v)
 
 

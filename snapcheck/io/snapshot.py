@@ -14,13 +14,13 @@ import os
 from functools import cached_property
 
 import numpy as np
-from unyt import unyt_array, unyt_quantity
 
-from ..criteria.resolution import Resolution
+from .._lazy import lazy_module
+from ..criteria.resolution import Resolution, _Internal
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError
 from ..geometry import Region, make_region
 from ..sph.kernels import get_kernel
-from ..units import PLAUSIBLE_RANGES, format_number, m_H
+from ..units import BASE_VALUES, M_H_G, PLAUSIBLE_RANGES, convert, format_number, is_unyt
 from . import arepo, clamp
 from ._fields import PART_TYPE_NAMES
 from .cells import check_rows_in_cells, outside_message, read_cells, rows_outside
@@ -31,7 +31,54 @@ from .swift import H_MIN_CLAMP_RTOL
 
 __all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
 
-_M_H_G = float(m_H.to("g"))
+_M_H_G = M_H_G
+_QUANTITY_UNITS = {"particle_mass": "Msun", "softening": "pc", "h_min": "pc"}
+"""The unit of each resolution input a reader gives as a plain number (SnapshotMetadata.resolution_inputs)."""
+
+
+# unyt is imported on the first column or quantity asked for: opening a snapshot and describing it
+# (``snapcheck info``) need no unyt, whose import alone costs ~0.5 s
+unyt = lazy_module("unyt")
+
+
+def unyt_array(data, unit):
+    return unyt.unyt_array(data, unit)
+
+
+def unyt_quantity(value, unit):
+    return unyt.unyt_quantity(value, unit)
+
+
+def _to_pc(unit: str) -> float:
+    """The factor from a length ``unit`` to pc (unyt's own numbers)."""
+    if unit in BASE_VALUES:
+        return float(convert(1.0, unit, "pc"))
+    return float(unyt_quantity(1.0, unit).to_value("pc"))
+
+
+def _plain_column(ps, name: str, unit: str) -> np.ndarray:
+    """Column ``name`` of ``ps`` in ``unit`` as numpy (unyt's floats), read without caching it when it is not in memory.
+
+    For what the metadata path scans once (the run's clamp, the neighbour number): no unyt column
+    is made, and none stays cached beside the copy the caller keeps.
+    """
+    stored = name in ps._specs and ps._loader is not None and ps._parent is None
+    if ps.is_loaded(name) or not stored or ps.units_of(name) not in BASE_VALUES or unit not in BASE_VALUES:
+        return getattr(ps, name).to_value(unit)
+    data = ps.read_rows(name, ps._ranges)
+    if ps._mask is not None:
+        data = data[ps._mask]
+    source = ps.units_of(name)
+    return data if source == unit else convert(data, source, unit)
+
+
+def _as_quantity(key: str, value):
+    """A reader's plain number for ``key`` as a unyt quantity (overrides, None and strings as they are)."""
+    if key in _QUANTITY_UNITS and isinstance(value, float) and not is_unyt(value):
+        return unyt_quantity(float(value), _QUANTITY_UNITS[key])
+    return value
+
+
 _RESOLUTION_KEYS = frozenset({"particle_mass", "softening", "h_min", "h_min_ratio", "eta", "kernel",
                               "softening_mode", "neighbours"})
 
@@ -450,13 +497,17 @@ class Snapshot:
     filename = property(lambda self: self.metadata.filename, doc="The path that was opened (str).")
     files = property(lambda self: list(self.metadata.files), doc="Every file of the snapshot, in order.")
     code = property(lambda self: self.metadata.code, doc='"SWIFT", "Gadget-2", "Gadget-4", "EAGLE", "GIZMO" or "Arepo".')
-    time = property(lambda self: self.metadata.time, doc="Simulation time (cosmic time in cosmological runs), unyt Myr.")
+    time = property(lambda self: unyt_quantity(self.metadata.time_Myr, "Myr"),
+                    doc="Simulation time (cosmic time in cosmological runs), unyt Myr.")
     redshift = property(lambda self: self.metadata.redshift, doc="Redshift (float) in cosmological runs, else None.")
     scale_factor = property(lambda self: self.metadata.scale_factor, doc="Scale factor a (1.0 when not cosmological).")
     little_h = property(lambda self: self.metadata.little_h, doc="Hubble parameter h the file's units use, or None.")
-    boxsize = property(lambda self: self.metadata.boxsize, doc="Box side lengths, unyt_array (3,), physical kpc, or None.")
+    boxsize = property(lambda self: None if self.metadata.boxsize_kpc is None else
+                       unyt_array(np.asarray(self.metadata.boxsize_kpc, dtype=np.float64), "kpc"),
+                       doc="Box side lengths, unyt_array (3,), physical kpc, or None.")
     periodic = property(lambda self: self.metadata.periodic, doc="Whether the box is periodic.")
-    cosmology = property(lambda self: self.metadata.cosmology, doc="An astropy cosmology, or None.")
+    cosmology = property(lambda self: None if self.metadata.cosmology is None else self.metadata.cosmology.build(),
+                         doc="An astropy cosmology, or None (built from the file's parameters on first use).")
     units = property(lambda self: dict(self.metadata.units), doc="The file's unit system (CGS factors and source).")
     kernel = property(lambda self: self.metadata.kernel, doc="SPH kernel name as in snapcheck.sph.kernels, or None.")
     eta = property(lambda self: self.metadata.eta, doc="eta_res from the file, or None.")
@@ -489,7 +540,7 @@ class Snapshot:
 
     def __repr__(self) -> str:
         counts = ", ".join(f"{k}={v}" for k, v in self.particle_counts.items())
-        return f"<Snapshot {os.path.basename(self.filename)} ({self.code}, t = {float(self.time):.4g} Myr; {counts})>"
+        return f"<Snapshot {os.path.basename(self.filename)} ({self.code}, t = {self.metadata.time_Myr:.4g} Myr; {counts})>"
 
     def _type_info(self, name: str) -> ParticleTypeInfo:
         info = self.metadata.particle_types.get(name)
@@ -565,7 +616,7 @@ class Snapshot:
                 iso = md.derivations.get("isothermal_specific_energy")
                 if iso is not None:
                     out["temperatures"] = (f"isothermal equation of state: constant T from {iso[1]} "
-                                           f"= {float(iso[0]):.6g} (km/s)^2, gamma = 5/3; {mu_text}; "
+                                           f"= {iso[0]:.6g} (km/s)^2, gamma = 5/3; {mu_text}; "
                                            "InternalEnergies is not used")
                 elif "internal_energies" in specs:
                     if md.derivations.get("isothermal_eqs"):
@@ -612,7 +663,7 @@ class Snapshot:
             x = self._hydrogen_fraction(ps)
             return unyt_array(x * rho / _M_H_G, "cm**-3")
         if name == "birth_times":
-            return unyt_array(_interp_birth_times(md.cosmology, ps._get("birth_scale_factors").d), "Myr")
+            return unyt_array(_interp_birth_times(md.cosmology.build(), ps._get("birth_scale_factors").d), "Myr")
         raise FieldNotFoundError(self.filename, "/", name)  # pragma: no cover
 
     def mu_description(self, electron_abundances: bool = False) -> str:
@@ -629,7 +680,7 @@ class Snapshot:
         mu = md.derivations["mu"]
         iso = md.derivations.get("isothermal_specific_energy")
         if iso is not None:
-            return mu.temperatures(np.full(len(ps), float(iso[0].to_value("cm**2/s**2"))))
+            return mu.temperatures(np.full(len(ps), float(convert(iso[0], "km**2/s**2", "cm**2/s**2"))))
         u = ps._get("internal_energies").to_value("cm**2/s**2")
         n_e, x_h = None, None
         if mu.per_particle:
@@ -654,8 +705,17 @@ class Snapshot:
     # -- resolution ---------------------------------------------------------------------------------
     @property
     def resolution_parameters(self) -> dict:
-        """Resolution field -> (value or None, source), after overrides; nothing is computed from data."""
-        out = {k: tuple(v) for k, v in self.metadata.resolution_inputs.items()}
+        """Resolution field -> (value or None, source), after overrides; nothing is computed from data.
+
+        Particle mass, softening and h_min are unyt quantities (or None, or the strings ``"median"``
+        and ``"clamp"``: the data decides).
+        """
+        return {k: (_as_quantity(k, v), s) for k, (v, s) in self._parameters().items()}
+
+    def _parameters(self) -> dict:
+        """:attr:`resolution_parameters` with the file's numbers as they are stored (Msun, pc), without unyt."""
+        out = {k: (_Internal(v) if k in _QUANTITY_UNITS and isinstance(v, float) else v, s)
+               for k, (v, s) in self.metadata.resolution_inputs.items()}
         for key, value in self._overrides.items():
             out[key] = (value, self._override_source)
             if key == "h_min":
@@ -664,27 +724,28 @@ class Snapshot:
                 out["h_min"] = (None, "from h_min_ratio")
         return out
 
-    def resolved_parameters(self) -> dict:
+    def resolved_parameters(self, quantities: bool = True) -> dict:
         """:attr:`resolution_parameters` with what the data decides filled in (no softening needed).
 
         The median gas mass, the run's own clamp (h_min), and the neighbour number, eta and kernel
         of :attr:`density_definition`: what ``info`` shows when the resolution is incomplete.
+        With ``quantities=False`` the particle mass, softening and h_min the file or the data
+        gives are plain floats in Msun and pc (overrides as given).
         """
-        out = dict(self.resolution_parameters)
+        out = dict(self._parameters())
         mass = out.get("particle_mass", (None, ""))
         if mass[0] == "median" and "gas" in self.metadata.particle_types and len(self._root.gas):
-            out["particle_mass"] = (unyt_quantity(float(np.median(self._root.gas.masses.to_value("Msun"))), "Msun"),
-                                    mass[1])
+            out["particle_mass"] = (_Internal(self._root._median_gas_mass()[0]), mass[1])
         try:
             dd = self.density_definition
         except MissingResolutionError as exc:
             out["kernel"] = (None, str(exc))
-            return out
-        out["kernel"] = (dd.kernel, dd.sources["kernel"])
-        out["eta"] = (dd.eta, dd.sources["eta"])
-        out["neighbours"] = (dd.n_ngb, dd.sources["neighbours"])
-        out["h_min"] = self._h_min_parameter(out, dd)
-        return out
+        else:
+            out["kernel"] = (dd.kernel, dd.sources["kernel"])
+            out["eta"] = (dd.eta, dd.sources["eta"])
+            out["neighbours"] = (dd.n_ngb, dd.sources["neighbours"])
+            out["h_min"] = self._h_min_parameter(out, dd)
+        return {k: (_as_quantity(k, v), s) for k, (v, s) in out.items()} if quantities else out
 
     @cached_property
     def resolution(self):
@@ -707,9 +768,9 @@ class Snapshot:
         try:
             res = self._resolution_of_parameters()
         except InvalidParameterError as err:
-            if err.name in self._overrides or err.name not in self.resolution_parameters:
+            if err.name in self._overrides or err.name not in self._parameters():
                 raise
-            raise CorruptDataError(self.filename, f"{err.name} from {self.resolution_parameters[err.name][1]}: "
+            raise CorruptDataError(self.filename, f"{err.name} from {self._parameters()[err.name][1]}: "
                                    f"{err.problem}") from None
         self._check_plausible(res)
         return res
@@ -717,14 +778,15 @@ class Snapshot:
     def _check_plausible(self, res) -> None:
         """Refuse resolution values from the file beyond any simulation (damaged attributes or units)."""
         top_mass, top_length = PLAUSIBLE_RANGES["mass"], PLAUSIBLE_RANGES["length"]
-        bounds = {"particle_mass": (res.particle_mass, top_mass[2], top_mass[1]),
-                  "softening": (res.softening, top_length[2], top_length[1]),
-                  "h_min": (res.h_min, top_length[2], top_length[1])}
+        # the Resolution's numbers are in Msun and pc, the units of PLAUSIBLE_RANGES' mass and length
+        bounds = {"particle_mass": (res.particle_mass_Msun, top_mass[2], top_mass[1]),
+                  "softening": (res.softening_pc, top_length[2], top_length[1]),
+                  "h_min": (res.h_min_pc, top_length[2], top_length[1])}
         for key, (value, unit, top) in bounds.items():
             if key in self._overrides or value is None:
                 continue
-            if not float(value.to_value(unit)) <= top:
-                raise CorruptDataError(self.filename, f"{key} = {format_number(float(value.to_value(unit)), unit=unit)} "
+            if not value <= top:
+                raise CorruptDataError(self.filename, f"{key} = {format_number(value, unit=unit)} "
                                        f"from {res.sources.get(key, 'the file')}: beyond any simulation "
                                        f"(> {format_number(top, 1, unit)})")
         if "eta" not in self._overrides and not 0.0 < res.eta <= 10.0:
@@ -732,14 +794,13 @@ class Snapshot:
                                    "a resolution parameter must lie in (0, 10]")
 
     def _resolution_of_parameters(self):
-        params = self.resolution_parameters
+        params = self._parameters()
         sources = {}
         mass, sources["particle_mass"] = params.get("particle_mass", (None, ""))
         if isinstance(mass, str) and mass == "median":
-            masses = self._root.gas.masses.to_value("Msun")
-            mass = unyt_quantity(float(np.median(masses)), "Msun")
-            if self.hydro_method == "moving_mesh" and masses.size:
-                p1, p99 = np.percentile(masses, [1, 99])
+            median, (p1, p99) = self._root._median_gas_mass()
+            mass = _Internal(median)
+            if self.hydro_method == "moving_mesh" and p1 is not None:
                 sources["particle_mass"] += (f"; the cell masses span p1-p99 {format_number(float(p1), 3)}-"
                                              f"{format_number(float(p99), 3, 'Msun')}")
         eps, sources["softening"] = params.get("softening", (None, ""))
@@ -775,6 +836,19 @@ class Snapshot:
         sources["h_min"] = h_src if h_min is not None else f"unknown: {h_src or r_src}"
         return Resolution(mass, eps, h_min=h_min, sources=sources, **kw)
 
+    def _median_gas_mass(self) -> tuple:
+        """(median, (p1, p99)) of the gas masses [Msun], cached; read without caching the column when not loaded.
+
+        (p1, p99) is (None, None) without gas particles.
+        """
+        cache = self.__dict__.setdefault("_data_cache", {})
+        if "median_mass" not in cache:
+            gas = self.gas
+            masses = gas.masses.d if gas.is_loaded("masses") or gas._loader is None else gas.read_rows("masses")
+            percentiles = tuple(float(v) for v in np.percentile(masses, [1, 99])) if masses.size else (None, None)
+            cache["median_mass"] = (float(np.median(masses)), percentiles)
+        return cache["median_mass"]
+
     def _h_min_parameter(self, params: dict, dd: DensityDefinition) -> tuple:
         """(h_min or None, source): the file's, the run's own clamp in the data, or unknown.
 
@@ -796,10 +870,10 @@ class Snapshot:
                 text += (f"; that is {found.support / force:.4g} x the gas gravity kernel support "
                          f"(Header/Fixed_ForceSoftening_Keplerian_Kernel_Extent[0]): MinGasHsmlFractional "
                          f"{found.support / force:.4g}")
-            return unyt_quantity(found.support / gamma_k, "pc"), f"{text}; h_min = support / gamma_k"
+            return _Internal(found.support / gamma_k), f"{text}; h_min = support / gamma_k"
         support = derivations.get("h_min_support_pc")
         if support is not None and "kernel" in self._overrides:
-            return unyt_quantity(support / gamma_k, "pc"), f"{h_src} (support {support:.6g} pc / gamma_k of {dd.kernel})"
+            return _Internal(support / gamma_k), f"{h_src} (support {support:.6g} pc / gamma_k of {dd.kernel})"
         return h_min, h_src
 
     # -- what the data shows when the metadata does not say (Gadget-2, GIZMO) ----------------------
@@ -808,8 +882,8 @@ class Snapshot:
         cache = self.__dict__.setdefault("_data_cache", {})
         if "columns" not in cache:
             gas = self.gas
-            cache["columns"] = (gas.kernel_support.to_value("pc"), gas.densities.to_value("Msun/pc**3"),
-                                gas.masses.to_value("Msun"))
+            cache["columns"] = (_plain_column(gas, "kernel_support", "pc"), _plain_column(gas, "densities", "Msun/pc**3"),
+                                _plain_column(gas, "masses", "Msun"))
         return cache["columns"]
 
     def _support_clamp(self):
@@ -862,7 +936,7 @@ class Snapshot:
         MissingResolutionError
             A kernel snapcheck does not implement (GIZMO's M5 quartic, ...): pass ``kernel=``.
         """
-        params = self.resolution_parameters
+        params = self._parameters()
         return resolve_density_definition(params, set(self._overrides), self.metadata.code, self.metadata.derivations,
                                           estimate=self._estimate_neighbours, filename=self.filename,
                                           definition_source=self.metadata.sources.get("neighbour_definition", ""))
@@ -906,16 +980,16 @@ class Snapshot:
     def _h_min_from_clamp(self, rule, ratio: float):
         """SWIFT without ``Softenings``: h_min (and eps) from the run's own clamp when particles sit at it."""
         gas = self._root.gas
-        if "smoothing_lengths" not in gas._specs or len(gas) == 0 or not rule.h_min.v > 0:
+        if "smoothing_lengths" not in gas._specs or len(gas) == 0 or not rule.h_min_pc > 0:
             return rule
         h_min = float(np.min(gas.smoothing_lengths.to_value("pc")))
-        rule_pc = float(rule.h_min.to_value("pc"))
+        rule_pc = rule.h_min_pc
         if abs(h_min / rule_pc - 1.0) > H_MIN_CLAMP_RTOL:
             return rule
-        eps = unyt_quantity(h_min * rule.gamma_k / (3.0 * ratio), "pc")
+        eps = _Internal(h_min * rule.gamma_k / (3.0 * ratio))
         text = (f"in effect at this output, from the run's own clamp: minimum PartType0/SmoothingLengths = "
                 f"{h_min:.6g} pc (particles sit at it); header-a rule gives {rule_pc:.6g} pc")
-        return rule.replace(h_min=unyt_quantity(h_min, "pc"), softening=eps,
+        return rule.replace(h_min=_Internal(h_min), softening=eps,
                             sources={"h_min": text, "softening": f"h_min x gamma_k / (3 h_min_ratio), {text}"})
 
     def with_resolution(self, source: str = "user override", **overrides) -> "Snapshot":
@@ -970,8 +1044,7 @@ class Snapshot:
                 near = np.flatnonzero((table.counts > 0) & region.overlaps(table.lo, table.hi, box_pc))
                 rows = Rows.from_ranges(table.ranges(near))
             coords = full.read_rows("coordinates", rows)
-            x_pc = coords * (1000.0 if full.units_of("coordinates") == "kpc" else
-                             float(unyt_quantity(1.0, full.units_of("coordinates")).to_value("pc")))
+            x_pc = coords * (1000.0 if full.units_of("coordinates") == "kpc" else _to_pc(full.units_of("coordinates")))
             if table is not None:
                 check_rows_in_cells(self.metadata.files[0], info.group, table, cells.centres, near, x_pc, box_pc,
                                     whole_table=lambda name=name: self.check_cells(name))
@@ -984,9 +1057,9 @@ class Snapshot:
     @property
     def box_pc(self):
         """Periodic box sides [physical pc] as a float64 array (3,), or None for open boundaries."""
-        if not self.periodic or self.boxsize is None:
+        if not self.periodic or self.metadata.boxsize_kpc is None:
             return None
-        return np.asarray(self.boxsize.to_value("pc"), dtype=np.float64) * np.ones(3)
+        return np.asarray(convert(np.asarray(self.metadata.boxsize_kpc, dtype=np.float64), "kpc", "pc")) * np.ones(3)
 
     def check_cells(self, name: str) -> None:
         """Refuse a SWIFT cell table that assigns rows of type ``name`` to the wrong cells (no-op without one).
@@ -1012,8 +1085,7 @@ class Snapshot:
             n_out, first, start = 0, None, 0
             for f, n in enumerate(ps.counts_per_file):
                 for a, b in iter_slices(n):
-                    x = ps.read_rows("coordinates", [(f, a, b)]) * float(unyt_quantity(1.0, ps.units_of(
-                        "coordinates")).to_value("pc"))
+                    x = ps.read_rows("coordinates", [(f, a, b)]) * _to_pc(ps.units_of("coordinates"))
                     k, c = rows_outside(table, cells.centres, of[start + a:start + b], x, self.box_pc)
                     n_out, first = n_out + k, first if first is not None else c
                 start += n

@@ -41,14 +41,14 @@ import math
 import re
 
 import numpy as np
-import unyt
 
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, UnsupportedFormatError
 from ..sph.kernels import get_kernel
+from ..units import K_B_CGS, M_P_G, convert
 from . import checks
 from ._fields import PART_TYPE_NAMES, attribute_name
 from ._hdf5 import decode, get_attr, open_file, parse_parameter, read_attrs
-from .metadata import FieldSpec, ParticleTypeInfo, SnapshotMetadata, freeze, unit_and_factor
+from .metadata import Cosmology, FieldSpec, ParticleTypeInfo, SnapshotMetadata, freeze, unit_and_factor
 from .mu import SWIFT_DEFAULT_H_IONIZATION_K, SWIFT_DEFAULT_X_H, SwiftMu
 
 __all__ = ["is_swift", "read_metadata", "SWIFT_DEFAULT_KERNEL", "SOFTENING_IN_EFFECT_RTOL",
@@ -138,11 +138,10 @@ def _header_value(filename, header: dict, key: str, default=None, *, integer: bo
 
 
 def _cosmology(filename, attrs: dict):
-    """An astropy cosmology from SWIFT's ``/Cosmology`` group, or None for a non-cosmological run."""
+    """The run's :class:`~snapcheck.io.metadata.Cosmology` from SWIFT's ``/Cosmology`` group (None: not cosmological)."""
     if not attrs or not checks.number(filename, "/Cosmology 'Cosmological run'",
                                       get_attr(attrs, "Cosmological run", default=0), integer=True):
         return None
-    from astropy.cosmology import LambdaCDM, w0waCDM
 
     def value(key, default=0.0):
         got = get_attr(attrs, key)
@@ -153,24 +152,25 @@ def _cosmology(filename, attrs: dict):
     w0, wa = value("w_0", -1.0), value("w_a", 0.0)
     if w0 == 0.0 and wa == 0.0:  # SWIFT writes w_0 = 0 in some versions when unset
         w0 = value("w", -1.0)
-    kw = dict(H0=100.0 * h, Om0=om, Ode0=value("Omega_lambda"), Ob0=value("Omega_b"),
-              Tcmb0=value("T_CMB_0 [K]"), name="SWIFT /Cosmology")
+    kw = (("H0", 100.0 * h), ("Om0", om), ("Ode0", value("Omega_lambda")), ("Ob0", value("Omega_b")),
+          ("Tcmb0", value("T_CMB_0 [K]")), ("name", "SWIFT /Cosmology"))
     if w0 != -1.0 or wa != 0.0:
-        return w0waCDM(w0=w0, wa=wa, **kw)
-    return LambdaCDM(**kw)
+        return Cosmology("w0waCDM", (("w0", w0), ("wa", wa), *kw))
+    return Cosmology("LambdaCDM", kw)
 
 
 def _time_box_periodic(filename, header: dict, params: dict, base: dict, a: float, cosmological: bool):
     """Time (Myr), physical box (kpc) and periodicity, each with its source."""
     sources = {}
     time_value = _header_value(filename, header, "Time", 0.0)
-    time = unyt.unyt_quantity(time_value * base["time"], "s").to("Myr")
+    time = float(convert(time_value * base["time"], "s", "Myr"))
     sources["time"] = "Header/Time x /Units U_t"
     boxsize = None
     if "BoxSize" in header:
         box = checks.check_boxsize(filename, "/Header/BoxSize", header["BoxSize"])
         with np.errstate(over="ignore"):  # an overflow is caught just below, with the file's name
-            boxsize = unyt.unyt_array(box * base["length"] * (a if cosmological else 1.0), "cm").to("kpc")
+            boxsize = np.asarray(convert(np.asarray(box * base["length"] * (a if cosmological else 1.0),
+                                                    dtype=np.float64), "cm", "kpc"))
         checks.box_in_range(filename, "/Header/BoxSize x /Units U_L", boxsize)
         sources["boxsize"] = "Header/BoxSize x /Units U_L" + (" x a" if cosmological else "")
     periodic_param = params.get("InitialConditions:periodic")
@@ -343,8 +343,8 @@ def _composition(filename, hydro: dict, params: dict, constants: dict) -> tuple[
     m_p = constants.get("proton_mass")
     k_b = constants.get("boltzmann_k")
     mu = SwiftMu(hydrogen_mass_fraction=x_h, transition_K=t_tr, transition_source=t_src,
-                 proton_mass_g=float(m_p) if m_p is not None else float(unyt.mp.in_cgs()),
-                 boltzmann_cgs=float(k_b) if k_b is not None else float(unyt.kb.in_cgs()),
+                 proton_mass_g=float(m_p) if m_p is not None else M_P_G,
+                 boltzmann_cgs=float(k_b) if k_b is not None else K_B_CGS,
                  constants_source="PhysicalConstants/CGS proton_mass, boltzmann_k" if m_p is not None and k_b is not None
                  else "unyt proton mass and k_B (no /PhysicalConstants/CGS)")
     sources["mu"] = mu.description()
@@ -380,7 +380,8 @@ def _hydro(filename, handle, hydro: dict, params: dict, internal: dict):
             u_internal, src = get_attr(hydro, "Thermal energy per unit mass"), "HydroScheme 'Thermal energy per unit mass'"
         if u_internal is not None:
             u_cgs = checks.number(filename, f"/{src}", u_internal) * internal["length"] ** 2 / internal["time"] ** 2
-            derivations["isothermal_specific_energy"] = (unyt.unyt_quantity(u_cgs, "cm**2/s**2").to("km**2/s**2"), src)
+            # (u in km^2/s^2, source)
+            derivations["isothermal_specific_energy"] = (float(convert(u_cgs, "cm**2/s**2", "km**2/s**2")), src)
     return (kernel, eta, x_h), derivations, sources
 
 
@@ -433,16 +434,16 @@ def _softening_from_dataset(filename, files, types: dict) -> float | None:
 
 
 def _softening_in_effect(filename, files, types, rule_cm, rule_src, regime, cosmological, adaptive):
-    """(eps unyt pc or None, source, clamp flag) for the softening in effect at this output."""
+    """(eps in pc or None, source, clamp flag) for the softening in effect at this output."""
     if rule_cm is None:
         return None, rule_src, False
-    rule = unyt.unyt_quantity(rule_cm, "cm").to("pc")
+    rule = float(convert(rule_cm, "cm", "pc"))
     if not cosmological or adaptive:
         return rule, rule_src, False
     from_file = _softening_from_dataset(filename, files, types)
     rule_text = f"header-a rule ({rule_src}) gives {float(rule):.6g} pc"
     if from_file is not None:
-        eps = unyt.unyt_quantity(from_file, "kpc").to("pc")
+        eps = float(convert(from_file, "kpc", "pc"))
         if abs(float(eps) / float(rule) - 1.0) <= SOFTENING_IN_EFFECT_RTOL:
             return eps, (f"in effect at this output: PartType0/Softenings (SWIFT's comoving Plummer eps of the last "
                          f"step) x a = {float(eps):.6g} pc; {rule_text}"), False
@@ -497,7 +498,7 @@ def _resolution_inputs(filename, files, handle, header, params, gravity, types, 
     if init_mass is not None and np.atleast_1d(init_mass)[0] > 0:
         # SWIFT writes InitialMassTable in internal units (BoxSize and Time in snapshot units)
         m = checks.number(filename, "/Header/InitialMassTable[0]", np.atleast_1d(init_mass)[0]) * internal["mass"]
-        res["particle_mass"] = (unyt.unyt_quantity(m, "g").to("Msun"),
+        res["particle_mass"] = (float(convert(m, "g", "Msun")),
                                 "Header/InitialMassTable[0] (mean initial gas mass, internal units)")
     elif "gas" in types and "masses" in types["gas"].fields:
         res["particle_mass"] = ("median", "median of PartType0/Masses")
@@ -508,7 +509,7 @@ def _resolution_inputs(filename, files, handle, header, params, gravity, types, 
     rule_cm, rule_src, regime = _softening_rule(filename, gravity, params, a, cosmological, internal["length"])
     eps, eps_src, clamp = _softening_in_effect(filename, files, types, rule_cm, rule_src, regime, cosmological, adaptive)
     if adaptive and eps is not None:
-        to_pc = internal["length"] * (a if cosmological else 1.0) / float(unyt.unyt_quantity(1, "pc").in_cgs().v)
+        to_pc = internal["length"] * (a if cosmological else 1.0) / float(convert(1.0, "pc", "cm"))
         lo, hi = (limits[k] * to_pc for k in ("min", "max"))
         derivations["adaptive_softening"] = freeze({"kind": "swift", "min_pc": lo, "max_pc": hi})
         eps_src += (f"; adaptive gas softening: the gas gravity support is the SPH kernel support within "
@@ -593,9 +594,9 @@ def read_metadata(files, handle, filename: str | None = None) -> SnapshotMetadat
     }
     virtual = bool(_header_value(filename, header, "Virtual", 0, integer=True))
     return SnapshotMetadata(
-        filename=filename, files=tuple(str(f) for f in files), code="SWIFT", time=time,
+        filename=filename, files=tuple(str(f) for f in files), code="SWIFT", time_Myr=time,
         redshift=z if cosmological else None, scale_factor=a if cosmological else 1.0,
-        little_h=little_h, boxsize=boxsize, periodic=periodic, cosmology=cosmology,
+        little_h=little_h, boxsize_kpc=None if boxsize is None else tuple(float(v) for v in np.atleast_1d(boxsize)), periodic=periodic, cosmology=cosmology,
         units=freeze(unit_info), kernel=kernel, eta=eta, hydrogen_mass_fraction=x_h,
         parameters=freeze(params), hydro_scheme=freeze(hydro), particle_types=freeze(types),
         stored_h_convention="h", resolution_inputs=freeze(res), derivations=freeze(derivations),

@@ -37,12 +37,14 @@ import os
 
 import h5py
 import numpy as np
-import unyt
 
+from .._lazy import lazy_module
 from ..errors import InvalidParameterError
 from ..sph.kernels import get_kernel
 from ..units import DEFAULT_ETA
 from .mu import SWIFT_DEFAULT_X_H
+
+unyt = lazy_module("unyt")  # imported on first use: the readers and `snapcheck info` need no unyt
 
 __all__ = ["is_snapcheck_snapshot", "write_swift", "write_gadget4", "write_gadget2", "write_eagle", "write_gizmo", "write_arepo",
            "SWIFT_UNITS", "GADGET_UNITS"]

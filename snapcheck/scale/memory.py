@@ -23,6 +23,8 @@ Examples
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import functools
 import tracemalloc
 
@@ -179,9 +181,6 @@ def release_freed_memory() -> None:
 
 @functools.lru_cache(maxsize=1)
 def _libc():
-    import ctypes
-    import ctypes.util
-
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
         libc.malloc_trim.argtypes = [ctypes.c_size_t]

@@ -322,7 +322,7 @@ def internal_view(value, kind: str, name: str = "value") -> np.ndarray | float:
     return to_internal(value, kind, name)
 
 
-def from_internal(value, kind: str):
+def from_internal(value, kind: str) -> unyt.unyt_array | unyt.unyt_quantity:
     """Attach the internal unit of ``kind`` to a float or array (the inverse of :func:`to_internal`).
 
     Returns a unyt_quantity for a scalar, else a unyt_array.
@@ -336,7 +336,7 @@ def from_internal(value, kind: str):
 _QUANTITY_RE = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*\*?\s*([A-Za-z_][\w*/^() .-]*)?\s*$")
 
 
-def parse_quantity(text: str, kind: str, name: str = "value"):
+def parse_quantity(text: str, kind: str, name: str = "value") -> unyt.unyt_quantity:
     """Read a number with a unit, as typed on the command line (``"250pc"``, ``"1e5 Msun"``).
 
     Parameters
@@ -378,7 +378,7 @@ def parse_quantity(text: str, kind: str, name: str = "value"):
     return quantity
 
 
-def nH_to_density(nH, X_H: float = X_H):
+def nH_to_density(nH, X_H: float = X_H) -> unyt.unyt_array:
     """Mass density of gas with hydrogen number density ``nH``: rho = n_H m_H / X_H (sec. 2.1).
 
     Parameters
@@ -397,7 +397,7 @@ def nH_to_density(nH, X_H: float = X_H):
         unyt.unyt_quantity(n * M_H_G / X_H, "g/cm**3")
 
 
-def density_to_nH(density, X_H: float = X_H):
+def density_to_nH(density, X_H: float = X_H) -> unyt.unyt_array:
     """Hydrogen number density of gas of mass density ``density``: n_H = X_H rho / m_H.
 
     The inverse of :func:`nH_to_density`, with the same ``X_H`` (hydrogen mass fraction).
@@ -412,7 +412,7 @@ def density_to_nH(density, X_H: float = X_H):
     return from_internal(n, "number_density")
 
 
-def sound_speed(T, mu: float = MU, gamma: float = GAMMA):
+def sound_speed(T, mu: float = MU, gamma: float = GAMMA) -> unyt.unyt_array:
     """Adiabatic sound speed c_s = sqrt(gamma k_B T / (mu m_H)) (Ploeckinger et al. 2023, eq. A12).
 
     Parameters
@@ -431,7 +431,7 @@ def sound_speed(T, mu: float = MU, gamma: float = GAMMA):
     return unyt.unyt_quantity(float(out), "km/s") if out.ndim == 0 else unyt.unyt_array(out, "km/s")
 
 
-def temperature_from_sound_speed(c_s, mu: float = MU, gamma: float = GAMMA):
+def temperature_from_sound_speed(c_s, mu: float = MU, gamma: float = GAMMA) -> unyt.unyt_array:
     """Temperature whose adiabatic sound speed is ``c_s`` (inverse of :func:`sound_speed`).
 
     Returns

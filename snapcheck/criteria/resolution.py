@@ -174,7 +174,8 @@ class Resolution:
     name: str | None
     sources: Mapping[str, str]
 
-    def __init__(self, particle_mass, softening, h_min=None, eta: float = DEFAULT_ETA, kernel: str = "wendland_c2",
+    def __init__(self, particle_mass: unyt.unyt_quantity, softening: unyt.unyt_quantity,
+                 h_min: unyt.unyt_quantity | None = None, eta: float = DEFAULT_ETA, kernel: str = "wendland_c2",
                  softening_mode: str = "constant", name: str | None = None, sources: Mapping[str, str] | None = None):
         set_ = object.__setattr__
         mass = _internal(particle_mass, "mass", "particle_mass")
@@ -231,17 +232,17 @@ class Resolution:
         return cls(_Internal(particle_mass_Msun), _Internal(softening_pc), h, **kw)
 
     @property
-    def particle_mass(self):
+    def particle_mass(self) -> unyt.unyt_quantity:
         """Baryon particle mass m_B, unyt_quantity in Msun."""
         return _quantity(self.particle_mass_Msun, "Msun")
 
     @property
-    def softening(self):
+    def softening(self) -> unyt.unyt_quantity:
         """Plummer-equivalent softening epsilon (the floor for adaptive softening), unyt_quantity in pc."""
         return _quantity(self.softening_pc, "pc")
 
     @property
-    def h_min(self):
+    def h_min(self) -> unyt.unyt_quantity | None:
         """Minimum smoothing length (SWIFT's h), unyt_quantity in pc; None when unknown, 0 for no minimum."""
         return _quantity(self.h_min_pc, "pc")
 
@@ -362,7 +363,7 @@ class Resolution:
         return self.h_min_pc * self.gamma_k / (WENDLAND_SUPPORT_PER_EPS * self.softening_pc)
 
     @property
-    def l_soft(self):
+    def l_soft(self) -> unyt.unyt_quantity:
         """Gravitational softening scale l_soft = 1.5 epsilon, in pc (sec. 3.2).
 
         For adaptive softening this is the floor l_soft,min.
@@ -370,14 +371,14 @@ class Resolution:
         return _quantity(L_SOFT_PER_EPS * self.softening_pc, "pc")
 
     @property
-    def l_smooth_min(self):
+    def l_smooth_min(self) -> unyt.unyt_quantity | None:
         """Minimum kernel support l_smooth,min = gamma_k h_min, in pc (sec. 3.2); None if unknown."""
         if self.h_min_pc is None:
             return None
         return _quantity(self.gamma_k * self.h_min_pc, "pc")
 
     @property
-    def H_grav(self):
+    def H_grav(self) -> unyt.unyt_quantity:
         """Support of the Wendland C2 gravity kernel, H = 3 epsilon, in pc (Appendix A.2)."""
         return _quantity(WENDLAND_SUPPORT_PER_EPS * self.softening_pc, "pc")
 

@@ -165,8 +165,8 @@ def test_info_loads_no_numerical_kernels_and_names_a_virtual_files_members(fixtu
         import sys
         from snapcheck.cli import main
         status = main(["info", {str(path)!r}])
-        print("loaded:", sorted(m for m in ("numba", "scipy", "matplotlib", "pandas", "snapcheck.sph._density")
-                                if m in sys.modules))
+        print("loaded:", sorted(m for m in ("numba", "scipy", "matplotlib", "pandas", "snapcheck.sph._density",
+                                            "unyt", "astropy") if m in sys.modules))
         sys.exit(status)
     """)
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(snapcheck.__path__[0].rsplit(os.sep, 1)[0]),
@@ -174,11 +174,11 @@ def test_info_loads_no_numerical_kernels_and_names_a_virtual_files_members(fixtu
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
     assert done.returncode == 0, done.stderr
     lines = done.stdout.splitlines()
-    if "cosmo" in relative:  # astropy's cosmology (for the redshift's time) brings scipy, but no numba
-        assert lines[-1] == "loaded: ['scipy']"
+    # neither unyt nor astropy: a SWIFT file records its time, and its cosmology is built on first use
+    assert lines[-1] == "loaded: []"
+    if "cosmo" in relative:
         assert lines[0].endswith("(SWIFT virtual file over 2 member files: snap_0003.0.hdf5, snap_0003.1.hdf5)")
     else:
-        assert lines[-1] == "loaded: []"
         assert lines[0] == "snapshot    " + str(path)
 
 

@@ -346,7 +346,7 @@ def _time_and_cosmology(filename, flavour, header, params, code_units, cosmologi
         if not z > -1.0:
             raise CorruptDataError(filename, f"/Header/Redshift: {z!r}, a redshift must exceed -1")
         cosmology = _cosmology(filename, header, params, h)
-        time = float(cosmology.build().age(z).to("Myr").value)
+        time = cosmology.age_Myr(z)
         return a, z, cosmology, h, h, time, "age of the universe at Header/Redshift from the file's cosmology"
     t_unit = code_units["length"] / code_units["velocity"]
     time = float(convert(_header_number(filename, header, "Time", 0.0) * t_unit, "s", "Myr"))

@@ -123,6 +123,11 @@ class SnapshotMetadata:
     virtual: bool = False
 
 
+MPC_KM = 149597870.7 * 648000.0 / math.pi * 1e6
+"""One megaparsec in km (IAU 2012 au of 149,597,870.7 km, pc = 648000 au / pi: astropy's value)."""
+_MYR_S = 3.15576e13  # one Myr of Julian years [s]
+
+
 @dataclass(frozen=True)
 class Cosmology:
     """A run's cosmology as its file states it: an astropy class and its arguments, built on first use.
@@ -154,6 +159,29 @@ class Cosmology:
     def build(self):
         """The astropy cosmology (imports astropy.cosmology on the first call)."""
         return _astropy_cosmology(self)
+
+    def age_Myr(self, z: float) -> float:
+        """Cosmic time at redshift ``z`` [Myr]: closed form for a flat LambdaCDM without radiation, else astropy's.
+
+        The closed form, t(z) = 2 / (3 H0 sqrt(Omega_L)) asinh(sqrt(Omega_L / Omega_m) (1 + z)^-1.5)
+        (the Friedmann equation with matter and a cosmological constant integrated exactly), needs
+        no astropy, whose cosmology module takes ~1 s to import (``snapcheck info`` of a GADGET-type
+        cosmological snapshot, whose header has only the redshift). It holds when the file gives
+        no CMB temperature and Omega_m + Omega_L = 1 to rounding; it agrees with astropy's
+        numerical age to 1e-13 at z <= 10 (tests/io/test_metadata_without_unyt.py).
+
+        Examples
+        --------
+        >>> c = Cosmology("LambdaCDM", (("H0", 67.77), ("Om0", 0.307), ("Ode0", 0.693)))
+        >>> round(c.age_Myr(0.0), 3)
+        13820.53
+        """
+        p = dict(self.parameters)
+        om, ode = float(p.get("Om0", 0.0)), float(p.get("Ode0", 0.0))
+        if self.kind == "LambdaCDM" and not p.get("Tcmb0") and om > 0 and ode > 0 and abs(1.0 - om - ode) <= 1e-12:
+            hubble_time = MPC_KM / float(p["H0"]) / _MYR_S
+            return hubble_time * 2.0 / (3.0 * math.sqrt(ode)) * math.asinh(math.sqrt(ode / om) / (1.0 + z) ** 1.5)
+        return float(self.build().age(z).to("Myr").value)
 
     def describe(self) -> str:
         """One line: the class, H0 in km/s/Mpc, the density parameters, w0/wa and Tcmb0 when set, and the name."""

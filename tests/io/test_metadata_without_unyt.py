@@ -153,3 +153,19 @@ def test_info_imports_neither_unyt_nor_the_kernels(path):
     assert info["boxsize_kpc"] == [float(v) for v in snap.boxsize.to_value("kpc")]
     assert info["resolution"]["softening_pc"] == float(snap.resolution.softening.to_value("pc"))
     assert info["gas_extent_kpc"][1] == [float(v) for v in snap.gas.coordinates.to_value("kpc").max(axis=0)]
+
+
+@pytest.mark.parametrize("z", [0.0, 0.5, 1.0, 2.500000000000001, 5.0, 9.019211159650947, -0.5])
+@pytest.mark.parametrize("om", [0.307, 0.3, 0.25])
+def test_flat_lcdm_age_is_astropys(z, om):
+    from astropy.cosmology import LambdaCDM
+
+    spec = metadata.Cosmology("LambdaCDM", (("H0", 67.77), ("Om0", om), ("Ode0", 1.0 - om), ("Ob0", 0.048)))
+    reference = float(LambdaCDM(H0=67.77, Om0=om, Ode0=1.0 - om, Ob0=0.048).age(z).to("Myr").value)
+    assert spec.age_Myr(z) == pytest.approx(reference, rel=1e-12)
+    assert metadata.MPC_KM == pytest.approx(float(__import__("astropy.units").units.Mpc.to("km")), rel=1e-15)
+
+
+def test_other_cosmologies_ask_astropy():
+    spec = metadata.Cosmology("LambdaCDM", (("H0", 70.0), ("Om0", 0.3), ("Ode0", 0.6), ("Tcmb0", 2.7255)))
+    assert spec.age_Myr(1.0) == float(spec.build().age(1.0).to("Myr").value)

@@ -41,7 +41,11 @@ def _watchdog(proc, seconds=300):
 
 
 def _run_signalled(args, signum, *, env=None):
-    """Run the child; when it prints PAUSE, send ``signum``, then let it go on; return (returncode, stdout lines, stderr)."""
+    """Run the child; when it prints PAUSE n, send ``signum``, then ``go n``; return (returncode, stdout lines, stderr).
+
+    The child goes on only once it has read ``go n`` and received the signal (its handler has then run
+    at step n); a step whose handler raised before ``go n`` was read skips that line at its next pause.
+    """
     with subprocess.Popen([*CHILD, *map(str, args)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                           stderr=subprocess.PIPE, text=True, env=env or subprocess_env()) as proc:
         timer = _watchdog(proc)
@@ -52,7 +56,7 @@ def _run_signalled(args, signum, *, env=None):
                 if line.startswith("PAUSE"):
                     os.kill(proc.pid, signum)
                     try:
-                        proc.stdin.write("go\n")
+                        proc.stdin.write(f"go {line.split()[1]}\n")
                         proc.stdin.flush()
                     except BrokenPipeError:  # SIGKILL: it is gone
                         pass

@@ -183,16 +183,30 @@ def deferred():
         return
     pending: list = []
     previous = {}
-    for signum in SIGNALS:
-        handler = signal.getsignal(signum)
-        if callable(handler):
-            previous[signum] = handler
-            signal.signal(signum, lambda s, f: pending.append((s, f)))
+    holding = [True]
+
+    def recorder(signum):
+        # a signal can come while the three handlers are swapped one by one, and its own handler then
+        # raises between two swaps: a recorder left behind must not swallow later signals, so once the
+        # block has ended it hands them to the handler it replaced
+        def record(s, f):
+            if holding[0]:
+                pending.append((s, f))
+            else:
+                previous[signum](s, f)
+        return record
+
     _state.depth = 1
     try:
+        for signum in SIGNALS:
+            handler = signal.getsignal(signum)
+            if callable(handler):
+                previous[signum] = handler
+                signal.signal(signum, recorder(signum))
         yield
     finally:
         _state.depth = 0
+        holding[0] = False
         for signum, handler in previous.items():
             signal.signal(signum, handler)
         if pending:

@@ -63,15 +63,26 @@ class TypeCells:
     checked_bounds: bool = False  # rows are checked against SWIFT's own per-cell particle bounds
     split: dict | None = None
     top: np.ndarray | None = None  # top-level cell of each cell (SWIFT tables with sub-cells)
+    ids: np.ndarray | None = None  # a chunk's part of a table (snapcheck.scale.specs): the plan's id of each cell
+    global_cells: int = 0  # with ids: the cells of the plan's whole table (a binning pass's row labels are its ids)
 
     def ranges(self, cells) -> list:
         """Row ranges [(file, start, stop)] of ``cells`` (SWIFT tables without sub-cells), merged and sorted."""
         return cell_ranges(self.counts, self.files, self.offsets, cells)
 
     def _wanted(self, ncells: int, cells) -> np.ndarray:
-        wanted = np.zeros(ncells, bool)
+        # one entry more than the cells: a chunk's part of a table labels the sub-cells it does not
+        # hold with ``ncells`` (snapcheck.scale.specs), never wanted
+        wanted = np.zeros(ncells + 1, bool)
         wanted[np.asarray(cells, dtype=np.int64)] = True
         return wanted
+
+    def _labels(self, cells) -> tuple:
+        """(size, ids) of the row labels of a binning pass's scratch files for ``cells`` (the whole table's ids)."""
+        cells = np.asarray(cells, dtype=np.int64)
+        if self.ids is None:
+            return self.counts.size, cells
+        return int(self.global_cells), self.ids[cells]
 
     def _layout(self, cells) -> list:
         """(file, first row, rows or None, cells of those rows or the cell) per piece, in file order (SWIFT tables).
@@ -109,7 +120,7 @@ class TypeCells:
                     continue
                 out, run = out + Rows.from_ranges(run) + clustered_rows(f, picks), []
             return out + Rows.from_ranges(run)
-        wanted = self._wanted(self.counts.size, cells)
+        wanted = self._wanted(*self._labels(cells))
         out = Rows()
         for f, path in enumerate(self.cell_files):
             if self.present[f, cells].any():
@@ -125,13 +136,14 @@ class TypeCells:
             parts = [np.full(int(self.counts[c]), c, np.int64) if picks is None else c
                      for _, _, picks, c in self._layout(cells)]
             return np.concatenate(parts) if parts else np.zeros(0, np.int64)
-        wanted = self._wanted(self.counts.size, cells)
+        wanted = self._wanted(*self._labels(cells))
         parts = []
         for f, path in enumerate(self.cell_files):
             if self.present[f, cells].any():
                 cid = np.load(path, mmap_mode="r")
                 parts.append(np.asarray(cid[wanted[cid]], dtype=np.int64))
-        return np.concatenate(parts) if parts else np.zeros(0, np.int64)
+        out = np.concatenate(parts) if parts else np.zeros(0, np.int64)
+        return out if self.ids is None else np.searchsorted(self.ids, out)
 
 
 @dataclass
@@ -155,6 +167,11 @@ class CellTable:
     levels: int = 0
     level: np.ndarray | None = None  # refinement level of each cell (None: all 0)
     top: np.ndarray | None = None  # top-level cell of each cell (None: itself)
+    # a chunk's part of a plan's table (snapcheck.scale.specs.subset_table): the plan's id of each
+    # cell (sorted), the chunk's own cells and the ghost widths the part holds every cell for
+    ids: np.ndarray | None = None
+    owned: np.ndarray | None = None
+    complete: dict | None = None
     _nominal: tuple | None = field(default=None, init=False, repr=False, compare=False)
     _occupied: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
@@ -199,6 +216,37 @@ class CellTable:
             hit = self._occupied[key] = (cells, tree, float(reach.max(initial=0.0)))
         return hit
 
+    def local(self, cells) -> np.ndarray:
+        """The ids in this table of the plan's cells ``cells`` (the same ids unless the table is a chunk's part)."""
+        cells = np.asarray(cells, dtype=np.int64)
+        return cells if self.ids is None else np.searchsorted(self.ids, cells)
+
+    def covers(self, ptype: str, cells, width) -> bool:
+        """Whether the ghost cells of ``ptype`` for ``cells`` and ``width`` (:func:`ghost_cells`) are all in this table.
+
+        Always for a whole table; for a chunk's part (:mod:`snapcheck.scale.specs`) when ``cells``
+        are its chunk's own and ``width`` is within the widths it was made for: per owned cell
+        (``"cells"``) for per-cell widths, or one width around the owned particles' box
+        (``"box"``), which holds every per-cell layer up to that width too.
+        """
+        if self.complete is None:
+            return True
+        cells = np.asarray(cells, dtype=np.int64)
+        tc = self.types[ptype]
+        relevant = tc.counts[cells] > 0
+        w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)[relevant]
+        if w.size == 0 or not w.max() > 0:
+            return True
+        pos = np.searchsorted(self.owned, cells[relevant])
+        if np.any(pos >= self.owned.size) or np.any(self.owned[np.minimum(pos, self.owned.size - 1)] != cells[relevant]):
+            return False
+        for kind, done in self.complete.get(ptype, ()):
+            if kind == "box" and float(w.max()) <= float(done):
+                return True
+            if kind == "cells" and np.ndim(width) != 0 and np.all(w <= done[pos]):
+                return True
+        return False
+
     def top_of(self, cells) -> np.ndarray:
         """The top-level cell of each of ``cells``."""
         cells = np.asarray(cells, dtype=np.int64)
@@ -208,6 +256,14 @@ class CellTable:
         """Refuse rows read for ``cells`` that lie outside SWIFT's own bounds of their cells (a damaged table)."""
         tc = self.types[ptype]
         if not tc.checked_bounds:
+            return
+        if self.ids is not None:  # a chunk's part: its top-level cells' bounds are SWIFT's, held here
+            if len(x_pc) == 0:
+                return
+            n_out, first = rows_outside(tc, self.centres, self.top_of(tc.cells_of_rows(cells)), x_pc, box_pc)
+            if n_out:
+                snap.check_cells(ptype)
+                raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), int(self.ids[first])))
             return
         table = snap.cells.types[ptype]
         if self.top is None:

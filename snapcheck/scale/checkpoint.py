@@ -275,8 +275,14 @@ def options_digest(options, info) -> str:
 
 
 def _chunk_parts(chunk) -> tuple:
-    return tuple((f.name, np.asarray(getattr(chunk, f.name)) if isinstance(getattr(chunk, f.name), np.ndarray)
-                  else repr(getattr(chunk, f.name))) for f in dataclasses.fields(chunk) if f.name != "index")
+    # a chunk task's chunk (snapcheck.scale.specs.LocalChunk) is described by the plan's cell ids
+    own = getattr(chunk, "global_cells", None)
+
+    def value(name):
+        v = own if name == "cells" and own is not None else getattr(chunk, name)
+        return np.asarray(v, np.int64) if name == "cells" else (v if isinstance(v, np.ndarray) else repr(v))
+
+    return tuple((f.name, value(f.name)) for f in dataclasses.fields(chunk) if f.name not in ("index", "global_cells"))
 
 
 def _table_digest(plan) -> str:
@@ -303,10 +309,16 @@ def chunk_digest(plan, chunk, run_key: str) -> str:
     return _hash(run_key, _table_digest(plan), plan.ghost_margin, plan.linking_length, *_chunk_parts(chunk))
 
 
+def chunks_digest(plan) -> str:
+    """sha256 of every chunk of the plan (a chunk task's plan, which holds none, carries it: ``plan.chunks_digest``)."""
+    if getattr(plan, "chunks_digest", None) is not None:
+        return plan.chunks_digest
+    return _hash(*(p for c in plan.chunks for p in _chunk_parts(c)))
+
+
 def plan_digest(plan, run_key: str) -> str:
     """sha256 of ``run_key`` and every chunk of the plan (for results that depend on the neighbours' cells)."""
-    return _hash(run_key, _table_digest(plan), plan.ghost_margin, plan.linking_length,
-                 *(p for c in plan.chunks for p in _chunk_parts(c)))
+    return _hash(run_key, _table_digest(plan), plan.ghost_margin, plan.linking_length, chunks_digest(plan))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -63,6 +63,10 @@ LOCAL_WORKER_MEMORY = {"distributed.worker.memory.target": False, "distributed.w
 """Dask memory settings of the LocalCluster workers :func:`make_client` starts: the nanny restarts
 a worker above 95 % of its limit, nothing else (see the comment there)."""
 
+SPECS_IN_FLIGHT = 2
+"""Chunk tasks with their specs submitted per worker at a time (:meth:`DaskEngine._map_specs`): one
+running and one waiting on each worker."""
+
 RESUBMITS = 2
 """How many times :meth:`DaskEngine.map` submits again the items whose tasks Dask forgot (their
 scattered function lost with the workers that held it)."""
@@ -131,15 +135,28 @@ class _Bar:
 
 
 class SerialEngine:
-    """The chunks one after another in this process: memory bounded by the largest chunk."""
+    """The chunks one after another in this process: memory bounded by the largest chunk.
+
+    ``specs=True``: each chunk function over a plan (:class:`~snapcheck.scale.specs.PlanTask`) runs
+    on its chunk's spec alone, pickled and unpickled, as a Dask worker receives it
+    (:func:`~snapcheck.scale.specs.map_specs`): Dask's path without a cluster (tests, checks).
+    """
 
     distributed = False
     n_workers = 1
     threads = None  # numba's threads: every core
 
+    def __init__(self, specs: bool = False):
+        self.specs = bool(specs)
+
     def describe(self) -> str:
         """``"serial"``, for reports."""
         return "serial"
+
+    @property
+    def address(self) -> str:
+        """``"serial"`` (an audit given this engine as its ``client`` records it as its ``dask`` setting)."""
+        return "serial (specs)" if self.specs else "serial"
 
     def baseline(self, scope: str) -> int:
         """Bytes that count against the limit before any chunk: this process's, for ``scope="process"``, else 0."""
@@ -151,11 +168,13 @@ class SerialEngine:
 
     def map(self, fn, items, *, progress=None, desc: str = "chunks", retries: int = 0, while_waiting=None) -> list:
         """``[fn(c) for c in items]`` with a tqdm bar over them (None: when stderr is a terminal)."""
+        from .specs import PlanTask, map_specs
+
         items = list(items)
         with _Bar(len(items), desc, progress) as bar:
             out = []
             for c in items:
-                out.append(fn(c))
+                out.append(map_specs(fn, [c])[0] if self.specs and isinstance(fn, PlanTask) else fn(c))
                 bar.update()
             return out
 
@@ -238,7 +257,10 @@ class DaskEngine:
         return {"driver": fn(*args), "workers": [workers[k] for k in sorted(workers)]}
 
     def map(self, fn, items, *, progress=None, desc: str = "chunks", retries: int = 0, while_waiting=None) -> list:
-        """One task per item; ``while_waiting()`` runs on the driver once every task is submitted.
+        """One task per item; ``while_waiting()`` runs on the driver once the tasks are under way.
+
+        A chunk function over a plan (:class:`~snapcheck.scale.specs.PlanTask`) is sent as its
+        small common part and, per task, the item's spec (:meth:`_map_specs`); any other function:
 
         The function (with the plan, megabytes for a large cell table) is scattered to every worker
         once. Scattered data cannot be recomputed: when every worker holding it has been restarted
@@ -249,7 +271,12 @@ class DaskEngine:
         from distributed import as_completed
         from distributed.client import FutureCancelledError
 
+        from .specs import PlanTask
+
         items = list(items)
+        if isinstance(fn, PlanTask) and len(items) > 1:
+            return self._map_specs(fn, items, progress=progress, desc=desc, retries=retries,
+                                   while_waiting=while_waiting)
         client = self.client
         out = [None] * len(items)
         pending = list(range(len(items)))
@@ -283,6 +310,80 @@ class DaskEngine:
                     return out
                 pending = sorted(lost)
             return out
+
+    def _map_specs(self, task, items, *, progress, desc, retries, while_waiting) -> list:
+        """One task per item on its spec: the common part and the spec travel with each task, nothing is scattered.
+
+        At most :data:`SPECS_IN_FLIGHT` tasks per worker are submitted at a time (each spec is made
+        on the driver when its task is submitted, so the driver and the scheduler hold a few specs,
+        not all of them). A worker that dies takes nothing with it that a rerun needs: Dask runs its
+        tasks again elsewhere. A task whose spec is too narrow for a wider density layer
+        (:class:`~snapcheck.scale.specs.SpecTooNarrow`) is submitted again with a wider spec.
+        ``while_waiting()`` runs in a thread of the driver meanwhile.
+        """
+        import threading
+
+        from distributed import as_completed
+
+        from .specs import MAX_RESPECS, SpecTooNarrow, run_payload
+
+        client = self.client
+        common = task.common()
+        token = uuid.uuid4().hex[:12]
+        out = [None] * len(items)
+        wider = [None] * len(items)
+        tries = [0] * len(items)
+        todo = list(range(len(items)))[::-1]
+        index: dict = {}
+        ac = as_completed()
+
+        def submit(i: int) -> None:
+            key = f"snapcheck-chunk-{token}-{i}-{tries[i]}"
+            fut = client.submit(run_payload, common, task.payload(items[i], wider[i]), key=key, pure=False,
+                                retries=retries)
+            index[fut.key] = i
+            ac.add(fut)
+
+        window = SPECS_IN_FLIGHT * max(1, self.n_workers)
+        for _ in range(min(window, len(todo))):
+            submit(todo.pop())
+        failed: list = []
+        thread = None
+        if while_waiting is not None:
+            def wait_work():
+                try:
+                    while_waiting()
+                except BaseException as exc:  # noqa: BLE001 - raised on the driver's thread below
+                    failed.append(exc)
+
+            thread = threading.Thread(target=wait_work, name="snapcheck-while-waiting", daemon=True)
+            thread.start()
+        try:
+            with _Bar(len(items), desc, progress) as bar:
+                for fut in ac:
+                    i = index.pop(fut.key)
+                    try:
+                        out[i] = fut.result()
+                    except SpecTooNarrow as exc:
+                        tries[i] += 1
+                        if tries[i] > MAX_RESPECS:
+                            raise
+                        wider[i] = {**(wider[i] or {}), exc.ptype: exc.width}
+                        submit(i)
+                        continue
+                    fut.release()
+                    bar.update()
+                    if todo:
+                        submit(todo.pop())
+        except BaseException:
+            client.cancel(list(ac.futures))
+            raise
+        finally:
+            if thread is not None:
+                thread.join()
+        if failed:
+            raise failed[0]
+        return out
 
     def close(self) -> None:
         """Close the client and its cluster if this engine started them."""

@@ -162,7 +162,7 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     np.minimum.at(min_id, own_labels, ids[:n_own].astype(np.int64))
     # boundary reports: ghosts, and owned particles in cells other chunks read
     in_boundary = np.zeros(plan.table.ncells, bool)
-    in_boundary[boundary] = True
+    in_boundary[plan.table.local(boundary)] = True  # the plan's ids (a chunk's spec has its own)
     link_own = np.flatnonzero(in_boundary[own_cell])
     link = np.concatenate([link_own, np.arange(n_own, data.n_read)])
     link_labels = labels[link]

@@ -25,6 +25,7 @@ import numpy as np
 from ..geometry import box_distance, point_box_distance
 from .cells import CellTable, ghost_cells, owned_box, read_arrays
 from .plan import Chunk, ChunkPlan
+from .specs import SpecTooNarrow
 
 __all__ = ["ChunkData", "near_owned_cells", "near_kernel", "read_chunk", "owned_rows", "owned_set"]
 
@@ -128,6 +129,8 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     """
     cells = np.asarray(chunk.cells, dtype=np.int64)
     tc = plan.table.types[ptype]
+    if not plan.table.covers(ptype, cells, width):  # a chunk's spec made for narrower layers: ask for more
+        raise SpecTooNarrow(ptype, width)
     own = owned if owned is not None else _read_cells(plan, ptype, keys, cells)
     ghosts = ghost_cells(plan.table, cells, ptype, width, plan.box)
     gh = None

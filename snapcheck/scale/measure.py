@@ -18,8 +18,9 @@ from .density import solve_chunk
 from .engines import warm_up
 from .memory import measure_peak, release_freed_memory
 from .plan import Chunk, ChunkPlan
+from .specs import chunk_spec, plan_header
 
-__all__ = ["sample_solve", "measure_bytes_per_particle", "measurer"]
+__all__ = ["sample_solve", "measure_bytes_per_particle", "measure_on", "sample_chunks", "measurer"]
 
 
 def sample_solve(plan: ChunkPlan, chunk: Chunk, workers: int | None = None):
@@ -46,6 +47,12 @@ def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000, para
     not with the particles read. The sample must still not be much smaller than ~40,000
     particles: the solve's own fixed costs are then amortised.
     """
+    small, chunk = sample_chunks(plan, sample)
+    return measure_on(plan, work, small, chunk, parallel)
+
+
+def sample_chunks(plan: ChunkPlan, sample: int = 40_000) -> tuple:
+    """(the sample's smallest cell, the sample) as chunks of ``plan`` (index -1): see :func:`measure_bytes_per_particle`."""
     t = plan.density_type or next(iter(plan.table.types))
     tc = plan.table.types[t]
     c0 = int(np.argmax(tc.counts))
@@ -57,14 +64,18 @@ def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000, para
     total = np.cumsum(tc.counts[order])
     k = int(np.searchsorted(total, min(sample, total[-1]))) + 1
     cells = np.sort(order[:k])
+    held = cells[tc.counts[cells] > 0]
+    small = held[np.argmin(tc.counts[held])] if held.size else cells[0]
+    return _chunk_of(plan, np.asarray([small])), _chunk_of(plan, cells)
+
+
+def measure_on(plan: ChunkPlan, work, small: Chunk, chunk: Chunk, parallel: bool = True) -> float:
+    """Peak memory of ``work(plan, chunk)`` per particle read, after one unmeasured ``work(plan, small)``."""
     warm_up(parallel)  # numba compiles (or loads its cache) outside the measurement
     # the plan's state built on first use (row tables of the cells, open files) outside it too: in a
     # Dask worker the plan arrives without it, and building it counted 446 B per particle on the
     # 1e7 benchmark snapshot instead of the 212 B of the same sample measured again (3e7: 723 B)
-    held = cells[tc.counts[cells] > 0]
-    small = held[np.argmin(tc.counts[held])] if held.size else cells[0]
-    work(plan, _chunk_of(plan, np.asarray([small])))
-    chunk = _chunk_of(plan, cells)
+    work(plan, small)
     result, peak = measure_peak(work, plan, chunk)
     n_read = max(1, int(getattr(result, "n_read", 0)) or sum(chunk.counts.values()))
     return peak / n_read
@@ -77,10 +88,11 @@ def _chunk_of(plan, cells) -> Chunk:
                  counts={name: int(tcs.counts[cells].sum()) for name, tcs in plan.table.types.items()})
 
 
-def _measure_and_release(plan: ChunkPlan, work) -> float:
-    """:func:`measure_bytes_per_particle` as a one-thread Dask task, its freed heap given back after it."""
+def _measure_and_release(header: ChunkPlan, spec, small: Chunk, work) -> float:
+    """:func:`measure_on` as a one-thread Dask task on the sample's spec, its freed heap given back after it."""
     try:
-        return measure_bytes_per_particle(plan, work, parallel=False)
+        plan = spec.plan(header)
+        return measure_on(plan, work, small, spec.chunk, parallel=False)
     finally:
         release_freed_memory()
 
@@ -95,7 +107,13 @@ def measurer(engine, while_measuring=None):
     def measure(plan: ChunkPlan) -> float:
         if not engine.distributed:
             return measure_bytes_per_particle(plan, sample_solve)
-        future = engine.submit(_measure_and_release, plan, partial(sample_solve, workers=1))
+        # the worker receives the sample's part of the plan (snapcheck.scale.specs), not the table
+        small, chunk = sample_chunks(plan)
+        spec = chunk_spec(plan, chunk)
+        local_small = replace(small, cells=spec.table.local(small.cells))
+        future = engine.submit(_measure_and_release, plan_header(plan), spec, local_small,
+                               partial(sample_solve, workers=1))
+        plan.__dict__.pop("_header", None)  # the plan's chunks are not made yet
         if while_measuring is not None:
             try:
                 while_measuring(plan)

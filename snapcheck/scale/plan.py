@@ -64,8 +64,15 @@ class ChunkPlan:
     measured : bool
         Whether ``bytes_per_particle`` was measured (False: the bound, or given).
     table_bytes : int
-        Memory [bytes] every process running chunks holds for the plan (:data:`PLAN_COPIES` times
-        the cell table's arrays as planned); the chunk budget leaves room for it.
+        Memory [bytes] every process running chunks holds for the plan, which the chunk budget
+        leaves room for: :data:`PLAN_COPIES` times the cell table's arrays where the chunks run on
+        the whole plan (this process); with ``specs`` (Dask), :data:`PLAN_COPIES` times the largest
+        chunk's spec (:mod:`snapcheck.scale.specs`: its own cells and those its ghost layers reach)
+        and the header every task shares.
+    specs : bool
+        Whether each chunk task receives its own spec instead of the whole plan (Dask).
+    chunks_digest : str or None
+        A chunk task's plan, which holds no chunks: the digest of the plan's chunks (checkpoints).
     """
 
     snapshot: object
@@ -80,6 +87,14 @@ class ChunkPlan:
     fof_type: str | None
     measured: bool = False
     table_bytes: int = 0
+    specs: bool = False
+    chunks_digest: str | None = None
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        for key in ("_spec_cells", "_header"):  # the driver's caches (snapcheck.scale.specs)
+            state.pop(key, None)
+        return state
 
     def __len__(self) -> int:
         return len(self.chunks)
@@ -193,7 +208,8 @@ def chunk_estimate(plan_like, cells, neighbours=None) -> dict:
 def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_particle: float | None = None,
                 measure=None, linking_length: float | None = None, ghost_margin: float = 1.1,
                 density_type: str | None = "gas", fof_type: str | None = "stars", cells_per_side: int | None = None,
-                scratch: str | None = None, baseline: int = 0, check: bool = True, grid=None, table=None) -> ChunkPlan:
+                scratch: str | None = None, baseline: int = 0, check: bool = True, grid=None, table=None,
+                specs: bool = False) -> ChunkPlan:
     """Split a snapshot into chunks of whole cells whose work fits ``memory_limit``.
 
     Parameters
@@ -233,6 +249,9 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         (uniform boxes; the memory check is then not applied).
     table : CellTable, optional
         A cell table already made for this snapshot (default: :func:`~snapcheck.scale.cells.cell_table`).
+    specs : bool
+        The chunks run where each task receives its own part of the plan (:mod:`snapcheck.scale.specs`,
+        Dask): the budget leaves room for the largest chunk's part instead of the whole table.
 
     Returns
     -------
@@ -259,17 +278,26 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     if fof_type not in types:
         fof_type = None
     table = table if table is not None else cell_table(snap, cells_per_side=cells_per_side, scratch=scratch)
-    # the cell table travels with every chunk's function: each process running chunks holds it
-    # beside its baseline (PLAN_COPIES x its arrays)
-    held = PLAN_COPIES * array_bytes(table)
+    # where the chunks run on the whole plan, each process running them holds the cell table beside
+    # its baseline (PLAN_COPIES x its arrays); with specs, a task holds its own part of it only
+    # (reserved once the chunks are known: _fit_specs)
+    held = 0 if specs else PLAN_COPIES * array_bytes(table)
     budget -= held
     _check_room(memory_limit, limit, budget, baseline, held)
     plan = ChunkPlan(snapshot=snap, table=table, chunks=[], bytes_per_particle=BYTES_PER_PARTICLE_BOUND,
                      memory_limit=limit, chunk_budget=int(budget), ghost_margin=float(ghost_margin),
                      linking_length=None if linking_length is None else float(linking_length),
-                     density_type=density_type, fof_type=fof_type, table_bytes=int(held))
+                     density_type=density_type, fof_type=fof_type, table_bytes=int(held), specs=bool(specs))
+    if specs:
+        return _fit_specs(_plan(plan, budget, int(min_chunks), bytes_per_particle, measure, grid, memory_limit,
+                                baseline, held), int(min_chunks), grid)
+    return _plan(plan, budget, int(min_chunks), bytes_per_particle, measure, grid, memory_limit, baseline, held)
+
+
+def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_limit, baseline, held) -> ChunkPlan:
+    density_type = plan.density_type
     if bytes_per_particle is None and grid is None and density_type and measure is not None:
-        chunks = _bisect(plan, budget, int(min_chunks), max_chunks=max(1, int(min_chunks)))
+        chunks = _bisect(plan, budget, min_chunks, max_chunks=max(1, min_chunks))
         if chunks is not None and all(c.counts for c in chunks):
             # no chunk was split for the budget: a measured value (<= the bound) gives the same chunks
             plan.chunks = chunks
@@ -286,7 +314,7 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     estimates = cell_estimates(plan)
     heavy = estimates * plan.bytes_per_particle > budget
     if not heavy.any():
-        plan.chunks = _bisect(plan, budget, int(min_chunks))
+        plan.chunks = _bisect(plan, budget, min_chunks)
         if read_ratio(plan.chunks) <= READ_RATIO_TARGET:
             return plan
     # cells too heavy for a chunk, or so coarse that whole ghost cells make chunks read much more
@@ -299,15 +327,41 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
     if need > budget:
         raise InvalidParameterError("memory_limit", memory_limit,
                                     _too_small(refinement.smallest_budget(need), baseline + held, plan.table))
-    plan.chunks = _bisect(plan, budget, int(min_chunks))
+    plan.chunks = _bisect(plan, budget, min_chunks)
     if not heavy.any() and read_ratio(plan.chunks) >= read_ratio(unsplit[1]):
         plan.table, plan.chunks = unsplit
     return plan
 
 
+def _chunk_cost(plan: ChunkPlan, chunk: Chunk) -> float:
+    return (sum(chunk.estimate.values()) + sum(v for k, v in chunk.counts.items() if k not in chunk.estimate)) \
+        * plan.bytes_per_particle
+
+
+def _fit_specs(plan: ChunkPlan, min_chunks: int, grid) -> ChunkPlan:
+    """Reserve the largest chunk's spec (and the shared header) in the budget; bisect again if a chunk then exceeds it.
+
+    A task holds :data:`PLAN_COPIES` x its spec's arrays (received and unpickled) beside its work.
+    Smaller chunks have smaller specs, so a few rounds settle.
+    """
+    from .specs import plan_header, spec_bytes
+
+    budget = float(plan.chunk_budget)
+    header = PLAN_COPIES * array_bytes(plan_header(plan))
+    plan.__dict__.pop("_header", None)  # made again with the final chunks
+    for _ in range(4):
+        share = header + PLAN_COPIES * max((spec_bytes(plan, c) for c in plan.chunks), default=0)
+        plan.table_bytes, plan.chunk_budget = int(share), int(budget - share)
+        if grid is not None or all(_chunk_cost(plan, c) <= plan.chunk_budget for c in plan.chunks):
+            break
+        plan.chunks = _bisect(plan, plan.chunk_budget, min_chunks)
+    return plan
+
+
 PLAN_COPIES = 2.0
 """Resident memory a process running chunks holds for the plan, in units of its cell table's arrays
-(:attr:`ChunkPlan.table_bytes` is this times them). Measured on a Dask worker with the 1e8-gas
+(:attr:`ChunkPlan.table_bytes` is this times them; with specs, this times a chunk's spec and the
+shared header). Measured on a Dask worker with the 1e8-gas
 benchmark snapshot's plan (102 MB of table arrays, 107 MB pickled): +169 MB when the plan was
 scattered to it (the received frames and the unpickled arrays), +38 MB more once its cells'
 nominal boxes were computed; 207 MB in all, 2.0x."""

@@ -65,6 +65,7 @@ from .measure import measurer
 from .memory import stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
 from .plan import plan_chunks, plan_record, region_chunks
+from .specs import PlanTask
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
 __all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
@@ -88,7 +89,8 @@ def plan_audit(snap, options, engine=SERIAL, *, while_measuring=None):
     if engine.distributed:  # every worker gets work
         min_chunks = max(min_chunks, CHUNKS_PER_WORKER * engine.n_workers)
     plan = plan_chunks(snap, engine.plan_limit(limit), min_chunks=min_chunks, linking_length=options.linking_length_pc,
-                       baseline=engine.baseline(options.memory_scope), measure=measurer(engine, while_measuring))
+                       baseline=engine.baseline(options.memory_scope), measure=measurer(engine, while_measuring),
+                       specs=engine.distributed)
     plan.memory_limit = int(limit)  # what the user asked for (the plan used the engine's share of it)
     return plan if options.region is None else region_chunks(plan, options.region)
 
@@ -228,7 +230,7 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
     by each chunk (a resumed chunk whose rows are missing is computed again).
     """
     threads = options.workers if engine.threads is None else engine.threads
-    fn = partial(_gas_record, store, plan, info, options, threads, rows)
+    fn = PlanTask(partial(_gas_record, store, plan, info, options, threads, rows))  # a spec per chunk on Dask
     done = _resumed(store, "gas", plan, plan.chunks)
     if rows is not None:
         done = {i: r for i, r in done.items() if rows.has(i)}
@@ -348,11 +350,11 @@ def _recorded(store, kind, pack, plan, fn, chunk):
 def _map_recorded(engine, store, kind, pack, unpack, plan, fn, items, **kw) -> list:
     """``engine.map(fn, items)``, each result recorded in ``store``; on resume, recorded results are loaded."""
     if store is None:
-        return engine.map(fn, items, **kw)
+        return engine.map(PlanTask(fn), items, **kw)
     chunk_of = [it[0] if isinstance(it, tuple) else it for it in items]
     done = _resumed(store, kind, plan, chunk_of)
     todo = [it for it, c in zip(items, chunk_of, strict=True) if c.index not in done]
-    out = engine.map(partial(_recorded, store, kind, pack, plan, fn), todo, **kw) if todo else []
+    out = engine.map(PlanTask(partial(_recorded, store, kind, pack, plan, fn)), todo, **kw) if todo else []
     got = {c.index: r for c, r in zip([c for c in chunk_of if c.index not in done], out, strict=True)}
     return [unpack(*done[c.index]) if c.index in done else got[c.index] for c in chunk_of]
 
@@ -632,6 +634,6 @@ def chunked_halo_stars(snap, info, plan, options, engine, clumps) -> HaloStarPar
     cat = options.halo_catalogue
     if stars_or_none(snap) is None or "stars" not in plan.table.types:
         return HaloStarPartials.empty(len(cat), quantum_of(info))
-    parts = engine.map(partial(_halo_star_chunk, plan, info, options, clumps), plan.chunks, progress=None,
+    parts = engine.map(PlanTask(partial(_halo_star_chunk, plan, info, options, clumps)), plan.chunks, progress=None,
                        desc="haloes: star chunks")
     return sum(parts, HaloStarPartials.empty(len(cat), quantum_of(info)))

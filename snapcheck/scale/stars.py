@@ -63,6 +63,7 @@ from ..stages.figure_data import (
 )
 from .cells import read_arrays
 from .engines import SERIAL
+from .specs import PlanTask
 
 __all__ = ["StarSelection", "ChunkedSphere", "chunked_centre", "chunked_gas_centre", "chunked_star_map",
            "chunked_star_side", "engine_for",
@@ -208,7 +209,7 @@ class ChunkedSphere:
             rows = int(sum(tc.counts[cells].sum() for _, cells in near))
         engine = SERIAL if rows is not None and rows < DRIVER_ROWS else self.engine
         self.passes += 1
-        return engine.map(partial(_sphere_pass, self.plan, self.sel, self.spheres, query), chunks, progress=False)
+        return engine.map(PlanTask(partial(_sphere_pass, self.plan, self.sel, self.spheres, query)), chunks, progress=False)
 
     def max_r2(self, c) -> float:
         """Largest squared distance [pc^2] of the set from ``c``."""
@@ -240,7 +241,7 @@ def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=SERIAL) 
     r = None
     passes = 0
     if n_total > centre_module.SUBSAMPLE_ABOVE:  # read at call time, as the in-memory loop does
-        parts = engine.map(partial(_sample_pass, plan, sel, int(n_total)), plan.chunks, progress=False)
+        parts = engine.map(PlanTask(partial(_sample_pass, plan, sel, int(n_total))), plan.chunks, progress=False)
         x = np.concatenate([p[0] for p in parts])
         m = np.concatenate([p[1] for p in parts])
         c, r = shrink_loop(ArraySphere(x, m, box), c, None, box, SHRINK_FACTOR, subsample_stop(stop))
@@ -286,10 +287,10 @@ def chunked_star_map(plan, sel: StarSelection, centre_pc, clumps, engine=SERIAL,
     box = _box_pc(plan)
     radius = map_radius_limit(box)
     centre = tuple(float(v) for v in centre_pc)
-    sums = engine.map(partial(_face_on_pass, plan, sel, centre, radius, velocities), plan.chunks, progress=False)
+    sums = engine.map(PlanTask(partial(_face_on_pass, plan, sel, centre, radius, velocities)), plan.chunks, progress=False)
     rot, projection, whole = map_frame(np.sum(sums, axis=0) if sums else empty_face_on_sums(), velocities, box)
     part = None
-    for p in engine.map(partial(_image_pass, plan, sel, centre, radius, rot, whole), plan.chunks, progress=False):
+    for p in engine.map(PlanTask(partial(_image_pass, plan, sel, centre, radius, rot, whole)), plan.chunks, progress=False):
         part = combine_map(part, p)
     out = dict(empty_star_map(), projection=projection, radius_pc=radius, rotation=rot, whole_box=whole,
                **map_entries(part))
@@ -314,9 +315,9 @@ def chunked_star_side(snap, plan, engine=SERIAL, *, centre_pc=None, region=None)
         if has_birth_times(stars):
             key = "birth_times" if "birth_times" in stored else "birth_scale_factors"
         sel = StarSelection("stars", key, region)
-        formed = engine.map(partial(_count_pass, plan, sel), plan.chunks, progress=False)
+        formed = engine.map(PlanTask(partial(_count_pass, plan, sel)), plan.chunks, progress=False)
         if region is not None and key:  # the region's stars, formed or not
-            counts = engine.map(partial(_count_pass, plan, StarSelection("stars", None, region)), plan.chunks,
+            counts = engine.map(PlanTask(partial(_count_pass, plan, StarSelection("stars", None, region))), plan.chunks,
                                 progress=False)
         else:
             counts = None
@@ -348,7 +349,7 @@ def chunked_gas_centre(plan, engine=SERIAL, *, region=None) -> tuple:
     """
     sel = StarSelection("gas", None, region)
     engine = engine_for(plan, "gas", engine)
-    gas = engine.map(partial(_count_pass, plan, sel), plan.chunks, progress=False)
+    gas = engine.map(PlanTask(partial(_count_pass, plan, sel)), plan.chunks, progress=False)
     n, sums = int(sum(c[1] for c in gas)), np.sum([c[2] for c in gas], axis=0)
     c, passes = chunked_centre(plan, sel, n, sums, engine)
     return c, centre_note(c, False), passes + 1

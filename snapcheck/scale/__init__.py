@@ -25,6 +25,7 @@ from .engines import SERIAL, DaskEngine, SerialEngine, as_engine, make_client, m
 from .fof import ChunkFoF, FoFGroups, boundary_cells, fof_chunk, merge_fof
 from .ghosts import ChunkData, read_chunk
 from .plan import Chunk, ChunkPlan, plan_chunks, region_chunks
+from .specs import PlanTask
 
 __all__ = [
     "CellTable", "Chunk", "ChunkData", "ChunkDensity", "ChunkFoF", "ChunkPlan", "DaskEngine", "FoFGroups",
@@ -47,7 +48,7 @@ def chunked_density(plan: ChunkPlan, engine=None, *, h_min=0.0, workers=None, to
     eng = as_engine(engine)
     threads = workers if eng.threads is None else eng.threads
     try:
-        return eng.map(partial(_density_task, plan, h_min, threads, tolerance), plan.chunks, progress=progress,
+        return eng.map(PlanTask(partial(_density_task, plan, h_min, threads, tolerance)), plan.chunks, progress=progress,
                        desc="density")
     finally:
         if eng is not engine:
@@ -65,7 +66,7 @@ def chunked_fof(plan: ChunkPlan, engine=None, *, min_members: int = 1, members: 
     threads = workers if eng.threads is None else eng.threads
     boundary = boundary_cells(plan)
     try:
-        results = eng.map(partial(_fof_task, plan, boundary, members, threads), plan.chunks, progress=progress,
+        results = eng.map(PlanTask(partial(_fof_task, plan, boundary, members, threads)), plan.chunks, progress=progress,
                           desc="FoF")
     finally:
         if eng is not engine:

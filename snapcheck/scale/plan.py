@@ -119,14 +119,18 @@ def plan_record(plan: ChunkPlan) -> dict:
 
     ``split_cells``: top-level cells split into sub-cells (:mod:`snapcheck.scale.refine`),
     ``sub_cells``: how many; ``planned_read_ratio``: particles the chunks read (owned + ghosts, as
-    planned at cell granularity) over the particles they own.
+    planned at cell granularity) over the particles they own; ``chunk_specs``: whether each chunk
+    task receives its own part of the plan (:mod:`snapcheck.scale.specs`, Dask);
+    ``plan_bytes_reserved``: what the budget leaves for the plan in each process running chunks
+    (:attr:`ChunkPlan.table_bytes`).
     """
     table = plan.table
     level = table.level if table.level is not None else np.zeros(table.ncells, np.int64)
     return {"chunk_budget_bytes": int(plan.chunk_budget), "bytes_per_particle": round(float(plan.bytes_per_particle), 1),
             "bytes_per_particle_measured": bool(plan.measured),
             "split_cells": int(np.unique(table.top_of(np.flatnonzero(level > 0))).size),
-            "sub_cells": int(np.count_nonzero(level > 0)), "planned_read_ratio": round(read_ratio(plan.chunks), 3)}
+            "sub_cells": int(np.count_nonzero(level > 0)), "planned_read_ratio": round(read_ratio(plan.chunks), 3),
+            "chunk_specs": bool(plan.specs), "plan_bytes_reserved": int(plan.table_bytes)}
 
 
 def _ghost_estimate(table: CellTable, cells: np.ndarray, ptype: str, width: float, box) -> int:

@@ -1,0 +1,163 @@
+"""Chunk specs (issue 29): a chunk task receives its own part of the plan, and gives the whole plan's numbers.
+
+The plan here has many split cells (the sub-cell plan of test_sub_cells.py: 20,000 particles read
+per chunk at 300 B each); each chunk's task payload (the shared header and its spec, pickled as
+Dask sends them) must be far below the whole table's, and the numbers of the chunks run on their
+specs (pickled and unpickled, as a worker receives them; and on a 2-worker LocalCluster) must equal
+those of the chunks run on the whole plan, and the in-memory ones.
+"""
+
+from __future__ import annotations
+
+import pickle
+from functools import partial
+
+import numpy as np
+import pytest
+from snapcheck_testing.scale import LINK_PC
+
+import snapcheck
+from snapcheck.scale import chunked_density, chunked_fof, plan_chunks
+from snapcheck.scale.engines import SerialEngine
+from snapcheck.scale.memory import array_bytes
+
+BPP = 300.0
+BUDGET = int(20_000 * BPP)
+
+
+@pytest.fixture(scope="module")
+def split_plan(swift_multi):
+    return plan_chunks(swift_multi, BUDGET, bytes_per_particle=BPP, linking_length=LINK_PC)
+
+
+def _task(plan):
+    from snapcheck.scale import _density_task
+    from snapcheck.scale.specs import PlanTask
+
+    return PlanTask(partial(_density_task, plan, 0.0, 1, 1e-4))
+
+
+def test_a_chunk_task_receives_its_own_part_of_the_plan_not_the_whole_table(split_plan):
+    """Each payload (header + spec, pickled) is a small fraction of the table with sub-cells; its arrays too."""
+    table = split_plan.table
+    assert split_plan.summary()["split_cells"] >= 10 and len(split_plan) >= 8
+    whole = len(pickle.dumps(table, protocol=5))
+    task = _task(split_plan)
+    common = len(pickle.dumps(task.common(), protocol=5))
+    assert common < 0.05 * whole  # the header: settings and the snapshot's metadata (50 kB here), no cell array
+    sizes = [len(pickle.dumps(task.payload(c), protocol=5)) for c in split_plan.chunks]
+    assert max(sizes) < 0.3 * whole and np.median(sizes) < 0.2 * whole  # 26 % and 15 % here (8^3 top-level cells)
+    # every array counted once (array_bytes), as the budget counts them
+    shares = [array_bytes(task.payload(c)[0]) for c in split_plan.chunks]
+    assert max(shares) < 0.3 * array_bytes(table)
+    # the row codes of only the split cells a chunk reads: fewer than every split cell's
+    spec = task.payload(split_plan.chunks[0])[0]
+    split_here = {t for tc in spec.table.types.values() for t in (tc.split or {})}
+    split_all = {t for tc in table.types.values() for t in (tc.split or {})}
+    assert 0 < len(split_here) < len(split_all)
+
+
+def test_a_dask_plan_reserves_the_largest_spec_instead_of_the_table(swift_multi):
+    """With specs the budget leaves PLAN_COPIES x the largest chunk's spec (and the header), not x the table."""
+    from snapcheck.scale.plan import PLAN_COPIES
+    from snapcheck.scale.specs import spec_bytes
+
+    plan = plan_chunks(swift_multi, BUDGET, bytes_per_particle=BPP, linking_length=LINK_PC, specs=True)
+    share = max(spec_bytes(plan, c) for c in plan.chunks)
+    assert plan.specs and PLAN_COPIES * share <= plan.table_bytes < 0.5 * PLAN_COPIES * array_bytes(plan.table)
+    assert plan.chunk_budget == BUDGET - plan.table_bytes
+    cost = max((sum(c.estimate.values()) + sum(v for k, v in c.counts.items() if k not in c.estimate)) * BPP
+               for c in plan.chunks)
+    assert cost <= plan.chunk_budget
+
+
+def test_chunks_on_their_specs_equal_chunks_on_the_whole_plan(split_plan, swift_reference):
+    """Density and FoF of every chunk on its spec alone (pickled as a worker gets it) are bit for bit the whole plan's."""
+    whole = chunked_density(split_plan, "serial", workers=1)
+    parts = chunked_density(split_plan, SerialEngine(specs=True), workers=1)
+    assert len(whole) == len(parts) == len(split_plan)
+    for a, b in zip(whole, parts, strict=True):
+        assert np.array_equal(a.particle_ids, b.particle_ids)
+        assert np.array_equal(a.densities, b.densities, equal_nan=True)
+        assert np.array_equal(a.smoothing_lengths, b.smoothing_lengths) and a.n_read == b.n_read
+        assert a.redone == b.redone
+    assert sum(d.redone for d in whole) > 0  # the stale supports of the sparse region take the wider layer
+    g1, _ = chunked_fof(split_plan, "serial", min_members=5)
+    g2, _ = chunked_fof(split_plan, SerialEngine(specs=True), min_members=5)
+    assert np.array_equal(g1.count, g2.count) and np.array_equal(g1.mass, g2.mass)
+    assert np.array_equal(g1.centre, g2.centre) and np.array_equal(g1.min_id, g2.min_id)
+    # and the in-memory density (tolerance 1e-4 here: the solver's path differs by up to that)
+    ids = np.concatenate([d.particle_ids for d in parts])
+    rho = np.concatenate([d.densities for d in parts])[np.argsort(ids)]
+    tight = swift_reference["tight"].densities.to_value("Msun/pc**3")[np.argsort(swift_reference["ids"])]
+    np.testing.assert_allclose(rho, tight, rtol=5e-4)
+
+
+def test_a_layer_wider_than_the_spec_asks_for_a_wider_spec(split_plan, monkeypatch):
+    """With specs holding the planned layers only, the re-solves ask for more; the results do not change."""
+    import snapcheck.scale.specs as specs
+
+    whole = chunked_density(split_plan, "serial", workers=1)
+    asked = []
+    real = specs.chunk_spec
+
+    def spy(plan, chunk, wider=None):
+        if wider:
+            asked.append(chunk.index)
+        return real(plan, chunk, wider)
+
+    monkeypatch.setattr(specs, "SPEC_REACH", 1.0)
+    monkeypatch.setattr(specs, "chunk_spec", spy)
+    split_plan.__dict__.pop("_spec_cells", None)
+    try:
+        parts = chunked_density(split_plan, SerialEngine(specs=True), workers=1)
+    finally:
+        split_plan.__dict__.pop("_spec_cells", None)
+    assert asked  # some chunk's layer grew beyond its planned one
+    for a, b in zip(whole, parts, strict=True):
+        assert np.array_equal(a.densities, b.densities, equal_nan=True) and a.n_read == b.n_read
+
+
+# ----------------------------------------------------------------------------------------------
+# the whole audit: serial, Dask's path (specs) and in memory
+@pytest.fixture(scope="module")
+def zone_path(tmp_path_factory):
+    from snapcheck_testing.zones import write_zone_snapshot
+
+    return str(write_zone_snapshot(tmp_path_factory.mktemp("specs_zone") / "snap_0000.hdf5"))
+
+
+def _numbers(s):
+    return (s.gas.zone_mass_Msun("recomputed"), s.gas.zone_mass_Msun("stored"), s.gas.count,
+            s.summary()["runaway_zone"], s.summary()["clumps"])
+
+
+def test_audit_on_specs_equals_serial_and_in_memory(zone_path):
+    """A 1 MB audit with sub-cells on the serial loop and on its chunk specs; the in-memory numbers."""
+    from snapcheck_testing.zones import OPTIONS
+
+    ref = snapcheck.audit(zone_path, **OPTIONS).snapshots[0]
+    serial = snapcheck.audit(zone_path, memory_limit="1MB", min_chunks=24, **OPTIONS).snapshots[0]
+    on_specs = snapcheck.audit(zone_path, memory_limit="1MB", min_chunks=24, client=SerialEngine(specs=True),
+                               **OPTIONS).snapshots[0]
+    assert serial.engine["split_cells"] >= 5 and on_specs.engine["split_cells"] >= 5
+    assert serial.engine["star_stage"] == on_specs.engine["star_stage"] == "chunked"
+    assert _numbers(serial) == _numbers(on_specs) == _numbers(ref)
+    assert ref.gas.zone_mass_Msun("recomputed") > 0
+
+
+def test_dask_audit_on_specs_equals_in_memory(zone_path):
+    """The same audit on a 2-worker LocalCluster: each task gets its spec; the in-memory numbers."""
+    from snapcheck_testing.zones import OPTIONS
+
+    from snapcheck.scale import make_client
+
+    ref = snapcheck.audit(zone_path, **OPTIONS).snapshots[0]
+    client = make_client("local:2", memory_limit="1GB", quiet=True)
+    try:
+        s = snapcheck.audit(zone_path, client=client, memory_limit="1GB", min_chunks=24, **OPTIONS).snapshots[0]
+    finally:
+        client.close()
+    assert s.engine["chunks"] >= 24 and s.engine["chunk_specs"] is True
+    assert 0 < s.engine["plan_bytes_reserved"] < 50e6
+    assert _numbers(s) == _numbers(ref)

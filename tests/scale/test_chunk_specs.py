@@ -27,7 +27,8 @@ BUDGET = int(20_000 * BPP)
 
 @pytest.fixture(scope="module")
 def split_plan(swift_multi):
-    return plan_chunks(swift_multi, BUDGET, bytes_per_particle=BPP, linking_length=LINK_PC)
+    # ghost_margin 1: the stale supports of the sparse region then need a wider layer (conftest)
+    return plan_chunks(swift_multi, BUDGET, bytes_per_particle=BPP, linking_length=LINK_PC, ghost_margin=1.0)
 
 
 def _task(plan):

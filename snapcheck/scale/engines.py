@@ -338,7 +338,7 @@ class DaskEngine:
         ac = as_completed()
 
         def submit(i: int) -> None:
-            key = f"snapcheck-chunk-{token}-{i}-{tries[i]}"
+            key = f"snapcheck-chunk-{token}-{tries[i]}-{i}"  # ends with the item (as the other map's keys)
             fut = client.submit(run_payload, common, task.payload(items[i], wider[i]), key=key, pure=False,
                                 retries=retries)
             index[fut.key] = i

@@ -140,6 +140,9 @@ def array_bytes(obj, _seen: set | None = None) -> int:
     chunk's function), which a memory limit must leave room for; each array is counted once. A
     table with sub-cells holds its split cells' row codes four containers deep
     (``types[name].split[cell][2]``): a depth limit of 4 missed them (about 100 MB at 1e8 gas).
+    An object with its own ``__reduce__`` counts what it reduces to: a
+    :class:`~snapcheck.io.Snapshot` pickles as its metadata, not its cached columns and cell table
+    (counting those made a chunk task's 50 kB plan header 86 MB at 1e8 gas).
 
     >>> array_bytes({"a": np.zeros(10), "b": [np.zeros(5, np.int32), {"c": (np.zeros(2, np.uint16),)}]})
     104
@@ -154,6 +157,13 @@ def array_bytes(obj, _seen: set | None = None) -> int:
         return sum(array_bytes(v, seen) for v in obj.values())
     if isinstance(obj, (list, tuple)):
         return sum(array_bytes(v, seen) for v in obj)
+    if type(obj).__reduce__ is not object.__reduce__:  # pickles as its own reduction (a Snapshot: its metadata)
+        try:
+            reduced = obj.__reduce__()
+        except TypeError:
+            reduced = None
+        if isinstance(reduced, tuple) and len(reduced) >= 2:
+            return sum(array_bytes(v, seen) for v in reduced[1:3])
     try:
         state = obj.__getstate__() if hasattr(obj, "__getstate__") else None
     except TypeError:  # an object that does not pickle (a lock, an open file)

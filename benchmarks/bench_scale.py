@@ -252,6 +252,35 @@ def _peaks_and_close(client) -> dict:
     return peaks
 
 
+def task_rss_plugin(prefix):
+    """A Dask worker plugin: each worker appends, when a task starts and ends, its resident memory and peak.
+
+    One line per event to ``<prefix>.<pid>.log``: unix time, ``start``/``end``, the task's key, VmRSS
+    and VmHWM [bytes] (the peak is reset at each start, so an end line's peak is the task's).
+    """
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class TaskRSS(WorkerPlugin):
+        name = "bench-task-rss"
+
+        def transition(self, key, start, finish, **kwargs):
+            import os
+            import time
+
+            from snapcheck.scale.memory import process_memory, reset_peak_memory
+
+            if start != "executing" and finish != "executing":
+                return
+            event = "start" if finish == "executing" else "end"
+            rss, hwm = process_memory() or (0, 0)
+            with open(f"{prefix}.{os.getpid()}.log", "a") as fh:
+                fh.write(f"{time.time():.2f} {event} {key} {rss} {hwm}\n")
+            if event == "start":
+                reset_peak_memory()
+
+    return TaskRSS()
+
+
 def run_mode(mode, path, limit="1GB", scope="process"):
     import unyt
 
@@ -273,6 +302,8 @@ def run_mode(mode, path, limit="1GB", scope="process"):
             # a running cluster, as on Slurm: the workers have imported snapcheck and loaded numba's kernels
             wait_warm(client)
             out["warm_s"] = time.time() - t - out["cluster_s"]
+            if os.environ.get("SNAPCHECK_BENCH_TASK_RSS"):  # --task-rss-log
+                client.register_plugin(task_rss_plugin(os.environ["SNAPCHECK_BENCH_TASK_RSS"]))
         # Dask: the audit's default of 2 chunks per worker. Serial: the limit bounds this whole process
         # (scope "process", as on the command line), since the process runs nothing but the audit.
         kw = {} if mode == "audit-inmem" else {"memory_limit": limit, "client": client, "memory_scope": scope}
@@ -375,6 +406,8 @@ def main():
     ap.add_argument("--gen-data", default=os.path.normpath(os.path.join(os.path.dirname(os.path.abspath(__file__)),
                                                                          "..", "..", "shared", "bench", "gen_data.py")))
     ap.add_argument("--repeat", type=int, default=1, help="rounds over the modes (alternated), for medians")
+    ap.add_argument("--task-rss-log", default=None, metavar="PREFIX",
+                    help="audit-dask: each worker logs its resident memory at each task's start and end to PREFIX.<pid>.log")
     ap.add_argument("--run", nargs=4, metavar=("MODE", "PATH", "LIMIT", "SCOPE"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.run:
@@ -390,9 +423,12 @@ def main():
         # virtual_members reads them from the virtual datasets' sources, which skip empty members) and
         # is refused; the tiled lattice leaves members empty at every size
         path = member_path(path)
+        env = dict(os.environ, PYTHONPATH=os.getcwd())
+        if a.task_rss_log:
+            env["SNAPCHECK_BENCH_TASK_RSS"] = os.path.abspath(a.task_rss_log)
         for mode in [m for _ in range(a.repeat) for m in a.modes]:
             proc = subprocess.run([sys.executable, __file__, "--run", mode, path, a.memory_limit, a.memory_scope],
-                                  capture_output=True, text=True, check=False, env=dict(os.environ, PYTHONPATH=os.getcwd()))
+                                  capture_output=True, text=True, check=False, env=env)
             if proc.returncode != 0:
                 print(f"{n:9.2g} {mode}: failed\n" + proc.stderr[-2000:], file=sys.stderr, flush=True)
                 continue

@@ -260,10 +260,8 @@ class DaskEngine:
         """One task per item; ``while_waiting()`` runs on the driver once the tasks are under way.
 
         A chunk function over a plan (:class:`~snapcheck.scale.specs.PlanTask`) is sent as its
-        small common part and, per task, the item's spec (:meth:`_map_specs`); any other function:
-
-        The function (with the plan, megabytes for a large cell table) is scattered to every worker
-        once. Scattered data cannot be recomputed: when every worker holding it has been restarted
+        small common part and, per task, the item's spec (:meth:`_map_specs`). Any other function
+        is scattered to every worker once. Scattered data cannot be recomputed: when every worker holding it has been restarted
         (Dask restarts a worker at 95 % of its memory limit), the scheduler forgets the tasks that
         need it and their futures are cancelled. The items not finished then are submitted again
         with the function scattered anew, up to :data:`RESUBMITS` times.
@@ -274,7 +272,7 @@ class DaskEngine:
         from .specs import PlanTask
 
         items = list(items)
-        if isinstance(fn, PlanTask) and len(items) > 1:
+        if isinstance(fn, PlanTask) and items:  # one item too: the whole plan never travels
             return self._map_specs(fn, items, progress=progress, desc=desc, retries=retries,
                                    while_waiting=while_waiting)
         client = self.client

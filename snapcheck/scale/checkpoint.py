@@ -46,6 +46,7 @@ from .. import __version__
 from ..stages.exact_sum import ExactMass
 from ..stages.gas import GasPartials
 from ..stages.partials import MassHistogram, PhaseHistogram, RatioHistogram, ZoneTally
+from .digests import chunk_parts, chunks_digest, hash_parts, table_digest
 from .fof import ChunkFoF
 
 __all__ = ["ChunkStore", "write_record", "read_record", "record_bytes", "parse_record", "pack_partials",
@@ -232,19 +233,6 @@ def unpack_members(arrays: dict, meta: dict) -> dict | None:
 
 # ----------------------------------------------------------------------------------------------
 # digests
-def _hash(*parts) -> str:
-    h = hashlib.sha256()
-    for p in parts:
-        if isinstance(p, np.ndarray):
-            a = np.ascontiguousarray(p)
-            h.update(f"{a.dtype.str}{a.shape}".encode())
-            h.update(a.tobytes())
-        else:
-            h.update(repr(p).encode())
-        h.update(b"\x00")
-    return h.hexdigest()
-
-
 def input_digest(snap) -> str:
     """sha256 of the path, size and modification time (ns) of every file of ``snap`` (members and virtual file).
 
@@ -261,7 +249,7 @@ def input_digest(snap) -> str:
     for f in files:
         st = os.stat(f)
         parts.append((os.path.realpath(f), st.st_size, st.st_mtime_ns))
-    return _hash(*parts)
+    return hash_parts(*parts)
 
 
 def options_digest(options, info) -> str:
@@ -270,55 +258,18 @@ def options_digest(options, info) -> str:
     res_parts = tuple((f.name, repr(getattr(res, f.name))) for f in dataclasses.fields(res)) \
         if dataclasses.is_dataclass(res) else repr(res)
     region = None if options.region is None else options.region.describe()
-    return _hash(__version__, res_parts, info.X_H, options.h_min_recompute_pc, options.density_tolerance,
+    return hash_parts(__version__, res_parts, info.X_H, options.h_min_recompute_pc, options.density_tolerance,
                  options.quick, options.condition_ii, region, options.linking_length_pc, options.min_members)
-
-
-def _chunk_parts(chunk) -> tuple:
-    # a chunk task's chunk (snapcheck.scale.specs.LocalChunk) is described by the plan's cell ids
-    own = getattr(chunk, "global_cells", None)
-
-    def value(name):
-        v = own if name == "cells" and own is not None else getattr(chunk, name)
-        return np.asarray(v, np.int64) if name == "cells" else (v if isinstance(v, np.ndarray) else repr(v))
-
-    return tuple((f.name, value(f.name)) for f in dataclasses.fields(chunk) if f.name not in ("index", "global_cells"))
-
-
-def _table_digest(plan) -> str:
-    t = plan.table
-    cached = getattr(t, "_snapcheck_digest", None)
-    if cached is not None:
-        return cached
-    parts = [t.source, t.ncells, np.asarray(t.dims), np.asarray(t.ijk)]
-    for name in sorted(t.types):
-        tc = t.types[name]
-        parts += [name, np.asarray(tc.counts)] + [np.asarray(a) for a in (tc.lo, tc.hi) if a is not None]
-        if tc.hmax is not None:
-            parts.append(np.asarray(tc.hmax))
-    digest = _hash(*parts)
-    try:
-        object.__setattr__(t, "_snapcheck_digest", digest)
-    except (AttributeError, TypeError):
-        pass
-    return digest
 
 
 def chunk_digest(plan, chunk, run_key: str) -> str:
     """sha256 of ``run_key`` (inputs and options), the cell table, the ghost margin and the chunk's own description."""
-    return _hash(run_key, _table_digest(plan), plan.ghost_margin, plan.linking_length, *_chunk_parts(chunk))
-
-
-def chunks_digest(plan) -> str:
-    """sha256 of every chunk of the plan (a chunk task's plan, which holds none, carries it: ``plan.chunks_digest``)."""
-    if getattr(plan, "chunks_digest", None) is not None:
-        return plan.chunks_digest
-    return _hash(*(p for c in plan.chunks for p in _chunk_parts(c)))
+    return hash_parts(run_key, table_digest(plan), plan.ghost_margin, plan.linking_length, *chunk_parts(chunk))
 
 
 def plan_digest(plan, run_key: str) -> str:
     """sha256 of ``run_key`` and every chunk of the plan (for results that depend on the neighbours' cells)."""
-    return _hash(run_key, _table_digest(plan), plan.ghost_margin, plan.linking_length, chunks_digest(plan))
+    return hash_parts(run_key, table_digest(plan), plan.ghost_margin, plan.linking_length, chunks_digest(plan))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -341,7 +292,7 @@ class ChunkStore:
 
         ``options.resume``: whether valid records are reused.
         """
-        return cls(os.fspath(directory), _hash(input_digest(snap), options_digest(options, info)),
+        return cls(os.fspath(directory), hash_parts(input_digest(snap), options_digest(options, info)),
                    bool(options.resume))
 
     def path(self, kind: str, index: int) -> Path:
@@ -351,8 +302,8 @@ class ChunkStore:
     def digest(self, kind: str, plan, chunk) -> str:
         """The digest a record of ``kind`` for ``chunk`` of ``plan`` must hold."""
         if kind == "fof" or kind.startswith("members"):  # boundary reports and labels depend on the other chunks too
-            return _hash(kind, plan_digest(plan, self.run_key), chunk.index)
-        return _hash(kind, chunk_digest(plan, chunk, self.run_key))
+            return hash_parts(kind, plan_digest(plan, self.run_key), chunk.index)
+        return hash_parts(kind, chunk_digest(plan, chunk, self.run_key))
 
     def load(self, kind: str, plan, chunk):
         """``(arrays, meta)`` of the chunk's valid record, or None."""

@@ -28,6 +28,7 @@ import math
 import os
 import re
 import sys
+import threading
 import uuid
 
 import numpy as np
@@ -50,6 +51,7 @@ from .memory import (
     resident_bytes,
     start_peak_record,
 )
+from .specs import MAX_RESPECS, PlanTask, SpecTooNarrow, map_specs, run_payload
 
 __all__ = ["SerialEngine", "DaskEngine", "SERIAL", "as_engine", "check_worker_limit", "make_client", "map_chunks",
            "parse_dask_spec", "quiet_dask", "smallest_worker_limit", "warm_up", "process_baseline", "wait_warm",
@@ -168,8 +170,6 @@ class SerialEngine:
 
     def map(self, fn, items, *, progress=None, desc: str = "chunks", retries: int = 0, while_waiting=None) -> list:
         """``[fn(c) for c in items]`` with a tqdm bar over them (None: when stderr is a terminal)."""
-        from .specs import PlanTask, map_specs
-
         items = list(items)
         with _Bar(len(items), desc, progress) as bar:
             out = []
@@ -269,7 +269,6 @@ class DaskEngine:
         from distributed import as_completed
         from distributed.client import FutureCancelledError
 
-        from .specs import PlanTask
 
         items = list(items)
         if isinstance(fn, PlanTask) and items:  # one item too: the whole plan never travels
@@ -319,11 +318,8 @@ class DaskEngine:
         (:class:`~snapcheck.scale.specs.SpecTooNarrow`) is submitted again with a wider spec.
         ``while_waiting()`` runs in a thread of the driver meanwhile.
         """
-        import threading
-
         from distributed import as_completed
 
-        from .specs import MAX_RESPECS, SpecTooNarrow, run_payload
 
         client = self.client
         common = task.common()

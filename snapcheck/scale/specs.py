@@ -40,8 +40,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from .cells import CellTable, TypeCells, ghost_cells
+from .digests import chunks_digest, table_digest
 from .memory import array_bytes
-from .plan import Chunk, ChunkPlan
+from .plan_types import Chunk, ChunkPlan
 
 __all__ = ["SPEC_REACH", "ChunkSpec", "LocalChunk", "PlanTask", "SpecTooNarrow", "chunk_spec", "compact_ints",
            "map_specs", "run_payload", "spec_bytes", "subset_table", "plan_header"]
@@ -209,10 +210,8 @@ def plan_header(plan: ChunkPlan) -> ChunkPlan:
     """``plan`` without its cell table and chunks: what every chunk task shares (made once per plan)."""
     hit = plan.__dict__.get("_header")
     if hit is None:
-        from .checkpoint import _table_digest, chunks_digest
-
         if plan.table is not None:
-            _table_digest(plan)  # cached on the table: a part's records carry it
+            table_digest(plan)  # cached on the table: a part's records carry it
         hit = dataclasses.replace(plan, table=None, chunks=[], chunks_digest=chunks_digest(plan))
         hit.__dict__["_token"] = uuid.uuid4().hex  # which header a task's process has unpickled already
         plan.__dict__["_header"] = hit

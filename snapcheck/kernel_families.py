@@ -28,9 +28,10 @@ FAMILY_MODULES = {
 }
 """The modules (relative to the package) of each family's kernels: the h-rho solve with the kernel
 sums at given h, the kd-tree build, the exact mass sums, FoF, the chunked path's ghost filter."""
-FAMILY_SECONDS = {"solve": 11.7, "tree": 2.8, "exact": 0.6, "fof": 6.8, "ghosts": 0.9}
+FAMILY_SECONDS = {"solve": 9.9, "tree": 2.2, "exact": 0.5, "fof": 4.4, "ghosts": 0.7}
 """Compile time of each family alone with an empty cache, on one core of the 2-core development
-machine [s] (``python benchmarks/bench_compile.py --families``)."""
+machine [s] (``python benchmarks/bench_compile.py --families``, 2026-12-24 at load ~1, after the
+FoF kernels went from 12 to 5)."""
 AUDIT_FAMILIES = ("solve", "tree", "exact")
 """The families every audit runs: the density of every gas particle and the exact zone masses."""
 SYNTH_MODULES = ("synth/gravity.py", "synth/hydro.py")

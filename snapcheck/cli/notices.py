@@ -37,7 +37,7 @@ chunked path's ghost layers), relative to the package: every family of
 the solver's and tree's kernels and cached with them."""
 COMPILE_ESTIMATE_S = 20
 """Measured cold-cache compile of an audit's kernels on one core of the 2-core development machine
-[s]: 15 s for the density kernels (the first audit of the 32k-particle SWIFT fixture) and about 7 s
+[s]: 15 s for the density kernels (the first audit of the 32k-particle SWIFT fixture) and about 4-7 s
 more for the FoF kernels of a snapshot with formed stars (docs/density.md, sec. 8). On several
 cores :func:`snapcheck.pipeline.precompile.precompile` shares them out (:func:`compile_estimate`)."""
 DASK_WORTH_GAS = 5_000_000

@@ -93,7 +93,11 @@ def test_a_gas_only_audit_does_not_wait_for_fof_or_ghost_kernels_it_never_compil
     assert out.getvalue() == ""
     with CompileNotice(stream=out, families=families_for(stars=True, chunked=False), compile_ahead=False):
         pass
-    assert out.getvalue().startswith("snapcheck: compiling snapcheck's numerical kernels once (about 7 s)")
+    from snapcheck.kernel_families import FAMILY_SECONDS
+
+    # FoF alone (the one cold family) compiles on first use, in about its measured time
+    assert out.getvalue().startswith("snapcheck: compiling snapcheck's numerical kernels once "
+                                     f"(about {FAMILY_SECONDS['fof']:.0f} s)")
 
 
 def test_a_log_gets_one_line_per_stage_and_per_tenth_of_the_chunks(fixture_file):

@@ -176,14 +176,17 @@ def convert(value, unit: str, to: str):
     """``value`` in ``unit`` expressed in ``to``, the same floats as ``unyt_quantity(value, unit).to_value(to)``.
 
     unyt multiplies by ``base_value(unit) / base_value(to)``; so does this, with the units of
-    :data:`BASE_VALUES`, without importing unyt (the readers' metadata, ``snapcheck info``).
+    :data:`BASE_VALUES`, without importing unyt (the readers' metadata, ``snapcheck info``). A unit
+    outside the table asks unyt.
 
     Examples
     --------
     >>> convert(1.0, "kpc", "pc"), convert(3.15576e13, "s", "Myr")
     (1000.0, 1.0)
     """
-    return value * (BASE_VALUES[unit] / BASE_VALUES[to])
+    if unit in BASE_VALUES and to in BASE_VALUES:
+        return value * (BASE_VALUES[unit] / BASE_VALUES[to])
+    return value * float(unyt.Unit(unit).get_conversion_factor(unyt.Unit(to))[0])
 
 
 # --- memory amounts, as the memory options take them -------------------------------------------

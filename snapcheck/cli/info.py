@@ -10,7 +10,7 @@ import numpy as np
 
 from ..errors import MissingResolutionError
 from ..io import reader_notes
-from ..units import convert, format_number
+from ..units import format_number
 from ._common import add_force, density_overrides, positive_quantity_type, reading, write_json
 
 __all__ = ["register", "run", "describe"]
@@ -105,7 +105,7 @@ def describe(snap, check: bool = True) -> dict:
         out["fields"][name] = {f: ps.units_of(f) for f in ps.field_names if f not in ps.derived}
         out["derived"][name] = dict(ps.derived)
     if check and snap.particle_counts.get("gas"):
-        coords = _positions_kpc(snap.gas)
+        coords = snap.gas.values("coordinates", "kpc")  # read and checked, not cached as a unyt column
         out["gas_extent_kpc"] = [[float(v) for v in coords.min(axis=0)], [float(v) for v in coords.max(axis=0)]]
     try:
         dd = snap.density_definition
@@ -151,14 +151,6 @@ def _jsonable(value, unit: str | None = None):
     if unit is not None:
         return format_number(float(value), 4, unit)
     return format_number(float(value), 6)
-
-
-def _positions_kpc(gas) -> np.ndarray:
-    """The gas positions in kpc, read and checked as every read is, without caching them as a unyt column."""
-    if gas.is_loaded("coordinates") or gas._loader is None:
-        return gas.coordinates.to_value("kpc")
-    factor = 1.0 if gas.units_of("coordinates") == "kpc" else convert(1.0, gas.units_of("coordinates"), "kpc")
-    return gas.read_rows("coordinates") * factor
 
 
 def _text(d: dict) -> str:

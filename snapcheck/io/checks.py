@@ -17,11 +17,8 @@ import math
 
 import numpy as np
 
-from .._lazy import lazy_module
 from ..errors import CorruptDataError, FieldNotFoundError
-from ..units import BASE_VALUES, convert
-
-unyt = lazy_module("unyt")  # only for a column unit outside BASE_VALUES: reading needs no unyt
+from ..units import convert
 
 __all__ = ["future_note", "number", "positive_number", "unit_factor", "header_counts", "check_vector_dataset", "check_boxsize", "check_column",
            "column_problem", "collapsed_positions", "column_message", "POSITIVE_COLUMNS"]
@@ -223,7 +220,7 @@ def column_problem(name: str, data: np.ndarray, unit: str | None = None):
             bad = ~np.isfinite(data)
             return "NaN or infinite values", bad.any(axis=-1) if bad.ndim > 1 else bad
         if unit is not None:
-            limit = _pc_in(BOX_RANGE_PC[1], unit)
+            limit = float(convert(BOX_RANGE_PC[1], "pc", unit))
             if max(-lo, hi) > limit:
                 bad = np.abs(data) > limit
                 return (f"positions beyond {BOX_RANGE_PC[1]:.0e} pc (the length unit is damaged)",
@@ -241,14 +238,8 @@ def collapsed_positions(data: np.ndarray, unit: str | None) -> bool:
     if unit is None or len(data) < 2:
         return False
     reach = max(-float(np.min(data)), float(np.max(data)))
-    return reach < _pc_in(BOX_RANGE_PC[0], unit)
+    return reach < float(convert(BOX_RANGE_PC[0], "pc", unit))
 
-
-def _pc_in(value_pc: float, unit: str) -> float:
-    """``value_pc`` pc in the length ``unit`` of a column (unyt's own numbers; unyt only for a unit snapcheck does not list)."""
-    if unit in BASE_VALUES:
-        return float(convert(value_pc, "pc", unit))
-    return float(unyt.unyt_quantity(value_pc, "pc").to_value(unit))
 
 
 def column_message(where: str, what: str, n_bad: int, n: int, first_row: int | None) -> str:

@@ -20,7 +20,7 @@ from ..criteria.resolution import Resolution, _Internal
 from ..errors import CorruptDataError, FieldNotFoundError, InvalidParameterError, MissingResolutionError
 from ..geometry import Region, make_region
 from ..sph.kernels import get_kernel
-from ..units import BASE_VALUES, M_H_G, PLAUSIBLE_RANGES, convert, format_number, is_unyt
+from ..units import M_H_G, PLAUSIBLE_RANGES, convert, format_number, is_unyt
 from . import arepo, clamp
 from ._fields import PART_TYPE_NAMES
 from .cells import check_rows_in_cells, outside_message, read_cells, rows_outside
@@ -31,7 +31,6 @@ from .swift import H_MIN_CLAMP_RTOL
 
 __all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
 
-_M_H_G = M_H_G
 _QUANTITY_UNITS = {"particle_mass": "Msun", "softening": "pc", "h_min": "pc"}
 """The unit of each resolution input a reader gives as a plain number (SnapshotMetadata.resolution_inputs)."""
 
@@ -47,29 +46,6 @@ def unyt_array(data, unit):
 
 def unyt_quantity(value, unit):
     return unyt.unyt_quantity(value, unit)
-
-
-def _to_pc(unit: str) -> float:
-    """The factor from a length ``unit`` to pc (unyt's own numbers)."""
-    if unit in BASE_VALUES:
-        return float(convert(1.0, unit, "pc"))
-    return float(unyt_quantity(1.0, unit).to_value("pc"))
-
-
-def _plain_column(ps, name: str, unit: str) -> np.ndarray:
-    """Column ``name`` of ``ps`` in ``unit`` as numpy (unyt's floats), read without caching it when it is not in memory.
-
-    For what the metadata path scans once (the run's clamp, the neighbour number): no unyt column
-    is made, and none stays cached beside the copy the caller keeps.
-    """
-    stored = name in ps._specs and ps._loader is not None and ps._parent is None
-    if ps.is_loaded(name) or not stored or ps.units_of(name) not in BASE_VALUES or unit not in BASE_VALUES:
-        return getattr(ps, name).to_value(unit)
-    data = ps.read_rows(name, ps._ranges)
-    if ps._mask is not None:
-        data = data[ps._mask]
-    source = ps.units_of(name)
-    return data if source == unit else convert(data, source, unit)
 
 
 def _as_quantity(key: str, value):
@@ -274,6 +250,20 @@ class ParticleSet:
         if rows is not None and not isinstance(rows, Rows):
             rows = Rows.from_ranges(rows)
         return self._loader.read(spec, rows)
+
+    def values(self, name: str, unit: str) -> np.ndarray:
+        """Column ``name`` in ``unit`` as numpy (unyt's floats), read without caching it when it is not in memory.
+
+        For what is scanned once (the run's clamp, the neighbour number, ``snapcheck info``'s extent):
+        no unyt column is made, and none stays cached beside the caller's copy.
+        """
+        if self.is_loaded(name) or name not in self._specs or self._loader is None or self._parent is not None:
+            return self._get(name).to_value(unit)
+        data = self.read_rows(name, self._ranges)
+        if self._mask is not None:
+            data = data[self._mask]
+        source = self.units_of(name)
+        return data if source == unit else convert(data, source, unit)
 
     def comoving(self, name: str) -> unyt_array:
         """Column ``name`` as the file stores it, comoving (and h-scaled), in the same unit as the physical one.
@@ -661,7 +651,7 @@ class Snapshot:
         if name == "nH":
             rho = ps._get("densities").to_value("g/cm**3")
             x = self._hydrogen_fraction(ps)
-            return unyt_array(x * rho / _M_H_G, "cm**-3")
+            return unyt_array(x * rho / M_H_G, "cm**-3")
         if name == "birth_times":
             return unyt_array(_interp_birth_times(md.cosmology.build(), ps._get("birth_scale_factors").d), "Myr")
         raise FieldNotFoundError(self.filename, "/", name)  # pragma: no cover
@@ -844,7 +834,7 @@ class Snapshot:
         cache = self.__dict__.setdefault("_data_cache", {})
         if "median_mass" not in cache:
             gas = self.gas
-            masses = gas.masses.d if gas.is_loaded("masses") or gas._loader is None else gas.read_rows("masses")
+            masses = gas.values("masses", "Msun")
             percentiles = tuple(float(v) for v in np.percentile(masses, [1, 99])) if masses.size else (None, None)
             cache["median_mass"] = (float(np.median(masses)), percentiles)
         return cache["median_mass"]
@@ -882,8 +872,8 @@ class Snapshot:
         cache = self.__dict__.setdefault("_data_cache", {})
         if "columns" not in cache:
             gas = self.gas
-            cache["columns"] = (_plain_column(gas, "kernel_support", "pc"), _plain_column(gas, "densities", "Msun/pc**3"),
-                                _plain_column(gas, "masses", "Msun"))
+            cache["columns"] = (gas.values("kernel_support", "pc"), gas.values("densities", "Msun/pc**3"),
+                                gas.values("masses", "Msun"))
         return cache["columns"]
 
     def _support_clamp(self):
@@ -1044,7 +1034,7 @@ class Snapshot:
                 near = np.flatnonzero((table.counts > 0) & region.overlaps(table.lo, table.hi, box_pc))
                 rows = Rows.from_ranges(table.ranges(near))
             coords = full.read_rows("coordinates", rows)
-            x_pc = coords * (1000.0 if full.units_of("coordinates") == "kpc" else _to_pc(full.units_of("coordinates")))
+            x_pc = coords * (1000.0 if full.units_of("coordinates") == "kpc" else float(convert(1.0, full.units_of("coordinates"), "pc")))
             if table is not None:
                 check_rows_in_cells(self.metadata.files[0], info.group, table, cells.centres, near, x_pc, box_pc,
                                     whole_table=lambda name=name: self.check_cells(name))
@@ -1085,7 +1075,7 @@ class Snapshot:
             n_out, first, start = 0, None, 0
             for f, n in enumerate(ps.counts_per_file):
                 for a, b in iter_slices(n):
-                    x = ps.read_rows("coordinates", [(f, a, b)]) * _to_pc(ps.units_of("coordinates"))
+                    x = ps.read_rows("coordinates", [(f, a, b)]) * float(convert(1.0, ps.units_of("coordinates"), "pc"))
                     k, c = rows_outside(table, cells.centres, of[start + a:start + b], x, self.box_pc)
                     n_out, first = n_out + k, first if first is not None else c
                 start += n

@@ -46,6 +46,12 @@ MAX_GATHERS = 60
 FOUR_PI_3 = 4.0 * math.pi / 3.0
 GROUP_MARGIN = 1.15  # group gather radius over the largest starting support in the group
 BALL_MARGIN = 1.1  # a particle's first ball radius over its starting support
+# A given (trusted) starting support is often the answer to within the solver's tolerance (a stored
+# h): a ball just above it brackets the root with 1.33 / 1.06 fewer candidates to sum. A guess too
+# small costs one more filter of the group's leaves, so after the first such guess in a group its
+# remaining particles take BALL_MARGIN (guesses a few per cent off are as cheap as without them)
+GIVEN_GROUP_MARGIN = 1.1
+GIVEN_BALL_MARGIN = 1.02
 GROUP_ATTEMPTS = 3  # group gathers before the remaining particles gather alone
 GUESS_MIN_COUNT = 16  # particles of the node whose density sets the starting support
 GUESS_TRUST = 2.0  # a given starting support is used only within this factor of the tree's estimate
@@ -69,6 +75,19 @@ def _grow(R, gR, T):
     return R * min(max(grow, GROW_MIN), GROW_MAX)
 
 
+@njit(cache=True, nogil=True, fastmath={"reassoc"})
+def _weight_at_zero(count, r, m, m_i, mass_weighted):
+    """Sum of the weights w_j at zero distance (the particle itself and exact duplicates), branch-free."""
+    w0 = 0.0
+    if mass_weighted:
+        for j in range(count):
+            w0 += m[j] * (r[j] == 0.0)
+        return w0 / m_i
+    for j in range(count):
+        w0 += 1.0 * (r[j] == 0.0)
+    return w0
+
+
 @njit(cache=True, nogil=True)
 def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, tol, max_iter):
     """Root of g(H) = T in (0, R] from the cached distances (g(R) >= T is known).
@@ -85,16 +104,12 @@ def _solve_buffer(count, r, m, m_i, R, Hg, kernel_id, T, mass_weighted, H_min, t
     """
     if H_min > 0.0 and _g(count, r, m, 1.0 / H_min, kernel_id, mass_weighted, m_i) >= T:
         return H_min, 0, True, True, False
-    # weight at zero distance: the particle itself and exact duplicates
-    g0 = 0.0
-    rpos = np.inf
-    f0 = shape(kernel_id, 0.0)
-    for j in range(count):
-        if r[j] == 0.0:
-            g0 += f0 * (m[j] / m_i if mass_weighted else 1.0)
-        elif r[j] < rpos:
-            rpos = r[j]
-    if g0 >= T:  # no root: more duplicates than neighbours wanted
+    if shape(kernel_id, 0.0) * _weight_at_zero(count, r, m, m_i, mass_weighted) >= T:
+        # no root: more duplicates than neighbours wanted; H is the nearest positive distance
+        rpos = np.inf
+        for j in range(count):
+            if r[j] > 0.0 and r[j] < rpos:
+                rpos = r[j]
         return (rpos if rpos < np.inf else R), 0, False, False, False
     lo_h = H_min
     hi_h = R
@@ -431,27 +446,28 @@ def _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r):
             blo[d] = min(blo[d], tpos[i, d])
             bhi[d] = max(bhi[d], tpos[i, d])
         hg = _trusted(_guess_of(H_guess, t), est, trust)
-        Rg = max(Rg, GROUP_MARGIN * (hg if hg > 0.0 else est))
+        Rg = max(Rg, GIVEN_GROUP_MARGIN * hg if hg > 0.0 else GROUP_MARGIN * est)
     Rg = min(max(Rg, H_min), cap_r)
     return (0.5 * (blo[0] + bhi[0]), 0.5 * (blo[1] + bhi[1]), 0.5 * (blo[2] + bhi[2]),
             0.5 * (bhi[0] - blo[0]), 0.5 * (bhi[1] - blo[1]), 0.5 * (bhi[2] - blo[2]), Rg)
 
 
 @njit(cache=True, nogil=True)
-def _solve_in_group(i, Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id, norm, T,
-                    mass_weighted, H_min, tol, max_iter, buf_r, buf_m, sel):
-    """Solve particle i from its group's leaves, growing its ball up to the group radius Rg.
+def _solve_in_group(i, Hg, given, margin, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id,
+                    norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m, sel):
+    """Solve particle i from its group's leaves, its first ball ``margin`` x Hg, grown up to the group radius Rg.
 
-    Returns (done, H, rho, ngb, iterations, converged, at_h_min, stalled, R, g(R)); when ``done``
-    is false the root lies beyond Rg and (R, g(R)) say how far the particle got.
+    Returns (done, H, rho, ngb, iterations, converged, at_h_min, stalled, R, g(R), first); when
+    ``done`` is false the root lies beyond Rg and (R, g(R)) say how far the particle got; ``first``
+    is true when the first ball bracketed the root.
     """
     m_i = tmass[i]
-    R = min(max(BALL_MARGIN * Hg, H_min), Rg)
+    R = min(max(margin * Hg, H_min), Rg)
     px = tpos[i, 0] - cx
     py = tpos[i, 1] - cy
     pz = tpos[i, 2] - cz
     gR = 0.0
-    for _ in range(MAX_GATHERS):
+    for gather in range(MAX_GATHERS):
         count = _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R * R, periodic, box,
                                   buf_r, buf_m, sel)
         gR, dgR = kernel_sum(count, buf_r, buf_m, 1.0 / R, kernel_id, mass_weighted)
@@ -465,11 +481,11 @@ def _solve_in_group(i, Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz,
             H, iters, conv, at_min, stalled = _solve_buffer(count, buf_r, buf_m, m_i, R, Hg, kernel_id, T,
                                                             mass_weighted, H_min, tol, max_iter)
             rho, ngb = _finish(count, buf_r, buf_m, m_i, H, kernel_id, norm, mass_weighted)
-            return True, H, rho, ngb, iters, conv, at_min, stalled, R, gR
+            return True, H, rho, ngb, iters, conv, at_min, stalled, R, gR, gather == 0
         if R >= Rg:
             break
         R = min(_grow(R, gR, T), Rg)
-    return False, 0.0, 0.0, 0.0, 0, False, False, False, R, gR
+    return False, 0.0, 0.0, 0.0, 0, False, False, False, R, gR, False
 
 
 @njit(cache=True, nogil=True)
@@ -518,6 +534,7 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
             buf_m = np.empty(2 * total)
         npend = 0
         H_prev = -1.0
+        tight = True  # given guesses take GIVEN_BALL_MARGIN until one of them is too small
         for idx in range(ntodo):
             t = todo[idx]
             given = _trusted(_guess_of(H_guess, t), est, trust) if attempt == 0 else 0.0
@@ -525,9 +542,12 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
                 Hg = r_need[t - a] / BALL_MARGIN
             else:
                 Hg = given if given > 0.0 else (H_prev if H_prev > 0.0 else est)
-            done, H, rho, ngb, iters, conv, at_min, stalled, R, gR = _solve_in_group(
-                _slot(targets, t), Hg, given, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box, kernel_id,
-                norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m, sel)
+            margin = GIVEN_BALL_MARGIN if given > 0.0 and tight else BALL_MARGIN
+            done, H, rho, ngb, iters, conv, at_min, stalled, R, gR, first = _solve_in_group(
+                _slot(targets, t), Hg, given, margin, Rg, nl, lbox, lrange, tpos, tmass, cx, cy, cz, periodic, box,
+                kernel_id, norm, T, mass_weighted, H_min, tol, max_iter, buf_r, buf_m, sel)
+            if given > 0.0 and not first:
+                tight = False
             if done:
                 # ``at_min and not at_min``: False typed as a plain bool, not as a literal, so that
                 # numba compiles one version of the helper for both call sites

@@ -583,7 +583,9 @@ def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet:
             # gas (a 107 MB plan) workers kept being killed at 95 %. The whole configuration goes to
             # each nanny, which gives it to every worker process it starts: a worker it restarts
             # would otherwise get the configuration of that moment, Dask's defaults.
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": env, **LOCAL_WORKER_MEMORY}):
+            # a signal while the worker processes start is held until they are up: closing a cluster
+            # whose worker is still being spawned makes that child print an EOFError traceback
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": env, **LOCAL_WORKER_MEMORY}), deferred():
                 config = copy.deepcopy(dask.config.config)
                 cluster = LocalCluster(n_workers=value, threads_per_worker=threads_per_worker, processes=True,
                                        memory_limit=memory_limit, dashboard_address=":0",

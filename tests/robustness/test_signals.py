@@ -248,6 +248,12 @@ def test_a_signal_while_a_dask_cluster_starts_prints_no_traceback(tmp_path, dela
     assert "Traceback" not in err and "WARNING" not in err and "Exception" not in err, err
     if proc.returncode == 0:  # finished before the signal (a fast machine)
         return
+    if proc.returncode == -signal.SIGTERM:
+        # the signal came after the command had finished and put back the handlers it found (the
+        # default), while the interpreter exited: the whole report is in place, nothing was said
+        assert set(REPORT_FILES) <= {p.name for p in (tmp_path / "rep").iterdir()}, err
+        assert all(line.startswith("snapcheck: Dask dashboard at") for line in lines), lines
+        return
     assert proc.returncode == 143, err
     assert lines[-1] == "snapcheck: interrupted (SIGTERM)"
     assert all(line.startswith("snapcheck: Dask dashboard at") for line in lines[:-1]), lines

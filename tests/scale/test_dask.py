@@ -130,7 +130,8 @@ def test_chunks_whose_scattered_function_was_lost_are_submitted_again(client):
     restarts = []
 
     def restart_every_worker():
-        client.restart(wait_for_workers=True)
+        # Dask's default, 4 x the 30 s connect timeout, was too short on a 2-core machine under load
+        client.restart(timeout=600, wait_for_workers=True)
         restarts.append(True)
 
     out = engine.map(partial(_square_slowly, 100), list(range(8)), while_waiting=restart_every_worker)

@@ -437,19 +437,21 @@ def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2,
 @njit(cache=True, nogil=True)
 def _group_box(a, b, targets, tpos, H_guess, est, trust, H_min, cap_r):
     """Centre, half-widths (pc) and first gather radius of the group ``targets[a:b]``."""
-    blo = np.full(3, np.inf)
-    bhi = np.full(3, -np.inf)
+    x0 = y0 = z0 = np.inf
+    x1 = y1 = z1 = -np.inf
     Rg = 0.0
     for t in range(a, b):
         i = _slot(targets, t)
-        for d in range(3):
-            blo[d] = min(blo[d], tpos[i, d])
-            bhi[d] = max(bhi[d], tpos[i, d])
+        x0 = min(x0, tpos[i, 0])
+        x1 = max(x1, tpos[i, 0])
+        y0 = min(y0, tpos[i, 1])
+        y1 = max(y1, tpos[i, 1])
+        z0 = min(z0, tpos[i, 2])
+        z1 = max(z1, tpos[i, 2])
         hg = _trusted(_guess_of(H_guess, t), est, trust)
         Rg = max(Rg, GIVEN_GROUP_MARGIN * hg if hg > 0.0 else GROUP_MARGIN * est)
     Rg = min(max(Rg, H_min), cap_r)
-    return (0.5 * (blo[0] + bhi[0]), 0.5 * (blo[1] + bhi[1]), 0.5 * (blo[2] + bhi[2]),
-            0.5 * (bhi[0] - blo[0]), 0.5 * (bhi[1] - blo[1]), 0.5 * (bhi[2] - blo[2]), Rg)
+    return (0.5 * (x0 + x1), 0.5 * (y0 + y1), 0.5 * (z0 + z1), 0.5 * (x1 - x0), 0.5 * (y1 - y0), 0.5 * (z1 - z0), Rg)
 
 
 @njit(cache=True, nogil=True)

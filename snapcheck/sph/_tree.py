@@ -279,16 +279,26 @@ def _root_stack():
 @njit(cache=True, nogil=True)
 def _tight_box(tpos, s, e, lo, hi, node):
     """Set ``lo[node]``, ``hi[node]`` to the bounding box of ``tpos[s:e]``."""
-    for d in range(3):
-        lo[node, d] = np.inf
-        hi[node, d] = -np.inf
+    # the running bounds in locals (stores into lo / hi inside the loop, which may alias tpos for
+    # all the compiler knows, kept every step in memory: 2.4x slower)
+    x0 = y0 = z0 = np.inf
+    x1 = y1 = z1 = -np.inf
     for k in range(s, e):
-        for d in range(3):
-            v = tpos[k, d]
-            if v < lo[node, d]:
-                lo[node, d] = v
-            if v > hi[node, d]:
-                hi[node, d] = v
+        x = tpos[k, 0]
+        y = tpos[k, 1]
+        z = tpos[k, 2]
+        x0 = min(x0, x)
+        x1 = max(x1, x)
+        y0 = min(y0, y)
+        y1 = max(y1, y)
+        z0 = min(z0, z)
+        z1 = max(z1, z)
+    lo[node, 0] = x0
+    lo[node, 1] = y0
+    lo[node, 2] = z0
+    hi[node, 0] = x1
+    hi[node, 1] = y1
+    hi[node, 2] = z1
 
 
 @njit(cache=True, nogil=True)

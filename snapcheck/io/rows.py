@@ -43,7 +43,7 @@ except ImportError:  # pragma: no cover - Windows
     fcntl = None
     import msvcrt
 
-__all__ = ["Rows", "RowReader", "SLICE_ROWS", "SELECT_GAP_ROWS", "check_files", "iter_slices", "FILES", "READS", "READERS",
+__all__ = ["Rows", "RowReader", "HeldReader", "SLICE_ROWS", "SELECT_GAP_ROWS", "check_files", "iter_slices", "FILES", "READS", "READERS",
            "close_files", "limit_readers", "read_stats", "reset_read_stats"]
 
 SLICE_ROWS = 1 << 20
@@ -448,6 +448,100 @@ class RowReader:
         if spec.name == "coordinates" and checks.collapsed_positions(np.array([lo, hi] * (n > 1)), spec.unit):
             raise CorruptDataError(path, f"{where}: all {n} positions within {checks.BOX_RANGE_PC[0]:.0e} pc of "
                                    "the origin (the length unit is damaged)")
+
+
+class HeldReader:
+    """A :class:`RowReader` whose reads of some columns come from memory: each read once, checked, then indexed.
+
+    ``names``: the columns held; ``rows``: the rows they are held for (None: every row). Each
+    held column is read once through ``reader`` over ``rows`` (its checks as for any read of
+    those rows); a later read of rows among them is taken from memory, in the order
+    :meth:`RowReader.read` returns (member files in order, each file's segments in order), so it
+    is the same array, bit for bit, as reading the files again. Reads of other columns, or of rows
+    outside ``rows``, go to ``reader``. :meth:`release` drops the held arrays (reads then go to
+    the files again).
+
+    >>> from types import SimpleNamespace
+    >>> x = SimpleNamespace(name="x")      # a column's spec
+    >>> class Files:                       # a stand-in for the files: column "x" of file f, row r is 10 r + f
+    ...     counts, ptype = (4, 3), SimpleNamespace(fields={"x": x})
+    ...     def read(self, spec, rows=None, *, check=True):
+    ...         return np.array([10.0 * r + f for f, r in rows.file_rows()])
+    >>> held = HeldReader(Files(), ["x"], Rows.every((4, 3)))
+    >>> held.read(x, Rows.from_picks(1, [0, 2]) + Rows.from_ranges([(0, 1, 3)])).tolist()  # file 0 first, as read
+    [10.0, 20.0, 1.0, 21.0]
+    >>> held.nbytes, held.hits, held.release(), held.nbytes
+    (56, 1, None, 0)
+    """
+
+    def __init__(self, reader, names, rows: Rows | None = None):
+        self.reader = reader
+        self.counts = reader.counts
+        rows = Rows.every(self.counts) if rows is None else rows
+        keys = _row_keys(rows.file_rows(), self.counts)  # each held row, in the order of ``rows``
+        order = np.argsort(keys, kind="stable")
+        self._keys = keys[order]  # sorted, for the look-ups
+        self._at = _held_index(rows)[order]  # where each sorted key sits in the held arrays
+        self.held, self.specs, self.hits = {}, {}, 0
+        for name in dict.fromkeys(names):
+            spec = reader.ptype.fields[name]
+            self.held[name] = reader.read(spec, rows)
+            self.specs[name] = spec
+
+    @property
+    def ptype(self):
+        """The particle type's description (the wrapped reader's)."""
+        return self.reader.ptype
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes of the held arrays."""
+        return int(sum(a.nbytes for a in self.held.values()))
+
+    def release(self) -> None:
+        """Drop the held arrays: every read goes to the files again."""
+        self.held, self.specs = {}, {}
+
+    def positions(self, rows: Rows):
+        """Index into the held arrays of ``rows`` in :meth:`RowReader.read`'s order, or None if some are not held."""
+        where = Rows(tuple(sorted(rows.segments, key=lambda seg: seg[0]))).file_rows()  # stable: the read's order
+        if where.shape[0] == 0:
+            return np.zeros(0, np.int64)
+        keys = _row_keys(where, self.counts)
+        k = np.searchsorted(self._keys, keys)
+        if np.any(k >= self._keys.size) or np.any(self._keys[np.minimum(k, self._keys.size - 1)] != keys):
+            return None
+        return self._at[k]
+
+    def read(self, spec, rows: Rows | None = None, *, check: bool = True) -> np.ndarray:
+        """Column ``spec`` over ``rows`` (None: every row): from memory when held, else from ``reader``."""
+        held = self.held.get(spec.name)
+        if held is not None and self.specs[spec.name] == spec:
+            at = self.positions(Rows.every(self.counts) if rows is None else rows)
+            if at is not None:
+                self.hits += 1
+                return held[at]
+        return self.reader.read(spec, rows, check=check)
+
+
+def _row_keys(file_rows: np.ndarray, counts) -> np.ndarray:
+    """One int64 per (file, row): the row's place in the type's rows over every file."""
+    starts = np.concatenate([[0], np.cumsum(np.asarray(counts, np.int64))])
+    return starts[file_rows[:, 0]] + file_rows[:, 1]
+
+
+def _held_index(rows: Rows) -> np.ndarray:
+    """For each row of ``rows`` (in its own order), its index in a :meth:`RowReader.read` of ``rows`` (file order)."""
+    sizes = [b - a if p is None else p.size for _, a, b, p in rows.segments]
+    files = [s[0] for s in rows.segments]
+    order = sorted(range(len(files)), key=lambda i: files[i])  # stable: each file's segments in order
+    starts = np.zeros(len(sizes), np.int64)
+    pos = 0
+    for i in order:
+        starts[i] = pos
+        pos += sizes[i]
+    return np.concatenate([starts[i] + np.arange(sizes[i]) for i in range(len(sizes))]) if sizes else \
+        np.zeros(0, np.int64)
 
 
 def check_files(metadata) -> None:

@@ -26,7 +26,7 @@ from ._fields import PART_TYPE_NAMES
 from .cells import check_rows_in_cells, outside_message, read_cells, rows_outside
 from .density_definition import DensityDefinition, resolve_density_definition
 from .metadata import ParticleTypeInfo, SnapshotMetadata
-from .rows import RowReader, Rows, iter_slices
+from .rows import HeldReader, RowReader, Rows, iter_slices
 from .swift import H_MIN_CLAMP_RTOL
 
 __all__ = ["Snapshot", "ParticleSet", "ColumnNotFoundError"]
@@ -358,6 +358,46 @@ class ParticleSet:
                          derived=self.derived, field_names_=self.field_names)
         ps._cache.update(columns)
         return ps
+
+    def holding(self, names, rows=None) -> "ParticleSet":
+        """A set of the same particles whose stored columns ``names`` are read once now and then held in memory.
+
+        Each held column is read over ``rows`` (a :class:`~snapcheck.io.rows.Rows`; None: every
+        row) once, checked as every read is (:class:`~snapcheck.io.rows.HeldReader`); the sets
+        :meth:`select_rows` makes of it take those columns at rows among ``rows`` from memory, the
+        same values bit for bit, and read everything else from the files. ``held_bytes`` of the
+        result says what it holds; ``release_held()`` drops it. Pass it to :meth:`Snapshot.view`
+        (``particle_sets={name: set}``) for code that reads through a snapshot.
+
+        Raises
+        ------
+        InvalidParameterError
+            A set that is not read from the files (a subset), or a name that is not a stored column.
+        """
+        if self._loader is None or self._parent is not None or self._ranges is not None or self._mask is not None:
+            raise InvalidParameterError("holding", self.name, "needs a whole set read from the files")
+        missing = [n for n in names if n not in self._specs]
+        if missing:
+            raise InvalidParameterError("names", missing, f"not stored columns of {self.name}")
+        if rows is not None and not isinstance(rows, Rows):
+            rows = Rows.from_ranges(rows)
+        return ParticleSet(name=self.name, count=self._count, snapshot=self._snapshot, specs=self._specs,
+                           derived=self.derived, field_names_=self.field_names,
+                           loader=HeldReader(self._loader, names, rows))
+
+    def row_bytes(self, names) -> int:
+        """Bytes one particle's stored columns ``names`` take once read (8 per component: float64, 64-bit IDs)."""
+        return int(sum(8 * int(np.prod(self._specs[n].shape, dtype=np.int64)) for n in names))
+
+    @property
+    def held_bytes(self) -> int:
+        """Bytes of the columns this set's reads take from memory (:meth:`holding`; 0 for any other set)."""
+        return int(self._loader.nbytes) if isinstance(self._loader, HeldReader) else 0
+
+    def release_held(self) -> None:
+        """Drop the columns :meth:`holding` keeps in memory (later reads go to the files); nothing for other sets."""
+        if isinstance(self._loader, HeldReader):
+            self._loader.release()
 
     def select_rows(self, rows, mask=None, columns: dict | None = None) -> "ParticleSet":
         """A lazy set of the particles at file ``rows`` that ``mask`` keeps (a region, a chunk of a chunked audit).

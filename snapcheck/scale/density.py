@@ -26,9 +26,12 @@ from ..sph import density, density_settings
 from .ghosts import read_chunk
 from .plan import Chunk, ChunkPlan
 
-__all__ = ["KEYS", "ChunkDensity", "solve_chunk"]
+__all__ = ["KEYS", "OWNED_KEYS", "ChunkDensity", "solve_chunk"]
 
 KEYS = ("coordinates", "masses", "smoothing_lengths", "particle_ids")
+OWNED_KEYS = ("smoothing_lengths", "particle_ids")
+"""What only the owned rows need: the IDs and the stored h, the solve's starting guess of its targets
+(:func:`snapcheck.sph.density` reads no other particle's guess); ghosts are positions and masses."""
 
 
 @dataclass
@@ -69,10 +72,14 @@ def _solve(plan, data, targets, h_min_pc, workers, tolerance):
     c = data.columns
     # the targets as a mask: the same sorted indices, without density()'s np.unique of an index
     # array (numpy's hash-based unique: 1.35 s per 1e6 indices, a quarter of the solve)
-    mask = np.zeros(c["masses"].shape[0], bool)
+    n = c["masses"].shape[0]
+    mask = np.zeros(n, bool)
     mask[targets] = True
+    guess = c["smoothing_lengths"]  # the owned rows' (OWNED_KEYS): a ghost's guess is never read, NaN here
+    if guess.shape[0] < n:
+        guess = np.concatenate([guess, np.full(n - guess.shape[0], np.nan)])
     return density(unyt.unyt_array(c["coordinates"], "pc"), unyt.unyt_array(c["masses"], "Msun"),
-                   h_min=unyt.unyt_quantity(h_min_pc, "pc"), h_guess=unyt.unyt_array(c["smoothing_lengths"], "pc"),
+                   h_min=unyt.unyt_quantity(h_min_pc, "pc"), h_guess=unyt.unyt_array(guess, "pc"),
                    workers=workers, particles=None if mask.all() else mask, progress=False, tolerance=tolerance,
                    **density_settings(plan.snapshot))
 
@@ -114,7 +121,7 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
                                  hint="the chunked density takes its ghost width from the stored smoothing lengths")
     cells = np.asarray(chunk.cells, dtype=np.int64)
     widths = np.maximum(hmax[cells] * plan.ghost_margin, 1e-9)  # each owned cell's own layer
-    data = read_chunk(plan, chunk, ptype, list(KEYS), widths)
+    data = read_chunk(plan, chunk, ptype, list(KEYS), widths, owned_only=OWNED_KEYS)
     n_own = data.n_owned
     empty = np.zeros(0)
     if n_own == 0:
@@ -148,7 +155,8 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
         np.maximum.at(need, row_cell[bad], np.minimum(1.25 * H[bad], full))
         wider = need > 0
         layer[wider] = np.maximum(layer[wider], need[wider])
-        data = read_chunk(plan, chunk, ptype, list(KEYS), np.where(wider, layer, 1e-9), owned=own)
+        data = read_chunk(plan, chunk, ptype, list(KEYS), np.where(wider, layer, 1e-9), owned=own,
+                          owned_only=OWNED_KEYS)
         n_read = max(n_read, data.n_read)
         res = _solve(plan, data, bad, h_min_pc, workers, tolerance)
         H[bad] = res.kernel_support.to_value("pc")[bad]

@@ -692,6 +692,12 @@ class Session:
             for name, (_, size) in p["datasets"].items():
                 needed[name] = size
         read = sum(p["bytes_read"] for p in procs)
+        per_dataset: dict = {}  # "/PartType4/Coordinates" -> [bytes read, bytes of the dataset], over every member file
+        for name, size in needed.items():
+            per_dataset.setdefault(name[name.index(":/") + 1:], [0, 0])[1] += int(size)
+        for p in procs:
+            for name, (n_read, _) in p["datasets"].items():
+                per_dataset[name[name.index(":/") + 1:]][0] += int(n_read)
         bounded = got.get("workers") if self.engine.distributed else [got["driver"]]
         used = [p["peak_rss_bytes"] - (p["start_rss_bytes"] if self.scope == "audit" else 0) for p in bounded]
         return {"memory_scope": self.scope, "limit_tolerance": LIMIT_TOLERANCE,
@@ -706,4 +712,6 @@ class Session:
                           "read_ratio": round(read / max(1, sum(needed.values())), 3),
                           "file_opens": int(sum(p["file_opens"] for p in procs)),
                           "max_opens_per_file_per_process": int(max(p["max_opens_per_file"] for p in procs)),
-                          "max_readers": self.max_readers}}
+                          "max_readers": self.max_readers,
+                          "datasets": {k: {"read_bytes": r, "needed_bytes": n, "read_ratio": round(r / max(1, n), 3)}
+                                       for k, (r, n) in sorted(per_dataset.items())}}}

@@ -121,11 +121,14 @@ def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray) -> dict:
     return got
 
 
-def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned: dict | None = None) -> ChunkData:
+def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned: dict | None = None,
+               owned_only=()) -> ChunkData:
     """Read ``keys`` of ``ptype`` for the chunk's own cells and its ghost layer of ``width`` [pc].
 
     ``width``: one length, or one per cell of ``chunk.cells`` (see :func:`~snapcheck.scale.cells.ghost_cells`).
     ``owned``: the owned rows already read (a re-read with a wider layer reads only ghosts again).
+    ``owned_only``: keys read for the owned rows alone (their columns hold ``n_owned`` rows), e.g.
+    the density's IDs and starting h, which its ghosts do not use. The first key must not be one.
     """
     cells = np.asarray(chunk.cells, dtype=np.int64)
     tc = plan.table.types[ptype]
@@ -144,14 +147,14 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
             keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
         else:
             keep = near_owned_cells(plan.table, ptype, cells, w, tc.cells_of_rows(ghosts), x, plan.box)
-        rest = [k for k in keys if k != "coordinates"]
+        rest = [k for k in keys if k != "coordinates" and k not in owned_only]
         gh = read_arrays(plan.snapshot, ptype, rest, tc.rows(ghosts).select(keep)) if rest else {}
         gh["coordinates"] = x[keep]
         del x
     elif ghosts.size:
-        gh = _read_cells(plan, ptype, keys, ghosts)
+        gh = _read_cells(plan, ptype, [k for k in keys if k not in owned_only], ghosts)
     n_owned = int(own[keys[0]].shape[0])
-    cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None else own[k]) for k in keys}
+    cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None and k in gh else own[k]) for k in keys}
     return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(np.max(width, initial=0.0)),
                      ghost_cells=ghosts, owned_cells=tc.cells_of_rows(cells))
 

@@ -61,6 +61,7 @@ from .engines import CHUNKS_PER_WORKER, SERIAL, Session
 from .fof import boundary_cells, fof_chunk, merge_fof
 from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
+from .held import batch_budget, hold_stars, release
 from .measure import measurer
 from .memory import stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
@@ -436,7 +437,8 @@ class StarStage:
     in-memory stage on a Dask driver while it waits for the gas chunks (unless the centre needs the
     gas: too few formed stars). :meth:`result` runs what is left. ``how``: ``"gathered"`` or
     ``"chunked"``; ``overlapped_s``: driver seconds spent in :meth:`early` (inside the "density"
-    stage's time).
+    stage's time). ``held``: with the chunked stage, the plan whose star columns are held in
+    memory for its passes (:func:`snapcheck.scale.held.hold_stars`), or None.
     """
 
     def __init__(self, snap, info, engine, options, progress=None, store=None, particle_files=None):
@@ -445,6 +447,7 @@ class StarStage:
         mm = options.min_members
         self.n_min = int(mm) if mm is not None else default_min_members(info.particle_mass_Msun)
         self.how, self.stars, self.done, self.overlapped_s = None, None, None, 0.0
+        self.held = None  # the plan whose stars the chunked passes read from memory (snapcheck.scale.held)
 
     @property
     def centre_pc(self):
@@ -490,11 +493,23 @@ class StarStage:
             centre, note, _ = chunked_gas_centre(plan, self.engine, region=self.options.region)
         return self._stage(centre, note)
 
+    def star_pass_plan(self, plan) -> tuple:
+        """(plan, engine) of the star passes after the stage (the stars per halo): the held plan and this process, if any."""
+        return (plan, self.engine) if self.held is None else (self.held, SERIAL)
+
+    def _hold(self, plan, stars):
+        """The plan with the star columns held (:func:`snapcheck.scale.held.hold_stars`) where its passes run here, else ``plan``."""
+        if stars is None or "stars" not in plan.table.types or engine_for(plan, "stars", self.engine).distributed:
+            return plan
+        self.held = hold_stars(plan, stars, self.options.region)
+        return plan if self.held is None else self.held
+
     def _batched(self, plan, catalogue, stars, region):
         """The clump stage batch by batch of whole clumps (:mod:`snapcheck.scale.batches`), or None without clumps."""
         _, batches = clump_members(self.snap, plan, self.engine, min_members=self.n_min,
                                    include_initial=not has_birth_times(stars), threads=self.options.workers,
-                                   region=region, progress=self.progress, store=self.store)
+                                   region=region, progress=self.progress, store=self.store,
+                                   cap_rows=batch_rows(batch_budget(plan)))  # less what the held stars take
         first, tables, firsts = None, [], []
         for b, (members, rows) in enumerate(batches):
             result = catalogue(members=members)
@@ -515,6 +530,7 @@ class StarStage:
         """The counts and galaxy centre as per-chunk reductions, the clumps by a FoF across the chunks."""
         snap, region = self.snap, self.options.region
         stars = stars_or_none(snap)
+        plan = self._hold(plan, stars)  # the star columns read once, when few (the same arrays as from the files)
         side = chunked_star_side(snap, plan, self.engine, centre_pc=self.centre_pc, region=region)
         catalogue = partial(find_star_clumps, snap, linking_length_pc=self.options.linking_length_pc,
                             min_members=self.n_min, centre_pc=side["centre_pc"], gas_context=self.info.resolution,
@@ -525,11 +541,14 @@ class StarStage:
             clumps = self._batched(plan, catalogue, stars, region) or catalogue(members=_batch_members(stars, [], [])[0])
         velocities = stars is not None and "velocities" in stars.field_names
 
-        def star_map(result):
-            if not side["n_stars"] or side["selection"] is None:
-                return empty_star_map(), ()
-            return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, self.engine,
-                                    velocities=velocities)
+        def star_map(result):  # the last star pass (after the stars per halo): the held columns go after it
+            try:
+                if not side["n_stars"] or side["selection"] is None:
+                    return empty_star_map(), ()
+                return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, self.engine,
+                                        velocities=velocities)
+            finally:
+                release(self.held)
 
         return clumps, star_map
 
@@ -589,8 +608,10 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     engine_entry["driver_peak_rss_by_stage"] = stage_peaks
     engine_entry["star_stage"] = star_stage.how
     engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
-    halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, plan, options,
-                                                                     engine)
+    engine_entry["star_columns_held_bytes"] = 0 if star_stage.held is None else star_stage.held.snapshot.stars.held_bytes
+    star_plan, star_engine = star_stage.star_pass_plan(plan)
+    halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, star_plan,
+                                                                     options, star_engine)
     engine_entry.update(plan_record(plan), **session.finish())
     return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map,
                      haloes=haloes, halo_stars=halo_stars, particle_files=rows,

@@ -1,0 +1,130 @@
+"""The star columns of a chunked audit's star passes, read once per process when they are few.
+
+The chunked star side (:mod:`snapcheck.scale.stars`: counts, the ID-keyed subsample and the
+shrinking-sphere steps of the centre, the face-on sums and images of the map) and the clump stage
+(:func:`snapcheck.scale.runner.clump_members`: the FoF pass, the members passes, the per-halo star
+pass) each read the stars of the chunks again: on the 3e6-gas galaxy in a box at 500 MB (3e5
+stars, 12 chunks) the star positions were read 13.6 times, their masses 12.5 and IDs 8.7 times.
+When the columns those passes read (:func:`held_columns`: positions, masses, IDs and the stored
+birth time or scale factor of the formed-star rule) of the rows they can read (:func:`held_rows`)
+fit :data:`HELD_FRACTION` of the plan's chunk budget, :func:`hold_stars` reads them once and
+gives the passes a plan whose snapshot's stars take them from memory
+(:meth:`snapcheck.io.ParticleSet.holding`): every pass gets the same arrays, bit for bit, in the same
+order, so every number is the one of the passes over the files. Other columns (velocities, birth
+densities...) are read from the files as before. Otherwise, or where the passes run as tasks on
+other processes (Dask with at least :data:`~snapcheck.scale.stars.DRIVER_ROWS` stars), nothing is
+held and the passes read chunk by chunk.
+
+Memory: the held columns live only during the star stage and the star map, after the gas chunks,
+and the clump stage's batches (:func:`snapcheck.scale.batches.batch_rows`, up to the whole chunk
+budget) are cut smaller by what is held (:func:`batch_budget`), so the stage stays within the budget
+the gas chunks had. :func:`release` drops them once the map is drawn.
+
+>>> import os, tempfile
+>>> import numpy as np, unyt
+>>> import snapcheck
+>>> from snapcheck.io.write import write_swift
+>>> from snapcheck.scale import plan_chunks
+>>> from snapcheck.scale.batches import batch_rows
+>>> rng = np.random.default_rng(1)
+>>> path = os.path.join(tempfile.mkdtemp(), "snap_0000.hdf5")
+>>> gas = {"coordinates": unyt.unyt_array(rng.uniform(0, 10, (2000, 3)), "kpc"),
+...        "masses": unyt.unyt_array(np.full(2000, 1e5), "Msun"),
+...        "smoothing_lengths": unyt.unyt_array(np.full(2000, 0.9), "kpc"), "particle_ids": np.arange(2000) + 1}
+>>> stars = {"coordinates": unyt.unyt_array(rng.uniform(0, 10, (300, 3)), "kpc"),
+...          "masses": unyt.unyt_array(np.full(300, 1e5), "Msun"), "particle_ids": np.arange(300) + 5000}
+>>> _ = write_swift(path, boxsize=10 * unyt.kpc, gas=gas, stars=stars, cells=4, nfiles=2)
+>>> snap = snapcheck.open(path)
+>>> plan = plan_chunks(snap, "1GB", grid=2, linking_length=25.0, bytes_per_particle=300.0)
+>>> held_columns(snap.stars), held_bytes(plan, snap.stars)     # 40 bytes a star
+(['coordinates', 'masses', 'particle_ids'], 12000)
+>>> held = hold_stars(plan, snap.stars)
+>>> held.snapshot.stars.held_bytes, batch_rows(plan) - batch_rows(batch_budget(held))   # 12000 B: 20 stars fewer
+(12000, 20)
+>>> release(held); held.snapshot.stars.held_bytes
+0
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..stages.clumps import has_birth_times
+from .cells import ghost_cells
+
+__all__ = ["HELD_FRACTION", "HELD_COLUMNS", "batch_budget", "held_bytes", "held_columns", "held_rows", "hold_stars",
+           "release"]
+
+HELD_FRACTION = 0.1
+"""The share of the plan's chunk budget the held star columns may take (40 bytes a star without birth
+times, 48 with: 3.7e5-4.4e5 stars at a 177 MB budget, 1e6 stars at 446 MB)."""
+
+HELD_COLUMNS = ("coordinates", "masses", "particle_ids")
+"""The stored star columns every star pass reads (with the stored birth key of :func:`held_columns`)."""
+
+
+def held_columns(stars) -> list:
+    """The stored columns of ``stars`` the star passes read: :data:`HELD_COLUMNS` and the formed-star rule's birth key."""
+    stored = [n for n in stars.field_names if n not in stars.derived]
+    names = [n for n in HELD_COLUMNS if n in stored]
+    if has_birth_times(stars):
+        names += [k for k in ("birth_times", "birth_scale_factors") if k in stored][:1]
+    return names
+
+
+def held_rows(plan, region=None):
+    """The star rows the passes can read (:class:`~snapcheck.io.rows.Rows`; None: every row).
+
+    Without a region, every star; with one, the stars of the plan's (region) cells and of the cells
+    within a linking length of them (the FoF ghost layers read from the whole table).
+    """
+    if region is None:
+        return None
+    tc = plan.table.types["stars"]
+    cells = np.unique(np.concatenate([np.asarray(c.cells, np.int64) for c in plan.chunks] or [np.zeros(0, np.int64)]))
+    cells = cells[tc.counts[cells] > 0]
+    if plan.linking_length:
+        cells = np.union1d(cells, ghost_cells(plan.table, cells, "stars", float(plan.linking_length), plan.box))
+    return tc.rows(cells)
+
+
+def held_bytes(plan, stars, region=None) -> int:
+    """Bytes :func:`hold_stars` would hold for ``plan`` (0: no star cells in the plan)."""
+    if "stars" not in plan.table.types:
+        return 0
+    rows = held_rows(plan, region)
+    n = len(stars) if rows is None else len(rows)
+    return n * stars.row_bytes(held_columns(stars))
+
+
+def hold_stars(plan, stars, region=None):
+    """``plan`` with its snapshot's stars held (:func:`held_columns` of :func:`held_rows`), or None when they do not fit.
+
+    They fit when :func:`held_bytes` is at most :data:`HELD_FRACTION` of the chunk budget. The
+    plan returned shares the cells and chunks; only its snapshot differs (a view whose ``stars``
+    read the held columns from memory; it pickles as the plain snapshot).
+    """
+    need = held_bytes(plan, stars, region)
+    if need == 0 or need > HELD_FRACTION * plan.chunk_budget or not held_columns(stars):
+        return None
+    snap = plan.snapshot
+    held = snap.stars.holding(held_columns(stars), held_rows(plan, region))
+    return dataclasses.replace(plan, snapshot=snap.view(particle_sets={"stars": held}))
+
+
+def batch_budget(plan):
+    """``plan`` with the chunk budget less what its snapshot's stars hold (:func:`hold_stars`): what the clump batches are sized by.
+
+    :func:`snapcheck.scale.batches.batch_rows` of it is the member stars per batch: the held
+    columns and one batch's catalogue then fit the budget together.
+    """
+    held = plan.snapshot.stars.held_bytes if "stars" in plan.table.types else 0
+    return plan if held == 0 else dataclasses.replace(plan, chunk_budget=max(0, int(plan.chunk_budget) - held))
+
+
+def release(plan) -> None:
+    """Drop the star columns ``plan``'s snapshot holds (:func:`hold_stars`); nothing for another plan."""
+    if plan is not None and "stars" in plan.table.types:
+        plan.snapshot.stars.release_held()

@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from ..geometry import box_distance, point_box_distance
-from .cells import CellTable, ghost_cells, owned_box, read_arrays
+from .cells import CellTable, ghost_cells, near_cell_pairs, owned_box, read_arrays
 from .plan import Chunk, ChunkPlan
 from .specs import SpecTooNarrow
 
@@ -73,18 +73,30 @@ def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, 
     cuts = np.flatnonzero(np.diff(sorted_cells)) + 1
     starts = np.concatenate([[0], cuts]).astype(np.int64)
     stops = np.concatenate([cuts, [len(order)]]).astype(np.int64)
-    lists, offsets = [], [0]
-    for a in starts:  # per ghost cell: the owned cells whose layer reaches its box
-        g = int(sorted_cells[a])
-        near = np.flatnonzero(box_distance(tc.lo[own], tc.hi[own], tc.lo[g], tc.hi[g], box) < w)
-        lists.append(near)
-        offsets.append(offsets[-1] + near.size)
-    near_idx = np.concatenate(lists).astype(np.int64) if lists else np.zeros(0, np.int64)
+    near_idx, offsets = _near_lists(table, tc, own, w, sorted_cells[starts], box)
     periodic = box is not None
     box_arr = np.asarray(box, dtype=np.float64) if periodic else np.ones(3)
     return near_kernel(np.ascontiguousarray(x[order], dtype=np.float64), starts, stops,
                        np.asarray(offsets, np.int64), near_idx, np.ascontiguousarray(tc.lo[own]),
                        np.ascontiguousarray(tc.hi[own]), w * w, periodic, box_arr)[np.argsort(order)]
+
+
+def _near_lists(table: CellTable, tc, own, w, ghost, box) -> tuple:
+    """(owned-cell indices, offsets): for each cell of ``ghost``, the entries k of ``own`` whose box is within ``w[k]`` of its box.
+
+    The candidate pairs come from :func:`~snapcheck.scale.cells.near_cell_pairs` with widths a
+    little wider (a superset); each is then tested with :func:`~snapcheck.geometry.box_distance`,
+    the same arithmetic as one call per ghost cell over every owned cell, so the lists are those
+    of that scan, each ascending.
+    """
+    i, j = near_cell_pairs(table, tc.lo, tc.hi, own, w * (1.0 + 1e-9) + 1e-9, ghost, box)
+    i, j = i.astype(np.int64), j.astype(np.int64)
+    d = box_distance(tc.lo[own[j]], tc.hi[own[j]], tc.lo[ghost[i]], tc.hi[ghost[i]], box)
+    keep = d < w[j]
+    i, j = i[keep], j[keep]
+    order = np.lexsort((j, i))
+    offsets = np.concatenate([[0], np.cumsum(np.bincount(i, minlength=ghost.size))]).astype(np.int64)
+    return j[order], offsets
 
 
 def _near_kernel(x, starts, stops, offsets, near_idx, lo, hi, w2, periodic, box):

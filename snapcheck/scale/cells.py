@@ -127,6 +127,25 @@ class TypeCells:
                 out = out + Rows.from_picks(f, np.flatnonzero(wanted[np.load(path, mmap_mode="r")]))
         return out
 
+    def rows_and_cells(self, cells) -> tuple:
+        """(:meth:`rows`, :meth:`cells_of_rows`) of ``cells``, the split cells' layout worked out once for both."""
+        cells = np.asarray(cells, dtype=np.int64)
+        if self.files is None or not self.split:
+            return self.rows(cells), self.cells_of_rows(cells)
+        out, run, parts = Rows(), [], []
+        for f, start, picks, c in self._layout(cells):
+            if picks is None:
+                n = int(self.counts[c])
+                parts.append(np.full(n, c, np.int64))
+                if run and run[-1][0] == f and run[-1][2] == start:
+                    run[-1] = (f, run[-1][1], start + n)
+                else:
+                    run.append((f, start, start + n))
+                continue
+            parts.append(c)
+            out, run = out + Rows.from_ranges(run) + clustered_rows(f, picks), []
+        return out + Rows.from_ranges(run), (np.concatenate(parts) if parts else np.zeros(0, np.int64))
+
     def cells_of_rows(self, cells) -> np.ndarray:
         """The cell of each row of :meth:`rows` ``(cells)``, in the same order."""
         cells = np.asarray(cells, dtype=np.int64)
@@ -252,15 +271,19 @@ class CellTable:
         cells = np.asarray(cells, dtype=np.int64)
         return cells if self.top is None else self.top[cells]
 
-    def check_rows(self, snap, ptype: str, cells, x_pc: np.ndarray, box_pc) -> None:
-        """Refuse rows read for ``cells`` that lie outside SWIFT's own bounds of their cells (a damaged table)."""
+    def check_rows(self, snap, ptype: str, cells, x_pc: np.ndarray, box_pc, row_cells=None) -> None:
+        """Refuse rows read for ``cells`` that lie outside SWIFT's own bounds of their cells (a damaged table).
+
+        ``row_cells``: :meth:`TypeCells.cells_of_rows` of ``cells``, when the caller has it.
+        """
         tc = self.types[ptype]
         if not tc.checked_bounds:
             return
         if self.ids is not None:  # a chunk's part: its top-level cells' bounds are SWIFT's, held here
             if len(x_pc) == 0:
                 return
-            n_out, first = rows_outside(tc, self.centres, self.top_of(tc.cells_of_rows(cells)), x_pc, box_pc)
+            of = tc.cells_of_rows(cells) if row_cells is None else row_cells
+            n_out, first = rows_outside(tc, self.centres, self.top_of(of), x_pc, box_pc)
             if n_out:
                 snap.check_cells(ptype)
                 raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), int(self.ids[first])))
@@ -272,7 +295,7 @@ class CellTable:
             return
         if len(x_pc) == 0 or not table.bounds_are_particles:
             return
-        of = self.top[tc.cells_of_rows(cells)]  # sub-cells: their top-level cell's bounds
+        of = self.top[tc.cells_of_rows(cells) if row_cells is None else row_cells]  # sub-cells: their top-level cell's
         n_out, first = rows_outside(table, self.centres, of, x_pc, box_pc)
         if n_out:
             snap.check_cells(ptype)

@@ -124,12 +124,15 @@ def _near_kernel(x, starts, stops, offsets, near_idx, lo, hi, w2, periodic, box)
 near_kernel = numba.njit(cache=True, nogil=True)(_near_kernel)
 
 
-def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray) -> dict:
-    """Columns of the rows of ``cells``, in the table's row order; positions checked against SWIFT's cell bounds."""
-    tc = plan.table.types[ptype]
-    got = read_arrays(plan.snapshot, ptype, keys, tc.rows(cells))
+def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray, layout=None) -> dict:
+    """Columns of the rows of ``cells``, in the table's row order; positions checked against SWIFT's cell bounds.
+
+    ``layout``: :meth:`~snapcheck.scale.cells.TypeCells.rows_and_cells` of ``cells``, when the caller has it.
+    """
+    rows, row_cells = plan.table.types[ptype].rows_and_cells(cells) if layout is None else layout
+    got = read_arrays(plan.snapshot, ptype, keys, rows)
     if "coordinates" in got:
-        plan.table.check_rows(plan.snapshot, ptype, cells, got["coordinates"], plan.box)
+        plan.table.check_rows(plan.snapshot, ptype, cells, got["coordinates"], plan.box, row_cells=row_cells)
     return got
 
 
@@ -146,21 +149,23 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     tc = plan.table.types[ptype]
     if not plan.table.covers(ptype, cells, width):  # a chunk's spec made for narrower layers: ask for more
         raise SpecTooNarrow(ptype, width)
-    own = owned if owned is not None else _read_cells(plan, ptype, keys, cells)
+    own_layout = tc.rows_and_cells(cells)  # the owned rows and their cells, worked out once
+    own = owned if owned is not None else _read_cells(plan, ptype, keys, cells, own_layout)
     ghosts = ghost_cells(plan.table, cells, ptype, width, plan.box)
     gh = None
     if ghosts.size and "coordinates" in keys:
         # the ghost cells' positions first; the other columns only for the ghosts kept: those within
         # the width of the owned particles' bounding box (or of an owned cell that reaches them)
-        x = _read_cells(plan, ptype, ["coordinates"], ghosts)["coordinates"]
+        g_rows, g_cells = tc.rows_and_cells(ghosts)
+        x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
         w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
         if np.ndim(width) == 0:
             lo, hi = owned_box(plan.table, cells, ptype)
             keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
         else:
-            keep = near_owned_cells(plan.table, ptype, cells, w, tc.cells_of_rows(ghosts), x, plan.box)
+            keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box)
         rest = [k for k in keys if k != "coordinates" and k not in owned_only]
-        gh = read_arrays(plan.snapshot, ptype, rest, tc.rows(ghosts).select(keep)) if rest else {}
+        gh = read_arrays(plan.snapshot, ptype, rest, g_rows.select(keep)) if rest else {}
         gh["coordinates"] = x[keep]
         del x
     elif ghosts.size:
@@ -168,7 +173,7 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     n_owned = int(own[keys[0]].shape[0])
     cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None and k in gh else own[k]) for k in keys}
     return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(np.max(width, initial=0.0)),
-                     ghost_cells=ghosts, owned_cells=tc.cells_of_rows(cells))
+                     ghost_cells=ghosts, owned_cells=own_layout[1])
 
 
 def owned_rows(plan: ChunkPlan, chunk: Chunk, ptype: str):

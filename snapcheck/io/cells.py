@@ -253,18 +253,10 @@ def rows_outside(table: CellTypeTable, centres: np.ndarray, of: np.ndarray, x_pc
     the minimum image nearest its cell's centre (``centres``, pc) first.
     """
     n_out, first = 0, None
-    of = np.asarray(of)
-    cuts = np.flatnonzero(of[1:] != of[:-1]) + 1 if len(of) > 1 else np.zeros(0, np.int64)
-    if cuts.size + 1 > len(of) // _RUN_ROWS:  # short runs of rows per cell: row by row
-        blocks = [(a, min(a + _CHECK_ROWS, len(x_pc)), None) for a in range(0, len(x_pc), _CHECK_ROWS)]
-    else:  # rows in runs per cell (a cell's rows are contiguous): each run against its cell's bounds
-        edges = np.concatenate([[0], cuts, [len(of)]]).tolist()
-        blocks = [(a, min(a + _CHECK_ROWS, b), int(of[s])) for s, b in zip(edges[:-1], edges[1:], strict=True)
-                  for a in range(s, b, _CHECK_ROWS)]
-    for a, b, one in blocks:  # bounded temporaries
-        cell = of[a:b] if one is None else one  # a run: the same values, broadcast
+    for a in range(0, len(x_pc), _CHECK_ROWS):  # bounded temporaries
+        cell = of[a:a + _CHECK_ROWS]
         c = centres[cell]
-        x = c + offsets(x_pc[a:b], c, box_pc)
+        x = c + offsets(x_pc[a:a + _CHECK_ROWS], c, box_pc)
         lo, hi = table.lo[cell], table.hi[cell]
         # a relative margin for the bounds' float storage and the unit conversion
         tol = 1e-6 * (np.abs(lo) + np.abs(hi) + (hi - lo)) + 1e-9
@@ -272,7 +264,7 @@ def rows_outside(table: CellTypeTable, centres: np.ndarray, of: np.ndarray, x_pc
         if outside.any():
             n_out += int(outside.sum())
             if first is None:
-                first = int(cell if one is not None else cell[np.flatnonzero(outside)[0]])
+                first = int(cell[np.flatnonzero(outside)[0]])
     return n_out, first
 
 
@@ -304,6 +296,4 @@ def check_rows_in_cells(path: str, group: str, table: CellTypeTable, centres: np
         raise CorruptDataError(path, outside_message(group, n_out, len(x_pc), first))
 
 
-_RUN_ROWS = 256
-"""Rows per run of one cell above which :func:`rows_outside` checks run by run (each against one cell's bounds)."""
 _CHECK_ROWS = 1 << 20

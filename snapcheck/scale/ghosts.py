@@ -129,8 +129,10 @@ def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray, layout=Non
 
     ``layout``: :meth:`~snapcheck.scale.cells.TypeCells.rows_and_cells` of ``cells``, when the caller has it.
     """
-    rows, row_cells = plan.table.types[ptype].rows_and_cells(cells) if layout is None else layout
-    got = read_arrays(plan.snapshot, ptype, keys, rows)
+    if layout is None:  # the rows (their picks: 8 bytes a row) only for the read, not held through the check
+        got, row_cells = read_arrays(plan.snapshot, ptype, keys, plan.table.types[ptype].rows(cells)), None
+    else:
+        got, row_cells = read_arrays(plan.snapshot, ptype, keys, layout[0]), layout[1]
     if "coordinates" in got:
         plan.table.check_rows(plan.snapshot, ptype, cells, got["coordinates"], plan.box, row_cells=row_cells)
     return got
@@ -149,14 +151,15 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     tc = plan.table.types[ptype]
     if not plan.table.covers(ptype, cells, width):  # a chunk's spec made for narrower layers: ask for more
         raise SpecTooNarrow(ptype, width)
-    own_layout = tc.rows_and_cells(cells)  # the owned rows and their cells, worked out once
-    own = owned if owned is not None else _read_cells(plan, ptype, keys, cells, own_layout)
+    # the owned rows as before (their cells at the end): what the plan's bytes-per-particle sample, a
+    # chunk without ghosts, measures is this read's peak, so its temporaries stay what they were
+    own = owned if owned is not None else _read_cells(plan, ptype, keys, cells)
     ghosts = ghost_cells(plan.table, cells, ptype, width, plan.box)
     gh = None
     if ghosts.size and "coordinates" in keys:
         # the ghost cells' positions first; the other columns only for the ghosts kept: those within
         # the width of the owned particles' bounding box (or of an owned cell that reaches them)
-        g_rows, g_cells = tc.rows_and_cells(ghosts)
+        g_rows, g_cells = tc.rows_and_cells(ghosts)  # the ghost cells' rows and cells, worked out once
         x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
         w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
         if np.ndim(width) == 0:
@@ -173,7 +176,7 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     n_owned = int(own[keys[0]].shape[0])
     cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None and k in gh else own[k]) for k in keys}
     return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(np.max(width, initial=0.0)),
-                     ghost_cells=ghosts, owned_cells=own_layout[1])
+                     ghost_cells=ghosts, owned_cells=tc.cells_of_rows(cells))
 
 
 def owned_rows(plan: ChunkPlan, chunk: Chunk, ptype: str):

@@ -65,8 +65,28 @@ def sample_chunks(plan: ChunkPlan, sample: int = 40_000) -> tuple:
     k = int(np.searchsorted(total, min(sample, total[-1]))) + 1
     cells = np.sort(order[:k])
     held = cells[tc.counts[cells] > 0]
-    small = held[np.argmin(tc.counts[held])] if held.size else cells[0]
-    return _chunk_of(plan, np.asarray([small])), _chunk_of(plan, cells)
+    small = np.asarray([held[np.argmin(tc.counts[held])] if held.size else cells[0]])
+    if held.size == 1:  # the sample is one cell: warm up on the smallest cell of each member file it is in, not on it again
+        small = _smallest_in_files(tc, held[0])
+    return _chunk_of(plan, small), _chunk_of(plan, cells)
+
+
+def _smallest_in_files(tc, cell: int) -> np.ndarray:
+    """The smallest occupied cell of each member file holding rows of ``cell`` (sorted cell ids; ``cell`` if none smaller).
+
+    The warm-up of a one-cell sample: the same files opened (and their first-use state built) at the
+    cost of a few particles, where warming up on the sample itself solved the densest cell twice
+    (246,549 particles, 0.8 s, on the 3e6-gas galaxy in a box of ``benchmarks/bench_scale.py``).
+    """
+    has = np.flatnonzero(tc.counts > 0)
+    if tc.files is not None:  # SWIFT: a cell's rows are in one member
+        groups = [has[tc.files[has] == tc.files[cell]]]
+    elif tc.present is not None:  # a binning pass: the members holding the cell
+        groups = [has[tc.present[f, has]] for f in np.flatnonzero(tc.present[:, cell])]
+    else:
+        groups = [np.asarray([cell])]
+    out = {int(g[np.argmin(tc.counts[g])]) for g in groups if g.size}
+    return np.asarray(sorted(out) or [cell], np.int64)
 
 
 def measure_on(plan: ChunkPlan, work, small: Chunk, chunk: Chunk, parallel: bool = True) -> float:

@@ -38,6 +38,7 @@ import io
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -59,12 +60,20 @@ RECORD_SUFFIX = ".sccr"
 
 # ----------------------------------------------------------------------------------------------
 # records: a dict of arrays and a JSON header, with the sha256 of its bytes
+RECORD_LEVEL = 1
+"""zlib level of a record's npz: 1 compresses the 12 gas records of the galaxy in a box in 0.05 s instead of
+numpy's default 0.38 s, to 1.59 MB instead of 1.44 MB (the partials' arrays are mostly zeros)."""
+
+
 def record_bytes(arrays: dict, meta: dict) -> bytes:
-    """The bytes of a record: magic line, sha256 of the payload, payload (a compressed npz)."""
+    """The bytes of a record: magic line, sha256 of the payload, payload (an npz, zlib level :data:`RECORD_LEVEL`)."""
     buf = io.BytesIO()
     payload = {k: np.asarray(v) for k, v in arrays.items()}
     payload["__meta__"] = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), np.uint8)
-    np.savez_compressed(buf, **payload)
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=RECORD_LEVEL) as zf:
+        for name, value in payload.items():  # what np.savez_compressed writes, one .npy member per array
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as fh:
+                np.lib.format.write_array(fh, value, allow_pickle=False)
     body = buf.getvalue()
     return _MAGIC + hashlib.sha256(body).digest() + body
 

@@ -22,7 +22,9 @@ A pass reads only the cells whose particles' bounding boxes reach the current sp
 over few particles (fewer than :data:`DRIVER_ROWS` in the cells they read, or in the whole
 snapshot) run on the driver's serial loop, chunk by chunk, rather than as Dask tasks (no scheduler
 round trip per shrink step), and each process keeps the particles still inside the spheres, up
-to :data:`CACHE_ROWS` rows, for the next step.
+to :data:`CACHE_ROWS` rows, for the next step. Every pass reads through ``plan.snapshot``: the
+chunked star stage hands them a plan whose stars' columns are read once and held where they are
+few (:mod:`snapcheck.scale.held`), the same arrays as from the files.
 """
 
 from __future__ import annotations

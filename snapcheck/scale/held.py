@@ -15,10 +15,13 @@ densities...) are read from the files as before. Otherwise, or where the passes 
 other processes (Dask with at least :data:`~snapcheck.scale.stars.DRIVER_ROWS` stars), nothing is
 held and the passes read chunk by chunk.
 
+With the stars held, the FoF pass also keeps each chunk's owned IDs and local labels (16 bytes a
+star) for the members passes, which then do not run the chunks' FoF again (the same labels).
+
 Memory: the held columns live only during the star stage and the star map, after the gas chunks,
 and the clump stage's batches (:func:`snapcheck.scale.batches.batch_rows`, up to the whole chunk
-budget) are cut smaller by what is held (:func:`batch_budget`), so the stage stays within the budget
-the gas chunks had. :func:`release` drops them once the map is drawn.
+budget) are cut smaller by what is held and by those labels (:func:`batch_budget`), so the stage
+stays within the budget the gas chunks had. :func:`release` drops the columns once the map is drawn.
 
 >>> import os, tempfile
 >>> import numpy as np, unyt
@@ -39,8 +42,8 @@ the gas chunks had. :func:`release` drops them once the map is drawn.
 >>> held_columns(snap.stars), held_bytes(plan, snap.stars)     # 40 bytes a star
 (['coordinates', 'masses', 'particle_ids'], 12000)
 >>> held = hold_stars(plan, snap.stars)
->>> held.snapshot.stars.held_bytes, batch_rows(plan) - batch_rows(batch_budget(held))   # 12000 B: 20 stars fewer
-(12000, 20)
+>>> held.snapshot.stars.held_bytes, batch_rows(plan) - batch_rows(batch_budget(held))   # 12000 B + 300 labels
+(12000, 28)
 >>> release(held); held.snapshot.stars.held_bytes
 0
 """
@@ -54,8 +57,8 @@ import numpy as np
 from ..stages.clumps import has_birth_times
 from .cells import ghost_cells
 
-__all__ = ["HELD_FRACTION", "HELD_COLUMNS", "batch_budget", "held_bytes", "held_columns", "held_rows", "hold_stars",
-           "release"]
+__all__ = ["HELD_FRACTION", "HELD_COLUMNS", "LABEL_BYTES", "batch_budget", "held_bytes", "held_columns", "held_rows",
+           "hold_stars", "release", "stars_are_held"]
 
 HELD_FRACTION = 0.1
 """The share of the plan's chunk budget the held star columns may take (40 bytes a star without birth
@@ -114,14 +117,29 @@ def hold_stars(plan, stars, region=None):
     return dataclasses.replace(plan, snapshot=snap.view(particle_sets={"stars": held}))
 
 
-def batch_budget(plan):
-    """``plan`` with the chunk budget less what its snapshot's stars hold (:func:`hold_stars`): what the clump batches are sized by.
+LABEL_BYTES = 16
+"""Bytes a held star costs the clump stage beside its columns: its ID and local FoF label, kept from the
+FoF pass for the members passes (:func:`snapcheck.scale.runner.clump_members`)."""
 
-    :func:`snapcheck.scale.batches.batch_rows` of it is the member stars per batch: the held
-    columns and one batch's catalogue then fit the budget together.
+
+def stars_are_held(plan) -> bool:
+    """Whether ``plan``'s snapshot holds star columns (:func:`hold_stars`)."""
+    return "stars" in plan.table.types and plan.snapshot.stars.held_bytes > 0
+
+
+def batch_budget(plan):
+    """``plan`` with the chunk budget less what its held stars take (:func:`hold_stars`): what the clump batches are sized by.
+
+    What is held: the columns, and :data:`LABEL_BYTES` a star of FoF labels kept for the members
+    passes. :func:`snapcheck.scale.batches.batch_rows` of it is the member stars per batch: the held
+    stars and one batch's catalogue then fit the budget together.
     """
-    held = plan.snapshot.stars.held_bytes if "stars" in plan.table.types else 0
-    return plan if held == 0 else dataclasses.replace(plan, chunk_budget=max(0, int(plan.chunk_budget) - held))
+    if not stars_are_held(plan):
+        return plan
+    stars = plan.snapshot.stars
+    held = stars.held_bytes
+    held += LABEL_BYTES * (held // max(1, stars.row_bytes(held_columns(stars))))
+    return dataclasses.replace(plan, chunk_budget=max(0, int(plan.chunk_budget) - held))
 
 
 def release(plan) -> None:

@@ -61,7 +61,7 @@ from .engines import CHUNKS_PER_WORKER, SERIAL, Session
 from .fof import boundary_cells, fof_chunk, merge_fof
 from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
-from .held import batch_budget, hold_stars, release
+from .held import batch_budget, hold_stars, release, stars_are_held
 from .measure import measurer
 from .memory import stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
@@ -313,17 +313,27 @@ def _selected(key, region, box, columns):
     return keep
 
 
-def _fof_pass(plan, boundary, select, keys, threads, min_members, chunk):
+def _fof_pass(plan, boundary, select, keys, threads, min_members, chunk, members=False):
     return fof_chunk(plan, chunk, boundary[chunk.index], workers=threads, select=select, select_keys=keys,
-                     min_members=min_members)
+                     min_members=min_members, members=members)
 
 
-def _members_pass(plan, boundary, select, keys, stored, threads, item):
+def _members_pass(plan, boundary, select, keys, stored, threads, item, owned_labels=None):
+    """The stored columns of the chunk's owned members of a batch's clumps (``item``: the chunk, its labels' batch groups).
+
+    ``owned_labels``: chunk index -> (owned IDs, local labels) kept from the FoF pass (held stars),
+    else the chunk's FoF is run again (the same labels: the same FoF of the same particles).
+    """
     chunk, label_of = item
     if not (label_of >= 0).any():
         return None
-    r = fof_chunk(plan, chunk, boundary[chunk.index], members=True, workers=threads, select=select, select_keys=keys)
-    member_ids = r.owned_ids[label_of[r.owned_labels] >= 0]
+    if owned_labels is not None:
+        ids, labels = owned_labels[chunk.index]
+    else:
+        r = fof_chunk(plan, chunk, boundary[chunk.index], members=True, workers=threads, select=select,
+                      select_keys=keys)
+        ids, labels = r.owned_ids, r.owned_labels
+    member_ids = ids[label_of[labels] >= 0]
     if member_ids.size == 0:
         return None
     rows = owned_rows(plan, chunk, "stars")
@@ -380,10 +390,15 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
     stars = snap.stars
     select, keys = formed_selection(stars, include_initial, region, plan.box)
     boundary = boundary_cells(plan)
+    # held stars on this process (snapcheck.scale.held): the FoF pass keeps each chunk's owned labels
+    # (16 bytes a star, in the batches' budget) so that the members passes need not run it again
+    keep_labels = store is None and not engine.distributed and stars_are_held(plan)
     results = _map_recorded(engine, store, "fof", pack_fof, unpack_fof, plan,
-                            partial(_fof_pass, plan, boundary, select, keys, threads, int(min_members)), plan.chunks,
+                            partial(_fof_pass, plan, boundary, select, keys, threads, int(min_members),
+                                    members=keep_labels), plan.chunks,
                             progress=progress,
                             desc="FoF chunks")
+    owned_labels = {r.chunk: (r.owned_ids, r.owned_labels) for r in results} if keep_labels else None
     groups = merge_fof(results, min_members=int(min_members), boxsize=plan.box)
     del results
     stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
@@ -407,7 +422,8 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
                 lab = groups.label_of[c.index]
                 items.append((c, np.where((lab >= 0) & (batch_of[np.maximum(lab, 0)] == b), lab, -1)))
             parts = [p for p in _map_recorded(engine, store, f"members{b}", pack_members, unpack_members, plan,
-                                              partial(_members_pass, plan, boundary, select, keys, stored, threads),
+                                              partial(_members_pass, plan, boundary, select, keys, stored, threads,
+                                                      owned_labels=owned_labels),
                                               items, progress=progress, desc="clump members") if p is not None]
             yield _batch_members(stars, stored, parts)
 

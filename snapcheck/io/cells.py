@@ -245,18 +245,27 @@ def read_cells(metadata) -> SwiftCells | None:
     return SwiftCells(dims=dims, size=size_code * factor, centres=centres * factor, types=types)
 
 
-def rows_outside(table: CellTypeTable, centres: np.ndarray, of: np.ndarray, x_pc: np.ndarray, box_pc=None) -> tuple:
+def rows_outside(table: CellTypeTable, centres: np.ndarray, of: np.ndarray, x_pc: np.ndarray, box_pc=None, *,
+                 runs: bool = False) -> tuple:
     """(how many rows lie outside their cell's particle bounds, the cell of the first), for rows of cells ``of``.
 
     SWIFT's bounds of a cell across a periodic boundary extend beyond the box (a particle stored
     at y = L - 28 pc in a cell at the y = 0 face is bounded at y = -28 pc), so each row is taken in
-    the minimum image nearest its cell's centre (``centres``, pc) first.
+    the minimum image nearest its cell's centre (``centres``, pc) first. ``runs``: test each run
+    of rows of one cell against that cell's bounds at once (the same test and answer, fewer and
+    smaller temporaries than a cell's bounds gathered per row; for rows stored cell by cell).
     """
     n_out, first = 0, None
-    for a in range(0, len(x_pc), _CHECK_ROWS):  # bounded temporaries
-        cell = of[a:a + _CHECK_ROWS]
+    blocks = [(a, min(a + _CHECK_ROWS, len(x_pc)), None) for a in range(0, len(x_pc), _CHECK_ROWS)]
+    if runs and len(of):
+        of = np.asarray(of)
+        edges = np.concatenate([[0], np.flatnonzero(of[1:] != of[:-1]) + 1, [len(of)]]).tolist()
+        blocks = [(a, min(a + _CHECK_ROWS, b), int(of[e])) for e, b in zip(edges[:-1], edges[1:], strict=True)
+                  for a in range(e, b, _CHECK_ROWS)]
+    for a, b, one in blocks:  # bounded temporaries
+        cell = of[a:b] if one is None else one  # a run: its cell's bounds, broadcast
         c = centres[cell]
-        x = c + offsets(x_pc[a:a + _CHECK_ROWS], c, box_pc)
+        x = c + offsets(x_pc[a:b], c, box_pc)
         lo, hi = table.lo[cell], table.hi[cell]
         # a relative margin for the bounds' float storage and the unit conversion
         tol = 1e-6 * (np.abs(lo) + np.abs(hi) + (hi - lo)) + 1e-9
@@ -264,7 +273,7 @@ def rows_outside(table: CellTypeTable, centres: np.ndarray, of: np.ndarray, x_pc
         if outside.any():
             n_out += int(outside.sum())
             if first is None:
-                first = int(cell[np.flatnonzero(outside)[0]])
+                first = int(cell) if one is not None else int(cell[np.flatnonzero(outside)[0]])
     return n_out, first
 
 

@@ -274,7 +274,10 @@ class CellTable:
     def check_rows(self, snap, ptype: str, cells, x_pc: np.ndarray, box_pc, row_cells=None) -> None:
         """Refuse rows read for ``cells`` that lie outside SWIFT's own bounds of their cells (a damaged table).
 
-        ``row_cells``: :meth:`TypeCells.cells_of_rows` of ``cells``, when the caller has it.
+        ``row_cells``: :meth:`TypeCells.cells_of_rows` of ``cells``, when the caller has it; then
+        the rows are also tested run by run of one cell (``rows_outside(runs=True)``: the same test).
+        A chunk's owned rows are checked row by row, as the plan's bytes-per-particle sample (a
+        chunk without ghosts) was measured with: this check's temporaries are that sample's peak.
         """
         tc = self.types[ptype]
         if not tc.checked_bounds:
@@ -283,7 +286,7 @@ class CellTable:
             if len(x_pc) == 0:
                 return
             of = tc.cells_of_rows(cells) if row_cells is None else row_cells
-            n_out, first = rows_outside(tc, self.centres, self.top_of(of), x_pc, box_pc)
+            n_out, first = rows_outside(tc, self.centres, self.top_of(of), x_pc, box_pc, runs=row_cells is not None)
             if n_out:
                 snap.check_cells(ptype)
                 raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), int(self.ids[first])))
@@ -296,7 +299,7 @@ class CellTable:
         if len(x_pc) == 0 or not table.bounds_are_particles:
             return
         of = self.top[tc.cells_of_rows(cells) if row_cells is None else row_cells]  # sub-cells: their top-level cell's
-        n_out, first = rows_outside(table, self.centres, of, x_pc, box_pc)
+        n_out, first = rows_outside(table, self.centres, of, x_pc, box_pc, runs=row_cells is not None)
         if n_out:
             snap.check_cells(ptype)
             raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), first))

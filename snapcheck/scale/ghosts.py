@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from ..geometry import box_distance, point_box_distance
-from .cells import CellTable, ghost_cells, owned_box, read_arrays
+from .cells import CellTable, ghost_cells, near_cell_pairs, owned_box, read_arrays
 from .plan import Chunk, ChunkPlan
 from .specs import SpecTooNarrow
 
@@ -73,18 +73,30 @@ def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, 
     cuts = np.flatnonzero(np.diff(sorted_cells)) + 1
     starts = np.concatenate([[0], cuts]).astype(np.int64)
     stops = np.concatenate([cuts, [len(order)]]).astype(np.int64)
-    lists, offsets = [], [0]
-    for a in starts:  # per ghost cell: the owned cells whose layer reaches its box
-        g = int(sorted_cells[a])
-        near = np.flatnonzero(box_distance(tc.lo[own], tc.hi[own], tc.lo[g], tc.hi[g], box) < w)
-        lists.append(near)
-        offsets.append(offsets[-1] + near.size)
-    near_idx = np.concatenate(lists).astype(np.int64) if lists else np.zeros(0, np.int64)
+    near_idx, offsets = _near_lists(table, tc, own, w, sorted_cells[starts], box)
     periodic = box is not None
     box_arr = np.asarray(box, dtype=np.float64) if periodic else np.ones(3)
     return near_kernel(np.ascontiguousarray(x[order], dtype=np.float64), starts, stops,
                        np.asarray(offsets, np.int64), near_idx, np.ascontiguousarray(tc.lo[own]),
                        np.ascontiguousarray(tc.hi[own]), w * w, periodic, box_arr)[np.argsort(order)]
+
+
+def _near_lists(table: CellTable, tc, own, w, ghost, box) -> tuple:
+    """(owned-cell indices, offsets): for each cell of ``ghost``, the entries k of ``own`` whose box is within ``w[k]`` of its box.
+
+    The candidate pairs come from :func:`~snapcheck.scale.cells.near_cell_pairs` with widths a
+    little wider (a superset); each is then tested with :func:`~snapcheck.geometry.box_distance`,
+    the same arithmetic as one call per ghost cell over every owned cell, so the lists are those
+    of that scan, each ascending.
+    """
+    i, j = near_cell_pairs(table, tc.lo, tc.hi, own, w * (1.0 + 1e-9) + 1e-9, ghost, box)
+    i, j = i.astype(np.int64), j.astype(np.int64)
+    d = box_distance(tc.lo[own[j]], tc.hi[own[j]], tc.lo[ghost[i]], tc.hi[ghost[i]], box)
+    keep = d < w[j]
+    i, j = i[keep], j[keep]
+    order = np.lexsort((j, i))
+    offsets = np.concatenate([[0], np.cumsum(np.bincount(i, minlength=ghost.size))]).astype(np.int64)
+    return j[order], offsets
 
 
 def _near_kernel(x, starts, stops, offsets, near_idx, lo, hi, w2, periodic, box):
@@ -112,46 +124,57 @@ def _near_kernel(x, starts, stops, offsets, near_idx, lo, hi, w2, periodic, box)
 near_kernel = numba.njit(cache=True, nogil=True)(_near_kernel)
 
 
-def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray) -> dict:
-    """Columns of the rows of ``cells``, in the table's row order; positions checked against SWIFT's cell bounds."""
-    tc = plan.table.types[ptype]
-    got = read_arrays(plan.snapshot, ptype, keys, tc.rows(cells))
+def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray, layout=None) -> dict:
+    """Columns of the rows of ``cells``, in the table's row order; positions checked against SWIFT's cell bounds.
+
+    ``layout``: :meth:`~snapcheck.scale.cells.TypeCells.rows_and_cells` of ``cells``, when the caller has it.
+    """
+    if layout is None:  # the rows (their picks: 8 bytes a row) only for the read, not held through the check
+        got, row_cells = read_arrays(plan.snapshot, ptype, keys, plan.table.types[ptype].rows(cells)), None
+    else:
+        got, row_cells = read_arrays(plan.snapshot, ptype, keys, layout[0]), layout[1]
     if "coordinates" in got:
-        plan.table.check_rows(plan.snapshot, ptype, cells, got["coordinates"], plan.box)
+        plan.table.check_rows(plan.snapshot, ptype, cells, got["coordinates"], plan.box, row_cells=row_cells)
     return got
 
 
-def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned: dict | None = None) -> ChunkData:
+def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned: dict | None = None,
+               owned_only=()) -> ChunkData:
     """Read ``keys`` of ``ptype`` for the chunk's own cells and its ghost layer of ``width`` [pc].
 
     ``width``: one length, or one per cell of ``chunk.cells`` (see :func:`~snapcheck.scale.cells.ghost_cells`).
     ``owned``: the owned rows already read (a re-read with a wider layer reads only ghosts again).
+    ``owned_only``: keys read for the owned rows alone (their columns hold ``n_owned`` rows), e.g.
+    the density's IDs and starting h, which its ghosts do not use. The first key must not be one.
     """
     cells = np.asarray(chunk.cells, dtype=np.int64)
     tc = plan.table.types[ptype]
     if not plan.table.covers(ptype, cells, width):  # a chunk's spec made for narrower layers: ask for more
         raise SpecTooNarrow(ptype, width)
+    # the owned rows as before (their cells at the end): what the plan's bytes-per-particle sample, a
+    # chunk without ghosts, measures is this read's peak, so its temporaries stay what they were
     own = owned if owned is not None else _read_cells(plan, ptype, keys, cells)
     ghosts = ghost_cells(plan.table, cells, ptype, width, plan.box)
     gh = None
     if ghosts.size and "coordinates" in keys:
         # the ghost cells' positions first; the other columns only for the ghosts kept: those within
         # the width of the owned particles' bounding box (or of an owned cell that reaches them)
-        x = _read_cells(plan, ptype, ["coordinates"], ghosts)["coordinates"]
+        g_rows, g_cells = tc.rows_and_cells(ghosts)  # the ghost cells' rows and cells, worked out once
+        x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
         w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
         if np.ndim(width) == 0:
             lo, hi = owned_box(plan.table, cells, ptype)
             keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
         else:
-            keep = near_owned_cells(plan.table, ptype, cells, w, tc.cells_of_rows(ghosts), x, plan.box)
-        rest = [k for k in keys if k != "coordinates"]
-        gh = read_arrays(plan.snapshot, ptype, rest, tc.rows(ghosts).select(keep)) if rest else {}
+            keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box)
+        rest = [k for k in keys if k != "coordinates" and k not in owned_only]
+        gh = read_arrays(plan.snapshot, ptype, rest, g_rows.select(keep)) if rest else {}
         gh["coordinates"] = x[keep]
         del x
     elif ghosts.size:
-        gh = _read_cells(plan, ptype, keys, ghosts)
+        gh = _read_cells(plan, ptype, [k for k in keys if k not in owned_only], ghosts)
     n_owned = int(own[keys[0]].shape[0])
-    cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None else own[k]) for k in keys}
+    cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None and k in gh else own[k]) for k in keys}
     return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(np.max(width, initial=0.0)),
                      ghost_cells=ghosts, owned_cells=tc.cells_of_rows(cells))
 

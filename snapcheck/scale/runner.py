@@ -61,6 +61,7 @@ from .engines import CHUNKS_PER_WORKER, SERIAL, Session
 from .fof import boundary_cells, fof_chunk, merge_fof
 from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
+from .held import batch_budget, hold_stars, release, stars_are_held
 from .measure import measurer
 from .memory import stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
@@ -312,17 +313,27 @@ def _selected(key, region, box, columns):
     return keep
 
 
-def _fof_pass(plan, boundary, select, keys, threads, min_members, chunk):
+def _fof_pass(plan, boundary, select, keys, threads, min_members, chunk, members=False):
     return fof_chunk(plan, chunk, boundary[chunk.index], workers=threads, select=select, select_keys=keys,
-                     min_members=min_members)
+                     min_members=min_members, members=members)
 
 
-def _members_pass(plan, boundary, select, keys, stored, threads, item):
+def _members_pass(plan, boundary, select, keys, stored, threads, item, owned_labels=None):
+    """The stored columns of the chunk's owned members of a batch's clumps (``item``: the chunk, its labels' batch groups).
+
+    ``owned_labels``: chunk index -> (owned IDs, local labels) kept from the FoF pass (held stars),
+    else the chunk's FoF is run again (the same labels: the same FoF of the same particles).
+    """
     chunk, label_of = item
     if not (label_of >= 0).any():
         return None
-    r = fof_chunk(plan, chunk, boundary[chunk.index], members=True, workers=threads, select=select, select_keys=keys)
-    member_ids = r.owned_ids[label_of[r.owned_labels] >= 0]
+    if owned_labels is not None:
+        ids, labels = owned_labels[chunk.index]
+    else:
+        r = fof_chunk(plan, chunk, boundary[chunk.index], members=True, workers=threads, select=select,
+                      select_keys=keys)
+        ids, labels = r.owned_ids, r.owned_labels
+    member_ids = ids[label_of[labels] >= 0]
     if member_ids.size == 0:
         return None
     rows = owned_rows(plan, chunk, "stars")
@@ -379,10 +390,15 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
     stars = snap.stars
     select, keys = formed_selection(stars, include_initial, region, plan.box)
     boundary = boundary_cells(plan)
+    # held stars on this process (snapcheck.scale.held): the FoF pass keeps each chunk's owned labels
+    # (16 bytes a star, in the batches' budget) so that the members passes need not run it again
+    keep_labels = store is None and not engine.distributed and stars_are_held(plan)
     results = _map_recorded(engine, store, "fof", pack_fof, unpack_fof, plan,
-                            partial(_fof_pass, plan, boundary, select, keys, threads, int(min_members)), plan.chunks,
+                            partial(_fof_pass, plan, boundary, select, keys, threads, int(min_members),
+                                    members=keep_labels), plan.chunks,
                             progress=progress,
                             desc="FoF chunks")
+    owned_labels = {r.chunk: (r.owned_ids, r.owned_labels) for r in results} if keep_labels else None
     groups = merge_fof(results, min_members=int(min_members), boxsize=plan.box)
     del results
     stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
@@ -406,7 +422,8 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
                 lab = groups.label_of[c.index]
                 items.append((c, np.where((lab >= 0) & (batch_of[np.maximum(lab, 0)] == b), lab, -1)))
             parts = [p for p in _map_recorded(engine, store, f"members{b}", pack_members, unpack_members, plan,
-                                              partial(_members_pass, plan, boundary, select, keys, stored, threads),
+                                              partial(_members_pass, plan, boundary, select, keys, stored, threads,
+                                                      owned_labels=owned_labels),
                                               items, progress=progress, desc="clump members") if p is not None]
             yield _batch_members(stars, stored, parts)
 
@@ -436,7 +453,8 @@ class StarStage:
     in-memory stage on a Dask driver while it waits for the gas chunks (unless the centre needs the
     gas: too few formed stars). :meth:`result` runs what is left. ``how``: ``"gathered"`` or
     ``"chunked"``; ``overlapped_s``: driver seconds spent in :meth:`early` (inside the "density"
-    stage's time).
+    stage's time). ``held``: with the chunked stage, the plan whose star columns are held in
+    memory for its passes (:func:`snapcheck.scale.held.hold_stars`), or None.
     """
 
     def __init__(self, snap, info, engine, options, progress=None, store=None, particle_files=None):
@@ -445,6 +463,7 @@ class StarStage:
         mm = options.min_members
         self.n_min = int(mm) if mm is not None else default_min_members(info.particle_mass_Msun)
         self.how, self.stars, self.done, self.overlapped_s = None, None, None, 0.0
+        self.held = None  # the plan whose stars the chunked passes read from memory (snapcheck.scale.held)
 
     @property
     def centre_pc(self):
@@ -490,11 +509,23 @@ class StarStage:
             centre, note, _ = chunked_gas_centre(plan, self.engine, region=self.options.region)
         return self._stage(centre, note)
 
+    def star_pass_plan(self, plan) -> tuple:
+        """(plan, engine) of the star passes after the stage (the stars per halo): the held plan and this process, if any."""
+        return (plan, self.engine) if self.held is None else (self.held, SERIAL)
+
+    def _hold(self, plan, stars):
+        """The plan with the star columns held (:func:`snapcheck.scale.held.hold_stars`) where its passes run here, else ``plan``."""
+        if stars is None or "stars" not in plan.table.types or engine_for(plan, "stars", self.engine).distributed:
+            return plan
+        self.held = hold_stars(plan, stars, self.options.region)
+        return plan if self.held is None else self.held
+
     def _batched(self, plan, catalogue, stars, region):
         """The clump stage batch by batch of whole clumps (:mod:`snapcheck.scale.batches`), or None without clumps."""
         _, batches = clump_members(self.snap, plan, self.engine, min_members=self.n_min,
                                    include_initial=not has_birth_times(stars), threads=self.options.workers,
-                                   region=region, progress=self.progress, store=self.store)
+                                   region=region, progress=self.progress, store=self.store,
+                                   cap_rows=batch_rows(batch_budget(plan)))  # less what the held stars take
         first, tables, firsts = None, [], []
         for b, (members, rows) in enumerate(batches):
             result = catalogue(members=members)
@@ -515,6 +546,7 @@ class StarStage:
         """The counts and galaxy centre as per-chunk reductions, the clumps by a FoF across the chunks."""
         snap, region = self.snap, self.options.region
         stars = stars_or_none(snap)
+        plan = self._hold(plan, stars)  # the star columns read once, when few (the same arrays as from the files)
         side = chunked_star_side(snap, plan, self.engine, centre_pc=self.centre_pc, region=region)
         catalogue = partial(find_star_clumps, snap, linking_length_pc=self.options.linking_length_pc,
                             min_members=self.n_min, centre_pc=side["centre_pc"], gas_context=self.info.resolution,
@@ -525,11 +557,14 @@ class StarStage:
             clumps = self._batched(plan, catalogue, stars, region) or catalogue(members=_batch_members(stars, [], [])[0])
         velocities = stars is not None and "velocities" in stars.field_names
 
-        def star_map(result):
-            if not side["n_stars"] or side["selection"] is None:
-                return empty_star_map(), ()
-            return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, self.engine,
-                                    velocities=velocities)
+        def star_map(result):  # the last star pass (after the stars per halo): the held columns go after it
+            try:
+                if not side["n_stars"] or side["selection"] is None:
+                    return empty_star_map(), ()
+                return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, self.engine,
+                                        velocities=velocities)
+            finally:
+                release(self.held)
 
         return clumps, star_map
 
@@ -589,8 +624,10 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     engine_entry["driver_peak_rss_by_stage"] = stage_peaks
     engine_entry["star_stage"] = star_stage.how
     engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
-    halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, plan, options,
-                                                                     engine)
+    engine_entry["star_columns_held_bytes"] = 0 if star_stage.held is None else star_stage.held.snapshot.stars.held_bytes
+    star_plan, star_engine = star_stage.star_pass_plan(plan)
+    halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, star_plan,
+                                                                     options, star_engine)
     engine_entry.update(plan_record(plan), **session.finish())
     return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map,
                      haloes=haloes, halo_stars=halo_stars, particle_files=rows,

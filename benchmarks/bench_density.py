@@ -248,11 +248,11 @@ def time_split(pos) -> dict:
 
     from snapcheck.sph import _density, _solve, density, get_kernel
     from snapcheck.sph._kernel_core import kernel_sum, mass_and_count_sums
-    from snapcheck.sph._tree import build_tree, gather_leaves_growing, group_nodes
+    from snapcheck.sph._tree import LEAF_ROWS, build_tree, gather_leaves_growing, group_nodes
 
     @numba.njit
     def parts(gs, tpos, tmass, start, end, left, lo, hi, box, H, iters, filt, sums):
-        lb = np.empty((512, 9))
+        lb = np.empty((LEAF_ROWS, 512))
         lr = np.empty((512, 3), np.int64)
         sel = np.empty(512, np.int64)
         br = np.empty(4096)
@@ -270,7 +270,7 @@ def time_split(pos) -> dict:
                 br = np.empty(2 * total)
                 bm = np.empty(2 * total)
             if sel.shape[0] < nl:
-                sel = np.empty(lb.shape[0], np.int64)
+                sel = np.empty(lb.shape[1], np.int64)
             for i in range(a, b) if filt else range(0):
                 R = 1.1 * H[i]
                 c = _solve._ball_from_leaves(nl, lb, lr, tpos, tmass, cx, cy, cz, tpos[i, 0] - cx, tpos[i, 1] - cy,

@@ -7,6 +7,7 @@ from numba import njit
 
 from ._kernel_core import mass_and_count_sums
 from ._solve import FIRST_CAPACITY, FIRST_LEAVES, own_ball
+from ._tree import LEAF_ROWS
 
 __all__ = ["kernel_sums", "TARGET_CHUNK"]
 
@@ -24,7 +25,7 @@ def kernel_sums(t0, t1, targets, H, tpos, tmass, start, end, left, lo, hi, perio
     candidates, order and arithmetic as a solved particle's density at the same support, and no
     second tree walk to compile.
     """
-    lbox = np.empty((FIRST_LEAVES, 9))
+    lbox = np.empty((LEAF_ROWS, FIRST_LEAVES))
     lrange = np.empty((FIRST_LEAVES, 3), np.int64)
     sel = np.empty(FIRST_LEAVES, np.int64)
     buf_r = np.empty(FIRST_CAPACITY)

@@ -33,7 +33,7 @@ from numba import njit
 
 from ..geometry import minimum_image
 from ._kernel_core import kernel_sum, mass_and_count_sums, shape
-from ._tree import gather_leaves_growing
+from ._tree import LEAF_ROWS, gather_leaves_growing
 
 __all__ = ["solve_groups", "group_guesses", "own_ball", "MAX_ITERATIONS", "MAX_GATHERS", "GUESS_TRUST", "CONVERGED", "AT_H_MIN",
            "AT_H_MAX", "STALLED"]
@@ -190,7 +190,7 @@ def own_ball(px, py, pz, R, tpos, tmass, start, end, left, lo, hi, periodic, box
     nl, total, lbox, lrange = gather_leaves_growing(px, py, pz, 0.0, 0.0, 0.0, R, start, end, left, lo, hi,
                                                     periodic, box, lbox, lrange)
     if sel.shape[0] < nl:
-        sel = np.empty(lbox.shape[0], np.int64)
+        sel = np.empty(lbox.shape[1], np.int64)
     if buf_r.shape[0] < total:
         buf_r = np.empty(2 * total)
         buf_m = np.empty(2 * total)
@@ -329,7 +329,7 @@ def solve_groups(g0, g1, targets, group_start, group_guess, tpos, tmass, start, 
     cap_r = min(cap_r, H_max)
     # work arrays shared by the range's groups (grown when a group needs more): a walk that
     # overflows its leaf list is walked again, so they start large enough for most groups
-    lbox = np.empty((FIRST_LEAVES, 9))
+    lbox = np.empty((LEAF_ROWS, FIRST_LEAVES))
     lrange = np.empty((FIRST_LEAVES, 3), np.int64)
     buf_r = np.empty(FIRST_CAPACITY)
     buf_m = np.empty(FIRST_CAPACITY)
@@ -370,55 +370,55 @@ def _ball_from_leaves(nl, lbox, lrange, tpos, tmass, cx, cy, cz, px, py, pz, R2,
     ``(px, py, pz)`` is the particle's offset from the group centre ``(cx, cy, cz)``; ``lbox`` and
     ``lrange`` come from :func:`snapcheck.sph._tree.gather_leaves` around that centre. A leaf is
     read only if its box overlaps the ball, so a particle tests its ~20 overlapping leaves' particles
-    instead of all of the group's candidates. The leaves are first selected into ``sel`` (int64,
-    capacity at least ``nl``) without a branch per leaf, then read in their listed order; a leaf's
-    separations are formed as ``x_k + ((shift - c) - p)`` in a loop LLVM vectorises, and then
-    compacted. The candidates and their order depend only on the particle, its ball and the
-    listed leaves, so the sums do not depend on the thread count. Returns the count in
+    instead of all of the group's candidates. The leaves' box distances are computed in one loop
+    over the rows of ``lbox`` (vectorised), the leaves within reach selected into ``sel`` (int64,
+    capacity at least ``nl``) without a branch per leaf, then read in their listed order, leaves
+    that follow each other in tree order with the same periodic shift as one run: each separation
+    is ``x_k + ((shift - c) - p)``, written and kept or overwritten in the same loop (branch-free;
+    a separate vectorised distance loop per leaf, then a compaction, was ~10 % slower in total on
+    leaves of <= 16 particles). The candidates and their order depend only on the particle, its
+    ball and the listed leaves, so the sums do not depend on the thread count. Returns the count in
     ``buf_r[:count]``, ``buf_m[:count]`` (their capacity must exceed the number of particles in the
     leaves).
     """
     R2box = R2 * (1.0 + 1e-9)  # a leaf is skipped only when clearly outside (rounding)
+    # squared distances from p to the leaves' boxes, one row of lbox each (a loop LLVM vectorises;
+    # a leaf that needs per-particle images has an infinite box), then the leaves within reach
+    for leaf in range(nl):
+        gx = max(abs(lbox[0, leaf] - px) - lbox[3, leaf], 0.0)
+        gy = max(abs(lbox[1, leaf] - py) - lbox[4, leaf], 0.0)
+        gz = max(abs(lbox[2, leaf] - pz) - lbox[5, leaf], 0.0)
+        lbox[9, leaf] = gx * gx + gy * gy + gz * gz
     ns = 0
     for leaf in range(nl):
-        ex = lbox[leaf, 0] - px
-        ey = lbox[leaf, 1] - py
-        ez = lbox[leaf, 2] - pz
-        if lrange[leaf, 2] != 1:
-            # a leaf across the half-box from the centre: its particles take their own minimum
-            # image, which for some of them is not the image of the leaf's box centre, so the box
-            # is tested in the image nearest the particle (periodic distance from p to the box)
-            ex = minimum_image(ex, box[0], periodic)
-            ey = minimum_image(ey, box[1], periodic)
-            ez = minimum_image(ez, box[2], periodic)
-        gx = max(abs(ex) - lbox[leaf, 3], 0.0)
-        gy = max(abs(ey) - lbox[leaf, 4], 0.0)
-        gz = max(abs(ez) - lbox[leaf, 5], 0.0)
         sel[ns] = leaf  # branch-free selection: always write, advance when the box is within reach
-        ns += gx * gx + gy * gy + gz * gz < R2box
+        ns += lbox[9, leaf] < R2box
     n = 0
-    for s in range(ns):
+    s = 0
+    while s < ns:
         leaf = sel[s]
+        s += 1
         k0 = lrange[leaf, 0]
         k1 = lrange[leaf, 1]
         if lrange[leaf, 2] == 1:
             # one offset per axis, (shift - centre) - particle offset, added to each position
-            ox = (lbox[leaf, 6] - cx) - px
-            oy = (lbox[leaf, 7] - cy) - py
-            oz = (lbox[leaf, 8] - cz) - pz
-            # the leaf's squared separations first, into the slots from n on (a loop without a
-            # carried index, which LLVM vectorises), then compacted in place (never ahead of them)
-            for j in range(k1 - k0):
-                k = k0 + j
+            ox = (lbox[6, leaf] - cx) - px
+            oy = (lbox[7, leaf] - cy) - py
+            oz = (lbox[8, leaf] - cz) - pz
+            while s < ns:  # the next leaves while they follow in tree order with the same shift: one run
+                nxt = sel[s]
+                if (lrange[nxt, 0] != k1 or lrange[nxt, 2] != 1 or lbox[6, nxt] != lbox[6, leaf]
+                        or lbox[7, nxt] != lbox[7, leaf] or lbox[8, nxt] != lbox[8, leaf]):
+                    break
+                k1 = lrange[nxt, 1]
+                s += 1
+            for k in range(k0, k1):  # branch-free compaction: always write, advance when inside
                 dx = tpos[k, 0] + ox
                 dy = tpos[k, 1] + oy
                 dz = tpos[k, 2] + oz
-                buf_r[n + j] = dx * dx + dy * dy + dz * dz
-            n0 = n
-            for j in range(k1 - k0):  # branch-free compaction: always write, advance when inside
-                r2 = buf_r[n0 + j]
+                r2 = dx * dx + dy * dy + dz * dz
                 buf_r[n] = r2
-                buf_m[n] = tmass[k0 + j]
+                buf_m[n] = tmass[k]
                 n += r2 < R2
         else:
             for k in range(k0, k1):
@@ -530,7 +530,7 @@ def _solve_group(g, targets, group_start, group_guess, tpos, tmass, start, end, 
         nl, total, lbox, lrange = gather_leaves_growing(cx, cy, cz, wx, wy, wz, Rg, start, end, left, lo, hi,
                                                         periodic, box, lbox, lrange)
         if sel.shape[0] < nl:
-            sel = np.empty(lbox.shape[0], np.int64)
+            sel = np.empty(lbox.shape[1], np.int64)
         if buf_r.shape[0] < total:
             buf_r = np.empty(2 * total)
             buf_m = np.empty(2 * total)

@@ -29,6 +29,13 @@ __all__ = ["build_tree", "build_tree_sorted", "gather_leaves", "gather_leaves_gr
 
 STACK_SIZE = 512
 """Depth budget of a tree walk; the build refuses to go deeper (a leaf is made instead)."""
+LEAF_ROWS = 10
+"""Rows of a leaf list's ``lbox`` (one column per leaf): centre (3), half-widths (3), shift (3), scratch (1).
+
+One row per quantity, so that the per-particle box test over a group's ~100 leaves reads
+contiguous rows (a loop LLVM vectorises) instead of a 9-wide record per leaf."""
+WHOLE_LEAF = 1e300
+"""Half-width given to a leaf whose particles take their own minimum image: any ball reads it."""
 
 
 TOP_COUNT = 8192
@@ -380,9 +387,11 @@ def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, peri
     box : float64 (3,)
         Box side lengths (ignored when not periodic); node distances use the minimum image
         (:func:`snapcheck.geometry.minimum_image`).
-    lbox : float64 (cap, 9)
-        Output per leaf: its box centre relative to ``(cx, cy, cz)`` in the minimum image (3),
-        its half-widths (3) and the periodic shift added to ``tpos - c`` of its particles (3).
+    lbox : float64 (LEAF_ROWS, cap)
+        Output, one column per leaf: its box centre relative to ``(cx, cy, cz)`` in the minimum
+        image (rows 0-2), its half-widths (rows 3-5; :data:`WHOLE_LEAF` for a leaf that is not
+        exact, below, so that every ball reads it) and the periodic shift added to ``tpos - c``
+        of its particles (rows 6-8); row 9 is scratch for the reader.
     lrange : int64 (cap, 3)
         Output per leaf: first and end tree slot, and 1 when the shift is exact for every
         particle of the leaf (the leaf lies within half a box of the centre), else 0 (the
@@ -398,7 +407,7 @@ def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, peri
     stack, sp = _root_stack()
     count = 0
     total = 0
-    cap = lbox.shape[0]
+    cap = lbox.shape[1]
     while True:
         node, sp = _next_leaf(stack, sp, cx, cy, cz, wx, wy, wz, R2, left, lo, hi, periodic, box)
         if node < 0:
@@ -416,9 +425,12 @@ def gather_leaves(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, hi, peri
                 shift = -box[d] if raw > 0.0 else box[d]
             if periodic and abs(dc) + half > 0.5 * box[d]:
                 exact = 0
-            lbox[count, d] = dc
-            lbox[count, 3 + d] = half
-            lbox[count, 6 + d] = shift
+            lbox[d, count] = dc
+            lbox[3 + d, count] = half
+            lbox[6 + d, count] = shift
+        if exact == 0:
+            for d in range(3):
+                lbox[3 + d, count] = WHOLE_LEAF
         lrange[count, 0] = start[node]
         lrange[count, 1] = end[node]
         lrange[count, 2] = exact
@@ -437,8 +449,8 @@ def gather_leaves_growing(cx, cy, cz, wx, wy, wz, radius, start, end, left, lo, 
                                      lbox, lrange)
         if count >= 0:
             return count, total, lbox, lrange
-        cap = 4 * lbox.shape[0]
-        lbox = np.empty((cap, 9))
+        cap = 4 * lbox.shape[1]
+        lbox = np.empty((LEAF_ROWS, cap))
         lrange = np.empty((cap, 3), np.int64)
 
 

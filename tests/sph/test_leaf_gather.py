@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from snapcheck.sph import _solve
-from snapcheck.sph._tree import build_tree, gather_leaves_growing, group_nodes
+from snapcheck.sph._tree import LEAF_ROWS, build_tree, gather_leaves_growing, group_nodes
 
 BOX = 100.0  # pc
 
@@ -33,7 +33,7 @@ def test_ball_from_the_group_leaves_is_the_brute_force_ball(n, clumped):
     perm, tpos, start, end, left, lo, hi = _tree(pos)
     tmass = np.ones(n)
     box = np.full(3, BOX)
-    lbox = np.empty((4, 9))
+    lbox = np.empty((LEAF_ROWS, 4))
     lrange = np.empty((4, 3), np.int64)
     inexact = 0
     for _ in range(60):

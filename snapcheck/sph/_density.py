@@ -71,7 +71,7 @@ __all__ = ["DensityResult", "DensityConvergenceWarning", "density", "kernel_dens
 
 _GROUP_CHUNK = 16  # groups per work item on the threads (clumps balance; a constant: same result for any thread count)
 _LEAFSIZE = 16
-_GROUP_MAX = 32  # particles per solve group (a tree node): one leaf walk serves them all
+_GROUP_MAX = 64  # particles per solve group (a tree node): one leaf walk serves them all (32: 2-4 % slower)
 
 
 @dataclass(frozen=True)

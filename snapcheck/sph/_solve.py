@@ -16,7 +16,7 @@ g is proportional to H^3) that re-uses the cached distances. Only when g(R) < T 
 gathered again, with a radius grown from the shortfall. The density is then the kernel sum at
 the final H: rho_i = norm / H^3 sum_j m_j f(r_ij / H), the particle itself included.
 
-Particles are processed in groups, the largest tree nodes of at most 32 particles (in the spirit
+Particles are processed in groups, the largest tree nodes of at most 64 particles (in the spirit
 of SWIFT's cells): one tree walk per group lists the leaves around the group's box, and each
 particle tests those leaves' boxes against its own ball and reads only the particles of the leaves
 it overlaps (contiguous in tree order, no copy). The first particle of a group starts from the

@@ -65,6 +65,17 @@ LOCAL_WORKER_MEMORY = {"distributed.worker.memory.target": False, "distributed.w
 """Dask memory settings of the LocalCluster workers :func:`make_client` starts: the nanny restarts
 a worker above 95 % of its limit, nothing else (see the comment there)."""
 
+LOCAL_WORKER_PROFILE = {"distributed.worker.profile.enabled": False}
+"""Dask settings of the LocalCluster workers :func:`make_client` starts: no statistical profiler.
+
+A worker's profiler samples its task thread every 10 ms and keeps one call tree per second for
+the last ``distributed.admin.low-level-log-length`` (1000) seconds, overall and per task prefix:
+with the chunk tasks' call stacks (h5py reads, the density solve) about 0.7 MB a 1e6-particle
+chunk on the 3e7 benchmark, about 240 Python dicts a chunk task, until 1000 s of trees are held
+(docs/scale.md, "Seventh pass (Dask)"). For a cluster of your own, set
+``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` in the workers' environment.
+"""
+
 SPECS_IN_FLIGHT = 2
 """Chunk tasks with their specs submitted per worker at a time (:meth:`DaskEngine._map_specs`): one
 running and one waiting on each worker."""
@@ -201,6 +212,19 @@ def _apply(fn, chunk):
         release_freed_memory()  # the next chunk starts from what the worker holds, not from this one's heap
 
 
+def _apply_payload(common, payload):
+    """:func:`~snapcheck.scale.specs.run_payload` as a Dask task: the heap it freed given back when it ends.
+
+    Without it a worker kept each chunk's freed temporaries in glibc's heap (165 MB after the first
+    1e6-particle chunk of the 3e7 benchmark, growing about 1 MB a chunk after it; docs/scale.md,
+    "Seventh pass (Dask)").
+    """
+    try:
+        return run_payload(common, payload)
+    finally:
+        release_freed_memory()
+
+
 class DaskEngine:
     """One Dask task per chunk on a :class:`distributed.Client`.
 
@@ -333,7 +357,7 @@ class DaskEngine:
 
         def submit(i: int) -> None:
             key = f"snapcheck-chunk-{token}-{tries[i]}-{i}"  # ends with the item (as the other map's keys)
-            fut = client.submit(run_payload, common, task.payload(items[i], wider[i]), key=key, pure=False,
+            fut = client.submit(_apply_payload, common, task.payload(items[i], wider[i]), key=key, pure=False,
                                 retries=retries)
             index[fut.key] = i
             ac.add(fut)
@@ -585,7 +609,8 @@ def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet:
             # would otherwise get the configuration of that moment, Dask's defaults.
             # a signal while the worker processes start is held until they are up: closing a cluster
             # whose worker is still being spawned makes that child print an EOFError traceback
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": env, **LOCAL_WORKER_MEMORY}), deferred():
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": env, **LOCAL_WORKER_MEMORY,
+                                  **LOCAL_WORKER_PROFILE}), deferred():
                 config = copy.deepcopy(dask.config.config)
                 cluster = LocalCluster(n_workers=value, threads_per_worker=threads_per_worker, processes=True,
                                        memory_limit=memory_limit, dashboard_address=":0",

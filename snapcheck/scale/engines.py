@@ -240,6 +240,26 @@ class DaskEngine:
 
     def __init__(self, client, own: bool = False):
         self.client, self.own = client, bool(own)
+        self.placement = None  # chunk index -> worker address preferred for its tasks (pinned)
+
+    def pinned(self, placement: dict) -> DaskEngine:
+        """A copy of this engine whose chunk tasks over a plan prefer a worker each: ``placement`` chunk index -> worker address.
+
+        Each task of chunk ``i`` is submitted to ``placement[i]`` (``allow_other_workers``: if that
+        worker is gone, any other runs it), so that what a worker keeps of a chunk between passes
+        (:func:`snapcheck.scale.held.worker_held`) serves that chunk's later tasks. Closing it
+        closes nothing.
+        """
+        out = copy.copy(self)
+        out.own, out.placement = False, dict(placement)
+        return out
+
+    def worker_addresses(self) -> list:
+        """The workers' addresses, sorted (empty if the scheduler does not answer)."""
+        try:
+            return sorted(self.client.scheduler_info().get("workers", {}))
+        except Exception:  # noqa: BLE001 - a placement hint only
+            return []
 
     @classmethod
     def start(cls, spec: str, *, memory_limit="2GB", quiet: bool = False) -> DaskEngine:
@@ -355,16 +375,35 @@ class DaskEngine:
         index: dict = {}
         ac = as_completed()
 
+        placement = self.placement or {}
+        where = [placement.get((it[0] if isinstance(it, tuple) else it).index) for it in items]
+        queues: dict = {}  # worker (None: any) -> its items still to submit, the next last
+        for i in todo:
+            queues.setdefault(where[i], []).append(i)
+
         def submit(i: int) -> None:
             key = f"snapcheck-chunk-{token}-{tries[i]}-{i}"  # ends with the item (as the other map's keys)
+            pin = {} if where[i] is None else {"workers": [where[i]], "allow_other_workers": True}
             fut = client.submit(_apply_payload, common, task.payload(items[i], wider[i]), key=key, pure=False,
-                                retries=retries)
+                                retries=retries, **pin)
             index[fut.key] = i
             ac.add(fut)
 
+        def next_item(w):
+            """The next item to submit after one of worker ``w`` finished: ``w``'s own, else the longest queue's."""
+            q = queues.get(w)
+            if not q:
+                q = max(queues.values(), key=len, default=[])
+            return q.pop() if q else None
+
         window = SPECS_IN_FLIGHT * max(1, self.n_workers)
-        for _ in range(min(window, len(todo))):
-            submit(todo.pop())
+        if placement:  # each worker's own window, so that no worker idles while another's queue is long
+            for w in list(queues):
+                for _ in range(min(SPECS_IN_FLIGHT, len(queues[w]))):
+                    submit(queues[w].pop())
+        else:
+            for _ in range(min(window, len(todo))):
+                submit(next_item(None))
         failed: list = []
         thread = None
         if while_waiting is not None:
@@ -391,8 +430,9 @@ class DaskEngine:
                         continue
                     fut.release()
                     bar.update()
-                    if todo:
-                        submit(todo.pop())
+                    nxt = next_item(where[i])
+                    if nxt is not None:
+                        submit(nxt)
         except BaseException:
             client.cancel(list(ac.futures))
             raise

@@ -18,6 +18,14 @@ held and the passes read chunk by chunk.
 With the stars held, the FoF pass also keeps each chunk's owned IDs and local labels (16 bytes a
 star) for the members passes, which then do not run the chunks' FoF again (the same labels).
 
+**On Dask workers** (:class:`WorkerHeld`, where the passes run as tasks: at least
+:data:`~snapcheck.scale.stars.DRIVER_ROWS` stars): each chunk's star passes run on one worker
+(:meth:`~snapcheck.scale.engines.DaskEngine.pinned`), which reads that chunk's held columns over its
+own cells and its FoF ghost layer (:func:`chunk_rows`) on the chunk's first pass and keeps them for
+its later passes (:func:`worker_held`), when every worker's share fits :data:`WORKER_HELD_FRACTION` of
+the chunk budget (the star passes run after the gas chunks, each on one chunk's stars). A worker
+that dies loses what it held; its chunks' tasks run elsewhere and read the files, the same arrays.
+
 Memory: the held columns live only during the star stage and the star map, after the gas chunks,
 and the clump stage's batches (:func:`snapcheck.scale.batches.batch_rows`, up to the whole chunk
 budget) are cut smaller by what is held and by those labels (:func:`batch_budget`), so the stage
@@ -51,14 +59,19 @@ stays within the budget the gas chunks had. :func:`release` drops the columns on
 from __future__ import annotations
 
 import dataclasses
+import uuid
+from functools import partial
 
 import numpy as np
 
 from ..stages.clumps import has_birth_times
 from .cells import ghost_cells
+from .memory import release_freed_memory
+from .specs import PlanTask, bound_plan, swap_plan
 
-__all__ = ["HELD_FRACTION", "HELD_COLUMNS", "LABEL_BYTES", "batch_budget", "held_bytes", "held_columns", "held_rows",
-           "hold_stars", "release", "stars_are_held"]
+__all__ = ["HELD_FRACTION", "HELD_COLUMNS", "LABEL_BYTES", "WORKER_HELD_FRACTION", "WorkerHeld", "batch_budget",
+           "chunk_rows", "drop_worker_held", "held_bytes", "held_columns", "held_rows", "hold_stars", "release",
+           "stars_are_held", "worker_held", "worker_held_bytes"]
 
 HELD_FRACTION = 0.1
 """The share of the plan's chunk budget the held star columns may take (40 bytes a star without birth
@@ -146,3 +159,124 @@ def release(plan) -> None:
     """Drop the star columns ``plan``'s snapshot holds (:func:`hold_stars`); nothing for another plan."""
     if plan is not None and "stars" in plan.table.types:
         plan.snapshot.stars.release_held()
+
+
+# ----------------------------------------------------------------------------------------------
+# on Dask workers: each chunk's stars held by the worker its star passes run on
+WORKER_HELD_FRACTION = 0.5
+"""The share of the chunk budget a Dask worker may hold of its chunks' star columns (:class:`WorkerHeld`):
+the star passes run after the gas chunks, one chunk's stars at a time (40-48 bytes a star held; at
+1e8 gas, 1e7 stars on 2 workers of 1 GB: 200 MB each of a 446 MB budget)."""
+
+_WORKER: dict = {"token": None, "sets": {}, "bytes": 0}  # this process's held chunks: (token, index) -> ParticleSet
+
+
+def chunk_rows(plan, chunk):
+    """The star rows a chunk's passes read (:class:`~snapcheck.io.rows.Rows`): its own cells and the cells of its FoF ghost layer."""
+    tc = plan.table.types["stars"]
+    cells = np.asarray(chunk.cells, np.int64)
+    if plan.linking_length and plan.fof_type == "stars":
+        cells = np.union1d(cells, ghost_cells(plan.table, cells, "stars", float(plan.linking_length), plan.box))
+    return tc.rows(cells[tc.counts[cells] > 0])
+
+
+def worker_held(plan, chunk, token: str, budget: int):
+    """``plan`` whose snapshot's stars hold the chunk's :func:`chunk_rows` (read on this process's first call), or ``plan``.
+
+    Kept in this process under (``token``, chunk index) for the chunk's later passes, while this
+    process holds at most ``budget`` bytes of them (beyond that the chunk reads the files, as
+    without holding); a new ``token`` drops the earlier one's.
+    """
+    if "stars" not in plan.table.types or not len(plan.snapshot.stars):
+        return plan
+    if _WORKER["token"] != token:
+        drop_worker_held()
+        _WORKER["token"] = token
+    key = (token, int(chunk.index))
+    got = _WORKER["sets"].get(key)
+    if got is None:
+        stars = plan.snapshot.stars
+        rows = chunk_rows(plan, chunk)
+        if not len(rows) or _WORKER["bytes"] + len(rows) * stars.row_bytes(held_columns(stars)) > budget:
+            return plan
+        held = stars.holding(held_columns(stars), rows)
+        got = _WORKER["sets"][key] = plan.snapshot.view(particle_sets={"stars": held})
+        _WORKER["bytes"] += held.held_bytes
+    return dataclasses.replace(plan, snapshot=got)
+
+
+def worker_held_bytes() -> int:
+    """Bytes of star columns this process holds for chunks (:func:`worker_held`)."""
+    return int(_WORKER["bytes"])
+
+
+def drop_worker_held(token: str | None = None) -> int:
+    """Drop the chunks' star columns this process holds (of ``token`` only, if given); the bytes dropped."""
+    if token is not None and _WORKER["token"] != token:
+        return 0
+    n = int(_WORKER["bytes"])
+    for snap in _WORKER["sets"].values():
+        snap.stars.release_held()
+    _WORKER.update(token=None, sets={}, bytes=0)
+    release_freed_memory()
+    return n
+
+
+def _held_call(token: str, budget: int, fn, item):
+    """``fn(item)`` on its plan with the chunk's stars held in this process (:func:`worker_held`)."""
+    plan = bound_plan(fn)
+    chunk = item[0] if isinstance(item, tuple) else item
+    held = worker_held(plan, chunk, token, budget)
+    return fn(item) if held is plan else swap_plan(fn, plan, held)(item)
+
+
+class WorkerHeld:
+    """A Dask engine for a plan's star passes: each chunk's passes on one worker, which holds its stars between them.
+
+    ``engine``: a :class:`~snapcheck.scale.engines.DaskEngine`; ``plan``: the plan of the passes.
+    :meth:`fits` says whether the heaviest worker's share of the chunks' star columns
+    (:func:`chunk_rows`, chunks placed largest first on the least loaded worker) fits
+    :data:`WORKER_HELD_FRACTION` of the chunk budget. :meth:`map` runs a chunk function as
+    :meth:`DaskEngine.map` does, each task pinned to its chunk's worker and run on the held
+    columns; other attributes are the engine's. :meth:`release` drops the columns on every worker.
+    """
+
+    def __init__(self, engine, plan):
+        self.engine, self.plan, self.token = engine, plan, uuid.uuid4().hex
+        self.budget = int(WORKER_HELD_FRACTION * plan.chunk_budget)
+        stars = plan.snapshot.stars
+        row = stars.row_bytes(held_columns(stars)) if held_columns(stars) else 0
+        need = {c.index: len(chunk_rows(plan, c)) * row for c in plan.chunks}
+        workers = engine.worker_addresses()
+        load = {w: 0 for w in workers}
+        self.placement = {}
+        for index in sorted(need, key=lambda i: (-need[i], i)):
+            if not workers:
+                break
+            w = min(workers, key=lambda a: (load[a], a))
+            self.placement[index] = w
+            load[w] += need[index]
+        self.largest = max(load.values(), default=0)
+        self.pinned = engine.pinned(self.placement)
+
+    @property
+    def gas_engine(self):
+        """The engine itself, for passes over the gas (no star held for them)."""
+        return self.engine
+
+    def fits(self) -> bool:
+        """Whether the heaviest worker's held share fits the budget (and there are workers and star columns)."""
+        return bool(self.placement) and 0 < self.largest <= self.budget
+
+    def __getattr__(self, name):
+        return getattr(self.engine, name)
+
+    def map(self, fn, items, **kw) -> list:
+        """``engine.map`` with chunk functions over the plan run on each chunk's held stars, on its worker."""
+        if isinstance(fn, PlanTask) and fn.plan is self.plan:
+            return self.pinned.map(PlanTask(partial(_held_call, self.token, self.budget, fn.fn)), items, **kw)
+        return self.engine.map(fn, items, **kw)
+
+    def release(self) -> dict:
+        """Drop the held columns in every process of the engine (``{"driver": bytes, "workers": [bytes...]}``)."""
+        return self.engine.everywhere(drop_worker_held, self.token)

@@ -61,7 +61,7 @@ from .engines import CHUNKS_PER_WORKER, SERIAL, Session
 from .fof import boundary_cells, fof_chunk, merge_fof
 from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
-from .held import batch_budget, hold_stars, release, stars_are_held
+from .held import WorkerHeld, batch_budget, hold_stars, release, stars_are_held, worker_held_bytes
 from .measure import _chunk_of, _measure_and_release, measurer, sample_chunks, sample_solve
 from .memory import stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
@@ -498,6 +498,7 @@ class StarStage:
         self.n_min = int(mm) if mm is not None else default_min_members(info.particle_mass_Msun)
         self.how, self.stars, self.done, self.overlapped_s = None, None, None, 0.0
         self.held = None  # the plan whose stars the chunked passes read from memory (snapcheck.scale.held)
+        self.worker_held = None  # or the Dask engine whose workers hold their chunks' stars (WorkerHeld)
 
     @property
     def centre_pc(self):
@@ -545,18 +546,39 @@ class StarStage:
 
     def star_pass_plan(self, plan) -> tuple:
         """(plan, engine) of the star passes after the stage (the stars per halo): the held plan and this process, if any."""
-        return (plan, self.engine) if self.held is None else (self.held, SERIAL)
+        if self.held is not None:
+            return self.held, SERIAL
+        return plan, (self.engine if self.worker_held is None else self.worker_held)
 
     def _hold(self, plan, stars):
-        """The plan with the star columns held (:func:`snapcheck.scale.held.hold_stars`) where its passes run here, else ``plan``."""
-        if stars is None or "stars" not in plan.table.types or engine_for(plan, "stars", self.engine).distributed:
+        """The plan with the star columns held (:func:`snapcheck.scale.held.hold_stars`) where its passes run here, else ``plan``.
+
+        Where they run as Dask tasks, each chunk's passes run on one worker, which holds the chunk's
+        star columns between them (:class:`snapcheck.scale.held.WorkerHeld`), when they fit.
+        """
+        if stars is None or "stars" not in plan.table.types:
+            return plan
+        if engine_for(plan, "stars", self.engine).distributed:
+            wh = WorkerHeld(self.engine, plan)
+            self.worker_held = wh if wh.fits() else None
             return plan
         self.held = hold_stars(plan, stars, self.options.region)
         return plan if self.held is None else self.held
 
+    @property
+    def pass_engine(self):
+        """The engine of the chunked star passes (the workers holding their chunks' stars, if they do)."""
+        return self.engine if self.worker_held is None else self.worker_held
+
+    def release(self) -> None:
+        """Drop the star columns held for the passes (here and on the workers)."""
+        release(self.held)
+        if self.worker_held is not None:
+            self.worker_held.release()
+
     def _batched(self, plan, catalogue, stars, region):
         """The clump stage batch by batch of whole clumps (:mod:`snapcheck.scale.batches`), or None without clumps."""
-        _, batches = clump_members(self.snap, plan, self.engine, min_members=self.n_min,
+        _, batches = clump_members(self.snap, plan, self.pass_engine, min_members=self.n_min,
                                    include_initial=not has_birth_times(stars), threads=self.options.workers,
                                    region=region, progress=self.progress, store=self.store,
                                    cap_rows=batch_rows(batch_budget(plan)))  # less what the held stars take
@@ -581,7 +603,7 @@ class StarStage:
         snap, region = self.snap, self.options.region
         stars = stars_or_none(snap)
         plan = self._hold(plan, stars)  # the star columns read once, when few (the same arrays as from the files)
-        side = chunked_star_side(snap, plan, self.engine, centre_pc=self.centre_pc, region=region)
+        side = chunked_star_side(snap, plan, self.pass_engine, centre_pc=self.centre_pc, region=region)
         catalogue = partial(find_star_clumps, snap, linking_length_pc=self.options.linking_length_pc,
                             min_members=self.n_min, centre_pc=side["centre_pc"], gas_context=self.info.resolution,
                             workers=self.options.workers, star_counts=(side["n_stars"], side["n_formed"], side["note"]))
@@ -595,10 +617,10 @@ class StarStage:
             try:
                 if not side["n_stars"] or side["selection"] is None:
                     return empty_star_map(), ()
-                return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, self.engine,
+                return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, self.pass_engine,
                                         velocities=velocities)
             finally:
-                release(self.held)
+                self.release()
 
         return clumps, star_map
 
@@ -659,6 +681,8 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     engine_entry["star_stage"] = star_stage.how
     engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
     engine_entry["star_columns_held_bytes"] = 0 if star_stage.held is None else star_stage.held.snapshot.stars.held_bytes
+    if star_stage.worker_held is not None:  # each worker's chunks' star columns, held for their passes
+        engine_entry["star_columns_held_worker_bytes"] = engine.everywhere(worker_held_bytes)["workers"]
     star_plan, star_engine = star_stage.star_pass_plan(plan)
     halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, star_plan,
                                                                      options, star_engine)

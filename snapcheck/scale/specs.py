@@ -45,7 +45,7 @@ from .memory import array_bytes
 from .plan_types import Chunk, ChunkPlan
 
 __all__ = ["SPEC_REACH", "ChunkSpec", "LocalChunk", "PlanTask", "SpecTooNarrow", "chunk_spec", "compact_ints",
-           "map_specs", "run_payload", "spec_bytes", "subset_table", "plan_header"]
+           "map_specs", "run_payload", "spec_bytes", "subset_table", "plan_header", "bound_plan", "swap_plan"]
 
 SPEC_REACH = 2.0
 """A chunk's spec holds every cell within this many times its planned density layers (``ghost_margin``
@@ -269,6 +269,20 @@ def _swap(obj, old, new):
     if isinstance(obj, list):
         return [_swap(a, old, new) for a in obj]
     return obj
+
+
+def bound_plan(fn) -> ChunkPlan:
+    """The one plan bound inside ``fn`` (partials, tuples, lists, a :class:`PlanTask`)."""
+    found: list = []
+    _find_plan(fn, found)
+    if len(found) != 1:
+        raise ValueError(f"a chunk function over a plan binds one plan, not {len(found)}")
+    return found[0]
+
+
+def swap_plan(fn, old: ChunkPlan, new: ChunkPlan):
+    """``fn`` with the plan ``old`` bound inside it replaced by ``new``."""
+    return _swap(fn, old, new)
 
 
 class PlanTask:

@@ -310,7 +310,7 @@ def chunked_star_side(snap, plan, engine=SERIAL, *, centre_pc=None, region=None)
     stars = stars_or_none(snap)
     out = {"n_stars": 0, "n_formed": 0, "note": None, "passes": 0, "selection": None}
     sel = None
-    gas_engine, engine = engine, engine_for(plan, "stars", engine)
+    gas_engine, engine = getattr(engine, "gas_engine", engine), engine_for(plan, "stars", engine)
     if stars is not None and "stars" in plan.table.types:
         stored = set(stars.field_names) - set(stars.derived)
         key = None

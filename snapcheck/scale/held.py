@@ -69,7 +69,7 @@ from .cells import ghost_cells
 from .memory import release_freed_memory
 from .specs import PlanTask, bound_plan, swap_plan
 
-__all__ = ["HELD_FRACTION", "HELD_COLUMNS", "LABEL_BYTES", "WORKER_HELD_FRACTION", "WorkerHeld", "batch_budget",
+__all__ = ["HELD_FRACTION", "HELD_COLUMNS", "INDEX_BYTES", "LABEL_BYTES", "WORKER_HELD_FRACTION", "WorkerHeld", "batch_budget",
            "chunk_rows", "drop_worker_held", "held_bytes", "held_columns", "held_rows", "hold_stars", "release",
            "stars_are_held", "worker_held", "worker_held_bytes"]
 
@@ -163,10 +163,15 @@ def release(plan) -> None:
 
 # ----------------------------------------------------------------------------------------------
 # on Dask workers: each chunk's stars held by the worker its star passes run on
-WORKER_HELD_FRACTION = 0.5
+WORKER_HELD_FRACTION = 0.8
 """The share of the chunk budget a Dask worker may hold of its chunks' star columns (:class:`WorkerHeld`):
-the star passes run after the gas chunks, one chunk's stars at a time (40-48 bytes a star held; at
-1e8 gas, 1e7 stars on 2 workers of 1 GB: 200 MB each of a 446 MB budget)."""
+the star passes run after the gas chunks, one chunk's stars at a time, and peaked at most 40 MB above
+their start at 1e8 gas (1e7 stars on 2 workers of 1 GB: 5.5e6 held rows, 310 MB each of a 446 MB
+budget with the index, :data:`INDEX_BYTES`; docs/scale.md, "Seventh pass (Dask)")."""
+
+INDEX_BYTES = 16
+"""Bytes a held row costs beside its columns: :class:`~snapcheck.io.rows.HeldReader`'s sorted row key and
+its place in the held arrays (two int64)."""
 
 _WORKER: dict = {"token": None, "sets": {}, "bytes": 0}  # this process's held chunks: (token, index) -> ParticleSet
 
@@ -197,16 +202,16 @@ def worker_held(plan, chunk, token: str, budget: int):
     if got is None:
         stars = plan.snapshot.stars
         rows = chunk_rows(plan, chunk)
-        if not len(rows) or _WORKER["bytes"] + len(rows) * stars.row_bytes(held_columns(stars)) > budget:
+        if not len(rows) or _WORKER["bytes"] + len(rows) * (stars.row_bytes(held_columns(stars)) + INDEX_BYTES) > budget:
             return plan
         held = stars.holding(held_columns(stars), rows)
         got = _WORKER["sets"][key] = plan.snapshot.view(particle_sets={"stars": held})
-        _WORKER["bytes"] += held.held_bytes
+        _WORKER["bytes"] += held.held_bytes + INDEX_BYTES * len(rows)
     return dataclasses.replace(plan, snapshot=got)
 
 
 def worker_held_bytes() -> int:
-    """Bytes of star columns this process holds for chunks (:func:`worker_held`)."""
+    """Bytes of star columns this process holds for chunks (:func:`worker_held`), with their rows' index (:data:`INDEX_BYTES`)."""
     return int(_WORKER["bytes"])
 
 
@@ -245,7 +250,7 @@ class WorkerHeld:
         self.engine, self.plan, self.token = engine, plan, uuid.uuid4().hex
         self.budget = int(WORKER_HELD_FRACTION * plan.chunk_budget)
         stars = plan.snapshot.stars
-        row = stars.row_bytes(held_columns(stars)) if held_columns(stars) else 0
+        row = stars.row_bytes(held_columns(stars)) + INDEX_BYTES if held_columns(stars) else 0
         need = {c.index: len(chunk_rows(plan, c)) * row for c in plan.chunks}
         workers = engine.worker_addresses()
         load = {w: 0 for w in workers}

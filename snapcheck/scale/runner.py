@@ -59,18 +59,19 @@ from .checkpoint import (
 from .density import solve_chunk
 from .engines import CHUNKS_PER_WORKER, SERIAL, Session
 from .fof import boundary_cells, fof_chunk, merge_fof
-from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
+from .gathered import GATHER_BYTES_PER_STAR, can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
 from .held import WorkerHeld, batch_budget, hold_stars, release, stars_are_held, worker_held_bytes
 from .measure import _chunk_of, _measure_and_release, measurer, sample_chunks, sample_solve
-from .memory import stage_peak
+from .memory import resident_bytes, stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
 from .plan import plan_chunks, plan_record, region_chunks
 from .specs import LocalChunk, PlanTask, chunk_spec, plan_header
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
 __all__ = ["run_chunked", "plan_audit", "audit_measurer", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
-           "StarStage", "warm_driver", "open_store", "chunked_halo_stars", "where_gas"]
+           "StarStage", "warm_driver", "open_store", "chunked_halo_stars", "where_gas", "driver_batch_rows",
+           "DRIVER_BATCH_FLOOR"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -578,10 +579,12 @@ class StarStage:
 
     def _batched(self, plan, catalogue, stars, region):
         """The clump stage batch by batch of whole clumps (:mod:`snapcheck.scale.batches`), or None without clumps."""
+        cap = batch_rows(batch_budget(plan))  # less what the held stars take
+        if self.engine.distributed:  # the catalogue runs on the driver: within the room its workers' limit leaves it
+            cap = min(cap, driver_batch_rows(plan, self.engine))
         _, batches = clump_members(self.snap, plan, self.pass_engine, min_members=self.n_min,
                                    include_initial=not has_birth_times(stars), threads=self.options.workers,
-                                   region=region, progress=self.progress, store=self.store,
-                                   cap_rows=batch_rows(batch_budget(plan)))  # less what the held stars take
+                                   region=region, progress=self.progress, store=self.store, cap_rows=cap)
         first, tables, firsts = None, [], []
         for b, (members, rows) in enumerate(batches):
             result = catalogue(members=members)
@@ -623,6 +626,25 @@ class StarStage:
                 self.release()
 
         return clumps, star_map
+
+
+DRIVER_BATCH_FLOOR = 0.125
+"""A Dask driver's clump batches hold at least this share of the chunk budget's member stars, however
+little room its workers' limit leaves it (:func:`driver_batch_rows`)."""
+
+
+def driver_batch_rows(plan, engine) -> int:
+    """Member stars per clump batch on a Dask driver: within what the workers' limit leaves the driver now.
+
+    The driver gathers and catalogues each batch (:data:`~snapcheck.scale.gathered.GATHER_BYTES_PER_STAR`
+    a member); its room is the engine's share of the limit (``engine.plan_limit``, 85 % of a worker's)
+    less the driver's resident memory, at least :data:`DRIVER_BATCH_FLOOR` of the chunk budget. At 1e8
+    gas the driver held 0.77 GB before the clump stage and peaked at 1.41 GB in it with batches of the
+    whole chunk budget (docs/scale.md, "Seventh pass (Dask)").
+    """
+    room = int(engine.plan_limit(int(plan.memory_limit))) - resident_bytes()
+    room = max(room, int(DRIVER_BATCH_FLOOR * plan.chunk_budget))
+    return max(1, int(room // GATHER_BYTES_PER_STAR))
 
 
 # ----------------------------------------------------------------------------------------------

@@ -22,6 +22,7 @@ import unyt
 from snapcheck_testing.scale import BOX, make_gas, make_stars, particle_columns, stored_h
 
 import snapcheck
+from snapcheck.scale.held import WORKER_HELD_FRACTION
 
 pytest.importorskip("distributed")
 
@@ -87,10 +88,10 @@ def test_workers_hold_their_chunks_stars(held, from_files):
     assert held.engine["star_columns_held_bytes"] == 0  # nothing on the driver
     on_workers = held.engine["star_columns_held_worker_bytes"]
     assert len(on_workers) == 2 and min(on_workers) > 0
-    # positions, masses, IDs and birth times, 48 bytes a star: every star once, and the whole cells of each
-    # chunk's FoF ghost layer once more (8 chunks of 8^3 cells of 1.25 kpc here: 1.38x)
-    assert N_STARS * 48 <= sum(on_workers) <= 1.5 * N_STARS * 48
-    assert max(on_workers) <= 0.5 * held.engine["chunk_budget_bytes"]
+    # positions, masses, IDs and birth times, 48 bytes a star, and 16 of index: every star once, and the whole
+    # cells of each chunk's FoF ghost layer once more (8 chunks of 8^3 cells of 1.25 kpc here: 1.38x)
+    assert N_STARS * 64 <= sum(on_workers) <= 1.5 * N_STARS * 64
+    assert max(on_workers) <= WORKER_HELD_FRACTION * held.engine["chunk_budget_bytes"]
     assert "star_columns_held_worker_bytes" not in from_files.engine
 
 

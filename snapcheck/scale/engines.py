@@ -70,8 +70,8 @@ LOCAL_WORKER_PROFILE = {"distributed.worker.profile.enabled": False}
 
 A worker's profiler samples its task thread every 10 ms and keeps one call tree per second for
 the last ``distributed.admin.low-level-log-length`` (1000) seconds, overall and per task prefix:
-with the chunk tasks' call stacks (h5py reads, the density solve) about 0.7 MB a 1e6-particle
-chunk on the 3e7 benchmark, about 240 Python dicts a chunk task, until 1000 s of trees are held
+with the chunk tasks' call stacks (h5py reads, the density solve) about 0.5 MB and 500 Python dicts
+a 1e6-particle chunk task on the 3e7 benchmark (4-8 s a task), until 1000 s of trees are held
 (docs/scale.md, "Seventh pass (Dask)"). For a cluster of your own, set
 ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` in the workers' environment.
 """

@@ -4,8 +4,8 @@ Issue 29: a worker's resident memory grew after every gas chunk (~4.8 MB a 1e6-p
 1e8 gas, from its first chunk to its last), toward the nanny's kill line at a few hundred chunks
 a worker. Traced on the 3e7 benchmark (docs/scale.md, "Seventh pass (Dask)"): the chunk tasks on
 specs did not give their freed heap back (165 MB after the first chunk, then ~1 MB a chunk), and
-Dask's statistical profiler kept a call tree of the task thread every second (~240 dicts a chunk
-task, up to 1000 s of them). Measured here on a worker, per chunk task, without timing:
+Dask's statistical profiler kept a call tree of the task thread every second (~500 dicts a
+1e6-particle chunk task, up to 1000 s of them). Measured here on a worker, per chunk task, without timing:
 
 * what ``malloc_trim`` can give back when a chunk task has ended (the heap it freed and kept): at
   most 1 MB;

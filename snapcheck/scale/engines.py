@@ -65,6 +65,17 @@ LOCAL_WORKER_MEMORY = {"distributed.worker.memory.target": False, "distributed.w
 """Dask memory settings of the LocalCluster workers :func:`make_client` starts: the nanny restarts
 a worker above 95 % of its limit, nothing else (see the comment there)."""
 
+LOCAL_WORKER_PROFILE = {"distributed.worker.profile.enabled": False}
+"""Dask settings of the LocalCluster workers :func:`make_client` starts: no statistical profiler.
+
+A worker's profiler samples its task thread every 10 ms and keeps one call tree per second for
+the last ``distributed.admin.low-level-log-length`` (1000) seconds, overall and per task prefix:
+with the chunk tasks' call stacks (h5py reads, the density solve) about 0.5 MB and 500 Python dicts
+a 1e6-particle chunk task on the 3e7 benchmark (4-8 s a task), until 1000 s of trees are held
+(docs/scale.md, "Seventh pass (Dask)"). For a cluster of your own, set
+``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False`` in the workers' environment.
+"""
+
 SPECS_IN_FLIGHT = 2
 """Chunk tasks with their specs submitted per worker at a time (:meth:`DaskEngine._map_specs`): one
 running and one waiting on each worker."""
@@ -201,6 +212,19 @@ def _apply(fn, chunk):
         release_freed_memory()  # the next chunk starts from what the worker holds, not from this one's heap
 
 
+def _apply_payload(common, payload):
+    """:func:`~snapcheck.scale.specs.run_payload` as a Dask task: the heap it freed given back when it ends.
+
+    Without it a worker kept each chunk's freed temporaries in glibc's heap (165 MB after the first
+    1e6-particle chunk of the 3e7 benchmark, growing about 1 MB a chunk after it; docs/scale.md,
+    "Seventh pass (Dask)").
+    """
+    try:
+        return run_payload(common, payload)
+    finally:
+        release_freed_memory()
+
+
 class DaskEngine:
     """One Dask task per chunk on a :class:`distributed.Client`.
 
@@ -216,6 +240,26 @@ class DaskEngine:
 
     def __init__(self, client, own: bool = False):
         self.client, self.own = client, bool(own)
+        self.placement = None  # chunk index -> worker address preferred for its tasks (pinned)
+
+    def pinned(self, placement: dict) -> DaskEngine:
+        """A copy of this engine whose chunk tasks over a plan prefer a worker each: ``placement`` chunk index -> worker address.
+
+        Each task of chunk ``i`` is submitted to ``placement[i]`` (``allow_other_workers``: if that
+        worker is gone, any other runs it), so that what a worker keeps of a chunk between passes
+        (:func:`snapcheck.scale.held.worker_held`) serves that chunk's later tasks. Closing it
+        closes nothing.
+        """
+        out = copy.copy(self)
+        out.own, out.placement = False, dict(placement)
+        return out
+
+    def worker_addresses(self) -> list:
+        """The workers' addresses, sorted (empty if the scheduler does not answer)."""
+        try:
+            return sorted(self.client.scheduler_info().get("workers", {}))
+        except Exception:  # noqa: BLE001 - a placement hint only
+            return []
 
     @classmethod
     def start(cls, spec: str, *, memory_limit="2GB", quiet: bool = False) -> DaskEngine:
@@ -331,16 +375,35 @@ class DaskEngine:
         index: dict = {}
         ac = as_completed()
 
+        placement = self.placement or {}
+        where = [placement.get((it[0] if isinstance(it, tuple) else it).index) for it in items]
+        queues: dict = {}  # worker (None: any) -> its items still to submit, the next last
+        for i in todo:
+            queues.setdefault(where[i], []).append(i)
+
         def submit(i: int) -> None:
             key = f"snapcheck-chunk-{token}-{tries[i]}-{i}"  # ends with the item (as the other map's keys)
-            fut = client.submit(run_payload, common, task.payload(items[i], wider[i]), key=key, pure=False,
-                                retries=retries)
+            pin = {} if where[i] is None else {"workers": [where[i]], "allow_other_workers": True}
+            fut = client.submit(_apply_payload, common, task.payload(items[i], wider[i]), key=key, pure=False,
+                                retries=retries, **pin)
             index[fut.key] = i
             ac.add(fut)
 
+        def next_item(w):
+            """The next item to submit after one of worker ``w`` finished: ``w``'s own, else the longest queue's."""
+            q = queues.get(w)
+            if not q:
+                q = max(queues.values(), key=len, default=[])
+            return q.pop() if q else None
+
         window = SPECS_IN_FLIGHT * max(1, self.n_workers)
-        for _ in range(min(window, len(todo))):
-            submit(todo.pop())
+        if placement:  # each worker's own window, so that no worker idles while another's queue is long
+            for w in list(queues):
+                for _ in range(min(SPECS_IN_FLIGHT, len(queues[w]))):
+                    submit(queues[w].pop())
+        else:
+            for _ in range(min(window, len(todo))):
+                submit(next_item(None))
         failed: list = []
         thread = None
         if while_waiting is not None:
@@ -367,8 +430,9 @@ class DaskEngine:
                         continue
                     fut.release()
                     bar.update()
-                    if todo:
-                        submit(todo.pop())
+                    nxt = next_item(where[i])
+                    if nxt is not None:
+                        submit(nxt)
         except BaseException:
             client.cancel(list(ac.futures))
             raise
@@ -585,7 +649,8 @@ def make_client(spec, *, memory_limit="1GB", threads_per_worker: int = 1, quiet:
             # would otherwise get the configuration of that moment, Dask's defaults.
             # a signal while the worker processes start is held until they are up: closing a cluster
             # whose worker is still being spawned makes that child print an EOFError traceback
-            with dask.config.set({"distributed.nanny.pre-spawn-environ": env, **LOCAL_WORKER_MEMORY}), deferred():
+            with dask.config.set({"distributed.nanny.pre-spawn-environ": env, **LOCAL_WORKER_MEMORY,
+                                  **LOCAL_WORKER_PROFILE}), deferred():
                 config = copy.deepcopy(dask.config.config)
                 cluster = LocalCluster(n_workers=value, threads_per_worker=threads_per_worker, processes=True,
                                        memory_limit=memory_limit, dashboard_address=":0",

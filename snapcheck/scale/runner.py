@@ -59,18 +59,19 @@ from .checkpoint import (
 from .density import solve_chunk
 from .engines import CHUNKS_PER_WORKER, SERIAL, Session
 from .fof import boundary_cells, fof_chunk, merge_fof
-from .gathered import can_gather, gather_stars, gathered_star_stage, needs_gas_centre
+from .gathered import GATHER_BYTES_PER_STAR, can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
-from .held import batch_budget, hold_stars, release, stars_are_held
-from .measure import measurer
-from .memory import stage_peak
+from .held import WorkerHeld, batch_budget, hold_stars, release, stars_are_held, worker_held_bytes
+from .measure import _chunk_of, _measure_and_release, measurer, sample_chunks, sample_solve
+from .memory import resident_bytes, stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
 from .plan import plan_chunks, plan_record, region_chunks
-from .specs import PlanTask
+from .specs import LocalChunk, PlanTask, chunk_spec, plan_header
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
-__all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
-           "StarStage", "warm_driver", "open_store", "chunked_halo_stars", "where_gas"]
+__all__ = ["run_chunked", "plan_audit", "audit_measurer", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
+           "StarStage", "warm_driver", "open_store", "chunked_halo_stars", "where_gas", "driver_batch_rows",
+           "DRIVER_BATCH_FLOOR"]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -90,10 +91,44 @@ def plan_audit(snap, options, engine=SERIAL, *, while_measuring=None):
     if engine.distributed:  # every worker gets work
         min_chunks = max(min_chunks, CHUNKS_PER_WORKER * engine.n_workers)
     plan = plan_chunks(snap, engine.plan_limit(limit), min_chunks=min_chunks, linking_length=options.linking_length_pc,
-                       baseline=engine.baseline(options.memory_scope), measure=measurer(engine, while_measuring),
+                       baseline=engine.baseline(options.memory_scope), measure=audit_measurer(engine, while_measuring),
                        specs=engine.distributed)
     plan.memory_limit = int(limit)  # what the user asked for (the plan used the engine's share of it)
     return plan if options.region is None else region_chunks(plan, options.region)
+
+
+def audit_measurer(engine, while_measuring=None):
+    """The plan's bytes-per-particle measurement on ``engine`` (:func:`snapcheck.scale.measure.measurer`).
+
+    On Dask the sample task receives one spec that holds both the sample and its unmeasured
+    warm-up cells (:func:`snapcheck.scale.measure.sample_chunks`): the warm-up of a one-cell
+    sample is the smallest cell of each member file the sample is in, which the sample's own spec
+    need not hold (its task then failed with ``SpecTooNarrow`` on the 3e7 tiled benchmark).
+    """
+    if not engine.distributed:
+        return measurer(engine, while_measuring)
+
+    def measure(plan):
+        small, chunk = sample_chunks(plan)
+        both = _chunk_of(plan, np.union1d(chunk.cells, small.cells))
+        spec = chunk_spec(plan, both)
+        table = spec.table
+        sample = LocalChunk(index=-1, lo=chunk.lo, hi=chunk.hi, cells=table.local(chunk.cells), counts=chunk.counts,
+                            estimate=chunk.estimate, global_cells=np.asarray(chunk.cells, np.int64))
+        spec = dataclasses.replace(spec, chunk=sample)
+        local_small = dataclasses.replace(small, cells=table.local(small.cells))
+        future = engine.submit(_measure_and_release, plan_header(plan), spec, local_small,
+                               partial(sample_solve, workers=1))
+        plan.__dict__.pop("_header", None)  # the plan's chunks are not made yet
+        if while_measuring is not None:
+            try:
+                while_measuring(plan)
+            except BaseException:
+                future.cancel()
+                raise
+        return future.result()
+
+    return measure
 
 
 # ----------------------------------------------------------------------------------------------
@@ -464,6 +499,7 @@ class StarStage:
         self.n_min = int(mm) if mm is not None else default_min_members(info.particle_mass_Msun)
         self.how, self.stars, self.done, self.overlapped_s = None, None, None, 0.0
         self.held = None  # the plan whose stars the chunked passes read from memory (snapcheck.scale.held)
+        self.worker_held = None  # or the Dask engine whose workers hold their chunks' stars (WorkerHeld)
 
     @property
     def centre_pc(self):
@@ -511,21 +547,44 @@ class StarStage:
 
     def star_pass_plan(self, plan) -> tuple:
         """(plan, engine) of the star passes after the stage (the stars per halo): the held plan and this process, if any."""
-        return (plan, self.engine) if self.held is None else (self.held, SERIAL)
+        if self.held is not None:
+            return self.held, SERIAL
+        return plan, (self.engine if self.worker_held is None else self.worker_held)
 
     def _hold(self, plan, stars):
-        """The plan with the star columns held (:func:`snapcheck.scale.held.hold_stars`) where its passes run here, else ``plan``."""
-        if stars is None or "stars" not in plan.table.types or engine_for(plan, "stars", self.engine).distributed:
+        """The plan with the star columns held (:func:`snapcheck.scale.held.hold_stars`) where its passes run here, else ``plan``.
+
+        Where they run as Dask tasks, each chunk's passes run on one worker, which holds the chunk's
+        star columns between them (:class:`snapcheck.scale.held.WorkerHeld`), when they fit.
+        """
+        if stars is None or "stars" not in plan.table.types:
+            return plan
+        if engine_for(plan, "stars", self.engine).distributed:
+            wh = WorkerHeld(self.engine, plan)
+            self.worker_held = wh if wh.fits() else None
             return plan
         self.held = hold_stars(plan, stars, self.options.region)
         return plan if self.held is None else self.held
 
+    @property
+    def pass_engine(self):
+        """The engine of the chunked star passes (the workers holding their chunks' stars, if they do)."""
+        return self.engine if self.worker_held is None else self.worker_held
+
+    def release(self) -> None:
+        """Drop the star columns held for the passes (here and on the workers)."""
+        release(self.held)
+        if self.worker_held is not None:
+            self.worker_held.release()
+
     def _batched(self, plan, catalogue, stars, region):
         """The clump stage batch by batch of whole clumps (:mod:`snapcheck.scale.batches`), or None without clumps."""
-        _, batches = clump_members(self.snap, plan, self.engine, min_members=self.n_min,
+        cap = batch_rows(batch_budget(plan))  # less what the held stars take
+        if self.engine.distributed:  # the catalogue runs on the driver: within the room its workers' limit leaves it
+            cap = min(cap, driver_batch_rows(plan, self.engine))
+        _, batches = clump_members(self.snap, plan, self.pass_engine, min_members=self.n_min,
                                    include_initial=not has_birth_times(stars), threads=self.options.workers,
-                                   region=region, progress=self.progress, store=self.store,
-                                   cap_rows=batch_rows(batch_budget(plan)))  # less what the held stars take
+                                   region=region, progress=self.progress, store=self.store, cap_rows=cap)
         first, tables, firsts = None, [], []
         for b, (members, rows) in enumerate(batches):
             result = catalogue(members=members)
@@ -547,7 +606,7 @@ class StarStage:
         snap, region = self.snap, self.options.region
         stars = stars_or_none(snap)
         plan = self._hold(plan, stars)  # the star columns read once, when few (the same arrays as from the files)
-        side = chunked_star_side(snap, plan, self.engine, centre_pc=self.centre_pc, region=region)
+        side = chunked_star_side(snap, plan, self.pass_engine, centre_pc=self.centre_pc, region=region)
         catalogue = partial(find_star_clumps, snap, linking_length_pc=self.options.linking_length_pc,
                             min_members=self.n_min, centre_pc=side["centre_pc"], gas_context=self.info.resolution,
                             workers=self.options.workers, star_counts=(side["n_stars"], side["n_formed"], side["note"]))
@@ -561,12 +620,31 @@ class StarStage:
             try:
                 if not side["n_stars"] or side["selection"] is None:
                     return empty_star_map(), ()
-                return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, self.engine,
+                return chunked_star_map(plan, side["selection"], result.centre_pc, result.table, self.pass_engine,
                                         velocities=velocities)
             finally:
-                release(self.held)
+                self.release()
 
         return clumps, star_map
+
+
+DRIVER_BATCH_FLOOR = 0.125
+"""A Dask driver's clump batches hold at least this share of the chunk budget's member stars, however
+little room its workers' limit leaves it (:func:`driver_batch_rows`)."""
+
+
+def driver_batch_rows(plan, engine) -> int:
+    """Member stars per clump batch on a Dask driver: within what the workers' limit leaves the driver now.
+
+    The driver gathers and catalogues each batch (:data:`~snapcheck.scale.gathered.GATHER_BYTES_PER_STAR`
+    a member); its room is the engine's share of the limit (``engine.plan_limit``, 85 % of a worker's)
+    less the driver's resident memory, at least :data:`DRIVER_BATCH_FLOOR` of the chunk budget. At 1e8
+    gas the driver held 0.77 GB before the clump stage and peaked at 1.41 GB in it with batches of the
+    whole chunk budget (docs/scale.md, "Seventh pass (Dask)").
+    """
+    room = int(engine.plan_limit(int(plan.memory_limit))) - resident_bytes()
+    room = max(room, int(DRIVER_BATCH_FLOOR * plan.chunk_budget))
+    return max(1, int(room // GATHER_BYTES_PER_STAR))
 
 
 # ----------------------------------------------------------------------------------------------
@@ -625,6 +703,8 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     engine_entry["star_stage"] = star_stage.how
     engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
     engine_entry["star_columns_held_bytes"] = 0 if star_stage.held is None else star_stage.held.snapshot.stars.held_bytes
+    if star_stage.worker_held is not None:  # each worker's chunks' star columns, held for their passes
+        engine_entry["star_columns_held_worker_bytes"] = engine.everywhere(worker_held_bytes)["workers"]
     star_plan, star_engine = star_stage.star_pass_plan(plan)
     halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, star_plan,
                                                                      options, star_engine)

@@ -455,11 +455,13 @@ class HeldReader:
 
     ``names``: the columns held; ``rows``: the rows they are held for (None: every row). Each
     held column is read once through ``reader`` over ``rows`` (its checks as for any read of
-    those rows); a later read of rows among them is taken from memory, in the order
+    those rows); a later read takes the rows among them from memory, in the order
     :meth:`RowReader.read` returns (member files in order, each file's segments in order), so it
-    is the same array, bit for bit, as reading the files again. Reads of other columns, or of rows
-    outside ``rows``, go to ``reader``. :meth:`release` drops the held arrays (reads then go to
-    the files again).
+    is the same array, bit for bit, as reading the files again. The rows of a read that are not
+    held, and reads of other columns, go to ``reader`` (checked as any read is); a read of held
+    and other rows takes each part from its place, in the read's order. :meth:`release` drops the
+    held arrays (reads then go to the files again). The held rows are indexed as runs of
+    consecutive rows (a few numbers per run, not per row).
 
     >>> from types import SimpleNamespace
     >>> x = SimpleNamespace(name="x")      # a column's spec
@@ -472,17 +474,17 @@ class HeldReader:
     [10.0, 20.0, 1.0, 21.0]
     >>> held.nbytes, held.hits, held.release(), held.nbytes
     (56, 1, None, 0)
+    >>> part = HeldReader(Files(), ["x"], Rows.from_ranges([(0, 1, 3)]))   # rows 1 and 2 of file 0 held
+    >>> part.read(x, Rows.from_ranges([(0, 0, 4), (1, 1, 2)])).tolist(), part.hits, part.rows_from_files
+    ([0.0, 10.0, 20.0, 30.0, 11.0], 1, 3)
     """
 
     def __init__(self, reader, names, rows: Rows | None = None):
         self.reader = reader
         self.counts = reader.counts
         rows = Rows.every(self.counts) if rows is None else rows
-        keys = _row_keys(rows.file_rows(), self.counts)  # each held row, in the order of ``rows``
-        order = np.argsort(keys, kind="stable")
-        self._keys = keys[order]  # sorted, for the look-ups
-        self._at = _held_index(rows)[order]  # where each sorted key sits in the held arrays
-        self.held, self.specs, self.hits = {}, {}, 0
+        self._runs = _held_runs(rows, self.counts)  # (first key, end key, place in the held arrays) per run, sorted
+        self.held, self.specs, self.hits, self.rows_from_files = {}, {}, 0, 0
         for name in dict.fromkeys(names):
             spec = reader.ptype.fields[name]
             self.held[name] = reader.read(spec, rows)
@@ -502,46 +504,85 @@ class HeldReader:
         """Drop the held arrays: every read goes to the files again."""
         self.held, self.specs = {}, {}
 
+    def lookup(self, rows: Rows) -> tuple:
+        """(index into the held arrays, held?) of each row of ``rows`` in :meth:`RowReader.read`'s order."""
+        ordered = sorted(rows.segments, key=lambda seg: seg[0])  # stable: the read's order
+        n = int(sum(b - a if p is None else p.size for _, a, b, p in ordered))
+        at, found = np.zeros(n, np.int64), np.zeros(n, bool)
+        first, stop, place = self._runs
+        base = np.concatenate([[0], np.cumsum(np.asarray(self.counts, np.int64))])
+        pos = 0
+        for f, a, b, p in ordered:
+            keys = base[f] + (np.arange(a, b, dtype=np.int64) if p is None else p)
+            k = np.searchsorted(first, keys, side="right") - 1
+            ok = k >= 0
+            ok[ok] = keys[ok] < stop[k[ok]]
+            at[pos:pos + keys.size] = np.where(ok, place[np.maximum(k, 0)] + keys - first[np.maximum(k, 0)], 0)
+            found[pos:pos + keys.size] = ok
+            pos += keys.size
+        return at, found
+
     def positions(self, rows: Rows):
         """Index into the held arrays of ``rows`` in :meth:`RowReader.read`'s order, or None if some are not held."""
-        where = Rows(tuple(sorted(rows.segments, key=lambda seg: seg[0]))).file_rows()  # stable: the read's order
-        if where.shape[0] == 0:
-            return np.zeros(0, np.int64)
-        keys = _row_keys(where, self.counts)
-        k = np.searchsorted(self._keys, keys)
-        if np.any(k >= self._keys.size) or np.any(self._keys[np.minimum(k, self._keys.size - 1)] != keys):
-            return None
-        return self._at[k]
+        at, found = self.lookup(rows)
+        return at if found.all() else None
 
     def read(self, spec, rows: Rows | None = None, *, check: bool = True) -> np.ndarray:
-        """Column ``spec`` over ``rows`` (None: every row): from memory when held, else from ``reader``."""
+        """Column ``spec`` over ``rows`` (None: every row): the held rows from memory, the others from ``reader``."""
         held = self.held.get(spec.name)
-        if held is not None and self.specs[spec.name] == spec:
-            at = self.positions(Rows.every(self.counts) if rows is None else rows)
-            if at is not None:
-                self.hits += 1
-                return held[at]
-        return self.reader.read(spec, rows, check=check)
+        if held is None or self.specs[spec.name] != spec:
+            return self.reader.read(spec, rows, check=check)
+        rows = Rows.every(self.counts) if rows is None else rows
+        at, found = self.lookup(rows)
+        if found.all():
+            self.hits += 1
+            return held[at]
+        if not found.any():
+            return self.reader.read(spec, rows, check=check)
+        # some held, some not: the others read from the files (exact runs), each part put in its place
+        self.hits += 1
+        rest = Rows(tuple(sorted(rows.segments, key=lambda seg: seg[0]))).select(~found, gap=1)
+        self.rows_from_files += len(rest)
+        out = np.empty((found.size,) + held.shape[1:], held.dtype)
+        out[found] = held[at[found]]
+        del at
+        out[~found] = self.reader.read(spec, rest, check=check)
+        return out
 
 
-def _row_keys(file_rows: np.ndarray, counts) -> np.ndarray:
-    """One int64 per (file, row): the row's place in the type's rows over every file."""
-    starts = np.concatenate([[0], np.cumsum(np.asarray(counts, np.int64))])
-    return starts[file_rows[:, 0]] + file_rows[:, 1]
+def _held_runs(rows: Rows, counts) -> tuple:
+    """(first key, end key, place in the held arrays) of each run of consecutive held rows, sorted by key.
 
-
-def _held_index(rows: Rows) -> np.ndarray:
-    """For each row of ``rows`` (in its own order), its index in a :meth:`RowReader.read` of ``rows`` (file order)."""
-    sizes = [b - a if p is None else p.size for _, a, b, p in rows.segments]
-    files = [s[0] for s in rows.segments]
-    order = sorted(range(len(files)), key=lambda i: files[i])  # stable: each file's segments in order
-    starts = np.zeros(len(sizes), np.int64)
+    A row's key is its place in the type's rows over every file; the held arrays are in
+    :meth:`RowReader.read`'s order of ``rows`` (member files in order, each file's segments in order).
+    """
+    base = np.concatenate([[0], np.cumsum(np.asarray(counts, np.int64))])
+    firsts, stops, places = [], [], []
     pos = 0
-    for i in order:
-        starts[i] = pos
-        pos += sizes[i]
-    return np.concatenate([starts[i] + np.arange(sizes[i]) for i in range(len(sizes))]) if sizes else \
-        np.zeros(0, np.int64)
+    for f, a, b, p in sorted(rows.segments, key=lambda seg: seg[0]):  # stable: the read's order
+        if p is None:
+            if b > a:
+                firsts.append(np.array([base[f] + a]))
+                stops.append(np.array([base[f] + b]))
+                places.append(np.array([pos]))
+            pos += b - a
+            continue
+        p = np.asarray(p, np.int64)
+        if p.size == 0:
+            continue
+        cuts = np.flatnonzero(np.diff(p) != 1) + 1
+        starts = np.concatenate([[0], cuts])
+        ends = np.concatenate([cuts, [p.size]])
+        firsts.append(base[f] + p[starts])
+        stops.append(base[f] + p[ends - 1] + 1)
+        places.append(pos + starts)
+        pos += p.size
+    if not firsts:
+        z = np.zeros(0, np.int64)
+        return z, z, z
+    first, stop, place = (np.concatenate(v).astype(np.int64) for v in (firsts, stops, places))
+    order = np.argsort(first, kind="stable")
+    return first[order], stop[order], place[order]
 
 
 def check_files(metadata) -> None:

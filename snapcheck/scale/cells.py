@@ -84,23 +84,27 @@ class TypeCells:
             return self.counts.size, cells
         return int(self.global_cells), self.ids[cells]
 
-    def _layout(self, cells) -> list:
+    def _layout(self, cells, with_codes: bool = False) -> list:
         """(file, first row, rows or None, cells of those rows or the cell) per piece, in file order (SWIFT tables).
 
         A whole cell is one piece ``(file, offset, None, cell)``; the selected sub-cells of a split
-        top-level cell are one piece of picked rows.
+        top-level cell are one piece of picked rows. ``with_codes``: each piece also carries the
+        rows' fine-grid codes in their top-level cell (:mod:`snapcheck.scale.refine`; None for a
+        whole cell).
         """
         cells = np.asarray(cells, dtype=np.int64)
         cells = cells[self.counts[cells] > 0]
         subs = self.top[cells] != cells if self.split else np.zeros(cells.size, bool)  # pieces of split cells
-        pieces = [(int(self.files[c]), int(self.offsets[c]), None, int(c)) for c in cells[~subs]]
+        pieces = [(int(self.files[c]), int(self.offsets[c]), None, int(c)) + ((None,) if with_codes else ())
+                  for c in cells[~subs]]
         if subs.any():
             wanted = self._wanted(self.counts.size, cells[subs])
             for t in np.unique(self.top[cells[subs]]):
                 f, start, codes, starts, ids = self.split[int(t)]
                 cell_of = ids[np.searchsorted(starts, codes, side="right") - 1]
                 mask = wanted[cell_of]
-                pieces.append((int(f), int(start), start + np.flatnonzero(mask), cell_of[mask]))
+                pieces.append((int(f), int(start), start + np.flatnonzero(mask), cell_of[mask])
+                              + ((codes[mask],) if with_codes else ()))
         pieces.sort(key=lambda p: (p[0], p[1]))
         return pieces
 
@@ -127,24 +131,36 @@ class TypeCells:
                 out = out + Rows.from_picks(f, np.flatnonzero(wanted[np.load(path, mmap_mode="r")]))
         return out
 
-    def rows_and_cells(self, cells) -> tuple:
-        """(:meth:`rows`, :meth:`cells_of_rows`) of ``cells``, the split cells' layout worked out once for both."""
+    def rows_and_cells(self, cells, with_codes: bool = False) -> tuple:
+        """(:meth:`rows`, :meth:`cells_of_rows`) of ``cells``, the split cells' layout worked out once for both.
+
+        ``with_codes``: a third entry, each row's fine-grid code in its top-level cell
+        (:mod:`snapcheck.scale.refine`, int32), -1 for the rows of cells that are not sub-cells.
+        """
         cells = np.asarray(cells, dtype=np.int64)
         if self.files is None or not self.split:
-            return self.rows(cells), self.cells_of_rows(cells)
-        out, run, parts = Rows(), [], []
-        for f, start, picks, c in self._layout(cells):
+            rows, of = self.rows(cells), self.cells_of_rows(cells)
+            return (rows, of, np.full(of.size, -1, np.int32)) if with_codes else (rows, of)
+        out, run, parts, code_parts = Rows(), [], [], []
+        for piece in self._layout(cells, with_codes):
+            f, start, picks, c = piece[:4]
             if picks is None:
                 n = int(self.counts[c])
                 parts.append(np.full(n, c, np.int64))
+                code_parts.append(np.full(n, -1, np.int32))
                 if run and run[-1][0] == f and run[-1][2] == start:
                     run[-1] = (f, run[-1][1], start + n)
                 else:
                     run.append((f, start, start + n))
                 continue
             parts.append(c)
+            if with_codes:
+                code_parts.append(piece[4].astype(np.int32))
             out, run = out + Rows.from_ranges(run) + clustered_rows(f, picks), []
-        return out + Rows.from_ranges(run), (np.concatenate(parts) if parts else np.zeros(0, np.int64))
+        of = np.concatenate(parts) if parts else np.zeros(0, np.int64)
+        if not with_codes:
+            return out + Rows.from_ranges(run), of
+        return out + Rows.from_ranges(run), of, (np.concatenate(code_parts) if code_parts else np.zeros(0, np.int32))
 
     def cells_of_rows(self, cells) -> np.ndarray:
         """The cell of each row of :meth:`rows` ``(cells)``, in the same order."""
@@ -305,9 +321,12 @@ class CellTable:
             raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), first))
 
 
-GAP_ROWS = 2048
+GAP_ROWS = 256
 """Picked rows less than this far apart are read in one span (reading the rows between costs less than
-another HDF5 read call)."""
+another HDF5 read call). Measured on the 3e6-gas galaxy in a box of benchmarks/bench_scale.py: an h5py
+read call costs 17-80 us, a row of positions ~54 ns (445 MB/s), so a gap of a few hundred rows is where
+the two meet; its 11-chunk plan's owned rows of sub-cells are then read as 1.00 times the rows (487 reads)
+and its ghost cells' positions 1.00 times (2066 reads), where 2048 read 1.06 and 1.33 times (292, 887)."""
 
 
 def clustered_rows(file_index: int, picks) -> Rows:

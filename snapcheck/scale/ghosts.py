@@ -23,11 +23,19 @@ import numba
 import numpy as np
 
 from ..geometry import box_distance, point_box_distance
-from .cells import CellTable, ghost_cells, near_cell_pairs, owned_box, read_arrays
+from .cells import GAP_ROWS, CellTable, ghost_cells, near_cell_pairs, owned_box, read_arrays
 from .plan import Chunk, ChunkPlan
+from .refine import MAX_LEVELS, fine_boxes
 from .specs import SpecTooNarrow
 
-__all__ = ["ChunkData", "near_owned_cells", "near_kernel", "read_chunk", "owned_rows", "owned_set"]
+__all__ = ["GHOST_GAP_ROWS", "ChunkData", "near_box_kernel", "near_owned_cells", "near_owned_fine", "near_kernel",
+           "read_chunk", "owned_rows", "owned_set"]
+
+GHOST_GAP_ROWS = 64
+"""The kept ghosts' other columns (masses) are read across gaps of fewer rows than this, else apart: the
+kept rows of a ghost sub-cell are scattered through it (those near the chunk), and on the 3e6-gas galaxy
+in a box of benchmarks/bench_scale.py (11 chunks) they read 1.29 times the kept rows in 5,323 reads,
+where the default gap of :meth:`~snapcheck.io.rows.Rows.select` (4096) read 2.47 times in 1,031."""
 
 
 @dataclass
@@ -79,6 +87,68 @@ def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, 
     return near_kernel(np.ascontiguousarray(x[order], dtype=np.float64), starts, stops,
                        np.asarray(offsets, np.int64), near_idx, np.ascontiguousarray(tc.lo[own]),
                        np.ascontiguousarray(tc.hi[own]), w * w, periodic, box_arr)[np.argsort(order)]
+
+
+def near_owned_fine(table: CellTable, ptype: str, cells, widths, row_cells, codes, box=None) -> np.ndarray:
+    """Mask of the ghost rows (in cells ``row_cells``, fine-grid ``codes``) whose code's box may hold a row :func:`near_owned_cells` keeps.
+
+    The rows of sub-cells carry their fine-grid code (:meth:`~snapcheck.scale.cells.TypeCells.rows_and_cells`,
+    -1 for rows of whole top-level cells, always kept): a row is dropped before its position is read
+    when the box of its code (:func:`~snapcheck.scale.refine.fine_boxes`) is not within ``widths[k]``
+    of owned cell ``cells[k]``'s particles for any owned cell near its own cell. The test is that of
+    :func:`near_owned_cells` on the code's box, which holds the row, so every row that test keeps is
+    kept here (the box's distance is at most the row's, in the same float arithmetic). Lengths in pc.
+    """
+    tc = table.types[ptype]
+    cells = np.asarray(cells, dtype=np.int64)
+    has = tc.counts[cells] > 0
+    own, w = cells[has], np.asarray(widths, dtype=np.float64)[has]
+    codes = np.asarray(codes)
+    keep = np.ones(codes.size, bool)
+    sub = np.flatnonzero(codes >= 0)
+    if own.size == 0 or sub.size == 0:
+        return keep if own.size else np.zeros(codes.size, bool)
+    span = np.int64(2 ** (3 * MAX_LEVELS))
+    key = np.asarray(row_cells, np.int64)[sub] * span + codes[sub].astype(np.int64)  # (cell, code): sorted by cell
+    u, inv = np.unique(key, return_inverse=True)
+    u_cell, u_code = u // span, u % span
+    lo, hi = fine_boxes(table, ptype, table.top_of(u_cell), u_code)
+    cuts = np.flatnonzero(np.diff(u_cell)) + 1
+    starts = np.concatenate([[0], cuts]).astype(np.int64)
+    stops = np.concatenate([cuts, [u.size]]).astype(np.int64)
+    near_idx, offsets = _near_lists(table, tc, own, w, u_cell[starts], box)
+    periodic = box is not None
+    box_arr = np.asarray(box, dtype=np.float64) if periodic else np.ones(3)
+    near = near_box_kernel(np.ascontiguousarray(lo), np.ascontiguousarray(hi), starts, stops,
+                           np.asarray(offsets, np.int64), near_idx, np.ascontiguousarray(tc.lo[own]),
+                           np.ascontiguousarray(tc.hi[own]), w * w, periodic, box_arr)
+    keep[sub] = near[inv.ravel()]
+    return keep
+
+
+def _near_box_kernel(blo, bhi, starts, stops, offsets, near_idx, lo, hi, w2, periodic, box):
+    # numba kernel: per fine box, the first owned cell box within that cell's width (early exit);
+    # box shifts up to two box sides (the fine boxes are in their top-level cell's image)
+    n = blo.shape[0]
+    keep = np.zeros(n, np.bool_)
+    for g in range(starts.shape[0]):
+        for i in range(starts[g], stops[g]):
+            for m in range(offsets[g], offsets[g + 1]):
+                k = near_idx[m]
+                d2 = 0.0
+                for a in range(3):
+                    gap = max(0.0, max(lo[k, a] - bhi[i, a], blo[i, a] - hi[k, a]))
+                    if periodic:
+                        for s in (-2.0 * box[a], -box[a], box[a], 2.0 * box[a]):
+                            gap = min(gap, max(0.0, max(lo[k, a] - bhi[i, a] - s, blo[i, a] + s - hi[k, a])))
+                    d2 += gap * gap
+                if d2 < w2[k]:
+                    keep[i] = True
+                    break
+    return keep
+
+
+near_box_kernel = numba.njit(cache=True, nogil=True)(_near_box_kernel)
 
 
 def _near_lists(table: CellTable, tc, own, w, ghost, box) -> tuple:
@@ -159,16 +229,22 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     if ghosts.size and "coordinates" in keys:
         # the ghost cells' positions first; the other columns only for the ghosts kept: those within
         # the width of the owned particles' bounding box (or of an owned cell that reaches them)
-        g_rows, g_cells = tc.rows_and_cells(ghosts)  # the ghost cells' rows and cells, worked out once
-        x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
         w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
         if np.ndim(width) == 0:
+            g_rows, g_cells = tc.rows_and_cells(ghosts)  # the ghost cells' rows and cells, worked out once
+            x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
             lo, hi = owned_box(plan.table, cells, ptype)
             keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
         else:
+            # the positions of the rows of sub-cells whose fine-grid box can reach an owned cell only
+            g_rows, g_cells, codes = tc.rows_and_cells(ghosts, with_codes=True)
+            near = near_owned_fine(plan.table, ptype, cells, w, g_cells, codes, plan.box)
+            del codes
+            g_rows, g_cells = g_rows.select(near, gap=GAP_ROWS), g_cells[near]
+            x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
             keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box)
         rest = [k for k in keys if k != "coordinates" and k not in owned_only]
-        gh = read_arrays(plan.snapshot, ptype, rest, g_rows.select(keep)) if rest else {}
+        gh = read_arrays(plan.snapshot, ptype, rest, g_rows.select(keep, gap=GHOST_GAP_ROWS)) if rest else {}
         gh["coordinates"] = x[keep]
         del x
     elif ghosts.size:

@@ -225,15 +225,28 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
     # than they own: split them (one read of their positions) and plan again
     coarse = estimates * plan.bytes_per_particle > budget / COARSE_CELLS
     unsplit = (plan.table, plan.chunks)
-    refinement = Refinement(plan, np.flatnonzero(heavy | coarse))
-    plan.table, estimates = refinement.grow(budget)
+    # where the chunks run on this process, the split cells' positions the split reads are kept for
+    # them when they fit HELD_FRACTION of the budget (the chunks' budget is then the rest)
+    refinement = Refinement(plan, np.flatnonzero(heavy | coarse), hold=0.0 if plan.specs else HELD_FRACTION * budget)
+    room = budget - refinement.held_bytes
+    table, estimates = refinement.grow(room)
     need = float(estimates.max(initial=0)) * plan.bytes_per_particle
+    if need > room and refinement.held_bytes:  # the held positions leave a cell too little: read them instead
+        refinement.release()
+        room = budget
+        table, estimates = refinement.grow(room)
+        need = float(estimates.max(initial=0)) * plan.bytes_per_particle
+    plan.table = table
     if need > budget:
         raise InvalidParameterError("memory_limit", memory_limit,
                                     _too_small(refinement.smallest_budget(need), baseline + held, plan.table))
-    plan.chunks = _bisect(plan, budget, min_chunks)
+    plan.chunks = _bisect(plan, room, min_chunks)
     if not heavy.any() and read_ratio(plan.chunks) >= read_ratio(unsplit[1]):
+        refinement.release()
         plan.table, plan.chunks = unsplit
+        return plan
+    plan.snapshot, plan.held_bytes = refinement.snapshot, refinement.held_bytes
+    plan.chunk_budget = int(plan.chunk_budget - plan.held_bytes)
     return plan
 
 
@@ -267,6 +280,12 @@ shared header). Measured on a Dask worker with the 1e8-gas
 benchmark snapshot's plan (102 MB of table arrays, 107 MB pickled): +169 MB when the plan was
 scattered to it (the received frames and the unpickled arrays), +38 MB more once its cells'
 nominal boxes were computed; 207 MB in all, 2.0x."""
+
+HELD_FRACTION = 0.0
+"""The split cells' positions (24 bytes a row; the split reads them) are held for the chunks when they take at
+most this share of the chunk budget, on a plan whose chunks run in this process (no specs): the chunks then
+read no position of those rows again (owned or ghost), within a budget less what is held. On the 3e6-gas
+galaxy in a box of benchmarks/bench_scale.py at 500 MB: 75 MB of a 176 MB budget."""
 
 READ_RATIO_TARGET = 1.3
 """A plan of whole top-level cells whose chunks read more than this times the particles they own

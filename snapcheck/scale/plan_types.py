@@ -64,6 +64,9 @@ class ChunkPlan:
         Whether each chunk task receives its own spec instead of the whole plan (Dask).
     chunks_digest : str or None
         A chunk task's plan, which holds no chunks: the digest of the plan's chunks (checkpoints).
+    held_bytes : int
+        Bytes of the split cells' positions the plan's snapshot holds for the chunks
+        (:data:`snapcheck.scale.plan.HELD_FRACTION`); ``chunk_budget`` is already less them.
     """
 
     snapshot: object
@@ -80,6 +83,7 @@ class ChunkPlan:
     table_bytes: int = 0
     specs: bool = False
     chunks_digest: str | None = None
+    held_bytes: int = 0
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -113,7 +117,8 @@ def plan_record(plan: ChunkPlan) -> dict:
     planned at cell granularity) over the particles they own; ``chunk_specs``: whether each chunk
     task receives its own part of the plan (:mod:`snapcheck.scale.specs`, Dask);
     ``plan_bytes_reserved``: what the budget leaves for the plan in each process running chunks
-    (:attr:`ChunkPlan.table_bytes`).
+    (:attr:`ChunkPlan.table_bytes`); ``positions_held_bytes``: the split cells' positions held for
+    the chunks (:attr:`ChunkPlan.held_bytes`).
     """
     table = plan.table
     level = table.level if table.level is not None else np.zeros(table.ncells, np.int64)
@@ -121,7 +126,8 @@ def plan_record(plan: ChunkPlan) -> dict:
             "bytes_per_particle_measured": bool(plan.measured),
             "split_cells": int(np.unique(table.top_of(np.flatnonzero(level > 0))).size),
             "sub_cells": int(np.count_nonzero(level > 0)), "planned_read_ratio": round(read_ratio(plan.chunks), 3),
-            "chunk_specs": bool(plan.specs), "plan_bytes_reserved": int(plan.table_bytes)}
+            "chunk_specs": bool(plan.specs), "plan_bytes_reserved": int(plan.table_bytes),
+            "positions_held_bytes": int(plan.held_bytes)}
 
 
 def read_ratio(chunks) -> float:

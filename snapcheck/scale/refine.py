@@ -48,8 +48,8 @@ from ..geometry import offsets
 from ..io.rows import Rows, iter_slices
 from .cells import CellTable, TypeCells, kernel_gamma, near_cell_pairs, read_arrays
 
-__all__ = ["FINE_CELLS", "MAX_LEVELS", "Refinement", "cell_estimates", "ghost_counts", "heavy_cells", "morton",
-           "refine_table"]
+__all__ = ["FINE_CELLS", "MAX_LEVELS", "Refinement", "cell_estimates", "fine_boxes", "ghost_counts", "heavy_cells",
+           "held_rows", "morton", "refine_table"]
 
 MAX_LEVELS = 5
 """A top-level cell is split at most this many times (sub-cells of 1/32 of its side; codes fit 16 bits)."""
@@ -88,6 +88,29 @@ def _grid_of(prefix: np.ndarray, level: int) -> np.ndarray:
         for axis, weight in enumerate((4, 2, 1)):
             q[:, axis] |= ((prefix >> (3 * bit)) & weight > 0).astype(np.int64) << bit
     return q
+
+
+def fine_boxes(table: CellTable, ptype: str, top, codes) -> tuple:
+    """(lo, hi) [pc], (n, 3) each: boxes that hold the ``ptype`` particles of fine-grid ``codes`` of top-level cells ``top``.
+
+    A split cell's rows carry the code of their place on its 2^MAX_LEVELS grid (:class:`Refinement`,
+    in the minimum image nearest the cell's centre); the box of a code is its nominal grid cell, a
+    little wider (1e-9 of the cell's side, for rounding), and on the cell's faces out to its
+    particles' bounds (a particle outside the nominal cell gets the code of the face's grid cell).
+    """
+    top = np.asarray(top, np.int64)
+    centre, side = table.nominal()
+    c, s = centre[top], side[top]
+    n = 2 ** MAX_LEVELS
+    q = _grid_of(codes, MAX_LEVELS)
+    step = s / n
+    lo = c - 0.5 * s + q * step
+    hi = lo + step
+    lo, hi = lo - 1e-9 * s, hi + 1e-9 * s
+    tc = table.types[ptype]
+    lo = np.where(q == 0, np.minimum(lo, tc.lo[top]), lo)
+    hi = np.where(q == n - 1, np.maximum(hi, tc.hi[top]), hi)
+    return lo, hi
 
 
 def ghost_counts(table: CellTable, ptype: str, widths, box=None, targets=None) -> np.ndarray:
@@ -206,6 +229,33 @@ class _Frame:
         n = 2 ** MAX_LEVELS
         q = np.clip(np.floor((rel / self.side + 0.5) * n), 0, n - 1).astype(np.int64)
         return morton(q, MAX_LEVELS), c + rel
+
+
+def held_rows(table: CellTable, cells) -> dict:
+    """Per particle type of a SWIFT table: the rows of top-level ``cells`` holding that type (whole cells, ranges)."""
+    out = {}
+    for name, tc in table.types.items():
+        if tc.files is None:
+            return {}
+        has = np.asarray(cells, np.int64)[tc.counts[cells] > 0]
+        if has.size:
+            out[name] = tc.rows(has)
+    return out
+
+
+def _holding(snap, table: CellTable, cells, hold: float):
+    """``snap``, or a view of it whose sets hold the positions of the rows of the split ``cells`` (SWIFT tables).
+
+    They are held when they take at most ``hold`` bytes (24 a row): the split reads them once, and
+    the chunks then take them from memory (:class:`~snapcheck.io.rows.HeldReader`, the same values
+    bit for bit, checked when they were read) instead of reading them again, owned and ghost rows
+    alike. A binning pass's table holds nothing.
+    """
+    rows = held_rows(table, cells)
+    need = sum(len(r) * snap[name].row_bytes(["coordinates"]) for name, r in rows.items())
+    if not rows or hold <= 0 or need > hold:
+        return snap
+    return snap.view(particle_sets={name: snap[name].holding(["coordinates"], r) for name, r in rows.items()})
 
 
 def _keys(with_h: bool) -> list:
@@ -375,15 +425,30 @@ class Refinement:
     reads nothing, so a plan can look for the smallest budget that works.
     """
 
-    def __init__(self, plan, cells):
+    def __init__(self, plan, cells, hold: float = 0.0):
         self.plan, self.table = plan, plan.table
         self.cells = np.unique(np.asarray(cells, np.int64))
         frame = _Frame(self.table, plan.box)
         gamma = kernel_gamma(plan.snapshot)
+        self.snapshot = _holding(plan.snapshot, self.table, self.cells, hold)
         self.row_codes, self.fines = {}, {}
         for name, tc in self.table.types.items():
             read = _fine_swift if tc.files is not None else _fine_binned
-            self.row_codes[name], self.fines[name] = read(plan.snapshot, name, tc, self.cells, frame, gamma)
+            self.row_codes[name], self.fines[name] = read(self.snapshot, name, tc, self.cells, frame, gamma)
+
+    @property
+    def held_bytes(self) -> int:
+        """Bytes of the split cells' positions :attr:`snapshot` holds (0: none held)."""
+        if self.snapshot is self.plan.snapshot:
+            return 0
+        return int(sum(self.snapshot[name].held_bytes for name in self.table.types))
+
+    def release(self) -> None:
+        """Drop the held positions (the plan then reads them from the files)."""
+        if self.snapshot is not self.plan.snapshot:
+            for name in self.table.types:
+                self.snapshot[name].release_held()
+        self.snapshot = self.plan.snapshot
 
     def grow(self, budget: float) -> tuple:
         """(table with the leaves as cells, its :func:`cell_estimates`) for ``budget`` bytes per chunk."""

@@ -487,7 +487,7 @@ class HeldReader:
         self.held, self.specs, self.hits, self.rows_from_files = {}, {}, 0, 0
         for name in dict.fromkeys(names):
             spec = reader.ptype.fields[name]
-            self.held[name] = reader.read(spec, rows)
+            self.held[name] = _read_in_pieces(reader, spec, rows)
             self.specs[name] = spec
 
     @property
@@ -548,6 +548,34 @@ class HeldReader:
         del at
         out[~found] = self.reader.read(spec, rest, check=check)
         return out
+
+
+def _read_in_pieces(reader, spec, rows: Rows) -> np.ndarray:
+    """``reader.read(spec, rows)``, read segment by segment (at most :data:`SLICE_ROWS` rows each) into one array.
+
+    The same array, in :meth:`RowReader.read`'s order, each piece checked as a read of those rows
+    is; the temporaries of a read and its checks are then those of one slice, not of the whole
+    selection (a held column of 3e6 positions: 72 MB held, not twice that while it is read).
+    """
+    ordered = sorted(rows.segments, key=lambda seg: seg[0])  # stable: the read's order
+    pieces = []
+    for f, a, b, p in ordered:
+        if p is None:
+            pieces.extend((f, lo, hi, None) for lo, hi in ((a + u, a + v) for u, v in iter_slices(b - a)))
+        else:
+            pieces.append((f, a, b, p))
+    if len(pieces) <= 1:
+        return reader.read(spec, Rows(tuple(pieces)))
+    out = None
+    pos = 0
+    for piece in pieces:
+        part = reader.read(spec, Rows((piece,)))
+        if out is None:
+            total = int(sum(hi - lo if q is None else q.size for _, lo, hi, q in pieces))
+            out = np.empty((total,) + part.shape[1:], part.dtype)
+        out[pos:pos + part.shape[0]] = part
+        pos += part.shape[0]
+    return out
 
 
 def _held_runs(rows: Rows, counts) -> tuple:

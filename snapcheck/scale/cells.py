@@ -209,6 +209,9 @@ class CellTable:
     complete: dict | None = None
     _nominal: tuple | None = field(default=None, init=False, repr=False, compare=False)
     _occupied: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    # the gas smoothing lengths [pc] of every row (one array per member file) that :func:`cell_table`
+    # read for the largest supports, kept for the planner's sub-cell split when asked (``keep_h``)
+    stored_h: list | None = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def ncells(self) -> int:
@@ -227,6 +230,7 @@ class CellTable:
         state = dict(self.__dict__)
         state["_nominal"] = None  # recomputed where needed
         state["_occupied"] = {}
+        state["stored_h"] = None  # the planner's, never sent
         return state
 
     def occupied(self, ptype: str, box=None) -> tuple:
@@ -515,7 +519,7 @@ def read_arrays(snap, ptype: str, keys, rows: Rows) -> dict:
     return out
 
 
-def _swift_cells(snap) -> CellTable | None:
+def _swift_cells(snap, keep_h: float = 0.0) -> CellTable | None:
     cells = snap.cells
     if cells is None:
         return None
@@ -532,17 +536,25 @@ def _swift_cells(snap) -> CellTable | None:
         return None
     table = CellTable(dims=cells.dims, origin=np.zeros(3), size=cells.size, ijk=cells.ijk(), types=types,
                       source="cells", centres=cells.centres)
-    _cell_hmax(snap, table)
+    _cell_hmax(snap, table, keep_h)
     return table
 
 
-def _cell_hmax(snap, table: CellTable) -> None:
-    """Largest stored support per cell for gas [pc], reading smoothing lengths in slices (SWIFT tables)."""
+def _cell_hmax(snap, table: CellTable, keep_h: float = 0.0) -> None:
+    """Largest stored support per cell for gas [pc], reading smoothing lengths in slices (SWIFT tables).
+
+    ``keep_h``: when every gas row's h (8 bytes a row) fits these bytes, the h read is kept in
+    ``table.stored_h`` (one array per member file, pc) for the planner's sub-cell split, which then
+    does not read it again.
+    """
     if "gas" not in table.types or "smoothing_lengths" not in snap.gas.field_names:
         return
     gamma = get_kernel(_kernel_name(snap)).gamma_k
     tc = table.types["gas"]
     hmax = np.zeros(table.ncells)
+    counts = snap.metadata.particle_types["gas"].counts
+    keep = 0 < 8 * int(np.sum(counts)) <= keep_h
+    stored = [np.zeros(0) for _ in counts] if keep else None
     for f in range(len(snap.files)):
         in_f = np.flatnonzero((tc.files == f) & (tc.counts > 0))
         if in_f.size == 0:
@@ -550,8 +562,12 @@ def _cell_hmax(snap, table: CellTable) -> None:
         in_f = in_f[np.argsort(tc.offsets[in_f])]
         starts = tc.offsets[in_f]
         stops = starts + tc.counts[in_f]
+        if keep:
+            stored[f] = np.full(int(stops.max()), np.nan)
         for a, b in iter_slices(int(stops.max())):
             h = read_arrays(snap, "gas", ["smoothing_lengths"], Rows.from_ranges([(f, a, b)]))["smoothing_lengths"]
+            if keep:
+                stored[f][a:b] = h
             rows = np.arange(a, b)
             k = np.searchsorted(starts, rows, side="right") - 1
             ok = (k >= 0) & (rows < stops[np.maximum(k, 0)])
@@ -561,6 +577,7 @@ def _cell_hmax(snap, table: CellTable) -> None:
             cuts = np.concatenate([[0], np.flatnonzero(np.diff(cell)) + 1])
             np.maximum.at(hmax, cell[cuts], np.maximum.reduceat(h[ok], cuts))
     tc.hmax = hmax * gamma
+    table.stored_h = stored
 
 
 def _kernel_name(snap) -> str:
@@ -648,9 +665,13 @@ def bin_particles(snap, cells_per_side: int | None = None, scratch: str | None =
     return CellTable(dims=dims, origin=origin, size=size, ijk=ijk, types=types, source="binned")
 
 
-def cell_table(snap, *, cells_per_side=None, scratch=None) -> CellTable:
-    """The snapshot's own cell table (SWIFT ``/Cells``, validated), else :func:`bin_particles`."""
-    table = _swift_cells(snap)
+def cell_table(snap, *, cells_per_side=None, scratch=None, keep_h: float = 0.0) -> CellTable:
+    """The snapshot's own cell table (SWIFT ``/Cells``, validated), else :func:`bin_particles`.
+
+    ``keep_h`` [bytes]: a SWIFT table keeps the gas smoothing lengths it reads for the largest
+    supports (``table.stored_h``, pc) when they fit these bytes (the planner's split reuses them).
+    """
+    table = _swift_cells(snap, keep_h)
     if table is None:
         table = bin_particles(snap, cells_per_side, scratch)
     return table

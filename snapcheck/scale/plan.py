@@ -29,8 +29,8 @@ from .plan_types import Chunk, ChunkPlan, plan_record, read_ratio
 from .refine import MAX_LEVELS, Refinement, cell_estimates
 from .specs import plan_header, spec_bytes
 
-__all__ = ["Chunk", "ChunkPlan", "plan_chunks", "plan_record", "region_chunks", "best_cut", "chunk_estimate",
-           "smallest_limit"]
+__all__ = ["Chunk", "ChunkPlan", "plan_chunks", "plan_record", "region_chunks", "release_positions", "best_cut",
+           "chunk_estimate", "smallest_limit"]
 
 
 def _ghost_estimate(table: CellTable, cells: np.ndarray, ptype: str, width: float, box) -> int:
@@ -181,7 +181,19 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         density_type = None
     if fof_type not in types:
         fof_type = None
-    table = table if table is not None else cell_table(snap, cells_per_side=cells_per_side, scratch=scratch)
+    # the smoothing lengths the table reads are kept for the sub-cell split (not read twice) while planning,
+    # when they fit STORED_H_FRACTION of the budget
+    table = table if table is not None else cell_table(snap, cells_per_side=cells_per_side, scratch=scratch,
+                                                       keep_h=STORED_H_FRACTION * budget)
+    try:
+        return _plan_table(snap, table, limit, budget, memory_limit, min_chunks, bytes_per_particle, measure,
+                           linking_length, ghost_margin, density_type, fof_type, baseline, grid, specs)
+    finally:
+        table.stored_h = None  # the plan's tables never carry them
+
+
+def _plan_table(snap, table, limit, budget, memory_limit, min_chunks, bytes_per_particle, measure, linking_length,
+                ghost_margin, density_type, fof_type, baseline, grid, specs) -> ChunkPlan:
     # where the chunks run on the whole plan, each process running them holds the cell table beside
     # its baseline (PLAN_COPIES x its arrays); with specs, a task holds its own part of it only
     # (reserved once the chunks are known: _fit_specs)
@@ -250,6 +262,19 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
     return plan
 
 
+def release_positions(plan: ChunkPlan) -> None:
+    """Drop the split cells' positions ``plan``'s snapshot holds for its chunks (:data:`HELD_FRACTION`).
+
+    Later reads of them go to the files; the numbers do not change (the held values are the
+    files', bit for bit). For a caller whose chunks are done (the gas chunks of an audit) before
+    other work that is sized by the chunk budget.
+    """
+    if plan.held_bytes:
+        for name in plan.table.types:
+            plan.snapshot[name].release_held()
+        plan.held_bytes = 0
+
+
 def _chunk_cost(plan: ChunkPlan, chunk: Chunk) -> float:
     return (sum(chunk.estimate.values()) + sum(v for k, v in chunk.counts.items() if k not in chunk.estimate)) \
         * plan.bytes_per_particle
@@ -280,6 +305,11 @@ shared header). Measured on a Dask worker with the 1e8-gas
 benchmark snapshot's plan (102 MB of table arrays, 107 MB pickled): +169 MB when the plan was
 scattered to it (the received frames and the unpickled arrays), +38 MB more once its cells'
 nominal boxes were computed; 207 MB in all, 2.0x."""
+
+STORED_H_FRACTION = 0.5
+"""While planning, the gas smoothing lengths the cell table reads (8 bytes a row) are kept for the sub-cell
+split when they take at most this share of the chunk budget (the plan runs before any chunk, so the
+process then holds no chunk's work); the split then reads positions only."""
 
 HELD_FRACTION = 0.0
 """The split cells' positions (24 bytes a row; the split reads them) are held for the chunks when they take at

@@ -262,9 +262,14 @@ def _keys(with_h: bool) -> list:
     return ["coordinates"] + (["smoothing_lengths"] if with_h else [])
 
 
-def _fine_swift(snap, name, tc, heavy, frame, gamma):
-    """Per split cell: its rows' codes (uint16) and fine sums, reading its rows once in slices."""
+def _fine_swift(snap, name, tc, heavy, frame, gamma, stored_h=None):
+    """Per split cell: its rows' codes (uint16) and fine sums, reading its rows once in slices.
+
+    ``stored_h``: the smoothing lengths [pc] of every row per member file, already read
+    (:func:`snapcheck.scale.cells.cell_table`'s ``keep_h``): only the positions are read then.
+    """
     with_h = tc.hmax is not None
+    stored_h = stored_h if with_h else None
     codes, fine = {}, {}
     for t in heavy:
         t, n = int(t), int(tc.counts[t])
@@ -272,7 +277,10 @@ def _fine_swift(snap, name, tc, heavy, frame, gamma):
         acc = _Accumulator(with_h)
         row_codes = np.zeros(n, np.uint16)
         for a, b in iter_slices(n):
-            got = read_arrays(snap, name, _keys(with_h), Rows.from_ranges([(f, start + a, start + b)]))
+            keys = _keys(with_h and stored_h is None)
+            got = read_arrays(snap, name, keys, Rows.from_ranges([(f, start + a, start + b)]))
+            if stored_h is not None:
+                got["smoothing_lengths"] = stored_h[f][start + a:start + b]
             code, x = frame.codes(np.full(b - a, t), got["coordinates"])
             row_codes[a:b] = code
             acc.add(code, x, gamma * got["smoothing_lengths"] if with_h else None)
@@ -433,8 +441,12 @@ class Refinement:
         self.snapshot = _holding(plan.snapshot, self.table, self.cells, hold)
         self.row_codes, self.fines = {}, {}
         for name, tc in self.table.types.items():
-            read = _fine_swift if tc.files is not None else _fine_binned
-            self.row_codes[name], self.fines[name] = read(self.snapshot, name, tc, self.cells, frame, gamma)
+            if tc.files is not None:
+                self.row_codes[name], self.fines[name] = _fine_swift(self.snapshot, name, tc, self.cells, frame, gamma,
+                                                                     self.table.stored_h if name == "gas" else None)
+            else:
+                self.row_codes[name], self.fines[name] = _fine_binned(self.snapshot, name, tc, self.cells, frame,
+                                                                      gamma)
 
     @property
     def held_bytes(self) -> int:

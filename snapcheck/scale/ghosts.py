@@ -28,8 +28,11 @@ from .plan import Chunk, ChunkPlan
 from .refine import MAX_LEVELS, fine_boxes
 from .specs import SpecTooNarrow
 
-__all__ = ["GHOST_GAP_ROWS", "ChunkData", "near_box_kernel", "near_owned_cells", "near_owned_fine", "near_kernel",
+__all__ = ["FINE_GHOSTS", "GHOST_GAP_ROWS", "ChunkData", "near_owned_cells", "near_owned_fine", "near_kernel",
            "read_chunk", "owned_rows", "owned_set"]
+
+FINE_GHOSTS = True
+"""Read the ghost positions of sub-cells' rows only where their fine-grid box can reach the chunk (:func:`near_owned_fine`)."""
 
 GHOST_GAP_ROWS = 64
 """The kept ghosts' other columns (masses) are read across gaps of fewer rows than this, else apart: the
@@ -117,38 +120,43 @@ def near_owned_fine(table: CellTable, ptype: str, cells, widths, row_cells, code
     starts = np.concatenate([[0], cuts]).astype(np.int64)
     stops = np.concatenate([cuts, [u.size]]).astype(np.int64)
     near_idx, offsets = _near_lists(table, tc, own, w, u_cell[starts], box)
-    periodic = box is not None
-    box_arr = np.asarray(box, dtype=np.float64) if periodic else np.ones(3)
-    near = near_box_kernel(np.ascontiguousarray(lo), np.ascontiguousarray(hi), starts, stops,
-                           np.asarray(offsets, np.int64), near_idx, np.ascontiguousarray(tc.lo[own]),
-                           np.ascontiguousarray(tc.hi[own]), w * w, periodic, box_arr)
+    group = np.repeat(np.arange(starts.size), stops - starts)  # each box's ghost cell (its near list)
+    near = _boxes_near(lo, hi, group, near_idx, offsets, tc.lo[own], tc.hi[own], w * w, box)
     keep[sub] = near[inv.ravel()]
     return keep
 
 
-def _near_box_kernel(blo, bhi, starts, stops, offsets, near_idx, lo, hi, w2, periodic, box):
-    # numba kernel: per fine box, the first owned cell box within that cell's width (early exit);
-    # box shifts up to two box sides (the fine boxes are in their top-level cell's image)
-    n = blo.shape[0]
-    keep = np.zeros(n, np.bool_)
-    for g in range(starts.shape[0]):
-        for i in range(starts[g], stops[g]):
-            for m in range(offsets[g], offsets[g + 1]):
-                k = near_idx[m]
-                d2 = 0.0
-                for a in range(3):
-                    gap = max(0.0, max(lo[k, a] - bhi[i, a], blo[i, a] - hi[k, a]))
-                    if periodic:
-                        for s in (-2.0 * box[a], -box[a], box[a], 2.0 * box[a]):
-                            gap = min(gap, max(0.0, max(lo[k, a] - bhi[i, a] - s, blo[i, a] + s - hi[k, a])))
-                    d2 += gap * gap
-                if d2 < w2[k]:
-                    keep[i] = True
-                    break
+_PAIR_BLOCK = 1 << 17
+"""(fine box, owned cell) pairs tested at a time by :func:`_boxes_near` (bounded temporaries: ~200 B a pair)."""
+
+
+def _boxes_near(blo, bhi, group, near_idx, offsets, lo, hi, w2, box) -> np.ndarray:
+    """Mask of the boxes ``[blo, bhi]`` within ``sqrt(w2[k])`` of some owned box ``k`` of their group's near list.
+
+    The gaps per axis as :func:`near_kernel` takes them for a point (here the box's near side),
+    with shifts of up to two box sides in a periodic ``box`` (a fine box is in its top-level
+    cell's image, which may be a box side from the row's stored one).
+    """
+    n_near = (offsets[1:] - offsets[:-1])[group]
+    keep = np.zeros(group.size, bool)
+    shifts = () if box is None else tuple(np.asarray(box, np.float64)[None, :] * f for f in (-2.0, -1.0, 1.0, 2.0))
+    first = 0
+    ends = np.cumsum(n_near)
+    while first < group.size:
+        last = int(np.searchsorted(ends, (ends[first - 1] if first else 0) + _PAIR_BLOCK, side="right"))
+        last = max(last, first + 1)
+        idx = np.arange(first, last)
+        rep = np.repeat(idx, n_near[first:last])
+        within = np.arange(rep.size) - np.repeat(np.cumsum(n_near[first:last]) - n_near[first:last], n_near[first:last])
+        k = near_idx[offsets[group[rep]] + within]
+        a_lo, a_hi, b_lo, b_hi = lo[k], hi[k], blo[rep], bhi[rep]
+        gap = np.maximum(0.0, np.maximum(a_lo - b_hi, b_lo - a_hi))
+        for s in shifts:
+            gap = np.minimum(gap, np.maximum(0.0, np.maximum(a_lo - b_hi - s, b_lo + s - a_hi)))
+        ok = np.einsum("ij,ij->i", gap, gap) < w2[k]
+        keep[rep[ok]] = True
+        first = last
     return keep
-
-
-near_box_kernel = numba.njit(cache=True, nogil=True)(_near_box_kernel)
 
 
 def _near_lists(table: CellTable, tc, own, w, ghost, box) -> tuple:
@@ -230,11 +238,14 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
         # the ghost cells' positions first; the other columns only for the ghosts kept: those within
         # the width of the owned particles' bounding box (or of an owned cell that reaches them)
         w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
-        if np.ndim(width) == 0:
+        if np.ndim(width) == 0 or not FINE_GHOSTS:
             g_rows, g_cells = tc.rows_and_cells(ghosts)  # the ghost cells' rows and cells, worked out once
             x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
-            lo, hi = owned_box(plan.table, cells, ptype)
-            keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
+            if np.ndim(width) == 0:
+                lo, hi = owned_box(plan.table, cells, ptype)
+                keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
+            else:
+                keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box)
         else:
             # the positions of the rows of sub-cells whose fine-grid box can reach an owned cell only
             g_rows, g_cells, codes = tc.rows_and_cells(ghosts, with_codes=True)

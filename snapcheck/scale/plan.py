@@ -23,10 +23,10 @@ from ..errors import InvalidParameterError
 from ..io import open as open_snapshot
 from ..io.rows import check_files
 from ..units import format_bytes, parse_memory
-from .cells import CellTable, cell_table, ghost_cells, near_cell_pairs
+from .cells import CellTable, cell_table, ghost_cells
 from .memory import BYTES_PER_PARTICLE_BOUND, array_bytes
 from .plan_types import Chunk, ChunkPlan, plan_record, read_ratio
-from .refine import MAX_LEVELS, Refinement, cell_estimates
+from .refine import MAX_LEVELS, Refinement, cell_estimates, density_neighbours
 from .specs import plan_header, spec_bytes
 
 __all__ = ["Chunk", "ChunkPlan", "plan_chunks", "plan_record", "region_chunks", "release_positions", "best_cut",
@@ -44,31 +44,6 @@ def _density_width(table: CellTable, cells, ptype, margin):
     if tc is None or tc.hmax is None or cells.size == 0:
         return 0.0
     return margin * tc.hmax[cells]
-
-
-def density_neighbours(plan_like) -> tuple | None:
-    """For every cell, the cells of its density ghost layer: (indptr, indices) over cell ids, or None.
-
-    The cells whose particles' boxes come within ``ghost_margin`` x the cell's largest stored
-    support of its own (:func:`snapcheck.scale.cells.near_cell_pairs`): the union over a chunk's
-    cells, less the chunk's own, is what :func:`snapcheck.scale.cells.ghost_cells` reads for it.
-    """
-    table = plan_like.table
-    tc = table.types.get(plan_like.density_type)
-    if tc is None or tc.hmax is None:
-        return None
-    itype = np.int32 if table.ncells < 2**31 else np.int64  # ~1e7 pairs at 1e8 gas: 4 bytes each, not 8
-    has = np.flatnonzero(tc.counts > 0).astype(itype)
-    i, j = near_cell_pairs(table, tc.lo, tc.hi, has, plan_like.ghost_margin * tc.hmax[has], has, plan_like.box)
-    owner, other = has[j], has[i]
-    del i, j
-    keep = owner != other
-    owner, other = owner[keep], other[keep]
-    del keep
-    order = np.argsort(owner, kind="stable")
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=table.ncells))])
-    del owner
-    return indptr, other[order]
 
 
 def _layer_of(neighbours, cells, ncells: int) -> np.ndarray:
@@ -227,12 +202,14 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
     if grid is not None:
         plan.chunks = _blocks(plan, grid)
         return plan
-    estimates = cell_estimates(plan)
+    neighbours = density_neighbours(plan)  # the density layers' cell pairs: for the estimates and the cuts
+    estimates = cell_estimates(plan, neighbours=neighbours)
     heavy = estimates * plan.bytes_per_particle > budget
     if not heavy.any():
-        plan.chunks = _bisect(plan, budget, min_chunks)
+        plan.chunks = _bisect(plan, budget, min_chunks, neighbours=neighbours)
         if read_ratio(plan.chunks) <= READ_RATIO_TARGET:
             return plan
+    del neighbours
     # cells too heavy for a chunk, or so coarse that whole ghost cells make chunks read much more
     # than they own: split them (one read of their positions) and plan again
     coarse = estimates * plan.bytes_per_particle > budget / COARSE_CELLS
@@ -252,7 +229,7 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
     if need > budget:
         raise InvalidParameterError("memory_limit", memory_limit,
                                     _too_small(refinement.smallest_budget(need), baseline + held, plan.table))
-    plan.chunks = _bisect(plan, room, min_chunks)
+    plan.chunks = _bisect(plan, room, min_chunks, neighbours=refinement.neighbours(plan.table))
     if not heavy.any() and read_ratio(plan.chunks) >= read_ratio(unsplit[1]):
         refinement.release()
         plan.table, plan.chunks = unsplit
@@ -459,10 +436,12 @@ def best_cut(ijk, extent, counts, ghost_counts, reach) -> tuple:
     return best[4], best[5]
 
 
-def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | None = None) -> list | None:
+def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | None = None,
+            neighbours=None) -> list | None:
     """Chunks by recursive bisection (largest estimated cost first) until every chunk fits ``budget``.
 
-    ``max_chunks``: give up (None) as soon as more chunks than that would be needed.
+    ``max_chunks``: give up (None) as soon as more chunks than that would be needed. ``neighbours``:
+    :func:`~snapcheck.scale.refine.density_neighbours` of ``plan``, when the caller has them.
     """
     table = plan.table
     ijk = table.ijk
@@ -474,7 +453,7 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | N
     else:
         reach = np.ones((table.ncells, 3), np.int64)
 
-    neighbours = density_neighbours(plan)
+    neighbours = density_neighbours(plan) if neighbours is None else neighbours
 
     def make(lo, hi, among):
         """The cells of ``among`` (sorted indices, a box's parent's cells) inside [lo, hi), their estimate and cost."""

@@ -48,8 +48,8 @@ from ..geometry import offsets
 from ..io.rows import Rows, iter_slices
 from .cells import CellTable, TypeCells, kernel_gamma, near_cell_pairs, read_arrays
 
-__all__ = ["FINE_CELLS", "MAX_LEVELS", "Refinement", "cell_estimates", "fine_boxes", "ghost_counts", "heavy_cells",
-           "held_rows", "morton", "refine_table"]
+__all__ = ["FINE_CELLS", "MAX_LEVELS", "Refinement", "cell_estimates", "density_neighbours", "fine_boxes",
+           "ghost_counts", "heavy_cells", "held_rows", "morton", "refine_table"]
 
 MAX_LEVELS = 5
 """A top-level cell is split at most this many times (sub-cells of 1/32 of its side; codes fit 16 bits)."""
@@ -142,23 +142,56 @@ def ghost_counts(table: CellTable, ptype: str, widths, box=None, targets=None) -
     return out
 
 
-def cell_estimates(plan, table: CellTable | None = None, cells=None) -> np.ndarray:
+def cell_estimates(plan, table: CellTable | None = None, cells=None, neighbours=None) -> np.ndarray:
     """Per cell: the particles a chunk of that cell alone reads (owned, every type, plus its ghost layers).
 
     The density type's layer is ``plan.ghost_margin`` x the cell's largest stored support, the
     FoF type's the linking length, as :func:`snapcheck.scale.plan.chunk_estimate` counts a chunk.
     ``cells`` (sorted indices): the estimates of these cells only, aligned with them.
+    ``neighbours``: :func:`density_neighbours` of the table, when the caller has them (every cell's
+    density layer is then the counts of its neighbours, the same pairs, not searched again).
     """
     table = plan.table if table is None else table
     cells = None if cells is None else np.asarray(cells, dtype=np.int64)
     total = np.zeros(table.ncells if cells is None else cells.size, np.int64)
     for name, tc in table.types.items():
         total += tc.counts if cells is None else tc.counts[cells]
-        if name == plan.density_type and tc.hmax is not None:
+        if name == plan.density_type and tc.hmax is not None and neighbours is not None and cells is None:
+            indptr, indices = neighbours
+            per = np.concatenate([[0], np.cumsum(tc.counts[indices], dtype=np.int64)])
+            total += per[indptr[1:]] - per[indptr[:-1]]
+        elif name == plan.density_type and tc.hmax is not None:
             total += ghost_counts(table, name, plan.ghost_margin * tc.hmax, plan.box, cells)
         elif name == plan.fof_type and plan.linking_length:
             total += ghost_counts(table, name, plan.linking_length, plan.box, cells)
     return total
+
+
+def density_neighbours(plan_like, table: CellTable | None = None) -> tuple | None:
+    """For every cell, the cells of its density ghost layer: (indptr, indices) over cell ids, or None.
+
+    ``table``: another table than ``plan_like.table`` (a split one being made).
+
+    The cells whose particles' boxes come within ``ghost_margin`` x the cell's largest stored
+    support of its own (:func:`snapcheck.scale.cells.near_cell_pairs`): the union over a chunk's
+    cells, less the chunk's own, is what :func:`snapcheck.scale.cells.ghost_cells` reads for it.
+    """
+    table = plan_like.table if table is None else table
+    tc = table.types.get(plan_like.density_type)
+    if tc is None or tc.hmax is None:
+        return None
+    itype = np.int32 if table.ncells < 2**31 else np.int64  # ~1e7 pairs at 1e8 gas: 4 bytes each, not 8
+    has = np.flatnonzero(tc.counts > 0).astype(itype)
+    i, j = near_cell_pairs(table, tc.lo, tc.hi, has, plan_like.ghost_margin * tc.hmax[has], has, plan_like.box)
+    owner, other = has[j], has[i]
+    del i, j
+    keep = owner != other
+    owner, other = owner[keep], other[keep]
+    del keep
+    order = np.argsort(owner, kind="stable")
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=table.ncells))])
+    del owner
+    return indptr, other[order]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -481,7 +514,13 @@ class Refinement:
             if not split.any():
                 break
             leaves = _occupied(table, cells, _children(leaves, split), fines)
-        return _assemble(plan, table, cells, leaves, fines, self.row_codes)
+        refined, estimates, self._neighbours = _assemble(plan, table, cells, leaves, fines, self.row_codes)
+        self._grown = refined
+        return refined, estimates
+
+    def neighbours(self, table: CellTable):
+        """:func:`density_neighbours` of ``table`` if it is the one :meth:`grow` made last, else None."""
+        return self._neighbours if table is getattr(self, "_grown", None) else None
 
     def smallest_budget(self, budget: float) -> float:
         """The smallest budget [bytes] from ``budget`` up whose own octrees fit it (5 % steps at least)."""
@@ -523,7 +562,8 @@ def _assemble(plan, table: CellTable, heavy, leaves: _Leaves, fines, row_codes) 
             paths, present = _relabel_binned(name, tc, row_codes[name], per_top, nl)
             types[name] = replace(tc, cell_files=paths, present=present, **common)
     refined = replace(stats, types=types)
-    return refined, cell_estimates(plan, refined)
+    neighbours = density_neighbours(plan, refined)
+    return refined, cell_estimates(plan, refined, neighbours=neighbours), neighbours
 
 
 def _grid_of_levels(leaves: _Leaves) -> np.ndarray:

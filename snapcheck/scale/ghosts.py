@@ -25,20 +25,21 @@ import numpy as np
 from ..geometry import box_distance, point_box_distance
 from .cells import GAP_ROWS, CellTable, ghost_cells, near_cell_pairs, owned_box, read_arrays
 from .plan import Chunk, ChunkPlan
-from .refine import MAX_LEVELS, fine_boxes
+from .refine import MAX_LEVELS, _grid_of, fine_boxes
 from .specs import SpecTooNarrow
 
-__all__ = ["FINE_GHOSTS", "GHOST_GAP_ROWS", "ChunkData", "near_owned_cells", "near_owned_fine", "near_kernel",
+__all__ = ["FINE_GHOSTS", "GHOST_GAP_ROWS", "ChunkData", "ghost_lists", "near_owned_cells", "near_owned_fine", "near_kernel",
            "read_chunk", "owned_rows", "owned_set"]
 
 FINE_GHOSTS = True
 """Read the ghost positions of sub-cells' rows only where their fine-grid box can reach the chunk (:func:`near_owned_fine`)."""
 
-GHOST_GAP_ROWS = 64
+GHOST_GAP_ROWS = 256
 """The kept ghosts' other columns (masses) are read across gaps of fewer rows than this, else apart: the
 kept rows of a ghost sub-cell are scattered through it (those near the chunk), and on the 3e6-gas galaxy
-in a box of benchmarks/bench_scale.py (11 chunks) they read 1.29 times the kept rows in 5,323 reads,
-where the default gap of :meth:`~snapcheck.io.rows.Rows.select` (4096) read 2.47 times in 1,031."""
+in a box of benchmarks/bench_scale.py (11 chunks) they read 1.52 times the kept rows in 2,750 reads,
+where the default gap of :meth:`~snapcheck.io.rows.Rows.select` (4096) read 2.47 times in 1,031 (64:
+1.29 times in 5,323; an h5py read call costs about as much as a few hundred rows)."""
 
 
 @dataclass
@@ -63,7 +64,7 @@ class ChunkData:
         return int(next(iter(self.columns.values())).shape[0]) if self.columns else 0
 
 
-def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, box=None) -> np.ndarray:
+def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, box=None, lists=None) -> np.ndarray:
     """Mask of the ghost rows ``x`` (in cells ``row_cells``) within ``widths[k]`` of the particles of owned cell ``cells[k]``.
 
     The test is against the bounding box of each owned cell's particles, so it keeps every ghost
@@ -84,7 +85,7 @@ def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, 
     cuts = np.flatnonzero(np.diff(sorted_cells)) + 1
     starts = np.concatenate([[0], cuts]).astype(np.int64)
     stops = np.concatenate([cuts, [len(order)]]).astype(np.int64)
-    near_idx, offsets = _near_lists(table, tc, own, w, sorted_cells[starts], box)
+    near_idx, offsets = _lists_of(table, tc, own, w, sorted_cells[starts], box, lists)
     periodic = box is not None
     box_arr = np.asarray(box, dtype=np.float64) if periodic else np.ones(3)
     return near_kernel(np.ascontiguousarray(x[order], dtype=np.float64), starts, stops,
@@ -92,7 +93,33 @@ def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, 
                        np.ascontiguousarray(tc.hi[own]), w * w, periodic, box_arr)[np.argsort(order)]
 
 
-def near_owned_fine(table: CellTable, ptype: str, cells, widths, row_cells, codes, box=None) -> np.ndarray:
+def ghost_lists(table: CellTable, ptype: str, cells, widths, ghosts, box=None) -> tuple:
+    """(ghosts, near lists, offsets): :func:`_near_lists` of every ghost cell of one chunk, searched once.
+
+    For :func:`near_owned_fine` and :func:`near_owned_cells` (``lists=``), which then take each
+    ghost cell's list from it instead of searching the cell pairs again (the same lists).
+    """
+    tc = table.types[ptype]
+    cells = np.asarray(cells, dtype=np.int64)
+    has = tc.counts[cells] > 0
+    ghosts = np.asarray(ghosts, np.int64)
+    return (ghosts,) + _near_lists(table, tc, cells[has], np.asarray(widths, dtype=np.float64)[has], ghosts, box)
+
+
+def _lists_of(table, tc, own, w, ghost, box, lists) -> tuple:
+    """:func:`_near_lists` of ``ghost`` (sorted cells), taken from ``lists`` (:func:`ghost_lists`) when given."""
+    if lists is None:
+        return _near_lists(table, tc, own, w, ghost, box)
+    every, idx, off = lists
+    pos = np.searchsorted(every, ghost)
+    n = off[pos + 1] - off[pos]
+    new_off = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
+    at = np.repeat(off[pos] - new_off[:-1], n) + np.arange(int(new_off[-1]))
+    return idx[at], new_off
+
+
+def near_owned_fine(table: CellTable, ptype: str, cells, widths, row_cells, codes, box=None,
+                    lists=None) -> np.ndarray:
     """Mask of the ghost rows (in cells ``row_cells``, fine-grid ``codes``) whose code's box may hold a row :func:`near_owned_cells` keeps.
 
     The rows of sub-cells carry their fine-grid code (:meth:`~snapcheck.scale.cells.TypeCells.rows_and_cells`,
@@ -108,7 +135,9 @@ def near_owned_fine(table: CellTable, ptype: str, cells, widths, row_cells, code
     own, w = cells[has], np.asarray(widths, dtype=np.float64)[has]
     codes = np.asarray(codes)
     keep = np.ones(codes.size, bool)
-    sub = np.flatnonzero(codes >= 0)
+    # rows of sub-cells coarser than the fine grid (a finest sub-cell is one fine box: its own test is done)
+    level = table.level if table.level is not None else np.zeros(table.ncells, np.int64)
+    sub = np.flatnonzero((codes >= 0) & (level[np.asarray(row_cells, np.int64)] < MAX_LEVELS))
     if own.size == 0 or sub.size == 0:
         return keep if own.size else np.zeros(codes.size, bool)
     span = np.int64(2 ** (3 * MAX_LEVELS))
@@ -119,43 +148,22 @@ def near_owned_fine(table: CellTable, ptype: str, cells, widths, row_cells, code
     cuts = np.flatnonzero(np.diff(u_cell)) + 1
     starts = np.concatenate([[0], cuts]).astype(np.int64)
     stops = np.concatenate([cuts, [u.size]]).astype(np.int64)
-    near_idx, offsets = _near_lists(table, tc, own, w, u_cell[starts], box)
-    group = np.repeat(np.arange(starts.size), stops - starts)  # each box's ghost cell (its near list)
-    near = _boxes_near(lo, hi, group, near_idx, offsets, tc.lo[own], tc.hi[own], w * w, box)
+    near_idx, offsets = _lists_of(table, tc, own, w, u_cell[starts], box, lists)
+    # a box's distance to an owned box is its centre's to the owned box grown by its half sides: the
+    # boxes inside their cell (one size) by :func:`near_kernel` on the centres, against the owned boxes
+    # grown by the largest half sides; the boxes on a cell's faces (grown to its particles) are kept
+    n = 2 ** MAX_LEVELS
+    q = _grid_of(u_code, MAX_LEVELS)
+    inner = np.all((q > 0) & (q < n - 1), axis=1)
+    half = 0.5 * (hi - lo)
+    grow = half[inner].max(axis=0) if inner.any() else np.zeros(3)
+    periodic = box is not None
+    box_arr = np.asarray(box, dtype=np.float64) if periodic else np.ones(3)
+    near = near_kernel(np.ascontiguousarray(0.5 * (lo + hi)), starts, stops, np.asarray(offsets, np.int64), near_idx,
+                       np.ascontiguousarray(tc.lo[own] - grow), np.ascontiguousarray(tc.hi[own] + grow), w * w, periodic,
+                       box_arr)
+    near |= ~inner
     keep[sub] = near[inv.ravel()]
-    return keep
-
-
-_PAIR_BLOCK = 1 << 17
-"""(fine box, owned cell) pairs tested at a time by :func:`_boxes_near` (bounded temporaries: ~200 B a pair)."""
-
-
-def _boxes_near(blo, bhi, group, near_idx, offsets, lo, hi, w2, box) -> np.ndarray:
-    """Mask of the boxes ``[blo, bhi]`` within ``sqrt(w2[k])`` of some owned box ``k`` of their group's near list.
-
-    The gaps per axis as :func:`near_kernel` takes them for a point (here the box's near side),
-    with shifts of up to two box sides in a periodic ``box`` (a fine box is in its top-level
-    cell's image, which may be a box side from the row's stored one).
-    """
-    n_near = (offsets[1:] - offsets[:-1])[group]
-    keep = np.zeros(group.size, bool)
-    shifts = () if box is None else tuple(np.asarray(box, np.float64)[None, :] * f for f in (-2.0, -1.0, 1.0, 2.0))
-    first = 0
-    ends = np.cumsum(n_near)
-    while first < group.size:
-        last = int(np.searchsorted(ends, (ends[first - 1] if first else 0) + _PAIR_BLOCK, side="right"))
-        last = max(last, first + 1)
-        idx = np.arange(first, last)
-        rep = np.repeat(idx, n_near[first:last])
-        within = np.arange(rep.size) - np.repeat(np.cumsum(n_near[first:last]) - n_near[first:last], n_near[first:last])
-        k = near_idx[offsets[group[rep]] + within]
-        a_lo, a_hi, b_lo, b_hi = lo[k], hi[k], blo[rep], bhi[rep]
-        gap = np.maximum(0.0, np.maximum(a_lo - b_hi, b_lo - a_hi))
-        for s in shifts:
-            gap = np.minimum(gap, np.maximum(0.0, np.maximum(a_lo - b_hi - s, b_lo + s - a_hi)))
-        ok = np.einsum("ij,ij->i", gap, gap) < w2[k]
-        keep[rep[ok]] = True
-        first = last
     return keep
 
 
@@ -249,11 +257,13 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
         else:
             # the positions of the rows of sub-cells whose fine-grid box can reach an owned cell only
             g_rows, g_cells, codes = tc.rows_and_cells(ghosts, with_codes=True)
-            near = near_owned_fine(plan.table, ptype, cells, w, g_cells, codes, plan.box)
+            lists = ghost_lists(plan.table, ptype, cells, w, ghosts, plan.box)
+            near = near_owned_fine(plan.table, ptype, cells, w, g_cells, codes, plan.box, lists)
             del codes
-            g_rows, g_cells = g_rows.select(near, gap=GAP_ROWS), g_cells[near]
+            if not near.all():
+                g_rows, g_cells = g_rows.select(near, gap=GAP_ROWS), g_cells[near]
             x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
-            keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box)
+            keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box, lists)
         rest = [k for k in keys if k != "coordinates" and k not in owned_only]
         gh = read_arrays(plan.snapshot, ptype, rest, g_rows.select(keep, gap=GHOST_GAP_ROWS)) if rest else {}
         gh["coordinates"] = x[keep]

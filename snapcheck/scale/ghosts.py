@@ -150,19 +150,24 @@ def near_owned_fine(table: CellTable, ptype: str, cells, widths, row_cells, code
     stops = np.concatenate([cuts, [u.size]]).astype(np.int64)
     near_idx, offsets = _lists_of(table, tc, own, w, u_cell[starts], box, lists)
     # a box's distance to an owned box is its centre's to the owned box grown by its half sides: the
-    # boxes inside their cell (one size) by :func:`near_kernel` on the centres, against the owned boxes
-    # grown by the largest half sides; the boxes on a cell's faces (grown to its particles) are kept
+    # boxes by :func:`near_kernel` on their centres, against the owned boxes grown by the largest half
+    # sides, once for the boxes inside their cell (all of one size) and once for those on its faces
+    # (grown to its particles' bounds)
     n = 2 ** MAX_LEVELS
     q = _grid_of(u_code, MAX_LEVELS)
     inner = np.all((q > 0) & (q < n - 1), axis=1)
     half = 0.5 * (hi - lo)
-    grow = half[inner].max(axis=0) if inner.any() else np.zeros(3)
+    centres = np.ascontiguousarray(0.5 * (lo + hi))
     periodic = box is not None
     box_arr = np.asarray(box, dtype=np.float64) if periodic else np.ones(3)
-    near = near_kernel(np.ascontiguousarray(0.5 * (lo + hi)), starts, stops, np.asarray(offsets, np.int64), near_idx,
-                       np.ascontiguousarray(tc.lo[own] - grow), np.ascontiguousarray(tc.hi[own] + grow), w * w, periodic,
-                       box_arr)
-    near |= ~inner
+    near = np.zeros(u.size, bool)
+    for part in (inner, ~inner):
+        if part.any():
+            grow = half[part].max(axis=0)
+            got = near_kernel(centres, starts, stops, np.asarray(offsets, np.int64), near_idx,
+                              np.ascontiguousarray(tc.lo[own] - grow), np.ascontiguousarray(tc.hi[own] + grow), w * w,
+                              periodic, box_arr)
+            near[part] = got[part]
     keep[sub] = near[inv.ravel()]
     return keep
 

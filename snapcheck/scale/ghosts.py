@@ -123,11 +123,14 @@ def near_owned_fine(table: CellTable, ptype: str, cells, widths, row_cells, code
     """Mask of the ghost rows (in cells ``row_cells``, fine-grid ``codes``) whose code's box may hold a row :func:`near_owned_cells` keeps.
 
     The rows of sub-cells carry their fine-grid code (:meth:`~snapcheck.scale.cells.TypeCells.rows_and_cells`,
-    -1 for rows of whole top-level cells, always kept): a row is dropped before its position is read
-    when the box of its code (:func:`~snapcheck.scale.refine.fine_boxes`) is not within ``widths[k]``
-    of owned cell ``cells[k]``'s particles for any owned cell near its own cell. The test is that of
-    :func:`near_owned_cells` on the code's box, which holds the row, so every row that test keeps is
-    kept here (the box's distance is at most the row's, in the same float arithmetic). Lengths in pc.
+    -1 for rows of whole top-level cells, always kept): a row of a sub-cell coarser than the fine
+    grid is dropped before its position is read when the box of its code
+    (:func:`~snapcheck.scale.refine.fine_boxes`) is not within ``widths[k]`` of owned cell
+    ``cells[k]``'s particles for any owned cell near its own cell. The box's distance is taken as
+    its centre's to the owned box grown by the largest half sides of the boxes tested together
+    (:func:`near_kernel`), at most the distance of any point in the box; the boxes are a little
+    wider than the grid cells (1e-9 of the cell side, far above the rounding), so every row the
+    exact test keeps is kept here. ``lists``: :func:`ghost_lists` of the chunk. Lengths in pc.
     """
     tc = table.types[ptype]
     cells = np.asarray(cells, dtype=np.int64)

@@ -23,11 +23,23 @@ import numba
 import numpy as np
 
 from ..geometry import box_distance, point_box_distance
-from .cells import CellTable, ghost_cells, near_cell_pairs, owned_box, read_arrays
+from .cells import GAP_ROWS, CellTable, ghost_cells, near_cell_pairs, owned_box, read_arrays
 from .plan import Chunk, ChunkPlan
+from .refine import MAX_LEVELS, _grid_of, fine_boxes
 from .specs import SpecTooNarrow
 
-__all__ = ["ChunkData", "near_owned_cells", "near_kernel", "read_chunk", "owned_rows", "owned_set"]
+__all__ = ["FINE_GHOSTS", "GHOST_GAP_ROWS", "ChunkData", "ghost_lists", "near_owned_cells", "near_owned_fine", "near_kernel",
+           "read_chunk", "owned_rows", "owned_set"]
+
+FINE_GHOSTS = True
+"""Read the ghost positions of sub-cells' rows only where their fine-grid box can reach the chunk (:func:`near_owned_fine`)."""
+
+GHOST_GAP_ROWS = 256
+"""The kept ghosts' other columns (masses) are read across gaps of fewer rows than this, else apart: the
+kept rows of a ghost sub-cell are scattered through it (those near the chunk), and on the 3e6-gas galaxy
+in a box of benchmarks/bench_scale.py (11 chunks) they read 1.52 times the kept rows in 2,750 reads,
+where the default gap of :meth:`~snapcheck.io.rows.Rows.select` (4096) read 2.47 times in 1,031 (64:
+1.29 times in 5,323; an h5py read call costs about as much as a few hundred rows)."""
 
 
 @dataclass
@@ -52,7 +64,7 @@ class ChunkData:
         return int(next(iter(self.columns.values())).shape[0]) if self.columns else 0
 
 
-def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, box=None) -> np.ndarray:
+def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, box=None, lists=None) -> np.ndarray:
     """Mask of the ghost rows ``x`` (in cells ``row_cells``) within ``widths[k]`` of the particles of owned cell ``cells[k]``.
 
     The test is against the bounding box of each owned cell's particles, so it keeps every ghost
@@ -73,12 +85,94 @@ def near_owned_cells(table: CellTable, ptype: str, cells, widths, row_cells, x, 
     cuts = np.flatnonzero(np.diff(sorted_cells)) + 1
     starts = np.concatenate([[0], cuts]).astype(np.int64)
     stops = np.concatenate([cuts, [len(order)]]).astype(np.int64)
-    near_idx, offsets = _near_lists(table, tc, own, w, sorted_cells[starts], box)
+    near_idx, offsets = _lists_of(table, tc, own, w, sorted_cells[starts], box, lists)
     periodic = box is not None
     box_arr = np.asarray(box, dtype=np.float64) if periodic else np.ones(3)
     return near_kernel(np.ascontiguousarray(x[order], dtype=np.float64), starts, stops,
                        np.asarray(offsets, np.int64), near_idx, np.ascontiguousarray(tc.lo[own]),
                        np.ascontiguousarray(tc.hi[own]), w * w, periodic, box_arr)[np.argsort(order)]
+
+
+def ghost_lists(table: CellTable, ptype: str, cells, widths, ghosts, box=None) -> tuple:
+    """(ghosts, near lists, offsets): :func:`_near_lists` of every ghost cell of one chunk, searched once.
+
+    For :func:`near_owned_fine` and :func:`near_owned_cells` (``lists=``), which then take each
+    ghost cell's list from it instead of searching the cell pairs again (the same lists).
+    """
+    tc = table.types[ptype]
+    cells = np.asarray(cells, dtype=np.int64)
+    has = tc.counts[cells] > 0
+    ghosts = np.asarray(ghosts, np.int64)
+    return (ghosts,) + _near_lists(table, tc, cells[has], np.asarray(widths, dtype=np.float64)[has], ghosts, box)
+
+
+def _lists_of(table, tc, own, w, ghost, box, lists) -> tuple:
+    """:func:`_near_lists` of ``ghost`` (sorted cells), taken from ``lists`` (:func:`ghost_lists`) when given."""
+    if lists is None:
+        return _near_lists(table, tc, own, w, ghost, box)
+    every, idx, off = lists
+    pos = np.searchsorted(every, ghost)
+    n = off[pos + 1] - off[pos]
+    new_off = np.concatenate([[0], np.cumsum(n)]).astype(np.int64)
+    at = np.repeat(off[pos] - new_off[:-1], n) + np.arange(int(new_off[-1]))
+    return idx[at], new_off
+
+
+def near_owned_fine(table: CellTable, ptype: str, cells, widths, row_cells, codes, box=None,
+                    lists=None) -> np.ndarray:
+    """Mask of the ghost rows (in cells ``row_cells``, fine-grid ``codes``) whose code's box may hold a row :func:`near_owned_cells` keeps.
+
+    The rows of sub-cells carry their fine-grid code (:meth:`~snapcheck.scale.cells.TypeCells.rows_and_cells`,
+    -1 for rows of whole top-level cells, always kept): a row of a sub-cell coarser than the fine
+    grid is dropped before its position is read when the box of its code
+    (:func:`~snapcheck.scale.refine.fine_boxes`) is not within ``widths[k]`` of owned cell
+    ``cells[k]``'s particles for any owned cell near its own cell. The box's distance is taken as
+    its centre's to the owned box grown by the largest half sides of the boxes tested together
+    (:func:`near_kernel`), at most the distance of any point in the box; the boxes are a little
+    wider than the grid cells (1e-9 of the cell side, far above the rounding), so every row the
+    exact test keeps is kept here. ``lists``: :func:`ghost_lists` of the chunk. Lengths in pc.
+    """
+    tc = table.types[ptype]
+    cells = np.asarray(cells, dtype=np.int64)
+    has = tc.counts[cells] > 0
+    own, w = cells[has], np.asarray(widths, dtype=np.float64)[has]
+    codes = np.asarray(codes)
+    keep = np.ones(codes.size, bool)
+    # rows of sub-cells coarser than the fine grid (a finest sub-cell is one fine box: its own test is done)
+    level = table.level if table.level is not None else np.zeros(table.ncells, np.int64)
+    sub = np.flatnonzero((codes >= 0) & (level[np.asarray(row_cells, np.int64)] < MAX_LEVELS))
+    if own.size == 0 or sub.size == 0:
+        return keep if own.size else np.zeros(codes.size, bool)
+    span = np.int64(2 ** (3 * MAX_LEVELS))
+    key = np.asarray(row_cells, np.int64)[sub] * span + codes[sub].astype(np.int64)  # (cell, code): sorted by cell
+    u, inv = np.unique(key, return_inverse=True)
+    u_cell, u_code = u // span, u % span
+    lo, hi = fine_boxes(table, ptype, table.top_of(u_cell), u_code)
+    cuts = np.flatnonzero(np.diff(u_cell)) + 1
+    starts = np.concatenate([[0], cuts]).astype(np.int64)
+    stops = np.concatenate([cuts, [u.size]]).astype(np.int64)
+    near_idx, offsets = _lists_of(table, tc, own, w, u_cell[starts], box, lists)
+    # a box's distance to an owned box is its centre's to the owned box grown by its half sides: the
+    # boxes by :func:`near_kernel` on their centres, against the owned boxes grown by the largest half
+    # sides, once for the boxes inside their cell (all of one size) and once for those on its faces
+    # (grown to its particles' bounds)
+    n = 2 ** MAX_LEVELS
+    q = _grid_of(u_code, MAX_LEVELS)
+    inner = np.all((q > 0) & (q < n - 1), axis=1)
+    half = 0.5 * (hi - lo)
+    centres = np.ascontiguousarray(0.5 * (lo + hi))
+    periodic = box is not None
+    box_arr = np.asarray(box, dtype=np.float64) if periodic else np.ones(3)
+    near = np.zeros(u.size, bool)
+    for part in (inner, ~inner):
+        if part.any():
+            grow = half[part].max(axis=0)
+            got = near_kernel(centres, starts, stops, np.asarray(offsets, np.int64), near_idx,
+                              np.ascontiguousarray(tc.lo[own] - grow), np.ascontiguousarray(tc.hi[own] + grow), w * w,
+                              periodic, box_arr)
+            near[part] = got[part]
+    keep[sub] = near[inv.ravel()]
+    return keep
 
 
 def _near_lists(table: CellTable, tc, own, w, ghost, box) -> tuple:
@@ -159,16 +253,27 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     if ghosts.size and "coordinates" in keys:
         # the ghost cells' positions first; the other columns only for the ghosts kept: those within
         # the width of the owned particles' bounding box (or of an owned cell that reaches them)
-        g_rows, g_cells = tc.rows_and_cells(ghosts)  # the ghost cells' rows and cells, worked out once
-        x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
         w = np.broadcast_to(np.asarray(width, dtype=np.float64), cells.shape)
-        if np.ndim(width) == 0:
-            lo, hi = owned_box(plan.table, cells, ptype)
-            keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
+        if np.ndim(width) == 0 or not FINE_GHOSTS:
+            g_rows, g_cells = tc.rows_and_cells(ghosts)  # the ghost cells' rows and cells, worked out once
+            x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
+            if np.ndim(width) == 0:
+                lo, hi = owned_box(plan.table, cells, ptype)
+                keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
+            else:
+                keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box)
         else:
-            keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box)
+            # the positions of the rows of sub-cells whose fine-grid box can reach an owned cell only
+            g_rows, g_cells, codes = tc.rows_and_cells(ghosts, with_codes=True)
+            lists = ghost_lists(plan.table, ptype, cells, w, ghosts, plan.box)
+            near = near_owned_fine(plan.table, ptype, cells, w, g_cells, codes, plan.box, lists)
+            del codes
+            if not near.all():
+                g_rows, g_cells = g_rows.select(near, gap=GAP_ROWS), g_cells[near]
+            x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
+            keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box, lists)
         rest = [k for k in keys if k != "coordinates" and k not in owned_only]
-        gh = read_arrays(plan.snapshot, ptype, rest, g_rows.select(keep)) if rest else {}
+        gh = read_arrays(plan.snapshot, ptype, rest, g_rows.select(keep, gap=GHOST_GAP_ROWS)) if rest else {}
         gh["coordinates"] = x[keep]
         del x
     elif ghosts.size:

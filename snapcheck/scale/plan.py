@@ -23,14 +23,14 @@ from ..errors import InvalidParameterError
 from ..io import open as open_snapshot
 from ..io.rows import check_files
 from ..units import format_bytes, parse_memory
-from .cells import CellTable, cell_table, ghost_cells, near_cell_pairs
+from .cells import CellTable, cell_table, ghost_cells
 from .memory import BYTES_PER_PARTICLE_BOUND, array_bytes
 from .plan_types import Chunk, ChunkPlan, plan_record, read_ratio
-from .refine import MAX_LEVELS, Refinement, cell_estimates
+from .refine import MAX_LEVELS, Refinement, cell_estimates, density_neighbours
 from .specs import plan_header, spec_bytes
 
-__all__ = ["Chunk", "ChunkPlan", "plan_chunks", "plan_record", "region_chunks", "best_cut", "chunk_estimate",
-           "smallest_limit"]
+__all__ = ["Chunk", "ChunkPlan", "plan_chunks", "plan_record", "region_chunks", "release_positions", "best_cut",
+           "chunk_estimate", "smallest_limit"]
 
 
 def _ghost_estimate(table: CellTable, cells: np.ndarray, ptype: str, width: float, box) -> int:
@@ -44,31 +44,6 @@ def _density_width(table: CellTable, cells, ptype, margin):
     if tc is None or tc.hmax is None or cells.size == 0:
         return 0.0
     return margin * tc.hmax[cells]
-
-
-def density_neighbours(plan_like) -> tuple | None:
-    """For every cell, the cells of its density ghost layer: (indptr, indices) over cell ids, or None.
-
-    The cells whose particles' boxes come within ``ghost_margin`` x the cell's largest stored
-    support of its own (:func:`snapcheck.scale.cells.near_cell_pairs`): the union over a chunk's
-    cells, less the chunk's own, is what :func:`snapcheck.scale.cells.ghost_cells` reads for it.
-    """
-    table = plan_like.table
-    tc = table.types.get(plan_like.density_type)
-    if tc is None or tc.hmax is None:
-        return None
-    itype = np.int32 if table.ncells < 2**31 else np.int64  # ~1e7 pairs at 1e8 gas: 4 bytes each, not 8
-    has = np.flatnonzero(tc.counts > 0).astype(itype)
-    i, j = near_cell_pairs(table, tc.lo, tc.hi, has, plan_like.ghost_margin * tc.hmax[has], has, plan_like.box)
-    owner, other = has[j], has[i]
-    del i, j
-    keep = owner != other
-    owner, other = owner[keep], other[keep]
-    del keep
-    order = np.argsort(owner, kind="stable")
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=table.ncells))])
-    del owner
-    return indptr, other[order]
 
 
 def _layer_of(neighbours, cells, ncells: int) -> np.ndarray:
@@ -181,7 +156,19 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         density_type = None
     if fof_type not in types:
         fof_type = None
-    table = table if table is not None else cell_table(snap, cells_per_side=cells_per_side, scratch=scratch)
+    # the smoothing lengths the table reads are kept for the sub-cell split (not read twice) while planning,
+    # when they fit STORED_H_FRACTION of the budget
+    table = table if table is not None else cell_table(snap, cells_per_side=cells_per_side, scratch=scratch,
+                                                       keep_h=STORED_H_FRACTION * budget)
+    try:
+        return _plan_table(snap, table, limit, budget, memory_limit, min_chunks, bytes_per_particle, measure,
+                           linking_length, ghost_margin, density_type, fof_type, baseline, grid, specs)
+    finally:
+        table.stored_h = None  # the plan's tables never carry them
+
+
+def _plan_table(snap, table, limit, budget, memory_limit, min_chunks, bytes_per_particle, measure, linking_length,
+                ghost_margin, density_type, fof_type, baseline, grid, specs) -> ChunkPlan:
     # where the chunks run on the whole plan, each process running them holds the cell table beside
     # its baseline (PLAN_COPIES x its arrays); with specs, a task holds its own part of it only
     # (reserved once the chunks are known: _fit_specs)
@@ -215,26 +202,54 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
     if grid is not None:
         plan.chunks = _blocks(plan, grid)
         return plan
-    estimates = cell_estimates(plan)
+    neighbours = density_neighbours(plan)  # the density layers' cell pairs: for the estimates and the cuts
+    estimates = cell_estimates(plan, neighbours=neighbours)
     heavy = estimates * plan.bytes_per_particle > budget
     if not heavy.any():
-        plan.chunks = _bisect(plan, budget, min_chunks)
+        plan.chunks = _bisect(plan, budget, min_chunks, neighbours=neighbours)
         if read_ratio(plan.chunks) <= READ_RATIO_TARGET:
             return plan
+    del neighbours
     # cells too heavy for a chunk, or so coarse that whole ghost cells make chunks read much more
     # than they own: split them (one read of their positions) and plan again
     coarse = estimates * plan.bytes_per_particle > budget / COARSE_CELLS
     unsplit = (plan.table, plan.chunks)
-    refinement = Refinement(plan, np.flatnonzero(heavy | coarse))
-    plan.table, estimates = refinement.grow(budget)
+    # where the chunks run on this process, the split cells' positions the split reads are kept for
+    # them when they fit HELD_FRACTION of the budget (the chunks' budget is then the rest)
+    refinement = Refinement(plan, np.flatnonzero(heavy | coarse), hold=0.0 if plan.specs else HELD_FRACTION * budget)
+    room = budget - refinement.held_bytes
+    table, estimates = refinement.grow(room)
     need = float(estimates.max(initial=0)) * plan.bytes_per_particle
+    if need > room and refinement.held_bytes:  # the held positions leave a cell too little: read them instead
+        refinement.release()
+        room = budget
+        table, estimates = refinement.grow(room)
+        need = float(estimates.max(initial=0)) * plan.bytes_per_particle
+    plan.table = table
     if need > budget:
         raise InvalidParameterError("memory_limit", memory_limit,
                                     _too_small(refinement.smallest_budget(need), baseline + held, plan.table))
-    plan.chunks = _bisect(plan, budget, min_chunks)
+    plan.chunks = _bisect(plan, room, min_chunks, neighbours=refinement.neighbours(plan.table))
     if not heavy.any() and read_ratio(plan.chunks) >= read_ratio(unsplit[1]):
+        refinement.release()
         plan.table, plan.chunks = unsplit
+        return plan
+    plan.snapshot, plan.held_bytes = refinement.snapshot, refinement.held_bytes
+    plan.chunk_budget = int(plan.chunk_budget - plan.held_bytes)
     return plan
+
+
+def release_positions(plan: ChunkPlan) -> None:
+    """Drop the split cells' positions ``plan``'s snapshot holds for its chunks (:data:`HELD_FRACTION`).
+
+    Later reads of them go to the files; the numbers do not change (the held values are the
+    files', bit for bit). For a caller whose chunks are done (the gas chunks of an audit) before
+    other work that is sized by the chunk budget.
+    """
+    if plan.held_bytes:
+        for name in plan.table.types:
+            plan.snapshot[name].release_held()
+        plan.held_bytes = 0
 
 
 def _chunk_cost(plan: ChunkPlan, chunk: Chunk) -> float:
@@ -267,6 +282,17 @@ shared header). Measured on a Dask worker with the 1e8-gas
 benchmark snapshot's plan (102 MB of table arrays, 107 MB pickled): +169 MB when the plan was
 scattered to it (the received frames and the unpickled arrays), +38 MB more once its cells'
 nominal boxes were computed; 207 MB in all, 2.0x."""
+
+STORED_H_FRACTION = 0.5
+"""While planning, the gas smoothing lengths the cell table reads (8 bytes a row) are kept for the sub-cell
+split when they take at most this share of the chunk budget (the plan runs before any chunk, so the
+process then holds no chunk's work); the split then reads positions only."""
+
+HELD_FRACTION = 0.0
+"""The split cells' positions (24 bytes a row; the split reads them) are held for the chunks when they take at
+most this share of the chunk budget, on a plan whose chunks run in this process (no specs): the chunks then
+read no position of those rows again (owned or ghost), within a budget less what is held. On the 3e6-gas
+galaxy in a box of benchmarks/bench_scale.py at 500 MB: 75 MB of a 176 MB budget."""
 
 READ_RATIO_TARGET = 1.3
 """A plan of whole top-level cells whose chunks read more than this times the particles they own
@@ -410,10 +436,12 @@ def best_cut(ijk, extent, counts, ghost_counts, reach) -> tuple:
     return best[4], best[5]
 
 
-def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | None = None) -> list | None:
+def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | None = None,
+            neighbours=None) -> list | None:
     """Chunks by recursive bisection (largest estimated cost first) until every chunk fits ``budget``.
 
-    ``max_chunks``: give up (None) as soon as more chunks than that would be needed.
+    ``max_chunks``: give up (None) as soon as more chunks than that would be needed. ``neighbours``:
+    :func:`~snapcheck.scale.refine.density_neighbours` of ``plan``, when the caller has them.
     """
     table = plan.table
     ijk = table.ijk
@@ -425,7 +453,7 @@ def _bisect(plan: ChunkPlan, budget: float, min_chunks: int, max_chunks: int | N
     else:
         reach = np.ones((table.ncells, 3), np.int64)
 
-    neighbours = density_neighbours(plan)
+    neighbours = density_neighbours(plan) if neighbours is None else neighbours
 
     def make(lo, hi, among):
         """The cells of ``among`` (sorted indices, a box's parent's cells) inside [lo, hi), their estimate and cost."""

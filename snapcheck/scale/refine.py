@@ -48,8 +48,8 @@ from ..geometry import offsets
 from ..io.rows import Rows, iter_slices
 from .cells import CellTable, TypeCells, kernel_gamma, near_cell_pairs, read_arrays
 
-__all__ = ["FINE_CELLS", "MAX_LEVELS", "Refinement", "cell_estimates", "ghost_counts", "heavy_cells", "morton",
-           "refine_table"]
+__all__ = ["FINE_CELLS", "MAX_LEVELS", "Refinement", "cell_estimates", "density_neighbours", "fine_boxes",
+           "ghost_counts", "heavy_cells", "held_rows", "morton", "refine_table"]
 
 MAX_LEVELS = 5
 """A top-level cell is split at most this many times (sub-cells of 1/32 of its side; codes fit 16 bits)."""
@@ -90,6 +90,29 @@ def _grid_of(prefix: np.ndarray, level: int) -> np.ndarray:
     return q
 
 
+def fine_boxes(table: CellTable, ptype: str, top, codes) -> tuple:
+    """(lo, hi) [pc], (n, 3) each: boxes that hold the ``ptype`` particles of fine-grid ``codes`` of top-level cells ``top``.
+
+    A split cell's rows carry the code of their place on its 2^MAX_LEVELS grid (:class:`Refinement`,
+    in the minimum image nearest the cell's centre); the box of a code is its nominal grid cell, a
+    little wider (1e-9 of the cell's side, for rounding), and on the cell's faces out to its
+    particles' bounds (a particle outside the nominal cell gets the code of the face's grid cell).
+    """
+    top = np.asarray(top, np.int64)
+    centre, side = table.nominal()
+    c, s = centre[top], side[top]
+    n = 2 ** MAX_LEVELS
+    q = _grid_of(codes, MAX_LEVELS)
+    step = s / n
+    lo = c - 0.5 * s + q * step
+    hi = lo + step
+    lo, hi = lo - 1e-9 * s, hi + 1e-9 * s
+    tc = table.types[ptype]
+    lo = np.where(q == 0, np.minimum(lo, tc.lo[top]), lo)
+    hi = np.where(q == n - 1, np.maximum(hi, tc.hi[top]), hi)
+    return lo, hi
+
+
 def ghost_counts(table: CellTable, ptype: str, widths, box=None, targets=None) -> np.ndarray:
     """Per cell: the ``ptype`` particles of the other cells whose box comes within ``widths[c]`` of cell c's.
 
@@ -119,23 +142,56 @@ def ghost_counts(table: CellTable, ptype: str, widths, box=None, targets=None) -
     return out
 
 
-def cell_estimates(plan, table: CellTable | None = None, cells=None) -> np.ndarray:
+def cell_estimates(plan, table: CellTable | None = None, cells=None, neighbours=None) -> np.ndarray:
     """Per cell: the particles a chunk of that cell alone reads (owned, every type, plus its ghost layers).
 
     The density type's layer is ``plan.ghost_margin`` x the cell's largest stored support, the
     FoF type's the linking length, as :func:`snapcheck.scale.plan.chunk_estimate` counts a chunk.
     ``cells`` (sorted indices): the estimates of these cells only, aligned with them.
+    ``neighbours``: :func:`density_neighbours` of the table, when the caller has them (every cell's
+    density layer is then the counts of its neighbours, the same pairs, not searched again).
     """
     table = plan.table if table is None else table
     cells = None if cells is None else np.asarray(cells, dtype=np.int64)
     total = np.zeros(table.ncells if cells is None else cells.size, np.int64)
     for name, tc in table.types.items():
         total += tc.counts if cells is None else tc.counts[cells]
-        if name == plan.density_type and tc.hmax is not None:
+        if name == plan.density_type and tc.hmax is not None and neighbours is not None and cells is None:
+            indptr, indices = neighbours
+            per = np.concatenate([[0], np.cumsum(tc.counts[indices], dtype=np.int64)])
+            total += per[indptr[1:]] - per[indptr[:-1]]
+        elif name == plan.density_type and tc.hmax is not None:
             total += ghost_counts(table, name, plan.ghost_margin * tc.hmax, plan.box, cells)
         elif name == plan.fof_type and plan.linking_length:
             total += ghost_counts(table, name, plan.linking_length, plan.box, cells)
     return total
+
+
+def density_neighbours(plan_like, table: CellTable | None = None) -> tuple | None:
+    """For every cell, the cells of its density ghost layer: (indptr, indices) over cell ids, or None.
+
+    ``table``: another table than ``plan_like.table`` (a split one being made).
+
+    The cells whose particles' boxes come within ``ghost_margin`` x the cell's largest stored
+    support of its own (:func:`snapcheck.scale.cells.near_cell_pairs`): the union over a chunk's
+    cells, less the chunk's own, is what :func:`snapcheck.scale.cells.ghost_cells` reads for it.
+    """
+    table = plan_like.table if table is None else table
+    tc = table.types.get(plan_like.density_type)
+    if tc is None or tc.hmax is None:
+        return None
+    itype = np.int32 if table.ncells < 2**31 else np.int64  # ~1e7 pairs at 1e8 gas: 4 bytes each, not 8
+    has = np.flatnonzero(tc.counts > 0).astype(itype)
+    i, j = near_cell_pairs(table, tc.lo, tc.hi, has, plan_like.ghost_margin * tc.hmax[has], has, plan_like.box)
+    owner, other = has[j], has[i]
+    del i, j
+    keep = owner != other
+    owner, other = owner[keep], other[keep]
+    del keep
+    order = np.argsort(owner, kind="stable")
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(owner, minlength=table.ncells))])
+    del owner
+    return indptr, other[order]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -208,13 +264,45 @@ class _Frame:
         return morton(q, MAX_LEVELS), c + rel
 
 
+def held_rows(table: CellTable, cells) -> dict:
+    """Per particle type of a SWIFT table: the rows of top-level ``cells`` holding that type (whole cells, ranges)."""
+    out = {}
+    for name, tc in table.types.items():
+        if tc.files is None:
+            return {}
+        has = np.asarray(cells, np.int64)[tc.counts[cells] > 0]
+        if has.size:
+            out[name] = tc.rows(has)
+    return out
+
+
+def _holding(snap, table: CellTable, cells, hold: float):
+    """``snap``, or a view of it whose sets hold the positions of the rows of the split ``cells`` (SWIFT tables).
+
+    They are held when they take at most ``hold`` bytes (24 a row): the split reads them once, and
+    the chunks then take them from memory (:class:`~snapcheck.io.rows.HeldReader`, the same values
+    bit for bit, checked when they were read) instead of reading them again, owned and ghost rows
+    alike. A binning pass's table holds nothing.
+    """
+    rows = held_rows(table, cells)
+    need = sum(len(r) * snap[name].row_bytes(["coordinates"]) for name, r in rows.items())
+    if not rows or hold <= 0 or need > hold:
+        return snap
+    return snap.view(particle_sets={name: snap[name].holding(["coordinates"], r) for name, r in rows.items()})
+
+
 def _keys(with_h: bool) -> list:
     return ["coordinates"] + (["smoothing_lengths"] if with_h else [])
 
 
-def _fine_swift(snap, name, tc, heavy, frame, gamma):
-    """Per split cell: its rows' codes (uint16) and fine sums, reading its rows once in slices."""
+def _fine_swift(snap, name, tc, heavy, frame, gamma, stored_h=None):
+    """Per split cell: its rows' codes (uint16) and fine sums, reading its rows once in slices.
+
+    ``stored_h``: the smoothing lengths [pc] of every row per member file, already read
+    (:func:`snapcheck.scale.cells.cell_table`'s ``keep_h``): only the positions are read then.
+    """
     with_h = tc.hmax is not None
+    stored_h = stored_h if with_h else None
     codes, fine = {}, {}
     for t in heavy:
         t, n = int(t), int(tc.counts[t])
@@ -222,7 +310,10 @@ def _fine_swift(snap, name, tc, heavy, frame, gamma):
         acc = _Accumulator(with_h)
         row_codes = np.zeros(n, np.uint16)
         for a, b in iter_slices(n):
-            got = read_arrays(snap, name, _keys(with_h), Rows.from_ranges([(f, start + a, start + b)]))
+            keys = _keys(with_h and stored_h is None)
+            got = read_arrays(snap, name, keys, Rows.from_ranges([(f, start + a, start + b)]))
+            if stored_h is not None:
+                got["smoothing_lengths"] = stored_h[f][start + a:start + b]
             code, x = frame.codes(np.full(b - a, t), got["coordinates"])
             row_codes[a:b] = code
             acc.add(code, x, gamma * got["smoothing_lengths"] if with_h else None)
@@ -375,15 +466,34 @@ class Refinement:
     reads nothing, so a plan can look for the smallest budget that works.
     """
 
-    def __init__(self, plan, cells):
+    def __init__(self, plan, cells, hold: float = 0.0):
         self.plan, self.table = plan, plan.table
         self.cells = np.unique(np.asarray(cells, np.int64))
         frame = _Frame(self.table, plan.box)
         gamma = kernel_gamma(plan.snapshot)
+        self.snapshot = _holding(plan.snapshot, self.table, self.cells, hold)
         self.row_codes, self.fines = {}, {}
         for name, tc in self.table.types.items():
-            read = _fine_swift if tc.files is not None else _fine_binned
-            self.row_codes[name], self.fines[name] = read(plan.snapshot, name, tc, self.cells, frame, gamma)
+            if tc.files is not None:
+                self.row_codes[name], self.fines[name] = _fine_swift(self.snapshot, name, tc, self.cells, frame, gamma,
+                                                                     self.table.stored_h if name == "gas" else None)
+            else:
+                self.row_codes[name], self.fines[name] = _fine_binned(self.snapshot, name, tc, self.cells, frame,
+                                                                      gamma)
+
+    @property
+    def held_bytes(self) -> int:
+        """Bytes of the split cells' positions :attr:`snapshot` holds (0: none held)."""
+        if self.snapshot is self.plan.snapshot:
+            return 0
+        return int(sum(self.snapshot[name].held_bytes for name in self.table.types))
+
+    def release(self) -> None:
+        """Drop the held positions (the plan then reads them from the files)."""
+        if self.snapshot is not self.plan.snapshot:
+            for name in self.table.types:
+                self.snapshot[name].release_held()
+        self.snapshot = self.plan.snapshot
 
     def grow(self, budget: float) -> tuple:
         """(table with the leaves as cells, its :func:`cell_estimates`) for ``budget`` bytes per chunk."""
@@ -404,7 +514,13 @@ class Refinement:
             if not split.any():
                 break
             leaves = _occupied(table, cells, _children(leaves, split), fines)
-        return _assemble(plan, table, cells, leaves, fines, self.row_codes)
+        refined, estimates, self._neighbours = _assemble(plan, table, cells, leaves, fines, self.row_codes)
+        self._grown = refined
+        return refined, estimates
+
+    def neighbours(self, table: CellTable):
+        """:func:`density_neighbours` of ``table`` if it is the one :meth:`grow` made last, else None."""
+        return self._neighbours if table is getattr(self, "_grown", None) else None
 
     def smallest_budget(self, budget: float) -> float:
         """The smallest budget [bytes] from ``budget`` up whose own octrees fit it (5 % steps at least)."""
@@ -446,7 +562,8 @@ def _assemble(plan, table: CellTable, heavy, leaves: _Leaves, fines, row_codes) 
             paths, present = _relabel_binned(name, tc, row_codes[name], per_top, nl)
             types[name] = replace(tc, cell_files=paths, present=present, **common)
     refined = replace(stats, types=types)
-    return refined, cell_estimates(plan, refined)
+    neighbours = density_neighbours(plan, refined)
+    return refined, cell_estimates(plan, refined, neighbours=neighbours), neighbours
 
 
 def _grid_of_levels(leaves: _Leaves) -> np.ndarray:

@@ -18,7 +18,7 @@ from .density import solve_chunk
 from .engines import warm_up
 from .memory import measure_peak, release_freed_memory
 from .plan import Chunk, ChunkPlan
-from .specs import chunk_spec, plan_header
+from .specs import LocalChunk, chunk_spec, plan_header
 
 __all__ = ["sample_solve", "measure_bytes_per_particle", "measure_on", "sample_chunks", "measurer"]
 
@@ -122,15 +122,22 @@ def measurer(engine, while_measuring=None):
 
     On Dask the sample runs as a task on one worker, with one thread, and ``while_measuring(plan)``
     runs on the driver meanwhile (driver work that needs only the cells, e.g. loading the clump
-    stage's kernels); on the serial loop it runs here.
+    stage's kernels); on the serial loop it runs here. The worker receives the sample's part of the
+    plan (:mod:`snapcheck.scale.specs`), not the table: one spec that holds both the sample and its
+    unmeasured warm-up cells (:func:`sample_chunks`; the warm-up of a one-cell sample is the
+    smallest cell of each member file the sample is in, which the sample's own spec need not hold:
+    its task failed with ``SpecTooNarrow`` on the 3e7 tiled benchmark).
     """
     def measure(plan: ChunkPlan) -> float:
         if not engine.distributed:
             return measure_bytes_per_particle(plan, sample_solve)
-        # the worker receives the sample's part of the plan (snapcheck.scale.specs), not the table
         small, chunk = sample_chunks(plan)
-        spec = chunk_spec(plan, chunk)
-        local_small = replace(small, cells=spec.table.local(small.cells))
+        spec = chunk_spec(plan, _chunk_of(plan, np.union1d(chunk.cells, small.cells)))
+        table = spec.table
+        sample = LocalChunk(index=-1, lo=chunk.lo, hi=chunk.hi, cells=table.local(chunk.cells), counts=chunk.counts,
+                            estimate=chunk.estimate, global_cells=np.asarray(chunk.cells, np.int64))
+        spec = replace(spec, chunk=sample)
+        local_small = replace(small, cells=table.local(small.cells))
         future = engine.submit(_measure_and_release, plan_header(plan), spec, local_small,
                                partial(sample_solve, workers=1))
         plan.__dict__.pop("_header", None)  # the plan's chunks are not made yet

@@ -62,14 +62,14 @@ from .fof import boundary_cells, fof_chunk, merge_fof
 from .gathered import GATHER_BYTES_PER_STAR, can_gather, gather_stars, gathered_star_stage, needs_gas_centre
 from .ghosts import owned_rows, owned_set
 from .held import WorkerHeld, batch_budget, hold_stars, release, stars_are_held, worker_held_bytes
-from .measure import _chunk_of, _measure_and_release, measurer, sample_chunks, sample_solve
+from .measure import measurer
 from .memory import resident_bytes, stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
 from .plan import plan_chunks, plan_record, region_chunks
-from .specs import LocalChunk, PlanTask, chunk_spec, plan_header
+from .specs import PlanTask
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
-__all__ = ["run_chunked", "plan_audit", "audit_measurer", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
+__all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
            "StarStage", "warm_driver", "open_store", "chunked_halo_stars", "where_gas", "driver_batch_rows",
            "DRIVER_BATCH_FLOOR"]
 
@@ -91,44 +91,10 @@ def plan_audit(snap, options, engine=SERIAL, *, while_measuring=None):
     if engine.distributed:  # every worker gets work
         min_chunks = max(min_chunks, CHUNKS_PER_WORKER * engine.n_workers)
     plan = plan_chunks(snap, engine.plan_limit(limit), min_chunks=min_chunks, linking_length=options.linking_length_pc,
-                       baseline=engine.baseline(options.memory_scope), measure=audit_measurer(engine, while_measuring),
+                       baseline=engine.baseline(options.memory_scope), measure=measurer(engine, while_measuring),
                        specs=engine.distributed)
     plan.memory_limit = int(limit)  # what the user asked for (the plan used the engine's share of it)
     return plan if options.region is None else region_chunks(plan, options.region)
-
-
-def audit_measurer(engine, while_measuring=None):
-    """The plan's bytes-per-particle measurement on ``engine`` (:func:`snapcheck.scale.measure.measurer`).
-
-    On Dask the sample task receives one spec that holds both the sample and its unmeasured
-    warm-up cells (:func:`snapcheck.scale.measure.sample_chunks`): the warm-up of a one-cell
-    sample is the smallest cell of each member file the sample is in, which the sample's own spec
-    need not hold (its task then failed with ``SpecTooNarrow`` on the 3e7 tiled benchmark).
-    """
-    if not engine.distributed:
-        return measurer(engine, while_measuring)
-
-    def measure(plan):
-        small, chunk = sample_chunks(plan)
-        both = _chunk_of(plan, np.union1d(chunk.cells, small.cells))
-        spec = chunk_spec(plan, both)
-        table = spec.table
-        sample = LocalChunk(index=-1, lo=chunk.lo, hi=chunk.hi, cells=table.local(chunk.cells), counts=chunk.counts,
-                            estimate=chunk.estimate, global_cells=np.asarray(chunk.cells, np.int64))
-        spec = dataclasses.replace(spec, chunk=sample)
-        local_small = dataclasses.replace(small, cells=table.local(small.cells))
-        future = engine.submit(_measure_and_release, plan_header(plan), spec, local_small,
-                               partial(sample_solve, workers=1))
-        plan.__dict__.pop("_header", None)  # the plan's chunks are not made yet
-        if while_measuring is not None:
-            try:
-                while_measuring(plan)
-            except BaseException:
-                future.cancel()
-                raise
-        return future.result()
-
-    return measure
 
 
 # ----------------------------------------------------------------------------------------------

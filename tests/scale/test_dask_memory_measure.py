@@ -1,9 +1,9 @@
-"""The Dask bytes-per-particle measurement on a one-cell sample (runner.audit_measurer).
+"""The Dask bytes-per-particle measurement on a one-cell sample (measure.measurer).
 
 Issue 29, seventh pass: a one-cell sample warms up on the smallest cell of each member file it is
 in (``snapcheck.scale.measure.sample_chunks``), which the sample's own spec need not hold; the Dask
 measurement task then failed with ``SpecTooNarrow`` (every Dask audit of the 3e7 and 1e8 tiled
-benchmarks). The measurer of ``plan_audit`` sends one spec for the sample and its warm-up cells.
+benchmarks). The measurer (``plan_audit``'s) sends one spec for the sample and its warm-up cells.
 Here a stand-in for a Dask engine runs the task in this process on its pickled arguments, and the
 measured value is the serial measurement's of the same sample to within the process's noise.
 """
@@ -16,9 +16,8 @@ from functools import partial
 import numpy as np
 import pytest
 
-import snapcheck.scale.runner as runner
+import snapcheck.scale.measure as measure
 from snapcheck.scale.measure import measurer, sample_chunks
-from snapcheck.scale.specs import SpecTooNarrow
 
 
 class _Shipping:
@@ -48,19 +47,11 @@ def one_cell(swift_plan, monkeypatch):
     one = partial(sample_chunks, sample=1)
     small, chunk = one(swift_plan)
     assert chunk.cells.size == 1 and not np.isin(small.cells, chunk.cells).all()
-    monkeypatch.setattr(runner, "sample_chunks", one)
-    import snapcheck.scale.measure as measure
-
     monkeypatch.setattr(measure, "sample_chunks", one)
     return swift_plan
 
 
-@pytest.mark.xfail(raises=SpecTooNarrow, strict=False,
-                   reason="measure.measurer's Dask branch sends the sample's spec only (fixed in runner.audit_measurer)")
-def test_the_measurer_of_measure_py_on_a_one_cell_sample(one_cell):
-    assert 50 < measurer(_Shipping())(one_cell) < 2000
-
-
-def test_the_audit_measurer_measures_a_one_cell_sample(one_cell):
-    value = runner.audit_measurer(_Shipping())(one_cell)
+def test_the_measurer_measures_a_one_cell_sample(one_cell):
+    value = measurer(_Shipping())(one_cell)
     assert 50 < value < 2000  # bytes per particle read: a real measurement of the sample's solve
+

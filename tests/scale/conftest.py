@@ -92,3 +92,15 @@ def swift_reference(swift_multi):
     labels = fof(snap.stars.coordinates, LINK_KPC * unyt.kpc, boxsize=snap.boxsize, min_members=1)
     return {"ids": g.particle_ids.d.astype(np.int64), "tight": tight, "star_ids": snap.stars.particle_ids.d,
             "star_labels": labels, "star_pos": snap.stars.coordinates.to_value("kpc"), "snap": snap}
+
+
+@pytest.fixture(scope="module")
+def client():
+    """A local Dask cluster of 2 workers x 1 GB for one test module (closed after it)."""
+    from snapcheck.scale import make_client
+
+    c = make_client("local:2", memory_limit="1GB", quiet=True)
+    yield c
+    cluster = c.cluster
+    c.close()
+    cluster.close()

@@ -11,17 +11,6 @@ from snapcheck_testing.scale import TIGHT, by_id, canonical_partition
 distributed = pytest.importorskip("distributed")
 
 
-@pytest.fixture(scope="module")
-def client():
-    from snapcheck.scale import make_client
-
-    c = make_client("local:2", memory_limit="1GB", quiet=True)
-    yield c
-    cluster = c.cluster
-    c.close()
-    cluster.close()
-
-
 def test_make_client_spec_errors():
     from snapcheck.errors import InvalidParameterError
     from snapcheck.scale import make_client

@@ -17,7 +17,7 @@ import math
 import numpy as np
 import pytest
 import unyt
-from snapcheck_testing.scale import BOX, make_gas, make_stars, particle_columns, stored_h
+from snapcheck_testing.scale import write_star_stage_snapshot
 
 import snapcheck
 from snapcheck.io.rows import READS, RowReader, Rows
@@ -29,20 +29,7 @@ STAR_DATASETS = ("Coordinates", "Masses", "ParticleIDs", "BirthTimes", "Velociti
 
 @pytest.fixture(scope="module")
 def snapshot(tmp_path_factory):
-    from snapcheck.io.write import write_swift
-
-    rng = np.random.default_rng(29)
-    gpos, _ = make_gas(rng, N_GAS)
-    spos = make_stars(rng, N_STARS)
-    gm = np.full(len(gpos), 1e4)
-    gas, stars = particle_columns(gpos, gm, stored_h(gpos, gm, 0.0, "wendland_c2"), spos, 1e4)
-    birth = np.where(rng.uniform(size=len(spos)) < 0.2, -1.0, rng.uniform(1.0, 400.0, len(spos)))
-    stars.update(birth_times=unyt.unyt_array(birth, "Myr"),
-                 velocities=unyt.unyt_array(rng.normal(0, 50, (len(spos), 3)), "km/s"))
-    out = tmp_path_factory.mktemp("held_stars") / "snap_0000.hdf5"
-    write_swift(out, boxsize=BOX * unyt.kpc, time=500 * unyt.Myr, gas=gas, stars=stars, softening=20 * unyt.pc,
-                h_min_ratio=1.0, cells=8, nfiles=8)
-    return str(out)
+    return write_star_stage_snapshot(tmp_path_factory.mktemp("held_stars") / "snap_0000.hdf5", N_GAS, N_STARS)
 
 
 def _star_reads() -> dict:

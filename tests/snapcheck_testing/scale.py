@@ -101,3 +101,25 @@ def particle_columns(gas_pos, gas_mass, h, star_pos, star_mass: float) -> tuple[
              "masses": unyt.unyt_array(np.full(len(star_pos), star_mass), "Msun"),
              "particle_ids": np.arange(len(star_pos), dtype=np.int64) + 10_000_001}
     return gas, stars
+
+
+def write_star_stage_snapshot(path, n_gas: int = 30_000, n_stars: int = 10_000, seed: int = 29) -> str:
+    """A SWIFT snapshot (8 files, 8^3 cells) for the chunked star stage's tests; returns its path.
+
+    Gas and stars of :func:`make_gas` / :func:`make_stars` in the 10 kpc box, stored h solved
+    without h_min, 20 % of the stars from the ICs (birth time -1), the others born at 1-400 Myr,
+    and star velocities (km/s), so that every star column the passes read is in the files.
+    """
+    from snapcheck.io.write import write_swift
+
+    rng = np.random.default_rng(seed)
+    gpos, _ = make_gas(rng, n_gas)
+    spos = make_stars(rng, n_stars)
+    gm = np.full(len(gpos), 1e4)
+    gas, stars = particle_columns(gpos, gm, stored_h(gpos, gm, 0.0, "wendland_c2"), spos, 1e4)
+    birth = np.where(rng.uniform(size=len(spos)) < 0.2, -1.0, rng.uniform(1.0, 400.0, len(spos)))
+    stars.update(birth_times=unyt.unyt_array(birth, "Myr"),
+                 velocities=unyt.unyt_array(rng.normal(0, 50, (len(spos), 3)), "km/s"))
+    write_swift(path, boxsize=BOX * unyt.kpc, time=500 * unyt.Myr, gas=gas, stars=stars, softening=20 * unyt.pc,
+                h_min_ratio=1.0, cells=8, nfiles=8)
+    return str(path)

@@ -522,11 +522,6 @@ class HeldReader:
             pos += keys.size
         return at, found
 
-    def positions(self, rows: Rows):
-        """Index into the held arrays of ``rows`` in :meth:`RowReader.read`'s order, or None if some are not held."""
-        at, found = self.lookup(rows)
-        return at if found.all() else None
-
     def read(self, spec, rows: Rows | None = None, *, check: bool = True) -> np.ndarray:
         """Column ``spec`` over ``rows`` (None: every row): the held rows from memory, the others from ``reader``."""
         held = self.held.get(spec.name)

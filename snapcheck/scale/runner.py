@@ -515,7 +515,7 @@ class StarStage:
         """(plan, engine) of the star passes after the stage (the stars per halo): the held plan and this process, if any."""
         if self.held is not None:
             return self.held, SERIAL
-        return plan, (self.engine if self.worker_held is None else self.worker_held)
+        return plan, self.pass_engine
 
     def _hold(self, plan, stars):
         """The plan with the star columns held (:func:`snapcheck.scale.held.hold_stars`) where its passes run here, else ``plan``.

@@ -27,6 +27,7 @@ multi-phase interstellar medium".
 
 from __future__ import annotations
 
+import contextlib
 import os
 import time
 import types
@@ -348,6 +349,19 @@ def finish(snap, run, options: AuditOptions, *, clock: Clock | None = None) -> S
         Stage timer (the audit's; None: not timed).
     """
     clock = clock or Clock()
+    try:
+        audited = _finish(snap, run, options, clock)
+    except BaseException:
+        if run.close is not None:  # the record ends (its files closed) whatever stopped the stages
+            with contextlib.suppress(Exception):  # the stages' own error is the one to report
+                run.close()
+        raise
+    if run.close is not None:  # every pass is done: the peaks and reads of the whole audit
+        audited.engine.update(run.close())
+    return audited
+
+
+def _finish(snap, run, options: AuditOptions, clock: Clock) -> SnapshotAudit:
     info: SnapshotInfo = run.info
     partials = run.partials
     clumps = run.clumps

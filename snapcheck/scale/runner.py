@@ -674,10 +674,15 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     star_plan, star_engine = star_stage.star_pass_plan(plan)
     halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, star_plan,
                                                                      options, star_engine)
-    engine_entry.update(plan_record(plan), **session.finish())
+    engine_entry.update(plan_record(plan))
+
+    def close() -> dict:  # after the star map and the stars per halo: their passes count in the peaks and reads
+        stage_peaks["star map and haloes"] = stage_peak()
+        return session.finish()
+
     return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map,
                      haloes=haloes, halo_stars=halo_stars, particle_files=rows,
-                     particle_chunks=tuple(c.index for c in plan.chunks))
+                     particle_chunks=tuple(c.index for c in plan.chunks), close=close)
 
 
 def where_gas(snap) -> str:

@@ -50,6 +50,10 @@ class RunResult:
         adds the stars' clump IDs and assembles them (:class:`snapcheck.scale.particles.ParticleFiles`).
     particle_chunks : tuple of int
         The chunks whose gas row records the files take.
+    close : callable or None
+        ``close() -> dict``: ends a chunked run's record of every process (peak memory, reads,
+        open files) once its last pass is done (the star map and the stars per halo run in
+        ``finish``); ``finish`` adds the entries to ``engine``. None: nothing to end (in memory).
     """
 
     info: SnapshotInfo
@@ -63,3 +67,4 @@ class RunResult:
     halo_stars: Callable | None = field(default=None, repr=False)
     particle_files: object | None = field(default=None, repr=False)
     particle_chunks: tuple = ()
+    close: Callable | None = field(default=None, repr=False)

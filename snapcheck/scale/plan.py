@@ -217,6 +217,7 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
     # where the chunks run on this process, the split cells' positions the split reads are kept for
     # them when they fit HELD_FRACTION of the budget (the chunks' budget is then the rest)
     refinement = Refinement(plan, np.flatnonzero(heavy | coarse), hold=0.0 if plan.specs else HELD_FRACTION * budget)
+    plan.table.stored_h = None  # the split has read what it needed of them: the rest of the plan runs without
     room = budget - refinement.held_bytes
     table, estimates = refinement.grow(room)
     need = float(estimates.max(initial=0)) * plan.bytes_per_particle

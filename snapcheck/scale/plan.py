@@ -293,7 +293,9 @@ HELD_FRACTION = 0.0
 """The split cells' positions (24 bytes a row; the split reads them) are held for the chunks when they take at
 most this share of the chunk budget, on a plan whose chunks run in this process (no specs): the chunks then
 read no position of those rows again (owned or ghost), within a budget less what is held. On the 3e6-gas
-galaxy in a box of benchmarks/bench_scale.py at 500 MB: 75 MB of a 176 MB budget."""
+galaxy in a box of benchmarks/bench_scale.py at 500 MB: 75 MB of a 176 MB budget, hence 25-31 chunks
+instead of 12, 1.47x the needed column bytes read instead of 1.94x, but 1.4x the time and a peak above
+the limit (docs/scale.md, eighth pass): off (0) until a plan can hold them within the limit at no cost."""
 
 READ_RATIO_TARGET = 1.3
 """A plan of whole top-level cells whose chunks read more than this times the particles they own

@@ -101,9 +101,8 @@ class TypeCells:
             wanted = self._wanted(self.counts.size, cells[subs])
             for t in np.unique(self.top[cells[subs]]):
                 f, start, codes, starts, ids = self.split[int(t)]
-                cell_of = ids[np.searchsorted(starts, codes, side="right") - 1]
-                mask = wanted[cell_of]
-                pieces.append((int(f), int(start), start + np.flatnonzero(mask), cell_of[mask])
+                mask, cell_of = _wanted_rows(starts, ids, codes, wanted)
+                pieces.append((int(f), int(start), start + np.flatnonzero(mask), cell_of)
                               + ((codes[mask],) if with_codes else ()))
         pieces.sort(key=lambda p: (p[0], p[1]))
         return pieces
@@ -179,6 +178,34 @@ class TypeCells:
                 parts.append(np.asarray(cid[wanted[cid]], dtype=np.int64))
         out = np.concatenate(parts) if parts else np.zeros(0, np.int64)
         return out if self.ids is None else np.searchsorted(self.ids, out)
+
+
+def _wanted_rows(starts, ids, codes, wanted) -> tuple:
+    """(mask of a split cell's rows in ``wanted`` sub-cells, the sub-cell of each of those rows).
+
+    A row with fine-grid code v is in sub-cell ``ids[np.searchsorted(starts, v, side="right") - 1]``.
+    For unsigned codes of at most :data:`_LOOKUP_CODES` values that lookup is made once per code
+    value (a table indexed by code) and each row is one gather: the same entries as a binary search
+    over the sub-cells' first codes a row, at a fraction of the time (250,000 rows of one top-level
+    cell of the 3e6-gas benchmark, 673 sub-cells: 2.5 ms instead of 19.5 ms with unsorted codes).
+
+    >>> mask, cell = _wanted_rows(np.array([0, 4, 6]), np.array([10, 11, 12]), np.array([7, 0, 5], np.uint16),
+    ...                           np.isin(np.arange(13), [11, 12]))
+    >>> mask.tolist(), cell.tolist()
+    ([True, False, True], [12, 11])
+    """
+    top = int(codes.max()) + 1 if codes.size else 0
+    if codes.dtype.kind == "u" and top <= _LOOKUP_CODES:
+        cell_lut = ids[np.searchsorted(starts, np.arange(top), side="right") - 1]  # the sub-cell of each code value
+        mask = wanted[cell_lut][codes]
+        return mask, cell_lut[codes[mask]]
+    cell_of = ids[np.searchsorted(starts, codes, side="right") - 1]
+    mask = wanted[cell_of]
+    return mask, cell_of[mask]
+
+
+_LOOKUP_CODES = 1 << 16
+"""The most code values :func:`_wanted_rows` makes a lookup table of (16-bit codes; the fine grid's are 15)."""
 
 
 @dataclass

@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import tempfile
 from dataclasses import dataclass, field
+from functools import partial
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -187,12 +188,8 @@ def _wanted_rows(starts, ids, codes, wanted) -> tuple:
     For unsigned codes of at most :data:`_LOOKUP_CODES` values that lookup is made once per code
     value (a table indexed by code) and each row is one gather: the same entries as a binary search
     over the sub-cells' first codes a row, at a fraction of the time (250,000 rows of one top-level
-    cell of the 3e6-gas benchmark, 673 sub-cells: 2.5 ms instead of 19.5 ms with unsorted codes).
-
-    >>> mask, cell = _wanted_rows(np.array([0, 4, 6]), np.array([10, 11, 12]), np.array([7, 0, 5], np.uint16),
-    ...                           np.isin(np.arange(13), [11, 12]))
-    >>> mask.tolist(), cell.tolist()
-    ([True, False, True], [12, 11])
+    cell of the 3e6-gas benchmark, 673 sub-cells: 2.5 ms instead of 19.5 ms with unsorted codes;
+    tests/scale/test_read_speed_checks.py compares the two).
     """
     top = int(codes.max()) + 1 if codes.size else 0
     if codes.dtype.kind == "u" and top <= _LOOKUP_CODES:
@@ -318,13 +315,17 @@ class CellTable:
         cells = np.asarray(cells, dtype=np.int64)
         return cells if self.top is None else self.top[cells]
 
-    def check_rows(self, snap, ptype: str, cells, x_pc: np.ndarray, box_pc, row_cells=None) -> None:
+    def check_rows(self, snap, ptype: str, cells, x_pc: np.ndarray, box_pc, row_cells=None, outside=None) -> None:
         """Refuse rows read for ``cells`` that lie outside SWIFT's own bounds of their cells (a damaged table).
 
         ``row_cells``: :meth:`TypeCells.cells_of_rows` of ``cells``, when the caller has it; then
         the rows are also tested run by run of one cell (``rows_outside(runs=True)``: the same test).
         A chunk's owned rows are checked row by row, as the plan's bytes-per-particle sample (a
         chunk without ghosts) was measured with: this check's temporaries are that sample's peak.
+        ``outside``: a function with the answer of :func:`~snapcheck.io.cells.rows_outside`
+        (``outside(table, centres, cells of the rows, x_pc, box_pc)``) that counts the rows
+        outside instead, with ``row_cells`` (the ghost layers' compiled check,
+        :func:`snapcheck.scale.ghosts.rows_outside_compiled`).
         """
         tc = self.types[ptype]
         if not tc.checked_bounds:
@@ -333,7 +334,7 @@ class CellTable:
             if len(x_pc) == 0:
                 return
             of = tc.cells_of_rows(cells) if row_cells is None else row_cells
-            n_out, first = rows_outside(tc, self.centres, self.top_of(of), x_pc, box_pc, runs=row_cells is not None)
+            n_out, first = _outside(outside, row_cells)(tc, self.centres, self.top_of(of), x_pc, box_pc)
             if n_out:
                 snap.check_cells(ptype)
                 raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), int(self.ids[first])))
@@ -346,10 +347,17 @@ class CellTable:
         if len(x_pc) == 0 or not table.bounds_are_particles:
             return
         of = self.top[tc.cells_of_rows(cells) if row_cells is None else row_cells]  # sub-cells: their top-level cell's
-        n_out, first = rows_outside(table, self.centres, of, x_pc, box_pc, runs=row_cells is not None)
+        n_out, first = _outside(outside, row_cells)(table, self.centres, of, x_pc, box_pc)
         if n_out:
             snap.check_cells(ptype)
             raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), first))
+
+
+def _outside(outside, row_cells):
+    """The count of rows outside their bounds :meth:`CellTable.check_rows` takes: ``outside``, else :func:`rows_outside`."""
+    if outside is not None and row_cells is not None:
+        return outside
+    return partial(rows_outside, runs=row_cells is not None)
 
 
 GAP_ROWS = 256

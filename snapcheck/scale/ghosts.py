@@ -29,7 +29,7 @@ from .refine import MAX_LEVELS, _grid_of, fine_boxes
 from .specs import SpecTooNarrow
 
 __all__ = ["FINE_GHOSTS", "GHOST_GAP_ROWS", "ChunkData", "ghost_lists", "near_owned_cells", "near_owned_fine", "near_kernel",
-           "read_chunk", "owned_rows", "owned_set"]
+           "outside_kernel", "load_check", "read_chunk", "owned_rows", "owned_set", "rows_outside_compiled"]
 
 FINE_GHOSTS = True
 """Read the ghost positions of sub-cells' rows only where their fine-grid box can reach the chunk (:func:`near_owned_fine`)."""
@@ -218,6 +218,59 @@ def _near_kernel(x, starts, stops, offsets, near_idx, lo, hi, w2, periodic, box)
 near_kernel = numba.njit(cache=True, nogil=True)(_near_kernel)
 
 
+def _outside_kernel(x, of, centres, lo, hi, periodic, box):
+    # numba kernel: io.cells.rows_outside's test row by row, without temporaries (the same arithmetic:
+    # the minimum image nearest the cell's centre, the bounds' relative margin); (count, first cell or -1)
+    n_out = 0
+    first = -1
+    for i in range(x.shape[0]):
+        c = of[i]
+        out = False
+        for a in range(3):
+            cc = centres[c, a]
+            d = x[i, a] - cc
+            if periodic:
+                d -= box[a] * np.rint(d / box[a])
+            v = cc + d
+            lo_a, hi_a = lo[c, a], hi[c, a]
+            tol = 1e-6 * (abs(lo_a) + abs(hi_a) + (hi_a - lo_a)) + 1e-9
+            if v < lo_a - tol or v > hi_a + tol:
+                out = True
+        if out:
+            n_out += 1
+            if first < 0:
+                first = c
+    return n_out, first
+
+
+outside_kernel = numba.njit(cache=True, nogil=True)(_outside_kernel)
+
+
+def load_check() -> None:
+    """Compile (or load from numba's cache) :func:`outside_kernel` now, outside any measured work (one tiny call)."""
+    x = np.zeros((1, 3))
+    outside_kernel(x, np.zeros(1, np.int64), x, x, x, True, np.ones(3))
+
+
+def rows_outside_compiled(table, centres: np.ndarray, of: np.ndarray, x_pc: np.ndarray, box_pc=None) -> tuple:
+    """:func:`snapcheck.io.cells.rows_outside` by the numba kernel :func:`outside_kernel`: the same count and first cell.
+
+    (rows outside their cell's particle bounds, the cell of the first or None) for rows ``x_pc``
+    [pc] of cells ``of`` (``centres`` [pc] of every cell, ``table.lo``/``table.hi`` the bounds).
+    The test is the same row by row, with no per-row temporaries (the numpy form gathers a cell's
+    centre and bounds for every row: ~200 bytes a row, 0.1 s per 1e6 rows).
+    """
+    if len(x_pc) == 0:
+        return 0, None
+    periodic = box_pc is not None
+    box = np.ascontiguousarray(np.broadcast_to(np.asarray(box_pc, dtype=np.float64), 3)) if periodic else np.ones(3)
+    n_out, first = outside_kernel(np.ascontiguousarray(x_pc, dtype=np.float64), np.ascontiguousarray(of, dtype=np.int64),
+                                  np.ascontiguousarray(centres, dtype=np.float64),
+                                  np.ascontiguousarray(table.lo, dtype=np.float64),
+                                  np.ascontiguousarray(table.hi, dtype=np.float64), periodic, box)
+    return int(n_out), (int(first) if n_out else None)
+
+
 def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray, layout=None) -> dict:
     """Columns of the rows of ``cells``, in the table's row order; positions checked against SWIFT's cell bounds.
 
@@ -227,8 +280,9 @@ def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray, layout=Non
         got, row_cells = read_arrays(plan.snapshot, ptype, keys, plan.table.types[ptype].rows(cells)), None
     else:
         got, row_cells = read_arrays(plan.snapshot, ptype, keys, layout[0]), layout[1]
-    if "coordinates" in got:
-        plan.table.check_rows(plan.snapshot, ptype, cells, got["coordinates"], plan.box, row_cells=row_cells)
+    if "coordinates" in got:  # a ghost layer's rows (``layout``) by the compiled check, the owned rows as measured
+        plan.table.check_rows(plan.snapshot, ptype, cells, got["coordinates"], plan.box, row_cells=row_cells,
+                              outside=None if layout is None else rows_outside_compiled)
     return got
 
 

@@ -16,6 +16,7 @@ import numpy as np
 
 from .density import solve_chunk
 from .engines import warm_up
+from .ghosts import load_check
 from .memory import measure_peak, release_freed_memory
 from .plan import Chunk, ChunkPlan
 from .specs import LocalChunk, chunk_spec, plan_header
@@ -92,6 +93,7 @@ def _smallest_in_files(tc, cell: int) -> np.ndarray:
 def measure_on(plan: ChunkPlan, work, small: Chunk, chunk: Chunk, parallel: bool = True) -> float:
     """Peak memory of ``work(plan, chunk)`` per particle read, after one unmeasured ``work(plan, small)``."""
     warm_up(parallel)  # numba compiles (or loads its cache) outside the measurement
+    load_check()  # the ghost layers' bounds check too
     # the plan's state built on first use (row tables of the cells, open files) outside it too: in a
     # Dask worker the plan arrives without it, and building it counted 446 B per particle on the
     # 1e7 benchmark snapshot instead of the 212 B of the same sample measured again (3e7: 723 B)

@@ -264,9 +264,11 @@ def rows_outside(table: CellTypeTable, centres: np.ndarray, of: np.ndarray, x_pc
                   for a in range(e, b, _CHECK_ROWS)]
     for a, b, one in blocks:  # bounded temporaries
         cell = of[a:b] if one is None else one  # a run: its cell's bounds, broadcast
-        c = centres[cell]
+        # each row's cell's centre and bounds (np.take: the arrays of fancy indexing, made in half the time)
+        c = centres[cell] if one is not None else np.take(centres, cell, axis=0)
         x = c + offsets(x_pc[a:b], c, box_pc)
-        lo, hi = table.lo[cell], table.hi[cell]
+        lo, hi = (table.lo[cell], table.hi[cell]) if one is not None else (np.take(table.lo, cell, axis=0),
+                                                                           np.take(table.hi, cell, axis=0))
         # a relative margin for the bounds' float storage and the unit conversion
         tol = 1e-6 * (np.abs(lo) + np.abs(hi) + (hi - lo)) + 1e-9
         outside = np.any((x < lo - tol) | (x > hi + tol), axis=1)

@@ -493,21 +493,33 @@ def near_cell_pairs(table: CellTable, lo, hi, a, widths, b, box=None) -> tuple:
     # the pairs kept in the smallest integers that hold the indices: at 1e8 gas (1.3e5 cells with gas,
     # ~300 candidates each) the candidates alone took 0.8 GB in one query
     itype = np.int32 if max(a.size, b.size) < 2**31 else np.int64
+    # the query groups (refinement level, width octave) of ``a``, the same for every level of ``b``
+    on = widths > 0
+    groups = [np.flatnonzero((level_a == key[0]) & (octave == key[1]) & on)
+              for key in np.unique(np.stack([level_a, octave], axis=1)[on], axis=0)]
+    # a pair's nominal centres are within its width plus both reaches along every axis: a candidate
+    # farther apart (the k-d tree's Chebyshev distance) cannot be near, and is dropped before the
+    # exact test (a margin of 1e-9 for the rounding: every pair the exact test keeps is kept)
+    reach_w = widths + reach_a
     out_i, out_j = [], []
     for lb in np.unique(level_b):
         ib = np.flatnonzero(level_b == lb)
         jb = b[ib]
         tree_b = cKDTree(positions(jb), boxsize=box)
-        for key in np.unique(np.stack([level_a, octave], axis=1)[widths > 0], axis=0):
-            sel = np.flatnonzero((level_a == key[0]) & (octave == key[1]) & (widths > 0))
-            r = float(widths[sel].max() + reach_a[sel].max() + reach_b[ib].max())
-            for part in _query_blocks(tree_b, positions, a, sel, r):
+        reach_ib = reach_b[ib]
+        top_b = float(reach_ib.max())
+        for sel in groups:
+            r = float(widths[sel].max() + reach_a[sel].max() + top_b)
+            for part in _query_blocks(tree_b, positions, a, sel, r, ib.size):
                 pairs = tree_b.sparse_distance_matrix(cKDTree(positions(a[part]), boxsize=box), r, p=np.inf,
                                                       output_type="ndarray")
                 i, j = pairs["i"].astype(np.int64), part[pairs["j"]]
+                near = pairs["v"] <= (reach_w[j] + reach_ib[i]) * (1.0 + 1e-9)
                 del pairs
+                i, j = i[near], j[near]
                 cb, ca = jb[i], a[j]
-                ok = box_distance(lo[cb], hi[cb], lo[ca], hi[ca], box) < widths[j]
+                ok = box_distance(np.take(lo, cb, axis=0), np.take(hi, cb, axis=0), np.take(lo, ca, axis=0),
+                                  np.take(hi, ca, axis=0), box) < widths[j]
                 out_i.append(ib[i[ok]].astype(itype))
                 out_j.append(j[ok].astype(itype))
     if not out_i:
@@ -519,13 +531,15 @@ _PAIR_BLOCK = 1 << 18
 """Candidate pairs per k-d tree query (bounded temporaries: ~40 bytes a candidate)."""
 
 
-def _query_blocks(tree_b, positions, a, sel, r):
+def _query_blocks(tree_b, positions, a, sel, r, n_b: int | None = None):
     """``sel`` in blocks whose queries give about :data:`_PAIR_BLOCK` candidate pairs each.
 
     The candidates per query cell are counted on a sample of the queries (the cells are in grid
-    order, so a block is a region of the grid); at least 1 cell a block.
+    order, so a block is a region of the grid); at least 1 cell a block. ``n_b``: the cells in
+    ``tree_b``; when ``sel`` times them is at most a block, every pair is one block (the sample
+    would make it one too), unsampled.
     """
-    if sel.size <= 256:
+    if sel.size <= 256 or (n_b is not None and sel.size * n_b <= _PAIR_BLOCK):
         yield sel
         return
     sample = sel[np.linspace(0, sel.size - 1, 256).astype(np.int64)]

@@ -6,13 +6,17 @@
   the bounds' margin, across the periodic boundary, and displaced (a damaged cell table).
 * :func:`snapcheck.scale.cells._wanted_rows` (a split cell's rows in wanted sub-cells) against the
   binary search a row it replaces, on sorted and unsorted 16-bit codes and on wider codes.
+* :func:`snapcheck.scale.cells.near_cell_pairs` (its prefilter on the nominal centres) against a
+  scan of every pair, in a periodic and an open box, with particle boxes beyond their cells.
 """
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
+from snapcheck.geometry import box_distance
 from snapcheck.io.cells import CellTypeTable, rows_outside
-from snapcheck.scale.cells import _wanted_rows
+from snapcheck.scale.cells import CellTable, TypeCells, _query_blocks, _wanted_rows, near_cell_pairs
 from snapcheck.scale.ghosts import rows_outside_compiled
 
 
@@ -100,3 +104,49 @@ def test_wanted_rows_equals_a_search_a_row(sort, dtype):
     assert 0 < mask.sum() < mask.size
     empty = _wanted_rows(starts, ids, codes[:0], wanted)
     assert empty[0].size == 0 and empty[1].size == 0
+
+
+def _grid_table(rng, n_side, size):
+    ijk = np.indices((n_side,) * 3).reshape(3, -1).T.astype(np.int64)
+    ncells = ijk.shape[0]
+    centre = (ijk + 0.5) * size
+    half = 0.5 * size * rng.uniform(0.2, 1.0, (ncells, 3))
+    drift = rng.uniform(0.0, 0.15 * size, (ncells, 3)) * (rng.random((ncells, 1)) < 0.3)  # particles beyond the cell
+    lo, hi = centre - half - drift, centre + half + drift
+    one = np.ones(ncells, np.int64)
+    tc = TypeCells(group="PartType0", counts=one, lo=lo, hi=hi, files=0 * one, offsets=0 * one)
+    table = CellTable(dims=np.full(3, n_side), origin=np.zeros(3), size=np.full(3, size), ijk=ijk, types={"gas": tc},
+                      source="cells")
+    return table, lo, hi
+
+
+@pytest.mark.parametrize("periodic", [True, False])
+def test_near_cell_pairs_is_every_near_pair(periodic):
+    """The pair search (its prefilter on the nominal centres included) finds exactly the pairs a scan of every pair finds."""
+    rng = np.random.default_rng(11)
+    size = 100.0
+    table, lo, hi = _grid_table(rng, 9, size)
+    box = np.full(3, 9 * size) if periodic else None
+    a = np.sort(rng.choice(table.ncells, 300, replace=False))
+    b = np.sort(rng.choice(table.ncells, 500, replace=False))
+    widths = size * rng.choice([0.05, 0.3, 0.9, 2.5], a.size) * rng.uniform(0.7, 1.3, a.size)
+    widths[::37] = 0.0  # no layer
+    i, j = near_cell_pairs(table, lo, hi, a, widths, b, box)
+    got = set(zip(i.tolist(), j.tolist(), strict=True))
+    assert len(got) == i.size
+    want = set()
+    for k in range(a.size):
+        d = box_distance(lo[b], hi[b], lo[a[k]], hi[a[k]], box)
+        want |= {(int(m), k) for m in np.flatnonzero(d < widths[k])}
+    assert got == want and len(want) > 1000
+
+
+def test_query_blocks_one_block_when_every_pair_fits():
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(0, 10, (400, 3))
+    tree = cKDTree(pos)
+    sel = np.arange(300)
+    blocks = list(_query_blocks(tree, lambda c: pos[c], np.arange(400), sel, 1.0, n_b=400))
+    assert len(blocks) == 1 and np.array_equal(blocks[0], sel)
+    small = list(_query_blocks(tree, lambda c: pos[c], np.arange(400), sel, 1.0))
+    assert np.array_equal(np.concatenate(small), sel)

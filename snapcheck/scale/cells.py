@@ -16,7 +16,6 @@ from __future__ import annotations
 import os
 import tempfile
 from dataclasses import dataclass, field
-from functools import partial
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -334,7 +333,10 @@ class CellTable:
             if len(x_pc) == 0:
                 return
             of = tc.cells_of_rows(cells) if row_cells is None else row_cells
-            n_out, first = _outside(outside, row_cells)(tc, self.centres, self.top_of(of), x_pc, box_pc)
+            if outside is not None and row_cells is not None:
+                n_out, first = outside(tc, self.centres, self.top_of(of), x_pc, box_pc)
+            else:
+                n_out, first = rows_outside(tc, self.centres, self.top_of(of), x_pc, box_pc, runs=row_cells is not None)
             if n_out:
                 snap.check_cells(ptype)
                 raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), int(self.ids[first])))
@@ -347,17 +349,13 @@ class CellTable:
         if len(x_pc) == 0 or not table.bounds_are_particles:
             return
         of = self.top[tc.cells_of_rows(cells) if row_cells is None else row_cells]  # sub-cells: their top-level cell's
-        n_out, first = _outside(outside, row_cells)(table, self.centres, of, x_pc, box_pc)
+        if outside is not None and row_cells is not None:
+            n_out, first = outside(table, self.centres, of, x_pc, box_pc)
+        else:
+            n_out, first = rows_outside(table, self.centres, of, x_pc, box_pc, runs=row_cells is not None)
         if n_out:
             snap.check_cells(ptype)
             raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), first))
-
-
-def _outside(outside, row_cells):
-    """The count of rows outside their bounds :meth:`CellTable.check_rows` takes: ``outside``, else :func:`rows_outside`."""
-    if outside is not None and row_cells is not None:
-        return outside
-    return partial(rows_outside, runs=row_cells is not None)
 
 
 GAP_ROWS = 256

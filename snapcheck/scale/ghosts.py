@@ -263,11 +263,12 @@ def rows_outside_compiled(table, centres: np.ndarray, of: np.ndarray, x_pc: np.n
     if len(x_pc) == 0:
         return 0, None
     periodic = box_pc is not None
-    box = np.ascontiguousarray(np.broadcast_to(np.asarray(box_pc, dtype=np.float64), 3)) if periodic else np.ones(3)
-    n_out, first = outside_kernel(np.ascontiguousarray(x_pc, dtype=np.float64), np.ascontiguousarray(of, dtype=np.int64),
-                                  np.ascontiguousarray(centres, dtype=np.float64),
-                                  np.ascontiguousarray(table.lo, dtype=np.float64),
-                                  np.ascontiguousarray(table.hi, dtype=np.float64), periodic, box)
+    box = np.array(np.broadcast_to(np.asarray(box_pc, dtype=np.float64), 3)) if periodic else np.ones(3)
+    # C-ordered writable arrays (copied only if not): the one signature load_check compiles (numba
+    # types a read-only array apart, and would compile it again on first use)
+    n_out, first = outside_kernel(*(np.require(v, dtype, ["C", "W"]) for v, dtype in
+                                    ((x_pc, np.float64), (of, np.int64), (centres, np.float64),
+                                     (table.lo, np.float64), (table.hi, np.float64))), periodic, box)
     return int(n_out), (int(first) if n_out else None)
 
 

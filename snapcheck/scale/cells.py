@@ -183,15 +183,24 @@ class TypeCells:
 def _wanted_rows(starts, ids, codes, wanted) -> tuple:
     """(mask of a split cell's rows in ``wanted`` sub-cells, the sub-cell of each of those rows).
 
-    A row with fine-grid code v is in sub-cell ``ids[np.searchsorted(starts, v, side="right") - 1]``.
-    For unsigned codes of at most :data:`_LOOKUP_CODES` values that lookup is made once per code
-    value (a table indexed by code) and each row is one gather: the same entries as a binary search
-    over the sub-cells' first codes a row, at a fraction of the time (250,000 rows of one top-level
-    cell of the 3e6-gas benchmark, 673 sub-cells: 2.5 ms instead of 19.5 ms with unsorted codes;
-    tests/scale/test_read_speed_checks.py compares the two).
+    A row with fine-grid code v is in sub-cell ``ids[np.searchsorted(starts, v, side="right") - 1]``
+    (``starts`` ascending). The same entries are found without a binary search a row: for codes
+    in ascending order (rows stored in the order of the fine grid) each sub-cell's rows are the
+    one run between the rows where its first code and the next one's are reached (a search per
+    sub-cell); for other unsigned codes of fewer values than rows, through a table of the lookup
+    of every code value (one gather a row); else by the search a row.
+    tests/scale/test_read_speed_checks.py compares the three with the search a row.
     """
-    top = int(codes.max()) + 1 if codes.size else 0
-    if codes.dtype.kind == "u" and top <= _LOOKUP_CODES:
+    n = codes.size
+    if n > 1 and bool(np.all(codes[1:] >= codes[:-1])):
+        # entry k of ``cell`` holds the rows of search result k - 1 (k = 0: codes below the first start)
+        bounds = np.concatenate([[0], np.searchsorted(codes, starts, side="left"), [n]])
+        lengths = np.diff(bounds)
+        cell = ids[np.arange(-1, starts.size)]
+        take = wanted[cell] & (lengths > 0)
+        return np.repeat(take, lengths), np.repeat(cell[take], lengths[take])
+    top = int(codes.max()) + 1 if n else 0
+    if codes.dtype.kind == "u" and top <= min(n, _LOOKUP_CODES):
         cell_lut = ids[np.searchsorted(starts, np.arange(top), side="right") - 1]  # the sub-cell of each code value
         mask = wanted[cell_lut][codes]
         return mask, cell_lut[codes[mask]]

@@ -84,13 +84,15 @@ def test_compiled_bounds_check_first_cell_and_empty():
 
 @pytest.mark.parametrize("sort", [True, False])
 @pytest.mark.parametrize("dtype", [np.uint16, np.uint32, np.int64])
-def test_wanted_rows_equals_a_search_a_row(sort, dtype):
+@pytest.mark.parametrize("n, first", [(50_000, 0), (1_000, 0), (20_000, 700)])
+def test_wanted_rows_equals_a_search_a_row(sort, dtype, n, first):
+    """Sorted codes (a search per sub-cell), unsorted ones with more rows than code values (a table), others (a search a row)."""
     rng = np.random.default_rng(7)
     span = 1 << 15
-    starts = np.sort(rng.choice(span, 300, replace=False))
-    starts[0] = 0
+    starts = np.sort(rng.choice(np.arange(first + 1, span), 300, replace=False))
+    starts[0] = first  # codes below the first start: the search's entry -1, as the search a row gives
     ids = 1000 + np.arange(starts.size)
-    codes = rng.integers(0, span, 50_000).astype(dtype)
+    codes = rng.integers(0, span, n).astype(dtype)
     if dtype == np.uint32:
         codes[:10] = 5 * span  # wider than the lookup table is made for: the search a row
     if sort:

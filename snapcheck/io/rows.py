@@ -371,9 +371,11 @@ class RowReader:
                 if out is None:
                     out = np.empty((total,) + ds.shape[1:], dtype=dtype or ds.dtype)
                 start_of_file = offset
+                spanned = 0  # the rows the segments span (counted once a dataset: the same total)
                 for _, a, b, picks in by_file[i]:
                     offset = self._read_segment(ds, path, spec, out, offset, a, b, picks, total)
-                    READS.add(path, ds, (b - a) * ds.dtype.itemsize * int(np.prod(ds.shape[1:], dtype=np.int64)))
+                    spanned += b - a
+                READS.add(path, ds, spanned * ds.dtype.itemsize * int(np.prod(ds.shape[1:], dtype=np.int64)))
             part = out[start_of_file:offset]
             if spec.column is not None:
                 part = part[:, spec.column]

@@ -101,9 +101,8 @@ class TypeCells:
             wanted = self._wanted(self.counts.size, cells[subs])
             for t in np.unique(self.top[cells[subs]]):
                 f, start, codes, starts, ids = self.split[int(t)]
-                cell_of = ids[np.searchsorted(starts, codes, side="right") - 1]
-                mask = wanted[cell_of]
-                pieces.append((int(f), int(start), start + np.flatnonzero(mask), cell_of[mask])
+                mask, cell_of = _wanted_rows(starts, ids, codes, wanted)
+                pieces.append((int(f), int(start), start + np.flatnonzero(mask), cell_of)
                               + ((codes[mask],) if with_codes else ()))
         pieces.sort(key=lambda p: (p[0], p[1]))
         return pieces
@@ -179,6 +178,39 @@ class TypeCells:
                 parts.append(np.asarray(cid[wanted[cid]], dtype=np.int64))
         out = np.concatenate(parts) if parts else np.zeros(0, np.int64)
         return out if self.ids is None else np.searchsorted(self.ids, out)
+
+
+def _wanted_rows(starts, ids, codes, wanted) -> tuple:
+    """(mask of a split cell's rows in ``wanted`` sub-cells, the sub-cell of each of those rows).
+
+    A row with fine-grid code v is in sub-cell ``ids[np.searchsorted(starts, v, side="right") - 1]``
+    (``starts`` ascending). The same entries are found without a binary search a row: for codes
+    in ascending order (rows stored in the order of the fine grid) each sub-cell's rows are the
+    one run between the rows where its first code and the next one's are reached (a search per
+    sub-cell); for other unsigned codes of fewer values than rows, through a table of the lookup
+    of every code value (one gather a row); else by the search a row.
+    tests/scale/test_read_speed_checks.py compares the three with the search a row.
+    """
+    n = codes.size
+    if n > 1 and bool(np.all(codes[1:] >= codes[:-1])):
+        # entry k of ``cell`` holds the rows of search result k - 1 (k = 0: codes below the first start)
+        bounds = np.concatenate([[0], np.searchsorted(codes, starts, side="left"), [n]])
+        lengths = np.diff(bounds)
+        cell = ids[np.arange(-1, starts.size)]
+        take = wanted[cell] & (lengths > 0)
+        return np.repeat(take, lengths), np.repeat(cell[take], lengths[take])
+    top = int(codes.max()) + 1 if n else 0
+    if codes.dtype.kind == "u" and top <= min(n, _LOOKUP_CODES):
+        cell_lut = ids[np.searchsorted(starts, np.arange(top), side="right") - 1]  # the sub-cell of each code value
+        mask = wanted[cell_lut][codes]
+        return mask, cell_lut[codes[mask]]
+    cell_of = ids[np.searchsorted(starts, codes, side="right") - 1]
+    mask = wanted[cell_of]
+    return mask, cell_of[mask]
+
+
+_LOOKUP_CODES = 1 << 16
+"""The most code values :func:`_wanted_rows` makes a lookup table of (16-bit codes; the fine grid's are 15)."""
 
 
 @dataclass
@@ -291,13 +323,17 @@ class CellTable:
         cells = np.asarray(cells, dtype=np.int64)
         return cells if self.top is None else self.top[cells]
 
-    def check_rows(self, snap, ptype: str, cells, x_pc: np.ndarray, box_pc, row_cells=None) -> None:
+    def check_rows(self, snap, ptype: str, cells, x_pc: np.ndarray, box_pc, row_cells=None, outside=None) -> None:
         """Refuse rows read for ``cells`` that lie outside SWIFT's own bounds of their cells (a damaged table).
 
         ``row_cells``: :meth:`TypeCells.cells_of_rows` of ``cells``, when the caller has it; then
         the rows are also tested run by run of one cell (``rows_outside(runs=True)``: the same test).
         A chunk's owned rows are checked row by row, as the plan's bytes-per-particle sample (a
         chunk without ghosts) was measured with: this check's temporaries are that sample's peak.
+        ``outside``: a function with the answer of :func:`~snapcheck.io.cells.rows_outside`
+        (``outside(table, centres, cells of the rows, x_pc, box_pc)``) that counts the rows
+        outside instead, with ``row_cells`` (the ghost layers' compiled check,
+        :func:`snapcheck.scale.ghosts.rows_outside_compiled`).
         """
         tc = self.types[ptype]
         if not tc.checked_bounds:
@@ -306,7 +342,10 @@ class CellTable:
             if len(x_pc) == 0:
                 return
             of = tc.cells_of_rows(cells) if row_cells is None else row_cells
-            n_out, first = rows_outside(tc, self.centres, self.top_of(of), x_pc, box_pc, runs=row_cells is not None)
+            if outside is not None and row_cells is not None:
+                n_out, first = outside(tc, self.centres, self.top_of(of), x_pc, box_pc)
+            else:
+                n_out, first = rows_outside(tc, self.centres, self.top_of(of), x_pc, box_pc, runs=row_cells is not None)
             if n_out:
                 snap.check_cells(ptype)
                 raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), int(self.ids[first])))
@@ -319,7 +358,10 @@ class CellTable:
         if len(x_pc) == 0 or not table.bounds_are_particles:
             return
         of = self.top[tc.cells_of_rows(cells) if row_cells is None else row_cells]  # sub-cells: their top-level cell's
-        n_out, first = rows_outside(table, self.centres, of, x_pc, box_pc, runs=row_cells is not None)
+        if outside is not None and row_cells is not None:
+            n_out, first = outside(table, self.centres, of, x_pc, box_pc)
+        else:
+            n_out, first = rows_outside(table, self.centres, of, x_pc, box_pc, runs=row_cells is not None)
         if n_out:
             snap.check_cells(ptype)
             raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), first))
@@ -458,21 +500,33 @@ def near_cell_pairs(table: CellTable, lo, hi, a, widths, b, box=None) -> tuple:
     # the pairs kept in the smallest integers that hold the indices: at 1e8 gas (1.3e5 cells with gas,
     # ~300 candidates each) the candidates alone took 0.8 GB in one query
     itype = np.int32 if max(a.size, b.size) < 2**31 else np.int64
+    # the query groups (refinement level, width octave) of ``a``, the same for every level of ``b``
+    on = widths > 0
+    groups = [np.flatnonzero((level_a == key[0]) & (octave == key[1]) & on)
+              for key in np.unique(np.stack([level_a, octave], axis=1)[on], axis=0)]
+    # a pair's nominal centres are within its width plus both reaches along every axis: a candidate
+    # farther apart (the k-d tree's Chebyshev distance) cannot be near, and is dropped before the
+    # exact test (a margin of 1e-9 for the rounding: every pair the exact test keeps is kept)
+    reach_w = widths + reach_a
     out_i, out_j = [], []
     for lb in np.unique(level_b):
         ib = np.flatnonzero(level_b == lb)
         jb = b[ib]
         tree_b = cKDTree(positions(jb), boxsize=box)
-        for key in np.unique(np.stack([level_a, octave], axis=1)[widths > 0], axis=0):
-            sel = np.flatnonzero((level_a == key[0]) & (octave == key[1]) & (widths > 0))
-            r = float(widths[sel].max() + reach_a[sel].max() + reach_b[ib].max())
-            for part in _query_blocks(tree_b, positions, a, sel, r):
+        reach_ib = reach_b[ib]
+        top_b = float(reach_ib.max())
+        for sel in groups:
+            r = float(widths[sel].max() + reach_a[sel].max() + top_b)
+            for part in _query_blocks(tree_b, positions, a, sel, r, ib.size):
                 pairs = tree_b.sparse_distance_matrix(cKDTree(positions(a[part]), boxsize=box), r, p=np.inf,
                                                       output_type="ndarray")
                 i, j = pairs["i"].astype(np.int64), part[pairs["j"]]
+                near = pairs["v"] <= (reach_w[j] + reach_ib[i]) * (1.0 + 1e-9)
                 del pairs
+                i, j = i[near], j[near]
                 cb, ca = jb[i], a[j]
-                ok = box_distance(lo[cb], hi[cb], lo[ca], hi[ca], box) < widths[j]
+                ok = box_distance(np.take(lo, cb, axis=0), np.take(hi, cb, axis=0), np.take(lo, ca, axis=0),
+                                  np.take(hi, ca, axis=0), box) < widths[j]
                 out_i.append(ib[i[ok]].astype(itype))
                 out_j.append(j[ok].astype(itype))
     if not out_i:
@@ -484,13 +538,15 @@ _PAIR_BLOCK = 1 << 18
 """Candidate pairs per k-d tree query (bounded temporaries: ~40 bytes a candidate)."""
 
 
-def _query_blocks(tree_b, positions, a, sel, r):
+def _query_blocks(tree_b, positions, a, sel, r, n_b: int | None = None):
     """``sel`` in blocks whose queries give about :data:`_PAIR_BLOCK` candidate pairs each.
 
     The candidates per query cell are counted on a sample of the queries (the cells are in grid
-    order, so a block is a region of the grid); at least 1 cell a block.
+    order, so a block is a region of the grid); at least 1 cell a block. ``n_b``: the cells in
+    ``tree_b``; when ``sel`` times them is at most a block, every pair is one block (the sample
+    would make it one too), unsampled.
     """
-    if sel.size <= 256:
+    if sel.size <= 256 or (n_b is not None and sel.size * n_b <= _PAIR_BLOCK):
         yield sel
         return
     sample = sel[np.linspace(0, sel.size - 1, 256).astype(np.int64)]

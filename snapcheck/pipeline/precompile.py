@@ -32,7 +32,7 @@ import numpy as np
 
 from ..clumps.fof import fof
 from ..kernel_families import FAMILY_MODULES, FAMILY_SECONDS
-from ..scale.ghosts import near_kernel
+from ..scale.ghosts import load_check, near_kernel
 from ..sph import _tree, get_kernel
 from ..sph._density import _LEAFSIZE, solve_on_tree, sums_on_tree
 from ..stages.exact_sum import ExactMass
@@ -156,6 +156,7 @@ def _ghosts() -> None:
     x = _points(4)
     one = np.zeros(1, np.int64)
     near_kernel(x, one, one + 1, np.array([0, 1]), one, x[:1], x[:1], np.ones(1), True, np.ones(3))
+    load_check()  # the ghost rows' bounds check (outside_kernel)
 
 
 _EXERCISES = {"solve": _solve, "tree": _build, "exact": _exact, "fof": _fof, "ghosts": _ghosts}

@@ -40,7 +40,7 @@ from ..interrupts import deferred
 from ..io.rows import FILES, READERS, close_files, limit_readers, read_stats, reset_read_stats
 from ..sph import density
 from ..units import format_bytes, parse_memory
-from .ghosts import near_kernel
+from .ghosts import load_check, near_kernel
 from .memory import (
     DASK_MEMORY_FRACTION,
     LIMIT_TOLERANCE,
@@ -88,7 +88,7 @@ _WARMING: dict = {}  # id(client) -> the warm-up futures (kept so that the sched
 
 
 def warm_up(parallel: bool = True) -> None:
-    """Load the numba kernels of the density solve, FoF and the ghost filter on a few hundred random points.
+    """Load the numba kernels of the density solve, FoF, the ghost filter and the ghost rows' bounds check on a few hundred random points.
 
     ``parallel``: also the multi-threaded variants (the serial loop's); a Dask worker runs one thread.
     """
@@ -99,6 +99,7 @@ def warm_up(parallel: bool = True) -> None:
     fof(x, 0.05, boxsize=1.0, workers=1)
     one = np.zeros(1, np.int64)
     near_kernel(x, one, one + 1, np.array([0, 1]), one, x[:1], x[:1], np.ones(1), True, np.ones(3))
+    load_check()  # the ghost rows' bounds check
 
 
 def process_baseline() -> int:

@@ -17,11 +17,12 @@ import numpy as np
 from .density import solve_chunk
 from .engines import warm_up
 from .ghosts import load_check
-from .memory import measure_peak, release_freed_memory
+from .memory import BYTES_PER_PARTICLE_BOUND, measure_peak, release_freed_memory
 from .plan import Chunk, ChunkPlan
 from .specs import LocalChunk, chunk_spec, plan_header
 
-__all__ = ["sample_solve", "measure_bytes_per_particle", "measure_on", "sample_chunks", "measurer"]
+__all__ = ["FIT_GROWTH", "FIT_SHARE", "TABLE_BYTES_PER_CELL", "sample_solve", "measure_bytes_per_particle",
+           "measure_on", "per_particle", "fit_sample", "sample_chunks", "measurer"]
 
 
 def sample_solve(plan: ChunkPlan, chunk: Chunk, workers: int | None = None):
@@ -49,7 +50,7 @@ def measure_bytes_per_particle(plan: ChunkPlan, work, sample: int = 40_000, para
     particles: the solve's own fixed costs are then amortised.
     """
     small, chunk = sample_chunks(plan, sample)
-    return measure_on(plan, work, small, chunk, parallel)
+    return measure_on(plan, work, small, chunk, parallel, larger=fit_sample(plan, chunk))
 
 
 def sample_chunks(plan: ChunkPlan, sample: int = 40_000) -> tuple:
@@ -72,6 +73,38 @@ def sample_chunks(plan: ChunkPlan, sample: int = 40_000) -> tuple:
     return _chunk_of(plan, small), _chunk_of(plan, cells)
 
 
+FIT_GROWTH = 4.0
+"""The second sample of a large cell table holds about this many times the first one's particles."""
+
+TABLE_BYTES_PER_CELL = 16.0
+"""A chunk's work allocates temporaries over every cell of the table (masks and indices of the ghost
+search and the row layout): 13 B a cell measured on the 1e8-gas benchmark's 512,000 cells (a fixed
+8.4 MB of a one-cell sample's 24.5 MB peak). Where that is more than :data:`FIT_SHARE` of a
+sample's peak at the bound, a second sample tells the fixed part from the part per particle."""
+
+FIT_SHARE = 0.05
+
+
+def fit_sample(plan: ChunkPlan, chunk: Chunk) -> Chunk | None:
+    """A second, larger sample for :func:`per_particle`, or None where the table's fixed part is negligible.
+
+    ``chunk`` (the first sample, :func:`sample_chunks`) grown by the same rule to about
+    :data:`FIT_GROWTH` times its particles of ``plan.density_type``, at most a third of the
+    budget at the bound; None when the table is small (:data:`TABLE_BYTES_PER_CELL` x cells below
+    :data:`FIT_SHARE` of the first sample at the bound) or the grown sample is not at least twice
+    the first.
+    """
+    t = plan.density_type or next(iter(plan.table.types))
+    n0 = int(chunk.counts.get(t, 0))
+    if n0 == 0 or TABLE_BYTES_PER_CELL * plan.table.ncells < FIT_SHARE * n0 * BYTES_PER_PARTICLE_BOUND:
+        return None
+    want = min(FIT_GROWTH * n0, plan.chunk_budget / (3.0 * BYTES_PER_PARTICLE_BOUND))
+    if want < 2 * n0:
+        return None
+    _, larger = sample_chunks(plan, int(want))
+    return larger if larger.counts.get(t, 0) >= 2 * n0 else None
+
+
 def _smallest_in_files(tc, cell: int) -> np.ndarray:
     """The smallest occupied cell of each member file holding rows of ``cell`` (sorted cell ids; ``cell`` if none smaller).
 
@@ -90,8 +123,13 @@ def _smallest_in_files(tc, cell: int) -> np.ndarray:
     return np.asarray(sorted(out) or [cell], np.int64)
 
 
-def measure_on(plan: ChunkPlan, work, small: Chunk, chunk: Chunk, parallel: bool = True) -> float:
-    """Peak memory of ``work(plan, chunk)`` per particle read, after one unmeasured ``work(plan, small)``."""
+def measure_on(plan: ChunkPlan, work, small: Chunk, chunk: Chunk, parallel: bool = True,
+               larger: Chunk | None = None) -> float:
+    """Peak memory of ``work(plan, chunk)`` per particle read, after one unmeasured ``work(plan, small)``.
+
+    ``larger`` (:func:`fit_sample`): also measured, and the two peaks give the fixed part of a
+    chunk's peak apart from the part per particle (:func:`per_particle`).
+    """
     warm_up(parallel)  # numba compiles (or loads its cache) outside the measurement
     load_check()  # the ghost layers' bounds check too
     # the plan's state built on first use (row tables of the cells, open files) outside it too: in a
@@ -99,8 +137,42 @@ def measure_on(plan: ChunkPlan, work, small: Chunk, chunk: Chunk, parallel: bool
     # 1e7 benchmark snapshot instead of the 212 B of the same sample measured again (3e7: 723 B)
     work(plan, small)
     result, peak = measure_peak(work, plan, chunk)
-    n_read = max(1, int(getattr(result, "n_read", 0)) or sum(chunk.counts.values()))
-    return peak / n_read
+    n_read = _n_read(result, chunk)
+    if larger is None:
+        return peak / n_read
+    big_result, big_peak = measure_peak(work, plan, larger)
+    return per_particle(peak, n_read, big_peak, _n_read(big_result, larger), plan.chunk_budget)
+
+
+def _n_read(result, chunk) -> int:
+    return max(1, int(getattr(result, "n_read", 0)) or sum(chunk.counts.values()))
+
+
+def per_particle(peak: float, n: int, big_peak: float, n_big: int, budget: float) -> float:
+    """Bytes per particle read for the plan, from the peaks [bytes] of samples of ``n`` and ``n_big`` particles read.
+
+    A chunk's peak is a fixed part F (temporaries over every cell of the table,
+    :data:`TABLE_BYTES_PER_CELL`) plus p per particle read. The two samples give both, and the
+    plan's value is p (1 + F / ``budget``): a chunk whose estimate fits the budget then has room
+    for its F too, within F^2 / budget. On the 1e8-gas benchmark's 512,000 cells a one-cell sample
+    of 86,496 particles measured 283.8 B as peak / n, and 428,499 particles 206.0 B: F is 8.4 MB
+    and p 186.5 B; counted per particle, F made the plan's chunks a third smaller than they need
+    be. Never more than the smaller sample's own ratio; that ratio when the fit is not usable
+    (p or F not positive: noise).
+
+    >>> round(per_particle(8.4e6 + 186.5 * 86_496, 86_496, 8.4e6 + 186.5 * 428_499, 428_499, 386e6), 1)
+    190.6
+    >>> per_particle(200 * 1000, 1000, 210 * 4000, 4000, 1e8)  # F < 0 (noise): the sample's own ratio
+    200.0
+    """
+    alone = peak / max(1, n)
+    if n_big <= n:
+        return alone
+    p = (big_peak - peak) / (n_big - n)
+    fixed = peak - p * n
+    if p <= 0 or fixed <= 0:
+        return alone
+    return min(alone, p * (1.0 + fixed / max(float(budget), 1.0)))
 
 
 def _chunk_of(plan, cells) -> Chunk:
@@ -110,11 +182,11 @@ def _chunk_of(plan, cells) -> Chunk:
                  counts={name: int(tcs.counts[cells].sum()) for name, tcs in plan.table.types.items()})
 
 
-def _measure_and_release(header: ChunkPlan, spec, small: Chunk, work) -> float:
+def _measure_and_release(header: ChunkPlan, spec, small: Chunk, work, larger=None) -> float:
     """:func:`measure_on` as a one-thread Dask task on the sample's spec, its freed heap given back after it."""
     try:
         plan = spec.plan(header)
-        return measure_on(plan, work, small, spec.chunk, parallel=False)
+        return measure_on(plan, work, small, spec.chunk, parallel=False, larger=larger)
     finally:
         release_freed_memory()
 
@@ -134,14 +206,19 @@ def measurer(engine, while_measuring=None):
         if not engine.distributed:
             return measure_bytes_per_particle(plan, sample_solve)
         small, chunk = sample_chunks(plan)
-        spec = chunk_spec(plan, _chunk_of(plan, np.union1d(chunk.cells, small.cells)))
+        larger = fit_sample(plan, chunk)
+        every = np.union1d(chunk.cells, small.cells if larger is None else np.union1d(small.cells, larger.cells))
+        spec = chunk_spec(plan, _chunk_of(plan, every))
         table = spec.table
         sample = LocalChunk(index=-1, lo=chunk.lo, hi=chunk.hi, cells=table.local(chunk.cells), counts=chunk.counts,
                             estimate=chunk.estimate, global_cells=np.asarray(chunk.cells, np.int64))
         spec = replace(spec, chunk=sample)
         local_small = replace(small, cells=table.local(small.cells))
+        local_larger = None if larger is None else LocalChunk(
+            index=-1, lo=larger.lo, hi=larger.hi, cells=table.local(larger.cells), counts=larger.counts,
+            estimate=larger.estimate, global_cells=np.asarray(larger.cells, np.int64))
         future = engine.submit(_measure_and_release, plan_header(plan), spec, local_small,
-                               partial(sample_solve, workers=1))
+                               partial(sample_solve, workers=1), local_larger)
         plan.__dict__.pop("_header", None)  # the plan's chunks are not made yet
         if while_measuring is not None:
             try:

@@ -10,35 +10,14 @@ measured value is the serial measurement's of the same sample to within the proc
 
 from __future__ import annotations
 
-import pickle
 from functools import partial
 
 import numpy as np
 import pytest
+from snapcheck_testing.scale import ShippingEngine
 
 import snapcheck.scale.measure as measure
 from snapcheck.scale.measure import measurer, sample_chunks
-
-
-class _Shipping:
-    """A distributed engine's ``submit`` in this process: the arguments pickled and unpickled, as a worker gets them."""
-
-    distributed = True
-
-    def submit(self, fn, *args):
-        fn, args = pickle.loads(pickle.dumps((fn, args), protocol=5))
-
-        class Done:
-            def __init__(self, value):
-                self.value = value
-
-            def result(self):
-                return self.value
-
-            def cancel(self):
-                pass
-
-        return Done(fn(*args))
 
 
 @pytest.fixture()
@@ -52,6 +31,6 @@ def one_cell(swift_plan, monkeypatch):
 
 
 def test_the_measurer_measures_a_one_cell_sample(one_cell):
-    value = measurer(_Shipping())(one_cell)
+    value = measurer(ShippingEngine())(one_cell)
     assert 50 < value < 2000  # bytes per particle read: a real measurement of the sample's solve
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from snapcheck_testing.scale import ShippingEngine
 
 import snapcheck.scale.measure as measure
 from snapcheck.scale.measure import fit_sample, measurer, per_particle, sample_chunks
@@ -58,29 +59,8 @@ def test_the_second_sample_grows_the_first(swift_plan, monkeypatch):
     assert larger.counts["gas"] * measure.BYTES_PER_PARTICLE_BOUND <= swift_plan.chunk_budget / 2
 
 
-class _Shipping:
-    """A distributed engine's ``submit`` in this process: the arguments pickled and unpickled, as a worker gets them."""
-
-    distributed = True
-
-    def submit(self, fn, *args):
-        import pickle
-
-        fn, args = pickle.loads(pickle.dumps((fn, args), protocol=5))
-        value = fn(*args)
-
-        class Done:
-            def result(self):
-                return value
-
-            def cancel(self):
-                pass
-
-        return Done()
-
-
 def test_the_dask_measurement_ships_the_second_sample(swift_plan, monkeypatch):
     monkeypatch.setattr(measure, "TABLE_BYTES_PER_CELL", 1e9)
-    value = measurer(_Shipping())(swift_plan)  # the spec must hold both samples (else SpecTooNarrow)
+    value = measurer(ShippingEngine())(swift_plan)  # the spec must hold both samples (else SpecTooNarrow)
     serial = measure.measure_bytes_per_particle(swift_plan, measure.sample_solve)
     assert 20 < value < 2000 and 20 < serial < 2000

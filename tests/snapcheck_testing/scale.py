@@ -123,3 +123,24 @@ def write_star_stage_snapshot(path, n_gas: int = 30_000, n_stars: int = 10_000, 
     write_swift(path, boxsize=BOX * unyt.kpc, time=500 * unyt.Myr, gas=gas, stars=stars, softening=20 * unyt.pc,
                 h_min_ratio=1.0, cells=8, nfiles=8)
     return str(path)
+
+
+class ShippingEngine:
+    """A distributed engine's ``submit`` run in this process: the arguments pickled and unpickled, as a worker gets them."""
+
+    distributed = True
+
+    def submit(self, fn, *args):
+        import pickle
+
+        fn, args = pickle.loads(pickle.dumps((fn, args), protocol=5))
+        value = fn(*args)
+
+        class Done:
+            def result(self):
+                return value
+
+            def cancel(self):
+                pass
+
+        return Done()

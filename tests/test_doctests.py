@@ -30,7 +30,7 @@ WITHOUT_EXAMPLES = {
     "snapcheck.stages.result",
     # chunk machinery: every example needs a multi-file snapshot on disk; tests/scale writes and runs them
     "snapcheck.scale", "snapcheck.scale.density", "snapcheck.scale.fof",
-    "snapcheck.scale.ghosts", "snapcheck.scale.cells", "snapcheck.scale.measure",
+    "snapcheck.scale.ghosts", "snapcheck.scale.cells",
     "snapcheck.scale.runner", "snapcheck.scale.stars", "snapcheck.scale.checkpoint", "snapcheck.scale.particles",
     "snapcheck.io.write_particles",
     "snapcheck.report.csv", "snapcheck.report.figures", "snapcheck.report.html", "snapcheck.report.haloes",

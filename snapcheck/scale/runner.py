@@ -246,6 +246,7 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
         if while_waiting is not None:
             while_waiting()
 
+    workers = engine.n_workers  # the workers the chunks were given (one killed during them is not taken off)
     out = engine.map(fn, todo, progress=progress, desc="gas chunks", while_waiting=on_driver) if todo else []
     if not todo:
         on_driver()
@@ -262,7 +263,7 @@ def chunked_gas_partials(snap, info, plan, options, engine=SERIAL, *, progress=N
         if halo_total is not None:
             halo_total = halo_total + HaloGasPartials.from_arrays(arrays)
     run = {"engine": "dask" if engine.distributed else "serial", "engine_description": engine.describe(),
-           "chunks": len(plan.chunks), "workers": engine.n_workers,
+           "chunks": len(plan.chunks), "workers": workers,
            "cell_source": plan.table.source, "memory_limit_bytes": int(plan.memory_limit),
            "bytes_per_particle": float(plan.bytes_per_particle),
            "largest_chunk_read": max((s["read"] for s in stats), default=0),

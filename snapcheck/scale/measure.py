@@ -16,7 +16,6 @@ import numpy as np
 
 from .density import solve_chunk
 from .engines import warm_up
-from .ghosts import load_check
 from .memory import BYTES_PER_PARTICLE_BOUND, measure_peak, release_freed_memory
 from .plan import Chunk, ChunkPlan
 from .specs import LocalChunk, chunk_spec, plan_header
@@ -79,10 +78,11 @@ FIT_GROWTH = 4.0
 TABLE_BYTES_PER_CELL = 16.0
 """A chunk's work allocates temporaries over every cell of the table (masks and indices of the ghost
 search and the row layout): 13 B a cell measured on the 1e8-gas benchmark's 512,000 cells (a fixed
-8.4 MB of a one-cell sample's 24.5 MB peak). Where that is more than :data:`FIT_SHARE` of a
+8.4 MB of a one-cell sample's 24.5 MB peak), rounded up. Where that is more than :data:`FIT_SHARE` of a
 sample's peak at the bound, a second sample tells the fixed part from the part per particle."""
 
 FIT_SHARE = 0.05
+"""The share of the first sample's peak (at the bound) above which the table's fixed part is fitted (:func:`fit_sample`)."""
 
 
 def fit_sample(plan: ChunkPlan, chunk: Chunk) -> Chunk | None:
@@ -130,8 +130,7 @@ def measure_on(plan: ChunkPlan, work, small: Chunk, chunk: Chunk, parallel: bool
     ``larger`` (:func:`fit_sample`): also measured, and the two peaks give the fixed part of a
     chunk's peak apart from the part per particle (:func:`per_particle`).
     """
-    warm_up(parallel)  # numba compiles (or loads its cache) outside the measurement
-    load_check()  # the ghost layers' bounds check too
+    warm_up(parallel)  # numba compiles (or loads its cache) outside the measurement, the ghost rows' check too
     # the plan's state built on first use (row tables of the cells, open files) outside it too: in a
     # Dask worker the plan arrives without it, and building it counted 446 B per particle on the
     # 1e7 benchmark snapshot instead of the 212 B of the same sample measured again (3e7: 723 B)
@@ -182,6 +181,12 @@ def _chunk_of(plan, cells) -> Chunk:
                  counts={name: int(tcs.counts[cells].sum()) for name, tcs in plan.table.types.items()})
 
 
+def _local(table, chunk: Chunk) -> LocalChunk:
+    """``chunk`` of the whole plan as a chunk of the spec ``table`` (its cells renumbered, its global ids kept)."""
+    return LocalChunk(index=-1, lo=chunk.lo, hi=chunk.hi, cells=table.local(chunk.cells), counts=chunk.counts,
+                      estimate=chunk.estimate, global_cells=np.asarray(chunk.cells, np.int64))
+
+
 def _measure_and_release(header: ChunkPlan, spec, small: Chunk, work, larger=None) -> float:
     """:func:`measure_on` as a one-thread Dask task on the sample's spec, its freed heap given back after it."""
     try:
@@ -210,15 +215,10 @@ def measurer(engine, while_measuring=None):
         every = np.union1d(chunk.cells, small.cells if larger is None else np.union1d(small.cells, larger.cells))
         spec = chunk_spec(plan, _chunk_of(plan, every))
         table = spec.table
-        sample = LocalChunk(index=-1, lo=chunk.lo, hi=chunk.hi, cells=table.local(chunk.cells), counts=chunk.counts,
-                            estimate=chunk.estimate, global_cells=np.asarray(chunk.cells, np.int64))
-        spec = replace(spec, chunk=sample)
+        spec = replace(spec, chunk=_local(table, chunk))
         local_small = replace(small, cells=table.local(small.cells))
-        local_larger = None if larger is None else LocalChunk(
-            index=-1, lo=larger.lo, hi=larger.hi, cells=table.local(larger.cells), counts=larger.counts,
-            estimate=larger.estimate, global_cells=np.asarray(larger.cells, np.int64))
         future = engine.submit(_measure_and_release, plan_header(plan), spec, local_small,
-                               partial(sample_solve, workers=1), local_larger)
+                               partial(sample_solve, workers=1), None if larger is None else _local(table, larger))
         plan.__dict__.pop("_header", None)  # the plan's chunks are not made yet
         if while_measuring is not None:
             try:

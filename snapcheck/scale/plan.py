@@ -231,6 +231,8 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
         raise InvalidParameterError("memory_limit", memory_limit,
                                     _too_small(refinement.smallest_budget(need), baseline + held, plan.table))
     plan.chunks = _bisect(plan, room, min_chunks, neighbours=refinement.neighbours(plan.table))
+    if refinement.held_bytes:
+        _hold_if_free(plan, refinement, budget, min_chunks)
     if not heavy.any() and read_ratio(plan.chunks) >= read_ratio(unsplit[1]):
         refinement.release()
         plan.table, plan.chunks = unsplit
@@ -238,6 +240,25 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
     plan.snapshot, plan.held_bytes = refinement.snapshot, refinement.held_bytes
     plan.chunk_budget = int(plan.chunk_budget - plan.held_bytes)
     return plan
+
+
+def _hold_if_free(plan: ChunkPlan, refinement: Refinement, budget: float, min_chunks: int) -> None:
+    """Keep ``plan``'s held split positions only if the chunks they leave room for are no more than without them.
+
+    ``plan`` has the table and chunks grown and bisected for the budget less the held bytes. The
+    plan for the whole budget is made too; when it has fewer chunks, the held positions are
+    released and it is taken: each chunk more adds its ghost layers' reads and its fixed time,
+    which costs more than reading the split rows' positions again.
+    """
+    held_table, held_chunks = plan.table, plan.chunks
+    table, _ = refinement.grow(budget)
+    plan.table = table
+    chunks = _bisect(plan, budget, min_chunks, neighbours=refinement.neighbours(table))
+    if len(chunks) < len(held_chunks):
+        refinement.release()
+        plan.chunks = chunks
+    else:
+        plan.table, plan.chunks = held_table, held_chunks
 
 
 def release_positions(plan: ChunkPlan) -> None:
@@ -289,13 +310,16 @@ STORED_H_FRACTION = 0.5
 split when they take at most this share of the chunk budget (the plan runs before any chunk, so the
 process then holds no chunk's work); the split then reads positions only."""
 
-HELD_FRACTION = 0.0
+HELD_FRACTION = 0.2
 """The split cells' positions (24 bytes a row; the split reads them) are held for the chunks when they take at
-most this share of the chunk budget, on a plan whose chunks run in this process (no specs): the chunks then
-read no position of those rows again (owned or ghost), within a budget less what is held. On the 3e6-gas
-galaxy in a box of benchmarks/bench_scale.py at 500 MB: 75 MB of a 176 MB budget, hence 25-31 chunks
-instead of 12, 1.47x the needed column bytes read instead of 1.94x, but 1.4x the time and a peak above
-the limit (docs/scale.md, eighth pass): off (0) until a plan can hold them within the limit at no cost."""
+most this share of the chunk budget, on a plan whose chunks run in this process (no specs), and the plan
+for the budget less what is held has no more chunks than the plan for the whole budget
+(:func:`_hold_if_free`): the chunks then read no position of those rows again (owned or ghost). On the
+3e6-gas galaxy in a box of benchmarks/bench_scale.py at 1 GB: held, the same 2 chunks, 1.27x the needed
+column bytes read instead of 1.65x, peak 0.84 GB. At 500 MB they would take 75 MB of a 176 MB budget
+(above this share): held at a share of 0.5 they made 25-31 chunks instead of 12, 1.47x read instead of
+1.94x but 1.4x the time and a peak above the limit (the plan's own temporaries beside them;
+docs/scale.md, eighth pass), so they are read again there."""
 
 READ_RATIO_TARGET = 1.3
 """A plan of whole top-level cells whose chunks read more than this times the particles they own

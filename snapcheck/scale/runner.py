@@ -65,7 +65,7 @@ from .held import WorkerHeld, batch_budget, hold_stars, release, stars_are_held,
 from .measure import measurer
 from .memory import resident_bytes, stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
-from .plan import plan_chunks, plan_record, region_chunks
+from .plan import plan_chunks, plan_record, region_chunks, release_positions
 from .specs import PlanTask
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
@@ -646,6 +646,8 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     partials, run, haloes = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
                                                  while_waiting=lambda: star_stage.early(plan), store=store, rows=rows)
     stage_peaks["gas chunks"] = stage_peak()
+    positions_held = plan.held_bytes
+    release_positions(plan)  # the split cells' positions held for the gas chunks: no star pass reads them
     if partials.count == 0:
         raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}{where_gas(snap)}"
                                                                  if region else "") + "; the audit needs gas")
@@ -675,7 +677,7 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     star_plan, star_engine = star_stage.star_pass_plan(plan)
     halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, star_plan,
                                                                      options, star_engine)
-    engine_entry.update(plan_record(plan))
+    engine_entry.update(plan_record(plan), positions_held_bytes=positions_held)
 
     def close() -> dict:  # after the star map and the stars per halo: their passes count in the peaks and reads
         stage_peaks["star map and haloes"] = stage_peak()

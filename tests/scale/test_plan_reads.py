@@ -8,8 +8,9 @@ On the sub-cell plan of ``swift_multi`` (8 SWIFT members, 8^3 top-level cells, 2
 * a chunk keeps the same ghosts, in the same order, bit for bit, when it reads the positions of
   only the ghost sub-cells' rows whose fine-grid box can reach it, and the kept ghosts' masses in
   short spans: the positions and masses read are fewer;
-* the held positions of the split cells (``plan.HELD_FRACTION``, off by default) give the in-memory
-  densities, and the chunks then read no position of those rows;
+* the held positions of the split cells (``plan.HELD_FRACTION``) give the in-memory densities, and
+  the chunks then read no position of those rows; they are held only where the budget less them makes
+  no more chunks than the whole budget;
 * a held column read with rows inside and outside what is held is the files' read, bit for bit.
 """
 
@@ -127,24 +128,51 @@ def test_short_spans_read_fewer_bytes_for_the_same_densities(swift_multi, split_
 def test_held_positions_give_the_in_memory_densities_and_are_not_read_again(swift_multi, swift_reference,
                                                                             monkeypatch):
     monkeypatch.setattr(plan_mod, "HELD_FRACTION", 0.9)
-    budget = 2 * BUDGET  # at 20,000 particles a chunk the held positions leave a split cell too little: none held
+    budget = 4 * BUDGET  # 80,000 particles a chunk: held, the same 9 chunks as without
     plan = plan_chunks(snapcheck.open(swift_multi), budget, bytes_per_particle=BPP, linking_length=LINK_PC)
     assert plan.held_bytes > 0 and plan.chunk_budget == int(budget - plan.table_bytes - plan.held_bytes)
+    assert len(plan.chunks) == len(_unheld_plan(swift_multi, budget, monkeypatch).chunks)  # held at no chunk's cost
     assert _plan(swift_multi).held_bytes == 0
     reset_read_stats()
     parts = chunked_density(plan, tolerance=TIGHT)
-    x_read, _ = _reads("Coordinates")
-    m_read, size = _reads("Masses")
-    # the positions read: only those of the few rows not held (18.6 kB here), where every chunk reads
-    # its masses (owned and kept ghosts) from the files
-    assert x_read < 0.02 * 3 * size and m_read > size
+    x_held, _ = _reads("Coordinates")
+    m_held, size = _reads("Masses")
     ids, rho = by_id(np.concatenate([p.particle_ids for p in parts]), np.concatenate([p.densities for p in parts]))
     ref_ids, ref_rho = by_id(swift_reference["ids"], swift_reference["tight"].densities.to_value("Msun/pc**3"))
     assert np.array_equal(ids, ref_ids)
     np.testing.assert_allclose(rho, ref_rho, rtol=1e-12)
     assert plan_mod.plan_record(plan)["positions_held_bytes"] == plan.held_bytes
+    held_bytes = plan.held_bytes
     plan_mod.release_positions(plan)
     assert plan.held_bytes == 0 and plan.snapshot.gas.held_bytes == 0
+    reset_read_stats()
+    again = chunked_density(plan, tolerance=TIGHT)  # the same chunks, every position from the files
+    x_files, _ = _reads("Coordinates")
+    m_files, _ = _reads("Masses")
+    # each held row is owned by one chunk (and a ghost of others): at least the held bytes are not read
+    # again, where the masses (never held) are read the same
+    assert x_files - x_held >= held_bytes and m_files == m_held > size
+    for a, b in zip(parts, again, strict=True):
+        assert np.array_equal(a.particle_ids, b.particle_ids) and np.array_equal(a.densities, b.densities)
+
+
+def _unheld_plan(path, budget, monkeypatch):
+    with monkeypatch.context() as mp:
+        mp.setattr(plan_mod, "HELD_FRACTION", 0.0)
+        return plan_chunks(snapcheck.open(path), budget, bytes_per_particle=BPP, linking_length=LINK_PC)
+
+
+@pytest.mark.parametrize("scale", [1.5, 2, 3])
+def test_positions_are_not_held_where_the_room_they_take_would_make_more_chunks(swift_multi, monkeypatch, scale):
+    # held at a share of 0.9 of these budgets, the rest would make 111, 39 and 17 chunks instead of 26, 16 and 11
+    monkeypatch.setattr(plan_mod, "HELD_FRACTION", 0.9)
+    budget = int(scale * BUDGET)
+    plan = plan_chunks(snapcheck.open(swift_multi), budget, bytes_per_particle=BPP, linking_length=LINK_PC)
+    unheld = _unheld_plan(swift_multi, budget, monkeypatch)
+    assert plan.held_bytes == 0 and plan.snapshot.gas.held_bytes == 0
+    assert plan.chunk_budget == unheld.chunk_budget
+    assert [c.cells.tolist() for c in plan.chunks] == [c.cells.tolist() for c in unheld.chunks]
+    assert plan.table.ncells == unheld.table.ncells
 
 
 def test_a_held_column_read_with_other_rows_is_the_files_read(swift_multi):

@@ -42,6 +42,24 @@ def _owned_ids(plan, ptype):
                                        plan.table.types[ptype].rows(c.cells))["particle_ids"] for c in plan.chunks])
 
 
+def test_audit_with_the_split_positions_held_gives_the_in_memory_numbers(zone_path, zone_in_memory, monkeypatch):
+    """4 MB: 3 chunks of sub-cells whether the split cells' positions are held or read again, so they are held."""
+    from snapcheck_testing.zones import OPTIONS
+
+    import snapcheck.scale.plan as plan_mod
+
+    s = snapcheck.audit(zone_path, memory_limit="4MB", **OPTIONS).snapshots[0]
+    monkeypatch.setattr(plan_mod, "HELD_FRACTION", 0.0)
+    again = snapcheck.audit(zone_path, memory_limit="4MB", **OPTIONS).snapshots[0]
+    assert s.engine["split_cells"] >= 5 and s.engine["positions_held_bytes"] > 0
+    assert again.engine["positions_held_bytes"] == 0
+    x = "/PartType0/Coordinates"
+    saved = again.engine["reads"]["datasets"][x]["read_bytes"] - s.engine["reads"]["datasets"][x]["read_bytes"]
+    assert saved >= s.engine["positions_held_bytes"]  # each held row's position read once, by the split
+    _same_numbers(s, zone_in_memory)
+    _same_numbers(again, zone_in_memory)
+
+
 @pytest.mark.parametrize("which", ["split_plan", "binned_plan"])
 def test_heavy_cells_are_split_until_every_chunk_fits(which, request):
     plan = request.getfixturevalue(which)

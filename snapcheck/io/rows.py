@@ -457,7 +457,8 @@ class HeldReader:
 
     ``names``: the columns held; ``rows``: the rows they are held for (None: every row). Each
     held column is read once through ``reader`` over ``rows`` (its checks as for any read of
-    those rows); a later read takes the rows among them from memory, in the order
+    those rows), or taken from ``values`` (column -> array in that read's order, read and
+    checked elsewhere: :meth:`part` of another reader); a later read takes the rows among them from memory, in the order
     :meth:`RowReader.read` returns (member files in order, each file's segments in order), so it
     is the same array, bit for bit, as reading the files again. The rows of a read that are not
     held, and reads of other columns, go to ``reader`` (checked as any read is); a read of held
@@ -474,6 +475,9 @@ class HeldReader:
     >>> held = HeldReader(Files(), ["x"], Rows.every((4, 3)))
     >>> held.read(x, Rows.from_picks(1, [0, 2]) + Rows.from_ranges([(0, 1, 3)])).tolist()  # file 0 first, as read
     [10.0, 20.0, 1.0, 21.0]
+    >>> rows, values = held.part(Rows.from_picks(1, [0, 2]))   # what another process needs to hold these
+    >>> HeldReader(Files(), ["x"], rows, values).read(x, Rows.from_picks(1, [2])).tolist()
+    [21.0]
     >>> held.nbytes, held.hits, held.release(), held.nbytes
     (56, 1, None, 0)
     >>> part = HeldReader(Files(), ["x"], Rows.from_ranges([(0, 1, 3)]))   # rows 1 and 2 of file 0 held
@@ -481,7 +485,7 @@ class HeldReader:
     ([0.0, 10.0, 20.0, 30.0, 11.0], 1, 3)
     """
 
-    def __init__(self, reader, names, rows: Rows | None = None):
+    def __init__(self, reader, names, rows: Rows | None = None, values: dict | None = None):
         self.reader = reader
         self.counts = reader.counts
         rows = Rows.every(self.counts) if rows is None else rows
@@ -489,7 +493,12 @@ class HeldReader:
         self.held, self.specs, self.hits, self.rows_from_files = {}, {}, 0, 0
         for name in dict.fromkeys(names):
             spec = reader.ptype.fields[name]
-            self.held[name] = _read_in_pieces(reader, spec, rows)
+            if values is not None:  # read and checked elsewhere (a Dask driver's held rows, sent with a chunk)
+                if len(values[name]) != len(rows):
+                    raise ValueError(f"{len(values[name])} held values of {name} for {len(rows)} rows")
+                self.held[name] = values[name]
+            else:
+                self.held[name] = _read_in_pieces(reader, spec, rows)
             self.specs[name] = spec
 
     @property
@@ -505,6 +514,16 @@ class HeldReader:
     def release(self) -> None:
         """Drop the held arrays: every read goes to the files again."""
         self.held, self.specs = {}, {}
+
+    def part(self, rows: Rows) -> tuple:
+        """(the rows of ``rows`` held, {column: their held values}), in :meth:`RowReader.read`'s order.
+
+        What another process needs to hold them too (``values=`` of a new reader over those rows)
+        without reading them: a Dask driver's held positions of a chunk's own rows, sent with it.
+        """
+        at, found = self.lookup(rows)
+        mine = Rows(tuple(sorted(rows.segments, key=lambda seg: seg[0]))).select(found, gap=1)
+        return mine, {name: a[at[found]] for name, a in self.held.items()}
 
     def lookup(self, rows: Rows) -> tuple:
         """(index into the held arrays, held?) of each row of ``rows`` in :meth:`RowReader.read`'s order."""

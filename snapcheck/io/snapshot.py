@@ -359,7 +359,7 @@ class ParticleSet:
         ps._cache.update(columns)
         return ps
 
-    def holding(self, names, rows=None) -> "ParticleSet":
+    def holding(self, names, rows=None, values: dict | None = None) -> "ParticleSet":
         """A set of the same particles whose stored columns ``names`` are read once now and then held in memory.
 
         Each held column is read over ``rows`` (a :class:`~snapcheck.io.rows.Rows`; None: every
@@ -367,7 +367,9 @@ class ParticleSet:
         :meth:`select_rows` makes of it take those columns at rows among ``rows`` from memory, the
         same values bit for bit, and read everything else from the files. ``held_bytes`` of the
         result says what it holds; ``release_held()`` drops it. Pass it to :meth:`Snapshot.view`
-        (``particle_sets={name: set}``) for code that reads through a snapshot.
+        (``particle_sets={name: set}``) for code that reads through a snapshot. ``values``: the
+        columns at ``rows`` already read and checked by another process (:meth:`held_part`), taken
+        instead of read.
 
         Raises
         ------
@@ -383,7 +385,17 @@ class ParticleSet:
             rows = Rows.from_ranges(rows)
         return ParticleSet(name=self.name, count=self._count, snapshot=self._snapshot, specs=self._specs,
                            derived=self.derived, field_names_=self.field_names,
-                           loader=HeldReader(self._loader, names, rows))
+                           loader=HeldReader(self._loader, names, rows, values))
+
+    def held_part(self, rows) -> tuple:
+        """(the rows of ``rows`` whose columns this set holds, {column: their values}); (None, {}) if it holds none.
+
+        For another process's :meth:`holding` (``values=``): a Dask driver sends a chunk its own
+        held rows' positions, which the chunk then does not read again.
+        """
+        if not isinstance(self._loader, HeldReader) or not self._loader.held:
+            return None, {}
+        return self._loader.part(rows)
 
     def row_bytes(self, names) -> int:
         """Bytes one particle's stored columns ``names`` take once read (8 per component: float64, 64-bit IDs)."""

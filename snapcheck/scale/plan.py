@@ -214,14 +214,15 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
     # than they own: split them (one read of their positions) and plan again
     coarse = estimates * plan.bytes_per_particle > budget / COARSE_CELLS
     unsplit = (plan.table, plan.chunks)
-    # where the chunks run on this process, the split cells' positions the split reads are kept for
-    # them when they fit HELD_FRACTION of the budget (the chunks' budget is then the rest)
-    refinement = Refinement(plan, np.flatnonzero(heavy | coarse), hold=0.0 if plan.specs else HELD_FRACTION * budget)
+    # the split cells' positions the split reads are kept for the chunks when they fit HELD_FRACTION of
+    # the budget: where the chunks run on this process, the chunks' budget is then the rest; with specs
+    # (Dask) this process holds them and each chunk's spec carries its own rows' (reserved by _fit_specs)
+    refinement = Refinement(plan, np.flatnonzero(heavy | coarse), hold=HELD_FRACTION * budget)
     plan.table.stored_h = None  # the split has read what it needed of them: the rest of the plan runs without
-    room = budget - refinement.held_bytes
+    room = budget - (0 if plan.specs else refinement.held_bytes)
     table, estimates = refinement.grow(room)
     need = float(estimates.max(initial=0)) * plan.bytes_per_particle
-    if need > room and refinement.held_bytes:  # the held positions leave a cell too little: read them instead
+    if need > room and refinement.held_bytes and not plan.specs:  # they leave a cell too little: read them instead
         refinement.release()
         room = budget
         table, estimates = refinement.grow(room)
@@ -231,14 +232,15 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
         raise InvalidParameterError("memory_limit", memory_limit,
                                     _too_small(refinement.smallest_budget(need), baseline + held, plan.table))
     plan.chunks = _bisect(plan, room, min_chunks, neighbours=refinement.neighbours(plan.table))
-    if refinement.held_bytes:
+    if refinement.held_bytes and not plan.specs:
         _hold_if_free(plan, refinement, budget, min_chunks)
     if not heavy.any() and read_ratio(plan.chunks) >= read_ratio(unsplit[1]):
         refinement.release()
         plan.table, plan.chunks = unsplit
         return plan
     plan.snapshot, plan.held_bytes = refinement.snapshot, refinement.held_bytes
-    plan.chunk_budget = int(plan.chunk_budget - plan.held_bytes)
+    if not plan.specs:
+        plan.chunk_budget = int(plan.chunk_budget - plan.held_bytes)
     return plan
 
 
@@ -312,14 +314,16 @@ process then holds no chunk's work); the split then reads positions only."""
 
 HELD_FRACTION = 0.2
 """The split cells' positions (24 bytes a row; the split reads them) are held for the chunks when they take at
-most this share of the chunk budget, on a plan whose chunks run in this process (no specs), and the plan
-for the budget less what is held has no more chunks than the plan for the whole budget
-(:func:`_hold_if_free`): the chunks then read no position of those rows again (owned or ghost). On the
-3e6-gas galaxy in a box of benchmarks/bench_scale.py at 1 GB: held, the same 2 chunks, 1.27x the needed
-column bytes read instead of 1.65x, peak 0.84 GB. At 500 MB they would take 75 MB of a 176 MB budget
-(above this share): held at a share of 0.5 they made 25-31 chunks instead of 12, 1.47x read instead of
-1.94x but 1.4x the time and a peak above the limit (the plan's own temporaries beside them;
-docs/scale.md, eighth pass), so they are read again there."""
+most this share of the chunk budget. On a plan whose chunks run in this process (no specs) they are kept
+only where the plan for the budget less them has no more chunks than the plan for the whole budget
+(:func:`_hold_if_free`); the chunks then read no position of those rows again (owned or ghost). With
+specs (Dask) the planning process holds them and each chunk's spec carries its own rows' positions
+(:class:`~snapcheck.scale.specs.ChunkSpec`, reserved in the worker's budget with the spec), so a worker
+reads again only its ghosts' positions. On the 3e6-gas galaxy in a box of benchmarks/bench_scale.py at
+1 GB: held, the same 2 chunks, 1.27x the needed column bytes read instead of 1.65x, peak 0.82-0.84 GB. At
+500 MB they would take 75 MB of a 176 MB budget (above this share): held at a share of 0.5 they made 25-31
+chunks instead of 12, 1.47x read instead of 1.94x but 1.4x the time and a peak above the limit (the plan's
+own temporaries beside them; docs/scale.md, eighth pass), so they are read again there."""
 
 READ_RATIO_TARGET = 1.3
 """A plan of whole top-level cells whose chunks read more than this times the particles they own

@@ -167,14 +167,37 @@ def _spec_cells(plan: ChunkPlan, cells: np.ndarray, reach: dict) -> np.ndarray:
 
 @dataclass
 class ChunkSpec:
-    """One chunk's part of a plan: its cells in its own table (:func:`subset_table`), what its task receives."""
+    """One chunk's part of a plan: its cells in its own table (:func:`subset_table`), what its task receives.
+
+    ``held``: ptype -> (rows, {column: values}), the columns of the chunk's own rows that the
+    driver's plan holds (the split cells' positions, :data:`snapcheck.scale.plan.HELD_FRACTION`),
+    read and checked there once: the task takes them from here instead of reading them again.
+    """
 
     chunk: LocalChunk
     table: CellTable
+    held: dict = dataclasses.field(default_factory=dict)
 
     def plan(self, header: ChunkPlan) -> ChunkPlan:
         """The plan the chunk's task works on: ``header`` (:func:`plan_header`) with this part of the table."""
-        return dataclasses.replace(_process_header(header), table=self.table, chunks=[])
+        plan = dataclasses.replace(_process_header(header), table=self.table, chunks=[])
+        if self.held:
+            snap = plan.snapshot
+            sets = {name: snap[name].holding(list(values), rows, values) for name, (rows, values) in self.held.items()}
+            plan = dataclasses.replace(plan, snapshot=snap.view(particle_sets=sets))
+        return plan
+
+
+def _held_part(plan: ChunkPlan, cells: np.ndarray) -> dict:
+    """Per particle type, (rows, values) of the columns the plan's snapshot holds at the rows of ``cells`` (none: {})."""
+    out = {}
+    if not plan.held_bytes:
+        return out
+    for name, tc in plan.table.types.items():
+        rows, values = plan.snapshot[name].held_part(tc.rows(cells))
+        if values and len(rows):
+            out[name] = (rows, values)
+    return out
 
 
 def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None) -> ChunkSpec:
@@ -198,7 +221,7 @@ def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None) -> Chun
     table.complete = reach
     ch = LocalChunk(index=chunk.index, lo=chunk.lo, hi=chunk.hi, cells=local, counts=chunk.counts,
                     estimate=chunk.estimate, global_cells=cells)
-    return ChunkSpec(chunk=ch, table=table)
+    return ChunkSpec(chunk=ch, table=table, held=_held_part(plan, cells))
 
 
 def spec_bytes(plan: ChunkPlan, chunk: Chunk) -> int:

@@ -94,6 +94,45 @@ def test_chunks_on_their_specs_equal_chunks_on_the_whole_plan(split_plan, swift_
     np.testing.assert_allclose(rho, tight, rtol=5e-4)
 
 
+def _gas_reads(dataset: str) -> int:
+    from snapcheck.io.rows import READS
+
+    return sum(v for (_, d), v in READS.read.items() if d == f"/PartType0/{dataset}")
+
+
+def test_chunks_on_specs_take_their_own_held_positions_from_the_spec(swift_multi, monkeypatch):
+    """The planning process holds the split cells' positions; each spec carries its chunk's own: not read again."""
+    import snapcheck.scale.plan as plan_mod
+    from snapcheck.io.rows import reset_read_stats
+    from snapcheck.scale.plan import PLAN_COPIES
+    from snapcheck.scale.specs import spec_bytes
+
+    def specs_plan(fraction):
+        monkeypatch.setattr(plan_mod, "HELD_FRACTION", fraction)
+        return plan_chunks(swift_multi, 4 * BUDGET, bytes_per_particle=BPP, linking_length=LINK_PC, specs=True)
+
+    plain, held = specs_plan(0.0), specs_plan(0.9)
+    assert plain.held_bytes == 0 and held.held_bytes > 0
+    gas_held = held.snapshot.gas.held_bytes
+    assert [c.cells.tolist() for c in held.chunks] == [c.cells.tolist() for c in plain.chunks]
+    # the worker's budget reserves each spec with its positions; the held ones are not taken from it
+    assert held.table_bytes >= PLAN_COPIES * max(spec_bytes(held, c) for c in held.chunks) > plain.table_bytes
+    assert held.chunk_budget == 4 * BUDGET - held.table_bytes
+    spec = _task(held).payload(held.chunks[0])[0]
+    rows, values = spec.held["gas"]
+    assert values["coordinates"].shape == (len(rows), 3) and len(rows) > 0
+    reset_read_stats()
+    a = chunked_density(plain, SerialEngine(specs=True), workers=1)  # each task's common part and spec pickled
+    x_plain, m_plain = _gas_reads("Coordinates"), _gas_reads("Masses")
+    reset_read_stats()
+    b = chunked_density(held, SerialEngine(specs=True), workers=1)
+    x_held, m_held = _gas_reads("Coordinates"), _gas_reads("Masses")
+    assert x_plain - x_held >= gas_held and m_plain == m_held  # every held row is some chunk's own
+    for p, q in zip(a, b, strict=True):
+        assert np.array_equal(p.particle_ids, q.particle_ids) and np.array_equal(p.densities, q.densities)
+        assert p.n_read == q.n_read and p.redone == q.redone
+
+
 def test_a_layer_wider_than_the_spec_asks_for_a_wider_spec(split_plan, monkeypatch):
     """With specs holding the planned layers only, the re-solves ask for more; the results do not change."""
     import snapcheck.scale.specs as specs

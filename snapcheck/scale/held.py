@@ -73,9 +73,13 @@ __all__ = ["HELD_FRACTION", "HELD_COLUMNS", "INDEX_BYTES", "LABEL_BYTES", "WORKE
            "chunk_rows", "drop_worker_held", "held_bytes", "held_columns", "held_rows", "hold_stars", "release",
            "stars_are_held", "worker_held", "worker_held_bytes"]
 
-HELD_FRACTION = 0.1
+HELD_FRACTION = 0.4
 """The share of the plan's chunk budget the held star columns may take (40 bytes a star without birth
-times, 48 with: 3.7e5-4.4e5 stars at a 177 MB budget, 1e6 stars at 446 MB)."""
+times, 48 with: 1.5e6-1.8e6 stars at a 177 MB budget, 4.5e6 at 446 MB). They are held after the gas
+chunks, whose budget is then free; the clump batches take the rest (:func:`batch_budget`). On the
+tiled 3e7-gas benchmark serially at 1 GB (3e6 stars, 120 MB of a ~570 MB budget): the needed column
+bytes read 1.128x instead of 1.36x (the star columns once instead of 4-5 times), the same 57 s, the
+clump stage's peak 0.83 GB instead of 0.77 (docs/scale.md, ninth pass); 0.1 before."""
 
 HELD_COLUMNS = ("coordinates", "masses", "particle_ids")
 """The stored star columns every star pass reads (with the stored birth key of :func:`held_columns`)."""

@@ -180,8 +180,8 @@ def _plan_table(snap, table, limit, budget, memory_limit, min_chunks, bytes_per_
                      linking_length=None if linking_length is None else float(linking_length),
                      density_type=density_type, fof_type=fof_type, table_bytes=int(held), specs=bool(specs))
     if specs:
-        return _fit_specs(_plan(plan, budget, int(min_chunks), bytes_per_particle, measure, grid, memory_limit,
-                                baseline, held), int(min_chunks), grid)
+        plan = _plan(plan, budget, int(min_chunks), bytes_per_particle, measure, grid, memory_limit, baseline, held)
+        return _fit_specs_held(plan, int(min_chunks), grid)
     return _plan(plan, budget, int(min_chunks), bytes_per_particle, measure, grid, memory_limit, baseline, held)
 
 
@@ -299,6 +299,29 @@ def _fit_specs(plan: ChunkPlan, min_chunks: int, grid) -> ChunkPlan:
     return plan
 
 
+def _fit_specs_held(plan: ChunkPlan, min_chunks: int, grid) -> ChunkPlan:
+    """:func:`_fit_specs`, keeping the held positions only if the specs that carry them make no more chunks.
+
+    Each spec carries its chunk's own held positions, so the reserve for the largest spec grows with
+    them and a chunk may then be cut again; where that gives more chunks than the specs without them,
+    the positions are released and the chunks read them (a chunk more costs its ghost layers' reads).
+    """
+    if not plan.held_bytes:
+        return _fit_specs(plan, min_chunks, grid)
+    chunks, budget = plan.chunks, plan.chunk_budget
+    held_bytes = plan.held_bytes
+    plan.held_bytes = 0  # the specs without held positions (chunk_spec sends them only when held_bytes)
+    _fit_specs(plan, min_chunks, grid)
+    without = (plan.chunks, plan.chunk_budget, plan.table_bytes)
+    plan.chunks, plan.chunk_budget, plan.held_bytes = chunks, budget, held_bytes
+    _fit_specs(plan, min_chunks, grid)
+    if len(without[0]) < len(plan.chunks):
+        release_positions(plan)
+        plan.chunks, plan.chunk_budget, plan.table_bytes = without
+        plan.__dict__.pop("_header", None)
+    return plan
+
+
 PLAN_COPIES = 2.0
 """Resident memory a process running chunks holds for the plan, in units of its cell table's arrays
 (:attr:`ChunkPlan.table_bytes` is this times them; with specs, this times a chunk's spec and the
@@ -319,7 +342,8 @@ only where the plan for the budget less them has no more chunks than the plan fo
 (:func:`_hold_if_free`); the chunks then read no position of those rows again (owned or ghost). With
 specs (Dask) the planning process holds them and each chunk's spec carries its own rows' positions
 (:class:`~snapcheck.scale.specs.ChunkSpec`, reserved in the worker's budget with the spec), so a worker
-reads again only its ghosts' positions. On the 3e6-gas galaxy in a box of benchmarks/bench_scale.py at
+reads again only its ghosts' positions, kept only where those specs make no more chunks
+(:func:`_fit_specs_held`). Only the density type's positions are held (the gas chunks read them). On the 3e6-gas galaxy in a box of benchmarks/bench_scale.py at
 1 GB: held, the same 2 chunks, 1.27x the needed column bytes read instead of 1.65x, peak 0.82-0.84 GB. At
 500 MB they would take 75 MB of a 176 MB budget (above this share): held at a share of 0.5 they made 25-31
 chunks instead of 12, 1.47x read instead of 1.94x but 1.4x the time and a peak above the limit (the plan's

@@ -65,8 +65,10 @@ class ChunkPlan:
     chunks_digest : str or None
         A chunk task's plan, which holds no chunks: the digest of the plan's chunks (checkpoints).
     held_bytes : int
-        Bytes of the split cells' positions the plan's snapshot holds for the chunks
-        (:data:`snapcheck.scale.plan.HELD_FRACTION`); ``chunk_budget`` is already less them.
+        Bytes of the split cells' gas positions the plan's snapshot holds for the chunks
+        (:data:`snapcheck.scale.plan.HELD_FRACTION`). Without specs ``chunk_budget`` is already
+        less them (the chunks run in this process); with specs this process holds them and each
+        chunk's spec carries its own rows' (reserved in ``table_bytes``).
     """
 
     snapshot: object

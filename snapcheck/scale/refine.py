@@ -276,15 +276,17 @@ def held_rows(table: CellTable, cells) -> dict:
     return out
 
 
-def _holding(snap, table: CellTable, cells, hold: float):
-    """``snap``, or a view of it whose sets hold the positions of the rows of the split ``cells`` (SWIFT tables).
+def _holding(snap, table: CellTable, cells, hold: float, types=()):
+    """``snap``, or a view of it whose sets of ``types`` hold the positions of the rows of the split ``cells`` (SWIFT tables).
 
     They are held when they take at most ``hold`` bytes (24 a row): the split reads them once, and
     the chunks then take them from memory (:class:`~snapcheck.io.rows.HeldReader`, the same values
     bit for bit, checked when they were read) instead of reading them again, owned and ghost rows
-    alike. A binning pass's table holds nothing.
+    alike. ``types``: the particle types the held-for passes read (the gas chunks: the density
+    type); the split reads the others' positions too, but nothing before the release reads them
+    again. A binning pass's table holds nothing.
     """
-    rows = held_rows(table, cells)
+    rows = {name: r for name, r in held_rows(table, cells).items() if name in types}
     need = sum(len(r) * snap[name].row_bytes(["coordinates"]) for name, r in rows.items())
     if not rows or hold <= 0 or need > hold:
         return snap
@@ -471,7 +473,7 @@ class Refinement:
         self.cells = np.unique(np.asarray(cells, np.int64))
         frame = _Frame(self.table, plan.box)
         gamma = kernel_gamma(plan.snapshot)
-        self.snapshot = _holding(plan.snapshot, self.table, self.cells, hold)
+        self.snapshot = _holding(plan.snapshot, self.table, self.cells, hold, (plan.density_type,))
         self.row_codes, self.fines = {}, {}
         for name, tc in self.table.types.items():
             if tc.files is not None:

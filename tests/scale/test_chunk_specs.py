@@ -114,6 +114,7 @@ def test_chunks_on_specs_take_their_own_held_positions_from_the_spec(swift_multi
     plain, held = specs_plan(0.0), specs_plan(0.9)
     assert plain.held_bytes == 0 and held.held_bytes > 0
     gas_held = held.snapshot.gas.held_bytes
+    assert gas_held == held.held_bytes and held.snapshot.stars.held_bytes == 0  # only what the gas chunks read
     assert [c.cells.tolist() for c in held.chunks] == [c.cells.tolist() for c in plain.chunks]
     # the worker's budget reserves each spec with its positions; the held ones are not taken from it
     assert held.table_bytes >= PLAN_COPIES * max(spec_bytes(held, c) for c in held.chunks) > plain.table_bytes
@@ -131,6 +132,23 @@ def test_chunks_on_specs_take_their_own_held_positions_from_the_spec(swift_multi
     for p, q in zip(a, b, strict=True):
         assert np.array_equal(p.particle_ids, q.particle_ids) and np.array_equal(p.densities, q.densities)
         assert p.n_read == q.n_read and p.redone == q.redone
+
+
+@pytest.mark.parametrize("scale", [3.5, 5])
+def test_specs_hold_no_positions_where_carrying_them_makes_more_chunks(swift_multi, monkeypatch, scale):
+    """Held and carried in the specs, the positions here would make 13 and 8 chunks instead of 11 and 6: released."""
+    import snapcheck.scale.plan as plan_mod
+
+    plans = {}
+    for fraction in (0.0, 0.9):
+        monkeypatch.setattr(plan_mod, "HELD_FRACTION", fraction)
+        plans[fraction] = plan_chunks(swift_multi, int(scale * BUDGET), bytes_per_particle=BPP,
+                                      linking_length=LINK_PC, specs=True)
+    plain, tried = plans[0.0], plans[0.9]
+    assert tried.held_bytes == 0 and tried.snapshot.gas.held_bytes == 0
+    assert [c.cells.tolist() for c in tried.chunks] == [c.cells.tolist() for c in plain.chunks]
+    assert (tried.chunk_budget, tried.table_bytes) == (plain.chunk_budget, plain.table_bytes)
+    assert not _task(tried).payload(tried.chunks[0])[0].held
 
 
 def test_a_layer_wider_than_the_spec_asks_for_a_wider_spec(split_plan, monkeypatch):

@@ -522,7 +522,8 @@ class HeldReader:
         without reading them: a Dask driver's held positions of a chunk's own rows, sent with it.
         """
         at, found = self.lookup(rows)
-        mine = Rows(tuple(sorted(rows.segments, key=lambda seg: seg[0]))).select(found, gap=1)
+        # one segment per segment of ``rows`` (its kept picks): never read from the files, so no spans
+        mine = Rows(tuple(sorted(rows.segments, key=lambda seg: seg[0]))).select(found, gap=np.iinfo(np.int64).max)
         return mine, {name: a[at[found]] for name, a in self.held.items()}
 
     def lookup(self, rows: Rows) -> tuple:

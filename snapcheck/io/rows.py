@@ -522,9 +522,15 @@ class HeldReader:
         without reading them: a Dask driver's held positions of a chunk's own rows, sent with it.
         """
         at, found = self.lookup(rows)
-        # one segment per segment of ``rows`` (its kept picks): never read from the files, so no spans
-        mine = Rows(tuple(sorted(rows.segments, key=lambda seg: seg[0]))).select(found, gap=np.iinfo(np.int64).max)
-        return mine, {name: a[at[found]] for name, a in self.held.items()}
+        return _kept(rows, found), {name: a[at[found]] for name, a in self.held.items()}
+
+    def part_bytes(self, rows: Rows) -> int:
+        """Bytes of the arrays :meth:`part` of ``rows`` would make (the held values and the rows' picks), without making the values."""
+        _, found = self.lookup(rows)
+        kept = _kept(rows, found)
+        picks = sum(p.nbytes for _, _, _, p in kept.segments if p is not None)
+        n = int(found.sum())
+        return int(picks + sum(n * a.itemsize * int(np.prod(a.shape[1:], dtype=np.int64)) for a in self.held.values()))
 
     def lookup(self, rows: Rows) -> tuple:
         """(index into the held arrays, held?) of each row of ``rows`` in :meth:`RowReader.read`'s order."""
@@ -565,6 +571,14 @@ class HeldReader:
         del at
         out[~found] = self.reader.read(spec, rest, check=check)
         return out
+
+
+def _kept(rows: Rows, found: np.ndarray) -> Rows:
+    """The rows of ``rows`` where ``found`` (in :meth:`RowReader.read`'s order), one segment per segment of ``rows``.
+
+    Its kept picks, never cut into runs: these rows are held, not read from the files, so no spans.
+    """
+    return Rows(tuple(sorted(rows.segments, key=lambda seg: seg[0]))).select(found, gap=np.iinfo(np.int64).max)
 
 
 def _read_in_pieces(reader, spec, rows: Rows) -> np.ndarray:

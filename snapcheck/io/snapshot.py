@@ -397,6 +397,12 @@ class ParticleSet:
             return None, {}
         return self._loader.part(rows)
 
+    def held_part_bytes(self, rows) -> int:
+        """Bytes of the arrays :meth:`held_part` of ``rows`` makes (0 if this set holds none), without making them."""
+        if not isinstance(self._loader, HeldReader) or not self._loader.held:
+            return 0
+        return self._loader.part_bytes(rows)
+
     def row_bytes(self, names) -> int:
         """Bytes one particle's stored columns ``names`` take once read (8 per component: float64, 64-bit IDs)."""
         return int(sum(8 * int(np.prod(self._specs[n].shape, dtype=np.int64)) for n in names))

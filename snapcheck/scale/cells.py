@@ -13,6 +13,7 @@ so each chunk's rows are checked as the in-memory audit's are. Lengths are physi
 
 from __future__ import annotations
 
+import functools
 import os
 import tempfile
 from dataclasses import dataclass, field
@@ -338,14 +339,15 @@ class CellTable:
         tc = self.types[ptype]
         if not tc.checked_bounds:
             return
+        if outside is not None and row_cells is not None:
+            test = outside
+        else:
+            test = functools.partial(rows_outside, runs=row_cells is not None)
         if self.ids is not None:  # a chunk's part: its top-level cells' bounds are SWIFT's, held here
             if len(x_pc) == 0:
                 return
             of = tc.cells_of_rows(cells) if row_cells is None else row_cells
-            if outside is not None and row_cells is not None:
-                n_out, first = outside(tc, self.centres, self.top_of(of), x_pc, box_pc)
-            else:
-                n_out, first = rows_outside(tc, self.centres, self.top_of(of), x_pc, box_pc, runs=row_cells is not None)
+            n_out, first = test(tc, self.centres, self.top_of(of), x_pc, box_pc)
             if n_out:
                 snap.check_cells(ptype)
                 raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), int(self.ids[first])))
@@ -358,10 +360,7 @@ class CellTable:
         if len(x_pc) == 0 or not table.bounds_are_particles:
             return
         of = self.top[tc.cells_of_rows(cells) if row_cells is None else row_cells]  # sub-cells: their top-level cell's
-        if outside is not None and row_cells is not None:
-            n_out, first = outside(table, self.centres, of, x_pc, box_pc)
-        else:
-            n_out, first = rows_outside(table, self.centres, of, x_pc, box_pc, runs=row_cells is not None)
+        n_out, first = test(table, self.centres, of, x_pc, box_pc)
         if n_out:
             snap.check_cells(ptype)
             raise CorruptDataError(snap.files[0], outside_message(tc.group, n_out, len(x_pc), first))

@@ -343,8 +343,8 @@ only where the plan for the budget less them has no more chunks than the plan fo
 specs (Dask) the planning process holds them and each chunk's spec carries its own rows' positions
 (:class:`~snapcheck.scale.specs.ChunkSpec`, reserved in the worker's budget with the spec), so a worker
 reads again only its ghosts' positions, kept only where those specs make no more chunks
-(:func:`_fit_specs_held`). Only the density type's positions are held (the gas chunks read them). On the 3e6-gas galaxy in a box of benchmarks/bench_scale.py at
-1 GB: held, the same 2 chunks, 1.27x the needed column bytes read instead of 1.65x, peak 0.82-0.84 GB. At
+(:func:`_fit_specs_held`). Only the density type's positions are held (the gas chunks read them). On
+the 3e6-gas galaxy in a box of benchmarks/bench_scale.py at 1 GB: held, the same 2 chunks, 1.27x the needed column bytes read instead of 1.65x, peak 0.82-0.84 GB. At
 500 MB they would take 75 MB of a 176 MB budget (above this share): held at a share of 0.5 they made 25-31
 chunks instead of 12, 1.47x read instead of 1.94x but 1.4x the time and a peak above the limit (the plan's
 own temporaries beside them; docs/scale.md, eighth pass), so they are read again there."""

@@ -200,11 +200,19 @@ def _held_part(plan: ChunkPlan, cells: np.ndarray) -> dict:
     return out
 
 
-def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None) -> ChunkSpec:
+def _held_part_bytes(plan: ChunkPlan, cells: np.ndarray) -> int:
+    """Bytes of :func:`_held_part` of ``cells`` (its arrays: values and rows), without copying the values."""
+    if not plan.held_bytes:
+        return 0
+    return int(sum(plan.snapshot[name].held_part_bytes(tc.rows(cells)) for name, tc in plan.table.types.items()))
+
+
+def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None, held: bool = True) -> ChunkSpec:
     """The spec of ``chunk`` of ``plan``: its cells, the cells its layers reach and their split cells' codes.
 
     ``wider``: ptype -> a width (one, or one per cell of the chunk) the spec must hold as well
     (:class:`SpecTooNarrow`). Specs without ``wider`` are kept with the plan (made once).
+    ``held``: with the held columns of the chunk's own rows (:attr:`ChunkSpec.held`); False leaves them out.
     """
     cache = plan.__dict__.setdefault("_spec_cells", {})
     cells = np.asarray(chunk.cells, dtype=np.int64)
@@ -221,12 +229,15 @@ def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None) -> Chun
     table.complete = reach
     ch = LocalChunk(index=chunk.index, lo=chunk.lo, hi=chunk.hi, cells=local, counts=chunk.counts,
                     estimate=chunk.estimate, global_cells=cells)
-    return ChunkSpec(chunk=ch, table=table, held=_held_part(plan, cells))
+    return ChunkSpec(chunk=ch, table=table, held=_held_part(plan, cells) if held else {})
 
 
 def spec_bytes(plan: ChunkPlan, chunk: Chunk) -> int:
-    """Bytes of the arrays of ``chunk``'s spec (:func:`~snapcheck.scale.memory.array_bytes`): a task's share of the plan."""
-    return array_bytes(chunk_spec(plan, chunk))
+    """Bytes of the arrays of ``chunk``'s spec (:func:`~snapcheck.scale.memory.array_bytes`): a task's share of the plan.
+
+    Its held values counted, not copied (the plan sizes every chunk's spec, in several rounds).
+    """
+    return array_bytes(chunk_spec(plan, chunk, held=False)) + _held_part_bytes(plan, np.asarray(chunk.cells, np.int64))
 
 
 def plan_header(plan: ChunkPlan) -> ChunkPlan:

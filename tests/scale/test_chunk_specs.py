@@ -118,6 +118,8 @@ def test_chunks_on_specs_take_their_own_held_positions_from_the_spec(swift_multi
     assert [c.cells.tolist() for c in held.chunks] == [c.cells.tolist() for c in plain.chunks]
     # the worker's budget reserves each spec with its positions; the held ones are not taken from it
     assert held.table_bytes >= PLAN_COPIES * max(spec_bytes(held, c) for c in held.chunks) > plain.table_bytes
+    # the size counted without copying the held values is the size of the spec made with them
+    assert [spec_bytes(held, c) for c in held.chunks] == [array_bytes(_task(held).payload(c)[0]) for c in held.chunks]
     assert held.chunk_budget == 4 * BUDGET - held.table_bytes
     spec = _task(held).payload(held.chunks[0])[0]
     rows, values = spec.held["gas"]

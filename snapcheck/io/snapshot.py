@@ -387,21 +387,32 @@ class ParticleSet:
                            derived=self.derived, field_names_=self.field_names,
                            loader=HeldReader(self._loader, names, rows, values))
 
-    def held_part(self, rows) -> tuple:
-        """(the rows of ``rows`` whose columns this set holds, {column: their values}); (None, {}) if it holds none.
+    def _holders(self) -> list:
+        """The :class:`~snapcheck.io.rows.HeldReader` layers of this set's reads, outermost first (a holding of a holding)."""
+        out, loader = [], self._loader
+        while isinstance(loader, HeldReader):
+            out.append(loader)
+            loader = loader.reader
+        return out
 
-        For another process's :meth:`holding` (``values=``): a Dask driver sends a chunk its own
-        held rows' positions, which the chunk then does not read again.
+    def held_part(self, rows) -> list:
+        """[(the rows of ``rows`` one holding holds, {column: their values}), ...], a pair per holding that has some.
+
+        For another process's :meth:`holding` (``values=``), one pair after the other: a Dask
+        driver sends a chunk its own held rows' columns (the split cells' positions, every gas
+        row's smoothing length), which the chunk then does not read again. [] if it holds none.
         """
-        if not isinstance(self._loader, HeldReader) or not self._loader.held:
-            return None, {}
-        return self._loader.part(rows)
+        out = []
+        for layer in reversed(self._holders()):  # innermost first: the order they were made in
+            if layer.held:
+                kept, values = layer.part(rows)
+                if len(kept):
+                    out.append((kept, values))
+        return out
 
     def held_part_bytes(self, rows) -> int:
         """Bytes of the arrays :meth:`held_part` of ``rows`` makes (0 if this set holds none), without making them."""
-        if not isinstance(self._loader, HeldReader) or not self._loader.held:
-            return 0
-        return self._loader.part_bytes(rows)
+        return int(sum(layer.part_bytes(rows) for layer in self._holders() if layer.held))
 
     def row_bytes(self, names) -> int:
         """Bytes one particle's stored columns ``names`` take once read (8 per component: float64, 64-bit IDs)."""
@@ -409,13 +420,17 @@ class ParticleSet:
 
     @property
     def held_bytes(self) -> int:
-        """Bytes of the columns this set's reads take from memory (:meth:`holding`; 0 for any other set)."""
-        return int(self._loader.nbytes) if isinstance(self._loader, HeldReader) else 0
+        """Bytes of the columns this set's reads take from memory (:meth:`holding`, every layer; 0 for any other set)."""
+        return int(sum(layer.nbytes for layer in self._holders()))
 
-    def release_held(self) -> None:
-        """Drop the columns :meth:`holding` keeps in memory (later reads go to the files); nothing for other sets."""
-        if isinstance(self._loader, HeldReader):
-            self._loader.release()
+    def release_held(self, outermost: bool = False) -> None:
+        """Drop the columns :meth:`holding` keeps in memory (later reads go to the files); nothing for other sets.
+
+        ``outermost``: only those of the last :meth:`holding` (the one that made this set), not
+        those of the set it was made from.
+        """
+        for layer in self._holders()[:1] if outermost else self._holders():
+            layer.release()
 
     def select_rows(self, rows, mask=None, columns: dict | None = None) -> "ParticleSet":
         """A lazy set of the particles at file ``rows`` that ``mask`` keeps (a region, a chunk of a chunked audit).

@@ -42,7 +42,7 @@ from ..clumps import select_formed_stars
 from ..errors import InvalidParameterError
 from ..stages.clumps import MIN_STARS_FOR_CENTRE, find_star_clumps, has_birth_times
 from ..stages.figure_data import empty_star_map, star_map
-from .cells import read_arrays
+from ..units import to_internal
 from .stars import DRIVER_ROWS
 
 __all__ = ["GATHER_BYTES_PER_STAR", "can_gather", "gather_stars", "gathered_cells", "gathered_rows",
@@ -87,17 +87,22 @@ def gather_stars(snap, plan, region=None):
     """The stars of the plan's cells (those inside ``region`` for one), in the snapshot's order.
 
     Returns a lazy :class:`~snapcheck.io.ParticleSet` of ``snap``'s stars over those rows: its
-    columns are read (and checked) when the stage uses them, and derived columns follow the
+    positions are read here (checked against the cells, and kept: the stage does not read them
+    again), the other columns (checked) when the stage uses them; derived columns follow the
     snapshot's rules. Cells are read in file order (SWIFT cell offsets or the binning pass's rows),
     which is the snapshot's own particle order, so order-dependent tie-breaks are the in-memory ones.
     """
     cells = gathered_cells(plan, region)
     rows = plan.table.types["stars"].rows(cells)
-    x = read_arrays(snap, "stars", ["coordinates"], rows)["coordinates"]
+    stars = snap.stars.select_rows(rows)
+    coordinates = stars.coordinates  # read once: checked against the cells here, then the stage's own
+    x = np.asarray(to_internal(coordinates, "length", "coordinates"), dtype=np.float64)
     plan.table.check_rows(snap, "stars", cells, x, plan.box)
     if region is None:
-        return snap.stars.select_rows(rows)
-    return snap.stars.select_rows(rows, region.contains(x, plan.box))
+        return stars
+    keep = region.contains(x, plan.box)
+    del x
+    return snap.stars.select_rows(rows, keep, {"coordinates": coordinates[keep]})
 
 
 def gathered_star_stage(snap, info, stars, *, link_pc: float, min_members: int, centre_pc=None, workers=None,

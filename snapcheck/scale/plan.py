@@ -30,7 +30,7 @@ from .refine import MAX_LEVELS, Refinement, cell_estimates, density_neighbours
 from .specs import plan_header, spec_bytes
 
 __all__ = ["Chunk", "ChunkPlan", "plan_chunks", "plan_record", "region_chunks", "release_positions", "best_cut",
-           "chunk_estimate", "smallest_limit"]
+           "chunk_estimate", "smallest_limit", "hold_smoothing_lengths"]
 
 
 def _ghost_estimate(table: CellTable, cells: np.ndarray, ptype: str, width: float, box) -> int:
@@ -88,7 +88,7 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
                 measure=None, linking_length: float | None = None, ghost_margin: float = 1.1,
                 density_type: str | None = "gas", fof_type: str | None = "stars", cells_per_side: int | None = None,
                 scratch: str | None = None, baseline: int = 0, check: bool = True, grid=None, table=None,
-                specs: bool = False) -> ChunkPlan:
+                specs: bool = False, min_chunks_if_fits: int | None = None) -> ChunkPlan:
     """Split a snapshot into chunks of whole cells whose work fits ``memory_limit``.
 
     Parameters
@@ -98,6 +98,13 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         Bytes (``"2GB"``); a chunk's work may use this minus ``baseline``.
     min_chunks : int
         Split further until there are at least this many chunks.
+    min_chunks_if_fits : int, optional
+        At least this many chunks instead of ``min_chunks`` where the whole snapshot, at the bytes
+        per particle the plan uses (the bound, else measured), fits one chunk's budget: a Dask
+        audit asks for 2 chunks per worker to balance their load, and 1 per worker when the
+        snapshot is this small (each cut adds its ghost layers' reads, and on a snapshot that fits
+        one worker they cost more than the balance saves: docs/scale.md, "Fewer chunks when the
+        snapshot fits one worker").
     bytes_per_particle : float, optional
         Peak bytes per particle read; default :data:`~snapcheck.scale.memory.BYTES_PER_PARTICLE_BOUND`,
         or ``measure(plan)`` when the bound would split the snapshot for the budget (a measured value,
@@ -156,19 +163,47 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         density_type = None
     if fof_type not in types:
         fof_type = None
-    # the smoothing lengths the table reads are kept for the sub-cell split (not read twice) while planning,
-    # when they fit STORED_H_FRACTION of the budget
-    table = table if table is not None else cell_table(snap, cells_per_side=cells_per_side, scratch=scratch,
-                                                       keep_h=STORED_H_FRACTION * budget)
+    h_held = 0
+    if table is None:
+        # every gas smoothing length held for the chunks' owned rows where they fit (the table reads them
+        # for its largest supports and the chunks for their starting h: read once instead of twice)
+        snap, h_held = hold_smoothing_lengths(snap, (HELD_FRACTION if specs else H_HELD_FRACTION) * budget)
+        if not specs:  # the chunks run in this process beside them
+            budget -= h_held
+        # the smoothing lengths the table reads are kept for the sub-cell split (not read twice) while
+        # planning, when they fit STORED_H_FRACTION of the budget
+        table = cell_table(snap, cells_per_side=cells_per_side, scratch=scratch, keep_h=STORED_H_FRACTION * budget)
     try:
-        return _plan_table(snap, table, limit, budget, memory_limit, min_chunks, bytes_per_particle, measure,
-                           linking_length, ghost_margin, density_type, fof_type, baseline, grid, specs)
+        return _plan_table(snap, table, limit, budget, memory_limit, (min_chunks, min_chunks_if_fits),
+                           bytes_per_particle, measure, linking_length, ghost_margin, density_type, fof_type,
+                           baseline, grid, specs, h_held)
     finally:
         table.stored_h = None  # the plan's tables never carry them
 
 
+def hold_smoothing_lengths(snap, most: float) -> tuple:
+    """(``snap`` or a view of it whose gas set holds every stored smoothing length, bytes held).
+
+    Held (read once, checked, :meth:`~snapcheck.io.ParticleSet.holding`) when they take at most
+    ``most`` bytes (8 a row): the cell table reads every h for its cells' largest supports, and
+    the chunks read their own rows' h as the density's starting guess; held, both take them from
+    memory, the same values bit for bit, and each h is read once instead of twice.
+    """
+    info = snap.metadata.particle_types.get("gas")
+    if info is None or not info.count or "smoothing_lengths" not in info.fields:
+        return snap, 0
+    gas = snap.gas
+    try:
+        if int(info.count) * gas.row_bytes(["smoothing_lengths"]) > most:
+            return snap, 0
+        held = gas.holding(["smoothing_lengths"])
+    except (InvalidParameterError, KeyError):  # derived, not stored (a Gadget support): read as before
+        return snap, 0
+    return snap.view(particle_sets={"gas": held}), held.held_bytes
+
+
 def _plan_table(snap, table, limit, budget, memory_limit, min_chunks, bytes_per_particle, measure, linking_length,
-                ghost_margin, density_type, fof_type, baseline, grid, specs) -> ChunkPlan:
+                ghost_margin, density_type, fof_type, baseline, grid, specs, h_held=0) -> ChunkPlan:
     # where the chunks run on the whole plan, each process running them holds the cell table beside
     # its baseline (PLAN_COPIES x its arrays); with specs, a task holds its own part of it only
     # (reserved once the chunks are known: _fit_specs)
@@ -178,16 +213,29 @@ def _plan_table(snap, table, limit, budget, memory_limit, min_chunks, bytes_per_
     plan = ChunkPlan(snapshot=snap, table=table, chunks=[], bytes_per_particle=BYTES_PER_PARTICLE_BOUND,
                      memory_limit=limit, chunk_budget=int(budget), ghost_margin=float(ghost_margin),
                      linking_length=None if linking_length is None else float(linking_length),
-                     density_type=density_type, fof_type=fof_type, table_bytes=int(held), specs=bool(specs))
+                     density_type=density_type, fof_type=fof_type, table_bytes=int(held), specs=bool(specs),
+                     held_bytes=int(h_held), h_held_bytes=int(h_held))
     if specs:
-        plan = _plan(plan, budget, int(min_chunks), bytes_per_particle, measure, grid, memory_limit, baseline, held)
-        return _fit_specs_held(plan, int(min_chunks), grid)
-    return _plan(plan, budget, int(min_chunks), bytes_per_particle, measure, grid, memory_limit, baseline, held)
+        plan = _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_limit, baseline, held)
+        return _fit_specs_held(plan, plan.min_chunks, grid)
+    return _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_limit, baseline, held)
+
+
+def _fewest_chunks(plan: ChunkPlan, budget: float, min_chunks: tuple) -> int:
+    """``plan_chunks``'s ``min_chunks``, or its ``min_chunks_if_fits`` where the whole snapshot fits ``budget``."""
+    many, if_fits = int(min_chunks[0]), min_chunks[1]
+    if if_fits is None:
+        return many
+    whole = sum(int(tc.counts.sum()) for tc in plan.table.types.values()) * float(plan.bytes_per_particle)
+    return int(if_fits) if whole <= budget else many
 
 
 def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_limit, baseline, held) -> ChunkPlan:
+    """The chunks of ``plan`` for ``budget``; ``min_chunks``: (min_chunks, min_chunks_if_fits) of :func:`plan_chunks`."""
     density_type = plan.density_type
+    counts = min_chunks
     if bytes_per_particle is None and grid is None and density_type and measure is not None:
+        min_chunks = plan.min_chunks = _fewest_chunks(plan, budget, counts)  # at the bound
         chunks = _bisect(plan, budget, min_chunks, max_chunks=max(1, min_chunks))
         if chunks is not None and all(c.counts for c in chunks):
             # no chunk was split for the budget: a measured value (<= the bound) gives the same chunks
@@ -199,6 +247,7 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
         plan.bytes_per_particle = float(bytes_per_particle)
     elif not density_type:
         plan.bytes_per_particle = 200.0
+    min_chunks = plan.min_chunks = _fewest_chunks(plan, budget, counts)
     if grid is not None:
         plan.chunks = _blocks(plan, grid)
         return plan
@@ -238,9 +287,10 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
         refinement.release()
         plan.table, plan.chunks = unsplit
         return plan
-    plan.snapshot, plan.held_bytes = refinement.snapshot, refinement.held_bytes
-    if not plan.specs:
-        plan.chunk_budget = int(plan.chunk_budget - plan.held_bytes)
+    positions = refinement.held_bytes  # (counted against the plan's own snapshot: taken before it is replaced)
+    plan.snapshot, plan.held_bytes = refinement.snapshot, plan.h_held_bytes + positions
+    if not plan.specs:  # the smoothing lengths' bytes are out of the budget already
+        plan.chunk_budget = int(plan.chunk_budget - positions)
     return plan
 
 
@@ -264,7 +314,7 @@ def _hold_if_free(plan: ChunkPlan, refinement: Refinement, budget: float, min_ch
 
 
 def release_positions(plan: ChunkPlan) -> None:
-    """Drop the split cells' positions ``plan``'s snapshot holds for its chunks (:data:`HELD_FRACTION`).
+    """Drop the columns ``plan``'s snapshot holds for its chunks: the split cells' positions (:data:`HELD_FRACTION`), the smoothing lengths.
 
     Later reads of them go to the files; the numbers do not change (the held values are the
     files', bit for bit). For a caller whose chunks are done (the gas chunks of an audit) before
@@ -273,7 +323,7 @@ def release_positions(plan: ChunkPlan) -> None:
     if plan.held_bytes:
         for name in plan.table.types:
             plan.snapshot[name].release_held()
-        plan.held_bytes = 0
+        plan.held_bytes = plan.h_held_bytes = 0
 
 
 def _chunk_cost(plan: ChunkPlan, chunk: Chunk) -> float:
@@ -334,6 +384,15 @@ STORED_H_FRACTION = 0.5
 """While planning, the gas smoothing lengths the cell table reads (8 bytes a row) are kept for the sub-cell
 split when they take at most this share of the chunk budget (the plan runs before any chunk, so the
 process then holds no chunk's work); the split then reads positions only."""
+
+H_HELD_FRACTION = 0.05
+"""Every gas smoothing length (8 bytes a row) is held for the chunks when they take at most this share of
+the chunk budget, where the chunks run in this process (the budget is then less them); with specs
+(Dask) the planning process holds them when they fit :data:`HELD_FRACTION` of a worker's budget, and
+each spec carries its own rows' (:func:`hold_smoothing_lengths`). Read once instead of twice (the
+cell table's largest supports, the chunks' starting h). A share this small leaves the chunks as they
+were on the benchmark snapshots; above it (the 3e6-gas galaxy in a box at 500 MB: 24 MB of a 176 MB
+budget, 14 %) they are read twice."""
 
 HELD_FRACTION = 0.2
 """The split cells' positions (24 bytes a row; the split reads them) are held for the chunks when they take at

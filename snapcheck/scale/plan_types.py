@@ -64,11 +64,17 @@ class ChunkPlan:
         Whether each chunk task receives its own spec instead of the whole plan (Dask).
     chunks_digest : str or None
         A chunk task's plan, which holds no chunks: the digest of the plan's chunks (checkpoints).
+    min_chunks : int
+        The fewest chunks the plan was cut into (``plan_chunks``'s ``min_chunks``, or its
+        ``min_chunks_if_fits`` where the whole snapshot fits one chunk's budget).
     held_bytes : int
-        Bytes of the split cells' gas positions the plan's snapshot holds for the chunks
-        (:data:`snapcheck.scale.plan.HELD_FRACTION`). Without specs ``chunk_budget`` is already
-        less them (the chunks run in this process); with specs this process holds them and each
-        chunk's spec carries its own rows' (reserved in ``table_bytes``).
+        Bytes of the gas columns the plan's snapshot holds for the chunks: the split cells' positions
+        (:data:`snapcheck.scale.plan.HELD_FRACTION`) and every smoothing length
+        (``h_held_bytes``, :data:`snapcheck.scale.plan.H_HELD_FRACTION`). Without specs
+        ``chunk_budget`` is already less them (the chunks run in this process); with specs this
+        process holds them and each chunk's spec carries its own rows' (reserved in ``table_bytes``).
+    h_held_bytes : int
+        The smoothing lengths' part of ``held_bytes``.
     """
 
     snapshot: object
@@ -86,6 +92,8 @@ class ChunkPlan:
     specs: bool = False
     chunks_digest: str | None = None
     held_bytes: int = 0
+    min_chunks: int = 1
+    h_held_bytes: int = 0
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)
@@ -120,7 +128,7 @@ def plan_record(plan: ChunkPlan) -> dict:
     task receives its own part of the plan (:mod:`snapcheck.scale.specs`, Dask);
     ``plan_bytes_reserved``: what the budget leaves for the plan in each process running chunks
     (:attr:`ChunkPlan.table_bytes`); ``positions_held_bytes``: the split cells' positions held for
-    the chunks (:attr:`ChunkPlan.held_bytes`).
+    the chunks, ``smoothing_lengths_held_bytes`` the gas smoothing lengths (:attr:`ChunkPlan.held_bytes`).
     """
     table = plan.table
     level = table.level if table.level is not None else np.zeros(table.ncells, np.int64)
@@ -129,7 +137,8 @@ def plan_record(plan: ChunkPlan) -> dict:
             "split_cells": int(np.unique(table.top_of(np.flatnonzero(level > 0))).size),
             "sub_cells": int(np.count_nonzero(level > 0)), "planned_read_ratio": round(read_ratio(plan.chunks), 3),
             "chunk_specs": bool(plan.specs), "plan_bytes_reserved": int(plan.table_bytes),
-            "positions_held_bytes": int(plan.held_bytes)}
+            "positions_held_bytes": int(plan.held_bytes - plan.h_held_bytes),
+            "smoothing_lengths_held_bytes": int(plan.h_held_bytes)}
 
 
 def read_ratio(chunks) -> float:

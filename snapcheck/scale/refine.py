@@ -488,13 +488,15 @@ class Refinement:
         """Bytes of the split cells' positions :attr:`snapshot` holds (0: none held)."""
         if self.snapshot is self.plan.snapshot:
             return 0
-        return int(sum(self.snapshot[name].held_bytes for name in self.table.types))
+        return int(sum(self.snapshot[name].held_bytes - self.plan.snapshot[name].held_bytes
+                       for name in self.table.types))  # not the plan's own (its smoothing lengths)
 
     def release(self) -> None:
         """Drop the held positions (the plan then reads them from the files)."""
         if self.snapshot is not self.plan.snapshot:
             for name in self.table.types:
-                self.snapshot[name].release_held()
+                if self.snapshot[name] is not self.plan.snapshot[name]:  # the plan's own holding stays
+                    self.snapshot[name].release_held(outermost=True)
         self.snapshot = self.plan.snapshot
 
     def grow(self, budget: float) -> tuple:

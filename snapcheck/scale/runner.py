@@ -83,16 +83,17 @@ def plan_audit(snap, options, engine=SERIAL, *, while_measuring=None):
     loop, :data:`snapcheck.units.DEFAULT_WORKER_MEMORY` per Dask worker) minus what
     the engine's processes hold (:meth:`SerialEngine.baseline` for the options' ``memory_scope``; a
     Dask worker's own memory, of :data:`~snapcheck.scale.memory.DASK_MEMORY_FRACTION` of its
-    limit); at least ``options.min_chunks`` chunks, and 2 per Dask worker; the region's cells only.
+    limit); at least ``options.min_chunks`` chunks, and 2 per Dask worker (1 where the whole snapshot
+    fits one worker's chunk budget); the region's cells only.
     """
     default = DEFAULT_WORKER_MEMORY if engine.distributed else DEFAULT_MEMORY_BUDGET
     limit = options.memory_limit or parse_memory(default)
-    min_chunks = int(options.min_chunks)
-    if engine.distributed:  # every worker gets work
-        min_chunks = max(min_chunks, CHUNKS_PER_WORKER * engine.n_workers)
-    plan = plan_chunks(snap, engine.plan_limit(limit), min_chunks=min_chunks, linking_length=options.linking_length_pc,
-                       baseline=engine.baseline(options.memory_scope), measure=measurer(engine, while_measuring),
-                       specs=engine.distributed)
+    min_chunks, if_fits = int(options.min_chunks), None
+    if engine.distributed:  # every worker gets work; one each when the whole snapshot fits one
+        min_chunks, if_fits = max(min_chunks, CHUNKS_PER_WORKER * engine.n_workers), max(min_chunks, engine.n_workers)
+    plan = plan_chunks(snap, engine.plan_limit(limit), min_chunks=min_chunks, min_chunks_if_fits=if_fits,
+                       linking_length=options.linking_length_pc, baseline=engine.baseline(options.memory_scope),
+                       measure=measurer(engine, while_measuring), specs=engine.distributed)
     plan.memory_limit = int(limit)  # what the user asked for (the plan used the engine's share of it)
     return plan if options.region is None else region_chunks(plan, options.region)
 
@@ -646,8 +647,8 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     partials, run, haloes = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
                                                  while_waiting=lambda: star_stage.early(plan), store=store, rows=rows)
     stage_peaks["gas chunks"] = stage_peak()
-    positions_held = plan.held_bytes
-    release_positions(plan)  # the split cells' positions held for the gas chunks: no star pass reads them
+    held = {"positions_held_bytes": plan.held_bytes - plan.h_held_bytes, "smoothing_lengths_held_bytes": plan.h_held_bytes}
+    release_positions(plan)  # the gas columns held for the gas chunks (split cells' positions, h): no star pass reads them
     if partials.count == 0:
         raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}{where_gas(snap)}"
                                                                  if region else "") + "; the audit needs gas")
@@ -677,7 +678,7 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     star_plan, star_engine = star_stage.star_pass_plan(plan)
     halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, star_plan,
                                                                      options, star_engine)
-    engine_entry.update(plan_record(plan), positions_held_bytes=positions_held)
+    engine_entry.update(plan_record(plan), **held)
 
     def close() -> dict:  # after the star map and the stars per halo: their passes count in the peaks and reads
         stage_peaks["star map and haloes"] = stage_peak()

@@ -169,8 +169,9 @@ def _spec_cells(plan: ChunkPlan, cells: np.ndarray, reach: dict) -> np.ndarray:
 class ChunkSpec:
     """One chunk's part of a plan: its cells in its own table (:func:`subset_table`), what its task receives.
 
-    ``held``: ptype -> (rows, {column: values}), the columns of the chunk's own rows that the
-    driver's plan holds (the split cells' positions, :data:`snapcheck.scale.plan.HELD_FRACTION`),
+    ``held``: ptype -> [(rows, {column: values}), ...], the columns of the chunk's own rows that the
+    driver's plan holds (the split cells' positions, :data:`snapcheck.scale.plan.HELD_FRACTION`;
+    the smoothing lengths, :data:`snapcheck.scale.plan.H_HELD_FRACTION`), one pair per holding,
     read and checked there once: the task takes them from here instead of reading them again.
     """
 
@@ -183,20 +184,25 @@ class ChunkSpec:
         plan = dataclasses.replace(_process_header(header), table=self.table, chunks=[])
         if self.held:
             snap = plan.snapshot
-            sets = {name: snap[name].holding(list(values), rows, values) for name, (rows, values) in self.held.items()}
+            sets = {}
+            for name, parts in self.held.items():
+                held = snap[name]
+                for rows, values in parts:  # one holding per column set of the driver's (positions, h)
+                    held = held.holding(list(values), rows, values)
+                sets[name] = held
             plan = dataclasses.replace(plan, snapshot=snap.view(particle_sets=sets))
         return plan
 
 
 def _held_part(plan: ChunkPlan, cells: np.ndarray) -> dict:
-    """Per particle type, (rows, values) of the columns the plan's snapshot holds at the rows of ``cells`` (none: {})."""
+    """Per particle type, [(rows, values), ...] of the columns the plan's snapshot holds at the rows of ``cells`` (none: {})."""
     out = {}
     if not plan.held_bytes:
         return out
     for name, tc in plan.table.types.items():
-        rows, values = plan.snapshot[name].held_part(tc.rows(cells))
-        if values and len(rows):
-            out[name] = (rows, values)
+        parts = plan.snapshot[name].held_part(tc.rows(cells))
+        if parts:
+            out[name] = parts
     return out
 
 

@@ -115,6 +115,8 @@ def test_chunks_on_specs_take_their_own_held_positions_from_the_spec(swift_multi
     assert plain.held_bytes == 0 and held.held_bytes > 0
     gas_held = held.snapshot.gas.held_bytes
     assert gas_held == held.held_bytes and held.snapshot.stars.held_bytes == 0  # only what the gas chunks read
+    assert held.h_held_bytes == 8 * 200_000 and plain.h_held_bytes == 0  # every h (under the 0.9 share) and positions
+    gas_held -= held.h_held_bytes  # the positions
     assert [c.cells.tolist() for c in held.chunks] == [c.cells.tolist() for c in plain.chunks]
     # the worker's budget reserves each spec with its positions; the held ones are not taken from it
     assert held.table_bytes >= PLAN_COPIES * max(spec_bytes(held, c) for c in held.chunks) > plain.table_bytes
@@ -122,8 +124,9 @@ def test_chunks_on_specs_take_their_own_held_positions_from_the_spec(swift_multi
     assert [spec_bytes(held, c) for c in held.chunks] == [array_bytes(_task(held).payload(c)[0]) for c in held.chunks]
     assert held.chunk_budget == 4 * BUDGET - held.table_bytes
     spec = _task(held).payload(held.chunks[0])[0]
-    rows, values = spec.held["gas"]
+    (h_rows, h_values), (rows, values) = spec.held["gas"]  # the smoothing lengths' holding first, then the positions'
     assert values["coordinates"].shape == (len(rows), 3) and len(rows) > 0
+    assert h_values["smoothing_lengths"].shape == (len(h_rows),) and len(h_rows) == held.chunks[0].counts["gas"]
     reset_read_stats()
     a = chunked_density(plain, SerialEngine(specs=True), workers=1)  # each task's common part and spec pickled
     x_plain, m_plain = _gas_reads("Coordinates"), _gas_reads("Masses")

@@ -32,8 +32,10 @@ def test_plan_budget_is_the_limit_whatever_the_process_holds(swift_multi):
         after = plan_chunks(swift_multi, "1GB", bytes_per_particle=300, linking_length=25.0)
     finally:
         del ballast
-    # the limit less the cell table every process running chunks holds, not less the process's memory
-    assert before.chunk_budget == after.chunk_budget == 1_000_000_000 - before.table_bytes
+    # the limit less the cell table every process running chunks holds (and the smoothing lengths held
+    # for them), not less the process's memory
+    assert before.chunk_budget == after.chunk_budget == 1_000_000_000 - before.table_bytes - before.h_held_bytes
+    assert before.h_held_bytes == after.h_held_bytes == 8 * 200_000
     assert 0 < before.table_bytes == after.table_bytes < 1e6
     assert [c.cells.tolist() for c in before.chunks] == [c.cells.tolist() for c in after.chunks]
 

@@ -141,8 +141,8 @@ def test_held_positions_give_the_in_memory_densities_and_are_not_read_again(swif
     ref_ids, ref_rho = by_id(swift_reference["ids"], swift_reference["tight"].densities.to_value("Msun/pc**3"))
     assert np.array_equal(ids, ref_ids)
     np.testing.assert_allclose(rho, ref_rho, rtol=1e-12)
-    assert plan_mod.plan_record(plan)["positions_held_bytes"] == plan.held_bytes
-    held_bytes = plan.held_bytes
+    assert plan_mod.plan_record(plan)["positions_held_bytes"] == plan.held_bytes - plan.h_held_bytes
+    held_bytes = plan.held_bytes - plan.h_held_bytes
     plan_mod.release_positions(plan)
     assert plan.held_bytes == 0 and plan.snapshot.gas.held_bytes == 0
     reset_read_stats()

@@ -13,8 +13,10 @@ so each chunk's rows are checked as the in-memory audit's are. Lengths are physi
 
 from __future__ import annotations
 
+import atexit
 import functools
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass, field
 
@@ -30,7 +32,7 @@ from ..units import to_internal
 
 __all__ = ["CellTable", "TypeCells", "bin_particles", "cell_table", "cells_within", "clustered_rows", "ghost_cells",
            "kernel_gamma", "near_cell_pairs",
-           "owned_box", "read_arrays", "ARRAY_KINDS"]
+           "owned_box", "read_arrays", "remove_scratch", "ARRAY_KINDS"]
 
 ARRAY_KINDS = {"coordinates": "length", "smoothing_lengths": "length", "kernel_support": "length", "masses": "mass",
                "birth_times": "time", "velocities": "velocity"}
@@ -240,6 +242,9 @@ class CellTable:
     ids: np.ndarray | None = None
     owned: np.ndarray | None = None
     complete: dict | None = None
+    # the temporary directory of a binning pass's row-to-cell files that :func:`bin_particles` made
+    # (None: the caller's scratch, or a SWIFT table); removed by :func:`remove_scratch`, else at exit
+    scratch_dir: str | None = None
     _nominal: tuple | None = field(default=None, init=False, repr=False, compare=False)
     _occupied: dict = field(default_factory=dict, init=False, repr=False, compare=False)
     # the gas smoothing lengths [pc] of every row (one array per member file) that :func:`cell_table`
@@ -657,8 +662,9 @@ def bin_particles(snap, cells_per_side: int | None = None, scratch: str | None =
     cells_per_side : int, optional
         Grid dims; default about 2000 particles per cell, between 4 and 128 per side.
     scratch : str, optional
-        Directory for the row-to-cell files (default: a new temporary directory). Workers of a
-        distributed run must see it (a shared file system on a cluster).
+        Directory for the row-to-cell files (default: a new temporary directory, ``TMPDIR``'s,
+        removed by :func:`remove_scratch` or when the process exits). Workers of a distributed
+        run must see it (a shared file system on a cluster).
     """
     kinds = {name: info for name, info in snap.metadata.particle_types.items()
              if info.count and "coordinates" in info.fields}
@@ -680,7 +686,10 @@ def bin_particles(snap, cells_per_side: int | None = None, scratch: str | None =
         extent = np.maximum(hi - lo, 1e-27) * (1 + 1e-9)
     size = extent / dims
     ncells = int(np.prod(dims))
-    scratch = scratch or tempfile.mkdtemp(prefix="snapcheck-cells-")
+    made = None
+    if not scratch:
+        scratch = made = tempfile.mkdtemp(prefix="snapcheck-cells-")
+        _MADE_SCRATCH.add(made)
     os.makedirs(scratch, exist_ok=True)
     gamma = get_kernel(_kernel_name(snap)).gamma_k
     types = {}
@@ -717,7 +726,30 @@ def bin_particles(snap, cells_per_side: int | None = None, scratch: str | None =
         types[name] = TypeCells(group=info.group, counts=counts, lo=lo, hi=hi, cell_files=tuple(paths),
                                 present=present, hmax=hmax)
     ijk = np.indices(tuple(dims)).reshape(3, -1).T.astype(np.int64)
-    return CellTable(dims=dims, origin=origin, size=size, ijk=ijk, types=types, source="binned")
+    return CellTable(dims=dims, origin=origin, size=size, ijk=ijk, types=types, source="binned", scratch_dir=made)
+
+
+_MADE_SCRATCH: set = set()
+"""The temporary directories :func:`bin_particles` made in this process and not yet removed."""
+
+
+def remove_scratch(table: CellTable) -> None:
+    """Remove the temporary directory of ``table``'s row-to-cell files, if :func:`bin_particles` made it.
+
+    Once nothing reads the table's cells any more (the end of a chunked audit). A directory the
+    caller gave (``scratch``) is the caller's and stays. Any left are removed when the process exits.
+    """
+    made = table.scratch_dir
+    if made is not None and made in _MADE_SCRATCH:
+        shutil.rmtree(made, ignore_errors=True)
+        _MADE_SCRATCH.discard(made)
+
+
+@atexit.register
+def _remove_made_scratch() -> None:
+    for made in list(_MADE_SCRATCH):
+        shutil.rmtree(made, ignore_errors=True)
+    _MADE_SCRATCH.clear()
 
 
 def cell_table(snap, *, cells_per_side=None, scratch=None, keep_h: float = 0.0) -> CellTable:

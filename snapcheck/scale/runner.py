@@ -44,7 +44,7 @@ from ..stages.gas import chunk_partials
 from ..stages.haloes import HaloGasPartials, HaloStarPartials, chunk_halo_partials, halo_star_partials, quantum_of
 from ..units import DEFAULT_MEMORY_BUDGET, DEFAULT_WORKER_MEMORY, at_h_min_mask, parse_memory
 from .batches import batch_rows, combine_batches, first_members, member_batches
-from .cells import read_arrays
+from .cells import read_arrays, remove_scratch
 from .checkpoint import (
     ChunkStore,
     pack_fof,
@@ -682,7 +682,10 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
 
     def close() -> dict:  # after the star map and the stars per halo: their passes count in the peaks and reads
         stage_peaks["star map and haloes"] = stage_peak()
-        return session.finish()
+        try:
+            return session.finish()
+        finally:
+            remove_scratch(plan.table)  # a binning pass's row-to-cell files: nothing reads the cells any more
 
     return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map,
                      haloes=haloes, halo_stars=halo_stars, particle_files=rows,

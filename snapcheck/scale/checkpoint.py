@@ -17,8 +17,8 @@ because the partials combine exactly (:mod:`snapcheck.stages.exact_sum`).
   sha256 of (a) the inputs: the path, size and modification time (ns) of every member file and
   of a virtual file (:func:`input_digest`); (b) the options that change a chunk's result: the
   resolution after overrides, X_H, the recomputation's h_min, tolerance, quick mode, condition
-  (ii), region, linking length, minimum clump membership, and snapcheck's version
-  (:func:`options_digest`); (c) the plan:
+  (ii), region, linking length, minimum clump membership, snapcheck's version and the partials'
+  bin layout (``stages.partials.PARTIALS_FORMAT``; :func:`options_digest`); (c) the plan:
   the cell table and the chunk's own description (its cells and the ghost margin), and, for the
   FoF records whose boundary reports depend on the neighbours, every chunk of the plan
   (:func:`chunk_digest`). A record of other inputs, options or chunks is never used. The
@@ -46,7 +46,7 @@ import numpy as np
 from .. import __version__
 from ..stages.exact_sum import ExactMass
 from ..stages.gas import GasPartials
-from ..stages.partials import MassHistogram, PhaseHistogram, RatioHistogram, ZoneTally
+from ..stages.partials import PARTIALS_FORMAT, MassHistogram, PhaseHistogram, RatioHistogram, ZoneTally
 from .digests import chunk_parts, chunks_digest, hash_parts, table_digest
 from .fof import ChunkFoF
 
@@ -267,7 +267,7 @@ def options_digest(options, info) -> str:
     res_parts = tuple((f.name, repr(getattr(res, f.name))) for f in dataclasses.fields(res)) \
         if dataclasses.is_dataclass(res) else repr(res)
     region = None if options.region is None else options.region.describe()
-    return hash_parts(__version__, res_parts, info.X_H, options.h_min_recompute_pc, options.density_tolerance,
+    return hash_parts(__version__, PARTIALS_FORMAT, res_parts, info.X_H, options.h_min_recompute_pc, options.density_tolerance,
                  options.quick, options.condition_ii, region, options.linking_length_pc, options.min_members)
 
 

@@ -28,7 +28,7 @@ import numpy as np
 from .exact_sum import ExactMass
 
 __all__ = [
-    "LOG_NH_EDGES", "LOG_T_EDGES", "LOG_RATIO_LO", "LOG_RATIO_HI", "LOG_RATIO_STEP",
+    "LOG_NH_EDGES", "LOG_T_EDGES", "LOG_RATIO_LO", "LOG_RATIO_HI", "LOG_RATIO_STEP", "PARTIALS_FORMAT",
     "PhaseHistogram", "MassHistogram", "RatioHistogram", "ZoneTally", "combine_all",
 ]
 
@@ -38,8 +38,11 @@ LOG_NH_EDGES = np.linspace(-8.0, 14.0, 441)
 LOG_T_STEP = 0.05
 LOG_T_EDGES = np.linspace(0.0, 10.0, 201)
 """log10 T [K] bin edges of the phase histograms (0 to 10, 0.05 dex; fixed, so partials add)."""
+PARTIALS_FORMAT = 2
+"""The layout of these partials' bins; part of a checkpoint's digest, so that a record written with another
+(1: the density-ratio bins had edges, not centres, on the grid points) is never reused."""
 LOG_RATIO_LO, LOG_RATIO_HI, LOG_RATIO_STEP = -6.0, 10.0, 1e-4
-"""log10 grid of the density-ratio histogram: 1e-6 to 1e10 in 1e-4 dex (160,000 bins)."""
+"""log10 grid of the density-ratio histogram: 1e-6 to 1e10 in 1e-4 dex (160,000 bins centred on the grid points)."""
 
 
 def _bin_index(log_x: np.ndarray, lo: float, step: float, n_bins: int) -> np.ndarray:
@@ -269,7 +272,12 @@ class RatioHistogram:
     Attributes
     ----------
     counts : numpy.ndarray of int64, shape (160002,)
-        [0]: ratio < 1e-6; [1:-1]: the grid bins; [-1]: ratio >= 1e10.
+        [1:-1]: the grid bins, each centred on its grid point LOG_RATIO_LO + k LOG_RATIO_STEP
+        (k = 0 .. 159,999), so that a ratio of 1, log 0, is a bin's centre, not an edge: a solve
+        that returns the stored density up to the last bits (the chunks of a chunked audit sum a
+        particle's neighbours in another order than one solve of the whole snapshot does: ~1e-13)
+        falls in the same bin either way; [0]: below the first bin (ratio < 10**(-6 - 5e-5));
+        [-1]: above the last (ratio >= 10**(10 - 5e-5)).
     count : int
         Number of finite positive ratios (the others are not counted).
     min, max : float
@@ -299,7 +307,7 @@ class RatioHistogram:
         n = cls.n_bins()
         if r.size == 0:
             return cls.empty()
-        i = _bin_index(np.log10(r), LOG_RATIO_LO, LOG_RATIO_STEP, n)
+        i = _bin_index(np.log10(r), LOG_RATIO_LO - 0.5 * LOG_RATIO_STEP, LOG_RATIO_STEP, n)  # centred bins
         return cls(np.bincount(i + 1, minlength=n + 2).astype(np.int64), int(r.size), float(r.min()), float(r.max()))
 
     def __add__(self, other: "RatioHistogram") -> "RatioHistogram":
@@ -312,7 +320,7 @@ class RatioHistogram:
             return self.min
         if b == cum.size - 1:
             return self.max
-        centre = LOG_RATIO_LO + (b - 1 + 0.5) * LOG_RATIO_STEP
+        centre = LOG_RATIO_LO + (b - 1) * LOG_RATIO_STEP
         return float(min(max(10.0**centre, self.min), self.max))
 
     def quantile(self, q: float) -> float:

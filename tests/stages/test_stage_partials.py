@@ -122,6 +122,19 @@ def test_ratio_quantiles_are_within_the_stated_accuracy_of_numpy():
     assert tol < 1.2e-4
 
 
+def test_a_ratio_of_one_is_a_bins_centre_so_last_bit_differences_keep_its_bin():
+    """A chunked solve returns a stored density to ~1e-13: the ratio's bin must not depend on which side of 1 it lands."""
+    near_one = 1.0 + np.array([-3e-13, -1e-16, 0.0, 1e-16, 3e-13])
+    h = RatioHistogram.from_values(near_one)
+    (bins,) = np.nonzero(h.counts)
+    assert bins.tolist() == [1 + 60_000]  # grid point k = 60,000 is log 0 (-6 + 60,000 x 1e-4), counts[0] the underflow
+    assert h.quantile(0.5) == 1.0 and h.count == 5
+    # a bin spans half a step either side of its grid point; the under- and overflow bins begin half a step out
+    step = 10 ** LOG_RATIO_STEP
+    edges = RatioHistogram.from_values(np.array([step ** 0.49, step ** 0.51, 1e-6, 10 ** (-6 - 0.6e-4), 1e10]))
+    assert np.nonzero(edges.counts)[0].tolist() == [0, 1, 60_001, 60_002, edges.counts.size - 1]
+
+
 def test_phase_histogram_has_the_contract_grid_and_bins_by_floor():
     assert LOG_NH_EDGES[0] == -8 and LOG_NH_EDGES[-1] == 14 and np.allclose(np.diff(LOG_NH_EDGES), 0.05)
     assert LOG_T_EDGES[0] == 0 and LOG_T_EDGES[-1] == 10 and np.allclose(np.diff(LOG_T_EDGES), 0.05)

@@ -423,13 +423,14 @@ class ParticleSet:
         """Bytes of the columns this set's reads take from memory (:meth:`holding`, every layer; 0 for any other set)."""
         return int(sum(layer.nbytes for layer in self._holders()))
 
-    def release_held(self, outermost: bool = False) -> None:
+    def release_held(self, outermost: bool = False, innermost: bool = False) -> None:
         """Drop the columns :meth:`holding` keeps in memory (later reads go to the files); nothing for other sets.
 
         ``outermost``: only those of the last :meth:`holding` (the one that made this set), not
-        those of the set it was made from.
+        those of the set it was made from; ``innermost``: only those of the first.
         """
-        for layer in self._holders()[:1] if outermost else self._holders():
+        layers = self._holders()
+        for layer in layers[:1] if outermost else layers[-1:] if innermost else layers:
             layer.release()
 
     def select_rows(self, rows, mask=None, columns: dict | None = None) -> "ParticleSet":

@@ -23,7 +23,7 @@ from ..errors import InvalidParameterError
 from ..io import open as open_snapshot
 from ..io.rows import check_files
 from ..units import format_bytes, parse_memory
-from .cells import CellTable, cell_table, ghost_cells
+from .cells import CellTable, cell_table, ghost_cells, remove_scratch
 from .memory import BYTES_PER_PARTICLE_BOUND, array_bytes
 from .plan_types import Chunk, ChunkPlan, plan_record, read_ratio
 from .refine import MAX_LEVELS, Refinement, cell_estimates, density_neighbours
@@ -168,15 +168,21 @@ def plan_chunks(snap, memory_limit="2GB", *, min_chunks: int = 1, bytes_per_part
         # every gas smoothing length held for the chunks' owned rows where they fit (the table reads them
         # for its largest supports and the chunks for their starting h: read once instead of twice)
         snap, h_held = hold_smoothing_lengths(snap, (HELD_FRACTION if specs else H_HELD_FRACTION) * budget)
-        if not specs:  # the chunks run in this process beside them
-            budget -= h_held
         # the smoothing lengths the table reads are kept for the sub-cell split (not read twice) while
-        # planning, when they fit STORED_H_FRACTION of the budget
-        table = cell_table(snap, cells_per_side=cells_per_side, scratch=scratch, keep_h=STORED_H_FRACTION * budget)
+        # planning, when they fit STORED_H_FRACTION of the budget (held ones are read from memory anyway)
+        table = cell_table(snap, cells_per_side=cells_per_side, scratch=scratch,
+                           keep_h=0.0 if h_held else STORED_H_FRACTION * budget)
+        made = table
+    else:
+        made = None
     try:
         return _plan_table(snap, table, limit, budget, memory_limit, (min_chunks, min_chunks_if_fits),
                            bytes_per_particle, measure, linking_length, ghost_margin, density_type, fof_type,
                            baseline, grid, specs, h_held)
+    except BaseException:
+        if made is not None:  # a binning pass's files of a table nobody gets
+            remove_scratch(made)
+        raise
     finally:
         table.stored_h = None  # the plan's tables never carry them
 
@@ -218,7 +224,32 @@ def _plan_table(snap, table, limit, budget, memory_limit, min_chunks, bytes_per_
     if specs:
         plan = _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_limit, baseline, held)
         return _fit_specs_held(plan, plan.min_chunks, grid)
-    return _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_limit, baseline, held)
+    plan = _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_limit, baseline, held)
+    _keep_h_if_free(plan)
+    return plan
+
+
+def _keep_h_if_free(plan: ChunkPlan) -> None:
+    """Keep a plan's held smoothing lengths (its chunks run in this process) only where every chunk has room beside them.
+
+    The chunks were made for the whole budget (less any held positions); the h stay held, and the
+    budget is less them, only when the largest chunk still fits: the same chunks either way, so
+    holding them never adds a chunk (its ghost layers would read more than the h saved) nor turns a
+    limit down. Otherwise they are released, and the chunks read their own rows' h.
+    """
+    if not plan.h_held_bytes:
+        return
+    largest = max((_chunk_cost(plan, c) for c in plan.chunks), default=0.0)
+    if largest + plan.h_held_bytes <= plan.chunk_budget:
+        plan.chunk_budget = int(plan.chunk_budget - plan.h_held_bytes)
+    else:
+        _release_h(plan)
+
+
+def _release_h(plan: ChunkPlan) -> None:
+    """Drop the held smoothing lengths only (the innermost holding of the density type's set); positions stay."""
+    plan.snapshot[plan.density_type].release_held(innermost=True)
+    plan.held_bytes, plan.h_held_bytes = plan.held_bytes - plan.h_held_bytes, 0
 
 
 def _fewest_chunks(plan: ChunkPlan, budget: float, min_chunks: tuple) -> int:
@@ -289,7 +320,7 @@ def _plan(plan, budget, min_chunks, bytes_per_particle, measure, grid, memory_li
         return plan
     positions = refinement.held_bytes  # (counted against the plan's own snapshot: taken before it is replaced)
     plan.snapshot, plan.held_bytes = refinement.snapshot, plan.h_held_bytes + positions
-    if not plan.specs:  # the smoothing lengths' bytes are out of the budget already
+    if not plan.specs:  # (the smoothing lengths' share is taken by _keep_h_if_free, if they stay)
         plan.chunk_budget = int(plan.chunk_budget - positions)
     return plan
 
@@ -323,6 +354,8 @@ def release_positions(plan: ChunkPlan) -> None:
     if plan.held_bytes:
         for name in plan.table.types:
             plan.snapshot[name].release_held()
+        if not plan.specs:  # the chunk budget was less them: later work sized by it has the room again
+            plan.chunk_budget = int(plan.chunk_budget + plan.held_bytes)
         plan.held_bytes = plan.h_held_bytes = 0
 
 
@@ -350,25 +383,34 @@ def _fit_specs(plan: ChunkPlan, min_chunks: int, grid) -> ChunkPlan:
 
 
 def _fit_specs_held(plan: ChunkPlan, min_chunks: int, grid) -> ChunkPlan:
-    """:func:`_fit_specs`, keeping the held positions only if the specs that carry them make no more chunks.
+    """:func:`_fit_specs`, keeping the held columns only if the specs that carry them make no more chunks.
 
-    Each spec carries its chunk's own held positions, so the reserve for the largest spec grows with
-    them and a chunk may then be cut again; where that gives more chunks than the specs without them,
-    the positions are released and the chunks read them (a chunk more costs its ghost layers' reads).
+    Each spec carries its chunk's own held positions and smoothing lengths, so the reserve for the
+    largest spec grows with them and a chunk may then be cut again; where that gives more chunks than
+    the specs without them, the positions are released first (the smoothing lengths, 8 B a row
+    against 24, kept if the specs with them alone make no more chunks), then both, and the chunks
+    read them (a chunk more costs its ghost layers' reads).
     """
     if not plan.held_bytes:
         return _fit_specs(plan, min_chunks, grid)
     chunks, budget = plan.chunks, plan.chunk_budget
     held_bytes = plan.held_bytes
-    plan.held_bytes = 0  # the specs without held positions (chunk_spec sends them only when held_bytes)
+    plan.held_bytes = 0  # the specs without held columns (chunk_spec sends them only when held_bytes)
     _fit_specs(plan, min_chunks, grid)
     without = (plan.chunks, plan.chunk_budget, plan.table_bytes)
     plan.chunks, plan.chunk_budget, plan.held_bytes = chunks, budget, held_bytes
     _fit_specs(plan, min_chunks, grid)
-    if len(without[0]) < len(plan.chunks):
-        release_positions(plan)
-        plan.chunks, plan.chunk_budget, plan.table_bytes = without
-        plan.__dict__.pop("_header", None)
+    if len(without[0]) >= len(plan.chunks):
+        return plan
+    if plan.h_held_bytes and plan.held_bytes > plan.h_held_bytes:  # the positions (the outermost holding) first
+        plan.snapshot[plan.density_type].release_held(outermost=True)
+        plan.chunks, plan.chunk_budget, plan.held_bytes = chunks, budget, plan.h_held_bytes
+        _fit_specs(plan, min_chunks, grid)
+        if len(without[0]) >= len(plan.chunks):
+            return plan
+    release_positions(plan)
+    plan.chunks, plan.chunk_budget, plan.table_bytes = without
+    plan.__dict__.pop("_header", None)
     return plan
 
 
@@ -386,13 +428,14 @@ split when they take at most this share of the chunk budget (the plan runs befor
 process then holds no chunk's work); the split then reads positions only."""
 
 H_HELD_FRACTION = 0.05
-"""Every gas smoothing length (8 bytes a row) is held for the chunks when they take at most this share of
-the chunk budget, where the chunks run in this process (the budget is then less them); with specs
-(Dask) the planning process holds them when they fit :data:`HELD_FRACTION` of a worker's budget, and
-each spec carries its own rows' (:func:`hold_smoothing_lengths`). Read once instead of twice (the
-cell table's largest supports, the chunks' starting h). A share this small leaves the chunks as they
-were on the benchmark snapshots; above it (the 3e6-gas galaxy in a box at 500 MB: 24 MB of a 176 MB
-budget, 14 %) they are read twice."""
+"""Every gas smoothing length (8 bytes a row) is held while planning when they take at most this share of
+the chunk budget, where the chunks run in this process, and kept for the chunks where the largest
+chunk planned for the whole budget still fits beside them (the budget is then less them;
+:func:`_keep_h_if_free`); with specs (Dask) the planning process holds them when they fit
+:data:`HELD_FRACTION` of a worker's budget, each spec carries its own rows', and they are kept where
+those specs make no more chunks (:func:`_fit_specs_held`). Read once instead of twice (the cell
+table's largest supports, the chunks' starting h; :func:`hold_smoothing_lengths`). Above the share
+(the 3e6-gas galaxy in a box at 500 MB: 24 MB of a 176 MB budget, 14 %) they are read twice."""
 
 HELD_FRACTION = 0.2
 """The split cells' positions (24 bytes a row; the split reads them) are held for the chunks when they take at

@@ -642,54 +642,63 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     # a Dask driver loads the clump stage's kernels while a worker measures the bytes per particle;
     # the stage itself then runs while the workers solve the gas chunks
     plan = plan_audit(snap, options, engine, while_measuring=lambda _plan: warm_driver())
-    clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
-    stage_peaks = {"plan": stage_peak()}  # this process's peak per stage, for summary.json
-    partials, run, haloes = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
-                                                 while_waiting=lambda: star_stage.early(plan), store=store, rows=rows)
-    stage_peaks["gas chunks"] = stage_peak()
-    held = {"positions_held_bytes": plan.held_bytes - plan.h_held_bytes, "smoothing_lengths_held_bytes": plan.h_held_bytes}
-    release_positions(plan)  # the gas columns held for the gas chunks (split cells' positions, h): no star pass reads them
-    if partials.count == 0:
-        raise SnapshotError(info.filename, "no gas particles" + (f" in the region {region.describe()}{where_gas(snap)}"
-                                                                 if region else "") + "; the audit needs gas")
-    clock.done("density")
-    clock.timings["zones"] = 0.0
-    clock.report("zones")
-    where = f", region {region.describe()}" if region else ""
-    notes = (*density_notes(snap, fixed_h=False), *stage_notes(options.quick, partials.nonconverged_count),
-             f"gas stages run in {run['chunks']} chunk{'s' if run['chunks'] != 1 else ''} on the {run['engine']} engine"
-             + (f" ({run['workers']} workers)" if engine.distributed else "") + where
-             + f"; h-rho tolerance {options.density_tolerance:g}")
-    engine_entry = {"engine": run["engine"], "chunks": run["chunks"], "workers": run["workers"],
-                    "region": region.describe() if region else None, "density_tolerance": options.density_tolerance,
-                    "memory_limit_bytes": run["memory_limit_bytes"], "cell_source": run["cell_source"],
-                    "redone": run["redone"], "largest_chunk_read": run["largest_chunk_read"],
-                    "chunk_density_s": round(run["chunk_density_s"], 4),
-                    "chunk_zones_s": round(run["chunk_zones_s"], 4),
-                    "chunks_resumed": run["chunks_resumed"], "chunks_computed": run["chunks_computed"]}
-    clumps, star_map = star_stage.result(plan)
-    stage_peaks["clumps"] = stage_peak()
-    engine_entry["driver_peak_rss_by_stage"] = stage_peaks
-    engine_entry["star_stage"] = star_stage.how
-    engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
-    engine_entry["star_columns_held_bytes"] = 0 if star_stage.held is None else star_stage.held.snapshot.stars.held_bytes
-    if star_stage.worker_held is not None:  # each worker's chunks' star columns, held for their passes
-        engine_entry["star_columns_held_worker_bytes"] = engine.everywhere(worker_held_bytes)["workers"]
-    star_plan, star_engine = star_stage.star_pass_plan(plan)
-    halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, star_plan,
-                                                                     options, star_engine)
-    engine_entry.update(plan_record(plan), **held)
+    try:
+        clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
+        stage_peaks = {"plan": stage_peak()}  # this process's peak per stage, for summary.json
+        partials, run, haloes = chunked_gas_partials(snap, info, plan, options, engine, progress=progress,
+                                                     while_waiting=lambda: star_stage.early(plan), store=store,
+                                                     rows=rows)
+        stage_peaks["gas chunks"] = stage_peak()
+        held = {"positions_held_bytes": plan.held_bytes - plan.h_held_bytes,
+                "smoothing_lengths_held_bytes": plan.h_held_bytes}
+        release_positions(plan)  # the gas columns held for the gas chunks (split positions, h): no star pass reads them
+        if partials.count == 0:
+            raise SnapshotError(info.filename, "no gas particles"
+                                + (f" in the region {region.describe()}{where_gas(snap)}" if region else "")
+                                + "; the audit needs gas")
+        clock.done("density")
+        clock.timings["zones"] = 0.0
+        clock.report("zones")
+        where = f", region {region.describe()}" if region else ""
+        notes = (*density_notes(snap, fixed_h=False), *stage_notes(options.quick, partials.nonconverged_count),
+                 f"gas stages run in {run['chunks']} chunk{'s' if run['chunks'] != 1 else ''}"
+                 f" on the {run['engine']} engine"
+                 + (f" ({run['workers']} workers)" if engine.distributed else "") + where
+                 + f"; h-rho tolerance {options.density_tolerance:g}")
+        engine_entry = {"engine": run["engine"], "chunks": run["chunks"], "workers": run["workers"],
+                        "region": region.describe() if region else None, "density_tolerance": options.density_tolerance,
+                        "memory_limit_bytes": run["memory_limit_bytes"], "cell_source": run["cell_source"],
+                        "redone": run["redone"], "largest_chunk_read": run["largest_chunk_read"],
+                        "chunk_density_s": round(run["chunk_density_s"], 4),
+                        "chunk_zones_s": round(run["chunk_zones_s"], 4),
+                        "chunks_resumed": run["chunks_resumed"], "chunks_computed": run["chunks_computed"]}
+        clumps, star_map = star_stage.result(plan)
+        stage_peaks["clumps"] = stage_peak()
+        engine_entry["driver_peak_rss_by_stage"] = stage_peaks
+        engine_entry["star_stage"] = star_stage.how
+        engine_entry["clumps_overlapped_s"] = round(star_stage.overlapped_s, 4)
+        engine_entry["star_columns_held_bytes"] = (0 if star_stage.held is None
+                                                   else star_stage.held.snapshot.stars.held_bytes)
+        if star_stage.worker_held is not None:  # each worker's chunks' star columns, held for their passes
+            engine_entry["star_columns_held_worker_bytes"] = engine.everywhere(worker_held_bytes)["workers"]
+        star_plan, star_engine = star_stage.star_pass_plan(plan)
+        halo_stars = None if options.halo_catalogue is None else partial(chunked_halo_stars, snap, info, star_plan,
+                                                                         options, star_engine)
+        engine_entry.update(plan_record(plan), **held)
 
-    def close() -> dict:  # after the star map and the stars per halo: their passes count in the peaks and reads
-        stage_peaks["star map and haloes"] = stage_peak()
-        try:
-            return session.finish()
-        finally:
-            remove_scratch(plan.table)  # a binning pass's row-to-cell files: nothing reads the cells any more
+        def close() -> dict:  # after the star map and the stars per halo: their passes count in the peaks and reads
+            stage_peaks["star map and haloes"] = stage_peak()
+            try:
+                return session.finish()
+            finally:
+                remove_scratch(plan.table)  # a binning pass's row-to-cell files: nothing reads the cells any more
 
-    return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps, star_map=star_map,
-                     haloes=haloes, halo_stars=halo_stars, particle_files=rows,
-                     particle_chunks=tuple(c.index for c in plan.chunks), close=close)
+        return RunResult(info=info, partials=partials, notes=notes, engine=engine_entry, clumps=clumps,
+                         star_map=star_map, haloes=haloes, halo_stars=halo_stars, particle_files=rows,
+                         particle_chunks=tuple(c.index for c in plan.chunks), close=close)
+    except BaseException:  # nothing reads the cells of a failed audit: a binning pass's files go now
+        remove_scratch(plan.table)
+        raise
 
 
 def where_gas(snap) -> str:

@@ -266,8 +266,8 @@ class RatioHistogram:
     interpolation between order statistics). Accuracy: each order statistic is located exactly
     (by its bin) and estimated by its bin's centre, clamped to the exact [min, max]; the
     estimate is therefore within a factor 10**(LOG_RATIO_STEP / 2) = 1 +- 1.15e-4 of np.quantile
-    for any quantile between 1e-6 and 1e10 (outside, the under/overflow bin gives the exact min
-    or max). Counts combine exactly, so quantiles of combined chunks are those of the whole.
+    for any quantile between 10**(-6 - 5e-5) and 10**(10 - 5e-5), the ends of the first and last
+    bins (outside, the under/overflow bin gives the exact min or max). Counts combine exactly, so quantiles of combined chunks are those of the whole.
 
     Attributes
     ----------

@@ -141,7 +141,11 @@ def test_chunks_on_specs_take_their_own_held_positions_from_the_spec(swift_multi
 
 @pytest.mark.parametrize("scale", [3.5, 5])
 def test_specs_hold_no_positions_where_carrying_them_makes_more_chunks(swift_multi, monkeypatch, scale):
-    """Held and carried in the specs, the positions here would make 13 and 8 chunks instead of 11 and 6: released."""
+    """Held and carried in the specs, the positions here would make 13 and 8 chunks instead of 11 and 6: released.
+
+    The smoothing lengths (held at the same share, 8 B a row) stay where the specs with them alone
+    make no more chunks: the positions are released first.
+    """
     import snapcheck.scale.plan as plan_mod
 
     plans = {}
@@ -150,10 +154,12 @@ def test_specs_hold_no_positions_where_carrying_them_makes_more_chunks(swift_mul
         plans[fraction] = plan_chunks(swift_multi, int(scale * BUDGET), bytes_per_particle=BPP,
                                       linking_length=LINK_PC, specs=True)
     plain, tried = plans[0.0], plans[0.9]
-    assert tried.held_bytes == 0 and tried.snapshot.gas.held_bytes == 0
+    assert tried.held_bytes == tried.h_held_bytes == tried.snapshot.gas.held_bytes  # no position held
     assert [c.cells.tolist() for c in tried.chunks] == [c.cells.tolist() for c in plain.chunks]
-    assert (tried.chunk_budget, tried.table_bytes) == (plain.chunk_budget, plain.table_bytes)
-    assert not _task(tried).payload(tried.chunks[0])[0].held
+    held = _task(tried).payload(tried.chunks[0])[0].held
+    assert all(list(values) == ["smoothing_lengths"] for parts in held.values() for _, values in parts)
+    if not tried.h_held_bytes:
+        assert (tried.chunk_budget, tried.table_bytes) == (plain.chunk_budget, plain.table_bytes) and not held
 
 
 def test_a_layer_wider_than_the_spec_asks_for_a_wider_spec(split_plan, monkeypatch):

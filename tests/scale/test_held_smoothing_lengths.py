@@ -5,7 +5,8 @@ On ``swift_multi`` (8 SWIFT members, 8^3 top-level cells, 2e5 gas):
 * where every h fits ``plan.H_HELD_FRACTION`` of the budget (``plan.HELD_FRACTION`` with specs), the
   planner holds them: the cell table's largest supports and the chunks' starting h take them from
   memory, so the audit reads each h once instead of twice, for the same chunks and densities bit
-  for bit; a spec carries its chunk's own rows' h;
+  for bit; they stay held only where the largest chunk has room beside them (never a chunk more),
+  and their release gives the room back; a spec carries its chunk's own rows' h;
 * ``min_chunks_if_fits`` replaces ``min_chunks`` exactly where the whole snapshot fits one chunk's
   budget, and a Dask audit asks for one chunk per worker there (two elsewhere).
 """
@@ -14,6 +15,7 @@ import dataclasses
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 from snapcheck_testing.scale import LINK_PC, TIGHT
 
 import snapcheck
@@ -35,9 +37,10 @@ def _h_reads() -> tuple:
     return read, size
 
 
-def _plan_and_densities(path, budget, engine=None, specs=False):
+def _plan_and_densities(path, budget, engine=None, specs=False, min_chunks=1):
     reset_read_stats()
-    plan = plan_chunks(snapcheck.open(path), budget, bytes_per_particle=BPP, linking_length=LINK_PC, specs=specs)
+    plan = plan_chunks(snapcheck.open(path), budget, bytes_per_particle=BPP, linking_length=LINK_PC, specs=specs,
+                       min_chunks=min_chunks)
     parts = chunked_density(plan, engine, tolerance=TIGHT, workers=1)
     return plan, parts, _h_reads()
 
@@ -50,20 +53,35 @@ def _same(a, b) -> None:
 
 
 def test_held_smoothing_lengths_are_read_once_for_the_same_densities(swift_multi, monkeypatch):
-    budget = 40_000 * BPP  # 12 MB: 1.6 MB of h is 13 % of it
-    monkeypatch.setattr(plan_mod, "H_HELD_FRACTION", 0.2)
-    held, parts, (read, size) = _plan_and_densities(swift_multi, budget)
+    budget = 1_000_000_000  # 1.6 MB of h: held, and every chunk has room beside them
+    held, parts, (read, size) = _plan_and_densities(swift_multi, budget, min_chunks=8)
     assert held.h_held_bytes == 8 * N_GAS and held.snapshot.gas.held_bytes >= held.h_held_bytes
     assert size == 8 * N_GAS and read == size  # the table's and the chunks' reads: one
-    # the chunks run beside them in this process: their budget is less them
-    assert held.chunk_budget <= budget - held.table_bytes - held.h_held_bytes
     monkeypatch.setattr(plan_mod, "H_HELD_FRACTION", 0.0)
-    plain, plain_parts, (plain_read, _) = _plan_and_densities(swift_multi, budget - held.h_held_bytes)
+    plain, plain_parts, (plain_read, _) = _plan_and_densities(swift_multi, budget, min_chunks=8)
     assert plain.h_held_bytes == 0 and plain_read >= 2 * size  # the table's, then the chunks' (in spans)
+    # the same chunks; the chunks run beside the h in this process: their budget is less them
     assert [c.cells.tolist() for c in held.chunks] == [c.cells.tolist() for c in plain.chunks]
+    assert held.chunk_budget == plain.chunk_budget - held.h_held_bytes
     _same(parts, plain_parts)
     plan_mod.release_positions(held)  # the audit's release after the gas chunks: every held column dropped
     assert held.held_bytes == held.h_held_bytes == 0 and held.snapshot.gas.held_bytes == 0
+    assert held.chunk_budget == plain.chunk_budget  # and the room given back to the passes after them
+
+
+@pytest.mark.parametrize("megabytes", [33, 40, 48, 60, 67, 75])
+def test_holding_smoothing_lengths_never_adds_a_chunk(swift_multi, monkeypatch, megabytes):
+    """The chunks are made for the whole budget; the h stay held only where the largest chunk fits beside them."""
+    held = plan_chunks(swift_multi, megabytes * 1_000_000, bytes_per_particle=BPP, linking_length=LINK_PC)
+    monkeypatch.setattr(plan_mod, "H_HELD_FRACTION", 0.0)
+    plain = plan_chunks(swift_multi, megabytes * 1_000_000, bytes_per_particle=BPP, linking_length=LINK_PC)
+    assert [c.cells.tolist() for c in held.chunks] == [c.cells.tolist() for c in plain.chunks]
+    largest = max(plan_mod._chunk_cost(plain, c) for c in plain.chunks)
+    if largest + 8 * N_GAS <= plain.chunk_budget:  # room beside the largest chunk: held
+        assert held.h_held_bytes == 8 * N_GAS and held.chunk_budget == plain.chunk_budget - 8 * N_GAS
+    else:  # none (40 and 67 MB here: 4 and 1 chunks, 6 and 2 with the budget less them): read again
+        assert held.h_held_bytes == 0 and held.snapshot.gas.held_bytes == 0
+        assert held.chunk_budget == plain.chunk_budget
 
 
 def test_smoothing_lengths_above_their_share_are_read_twice(swift_multi, monkeypatch):

@@ -8,7 +8,10 @@ A directory the caller gives (``scratch=``) is the caller's and stays.
 import os
 import tempfile
 
+import pytest
+
 import snapcheck
+from snapcheck.errors import InvalidParameterError
 from snapcheck.scale import plan_chunks
 from snapcheck.scale.cells import remove_scratch
 
@@ -41,3 +44,10 @@ def test_the_plans_own_scratch_goes_and_the_callers_stays(fixture_file, tmp_path
     assert plan.table.scratch_dir is None
     remove_scratch(plan.table)
     assert len(os.listdir(mine)) > 0  # the caller's files, kept
+
+
+def test_a_plan_refused_after_the_binning_pass_leaves_no_scratch(fixture_file, tmp_path, monkeypatch):
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    with pytest.raises(InvalidParameterError, match="too small"):  # refused once the cells are known
+        plan_chunks(str(fixture_file(GADGET)), "200kB", bytes_per_particle=300.0, linking_length=25.0)
+    assert _made(tmp_path) == []

@@ -58,7 +58,8 @@ __all__ = ["SerialEngine", "DaskEngine", "SERIAL", "as_engine", "check_worker_li
            "warm_workers", "worker_baseline", "CHUNKS_PER_WORKER", "Session", "session_start", "session_end"]
 
 CHUNKS_PER_WORKER = 2
-"""A Dask audit plans at least this many chunks per worker (balanced load, few ghost layers)."""
+"""A Dask audit plans at least this many chunks per worker (balanced load, few ghost layers); one per worker
+where the whole snapshot fits one worker's chunk budget (``plan_chunks(min_chunks_if_fits=)``)."""
 
 LOCAL_WORKER_MEMORY = {"distributed.worker.memory.target": False, "distributed.worker.memory.spill": False,
                        "distributed.worker.memory.pause": False, "distributed.worker.memory.terminate": 0.95}

@@ -46,7 +46,7 @@ from ..units import to_internal
 from .stars import DRIVER_ROWS
 
 __all__ = ["GATHER_BYTES_PER_STAR", "can_gather", "gather_stars", "gathered_cells", "gathered_rows",
-           "gathered_star_stage", "needs_gas_centre"]
+           "gathered_star_stage", "hold_star_positions", "needs_gas_centre"]
 
 GATHER_BYTES_PER_STAR = 600.0
 """Upper bound [bytes per star] of the in-memory clump stage and star map's peak memory: 2.5x the
@@ -81,6 +81,25 @@ def can_gather(plan, region=None) -> bool:
     """
     rows = gathered_rows(plan, region)
     return plan.fof_type == "stars" and rows < DRIVER_ROWS and rows * GATHER_BYTES_PER_STAR <= plan.chunk_budget
+
+
+def hold_star_positions(snap, budget: float, region=None) -> tuple:
+    """(``snap`` or a view whose stars hold every position, bytes held): where the star stage will gather them.
+
+    Held (read once, checked: :meth:`~snapcheck.io.ParticleSet.holding`, 24 B a star) before the
+    plan when the snapshot's stars are few enough for :func:`can_gather` at ``budget`` [bytes] (the
+    plan's budget before its table is known; the audit of a whole box only): the planner's sub-cell
+    split then reads the split cells' star positions from memory, and :func:`gather_stars` every
+    star's, instead of each reading them from the files. The star stage releases them once it has
+    gathered the stars, or at once if it does not gather.
+    """
+    info = snap.metadata.particle_types.get("stars")
+    if region is not None or info is None or not info.count or "coordinates" not in info.fields:
+        return snap, 0
+    if int(info.count) >= DRIVER_ROWS or int(info.count) * GATHER_BYTES_PER_STAR > budget:
+        return snap, 0
+    held = snap.stars.holding(["coordinates"])
+    return snap.view(particle_sets={"stars": held}), held.held_bytes
 
 
 def gather_stars(snap, plan, region=None):

@@ -26,7 +26,7 @@ from ..units import format_bytes, parse_memory
 from .cells import CellTable, cell_table, ghost_cells, remove_scratch
 from .memory import BYTES_PER_PARTICLE_BOUND, array_bytes
 from .plan_types import Chunk, ChunkPlan, plan_record, read_ratio
-from .refine import MAX_LEVELS, Refinement, cell_estimates, density_neighbours
+from .refine import MAX_LEVELS, Refinement, cell_estimates, density_neighbours, view_keeping_held
 from .specs import plan_header, spec_bytes
 
 __all__ = ["Chunk", "ChunkPlan", "plan_chunks", "plan_record", "region_chunks", "release_positions", "best_cut",
@@ -205,7 +205,7 @@ def hold_smoothing_lengths(snap, most: float) -> tuple:
         held = gas.holding(["smoothing_lengths"])
     except (InvalidParameterError, KeyError):  # derived, not stored (a Gadget support): read as before
         return snap, 0
-    return snap.view(particle_sets={"gas": held}), held.held_bytes
+    return view_keeping_held(snap, {"gas": held}), held.held_bytes
 
 
 def _plan_table(snap, table, limit, budget, memory_limit, min_chunks, bytes_per_particle, measure, linking_length,
@@ -352,8 +352,7 @@ def release_positions(plan: ChunkPlan) -> None:
     other work that is sized by the chunk budget.
     """
     if plan.held_bytes:
-        for name in plan.table.types:
-            plan.snapshot[name].release_held()
+        plan.snapshot[plan.density_type].release_held()  # (the gathered stars' positions are the star stage's)
         if not plan.specs:  # the chunk budget was less them: later work sized by it has the room again
             plan.chunk_budget = int(plan.chunk_budget + plan.held_bytes)
         plan.held_bytes = plan.h_held_bytes = 0

@@ -290,7 +290,17 @@ def _holding(snap, table: CellTable, cells, hold: float, types=()):
     need = sum(len(r) * snap[name].row_bytes(["coordinates"]) for name, r in rows.items())
     if not rows or hold <= 0 or need > hold:
         return snap
-    return snap.view(particle_sets={name: snap[name].holding(["coordinates"], r) for name, r in rows.items()})
+    return view_keeping_held(snap, {name: snap[name].holding(["coordinates"], r) for name, r in rows.items()})
+
+
+def view_keeping_held(snap, sets: dict):
+    """``snap.view(particle_sets=sets)`` that keeps every other type's set holding columns (a view's other sets are new).
+
+    The planner's views stack holdings: the smoothing lengths, the split cells' positions, the
+    gathered stars' positions (:func:`snapcheck.scale.gathered.hold_star_positions`).
+    """
+    kept = {name: snap[name] for name in snap.particle_types if name not in sets and snap[name].held_bytes}
+    return snap.view(particle_sets={**kept, **sets})
 
 
 def _keys(with_h: bool) -> list:

@@ -59,7 +59,14 @@ from .checkpoint import (
 from .density import solve_chunk
 from .engines import CHUNKS_PER_WORKER, SERIAL, Session
 from .fof import boundary_cells, fof_chunk, merge_fof
-from .gathered import GATHER_BYTES_PER_STAR, can_gather, gather_stars, gathered_star_stage, needs_gas_centre
+from .gathered import (
+    GATHER_BYTES_PER_STAR,
+    can_gather,
+    gather_stars,
+    gathered_star_stage,
+    hold_star_positions,
+    needs_gas_centre,
+)
 from .ghosts import owned_rows, owned_set
 from .held import WorkerHeld, batch_budget, hold_stars, release, stars_are_held, worker_held_bytes
 from .measure import measurer
@@ -76,6 +83,12 @@ __all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "cl
 
 # ----------------------------------------------------------------------------------------------
 # the plan
+def release_star_positions(plan) -> None:
+    """Drop the star positions ``plan``'s snapshot holds for the gathered star stage (:func:`hold_star_positions`)."""
+    if plan.fof_type == "stars" and "stars" in plan.table.types:
+        plan.snapshot.stars.release_held()
+
+
 def plan_audit(snap, options, engine=SERIAL, *, while_measuring=None):
     """The chunk plan of a chunked audit of ``snap`` with ``options`` on ``engine``.
 
@@ -91,8 +104,13 @@ def plan_audit(snap, options, engine=SERIAL, *, while_measuring=None):
     min_chunks, if_fits = int(options.min_chunks), None
     if engine.distributed:  # every worker gets work; one each when the whole snapshot fits one
         min_chunks, if_fits = max(min_chunks, CHUNKS_PER_WORKER * engine.n_workers), max(min_chunks, engine.n_workers)
+    baseline = engine.baseline(options.memory_scope)
+    # the stars' positions, where the star stage will gather them: the split and the stage read them once
+    snap, stars_held = hold_star_positions(snap, engine.plan_limit(limit) - baseline, options.region)
+    if not engine.distributed:  # held in this process beside the chunks (a Dask driver runs no chunk)
+        baseline += stars_held
     plan = plan_chunks(snap, engine.plan_limit(limit), min_chunks=min_chunks, min_chunks_if_fits=if_fits,
-                       linking_length=options.linking_length_pc, baseline=engine.baseline(options.memory_scope),
+                       linking_length=options.linking_length_pc, baseline=baseline,
                        measure=measurer(engine, while_measuring), specs=engine.distributed)
     plan.memory_limit = int(limit)  # what the user asked for (the plan used the engine's share of it)
     return plan if options.region is None else region_chunks(plan, options.region)
@@ -488,13 +506,31 @@ class StarStage:
             self.particle_files.save_stars(0, self.stars.file_rows(), labels)
         return out
 
+    def _gather(self, plan):
+        """The gathered stars (:func:`gather_stars`), their positions from the plan's snapshot where it holds them.
+
+        :func:`~snapcheck.scale.gathered.hold_star_positions` held them before the plan; the
+        gathered set keeps its positions, so the holding is dropped here.
+        """
+        source = plan.snapshot if plan.snapshot.stars.held_bytes else self.snap
+        stars = gather_stars(source, plan, self.options.region)
+        release_star_positions(plan)
+        return stars
+
+    def decide(self, plan) -> str:
+        """How the stage runs on ``plan`` ("gathered" or "chunked"); a chunked one has no use for held star positions."""
+        self._decide(plan)
+        if self.how != "gathered":
+            release_star_positions(plan)
+        return self.how
+
     def early(self, plan) -> None:
         """The gathered stage now, if it needs no chunked pass (called while the driver waits)."""
         self._decide(plan)
         if self.how != "gathered" or self.stars is not None:
             return
         t = time.perf_counter()
-        self.stars = gather_stars(self.snap, plan, self.options.region)
+        self.stars = self._gather(plan)
         if not needs_gas_centre(self.stars, self.centre_pc):
             self.done = self._stage(self.centre_pc)
         self.overlapped_s += time.perf_counter() - t
@@ -507,7 +543,7 @@ class StarStage:
         if self.how == "chunked":
             return self._chunked(plan)
         if self.stars is None:
-            self.stars = gather_stars(self.snap, plan, self.options.region)
+            self.stars = self._gather(plan)
         centre, note = self.centre_pc, None
         if needs_gas_centre(self.stars, centre):  # the gas centre, by passes over the chunks
             centre, note, _ = chunked_gas_centre(plan, self.engine, region=self.options.region)
@@ -652,6 +688,7 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
         held = {"positions_held_bytes": plan.held_bytes - plan.h_held_bytes,
                 "smoothing_lengths_held_bytes": plan.h_held_bytes}
         release_positions(plan)  # the gas columns held for the gas chunks (split positions, h): no star pass reads them
+        star_stage.decide(plan)  # held star positions stay only for a gathered stage that has not gathered yet
         if partials.count == 0:
             raise SnapshotError(info.filename, "no gas particles"
                                 + (f" in the region {region.describe()}{where_gas(snap)}" if region else "")

@@ -199,8 +199,9 @@ def _held_part(plan: ChunkPlan, cells: np.ndarray) -> dict:
     out = {}
     if not plan.held_bytes:
         return out
-    for name, tc in plan.table.types.items():
-        parts = plan.snapshot[name].held_part(tc.rows(cells))
+    name = plan.density_type  # what the gas chunks read (another type's holding is the driver's own)
+    if name in plan.table.types:
+        parts = plan.snapshot[name].held_part(plan.table.types[name].rows(cells))
         if parts:
             out[name] = parts
     return out
@@ -210,7 +211,10 @@ def _held_part_bytes(plan: ChunkPlan, cells: np.ndarray) -> int:
     """Bytes of :func:`_held_part` of ``cells`` (its arrays: values and rows), without copying the values."""
     if not plan.held_bytes:
         return 0
-    return int(sum(plan.snapshot[name].held_part_bytes(tc.rows(cells)) for name, tc in plan.table.types.items()))
+    name = plan.density_type
+    if name not in plan.table.types:
+        return 0
+    return int(plan.snapshot[name].held_part_bytes(plan.table.types[name].rows(cells)))
 
 
 def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None, held: bool = True) -> ChunkSpec:

@@ -254,3 +254,21 @@ def test_ghost_cells_from_the_cell_tree_equal_a_scan_of_every_cell(split_plan):
                 assert np.array_equal(got, _ghost_cells_by_scan(table, cells, ptype, width, box))
                 found += got.size
     assert found > 1000
+
+
+def test_gathered_stars_positions_are_read_once(zone_path, zone_in_memory, monkeypatch):
+    """Held before the plan (the stage will gather): the split's star positions and the gathered stage's are one read."""
+    from snapcheck_testing.zones import OPTIONS
+
+    import snapcheck.scale.runner as runner_mod
+
+    s = snapcheck.audit(zone_path, memory_limit="4MB", **OPTIONS).snapshots[0]
+    monkeypatch.setattr(runner_mod, "hold_star_positions", lambda snap, budget, region=None: (snap, 0))
+    again = snapcheck.audit(zone_path, memory_limit="4MB", **OPTIONS).snapshots[0]
+    x = "/PartType4/Coordinates"
+    assert s.engine["star_stage"] == again.engine["star_stage"] == "gathered" and s.engine["split_cells"] >= 5
+    once, twice = s.engine["reads"]["datasets"][x], again.engine["reads"]["datasets"][x]
+    assert once["read_bytes"] == once["needed_bytes"] < twice["read_bytes"]  # the split read them too, before
+    assert s.engine["chunks"] == again.engine["chunks"]
+    _same_numbers(s, zone_in_memory)
+    _same_numbers(again, zone_in_memory)

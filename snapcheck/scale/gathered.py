@@ -40,6 +40,7 @@ import numpy as np
 
 from ..clumps import select_formed_stars
 from ..errors import InvalidParameterError
+from ..io.rows import check_files
 from ..stages.clumps import MIN_STARS_FOR_CENTRE, find_star_clumps, has_birth_times
 from ..stages.figure_data import empty_star_map, star_map
 from ..units import to_internal
@@ -94,11 +95,16 @@ def hold_star_positions(snap, budget: float, region=None) -> tuple:
     gathered the stars, or at once if it does not gather.
     """
     info = snap.metadata.particle_types.get("stars")
-    if region is not None or info is None or not info.count or "coordinates" not in info.fields:
+    if region is not None or snap.region_info is not None or info is None or not info.count \
+            or "coordinates" not in info.fields:
         return snap, 0
     if int(info.count) >= DRIVER_ROWS or int(info.count) * GATHER_BYTES_PER_STAR > budget:
         return snap, 0
-    held = snap.stars.holding(["coordinates"])
+    check_files(snap.metadata)  # before the first read, as the plan does
+    try:
+        held = snap.stars.holding(["coordinates"])
+    except InvalidParameterError:  # a set that is not read from the files whole (a view of a region)
+        return snap, 0
     return snap.view(particle_sets={"stars": held}), held.held_bytes
 
 

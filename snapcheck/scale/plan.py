@@ -358,6 +358,11 @@ def release_positions(plan: ChunkPlan) -> None:
         plan.held_bytes = plan.h_held_bytes = 0
 
 
+def chunk_cost(plan: ChunkPlan, chunk: Chunk) -> float:
+    """Bytes a chunk of ``plan`` is planned to use: its estimated particles (owned + ghosts) x bytes per particle."""
+    return _chunk_cost(plan, chunk)
+
+
 def _chunk_cost(plan: ChunkPlan, chunk: Chunk) -> float:
     return (sum(chunk.estimate.values()) + sum(v for k, v in chunk.counts.items() if k not in chunk.estimate)) \
         * plan.bytes_per_particle

@@ -72,7 +72,7 @@ from .held import WorkerHeld, batch_budget, hold_stars, release, stars_are_held,
 from .measure import measurer
 from .memory import resident_bytes, stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
-from .plan import plan_chunks, plan_record, region_chunks, release_positions
+from .plan import chunk_cost, plan_chunks, plan_record, region_chunks, release_positions
 from .specs import PlanTask
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
@@ -84,8 +84,38 @@ __all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "cl
 # ----------------------------------------------------------------------------------------------
 # the plan
 def release_star_positions(plan) -> None:
-    """Drop the star positions ``plan``'s snapshot holds for the gathered star stage (:func:`hold_star_positions`)."""
+    """Drop the star positions ``plan``'s snapshot holds for the gathered star stage (:func:`hold_star_positions`).
+
+    Where the chunks run in this process their budget was less them: it has the room again.
+    """
     if plan.fof_type == "stars" and "stars" in plan.table.types:
+        held = plan.snapshot.stars.held_bytes
+        plan.snapshot.stars.release_held()
+        if held and not plan.specs:
+            plan.chunk_budget = int(plan.chunk_budget + held)
+
+
+def _keep_star_positions_if_free(plan, region=None) -> None:
+    """Keep the star positions :func:`hold_star_positions` held for the plan only where they cost nothing.
+
+    The chunks were planned without them. They stay where the stage will gather the stars
+    (:func:`can_gather` on the plan) and, where the chunks run in this process, where the largest
+    chunk fits beside them (its budget is then less them, and the stage still gathers); otherwise
+    they are dropped now, and the split's reads of them were the only ones from memory.
+    """
+    held = plan.snapshot.stars.held_bytes if "stars" in plan.table.types else 0
+    if not held:
+        return
+    if not can_gather(plan, region):
+        plan.snapshot.stars.release_held()
+        return
+    if plan.specs:  # the planning process (a Dask driver, no chunk) holds them
+        return
+    largest = max((chunk_cost(plan, c) for c in plan.chunks), default=0.0)
+    budget = plan.chunk_budget
+    plan.chunk_budget = int(budget - held)
+    if largest > plan.chunk_budget or not can_gather(plan, region):
+        plan.chunk_budget = budget
         plan.snapshot.stars.release_held()
 
 
@@ -107,11 +137,11 @@ def plan_audit(snap, options, engine=SERIAL, *, while_measuring=None):
     baseline = engine.baseline(options.memory_scope)
     # the stars' positions, where the star stage will gather them: the split and the stage read them once
     snap, stars_held = hold_star_positions(snap, engine.plan_limit(limit) - baseline, options.region)
-    if not engine.distributed:  # held in this process beside the chunks (a Dask driver runs no chunk)
-        baseline += stars_held
     plan = plan_chunks(snap, engine.plan_limit(limit), min_chunks=min_chunks, min_chunks_if_fits=if_fits,
                        linking_length=options.linking_length_pc, baseline=baseline,
                        measure=measurer(engine, while_measuring), specs=engine.distributed)
+    if stars_held:
+        _keep_star_positions_if_free(plan, options.region)
     plan.memory_limit = int(limit)  # what the user asked for (the plan used the engine's share of it)
     return plan if options.region is None else region_chunks(plan, options.region)
 
@@ -678,6 +708,7 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
     # a Dask driver loads the clump stage's kernels while a worker measures the bytes per particle;
     # the stage itself then runs while the workers solve the gas chunks
     plan = plan_audit(snap, options, engine, while_measuring=lambda _plan: warm_driver())
+    stars_held = plan.snapshot.stars.held_bytes if "stars" in plan.table.types else 0  # the gathered stage's
     try:
         clock.done("read")  # the plan (cell table, memory measurement); the gas is read inside the chunks
         stage_peaks = {"plan": stage_peak()}  # this process's peak per stage, for summary.json
@@ -686,7 +717,7 @@ def run_chunked(snap, info, options, engine=SERIAL, *, clock, progress=None) -> 
                                                      rows=rows)
         stage_peaks["gas chunks"] = stage_peak()
         held = {"positions_held_bytes": plan.held_bytes - plan.h_held_bytes,
-                "smoothing_lengths_held_bytes": plan.h_held_bytes}
+                "smoothing_lengths_held_bytes": plan.h_held_bytes, "star_positions_held_bytes": stars_held}
         release_positions(plan)  # the gas columns held for the gas chunks (split positions, h): no star pass reads them
         star_stage.decide(plan)  # held star positions stay only for a gathered stage that has not gathered yet
         if partials.count == 0:

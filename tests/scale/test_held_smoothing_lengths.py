@@ -127,6 +127,7 @@ def test_a_dask_audit_asks_one_chunk_per_worker_where_the_snapshot_fits(swift_mu
         return SimpleNamespace(memory_limit=0)
 
     monkeypatch.setattr(runner_mod, "plan_chunks", plan_chunks_spy)
+    monkeypatch.setattr(runner_mod, "hold_star_positions", lambda snap, budget, region=None: (snap, 0))
     dask_like = SimpleNamespace(distributed=True, n_workers=3, plan_limit=lambda limit: limit,
                                 baseline=lambda scope: 0)
     options = dataclasses.replace(AuditOptions(), min_chunks=1)

@@ -272,3 +272,32 @@ def test_gathered_stars_positions_are_read_once(zone_path, zone_in_memory, monke
     assert s.engine["chunks"] == again.engine["chunks"]
     _same_numbers(s, zone_in_memory)
     _same_numbers(again, zone_in_memory)
+
+
+@pytest.mark.parametrize("limit", ["3MB", "4MB", "8MB"])
+def test_held_star_positions_cost_no_chunk_and_keep_the_stage(zone_path, monkeypatch, limit):
+    """The chunks are planned without the held star positions; they stay only where they cost nothing."""
+    from snapcheck_testing.zones import OPTIONS
+
+    import snapcheck.scale.runner as runner_mod
+
+    s = snapcheck.audit(zone_path, memory_limit=limit, **OPTIONS).snapshots[0]
+    monkeypatch.setattr(runner_mod, "hold_star_positions", lambda snap, budget, region=None: (snap, 0))
+    again = snapcheck.audit(zone_path, memory_limit=limit, **OPTIONS).snapshots[0]
+    assert s.engine["chunks"] == again.engine["chunks"] and s.engine["star_stage"] == again.engine["star_stage"]
+    assert again.engine["star_positions_held_bytes"] == 0
+    if s.engine["star_positions_held_bytes"]:
+        assert s.engine["star_stage"] == "gathered"
+    assert s.clumps.counts == again.clumps.counts
+
+
+def test_a_region_view_is_planned_without_holding(swift_multi):
+    """A snapshot that is a region's view has no whole star set to hold: planned as before, nothing held."""
+    import unyt
+
+    from snapcheck.options import AuditOptions
+    from snapcheck.scale.runner import plan_audit
+
+    view = snapcheck.open(swift_multi).region(unyt.unyt_array([5.0, 5.0, 5.0], "kpc"), 3 * unyt.kpc)
+    plan = plan_audit(view, AuditOptions.create(memory_limit="1GB"))
+    assert len(plan.chunks) >= 1 and plan.snapshot.stars.held_bytes == 0

@@ -30,7 +30,7 @@ from .refine import MAX_LEVELS, Refinement, cell_estimates, density_neighbours, 
 from .specs import plan_header, spec_bytes
 
 __all__ = ["Chunk", "ChunkPlan", "plan_chunks", "plan_record", "region_chunks", "release_positions", "best_cut",
-           "chunk_estimate", "smallest_limit", "hold_smoothing_lengths"]
+           "chunk_estimate", "smallest_limit", "hold_smoothing_lengths", "room_beside_chunks"]
 
 
 def _ghost_estimate(table: CellTable, cells: np.ndarray, ptype: str, width: float, box) -> int:
@@ -239,8 +239,7 @@ def _keep_h_if_free(plan: ChunkPlan) -> None:
     """
     if not plan.h_held_bytes:
         return
-    largest = max((_chunk_cost(plan, c) for c in plan.chunks), default=0.0)
-    if largest + plan.h_held_bytes <= plan.chunk_budget:
+    if room_beside_chunks(plan, plan.h_held_bytes):
         plan.chunk_budget = int(plan.chunk_budget - plan.h_held_bytes)
     else:
         _release_h(plan)
@@ -358,14 +357,19 @@ def release_positions(plan: ChunkPlan) -> None:
         plan.held_bytes = plan.h_held_bytes = 0
 
 
-def chunk_cost(plan: ChunkPlan, chunk: Chunk) -> float:
-    """Bytes a chunk of ``plan`` is planned to use: its estimated particles (owned + ghosts) x bytes per particle."""
-    return _chunk_cost(plan, chunk)
-
-
 def _chunk_cost(plan: ChunkPlan, chunk: Chunk) -> float:
     return (sum(chunk.estimate.values()) + sum(v for k, v in chunk.counts.items() if k not in chunk.estimate)) \
         * plan.bytes_per_particle
+
+
+def room_beside_chunks(plan: ChunkPlan, nbytes: float) -> bool:
+    """Whether ``nbytes`` held in the process fit beside the largest of ``plan``'s chunks within its chunk budget.
+
+    For columns held for the chunks once the chunks are made: where they fit, the budget can be
+    less them and every chunk still fits it (the same chunks, never one more).
+    """
+    largest = max((_chunk_cost(plan, c) for c in plan.chunks), default=0.0)
+    return largest + float(nbytes) <= plan.chunk_budget
 
 
 def _fit_specs(plan: ChunkPlan, min_chunks: int, grid) -> ChunkPlan:

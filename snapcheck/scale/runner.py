@@ -72,7 +72,7 @@ from .held import WorkerHeld, batch_budget, hold_stars, release, stars_are_held,
 from .measure import measurer
 from .memory import resident_bytes, stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
-from .plan import chunk_cost, plan_chunks, plan_record, region_chunks, release_positions
+from .plan import plan_chunks, plan_record, region_chunks, release_positions, room_beside_chunks
 from .specs import PlanTask
 from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
 
@@ -111,12 +111,13 @@ def _keep_star_positions_if_free(plan, region=None) -> None:
         return
     if plan.specs:  # the planning process (a Dask driver, no chunk) holds them
         return
-    largest = max((chunk_cost(plan, c) for c in plan.chunks), default=0.0)
     budget = plan.chunk_budget
-    plan.chunk_budget = int(budget - held)
-    if largest > plan.chunk_budget or not can_gather(plan, region):
+    if room_beside_chunks(plan, held):
+        plan.chunk_budget = int(budget - held)
+        if can_gather(plan, region):  # (at the budget less them, which the stage decides on)
+            return
         plan.chunk_budget = budget
-        plan.snapshot.stars.release_held()
+    plan.snapshot.stars.release_held()
 
 
 def plan_audit(snap, options, engine=SERIAL, *, while_measuring=None):
@@ -139,7 +140,8 @@ def plan_audit(snap, options, engine=SERIAL, *, while_measuring=None):
     snap, stars_held = hold_star_positions(snap, engine.plan_limit(limit) - baseline, options.region)
     plan = plan_chunks(snap, engine.plan_limit(limit), min_chunks=min_chunks, min_chunks_if_fits=if_fits,
                        linking_length=options.linking_length_pc, baseline=baseline,
-                       measure=measurer(engine, while_measuring), specs=engine.distributed)
+                       measure=measurer(engine, while_measuring), specs=engine.distributed,
+                       check=not stars_held)  # (a hold checked the files before its read)
     if stars_held:
         _keep_star_positions_if_free(plan, options.region)
     plan.memory_limit = int(limit)  # what the user asked for (the plan used the engine's share of it)

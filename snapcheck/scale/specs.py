@@ -194,27 +194,28 @@ class ChunkSpec:
         return plan
 
 
+def _held_rows(plan: ChunkPlan, cells: np.ndarray):
+    """(the density type's set in the plan's snapshot, its rows in ``cells``), or None where the plan holds nothing.
+
+    Only the density type's: what the gas chunks read (another type's holding is the driver's own).
+    """
+    name = plan.density_type
+    if not plan.held_bytes or name not in plan.table.types:
+        return None
+    return plan.snapshot[name], plan.table.types[name].rows(cells)
+
+
 def _held_part(plan: ChunkPlan, cells: np.ndarray) -> dict:
     """Per particle type, [(rows, values), ...] of the columns the plan's snapshot holds at the rows of ``cells`` (none: {})."""
-    out = {}
-    if not plan.held_bytes:
-        return out
-    name = plan.density_type  # what the gas chunks read (another type's holding is the driver's own)
-    if name in plan.table.types:
-        parts = plan.snapshot[name].held_part(plan.table.types[name].rows(cells))
-        if parts:
-            out[name] = parts
-    return out
+    got = _held_rows(plan, cells)
+    parts = got[0].held_part(got[1]) if got is not None else []
+    return {plan.density_type: parts} if parts else {}
 
 
 def _held_part_bytes(plan: ChunkPlan, cells: np.ndarray) -> int:
     """Bytes of :func:`_held_part` of ``cells`` (its arrays: values and rows), without copying the values."""
-    if not plan.held_bytes:
-        return 0
-    name = plan.density_type
-    if name not in plan.table.types:
-        return 0
-    return int(plan.snapshot[name].held_part_bytes(plan.table.types[name].rows(cells)))
+    got = _held_rows(plan, cells)
+    return 0 if got is None else int(got[0].held_part_bytes(got[1]))
 
 
 def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None, held: bool = True) -> ChunkSpec:

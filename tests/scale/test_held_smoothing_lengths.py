@@ -76,8 +76,7 @@ def test_holding_smoothing_lengths_never_adds_a_chunk(swift_multi, monkeypatch, 
     monkeypatch.setattr(plan_mod, "H_HELD_FRACTION", 0.0)
     plain = plan_chunks(swift_multi, megabytes * 1_000_000, bytes_per_particle=BPP, linking_length=LINK_PC)
     assert [c.cells.tolist() for c in held.chunks] == [c.cells.tolist() for c in plain.chunks]
-    largest = max(plan_mod._chunk_cost(plain, c) for c in plain.chunks)
-    if largest + 8 * N_GAS <= plain.chunk_budget:  # room beside the largest chunk: held
+    if plan_mod.room_beside_chunks(plain, 8 * N_GAS):  # room beside the largest chunk: held
         assert held.h_held_bytes == 8 * N_GAS and held.chunk_budget == plain.chunk_budget - 8 * N_GAS
     else:  # none (40 and 67 MB here: 4 and 1 chunks, 6 and 2 with the budget less them): read again
         assert held.h_held_bytes == 0 and held.snapshot.gas.held_bytes == 0

@@ -116,9 +116,22 @@ def subsample_mask(keys, n: int) -> np.ndarray:
     About :data:`SUBSAMPLE_SIZE` particles (binomial, +- its square root), a pseudo-random choice
     that depends on each particle's own key only, not on the order or the chunk it is read in.
     """
-    h = splitmix64(np.asarray(keys).astype(np.uint64, copy=False))
-    limit = np.uint64(min(int(2**53 * SUBSAMPLE_SIZE / max(n, 1)), 2**53))
-    return (h >> np.uint64(11)) < limit
+    return subsample_keys(keys) < subsample_limit(n)
+
+
+def subsample_keys(keys) -> np.ndarray:
+    """The 53-bit value each particle's key is compared with (:func:`subsample_mask`), uint64.
+
+    A particle is in the subsample of a set of ``n`` when its value is below
+    :func:`subsample_limit` of ``n``; the limit falls as ``n`` grows, so the subsample of a set of
+    ``n`` is the part of any set of fewer (``n' <= n``) whose values are below ``n``'s limit.
+    """
+    return splitmix64(np.asarray(keys).astype(np.uint64, copy=False)) >> np.uint64(11)
+
+
+def subsample_limit(n: int) -> np.uint64:
+    """:func:`subsample_keys` values below this are in the subsample of a set of ``n``: 2^53 x SUBSAMPLE_SIZE / n."""
+    return np.uint64(min(int(2**53 * SUBSAMPLE_SIZE / max(n, 1)), 2**53))
 
 
 def splitmix64(z: np.ndarray) -> np.ndarray:

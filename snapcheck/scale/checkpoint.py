@@ -205,19 +205,23 @@ def unpack_partials(arrays: dict, meta: dict) -> GasPartials:
 # ----------------------------------------------------------------------------------------------
 # the FoF passes' results <-> arrays
 _FOF_ARRAYS = ("link_ids", "link_labels", "count", "mass", "anchor", "moment", "min_id", "owned_ids", "owned_labels",
-               "groups")
+               "groups", "candidate_bits", "candidate_labels")
+_SIDE = "side."  # the prefix of the star side's arrays (ChunkFoF.side) in a FoF record
 
 
 def pack_fof(r) -> tuple[dict, dict]:
     """``(arrays, meta)`` of a :class:`~snapcheck.scale.fof.ChunkFoF`."""
     arrays = {k: getattr(r, k) for k in _FOF_ARRAYS if getattr(r, k) is not None}
-    return arrays, {"chunk": int(r.chunk), "n_groups": int(r.n_groups), "n_read": int(r.n_read)}
+    arrays.update({_SIDE + k: np.asarray(v) for k, v in (r.side or {}).items()})
+    return arrays, {"chunk": int(r.chunk), "n_groups": int(r.n_groups), "n_read": int(r.n_read),
+                    "side": r.side is not None}
 
 
 def unpack_fof(arrays: dict, meta: dict):
     """The :class:`~snapcheck.scale.fof.ChunkFoF` of :func:`pack_fof`'s output."""
+    side = {k[len(_SIDE):]: v for k, v in arrays.items() if k.startswith(_SIDE)} if meta.get("side") else None
     return ChunkFoF(chunk=int(meta["chunk"]), n_groups=int(meta["n_groups"]), n_read=int(meta["n_read"]),
-                    **{k: arrays.get(k) for k in _FOF_ARRAYS})
+                    side=side, **{k: arrays.get(k) for k in _FOF_ARRAYS})
 
 
 def pack_members(members: dict | None) -> tuple[dict, dict]:

@@ -57,6 +57,13 @@ class ChunkFoF:
         ``fof_chunk(..., min_members=k)`` a group with fewer than k owned members and no particle
         in the boundary reports is left out: it is the whole of its global group, too small to
         count, and a field of single stars would otherwise cost ~72 bytes a star on the driver.
+    side : dict or None
+        What ``fof_chunk(..., owned_hook=f)`` returned for the owned rows (arrays), else None.
+    candidate_bits, candidate_labels : numpy.ndarray or None
+        With ``fof_chunk(..., candidates=cap)``: which owned rows (of every owned row, selected or
+        not, in read order; ``numpy.packbits``) are members of the local groups ``groups`` keeps,
+        and their local labels (uint16 where they fit, else int64); None where they are more than
+        ``cap`` bytes.
     """
 
     chunk: int
@@ -72,6 +79,9 @@ class ChunkFoF:
     owned_labels: np.ndarray | None
     n_read: int
     groups: np.ndarray | None = None
+    side: dict | None = None
+    candidate_bits: np.ndarray | None = None
+    candidate_labels: np.ndarray | None = None
 
 
 def boundary_cells(plan: ChunkPlan, ptype: str | None = None) -> list:
@@ -92,7 +102,7 @@ def boundary_cells(plan: ChunkPlan, ptype: str | None = None) -> list:
 
 def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str | None = None,
               members: bool = False, workers: int | None = None, select=None, select_keys=(),
-              min_members: int = 1) -> ChunkFoF:
+              min_members: int = 1, owned_hook=None, candidates: int | None = None) -> ChunkFoF:
     """Local FoF of one chunk with a ghost layer of one linking length.
 
     Parameters
@@ -108,6 +118,15 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     min_members : int
         The merged groups' smallest size: local groups below it that no other chunk links to are
         left out of the partials (``ChunkFoF.groups``); their labels stay the same.
+    owned_hook : callable, optional
+        ``owned_hook(columns, selected) -> dict``: called on the owned rows' columns as read (every
+        owned row; ``selected`` the ``select`` mask over them, or None), its result kept as
+        ``ChunkFoF.side``: other reductions of the same rows (the star side's counts and
+        subsample, :func:`snapcheck.scale.stars.side_partials`) without reading them again.
+    candidates : int, optional
+        Keep which owned rows belong to the groups kept (``ChunkFoF.candidate_bits`` and
+        ``candidate_labels``) when they take at most this many bytes: the members pass then reads
+        only its members' rows and runs no FoF again.
     """
     ptype = ptype or plan.fof_type
     l = plan.linking_length
@@ -115,11 +134,15 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     keys = ["coordinates", "masses", "particle_ids"] + [k for k in select_keys if k not in
                                                          ("coordinates", "masses", "particle_ids")]
     data = read_chunk(plan, chunk, ptype, keys, l)
-    n_own = data.n_owned
+    n_own = n_rows = data.n_owned
     c = data.columns
     own_cell = data.owned_cells
+    mask = None
     if select is not None:
         mask = np.asarray(select(c), dtype=bool)
+    side = None if owned_hook is None else owned_hook({k: v[:n_own] for k, v in c.items()},
+                                                      None if mask is None else mask[:n_own])
+    if mask is not None:
         c = {k: v[mask] for k, v in c.items()}
         own_cell = own_cell[mask[:n_own]]
         n_own = int(mask[:n_own].sum())
@@ -127,8 +150,10 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     x, m, ids = c["coordinates"], c["masses"], c["particle_ids"]
     if data.n_read == 0 or n_own == 0:
         z = np.zeros(0, np.int64)
+        bits = np.packbits(np.zeros(n_rows, bool)) if candidates is not None else None
         return ChunkFoF(chunk.index, 0, z, z, z, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), z,
-                        z if members else None, z if members else None, data.n_read)
+                        z if members else None, z if members else None, data.n_read, side=side,
+                        candidate_bits=bits, candidate_labels=None if bits is None else np.zeros(0, np.uint16))
     xf, fbox = x, box
     if box is not None:
         # unwrap around the chunk: FoF's grid then spans the chunk and its layer, not the whole box
@@ -167,6 +192,7 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     link = np.concatenate([link_own, np.arange(n_own, data.n_read)])
     link_labels = labels[link]
     groups = None
+    keep = None
     if min_members > 1:
         linked = np.zeros(n_groups, bool)
         linked[link_labels[link_labels < n_groups]] = True
@@ -175,10 +201,31 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
             groups = np.flatnonzero(keep)
             count, mass, anchor, moment, min_id = count[groups], mass[groups], anchor[groups], moment[groups], \
                 min_id[groups]
+    bits = cand_labels = None
+    if candidates is not None:
+        bits, cand_labels = _candidates(own_labels, None if groups is None else keep, mask, n_rows, n_groups, candidates)
     return ChunkFoF(chunk=chunk.index, n_groups=n_groups, link_ids=ids[link].astype(np.int64), link_labels=link_labels,
                     count=count, mass=mass, anchor=anchor, moment=moment, min_id=min_id,
                     owned_ids=ids[:n_own].astype(np.int64) if members else None,
-                    owned_labels=own_labels.copy() if members else None, n_read=data.n_read, groups=groups)
+                    owned_labels=own_labels.copy() if members else None, n_read=data.n_read, groups=groups,
+                    side=side, candidate_bits=bits, candidate_labels=cand_labels)
+
+
+def _candidates(own_labels, kept, mask, n_rows: int, n_groups: int, cap: int) -> tuple:
+    """(packed bits over the ``n_rows`` owned rows, local labels) of the owned members of the ``kept`` groups, or (None, None) above ``cap`` bytes.
+
+    ``own_labels``: the local label of each selected owned row (``mask[:n_rows]`` the selection, None:
+    every row); ``kept``: bool per local group (None: every group).
+    """
+    member = np.ones(own_labels.size, bool) if kept is None else kept[own_labels]
+    dtype = np.uint16 if n_groups <= np.iinfo(np.uint16).max else np.int64
+    n = int(np.count_nonzero(member))
+    if (n_rows + 7) // 8 + n * np.dtype(dtype).itemsize > cap:
+        return None, None
+    rows = np.zeros(n_rows, bool)
+    sel = np.arange(n_rows) if mask is None else np.flatnonzero(mask[:n_rows])
+    rows[sel[member]] = True
+    return np.packbits(rows), own_labels[member].astype(dtype)
 
 
 def _components(n: int, a: np.ndarray, b: np.ndarray) -> np.ndarray:

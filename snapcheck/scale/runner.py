@@ -67,14 +67,22 @@ from .gathered import (
     hold_star_positions,
     needs_gas_centre,
 )
-from .ghosts import owned_rows, owned_set
+from .ghosts import GHOST_GAP_ROWS, owned_rows, owned_set
 from .held import WorkerHeld, batch_budget, hold_stars, release, stars_are_held, worker_held_bytes
 from .measure import measurer
 from .memory import resident_bytes, stage_peak
 from .particles import ParticleFiles, gas_columns, save_rows
 from .plan import plan_chunks, plan_record, region_chunks, release_positions, room_beside_chunks
 from .specs import PlanTask
-from .stars import chunked_gas_centre, chunked_star_map, chunked_star_side, engine_for
+from .stars import (
+    chunked_gas_centre,
+    chunked_star_map,
+    chunked_star_side,
+    engine_for,
+    sample_size,
+    side_partials,
+    star_selection,
+)
 
 __all__ = ["run_chunked", "plan_audit", "gas_chunk", "chunked_gas_partials", "clump_members", "formed_selection",
            "StarStage", "warm_driver", "open_store", "chunked_halo_stars", "where_gas", "driver_batch_rows",
@@ -366,38 +374,78 @@ def _selected(key, region, box, columns):
     return keep
 
 
-def _fof_pass(plan, boundary, select, keys, threads, min_members, chunk, members=False):
+def _fof_pass(plan, boundary, select, keys, threads, min_members, chunk, members=False, side=None, caps=None):
     return fof_chunk(plan, chunk, boundary[chunk.index], workers=threads, select=select, select_keys=keys,
-                     min_members=min_members, members=members)
+                     min_members=min_members, members=members, owned_hook=side,
+                     candidates=None if caps is None else int(caps[chunk.index]))
+
+
+CANDIDATE_FRACTION = 0.1
+"""The share of the chunk budget the FoF pass's record of its kept groups' owned members may take on the
+driver, over all chunks (:func:`candidate_caps`): a bit per owned star and a label per candidate."""
+
+
+def candidate_caps(plan) -> np.ndarray:
+    """Bytes each chunk's kept-group members may take (:func:`~snapcheck.scale.fof.fof_chunk`'s ``candidates``), by chunk index.
+
+    :data:`CANDIDATE_FRACTION` of the chunk budget, shared in proportion to the chunks' stars:
+    every chunk keeps its record when its candidates are as few a share of its stars as the
+    budget allows over all of them; a chunk above its share runs its FoF again in the members pass.
+    """
+    tc = plan.table.types[plan.fof_type]
+    rows = np.zeros(max((c.index for c in plan.chunks), default=-1) + 1)
+    for c in plan.chunks:
+        rows[c.index] = float(tc.counts[np.asarray(c.cells, np.int64)].sum())
+    return CANDIDATE_FRACTION * float(plan.chunk_budget) * rows / max(1.0, rows.sum())
 
 
 def _members_pass(plan, boundary, select, keys, stored, threads, item, owned_labels=None):
-    """The stored columns of the chunk's owned members of a batch's clumps (``item``: the chunk, its labels' batch groups).
+    """The stored columns of the chunk's owned members of a batch's clumps.
 
-    ``owned_labels``: chunk index -> (owned IDs, local labels) kept from the FoF pass (held stars),
-    else the chunk's FoF is run again (the same labels: the same FoF of the same particles).
+    ``item``: (the chunk, its local labels' batch groups or -1, its candidates or None): the
+    (packed bits, labels) of its kept groups' owned members (:func:`~snapcheck.scale.fof.fof_chunk`'s
+    ``candidates``), where the FoF pass kept them. ``owned_labels``: chunk index -> (owned IDs,
+    local labels) kept from the FoF pass (held stars). Else the chunk's FoF is run again (the
+    same labels: the same FoF of the same particles). Read from the files, only the members' rows
+    are read (:meth:`~snapcheck.io.rows.Rows.select`).
     """
-    chunk, label_of = item
+    chunk, label_of, cand = item
     if not (label_of >= 0).any():
         return None
-    if owned_labels is not None:
+    rows = owned_rows(plan, chunk, "stars")
+    if owned_labels is not None:  # held: every owned row from memory, as the FoF pass read them
         ids, labels = owned_labels[chunk.index]
+        member_ids = ids[label_of[labels] >= 0]
+        owned = owned_set(plan, chunk, "stars")
+        keep = np.isin(np.asarray(owned.particle_ids), member_ids)
+        return _member_columns(owned, keep, rows.file_rows()[keep], stored) if keep.any() else None
+    if cand is not None:
+        bits, labels = cand
+        keep = np.zeros(len(rows), bool)
+        keep[np.flatnonzero(np.unpackbits(bits, count=len(rows)))[label_of[labels] >= 0]] = True
     else:
         r = fof_chunk(plan, chunk, boundary[chunk.index], members=True, workers=threads, select=select,
-                      select_keys=keys)
-        ids, labels = r.owned_ids, r.owned_labels
-    member_ids = ids[label_of[labels] >= 0]
-    if member_ids.size == 0:
+                      select_keys=keys, owned_hook=_owned_ids)
+        keep = np.isin(r.side["ids"], r.owned_ids[label_of[r.owned_labels] >= 0])
+    if not keep.any():
         return None
-    rows = owned_rows(plan, chunk, "stars")
-    owned = owned_set(plan, chunk, "stars")
-    keep = np.isin(np.asarray(owned.particle_ids), member_ids)
+    members = rows.select(keep, gap=GHOST_GAP_ROWS)
+    return _member_columns(plan.snapshot.stars.select_rows(members), None, members.file_rows(), stored)
+
+
+def _owned_ids(columns, selected=None) -> dict:
+    """Every owned row's ID, as a members pass's FoF read them (``fof_chunk``'s ``owned_hook``)."""
+    return {"ids": np.asarray(columns["particle_ids"])}
+
+
+def _member_columns(stars, keep, file_rows, stored) -> dict:
+    """The ``stored`` columns of the member stars of ``stars`` (those ``keep`` marks; None: all) and their (file, row)."""
     # plain arrays and unit strings: Dask's array serialisation drops ndarray subclasses (unyt)
     out = {}
     for k in stored:
-        v = getattr(owned, k)
-        out[k] = (np.asarray(v)[keep], str(getattr(v, "units", "")))
-    out["_file_row"] = rows.file_rows()[keep]
+        v = getattr(stars, k)
+        out[k] = (np.asarray(v) if keep is None else np.asarray(v)[keep], str(getattr(v, "units", "")))
+    out["_file_row"] = file_rows
     return out
 
 
@@ -424,8 +472,8 @@ def _map_recorded(engine, store, kind, pack, unpack, plan, fn, items, **kw) -> l
 
 
 def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initial: bool, threads=None,
-                  progress=None, region=None, store=None, cap_rows=None):
-    """(merged groups, batches) of a FoF across the chunks; each batch: (member stars, their (file, row)).
+                  progress=None, region=None, store=None, cap_rows=None, side=None):
+    """(merged groups, batches, sides) of a FoF across the chunks; each batch: (member stars, their (file, row)).
 
     Two passes over the chunks: local FoF with a ghost layer of one linking length, merged by
     particle ID (:func:`~snapcheck.scale.fof.merge_fof`, groups of at least ``min_members`` formed
@@ -437,6 +485,12 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
     generator, so one batch is held at a time. Few stars (< :data:`snapcheck.scale.stars.DRIVER_ROWS`)
     run the passes on the driver's serial loop (no scheduler round trips). ``region``: only the
     stars inside it. ``store``: checkpoints of every pass (:func:`open_store`).
+
+    ``side``: a :func:`~snapcheck.scale.fof.fof_chunk` ``owned_hook`` (the star side's
+    :func:`~snapcheck.scale.stars.side_partials`): ``sides`` is then its result for every chunk,
+    in chunk order (None where a resumed record has none), else None. Without held stars the FoF
+    pass also records which owned rows belong to the groups it keeps, within
+    :func:`candidate_caps`, and the members passes read those rows alone.
     """
     engine = engine_for(plan, plan.fof_type, engine) if plan.fof_type else engine
     threads = threads if engine.threads is None else engine.threads
@@ -446,12 +500,19 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
     # held stars on this process (snapcheck.scale.held): the FoF pass keeps each chunk's owned labels
     # (16 bytes a star, in the batches' budget) so that the members passes need not run it again
     keep_labels = store is None and not engine.distributed and stars_are_held(plan)
+    caps = None if keep_labels else candidate_caps(plan)
     results = _map_recorded(engine, store, "fof", pack_fof, unpack_fof, plan,
                             partial(_fof_pass, plan, boundary, select, keys, threads, int(min_members),
-                                    members=keep_labels), plan.chunks,
+                                    members=keep_labels, side=side, caps=caps), plan.chunks,
                             progress=progress,
                             desc="FoF chunks")
     owned_labels = {r.chunk: (r.owned_ids, r.owned_labels) for r in results} if keep_labels else None
+    candidates = {r.chunk: (r.candidate_bits, r.candidate_labels) for r in results
+                  if r.candidate_bits is not None} if caps is not None else None
+    sides = None
+    if side is not None:
+        by_chunk = {r.chunk: r.side for r in results}
+        sides = [by_chunk.get(c.index) for c in plan.chunks]
     groups = merge_fof(results, min_members=int(min_members), boxsize=plan.box)
     del results
     stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
@@ -473,14 +534,15 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
             items = []
             for c in touching[b]:
                 lab = groups.label_of[c.index]
-                items.append((c, np.where((lab >= 0) & (batch_of[np.maximum(lab, 0)] == b), lab, -1)))
+                items.append((c, np.where((lab >= 0) & (batch_of[np.maximum(lab, 0)] == b), lab, -1),
+                              None if candidates is None else candidates.get(c.index)))
             parts = [p for p in _map_recorded(engine, store, f"members{b}", pack_members, unpack_members, plan,
                                               partial(_members_pass, plan, boundary, select, keys, stored, threads,
                                                       owned_labels=owned_labels),
                                               items, progress=progress, desc="clump members") if p is not None]
             yield _batch_members(stars, stored, parts)
 
-    return groups, batches()
+    return groups, batches(), sides
 
 
 def _batch_members(stars, stored, parts) -> tuple:
@@ -613,14 +675,20 @@ class StarStage:
         if self.worker_held is not None:
             self.worker_held.release()
 
-    def _batched(self, plan, catalogue, stars, region):
-        """The clump stage batch by batch of whole clumps (:mod:`snapcheck.scale.batches`), or None without clumps."""
+    def _fof(self, plan, stars, region, sel):
+        """(batches, sides) of :func:`clump_members`: its FoF pass now, with the star side's partials for ``sel``."""
         cap = batch_rows(batch_budget(plan))  # less what the held stars take
         if self.engine.distributed:  # the catalogue runs on the driver: within the room its workers' limit leaves it
             cap = min(cap, driver_batch_rows(plan, self.engine))
-        _, batches = clump_members(self.snap, plan, self.pass_engine, min_members=self.n_min,
-                                   include_initial=not has_birth_times(stars), threads=self.options.workers,
-                                   region=region, progress=self.progress, store=self.store, cap_rows=cap)
+        n = sample_size(plan)
+        _, batches, sides = clump_members(self.snap, plan, self.pass_engine, min_members=self.n_min,
+                                          include_initial=not has_birth_times(stars), threads=self.options.workers,
+                                          region=region, progress=self.progress, store=self.store, cap_rows=cap,
+                                          side=partial(side_partials, sel, plan.box, n))
+        return batches, (None if sides is None or any(p is None for p in sides) else (n, sides))
+
+    def _batched(self, catalogue, batches):
+        """The clump stage batch by batch of whole clumps (:mod:`snapcheck.scale.batches`), or None without clumps."""
         first, tables, firsts = None, [], []
         for b, (members, rows) in enumerate(batches):
             result = catalogue(members=members)
@@ -642,14 +710,20 @@ class StarStage:
         snap, region = self.snap, self.options.region
         stars = stars_or_none(snap)
         plan = self._hold(plan, stars)  # the star columns read once, when few (the same arrays as from the files)
-        side = chunked_star_side(snap, plan, self.pass_engine, centre_pc=self.centre_pc, region=region)
+        fof_stars = stars is not None and plan.fof_type == "stars"
+        batches, fused, sel = None, None, None
+        if fof_stars:  # the FoF pass first: it also gives the counts and the centre's subsample (no passes of their own)
+            sel = star_selection(stars, region)
+            batches, fused = self._fof(plan, stars, region, sel)
+        side = chunked_star_side(snap, plan, self.pass_engine, centre_pc=self.centre_pc, region=region,
+                                 selection=sel, fused=fused)
         catalogue = partial(find_star_clumps, snap, linking_length_pc=self.options.linking_length_pc,
                             min_members=self.n_min, centre_pc=side["centre_pc"], gas_context=self.info.resolution,
                             workers=self.options.workers, star_counts=(side["n_stars"], side["n_formed"], side["note"]))
-        if stars is None or plan.fof_type != "stars":
+        if not fof_stars:
             clumps = catalogue(members=None)
         else:  # no clump at all: the stage's result on no member
-            clumps = self._batched(plan, catalogue, stars, region) or catalogue(members=_batch_members(stars, [], [])[0])
+            clumps = self._batched(catalogue, batches) or catalogue(members=_batch_members(stars, [], [])[0])
         velocities = stars is not None and "velocities" in stars.field_names
 
         def star_map(result):  # the last star pass (after the stars per halo): the held columns go after it

@@ -44,6 +44,8 @@ from ..clumps.centre import (
     initial_centre,
     shrink_loop,
     stop_count,
+    subsample_keys,
+    subsample_limit,
     subsample_mask,
     subsample_stop,
 )
@@ -62,14 +64,15 @@ from ..stages.figure_data import (
     map_partial,
     map_radii,
     map_radius_limit,
+    whole_box,
 )
 from .cells import read_arrays
 from .engines import SERIAL
 from .specs import PlanTask
 
 __all__ = ["StarSelection", "ChunkedSphere", "chunked_centre", "chunked_gas_centre", "chunked_star_map",
-           "chunked_star_side", "engine_for",
-           "CACHE_ROWS", "DRIVER_ROWS"]
+           "chunked_star_side", "engine_for", "sample_size", "side_partials", "star_selection",
+           "CACHE_ROWS", "DRIVER_ROWS", "SAMPLE_BYTES", "SAMPLE_FRACTION", "SAMPLE_OVERSAMPLE"]
 
 CACHE_ROWS = 2_000_000
 """Rows (positions and masses, 32 bytes each) a process keeps between shrink steps, over all chunks."""
@@ -179,6 +182,63 @@ def _sphere_pass(plan, sel, spheres, query, chunk):
     return int(np.count_nonzero(inside)), float(mi.sum()), (mi[:, None] * d[inside]).sum(0)
 
 
+SAMPLE_OVERSAMPLE = 8
+"""The FoF pass keeps the subsample of a set this many times smaller than the stars' rows (:func:`sample_size`):
+about 8e5 rows at 40 bytes, a superset of the centre's subsample whenever at least 1/8 of the stars are
+selected (formed, in the region); otherwise the centre reads the subsample in a pass of its own."""
+SAMPLE_FRACTION = 0.1
+"""The share of the chunk budget the FoF pass's subsample may take (fewer times oversampled below it)."""
+SAMPLE_BYTES = 40
+"""Bytes a row of that subsample takes: its key (8), position (24) and mass (8)."""
+
+
+def sample_size(plan, ptype: str = "stars") -> int | None:
+    """The set size whose subsample the FoF pass keeps (:func:`side_partials`), or None when no centre needs one.
+
+    :data:`SAMPLE_OVERSAMPLE` times fewer than the plan's rows of ``ptype`` (fewer where
+    :data:`SAMPLE_FRACTION` of the chunk budget holds fewer), so that the subsample of the
+    selected set, of ``n`` stars, is its part below ``n``'s limit whenever ``n`` is at least that
+    size (:func:`~snapcheck.clumps.centre.subsample_keys`). None when the rows are no more than
+    :data:`~snapcheck.clumps.centre.SUBSAMPLE_ABOVE` (the centre takes no subsample).
+    """
+    tc = plan.table.types.get(ptype)
+    if tc is None:
+        return None
+    rows = int(sum(int(tc.counts[np.asarray(c.cells, np.int64)].sum()) for c in plan.chunks))
+    if rows <= centre_module.SUBSAMPLE_ABOVE:
+        return None
+    room = SAMPLE_FRACTION * float(plan.chunk_budget) / (centre_module.SUBSAMPLE_SIZE * SAMPLE_BYTES)
+    return max(1, int(rows / min(SAMPLE_OVERSAMPLE, max(1.0, room))))
+
+
+def side_partials(sel: StarSelection, box, sample_n, columns: dict, selected=None) -> dict:
+    """One chunk's star side from the FoF pass's owned rows (``columns`` as read: pc, Msun): no pass of its own.
+
+    ``counts``: [rows, selected rows, rows in the region (-1 without a region)], the first two
+    :func:`_count_pass`'s; ``sums``: its :func:`~snapcheck.clumps.centre.centre_sums` of the
+    selected; ``sample_keys``, ``sample_x``, ``sample_m``: the selected rows in the subsample of a
+    set of ``sample_n`` (:func:`sample_size`; none when None), with their subsample keys. The
+    selection is ``sel``'s rule, the one of :func:`_read` (``selected`` is not used: the FoF's own
+    selection, the same rule).
+    """
+    x, m = columns["coordinates"], columns["masses"]
+    keep = np.ones(len(x), bool)
+    if sel.birth_key:
+        keep &= np.asarray(columns[sel.birth_key]) > 0
+    n_region = -1
+    if sel.region is not None:
+        inside = sel.region.contains(x, box)
+        n_region = int(np.count_nonzero(inside))
+        keep &= inside
+    xs, ms = x[keep], m[keep]
+    out = {"counts": np.array([len(x), int(ms.size), n_region], np.int64), "sums": centre_sums(xs, ms, box)}
+    if sample_n is not None:
+        keys = subsample_keys(np.asarray(columns["particle_ids"])[keep])
+        pick = keys < subsample_limit(sample_n)
+        out.update(sample_keys=keys[pick], sample_x=xs[pick], sample_m=ms[pick])
+    return out
+
+
 def _sample_pass(plan, sel, n_total, chunk):
     """The chunk's particles of the ID-keyed subsample of a set of ``n_total`` (x pc, m Msun)."""
     cells = _cells_near(plan, sel.ptype, chunk.cells, None, None)
@@ -230,11 +290,13 @@ class ChunkedSphere:
         self.spheres = (*self.spheres, (tuple(float(v) for v in c), float(r)))
 
 
-def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=SERIAL) -> tuple:
+def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=SERIAL, sample=None) -> tuple:
     """(centre [pc], passes): the shrinking-sphere centre of the selected particles, as in memory.
 
     The same steps as :func:`snapcheck.clumps.centre.shrinking_sphere_centre_pc` with the particle
-    IDs as subsample keys.
+    IDs as subsample keys. ``sample``: (n, per-chunk :func:`side_partials` in chunk order) kept by
+    the FoF pass for a set of n; its subsample is that of ``n_total`` when ``n <= n_total``, the
+    same rows in the same order as a pass of its own would read.
     """
     engine = engine_for(plan, sel.ptype, engine)
     box = _box_pc(plan)
@@ -243,12 +305,18 @@ def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=SERIAL) 
     r = None
     passes = 0
     if n_total > centre_module.SUBSAMPLE_ABOVE:  # read at call time, as the in-memory loop does
-        parts = engine.map(PlanTask(partial(_sample_pass, plan, sel, int(n_total))), plan.chunks, progress=False)
-        x = np.concatenate([p[0] for p in parts])
-        m = np.concatenate([p[1] for p in parts])
+        if sample is not None and sample[0] is not None and sample[0] <= n_total:
+            limit = subsample_limit(int(n_total))
+            picks = [p["sample_keys"] < limit for p in sample[1]]
+            x = np.concatenate([p["sample_x"][k] for p, k in zip(sample[1], picks, strict=True)] or [np.zeros((0, 3))])
+            m = np.concatenate([p["sample_m"][k] for p, k in zip(sample[1], picks, strict=True)] or [np.zeros(0)])
+        else:
+            parts = engine.map(PlanTask(partial(_sample_pass, plan, sel, int(n_total))), plan.chunks, progress=False)
+            x = np.concatenate([p[0] for p in parts])
+            m = np.concatenate([p[1] for p in parts])
+            passes += 1
         c, r = shrink_loop(ArraySphere(x, m, box), c, None, box, SHRINK_FACTOR, subsample_stop(stop))
         r /= SHRINK_FACTOR
-        passes += 1
     s = ChunkedSphere(plan, sel, engine)
     try:
         c, _ = shrink_loop(s, c, r, box, SHRINK_FACTOR, stop)
@@ -258,8 +326,24 @@ def chunked_centre(plan, sel: StarSelection, n_total: int, sums, engine=SERIAL) 
     return np.asarray(c, np.float64), passes + s.passes
 
 
-def _face_on_pass(plan, sel, centre, radius, velocities, chunk):
-    x, m, v = _map_stars(plan, sel, centre, radius, velocities, False, chunk)
+_MAP_CACHE: dict = {}
+
+
+def _face_on_pass(plan, sel, centre, radius, velocities, token, chunk):
+    """The chunk's face-on sums of its stars within ``radius``.
+
+    With a ``token`` (None: nothing kept), the stars the image pass will map are kept for it under
+    the token, up to :data:`CACHE_ROWS` in all: those within the radius, or every one of the chunk
+    where the map may be of the whole box (:func:`~snapcheck.stages.figure_data.whole_box`; it is
+    known after this pass).
+    """
+    whole = token is not None and whole_box(_box_pc(plan))
+    x, m, v = _map_stars(plan, sel, centre, radius, velocities, whole, chunk)
+    inside = in_map(x, radius) if whole else None
+    if token is not None and m.size + sum(e[1].size for e in _MAP_CACHE.values()) <= CACHE_ROWS:
+        _MAP_CACHE[(token, chunk.index)] = (x, m, inside)
+    if inside is not None:
+        x, m, v = x[inside], m[inside], (None if v is None else v[inside])
     return face_on_sums(x, v, m)
 
 
@@ -278,8 +362,15 @@ def _map_stars(plan, sel, centre, radius, velocities, whole, chunk):
     return x[inside], got["m"][inside], (got["velocities"][inside] if velocities else None)
 
 
-def _image_pass(plan, sel, centre, radius, rot, whole, chunk):
-    x, m, _ = _map_stars(plan, sel, centre, radius, False, whole, chunk)
+def _image_pass(plan, sel, centre, radius, rot, whole, token, chunk):
+    """The chunk's map partial, of the stars :func:`_face_on_pass` kept under ``token`` where it kept them."""
+    hit = None if token is None else _MAP_CACHE.pop((token, chunk.index), None)
+    if hit is not None and (hit[2] is not None or not whole):
+        x, m, inside = hit
+        if inside is not None and not whole:
+            x, m = x[inside], m[inside]
+    else:
+        x, m, _ = _map_stars(plan, sel, centre, radius, False, whole, chunk)
     return map_partial(x @ rot.T, m, map_radii(radius)) if m.size else None
 
 
@@ -289,40 +380,62 @@ def chunked_star_map(plan, sel: StarSelection, centre_pc, clumps, engine=SERIAL,
     box = _box_pc(plan)
     radius = map_radius_limit(box)
     centre = tuple(float(v) for v in centre_pc)
-    sums = engine.map(PlanTask(partial(_face_on_pass, plan, sel, centre, radius, velocities)), plan.chunks, progress=False)
-    rot, projection, whole = map_frame(np.sum(sums, axis=0) if sums else empty_face_on_sums(), velocities, box)
-    part = None
-    for p in engine.map(PlanTask(partial(_image_pass, plan, sel, centre, radius, rot, whole)), plan.chunks, progress=False):
-        part = combine_map(part, p)
+    # the map's stars kept from the face-on pass for the image pass, on the driver's loop (a task may
+    # run on another worker)
+    token = None if engine.distributed else uuid.uuid4().hex
+    try:
+        sums = engine.map(PlanTask(partial(_face_on_pass, plan, sel, centre, radius, velocities, token)), plan.chunks,
+                          progress=False)
+        rot, projection, whole = map_frame(np.sum(sums, axis=0) if sums else empty_face_on_sums(), velocities, box)
+        part = None
+        for p in engine.map(PlanTask(partial(_image_pass, plan, sel, centre, radius, rot, whole, token)), plan.chunks,
+                            progress=False):
+            part = combine_map(part, p)
+    finally:
+        for k in [k for k in _MAP_CACHE if k[0] == token]:
+            del _MAP_CACHE[k]
     out = dict(empty_star_map(), projection=projection, radius_pc=radius, rotation=rot, whole_box=whole,
                **map_entries(part))
     out.update(clump_entries(clumps, np.asarray(centre), rot, box, radius, whole))
     return out, (() if velocities or whole else (NO_VELOCITIES_NOTE,))
 
 
-def chunked_star_side(snap, plan, engine=SERIAL, *, centre_pc=None, region=None) -> dict:
+def star_selection(stars, region=None) -> StarSelection:
+    """The stars the star side counts as formed and centres on: birth time or scale factor > 0 (where stored), in ``region``."""
+    stored = set(stars.field_names) - set(stars.derived)
+    key = None
+    if has_birth_times(stars):
+        key = "birth_times" if "birth_times" in stored else "birth_scale_factors"
+    return StarSelection("stars", key, region)
+
+
+def chunked_star_side(snap, plan, engine=SERIAL, *, centre_pc=None, region=None, selection=None, fused=None) -> dict:
     """Counts and galaxy centre of a chunked audit: ``{"n_stars", "n_formed", "centre_pc", "note", "selection", "passes"}``.
 
     As the in-memory clump stage: the centre of the formed stars when there are at least
     :data:`snapcheck.stages.clumps.MIN_STARS_FOR_CENTRE`, else of the gas; ``centre_pc`` given:
-    no centre passes. For a ``region``, only its particles count.
+    no centre passes. For a ``region``, only its particles count. ``fused``: (sample size, the
+    FoF pass's :func:`side_partials` of every chunk in chunk order, for ``selection``): the counts
+    and the centre's subsample from them, without passes of their own.
     """
     stars = stars_or_none(snap)
     out = {"n_stars": 0, "n_formed": 0, "note": None, "passes": 0, "selection": None}
     sel = None
     gas_engine, engine = getattr(engine, "gas_engine", engine), engine_for(plan, "stars", engine)
     if stars is not None and "stars" in plan.table.types:
-        stored = set(stars.field_names) - set(stars.derived)
-        key = None
-        if has_birth_times(stars):
-            key = "birth_times" if "birth_times" in stored else "birth_scale_factors"
-        sel = StarSelection("stars", key, region)
-        formed = engine.map(PlanTask(partial(_count_pass, plan, sel)), plan.chunks, progress=False)
-        if region is not None and key:  # the region's stars, formed or not
-            counts = engine.map(PlanTask(partial(_count_pass, plan, StarSelection("stars", None, region))), plan.chunks,
-                                progress=False)
+        sel = selection if fused is not None else star_selection(stars, region)
+        if fused is not None:
+            parts = fused[1]
+            formed = [(int(p["counts"][0]), int(p["counts"][1]), p["sums"]) for p in parts]
+            counts = [(0, int(p["counts"][2])) for p in parts] if region is not None and sel.birth_key else None
         else:
-            counts = None
+            formed = engine.map(PlanTask(partial(_count_pass, plan, sel)), plan.chunks, progress=False)
+            if region is not None and sel.birth_key:  # the region's stars, formed or not
+                counts = engine.map(PlanTask(partial(_count_pass, plan, StarSelection("stars", None, region))),
+                                    plan.chunks, progress=False)
+            else:
+                counts = None
+            out["passes"] += 1 + (counts is not None)
         if region is None:
             out["n_stars"] = int(sum(c[0] for c in formed))
         else:
@@ -330,7 +443,6 @@ def chunked_star_side(snap, plan, engine=SERIAL, *, centre_pc=None, region=None)
         out["n_formed"] = int(sum(c[1] for c in formed))
         out["selection"] = sel
         star_sums = np.sum([c[2] for c in formed], axis=0)
-        out["passes"] += 1 + (counts is not None)
     if centre_pc is not None:
         out["centre_pc"] = np.asarray(centre_pc, np.float64).reshape(3)
         return out
@@ -338,7 +450,7 @@ def chunked_star_side(snap, plan, engine=SERIAL, *, centre_pc=None, region=None)
         c, note, passes = chunked_gas_centre(plan, gas_engine, region=region)
         out.update(centre_pc=c, note=note, passes=out["passes"] + passes)
         return out
-    c, passes = chunked_centre(plan, sel, out["n_formed"], star_sums, engine)
+    c, passes = chunked_centre(plan, sel, out["n_formed"], star_sums, engine, sample=fused)
     out.update(centre_pc=c, note=centre_note(c, True), passes=out["passes"] + passes)
     return out
 

@@ -71,13 +71,14 @@ def test_workers_hold_their_chunks_stars(held, from_files):
 
 
 def test_each_star_column_is_read_about_once(held, from_files):
-    """The engine block's reads (the plan, gas chunks and clump stage over every process): once, against 3x and more."""
+    """The engine block's reads (the plan, gas chunks and clump stage over every process): once, against 1.8-3.9x."""
     now, before = held.engine["reads"]["datasets"], from_files.engine["reads"]["datasets"]
     for name in ("Coordinates", "Masses", "ParticleIDs", "BirthTimes"):
         key = f"/PartType4/{name}"
         assert now[key]["read_ratio"] <= 1.5, (name, now[key])  # the held rows (ghost cells included), once
-        assert before[key]["read_ratio"] >= 2.0, (name, before[key])
-    assert before["/PartType4/Coordinates"]["read_ratio"] >= 3 * now["/PartType4/Coordinates"]["read_ratio"]
+        # from the files: the FoF pass and the members' rows (1.8x), the map's passes and the shrink steps
+        assert before[key]["read_ratio"] >= (1.5 if name == "ParticleIDs" else 2.5), (name, before[key])
+    assert before["/PartType4/Coordinates"]["read_ratio"] >= 2.5 * now["/PartType4/Coordinates"]["read_ratio"]
 
 
 def test_held_equals_the_passes_over_the_files_bit_for_bit(held, from_files):

@@ -85,9 +85,9 @@ def test_each_star_dataset_is_read_about_once(held):
 
 
 def test_the_passes_over_the_files_read_the_stars_again(from_files):
-    """What the held columns save: each pass reads its chunks' stars (10x and more for the positions)."""
+    """What the held columns save: the FoF pass with its ghost layers, the members' rows and the map read them (3.1x)."""
     _, again = from_files
-    assert again["Coordinates"] > 5 and again["Masses"] > 3 and again["ParticleIDs"] > 2
+    assert again["Coordinates"] > 2.5 and again["Masses"] > 2.5 and again["ParticleIDs"] > 1.5
 
 
 def test_held_bytes_within_the_fraction_of_the_budget(held, from_files):

@@ -395,24 +395,26 @@ class ParticleSet:
             loader = loader.reader
         return out
 
-    def held_part(self, rows) -> list:
+    def held_part(self, rows, more=None) -> list:
         """[(the rows of ``rows`` one holding holds, {column: their values}), ...], a pair per holding that has some.
 
         For another process's :meth:`holding` (``values=``), one pair after the other: a Dask
         driver sends a chunk its own held rows' columns (the split cells' positions, every gas
         row's smoothing length), which the chunk then does not read again. [] if it holds none.
+        ``more``: (column, other rows): the holdings of that column give those rows too (a chunk's
+        ghost layer's positions, where its own smoothing lengths are all it reads of the rest).
         """
         out = []
         for layer in reversed(self._holders()):  # innermost first: the order they were made in
             if layer.held:
-                kept, values = layer.part(rows)
+                kept, values = layer.part(_with_more(layer, rows, more))
                 if len(kept):
                     out.append((kept, values))
         return out
 
-    def held_part_bytes(self, rows) -> int:
-        """Bytes of the arrays :meth:`held_part` of ``rows`` makes (0 if this set holds none), without making them."""
-        return int(sum(layer.part_bytes(rows) for layer in self._holders() if layer.held))
+    def held_part_bytes(self, rows, more=None) -> int:
+        """Bytes of the arrays :meth:`held_part` of ``rows`` (and ``more``) makes (0 if this set holds none), without making them."""
+        return int(sum(layer.part_bytes(_with_more(layer, rows, more)) for layer in self._holders() if layer.held))
 
     def row_bytes(self, names) -> int:
         """Bytes one particle's stored columns ``names`` take once read (8 per component: float64, 64-bit IDs)."""
@@ -460,6 +462,13 @@ class ParticleSet:
                          ranges=rows, mask=mask)
         ps._cache.update(columns or {})
         return ps
+
+
+def _with_more(layer, rows, more):
+    """``rows``, and ``more``'s rows where ``layer`` holds ``more``'s column (:meth:`ParticleSet.held_part`)."""
+    if more is None or more[0] not in layer.held or not len(more[1]):
+        return rows
+    return rows + more[1]
 
 
 def _interp_birth_times(cosmology, a: np.ndarray) -> np.ndarray:

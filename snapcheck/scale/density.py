@@ -17,6 +17,7 @@ Density in Msun/pc^3, supports, h (SWIFT convention, H = gamma_k h) and widths i
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import unyt
@@ -27,6 +28,10 @@ from .ghosts import read_chunk
 from .plan import Chunk, ChunkPlan
 
 __all__ = ["KEYS", "OWNED_KEYS", "ChunkDensity", "solve_chunk"]
+
+PARTICLE_GHOSTS = True
+"""Keep a ghost only within an owned particle's own stored support x the ghost margin (:func:`_particle_widths`),
+not within its cell's widest: the solve then checks each particle against its own width."""
 
 KEYS = ("coordinates", "masses", "smoothing_lengths", "particle_ids")
 OWNED_KEYS = ("smoothing_lengths", "particle_ids")
@@ -66,6 +71,14 @@ class ChunkDensity:
     n_read: int
     redone: int
     width_pc: float
+
+
+def _particle_widths(factor: float, cells, cell_widths, h, of) -> np.ndarray:
+    """The ghost width [pc] of owned rows of stored h ``h`` [pc] in cells ``of``: ``factor`` (gamma_k x the ghost margin) x h.
+
+    At most the width of its cell (``cell_widths`` of the chunk's sorted ``cells``).
+    """
+    return np.minimum(np.maximum(factor * np.asarray(h, np.float64), 1e-9), cell_widths[np.searchsorted(cells, of)])
 
 
 def _solve(plan, data, targets, h_min_pc, workers, tolerance):
@@ -121,16 +134,20 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
                                  hint="the chunked density takes its ghost width from the stored smoothing lengths")
     cells = np.asarray(chunk.cells, dtype=np.int64)
     widths = np.maximum(hmax[cells] * plan.ghost_margin, 1e-9)  # each owned cell's own layer
-    data = read_chunk(plan, chunk, ptype, list(KEYS), widths, owned_only=OWNED_KEYS)
+    gamma = density_settings(plan.snapshot)["kernel"].gamma_k
+    support = partial(_particle_widths, gamma * plan.ghost_margin, cells, widths)
+    data = read_chunk(plan, chunk, ptype, list(KEYS), widths, owned_only=OWNED_KEYS,
+                      particle_widths=support if PARTICLE_GHOSTS else None)
     n_own = data.n_owned
     empty = np.zeros(0)
     if n_own == 0:
         return ChunkDensity(np.zeros(0, np.int64), empty, empty, empty, np.zeros(0, bool), np.zeros(0, bool), empty,
                             empty, data.n_read, 0, float(widths.max(initial=0.0)))
-    gamma = density_settings(plan.snapshot)["kernel"].gamma_k
     row_cell = np.searchsorted(cells, data.owned_cells)  # each owned row's entry of ``cells``
     layer = widths.copy()  # the width read so far around each owned cell
     stored_h = data.columns["smoothing_lengths"][:n_own]
+    # the width each owned particle's ghosts were read for: its own (PARTICLE_GHOSTS), else its cell's
+    reach = support(stored_h, data.owned_cells) if PARTICLE_GHOSTS else layer[row_cell]
     targets = np.arange(n_own) if select is None else np.flatnonzero(np.asarray(select(stored_h), bool))
     H, rho = gamma * stored_h, np.full(n_own, np.nan)
     conv, at_min = np.ones(n_own, bool), np.zeros(n_own, bool)
@@ -146,8 +163,8 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     own = {k: v[:n_own] for k, v in data.columns.items()}
     n_read = data.n_read
     for _ in range(max_rounds):
-        bad = np.flatnonzero(H >= layer[row_cell])
-        bad = bad[layer[row_cell[bad]] < full]  # a layer of half the box holds every neighbour already
+        bad = np.flatnonzero(H >= reach)
+        bad = bad[reach[bad] < full]  # a layer of half the box holds every neighbour already
         if bad.size == 0:
             break
         # a wider layer around the cells of the particles to solve again only: the others are done
@@ -158,6 +175,7 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
         data = read_chunk(plan, chunk, ptype, list(KEYS), np.where(wider, layer, 1e-9), owned=own,
                           owned_only=OWNED_KEYS)
         n_read = max(n_read, data.n_read)
+        reach[bad] = layer[row_cell[bad]]  # read for their cells' whole layers now
         res = _solve(plan, data, bad, h_min_pc, workers, tolerance)
         H[bad] = res.kernel_support.to_value("pc")[bad]
         rho[bad] = res.densities.to_value("Msun/pc**3")[bad]

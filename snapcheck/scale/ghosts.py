@@ -23,12 +23,14 @@ import numba
 import numpy as np
 
 from ..geometry import box_distance, point_box_distance
+from ..sph._tree import build_tree
 from .cells import GAP_ROWS, CellTable, ghost_cells, near_cell_pairs, owned_box, read_arrays
 from .plan import Chunk, ChunkPlan
 from .refine import MAX_LEVELS, _grid_of, fine_boxes
 from .specs import SpecTooNarrow
 
 __all__ = ["FINE_GHOSTS", "GHOST_GAP_ROWS", "ChunkData", "ghost_lists", "near_owned_cells", "near_owned_fine", "near_kernel",
+           "near_owned_particles", "tree_kernel",
            "outside_kernel", "load_check", "read_chunk", "owned_rows", "owned_set", "rows_outside_compiled"]
 
 FINE_GHOSTS = True
@@ -193,6 +195,105 @@ def _near_lists(table: CellTable, tc, own, w, ghost, box) -> tuple:
     return j[order], offsets
 
 
+def near_owned_particles(x_owned, w_owned, x, box=None) -> np.ndarray:
+    """Mask of the ghost candidates ``x`` within ``w_owned[i]`` of some owned particle ``x_owned[i]`` (pc).
+
+    The per-particle test behind a density layer (:func:`read_chunk`'s ``particle_widths``): a ghost
+    is needed only inside the support of an owned particle, and an owned cell's width is its widest
+    particle's. Each owned particle's ball walks a kd-tree of the candidates (numba kernel
+    :func:`tree_kernel`); in a periodic box every position is wrapped into it and a ball that
+    crosses a face walks the tree again from the images of its centre (minimum-image distances).
+    """
+    keep = np.zeros(len(x), bool)
+    if len(x) == 0 or len(x_owned) == 0:
+        return keep
+    x, xo = np.asarray(x, np.float64), np.asarray(x_owned, np.float64)
+    w = np.asarray(w_owned, np.float64)
+    L = np.ones(3) if box is None else np.array(np.broadcast_to(np.asarray(box, np.float64), 3))
+    if box is not None:
+        x, xo = np.mod(x, L), np.mod(xo, L)
+    perm, start, end, left, lo, hi = build_tree(x, TREE_LEAF)
+    tree_kernel(np.ascontiguousarray(x[perm]), perm, start, end, left, lo, hi, np.ascontiguousarray(xo), w * w,
+                keep, np.zeros(start.size, bool), box is not None, L)
+    return keep
+
+
+TREE_LEAF = 16
+"""Candidates per leaf of the kd-tree :func:`near_owned_particles` walks."""
+
+
+def _tree_kernel(tpos, perm, start, end, left, lo, hi, xo, w2, keep, full, periodic, box):
+    # numba kernel: each owned ball (and, periodic, each image of it that reaches into the box) walks the
+    # candidates' kd-tree (root 0): a node outside the ball is skipped, one inside it kept whole (and flagged,
+    # so later balls skip it), a leaf tested particle by particle
+    stack = np.empty(2 * 512 + 2, np.int64)
+    c = np.empty(3)
+    s0 = np.zeros(3, np.int64)
+    s1 = np.zeros(3, np.int64)
+    for i in range(xo.shape[0]):
+        r2 = w2[i]
+        r = np.sqrt(r2)
+        if periodic:
+            if r >= box[0] and r >= box[1] and r >= box[2]:
+                for s in range(perm.size):  # reaches every minimum image (at most half the diagonal away)
+                    keep[s] = True
+                return
+            for d in range(3):  # a ball across the upper face reaches the candidates near the lower one from
+                s0[d] = -1 if xo[i, d] + r > box[d] else 0  # its image a box below, and the other way round
+                s1[d] = 1 if xo[i, d] - r < 0.0 else 0
+        for ia in range(s0[0], s1[0] + 1):
+            for ib in range(s0[1], s1[1] + 1):
+                for ic in range(s0[2], s1[2] + 1):
+                    c[0] = xo[i, 0] + ia * box[0]
+                    c[1] = xo[i, 1] + ib * box[1]
+                    c[2] = xo[i, 2] + ic * box[2]
+                    _walk(c, r2, tpos, perm, start, end, left, lo, hi, keep, full, stack)
+
+
+def _walk_kernel(c, r2, tpos, perm, start, end, left, lo, hi, keep, full, stack):
+    stack[0] = 0
+    sp = 1
+    while sp > 0:
+        sp -= 1
+        node = stack[sp]
+        if full[node]:
+            continue
+        gap2 = 0.0
+        far2 = 0.0
+        for d in range(3):
+            gap = max(0.0, max(lo[node, d] - c[d], c[d] - hi[node, d]))
+            far = max(abs(c[d] - lo[node, d]), abs(hi[node, d] - c[d]))
+            gap2 += gap * gap
+            far2 += far * far
+        if gap2 >= r2:
+            continue
+        if far2 < r2:
+            for s in range(start[node], end[node]):
+                keep[perm[s]] = True
+            full[node] = True
+            continue
+        ch = left[node]
+        if ch < 0:
+            for s in range(start[node], end[node]):
+                g = perm[s]
+                if keep[g]:
+                    continue
+                d2 = 0.0
+                for d in range(3):
+                    v = tpos[s, d] - c[d]
+                    d2 += v * v
+                if d2 < r2:
+                    keep[g] = True
+        elif sp + 2 <= stack.size:
+            stack[sp] = ch + 1
+            stack[sp + 1] = ch
+            sp += 2
+
+
+_walk = numba.njit(cache=True, nogil=True)(_walk_kernel)
+tree_kernel = numba.njit(cache=True, nogil=True)(_tree_kernel)
+
+
 def _near_kernel(x, starts, stops, offsets, near_idx, lo, hi, w2, periodic, box):
     # numba kernel: per ghost particle, the first owned cell box within that cell's width (early exit)
     n = x.shape[0]
@@ -247,9 +348,11 @@ outside_kernel = numba.njit(cache=True, nogil=True)(_outside_kernel)
 
 
 def load_check() -> None:
-    """Compile (or load from numba's cache) :func:`outside_kernel` now, outside any measured work (one tiny call)."""
+    """Compile (or load from numba's cache) :func:`outside_kernel` and :func:`tree_kernel` now, outside any measured work (tiny calls)."""
     x = np.zeros((1, 3))
     outside_kernel(x, np.zeros(1, np.int64), x, x, x, True, np.ones(3))
+    near_owned_particles(x, np.ones(1), x)
+    near_owned_particles(x, np.ones(1), x, np.ones(3))
 
 
 def rows_outside_compiled(table, centres: np.ndarray, of: np.ndarray, x_pc: np.ndarray, box_pc=None) -> tuple:
@@ -288,13 +391,16 @@ def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray, layout=Non
 
 
 def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned: dict | None = None,
-               owned_only=()) -> ChunkData:
+               owned_only=(), particle_widths=None) -> ChunkData:
     """Read ``keys`` of ``ptype`` for the chunk's own cells and its ghost layer of ``width`` [pc].
 
     ``width``: one length, or one per cell of ``chunk.cells`` (see :func:`~snapcheck.scale.cells.ghost_cells`).
     ``owned``: the owned rows already read (a re-read with a wider layer reads only ghosts again).
     ``owned_only``: keys read for the owned rows alone (their columns hold ``n_owned`` rows), e.g.
     the density's IDs and starting h, which its ghosts do not use. The first key must not be one.
+    ``particle_widths``: ``f(stored h, cells) -> a width [pc]`` of owned rows, each at most its cell's
+    ``width``: a ghost is then kept only within its own width of some owned particle
+    (:func:`near_owned_particles`; the density's stored supports), not of an owned cell's box.
     """
     cells = np.asarray(chunk.cells, dtype=np.int64)
     tc = plan.table.types[ptype]
@@ -317,6 +423,9 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
                 keep = point_box_distance(x, lo, hi, plan.box) < float(np.max(width))
             else:
                 keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box)
+                if particle_widths is not None and keep.any():
+                    lists = ghost_lists(plan.table, ptype, cells, w, ghosts, plan.box)
+                    keep = _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep)
         else:
             # the positions of the rows of sub-cells whose fine-grid box can reach an owned cell only
             g_rows, g_cells, codes = tc.rows_and_cells(ghosts, with_codes=True)
@@ -327,6 +436,8 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
                 g_rows, g_cells = g_rows.select(near, gap=GAP_ROWS), g_cells[near]
             x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
             keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box, lists)
+            if particle_widths is not None and keep.any():
+                keep = _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep)
         rest = [k for k in keys if k != "coordinates" and k not in owned_only]
         gh = read_arrays(plan.snapshot, ptype, rest, g_rows.select(keep, gap=GHOST_GAP_ROWS)) if rest else {}
         gh["coordinates"] = x[keep]
@@ -337,6 +448,28 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None and k in gh else own[k]) for k in keys}
     return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(np.max(width, initial=0.0)),
                      ghost_cells=ghosts, owned_cells=tc.cells_of_rows(cells))
+
+
+def _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep) -> np.ndarray:
+    """``keep`` (the cell test's) narrowed to the candidates within an owned particle's own width (:func:`near_owned_particles`).
+
+    Only the owned particles of the cells some ghost cell's list names (those whose box and width
+    reach a ghost cell) are tested; the candidates the cell test dropped stay dropped.
+    """
+    tc = plan.table.types[ptype]
+    has = cells[tc.counts[cells] > 0]
+    involved = has[np.unique(lists[1])] if lists[1].size else has[:0]
+    of = tc.cells_of_rows(cells)
+    rows_in = np.isin(of, involved)
+    if not rows_in.any():
+        return np.zeros_like(keep)
+    w = np.asarray(particle_widths(own["smoothing_lengths"][rows_in], of[rows_in]), np.float64)
+    del of
+    idx = np.flatnonzero(keep)
+    near = near_owned_particles(own["coordinates"][rows_in], w, x[idx], plan.box)
+    out = np.zeros_like(keep)
+    out[idx[near]] = True
+    return out
 
 
 def owned_rows(plan: ChunkPlan, chunk: Chunk, ptype: str):

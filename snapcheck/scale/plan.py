@@ -393,11 +393,12 @@ def _fit_specs(plan: ChunkPlan, min_chunks: int, grid) -> ChunkPlan:
 def _fit_specs_held(plan: ChunkPlan, min_chunks: int, grid) -> ChunkPlan:
     """:func:`_fit_specs`, keeping the held columns only if the specs that carry them make no more chunks.
 
-    Each spec carries its chunk's own held positions and smoothing lengths, so the reserve for the
-    largest spec grows with them and a chunk may then be cut again; where that gives more chunks than
-    the specs without them, the positions are released first (the smoothing lengths, 8 B a row
-    against 24, kept if the specs with them alone make no more chunks), then both, and the chunks
-    read them (a chunk more costs its ghost layers' reads).
+    Each spec carries its chunk's own held positions and smoothing lengths, and the held positions of
+    its ghost layer's rows (:attr:`ChunkPlan.ghost_positions_held`), so the reserve for the largest
+    spec grows with them and a chunk may then be cut again; where that gives more chunks than the
+    specs without them, the ghost layers' positions are left out first, then the positions are
+    released (the smoothing lengths, 8 B a row against 24, kept if the specs with them alone make no
+    more chunks), then both, and the chunks read them (a chunk more costs its ghost layers' reads).
     """
     if not plan.held_bytes:
         return _fit_specs(plan, min_chunks, grid)
@@ -406,10 +407,11 @@ def _fit_specs_held(plan: ChunkPlan, min_chunks: int, grid) -> ChunkPlan:
     plan.held_bytes = 0  # the specs without held columns (chunk_spec sends them only when held_bytes)
     _fit_specs(plan, min_chunks, grid)
     without = (plan.chunks, plan.chunk_budget, plan.table_bytes)
-    plan.chunks, plan.chunk_budget, plan.held_bytes = chunks, budget, held_bytes
-    _fit_specs(plan, min_chunks, grid)
-    if len(without[0]) >= len(plan.chunks):
-        return plan
+    for ghosts in (True, False):  # each spec with its ghost layer's held positions too, then its own rows' alone
+        plan.chunks, plan.chunk_budget, plan.held_bytes, plan.ghost_positions_held = chunks, budget, held_bytes, ghosts
+        _fit_specs(plan, min_chunks, grid)
+        if len(without[0]) >= len(plan.chunks):
+            return plan
     if plan.h_held_bytes and plan.held_bytes > plan.h_held_bytes:  # the positions (the outermost holding) first
         plan.snapshot[plan.density_type].release_held(outermost=True)
         plan.chunks, plan.chunk_budget, plan.held_bytes = chunks, budget, plan.h_held_bytes

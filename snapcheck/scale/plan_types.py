@@ -75,6 +75,9 @@ class ChunkPlan:
         process holds them and each chunk's spec carries its own rows' (reserved in ``table_bytes``).
     h_held_bytes : int
         The smoothing lengths' part of ``held_bytes``.
+    ghost_positions_held : bool
+        With specs: each spec also carries the held positions of its ghost layer's rows (read by its
+        ghost candidates), not only of its own rows, where that makes no more chunks.
     """
 
     snapshot: object
@@ -94,6 +97,7 @@ class ChunkPlan:
     held_bytes: int = 0
     min_chunks: int = 1
     h_held_bytes: int = 0
+    ghost_positions_held: bool = True
 
     def __getstate__(self) -> dict:
         state = dict(self.__dict__)

@@ -205,17 +205,38 @@ def _held_rows(plan: ChunkPlan, cells: np.ndarray):
     return plan.snapshot[name], plan.table.types[name].rows(cells)
 
 
-def _held_part(plan: ChunkPlan, cells: np.ndarray) -> dict:
-    """Per particle type, [(rows, values), ...] of the columns the plan's snapshot holds at the rows of ``cells`` (none: {})."""
+def _ghost_positions(plan: ChunkPlan, cells: np.ndarray, spec_cells: np.ndarray):
+    """(``"coordinates"``, the density type's rows of the spec's cells beyond ``cells``): the ghost rows whose held positions a spec carries.
+
+    Its ghost layer's positions are read (the candidates of :func:`~snapcheck.scale.ghosts.read_chunk`),
+    its smoothing lengths not (the owned rows' only). None without such cells.
+    """
+    ghosts = np.setdiff1d(np.asarray(spec_cells, np.int64), cells)
+    if ghosts.size == 0 or plan.density_type not in plan.table.types:
+        return None
+    return "coordinates", plan.table.types[plan.density_type].rows(ghosts)
+
+
+def _held_part(plan: ChunkPlan, cells: np.ndarray, spec_cells=None) -> dict:
+    """Per particle type, [(rows, values), ...] of the columns the plan's snapshot holds at the rows of ``cells`` (none: {}).
+
+    ``spec_cells``: the spec's cells (:func:`_spec_cells`); the held positions of their other rows (the
+    ghost layer's) are carried too.
+    """
     got = _held_rows(plan, cells)
-    parts = got[0].held_part(got[1]) if got is not None else []
+    more = None if got is None or spec_cells is None or not plan.ghost_positions_held else \
+        _ghost_positions(plan, cells, spec_cells)
+    parts = got[0].held_part(got[1], more) if got is not None else []
     return {plan.density_type: parts} if parts else {}
 
 
-def _held_part_bytes(plan: ChunkPlan, cells: np.ndarray) -> int:
+def _held_part_bytes(plan: ChunkPlan, cells: np.ndarray, spec_cells=None) -> int:
     """Bytes of :func:`_held_part` of ``cells`` (its arrays: values and rows), without copying the values."""
     got = _held_rows(plan, cells)
-    return 0 if got is None else int(got[0].held_part_bytes(got[1]))
+    if got is None:
+        return 0
+    more = None if spec_cells is None or not plan.ghost_positions_held else _ghost_positions(plan, cells, spec_cells)
+    return int(got[0].held_part_bytes(got[1], more))
 
 
 def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None, held: bool = True) -> ChunkSpec:
@@ -225,6 +246,18 @@ def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None, held: b
     (:class:`SpecTooNarrow`). Specs without ``wider`` are kept with the plan (made once).
     ``held``: with the held columns of the chunk's own rows (:attr:`ChunkSpec.held`); False leaves them out.
     """
+    cells, reach, hit = _spec_hit(plan, chunk, wider)
+    table = subset_table(plan.table, hit)
+    local = np.searchsorted(table.ids, cells)
+    table.owned = local
+    table.complete = reach
+    ch = LocalChunk(index=chunk.index, lo=chunk.lo, hi=chunk.hi, cells=local, counts=chunk.counts,
+                    estimate=chunk.estimate, global_cells=cells)
+    return ChunkSpec(chunk=ch, table=table, held=_held_part(plan, cells, hit) if held else {})
+
+
+def _spec_hit(plan: ChunkPlan, chunk: Chunk, wider=None) -> tuple:
+    """(the chunk's cells, the widths its spec covers, the plan's cells of its spec: :func:`_spec_cells`), kept with the plan."""
     cache = plan.__dict__.setdefault("_spec_cells", {})
     cells = np.asarray(chunk.cells, dtype=np.int64)
     key = (id(plan.table), chunk.index, cells.size, int(cells[0]) if cells.size else -1)
@@ -234,13 +267,7 @@ def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None, held: b
         hit = _spec_cells(plan, cells, reach)
         if not wider:
             cache[key] = hit
-    table = subset_table(plan.table, hit)
-    local = np.searchsorted(table.ids, cells)
-    table.owned = local
-    table.complete = reach
-    ch = LocalChunk(index=chunk.index, lo=chunk.lo, hi=chunk.hi, cells=local, counts=chunk.counts,
-                    estimate=chunk.estimate, global_cells=cells)
-    return ChunkSpec(chunk=ch, table=table, held=_held_part(plan, cells) if held else {})
+    return cells, reach, hit
 
 
 def spec_bytes(plan: ChunkPlan, chunk: Chunk) -> int:
@@ -248,7 +275,8 @@ def spec_bytes(plan: ChunkPlan, chunk: Chunk) -> int:
 
     Its held values counted, not copied (the plan sizes every chunk's spec, in several rounds).
     """
-    return array_bytes(chunk_spec(plan, chunk, held=False)) + _held_part_bytes(plan, np.asarray(chunk.cells, np.int64))
+    cells, _, hit = _spec_hit(plan, chunk)
+    return array_bytes(chunk_spec(plan, chunk, held=False)) + _held_part_bytes(plan, cells, hit)
 
 
 def plan_header(plan: ChunkPlan) -> ChunkPlan:

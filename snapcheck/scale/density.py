@@ -5,11 +5,12 @@ own configuration (:func:`snapcheck.sph.density_settings`: kernel, neighbour def
 the stored h as the starting guess, exactly as :func:`snapcheck.sph.recompute_density` does for the
 whole snapshot.
 An owned particle's sums need every particle within its support H; the ghost layer holds every
-particle within w of an owned one (:mod:`snapcheck.scale.ghosts`), with w = ``ghost_margin`` x the
-largest stored support of each owned cell (its own layer). After the solve, owned particles with
-H >= their cell's w are solved again, over the owned particles and a layer 1.25 x their largest H
-wide around their own cells only (the chunk's other particles are solved already), until none is
-left (or the layer covers half the box).
+particle within w_i of an owned particle i (:mod:`snapcheck.scale.ghosts`), with w_i =
+``ghost_margin`` x its own stored support (:data:`PARTICLE_GHOSTS`; at most its cell's layer, the
+margin x the cell's largest stored support, the layer the cells' boxes select candidates by).
+After the solve, owned particles with H >= w_i are solved again, over the owned particles and a
+layer 1.25 x their largest H wide around their own cells only (the chunk's other particles are
+solved already), until none is left (or the layer covers half the box).
 
 Density in Msun/pc^3, supports, h (SWIFT convention, H = gamma_k h) and widths in pc.
 """
@@ -137,7 +138,7 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     gamma = density_settings(plan.snapshot)["kernel"].gamma_k
     support = partial(_particle_widths, gamma * plan.ghost_margin, cells, widths)
     data = read_chunk(plan, chunk, ptype, list(KEYS), widths, owned_only=OWNED_KEYS,
-                      particle_widths=support if PARTICLE_GHOSTS else None)
+                      particle_widths=support if PARTICLE_GHOSTS else None, workers=workers)
     n_own = data.n_owned
     empty = np.zeros(0)
     if n_own == 0:

@@ -8,7 +8,10 @@ cell table was made (the boxes are those of the particles, not of the nominal ce
 
 * density: w = the largest kernel support an owned particle can have. It is set from the stored
   supports (x a margin) and checked after the solve (:mod:`snapcheck.scale.density`): an owned
-  particle whose solved support reaches w is solved again with a wider layer.
+  particle whose solved support reaches w is solved again with a wider layer. The ghosts the cells
+  reach are then narrowed particle by particle (:func:`near_owned_particles`): a ghost is kept only
+  within some owned particle's own stored support x the margin, which the solve checks particle by
+  particle (on the 3e6-gas galaxy in a box at 500 MB: 0.64 of the 1.54 million ghosts the cells kept).
 * FoF: w = the linking length.
 
 Every row is read through the snapshot's row reader (checked as in memory), and rows read from
@@ -22,8 +25,10 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from .._threads import parallel_ranges
 from ..geometry import box_distance, point_box_distance
 from ..sph._tree import build_tree
+from ..validation import worker_count
 from .cells import GAP_ROWS, CellTable, ghost_cells, near_cell_pairs, owned_box, read_arrays
 from .plan import Chunk, ChunkPlan
 from .refine import MAX_LEVELS, _grid_of, fine_boxes
@@ -36,12 +41,16 @@ __all__ = ["FINE_GHOSTS", "GHOST_GAP_ROWS", "ChunkData", "ghost_lists", "near_ow
 FINE_GHOSTS = True
 """Read the ghost positions of sub-cells' rows only where their fine-grid box can reach the chunk (:func:`near_owned_fine`)."""
 
-GHOST_GAP_ROWS = 256
+GHOST_GAP_ROWS = 64
 """The kept ghosts' other columns (masses) are read across gaps of fewer rows than this, else apart: the
 kept rows of a ghost sub-cell are scattered through it (those near the chunk), and on the 3e6-gas galaxy
-in a box of benchmarks/bench_scale.py (11 chunks) they read 1.52 times the kept rows in 2,750 reads,
-where the default gap of :meth:`~snapcheck.io.rows.Rows.select` (4096) read 2.47 times in 1,031 (64:
-1.29 times in 5,323; an h5py read call costs about as much as a few hundred rows)."""
+in a box of benchmarks/bench_scale.py (11 chunks, ghosts kept by the cells' widths) they read 1.52 times
+the kept rows in 2,750 reads, where the default gap of :meth:`~snapcheck.io.rows.Rows.select` (4096)
+read 2.47 times in 1,031 (64: 1.29 times in 5,323; an h5py read call costs about as much as a few
+hundred rows). With the ghosts kept particle by particle (fewer, as scattered), 64 against 256 read the
+masses 1.40 against 1.49 times at 500 MB there (12 chunks, 11.8 against 12.0 s) and 1.70 against 1.88
+times on the tiled 1e6 gas in 2 chunks (4.6 against 4.8 s); 16 read fewer bytes again but took 4-13 %
+longer."""
 
 
 @dataclass
@@ -195,7 +204,7 @@ def _near_lists(table: CellTable, tc, own, w, ghost, box) -> tuple:
     return j[order], offsets
 
 
-def near_owned_particles(x_owned, w_owned, x, box=None) -> np.ndarray:
+def near_owned_particles(x_owned, w_owned, x, box=None, workers: int | None = 1) -> np.ndarray:
     """Mask of the ghost candidates ``x`` within ``w_owned[i]`` of some owned particle ``x_owned[i]`` (pc).
 
     The per-particle test behind a density layer (:func:`read_chunk`'s ``particle_widths``): a ghost
@@ -203,6 +212,7 @@ def near_owned_particles(x_owned, w_owned, x, box=None) -> np.ndarray:
     particle's. Each owned particle's ball walks a kd-tree of the candidates (numba kernel
     :func:`tree_kernel`); in a periodic box every position is wrapped into it and a ball that
     crosses a face walks the tree again from the images of its centre (minimum-image distances).
+    ``workers``: threads over the owned particles (None: every core); the kept set is the same.
     """
     keep = np.zeros(len(x), bool)
     if len(x) == 0 or len(x_owned) == 0:
@@ -213,16 +223,23 @@ def near_owned_particles(x_owned, w_owned, x, box=None) -> np.ndarray:
     if box is not None:
         x, xo = np.mod(x, L), np.mod(xo, L)
     perm, start, end, left, lo, hi = build_tree(x, TREE_LEAF)
-    tree_kernel(np.ascontiguousarray(x[perm]), perm, start, end, left, lo, hi, np.ascontiguousarray(xo), w * w,
-                keep, np.zeros(start.size, bool), box is not None, L)
+    # the threads share ``keep`` and the nodes' "kept whole" flags: each only ever sets them, so the kept
+    # set is the union of the balls' whatever the order
+    parallel_ranges(tree_kernel, len(xo), worker_count(workers), TREE_BALLS, np.ascontiguousarray(x[perm]), perm,
+                    start, end, left, lo, hi, np.ascontiguousarray(xo), w * w, keep, np.zeros(start.size, bool),
+                    box is not None, L)
     return keep
+
+
+TREE_BALLS = 8192
+"""Owned particles per work item of :func:`near_owned_particles`'s threads."""
 
 
 TREE_LEAF = 16
 """Candidates per leaf of the kd-tree :func:`near_owned_particles` walks."""
 
 
-def _tree_kernel(tpos, perm, start, end, left, lo, hi, xo, w2, keep, full, periodic, box):
+def _tree_kernel(first, stop, tpos, perm, start, end, left, lo, hi, xo, w2, keep, full, periodic, box):
     # numba kernel: each owned ball (and, periodic, each image of it that reaches into the box) walks the
     # candidates' kd-tree (root 0): a node outside the ball is skipped, one inside it kept whole (and flagged,
     # so later balls skip it), a leaf tested particle by particle
@@ -230,7 +247,7 @@ def _tree_kernel(tpos, perm, start, end, left, lo, hi, xo, w2, keep, full, perio
     c = np.empty(3)
     s0 = np.zeros(3, np.int64)
     s1 = np.zeros(3, np.int64)
-    for i in range(xo.shape[0]):
+    for i in range(first, stop):
         r2 = w2[i]
         r = np.sqrt(r2)
         if periodic:
@@ -391,7 +408,7 @@ def _read_cells(plan: ChunkPlan, ptype: str, keys, cells: np.ndarray, layout=Non
 
 
 def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned: dict | None = None,
-               owned_only=(), particle_widths=None) -> ChunkData:
+               owned_only=(), particle_widths=None, workers: int | None = 1) -> ChunkData:
     """Read ``keys`` of ``ptype`` for the chunk's own cells and its ghost layer of ``width`` [pc].
 
     ``width``: one length, or one per cell of ``chunk.cells`` (see :func:`~snapcheck.scale.cells.ghost_cells`).
@@ -400,7 +417,8 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     the density's IDs and starting h, which its ghosts do not use. The first key must not be one.
     ``particle_widths``: ``f(stored h, cells) -> a width [pc]`` of owned rows, each at most its cell's
     ``width``: a ghost is then kept only within its own width of some owned particle
-    (:func:`near_owned_particles`; the density's stored supports), not of an owned cell's box.
+    (:func:`near_owned_particles`, on ``workers`` threads; the density's stored supports), not of an
+    owned cell's box.
     """
     cells = np.asarray(chunk.cells, dtype=np.int64)
     tc = plan.table.types[ptype]
@@ -425,7 +443,7 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
                 keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box)
                 if particle_widths is not None and keep.any():
                     lists = ghost_lists(plan.table, ptype, cells, w, ghosts, plan.box)
-                    keep = _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep)
+                    keep = _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep, workers)
         else:
             # the positions of the rows of sub-cells whose fine-grid box can reach an owned cell only
             g_rows, g_cells, codes = tc.rows_and_cells(ghosts, with_codes=True)
@@ -437,7 +455,7 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
             x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
             keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box, lists)
             if particle_widths is not None and keep.any():
-                keep = _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep)
+                keep = _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep, workers)
         rest = [k for k in keys if k != "coordinates" and k not in owned_only]
         gh = read_arrays(plan.snapshot, ptype, rest, g_rows.select(keep, gap=GHOST_GAP_ROWS)) if rest else {}
         gh["coordinates"] = x[keep]
@@ -450,7 +468,7 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
                      ghost_cells=ghosts, owned_cells=tc.cells_of_rows(cells))
 
 
-def _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep) -> np.ndarray:
+def _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep, workers=1) -> np.ndarray:
     """``keep`` (the cell test's) narrowed to the candidates within an owned particle's own width (:func:`near_owned_particles`).
 
     Only the owned particles of the cells some ghost cell's list names (those whose box and width
@@ -466,7 +484,7 @@ def _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep) ->
     w = np.asarray(particle_widths(own["smoothing_lengths"][rows_in], of[rows_in]), np.float64)
     del of
     idx = np.flatnonzero(keep)
-    near = near_owned_particles(own["coordinates"][rows_in], w, x[idx], plan.box)
+    near = near_owned_particles(own["coordinates"][rows_in], w, x[idx], plan.box, workers)
     out = np.zeros_like(keep)
     out[idx[near]] = True
     return out

@@ -4,7 +4,9 @@ Nothing per-particle of the whole snapshot is gathered (only the clump members a
 :func:`snapcheck.scale.runner.clump_members`):
 
 * **Counts**: stars and formed stars (birth time or scale factor > 0, the rule of
-  :func:`snapcheck.clumps.select_formed_stars`) per chunk, added.
+  :func:`snapcheck.clumps.select_formed_stars`) per chunk, added. Where the clump stage runs its
+  FoF pass over the stars (:class:`snapcheck.scale.runner.StarStage`), that pass gives them
+  (:func:`side_partials` of each chunk's owned rows, as read for the FoF): no pass of their own.
 * **Centre**: the shrinking sphere of :func:`snapcheck.clumps.centre.shrink_loop`, run on a
   :class:`ChunkedSphere`: each step is one pass over the chunks that returns, per chunk, the count,
   sum m and sum m (x - c) of its particles inside the current sphere and every earlier one (a
@@ -12,11 +14,15 @@ Nothing per-particle of the whole snapshot is gathered (only the clump members a
   sums (centre of mass, or the periodic circular mean), the first radius from a max. Above
   :data:`~snapcheck.clumps.centre.SUBSAMPLE_ABOVE` particles the in-memory loop first shrinks on a
   subsample picked per particle by its ID (:func:`~snapcheck.clumps.centre.subsample_mask`): that
-  sample (about 1e5 particles, whatever N) is gathered once and shrunk in memory by the same loop.
+  sample (about 1e5 particles, whatever N) is gathered once and shrunk in memory by the same loop;
+  the FoF pass keeps a superset of it (the subsample of a set :data:`SAMPLE_OVERSAMPLE` times
+  smaller than the stars, :func:`sample_size`), so it is read by a pass of its own only where fewer
+  than that share of the stars are selected.
   The result equals the in-memory centre to float rounding (summation order).
 * **Map**: the face-on rotation from additive sums (:func:`snapcheck.stages.figure_data.face_on_sums`),
   then per chunk the fixed-grid images and radial profile of :func:`~snapcheck.stages.figure_data.map_partial`,
-  added: the in-memory map's numbers.
+  added: the in-memory map's numbers. On the driver's loop the image pass maps the stars the
+  face-on pass read (kept up to :data:`CACHE_ROWS`), not read again.
 
 A pass reads only the cells whose particles' bounding boxes reach the current sphere. Passes
 over few particles (fewer than :data:`DRIVER_ROWS` in the cells they read, or in the whole

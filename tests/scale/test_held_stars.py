@@ -17,10 +17,10 @@ import math
 import numpy as np
 import pytest
 import unyt
-from snapcheck_testing.scale import write_star_stage_snapshot
+from snapcheck_testing.scale import star_read_ratios, write_star_stage_snapshot
 
 import snapcheck
-from snapcheck.io.rows import READS, RowReader, Rows
+from snapcheck.io.rows import RowReader, Rows
 
 N_GAS, N_STARS = 30_000, 10_000
 OPTIONS = {"min_members": 20, "memory_limit": "4GB", "min_chunks": 27}
@@ -30,16 +30,6 @@ STAR_DATASETS = ("Coordinates", "Masses", "ParticleIDs", "BirthTimes", "Velociti
 @pytest.fixture(scope="module")
 def snapshot(tmp_path_factory):
     return write_star_stage_snapshot(tmp_path_factory.mktemp("held_stars") / "snap_0000.hdf5", N_GAS, N_STARS)
-
-
-def _star_reads() -> dict:
-    """This process's bytes read / dataset size of each star dataset since the audit's start (the map included)."""
-    read, size = {}, {}
-    for (_, d), v in READS.read.items():
-        read[d] = read.get(d, 0) + v
-    for (_, d), v in READS.needed.items():
-        size[d] = size.get(d, 0) + v
-    return {d.split("/")[-1]: read[d] / size[d] for d in read if d.startswith("/PartType4/")}
 
 
 def _chunked(path, *, hold: bool, **kw):
@@ -53,7 +43,7 @@ def _chunked(path, *, hold: bool, **kw):
 
             mp.setattr(held, "HELD_FRACTION", 0.0)
         res = snapcheck.audit(path, **{**OPTIONS, **kw})
-    return res, _star_reads()
+    return res, star_read_ratios()
 
 
 @pytest.fixture(scope="module")

@@ -18,10 +18,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from snapcheck_testing.scale import write_star_stage_snapshot
+from snapcheck_testing.scale import star_read_ratios, write_star_stage_snapshot
 
 import snapcheck
-from snapcheck.io.rows import READS
 
 OPTIONS = {"min_members": 20, "memory_limit": "4GB", "min_chunks": 27, "mode": "galaxy"}
 
@@ -29,16 +28,6 @@ OPTIONS = {"min_members": 20, "memory_limit": "4GB", "min_chunks": 27, "mode": "
 @pytest.fixture(scope="module")
 def snapshot(tmp_path_factory):
     return write_star_stage_snapshot(tmp_path_factory.mktemp("star_passes") / "snap_0000.hdf5")
-
-
-def _star_reads() -> dict:
-    """This process's bytes read / dataset size of each star dataset since the audit's start (the map included)."""
-    read, size = {}, {}
-    for (_, d), v in READS.read.items():
-        read[d] = read.get(d, 0) + v
-    for (_, d), v in READS.needed.items():
-        size[d] = size.get(d, 0) + v
-    return {d.split("/")[-1]: read[d] / size[d] for d in read if d.startswith("/PartType4/")}
 
 
 def _audit(path, *, chunked=True, forbid=(), patches=None):
@@ -77,7 +66,7 @@ def _audit(path, *, chunked=True, forbid=(), patches=None):
         mp.setattr(runner, "_member_columns", rows_read)
         kw = OPTIONS if chunked else {"min_members": OPTIONS["min_members"], "mode": "galaxy"}
         res = snapcheck.audit(path, **kw).snapshots[0]
-    return res, _star_reads(), calls
+    return res, star_read_ratios(), calls
 
 
 def _forbidden(name):

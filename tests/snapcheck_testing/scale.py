@@ -125,6 +125,18 @@ def write_star_stage_snapshot(path, n_gas: int = 30_000, n_stars: int = 10_000, 
     return str(path)
 
 
+def star_read_ratios() -> dict:
+    """This process's bytes read / dataset size of each star dataset since the last read-stats reset (an audit resets them)."""
+    from snapcheck.io.rows import READS
+
+    read, size = {}, {}
+    for (_, d), v in READS.read.items():
+        read[d] = read.get(d, 0) + v
+    for (_, d), v in READS.needed.items():
+        size[d] = size.get(d, 0) + v
+    return {d.split("/")[-1]: read[d] / size[d] for d in read if d.startswith("/PartType4/")}
+
+
 class ShippingEngine:
     """A distributed engine's ``submit`` run in this process: the arguments pickled and unpickled, as a worker gets them."""
 

@@ -164,7 +164,7 @@ def solve_chunk(plan: ChunkPlan, chunk: Chunk, *, h_min=0.0, workers: int | None
     own = {k: v[:n_own] for k, v in data.columns.items()}
     n_read = data.n_read
     for _ in range(max_rounds):
-        bad = np.flatnonzero(H >= reach)
+        bad = targets[H[targets] >= reach[targets]]  # the rows solved (quick mode: those at h_min)
         bad = bad[reach[bad] < full]  # a layer of half the box holds every neighbour already
         if bad.size == 0:
             break

@@ -63,7 +63,7 @@ class ChunkFoF:
         With ``fof_chunk(..., candidates=cap)``: which owned rows (of every owned row, selected or
         not, in read order; ``numpy.packbits``) are members of the local groups ``groups`` keeps,
         and their local labels (uint16 where they fit, else int64); None where they are more than
-        ``cap`` bytes.
+        ``cap`` bytes, or the chunk has no selected owned particle (no group).
     """
 
     chunk: int
@@ -150,10 +150,9 @@ def fof_chunk(plan: ChunkPlan, chunk: Chunk, boundary: np.ndarray, *, ptype: str
     x, m, ids = c["coordinates"], c["masses"], c["particle_ids"]
     if data.n_read == 0 or n_own == 0:
         z = np.zeros(0, np.int64)
-        bits = np.packbits(np.zeros(n_rows, bool)) if candidates is not None else None
+        # no group, so no member: no record of candidates (a members pass never visits the chunk)
         return ChunkFoF(chunk.index, 0, z, z, z, np.zeros(0), np.zeros((0, 3)), np.zeros((0, 3)), z,
-                        z if members else None, z if members else None, data.n_read, side=side,
-                        candidate_bits=bits, candidate_labels=None if bits is None else np.zeros(0, np.uint16))
+                        z if members else None, z if members else None, data.n_read, side=side)
     xf, fbox = x, box
     if box is not None:
         # unwrap around the chunk: FoF's grid then spans the chunk and its layer, not the whole box

@@ -13,10 +13,11 @@ gives the passes a plan whose snapshot's stars take them from memory
 order, so every number is the one of the passes over the files. Other columns (velocities, birth
 densities...) are read from the files as before. Otherwise, or where the passes run as tasks on
 other processes (Dask with at least :data:`~snapcheck.scale.stars.DRIVER_ROWS` stars), nothing is
-held and the passes read chunk by chunk: the FoF pass then also gives the counts and the centre's
-subsample (:func:`snapcheck.scale.stars.side_partials`), the members passes read only the member
-rows the FoF pass recorded (:func:`snapcheck.scale.runner.candidate_caps`), and the image pass maps
-the face-on pass's stars (at 1e8 gas serially, 1e7 stars: 2.0x their bytes, 5.3x before).
+held and the passes read chunk by chunk. In either case the FoF pass also gives the counts and the
+centre's subsample (:func:`snapcheck.scale.stars.side_partials`); read from the files, the members
+passes read only the member rows the FoF pass recorded (:func:`snapcheck.scale.runner.candidate_caps`),
+and the image pass maps the face-on pass's stars (at 1e8 gas serially, 1e7 stars: 2.0x their
+bytes, 5.3x before).
 
 With the stars held, the FoF pass also keeps each chunk's owned IDs and local labels (16 bytes a
 star) for the members passes, which then do not run the chunks' FoF again (the same labels).

@@ -488,9 +488,10 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
 
     ``side``: a :func:`~snapcheck.scale.fof.fof_chunk` ``owned_hook`` (the star side's
     :func:`~snapcheck.scale.stars.side_partials`): ``sides`` is then its result for every chunk,
-    in chunk order (None where a resumed record has none), else None. Without held stars the FoF
-    pass also records which owned rows belong to the groups it keeps, within
-    :func:`candidate_caps`, and the members passes read those rows alone.
+    in chunk order (None where a resumed record has none), else None. Unless the FoF pass keeps the
+    held stars' labels (this process, no store), it also records which owned rows belong to the
+    groups it keeps, within :func:`candidate_caps`, and the members passes read those rows alone;
+    the clump batches are then smaller by what those records take.
     """
     engine = engine_for(plan, plan.fof_type, engine) if plan.fof_type else engine
     threads = threads if engine.threads is None else engine.threads
@@ -509,6 +510,7 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
     owned_labels = {r.chunk: (r.owned_ids, r.owned_labels) for r in results} if keep_labels else None
     candidates = {r.chunk: (r.candidate_bits, r.candidate_labels) for r in results
                   if r.candidate_bits is not None} if caps is not None else None
+    kept_bytes = 0 if not candidates else sum(b.nbytes + lab.nbytes for b, lab in candidates.values())
     sides = None
     if side is not None:
         by_chunk = {r.chunk: r.side for r in results}
@@ -517,6 +519,7 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
     del results
     stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
     cap = batch_rows(plan) if cap_rows is None else int(cap_rows)
+    cap = max(1, cap - kept_bytes // int(GATHER_BYTES_PER_STAR))  # the candidates stay through the batches
 
     batch_of = np.full(groups.count.size, -1, np.int64)  # each merged group's batch
     n_batches = 0
@@ -543,6 +546,21 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
             yield _batch_members(stars, stored, parts)
 
     return groups, batches(), sides
+
+
+def fused_sides(sides):
+    """(sample size, sides) for :func:`~snapcheck.scale.stars.chunked_star_side`'s ``fused``, or None: its own passes then.
+
+    ``sides``: :func:`clump_members`' (None, or one per chunk). None where a chunk has none (a
+    resumed record from before they were kept); the sample size is the one every record was kept
+    for (a resumed record may be another run's, at another budget), and none (the centre's own
+    subsample pass) where they differ.
+    """
+    if sides is None or any(p is None or "sample_n" not in p for p in sides):
+        return None
+    kept = {int(p["sample_n"][0]) for p in sides}
+    n = kept.pop() if len(kept) == 1 else -1
+    return (None if n < 0 else n), sides
 
 
 def _batch_members(stars, stored, parts) -> tuple:
@@ -685,7 +703,7 @@ class StarStage:
                                           include_initial=not has_birth_times(stars), threads=self.options.workers,
                                           region=region, progress=self.progress, store=self.store, cap_rows=cap,
                                           side=partial(side_partials, sel, plan.box, n))
-        return batches, (None if sides is None or any(p is None for p in sides) else (n, sides))
+        return batches, fused_sides(sides)
 
     def _batched(self, catalogue, batches):
         """The clump stage batch by batch of whole clumps (:mod:`snapcheck.scale.batches`), or None without clumps."""
@@ -717,6 +735,7 @@ class StarStage:
             batches, fused = self._fof(plan, stars, region, sel)
         side = chunked_star_side(snap, plan, self.pass_engine, centre_pc=self.centre_pc, region=region,
                                  selection=sel, fused=fused)
+        fused = None  # the subsample superset, no longer needed: not held through the clump batches
         catalogue = partial(find_star_clumps, snap, linking_length_pc=self.options.linking_length_pc,
                             min_members=self.n_min, centre_pc=side["centre_pc"], gas_context=self.info.resolution,
                             workers=self.options.workers, star_counts=(side["n_stars"], side["n_formed"], side["note"]))

@@ -171,8 +171,10 @@ class ChunkSpec:
 
     ``held``: ptype -> [(rows, {column: values}), ...], the columns of the chunk's own rows that the
     driver's plan holds (the split cells' positions, :data:`snapcheck.scale.plan.HELD_FRACTION`;
-    the smoothing lengths, :data:`snapcheck.scale.plan.H_HELD_FRACTION`), one pair per holding,
-    read and checked there once: the task takes them from here instead of reading them again.
+    the smoothing lengths, :data:`snapcheck.scale.plan.H_HELD_FRACTION`), and the held positions of
+    its density ghost cells' rows (:attr:`~snapcheck.scale.plan_types.ChunkPlan.ghost_positions_held`),
+    one pair per holding, read and checked there once: the task takes them from here instead of
+    reading them again.
     """
 
     chunk: LocalChunk
@@ -206,15 +208,25 @@ def _held_rows(plan: ChunkPlan, cells: np.ndarray):
 
 
 def _ghost_positions(plan: ChunkPlan, cells: np.ndarray, spec_cells: np.ndarray):
-    """(``"coordinates"``, the density type's rows of the spec's cells beyond ``cells``): the ghost rows whose held positions a spec carries.
+    """(``"coordinates"``, the density type's rows of the chunk's density ghost cells): the ghost rows whose held positions a spec carries.
 
-    Its ghost layer's positions are read (the candidates of :func:`~snapcheck.scale.ghosts.read_chunk`),
-    its smoothing lengths not (the owned rows' only). None without such cells.
+    The ghost cells of the chunk's first layer (``ghost_margin`` x each owned cell's largest stored
+    support, :func:`~snapcheck.scale.density.solve_chunk`'s), within the spec's cells: their rows'
+    positions are read (the candidates of :func:`~snapcheck.scale.ghosts.read_chunk`), their
+    smoothing lengths not (the owned rows' only). A wider layer asked again reads the rest from the
+    files. None without such cells.
     """
-    ghosts = np.setdiff1d(np.asarray(spec_cells, np.int64), cells)
-    if ghosts.size == 0 or plan.density_type not in plan.table.types:
+    name = plan.density_type
+    tc = plan.table.types.get(name) if name else None
+    if tc is None or tc.hmax is None:
         return None
-    return "coordinates", plan.table.types[plan.density_type].rows(ghosts)
+    widths = np.maximum(tc.hmax[cells] * plan.ghost_margin, 1e-9)
+    ghosts = np.intersect1d(ghost_cells(plan.table, cells, name, widths, plan.box, indexed=True),
+                            np.asarray(spec_cells, np.int64))
+    ghosts = np.setdiff1d(ghosts, cells)
+    if ghosts.size == 0:
+        return None
+    return "coordinates", tc.rows(ghosts)
 
 
 def _held_part(plan: ChunkPlan, cells: np.ndarray, spec_cells=None) -> dict:
@@ -244,7 +256,7 @@ def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None, held: b
 
     ``wider``: ptype -> a width (one, or one per cell of the chunk) the spec must hold as well
     (:class:`SpecTooNarrow`). Specs without ``wider`` are kept with the plan (made once).
-    ``held``: with the held columns of the chunk's own rows (:attr:`ChunkSpec.held`); False leaves them out.
+    ``held``: with the held columns of the chunk's rows (:attr:`ChunkSpec.held`); False leaves them out.
     """
     cells, reach, hit = _spec_hit(plan, chunk, wider)
     table = subset_table(plan.table, hit)

@@ -81,7 +81,8 @@ __all__ = ["StarSelection", "ChunkedSphere", "chunked_centre", "chunked_gas_cent
            "CACHE_ROWS", "DRIVER_ROWS", "SAMPLE_BYTES", "SAMPLE_FRACTION", "SAMPLE_OVERSAMPLE"]
 
 CACHE_ROWS = 2_000_000
-"""Rows (positions and masses, 32 bytes each) a process keeps between shrink steps, over all chunks."""
+"""Rows (positions and masses, 32 bytes each) a process keeps between shrink steps, over all chunks; and
+the most the star map's face-on pass keeps for its image pass (:func:`_face_on_pass`)."""
 DRIVER_ROWS = 2_000_000
 """A pass over cells holding fewer particles than this runs on the driver (serial), not on Dask."""
 
@@ -222,7 +223,8 @@ def side_partials(sel: StarSelection, box, sample_n, columns: dict, selected=Non
 
     ``counts``: [rows, selected rows, rows in the region (-1 without a region)], the first two
     :func:`_count_pass`'s; ``sums``: its :func:`~snapcheck.clumps.centre.centre_sums` of the
-    selected; ``sample_keys``, ``sample_x``, ``sample_m``: the selected rows in the subsample of a
+    selected; ``sample_n``: [``sample_n``] (-1 for None), so that a record read back on resume says
+    what it kept; ``sample_keys``, ``sample_x``, ``sample_m``: the selected rows in the subsample of a
     set of ``sample_n`` (:func:`sample_size`; none when None), with their subsample keys. The
     selection is ``sel``'s rule, the one of :func:`_read` (``selected`` is not used: the FoF's own
     selection, the same rule).
@@ -237,7 +239,8 @@ def side_partials(sel: StarSelection, box, sample_n, columns: dict, selected=Non
         n_region = int(np.count_nonzero(inside))
         keep &= inside
     xs, ms = x[keep], m[keep]
-    out = {"counts": np.array([len(x), int(ms.size), n_region], np.int64), "sums": centre_sums(xs, ms, box)}
+    out = {"counts": np.array([len(x), int(ms.size), n_region], np.int64), "sums": centre_sums(xs, ms, box),
+           "sample_n": np.array([-1 if sample_n is None else int(sample_n)], np.int64)}
     if sample_n is not None:
         keys = subsample_keys(np.asarray(columns["particle_ids"])[keep])
         pick = keys < subsample_limit(sample_n)
@@ -339,14 +342,16 @@ def _face_on_pass(plan, sel, centre, radius, velocities, token, chunk):
     """The chunk's face-on sums of its stars within ``radius``.
 
     With a ``token`` (None: nothing kept), the stars the image pass will map are kept for it under
-    the token, up to :data:`CACHE_ROWS` in all: those within the radius, or every one of the chunk
+    the token, up to :data:`CACHE_ROWS` in all and :data:`SAMPLE_FRACTION` of the chunk budget
+    (:data:`SAMPLE_BYTES` a row): those within the radius, or every one of the chunk
     where the map may be of the whole box (:func:`~snapcheck.stages.figure_data.whole_box`; it is
     known after this pass).
     """
     whole = token is not None and whole_box(_box_pc(plan))
     x, m, v = _map_stars(plan, sel, centre, radius, velocities, whole, chunk)
     inside = in_map(x, radius) if whole else None
-    if token is not None and m.size + sum(e[1].size for e in _MAP_CACHE.values()) <= CACHE_ROWS:
+    room = min(CACHE_ROWS, int(SAMPLE_FRACTION * float(plan.chunk_budget) / SAMPLE_BYTES))
+    if token is not None and m.size + sum(e[1].size for e in _MAP_CACHE.values()) <= room:
         _MAP_CACHE[(token, chunk.index)] = (x, m, inside)
     if inside is not None:
         x, m, v = x[inside], m[inside], (None if v is None else v[inside])

@@ -181,3 +181,31 @@ def test_fof_records_keep_the_side_and_candidates():
     arrays, meta = pack_fof(r)
     meta.pop("side")
     assert unpack_fof(arrays, meta).side is None
+
+
+def test_records_kept_for_another_sample_size_give_no_subsample():
+    """A resumed run at another budget keeps another superset: mixed sizes are not used, one size is."""
+    from snapcheck.scale.runner import fused_sides
+
+    def side(n):
+        return {"counts": np.array([1, 1, -1]), "sums": np.zeros(7), "sample_n": np.array([n])}
+
+    assert fused_sides([side(400_000), side(400_000)])[0] == 400_000
+    assert fused_sides([side(400_000), side(125_000)])[0] is None  # the centre's own pass
+    assert fused_sides([side(-1), side(-1)])[0] is None
+    assert fused_sides([side(10), None]) is None and fused_sides(None) is None
+    assert fused_sides([{"counts": np.zeros(3)}]) is None  # a record from before the size was kept
+
+
+def test_quick_mode_solves_only_its_targets_however_narrow_the_margin(snapshot):
+    """Quick mode solves the particles at h_min; with no margin the others' stored supports reach their own
+    widths, and must not be solved (the in-memory quick mode keeps their stored density)."""
+    from snapcheck.scale import plan_chunks
+    from snapcheck.scale.density import solve_chunk
+
+    snap = snapcheck.open(snapshot)
+    plan = plan_chunks(snap, "4GB", grid=3, linking_length=25.0, ghost_margin=1.0)
+    for chunk in plan.chunks[:4]:
+        d = solve_chunk(plan, chunk, h_min=0.0, select=lambda h: np.arange(h.size) % 3 == 0)
+        solved = np.arange(d.particle_ids.size) % 3 == 0
+        assert np.all(np.isnan(d.densities[~solved])) and np.all(np.isfinite(d.densities[solved]))

@@ -519,7 +519,7 @@ def clump_members(snap, plan, engine=SERIAL, *, min_members: int, include_initia
     del results
     stored = [k for k in CLUMP_STAR_COLUMNS if k in stars.field_names and k not in stars.derived]
     cap = batch_rows(plan) if cap_rows is None else int(cap_rows)
-    cap = max(1, cap - kept_bytes // int(GATHER_BYTES_PER_STAR))  # the candidates stay through the batches
+    cap = max(1, cap - int(kept_bytes // GATHER_BYTES_PER_STAR))  # the candidates stay through the batches
 
     batch_of = np.full(groups.count.size, -1, np.int64)  # each merged group's batch
     n_batches = 0

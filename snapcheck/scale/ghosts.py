@@ -427,6 +427,7 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     # the owned rows as before (their cells at the end): what the plan's bytes-per-particle sample, a
     # chunk without ghosts, measures is this read's peak, so its temporaries stay what they were
     own = owned if owned is not None else _read_cells(plan, ptype, keys, cells)
+    owned_cells = tc.cells_of_rows(cells)
     ghosts = ghost_cells(plan.table, cells, ptype, width, plan.box)
     gh = None
     if ghosts.size and "coordinates" in keys:
@@ -443,7 +444,8 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
                 keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box)
                 if particle_widths is not None and keep.any():
                     lists = ghost_lists(plan.table, ptype, cells, w, ghosts, plan.box)
-                    keep = _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep, workers)
+                    keep = _near_particles(plan, ptype, cells, owned_cells, own, particle_widths, lists, x, keep,
+                                           workers)
         else:
             # the positions of the rows of sub-cells whose fine-grid box can reach an owned cell only
             g_rows, g_cells, codes = tc.rows_and_cells(ghosts, with_codes=True)
@@ -455,7 +457,7 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
             x = _read_cells(plan, ptype, ["coordinates"], ghosts, (g_rows, g_cells))["coordinates"]
             keep = near_owned_cells(plan.table, ptype, cells, w, g_cells, x, plan.box, lists)
             if particle_widths is not None and keep.any():
-                keep = _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep, workers)
+                keep = _near_particles(plan, ptype, cells, owned_cells, own, particle_widths, lists, x, keep, workers)
         rest = [k for k in keys if k != "coordinates" and k not in owned_only]
         gh = read_arrays(plan.snapshot, ptype, rest, g_rows.select(keep, gap=GHOST_GAP_ROWS)) if rest else {}
         gh["coordinates"] = x[keep]
@@ -465,24 +467,23 @@ def read_chunk(plan: ChunkPlan, chunk: Chunk, ptype: str, keys, width, *, owned:
     n_owned = int(own[keys[0]].shape[0])
     cols = {k: (np.concatenate([own[k], gh[k]]) if gh is not None and k in gh else own[k]) for k in keys}
     return ChunkData(ptype=ptype, n_owned=n_owned, columns=cols, width=float(np.max(width, initial=0.0)),
-                     ghost_cells=ghosts, owned_cells=tc.cells_of_rows(cells))
+                     ghost_cells=ghosts, owned_cells=owned_cells)
 
 
-def _near_particles(plan, ptype, cells, own, particle_widths, lists, x, keep, workers=1) -> np.ndarray:
+def _near_particles(plan, ptype, cells, of, own, particle_widths, lists, x, keep, workers=1) -> np.ndarray:
     """``keep`` (the cell test's) narrowed to the candidates within an owned particle's own width (:func:`near_owned_particles`).
 
-    Only the owned particles of the cells some ghost cell's list names (those whose box and width
-    reach a ghost cell) are tested; the candidates the cell test dropped stay dropped.
+    ``of``: the cell of each owned row. Only the owned particles of the cells some ghost cell's list
+    names (those whose box and width reach a ghost cell) are tested; the candidates the cell test
+    dropped stay dropped.
     """
     tc = plan.table.types[ptype]
     has = cells[tc.counts[cells] > 0]
     involved = has[np.unique(lists[1])] if lists[1].size else has[:0]
-    of = tc.cells_of_rows(cells)
     rows_in = np.isin(of, involved)
     if not rows_in.any():
         return np.zeros_like(keep)
     w = np.asarray(particle_widths(own["smoothing_lengths"][rows_in], of[rows_in]), np.float64)
-    del of
     idx = np.flatnonzero(keep)
     near = near_owned_particles(own["coordinates"][rows_in], w, x[idx], plan.box, workers)
     out = np.zeros_like(keep)

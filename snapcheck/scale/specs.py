@@ -229,26 +229,30 @@ def _ghost_positions(plan: ChunkPlan, cells: np.ndarray, spec_cells: np.ndarray)
     return "coordinates", tc.rows(ghosts)
 
 
+def _held_args(plan: ChunkPlan, cells: np.ndarray, spec_cells):
+    """(the held set, the rows of ``cells``, the ghost rows' ``more``) of :meth:`~snapcheck.io.ParticleSet.held_part`, or None."""
+    got = _held_rows(plan, cells)
+    if got is None:
+        return None
+    more = None if spec_cells is None or not plan.ghost_positions_held else _ghost_positions(plan, cells, spec_cells)
+    return (*got, more)
+
+
 def _held_part(plan: ChunkPlan, cells: np.ndarray, spec_cells=None) -> dict:
     """Per particle type, [(rows, values), ...] of the columns the plan's snapshot holds at the rows of ``cells`` (none: {}).
 
     ``spec_cells``: the spec's cells (:func:`_spec_cells`); the held positions of their other rows (the
     ghost layer's) are carried too.
     """
-    got = _held_rows(plan, cells)
-    more = None if got is None or spec_cells is None or not plan.ghost_positions_held else \
-        _ghost_positions(plan, cells, spec_cells)
-    parts = got[0].held_part(got[1], more) if got is not None else []
+    got = _held_args(plan, cells, spec_cells)
+    parts = got[0].held_part(*got[1:]) if got is not None else []
     return {plan.density_type: parts} if parts else {}
 
 
 def _held_part_bytes(plan: ChunkPlan, cells: np.ndarray, spec_cells=None) -> int:
     """Bytes of :func:`_held_part` of ``cells`` (its arrays: values and rows), without copying the values."""
-    got = _held_rows(plan, cells)
-    if got is None:
-        return 0
-    more = None if spec_cells is None or not plan.ghost_positions_held else _ghost_positions(plan, cells, spec_cells)
-    return int(got[0].held_part_bytes(got[1], more))
+    got = _held_args(plan, cells, spec_cells)
+    return 0 if got is None else int(got[0].held_part_bytes(*got[1:]))
 
 
 def chunk_spec(plan: ChunkPlan, chunk: Chunk, wider: dict | None = None, held: bool = True) -> ChunkSpec:

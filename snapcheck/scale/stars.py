@@ -133,13 +133,17 @@ def _read(plan, chunk, sel: StarSelection, cells, extra=()):
     return out, n
 
 
+def _plan_rows(plan, tc) -> int:
+    """Rows of a type (its cells ``tc``) in the plan's chunks."""
+    return int(sum(int(tc.counts[np.asarray(c.cells, np.int64)].sum()) for c in plan.chunks))
+
+
 def engine_for(plan, ptype, engine):
     """``engine``, or the driver's serial loop when the plan's chunks hold fewer than DRIVER_ROWS of ``ptype``."""
     tc = plan.table.types.get(ptype)
     if tc is None or not engine.distributed:
         return SERIAL if tc is None else engine
-    rows = int(sum(int(tc.counts[np.asarray(c.cells, np.int64)].sum()) for c in plan.chunks))
-    return SERIAL if rows < DRIVER_ROWS else engine
+    return SERIAL if _plan_rows(plan, tc) < DRIVER_ROWS else engine
 
 
 def _box_pc(plan):
@@ -211,7 +215,7 @@ def sample_size(plan, ptype: str = "stars") -> int | None:
     tc = plan.table.types.get(ptype)
     if tc is None:
         return None
-    rows = int(sum(int(tc.counts[np.asarray(c.cells, np.int64)].sum()) for c in plan.chunks))
+    rows = _plan_rows(plan, tc)
     if rows <= centre_module.SUBSAMPLE_ABOVE:
         return None
     room = SAMPLE_FRACTION * float(plan.chunk_budget) / (centre_module.SUBSAMPLE_SIZE * SAMPLE_BYTES)
@@ -225,19 +229,15 @@ def side_partials(sel: StarSelection, box, sample_n, columns: dict, selected=Non
     :func:`_count_pass`'s; ``sums``: its :func:`~snapcheck.clumps.centre.centre_sums` of the
     selected; ``sample_n``: [``sample_n``] (-1 for None), so that a record read back on resume says
     what it kept; ``sample_keys``, ``sample_x``, ``sample_m``: the selected rows in the subsample of a
-    set of ``sample_n`` (:func:`sample_size`; none when None), with their subsample keys. The
-    selection is ``sel``'s rule, the one of :func:`_read` (``selected`` is not used: the FoF's own
-    selection, the same rule).
+    set of ``sample_n`` (:func:`sample_size`; none when None), with their subsample keys.
+    ``selected``: the FoF pass's selection of the rows (:func:`snapcheck.scale.runner.formed_selection`,
+    ``sel``'s rule, the one of :func:`_read`; None: every row), not made again.
     """
     x, m = columns["coordinates"], columns["masses"]
-    keep = np.ones(len(x), bool)
-    if sel.birth_key:
-        keep &= np.asarray(columns[sel.birth_key]) > 0
+    keep = np.ones(len(x), bool) if selected is None else np.asarray(selected, bool)
     n_region = -1
-    if sel.region is not None:
-        inside = sel.region.contains(x, box)
-        n_region = int(np.count_nonzero(inside))
-        keep &= inside
+    if sel.region is not None:  # the region's stars, formed or not
+        n_region = int(np.count_nonzero(sel.region.contains(x, box))) if sel.birth_key else int(keep.sum())
     xs, ms = x[keep], m[keep]
     out = {"counts": np.array([len(x), int(ms.size), n_region], np.int64), "sums": centre_sums(xs, ms, box),
            "sample_n": np.array([-1 if sample_n is None else int(sample_n)], np.int64)}

@@ -143,15 +143,17 @@ def test_side_partials_are_the_count_pass_of_the_same_rows(snapshot):
     from snapcheck.clumps.centre import subsample_limit
     from snapcheck.scale import plan_chunks
     from snapcheck.scale.fof import boundary_cells, fof_chunk
+    from snapcheck.scale.runner import formed_selection
     from snapcheck.scale.stars import _count_pass, _sample_pass, side_partials, star_selection
 
     snap = snapcheck.open(snapshot)
     plan = plan_chunks(snap, "4GB", grid=3, linking_length=25.0)
     sel = star_selection(snap.stars)
+    select, keys = formed_selection(snap.stars, include_initial=False)  # the FoF pass's selection of them
     b = boundary_cells(plan)
     n_total = 3000
     for chunk in plan.chunks:
-        r = fof_chunk(plan, chunk, b[chunk.index], select_keys=(sel.birth_key,),
+        r = fof_chunk(plan, chunk, b[chunk.index], select=select, select_keys=keys,
                       owned_hook=lambda c, s: side_partials(sel, plan.box, 1000, c, s))
         n_rows, n_sel, sums = _count_pass(plan, sel, chunk)
         assert tuple(r.side["counts"][:2]) == (n_rows, n_sel) and r.side["counts"][2] == -1
